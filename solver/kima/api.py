@@ -1,0 +1,409 @@
+"""Public Python API of the KIMA model: steady state, sweeps and the dynamic model.
+
+>>> from solver import Tire, Soil, steady_state
+>>> r = steady_state(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam(), load=30e3, slip=0.2)
+>>> bool(abs(r.Fz - 30e3) < 1e-3 * 30e3), bool(r.Fx > 0.0), bool(r.My < 0.0)
+(True, True, True)
+"""
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ..errors import KimaValueError
+from ..model import ModelConfig, Soil, Tire, check_finite
+from . import kernels as K
+
+__all__ = ["steady_state", "sweep", "TireModel", "SteadyResult", "SweepResult", "pack_params",
+           "quadrature", "FLAG_BITS"]
+
+#: Meaning of the bits of the ``flags`` output.
+FLAG_BITS = {1: "soil sinkage clamped (theta1 = 90 deg)", 2: "deflection clamped at the rim",
+             4: "no contact (wheel above the soil)", 8: "root finder did not converge"}
+
+_MODE_CODES = {"rigid": 0.0, "deformable": 1.0, "auto": 2.0}
+
+
+@lru_cache(maxsize=16)
+def quadrature(n):
+    """Gauss-Legendre nodes and weights on [-1, 1] with ``n`` points (shared: do not modify)."""
+    return np.polynomial.legendre.leggauss(int(n))
+
+
+def pack_params(tire, soil, config=None, mode=None, soil_damping=None):
+    """Pack tire, soil and options into the kernels' float64 parameter vector.
+
+    Parameters
+    ----------
+    tire : Tire
+        Tire parameters (SI).
+    soil : Soil
+        Soil parameters (SI).
+    config : ModelConfig, optional
+        Numerical options; default ``ModelConfig()``.
+    mode : str, optional
+        Overrides ``config.mode`` (``"rigid"``, ``"deformable"``, ``"auto"``).
+    soil_damping : bool, optional
+        Overrides ``config.soil_damping``.
+
+    Returns
+    -------
+    ndarray
+        Parameter vector of length ``kernels.NP``.
+    """
+    if not isinstance(tire, Tire):
+        raise KimaValueError("tire", f"must be a solver.Tire, got {type(tire).__name__}")
+    if not isinstance(soil, Soil):
+        raise KimaValueError("soil", f"must be a solver.Soil, got {type(soil).__name__}")
+    config = config or ModelConfig()
+    mode = config.mode if mode is None else mode
+    if mode not in _MODE_CODES:
+        raise KimaValueError("mode", f"must be 'rigid', 'deformable' or 'auto', got {mode!r}")
+    damping = config.soil_damping if soil_damping is None else bool(soil_damping)
+    p = np.zeros(K.NP)
+    p[K.P_R], p[K.P_B], p[K.P_KT], p[K.P_DT] = tire.r, tire.b, tire.Kt, tire.Dt
+    p[K.P_KC], p[K.P_KPHI], p[K.P_N] = soil.kc, soil.kphi, soil.n
+    p[K.P_C], p[K.P_PHI], p[K.P_KX], p[K.P_KY] = soil.c, soil.phi, soil.Kx, soil.Ky
+    p[K.P_CS], p[K.P_KR], p[K.P_C1], p[K.P_C2], p[K.P_KU] = soil.cs, soil.kr, soil.c1, soil.c2, soil.ku
+    p[K.P_DAMP] = 1.0 if damping else 0.0
+    p[K.P_MODE] = _MODE_CODES[mode]
+    p[K.P_BRAKE] = 1.0 if config.braking == "exact" else 0.0
+    p[K.P_VEPS] = config.v_eps
+    p[K.P_DMAX] = tire.max_deflection
+    p[K.P_HMAX] = config.h_max
+    p[K.P_MEMDX] = config.memory_dx
+    p[K.P_PI] = tire.inflation_pressure + tire.carcass_pressure
+    if tire.b <= 0 or soil.kc / tire.b + soil.kphi <= 0:
+        raise KimaValueError("kphi", "kc/b + kphi must be > 0")
+    return p
+
+
+@dataclass(frozen=True)
+class SteadyResult:
+    """Steady-state contact forces and state (SI; see DESIGN.md §2 for signs).
+
+    Attributes
+    ----------
+    Fx, Fy, Fz : float
+        Soil forces on the wheel [N].
+    My, Mz : float
+        Soil moments on the wheel about the spin and vertical axes [N m].
+    Rc : float
+        Compaction resistance b R int(sigma sin theta) [N] (eq. 4.16 with R).
+    sinkage : float
+        Soil sinkage of the contact's lowest point [m].
+    deflection : float
+        Carcass deflection [m].
+    slip, slip_angle : float
+        Operating point [-], [rad].
+    contact_length : float
+        R (sin theta1 - sin theta2) [m].
+    theta1, theta2 : float
+        Entry and exit angles [rad].
+    R : float
+        Substitute-circle radius [m] (eq. 4.18).
+    rut_depth : float
+        Plastic rut depth after unloading [m] (eq. 2.14 with p = 0).
+    clamped : bool
+        The wheel hit its depth or rim limit (values clamped).
+    flags : int
+        Bit set, see :data:`FLAG_BITS`.
+    mode : str
+        Tire mode used (``"rigid"`` or ``"deformable"``).
+    """
+
+    Fx: float
+    Fy: float
+    Fz: float
+    My: float
+    Mz: float
+    Rc: float
+    sinkage: float
+    deflection: float
+    slip: float
+    slip_angle: float
+    contact_length: float
+    theta1: float
+    theta2: float
+    R: float
+    rut_depth: float
+    clamped: bool
+    flags: int
+    mode: str
+
+    @property
+    def total_sinkage(self):
+        """Tire sinkage: deflection + soil sinkage [m] (seed Table 4.3 'tire sinkage')."""
+        return self.deflection + self.sinkage
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """Array results of :func:`sweep`; same fields as :class:`SteadyResult` (arrays)."""
+
+    Fx: np.ndarray
+    Fy: np.ndarray
+    Fz: np.ndarray
+    My: np.ndarray
+    Mz: np.ndarray
+    Rc: np.ndarray
+    sinkage: np.ndarray
+    deflection: np.ndarray
+    slip: np.ndarray
+    slip_angle: np.ndarray
+    contact_length: np.ndarray
+    theta1: np.ndarray
+    theta2: np.ndarray
+    R: np.ndarray
+    rut_depth: np.ndarray
+    clamped: np.ndarray
+    flags: np.ndarray
+
+
+def _check_operating_point(load, slip, slip_angle, speed):
+    load = check_finite("load", load)
+    slip = check_finite("slip", slip)
+    slip_angle = check_finite("slip_angle", slip_angle)
+    speed = check_finite("speed", speed)
+    if load < 0.0:
+        raise KimaValueError("load", f"must be >= 0 N, got {load}")
+    if not -1.0 <= slip <= 1.0:
+        raise KimaValueError("slip", f"must be in [-1, 1], got {slip}")
+    if abs(slip_angle) >= 0.5 * math.pi:
+        raise KimaValueError("slip_angle", f"|slip_angle| must be < pi/2 rad, got {slip_angle}")
+    if speed < 0.0:
+        raise KimaValueError("speed", f"must be >= 0 m/s, got {speed}")
+    return load, slip, slip_angle, speed
+
+
+def _mode_used(p, load):
+    if p[K.P_MODE] < 1.5:
+        return "rigid" if p[K.P_MODE] < 0.5 else "deformable"
+    return "rigid" if p[K.P_PI] >= K.critical_pressure(p, load) else "deformable"
+
+
+def steady_state(tire, soil, load, slip=0.0, slip_angle=0.0, speed=1.0, mode=None, config=None,
+                 soil_damping=None):
+    """Steady rolling of a tire on soil at a given wheel load (vertical equilibrium Fz = load).
+
+    Parameters
+    ----------
+    tire : Tire
+        Tire (SI).
+    soil : Soil
+        Soil (SI).
+    load : float
+        Wheel load [N], >= 0.
+    slip : float
+        Longitudinal slip [-] in [-1, 1], eq. (4.22), > 0 driving.
+    slip_angle : float
+        Slip angle [rad], |alpha| < pi/2, eq. (4.25).
+    speed : float
+        Travel speed [m/s], >= 0 (soil damping rate, eq. 4.3).
+    mode : str, optional
+        ``"rigid"``, ``"deformable"`` or ``"auto"``; default ``config.mode``.
+    config : ModelConfig, optional
+        Numerical options.
+    soil_damping : bool, optional
+        Override ``config.soil_damping``.
+
+    Returns
+    -------
+    SteadyResult
+    """
+    config = config or ModelConfig()
+    load, slip, slip_angle, speed = _check_operating_point(load, slip, slip_angle, speed)
+    p = pack_params(tire, soil, config, mode, soil_damping)
+    gx, gw = quadrature(config.n_quad)
+    out = np.zeros(K.NO)
+    K.steady(p, gx, gw, load, slip, math.tan(slip_angle), speed, out)
+    flags = int(out[K.O_FLAG])
+    return SteadyResult(*(float(out[j]) for j in range(15)), clamped=bool(flags & 3),
+                        flags=flags, mode=_mode_used(p, load))
+
+
+def sweep(tire, soil, loads, slips=0.0, slip_angles=0.0, speed=1.0, mode=None, config=None,
+          soil_damping=None):
+    """Steady states over broadcast arrays of operating points (numba, parallel).
+
+    Parameters
+    ----------
+    tire, soil : Tire, Soil
+        Model parameters (SI).
+    loads : array_like
+        Wheel loads [N].
+    slips : array_like
+        Longitudinal slips [-].
+    slip_angles : array_like
+        Slip angles [rad].
+    speed : array_like
+        Travel speeds [m/s].
+    mode, config, soil_damping
+        As in :func:`steady_state` (``"auto"`` selects per point).
+
+    Returns
+    -------
+    SweepResult
+        Arrays of the broadcast shape.
+    """
+    config = config or ModelConfig()
+    arrs = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (loads, slips, slip_angles, speed)))
+    shape = arrs[0].shape
+    names = ("load", "slip", "slip_angle", "speed")
+    flat = [np.ascontiguousarray(a.ravel()) for a in arrs]
+    for name, a in zip(names, flat):
+        bad = ~np.isfinite(a)
+        if bad.any():
+            raise KimaValueError(name, f"non-finite value at index {int(np.argmax(bad))}")
+    if (flat[0] < 0).any():
+        raise KimaValueError("load", f"must be >= 0 N (index {int(np.argmax(flat[0] < 0))})")
+    if (np.abs(flat[1]) > 1).any():
+        raise KimaValueError("slip", f"must be in [-1, 1] (index {int(np.argmax(np.abs(flat[1]) > 1))})")
+    if (np.abs(flat[2]) >= 0.5 * math.pi).any():
+        raise KimaValueError("slip_angle", "|slip_angle| must be < pi/2 rad")
+    if (flat[3] < 0).any():
+        raise KimaValueError("speed", "must be >= 0 m/s")
+    p = pack_params(tire, soil, config, mode, soil_damping)
+    gx, gw = quadrature(config.n_quad)
+    out = np.zeros((flat[0].size, K.NO))
+    K.steady_array(p, gx, gw, flat[0], flat[1], np.tan(flat[2]), flat[3], out)
+    fields = {name: out[:, j].reshape(shape) for j, name in enumerate(K.OUTPUT_NAMES[:15])}
+    fl = out[:, K.O_FLAG].astype(np.int64).reshape(shape)
+    return SweepResult(**fields, clamped=(fl & 3) > 0, flags=fl)
+
+
+class TireModel:
+    """Dynamic KIMA contact: what the FMU steps (carcass state and rut memory).
+
+    Parameters
+    ----------
+    tire : Tire
+        Tire (SI).
+    soil : Soil
+        Soil (SI).
+    config : ModelConfig, optional
+        Options; ``config.mode`` must be ``"rigid"`` or ``"deformable"``.
+
+    Examples
+    --------
+    >>> from solver import Tire, Soil, ModelConfig
+    >>> m = TireModel(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam())
+    >>> o = m.step(0.0, 0.6, 0.0, 0.0, 0.0, 0.0, 1e-3)   # wheel centre 0.6 m up: lifted
+    >>> float(o["Fz"])
+    0.0
+    """
+
+    #: names of :attr:`outputs`, in order
+    OUTPUT_NAMES = K.OUTPUT_NAMES
+
+    def __init__(self, tire, soil, config=None):
+        config = config or ModelConfig()
+        if config.mode not in ("rigid", "deformable"):
+            raise KimaValueError("mode", f"dynamic model needs 'rigid' or 'deformable', got {config.mode!r}")
+        self.tire, self.soil, self.config = tire, soil, config
+        self.p = pack_params(tire, soil, config)
+        self.gx, self.gw = quadrature(config.n_quad)
+        self.state = np.zeros(K.NS)
+        self.mem_tag = np.full(int(config.memory_cells), np.iinfo(np.int64).min, dtype=np.int64)
+        self.mem_z = np.zeros(int(config.memory_cells))
+        self.outputs = np.zeros(K.NO)
+        self._idx = {name: j for j, name in enumerate(K.OUTPUT_NAMES)}
+
+    def step(self, x, z, vx, vy, vz, omega, h):
+        """Advance by ``h`` [s] with inputs at the step start; return the outputs.
+
+        Parameters
+        ----------
+        x : float
+            Travelled distance of the wheel centre [m].
+        z : float
+            Wheel-centre height above the undisturbed soil surface [m].
+        vx, vy, vz : float
+            Wheel-centre velocity in the wheel frame [m/s] (vz up).
+        omega : float
+            Spin rate [rad/s], > 0 rolling forward.
+        h : float
+            Step [s], > 0.
+
+        Returns
+        -------
+        _Outputs
+            Read-only mapping name -> value over :attr:`outputs` (end of step).
+        """
+        vals = (x, z, vx, vy, vz, omega, h)
+        for name, v in zip(("x", "z", "vx", "vy", "vz", "omega", "h"), vals):
+            if not math.isfinite(v):
+                raise KimaValueError(name, f"must be finite, got {v}")
+        if h <= 0.0:
+            raise KimaValueError("h", f"must be > 0 s, got {h}")
+        K.step(self.p, self.gx, self.gw, self.state, self.mem_tag, self.mem_z,
+               float(x), float(z), float(vx), float(vy), float(vz), float(omega), float(h), self.outputs)
+        return _Outputs(self.outputs, self._idx)
+
+    def step_raw(self, x, z, vx, vy, vz, omega, h):
+        """:meth:`step` without input checks (the caller checked them); returns :attr:`outputs`."""
+        K.step(self.p, self.gx, self.gw, self.state, self.mem_tag, self.mem_z,
+               x, z, vx, vy, vz, omega, h, self.outputs)
+        return self.outputs
+
+    def kinematics(self, vx, vy, omega):
+        """Slip [-], slip angle [rad] and rolling factor for a wheel-centre motion (eq. 4.22, 4.25)."""
+        s, ta, sv, sdir = K.kinematics(self.p, float(vx), float(vy), float(omega), self.tire.r)
+        return s, math.atan(ta), sv
+
+    def get_state(self):
+        """Copy of the whole internal state (deflection, time, rut memory) as one float64 array."""
+        return np.concatenate([self.state, self.mem_tag.view(np.float64), self.mem_z, self.outputs])
+
+    def set_state(self, s):
+        """Restore a state returned by :meth:`get_state` (same configuration)."""
+        s = np.asarray(s, dtype=np.float64)
+        n = self.mem_z.size
+        if s.size != K.NS + 2 * n + K.NO:
+            raise KimaValueError("state", f"size {s.size} does not match this model ({K.NS + 2 * n + K.NO})")
+        self.state[:] = s[:K.NS]
+        self.mem_tag[:] = s[K.NS:K.NS + n].copy().view(np.int64)
+        self.mem_z[:] = s[K.NS + n:K.NS + 2 * n]
+        self.outputs[:] = s[K.NS + 2 * n:]
+
+    def reset(self):
+        """Back to the initial state: undeflected carcass, virgin soil."""
+        self.state[:] = 0.0
+        self.mem_tag[:] = np.iinfo(np.int64).min
+        self.mem_z[:] = 0.0
+        self.outputs[:] = 0.0
+
+    def rut_profile(self, x0, x1):
+        """Largest past sinkage z_A [m] on cell centres between ``x0`` and ``x1`` [m].
+
+        Returns
+        -------
+        xs, za : ndarray
+            Cell centres [m] and recorded sinkage [m] (0 where the soil is virgin).
+        """
+        dx = self.config.memory_dx
+        cells = np.arange(math.floor(x0 / dx), math.floor(x1 / dx) + 1)
+        xs = (cells + 0.5) * dx
+        za = np.array([K.mem_lookup(self.mem_tag, self.mem_z, float(x), dx) for x in xs])
+        return xs, za
+
+
+class _Outputs:
+    """Read-only name -> value view over a model's output array."""
+
+    __slots__ = ("_a", "_i")
+
+    def __init__(self, arr, idx):
+        self._a, self._i = arr, idx
+
+    def __getitem__(self, name):
+        return float(self._a[self._i[name]])
+
+    def keys(self):
+        return self._i.keys()
+
+    def as_dict(self):
+        """Copy as a plain dict."""
+        return {k: float(self._a[j]) for k, j in self._i.items()}

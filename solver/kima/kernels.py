@@ -1,0 +1,582 @@
+"""Numba kernels of the KIMA tire-soil contact (seed ch. 4.1, DESIGN.md §3).
+
+Layering (as numba-stats): scalar kernels (one contact) -> array kernels
+(``prange`` over operating points) -> the small public wrappers in
+:mod:`solver.kima.api`.  Kernels are pure functions of their arguments; the
+only mutated arguments are explicit output/state arrays.  All quantities SI.
+
+Parameter vector ``p`` (float64, length :data:`NP`), indices ``P_*``; output
+vector ``out`` (float64, length :data:`NO`), indices ``O_*``.
+
+Geometry: theta is measured from the downward vertical, positive towards the
+direction of travel; entry angle theta1 > 0, exit angle theta2 <= 0.  The
+wheel surface point at theta lies ``z - R (1 - cos theta)`` below the original
+soil surface when the lowest point of the substitute circle of radius R is at
+soil sinkage ``z``.
+"""
+
+import math
+
+import numpy as np
+from numba import prange
+
+from .._jit import njit, pjit
+
+__all__ = [
+    "NP", "NO", "NS", "OUTPUT_NAMES",
+    "contact", "contact_array", "steady", "steady_array", "step", "kinematics",
+    "substitute_radius", "mem_lookup", "critical_pressure",
+]
+
+# ---- parameter indices ---------------------------------------------------
+(P_R, P_B, P_KT, P_DT, P_KC, P_KPHI, P_N, P_C, P_PHI, P_KX, P_KY, P_CS, P_KR,
+ P_C1, P_C2, P_KU, P_DAMP, P_MODE, P_BRAKE, P_VEPS, P_DMAX, P_HMAX, P_MEMDX, P_PI) = range(24)
+NP = 24
+
+# ---- output indices --------------------------------------------------------
+(O_FX, O_FY, O_FZ, O_MY, O_MZ, O_RC, O_SINK, O_DEFL, O_SLIP, O_ALPHA, O_LCON,
+ O_TH1, O_TH2, O_RSUB, O_RUT, O_FLAG) = range(16)
+NO = 16
+OUTPUT_NAMES = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "slip",
+                "slip_angle", "contact_length", "theta1", "theta2", "R", "rut_depth", "flags")
+
+# ---- dynamic state indices -------------------------------------------------
+S_DELTA, S_TIME = 0, 1
+NS = 2
+
+#: flag bits
+F_SOIL_CLAMP = 1.0      # soil sinkage reached R (theta1 = 90 deg): clamped
+F_DEFL_CLAMP = 2.0      # carcass deflection reached the rim: clamped
+F_NO_CONTACT = 4.0      # wheel above the soil
+F_NOT_CONVERGED = 8.0   # root finder hit its iteration limit
+
+_TINY = 1e-12
+
+
+@njit("float64(int64[:], float64[:], float64, float64)")
+def mem_lookup(mem_tag, mem_z, xi, dx):
+    """Largest past sinkage z_A [m] of the soil column at travelled distance ``xi`` [m].
+
+    The rut memory is a ring buffer of cells of width ``dx`` [m]; a cell whose
+    tag is not its absolute index holds no memory (virgin soil, 0).
+    """
+    nmem = mem_tag.shape[0]
+    if nmem == 0:
+        return 0.0
+    cell = int(math.floor(xi / dx))
+    slot = cell % nmem
+    if mem_tag[slot] == cell:
+        return mem_z[slot]
+    return 0.0
+
+
+@njit("void(int64[:], float64[:], float64, float64, float64)")
+def _mem_store(mem_tag, mem_z, xi, dx, zval):
+    nmem = mem_tag.shape[0]
+    if nmem == 0:
+        return
+    cell = int(math.floor(xi / dx))
+    slot = cell % nmem
+    if mem_tag[slot] != cell:
+        mem_tag[slot] = cell
+        mem_z[slot] = max(zval, 0.0)
+    elif zval > mem_z[slot]:
+        mem_z[slot] = zval
+
+
+@njit("float64(float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64, float64)")
+def _sigma_static(k, n, ku, R, z, theta, x0, mem_tag, mem_z, dx, sdir):
+    """Static radial stress [Pa] at contact angle ``theta`` [rad] (front law).
+
+    Virgin soil: eq. (4.1) sigma = (kc/b + kphi) (R (cos theta - cos theta1))^n.
+    Soil compacted earlier to z_A deeper than the wheel surface here:
+    Wong's unloading/reloading line, eq. (2.14) p = k z_A^n - k_u (z_A - z).
+    """
+    zw = z - R * (1.0 - math.cos(theta))
+    if zw <= 0.0:
+        return 0.0
+    za = mem_lookup(mem_tag, mem_z, x0 + sdir * R * math.sin(theta), dx)
+    if zw < za:
+        s = k * za ** n - ku * (za - zw)  # eq. (2.14) reloading
+        return s if s > 0.0 else 0.0
+    return k * zw ** n  # eq. (4.1)
+
+
+@njit("float64(float64, float64)")
+def substitute_radius(r, ratio):
+    """Substitute-circle radius R [m] for tire radius ``r`` [m] and ``ratio`` = delta / z [-].
+
+    eq. (4.18) sqrt(R/r) = sqrt(1 + delta/z) + sqrt(delta/z).
+    """
+    if ratio <= 0.0:
+        return r
+    s = math.sqrt(1.0 + ratio) + math.sqrt(ratio)
+    return r * s * s  # eq. (4.18)
+
+
+@njit("float64(float64[:], float64)")
+def critical_pressure(p, load):
+    """Wong's critical ground pressure p_gcr [Pa] for wheel load ``load`` [N], eq. (2.38)."""
+    n = p[P_N]
+    b = p[P_B]
+    k = p[P_KC] / b + p[P_KPHI]
+    D = 2.0 * p[P_R]
+    return k ** (1.0 / (2.0 * n + 1.0)) * (3.0 * load / ((3.0 - n) * b * math.sqrt(D))) ** (
+        2.0 * n / (2.0 * n + 1.0))  # eq. (2.38)
+
+
+@njit("float64(float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64[:])")
+def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, mem_z, out):
+    """Forces of one KIMA contact; writes ``out`` and returns Fz [N].
+
+    Parameters
+    ----------
+    p : ndarray
+        Parameter vector (``P_*`` indices, SI).
+    gx, gw : ndarray
+        Gauss-Legendre nodes and weights on [-1, 1] (points per contact region).
+    z : float
+        Soil sinkage of the substitute circle's lowest point [m], >= 0.
+    delta : float
+        Carcass deflection [m] (0 for the rigid tire).
+    slip : float
+        Longitudinal slip i [-] in [-1, 1], eq. (4.22).
+    tan_a : float
+        tan of the slip angle [-], eq. (4.25).
+    v : float
+        Travel speed |v_x| [m/s] (soil damping, eq. 4.3).
+    vdown : float
+        Downward velocity of the contact circle's centre [m/s].
+    sv : float
+        Rolling factor in [0, 1]: 0 static (symmetric contact, no shear), 1 rolling.
+    x0 : float
+        Travelled distance of the wheel centre [m] (rut memory look-up).
+    sdir : float
+        Direction of travel along x, +1 or -1.
+    mem_tag, mem_z : ndarray
+        Rut memory (size 0: virgin soil everywhere).
+    out : ndarray
+        Output vector (``O_*``), written.
+    """
+    r = p[P_R]
+    b = p[P_B]
+    n = p[P_N]
+    k = p[P_KC] / b + p[P_KPHI]
+    tphi = math.tan(p[P_PHI])
+    c = p[P_C]
+    flags = 0.0
+    for j in range(NO):
+        out[j] = 0.0
+    if z <= 0.0:
+        out[O_FLAG] = F_NO_CONTACT
+        out[O_DEFL] = delta
+        out[O_SLIP] = slip
+        out[O_ALPHA] = math.atan(tan_a)
+        return 0.0
+    zz = max(z, _TINY)
+    R = substitute_radius(r, delta / zz) if delta > 0.0 else r
+    if z >= R:  # theta1 would pass 90 deg: clamp (wheel deeper than its radius)
+        z = R
+        flags += F_SOIL_CLAMP
+    th1 = math.acos(1.0 - z / R)  # eq. (4.5)
+    kr = p[P_KR] + (1.0 - p[P_KR]) * (1.0 - sv)  # static contact is symmetric (kr -> 1)
+    th2 = -math.acos(1.0 - kr * z / R)  # eq. (4.6), with the sign of DESIGN.md §2
+    thm = sv * th1 * (p[P_C1] + p[P_C2] * slip)  # eq. (2.23) on theta1
+    if thm > th1:
+        thm = th1
+    if thm < th2 + 1e-9 * (th1 - th2):
+        thm = th2 + 1e-9 * (th1 - th2)
+    lcon = R * (math.sin(th1) - math.sin(th2))
+    # kinematic factor v / (w R): eq. (4.7) uses (1 - i); exact braking uses 1 / (1 + i)
+    kf = 1.0 - slip
+    if slip < 0.0 and p[P_BRAKE] > 0.5:
+        kf = 1.0 / max(1.0 + slip, 1e-6)
+    damp = p[P_DAMP] > 0.5 and lcon > 0.0
+    csd = p[P_CS] / (b * lcon) if damp else 0.0
+    sin1 = math.sin(th1)
+    kx = p[P_KX]
+    ky = p[P_KY]
+    dx = p[P_MEMDX]
+    ku = p[P_KU]
+    ifx = 0.0
+    ify = 0.0
+    ifz = 0.0
+    imy = 0.0
+    imz = 0.0
+    irc = 0.0
+    nq = gx.shape[0]
+    for region in range(2):
+        if region == 0:
+            lo, hi = thm, th1
+        else:
+            lo, hi = th2, thm
+        half = 0.5 * (hi - lo)
+        mid = 0.5 * (hi + lo)
+        if half <= 0.0:
+            continue
+        for q in range(nq):
+            th = mid + half * gx[q]
+            w = gw[q] * half
+            if region == 0:
+                sig = _sigma_static(k, n, ku, R, z, th, x0, mem_tag, mem_z, dx, sdir)  # eq. (4.1)
+            else:
+                thf = th1 - (th1 - thm) * (th - th2) / (thm - th2)  # eq. (2.24)
+                sig = _sigma_static(k, n, ku, R, z, thf, x0, mem_tag, mem_z, dx, sdir)  # eq. (4.2)
+            if sig <= 0.0:
+                continue
+            cth = math.cos(th)
+            sth = math.sin(th)
+            if damp:
+                vr = v * sth + vdown * cth  # DESIGN.md §3.2 compressive normal rate
+                if vr > 0.0:
+                    sig += csd * vr  # eq. (4.3) soil damping stress, eq. (4.4)
+            jx = R * ((th1 - th) - kf * (sin1 - sth))  # eq. (4.7)
+            jy = R * kf * (th1 - th) * tan_a  # eq. (4.8)
+            jxn = jx / kx
+            jyn = jy / ky
+            je = math.sqrt(jxn * jxn + jyn * jyn)
+            tx = 0.0
+            ty = 0.0
+            if je > 0.0:
+                mag = sv * (c + sig * tphi) * (1.0 - math.exp(-je))  # eqs. (4.9), (4.10) combined
+                tx = mag * jxn / je
+                ty = mag * jyn / je
+            ifx += w * (tx * cth - sig * sth)  # eq. (4.11)
+            ifz += w * (tx * sth + sig * cth)  # eq. (4.12)
+            ify += w * ty  # eq. (4.13)
+            imz += w * ty * sth  # eq. (4.14)
+            imy += w * tx  # eq. (4.15)
+            irc += w * sig * sth  # eq. (4.16), with b R (DESIGN.md §3.3)
+    bR = b * R
+    out[O_FX] = sdir * bR * ifx
+    out[O_FZ] = bR * ifz
+    out[O_FY] = -bR * ify  # opposes the lateral slip
+    out[O_MZ] = -sdir * bR * R * imz
+    out[O_MY] = -sdir * bR * R * imy  # the soil's moment resists a driven wheel
+    out[O_RC] = bR * irc
+    out[O_SINK] = z
+    out[O_DEFL] = delta
+    out[O_SLIP] = slip
+    out[O_ALPHA] = math.atan(tan_a)
+    out[O_LCON] = lcon
+    out[O_TH1] = th1
+    out[O_TH2] = th2
+    out[O_RSUB] = R
+    rut = z - k * z ** n / ku  # plastic depth after unloading to p = 0, eq. (2.14)
+    out[O_RUT] = rut if rut > 0.0 else 0.0
+    out[O_FLAG] = flags
+    return out[O_FZ]
+
+
+@njit("UniTuple(float64, 4)(float64[:], float64, float64, float64, float64)")
+def kinematics(p, vx, vy, omega, r_eff):
+    """Slip, tan(slip angle), speed and travel direction from the wheel-centre motion.
+
+    Parameters
+    ----------
+    p : ndarray
+        Parameter vector (uses ``P_VEPS``).
+    vx, vy : float
+        Wheel-centre velocity in the wheel frame [m/s].
+    omega : float
+        Spin rate [rad/s], > 0 rolling forward.
+    r_eff : float
+        Effective rolling radius R_e [m] of eq. (4.22).
+
+    Returns
+    -------
+    slip : float
+        eq. (4.22), in [-1, 1], > 0 driving, in the direction of travel.
+    tan_a : float
+        eq. (4.25) v_y / |v_x| (|v_x| floored at v_eps, |alpha| <= 89 deg).
+    sv : float
+        Rolling factor in [0, 1] (1 above ``v_eps``).
+    sdir : float
+        Direction of travel, +1 or -1.
+    """
+    veps = p[P_VEPS]
+    sdir = 1.0
+    if vx < 0.0 or (vx == 0.0 and omega < 0.0):
+        sdir = -1.0
+    v = abs(vx)
+    w = sdir * omega * r_eff  # rim speed in the travel direction
+    vref = max(v, abs(w), abs(vy))
+    sv = min(1.0, vref / veps)
+    slip = 0.0
+    if w >= v and w > 0.0:
+        slip = 1.0 - v / w  # eq. (4.22) driving
+    elif v > 0.0:
+        slip = w / v - 1.0  # eq. (4.22) braking
+    if slip > 1.0:
+        slip = 1.0
+    if slip < -1.0:
+        slip = -1.0
+    tan_a = vy / max(v, veps)  # eq. (4.25)
+    tmax = 57.28996163075943  # tan(89 deg)
+    if tan_a > tmax:
+        tan_a = tmax
+    if tan_a < -tmax:
+        tan_a = -tmax
+    return slip, tan_a, sv, sdir
+
+
+@njit("UniTuple(float64, 2)(float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64[:], int64[:], float64[:])")
+def _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, v, z0, out, mem_tag, mem_z):
+    """Soil sinkage z [m] with Fz(z; delta) = load [N], steady (no vertical motion).
+
+    Bracketed secant (Illinois) with bisection safeguard on z in [0, zmax].
+    """
+    r = p[P_R]
+    zlo = 0.0
+    flo = -load
+    zhi = max(z0, 1e-4)
+    # expand the upper bracket until Fz(zhi) >= load (or the clamp depth)
+    zmax = 0.999 * r
+    fhi = contact(p, gx, gw, zhi, delta, slip, tan_a, v, 0.0, 1.0, 0.0, 1.0, mem_tag, mem_z, out) - load
+    it = 0
+    while fhi < 0.0 and it < 60:
+        zlo, flo = zhi, fhi
+        zhi = min(2.0 * zhi, zmax)
+        fhi = contact(p, gx, gw, zhi, delta, slip, tan_a, v, 0.0, 1.0, 0.0, 1.0, mem_tag, mem_z, out) - load
+        it += 1
+        if zhi >= zmax:
+            break
+    if fhi < 0.0:
+        return zhi, F_SOIL_CLAMP
+    side = 0
+    zc = zhi
+    for it in range(100):
+        # Illinois regula falsi
+        zc = (zlo * fhi - zhi * flo) / (fhi - flo)
+        if not (zlo < zc < zhi):
+            zc = 0.5 * (zlo + zhi)
+        fc = contact(p, gx, gw, zc, delta, slip, tan_a, v, 0.0, 1.0, 0.0, 1.0, mem_tag, mem_z, out) - load
+        if abs(fc) <= 1e-11 * load or (zhi - zlo) < 1e-15:
+            return zc, 0.0
+        if fc > 0.0:
+            zhi, fhi = zc, fc
+            if side == 1:
+                flo *= 0.5
+            side = 1
+        else:
+            zlo, flo = zc, fc
+            if side == -1:
+                fhi *= 0.5
+            side = -1
+    return zc, F_NOT_CONVERGED
+
+
+@njit("void(float64[:], float64[:], float64[:], float64, float64, float64, float64, float64[:])")
+def steady(p, gx, gw, load, slip, tan_a, speed, out):
+    """Steady rolling at wheel load ``load`` [N]: vertical equilibrium Fz = load.
+
+    Rigid mode (``p[P_MODE] == 0``): delta = 0, R = r.  Deformable mode: the
+    static carcass gives delta = load / K_t (eq. 4.17 with v_t = 0, clamped at
+    the rim), R from eq. (4.18).  Writes the outputs to ``out``.
+
+    Parameters
+    ----------
+    p, gx, gw : ndarray
+        Parameters and quadrature (see :func:`contact`).
+    load : float
+        Wheel load [N], > 0.
+    slip : float
+        Longitudinal slip [-].
+    tan_a : float
+        tan of the slip angle [-].
+    speed : float
+        Travel speed [m/s] (soil damping and rolling factor).
+    out : ndarray
+        Output vector, written.
+    """
+    if load <= 0.0:
+        for j in range(NO):
+            out[j] = 0.0
+        out[O_FLAG] = F_NO_CONTACT
+        return
+    mode = p[P_MODE]
+    if mode > 1.5:  # auto: Wong's critical pressure, eq. (2.38)
+        mode = 0.0 if p[P_PI] >= critical_pressure(p, load) else 1.0
+    delta = 0.0
+    dflag = 0.0
+    if mode > 0.5:
+        delta = load / p[P_KT]  # eq. (4.17), static
+        if delta > p[P_DMAX]:
+            delta = p[P_DMAX]
+            dflag = F_DEFL_CLAMP
+    n = p[P_N]
+    k = p[P_KC] / p[P_B] + p[P_KPHI]
+    # Bekker's rigid wheel, eq. (2.22), inverted for the first bracket
+    z0 = (3.0 * load / ((3.0 - n) * p[P_B] * k * math.sqrt(2.0 * p[P_R]))) ** (2.0 / (2.0 * n + 1.0))
+    mem_tag = np.zeros(0, dtype=np.int64)
+    mem_z = np.zeros(0)
+    z, zflag = _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, abs(speed),
+                              min(z0, 0.5 * p[P_R]), out, mem_tag, mem_z)
+    contact(p, gx, gw, z, delta, slip, tan_a, abs(speed), 0.0, 1.0, 0.0, 1.0, mem_tag, mem_z, out)
+    if zflag > 0.0 and out[O_FLAG] < F_SOIL_CLAMP:
+        out[O_FLAG] += zflag
+    out[O_FLAG] += dflag
+
+
+@pjit("void(float64[:], float64[:], float64[:], float64[:], float64[:], float64[:], float64[:], float64[:, :])")
+def steady_array(p, gx, gw, loads, slips, tans, speeds, out):
+    """:func:`steady` over arrays of operating points (parallel); ``out`` is (N, NO)."""
+    for j in prange(loads.shape[0]):
+        steady(p, gx, gw, loads[j], slips[j], tans[j], speeds[j], out[j])
+
+
+@pjit("void(float64[:], float64[:], float64[:], float64[:], float64[:], float64[:], float64[:], float64[:], float64[:, :])")
+def contact_array(p, gx, gw, zs, deltas, slips, tans, speeds, out):
+    """:func:`contact` at given sinkages over arrays (parallel, virgin soil); ``out`` is (N, NO)."""
+    for j in prange(zs.shape[0]):
+        contact(p, gx, gw, zs[j], deltas[j], slips[j], tans[j], speeds[j], 0.0, 1.0, 0.0, 1.0,
+                np.zeros(0, dtype=np.int64), np.zeros(0), out[j])
+
+
+@njit("void(float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:])")
+def _mem_update(dx, x0, sdir, z, R, th1, th2, mem_tag, mem_z):
+    """Record the wheel surface depth [m] under the contact into the rut memory."""
+    xa = x0 + sdir * R * math.sin(th2)
+    xb = x0 + sdir * R * math.sin(th1)
+    lo = min(xa, xb)
+    hi = max(xa, xb)
+    ca = int(math.floor(lo / dx))
+    cb = int(math.floor(hi / dx))
+    for cell in range(ca, cb + 1):
+        xi = (cell + 0.5) * dx
+        s = sdir * (xi - x0) / R
+        if s > 1.0:
+            s = 1.0
+        if s < -1.0:
+            s = -1.0
+        th = math.asin(s)
+        zw = z - R * (1.0 - math.cos(th))
+        if zw > 0.0:
+            _mem_store(mem_tag, mem_z, xi, dx, zw)
+
+
+@njit("float64(float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64[:])")
+def _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v, sv, x0, sdir,
+                      mem_tag, mem_z, out):
+    """Backward-Euler residual of the carcass in series with the soil [N].
+
+    g(delta) = K_t delta + D_t (delta - delta_n)/h - F_z,soil(d - delta, ddot - (delta - delta_n)/h)
+    (eq. 4.17 with the soil force of eq. 4.12); increasing in delta.
+    """
+    ddel = (delta - delta_n) / hs
+    zdot = ddot - ddel
+    fz = contact(p, gx, gw, d - delta, delta, slip, tan_a, v, zdot, sv, x0, sdir, mem_tag, mem_z, out)
+    if fz < 0.0:
+        fz = 0.0
+    return p[P_KT] * delta + p[P_DT] * ddel - fz  # eq. (4.17)
+
+
+@njit("void(float64[:], float64[:], float64[:], float64[:], int64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64[:])")
+def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
+    """Advance the dynamic contact over a communication step ``h`` [s].
+
+    Parameters
+    ----------
+    p, gx, gw : ndarray
+        Parameters and quadrature.
+    state : ndarray
+        Internal state (``S_DELTA`` carcass deflection [m], ``S_TIME`` [s]); updated.
+    mem_tag, mem_z : ndarray
+        Rut memory (plastic sinkage along x); updated.
+    x : float
+        Travelled distance of the wheel centre at the step start [m].
+    zc : float
+        Wheel-centre height above the undisturbed soil surface at the step start [m].
+    vx, vy, vz : float
+        Wheel-centre velocity in the wheel frame [m/s] (vz up).
+    omega : float
+        Spin rate [rad/s].
+    h : float
+        Step size [s], > 0.
+    out : ndarray
+        Outputs at the end of the step, written.
+
+    Notes
+    -----
+    Positions are advanced with the velocities inside the step (x + vx t,
+    zc + vz t); the step is split into ``ceil(h / h_max)`` sub-steps.  The
+    deformable carcass (K_t, D_t) in series with the soil is integrated with
+    backward Euler; its residual is monotone in delta, so a bracketed secant
+    finds the unique root.  The rigid tire has no state but the rut memory.
+    """
+    r = p[P_R]
+    nsub = int(math.ceil(h / p[P_HMAX] - 1e-9))
+    if nsub < 1:
+        nsub = 1
+    hs = h / nsub
+    slip, tan_a, sv, sdir = kinematics(p, vx, vy, omega, r)
+    v = abs(vx)
+    ddot = -vz
+    deformable = p[P_MODE] > 0.5
+    dmax = p[P_DMAX]
+    for ks in range(1, nsub + 1):
+        t = ks * hs
+        xs = x + vx * t
+        d = r - (zc + vz * t)
+        delta_n = state[S_DELTA]
+        flags = 0.0
+        if not deformable:
+            z = d
+            delta = 0.0
+            contact(p, gx, gw, z, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, mem_tag, mem_z, out)
+        else:
+            # free carcass relaxation (no soil force) bounds the root from below
+            dfree = delta_n * p[P_DT] / (p[P_DT] + p[P_KT] * hs)
+            if d <= dfree:
+                delta = dfree
+                contact(p, gx, gw, 0.0, delta, slip, tan_a, v, 0.0, sv, xs, sdir, mem_tag, mem_z, out)
+            else:
+                lo = dfree
+                hi = d
+                if hi > dmax:
+                    hi = dmax
+                ghi = _carcass_residual(p, gx, gw, hi, delta_n, d, ddot, hs, slip, tan_a, v, sv, xs,
+                                        sdir, mem_tag, mem_z, out)
+                if ghi <= 0.0:
+                    delta = hi
+                    if hi >= dmax:
+                        flags += F_DEFL_CLAMP
+                else:
+                    glo = _carcass_residual(p, gx, gw, lo, delta_n, d, ddot, hs, slip, tan_a, v, sv,
+                                            xs, sdir, mem_tag, mem_z, out)
+                    # first guess: previous deflection, if inside the bracket
+                    delta = delta_n if lo < delta_n < hi else 0.5 * (lo + hi)
+                    side = 0
+                    scale = p[P_KT] * max(d, 1e-6)
+                    conv = False
+                    for it in range(60):
+                        g = _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v,
+                                              sv, xs, sdir, mem_tag, mem_z, out)
+                        if abs(g) <= 1e-10 * scale or (hi - lo) < 1e-14:
+                            conv = True
+                            break
+                        if g > 0.0:
+                            hi, ghi = delta, g
+                            if side == 1:
+                                glo *= 0.5
+                            side = 1
+                        else:
+                            lo, glo = delta, g
+                            if side == -1:
+                                ghi *= 0.5
+                            side = -1
+                        delta = (lo * ghi - hi * glo) / (ghi - glo)
+                        if not (lo < delta < hi):
+                            delta = 0.5 * (lo + hi)
+                    if not conv:
+                        flags += F_NOT_CONVERGED
+            z = d - delta
+            # final evaluation at the accepted deflection
+            zdot = ddot - (delta - delta_n) / hs
+            contact(p, gx, gw, z, delta, slip, tan_a, v, zdot, sv, xs, sdir, mem_tag, mem_z, out)
+        state[S_DELTA] = delta
+        out[O_FLAG] += flags
+        if z > 0.0:
+            _mem_update(p[P_MEMDX], xs, sdir, out[O_SINK], out[O_RSUB], out[O_TH1], out[O_TH2],
+                        mem_tag, mem_z)
+    state[S_TIME] += h

@@ -1,0 +1,375 @@
+"""Tire, soil and model-configuration dataclasses (SI units throughout).
+
+The seed's tables use kPa, mm, kN and degrees; the presets here convert them
+explicitly, and :meth:`Soil.from_toml` accepts the seed's units only under
+suffixed keys (``kc_kPa``, ``phi_deg``, ``Kx_mm`` ...).
+
+>>> soil = Soil.upland_sandy_loam()
+>>> round(soil.kphi)          # seed Table 4.2: 1418 kPa/m^n
+1418000
+>>> round(math.degrees(soil.phi), 1)
+39.4
+>>> Tire.bridgestone_10_00_20().r
+0.531
+"""
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from .errors import KimaFileError, KimaValueError
+
+__all__ = ["Tire", "Soil", "ModelConfig", "MODES", "check_finite"]
+
+#: Model modes by name and the integer used by the kernels and the FMU.
+MODES = {"rigid": 0, "deformable": 1, "mf": 2}
+
+#: Conversions accepted in property files: suffixed key -> (SI key, factor).
+_SOIL_UNIT_KEYS = {
+    "kc_kPa": ("kc", 1e3),          # kPa/m^(n-1) -> Pa/m^(n-1)
+    "kphi_kPa": ("kphi", 1e3),      # kPa/m^n -> Pa/m^n
+    "c_kPa": ("c", 1e3),            # kPa -> Pa
+    "phi_deg": ("phi", math.pi / 180.0),
+    "Kx_mm": ("Kx", 1e-3),
+    "Ky_mm": ("Ky", 1e-3),
+    "cs_kNs_per_m": ("cs", 1e3),    # kN s/m -> N s/m
+    "ku_kPa_per_m": ("ku", 1e3),    # kPa/m -> Pa/m
+}
+_TIRE_UNIT_KEYS = {
+    "Kt_kN_per_m": ("Kt", 1e3),
+    "Dt_kNs_per_m": ("Dt", 1e3),
+    "inflation_pressure_kPa": ("inflation_pressure", 1e3),
+    "carcass_pressure_kPa": ("carcass_pressure", 1e3),
+    "r_mm": ("r", 1e-3),
+    "b_mm": ("b", 1e-3),
+}
+
+
+def check_finite(name, value):
+    """Return ``float(value)``; raise :class:`KimaValueError` naming ``name`` if not finite."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise KimaValueError(name, f"must be a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise KimaValueError(name, f"must be finite, got {v}")
+    return v
+
+
+def _positive(name, v):
+    if v <= 0.0:
+        raise KimaValueError(name, f"must be > 0, got {v}")
+
+
+def _nonneg(name, v):
+    if v < 0.0:
+        raise KimaValueError(name, f"must be >= 0, got {v}")
+
+
+def _read_toml(path, section):
+    path = Path(path)
+    if not path.is_file():
+        raise KimaFileError(f"{path}: file not found")
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise KimaFileError(f"{path}: not valid TOML ({exc})") from None
+    if section in data and isinstance(data[section], dict):
+        data = data[section]
+    return data
+
+
+def _convert(data, unit_keys, allowed, path):
+    out = {}
+    for key, value in data.items():
+        if key in unit_keys:
+            si, factor = unit_keys[key]
+            if si in data or si in out:
+                raise KimaFileError(f"{path}: both {key!r} and {si!r} given")
+            out[si] = check_finite(key, value) * factor
+        elif key in allowed:
+            out[key] = value
+        elif key in ("name", "source", "notes"):
+            out[key] = value
+        else:
+            raise KimaFileError(f"{path}: unknown key {key!r}")
+    return out
+
+
+@dataclass(frozen=True)
+class Tire:
+    """Tire parameters (SI).
+
+    Parameters
+    ----------
+    r : float
+        Unloaded radius [m].
+    b : float
+        Tire width [m].
+    Kt : float
+        Vertical carcass stiffness [N/m] (eq. 4.17).
+    Dt : float
+        Vertical carcass damping [N s/m] (eq. 4.17).
+    mass : float
+        Tire and rim mass [kg].
+    Iy : float
+        Spin inertia [kg m^2].
+    Ix, Iz : float
+        Tilt and yaw inertia [kg m^2].
+    inflation_pressure : float
+        Inflation pressure p_i [Pa] (used by Wong's mode selection, eq. 2.38,
+        and by MF table look-up).
+    carcass_pressure : float
+        Carcass stiffness pressure p_c [Pa] (eq. 2.38/2.39).
+    rim_radius : float
+        Rim flange radius [m]; the deflection is clamped at ``r - rim_radius``.
+    name : str
+        Label.
+    """
+
+    r: float = 0.531
+    b: float = 0.28
+    Kt: float = 1050e3
+    Dt: float = 48.6e3
+    mass: float = 95.0
+    Iy: float = 12.434
+    Ix: float = 6.976
+    Iz: float = 6.976
+    inflation_pressure: float = 700e3
+    carcass_pressure: float = 0.0
+    rim_radius: float = 0.254
+    name: str = "custom"
+
+    def __post_init__(self):
+        for f in fields(self):
+            if f.name == "name":
+                continue
+            object.__setattr__(self, f.name, check_finite(f.name, getattr(self, f.name)))
+        for n in ("r", "b", "Kt", "mass", "Iy", "Ix", "Iz"):
+            _positive(n, getattr(self, n))
+        for n in ("Dt", "inflation_pressure", "carcass_pressure"):
+            _nonneg(n, getattr(self, n))
+        if not 0.0 < self.rim_radius < self.r:
+            raise KimaValueError("rim_radius", f"must be in (0, r={self.r}), got {self.rim_radius}")
+
+    @property
+    def max_deflection(self):
+        """Largest carcass deflection before the rim [m]."""
+        return self.r - self.rim_radius
+
+    @classmethod
+    def bridgestone_10_00_20(cls, inflation_pressure=700e3):
+        """Bridgestone 10.00-20 bias tire, seed Table 4.1 (measured at 700 kPa).
+
+        Table 4.1 labels the inertias kg mm^2; the values are kg m^2.  The rim
+        radius (20 in rim, 0.254 m) is the tire size's nominal rim, not a seed value.
+
+        Parameters
+        ----------
+        inflation_pressure : float
+            Inflation pressure [Pa]; the stiffness values are the seed's 700 kPa ones.
+        """
+        return cls(r=0.531, b=0.28, Kt=1050e3, Dt=48.6e3, mass=95.0, Iy=12.434, Ix=6.976,
+                   Iz=6.976, inflation_pressure=inflation_pressure, name="bridgestone_10.00-20")
+
+    def replace(self, **changes):
+        """Return a copy with ``changes`` applied (validated)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_toml(cls, path):
+        """Read a tire from a TOML file (``[tire]`` table or top level)."""
+        data = _read_toml(path, "tire")
+        allowed = {f.name for f in fields(cls)}
+        kw = _convert(data, _TIRE_UNIT_KEYS, allowed, path)
+        kw.pop("source", None), kw.pop("notes", None)
+        return cls(**kw)
+
+    def to_toml(self, path):
+        """Write the tire to ``path`` as a ``[tire]`` table in SI units."""
+        _write_toml(path, "tire", dataclasses.asdict(self))
+
+
+@dataclass(frozen=True)
+class Soil:
+    """Soil parameters of the KIMA model (SI).
+
+    Parameters
+    ----------
+    kc : float
+        Cohesive modulus [Pa/m^(n-1)] (eq. 2.11).
+    kphi : float
+        Frictional modulus [Pa/m^n] (eq. 2.11).
+    n : float
+        Sinkage exponent [-].
+    c : float
+        Cohesion [Pa] (eq. 2.20).
+    phi : float
+        Internal friction angle [rad], in (0, pi/2).
+    Kx, Ky : float
+        Longitudinal and lateral shear deformation moduli [m] (eqs. 4.9, 4.10).
+    cs : float
+        Soil damping coefficient [N s/m] (eq. 4.3).
+    kr : float
+        Exit-sinkage ratio [-] in [0, 1] (eq. 4.6).
+    c1, c2 : float
+        Position of the maximum radial stress, theta_m = theta_1 (c1 + c2 i) (eq. 2.23).
+    ku : float
+        Unloading/reloading modulus [Pa/m] (Wong, eq. 2.14).
+    name : str
+        Label.
+    """
+
+    kc: float = 65.5e3
+    kphi: float = 1418e3
+    n: float = 0.97
+    c: float = 2.2e3
+    phi: float = math.radians(39.4)
+    Kx: float = 0.061
+    Ky: float = 0.020
+    cs: float = 280.0
+    kr: float = 0.15
+    c1: float = 0.40
+    c2: float = 0.15
+    ku: float = 3.0e7
+    name: str = "custom"
+
+    def __post_init__(self):
+        for f in fields(self):
+            if f.name == "name":
+                continue
+            object.__setattr__(self, f.name, check_finite(f.name, getattr(self, f.name)))
+        for n in ("n", "Kx", "Ky", "ku"):
+            _positive(n, getattr(self, n))
+        for n in ("c", "cs"):
+            _nonneg(n, getattr(self, n))
+        if self.kc / 1.0 + self.kphi <= 0.0 and self.kphi <= 0.0:
+            raise KimaValueError("kphi", "kc/b + kphi must be > 0")
+        if not 0.0 < self.phi < 0.5 * math.pi:
+            raise KimaValueError("phi", f"must be in (0, pi/2) rad, got {self.phi}")
+        if not 0.0 <= self.kr <= 1.0:
+            raise KimaValueError("kr", f"must be in [0, 1], got {self.kr}")
+        if not 0.0 <= self.c1 < 1.0:
+            raise KimaValueError("c1", f"must be in [0, 1), got {self.c1}")
+        if abs(self.c2) >= 1.0:
+            raise KimaValueError("c2", f"must be in (-1, 1), got {self.c2}")
+
+    def k_eq(self, b):
+        """Bekker modulus kc/b + kphi [Pa/m^n] for a contact of width ``b`` [m]."""
+        return self.kc / b + self.kphi
+
+    @classmethod
+    def upland_sandy_loam(cls, **overrides):
+        """Upland sandy loam, seed Table 4.2 (after Wong).
+
+        k_r, c1, c2 and k_u are not in the seed: documented defaults
+        (``docs/model.md``).  ``overrides`` replace any field.
+        """
+        base = dict(kc=65.5e3, kphi=1418e3, n=0.97, c=2.2e3, phi=math.radians(39.4),
+                    Kx=0.061, Ky=0.020, cs=280.0, name="upland_sandy_loam")
+        base.update(overrides)
+        return cls(**base)
+
+    @classmethod
+    def test_field(cls, **overrides):
+        """Test-field sandy clay identified from FE bevameter/shear box, seed Tables 7.1, 7.2."""
+        base = dict(kc=51.6e3, kphi=1358.7e3, n=0.882, c=5.8e3, phi=math.radians(21.6),
+                    Kx=0.0437, Ky=0.0437, cs=412.6, name="test_field")
+        base.update(overrides)
+        return cls(**base)
+
+    def replace(self, **changes):
+        """Return a copy with ``changes`` applied (validated)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_toml(cls, path):
+        """Read a soil from a TOML file (``[soil]`` table or top level).
+
+        SI keys (``kc``, ``phi`` in rad, ...) or the seed's units under the
+        suffixed keys ``kc_kPa``, ``kphi_kPa``, ``c_kPa``, ``phi_deg``,
+        ``Kx_mm``, ``Ky_mm``, ``cs_kNs_per_m``, ``ku_kPa_per_m``.
+        A key given both ways, or an unknown key, is an error naming it.
+        """
+        data = _read_toml(path, "soil")
+        allowed = {f.name for f in fields(cls)}
+        kw = _convert(data, _SOIL_UNIT_KEYS, allowed, path)
+        kw.pop("source", None), kw.pop("notes", None)
+        return cls(**kw)
+
+    def to_toml(self, path, source=None):
+        """Write the soil to ``path`` as a ``[soil]`` table in SI units.
+
+        Parameters
+        ----------
+        path : str or Path
+            Output file.
+        source : str, optional
+            Provenance (e.g. ``"fe:bevameter run 3f2a"``), written as ``source``.
+        """
+        d = dataclasses.asdict(self)
+        if source:
+            d["source"] = source
+        _write_toml(path, "soil", d)
+
+
+def _write_toml(path, section, mapping):
+    import tomli_w
+
+    with open(path, "wb") as fh:
+        tomli_w.dump({section: mapping}, fh)
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Numerical and modelling options of the KIMA contact.
+
+    Parameters
+    ----------
+    mode : str
+        ``"rigid"``, ``"deformable"`` or ``"auto"`` (Wong's critical pressure, eq. 2.38).
+    soil_damping : bool
+        Include the soil damping stress sigma_d (eq. 4.3).
+    n_quad : int
+        Gauss-Legendre points per contact region (front and rear).
+    braking : str
+        ``"seed"`` (eq. 4.7 with i = R w / v - 1) or ``"exact"`` (v / w = R / (1 + i)).
+    v_eps : float
+        Speed [m/s] below which the contact blends to the static, symmetric one.
+    h_max : float
+        Largest internal time step [s] of the dynamic model (sub-stepping).
+    memory_dx : float
+        Cell size [m] of the rut memory along the travelled distance.
+    memory_cells : int
+        Number of rut-memory cells (a ring buffer of ``memory_cells * memory_dx`` metres).
+    """
+
+    mode: str = "deformable"
+    soil_damping: bool = True
+    n_quad: int = 16
+    braking: str = "seed"
+    v_eps: float = 0.02
+    h_max: float = 1e-3
+    memory_dx: float = 0.01
+    memory_cells: int = 4096
+
+    def __post_init__(self):
+        if self.mode not in ("rigid", "deformable", "auto"):
+            raise KimaValueError("mode", f"must be 'rigid', 'deformable' or 'auto', got {self.mode!r}")
+        if self.braking not in ("seed", "exact"):
+            raise KimaValueError("braking", f"must be 'seed' or 'exact', got {self.braking!r}")
+        if not 2 <= int(self.n_quad) <= 64:
+            raise KimaValueError("n_quad", f"must be in [2, 64], got {self.n_quad}")
+        for n in ("v_eps", "h_max", "memory_dx"):
+            _positive(n, check_finite(n, getattr(self, n)))
+        if int(self.memory_cells) < 16:
+            raise KimaValueError("memory_cells", f"must be >= 16, got {self.memory_cells}")
+
+    def replace(self, **changes):
+        """Return a copy with ``changes`` applied (validated)."""
+        return dataclasses.replace(self, **changes)

@@ -320,8 +320,8 @@ def kinematics(p, vx, vy, omega, r_eff):
     return slip, tan_a, sv, sdir
 
 
-@njit("UniTuple(float64, 2)(float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64[:], int64[:], float64[:])")
-def _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, v, z0, out, mem_tag, mem_z):
+@njit("UniTuple(float64, 2)(float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64[:], int64[:], float64[:])")
+def _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, v, sv, z0, out, mem_tag, mem_z):
     """Soil sinkage z [m] with Fz(z; delta) = load [N], steady (no vertical motion).
 
     Bracketed secant (Illinois) with bisection safeguard on z in [0, zmax].
@@ -332,12 +332,12 @@ def _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, v, z0, out, mem_tag, mem
     zhi = max(z0, 1e-4)
     # expand the upper bracket until Fz(zhi) >= load (or the clamp depth)
     zmax = 0.999 * r
-    fhi = contact(p, gx, gw, zhi, delta, slip, tan_a, v, 0.0, 1.0, 0.0, 1.0, mem_tag, mem_z, out) - load
+    fhi = contact(p, gx, gw, zhi, delta, slip, tan_a, v, 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out) - load
     it = 0
     while fhi < 0.0 and it < 60:
         zlo, flo = zhi, fhi
         zhi = min(2.0 * zhi, zmax)
-        fhi = contact(p, gx, gw, zhi, delta, slip, tan_a, v, 0.0, 1.0, 0.0, 1.0, mem_tag, mem_z, out) - load
+        fhi = contact(p, gx, gw, zhi, delta, slip, tan_a, v, 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out) - load
         it += 1
         if zhi >= zmax:
             break
@@ -350,7 +350,7 @@ def _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, v, z0, out, mem_tag, mem
         zc = (zlo * fhi - zhi * flo) / (fhi - flo)
         if not (zlo < zc < zhi):
             zc = 0.5 * (zlo + zhi)
-        fc = contact(p, gx, gw, zc, delta, slip, tan_a, v, 0.0, 1.0, 0.0, 1.0, mem_tag, mem_z, out) - load
+        fc = contact(p, gx, gw, zc, delta, slip, tan_a, v, 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out) - load
         if abs(fc) <= 1e-11 * load or (zhi - zlo) < 1e-15:
             return zc, 0.0
         if fc > 0.0:
@@ -385,7 +385,8 @@ def steady(p, gx, gw, load, slip, tan_a, speed, out):
     tan_a : float
         tan of the slip angle [-].
     speed : float
-        Travel speed [m/s] (soil damping and rolling factor).
+        Travel speed [m/s] (soil damping; below ``v_eps`` the contact blends
+        to the static, symmetric one of a standing wheel).
     out : ndarray
         Output vector, written.
     """
@@ -410,9 +411,10 @@ def steady(p, gx, gw, load, slip, tan_a, speed, out):
     z0 = (3.0 * load / ((3.0 - n) * p[P_B] * k * math.sqrt(2.0 * p[P_R]))) ** (2.0 / (2.0 * n + 1.0))
     mem_tag = np.zeros(0, dtype=np.int64)
     mem_z = np.zeros(0)
-    z, zflag = _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, abs(speed),
+    sv = min(1.0, abs(speed) / p[P_VEPS])  # standing wheel: static, symmetric contact
+    z, zflag = _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, abs(speed), sv,
                               min(z0, 0.5 * p[P_R]), out, mem_tag, mem_z)
-    contact(p, gx, gw, z, delta, slip, tan_a, abs(speed), 0.0, 1.0, 0.0, 1.0, mem_tag, mem_z, out)
+    contact(p, gx, gw, z, delta, slip, tan_a, abs(speed), 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out)
     if zflag > 0.0 and out[O_FLAG] < F_SOIL_CLAMP:
         out[O_FLAG] += zflag
     out[O_FLAG] += dflag

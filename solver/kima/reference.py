@@ -1,0 +1,191 @@
+"""Pure-numpy reference path of the KIMA contact (for tests and benchmarks).
+
+Written independently of :mod:`solver.kima.kernels`: vectorised over the
+quadrature points with numpy, scipy's ``brentq`` for the equilibria, and a
+``dict`` for the rut memory.  Same equations, same conventions (SI).
+"""
+
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ..model import ModelConfig
+
+__all__ = ["RefParams", "ref_contact", "ref_steady", "RefTireModel"]
+
+
+class RefParams:
+    """Plain-attribute parameter set built from ``Tire``, ``Soil`` and ``ModelConfig`` (SI)."""
+
+    def __init__(self, tire, soil, config=None, mode=None, soil_damping=None):
+        config = config or ModelConfig()
+        self.r, self.b, self.Kt, self.Dt = tire.r, tire.b, tire.Kt, tire.Dt
+        self.dmax = tire.r - tire.rim_radius
+        self.k = soil.kc / tire.b + soil.kphi
+        self.n, self.c, self.tphi = soil.n, soil.c, math.tan(soil.phi)
+        self.Kx, self.Ky, self.cs, self.kr = soil.Kx, soil.Ky, soil.cs, soil.kr
+        self.c1, self.c2, self.ku = soil.c1, soil.c2, soil.ku
+        self.p_inflation = tire.inflation_pressure + tire.carcass_pressure
+        self.damping = config.soil_damping if soil_damping is None else bool(soil_damping)
+        self.mode = config.mode if mode is None else mode
+        self.exact_braking = config.braking == "exact"
+        self.veps, self.hmax, self.dx = config.v_eps, config.h_max, config.memory_dx
+        self.gx, self.gw = np.polynomial.legendre.leggauss(config.n_quad)
+
+
+def _za(mem, xi, dx):
+    cells = np.floor(np.asarray(xi) / dx).astype(np.int64)
+    return np.array([mem.get(int(c), 0.0) for c in np.atleast_1d(cells)])
+
+
+def _sigma(P, R, z, th, x0, sdir, mem):
+    """Static radial stress [Pa] at angles ``th`` (eqs. 4.1 and 2.14)."""
+    zw = z - R * (1.0 - np.cos(th))
+    sig = np.where(zw > 0.0, P.k * np.clip(zw, 0.0, None) ** P.n, 0.0)  # eq. (4.1)
+    if mem:
+        za = _za(mem, x0 + sdir * R * np.sin(th), P.dx)
+        reload = np.clip(P.k * za ** P.n - P.ku * (za - zw), 0.0, None)  # eq. (2.14)
+        sig = np.where((zw > 0.0) & (zw < za), reload, sig)
+    return sig
+
+
+def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, x0=0.0,
+                sdir=1.0, mem=None):
+    """Contact forces (dict, SI) at soil sinkage ``z`` [m] and deflection ``delta`` [m]."""
+    res = dict(Fx=0.0, Fy=0.0, Fz=0.0, My=0.0, Mz=0.0, Rc=0.0, sinkage=0.0, deflection=delta,
+               contact_length=0.0, R=P.r, theta1=0.0, theta2=0.0, clamped=False)
+    if z <= 0.0:
+        return res
+    R = P.r
+    if delta > 0.0:
+        ratio = delta / max(z, 1e-12)
+        R = P.r * (math.sqrt(1.0 + ratio) + math.sqrt(ratio)) ** 2  # eq. (4.18)
+    if z >= R:
+        z = R
+        res["clamped"] = True
+    th1 = math.acos(1.0 - z / R)
+    kr = P.kr + (1.0 - P.kr) * (1.0 - sv)
+    th2 = -math.acos(1.0 - kr * z / R)
+    thm = min(sv * th1 * (P.c1 + P.c2 * slip), th1)
+    thm = max(thm, th2 + 1e-9 * (th1 - th2))
+    lcon = R * (math.sin(th1) - math.sin(th2))
+    kf = 1.0 / max(1.0 + slip, 1e-6) if (slip < 0.0 and P.exact_braking) else 1.0 - slip
+    tot = dict(fx=0.0, fy=0.0, fz=0.0, my=0.0, mz=0.0, rc=0.0)
+    for lo, hi, front in ((thm, th1, True), (th2, thm, False)):
+        half = 0.5 * (hi - lo)
+        if half <= 0.0:
+            continue
+        th = 0.5 * (hi + lo) + half * P.gx
+        w = P.gw * half
+        thf = th if front else th1 - (th1 - thm) * (th - th2) / (thm - th2)  # eq. (2.24)
+        sig = _sigma(P, R, z, thf, x0, sdir, mem)
+        on = sig > 0.0
+        if P.damping and lcon > 0.0:
+            vr = np.clip(v * np.sin(th) + vdown * np.cos(th), 0.0, None)
+            sig = sig + np.where(on, P.cs * vr / (P.b * lcon), 0.0)  # eq. (4.3)
+        jx = R * ((th1 - th) - kf * (math.sin(th1) - np.sin(th)))  # eq. (4.7)
+        jy = R * kf * (th1 - th) * tan_a  # eq. (4.8)
+        jxn, jyn = jx / P.Kx, jy / P.Ky
+        je = np.hypot(jxn, jyn)
+        mag = sv * (P.c + sig * P.tphi) * (1.0 - np.exp(-je))
+        safe = np.where(je > 0.0, je, 1.0)
+        tx = np.where(on & (je > 0.0), mag * jxn / safe, 0.0)
+        ty = np.where(on & (je > 0.0), mag * jyn / safe, 0.0)
+        sig = np.where(on, sig, 0.0)
+        tot["fx"] += np.sum(w * (tx * np.cos(th) - sig * np.sin(th)))
+        tot["fz"] += np.sum(w * (tx * np.sin(th) + sig * np.cos(th)))
+        tot["fy"] += np.sum(w * ty)
+        tot["mz"] += np.sum(w * ty * np.sin(th))
+        tot["my"] += np.sum(w * tx)
+        tot["rc"] += np.sum(w * sig * np.sin(th))
+    bR = P.b * R
+    res.update(Fx=sdir * bR * tot["fx"], Fz=bR * tot["fz"], Fy=-bR * tot["fy"],
+               Mz=-sdir * bR * R * tot["mz"], My=-sdir * bR * R * tot["my"], Rc=bR * tot["rc"],
+               sinkage=z, contact_length=lcon, R=R, theta1=th1, theta2=th2)
+    return res
+
+
+def ref_steady(P, load, slip=0.0, slip_angle=0.0, speed=1.0):
+    """Steady rolling at wheel load ``load`` [N] (numpy/scipy reference of ``kernels.steady``)."""
+    mode = P.mode
+    if mode == "auto":
+        k, n, b = P.k, P.n, P.b
+        pg = k ** (1 / (2 * n + 1)) * (3 * load / ((3 - n) * b * math.sqrt(2 * P.r))) ** (2 * n / (2 * n + 1))
+        mode = "rigid" if P.p_inflation >= pg else "deformable"
+    delta = min(load / P.Kt, P.dmax) if mode == "deformable" else 0.0
+    tan_a = math.tan(slip_angle)
+    sv = min(1.0, abs(speed) / P.veps)
+
+    def g(z):
+        return ref_contact(P, z, delta, slip, tan_a, abs(speed), 0.0, sv)["Fz"] - load
+
+    hi = 1e-3
+    while g(hi) < 0.0 and hi < 0.999 * P.r:
+        hi = min(2 * hi, 0.999 * P.r)
+    z = brentq(g, 1e-12, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
+    return ref_contact(P, z, delta, slip, tan_a, abs(speed), 0.0, sv)
+
+
+class RefTireModel:
+    """Reference dynamic model (numpy/scipy): the same step as ``kernels.step``."""
+
+    def __init__(self, tire, soil, config=None):
+        self.P = RefParams(tire, soil, config)
+        self.delta = 0.0
+        self.mem = {}
+
+    def _kin(self, vx, vy, omega):
+        sdir = -1.0 if (vx < 0.0 or (vx == 0.0 and omega < 0.0)) else 1.0
+        v, w = abs(vx), sdir * omega * self.P.r
+        sv = min(1.0, max(v, abs(w), abs(vy)) / self.P.veps)
+        if w >= v and w > 0.0:
+            slip = 1.0 - v / w
+        elif v > 0.0:
+            slip = w / v - 1.0
+        else:
+            slip = 0.0
+        slip = min(max(slip, -1.0), 1.0)
+        tan_a = float(np.clip(vy / max(v, self.P.veps), -math.tan(math.radians(89)), math.tan(math.radians(89))))
+        return slip, tan_a, sv, sdir
+
+    def step(self, x, z, vx, vy, vz, omega, h):
+        """Advance by ``h`` [s]; returns the contact dict at the end of the step."""
+        P = self.P
+        nsub = max(1, math.ceil(h / P.hmax - 1e-9))
+        hs = h / nsub
+        slip, tan_a, sv, sdir = self._kin(vx, vy, omega)
+        v, ddot = abs(vx), -vz
+        res = None
+        for ks in range(1, nsub + 1):
+            xs = x + vx * ks * hs
+            d = P.r - (z + vz * ks * hs)
+            dn = self.delta
+            if P.mode == "rigid":
+                delta = 0.0
+                res = ref_contact(P, d, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, self.mem)
+            else:
+                dfree = dn * P.Dt / (P.Dt + P.Kt * hs)
+                if d <= dfree:
+                    delta = dfree
+                else:
+                    def g(dl):
+                        rate = (dl - dn) / hs
+                        fz = ref_contact(P, d - dl, dl, slip, tan_a, v, ddot - rate, sv, xs, sdir, self.mem)["Fz"]
+                        return P.Kt * dl + P.Dt * rate - max(fz, 0.0)
+                    hi = min(d, P.dmax)
+                    delta = hi if g(hi) <= 0.0 else brentq(g, dfree, hi, xtol=1e-15, rtol=1e-15, maxiter=200)
+                res = ref_contact(P, d - delta, delta, slip, tan_a, v, ddot - (delta - dn) / hs, sv, xs,
+                                  sdir, self.mem)
+            self.delta = delta
+            if res["sinkage"] > 0.0:
+                R, zs = res["R"], res["sinkage"]
+                xa, xb = xs + sdir * R * math.sin(res["theta2"]), xs + sdir * R * math.sin(res["theta1"])
+                for cell in range(math.floor(min(xa, xb) / P.dx), math.floor(max(xa, xb) / P.dx) + 1):
+                    xi = (cell + 0.5) * P.dx
+                    th = math.asin(min(max(sdir * (xi - xs) / R, -1.0), 1.0))
+                    zw = zs - R * (1.0 - math.cos(th))
+                    if zw > 0.0:
+                        self.mem[cell] = max(self.mem.get(cell, 0.0), zw)
+        res = dict(res, deflection=self.delta, slip=slip, slip_angle=math.atan(tan_a))
+        return res

@@ -346,7 +346,8 @@ class ModelConfig:
     memory_dx : float
         Cell size [m] of the rut memory along the travelled distance.
     memory_cells : int
-        Number of rut-memory cells (a ring buffer of ``memory_cells * memory_dx`` metres).
+        Number of rut-memory nodes (a ring buffer of ``memory_cells * memory_dx`` metres);
+        0 switches the soil memory off (every contact meets virgin soil).
     """
 
     mode: str = "deformable"
@@ -355,8 +356,8 @@ class ModelConfig:
     braking: str = "seed"
     v_eps: float = 0.02
     h_max: float = 1e-3
-    memory_dx: float = 0.01
-    memory_cells: int = 4096
+    memory_dx: float = 0.005
+    memory_cells: int = 8192
 
     def __post_init__(self):
         if self.mode not in ("rigid", "deformable", "auto"):
@@ -367,8 +368,8 @@ class ModelConfig:
             raise KimaValueError("n_quad", f"must be in [2, 64], got {self.n_quad}")
         for n in ("v_eps", "h_max", "memory_dx"):
             _positive(n, check_finite(n, getattr(self, n)))
-        if int(self.memory_cells) < 16:
-            raise KimaValueError("memory_cells", f"must be >= 16, got {self.memory_cells}")
+        if int(self.memory_cells) != 0 and int(self.memory_cells) < 16:
+            raise KimaValueError("memory_cells", f"must be 0 (no rut memory) or >= 16, got {self.memory_cells}")
 
     def replace(self, **changes):
         """Return a copy with ``changes`` applied (validated)."""

@@ -16,7 +16,7 @@ from ..errors import KimaValueError
 from ..model import ModelConfig, Soil, Tire, check_finite
 from . import kernels as K
 
-__all__ = ["steady_state", "sweep", "TireModel", "SteadyResult", "SweepResult", "pack_params",
+__all__ = ["steady_state", "sweep", "contact_at", "TireModel", "SteadyResult", "SweepResult", "pack_params",
            "quadrature", "FLAG_BITS"]
 
 #: Meaning of the bits of the ``flags`` output.
@@ -224,6 +224,54 @@ def steady_state(tire, soil, load, slip=0.0, slip_angle=0.0, speed=1.0, mode=Non
                         flags=flags, mode=_mode_used(p, load))
 
 
+def contact_at(tire, soil, sinkage, deflection=0.0, slip=0.0, slip_angle=0.0, speed=1.0, vdown=0.0,
+               config=None, soil_damping=None):
+    """Contact forces at a given soil sinkage and deflection (no equilibrium solve, virgin soil).
+
+    Parameters
+    ----------
+    tire, soil : Tire, Soil
+        Model parameters (SI).
+    sinkage : float
+        Soil sinkage of the contact's lowest point [m].
+    deflection : float
+        Carcass deflection [m] (0: rigid tire, R = r).
+    slip : float
+        Longitudinal slip [-].
+    slip_angle : float
+        Slip angle [rad].
+    speed : float
+        Travel speed [m/s]; below ``config.v_eps`` the contact is the static one.
+    vdown : float
+        Downward velocity of the contact circle's centre [m/s] (soil damping, eq. 4.3).
+    config : ModelConfig, optional
+        Numerical options.
+    soil_damping : bool, optional
+        Override ``config.soil_damping``.
+
+    Returns
+    -------
+    SteadyResult
+        With ``Fz`` the soil's vertical force at that sinkage.
+    """
+    config = config or ModelConfig()
+    _, slip, slip_angle, speed = _check_operating_point(0.0, slip, slip_angle, speed)
+    z = check_finite("sinkage", sinkage)
+    delta = check_finite("deflection", deflection)
+    vdown = check_finite("vdown", vdown)
+    if delta < 0.0:
+        raise KimaValueError("deflection", f"must be >= 0 m, got {delta}")
+    p = pack_params(tire, soil, config, "deformable" if delta > 0 else "rigid", soil_damping)
+    gx, gw = quadrature(config.n_quad)
+    out = np.zeros(K.NO)
+    sv = min(1.0, speed / config.v_eps)
+    K.contact(p, gx, gw, z, delta, slip, math.tan(slip_angle), speed, vdown, sv, 0.0, 1.0,
+              np.zeros(0, dtype=np.int64), np.zeros(0), out)
+    flags = int(out[K.O_FLAG])
+    return SteadyResult(*(float(out[j]) for j in range(15)), clamped=bool(flags & 3), flags=flags,
+                        mode="deformable" if delta > 0 else "rigid")
+
+
 def sweep(tire, soil, loads, slips=0.0, slip_angles=0.0, speed=1.0, mode=None, config=None,
           soil_damping=None):
     """Steady states over broadcast arrays of operating points (numba, parallel).
@@ -376,16 +424,15 @@ class TireModel:
         self.outputs[:] = 0.0
 
     def rut_profile(self, x0, x1):
-        """Largest past sinkage z_A [m] on cell centres between ``x0`` and ``x1`` [m].
+        """Largest past sinkage z_A [m] at the memory nodes between ``x0`` and ``x1`` [m].
 
         Returns
         -------
         xs, za : ndarray
-            Cell centres [m] and recorded sinkage [m] (0 where the soil is virgin).
+            Node positions [m] and recorded sinkage [m] (0 where the soil is virgin).
         """
         dx = self.config.memory_dx
-        cells = np.arange(math.floor(x0 / dx), math.floor(x1 / dx) + 1)
-        xs = (cells + 0.5) * dx
+        xs = np.arange(math.ceil(x0 / dx), math.floor(x1 / dx) + 1) * dx
         za = np.array([K.mem_lookup(self.mem_tag, self.mem_z, float(x), dx) for x in xs])
         return xs, za
 

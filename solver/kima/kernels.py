@@ -53,32 +53,40 @@ F_NOT_CONVERGED = 8.0   # root finder hit its iteration limit
 _TINY = 1e-12
 
 
-@njit("float64(int64[:], float64[:], float64, float64)")
-def mem_lookup(mem_tag, mem_z, xi, dx):
-    """Largest past sinkage z_A [m] of the soil column at travelled distance ``xi`` [m].
-
-    The rut memory is a ring buffer of cells of width ``dx`` [m]; a cell whose
-    tag is not its absolute index holds no memory (virgin soil, 0).
-    """
-    nmem = mem_tag.shape[0]
-    if nmem == 0:
-        return 0.0
-    cell = int(math.floor(xi / dx))
-    slot = cell % nmem
-    if mem_tag[slot] == cell:
+@njit("float64(int64[:], float64[:], int64)")
+def _mem_node(mem_tag, mem_z, j):
+    slot = j % mem_tag.shape[0]
+    if mem_tag[slot] == j:
         return mem_z[slot]
     return 0.0
 
 
-@njit("void(int64[:], float64[:], float64, float64, float64)")
-def _mem_store(mem_tag, mem_z, xi, dx, zval):
-    nmem = mem_tag.shape[0]
-    if nmem == 0:
-        return
-    cell = int(math.floor(xi / dx))
-    slot = cell % nmem
-    if mem_tag[slot] != cell:
-        mem_tag[slot] = cell
+@njit("float64(int64[:], float64[:], float64, float64)")
+def mem_lookup(mem_tag, mem_z, xi, dx):
+    """Largest past sinkage z_A [m] of the soil column at travelled distance ``xi`` [m].
+
+    The rut memory holds z_A at nodes ``j dx`` in a ring buffer (a node whose
+    tag is not its absolute index is virgin soil, 0), interpolated linearly
+    (continuous in x, so forces stay smooth as the wheel rolls).  The wheel
+    surface is concave, so the interpolant of depths it recorded stays below
+    it; only next to the lowest point, where a node recorded behind it holds
+    the full depth, a forward-rolling wheel over virgin soil meets memory
+    slightly above its surface: an O(dx^3) force error (about 1e-4 of Fx at
+    the default dx = 5 mm).
+    """
+    if mem_tag.shape[0] == 0:
+        return 0.0
+    u = xi / dx
+    j = int(math.floor(u))
+    f = u - j
+    return (1.0 - f) * _mem_node(mem_tag, mem_z, j) + f * _mem_node(mem_tag, mem_z, j + 1)
+
+
+@njit("void(int64[:], float64[:], int64, float64)")
+def _mem_store(mem_tag, mem_z, j, zval):
+    slot = j % mem_tag.shape[0]
+    if mem_tag[slot] != j:
+        mem_tag[slot] = j
         mem_z[slot] = max(zval, 0.0)
     elif zval > mem_z[slot]:
         mem_z[slot] = zval
@@ -437,24 +445,22 @@ def contact_array(p, gx, gw, zs, deltas, slips, tans, speeds, out):
 
 @njit("void(float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:])")
 def _mem_update(dx, x0, sdir, z, R, th1, th2, mem_tag, mem_z):
-    """Record the wheel surface depth [m] under the contact into the rut memory."""
+    """Record the wheel surface depth [m] under the contact at the memory nodes."""
+    if mem_tag.shape[0] == 0:
+        return
     xa = x0 + sdir * R * math.sin(th2)
     xb = x0 + sdir * R * math.sin(th1)
-    lo = min(xa, xb)
-    hi = max(xa, xb)
-    ca = int(math.floor(lo / dx))
-    cb = int(math.floor(hi / dx))
-    for cell in range(ca, cb + 1):
-        xi = (cell + 0.5) * dx
-        s = sdir * (xi - x0) / R
+    ja = int(math.ceil(min(xa, xb) / dx))
+    jb = int(math.floor(max(xa, xb) / dx))
+    for j in range(ja, jb + 1):
+        s = sdir * (j * dx - x0) / R
         if s > 1.0:
             s = 1.0
         if s < -1.0:
             s = -1.0
-        th = math.asin(s)
-        zw = z - R * (1.0 - math.cos(th))
+        zw = z - R * (1.0 - math.cos(math.asin(s)))
         if zw > 0.0:
-            _mem_store(mem_tag, mem_z, xi, dx, zw)
+            _mem_store(mem_tag, mem_z, j, zw)
 
 
 @njit("float64(float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64[:])")
@@ -554,7 +560,7 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
                     for it in range(60):
                         g = _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v,
                                               sv, xs, sdir, mem_tag, mem_z, out)
-                        if abs(g) <= 1e-10 * scale or (hi - lo) < 1e-14:
+                        if abs(g) <= 1e-13 * scale or (hi - lo) < 1e-15:
                             conv = True
                             break
                         if g > 0.0:

@@ -35,8 +35,13 @@ class RefParams:
 
 
 def _za(mem, xi, dx):
-    cells = np.floor(np.asarray(xi) / dx).astype(np.int64)
-    return np.array([mem.get(int(c), 0.0) for c in np.atleast_1d(cells)])
+    """Memory z_A [m] at ``xi``: linear interpolation between nodes j dx (dict j -> z_A)."""
+    u = np.atleast_1d(np.asarray(xi, dtype=float)) / dx
+    j = np.floor(u).astype(np.int64)
+    f = u - j
+    lo = np.array([mem.get(int(a), 0.0) for a in j])
+    hi = np.array([mem.get(int(a) + 1, 0.0) for a in j])
+    return (1.0 - f) * lo + f * hi
 
 
 def _sigma(P, R, z, th, x0, sdir, mem):
@@ -174,18 +179,22 @@ class RefTireModel:
                         fz = ref_contact(P, d - dl, dl, slip, tan_a, v, ddot - rate, sv, xs, sdir, self.mem)["Fz"]
                         return P.Kt * dl + P.Dt * rate - max(fz, 0.0)
                     hi = min(d, P.dmax)
-                    delta = hi if g(hi) <= 0.0 else brentq(g, dfree, hi, xtol=1e-15, rtol=1e-15, maxiter=200)
+                    if g(hi) <= 0.0:
+                        delta = hi
+                    elif g(dfree) >= 0.0:
+                        delta = dfree
+                    else:
+                        delta = brentq(g, dfree, hi, xtol=1e-15, rtol=1e-15, maxiter=200)
                 res = ref_contact(P, d - delta, delta, slip, tan_a, v, ddot - (delta - dn) / hs, sv, xs,
                                   sdir, self.mem)
             self.delta = delta
             if res["sinkage"] > 0.0:
                 R, zs = res["R"], res["sinkage"]
                 xa, xb = xs + sdir * R * math.sin(res["theta2"]), xs + sdir * R * math.sin(res["theta1"])
-                for cell in range(math.floor(min(xa, xb) / P.dx), math.floor(max(xa, xb) / P.dx) + 1):
-                    xi = (cell + 0.5) * P.dx
-                    th = math.asin(min(max(sdir * (xi - xs) / R, -1.0), 1.0))
+                for node in range(math.ceil(min(xa, xb) / P.dx), math.floor(max(xa, xb) / P.dx) + 1):
+                    th = math.asin(min(max(sdir * (node * P.dx - xs) / R, -1.0), 1.0))
                     zw = zs - R * (1.0 - math.cos(th))
                     if zw > 0.0:
-                        self.mem[cell] = max(self.mem.get(cell, 0.0), zw)
+                        self.mem[node] = max(self.mem.get(node, 0.0), zw)
         res = dict(res, deflection=self.delta, slip=slip, slip_angle=math.atan(tan_a))
         return res

@@ -1,0 +1,310 @@
+"""KimaTire: FMI 2.0 co-simulation slave (pythonfmu) of the KIMA tire-soil contact.
+
+A thin wrapper: it declares the FMU variables (DESIGN.md section 4), loads the
+``solver`` package bundled in the FMU's resources and steps
+``solver.kima.TireModel`` (modes 0 rigid, 1 deformable) or
+``solver.fmu_support.MFRunner`` (mode 2, MF table).  No physics here.
+
+Status codes with pythonfmu 0.7 binaries: a rejected ``doStep`` (non-finite
+input, step size <= 0, failed initialisation) returns ``fmi2Discard`` with an
+``fmi2Error`` log line naming the variable, and leaves the state unchanged;
+an impossible parameter or a missing table makes ``exitInitializationMode``
+fail (pythonfmu reports ``fmi2Fatal`` for any Python exception) after an
+``fmi2Error`` log line naming the parameter.  The host process lives on.
+"""
+
+import base64
+import importlib
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave
+from pythonfmu import Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Status
+
+_INPUTS = (
+    ("x", 0.0, "distance travelled by the wheel centre over the soil [m] (rut memory)"),
+    ("z", 1.0, "wheel-centre height above the undisturbed soil surface [m]; contact when z < r"),
+    ("vx", 0.0, "wheel-centre velocity, forward, wheel frame [m/s]"),
+    ("vy", 0.0, "wheel-centre velocity, left, wheel frame [m/s]"),
+    ("vz", 0.0, "wheel-centre velocity, up [m/s]"),
+    ("omega", 0.0, "spin rate [rad/s], > 0 rolling forward"),
+)
+# Real outputs, in the order of solver.kima.OUTPUT_NAMES (kernel name in brackets if different)
+_OUTPUTS = (
+    ("Fx", "soil force on the wheel, forward [N]"),
+    ("Fy", "soil force on the wheel, left [N]"),
+    ("Fz", "soil force on the wheel, up [N] (> 0 soil pushes up)"),
+    ("My", "soil moment about the spin axis [N m] (< 0 resists a driven wheel)"),
+    ("Mz", "soil moment about the vertical axis [N m]"),
+    ("Rc", "compaction resistance [N] (eq. 4.16 with R)"),
+    ("sinkage", "soil sinkage of the contact's lowest point [m]"),
+    ("deflection", "carcass deflection [m]"),
+    ("slip", "longitudinal slip [-] (eq. 4.22), > 0 driving"),
+    ("slip_angle", "slip angle [rad] (eq. 4.25)"),
+    ("contact_length", "contact length R (sin theta1 - sin theta2) [m]"),
+    ("theta1", "entry angle [rad]"),
+    ("theta2", "exit angle [rad] (<= 0)"),
+    ("substitute_radius", "substitute-circle radius R [m] (eq. 4.18) [kernel output R]"),
+    ("rut_depth", "plastic rut depth left behind [m]"),
+)
+_KERNEL_NAMES = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "slip", "slip_angle",
+                 "contact_length", "theta1", "theta2", "R", "rut_depth", "flags")
+_REAL_PARAMETERS = (
+    ("r", "unloaded tire radius [m]"),
+    ("b", "tire width [m]"),
+    ("Kt", "carcass vertical stiffness [N/m] (eq. 4.17)"),
+    ("Dt", "carcass vertical damping [N s/m] (eq. 4.17)"),
+    ("rim_radius", "rim flange radius [m]; deflection limit r - rim_radius"),
+    ("kc", "Bekker cohesive modulus [Pa/m^(n-1)]"),
+    ("kphi", "Bekker frictional modulus [Pa/m^n]"),
+    ("n", "sinkage exponent [-]"),
+    ("c", "cohesion [Pa]"),
+    ("phi", "internal friction angle [rad]"),
+    ("Kx", "longitudinal shear deformation modulus [m]"),
+    ("Ky", "lateral shear deformation modulus [m]"),
+    ("cs", "soil damping coefficient [N s/m] (eq. 4.3)"),
+    ("kr", "exit sinkage ratio [-]"),
+    ("c1", "theta_m = theta1 (c1 + c2 i): c1 [-]"),
+    ("c2", "theta_m = theta1 (c1 + c2 i): c2 [-]"),
+    ("ku", "unloading/reloading modulus [Pa/m] (eq. 2.14)"),
+    ("inflation_pressure", "inflation pressure [Pa] (MF table look-up)"),
+)
+_BUNDLE_FILE = "kimatire_bundle.json"
+_N_IN, _N_OUT = len(_INPUTS), len(_OUTPUTS)
+_O0 = _N_IN                      # value reference of the first Real output
+_FLAGS = _O0 + _N_OUT            # value reference of the Integer output 'flags'
+_LOADED = {}                     # bundle hash -> solver.fmu_support module
+
+
+def _cache_root(param):
+    """Per-user cache folder: parameter cache_dir, else $KIMATIRE_CACHE_DIR, else the OS default."""
+    if param:
+        return Path(param)
+    if os.environ.get("KIMATIRE_CACHE_DIR"):
+        return Path(os.environ["KIMATIRE_CACHE_DIR"])
+    if sys.platform.startswith("win"):
+        return Path(os.environ.get("LOCALAPPDATA", Path.home() / "AppData" / "Local")) / "kimatire" / "cache"
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "kimatire"
+
+
+def _stable_copy(resources, root, digest, mtime):
+    """Copy the bundled package to root/code/<hash> (survives the importer's temporary extraction)."""
+    dest = root / "code" / digest[:16]
+    if (dest / ".complete").is_file():
+        return dest
+    (root / "code").mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=root / "code"))
+    try:
+        shutil.copytree(resources / "solver", tmp / "solver")
+        for f in (tmp / "solver").rglob("*"):
+            if f.is_file():  # fixed stamps: numba's cache index checks source mtime and size
+                os.utime(f, (mtime, mtime))
+        (tmp / ".complete").write_text(digest)
+        os.rename(tmp, dest)
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if not (dest / ".complete").is_file():  # not a lost race: really failed
+            raise
+    return dest
+
+
+def _load_support(resources, manifest, cache_param, log):
+    """Import the bundled ``solver`` package (once per bundle) and return its fmu_support module."""
+    digest = manifest["hash"]
+    if digest in _LOADED:
+        return _LOADED[digest]
+    host = sys.modules.get("solver")
+    if host is not None:
+        if not hasattr(host, "TireModel"):
+            raise ImportError(f"another package named 'solver' is already imported ({host!r})")
+        log(f"using the host's solver package {getattr(host, '__file__', '?')} "
+            f"(version {getattr(host, '__version__', '?')}; bundle {manifest.get('version')})")
+    else:
+        root = _cache_root(cache_param)
+        try:
+            code = _stable_copy(Path(resources), root, digest, manifest.get("mtime", 1700000000))
+        except OSError as exc:
+            code = Path(resources)
+            log(f"cache folder {root} not usable ({exc}); running from {code}, numba cache not kept",
+                Fmi2Status.warning)
+        if "numba" not in sys.modules and not os.environ.get("NUMBA_CACHE_DIR"):
+            os.environ["NUMBA_CACHE_DIR"] = str(root / "numba")
+        sys.path.insert(0, str(code))
+        try:
+            importlib.import_module("solver")
+        finally:
+            sys.path.remove(str(code))
+    support = importlib.import_module("solver.fmu_support")
+    names = importlib.import_module("solver.kima").OUTPUT_NAMES
+    if tuple(names) != _KERNEL_NAMES:
+        raise ImportError(f"solver.kima.OUTPUT_NAMES changed: {names}; rebuild the FMU slave")
+    _LOADED[digest] = support
+    return support
+
+
+class KimaTire(Fmi2Slave):
+    """KIMA tire-soil contact as an FMI 2.0 co-simulation slave (see docs/fmu.md)."""
+
+    author = "KIMA tire-soil project"
+    description = "KIMA analytical tire-soil contact (rigid / deformable) and MF-table mode"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=1.0, step_size=1e-3)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        res = self.resources
+        while res is not None and sys.path.count(res) > 1:  # pythonfmu adds it per instance
+            sys.path.remove(res)
+        with open(Path(res) / _BUNDLE_FILE, encoding="utf-8") as fh:
+            self._manifest = json.load(fh)
+        defaults = self._manifest["defaults"]
+        self._v = []                 # every variable's value, indexed by value reference
+        self._params = {}            # parameter name -> value reference
+        self._runner = None
+        self._initialized = False
+        for name, start, desc in _INPUTS:
+            self._add(Real, name, start, desc, Fmi2Causality.input, None, None)
+        for name, desc in _OUTPUTS:
+            self._add(Real, name, 0.0, desc, Fmi2Causality.output, Fmi2Variability.continuous,
+                      Fmi2Initial.exact)
+        self._add(Integer, "flags", 0, "bit set: 1 sinkage clamped, 2 deflection at rim, "
+                  "4 no contact, 8 root finder not converged", Fmi2Causality.output,
+                  Fmi2Variability.discrete, Fmi2Initial.exact)
+        fixed = Fmi2Variability.fixed
+        par = Fmi2Causality.parameter
+        self._add(Integer, "mode", int(defaults["mode"]), "0 rigid KIMA, 1 deformable KIMA, 2 MF table",
+                  par, fixed, None)
+        self._add(Boolean, "soil_damping", bool(defaults["soil_damping"]), "soil damping sigma_d on/off",
+                  par, fixed, None)
+        for name, desc in _REAL_PARAMETERS:
+            self._add(Real, name, float(defaults[name]), desc, par, fixed, None)
+        self._add(String, "mf_table", defaults["mf_table"], "MF table: file in resources/solver data, "
+                  "or an absolute path", par, fixed, None)
+        self._add(String, "cache_dir", "", "cache folder for the code copy and numba cache; "
+                  "empty: $KIMATIRE_CACHE_DIR or the per-user cache", par, fixed, None)
+        self._reals = frozenset(i for i, var in self.vars.items() if isinstance(var, Real))
+        self._settable = set(range(_N_IN)) | set(self._params.values())
+        self._inputs_only = frozenset(range(_N_IN))
+
+    def _add(self, cls, name, start, desc, causality, variability, initial):
+        vr = len(self._v)
+        self._v.append(start)
+        if causality == Fmi2Causality.parameter:
+            self._params[name] = vr
+        var = cls(name, causality=causality, description=desc, variability=variability,
+                  initial=initial, getter=lambda vr=vr: self._v[vr],
+                  setter=lambda value, vr=vr: self._set(vr, value))
+        self.register_variable(var)
+
+    def _set(self, vr, value):
+        if vr not in self._settable:
+            self._refuse(vr)
+        self._v[vr] = value
+
+    def _refuse(self, vr):
+        var = self.vars[vr]
+        why = "an output" if var.causality == Fmi2Causality.output else "fixed after initialisation"
+        msg = f"variable '{var.name}' cannot be set: {why}"
+        self.log(msg, Fmi2Status.error)
+        raise ValueError(msg)
+
+    # ---- fast paths of the FMI get/set calls (one list look-up per variable)
+    def get_real(self, vrs):
+        if self._reals.issuperset(vrs):
+            v = self._v
+            return [v[i] for i in vrs]
+        return super().get_real(vrs)
+
+    def set_real(self, vrs, values):
+        v, ok = self._v, self._settable
+        for vr, value in zip(vrs, values):
+            if vr not in ok or vr not in self._reals:
+                if vr in self._reals:
+                    self._refuse(vr)
+                raise TypeError(f"variable with valueReference={vr} is not of type Real")
+            v[vr] = value
+
+    # ---- life cycle
+    def exit_initialization_mode(self):
+        params = {name: self._v[vr] for name, vr in self._params.items()}
+        try:
+            support = _load_support(self.resources, self._manifest, params["cache_dir"], self.log)
+            self._runner = support.make_runner(params, self.resources)
+        except Exception as exc:
+            kind = "parameter" if getattr(exc, "field", None) else "initialisation"
+            self.log(f"KimaTire {self.instance_name}: {kind} error: {exc}", Fmi2Status.error)
+            raise
+        self._initialized = True
+        self._settable = self._inputs_only
+
+    def do_step(self, current_time, step_size):
+        runner = self._runner
+        if runner is None:
+            self.log("doStep refused: the instance is not initialised (see the initialisation error)",
+                     Fmi2Status.error)
+            return False
+        v = self._v
+        x, z, vx, vy, vz, om = v[0], v[1], v[2], v[3], v[4], v[5]
+        if not math.isfinite(x + z + vx + vy + vz + om) and not self._inputs_finite():
+            return False
+        if not (step_size > 0.0 and math.isfinite(step_size)):
+            self.log(f"doStep refused: step size must be > 0 and finite, got {step_size}",
+                     Fmi2Status.error)
+            return False
+        try:
+            out = runner.step_raw(x, z, vx, vy, vz, om, step_size).tolist()
+        except Exception as exc:  # never let an exception through: pythonfmu makes it fmi2Fatal
+            self.log(f"doStep failed at t = {current_time}: {exc!r}", Fmi2Status.error)
+            return False
+        if not math.isfinite(sum(out)):
+            bad = [n for n, val in zip(_KERNEL_NAMES, out) if not math.isfinite(val)]
+            self.log(f"doStep at t = {current_time}: non-finite output(s) {bad}", Fmi2Status.error)
+            return False
+        v[_O0:_FLAGS + 1] = out
+        v[_FLAGS] = int(out[_N_OUT])
+        return True
+
+    def _inputs_finite(self):
+        for vr, (name, _, _) in enumerate(_INPUTS):
+            if not math.isfinite(self._v[vr]):
+                self.log(f"doStep refused: input '{name}' is not finite ({self._v[vr]}); "
+                         "state and outputs unchanged", Fmi2Status.error)
+                return False
+        return True
+
+    # ---- FMU state: registered values plus the model's whole internal state
+    def _get_fmu_state(self):
+        model = None if self._runner is None else self._runner.get_state()
+        return {"v": list(self._v), "model": model, "initialized": self._initialized}
+
+    def _set_fmu_state(self, state):
+        self._v[:] = state["v"]
+        if self._runner is not None:
+            if state["model"] is None:
+                self._runner.reset()
+            else:
+                self._runner.set_state(state["model"])
+
+    @staticmethod
+    def _fmu_state_to_bytes(state):
+        import numpy as np
+
+        model = state["model"]
+        if model is not None:
+            model = base64.b64encode(np.ascontiguousarray(model, dtype="<f8").tobytes()).decode("ascii")
+        return json.dumps({"v": state["v"], "model": model,
+                           "initialized": state["initialized"]}).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data):
+        import numpy as np
+
+        state = json.loads(bytes(data).decode("utf-8"))
+        if state["model"] is not None:
+            state["model"] = np.frombuffer(base64.b64decode(state["model"]), dtype="<f8").copy()
+        return state

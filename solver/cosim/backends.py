@@ -1,0 +1,384 @@
+"""Tire backends: one small interface over FMU instances and the direct physics.
+
+A *tire backend* is one tire instance the co-simulation master steps.  All
+backends take the FMU inputs of DESIGN.md §4 at the step start and return the
+outputs at the step end (the positions are advanced with the velocities inside
+the step, ``z + vz h``):
+
+=====================  ===================================================
+:class:`FMUTire`       one fmpy ``FMU2Slave`` of ``KimaTire.fmu`` (default)
+:class:`DirectTire`    :class:`solver.kima.TireModel` in-process (same model)
+:class:`LinearTire`    an analytic linear tire (spring-damper, linear slip)
+                       for closed-form checks of the mechanical models
+=====================  ===================================================
+
+Interface (duck-typed)::
+
+    b.step(t, u, h) -> ndarray       # u = [x, z, vx, vy, vz, omega]; outputs in OUTPUTS order
+    b.get_state() / b.set_state(s) / b.free_state(s)
+    b.reset()                         # back to the initial state, same parameters
+    b.close()
+
+The FMU is extracted once per file (:func:`open_fmu`) and instances are
+reused: :meth:`FMUTire.reset` calls ``fmi2Reset`` and re-applies the
+parameters instead of instantiating again.
+"""
+
+import atexit
+import math
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import KimaFileError, KimaModeError, KimaValueError
+from ..model import MODES
+
+__all__ = ["OUTPUTS", "INPUTS", "FMUTire", "DirectTire", "LinearTire", "open_fmu", "find_fmu",
+           "fmu_parameters", "LinearTireParams"]
+
+#: Tire inputs, in the order of the ``u`` vector (DESIGN.md §4).
+INPUTS = ("x", "z", "vx", "vy", "vz", "omega")
+#: Outputs every backend returns, in this order (``rut_depth`` is 0 where a backend lacks it).
+OUTPUTS = ("Fx", "Fy", "Fz", "My", "Mz", "sinkage", "deflection", "slip", "slip_angle",
+           "contact_length", "Rc", "rut_depth")
+_NOUT = len(OUTPUTS)
+
+_REPO = Path(__file__).resolve().parents[2]
+_EXTRACTED = {}     # (resolved path, mtime_ns, size) -> (model description, unzip dir)
+
+
+def _cleanup():
+    for _md, d in _EXTRACTED.values():
+        shutil.rmtree(d, ignore_errors=True)
+    _EXTRACTED.clear()
+
+
+atexit.register(_cleanup)
+
+
+def find_fmu(path=None, build=True):
+    """Path of ``KimaTire.fmu``; build it when missing (``solver.fmu_support.ensure_fmu``).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        FMU file; default ``dist/KimaTire.fmu`` of the source checkout.
+    build : bool
+        Build (or rebuild a stale one) through :func:`solver.fmu_support.ensure_fmu`.
+
+    Returns
+    -------
+    Path
+    """
+    if build:
+        try:
+            from ..fmu_support import ensure_fmu
+        except ImportError:
+            ensure_fmu = None
+        if ensure_fmu is not None:
+            return Path(ensure_fmu(path))
+        p = Path(path) if path else _REPO / "dist" / "KimaTire.fmu"
+        if not p.is_file() and (_REPO / "build_fmu.py").is_file():
+            subprocess.run([sys.executable, str(_REPO / "build_fmu.py")], cwd=_REPO, check=True)
+    p = Path(path) if path else _REPO / "dist" / "KimaTire.fmu"
+    if not p.is_file():
+        raise KimaFileError(f"{p}: FMU not found (run `python build_fmu.py` or `kima demo`)")
+    return p
+
+
+def open_fmu(path):
+    """Read and extract an FMU once per process; return ``(model_description, unzip_dir)``."""
+    from fmpy import extract, read_model_description
+
+    p = Path(path).resolve()
+    if not p.is_file():
+        raise KimaFileError(f"{p}: FMU not found")
+    st = p.stat()
+    key = (str(p), st.st_mtime_ns, st.st_size)
+    if key not in _EXTRACTED:
+        try:
+            md = read_model_description(str(p))
+        except Exception as exc:  # fmpy raises plain exceptions on bad archives
+            raise KimaFileError(f"{p}: not a readable FMU ({exc})") from None
+        if md.coSimulation is None:
+            raise KimaFileError(f"{p}: not a co-simulation FMU")
+        _EXTRACTED[key] = (md, extract(str(p)))
+    return _EXTRACTED[key]
+
+
+def fmu_parameters(tire, soil, mode="deformable", soil_damping=True, mf_table=None):
+    """FMU parameter values (DESIGN.md §4 names, SI) for a tire, soil and mode.
+
+    Parameters
+    ----------
+    tire : Tire
+    soil : Soil
+    mode : str
+        ``"rigid"``, ``"deformable"`` or ``"mf"``.
+    soil_damping : bool
+        The ``soil_damping`` parameter (sigma_d of eq. 4.3 on/off).
+    mf_table : str, optional
+        MF table file for mode ``"mf"``.
+
+    Returns
+    -------
+    dict
+        name -> value (float, int for ``mode``, bool, str for ``mf_table``).
+    """
+    if mode not in MODES:
+        raise KimaValueError("mode", f"must be one of {sorted(MODES)}, got {mode!r}")
+    p = {"mode": MODES[mode], "soil_damping": bool(soil_damping)}
+    for name in ("r", "b", "Kt", "Dt", "rim_radius", "inflation_pressure"):
+        p[name] = float(getattr(tire, name))
+    for name in ("kc", "kphi", "n", "c", "phi", "Kx", "Ky", "cs", "kr", "c1", "c2", "ku"):
+        p[name] = float(getattr(soil, name))
+    if mf_table:
+        p["mf_table"] = str(mf_table)
+    return p
+
+
+class FMUTire:
+    """One instance of the tire FMU, stepped through fmpy's ``FMU2Slave``.
+
+    The hot path calls the raw FMI functions with preallocated ctypes buffers
+    (one ``fmi2SetReal``, ``fmi2DoStep`` and ``fmi2GetReal`` per step).
+
+    Parameters
+    ----------
+    fmu : str or Path
+        The FMU file (extracted once per process).
+    params : dict
+        Parameter values (:func:`fmu_parameters`); names the FMU lacks raise.
+    name : str
+        Instance name.
+    """
+
+    def __init__(self, fmu, params, name="tire"):
+        from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
+
+        self.md, self.unzip_dir = open_fmu(fmu)
+        self.name = name
+        self.params = dict(params)
+        self._vars = {v.name: v for v in self.md.modelVariables}
+        missing = [n for n in INPUTS if n not in self._vars]
+        if missing:
+            raise KimaFileError(f"{fmu}: FMU lacks inputs {missing}")
+        for key in self.params:
+            if key not in self._vars:
+                raise KimaValueError(key, f"not a parameter of {Path(fmu).name}")
+        self.output_names = tuple(n for n in OUTPUTS if n in self._vars)
+        self._pos = np.array([OUTPUTS.index(n) for n in self.output_names])
+        self._slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                                modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                instanceName=name)
+        self._slave.instantiate()
+        self._vin = (fmi2ValueReference * 6)(*[self._vars[n].valueReference for n in INPUTS])
+        nout = len(self.output_names)
+        self._vout = (fmi2ValueReference * nout)(*[self._vars[n].valueReference for n in self.output_names])
+        self._ain = (fmi2Real * 6)()
+        self._aout = (fmi2Real * nout)()
+        self._bin = np.frombuffer(self._ain, dtype=np.float64)
+        self._bout = np.frombuffer(self._aout, dtype=np.float64)
+        self._out = np.zeros(_NOUT)
+        self._c = self._slave.component
+        self._set = self._slave.fmi2SetReal
+        self._do = self._slave.fmi2DoStep
+        self._get = self._slave.fmi2GetReal
+        self._initialise()
+
+    def _initialise(self):
+        s = self._slave
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        reals, ints, bools, strs = [], [], [], []
+        for key, val in self.params.items():
+            v = self._vars[key]
+            {"Real": reals, "Integer": ints, "Boolean": bools, "String": strs}[v.type].append(
+                (v.valueReference, val))
+        try:
+            if reals:
+                s.setReal([r for r, _ in reals], [float(x) for _, x in reals])
+            if ints:
+                s.setInteger([r for r, _ in ints], [int(x) for _, x in ints])
+            if bools:
+                s.setBoolean([r for r, _ in bools], [bool(x) for _, x in bools])
+            if strs:
+                s.setString([r for r, _ in strs], [str(x) for _, x in strs])
+            s.exitInitializationMode()
+        except Exception as exc:  # fmpy raises FMICallException on fmi2Error
+            raise KimaValueError(f"{self.name}.parameters",
+                                 f"the FMU refused its parameters at initialisation ({exc})") from None
+
+    def step(self, t, u, h):
+        """Set the inputs ``u`` [x, z, vx, vy, vz, omega] (SI), step ``h`` [s], return outputs."""
+        self._bin[:] = u
+        c = self._c
+        if self._set(c, self._vin, 6, self._ain) > 1 or self._do(c, t, h, 1) > 1:
+            raise KimaValueError(f"{self.name}.doStep",
+                                 f"FMU step failed at t={t:.6f} s with inputs {list(map(float, u))}")
+        self._get(c, self._vout, len(self._bout), self._aout)
+        self._out[self._pos] = self._bout
+        return self._out
+
+    def get_state(self):
+        """Opaque FMU state (``fmi2GetFMUstate``)."""
+        return self._slave.getFMUState()
+
+    def set_state(self, state):
+        """Restore a state of :meth:`get_state`."""
+        self._slave.setFMUState(state)
+
+    def free_state(self, state):
+        """Release a state of :meth:`get_state`."""
+        self._slave.freeFMUState(state)
+
+    def reset(self):
+        """``fmi2Reset`` and re-initialise with the same parameters (no new instance)."""
+        self._slave.reset()
+        self._initialise()
+
+    def close(self):
+        """Terminate and free the instance."""
+        if self._slave is not None:
+            try:
+                self._slave.terminate()
+            finally:
+                self._slave.freeInstance()
+                self._slave = None
+
+
+class DirectTire:
+    """:class:`solver.kima.TireModel` behind the backend interface (no FMU).
+
+    Parameters
+    ----------
+    tire, soil : Tire, Soil
+    config : ModelConfig
+        ``config.mode`` ``"rigid"`` or ``"deformable"`` (MF mode exists only in the FMU).
+    name : str
+    """
+
+    output_names = OUTPUTS
+
+    def __init__(self, tire, soil, config, name="tire"):
+        from ..kima import OUTPUT_NAMES, TireModel
+
+        if config.mode not in ("rigid", "deformable"):
+            raise KimaModeError(f"mode: the direct backend runs 'rigid' or 'deformable', not {config.mode!r}")
+        self.name = name
+        self.model = TireModel(tire, soil, config)
+        self._idx = np.array([OUTPUT_NAMES.index(n) for n in OUTPUTS])
+        self._out = np.zeros(_NOUT)
+
+    def step(self, t, u, h):
+        """Step ``h`` [s] with inputs ``u`` = [x, z, vx, vy, vz, omega]; return outputs."""
+        for v, n in zip(u, INPUTS):
+            if not math.isfinite(v):
+                raise KimaValueError(f"{self.name}.{n}", f"must be finite, got {v}")
+        o = self.model.step_raw(float(u[0]), float(u[1]), float(u[2]), float(u[3]), float(u[4]),
+                                float(u[5]), float(h))
+        self._out[:] = o[self._idx]
+        return self._out
+
+    def get_state(self):
+        """Copy of the model state."""
+        return self.model.get_state()
+
+    def set_state(self, state):
+        """Restore a state of :meth:`get_state`."""
+        self.model.set_state(state)
+
+    def free_state(self, state):
+        """Nothing to free."""
+
+    def reset(self):
+        """Virgin soil, undeflected tire."""
+        self.model.reset()
+
+    def close(self):
+        """Nothing to release."""
+
+
+@dataclass(frozen=True)
+class LinearTireParams:
+    """Parameters of :class:`LinearTire` (SI).
+
+    Parameters
+    ----------
+    r : float
+        Radius [m]; contact when ``z < r``.
+    k : float
+        Vertical stiffness [N/m].
+    c : float
+        Vertical damping [N s/m] (force only while in compression, Fz >= 0).
+    c_long : float
+        Longitudinal slip-velocity coefficient [N s/m]: Fx = c_long (r omega - vx).
+    c_lat : float
+        Lateral coefficient [N s/m]: Fy = -c_lat vy.
+    """
+
+    r: float = 0.531
+    k: float = 1.0e6
+    c: float = 0.0
+    c_long: float = 2.0e5
+    c_lat: float = 2.0e5
+
+
+class LinearTire:
+    """Analytic linear tire for closed-form checks of the masters and mechanics.
+
+    Same timing contract as the FMU: inputs at the step start, positions
+    advanced over the step (``z_end = z + vz h``), outputs at the end.
+    Fz = max(0, k (r - z_end) - c vz); while Fz > 0: Fx = c_long (r omega - vx),
+    Fy = -c_lat vy, My = -r Fx (the traction acts at the contact point, taken
+    at ``r`` below the centre), Mz = 0; all zero when lifted.
+
+    Parameters
+    ----------
+    params : LinearTireParams
+    name : str
+    """
+
+    output_names = OUTPUTS
+
+    def __init__(self, params=None, name="tire"):
+        self.p = params or LinearTireParams()
+        self.name = name
+        self._out = np.zeros(_NOUT)
+
+    def step(self, t, u, h):
+        """Outputs at the end of the step (see class docstring)."""
+        p = self.p
+        z_end = u[1] + u[4] * h
+        pen = p.r - z_end
+        out = self._out
+        out[:] = 0.0
+        if pen > 0.0:
+            fz = max(0.0, p.k * pen - p.c * u[4])
+            if fz > 0.0:
+                out[0] = p.c_long * (p.r * u[5] - u[2])
+                out[1] = -p.c_lat * u[3]
+                out[2] = fz
+                out[3] = -p.r * out[0]
+                out[6] = pen
+        return out
+
+    def get_state(self):
+        """Stateless: returns None."""
+        return None
+
+    def set_state(self, state):
+        """Stateless."""
+
+    def free_state(self, state):
+        """Stateless."""
+
+    def reset(self):
+        """Stateless."""
+
+    def close(self):
+        """Nothing to release."""

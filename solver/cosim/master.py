@@ -1,0 +1,477 @@
+"""Fixed-step co-simulation master over one or many tire instances.
+
+Coupling scheme (documented in ``docs/cosim.md``)
+-------------------------------------------------
+The mechanical model has positions ``q`` and generalised velocities ``u``
+(mass matrix ``M``).  Wheel ``i`` sees the FMU inputs
+
+    x_i, z_i(q),  v_i = G_i u + c_i(t)      with v = (vx, vy, vz, omega)
+
+and returns the wrench w_i = (Fx, Fy, Fz, My) (plus Mz), whose generalised
+force is ``G_i^T w_i`` (power-consistent: w . v = Q . u).  A tire FMU samples
+its inputs at the step start and advances its positions with the velocities
+over the step, so its outputs belong to ``t_{n+1}`` and to the positions
+``q_n + h qdot(q_n, u_n)``.
+
+``coupling="gauss-seidel"`` (default, tire first): step the tires with
+(q_n, u_n) -> w_{n+1}; then
+
+    q_{n+1} = q_n + h qdot(q_n, u_n)                 (exactly what the FMU assumed)
+    (M - h K) (u_{n+1} - u_n) = h [Q_ext(t_{n+1}, q_{n+1}, u_n) + sum G_i^T w_{n+1}]
+
+— symplectic Euler in the positions (forces at the new positions, no numerical
+damping of the vertical oscillation) and a linearly implicit (Rosenbrock-W)
+velocity update.  ``K = sum G_i^T J_i G_i`` uses the tire Jacobian
+J_i = d w_i / d v_i by finite differences on the rolled-back FMU
+(``fmi2GetFMUstate``/``fmi2SetFMUstate``) every ``jacobian_interval`` steps.
+It is needed because the slip response of the spin axis is stiff (time
+constant I_y / (dMy/domega) ~ 40 us for the seed's tire, far below 1 ms); the
+steady state does not depend on K (K multiplies u_{n+1} - u_n), only the
+transient of the stiff modes does.
+
+``coupling="jacobi"``: every unit steps in parallel from the values at t_n
+(what libcosim's fixed-step algorithm does): the velocity update uses
+w_n and Q_ext(t_n, q_n, u_n).  Used to compare with the SSP run.
+
+``substeps=k`` steps each tire k times per macro step (h/k each, positions
+advanced, velocities held) and uses the mean of the k wrenches: the impulse
+over the macro step by a k-point rule instead of the end value.
+"""
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import KimaValueError
+from ..model import check_finite
+from .backends import OUTPUTS
+
+__all__ = ["MasterConfig", "Mechanics", "Result", "run", "step_size_study"]
+
+_W = [OUTPUTS.index(n) for n in ("Fx", "Fy", "Fz", "My")]
+_MZ = OUTPUTS.index("Mz")
+_VIN = ("vx", "vy", "vz", "omega")
+
+
+@dataclass(frozen=True)
+class MasterConfig:
+    """Options of the co-simulation master.
+
+    Parameters
+    ----------
+    macro_step : float
+        Communication step h [s].
+    coupling : str
+        ``"gauss-seidel"`` (tire first, default) or ``"jacobi"``.
+    substeps : int
+        Tire steps per macro step (>= 1).
+    jacobian : str
+        ``"diagonal"`` (dFx/dvx, dFy/dvy, dFz/dvz, dMy/domega), ``"full"`` (4x4
+        per tire), ``"fixed"`` (``fixed_jacobian``) or ``"none"`` (explicit).
+    jacobian_interval : int
+        Macro steps between two finite-difference Jacobians.
+    jacobian_decay : float
+        Envelope factor in (0, 1]: a new diagonal entry is max(|J_new|, decay |J_old|),
+        so one odd estimate at a kink never removes the stabilisation.
+    fixed_jacobian : tuple, optional
+        Per-tire diagonal (dFx/dvx, dFy/dvy, dFz/dvz, dMy/domega) [N s/m, N m s]
+        for ``jacobian="fixed"``; one 4-tuple used for every tire, or one per tire.
+    record_every : int
+        Record one row every this many macro steps.
+    progress : bool
+        Show a tqdm progress bar.
+    timing : bool
+        Measure the wall time per tire instance.
+    """
+
+    macro_step: float = 1e-3
+    coupling: str = "gauss-seidel"
+    substeps: int = 1
+    jacobian: str = "diagonal"
+    jacobian_interval: int = 20
+    jacobian_decay: float = 0.9
+    fixed_jacobian: tuple = None
+    record_every: int = 1
+    progress: bool = False
+    timing: bool = True
+
+    def __post_init__(self):
+        h = check_finite("macro_step", self.macro_step)
+        if not 0.0 < h <= 0.1:
+            raise KimaValueError("macro_step", f"must be in (0, 0.1] s, got {h}")
+        if self.coupling not in ("gauss-seidel", "jacobi"):
+            raise KimaValueError("coupling", f"must be 'gauss-seidel' or 'jacobi', got {self.coupling!r}")
+        if self.jacobian not in ("diagonal", "full", "fixed", "none"):
+            raise KimaValueError("jacobian", f"must be diagonal|full|fixed|none, got {self.jacobian!r}")
+        if self.jacobian == "fixed" and self.fixed_jacobian is None:
+            raise KimaValueError("fixed_jacobian", "needed for jacobian='fixed'")
+        for name in ("substeps", "jacobian_interval", "record_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or int(v) < 1:
+                raise KimaValueError(name, f"must be an integer >= 1, got {v!r}")
+        d = check_finite("jacobian_decay", self.jacobian_decay)
+        if not 0.0 < d <= 1.0:
+            raise KimaValueError("jacobian_decay", f"must be in (0, 1], got {d}")
+
+    def replace(self, **kw):
+        """Copy with changes."""
+        import dataclasses
+
+        return dataclasses.replace(self, **kw)
+
+
+class Mechanics:
+    """Base class of the mechanical models the master couples to tires.
+
+    Subclasses set ``wheel_names``, ``dof_names``, ``M`` (constant mass
+    matrix), ``channel_names`` and implement :meth:`initial`,
+    :meth:`wheel_kinematics`, :meth:`qdot`, :meth:`forces` (and optionally
+    :meth:`locked`, :meth:`channels`, ``mz_map``).
+    """
+
+    wheel_names = ()
+    dof_names = ()
+    channel_names = ()
+    M = None
+    #: (n_wheels, n_dof) map of the tires' Mz into generalised forces (None: reacted by the rig)
+    mz_map = None
+
+    def initial(self):
+        """Return ``(q0, u0, x0)``: positions, velocities, tire ``x`` inputs [m]."""
+        raise NotImplementedError
+
+    def wheel_kinematics(self, t, q):
+        """Return ``(G, c, z)``: (nw, 4, n) velocity map, (nw, 4) offsets, (nw,) hub heights [m].
+
+        Return the same array objects while they do not change (the master
+        caches its factorisations on object identity).
+        """
+        raise NotImplementedError
+
+    def qdot(self, t, q, u):
+        """Position rates dq/dt."""
+        raise NotImplementedError
+
+    def forces(self, t, q, u, y):
+        """External generalised forces Q_ext (n,) at time ``t``; ``y`` the tire outputs (nw, n_out)."""
+        raise NotImplementedError
+
+    def locked(self, t):
+        """Boolean mask of the DOFs held at their velocity at ``t`` (or None)."""
+        return None
+
+    def channels(self, t, q, u, y):
+        """Extra recorded values (tuple in ``channel_names`` order)."""
+        return ()
+
+
+class Result:
+    """Recorded time histories of one run.
+
+    Attributes
+    ----------
+    t : ndarray
+        Time [s] of each row (the end of the recorded macro step).
+    data : dict
+        Channel name -> ndarray: ``<wheel>.<input|output>`` for every tire and
+        the mechanical model's channels.
+    wall : float
+        Wall time of the loop [s].
+    tire_time : dict
+        Wheel name -> wall time inside its backend calls [s].
+    meta : dict
+        Config and model description.
+    """
+
+    def __init__(self, t, data, wall, tire_time, meta):
+        self.t, self.data, self.wall, self.tire_time, self.meta = t, data, wall, tire_time, meta
+
+    def __getitem__(self, name):
+        return self.data[name]
+
+    @property
+    def t_end(self):
+        """Simulated time [s]."""
+        return float(self.t[-1]) if len(self.t) else 0.0
+
+    @property
+    def real_time_factor(self):
+        """Simulated time / wall time (> 1: faster than real time)."""
+        return self.t_end / self.wall if self.wall > 0 else math.inf
+
+    def window(self, t0, t1=None):
+        """Boolean mask of the rows with t0 <= t <= t1."""
+        t1 = self.t_end if t1 is None else t1
+        return (self.t >= t0 - 1e-12) & (self.t <= t1 + 1e-12)
+
+    def mean(self, name, t0, t1=None):
+        """Mean of a channel over [t0, t1]."""
+        return float(np.mean(self.data[name][self.window(t0, t1)]))
+
+    def columns(self):
+        """Channel names in recording order."""
+        return list(self.data)
+
+    def to_csv(self, path, extra=None):
+        """Write ``time`` and every channel as CSV (``extra``: constant columns first)."""
+        cols = ["time"] + self.columns()
+        arr = np.column_stack([self.t] + [self.data[c] for c in self.columns()])
+        with open(path, "w") as fh:
+            pre = list(extra) if extra else []
+            fh.write(",".join([k for k, _ in pre] + cols) + "\n")
+            prefix = "".join(f"{v}," for _, v in pre)
+            for row in arr:
+                fh.write(prefix + ",".join(f"{v:.10g}" for v in row) + "\n")
+
+
+def _fd_probe(step_one, tire, t, ui, cols):
+    """Perturbed steps of one tire from its current state (rolled back after each).
+
+    Returns ``[(j, eps, wrench)]`` for each perturbed velocity input j of
+    (vx, vy, vz, omega); the caller differences them against the real step.
+    """
+    probes = []
+    state = tire.get_state()
+    try:
+        for j in cols:
+            ref = 0.2 if j == 3 else 0.1      # rad/s, m/s
+            eps = 1e-4 * max(abs(ui[2 + j]), ref)
+            up = ui.copy()
+            up[2 + j] += eps
+            probes.append((j, eps, step_one(tire, t, up)[_W].copy()))
+            tire.set_state(state)
+    finally:
+        tire.free_state(state)
+    return probes
+
+
+def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
+    """Run the mechanical model ``mech`` coupled to ``tires`` until ``t_end``.
+
+    Parameters
+    ----------
+    mech : Mechanics
+        Mechanical model (rig, test, vehicle).
+    tires : sequence
+        One tire backend per entry of ``mech.wheel_names`` (reset before the run).
+    t_end : float
+        End time [s].
+    config : MasterConfig, optional
+    progress_desc : str
+        Label of the progress bar.
+    reset : bool
+        Reset every tire to its initial state first (deterministic runs).
+
+    Returns
+    -------
+    Result
+    """
+    cfg = config or MasterConfig()
+    t_end = check_finite("t_end", t_end)
+    nw, n = len(mech.wheel_names), len(mech.dof_names)
+    if len(tires) != nw:
+        raise KimaValueError("tires", f"{len(tires)} tire backends for {nw} wheels")
+    h = float(cfg.macro_step)
+    nsteps = int(round(t_end / h))
+    if nsteps < 1:
+        raise KimaValueError("t_end", f"shorter than one macro step ({t_end} s < {h} s)")
+    M = np.asarray(mech.M, dtype=float)
+    if reset:
+        for tire in tires:
+            tire.reset()
+    q, u, x = mech.initial()
+    q, u, x = np.array(q, float), np.array(u, float), np.array(x, float)
+    nsub = int(cfg.substeps)
+    hs = h / nsub
+    jac_mode = cfg.jacobian
+    Jd = np.zeros((nw, 4, 4))
+    if jac_mode == "fixed":
+        fj = np.atleast_2d(np.asarray(cfg.fixed_jacobian, dtype=float))
+        if fj.shape == (1, 4):
+            fj = np.repeat(fj, nw, axis=0)
+        if fj.shape != (nw, 4):
+            raise KimaValueError("fixed_jacobian", f"needs 4 values or {nw} rows of 4, got shape {fj.shape}")
+        for i in range(nw):
+            Jd[i] = np.diag(np.minimum(fj[i], 0.0))
+    tire_time = np.zeros(nw)
+    timing = cfg.timing
+    perf = time.perf_counter
+
+    def step_one(tire, t, ui):
+        if nsub == 1:
+            return tire.step(t, ui, h)
+        acc = np.zeros(5)
+        ui = ui.copy()
+        for k in range(nsub):
+            yk = tire.step(t + k * hs, ui, hs)
+            acc += yk[:5]
+            ui[0] += hs * ui[2]
+            ui[1] += hs * ui[4]
+        yk = yk.copy()
+        yk[:5] = acc / nsub
+        return yk
+
+    def tires_step(t, U):
+        Y = np.empty((nw, len(OUTPUTS)))
+        for i, tire in enumerate(tires):
+            t0 = perf() if timing else 0.0
+            Y[i] = step_one(tire, t, U[i])
+            if timing:
+                tire_time[i] += perf() - t0
+        return Y
+
+    # recording buffers
+    nrec = nsteps // cfg.record_every
+    names = []
+    for w in mech.wheel_names:
+        names += [f"{w}.{v}" for v in ("x", "z", "vx", "vy", "vz", "omega")]
+        names += [f"{w}.{o}" for o in OUTPUTS]
+    names += [f"dof.{d}" for d in mech.dof_names] + list(mech.channel_names)
+    rec = np.zeros((nrec, len(names)))
+    trec = np.zeros(nrec)
+    U = np.zeros((nw, 6))
+    Y_prev = np.zeros((nw, len(OUTPUTS)))
+    cache_key, A_inv, free_idx = None, None, None
+    jac_version = 0
+    bar = None
+    if cfg.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=nsteps, desc=progress_desc, unit="step", mininterval=0.5, leave=False)
+    irec = 0
+    wall0 = perf()
+    G_cols = None
+    cG, cL, cJ, G2 = None, None, -1, None
+    A_inv, free_idx, all_free = None, None, True
+    rec_every = cfg.record_every
+    nblk = 6 + len(OUTPUTS)
+    nch = len(mech.channel_names)
+    gauss = cfg.coupling == "gauss-seidel"
+    mzmap = mech.mz_map
+    for k in range(nsteps):
+        t = k * h
+        G, c, z = mech.wheel_kinematics(t, q)
+        lock = mech.locked(t)
+        if G is not cG:
+            G2 = G.reshape(nw * 4, n)
+        V = (G2 @ u).reshape(nw, 4) + c
+        U[:, 0] = x
+        U[:, 1] = z
+        U[:, 2:] = V
+        probes = None
+        if jac_mode in ("diagonal", "full") and k % cfg.jacobian_interval == 0:
+            if G_cols is None or G_cols[0] is not G or G_cols[1] is not lock:
+                free = np.ones(n, bool) if lock is None else ~np.asarray(lock)
+                G_cols = (G, lock, [[j for j in range(4) if np.any(G[i, j, free] != 0.0)] for i in range(nw)])
+            probes = []
+            for i, tire in enumerate(tires):
+                t0 = perf() if timing else 0.0
+                probes.append(_fd_probe(step_one, tire, t, U[i], G_cols[2][i]) if G_cols[2][i] else [])
+                if timing:
+                    tire_time[i] += perf() - t0
+        Y = tires_step(t, U)
+        if probes is not None:
+            for i in range(nw):
+                if not probes[i]:
+                    continue
+                Jn = np.zeros((4, 4))
+                base = Y[i, _W]
+                for j, eps, wp in probes[i]:
+                    if jac_mode == "full":
+                        Jn[:, j] = (wp - base) / eps
+                    else:
+                        Jn[j, j] = (wp[j] - base[j]) / eps
+                dn = np.minimum(np.diag(Jn), 0.0)
+                Jn[np.diag_indices(4)] = np.minimum(dn, cfg.jacobian_decay * np.diag(Jd[i]))
+                Jd[i] = Jn
+            jac_version += 1
+        if gauss:
+            Yu = Y
+            q_new = q + h * mech.qdot(t, q, u)
+            Q = mech.forces(t + h, q_new, u, Yu)
+        else:
+            Yu = Y_prev
+            Q = mech.forces(t, q, u, Yu)
+            q_new = q + h * mech.qdot(t, q, u)
+        Q = Q + G2.T @ Yu[:, :4].ravel()          # OUTPUTS starts with Fx, Fy, Fz, My
+        if mzmap is not None:
+            Q += Yu[:, _MZ] @ mzmap
+        if G is not cG or lock is not cL or jac_version != cJ:
+            A = M.copy()
+            if jac_mode != "none":
+                A -= h * np.einsum("wia,wij,wjb->ab", G, Jd, G)
+            all_free = lock is None
+            free_idx = np.arange(n) if all_free else np.flatnonzero(~np.asarray(lock))
+            A_inv = np.linalg.inv(A[np.ix_(free_idx, free_idx)]) * h
+            cG, cL, cJ = G, lock, jac_version
+        if all_free:
+            u = u + A_inv @ Q
+        else:
+            u = u.copy()
+            u[free_idx] += A_inv @ Q[free_idx]
+        q = q_new
+        x = x + h * V[:, 0]
+        Y_prev = Y
+        if k % 64 == 0 and not math.isfinite(float(u @ u)):
+            raise KimaValueError("state", f"the co-simulation diverged at t={t + h:.4f} s "
+                                          f"(try a smaller macro_step or jacobian='diagonal')")
+        if (k + 1) % rec_every == 0 and irec < nrec:
+            row = rec[irec]
+            blk = row[:nw * nblk].reshape(nw, nblk)
+            blk[:, :6] = U
+            blk[:, 0] += h * U[:, 2]
+            blk[:, 1] += h * U[:, 4]
+            blk[:, 6:] = Y
+            j = nw * nblk
+            row[j:j + n] = u
+            j += n
+            if nch:
+                row[j:j + nch] = mech.channels(t + h, q, u, Y)
+            trec[irec] = t + h
+            irec += 1
+        if bar is not None and (k + 1) % 1000 == 0:
+            bar.update(1000)
+    wall = perf() - wall0
+    if bar is not None:
+        bar.update(nsteps - bar.n)
+        bar.close()
+    data = {nm: rec[:irec, j] for j, nm in enumerate(names)}
+    meta = {"macro_step": h, "coupling": cfg.coupling, "substeps": nsub, "jacobian": jac_mode,
+            "jacobian_interval": cfg.jacobian_interval, "steps": nsteps,
+            "final_jacobian": {w: np.diag(Jd[i]).tolist() for i, w in enumerate(mech.wheel_names)}}
+    return Result(trec[:irec], data, wall, dict(zip(mech.wheel_names, tire_time.tolist())), meta)
+
+
+def step_size_study(run_fn, steps=(1e-3, 5e-4, 2.5e-4), quantities=()):
+    """Run ``run_fn(h)`` at several macro steps and tabulate steady quantities.
+
+    Parameters
+    ----------
+    run_fn : callable
+        ``run_fn(h) -> dict`` of steady values for macro step ``h`` [s].
+    steps : sequence of float
+        Macro steps [s], coarsest first.
+    quantities : sequence of str
+        Keys of the dict to compare (default: all).
+
+    Returns
+    -------
+    list of dict
+        One row per step: ``h`` and each quantity, plus ``rel_change_<q>``
+        relative to the previous (coarser) step.
+    """
+    rows, prev = [], None
+    for hh in steps:
+        vals = run_fn(hh)
+        keys = quantities or sorted(vals)
+        row = {"h": hh}
+        for q in keys:
+            row[q] = vals[q]
+            if prev is not None:
+                ref = abs(prev[q]) if abs(prev[q]) > 1e-12 else 1.0
+                row[f"rel_change_{q}"] = abs(vals[q] - prev[q]) / ref
+        rows.append(row)
+        prev = row
+    return rows

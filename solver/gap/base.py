@@ -1,0 +1,263 @@
+"""Base models of the gap diagnosis and the cached evaluator.
+
+A base model is anything with
+
+* ``name`` (str), ``damping`` (bool: does it run with soil damping),
+* ``nuisance`` (tuple of names of relative scale parameters it can re-calibrate),
+* ``soil_props()`` -> dict with ``c`` [Pa], ``phi`` [rad], ``n`` [-], ``gamma`` [N/m^3],
+  ``b`` [m], ``r`` [m], ``cs`` [N s/m],
+* ``evaluate(ops, scales=None, cs=None)`` -> dict of arrays (see :data:`OUTPUTS`),
+  ``ops`` the campaign's operating dict (see :class:`~solver.gap.data.Campaign`),
+  ``scales`` a dict ``{nuisance name: factor}``, ``cs`` a soil damping coefficient
+  [N s/m] to run *with* soil damping (None: the model's own setting).
+
+:class:`KimaBase` is the KIMA model (``solver.sweep`` at the campaign's operating
+points); :class:`ClosedFormBase` is a cheap closed-form Bekker/Janosi rigid wheel
+used as a stand-in in tests and for quick benchmark runs.
+"""
+
+import math
+
+import numpy as np
+
+from ..model import ModelConfig, Soil, Tire
+
+__all__ = ["OUTPUTS", "NUISANCE", "KimaBase", "ClosedFormBase", "Evaluator"]
+
+#: Output arrays of a base model: measured channels plus auxiliary contact state.
+OUTPUTS = ("Fx_N", "Fy_N", "Mz_Nm", "My_Nm", "sinkage_m", "rut_depth_m",
+           "Fz_N", "Rc_N", "contact_length_m", "R_m")
+
+#: Nuisance (re-calibration) parameters: relative scales of soil parameter groups.
+NUISANCE = {
+    "stiffness": ("kc", "kphi"),          # pressure-sinkage moduli, eq. (2.11)
+    "friction": ("c", "tan_phi"),         # Mohr-Coulomb strength, eq. (2.20)
+    "shear_modulus": ("Kx", "Ky"),        # Janosi-Hanamoto moduli, eqs. (4.9, 4.10)
+}
+
+_G = 9.81
+
+
+def _scaled_soil(soil, scales):
+    """Soil with the nuisance groups scaled by ``scales`` (dict name -> factor)."""
+    if not scales:
+        return soil
+    ch = {}
+    for name, f in scales.items():
+        if name == "stiffness":
+            ch["kc"], ch["kphi"] = soil.kc * f, soil.kphi * f
+        elif name == "friction":
+            ch["c"] = soil.c * f
+            ch["phi"] = math.atan(min(math.tan(soil.phi) * f, 50.0))
+        elif name == "shear_modulus":
+            ch["Kx"], ch["Ky"] = soil.Kx * f, soil.Ky * f
+        else:
+            raise KeyError(name)
+    return soil.replace(**ch)
+
+
+class KimaBase:
+    """The KIMA steady-state model (``solver.sweep``) as base model.
+
+    Parameters
+    ----------
+    tire : Tire
+        Tire (SI); its ``inflation_pressure`` is replaced per row by ``inflation_kPa``
+        where the campaign gives it (it only matters for ``mode="auto"``).
+    soil : Soil
+        Soil (SI).
+    config : ModelConfig, optional
+        Mode and soil damping switch of the base (default ``ModelConfig()``).
+    density : float
+        Soil bulk density [kg/m^3] for candidates that need a unit weight
+        (sidewall bulldozing); default 1742 (seed Table 6.6, test field).
+    """
+
+    nuisance = tuple(NUISANCE)
+
+    def __init__(self, tire=None, soil=None, config=None, density=1742.0):
+        self.tire = tire or Tire.bridgestone_10_00_20()
+        self.soil = soil or Soil.test_field()
+        self.config = config or ModelConfig()
+        self.damping = bool(self.config.soil_damping)
+        self.density = float(density)
+        self.name = f"kima({self.config.mode}, damping={'on' if self.damping else 'off'})"
+
+    def soil_props(self):
+        """Soil and tire constants the candidates use (SI)."""
+        s = self.soil
+        return dict(c=s.c, phi=s.phi, n=s.n, gamma=self.density * _G, b=self.tire.b, r=self.tire.r,
+                    cs=s.cs, kr=s.kr)
+
+    def _sweep(self, tire, soil, load, slip, alpha, speed, damping):
+        from ..kima import sweep
+
+        return sweep(tire, soil, load, slip, alpha, speed, mode=self.config.mode, config=self.config,
+                     soil_damping=damping)
+
+    def evaluate(self, ops, scales=None, cs=None):
+        """Evaluate at the campaign's operating points; see the module docstring."""
+        soil = _scaled_soil(self.soil, scales)
+        damping = self.damping
+        if cs is not None:
+            soil, damping = soil.replace(cs=float(cs)), True
+        load = ops["load_N"]
+        slip = np.array(ops["slip"], dtype=float)
+        alpha = np.radians(ops["slip_angle_deg"])
+        speed = ops["speed_mps"]
+        infl = ops["inflation_kPa"]
+        towed = ops["towed"] > 0.5
+        out = {k: np.empty(load.size) for k in OUTPUTS}
+        keys = np.where(np.isfinite(infl), infl, -1.0)
+        for key in np.unique(keys):
+            rows = np.flatnonzero(keys == key)
+            tire = self.tire if key < 0 else self.tire.replace(inflation_pressure=key * 1e3)
+            s = slip[rows]
+            tw = towed[rows]
+            if tw.any():
+                s = s.copy()
+                s[tw] = self._free_rolling_slip(tire, soil, load[rows][tw], alpha[rows][tw],
+                                                speed[rows][tw], damping)
+            r = self._sweep(tire, soil, load[rows], s, alpha[rows], speed[rows], damping)
+            out["Fx_N"][rows], out["Fy_N"][rows], out["Mz_Nm"][rows] = r.Fx, r.Fy, r.Mz
+            out["My_Nm"][rows], out["sinkage_m"][rows] = r.My, r.sinkage
+            out["rut_depth_m"][rows], out["Fz_N"][rows], out["Rc_N"][rows] = r.rut_depth, r.Fz, r.Rc
+            out["contact_length_m"][rows], out["R_m"][rows] = r.contact_length, r.R
+        return out
+
+    def _free_rolling_slip(self, tire, soil, load, alpha, speed, damping, lo=-0.6, hi=0.4):
+        """Slip with My = 0 (towed, free-rolling wheel) by vectorised bisection."""
+        a = np.full(load.size, lo)
+        b = np.full(load.size, hi)
+        for _ in range(40):
+            m = 0.5 * (a + b)
+            my = self._sweep(tire, soil, load, m, alpha, speed, damping).My
+            pos = my > 0.0            # My > 0: braking side (resists a braked wheel) -> slip too low
+            a = np.where(pos, m, a)
+            b = np.where(pos, b, m)
+        return 0.5 * (a + b)
+
+
+class ClosedFormBase:
+    """Closed-form rigid wheel on Bekker/Janosi soil (cheap stand-in base model).
+
+    Sinkage from Bekker's rigid-wheel formula with D = 2 r (soil damping adds a
+    support c_s v z / l, eq. 4.3 averaged), contact arc l = r acos(1 - z/r),
+    compaction resistance R_c = b k z^(n+1)/(n+1), shear from the mean of the
+    Janosi-Hanamoto law over the arc with one shear vector for combined slip
+    (j_x = i l, j_y = l tan a).  ``My = -r Fx_gross``, ``Mz = Fy l / 4``.
+    Not the KIMA model: only for tests and fast runs.
+
+    Parameters
+    ----------
+    tire : Tire, optional
+        Uses ``r`` and ``b`` [m].
+    soil : Soil, optional
+        Bekker, Mohr-Coulomb, Janosi, damping parameters (SI).
+    damping : bool
+        Run with soil damping.
+    density : float
+        Soil bulk density [kg/m^3].
+    """
+
+    nuisance = tuple(NUISANCE)
+
+    def __init__(self, tire=None, soil=None, damping=False, density=1742.0):
+        self.tire = tire or Tire.bridgestone_10_00_20()
+        self.soil = soil or Soil.test_field()
+        self.damping = bool(damping)
+        self.density = float(density)
+        self.name = f"closed_form(damping={'on' if self.damping else 'off'})"
+
+    def soil_props(self):
+        """Soil and tire constants the candidates use (SI)."""
+        s = self.soil
+        return dict(c=s.c, phi=s.phi, n=s.n, gamma=self.density * _G, b=self.tire.b, r=self.tire.r,
+                    cs=s.cs, kr=s.kr)
+
+    def evaluate(self, ops, scales=None, cs=None):
+        """Evaluate at the campaign's operating points; see the module docstring."""
+        s = _scaled_soil(self.soil, scales)
+        damping = self.damping if cs is None else True
+        cs = s.cs if cs is None else float(cs)
+        r, b = self.tire.r, self.tire.b
+        W = np.asarray(ops["load_N"], dtype=float)
+        i = np.asarray(ops["slip"], dtype=float)
+        t = np.tan(np.radians(ops["slip_angle_deg"]))
+        v = np.asarray(ops["speed_mps"], dtype=float)
+        k, n = s.kc / b + s.kphi, s.n
+        static = lambda z: (3.0 - n) / 3.0 * b * k * math.sqrt(2 * r) * z ** (n + 0.5)  # Bekker
+        lo, hi = np.full(W.size, 1e-6), np.full(W.size, 0.9 * r)
+        for _ in range(50):                       # bisection in log z: W = static + damping support
+            z = np.sqrt(lo * hi)
+            l = r * np.arccos(1.0 - z / r)
+            sup = static(z) + (cs * v * z / l if damping else 0.0)
+            big = sup > W
+            hi = np.where(big, z, hi)
+            lo = np.where(big, lo, z)
+        z = np.sqrt(lo * hi)
+        l = r * np.arccos(1.0 - z / r)
+        Rc = b * k * z ** (n + 1.0) / (n + 1.0)
+        hmax = b * l * s.c + W * math.tan(s.phi)
+        jx, jy = i * l / s.Kx, t * l / s.Ky
+        je = np.hypot(jx, jy)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            g = np.where(je > 1e-9, 1.0 - (1.0 - np.exp(-je)) / je, 0.0)
+            ux = np.where(je > 1e-9, jx / je, 0.0)
+            uy = np.where(je > 1e-9, jy / je, 0.0)
+        fxg = hmax * g * ux
+        fy = -hmax * g * uy
+        return {"Fx_N": fxg - Rc, "Fy_N": fy, "Mz_Nm": 0.25 * fy * l, "My_Nm": -r * fxg,
+                "sinkage_m": z, "rut_depth_m": (1.0 - s.kr) * z, "Fz_N": W.copy(), "Rc_N": Rc,
+                "contact_length_m": l, "R_m": np.full(W.size, r)}
+
+
+class Evaluator:
+    """Cache of base-model evaluations at one campaign's operating points.
+
+    Every evaluation is keyed by its nuisance scales and damping coefficient,
+    so the candidates and folds of one diagnosis share them.
+
+    Parameters
+    ----------
+    base : base model
+        See the module docstring.
+    ops : dict
+        Operating arrays of the campaign.
+    """
+
+    def __init__(self, base, ops):
+        self.base = base
+        self.ops = ops
+        self._cache = {}
+        self.calls = 0
+
+    def __call__(self, log_scales=None, cs=None):
+        """Outputs at nuisance log-scales (dict or None) and damping ``cs`` (None: base setting)."""
+        ls = tuple(sorted((k, round(float(v), 12)) for k, v in (log_scales or {}).items() if v != 0.0))
+        key = (ls, None if cs is None else round(float(cs), 9))
+        if key not in self._cache:
+            self.calls += 1
+            scales = {k: math.exp(v) for k, v in ls}
+            self._cache[key] = self.base.evaluate(self.ops, scales or None, cs)
+        return self._cache[key]
+
+    def linearise(self, names, at=None, step=0.04):
+        """Outputs at ``at`` and their central-difference Jacobian in the log-scales ``names``.
+
+        Returns
+        -------
+        y0 : dict of ndarray
+        jac : dict of ndarray (n, len(names))
+        """
+        at = dict(at or {})
+        y0 = self(at)
+        jac = {k: np.zeros((self.ops["load_N"].size, len(names))) for k in y0}
+        for j, name in enumerate(names):
+            up, dn = dict(at), dict(at)
+            up[name] = at.get(name, 0.0) + step
+            dn[name] = at.get(name, 0.0) - step
+            yu, yd = self(up), self(dn)
+            for k in y0:
+                jac[k][:, j] = (yu[k] - yd[k]) / (2.0 * step)
+        return y0, jac

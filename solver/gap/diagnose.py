@@ -1,0 +1,531 @@
+"""The gap diagnosis: null model, folds, candidate fits, acceptance, forward selection, verdict.
+
+Models compared (all fitted on training folds, judged on held-out folds):
+
+* **null** = base model + nuisance re-calibration: relative scales of the
+  soil's pressure-sinkage moduli, strength and shear moduli (``GapConfig.recalibrate``),
+  linearised around a full-data Gauss-Newton fit (re-linearised up to 3 times).
+  A candidate that only bends what these parameters can bend gains nothing.
+* **null + selected effects + candidate**, all parameters fitted jointly.
+
+A candidate is *accepted* when (i) its held-out error on its channels is lower
+than the current model's in at least ``fold_consistency`` of the informative
+folds (folds where its prediction differs at all on the held-out rows), (ii)
+the pooled held-out gain is at least ``min_gain``, and (iii) the full-data BIC
+drops by at least ``-bic_threshold`` (per-channel unknown variance).
+Forward selection adds the best accepted candidate and repeats.
+
+The gap is *significant* when a generic smoother of the operating variables
+explains at least ``min_structure`` of the null residual with an F-test p-value
+below ``alpha_sig`` (Bonferroni over channels), or, when a noise level is given,
+when the null residual's chi-square exceeds it at that level.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize, stats
+
+from ..errors import KimaValueError
+from .base import Evaluator, NUISANCE
+from .candidates import registry
+from .data import OPERATING_VARIABLES
+
+__all__ = ["GapConfig", "diagnose", "make_folds", "channel_scale"]
+
+
+@dataclass(frozen=True)
+class GapConfig:
+    """Options of :func:`diagnose`.
+
+    Parameters
+    ----------
+    candidates : tuple of str or None
+        Candidate keys (``solver.gap.candidates.registry()``); None: all.
+    recalibrate : tuple of str
+        Nuisance groups re-fitted with every model (``"stiffness"``, ``"friction"``,
+        ``"shear_modulus"``); ``()`` compares against the base model as given.
+    max_effects : int
+        Most effects forward selection may add.
+    max_folds : int
+        Most held-out folds.
+    min_gain : float
+        Smallest pooled held-out gain (1 - E_after / E_before) to accept.
+    fold_consistency : float
+        Fraction of informative folds that must improve.
+    bic_threshold : float
+        Largest (most negative) BIC change to accept.
+    alpha_sig : float
+        Significance level of the gap test.
+    min_structure : float
+        Smallest fraction of the null residual a generic smoother must explain.
+    noise_frac : float or None
+        Known measurement noise as a fraction of each channel's RMS (enables the
+        chi-square gap test for small campaigns).
+    n_starts : int
+        Starts of each nonlinear fit.
+    """
+
+    candidates: tuple = None
+    recalibrate: tuple = tuple(NUISANCE)
+    max_effects: int = 2
+    max_folds: int = 8
+    min_gain: float = 0.05
+    fold_consistency: float = 0.8
+    bic_threshold: float = -10.0
+    alpha_sig: float = 1e-3
+    min_structure: float = 0.1
+    noise_frac: float = None
+    n_starts: int = 2
+
+    def __post_init__(self):
+        for name in self.recalibrate:
+            if name not in NUISANCE:
+                raise KimaValueError("recalibrate", f"unknown nuisance group {name!r}; "
+                                     f"choose from {list(NUISANCE)}")
+        if self.candidates is not None:
+            known = registry()
+            for k in self.candidates:
+                if k not in known:
+                    raise KimaValueError("candidates", f"unknown candidate {k!r}; choose from {list(known)}")
+        if self.noise_frac is not None and not (0.0 < float(self.noise_frac) < 1.0):
+            raise KimaValueError("noise_frac", f"must be in (0, 1), got {self.noise_frac}")
+        if int(self.max_folds) < 2:
+            raise KimaValueError("max_folds", "must be >= 2")
+
+
+def channel_scale(y):
+    """Normaliser of a channel: RMS of its measured values (1 if that is 0)."""
+    y = y[np.isfinite(y)]
+    s = float(np.sqrt(np.mean(y * y))) if y.size else 1.0
+    return s if s > 0 else 1.0
+
+
+# ------------------------------------------------------------------ folds
+def _level_key(x, tol):
+    return np.round(x / tol) * tol
+
+
+def make_folds(camp, max_folds=8):
+    """Held-out folds: leave-one-load-out, leave-the-extreme-bin-out, leave-one-group-out.
+
+    Returns
+    -------
+    list of (name, test_mask)
+        Masks of held-out rows; each leaves >= 2 training rows.
+    """
+    n = camp.n
+    folds = []
+    load = camp.ops["load_N"]
+    lv = _level_key(load, max(1.0, 1e-3 * float(np.max(load))))
+    levels = np.unique(lv)
+    if 2 <= levels.size <= 6:
+        for v in levels:
+            folds.append((f"load={v:g} N out", lv == v))
+    elif levels.size > 6:
+        q = np.quantile(load, [1 / 3, 2 / 3])
+        b = np.digitize(load, q)
+        for j in range(3):
+            folds.append((f"load bin {j + 1}/3 out", b == j))
+    for var, absval, tol in (("slip", True, 0.01), ("slip_angle_deg", True, 0.5),
+                             ("speed_mps", False, 0.05), ("pass", False, 0.5),
+                             ("inflation_kPa", False, 1.0)):
+        x = camp.ops[var]
+        if not np.isfinite(x).all():
+            continue
+        x = np.abs(x) if absval else x
+        act = x >= tol if absval else np.ones(n, bool)
+        lev = np.unique(_level_key(x[act], tol))
+        if lev.size < 3 and not (var in ("inflation_kPa", "pass") and lev.size >= 2):
+            continue
+        thr = np.quantile(x[act], 0.8) if lev.size >= 5 else lev[-1]
+        folds.append((f"extreme {var} >= {thr:g} out", act & (x >= thr - 1e-12)))
+    if "group" in camp.given:
+        g = np.unique(camp.group)
+        if 2 <= g.size <= 8:
+            for v in g:
+                folds.append((f"group={v} out", camp.group == v))
+    out, seen = [], set()
+    for name, m in folds:
+        key = m.tobytes()
+        if m.sum() < 1 or (~m).sum() < 2 or key in seen:
+            continue
+        seen.add(key)
+        out.append((name, m))
+    return out[:max_folds]
+
+
+# ------------------------------------------------------------------ context
+class _Ctx:
+    """What candidates see: operating arrays, base outputs at the linearisation point, soil."""
+
+    def __init__(self, camp, base_out, soil, evaluator, at):
+        self.ops = camp.ops
+        self.alpha = np.radians(camp.ops["slip_angle_deg"])
+        self.slip = camp.ops["slip"]
+        self.base = base_out
+        self.soil = soil
+        self.evaluator = evaluator
+        self.at = at
+        self.cache = {}
+
+
+class _Problem:
+    """Measured data, normalisers and the linearised null of one diagnosis."""
+
+    def __init__(self, camp, y0, jac, nuis, channels):
+        self.camp = camp
+        self.channels = channels
+        self.y = {c: camp.meas[c] for c in channels}
+        self.mask = {c: camp.mask(c) for c in channels}
+        self.scale = {c: channel_scale(camp.meas[c]) for c in channels}
+        self.y0 = y0
+        self.jac = jac
+        self.nuis = list(nuis)
+        self.P = len(nuis)
+
+    def predict(self, cands, x, ctx):
+        pred = {c: self.y0[c].copy() for c in self.channels}
+        k = 0
+        for cand in cands:
+            p = len(cand.params)
+            d = cand.delta(x[k:k + p], ctx)
+            for c, v in d.items():
+                if c in pred:
+                    pred[c] = pred[c] + v
+            k += p
+        nu = x[k:k + self.P]
+        if self.P:
+            for c in self.channels:
+                pred[c] = pred[c] + self.jac[c] @ nu
+        return pred
+
+    def resid(self, pred, rows):
+        return np.concatenate([((pred[c] - self.y[c]) / self.scale[c])[self.mask[c] & rows]
+                               for c in self.channels])
+
+
+@dataclass
+class _Fit:
+    x: np.ndarray
+    pred: dict
+    cost: float
+    jac: np.ndarray = None
+    m: int = 0
+
+
+def _fit(prob, cands, ctx, rows, n_starts=2):
+    """Least-squares fit of candidate parameters and nuisance on ``rows``."""
+    plist = [p for c in cands for p in c.params]
+    lo = np.array([p.lo for p in plist] + [-1.0] * prob.P)
+    hi = np.array([p.hi for p in plist] + [1.0] * prob.P)
+    if not plist:
+        x = np.zeros(prob.P)
+        if prob.P:
+            A = np.concatenate([(prob.jac[c] / prob.scale[c])[prob.mask[c] & rows] for c in prob.channels])
+            b = -prob.resid(prob.predict(cands, x, ctx), rows)
+            x = np.clip(np.linalg.lstsq(A, b, rcond=None)[0], lo, hi)
+        pred = prob.predict(cands, x, ctx)
+        r = prob.resid(pred, rows)
+        return _Fit(x, pred, 0.5 * float(r @ r), None, r.size)
+    starts = [np.array([p.init for p in plist] + [0.0] * prob.P)]
+    if n_starts > 1:
+        starts.append(np.array([p.lo + 0.35 * (p.hi - p.lo) for p in plist] + [0.0] * prob.P))
+    fun = lambda x: prob.resid(prob.predict(cands, x, ctx), rows)
+    best = None
+    for x0 in starts[:max(1, n_starts)]:
+        try:
+            res = optimize.least_squares(fun, x0, bounds=(lo, hi), method="trf", x_scale=np.maximum(hi - lo, 1e-6) * 0.1,
+                                         max_nfev=150 * (1 + len(x0)))
+        except ValueError:
+            continue
+        if best is None or res.cost < best.cost:
+            best = res
+    pred = prob.predict(cands, best.x, ctx)
+    return _Fit(best.x, pred, float(best.cost), best.jac, best.fun.size)
+
+
+def _sse(prob, pred, rows, chans):
+    """Per-channel (normalised SSE, count) over ``rows``."""
+    out = {}
+    for c in chans:
+        m = prob.mask[c] & rows
+        r = ((pred[c] - prob.y[c]) / prob.scale[c])[m]
+        out[c] = (float(r @ r), int(m.sum()))
+    return out
+
+
+def _pooled(per_fold, chans):
+    s = sum(f[c][0] for f in per_fold for c in chans)
+    n = sum(f[c][1] for f in per_fold for c in chans)
+    return math.sqrt(s / n) if n else float("nan")
+
+
+def _rss_full(prob, pred, chans):
+    return {c: float(np.sum(((pred[c] - prob.y[c]) / prob.scale[c])[prob.mask[c]] ** 2)) for c in chans}
+
+
+# ------------------------------------------------------------------ evaluation of a model
+class _Evaluated:
+    def __init__(self, cands, full, folds_pred, folds_sse):
+        self.cands = cands
+        self.full = full
+        self.folds_pred = folds_pred
+        self.folds_sse = folds_sse
+
+
+def _evaluate(prob, cands, ctx, folds, cfg):
+    full = _fit(prob, cands, ctx, np.ones(prob.camp.n, bool), cfg.n_starts)
+    fp, fs = [], []
+    for _, test in folds:
+        f = _fit(prob, cands, ctx, ~test, cfg.n_starts)
+        fp.append(f.pred)
+        fs.append(_sse(prob, f.pred, test, prob.channels))
+    return _Evaluated(list(cands), full, fp, fs)
+
+
+def _judge(prob, cur, new, cand, folds, cfg, n_tot):
+    """Acceptance statistics of ``new`` (= cur + cand) against ``cur``."""
+    chans = [c for c in cand.channels if c in prob.channels]
+    d, informative = [], []
+    for j, (_, test) in enumerate(folds):
+        e0 = _pooled([cur.folds_sse[j]], chans)
+        e1 = _pooled([new.folds_sse[j]], chans)
+        if not np.isfinite(e0):
+            d.append(float("nan")), informative.append(False)
+            continue
+        diffs = np.concatenate([((new.folds_pred[j][c] - cur.folds_pred[j][c]) / prob.scale[c])[prob.mask[c] & test]
+                                for c in chans])
+        change = float(np.sqrt(np.mean(diffs ** 2))) if diffs.size else 0.0
+        informative.append(change > 0.1 * e0 and change > 1e-9)
+        d.append(1.0 - e1 / e0 if e0 > 0 else 0.0)
+    d = np.array(d)
+    inf = np.array(informative)
+    e0p, e1p = _pooled(cur.folds_sse, chans), _pooled(new.folds_sse, chans)
+    gain = 1.0 - e1p / e0p if e0p > 0 else 0.0
+    r0, r1 = _rss_full(prob, cur.full.pred, prob.channels), _rss_full(prob, new.full.pred, prob.channels)
+    k = len(cand.params)
+    dbic = sum(prob.mask[c].sum() * math.log(max(r1[c], 1e-300) / max(r0[c], 1e-300)) for c in prob.channels)
+    dbic += k * math.log(max(n_tot, 2))
+    n_inf = int(inf.sum())
+    frac = float(np.mean(d[inf] > 0.0)) if n_inf else 0.0
+    reasons = []
+    if n_inf < 2:
+        reasons.append(f"only {n_inf} informative fold(s)")
+    elif frac < cfg.fold_consistency:
+        reasons.append(f"improves held-out error in {frac:.0%} of informative folds "
+                       f"(< {cfg.fold_consistency:.0%})")
+    if gain < cfg.min_gain:
+        reasons.append(f"pooled held-out gain {gain:.3f} < {cfg.min_gain}")
+    if dbic > cfg.bic_threshold:
+        reasons.append(f"BIC change {dbic:.1f} > {cfg.bic_threshold}")
+    return dict(channels=chans, fold_gain=[None if not np.isfinite(v) else float(v) for v in d],
+                informative=[bool(v) for v in inf], fold_consistency=frac, gain=float(gain),
+                heldout_before=e0p, heldout_after=e1p, delta_bic=float(dbic),
+                accepted=not reasons, reasons=reasons)
+
+
+def _param_ci(fit, cands):
+    """95 % intervals from the Jacobian of the full-data fit (s^2 (J^T J)^-1)."""
+    plist = [(c, p) for c in cands for p in c.params]
+    out = []
+    if fit.jac is None:
+        return out
+    J = np.asarray(fit.jac)
+    dof = max(fit.m - J.shape[1], 1)
+    s2 = 2.0 * fit.cost / dof
+    cov = np.linalg.pinv(J.T @ J) * s2
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    for j, (c, p) in enumerate(plist):
+        v = float(fit.x[j])
+        out.append(dict(effect=c.key, name=p.name, value=v, unit=p.unit,
+                        ci95=[float(max(p.lo, v - 1.96 * sd[j])), float(min(p.hi, v + 1.96 * sd[j]))]))
+    return out
+
+
+# ------------------------------------------------------------------ gap significance
+def _basis(ops, rows):
+    cols = []
+
+    def var(x):
+        x = x[rows]
+        return np.ptp(x) > 1e-12 * (1 + np.abs(x).max())
+
+    s = ops["slip"]
+    t = np.tan(np.radians(ops["slip_angle_deg"]))
+    L = ops["load_N"] / max(np.abs(ops["load_N"]).max(), 1.0)
+    if var(s):
+        cols += [s, np.abs(s), s * s, np.sign(s) * np.sqrt(np.abs(s))]
+    if var(t):
+        cols += [t, np.abs(t), t * t, np.sign(t) * np.sqrt(np.abs(t))]
+    if var(L):
+        cols += [L, L * L]
+        if var(s):
+            cols += [L * s, L * np.abs(s)]
+        if var(t):
+            cols += [L * t, L * np.abs(t)]
+    q = ops["inflation_kPa"]
+    if np.isfinite(q).all() and var(q):
+        qn = q / q.max()
+        cols += [qn] + ([qn * s] if var(s) else []) + ([qn * t] if var(t) else [])
+    if var(ops["speed_mps"]):
+        v = ops["speed_mps"]
+        cols += [v, v * v]
+    if var(ops["pass"]):
+        p = ops["pass"]
+        cols += [p, 1.0 / p]
+    if not cols:
+        return np.zeros((int(rows.sum()), 0))
+    return np.stack([c[rows] for c in cols], axis=1)
+
+
+def _rank(A):
+    if A.shape[1] == 0:
+        return 0
+    s = np.linalg.svd(A - 0 * A, compute_uv=False)
+    return int(np.sum(s > 1e-9 * s[0])) if s.size and s[0] > 0 else 0
+
+
+def gap_test(prob, null_pred, cfg):
+    """Per-channel F-test of structure in the null residual (and chi-square with known noise)."""
+    res = {}
+    for c in prob.channels:
+        m = prob.mask[c]
+        r = ((prob.y[c] - null_pred[c]) / prob.scale[c])[m]
+        n = r.size
+        X = _basis(prob.camp.ops, m)
+        Jc = (prob.jac[c] / prob.scale[c])[m] if prob.P else np.zeros((n, 0))
+        base = np.column_stack([np.ones(n), Jc])
+        full = np.column_stack([base, X]) if X.shape[1] else base
+        rk0, rk1 = _rank(base), _rank(full)
+        rss0 = float(r @ r)
+        entry = dict(n=n, rss=rss0, testable=False, p_value=None, structure=None, chi2_p=None)
+        if rk1 > rk0 and n - rk1 >= 3:
+            coef, *_ = np.linalg.lstsq(full, r, rcond=None)
+            e = r - full @ coef
+            rss1 = float(e @ e)
+            k, dof = rk1 - rk0, n - rk1
+            F = ((rss0 - rss1) / k) / max(rss1 / dof, 1e-300)
+            entry.update(testable=True, p_value=float(stats.f.sf(F, k, dof)) if rss1 > 1e-28 else 0.0,
+                         structure=float(1.0 - rss1 / rss0) if rss0 > 0 else 0.0)
+        if cfg.noise_frac is not None:
+            dof = max(n - prob.P, 1)
+            chi2 = rss0 / cfg.noise_frac ** 2
+            entry["chi2_p"] = float(stats.chi2.sf(chi2, dof))
+        res[c] = entry
+    nC = max(len(res), 1)
+    sig_channels = []
+    for c, e in res.items():
+        f_sig = e["testable"] and e["p_value"] * nC < cfg.alpha_sig and e["structure"] >= cfg.min_structure
+        x_sig = e["chi2_p"] is not None and e["chi2_p"] * nC < cfg.alpha_sig
+        e["significant"] = bool(f_sig or x_sig)
+        if e["significant"]:
+            sig_channels.append(c)
+    decidable = any(e["testable"] or e["chi2_p"] is not None for e in res.values())
+    return dict(channels=res, significant=bool(sig_channels), significant_channels=sig_channels,
+                decidable=decidable)
+
+
+# ------------------------------------------------------------------ main entry
+def _heldout_nrmse(prob, ev, folds):
+    out = {}
+    for c in prob.channels:
+        out[c] = _pooled(ev.folds_sse, [c])
+    return out
+
+
+def diagnose(camp, base, config=None, progress=None):
+    """Diagnose the gap between a campaign and a base model.
+
+    Parameters
+    ----------
+    camp : Campaign
+        Validated data (:func:`solver.gap.load_campaign`).
+    base : base model
+        :class:`~solver.gap.base.KimaBase`, :class:`~solver.gap.base.ClosedFormBase` or
+        any object with the base-model interface.
+    config : GapConfig, optional
+    progress : callable, optional
+        Called with a short text at each stage.
+
+    Returns
+    -------
+    dict
+        The analysis (see :func:`solver.gap.report.build_report` for the report form);
+        includes arrays for plotting under ``"_arrays"``.
+    """
+    cfg = config or GapConfig()
+    say = progress or (lambda s: None)
+    channels = [c for c in camp.channels if camp.mask(c).sum() >= 1]
+    ev = Evaluator(base, camp.ops)
+    raw = ev()
+    for c in channels:
+        if not np.isfinite(raw[c]).all():
+            raise KimaValueError(c, "base model returned non-finite values")
+    nuis = [n for n in cfg.recalibrate if n in getattr(base, "nuisance", ())]
+    # ---- null: Gauss-Newton on the nuisance log-scales (all data), then linearise there
+    at = {}
+    prob = None
+    for _ in range(4):
+        y0, jac = ev.linearise(nuis, at) if nuis else (ev(at), None)
+        prob = _Problem(camp, y0, jac, nuis, channels)
+        if not nuis:
+            break
+        ctx0 = _Ctx(camp, y0, base.soil_props(), ev, at)
+        f = _fit(prob, [], ctx0, np.ones(camp.n, bool))
+        step = f.x
+        at = {n: float(np.clip(at.get(n, 0.0) + step[j], -1.5, 1.5)) for j, n in enumerate(nuis)}
+        if np.max(np.abs(step)) < 0.01:
+            y0, jac = ev.linearise(nuis, at)
+            prob = _Problem(camp, y0, jac, nuis, channels)
+            break
+    ctx = _Ctx(camp, prob.y0, base.soil_props(), ev, at)
+    folds = make_folds(camp, cfg.max_folds)
+    reg = registry()
+    keys = list(cfg.candidates) if cfg.candidates is not None else list(reg)
+    cands, not_ident = [], {}
+    for k in keys:
+        cand = reg[k]()
+        why = cand.requirement(camp, base)
+        if why is None and not any(c in channels for c in cand.channels):
+            why = "acts on no measured channel"
+        if why is None:
+            cand.prepare(ctx)
+            cands.append(cand)
+        else:
+            not_ident[k] = (cand, why)
+    say(f"null model ({len(folds)} folds)")
+    n_tot = int(sum(prob.mask[c].sum() for c in channels))
+    null = _evaluate(prob, [], ctx, folds, cfg)
+    test = gap_test(prob, null.full.pred, cfg)
+    cur = null
+    selected = []
+    results = {}
+    remaining = list(cands)
+    for rnd in range(cfg.max_effects):
+        if not remaining or len(folds) < 2:
+            break
+        accepted = []
+        for cand in remaining:
+            say(f"round {rnd + 1}: {cand.key}")
+            new = _evaluate(prob, cur.cands + [cand], ctx, folds, cfg)
+            j = _judge(prob, cur, new, cand, folds, cfg, n_tot)
+            j["round"] = rnd + 1
+            j["model"] = new
+            if not results.get(cand.key, {}).get("selected"):
+                results[cand.key] = j
+            if j["accepted"]:
+                accepted.append((j["gain"], cand, j))
+        if not accepted:
+            break
+        accepted.sort(key=lambda t: -t[0])
+        _, best, jb = accepted[0]
+        jb["selected"] = True
+        results[best.key] = jb
+        selected.append(best)
+        cur = jb["model"]
+        remaining = [c for c in remaining if c is not best and not (best.family and c.family == best.family)]
+    return dict(config=cfg, base=base, camp=camp, prob=prob, ctx=ctx, raw=raw, at=at, folds=folds,
+                null=null, final=cur, selected=selected, results=results, not_identifiable=not_ident,
+                candidates=cands, gap_test=test, evaluator_calls=ev.calls, n_obs=n_tot)

@@ -1,0 +1,373 @@
+"""Least-squares fits of the seed's empirical laws (eqs. 4.19-4.21, 4.23, 5.20) and of
+the combined-slip weighting functions.
+
+Every fit is a bounded ``scipy.optimize.least_squares`` problem started from a
+data-driven guess and several pseudo-random starts (fixed seed, so results are
+reproducible); the best start wins.  Every fit reports R^2, the RMS and the
+largest absolute residual, so a caller can judge it.  MF coefficients are not
+unique (the seed's own tables show C = 0.047 with D = 19): compare curves, not
+coefficients.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..errors import KimaValueError
+from .kernels import magic_formula_array, weighting_array
+
+__all__ = ["MF_NAMES", "MFFit", "PowerLawFit", "WeightFit", "fit_mf", "fit_power_law",
+           "fit_weighting", "mf_curve", "r_squared"]
+
+#: coefficient names of eqs. (4.23)/(5.20), in kernel order
+MF_NAMES = ("D", "C", "B", "E", "Sh", "Sv", "A", "nb")
+_MODELS = {
+    # eq. (4.23): D, C, B, E, Sh, Sv free
+    "4.23": (True, True, True, True, True, True, False, False),
+    # eq. (4.23) through the origin (odd curve, as the seed's Tables 4.5/4.6)
+    "4.23-odd": (True, True, True, True, False, False, False, False),
+    # eq. (5.20): eq. (4.23) with Sh = Sv = 0 plus A (tan x)^n
+    "5.20": (True, True, True, True, False, False, True, True),
+}
+
+
+def r_squared(y, yfit):
+    """Coefficient of determination 1 - SS_res / SS_tot of ``yfit`` against ``y``."""
+    y = np.asarray(y, float)
+    ss_res = float(np.sum((y - yfit) ** 2))
+    ss_tot = float(np.sum((y - y.mean()) ** 2))
+    if ss_tot == 0.0:
+        return 1.0 if ss_res == 0.0 else 0.0
+    return 1.0 - ss_res / ss_tot
+
+
+def mf_curve(x, D, C, B, E, Sh=0.0, Sv=0.0, A=0.0, nb=1.0):
+    """Evaluate eq. (4.23) (with the eq. 5.20 term if ``A != 0``) on an array.
+
+    Parameters
+    ----------
+    x : array_like
+        Slip [-] or slip angle [rad].
+    D, C, B, E, Sh, Sv, A, nb : float
+        Coefficients, see :func:`solver.mf.kernels.magic_formula`.
+
+    Returns
+    -------
+    ndarray
+        Y(x), same shape as ``x``.
+    """
+    x = np.asarray(x, float)
+    flat = np.ascontiguousarray(x.ravel())
+    out = np.empty_like(flat)
+    magic_formula_array(flat, np.array([D, C, B, E, Sh, Sv, A, nb], float), out)
+    return out.reshape(x.shape)
+
+
+@dataclass
+class MFFit:
+    """Result of :func:`fit_mf`.
+
+    Attributes
+    ----------
+    coef : dict
+        D, C, B, E, Sh, Sv, A, nb (units of the data: Y per unit, x per unit).
+    model : str
+        ``"4.23"``, ``"4.23-odd"`` or ``"5.20"``.
+    r2, rmse, max_abs : float
+        R^2, RMS residual and largest |residual| [units of Y].
+    x_min, x_max : float
+        Fitted range of x.
+    n_starts : int
+        Starts tried; ``success`` whether the best one converged.
+    """
+
+    coef: dict
+    model: str
+    r2: float
+    rmse: float
+    max_abs: float
+    x_min: float
+    x_max: float
+    n_starts: int
+    success: bool
+    residuals: np.ndarray = field(repr=False, default=None)
+
+    def __call__(self, x):
+        """The fitted curve at ``x``."""
+        return mf_curve(x, **self.coef)
+
+    def vector(self):
+        """Coefficients as an array in :data:`MF_NAMES` order."""
+        return np.array([self.coef[k] for k in MF_NAMES], float)
+
+
+def _check_xy(x, y, name="y"):
+    x = np.asarray(x, float).ravel()
+    y = np.asarray(y, float).ravel()
+    if x.shape != y.shape:
+        raise KimaValueError(name, f"x has {x.size} points, {name} has {y.size}")
+    if x.size < 4:
+        raise KimaValueError(name, f"need at least 4 points to fit, got {x.size}")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise KimaValueError(name, "data contain NaN or inf")
+    return x, y
+
+
+def _mf_guess(x, y, model):
+    """A data-driven start: peak -> D, slope at the origin -> B C D."""
+    odd = model != "4.23"
+    if odd:
+        sv = 0.0
+        i = np.argmax(np.abs(y))
+        D = float(y[i]) if y[i] != 0 else 1.0
+    else:
+        sv = float(np.interp(0.0, np.sort(x), y[np.argsort(x)]))
+        D = float(0.5 * (y.max() - y.min())) or 1.0
+    C = 1.4
+    order = np.argsort(np.abs(x))
+    xs, ys = x[order[:max(3, x.size // 8)]], y[order[:max(3, x.size // 8)]]
+    slope = np.polyfit(xs, ys, 1)[0] if np.ptp(xs) > 0 else D / max(np.ptp(x), 1e-9)
+    if slope * D <= 0:
+        slope = D / max(0.2 * np.max(np.abs(x)), 1e-9)
+    B = abs(slope / (C * D))
+    return np.array([D, C, B, 0.0, 0.0, sv, 0.0, 1.0])
+
+
+def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999):
+    """Fit seed eq. (4.23) or (5.20) to ``y(x)`` with bounded least squares and several starts.
+
+    Parameters
+    ----------
+    x : array_like
+        Slip [-] or slip angle [rad] (eq. 5.20 takes tan x, so x must be in rad there).
+    y : array_like
+        Normalised force F/Fz [-] or moment Mz/Fz [m] (any unit: the fit is in the data's units).
+    model : str
+        ``"4.23"`` (all six coefficients), ``"4.23-odd"`` (Sh = Sv = 0) or
+        ``"5.20"`` (Sh = Sv = 0, bulldozing term A (tan x)^nb).
+    n_starts : int
+        Number of starts (the data-driven guess and ``n_starts - 1`` random ones).
+    seed : int
+        Seed of the random starts.
+    r2_stop : float
+        Stop trying further starts once a fit reaches this R^2.
+
+    Returns
+    -------
+    MFFit
+    """
+    if model not in _MODELS:
+        raise KimaValueError("model", f"must be one of {sorted(_MODELS)}, got {model!r}")
+    x, y = _check_xy(x, y)
+    free = np.array(_MODELS[model])
+    xs = float(np.max(np.abs(x))) or 1.0
+    ys = float(np.max(np.abs(y))) or 1.0
+    # internal variables: D/ys, ln C, ln(B xs), E, Sh/xs, Sv/ys, A/ys, nb
+    lo_all = np.array([-10.0, np.log(1e-2), np.log(1e-3), -1e3, -0.5, -3.0, -10.0, 0.1])
+    hi_all = np.array([10.0, np.log(20.0), np.log(1e4), 1e3, 0.5, 3.0, 10.0, 4.0])
+    fixed = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+
+    def to_coef(u):
+        v = fixed.copy()
+        v[free] = u
+        return np.array([v[0] * ys, np.exp(v[1]), np.exp(v[2]) / xs, v[3], v[4] * xs, v[5] * ys,
+                         v[6] * ys, v[7]])
+
+    def to_internal(c):
+        v = np.array([c[0] / ys, np.log(max(c[1], 1.1e-2)), np.log(max(c[2] * xs, 1.1e-3)), c[3],
+                      c[4] / xs, c[5] / ys, c[6] / ys, c[7]])
+        return np.clip(v, lo_all + 1e-9, hi_all - 1e-9)[free]
+
+    out = np.empty_like(x)
+
+    def resid(u):
+        magic_formula_array(x, to_coef(u), out)
+        return out - y
+
+    lo, hi = lo_all[free], hi_all[free]
+    rng = np.random.default_rng(seed)
+    g = _mf_guess(x, y, model)
+    starts = [to_internal(g)]
+    for _ in range(max(0, n_starts - 1)):
+        c = g.copy()
+        c[0] = g[0] * rng.uniform(0.6, 2.0)
+        c[1] = np.exp(rng.uniform(np.log(0.05), np.log(5.0)))
+        c[2] = g[2] * np.exp(rng.uniform(-2.5, 2.5))
+        c[3] = rng.uniform(-3.0, 1.0)
+        c[4] = rng.uniform(-0.1, 0.1) * xs
+        c[5] = g[5] + rng.uniform(-0.3, 0.3) * ys
+        c[6] = rng.uniform(-0.5, 0.5) * ys
+        c[7] = rng.uniform(0.4, 2.0)
+        if model == "4.23" and rng.uniform() < 0.5:
+            c[0] = -c[0] if rng.uniform() < 0.2 else c[0]
+        starts.append(to_internal(c))
+    best = None
+    tried = 0
+    for u0 in starts:
+        tried += 1
+        try:
+            sol = least_squares(resid, u0, bounds=(lo, hi), method="trf", x_scale="jac",
+                                xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=3000)
+        except (ValueError, FloatingPointError):
+            continue
+        if not np.all(np.isfinite(sol.fun)):
+            continue
+        if best is None or sol.cost < best.cost:
+            best = sol
+        if r_squared(y, y + best.fun) >= r2_stop and tried >= 2:
+            break
+    if best is None:
+        raise KimaValueError("y", "the Magic Formula fit failed from every start")
+    c = to_coef(best.x)
+    yfit = y + best.fun
+    return MFFit(coef=dict(zip(MF_NAMES, map(float, c))), model=model, r2=r_squared(y, yfit),
+                 rmse=float(np.sqrt(np.mean(best.fun ** 2))), max_abs=float(np.max(np.abs(best.fun))),
+                 x_min=float(x.min()), x_max=float(x.max()), n_starts=tried,
+                 success=bool(best.success), residuals=best.fun.copy())
+
+
+@dataclass
+class PowerLawFit:
+    """Result of :func:`fit_power_law`: F = a d^n (seed eqs. 4.19-4.21, 5.16-5.19).
+
+    Attributes
+    ----------
+    a : float
+        Coefficient [N/m^n] (SI data) or the data's units.
+    n : float
+        Exponent [-].
+    r2, rmse, max_abs : float
+        R^2, RMS and largest |residual| of F [units of F].
+    """
+
+    a: float
+    n: float
+    r2: float
+    rmse: float
+    max_abs: float
+
+    def __call__(self, d):
+        """F at penetration ``d``."""
+        return self.a * np.asarray(d, float) ** self.n
+
+    def inverse(self, F):
+        """Penetration d at force ``F``."""
+        return (np.asarray(F, float) / self.a) ** (1.0 / self.n)
+
+
+def fit_power_law(d, F):
+    """Fit F = a d^n by bounded least squares on F (start: log-log regression).
+
+    Parameters
+    ----------
+    d : array_like
+        Penetration or sinkage [m] (> 0).
+    F : array_like
+        Wheel load [N] (> 0).
+
+    Returns
+    -------
+    PowerLawFit
+    """
+    d, F = np.asarray(d, float).ravel(), np.asarray(F, float).ravel()
+    if d.shape != F.shape or d.size < 2:
+        raise KimaValueError("d", "need at least 2 (d, F) pairs of equal length")
+    if not (np.all(np.isfinite(d)) and np.all(np.isfinite(F))):
+        raise KimaValueError("d", "data contain NaN or inf")
+    if np.any(d <= 0) or np.any(F <= 0):
+        raise KimaValueError("d", "penetration and load must be > 0 for a power law")
+    n0, lna0 = np.polyfit(np.log(d), np.log(F), 1) if d.size > 1 else (1.0, np.log(F[0] / d[0]))
+    fs = float(F.max())
+
+    def resid(u):
+        return (np.exp(u[0]) * d ** u[1] - F) / fs
+
+    n0 = float(np.clip(n0, 0.11, 9.9))
+    sol = least_squares(resid, [lna0, n0], bounds=([-np.inf, 0.1], [np.inf, 10.0]), method="trf",
+                        xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    a, n = float(np.exp(sol.x[0])), float(sol.x[1])
+    r = a * d ** n - F
+    return PowerLawFit(a=a, n=n, r2=r_squared(F, F + r), rmse=float(np.sqrt(np.mean(r ** 2))),
+                       max_abs=float(np.max(np.abs(r))))
+
+
+@dataclass
+class WeightFit:
+    """Result of :func:`fit_weighting` (see :func:`solver.mf.kernels.weighting`).
+
+    Attributes
+    ----------
+    w : dict
+        wB1, wB2, wC, wS.
+    r2, rmse, max_abs : float
+        Of the combined normalised values [units of Y].
+    """
+
+    w: dict
+    r2: float
+    rmse: float
+    max_abs: float
+    n: int
+
+
+def fit_weighting(x_other, x_own, y, y0, shift=True, n_starts=6, seed=0):
+    """Fit the combined-slip weighting G so that ``y ~ y0 * G(x_other; x_own)``.
+
+    Parameters
+    ----------
+    x_other : array_like
+        The slip that reduces the force (slip angle [rad] for Fx; slip [-] for Fy, Mz).
+    x_own : array_like
+        The force's own slip.
+    y : array_like
+        Combined-slip data, normalised like the pure-slip curve (F/Fz [-] or Mz/Fz [m]).
+    y0 : array_like
+        The pure-slip curve at ``x_own`` (fitted MF values).
+    shift : bool
+        Fit the shift wS (else wS = 0, G even in ``x_other``).
+    n_starts : int
+        Number of starts.
+    seed : int
+        Seed of the random starts.
+
+    Returns
+    -------
+    WeightFit
+    """
+    xo = np.ascontiguousarray(np.asarray(x_other, float).ravel())
+    xw = np.ascontiguousarray(np.asarray(x_own, float).ravel())
+    y = np.asarray(y, float).ravel()
+    y0 = np.asarray(y0, float).ravel()
+    if not (xo.shape == xw.shape == y.shape == y0.shape):
+        raise KimaValueError("y", "x_other, x_own, y and y0 must have the same length")
+    if xo.size < 4:
+        raise KimaValueError("y", f"need at least 4 combined-slip points, got {xo.size}")
+    if not all(np.all(np.isfinite(a)) for a in (xo, xw, y, y0)):
+        raise KimaValueError("y", "data contain NaN or inf")
+    so = float(np.max(np.abs(xo))) or 1.0
+    sw = float(np.max(np.abs(xw))) or 1.0
+    g = np.empty_like(xo)
+
+    def coef(u):
+        return np.array([np.exp(u[0]) / so, u[1] / sw, u[2], u[3] * so if shift else 0.0])
+
+    def resid(u):
+        weighting_array(xo, xw, coef(u), g)
+        return y0 * g - y
+
+    lo = [np.log(1e-3), -50.0, 0.0, -0.5]
+    hi = [np.log(1e3), 50.0, 1.0, 0.5]
+    rng = np.random.default_rng(seed)
+    best = None
+    for k in range(n_starts):
+        u0 = [np.log(2.0), 0.0, 0.9, 0.0] if k == 0 else [
+            rng.uniform(np.log(0.1), np.log(30.0)), rng.uniform(-5, 5), rng.uniform(0.2, 1.0),
+            rng.uniform(-0.1, 0.1)]
+        sol = least_squares(resid, u0, bounds=(lo, hi), method="trf", x_scale="jac", max_nfev=2000)
+        if best is None or sol.cost < best.cost:
+            best = sol
+    c = coef(best.x)
+    return WeightFit(w=dict(wB1=float(c[0]), wB2=float(c[1]), wC=float(c[2]), wS=float(c[3])),
+                     r2=r_squared(y, y + best.fun), rmse=float(np.sqrt(np.mean(best.fun ** 2))),
+                     max_abs=float(np.max(np.abs(best.fun))), n=int(xo.size))

@@ -1,0 +1,451 @@
+"""KimaTire.fmu through two importers (fmpy, libcosimpy): interface, physics, state, bad input.
+
+The FMU is built once for this module (into a temporary folder).  In this
+process the host has already imported ``solver``, so the FMU steps the same
+package code; the isolated subprocess test runs the FMU's bundled copy.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi1 import FMICallException  # noqa: E402
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
+                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+from solver import ModelConfig, Soil, Tire, TireModel, steady_state  # noqa: E402
+from solver import fmu_support  # noqa: E402
+
+INPUTS = ("x", "z", "vx", "vy", "vz", "omega")
+OUTPUTS = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "slip", "slip_angle",
+           "contact_length", "theta1", "theta2", "substitute_radius", "rut_depth")
+H = 1e-3
+R = Tire.bridgestone_10_00_20().r
+
+
+@pytest.fixture(scope="module")
+def fmu(tmp_path_factory):
+    return fmu_support.build(tmp_path_factory.mktemp("fmu"))
+
+
+@pytest.fixture(scope="module")
+def unzipped(fmu, tmp_path_factory):
+    return extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp("unzipped")))
+
+
+class Host:
+    """A hand-written fmpy FMU2Slave host that records the FMU's log lines."""
+
+    def __init__(self, fmu, unzipdir, name="tire", params=None, init=True):
+        self.md = read_model_description(str(fmu))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.log = []
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+        self.f = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir, instanceName=name,
+                           modelIdentifier=self.md.coSimulation.modelIdentifier)
+        self.f.instantiate(callbacks=cb, loggingOn=True)
+        self.f.setupExperiment(startTime=0.0)
+        self.f.enterInitializationMode()
+        for k, v in (params or {}).items():
+            self.set(k, v)
+        self.t = 0.0
+        self.vin = [self.vr[n] for n in INPUTS]
+        self.vout = [self.vr[n] for n in OUTPUTS]
+        if init:
+            self.f.exitInitializationMode()
+
+    def _logger(self, env, name, status, category, message):
+        self.log.append((status, message.decode()))
+
+    def set(self, name, value):
+        kind = self.types[name]
+        setter = {"Real": self.f.setReal, "Integer": self.f.setInteger,
+                  "Boolean": self.f.setBoolean, "String": self.f.setString}[kind]
+        setter([self.vr[name]], [value])
+
+    def step(self, inputs, h=H):
+        self.f.setReal(self.vin, list(inputs))
+        self.f.doStep(self.t, h)
+        self.t += h
+        return self.f.getReal(self.vout)
+
+    def free(self):
+        self.f.terminate()
+        self.f.freeInstance()
+
+
+def drop_and_roll(n=600):
+    """Inputs (x, z, vx, vy, vz, omega) of a wheel dropped into the soil, then driven and steered."""
+    rows = []
+    for k in range(n):
+        t = k * H
+        vz = -0.05 if t < 0.3 else 0.0
+        z = R + 0.005 + vz * min(t, 0.3) if t < 0.3 else R + 0.005 - 0.015
+        vx = 0.0 if t < 0.2 else min(1.0, 5.0 * (t - 0.2))
+        omega = vx / (R * 0.8)              # slip 0.2 once rolling
+        vy = 0.0 if t < 0.4 else 0.1 * vx   # then a slip angle
+        x = 0.0 if t < 0.2 else 2.5 * (t - 0.2) ** 2
+        rows.append((x, z, vx, vy, vz, omega))
+    return rows
+
+
+def run_fmpy(fmu, unzipdir, rows, params=None, name="tire"):
+    host = Host(fmu, unzipdir, name=name, params=params)
+    out = np.array([host.step(r) for r in rows])
+    host.free()
+    return out
+
+
+def run_direct(rows, mode="deformable"):
+    """The same input through solver.kima.TireModel directly (reference for the wrapper)."""
+    m = TireModel(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam(), ModelConfig(mode=mode))
+    return np.array([m.step(*r, H) and m.outputs[:15].copy() for r in rows])
+
+
+# --------------------------------------------------------------------------- interface
+
+
+def test_validate_no_problems(fmu):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(fmu)) == []
+
+
+def test_model_description_variables(fmu):
+    md = read_model_description(str(fmu))
+    by = {v.name: v for v in md.modelVariables}
+    for n in INPUTS:
+        assert by[n].causality == "input"
+    for n in OUTPUTS + ("flags",):
+        assert by[n].causality == "output" and by[n].initial == "exact"
+    for n in ("r", "b", "Kt", "Dt", "kc", "kphi", "n", "c", "phi", "Kx", "Ky", "cs", "kr", "c1",
+              "c2", "ku", "inflation_pressure", "mf_table", "mode", "soil_damping"):
+        assert by[n].causality == "parameter"
+    assert by["mode"].type == "Integer" and by["soil_damping"].type == "Boolean"
+    assert by["mf_table"].type == "String"
+    soil = Soil.upland_sandy_loam()
+    assert float(by["kphi"].start) == soil.kphi and float(by["phi"].start) == soil.phi
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+
+
+def test_fmpy_simulate_runs(fmu):
+    from fmpy import simulate_fmu
+
+    t = np.arange(0.0, 0.2 + H / 2, H)
+    sig = np.zeros(t.size, dtype=[("time", float), ("z", float), ("vz", float)])
+    sig["time"], sig["z"] = t, np.where(t < 0.1, 1.0, R - 0.02)
+    res = simulate_fmu(str(fmu), stop_time=0.2, step_size=H, output_interval=H, input=sig,
+                       output=["Fz", "sinkage", "flags"])
+    lifted, down = res["time"] < 0.099, res["time"] > 0.15
+    assert np.all(res["Fz"][lifted] == 0.0) and np.all(res["flags"][lifted] & 4)
+    assert np.all(res["Fz"][down] > 1e3)
+
+
+def test_handwritten_loop_matches_direct_model(fmu, unzipped):
+    rows = drop_and_roll()
+    got = run_fmpy(fmu, unzipped, rows)
+    ref = run_direct(rows)
+    assert np.abs(got[:, 2]).max() > 1e3             # the wheel was really in the soil
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
+def test_rigid_mode_matches_direct_model(fmu, unzipped):
+    rows = drop_and_roll(300)
+    got = run_fmpy(fmu, unzipped, rows, params={"mode": 0})
+    ref = run_direct(rows, mode="rigid")
+    assert np.all(got[:, 7] == 0.0)                  # rigid: no deflection
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
+def test_libcosimpy_agrees_with_fmpy(fmu, unzipped):
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimEnums import CosimVariableType  # noqa: F401
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.ERROR)
+    rows = drop_and_roll(400)
+    ref = run_fmpy(fmu, unzipped, rows)
+    ex = CosimExecution.from_step_size(step_size=int(round(H * 1e9)))
+    idx = ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmu), instance_name="tire"))
+    vr = {v.name.decode() if isinstance(v.name, bytes) else v.name: v.reference
+          for v in ex.slave_variables(idx)}
+    man = CosimManipulator.create_override()
+    obs = CosimObserver.create_last_value()
+    ex.add_manipulator(man)
+    ex.add_observer(obs)
+    vin, vout = [vr[n] for n in INPUTS], [vr[n] for n in OUTPUTS]
+    got = []
+    for r in rows:
+        man.slave_real_values(idx, vin, list(r))
+        assert ex.step(1)
+        got.append(obs.last_real_values(idx, vout))
+    got = np.array(got)
+    assert np.abs(ref[:, 2]).max() > 1e3
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+
+
+ISOLATED = textwrap.dedent("""
+    import json, sys, time
+    repo = sys.argv[2]
+    sys.path[:] = [p for p in sys.path if p and not p.startswith(repo)]
+    try:
+        import solver
+        raise SystemExit("the repository is importable")
+    except ImportError:
+        pass
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    fmu = sys.argv[1]
+    md = read_model_description(fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu), instanceName="iso",
+                  modelIdentifier=md.coSimulation.modelIdentifier)
+    f.instantiate(); f.setupExperiment(startTime=0.0); f.enterInitializationMode()
+    f.setString([vr["cache_dir"]], [sys.argv[3]])
+    f.exitInitializationMode()
+    vin = [vr[n] for n in ("x", "z", "vx", "vy", "vz", "omega")]
+    out = []
+    for k in range(200):
+        f.setReal(vin, [0.0, 0.531 - 0.03 * k / 200, 0.0, 0.0, -0.15, 0.0])
+        f.doStep(k * 1e-3, 1e-3)
+        out.append(f.getReal([vr["Fz"], vr["sinkage"]]))
+    f.terminate(); f.freeInstance()
+    print(json.dumps({"out": out, "solver": sys.modules["solver"].__file__}))
+""")
+
+
+def test_isolated_subprocess_without_repository(fmu, tmp_path):
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    shutil.copy(fmu, alone / "KimaTire.fmu")
+    (alone / "run.py").write_text(ISOLATED)
+    cache = tmp_path / "cache"
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
+    repo = str(Path(fmu_support.__file__).resolve().parents[1])
+    res = subprocess.run([sys.executable, "run.py", str(alone / "KimaTire.fmu"), repo, str(cache)],
+                         cwd=alone, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    data = json.loads(res.stdout.strip().splitlines()[-1])
+    assert str(cache) in data["solver"]              # the FMU's own copy of the package ran
+    assert not data["solver"].startswith(repo)
+    rows = [(0.0, 0.531 - 0.03 * k / 200, 0.0, 0.0, -0.15, 0.0) for k in range(200)]
+    m = TireModel(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam())
+    ref = [[m.step(*r, H)["Fz"], m.outputs[6]] for r in rows]
+    np.testing.assert_allclose(np.array(data["out"]), np.array(ref), rtol=1e-12, atol=1e-9)
+    assert any((cache / "numba").rglob("*.nbi"))     # the numba cache went to the cache folder
+
+
+# --------------------------------------------------------------------------- physics
+
+
+def _settle(host, load, vx=0.0, slip=0.0, seconds=3.0, gain=0.2):
+    """Lower the wheel with vz = -gain (load - Fz) / load until Fz = load (monotone, no overshoot)."""
+    z, x, out = R, 0.0, None
+    omega = vx / (R * (1.0 - slip)) if vx else 0.0
+    fz = 0.0
+    for _ in range(int(seconds / H)):
+        vz = -gain * (load - fz) / load
+        out = host.step((x, z, vx, 0.0, vz, omega))
+        fz = out[2]
+        z += vz * H
+        x += vx * H
+    return dict(zip(OUTPUTS, out))
+
+
+@pytest.mark.parametrize("mode,name", [(0, "rigid"), (1, "deformable")])
+def test_settled_wheel_reaches_steady_state_sinkage(fmu, unzipped, mode, name):
+    host = Host(fmu, unzipped, params={"mode": mode})
+    got = _settle(host, 30e3)
+    host.free()
+    ref = steady_state(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam(), load=30e3, slip=0.0,
+                       speed=0.0, mode=name)
+    assert got["Fz"] == pytest.approx(30e3, rel=1e-3)
+    assert got["sinkage"] == pytest.approx(ref.sinkage, rel=0.01)
+    assert got["deflection"] == pytest.approx(ref.deflection, rel=0.01, abs=1e-9)
+
+
+def test_rolling_at_constant_slip_reaches_steady_fx(fmu, unzipped):
+    host = Host(fmu, unzipped, params={"mode": 1})
+    got = _settle(host, 30e3, vx=1.0, slip=0.2, seconds=4.0)
+    host.free()
+    ref = steady_state(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam(), load=30e3, slip=0.2,
+                       speed=1.0, mode="deformable")
+    assert got["slip"] == pytest.approx(0.2, abs=1e-9)
+    assert ref.Fx > 1e3
+    assert got["Fx"] == pytest.approx(ref.Fx, rel=0.01)
+
+
+def test_lifted_wheel_gives_zero_forces(fmu, unzipped):
+    host = Host(fmu, unzipped)
+    out = host.step((0.0, R + 0.01, 1.0, 0.2, -0.1, 3.0))
+    flags = host.f.getInteger([host.vr["flags"]])[0]
+    host.free()
+    assert out[:6] == [0.0] * 6 and flags & 4
+
+
+# --------------------------------------------------------------------------- state, instances
+
+
+def _roll_rows(n, x0=0.0):
+    return [(x0 + k * H, R - 0.03 + 0.005 * np.sin(k / 20), 1.0, 0.05, 0.1 * np.cos(k / 20),
+             1.0 / (0.8 * R)) for k in range(n)]
+
+
+def test_rewind_restores_whole_internal_state(fmu, unzipped):
+    host = Host(fmu, unzipped)
+    for r in _roll_rows(150):
+        host.step(r)
+    state = host.f.getFMUstate()
+    blob = host.f.serializeFMUstate(state)
+    rows = _roll_rows(100, x0=-0.1)                  # back over the rut just made
+    t0 = host.t
+    first = np.array([host.step(r) for r in rows])
+    again = np.array([host.step(r) for r in rows])   # no restore: a deeper rut, another carcass state
+    assert np.abs(again - first).max() > 1.0         # the test can tell states apart
+    host.f.setFMUstate(state)
+    host.t = t0
+    second = np.array([host.step(r) for r in rows])
+    host.f.setFMUstate(host.f.deSerializeFMUstate(blob))
+    host.t = t0
+    third = np.array([host.step(r) for r in rows])
+    host.f.freeFMUstate(state)
+    host.free()
+    np.testing.assert_array_equal(second, first)
+    np.testing.assert_array_equal(third, first)
+
+
+def test_four_instances_are_independent(fmu, unzipped):
+    params = [{"mode": 1}, {"mode": 0}, {"mode": 1, "kphi": 2.0e6}, {"mode": 1}]
+    shifts = [0.0, 0.01, -0.005, 0.02]
+    rows = [[(x, z + s, vx, vy, vz, om) for (x, z, vx, vy, vz, om) in _roll_rows(200)]
+            for s in shifts]
+    alone = [run_fmpy(fmu, unzipped, rows[i], params[i], name=f"solo{i}") for i in range(4)]
+    hosts = [Host(fmu, unzipped, name=f"tire{i}", params=params[i]) for i in range(4)]
+    together = [[] for _ in range(4)]
+    for k in range(200):
+        for i in (3, 1, 0, 2):
+            together[i].append(hosts[i].step(rows[i][k]))
+    for h in hosts:
+        h.free()
+    for i in range(4):
+        np.testing.assert_array_equal(np.array(together[i]), alone[i])
+    assert np.abs(alone[0] - alone[3]).max() > 1.0   # different inputs gave different outputs
+
+
+def _rss_mb():
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+@pytest.mark.skipif(not Path("/proc/self/statm").exists(), reason="needs /proc")
+def test_instantiate_free_cycles_do_not_leak(fmu, unzipped):
+    def cycle():
+        h = Host(fmu, unzipped, name="cycle")
+        for r in _roll_rows(5):
+            h.step(r)
+        h.free()
+
+    for _ in range(10):
+        cycle()
+    before = _rss_mb()
+    for _ in range(100):
+        cycle()
+    assert _rss_mb() - before < 10.0
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize("name,value", [("z", float("nan")), ("vx", float("inf")),
+                                        ("omega", float("-inf"))])
+def test_non_finite_input_is_refused_and_host_survives(fmu, unzipped, name, value):
+    host = Host(fmu, unzipped)
+    rows = _roll_rows(20)
+    before = [host.step(r) for r in rows[:10]]
+    bad = list(rows[10])
+    bad[INPUTS.index(name)] = value
+    host.f.setReal(host.vin, bad)
+    with pytest.raises(FMICallException) as err:
+        host.f.doStep(host.t, H)
+    assert err.value.status == 2                      # fmi2Discard (pythonfmu 0.7, see docs/fmu.md)
+    assert any(s == 3 and f"'{name}'" in m for s, m in host.log)
+    assert host.f.getReal(host.vout) == before[-1]    # outputs unchanged
+    after = host.step(rows[10])                       # the instance goes on
+    host.free()
+    m = TireModel(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam())
+    for r in rows[:11]:
+        m.step(*r, H)
+    np.testing.assert_allclose(after, m.outputs[:15], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name,value", [("r", -0.5), ("phi", 2.0), ("n", 0.0), ("kr", 1.5),
+                                        ("rim_radius", 0.6), ("mode", 7)])
+def test_impossible_parameter_fails_initialisation(fmu, unzipped, name, value):
+    host = Host(fmu, unzipped, params={name: value}, init=False)
+    with pytest.raises(FMICallException):
+        host.f.exitInitializationMode()
+    assert any(s == 3 and f"{name}:" in m for s, m in host.log), host.log
+    with pytest.raises(FMICallException):             # and it refuses to step
+        host.step((0.0, 0.5, 0.0, 0.0, 0.0, 0.0))
+    host.f.freeInstance()
+
+
+def test_missing_table_fails_initialisation(fmu, unzipped, tmp_path):
+    missing = str(tmp_path / "no_such_table.csv")
+    for mode in (2, 1):
+        host = Host(fmu, unzipped, params={"mode": mode, "mf_table": missing}, init=False)
+        with pytest.raises(FMICallException):
+            host.f.exitInitializationMode()
+        assert any(s == 3 and "mf_table" in m and "no_such_table.csv" in m for s, m in host.log)
+        host.f.freeInstance()
+
+
+def _mf_available():
+    try:
+        from solver.mf import MFContact, load_table  # noqa: F401
+    except ImportError:
+        return False
+    return fmu_support.DEFAULT_MF_TABLE in os.listdir(Path(fmu_support.__file__).parent / "data")
+
+
+def test_mf_mode(fmu, unzipped):
+    if not _mf_available():
+        host = Host(fmu, unzipped, params={"mode": 2}, init=False)
+        with pytest.raises(FMICallException):
+            host.f.exitInitializationMode()
+        assert any(s == 3 and ("mode" in m or "mf_table" in m) for s, m in host.log), host.log
+        host.f.freeInstance()
+        return
+    from solver.mf import MFContact, load_table
+
+    rows = drop_and_roll(300)
+    got = run_fmpy(fmu, unzipped, rows, params={"mode": 2})
+    tire = Tire.bridgestone_10_00_20()
+    mf = MFContact(load_table(fmu_support.resolve_table("")), tire.inflation_pressure)
+    kin = TireModel(tire, Soil.upland_sandy_loam(), ModelConfig(mode="rigid"))
+    for (x, z, vx, vy, vz, om), o in zip(rows, got):
+        slip, alpha, _ = kin.kinematics(vx, vy, om)
+        d = R - (z + vz * H)
+        if d <= 0:
+            assert o[:6].tolist() == [0.0] * 6
+            continue
+        fx, fy, fz, mz, sink, _ = mf.contact(d, slip, alpha)
+        np.testing.assert_allclose([o[0], o[1], o[2], o[4], o[6]], [fx, fy, fz, mz, sink],
+                                   rtol=1e-12, atol=1e-9)

@@ -352,7 +352,7 @@ class ModelConfig:
 
     mode: str = "deformable"
     soil_damping: bool = True
-    n_quad: int = 16
+    n_quad: int = 8
     braking: str = "seed"
     v_eps: float = 0.02
     h_max: float = 1e-3

@@ -112,7 +112,11 @@ def run_fmpy(fmu, unzipdir, rows, params=None, name="tire"):
 def run_direct(rows, mode="deformable"):
     """The same input through solver.kima.TireModel directly (reference for the wrapper)."""
     m = TireModel(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam(), ModelConfig(mode=mode))
-    return np.array([m.step(*r, H) and m.outputs[:15].copy() for r in rows])
+    out = []
+    for r in rows:
+        m.step(*r, H)
+        out.append(m.outputs[:15].copy())
+    return np.array(out)
 
 
 # --------------------------------------------------------------------------- interface
@@ -145,11 +149,12 @@ def test_fmpy_simulate_runs(fmu):
     from fmpy import simulate_fmu
 
     t = np.arange(0.0, 0.2 + H / 2, H)
-    sig = np.zeros(t.size, dtype=[("time", float), ("z", float), ("vz", float)])
+    sig = np.zeros(t.size, dtype=[("time", float)] + [(n, float) for n in INPUTS])
     sig["time"], sig["z"] = t, np.where(t < 0.1, 1.0, R - 0.02)
     res = simulate_fmu(str(fmu), stop_time=0.2, step_size=H, output_interval=H, input=sig,
                        output=["Fz", "sinkage", "flags"])
-    lifted, down = res["time"] < 0.099, res["time"] > 0.15
+    # outputs at t = 0 are the start values; later ones refer to the end of each step
+    lifted, down = (res["time"] > 0) & (res["time"] < 0.099), res["time"] > 0.15
     assert np.all(res["Fz"][lifted] == 0.0) and np.all(res["flags"][lifted] & 4)
     assert np.all(res["Fz"][down] > 1e3)
 

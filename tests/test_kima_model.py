@@ -58,8 +58,8 @@ def test_quadrature_converges():
     ref = vals[-1]
     errs = [np.max(np.abs(v - ref) / np.abs(ref)) for v in vals[:-1]]
     assert errs[0] > errs[2]
-    assert errs[2] < 5e-3   # the default (16) within 0.5 % of 64 points
-    assert errs[3] < 1e-3
+    assert errs[1] < 1e-4   # the default (8 per region) within 0.01 % of 64 points
+    assert errs[3] < errs[1]
 
 
 def _seed_pure_longitudinal(z, slip, soil, tire):

@@ -35,7 +35,8 @@ from .data import Campaign
 from .diagnose import GapConfig, diagnose
 from .report import verdict_of
 
-__all__ = ["EFFECTS", "design", "synthetic_campaign", "run_benchmark", "scenarios", "score"]
+__all__ = ["EFFECTS", "design", "synthetic_campaign", "run_benchmark", "scenarios", "score", "make_base",
+           "format_summary", "summarise"]
 
 EFFECTS = ("lateral_bulldozing", "tread_lugs", "slip_sinkage", "multi_pass", "soil_damping")
 PRIMARY = {"lateral_bulldozing": "Fy_N", "tread_lugs": "Fx_N", "slip_sinkage": "sinkage_m",

@@ -268,8 +268,9 @@ def _rss_full(prob, pred, chans):
 
 # ------------------------------------------------------------------ evaluation of a model
 class _Evaluated:
-    def __init__(self, cands, full, folds_pred, folds_sse):
+    def __init__(self, cands, full, folds_pred, folds_sse, ctx=None):
         self.cands = cands
+        self.ctx = ctx
         self.full = full
         self.folds_pred = folds_pred
         self.folds_sse = folds_sse
@@ -282,12 +283,24 @@ def _evaluate(prob, cands, ctx, folds, cfg):
         f = _fit(prob, cands, ctx, ~test, cfg.n_starts)
         fp.append(f.pred)
         fs.append(_sse(prob, f.pred, test, prob.channels))
-    return _Evaluated(list(cands), full, fp, fs)
+    return _Evaluated(list(cands), full, fp, fs, ctx)
+
+
+def _active_channels(prob, model, cand, rel=0.2):
+    """Channels of ``cand`` on which its full-data fitted correction is material."""
+    chans = [c for c in cand.channels if c in prob.channels]
+    k = sum(len(c.params) for c in model.cands[:-1])
+    d = cand.delta(model.full.x[k:k + len(cand.params)], model.ctx)
+    size = {c: float(np.sqrt(np.mean((d[c] / prob.scale[c])[prob.mask[c]] ** 2))) if c in d else 0.0 for c in chans}
+    top = max(size.values(), default=0.0)
+    if top <= 0.0:
+        return chans
+    return [c for c in chans if size[c] >= rel * top]
 
 
 def _judge(prob, cur, new, cand, folds, cfg, n_tot):
     """Acceptance statistics of ``new`` (= cur + cand) against ``cur``."""
-    chans = [c for c in cand.channels if c in prob.channels]
+    chans = _active_channels(prob, new, cand)
     d, informative = [], []
     for j, (_, test) in enumerate(folds):
         e0 = _pooled([cur.folds_sse[j]], chans)

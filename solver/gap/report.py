@@ -48,7 +48,7 @@ def verdict_of(an):
              significant_channels=list(test["significant_channels"]),
              heldout_nrmse_before=before, heldout_nrmse_after=after, note="")
     if sel:
-        chans = sorted({c for s in sel for c in s.channels if c in prob.channels})
+        chans = sorted({c for s in sel for c in an["results"][s.key]["channels"]})
         e0, e1 = _pooled(an["null"].folds_sse, chans), _pooled(an["final"].folds_sse, chans)
         v.update(status="explained", effect=sel[0].name, form=sel[0].form or None,
                  effects=[s.name for s in sel], forms=[s.form or None for s in sel],

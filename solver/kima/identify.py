@@ -147,12 +147,18 @@ class IdentifyConfig:
         Travel speed [m/s] of the rolling model points.
     sinkage_speed : float
         Speed [m/s] of the sinkage points (0: standing wheel, static contact).
-    w_sinkage, w_fx, w_fy, w_mz : float
+    w_sinkage, w_fx, w_fy, w_mz, w_order : float
         Group weights.  Each group's blocks share its weight equally and each
         block's points share the block's weight equally; sinkage residuals are
         relative (model/seed - 1), force residuals absolute in Fx/Fz, Fy/Fz [-],
         Mz/Fz residuals in the seed's unit after scaling the seed curve to the
-        model's value at the largest slip angle (shape only).
+        model's value at the largest slip angle (shape only).  ``w_order``
+        weighs a one-sided (hinge) penalty that makes the rolling sinkage grow
+        with slip from braking to driving, the seed's finding of ch. 4.3.3
+        (Fig. 4.11); a decrease of 0.2 % of the sinkage between neighbouring
+        slips gives a residual of 1 before weighting, an increase gives 0.
+    order_loads : tuple of float
+        Wheel loads [N] of the sinkage-order points (at ``slips``).
     bounds : dict
         Lower/upper bounds per fitted parameter.
     starts : tuple of tuple
@@ -171,6 +177,8 @@ class IdentifyConfig:
     w_fx: float = 1.0
     w_fy: float = 1.0
     w_mz: float = 0.0
+    w_order: float = 1.0
+    order_loads: tuple = (20e3, 30e3)
     bounds: dict = field(default_factory=lambda: {"kr": (0.0, 1.0), "c1": (0.0, 0.9),
                                                   "c2": (-0.9, 0.9)})
     starts: tuple = ((0.3, 0.2, 0.2), (0.5, 0.3, 0.3), (0.9, 0.2, 0.4), (0.05, 0.6, 0.0),
@@ -178,11 +186,11 @@ class IdentifyConfig:
     model_config: ModelConfig = field(default_factory=ModelConfig)
 
     def __post_init__(self):
-        for name in ("w_sinkage", "w_fx", "w_fy", "w_mz"):
+        for name in ("w_sinkage", "w_fx", "w_fy", "w_mz", "w_order"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise KimaValueError(name, f"must be finite and >= 0, got {v}")
-        if self.w_sinkage + self.w_fx + self.w_fy + self.w_mz <= 0.0:
+        if self.w_sinkage + self.w_fx + self.w_fy + self.w_mz + self.w_order <= 0.0:
             raise KimaValueError("w_sinkage", "at least one weight must be > 0")
         for name in ("speed", "sinkage_speed"):
             v = getattr(self, name)
@@ -215,7 +223,8 @@ def seed_targets(config=None, data_dir=None):
     -------
     list of SeedTarget
         Sinkage blocks (rigid total, deformable total, deformable soil), then
-        fx, fy, mz blocks per mode and load.
+        fx, fy, mz blocks per mode and load, then the sinkage-order blocks
+        (name ``"order"``, y = 0: a qualitative target, see :class:`IdentifyConfig`).
     """
     config = config or IdentifyConfig()
     data_dir = Path(data_dir) if data_dir else DATA_DIR
@@ -263,6 +272,11 @@ def seed_targets(config=None, data_dir=None):
                 name = "mz" if q == "fz" else q
                 out.append(SeedTarget(name, mode, table, np.full(x.shape, float(load)), s, a, x,
                                       magic_formula(x, *c), f"T{table} {name} {mode} {load / 1e3:g} kN"))
+    for mode in ("rigid", "deformable"):
+        for load in config.order_loads:
+            out.append(SeedTarget("order", mode, "fig. 4.11", np.full(slips.shape, float(load)), slips,
+                                  np.zeros_like(slips), slips, np.zeros_like(slips),
+                                  f"F4.11 sinkage order {mode} {load / 1e3:g} kN"))
     return out
 
 
@@ -309,7 +323,7 @@ def model_values(tire, soil, targets, config=None):
             k0 += t.x.size
             if t.name == "sinkage_total":
                 res[j] = r.sinkage[sl] + r.deflection[sl]
-            elif t.name == "sinkage_soil":
+            elif t.name in ("sinkage_soil", "order"):
                 res[j] = r.sinkage[sl].copy()
             elif t.name == "fx":
                 res[j] = r.Fx[sl] / fz[sl]
@@ -333,7 +347,8 @@ def block_residuals(targets, values, config=None):
         Weighted residuals per block (empty for zero weight).
     """
     config = config or IdentifyConfig()
-    weights = {"sinkage": config.w_sinkage, "fx": config.w_fx, "fy": config.w_fy, "mz": config.w_mz}
+    weights = {"sinkage": config.w_sinkage, "fx": config.w_fx, "fy": config.w_fy, "mz": config.w_mz,
+               "order": config.w_order}
     nblocks = {}
     for t in targets:
         nblocks[_group(t.name)] = nblocks.get(_group(t.name), 0) + 1
@@ -346,13 +361,16 @@ def block_residuals(targets, values, config=None):
             continue
         if g == "sinkage":
             e = v / t.y - 1.0
+        elif g == "order":
+            dz = np.diff(v) / np.mean(v)
+            e = np.maximum(0.0, -dz) / 0.002  # one-sided: sinkage must grow with slip
         elif g == "mz":
             scale = v[-1] / t.y[-1] if t.y[-1] != 0 else 1.0
             e = (v - scale * t.y) / max(abs(v[-1]), 1e-9)
         else:
             e = v - t.y
         e = np.where(np.isfinite(e), e, 10.0)  # a failed point is a large, finite residual
-        out.append(math.sqrt(w / nblocks[g] / t.x.size) * e)
+        out.append(math.sqrt(w / nblocks[g] / e.size) * e)
     return out
 
 
@@ -420,6 +438,13 @@ class IdentifyResult:
 def _block_table(targets, v0, v1):
     rows = []
     for t, a, b in zip(targets, v0, v1):
+        if t.name == "order":
+            rows.append({"label": t.label, "name": t.name, "mode": t.mode, "table": t.table,
+                         "unit": "largest sinkage decrease between neighbouring slips [m]",
+                         "rms_default": float(max(0.0, -np.diff(a).min())),
+                         "rms_identified": float(max(0.0, -np.diff(b).min())),
+                         "max_abs_identified": float(max(0.0, -np.diff(b).min()))})
+            continue
         if t.name.startswith("sinkage"):
             e0, e1 = a / t.y - 1.0, b / t.y - 1.0
             unit = "relative"
@@ -517,7 +542,8 @@ def write_preset(result, path=None):
     d["source"] = ("kima model identify: seed Table 4.2 soil with kr, c1, c2 fitted by least squares "
                    "to seed Tables 4.3-4.6 (rebuilt from their power-law and MF fits), tire Table 4.1, "
                    "700 kPa")
-    d["notes"] = (f"weights sinkage={c.w_sinkage:g} fx={c.w_fx:g} fy={c.w_fy:g} mz={c.w_mz:g}; "
+    d["notes"] = (f"weights sinkage={c.w_sinkage:g} fx={c.w_fx:g} fy={c.w_fy:g} mz={c.w_mz:g} "
+                  f"sinkage-slip order={c.w_order:g}; "
                   f"cost {result.cost:.6g} (Table 4.2 defaults kr/c1/c2: {result.cost_default:.6g}); "
                   f"speed {c.speed:g} m/s, sinkage speed {c.sinkage_speed:g} m/s, "
                   f"n_quad {c.model_config.n_quad}, braking {c.model_config.braking}; "

@@ -41,8 +41,8 @@ OUTPUT_NAMES = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "sl
                 "slip_angle", "contact_length", "theta1", "theta2", "R", "rut_depth", "flags")
 
 # ---- dynamic state indices -------------------------------------------------
-S_DELTA, S_TIME = 0, 1
-NS = 2
+S_DELTA, S_TIME, S_KSOIL = 0, 1, 2
+NS = 3
 
 #: flag bits
 F_SOIL_CLAMP = 1.0      # soil sinkage reached R (theta1 = 90 deg): clamped
@@ -92,22 +92,23 @@ def _mem_store(mem_tag, mem_z, j, zval):
         mem_z[slot] = zval
 
 
-@njit("float64(float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64, float64)")
-def _sigma_static(k, n, ku, R, z, theta, x0, mem_tag, mem_z, dx, sdir):
-    """Static radial stress [Pa] at contact angle ``theta`` [rad] (front law).
+@njit("float64(float64, float64, float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64)")
+def _sigma_static(k, n, ku, R, z, cosf, sinf, x0, sdir, mem_tag, mem_z, dx):
+    """Static radial stress [Pa] at a contact angle given by its cosine and sine.
 
     Virgin soil: eq. (4.1) sigma = (kc/b + kphi) (R (cos theta - cos theta1))^n.
     Soil compacted earlier to z_A deeper than the wheel surface here:
     Wong's unloading/reloading line, eq. (2.14) p = k z_A^n - k_u (z_A - z).
     """
-    zw = z - R * (1.0 - math.cos(theta))
+    zw = z - R * (1.0 - cosf)
     if zw <= 0.0:
         return 0.0
-    za = mem_lookup(mem_tag, mem_z, x0 + sdir * R * math.sin(theta), dx)
-    if zw < za:
-        s = k * za ** n - ku * (za - zw)  # eq. (2.14) reloading
-        return s if s > 0.0 else 0.0
-    return k * zw ** n  # eq. (4.1)
+    if mem_tag.shape[0] > 0:
+        za = mem_lookup(mem_tag, mem_z, x0 + sdir * R * sinf, dx)
+        if zw < za:
+            s = k * math.exp(n * math.log(za)) - ku * (za - zw)  # eq. (2.14) reloading
+            return s if s > 0.0 else 0.0
+    return k * math.exp(n * math.log(zw))  # eq. (4.1)
 
 
 @njit("float64(float64, float64)")
@@ -213,6 +214,7 @@ def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, m
     imz = 0.0
     irc = 0.0
     nq = gx.shape[0]
+    hasmem = mem_tag.shape[0] > 0
     for region in range(2):
         if region == 0:
             lo, hi = thm, th1
@@ -225,15 +227,16 @@ def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, m
         for q in range(nq):
             th = mid + half * gx[q]
             w = gw[q] * half
-            if region == 0:
-                sig = _sigma_static(k, n, ku, R, z, th, x0, mem_tag, mem_z, dx, sdir)  # eq. (4.1)
-            else:
-                thf = th1 - (th1 - thm) * (th - th2) / (thm - th2)  # eq. (2.24)
-                sig = _sigma_static(k, n, ku, R, z, thf, x0, mem_tag, mem_z, dx, sdir)  # eq. (4.2)
-            if sig <= 0.0:
-                continue
             cth = math.cos(th)
             sth = math.sin(th)
+            if region == 0:
+                sig = _sigma_static(k, n, ku, R, z, cth, sth, x0, sdir, mem_tag, mem_z, dx)  # eq. (4.1)
+            else:
+                thf = th1 - (th1 - thm) * (th - th2) / (thm - th2)  # eq. (2.24)
+                sinf = math.sin(thf) if hasmem else 0.0
+                sig = _sigma_static(k, n, ku, R, z, math.cos(thf), sinf, x0, sdir, mem_tag, mem_z, dx)  # eq. (4.2)
+            if sig <= 0.0:
+                continue
             if damp:
                 vr = v * sth + vdown * cth  # DESIGN.md §3.2 compressive normal rate
                 if vr > 0.0:
@@ -479,6 +482,54 @@ def _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v, sv
     return p[P_KT] * delta + p[P_DT] * ddel - fz  # eq. (4.17)
 
 
+@njit("UniTuple(float64, 2)(float64[:], float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64[:])")
+def _solve_deflection(p, gx, gw, state, delta_n, lo, d, ddot, hs, slip, tan_a, v, sv, xs, sdir,
+                      mem_tag, mem_z, out):
+    """Backward-Euler carcass deflection [m]: root of :func:`_carcass_residual` in (lo, min(d, dmax)].
+
+    Safeguarded Newton-secant started at the previous deflection: the residual
+    is increasing and nearly linear, slope K_t + D_t / h + dFz/dz (the soil
+    part kept in ``state[S_KSOIL]`` from the last step), so two or three
+    evaluations usually suffice.  ``lo`` (free relaxation) has g <= 0.
+    Returns (delta, flags); ``out`` holds the contact at the last evaluation.
+    """
+    dmax = p[P_DMAX]
+    hi = min(d, dmax)
+    hi_checked = False
+    slope = p[P_KT] + p[P_DT] / hs + state[S_KSOIL]
+    scale = p[P_KT] * max(d, 1e-6)
+    delta = delta_n if lo < delta_n < hi else 0.5 * (lo + hi)
+    dprev = delta
+    gprev = 0.0
+    for it in range(80):
+        g = _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v, sv, xs, sdir,
+                              mem_tag, mem_z, out)
+        if delta >= hi and g <= 0.0:  # the root lies beyond the rim (or at z = 0)
+            return hi, (F_DEFL_CLAMP if hi >= dmax else 0.0)
+        if abs(g) <= 1e-13 * scale or (hi - lo) < 1e-15:
+            ks = slope - p[P_KT] - p[P_DT] / hs
+            state[S_KSOIL] = ks if ks > 0.0 else 0.0
+            return delta, 0.0
+        if g > 0.0:
+            hi = delta
+            hi_checked = True
+        else:
+            lo = delta
+        if it > 0 and delta != dprev:
+            snew = (g - gprev) / (delta - dprev)
+            if snew > 0.0:
+                slope = snew
+        dprev, gprev = delta, g
+        dnew = delta - g / slope
+        if dnew >= hi:
+            dnew = hi if not hi_checked else 0.5 * (lo + hi)
+            hi_checked = True
+        elif dnew <= lo:
+            dnew = 0.5 * (lo + hi)
+        delta = dnew
+    return delta, F_NOT_CONVERGED
+
+
 @njit("void(float64[:], float64[:], float64[:], float64[:], int64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64[:])")
 def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
     """Advance the dynamic contact over a communication step ``h`` [s].
@@ -488,7 +539,8 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
     p, gx, gw : ndarray
         Parameters and quadrature.
     state : ndarray
-        Internal state (``S_DELTA`` carcass deflection [m], ``S_TIME`` [s]); updated.
+        Internal state (``S_DELTA`` carcass deflection [m], ``S_TIME`` [s],
+        ``S_KSOIL`` last soil stiffness estimate [N/m] for the Newton start); updated.
     mem_tag, mem_z : ndarray
         Rut memory (plastic sinkage along x); updated.
     x : float
@@ -521,7 +573,6 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
     v = abs(vx)
     ddot = -vz
     deformable = p[P_MODE] > 0.5
-    dmax = p[P_DMAX]
     for ks in range(1, nsub + 1):
         t = ks * hs
         xs = x + vx * t
@@ -539,49 +590,13 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
                 delta = dfree
                 contact(p, gx, gw, 0.0, delta, slip, tan_a, v, 0.0, sv, xs, sdir, mem_tag, mem_z, out)
             else:
-                lo = dfree
-                hi = d
-                if hi > dmax:
-                    hi = dmax
-                ghi = _carcass_residual(p, gx, gw, hi, delta_n, d, ddot, hs, slip, tan_a, v, sv, xs,
-                                        sdir, mem_tag, mem_z, out)
-                if ghi <= 0.0:
-                    delta = hi
-                    if hi >= dmax:
-                        flags += F_DEFL_CLAMP
-                else:
-                    glo = _carcass_residual(p, gx, gw, lo, delta_n, d, ddot, hs, slip, tan_a, v, sv,
-                                            xs, sdir, mem_tag, mem_z, out)
-                    # first guess: previous deflection, if inside the bracket
-                    delta = delta_n if lo < delta_n < hi else 0.5 * (lo + hi)
-                    side = 0
-                    scale = p[P_KT] * max(d, 1e-6)
-                    conv = False
-                    for it in range(60):
-                        g = _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v,
-                                              sv, xs, sdir, mem_tag, mem_z, out)
-                        if abs(g) <= 1e-13 * scale or (hi - lo) < 1e-15:
-                            conv = True
-                            break
-                        if g > 0.0:
-                            hi, ghi = delta, g
-                            if side == 1:
-                                glo *= 0.5
-                            side = 1
-                        else:
-                            lo, glo = delta, g
-                            if side == -1:
-                                ghi *= 0.5
-                            side = -1
-                        delta = (lo * ghi - hi * glo) / (ghi - glo)
-                        if not (lo < delta < hi):
-                            delta = 0.5 * (lo + hi)
-                    if not conv:
-                        flags += F_NOT_CONVERGED
+                delta, fl = _solve_deflection(p, gx, gw, state, delta_n, dfree, d, ddot, hs, slip,
+                                              tan_a, v, sv, xs, sdir, mem_tag, mem_z, out)
+                flags += fl
             z = d - delta
-            # final evaluation at the accepted deflection
-            zdot = ddot - (delta - delta_n) / hs
-            contact(p, gx, gw, z, delta, slip, tan_a, v, zdot, sv, xs, sdir, mem_tag, mem_z, out)
+            if out[O_DEFL] != delta:  # outputs of the last residual are not at the accepted root
+                zdot = ddot - (delta - delta_n) / hs
+                contact(p, gx, gw, z, delta, slip, tan_a, v, zdot, sv, xs, sdir, mem_tag, mem_z, out)
         state[S_DELTA] = delta
         out[O_FLAG] += flags
         if z > 0.0:

@@ -227,6 +227,8 @@ def reproduce(out_dir, show_plot=False, soil=None, tire=None, config=None):
             "identified": model_values(tire, soil_id, targets, config)}
     blocks, points = [], []
     for j, t in enumerate(targets):
+        if t.name == "order":  # qualitative target: reported under "qualitative"
+            continue
         rel = t.name.startswith("sinkage")
         errs = {}
         for name, vals in sets.items():

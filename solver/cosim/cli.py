@@ -1,0 +1,80 @@
+"""``kima run`` and ``kima demo`` (registered by :mod:`solver.cli`)."""
+
+import json
+import sys
+from pathlib import Path
+
+__all__ = ["register", "DEFAULT_SCENARIO", "demo"]
+
+_REPO = Path(__file__).resolve().parents[2]
+#: the scenario ``kima demo`` runs
+DEFAULT_SCENARIO = _REPO / "scenarios" / "single_wheel_34kN_500kPa.toml"
+
+
+def register(subparsers):
+    """Add ``run`` and ``demo`` to the ``kima`` sub-command parsers."""
+    p = subparsers.add_parser("run", help="run a co-simulation scenario (scenarios/*.toml)")
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--out", required=True, help="output folder (result.csv, summary.json, PNGs)")
+    p.add_argument("--backend", choices=("fmu", "direct"), default=None,
+                   help="tire backend (default: the scenario's, normally the FMU)")
+    p.add_argument("--fmu", default=None, help="FMU file (default: dist/KimaTire.fmu, built if missing)")
+    p.add_argument("--macro-step", type=float, default=None, help="override the macro step [s]")
+    p.add_argument("--step-study", action="store_true", help="also rerun at h/2 and h/4")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
+    d = subparsers.add_parser("demo", help="build the FMU if needed and run the default scenario")
+    d.add_argument("--out", default="demo_out", help="output folder (default: demo_out)")
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.set_defaults(func=_cmd_demo)
+
+
+def _report(summary, out):
+    print(f"scenario {summary['scenario']} ({summary['rig']}): results in {out}")
+    for name, s in summary["variants"].items():
+        st = s.get("steady")
+        line = f"  {name}: wall {s['wall_s']:.2f} s (x{s['real_time_factor']:.1f} real time)"
+        if st:
+            line += (f", steady Fx {st['Fx'] / 1e3:.2f} kN, Fz {st['Fz'] / 1e3:.2f} kN, "
+                     f"sinkage {st['sinkage'] * 1e3:.1f} mm, rut {st['rut_depth'] * 1e3:.1f} mm, "
+                     f"slip {st['slip']:.4f}")
+        print(line)
+        cmp_ = s.get("comparison")
+        if cmp_:
+            print(f"    vs seed measurement: resisting force {cmp_['resisting_force_model_N'] / 1e3:.2f} kN "
+                  f"(measured {cmp_['resisting_force_measured_N'] / 1e3:.2f} kN, "
+                  f"{cmp_['resisting_force_rel_error'] * 100:+.0f} %), rut depth "
+                  f"{cmp_['rut_depth_model_m'] * 1e3:.1f} mm (measured {cmp_['rut_depth_measured_m'] * 1e3:.1f} mm, "
+                  f"{cmp_['rut_depth_rel_error'] * 100:+.0f} %)")
+
+
+def _cmd_run(args):
+    from .scenario import run_scenario
+
+    summary = run_scenario(args.scenario, args.out, backend=args.backend, fmu=args.fmu,
+                           macro_step=args.macro_step, progress=not args.quiet, plots=not args.no_plots,
+                           step_study=args.step_study)
+    _report(summary, args.out)
+    return 0
+
+
+def demo(out="demo_out", progress=True):
+    """Build the FMU if needed and run the default scenario into ``out``; return the summary."""
+    from .backends import find_fmu
+    from .scenario import run_scenario
+
+    fmu = find_fmu(None, build=True)
+    return run_scenario(DEFAULT_SCENARIO, out, backend="fmu", fmu=fmu, progress=progress)
+
+
+def _cmd_demo(args):
+    summary = demo(args.out, progress=not args.quiet)
+    _report(summary, args.out)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from ..cli import main
+
+    sys.exit(main())

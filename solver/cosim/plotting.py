@@ -1,0 +1,231 @@
+"""PNG plots of co-simulation results (time histories and seed-style curves)."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_scenario", "plot_time_histories"]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_time_histories(results, wheel, channels, path, title="", units=None, scale=None):
+    """One subplot per channel of ``wheel``, one line per variant; returns the PNG path.
+
+    Parameters
+    ----------
+    results : dict
+        variant -> (variant tables, Result).
+    wheel : str
+        Wheel name (channel prefix) or "" for plain channel names.
+    channels : sequence of str
+    path : Path
+    units, scale : dict, optional
+        Axis label and factor per channel.
+    """
+    plt = _plt()
+    units, scale = units or {}, scale or {}
+    n = len(channels)
+    ncol = 2 if n > 3 else 1
+    nrow = math.ceil(n / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(6.2 * ncol, 2.3 * nrow), sharex=True, squeeze=False)
+    for ax, ch in zip(axes.flat, channels):
+        for name, (_, res) in results.items():
+            key = f"{wheel}.{ch}" if wheel else ch
+            ax.plot(res.t, res[key] * scale.get(ch, 1.0), lw=1.0, label=name)
+        ax.set_ylabel(units.get(ch, ch))
+        ax.grid(alpha=0.3)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    if len(results) > 1:
+        axes.flat[0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+_UNITS = {"sinkage": "sinkage [mm]", "deflection": "deflection [mm]", "rut_depth": "rut depth [mm]",
+          "Fz": "Fz [kN]", "Fx": "Fx [kN]", "Fy": "Fy [kN]", "My": "My [kN m]", "Mz": "Mz [kN m]",
+          "slip": "slip [-]", "slip_angle": "slip angle [deg]", "omega": "omega [rad/s]"}
+_SCALE = {"sinkage": 1e3, "deflection": 1e3, "rut_depth": 1e3, "Fz": 1e-3, "Fx": 1e-3, "Fy": 1e-3,
+          "My": 1e-3, "Mz": 1e-3, "slip_angle": 180 / math.pi}
+
+
+def plot_scenario(scn, results, summary, out):
+    """Write the plots of a scenario run into ``out``; return the list of PNG paths."""
+    out = Path(out)
+    paths = []
+    if scn.rig in ("single_wheel_tester", "drop_drive"):
+        chans = ["sinkage", "Fz", "Fx", "My", "slip", "rut_depth"]
+        if scn.rig == "drop_drive":
+            chans = ["sinkage", "Fz", "Fx", "Fy", "My", "Mz"]
+        paths.append(plot_time_histories(results, "wheel", chans, out / "time_histories.png",
+                                         f"{scn.name}: time histories", _UNITS, _SCALE))
+    if scn.rig == "single_wheel_tester":
+        paths.append(_plot_rolling(scn, results, summary, out / "rolling_test.png"))
+    elif scn.rig == "drop_drive":
+        paths.append(_plot_drop_detail(scn, results, out / "sinkage_phase1.png"))
+    elif scn.rig == "sweep":
+        paths.append(_plot_sweep(scn, summary, out / "sweep_curves.png"))
+        some = {k: v for k, v in list(results.items())[:1]}
+        _, res = next(iter(some.values()))
+        wheels = [w for w in _wheels(res)][:: max(1, len(_wheels(res)) // 5)]
+        plt = _plt()
+        fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
+        for w in wheels:
+            for ax, ch in zip(axes, ("Fx", "Fy", "Fz")):
+                ax.plot(res.t, res[f"{w}.{ch}"] * 1e-3, lw=0.9, label=w)
+        for ax, ch in zip(axes, ("Fx", "Fy", "Fz")):
+            ax.set_ylabel(f"{ch} [kN]")
+            ax.grid(alpha=0.3)
+        axes[0].legend(fontsize=6, ncol=3)
+        axes[-1].set_xlabel("time [s]")
+        fig.suptitle(f"{scn.name}: time histories of some sweep points", fontsize=10)
+        fig.tight_layout()
+        p = out / "time_histories.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    elif scn.rig == "excavator":
+        paths.append(_plot_excavator(scn, results, out / "excavator.png"))
+    return paths
+
+
+def _wheels(res):
+    return sorted({c.split(".")[0] for c in res.columns() if c.endswith(".Fx")})
+
+
+def _plot_rolling(scn, results, summary, path):
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+    for name, (_, res) in results.items():
+        axes[0].plot(res.t, -res["wheel.Fx"] * 1e-3, lw=1, label=f"model -Fx ({name})")
+        axes[0].plot(res.t, res["wheel.Fz"] * 1e-3, lw=1, label=f"model Fz ({name})")
+        axes[1].plot(res.t, res["wheel.sinkage"] * 1e3, lw=1, label="sinkage")
+        axes[1].plot(res.t, res["wheel.rut_depth"] * 1e3, lw=1, label="rut depth")
+    meas = summary.get("measured")
+    if meas:
+        axes[0].axhline(meas["Fx_measured"] * 1e-3, color="k", ls="--", lw=1, label="measured resisting force")
+        axes[0].axhline(meas["Fx_fe"] * 1e-3, color="grey", ls=":", lw=1, label="seed FE")
+        axes[1].axhline(meas["rut_depth_measured"] * 1e3, color="k", ls="--", lw=1, label="measured rut depth")
+    axes[0].set_ylabel("force [kN]")
+    axes[1].set_ylabel("[mm]")
+    for ax in axes:
+        ax.set_xlabel("time [s]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{scn.name}: vertical and longitudinal reacting force (cf. seed Fig. 6.34)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def _plot_drop_detail(scn, results, path):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for name, (v, res) in results.items():
+        w = res.window(0.0, v["mech"].t_drive)
+        ax.plot(res.t[w], res["wheel.sinkage"][w] * 1e3, lw=1, label=name)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("soil sinkage [mm]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"{scn.name}: drop under constant load (cf. seed Fig. 4.7)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def _plot_sweep(scn, summary, path):
+    plt = _plt()
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
+    for vname, s in summary["variants"].items():
+        pts = s["points"]
+        loads = sorted({p["load"] for p in pts})
+        for load in loads:
+            P = [p for p in pts if p["load"] == load]
+            lab = f"{vname} {load / 1e3:.0f} kN"
+            fz = np.array([p["Fz"] for p in P])
+            slip = np.array([p["slip"] for p in P])
+            alpha = np.degrees([p["slip_angle"] for p in P])
+            fx, fy, mz = (np.array([p[k] for p in P]) for k in ("Fx", "Fy", "Mz"))
+            sink = np.array([p["sinkage"] for p in P])
+            varies_alpha = np.ptp(alpha) > np.ptp(slip) * 57.3 * 0.1 and np.ptp(alpha) > 0.5
+            if varies_alpha:
+                o = np.argsort(alpha)
+                axes[0, 1].plot(alpha[o], (fy / fz)[o], "o-", ms=3, label=lab)
+                axes[1, 1].plot(alpha[o], (mz / fz)[o], "o-", ms=3, label=lab)
+                axes[0, 0].plot(alpha[o], (fx / fz)[o], "o-", ms=3, label=lab)
+                axes[1, 0].plot(alpha[o], sink[o] * 1e3, "o-", ms=3, label=lab)
+                axes[0, 0].set_xlabel("slip angle [deg]")
+                axes[1, 0].set_xlabel("slip angle [deg]")
+            else:
+                o = np.argsort(slip)
+                axes[0, 0].plot(slip[o], (fx / fz)[o], "o-", ms=3, label=lab)
+                axes[1, 0].plot(slip[o], sink[o] * 1e3, "o-", ms=3, label=lab)
+                axes[0, 1].plot(slip[o], (fy / fz)[o], "o-", ms=3, label=lab)
+                axes[1, 1].plot(slip[o], (mz / fz)[o], "o-", ms=3, label=lab)
+                for ax in axes.flat:
+                    ax.set_xlabel("slip [-]")
+    axes[0, 0].set_ylabel("Fx / Fz [-]")
+    axes[0, 1].set_ylabel("Fy / Fz [-]")
+    axes[1, 0].set_ylabel("sinkage [mm]")
+    axes[1, 1].set_ylabel("Mz / Fz [m]")
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"{scn.name}: steady values (cf. seed Figs. 4.11-4.16, 5.36, 5.43)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def _plot_excavator(scn, results, path):
+    plt = _plt()
+    fig, axes = plt.subplots(3, 2, figsize=(11, 9))
+    for name, (_, res) in results.items():
+        axes[0, 0].plot(res["X"], res["Y"], lw=1, label=name)
+        axes[0, 1].plot(res.t, res["dof.ux"], lw=1, label=f"u_x {name}")
+        axes[0, 1].plot(res.t, res["dof.yaw_rate"], lw=1, label=f"yaw rate {name}")
+        for w in ("FL", "FR", "RL", "RR"):
+            axes[1, 0].plot(res.t, res[f"{w}.Fz"] * 1e-3, lw=1, label=w)
+            axes[1, 1].plot(res.t, res[f"{w}.slip"], lw=1, label=w)
+            axes[2, 1].plot(res.t, res[f"{w}.sinkage"] * 1e3, lw=1, label=w)
+        axes[2, 0].plot(res.t, np.degrees(res["pitch"]), lw=1, label="pitch (nose down +)")
+        axes[2, 0].plot(res.t, np.degrees(res["roll"]), lw=1, label="roll (left up +)")
+        ax2 = axes[2, 0].twinx()
+        ax2.plot(res.t, res["drive_torque"] * 1e-3, "k:", lw=1)
+        ax2.set_ylabel("drive torque per wheel [kN m] (dotted)")
+    axes[0, 0].set_xlabel("X [m]")
+    axes[0, 0].set_ylabel("Y [m]")
+    axes[0, 0].axis("equal")
+    axes[0, 1].set_ylabel("[m/s], [rad/s]")
+    axes[1, 0].set_ylabel("Fz [kN]")
+    axes[1, 1].set_ylabel("slip [-]")
+    axes[2, 0].set_ylabel("angle [deg]")
+    axes[2, 1].set_ylabel("sinkage [mm]")
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    for ax in axes[1:].flat:
+        ax.set_xlabel("time [s]")
+    fig.suptitle(f"{scn.name}: drive-off and steering on soft soil", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

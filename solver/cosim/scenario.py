@@ -1,0 +1,586 @@
+"""Scenario files (``scenarios/*.toml``): load, run, write results.
+
+A scenario names a rig (``single_wheel_tester``, ``drop_drive``, ``sweep``,
+``excavator``), the tire, soil and model options, the master options and,
+optionally, a list of variants (each a partial override of those tables).
+``run_scenario`` runs every variant and writes ``result.csv``,
+``summary.json`` and PNG plots.  The schema is in ``docs/cosim.md`` §3.
+
+>>> kt_at_pressure(1050e3, 700e3, 34e3)
+1050000.0
+>>> round(kt_at_pressure(1050e3, 500e3, 34e3) / 1e3)    # FE power laws, seed Table 5.10
+771
+"""
+
+import copy
+import csv
+import json
+import math
+import tomllib
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import KimaFileError, KimaValueError
+from ..model import _SOIL_UNIT_KEYS, _TIRE_UNIT_KEYS, ModelConfig, Soil, Tire, check_finite
+from .backends import DirectTire, FMUTire, fmu_parameters
+from .master import MasterConfig, run, step_size_study
+from .mechanics import DropDriveTest, Excavator, ExcavatorParams, SingleWheelTester, SweepRig
+
+__all__ = ["load_scenario", "run_scenario", "Scenario", "kt_at_pressure", "measured_rolling_test",
+           "build_variant", "steady_values", "RIGS"]
+
+_DATA = Path(__file__).resolve().parents[1] / "data"
+RIGS = ("single_wheel_tester", "drop_drive", "sweep", "excavator")
+_SECTIONS = {"scenario", "master", "tire", "soil", "model", "rig", "reference", "variants", "study"}
+_MASTER_KEYS = {"macro_step", "coupling", "substeps", "jacobian", "jacobian_interval", "jacobian_decay",
+                "record_every", "backend", "fmu"}
+_MODEL_KEYS = {"mode", "soil_damping", "n_quad", "braking", "v_eps", "h_max", "memory_dx",
+               "memory_cells", "mf_table"}
+
+
+# ----------------------------------------------------------------------------- tire pressure
+def _power_laws():
+    rows = {}
+    path = _DATA / "sinkage_power_laws.csv"
+    with open(path) as fh:
+        for row in csv.DictReader(r for r in fh if not r.startswith("#")):
+            if row["source"] == "fe_table_5.10" and row["x"] == "tire_deflection":
+                rows[float(row["inflation_kPa"]) * 1e3] = (float(row["a"]), float(row["n"]))
+    return rows
+
+
+def kt_at_pressure(kt_700, pressure, load):
+    """Carcass stiffness at another inflation pressure (assumption, docs/cosim.md §4).
+
+    The seed gives K_t only at 700 kPa (Table 4.1).  Its FE tire (Table 5.10,
+    F [kN] = a delta[mm]^n) gives the deflection at 500 and 700 kPa; the ratio
+    of the two secant stiffnesses F / delta at the wheel load scales the
+    Table 4.1 value: K_t(p) = K_t(700) (F/delta)_p / (F/delta)_700.
+
+    Parameters
+    ----------
+    kt_700 : float
+        Stiffness at 700 kPa [N/m].
+    pressure : float
+        Inflation pressure [Pa]: 500e3 or 700e3 (the FE table's pressures).
+    load : float
+        Wheel load [N] at which the secant stiffness is taken.
+
+    Returns
+    -------
+    float
+        Stiffness [N/m].
+    """
+    laws = _power_laws()
+    pressure = check_finite("inflation_pressure", pressure)
+    load = check_finite("load", load)
+    if load <= 0:
+        raise KimaValueError("load", f"must be > 0, got {load}")
+    key = min(laws, key=lambda p: abs(p - pressure))
+    if abs(key - pressure) > 1.0:
+        raise KimaValueError("inflation_pressure", f"FE stiffness laws exist for {sorted(laws)} Pa only, "
+                                                   f"got {pressure}")
+    if key == 700e3:
+        return float(kt_700)
+
+    def secant(p):
+        a, n = laws[p]
+        delta_mm = (load / 1e3 / a) ** (1.0 / n)
+        return load / (delta_mm * 1e-3)
+
+    return float(kt_700 * secant(key) / secant(700e3))
+
+
+def measured_rolling_test(load, inflation_pressure):
+    """Row of seed ch. 6.4.2 (``measured_rolling_tests.csv``) for a load [N] and pressure [Pa].
+
+    Returns
+    -------
+    dict or None
+        ``Fx_measured`` (resisting force magnitude) [N], ``rut_depth_measured`` [m],
+        and the seed's FE values ``Fx_fe``, ``rut_depth_fe``; None if no row matches.
+    """
+    with open(_DATA / "measured_rolling_tests.csv") as fh:
+        for row in csv.DictReader(r for r in fh if not r.startswith("#")):
+            if (abs(float(row["load_kN"]) * 1e3 - load) < 1.0
+                    and abs(float(row["inflation_kPa"]) * 1e3 - inflation_pressure) < 1.0):
+                return {"Fx_measured": float(row["Fx_measured_kN"]) * 1e3,
+                        "rut_depth_measured": float(row["rut_depth_measured_mm"]) * 1e-3,
+                        "Fx_fe": float(row["Fx_fe_kN"]) * 1e3,
+                        "rut_depth_fe": float(row["rut_depth_fe_mm"]) * 1e-3,
+                        "source": "seed ch. 6.4.2 (measured_rolling_tests.csv)"}
+    return None
+
+
+# ----------------------------------------------------------------------------- loading
+class Scenario:
+    """A parsed scenario file.
+
+    Attributes
+    ----------
+    path : Path
+    name, rig, description : str
+    t_end : float
+    base : dict
+        The tables ``master``, ``tire``, ``soil``, ``model``, ``rig``, ``reference``.
+    variants : list of (name, dict)
+        Variant name and its merged tables.
+    """
+
+    def __init__(self, path, data):
+        self.path = Path(path)
+        sc = data.get("scenario", {})
+        self.name = str(sc.get("name", self.path.stem))
+        self.rig = sc.get("rig")
+        if self.rig not in RIGS:
+            raise KimaFileError(f"{path}: [scenario] rig must be one of {RIGS}, got {self.rig!r}")
+        self.description = str(sc.get("description", ""))
+        self.t_end = check_finite("scenario.t_end", sc.get("t_end", 0.0))
+        if self.t_end <= 0:
+            raise KimaFileError(f"{path}: [scenario] t_end must be > 0 s")
+        self.steady_window = sc.get("steady_window")
+        self.assumptions = sc.get("assumptions", [])
+        self.base = {k: dict(data.get(k, {})) for k in ("master", "tire", "soil", "model", "rig", "reference",
+                                                      "study")}
+        self.variants = []
+        raw = data.get("variants", [])
+        if not isinstance(raw, list):
+            raise KimaFileError(f"{path}: [[variants]] must be an array of tables")
+        if not raw:
+            self.variants.append(("base", copy.deepcopy(self.base)))
+        for i, var in enumerate(raw):
+            if "name" not in var:
+                raise KimaFileError(f"{path}: variants[{i}] needs a name")
+            merged = copy.deepcopy(self.base)
+            for key, val in var.items():
+                if key == "name":
+                    continue
+                if key not in merged or not isinstance(val, dict):
+                    raise KimaFileError(f"{path}: variants[{i}].{key}: unknown table")
+                merged[key].update(val)
+            self.variants.append((str(var["name"]), merged))
+        names = [n for n, _ in self.variants]
+        if len(set(names)) != len(names):
+            raise KimaFileError(f"{path}: variant names must be unique, got {names}")
+        for name, tables in self.variants:
+            build_variant(self, tables, check_only=True, label=f"{path}: variant {name!r}")
+
+
+def load_scenario(path):
+    """Read and validate a scenario TOML file.
+
+    Raises
+    ------
+    KimaFileError
+        Missing file, invalid TOML, unknown table or key (the message names it).
+    KimaValueError
+        An out-of-range value (the field is named).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise KimaFileError(f"{path}: scenario file not found")
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise KimaFileError(f"{path}: not valid TOML ({exc})") from None
+    unknown = set(data) - _SECTIONS
+    if unknown:
+        raise KimaFileError(f"{path}: unknown table(s) {sorted(unknown)}")
+    return Scenario(path, data)
+
+
+def _tire_from(tab, label, load_hint):
+    tab = dict(tab)
+    preset = tab.pop("preset", "bridgestone_10_00_20")
+    scaling = tab.pop("kt_pressure_scaling", None)
+    if preset != "bridgestone_10_00_20":
+        raise KimaFileError(f"{label}: [tire] preset must be 'bridgestone_10_00_20', got {preset!r}")
+    base = Tire.bridgestone_10_00_20()
+    kw = _convert(tab, _TIRE_UNIT_KEYS, {f.name for f in fields(Tire)}, f"{label}: [tire]")
+    tire = base.replace(**kw)
+    if scaling is not None:
+        if scaling != "fe_table_5.10":
+            raise KimaFileError(f"{label}: [tire] kt_pressure_scaling must be 'fe_table_5.10', got {scaling!r}")
+        if "Kt" in kw:
+            raise KimaFileError(f"{label}: [tire] give either Kt or kt_pressure_scaling, not both")
+        tire = tire.replace(Kt=kt_at_pressure(base.Kt, tire.inflation_pressure, load_hint))
+    return tire
+
+
+def _soil_from(tab, label):
+    tab = dict(tab)
+    preset = tab.pop("preset", "upland_sandy_loam")
+    presets = {"upland_sandy_loam": Soil.upland_sandy_loam, "test_field": Soil.test_field}
+    if preset not in presets:
+        raise KimaFileError(f"{label}: [soil] preset must be one of {sorted(presets)}, got {preset!r}")
+    kw = _convert(tab, _SOIL_UNIT_KEYS, {f.name for f in fields(Soil)}, f"{label}: [soil]")
+    return presets[preset](**kw)
+
+
+def _convert(tab, unit_keys, allowed, label):
+    out = {}
+    for key, val in tab.items():
+        if key in unit_keys:
+            si, factor = unit_keys[key]
+            if si in tab:
+                raise KimaFileError(f"{label}: both {key!r} and {si!r} given")
+            out[si] = check_finite(key, val) * factor
+        elif key in allowed and key != "name":
+            out[key] = val
+        else:
+            raise KimaFileError(f"{label}: unknown key {key!r}")
+    return out
+
+
+def _check_keys(tab, allowed, label):
+    bad = set(tab) - set(allowed)
+    if bad:
+        raise KimaFileError(f"{label}: unknown key(s) {sorted(bad)}")
+
+
+_RIG_KEYS = {
+    "single_wheel_tester": {"load", "speed", "mass", "t_settle", "t_ramp", "c_carrier", "drive_torque"},
+    "drop_drive": {"load", "torque", "lateral_force", "t_drive", "mass"},
+    "sweep": {"load", "omega", "vx", "slips", "vy", "slip_angles_deg", "mass", "c_carrier", "t_settle",
+              "t_ramp"},
+    "excavator": {"drive_torque", "t_drive", "t_drive_ramp", "v_set", "v_band", "steer_deg", "t_steer",
+                  "t_steer_ramp"} | {f.name for f in fields(ExcavatorParams)} - {"r", "wheel_Iy"},
+}
+
+
+def sweep_points(rig, r):
+    """Imposed (load, vx, vy, omega, slip_nominal, slip_angle_nominal) arrays of a sweep rig table.
+
+    Longitudinal points come from ``vx`` [m/s] or ``slips`` (converted with
+    the unloaded radius r: driving vx = r omega (1 - i), braking
+    vx = r omega / (1 + i), seed eq. 4.22); lateral points from ``vy`` or
+    ``slip_angles_deg`` (vy = vx tan alpha, eq. 4.25).  The grid is the product
+    loads x longitudinal x lateral.
+    """
+    omega = check_finite("rig.omega", rig.get("omega", 2.0))
+    loads = np.atleast_1d(np.asarray(rig.get("load", 30e3), float))
+    if "vx" in rig and "slips" in rig:
+        raise KimaValueError("rig.slips", "give vx or slips, not both")
+    if "slips" in rig:
+        slips = np.atleast_1d(np.asarray(rig["slips"], float))
+        if np.any(slips <= -1.0) or np.any(slips >= 1.0):
+            raise KimaValueError("rig.slips", "must be in (-1, 1)")
+        vxs = np.where(slips >= 0, r * omega * (1 - slips), r * omega / (1 + slips))
+    else:
+        vxs = np.atleast_1d(np.asarray(rig.get("vx", [1.05]), float))
+        slips = np.where(r * omega >= vxs, 1 - vxs / (r * omega), r * omega / np.maximum(vxs, 1e-9) - 1)
+    if "vy" in rig and "slip_angles_deg" in rig:
+        raise KimaValueError("rig.slip_angles_deg", "give vy or slip_angles_deg, not both")
+    lat_vy = "vy" in rig
+    lat = np.atleast_1d(np.asarray(rig.get("vy", rig.get("slip_angles_deg", [0.0])), float))
+    if not lat_vy and np.any(np.abs(lat) >= 89.0):
+        raise KimaValueError("rig.slip_angles_deg", "must be below 89 deg in magnitude")
+    L, X, A = np.meshgrid(loads, np.arange(vxs.size), np.arange(lat.size), indexing="ij")
+    L, X, A = L.ravel(), X.ravel(), A.ravel()
+    vx = vxs[X]
+    vy = lat[A] if lat_vy else vx * np.tan(np.radians(lat[A]))
+    alpha = np.arctan2(vy, np.abs(vx))
+    return L, vx, vy, np.full(L.size, omega), slips[X], alpha
+
+
+def build_variant(scn, tables, check_only=False, label=None, backend=None, fmu=None, macro_step=None):
+    """Turn merged tables into (mechanics, tire list factory, master config, extras).
+
+    Returns
+    -------
+    dict
+        ``mech``, ``tire``, ``soil``, ``model`` (ModelConfig or 'mf'), ``master``
+        (MasterConfig), ``backend``, ``make_tires`` (callable -> list of backends).
+    """
+    label = label or str(scn.path)
+    m = dict(tables["master"])
+    _check_keys(m, _MASTER_KEYS, f"{label}: [master]")
+    backend = backend or m.pop("backend", "fmu")
+    m.pop("backend", None)
+    fmu_path = fmu or m.pop("fmu", None)
+    m.pop("fmu", None)
+    if backend not in ("fmu", "direct"):
+        raise KimaValueError("master.backend", f"must be 'fmu' or 'direct', got {backend!r}")
+    if macro_step is not None:
+        m["macro_step"] = macro_step
+    master = MasterConfig(**m)
+    rig = dict(tables["rig"])
+    _check_keys(rig, _RIG_KEYS[scn.rig], f"{label}: [rig]")
+    load_hint = float(np.max(np.atleast_1d(rig.get("load", 30e3)))) if scn.rig != "excavator" else 43e3
+    tire = _tire_from(tables["tire"], label, load_hint)
+    soil = _soil_from(tables["soil"], label)
+    mod = dict(tables["model"])
+    _check_keys(mod, _MODEL_KEYS, f"{label}: [model]")
+    mode = mod.pop("mode", "deformable")
+    mf_table = mod.pop("mf_table", None)
+    if mode not in ("rigid", "deformable", "mf"):
+        raise KimaValueError("model.mode", f"must be rigid, deformable or mf, got {mode!r}")
+    config = ModelConfig(mode="rigid" if mode == "mf" else mode, **mod)
+    if mode == "mf" and backend == "direct":
+        raise KimaValueError("master.backend", "MF mode runs only through the FMU (backend = 'fmu')")
+    r = tire.r
+    if scn.rig == "single_wheel_tester":
+        mech = SingleWheelTester(r=r, Iy=tire.Iy, **rig)
+    elif scn.rig == "drop_drive":
+        mech = DropDriveTest(r=r, Iy=tire.Iy, **rig)
+    elif scn.rig == "sweep":
+        L, vx, vy, om, _, _ = sweep_points(rig, r)
+        mech = SweepRig(L, vx, vy, om, r=r, **{k: rig[k] for k in ("mass", "c_carrier", "t_settle", "t_ramp")
+                                             if k in rig})
+    else:
+        pk = {k: rig.pop(k) for k in list(rig) if k in {f.name for f in fields(ExcavatorParams)}}
+        steer = math.radians(rig.pop("steer_deg", 15.0))
+        mech = Excavator(ExcavatorParams(r=r, wheel_Iy=tire.Iy, **pk), steer=steer, **rig)
+    out = {"mech": mech, "tire": tire, "soil": soil, "mode": mode, "config": config, "master": master,
+           "backend": backend, "mf_table": mf_table, "fmu": fmu_path}
+    if check_only:
+        return out
+
+    def make_tires(pool=None):
+        names = mech.wheel_names
+        if backend == "direct":
+            return [DirectTire(tire, soil, config, name=n) for n in names]
+        from .backends import find_fmu
+
+        path = find_fmu(fmu_path)
+        params = fmu_parameters(tire, soil, mode, config.soil_damping, mf_table)
+        return [FMUTire(path, params, name=n) for n in names]
+
+    out["make_tires"] = make_tires
+    return out
+
+
+# ----------------------------------------------------------------------------- running
+_STEADY = ("Fx", "Fy", "Fz", "My", "Mz", "sinkage", "rut_depth", "slip", "slip_angle", "deflection",
+           "contact_length")
+
+
+def steady_values(res, wheel, t0, t1=None):
+    """Means of the main outputs of one wheel over [t0, t1] (SI)."""
+    return {k: res.mean(f"{wheel}.{k}", t0, t1) for k in _STEADY}
+
+
+def _default_window(scn, t_end):
+    if scn.steady_window:
+        a, b = scn.steady_window
+        return float(a), float(b)
+    return 0.75 * t_end, t_end
+
+
+def _summarise(scn, v, res, t_end):
+    mech = v["mech"]
+    w0, w1 = _default_window(scn, t_end)
+    out = {"steady_window_s": [w0, w1], "wall_s": res.wall, "real_time_factor": res.real_time_factor,
+           "tire_time_s": res.tire_time, "macro_step_s": res.meta["macro_step"],
+           "coupling": res.meta["coupling"]}
+    if scn.rig == "single_wheel_tester":
+        st = steady_values(res, "wheel", w0, w1)
+        out["steady"] = st
+        tire = v["tire"]
+        meas = measured_rolling_test(mech.load, tire.inflation_pressure)
+        if meas:
+            fx_model = -st["Fx"]
+            out["measured"] = meas
+            out["comparison"] = {
+                "resisting_force_model_N": fx_model,
+                "resisting_force_measured_N": meas["Fx_measured"],
+                "resisting_force_rel_error": (fx_model - meas["Fx_measured"]) / meas["Fx_measured"],
+                "rut_depth_model_m": st["rut_depth"],
+                "rut_depth_measured_m": meas["rut_depth_measured"],
+                "rut_depth_rel_error": (st["rut_depth"] - meas["rut_depth_measured"]) / meas["rut_depth_measured"],
+                "note": "model Fx < 0 resists the push; compared as -Fx with the measured resisting force",
+            }
+    elif scn.rig == "drop_drive":
+        t1 = mech.t_drive
+        out["phase1"] = steady_values(res, "wheel", 0.8 * t1, t1)
+        out["phase2"] = steady_values(res, "wheel", t1 + 0.7 * (t_end - t1), t_end)
+        out["phase2"]["vx_end"] = float(res["dof.vx"][-1])
+        out["phase2"]["vy_end"] = float(res["dof.vy"][-1])
+        out["oscillation"] = oscillation_metrics(res, "wheel.sinkage", 0.0, t1)
+        out["steady"] = out["phase2"]
+    elif scn.rig == "sweep":
+        rows = []
+        for i, w in enumerate(mech.wheel_names):
+            st = steady_values(res, w, w0, w1)
+            st.update(point=w, load=float(mech.load[i]), vx=float(mech.vx[i]), vy=float(mech.vy[i]),
+                      omega=float(mech.omega[i]))
+            rows.append(st)
+        out["points"] = rows
+    else:
+        st = {w: steady_values(res, w, w0, w1) for w in mech.wheel_names}
+        out["wheels"] = st
+        ch = {c: res.mean(c, w0, w1) for c in ("Fz_front", "Fz_rear", "Fz_left", "Fz_right", "pitch", "roll")}
+        ch["speed_end"] = float(res["dof.ux"][-1])
+        ch["yaw_rate_end"] = float(res["dof.yaw_rate"][-1])
+        out["body"] = ch
+        out["steady"] = {k: float(np.mean([st[w][k] for w in mech.wheel_names])) for k in _STEADY}
+        t_static = mech.t_drive
+        out["static"] = {c: res.mean(c, 0.7 * t_static, t_static) for c in ("Fz_front", "Fz_rear")}
+        out["per_fmu_time_share"] = {w: s / res.wall for w, s in res.tire_time.items()}
+    return out
+
+
+def oscillation_metrics(res, channel, t0, t1, band=0.02):
+    """Overshoot, amplitude and settling time of a channel's response on [t0, t1].
+
+    Returns
+    -------
+    dict
+        ``final`` (mean of the last 20 %), ``peak``, ``overshoot`` (peak - final),
+        ``amplitude`` (half the peak-to-peak after the first peak), and
+        ``settling_time`` (last time the channel is outside final +- band |final|) [s].
+    """
+    w = res.window(t0, t1)
+    t, y = res.t[w], res[channel][w]
+    n = len(y)
+    final = float(np.mean(y[int(0.8 * n):]))
+    ipk = int(np.argmax(y))
+    after = y[ipk:]
+    outside = np.abs(y - final) > band * abs(final)
+    ts = float(t[outside][-1] - t0) if np.any(outside) else 0.0
+    return {"final": final, "peak": float(y[ipk]), "overshoot": float(y[ipk] - final),
+            "amplitude": float(0.5 * (after.max() - after.min())), "settling_time": ts}
+
+
+def run_scenario(path, out_dir=None, backend=None, fmu=None, macro_step=None, progress=True, plots=True,
+                 step_study=False):
+    """Run every variant of a scenario; write ``result.csv``, ``summary.json`` and plots.
+
+    Parameters
+    ----------
+    path : str or Path
+        Scenario TOML.
+    out_dir : str or Path, optional
+        Output folder (created); nothing is written when None.
+    backend : str, optional
+        ``"fmu"`` or ``"direct"`` (overrides ``[master] backend``).
+    fmu : str or Path, optional
+        FMU file (default: built ``dist/KimaTire.fmu``).
+    macro_step : float, optional
+        Overrides ``[master] macro_step`` [s].
+    progress : bool
+        tqdm progress bars.
+    plots : bool
+        Write PNG plots.
+    step_study : bool
+        Also rerun the first variant at h, h/2, h/4 and report the steady changes.
+
+    Returns
+    -------
+    dict
+        The summary (also written as ``summary.json``), with ``results``
+        (variant -> :class:`Result`) added (not serialised).
+    """
+    scn = load_scenario(path) if not isinstance(path, Scenario) else path
+    summary = {"scenario": scn.name, "rig": scn.rig, "description": scn.description,
+               "file": str(scn.path), "t_end_s": scn.t_end, "assumptions": scn.assumptions, "variants": {}}
+    results = {}
+    pool = {}
+    for name, tables in scn.variants:
+        v = build_variant(scn, tables, backend=backend, fmu=fmu, macro_step=macro_step)
+        cfg = v["master"].replace(progress=progress)
+        key = (v["backend"], v["mode"], v["tire"], v["soil"], v["config"], v["mf_table"],
+               v["mech"].wheel_names)
+        tires = pool.get(key)
+        if tires is None:
+            tires = v["make_tires"]()
+            pool[key] = tires
+        res = run(v["mech"], tires, scn.t_end, cfg, progress_desc=f"{scn.name}:{name}")
+        res.meta.update(variant=name, backend=v["backend"], mode=v["mode"])
+        results[name] = (v, res)
+        s = _summarise(scn, v, res, scn.t_end)
+        s.update(backend=v["backend"], mode=v["mode"], soil_damping=v["config"].soil_damping,
+                 tire={"Kt": v["tire"].Kt, "Dt": v["tire"].Dt, "inflation_pressure": v["tire"].inflation_pressure},
+                 soil=v["soil"].name)
+        summary["variants"][name] = s
+    if len(results) == 1:
+        only = next(iter(summary["variants"].values()))
+        for k in ("steady", "measured", "comparison"):
+            if k in only:
+                summary[k] = only[k]
+    if scn.rig == "drop_drive":
+        summary["damping_effect"] = _damping_effect(summary["variants"])
+    if step_study:
+        summary["step_size_study"] = _step_study(scn, backend, fmu, pool)
+    for tires in pool.values():
+        for t in tires:
+            t.close()
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        _write_csv(out / "result.csv", results)
+        with open(out / "summary.json", "w") as fh:
+            json.dump(_jsonable(summary), fh, indent=1)
+        if plots:
+            from .plotting import plot_scenario
+
+            summary["plots"] = [str(p) for p in plot_scenario(scn, results, summary, out)]
+            with open(out / "summary.json", "w") as fh:
+                json.dump(_jsonable(summary), fh, indent=1)
+    summary["results"] = {k: r for k, (_, r) in results.items()}
+    return summary
+
+
+def _damping_effect(variants):
+    out = {}
+    for mode in ("rigid", "deformable"):
+        d = [s for s in variants.values() if s["mode"] == mode and s["soil_damping"]]
+        u = [s for s in variants.values() if s["mode"] == mode and not s["soil_damping"]]
+        if d and u:
+            od, ou = d[0]["oscillation"], u[0]["oscillation"]
+            out[mode] = {"overshoot_damped_m": od["overshoot"], "overshoot_undamped_m": ou["overshoot"],
+                         "settling_damped_s": od["settling_time"], "settling_undamped_s": ou["settling_time"],
+                         "amplitude_damped_m": od["amplitude"], "amplitude_undamped_m": ou["amplitude"],
+                         "damping_reduces_overshoot": od["overshoot"] < ou["overshoot"],
+                         "damping_shortens_settling": od["settling_time"] <= ou["settling_time"]}
+    return out
+
+
+def _step_study(scn, backend, fmu, pool):
+    name, tables = scn.variants[0]
+    h0 = MasterConfig(**{k: v for k, v in tables["master"].items() if k not in ("backend", "fmu")}).macro_step
+
+    def one(h):
+        v = build_variant(scn, tables, backend=backend, fmu=fmu, macro_step=h)
+        key = (v["backend"], v["mode"], v["tire"], v["soil"], v["config"], v["mf_table"], v["mech"].wheel_names)
+        tires = pool.get(key) or v["make_tires"]()
+        pool[key] = tires
+        res = run(v["mech"], tires, scn.t_end, v["master"].replace(progress=False))
+        w0, w1 = _default_window(scn, scn.t_end)
+        wheel = v["mech"].wheel_names[0]
+        return {k: res.mean(f"{wheel}.{k}", w0, w1) for k in ("Fx", "Fz", "sinkage")}
+
+    return step_size_study(one, (h0, h0 / 2, h0 / 4), ("Fx", "Fz", "sinkage"))
+
+
+def _write_csv(path, results):
+    multi = len(results) > 1
+    first = True
+    with open(path, "w") as fh:
+        for name, (_, res) in results.items():
+            cols = ["time"] + res.columns()
+            if first:
+                fh.write(",".join((["variant"] if multi else []) + cols) + "\n")
+                first = False
+            arr = np.column_stack([res.t] + [res.data[c] for c in res.columns()])
+            pre = f"{name}," if multi else ""
+            for row in arr:
+                fh.write(pre + ",".join(f"{x:.9g}" for x in row) + "\n")
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items() if k != "results"}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj

@@ -148,6 +148,17 @@ def _load_support(resources, manifest, cache_param, log):
     return support
 
 
+def _hand_over_references(slave):
+    """Work around pythonfmu 0.7: an exception reaching its C++ layer releases the
+    references it holds to the instance, its class and its log queue, and releasing
+    the instance later releases them again.  Add one reference to each first, so the
+    count stays balanced and the host process does not crash later."""
+    import ctypes
+
+    for obj in (slave, type(slave), slave.log_queue):
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+
+
 class KimaTire(Fmi2Slave):
     """KIMA tire-soil contact as an FMI 2.0 co-simulation slave (see docs/fmu.md)."""
 
@@ -209,16 +220,21 @@ class KimaTire(Fmi2Slave):
     def _refuse(self, vr):
         var = self.vars[vr]
         why = "an output" if var.causality == Fmi2Causality.output else "fixed after initialisation"
-        msg = f"variable '{var.name}' cannot be set: {why}"
-        self.log(msg, Fmi2Status.error)
-        raise ValueError(msg)
+        self._fail(ValueError(f"variable '{var.name}' cannot be set: {why}"))
+
+    def _fail(self, exc, prefix=""):
+        """Log ``exc`` as an fmi2Error line and raise it to the host (pythonfmu: fmi2Fatal)."""
+        self.log(f"KimaTire {self.instance_name}: {prefix}{exc}", Fmi2Status.error)
+        if str(self._manifest.get("pythonfmu", "")).startswith("0.7"):
+            _hand_over_references(self)
+        raise exc
 
     # ---- fast paths of the FMI get/set calls (one list look-up per variable)
     def get_real(self, vrs):
         if self._reals.issuperset(vrs):
             v = self._v
             return [v[i] for i in vrs]
-        return super().get_real(vrs)
+        self._fail(TypeError(f"getReal: not all of {list(vrs)} are Real variables"))
 
     def set_real(self, vrs, values):
         v, ok = self._v, self._settable
@@ -226,7 +242,7 @@ class KimaTire(Fmi2Slave):
             if vr not in ok or vr not in self._reals:
                 if vr in self._reals:
                     self._refuse(vr)
-                raise TypeError(f"variable with valueReference={vr} is not of type Real")
+                self._fail(TypeError(f"setReal: variable with valueReference={vr} is not Real"))
             v[vr] = value
 
     # ---- life cycle
@@ -237,8 +253,7 @@ class KimaTire(Fmi2Slave):
             self._runner = support.make_runner(params, self.resources)
         except Exception as exc:
             kind = "parameter" if getattr(exc, "field", None) else "initialisation"
-            self.log(f"KimaTire {self.instance_name}: {kind} error: {exc}", Fmi2Status.error)
-            raise
+            self._fail(exc, f"{kind} error: ")
         self._initialized = True
         self._settable = self._inputs_only
 
@@ -283,12 +298,17 @@ class KimaTire(Fmi2Slave):
         return {"v": list(self._v), "model": model, "initialized": self._initialized}
 
     def _set_fmu_state(self, state):
+        try:
+            if self._runner is not None:
+                if state["model"] is None:
+                    self._runner.reset()
+                else:
+                    self._runner.set_state(state["model"])
+            if len(state["v"]) != len(self._v):
+                raise ValueError("the FMU state does not belong to this FMU")
+        except Exception as exc:
+            self._fail(ValueError(f"setFMUstate failed: {exc}"))
         self._v[:] = state["v"]
-        if self._runner is not None:
-            if state["model"] is None:
-                self._runner.reset()
-            else:
-                self._runner.set_state(state["model"])
 
     @staticmethod
     def _fmu_state_to_bytes(state):

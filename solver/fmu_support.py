@@ -286,6 +286,8 @@ def build(out_dir="dist"):
     Path
         The FMU file.
     """
+    from pythonfmu import __version__ as pythonfmu_version
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     src = _slave_source()
@@ -300,6 +302,7 @@ def build(out_dir="dist"):
             os.utime(dest, (_FIXED_MTIME, _FIXED_MTIME))
         manifest = {"hash": digest, "version": __version__, "package": "solver",
                     "mtime": _FIXED_MTIME, "defaults": default_parameters(),
+                    "pythonfmu": pythonfmu_version,
                     "numba_cache_env": "KIMATIRE_CACHE_DIR"}
         (stage / BUNDLE_FILE).write_text(json.dumps(manifest, indent=1, sort_keys=True))
         fmu = _build_with_pythonfmu(src, out_dir / "KimaTire.fmu", [pkg, stage / BUNDLE_FILE])

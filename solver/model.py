@@ -276,6 +276,16 @@ class Soil:
         return cls(**base)
 
     @classmethod
+    def upland_sandy_loam_identified(cls, **overrides):
+        """Table 4.2 soil with k_r, c1, c2 identified against the seed's own results.
+
+        Read from the package file ``data/soil_upland_sandy_loam_identified.toml``,
+        written by ``kima model identify`` (see ``docs/reproduction.md``).
+        """
+        soil = cls.from_toml(Path(__file__).parent / "data" / "soil_upland_sandy_loam_identified.toml")
+        return soil.replace(**overrides) if overrides else soil
+
+    @classmethod
     def test_field(cls, **overrides):
         """Test-field sandy clay identified from FE bevameter/shear box, seed Tables 7.1, 7.2."""
         base = dict(kc=51.6e3, kphi=1358.7e3, n=0.882, c=5.8e3, phi=math.radians(21.6),

@@ -92,8 +92,8 @@ def drop_and_roll(n=600):
     rows = []
     for k in range(n):
         t = k * H
-        vz = -0.05 if t < 0.3 else 0.0
-        z = R + 0.005 + vz * min(t, 0.3) if t < 0.3 else R + 0.005 - 0.015
+        vz = -0.15 if t < 0.3 else 0.0
+        z = R + 0.005 - 0.15 * min(t, 0.3)
         vx = 0.0 if t < 0.2 else min(1.0, 5.0 * (t - 0.2))
         omega = vx / (R * 0.8)              # slip 0.2 once rolling
         vy = 0.0 if t < 0.4 else 0.1 * vx   # then a slip angle
@@ -260,7 +260,7 @@ def test_isolated_subprocess_without_repository(fmu, tmp_path):
 # --------------------------------------------------------------------------- physics
 
 
-def _settle(host, load, vx=0.0, slip=0.0, seconds=3.0, gain=0.2):
+def _settle(host, load, vx=0.0, slip=0.0, seconds=3.0, gain=0.5):
     """Lower the wheel with vz = -gain (load - Fz) / load until Fz = load (monotone, no overshoot)."""
     z, x, out = R, 0.0, None
     omega = vx / (R * (1.0 - slip)) if vx else 0.0
@@ -308,22 +308,24 @@ def test_lifted_wheel_gives_zero_forces(fmu, unzipped):
 # --------------------------------------------------------------------------- state, instances
 
 
-def _roll_rows(n, x0=0.0):
-    return [(x0 + k * H, R - 0.03 + 0.005 * np.sin(k / 20), 1.0, 0.05, 0.1 * np.cos(k / 20),
+def _roll_rows(n, x0=0.0, depth=0.03):
+    """Rolling at 1 m/s, slip 0.2, a small slip angle and a wavy wheel-centre height."""
+    return [(x0 + k * H, R - depth + 0.005 * np.sin(k / 20), 1.0, 0.05, 0.25 * np.cos(k / 20),
              1.0 / (0.8 * R)) for k in range(n)]
 
 
 def test_rewind_restores_whole_internal_state(fmu, unzipped):
     host = Host(fmu, unzipped)
-    for r in _roll_rows(150):
+    for r in _roll_rows(150, depth=0.045):           # a deep rut over x in [0, 0.15]
         host.step(r)
     state = host.f.getFMUstate()
     blob = host.f.serializeFMUstate(state)
-    rows = _roll_rows(100, x0=-0.1)                  # back over the rut just made
+    rows = _roll_rows(100, x0=0.03)                  # back over the rut, shallower
     t0 = host.t
     first = np.array([host.step(r) for r in rows])
-    again = np.array([host.step(r) for r in rows])   # no restore: a deeper rut, another carcass state
-    assert np.abs(again - first).max() > 1.0         # the test can tell states apart
+    # negative control: the same rows on a fresh instance (registered variables only, virgin soil)
+    fresh = run_fmpy(fmu, unzipped, rows, name="fresh")
+    assert np.abs(fresh[:, 2] - first[:, 2]).max() > 100.0
     host.f.setFMUstate(state)
     host.t = t0
     second = np.array([host.step(r) for r in rows])

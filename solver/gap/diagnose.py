@@ -51,7 +51,8 @@ class GapConfig:
     max_folds : int
         Most held-out folds.
     min_gain : float
-        Smallest pooled held-out gain (1 - E_after / E_before) to accept.
+        Smallest pooled held-out gain (fraction of held-out MSE removed,
+        1 - (E_after / E_before)^2) to accept.
     fold_consistency : float
         Fraction of informative folds that must improve.
     bic_threshold : float
@@ -71,7 +72,7 @@ class GapConfig:
     recalibrate: tuple = tuple(NUISANCE)
     max_effects: int = 2
     max_folds: int = 8
-    min_gain: float = 0.05
+    min_gain: float = 0.1
     fold_consistency: float = 0.8
     bic_threshold: float = -10.0
     alpha_sig: float = 1e-3
@@ -312,11 +313,11 @@ def _judge(prob, cur, new, cand, folds, cfg, n_tot):
                                 for c in chans])
         change = float(np.sqrt(np.mean(diffs ** 2))) if diffs.size else 0.0
         informative.append(change > 0.1 * e0 and change > 1e-9)
-        d.append(1.0 - e1 / e0 if e0 > 0 else 0.0)
+        d.append(1.0 - (e1 / e0) ** 2 if e0 > 0 else 0.0)
     d = np.array(d)
     inf = np.array(informative)
     e0p, e1p = _pooled(cur.folds_sse, chans), _pooled(new.folds_sse, chans)
-    gain = 1.0 - e1p / e0p if e0p > 0 else 0.0
+    gain = 1.0 - (e1p / e0p) ** 2 if e0p > 0 else 0.0     # fraction of held-out MSE removed
     r0, r1 = _rss_full(prob, cur.full.pred, prob.channels), _rss_full(prob, new.full.pred, prob.channels)
     k = len(cand.params)
     dbic = sum(prob.mask[c].sum() * math.log(max(r1[c], 1e-300) / max(r0[c], 1e-300)) for c in prob.channels)
@@ -335,7 +336,7 @@ def _judge(prob, cur, new, cand, folds, cfg, n_tot):
         reasons.append(f"BIC change {dbic:.1f} > {cfg.bic_threshold}")
     return dict(channels=chans, fold_gain=[None if not np.isfinite(v) else float(v) for v in d],
                 informative=[bool(v) for v in inf], fold_consistency=frac, gain=float(gain),
-                heldout_before=e0p, heldout_after=e1p, delta_bic=float(dbic),
+                gain_rmse=float(1.0 - e1p / e0p) if e0p > 0 else 0.0, heldout_before=e0p, heldout_after=e1p, delta_bic=float(dbic),
                 accepted=not reasons, reasons=reasons)
 
 

@@ -52,7 +52,8 @@ def verdict_of(an):
         e0, e1 = _pooled(an["null"].folds_sse, chans), _pooled(an["final"].folds_sse, chans)
         v.update(status="explained", effect=sel[0].name, form=sel[0].form or None,
                  effects=[s.name for s in sel], forms=[s.form or None for s in sel],
-                 shrink=_f(1.0 - e1 / e0) if e0 > 0 else 0.0, channels=chans)
+                 shrink=_f(1.0 - (e1 / e0) ** 2) if e0 > 0 else 0.0,
+                 shrink_rmse=_f(1.0 - e1 / e0) if e0 > 0 else 0.0, channels=chans)
         rest = an.get("remaining_test")
         if not test["significant"]:
             v["note"] = ("a candidate passed the held-out and BIC tests although the generic gap test "
@@ -92,7 +93,7 @@ def build_report(an):
             name=cand.name, form=cand.form or None, key=cand.key, channels=j["channels"], identifiable=True,
             params={p["name"]: p["value"] for p in ci},
             params_ci95={p["name"]: p["ci95"] for p in ci}, units={p["name"]: p["unit"] for p in ci},
-            heldout_nrmse_after=_heldout(prob, model), shrink=_f(j["gain"]),
+            heldout_nrmse_after=_heldout(prob, model), shrink=_f(j["gain"]), shrink_rmse=_f(j["gain_rmse"]),
             accepted=bool(j["accepted"]), selected=bool(j.get("selected", False)), round=j["round"],
             fold_gain=j["fold_gain"], fold_informative=j["informative"],
             fold_consistency=_f(j["fold_consistency"]), delta_bic=_f(j["delta_bic"]),

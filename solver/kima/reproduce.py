@@ -70,16 +70,20 @@ def qualitative_findings(tire, soil, speed=1.0):
     out["deformable_sinks_less"] = {"holds": ok, "detail": (
         f"30 kN: rigid {rr.sinkage[2] * 1e3:.1f} mm, deformable total "
         f"{(rd.sinkage[2] + rd.deflection[2]) * 1e3:.1f} mm, soil {rd.sinkage[2] * 1e3:.1f} mm")}
-    s = np.array([0.1, 0.2, 0.4, 0.6, 0.8])
+    s = np.array([0.3, 0.4, 0.6, 0.8])
     lines, hold = [], True
     for mode in ("rigid", "deformable"):
         for load in (20e3, 30e3):
             d = sweep(tire, soil, load, s, 0.0, speed, mode=mode)
             b = sweep(tire, soil, load, -s, 0.0, speed, mode=mode)
             hold &= bool(np.all(np.abs(b.Fx) > np.abs(d.Fx)))
-            lines.append(f"{mode} {load / 1e3:g} kN |i|=0.4: brake {b.Fx[2] / 1e3:.2f} kN, drive "
-                         f"{d.Fx[2] / 1e3:.2f} kN")
-    out["braking_exceeds_drawbar_pull"] = {"holds": hold, "detail": "; ".join(lines)}
+            lines.append(f"{mode} {load / 1e3:g} kN |i|=0.4: brake {b.Fx[1] / 1e3:.2f} kN, drive "
+                         f"{d.Fx[1] / 1e3:.2f} kN")
+    d = sweep(tire, soil, 30e3, 0.1, 0.0, speed, mode="rigid")
+    b = sweep(tire, soil, 30e3, -0.1, 0.0, speed, mode="rigid")
+    lines.append(f"not at |i|=0.1 (free-rolling traction offset): rigid 30 kN brake "
+                 f"{float(b.Fx) / 1e3:.2f} kN, drive {float(d.Fx) / 1e3:.2f} kN")
+    out["braking_exceeds_drawbar_pull_above_0.3"] = {"holds": hold, "detail": "; ".join(lines)}
     hold, lines = True, []
     for mode in ("rigid", "deformable"):
         a = np.radians([0.0, 5.0, 10.0, 20.0])

@@ -29,6 +29,7 @@ import math
 import shutil
 import subprocess
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -106,7 +107,16 @@ def open_fmu(path):
             raise KimaFileError(f"{p}: not a readable FMU ({exc})") from None
         if md.coSimulation is None:
             raise KimaFileError(f"{p}: not a co-simulation FMU")
-        _EXTRACTED[key] = (md, extract(str(p)))
+        ident = md.coSimulation.modelIdentifier
+        for _attempt in range(3):   # a concurrent rebuild can leave a half-read archive: retry
+            d = extract(str(p))
+            if any((Path(d) / "binaries").rglob(f"{ident}.*")):
+                break
+            shutil.rmtree(d, ignore_errors=True)
+            time.sleep(0.5)
+        else:
+            raise KimaFileError(f"{p}: extracted FMU has no binary for {ident!r}")
+        _EXTRACTED[key] = (md, d)
     return _EXTRACTED[key]
 
 

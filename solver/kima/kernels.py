@@ -53,7 +53,7 @@ F_NOT_CONVERGED = 8.0   # root finder hit its iteration limit
 _TINY = 1e-12
 
 
-@njit("float64(int64[:], float64[:], int64)")
+@njit
 def _mem_node(mem_tag, mem_z, j):
     slot = j % mem_tag.shape[0]
     if mem_tag[slot] == j:
@@ -82,7 +82,7 @@ def mem_lookup(mem_tag, mem_z, xi, dx):
     return (1.0 - f) * _mem_node(mem_tag, mem_z, j) + f * _mem_node(mem_tag, mem_z, j + 1)
 
 
-@njit("void(int64[:], float64[:], int64, float64)")
+@njit
 def _mem_store(mem_tag, mem_z, j, zval):
     slot = j % mem_tag.shape[0]
     if mem_tag[slot] != j:
@@ -92,7 +92,7 @@ def _mem_store(mem_tag, mem_z, j, zval):
         mem_z[slot] = zval
 
 
-@njit("float64(float64, float64, float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64)")
+@njit
 def _sigma_static(k, n, ku, R, z, cosf, sinf, x0, sdir, mem_tag, mem_z, dx):
     """Static radial stress [Pa] at a contact angle given by its cosine and sine.
 
@@ -331,7 +331,7 @@ def kinematics(p, vx, vy, omega, r_eff):
     return slip, tan_a, sv, sdir
 
 
-@njit("UniTuple(float64, 2)(float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64[:], int64[:], float64[:])")
+@njit
 def _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, v, sv, z0, out, mem_tag, mem_z):
     """Soil sinkage z [m] with Fz(z; delta) = load [N], steady (no vertical motion).
 
@@ -446,7 +446,7 @@ def contact_array(p, gx, gw, zs, deltas, slips, tans, speeds, out):
                 np.zeros(0, dtype=np.int64), np.zeros(0), out[j])
 
 
-@njit("void(float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:])")
+@njit
 def _mem_update(dx, x0, sdir, z, R, th1, th2, mem_tag, mem_z):
     """Record the wheel surface depth [m] under the contact at the memory nodes."""
     if mem_tag.shape[0] == 0:
@@ -466,7 +466,7 @@ def _mem_update(dx, x0, sdir, z, R, th1, th2, mem_tag, mem_z):
             _mem_store(mem_tag, mem_z, j, zw)
 
 
-@njit("float64(float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64[:])")
+@njit
 def _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v, sv, x0, sdir,
                       mem_tag, mem_z, out):
     """Backward-Euler residual of the carcass in series with the soil [N].
@@ -482,7 +482,7 @@ def _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v, sv
     return p[P_KT] * delta + p[P_DT] * ddel - fz  # eq. (4.17)
 
 
-@njit("UniTuple(float64, 2)(float64[:], float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64[:])")
+@njit
 def _solve_deflection(p, gx, gw, state, delta_n, lo, d, ddot, hs, slip, tan_a, v, sv, xs, sdir,
                       mem_tag, mem_z, out):
     """Backward-Euler carcass deflection [m]: root of :func:`_carcass_residual` in (lo, min(d, dmax)].

@@ -1,0 +1,164 @@
+"""The seed's real cases rebuilt as gap campaigns (files under ``solver/data/gap/``).
+
+* ``rolling_tests_measured.csv``: seed ch. 6.4.2, single-wheel tester pushed at
+  0.25 m/s (towed, free rolling) on the test field; stabilised longitudinal
+  force (resisting: Fx < 0 in DESIGN.md §2 signs) and average rut depth, 4 tests.
+  ``rolling_tests_fe.csv``: the seed's FE results for the same 4 tests.
+* ``fe_longitudinal.csv``: seed Table 5.11 (eq. 4.23 fits of the FE pure
+  longitudinal slip runs, Fx/Fz vs slip), 20/30 kN x 500/700 kPa, slip -0.5..0.3.
+* ``fe_lateral.csv``: seed Table 5.12 (eq. 5.20 fits of the FE pure lateral slip
+  runs), same conditions, slip angle 1..25 deg.
+
+Open questions of Table 5.12 and the choice made (docs/gap.md):
+the unit of x and whether Y is normalised.  Default ``"rad_normalised"``:
+x in rad and Y = Fy/Fz, as eqs. (4.26) and the analytical Table 4.5 (D about
+-0.85, normalised, rad).  It is the reading under which the seed's own
+statements hold: Fy grows with the load and falls with the inflation pressure
+(ch. 5.5.6), and the FE run at 6.4 deg stabilises near 3.72 kN (this reading
+gives 3.4-5.6 kN over the four conditions).  The alternative ``"deg_kN"``
+(x in degrees, Y in kN, tan evaluated on the angle in rad) makes Fy *fall* with
+load and saturate by 5 deg; it is written as ``fe_lateral_deg_kN.csv`` to test
+the sensitivity of the finding.  The FE tables' positive Fy is the lateral
+force magnitude; the campaigns use DESIGN.md §2 signs (a > 0 gives Fy < 0).
+
+Table 5.11's slip unit is taken as the fraction (eq. 4.22) and Y = Fx/Fz
+(eq. 4.24); its 700 kPa fits (C of 7.9/10.5, E of 112/166) turn back beyond
+slip 0.3 and below -0.5, so the campaigns stay in [-0.5, 0.3].
+Speeds: the FE runs turned the wheel at 2 rad/s (ch. 5.5.5) with r = 0.531 m,
+so v = r w (1 - i) when driving and r w / (1 + i) when braking (seed slip
+definitions); the lateral runs used 1.05 m/s (ch. 5.5.6).
+"""
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import KimaFileError
+
+__all__ = ["DATA_DIR", "mf_eq423", "fe_rows", "build_all", "campaign_path"]
+
+DATA_DIR = Path(__file__).resolve().parent.parent / "data"
+GAP_DIR = DATA_DIR / "gap"
+_SLIPS = np.round(np.arange(-0.5, 0.3001, 0.05), 4)
+_ANGLES = np.array([1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 10.0, 12.5, 15.0, 17.5, 20.0, 22.5, 25.0])
+_R, _OMEGA, _V_LAT = 0.531, 2.0, 1.05
+
+
+def campaign_path(name):
+    """Path of a shipped campaign file, e.g. ``campaign_path("fe_lateral")``."""
+    p = GAP_DIR / f"{name}.csv"
+    if not p.is_file():
+        raise KimaFileError(f"{p}: campaign file not found")
+    return p
+
+
+def mf_eq423(x, D, C, B, E, Sh=0.0, Sv=0.0, A=0.0, n=1.0, bulldozing_x=None):
+    """Magic Formula, seed eq. (4.23), with the bulldozing term of eq. (5.20).
+
+    Y = D sin(C atan(B(x+Sh) - E(B(x+Sh) - atan(B(x+Sh))))) + Sv + A (tan x_b)^n,
+    x_b = ``bulldozing_x`` (the angle in rad) or x.
+    """
+    x = np.asarray(x, float)
+    xb = B * (x + Sh)
+    y = D * np.sin(C * np.arctan(xb - E * (xb - np.arctan(xb)))) + Sv
+    if A:
+        t = np.tan(x if bulldozing_x is None else bulldozing_x)
+        y = y + A * np.abs(t) ** n
+    return y
+
+
+def _read_table(name):
+    rows = []
+    with open(DATA_DIR / name) as fh:
+        lines = [l for l in fh if l.strip() and not l.lstrip().startswith("#")]
+    for r in csv.DictReader(lines):
+        rows.append(r)
+    return rows
+
+
+def fe_rows(kind, interpretation="rad_normalised"):
+    """Campaign rows of the FE sweeps from Tables 5.11/5.12 (list of dicts)."""
+    out = []
+    for r in _read_table("mf_coefficients.csv"):
+        src = r["source"]
+        if kind == "longitudinal" and src == "fe_table_5.11":
+            p, L = float(r["inflation_kPa"]), float(r["load_kN"]) * 1e3
+            co = [float(r[k]) for k in ("D", "C", "B", "E", "Sh", "Sv")]
+            for s in _SLIPS:
+                v = _R * _OMEGA * (1 - s) if s >= 0 else _R * _OMEGA / (1 + s)
+                fx = L * float(mf_eq423(s, *co))             # eq. (4.24): Fx = Fz * fx
+                out.append(dict(load_N=L, slip=float(s), slip_angle_deg=0.0, inflation_kPa=p,
+                                speed_mps=round(v, 6), group=f"{L / 1e3:g}kN_{p:g}kPa", Fx_N=round(fx, 3)))
+        if kind == "lateral" and src == "fe_table_5.12":
+            p, L = float(r["inflation_kPa"]), float(r["load_kN"]) * 1e3
+            D, C, B, E, A, n = (float(r[k]) for k in ("D", "C", "B", "E", "A", "n"))
+            for a in _ANGLES:
+                if interpretation == "rad_normalised":
+                    mag = L * float(mf_eq423(math.radians(a), D, C, B, E, A=A, n=n))
+                elif interpretation == "deg_kN":
+                    mag = 1e3 * float(mf_eq423(a, D, C, B, E, A=A, n=n, bulldozing_x=math.radians(a)))
+                else:
+                    raise ValueError(interpretation)
+                out.append(dict(load_N=L, slip=0.0, slip_angle_deg=float(a), inflation_kPa=p, speed_mps=_V_LAT,
+                                group=f"{L / 1e3:g}kN_{p:g}kPa", Fy_N=round(-mag, 3)))
+    return out
+
+
+def _rolling_rows(which):
+    out = []
+    for r in _read_table("measured_rolling_tests.csv"):
+        L, p = float(r["load_kN"]) * 1e3, float(r["inflation_kPa"])
+        fx = float(r["Fx_measured_kN" if which == "measured" else "Fx_fe_kN"])
+        rut = float(r["rut_depth_measured_mm" if which == "measured" else "rut_depth_fe_mm"])
+        out.append(dict(load_N=L, slip=0.0, slip_angle_deg=0.0, inflation_kPa=p, speed_mps=0.25, towed=1,
+                        group=f"{L / 1e3:g}kN_{p:g}kPa", Fx_N=round(-fx * 1e3, 3), rut_depth_m=rut / 1e3))
+    return out
+
+
+_HEAD = {
+    "rolling_tests_measured": ["seed ch. 6.4.2 rolling tests, measured: single-wheel tester pushed at 0.25 m/s, towed",
+                               "(free rolling: towed=1, the base solves My = 0 for the slip), test-field soil.",
+                               "Fx_N: stabilised longitudinal force, resisting (< 0); rut_depth_m: average footprint depth.",
+                               "Built by solver.gap.campaigns.build_all() from solver/data/measured_rolling_tests.csv."],
+    "rolling_tests_fe": ["seed ch. 6.4.2 rolling tests, the seed's FE results for the same 4 tests (see rolling_tests_measured)."],
+    "fe_longitudinal": ["seed Table 5.11 (eq. 4.23 fits of the FE pure-longitudinal-slip runs), Fx = Fz fx(slip),",
+                        "slip as a fraction, -0.5..0.3 (the 700 kPa fits turn back outside). speed = r w (1-i) or r w/(1+i),",
+                        "w = 2 rad/s. Built by solver.gap.campaigns.build_all()."],
+    "fe_lateral": ["seed Table 5.12 (eq. 5.20 fits of the FE pure-lateral-slip runs), reading x in rad and Y = Fy/Fz",
+                   "(see solver/gap/campaigns.py and docs/gap.md); Fy_N in DESIGN.md signs (alpha > 0 -> Fy < 0).",
+                   "Built by solver.gap.campaigns.build_all()."],
+    "fe_lateral_deg_kN": ["seed Table 5.12 read the other way: x in degrees, Y in kN (tan of the angle in rad).",
+                          "Sensitivity case only; see docs/gap.md. Built by solver.gap.campaigns.build_all()."],
+}
+
+
+def _write(path, rows, head):
+    cols = list(rows[0])
+    with open(path, "w", newline="") as fh:
+        for h in head:
+            fh.write(f"# {h}\n")
+        w = csv.DictWriter(fh, fieldnames=cols, lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow(r)
+
+
+def build_all(out=None):
+    """Write every campaign file into ``out`` (default ``solver/data/gap``); returns the paths."""
+    out = Path(out) if out is not None else GAP_DIR
+    out.mkdir(parents=True, exist_ok=True)
+    files = {
+        "rolling_tests_measured": _rolling_rows("measured"),
+        "rolling_tests_fe": _rolling_rows("fe"),
+        "fe_longitudinal": fe_rows("longitudinal"),
+        "fe_lateral": fe_rows("lateral", "rad_normalised"),
+        "fe_lateral_deg_kN": fe_rows("lateral", "deg_kN"),
+    }
+    paths = []
+    for name, rows in files.items():
+        p = out / f"{name}.csv"
+        _write(p, rows, _HEAD[name])
+        paths.append(p)
+    return paths

@@ -133,8 +133,6 @@ def _load_support(resources, manifest, cache_param, log):
             code = Path(resources)
             log(f"cache folder {root} not usable ({exc}); running from {code}, numba cache not kept",
                 Fmi2Status.warning)
-        if "numba" not in sys.modules and not os.environ.get("NUMBA_CACHE_DIR"):
-            os.environ["NUMBA_CACHE_DIR"] = str(root / "numba")
         sys.path.insert(0, str(code))
         try:
             importlib.import_module("solver")

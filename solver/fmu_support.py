@@ -273,13 +273,18 @@ def _fmu_bundle_hash(fmu):
         return None
 
 
-def build(out_dir="dist"):
+def build(out_dir="dist", precompile=True):
     """Write ``out_dir/KimaTire.fmu``: the FMU with this package and its data as resources.
 
     Parameters
     ----------
     out_dir : str or Path
         Output folder (created).
+    precompile : bool
+        Compile the numba kernels of the bundled copy in a subprocess and ship
+        the cache files (``__pycache__/*.nbi, *.nbc``) in the FMU, so that the
+        first start on a machine with the same CPU and numba needs no compile.
+        Elsewhere numba compiles once and caches (see docs/fmu.md).
 
     Returns
     -------
@@ -302,14 +307,35 @@ def build(out_dir="dist"):
             os.utime(dest, (_FIXED_MTIME, _FIXED_MTIME))
         manifest = {"hash": digest, "version": __version__, "package": "solver",
                     "mtime": _FIXED_MTIME, "defaults": default_parameters(),
-                    "pythonfmu": pythonfmu_version,
-                    "numba_cache_env": "KIMATIRE_CACHE_DIR"}
+                    "pythonfmu": pythonfmu_version}
+        cache_files = _precompile(stage) if precompile else []
+        manifest["precompiled"] = [rel for rel, _ in cache_files]
         (stage / BUNDLE_FILE).write_text(json.dumps(manifest, indent=1, sort_keys=True))
-        fmu = _build_with_pythonfmu(src, out_dir / "KimaTire.fmu", [pkg, stage / BUNDLE_FILE])
+        fmu = _build_with_pythonfmu(src, out_dir / "KimaTire.fmu", [pkg, stage / BUNDLE_FILE],
+                                    extra=cache_files)
     return fmu
 
 
-def _build_with_pythonfmu(script, dest, project_files):
+def _precompile(stage):
+    """Import the staged package in a clean subprocess so numba writes its in-tree cache there."""
+    import subprocess
+
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import solver, solver.kima, "
+            "solver.fmu_support\ntry:\n import solver.mf\nexcept ImportError:\n pass")
+    res = subprocess.run([sys.executable, "-c", code, str(stage)], cwd=stage, env=env,
+                         capture_output=True, text=True, timeout=1800)
+    if res.returncode != 0:
+        raise KimaFileError(f"precompiling the bundled package failed:\n{res.stderr[-2000:]}")
+    files = []
+    for path in sorted((stage / "solver").rglob("__pycache__/*")):
+        if path.suffix in (".nbi", ".nbc"):
+            files.append((f"resources/{path.relative_to(stage).as_posix()}", path))
+    return files
+
+
+def _build_with_pythonfmu(script, dest, project_files, extra=()):
+    """pythonfmu build to a partial file, ``extra`` (arcname, path) added, then moved to ``dest``."""
     from pythonfmu import FmuBuilder
 
     script, dest = Path(script), Path(dest)
@@ -322,6 +348,10 @@ def _build_with_pythonfmu(script, dest, project_files):
         if not had:  # the builder puts the script's folder on sys.path; take it off again
             while str(script.parent) in sys.path:
                 sys.path.remove(str(script.parent))
+    if extra:  # pythonfmu leaves out __pycache__ folders; the numba cache goes in here
+        with zipfile.ZipFile(partial, "a", compression=zipfile.ZIP_DEFLATED) as zf:
+            for arcname, path in extra:
+                zf.write(path, arcname)
     os.replace(partial, dest)  # atomic: a reader never sees a half-written FMU
     return dest
 

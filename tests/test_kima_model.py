@@ -62,9 +62,15 @@ def test_quadrature_converges():
     assert errs[3] < errs[1]
 
 
-def _seed_pure_longitudinal(z, slip, soil, tire):
-    """Independent quadrature of eqs. (4.1), (4.2), (4.5)-(4.7), (4.9), (4.11), (4.12), (4.15)."""
-    R, b = tire.r, tire.b
+def _seed_pure_longitudinal(z, slip, soil, tire, delta=0.0):
+    """Independent quadrature of eqs. (4.1), (4.2), (4.5)-(4.7), (4.9), (4.11), (4.12), (4.18).
+
+    My is the y component of r x f about the wheel centre, which lies
+    e = R - (r - delta) below the substitute circle's centre (e = 0 rigid: eq. 4.15).
+    """
+    b = tire.b
+    R = tire.r * (math.sqrt(1 + delta / z) + math.sqrt(delta / z)) ** 2  # eq. (4.18)
+    e = R - (tire.r - delta)
     k, n = soil.k_eq(b), soil.n
     th1 = math.acos(1 - z / R)
     th2 = -math.acos(1 - soil.kr * z / R)
@@ -83,16 +89,24 @@ def _seed_pure_longitudinal(z, slip, soil, tire):
     opts = dict(points=[thm], limit=200, epsabs=1e-12, epsrel=1e-12)
     fx = b * R * quad(lambda t: tau(t) * math.cos(t) - sigma(t) * math.sin(t), th2, th1, **opts)[0]
     fz = b * R * quad(lambda t: tau(t) * math.sin(t) + sigma(t) * math.cos(t), th2, th1, **opts)[0]
-    my = -b * R * R * quad(tau, th2, th1, **opts)[0]
+
+    def my_density(t):
+        rx, rz = R * math.sin(t), -R * math.cos(t) + e          # contact point from the wheel centre
+        fxp = tau(t) * math.cos(t) - sigma(t) * math.sin(t)
+        fzp = tau(t) * math.sin(t) + sigma(t) * math.cos(t)
+        return rz * fxp - rx * fzp                              # (r x f)_y
+
+    my = b * R * quad(my_density, th2, th1, **opts)[0]
     return fx, fz, my
 
 
 @pytest.mark.parametrize("slip", [0.05, 0.3, 0.9])
-def test_pure_longitudinal_slip_is_eq_4_9(slip):
+@pytest.mark.parametrize("delta", [0.0, 0.02])
+def test_pure_longitudinal_slip_is_eq_4_9(slip, delta):
     """With alpha = 0 the combined shear vector is exactly eq. (4.9) (j_x >= 0 when driving)."""
     z = 0.08
-    r = contact_at(TIRE, SOIL, z, slip=slip, config=ModelConfig(soil_damping=False, n_quad=64))
-    fx, fz, my = _seed_pure_longitudinal(z, slip, SOIL, TIRE)
+    r = contact_at(TIRE, SOIL, z, delta, slip=slip, config=ModelConfig(soil_damping=False, n_quad=64))
+    fx, fz, my = _seed_pure_longitudinal(z, slip, SOIL, TIRE, delta)
     assert r.Fx == pytest.approx(fx, rel=2e-4)
     assert r.Fz == pytest.approx(fz, rel=2e-4)
     assert r.My == pytest.approx(my, rel=2e-4)

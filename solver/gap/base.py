@@ -125,17 +125,37 @@ class KimaBase:
             out["contact_length_m"][rows], out["R_m"][rows] = r.contact_length, r.R
         return out
 
-    def _free_rolling_slip(self, tire, soil, load, alpha, speed, damping, lo=-0.6, hi=0.4):
-        """Slip with My = 0 (towed, free-rolling wheel) by vectorised bisection."""
-        a = np.full(load.size, lo)
-        b = np.full(load.size, hi)
-        for _ in range(40):
-            m = 0.5 * (a + b)
-            my = self._sweep(tire, soil, load, m, alpha, speed, damping).My
-            pos = my > 0.0            # My > 0: braking side (resists a braked wheel) -> slip too low
-            a = np.where(pos, m, a)
-            b = np.where(pos, b, m)
-        return 0.5 * (a + b)
+    def _free_rolling_slip(self, tire, soil, load, alpha, speed, damping, lo=-0.6, hi=0.4, tol=1e-7):
+        """Slip with My = 0 (towed, free-rolling wheel): vectorised Illinois regula falsi.
+
+        My falls with the slip (it resists a driven wheel, DESIGN.md §2); the
+        bracket [lo, hi] is widened to [-0.95, 0.95] if it does not hold a root.
+        """
+        f = lambda s: self._sweep(tire, soil, load, s, alpha, speed, damping).My
+        a, b = np.full(load.size, lo), np.full(load.size, hi)
+        fa, fb = f(a), f(b)
+        bad = fa * fb > 0
+        if bad.any():
+            a, b = np.where(bad, -0.95, a), np.where(bad, 0.95, b)
+            fa, fb = f(a), f(b)
+        side = np.zeros(load.size)
+        for _ in range(60):
+            c = np.where(np.abs(fb - fa) > 0, (a * fb - b * fa) / (fb - fa), 0.5 * (a + b))
+            c = np.clip(c, np.minimum(a, b), np.maximum(a, b))
+            fc = f(c)
+            left = fc * fb > 0                     # root between a and c
+            a_new = np.where(left, a, c)
+            fa_new = np.where(left, fa, fc)
+            b_new = np.where(left, c, b)
+            fb_new = np.where(left, fc, fb)
+            # Illinois: halve the retained end's value when the same side is kept twice
+            fa_new = np.where(left & (side == 1), 0.5 * fa_new, fa_new)
+            fb_new = np.where(~left & (side == -1), 0.5 * fb_new, fb_new)
+            side = np.where(left, 1, -1)
+            a, b, fa, fb = a_new, b_new, fa_new, fb_new
+            if np.all(np.abs(b - a) < tol) or np.all(np.abs(fc) < 1e-6 * np.maximum(load, 1.0)):
+                break
+        return c
 
 
 class ClosedFormBase:

@@ -250,6 +250,8 @@ def summarise(runs):
         "negative_control_no_gap>=0.95": _ge(summ["negative_control"]["correct"], 0.95),
         "large_right_first>=0.95": _ge(summ["large"]["correct"], 0.95),
         "large_shrink>=0.5 (median of right runs)": _ge(float(np.median(shrink_large)) if shrink_large else None, 0.5),
+        "large_shrink>=0.5 (in >= 0.95 of right runs)": _ge(float(np.mean(np.array(shrink_large) >= 0.5))
+                                                           if shrink_large else None, 0.95),
         "small_right>=0.80": _ge(summ["small"]["correct"], 0.80),
         "small_wrong<=0.10": None if summ["small"]["wrong"] is None else bool(summ["small"]["wrong"] <= 0.10),
         "out_of_library_unexplained>=0.90": _ge(summ["out_of_library"]["correct"], 0.90),

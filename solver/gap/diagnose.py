@@ -105,7 +105,17 @@ def channel_scale(y):
 
 # ------------------------------------------------------------------ folds
 def _level_key(x, tol):
-    return np.round(x / tol) * tol
+    """Map values to the mean of their cluster (values closer than ``tol`` share a level)."""
+    x = np.asarray(x, float)
+    if x.size == 0:
+        return x
+    order = np.argsort(x)
+    xs = x[order]
+    cid = np.concatenate([[0], np.cumsum(np.diff(xs) > tol)])
+    means = np.array([xs[cid == k].mean() for k in range(cid[-1] + 1)])
+    out = np.empty_like(x)
+    out[order] = means[cid]
+    return out
 
 
 def make_folds(camp, max_folds=8):
@@ -478,6 +488,12 @@ def diagnose(camp, base, config=None, progress=None):
         if not np.isfinite(raw[c]).all():
             raise KimaValueError(c, "base model returned non-finite values")
     nuis = [n for n in cfg.recalibrate if n in getattr(base, "nuisance", ())]
+    n_obs = int(sum(camp.mask(c).sum() for c in channels))
+    recal_note = ""
+    if nuis and n_obs < 4 * len(nuis) + 4:
+        recal_note = (f"re-calibration of {nuis} skipped: {n_obs} measured values are too few "
+                      f"(need >= {4 * len(nuis) + 4})")
+        nuis = []
     # ---- null: Gauss-Newton on the nuisance log-scales (all data), then linearise there
     at = {}
     prob = None
@@ -542,4 +558,4 @@ def diagnose(camp, base, config=None, progress=None):
         remaining = [c for c in remaining if c is not best and not (best.family and c.family == best.family)]
     return dict(config=cfg, base=base, camp=camp, prob=prob, ctx=ctx, raw=raw, at=at, folds=folds,
                 null=null, final=cur, selected=selected, results=results, not_identifiable=not_ident,
-                candidates=cands, gap_test=test, evaluator_calls=ev.calls, n_obs=n_tot)
+                candidates=cands, gap_test=test, evaluator_calls=ev.calls, n_obs=n_tot, recal_note=recal_note)

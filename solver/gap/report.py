@@ -108,7 +108,7 @@ def build_report(an):
     rep = {
         "tool": "kima gap", "version": __version__, "sources": camp.sources, "n_points": camp.n,
         "channels": chans, "channel_scale": {c: prob.scale[c] for c in chans},
-        "base": {"name": an["base"].name, "recalibrate": list(cfg.recalibrate),
+        "base": {"name": an["base"].name, "recalibrate": list(an["prob"].nuis), "recalibration_note": an["recal_note"],
                  "recalibrated_scales": {k: math.exp(v) for k, v in an["at"].items()},
                  "evaluations": an["evaluator_calls"]},
         "folds": [{"name": n, "n_test": int(m.sum())} for n, m in an["folds"]],

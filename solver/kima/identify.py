@@ -20,8 +20,8 @@ Reading of the seed's tables (decided here, documented in ``docs/reproduction.md
   lateral-force curve does; in rad they rise smoothly and saturate at
   |D| = 0.84-0.86 (a friction-like limit, tan(phi) = 0.82 for this soil).
 * Table 4.6 (Mz/Fz): the seed states no unit.  Read in metres it exceeds the
-  geometric bound |Mz/Fy| <= R sin(theta1) of eq. (4.14) by a factor 3-7; read
-  in mm it is ~100 times smaller than the model.  It therefore gets weight 0
+  geometric bound |Mz/Fy| <= R sin(theta1) of eq. (4.14) by up to a factor 7;
+  read in mm it is 25-100 times smaller than the model.  It therefore gets weight 0
   by default (:attr:`IdentifyConfig.w_mz`) and is compared in shape only.
 
 Signs follow DESIGN.md §2 (alpha > 0 gives Fy < 0), which is also the sign of
@@ -39,7 +39,7 @@ from ..errors import KimaFileError, KimaValueError
 from ..model import ModelConfig, Soil, Tire
 
 __all__ = ["DATA_DIR", "PRESET_PATH", "IdentifyConfig", "IdentifyResult", "SeedTarget",
-           "seed_targets", "model_values", "residuals", "identify", "write_preset",
+           "seed_targets", "model_values", "block_residuals", "residuals", "identify", "write_preset",
            "magic_formula", "PARAM_NAMES"]
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"

@@ -211,6 +211,7 @@ def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, m
     ify = 0.0
     ifz = 0.0
     imy = 0.0
+    imyc = 0.0
     imz = 0.0
     irc = 0.0
     nq = gx.shape[0]
@@ -257,13 +258,18 @@ def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, m
             ify += w * ty  # eq. (4.13)
             imz += w * ty * sth  # eq. (4.14)
             imy += w * tx  # eq. (4.15)
+            imyc += w * tx * cth
             irc += w * sig * sth  # eq. (4.16), with b R (DESIGN.md §3.3)
     bR = b * R
     out[O_FX] = sdir * bR * ifx
     out[O_FZ] = bR * ifz
     out[O_FY] = -bR * ify  # opposes the lateral slip
     out[O_MZ] = -sdir * bR * R * imz
-    out[O_MY] = -sdir * bR * R * imy  # the soil's moment resists a driven wheel
+    # moment about the wheel centre, which lies e = R - (r - delta) below the substitute
+    # circle's centre: lever R - e cos(theta) for the shear (r - delta at the lowest point),
+    # and the radial stress acts at arm e; eq. (4.15) is the e = 0 (rigid) case
+    e = R - (r - delta) if delta > 0.0 else 0.0
+    out[O_MY] = -sdir * bR * (R * imy - e * imyc + e * irc)  # resists a driven wheel
     out[O_RC] = bR * irc
     out[O_SINK] = z
     out[O_DEFL] = delta

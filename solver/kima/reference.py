@@ -77,6 +77,7 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
     lcon = R * (math.sin(th1) - math.sin(th2))
     kf = 1.0 / max(1.0 + slip, 1e-6) if (slip < 0.0 and P.exact_braking) else 1.0 - slip
     tot = dict(fx=0.0, fy=0.0, fz=0.0, my=0.0, mz=0.0, rc=0.0)
+    e = R - (P.r - delta) if delta > 0.0 else 0.0
     for lo, hi, front in ((thm, th1, True), (th2, thm, False)):
         half = 0.5 * (hi - lo)
         if half <= 0.0:
@@ -102,11 +103,12 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
         tot["fz"] += np.sum(w * (tx * np.sin(th) + sig * np.cos(th)))
         tot["fy"] += np.sum(w * ty)
         tot["mz"] += np.sum(w * ty * np.sin(th))
-        tot["my"] += np.sum(w * tx)
+        # moment about the wheel centre (e below the substitute centre): r x f
+        tot["my"] += np.sum(w * (tx * (R - e * np.cos(th)) + e * sig * np.sin(th)))
         tot["rc"] += np.sum(w * sig * np.sin(th))
     bR = P.b * R
     res.update(Fx=sdir * bR * tot["fx"], Fz=bR * tot["fz"], Fy=-bR * tot["fy"],
-               Mz=-sdir * bR * R * tot["mz"], My=-sdir * bR * R * tot["my"], Rc=bR * tot["rc"],
+               Mz=-sdir * bR * R * tot["mz"], My=-sdir * bR * tot["my"], Rc=bR * tot["rc"],
                sinkage=z, contact_length=lcon, R=R, theta1=th1, theta2=th2)
     return res
 

@@ -25,7 +25,7 @@ import numpy as np
 from ..model import Soil, Tire
 from .identify import PRESET_PATH, IdentifyConfig, model_values, seed_targets
 
-__all__ = ["reproduce", "load_identified", "qualitative_findings", "main"]
+__all__ = ["reproduce", "load_identified", "qualitative_findings", "format_blocks", "main"]
 
 
 def load_identified(path=None):

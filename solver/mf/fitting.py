@@ -17,18 +17,22 @@ from scipy.optimize import least_squares
 from ..errors import KimaValueError
 from .kernels import magic_formula_array, weighting_array
 
-__all__ = ["MF_NAMES", "MFFit", "PowerLawFit", "WeightFit", "fit_mf", "fit_power_law",
-           "fit_weighting", "mf_curve", "r_squared"]
+__all__ = ["MF_NAMES", "W_NAMES", "MFFit", "PowerLawFit", "WeightFit", "fit_mf", "fit_power_law",
+           "fit_weighting", "weight_values", "mf_curve", "r_squared"]
 
 #: coefficient names of eqs. (4.23)/(5.20), in kernel order
-MF_NAMES = ("D", "C", "B", "E", "Sh", "Sv", "A", "nb")
+MF_NAMES = ("D", "C", "B", "E", "Ea", "Sh", "Sv", "A", "nb")
+#: weighting parameter names (solver.mf.kernels.weighting), then the offset wV
+W_NAMES = ("wB1", "wB2", "wB3", "wC", "wE", "wS", "wV")
 _MODELS = {
     # eq. (4.23): D, C, B, E, Sh, Sv free
-    "4.23": (True, True, True, True, True, True, False, False),
+    "4.23": (True, True, True, True, False, True, True, False, False),
+    # eq. (4.23) with MF 5.2's asymmetric curvature E (1 - Ea sgn u)
+    "4.23a": (True, True, True, True, True, True, True, False, False),
     # eq. (4.23) through the origin (odd curve, as the seed's Tables 4.5/4.6)
-    "4.23-odd": (True, True, True, True, False, False, False, False),
+    "4.23-odd": (True, True, True, True, False, False, False, False, False),
     # eq. (5.20): eq. (4.23) with Sh = Sv = 0 plus A (tan x)^n
-    "5.20": (True, True, True, True, False, False, True, True),
+    "5.20": (True, True, True, True, False, False, False, True, True),
 }
 
 
@@ -42,14 +46,14 @@ def r_squared(y, yfit):
     return 1.0 - ss_res / ss_tot
 
 
-def mf_curve(x, D, C, B, E, Sh=0.0, Sv=0.0, A=0.0, nb=1.0):
+def mf_curve(x, D, C, B, E, Ea=0.0, Sh=0.0, Sv=0.0, A=0.0, nb=1.0):
     """Evaluate eq. (4.23) (with the eq. 5.20 term if ``A != 0``) on an array.
 
     Parameters
     ----------
     x : array_like
         Slip [-] or slip angle [rad].
-    D, C, B, E, Sh, Sv, A, nb : float
+    D, C, B, E, Ea, Sh, Sv, A, nb : float
         Coefficients, see :func:`solver.mf.kernels.magic_formula`.
 
     Returns
@@ -60,7 +64,7 @@ def mf_curve(x, D, C, B, E, Sh=0.0, Sv=0.0, A=0.0, nb=1.0):
     x = np.asarray(x, float)
     flat = np.ascontiguousarray(x.ravel())
     out = np.empty_like(flat)
-    magic_formula_array(flat, np.array([D, C, B, E, Sh, Sv, A, nb], float), out)
+    magic_formula_array(flat, np.array([D, C, B, E, Ea, Sh, Sv, A, nb], float), out)
     return out.reshape(x.shape)
 
 
@@ -71,9 +75,9 @@ class MFFit:
     Attributes
     ----------
     coef : dict
-        D, C, B, E, Sh, Sv, A, nb (units of the data: Y per unit, x per unit).
+        D, C, B, E, Ea, Sh, Sv, A, nb (units of the data: Y per unit, x per unit).
     model : str
-        ``"4.23"``, ``"4.23-odd"`` or ``"5.20"``.
+        ``"4.23"``, ``"4.23a"``, ``"4.23-odd"`` or ``"5.20"``.
     r2, rmse, max_abs : float
         R^2, RMS residual and largest |residual| [units of Y].
     x_min, x_max : float
@@ -131,7 +135,7 @@ def _mf_guess(x, y, model):
     if slope * D <= 0:
         slope = D / max(0.2 * np.max(np.abs(x)), 1e-9)
     B = abs(slope / (C * D))
-    return np.array([D, C, B, 0.0, 0.0, sv, 0.0, 1.0])
+    return np.array([D, C, B, 0.0, 0.0, 0.0, sv, 0.0, 1.0])
 
 
 def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999):
@@ -144,7 +148,8 @@ def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999):
     y : array_like
         Normalised force F/Fz [-] or moment Mz/Fz [m] (any unit: the fit is in the data's units).
     model : str
-        ``"4.23"`` (all six coefficients), ``"4.23-odd"`` (Sh = Sv = 0) or
+        ``"4.23"`` (the six coefficients of eq. 4.23), ``"4.23a"`` (plus the
+        MF 5.2 curvature asymmetry Ea), ``"4.23-odd"`` (Sh = Sv = 0) or
         ``"5.20"`` (Sh = Sv = 0, bulldozing term A (tan x)^nb).
     n_starts : int
         Number of starts (the data-driven guess and ``n_starts - 1`` random ones).
@@ -163,20 +168,20 @@ def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999):
     free = np.array(_MODELS[model])
     xs = float(np.max(np.abs(x))) or 1.0
     ys = float(np.max(np.abs(y))) or 1.0
-    # internal variables: D/ys, ln C, ln(B xs), E, Sh/xs, Sv/ys, A/ys, nb
-    lo_all = np.array([-10.0, np.log(1e-2), np.log(1e-3), -1e3, -0.5, -3.0, -10.0, 0.1])
-    hi_all = np.array([10.0, np.log(20.0), np.log(1e4), 1e3, 0.5, 3.0, 10.0, 4.0])
-    fixed = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    # internal variables: D/ys, ln C, ln(B xs), E, Ea, Sh/xs, Sv/ys, A/ys, nb
+    lo_all = np.array([-10.0, np.log(1e-2), np.log(1e-3), -1e3, -0.99, -0.5, -3.0, -10.0, 0.1])
+    hi_all = np.array([10.0, np.log(20.0), np.log(1e4), 1e3, 0.99, 0.5, 3.0, 10.0, 4.0])
+    fixed = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
 
     def to_coef(u):
         v = fixed.copy()
         v[free] = u
-        return np.array([v[0] * ys, np.exp(v[1]), np.exp(v[2]) / xs, v[3], v[4] * xs, v[5] * ys,
-                         v[6] * ys, v[7]])
+        return np.array([v[0] * ys, np.exp(v[1]), np.exp(v[2]) / xs, v[3], v[4], v[5] * xs,
+                         v[6] * ys, v[7] * ys, v[8]])
 
     def to_internal(c):
         v = np.array([c[0] / ys, np.log(max(c[1], 1.1e-2)), np.log(max(c[2] * xs, 1.1e-3)), c[3],
-                      c[4] / xs, c[5] / ys, c[6] / ys, c[7]])
+                      c[4], c[5] / xs, c[6] / ys, c[7] / ys, c[8]])
         return np.clip(v, lo_all + 1e-9, hi_all - 1e-9)[free]
 
     out = np.empty_like(x)
@@ -195,10 +200,11 @@ def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999):
         c[1] = np.exp(rng.uniform(np.log(0.05), np.log(5.0)))
         c[2] = g[2] * np.exp(rng.uniform(-2.5, 2.5))
         c[3] = rng.uniform(-3.0, 1.0)
-        c[4] = rng.uniform(-0.1, 0.1) * xs
-        c[5] = g[5] + rng.uniform(-0.3, 0.3) * ys
-        c[6] = rng.uniform(-0.5, 0.5) * ys
-        c[7] = rng.uniform(0.4, 2.0)
+        c[4] = rng.uniform(-0.8, 0.8)
+        c[5] = rng.uniform(-0.1, 0.1) * xs
+        c[6] = g[6] + rng.uniform(-0.3, 0.3) * ys
+        c[7] = rng.uniform(-0.5, 0.5) * ys
+        c[8] = rng.uniform(0.4, 2.0)
         if model == "4.23" and rng.uniform() < 0.5:
             c[0] = -c[0] if rng.uniform() < 0.2 else c[0]
         starts.append(to_internal(c))
@@ -299,9 +305,11 @@ class WeightFit:
     Attributes
     ----------
     w : dict
-        wB1, wB2, wC, wS.
+        wB1, wB2, wB3, wC, wE, wS, wV.
     r2, rmse, max_abs : float
         Of the combined normalised values [units of Y].
+    n : int
+        Number of combined-slip points.
     """
 
     w: dict
@@ -311,21 +319,41 @@ class WeightFit:
     n: int
 
 
-def fit_weighting(x_other, x_own, y, y0, shift=True, n_starts=6, seed=0):
-    """Fit the combined-slip weighting G so that ``y ~ y0 * G(x_other; x_own)``.
+_QIDX = {"fx": 0, "fy": 1, "mz": 2}
+
+
+def weight_values(quantity, slip, alpha, w):
+    """G of ``quantity`` at arrays ``slip`` [-], ``alpha`` [rad]; ``w`` a dict or sequence of 6+."""
+    if isinstance(w, dict):
+        w = [w[k] for k in W_NAMES[:6]]
+    s = np.ascontiguousarray(np.asarray(slip, float).ravel())
+    a = np.ascontiguousarray(np.broadcast_to(np.asarray(alpha, float), np.shape(slip)).ravel())
+    out = np.empty_like(s)
+    weighting_array(_QIDX[quantity], s, a, np.asarray(w[:6], float), out)
+    return out
+
+
+def fit_weighting(quantity, slip, alpha, y, y0, shift=None, offset=None, n_starts=6, seed=0):
+    """Fit the combined-slip weighting so that ``y ~ (y0 - wV) G + wV``.
 
     Parameters
     ----------
-    x_other : array_like
-        The slip that reduces the force (slip angle [rad] for Fx; slip [-] for Fy, Mz).
-    x_own : array_like
-        The force's own slip.
+    quantity : str
+        ``"fx"``, ``"fy"`` or ``"mz"`` (sets the kinematic reducing variable,
+        :func:`solver.mf.kernels.other_slip`).
+    slip : array_like
+        Longitudinal slip [-] of the combined-slip points.
+    alpha : array_like
+        Slip angle [rad].
     y : array_like
         Combined-slip data, normalised like the pure-slip curve (F/Fz [-] or Mz/Fz [m]).
     y0 : array_like
-        The pure-slip curve at ``x_own`` (fitted MF values).
-    shift : bool
-        Fit the shift wS (else wS = 0, G even in ``x_other``).
+        The pure-slip curve at the point's own slip (fitted MF values).
+    shift : bool, optional
+        Fit wS (default: for fy and mz; fx keeps wS = 0 so G is even in alpha).
+    offset : bool, optional
+        Fit the unweighted offset wV (default: for fx only, the compaction
+        resistance that slip angle does not reduce; fy, mz keep wV = 0 so they stay odd).
     n_starts : int
         Number of starts.
     seed : int
@@ -335,39 +363,61 @@ def fit_weighting(x_other, x_own, y, y0, shift=True, n_starts=6, seed=0):
     -------
     WeightFit
     """
-    xo = np.ascontiguousarray(np.asarray(x_other, float).ravel())
-    xw = np.ascontiguousarray(np.asarray(x_own, float).ravel())
+    if quantity not in _QIDX:
+        raise KimaValueError("quantity", f"must be fx, fy or mz, got {quantity!r}")
+    shift = quantity != "fx" if shift is None else shift
+    offset = quantity == "fx" if offset is None else offset
+    s = np.ascontiguousarray(np.asarray(slip, float).ravel())
+    a = np.ascontiguousarray(np.asarray(alpha, float).ravel())
     y = np.asarray(y, float).ravel()
     y0 = np.asarray(y0, float).ravel()
-    if not (xo.shape == xw.shape == y.shape == y0.shape):
-        raise KimaValueError("y", "x_other, x_own, y and y0 must have the same length")
-    if xo.size < 4:
-        raise KimaValueError("y", f"need at least 4 combined-slip points, got {xo.size}")
-    if not all(np.all(np.isfinite(a)) for a in (xo, xw, y, y0)):
+    if not (s.shape == a.shape == y.shape == y0.shape):
+        raise KimaValueError("y", "slip, alpha, y and y0 must have the same length")
+    if s.size < 8:
+        raise KimaValueError("y", f"need at least 8 combined-slip points, got {s.size}")
+    if not all(np.all(np.isfinite(v)) for v in (s, a, y, y0)):
         raise KimaValueError("y", "data contain NaN or inf")
-    so = float(np.max(np.abs(xo))) or 1.0
-    sw = float(np.max(np.abs(xw))) or 1.0
-    g = np.empty_like(xo)
+    ys = float(np.max(np.abs(y))) or 1.0
+    q = _QIDX[quantity]
+    g = np.empty_like(s)
+    # internal: ln wB1, wB2, wB3, wC, wE, wS, wV/ys
+    lo = np.array([np.log(1e-3), -60.0, -1.0, 0.0, -5.0, -1.0, -2.0])
+    hi = np.array([np.log(1e3), 60.0, 1.0, 1.0, 1.0, 1.0, 2.0])
+    free = np.array([True, True, True, True, True, shift, offset])
 
     def coef(u):
-        return np.array([np.exp(u[0]) / so, u[1] / sw, u[2], u[3] * so if shift else 0.0])
+        v = np.zeros(7)
+        v[free] = u
+        return np.array([np.exp(v[0]), v[1], v[2], v[3], v[4], v[5], v[6] * ys])
 
     def resid(u):
-        weighting_array(xo, xw, coef(u), g)
-        return y0 * g - y
+        c = coef(u)
+        weighting_array(q, s, a, c[:6], g)
+        return (y0 - c[6]) * g + c[6] - y
 
-    lo = [np.log(1e-3), -50.0, 0.0, -0.5]
-    hi = [np.log(1e3), 50.0, 1.0, 0.5]
     rng = np.random.default_rng(seed)
     best = None
     for k in range(n_starts):
-        u0 = [np.log(2.0), 0.0, 0.9, 0.0] if k == 0 else [
-            rng.uniform(np.log(0.1), np.log(30.0)), rng.uniform(-5, 5), rng.uniform(0.2, 1.0),
-            rng.uniform(-0.1, 0.1)]
-        sol = least_squares(resid, u0, bounds=(lo, hi), method="trf", x_scale="jac", max_nfev=2000)
+        if k == 0:
+            u0 = np.array([np.log(5.0), 5.0, 0.0, 0.95, 0.0, 0.1 if shift else 0.0,
+                           -0.15 if offset else 0.0])
+        else:
+            u0 = np.array([rng.uniform(np.log(0.3), np.log(50.0)), rng.uniform(-20, 20),
+                           rng.uniform(-0.3, 0.3), rng.uniform(0.5, 1.0), rng.uniform(-2, 0.5),
+                           rng.uniform(-0.2, 0.3), rng.uniform(-0.3, 0.0)])
+        u0 = np.clip(u0[free], lo[free] + 1e-9, hi[free] - 1e-9)
+        try:
+            sol = least_squares(resid, u0, bounds=(lo[free], hi[free]), method="trf", x_scale="jac",
+                                max_nfev=3000)
+        except (ValueError, FloatingPointError):
+            continue
+        if not np.all(np.isfinite(sol.fun)):
+            continue
         if best is None or sol.cost < best.cost:
             best = sol
+    if best is None:
+        raise KimaValueError("y", "the weighting fit failed from every start")
     c = coef(best.x)
-    return WeightFit(w=dict(wB1=float(c[0]), wB2=float(c[1]), wC=float(c[2]), wS=float(c[3])),
-                     r2=r_squared(y, y + best.fun), rmse=float(np.sqrt(np.mean(best.fun ** 2))),
-                     max_abs=float(np.max(np.abs(best.fun))), n=int(xo.size))
+    return WeightFit(w=dict(zip(W_NAMES, map(float, c))), r2=r_squared(y, y + best.fun),
+                     rmse=float(np.sqrt(np.mean(best.fun ** 2))),
+                     max_abs=float(np.max(np.abs(best.fun))), n=int(s.size))

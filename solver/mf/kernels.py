@@ -13,10 +13,10 @@ inflation then load.  Columns (indices ``C_*``):
 =========  ==================================================================
 ``C_P``    inflation pressure [Pa]
 ``C_L``    wheel load of the node [N]
-``C_FX``   12 numbers for fx = Fx/Fz vs slip: D, C, B, E, Sh, Sv, A, nb,
-           wB1, wB2, wC, wS (MF coefficients, then the combined-slip weighting)
-``C_FY``   the same 12 for fy = Fy/Fz vs slip angle [rad]
-``C_MZ``   the same 12 for mz = Mz/Fz [m] vs slip angle [rad]
+``C_FX``   16 numbers for fx = Fx/Fz vs slip: D, C, B, E, Ea, Sh, Sv, A, nb
+           (MF coefficients), then wB1, wB2, wB3, wC, wE, wS, wV (weighting)
+``C_FY``   the same 16 for fy = Fy/Fz vs slip angle [rad]
+``C_MZ``   the same 16 for mz = Mz/Fz [m] vs slip angle [rad]
 ``C_HASMZ`` 1.0 if the node has an mz curve, else 0.0 (Mz = 0)
 ``C_LND``  ln of the total penetration d_k [m] at which the node's vertical law
            gives the node load (d_k = (L_k / a_k)^(1/n_k))
@@ -35,12 +35,13 @@ from numba import prange
 from .._jit import njit, pjit
 
 __all__ = [
-    "NCOL", "NQ", "FLAG_CLAMPED", "FLAG_NO_CONTACT",
-    "magic_formula", "magic_formula_array", "weighting", "weighting_array",
+    "NCOL", "NQ", "NMF", "FLAG_CLAMPED", "FLAG_NO_CONTACT",
+    "magic_formula", "magic_formula_array", "weighting", "weighting_array", "other_slip",
     "eval_point", "eval_array", "contact_point", "level_bounds",
 ]
 
-NQ = 12  # numbers per quantity: 8 MF coefficients + 4 weighting parameters
+NQ = 16  # numbers per quantity: 9 MF coefficients + 7 weighting parameters
+NMF = 9
 C_P, C_L = 0, 1
 C_FX, C_FY, C_MZ = 2, 2 + NQ, 2 + 2 * NQ
 C_HASMZ = 2 + 3 * NQ
@@ -54,8 +55,8 @@ FLAG_CLAMPED = 1
 FLAG_NO_CONTACT = 4
 
 
-@njit("float64(float64, float64, float64, float64, float64, float64, float64, float64, float64)")
-def magic_formula(x, D, C, B, E, Sh, Sv, A, nb):
+@njit("float64(float64, float64, float64, float64, float64, float64, float64, float64, float64, float64)")
+def magic_formula(x, D, C, B, E, Ea, Sh, Sv, A, nb):
     """Magic Formula with the optional bulldozing term, seed eqs. (4.23) and (5.20).
 
     Parameters
@@ -70,6 +71,9 @@ def magic_formula(x, D, C, B, E, Sh, Sv, A, nb):
         Stiffness factor [1/unit of x].
     E : float
         Curvature factor [-].
+    Ea : float
+        Curvature asymmetry [-] as MF 5.2's p_Ex4: the curvature is
+        ``E (1 - Ea sign(x + Sh))`` (0 gives eq. 4.23 exactly).
     Sh : float
         Horizontal shift [unit of x].
     Sv : float
@@ -86,6 +90,8 @@ def magic_formula(x, D, C, B, E, Sh, Sv, A, nb):
         ``A sign(tan x) |tan x|^nb``, so that a curve with Sh = Sv = 0 is odd.
     """
     u = B * (x + Sh)
+    if Ea != 0.0 and u != 0.0:
+        E = E * (1.0 - Ea * math.copysign(1.0, u))
     # eq. (4.23) magic formula
     y = D * math.sin(C * math.atan(u - E * (u - math.atan(u)))) + Sv
     if A != 0.0:
@@ -100,70 +106,116 @@ def magic_formula(x, D, C, B, E, Sh, Sv, A, nb):
 
 @pjit("void(float64[:], float64[:], float64[:])")
 def magic_formula_array(x, c, out):
-    """:func:`magic_formula` over ``x`` with coefficients ``c`` = (D, C, B, E, Sh, Sv, A, nb)."""
+    """:func:`magic_formula` over ``x`` with coefficients ``c`` = (D, C, B, E, Ea, Sh, Sv, A, nb)."""
     for j in prange(x.shape[0]):
-        out[j] = magic_formula(x[j], c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7])
+        out[j] = magic_formula(x[j], c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8])
 
 
-@njit("float64(float64, float64, float64, float64, float64, float64)")
-def weighting(x_other, x_own, wB1, wB2, wC, wS):
+@njit("float64(float64, float64, float64, float64, float64, float64, float64, float64)")
+def weighting(xo, xb, wB1, wB2, wB3, wC, wE, wS):
     """Combined-slip weighting function in the manner of MF 5.2 (Pacejka).
 
-    ``G = cos(wC atan(B (x_other + wS))) / cos(wC atan(B wS))`` with
-    ``B = wB1 cos(atan(wB2 x_own))``.  For Fx the other slip is the slip angle
-    [rad] and the own slip the longitudinal slip; for Fy and Mz the reverse.
+    ``G = f(B (xo + wS)) / f(B wS)``, ``f(u) = cos(wC atan(u - wE (u - atan u)))``,
+    ``B = wB1 cos(atan(wB2 (xb - wB3)))``.  The reducing slip ``xo`` is a
+    kinematic variable of KIMA's shear displacements (:func:`other_slip`).
 
     Parameters
     ----------
-    x_other : float
-        The slip that reduces the force (slip angle [rad] for Fx, slip [-] for Fy/Mz).
-    x_own : float
-        The force's own slip (slip [-] for Fx, slip angle [rad] for Fy/Mz).
+    xo : float
+        Reducing slip variable [-]: tan(alpha)(1 - slip) for Fx, slip/(1 - slip) for Fy, Mz.
+    xb : float
+        The force's own slip [-] (slip for Fx, |alpha| [rad] for Fy, Mz).
     wB1 : float
-        Weighting stiffness [1/unit of x_other]; 0 gives G = 1.
+        Weighting stiffness [-]; 0 gives G = 1.
     wB2 : float
-        Reduction of wB1 with the own slip [1/unit of x_own].
+        Reduction of B with the own slip [1/unit of xb].
+    wB3 : float
+        Shift of that reduction [unit of xb].
     wC : float
-        Weighting shape factor [-], in [0, 1] so that G >= 0.
+        Weighting shape factor [-], in [0, 1] (G >= 0 for wE <= 1).
+    wE : float
+        Weighting curvature [-].
     wS : float
-        Shift of the weighting [unit of x_other].
+        Shift [-] of the reducing variable (G = 1 at xo = 0).
 
     Returns
     -------
     float
-        G [-], G = 1 at x_other = 0.
+        G [-].
     """
-    B = wB1 * math.cos(math.atan(wB2 * x_own))
-    den = math.cos(wC * math.atan(B * wS))
-    return math.cos(wC * math.atan(B * (x_other + wS))) / den
+    B = wB1 * math.cos(math.atan(wB2 * (xb - wB3)))
+    u0 = B * wS
+    u = B * (xo + wS)
+    f0 = math.cos(wC * math.atan(u0 - wE * (u0 - math.atan(u0))))
+    return math.cos(wC * math.atan(u - wE * (u - math.atan(u)))) / f0
 
 
-@pjit("void(float64[:], float64[:], float64[:], float64[:])")
-def weighting_array(x_other, x_own, w, out):
-    """:func:`weighting` over arrays with parameters ``w`` = (wB1, wB2, wC, wS)."""
-    for j in prange(x_other.shape[0]):
-        out[j] = weighting(x_other[j], x_own[j], w[0], w[1], w[2], w[3])
+@njit("float64(int64, float64, float64)")
+def other_slip(q, slip, alpha):
+    """Reducing slip variable of quantity ``q`` (0 fx, 1 fy, 2 mz).
+
+    KIMA's shear displacements (eqs. 4.9, 4.10 with DESIGN.md §3.1): the lateral
+    one grows as (1 - i) tan(alpha), the longitudinal one as i, so Fx is reduced
+    through ``tan(alpha) (1 - i)`` and Fy, Mz through ``i / (1 - i)`` (-> inf at
+    full spin, where KIMA's lateral force vanishes).
+
+    Parameters
+    ----------
+    q : int
+        Quantity index.
+    slip : float
+        Longitudinal slip [-].
+    alpha : float
+        Slip angle [rad].
+
+    Returns
+    -------
+    float
+        The variable [-].
+    """
+    if q == 0:
+        return math.tan(alpha) * (1.0 - slip)
+    den = 1.0 - slip
+    if den < 1e-9:
+        den = 1e-9
+    return slip / den
+
+
+@pjit("void(int64, float64[:], float64[:], float64[:], float64[:])")
+def weighting_array(q, slip, alpha, w, out):
+    """:func:`weighting` of quantity ``q`` over arrays; ``w`` = (wB1, wB2, wB3, wC, wE, wS)."""
+    for j in prange(slip.shape[0]):
+        xo = other_slip(q, slip[j], alpha[j])
+        xb = slip[j] if q == 0 else abs(alpha[j])
+        out[j] = weighting(xo, xb, w[0], w[1], w[2], w[3], w[4], w[5])
 
 
 @njit
-def _quantity(rows, i, off, x_own, x_other):
-    """Combined normalised value of one quantity of node ``i`` (MF times weighting)."""
-    y0 = magic_formula(x_own, rows[i, off], rows[i, off + 1], rows[i, off + 2], rows[i, off + 3],
-                       rows[i, off + 4], rows[i, off + 5], rows[i, off + 6], rows[i, off + 7])
-    if rows[i, off + 8] == 0.0 or x_other == 0.0:
+def _quantity(rows, i, off, q, slip, alpha):
+    """Combined normalised value of quantity ``q`` of node ``i``: (MF - wV) G + wV."""
+    x = slip if q == 0 else alpha
+    y0 = magic_formula(x, rows[i, off], rows[i, off + 1], rows[i, off + 2], rows[i, off + 3],
+                       rows[i, off + 4], rows[i, off + 5], rows[i, off + 6], rows[i, off + 7],
+                       rows[i, off + 8])
+    w = off + NMF
+    if rows[i, w] == 0.0:
         return y0
-    g = weighting(x_other, x_own, rows[i, off + 8], rows[i, off + 9], rows[i, off + 10],
-                  rows[i, off + 11])
-    return y0 * g
+    xo = other_slip(q, slip, alpha)
+    if xo == 0.0:
+        return y0
+    xb = slip if q == 0 else abs(alpha)
+    g = weighting(xo, xb, rows[i, w], rows[i, w + 1], rows[i, w + 2], rows[i, w + 3],
+                  rows[i, w + 4], rows[i, w + 5])
+    return (y0 - rows[i, w + 6]) * g + rows[i, w + 6]
 
 
 @njit
 def _node_values(rows, i, slip, alpha):
-    fx = _quantity(rows, i, C_FX, slip, alpha)
-    fy = _quantity(rows, i, C_FY, alpha, slip)
+    fx = _quantity(rows, i, C_FX, 0, slip, alpha)
+    fy = _quantity(rows, i, C_FY, 1, slip, alpha)
     mz = 0.0
     if rows[i, C_HASMZ] > 0.5:
-        mz = _quantity(rows, i, C_MZ, alpha, slip)
+        mz = _quantity(rows, i, C_MZ, 2, slip, alpha)
     return fx, fy, mz
 
 

@@ -14,25 +14,36 @@ __all__ = ["mf_numpy", "weighting_numpy", "evaluate_numpy", "contact_numpy"]
 
 
 def mf_numpy(x, c):
-    """Eq. (4.23) with the eq. (5.20) term; ``c`` = (D, C, B, E, Sh, Sv, A, nb); x [-] or [rad]."""
-    D, C, B, E, Sh, Sv, A, nb = c
+    """Eq. (4.23) with Ea and the eq. (5.20) term; ``c`` = (D, C, B, E, Ea, Sh, Sv, A, nb)."""
+    D, C, B, E, Ea, Sh, Sv, A, nb = c
     u = B * (x + Sh)
+    Ee = E * (1.0 - Ea * np.sign(u))
     t = np.tan(x)
-    return D * np.sin(C * np.arctan(u - E * (u - np.arctan(u)))) + Sv + A * np.sign(t) * np.abs(t) ** nb
+    return D * np.sin(C * np.arctan(u - Ee * (u - np.arctan(u)))) + Sv + A * np.sign(t) * np.abs(t) ** nb
 
 
-def weighting_numpy(x_other, x_own, w):
-    """MF 5.2-style weighting; ``w`` = (wB1, wB2, wC, wS)."""
-    B = w[0] * np.cos(np.arctan(w[1] * x_own))
-    return np.cos(w[2] * np.arctan(B * (x_other + w[3]))) / np.cos(w[2] * np.arctan(B * w[3]))
+def weighting_numpy(q, slip, alpha, w):
+    """MF 5.2-style weighting of quantity ``q`` (0 fx, 1 fy, 2 mz); ``w`` = (wB1, wB2, wB3, wC, wE, wS)."""
+    wB1, wB2, wB3, wC, wE, wS = w[:6]
+    if q == 0:
+        xo, xb = np.tan(alpha) * (1.0 - slip), slip
+    else:
+        xo, xb = slip / np.maximum(1.0 - slip, 1e-9), np.abs(alpha)
+    B = wB1 * np.cos(np.arctan(wB2 * (xb - wB3)))
+
+    def f(u):
+        return np.cos(wC * np.arctan(u - wE * (u - np.arctan(u))))
+
+    return f(B * (xo + wS)) / f(B * wS)
 
 
 def _node_curves(row, slip, alpha):
     out = []
-    for off, own, other in ((K.C_FX, slip, alpha), (K.C_FY, alpha, slip), (K.C_MZ, alpha, slip)):
-        c = row[off:off + 8]
-        w = row[off + 8:off + 12]
-        y = mf_numpy(own, c) * weighting_numpy(other, own, w)
+    for q, off, own in ((0, K.C_FX, slip), (1, K.C_FY, alpha), (2, K.C_MZ, alpha)):
+        c = row[off:off + K.NMF]
+        w = row[off + K.NMF:off + K.NQ]
+        y0 = mf_numpy(own, c)
+        y = (y0 - w[6]) * weighting_numpy(q, slip, alpha, w) + w[6]
         out.append(y)
     if row[K.C_HASMZ] < 0.5:
         out[2] = np.zeros_like(out[2])

@@ -101,6 +101,7 @@ def seed_curves(path=None, n=81):
     out = []
     for row in _read(path or DATA_DIR / "mf_coefficients.csv"):
         c = {k: _num(row[k]) for k in ("D", "C", "B", "E", "Sh", "Sv")}
+        c["Ea"] = 0.0
         c["A"] = _num(row.get("A"))
         c["nb"] = _num(row.get("n"), 1.0)
         q = row["quantity"]
@@ -164,7 +165,7 @@ def fe_records(inflations_kPa=(500.0,)):
         rec = dict(quantity=row["quantity"], source="fe", inflation_Pa=p, load_N=L,
                    D=sign * float(row["D"]), C=float(row["C"]), B=float(row["B"]), E=float(row["E"]),
                    Sh=_num(row["Sh"]), Sv=_num(row["Sv"]), A=sign * _num(row.get("A")),
-                   nb=_num(row.get("n"), 1.0), wB1=0.0, wB2=0.0, wC=1.0, wS=0.0,
+                   nb=_num(row.get("n"), 1.0), Ea=0.0, wB1=0.0,
                    a_total=L / d ** n_t, n_total=n_t, a_soil=sl["a"], n_soil=sl["n"],
                    x_min=-1.0 if row["quantity"] == "fx" else -math.radians(20.0),
                    x_max=1.0 if row["quantity"] == "fx" else math.radians(20.0),

@@ -22,14 +22,15 @@ __all__ = ["COLUMNS", "REQUIRED", "QUANTITIES", "SOURCES", "MFTable", "load_tabl
 
 QUANTITIES = ("fx", "fy", "mz")
 SOURCES = ("kima", "fe", "measured")
-MF_COLS = ("D", "C", "B", "E", "Sh", "Sv", "A", "nb")
-W_COLS = ("wB1", "wB2", "wC", "wS")
+MF_COLS = ("D", "C", "B", "E", "Ea", "Sh", "Sv", "A", "nb")
+W_COLS = ("wB1", "wB2", "wB3", "wC", "wE", "wS", "wV")
 LAW_COLS = ("a_total", "n_total", "a_soil", "n_soil")
 INFO_COLS = ("x_min", "x_max", "R2", "rmse", "max_abs")
 COLUMNS = ("quantity", "source", "inflation_Pa", "load_N") + MF_COLS + W_COLS + LAW_COLS + INFO_COLS + ("note",)
 REQUIRED = ("quantity", "source", "inflation_Pa", "load_N", "D", "C", "B", "E") + LAW_COLS
 #: defaults of the optional numeric columns (blank cell -> default)
-DEFAULTS = dict(Sh=0.0, Sv=0.0, A=0.0, nb=1.0, wB1=0.0, wB2=0.0, wC=1.0, wS=0.0,
+DEFAULTS = dict(Ea=0.0, Sh=0.0, Sv=0.0, A=0.0, nb=1.0, wB1=0.0, wB2=0.0, wB3=0.0, wC=1.0, wE=0.0,
+                wS=0.0, wV=0.0,
                 x_min=math.nan, x_max=math.nan, R2=math.nan, rmse=math.nan, max_abs=math.nan)
 _SUFFIXED = {"inflation_kPa": ("inflation_Pa", 1e3), "load_kN": ("load_N", 1e3)}
 _NUMERIC = set(COLUMNS) - {"quantity", "source", "note"}
@@ -116,8 +117,13 @@ def _validate(path, records):
             raise KimaFileError(f"{_where(path, line, 'wB1')}: must be >= 0, got {r['wB1']}")
         if r["A"] != 0.0 and not r["nb"] > 0.0:
             raise KimaFileError(f"{_where(path, line, 'nb')}: must be > 0 with A != 0, got {r['nb']}")
-        if abs(r["wC"] * math.atan(r["wB1"] * abs(r["wS"]))) >= 0.5 * math.pi:
-            raise KimaFileError(f"{_where(path, line, 'wS')}: weighting normaliser is zero")
+        if r["wE"] > 1.0:
+            raise KimaFileError(f"{_where(path, line, 'wE')}: must be <= 1, got {r['wE']}")
+        if not -1.0 < r["Ea"] < 1.0:
+            raise KimaFileError(f"{_where(path, line, 'Ea')}: must be in (-1, 1), got {r['Ea']}")
+        if r["quantity"] != "fx" and r["wV"] != 0.0:
+            raise KimaFileError(f"{_where(path, line, 'wV')}: must be 0 for {r['quantity']} "
+                                f"(an offset would break the odd symmetry in slip angle)")
     seen = {}
     for r in records:
         key = (r["source"], r["quantity"], r["inflation_Pa"], r["load_N"])

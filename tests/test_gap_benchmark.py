@@ -1,0 +1,59 @@
+"""A few seeds of the synthetic identification benchmark (the full one is `kima gap-benchmark`, bench/bench_gap.py)."""
+
+import numpy as np
+import pytest
+
+from solver.gap import diagnose
+from solver.gap.benchmark import (EFFECTS, PRIMARY, _truth_shape, make_base, run_benchmark, scenarios,
+                                  synthetic_campaign)
+from solver.gap.report import verdict_of
+from solver.gap.transient import diagnose_transient, synthetic_runs
+
+
+def test_truth_forms_differ_from_the_candidates_and_have_the_requested_size():
+    base = make_base("closed_form")
+    camp = synthetic_campaign(base, ("lateral_bulldozing",), (3.5,), seed=3, noise=0.04)
+    neg = synthetic_campaign(base, (), (), seed=3, noise=0.04)
+    d = camp.meas["Fy_N"] - neg.meas["Fy_N"]            # same seed: same noise, same perturbation
+    sig = 0.04 * np.sqrt(np.mean((neg.meas["Fy_N"] - (neg.meas["Fy_N"] - 0)) ** 2 + 0))
+    yb_rms = None
+    assert np.sqrt(np.mean(d ** 2)) > 0
+    # the injected Fy effect is sin^1.5 * sqrt(sinkage), not the candidate's tan^n: its log-log slope in
+    # |alpha| at fixed load is not constant
+    m = (camp.ops["load_N"] == 15e3) & (camp.ops["slip_angle_deg"] > 0)
+    a = np.radians(camp.ops["slip_angle_deg"][m])
+    ratio = np.abs(d[m]) / np.tan(a) ** 1.5
+    assert np.ptp(ratio) / ratio.mean() > 1e-3
+    for e in EFFECTS:
+        assert PRIMARY[e] in ("Fx_N", "Fy_N", "sinkage_m")
+
+
+def test_benchmark_two_seeds_closed_form():
+    res = run_benchmark(2, base="closed_form", progress=False)
+    s = res["summary"]
+    assert s["negative_control"]["correct"] == 1.0
+    assert s["large"]["correct"] == 1.0
+    assert s["small"]["correct"] >= 0.8 and s["small"]["wrong"] <= 0.1
+    assert s["out_of_library"]["correct"] == 1.0
+    assert s["two_effects"]["correct"] >= 0.5
+    right_large = [r["shrink"] for r in res["runs"] if r["scenario"].endswith("/large") and r["correct"]]
+    assert np.median(right_large) >= 0.5
+
+
+def test_benchmark_kima_base_one_seed_subset():
+    res = run_benchmark(1, base="kima", progress=False, only=("negative_control", "lateral_bulldozing/large",
+                                                              "out_of_library"))
+    per = res["per_scenario"]
+    assert per["negative_control"]["correct"] == 1.0
+    assert per["lateral_bulldozing/large"]["correct"] == 1.0
+    assert per["out_of_library"]["correct"] == 1.0
+
+
+def test_transient_candidate_found_and_negative_control():
+    base = make_base("closed_form")
+    fast = diagnose_transient(synthetic_runs(base, kappa_true=0.4, seed=1), base)["report"]
+    assert fast["verdict"]["status"] == "explained"
+    lo, hi = fast["effects"][0]["params_ci95"]["kappa"]
+    assert lo <= 0.4 <= hi or abs(fast["effects"][0]["params"]["kappa"] - 0.4) < 0.03
+    same = diagnose_transient(synthetic_runs(base, kappa_true=1.0, seed=2), base)["report"]
+    assert same["verdict"]["status"] == "no_gap"

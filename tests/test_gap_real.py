@@ -1,0 +1,87 @@
+"""The seed's real cases as gap campaigns: files against the seed tables, and the diagnosis against ch. 7.3."""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from solver.gap import GapConfig, KimaBase, combine, diagnose, load_campaign
+from solver.gap.campaigns import build_all, campaign_path
+from solver.gap.report import build_report
+
+
+def _mf(x, D, C, B, E, Sh=0.0, Sv=0.0):
+    # seed eq. (4.23), written out independently of solver.gap.campaigns
+    u = B * (x + Sh)
+    return D * math.sin(C * math.atan(u - E * (u - math.atan(u)))) + Sv
+
+
+def test_shipped_files_are_what_the_builder_writes(tmp_path):
+    for p in build_all(tmp_path):
+        assert p.read_text() == campaign_path(p.stem).read_text(), p.name
+
+
+def test_rolling_campaign_matches_seed_ch_6_4_2():
+    c = load_campaign(campaign_path("rolling_tests_measured"))
+    # seed text: 6.23, 9.55, 6.97, 10.08 kN and 27.5, 32.4, 31.8, 39.2 mm (resisting force: Fx < 0)
+    np.testing.assert_allclose(c.meas["Fx_N"], [-6230, -9550, -6970, -10080])
+    np.testing.assert_allclose(c.meas["rut_depth_m"], [0.0275, 0.0324, 0.0318, 0.0392])
+    np.testing.assert_array_equal(c.ops["towed"], 1)
+    assert set(c.ops["speed_mps"]) == {0.25}
+
+
+def test_fe_longitudinal_matches_table_5_11():
+    c = load_campaign(campaign_path("fe_longitudinal"))
+    # Table 5.11, 500 kPa / 20 kN: D=1.574 C=0.477 B=2.932 E=-0.0955 Sh=0.161 Sv=-0.449
+    m = (c.ops["load_N"] == 20e3) & (c.ops["inflation_kPa"] == 500)
+    for s, fx in zip(c.ops["slip"][m], c.meas["Fx_N"][m]):
+        assert fx == pytest.approx(20e3 * _mf(s, 1.574, 0.477, 2.932, -0.0955, 0.161, -0.449), abs=2e-3)
+    assert c.ops["slip"].min() == pytest.approx(-0.5) and c.ops["slip"].max() == pytest.approx(0.3)
+
+
+def test_table_5_12_reading_rad_normalised_agrees_with_the_seed_text():
+    """Ch. 5.5.6: lateral force grows with load and falls with inflation pressure; 3.72 kN at 6.4 deg."""
+    c = load_campaign(campaign_path("fe_lateral"))
+    a, L, p, fy = c.ops["slip_angle_deg"], c.ops["load_N"], c.ops["inflation_kPa"], c.meas["Fy_N"]
+    assert np.all(fy < 0)                                            # DESIGN.md §2: alpha > 0 -> Fy < 0
+    at20 = {(l, q): -fy[(a == 20) & (L == l) & (p == q)][0] for l in (20e3, 30e3) for q in (500, 700)}
+    assert at20[30e3, 500] > at20[20e3, 500] and at20[30e3, 700] > at20[20e3, 700]
+    assert at20[20e3, 500] > at20[20e3, 700] and at20[30e3, 500] > at20[30e3, 700]
+    # Table 5.12, 700 kPa / 30 kN at 6.4 deg in this reading (rad, Fy/Fz)
+    x = math.radians(6.4)
+    f = 30e3 * (_mf(x, 9.855, 0.339, 0.024, -23300) + 0.644 * math.tan(x) ** 0.756)
+    assert 0.8 * 3.72e3 < f < 1.2 * 3.72e3
+    # the other reading (deg, kN) makes the lateral force fall with load, against the seed's text
+    d = load_campaign(campaign_path("fe_lateral_deg_kN"))
+    m20 = d.ops["slip_angle_deg"] == 20
+    f500 = {l: -d.meas["Fy_N"][m20 & (d.ops["load_N"] == l) & (d.ops["inflation_kPa"] == 500)][0] for l in (20e3, 30e3)}
+    assert f500[30e3] < f500[20e3]
+
+
+@pytest.fixture(scope="module")
+def fe_report():
+    camp = combine([load_campaign(campaign_path("fe_longitudinal")), load_campaign(campaign_path("fe_lateral"))])
+    return build_report(diagnose(camp, KimaBase()))
+
+
+def test_fe_case_finds_the_seeds_explanation(fe_report):
+    """Seed ch. 7.3: FE lateral force larger through bulldozing, FE longitudinal force through the tread."""
+    v = fe_report["verdict"]
+    assert v["status"] == "explained"
+    assert set(v["effects"]) == {"lateral_bulldozing", "tread_lugs"}
+    eff = {e["key"]: e for e in fe_report["effects"]}
+    assert eff["multi_pass"]["status"].startswith("not identifiable")       # no 'pass' column
+    assert set(fe_report["channels"]) == {"Fx_N", "Fy_N"}
+
+
+def test_rolling_tests_cannot_name_an_effect():
+    """Four towed tests: no slip, slip-angle, pass or speed variation -> every candidate is unidentifiable."""
+    camp = load_campaign(campaign_path("rolling_tests_measured"))
+    base = KimaBase()
+    rep = build_report(diagnose(camp, base, GapConfig(recalibrate=(), noise_frac=0.03)))
+    assert all(not e["identifiable"] for e in rep["effects"])
+    assert rep["verdict"]["status"] == "unexplained"
+    # towed: the base solved My = 0 at each point
+    y = base.evaluate(camp.ops)
+    np.testing.assert_allclose(y["My_Nm"], 0.0, atol=1e-3 * 41e3)

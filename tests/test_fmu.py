@@ -254,7 +254,8 @@ def test_isolated_subprocess_without_repository(fmu, tmp_path):
     m = TireModel(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam())
     ref = [[m.step(*r, H)["Fz"], m.outputs[6]] for r in rows]
     np.testing.assert_allclose(np.array(data["out"]), np.array(ref), rtol=1e-12, atol=1e-9)
-    assert any((cache / "numba").rglob("*.nbi"))     # the numba cache went to the cache folder
+    # the code copy and its numba cache live in the cache folder (in-tree __pycache__)
+    assert any((cache / "code").rglob("__pycache__/*.nbi"))
 
 
 # --------------------------------------------------------------------------- physics

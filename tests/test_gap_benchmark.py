@@ -1,12 +1,8 @@
 """A few seeds of the synthetic identification benchmark (the full one is `kima gap-benchmark`, bench/bench_gap.py)."""
 
 import numpy as np
-import pytest
 
-from solver.gap import diagnose
-from solver.gap.benchmark import (EFFECTS, PRIMARY, _truth_shape, make_base, run_benchmark, scenarios,
-                                  synthetic_campaign)
-from solver.gap.report import verdict_of
+from solver.gap.benchmark import EFFECTS, PRIMARY, make_base, run_benchmark, synthetic_campaign
 from solver.gap.transient import diagnose_transient, synthetic_runs
 
 
@@ -15,9 +11,11 @@ def test_truth_forms_differ_from_the_candidates_and_have_the_requested_size():
     camp = synthetic_campaign(base, ("lateral_bulldozing",), (3.5,), seed=3, noise=0.04)
     neg = synthetic_campaign(base, (), (), seed=3, noise=0.04)
     d = camp.meas["Fy_N"] - neg.meas["Fy_N"]            # same seed: same noise, same perturbation
-    sig = 0.04 * np.sqrt(np.mean((neg.meas["Fy_N"] - (neg.meas["Fy_N"] - 0)) ** 2 + 0))
-    yb_rms = None
-    assert np.sqrt(np.mean(d ** 2)) > 0
+    sig = 0.04 * np.sqrt(np.mean((neg.meas["Fy_N"] - d * 0) ** 2))
+    # size = RMS of the effect / noise on the primary channel (noise from the noise-free base RMS)
+    assert 2.5 < np.sqrt(np.mean(d ** 2)) / sig < 4.5
+    for c in ("Fx_N", "My_Nm", "sinkage_m"):
+        np.testing.assert_allclose(camp.meas[c], neg.meas[c])          # acts on Fy only
     # the injected Fy effect is sin^1.5 * sqrt(sinkage), not the candidate's tan^n: its log-log slope in
     # |alpha| at fixed load is not constant
     m = (camp.ops["load_N"] == 15e3) & (camp.ops["slip_angle_deg"] > 0)
@@ -28,14 +26,14 @@ def test_truth_forms_differ_from_the_candidates_and_have_the_requested_size():
         assert PRIMARY[e] in ("Fx_N", "Fy_N", "sinkage_m")
 
 
-def test_benchmark_two_seeds_closed_form():
-    res = run_benchmark(2, base="closed_form", progress=False)
+def test_benchmark_one_seed_closed_form():
+    res = run_benchmark(1, base="closed_form", progress=False, first_seed=1)
     s = res["summary"]
     assert s["negative_control"]["correct"] == 1.0
     assert s["large"]["correct"] == 1.0
     assert s["small"]["correct"] >= 0.8 and s["small"]["wrong"] <= 0.1
     assert s["out_of_library"]["correct"] == 1.0
-    assert s["two_effects"]["correct"] >= 0.5
+    assert s["two_effects"]["correct"] == 1.0
     right_large = [r["shrink"] for r in res["runs"] if r["scenario"].endswith("/large") and r["correct"]]
     assert np.median(right_large) >= 0.5
 

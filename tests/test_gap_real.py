@@ -1,6 +1,5 @@
 """The seed's real cases as gap campaigns: files against the seed tables, and the diagnosis against ch. 7.3."""
 
-import csv
 import math
 
 import numpy as np

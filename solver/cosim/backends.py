@@ -195,9 +195,16 @@ class FMUTire:
         self._bout = np.frombuffer(self._aout, dtype=np.float64)
         self._out = np.zeros(_NOUT)
         self._c = self._slave.component
-        self._set = self._slave.fmi2SetReal
-        self._do = self._slave.fmi2DoStep
-        self._get = self._slave.fmi2GetReal
+        # the raw ctypes functions (fmpy sets their argtypes; its Python wrappers add ~5 us per call)
+        dll = getattr(self._slave, "dll", None)
+        raw = [getattr(dll, n, None) if dll is not None else None
+               for n in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
+        if all(f is not None and getattr(f, "argtypes", None) for f in raw):
+            self._set, self._do, self._get = raw
+        else:  # pragma: no cover - other fmpy versions
+            self._set = self._slave.fmi2SetReal
+            self._do = self._slave.fmi2DoStep
+            self._get = self._slave.fmi2GetReal
         self._initialise()
 
     def _initialise(self):

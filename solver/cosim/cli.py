@@ -1,6 +1,5 @@
 """``kima run`` and ``kima demo`` (registered by :mod:`solver.cli`)."""
 
-import json
 import sys
 from pathlib import Path
 

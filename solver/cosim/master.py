@@ -40,7 +40,7 @@ over the macro step by a k-point rule instead of the end value.
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -91,6 +91,8 @@ class SingleWheelTester(Mechanics):
         Vertical carrier damping [N s/m].
     drive_torque : float
         Constant torque on the wheel after ``t_settle`` [N m] (0: towed).
+    z0 : float, optional
+        Start height of the wheel centre [m] (default ``r``: touching).
     """
 
     wheel_names = ("wheel",)
@@ -98,8 +100,9 @@ class SingleWheelTester(Mechanics):
     channel_names = ("load", "push_speed")
 
     def __init__(self, load, speed=0.25, r=0.531, mass=None, Iy=12.434, t_settle=1.0, t_ramp=0.2,
-                 c_carrier=0.0, drive_torque=0.0):
+                 c_carrier=0.0, drive_torque=0.0, z0=None):
         self.load = _pos("load", load)
+        self.z0 = _pos("z0", z0) if z0 is not None else float(r)
         self.speed = check_finite("speed", speed)
         self.r = _pos("r", r)
         self.mass = _pos("mass", mass if mass is not None else self.load / G_ACC)
@@ -120,7 +123,7 @@ class SingleWheelTester(Mechanics):
         return self.speed * smooth_ramp(t, self.t_settle, self.t_ramp)
 
     def initial(self):
-        return np.array([self.r]), np.zeros(2), np.zeros(1)
+        return np.array([self.z0]), np.zeros(2), np.zeros(1)
 
     def wheel_kinematics(self, t, q):
         self._c[0, 0] = self.push_speed(t)
@@ -401,6 +404,8 @@ class Excavator(Mechanics):
         self._z = np.zeros(4)
         self._delta = None
         self._G = None
+        self._HX = None
+        self._trig = (None, 0.0, 0.0)
 
     # -- inputs
     def steer_angles(self, t):
@@ -424,26 +429,27 @@ class Excavator(Mechanics):
         return q0, np.zeros(10), np.zeros(4)
 
     def _build_G(self, delta):
-        G = np.zeros((4, 4, 10))
-        d = self.d
-        for i in range(4):
-            a, b = self.a[i], self.b[i]
-            hx = np.zeros(10)
-            hy = np.zeros(10)
-            hx[0], hx[2], hx[4] = 1.0, -b, -d
-            hy[1], hy[2], hy[5] = 1.0, a, d
-            cd, sd = math.cos(delta[i]), math.sin(delta[i])
-            G[i, 0] = cd * hx + sd * hy
-            G[i, 1] = -sd * hx + cd * hy
-            G[i, 2, 3], G[i, 2, 4], G[i, 2, 5] = 1.0, -a, b
-            G[i, 3, 6 + i] = 1.0
+        if self._HX is None:
+            d = self.d
+            HX = np.zeros((4, 10))
+            HY = np.zeros((4, 10))
+            HX[:, 0], HX[:, 2], HX[:, 4] = 1.0, -self.b, -d      # hub velocity, body x
+            HY[:, 1], HY[:, 2], HY[:, 5] = 1.0, self.a, d        # hub velocity, body y
+            G0 = np.zeros((4, 4, 10))
+            G0[:, 2, 3], G0[:, 2, 4], G0[:, 2, 5] = 1.0, -self.a, self.b
+            G0[np.arange(4), 3, 6 + np.arange(4)] = 1.0
+            self._HX, self._HY, self._G0 = HX, HY, G0
+        cd, sd = np.cos(delta)[:, None], np.sin(delta)[:, None]
+        G = self._G0.copy()
+        G[:, 0] = cd * self._HX + sd * self._HY                  # wheel frame = hub frame turned by delta
+        G[:, 1] = -sd * self._HX + cd * self._HY
         return G
 
     def wheel_kinematics(self, t, q):
         dl, dr = self.steer_angles(t)
         delta = (dl, dr, 0.0, 0.0)
         if delta != self._delta:
-            self._G = self._build_G(delta)
+            self._G = self._build_G(np.array(delta))
             self._delta = delta
         self._z[:] = q[3] - self.d - self.a * q[4] + self.b * q[5]
         return self._G, self._c, self._z
@@ -460,10 +466,11 @@ class Excavator(Mechanics):
         Q[1] = -p.mass * u[2] * u[0]
         Q[3] = -p.mass * G_ACC
         delta = self._delta if self._delta is not None else (0.0, 0.0, 0.0, 0.0)
-        for i in range(4):
-            # reaction -T about the wheel axle (-sin d, cos d, 0) in the body frame
-            Q[4] -= T * math.cos(delta[i])
-            Q[5] += T * math.sin(delta[i])
+        if delta != self._trig[0]:
+            self._trig = (delta, sum(math.cos(x) for x in delta), sum(math.sin(x) for x in delta))
+        # reaction -T about each wheel axle (-sin d, cos d, 0) in the body frame
+        Q[4] = -T * self._trig[1]
+        Q[5] = T * self._trig[2]
         Q[6:] = T
         return Q
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_scenario", "plot_time_histories"]
+__all__ = ["plot_scenario", "plot_time_histories", "seed_mf_curves"]
 
 
 def _plt():
@@ -150,9 +150,34 @@ def _plot_drop_detail(scn, results, path):
     return Path(path)
 
 
+def seed_mf_curves():
+    """The seed's analytical MF fits (Tables 4.4, 4.5; eq. 4.23) as ``{(quantity, tire, load_N): f(x)}``.
+
+    x is the slip [-] for ``fx`` and the slip angle [rad] for ``fy`` (the seed does not state the
+    unit; rad is the reading of DESIGN.md §6); Y is Fx/Fz or Fy/Fz [-].
+    """
+    import csv
+
+    path = Path(__file__).resolve().parents[1] / "data" / "mf_coefficients.csv"
+    out = {}
+    with open(path) as fh:
+        for row in csv.DictReader(r for r in fh if not r.startswith("#")):
+            if not row["source"].startswith("analytical") or row["quantity"] not in ("fx", "fy"):
+                continue
+            D, C, B, E, Sh, Sv = (float(row[k]) for k in ("D", "C", "B", "E", "Sh", "Sv"))
+
+            def f(x, D=D, C=C, B=B, E=E, Sh=Sh, Sv=Sv):
+                bx = B * (np.asarray(x, float) + Sh)
+                return D * np.sin(C * np.arctan(bx - E * (bx - np.arctan(bx)))) + Sv   # eq. (4.23)
+
+            out[(row["quantity"], row["tire"], float(row["load_kN"]) * 1e3)] = f
+    return out
+
+
 def _plot_sweep(scn, summary, path):
     plt = _plt()
     fig, axes = plt.subplots(2, 2, figsize=(10, 7))
+    seed = seed_mf_curves()
     for vname, s in summary["variants"].items():
         pts = s["points"]
         loads = sorted({p["load"] for p in pts})
@@ -162,32 +187,49 @@ def _plot_sweep(scn, summary, path):
             fz = np.array([p["Fz"] for p in P])
             slip = np.array([p["slip"] for p in P])
             alpha = np.degrees([p["slip_angle"] for p in P])
-            fx, fy, mz = (np.array([p[k] for p in P]) for k in ("Fx", "Fy", "Mz"))
+            fx, fy, mz, my, rc = (np.array([p[k] for p in P]) for k in ("Fx", "Fy", "Mz", "My", "Rc"))
             sink = np.array([p["sinkage"] for p in P])
+            sfx, sfy = seed.get(("fx", s["mode"], load)), seed.get(("fy", s["mode"], load))
             varies_alpha = np.ptp(alpha) > np.ptp(slip) * 57.3 * 0.1 and np.ptp(alpha) > 0.5
             if varies_alpha:
                 o = np.argsort(alpha)
-                axes[0, 1].plot(alpha[o], (fy / fz)[o], "o-", ms=3, label=lab)
+                line = axes[0, 1].plot(alpha[o], (fy / fz)[o], "o-", ms=3, label=lab)[0]
+                if sfy is not None:
+                    xa = np.linspace(0.0, alpha.max(), 60)
+                    axes[0, 1].plot(xa, sfy(np.radians(xa)), "--", color=line.get_color(), lw=1,
+                                    label=f"seed Table 4.5 {lab}")
                 axes[1, 1].plot(alpha[o], (mz / fz)[o], "o-", ms=3, label=lab)
+                axes[1, 1].set_ylabel("Mz / Fz [m]")
                 axes[0, 0].plot(alpha[o], (fx / fz)[o], "o-", ms=3, label=lab)
                 axes[1, 0].plot(alpha[o], sink[o] * 1e3, "o-", ms=3, label=lab)
                 axes[0, 0].set_xlabel("slip angle [deg]")
                 axes[1, 0].set_xlabel("slip angle [deg]")
             else:
                 o = np.argsort(slip)
-                axes[0, 0].plot(slip[o], (fx / fz)[o], "o-", ms=3, label=lab)
+                line = axes[0, 0].plot(slip[o], (fx / fz)[o], "o-", ms=3, label=lab)[0]
+                if sfx is not None and np.ptp(alpha) < 1e-9:
+                    xs = np.linspace(slip.min(), slip.max(), 80)
+                    axes[0, 0].plot(xs, sfx(xs), "--", color=line.get_color(), lw=1, label=f"seed Table 4.4 {lab}")
                 axes[1, 0].plot(slip[o], sink[o] * 1e3, "o-", ms=3, label=lab)
-                axes[0, 1].plot(slip[o], (fy / fz)[o], "o-", ms=3, label=lab)
-                axes[1, 1].plot(slip[o], (mz / fz)[o], "o-", ms=3, label=lab)
+                if np.ptp(alpha) > 1e-9:
+                    axes[0, 1].plot(slip[o], (fy / fz)[o], "o-", ms=3, label=lab)
+                    axes[1, 1].plot(slip[o], (mz / fz)[o], "o-", ms=3, label=lab)
+                    axes[1, 1].set_ylabel("Mz / Fz [m]")
+                else:
+                    axes[0, 1].plot(slip[o], (rc / fz)[o], "o-", ms=3, label=lab)
+                    axes[0, 1].set_ylabel("Rc / Fz (compaction resistance) [-]")
+                    axes[1, 1].plot(slip[o], (my / fz)[o], "o-", ms=3, label=lab)
+                    axes[1, 1].set_ylabel("My / Fz [m]")
                 for ax in axes.flat:
                     ax.set_xlabel("slip [-]")
     axes[0, 0].set_ylabel("Fx / Fz [-]")
-    axes[0, 1].set_ylabel("Fy / Fz [-]")
+    if not axes[0, 1].get_ylabel():
+        axes[0, 1].set_ylabel("Fy / Fz [-]")
     axes[1, 0].set_ylabel("sinkage [mm]")
-    axes[1, 1].set_ylabel("Mz / Fz [m]")
     for ax in axes.flat:
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7)
+    axes[0, 0].legend(fontsize=6)
+    axes[0, 1].legend(fontsize=6)
     fig.suptitle(f"{scn.name}: steady values (cf. seed Figs. 4.11-4.16, 5.36, 5.43)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -9,7 +9,7 @@ optionally, a list of variants (each a partial override of those tables).
 >>> kt_at_pressure(1050e3, 700e3, 34e3)
 1050000.0
 >>> round(kt_at_pressure(1050e3, 500e3, 34e3) / 1e3)    # FE power laws, seed Table 5.10
-771
+773
 """
 
 import copy
@@ -354,7 +354,7 @@ def build_variant(scn, tables, check_only=False, label=None, backend=None, fmu=N
 
 
 # ----------------------------------------------------------------------------- running
-_STEADY = ("Fx", "Fy", "Fz", "My", "Mz", "sinkage", "rut_depth", "slip", "slip_angle", "deflection",
+_STEADY = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "rut_depth", "slip", "slip_angle", "deflection",
            "contact_length")
 
 

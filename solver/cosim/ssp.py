@@ -13,7 +13,6 @@ The body FMU imports ``solver.cosim`` from the source checkout given in its
 """
 
 import json
-import math
 import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -222,11 +221,12 @@ def run_ssp(ssp_dir, t_end, step, record_every=10):
     ``record_every`` steps.
     """
     try:
-        from libcosimpy.CosimEnums import CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
         from libcosimpy.CosimObserver import CosimObserver
     except ImportError as exc:  # pragma: no cover
         raise KimaFileError(f"libcosimpy is needed for the SSP run ({exc})") from None
+    log_output_level(CosimLogLevel.WARNING)
     ssp_dir = Path(ssp_dir)
     if not (ssp_dir / "SystemStructure.ssd").is_file():
         raise KimaFileError(f"{ssp_dir}: no SystemStructure.ssd")
@@ -257,7 +257,6 @@ def run_ssp(ssp_dir, t_end, step, record_every=10):
                 row += list(obs.last_real_values(idx, vr))
             ts.append(k * step)
             rows.append(row)
-    ex.stop() if hasattr(ex, "stop") else None
     names = [f"{s}.{n}" if s != "body" else n for s, (_, _, ns) in refs.items() for n in ns]
     arr = np.array(rows)
     return np.array(ts), {n: arr[:, j] for j, n in enumerate(names)}

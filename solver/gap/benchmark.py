@@ -16,11 +16,15 @@ slip_sinkage      z (1 + a tanh(|i| / 0.3))                                  z (
 multi_pass        z (1 - a (1 - exp(-(p - 1) / 1.5)))                        z p^-beta
 soil_damping      base with damping at the warped speed v0 (v / v0)^0.6       base with damping (linear rate)
 out of library    dFy = a Fz (even in a, ply-steer-like) or dMy = -a r Fz       (none)
+out of lib., hard dFx = -a sqrt(max(-i, 0)) Fz sqrt(Fz / Fz_med) (braking only)  (none; lugs + slip sinkage
+                                                                             together can mimic it)
 ================  =========================================================  =====================================
 
 Scenarios per seed: every effect large (RMS of the effect on its primary
 channel = 3.5 x the noise) and small (1.5 x), a negative control, the
-out-of-library effect (large), and two large effects at once.
+out-of-library effect (large), two large effects at once, and a harder
+out-of-library effect (braking-only resistance) that is not part of the
+issue's targets and is reported separately.
 """
 
 import json
@@ -40,7 +44,8 @@ __all__ = ["EFFECTS", "design", "synthetic_campaign", "run_benchmark", "scenario
 
 EFFECTS = ("lateral_bulldozing", "tread_lugs", "slip_sinkage", "multi_pass", "soil_damping")
 PRIMARY = {"lateral_bulldozing": "Fy_N", "tread_lugs": "Fx_N", "slip_sinkage": "sinkage_m",
-           "multi_pass": "sinkage_m", "soil_damping": "sinkage_m", "ool_fy": "Fy_N", "ool_my": "My_Nm"}
+           "multi_pass": "sinkage_m", "soil_damping": "sinkage_m", "ool_fy": "Fy_N", "ool_my": "My_Nm",
+           "ool_brake": "Fx_N"}
 LARGE, SMALL = 3.5, 1.5
 CHANNELS = ("Fx_N", "Fy_N", "Mz_Nm", "My_Nm", "sinkage_m")
 
@@ -100,6 +105,9 @@ def _truth_shape(effect, ops, yb, base, scales, rng):
         return {"Fy_N": yb["Fz_N"] * np.ones_like(a)}
     if effect == "ool_my":
         return {"My_Nm": -base.tire.r * yb["Fz_N"]}
+    if effect == "ool_brake":
+        # extra resistance only when braking (a soil wedge pushed ahead of a braked wheel), growing with load^1.5
+        return {"Fx_N": -np.clip(-i, 0.0, None) ** 0.5 * yb["Fz_N"] * (yb["Fz_N"] / np.median(yb["Fz_N"])) ** 0.5}
     raise KeyError(effect)
 
 
@@ -153,6 +161,7 @@ def scenarios(rng):
     out.append(("out_of_library", (str(rng.choice(["ool_fy", "ool_my"])),), (LARGE,)))
     pair = tuple(rng.choice(EFFECTS, 2, replace=False))
     out.append(("two_effects", pair, (LARGE, LARGE)))
+    out.append(("out_of_library_hard", ("ool_brake",), (LARGE,)))
     return out
 
 
@@ -162,7 +171,7 @@ def score(label, effects, verdict):
     pred = eff if st == "explained" else st
     if label == "negative_control":
         return dict(pred=pred, correct=st == "no_gap", wrong=st == "explained")
-    if label == "out_of_library":
+    if label.startswith("out_of_library"):
         return dict(pred=pred, correct=st == "unexplained", wrong=st == "explained")
     if label == "two_effects":
         named = set(verdict.get("effects", []))
@@ -239,6 +248,7 @@ def summarise(runs):
                "large": [r for r in runs if r["scenario"].endswith("/large")],
                "small": [r for r in runs if r["scenario"].endswith("/small")],
                "out_of_library": [r for r in runs if r["scenario"] == "out_of_library"],
+               "out_of_library_hard": [r for r in runs if r["scenario"] == "out_of_library_hard"],
                "two_effects": [r for r in runs if r["scenario"] == "two_effects"]}
     summ = {k: dict(n=len(v), correct=rate(v, "correct"), wrong=rate(v, "wrong"),
                     shrink_median=float(np.median([r["shrink"] for r in v if r["status"] == "explained"]))

@@ -9,7 +9,7 @@ from ..errors import KimaFileError, KimaValueError
 
 __all__ = ["register", "load_base_config", "make_base_from_args"]
 
-_SOILS = ("test_field", "upland_sandy_loam")
+_SOILS = ("test_field", "upland_sandy_loam", "upland_sandy_loam_identified")
 
 
 def load_base_config(path):

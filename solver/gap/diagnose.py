@@ -22,7 +22,7 @@ when the null residual's chi-square exceeds it at that level.
 """
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import optimize, stats
@@ -30,7 +30,6 @@ from scipy import optimize, stats
 from ..errors import KimaValueError
 from .base import Evaluator, NUISANCE
 from .candidates import registry
-from .data import OPERATING_VARIABLES
 
 __all__ = ["GapConfig", "diagnose", "make_folds", "channel_scale"]
 
@@ -226,35 +225,49 @@ class _Fit:
     m: int = 0
 
 
-def _fit(prob, cands, ctx, rows, n_starts=2):
-    """Least-squares fit of candidate parameters and nuisance on ``rows``."""
+def _fit(prob, cands, ctx, rows, n_starts=2, x0=None):
+    """Least-squares fit of candidate parameters and nuisance on ``rows``.
+
+    The nuisance enters linearly and is eliminated by variable projection: for
+    each trial of the candidate parameters it is the linear least-squares
+    solution, so the nonlinear search runs over the few candidate parameters only.
+    """
     plist = [p for c in cands for p in c.params]
-    lo = np.array([p.lo for p in plist] + [-1.0] * prob.P)
-    hi = np.array([p.hi for p in plist] + [1.0] * prob.P)
+    zero_nu = np.zeros(prob.P)
+    if prob.P:
+        A = np.concatenate([(prob.jac[c] / prob.scale[c])[prob.mask[c] & rows] for c in prob.channels])
+        pinv = np.linalg.pinv(A)
+    else:
+        A = pinv = None
+
+    def project(theta):
+        r0 = prob.resid(prob.predict(cands, np.concatenate([theta, zero_nu]), ctx), rows)
+        if A is None:
+            return r0, zero_nu
+        nu = np.clip(-pinv @ r0, -1.0, 1.0)
+        return r0 + A @ nu, nu
+
     if not plist:
-        x = np.zeros(prob.P)
-        if prob.P:
-            A = np.concatenate([(prob.jac[c] / prob.scale[c])[prob.mask[c] & rows] for c in prob.channels])
-            b = -prob.resid(prob.predict(cands, x, ctx), rows)
-            x = np.clip(np.linalg.lstsq(A, b, rcond=None)[0], lo, hi)
-        pred = prob.predict(cands, x, ctx)
-        r = prob.resid(pred, rows)
-        return _Fit(x, pred, 0.5 * float(r @ r), None, r.size)
-    starts = [np.array([p.init for p in plist] + [0.0] * prob.P)]
-    if n_starts > 1:
-        starts.append(np.array([p.lo + 0.35 * (p.hi - p.lo) for p in plist] + [0.0] * prob.P))
-    fun = lambda x: prob.resid(prob.predict(cands, x, ctx), rows)
+        r, nu = project(np.zeros(0))
+        return _Fit(nu, prob.predict(cands, nu, ctx), 0.5 * float(r @ r), None, r.size)
+    lo = np.array([p.lo for p in plist])
+    hi = np.array([p.hi for p in plist])
+    starts = [np.clip(x0[:len(plist)], lo, hi)] if x0 is not None else []
+    starts.append(np.array([p.init for p in plist]))
+    starts.append(np.array([p.lo + 0.35 * (p.hi - p.lo) for p in plist]))
+    starts = starts[:max(1, n_starts)]
     best = None
-    for x0 in starts[:max(1, n_starts)]:
+    for s0 in starts:
         try:
-            res = optimize.least_squares(fun, x0, bounds=(lo, hi), method="trf", x_scale=np.maximum(hi - lo, 1e-6) * 0.1,
-                                         max_nfev=150 * (1 + len(x0)))
+            res = optimize.least_squares(lambda th: project(th)[0], s0, bounds=(lo, hi), method="trf",
+                                         x_scale=np.maximum(hi - lo, 1e-6) * 0.1, max_nfev=100 * (1 + s0.size))
         except ValueError:
             continue
         if best is None or res.cost < best.cost:
             best = res
-    pred = prob.predict(cands, best.x, ctx)
-    return _Fit(best.x, pred, float(best.cost), best.jac, best.fun.size)
+    _, nu = project(best.x)
+    x = np.concatenate([best.x, nu])
+    return _Fit(x, prob.predict(cands, x, ctx), float(best.cost), best.jac, best.fun.size - prob.P)
 
 
 def _sse(prob, pred, rows, chans):
@@ -291,7 +304,7 @@ def _evaluate(prob, cands, ctx, folds, cfg):
     full = _fit(prob, cands, ctx, np.ones(prob.camp.n, bool), cfg.n_starts)
     fp, fs = [], []
     for _, test in folds:
-        f = _fit(prob, cands, ctx, ~test, cfg.n_starts)
+        f = _fit(prob, cands, ctx, ~test, 1, x0=full.x)
         fp.append(f.pred)
         fs.append(_sse(prob, f.pred, test, prob.channels))
     return _Evaluated(list(cands), full, fp, fs, ctx)
@@ -407,7 +420,7 @@ def _basis(ops, rows):
 def _rank(A):
     if A.shape[1] == 0:
         return 0
-    s = np.linalg.svd(A - 0 * A, compute_uv=False)
+    s = np.linalg.svd(A, compute_uv=False)
     return int(np.sum(s > 1e-9 * s[0])) if s.size and s[0] > 0 else 0
 
 
@@ -556,6 +569,8 @@ def diagnose(camp, base, config=None, progress=None):
         selected.append(best)
         cur = jb["model"]
         remaining = [c for c in remaining if c is not best and not (best.family and c.family == best.family)]
+    remaining = gap_test(prob, cur.full.pred, cfg) if selected else test
     return dict(config=cfg, base=base, camp=camp, prob=prob, ctx=ctx, raw=raw, at=at, folds=folds,
+                remaining_test=remaining,
                 null=null, final=cur, selected=selected, results=results, not_identifiable=not_ident,
                 candidates=cands, gap_test=test, evaluator_calls=ev.calls, n_obs=n_tot, recal_note=recal_note)

@@ -8,7 +8,7 @@ import numpy as np
 
 from .._version import __version__
 from .data import OPERATING_VARIABLES
-from .regimes import bins_for, dependence, gap_map
+from .regimes import dependence, gap_map
 
 __all__ = ["build_report", "write_report", "verdict_of"]
 
@@ -37,9 +37,10 @@ def _heldout(prob, ev):
 
 def verdict_of(an):
     """The verdict dict of an analysis (see DESIGN.md §8)."""
+    from .diagnose import _pooled
+
     prob, sel = an["prob"], an["selected"]
     test = an["gap_test"]
-    from .diagnose import _pooled
 
     before = _heldout(prob, an["null"])
     after = _heldout(prob, an["final"])
@@ -54,7 +55,12 @@ def verdict_of(an):
                  effects=[s.name for s in sel], forms=[s.form or None for s in sel],
                  shrink=_f(1.0 - (e1 / e0) ** 2) if e0 > 0 else 0.0,
                  shrink_rmse=_f(1.0 - e1 / e0) if e0 > 0 else 0.0, channels=chans)
-        rest = an.get("remaining_test")
+        rest = an.get("remaining_test") or test
+        v["remaining_gap_significant"] = bool(rest["significant"])
+        v["remaining_significant_channels"] = list(rest["significant_channels"])
+        if rest["significant"]:
+            v["note"] = ("partly explained: a significant gap remains on "
+                         f"{', '.join(rest['significant_channels'])} after the selected effect(s)")
         if not test["significant"]:
             v["note"] = ("a candidate passed the held-out and BIC tests although the generic gap test "
                          "was not significant")
@@ -234,7 +240,7 @@ def _plots(an, rep, out):
                 M[i, j] = e["nrmse"]
                 lo, hi = e["regime"][v]
                 ax.text(j, i, f"[{lo:g},{hi:g}]\n{e['nrmse']:.2f} ({e['bias']:+.2f})", ha="center", va="center", fontsize=7)
-        im = ax.imshow(M, cmap="viridis_r" if False else "magma_r", aspect="auto", vmin=0)
+        im = ax.imshow(M, cmap="magma_r", aspect="auto", vmin=0)
         ax.set_yticks(range(len(vars_)), vars_)
         ax.set_xticks([])
         ax.set_title(f"{c}: NRMSE (bias) of the base model by regime")

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import KimaValueError
-from .kernels import magic_formula_array, weighting_array
+from .kernels import magic_formula_serial, weighting_serial
 
 __all__ = ["MF_NAMES", "W_NAMES", "MFFit", "PowerLawFit", "WeightFit", "fit_mf", "fit_power_law",
            "fit_weighting", "weight_values", "mf_curve", "r_squared"]
@@ -64,7 +64,7 @@ def mf_curve(x, D, C, B, E, Ea=0.0, Sh=0.0, Sv=0.0, A=0.0, nb=1.0):
     x = np.asarray(x, float)
     flat = np.ascontiguousarray(x.ravel())
     out = np.empty_like(flat)
-    magic_formula_array(flat, np.array([D, C, B, E, Ea, Sh, Sv, A, nb], float), out)
+    magic_formula_serial(flat, np.array([D, C, B, E, Ea, Sh, Sv, A, nb], float), out)
     return out.reshape(x.shape)
 
 
@@ -187,7 +187,7 @@ def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999):
     out = np.empty_like(x)
 
     def resid(u):
-        magic_formula_array(x, to_coef(u), out)
+        magic_formula_serial(x, to_coef(u), out)
         return out - y
 
     lo, hi = lo_all[free], hi_all[free]
@@ -329,7 +329,7 @@ def weight_values(quantity, slip, alpha, w):
     s = np.ascontiguousarray(np.asarray(slip, float).ravel())
     a = np.ascontiguousarray(np.broadcast_to(np.asarray(alpha, float), np.shape(slip)).ravel())
     out = np.empty_like(s)
-    weighting_array(_QIDX[quantity], s, a, np.asarray(w[:6], float), out)
+    weighting_serial(_QIDX[quantity], s, a, np.asarray(w[:6], float), out)
     return out
 
 
@@ -392,7 +392,7 @@ def fit_weighting(quantity, slip, alpha, y, y0, shift=None, offset=None, n_start
 
     def resid(u):
         c = coef(u)
-        weighting_array(q, s, a, c[:6], g)
+        weighting_serial(q, s, a, c[:6], g)
         return (y0 - c[6]) * g + c[6] - y
 
     rng = np.random.default_rng(seed)

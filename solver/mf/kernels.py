@@ -36,7 +36,8 @@ from .._jit import njit, pjit
 
 __all__ = [
     "NCOL", "NQ", "NMF", "FLAG_CLAMPED", "FLAG_NO_CONTACT",
-    "magic_formula", "magic_formula_array", "weighting", "weighting_array", "other_slip",
+    "magic_formula", "magic_formula_array", "magic_formula_serial", "weighting", "weighting_array",
+    "weighting_serial", "other_slip",
     "eval_point", "eval_array", "contact_point", "level_bounds",
 ]
 
@@ -108,6 +109,13 @@ def magic_formula(x, D, C, B, E, Ea, Sh, Sv, A, nb):
 def magic_formula_array(x, c, out):
     """:func:`magic_formula` over ``x`` with coefficients ``c`` = (D, C, B, E, Ea, Sh, Sv, A, nb)."""
     for j in prange(x.shape[0]):
+        out[j] = magic_formula(x[j], c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8])
+
+
+@njit("void(float64[:], float64[:], float64[:])")
+def magic_formula_serial(x, c, out):
+    """Serial :func:`magic_formula_array` (for fits on small arrays: no thread start-up)."""
+    for j in range(x.shape[0]):
         out[j] = magic_formula(x[j], c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8])
 
 
@@ -185,6 +193,15 @@ def other_slip(q, slip, alpha):
 def weighting_array(q, slip, alpha, w, out):
     """:func:`weighting` of quantity ``q`` over arrays; ``w`` = (wB1, wB2, wB3, wC, wE, wS)."""
     for j in prange(slip.shape[0]):
+        xo = other_slip(q, slip[j], alpha[j])
+        xb = slip[j] if q == 0 else abs(alpha[j])
+        out[j] = weighting(xo, xb, w[0], w[1], w[2], w[3], w[4], w[5])
+
+
+@njit("void(int64, float64[:], float64[:], float64[:], float64[:])")
+def weighting_serial(q, slip, alpha, w, out):
+    """Serial :func:`weighting_array` (for fits)."""
+    for j in range(slip.shape[0]):
         xo = other_slip(q, slip[j], alpha[j])
         xb = slip[j] if q == 0 else abs(alpha[j])
         out[j] = weighting(xo, xb, w[0], w[1], w[2], w[3], w[4], w[5])

@@ -1,0 +1,69 @@
+"""Co-simulation through KimaTire.fmu (built once for this module) and the SSP run with libcosim."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solver import ModelConfig, Soil, Tire, steady_state
+from solver.cosim import DirectTire, FMUTire, MasterConfig, SingleWheelTester, fmu_parameters, run
+from solver.cosim.backends import find_fmu
+
+REPO = Path(__file__).resolve().parents[1]
+TIRE = Tire.bridgestone_10_00_20()
+
+
+@pytest.fixture(scope="module")
+def fmu():
+    return find_fmu(build=True)
+
+
+def test_fmu_master_equals_direct_and_steady_state(fmu):
+    soil = Soil.test_field()
+    mech = SingleWheelTester(34e3, r=TIRE.r, c_carrier=2e4)
+    f = FMUTire(fmu, fmu_parameters(TIRE, soil, "deformable", True), name="w")
+    try:
+        rf = run(mech, [f], 5.0, MasterConfig())
+        rf2 = run(mech, [f], 5.0, MasterConfig())          # the same instance, reset and reused
+    finally:
+        f.close()
+    rd = run(mech, [DirectTire(TIRE, soil, ModelConfig(mode="deformable"))], 5.0, MasterConfig())
+    for k in ("wheel.Fx", "wheel.Fz", "wheel.sinkage", "wheel.slip", "dof.omega"):
+        assert np.max(np.abs(rf[k] - rd[k])) <= 1e-9 * max(1.0, np.max(np.abs(rd[k]))), k
+        assert np.array_equal(rf[k], rf2[k]), k
+    slip = rf.mean("wheel.slip", 3.5)
+    ss = steady_state(TIRE, soil, load=34e3, slip=slip, speed=0.25, mode="deformable")
+    assert rf.mean("wheel.Fx", 3.5) == pytest.approx(ss.Fx, rel=0.01)
+    assert rf.mean("wheel.sinkage", 3.5) == pytest.approx(ss.sinkage, rel=0.01)
+    assert rf.mean("wheel.rut_depth", 3.5) == pytest.approx(ss.rut_depth, rel=0.02)
+
+
+def test_kima_demo_end_to_end(tmp_path, fmu):
+    from solver.cli import main
+
+    assert main(["demo", "--out", str(tmp_path), "--quiet"]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["scenario"] == "single_wheel_34kN_500kPa"
+    assert s["variants"]["base"]["backend"] == "fmu"
+    for k in ("Fx", "Fz", "sinkage", "rut_depth", "slip"):
+        assert np.isfinite(s["steady"][k])
+    assert s["measured"]["Fx_measured"] == pytest.approx(6230.0)
+    assert (tmp_path / "rolling_test.png").stat().st_size > 10000
+
+
+def test_ssp_with_libcosim_matches_the_fmpy_master(tmp_path, fmu):
+    pytest.importorskip("libcosimpy")
+    from solver.cosim.ssp import compare_with_master
+
+    cfg = {"params": {}, "drive": {"drive_torque": 16000.0, "t_drive": 0.3, "t_drive_ramp": 0.3,
+                                   "t_steer": 0.6, "t_steer_ramp": 0.3},
+           "fixed_jacobian": [-3e6, -3e6, -2e5, -1e7]}
+    out = compare_with_master(tmp_path, fmu, TIRE, Soil.upland_sandy_loam(), cfg, t_end=1.0, record_every=5)
+    ssd = (Path(out["ssp_dir"]) / "SystemStructure.ssd").read_text()
+    assert ssd.count('source="resources/KimaTire.fmu"') == 4 and 'name="Kt"' in ssd
+    # same coupling (Jacobi, fixed Jacobian) in two importers: equal up to round-off
+    for ch in ("FL.Fz", "RR.Fz", "FL.Fx", "ux", "Z", "pitch", "yaw_rate"):
+        assert out["max_rel_diff"][ch] < 1e-6, (ch, out["max_rel_diff"][ch])
+    assert out["final_master"]["ux"] > 0.05          # it did drive off
+    assert out["final_master"]["yaw_rate"] > 0.0     # and steer left

@@ -10,7 +10,9 @@ variables built in the same run (the importer's floor).  Targets
 
 Time to first step: a fresh Python process that cannot import the repository
 loads the FMU, instantiates, initialises and does one step; "cold" with an
-empty cache folder (numba compiles), "warm" the same again with that cache.
+empty cache folder, "warm" the same again with that cache; both for the FMU
+with the numba cache shipped by the build (same CPU and numba: no compile)
+and for one built without it (numba compiles on the cold start).
 Targets: cold <= 3 s, warm <= 0.5 s.
 """
 
@@ -117,9 +119,13 @@ def first_step(fmu, cache_dir, mode=1):
         res = subprocess.run([sys.executable, str(script), str(fmu), str(REPO), str(cache_dir),
                               str(mode)], cwd=tmp, env=env, capture_output=True, text=True,
                              timeout=600)
-    if res.returncode != 0:
+    lines = res.stdout.strip().splitlines()
+    if not lines or not lines[-1].startswith("{"):
         raise RuntimeError(f"first-step run failed:\n{res.stderr[-2000:]}")
-    return json.loads(res.stdout.strip().splitlines()[-1])
+    out = json.loads(lines[-1])
+    # a non-zero code after the result was printed: the process died at exit (docs/fmu.md)
+    out["exit_code"] = res.returncode
+    return out
 
 
 def _mf_available():
@@ -154,9 +160,12 @@ def main(argv=None):
         for name, path, params in tqdm(cases, desc="per-step loops"):
             results[name + "_us"] = 1e6 * step_loop(path, dirs[path], params, args.steps,
                                                     args.repeats)
-        cache = tmp / "cache"
-        for label in tqdm(("cold", "warm"), desc="first step"):
-            results[f"first_step_{label}"] = first_step(fmu, cache)
+        bare = fmu_support.build(tmp / "bare", precompile=False)
+        runs = (("cold", fmu, tmp / "cache"), ("warm", fmu, tmp / "cache"),
+                ("cold_no_shipped_cache", bare, tmp / "cache_bare"),
+                ("warm_no_shipped_cache", bare, tmp / "cache_bare"))
+        for label, path, cache in tqdm(runs, desc="first step"):
+            results[f"first_step_{label}"] = first_step(path, cache)
 
     f = results["floor_us"]
     print(f"\nper-step wall time, fmpy FMU2Slave loop, h = 1 ms ({args.steps} steps, "
@@ -173,11 +182,15 @@ def main(argv=None):
             continue
         ok = "ok" if v <= limit else "MISSED"
         print(f"  {label:20s} {v:9.1f} {v / f:8.2f} {text:>22s} ({limit:.1f} us) {ok}")
-    for label, limit in (("cold", 3.0), ("warm", 0.5)):
+    print("time to first step (fresh process: instantiate + initialise + 1 step)")
+    for label, limit in (("cold", 3.0), ("warm", 0.5), ("cold_no_shipped_cache", 3.0),
+                         ("warm_no_shipped_cache", 0.5)):
         r = results[f"first_step_{label}"]
         ok = "ok" if r["first_step_s"] <= limit else "MISSED"
-        print(f"  first step {label}: {r['first_step_s']:.3f} s (target <= {limit} s) {ok}; "
-              f"whole process {r['process_s']:.3f} s")
+        note = "" if r["exit_code"] == 0 else f"  [process exit code {r['exit_code']}]"
+        print(f"  {label:24s} {r['first_step_s']:7.3f} s (target <= {limit} s) {ok}; "
+              f"whole process {r['process_s']:.3f} s{note}")
+    print(f"  load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
     return 0

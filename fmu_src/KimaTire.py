@@ -133,6 +133,10 @@ def _load_support(resources, manifest, cache_param, log):
             code = Path(resources)
             log(f"cache folder {root} not usable ({exc}); running from {code}, numba cache not kept",
                 Fmi2Status.warning)
+        try:  # load scipy's LAPACK (libgfortran) before numba: with numba loading it lazily
+            import scipy.linalg  # noqa: F401  inside a pythonfmu call, processes crashed at exit
+        except ImportError:
+            pass
         sys.path.insert(0, str(code))
         try:
             importlib.import_module("solver")

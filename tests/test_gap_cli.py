@@ -76,3 +76,16 @@ def test_gap_benchmark_cli(tmp_path, capsys):
     res = json.loads((tmp_path / "b" / "benchmark.json").read_text())
     assert {r["scenario"] for r in res["runs"]} == {"negative_control", "out_of_library"}
     assert (tmp_path / "b" / "confusion.png").is_file()
+
+
+def test_base_config_toml(tmp_path):
+    from solver.errors import KimaFileError
+    from solver.gap.cli import load_base_config
+
+    p = tmp_path / "c.toml"
+    p.write_text("[config]\nmode = 'rigid'\nsoil_damping = false\n")
+    cfg = load_base_config(p)
+    assert cfg.mode == "rigid" and cfg.soil_damping is False
+    p.write_text("[config]\nmodee = 'rigid'\n")
+    with pytest.raises(KimaFileError, match="modee"):
+        load_base_config(p)

@@ -5,9 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from solver.gap import GapConfig, KimaBase, combine, diagnose, load_campaign
-from solver.gap.campaigns import build_all, campaign_path
-from solver.gap.report import build_report
+from solver.gap import KimaBase, load_campaign
+from solver.gap.campaigns import build_all, campaign_path, run_real_cases
 
 
 def _mf(x, D, C, B, E, Sh=0.0, Sv=0.0):
@@ -59,28 +58,30 @@ def test_table_5_12_reading_rad_normalised_agrees_with_the_seed_text():
 
 
 @pytest.fixture(scope="module")
-def fe_report():
-    camp = combine([load_campaign(campaign_path("fe_longitudinal")), load_campaign(campaign_path("fe_lateral"))])
-    return build_report(diagnose(camp, KimaBase()))
+def real(tmp_path_factory):
+    out = tmp_path_factory.mktemp("real")
+    return out, run_real_cases(out, show_plot=False, cases=("rolling", "fe"))
 
 
-def test_fe_case_finds_the_seeds_explanation(fe_report):
+def test_fe_case_finds_the_seeds_explanation(real):
     """Seed ch. 7.3: FE lateral force larger through bulldozing, FE longitudinal force through the tread."""
-    v = fe_report["verdict"]
+    out, reps = real
+    rep = reps["fe"]
+    v = rep["verdict"]
     assert v["status"] == "explained"
     assert set(v["effects"]) == {"lateral_bulldozing", "tread_lugs"}
-    eff = {e["key"]: e for e in fe_report["effects"]}
+    eff = {e["key"]: e for e in rep["effects"]}
     assert eff["multi_pass"]["status"].startswith("not identifiable")       # no 'pass' column
-    assert set(fe_report["channels"]) == {"Fx_N", "Fy_N"}
+    assert set(rep["channels"]) == {"Fx_N", "Fy_N"}
+    assert (out / "fe" / "parity.png").is_file() and (out / "fe" / "report.json").is_file()
 
 
-def test_rolling_tests_cannot_name_an_effect():
+def test_rolling_tests_cannot_name_an_effect(real):
     """Four towed tests: no slip, slip-angle, pass or speed variation -> every candidate is unidentifiable."""
-    camp = load_campaign(campaign_path("rolling_tests_measured"))
-    base = KimaBase()
-    rep = build_report(diagnose(camp, base, GapConfig(recalibrate=(), noise_frac=0.03)))
+    rep = real[1]["rolling"]
     assert all(not e["identifiable"] for e in rep["effects"])
-    assert rep["verdict"]["status"] == "unexplained"
-    # towed: the base solved My = 0 at each point
-    y = base.evaluate(camp.ops)
+    assert rep["verdict"]["status"] == "unexplained" and rep["verdict"]["decidable"]
+    # towed: the base solves My = 0 at each point
+    camp = load_campaign(campaign_path("rolling_tests_measured"))
+    y = KimaBase().evaluate(camp.ops)
     np.testing.assert_allclose(y["My_Nm"], 0.0, atol=1e-3 * 41e3)

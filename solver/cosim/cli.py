@@ -21,6 +21,8 @@ def register(subparsers):
     p.add_argument("--macro-step", type=float, default=None, help="override the macro step [s]")
     p.add_argument("--step-study", action="store_true", help="also rerun at h/2 and h/4")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--ssp", action="store_true",
+                   help="excavator: also write the SSP, run it with libcosim and compare with the fmpy master")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
     d = subparsers.add_parser("demo", help="build the FMU if needed and run the default scenario")
@@ -31,6 +33,11 @@ def register(subparsers):
 
 def _report(summary, out):
     print(f"scenario {summary['scenario']} ({summary['rig']}): results in {out}")
+    if "ssp_comparison" in summary:
+        c = summary["ssp_comparison"]
+        worst = max(c["max_rel_diff"].items(), key=lambda kv: kv[1])
+        print(f"  SSP (libcosim) vs fmpy master (Jacobi, fixed Jacobian): largest difference "
+              f"{worst[1]:.2e} of the channel range ({worst[0]}); SSP in {c['ssp_dir']}")
     for name, s in summary["variants"].items():
         st = s.get("steady")
         line = f"  {name}: wall {s['wall_s']:.2f} s (x{s['real_time_factor']:.1f} real time)"
@@ -53,7 +60,7 @@ def _cmd_run(args):
 
     summary = run_scenario(args.scenario, args.out, backend=args.backend, fmu=args.fmu,
                            macro_step=args.macro_step, progress=not args.quiet, plots=not args.no_plots,
-                           step_study=args.step_study)
+                           step_study=args.step_study, ssp=args.ssp)
     _report(summary, args.out)
     return 0
 

@@ -190,8 +190,23 @@ def _plot_sweep(scn, summary, path):
             fx, fy, mz, my, rc = (np.array([p[k] for p in P]) for k in ("Fx", "Fy", "Mz", "My", "Rc"))
             sink = np.array([p["sinkage"] for p in P])
             sfx, sfy = seed.get(("fx", s["mode"], load)), seed.get(("fy", s["mode"], load))
+            nominal = np.round(np.degrees(np.arctan2([p["vy"] for p in P], np.abs([p["vx"] for p in P]))), 1)
+            groups = sorted(set(nominal.tolist()))
+            combined = len(groups) > 1 and all(np.sum(nominal == g) > 1 for g in groups)
             varies_alpha = np.ptp(alpha) > np.ptp(slip) * 57.3 * 0.1 and np.ptp(alpha) > 0.5
-            if varies_alpha:
+            if combined:   # seed Figs. 4.19-4.21: curves vs slip at constant slip angles
+                for g in groups:
+                    m = nominal == g
+                    o = np.argsort(slip[m])
+                    lg = f"{lab}, alpha {g:g} deg"
+                    axes[0, 0].plot(slip[m][o], (fx / fz)[m][o], "o-", ms=3, label=lg)
+                    axes[0, 1].plot(slip[m][o], (fy / fz)[m][o], "o-", ms=3, label=lg)
+                    axes[1, 0].plot(slip[m][o], sink[m][o] * 1e3, "o-", ms=3, label=lg)
+                    axes[1, 1].plot(slip[m][o], (mz / fz)[m][o], "o-", ms=3, label=lg)
+                for ax in axes.flat:
+                    ax.set_xlabel("slip [-]")
+                axes[1, 1].set_ylabel("Mz / Fz [m]")
+            elif varies_alpha:
                 o = np.argsort(alpha)
                 line = axes[0, 1].plot(alpha[o], (fy / fz)[o], "o-", ms=3, label=lab)[0]
                 if sfy is not None:

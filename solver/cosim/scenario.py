@@ -446,7 +446,7 @@ def oscillation_metrics(res, channel, t0, t1, band=0.02):
 
 
 def run_scenario(path, out_dir=None, backend=None, fmu=None, macro_step=None, progress=True, plots=True,
-                 step_study=False):
+                 step_study=False, ssp=False):
     """Run every variant of a scenario; write ``result.csv``, ``summary.json`` and plots.
 
     Parameters
@@ -467,6 +467,9 @@ def run_scenario(path, out_dir=None, backend=None, fmu=None, macro_step=None, pr
         Write PNG plots.
     step_study : bool
         Also rerun the first variant at h, h/2, h/4 and report the steady changes.
+    ssp : bool
+        Excavator only: also write the system as an SSP (``DIR/excavator_ssp``, ``.ssp``), run it
+        with libcosim and compare with the fmpy master in Jacobi mode (``ssp_comparison`` in the summary).
 
     Returns
     -------
@@ -505,6 +508,17 @@ def run_scenario(path, out_dir=None, backend=None, fmu=None, macro_step=None, pr
         summary["damping_effect"] = _damping_effect(summary["variants"])
     if step_study:
         summary["step_size_study"] = _step_study(scn, backend, fmu, pool)
+    if ssp:
+        if scn.rig != "excavator" or out_dir is None:
+            raise KimaValueError("ssp", "the SSP export needs an excavator scenario and an output folder")
+        from .backends import find_fmu
+        from .ssp import body_config, compare_with_master
+
+        v, _ = next(iter(results.values()))
+        cmp_ = compare_with_master(out_dir, find_fmu(fmu), v["tire"], v["soil"], body_config(v["mech"]),
+                                   t_end=scn.t_end, step=v["master"].macro_step, mode=v["mode"],
+                                   record_every=v["master"].record_every, soil_damping=v["config"].soil_damping)
+        summary["ssp_comparison"] = cmp_
     for tires in pool.values():
         for t in tires:
             t.close()

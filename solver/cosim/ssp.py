@@ -25,7 +25,11 @@ from .master import MasterConfig, run
 from .mechanics import Excavator, ExcavatorParams
 
 __all__ = ["BodyCore", "build_body_fmu", "write_excavator_ssp", "run_ssp", "compare_with_master",
-           "excavator_from_config"]
+           "excavator_from_config", "body_config", "DEFAULT_FIXED_JACOBIAN"]
+
+#: Conservative fixed tire Jacobian (dFx/dvx, dFy/dvy, dFz/dvz, dMy/domega) for the Jacobi/SSP runs:
+#: large enough that the one-step-lagged coupling stays stable near standstill (docs/cosim.md §5).
+DEFAULT_FIXED_JACOBIAN = (-3e6, -3e6, -2e5, -1e7)
 
 _REPO = Path(__file__).resolve().parents[2]
 _WHEELS = ("FL", "FR", "RL", "RR")
@@ -38,6 +42,15 @@ NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
 def excavator_from_config(cfg):
     """Excavator model from a config dict ``{"params": {...}, "drive": {...}}``."""
     return Excavator(ExcavatorParams(**cfg.get("params", {})), **cfg.get("drive", {}))
+
+
+def body_config(mech, fixed_jacobian=DEFAULT_FIXED_JACOBIAN):
+    """Config dict of an :class:`Excavator` for :class:`BodyCore` / the body FMU."""
+    import dataclasses
+
+    drive = {k: getattr(mech, k) for k in ("drive_torque", "t_drive", "t_drive_ramp", "v_set", "v_band", "steer",
+                                           "t_steer", "t_steer_ramp")}
+    return {"params": dataclasses.asdict(mech.p), "drive": drive, "fixed_jacobian": list(fixed_jacobian)}
 
 
 class BodyCore:
@@ -140,7 +153,7 @@ def _connectors(comp, spec):
 
 
 def write_excavator_ssp(out_dir, tire_fmu, tire, soil, mode="deformable", soil_damping=True, body_cfg=None,
-                        t_end=10.0, body_fmu=None):
+                        t_end=10.0, body_fmu=None, archive=True):
     """Write an SSP folder (``SystemStructure.ssd`` + ``resources/``) for the excavator.
 
     Parameters
@@ -160,6 +173,8 @@ def write_excavator_ssp(out_dir, tire_fmu, tire, soil, mode="deformable", soil_d
         Stop time of the default experiment [s].
     body_fmu : str or Path, optional
         A built ``ExcavatorBody.fmu`` (default: built here).
+    archive : bool
+        Also zip the folder into ``<out_dir>.ssp`` (SSP archive: the .ssd at the root).
 
     Returns
     -------
@@ -211,6 +226,13 @@ def write_excavator_ssp(out_dir, tire_fmu, tire, soil, mode="deformable", soil_d
     tree = ET.ElementTree(root)
     ET.indent(tree)
     tree.write(out / "SystemStructure.ssd", xml_declaration=True, encoding="UTF-8")
+    if archive:
+        import zipfile
+
+        with zipfile.ZipFile(out.with_suffix(".ssp"), "w", zipfile.ZIP_DEFLATED) as zf:
+            for f in sorted(out.rglob("*")):
+                if f.is_file():
+                    zf.write(f, f.relative_to(out).as_posix())
     return out
 
 
@@ -263,7 +285,7 @@ def run_ssp(ssp_dir, t_end, step, record_every=10):
 
 
 def compare_with_master(out_dir, tire_fmu, tire, soil, body_cfg, t_end=2.0, step=1e-3, mode="deformable",
-                        record_every=10):
+                        record_every=10, soil_damping=True):
     """Run the excavator both ways (libcosim on the SSP, fmpy master in Jacobi mode) and compare.
 
     Returns
@@ -275,10 +297,11 @@ def compare_with_master(out_dir, tire_fmu, tire, soil, body_cfg, t_end=2.0, step
     from .backends import FMUTire
 
     fj = body_cfg.get("fixed_jacobian", [0.0] * 4)
-    ssp = write_excavator_ssp(Path(out_dir) / "excavator_ssp", tire_fmu, tire, soil, mode, True, body_cfg, t_end)
+    ssp = write_excavator_ssp(Path(out_dir) / "excavator_ssp", tire_fmu, tire, soil, mode, soil_damping, body_cfg,
+                              t_end)
     t_c, ch_c = run_ssp(ssp, t_end, step, record_every)
     mech = excavator_from_config(body_cfg)
-    params = fmu_parameters(tire, soil, mode, True)
+    params = fmu_parameters(tire, soil, mode, soil_damping)
     tires = [FMUTire(tire_fmu, params, name=w) for w in _WHEELS]
     try:
         cfg = MasterConfig(macro_step=step, coupling="jacobi", jacobian="fixed", fixed_jacobian=tuple(fj),

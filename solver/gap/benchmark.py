@@ -111,7 +111,7 @@ def _truth_shape(effect, ops, yb, base, scales, rng):
     raise KeyError(effect)
 
 
-def synthetic_campaign(base, effects, sizes, seed, noise=None, ops=None):
+def synthetic_campaign(base, effects, sizes, seed, noise=None, ops=None, blocks=2):
     """Build one synthetic campaign.
 
     Parameters
@@ -128,13 +128,15 @@ def synthetic_campaign(base, effects, sizes, seed, noise=None, ops=None):
         Noise fraction; default uniform in [0.03, 0.05].
     ops : dict, optional
         Operating points; default :func:`design`.
+    blocks : int
+        Repetitions of the sweeps per load in the default design (2: 108 points, 1: 54).
 
     Returns
     -------
     Campaign
     """
     rng = np.random.default_rng(seed)
-    ops = ops if ops is not None else design(rng)
+    ops = ops if ops is not None else design(rng, blocks=blocks)
     nf = float(noise) if noise is not None else float(rng.uniform(0.03, 0.05))
     scales = {k: float(np.exp(rng.uniform(math.log(0.92), math.log(1.08)))) for k in NUISANCE}
     yb = base.evaluate(ops, scales)
@@ -188,7 +190,8 @@ def make_base(kind="kima"):
     raise ValueError(kind)
 
 
-def run_benchmark(seeds=20, out=None, base="kima", config=None, only=None, progress=True, first_seed=0):
+def run_benchmark(seeds=20, out=None, base="kima", config=None, only=None, progress=True, first_seed=0,
+                  lean=False):
     """Run the benchmark and return (and optionally write) its summary.
 
     Parameters
@@ -201,11 +204,13 @@ def run_benchmark(seeds=20, out=None, base="kima", config=None, only=None, progr
         ``"kima"`` or ``"closed_form"`` or an object.
     config : GapConfig, optional
     only : sequence of str, optional
-        Scenario labels to run (prefix match), default all.
+        Scenario labels to run (``"tread_lugs"`` matches ``tread_lugs/large`` and ``/small``), default all.
     progress : bool
         Show a tqdm bar.
     first_seed : int
         First seed.
+    lean : bool
+        Harder variant: 54 points (one block) and 5 % noise instead of 108 points and 3-5 %.
 
     Returns
     -------
@@ -221,12 +226,13 @@ def run_benchmark(seeds=20, out=None, base="kima", config=None, only=None, progr
     for s in range(first_seed, first_seed + seeds):
         rng = np.random.default_rng(10_000 + s)
         for j, (label, effs, sizes) in enumerate(scenarios(rng)):
-            if only and not any(label.startswith(o) for o in only):
+            if only and not any(label == o or label.startswith(o + "/") for o in only):
                 continue
             jobs.append((s, j, label, effs, sizes))
     runs = []
     for s, j, label, effs, sizes in tqdm(jobs, disable=not progress, desc="gap-benchmark"):
-        camp = synthetic_campaign(b, effs, sizes, seed=1000 * s + j)
+        camp = synthetic_campaign(b, effs, sizes, seed=1000 * s + j, blocks=1 if lean else 2,
+                                  noise=0.05 if lean else None)
         an = diagnose(camp, b, cfg)
         an["raw_nrmse"] = {}
         v = verdict_of(an)

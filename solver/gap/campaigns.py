@@ -37,7 +37,7 @@ import numpy as np
 
 from ..errors import KimaFileError
 
-__all__ = ["DATA_DIR", "mf_eq423", "fe_rows", "build_all", "campaign_path"]
+__all__ = ["DATA_DIR", "mf_eq423", "fe_rows", "build_all", "campaign_path", "run_real_cases"]
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 GAP_DIR = DATA_DIR / "gap"
@@ -162,3 +162,46 @@ def build_all(out=None):
         _write(p, rows, _HEAD[name])
         paths.append(p)
     return paths
+
+
+def run_real_cases(out, show_plot=False, cases=("rolling", "fe", "fe_deg_kN")):
+    """Diagnose the seed's real cases against KIMA and write their reports (docs/gap.md).
+
+    Parameters
+    ----------
+    out : str or Path
+        Folder; each case writes ``out/<case>/report.json``, ``report.md`` and PNGs.
+    show_plot : bool
+        Show the parity plot of each case on screen (needs a GUI backend).
+    cases : tuple of str
+        ``"rolling"`` (measured rolling tests, base as given, 3 % noise level),
+        ``"fe"`` (Tables 5.11 + 5.12, default settings), ``"fe_deg_kN"`` (the other reading of
+        Table 5.12, sensitivity).
+
+    Returns
+    -------
+    dict
+        Case name -> report dict.
+    """
+    from . import run_gap
+    from .base import KimaBase
+    from .diagnose import GapConfig
+
+    out = Path(out)
+    runs = {
+        "rolling": ([campaign_path("rolling_tests_measured")], GapConfig(recalibrate=(), noise_frac=0.03)),
+        "fe": ([campaign_path("fe_longitudinal"), campaign_path("fe_lateral")], GapConfig()),
+        "fe_deg_kN": ([campaign_path("fe_longitudinal"), campaign_path("fe_lateral_deg_kN")], GapConfig()),
+    }
+    reps = {}
+    for name in cases:
+        paths, cfg = runs[name]
+        reps[name] = run_gap(paths, out / name, base=KimaBase(), config=cfg)
+        if show_plot:  # pragma: no cover - interactive only
+            import matplotlib.image as mpimg
+            import matplotlib.pyplot as plt
+
+            plt.imshow(mpimg.imread(out / name / "parity.png"))
+            plt.axis("off")
+            plt.show()
+    return reps

@@ -101,7 +101,7 @@ def _cmd_benchmark(args):
     if args.seeds < 1:
         raise KimaValueError("seeds", f"must be >= 1, got {args.seeds}")
     res = run_benchmark(args.seeds, out=args.out, base=args.base, only=_split(args.only) or None,
-                        progress=True)
+                        progress=True, lean=args.lean)
     print(format_summary(res))
     print(f"written: {Path(args.out) / 'benchmark.json'}")
     return 0
@@ -135,6 +135,7 @@ def register(subparsers):
     b.add_argument("--out", required=True, help="output folder")
     b.add_argument("--base", choices=("kima", "closed_form"), default="kima")
     b.add_argument("--only", help="scenario prefixes, comma separated (e.g. negative_control,tread_lugs)")
+    b.add_argument("--lean", action="store_true", help="harder design: 54 points, 5 %% noise")
     b.set_defaults(func=_cmd_benchmark)
 
 

@@ -41,7 +41,8 @@ class GapConfig:
     Parameters
     ----------
     candidates : tuple of str or None
-        Candidate keys (``solver.gap.candidates.registry()``); None: all.
+        Candidate keys (``solver.gap.candidates.registry()``) or effect names
+        (``"lateral_bulldozing"`` selects both its forms); None: all.
     recalibrate : tuple of str
         Nuisance groups re-fitted with every model (``"stiffness"``, ``"friction"``,
         ``"shear_modulus"``); ``()`` compares against the base model as given.
@@ -87,7 +88,7 @@ class GapConfig:
         if self.candidates is not None:
             known = registry()
             for k in self.candidates:
-                if k not in known:
+                if k not in known and not any(q.startswith(k + ":") for q in known):
                     raise KimaValueError("candidates", f"unknown candidate {k!r}; choose from {list(known)}")
         if self.noise_frac is not None and not (0.0 < float(self.noise_frac) < 1.0):
             raise KimaValueError("noise_frac", f"must be in (0, 1), got {self.noise_frac}")
@@ -526,7 +527,9 @@ def diagnose(camp, base, config=None, progress=None):
     ctx = _Ctx(camp, prob.y0, base.soil_props(), ev, at)
     folds = make_folds(camp, cfg.max_folds)
     reg = registry()
-    keys = list(cfg.candidates) if cfg.candidates is not None else list(reg)
+    keys = list(reg)
+    if cfg.candidates is not None:             # a family name selects all its forms
+        keys = [k for k in reg if k in cfg.candidates or k.split(":")[0] in cfg.candidates]
     cands, not_ident = [], {}
     for k in keys:
         cand = reg[k]()

@@ -296,7 +296,8 @@ def _plots(an, rep, out):
                 ax.set_xlabel(v)
             if j == 0:
                 ax.set_ylabel(f"{c} resid / scale")
-    axs[0][0].legend(fontsize=7)
+    if vars_:
+        axs[0][0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "residuals.png", dpi=80)
     plt.close(fig)

@@ -154,6 +154,8 @@ class FitOptions:
         Random seed of the starts.
     combined : bool
         Fit the weighting functions (else G = 1).
+    C_max, E_max : float
+        Bounds of the MF shape and curvature factors (see :func:`solver.mf.fit_mf`).
     """
 
     fx_model: str = "4.23a"
@@ -162,6 +164,8 @@ class FitOptions:
     n_starts: int = 8
     seed: int = 0
     combined: bool = True
+    C_max: float = 2.0
+    E_max: float = 1.0
 
 
 def _key(v):
@@ -260,17 +264,19 @@ def fit_table(data, source="kima", options=None, progress=False):
         n_rec, n_rep = len(records), len(report)
         fits = {}
         x_s = data.slip[sel & pure_x]
-        fits["fx"] = (fit_mf(x_s, data.Fx[sel & pure_x] / l, options.fx_model, options.n_starts, options.seed),
+        fits["fx"] = (fit_mf(x_s, data.Fx[sel & pure_x] / l, options.fx_model, options.n_starts, options.seed,
+                             C_max=options.C_max, E_max=options.E_max),
                       x_s)
         ay = sel & pure_y
         if np.sum(ay) < 4:
             raise KimaValueError("data", f"inflation {p} Pa, load {l} N: need >= 4 pure-cornering points "
                                          "(slip 0) for fy")
         fits["fy"] = (fit_mf(data.slip_angle[ay], data.Fy[ay] / l, options.fy_model, options.n_starts,
-                             options.seed), data.slip_angle[ay])
+                             options.seed, C_max=options.C_max, E_max=options.E_max), data.slip_angle[ay])
         if data.Mz is not None and np.any(data.Mz[ay] != 0):
             fits["mz"] = (fit_mf(data.slip_angle[ay], data.Mz[ay] / l, options.mz_model, options.n_starts,
-                                 options.seed), data.slip_angle[ay])
+                                 options.seed, C_max=options.C_max, E_max=options.E_max),
+                          data.slip_angle[ay])
         cs = sel & comb
         for q, (f, xs) in fits.items():
             rec = dict(quantity=q, source=source, inflation_Pa=p, load_N=l, **f.coef, **law,
@@ -296,10 +302,11 @@ def kima_sweep_data(tire, soil, loads, inflations=(700e3,), mode="deformable", s
                     config=None):
     """Steady KIMA sweeps for :func:`fit_table`.
 
-    Per inflation and load: pure slip on ``n_slip`` slips in [-1, 1] (slip
-    angle 0), pure cornering on ``n_angle`` angles in [0, angle_max_deg], a
-    combined grid (default slips -1..1 step 0.1 without 0, times angles 1, 2,
-    4, 6, 8, 10, 12, 15, 20 deg), and pure rolling at loads 0.97 L and 1.03 L
+    Per inflation and load: pure slip on ``n_slip`` slips in [-1, 1] plus
+    +-0.005, 0.01, 0.02 (slip angle 0), pure cornering on ``n_angle`` angles
+    in [0, angle_max_deg] plus 0.1, 0.25, 0.5, 0.75 deg, a combined grid
+    (default slips -1..1 step 0.1 without 0 and +-0.02, times angles 0.5, 1,
+    2, 4, 6, 8, 10, 12, 15, 20 deg), and pure rolling at loads 0.97 L and 1.03 L
     (local exponents of the vertical law).  KIMA has no inflation dependence
     except through the tire's parameters: each pressure uses
     ``tire.replace(inflation_pressure=p)`` (identical results unless
@@ -324,12 +331,14 @@ def kima_sweep_data(tire, soil, loads, inflations=(700e3,), mode="deformable", s
     """
     from ..kima import sweep
 
-    s_pure = np.linspace(-1.0, 1.0, n_slip)
-    a_pure = np.radians(np.linspace(0.0, angle_max_deg, n_angle))
-    cs = np.array([v for v in np.round(np.linspace(-1, 1, 21), 10) if v != 0.0]) \
+    # dense near zero: KIMA's curves are steep there, and a fit without points
+    # there may do anything between 0 and the first point
+    s_pure = np.union1d(np.linspace(-1.0, 1.0, n_slip), [-0.02, -0.01, -0.005, 0.005, 0.01, 0.02])
+    a_pure = np.radians(np.union1d(np.linspace(0.0, angle_max_deg, n_angle), [0.1, 0.25, 0.5, 0.75]))
+    cs = np.array([v for v in np.round(np.linspace(-1, 1, 21), 10) if v != 0.0] + [-0.02, 0.02]) \
         if combined_slips is None else np.asarray(combined_slips, float)
     ca = np.radians(combined_angles_deg if combined_angles_deg is not None
-                    else [1, 2, 4, 6, 8, 10, 12, 15, 20])
+                    else [0.5, 1, 2, 4, 6, 8, 10, 12, 15, 20])
     S, A = np.meshgrid(cs, ca, indexing="ij")
     parts = []
     for p in inflations:

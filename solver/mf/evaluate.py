@@ -152,6 +152,9 @@ class MFContact:
         self.inflation = p
         self._rows = np.ascontiguousarray(table.rows)
         i0a, i1a, i0b, i1b, wp, pc = K.level_bounds(self._rows, p)
+        ra, rb = self._rows[i0a:i1a], self._rows[i0b:i1b]
+        if wp > 0.0 and ra.shape == rb.shape and np.array_equal(ra[:, 1:], rb[:, 1:]):
+            wp = 0.0  # identical levels (e.g. KIMA rows repeated per pressure): evaluate one
         self._args = (int(i0a), int(i1a), int(i0b), int(i1b), float(wp), int(bool(pc)))
         self._fn = K.contact_point
 

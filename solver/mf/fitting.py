@@ -128,7 +128,7 @@ def _mf_guess(x, y, model):
     else:
         sv = float(np.interp(0.0, np.sort(x), y[np.argsort(x)]))
         D = float(0.5 * (y.max() - y.min())) or 1.0
-    C = 1.4
+    C = 1.3
     order = np.argsort(np.abs(x))
     xs, ys = x[order[:max(3, x.size // 8)]], y[order[:max(3, x.size // 8)]]
     slope = np.polyfit(xs, ys, 1)[0] if np.ptp(xs) > 0 else D / max(np.ptp(x), 1e-9)
@@ -138,7 +138,7 @@ def _mf_guess(x, y, model):
     return np.array([D, C, B, 0.0, 0.0, 0.0, sv, 0.0, 1.0])
 
 
-def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999):
+def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999, C_max=20.0, E_max=1e3):
     """Fit seed eq. (4.23) or (5.20) to ``y(x)`` with bounded least squares and several starts.
 
     Parameters
@@ -157,6 +157,11 @@ def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999):
         Seed of the random starts.
     r2_stop : float
         Stop trying further starts once a fit reaches this R^2.
+    C_max, E_max : float
+        Upper bounds of C and E.  The wide defaults let the fit follow any
+        published curve; for tables use C_max = 2, E_max = 1 (a single-hump,
+        monotone-rising curve without the wild shapes that C > 2 or E > 1
+        allow between the data points).
 
     Returns
     -------
@@ -170,7 +175,7 @@ def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999):
     ys = float(np.max(np.abs(y))) or 1.0
     # internal variables: D/ys, ln C, ln(B xs), E, Ea, Sh/xs, Sv/ys, A/ys, nb
     lo_all = np.array([-10.0, np.log(1e-2), np.log(1e-3), -1e3, -0.99, -0.5, -3.0, -10.0, 0.1])
-    hi_all = np.array([10.0, np.log(20.0), np.log(1e4), 1e3, 0.99, 0.5, 3.0, 10.0, 4.0])
+    hi_all = np.array([10.0, np.log(C_max), np.log(1e4), E_max, 0.99, 0.5, 3.0, 10.0, 4.0])
     fixed = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
 
     def to_coef(u):

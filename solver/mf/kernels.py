@@ -151,11 +151,14 @@ def weighting(xo, xb, wB1, wB2, wB3, wC, wE, wS):
     float
         G [-].
     """
-    B = wB1 * math.cos(math.atan(wB2 * (xb - wB3)))
-    u0 = B * wS
+    t = wB2 * (xb - wB3)
+    B = wB1 / math.sqrt(1.0 + t * t)  # = wB1 cos(atan(t))
     u = B * (xo + wS)
-    f0 = math.cos(wC * math.atan(u0 - wE * (u0 - math.atan(u0))))
-    return math.cos(wC * math.atan(u - wE * (u - math.atan(u)))) / f0
+    g = math.cos(wC * math.atan(u - wE * (u - math.atan(u))))
+    if wS != 0.0:
+        u0 = B * wS
+        g /= math.cos(wC * math.atan(u0 - wE * (u0 - math.atan(u0))))
+    return g
 
 
 @njit("float64(int64, float64, float64)")
@@ -254,8 +257,8 @@ def level_bounds(rows, p):
             j += 1
         pl = rows[i, C_P]
         if p <= pl:
-            if i == 0:
-                return i, j, i, j, 0.0, p < pl
+            if i == 0 or p == pl:
+                return i, j, i, j, 0.0, p < pl and i == 0
             pa = rows[i0a, C_P]
             return i0a, i, i, j, (p - pa) / (pl - pa), False
         i0a = i

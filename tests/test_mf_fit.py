@@ -1,0 +1,129 @@
+"""MF fitting: the seed's fits refitted, power laws, tables fitted to KIMA and CSV sweeps, `kima mf fit`."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from solver import Soil, Tire, sweep
+from solver.errors import KimaFileError, KimaValueError
+from solver.mf import evaluate, fit_mf, fit_power_law, load_table, mf_curve
+from solver.mf.build import FitOptions, SweepData, compare_kima, fit_table, kima_sweep_data
+from solver.mf.seed import seed_curves, seed_power_laws
+
+TIRE, SOIL = Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam()
+
+
+@pytest.mark.parametrize("curve", seed_curves(n=41), ids=lambda c: c.label.replace(" ", "_"))
+def test_seed_fits_refit(curve):
+    # issue 5: regenerate the published curves and refit them, R^2 >= 0.999 (curves, not coefficients);
+    # the fitter starts from its own data-driven guess, never from the published coefficients
+    f = fit_mf(curve.x, curve.y, curve.model, n_starts=10)
+    assert f.r2 >= 0.999
+    x = np.linspace(curve.x.min(), curve.x.max(), 201)           # also between the fitted points
+    err = np.max(np.abs(f(x) - mf_curve(x, **curve.coef)))
+    assert err <= 0.02 * np.max(np.abs(curve.y))
+
+
+@pytest.mark.parametrize("law", seed_power_laws(), ids=lambda r: f"{r['source']}_{r['tire']}_{r['x']}")
+def test_seed_power_laws_refit(law):
+    F = np.linspace(5e3, 40e3, 15)
+    d = (F / law["a"]) ** (1 / law["n"])
+    g = fit_power_law(d, F)
+    assert g.r2 >= 0.999
+    assert g.a == pytest.approx(law["a"], rel=1e-6) and g.n == pytest.approx(law["n"], rel=1e-6)
+
+
+def test_fit_rejects_bad_data():
+    with pytest.raises(KimaValueError):
+        fit_mf([0, 0.1, 0.2, np.nan], [0, 1, 2, 3])
+    with pytest.raises(KimaValueError):
+        fit_mf([0, 0.1], [0, 1])
+    with pytest.raises(KimaValueError):
+        fit_power_law([0.0, 0.1], [1.0, 2.0])
+
+
+@pytest.fixture(scope="module")
+def kima_fit():
+    data = kima_sweep_data(TIRE, SOIL, [10e3, 25e3, 40e3], (700e3,))
+    table, report = fit_table(data, "kima", FitOptions(n_starts=6))
+    return data, table, report
+
+
+def test_kima_table_reproduces_kima(kima_fit):
+    data, table, report = kima_fit
+    assert all(r["r2"] > 0.999 for r in report if r["kind"] == "pure")
+    # between the nodes too (17.5 and 32.5 kN are not nodes)
+    e = compare_kima(table, TIRE, SOIL, [10e3, 17.5e3, 25e3, 32.5e3, 40e3], 700e3)
+    assert e["pure_Fx"] < 3.0 and e["pure_Fy"] < 3.0
+    assert e["combined_Fx"] < 8.0 and e["combined_Fy"] < 8.0
+
+
+def test_kima_table_vertical_law(kima_fit):
+    from solver.mf import MFContact
+
+    data, table, _ = kima_fit
+    c = MFContact(table, 700e3)
+    for L in (10e3, 17.5e3, 30e3, 40e3):
+        k = sweep(TIRE, SOIL, L, 0.0, 0.0, mode="deformable")
+        d = float(k.sinkage + k.deflection)
+        assert c.force(d) == pytest.approx(L, rel=0.01)        # Fz(d) inverts KIMA's load-penetration
+        assert evaluate(table, L, 0.0, 0.0, 700e3).sinkage == pytest.approx(float(k.sinkage), rel=0.01)
+
+
+def _write_design8_csv(path, tire, soil, loads, p_kPa):
+    s = np.array([-1, -0.6, -0.3, -0.1, -0.02, 0, 0.02, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0])
+    a_deg = np.array([0, 0.5, 1, 2, 4, 6, 10, 15, 20])
+    rows = []
+    for L in loads:
+        pts = [(x, 0.0) for x in s] + [(0.0, a) for a in a_deg[1:]] + \
+              [(x, a) for x in (-0.5, -0.1, 0.1, 0.3, 0.6) for a in (2.0, 5.0, 10.0, 20.0)]
+        ss = np.array([p[0] for p in pts])
+        aa = np.array([p[1] for p in pts])
+        r = sweep(tire, soil, L, ss, np.radians(aa), mode="deformable")
+        for j in range(ss.size):
+            rows.append(dict(load_N=L, slip=ss[j], slip_angle_deg=aa[j], inflation_kPa=p_kPa, Fx_N=r.Fx[j],
+                             Fy_N=r.Fy[j], Mz_Nm=r.Mz[j], sinkage_m=r.sinkage[j], speed_mps=1.0, group="a"))
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
+def test_cli_fit_from_csv(tmp_path):
+    from solver.cli import main
+
+    data = _write_design8_csv(tmp_path / "sweep.csv", TIRE, SOIL, [15e3, 30e3], 700)
+    out = tmp_path / "fit" / "table.csv"
+    assert main(["mf", "fit", "--source", "csv", str(data), "--label", "measured", "--starts", "4",
+                 "--out", str(out)]) == 0
+    t = load_table(out)
+    assert t.source == "measured" and t.loads() == [15e3, 30e3]
+    for q in ("fx", "fy", "mz", "combined", "vertical"):
+        assert (tmp_path / "fit" / f"table_{q}.png").stat().st_size > 1000
+    assert (tmp_path / "fit" / "table_report.json").is_file()
+    # the fitted table reproduces the data points it came from
+    d = SweepData.from_csv(data, tire=TIRE)
+    pure = (d.slip == 0) | (d.slip_angle == 0)
+    r = evaluate(t, d.load[pure], d.slip[pure], d.slip_angle[pure], 700e3)
+    assert np.max(np.abs(r.Fx - d.Fx[pure]) / d.load[pure]) < 0.03
+    assert np.max(np.abs(r.Fy - d.Fy[pure]) / d.load[pure]) < 0.03
+    # deflection from the tire's K_t (the CSV has no deflection_m): total penetration law
+    from solver.mf import MFContact
+
+    k = sweep(TIRE, SOIL, 30e3, 0.0, 0.0, mode="deformable")
+    assert MFContact(t, 700e3).force(float(k.sinkage + k.deflection)) == pytest.approx(30e3, rel=0.01)
+
+
+def test_csv_errors_name_the_column(tmp_path):
+    f = tmp_path / "bad.csv"
+    f.write_text("load_N,slip,slip_angle_deg,Fx_N,Fy_N,sinkage_m\n1e4,0.1,0,abc,0,0.05\n")
+    with pytest.raises(KimaFileError, match="'Fx_N'"):
+        SweepData.from_csv(f, inflation=7e5)
+    f.write_text("load_N,slip,Fx_N,Fy_N,sinkage_m\n1e4,0.1,1,0,0.05\n")
+    with pytest.raises(KimaFileError, match="slip_angle_deg"):
+        SweepData.from_csv(f, inflation=7e5)
+    f.write_text("load_N,slip,slip_angle_deg,Fx_N,Fy_N,sinkage_m\n1e4,0.1,0,1,0,0.05\n")
+    with pytest.raises(KimaFileError, match="inflation_kPa"):
+        SweepData.from_csv(f)

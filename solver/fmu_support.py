@@ -35,7 +35,7 @@ from .errors import KimaFileError, KimaModeError, KimaValueError
 
 __all__ = ["build", "build_floor", "ensure_fmu", "bundle_hash", "default_parameters",
            "make_runner", "resolve_table", "MFRunner", "BUNDLE_FILE", "DEFAULT_MF_TABLE",
-           "TIRE_PARAMETERS", "SOIL_PARAMETERS"]
+           "TIRE_PARAMETERS", "SOIL_PARAMETERS", "UNITS"]
 
 #: Name of the build manifest written into the FMU's resources.
 BUNDLE_FILE = "kimatire_bundle.json"
@@ -312,8 +312,56 @@ def build(out_dir="dist", precompile=True):
         manifest["precompiled"] = [rel for rel, _ in cache_files]
         (stage / BUNDLE_FILE).write_text(json.dumps(manifest, indent=1, sort_keys=True))
         fmu = _build_with_pythonfmu(src, out_dir / "KimaTire.fmu", [pkg, stage / BUNDLE_FILE],
-                                    extra=cache_files)
+                                    extra=cache_files, units=UNITS)
     return fmu
+
+
+#: SI unit of each Real variable of KimaTire.fmu (written into modelDescription.xml)
+UNITS = {
+    "x": "m", "z": "m", "vx": "m/s", "vy": "m/s", "vz": "m/s", "omega": "rad/s",
+    "Fx": "N", "Fy": "N", "Fz": "N", "Rc": "N", "My": "N.m", "Mz": "N.m",
+    "sinkage": "m", "deflection": "m", "contact_length": "m", "substitute_radius": "m",
+    "rut_depth": "m", "slip_angle": "rad", "theta1": "rad", "theta2": "rad",
+    "r": "m", "b": "m", "rim_radius": "m", "Kx": "m", "Ky": "m", "Kt": "N/m", "Dt": "N.s/m",
+    "cs": "N.s/m", "c": "Pa", "phi": "rad", "ku": "Pa/m", "inflation_pressure": "Pa",
+}
+# SI base-unit exponents of the units above
+_BASE_UNITS = {
+    "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "rad/s": {"rad": 1, "s": -1}, "rad": {"rad": 1},
+    "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2}, "N/m": {"kg": 1, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1}, "Pa": {"kg": 1, "m": -1, "s": -2},
+    "Pa/m": {"kg": 1, "m": -2, "s": -2},
+}
+
+
+def _add_units(fmu, units):
+    """Rewrite ``fmu``'s modelDescription.xml with ``unit`` attributes and UnitDefinitions."""
+    import xml.etree.ElementTree as ET
+
+    with zipfile.ZipFile(fmu) as zf:
+        entries = [(info, zf.read(info.filename)) for info in zf.infolist()]
+    root = ET.fromstring(dict((i.filename, d) for i, d in entries)["modelDescription.xml"])
+    used = set()
+    for sv in root.iter("ScalarVariable"):
+        real = sv.find("Real")
+        unit = units.get(sv.get("name"))
+        if real is not None and unit:
+            real.set("unit", unit)
+            used.add(unit)
+    defs = ET.Element("UnitDefinitions")
+    for unit in sorted(used):
+        ET.SubElement(ET.SubElement(defs, "Unit", name=unit), "BaseUnit",
+                      {k: str(v) for k, v in _BASE_UNITS[unit].items()})
+    children = list(root)
+    pos = next(i for i, c in enumerate(children) if c.tag == "CoSimulation") + 1
+    root.insert(pos, defs)  # FMI 2.0 order: CoSimulation, UnitDefinitions, ..., ModelVariables
+    ET.indent(root)
+    xml = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+    tmp = Path(fmu).with_suffix(".units.tmp")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for info, data in entries:
+            zf.writestr(info, xml if info.filename == "modelDescription.xml" else data)
+    os.replace(tmp, fmu)
 
 
 def _precompile(stage):
@@ -334,7 +382,7 @@ def _precompile(stage):
     return files
 
 
-def _build_with_pythonfmu(script, dest, project_files, extra=()):
+def _build_with_pythonfmu(script, dest, project_files, extra=(), units=None):
     """pythonfmu build to a partial file, ``extra`` (arcname, path) added, then moved to ``dest``."""
     from pythonfmu import FmuBuilder
 
@@ -352,6 +400,8 @@ def _build_with_pythonfmu(script, dest, project_files, extra=()):
         with zipfile.ZipFile(partial, "a", compression=zipfile.ZIP_DEFLATED) as zf:
             for arcname, path in extra:
                 zf.write(path, arcname)
+    if units:
+        _add_units(partial, units)
     os.replace(partial, dest)  # atomic: a reader never sees a half-written FMU
     return dest
 
@@ -373,7 +423,7 @@ def build_floor(out_dir="dist"):
     return _build_with_pythonfmu(src, out_dir / "KimaFloor.fmu", [])
 
 
-def ensure_fmu(path=None):
+def ensure_fmu(path=None, precompile=True):
     """Path of an up-to-date ``KimaTire.fmu``, building it if missing or stale.
 
     Parameters
@@ -382,6 +432,8 @@ def ensure_fmu(path=None):
         The FMU file; default ``dist/KimaTire.fmu`` in the source checkout.
         An existing FMU is rebuilt when its bundled code differs from the
         package's (content hash), if the source checkout is available.
+    precompile : bool
+        Passed to :func:`build` when a build is needed.
 
     Returns
     -------
@@ -396,7 +448,7 @@ def ensure_fmu(path=None):
         raise
     if path.is_file() and _fmu_bundle_hash(path) == current:
         return path
-    built = build(path.parent)
+    built = build(path.parent, precompile=precompile)
     if built.name != path.name:
         os.replace(built, path)
     return path

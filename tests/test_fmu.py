@@ -143,6 +143,22 @@ def test_model_description_variables(fmu):
     soil = Soil.upland_sandy_loam()
     assert float(by["kphi"].start) == soil.kphi and float(by["phi"].start) == soil.phi
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    assert (by["Fz"].unit, by["My"].unit, by["omega"].unit, by["ku"].unit) == ("N", "N.m", "rad/s",
+                                                                              "Pa/m")
+    base = {u.name: u.baseUnit for u in md.unitDefinitions}
+    assert (base["N.m"].kg, base["N.m"].m, base["N.m"].s) == (1, 2, -2)
+
+
+def test_ensure_fmu_keeps_an_up_to_date_fmu(fmu, tmp_path):
+    if fmu_support._fmu_bundle_hash(fmu) != fmu_support.bundle_hash():
+        pytest.skip("the package changed while the tests ran (the FMU would be rebuilt)")
+    copy = tmp_path / "KimaTire.fmu"
+    shutil.copy(fmu, copy)
+    os.utime(copy, (1e9, 1e9))
+    assert fmu_support.ensure_fmu(copy) == copy
+    assert copy.stat().st_mtime == 1e9                # not rebuilt: its content hash is current
+    (tmp_path / "broken.fmu").write_bytes(b"not a zip")
+    assert fmu_support._fmu_bundle_hash(tmp_path / "broken.fmu") is None   # would be rebuilt
 
 
 def test_fmpy_simulate_runs(fmu):
@@ -406,13 +422,19 @@ def test_non_finite_input_is_refused_and_host_survives(fmu, unzipped, name, valu
 @pytest.mark.parametrize("name,value", [("r", -0.5), ("phi", 2.0), ("n", 0.0), ("kr", 1.5),
                                         ("rim_radius", 0.6), ("mode", 7)])
 def test_impossible_parameter_fails_initialisation(fmu, unzipped, name, value):
-    host = Host(fmu, unzipped, params={name: value}, init=False)
+    import gc
+
+    host = Host(fmu, unzipped, name=f"bad_{name}", params={name: value}, init=False)
     with pytest.raises(FMICallException):
         host.f.exitInitializationMode()
     assert any(s == 3 and f"{name}:" in m for s, m in host.log), host.log
     with pytest.raises(FMICallException):             # and it refuses to step
         host.step((0.0, 0.5, 0.0, 0.0, 0.0, 0.0))
     host.f.freeInstance()
+    # the slave object is released exactly once more than pythonfmu's double release: gone, no crash
+    gc.collect()
+    cls = sys.modules["KimaTire"].KimaTire
+    assert not [o for o in gc.get_objects() if isinstance(o, cls) and o.instance_name == f"bad_{name}"]
 
 
 def test_missing_table_fails_initialisation(fmu, unzipped, tmp_path):

@@ -1,7 +1,5 @@
 """MF table mode: kernels, table file, interpolation, clamping, the contact evaluator (solver.mf)."""
 
-import math
-
 import numpy as np
 import pytest
 

@@ -127,3 +127,35 @@ def test_csv_errors_name_the_column(tmp_path):
     f.write_text("load_N,slip,slip_angle_deg,Fx_N,Fy_N,sinkage_m\n1e4,0.1,0,1,0,0.05\n")
     with pytest.raises(KimaFileError, match="inflation_kPa"):
         SweepData.from_csv(f)
+
+
+def test_default_table_is_reproducible():
+    # solver/data/mf_default.csv comes from `python -m solver.mf.make_default`; refit one of its nodes
+    # from fresh KIMA sweeps and compare the curves (not the coefficients)
+    from solver.mf import DEFAULT_TABLE
+    from solver.mf.make_default import DEFAULT_INFLATIONS, DEFAULT_LOADS
+
+    assert 25e3 in DEFAULT_LOADS and 700e3 in DEFAULT_INFLATIONS
+    shipped = load_table(DEFAULT_TABLE)
+    data = kima_sweep_data(TIRE, SOIL, [25e3], (700e3,))
+    fresh, _ = fit_table(data, "kima")
+    S, A = np.meshgrid(np.linspace(-1, 1, 21), np.radians(np.linspace(0, 20, 11)), indexing="ij")
+    a, b = evaluate(shipped, 25e3, S, A, 700e3), evaluate(fresh, 25e3, S, A, 700e3)
+    for q in ("Fx", "Fy"):
+        assert np.max(np.abs(getattr(a, q) - getattr(b, q))) < 0.005 * 25e3, q
+
+
+def test_cli_fit_from_kima(tmp_path, capsys):
+    import json
+
+    from solver.cli import main
+
+    out = tmp_path / "k.csv"
+    assert main(["mf", "fit", "--source", "kima", "--loads", "20e3", "--inflation", "500e3", "700e3",
+                 "--starts", "4", "--no-plots", "--out", str(out)]) == 0
+    t = load_table(out)
+    assert t.inflations == [500e3, 700e3] and t.loads() == [20e3]
+    rep = json.loads((tmp_path / "k_report.json").read_text())
+    assert rep["errors_vs_kima_percent_of_load"]["700000.0"]["pure_Fx"] < 3.0
+    assert main(["mf", "fit", "--source", "csv", "--out", str(out)]) == 1      # no data file: clean error
+    assert "data" in capsys.readouterr().err

@@ -154,12 +154,12 @@ def synthetic_campaign(base, effects, sizes, seed, noise=None, ops=None, blocks=
     return Campaign(dict(ops), np.array([""] * n), meas, {"speed_mps", "pass"}, [f"synthetic(seed={seed})"])
 
 
-def scenarios(rng):
-    """List of (label, effects, sizes) of one benchmark seed."""
+def scenarios(rng, small=SMALL):
+    """List of (label, effects, sizes) of one benchmark seed (``small``: size of the small effects)."""
     out = [("negative_control", (), ())]
     for e in EFFECTS:
         out.append((f"{e}/large", (e,), (LARGE,)))
-        out.append((f"{e}/small", (e,), (SMALL,)))
+        out.append((f"{e}/small", (e,), (small,)))
     out.append(("out_of_library", (str(rng.choice(["ool_fy", "ool_my"])),), (LARGE,)))
     pair = tuple(rng.choice(EFFECTS, 2, replace=False))
     out.append(("two_effects", pair, (LARGE, LARGE)))
@@ -191,7 +191,7 @@ def make_base(kind="kima"):
 
 
 def run_benchmark(seeds=20, out=None, base="kima", config=None, only=None, progress=True, first_seed=0,
-                  lean=False):
+                  lean=False, small=SMALL):
     """Run the benchmark and return (and optionally write) its summary.
 
     Parameters
@@ -211,6 +211,8 @@ def run_benchmark(seeds=20, out=None, base="kima", config=None, only=None, progr
         First seed.
     lean : bool
         Harder variant: 54 points (one block) and 5 % noise instead of 108 points and 3-5 %.
+    small : float
+        Size of the "small" effects in noise units (default 1.5, the issue's).
 
     Returns
     -------
@@ -225,7 +227,7 @@ def run_benchmark(seeds=20, out=None, base="kima", config=None, only=None, progr
     jobs = []
     for s in range(first_seed, first_seed + seeds):
         rng = np.random.default_rng(10_000 + s)
-        for j, (label, effs, sizes) in enumerate(scenarios(rng)):
+        for j, (label, effs, sizes) in enumerate(scenarios(rng, small)):
             if only and not any(label == o or label.startswith(o + "/") for o in only):
                 continue
             jobs.append((s, j, label, effs, sizes))

@@ -101,7 +101,7 @@ def _cmd_benchmark(args):
     if args.seeds < 1:
         raise KimaValueError("seeds", f"must be >= 1, got {args.seeds}")
     res = run_benchmark(args.seeds, out=args.out, base=args.base, only=_split(args.only) or None,
-                        progress=True, lean=args.lean)
+                        progress=True, lean=args.lean, small=args.small_size)
     print(format_summary(res))
     print(f"written: {Path(args.out) / 'benchmark.json'}")
     return 0
@@ -126,7 +126,7 @@ def register(subparsers):
     p.add_argument("--candidates", help="candidate keys, comma separated (default all)")
     p.add_argument("--noise-frac", type=float, help="known measurement noise as a fraction of channel RMS")
     p.add_argument("--max-effects", type=int, help="most effects in forward selection (default 2)")
-    p.add_argument("--max-folds", type=int, help="most held-out folds (default 8)")
+    p.add_argument("--max-folds", type=int, help="most held-out folds (default 10)")
     p.add_argument("--no-plots", action="store_true", help="skip PNG plots")
     p.set_defaults(func=_cmd_gap)
 
@@ -136,6 +136,8 @@ def register(subparsers):
     b.add_argument("--base", choices=("kima", "closed_form"), default="kima")
     b.add_argument("--only", help="scenario prefixes, comma separated (e.g. negative_control,tread_lugs)")
     b.add_argument("--lean", action="store_true", help="harder design: 54 points, 5 %% noise")
+    b.add_argument("--small-size", type=float, default=1.5,
+                   help="size of the small effects in noise units (default 1.5)")
     b.set_defaults(func=_cmd_benchmark)
 
 

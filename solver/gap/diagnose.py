@@ -71,7 +71,7 @@ class GapConfig:
     candidates: tuple = None
     recalibrate: tuple = tuple(NUISANCE)
     max_effects: int = 2
-    max_folds: int = 8
+    max_folds: int = 10
     min_gain: float = 0.1
     fold_consistency: float = 0.8
     bic_threshold: float = -10.0
@@ -118,7 +118,7 @@ def _level_key(x, tol):
     return out
 
 
-def make_folds(camp, max_folds=8):
+def make_folds(camp, max_folds=10):
     """Held-out folds: leave-one-load-out, leave-the-extreme-bin-out, leave-one-group-out.
 
     Returns

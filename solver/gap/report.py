@@ -141,10 +141,13 @@ def _ci(model, cand):
 def _md(rep):
     v = rep["verdict"]
     L = [f"# Gap diagnosis: {', '.join(Path(s).name for s in rep['sources'])}", ""]
-    L.append(f"**Verdict: `{v['status']}`**" + (f" — effect `{v['effect']}`" + (f" ({v['form']})" if v.get("form") else "")
-                                                  + f", held-out shrink {v['shrink']:.2f}" if v["effect"] else ""))
-    if len(v.get("effects", [])) > 1:
-        L.append(f"; effects in selection order: {', '.join(v['effects'])}")
+    head = f"**Verdict: `{v['status']}`**"
+    if v["effect"]:
+        head += f" — effect `{v['effect']}`" + (f" ({v['form']})" if v.get("form") else "")
+        if len(v.get("effects", [])) > 1:
+            head += f" (effects in selection order: {', '.join(v['effects'])})"
+        head += f", held-out shrink {v['shrink']:.2f} (MSE; {v.get('shrink_rmse') or 0:.2f} in RMSE)"
+    L.append(head)
     if v.get("note"):
         L += ["", f"Note: {v['note']}"]
     L += ["", f"{rep['n_points']} operating points, channels {', '.join(rep['channels'])}; base `{rep['base']['name']}`; "
@@ -235,12 +238,15 @@ def _plots(an, rep, out):
         M = np.full((len(vars_), ncol), np.nan)
         fig, ax = plt.subplots(figsize=(1.6 * ncol + 2, 0.7 * len(vars_) + 1.5))
         for i, v in enumerate(vars_):
-            row = [e for e in cells if v in e["regime"]]
-            for j, e in enumerate(row):
+            for j, e in enumerate([e for e in cells if v in e["regime"]]):
                 M[i, j] = e["nrmse"]
+        vmax = float(np.nanmax(M)) if np.isfinite(M).any() else 1.0
+        for i, v in enumerate(vars_):
+            for j, e in enumerate([e for e in cells if v in e["regime"]]):
                 lo, hi = e["regime"][v]
-                ax.text(j, i, f"[{lo:g},{hi:g}]\n{e['nrmse']:.2f} ({e['bias']:+.2f})", ha="center", va="center", fontsize=7)
-        im = ax.imshow(M, cmap="magma_r", aspect="auto", vmin=0)
+                ax.text(j, i, f"[{lo:g},{hi:g}]\n{e['nrmse']:.2f} ({e['bias']:+.2f})", ha="center", va="center",
+                        fontsize=7, color="white" if e["nrmse"] > 0.55 * vmax else "black")
+        im = ax.imshow(M, cmap="magma_r", aspect="auto", vmin=0, vmax=max(vmax, 1e-12))
         ax.set_yticks(range(len(vars_)), vars_)
         ax.set_xticks([])
         ax.set_title(f"{c}: NRMSE (bias) of the base model by regime")
@@ -275,8 +281,9 @@ def _plots(an, rep, out):
         ax.plot(j, e["shrink"] or 0.0, "kD", ms=5)
     ax.axhline(0, color="k", lw=0.8)
     ax.set_xticks(range(len(eff)), [e["key"] for e in eff], rotation=30, ha="right", fontsize=8)
-    ax.set_ylabel("held-out gain (bar: mean over informative folds, whiskers: range; diamond: pooled)")
-    ax.set_title("candidates (green: selected, blue: accepted, grey: rejected)", fontsize=9)
+    ax.set_ylabel("held-out MSE gain")
+    ax.set_title("candidates: bar = mean over informative folds, whiskers = fold range, diamond = pooled\n"
+                 "green: selected, blue: accepted, grey: rejected", fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "candidates.png", dpi=90)
     plt.close(fig)

@@ -9,13 +9,13 @@ with both slips non-zero) and the local vertical laws (pure-rolling points).
 
 import csv
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import KimaFileError, KimaValueError
-from .fitting import MF_NAMES, W_NAMES, fit_mf, fit_power_law, fit_weighting
+from .fitting import fit_mf, fit_power_law, fit_weighting
 from .table import MFTable
 
 __all__ = ["SweepData", "FitOptions", "fit_table", "kima_sweep_data", "compare_kima", "plot_fits",
@@ -243,6 +243,7 @@ def fit_table(data, source="kima", options=None, progress=False):
                                max_abs=g.max_abs, n=int(ls.size), a=g.a, n_exp=g.n))
         vert[p] = (ls, d, z, nd, nz)
     done = {}
+    prev = {}  # last fit per (inflation, quantity): a start for the next load (smooth coefficients)
     for p, l in it:
         sel = (P == p) & (L == l)
         ls, d, z, nd, nz = vert[p]
@@ -265,20 +266,22 @@ def fit_table(data, source="kima", options=None, progress=False):
         fits = {}
         x_s = data.slip[sel & pure_x]
         fits["fx"] = (fit_mf(x_s, data.Fx[sel & pure_x] / l, options.fx_model, options.n_starts, options.seed,
-                             C_max=options.C_max, E_max=options.E_max),
+                             C_max=options.C_max, E_max=options.E_max, starts=prev.get((p, "fx"), ())),
                       x_s)
         ay = sel & pure_y
         if np.sum(ay) < 4:
             raise KimaValueError("data", f"inflation {p} Pa, load {l} N: need >= 4 pure-cornering points "
                                          "(slip 0) for fy")
         fits["fy"] = (fit_mf(data.slip_angle[ay], data.Fy[ay] / l, options.fy_model, options.n_starts,
-                             options.seed, C_max=options.C_max, E_max=options.E_max), data.slip_angle[ay])
+                             options.seed, C_max=options.C_max, E_max=options.E_max,
+                             starts=prev.get((p, "fy"), ())), data.slip_angle[ay])
         if data.Mz is not None and np.any(data.Mz[ay] != 0):
             fits["mz"] = (fit_mf(data.slip_angle[ay], data.Mz[ay] / l, options.mz_model, options.n_starts,
-                                 options.seed, C_max=options.C_max, E_max=options.E_max),
-                          data.slip_angle[ay])
+                                 options.seed, C_max=options.C_max, E_max=options.E_max,
+                                 starts=prev.get((p, "mz"), ())), data.slip_angle[ay])
         cs = sel & comb
         for q, (f, xs) in fits.items():
+            prev[(p, q)] = (f.coef,)
             rec = dict(quantity=q, source=source, inflation_Pa=p, load_N=l, **f.coef, **law,
                        x_min=f.x_min, x_max=f.x_max, R2=f.r2, rmse=f.rmse, max_abs=f.max_abs,
                        note=f"fit {f.model}")

@@ -156,7 +156,10 @@ class MFContact:
         if wp > 0.0 and ra.shape == rb.shape and np.array_equal(ra[:, 1:], rb[:, 1:]):
             wp = 0.0  # identical levels (e.g. KIMA rows repeated per pressure): evaluate one
         self._args = (int(i0a), int(i1a), int(i0b), int(i1b), float(wp), int(bool(pc)))
-        self._fn = K.contact_point
+        try:  # the compiled entry point of the one explicit signature skips numba's type dispatch
+            self._fn = K.contact_point.overloads[K.contact_point.signatures[0]].entry_point
+        except (AttributeError, IndexError, KeyError):  # pragma: no cover - numba internals changed
+            self._fn = K.contact_point
 
     @property
     def inflation_clamped(self):

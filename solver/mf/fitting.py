@@ -138,7 +138,7 @@ def _mf_guess(x, y, model):
     return np.array([D, C, B, 0.0, 0.0, 0.0, sv, 0.0, 1.0])
 
 
-def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999, C_max=20.0, E_max=1e3):
+def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999, C_max=20.0, E_max=1e3, starts=()):
     """Fit seed eq. (4.23) or (5.20) to ``y(x)`` with bounded least squares and several starts.
 
     Parameters
@@ -162,6 +162,8 @@ def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999, C_max=20.0,
         published curve; for tables use C_max = 2, E_max = 1 (a single-hump,
         monotone-rising curve without the wild shapes that C > 2 or E > 1
         allow between the data points).
+    starts : sequence of dict
+        Extra starting coefficients (e.g. the neighbouring load's fit), tried first.
 
     Returns
     -------
@@ -177,6 +179,7 @@ def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999, C_max=20.0,
     lo_all = np.array([-10.0, np.log(1e-2), np.log(1e-3), -1e3, -0.99, -0.5, -3.0, -10.0, 0.1])
     hi_all = np.array([10.0, np.log(C_max), np.log(1e4), E_max, 0.99, 0.5, 3.0, 10.0, 4.0])
     fixed = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    fixed_default = fixed.copy()
 
     def to_coef(u):
         v = fixed.copy()
@@ -198,7 +201,12 @@ def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999, C_max=20.0,
     lo, hi = lo_all[free], hi_all[free]
     rng = np.random.default_rng(seed)
     g = _mf_guess(x, y, model)
-    starts = [to_internal(g)]
+    extra = []
+    for c0 in starts:
+        full = dict(zip(MF_NAMES, fixed_default))
+        full.update(c0)
+        extra.append(to_internal(np.array([full[k] for k in MF_NAMES])))
+    starts = extra + [to_internal(g)]
     for _ in range(max(0, n_starts - 1)):
         c = g.copy()
         c[0] = g[0] * rng.uniform(0.6, 2.0)
@@ -226,7 +234,7 @@ def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999, C_max=20.0,
             continue
         if best is None or sol.cost < best.cost:
             best = sol
-        if r_squared(y, y + best.fun) >= r2_stop and tried >= 2:
+        if r_squared(y, y + best.fun) >= r2_stop and tried >= 2 + len(extra):
             break
     if best is None:
         raise KimaValueError("y", "the Magic Formula fit failed from every start")

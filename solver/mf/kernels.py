@@ -29,7 +29,6 @@ inflation then load.  Columns (indices ``C_*``):
 
 import math
 
-import numpy as np
 from numba import prange
 
 from .._jit import njit, pjit

@@ -47,6 +47,7 @@ TIRE_PARAMETERS = ("r", "b", "Kt", "Dt", "rim_radius", "inflation_pressure")
 SOIL_PARAMETERS = ("kc", "kphi", "n", "c", "phi", "Kx", "Ky", "cs", "kr", "c1", "c2", "ku")
 
 _PKG_DIR = Path(__file__).resolve().parent
+_NOT_BUNDLED = ("tests", "cosim", "gap")
 _REPO_DIR = _PKG_DIR.parent
 _MODE_NAMES = {0: "rigid", 1: "deformable", 2: "mf"}
 # modification time given to every bundled file (reproducible zips, stable numba stamps)
@@ -250,7 +251,9 @@ def _package_files():
         rel = path.relative_to(_PKG_DIR)
         if not path.is_file() or "__pycache__" in rel.parts or path.suffix in (".pyc", ".pyo"):
             continue
-        if rel.parts[0] in ("tests",) or path.name.startswith("."):
+        # the FMU runs the model stages only: co-simulation and gap diagnosis stay out
+        # of the bundle (and of its hash, so editing them does not force a rebuild)
+        if rel.parts[0] in _NOT_BUNDLED or rel.parts[:2] == ("data", "gap") or path.name.startswith("."):
             continue
         files.append((rel.as_posix(), path))
     return files

@@ -437,14 +437,18 @@ def steady(p, gx, gw, load, slip, tan_a, speed, out):
     out[O_FLAG] += dflag
 
 
-@pjit("void(float64[:], float64[:], float64[:], float64[:], float64[:], float64[:], float64[:], float64[:, :])")
+@pjit
 def steady_array(p, gx, gw, loads, slips, tans, speeds, out):
-    """:func:`steady` over arrays of operating points (parallel); ``out`` is (N, NO)."""
+    """:func:`steady` over arrays of operating points (parallel); ``out`` is (N, NO).
+
+    Compiled on first use (float64 arrays), so that the FMU, which never
+    sweeps, does not load it at import.
+    """
     for j in prange(loads.shape[0]):
         steady(p, gx, gw, loads[j], slips[j], tans[j], speeds[j], out[j])
 
 
-@pjit("void(float64[:], float64[:], float64[:], float64[:], float64[:], float64[:], float64[:], float64[:], float64[:, :])")
+@pjit
 def contact_array(p, gx, gw, zs, deltas, slips, tans, speeds, out):
     """:func:`contact` at given sinkages over arrays (parallel, virgin soil); ``out`` is (N, NO)."""
     for j in prange(zs.shape[0]):

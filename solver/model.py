@@ -16,10 +16,9 @@ suffixed keys (``kc_kPa``, ``phi_deg``, ``Kx_mm`` ...).
 import dataclasses
 import math
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 
-import numpy as np
 
 from .errors import KimaFileError, KimaValueError
 

@@ -16,7 +16,7 @@ REQUIRED = {"lateral_bulldozing", "tread_lugs", "slip_sinkage", "multi_pass", "s
 
 
 def _ops(n_rep=1, speeds=(1.0,), passes=(1.0,)):
-    L, S, A, V, P = [], [], [], [], []
+    L, S, A = [], [], []
     for load in (15e3, 25e3, 35e3):
         for r in range(n_rep):
             for s in (-0.3, -0.1, 0.05, 0.15, 0.3, 0.5):
@@ -73,9 +73,6 @@ def test_eq520_candidate_matches_the_formula_and_vanishes_at_zero():
 def test_sidewall_bearing_factors_match_textbook_values():
     # Vesic / Prandtl-Reissner factors at phi = 30 deg: Nq = 18.40, Nc = 30.14, Ngamma = 22.40
     phi = math.radians(30.0)
-    ops = {"load_N": np.array([1.0]), "slip": np.zeros(1), "slip_angle_deg": np.zeros(1),
-           "speed_mps": np.ones(1), "pass": np.ones(1)}
-
     class C:
         pass
 

@@ -8,7 +8,7 @@ from scipy.integrate import quad
 
 from solver import KimaValueError, ModelConfig, Soil, Tire, TireModel, steady_state, sweep
 from solver.kima import contact_at
-from solver.kima.reference import RefParams, RefTireModel, ref_contact, ref_steady
+from solver.kima.reference import RefParams, RefTireModel, ref_steady
 
 TIRE = Tire.bridgestone_10_00_20()
 SOIL = Soil.upland_sandy_loam()

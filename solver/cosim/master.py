@@ -333,7 +333,7 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
     trec = np.zeros(nrec)
     U = np.zeros((nw, 6))
     Y_prev = np.zeros((nw, len(OUTPUTS)))
-    cache_key, A_inv, free_idx = None, None, None
+    A_inv, free_idx = None, None
     jac_version = 0
     bar = None
     if cfg.progress:

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import read_commented_csv
+
 __all__ = ["plot_scenario", "plot_time_histories", "seed_mf_curves"]
 
 
@@ -156,21 +158,19 @@ def seed_mf_curves():
     x is the slip [-] for ``fx`` and the slip angle [rad] for ``fy`` (the seed does not state the
     unit; rad is the reading of DESIGN.md §6); Y is Fx/Fz or Fy/Fz [-].
     """
-    import csv
+    from ..mf import mf_curve
 
     path = Path(__file__).resolve().parents[1] / "data" / "mf_coefficients.csv"
     out = {}
-    with open(path) as fh:
-        for row in csv.DictReader(r for r in fh if not r.startswith("#")):
-            if not row["source"].startswith("analytical") or row["quantity"] not in ("fx", "fy"):
-                continue
-            D, C, B, E, Sh, Sv = (float(row[k]) for k in ("D", "C", "B", "E", "Sh", "Sv"))
+    for row in read_commented_csv(path):
+        if not row["source"].startswith("analytical") or row["quantity"] not in ("fx", "fy"):
+            continue
+        D, C, B, E, Sh, Sv = (float(row[k]) for k in ("D", "C", "B", "E", "Sh", "Sv"))
 
-            def f(x, D=D, C=C, B=B, E=E, Sh=Sh, Sv=Sv):
-                bx = B * (np.asarray(x, float) + Sh)
-                return D * np.sin(C * np.arctan(bx - E * (bx - np.arctan(bx)))) + Sv   # eq. (4.23)
+        def f(x, D=D, C=C, B=B, E=E, Sh=Sh, Sv=Sv):
+            return mf_curve(x, D, C, B, E, Sh=Sh, Sv=Sv)   # eq. (4.23)
 
-            out[(row["quantity"], row["tire"], float(row["load_kN"]) * 1e3)] = f
+        out[(row["quantity"], row["tire"], float(row["load_kN"]) * 1e3)] = f
     return out
 
 

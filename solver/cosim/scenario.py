@@ -13,7 +13,6 @@ optionally, a list of variants (each a partial override of those tables).
 """
 
 import copy
-import csv
 import json
 import math
 import tomllib
@@ -22,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import read_commented_csv
 from ..errors import KimaFileError, KimaValueError
 from ..model import _SOIL_UNIT_KEYS, _TIRE_UNIT_KEYS, ModelConfig, Soil, Tire, check_finite
 from .backends import DirectTire, FMUTire, fmu_parameters
@@ -43,11 +43,9 @@ _MODEL_KEYS = {"mode", "soil_damping", "n_quad", "braking", "v_eps", "h_max", "m
 # ----------------------------------------------------------------------------- tire pressure
 def _power_laws():
     rows = {}
-    path = _DATA / "sinkage_power_laws.csv"
-    with open(path) as fh:
-        for row in csv.DictReader(r for r in fh if not r.startswith("#")):
-            if row["source"] == "fe_table_5.10" and row["x"] == "tire_deflection":
-                rows[float(row["inflation_kPa"]) * 1e3] = (float(row["a"]), float(row["n"]))
+    for row in read_commented_csv(_DATA / "sinkage_power_laws.csv"):
+        if row["source"] == "fe_table_5.10" and row["x"] == "tire_deflection":
+            rows[float(row["inflation_kPa"]) * 1e3] = (float(row["a"]), float(row["n"]))
     return rows
 
 
@@ -102,15 +100,14 @@ def measured_rolling_test(load, inflation_pressure):
         ``Fx_measured`` (resisting force magnitude) [N], ``rut_depth_measured`` [m],
         and the seed's FE values ``Fx_fe``, ``rut_depth_fe``; None if no row matches.
     """
-    with open(_DATA / "measured_rolling_tests.csv") as fh:
-        for row in csv.DictReader(r for r in fh if not r.startswith("#")):
-            if (abs(float(row["load_kN"]) * 1e3 - load) < 1.0
-                    and abs(float(row["inflation_kPa"]) * 1e3 - inflation_pressure) < 1.0):
-                return {"Fx_measured": float(row["Fx_measured_kN"]) * 1e3,
-                        "rut_depth_measured": float(row["rut_depth_measured_mm"]) * 1e-3,
-                        "Fx_fe": float(row["Fx_fe_kN"]) * 1e3,
-                        "rut_depth_fe": float(row["rut_depth_fe_mm"]) * 1e-3,
-                        "source": "seed ch. 6.4.2 (measured_rolling_tests.csv)"}
+    for row in read_commented_csv(_DATA / "measured_rolling_tests.csv"):
+        if (abs(float(row["load_kN"]) * 1e3 - load) < 1.0
+                and abs(float(row["inflation_kPa"]) * 1e3 - inflation_pressure) < 1.0):
+            return {"Fx_measured": float(row["Fx_measured_kN"]) * 1e3,
+                    "rut_depth_measured": float(row["rut_depth_measured_mm"]) * 1e-3,
+                    "Fx_fe": float(row["Fx_fe_kN"]) * 1e3,
+                    "rut_depth_fe": float(row["rut_depth_fe_mm"]) * 1e-3,
+                    "source": "seed ch. 6.4.2 (measured_rolling_tests.csv)"}
     return None
 
 

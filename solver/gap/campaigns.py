@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import read_commented_csv
 from ..errors import KimaFileError
 
 __all__ = ["DATA_DIR", "mf_eq423", "fe_rows", "build_all", "campaign_path", "run_real_cases"]
@@ -70,12 +71,7 @@ def mf_eq423(x, D, C, B, E, Sh=0.0, Sv=0.0, A=0.0, n=1.0, bulldozing_x=None):
 
 
 def _read_table(name):
-    rows = []
-    with open(DATA_DIR / name) as fh:
-        lines = [l for l in fh if l.strip() and not l.lstrip().startswith("#")]
-    for r in csv.DictReader(lines):
-        rows.append(r)
-    return rows
+    return read_commented_csv(DATA_DIR / name)
 
 
 def fe_rows(kind, interpretation="rad_normalised"):

@@ -241,7 +241,7 @@ def diagnose_transient(runs, base, min_gain=0.1, fold_consistency=0.8, bic_thres
 
 
 def _phase_stats(prob, g0, c, phase):
-    rs, ms = [], []
+    rs = []
     for j in range(len(prob.runs)):
         u = prob.x[j] / prob.L0[j]
         m = u < 3 if phase == "build_up" else u >= 3

@@ -28,13 +28,13 @@ Signs follow DESIGN.md §2 (alpha > 0 gives Fy < 0), which is also the sign of
 the seed's D < 0 in Tables 4.5/4.6.
 """
 
-import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .._io import read_commented_csv
 from ..errors import KimaFileError, KimaValueError
 from ..model import ModelConfig, Soil, Tire
 
@@ -103,15 +103,6 @@ class SeedTarget:
     x: np.ndarray
     y: np.ndarray
     label: str
-
-
-def _read_csv(path):
-    path = Path(path)
-    if not path.is_file():
-        raise KimaFileError(f"{path}: file not found")
-    with open(path, newline="") as fh:
-        lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
-    return list(csv.DictReader(lines))
 
 
 def _num(row, key, path, default=None):
@@ -231,11 +222,11 @@ def seed_targets(config=None, data_dir=None):
     p_pl = data_dir / "sinkage_power_laws.csv"
     p_mf = data_dir / "mf_coefficients.csv"
     laws = {}
-    for row in _read_csv(p_pl):
+    for row in read_commented_csv(p_pl):
         if row.get("source") == "analytical_table_4.3":
             laws[(row["tire"], row["x"])] = (_num(row, "a", p_pl), _num(row, "n", p_pl))
     mfs = {}
-    for row in _read_csv(p_mf):
+    for row in read_commented_csv(p_mf):
         src = row.get("source", "")
         if src.startswith("analytical_table_4."):
             key = (row["quantity"], row["tire"], round(_num(row, "load_kN", p_mf)))

@@ -19,14 +19,13 @@ Reconstruction assumptions (docs/mf.md, "The seed's FE rows"):
   alpha > 0 gives Fy < 0).
 """
 
-import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import KimaFileError
+from .._io import read_commented_csv
 
 __all__ = ["DATA_DIR", "SeedCurve", "seed_curves", "seed_power_laws", "fe_records"]
 
@@ -66,15 +65,6 @@ class SeedCurve:
     r2_seed: float
 
 
-def _read(path):
-    path = Path(path)
-    if not path.is_file():
-        raise KimaFileError(f"{path}: file not found")
-    with open(path, newline="") as fh:
-        lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
-    return list(csv.DictReader(lines))
-
-
 def _num(s, default=0.0):
     s = (s or "").strip()
     return float(s) if s else default
@@ -99,7 +89,7 @@ def seed_curves(path=None, n=81):
     from .fitting import mf_curve
 
     out = []
-    for row in _read(path or DATA_DIR / "mf_coefficients.csv"):
+    for row in read_commented_csv(path or DATA_DIR / "mf_coefficients.csv"):
         c = {k: _num(row[k]) for k in ("D", "C", "B", "E", "Sh", "Sv")}
         c["Ea"] = 0.0
         c["A"] = _num(row.get("A"))
@@ -123,7 +113,7 @@ def seed_curves(path=None, n=81):
 def seed_power_laws(path=None):
     """The seed's F = a x^n laws in SI: list of dicts with a [N/m^n], n, source, tire, inflation_Pa, x."""
     out = []
-    for row in _read(path or DATA_DIR / "sinkage_power_laws.csv"):
+    for row in read_commented_csv(path or DATA_DIR / "sinkage_power_laws.csv"):
         a_kN_mm, n = float(row["a"]), float(row["n"])
         # F[N] = 1e3 a (1e3 d[m])^n  ->  a_SI = a 1e3^(1+n)
         out.append(dict(source=row["source"], tire=row["tire"], inflation_Pa=float(row["inflation_kPa"]) * 1e3,
@@ -151,7 +141,7 @@ def fe_records(inflations_kPa=(500.0,)):
     """
     laws = {(r["x"], r["inflation_Pa"]): r for r in seed_power_laws() if r["source"].startswith("fe")}
     recs = []
-    for row in _read(DATA_DIR / "mf_coefficients.csv"):
+    for row in read_commented_csv(DATA_DIR / "mf_coefficients.csv"):
         if not row["source"].startswith("fe") or float(row["inflation_kPa"]) not in inflations_kPa:
             continue
         p = float(row["inflation_kPa"]) * 1e3

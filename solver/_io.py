@@ -1,0 +1,33 @@
+"""Reading the package's commented CSV tables (the seed's data files)."""
+
+import csv
+from pathlib import Path
+
+from .errors import KimaFileError
+
+__all__ = ["DATA_DIR", "read_commented_csv"]
+
+#: The package's data folder (seed tables, presets, default MF table).
+DATA_DIR = Path(__file__).resolve().parent / "data"
+
+
+def read_commented_csv(path):
+    """Rows of a CSV file as dicts, skipping blank lines and ``#`` comment lines.
+
+    Parameters
+    ----------
+    path : str or Path
+        File; a bare name is looked up in :data:`DATA_DIR`.
+
+    Returns
+    -------
+    list of dict
+    """
+    path = Path(path)
+    if not path.is_absolute() and not path.is_file():
+        path = DATA_DIR / path
+    if not path.is_file():
+        raise KimaFileError(f"{path}: file not found")
+    with open(path, newline="") as fh:
+        lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
+    return list(csv.DictReader(lines))

@@ -194,6 +194,11 @@ class KimaTire(Fmi2Slave):
                   par, fixed, None)
         self._add(Boolean, "soil_damping", bool(defaults["soil_damping"]), "soil damping sigma_d on/off",
                   par, fixed, None)
+        self._add(Boolean, "exact_braking", bool(defaults["exact_braking"]), "braking kinematics "
+                  "v/w = R/(1+i) instead of the seed's eq. (4.7)", par, fixed, None)
+        self._add(Boolean, "seed_spin_moment", bool(defaults["seed_spin_moment"]), "My about the "
+                  "substitute circle's centre (eq. 4.15 as written) instead of the wheel centre",
+                  par, fixed, None)
         for name, desc in _REAL_PARAMETERS:
             self._add(Real, name, float(defaults[name]), desc, par, fixed, None)
         self._add(String, "mf_table", defaults["mf_table"], "MF table: file in resources/solver data, "

@@ -68,7 +68,8 @@ def default_parameters():
     soil = Soil.upland_sandy_loam()
     out = {name: float(getattr(tire, name)) for name in TIRE_PARAMETERS}
     out.update({name: float(getattr(soil, name)) for name in SOIL_PARAMETERS})
-    out.update(mode=1, soil_damping=True, mf_table=DEFAULT_MF_TABLE, cache_dir="")
+    out.update(mode=1, soil_damping=True, exact_braking=False, seed_spin_moment=False,
+               mf_table=DEFAULT_MF_TABLE, cache_dir="")
     return out
 
 
@@ -194,7 +195,8 @@ def make_runner(params, resources=None):
     Parameters
     ----------
     params : dict
-        FMU parameter name -> value (``mode``, ``soil_damping``, ``mf_table``,
+        FMU parameter name -> value (``mode``, ``soil_damping``, ``exact_braking``,
+        ``seed_spin_moment``, ``mf_table``,
         :data:`TIRE_PARAMETERS`, :data:`SOIL_PARAMETERS`), SI units.
     resources : str, optional
         The FMU's resources folder (for ``mf_table`` look-up).
@@ -224,7 +226,9 @@ def make_runner(params, resources=None):
     sbase = Soil.upland_sandy_loam()
     soil = sbase.replace(name="fmu", **{k: params.get(k, getattr(sbase, k)) for k in SOIL_PARAMETERS})
     config = ModelConfig(mode="rigid" if mode == 0 else "deformable",
-                         soil_damping=bool(params.get("soil_damping", True)))
+                         soil_damping=bool(params.get("soil_damping", True)),
+                         braking="exact" if params.get("exact_braking", False) else "seed",
+                         spin_moment="seed" if params.get("seed_spin_moment", False) else "axle")
     table = params.get("mf_table", DEFAULT_MF_TABLE) or DEFAULT_MF_TABLE
     if mode == 2:
         return MFRunner(tire, soil, config, resolve_table(table, resources), tire.inflation_pressure)

@@ -354,6 +354,11 @@ class ModelConfig:
         Largest internal time step [s] of the dynamic model (sub-stepping).
     memory_dx : float
         Cell size [m] of the rut memory along the travelled distance.
+    spin_moment : str
+        ``"axle"``: My about the wheel centre (DESIGN.md §2; for the deformable
+        tire the substitute circle's centre lies R - (r - delta) above it), or
+        ``"seed"``: eq. (4.15) as written, the moment about the substitute
+        circle's centre.  Identical for the rigid tire.
     memory_cells : int
         Number of rut-memory nodes (a ring buffer of ``memory_cells * memory_dx`` metres);
         0 switches the soil memory off (every contact meets virgin soil).
@@ -367,10 +372,13 @@ class ModelConfig:
     h_max: float = 1e-3
     memory_dx: float = 0.005
     memory_cells: int = 8192
+    spin_moment: str = "axle"
 
     def __post_init__(self):
         if self.mode not in ("rigid", "deformable", "auto"):
             raise KimaValueError("mode", f"must be 'rigid', 'deformable' or 'auto', got {self.mode!r}")
+        if self.spin_moment not in ("axle", "seed"):
+            raise KimaValueError("spin_moment", f"must be 'axle' or 'seed', got {self.spin_moment!r}")
         if self.braking not in ("seed", "exact"):
             raise KimaValueError("braking", f"must be 'seed' or 'exact', got {self.braking!r}")
         if not 2 <= int(self.n_quad) <= 64:

@@ -223,9 +223,12 @@ def test_libcosimpy_agrees_with_fmpy(fmu, unzipped):
 
 
 ISOLATED = textwrap.dedent("""
-    import json, sys, time
-    repo = sys.argv[2]
-    sys.path[:] = [p for p in sys.path if p and not p.startswith(repo)]
+    import json, os, sys, time
+    repo = sys.argv[2].rstrip(os.sep)
+    sys.path[:] = [p for p in sys.path if p and p != repo and not p.startswith(repo + os.sep)]
+    # an editable install may map the package with a meta-path finder instead of sys.path
+    sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in type(f).__name__.lower()
+                        and "editable" not in getattr(f, "__name__", "").lower()]
     try:
         import solver
         raise SystemExit("the repository is importable")

@@ -97,7 +97,8 @@ def _seed_pure_longitudinal(z, slip, soil, tire, delta=0.0):
         return rz * fxp - rx * fzp                              # (r x f)_y
 
     my = b * R * quad(my_density, th2, th1, **opts)[0]
-    return fx, fz, my
+    my_seed = -b * R * R * quad(tau, th2, th1, **opts)[0]        # eq. (4.15) as written
+    return fx, fz, my, my_seed
 
 
 @pytest.mark.parametrize("slip", [0.05, 0.3, 0.9])
@@ -105,11 +106,15 @@ def _seed_pure_longitudinal(z, slip, soil, tire, delta=0.0):
 def test_pure_longitudinal_slip_is_eq_4_9(slip, delta):
     """With alpha = 0 the combined shear vector is exactly eq. (4.9) (j_x >= 0 when driving)."""
     z = 0.08
-    r = contact_at(TIRE, SOIL, z, delta, slip=slip, config=ModelConfig(soil_damping=False, n_quad=64))
-    fx, fz, my = _seed_pure_longitudinal(z, slip, SOIL, TIRE, delta)
+    cfg = ModelConfig(soil_damping=False, n_quad=64)
+    r = contact_at(TIRE, SOIL, z, delta, slip=slip, config=cfg)
+    fx, fz, my, my_seed = _seed_pure_longitudinal(z, slip, SOIL, TIRE, delta)
     assert r.Fx == pytest.approx(fx, rel=2e-4)
     assert r.Fz == pytest.approx(fz, rel=2e-4)
     assert r.My == pytest.approx(my, rel=2e-4)
+    r_seed = contact_at(TIRE, SOIL, z, delta, slip=slip, config=cfg.replace(spin_moment="seed"))
+    assert r_seed.My == pytest.approx(my_seed, rel=2e-4)
+    assert r_seed.Fx == r.Fx
     assert r.Fy == 0.0 and r.Mz == 0.0
 
 

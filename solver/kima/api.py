@@ -75,6 +75,7 @@ def pack_params(tire, soil, config=None, mode=None, soil_damping=None):
     p[K.P_HMAX] = config.h_max
     p[K.P_MEMDX] = config.memory_dx
     p[K.P_PI] = tire.inflation_pressure + tire.carcass_pressure
+    p[K.P_MYSEED] = 1.0 if config.spin_moment == "seed" else 0.0
     if tire.b <= 0 or soil.kc / tire.b + soil.kphi <= 0:
         raise KimaValueError("kphi", "kc/b + kphi must be > 0")
     return p

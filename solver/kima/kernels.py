@@ -30,8 +30,8 @@ __all__ = [
 
 # ---- parameter indices ---------------------------------------------------
 (P_R, P_B, P_KT, P_DT, P_KC, P_KPHI, P_N, P_C, P_PHI, P_KX, P_KY, P_CS, P_KR,
- P_C1, P_C2, P_KU, P_DAMP, P_MODE, P_BRAKE, P_VEPS, P_DMAX, P_HMAX, P_MEMDX, P_PI) = range(24)
-NP = 24
+ P_C1, P_C2, P_KU, P_DAMP, P_MODE, P_BRAKE, P_VEPS, P_DMAX, P_HMAX, P_MEMDX, P_PI, P_MYSEED) = range(25)
+NP = 25
 
 # ---- output indices --------------------------------------------------------
 (O_FX, O_FY, O_FZ, O_MY, O_MZ, O_RC, O_SINK, O_DEFL, O_SLIP, O_ALPHA, O_LCON,
@@ -267,8 +267,9 @@ def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, m
     out[O_MZ] = -sdir * bR * R * imz
     # moment about the wheel centre, which lies e = R - (r - delta) below the substitute
     # circle's centre: lever R - e cos(theta) for the shear (r - delta at the lowest point),
-    # and the radial stress acts at arm e; eq. (4.15) is the e = 0 (rigid) case
-    e = R - (r - delta) if delta > 0.0 else 0.0
+    # and the radial stress acts at arm e; eq. (4.15) is the e = 0 case (rigid tire, or the
+    # seed's moment about the substitute centre, p[P_MYSEED] = 1)
+    e = R - (r - delta) if (delta > 0.0 and p[P_MYSEED] < 0.5) else 0.0
     out[O_MY] = -sdir * bR * (R * imy - e * imyc + e * irc)  # resists a driven wheel
     out[O_RC] = bR * irc
     out[O_SINK] = z

@@ -30,6 +30,7 @@ class RefParams:
         self.damping = config.soil_damping if soil_damping is None else bool(soil_damping)
         self.mode = config.mode if mode is None else mode
         self.exact_braking = config.braking == "exact"
+        self.seed_moment = config.spin_moment == "seed"
         self.veps, self.hmax, self.dx = config.v_eps, config.h_max, config.memory_dx
         self.gx, self.gw = np.polynomial.legendre.leggauss(config.n_quad)
 
@@ -77,7 +78,7 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
     lcon = R * (math.sin(th1) - math.sin(th2))
     kf = 1.0 / max(1.0 + slip, 1e-6) if (slip < 0.0 and P.exact_braking) else 1.0 - slip
     tot = dict(fx=0.0, fy=0.0, fz=0.0, my=0.0, mz=0.0, rc=0.0)
-    e = R - (P.r - delta) if delta > 0.0 else 0.0
+    e = R - (P.r - delta) if (delta > 0.0 and not P.seed_moment) else 0.0
     for lo, hi, front in ((thm, th1, True), (th2, thm, False)):
         half = 0.5 * (hi - lo)
         if half <= 0.0:

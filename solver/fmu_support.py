@@ -125,6 +125,14 @@ class MFRunner:
     contact angles and rut depth are not part of the table and are 0;
     the substitute radius output is r.
 
+    Two additions make the table usable in a dynamic host, as in the KIMA
+    modes: (1) the vertical law is elastic, so the carcass damping D_t of the
+    tire (seed Table 4.1, eq. 4.17) acts on the penetration rate,
+    Fz = max(0, F(d) + D_t d'), and Fx, Fy, Mz scale with that Fz; (2) below
+    ``v_eps`` the tangential forces blend to zero with the KIMA rolling factor
+    (a standing wheel has no slip, so the table's rolling resistance S_v must
+    not push it).
+
     Parameters
     ----------
     tire, soil : Tire, Soil
@@ -148,6 +156,7 @@ class MFRunner:
         self._kin = TireModel(tire, soil, config.replace(mode="rigid"))
         self._mf = MFContact(load_table(table), inflation_pressure)
         self._r = tire.r
+        self._dt = tire.Dt
         self.outputs = np.zeros(NO)
         self.reset()
 
@@ -155,14 +164,17 @@ class MFRunner:
         """Outputs at the end of a step of ``h`` [s] (inputs as :meth:`TireModel.step`)."""
         ze = z + vz * h
         d = self._r - ze
-        slip, alpha, _ = self._kin.kinematics(vx, vy, omega)
+        slip, alpha, sv = self._kin.kinematics(vx, vy, omega)
         out = self.outputs
-        if d <= 0.0:  # lifted wheel
+        fx, fy, fz, mz, sink, flags = self._mf.contact(d, slip, alpha) if d > 0.0 else (0.0,) * 6
+        fzd = fz - self._dt * vz  # eq. (4.17): carcass damping on the penetration rate -vz
+        if d <= 0.0 or fzd <= 0.0:  # lifted wheel, or leaving the soil faster than it springs back
             out[:] = 0.0
             out[13] = self._r
             out[15] = 4.0
         else:
-            fx, fy, fz, mz, sink, flags = self._mf.contact(d, slip, alpha)
+            scale = sv * fzd / fz if fz > 0.0 else 0.0
+            fx, fy, mz, fz = fx * scale, fy * scale, mz * scale, fzd
             out[:] = 0.0
             out[0], out[1], out[2], out[4] = fx, fy, fz, mz
             out[3] = -(ze + sink) * fx

@@ -48,6 +48,9 @@ def test_kima_demo_end_to_end(tmp_path, fmu):
     assert s["variants"]["base"]["backend"] == "fmu"
     for k in ("Fx", "Fz", "sinkage", "rut_depth", "slip"):
         assert np.isfinite(s["steady"][k])
+    # statics of the tester: the wheel carries the 34 kN load; the pushed (towed) wheel resists (Fx < 0)
+    assert s["steady"]["Fz"] == pytest.approx(34e3, rel=0.01)
+    assert s["steady"]["Fx"] < 0.0 and s["steady"]["sinkage"] > 0.0 and s["steady"]["rut_depth"] > 0.0
     assert s["measured"]["Fx_measured"] == pytest.approx(6230.0)
     assert (tmp_path / "rolling_test.png").stat().st_size > 10000
 

@@ -1,6 +1,7 @@
 """A few seeds of the synthetic identification benchmark (the full one is `kima gap-benchmark`, bench/bench_gap.py)."""
 
 import numpy as np
+import pytest
 
 from solver.gap.benchmark import EFFECTS, PRIMARY, make_base, run_benchmark, synthetic_campaign
 from solver.gap.transient import diagnose_transient, synthetic_runs
@@ -11,9 +12,10 @@ def test_truth_forms_differ_from_the_candidates_and_have_the_requested_size():
     camp = synthetic_campaign(base, ("lateral_bulldozing",), (3.5,), seed=3, noise=0.04)
     neg = synthetic_campaign(base, (), (), seed=3, noise=0.04)
     d = camp.meas["Fy_N"] - neg.meas["Fy_N"]            # same seed: same noise, same perturbation
-    sig = 0.04 * np.sqrt(np.mean((neg.meas["Fy_N"] - d * 0) ** 2))
-    # size = RMS of the effect / noise on the primary channel (noise from the noise-free base RMS)
-    assert 2.5 < np.sqrt(np.mean(d ** 2)) / sig < 4.5
+    # size = RMS of the effect / noise on the primary channel, the noise being 4 % of the noise-free
+    # base RMS; the measured (noisy) RMS differs from that by well under 1 % at 4 % noise
+    sig = 0.04 * np.sqrt(np.mean(neg.meas["Fy_N"] ** 2))
+    assert np.sqrt(np.mean(d ** 2)) / sig == pytest.approx(3.5, rel=0.02)
     for c in ("Fx_N", "My_Nm", "sinkage_m"):
         np.testing.assert_allclose(camp.meas[c], neg.meas[c])          # acts on Fy only
     # the injected Fy effect is sin^1.5 * sqrt(sinkage), not the candidate's tan^n: its log-log slope in

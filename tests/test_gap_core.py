@@ -99,7 +99,7 @@ def test_identifiability_is_declared_from_the_data():
     assert "slip angle" in why["lateral_bulldozing:eq5.20"]
     assert "pass" in why["multi_pass"]
     assert "damping" in why["soil_damping"]
-    assert "sinkage" not in why and "tread_lugs" not in why          # slip varies: identifiable
+    assert "slip_sinkage" not in why and "tread_lugs" not in why     # slip varies: identifiable
     rep = build_report(an)
     st = {e["key"]: e["status"] for e in rep["effects"]}
     assert st["multi_pass"].startswith("not identifiable from this data")

@@ -46,12 +46,29 @@ def test_table_5_12_reading_rad_normalised_agrees_with_the_seed_text():
     at20 = {(l, q): -fy[(a == 20) & (L == l) & (p == q)][0] for l in (20e3, 30e3) for q in (500, 700)}
     assert at20[30e3, 500] > at20[20e3, 500] and at20[30e3, 700] > at20[20e3, 700]
     assert at20[20e3, 500] > at20[20e3, 700] and at20[30e3, 500] > at20[30e3, 700]
-    # Table 5.12, 700 kPa / 30 kN at 6.4 deg in this reading (rad, Fy/Fz)
-    x = math.radians(6.4)
-    f = 30e3 * (_mf(x, 9.855, 0.339, 0.024, -23300) + 0.644 * math.tan(x) ** 0.756)
-    assert 0.8 * 3.72e3 < f < 1.2 * 3.72e3
-    # the other reading (deg, kN) makes the lateral force fall with load, against the seed's text
+    # every row of the file is eq. (5.20) with the seed's Table 5.12 coefficients (typed here from the
+    # seed, not read from solver/data) in this reading: x in rad, Fy = -Fz Y(x); the file rounds to 1 mN
+    table_5_12 = {(20e3, 500): (12.388, 0.338, 0.030, -18470, 0.779, 0.585),
+                  (30e3, 500): (11.372, 0.329, 0.023, -36420, 0.676, 0.614),
+                  (20e3, 700): (12.400, 0.363, 0.022, -34850, 0.727, 0.700),
+                  (30e3, 700): (9.855, 0.339, 0.024, -23300, 0.644, 0.756)}
+    assert {(l, q) for l, q in zip(L, p)} == set(table_5_12)
+    for ai, li, qi, fi in zip(a, L, p, fy):
+        D, C, B, E, A, n = table_5_12[li, qi]
+        x = math.radians(ai)
+        assert fi == pytest.approx(-li * (_mf(x, D, C, B, E) + A * math.tan(x) ** n), abs=2e-3), (ai, li, qi)
+    # the seed's FE run at 6.4 deg stabilises near 3.72 kN: the file's 700 kPa / 30 kN curve, interpolated
+    # between its 6 and 8 deg rows, lies within 20 % of it in this reading
+    m = (L == 30e3) & (p == 700)
+    f64 = -np.interp(6.4, a[m], fy[m])
+    assert 0.8 * 3.72e3 < f64 < 1.2 * 3.72e3
+    # the other reading (deg, kN; tan on the angle in rad) makes the lateral force fall with load,
+    # against the seed's text
     d = load_campaign(campaign_path("fe_lateral_deg_kN"))
+    for ai, li, qi, fi in zip(d.ops["slip_angle_deg"], d.ops["load_N"], d.ops["inflation_kPa"], d.meas["Fy_N"]):
+        D, C, B, E, A, n = table_5_12[li, qi]
+        assert fi == pytest.approx(-1e3 * (_mf(ai, D, C, B, E) + A * math.tan(math.radians(ai)) ** n),
+                                   abs=2e-3), (ai, li, qi)
     m20 = d.ops["slip_angle_deg"] == 20
     f500 = {l: -d.meas["Fy_N"][m20 & (d.ops["load_N"] == l) & (d.ops["inflation_kPa"] == 500)][0] for l in (20e3, 30e3)}
     assert f500[30e3] < f500[20e3]

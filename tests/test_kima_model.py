@@ -1,5 +1,6 @@
 """KIMA model: closed forms, reference path, symmetries, seed findings, bad input."""
 
+import functools
 import math
 
 import numpy as np
@@ -251,24 +252,29 @@ def test_dynamic_settles_to_static_equilibrium(cells):
         assert o["sinkage"] == pytest.approx(target.sinkage, rel=0.02)
 
 
-@pytest.mark.parametrize("h", [1e-4, 1e-3, 1e-2])
-def test_dynamic_step_size_independence(h):
-    """Communication steps 0.1-10 ms give the same history (sub-stepping at h_max = 1 ms)."""
-    def run(step):
-        m = TireModel(TIRE, SOIL, ModelConfig(mode="deformable"))
-        out = []
-        nsteps = int(round(0.3 / step))
-        nramp = int(round(0.1 / step))
-        for k in range(nsteps):
-            t = k * step
-            d = 0.12 * min(1.0, k / nramp)
-            vz = -1.2 if k < nramp else 0.0
-            o = m.step(0.5 * t, TIRE.r - d, 0.5, 0.0, vz, 0.9, step)
-            out.append((t + step, o["Fz"], o["deflection"]))
-        return np.array(out)
+@functools.lru_cache(maxsize=None)
+def _press_and_roll(step):
+    """Deformable tire pressed 0.12 m in 0.1 s, then rolled, with communication step ``step`` [s]."""
+    m = TireModel(TIRE, SOIL, ModelConfig(mode="deformable"))
+    out = []
+    nsteps = int(round(0.3 / step))
+    nramp = int(round(0.1 / step))
+    for k in range(nsteps):
+        t = k * step
+        d = 0.12 * min(1.0, k / nramp)
+        vz = -1.2 if k < nramp else 0.0
+        o = m.step(0.5 * t, TIRE.r - d, 0.5, 0.0, vz, 0.9, step)
+        out.append((t + step, o["Fz"], o["deflection"]))
+    out = np.array(out)
+    out.setflags(write=False)
+    return out
 
-    ref = run(1e-4)
-    got = run(h)
+
+@pytest.mark.parametrize("h", [5e-4, 1e-3, 1e-2])
+def test_dynamic_step_size_independence(h):
+    """Communication steps 0.5-10 ms give the history of 0.1 ms steps (sub-stepping at h_max = 1 ms)."""
+    ref = _press_and_roll(1e-4)
+    got = _press_and_roll(h)
     fz_ref = np.interp(got[:, 0], ref[:, 0], ref[:, 1])
     assert np.all(np.isfinite(got))
     assert abs(got[-1, 1] - ref[-1, 1]) / ref[-1, 1] < 0.01

@@ -473,12 +473,21 @@ def test_mf_mode(fmu, unzipped):
     tire = Tire.bridgestone_10_00_20()
     mf = MFContact(load_table(fmu_support.resolve_table("")), tire.inflation_pressure)
     kin = TireModel(tire, Soil.upland_sandy_loam(), ModelConfig(mode="rigid"))
+    # docs/fmu.md, MFRunner: Fz = F(d) + D_t d' (eq. 4.17, carcass damping on the penetration rate
+    # d' = -vz), Fx, Fy, Mz scaled by that Fz and by the KIMA rolling factor (zero for a standing wheel)
+    seen = {"damped": 0, "standing": 0, "rolling": 0}
     for (x, z, vx, vy, vz, om), o in zip(rows, got):
-        slip, alpha, _ = kin.kinematics(vx, vy, om)
+        slip, alpha, sv = kin.kinematics(vx, vy, om)
         d = R - (z + vz * H)
-        if d <= 0:
+        fx, fy, fz, mz, sink, _ = mf.contact(d, slip, alpha) if d > 0 else (0.0,) * 6
+        fzd = fz - tire.Dt * vz
+        if d <= 0 or fzd <= 0:
             assert o[:6].tolist() == [0.0] * 6
             continue
-        fx, fy, fz, mz, sink, _ = mf.contact(d, slip, alpha)
-        np.testing.assert_allclose([o[0], o[1], o[2], o[4], o[6]], [fx, fy, fz, mz, sink],
+        k = sv * fzd / fz
+        np.testing.assert_allclose([o[0], o[1], o[2], o[4], o[6]], [k * fx, k * fy, fzd, k * mz, sink],
                                    rtol=1e-12, atol=1e-9)
+        seen["damped"] += vz != 0.0
+        seen["standing"] += sv == 0.0
+        seen["rolling"] += sv == 1.0 and abs(fx) > 100.0
+    assert min(seen.values()) > 10, seen                # every branch was exercised

@@ -18,12 +18,13 @@ def test_truth_forms_differ_from_the_candidates_and_have_the_requested_size():
     assert np.sqrt(np.mean(d ** 2)) / sig == pytest.approx(3.5, rel=0.02)
     for c in ("Fx_N", "My_Nm", "sinkage_m"):
         np.testing.assert_allclose(camp.meas[c], neg.meas[c])          # acts on Fy only
-    # the injected Fy effect is sin^1.5 * sqrt(sinkage), not the candidate's tan^n: its log-log slope in
-    # |alpha| at fixed load is not constant
-    m = (camp.ops["load_N"] == 15e3) & (camp.ops["slip_angle_deg"] > 0)
-    a = np.radians(camp.ops["slip_angle_deg"][m])
-    ratio = np.abs(d[m]) / np.tan(a) ** 1.5
-    assert np.ptp(ratio) / ratio.mean() > 1e-3
+    # the injected Fy effect is sin^1.5 * sqrt(sinkage), not the candidate's tan^n: at fixed load and
+    # slip 0 no power of tan(alpha) fits it (a tan^n truth would leave a round-off residual in log-log)
+    m = (camp.ops["load_N"] == 15e3) & (camp.ops["slip_angle_deg"] > 0) & (camp.ops["slip"] == 0)
+    assert np.unique(camp.ops["slip_angle_deg"][m]).size >= 3
+    x, y = np.log(np.tan(np.radians(camp.ops["slip_angle_deg"][m]))), np.log(np.abs(d[m]))
+    resid = y - np.polyval(np.polyfit(x, y, 1), x)
+    assert np.max(np.abs(resid)) > 0.01
     for e in EFFECTS:
         assert PRIMARY[e] in ("Fx_N", "Fy_N", "sinkage_m")
 

@@ -101,4 +101,5 @@ def test_rolling_tests_cannot_name_an_effect(real):
     # towed: the base solves My = 0 at each point
     camp = load_campaign(campaign_path("rolling_tests_measured"))
     y = KimaBase().evaluate(camp.ops)
-    np.testing.assert_allclose(y["My_Nm"], 0.0, atol=1e-3 * 41e3)
+    # (the root finder stops at |My| < 1e-6 Fz; at slip 0 the same points have |My| of about 7-9 kN m)
+    assert np.all(np.abs(y["My_Nm"]) < 1e-5 * camp.ops["load_N"])

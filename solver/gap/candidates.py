@@ -109,6 +109,22 @@ def _levels(x, tol):
     return int(1 + np.count_nonzero(np.diff(x) > 0.25 * tol))
 
 
+def _slip_variation(camp, channels, none_measured, too_few):
+    """Identifiability of a slip-driven effect: None, or why the data cannot identify it.
+
+    The measured ``channels`` must together hold >= 3 distinct |slip| >= 0.02.
+    """
+    ch = _measured(camp, channels)
+    if not ch:
+        return none_measured
+    m = np.zeros(camp.n, bool)
+    for c in ch:
+        m |= camp.mask(c)
+    if _levels(camp.ops["slip"][m], 0.02) < 3:
+        return too_few
+    return None
+
+
 def _sgn(x):
     return np.sign(x)
 
@@ -189,15 +205,8 @@ class TreadLugs(Candidate):
     needs = "Fx_N or My_Nm measured at >= 3 distinct |slip| >= 0.02"
 
     def requirement(self, camp, base):
-        ch = _measured(camp, self.channels)
-        if not ch:
-            return "neither Fx_N nor My_Nm is measured"
-        m = np.zeros(camp.n, bool)
-        for c in ch:
-            m |= camp.mask(c)
-        if _levels(camp.ops["slip"][m], 0.02) < 3:
-            return "needs Fx_N/My_Nm at >= 3 distinct |slip| >= 0.02"
-        return None
+        return _slip_variation(camp, self.channels, "neither Fx_N nor My_Nm is measured",
+                               "needs Fx_N/My_Nm at >= 3 distinct |slip| >= 0.02")
 
     def prepare(self, ctx):
         sp = ctx.soil
@@ -234,15 +243,8 @@ class SlipSinkage(Candidate):
     needs = "sinkage_m, rut_depth_m or Fx_N measured at >= 3 distinct |slip| >= 0.02"
 
     def requirement(self, camp, base):
-        ch = _measured(camp, self.channels)
-        if not ch:
-            return "none of sinkage_m, rut_depth_m, Fx_N is measured"
-        m = np.zeros(camp.n, bool)
-        for c in ch:
-            m |= camp.mask(c)
-        if _levels(camp.ops["slip"][m], 0.02) < 3:
-            return "needs >= 3 distinct |slip| >= 0.02 on sinkage/rut/Fx"
-        return None
+        return _slip_variation(camp, self.channels, "none of sinkage_m, rut_depth_m, Fx_N is measured",
+                               "needs >= 3 distinct |slip| >= 0.02 on sinkage/rut/Fx")
 
     def delta(self, theta, ctx):
         return _compaction_deltas(ctx, (1.0 + np.abs(ctx.slip)) ** theta[0])

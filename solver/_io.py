@@ -1,11 +1,12 @@
-"""Reading the package's commented CSV tables (the seed's data files)."""
+"""Reading the package's files: commented CSV tables (the seed's data) and TOML files."""
 
 import csv
+import tomllib
 from pathlib import Path
 
 from .errors import KimaFileError
 
-__all__ = ["DATA_DIR", "read_commented_csv"]
+__all__ = ["DATA_DIR", "read_commented_csv", "read_toml"]
 
 #: The package's data folder (seed tables, presets, default MF table).
 DATA_DIR = Path(__file__).resolve().parent / "data"
@@ -31,3 +32,27 @@ def read_commented_csv(path):
     with open(path, newline="") as fh:
         lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
     return list(csv.DictReader(lines))
+
+
+def read_toml(path, what="file"):
+    """Parse a TOML file; a missing or invalid file is a :class:`KimaFileError` naming it.
+
+    Parameters
+    ----------
+    path : str or Path
+        File.
+    what : str
+        What the file is, for the message (``"scenario file"``, ...).
+
+    Returns
+    -------
+    dict
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise KimaFileError(f"{path}: {what} not found")
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise KimaFileError(f"{path}: not valid TOML ({exc})") from None

@@ -15,11 +15,11 @@ suffixed keys (``kc_kPa``, ``phi_deg``, ``Kx_mm`` ...).
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 
+from ._io import read_toml
 from .errors import KimaFileError, KimaValueError
 
 __all__ = ["Tire", "Soil", "ModelConfig", "MODES", "check_finite"]
@@ -70,14 +70,7 @@ def _nonneg(name, v):
 
 
 def _read_toml(path, section):
-    path = Path(path)
-    if not path.is_file():
-        raise KimaFileError(f"{path}: file not found")
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise KimaFileError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "file")
     if section in data and isinstance(data[section], dict):
         data = data[section]
     return data

@@ -15,13 +15,12 @@ optionally, a list of variants (each a partial override of those tables).
 import copy
 import json
 import math
-import tomllib
 from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 
-from .._io import read_commented_csv
+from .._io import read_commented_csv, read_toml
 from ..errors import KimaFileError, KimaValueError
 from ..model import _SOIL_UNIT_KEYS, _TIRE_UNIT_KEYS, ModelConfig, Soil, Tire, check_finite
 from .backends import DirectTire, FMUTire, fmu_parameters
@@ -176,13 +175,7 @@ def load_scenario(path):
         An out-of-range value (the field is named).
     """
     path = Path(path)
-    if not path.is_file():
-        raise KimaFileError(f"{path}: scenario file not found")
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise KimaFileError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "scenario file")
     unknown = set(data) - _SECTIONS
     if unknown:
         raise KimaFileError(f"{path}: unknown table(s) {sorted(unknown)}")

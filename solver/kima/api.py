@@ -381,12 +381,12 @@ class TireModel:
         _Outputs
             Read-only mapping name -> value over :attr:`outputs` (end of step).
         """
-        vals = (x, z, vx, vy, vz, omega, h)
-        for name, v in zip(("x", "z", "vx", "vy", "vz", "omega", "h"), vals):
-            if not math.isfinite(v):
-                raise KimaValueError(name, f"must be finite, got {v}")
-        if h <= 0.0:
-            raise KimaValueError("h", f"must be > 0 s, got {h}")
+        if not (math.isfinite(x + z + vx + vy + vz + omega + h) and h > 0.0):  # one test, fast path
+            for name, v in zip(("x", "z", "vx", "vy", "vz", "omega", "h"), (x, z, vx, vy, vz, omega, h)):
+                if not math.isfinite(v):
+                    raise KimaValueError(name, f"must be finite, got {v}")
+            if h <= 0.0:
+                raise KimaValueError("h", f"must be > 0 s, got {h}")
         K.step(self.p, self.gx, self.gw, self.state, self.mem_tag, self.mem_z,
                float(x), float(z), float(vx), float(vy), float(vz), float(omega), float(h), self.outputs)
         return _Outputs(self.outputs, self._idx)

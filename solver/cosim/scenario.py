@@ -203,7 +203,8 @@ def _tire_from(tab, label, load_hint):
 def _soil_from(tab, label):
     tab = dict(tab)
     preset = tab.pop("preset", "upland_sandy_loam")
-    presets = {"upland_sandy_loam": Soil.upland_sandy_loam, "test_field": Soil.test_field}
+    presets = {"upland_sandy_loam": Soil.upland_sandy_loam, "test_field": Soil.test_field,
+               "upland_sandy_loam_identified": Soil.upland_sandy_loam_identified}
     if preset not in presets:
         raise KimaFileError(f"{label}: [soil] preset must be one of {sorted(presets)}, got {preset!r}")
     kw = _convert(tab, _SOIL_UNIT_KEYS, {f.name for f in fields(Soil)}, f"{label}: [soil]")

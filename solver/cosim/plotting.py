@@ -19,6 +19,16 @@ def _plt():
     return plt
 
 
+def _save(fig, path):
+    """Lay out, write (PNG, 110 dpi) and close ``fig``; return the path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
 def plot_time_histories(results, wheel, channels, path, title="", units=None, scale=None):
     """One subplot per channel of ``wheel``, one line per variant; returns the PNG path.
 
@@ -52,10 +62,7 @@ def plot_time_histories(results, wheel, channels, path, title="", units=None, sc
     if len(results) > 1:
         axes.flat[0].legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path)
 
 
 _UNITS = {"sinkage": "sinkage [mm]", "deflection": "deflection [mm]", "rut_depth": "rut depth [mm]",
@@ -95,10 +102,7 @@ def plot_scenario(scn, results, summary, out):
         axes[0].legend(fontsize=6, ncol=3)
         axes[-1].set_xlabel("time [s]")
         fig.suptitle(f"{scn.name}: time histories of some sweep points", fontsize=10)
-        fig.tight_layout()
-        p = out / "time_histories.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
+        p = _save(fig, out / "time_histories.png")
         paths.append(p)
     elif scn.rig == "excavator":
         paths.append(_plot_excavator(scn, results, out / "excavator.png"))
@@ -129,10 +133,7 @@ def _plot_rolling(scn, results, summary, path):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(f"{scn.name}: vertical and longitudinal reacting force (cf. seed Fig. 6.34)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path)
 
 
 def _plot_drop_detail(scn, results, path):
@@ -146,10 +147,7 @@ def _plot_drop_detail(scn, results, path):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     ax.set_title(f"{scn.name}: drop under constant load (cf. seed Fig. 4.7)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path)
 
 
 def seed_mf_curves():
@@ -246,10 +244,7 @@ def _plot_sweep(scn, summary, path):
     axes[0, 0].legend(fontsize=6)
     axes[0, 1].legend(fontsize=6)
     fig.suptitle(f"{scn.name}: steady values (cf. seed Figs. 4.11-4.16, 5.36, 5.43)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path)
 
 
 def _plot_excavator(scn, results, path):
@@ -282,7 +277,4 @@ def _plot_excavator(scn, results, path):
     for ax in axes[1:].flat:
         ax.set_xlabel("time [s]")
     fig.suptitle(f"{scn.name}: drive-off and steering on soft soil", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path)

@@ -179,6 +179,13 @@ def _check_operating_point(load, slip, slip_angle, speed):
     return load, slip, slip_angle, speed
 
 
+def _result(out, mode):
+    """:class:`SteadyResult` from a kernel output vector (flag bits 1, 2 mean clamped)."""
+    flags = int(out[K.O_FLAG])
+    return SteadyResult(*(float(out[j]) for j in range(15)), clamped=bool(flags & 3), flags=flags,
+                        mode=mode)
+
+
 def _mode_used(p, load):
     if p[K.P_MODE] < 1.5:
         return "rigid" if p[K.P_MODE] < 0.5 else "deformable"
@@ -220,9 +227,7 @@ def steady_state(tire, soil, load, slip=0.0, slip_angle=0.0, speed=1.0, mode=Non
     gx, gw = quadrature(config.n_quad)
     out = np.zeros(K.NO)
     K.steady(p, gx, gw, load, slip, math.tan(slip_angle), speed, out)
-    flags = int(out[K.O_FLAG])
-    return SteadyResult(*(float(out[j]) for j in range(15)), clamped=bool(flags & 3),
-                        flags=flags, mode=_mode_used(p, load))
+    return _result(out, _mode_used(p, load))
 
 
 def contact_at(tire, soil, sinkage, deflection=0.0, slip=0.0, slip_angle=0.0, speed=1.0, vdown=0.0,
@@ -268,9 +273,7 @@ def contact_at(tire, soil, sinkage, deflection=0.0, slip=0.0, slip_angle=0.0, sp
     sv = min(1.0, speed / config.v_eps)
     K.contact(p, gx, gw, z, delta, slip, math.tan(slip_angle), speed, vdown, sv, 0.0, 1.0,
               np.zeros(0, dtype=np.int64), np.zeros(0), out)
-    flags = int(out[K.O_FLAG])
-    return SteadyResult(*(float(out[j]) for j in range(15)), clamped=bool(flags & 3), flags=flags,
-                        mode="deformable" if delta > 0 else "rigid")
+    return _result(out, "deformable" if delta > 0 else "rigid")
 
 
 def sweep(tire, soil, loads, slips=0.0, slip_angles=0.0, speed=1.0, mode=None, config=None,

@@ -23,6 +23,27 @@ import sys
 import tempfile
 from pathlib import Path
 
+
+def _prefer_host_pythonfmu():
+    """Import the host's pythonfmu if it has one, not the copy pythonfmu bundles in resources/.
+
+    pythonfmu puts resources/ first on sys.path to import this module; its bundled pythonfmu
+    copy has no binaries, and once imported it would break every later FMU build in the host.
+    """
+    here = os.path.dirname(os.path.abspath(__file__))
+    saved = list(sys.path)
+    sys.path[:] = [d for d in saved if os.path.abspath(d or ".") != here]
+    try:
+        import pythonfmu  # noqa: F401
+    except ImportError:  # a target without pythonfmu: the bundled copy it is
+        pass
+    finally:
+        sys.path[:] = saved
+
+
+if "pythonfmu" not in sys.modules:
+    _prefer_host_pythonfmu()
+
 from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave
 from pythonfmu import Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
@@ -79,6 +100,7 @@ _BUNDLE_FILE = "kimatire_bundle.json"
 _N_IN, _N_OUT = len(_INPUTS), len(_OUTPUTS)
 _O0 = _N_IN                      # value reference of the first Real output
 _FLAGS = _O0 + _N_OUT            # value reference of the Integer output 'flags'
+_INPUT_VRS = list(range(_N_IN))  # value references of the inputs, in order
 _LOADED = {}                     # bundle hash -> solver.fmu_support module
 
 
@@ -179,7 +201,9 @@ class KimaTire(Fmi2Slave):
         self._v = []                 # every variable's value, indexed by value reference
         self._params = {}            # parameter name -> value reference
         self._runner = None
+        self._step = None
         self._initialized = False
+        self._last_get = None
         for name, start, desc in _INPUTS:
             self._add(Real, name, start, desc, Fmi2Causality.input, None, None)
         for name, desc in _OUTPUTS:
@@ -238,12 +262,19 @@ class KimaTire(Fmi2Slave):
 
     # ---- fast paths of the FMI get/set calls (one list look-up per variable)
     def get_real(self, vrs):
+        if vrs == self._last_get:          # the master asks for the same outputs every step
+            v = self._v
+            return [v[i] for i in vrs]
         if self._reals.issuperset(vrs):
+            self._last_get = list(vrs)
             v = self._v
             return [v[i] for i in vrs]
         self._fail(TypeError(f"getReal: not all of {list(vrs)} are Real variables"))
 
     def set_real(self, vrs, values):
+        if vrs == _INPUT_VRS:              # all six inputs in order: always settable
+            self._v[:_N_IN] = values
+            return
         v, ok = self._v, self._settable
         for vr, value in zip(vrs, values):
             if vr not in ok or vr not in self._reals:
@@ -263,23 +294,27 @@ class KimaTire(Fmi2Slave):
             self._fail(exc, f"{kind} error: ")
         self._initialized = True
         self._settable = self._inputs_only
+        # pythonfmu put the resources folder on sys.path to import this module; it holds a copy
+        # of the 'solver' package, which must not shadow the host's (e.g. in spawned processes)
+        while self.resources in sys.path:
+            sys.path.remove(self.resources)
+        self._step = self._runner.step_raw
 
     def do_step(self, current_time, step_size):
-        runner = self._runner
-        if runner is None:
+        step = self._step
+        if step is None:
             self.log("doStep refused: the instance is not initialised (see the initialisation error)",
                      Fmi2Status.error)
             return False
         v = self._v
-        x, z, vx, vy, vz, om = v[0], v[1], v[2], v[3], v[4], v[5]
-        if not math.isfinite(x + z + vx + vy + vz + om) and not self._inputs_finite():
+        x, z, vx, vy, vz, om = v[:_N_IN]
+        if not math.isfinite(x + z + vx + vy + vz + om + step_size) and not self._inputs_finite(step_size):
             return False
-        if not (step_size > 0.0 and math.isfinite(step_size)):
-            self.log(f"doStep refused: step size must be > 0 and finite, got {step_size}",
-                     Fmi2Status.error)
+        if step_size <= 0.0:
+            self.log(f"doStep refused: step size must be > 0, got {step_size}", Fmi2Status.error)
             return False
         try:
-            out = runner.step_raw(x, z, vx, vy, vz, om, step_size).tolist()
+            out = step(x, z, vx, vy, vz, om, step_size).tolist()
         except Exception as exc:  # never let an exception through: pythonfmu makes it fmi2Fatal
             self.log(f"doStep failed at t = {current_time}: {exc!r}", Fmi2Status.error)
             return False
@@ -291,7 +326,10 @@ class KimaTire(Fmi2Slave):
         v[_FLAGS] = int(out[_N_OUT])
         return True
 
-    def _inputs_finite(self):
+    def _inputs_finite(self, step_size):
+        if not math.isfinite(step_size):
+            self.log(f"doStep refused: step size must be finite, got {step_size}", Fmi2Status.error)
+            return False
         for vr, (name, _, _) in enumerate(_INPUTS):
             if not math.isfinite(self._v[vr]):
                 self.log(f"doStep refused: input '{name}' is not finite ({self._v[vr]}); "

@@ -119,6 +119,74 @@ def test_excavator_turns_left_with_positive_steer():
     assert res.mean("Fz_right", 2.5) > res.mean("Fz_left", 2.5)
 
 
+def _max_rel_diff(a, b):
+    """Largest difference over every recorded channel, relative to that channel's magnitude."""
+    worst = 0.0
+    for k in a.data:
+        scale = max(float(np.max(np.abs(a[k]))), 1e-6)
+        worst = max(worst, float(np.max(np.abs(a[k] - b[k]))) / scale)
+    return worst
+
+
+@pytest.mark.parametrize("jacobian", ["full", "fixed"])
+def test_compiled_excavator_equals_the_generic_master(jacobian):
+    # solver.cosim.fast re-implements the excavator and the Gauss-Seidel update in numba; the
+    # generic master (numpy, the model's Python methods) is the independent reference
+    par = ExcavatorParams()
+    runs = []
+    for compiled in (False, True):
+        mech, tires = _exc_linear(par, drive_torque=3000.0, t_drive=0.2, t_drive_ramp=0.3, v_set=1.0,
+                                  t_steer=0.8, t_steer_ramp=0.4, steer=math.radians(12))
+        cfg = MasterConfig(record_every=3, jacobian=jacobian, jacobian_interval=7,
+                           fixed_jacobian=(-1e5, -1e5, -8e4, -3e4), compiled=compiled)
+        runs.append(run(mech, tires, 1.6, cfg))
+    generic, fast = runs
+    assert generic.meta["compiled"] is False and fast.meta["compiled"] is True
+    assert generic.columns() == fast.columns()
+    assert np.array_equal(generic.t, fast.t)
+    assert _max_rel_diff(generic, fast) < 1e-9
+    assert fast["dof.yaw_rate"][-1] > 0.01          # the check covers a real turn
+
+
+def test_compiled_excavator_on_kima_tires_follows_the_generic_master():
+    # the same with the KIMA model over a short window (later the two drift apart: round-off is
+    # amplified near standstill, where the contact switches between its static and rolling forms,
+    # and where slip = 1 - v / (r omega) of velocities ~1e-20 m/s is round-off itself)
+    runs = []
+    for compiled in (False, True):
+        mech = Excavator(drive_torque=16000.0, t_drive=0.0, t_drive_ramp=0.05, t_steer=0.1, t_steer_ramp=0.1)
+        tires = [DirectTire(TIRE, Soil.upland_sandy_loam(), ModelConfig(), name=w) for w in mech.wheel_names]
+        cfg = MasterConfig(jacobian="fixed", fixed_jacobian=(-3e6, -3e6, -2e5, -1e7), compiled=compiled)
+        runs.append(run(mech, tires, 0.2, cfg))
+    generic, fast = runs
+    for k in generic.columns():
+        w, _, name = k.partition(".")
+        diff = np.abs(generic[k] - fast[k])
+        if name in ("Fx", "Fy", "Fz", "My", "Mz", "Rc"):
+            scale = np.max(np.abs(generic[f"{w}.Fz"]))       # forces: against the wheel load
+        elif name in ("slip", "slip_angle"):
+            diff = diff[np.abs(generic[f"{w}.vx"]) > 0.02]   # defined once the wheel moves
+            scale = 1.0
+        else:
+            scale = max(float(np.max(np.abs(generic[k]))), 1e-6)
+        assert np.max(diff, initial=0.0) <= 1e-8 * scale, k
+    assert np.max(np.abs(fast["FL.vx"])) > 0.02              # the slip check was exercised
+
+
+def test_solve_small_matches_numpy():
+    from solver.cosim.fast import solve_small
+
+    rng = np.random.default_rng(3)
+    for n in (1, 4, 10, 16):
+        A = rng.normal(size=(n, n)) + n * np.eye(n) * rng.choice([-1.0, 1.0])
+        A[0], A[-1] = A[-1].copy(), A[0].copy()           # needs pivoting
+        b = rng.normal(size=n)
+        x = b.copy()
+        assert solve_small(A.copy(), x)
+        assert np.allclose(x, np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
+    assert not solve_small(np.zeros((3, 3)), np.ones(3))
+
+
 @pytest.fixture(scope="module")
 def soil_tf():
     return Soil.test_field()

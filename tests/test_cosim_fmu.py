@@ -39,6 +39,28 @@ def test_fmu_master_equals_direct_and_steady_state(fmu):
     assert rf.mean("wheel.rut_depth", 3.5) == pytest.approx(ss.rut_depth, rel=0.02)
 
 
+def test_compiled_excavator_with_four_fmus_equals_direct(fmu):
+    # the compiled master's hot path (PyDLL handle, fixed buffers, wrench-only reads between the
+    # recorded steps) must give the in-process model's results, on every recorded channel
+    from solver.cosim import Excavator
+
+    soil = Soil.upland_sandy_loam()
+    cfg = MasterConfig(jacobian="full", jacobian_interval=10, record_every=7)
+    mech = Excavator(drive_torque=16000.0, t_drive=0.05, t_drive_ramp=0.2, t_steer=0.2, t_steer_ramp=0.1)
+    tires = [FMUTire(fmu, fmu_parameters(TIRE, soil, "deformable", True), name=w) for w in mech.wheel_names]
+    try:
+        rf = run(mech, tires, 0.3, cfg)
+    finally:
+        for t in tires:
+            t.close()
+    direct = [DirectTire(TIRE, soil, ModelConfig(mode="deformable"), name=w) for w in mech.wheel_names]
+    rd = run(mech, direct, 0.3, cfg)
+    assert rf.meta["compiled"] and rd.meta["compiled"]
+    for k in rd.columns():
+        assert np.max(np.abs(rf[k] - rd[k])) <= 1e-9 * max(1.0, np.max(np.abs(rd[k]))), k
+    assert np.all(rf["FL.sinkage"] > 0.0)             # the recorded non-wrench outputs are real
+
+
 def test_kima_demo_end_to_end(tmp_path, fmu):
     from solver.cli import main
 

@@ -239,11 +239,16 @@ ISOLATED = textwrap.dedent("""
     fmu = sys.argv[1]
     md = read_model_description(fmu)
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu), instanceName="iso",
+    unzipped = extract(fmu)
+    f = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, instanceName="iso",
                   modelIdentifier=md.coSimulation.modelIdentifier)
     f.instantiate(); f.setupExperiment(startTime=0.0); f.enterInitializationMode()
     f.setString([vr["cache_dir"]], [sys.argv[3]])
     f.exitInitializationMode()
+    # pythonfmu ships its Python files in resources/: the installed pythonfmu must win, and the
+    # resources folder (with its 'solver' copy) must be off sys.path after initialisation
+    leak = [p for p in sys.path if p and os.path.abspath(p).startswith(os.path.abspath(unzipped))]
+    fmu_pkg = sys.modules["pythonfmu"].__file__
     vin = [vr[n] for n in ("x", "z", "vx", "vy", "vz", "omega")]
     out = []
     for k in range(200):
@@ -251,7 +256,8 @@ ISOLATED = textwrap.dedent("""
         f.doStep(k * 1e-3, 1e-3)
         out.append(f.getReal([vr["Fz"], vr["sinkage"]]))
     f.terminate(); f.freeInstance()
-    print(json.dumps({"out": out, "solver": sys.modules["solver"].__file__}))
+    print(json.dumps({"out": out, "solver": sys.modules["solver"].__file__, "leak": leak,
+                      "pythonfmu": str(fmu_pkg), "unzipped": str(unzipped)}))
 """)
 
 
@@ -268,6 +274,8 @@ def test_isolated_subprocess_without_repository(fmu, tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     data = json.loads(res.stdout.strip().splitlines()[-1])
     assert str(cache) in data["solver"]              # the FMU's own copy of the package ran
+    assert data["leak"] == []
+    assert not data["pythonfmu"].startswith(data["unzipped"])   # the installed pythonfmu, with binaries
     assert not data["solver"].startswith(repo)
     rows = [(0.0, 0.531 - 0.03 * k / 200, 0.0, 0.0, -0.15, 0.0) for k in range(200)]
     m = TireModel(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam())

@@ -15,6 +15,7 @@ the step, ``z + vz h``):
 Interface (duck-typed)::
 
     b.step(t, u, h) -> ndarray       # u = [x, z, vx, vy, vz, omega]; outputs in OUTPUTS order
+    b.stepper(u_row, y_row, h) -> f   # f(t): the same step on fixed buffers (compiled master)
     b.get_state() / b.set_state(s) / b.free_state(s)
     b.reset()                         # back to the initial state, same parameters
     b.close()
@@ -241,6 +242,68 @@ class FMUTire:
         self._out[self._pos] = self._bout
         return self._out
 
+    def stepper(self, u_row, y_row, h):
+        """A fast ``step`` bound to fixed buffers (the compiled master's hot path).
+
+        Parameters
+        ----------
+        u_row : ndarray
+            float64 C-contiguous (6,) input buffer [x, z, vx, vy, vz, omega] (SI), read at each call.
+        y_row : ndarray
+            float64 C-contiguous (len(OUTPUTS),) buffer the outputs are written to (OUTPUTS order).
+        h : float
+            Step size [s].
+
+        Returns
+        -------
+        callable
+            ``f(t, full)``: one ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` at time ``t`` [s] on
+            the buffers; with ``full`` False only the wrench (Fx, Fy, Fz, My, Mz, the first five
+            OUTPUTS) is read, the rest of ``y_row`` keeps older values (the master reads all
+            outputs on the steps it records).  Raises :class:`KimaValueError` when the FMU
+            refuses the step.  For a pythonfmu
+            FMU the calls go through a ``ctypes.PyDLL`` handle of the same library, which keeps the
+            GIL (the FMU runs Python in this thread anyway; saves a GIL release and re-acquire per call).
+        """
+        import ctypes
+
+        for name, a, size in (("u_row", u_row, 6), ("y_row", y_row, _NOUT)):
+            if a.dtype != np.float64 or a.shape != (size,) or not a.flags.c_contiguous:
+                raise KimaValueError(name, f"must be a C-contiguous float64 array of shape ({size},)")
+        set_, do, get = self._set, self._do, self._get
+        if (Path(self.unzip_dir) / "resources" / "slavemodule.txt").is_file():
+            try:
+                lib = ctypes.PyDLL(self._slave.dll._name)
+                fns = []
+                for f0, nm in ((set_, "fmi2SetReal"), (do, "fmi2DoStep"), (get, "fmi2GetReal")):
+                    f = getattr(lib, nm)
+                    f.argtypes, f.restype = f0.argtypes, f0.restype
+                    fns.append(f)
+                set_, do, get = fns
+            except (AttributeError, OSError):  # pragma: no cover - keep the CDLL functions
+                pass
+        c = self._c
+        ptr = ctypes.POINTER(ctypes.c_double)
+        pin = u_row.ctypes.data_as(ptr)
+        direct = self.output_names == OUTPUTS      # the FMU has every output: write into y_row
+        pout = y_row.ctypes.data_as(ptr) if direct else self._aout
+        vin, vout, name = self._vin, self._vout, self.name
+        pos, bout = self._pos, self._bout
+        nall = len(self.output_names)
+        nwr = 5 if direct else nall                # Fx, Fy, Fz, My, Mz lead OUTPUTS
+
+        def f(t, full=True):
+            if set_(c, vin, 6, pin) > 1 or do(c, t, h, 1) > 1:
+                raise KimaValueError(f"{name}.doStep",
+                                     f"FMU step failed at t={t:.6f} s with inputs {u_row.tolist()}")
+            get(c, vout, nall if full else nwr, pout)
+            if not direct:
+                y_row[:] = 0.0
+                y_row[pos] = bout
+
+        f.keep = (u_row, y_row, pin, pout)   # the buffers must outlive the closure
+        return f
+
     def get_state(self):
         """Opaque FMU state (``fmi2GetFMUstate``)."""
         return self._slave.getFMUState()
@@ -300,6 +363,18 @@ class DirectTire:
                                 float(u[5]), float(h))
         self._out[:] = o[self._idx]
         return self._out
+
+    def stepper(self, u_row, y_row, h):
+        """Fast ``step`` bound to the buffers ``u_row`` (6,) and ``y_row`` (OUTPUTS,); see FMUTire."""
+        model, idx = self.model, self._idx
+
+        def f(t, full=True):
+            x, z, vx, vy, vz, om = u_row
+            if not math.isfinite(x + z + vx + vy + vz + om):
+                self.step(t, u_row, h)     # names the offending input
+            y_row[:] = model.step_raw(x, z, vx, vy, vz, om, h)[idx]
+
+        return f
 
     def get_state(self):
         """Copy of the model state."""
@@ -383,6 +458,14 @@ class LinearTire:
                 out[3] = -p.r * out[0]
                 out[6] = pen
         return out
+
+    def stepper(self, u_row, y_row, h):
+        """Fast ``step`` bound to the buffers ``u_row`` (6,) and ``y_row`` (OUTPUTS,); see FMUTire."""
+
+        def f(t, full=True):
+            y_row[:] = self.step(t, u_row, h)
+
+        return f
 
     def get_state(self):
         """Stateless: returns None."""

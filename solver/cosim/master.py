@@ -84,6 +84,9 @@ class MasterConfig:
         Show a tqdm progress bar.
     timing : bool
         Measure the wall time per tire instance.
+    compiled : bool
+        Use the mechanical model's compiled kernel (:mod:`solver.cosim.fast`) when it has one
+        and the run allows it (Gauss-Seidel, one sub-step); same results to round-off.
     """
 
     macro_step: float = 1e-3
@@ -96,6 +99,7 @@ class MasterConfig:
     record_every: int = 1
     progress: bool = False
     timing: bool = True
+    compiled: bool = True
 
     def __post_init__(self):
         h = check_finite("macro_step", self.macro_step)
@@ -247,6 +251,114 @@ def _fd_probe(step_one, tire, t, ui, cols):
     return probes
 
 
+def _update_jacobians(Jd, probes, Y, jac_mode, decay):
+    """New tire Jacobians from finite-difference probes (in place in ``Jd`` (nw, 4, 4)).
+
+    Column j of J_i is (w_probe - w) / eps ("full") or only its diagonal entry
+    ("diagonal"); a diagonal entry is kept <= 0 and at least ``decay`` times the
+    old one in magnitude (envelope, see :class:`MasterConfig`).
+    """
+    for i, pr in enumerate(probes):
+        if not pr:
+            continue
+        Jn = np.zeros((4, 4))
+        base = Y[i, _W]
+        for j, eps, wp in pr:
+            if jac_mode == "full":
+                Jn[:, j] = (wp - base) / eps
+            else:
+                Jn[j, j] = (wp[j] - base[j]) / eps
+        dn = np.minimum(np.diag(Jn), 0.0)
+        Jn[np.diag_indices(4)] = np.minimum(dn, decay * np.diag(Jd[i]))
+        Jd[i] = Jn
+
+
+def _record_names(mech):
+    """Recorded channel names: per wheel its inputs and outputs, then the DOFs and channels."""
+    names = []
+    for w in mech.wheel_names:
+        names += [f"{w}.{v}" for v in ("x", "z", "vx", "vy", "vz", "omega")]
+        names += [f"{w}.{o}" for o in OUTPUTS]
+    return names + [f"dof.{d}" for d in mech.dof_names] + list(mech.channel_names)
+
+
+def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
+    """The loop of :func:`run` with the model's compiled kernel (see :mod:`solver.cosim.fast`).
+
+    Only for models without locked DOFs; returns ``(t, data, wall, tire_time)``.
+    """
+    nw, n = len(mech.wheel_names), len(mech.dof_names)
+    q, u, x = mech.initial()
+    S = np.concatenate([np.asarray(q, float), np.asarray(u, float), np.asarray(x, float)])
+    U = np.zeros((nw, 6))
+    Y = np.zeros((nw, len(OUTPUTS)))
+    names = _record_names(mech)
+    nrec = nsteps // cfg.record_every
+    rec = np.zeros((nrec, len(names)))
+    ctl = np.array([0, cfg.record_every, 0], dtype=np.int64)
+    fm.inputs(0.0, S, fm.P, U)
+    steppers = [tire.stepper(U[i], Y[i], h) for i, tire in enumerate(tires)]
+    jac_mode = cfg.jacobian
+    probing = jac_mode in ("diagonal", "full")
+    cols = None
+    if probing:
+        G = mech.wheel_kinematics(0.0, np.asarray(q, float))[0]
+        cols = [[j for j in range(4) if np.any(G[i, j] != 0.0)] for i in range(nw)]
+
+    def step_one(tire, t, ui):
+        return tire.step(t, ui, h)
+
+    tire_time = np.zeros(nw)
+    timing = cfg.timing
+    perf = time.perf_counter
+    advance, P = fm.advance, fm.P
+    interval = cfg.jacobian_interval
+    bar = None
+    if cfg.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=nsteps, desc=progress_desc, unit="step", mininterval=0.5, leave=False)
+    pairs = list(enumerate(steppers))
+    rec_every = cfg.record_every
+    wall0 = perf()
+    for k in range(nsteps):
+        t = k * h
+        full = (k + 1) % rec_every == 0
+        probes = None
+        if probing and k % interval == 0:
+            probes = []
+            for i, tire in enumerate(tires):
+                t0 = perf()
+                probes.append(_fd_probe(step_one, tire, t, U[i].copy(), cols[i]) if cols[i] else [])
+                tire_time[i] += perf() - t0
+        if probes is not None:
+            full = True
+        if timing:
+            for i, f in pairs:
+                t0 = perf()
+                f(t, full)
+                tire_time[i] += perf() - t0
+        else:
+            for f in steppers:
+                f(t, full)
+        if probes is not None:
+            _update_jacobians(Jd, probes, Y, jac_mode, cfg.jacobian_decay)
+        advance(k, h, S, P, U, Y, Jd, rec, ctl)
+        if ctl[2]:
+            raise KimaValueError("state", f"the co-simulation diverged at t={t + h:.4f} s "
+                                          f"(try a smaller macro_step or jacobian='diagonal')")
+        if bar is not None and (k + 1) % 1000 == 0:
+            bar.update(1000)
+    wall = perf() - wall0
+    if bar is not None:
+        bar.update(nsteps - bar.n)
+        bar.close()
+    irec = int(ctl[0])
+    trec = (np.arange(1, irec + 1) * cfg.record_every - 1) * h + h   # t_k + h, as the generic loop
+    data = {nm: rec[:irec, j].copy() for j, nm in enumerate(names)}
+    return trec, data, wall, tire_time
+
+
 def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
     """Run the mechanical model ``mech`` coupled to ``tires`` until ``t_end``.
 
@@ -295,6 +407,14 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
             raise KimaValueError("fixed_jacobian", f"needs 4 values or {nw} rows of 4, got shape {fj.shape}")
         for i in range(nw):
             Jd[i] = np.diag(np.minimum(fj[i], 0.0))
+    fm = mech.fast_model() if (cfg.compiled and hasattr(mech, "fast_model") and nsub == 1
+                               and cfg.coupling == "gauss-seidel") else None
+    if fm is not None:
+        trec, data, wall, tire_time = _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc)
+        meta = {"macro_step": h, "coupling": cfg.coupling, "substeps": nsub, "jacobian": jac_mode,
+                "jacobian_interval": cfg.jacobian_interval, "steps": nsteps, "compiled": True,
+                "final_jacobian": {w: np.diag(Jd[i]).tolist() for i, w in enumerate(mech.wheel_names)}}
+        return Result(trec, data, wall, dict(zip(mech.wheel_names, tire_time.tolist())), meta)
     tire_time = np.zeros(nw)
     timing = cfg.timing
     perf = time.perf_counter
@@ -324,11 +444,7 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
 
     # recording buffers
     nrec = nsteps // cfg.record_every
-    names = []
-    for w in mech.wheel_names:
-        names += [f"{w}.{v}" for v in ("x", "z", "vx", "vy", "vz", "omega")]
-        names += [f"{w}.{o}" for o in OUTPUTS]
-    names += [f"dof.{d}" for d in mech.dof_names] + list(mech.channel_names)
+    names = _record_names(mech)
     rec = np.zeros((nrec, len(names)))
     trec = np.zeros(nrec)
     U = np.zeros((nw, 6))
@@ -373,19 +489,7 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
                     tire_time[i] += perf() - t0
         Y = tires_step(t, U)
         if probes is not None:
-            for i in range(nw):
-                if not probes[i]:
-                    continue
-                Jn = np.zeros((4, 4))
-                base = Y[i, _W]
-                for j, eps, wp in probes[i]:
-                    if jac_mode == "full":
-                        Jn[:, j] = (wp - base) / eps
-                    else:
-                        Jn[j, j] = (wp[j] - base[j]) / eps
-                dn = np.minimum(np.diag(Jn), 0.0)
-                Jn[np.diag_indices(4)] = np.minimum(dn, cfg.jacobian_decay * np.diag(Jd[i]))
-                Jd[i] = Jn
+            _update_jacobians(Jd, probes, Y, jac_mode, cfg.jacobian_decay)
             jac_version += 1
         if gauss:
             Yu = Y
@@ -439,7 +543,7 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
         bar.close()
     data = {nm: rec[:irec, j] for j, nm in enumerate(names)}
     meta = {"macro_step": h, "coupling": cfg.coupling, "substeps": nsub, "jacobian": jac_mode,
-            "jacobian_interval": cfg.jacobian_interval, "steps": nsteps,
+            "jacobian_interval": cfg.jacobian_interval, "steps": nsteps, "compiled": False,
             "final_jacobian": {w: np.diag(Jd[i]).tolist() for i, w in enumerate(mech.wheel_names)}}
     return Result(trec[:irec], data, wall, dict(zip(mech.wheel_names, tire_time.tolist())), meta)
 

@@ -474,6 +474,12 @@ class Excavator(Mechanics):
         Q[6:] = T
         return Q
 
+    def fast_model(self):
+        """Compiled kernels of this model for the master (:func:`solver.cosim.fast.excavator_fast_model`)."""
+        from .fast import excavator_fast_model
+
+        return excavator_fast_model(self)
+
     def channels(self, t, q, u, y):
         dl, dr = self.steer_angles(t)
         fz = y[:, 2]

@@ -111,7 +111,9 @@ class BodyCore:
 
 def build_body_fmu(out_dir):
     """Build ``ExcavatorBody.fmu`` (pythonfmu) into ``out_dir``; return its path."""
-    from pythonfmu import FmuBuilder
+    from ..fmu_support import pythonfmu_builder
+
+    FmuBuilder = pythonfmu_builder()
 
     src = Path(__file__).resolve().parent / "fmu_body" / "ExcavatorBody.py"
     out_dir = Path(out_dir)

@@ -1,0 +1,350 @@
+"""Compiled hot path of the Gauss-Seidel master (numba), for mechanics that provide one.
+
+The generic master (:func:`solver.cosim.master.run`) calls a dozen small
+numpy operations and Python methods of the mechanical model per macro step
+(about 30 us for the excavator), which is as much as the four tire FMUs
+themselves.  A mechanical model may instead provide a :class:`FastModel`:
+one compiled ``advance`` kernel that does, in a single call per macro step,
+exactly what the generic master does after the tire step (the same equations,
+see the master's module docstring):
+
+    q_{n+1} = q_n + h qdot(q_n, u_n)
+    (M - h G^T J G) (u_{n+1} - u_n) = h [Q_ext(t_{n+1}, q_{n+1}, u_n) + G^T w_{n+1} + Mz map]
+    x_{n+1} = x_n + h vx_n,   record row,   tire inputs U of step n+1
+
+so the loop in Python is only: the tire calls on fixed buffers
+(``backend.stepper``), one kernel call, and the finite-difference Jacobian
+probes every ``jacobian_interval`` steps.  The results equal the generic
+master's to round-off (tested), so every check of the master carries over.
+
+Kernel layout (all float64 unless said):
+
+``S``   state ``[q (nq), u (n), x (nw)]``
+``P``   model parameters (the model's own layout)
+``U``   (nw, 6) tire inputs, written by the kernel for the next step
+``Y``   (nw, len(OUTPUTS)) tire outputs of this step, OUTPUTS order
+``J``   (nw, 4, 4) tire Jacobians d(Fx, Fy, Fz, My)/d(vx, vy, vz, omega)
+``rec`` (nrec, ncol) record, same columns as the generic master
+``ctl`` int64 ``[irec, record_every, status]``
+
+Only the excavator has a fast model so far (:func:`excavator_fast_model`).
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._jit import njit
+from .backends import OUTPUTS
+
+__all__ = ["FastModel", "excavator_fast_model", "solve_small"]
+
+_NOUT = len(OUTPUTS)
+G_ACC = 9.81          # [m/s^2], the same value as solver.cosim.mechanics.G_ACC
+
+
+@dataclass
+class FastModel:
+    """A mechanical model's compiled stepping kernels.
+
+    Attributes
+    ----------
+    advance : numba dispatcher
+        ``advance(k, h, S, P, U, Y, J, rec, ctl)``: update after the tire step of macro step
+        ``k`` (time k h [s], step h [s]) and write the inputs of step k + 1 into ``U``.
+    inputs : numba dispatcher
+        ``inputs(t, S, P, U)``: tire inputs at time ``t`` [s] for the state ``S``.
+    P : ndarray
+        Parameter vector of the kernels.
+    nq : int
+        Number of positions at the head of ``S``.
+    """
+
+    advance: object
+    inputs: object
+    P: np.ndarray
+    nq: int
+
+
+@njit
+def solve_small(A, b):
+    """Solve ``A x = b`` in place by Gaussian elimination with partial pivoting.
+
+    For the small (n <= ~20) dense systems of the master; ``A`` and ``b``
+    are overwritten, ``b`` holds the solution.  Returns False when A is
+    singular (a zero pivot).
+
+    Parameters
+    ----------
+    A : ndarray
+        (n, n) float64 matrix.
+    b : ndarray
+        (n,) float64 right-hand side.
+
+    Returns
+    -------
+    bool
+    """
+    n = b.size
+    for col in range(n):
+        piv = col
+        best = abs(A[col, col])
+        for r in range(col + 1, n):
+            if abs(A[r, col]) > best:
+                best = abs(A[r, col])
+                piv = r
+        if best == 0.0:
+            return False
+        if piv != col:
+            for j in range(n):
+                tmp = A[col, j]
+                A[col, j] = A[piv, j]
+                A[piv, j] = tmp
+            tmp = b[col]
+            b[col] = b[piv]
+            b[piv] = tmp
+        inv = 1.0 / A[col, col]
+        for r in range(col + 1, n):
+            f = A[r, col] * inv
+            if f != 0.0:
+                for j in range(col, n):
+                    A[r, j] -= f * A[col, j]
+                b[r] -= f * b[col]
+    for r in range(n - 1, -1, -1):
+        acc = b[r]
+        for j in range(r + 1, n):
+            acc -= A[r, j] * b[j]
+        b[r] = acc / A[r, r]
+    return True
+
+
+# ---------------------------------------------------------------- excavator
+# P layout of the excavator kernels
+_E_MASS, _E_IXX, _E_IYY, _E_IZZ, _E_IW = 0, 1, 2, 3, 4
+_E_A, _E_B = 5, 9                 # a_i (4), b_i (4): wheel positions from the CG [m]
+_E_D, _E_L, _E_TW = 13, 14, 15    # CG height above the hubs, wheelbase, track [m]
+_E_T, _E_TD, _E_TDR = 16, 17, 18  # drive torque [N m], ramp start, ramp duration [s]
+_E_VSET, _E_VBAND = 19, 20        # governor set speed and band [m/s]
+_E_STEER, _E_TS, _E_TSR = 21, 22, 23
+_E_NP = 24
+
+
+@njit
+def _ramp(t, t0, duration):
+    """C1 cubic smoothstep from 0 (t <= t0) to 1 (t >= t0 + duration) [-] (= mechanics.smooth_ramp)."""
+    if t <= t0:
+        return 0.0
+    if duration <= 0.0 or t >= t0 + duration:
+        return 1.0
+    s = (t - t0) / duration
+    return s * s * (3.0 - 2.0 * s)
+
+
+@njit
+def _exc_steer(t, P):
+    """Ackermann front steer angles (left, right) [rad] at time t [s] (= Excavator.steer_angles)."""
+    dm = P[_E_STEER] * _ramp(t, P[_E_TS], P[_E_TSR])
+    if dm == 0.0:
+        return 0.0, 0.0
+    L, tw = P[_E_L], P[_E_TW]
+    R = L / math.tan(dm)
+    return math.atan(L / (R - 0.5 * tw)), math.atan(L / (R + 0.5 * tw))
+
+
+@njit
+def _exc_torque(t, ux, P):
+    """Drive torque per wheel [N m] (= Excavator.torque)."""
+    gov = min(1.0, max(0.0, (P[_E_VSET] - ux) / P[_E_VBAND]))
+    return P[_E_T] * _ramp(t, P[_E_TD], P[_E_TDR]) * gov
+
+
+@njit
+def _exc_G(t, P, G):
+    """Fill the (4, 4, 10) wheel velocity map G at time t (= Excavator._build_G); return the angles."""
+    dl, dr = _exc_steer(t, P)
+    d = P[_E_D]
+    G[:] = 0.0
+    for i in range(4):
+        delta = dl if i == 0 else (dr if i == 1 else 0.0)
+        cd, sd = math.cos(delta), math.sin(delta)
+        a, b = P[_E_A + i], P[_E_B + i]
+        # hub velocity in the body frame: HX = (1, 0, -b, 0, -d, 0), HY = (0, 1, a, 0, 0, d)
+        G[i, 0, 0] = cd
+        G[i, 0, 1] = sd
+        G[i, 0, 2] = -cd * b + sd * a
+        G[i, 0, 4] = -cd * d
+        G[i, 0, 5] = sd * d
+        G[i, 1, 0] = -sd
+        G[i, 1, 1] = cd
+        G[i, 1, 2] = sd * b + cd * a
+        G[i, 1, 4] = sd * d
+        G[i, 1, 5] = cd * d
+        G[i, 2, 3] = 1.0
+        G[i, 2, 4] = -a
+        G[i, 2, 5] = b
+        G[i, 3, 6 + i] = 1.0
+    return dl, dr
+
+
+@njit
+def _exc_fill_inputs(t, S, P, G, U):
+    """Tire inputs U (4, 6) at time t for the state S; G is filled for t."""
+    _exc_G(t, P, G)
+    q3, q4, q5 = S[3], S[4], S[5]
+    for i in range(4):
+        U[i, 0] = S[16 + i]
+        U[i, 1] = q3 - P[_E_D] - P[_E_A + i] * q4 + P[_E_B + i] * q5
+        for r in range(4):
+            acc = 0.0
+            for j in range(10):
+                acc += G[i, r, j] * S[6 + j]
+            U[i, 2 + r] = acc
+
+
+@njit
+def excavator_inputs(t, S, P, U):
+    """Tire inputs U (4, 6) [x, z, vx, vy, vz, omega] at time t [s] for the excavator state S."""
+    G = np.empty((4, 4, 10))
+    _exc_fill_inputs(t, S, P, G, U)
+
+
+@njit
+def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
+    """One Gauss-Seidel velocity/position update of the excavator after the tire step k.
+
+    Same equations as :func:`solver.cosim.master.run` with :class:`Excavator`
+    (body-frame Coriolis terms, gravity, drive torque and its reaction on the
+    body, tire wrenches through G^T, tire Mz on the yaw DOF, linearly
+    implicit velocity update with the tire Jacobians J).  Writes the record
+    row when due and the tire inputs of step k + 1 into U.  ``ctl[2]`` is set
+    to 1 when the state is no longer finite.
+
+    Parameters
+    ----------
+    k : int
+        Macro-step index (time k h).
+    h : float
+        Macro step [s].
+    S, P, U, Y, J, rec, ctl : ndarray
+        See the module docstring.
+    """
+    t = k * h
+    G = np.empty((4, 4, 10))
+    dl, dr = _exc_G(t, P, G)
+    m = P[_E_MASS]
+    u = S[6:16].copy()
+    # q_{n+1} = q_n + h qdot(q_n, u_n)
+    psi = S[2]
+    c, s = math.cos(psi), math.sin(psi)
+    qn = np.empty(6)
+    qn[0] = S[0] + h * (u[0] * c - u[1] * s)
+    qn[1] = S[1] + h * (u[0] * s + u[1] * c)
+    for j in range(2, 6):
+        qn[j] = S[j] + h * u[j]
+    # Q_ext(t_{n+1}, q_{n+1}, u_n)
+    T = _exc_torque(t + h, u[0], P)
+    Q = np.zeros(10)
+    Q[0] = m * u[2] * u[1]
+    Q[1] = -m * u[2] * u[0]
+    Q[3] = -m * G_ACC
+    Q[4] = -T * (math.cos(dl) + math.cos(dr) + 2.0)
+    Q[5] = T * (math.sin(dl) + math.sin(dr))
+    for i in range(4):
+        Q[6 + i] = T
+    # + G^T w + Mz on the yaw DOF
+    for i in range(4):
+        for r in range(4):
+            w = Y[i, r]
+            for j in range(10):
+                Q[j] += G[i, r, j] * w
+        Q[2] += Y[i, 4]
+    # (M - h G^T J G) du = h Q
+    A = np.zeros((10, 10))
+    A[0, 0] = m
+    A[1, 1] = m
+    A[2, 2] = P[_E_IZZ]
+    A[3, 3] = m
+    A[4, 4] = P[_E_IYY]
+    A[5, 5] = P[_E_IXX]
+    for i in range(4):
+        A[6 + i, 6 + i] = P[_E_IW]
+    JG = np.empty((4, 10))
+    for i in range(4):
+        for r in range(4):
+            for j in range(10):
+                acc = 0.0
+                for l in range(4):
+                    acc += J[i, r, l] * G[i, l, j]
+                JG[r, j] = acc
+        for a in range(10):
+            for r in range(4):
+                g = G[i, r, a]
+                if g != 0.0:
+                    for j in range(10):
+                        A[a, j] -= h * g * JG[r, j]
+    for j in range(10):
+        Q[j] *= h
+    if not solve_small(A, Q):
+        ctl[2] = 1
+        return
+    for j in range(10):
+        S[6 + j] = u[j] + Q[j]
+    for j in range(6):
+        S[j] = qn[j]
+    for i in range(4):
+        S[16 + i] += h * U[i, 2]
+    if not math.isfinite(S[6] + S[9] + S[10] + S[4]):
+        ctl[2] = 1
+    # record row (generic master layout): per wheel [x, z advanced by h, v..., outputs], dofs, channels
+    if (k + 1) % ctl[1] == 0 and ctl[0] < rec.shape[0]:
+        row = rec[ctl[0]]
+        nb = 6 + Y.shape[1]
+        for i in range(4):
+            o = i * nb
+            for j in range(6):
+                row[o + j] = U[i, j]
+            row[o] += h * U[i, 2]
+            row[o + 1] += h * U[i, 4]
+            for j in range(Y.shape[1]):
+                row[o + 6 + j] = Y[i, j]
+        o = 4 * nb
+        for j in range(10):
+            row[o + j] = S[6 + j]
+        o += 10
+        for j in range(6):
+            row[o + j] = S[j]
+        sl, sr = _exc_steer(t + h, P)
+        row[o + 6] = _exc_torque(t + h, S[6], P)
+        row[o + 7] = sl
+        row[o + 8] = sr
+        row[o + 9] = Y[0, 2] + Y[1, 2]
+        row[o + 10] = Y[2, 2] + Y[3, 2]
+        row[o + 11] = Y[0, 2] + Y[2, 2]
+        row[o + 12] = Y[1, 2] + Y[3, 2]
+        ctl[0] += 1
+    # the inputs of step k + 1
+    _exc_fill_inputs(t + h, S, P, G, U)
+
+
+def excavator_fast_model(exc):
+    """The :class:`FastModel` of an :class:`solver.cosim.mechanics.Excavator`.
+
+    Parameters
+    ----------
+    exc : Excavator
+
+    Returns
+    -------
+    FastModel
+    """
+    p = exc.p
+    P = np.zeros(_E_NP)
+    P[_E_MASS], P[_E_IXX], P[_E_IYY], P[_E_IZZ], P[_E_IW] = p.mass, p.Ixx, p.Iyy, p.Izz, p.wheel_Iy
+    P[_E_A:_E_A + 4] = exc.a
+    P[_E_B:_E_B + 4] = exc.b
+    P[_E_D], P[_E_L], P[_E_TW] = exc.d, p.wheelbase, p.track
+    P[_E_T], P[_E_TD], P[_E_TDR] = exc.drive_torque, exc.t_drive, exc.t_drive_ramp
+    P[_E_VSET], P[_E_VBAND] = exc.v_set, exc.v_band
+    P[_E_STEER], P[_E_TS], P[_E_TSR] = exc.steer, exc.t_steer, exc.t_steer_ramp
+    return FastModel(advance=excavator_advance, inputs=excavator_inputs, P=P, nq=6)

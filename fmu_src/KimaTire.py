@@ -95,6 +95,10 @@ _REAL_PARAMETERS = (
     ("c2", "theta_m = theta1 (c1 + c2 i): c2 [-]"),
     ("ku", "unloading/reloading modulus [Pa/m] (eq. 2.14)"),
     ("inflation_pressure", "inflation pressure [Pa] (MF table look-up)"),
+    ("relaxation_length", "longitudinal relaxation length sigma_x [m] of the transient slip (not in "
+                          "the seed); 0 = off: instantaneous slip, eq. (4.22)"),
+    ("relaxation_length_lateral", "lateral relaxation length sigma_y [m] of the slip angle (not in the "
+                                  "seed); 0 = off: eq. (4.25)"),
 )
 _BUNDLE_FILE = "kimatire_bundle.json"
 _N_IN, _N_OUT = len(_INPUTS), len(_OUTPUTS)

@@ -69,6 +69,7 @@ def default_parameters():
     out = {name: float(getattr(tire, name)) for name in TIRE_PARAMETERS}
     out.update({name: float(getattr(soil, name)) for name in SOIL_PARAMETERS})
     out.update(mode=1, soil_damping=True, exact_braking=False, seed_spin_moment=False,
+               relaxation_length=0.0, relaxation_length_lateral=0.0,
                mf_table=DEFAULT_MF_TABLE, cache_dir="")
     return out
 
@@ -208,7 +209,9 @@ def make_runner(params, resources=None):
     ----------
     params : dict
         FMU parameter name -> value (``mode``, ``soil_damping``, ``exact_braking``,
-        ``seed_spin_moment``, ``mf_table``,
+        ``seed_spin_moment``, ``mf_table``, the optional ``relaxation_length`` and
+        ``relaxation_length_lateral`` [m] of the transient slip (absent: the
+        :class:`~solver.model.ModelConfig` defaults),
         :data:`TIRE_PARAMETERS`, :data:`SOIL_PARAMETERS`), SI units.
     resources : str, optional
         The FMU's resources folder (for ``mf_table`` look-up).
@@ -237,10 +240,14 @@ def make_runner(params, resources=None):
     tire = base.replace(name="fmu", **{k: params.get(k, getattr(base, k)) for k in TIRE_PARAMETERS})
     sbase = Soil.upland_sandy_loam()
     soil = sbase.replace(name="fmu", **{k: params.get(k, getattr(sbase, k)) for k in SOIL_PARAMETERS})
+    cdef = ModelConfig()
     config = ModelConfig(mode="rigid" if mode == 0 else "deformable",
                          soil_damping=bool(params.get("soil_damping", True)),
                          braking="exact" if params.get("exact_braking", False) else "seed",
-                         spin_moment="seed" if params.get("seed_spin_moment", False) else "axle")
+                         spin_moment="seed" if params.get("seed_spin_moment", False) else "axle",
+                         relaxation_length=params.get("relaxation_length", cdef.relaxation_length),
+                         relaxation_length_lateral=params.get("relaxation_length_lateral",
+                                                              cdef.relaxation_length_lateral))
     table = params.get("mf_table", DEFAULT_MF_TABLE) or DEFAULT_MF_TABLE
     if mode == 2:
         return MFRunner(tire, soil, config, resolve_table(table, resources), tire.inflation_pressure)
@@ -343,6 +350,7 @@ UNITS = {
     "rut_depth": "m", "slip_angle": "rad", "theta1": "rad", "theta2": "rad",
     "r": "m", "b": "m", "rim_radius": "m", "Kx": "m", "Ky": "m", "Kt": "N/m", "Dt": "N.s/m",
     "cs": "N.s/m", "c": "Pa", "phi": "rad", "ku": "Pa/m", "inflation_pressure": "Pa",
+    "relaxation_length": "m", "relaxation_length_lateral": "m",
 }
 # SI base-unit exponents of the units above
 _BASE_UNITS = {
@@ -401,9 +409,32 @@ def _precompile(stage):
     return files
 
 
+def pythonfmu_builder():
+    """pythonfmu's ``FmuBuilder``, checked to come from an installation with its binaries.
+
+    A pythonfmu FMU carries a copy of pythonfmu's Python files without the binaries; if a
+    host imported that copy (by instantiating such an FMU before importing pythonfmu), every
+    FMU it built would lack binaries.  Our FMU scripts import the host's pythonfmu first.
+
+    Raises
+    ------
+    KimaFileError
+        The imported pythonfmu has no binaries.
+    """
+    import pythonfmu
+    from pythonfmu import FmuBuilder
+
+    where = Path(pythonfmu.__file__).parent
+    if not any((where / "resources" / "binaries").rglob("*.so")) and \
+            not any((where / "resources" / "binaries").rglob("*.dll")):
+        raise KimaFileError(f"pythonfmu imported from {where} has no binaries (an FMU's bundled copy?); "
+                            "import pythonfmu before instantiating an FMU, or build in a fresh process")
+    return FmuBuilder
+
+
 def _build_with_pythonfmu(script, dest, project_files, extra=(), units=None):
     """pythonfmu build to a partial file, ``extra`` (arcname, path) added, then moved to ``dest``."""
-    from pythonfmu import FmuBuilder
+    FmuBuilder = pythonfmu_builder()
 
     script, dest = Path(script), Path(dest)
     partial = dest.with_name(f"{dest.stem}.{os.getpid()}.partial.fmu")

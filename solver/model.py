@@ -355,6 +355,15 @@ class ModelConfig:
     memory_cells : int
         Number of rut-memory nodes (a ring buffer of ``memory_cells * memory_dx`` metres);
         0 switches the soil memory off (every contact meets virgin soil).
+    relaxation_length : float
+        Longitudinal relaxation length sigma_x [m] of the transient slip of the
+        dynamic model (an extension beyond the seed, docs/model.md "Transient
+        slip"); 0 (default) switches it off: the slip is eq. (4.22) of the
+        instantaneous velocities.  0.25 m is the brush-model value for the
+        seed's tire and soil.  Steady states, sweeps and ``contact_at`` never use it.
+    relaxation_length_lateral : float
+        Lateral relaxation length sigma_y [m] of the slip angle (eq. 4.25); 0 off,
+        0.35 m the brush-model value.
     """
 
     mode: str = "deformable"
@@ -366,6 +375,8 @@ class ModelConfig:
     memory_dx: float = 0.005
     memory_cells: int = 8192
     spin_moment: str = "axle"
+    relaxation_length: float = 0.0
+    relaxation_length_lateral: float = 0.0
 
     def __post_init__(self):
         if self.mode not in ("rigid", "deformable", "auto"):
@@ -378,6 +389,11 @@ class ModelConfig:
             raise KimaValueError("n_quad", f"must be in [2, 64], got {self.n_quad}")
         for n in ("v_eps", "h_max", "memory_dx"):
             _positive(n, check_finite(n, getattr(self, n)))
+        for n in ("relaxation_length", "relaxation_length_lateral"):
+            if isinstance(getattr(self, n), bool):
+                raise KimaValueError(n, f"must be a length in m, got {getattr(self, n)!r}")
+            object.__setattr__(self, n, check_finite(n, getattr(self, n)))
+            _nonneg(n, getattr(self, n))
         if int(self.memory_cells) != 0 and int(self.memory_cells) < 16:
             raise KimaValueError("memory_cells", f"must be 0 (no rut memory) or >= 16, got {self.memory_cells}")
 

@@ -109,9 +109,9 @@ def run_fmpy(fmu, unzipdir, rows, params=None, name="tire"):
     return out
 
 
-def run_direct(rows, mode="deformable"):
+def run_direct(rows, mode="deformable", **config):
     """The same input through solver.kima.TireModel directly (reference for the wrapper)."""
-    m = TireModel(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam(), ModelConfig(mode=mode))
+    m = TireModel(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam(), ModelConfig(mode=mode, **config))
     out = []
     for r in rows:
         m.step(*r, H)
@@ -189,6 +189,16 @@ def test_rigid_mode_matches_direct_model(fmu, unzipped):
     ref = run_direct(rows, mode="rigid")
     assert np.all(got[:, 7] == 0.0)                  # rigid: no deflection
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
+def test_transient_slip_parameters_reach_the_model(fmu, unzipped):
+    rows = drop_and_roll()
+    relax = {"relaxation_length": 0.25, "relaxation_length_lateral": 0.35}
+    got = run_fmpy(fmu, unzipped, rows, params=relax)
+    ref = run_direct(rows, **relax)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    # and it is a different model from the instantaneous slip (the parameters are not ignored)
+    assert np.abs(got[:, 0] - run_direct(rows)[:, 0]).max() > 1e-3 * np.abs(ref[:, 2]).max()
 
 
 def test_libcosimpy_agrees_with_fmpy(fmu, unzipped):

@@ -36,7 +36,10 @@ _SECTIONS = {"scenario", "master", "tire", "soil", "model", "rig", "reference", 
 _MASTER_KEYS = {"macro_step", "coupling", "substeps", "jacobian", "jacobian_interval", "jacobian_decay",
                 "record_every", "backend", "fmu"}
 _MODEL_KEYS = {"mode", "soil_damping", "n_quad", "braking", "v_eps", "h_max", "memory_dx",
-               "memory_cells", "mf_table"}
+               "memory_cells", "mf_table", "relaxation_length", "relaxation_length_lateral"}
+#: ModelConfig fields passed to the FMU as parameters of the same name (when they differ
+#: from the ModelConfig default, so that an FMU without them still runs the default model)
+_FMU_CONFIG_PARAMETERS = ("relaxation_length", "relaxation_length_lateral")
 
 
 # ----------------------------------------------------------------------------- tire pressure
@@ -329,6 +332,12 @@ def build_variant(scn, tables, check_only=False, label=None, backend=None, fmu=N
            "backend": backend, "mf_table": mf_table, "fmu": fmu_path}
     if check_only:
         return out
+    if backend == "fmu":
+        missing = _fmu_lacks(fmu_path, config)
+        if missing:  # an FMU built before these parameters existed: run the model it wraps
+            backend = out["backend"] = "direct"
+            out["backend_note"] = (f"KimaTire.fmu has no parameter(s) {missing}: the variant ran on the direct "
+                                   "TireModel (the model the FMU wraps)")
 
     def make_tires(pool=None):
         names = mech.wheel_names
@@ -338,10 +347,27 @@ def build_variant(scn, tables, check_only=False, label=None, backend=None, fmu=N
 
         path = find_fmu(fmu_path)
         params = fmu_parameters(tire, soil, mode, config.soil_damping, mf_table)
+        default = ModelConfig()
+        for key in _FMU_CONFIG_PARAMETERS:
+            if key not in params and getattr(config, key) != getattr(default, key):
+                params[key] = float(getattr(config, key))
         return [FMUTire(path, params, name=n) for n in names]
 
     out["make_tires"] = make_tires
     return out
+
+
+def _fmu_lacks(fmu_path, config):
+    """Names of the non-default ModelConfig parameters (``_FMU_CONFIG_PARAMETERS``) the FMU does not declare."""
+    default = ModelConfig()
+    wanted = [k for k in _FMU_CONFIG_PARAMETERS if getattr(config, k) != getattr(default, k)]
+    if not wanted:
+        return []
+    from .backends import find_fmu, open_fmu
+
+    md, _ = open_fmu(find_fmu(fmu_path))
+    names = {v.name for v in md.modelVariables}
+    return [k for k in wanted if k not in names]
 
 
 # ----------------------------------------------------------------------------- running
@@ -487,8 +513,12 @@ def run_scenario(path, out_dir=None, backend=None, fmu=None, macro_step=None, pr
         results[name] = (v, res)
         s = _summarise(scn, v, res, scn.t_end)
         s.update(backend=v["backend"], mode=v["mode"], soil_damping=v["config"].soil_damping,
+                 relaxation_length=v["config"].relaxation_length,
+                 relaxation_length_lateral=v["config"].relaxation_length_lateral,
                  tire={"Kt": v["tire"].Kt, "Dt": v["tire"].Dt, "inflation_pressure": v["tire"].inflation_pressure},
                  soil=v["soil"].name)
+        if "backend_note" in v:
+            s["backend_note"] = v["backend_note"]
         summary["variants"][name] = s
     if len(results) == 1:
         only = next(iter(summary["variants"].values()))

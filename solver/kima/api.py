@@ -76,6 +76,8 @@ def pack_params(tire, soil, config=None, mode=None, soil_damping=None):
     p[K.P_MEMDX] = config.memory_dx
     p[K.P_PI] = tire.inflation_pressure + tire.carcass_pressure
     p[K.P_MYSEED] = 1.0 if config.spin_moment == "seed" else 0.0
+    p[K.P_SIGX] = config.relaxation_length  # transient slip (dynamic step only)
+    p[K.P_SIGY] = config.relaxation_length_lateral
     if tire.b <= 0 or soil.kc / tire.b + soil.kphi <= 0:
         raise KimaValueError("kphi", "kc/b + kphi must be > 0")
     return p
@@ -272,7 +274,7 @@ def contact_at(tire, soil, sinkage, deflection=0.0, slip=0.0, slip_angle=0.0, sp
     out = np.zeros(K.NO)
     sv = min(1.0, speed / config.v_eps)
     K.contact(p, gx, gw, z, delta, slip, math.tan(slip_angle), speed, vdown, sv, 0.0, 1.0,
-              np.zeros(0, dtype=np.int64), np.zeros(0), out)
+              np.zeros(0, dtype=np.int64), np.zeros(0), out, 0.0)
     return _result(out, "deformable" if delta > 0 else "rigid")
 
 
@@ -362,6 +364,10 @@ class TireModel:
         self.mem_z = np.zeros(int(config.memory_cells))
         self.outputs = np.zeros(K.NO)
         self._idx = {name: j for j, name in enumerate(K.OUTPUT_NAMES)}
+        # the transient slip (relaxation lengths > 0) has its own kernel; with both 0 the
+        # step is the seed's instantaneous one, bit for bit
+        transient = config.relaxation_length > 0.0 or config.relaxation_length_lateral > 0.0
+        self._kstep = K.step_transient if transient else K.step
 
     def step(self, x, z, vx, vy, vz, omega, h):
         """Advance by ``h`` [s] with inputs at the step start; return the outputs.
@@ -390,14 +396,14 @@ class TireModel:
                     raise KimaValueError(name, f"must be finite, got {v}")
             if h <= 0.0:
                 raise KimaValueError("h", f"must be > 0 s, got {h}")
-        K.step(self.p, self.gx, self.gw, self.state, self.mem_tag, self.mem_z,
-               float(x), float(z), float(vx), float(vy), float(vz), float(omega), float(h), self.outputs)
+        self._kstep(self.p, self.gx, self.gw, self.state, self.mem_tag, self.mem_z,
+                    float(x), float(z), float(vx), float(vy), float(vz), float(omega), float(h), self.outputs)
         return _Outputs(self.outputs, self._idx)
 
     def step_raw(self, x, z, vx, vy, vz, omega, h):
         """:meth:`step` without input checks (the caller checked them); returns :attr:`outputs`."""
-        K.step(self.p, self.gx, self.gw, self.state, self.mem_tag, self.mem_z,
-               x, z, vx, vy, vz, omega, h, self.outputs)
+        self._kstep(self.p, self.gx, self.gw, self.state, self.mem_tag, self.mem_z,
+                    x, z, vx, vy, vz, omega, h, self.outputs)
         return self.outputs
 
     def kinematics(self, vx, vy, omega):
@@ -406,7 +412,7 @@ class TireModel:
         return s, math.atan(ta), sv
 
     def get_state(self):
-        """Copy of the whole internal state (deflection, time, rut memory) as one float64 array."""
+        """Copy of the whole internal state (deflection, time, transient slip, rut memory) as one float64 array."""
         return np.concatenate([self.state, self.mem_tag.view(np.float64), self.mem_z, self.outputs])
 
     def set_state(self, s):

@@ -24,14 +24,16 @@ from .._jit import njit, pjit
 
 __all__ = [
     "NP", "NO", "NS", "OUTPUT_NAMES",
-    "contact", "contact_array", "steady", "steady_array", "step", "kinematics",
-    "substitute_radius", "mem_lookup", "critical_pressure",
+    "contact", "contact_array", "steady", "steady_array", "step", "step_transient", "kinematics",
+    "substitute_radius", "mem_lookup", "critical_pressure", "transient_slip",
+    "TRANSIENT_V_LOW", "TRANSIENT_TAU", "TRANSIENT_SAT",
 ]
 
 # ---- parameter indices ---------------------------------------------------
 (P_R, P_B, P_KT, P_DT, P_KC, P_KPHI, P_N, P_C, P_PHI, P_KX, P_KY, P_CS, P_KR,
- P_C1, P_C2, P_KU, P_DAMP, P_MODE, P_BRAKE, P_VEPS, P_DMAX, P_HMAX, P_MEMDX, P_PI, P_MYSEED) = range(25)
-NP = 25
+ P_C1, P_C2, P_KU, P_DAMP, P_MODE, P_BRAKE, P_VEPS, P_DMAX, P_HMAX, P_MEMDX, P_PI, P_MYSEED,
+ P_SIGX, P_SIGY) = range(27)
+NP = 27
 
 # ---- output indices --------------------------------------------------------
 (O_FX, O_FY, O_FZ, O_MY, O_MZ, O_RC, O_SINK, O_DEFL, O_SLIP, O_ALPHA, O_LCON,
@@ -41,8 +43,21 @@ OUTPUT_NAMES = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "sl
                 "slip_angle", "contact_length", "theta1", "theta2", "R", "rut_depth", "flags")
 
 # ---- dynamic state indices -------------------------------------------------
-S_DELTA, S_TIME, S_KSOIL = 0, 1, 2
-NS = 3
+S_DELTA, S_TIME, S_KSOIL, S_SLIPX, S_BETA, S_GEO = 0, 1, 2, 3, 4, 5
+NS = 6
+
+# ---- transient slip (extension beyond the seed, docs/model.md "Transient slip") --------
+#: Speed [m/s] below which the low-speed damping of the transient slip fades in
+#: (0.5 (1 + cos(pi V / V_low)) of its full value; zero at and above V_low).
+TRANSIENT_V_LOW = 0.1
+#: Time constant [s] of that damping: at standstill it acts as a damper of
+#: coefficient C tau in parallel with the soil's shear stiffness C (Kelvin-Voigt;
+#: damping ratio omega_n tau / 2, about 0.65 for the seed's 95 kg wheel).
+TRANSIENT_TAU = 0.02
+#: Anti-windup of the lateral state: |beta| <= max(TRANSIENT_SAT K_y / sigma_y, |steady beta|),
+#: i.e. a standing wheel's lateral shear displacement stops growing at 5 K_y (99.3 % of the
+#: shear strength, eq. 4.10), as a saturated brush slides.
+TRANSIENT_SAT = 5.0
 
 #: flag bits
 F_SOIL_CLAMP = 1.0      # soil sinkage reached R (theta1 = 90 deg): clamped
@@ -134,8 +149,8 @@ def critical_pressure(p, load):
         2.0 * n / (2.0 * n + 1.0))  # eq. (2.38)
 
 
-@njit("float64(float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64[:])")
-def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, mem_z, out):
+@njit("float64(float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64[:], float64)")
+def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, mem_z, out, bristle):
     """Forces of one KIMA contact; writes ``out`` and returns Fz [N].
 
     Parameters
@@ -166,6 +181,13 @@ def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, m
         Rut memory (size 0: virgin soil everywhere).
     out : ndarray
         Output vector (``O_*``), written.
+    bristle : float
+        0: the seed's standstill blend, the shear stress is scaled by ``sv``.
+        1: the transient-slip contact of the dynamic step (extension beyond the
+        seed, docs/model.md): the shear is not scaled, the shear displacement
+        blends from eqs. (4.7), (4.8) (``sv`` = 1) to the uniform displacement of
+        a standing wheel, j_x = slip sigma_x, j_y = tan_a sigma_y (``sv`` = 0).
+        Both are identical for ``sv`` = 1 up to rounding.
     """
     r = p[P_R]
     b = p[P_B]
@@ -216,6 +238,10 @@ def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, m
     irc = 0.0
     nq = gx.shape[0]
     hasmem = mem_tag.shape[0] > 0
+    tr = bristle > 0.5
+    mags = 1.0 if tr else sv  # the seed's blend scales the shear stress
+    stx = (1.0 - sv) * slip * p[P_SIGX]  # standing wheel: uniform shear displacement
+    sty = (1.0 - sv) * tan_a * p[P_SIGY]
     for region in range(2):
         if region == 0:
             lo, hi = thm, th1
@@ -244,13 +270,16 @@ def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, m
                     sig += csd * vr  # eq. (4.3) soil damping stress, eq. (4.4)
             jx = R * ((th1 - th) - kf * (sin1 - sth))  # eq. (4.7)
             jy = R * kf * (th1 - th) * tan_a  # eq. (4.8)
+            if tr:  # transient slip: rolling (eqs. 4.7, 4.8) blended to the standing contact
+                jx = sv * jx + stx
+                jy = sv * jy + sty
             jxn = jx / kx
             jyn = jy / ky
             je = math.sqrt(jxn * jxn + jyn * jyn)
             tx = 0.0
             ty = 0.0
             if je > 0.0:
-                mag = sv * (c + sig * tphi) * (1.0 - math.exp(-je))  # eqs. (4.9), (4.10) combined
+                mag = mags * (c + sig * tphi) * (1.0 - math.exp(-je))  # eqs. (4.9), (4.10) combined
                 tx = mag * jxn / je
                 ty = mag * jyn / je
             ifx += w * (tx * cth - sig * sth)  # eq. (4.11)
@@ -350,12 +379,12 @@ def _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, v, sv, z0, out, mem_tag,
     zhi = max(z0, 1e-4)
     # expand the upper bracket until Fz(zhi) >= load (or the clamp depth)
     zmax = 0.999 * r
-    fhi = contact(p, gx, gw, zhi, delta, slip, tan_a, v, 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out) - load
+    fhi = contact(p, gx, gw, zhi, delta, slip, tan_a, v, 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out, 0.0) - load
     it = 0
     while fhi < 0.0 and it < 60:
         zlo, flo = zhi, fhi
         zhi = min(2.0 * zhi, zmax)
-        fhi = contact(p, gx, gw, zhi, delta, slip, tan_a, v, 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out) - load
+        fhi = contact(p, gx, gw, zhi, delta, slip, tan_a, v, 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out, 0.0) - load
         it += 1
         if zhi >= zmax:
             break
@@ -368,7 +397,7 @@ def _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, v, sv, z0, out, mem_tag,
         zc = (zlo * fhi - zhi * flo) / (fhi - flo)
         if not (zlo < zc < zhi):
             zc = 0.5 * (zlo + zhi)
-        fc = contact(p, gx, gw, zc, delta, slip, tan_a, v, 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out) - load
+        fc = contact(p, gx, gw, zc, delta, slip, tan_a, v, 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out, 0.0) - load
         if abs(fc) <= 1e-11 * load or (zhi - zlo) < 1e-15:
             return zc, 0.0
         if fc > 0.0:
@@ -432,7 +461,7 @@ def steady(p, gx, gw, load, slip, tan_a, speed, out):
     sv = min(1.0, abs(speed) / p[P_VEPS])  # standing wheel: static, symmetric contact
     z, zflag = _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, abs(speed), sv,
                               min(z0, 0.5 * p[P_R]), out, mem_tag, mem_z)
-    contact(p, gx, gw, z, delta, slip, tan_a, abs(speed), 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out)
+    contact(p, gx, gw, z, delta, slip, tan_a, abs(speed), 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out, 0.0)
     if zflag > 0.0 and out[O_FLAG] < F_SOIL_CLAMP:
         out[O_FLAG] += zflag
     out[O_FLAG] += dflag
@@ -454,7 +483,7 @@ def contact_array(p, gx, gw, zs, deltas, slips, tans, speeds, out):
     """:func:`contact` at given sinkages over arrays (parallel, virgin soil); ``out`` is (N, NO)."""
     for j in prange(zs.shape[0]):
         contact(p, gx, gw, zs[j], deltas[j], slips[j], tans[j], speeds[j], 0.0, 1.0, 0.0, 1.0,
-                np.zeros(0, dtype=np.int64), np.zeros(0), out[j])
+                np.zeros(0, dtype=np.int64), np.zeros(0), out[j], 0.0)
 
 
 @njit
@@ -472,14 +501,14 @@ def _mem_update(dx, x0, sdir, z, R, th1, th2, mem_tag, mem_z):
             s = 1.0
         if s < -1.0:
             s = -1.0
-        zw = z - R * (1.0 - math.cos(math.asin(s)))
+        zw = z - R * (1.0 - math.sqrt(1.0 - s * s))  # depth of the circle at chord offset s R
         if zw > 0.0:
             _mem_store(mem_tag, mem_z, j, zw)
 
 
 @njit
 def _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v, sv, x0, sdir,
-                      mem_tag, mem_z, out):
+                      mem_tag, mem_z, out, bristle):
     """Backward-Euler residual of the carcass in series with the soil [N].
 
     g(delta) = K_t delta + D_t (delta - delta_n)/h - F_z,soil(d - delta, ddot - (delta - delta_n)/h)
@@ -487,7 +516,8 @@ def _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v, sv
     """
     ddel = (delta - delta_n) / hs
     zdot = ddot - ddel
-    fz = contact(p, gx, gw, d - delta, delta, slip, tan_a, v, zdot, sv, x0, sdir, mem_tag, mem_z, out)
+    fz = contact(p, gx, gw, d - delta, delta, slip, tan_a, v, zdot, sv, x0, sdir, mem_tag, mem_z, out,
+                 bristle)
     if fz < 0.0:
         fz = 0.0
     return p[P_KT] * delta + p[P_DT] * ddel - fz  # eq. (4.17)
@@ -495,13 +525,16 @@ def _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v, sv
 
 @njit
 def _solve_deflection(p, gx, gw, state, delta_n, lo, d, ddot, hs, slip, tan_a, v, sv, xs, sdir,
-                      mem_tag, mem_z, out):
+                      mem_tag, mem_z, out, bristle):
     """Backward-Euler carcass deflection [m]: root of :func:`_carcass_residual` in (lo, min(d, dmax)].
 
-    Safeguarded Newton-secant started at the previous deflection: the residual
-    is increasing and nearly linear, slope K_t + D_t / h + dFz/dz (the soil
-    part kept in ``state[S_KSOIL]`` from the last step), so two or three
-    evaluations usually suffice.  ``lo`` (free relaxation) has g <= 0.
+    Safeguarded Newton-secant: the residual is increasing and nearly linear,
+    slope K_t + D_t / h + dFz/dz (the soil part kept in ``state[S_KSOIL]``
+    from the last step).  It starts from a predictor, the root of the
+    residual linearised about the last step's soil force (``out[O_FZ]`` on
+    entry), and stops at |g| <= 1e-11 K_t d: about three evaluations per
+    sub-step in the excavator run (four from the previous deflection at
+    1e-13).  ``lo`` (free relaxation) has g <= 0.
     Returns (delta, flags); ``out`` holds the contact at the last evaluation.
     """
     dmax = p[P_DMAX]
@@ -509,15 +542,17 @@ def _solve_deflection(p, gx, gw, state, delta_n, lo, d, ddot, hs, slip, tan_a, v
     hi_checked = False
     slope = p[P_KT] + p[P_DT] / hs + state[S_KSOIL]
     scale = p[P_KT] * max(d, 1e-6)
-    delta = delta_n if lo < delta_n < hi else 0.5 * (lo + hi)
+    # predictor: the last step's soil force out[O_FZ] moved by the soil stiffness over this sub-step
+    pred = delta_n - (p[P_KT] * delta_n - out[O_FZ] - state[S_KSOIL] * ddot * hs) / slope
+    delta = pred if lo < pred < hi else (delta_n if lo < delta_n < hi else 0.5 * (lo + hi))
     dprev = delta
     gprev = 0.0
     for it in range(80):
         g = _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v, sv, xs, sdir,
-                              mem_tag, mem_z, out)
+                              mem_tag, mem_z, out, bristle)
         if delta >= hi and g <= 0.0:  # the root lies beyond the rim (or at z = 0)
             return hi, (F_DEFL_CLAMP if hi >= dmax else 0.0)
-        if abs(g) <= 1e-13 * scale or (hi - lo) < 1e-15:
+        if abs(g) <= 1e-11 * scale or (hi - lo) < 1e-15:
             ks = slope - p[P_KT] - p[P_DT] / hs
             state[S_KSOIL] = ks if ks > 0.0 else 0.0
             return delta, 0.0
@@ -539,6 +574,117 @@ def _solve_deflection(p, gx, gw, state, delta_n, lo, d, ddot, hs, slip, tan_a, v
             dnew = 0.5 * (lo + hi)
         delta = dnew
     return delta, F_NOT_CONVERGED
+
+
+@njit("float64(float64)")
+def _low_speed_fade(v):
+    """Weight [-] of the low-speed damping: 0.5 (1 + cos(pi v / V_low)) below V_low, else 0."""
+    if v >= TRANSIENT_V_LOW:
+        return 0.0
+    return 0.5 * (1.0 + math.cos(math.pi * v / TRANSIENT_V_LOW))
+
+
+@njit("UniTuple(float64, 4)(float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64)")
+def transient_slip(p, state, vx, vy, omega, r_eff, sdir_i, hs, slip_i, tan_i):
+    """One backward-Euler sub-step of the transient slip; returns what the contact needs.
+
+    Extension beyond the seed (the first-order relaxation-length tire model,
+    e.g. Pacejka, *Tire and Vehicle Dynamics*, ch. 7): instead of eqs. (4.22)
+    and (4.25) evaluated from the instantaneous velocities, a longitudinal
+    state q (slip in the wheel frame) and a lateral state beta = tan(alpha) obey
+
+        sigma_x dq/dt + V_ref q = omega r_eff - v_x,   V_ref = max(|v_x|, |omega r_eff|)
+        sigma_y dbeta/dt + |v_x| beta = v_y
+
+    whose steady solutions are eq. (4.22) (driving 1 - v/w, braking w/v - 1)
+    and eq. (4.25).  Each is integrated with backward Euler over the sub-step
+    ``hs`` (unconditionally stable).  A standing wheel (V_ref = 0) integrates
+    the slip displacement: sigma_x q is the rim's displacement over the soil
+    (a bristle).  Anti-windup: |q| <= min(1, max(5 K_x / sigma_x, |slip_i|)),
+    |beta| <= min(tan 89 deg, max(5 K_y / sigma_y, |tan_i|)) with the
+    instantaneous values ``slip_i``, ``tan_i`` of :func:`kinematics` (both
+    bounds lie above the steady solutions, so these are unchanged).  Below
+    ``TRANSIENT_V_LOW`` a damping term fades in, the slip that the slip
+    velocity would accumulate in ``TRANSIENT_TAU``.
+
+    The rolling shape of the contact (exit angle eq. 4.6 with k_r, theta_m
+    eq. 2.23, the shear of eq. 4.7) replaces the symmetric contact of a
+    standing wheel over the travelled distance, not by the instantaneous
+    speed: a signed state g moves towards sign(v_x) by |v_x| dt / sigma_x
+    (so it reaches +-1 exactly after sigma_x of travel and stays there);
+    |g| is the rolling factor and sign(g) the side of the entry angle, so
+    both pass continuously through the symmetric contact (g = 0) when the
+    travel direction reverses.
+
+    Parameters
+    ----------
+    p : ndarray
+        Parameters (``P_SIGX``, ``P_SIGY`` relaxation lengths [m], 0 = off; ``P_KX``, ``P_KY`` [m]).
+    state : ndarray
+        Dynamic state; ``S_SLIPX``, ``S_BETA`` and ``S_GEO`` updated.
+    vx, vy : float
+        Wheel-centre velocity in the wheel frame [m/s].
+    omega : float
+        Spin rate [rad/s].
+    r_eff : float
+        Rolling radius [m] of eq. (4.22).
+    sdir_i : float
+        Direction of travel of :func:`kinematics` (used while g = 0).
+    hs : float
+        Sub-step [s].
+    slip_i, tan_i : float
+        Instantaneous slip [-] and tan(alpha) [-] (:func:`kinematics`); returned for a
+        direction whose relaxation length is 0.
+
+    Returns
+    -------
+    slip : float
+        Longitudinal slip [-] for the forces, in [-1, 1], positive driving in the direction ``sdir``.
+    tan_a : float
+        tan(slip angle) [-] for the forces, |alpha| <= 89 deg.
+    sv : float
+        Rolling factor |g| in [0, 1].
+    sdir : float
+        Side of the entry angle, +1 or -1.
+    """
+    tmax = 57.28996163075943  # tan(89 deg)
+    sigx = p[P_SIGX]
+    sigy = p[P_SIGY]
+    # rolling shape: g moves towards sign(vx) by |vx| hs / sigma (reaches it after sigma of travel)
+    sg = sigx if sigx > 0.0 else sigy
+    g = state[S_GEO]
+    dg = abs(vx) * hs / sg
+    target = 1.0 if vx > 0.0 else (-1.0 if vx < 0.0 else g)
+    g = min(g + dg, target) if target > g else max(g - dg, target)
+    state[S_GEO] = g
+    sdir = sdir_i
+    if g > 0.0:
+        sdir = 1.0
+    elif g < 0.0:
+        sdir = -1.0
+    slip = sdir * sdir_i * slip_i  # eq. (4.22) on the entry side
+    tan_a = tan_i
+    if sigx > 0.0:
+        wr = omega * r_eff
+        us = wr - vx  # slip velocity, wheel frame [m/s]
+        vref = max(abs(vx), abs(wr))
+        a = hs / sigx
+        q = (state[S_SLIPX] + a * us) / (1.0 + a * vref)  # backward Euler; steady: eq. (4.22)
+        cap = min(1.0, max(TRANSIENT_SAT * p[P_KX] / sigx, abs(slip_i)))
+        q = min(cap, max(-cap, q))
+        state[S_SLIPX] = q
+        slip = sdir * (q + _low_speed_fade(vref) * TRANSIENT_TAU / sigx * us)
+        slip = min(1.0, max(-1.0, slip))
+    if sigy > 0.0:
+        v = abs(vx)
+        a = hs / sigy
+        b = (state[S_BETA] + a * vy) / (1.0 + a * v)  # backward Euler; steady: eq. (4.25)
+        cap = min(tmax, max(TRANSIENT_SAT * p[P_KY] / sigy, abs(tan_i)))
+        b = min(cap, max(-cap, b))
+        state[S_BETA] = b
+        tan_a = b + _low_speed_fade(v) * TRANSIENT_TAU / sigy * vy
+        tan_a = min(tmax, max(-tmax, tan_a))
+    return slip, tan_a, abs(g), sdir
 
 
 @njit("void(float64[:], float64[:], float64[:], float64[:], int64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64[:])")
@@ -574,6 +720,8 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
     deformable carcass (K_t, D_t) in series with the soil is integrated with
     backward Euler; its residual is monotone in delta, so a bracketed secant
     finds the unique root.  The rigid tire has no state but the rut memory.
+    This is the seed's step with the instantaneous slip, eqs. (4.22), (4.25);
+    :func:`step_transient` is the same step with the transient slip.
     """
     r = p[P_R]
     nsub = int(math.ceil(h / p[P_HMAX] - 1e-9))
@@ -593,21 +741,113 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
         if not deformable:
             z = d
             delta = 0.0
-            contact(p, gx, gw, z, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, mem_tag, mem_z, out)
+            contact(p, gx, gw, z, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, mem_tag, mem_z, out, 0.0)
         else:
             # free carcass relaxation (no soil force) bounds the root from below
             dfree = delta_n * p[P_DT] / (p[P_DT] + p[P_KT] * hs)
             if d <= dfree:
                 delta = dfree
-                contact(p, gx, gw, 0.0, delta, slip, tan_a, v, 0.0, sv, xs, sdir, mem_tag, mem_z, out)
+                contact(p, gx, gw, 0.0, delta, slip, tan_a, v, 0.0, sv, xs, sdir, mem_tag, mem_z, out, 0.0)
             else:
                 delta, fl = _solve_deflection(p, gx, gw, state, delta_n, dfree, d, ddot, hs, slip,
-                                              tan_a, v, sv, xs, sdir, mem_tag, mem_z, out)
+                                              tan_a, v, sv, xs, sdir, mem_tag, mem_z, out, 0.0)
                 flags += fl
             z = d - delta
             if out[O_DEFL] != delta:  # outputs of the last residual are not at the accepted root
                 zdot = ddot - (delta - delta_n) / hs
-                contact(p, gx, gw, z, delta, slip, tan_a, v, zdot, sv, xs, sdir, mem_tag, mem_z, out)
+                contact(p, gx, gw, z, delta, slip, tan_a, v, zdot, sv, xs, sdir, mem_tag, mem_z, out, 0.0)
+        state[S_DELTA] = delta
+        out[O_FLAG] += flags
+        if z > 0.0:
+            _mem_update(p[P_MEMDX], xs, sdir, out[O_SINK], out[O_RSUB], out[O_TH1], out[O_TH2],
+                        mem_tag, mem_z)
+    state[S_TIME] += h
+
+
+@njit("void(float64[:], float64[:], float64[:], float64[:], int64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64[:])")
+def step_transient(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
+    """:func:`step` with the transient slip (relaxation lengths ``p[P_SIGX]``, ``p[P_SIGY]``).
+
+    Extension beyond the seed (docs/model.md "Transient slip"); a separate
+    kernel so that :func:`step`, the seed's instantaneous step, stays bit for bit
+    what it was.
+
+    Parameters
+    ----------
+    p, gx, gw : ndarray
+        Parameters and quadrature.
+    state : ndarray
+        Internal state (``S_DELTA`` carcass deflection [m], ``S_TIME`` [s],
+        ``S_KSOIL`` last soil stiffness estimate [N/m] for the Newton start,
+        ``S_SLIPX``, ``S_BETA``, ``S_GEO`` the transient slip states [-], see
+        :func:`transient_slip`); updated.
+    mem_tag, mem_z : ndarray
+        Rut memory (plastic sinkage along x); updated.
+    x : float
+        Travelled distance of the wheel centre at the step start [m].
+    zc : float
+        Wheel-centre height above the undisturbed soil surface at the step start [m].
+    vx, vy, vz : float
+        Wheel-centre velocity in the wheel frame [m/s] (vz up).
+    omega : float
+        Spin rate [rad/s].
+    h : float
+        Step size [s], > 0.
+    out : ndarray
+        Outputs at the end of the step, written.
+
+    Notes
+    -----
+    Positions are advanced with the velocities inside the step (x + vx t,
+    zc + vz t); the step is split into ``ceil(h / h_max)`` sub-steps.  The
+    deformable carcass (K_t, D_t) in series with the soil is integrated with
+    backward Euler; its residual is monotone in delta, so a bracketed secant
+    finds the unique root.  The rigid tire has no state but the rut memory
+    (and the transient slip).
+
+    With a relaxation length ``p[P_SIGX]`` or ``p[P_SIGY]`` > 0 the slip and
+    slip angle are the states of :func:`transient_slip` (advanced per
+    sub-step, also while the wheel is out of contact) and the contact
+    is evaluated with ``bristle = 1`` (see :func:`contact`); with both 0 the
+    step is the seed's instantaneous one, eqs. (4.22), (4.25).
+    """
+    r = p[P_R]
+    nsub = max(1, math.ceil(h / p[P_HMAX] - 1e-9))
+    hs = h / nsub
+    slip_i, tan_i, sv, sdir_i = kinematics(p, vx, vy, omega, r)
+    slip, tan_a, sdir = slip_i, tan_i, sdir_i
+    transient = p[P_SIGX] > 0.0 or p[P_SIGY] > 0.0
+    bristle = 1.0 if transient else 0.0
+    v = abs(vx)
+    ddot = -vz
+    deformable = p[P_MODE] > 0.5
+    for ks in range(1, nsub + 1):
+        t = ks * hs
+        xs = x + vx * t
+        d = r - (zc + vz * t)
+        delta_n = state[S_DELTA]
+        flags = 0.0
+        if transient:
+            slip, tan_a, sv, sdir = transient_slip(p, state, vx, vy, omega, r, sdir_i, hs, slip_i, tan_i)
+        if not deformable:
+            z = d
+            delta = 0.0
+            contact(p, gx, gw, z, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, mem_tag, mem_z, out, bristle)
+        else:
+            # free carcass relaxation (no soil force) bounds the root from below
+            dfree = delta_n * p[P_DT] / (p[P_DT] + p[P_KT] * hs)
+            if d <= dfree:
+                delta = dfree
+                contact(p, gx, gw, 0.0, delta, slip, tan_a, v, 0.0, sv, xs, sdir, mem_tag, mem_z, out, bristle)
+            else:
+                delta, fl = _solve_deflection(p, gx, gw, state, delta_n, dfree, d, ddot, hs, slip,
+                                              tan_a, v, sv, xs, sdir, mem_tag, mem_z, out, bristle)
+                flags += fl
+            z = d - delta
+            if out[O_DEFL] != delta:  # outputs of the last residual are not at the accepted root
+                zdot = ddot - (delta - delta_n) / hs
+                contact(p, gx, gw, z, delta, slip, tan_a, v, zdot, sv, xs, sdir, mem_tag, mem_z, out,
+                        bristle)
         state[S_DELTA] = delta
         out[O_FLAG] += flags
         if z > 0.0:

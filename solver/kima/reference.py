@@ -32,6 +32,7 @@ class RefParams:
         self.exact_braking = config.braking == "exact"
         self.seed_moment = config.spin_moment == "seed"
         self.veps, self.hmax, self.dx = config.v_eps, config.h_max, config.memory_dx
+        self.sigx, self.sigy = config.relaxation_length, config.relaxation_length_lateral
         self.gx, self.gw = np.polynomial.legendre.leggauss(config.n_quad)
 
 
@@ -57,8 +58,13 @@ def _sigma(P, R, z, th, x0, sdir, mem):
 
 
 def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, x0=0.0,
-                sdir=1.0, mem=None):
-    """Contact forces (dict, SI) at soil sinkage ``z`` [m] and deflection ``delta`` [m]."""
+                sdir=1.0, mem=None, bristle=False):
+    """Contact forces (dict, SI) at soil sinkage ``z`` [m] and deflection ``delta`` [m].
+
+    ``bristle``: the transient-slip contact of the dynamic step (no ``sv`` on the
+    shear stress; below v_eps the shear displacement blends to the standing
+    wheel's uniform one, slip sigma_x and tan_a sigma_y).
+    """
     res = dict(Fx=0.0, Fy=0.0, Fz=0.0, My=0.0, Mz=0.0, Rc=0.0, sinkage=0.0, deflection=delta,
                contact_length=0.0, R=P.r, theta1=0.0, theta2=0.0, clamped=False)
     if z <= 0.0:
@@ -93,9 +99,12 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
             sig = sig + np.where(on, P.cs * vr / (P.b * lcon), 0.0)  # eq. (4.3)
         jx = R * ((th1 - th) - kf * (math.sin(th1) - np.sin(th)))  # eq. (4.7)
         jy = R * kf * (th1 - th) * tan_a  # eq. (4.8)
+        if bristle:  # rolling part weighted by sv, standing part (uniform) by 1 - sv
+            jx = sv * jx + (1.0 - sv) * P.sigx * slip
+            jy = sv * jy + (1.0 - sv) * P.sigy * tan_a
         jxn, jyn = jx / P.Kx, jy / P.Ky
         je = np.hypot(jxn, jyn)
-        mag = sv * (P.c + sig * P.tphi) * (1.0 - np.exp(-je))
+        mag = (1.0 if bristle else sv) * (P.c + sig * P.tphi) * (1.0 - np.exp(-je))
         safe = np.where(je > 0.0, je, 1.0)
         tx = np.where(on & (je > 0.0), mag * jxn / safe, 0.0)
         ty = np.where(on & (je > 0.0), mag * jyn / safe, 0.0)
@@ -142,6 +151,41 @@ class RefTireModel:
         self.P = RefParams(tire, soil, config)
         self.delta = 0.0
         self.mem = {}
+        self.q = 0.0        # longitudinal transient slip, wheel frame
+        self.beta = 0.0     # lateral transient state tan(alpha)
+        self.g = 0.0        # rolling shape of the contact: sign = entry side, |g| = rolling factor
+        self.transient = self.P.sigx > 0.0 or self.P.sigy > 0.0
+
+    def _relax(self, vx, vy, omega, hs, slip_i, tan_i, sdir):
+        """Backward-Euler update of the transient slip states; slip and tan(alpha) for the forces."""
+        from .kernels import TRANSIENT_SAT, TRANSIENT_TAU, TRANSIENT_V_LOW
+
+        P = self.P
+
+        def fade(speed):
+            return 0.5 + 0.5 * math.cos(math.pi * speed / TRANSIENT_V_LOW) if speed < TRANSIENT_V_LOW else 0.0
+
+        sig_g = P.sigx if P.sigx > 0.0 else P.sigy
+        goal = float(np.sign(vx)) if vx != 0.0 else self.g       # the contact shape follows the travel
+        self.g += float(np.clip(goal - self.g, -abs(vx) * hs / sig_g, abs(vx) * hs / sig_g))
+        side = float(np.sign(self.g)) if self.g != 0.0 else sdir
+        slip = slip_i if side == sdir else -slip_i
+        sdir = side
+        tan_a = tan_i
+        tmax = math.tan(math.radians(89.0))
+        if P.sigx > 0.0:
+            du = omega * P.r - vx                           # slip velocity [m/s]
+            vref = max(abs(vx), abs(omega * P.r))
+            q = (P.sigx * self.q + hs * du) / (P.sigx + hs * vref)
+            bound = min(1.0, max(TRANSIENT_SAT * P.Kx / P.sigx, abs(slip_i)))
+            self.q = float(np.clip(q, -bound, bound))
+            slip = float(np.clip(sdir * self.q + sdir * fade(vref) * TRANSIENT_TAU * du / P.sigx, -1.0, 1.0))
+        if P.sigy > 0.0:
+            b = (P.sigy * self.beta + hs * vy) / (P.sigy + hs * abs(vx))
+            bound = min(tmax, max(TRANSIENT_SAT * P.Ky / P.sigy, abs(tan_i)))
+            self.beta = float(np.clip(b, -bound, bound))
+            tan_a = float(np.clip(self.beta + fade(abs(vx)) * TRANSIENT_TAU * vy / P.sigy, -tmax, tmax))
+        return slip, tan_a, abs(self.g), side
 
     def _kin(self, vx, vy, omega):
         sdir = -1.0 if (vx < 0.0 or (vx == 0.0 and omega < 0.0)) else 1.0
@@ -162,24 +206,29 @@ class RefTireModel:
         P = self.P
         nsub = max(1, math.ceil(h / P.hmax - 1e-9))
         hs = h / nsub
-        slip, tan_a, sv, sdir = self._kin(vx, vy, omega)
+        slip_i, tan_i, sv, sdir_i = self._kin(vx, vy, omega)
+        slip, tan_a, sdir = slip_i, tan_i, sdir_i
+        tr = self.transient
         v, ddot = abs(vx), -vz
         res = None
         for ks in range(1, nsub + 1):
             xs = x + vx * ks * hs
             d = P.r - (z + vz * ks * hs)
             dn = self.delta
+            if tr:
+                slip, tan_a, sv, sdir = self._relax(vx, vy, omega, hs, slip_i, tan_i, sdir_i)
             if P.mode == "rigid":
                 delta = 0.0
-                res = ref_contact(P, d, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, self.mem)
+                res = ref_contact(P, d, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, self.mem, tr)
             else:
                 dfree = dn * P.Dt / (P.Dt + P.Kt * hs)
                 if d <= dfree:
                     delta = dfree
                 else:
-                    def g(dl):
+                    def g(dl, slip=slip, tan_a=tan_a, sv=sv, sdir=sdir):
                         rate = (dl - dn) / hs
-                        fz = ref_contact(P, d - dl, dl, slip, tan_a, v, ddot - rate, sv, xs, sdir, self.mem)["Fz"]
+                        fz = ref_contact(P, d - dl, dl, slip, tan_a, v, ddot - rate, sv, xs, sdir, self.mem,
+                                         tr)["Fz"]
                         return P.Kt * dl + P.Dt * rate - max(fz, 0.0)
                     hi = min(d, P.dmax)
                     if g(hi) <= 0.0:
@@ -189,7 +238,7 @@ class RefTireModel:
                     else:
                         delta = brentq(g, dfree, hi, xtol=1e-15, rtol=1e-15, maxiter=200)
                 res = ref_contact(P, d - delta, delta, slip, tan_a, v, ddot - (delta - dn) / hs, sv, xs,
-                                  sdir, self.mem)
+                                  sdir, self.mem, tr)
             self.delta = delta
             if res["sinkage"] > 0.0:
                 R, zs = res["R"], res["sinkage"]

@@ -22,19 +22,37 @@ import numpy as np                                              # noqa: E402
 from solver import ModelConfig, Soil, Tire                      # noqa: E402
 from solver.cosim import DirectTire, Excavator, FMUTire, MasterConfig, fmu_parameters, run   # noqa: E402
 from solver.cosim.backends import OUTPUTS, find_fmu             # noqa: E402
+from solver.errors import KimaValueError                        # noqa: E402
 
 
-def bench(label, tires, t_end, cfg):
-    """Run twice: with per-tire timing (the shares) and without (the real-time factor)."""
+def bench(label, tires, t_end, cfg, repeats=5):
+    """One run with per-tire timing (the shares), then ``repeats`` without (the real-time factor).
+
+    The machine is shared, so single runs scatter by tens of percent: the factor is printed for
+    the fastest and the median run.  The untimed runs call the FMUs from compiled code
+    (``solver.cosim.fast.fmi_loop``); the timed run goes through Python to time each call.
+    Each row also prints what the run computed (mean speed and pitch half-amplitude over the
+    last second) so a fast but wrong configuration shows.
+    """
     mech = Excavator(drive_torque=16000.0, t_drive=0.5, t_drive_ramp=1.0, t_steer=0.5 * t_end, t_steer_ramp=0.5)
-    res = run(mech, tires, t_end, cfg)
+    try:
+        res = run(mech, tires, t_end, cfg)
+    except KimaValueError as exc:
+        print(f"{label:58s} failed: {exc}")
+        return None
     share = {w: s / res.wall for w, s in res.tire_time.items()}
-    fast = run(mech, tires, t_end, cfg.replace(timing=False))
-    per_step = fast.wall / fast.meta["steps"]
-    print(f"{label:44s} x{fast.real_time_factor:5.2f} real time ({per_step * 1e6:5.1f} us/step); "
-          f"per-FMU share " + ", ".join(f"{w} {100 * v:4.1f}%" for w, v in share.items())
-          + f"; master {100 * (1 - sum(share.values())):4.1f}%")
-    return fast
+    runs = sorted((run(mech, tires, t_end, cfg.replace(timing=False)) for _ in range(repeats)),
+                  key=lambda r: r.wall)
+    best, med = runs[0], runs[len(runs) // 2]
+    per_step = best.wall / best.meta["steps"]
+    w = best.window(t_end - 1.0)
+    pitch = np.degrees(best["pitch"][w])
+    print(f"{label:58s} x{best.real_time_factor:5.2f} (median x{med.real_time_factor:5.2f}) real time, "
+          f"{per_step * 1e6:5.1f} us/step; ux {best.mean('dof.ux', t_end - 1.0):.3f} m/s, "
+          f"pitch +-{0.5 * np.ptp(pitch):.2f} deg; timed run: per-FMU "
+          + ", ".join(f"{w} {100 * v:4.1f}%" for w, v in share.items())
+          + f", master {100 * (1 - sum(share.values())):4.1f}%")
+    return best
 
 
 def main(argv=None):
@@ -43,32 +61,34 @@ def main(argv=None):
     args = ap.parse_args(argv)
     tire, soil = Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam()
     fmu = find_fmu(build=True)
-    cfg = MasterConfig(macro_step=1e-3, jacobian="full", jacobian_interval=20, record_every=10)
-    cfg_fixed = cfg.replace(jacobian="fixed", fixed_jacobian=(-3e6, -3e6, -2e5, -1e7))
+    fd20 = MasterConfig(macro_step=1e-3, jacobian="full", jacobian_interval=20, record_every=10)
+    fd200 = fd20.replace(jacobian_interval=200)
+    fixed = fd20.replace(jacobian="fixed", fixed_jacobian=(-3e6, -3e6, -2e5, -1e7))
     print(f"excavator, 4 tires, macro step 1 ms, t_end {args.t_end} s (target: >= 20x real time)")
+    relax = {"relaxation_length": 0.25, "relaxation_length_lateral": 0.35}   # scenario excavator_drive_off
+    rows = (("KIMA deformable + transient (the scenario's model)", "deformable", relax,
+             (("FD Jacobian every 20 steps", fd20), ("FD Jacobian every 200 steps", fd200),
+              ("fixed Jacobian", fixed), ("FD/200, generic master", fd200.replace(compiled=False))),),
+            ("KIMA deformable, seed slip", "deformable", {},
+             (("FD Jacobian every 20 steps", fd20), ("FD Jacobian every 200 steps", fd200)),),
+            ("KIMA rigid + transient", "rigid", relax, (("FD Jacobian every 200 steps", fd200),),),
+            ("MF table", "mf", {}, (("fixed Jacobian", fixed),),))
     results = {}
-    for mode in ("deformable", "rigid", "mf"):
+    for label, mode, extra, configs in rows:
         try:
-            params = fmu_parameters(tire, soil, mode, True)
+            params = dict(fmu_parameters(tire, soil, mode, True), **extra)
             tires = [FMUTire(fmu, params, name=w) for w in ("FL", "FR", "RL", "RR")]
         except Exception as exc:  # the MF table may not be in this build
-            print(f"{mode} FMU: not run ({exc})")
+            print(f"{label} FMU: not run ({exc})")
             continue
-        run(Excavator(), tires, 0.2, cfg)          # warm-up (numba cache load)
-        if mode != "mf":
-            results[mode + "_fd20"] = bench(f"KIMA {mode} FMU, FD Jacobian every 20 steps", tires,
-                                            args.t_end, cfg)
-            results[mode + "_fd200"] = bench(f"KIMA {mode} FMU, FD Jacobian every 200 steps", tires,
-                                             args.t_end, cfg.replace(jacobian_interval=200))
-        results[mode + "_fixed"] = bench(f"{'MF-table' if mode == 'mf' else 'KIMA ' + mode} FMU, "
-                                         "fixed Jacobian", tires, args.t_end, cfg_fixed)
-        if mode == "deformable":
-            results["generic"] = bench("KIMA deformable FMU, fixed J, generic master", tires, args.t_end,
-                                       cfg_fixed.replace(compiled=False))
+        run(Excavator(), tires, 0.2, fd20.replace(timing=False))   # warm-up: numba caches, loop compile
+        for clabel, cfg in configs:
+            results[(label, clabel)] = bench(f"{label}, {clabel}", tires, args.t_end, cfg)
         for t in tires:
             t.close()
-    direct = [DirectTire(tire, soil, ModelConfig(mode="deformable"), name=w) for w in ("FL", "FR", "RL", "RR")]
-    results["direct"] = bench("direct TireModel (no FMU), fixed Jacobian", direct, args.t_end, cfg_fixed)
+    config = ModelConfig(mode="deformable", **relax)
+    direct = [DirectTire(tire, soil, config, name=w) for w in ("FL", "FR", "RL", "RR")]
+    results["direct"] = bench("direct TireModel + transient (no FMU), FD/200", direct, args.t_end, fd200)
     floor = Path(fmu).with_name("KimaFloor.fmu")
     try:
         if not floor.is_file():
@@ -84,15 +104,18 @@ def main(argv=None):
             for _ in range(2000):
                 f(0.0, False)
         per = (time.perf_counter() - t0) / 8000
-        print(f"floor: one step of the do-nothing pythonfmu FMU (same hot path) = {per * 1e6:.1f} us "
+        print(f"floor: one step of the do-nothing pythonfmu FMU (ctypes path) = {per * 1e6:.1f} us "
               f"-> 4 instances alone cap the real-time factor at x{1e-3 / (4 * per):.1f}")
         for t in ft:
             t.close()
     except Exception as exc:
         print(f"floor FMU: not run ({exc})")
-    r = results["deformable_fixed"]
-    print(f"ratio KIMA-FMU / direct wall time: {r.wall / results['direct'].wall:.2f}; "
-          f"compiled / generic master: {r.wall / results['generic'].wall:.2f}")
+    key = ("KIMA deformable + transient (the scenario's model)", "FD Jacobian every 200 steps")
+    gen = ("KIMA deformable + transient (the scenario's model)", "FD/200, generic master")
+    if results.get(key) is not None and results.get("direct") is not None and results.get(gen) is not None:
+        r = results[key]
+        print(f"ratio KIMA-FMU / direct wall time: {r.wall / results['direct'].wall:.2f}; "
+              f"compiled / generic master: {r.wall / results[gen].wall:.2f}")
     return 0
 
 

@@ -50,6 +50,7 @@ def test_compiled_excavator_with_four_fmus_equals_direct(fmu):
     tires = [FMUTire(fmu, fmu_parameters(TIRE, soil, "deformable", True), name=w) for w in mech.wheel_names]
     try:
         rf = run(mech, tires, 0.3, cfg)
+        rn = run(mech, tires, 0.3, cfg.replace(timing=False))   # FMU C calls from numba (fmi_loop)
     finally:
         for t in tires:
             t.close()
@@ -58,7 +59,41 @@ def test_compiled_excavator_with_four_fmus_equals_direct(fmu):
     assert rf.meta["compiled"] and rd.meta["compiled"]
     for k in rd.columns():
         assert np.max(np.abs(rf[k] - rd[k])) <= 1e-9 * max(1.0, np.max(np.abs(rd[k]))), k
+        assert np.array_equal(rn[k], rf[k]), k         # the numba loop makes the very same calls
     assert np.all(rf["FL.sinkage"] > 0.0)             # the recorded non-wrench outputs are real
+
+
+def test_fmi_loop_reports_the_refusing_tire(fmu):
+    # a non-finite input: the FMU refuses the step (fmi2Discard); the compiled loop stops there and
+    # names the tire, and the Python layer turns that into an error naming the instance
+    from solver.cosim.backends import OUTPUTS
+    from solver.cosim.fast import excavator_fast_model, fmi_loop
+    from solver.cosim import Excavator
+
+    mech = Excavator()
+    fm = excavator_fast_model(mech)
+    tires = [FMUTire(fmu, fmu_parameters(TIRE, Soil.upland_sandy_loam(), "rigid", True), name=w)
+             for w in mech.wheel_names]
+    try:
+        hd = [t.fmi_handles() for t in tires]
+        loop = fmi_loop(hd[0]["library"], fm.advance)
+        q, u, x = mech.initial()
+        S = np.concatenate([q, u, x])
+        U, Y = np.zeros((4, 6)), np.zeros((4, len(OUTPUTS)))
+        fm.inputs(0.0, S, fm.P, U)
+        J, rec = np.zeros((4, 4, 4)), np.zeros((1, 1))
+        ctl = np.array([0, 10 ** 9, 0, -1], dtype=np.int64)
+        comps = np.array([h["component"] for h in hd], dtype=np.uint64)
+        assert loop(0, 3, 1e-3, S, fm.P, U, Y, J, rec, ctl, comps, hd[0]["vin"], hd[0]["vout"], 5) == 3
+        assert ctl[2] == 0
+        U[2, 3] = np.nan                               # RL.vy; the loop rewrites U only after advance
+        S_before = S.copy()
+        assert loop(3, 6, 1e-3, S, fm.P, U, Y, J, rec, ctl, comps, hd[0]["vin"], hd[0]["vout"], 5) == 3
+        assert ctl[2] == 3 and ctl[3] == 2
+        assert np.array_equal(S, S_before)             # nothing advanced past the refused step
+    finally:
+        for t in tires:
+            t.close()
 
 
 def test_kima_demo_end_to_end(tmp_path, fmu):

@@ -304,6 +304,21 @@ class FMUTire:
         f.keep = (u_row, y_row, pin, pout)   # the buffers must outlive the closure
         return f
 
+    def fmi_handles(self):
+        """What a compiled loop needs to call this instance's C functions directly.
+
+        Returns
+        -------
+        dict or None
+            ``library`` (path of the loaded shared library), ``component`` (fmi2Component as an
+            int), ``vin`` and ``vout`` (uint32 value references of the inputs and of OUTPUTS), or
+            None when the FMU lacks one of OUTPUTS.
+        """
+        if self.output_names != OUTPUTS:
+            return None
+        return {"library": self._slave.dll._name, "component": int(self._slave.component),
+                "vin": np.array(self._vin, dtype=np.uint32), "vout": np.array(self._vout, dtype=np.uint32)}
+
     def get_state(self):
         """Opaque FMU state (``fmi2GetFMUstate``)."""
         return self._slave.getFMUState()

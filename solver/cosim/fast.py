@@ -25,7 +25,7 @@ Kernel layout (all float64 unless said):
 ``Y``   (nw, len(OUTPUTS)) tire outputs of this step, OUTPUTS order
 ``J``   (nw, 4, 4) tire Jacobians d(Fx, Fy, Fz, My)/d(vx, vy, vz, omega)
 ``rec`` (nrec, ncol) record, same columns as the generic master
-``ctl`` int64 ``[irec, record_every, status]``
+``ctl`` int64 ``[irec, record_every, status, failed tire]``
 
 Only the excavator has a fast model so far (:func:`excavator_fast_model`).
 """
@@ -38,7 +38,7 @@ import numpy as np
 from .._jit import njit
 from .backends import OUTPUTS
 
-__all__ = ["FastModel", "excavator_fast_model", "solve_small"]
+__all__ = ["FastModel", "excavator_fast_model", "fmi_loop", "solve_small"]
 
 _NOUT = len(OUTPUTS)
 G_ACC = 9.81          # [m/s^2], the same value as solver.cosim.mechanics.G_ACC
@@ -218,7 +218,8 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
     body, tire wrenches through G^T, tire Mz on the yaw DOF, linearly
     implicit velocity update with the tire Jacobians J).  Writes the record
     row when due and the tire inputs of step k + 1 into U.  ``ctl[2]`` is set
-    to 1 when the state is no longer finite.
+    to 1 when the state is no longer finite, to 2 when pitch or roll exceed
+    0.5 rad (the body model assumes small angles).
 
     Parameters
     ----------
@@ -296,6 +297,8 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
         S[16 + i] += h * U[i, 2]
     if not math.isfinite(S[6] + S[9] + S[10] + S[4]):
         ctl[2] = 1
+    elif abs(S[4]) > 0.5 or abs(S[5]) > 0.5:   # pitch or roll beyond ~29 deg: small angles no more
+        ctl[2] = 2
     # record row (generic master layout): per wheel [x, z advanced by h, v..., outputs], dofs, channels
     if (k + 1) % ctl[1] == 0 and ctl[0] < rec.shape[0]:
         row = rec[ctl[0]]
@@ -348,3 +351,77 @@ def excavator_fast_model(exc):
     P[_E_VSET], P[_E_VBAND] = exc.v_set, exc.v_band
     P[_E_STEER], P[_E_TS], P[_E_TSR] = exc.steer, exc.t_steer, exc.t_steer_ramp
     return FastModel(advance=excavator_advance, inputs=excavator_inputs, P=P, nq=6)
+
+
+# ---------------------------------------------------------------- FMU calls from compiled code
+_FMI_LOOPS = {}     # (library path, advance kernel) -> compiled loop
+
+
+def fmi_loop(library, advance):
+    """A compiled macro-step loop that calls the FMUs' C functions directly.
+
+    For tire backends that are instances of one FMU binary (``library``): per
+    macro step and tire ``fmi2SetReal`` (6 inputs from ``U[i]``),
+    ``fmi2DoStep``, ``fmi2GetReal`` (the wrench, or every output on a
+    recorded step, into ``Y[i]``), then ``advance``.  No Python between the
+    calls saves about 3 us per tire step against the ctypes path.
+
+    The loop holds the GIL (``nogil=False``): a pythonfmu FMU runs Python
+    inside its calls and re-enters the interpreter from this thread.  It is
+    compiled per library (function addresses are constants of the machine
+    code), so it is not cached on disk.
+
+    Parameters
+    ----------
+    library : str
+        Path of the FMU's shared library (already loaded by fmpy).
+    advance : numba dispatcher
+        The model's ``advance`` kernel (:class:`FastModel`).
+
+    Returns
+    -------
+    numba dispatcher
+        ``loop(k0, k1, h, S, P, U, Y, J, rec, ctl, comps, vin, vout, nwrench) -> k``: macro steps
+        k0 .. k1 - 1 (step h [s]); returns the first step not done.  ``comps`` (uint64) are the
+        fmi2Component pointers, ``vin``/``vout`` (uint32) the value references of the 6 inputs and
+        of the outputs in OUTPUTS order, ``nwrench`` how many outputs to read on steps that are not
+        recorded.  On a refused FMU call ``ctl[2] = 3`` and ``ctl[3]`` is the tire's index.
+    """
+    import ctypes
+
+    key = (str(library), advance)
+    if key in _FMI_LOOPS:
+        return _FMI_LOOPS[key]
+    lib = ctypes.PyDLL(str(library))
+    ptr = ctypes.c_size_t          # pointers passed as integers (same width on 64-bit platforms)
+
+    def cfun(name, *argtypes):
+        return ctypes.CFUNCTYPE(ctypes.c_int, *argtypes)(ctypes.cast(getattr(lib, name), ctypes.c_void_p).value)
+
+    fmi_set = cfun("fmi2SetReal", ptr, ptr, ptr, ptr)
+    fmi_get = cfun("fmi2GetReal", ptr, ptr, ptr, ptr)
+    fmi_do = cfun("fmi2DoStep", ptr, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+
+    @njit(nogil=False, cache=False)
+    def loop(k0, k1, h, S, P, U, Y, J, rec, ctl, comps, vin, vout, nwrench):
+        pin = vin.ctypes.data
+        pout = vout.ctypes.data
+        nall = vout.shape[0]
+        every = ctl[1]
+        for k in range(k0, k1):
+            t = k * h
+            nread = nall if (k + 1) % every == 0 else nwrench
+            for i in range(comps.shape[0]):
+                c = comps[i]
+                if fmi_set(c, pin, 6, U[i].ctypes.data) > 1 or fmi_do(c, t, h, 1) > 1:
+                    ctl[2] = 3
+                    ctl[3] = i
+                    return k
+                fmi_get(c, pout, nread, Y[i].ctypes.data)
+            advance(k, h, S, P, U, Y, J, rec, ctl)
+            if ctl[2] != 0:
+                return k + 1
+        return k1
+
+    _FMI_LOOPS[key] = loop
+    return loop

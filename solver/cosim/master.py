@@ -166,6 +166,10 @@ class Mechanics:
         """Boolean mask of the DOFs held at their velocity at ``t`` (or None)."""
         return None
 
+    def state_error(self, q, u):
+        """Why the state ``(q, u)`` is outside the model's validity (a short text), or None."""
+        return None
+
     def channels(self, t, q, u, y):
         """Extra recorded values (tuple in ``channel_names`` order)."""
         return ()
@@ -295,7 +299,7 @@ def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
     names = _record_names(mech)
     nrec = nsteps // cfg.record_every
     rec = np.zeros((nrec, len(names)))
-    ctl = np.array([0, cfg.record_every, 0], dtype=np.int64)
+    ctl = np.array([0, cfg.record_every, 0, -1], dtype=np.int64)
     fm.inputs(0.0, S, fm.P, U)
     steppers = [tire.stepper(U[i], Y[i], h) for i, tire in enumerate(tires)]
     jac_mode = cfg.jacobian
@@ -320,10 +324,19 @@ def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
         bar = tqdm(total=nsteps, desc=progress_desc, unit="step", mininterval=0.5, leave=False)
     pairs = list(enumerate(steppers))
     rec_every = cfg.record_every
+    loop, comps, vin, vout = None, None, None, None
+    handles = [getattr(tire, "fmi_handles", lambda: None)() for tire in tires]
+    if not timing and all(hd is not None for hd in handles) \
+            and len({(hd["library"], hd["vin"].tobytes(), hd["vout"].tobytes()) for hd in handles}) == 1:
+        from .fast import fmi_loop   # every tire an instance of one FMU: call its C functions from numba
+
+        loop = fmi_loop(handles[0]["library"], advance)
+        comps = np.array([hd["component"] for hd in handles], dtype=np.uint64)
+        vin, vout = handles[0]["vin"], handles[0]["vout"]
     wall0 = perf()
-    for k in range(nsteps):
+    k = 0
+    while k < nsteps:
         t = k * h
-        full = (k + 1) % rec_every == 0
         probes = None
         if probing and k % interval == 0:
             probes = []
@@ -331,24 +344,38 @@ def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
                 t0 = perf()
                 probes.append(_fd_probe(step_one, tire, t, U[i].copy(), cols[i]) if cols[i] else [])
                 tire_time[i] += perf() - t0
-        if probes is not None:
-            full = True
-        if timing:
-            for i, f in pairs:
-                t0 = perf()
-                f(t, full)
-                tire_time[i] += perf() - t0
+        if loop is not None and probes is None:
+            k_next = nsteps
+            if probing:
+                k_next = min(k_next, (k // interval + 1) * interval)
+            if bar is not None:
+                k_next = min(k_next, (k // 1000 + 1) * 1000)
+            k_done = loop(k, k_next, h, S, P, U, Y, Jd, rec, ctl, comps, vin, vout, 5)
+            if ctl[2] == 3:
+                i = int(ctl[3])
+                raise KimaValueError(f"{tires[i].name}.doStep", f"FMU step failed at t={k_done * h:.6f} s "
+                                                                f"with inputs {U[i].tolist()}")
+            k = k_done
         else:
-            for f in steppers:
-                f(t, full)
-        if probes is not None:
-            _update_jacobians(Jd, probes, Y, jac_mode, cfg.jacobian_decay)
-        advance(k, h, S, P, U, Y, Jd, rec, ctl)
+            full = probes is not None or (k + 1) % rec_every == 0
+            if timing:
+                for i, f in pairs:
+                    t0 = perf()
+                    f(t, full)
+                    tire_time[i] += perf() - t0
+            else:
+                for f in steppers:
+                    f(t, full)
+            if probes is not None:
+                _update_jacobians(Jd, probes, Y, jac_mode, cfg.jacobian_decay)
+            advance(k, h, S, P, U, Y, Jd, rec, ctl)
+            k += 1
         if ctl[2]:
-            raise KimaValueError("state", f"the co-simulation diverged at t={t + h:.4f} s "
-                                          f"(try a smaller macro_step or jacobian='diagonal')")
-        if bar is not None and (k + 1) % 1000 == 0:
-            bar.update(1000)
+            why = "left the model's small-angle range" if ctl[2] == 2 else "diverged"
+            raise KimaValueError("state", f"the co-simulation {why} at t={k * h:.4f} s "
+                                          f"(try a smaller macro_step or a Jacobian refreshed more often)")
+        if bar is not None and k - bar.n >= 1000:
+            bar.update(k - bar.n)
     wall = perf() - wall0
     if bar is not None:
         bar.update(nsteps - bar.n)
@@ -518,9 +545,11 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
         q = q_new
         x = x + h * V[:, 0]
         Y_prev = Y
-        if k % 64 == 0 and not math.isfinite(float(u @ u)):
-            raise KimaValueError("state", f"the co-simulation diverged at t={t + h:.4f} s "
-                                          f"(try a smaller macro_step or jacobian='diagonal')")
+        if k % 64 == 0:
+            why = "diverged" if not math.isfinite(float(u @ u)) else mech.state_error(q, u)
+            if why:
+                raise KimaValueError("state", f"the co-simulation {why} at t={t + h:.4f} s "
+                                              f"(try a smaller macro_step or a Jacobian refreshed more often)")
         if (k + 1) % rec_every == 0 and irec < nrec:
             row = rec[irec]
             blk = row[:nw * nblk].reshape(nw, nblk)

@@ -474,6 +474,12 @@ class Excavator(Mechanics):
         Q[6:] = T
         return Q
 
+    def state_error(self, q, u):
+        """Pitch or roll beyond 0.5 rad: the small-angle body model no longer holds."""
+        if abs(q[4]) > 0.5 or abs(q[5]) > 0.5:
+            return "left the model's small-angle range"
+        return None
+
     def fast_model(self):
         """Compiled kernels of this model for the master (:func:`solver.cosim.fast.excavator_fast_model`)."""
         from .fast import excavator_fast_model

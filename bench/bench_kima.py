@@ -87,7 +87,7 @@ def _contact_loop(p, gx, gw, z, delta, slip, ta, v, n, out):
     mz = np.zeros(0)
     acc = 0.0
     for j in range(n):
-        acc += K.contact(p, gx, gw, z + 1e-12 * j, delta, slip, ta, v, 0.0, 1.0, 0.0, 1.0, tag, mz, out)
+        acc += K.contact(p, gx, gw, z + 1e-12 * j, delta, slip, ta, v, 0.0, 1.0, 0.0, 1.0, tag, mz, out, 0.0)
     return acc
 
 
@@ -111,7 +111,7 @@ def main():
         P = RefParams(tire, soil, cfg, mode=mode)
 
         def f_nb(p=p, z=z, delta=delta):
-            K.contact(p, gx, gw, z, delta, slip, ta, speed, 0.0, 1.0, 0.0, 1.0, no_tag, no_z, out)
+            K.contact(p, gx, gw, z, delta, slip, ta, speed, 0.0, 1.0, 0.0, 1.0, no_tag, no_z, out, 0.0)
 
         def f_np(P=P, z=z, delta=delta):
             ref_contact(P, z, delta, slip, ta, speed, 0.0, 1.0)

@@ -194,16 +194,17 @@ def test_parity_in_slip_angle(mode):
     assert np.all(pos.Fy < 0.0)   # alpha > 0 (v_y > 0): the lateral force opposes the slip
 
 
-def test_reversing_is_the_mirror_of_forward_rolling():
-    """x -> -x mirror: Fx, My, Mz change sign; Fy, Fz do not."""
-    cfg = ModelConfig(mode="rigid")
+@pytest.mark.parametrize("relax", [0.0, 0.25])       # the seed's slip and the transient slip
+def test_reversing_is_the_mirror_of_forward_rolling(relax):
+    """x -> -x mirror: Fx, My, Mz change sign; Fy, Fz do not (at every step)."""
+    cfg = ModelConfig(mode="rigid", relaxation_length=relax, relaxation_length_lateral=1.4 * relax)
     fwd, bwd = TireModel(TIRE, SOIL, cfg), TireModel(TIRE, SOIL, cfg)
     z = TIRE.r - 0.06
-    for k in range(50):
+    for k in range(80):
         a = fwd.step(0.01 * k, z, 1.0, 0.2, 0.0, 2.1, 1e-2).as_dict()
         b = bwd.step(-0.01 * k, z, -1.0, 0.2, 0.0, -2.1, 1e-2).as_dict()
-    for key, sign in (("Fx", -1), ("My", -1), ("Mz", -1), ("Fy", 1), ("Fz", 1)):
-        assert b[key] == pytest.approx(sign * a[key], rel=1e-12, abs=1e-9)
+        for key, sign in (("Fx", -1), ("My", -1), ("Mz", -1), ("Fy", 1), ("Fz", 1)):
+            assert b[key] == pytest.approx(sign * a[key], rel=1e-12, abs=1e-9), (k, key)
 
 
 # ---------------------------------------------------------------- damping

@@ -285,15 +285,7 @@ def test_numba_matches_numpy_reference_dynamic_with_transient(mode):
         z += vz * h if k < 100 else 0.0
 
 
-def test_reversing_is_the_mirror_with_transient():
-    cfg = ModelConfig(mode="rigid", **ON)
-    fwd, bwd = TireModel(TIRE, SOIL, cfg), TireModel(TIRE, SOIL, cfg)
-    z = TIRE.r - 0.06
-    for k in range(80):
-        a = fwd.step(0.01 * k, z, 1.0, 0.2, 0.0, 2.1, 1e-2).as_dict()
-        b = bwd.step(-0.01 * k, z, -1.0, 0.2, 0.0, -2.1, 1e-2).as_dict()
-        for key, sign in (("Fx", -1), ("My", -1), ("Mz", -1), ("Fy", 1), ("Fz", 1)):
-            assert b[key] == pytest.approx(sign * a[key], rel=1e-12, abs=1e-9), (k, key)
+# (the x -> -x mirror with the transient on: tests/test_kima_model.py, parametrised)
 
 
 def test_state_roundtrip_restores_the_transient_history():

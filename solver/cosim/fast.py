@@ -38,10 +38,11 @@ import numpy as np
 from .._jit import njit
 from .backends import OUTPUTS
 
-__all__ = ["FastModel", "excavator_fast_model", "fmi_loop", "solve_small"]
+__all__ = ["FastModel", "excavator_fast_model", "fmi_loop", "solve_small", "smooth_ramp", "G_ACC"]
 
 _NOUT = len(OUTPUTS)
-G_ACC = 9.81          # [m/s^2], the same value as solver.cosim.mechanics.G_ACC
+#: gravitational acceleration [m/s^2] (re-exported by solver.cosim.mechanics)
+G_ACC = 9.81
 
 
 @dataclass
@@ -130,9 +131,15 @@ _E_STEER, _E_TS, _E_TSR = 21, 22, 23
 _E_NP = 24
 
 
-@njit
-def _ramp(t, t0, duration):
-    """C1 cubic smoothstep from 0 (t <= t0) to 1 (t >= t0 + duration) [-] (= mechanics.smooth_ramp)."""
+@njit("float64(float64, float64, float64)")
+def smooth_ramp(t, t0, duration):
+    """C1 ramp from 0 (t <= t0) to 1 (t >= t0 + duration) [-] (cubic smoothstep).
+
+    Parameters
+    ----------
+    t, t0, duration : float
+        Time, ramp start and ramp duration [s].
+    """
     if t <= t0:
         return 0.0
     if duration <= 0.0 or t >= t0 + duration:
@@ -144,7 +151,7 @@ def _ramp(t, t0, duration):
 @njit
 def _exc_steer(t, P):
     """Ackermann front steer angles (left, right) [rad] at time t [s] (= Excavator.steer_angles)."""
-    dm = P[_E_STEER] * _ramp(t, P[_E_TS], P[_E_TSR])
+    dm = P[_E_STEER] * smooth_ramp(t, P[_E_TS], P[_E_TSR])
     if dm == 0.0:
         return 0.0, 0.0
     L, tw = P[_E_L], P[_E_TW]
@@ -156,7 +163,7 @@ def _exc_steer(t, P):
 def _exc_torque(t, ux, P):
     """Drive torque per wheel [N m] (= Excavator.torque)."""
     gov = min(1.0, max(0.0, (P[_E_VSET] - ux) / P[_E_VBAND]))
-    return P[_E_T] * _ramp(t, P[_E_TD], P[_E_TDR]) * gov
+    return P[_E_T] * smooth_ramp(t, P[_E_TD], P[_E_TDR]) * gov
 
 
 @njit

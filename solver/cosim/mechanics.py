@@ -25,23 +25,11 @@ import numpy as np
 
 from ..errors import KimaValueError
 from ..model import check_finite
+from .fast import G_ACC, smooth_ramp
 from .master import Mechanics
 
 __all__ = ["SingleWheelTester", "DropDriveTest", "SweepRig", "Excavator", "ExcavatorParams",
            "smooth_ramp", "G_ACC"]
-
-#: gravitational acceleration [m/s^2]
-G_ACC = 9.81
-
-
-def smooth_ramp(t, t0, duration):
-    """C1 ramp from 0 (t <= t0) to 1 (t >= t0 + duration) [-] (cubic smoothstep)."""
-    if t <= t0:
-        return 0.0
-    if duration <= 0.0 or t >= t0 + duration:
-        return 1.0
-    s = (t - t0) / duration
-    return s * s * (3.0 - 2.0 * s)
 
 
 def _pos(name, v):

@@ -364,10 +364,8 @@ class TireModel:
         self.mem_z = np.zeros(int(config.memory_cells))
         self.outputs = np.zeros(K.NO)
         self._idx = {name: j for j, name in enumerate(K.OUTPUT_NAMES)}
-        # the transient slip (relaxation lengths > 0) has its own kernel; with both 0 the
-        # step is the seed's instantaneous one, bit for bit
-        transient = config.relaxation_length > 0.0 or config.relaxation_length_lateral > 0.0
-        self._kstep = K.step_transient if transient else K.step
+        # one kernel: with both relaxation lengths 0 it is the seed's instantaneous step
+        self._kstep = K.step
 
     def step(self, x, z, vx, vy, vz, omega, h):
         """Advance by ``h`` [s] with inputs at the step start; return the outputs.

@@ -24,7 +24,7 @@ from .._jit import njit, pjit
 
 __all__ = [
     "NP", "NO", "NS", "OUTPUT_NAMES",
-    "contact", "contact_array", "steady", "steady_array", "step", "step_transient", "kinematics",
+    "contact", "contact_array", "steady", "steady_array", "step", "kinematics",
     "substitute_radius", "mem_lookup", "critical_pressure", "transient_slip",
     "TRANSIENT_V_LOW", "TRANSIENT_TAU", "TRANSIENT_SAT",
 ]
@@ -697,87 +697,6 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
         Parameters and quadrature.
     state : ndarray
         Internal state (``S_DELTA`` carcass deflection [m], ``S_TIME`` [s],
-        ``S_KSOIL`` last soil stiffness estimate [N/m] for the Newton start); updated.
-    mem_tag, mem_z : ndarray
-        Rut memory (plastic sinkage along x); updated.
-    x : float
-        Travelled distance of the wheel centre at the step start [m].
-    zc : float
-        Wheel-centre height above the undisturbed soil surface at the step start [m].
-    vx, vy, vz : float
-        Wheel-centre velocity in the wheel frame [m/s] (vz up).
-    omega : float
-        Spin rate [rad/s].
-    h : float
-        Step size [s], > 0.
-    out : ndarray
-        Outputs at the end of the step, written.
-
-    Notes
-    -----
-    Positions are advanced with the velocities inside the step (x + vx t,
-    zc + vz t); the step is split into ``ceil(h / h_max)`` sub-steps.  The
-    deformable carcass (K_t, D_t) in series with the soil is integrated with
-    backward Euler; its residual is monotone in delta, so a bracketed secant
-    finds the unique root.  The rigid tire has no state but the rut memory.
-    This is the seed's step with the instantaneous slip, eqs. (4.22), (4.25);
-    :func:`step_transient` is the same step with the transient slip.
-    """
-    r = p[P_R]
-    nsub = int(math.ceil(h / p[P_HMAX] - 1e-9))
-    if nsub < 1:
-        nsub = 1
-    hs = h / nsub
-    slip, tan_a, sv, sdir = kinematics(p, vx, vy, omega, r)
-    v = abs(vx)
-    ddot = -vz
-    deformable = p[P_MODE] > 0.5
-    for ks in range(1, nsub + 1):
-        t = ks * hs
-        xs = x + vx * t
-        d = r - (zc + vz * t)
-        delta_n = state[S_DELTA]
-        flags = 0.0
-        if not deformable:
-            z = d
-            delta = 0.0
-            contact(p, gx, gw, z, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, mem_tag, mem_z, out, 0.0)
-        else:
-            # free carcass relaxation (no soil force) bounds the root from below
-            dfree = delta_n * p[P_DT] / (p[P_DT] + p[P_KT] * hs)
-            if d <= dfree:
-                delta = dfree
-                contact(p, gx, gw, 0.0, delta, slip, tan_a, v, 0.0, sv, xs, sdir, mem_tag, mem_z, out, 0.0)
-            else:
-                delta, fl = _solve_deflection(p, gx, gw, state, delta_n, dfree, d, ddot, hs, slip,
-                                              tan_a, v, sv, xs, sdir, mem_tag, mem_z, out, 0.0)
-                flags += fl
-            z = d - delta
-            if out[O_DEFL] != delta:  # outputs of the last residual are not at the accepted root
-                zdot = ddot - (delta - delta_n) / hs
-                contact(p, gx, gw, z, delta, slip, tan_a, v, zdot, sv, xs, sdir, mem_tag, mem_z, out, 0.0)
-        state[S_DELTA] = delta
-        out[O_FLAG] += flags
-        if z > 0.0:
-            _mem_update(p[P_MEMDX], xs, sdir, out[O_SINK], out[O_RSUB], out[O_TH1], out[O_TH2],
-                        mem_tag, mem_z)
-    state[S_TIME] += h
-
-
-@njit("void(float64[:], float64[:], float64[:], float64[:], int64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64[:])")
-def step_transient(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
-    """:func:`step` with the transient slip (relaxation lengths ``p[P_SIGX]``, ``p[P_SIGY]``).
-
-    Extension beyond the seed (docs/model.md "Transient slip"); a separate
-    kernel so that :func:`step`, the seed's instantaneous step, stays bit for bit
-    what it was.
-
-    Parameters
-    ----------
-    p, gx, gw : ndarray
-        Parameters and quadrature.
-    state : ndarray
-        Internal state (``S_DELTA`` carcass deflection [m], ``S_TIME`` [s],
         ``S_KSOIL`` last soil stiffness estimate [N/m] for the Newton start,
         ``S_SLIPX``, ``S_BETA``, ``S_GEO`` the transient slip states [-], see
         :func:`transient_slip`); updated.
@@ -805,11 +724,13 @@ def step_transient(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h
     finds the unique root.  The rigid tire has no state but the rut memory
     (and the transient slip).
 
-    With a relaxation length ``p[P_SIGX]`` or ``p[P_SIGY]`` > 0 the slip and
-    slip angle are the states of :func:`transient_slip` (advanced per
-    sub-step, also while the wheel is out of contact) and the contact
-    is evaluated with ``bristle = 1`` (see :func:`contact`); with both 0 the
-    step is the seed's instantaneous one, eqs. (4.22), (4.25).
+    With a relaxation length ``p[P_SIGX]`` or ``p[P_SIGY]`` > 0 (extension
+    beyond the seed, docs/model.md "Transient slip") the slip and slip angle
+    are the states of :func:`transient_slip` (advanced per sub-step, also
+    while the wheel is out of contact) and the contact is evaluated with
+    ``bristle = 1`` (see :func:`contact`); with both 0 the step is the seed's
+    instantaneous one, eqs. (4.22), (4.25), and the transient states are not
+    touched.
     """
     r = p[P_R]
     nsub = max(1, math.ceil(h / p[P_HMAX] - 1e-9))

@@ -10,28 +10,9 @@ master's Jacobi velocity update with a fixed tire Jacobian (docs/cosim.md).
 import json
 import sys
 
-def _prefer_host_pythonfmu():
-    """Import the host's pythonfmu if it has one, not the copy pythonfmu bundles in resources/.
-
-    pythonfmu puts resources/ first on sys.path to import this module; its bundled pythonfmu
-    copy has no binaries, and once imported it would break every later FMU build in the host.
-    """
-    import os
-
-    here = os.path.dirname(os.path.abspath(__file__))
-    saved = list(sys.path)
-    sys.path[:] = [d for d in saved if os.path.abspath(d or ".") != here]
-    try:
-        import pythonfmu  # noqa: F401
-    except ImportError:  # a target without pythonfmu: the bundled copy it is
-        pass
-    finally:
-        sys.path[:] = saved
-
-
-if "pythonfmu" not in sys.modules:
-    _prefer_host_pythonfmu()
-
+# (KimaTire.py makes sure the host's installed pythonfmu is imported before the binary-less copy in
+# resources/; this harness is built by the host itself, which has imported pythonfmu by then, and
+# solver.fmu_support.pythonfmu_builder refuses to build with such a copy.)
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real, String
 
 WHEELS = ("FL", "FR", "RL", "RR")

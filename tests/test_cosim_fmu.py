@@ -119,9 +119,12 @@ def test_ssp_with_libcosim_matches_the_fmpy_master(tmp_path, fmu):
     cfg = {"params": {}, "drive": {"drive_torque": 16000.0, "t_drive": 0.3, "t_drive_ramp": 0.3,
                                    "t_steer": 0.6, "t_steer_ramp": 0.3},
            "fixed_jacobian": [-3e6, -3e6, -2e5, -1e7]}
-    out = compare_with_master(tmp_path, fmu, TIRE, Soil.upland_sandy_loam(), cfg, t_end=1.0, record_every=5)
+    relax = {"relaxation_length": 0.25, "relaxation_length_lateral": 0.35}
+    out = compare_with_master(tmp_path, fmu, TIRE, Soil.upland_sandy_loam(), cfg, t_end=1.0, record_every=5,
+                              extra_params=relax)
     ssd = (Path(out["ssp_dir"]) / "SystemStructure.ssd").read_text()
     assert ssd.count('source="resources/KimaTire.fmu"') == 4 and 'name="Kt"' in ssd
+    assert ssd.count('name="relaxation_length"') == 4    # the transient slip reaches the SSP's tires
     # same coupling (Jacobi, fixed Jacobian) in two importers: equal up to round-off
     for ch in ("FL.Fz", "RR.Fz", "FL.Fx", "ux", "Z", "pitch", "yaw_rate"):
         assert out["max_rel_diff"][ch] < 1e-6, (ch, out["max_rel_diff"][ch])

@@ -536,9 +536,12 @@ def run_scenario(path, out_dir=None, backend=None, fmu=None, macro_step=None, pr
         from .ssp import body_config, compare_with_master
 
         v, _ = next(iter(results.values()))
+        relax = {k: getattr(v["config"], k) for k in ("relaxation_length", "relaxation_length_lateral")
+                 if getattr(v["config"], k) > 0.0}
         cmp_ = compare_with_master(out_dir, find_fmu(fmu), v["tire"], v["soil"], body_config(v["mech"]),
                                    t_end=scn.t_end, step=v["master"].macro_step, mode=v["mode"],
-                                   record_every=v["master"].record_every, soil_damping=v["config"].soil_damping)
+                                   record_every=v["master"].record_every, soil_damping=v["config"].soil_damping,
+                                   extra_params=relax)
         summary["ssp_comparison"] = cmp_
     for tires in pool.values():
         for t in tires:

@@ -155,7 +155,7 @@ def _connectors(comp, spec):
 
 
 def write_excavator_ssp(out_dir, tire_fmu, tire, soil, mode="deformable", soil_damping=True, body_cfg=None,
-                        t_end=10.0, body_fmu=None, archive=True):
+                        t_end=10.0, body_fmu=None, archive=True, extra_params=None):
     """Write an SSP folder (``SystemStructure.ssd`` + ``resources/``) for the excavator.
 
     Parameters
@@ -177,6 +177,8 @@ def write_excavator_ssp(out_dir, tire_fmu, tire, soil, mode="deformable", soil_d
         A built ``ExcavatorBody.fmu`` (default: built here).
     archive : bool
         Also zip the folder into ``<out_dir>.ssp`` (SSP archive: the .ssd at the root).
+    extra_params : dict, optional
+        More Real tire-FMU parameters bound to all four components (e.g. ``relaxation_length`` [m]).
 
     Returns
     -------
@@ -196,7 +198,7 @@ def write_excavator_ssp(out_dir, tire_fmu, tire, soil, mode="deformable", soil_d
     root = ET.Element(f"{{{NS['ssd']}}}SystemStructureDescription", name="kima_excavator", version="1.0")
     system = ET.SubElement(root, f"{{{NS['ssd']}}}System", name="excavator")
     elems = ET.SubElement(system, f"{{{NS['ssd']}}}Elements")
-    params = fmu_parameters(tire, soil, mode, soil_damping)
+    params = dict(fmu_parameters(tire, soil, mode, soil_damping), **(extra_params or {}))
     typed = {}
     for k, v in params.items():
         typed[k] = ("Integer" if k == "mode" else "Boolean" if k == "soil_damping"
@@ -287,8 +289,10 @@ def run_ssp(ssp_dir, t_end, step, record_every=10):
 
 
 def compare_with_master(out_dir, tire_fmu, tire, soil, body_cfg, t_end=2.0, step=1e-3, mode="deformable",
-                        record_every=10, soil_damping=True):
+                        record_every=10, soil_damping=True, extra_params=None):
     """Run the excavator both ways (libcosim on the SSP, fmpy master in Jacobi mode) and compare.
+
+    ``extra_params`` (e.g. the relaxation lengths [m]) go to the tire FMUs of both runs.
 
     Returns
     -------
@@ -300,10 +304,10 @@ def compare_with_master(out_dir, tire_fmu, tire, soil, body_cfg, t_end=2.0, step
 
     fj = body_cfg.get("fixed_jacobian", [0.0] * 4)
     ssp = write_excavator_ssp(Path(out_dir) / "excavator_ssp", tire_fmu, tire, soil, mode, soil_damping, body_cfg,
-                              t_end)
+                              t_end, extra_params=extra_params)
     t_c, ch_c = run_ssp(ssp, t_end, step, record_every)
     mech = excavator_from_config(body_cfg)
-    params = fmu_parameters(tire, soil, mode, soil_damping)
+    params = dict(fmu_parameters(tire, soil, mode, soil_damping), **(extra_params or {}))
     tires = [FMUTire(tire_fmu, params, name=w) for w in _WHEELS]
     try:
         cfg = MasterConfig(macro_step=step, coupling="jacobi", jacobian="fixed", fixed_jacobian=tuple(fj),

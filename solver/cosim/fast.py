@@ -36,11 +36,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import njit
-from .backends import OUTPUTS
 
 __all__ = ["FastModel", "excavator_fast_model", "fmi_loop", "solve_small", "smooth_ramp", "G_ACC"]
 
-_NOUT = len(OUTPUTS)
 #: gravitational acceleration [m/s^2] (re-exported by solver.cosim.mechanics)
 G_ACC = 9.81
 

@@ -36,6 +36,11 @@ w_n and Q_ext(t_n, q_n, u_n).  Used to compare with the SSP run.
 ``substeps=k`` steps each tire k times per macro step (h/k each, positions
 advanced, velocities held) and uses the mean of the k wrenches: the impulse
 over the macro step by a k-point rule instead of the end value.
+
+A model with ``fast_model()`` (the excavator) runs Gauss-Seidel without
+sub-steps through its compiled kernel (:mod:`solver.cosim.fast`): the same
+equations, one numba call per macro step, and with ``timing=False`` and
+tires that are instances of one FMU the FMU's C functions called from numba.
 """
 
 import math
@@ -132,7 +137,8 @@ class Mechanics:
     Subclasses set ``wheel_names``, ``dof_names``, ``M`` (constant mass
     matrix), ``channel_names`` and implement :meth:`initial`,
     :meth:`wheel_kinematics`, :meth:`qdot`, :meth:`forces` (and optionally
-    :meth:`locked`, :meth:`channels`, ``mz_map``).
+    :meth:`locked`, :meth:`channels`, :meth:`state_error`, ``mz_map``, and
+    ``fast_model()`` returning a :class:`solver.cosim.fast.FastModel`).
     """
 
     wheel_names = ()

@@ -309,3 +309,18 @@ def test_run_scenario_writes_outputs(tmp_path):
     assert summary["steady"]["Fz"] == pytest.approx(34e3, rel=0.01)
     # 500 kPa: the assumed (FE-scaled) carcass stiffness is used
     assert summary["variants"]["base"]["tire"]["Kt"] == pytest.approx(kt_at_pressure(1050e3, 500e3, 34e3))
+
+
+def test_excavator_scenario_without_timing_leaves_the_shares_out(tmp_path):
+    # [master] timing = false selects the untimed compiled loop; summary.json must then not claim
+    # per-FMU time shares (only the Jacobian probes would have been timed)
+    src = (REPO / "scenarios" / "excavator_drive_off.toml").read_text()
+    src = src.replace("record_every = 10", "record_every = 10\ntiming = false", 1)
+    src = src.replace("t_end = 10.0", "t_end = 1.2", 1).replace("steady_window = [8.0, 10.0]",
+                                                                "steady_window = [1.0, 1.2]", 1)
+    path = tmp_path / "exc.toml"
+    path.write_text(src)
+    summary = run_scenario(path, tmp_path / "out", backend="direct", progress=False, plots=False)
+    v = summary["variants"]["base"]
+    assert "per_fmu_time_share" not in v and v["tire_time_s"] is None
+    assert v["static"]["Fz_front"] == pytest.approx(v["static"]["Fz_rear"], rel=0.05)   # CG mid-wheelbase

@@ -194,7 +194,8 @@ class Result:
     wall : float
         Wall time of the loop [s].
     tire_time : dict
-        Wheel name -> wall time inside its backend calls [s].
+        Wheel name -> wall time inside its backend calls [s] (with ``timing=False`` only the
+        finite-difference probes are timed).
     meta : dict
         Config and model description.
     """
@@ -445,7 +446,7 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
     if fm is not None:
         trec, data, wall, tire_time = _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc)
         meta = {"macro_step": h, "coupling": cfg.coupling, "substeps": nsub, "jacobian": jac_mode,
-                "jacobian_interval": cfg.jacobian_interval, "steps": nsteps, "compiled": True,
+                "jacobian_interval": cfg.jacobian_interval, "steps": nsteps, "compiled": True, "timing": bool(cfg.timing),
                 "final_jacobian": {w: np.diag(Jd[i]).tolist() for i, w in enumerate(mech.wheel_names)}}
         return Result(trec, data, wall, dict(zip(mech.wheel_names, tire_time.tolist())), meta)
     tire_time = np.zeros(nw)
@@ -578,7 +579,7 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
         bar.close()
     data = {nm: rec[:irec, j] for j, nm in enumerate(names)}
     meta = {"macro_step": h, "coupling": cfg.coupling, "substeps": nsub, "jacobian": jac_mode,
-            "jacobian_interval": cfg.jacobian_interval, "steps": nsteps, "compiled": False,
+            "jacobian_interval": cfg.jacobian_interval, "steps": nsteps, "compiled": False, "timing": bool(cfg.timing),
             "final_jacobian": {w: np.diag(Jd[i]).tolist() for i, w in enumerate(mech.wheel_names)}}
     return Result(trec[:irec], data, wall, dict(zip(mech.wheel_names, tire_time.tolist())), meta)
 

@@ -34,7 +34,7 @@ _DATA = Path(__file__).resolve().parents[1] / "data"
 RIGS = ("single_wheel_tester", "drop_drive", "sweep", "excavator")
 _SECTIONS = {"scenario", "master", "tire", "soil", "model", "rig", "reference", "variants", "study"}
 _MASTER_KEYS = {"macro_step", "coupling", "substeps", "jacobian", "jacobian_interval", "jacobian_decay",
-                "record_every", "backend", "fmu"}
+                "record_every", "timing", "compiled", "backend", "fmu"}
 _MODEL_KEYS = {"mode", "soil_damping", "n_quad", "braking", "v_eps", "h_max", "memory_dx",
                "memory_cells", "mf_table", "relaxation_length", "relaxation_length_lateral"}
 #: ModelConfig fields passed to the FMU as parameters of the same name (when they differ
@@ -391,8 +391,8 @@ def _summarise(scn, v, res, t_end):
     mech = v["mech"]
     w0, w1 = _default_window(scn, t_end)
     out = {"steady_window_s": [w0, w1], "wall_s": res.wall, "real_time_factor": res.real_time_factor,
-           "tire_time_s": res.tire_time, "macro_step_s": res.meta["macro_step"],
-           "coupling": res.meta["coupling"]}
+           "tire_time_s": res.tire_time if res.meta.get("timing", True) else None,
+           "macro_step_s": res.meta["macro_step"], "coupling": res.meta["coupling"]}
     if scn.rig == "single_wheel_tester":
         st = steady_values(res, "wheel", w0, w1)
         out["steady"] = st
@@ -436,7 +436,8 @@ def _summarise(scn, v, res, t_end):
         out["steady"] = {k: float(np.mean([st[w][k] for w in mech.wheel_names])) for k in _STEADY}
         t_static = mech.t_drive
         out["static"] = {c: res.mean(c, 0.7 * t_static, t_static) for c in ("Fz_front", "Fz_rear")}
-        out["per_fmu_time_share"] = {w: s / res.wall for w, s in res.tire_time.items()}
+        if res.meta.get("timing", True):
+            out["per_fmu_time_share"] = {w: s / res.wall for w, s in res.tire_time.items()}
     return out
 
 

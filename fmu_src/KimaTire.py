@@ -105,6 +105,7 @@ _N_IN, _N_OUT = len(_INPUTS), len(_OUTPUTS)
 _O0 = _N_IN                      # value reference of the first Real output
 _FLAGS = _O0 + _N_OUT            # value reference of the Integer output 'flags'
 _INPUT_VRS = list(range(_N_IN))  # value references of the inputs, in order
+_RUT_GROUPS = {}                 # (bundle hash, rut_group) -> the TireModel whose rut memory the group uses
 _LOADED = {}                     # bundle hash -> solver.fmu_support module
 
 
@@ -233,6 +234,10 @@ class KimaTire(Fmi2Slave):
                   "or an absolute path", par, fixed, None)
         self._add(String, "cache_dir", "", "cache folder for the code copy and numba cache; "
                   "empty: $KIMATIRE_CACHE_DIR or the per-user cache", par, fixed, None)
+        self._add(String, "rut_group", defaults.get("rut_group", ""), "instances of this FMU in one process "
+                  "with the same non-empty rut_group share one rut memory (x in one frame along the "
+                  "track, e.g. a rear wheel in the front wheel's rut); joining at initialisation clears "
+                  "it; empty: own memory. Modes 0 and 1", par, fixed, None)
         self._reals = frozenset(i for i, var in self.vars.items() if isinstance(var, Real))
         self._settable = set(range(_N_IN)) | set(self._params.values())
         self._inputs_only = frozenset(range(_N_IN))
@@ -293,6 +298,7 @@ class KimaTire(Fmi2Slave):
         try:
             support = _load_support(self.resources, self._manifest, params["cache_dir"], self.log)
             self._runner = support.make_runner(params, self.resources)
+            self._join_rut_group(params["rut_group"])
         except Exception as exc:
             kind = "parameter" if getattr(exc, "field", None) else "initialisation"
             self._fail(exc, f"{kind} error: ")
@@ -303,6 +309,16 @@ class KimaTire(Fmi2Slave):
         while self.resources in sys.path:
             sys.path.remove(self.resources)
         self._step = self._runner.step_raw
+
+    def _join_rut_group(self, group):
+        """Share the rut memory of the instances with the same ``rut_group`` (and clear it)."""
+        if not group or int(self._v[self._params["mode"]]) == 2:
+            return
+        key = (self._manifest["hash"], group)
+        leader = _RUT_GROUPS.setdefault(key, self._runner)
+        if leader is not self._runner:
+            self._runner.share_rut_memory(leader)
+        self._runner.reset()      # a (re)initialised member starts the group's soil virgin
 
     def do_step(self, current_time, step_size):
         step = self._step

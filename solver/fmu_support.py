@@ -70,7 +70,7 @@ def default_parameters():
     out.update({name: float(getattr(soil, name)) for name in SOIL_PARAMETERS})
     out.update(mode=1, soil_damping=True, exact_braking=False, seed_spin_moment=False,
                relaxation_length=0.0, relaxation_length_lateral=0.0,
-               mf_table=DEFAULT_MF_TABLE, cache_dir="")
+               mf_table=DEFAULT_MF_TABLE, cache_dir="", rut_group="")
     return out
 
 

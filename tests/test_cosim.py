@@ -324,3 +324,23 @@ def test_excavator_scenario_without_timing_leaves_the_shares_out(tmp_path):
     v = summary["variants"]["base"]
     assert "per_fmu_time_share" not in v and v["tire_time_s"] is None
     assert v["static"]["Fz_front"] == pytest.approx(v["static"]["Fz_rear"], rel=0.05)   # CG mid-wheelbase
+
+
+def test_shared_ruts_wire_rear_tires_into_the_front_ruts(tmp_path):
+    from solver.cosim.scenario import build_variant
+
+    src = (REPO / "scenarios" / "excavator_drive_off.toml").read_text().replace(
+        "[rig]\n", "[rig]\nshared_ruts = true\n", 1)
+    path = tmp_path / "exc.toml"
+    path.write_text(src)
+    scn = load_scenario(path)
+    _name, tables = scn.variants[0]
+    v = build_variant(scn, tables, backend="direct")
+    mech, tires = v["mech"], v["make_tires"]()
+    assert mech.shared_ruts
+    left = [t.model.mem_z for t, tr in zip(tires, mech.rut_tracks) if tr == "left"]
+    right = [t.model.mem_z for t, tr in zip(tires, mech.rut_tracks) if tr == "right"]
+    assert left[0] is left[1] and right[0] is right[1] and left[0] is not right[0]
+    # x starts at the wheel positions along the body: front and rear in one frame per side
+    x0 = mech.initial()[2]
+    assert x0[0] - x0[2] == pytest.approx(mech.p.wheelbase)

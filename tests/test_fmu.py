@@ -201,6 +201,35 @@ def test_transient_slip_parameters_reach_the_model(fmu, unzipped):
     assert np.abs(got[:, 0] - run_direct(rows)[:, 0]).max() > 1e-3 * np.abs(ref[:, 2]).max()
 
 
+def test_rut_group_instances_share_the_soil(fmu, unzipped):
+    # a follower in the leader's rut_group meets the leader's rut: the same as two TireModels
+    # sharing one memory, and not what an independent instance sees
+    rows = [(0.004 * k, R - 0.07, 0.5, 0.0, 0.0, 0.5 / (0.9 * R)) for k in range(250)]
+    lead = Host(fmu, unzipped, name="lead", params={"mode": 0, "rut_group": "test-track"})
+    follow = Host(fmu, unzipped, name="follow", params={"mode": 0, "rut_group": "test-track"})
+    alone = Host(fmu, unzipped, name="alone", params={"mode": 0})
+    try:
+        got_lead = np.array([lead.step(r) for r in rows])
+        got_follow = np.array([follow.step(r) for r in rows])
+        got_alone = np.array([alone.step(r) for r in rows])
+    finally:
+        for host in (lead, follow, alone):
+            host.free()
+    cfg = ModelConfig(mode="rigid")
+    a, b = (TireModel(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam(), cfg) for _ in range(2))
+    b.share_rut_memory(a)
+    ref_lead, ref_follow = [], []
+    for model, ref in ((a, ref_lead), (b, ref_follow)):
+        for r in rows:
+            model.step(*r, H)
+            ref.append(model.outputs[:15].copy())
+    ref_lead, ref_follow = np.array(ref_lead), np.array(ref_follow)
+    np.testing.assert_allclose(got_lead, ref_lead, rtol=0, atol=1e-12 * np.abs(ref_lead).max())
+    np.testing.assert_allclose(got_follow, ref_follow, rtol=0, atol=1e-12 * np.abs(ref_lead).max())
+    np.testing.assert_allclose(got_alone, ref_lead, rtol=0, atol=1e-12 * np.abs(ref_lead).max())
+    assert np.abs(got_follow[:, 2] - got_lead[:, 2]).max() > 0.05 * np.abs(got_lead[:, 2]).max()
+
+
 def test_libcosimpy_agrees_with_fmpy(fmu, unzipped):
     pytest.importorskip("libcosimpy")
     from libcosimpy.CosimEnums import CosimVariableType  # noqa: F401

@@ -452,3 +452,42 @@ def test_state_roundtrip_restores_history():
     m.set_state(s)
     b = [m.step(0.5 + 0.01 * k, TIRE.r - 0.1, 1.0, 0.1, 0.0, 2.0, 1e-2).as_dict() for k in range(30)]
     assert a == b
+
+
+def _pass(model, x0, n=300, h=2e-3, v=0.5, z=None):
+    """Tow the wheel at speed v [m/s] over n steps from x0 at a fixed hub height; outputs per step."""
+    z = TIRE.r - 0.08 if z is None else z
+    out = []
+    for k in range(n):
+        model.step(x0 + v * h * k, z, v, 0.0, 0.0, 0.9 * v / TIRE.r, h)
+        out.append(model.outputs.copy())
+    return np.array(out)
+
+
+def test_shared_rut_memory_is_a_second_pass_over_the_same_track():
+    # a rigid wheel has no state but the soil: a follower sharing the leader's rut memory must see
+    # exactly what the leader itself sees on a second pass over its own track
+    cfg = ModelConfig(mode="rigid")
+    solo = TireModel(TIRE, SOIL, cfg)
+    first = _pass(solo, 0.0)
+    second = _pass(solo, 0.0)                      # the same x range again: its own rut
+    lead, follow = TireModel(TIRE, SOIL, cfg), TireModel(TIRE, SOIL, cfg)
+    follow.share_rut_memory(lead)
+    np.testing.assert_array_equal(_pass(lead, 0.0), first)
+    np.testing.assert_array_equal(_pass(follow, 0.0), second)
+    # and the second pass is physically different: the rut is already there (reloading, eq. 2.14)
+    i_fz = TireModel.OUTPUT_NAMES.index("Fz")
+    assert second[100:, i_fz].mean() < 0.9 * first[100:, i_fz].mean()
+    # reset of either clears the shared soil: the follower's next pass is a first pass again
+    lead.reset()
+    follow.state[:] = 0.0
+    np.testing.assert_array_equal(_pass(follow, 0.0), first)
+
+
+def test_shared_rut_memory_needs_the_same_layout():
+    a = TireModel(TIRE, SOIL, ModelConfig(memory_cells=4096))
+    with pytest.raises(KimaValueError, match="memory_cells"):
+        TireModel(TIRE, SOIL, ModelConfig(memory_cells=8192)).share_rut_memory(a)
+    with pytest.raises(KimaValueError, match="no rut memory"):
+        TireModel(TIRE, SOIL, ModelConfig(memory_cells=0)).share_rut_memory(
+            TireModel(TIRE, SOIL, ModelConfig(memory_cells=0)))

@@ -379,6 +379,10 @@ class DirectTire:
         self._out[:] = o[self._idx]
         return self._out
 
+    def share_rut_memory(self, other):
+        """Run in the rut of ``other`` (a DirectTire): :meth:`solver.kima.TireModel.share_rut_memory`."""
+        self.model.share_rut_memory(other.model)
+
     def stepper(self, u_row, y_row, h):
         """Fast ``step`` bound to the buffers ``u_row`` (6,) and ``y_row`` (OUTPUTS,); see FMUTire."""
         model, idx = self.model, self._idx

@@ -358,6 +358,13 @@ class Excavator(Mechanics):
         Mean front steer angle [rad] (> 0 turns left).
     t_steer, t_steer_ramp : float
         Start and duration of the steering ramp [s].
+    shared_ruts : bool
+        The rear tires run in the front tires' ruts: the tire ``x`` inputs start at the wheels'
+        positions along the body axis (a_i), so front and rear wheels of one side measure
+        ``x`` in one frame, and the tire backends of a side share one rut memory
+        (:attr:`rut_tracks`; FMU parameter ``rut_group``).  Exact for straight driving; in a
+        turn the rear track runs inside the front one (off-tracking L^2 / 2R, 0.35 m at 15
+        deg), which one shared memory per side does not represent.
     """
 
     wheel_names = ("FL", "FR", "RL", "RR")
@@ -366,10 +373,14 @@ class Excavator(Mechanics):
     channel_names = ("X", "Y", "psi", "Z", "pitch", "roll", "drive_torque", "steer_FL", "steer_FR",
                      "Fz_front", "Fz_rear", "Fz_left", "Fz_right")
 
+    #: the soil track each wheel runs on (with ``shared_ruts``)
+    rut_tracks = ("left", "right", "left", "right")
+
     def __init__(self, params=None, drive_torque=6000.0, t_drive=1.0, t_drive_ramp=2.0, v_set=1.5,
-                 v_band=0.3, steer=math.radians(15.0), t_steer=5.0, t_steer_ramp=1.0):
+                 v_band=0.3, steer=math.radians(15.0), t_steer=5.0, t_steer_ramp=1.0, shared_ruts=False):
         p = params or ExcavatorParams()
         self.p = p
+        self.shared_ruts = bool(shared_ruts)
         self.drive_torque = check_finite("drive_torque", drive_torque)
         self.t_drive = _nonneg("t_drive", t_drive)
         self.t_drive_ramp = _nonneg("t_drive_ramp", t_drive_ramp)
@@ -414,7 +425,7 @@ class Excavator(Mechanics):
     def initial(self):
         q0 = np.zeros(6)
         q0[3] = self.p.cg_height
-        return q0, np.zeros(10), np.zeros(4)
+        return q0, np.zeros(10), (self.a.copy() if self.shared_ruts else np.zeros(4))
 
     def _build_G(self, delta):
         if self._HX is None:

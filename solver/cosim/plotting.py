@@ -248,21 +248,27 @@ def _plot_sweep(scn, summary, path):
 
 
 def _plot_excavator(scn, results, path):
+    """Excavator runs; with several variants one line style per variant and one colour per wheel."""
     plt = _plt()
     fig, axes = plt.subplots(3, 2, figsize=(11, 9))
-    for name, (_, res) in results.items():
-        axes[0, 0].plot(res["X"], res["Y"], lw=1, label=name)
-        axes[0, 1].plot(res.t, res["dof.ux"], lw=1, label=f"u_x {name}")
-        axes[0, 1].plot(res.t, res["dof.yaw_rate"], lw=1, label=f"yaw rate {name}")
-        for w in ("FL", "FR", "RL", "RR"):
-            axes[1, 0].plot(res.t, res[f"{w}.Fz"] * 1e-3, lw=1, label=w)
-            axes[1, 1].plot(res.t, res[f"{w}.slip"], lw=1, label=w)
-            axes[2, 1].plot(res.t, res[f"{w}.sinkage"] * 1e3, lw=1, label=w)
-        axes[2, 0].plot(res.t, np.degrees(res["pitch"]), lw=1, label="pitch (nose down +)")
-        axes[2, 0].plot(res.t, np.degrees(res["roll"]), lw=1, label="roll (left up +)")
-        ax2 = axes[2, 0].twinx()
-        ax2.plot(res.t, res["drive_torque"] * 1e-3, "k:", lw=1)
-        ax2.set_ylabel("drive torque per wheel [kN m] (dotted)")
+    styles = ("-", "--", ":", "-.")
+    colours = {"FL": "C0", "FR": "C1", "RL": "C2", "RR": "C3"}
+    many = len(results) > 1
+    ax2 = axes[2, 0].twinx()
+    for k, (name, (_, res)) in enumerate(results.items()):
+        ls = styles[k % len(styles)]
+        tag = f"{name} " if many else ""
+        axes[0, 0].plot(res["X"], res["Y"], ls, lw=1, label=name)
+        axes[0, 1].plot(res.t, res["dof.ux"], ls, color="C0", lw=1, label=f"u_x {name}")
+        axes[0, 1].plot(res.t, res["dof.yaw_rate"], ls, color="C1", lw=1, label=f"yaw rate {name}")
+        for w, c in colours.items():
+            axes[1, 0].plot(res.t, res[f"{w}.Fz"] * 1e-3, ls, color=c, lw=1, label=tag + w)
+            axes[1, 1].plot(res.t, res[f"{w}.slip"], ls, color=c, lw=1, label=tag + w)
+            axes[2, 1].plot(res.t, res[f"{w}.sinkage"] * 1e3, ls, color=c, lw=1, label=tag + w)
+        axes[2, 0].plot(res.t, np.degrees(res["pitch"]), ls, color="C0", lw=1, label=f"{tag}pitch (nose down +)")
+        axes[2, 0].plot(res.t, np.degrees(res["roll"]), ls, color="C1", lw=1, label=f"{tag}roll (left up +)")
+        ax2.plot(res.t, res["drive_torque"] * 1e-3, ls, color="k", lw=0.6, alpha=0.6)
+    ax2.set_ylabel("drive torque per wheel [kN m] (black)")
     axes[0, 0].set_xlabel("X [m]")
     axes[0, 0].set_ylabel("Y [m]")
     axes[0, 0].axis("equal")
@@ -273,8 +279,8 @@ def _plot_excavator(scn, results, path):
     axes[2, 1].set_ylabel("sinkage [mm]")
     for ax in axes.flat:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, ncol=2 if many else 1)
     for ax in axes[1:].flat:
         ax.set_xlabel("time [s]")
-    fig.suptitle(f"{scn.name}: drive-off and steering on soft soil", fontsize=10)
+    fig.suptitle(f"{scn.name}: {scn.description or 'excavator on soft soil'}", fontsize=10)
     return _save(fig, path)

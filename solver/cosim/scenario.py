@@ -241,7 +241,7 @@ _RIG_KEYS = {
     "sweep": {"load", "omega", "vx", "slips", "vy", "slip_angles_deg", "mass", "c_carrier", "t_settle",
               "t_ramp"},
     "excavator": {"drive_torque", "t_drive", "t_drive_ramp", "v_set", "v_band", "steer_deg", "t_steer",
-                  "t_steer_ramp"} | {f.name for f in fields(ExcavatorParams)} - {"r", "wheel_Iy"},
+                  "t_steer_ramp", "shared_ruts"} | {f.name for f in fields(ExcavatorParams)} - {"r", "wheel_Iy"},
 }
 
 
@@ -339,10 +339,19 @@ def build_variant(scn, tables, check_only=False, label=None, backend=None, fmu=N
             out["backend_note"] = (f"KimaTire.fmu has no parameter(s) {missing}: the variant ran on the direct "
                                    "TireModel (the model the FMU wraps)")
 
+    tracks = mech.rut_tracks if getattr(mech, "shared_ruts", False) else None
+
     def make_tires(pool=None):
         names = mech.wheel_names
         if backend == "direct":
-            return [DirectTire(tire, soil, config, name=n) for n in names]
+            tires = [DirectTire(tire, soil, config, name=n) for n in names]
+            if tracks:  # the first tire on a track owns its rut memory, the others run in it
+                first = {}
+                for t, track in zip(tires, tracks):
+                    if track in first:
+                        t.share_rut_memory(first[track])
+                    first.setdefault(track, t)
+            return tires
         from .backends import find_fmu
 
         path = find_fmu(fmu_path)
@@ -351,6 +360,10 @@ def build_variant(scn, tables, check_only=False, label=None, backend=None, fmu=N
         for key in _FMU_CONFIG_PARAMETERS:
             if key not in params and getattr(config, key) != getattr(default, key):
                 params[key] = float(getattr(config, key))
+        if tracks:   # instances with one rut_group share a rut memory (unique per run in this process)
+            tag = f"{scn.name}:{label}:{id(mech):x}"
+            return [FMUTire(path, dict(params, rut_group=f"{tag}:{track}"), name=n)
+                    for n, track in zip(names, tracks)]
         return [FMUTire(path, params, name=n) for n in names]
 
     out["make_tires"] = make_tires
@@ -503,8 +516,7 @@ def run_scenario(path, out_dir=None, backend=None, fmu=None, macro_step=None, pr
     for name, tables in scn.variants:
         v = build_variant(scn, tables, backend=backend, fmu=fmu, macro_step=macro_step)
         cfg = v["master"].replace(progress=progress)
-        key = (v["backend"], v["mode"], v["tire"], v["soil"], v["config"], v["mf_table"],
-               v["mech"].wheel_names)
+        key = _pool_key(v)
         tires = pool.get(key)
         if tires is None:
             tires = v["make_tires"]()
@@ -578,13 +590,19 @@ def _damping_effect(variants):
     return out
 
 
+def _pool_key(v):
+    """Variants with equal keys can reuse one set of tire instances (reset between runs)."""
+    return (v["backend"], v["mode"], v["tire"], v["soil"], v["config"], v["mf_table"], v["mech"].wheel_names,
+            getattr(v["mech"], "shared_ruts", False))
+
+
 def _step_study(scn, backend, fmu, pool):
     name, tables = scn.variants[0]
     h0 = MasterConfig(**{k: v for k, v in tables["master"].items() if k not in ("backend", "fmu")}).macro_step
 
     def one(h):
         v = build_variant(scn, tables, backend=backend, fmu=fmu, macro_step=h)
-        key = (v["backend"], v["mode"], v["tire"], v["soil"], v["config"], v["mf_table"], v["mech"].wheel_names)
+        key = _pool_key(v)
         tires = pool.get(key) or v["make_tires"]()
         pool[key] = tires
         res = run(v["mech"], tires, scn.t_end, v["master"].replace(progress=False))

@@ -425,11 +425,40 @@ class TireModel:
         self.outputs[:] = s[K.NS + 2 * n:]
 
     def reset(self):
-        """Back to the initial state: undeflected carcass, virgin soil."""
+        """Back to the initial state: undeflected carcass, virgin soil (also for the models it shares ruts with)."""
         self.state[:] = 0.0
         self.mem_tag[:] = np.iinfo(np.int64).min
         self.mem_z[:] = 0.0
         self.outputs[:] = 0.0
+
+    def share_rut_memory(self, other):
+        """Use the rut memory of ``other``: both models then write and read one soil track.
+
+        For wheels running in one another's ruts (the rear tires of a vehicle in the front
+        tires' tracks): the soil along the travelled distance ``x`` is one memory, so a wheel
+        meets the plastic sinkage the other left (Wong's reloading line, eq. 2.14).  The ``x``
+        inputs of the models must then be in one frame along the track (e.g. ground
+        coordinates).  The memory is shared, not copied: :meth:`reset`, :meth:`set_state` and
+        every step of either model act on both.
+
+        Parameters
+        ----------
+        other : TireModel
+            A model with the same ``memory_cells`` and ``memory_dx`` [m].
+
+        Raises
+        ------
+        KimaValueError
+            Different memory layouts, or a model without rut memory.
+        """
+        a, b = self.config, other.config
+        if a.memory_cells != b.memory_cells or a.memory_dx != b.memory_dx:
+            raise KimaValueError("memory_cells", "models sharing a rut memory need the same memory_cells and "
+                                                 f"memory_dx, got {a.memory_cells}/{a.memory_dx} and "
+                                                 f"{b.memory_cells}/{b.memory_dx}")
+        if a.memory_cells == 0:
+            raise KimaValueError("memory_cells", "the model has no rut memory to share (memory_cells = 0)")
+        self.mem_tag, self.mem_z = other.mem_tag, other.mem_z
 
     def rut_profile(self, x0, x1):
         """Largest past sinkage z_A [m] at the memory nodes between ``x0`` and ``x1`` [m].

@@ -56,6 +56,13 @@ def _scaled_soil(soil, scales):
     return soil.replace(**ch)
 
 
+def _soil_props(tire, soil, density):
+    """Soil and tire constants the candidates use (SI): c [Pa], phi [rad], n [-], gamma [N/m^3],
+    b, r [m], cs [N s/m], kr [-]; ``density`` [kg/m^3]."""
+    return dict(c=soil.c, phi=soil.phi, n=soil.n, gamma=density * _G, b=tire.b, r=tire.r, cs=soil.cs,
+                kr=soil.kr)
+
+
 class KimaBase:
     """The KIMA steady-state model (``solver.sweep``) as base model.
 
@@ -85,9 +92,7 @@ class KimaBase:
 
     def soil_props(self):
         """Soil and tire constants the candidates use (SI)."""
-        s = self.soil
-        return dict(c=s.c, phi=s.phi, n=s.n, gamma=self.density * _G, b=self.tire.b, r=self.tire.r,
-                    cs=s.cs, kr=s.kr)
+        return _soil_props(self.tire, self.soil, self.density)
 
     def _sweep(self, tire, soil, load, slip, alpha, speed, damping):
         from ..kima import sweep
@@ -191,9 +196,7 @@ class ClosedFormBase:
 
     def soil_props(self):
         """Soil and tire constants the candidates use (SI)."""
-        s = self.soil
-        return dict(c=s.c, phi=s.phi, n=s.n, gamma=self.density * _G, b=self.tire.b, r=self.tire.r,
-                    cs=s.cs, kr=s.kr)
+        return _soil_props(self.tire, self.soil, self.density)
 
     def evaluate(self, ops, scales=None, cs=None):
         """Evaluate at the campaign's operating points; see the module docstring."""

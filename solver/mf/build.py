@@ -402,6 +402,17 @@ def compare_kima(table, tire, soil, loads, inflation, mode="deformable", speed=1
     return out
 
 
+def _save(fig, path):
+    """Lay out, write (PNG, 90 dpi) and close a figure; return its path."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def plot_fits(table, data, out_prefix):
     """PNG plots of data vs the table: ``<prefix>_fx.png``, ``_fy.png``, ``_mz.png``, ``_combined.png``, ``_vertical.png``.
 
@@ -458,11 +469,7 @@ def plot_fits(table, data, out_prefix):
             ax.set_title(f"{table.source}: {q} at {p / 1e3:g} kPa (dots: data, lines: table)")
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7)
-        f = Path(f"{out_prefix}_{q}.png")
-        fig.tight_layout()
-        fig.savefig(f, dpi=90)
-        plt.close(fig)
-        files.append(f)
+        files.append(_save(fig, f"{out_prefix}_{q}.png"))
     comb = ~pure_x & ~pure_y
     if comb.any():
         p = ps[-1]
@@ -485,11 +492,7 @@ def plot_fits(table, data, out_prefix):
                 ax.grid(True, alpha=0.3)
                 ax.legend(fontsize=7)
                 ax.set_title(f"combined slip, {l / 1e3:g} kN, {p / 1e3:g} kPa")
-            f = Path(f"{out_prefix}_combined.png")
-            fig.tight_layout()
-            fig.savefig(f, dpi=90)
-            plt.close(fig)
-            files.append(f)
+            files.append(_save(fig, f"{out_prefix}_combined.png"))
     fig, ax = plt.subplots(figsize=(6, 4.5))
     for p in ps:
         roll = pure_x & pure_y & (P == _key(p))
@@ -510,9 +513,5 @@ def plot_fits(table, data, out_prefix):
     ax.set_title(f"{table.source}: vertical laws (markers: data)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    f = Path(f"{out_prefix}_vertical.png")
-    fig.tight_layout()
-    fig.savefig(f, dpi=90)
-    plt.close(fig)
-    files.append(f)
+    files.append(_save(fig, f"{out_prefix}_vertical.png"))
     return files

@@ -1,0 +1,521 @@
+"""Nonlinear least-squares fits of the KIMA soil laws to (virtual) soil tests.
+
+Three laws, each with its closed form, a fit with 95 % confidence intervals
+from the Jacobian at the optimum, an identifiability check and a residual plot:
+
+- pressure-sinkage with rate term, seed eq. 7.1
+  ``p = (k_c/b + k_phi) z^n + c_s v / A`` (independent variables plate width
+  b, sinkage z, sinking speed v; A = b L the plate area) -> k_c, k_phi, n, c_s;
+- shear stress-displacement, seed eq. 7.2 (Janosi-Hanamoto eq. 2.16 with
+  Mohr-Coulomb eq. 2.20) ``tau = (c + sigma tan phi)(1 - exp(-j/K))`` -> c, phi, K;
+- Wong's unloading/reloading line, seed eq. 2.14
+  ``p = p_A - k_u (z_A - z)`` (p_A = (k_c/b + k_phi) z_A^n, the pressure where
+  the unloading began) -> k_u, and Wong's dependence ``k_u = k_u0 + A_u z_A``.
+
+Intervals: ``cov = s^2 (J^T J)^-1`` with ``s^2 = RSS / (m - p)``, half-width
+``t_{0.975, m-p} sqrt(diag cov)``. They assume independent errors of equal
+variance; FE curves have smooth, correlated misfit, so they measure how well
+the data pin the parameters down for this law, not the model error.
+
+Identifiability: the condition number of the Jacobian with columns scaled by
+the parameter values, the correlation matrix of the estimates and the relative
+interval widths. A fit whose design cannot separate parameters (one plate
+width for k_c and k_phi, one speed and a rate term at the noise level, ...)
+says so in ``FitResult.warnings``; the numbers are then not to be trusted alone.
+
+>>> import numpy as np
+>>> b = np.repeat([0.06, 0.1, 0.2], 20); z = np.tile(np.linspace(1e-3, 0.02, 20), 3)
+>>> p = bekker_pressure(b, z, 0.0, 0.28, 51.6e3, 1358.7e3, 0.882, 0.0)
+>>> f = fit_pressure_sinkage(b, z, p, v=np.zeros_like(b), fit_cs=False)
+>>> [round(v, 3) for v in (f["kc"] / 1e3, f["kphi"] / 1e3, f["n"])]
+[51.6, 1358.7, 0.882]
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import KimaValueError
+
+__all__ = ["bekker_pressure", "janosi_shear", "unload_pressure", "FitResult", "fit_pressure_sinkage",
+           "fit_shear", "fit_unload_reload", "COND_LIMIT", "CORR_LIMIT", "RELWIDTH_LIMIT"]
+
+#: Scaled-Jacobian condition number above which a fit is flagged ill-conditioned.
+COND_LIMIT = 1e4
+#: |correlation| of two estimates above which they are flagged not separately identifiable.
+CORR_LIMIT = 0.99
+#: Relative 95 % half-width above which a parameter is flagged poorly determined.
+RELWIDTH_LIMIT = 0.5
+
+
+def bekker_pressure(b, z, v, L, kc, kphi, n, cs):
+    """Plate pressure with rate term, seed eq. 7.1 (eq. 2.11 plus c_s v / A).
+
+    Parameters
+    ----------
+    b : array_like
+        Plate width [m] (the smaller side).
+    z : array_like
+        Sinkage [m], >= 0.
+    v : array_like
+        Sinking speed [m/s].
+    L : array_like
+        Plate length [m]; contact area A = b L [m^2].
+    kc : float
+        Cohesive modulus [Pa/m^(n-1)].
+    kphi : float
+        Frictional modulus [Pa/m^n].
+    n : float
+        Sinkage exponent [-].
+    cs : float
+        Damping coefficient [N s/m].
+
+    Returns
+    -------
+    ndarray
+        Pressure [Pa].
+
+    >>> round(float(bekker_pressure(0.1, 0.02, 0.0, 0.28, 51.6e3, 1358.7e3, 0.882, 0.0)))
+    59489
+    """
+    b, z, v, L = (np.asarray(a, float) for a in (b, z, v, L))
+    zn = np.power(np.maximum(z, 0.0), n)
+    return (kc / b + kphi) * zn + cs * v / (b * L)  # seed eq. 7.1
+
+
+def janosi_shear(sigma, j, c, phi, K):
+    """Shear stress, seed eq. 7.2 (eqs. 2.16 and 2.20).
+
+    Parameters
+    ----------
+    sigma : array_like
+        Normal pressure [Pa].
+    j : array_like
+        Shear displacement [m].
+    c : float
+        Cohesion [Pa].
+    phi : float
+        Internal friction angle [rad].
+    K : float
+        Shear deformation modulus [m].
+
+    Returns
+    -------
+    ndarray
+        Shear stress [Pa].
+
+    >>> round(float(janosi_shear(100e3, 1e9, 5.8e3, math.radians(21.6), 0.0437)))
+    45393
+    """
+    sigma, j = np.asarray(sigma, float), np.asarray(j, float)
+    return (c + sigma * math.tan(phi)) * (1.0 - np.exp(-j / K))  # seed eq. 7.2
+
+
+def unload_pressure(zA, pA, z, ku):
+    """Pressure on Wong's unloading/reloading line, seed eq. 2.14.
+
+    Parameters
+    ----------
+    zA : array_like
+        Sinkage where the unloading began [m].
+    pA : array_like
+        Pressure there [Pa] (eq. 2.14: (k_c/b + k_phi) z_A^n).
+    z : array_like
+        Sinkage [m], <= zA.
+    ku : float or array_like
+        Unloading/reloading modulus [Pa/m].
+
+    Returns
+    -------
+    ndarray
+        Pressure [Pa] (negative below the rebound depth z_A - p_A/k_u: no
+        contact there).
+
+    >>> round(float(unload_pressure(0.02, 60e3, 0.019, 30e6)), 6)
+    30000.0
+    """
+    zA, pA, z = (np.asarray(a, float) for a in (zA, pA, z))
+    return pA - np.asarray(ku, float) * (zA - z)  # seed eq. 2.14
+
+
+@dataclass
+class FitResult:
+    """A least-squares fit: estimates, 95 % intervals, identifiability, data.
+
+    Attributes
+    ----------
+    law : str
+        Which law (``"eq. 7.1"``, ``"eq. 7.2"``, ``"eq. 2.14"``, ...).
+    names, units : tuple of str
+        Parameter names and SI units.
+    params, stderr, ci_low, ci_high : ndarray
+        Estimates, standard errors, 95 % interval bounds (SI).
+    corr : ndarray
+        Correlation matrix of the estimates.
+    cond : float
+        Condition number of the Jacobian with columns scaled by the estimates.
+    rmse : float
+        Root-mean-square residual (units of the dependent variable).
+    r2 : float
+        Coefficient of determination.
+    dof : int
+        Degrees of freedom m - p.
+    warnings : list of str
+        Identifiability findings (empty if none).
+    data : dict
+        Independent variables (arrays) and ``y``, ``yhat``.
+    """
+
+    law: str
+    names: tuple
+    units: tuple
+    params: np.ndarray
+    stderr: np.ndarray
+    ci_low: np.ndarray
+    ci_high: np.ndarray
+    corr: np.ndarray
+    cond: float
+    rmse: float
+    r2: float
+    dof: int
+    warnings: list = field(default_factory=list)
+    data: dict = field(default_factory=dict)
+    fixed: dict = field(default_factory=dict)
+    ylabel: str = ""
+
+    def __getitem__(self, name):
+        return float(self.params[self.names.index(name)])
+
+    def interval(self, name):
+        """95 % interval (low, high) of parameter ``name`` (SI)."""
+        i = self.names.index(name)
+        return float(self.ci_low[i]), float(self.ci_high[i])
+
+    @property
+    def identifiable(self):
+        """True when no identifiability warning was raised."""
+        return not self.warnings
+
+    def as_dict(self):
+        """JSON-able summary (SI units)."""
+        return {"law": self.law, "fixed": self.fixed, "rmse": self.rmse, "r2": self.r2, "dof": self.dof,
+                "cond": self.cond, "warnings": list(self.warnings), "identifiable": self.identifiable,
+                "n_points": int(len(self.data.get("y", []))),
+                "params": {n: {"value": float(v), "stderr": float(s), "ci95": [float(lo), float(hi)], "unit": u}
+                           for n, u, v, s, lo, hi in zip(self.names, self.units, self.params, self.stderr,
+                                                         self.ci_low, self.ci_high)},
+                "corr": {f"{a}~{b}": float(self.corr[i, j]) for i, a in enumerate(self.names)
+                         for j, b in enumerate(self.names) if j > i}}
+
+    def plot(self, path, xvar, group_by=(), model=None, title=None, xscale=1e3, yscale=1e-3,
+             xlabel=None, ylabel=None):
+        """PNG of the data with the fitted law per group, and the residuals.
+
+        Parameters
+        ----------
+        path : str or Path
+            PNG file.
+        xvar : str
+            Independent variable on the x axis (a key of ``data``).
+        group_by : tuple of str
+            Variables whose distinct values make the curves.
+        model : callable, optional
+            ``model(dict of arrays) -> y`` for the fitted lines (default: the
+            fitted values joined).
+        title, xlabel, ylabel : str
+            Labels; x and y are multiplied by ``xscale``/``yscale`` for display.
+        """
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from .sweep import atomic_write
+        import io
+
+        d = self.data
+        x, y, yhat = d[xvar], d["y"], d["yhat"]
+        keys = [tuple(d[g][i] for g in group_by) for i in range(len(y))] if group_by else [()] * len(y)
+        groups = sorted(set(keys))
+        fig, (ax, axr) = plt.subplots(1, 2, figsize=(11, 4.6), gridspec_kw={"width_ratios": [1.6, 1]})
+        cmap = plt.get_cmap("viridis")
+        for gi, g in enumerate(groups):
+            idx = np.array([k == g for k in keys])
+            col = cmap(gi / max(1, len(groups) - 1))
+            order = np.argsort(x[idx], kind="stable")
+            lab = ", ".join(f"{n}={_fmt(v)}" for n, v in zip(group_by, g)) or "data"
+            step = max(1, idx.sum() // 25)
+            ax.plot(x[idx][order][::step] * xscale, y[idx][order][::step] * yscale, "o", ms=3.5, color=col,
+                    mfc="none", label=lab)
+            if model is not None:
+                xs = np.linspace(x[idx].min(), x[idx].max(), 120)
+                arg = {n: np.full_like(xs, v) for n, v in zip(group_by, g)}
+                arg[xvar] = xs
+                ax.plot(xs * xscale, model(arg) * yscale, "-", color=col, lw=1.3)
+            else:
+                ax.plot(x[idx][order] * xscale, yhat[idx][order] * yscale, "-", color=col, lw=1.3)
+            axr.plot(x[idx] * xscale, (y[idx] - yhat[idx]) * yscale, ".", ms=3, color=col)
+        ax.set_xlabel(xlabel or xvar)
+        ax.set_ylabel(ylabel or self.ylabel)
+        ax.set_title(title or f"{self.law}: data (markers) and fit (lines)", fontsize=10)
+        ax.grid(alpha=0.3)
+        ncol = 1 if len(groups) <= 8 else 2
+        ax.legend(fontsize=7, ncol=ncol, loc="best")
+        axr.axhline(0.0, color="k", lw=0.8)
+        axr.set_xlabel(xlabel or xvar)
+        axr.set_ylabel("residual (data - fit), same unit")
+        txt = ", ".join(f"{n}={_fmt(v)}" for n, v in zip(self.names, self.params))
+        axr.set_title(f"RMSE {self.rmse * yscale:.3g}, R² {self.r2:.4f}", fontsize=9)
+        axr.grid(alpha=0.3)
+        fig.suptitle(txt + ("   [" + "; ".join(self.warnings)[:110] + "]" if self.warnings else ""), fontsize=8)
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110)
+        plt.close(fig)
+        atomic_write(path, buf.getvalue())
+
+
+def _fmt(v):
+    v = float(v)
+    return f"{v:.4g}"
+
+
+def _check(name, a):
+    a = np.asarray(a, float)
+    if a.ndim != 1 or a.size == 0:
+        raise KimaValueError(name, "must be a non-empty 1-D array")
+    if not np.all(np.isfinite(a)):
+        raise KimaValueError(name, "contains NaN or inf")
+    return a
+
+
+def _nls(law, names, units, fun, p0, y, data, lower=None, upper=None, x_scale=None, fixed=None, ylabel="",
+         design_notes=()):
+    """Least squares of ``fun(params) -> yhat`` against ``y``; intervals and identifiability."""
+    from scipy import optimize, stats
+
+    p0 = np.asarray(p0, float)
+    npar = p0.size
+    m = y.size
+    if m <= npar:
+        raise KimaValueError("data", f"{law}: {m} points for {npar} parameters")
+    yscale = max(float(np.max(np.abs(y))), 1e-300)
+    lower = np.full(npar, -np.inf) if lower is None else np.asarray(lower, float)
+    upper = np.full(npar, np.inf) if upper is None else np.asarray(upper, float)
+    xs = np.where(np.abs(p0) > 0, np.abs(p0), 1.0) if x_scale is None else np.asarray(x_scale, float)
+    res = optimize.least_squares(lambda q: (fun(q) - y) / yscale, np.clip(p0, lower, upper), bounds=(lower, upper),
+                                 x_scale=xs, method="trf", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2000)
+    q = res.x
+    yhat = fun(q)
+    r = y - yhat
+    J = res.jac * yscale  # d yhat / d q
+    dof = m - npar
+    rss = float(r @ r)
+    s2 = rss / dof
+    U, S, Vt = np.linalg.svd(J, full_matrices=False)
+    tol = S.max() * max(J.shape) * np.finfo(float).eps if S.size else 0.0
+    Sinv = np.where(S > tol, 1.0 / np.where(S > tol, S, 1.0), np.inf)
+    cov = (Vt.T * Sinv ** 2) @ Vt * s2 if np.all(np.isfinite(Sinv)) else np.full((npar, npar), np.inf)
+    se = np.sqrt(np.abs(np.diag(cov)))
+    tq = float(stats.t.ppf(0.975, dof))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    scale = np.where(np.abs(q) > 0, np.abs(q), xs)
+    Ss = np.linalg.svd(J * scale, compute_uv=False)
+    cond = float(Ss.max() / Ss.min()) if Ss.min() > 0 else math.inf
+    warns = list(design_notes)
+    if not math.isfinite(cond) or cond > COND_LIMIT:
+        warns.append(f"ill-conditioned: scaled-Jacobian condition number {cond:.3g} > {COND_LIMIT:g}")
+    for i in range(npar):
+        for j in range(i + 1, npar):
+            cij = corr[i, j]
+            if not np.isfinite(cij) or abs(cij) > CORR_LIMIT:
+                warns.append(f"{names[i]} and {names[j]} not separately identifiable (correlation "
+                             f"{cij:+.4f})")
+    for i, n in enumerate(names):
+        rel = tq * se[i] / abs(q[i]) if q[i] != 0 else math.inf
+        if not np.isfinite(rel) or rel > RELWIDTH_LIMIT:
+            warns.append(f"{n} poorly determined (95 % half-width {100 * rel:.0f} % of the value)")
+    sst = float(np.sum((y - y.mean()) ** 2))
+    data = dict(data)
+    data["y"], data["yhat"] = y, yhat
+    if not res.success:
+        warns.append(f"optimizer did not converge: {res.message}")
+    return FitResult(law=law, names=tuple(names), units=tuple(units), params=q, stderr=se, ci_low=q - tq * se,
+                     ci_high=q + tq * se, corr=corr, cond=cond, rmse=math.sqrt(rss / m),
+                     r2=1.0 - rss / sst if sst > 0 else float("nan"), dof=dof, warnings=warns, data=data,
+                     fixed=dict(fixed or {}), ylabel=ylabel)
+
+
+def _bekker_start(b, z, p):
+    """Start values (kc, kphi, n) from per-width log-log fits and a line k(1/b)."""
+    ks, ns, bs = [], [], []
+    for bb in np.unique(b):
+        i = (b == bb) & (z > 0) & (p > 0)
+        if i.sum() >= 2:
+            A = np.vstack([np.ones(i.sum()), np.log(z[i])]).T
+            (lk, nn), *_ = np.linalg.lstsq(A, np.log(p[i]), rcond=None)
+            ks.append(math.exp(lk)), ns.append(nn), bs.append(bb)
+    if not ks:
+        return 1e3, float(np.max(p) / max(np.max(z), 1e-6)), 1.0
+    n0 = float(np.clip(np.median(ns), 0.1, 2.5))
+    # refit k per width with the common n, then k = kc/b + kphi
+    kk = np.array([np.median(p[(b == bb) & (z > 0)] / z[(b == bb) & (z > 0)] ** n0) for bb in bs])
+    if len(bs) >= 2:
+        A = np.vstack([1.0 / np.array(bs), np.ones(len(bs))]).T
+        (kc0, kphi0), *_ = np.linalg.lstsq(A, kk, rcond=None)
+    else:
+        kc0, kphi0 = 0.1 * kk[0] * bs[0], 0.9 * kk[0]
+    return float(kc0), float(kphi0), n0
+
+
+def fit_pressure_sinkage(b, z, p, v=None, L=0.28, fit_cs=True, min_sinkage=0.0):
+    """Fit seed eq. 7.1 to plate-sinkage curves (k_c, k_phi, n and c_s).
+
+    Parameters
+    ----------
+    b : array_like
+        Plate width of each point [m].
+    z : array_like
+        Sinkage [m]; points with z <= ``min_sinkage`` are left out (z^n has no
+        slope in n at 0).
+    p : array_like
+        Plate pressure [Pa] (force / plate area).
+    v : array_like, optional
+        Sinking speed [m/s] (default 0: no rate term).
+    L : float or array_like
+        Plate length [m] (A = b L).
+    fit_cs : bool
+        Fit c_s (needs speeds); False fixes c_s = 0.
+    min_sinkage : float
+        Smallest sinkage used [m].
+
+    Returns
+    -------
+    FitResult
+        Parameters ``kc`` [Pa/m^(n-1)], ``kphi`` [Pa/m^n], ``n`` [-], ``cs`` [N s/m].
+    """
+    b, z, p = _check("b", b), _check("z", z), _check("p", p)
+    v = np.zeros_like(b) if v is None else _check("v", v)
+    L = np.broadcast_to(np.asarray(L, float), b.shape).astype(float)
+    if not (b.size == z.size == p.size == v.size):
+        raise KimaValueError("b", "b, z, p, v must have the same length")
+    if np.any(b <= 0) or np.any(L <= 0):
+        raise KimaValueError("b", "plate width and length must be > 0")
+    keep = z > min_sinkage
+    b, z, p, v, L = b[keep], z[keep], p[keep], v[keep], L[keep]
+    kc0, kphi0, n0 = _bekker_start(b, z, p - (0.0 if not fit_cs else 0.0))
+    notes = []
+    nb, nv = np.unique(b).size, np.unique(v).size
+    if nb < 2:
+        notes.append(f"k_c and k_phi not identifiable: one plate width ({b[0]:.3g} m) fixes only k_c/b + k_phi")
+    elif b.max() / b.min() < 1.5:
+        notes.append(f"widths {b.min():.3g}-{b.max():.3g} m span less than a factor 1.5: k_c is weakly determined")
+    data = {"b": b, "z": z, "v": v, "L": L}
+    if fit_cs:
+        if nv < 2:
+            notes.append(f"one sinking speed ({v[0]:.3g} m/s): c_s is separated from the static law only by "
+                         "the width dependence of c_s v/A")
+        fun = lambda q: bekker_pressure(b, z, v, L, q[0], q[1], q[2], q[3])  # noqa: E731
+        cs0 = 0.0
+        return _nls("eq. 7.1", ("kc", "kphi", "n", "cs"), ("Pa/m^(n-1)", "Pa/m^n", "-", "N s/m"), fun,
+                    [kc0, kphi0, n0, cs0], p, data, lower=[-np.inf, -np.inf, 0.02, -np.inf],
+                    upper=[np.inf, np.inf, 5.0, np.inf],
+                    x_scale=[max(abs(kc0), 0.05 * abs(kphi0) * b.mean(), 1.0), max(abs(kphi0), 1.0), 1.0, 100.0],
+                    ylabel="plate pressure p [kPa]", design_notes=notes)
+    fun = lambda q: bekker_pressure(b, z, v, L, q[0], q[1], q[2], 0.0)  # noqa: E731
+    return _nls("eq. 2.11", ("kc", "kphi", "n"), ("Pa/m^(n-1)", "Pa/m^n", "-"), fun, [kc0, kphi0, n0], p, data,
+                lower=[-np.inf, -np.inf, 0.02], upper=[np.inf, np.inf, 5.0],
+                x_scale=[max(abs(kc0), 0.05 * abs(kphi0) * b.mean(), 1.0), max(abs(kphi0), 1.0), 1.0],
+                fixed={"cs": 0.0}, ylabel="plate pressure p [kPa]", design_notes=notes)
+
+
+def fit_shear(sigma, j, tau):
+    """Fit seed eq. 7.2 to shear-box curves (c, phi, K).
+
+    Parameters
+    ----------
+    sigma : array_like
+        Normal pressure of each point [Pa].
+    j : array_like
+        Shear displacement [m].
+    tau : array_like
+        Shear stress [Pa].
+
+    Returns
+    -------
+    FitResult
+        Parameters ``c`` [Pa], ``phi`` [rad], ``K`` [m].
+    """
+    sigma, j, tau = _check("sigma", sigma), _check("j", j), _check("tau", tau)
+    if not (sigma.size == j.size == tau.size):
+        raise KimaValueError("sigma", "sigma, j, tau must have the same length")
+    notes = []
+    levels = np.unique(sigma)
+    if levels.size < 2:
+        notes.append(f"c and phi not identifiable: one normal pressure ({levels[0]:.4g} Pa)")
+    tmax = np.array([tau[sigma == s].max() for s in levels])
+    if levels.size >= 2:
+        A = np.vstack([np.ones(levels.size), levels]).T
+        (c0, t0), *_ = np.linalg.lstsq(A, tmax, rcond=None)
+    else:
+        c0, t0 = 0.1 * tmax[0], 0.9 * tmax[0] / levels[0]
+    phi0 = float(np.clip(math.atan(max(t0, 1e-3)), 0.02, 1.5))
+    # K0: displacement where tau reaches 63 % of its curve maximum
+    ks = []
+    for s, tm in zip(levels, tmax):
+        i = (sigma == s) & (tau >= 0.632 * tm)
+        if i.any():
+            ks.append(j[i].min())
+    K0 = max(float(np.median(ks)) if ks else 0.01, 1e-5)
+    fun = lambda q: janosi_shear(sigma, j, q[0], q[1], q[2])  # noqa: E731
+    return _nls("eq. 7.2", ("c", "phi", "K"), ("Pa", "rad", "m"), fun, [c0, phi0, K0], tau,
+                {"sigma": sigma, "j": j}, lower=[-np.inf, 1e-4, 1e-6], upper=[np.inf, 0.5 * math.pi - 1e-4, 10.0],
+                x_scale=[max(abs(c0), 0.02 * tmax.max(), 1.0), 0.1, K0], ylabel="shear stress tau [kPa]",
+                design_notes=notes)
+
+
+def fit_unload_reload(zA, pA, z, p, wong=False):
+    """Fit Wong's unloading/reloading line, seed eq. 2.14, to repetitive plate loading.
+
+    Parameters
+    ----------
+    zA : array_like
+        For each point, the sinkage where its unloading began [m].
+    pA : array_like
+        Pressure there [Pa].
+    z : array_like
+        Sinkage on the unloading or reloading branch [m].
+    p : array_like
+        Pressure [Pa] (points with p <= 0, out of contact, should be left out).
+    wong : bool
+        Fit ``k_u = k_u0 + A_u z_A`` (Wong's repetitive-loading dependence)
+        instead of one constant k_u (the KIMA model's law).
+
+    Returns
+    -------
+    FitResult
+        ``ku`` [Pa/m], or ``ku0`` [Pa/m] and ``Au`` [Pa/m^2].
+    """
+    zA, pA, z, p = _check("zA", zA), _check("pA", pA), _check("z", z), _check("p", p)
+    if not (zA.size == pA.size == z.size == p.size):
+        raise KimaValueError("zA", "zA, pA, z, p must have the same length")
+    dz = zA - z
+    if np.any(dz < -1e-12):
+        raise KimaValueError("z", "unloading/reloading points must lie at or above z_A (z <= z_A)")
+    keep = dz > 0
+    zA, pA, z, p, dz = zA[keep], pA[keep], z[keep], p[keep], dz[keep]
+    ku0 = float(np.sum((pA - p) * dz) / np.sum(dz * dz))
+    data = {"zA": zA, "pA": pA, "z": z}
+    notes = []
+    if not wong:
+        fun = lambda q: unload_pressure(zA, pA, z, q[0])  # noqa: E731
+        return _nls("eq. 2.14", ("ku",), ("Pa/m",), fun, [ku0], p, data, x_scale=[abs(ku0) or 1.0],
+                    ylabel="plate pressure p [kPa]")
+    if np.unique(zA).size < 2:
+        notes.append("one unloading depth: A_u (k_u growing with z_A) not identifiable")
+    fun = lambda q: unload_pressure(zA, pA, z, q[0] + q[1] * zA)  # noqa: E731
+    return _nls("eq. 2.14, k_u = k_u0 + A_u z_A", ("ku0", "Au"), ("Pa/m", "Pa/m^2"), fun,
+                [ku0, 0.0], p, data, x_scale=[abs(ku0) or 1.0, (abs(ku0) or 1.0) / max(zA.mean(), 1e-6)],
+                ylabel="plate pressure p [kPa]", design_notes=notes)

@@ -1,0 +1,184 @@
+"""Fits of eqs. 7.1, 7.2 and 2.14: recovery from closed forms with noise, intervals, identifiability."""
+
+import math
+
+import numpy as np
+import pytest
+
+from solver._io import read_commented_csv
+from solver.errors import KimaValueError
+from solver.fe.fit import (bekker_pressure, fit_pressure_sinkage, fit_shear, fit_unload_reload, janosi_shear,
+                           unload_pressure)
+
+WIDTHS = np.array([0.06, 0.08, 0.10, 0.12, 0.14, 0.16, 0.18, 0.20])  # seed ch. 7.1
+PRESSURES = np.array([100, 120, 140, 160, 180, 200]) * 1e3  # seed ch. 7.2
+L = 0.28
+
+
+def _seed_table():
+    row = next(r for r in read_commented_csv("soil_sets.csv") if r["name"] == "test_field_fe_identified")
+    return {"kc": float(row["kc"]) * 1e3, "kphi": float(row["kphi"]) * 1e3, "n": float(row["n"]),
+            "cs": float(row["cs"]), "c": float(row["c"]) * 1e3, "phi": math.radians(float(row["phi"])),
+            "K": float(row["Kx"]) * 1e-3}
+
+
+def _bevameter(truth, speeds, widths=WIDTHS, zmax=0.02, npts=25, noise=0.0, rng=None):
+    b, z, v = (a.ravel() for a in np.meshgrid(widths, np.linspace(zmax / npts, zmax, npts), speeds, indexing="ij"))
+    p = bekker_pressure(b, z, v, L, truth["kc"], truth["kphi"], truth["n"], truth["cs"])
+    if noise:
+        p = p + rng.normal(0.0, noise, p.size)
+    return b, z, v, p
+
+
+def test_seed_table_7_1_curves_reproduced():
+    t = _seed_table()
+    b, z, v, p = _bevameter(t, speeds=np.array([0.0]))
+    f = fit_pressure_sinkage(b, z, p, v=v, L=L, fit_cs=False)
+    for k in ("kc", "kphi", "n"):
+        assert f[k] == pytest.approx(t[k], rel=1e-6)
+    assert f.rmse < 1e-6 * p.max()
+    assert f.identifiable, f.warnings
+
+
+def test_seed_table_7_2_curves_reproduced():
+    t = _seed_table()
+    s, j = (a.ravel() for a in np.meshgrid(PRESSURES, np.linspace(0.0, 0.08, 41), indexing="ij"))
+    tau = janosi_shear(s, j, t["c"], t["phi"], t["K"])
+    f = fit_shear(s, j, tau)
+    for k in ("c", "phi", "K"):
+        assert f[k] == pytest.approx(t[k], rel=1e-6)
+    assert f.identifiable, f.warnings
+
+
+def test_eq_7_1_recovery_with_noise_interval_covers_truth():
+    t = _seed_table()
+    rng = np.random.default_rng(7)
+    b, z, v, p = _bevameter(t, speeds=np.array([0.01, 0.05, 0.1]), noise=300.0, rng=rng)
+    f = fit_pressure_sinkage(b, z, p, v=v, L=L)
+    for i, k in enumerate(f.names):  # one replication: truth within 3 standard errors (coverage: below)
+        assert abs(f[k] - t[k]) < 3.0 * f.stderr[i], (k, f[k], t[k], f.stderr[i])
+        lo, hi = f.interval(k)
+        assert hi - lo == pytest.approx(2 * 1.96 * f.stderr[i], rel=0.01)
+    assert f.identifiable, f.warnings
+    # residual standard deviation is the noise level (intervals are built on it)
+    assert f.rmse == pytest.approx(300.0, rel=0.1)
+
+
+def test_eq_7_1_interval_coverage():
+    """Over 40 noisy replications the 95 % intervals cover the truth about 95 % of the time."""
+    t = _seed_table()
+    rng = np.random.default_rng(11)
+    hits = {k: 0 for k in ("kc", "kphi", "n", "cs")}
+    reps = 40
+    for _ in range(reps):
+        b, z, v, p = _bevameter(t, speeds=np.array([0.01, 0.05, 0.1]), npts=10, noise=500.0, rng=rng)
+        f = fit_pressure_sinkage(b, z, p, v=v, L=L)
+        for k in hits:
+            lo, hi = f.interval(k)
+            hits[k] += lo < t[k] < hi
+    for k, h in hits.items():
+        assert 0.85 <= h / reps <= 1.0, (k, h)
+
+
+def test_one_width_flagged_not_identifiable():
+    t = _seed_table()
+    b, z, v, p = _bevameter(t, speeds=np.array([0.0]), widths=np.array([0.1]), noise=100.0,
+                            rng=np.random.default_rng(1))
+    f = fit_pressure_sinkage(b, z, p, v=v, L=L, fit_cs=False)
+    assert not f.identifiable
+    assert any("k_c and k_phi not identifiable" in w for w in f.warnings)
+    assert any("ill-conditioned" in w or "not separately identifiable" in w for w in f.warnings)
+
+
+def test_narrow_widths_flagged_ill_conditioned():
+    t = _seed_table()
+    b, z, v, p = _bevameter(t, speeds=np.array([0.0]), widths=np.array([0.19, 0.20]), noise=300.0,
+                            rng=np.random.default_rng(2))
+    f = fit_pressure_sinkage(b, z, p, v=v, L=L, fit_cs=False)
+    assert not f.identifiable
+    assert any("k_c is weakly determined" in w for w in f.warnings), f.warnings
+    assert any(w.startswith("kc poorly determined") for w in f.warnings), f.warnings
+    assert abs(f.corr[0, 1]) > 0.95
+    # the sum kc/b + kphi at the widths used is still well determined
+    kb = f["kc"] / 0.195 + f["kphi"]
+    assert kb == pytest.approx(t["kc"] / 0.195 + t["kphi"], rel=0.02)
+
+
+def test_eq_7_2_recovery_with_noise():
+    t = _seed_table()
+    rng = np.random.default_rng(3)
+    s, j = (a.ravel() for a in np.meshgrid(PRESSURES, np.linspace(0.002, 0.08, 30), indexing="ij"))
+    tau = janosi_shear(s, j, t["c"], t["phi"], t["K"]) + rng.normal(0.0, 500.0, s.size)
+    f = fit_shear(s, j, tau)
+    for i, k in enumerate(f.names):
+        assert abs(f[k] - t[k]) < 3.0 * f.stderr[i], (k, f[k], t[k], f.stderr[i])
+    assert f.identifiable, f.warnings
+    # single normal pressure: c and phi cannot be separated
+    one = s == PRESSURES[0]
+    g = fit_shear(s[one], j[one], tau[one])
+    assert any("c and phi not identifiable" in w for w in g.warnings)
+
+
+def _cycles(truth, zAs, ku_of_zA, npts=15, noise=0.0, rng=None):
+    zA_all, pA_all, z_all, p_all = [], [], [], []
+    for zA in zAs:
+        pA = bekker_pressure(0.1, zA, 0.0, L, truth["kc"], truth["kphi"], truth["n"], 0.0)
+        ku = ku_of_zA(zA)
+        z0 = zA - pA / ku  # rebound depth: p = 0 on the line
+        z = np.linspace(z0 + 0.02 * (zA - z0), zA * (1 - 1e-6), npts)
+        p = unload_pressure(zA, pA, z, ku)
+        if noise:
+            p = p + rng.normal(0.0, noise, p.size)
+        zA_all += [zA] * npts
+        pA_all += [float(pA)] * npts
+        z_all += list(z)
+        p_all += list(p)
+    return (np.array(a) for a in (zA_all, pA_all, z_all, p_all))
+
+
+def test_unload_reload_constant_ku_recovered():
+    t = _seed_table()
+    rng = np.random.default_rng(5)
+    zA, pA, z, p = _cycles(t, [0.01, 0.02, 0.04, 0.08], lambda _: 3.0e7, noise=400.0, rng=rng)
+    f = fit_unload_reload(zA, pA, z, p)
+    assert abs(f["ku"] - 3.0e7) < 3.0 * f.stderr[0] and f.stderr[0] < 0.01 * 3.0e7
+    assert f.identifiable
+
+
+def test_unload_reload_wong_dependence_recovered():
+    t = _seed_table()
+    rng = np.random.default_rng(6)
+    ku0, Au = 1.0e7, 8.0e8  # Wong: k_u grows with the depth where unloading begins
+    zA, pA, z, p = _cycles(t, [0.01, 0.02, 0.04, 0.08], lambda za: ku0 + Au * za, noise=300.0, rng=rng)
+    f = fit_unload_reload(zA, pA, z, p, wong=True)
+    for i, (k, true) in enumerate((("ku0", ku0), ("Au", Au))):
+        assert abs(f[k] - true) < 3.0 * f.stderr[i], (k, f[k], true, f.stderr[i])
+    # one depth: the growth term cannot be identified
+    one = zA == 0.02
+    g = fit_unload_reload(zA[one], pA[one], z[one], p[one], wong=True)
+    assert not g.identifiable
+
+
+def test_bad_input_names_field():
+    with pytest.raises(KimaValueError, match="^p:"):
+        fit_pressure_sinkage([0.1, 0.1, 0.1, 0.1, 0.1], [0.001, 0.002, 0.003, 0.004, 0.005],
+                             [1.0, 2.0, float("nan"), 4.0, 5.0])
+    with pytest.raises(KimaValueError, match="^b:"):
+        fit_pressure_sinkage([0.1, -0.1], [0.01, 0.02], [1.0, 2.0])
+    with pytest.raises(KimaValueError, match="^z:"):
+        fit_unload_reload([0.02], [1e4], [0.03], [1e3])
+
+
+def test_residual_plot_written(tmp_path):
+    t = _seed_table()
+    b, z, v, p = _bevameter(t, speeds=np.array([0.01, 0.1]), noise=300.0, rng=np.random.default_rng(9))
+    f = fit_pressure_sinkage(b, z, p, v=v, L=L)
+    out = tmp_path / "fit.png"
+
+    def model(d):
+        return bekker_pressure(d["b"], d["z"], d["v"], L, f["kc"], f["kphi"], f["n"], f["cs"])
+
+    f.plot(out, "z", group_by=("b", "v"), model=model, xlabel="sinkage z [mm]")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    d = f.as_dict()
+    assert set(d["params"]) == {"kc", "kphi", "n", "cs"} and d["identifiable"]

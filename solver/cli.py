@@ -10,6 +10,7 @@ Sub-commands live next to the stage they drive; each stage module exposes
 ``kima demo``        build the FMU and run the default run  (solver.cosim.cli)
 ``kima gap``         sim-to-real gap diagnosis              (solver.gap.cli)
 ``kima gap-benchmark`` synthetic identification benchmark   (solver.gap.cli)
+``kima fe ...``       virtual soil tests, soil calibration    (solver.fe.cli)
 ===================  =====================================
 """
 
@@ -22,7 +23,7 @@ from .errors import KimaError
 
 __all__ = ["main"]
 
-_STAGES = ("solver.kima.cli", "solver.mf.cli", "solver.cosim.cli", "solver.gap.cli")
+_STAGES = ("solver.kima.cli", "solver.mf.cli", "solver.cosim.cli", "solver.gap.cli", "solver.fe.cli")
 
 
 def build_parser():

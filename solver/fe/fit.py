@@ -209,7 +209,7 @@ class FitResult:
                          for j, b in enumerate(self.names) if j > i}}
 
     def plot(self, path, xvar, group_by=(), model=None, title=None, xscale=1e3, yscale=1e-3,
-             xlabel=None, ylabel=None):
+             xlabel=None, ylabel=None, group_units=None):
         """PNG of the data with the fitted law per group, and the residuals.
 
         Parameters
@@ -225,6 +225,8 @@ class FitResult:
             fitted values joined).
         title, xlabel, ylabel : str
             Labels; x and y are multiplied by ``xscale``/``yscale`` for display.
+        group_units : dict, optional
+            ``name -> (scale, unit)`` for the legend (default: the SI value).
         """
         import matplotlib
 
@@ -244,7 +246,9 @@ class FitResult:
             idx = np.array([k == g for k in keys])
             col = cmap(gi / max(1, len(groups) - 1))
             order = np.argsort(x[idx], kind="stable")
-            lab = ", ".join(f"{n}={_fmt(v)}" for n, v in zip(group_by, g)) or "data"
+            gu = group_units or {}
+            lab = ", ".join(f"{n} = {_fmt(v * gu.get(n, (1.0, ''))[0])} {gu.get(n, (1.0, ''))[1]}".rstrip()
+                            for n, v in zip(group_by, g)) or "data"
             step = max(1, idx.sum() // 25)
             ax.plot(x[idx][order][::step] * xscale, y[idx][order][::step] * yscale, "o", ms=3.5, color=col,
                     mfc="none", label=lab)
@@ -304,12 +308,14 @@ def _nls(law, names, units, fun, p0, y, data, lower=None, upper=None, x_scale=No
     lower = np.full(npar, -np.inf) if lower is None else np.asarray(lower, float)
     upper = np.full(npar, np.inf) if upper is None else np.asarray(upper, float)
     xs = np.where(np.abs(p0) > 0, np.abs(p0), 1.0) if x_scale is None else np.asarray(x_scale, float)
-    res = optimize.least_squares(lambda q: (fun(q) - y) / yscale, np.clip(p0, lower, upper), bounds=(lower, upper),
-                                 x_scale=xs, method="trf", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2000)
-    q = res.x
+    # solve in scaled unknowns u = q / xs: finite-difference steps and tolerances then act on O(1) numbers
+    res = optimize.least_squares(lambda u: (fun(u * xs) - y) / yscale, np.clip(p0, lower, upper) / xs,
+                                 bounds=(lower / xs, upper / xs), method="trf", xtol=1e-12, ftol=1e-12, gtol=1e-12,
+                                 max_nfev=4000)
+    q = res.x * xs
     yhat = fun(q)
     r = y - yhat
-    J = res.jac * yscale  # d yhat / d q
+    J = res.jac * yscale / xs  # d yhat / d q
     dof = m - npar
     rss = float(r @ r)
     s2 = rss / dof
@@ -320,7 +326,9 @@ def _nls(law, names, units, fun, p0, y, data, lower=None, upper=None, x_scale=No
     se = np.sqrt(np.abs(np.diag(cov)))
     tq = float(stats.t.ppf(0.975, dof))
     with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(se, se)
+        c0 = (Vt.T * Sinv ** 2) @ Vt if np.all(np.isfinite(Sinv)) else np.full((npar, npar), np.inf)
+        d0 = np.sqrt(np.abs(np.diag(c0)))
+        corr = c0 / np.outer(d0, d0)  # independent of s^2 (also for an exact fit)
     scale = np.where(np.abs(q) > 0, np.abs(q), xs)
     Ss = np.linalg.svd(J * scale, compute_uv=False)
     cond = float(Ss.max() / Ss.min()) if Ss.min() > 0 else math.inf
@@ -336,7 +344,11 @@ def _nls(law, names, units, fun, p0, y, data, lower=None, upper=None, x_scale=No
     for i, n in enumerate(names):
         rel = tq * se[i] / abs(q[i]) if q[i] != 0 else math.inf
         if not np.isfinite(rel) or rel > RELWIDTH_LIMIT:
-            warns.append(f"{n} poorly determined (95 % half-width {100 * rel:.0f} % of the value)")
+            lo, hi = q[i] - tq * se[i], q[i] + tq * se[i]
+            if lo <= 0.0 <= hi:
+                warns.append(f"{n} not significantly different from 0 (95 % interval [{lo:.4g}, {hi:.4g}] {units[i]})")
+            else:
+                warns.append(f"{n} poorly determined (95 % half-width {100 * rel:.0f} % of the value)")
     sst = float(np.sum((y - y.mean()) ** 2))
     data = dict(data)
     data["y"], data["yhat"] = y, yhat
@@ -370,7 +382,7 @@ def _bekker_start(b, z, p):
     return float(kc0), float(kphi0), n0
 
 
-def fit_pressure_sinkage(b, z, p, v=None, L=0.28, fit_cs=True, min_sinkage=0.0):
+def fit_pressure_sinkage(b, z, p, v=None, L=0.28, fit_cs=True, cs=0.0, min_sinkage=0.0):
     """Fit seed eq. 7.1 to plate-sinkage curves (k_c, k_phi, n and c_s).
 
     Parameters
@@ -387,7 +399,9 @@ def fit_pressure_sinkage(b, z, p, v=None, L=0.28, fit_cs=True, min_sinkage=0.0):
     L : float or array_like
         Plate length [m] (A = b L).
     fit_cs : bool
-        Fit c_s (needs speeds); False fixes c_s = 0.
+        Fit c_s (needs speeds); False fixes it at ``cs``.
+    cs : float
+        Fixed damping coefficient [N s/m] when ``fit_cs`` is False.
     min_sinkage : float
         Smallest sinkage used [m].
 
@@ -405,7 +419,7 @@ def fit_pressure_sinkage(b, z, p, v=None, L=0.28, fit_cs=True, min_sinkage=0.0):
         raise KimaValueError("b", "plate width and length must be > 0")
     keep = z > min_sinkage
     b, z, p, v, L = b[keep], z[keep], p[keep], v[keep], L[keep]
-    kc0, kphi0, n0 = _bekker_start(b, z, p - (0.0 if not fit_cs else 0.0))
+    kc0, kphi0, n0 = _bekker_start(b, z, p - (0.0 if fit_cs else cs * v / (b * L)))
     notes = []
     nb, nv = np.unique(b).size, np.unique(v).size
     if nb < 2:
@@ -424,11 +438,11 @@ def fit_pressure_sinkage(b, z, p, v=None, L=0.28, fit_cs=True, min_sinkage=0.0):
                     upper=[np.inf, np.inf, 5.0, np.inf],
                     x_scale=[max(abs(kc0), 0.05 * abs(kphi0) * b.mean(), 1.0), max(abs(kphi0), 1.0), 1.0, 100.0],
                     ylabel="plate pressure p [kPa]", design_notes=notes)
-    fun = lambda q: bekker_pressure(b, z, v, L, q[0], q[1], q[2], 0.0)  # noqa: E731
+    fun = lambda q: bekker_pressure(b, z, v, L, q[0], q[1], q[2], cs)  # noqa: E731
     return _nls("eq. 2.11", ("kc", "kphi", "n"), ("Pa/m^(n-1)", "Pa/m^n", "-"), fun, [kc0, kphi0, n0], p, data,
                 lower=[-np.inf, -np.inf, 0.02], upper=[np.inf, np.inf, 5.0],
                 x_scale=[max(abs(kc0), 0.05 * abs(kphi0) * b.mean(), 1.0), max(abs(kphi0), 1.0), 1.0],
-                fixed={"cs": 0.0}, ylabel="plate pressure p [kPa]", design_notes=notes)
+                fixed={"cs": float(cs)}, ylabel="plate pressure p [kPa]", design_notes=notes)
 
 
 def fit_shear(sigma, j, tau):

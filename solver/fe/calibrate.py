@@ -1,0 +1,876 @@
+"""Virtual bevameter, shear box and repetitive loading: the FE soil -> the KIMA ``Soil``.
+
+The seed's ch. 7 converts its FE soil into the analytical soil by simulating
+the two bevameter tests and fitting eqs. 7.1 and 7.2 (Tables 7.1, 7.2). This
+module does the same, as sweeps of independent FE runs (:mod:`solver.fe.sweep`,
+one Dask task per run, cached) fitted with :mod:`solver.fe.fit`:
+
+- pressure-sinkage (seed ch. 7.1): a 1 m x 1 m x 0.5 m soil block, rigid
+  plates 280 mm long, eight widths 60-200 mm, 20 mm sinkage, three sinking
+  speeds (the rate term c_s of eq. 7.1); the deep variant to 100 mm with plates
+  up to the tire width 0.28 m;
+- shear box (seed ch. 7.2): normal pressures 100-200 kPa, 80 mm travel;
+- repetitive loading (Wong): a plate loaded, unloaded and reloaded at several
+  depths, fitted to eq. 2.14 (k_u);
+
+and writes a :class:`solver.model.Soil` property file with ``source``
+provenance (:func:`calibrate`; command ``kima fe calibrate``), a report
+(``report.md``, ``report.json``) and a PNG of every curve with its fit.
+
+Runners. ``runner="fe"`` runs the explicit FE engine (:mod:`solver.fe.plate`
+and the shear-box set-up of :mod:`solver.fe.contact`). ``runner="analytic"``
+replaces every virtual test by the KIMA soil laws of a given ``Soil`` (eqs.
+7.1, 7.2, 2.14): a self-check of the whole pipeline (its fits must return the
+soil it was given), not a calibration; its output says so in ``source``.
+
+All quantities SI (m, s, Pa, N).
+"""
+
+import dataclasses
+import hashlib
+import io
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._io import DATA_DIR
+from .._version import __version__
+from ..errors import KimaError, KimaFileError, KimaModeError, KimaValueError
+from ..model import Soil, Tire
+from . import fit as F
+from .sweep import atomic_write, code_version, connect, run_sweep
+
+__all__ = ["Plan", "PLANS", "virtual_test", "calibrate", "plan_cases", "load_soil_input", "repredict_rolling",
+           "round_trip", "SEED_WIDTHS", "SEED_PRESSURES", "PLATE_LENGTH", "DEFAULT_SOIL_FE"]
+
+#: Plate widths of the seed's virtual pressure-sinkage tests [m] (ch. 7.1).
+SEED_WIDTHS = (0.06, 0.08, 0.10, 0.12, 0.14, 0.16, 0.18, 0.20)
+#: Normal pressures of the seed's virtual shear-box tests [Pa] (ch. 7.2).
+SEED_PRESSURES = (100e3, 120e3, 140e3, 160e3, 180e3, 200e3)
+#: Plate length [m] (ch. 7.1).
+PLATE_LENGTH = 0.28
+#: Default FE soil: the test-field soil (seed Table 6.6) shipped by the FE material module.
+DEFAULT_SOIL_FE = DATA_DIR / "fe" / "test_field.toml"
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a calibration runs (SI).
+
+    Parameters
+    ----------
+    name : str
+        Label (``default``, ``quick``, ``tiny``).
+    widths : tuple of float
+        Plate widths of the pressure-sinkage test [m].
+    speeds : tuple of float
+        Constant sinking speeds [m/s] (>= 2 to separate c_s).
+    sinkage : float
+        Final sinkage [m].
+    deep_widths, deep_sinkage, deep_speed
+        Deep variant: widths [m], final sinkage [m], speed [m/s].
+    shear_pressures : tuple of float
+        Shear-box normal pressures [Pa].
+    shear_travel, shear_speed : float
+        Shear travel [m] and speed [m/s].
+    cycle_width : float
+        Plate width of the repetitive loading [m].
+    cycle_depths : tuple of float
+        Depths z_A where each unloading begins [m], increasing.
+    cycle_backoff : float
+        Each unloading lifts the plate by this fraction of z_A (past the
+        elastic rebound, so the plate leaves the soil) [-].
+    cycle_speed : float
+        Plate speed of the cycles [m/s].
+    h_fine, h_coarse : float
+        Element sizes under the plate and far away [m].
+    block : tuple of float
+        Soil block length, width, depth [m].
+    samples : int
+        Points kept per curve.
+    """
+
+    name: str
+    widths: tuple
+    speeds: tuple
+    sinkage: float
+    deep_widths: tuple
+    deep_sinkage: float
+    deep_speed: float
+    shear_pressures: tuple
+    shear_travel: float
+    shear_speed: float
+    cycle_width: float
+    cycle_depths: tuple
+    cycle_backoff: float
+    cycle_speed: float
+    h_fine: float
+    h_coarse: float
+    block: tuple = (1.0, 1.0, 0.5)
+    plate_length: float = PLATE_LENGTH
+    samples: int = 60
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            vals = v if isinstance(v, tuple) else (v,)
+            if f.name == "name":
+                continue
+            for x in vals:
+                if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
+                    raise KimaValueError(f"plan.{f.name}", f"must be positive and finite, got {v!r}")
+        if len(self.widths) < 2:
+            raise KimaValueError("plan.widths", "needs >= 2 plate widths (k_c and k_phi)")
+        if len(self.shear_pressures) < 2:
+            raise KimaValueError("plan.shear_pressures", "needs >= 2 normal pressures (c and phi)")
+        if list(self.cycle_depths) != sorted(self.cycle_depths):
+            raise KimaValueError("plan.cycle_depths", "must increase")
+        if not self.cycle_backoff < 1.0:
+            raise KimaValueError("plan.cycle_backoff", "must be < 1")
+
+    def cycle_program(self):
+        """Target depths of the repetitive loading: down to z_A, up by backoff z_A, ..., back to the last z_A [m]."""
+        prog = []
+        for za in self.cycle_depths:
+            prog += [za, za * (1.0 - self.cycle_backoff)]
+        return prog + [self.cycle_depths[-1]]  # the last reloading back to z_A closes the last loop
+
+
+PLANS = {
+    # the seed's set-up (ch. 7.1/7.2) plus three speeds, the deep variant and three cycles
+    "default": Plan("default", widths=SEED_WIDTHS, speeds=(0.05, 0.1, 0.2), sinkage=0.02,
+                    deep_widths=(0.1, 0.2, 0.28), deep_sinkage=0.1, deep_speed=0.1,
+                    shear_pressures=SEED_PRESSURES, shear_travel=0.08, shear_speed=0.1,
+                    cycle_width=0.1, cycle_depths=(0.01, 0.02, 0.04), cycle_backoff=0.3, cycle_speed=0.05,
+                    h_fine=0.005, h_coarse=0.04),
+    # coarse meshes, few runs: a first look (and CI of the FE path)
+    "quick": Plan("quick", widths=(0.06, 0.13, 0.2), speeds=(0.1, 0.2), sinkage=0.02,
+                  deep_widths=(0.1, 0.28), deep_sinkage=0.1, deep_speed=0.2,
+                  shear_pressures=(100e3, 200e3), shear_travel=0.08, shear_speed=0.2,
+                  cycle_width=0.1, cycle_depths=(0.01, 0.02), cycle_backoff=0.3, cycle_speed=0.1,
+                  h_fine=0.02, h_coarse=0.08, samples=30),
+    # the smallest thing that still identifies every parameter (tests)
+    "tiny": Plan("tiny", widths=(0.06, 0.2), speeds=(0.1, 0.2), sinkage=0.02,
+                 deep_widths=(0.1, 0.28), deep_sinkage=0.1, deep_speed=0.2,
+                 shear_pressures=(100e3, 200e3), shear_travel=0.08, shear_speed=0.2,
+                 cycle_width=0.1, cycle_depths=(0.01, 0.02), cycle_backoff=0.3, cycle_speed=0.1,
+                 h_fine=0.04, h_coarse=0.1, block=(0.6, 0.6, 0.3), samples=20),
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# inputs
+
+
+def load_soil_input(path, runner="fe"):
+    """Read and validate the soil input of a calibration; return ``(name, text, digest)``.
+
+    Parameters
+    ----------
+    path : str or Path
+        FE soil property file (``runner="fe"``, :func:`solver.fe.soilfile.load_fe_soil`)
+        or a KIMA ``Soil`` file (``runner="analytic"``).
+    runner : str
+        ``"fe"`` or ``"analytic"``.
+
+    Raises
+    ------
+    KimaFileError, KimaValueError
+        Missing or malformed file (naming it and the field), before any run starts.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise KimaFileError(f"{path}: soil file not found")
+    text = path.read_text()
+    if runner == "fe":
+        _fe_soil_from_text(text, path.name)
+    elif runner == "analytic":
+        Soil.from_toml(path)
+    else:
+        raise KimaValueError("runner", f"must be 'fe' or 'analytic', got {runner!r}")
+    return path.stem, text, hashlib.sha256(text.encode()).hexdigest()
+
+
+def _fe_soil_from_text(text, name="soil.toml"):
+    try:
+        from . import soilfile
+    except ImportError as exc:
+        raise KimaModeError(f"the FE soil module is not available ({exc}); use --runner analytic for a "
+                            "pipeline self-check") from None
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / name
+        p.write_text(text)
+        return soilfile.load_fe_soil(p)
+
+
+def plan_cases(plan, soil_text, runner="fe", deep=False):
+    """The runs of a calibration, as sweep cases (dicts of JSON-able inputs).
+
+    Parameters
+    ----------
+    plan : Plan
+        What to run.
+    soil_text : str
+        Content of the soil file (its content, not its path, enters the cache key).
+    runner : str
+        ``"fe"`` or ``"analytic"``.
+    deep : bool
+        Add the deep pressure-sinkage runs.
+
+    Returns
+    -------
+    list of dict
+    """
+    mesh = {"h_fine": plan.h_fine, "h_coarse": plan.h_coarse, "block": list(plan.block)}
+    base = {"runner": runner, "soil": soil_text, "mesh": mesh, "samples": plan.samples}
+    cases = []
+    for b in plan.widths:
+        for v in plan.speeds:
+            cases.append(dict(base, test="plate", group="bevameter", b=b, L=plan.plate_length, v=v,
+                              program=[plan.sinkage]))
+    if deep:
+        for b in plan.deep_widths:
+            cases.append(dict(base, test="plate", group="deep", b=b, L=plan.plate_length, v=plan.deep_speed,
+                              program=[plan.deep_sinkage]))
+    for s in plan.shear_pressures:
+        cases.append(dict(base, test="shear", group="shear", sigma=s, travel=plan.shear_travel, v=plan.shear_speed))
+    cases.append(dict(base, samples=3 * plan.samples, test="plate", group="cycles", b=plan.cycle_width, L=plan.plate_length,
+                      v=plan.cycle_speed, program=plan.cycle_program()))
+    return cases
+
+
+# ---------------------------------------------------------------------------------------------
+# the task function (one run)
+
+
+def virtual_test(test, runner, soil, group="", samples=60, mesh=None, **kw):
+    """One virtual soil test; the task function of the calibration sweeps.
+
+    Parameters
+    ----------
+    test : str
+        ``"plate"`` (pressure-sinkage along a depth ``program``) or ``"shear"``.
+    runner : str
+        ``"fe"`` (the FE engine) or ``"analytic"`` (the KIMA laws of a ``Soil``).
+    soil : str
+        Soil file content (FE soil TOML or ``Soil`` TOML).
+    group : str
+        Label (``bevameter``, ``deep``, ``cycles``, ``shear``).
+    samples : int
+        Points of the returned curve per loading phase.
+    mesh : dict
+        ``h_fine``, ``h_coarse`` [m], ``block`` [m, m, m] (FE runner).
+    **kw
+        plate: ``b``, ``L`` [m], ``v`` [m/s], ``program`` (target depths [m]);
+        shear: ``sigma`` [Pa], ``travel`` [m], ``v`` [m/s].
+
+    Returns
+    -------
+    dict
+        plate: ``z`` [m], ``p`` [Pa], ``phase`` (0 first loading, 2k+1 k-th
+        unloading, 2k+2 k-th reloading); shear: ``j`` [m], ``tau`` [Pa];
+        and ``meta`` (run facts: elements, steps, energy balance, ...).
+    """
+    if runner == "analytic":
+        s = _soil_from_text(soil)
+        if test == "plate":
+            return _analytic_plate(s, kw["b"], kw["L"], kw["v"], kw["program"], samples)
+        if test == "shear":
+            return _analytic_shear(s, kw["sigma"], kw["travel"], samples)
+    elif runner == "fe":
+        if test == "plate":
+            return _fe_plate(soil, mesh or {}, samples, **kw)
+        if test == "shear":
+            return _fe_shear(soil, mesh or {}, samples, **kw)
+    raise KimaValueError("test", f"unknown virtual test {test!r} / runner {runner!r}")
+
+
+def _soil_from_text(text):
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "soil.toml"
+        p.write_text(text)
+        return Soil.from_toml(p)
+
+
+def _program_path(program, samples):
+    """Depth path z(s) through the program's targets with ``samples`` points per leg, and the phase."""
+    z, ph, prev = [], [], 0.0
+    for k, target in enumerate(program):
+        zs = np.linspace(prev, target, samples + 1)[1:]
+        z += list(zs)
+        ph += [k] * samples
+        prev = target
+    return np.array(z), np.array(ph)
+
+
+def _analytic_plate(soil, b, L, v, program, samples):
+    """Plate pressure along the program from the KIMA laws: eq. 7.1 on virgin loading, eq. 2.14 below z_A."""
+    z, ph = _program_path(program, samples)
+    k = soil.k_eq(b)
+    zA = 0.0
+    p = np.empty_like(z)
+    prev = 0.0
+    for i, zi in enumerate(z):
+        down = zi >= prev
+        if zi >= zA and down:
+            zA = zi
+            p[i] = k * zi ** soil.n + soil.cs * v / (b * L)  # seed eq. 7.1 (virgin loading at speed v)
+        else:
+            p[i] = max(0.0, k * zA ** soil.n - soil.ku * (zA - zi))  # seed eq. 2.14
+        prev = zi
+    return {"z": z, "p": p, "phase": ph, "meta": {"runner": "analytic"}}
+
+
+def _analytic_shear(soil, sigma, travel, samples):
+    j = np.linspace(0.0, travel, samples + 1)
+    tau = F.janosi_shear(sigma, j, soil.c, soil.phi, soil.Kx)  # seed eq. 7.2
+    return {"j": j, "tau": tau, "meta": {"runner": "analytic"}}
+
+
+def _engine(name):
+    import importlib
+
+    try:
+        return importlib.import_module(f"solver.fe.{name}")
+    except ImportError as exc:
+        raise KimaModeError(f"FE engine part solver.fe.{name} is not available ({exc})") from None
+
+
+def _fe_plate(soil, mesh, samples, b, L, v, program):
+    """Plate run in the FE engine along a depth program (adapter to :mod:`solver.fe.plate`)."""
+    plate = _engine("plate")
+    out = plate.virtual_plate_test(soil_text=soil, width=b, length=L, speed=v, program=list(program),
+                                   h_fine=mesh.get("h_fine"), h_coarse=mesh.get("h_coarse"),
+                                   block=tuple(mesh.get("block", (1.0, 1.0, 0.5))))
+    return _resample_plate(out, program, samples)
+
+
+def _fe_shear(soil, mesh, samples, sigma, travel, v):
+    """Shear-box run in the FE engine (adapter to :mod:`solver.fe.plate`)."""
+    plate = _engine("plate")
+    out = plate.virtual_shear_box(soil_text=soil, normal_pressure=sigma, travel=travel, speed=v,
+                                  h_fine=mesh.get("h_fine"), h_coarse=mesh.get("h_coarse"),
+                                  block=tuple(mesh.get("block", (1.0, 1.0, 0.5))))
+    j = np.asarray(out["j"], float)
+    tau = np.asarray(out["tau"], float)
+    js = np.linspace(0.0, travel, samples + 1)
+    return {"j": js, "tau": np.interp(js, j, tau), "meta": out.get("meta", {})}
+
+
+def _resample_plate(out, program, samples):
+    """Split an FE history (plate depth z(t), pressure p(t)) into the program's legs, ``samples`` points each."""
+    z = np.asarray(out["z"], float)
+    p = np.asarray(out["p"], float)
+    zs, ps, phs = [], [], []
+    start, prev = 0, 0.0
+    for k, target in enumerate(program):
+        down = target > prev
+        # the leg ends where the history reaches the target (first index past it)
+        rest = z[start:]
+        hit = np.flatnonzero(rest >= target - 1e-12) if down else np.flatnonzero(rest <= target + 1e-12)
+        end = start + (hit[0] if hit.size else rest.size - 1)
+        seg_z, seg_p = z[start:end + 1], p[start:end + 1]
+        grid = np.linspace(prev, target, samples + 1)[1:]
+        order = np.argsort(seg_z) if seg_z.size > 1 else np.arange(seg_z.size)
+        if seg_z.size >= 2:
+            zs += list(grid)
+            ps += list(np.interp(grid, seg_z[order], seg_p[order]))
+            phs += [k] * samples
+        start, prev = end, target
+    return {"z": np.array(zs), "p": np.array(ps), "phase": np.array(phs), "meta": out.get("meta", {})}
+
+
+# ---------------------------------------------------------------------------------------------
+# post-processing
+
+
+def _plate_points(recs, group, phase0_only=True):
+    b, z, v, p = [], [], [], []
+    for case, res in recs:
+        if case.get("group") != group or res is None:
+            continue
+        zz, pp, ph = (np.asarray(res[k], float) for k in ("z", "p", "phase"))
+        keep = (ph == 0) & (zz > 0) if phase0_only else np.ones(zz.size, bool)
+        b += [case["b"]] * int(keep.sum())
+        v += [case["v"]] * int(keep.sum())
+        z += list(zz[keep])
+        p += list(pp[keep])
+    return (np.array(a, float) for a in (b, z, v, p))
+
+
+def _cycle_points(res, floor=0.02):
+    """Unloading/reloading points of a cycles run: (zA, pA, z, p) with p > floor p_A, z < z_A."""
+    z, p, ph = (np.asarray(res[k], float) for k in ("z", "p", "phase"))
+    out = ([], [], [], [])
+    cycles = []
+    for k in range(1, int(ph.max()) + 1, 2):  # unloading legs 1, 3, 5, ...
+        prev = ph == k - 1
+        zA = float(z[prev].max())
+        pA = float(p[prev][np.argmax(z[prev])])
+        unl = ph == k
+        rel = (ph == k + 1) & (z < zA)
+        sel = (unl | rel) & (p > floor * pA) & (z < zA)
+        for lst, val in zip(out, (np.full(sel.sum(), zA), np.full(sel.sum(), pA), z[sel], p[sel])):
+            lst.extend(val)
+        # unloading branch from the turning point (z_A, p at z_A) up; reloading branch back down to z_A
+        zu = np.concatenate([[zA], z[unl]])
+        pu = np.concatenate([[float(p[prev][np.argmax(z[prev])])], p[unl]])
+        zr_all, pr_all = z[ph == k + 1], p[ph == k + 1]
+        # rebound depth: where the unloading pressure first reaches zero (linear interpolation)
+        # (the line through the last two points in contact, extrapolated to p = 0: the pressure is
+        # clipped at zero once the plate has left the soil)
+        zero = np.flatnonzero(pu <= 0.0)
+        if zero.size and zero[0] >= 2:
+            i = zero[0]
+            z1, z2, p1, p2 = zu[i - 2], zu[i - 1], pu[i - 2], pu[i - 1]
+            z0 = float(z2 - p2 * (z2 - z1) / (p2 - p1)) if p2 != p1 else float(z2)
+        else:
+            z0 = float("nan")
+        w_unl = w_rel = float("nan")
+        if zr_all.size > 1 and zr_all.max() >= zA:
+            grid = np.linspace(zu.min(), zA, 400)
+            o = np.argsort(zu)
+            pu_g = np.interp(grid, zu[o], pu[o])
+            o = np.argsort(zr_all)
+            pr_g = np.interp(grid, zr_all[o], pr_all[o])
+            w_unl, w_rel = float(np.trapezoid(pu_g, grid)), float(np.trapezoid(pr_g, grid))
+        cycles.append({"zA": zA, "pA": pA, "rebound_depth": z0, "work_unload_J_m2": w_unl, "work_reload_J_m2": w_rel,
+                       "loop_J_m2": w_rel - w_unl, "loop_pct_of_reload_work": 100 * (w_rel - w_unl) / w_rel
+                       if w_rel and math.isfinite(w_rel) else float("nan")})
+    return tuple(np.array(a, float) for a in out), cycles
+
+
+def _rms(a):
+    return float(np.sqrt(np.mean(np.square(a)))) if len(a) else float("nan")
+
+
+def round_trip(soil, recs, L=PLATE_LENGTH):
+    """KIMA predictions with ``soil`` against the virtual-test curves they came from.
+
+    Plate: ``Soil.k_eq(b) z^n + c_s v/(b L)`` (eq. 7.1) per curve; shear: eq.
+    7.2 with K = K_x. Returns a list of rows (group, case, RMS error [Pa],
+    error at the final point [%], RMS relative to the curve's maximum [%]).
+    """
+    rows = []
+    for case, res in recs:
+        if res is None:
+            continue
+        if case["test"] == "plate" and case["group"] in ("bevameter", "deep"):
+            z, p, ph = (np.asarray(res[k], float) for k in ("z", "p", "phase"))
+            m = (ph == 0) & (z > 0)
+            z, p = z[m], p[m]
+            pred = soil.k_eq(case["b"]) * z ** soil.n + soil.cs * case["v"] / (case["b"] * case["L"])
+            label = f"b={case['b'] * 1e3:.0f} mm v={case['v'] * 1e3:.0f} mm/s"
+        elif case["test"] == "shear":
+            z, p = np.asarray(res["j"], float), np.asarray(res["tau"], float)
+            pred = (soil.c + case["sigma"] * math.tan(soil.phi)) * (1 - np.exp(-z / soil.Kx))  # seed eq. 7.2
+            label = f"sigma={case['sigma'] / 1e3:.0f} kPa"
+        else:
+            continue
+        err = pred - p
+        pmax = max(float(np.max(np.abs(p))), 1e-9)
+        row = {"group": case["group"], "case": label, "rms_Pa": _rms(err), "rms_pct_of_max": 100 * _rms(err) / pmax,
+               "end_err_pct": 100 * float(err[-1] / p[-1]) if p[-1] != 0 else float("nan")}
+        if case["group"] == "deep":
+            for zq in (0.02, 0.05, 0.1):
+                if z.max() >= zq - 1e-9:
+                    pq, pp = np.interp(zq, z, p), np.interp(zq, z, pred)
+                    row[f"err_pct_at_{zq * 1e3:.0f}mm"] = 100 * float((pp - pq) / pq)
+        rows.append(row)
+    return rows
+
+
+def repredict_rolling(soils, speed=0.25, mode="deformable"):
+    """The seed's measured rolling tests (ch. 6.4.2) re-predicted by ``steady_state``.
+
+    Towed, free-rolling wheel (My = 0, slip solved by Brent's method), tire of
+    seed Table 4.1 at the test's inflation pressure, 0.25 m/s.
+
+    Parameters
+    ----------
+    soils : dict
+        label -> :class:`Soil`.
+    speed : float
+        Travel speed [m/s].
+    mode : str
+        KIMA tire mode.
+
+    Returns
+    -------
+    list of dict
+        One row per test: load [N], inflation [Pa], measured Fx [N] (resisting,
+        < 0) and rut depth [m], and per soil ``Fx_N``, ``rut_depth_m``,
+        ``sinkage_m``, ``slip``.
+    """
+    from scipy.optimize import brentq
+
+    from .._io import read_commented_csv
+    from ..kima.api import steady_state
+
+    rows = []
+    for r in read_commented_csv("measured_rolling_tests.csv"):
+        load, infl = float(r["load_kN"]) * 1e3, float(r["inflation_kPa"]) * 1e3
+        row = {"load_N": load, "inflation_Pa": infl, "Fx_measured_N": -float(r["Fx_measured_kN"]) * 1e3,
+               "rut_measured_m": float(r["rut_depth_measured_mm"]) * 1e-3,
+               "Fx_fe_seed_N": -float(r["Fx_fe_kN"]) * 1e3, "rut_fe_seed_m": float(r["rut_depth_fe_mm"]) * 1e-3}
+        tire = Tire.bridgestone_10_00_20(inflation_pressure=infl)
+        for label, soil in soils.items():
+            def my(s):
+                return steady_state(tire, soil, load, slip=s, speed=speed, mode=mode).My
+
+            lo, hi = -0.6, 0.4
+            try:
+                slip = brentq(my, lo, hi, xtol=1e-8) if my(lo) * my(hi) < 0 else float("nan")
+            except ValueError:
+                slip = float("nan")
+            res = steady_state(tire, soil, load, slip=slip if math.isfinite(slip) else 0.0, speed=speed, mode=mode)
+            row[label] = {"slip": slip, "Fx_N": res.Fx, "rut_depth_m": res.rut_depth, "sinkage_m": res.sinkage}
+        rows.append(row)
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------
+# the calibration
+
+
+def _fit_plate(b, z, v, p, L, cs=0.0):
+    if np.unique(v).size >= 2:
+        return F.fit_pressure_sinkage(b, z, p, v=v, L=L)
+    return F.fit_pressure_sinkage(b, z, p, v=v, L=L, fit_cs=False, cs=cs)
+
+
+def _model_plate(f, L):
+    cs = f["cs"] if "cs" in f.names else f.fixed.get("cs", 0.0)
+    return lambda d: F.bekker_pressure(d["b"], d["z"], d.get("v", 0.0), L, f["kc"], f["kphi"], f["n"], cs)
+
+
+def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, scheduler=None, n_workers=None,
+              runner="fe", cache_dir=None, report_dir=None, progress=True, base_soil=None, rolling=True, timeout=10.0):
+    """Calibrate the KIMA soil from virtual soil tests and write the ``Soil`` file and the report.
+
+    Parameters
+    ----------
+    soil_file : str or Path, optional
+        FE soil property file (default :data:`DEFAULT_SOIL_FE`, seed Table 6.6);
+        with ``runner="analytic"`` a ``Soil`` file (default ``Soil.test_field()``).
+    out : str or Path
+        ``Soil`` property file to write (atomically; nothing is written on error).
+    plan : str or Plan
+        ``default``, ``quick``, ``tiny`` or a :class:`Plan`.
+    deep : bool
+        Also run the deep pressure-sinkage variant; its fit (plates to 0.28 m,
+        sinkage to 100 mm) then goes into the ``Soil`` file.
+    scheduler : str, optional
+        Address of a Dask scheduler; default a local cluster.
+    n_workers : int, optional
+        Local workers (default: the usable cores; 0: in this process).
+    runner : str
+        ``"fe"`` or ``"analytic"`` (pipeline self-check).
+    cache_dir, report_dir : path, optional
+        Run cache and report folder (default ``<out stem>_report`` and its
+        ``cache`` subfolder).
+    progress : bool
+        Progress bar and stage messages on stderr.
+    base_soil : Soil, optional
+        Where the fields these tests do not determine (k_r, c1, c2) come
+        from (default ``Soil.test_field()``); named in the file's ``notes``.
+    rolling : bool
+        Re-predict the measured rolling tests in the report.
+    timeout : float
+        Seconds to wait for an external scheduler [s].
+
+    Returns
+    -------
+    dict
+        The report (also in ``report.json``).
+    """
+    t0 = time.perf_counter()
+    plan = PLANS[plan] if isinstance(plan, str) and plan in PLANS else plan
+    if not isinstance(plan, Plan):
+        raise KimaValueError("plan", f"must be one of {sorted(PLANS)} or a Plan, got {plan!r}")
+    out = Path(out)
+    if out.exists() and out.is_dir():
+        raise KimaValueError("out", f"{out} is a folder")
+    report_dir = Path(report_dir) if report_dir else out.with_name(out.stem + "_report")
+    if soil_file is None:
+        if runner == "analytic":
+            soil_file = report_dir / "test_field.toml"
+            report_dir.mkdir(parents=True, exist_ok=True)
+            Soil.test_field().to_toml(soil_file)
+        else:
+            soil_file = DEFAULT_SOIL_FE
+    name, text, digest = load_soil_input(soil_file, runner)
+    cache_dir = Path(cache_dir) if cache_dir else report_dir / "cache"
+    say = (lambda m: print(f"kima fe calibrate: {m}", file=sys.stderr)) if progress else (lambda m: None)
+
+    cases = plan_cases(plan, text, runner, deep)
+    client = cluster = None
+    if n_workers != 0:
+        say(f"connecting to {'scheduler ' + scheduler if scheduler else 'a local cluster'}")
+        client, cluster = connect(scheduler, n_workers, timeout=timeout)
+    try:
+        say(f"{len(cases)} virtual tests ({runner} runner, plan {plan.name}), cache {cache_dir}")
+        sw = run_sweep(virtual_test, cases, cache_dir, client=client, n_workers=n_workers, progress=progress,
+                       desc="virtual soil tests")
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    report_dir.mkdir(parents=True, exist_ok=True)
+    sw.write_table(report_dir / "runs.csv")
+    recs = [(r["inputs"], r["result"]) for r in sw.records]
+    failed = [{"inputs": {k: v for k, v in r["inputs"].items() if k not in ("soil",)}, "error": r["error"]}
+              for r in sw.failed]
+    say(f"runs: {sw.counts}; fitting")
+
+    L = plan.plate_length
+    rep = {"kima_version": __version__, "code_version": code_version(), "runner": runner, "plan": dataclasses.asdict(plan),
+           "soil_input": {"file": str(Path(soil_file).name), "sha256": digest}, "sweep": {"counts": sw.counts,
+           "wall_s": sw.wall_s, "failed": failed}, "fits": {}, "figures": []}
+
+    def need(cond, what):
+        if not cond:
+            raise KimaError(f"calibration impossible: {what} (failed runs: "
+                            f"{'; '.join(f['error'] for f in failed[:3]) or 'none'}; see {report_dir / 'runs.csv'})")
+
+    b, z, v, p = _plate_points(recs, "bevameter")
+    need(np.unique(b).size >= 2, "fewer than two plate widths finished")
+    f71 = _fit_plate(b, z, v, p, L)
+    rep["fits"]["pressure_sinkage"] = f71.as_dict()
+    _plot(f71, report_dir / "fit_pressure_sinkage.png", "z", ("b", "v"), _model_plate(f71, L), rep,
+          f"Virtual pressure-sinkage test (eq. 7.1), {plan.sinkage * 1e3:.0f} mm", "sinkage z [mm]")
+    fdeep = None
+    if deep:
+        bd, zd, vd, pd = _plate_points(recs, "deep")
+        need(np.unique(bd).size >= 2, "fewer than two deep plate widths finished")
+        fdeep = _fit_plate(bd, zd, vd, pd, L, cs=f71["cs"] if "cs" in f71.names else 0.0)  # one speed: c_s of the 20 mm fit
+        rep["fits"]["pressure_sinkage_deep"] = fdeep.as_dict()
+        _plot(fdeep, report_dir / "fit_pressure_sinkage_deep.png", "z", ("b", "v"), _model_plate(fdeep, L), rep,
+              f"Deep pressure-sinkage test (eq. 2.11), to {plan.deep_sinkage * 1e3:.0f} mm", "sinkage z [mm]")
+    sig, j, tau = [], [], []
+    for case, res in recs:
+        if case["test"] == "shear" and res is not None:
+            sig += [case["sigma"]] * len(res["j"])
+            j += list(res["j"])
+            tau += list(res["tau"])
+    sig, j, tau = np.array(sig), np.array(j), np.array(tau)
+    need(np.unique(sig).size >= 2, "fewer than two shear-box runs finished")
+    f72 = F.fit_shear(sig, j, tau)
+    rep["fits"]["shear"] = f72.as_dict()
+    _plot(f72, report_dir / "fit_shear.png", "j", ("sigma",),
+          lambda d: F.janosi_shear(d["sigma"], d["j"], f72["c"], f72["phi"], f72["K"]), rep,
+          "Virtual shear box (eq. 7.2)", "shear displacement j [mm]", ylabel="shear stress tau [kPa]")
+    cyc = [(c, r) for c, r in recs if c["group"] == "cycles" and r is not None]
+    need(len(cyc) == 1, "the repetitive-loading run did not finish")
+    (zA, pA_run, zc, pc), cycles = _cycle_points(cyc[0][1])
+    # eq. 2.14 starts the unloading line at the static law's p_A = (kc/b + kphi) z_A^n (the rate term of
+    # the loading run vanishes when the plate stops): anchor the lines there, as the KIMA kernel does
+    pA = F.bekker_pressure(cyc[0][0]["b"], zA, 0.0, L, f71["kc"], f71["kphi"], f71["n"], 0.0)
+    fku = F.fit_unload_reload(zA, pA, zc, pc)
+    fwong = F.fit_unload_reload(zA, pA, zc, pc, wong=True) if np.unique(zA).size >= 2 else None
+    rep["fits"]["unload_reload"] = fku.as_dict()
+    if fwong is not None:
+        rep["fits"]["unload_reload_wong"] = fwong.as_dict()
+    _plot(fku, report_dir / "fit_unload_reload.png", "z", ("zA",),
+          lambda d: F.unload_pressure(d["zA"], np.interp(d["zA"], zA, pA), d["z"], fku["ku"]), rep,
+          "Repetitive loading: unloading/reloading lines (eq. 2.14)", "sinkage z [mm]")
+
+    fs = fdeep if deep else f71
+    base = base_soil or Soil.test_field()
+    cs = fs["cs"] if "cs" in fs.names else f71["cs"] if "cs" in f71.names else base.cs
+    soil = base.replace(kc=fs["kc"], kphi=fs["kphi"], n=fs["n"], cs=max(cs, 0.0), c=max(f72["c"], 0.0),
+                        phi=f72["phi"], Kx=f72["K"], Ky=f72["K"], ku=fku["ku"], name=f"fe_calibrated_{name}")
+    rep["soil"] = dataclasses.asdict(soil)
+    _plot_cycles(cyc[0][1], cyc[0][0], soil, fku, report_dir / "cycles.png", rep)
+    rep["round_trip"] = round_trip(soil, recs, L)
+    soil20 = base.replace(kc=f71["kc"], kphi=f71["kphi"], n=f71["n"], cs=max(cs, 0.0), c=soil.c, phi=soil.phi,
+                          Kx=soil.Kx, Ky=soil.Ky, ku=soil.ku, name=f"fe_calibrated_{name}_20mm")
+    if deep:
+        rep["deep_extrapolation_20mm_soil"] = [r for r in round_trip(soil20, recs, L) if r["group"] == "deep"]
+    rep["cycles"] = []
+    for c in cycles:
+        k = soil.k_eq(cyc[0][0]["b"])
+        c["kima_rebound_depth"] = c["zA"] - k * c["zA"] ** soil.n / soil.ku  # eq. 2.14 at p = 0
+        c["kima_loop_J_m2"] = 0.0  # eq. 2.14: unloading and reloading on one line
+        rep["cycles"].append(c)
+    rep["seed_tables"] = {"kc": 51.6e3, "kphi": 1358.7e3, "n": 0.882, "cs": 412.6, "c": 5.8e3,
+                          "phi": math.radians(21.6), "K": 0.0437, "source": "seed Tables 7.1, 7.2"}
+    if rolling:
+        say("re-predicting the measured rolling tests (seed ch. 6.4.2)")
+        soils = {"calibrated": soil, "seed_tables_7_1_7_2": Soil.test_field()}
+        if deep:
+            soils["calibrated_20mm"] = soil20
+        rep["rolling"] = repredict_rolling(soils)
+    notes = [f"kr, c1, c2 not determined by these tests: from {base.name}",
+             "Ky = Kx = K of the shear box (one shear direction)"]
+    warn = [f"{k}: {w}" for k, d in rep["fits"].items() for w in d["warnings"]]
+    if warn:
+        notes.append("fit warnings: " + " | ".join(warn))
+    src = (f"kima fe calibrate ({runner} runner{' = pipeline self-check, not an FE calibration' if runner == 'analytic' else ''}): "
+           f"{'deep' if deep else str(round(plan.sinkage * 1e3)) + ' mm'} pressure-sinkage, shear box, repetitive loading; "
+           f"soil input {Path(soil_file).name} sha256 {digest[:12]}, plan {plan.name}, code {code_version()}")
+    rep["source"] = src
+    rep["notes"] = notes
+    rep["wall_s"] = time.perf_counter() - t0
+    _write_soil(out, soil, src, "; ".join(notes))
+    atomic_write(report_dir / "report.json", json.dumps(_clean(rep), indent=1))
+    atomic_write(report_dir / "report.md", _report_md(rep, f71, fdeep, f72, fku, fwong))
+    say(f"wrote {out} and {report_dir / 'report.md'} ({rep['wall_s']:.1f} s)")
+    return rep
+
+
+def _clean(o):
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, (np.floating, float)):
+        return float(o) if math.isfinite(o) else None
+    if isinstance(o, np.integer):
+        return int(o)
+    return o
+
+
+def _write_soil(path, soil, source, notes):
+    """Write the ``Soil`` file atomically after checking that it reads back as ``soil``."""
+    import tomli_w
+
+    d = dataclasses.asdict(soil)
+    d["source"], d["notes"] = source, notes
+    text = tomli_w.dumps({"soil": d})
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".toml", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        back = Soil.from_toml(tmp)
+        if back != soil:
+            raise KimaError(f"{path}: the written soil does not read back unchanged")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _plot(fr, path, xvar, group_by, model, rep, title, xlabel, ylabel=None):
+    fr.plot(path, xvar, group_by=group_by, model=model, title=title, xlabel=xlabel, ylabel=ylabel,
+            group_units={"b": (1e3, "mm"), "v": (1e3, "mm/s"), "sigma": (1e-3, "kPa"), "zA": (1e3, "mm")})
+    rep["figures"].append(Path(path).name)
+
+
+def _plot_cycles(res, case, soil, fku, path, rep):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    z, p, ph = (np.asarray(res[k], float) for k in ("z", "p", "phase"))
+    fig, ax = plt.subplots(figsize=(7.5, 4.6))
+    ax.plot(z * 1e3, p * 1e-3, "-", color="0.3", lw=1.4, label="virtual test (load-unload-reload)")
+    k = soil.k_eq(case["b"])
+    zz = np.linspace(1e-4, z.max(), 200)
+    ax.plot(zz * 1e3, (k * zz ** soil.n) * 1e-3, "--", color="C0", label="KIMA virgin law, eq. 2.11 (calibrated)")
+    for kk in range(1, int(ph.max()) + 1, 2):
+        zA = float(z[ph == kk - 1].max())
+        pA = k * zA ** soil.n
+        zl = np.linspace(zA - pA / soil.ku, zA, 20)
+        ax.plot(zl * 1e3, F.unload_pressure(zA, pA, zl, soil.ku) * 1e-3, "-", color="C3", lw=1.2,
+                label="KIMA unloading/reloading, eq. 2.14" if kk == 1 else None)
+    ax.set_xlabel("plate sinkage z [mm]")
+    ax.set_ylabel("plate pressure p [kPa]")
+    ax.set_title(f"Repetitive loading, b = {case['b'] * 1e3:.0f} mm, k_u = {fku['ku'] / 1e6:.3g} MPa/m", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.set_ylim(bottom=0.0)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write(path, buf.getvalue())
+    rep["figures"].append(Path(path).name)
+
+
+def _ci_txt(fd, name, scale, digits=4):
+    q = fd["params"][name]
+    lo, hi = q["ci95"]
+    return f"{q['value'] * scale:.{digits}g} [{lo * scale:.{digits}g}, {hi * scale:.{digits}g}]"
+
+
+def _report_md(rep, f71, fdeep, f72, fku, fwong):
+    L = []
+    a = L.append
+    a("# FE soil calibration report\n")
+    a(f"- source: {rep['source']}")
+    a(f"- runs: {rep['sweep']['counts']}, sweep wall time {rep['sweep']['wall_s']:.1f} s, total {rep['wall_s']:.1f} s")
+    if rep["sweep"]["failed"]:
+        a(f"- **failed runs** ({len(rep['sweep']['failed'])}):")
+        for f in rep["sweep"]["failed"]:
+            a(f"  - {f['inputs'].get('group')} {({k: v for k, v in f['inputs'].items() if k in ('b', 'v', 'sigma')})}: {f['error']}")
+    a("\n## Parameters, 95 % intervals, next to seed Tables 7.1/7.2\n")
+    a("| parameter | seed | this calibration (20 mm) | deep | unit |")
+    a("|---|---|---|---|---|")
+    d71 = rep["fits"]["pressure_sinkage"]
+    dd = rep["fits"].get("pressure_sinkage_deep")
+    st = rep["seed_tables"]
+    for n, sc, unit in (("kc", 1e-3, "kPa/m^(n-1)"), ("kphi", 1e-3, "kPa/m^n"), ("n", 1.0, "-"), ("cs", 1.0, "N s/m")):
+        v20 = _ci_txt(d71, n, sc) if n in d71["params"] else "not fitted"
+        vd = _ci_txt(dd, n, sc) if dd and n in dd["params"] else "-"
+        a(f"| {n} | {st[n] * sc:.4g} | {v20} | {vd} | {unit} |")
+    d72 = rep["fits"]["shear"]
+    for n, sc, unit, key in (("c", 1e-3, "kPa", "c"), ("phi", 180 / math.pi, "deg", "phi"), ("K", 1e3, "mm", "K")):
+        a(f"| {n} | {st[key] * sc:.4g} | {_ci_txt(d72, n, sc)} | | {unit} |")
+    a(f"| ku | (not in the seed) | {_ci_txt(rep['fits']['unload_reload'], 'ku', 1e-6)} | | MPa/m |")
+    if fwong is not None:
+        dw = rep["fits"]["unload_reload_wong"]
+        a(f"| ku0 + Au zA | | ku0 {_ci_txt(dw, 'ku0', 1e-6)} MPa/m, Au {_ci_txt(dw, 'Au', 1e-9)} GPa/m² | | |")
+    a("\n## Fit quality and identifiability\n")
+    a("| fit | points | RMSE | R² | cond | warnings |")
+    a("|---|---|---|---|---|---|")
+    for k, d in rep["fits"].items():
+        a(f"| {k} ({d['law']}) | {d['n_points']} | {d['rmse'] / 1e3:.3g} kPa | {d['r2']:.5f} | {d['cond']:.3g} | "
+          f"{'; '.join(d['warnings']) or 'none'} |")
+    a("\n## Round trip: KIMA laws with the calibrated soil against the virtual-test curves\n")
+    a("| group | case | RMS error [kPa] | RMS / max [%] | error at the end [%] |")
+    a("|---|---|---|---|---|")
+    for r in rep["round_trip"]:
+        a(f"| {r['group']} | {r['case']} | {r['rms_Pa'] / 1e3:.3g} | {r['rms_pct_of_max']:.2f} | {r['end_err_pct']:+.2f} |")
+    if rep.get("deep_extrapolation_20mm_soil"):
+        a("\n## How far the 20 mm calibration extrapolates (deep plate runs)\n")
+        a("| case | error at 20 mm [%] | at 50 mm [%] | at 100 mm [%] |")
+        a("|---|---|---|---|")
+        for r in rep["deep_extrapolation_20mm_soil"]:
+            a(f"| {r['case']} | {r.get('err_pct_at_20mm', float('nan')):+.1f} | {r.get('err_pct_at_50mm', float('nan')):+.1f} | "
+              f"{r.get('err_pct_at_100mm', float('nan')):+.1f} |")
+    a("\n## Repetitive loading: rut memory and energy per cycle\n")
+    a("| z_A [mm] | p_A [kPa] | rebound depth virtual test [mm] | KIMA eq. 2.14 [mm] | loop energy virtual test [J/m²] | KIMA [J/m²] |")
+    a("|---|---|---|---|---|---|")
+    for c in rep["cycles"]:
+        a(f"| {c['zA'] * 1e3:.1f} | {c['pA'] / 1e3:.1f} | {c['rebound_depth'] * 1e3:.2f} | {c['kima_rebound_depth'] * 1e3:.2f} | "
+          f"{c['loop_J_m2']:.2f} ({c['loop_pct_of_reload_work']:.1f} % of the reloading work) | 0 (no hysteresis in eq. 2.14) |")
+    if rep.get("rolling"):
+        a("\n## Measured rolling tests (seed ch. 6.4.2) re-predicted by steady_state (towed, deformable, 0.25 m/s)\n")
+        labels = [k for k in rep["rolling"][0] if isinstance(rep["rolling"][0][k], dict)]
+        a("| load [kN] | inflation [kPa] | measured Fx [kN] | measured rut [mm] | " +
+          " | ".join(f"{lab}: Fx [kN] / rut [mm]" for lab in labels) + " |")
+        a("|---|---|---|---|" + "---|" * len(labels))
+        for r in rep["rolling"]:
+            a(f"| {r['load_N'] / 1e3:.0f} | {r['inflation_Pa'] / 1e3:.0f} | {r['Fx_measured_N'] / 1e3:.2f} | "
+              f"{r['rut_measured_m'] * 1e3:.1f} | " +
+              " | ".join(f"{r[lab]['Fx_N'] / 1e3:.2f} / {r[lab]['rut_depth_m'] * 1e3:.1f}" for lab in labels) + " |")
+    a("\n## Notes\n")
+    for n in rep["notes"]:
+        a(f"- {n}")
+    a("\n## Figures\n")
+    for fgr in rep["figures"]:
+        a(f"![{fgr}]({fgr})")
+    return "\n".join(L) + "\n"

@@ -1,0 +1,80 @@
+"""``kima fe ...`` sub-commands.
+
+===============================  ===================================================
+``kima fe calibrate``            virtual bevameter, shear box, repetitive loading ->
+                                 a ``Soil`` property file + report (solver.fe.calibrate)
+``kima fe sweep-check``          a few probe tasks through a Dask scheduler (cluster check)
+===============================  ===================================================
+"""
+
+import sys
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def register(subparsers):
+    """Add the ``fe`` command and its sub-commands to the ``kima`` parser."""
+    fe = subparsers.add_parser("fe", help="offline FE module (virtual soil tests, calibration)",
+                               description="Offline FE module: virtual soil tests and soil calibration.")
+    sub = fe.add_subparsers(dest="fe_command")
+    fe.set_defaults(func=lambda a: (fe.print_help(), 2)[1])
+
+    p = sub.add_parser("calibrate", help="calibrate the KIMA soil from virtual FE soil tests",
+                       description="Run the virtual pressure-sinkage, shear-box and repetitive-loading tests "
+                                   "(seed ch. 7) as a Dask sweep, fit eqs. 7.1, 7.2 and 2.14 and write a Soil "
+                                   "property file with a report (report.md, report.json, PNGs).")
+    p.add_argument("--soil-fe", metavar="FILE", default=None,
+                   help="FE soil property file (default: the shipped test-field soil, seed Table 6.6)")
+    p.add_argument("--quick", action="store_true", help="coarse meshes, few runs (a first look, <= 3 min)")
+    p.add_argument("--plan", choices=("default", "quick", "tiny"), default=None,
+                   help="run plan (--quick = --plan quick; tiny: the smallest identifying set, for tests)")
+    p.add_argument("--deep", action="store_true",
+                   help="add the deep plate runs (to 100 mm, plates up to 0.28 m) and write their fit")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="Dask scheduler address (tcp://host:8786); default a local cluster on this machine")
+    p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the scheduler (default 10)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local workers (default: the usable cores; 0: in this process without Dask)")
+    p.add_argument("--runner", choices=("fe", "analytic"), default="fe",
+                   help="fe: the FE engine; analytic: the KIMA laws of a Soil file (pipeline self-check)")
+    p.add_argument("--cache", metavar="DIR", default=None, help="run cache (default <report>/cache)")
+    p.add_argument("--report", metavar="DIR", default=None, help="report folder (default <out stem>_report)")
+    p.add_argument("--no-rolling", action="store_true", help="skip the re-prediction of the rolling tests")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar or messages")
+    p.add_argument("--out", metavar="FILE", required=True, help="Soil property file to write (TOML)")
+    p.set_defaults(func=_calibrate)
+
+    c = sub.add_parser("sweep-check", help="run probe tasks through a Dask scheduler",
+                       description="Check a Dask set-up: a few probe tasks through the scheduler, cached.")
+    c.add_argument("--scheduler", metavar="ADDRESS", default=None, help="scheduler address (default: local)")
+    c.add_argument("--tasks", type=int, default=8, help="number of probe tasks")
+    c.add_argument("--cache", metavar="DIR", required=True, help="cache folder")
+    c.set_defaults(func=_sweep_check)
+
+
+def _calibrate(args):
+    from ..errors import KimaValueError
+    from .calibrate import calibrate
+
+    plan = args.plan or ("quick" if args.quick else "default")
+    if args.quick and args.plan and args.plan != "quick":
+        raise KimaValueError("--quick", f"contradicts --plan {args.plan}")
+    rep = calibrate(soil_file=args.soil_fe, out=args.out, plan=plan, deep=args.deep, scheduler=args.scheduler,
+                    n_workers=args.workers, runner=args.runner, cache_dir=args.cache, report_dir=args.report,
+                    progress=not args.no_progress, rolling=not args.no_rolling, timeout=args.timeout)
+    s = rep["soil"]
+    print(f"{Path(args.out)}: kc {s['kc'] / 1e3:.4g} kPa/m^(n-1), kphi {s['kphi'] / 1e3:.5g} kPa/m^n, "
+          f"n {s['n']:.4g}, cs {s['cs']:.4g} N s/m, c {s['c'] / 1e3:.4g} kPa, phi {s['phi'] * 57.29577951308232:.4g} deg, "
+          f"K {s['Kx'] * 1e3:.4g} mm, ku {s['ku'] / 1e6:.4g} MPa/m; runs {rep['sweep']['counts']}")
+    return 0
+
+
+def _sweep_check(args):
+    from .sweep import probe_task, run_sweep
+
+    cases = [{"x": float(i), "work": 200_000} for i in range(args.tasks)]
+    res = run_sweep(probe_task, cases, args.cache, scheduler=args.scheduler, desc="probe tasks")
+    pids = sorted({r["result"]["pid"] for r in res.records if r["result"]})
+    print(f"{res.counts}; {len(pids)} worker process(es); wall {res.wall_s:.2f} s", file=sys.stdout)
+    return 0 if not res.failed else 1

@@ -1,0 +1,167 @@
+"""Calibration pipeline and ``kima fe calibrate``: round trip through the analytic runner, files, errors."""
+
+import json
+import math
+import socket
+
+import numpy as np
+import pytest
+
+from solver.cli import main
+from solver.errors import KimaModeError
+from solver.fe import calibrate as C
+from solver.kima.api import steady_state
+from solver.model import Soil, Tire
+
+# a soil unlike the seed's, so that nothing can come back by accident from a preset
+TRUTH = Soil.upland_sandy_loam(kc=30e3, kphi=900e3, n=0.75, c=4.0e3, phi=math.radians(28.0), Kx=0.025,
+                               Ky=0.025, cs=900.0, ku=2.0e7, name="truth")
+
+
+def _truth_file(tmp_path):
+    p = tmp_path / "truth.toml"
+    TRUTH.to_toml(p)
+    return p
+
+
+def test_plans_follow_the_seed_setup():
+    d = C.PLANS["default"]
+    assert d.widths == (0.06, 0.08, 0.10, 0.12, 0.14, 0.16, 0.18, 0.20)  # seed ch. 7.1
+    assert d.plate_length == 0.28 and d.sinkage == 0.02 and d.block == (1.0, 1.0, 0.5)
+    assert len(d.speeds) >= 3
+    assert d.shear_pressures == (100e3, 120e3, 140e3, 160e3, 180e3, 200e3) and d.shear_travel == 0.08  # ch. 7.2
+    assert max(d.deep_widths) == pytest.approx(Tire.bridgestone_10_00_20().b) and d.deep_sinkage >= 0.1
+    cases = C.plan_cases(d, "x", deep=True)
+    assert len(cases) == 8 * 3 + 3 + 6 + 1
+    assert len({json.dumps(c, sort_keys=True) for c in cases}) == len(cases)
+
+
+def test_analytic_round_trip_recovers_the_soil(tmp_path):
+    out = tmp_path / "soil.toml"
+    rep = C.calibrate(_truth_file(tmp_path), out, plan="tiny", deep=True, n_workers=0, runner="analytic",
+                      progress=False, rolling=False)
+    got = Soil.from_toml(out)
+    for f in ("kc", "kphi", "n", "cs", "c", "phi", "Kx", "Ky", "ku"):
+        assert getattr(got, f) == pytest.approx(getattr(TRUTH, f), rel=1e-6), f
+    # fields these tests cannot determine come from the base soil, and the file says so
+    base = Soil.test_field()
+    assert (got.kr, got.c1, got.c2) == (base.kr, base.c1, base.c2)
+    text = out.read_text()
+    assert "pipeline self-check" in text and "kr, c1, c2 not determined" in text
+    # the file is a Soil the KIMA model takes as it is
+    r = steady_state(Tire.bridgestone_10_00_20(), got, 30e3, slip=0.1)
+    assert r.Fz == pytest.approx(30e3, rel=1e-3)
+    rd = tmp_path / "soil_report"
+    for name in ("report.md", "report.json", "runs.csv", "fit_pressure_sinkage.png", "fit_pressure_sinkage_deep.png",
+                 "fit_shear.png", "fit_unload_reload.png", "cycles.png"):
+        assert (rd / name).is_file(), name
+    assert json.loads((rd / "report.json").read_text())["soil"]["ku"] == pytest.approx(2.0e7, rel=1e-6)
+    # round trip: the KIMA laws reproduce the curves they came from; rebound depths follow eq. 2.14
+    assert max(r["rms_pct_of_max"] for r in rep["round_trip"]) < 1e-6
+    for c in rep["cycles"]:
+        assert c["rebound_depth"] == pytest.approx(c["zA"] - TRUTH.k_eq(0.1) * c["zA"] ** TRUTH.n / TRUTH.ku, rel=1e-6)
+        assert abs(c["loop_pct_of_reload_work"]) < 2.0  # no hysteresis in eq. 2.14 (sampling error only)
+
+
+def test_cli_writes_soil_and_second_run_is_cached(tmp_path, capsys):
+    out = tmp_path / "cal" / "soil.toml"
+    argv = ["fe", "calibrate", "--runner", "analytic", "--soil-fe", str(_truth_file(tmp_path)), "--plan", "tiny",
+            "--workers", "0", "--no-rolling", "--no-progress", "--out", str(out)]
+    assert main(argv) == 0
+    assert "kc 30 kPa" in capsys.readouterr().out
+    assert Soil.from_toml(out).n == pytest.approx(0.75)
+    assert main(argv) == 0
+    rep = json.loads((tmp_path / "cal" / "soil_report" / "report.json").read_text())
+    assert rep["sweep"]["counts"]["ok"] == 0 and rep["sweep"]["counts"]["cached"] > 0
+
+
+def _one_line_error(capsys, argv, code=1):
+    with pytest.raises(SystemExit) if code == 2 else _nullcontext():
+        rc = main(argv)
+        assert rc == code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err, "no error message"
+    return err
+
+
+class _nullcontext:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *a):
+        return False
+
+
+def test_missing_soil_file_is_one_line_error(tmp_path, capsys):
+    out = tmp_path / "soil.toml"
+    err = _one_line_error(capsys, ["fe", "calibrate", "--soil-fe", str(tmp_path / "nope.toml"), "--workers", "0",
+                                   "--no-progress", "--out", str(out)])
+    assert len(err) == 1 and "nope.toml" in err[0] and "not found" in err[0]
+    assert not out.exists()
+
+
+def test_broken_soil_file_is_one_line_error(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[soil]\nkc = 30000.0\nphi_deg = 'steep'\n")
+    out = tmp_path / "soil.toml"
+    err = _one_line_error(capsys, ["fe", "calibrate", "--runner", "analytic", "--soil-fe", str(bad), "--workers", "0",
+                                   "--no-progress", "--out", str(out)])
+    assert len(err) == 1 and "phi_deg" in err[0]
+    bad.write_text("[soil\n")
+    err = _one_line_error(capsys, ["fe", "calibrate", "--runner", "analytic", "--soil-fe", str(bad), "--workers", "0",
+                                   "--no-progress", "--out", str(out)])
+    assert len(err) == 1 and "not valid TOML" in err[0]
+    assert not out.exists()
+
+
+def test_unknown_option_refused(tmp_path, capsys):
+    out = tmp_path / "soil.toml"
+    err = _one_line_error(capsys, ["fe", "calibrate", "--frobnicate", "--out", str(out)], code=2)
+    assert "unrecognized arguments: --frobnicate" in err[-1]
+    assert not out.exists()
+
+
+def test_unreachable_scheduler_is_one_line_error(tmp_path, capsys):
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    out = tmp_path / "soil.toml"
+    err = _one_line_error(capsys, ["fe", "calibrate", "--runner", "analytic", "--soil-fe", str(_truth_file(tmp_path)),
+                                   "--scheduler", f"tcp://127.0.0.1:{port}", "--timeout", "1", "--plan", "tiny", "--no-progress",
+                                   "--out", str(out)])
+    assert len(err) == 1 and "no Dask scheduler reachable" in err[0]
+    assert not out.exists()
+
+
+def test_calibration_through_a_scheduler(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, protocol="tcp",
+                                  host="127.0.0.1", scheduler_port=0, dashboard_address=None) as cluster:
+        out = tmp_path / "soil.toml"
+        rep = C.calibrate(_truth_file(tmp_path), out, plan="tiny", scheduler=cluster.scheduler_address,
+                          runner="analytic", progress=False, rolling=False)
+    assert rep["sweep"]["counts"]["failed"] == 0
+    assert Soil.from_toml(out).kphi == pytest.approx(TRUTH.kphi, rel=1e-6)
+
+
+def test_resample_splits_an_fe_history_into_legs():
+    # an FE-like history: down to 10 mm, up to 7 mm, down to 20 mm, p = 1e6 z on loading legs, 0 going up
+    t = np.linspace(0.0, 1.0, 2001)
+    z = np.interp(t, [0.0, 0.3, 0.45, 1.0], [0.0, 0.01, 0.007, 0.02])
+    p = np.where((t <= 0.3) | (t > 0.45), 1e6 * z, 0.0)
+    r = C._resample_plate({"z": z, "p": p}, [0.01, 0.007, 0.02], samples=10)
+    assert list(np.bincount(r["phase"])) == [10, 10, 10]
+    assert r["z"][9] == pytest.approx(0.01) and r["z"][19] == pytest.approx(0.007) and r["z"][-1] == pytest.approx(0.02)
+    assert np.allclose(r["p"][r["phase"] == 1], 0.0)
+    assert np.allclose(r["p"][:9], 1e6 * r["z"][:9], rtol=1e-3)
+
+
+def test_fe_runner_without_engine_says_what_is_missing(tmp_path):
+    try:
+        import solver.fe.plate  # noqa: F401
+    except ImportError:
+        with pytest.raises(KimaModeError, match="solver.fe.plate"):
+            C.virtual_test("plate", "fe", "", b=0.1, L=0.28, v=0.1, program=[0.02])
+    else:
+        pytest.skip("the FE engine is present")

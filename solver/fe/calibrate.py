@@ -606,6 +606,9 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
             Soil.test_field().to_toml(soil_file)
         else:
             soil_file = DEFAULT_SOIL_FE
+            if not soil_file.is_file():
+                raise KimaModeError(f"the shipped FE soil file {soil_file.name} is not there (FE material module "
+                                    "missing); give --soil-fe FILE")
     name, text, digest = load_soil_input(soil_file, runner)
     cache_dir = Path(cache_dir) if cache_dir else report_dir / "cache"
     say = (lambda m: print(f"kima fe calibrate: {m}", file=sys.stderr)) if progress else (lambda m: None)

@@ -1,0 +1,1 @@
+"""Offline FE module (seed ch. 5-7)."""

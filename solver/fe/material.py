@@ -1,0 +1,834 @@
+"""Material kernels of the FE module: linear elastic, neo-Hookean, Modified Drucker-Prager/Cap.
+
+Every material is one row ``props`` (length :data:`NPROPS`) of the engine's
+``props_table`` and a state vector ``state`` (length :data:`NSTATE`) per
+element.  The numba scalar kernels :func:`update_stress` and
+:func:`wave_modulus` are what the engine calls inside its element loop; the
+Python constructors :func:`linear_elastic`, :func:`neo_hookean`,
+:func:`neo_hookean_c10` and :func:`mdpc` build the rows (validated).  The
+equations, the return-mapping algorithm and its sources are in
+``docs/fe_materials.md``.
+
+Conventions (SI): Cauchy stress ``sig (6,)`` [Pa], tension positive, Voigt
+order ``[xx, yy, zz, xy, yz, zx]``; strain increment ``deps (6,)`` = D dt with
+tensor shear components; mean pressure ``p = -tr(sig)/3`` (compression
+positive); Mises stress ``q``.
+
+Property row (index: meaning):
+
+====  ==================================================================
+0     kind code: 0 linear elastic, 1 neo-Hookean, 2 MDPC cap
+1     density rho [kg/m^3]
+2     Young's modulus E [Pa]
+3     Poisson's ratio nu [-]
+4     bulk modulus K = E / (3 (1 - 2 nu)) [Pa]
+5     shear modulus G = E / (2 (1 + nu)) [Pa]
+6     (cap) cohesion d [Pa] (seed eq. 5.6 "c")
+7     (cap) tan(beta), beta the friction angle of the shear surface
+8     (cap) cap eccentricity R [-]
+9     (cap) transition surface parameter alpha [-]
+10    (cap) flow stress ratio K [-] (seed eq. 5.8, 0.778 <= K <= 1)
+11    (cap) initial volumetric plastic strain eps_vol^pl|0 [-]
+12    (cap) tension cut-off T [Pa]: p >= -T (T = d / tan(beta): the apex)
+13    (cap) flow rule: 0 Abaqus (associated on the cap, elliptic
+      non-associated potential on the shear and transition surfaces),
+      1 associated everywhere
+14    (cap) number n of points of the hardening curve (2 <= n <= NHARD)
+15..  (cap) volumetric plastic strains of the curve (n values, increasing)
+15+NHARD..  (cap) hydrostatic yield stresses p_b [Pa] of the curve
+====  ==================================================================
+
+State vector (index: meaning): 0 plastic dissipation per unit reference
+volume [J/m^3]; 1 volumetric plastic strain accumulated in the run,
+compaction positive (the cap is at ``eps_vol^pl = props[11] + state[1]``);
+2 branch of the last update (0 elastic, 1 shear, 2 transition, 3 cap,
+4 tension cut-off, 5 corner/apex); 3 equivalent deviatoric plastic strain
+(sum of (q_trial - q) / 3G); 4 current cap position p_b [Pa]; 5 solver
+iterations of the last return; 6, 7 unused (0).  A fresh element has all
+zeros (:func:`initial_state`).
+
+>>> import numpy as np
+>>> m = linear_elastic(E=10e6, nu=0.25, rho=1800.0)
+>>> sig = np.zeros(6); st = np.zeros(NSTATE)
+>>> update_stress(m.props, sig, st, np.array([1e-4, 0, 0, 0, 0, 0.]), np.eye(3), 1e-5)
+>>> round(float(sig[0]), 6), round(float(sig[1]), 6)   # (lambda + 2G) eps, lambda eps [Pa]
+(1200.0, 400.0)
+>>> float(wave_modulus(m.props)) / 1e6   # K + 4G/3 = lambda + 2G [MPa]
+12.0
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import prange
+
+from .._jit import njit, pjit
+from ..errors import KimaValueError
+from ..model import check_finite
+
+__all__ = ["NSTATE", "NPROPS", "NHARD", "KIND_ELASTIC", "KIND_NEO_HOOKEAN", "KIND_MDPC",
+           "BRANCH_NAMES", "Material", "linear_elastic", "neo_hookean", "neo_hookean_c10", "mdpc",
+           "initial_state", "update_stress", "wave_modulus", "update_stress_all", "mdpc_surfaces",
+           "run_strain_path"]
+
+#: Length of the per-element state vector.
+NSTATE = 8
+#: Largest number of points of a tabulated cap hardening curve.
+NHARD = 24
+#: Length of a material's property row.
+NPROPS = 15 + 2 * NHARD + 1
+KIND_ELASTIC = 0
+KIND_NEO_HOOKEAN = 1
+KIND_MDPC = 2
+#: Names of the return-mapping branches recorded in ``state[2]``.
+BRANCH_NAMES = ("elastic", "shear", "transition", "cap", "tension", "corner")
+
+# property and state indices (one definition, used by the kernels)
+_KIND, _RHO, _E, _NU, _KB, _G = 0, 1, 2, 3, 4, 5
+_D, _TANB, _R, _ALPHA, _KFLOW, _EPS0, _TCUT, _FLOW, _NH, _H0 = 6, 7, 8, 9, 10, 11, 12, 13, 14, 15
+_S_DISS, _S_EVOL, _S_BRANCH, _S_EQDEV, _S_PB, _S_ITER = 0, 1, 2, 3, 4, 5
+
+_MAXIT = 60
+
+
+# ---------------------------------------------------------------------------
+# small helpers (scalar, allocation-free)
+# ---------------------------------------------------------------------------
+@njit
+def _det3(F):
+    return (F[0, 0] * (F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1])
+            - F[0, 1] * (F[1, 0] * F[2, 2] - F[1, 2] * F[2, 0])
+            + F[0, 2] * (F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]))
+
+
+@njit
+def _elastic_trial(props, sig, deps):
+    """sig += C : deps (hypoelastic, tensor shear components)."""
+    kb = props[_KB]
+    g2 = 2.0 * props[_G]
+    ev = deps[0] + deps[1] + deps[2]
+    lam_ev = (kb - g2 / 3.0) * ev
+    sig[0] += lam_ev + g2 * deps[0]
+    sig[1] += lam_ev + g2 * deps[1]
+    sig[2] += lam_ev + g2 * deps[2]
+    sig[3] += g2 * deps[3]
+    sig[4] += g2 * deps[4]
+    sig[5] += g2 * deps[5]
+
+
+@njit
+def _neo_hookean_stress(props, sig, F):
+    """Cauchy stress of the compressible neo-Hookean solid (Abaqus form) from F."""
+    mu = props[_G]
+    kb = props[_KB]
+    J = _det3(F)
+    # B = F F^T
+    b00 = F[0, 0] * F[0, 0] + F[0, 1] * F[0, 1] + F[0, 2] * F[0, 2]
+    b11 = F[1, 0] * F[1, 0] + F[1, 1] * F[1, 1] + F[1, 2] * F[1, 2]
+    b22 = F[2, 0] * F[2, 0] + F[2, 1] * F[2, 1] + F[2, 2] * F[2, 2]
+    b01 = F[0, 0] * F[1, 0] + F[0, 1] * F[1, 1] + F[0, 2] * F[1, 2]
+    b12 = F[1, 0] * F[2, 0] + F[1, 1] * F[2, 1] + F[1, 2] * F[2, 2]
+    b20 = F[2, 0] * F[0, 0] + F[2, 1] * F[0, 1] + F[2, 2] * F[0, 2]
+    if not J > 0.0:
+        for i in range(6):
+            sig[i] = np.nan
+        return
+    # sigma = mu / J dev(Bbar) + K (J - 1) I,  Bbar = J^(-2/3) B  (W = C10 (I1bar - 3) + (J - 1)^2 / D1,
+    # mu = 2 C10, K = 2 / D1)
+    f = mu / J * J ** (-2.0 / 3.0)
+    tr3 = (b00 + b11 + b22) / 3.0
+    pv = kb * (J - 1.0)
+    sig[0] = f * (b00 - tr3) + pv
+    sig[1] = f * (b11 - tr3) + pv
+    sig[2] = f * (b22 - tr3) + pv
+    sig[3] = f * b01
+    sig[4] = f * b12
+    sig[5] = f * b20
+
+
+# ---------------------------------------------------------------------------
+# Modified Drucker-Prager/Cap (seed eqs. 5.6-5.11)
+# ---------------------------------------------------------------------------
+@njit
+def _hard_pb(props, eps):
+    """Hydrostatic yield stress p_b(eps_vol^pl) [Pa]: piecewise linear, constant outside the table."""
+    n = int(props[_NH])
+    e0 = props[_H0]
+    if eps <= e0:
+        return props[_H0 + NHARD]
+    for i in range(1, n):
+        ei = props[_H0 + i]
+        if eps <= ei:
+            ea = props[_H0 + i - 1]
+            pa = props[_H0 + NHARD + i - 1]
+            pb = props[_H0 + NHARD + i]
+            return pa + (pb - pa) * (eps - ea) / (ei - ea)
+    return props[_H0 + NHARD + n - 1]
+
+
+@njit
+def _cap_pa(props, kap):
+    """Cap centre p_a(kappa) = (p_b - R d) / (1 + R tan(beta)) [Pa] (Abaqus DP/Cap)."""
+    pb = _hard_pb(props, props[_EPS0] + kap)
+    return (pb - props[_R] * props[_D]) / (1.0 + props[_R] * props[_TANB])
+
+
+@njit
+def _lode_factor(props, s0, s1, s2, s3, s4, s5, q):
+    """g = t / q of seed eq. 5.8 with r^3 = 27/2 det(S) (r the third deviatoric invariant)."""
+    kf = props[_KFLOW]
+    if kf == 1.0 or q <= 0.0:
+        return 1.0
+    det = (s0 * s1 * s2 + 2.0 * s3 * s4 * s5 - s0 * s4 * s4 - s1 * s5 * s5 - s2 * s3 * s3)
+    xi = 13.5 * det / (q * q * q)  # (r / q)^3
+    if xi > 1.0:
+        xi = 1.0
+    elif xi < -1.0:
+        xi = -1.0
+    return 0.5 * (1.0 + 1.0 / kf - (1.0 - 1.0 / kf) * xi)  # seed eq. 5.8
+
+
+@njit
+def _t_top(props, p, pa):
+    """Upper boundary t(p) of the shear surface + transition arc for p <= p_a [Pa]."""
+    d = props[_D]
+    tb = props[_TANB]
+    al = props[_ALPHA]
+    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    sinb = tb * cosb
+    dd = d + pa * tb
+    rho = al * dd
+    if p <= pa - rho * sinb:
+        return d + p * tb                                     # seed eq. 5.6, F_s = 0
+    dp = p - pa
+    w = rho * rho - dp * dp
+    if w < 0.0:
+        w = 0.0
+    return (1.0 - al / cosb) * dd + math.sqrt(w)               # transition surface F_t = 0
+
+
+@njit
+def _cap_t(props, p, pa):
+    """t on the cap F_c = 0 (seed eq. 5.7) at pressure p >= p_a [Pa]."""
+    tb = props[_TANB]
+    r = props[_R]
+    al = props[_ALPHA]
+    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    c = 1.0 + al - al / cosb
+    rd = r * (props[_D] + pa * tb)
+    w = rd * rd - (p - pa) * (p - pa)
+    if w < 0.0:
+        w = 0.0
+    return c / r * math.sqrt(w)
+
+
+@njit
+def _cap_f(props, p, t, pa):
+    """Cap yield function F_c of seed eq. 5.7 [Pa]."""
+    tb = props[_TANB]
+    r = props[_R]
+    al = props[_ALPHA]
+    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    c = 1.0 + al - al / cosb
+    a = r * t / c
+    return math.sqrt((p - pa) * (p - pa) + a * a) - r * (props[_D] + pa * tb)
+
+
+@njit
+def _residual(props, mode, kap, kap_n, p_tr, t_tr, kb, g3):
+    """Residual of a one-parameter return (parameter: kappa, the volumetric plastic strain).
+
+    Every return has p = p_tr - K (kappa - kappa_n) (the volumetric part of the
+    elastic predictor/plastic corrector).  mode 0: p - p_a(kappa) (the end of
+    the bracket, where the flow becomes purely deviatoric); 1: Abaqus potential
+    G_s on the shear/transition surfaces, residual t - t_top(p); 2: cap
+    (associated), residual F_c; 3: associated transition, residual F_t.
+    ``g3`` = 3 G g^2.  The multiplier mu follows from the p equation; where it
+    is not positive (at the bracket end) its limit mu -> inf is used.
+    """
+    p = p_tr - kb * (kap - kap_n)
+    pa = _cap_pa(props, kap)
+    if mode == 0:
+        return p - pa
+    tb = props[_TANB]
+    al = props[_ALPHA]
+    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    c = 1.0 + al - al / cosb
+    dp = p - pa
+    dk = kap - kap_n
+    if mode == 1:
+        # G_s = sqrt(((p_a - p) tan b)^2 + (t / c)^2):  (p - p_a)(1 + K tan^2 b mu) = p_tr - p_a,
+        # t (1 + 3G g^2 mu / c^2) = t_tr
+        if dp < 0.0 and dk < 0.0:
+            t = t_tr / (1.0 + g3 * (dk / (tb * tb * dp)) / (c * c))
+        elif dk == 0.0:
+            t = t_tr
+        else:
+            t = 0.0
+        return t - _t_top(props, p, pa)
+    if mode == 2:
+        r = props[_R]
+        if dp > 0.0 and dk > 0.0:
+            t = t_tr / (1.0 + g3 * (dk / dp) * (r / c) * (r / c))
+        elif dk == 0.0:
+            t = t_tr
+        else:
+            t = 0.0
+        return _cap_f(props, p, t, pa)
+    # mode 3: associated transition circle, centre (p_a, t_c), radius alpha D
+    dd = props[_D] + pa * tb
+    tc = (1.0 - al / cosb) * dd
+    if dp < 0.0 and dk < 0.0:
+        t = tc + (t_tr - tc) / (1.0 + g3 * dk / dp)
+    elif dk == 0.0:
+        t = t_tr
+    else:
+        t = tc
+    return math.sqrt(dp * dp + (t - tc) * (t - tc)) - al * dd
+
+
+@njit
+def _root(props, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, kb, g3, xtol, ftol):
+    """Bracketed root (Illinois regula falsi) of :func:`_residual` in [lo, hi]; (root, iterations)."""
+    if abs(flo) <= ftol:
+        return lo, 0
+    if abs(fhi) <= ftol:
+        return hi, 0
+    side = 0
+    x = lo
+    for it in range(1, _MAXIT + 1):
+        x = (lo * fhi - hi * flo) / (fhi - flo)
+        if not (x > min(lo, hi) and x < max(lo, hi)):
+            x = 0.5 * (lo + hi)
+        fx = _residual(props, mode, x, kap_n, p_tr, t_tr, kb, g3)
+        if abs(fx) <= ftol:
+            return x, it
+        if (fx > 0.0) == (fhi > 0.0):
+            hi, fhi = x, fx
+            if side == 1:
+                flo *= 0.5
+            side = 1
+        else:
+            lo, flo = x, fx
+            if side == -1:
+                fhi *= 0.5
+            side = -1
+        if abs(hi - lo) <= xtol:
+            return x, it
+    return x, _MAXIT
+
+
+@njit
+def _mdpc_update(props, sig, state, deps, F):
+    kb = props[_KB]
+    gm = props[_G]
+    d = props[_D]
+    tb = props[_TANB]
+    tcut = props[_TCUT]
+    _elastic_trial(props, sig, deps)
+    p_tr = -(sig[0] + sig[1] + sig[2]) / 3.0
+    s0 = sig[0] + p_tr
+    s1 = sig[1] + p_tr
+    s2 = sig[2] + p_tr
+    s3 = sig[3]
+    s4 = sig[4]
+    s5 = sig[5]
+    q_tr = math.sqrt(1.5 * (s0 * s0 + s1 * s1 + s2 * s2 + 2.0 * (s3 * s3 + s4 * s4 + s5 * s5)))
+    g = _lode_factor(props, s0, s1, s2, s3, s4, s5, q_tr)
+    t_tr = g * q_tr
+    kap_n = state[_S_EVOL]
+    pa_n = _cap_pa(props, kap_n)
+    ftol = 1e-11 * (d + abs(p_tr) * (1.0 + tb) + t_tr + 1.0)
+    # --- elastic check against the composite surface at kappa_n
+    if p_tr >= pa_n:
+        fy = _cap_f(props, p_tr, t_tr, pa_n)
+    else:
+        fy = t_tr - _t_top(props, p_tr, pa_n)
+    if fy <= ftol and p_tr >= -tcut - ftol:
+        state[_S_BRANCH] = 0.0
+        state[_S_PB] = _hard_pb(props, props[_EPS0] + kap_n)
+        state[_S_ITER] = 0.0
+        return
+    g3 = 3.0 * gm * g * g
+    xtol = 1e-16 + 1e-14 * abs(kap_n)
+    alpha = props[_ALPHA]
+    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    iters = 0
+    branch = 0
+    p = p_tr
+    t = t_tr
+    kap = kap_n
+    if p_tr >= pa_n:
+        # ---- cap (associated flow, consistent hardening): kappa in [kappa_n, kappa*]
+        branch = 3
+        hi0 = kap_n + (p_tr - pa_n) / kb
+        fh0 = _residual(props, 0, hi0, kap_n, p_tr, t_tr, kb, g3)
+        ks, it0 = _root(props, 0, kap_n, hi0, p_tr - pa_n, fh0, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
+        fks = _residual(props, 2, ks, kap_n, p_tr, t_tr, kb, g3)
+        kap, it1 = _root(props, 2, kap_n, ks, fy, fks, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
+        iters = it0 + it1
+        p = p_tr - kb * (kap - kap_n)
+        t = _cap_t(props, p, _cap_pa(props, kap))
+    elif fy > ftol:
+        # ---- shear surface / transition surface
+        mode = 1
+        if props[_FLOW] == 1.0:
+            # associated shear surface: closed form (F_s does not depend on kappa)
+            dl = fy / (g3 + kb * tb * tb)
+            p = p_tr + kb * dl * tb
+            t = t_tr - g3 * dl
+            kap = kap_n - dl * tb
+            pa = _cap_pa(props, kap)
+            mode = 3 if p > pa - alpha * (d + pa * tb) * tb * cosb else 0
+        if mode != 0:
+            lo0 = kap_n - (pa_n - p_tr) / kb
+            fl0 = _residual(props, 0, lo0, kap_n, p_tr, t_tr, kb, g3)
+            ks, it0 = _root(props, 0, lo0, kap_n, fl0, p_tr - pa_n, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
+            if mode == 1:
+                f0 = fy
+            else:
+                dd = d + pa_n * tb
+                tc = (1.0 - alpha / cosb) * dd
+                f0 = math.sqrt((p_tr - pa_n) ** 2 + (t_tr - tc) ** 2) - alpha * dd
+            fks = _residual(props, mode, ks, kap_n, p_tr, t_tr, kb, g3)
+            kap, it1 = _root(props, mode, ks, kap_n, fks, f0, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
+            iters = it0 + it1
+            p = p_tr - kb * (kap - kap_n)
+            pa = _cap_pa(props, kap)
+            t = _t_top(props, p, pa)
+        branch = 1 if p <= pa - alpha * (d + pa * tb) * tb * cosb else 2
+    if p < -tcut:
+        # ---- tension cut-off p = -T, or the corner with the shear surface (the apex if T = d/tan b)
+        p = -tcut
+        kap = kap_n + (p_tr - p) / kb
+        tlim = d - tcut * tb
+        if t_tr <= tlim:
+            t = t_tr
+            branch = 4
+        else:
+            t = tlim
+            branch = 5
+    # ---- stress, dissipation, state
+    q = t / g
+    if q < 0.0:
+        q = 0.0
+    fac = q / q_tr if q_tr > 0.0 else 0.0
+    sig[0] = s0 * fac - p
+    sig[1] = s1 * fac - p
+    sig[2] = s2 * fac - p
+    sig[3] = s3 * fac
+    sig[4] = s4 * fac
+    sig[5] = s5 * fac
+    dkap = kap - kap_n
+    dw = q * (q_tr - q) / (3.0 * gm) + p * dkap      # sigma : d eps^p (current volume)
+    J = _det3(F)
+    state[_S_DISS] += J * dw
+    state[_S_EVOL] = kap
+    state[_S_BRANCH] = branch
+    state[_S_EQDEV] += (q_tr - q) / (3.0 * gm)
+    state[_S_PB] = _hard_pb(props, props[_EPS0] + kap)
+    state[_S_ITER] = iters
+
+
+# ---------------------------------------------------------------------------
+# public kernels
+# ---------------------------------------------------------------------------
+@njit
+def update_stress(props, sig, state, deps, F, dt):
+    """Update the Cauchy stress and the state of one material point in place.
+
+    Parameters
+    ----------
+    props : ndarray (NPROPS,)
+        Material row (module docstring).
+    sig : ndarray (6,)
+        Cauchy stress [Pa], tension positive, ``[xx, yy, zz, xy, yz, zx]``; on
+        entry the (objectively rotated) stress of the last step, on exit the new one.
+    state : ndarray (NSTATE,)
+        Material state (module docstring), updated in place.
+    deps : ndarray (6,)
+        Strain increment D dt [-], tensor shear components.
+    F : ndarray (3, 3)
+        Deformation gradient at the element centre [-] (neo-Hookean stress;
+        det F converts the dissipation to the reference volume).
+    dt : float
+        Time step [s] (no rate terms in these materials).
+    """
+    kind = int(props[_KIND])
+    if kind == KIND_ELASTIC:
+        _elastic_trial(props, sig, deps)
+    elif kind == KIND_NEO_HOOKEAN:
+        _neo_hookean_stress(props, sig, F)
+    else:
+        _mdpc_update(props, sig, state, deps, F)
+
+
+@njit
+def wave_modulus(props):
+    """P-wave modulus M = K + 4G/3 [Pa] of the material's elastic response.
+
+    For the neo-Hookean solid it is the small-strain value (its tangent grows in
+    compression: the engine's time-step safety factor covers it).
+
+    Parameters
+    ----------
+    props : ndarray (NPROPS,)
+
+    Returns
+    -------
+    float
+    """
+    return props[_KB] + 4.0 / 3.0 * props[_G]
+
+
+@pjit
+def update_stress_all(props_table, elem_mat, sig, state, deps, F, dt):
+    """Array kernel: :func:`update_stress` for every element (``prange``).
+
+    Parameters
+    ----------
+    props_table : ndarray (nmat, NPROPS)
+    elem_mat : ndarray (ne,) int64
+    sig : ndarray (ne, 6)
+        Stress [Pa], updated in place.
+    state : ndarray (ne, NSTATE)
+    deps : ndarray (ne, 6)
+        Strain increments [-].
+    F : ndarray (ne, 3, 3)
+        Deformation gradients [-].
+    dt : float
+        Time step [s].
+    """
+    for e in prange(sig.shape[0]):
+        update_stress(props_table[elem_mat[e]], sig[e], state[e], deps[e], F[e], dt)
+
+
+@njit
+def _run_path(props, deps_path, F_path, sig0, state0, sig_out, state_out):
+    sig = sig0.copy()
+    st = state0.copy()
+    for k in range(deps_path.shape[0]):
+        update_stress(props, sig, st, deps_path[k], F_path[k], 1.0)
+        sig_out[k] = sig
+        state_out[k] = st
+
+
+def run_strain_path(material, deps_path, F_path=None, sig0=None, state0=None):
+    """Drive one material point along a path of strain increments (a 'single-element' test).
+
+    Parameters
+    ----------
+    material : Material or ndarray (NPROPS,)
+    deps_path : array_like (n, 6)
+        Strain increments [-], tensor shear components.
+    F_path : array_like (n, 3, 3), optional
+        Deformation gradient after each increment [-]; default: the identity
+        (small strain) for the increment materials.  Required for the neo-Hookean solid.
+    sig0 : array_like (6,), optional
+        Initial stress [Pa] (default 0).
+    state0 : array_like (NSTATE,), optional
+        Initial state (default zeros).
+
+    Returns
+    -------
+    sig : ndarray (n, 6)
+        Stress after each increment [Pa].
+    state : ndarray (n, NSTATE)
+        State after each increment.
+    """
+    props = material.props if isinstance(material, Material) else np.asarray(material, float)
+    deps_path = np.ascontiguousarray(np.atleast_2d(np.asarray(deps_path, float)))
+    n = deps_path.shape[0]
+    if deps_path.shape[1] != 6:
+        raise KimaValueError("deps_path", f"must have shape (n, 6), got {deps_path.shape}")
+    if F_path is None:
+        if int(props[_KIND]) == KIND_NEO_HOOKEAN:
+            raise KimaValueError("F_path", "the neo-Hookean solid needs the deformation gradients")
+        F_path = np.broadcast_to(np.eye(3), (n, 3, 3))
+    F_path = np.ascontiguousarray(np.asarray(F_path, float))
+    if F_path.shape != (n, 3, 3):
+        raise KimaValueError("F_path", f"must have shape ({n}, 3, 3), got {F_path.shape}")
+    sig0 = np.zeros(6) if sig0 is None else np.asarray(sig0, float).copy()
+    state0 = initial_state() if state0 is None else np.asarray(state0, float).copy()
+    sig_out = np.empty((n, 6))
+    state_out = np.empty((n, NSTATE))
+    _run_path(props, deps_path, F_path, sig0, state0, sig_out, state_out)
+    return sig_out, state_out
+
+
+# ---------------------------------------------------------------------------
+# Python constructors
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Material:
+    """A material row for the engine's ``props_table``.
+
+    Attributes
+    ----------
+    name : str
+        Label.
+    kind : str
+        ``"linear_elastic"``, ``"neo_hookean"`` or ``"mdpc"``.
+    props : ndarray (NPROPS,)
+        The property row (module docstring).
+    """
+
+    name: str
+    kind: str
+    props: np.ndarray
+
+    @property
+    def rho(self):
+        """Density [kg/m^3]."""
+        return float(self.props[_RHO])
+
+    @property
+    def wave_modulus(self):
+        """P-wave modulus K + 4G/3 [Pa]."""
+        return float(wave_modulus(self.props))
+
+    def with_cap(self, on):
+        """This MDPC material with the cap switched on or off.
+
+        Off: the hardening curve is moved to p_b = 1e30 Pa and the flow made
+        associated, i.e. the Drucker-Prager shear surface (seed eq. 5.6, with eq.
+        5.8 for t) with associated flow and the tension cut-off: the model that
+        plain Drucker-Prager codes implement, for comparisons.  (The Abaqus
+        shear-surface potential is centred on the cap and has no meaning
+        without it.)
+        """
+        if self.kind != "mdpc":
+            raise KimaValueError("kind", f"with_cap needs an mdpc material, got {self.kind!r}")
+        if on:
+            return self
+        props = self.props.copy()
+        n = int(props[_NH])
+        props[_H0 + NHARD:_H0 + NHARD + n] = 1e30
+        props[_FLOW] = 1.0
+        return Material(self.name + "_nocap", self.kind, props)
+
+
+def _elastic_moduli(E, nu):
+    E = check_finite("E", E)
+    nu = check_finite("nu", nu)
+    if E <= 0.0:
+        raise KimaValueError("E", f"Young's modulus must be > 0 Pa, got {E}")
+    if not -1.0 < nu < 0.5:
+        raise KimaValueError("nu", f"Poisson's ratio must be in (-1, 0.5), got {nu}")
+    return E, nu, E / (3.0 * (1.0 - 2.0 * nu)), E / (2.0 * (1.0 + nu))
+
+
+def _base_row(kind, E, nu, rho):
+    E, nu, kb, gm = _elastic_moduli(E, nu)
+    rho = check_finite("rho", rho)
+    if rho <= 0.0:
+        raise KimaValueError("rho", f"density must be > 0 kg/m^3, got {rho}")
+    props = np.zeros(NPROPS)
+    props[_KIND], props[_RHO], props[_E], props[_NU], props[_KB], props[_G] = kind, rho, E, nu, kb, gm
+    return props
+
+
+def linear_elastic(E, nu, rho, name="linear_elastic"):
+    """Linear (hypo)elastic material, increment form d sigma = C : D dt.
+
+    Parameters
+    ----------
+    E : float
+        Young's modulus [Pa], > 0.
+    nu : float
+        Poisson's ratio, in (-1, 0.5).
+    rho : float
+        Density [kg/m^3], > 0.
+    name : str
+
+    Returns
+    -------
+    Material
+    """
+    return Material(name, "linear_elastic", _base_row(KIND_ELASTIC, E, nu, rho))
+
+
+def neo_hookean(E, nu, rho, name="neo_hookean"):
+    """Compressible neo-Hookean solid (Abaqus form) with small-strain moduli E, nu.
+
+    W = C10 (I1bar - 3) + (J - 1)^2 / D1 with mu = 2 C10 = E / (2 (1 + nu)) and
+    K = 2 / D1 = E / (3 (1 - 2 nu)); Cauchy stress
+    sigma = (mu / J) dev(J^(-2/3) B) + K (J - 1) I.
+
+    Parameters
+    ----------
+    E : float
+        Small-strain Young's modulus [Pa].
+    nu : float
+        Small-strain Poisson's ratio, in (-1, 0.5).
+    rho : float
+        Density [kg/m^3].
+    name : str
+
+    Returns
+    -------
+    Material
+    """
+    return Material(name, "neo_hookean", _base_row(KIND_NEO_HOOKEAN, E, nu, rho))
+
+
+def neo_hookean_c10(C10, D1, rho, name="neo_hookean"):
+    """Neo-Hookean solid from the Abaqus constants (seed Table 5.3).
+
+    Parameters
+    ----------
+    C10 : float
+        [Pa] (mu = 2 C10).
+    D1 : float
+        [1/Pa] (K = 2 / D1).
+    rho : float
+        Density [kg/m^3].
+    name : str
+
+    Returns
+    -------
+    Material
+
+    >>> m = neo_hookean_c10(0.981e6, 0.03e-6, 850.0)    # seed Table 5.3, tread
+    >>> round(float(m.props[5]) / 1e6, 3), round(float(m.props[4]) / 1e6, 1)   # mu, K [MPa]
+    (1.962, 66.7)
+    """
+    C10 = check_finite("C10", C10)
+    D1 = check_finite("D1", D1)
+    if C10 <= 0.0:
+        raise KimaValueError("C10", f"must be > 0 Pa, got {C10}")
+    if D1 <= 0.0:
+        raise KimaValueError("D1", f"must be > 0 1/Pa, got {D1}")
+    mu, kb = 2.0 * C10, 2.0 / D1
+    E = 9.0 * kb * mu / (3.0 * kb + mu)
+    nu = (3.0 * kb - 2.0 * mu) / (2.0 * (3.0 * kb + mu))
+    return neo_hookean(E, nu, rho, name=name)
+
+
+def mdpc(E, nu, rho, cohesion, beta, R, alpha, hardening_strain, hardening_pb, K=1.0,
+         eps_vol0=0.0, tension_cutoff=None, flow="abaqus", name="mdpc"):
+    """Modified Drucker-Prager/Cap soil (seed eqs. 5.6-5.11), validated.
+
+    Parameters
+    ----------
+    E : float
+        Young's modulus [Pa].
+    nu : float
+        Poisson's ratio, in (-1, 0.5).
+    rho : float
+        Density [kg/m^3].
+    cohesion : float
+        Cohesion d of the shear surface [Pa], >= 0 (seed eq. 5.6 "c").
+    beta : float
+        Friction angle of the shear surface [rad], in (0, pi/2).
+    R : float
+        Cap eccentricity [-], > 0.
+    alpha : float
+        Transition surface parameter [-], > 0 (1 + alpha - alpha / cos(beta) > 0).
+    hardening_strain : array_like
+        Volumetric plastic strains of the hardening curve [-], strictly increasing.
+    hardening_pb : array_like
+        Hydrostatic compression yield stresses p_b at those strains [Pa],
+        non-decreasing, p_b > R d.  Constant outside the table.
+    K : float
+        Flow stress ratio of seed eq. 5.8 [-], in [0.778, 1].
+    eps_vol0 : float
+        Initial volumetric plastic strain (initial cap position) [-].
+    tension_cutoff : float, optional
+        Hydrostatic tensile strength T [Pa], in [0, d / tan(beta)]; default the
+        apex d / tan(beta) (no separate cut-off).
+    flow : str
+        ``"abaqus"`` (associated on the cap, elliptic non-associated potential on
+        the shear/transition surfaces) or ``"associated"``.
+    name : str
+
+    Returns
+    -------
+    Material
+    """
+    props = _base_row(KIND_MDPC, E, nu, rho)
+    d = check_finite("cohesion", cohesion)
+    beta = check_finite("beta", beta)
+    R = check_finite("R", R)
+    alpha = check_finite("alpha", alpha)
+    K = check_finite("K", K)
+    eps_vol0 = check_finite("eps_vol0", eps_vol0)
+    if d < 0.0:
+        raise KimaValueError("cohesion", f"must be >= 0 Pa, got {d}")
+    if not 0.0 < beta < 0.5 * math.pi:
+        raise KimaValueError("beta", f"friction angle must be in (0, pi/2) rad, got {beta}")
+    if R <= 0.0:
+        raise KimaValueError("R", f"cap eccentricity must be > 0, got {R}")
+    if alpha <= 0.0 or 1.0 + alpha - alpha / math.cos(beta) <= 0.0:
+        raise KimaValueError("alpha", f"must be > 0 with 1 + alpha - alpha/cos(beta) > 0, got {alpha}")
+    if not 0.778 <= K <= 1.0:
+        raise KimaValueError("K", f"flow stress ratio must be in [0.778, 1] (convex surface), got {K}")
+    tb = math.tan(beta)
+    if tension_cutoff is None:
+        tcut = d / tb
+    else:
+        tcut = check_finite("tension_cutoff", tension_cutoff)
+        if not 0.0 <= tcut <= d / tb * (1.0 + 1e-12):
+            raise KimaValueError("tension_cutoff", f"must be in [0, d/tan(beta) = {d / tb}] Pa, got {tcut}")
+    if flow not in ("abaqus", "associated"):
+        raise KimaValueError("flow", f"must be 'abaqus' or 'associated', got {flow!r}")
+    es = [check_finite(f"hardening_strain[{i}]", v) for i, v in enumerate(np.atleast_1d(hardening_strain))]
+    ps = [check_finite(f"hardening_pb[{i}]", v) for i, v in enumerate(np.atleast_1d(hardening_pb))]
+    if len(es) != len(ps):
+        raise KimaValueError("hardening_pb", f"{len(ps)} yield stresses for {len(es)} strains")
+    if not 2 <= len(es) <= NHARD:
+        raise KimaValueError("hardening_strain", f"needs 2 to {NHARD} points, got {len(es)}")
+    for i in range(1, len(es)):
+        if not es[i] > es[i - 1]:
+            raise KimaValueError(f"hardening_strain[{i}]", f"must be strictly increasing ({es[i - 1]} then {es[i]})")
+        if ps[i] < ps[i - 1]:
+            raise KimaValueError(f"hardening_pb[{i}]", f"hardening curve must be non-decreasing ({ps[i - 1]} then {ps[i]} Pa)")
+    if not ps[0] > R * d:
+        raise KimaValueError("hardening_pb[0]", f"must be > R d = {R * d} Pa (cap centre p_a > 0), got {ps[0]}")
+    props[_D], props[_TANB], props[_R], props[_ALPHA], props[_KFLOW] = d, tb, R, alpha, K
+    props[_EPS0], props[_TCUT], props[_FLOW], props[_NH] = eps_vol0, tcut, (0 if flow == "abaqus" else 1), len(es)
+    props[_H0:_H0 + len(es)] = es
+    props[_H0 + NHARD:_H0 + NHARD + len(ps)] = ps
+    return Material(name, "mdpc", props)
+
+
+def initial_state(n=None):
+    """Zero state: one vector (NSTATE,) or an array (n, NSTATE) for n elements."""
+    return np.zeros(NSTATE) if n is None else np.zeros((int(n), NSTATE))
+
+
+def mdpc_surfaces(material, eps_vol=None, n=200):
+    """The yield surface in the meridional (p, t) plane, for plots and checks.
+
+    Parameters
+    ----------
+    material : Material
+        An MDPC material.
+    eps_vol : float, optional
+        Volumetric plastic strain of the cap position [-] (default eps_vol0).
+    n : int
+        Points per segment.
+
+    Returns
+    -------
+    dict
+        ``p``, ``t`` arrays [Pa] of shear, transition and cap segments
+        (keys ``shear``, ``transition``, ``cap``), and the scalars ``pa``, ``pb`` [Pa].
+    """
+    props = material.props
+    eps = props[_EPS0] if eps_vol is None else float(eps_vol)
+    kap = eps - props[_EPS0]
+    pa = _cap_pa(props, kap)
+    pb = _hard_pb(props, eps)
+    tb, al, d = props[_TANB], props[_ALPHA], props[_D]
+    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    p_tan = pa - al * (d + pa * tb) * tb * cosb
+    out = {"pa": pa, "pb": pb}
+    ps = np.linspace(-props[_TCUT], p_tan, n)
+    out["shear"] = (ps, np.array([_t_top(props, x, pa) for x in ps]))
+    pt = np.linspace(p_tan, pa, n)
+    out["transition"] = (pt, np.array([_t_top(props, x, pa) for x in pt]))
+    pc = np.linspace(pa, pb, n)
+    out["cap"] = (pc, np.array([_cap_t(props, x, pa) for x in pc]))
+    return out

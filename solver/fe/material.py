@@ -255,37 +255,55 @@ def _residual(props, mode, kap, kap_n, p_tr, t_tr, kb, g3):
     al = props[_ALPHA]
     cosb = 1.0 / math.sqrt(1.0 + tb * tb)
     c = 1.0 + al - al / cosb
+    return _surface_residual(props, mode, p, _return_t(props, mode, p, pa, kap - kap_n, t_tr, g3), pa)
+
+
+@njit
+def _return_t(props, mode, p, pa, dk, t_tr, g3):
+    """t after a return with volumetric plastic strain dk ending at pressure p (cap centre pa).
+
+    The multiplier mu follows from the p equation; where it is not positive (the
+    bracket end p -> p_a) its limit mu -> inf is used.
+    """
+    tb = props[_TANB]
+    al = props[_ALPHA]
+    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    c = 1.0 + al - al / cosb
     dp = p - pa
-    dk = kap - kap_n
+    if dk == 0.0:
+        return t_tr
     if mode == 1:
         # G_s = sqrt(((p_a - p) tan b)^2 + (t / c)^2):  (p - p_a)(1 + K tan^2 b mu) = p_tr - p_a,
         # t (1 + 3G g^2 mu / c^2) = t_tr
         if dp < 0.0 and dk < 0.0:
-            t = t_tr / (1.0 + g3 * (dk / (tb * tb * dp)) / (c * c))
-        elif dk == 0.0:
-            t = t_tr
-        else:
-            t = 0.0
-        return t - _t_top(props, p, pa)
+            return t_tr / (1.0 + g3 * (dk / (tb * tb * dp)) / (c * c))
+        return 0.0
     if mode == 2:
+        # G_c = F_c (associated): (p - p_a)(1 + K mu) = p_tr - p_a, t (1 + 3G g^2 mu R^2 / c^2) = t_tr
         r = props[_R]
         if dp > 0.0 and dk > 0.0:
-            t = t_tr / (1.0 + g3 * (dk / dp) * (r / c) * (r / c))
-        elif dk == 0.0:
-            t = t_tr
-        else:
-            t = 0.0
+            return t_tr / (1.0 + g3 * (dk / dp) * (r / c) * (r / c))
+        return 0.0
+    # mode 3: associated transition circle, centre (p_a, t_c)
+    tc = (1.0 - al / cosb) * (props[_D] + pa * tb)
+    if dp < 0.0 and dk < 0.0:
+        return tc + (t_tr - tc) / (1.0 + g3 * dk / dp)
+    return tc
+
+
+@njit
+def _surface_residual(props, mode, p, t, pa):
+    """Yield function of the return's surface: 1 shear+transition (t - t_top), 2 cap, 3 transition."""
+    if mode == 1:
+        return t - _t_top(props, p, pa)
+    if mode == 2:
         return _cap_f(props, p, t, pa)
-    # mode 3: associated transition circle, centre (p_a, t_c), radius alpha D
+    tb = props[_TANB]
+    al = props[_ALPHA]
+    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
     dd = props[_D] + pa * tb
     tc = (1.0 - al / cosb) * dd
-    if dp < 0.0 and dk < 0.0:
-        t = tc + (t_tr - tc) / (1.0 + g3 * dk / dp)
-    elif dk == 0.0:
-        t = t_tr
-    else:
-        t = tc
-    return math.sqrt(dp * dp + (t - tc) * (t - tc)) - al * dd
+    return math.sqrt((p - pa) * (p - pa) + (t - tc) * (t - tc)) - al * dd
 
 
 @njit
@@ -369,7 +387,11 @@ def _mdpc_update(props, sig, state, deps, F):
         kap, it1 = _root(props, 2, kap_n, ks, fy, fks, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
         iters = it0 + it1
         p = p_tr - kb * (kap - kap_n)
-        t = _cap_t(props, p, _cap_pa(props, kap))
+        pa = _cap_pa(props, kap)
+        if abs(ks - kap_n) > 1e-9 * (1e-3 + abs(kap_n)):
+            t = _return_t(props, 2, p, pa, kap - kap_n, t_tr, g3)
+        else:
+            t = _cap_t(props, p, pa)      # trial at the cap top: no volumetric flow
     elif fy > ftol:
         # ---- shear surface / transition surface
         mode = 1
@@ -396,23 +418,28 @@ def _mdpc_update(props, sig, state, deps, F):
             iters = it0 + it1
             p = p_tr - kb * (kap - kap_n)
             pa = _cap_pa(props, kap)
-            t = _t_top(props, p, pa)
+            if abs(ks - kap_n) > 1e-9 * (1e-3 + abs(kap_n)):
+                t = _return_t(props, mode, p, pa, kap - kap_n, t_tr, g3)
+            else:
+                t = _t_top(props, p, pa)  # trial at the cap top: no volumetric flow
         branch = 1 if p <= pa - alpha * (d + pa * tb) * tb * cosb else 2
     if p < -tcut:
         # ---- tension cut-off p = -T, or the corner with the shear surface (the apex if T = d/tan b)
         p = -tcut
         kap = kap_n + (p_tr - p) / kb
         tlim = d - tcut * tb
-        if t_tr <= tlim:
+        if t_tr <= tlim and tlim > ftol:
             t = t_tr
             branch = 4
         else:
-            t = tlim
+            t = tlim if tlim > 0.0 else 0.0
             branch = 5
     # ---- stress, dissipation, state
     q = t / g
     if q < 0.0:
         q = 0.0
+    elif q > q_tr:
+        q = q_tr
     fac = q / q_tr if q_tr > 0.0 else 0.0
     sig[0] = s0 * fac - p
     sig[1] = s1 * fac - p

@@ -1,0 +1,282 @@
+"""FE soil property files (TOML) -> Modified Drucker-Prager/Cap material.
+
+A file holds one ``[fe_soil]`` table (SI keys, or the seed's units under
+suffixed keys converted explicitly) and a ``[fe_soil.hardening]`` table with the
+tabulated cap hardening curve.  Everything is validated on load; a missing
+key, a non-number, a negative modulus, a non-monotone hardening curve or a
+Poisson's ratio outside (-1, 0.5) is refused with an error naming the file and
+the field.  The format is documented in ``docs/fe_materials.md``.
+
+>>> soil = FESoil.chapter5()
+>>> round(soil.youngs_modulus / 1e6, 1), round(math.degrees(soil.friction_angle), 2)   # seed Table 5.7
+(50.5, 14.56)
+>>> soil.material().kind
+'mdpc'
+"""
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from .._io import DATA_DIR, read_toml
+from ..errors import KimaError, KimaFileError, KimaValueError
+from ..model import check_finite
+from .material import NHARD, mdpc
+
+__all__ = ["FESoil", "load_fe_soil", "FE_SOIL_FILES"]
+
+#: The shipped FE soil files (in ``solver/data/fe/``).
+FE_SOIL_FILES = {"chapter5": "chapter5_soil.toml", "test_field": "test_field_soil.toml"}
+
+_FE_DIR = DATA_DIR / "fe"
+
+#: suffixed key -> (SI key, factor)
+_UNIT_KEYS = {
+    "youngs_modulus_MPa": ("youngs_modulus", 1e6),
+    "cohesion_kPa": ("cohesion", 1e3),
+    "cohesion_MPa": ("cohesion", 1e6),
+    "friction_angle_deg": ("friction_angle", math.pi / 180.0),
+    "tension_cutoff_kPa": ("tension_cutoff", 1e3),
+}
+_HARD_UNIT_KEYS = {"yield_stress_MPa": ("yield_stress", 1e6), "yield_stress_kPa": ("yield_stress", 1e3)}
+_REQUIRED = ("density", "youngs_modulus", "poisson", "cohesion", "friction_angle", "cap_eccentricity",
+             "transition_alpha", "flow_stress_ratio", "initial_vol_plastic_strain")
+_OPTIONAL = ("tension_cutoff", "flow")
+_TEXT = ("name", "source", "notes")
+
+
+@dataclass(frozen=True)
+class FESoil:
+    """Parameters of a Modified Drucker-Prager/Cap FE soil (SI).
+
+    Parameters
+    ----------
+    density : float
+        [kg/m^3].
+    youngs_modulus : float
+        E [Pa].
+    poisson : float
+        nu [-], in (-1, 0.5).
+    cohesion : float
+        d [Pa] of the shear surface (seed eq. 5.6 "c").
+    friction_angle : float
+        beta [rad] of the shear surface (seed eq. 5.6).
+    cap_eccentricity : float
+        R [-] (seed eq. 5.7).
+    transition_alpha : float
+        alpha [-] of the transition surface.
+    flow_stress_ratio : float
+        K [-] of seed eq. 5.8.
+    initial_vol_plastic_strain : float
+        eps_vol^pl|0 [-], the initial cap position on the hardening curve.
+    hardening_strain : tuple of float
+        Volumetric plastic strains of the hardening curve [-], increasing.
+    hardening_yield_stress : tuple of float
+        Hydrostatic compression yield stresses p_b [Pa], non-decreasing.
+    tension_cutoff : float or None
+        Hydrostatic tensile strength T [Pa]; None: the apex d / tan(beta).
+    flow : str
+        ``"abaqus"`` or ``"associated"`` (docs/fe_materials.md).
+    name, source, notes : str
+        Label and provenance.
+    """
+
+    density: float
+    youngs_modulus: float
+    poisson: float
+    cohesion: float
+    friction_angle: float
+    cap_eccentricity: float
+    transition_alpha: float
+    flow_stress_ratio: float
+    initial_vol_plastic_strain: float
+    hardening_strain: tuple
+    hardening_yield_stress: tuple
+    tension_cutoff: float = None
+    flow: str = "abaqus"
+    name: str = "fe_soil"
+    source: str = ""
+    notes: str = field(default="", compare=False)
+
+    def __post_init__(self):
+        for n in _REQUIRED:
+            v = getattr(self, n)
+            if isinstance(v, bool):
+                raise KimaValueError(n, f"must be a number, got {v!r}")
+            object.__setattr__(self, n, check_finite(n, v))
+        for n in ("density", "youngs_modulus"):
+            if getattr(self, n) <= 0.0:
+                raise KimaValueError(n, f"must be > 0, got {getattr(self, n)}")
+        if self.tension_cutoff is not None:
+            if isinstance(self.tension_cutoff, bool):
+                raise KimaValueError("tension_cutoff", f"must be a number, got {self.tension_cutoff!r}")
+            object.__setattr__(self, "tension_cutoff", check_finite("tension_cutoff", self.tension_cutoff))
+        for n, key in (("hardening_strain", "hardening.vol_plastic_strain"),
+                       ("hardening_yield_stress", "hardening.yield_stress")):
+            v = getattr(self, n)
+            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__"):
+                raise KimaValueError(key, f"must be a list of numbers, got {v!r}")
+            vals = []
+            for i, x in enumerate(v):
+                if isinstance(x, bool):
+                    raise KimaValueError(f"{key}[{i}]", f"must be a number, got {x!r}")
+                vals.append(check_finite(f"{key}[{i}]", x))
+            object.__setattr__(self, n, tuple(vals))
+        if any(x < 0.0 for x in self.hardening_yield_stress):
+            i = next(i for i, x in enumerate(self.hardening_yield_stress) if x < 0.0)
+            raise KimaValueError(f"hardening.yield_stress[{i}]", "must be >= 0 Pa")
+        if self.cohesion < 0.0:
+            raise KimaValueError("cohesion", f"must be >= 0 Pa, got {self.cohesion}")
+        # the remaining checks (ranges, monotone curve, p_b > R d) are the constructor's
+        self._build()
+
+    def _build(self):
+        names = {"E": "youngs_modulus", "nu": "poisson", "rho": "density", "beta": "friction_angle",
+                 "R": "cap_eccentricity", "alpha": "transition_alpha", "K": "flow_stress_ratio",
+                 "eps_vol0": "initial_vol_plastic_strain"}
+        try:
+            return mdpc(E=self.youngs_modulus, nu=self.poisson, rho=self.density, cohesion=self.cohesion,
+                        beta=self.friction_angle, R=self.cap_eccentricity, alpha=self.transition_alpha,
+                        hardening_strain=self.hardening_strain, hardening_pb=self.hardening_yield_stress,
+                        K=self.flow_stress_ratio, eps_vol0=self.initial_vol_plastic_strain,
+                        tension_cutoff=self.tension_cutoff, flow=self.flow, name=self.name)
+        except KimaValueError as exc:
+            f = exc.field
+            f = names.get(f, f).replace("hardening_pb", "hardening.yield_stress") \
+                .replace("hardening_strain", "hardening.vol_plastic_strain")
+            raise KimaValueError(f, str(exc).split(": ", 1)[1]) from None
+
+    def material(self):
+        """The MDPC :class:`~solver.fe.material.Material` of this soil."""
+        return self._build()
+
+    def replace(self, **changes):
+        """Return a copy with ``changes`` applied (validated)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_toml(cls, path):
+        """Read and validate an FE soil file (see the module docstring)."""
+        return load_fe_soil(path)
+
+    @classmethod
+    def chapter5(cls):
+        """The chapter-5 FE soil, seed Tables 5.7 and 5.8 (``data/fe/chapter5_soil.toml``)."""
+        return load_fe_soil(_FE_DIR / FE_SOIL_FILES["chapter5"])
+
+    @classmethod
+    def test_field(cls):
+        """The test-field soil, seed Table 6.6 with the documented hardening choice
+        (``data/fe/test_field_soil.toml``)."""
+        return load_fe_soil(_FE_DIR / FE_SOIL_FILES["test_field"])
+
+    def to_toml(self, path):
+        """Write this soil as an FE soil file in SI keys."""
+        import tomli_w
+
+        top = {k: getattr(self, k) for k in _REQUIRED}
+        if self.tension_cutoff is not None:
+            top["tension_cutoff"] = self.tension_cutoff
+        top["flow"] = self.flow
+        for k in _TEXT:
+            if getattr(self, k):
+                top[k] = getattr(self, k)
+        top["hardening"] = {"vol_plastic_strain": list(self.hardening_strain),
+                            "yield_stress": list(self.hardening_yield_stress)}
+        with open(path, "wb") as fh:
+            tomli_w.dump({"fe_soil": top}, fh)
+
+
+def _convert(table, unit_keys, allowed, path, where):
+    out = {}
+    for key, value in table.items():
+        if key in unit_keys:
+            si, factor = unit_keys[key]
+            if si in table or si in out:
+                raise KimaFileError(f"{path}: both {where}{key!r} and {where}{si!r} given")
+            if isinstance(value, list):
+                out[si] = [_num(f"{where}{key}[{i}]", v, path) * factor for i, v in enumerate(value)]
+            else:
+                out[si] = _num(f"{where}{key}", value, path) * factor
+        elif key in allowed:
+            out[key] = value
+        else:
+            raise KimaFileError(f"{path}: unknown key {where}{key!r}")
+    return out
+
+
+def _num(name, value, path):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _file_error(path, name, f"must be a number, got {value!r}")
+    try:
+        return check_finite(name, value)
+    except KimaValueError as exc:
+        raise _file_error(path, name, str(exc).split(": ", 1)[1]) from None
+
+
+def _file_error(path, fieldname, message):
+    err = KimaFileError(f"{path}: {fieldname}: {message}")
+    err.field = fieldname
+    return err
+
+
+def load_fe_soil(path):
+    """Load and validate an FE soil property file.
+
+    Parameters
+    ----------
+    path : str or Path
+        TOML file with an ``[fe_soil]`` table (a bare shipped name such as
+        ``"chapter5_soil.toml"`` is looked up in ``solver/data/fe/``).
+
+    Returns
+    -------
+    FESoil
+
+    Raises
+    ------
+    KimaFileError
+        File missing or not TOML, a key missing, unknown or given twice, or a
+        value invalid; the message names the file and the field (``.field``).
+    """
+    path = Path(path)
+    if not path.is_file() and not path.is_absolute() and (_FE_DIR / path).is_file():
+        path = _FE_DIR / path
+    data = read_toml(path, "FE soil file")
+    if "fe_soil" not in data or not isinstance(data["fe_soil"], dict):
+        raise _file_error(path, "fe_soil", "missing [fe_soil] table")
+    top = dict(data["fe_soil"])
+    unknown = set(data) - {"fe_soil"}
+    if unknown:
+        raise KimaFileError(f"{path}: unknown table(s) {sorted(unknown)}")
+    hard = top.pop("hardening", None)
+    if not isinstance(hard, dict):
+        raise _file_error(path, "hardening", "missing [fe_soil.hardening] table")
+    kw = _convert(top, _UNIT_KEYS, set(_REQUIRED) | set(_OPTIONAL) | set(_TEXT), path, "")
+    hk = _convert(hard, _HARD_UNIT_KEYS, {"vol_plastic_strain", "yield_stress"}, path, "hardening.")
+    for k in _REQUIRED:
+        if k not in kw:
+            raise _file_error(path, k, "missing key (SI, or the seed-unit key with its suffix)")
+        kw[k] = _num(k, kw[k], path)
+    if "tension_cutoff" in kw:
+        kw["tension_cutoff"] = _num("tension_cutoff", kw["tension_cutoff"], path)
+    for k in ("vol_plastic_strain", "yield_stress"):
+        if k not in hk:
+            raise _file_error(path, f"hardening.{k}", "missing key")
+        if not isinstance(hk[k], list):
+            raise _file_error(path, f"hardening.{k}", f"must be a list of numbers, got {hk[k]!r}")
+        if not 2 <= len(hk[k]) <= NHARD:
+            raise _file_error(path, f"hardening.{k}", f"needs 2 to {NHARD} points, got {len(hk[k])}")
+        hk[k] = [_num(f"hardening.{k}[{i}]", v, path) for i, v in enumerate(hk[k])]
+    for k in _TEXT + ("flow",):
+        if k in kw and not isinstance(kw[k], str):
+            raise _file_error(path, k, f"must be a string, got {kw[k]!r}")
+    try:
+        return FESoil(hardening_strain=hk["vol_plastic_strain"], hardening_yield_stress=hk["yield_stress"], **kw)
+    except KimaValueError as exc:
+        raise _file_error(path, exc.field, str(exc).split(": ", 1)[1]) from None
+    except KimaError:
+        raise

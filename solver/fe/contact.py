@@ -1,0 +1,916 @@
+"""Rigid bodies and penalty contact with Coulomb friction for the explicit FE engine.
+
+Soil surface nodes (the *slave* nodes) are pushed out of rigid bodies (the *masters*) by
+a penalty spring along the body's outward normal; the tangential force is an elastic
+spring that is returned to the Coulomb cone ``|f_t| <= mu f_n`` (regularised stick/slip).
+The seed's FE models use Coulomb friction with mu = 0.6 between tread and soil and a
+penalty "sticking stiffness" inside the sticking region (seed section 5.3); that is what
+this module does for rigid bodies. All quantities SI (m, s, N, N m, J, rad).
+
+Layering (as the KIMA kernels): scalar kernels (:func:`penetration`, :func:`node_force`)
+-> array kernel (:func:`contact_array`, ``prange`` over slave nodes) -> the small Python
+API (:class:`RigidBody`, :class:`RigidContact`).
+
+Bodies
+------
+A body is a shape (:class:`Plate`, :class:`BoxFrame`, :class:`Wheel`) at a pose: the
+reference point ``c`` (world, m) and the rotation matrix ``R`` (body -> world). The
+velocity state is ``v`` (m/s) and ``w`` (rad/s), both in world axes. Each of the six
+degrees of freedom ``(x, y, z, rx, ry, rz)`` is either imposed (a velocity function of
+time) or force controlled (mass or moment of inertia about the world axis, plus an
+applied load). The body is advanced by the provider inside :meth:`RigidContact.apply`,
+with the same central-difference scheme as the soil: contact force at ``t``, then the
+half-step velocity, then the pose at ``t + dt``.
+
+Shapes (body frame; the soil is met by the body's outward normal):
+
+- ``Plate(length, width, thickness)``: the rectangle ``|xi| <= length/2``,
+  ``|eta| <= width/2`` with its contact face at ``zeta = 0`` and the body above it
+  (``0 < zeta < thickness``); nodes inside are pushed along ``-zeta`` (down).
+- ``BoxFrame(length, width, height, wall)``: an open rectangular frame (no top or
+  bottom): inner opening ``length x width``, walls ``wall`` thick, from ``zeta = 0`` to
+  ``height``; nodes that enter a wall are pushed back into the opening (a node in a corner
+  block feels both walls).
+- ``Wheel(radius, width, lugs, lug_height, lug_width, lug_angle)``: a cylinder about the
+  body's ``eta`` axis (the spin axis) with optional straight tread lugs (bars of
+  ``lug_height x lug_width`` on the tread, ``lug_angle`` between the bar and the axle, so
+  0 is a bar across the tread). A node inside the body leaves through the nearest face
+  (tread, side face, lug top or lug flank).
+
+Penalty stiffness
+-----------------
+Per slave node ``k_n = penalty_factor * M * A / h`` [N/m]: ``M`` the P-wave modulus of the
+soil (``K + 4G/3``), ``A`` the node's share of the contacting element faces and ``h`` the
+element size normal to them (volume / face area). ``M A / h`` is the stiffness of the
+element layer under the node, so the default factor 0.1 lets the contact spring add 10 %
+to it. With ``m`` the node's lumped mass (``rho A h / 2`` for a surface node) the spring's
+frequency is ``k_n / m = 0.2 c^2 / h^2`` for factor 0.1; central differences stay stable
+while ``(omega_el^2 + k/m) dt^2 <= 4``, and since ``omega_el dt <= 2 dt / dt_crit``,
+:meth:`RigidContact.check_stability` requires ``max(k_n, k_t) dt^2 / m <= 4 (1 - (dt /
+dt_crit)^2)`` before a run. The tangential stiffness is ``k_t = tangent_ratio * k_n``.
+Optional normal contact damping ``c_n = 2 zeta sqrt(k_n m)`` (default off).
+
+Energies (J, accumulated over the run): ``contact_work`` the work the bodies do on the
+soil through the contact forces (the run's external work input), ``contact_friction`` the
+frictional dissipation ``mu f_n |slip|``, ``contact_damping`` the dissipation of the
+contact dampers, and ``contact_elastic`` the energy stored in the penalty springs now.
+``contact_work`` = work received by the soil nodes + ``contact_friction`` +
+``contact_damping`` + ``contact_elastic`` (to the time-discretisation error), which the
+tests check.
+"""
+
+import math
+
+import numpy as np
+from numba import prange
+
+from .._jit import njit, pjit
+from ..errors import KimaValueError
+from ..model import check_finite
+
+__all__ = [
+    "Plate", "BoxFrame", "Wheel", "Motion", "RigidBody", "RigidContact",
+    "penetration", "node_force", "contact_array", "surface_faces", "node_penalty_stiffness",
+    "KIND_PLATE", "KIND_FRAME", "KIND_WHEEL", "NG", "MU_TREAD_SOIL", "PENALTY_FACTOR",
+]
+
+#: Coulomb friction coefficient tread-soil (seed section 5.3).
+MU_TREAD_SOIL = 0.6
+#: Default penalty factor (fraction of the stiffness of the element layer under a node).
+PENALTY_FACTOR = 0.1
+
+KIND_PLATE, KIND_FRAME, KIND_WHEEL = 0, 1, 2
+#: Geometry record: ``geo[0]`` kind, ``geo[1:8]`` shape parameters (see the shape classes).
+NG = 8
+
+#: Faces of a VTK_HEXAHEDRON (local node numbers, outward order irrelevant here).
+HEX_FACES = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6],
+                      [3, 0, 4, 7]], dtype=np.int64)
+
+# ---- scalar kernels ---------------------------------------------------------------------
+
+
+@njit
+def penetration(geo, xi, eta, zeta):
+    """Penetration depth [m] of a point into a body, and the body's outward normal.
+
+    Parameters
+    ----------
+    geo : ndarray (NG,)
+        Geometry record of the body (``geo[0]`` kind code).
+    xi, eta, zeta : float
+        Point in the body frame [m].
+
+    Returns
+    -------
+    tuple of 4 float
+        Penetration depth ``d`` [m] (``d <= 0``: no contact) and the unit outward normal
+        of the body at the exit point (body frame), the direction of the contact force on
+        the soil node.
+    """
+    kind = int(geo[0])
+    if kind == KIND_PLATE:
+        a, b, t = geo[1], geo[2], geo[3]
+        if abs(xi) <= a and abs(eta) <= b and zeta > 0.0 and zeta < t:
+            return zeta, 0.0, 0.0, -1.0
+        return 0.0, 0.0, 0.0, 0.0
+    if kind == KIND_FRAME:
+        a, b, h, t = geo[1], geo[2], geo[3], geo[4]
+        if zeta < 0.0 or zeta > h:
+            return 0.0, 0.0, 0.0, 0.0
+        px = abs(xi) - a
+        py = abs(eta) - b
+        gx = 0.0
+        gy = 0.0
+        if px > 0.0 and px < t and abs(eta) < b + t:
+            gx = -math.copysign(px, xi)
+        if py > 0.0 and py < t and abs(xi) < a + t:
+            gy = -math.copysign(py, eta)
+        d = math.sqrt(gx * gx + gy * gy)
+        if d > 0.0:
+            return d, gx / d, gy / d, 0.0
+        return 0.0, 0.0, 0.0, 0.0
+    # wheel: cylinder about eta
+    r, hb, nlug, hl, wl, alpha, phase = geo[1], geo[2], geo[3], geo[4], geo[5], geo[6], geo[7]
+    if abs(eta) >= hb:
+        return 0.0, 0.0, 0.0, 0.0
+    rho = math.sqrt(xi * xi + zeta * zeta)
+    dl = hb - abs(eta)               # exit through the side face
+    if rho < r:
+        dr = r - rho
+        if dr <= dl and rho > 0.0:
+            return dr, xi / rho, 0.0, zeta / rho
+        return dl, 0.0, math.copysign(1.0, eta), 0.0
+    if nlug < 0.5 or rho >= r + hl:
+        return 0.0, 0.0, 0.0, 0.0
+    pitch = 2.0 * math.pi / nlug
+    th = math.atan2(zeta, xi) - phase - eta * math.tan(alpha) / r
+    k = math.floor(th / pitch + 0.5)
+    dperp = r * (th - k * pitch) * math.cos(alpha)    # signed distance from the lug centre line
+    if abs(dperp) >= 0.5 * wl:
+        return 0.0, 0.0, 0.0, 0.0
+    dtop = r + hl - rho
+    dside = 0.5 * wl - abs(dperp)
+    if dtop <= dside and dtop <= dl:
+        return dtop, xi / rho, 0.0, zeta / rho
+    if dl <= dside:
+        return dl, 0.0, math.copysign(1.0, eta), 0.0
+    # flank normal: sign(dperp) (cos(alpha) e_theta - sin(alpha) e_eta), e_theta = (-zeta, 0, xi)/rho
+    s = math.copysign(1.0, dperp)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    return dside, -s * ca * zeta / rho, -s * sa, s * ca * xi / rho
+
+
+@njit
+def node_force(d, n, vrel, ft, k, mu, dt):
+    """Penalty normal force and regularised Coulomb friction on one node.
+
+    Parameters
+    ----------
+    d : float
+        Penetration [m] (``<= 0``: no contact, the tangential spring is released).
+    n : tuple of 3 float
+        Unit normal (world), the direction of the normal force on the node.
+    vrel : tuple of 3 float
+        Node velocity minus the body's velocity at the node [m/s].
+    ft : ndarray (3,)
+        Tangential spring force [N] (state, updated in place).
+    k : ndarray (3,)
+        Normal and tangential penalty stiffness [N/m] and normal damping [N s/m].
+    mu : float
+        Coulomb friction coefficient [-].
+    dt : float
+        Time step [s].
+
+    Returns
+    -------
+    tuple of 6 float
+        Force on the node [N] (3), friction dissipation increment [J], damping
+        dissipation increment [J], stored spring energy [J].
+    """
+    if d <= 0.0:
+        ft[0] = 0.0
+        ft[1] = 0.0
+        ft[2] = 0.0
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    kn, kt, cn = k[0], k[1], k[2]
+    n0, n1, n2 = n
+    v0, v1, v2 = vrel
+    vn = v0 * n0 + v1 * n1 + v2 * n2
+    fn = kn * d - cn * vn
+    if fn < 0.0:
+        fn = 0.0                     # no tension across the interface (seed 5.3 "hard" contact)
+    # carry the old tangential force into the current tangent plane, keeping its magnitude
+    fo = math.sqrt(ft[0] * ft[0] + ft[1] * ft[1] + ft[2] * ft[2])
+    fdn = ft[0] * n0 + ft[1] * n1 + ft[2] * n2
+    t0 = ft[0] - fdn * n0
+    t1 = ft[1] - fdn * n1
+    t2 = ft[2] - fdn * n2
+    tn = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    if tn > 0.0:
+        s = fo / tn
+        t0 *= s
+        t1 *= s
+        t2 *= s
+    # elastic trial: the spring resists the tangential relative motion
+    t0 -= kt * (v0 - vn * n0) * dt
+    t1 -= kt * (v1 - vn * n1) * dt
+    t2 -= kt * (v2 - vn * n2) * dt
+    tt = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    fmax = mu * fn                   # Coulomb limit (seed section 5.3)
+    dfric = 0.0
+    if tt > fmax:
+        slip = (tt - fmax) / kt      # slip of the return to the cone [m]
+        s = fmax / tt
+        t0 *= s
+        t1 *= s
+        t2 *= s
+        dfric = fmax * slip
+        tt = fmax
+    ft[0] = t0
+    ft[1] = t1
+    ft[2] = t2
+    ddamp = -(fn - kn * d) * vn * dt     # power of the (possibly cut) damper force
+    return (fn * n0 + t0, fn * n1 + t1, fn * n2 + t2, dfric, ddamp,
+            0.5 * kn * d * d + 0.5 * tt * tt / kt)
+
+
+# ---- array kernels ----------------------------------------------------------------------
+
+
+def _contact_loop(geo, pose, x, v, nodes, stiff, mu, dt, ft, fnode, energy):
+    """Contact forces of one rigid body on a set of slave nodes (loop over the nodes).
+
+    Parameters
+    ----------
+    geo : ndarray (NG,)
+        Geometry record.
+    pose : ndarray (18,)
+        ``c (3)``, ``R (9, row-major, body -> world)``, ``v (3)``, ``w (3)`` [m, -, m/s, rad/s].
+    x, v : ndarray (nn, 3)
+        Current node positions [m] and velocities [m/s].
+    nodes : ndarray (ns,) int64
+        Slave node numbers.
+    stiff : ndarray (ns, 3)
+        Per slave node ``k_n``, ``k_t`` [N/m] and ``c_n`` [N s/m].
+    mu : float
+        Friction coefficient.
+    dt : float
+        Time step [s].
+    ft : ndarray (ns, 3)
+        Tangential spring forces (state, in place).
+    fnode : ndarray (ns, 3)
+        Output: contact force on each slave node [N].
+    energy : ndarray (ns, 3)
+        Output: friction and damping dissipation increments, stored spring energy [J].
+    """
+    ns = nodes.shape[0]
+    for j in prange(ns):
+        i = nodes[j]
+        r0 = x[i, 0] - pose[0]
+        r1 = x[i, 1] - pose[1]
+        r2 = x[i, 2] - pose[2]
+        # body-frame coordinates: R^T r
+        xi = pose[3] * r0 + pose[6] * r1 + pose[9] * r2
+        eta = pose[4] * r0 + pose[7] * r1 + pose[10] * r2
+        zeta = pose[5] * r0 + pose[8] * r1 + pose[11] * r2
+        d, l0, l1, l2 = penetration(geo, xi, eta, zeta)
+        n = (pose[3] * l0 + pose[4] * l1 + pose[5] * l2,
+             pose[6] * l0 + pose[7] * l1 + pose[8] * l2,
+             pose[9] * l0 + pose[10] * l1 + pose[11] * l2)
+        # node velocity minus the body velocity at the node, v_b + w x r
+        vr = (v[i, 0] - (pose[12] + pose[16] * r2 - pose[17] * r1),
+              v[i, 1] - (pose[13] + pose[17] * r0 - pose[15] * r2),
+              v[i, 2] - (pose[14] + pose[15] * r1 - pose[16] * r0))
+        f0, f1, f2, e0, e1, e2 = node_force(d, n, vr, ft[j], stiff[j], mu, dt)
+        fnode[j, 0] = f0
+        fnode[j, 1] = f1
+        fnode[j, 2] = f2
+        energy[j, 0] = e0
+        energy[j, 1] = e1
+        energy[j, 2] = e2
+
+
+#: Parallel array kernel (``prange`` over the slave nodes).
+contact_array = pjit(_contact_loop)
+#: The same loop compiled serially: for small slave sets a thread launch costs more than it saves.
+contact_array_serial = njit(_contact_loop)
+#: Slave sets smaller than this use :data:`contact_array_serial`.
+PARALLEL_MIN_NODES = 20000
+
+
+@njit
+def _scatter(nodes, fnode, energy, x, c, f, res):
+    """Add node forces into ``f``; ``res``: force (0:3) and moment about ``c`` (3:6) on the
+    body, and the sums of the friction, damping and stored energies (6:9) [N, N m, J]."""
+    for k in range(9):
+        res[k] = 0.0
+    for j in range(nodes.shape[0]):
+        res[6] += energy[j, 0]
+        res[7] += energy[j, 1]
+        res[8] += energy[j, 2]
+        i = nodes[j]
+        f0, f1, f2 = fnode[j, 0], fnode[j, 1], fnode[j, 2]
+        if f0 == 0.0 and f1 == 0.0 and f2 == 0.0:
+            continue
+        f[i, 0] += f0
+        f[i, 1] += f1
+        f[i, 2] += f2
+        r0 = x[i, 0] - c[0]
+        r1 = x[i, 1] - c[1]
+        r2 = x[i, 2] - c[2]
+        res[0] -= f0
+        res[1] -= f1
+        res[2] -= f2
+        res[3] -= r1 * f2 - r2 * f1
+        res[4] -= r2 * f0 - r0 * f2
+        res[5] -= r0 * f1 - r1 * f0
+
+
+# ---- mesh helpers -------------------------------------------------------------------------
+
+
+def surface_faces(conn, nodes):
+    """Hexahedron faces whose four nodes all lie in ``nodes``.
+
+    Parameters
+    ----------
+    conn : ndarray (ne, 8) int64
+        Element connectivity (VTK_HEXAHEDRON order).
+    nodes : array_like of int
+        Node set (e.g. the soil surface ``zmax``).
+
+    Returns
+    -------
+    faces : ndarray (nf, 4) int64
+        Node numbers of each face.
+    elems : ndarray (nf,) int64
+        Element of each face.
+    """
+    conn = np.asarray(conn, dtype=np.int64)
+    mask = np.zeros(int(conn.max()) + 1, dtype=bool)
+    nodes = np.asarray(nodes, dtype=np.int64)
+    mask[nodes[nodes < mask.size]] = True
+    fn = conn[:, HEX_FACES]                      # (ne, 6, 4)
+    inside = mask[fn].all(axis=2)
+    e, k = np.nonzero(inside)
+    return fn[e, k], e.astype(np.int64)
+
+
+def _quad_area(P):
+    """Areas of quads ``P (nf, 4, 3)`` (half the cross product of the diagonals) [m^2]."""
+    return 0.5 * np.linalg.norm(np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1]), axis=1)
+
+
+def _hex_volume(X, conn):
+    """Volumes of hexahedra from the centre Jacobian (exact for parallelepipeds) [m^3]."""
+    P = X[conn]                                   # (ne, 8, 3)
+    sx = np.array([-1, 1, 1, -1, -1, 1, 1, -1], float)
+    sy = np.array([-1, -1, 1, 1, -1, -1, 1, 1], float)
+    sz = np.array([-1, -1, -1, -1, 1, 1, 1, 1], float)
+    J = np.stack([np.einsum("k,ekd->ed", s, P) / 8.0 for s in (sx, sy, sz)], axis=1)
+    return 8.0 * np.abs(np.linalg.det(J))
+
+
+def node_penalty_stiffness(X, conn, nodes, wave_modulus, factor=PENALTY_FACTOR):
+    """Penalty stiffness of each slave node, ``factor * M * A / h`` [N/m].
+
+    Parameters
+    ----------
+    X : ndarray (nn, 3)
+        Node coordinates [m].
+    conn : ndarray (ne, 8) int64
+        Connectivity.
+    nodes : ndarray (ns,) int64
+        Slave nodes.
+    wave_modulus : float or ndarray (ne,)
+        P-wave modulus ``M = K + 4 G / 3`` of the elements [Pa].
+    factor : float
+        Penalty factor (fraction of the element-layer stiffness ``M A / h``).
+
+    Returns
+    -------
+    ndarray (ns,)
+        ``k_n`` [N/m]; 0 for a slave node on no element face of the set.
+
+    Examples
+    --------
+    One unit cube, M = 1 Pa, its top face as the slave set: each top node gets a quarter
+    of M A / h = 1 N/m times the factor.
+
+    >>> X = np.array([[0,0,0],[1,0,0],[1,1,0],[0,1,0],[0,0,1],[1,0,1],[1,1,1],[0,1,1]], float)
+    >>> node_penalty_stiffness(X, np.arange(8)[None, :], np.arange(4, 8), 1.0, 0.1).tolist()
+    [0.025, 0.025, 0.025, 0.025]
+    """
+    X = np.asarray(X, dtype=float)
+    conn = np.asarray(conn, dtype=np.int64)
+    nodes = np.asarray(nodes, dtype=np.int64)
+    factor = check_finite("penalty_factor", factor)
+    if factor <= 0.0:
+        raise KimaValueError("penalty_factor", f"must be > 0, got {factor}")
+    faces, elems = surface_faces(conn, nodes)
+    M = np.broadcast_to(np.asarray(wave_modulus, dtype=float), (conn.shape[0],))
+    if not np.all(np.isfinite(M)) or np.any(M <= 0.0):
+        raise KimaValueError("wave_modulus", "must be finite and > 0")
+    A = _quad_area(X[faces])
+    h = _hex_volume(X, conn)[elems] / A
+    kface = factor * M[elems] * A / h / 4.0
+    k = np.zeros(X.shape[0])
+    np.add.at(k, faces.ravel(), np.repeat(kface, 4))
+    return k[nodes]
+
+
+# ---- shapes -------------------------------------------------------------------------------
+
+
+def _pos(name, value, zero_ok=False):
+    v = check_finite(name, value)
+    if v < 0.0 or (v == 0.0 and not zero_ok):
+        raise KimaValueError(name, f"must be {'>= 0' if zero_ok else '> 0'}, got {v}")
+    return v
+
+
+class Plate:
+    """Finite rigid rectangular plate (contact face at body ``zeta = 0``, body above).
+
+    Parameters
+    ----------
+    length, width : float
+        Plate dimensions along body ``xi`` and ``eta`` [m] (seed ch. 7: 280 mm x 60-200 mm).
+    thickness : float
+        Depth [m] above the face within which nodes are caught (the plate's thickness).
+    """
+
+    def __init__(self, length, width, thickness=0.05):
+        self.length = _pos("length", length)
+        self.width = _pos("width", width)
+        self.thickness = _pos("thickness", thickness)
+
+    def record(self):
+        g = np.zeros(NG)
+        g[:4] = KIND_PLATE, 0.5 * self.length, 0.5 * self.width, self.thickness
+        return g
+
+
+class BoxFrame:
+    """Open rectangular rigid frame (one half of a shear box).
+
+    Parameters
+    ----------
+    length, width : float
+        Inner opening along body ``xi`` and ``eta`` [m].
+    height : float
+        Frame height [m], from body ``zeta = 0`` upwards.
+    wall : float
+        Wall thickness [m] (nodes deeper in a wall than this are not caught).
+    """
+
+    def __init__(self, length, width, height, wall=0.02):
+        self.length = _pos("length", length)
+        self.width = _pos("width", width)
+        self.height = _pos("height", height)
+        self.wall = _pos("wall", wall)
+
+    def record(self):
+        g = np.zeros(NG)
+        g[:5] = KIND_FRAME, 0.5 * self.length, 0.5 * self.width, self.height, self.wall
+        return g
+
+
+class Wheel:
+    """Rigid wheel: a cylinder about body ``eta`` with optional straight tread lugs.
+
+    Parameters
+    ----------
+    radius, width : float
+        Tread radius and width [m] (seed Table 4.1: r = 0.531 m, b = 0.28 m).
+    lugs : int
+        Number of lugs (0: smooth cylinder).
+    lug_height, lug_width : float
+        Radial height and circumferential thickness of a lug [m].
+    lug_angle : float
+        Angle between a lug and the axle [rad], ``|lug_angle| < pi/2``.
+    phase : float
+        Angle of the first lug in the body's xi-zeta plane (``atan2(zeta, xi)``) [rad].
+    """
+
+    def __init__(self, radius, width, lugs=0, lug_height=0.0, lug_width=0.0, lug_angle=0.0, phase=0.0):
+        self.radius = _pos("radius", radius)
+        self.width = _pos("width", width)
+        if int(lugs) != lugs or lugs < 0:
+            raise KimaValueError("lugs", f"must be a whole number >= 0, got {lugs!r}")
+        self.lugs = int(lugs)
+        self.lug_height = _pos("lug_height", lug_height, zero_ok=True)
+        self.lug_width = _pos("lug_width", lug_width, zero_ok=True)
+        self.lug_angle = check_finite("lug_angle", lug_angle)
+        self.phase = check_finite("phase", phase)
+        if abs(self.lug_angle) >= 0.5 * math.pi:
+            raise KimaValueError("lug_angle", f"must be inside (-pi/2, pi/2), got {self.lug_angle}")
+        if self.lugs and (self.lug_height == 0.0 or self.lug_width == 0.0):
+            raise KimaValueError("lug_height", "lugs need lug_height > 0 and lug_width > 0")
+        if self.lugs and self.lugs * self.lug_width >= 2.0 * math.pi * self.radius:
+            raise KimaValueError("lug_width", "the lugs overlap (lugs * lug_width >= 2 pi radius)")
+
+    @classmethod
+    def from_tire(cls, tire, **lugs):
+        """The wheel of a :class:`solver.model.Tire` (radius ``r``, width ``b``), e.g.
+        ``Wheel.from_tire(Tire.bridgestone_10_00_20(), lugs=20, lug_height=0.02, lug_width=0.03)``."""
+        return cls(tire.r, tire.b, **lugs)
+
+    def record(self):
+        g = np.zeros(NG)
+        g[:] = (KIND_WHEEL, self.radius, 0.5 * self.width, self.lugs, self.lug_height, self.lug_width,
+                self.lug_angle, self.phase)
+        return g
+
+
+# ---- motion and bodies ------------------------------------------------------------------
+
+DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
+
+
+class Motion:
+    """Motion law of a rigid body, per degree of freedom ``(x, y, z, rx, ry, rz)``.
+
+    Parameters
+    ----------
+    velocity : callable or array_like (6,), optional
+        Imposed velocity ``(v_x, v_y, v_z, w_x, w_y, w_z)`` [m/s, rad/s] in world axes, a
+        constant or a function of time ``t`` [s] returning 6 values. Used for the imposed
+        degrees of freedom; for the free ones it is the initial velocity (at ``t = 0``).
+    free : sequence of str, optional
+        Force-controlled degrees of freedom (names from ``DOF_NAMES``); the rest imposed.
+    mass : float, optional
+        Body mass [kg] (needed if a translation is free).
+    inertia : array_like (3,), optional
+        Moments of inertia about the world axes through the reference point [kg m^2]
+        (needed if a rotation is free; constant, exact for a wheel spinning about its axle).
+    load : callable or array_like (6,), optional
+        Applied force and moment on the body [N, N m] (e.g. gravity, the wheel load, a
+        drive torque), constant or a function of time.
+    """
+
+    def __init__(self, velocity=(0, 0, 0, 0, 0, 0), free=(), mass=None, inertia=None, load=(0, 0, 0, 0, 0, 0)):
+        self._velocity = velocity if callable(velocity) else _vec6("velocity", velocity)
+        self._load = load if callable(load) else _vec6("load", load)
+        bad = [d for d in free if d not in DOF_NAMES]
+        if bad:
+            raise KimaValueError("free", f"unknown degrees of freedom {bad}; use {DOF_NAMES}")
+        self.free = np.array([d in free for d in DOF_NAMES])
+        self.mass = None if mass is None else _pos("mass", mass)
+        self.inertia = None if inertia is None else np.array([_pos("inertia", i) for i in inertia])
+        if self.free[:3].any() and self.mass is None:
+            raise KimaValueError("mass", "a force-controlled translation needs the body mass")
+        if self.free[3:].any() and (self.inertia is None or self.inertia.shape != (3,)):
+            raise KimaValueError("inertia", "a force-controlled rotation needs 3 moments of inertia")
+
+        im = np.zeros(6)
+        if self.free[:3].any():
+            im[:3] = np.where(self.free[:3], 1.0 / self.mass, 0.0)
+        if self.free[3:].any():
+            im[3:] = np.where(self.free[3:], 1.0 / self.inertia, 0.0)
+        self.inv_mass = im
+        self.any_free = bool(self.free.any())
+        self._free_f = self.free.astype(np.float64)
+
+    def velocity(self, t):
+        """Imposed velocity ``(6,)`` at time ``t`` [m/s, rad/s]."""
+        if not callable(self._velocity):
+            return self._velocity
+        return _vec6("velocity", self._velocity(t))
+
+    def load(self, t):
+        """Applied load ``(6,)`` at time ``t`` [N, N m]."""
+        if not callable(self._load):
+            return self._load
+        return _vec6("load", self._load(t))
+
+
+def _vec6(name, v):
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (6,):
+        raise KimaValueError(name, f"needs 6 values (x, y, z, rx, ry, rz), got {a.size}")
+    if not math.isfinite(a.sum()):
+        raise KimaValueError(name, f"must be finite, got {a.tolist()}")
+    return a
+
+
+@njit
+def _rodrigues(w0, w1, w2, R):
+    """Overwrite ``R (3, 3)`` with the rotation of the rotation vector ``w`` [rad]."""
+    th = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = 1.0 if i == j else 0.0
+    if th == 0.0:
+        return
+    k0, k1, k2 = w0 / th, w1 / th, w2 / th
+    s, c1 = math.sin(th), 1.0 - math.cos(th)
+    R[0, 0] += c1 * (-k1 * k1 - k2 * k2)
+    R[1, 1] += c1 * (-k0 * k0 - k2 * k2)
+    R[2, 2] += c1 * (-k0 * k0 - k1 * k1)
+    R[0, 1] += -s * k2 + c1 * k0 * k1
+    R[1, 0] += s * k2 + c1 * k0 * k1
+    R[0, 2] += s * k1 + c1 * k0 * k2
+    R[2, 0] += -s * k1 + c1 * k0 * k2
+    R[1, 2] += -s * k0 + c1 * k1 * k2
+    R[2, 1] += s * k0 + c1 * k1 * k2
+
+
+@njit
+def _advance(pose, free, inv_mass, imposed, contact, load, dt, angle):
+    """Central-difference step of a rigid body (in place on ``pose``, see contact_array).
+
+    Free degrees of freedom: ``vel += dt (contact + load) / m``; imposed: ``vel = imposed``
+    (the velocity at ``t + dt/2``). Then ``c += dt v`` and ``R = exp(dt [w]) R``.
+    """
+    for k in range(6):
+        if free[k] > 0.0:
+            pose[12 + k] += dt * (contact[k] + load[k]) * inv_mass[k]
+        else:
+            pose[12 + k] = imposed[k]
+    for k in range(3):
+        pose[k] += dt * pose[12 + k]
+        angle[k] += dt * pose[15 + k]
+    if pose[15] != 0.0 or pose[16] != 0.0 or pose[17] != 0.0:
+        Q = np.empty((3, 3))
+        _rodrigues(dt * pose[15], dt * pose[16], dt * pose[17], Q)
+        R = pose[3:12].reshape(3, 3).copy()
+        for i in range(3):
+            for j in range(3):
+                pose[3 + 3 * i + j] = Q[i, 0] * R[0, j] + Q[i, 1] * R[1, j] + Q[i, 2] * R[2, j]
+
+
+def _rotation(axis_angle):
+    """Rotation matrix of a rotation vector [rad] (Rodrigues)."""
+    R = np.empty((3, 3))
+    w = np.asarray(axis_angle, float)
+    _rodrigues(w[0], w[1], w[2], R)
+    return R
+
+
+class RigidBody:
+    """A rigid shape with a 6-DOF pose, velocity and motion law.
+
+    Parameters
+    ----------
+    name : str
+        Prefix of the body's history columns.
+    shape : Plate, BoxFrame or Wheel
+        Geometry in the body frame.
+    position : array_like (3,)
+        Reference point ``c`` in world coordinates [m] (plate: face centre; frame: bottom
+        centre of the opening; wheel: axle centre). Moments are taken about it.
+    rotation : array_like (3,) or (3, 3), optional
+        Initial orientation: a rotation vector [rad] or a matrix (body -> world).
+    motion : Motion, optional
+        Motion law (default: held still).
+
+    Attributes
+    ----------
+    pose : ndarray (18,)
+        ``c``, ``R`` (row-major), ``v``, ``w``; ``c``, ``R``, ``v``, ``w`` are views of it.
+    force : ndarray (6,)
+        Last contact force and moment (about ``c``) of the soil on the body [N, N m].
+    rotation_angle : ndarray (3,)
+        Integral of ``w dt`` [rad].
+    """
+
+    def __init__(self, name, shape, position, rotation=None, motion=None):
+        if not hasattr(shape, "record"):
+            raise KimaValueError("shape", f"must be Plate, BoxFrame or Wheel, got {type(shape).__name__}")
+        self.name = str(name)
+        self.shape = shape
+        self.geo = shape.record()
+        self.pose = np.zeros(18)
+        self.c[:] = [check_finite("position", p) for p in np.asarray(position, float).reshape(3)]
+        if rotation is None:
+            R = np.eye(3)
+        else:
+            rot = np.asarray(rotation, float)
+            R = _rotation(rot) if rot.shape == (3,) else rot
+            if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9):
+                raise KimaValueError("rotation", "must be a rotation vector (3,) or an orthonormal (3, 3) matrix")
+        self.R[:] = R
+        self.motion = motion or Motion()
+        self.pose[12:] = self.motion.velocity(0.0)
+        self.rotation_angle = np.zeros(3)
+        self.force = np.zeros(6)
+
+    c = property(lambda self: self.pose[0:3], doc="Reference point [m] (view).")
+    R = property(lambda self: self.pose[3:12].reshape(3, 3), doc="Rotation body -> world (view).")
+    v = property(lambda self: self.pose[12:15], doc="Velocity [m/s] (view).")
+    w = property(lambda self: self.pose[15:18], doc="Angular velocity [rad/s] (view).")
+
+    def advance(self, t, dt, contact):
+        """Advance velocity to ``t + dt/2`` and pose to ``t + dt`` under the contact force/moment."""
+        mo = self.motion
+        load = mo.load(t) if mo.any_free else mo.inv_mass
+        _advance(self.pose, mo._free_f, mo.inv_mass, mo.velocity(t + 0.5 * dt), contact, load, dt,
+                 self.rotation_angle)
+
+
+class RigidContact:
+    """Penalty contact of soil nodes against rigid bodies: a force provider of the engine.
+
+    Protocol (the FE module's contract): ``apply(t, dt, x, v, f)`` adds the contact
+    forces to ``f (nn, 3)`` in place, records each body's contact force and moment, and
+    advances the bodies; ``energy()`` returns the accumulated energies [J];
+    ``history()`` the recorded time histories (1-D arrays).
+
+    Parameters
+    ----------
+    bodies : sequence of RigidBody
+        The rigid bodies.
+    nodes : array_like of int
+        Slave nodes (e.g. the soil surface node set).
+    kn : float or array_like (ns,)
+        Normal penalty stiffness per slave node [N/m] (see :func:`node_penalty_stiffness`
+        and :meth:`from_mesh`).
+    mass : array_like (ns,), optional
+        Lumped masses of the slave nodes [kg] (for contact damping and the stability check).
+    mu : float
+        Coulomb friction coefficient (default 0.6, seed section 5.3).
+    tangent_ratio : float
+        ``k_t / k_n`` (default 1).
+    damping_ratio : float
+        Normal contact damping as a fraction of critical, ``c_n = 2 zeta sqrt(k_n m)``.
+    record_every : int
+        Record the history every this many steps (always the first and the last call).
+    """
+
+    def __init__(self, bodies, nodes, kn, mass=None, mu=MU_TREAD_SOIL, tangent_ratio=1.0,
+                 damping_ratio=0.0, record_every=1):
+        self.bodies = list(bodies)
+        if not self.bodies or not all(isinstance(b, RigidBody) for b in self.bodies):
+            raise KimaValueError("bodies", "needs one or more RigidBody")
+        names = [b.name for b in self.bodies]
+        if len(set(names)) != len(names):
+            raise KimaValueError("bodies", f"body names must be unique, got {names}")
+        self.nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
+        ns = self.nodes.size
+        kn = np.broadcast_to(np.asarray(kn, dtype=float), (ns,)).copy()
+        if not np.all(np.isfinite(kn)) or np.any(kn < 0.0):
+            raise KimaValueError("kn", "penalty stiffness must be finite and >= 0")
+        self.mu = check_finite("mu", mu)
+        if self.mu < 0.0:
+            raise KimaValueError("mu", f"must be >= 0, got {self.mu}")
+        ratio = _pos("tangent_ratio", tangent_ratio)
+        zeta = _pos("damping_ratio", damping_ratio, zero_ok=True)
+        self.mass = None if mass is None else np.broadcast_to(np.asarray(mass, float), (ns,)).copy()
+        if zeta > 0.0 and self.mass is None:
+            raise KimaValueError("mass", "contact damping needs the slave node masses")
+        cn = np.zeros(ns) if zeta == 0.0 else 2.0 * zeta * np.sqrt(kn * self.mass)
+        self.stiff = np.ascontiguousarray(np.stack([kn, ratio * kn, cn], axis=1))
+        # nodes on no face get kn = 0: give them a tiny kt to keep the return mapping finite
+        self.stiff[self.stiff[:, 1] == 0.0, 1] = 1e-300
+        if int(record_every) < 1:
+            raise KimaValueError("record_every", f"must be >= 1, got {record_every}")
+        self.record_every = int(record_every)
+        nb = len(self.bodies)
+        self.ft = np.zeros((nb, ns, 3))
+        self._fnode = np.zeros((ns, 3))
+        self._en = np.zeros((ns, 3))
+        self._res = np.zeros(9)
+        self._energy = dict(contact_work=0.0, contact_friction=0.0, contact_damping=0.0,
+                            contact_elastic=0.0)
+        self._elastic = np.zeros(nb)
+        self._hist = []
+        self._last = None
+        self.steps = 0
+        self.t = 0.0
+
+    @classmethod
+    def from_mesh(cls, bodies, X, conn, nodes, wave_modulus, mass=None, penalty_factor=PENALTY_FACTOR, **kw):
+        """Build with ``k_n = penalty_factor * M * A / h`` per slave node (module docstring).
+
+        Parameters
+        ----------
+        bodies : sequence of RigidBody
+        X : ndarray (nn, 3)
+            Reference node coordinates [m].
+        conn : ndarray (ne, 8) int64
+            Connectivity.
+        nodes : array_like of int
+            Slave nodes.
+        wave_modulus : float or ndarray (ne,)
+            P-wave modulus of the elements [Pa].
+        mass : ndarray (nn,), optional
+            Lumped masses of all nodes [kg] (the slave ones are taken).
+        penalty_factor : float
+            See :func:`node_penalty_stiffness`.
+        """
+        nodes = np.asarray(nodes, dtype=np.int64)
+        kn = node_penalty_stiffness(X, conn, nodes, wave_modulus, penalty_factor)
+        m = None if mass is None else np.asarray(mass, float)[nodes]
+        return cls(bodies, nodes, kn, mass=m, **kw)
+
+    # -- the provider protocol ------------------------------------------------------------
+
+    def check_stability(self, dt, dt_crit):
+        """Refuse a penalty stiffness that would make the explicit step unstable.
+
+        Requires ``max(k_n, k_t) dt^2 / m <= 4 (1 - (dt/dt_crit)^2)`` for every slave node
+        (module docstring). Raises :class:`KimaValueError` (field ``penalty_factor``).
+        """
+        if self.mass is None:
+            raise KimaValueError("mass", "the stability check needs the slave node masses")
+        s = dt / dt_crit
+        if not (0.0 < s < 1.0):
+            raise KimaValueError("dt", f"dt / dt_crit must be in (0, 1), got {s}")
+        k = np.maximum(self.stiff[:, 0], self.stiff[:, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(self.mass > 0, k * dt * dt / self.mass, 0.0)
+        limit = 4.0 * (1.0 - s * s)
+        worst = int(np.argmax(ratio))
+        if ratio[worst] > limit:
+            raise KimaValueError(
+                "penalty_factor", f"contact spring too stiff for dt = {dt:.3e} s at node "
+                f"{int(self.nodes[worst])}: k dt^2/m = {ratio[worst]:.3g} > {limit:.3g}; lower the "
+                "penalty factor or the time-step safety factor")
+        return float(ratio.max()), limit
+
+    def apply(self, t, dt, x, v, f):
+        """Add contact forces at time ``t`` to ``f``, then advance the bodies to ``t + dt``.
+
+        Parameters
+        ----------
+        t, dt : float
+            Time [s] of ``x`` and the step [s].
+        x : ndarray (nn, 3)
+            Current node positions [m].
+        v : ndarray (nn, 3)
+            Node velocities [m/s] (the engine's current, half-step, velocities).
+        f : ndarray (nn, 3)
+            Nodal force array [N], added to in place.
+        """
+        work = 0.0
+        res = self._res
+        for ib, b in enumerate(self.bodies):
+            kernel = contact_array if self.nodes.size >= PARALLEL_MIN_NODES else contact_array_serial
+            kernel(b.geo, b.pose, x, v, self.nodes, self.stiff, self.mu, dt, self.ft[ib], self._fnode, self._en)
+            _scatter(self.nodes, self._fnode, self._en, x, b.c, f, res)
+            self._energy["contact_friction"] += res[6]
+            self._energy["contact_damping"] += res[7]
+            self._elastic[ib] = res[8]
+            b.force[:] = res[:6]
+            b.advance(t, dt, b.force)
+            # work of the body on the soil over [t, t + dt]: -(F . v + M . w) dt with the
+            # half-step velocity that carries the pose (central differences)
+            p = b.pose
+            work -= (res[0] * p[12] + res[1] * p[13] + res[2] * p[14] + res[3] * p[15] + res[4] * p[16]
+                     + res[5] * p[17]) * dt
+        self._energy["contact_work"] += work
+        self._energy["contact_elastic"] = float(self._elastic.sum())
+        self.t = t + dt
+        self.steps += 1
+        row = self._row(t)
+        if (self.steps - 1) % self.record_every == 0:
+            self._hist.append(row)
+            self._last = None
+        else:
+            self._last = row
+
+    def _row(self, t):
+        row = [t]
+        for b in self.bodies:
+            row.extend(b.force)
+            row.extend(b.c)
+            row.extend(b.v)
+            row.extend(b.w)
+        row.extend(self._energy.values())
+        return row
+
+    def energy(self):
+        """Accumulated contact energies [J]: ``contact_work`` (by the bodies on the soil),
+        ``contact_friction``, ``contact_damping`` (dissipated) and ``contact_elastic`` (stored now)."""
+        return dict(self._energy)
+
+    def columns(self):
+        """Names of the history columns (SI suffixes)."""
+        cols = ["time_s"]
+        for b in self.bodies:
+            n = b.name
+            cols += [f"{n}_F_x_N", f"{n}_F_y_N", f"{n}_F_z_N", f"{n}_M_x_Nm", f"{n}_M_y_Nm", f"{n}_M_z_Nm",
+                     f"{n}_x_m", f"{n}_y_m", f"{n}_z_m", f"{n}_v_x_m_s", f"{n}_v_y_m_s", f"{n}_v_z_m_s",
+                     f"{n}_w_x_rad_s", f"{n}_w_y_rad_s", f"{n}_w_z_rad_s"]
+        cols += [f"{k}_J" for k in self._energy]
+        return cols
+
+    def history(self):
+        """Recorded history as a dict of 1-D arrays (columns of :meth:`columns`).
+
+        The row at a time ``t`` holds the contact force/moment on each body at ``t``
+        (reaction of the soil on the body, about its reference point), the body pose and
+        velocity after the step, and the energies accumulated to ``t + dt``.
+        """
+        rows = list(self._hist) + ([self._last] if self._last is not None else [])
+        arr = np.array(rows, dtype=float).reshape(len(rows), len(self.columns()))
+        return {c: arr[:, k].copy() for k, c in enumerate(self.columns())}
+
+    def body(self, name):
+        """The body called ``name``."""
+        for b in self.bodies:
+            if b.name == name:
+                return b
+        raise KimaValueError("name", f"no body {name!r}; bodies: {[b.name for b in self.bodies]}")

@@ -47,7 +47,7 @@ from ..model import Soil, Tire
 from . import fit as F
 from .sweep import atomic_write, code_version, connect, run_sweep
 
-__all__ = ["Plan", "PLANS", "virtual_test", "calibrate", "plan_cases", "load_soil_input", "repredict_rolling",
+__all__ = ["Plan", "PLANS", "SHIPPED_SOILS_FE", "virtual_test", "calibrate", "plan_cases", "load_soil_input", "repredict_rolling",
            "round_trip", "SEED_WIDTHS", "SEED_PRESSURES", "PLATE_LENGTH", "DEFAULT_SOIL_FE"]
 
 #: Plate widths of the seed's virtual pressure-sinkage tests [m] (ch. 7.1).
@@ -57,7 +57,10 @@ SEED_PRESSURES = (100e3, 120e3, 140e3, 160e3, 180e3, 200e3)
 #: Plate length [m] (ch. 7.1).
 PLATE_LENGTH = 0.28
 #: Default FE soil: the test-field soil (seed Table 6.6) shipped by the FE material module.
-DEFAULT_SOIL_FE = DATA_DIR / "fe" / "test_field.toml"
+DEFAULT_SOIL_FE = DATA_DIR / "fe" / "test_field_soil.toml"
+#: Shipped FE soils by name (``--soil-fe test_field`` or ``chapter5``).
+SHIPPED_SOILS_FE = {"test_field": DATA_DIR / "fe" / "test_field_soil.toml",
+                    "chapter5": DATA_DIR / "fe" / "chapter5_soil.toml"}
 
 
 @dataclass(frozen=True)
@@ -175,8 +178,9 @@ def load_soil_input(path, runner="fe"):
     Parameters
     ----------
     path : str or Path
-        FE soil property file (``runner="fe"``, :func:`solver.fe.soilfile.load_fe_soil`)
-        or a KIMA ``Soil`` file (``runner="analytic"``).
+        FE soil property file (``runner="fe"``, :func:`solver.fe.soilfile.load_fe_soil`;
+        ``"test_field"`` or ``"chapter5"`` for the shipped ones) or a KIMA ``Soil`` file
+        (``runner="analytic"``).
     runner : str
         ``"fe"`` or ``"analytic"``.
 
@@ -185,12 +189,14 @@ def load_soil_input(path, runner="fe"):
     KimaFileError, KimaValueError
         Missing or malformed file (naming it and the field), before any run starts.
     """
+    if runner == "fe" and str(path) in SHIPPED_SOILS_FE:
+        path = SHIPPED_SOILS_FE[str(path)]
     path = Path(path)
     if not path.is_file():
         raise KimaFileError(f"{path}: soil file not found")
     text = path.read_text()
     if runner == "fe":
-        _fe_soil_from_text(text, path.name)
+        _soilfile().load_fe_soil(path)  # refuses a broken file naming the field
     elif runner == "analytic":
         Soil.from_toml(path)
     else:
@@ -198,12 +204,18 @@ def load_soil_input(path, runner="fe"):
     return path.stem, text, hashlib.sha256(text.encode()).hexdigest()
 
 
-def _fe_soil_from_text(text, name="soil.toml"):
+def _soilfile():
     try:
         from . import soilfile
     except ImportError as exc:
         raise KimaModeError(f"the FE soil module is not available ({exc}); use --runner analytic for a "
                             "pipeline self-check") from None
+    return soilfile
+
+
+def _fe_soil_from_text(text, name="soil.toml"):
+    """The FE soil (:class:`solver.fe.soilfile.FESoil`) of a file's content."""
+    soilfile = _soilfile()
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / name
         p.write_text(text)
@@ -613,6 +625,8 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     cache_dir = Path(cache_dir) if cache_dir else report_dir / "cache"
     say = (lambda m: print(f"kima fe calibrate: {m}", file=sys.stderr)) if progress else (lambda m: None)
 
+    if runner == "fe":
+        _engine("plate")  # a missing engine is one clear error, not 31 failed runs
     cases = plan_cases(plan, text, runner, deep)
     client = cluster = None
     if n_workers != 0:

@@ -5,7 +5,8 @@ errors on bad values are also :class:`ValueError` so that generic callers can
 catch them.
 """
 
-__all__ = ["KimaError", "KimaValueError", "KimaFileError", "KimaModeError"]
+__all__ = ["KimaError", "KimaValueError", "KimaFileError", "KimaModeError",
+           "FEInstabilityError"]
 
 
 class KimaError(Exception):
@@ -37,3 +38,27 @@ class KimaFileError(KimaError, ValueError):
 
 class KimaModeError(KimaError):
     """A model mode is requested that is not available (e.g. MF without a table)."""
+
+
+class FEInstabilityError(KimaError):
+    """An explicit FE run went unstable (NaN, inverted element, energy blow-up).
+
+    Parameters
+    ----------
+    step : int
+        Step at which the run stopped.
+    time : float
+        Simulated time [s] of that step.
+    element : int
+        Index of the offending element (-1 if unknown).
+    reason : str
+        What was detected.
+    history : dict or None
+        The history rows recorded up to the stop (also on disk if the run wrote files).
+    """
+
+    def __init__(self, step, time, element, reason, history=None):
+        self.step, self.time, self.element, self.reason = step, time, element, reason
+        self.history = history or {}
+        super().__init__(f"FE run unstable at step {step}, t = {time:.6e} s, element "
+                         f"{element}: {reason}")

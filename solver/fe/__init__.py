@@ -1,0 +1,22 @@
+"""Offline explicit FE module (seed ch. 5): graded hex meshes, the one-point hexahedron with
+Flanagan-Belytschko hourglass control, central-difference dynamics, outputs (docs/fe.md).
+
+Layout along the computation: :mod:`.mesh` -> :mod:`.element` -> materials
+(:mod:`.material`, docs/fe_materials.md) -> contact providers -> :mod:`.explicit` ->
+:mod:`.output`.
+
+>>> from solver.fe import graded_axis
+>>> xs = graded_axis(0.0, 0.2, 0.005, 0.01, fine=(0.0, 0.05))
+>>> round(float(np.diff(xs).min()), 4), round(float(np.diff(xs).max()), 4)
+(0.005, 0.0101)
+"""
+
+import numpy as np  # noqa: F401  (doctest namespace)
+
+from .explicit import ExplicitSettings, FEModel, FEResult, require_unscaled, run
+from .mesh import Mesh, box_mesh, graded_axis, hex_volumes, plane_strain_slab, soil_block
+from .output import plot_deformed, read_history
+
+__all__ = ["Mesh", "graded_axis", "box_mesh", "soil_block", "plane_strain_slab", "hex_volumes",
+           "FEModel", "ExplicitSettings", "FEResult", "run", "require_unscaled",
+           "plot_deformed", "read_history"]

@@ -1,0 +1,742 @@
+"""Explicit central-difference dynamics of a hex mesh (docs/fe.md "Time integration").
+
+Belytschko, Liu & Moran (2000), *Nonlinear Finite Elements for Continua and
+Structures*, Box 6.1, with a lumped mass matrix:
+
+1. ``a_n = M^-1 (f_ext,n + f_int,n - alpha M v_{n-1/2})`` (mass-proportional
+   Rayleigh damping ``alpha`` [1/s], lagged half a step);
+2. ``v_{n+1/2} = v_{n-1/2} + (dt_{n-1/2} + dt_{n+1/2})/2 a_n``, then the
+   velocity boundary conditions (fixed, rollers/symmetry planes, prescribed
+   velocity, the held out-of-plane motion of a plane-strain slab);
+3. ``u_{n+1} = u_n + dt_{n+1/2} v_{n+1/2}``;
+4. the element kernel (:mod:`solver.fe.element`): stress update with the
+   Hughes-Winget rotation, bulk viscosity, hourglass forces, ``f_int,n+1``,
+   the element critical time steps;
+5. external forces at ``t_{n+1}``: gravity and the force providers (contact).
+
+The time step is ``dt = safety * min_e dt_e`` with the Flanagan-Belytschko
+element bound ``dt_e = (l_e / c) (sqrt(1 + xi^2) - xi)``, ``l_e = (2 sum_I
+b_I.b_I)^-1/2``, ``c = sqrt(M / rho)`` from the material's ``wave_modulus``
+and ``xi`` the bulk-viscosity damping ratio of the highest mode.
+
+Energies [J] (all cumulative, at the history times): ``external_work``
+(gravity, providers and the reactions of prescribed velocities, trapezoidal
+in the nodal displacement increments), ``internal`` (stress work + hourglass),
+``plastic`` (sum of ``state[:, 0] * V0``), ``elastic`` (stress work - plastic),
+``hourglass``, ``kinetic``, ``viscous`` (bulk viscosity + Rayleigh), the
+providers' own energies, and the balance error
+``|W_ext + T_0 - (internal + kinetic + viscous)| / max(W_ext + T_0, internal
++ kinetic + viscous)``.
+
+A run that goes unstable (an inverted element, a non-finite stress or
+velocity, kinetic energy above ``blowup_factor`` times the energy put in)
+stops with :class:`~solver.errors.FEInstabilityError` naming the step, time
+and element; the history CSV and field frames written so far stay on disk.
+"""
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numba import prange
+
+from .._jit import pjit
+from ..errors import FEInstabilityError, KimaModeError, KimaValueError
+from . import element as _el
+from .mesh import Mesh
+
+__all__ = ["ExplicitSettings", "FEModel", "FEResult", "run", "require_unscaled",
+           "nodal_update", "DOFS"]
+
+#: degree-of-freedom names and indices
+DOFS = {"x": 0, "y": 1, "z": 2}
+_PLANES = {"xmin": 0, "xmax": 0, "ymin": 1, "ymax": 1, "zmin": 2, "zmax": 2}
+
+# nodal control vector indices
+N_DTPREV, N_DT, N_ALPHA, N_ADVANCE = range(4)
+
+
+@pjit
+def nodal_update(nodal, bc, cn):
+    """Central-difference nodal pass: accelerations, velocities, BCs, energies, displacements.
+
+    Parameters
+    ----------
+    nodal : tuple (m, X, u, x, v, fint, fext, fgrav, fx_prev, react)
+        Lumped masses (nn,) [kg]; reference coordinates, displacements, current
+        coordinates [m], velocities v_{n-1/2} [m/s], internal and external forces at
+        t_n [N], the gravity forces [N], the total external force (incl. reactions) of
+        the previous pass [N] and the reactions of this pass [N] (all (nn, 3)).
+        ``fint`` is zeroed and ``fext`` reset to ``fgrav`` for the next step.
+    bc : tuple (mask, val)
+        (nn, 3) uint8 mask of constrained dofs and their velocities at t_{n+1/2} [m/s].
+    cn : (4,) array
+        ``[dt_{n-1/2}, dt_{n+1/2}, alpha, advance]`` ([s], [s], [1/s], 0/1).
+
+    Returns
+    -------
+    (float, float, float)
+        Kinetic energy at t_n, the increment of external work over [t_{n-1}, t_n] and
+        the Rayleigh dissipation over it [J].
+    """
+    m, X, u, x, v, fint, fext, fgrav, fx_prev, react = nodal
+    mask, val = bc
+    dtp = cn[N_DTPREV]
+    dt = cn[N_DT]
+    alpha = cn[N_ALPHA]
+    adv = cn[N_ADVANCE] > 0.0
+    dta = 0.5 * (dtp + dt)
+    wgt = dtp / (dtp + dt)
+    ke = 0.0
+    dw = 0.0
+    dd = 0.0
+    for n in prange(m.shape[0]):
+        mn = m[n]
+        for i in range(3):
+            vold = v[n, i]
+            fnet = fext[n, i] + fint[n, i] - alpha * mn * vold
+            if mask[n, i]:
+                vnew = val[n, i]
+                r = mn * (vnew - vold) / dta - fnet
+            else:
+                vnew = vold + dta * fnet / mn
+                r = 0.0
+            fx = fext[n, i] + r
+            dw += 0.5 * (fx_prev[n, i] + fx) * dtp * vold
+            dd += alpha * mn * vold * vold * dtp
+            vn = vold + wgt * (vnew - vold)
+            ke += 0.5 * mn * vn * vn
+            fx_prev[n, i] = fx
+            react[n, i] = r
+            if adv:
+                v[n, i] = vnew
+                u[n, i] += dt * vnew
+                x[n, i] = X[n, i] + u[n, i]
+            fint[n, i] = 0.0
+            fext[n, i] = fgrav[n, i]
+    return ke, dw, dd
+
+
+def _num(name, value, lo=None, hi=None, lo_open=False, allow_inf=False):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise KimaValueError(name, f"must be a number, got {value!r}") from None
+    if math.isnan(v) or (math.isinf(v) and not allow_inf):
+        raise KimaValueError(name, f"must be finite, got {v}")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise KimaValueError(name, f"must be {'>' if lo_open else '>='} {lo}, got {v}")
+    if hi is not None and v > hi:
+        raise KimaValueError(name, f"must be <= {hi}, got {v}")
+    return v
+
+
+@dataclass
+class ExplicitSettings:
+    """Settings of an explicit run (SI).
+
+    Attributes
+    ----------
+    t_end : float
+        Simulated time [s].
+    safety : float
+        Time-step safety factor on the element bound, in (0, 1].
+    dt_max : float
+        Largest time step [s] (default unlimited).
+    bulk_linear, bulk_quadratic : float
+        Bulk-viscosity coefficients b1, b2 (Abaqus/Explicit defaults 0.06 and 1.2).
+    hourglass_stiffness : float
+        Stiffness hourglass coefficient c_s: mode stiffness ``c_s M V sum_I b_I.b_I``.
+    hourglass_viscous : float
+        Viscous hourglass coefficient c_v: mode damping ``c_v rho c V^(2/3)``.
+    rayleigh_alpha : float
+        Mass-proportional damping [1/s].
+    mass_scaling_dt : float or None
+        Target time step [s]: elements whose stable step is smaller get their
+        density scaled up to reach it (recorded in the result, ``mass_scaled``).
+    history_interval : float or None
+        Time between history rows [s] (default ``t_end / 200``).
+    field_interval : float or None
+        Time between field frames [s] (default: first and last state only).
+    field_format : str
+        ``"vtu"`` (VTU files + a ParaView ``.pvd`` collection) or ``"xdmf"``.
+    output_dir : str or Path or None
+        Where the history CSV, fields and PNG go; ``None`` writes nothing.
+    name : str
+        Base name of the output files.
+    png : bool
+        Write the PNG of the deformed mesh coloured by plastic volumetric strain.
+    progress : bool
+        tqdm progress bar on stderr.
+    blowup_factor : float
+        Kinetic energy above this multiple of the energy put in stops the run.
+    max_steps : int
+        Step limit (a run needing more is refused before it starts).
+    """
+
+    t_end: float
+    safety: float = 0.9
+    dt_max: float = math.inf
+    bulk_linear: float = 0.06
+    bulk_quadratic: float = 1.2
+    hourglass_stiffness: float = 0.05
+    hourglass_viscous: float = 0.05
+    rayleigh_alpha: float = 0.0
+    mass_scaling_dt: float = None
+    history_interval: float = None
+    field_interval: float = None
+    field_format: str = "vtu"
+    output_dir: object = None
+    name: str = "fe_run"
+    png: bool = True
+    progress: bool = True
+    blowup_factor: float = 10.0
+    max_steps: int = 20_000_000
+
+    def validate(self):
+        """Check every field; raise :class:`KimaValueError` naming the first bad one."""
+        _num("t_end", self.t_end, lo=0.0, lo_open=True)
+        _num("safety", self.safety, lo=0.0, hi=1.0, lo_open=True)
+        _num("dt_max", self.dt_max, lo=0.0, lo_open=True, allow_inf=True)
+        _num("bulk_linear", self.bulk_linear, lo=0.0)
+        _num("bulk_quadratic", self.bulk_quadratic, lo=0.0)
+        _num("hourglass_stiffness", self.hourglass_stiffness, lo=0.0, hi=1.0)
+        _num("hourglass_viscous", self.hourglass_viscous, lo=0.0, hi=1.0)
+        _num("rayleigh_alpha", self.rayleigh_alpha, lo=0.0)
+        if self.mass_scaling_dt is not None:
+            _num("mass_scaling_dt", self.mass_scaling_dt, lo=0.0, lo_open=True)
+        for n in ("history_interval", "field_interval"):
+            if getattr(self, n) is not None:
+                _num(n, getattr(self, n), lo=0.0, lo_open=True)
+        if self.field_format not in ("vtu", "xdmf"):
+            raise KimaValueError("field_format", f"must be 'vtu' or 'xdmf', got "
+                                 f"{self.field_format!r}")
+        _num("blowup_factor", self.blowup_factor, lo=1.0, lo_open=True)
+        _num("max_steps", self.max_steps, lo=1)
+        return self
+
+
+class FEModel:
+    """A mesh with materials, boundary conditions, initial conditions and force providers.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh (``mesh.elem_mat`` indexes ``materials``).
+    materials : sequence
+        Material objects with a 1-D ``.props`` parameter row (:mod:`solver.fe.material`);
+        ``props[1]`` is the density [kg/m^3].
+    gravity : (3,) floats
+        Gravitational acceleration [m/s^2] (z up: ``(0, 0, -9.81)``).
+    kernels : (update_stress, wave_modulus) or None
+        Material kernels; default those of :mod:`solver.fe.material`.
+    """
+
+    def __init__(self, mesh, materials, gravity=(0.0, 0.0, 0.0), kernels=None):
+        if not isinstance(mesh, Mesh):
+            raise KimaValueError("mesh", f"must be a Mesh, got {type(mesh).__name__}")
+        self.mesh = mesh
+        mats = list(materials) if isinstance(materials, (list, tuple)) else [materials]
+        if not mats:
+            raise KimaValueError("materials", "at least one material is needed")
+        rows = []
+        for k, mt in enumerate(mats):
+            p = np.asarray(getattr(mt, "props", mt), dtype=np.float64).ravel()
+            if p.size < 4 or not np.all(np.isfinite(p)):
+                raise KimaValueError(f"materials[{k}].props", "needs >= 4 finite values")
+            if p[1] <= 0.0:
+                raise KimaValueError(f"materials[{k}].props[1] (density)",
+                                     f"must be > 0 kg/m^3, got {p[1]}")
+            rows.append(p)
+        if len({r.size for r in rows}) != 1:
+            raise KimaValueError("materials", "props rows differ in length")
+        self.materials = mats
+        self.props_table = np.ascontiguousarray(np.vstack(rows))
+        if mesh.elem_mat.max() >= len(mats) or mesh.elem_mat.min() < 0:
+            raise KimaValueError("mesh.elem_mat", f"indexes {len(mats)} materials: "
+                                 f"found {mesh.elem_mat.min()}..{mesh.elem_mat.max()}")
+        g = np.asarray(gravity, dtype=np.float64)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise KimaValueError("gravity", f"must be 3 finite numbers, got {gravity!r}")
+        self.gravity = g
+        self.kernels = kernels
+        self.bcs = []            # (name, nodes, dofs, value, field)
+        self.providers = []
+        self.probes = []         # (name, nodes)
+        self.v0 = np.zeros((mesh.n_nodes, 3))
+        self.sig0 = np.zeros((mesh.n_elements, 6))
+
+    # ---- boundary conditions ---------------------------------------------------
+    def _nodes(self, nodes):
+        if isinstance(nodes, str):
+            if nodes not in self.mesh.node_sets:
+                raise KimaValueError("nodes", f"unknown node set {nodes!r}; have "
+                                     f"{sorted(self.mesh.node_sets)}")
+            return self.mesh.node_sets[nodes]
+        arr = np.unique(np.asarray(nodes, dtype=np.int64).ravel())
+        if arr.size == 0:
+            raise KimaValueError("nodes", "empty node selection")
+        if arr.min() < 0 or arr.max() >= self.mesh.n_nodes:
+            raise KimaValueError("nodes", "node index out of range")
+        return arr
+
+    @staticmethod
+    def _dofs(dofs):
+        try:
+            out = np.array(sorted({DOFS[c] for c in dofs}), dtype=np.int64)
+        except KeyError:
+            raise KimaValueError("dofs", f"must be letters of 'xyz', got {dofs!r}") from None
+        if out.size == 0:
+            raise KimaValueError("dofs", "no degree of freedom given")
+        return out
+
+    def fix(self, nodes, dofs="xyz", name=None):
+        """Hold the given dofs (``"xyz"``, ``"z"`` ...) of the nodes (set name or indices)."""
+        return self.prescribe_velocity(nodes, dofs, 0.0, name=name)
+
+    def roller(self, nodes, normal, name=None):
+        """Roller support: hold the ``normal`` dof (``"x"``, ``"y"`` or ``"z"``) of the nodes."""
+        if normal not in DOFS:
+            raise KimaValueError("normal", f"must be 'x', 'y' or 'z', got {normal!r}")
+        return self.fix(nodes, normal, name=name)
+
+    def symmetry(self, plane, name=None):
+        """Symmetry plane on a face node set (``"xmin"`` ... ``"zmax"``): its normal dof held."""
+        if plane not in _PLANES:
+            raise KimaValueError("plane", f"must be one of {sorted(_PLANES)}, got {plane!r}")
+        return self.fix(plane, "xyz"[_PLANES[plane]], name=name or f"sym_{plane}")
+
+    def prescribe_velocity(self, nodes, dofs, value, name=None, field=False):
+        """Prescribe the velocity [m/s] of the given dofs.
+
+        Parameters
+        ----------
+        nodes : str or int array
+            Node set name or node indices.
+        dofs : str
+            Letters of ``"xyz"``.
+        value : float or callable
+            Constant [m/s]; ``value(t)`` [m/s] (same for all nodes and dofs); or, with
+            ``field=True``, ``value(t, dt, x)`` returning ``(len(nodes), len(dofs))``
+            velocities for the nodes' current coordinates ``x`` (t = mid-step time).
+        name : str or None
+            A name puts the summed reaction forces ``<name>_RF_<dof>_N`` in the history.
+        field : bool
+            See ``value``.
+        """
+        nd = self._nodes(nodes)
+        df = self._dofs(dofs)
+        if not callable(value):
+            value = _num("value", value)
+        elif field is False:
+            pass
+        self.bcs.append((name, nd, df, value, bool(field)))
+        return self
+
+    def probe(self, name, nodes):
+        """History columns ``<name>_u_<dof>_m``: mean displacement of the nodes."""
+        self.probes.append((str(name), self._nodes(nodes)))
+        return self
+
+    def add_provider(self, provider):
+        """Add an external-force provider (``apply(t, dt, x, v, f)``, ``energy()``, ``history()``)."""
+        for attr in ("apply", "energy", "history"):
+            if not callable(getattr(provider, attr, None)):
+                raise KimaValueError("provider", f"has no method {attr}()")
+        self.providers.append(provider)
+        return self
+
+    def initial_velocity(self, v):
+        """Initial nodal velocities [m/s]: a (3,) vector or an (nn, 3) array."""
+        v = np.broadcast_to(np.asarray(v, dtype=np.float64), (self.mesh.n_nodes, 3))
+        if not np.all(np.isfinite(v)):
+            raise KimaValueError("initial_velocity", "must be finite")
+        self.v0 = np.array(v)
+        return self
+
+    def initial_stress(self, sig):
+        """Initial Cauchy stress [Pa]: a (6,) Voigt vector or an (ne, 6) array."""
+        s = np.broadcast_to(np.asarray(sig, dtype=np.float64), (self.mesh.n_elements, 6))
+        if not np.all(np.isfinite(s)):
+            raise KimaValueError("initial_stress", "must be finite")
+        self.sig0 = np.array(s)
+        return self
+
+
+@dataclass
+class FEResult:
+    """What a run returns (SI).
+
+    Attributes
+    ----------
+    history : dict of str -> 1-D array
+        The history columns (``time_s`` first), as in the CSV.
+    energies : dict of str -> float
+        Final energies [J] (see the module docstring) and ``balance_error``.
+    u, v : (nn, 3) arrays
+        Final displacements [m] and velocities v_{n-1/2} [m/s].
+    sig, state : arrays
+        Final element stress [Pa] (ne, 6) and material state (ne, NSTATE).
+    n_steps : int
+        Steps taken.
+    t : float
+        Final time [s].
+    dt_min, dt_last : float
+        Smallest and last time step [s].
+    mass_scaled : bool
+        True when mass scaling changed any element's density: such a run's dynamics
+        (inertia forces, wave speeds, rate effects against inertia) are not physical;
+        calibrations refuse it (:func:`require_unscaled`).
+    mass_scale_factor : float
+        Largest element density factor (1.0 = none).
+    added_mass_fraction : float
+        Added mass / physical mass of the mesh.
+    files : dict
+        Paths of the written history CSV, field collection and PNG.
+    wall_s : float
+        Wall time of the step loop [s].
+    element_steps_per_s : float
+        Element updates per wall second of the step loop.
+    """
+
+    history: dict
+    energies: dict
+    u: np.ndarray
+    v: np.ndarray
+    sig: np.ndarray
+    state: np.ndarray
+    n_steps: int
+    t: float
+    dt_min: float
+    dt_last: float
+    mass_scaled: bool
+    mass_scale_factor: float
+    added_mass_fraction: float
+    files: dict = field(default_factory=dict)
+    wall_s: float = 0.0
+    element_steps_per_s: float = 0.0
+
+
+def require_unscaled(result, purpose="this use"):
+    """Refuse a mass-scaled run: raise :class:`KimaModeError` if ``result.mass_scaled``.
+
+    Calibrations of rate-dependent soil parameters (e.g. the damping coefficient
+    c_s) must call this on every FE run they use.
+    """
+    if getattr(result, "mass_scaled", True):
+        raise KimaModeError(f"{purpose}: the FE run is mass-scaled (largest density factor "
+                            f"{getattr(result, 'mass_scale_factor', float('nan')):.3g}); "
+                            "its inertia and rate effects are not physical")
+    return result
+
+
+def _material_kernels(model):
+    if model.kernels is not None:
+        return _el.material_kernels(*model.kernels)
+    from . import material as _mat      # fe-material's kernels
+    return _el.material_kernels(_mat.update_stress, _mat.wave_modulus)
+
+
+def _nstate():
+    try:
+        from .material import NSTATE
+        return int(NSTATE)
+    except ImportError:
+        return 8
+
+
+class _Engine:
+    """The assembled arrays of a model for one run."""
+
+    def __init__(self, model, settings):
+        mesh = model.mesh
+        self.model, self.s = model, settings
+        self.upd, self.wmod = _material_kernels(model)
+        ne, nn = mesh.n_elements, mesh.n_nodes
+        self.ne, self.nn = ne, nn
+        self.v0 = mesh.volumes()
+        self.j0inv = _el.reference_jacobian_inverse(mesh.X, mesh.conn)
+        self.order, self.cptr = _el.colour_order(mesh.colours)
+        self.mscale = np.ones(ne)
+        self.sig = np.ascontiguousarray(model.sig0.copy())
+        self.state = np.zeros((ne, _nstate()))
+        self.hg = np.zeros((ne, _el.NHG))
+        self.edt = np.zeros(ne)
+        self.vol = np.zeros(ne)
+        self.cp = np.zeros(_el.NCP)
+        self.cp[_el.C_BV1] = settings.bulk_linear
+        self.cp[_el.C_BV2] = settings.bulk_quadratic
+        self.cp[_el.C_HGS] = settings.hourglass_stiffness
+        self.cp[_el.C_HGV] = settings.hourglass_viscous
+        self.X = mesh.X
+        self.u = np.zeros((nn, 3))
+        self.x = mesh.X.copy()
+        self.v = model.v0.copy()
+        self.fint = np.zeros((nn, 3))
+        self.fext = np.zeros((nn, 3))
+        self.fx_prev = np.zeros((nn, 3))
+        self.react = np.zeros((nn, 3))
+        rho = model.props_table[mesh.elem_mat, 1]
+        self.m_phys = self._lump(rho * self.v0)
+        self.fgrav = self.m_phys[:, None] * model.gravity[None, :]
+        self.m = self.m_phys.copy()
+        # boundary conditions
+        self.mask = np.zeros((nn, 3), dtype=np.uint8)
+        self.val = np.zeros((nn, 3))
+        for _name, nd, df, value, fld in model.bcs:
+            self.mask[np.ix_(nd, df)] = 1
+        if mesh.plane_strain:
+            self.mask[:, 1] = 1
+        self.elems = (mesh.conn, mesh.elem_mat, self.order, self.cptr, self.v0, self.j0inv,
+                      self.mscale)
+
+    def _lump(self, emass):
+        m = np.zeros(self.nn)
+        np.add.at(m, self.model.mesh.conn, np.repeat(emass[:, None] / 8.0, 8, axis=1))
+        return m
+
+    def element_pass(self, dt, update=True):
+        """One element pass; ``update=False``: forces of the current stress only."""
+        self.cp[_el.C_DT] = dt
+        self.cp[_el.C_UPD] = 1.0 if update else 0.0
+        vel = self.v if update else np.zeros_like(self.v)
+        return _el.internal_forces((self.x, vel, self.fint), self.elems, self.model.props_table,
+                                   (self.sig, self.state, self.hg, self.edt, self.vol),
+                                   self.cp, self.upd, self.wmod)
+
+    def set_bc_values(self, t_mid, dt):
+        for _name, nd, df, value, fld in self.model.bcs:
+            if not callable(value):
+                self.val[np.ix_(nd, df)] = value
+            elif fld:
+                vv = np.asarray(value(t_mid, dt, self.x[nd]), dtype=np.float64)
+                if vv.shape != (nd.size, df.size) or not np.all(np.isfinite(vv)):
+                    raise KimaValueError("prescribed velocity", f"field function returned "
+                                         f"shape {vv.shape} (need {(nd.size, df.size)}) or "
+                                         "non-finite values")
+                self.val[np.ix_(nd, df)] = vv
+            else:
+                vv = float(value(t_mid))
+                if not math.isfinite(vv):
+                    raise KimaValueError("prescribed velocity", f"value({t_mid}) = {vv}")
+                self.val[np.ix_(nd, df)] = vv
+
+
+def run(model, settings):
+    """Run the explicit dynamics of ``model`` with ``settings``.
+
+    Parameters
+    ----------
+    model : FEModel
+        Mesh, materials, BCs, initial conditions and providers.
+    settings : ExplicitSettings
+        Time, stability, damping, mass scaling and output settings.
+
+    Returns
+    -------
+    FEResult
+
+    Raises
+    ------
+    KimaValueError
+        Bad settings, a bad model or a run needing more than ``max_steps`` steps
+        (refused before the first step).
+    FEInstabilityError
+        The run went unstable; the message names the step, time and element.
+    """
+    from . import output as _out
+    settings.validate()
+    eng = _Engine(model, settings)
+    s = settings
+    # initial forces and the element time steps of the initial state
+    eng.element_pass(0.0, update=False)
+    bad = np.flatnonzero(eng.edt <= 0.0)
+    if bad.size:
+        raise KimaValueError("mesh", f"element {bad[0]} is inverted or has a non-finite "
+                             "initial stress / wave modulus")
+    dt_el = eng.edt.copy()
+    mass_scaled = False
+    if s.mass_scaling_dt is not None:
+        need = (s.mass_scaling_dt / (s.safety * dt_el)) ** 2
+        eng.mscale[:] = np.maximum(1.0, need)
+        mass_scaled = bool(np.any(eng.mscale > 1.0))
+        rho = model.props_table[model.mesh.elem_mat, 1]
+        eng.m[:] = eng.m_phys if not mass_scaled else eng._lump(rho * eng.mscale * eng.v0)
+        eng.fint[:] = 0.0
+        eng.element_pass(0.0, update=False)
+    msf = float(eng.mscale.max())
+    added = float(eng.m.sum() / eng.m_phys.sum() - 1.0)
+    dt = min(s.safety * float(eng.edt.min()), s.dt_max)
+    n_est = s.t_end / dt
+    if n_est > s.max_steps:
+        raise KimaValueError("max_steps", f"the run needs about {n_est:.3g} steps of "
+                             f"{dt:.3e} s (> max_steps = {s.max_steps}); coarsen the mesh, "
+                             "shorten t_end or use mass scaling")
+    eng.fext[:] = eng.fgrav
+    t = 0.0
+    for p in model.providers:
+        p.apply(t, dt, eng.x, eng.v, eng.fext)
+    hist_dt = s.history_interval or s.t_end / 200.0
+    writers = _out.RunOutput(s, model.mesh) if s.output_dir is not None else None
+    ke0 = float(0.5 * np.sum(eng.m[:, None] * eng.v ** 2))
+    eng._ke0 = ke0
+    wm = np.array([eng.wmod(row) for row in model.props_table])
+    e_floor = 1e-12 * float(np.sum(eng.v0 * wm[model.mesh.elem_mat]))
+    E = dict(external_work=0.0, stress_work=0.0, hourglass=0.0, bulk_viscous=0.0,
+             rayleigh=0.0, kinetic=ke0)
+    cn = np.zeros(4)
+    cn[N_ALPHA] = s.rayleigh_alpha
+    hist = {}
+    dtp = 0.0
+    n = 0
+    t_next_hist = 0.0
+    t_next_field = 0.0
+    dt_min = dt
+    nodal = (eng.m, eng.X, eng.u, eng.x, eng.v, eng.fint, eng.fext, eng.fgrav, eng.fx_prev,
+             eng.react)
+    bcarr = (eng.mask, eng.val)
+    try:
+        from tqdm import tqdm
+        bar = tqdm(total=s.t_end, unit="s", desc=f"FE {s.name}", file=sys.stderr,
+                   disable=not s.progress, bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s "
+                   "[{elapsed}<{remaining}]")
+    except ImportError:     # pragma: no cover
+        bar = None
+    t_wall = time.perf_counter()
+    last_bar = 0.0
+    done = False
+    try:
+        while True:
+            finish = t >= s.t_end - 1e-9 * dt or n >= s.max_steps
+            eng.set_bc_values(t + 0.5 * dt, dt)
+            cn[N_DTPREV] = dtp
+            cn[N_DT] = dt
+            cn[N_ADVANCE] = 0.0 if finish else 1.0
+            ke, dw, dd = nodal_update(nodal, bcarr, cn)
+            E["kinetic"] = ke
+            E["external_work"] += dw
+            E["rayleigh"] += dd
+            if not math.isfinite(ke):
+                nbad = np.flatnonzero(~np.all(np.isfinite(eng.v), axis=1))
+                _stop(writers, hist, eng, n, t, _elem_of_node(model.mesh, nbad[0]
+                                                               if nbad.size else 0),
+                      "non-finite velocity")
+            if ke > s.blowup_factor * (abs(E["external_work"]) + ke0 + e_floor) and n > 10:
+                nd = int(np.argmax(eng.m * np.sum(eng.v ** 2, axis=1)))
+                _stop(writers, hist, eng, n, t, _elem_of_node(model.mesh, nd),
+                      f"energy blow-up: kinetic energy {ke:.3e} J > {s.blowup_factor:g} x the "
+                      f"energy put in ({abs(E['external_work']) + ke0:.3e} J)")
+            if t >= t_next_hist - 1e-15 * s.t_end or finish:
+                row = _history_row(eng, E, t, n, dt)
+                for k, val in row.items():
+                    hist.setdefault(k, []).append(val)
+                if writers is not None:
+                    writers.history(row)
+                t_next_hist += hist_dt
+            if writers is not None and (finish or t >= t_next_field - 1e-12 * s.t_end):
+                writers.field(t, eng)
+                t_next_field = (t_next_field + s.field_interval if s.field_interval
+                                else math.inf)
+            if finish:
+                done = True
+                break
+            # advance: u_{n+1} = u_n + dt v_{n+1/2} happened in nodal_update
+            t += dt
+            n += 1
+            ws, wh, wv, nb = eng.element_pass(dt)
+            if nb:
+                e = int(np.flatnonzero(eng.edt <= 0.0)[0])
+                why = ("inverted element (volume %.3e m^3)" % eng.vol[e] if eng.vol[e] <= 0.0
+                       else "non-finite stress or wave speed")
+                _stop(writers, hist, eng, n, t, e, why)
+            E["stress_work"] += ws
+            E["hourglass"] += wh
+            E["bulk_viscous"] += wv
+            for p in model.providers:
+                p.apply(t, dt, eng.x, eng.v, eng.fext)
+            dtp = dt
+            dt = min(s.safety * float(eng.edt.min()), s.dt_max)
+            dt_min = min(dt_min, dt)
+            rest = s.t_end - t
+            if rest < 1.5 * dt:             # land on t_end without a sliver step
+                dt = rest if rest <= dt else 0.5 * rest
+            if bar is not None and t - last_bar > 0.01 * s.t_end:
+                bar.update(t - last_bar)
+                last_bar = t
+    finally:
+        if bar is not None:
+            bar.update(max(0.0, min(t, s.t_end) - last_bar))
+            bar.close()
+        if writers is not None and not done:
+            writers.close()
+    wall = time.perf_counter() - t_wall
+    files = writers.finish(eng) if writers is not None else {}
+    hist_arr = {k: np.asarray(v) for k, v in hist.items()}
+    energies = _energies(eng, E)
+    return FEResult(history=hist_arr, energies=energies, u=eng.u.copy(), v=eng.v.copy(),
+                    sig=eng.sig.copy(), state=eng.state.copy(), n_steps=n, t=t, dt_min=dt_min,
+                    dt_last=dtp, mass_scaled=mass_scaled, mass_scale_factor=msf,
+                    added_mass_fraction=added, files=files, wall_s=wall,
+                    element_steps_per_s=n * eng.ne / wall if wall > 0 else 0.0)
+
+
+def _elem_of_node(mesh, node):
+    hit = np.flatnonzero(np.any(mesh.conn == int(node), axis=1))
+    return int(hit[0]) if hit.size else -1
+
+
+def _stop(writers, hist, eng, n, t, elem, why):
+    if writers is not None:
+        try:
+            writers.field(t, eng)
+        finally:
+            writers.close()
+    raise FEInstabilityError(step=n, time=t, element=elem, reason=why,
+                             history={k: np.asarray(v) for k, v in hist.items()})
+
+
+def _energies(eng, E):
+    plastic = float(np.dot(eng.state[:, 0], eng.v0))
+    internal = E["stress_work"] + E["hourglass"]
+    viscous = E["bulk_viscous"] + E["rayleigh"]
+    out = dict(external_work=E["external_work"], internal=internal, plastic=plastic,
+               elastic=E["stress_work"] - plastic, hourglass=E["hourglass"],
+               kinetic=E["kinetic"], viscous=viscous, bulk_viscous=E["bulk_viscous"],
+               rayleigh=E["rayleigh"])
+    ke0 = eng._ke0 if hasattr(eng, "_ke0") else 0.0
+    for p in eng.model.providers:
+        for k, v in p.energy().items():
+            out[k] = float(v)
+    lhs = E["external_work"] + ke0
+    rhs = internal + E["kinetic"] + viscous
+    scale = max(abs(lhs), abs(rhs), 1e-300)
+    out["balance_error"] = abs(lhs - rhs) / scale
+    return out
+
+
+def _history_row(eng, E, t, n, dt):
+    en = _energies(eng, E)
+    row = {"time_s": t, "step": float(n), "dt_s": dt}
+    for k in ("external_work", "internal", "plastic", "elastic", "hourglass", "kinetic",
+              "viscous"):
+        row[f"{k}_J"] = en[k]
+    row["balance_error"] = en["balance_error"]
+    for name, nd, df, value, fld in eng.model.bcs:
+        if name:
+            r = eng.react[nd].sum(axis=0)
+            for i in df:
+                row[f"{name}_RF_{'xyz'[i]}_N"] = float(r[i])
+    for name, nd in eng.model.probes:
+        um = eng.u[nd].mean(axis=0)
+        for i in range(3):
+            row[f"{name}_u_{'xyz'[i]}_m"] = float(um[i])
+    for p in eng.model.providers:
+        for k, v in p.history().items():
+            a = np.atleast_1d(np.asarray(v, dtype=np.float64))
+            row[k] = float(a[-1]) if a.size else math.nan
+        for k, v in p.energy().items():
+            row[k if k.endswith("_J") else f"{k}_J"] = float(v)
+    return row

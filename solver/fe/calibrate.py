@@ -462,7 +462,7 @@ def _fe_plate(soil, mesh, samples, b, L, v, program):
     body = Ct.RigidBody("plate", Ct.Plate(L, b), position=(0.0, 0.0, 0.0),
                         motion=Ct.Motion(velocity=lambda t: (0.0, 0.0, -_leg_speed(legs, v, t), 0.0, 0.0, 0.0)))
     mass = _lumped_mass(msh, rho)
-    contact = Ct.RigidContact.from_mesh([body], msh.X, msh.conn, msh.node_sets["zmax"], mat.wave_modulus(), mass=mass)
+    contact = Ct.RigidContact.from_mesh([body], msh.X, msh.conn, msh.node_sets["zmax"], mat.wave_modulus, mass=mass)
     model.add_provider(contact)
     with tempfile.TemporaryDirectory() as d:
         st = X.ExplicitSettings(t_end=t_end, history_interval=t_end / (ROWS_PER_LEG * len(program)), output_dir=d,

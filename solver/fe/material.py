@@ -134,8 +134,10 @@ def _neo_hookean_stress(props, sig, F):
         for i in range(6):
             sig[i] = np.nan
         return
-    # sigma = mu / J dev(Bbar) + K (J - 1) I,  Bbar = J^(-2/3) B  (W = C10 (I1bar - 3) + (J - 1)^2 / D1,
-    # mu = 2 C10, K = 2 / D1)
+    # W = C10 (I1bar - 3) + (J - 1)^2 / D1                      # seed eq. 5.1
+    # I1bar = J^(-2/3) I1, J = l1 l2 l3                          # seed eqs. 5.2, 5.3
+    # mu = 2 C10, K = 2 / D1                                     # seed eqs. 5.4, 5.5
+    # Cauchy: sigma = (2/J) dW/dB B = mu / J dev(Bbar) + K (J - 1) I,  Bbar = J^(-2/3) B
     f = mu / J * J ** (-2.0 / 3.0)
     tr3 = (b00 + b11 + b22) / 3.0
     pv = kb * (J - 1.0)

@@ -20,7 +20,7 @@ G = 9.81
 FLOOR = (math.pi, 0.0, 0.0)        # a plate turned upside down: its face is a floor at z = 0
 
 
-def integrate(contact, x, m, v, dt, steps, gravity=G, fext=None, fixed=None, every=None):
+def integrate(contact, x, m, v, dt, steps, gravity=G, fext=None, fixed=None, every=None, t0=0.0):
     """Central differences on free point masses; returns positions/velocities (and a trace)."""
     x = x.copy()
     v = v.copy()
@@ -32,7 +32,7 @@ def integrate(contact, x, m, v, dt, steps, gravity=G, fext=None, fixed=None, eve
         if fext is not None:
             f += fext
         fc = np.zeros_like(x)
-        contact.apply(n * dt, dt, x, v, fc)
+        contact.apply(t0 + n * dt, dt, x, v, fc)
         f += fc
         a = f / m[:, None]
         if fixed is not None:
@@ -133,7 +133,7 @@ def test_block_sliding_with_coulomb_friction_decelerates_at_mu_g():
     t = steps * dt
     assert vh[:, 0] == pytest.approx(v0 - mu * G * t, rel=2e-3)
     assert c.bodies[0].force[0] == pytest.approx(n * mu * m[0] * G, rel=2e-3)   # drag on the floor
-    x, vh, work_soil2, _ = integrate(c, x, m, vh, dt, int(0.7 * t_stop / dt))
+    x, vh, work_soil2, _ = integrate(c, x, m, vh, dt, int(0.7 * t_stop / dt), t0=steps * dt)
     assert np.abs(vh[:, 0]).max() < 0.02 * v0
     assert x[:, 0] - x0[:, 0] == pytest.approx(v0 ** 2 / (2 * mu * G), rel=0.01)
     e = c.energy()
@@ -320,6 +320,10 @@ def test_bad_input_is_refused_naming_the_field():
     body = RigidBody("p", Plate(0.1, 0.1), (0, 0, 0))
     with pytest.raises(KimaValueError, match="mu"):
         RigidContact([body], [0], 1e6, mu=-0.1)
+    c = RigidContact([body], [0], 1e6)
+    c.apply(1.0, 1e-3, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
+    with pytest.raises(KimaValueError, match="t"):
+        c.apply(0.5, 1e-3, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))   # back in time
     with pytest.raises(KimaValueError, match="bodies"):
         RigidContact([body, RigidBody("p", Plate(0.1, 0.1), (0, 0, 0))], [0], 1e6)
     c = RigidContact([body], [0], 1e6, mass=[1e-3])
@@ -327,3 +331,43 @@ def test_bad_input_is_refused_naming_the_field():
         c.check_stability(dt=1e-4, dt_crit=2e-4)       # k dt^2 / m = 10 > 3
     ratio, limit = c.check_stability(dt=1e-5, dt_crit=2e-5)
     assert ratio == pytest.approx(0.1) and limit == pytest.approx(3.0)
+
+
+def test_energy_identity_of_a_plate_pressing_and_dragging_sprung_nodes():
+    # nodes on ground springs (a soil stand-in) under a plate that sinks 2 mm and then
+    # slides 5 mm sideways on an imposed displacement law: the body's work = the work
+    # received by the nodes + friction + the energy stored in the contact springs
+    g = np.linspace(-0.03, 0.03, 4)
+    X = np.array([[a, b, 0.0] for a in g for b in g])
+    n = X.shape[0]
+    m = np.full(n, 0.05)
+    ks, k = 2e5, 1e6
+
+    def disp2(t):     # sink 2 mm in 10 ms, then slide 5 mm in x in the next 10 ms
+        z = -0.002 * min(t, 0.01) / 0.01
+        xx = 0.005 * min(max(t - 0.01, 0.0), 0.01) / 0.01
+        return (xx, 0.0, z, 0.0, 0.0, 0.0)
+
+    plate = RigidBody("plate", Plate(0.2, 0.2), (0, 0, 0.0), motion=Motion(displacement=disp2))
+    c = RigidContact([plate], np.arange(n), k, mu=0.6)
+    dt = 0.05 * math.sqrt(m[0] / (k + ks))
+    steps = int(0.02 / dt)
+    x, v = X.copy(), np.zeros_like(X)
+    w_soil = 0.0
+    for s in range(steps + 1):
+        fc = np.zeros_like(x)
+        c.apply(s * dt, dt, x, v, fc)
+        f = fc - ks * (x - X)
+        v += dt * f / m[:, None]
+        if s:     # trapezoidal, as the engine's external work
+            w_soil += 0.5 * float(np.sum((fc + fc_prev) * (x - x_prev)))
+        x_prev, fc_prev = x.copy(), fc
+        x += dt * v
+    assert plate.c.tolist() == pytest.approx(list(disp2(steps * dt)[:3]), abs=1e-15)
+    e = c.energy()
+    assert e["contact_friction"] > 0.1 * e["contact_work"]           # it did slide
+    assert e["contact_work"] == pytest.approx(w_soil + e["contact_friction"] + e["contact_elastic"],
+                                              rel=2e-3)
+    h = c.history()
+    assert h["plate_z_m"][-1] == pytest.approx(-0.002) and h["time_s"][-1] == pytest.approx(steps * dt)
+    assert h["plate_F_z_N"][-1] == pytest.approx(n * ks * 0.002 * k / (k + ks), rel=0.05)

@@ -17,10 +17,13 @@ A body is a shape (:class:`Plate`, :class:`BoxFrame`, :class:`Wheel`) at a pose:
 reference point ``c`` (world, m) and the rotation matrix ``R`` (body -> world). The
 velocity state is ``v`` (m/s) and ``w`` (rad/s), both in world axes. Each of the six
 degrees of freedom ``(x, y, z, rx, ry, rz)`` is either imposed (a velocity function of
-time) or force controlled (mass or moment of inertia about the world axis, plus an
-applied load). The body is advanced by the provider inside :meth:`RigidContact.apply`,
-with the same central-difference scheme as the soil: contact force at ``t``, then the
-half-step velocity, then the pose at ``t + dt``.
+time, or a displacement law) or force controlled (mass or moment of inertia about the
+world axis, plus an applied load). The provider advances the bodies inside
+:meth:`RigidContact.apply` with the engine's central differences: each call first carries
+every body to the call's time ``t`` with the velocity of the interval just ended (an
+imposed displacement law puts it exactly at ``d(t)``), evaluates the contact forces at
+``t``, then sets the velocity of the next interval (free degrees of freedom:
+``v += dt (F_contact + F_applied) / m``). Body and soil therefore always share one time.
 
 Shapes (body frame; the soil is met by the body's outward normal):
 
@@ -399,7 +402,7 @@ def node_penalty_stiffness(X, conn, nodes, wave_modulus, factor=PENALTY_FACTOR):
     of M A / h = 1 N/m times the factor.
 
     >>> X = np.array([[0,0,0],[1,0,0],[1,1,0],[0,1,0],[0,0,1],[1,0,1],[1,1,1],[0,1,1]], float)
-    >>> node_penalty_stiffness(X, np.arange(8)[None, :], np.arange(4, 8), 1.0, 0.1).tolist()
+    >>> node_penalty_stiffness(X, np.arange(8)[None, :], np.arange(4, 8), 1.0, 0.1).round(12).tolist()
     [0.025, 0.025, 0.025, 0.025]
     """
     X = np.asarray(X, dtype=float)
@@ -536,8 +539,13 @@ class Motion:
     ----------
     velocity : callable or array_like (6,), optional
         Imposed velocity ``(v_x, v_y, v_z, w_x, w_y, w_z)`` [m/s, rad/s] in world axes, a
-        constant or a function of time ``t`` [s] returning 6 values. Used for the imposed
-        degrees of freedom; for the free ones it is the initial velocity (at ``t = 0``).
+        constant or a function of time ``t`` [s] returning 6 values (sampled at the
+        mid-step). For the free degrees of freedom it is the initial velocity.
+    displacement : callable, optional
+        Instead of ``velocity``: the imposed displacement ``d(t)`` (6 values: translation
+        of the reference point [m], rotation angles about the world axes [rad]) from the
+        initial pose; the body then sits exactly at ``d(t)`` at every step (the rotation
+        increments are applied as rotation vectors, exact for a rotation about one axis).
     free : sequence of str, optional
         Force-controlled degrees of freedom (names from ``DOF_NAMES``); the rest imposed.
     mass : float, optional
@@ -550,7 +558,11 @@ class Motion:
         drive torque), constant or a function of time.
     """
 
-    def __init__(self, velocity=(0, 0, 0, 0, 0, 0), free=(), mass=None, inertia=None, load=(0, 0, 0, 0, 0, 0)):
+    def __init__(self, velocity=(0, 0, 0, 0, 0, 0), free=(), mass=None, inertia=None, load=(0, 0, 0, 0, 0, 0),
+                 displacement=None):
+        if displacement is not None and not callable(displacement):
+            raise KimaValueError("displacement", "must be a function of time returning 6 values")
+        self._displacement = displacement
         self._velocity = velocity if callable(velocity) else _vec6("velocity", velocity)
         self._load = load if callable(load) else _vec6("load", load)
         bad = [d for d in free if d not in DOF_NAMES]
@@ -563,7 +575,6 @@ class Motion:
             raise KimaValueError("mass", "a force-controlled translation needs the body mass")
         if self.free[3:].any() and (self.inertia is None or self.inertia.shape != (3,)):
             raise KimaValueError("inertia", "a force-controlled rotation needs 3 moments of inertia")
-
         im = np.zeros(6)
         if self.free[:3].any():
             im[:3] = np.where(self.free[:3], 1.0 / self.mass, 0.0)
@@ -571,13 +582,23 @@ class Motion:
             im[3:] = np.where(self.free[3:], 1.0 / self.inertia, 0.0)
         self.inv_mass = im
         self.any_free = bool(self.free.any())
-        self._free_f = self.free.astype(np.float64)
+        self.free_f = self.free.astype(np.float64)
+        if displacement is not None:
+            d0 = self.displacement(0.0)
+            if np.any(d0 != 0.0):
+                raise KimaValueError("displacement", f"must be 0 at t = 0, got {d0.tolist()}")
 
     def velocity(self, t):
         """Imposed velocity ``(6,)`` at time ``t`` [m/s, rad/s]."""
         if not callable(self._velocity):
             return self._velocity
         return _vec6("velocity", self._velocity(t))
+
+    def displacement(self, t):
+        """Imposed displacement ``(6,)`` at time ``t`` [m, rad] (``None`` if velocity driven)."""
+        if self._displacement is None:
+            return None
+        return _vec6("displacement", self._displacement(t))
 
     def load(self, t):
         """Applied load ``(6,)`` at time ``t`` [N, N m]."""
@@ -618,23 +639,14 @@ def _rodrigues(w0, w1, w2, R):
 
 
 @njit
-def _advance(pose, free, inv_mass, imposed, contact, load, dt, angle):
-    """Central-difference step of a rigid body (in place on ``pose``, see contact_array).
-
-    Free degrees of freedom: ``vel += dt (contact + load) / m``; imposed: ``vel = imposed``
-    (the velocity at ``t + dt/2``). Then ``c += dt v`` and ``R = exp(dt [w]) R``.
-    """
-    for k in range(6):
-        if free[k] > 0.0:
-            pose[12 + k] += dt * (contact[k] + load[k]) * inv_mass[k]
-        else:
-            pose[12 + k] = imposed[k]
+def _move(pose, h, angle):
+    """Carry the pose over ``h`` [s] with its velocity: ``c += h v``, ``R = exp(h [w]) R``."""
     for k in range(3):
-        pose[k] += dt * pose[12 + k]
-        angle[k] += dt * pose[15 + k]
+        pose[k] += h * pose[12 + k]
+        angle[k] += h * pose[15 + k]
     if pose[15] != 0.0 or pose[16] != 0.0 or pose[17] != 0.0:
         Q = np.empty((3, 3))
-        _rodrigues(dt * pose[15], dt * pose[16], dt * pose[17], Q)
+        _rodrigues(h * pose[15], h * pose[16], h * pose[17], Q)
         R = pose[3:12].reshape(3, 3).copy()
         for i in range(3):
             for j in range(3):
@@ -696,18 +708,46 @@ class RigidBody:
         self.pose[12:] = self.motion.velocity(0.0)
         self.rotation_angle = np.zeros(3)
         self.force = np.zeros(6)
+        self.t = 0.0
+        self._d_prev = np.zeros(6)
+        self.X0 = self.c.copy()              # initial reference point [m]
 
     c = property(lambda self: self.pose[0:3], doc="Reference point [m] (view).")
     R = property(lambda self: self.pose[3:12].reshape(3, 3), doc="Rotation body -> world (view).")
     v = property(lambda self: self.pose[12:15], doc="Velocity [m/s] (view).")
     w = property(lambda self: self.pose[15:18], doc="Angular velocity [rad/s] (view).")
 
-    def advance(self, t, dt, contact):
-        """Advance velocity to ``t + dt/2`` and pose to ``t + dt`` under the contact force/moment."""
+    def move_to(self, t):
+        """Carry the pose from the body's time to ``t`` [s] (called first in each step).
+
+        Imposed displacement: the pose lands exactly on ``d(t)`` and the velocity of the
+        interval is the displacement increment over its length. Otherwise the half-step
+        velocity set by :meth:`set_velocity` carries it. Returns the interval length [s]."""
+        h = t - self.t
+        if h <= 0.0:
+            return 0.0
         mo = self.motion
-        load = mo.load(t) if mo.any_free else mo.inv_mass
-        _advance(self.pose, mo._free_f, mo.inv_mass, mo.velocity(t + 0.5 * dt), contact, load, dt,
-                 self.rotation_angle)
+        d = mo.displacement(t)
+        if d is not None:
+            imposed = ~mo.free
+            vel = self.pose[12:]
+            vel[imposed] = (d - self._d_prev)[imposed] / h
+            self._d_prev = d
+        _move(self.pose, h, self.rotation_angle)
+        self.t = t
+        return h
+
+    def set_velocity(self, t, h, dt, contact):
+        """Velocity of the next interval: free dofs ``v += (h + dt)/2 (F + load) / m``
+        (central differences; ``h`` the last interval, ``dt`` the next step [s]), imposed
+        dofs ``v(t + dt/2)`` (velocity law; displacement laws set it in :meth:`move_to`)."""
+        mo = self.motion
+        vel = self.pose[12:]
+        if mo.any_free:
+            vel += 0.5 * (h + dt) * (contact + mo.load(t)) * mo.inv_mass * mo.free_f
+        if mo._displacement is None:
+            imposed = ~mo.free
+            vel[imposed] = mo.velocity(t + 0.5 * dt)[imposed]
 
 
 class RigidContact:
@@ -775,8 +815,10 @@ class RigidContact:
         self._energy = dict(contact_work=0.0, contact_friction=0.0, contact_damping=0.0,
                             contact_elastic=0.0)
         self._elastic = np.zeros(nb)
-        self._hist = []
-        self._last = None
+        self._cols = self.columns()
+        self._buf = np.zeros((1024, len(self._cols)))
+        self._nrec = 0
+        self._pending = False
         self.steps = 0
         self.t = 0.0
 
@@ -831,55 +873,71 @@ class RigidContact:
         return float(ratio.max()), limit
 
     def apply(self, t, dt, x, v, f):
-        """Add contact forces at time ``t`` to ``f``, then advance the bodies to ``t + dt``.
+        """Bring the bodies to time ``t``, add their contact forces at ``t`` to ``f`` and
+        set their velocities for the next step.
 
         Parameters
         ----------
-        t, dt : float
-            Time [s] of ``x`` and the step [s].
+        t : float
+            Time [s] of the node positions ``x``.
+        dt : float
+            The step [s] the engine is taking next (an estimate is fine: each body is
+            carried over the real interval at the next call).
         x : ndarray (nn, 3)
             Current node positions [m].
         v : ndarray (nn, 3)
-            Node velocities [m/s] (the engine's current, half-step, velocities).
+            Node velocities of the interval that ended at ``t`` [m/s] (central
+            differences: ``v_{n-1/2}``).
         f : ndarray (nn, 3)
             Nodal force array [N], added to in place.
         """
-        work = 0.0
+        t = float(t)
+        dt = float(dt)
+        if not (math.isfinite(t) and math.isfinite(dt) and dt >= 0.0):
+            raise KimaValueError("dt", f"time and step must be finite (t = {t}, dt = {dt})")
+        if t < self.t:
+            raise KimaValueError("t", f"time went backwards: {t} s after {self.t} s")
         res = self._res
+        work = 0.0
         for ib, b in enumerate(self.bodies):
+            h = b.move_to(t)
+            vel = b.pose[12:].copy()          # the velocity that carried the last interval
             kernel = contact_array if self.nodes.size >= PARALLEL_MIN_NODES else contact_array_serial
-            kernel(b.geo, b.pose, x, v, self.nodes, self.stiff, self.mu, dt, self.ft[ib], self._fnode, self._en)
+            kernel(b.geo, b.pose, x, v, self.nodes, self.stiff, self.mu, h, self.ft[ib], self._fnode, self._en)
             _scatter(self.nodes, self._fnode, self._en, x, b.c, f, res)
             self._energy["contact_friction"] += res[6]
             self._energy["contact_damping"] += res[7]
             self._elastic[ib] = res[8]
+            # work of the body on the soil over the last interval (trapezoidal, as the
+            # engine's external work): -(F_prev + F_now)/2 . (v, w) h
+            work -= 0.5 * float((b.force + res[:6]) @ vel) * h
             b.force[:] = res[:6]
-            b.advance(t, dt, b.force)
-            # work of the body on the soil over [t, t + dt]: -(F . v + M . w) dt with the
-            # half-step velocity that carries the pose (central differences)
-            p = b.pose
-            work -= (res[0] * p[12] + res[1] * p[13] + res[2] * p[14] + res[3] * p[15] + res[4] * p[16]
-                     + res[5] * p[17]) * dt
+            b.set_velocity(t, h, dt, b.force)
         self._energy["contact_work"] += work
         self._energy["contact_elastic"] = float(self._elastic.sum())
-        self.t = t + dt
-        self.steps += 1
-        row = self._row(t)
-        if (self.steps - 1) % self.record_every == 0:
-            self._hist.append(row)
-            self._last = None
-        else:
-            self._last = row
+        self.t = t
+        self._record(t)
 
-    def _row(self, t):
-        row = [t]
+    def _record(self, t):
+        buf = self._buf
+        if self._nrec >= buf.shape[0]:
+            self._buf = buf = np.concatenate([buf, np.zeros_like(buf)])
+        row = buf[self._nrec]
+        row[0] = t
+        k = 1
         for b in self.bodies:
-            row.extend(b.force)
-            row.extend(b.c)
-            row.extend(b.v)
-            row.extend(b.w)
-        row.extend(self._energy.values())
-        return row
+            row[k:k + 6] = b.force
+            row[k + 6:k + 18] = b.pose[[0, 1, 2, 12, 13, 14, 15, 16, 17]].tolist() + b.rotation_angle.tolist()
+            k += 18
+        for e in self._energy.values():
+            row[k] = e
+            k += 1
+        if self.steps % self.record_every == 0:
+            self._nrec += 1            # keep this row; otherwise it is overwritten next time
+            self._pending = False
+        else:
+            self._pending = True
+        self.steps += 1
 
     def energy(self):
         """Accumulated contact energies [J]: ``contact_work`` (by the bodies on the soil),
@@ -893,20 +951,26 @@ class RigidContact:
             n = b.name
             cols += [f"{n}_F_x_N", f"{n}_F_y_N", f"{n}_F_z_N", f"{n}_M_x_Nm", f"{n}_M_y_Nm", f"{n}_M_z_Nm",
                      f"{n}_x_m", f"{n}_y_m", f"{n}_z_m", f"{n}_v_x_m_s", f"{n}_v_y_m_s", f"{n}_v_z_m_s",
-                     f"{n}_w_x_rad_s", f"{n}_w_y_rad_s", f"{n}_w_z_rad_s"]
+                     f"{n}_w_x_rad_s", f"{n}_w_y_rad_s", f"{n}_w_z_rad_s",
+                     f"{n}_rot_x_rad", f"{n}_rot_y_rad", f"{n}_rot_z_rad"]
         cols += [f"{k}_J" for k in self._energy]
         return cols
 
     def history(self):
-        """Recorded history as a dict of 1-D arrays (columns of :meth:`columns`).
+        """Recorded history: a dict of 1-D arrays (read-only views, last row = now).
 
-        The row at a time ``t`` holds the contact force/moment on each body at ``t``
-        (reaction of the soil on the body, about its reference point), the body pose and
-        velocity after the step, and the energies accumulated to ``t + dt``.
+        A row at time ``t`` holds each body's contact force and moment at ``t`` (the soil
+        on the body, moment about the reference point), its position, the velocity of the
+        coming step, the accumulated rotation angle, and the contact energies to ``t``.
+        Rows are kept every ``record_every`` calls; the latest call is always the last row.
         """
-        rows = list(self._hist) + ([self._last] if self._last is not None else [])
-        arr = np.array(rows, dtype=float).reshape(len(rows), len(self.columns()))
-        return {c: arr[:, k].copy() for k, c in enumerate(self.columns())}
+        n = self._nrec + (1 if self._pending else 0)
+        out = {}
+        for k, c in enumerate(self._cols):
+            col = self._buf[:n, k]
+            col.flags.writeable = False
+            out[c] = col
+        return out
 
     def body(self, name):
         """The body called ``name``."""

@@ -98,6 +98,11 @@ class Plan:
         Soil block length, width, depth [m].
     samples : int
         Points kept per curve.
+    flow : str
+        Flow rule of the MDPC soil in the runs: ``"associated"`` (default), ``"abaqus"`` or
+        ``"file"`` (as the FE soil file says). Abaqus' non-associated potential dissipates
+        negatively at low pressure (docs/fe_materials.md) and makes the plate runs of the
+        test-field soil blow up at the plate edge (docs/fe_calibration.md).
     """
 
     name: str
@@ -119,12 +124,13 @@ class Plan:
     block: tuple = (1.0, 1.0, 0.5)
     plate_length: float = PLATE_LENGTH
     samples: int = 60
+    flow: str = "associated"
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             vals = v if isinstance(v, tuple) else (v,)
-            if f.name == "name":
+            if f.name in ("name", "flow"):
                 continue
             for x in vals:
                 if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
@@ -137,6 +143,8 @@ class Plan:
             raise KimaValueError("plan.cycle_depths", "must increase")
         if not self.cycle_backoff < 1.0:
             raise KimaValueError("plan.cycle_backoff", "must be < 1")
+        if self.flow not in ("associated", "abaqus", "file"):
+            raise KimaValueError("plan.flow", f"must be associated, abaqus or file, got {self.flow!r}")
 
     def cycle_program(self):
         """Target depths of the repetitive loading: down to z_A, up by backoff z_A, ..., back to the last z_A [m]."""
@@ -213,13 +221,14 @@ def _soilfile():
     return soilfile
 
 
-def _fe_soil_from_text(text, name="soil.toml"):
-    """The FE soil (:class:`solver.fe.soilfile.FESoil`) of a file's content."""
+def _fe_soil_from_text(text, name="soil.toml", flow="file"):
+    """The FE soil (:class:`solver.fe.soilfile.FESoil`) of a file's content, optionally another flow rule."""
     soilfile = _soilfile()
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / name
         p.write_text(text)
-        return soilfile.load_fe_soil(p)
+        fes = soilfile.load_fe_soil(p)
+    return fes if flow in (None, "file") else fes.replace(flow=flow)
 
 
 def plan_cases(plan, soil_text, runner="fe", deep=False):
@@ -240,7 +249,7 @@ def plan_cases(plan, soil_text, runner="fe", deep=False):
     -------
     list of dict
     """
-    mesh = {"h_fine": plan.h_fine, "h_coarse": plan.h_coarse, "block": list(plan.block)}
+    mesh = {"h_fine": plan.h_fine, "h_coarse": plan.h_coarse, "block": list(plan.block), "flow": plan.flow}
     base = {"runner": runner, "soil": soil_text, "mesh": mesh, "samples": plan.samples}
     cases = []
     for b in plan.widths:
@@ -445,7 +454,7 @@ def _fe_plate(soil, mesh, samples, b, L, v, program):
     X = _engine("explicit")
     M = _engine("mesh")
     Ct = _engine("contact")
-    fes = _fe_soil_from_text(soil)
+    fes = _fe_soil_from_text(soil, flow=mesh.get("flow", "file"))
     mat = fes.material()
     rho, nu = float(mat.props[1]), float(mat.props[3])
     Lb, Wb, D = (float(a) for a in mesh.get("block", (1.0, 1.0, 0.5)))
@@ -530,7 +539,7 @@ def _fe_shear(soil, mesh, samples, sigma, travel, v):
     """
     X = _engine("explicit")
     M = _engine("mesh")
-    fes = _fe_soil_from_text(soil)
+    fes = _fe_soil_from_text(soil, flow=mesh.get("flow", "file"))
     mat = fes.material()
     Lb, _, D = (float(a) for a in mesh.get("block", (1.0, 1.0, 0.5)))
     hf, hc = float(mesh["h_fine"]), float(mesh["h_coarse"])

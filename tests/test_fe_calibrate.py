@@ -10,6 +10,7 @@ import pytest
 from solver.cli import main
 from solver.errors import KimaModeError
 from solver.fe import calibrate as C
+from solver.fe import virtual_tests as VT
 from solver.kima.api import steady_state
 from solver.model import Soil, Tire
 
@@ -150,18 +151,19 @@ def test_resample_splits_an_fe_history_into_legs():
     t = np.linspace(0.0, 1.0, 2001)
     z = np.interp(t, [0.0, 0.3, 0.45, 1.0], [0.0, 0.01, 0.007, 0.02])
     p = np.where((t <= 0.3) | (t > 0.45), 1e6 * z, 0.0)
-    r = C._resample_plate({"z": z, "p": p}, [0.01, 0.007, 0.02], samples=10)
+    r = VT._resample_plate({"z": z, "p": p}, [0.01, 0.007, 0.02], samples=10)
     assert list(np.bincount(r["phase"])) == [10, 10, 10]
     assert r["z"][9] == pytest.approx(0.01) and r["z"][19] == pytest.approx(0.007) and r["z"][-1] == pytest.approx(0.02)
     assert np.allclose(r["p"][r["phase"] == 1], 0.0)
     assert np.allclose(r["p"][:9], 1e6 * r["z"][:9], rtol=1e-3)
 
 
-def test_fe_runner_without_engine_says_what_is_missing(tmp_path):
-    try:
-        import solver.fe.plate  # noqa: F401
-    except ImportError:
-        with pytest.raises(KimaModeError, match="solver.fe.plate"):
-            C.virtual_test("plate", "fe", "", b=0.1, L=0.28, v=0.1, program=[0.02])
-    else:
-        pytest.skip("the FE engine is present")
+def test_schedule_covers_each_leg_exactly():
+    legs, t_end = VT._schedule([0.02, 0.014, 0.03], 0.1)
+    t = np.linspace(0.0, t_end, 200001)
+    v = np.array([VT._leg_speed(legs, 0.1, ti) for ti in t])
+    z = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+    assert z.max() == pytest.approx(0.03, abs=1e-6) and z[-1] == pytest.approx(0.03, abs=1e-6)
+    i = np.argmin(np.abs(t - (legs[1][0])))
+    assert z[i] == pytest.approx(0.02, abs=1e-6)
+    assert np.abs(v).max() <= 0.1 + 1e-12 and v[0] == 0.0

@@ -57,7 +57,7 @@ __all__ = ["run_sweep", "SweepResult", "code_version", "run_key", "local_workers
 
 #: Modules of ``solver/fe`` that do not determine a run's result (post-processing, driver,
 #: command line); editing them does not invalidate the cache.
-CODE_FILES_EXCLUDED = ("sweep.py", "fit.py", "cli.py")
+CODE_FILES_EXCLUDED = ("sweep.py", "fit.py", "cli.py", "calibrate.py", "peer_kratos.py")
 
 _FE_DIR = Path(__file__).resolve().parent
 
@@ -207,8 +207,12 @@ def connect(scheduler=None, n_workers=None, processes=True, timeout=10.0):
     n = local_workers() if n_workers is None else int(n_workers)
     if n < 1:
         raise KimaValueError("n_workers", f"must be >= 1 for a cluster, got {n}")
+    # one numba thread per worker: a worker is one core's share (numba's parallel loops on an
+    # oversubscribed machine were 5x slower than one thread, measured)
+    env = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    kw = {"env": env} if processes else {}
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=None,
-                           silence_logs=logging.ERROR)
+                           silence_logs=logging.ERROR, **kw)
     return Client(cluster), cluster
 
 

@@ -1,0 +1,395 @@
+"""The virtual soil tests, one run each: the task functions of the calibration sweeps.
+
+:func:`virtual_test` runs one virtual plate test (pressure-sinkage along a depth program:
+first loading, unloading, reloading) or one virtual shear box, either in the explicit FE
+engine (``runner="fe"``) or with the KIMA soil laws of a ``Soil`` (``runner="analytic"``,
+the pipeline self-check). This module determines the runs' results, so its source is part
+of the sweep cache key; :mod:`solver.fe.calibrate` (plans, fits, report) is not.
+
+All quantities SI (m, s, Pa, N).
+"""
+
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import KimaModeError, KimaValueError
+from ..model import Soil
+from . import fit as F
+
+__all__ = ["virtual_test", "fe_soil_from_text", "engine"]
+
+
+def _soilfile():
+    try:
+        from . import soilfile
+    except ImportError as exc:
+        raise KimaModeError(f"the FE soil module is not available ({exc}); use --runner analytic for a "
+                            "pipeline self-check") from None
+    return soilfile
+
+
+def fe_soil_from_text(text, name="soil.toml", flow="file"):
+    """The FE soil (:class:`solver.fe.soilfile.FESoil`) of a file's content, optionally another flow rule."""
+    soilfile = _soilfile()
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / name
+        p.write_text(text)
+        fes = soilfile.load_fe_soil(p)
+    return fes if flow in (None, "file") else fes.replace(flow=flow)
+
+
+# ---------------------------------------------------------------------------------------------
+# the task function (one run)
+
+
+def virtual_test(test, runner, soil, group="", samples=60, mesh=None, **kw):
+    """One virtual soil test; the task function of the calibration sweeps.
+
+    Parameters
+    ----------
+    test : str
+        ``"plate"`` (pressure-sinkage along a depth ``program``) or ``"shear"``.
+    runner : str
+        ``"fe"`` (the FE engine) or ``"analytic"`` (the KIMA laws of a ``Soil``).
+    soil : str
+        Soil file content (FE soil TOML or ``Soil`` TOML).
+    group : str
+        Label (``bevameter``, ``deep``, ``cycles``, ``shear``).
+    samples : int
+        Points of the returned curve per loading phase.
+    mesh : dict
+        ``h_fine``, ``h_coarse`` [m], ``block`` [m, m, m] (FE runner).
+    **kw
+        plate: ``b``, ``L`` [m], ``v`` [m/s], ``program`` (target depths [m]);
+        shear: ``sigma`` [Pa], ``travel`` [m], ``v`` [m/s].
+
+    Returns
+    -------
+    dict
+        plate: ``z`` [m], ``p`` [Pa], ``phase`` (0 first loading, 2k+1 k-th
+        unloading, 2k+2 k-th reloading); shear: ``j`` [m], ``tau`` [Pa];
+        and ``meta`` (run facts: elements, steps, energy balance, ...).
+    """
+    if runner == "analytic":
+        s = _soil_from_text(soil)
+        if test == "plate":
+            return _analytic_plate(s, kw["b"], kw["L"], kw["v"], kw["program"], samples)
+        if test == "shear":
+            return _analytic_shear(s, kw["sigma"], kw["travel"], samples)
+    elif runner == "fe":
+        if test == "plate":
+            return _fe_plate(soil, mesh or {}, samples, **kw)
+        if test == "shear":
+            return _fe_shear(soil, mesh or {}, samples, **kw)
+    raise KimaValueError("test", f"unknown virtual test {test!r} / runner {runner!r}")
+
+
+def _soil_from_text(text):
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "soil.toml"
+        p.write_text(text)
+        return Soil.from_toml(p)
+
+
+def _program_path(program, samples):
+    """Depth path z(s) through the program's targets with ``samples`` points per leg, and the phase."""
+    z, ph, prev = [], [], 0.0
+    for k, target in enumerate(program):
+        zs = np.linspace(prev, target, samples + 1)[1:]
+        z += list(zs)
+        ph += [k] * samples
+        prev = target
+    return np.array(z), np.array(ph)
+
+
+def _analytic_plate(soil, b, L, v, program, samples):
+    """Plate pressure along the program from the KIMA laws: eq. 7.1 on virgin loading, eq. 2.14 below z_A."""
+    z, ph = _program_path(program, samples)
+    k = soil.k_eq(b)
+    zA = 0.0
+    p = np.empty_like(z)
+    prev = 0.0
+    for i, zi in enumerate(z):
+        down = zi >= prev
+        if zi >= zA and down:
+            zA = zi
+            p[i] = k * zi ** soil.n + soil.cs * v / (b * L)  # seed eq. 7.1 (virgin loading at speed v)
+        else:
+            p[i] = max(0.0, k * zA ** soil.n - soil.ku * (zA - zi))  # seed eq. 2.14
+        prev = zi
+    return {"z": z, "p": p, "phase": ph, "meta": {"runner": "analytic"}}
+
+
+def _analytic_shear(soil, sigma, travel, samples):
+    j = np.linspace(0.0, travel, samples + 1)
+    tau = F.janosi_shear(sigma, j, soil.c, soil.phi, soil.Kx)  # seed eq. 7.2
+    return {"j": j, "tau": tau, "meta": {"runner": "analytic"}}
+
+
+def engine(name):
+    """Import ``solver.fe.<name>``; a missing part is a :class:`KimaModeError` naming it."""
+    import importlib
+
+    try:
+        return importlib.import_module(f"solver.fe.{name}")
+    except ImportError as exc:
+        raise KimaModeError(f"FE engine part solver.fe.{name} is not available ({exc})") from None
+
+
+#: Gravity [m/s^2] of the plate runs (z up); the shear box runs without (its 100-200 kPa dwarf rho g h).
+GRAVITY = 9.81
+#: Sinkage over which the plate speed ramps up or down at the ends of each leg [m].
+RAMP = 0.001
+#: History rows per leg of a plate run.
+ROWS_PER_LEG = 400
+
+
+def _schedule(program, speed, ramp=RAMP):
+    """Leg times of a depth program at ``speed`` with half-cosine speed ramps (``ramp`` of travel each end).
+
+    Returns a list of ``(t0, tr, tc, sign)``: start [s], ramp time [s], time at full speed [s] and
+    direction (+1 down, -1 up) per leg, and the end time [s].
+    """
+    legs, t, prev = [], 0.0, 0.0
+    for target in program:
+        dist = abs(target - prev)
+        r = min(ramp, 0.5 * dist)
+        tr = 2.0 * r / speed  # a half-cosine ramp of duration tr covers speed tr / 2
+        tc = dist / speed - tr
+        legs.append((t, tr, tc, 1.0 if target > prev else -1.0))
+        t += 2.0 * tr + tc
+        prev = target
+    return legs, t
+
+
+def _leg_speed(legs, speed, t):
+    """Plate sinking speed [m/s] (> 0 down) at time ``t`` of the schedule."""
+    for t0, tr, tc, sgn in legs:
+        tau = t - t0
+        if 0.0 <= tau < 2.0 * tr + tc:
+            if tau < tr:
+                f = 0.5 * (1.0 - math.cos(math.pi * tau / tr))
+            elif tau < tr + tc:
+                f = 1.0
+            else:
+                f = 0.5 * (1.0 + math.cos(math.pi * (tau - tr - tc) / tr))
+            return sgn * speed * f
+    return 0.0
+
+
+def _leg_index(legs, t):
+    idx = np.zeros(np.size(t), dtype=np.int64)
+    for k, (t0, _, _, _) in enumerate(legs):
+        idx[np.asarray(t) >= t0 - 1e-12] = k
+    return idx
+
+
+def _lumped_mass(msh, rho):
+    from .mesh import hex_volumes
+
+    m = np.zeros(msh.X.shape[0])
+    np.add.at(m, msh.conn.ravel(), np.repeat(rho * hex_volumes(msh.X, msh.conn) / 8.0, 8))
+    return m
+
+
+def _geostatic(msh, rho, nu):
+    """Initial Cauchy stress [Pa] (tension positive) of a soil at rest under gravity: K0 = nu / (1 - nu)."""
+    zc = msh.X[msh.conn].mean(axis=1)[:, 2]
+    szz = rho * GRAVITY * np.minimum(zc, 0.0)  # z < 0 below the surface: compression (negative)
+    k0 = nu / (1.0 - nu)
+    sig = np.zeros((msh.conn.shape[0], 6))
+    sig[:, 0] = sig[:, 1] = k0 * szz
+    sig[:, 2] = szz
+    return sig
+
+
+def _png_payload(files):
+    import base64
+
+    out = {}
+    for k, path in (files or {}).items():
+        if str(path).endswith(".png") and Path(path).is_file():
+            out[Path(path).name] = base64.b64encode(Path(path).read_bytes()).decode()
+    return out
+
+
+def _fe_plate(soil, mesh, samples, b, L, v, program):
+    """Virtual plate test in the FE engine: quarter model, plate pushed along a depth program.
+
+    Soil block ``block`` (length x width x depth [m]), graded hex mesh (``h_fine`` under and
+    around the plate, ``h_coarse`` far away), quarter symmetry about x = 0 and y = 0, roller
+    sides, fixed bottom, gravity with the geostatic initial stress (K0 = nu/(1 - nu)); a rigid
+    plate ``L`` x ``b`` [m] in penalty contact (Coulomb mu = 0.6, seed section 5.3), moved at
+    ``v`` [m/s] with 1 mm speed ramps at the ends of each leg of ``program`` (target depths [m]).
+    No mass scaling (refused if the engine reports any). Pressure = 4 F_z / (b L) [Pa].
+    """
+    X = engine("explicit")
+    M = engine("mesh")
+    Ct = engine("contact")
+    fes = fe_soil_from_text(soil, flow=mesh.get("flow", "file"))
+    mat = fes.material()
+    rho, nu = float(mat.props[1]), float(mat.props[3])
+    Lb, Wb, D = (float(a) for a in mesh.get("block", (1.0, 1.0, 0.5)))
+    hf, hc = float(mesh["h_fine"]), float(mesh["h_coarse"])
+    zmax = max(program)
+    margin = max(2.0 * hf, 0.5 * b)
+    msh = M.soil_block(0.5 * Lb, 0.5 * Wb, D, h_fine=hf, h_coarse=hc, fine_x=(0.0, min(0.5 * Lb, 0.5 * L + margin)),
+                       fine_y=(0.0, min(0.5 * Wb, 0.5 * b + margin)), fine_depth=min(D, max(1.5 * b, 2.0 * zmax) + 2 * hf),
+                       x0=0.0, y0=0.0)
+    model = X.FEModel(msh, [mat], gravity=(0.0, 0.0, -GRAVITY))
+    model.symmetry("xmin").symmetry("ymin").roller("xmax", "x").roller("ymax", "y").fix("zmin")
+    model.initial_stress(_geostatic(msh, rho, nu))
+    legs, t_end = _schedule(program, v)
+    body = Ct.RigidBody("plate", Ct.Plate(L, b), position=(0.0, 0.0, 0.0),
+                        motion=Ct.Motion(velocity=lambda t: (0.0, 0.0, -_leg_speed(legs, v, t), 0.0, 0.0, 0.0)))
+    mass = _lumped_mass(msh, rho)
+    contact = Ct.RigidContact.from_mesh([body], msh.X, msh.conn, msh.node_sets["zmax"], mat.wave_modulus, mass=mass)
+    model.add_provider(contact)
+    with tempfile.TemporaryDirectory() as d:
+        st = X.ExplicitSettings(t_end=t_end, history_interval=t_end / (ROWS_PER_LEG * len(program)), output_dir=d,
+                                name="plate", progress=False, field_interval=None)
+        res = X.run(model, st)
+        X.require_unscaled(res, "FE soil calibration")
+        pngs = _png_payload(res.files)
+    h = res.history
+    t = np.asarray(h["time_s"])
+    z = -np.asarray(h["plate_z_m"])
+    p = 4.0 * np.asarray(h["plate_F_z_N"]) / (b * L)
+    meta = {"elements": int(msh.conn.shape[0]), "nodes": int(msh.X.shape[0]), "steps": int(res.n_steps),
+            "dt_min_s": float(res.dt_min), "wall_s": float(res.wall_s), "t_end_s": float(t_end),
+            "element_steps_per_s": float(res.element_steps_per_s), "balance_error": float(res.energies["balance_error"]),
+            "energies_J": {k: float(val) for k, val in res.energies.items()}, "mass_scale_factor": float(res.mass_scale_factor),
+            "symmetry": "quarter", "files": pngs}
+    return _resample_plate({"z": z, "p": p, "leg": _leg_index(legs, t), "meta": meta}, program, samples)
+
+
+class _SurfacePressure:
+    """Force provider: a uniform normal pressure on the top face of a mesh, ramped in time.
+
+    ``apply`` adds ``-sigma(t) A_i`` in z to each top node (``A_i`` its share of the top faces [m^2]).
+    """
+
+    def __init__(self, msh, nodes, sigma, t_ramp):
+        top = np.zeros(msh.X.shape[0], bool)
+        top[nodes] = True
+        faces = msh.conn[:, 4:8]  # VTK order: nodes 4-7 are the element's top face
+        on = np.all(top[faces], axis=1)
+        P = msh.X[faces[on]]
+        area = 0.5 * np.linalg.norm(np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1]), axis=1)
+        self.area = np.zeros(msh.X.shape[0])
+        np.add.at(self.area, faces[on].ravel(), np.repeat(area / 4.0, 4))
+        self.idx = np.flatnonzero(self.area > 0)
+        self.a = self.area[self.idx]
+        self.sigma, self.t_ramp = float(sigma), float(t_ramp)
+        self.now = 0.0
+
+    def level(self, t):
+        return self.sigma * (0.5 * (1.0 - math.cos(math.pi * min(t / self.t_ramp, 1.0))))
+
+    def apply(self, t, dt, x, v, f):
+        self.now = self.level(t)
+        f[self.idx, 2] -= self.now * self.a
+
+    def energy(self):
+        return {}
+
+    def history(self):
+        return {"normal_pressure_Pa": np.array([self.now])}
+
+
+def _fe_shear(soil, mesh, samples, sigma, travel, v):
+    """Virtual shear box in the FE engine: a plane-strain slab of the block's length x depth.
+
+    The block (length x depth of ``block`` [m]) splits at mid-depth into the lower box (side walls
+    held in x, bottom fixed) and the upper box, whose side walls move in x at ``v`` [m/s] (tied
+    walls, free in z). A uniform normal pressure ``sigma`` [Pa] is ramped onto the top over
+    0.05 s and held 0.02 s before the shear starts (1 mm speed ramp). The shear stress on the
+    mid-plane is the x reaction of the upper walls over the plane's area; the displacement
+    j [m] is the upper walls' travel. The soil is uniform across the box, so plane strain is the
+    3-D box with frictionless front and back walls at a hundredth of the cost. No gravity
+    (rho g h = 4 kPa at the shear plane against 100-200 kPa).
+    """
+    X = engine("explicit")
+    M = engine("mesh")
+    fes = fe_soil_from_text(soil, flow=mesh.get("flow", "file"))
+    mat = fes.material()
+    Lb, _, D = (float(a) for a in mesh.get("block", (1.0, 1.0, 0.5)))
+    hf, hc = float(mesh["h_fine"]), float(mesh["h_coarse"])
+    hx = min(hc, 4.0 * hf)
+    xs = np.linspace(0.0, Lb, max(4, int(round(Lb / hx))) + 1)
+    zs = M.graded_axis(-D, 0.0, hf, hc, (-0.5 * D - 4.0 * hf, -0.5 * D + 4.0 * hf))
+    zs = np.unique(np.concatenate([zs, [-0.5 * D]]))
+    msh = M.plane_strain_slab(xs, zs)
+    thick = float(msh.X[:, 1].max() - msh.X[:, 1].min())
+    model = X.FEModel(msh, [mat])
+    Xn = msh.X
+    side = (np.isclose(Xn[:, 0], 0.0)) | (np.isclose(Xn[:, 0], Lb))
+    lower = np.flatnonzero(side & (Xn[:, 2] <= -0.5 * D + 1e-9))
+    upper = np.flatnonzero(side & (Xn[:, 2] > -0.5 * D + 1e-9))
+    t_n, t_hold = 0.05, 0.02
+    t0 = t_n + t_hold
+    legs, t_shear = _schedule([travel], v)
+    model.fix("zmin").fix(lower, "x")
+    model.prescribe_velocity(upper, "x", lambda t: _leg_speed(legs, v, t - t0), name="upper")
+    model.probe("upper", upper)
+    model.add_provider(_SurfacePressure(msh, msh.node_sets["zmax"], sigma, t_n))
+    t_end = t0 + t_shear
+    with tempfile.TemporaryDirectory() as d:
+        st = X.ExplicitSettings(t_end=t_end, history_interval=t_end / 800.0, output_dir=d, name="shear_box",
+                                progress=False)
+        res = X.run(model, st)
+        X.require_unscaled(res, "FE soil calibration")
+        pngs = _png_payload(res.files)
+    h = res.history
+    t = np.asarray(h["time_s"])
+    j = np.asarray(h["upper_u_x_m"])
+    tau = np.asarray(h["upper_RF_x_N"]) / (Lb * thick)
+    on = t >= t0
+    j, tau = j[on], tau[on]
+    js = np.linspace(0.0, travel, samples + 1)
+    o = np.argsort(j, kind="stable")
+    meta = {"elements": int(msh.conn.shape[0]), "steps": int(res.n_steps), "wall_s": float(res.wall_s),
+            "dt_min_s": float(res.dt_min), "balance_error": float(res.energies["balance_error"]),
+            "mass_scale_factor": float(res.mass_scale_factor), "model": "plane-strain slab", "files": pngs,
+            "normal_pressure_check_Pa": float(np.asarray(h["normal_pressure_Pa"])[-1])}
+    return {"j": js, "tau": np.interp(js, j[o], tau[o]), "meta": meta}
+
+
+def _resample_plate(out, program, samples):
+    """Split an FE history (plate depth z(t), pressure p(t), leg index) into the program's legs.
+
+    Each leg is interpolated onto ``samples`` equally spaced depths from its start to its
+    target (the depth is monotone within a leg: imposed plate speed of one sign).
+    """
+    z = np.asarray(out["z"], float)
+    p = np.asarray(out["p"], float)
+    leg = np.asarray(out["leg"]) if "leg" in out else None
+    zs, ps, phs = [], [], []
+    start, prev = 0, 0.0
+    for k, target in enumerate(program):
+        if leg is not None:
+            sel = np.flatnonzero(leg == k)
+            if k > 0 and sel.size:  # include the turning point
+                sel = np.concatenate([[sel[0] - 1], sel])
+        else:
+            down = target > prev
+            rest = z[start:]
+            tol = 1e-9 + 1e-6 * abs(target)
+            hit = np.flatnonzero(rest >= target - tol) if down else np.flatnonzero(rest <= target + tol)
+            end = start + (hit[0] if hit.size else rest.size - 1)
+            sel = np.arange(start, end + 1)
+            start = end
+        seg_z, seg_p = z[sel], p[sel]
+        grid = np.linspace(prev, target, samples + 1)[1:]
+        if seg_z.size >= 2:
+            o = np.argsort(seg_z, kind="stable")
+            zs += list(grid)
+            ps += list(np.interp(grid, seg_z[o], seg_p[o]))
+            phs += [k] * samples
+        prev = target
+    return {"z": np.array(zs), "p": np.array(ps), "phase": np.array(phs, dtype=np.int64), "meta": out.get("meta", {})}
+
+

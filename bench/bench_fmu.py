@@ -34,11 +34,11 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from solver import fmu_support  # noqa: E402
+from solver.contract import FMU_OUTPUTS, INPUT_NAMES  # noqa: E402
 
 H = 1e-3
-INPUTS = ("x", "z", "vx", "vy", "vz", "omega")
-OUTPUTS = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "slip", "slip_angle",
-           "contact_length", "theta1", "theta2", "substitute_radius", "rut_depth")
+INPUTS = INPUT_NAMES
+OUTPUTS = tuple(o.fmu for o in FMU_OUTPUTS)      # the FMU's Real outputs (solver.contract)
 
 
 def _instance(fmu, unzipdir, params=None, name="bench"):

@@ -83,11 +83,11 @@ def warm_start_time():
 @njit
 def _contact_loop(p, gx, gw, z, delta, slip, ta, v, n, out):
     """``n`` calls of ``kernels.contact`` inside compiled code (no Python dispatch)."""
-    tag = np.zeros(0, dtype=np.int64)
-    mz = np.zeros(0)
+    rut = K.RutMemory(np.zeros(0, dtype=np.int64), np.zeros(0), 0.005)
+    kin = K.Kinematics(slip, ta, v, 1.0, 0.0, 1.0, 0.0)
     acc = 0.0
     for j in range(n):
-        acc += K.contact(p, gx, gw, z + 1e-12 * j, delta, slip, ta, v, 0.0, 1.0, 0.0, 1.0, tag, mz, out, 0.0)
+        acc += K.contact(p, gx, gw, z + 1e-12 * j, delta, 0.0, kin, rut, out)
     return acc
 
 
@@ -102,7 +102,7 @@ def main():
     ta = math.tan(alpha)
     gx, gw = quadrature(cfg.n_quad)
     out = np.zeros(K.NO)
-    no_tag, no_z = np.zeros(0, dtype=np.int64), np.zeros(0)
+    no_rut = K.RutMemory(np.zeros(0, dtype=np.int64), np.zeros(0), cfg.memory_dx)
     rows = []
 
     # ---- force evaluation at a given sinkage
@@ -110,8 +110,10 @@ def main():
         p = pack_params(tire, soil, cfg, mode)
         P = RefParams(tire, soil, cfg, mode=mode)
 
-        def f_nb(p=p, z=z, delta=delta):
-            K.contact(p, gx, gw, z, delta, slip, ta, speed, 0.0, 1.0, 0.0, 1.0, no_tag, no_z, out, 0.0)
+        cpk = np.array([z, delta, 0.0, slip, ta, speed, 1.0, 0.0, 1.0, 0.0])   # kernels.C_* layout
+
+        def f_nb(p=p, cpk=cpk):
+            K.contact_packed(p, gx, gw, cpk, no_rut.tag, no_rut.z, out)
 
         def f_np(P=P, z=z, delta=delta):
             ref_contact(P, z, delta, slip, ta, speed, 0.0, 1.0)
@@ -120,7 +122,7 @@ def main():
         fz_nb = out[K.O_FZ]
         fz_np = ref_contact(P, z, delta, slip, ta, speed, 0.0, 1.0)["Fz"]
         t_np = best_time(f_np, 300)
-        rows.append((f"force eval ({mode}, kernels.contact from Python)", best_time(f_nb, 20000),
+        rows.append((f"force eval ({mode}, kernels.contact_packed from Python)", best_time(f_nb, 20000),
                      t_np, "force", abs(fz_nb / fz_np - 1.0)))
         _contact_loop(p, gx, gw, z, delta, slip, ta, speed, 10, out)
         nloop = 20000

@@ -2,14 +2,17 @@
 
 Benchmark baseline only (bench/bench_fmu.py): the per-step cost of the
 importer plus pythonfmu for the same variable signature (6 Real inputs,
-15 Real outputs, 1 Integer output), with pythonfmu's default get/set.
+15 Real outputs, 1 Integer output), with pythonfmu's default get/set.  The
+variable names come from the table the builder writes into the resources
+(``solver.contract.fmu_variables()``, the one that KimaTire declares).
 """
+
+import json
+from pathlib import Path
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 
-_INPUTS = ("x", "z", "vx", "vy", "vz", "omega")
-_OUTPUTS = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "slip", "slip_angle",
-            "contact_length", "theta1", "theta2", "substitute_radius", "rut_depth")
+_VARIABLES_FILE = "kima_variables.json"
 
 
 class KimaFloor(Fmi2Slave):
@@ -19,10 +22,12 @@ class KimaFloor(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        for name in _INPUTS:
+        with open(Path(self.resources) / _VARIABLES_FILE, encoding="utf-8") as fh:
+            table = json.load(fh)
+        for name, _start, _desc in table["inputs"]:
             setattr(self, name, 0.0)
             self.register_variable(Real(name, causality=Fmi2Causality.input))
-        for name in _OUTPUTS:
+        for name, _desc in table["outputs"]:
             setattr(self, name, 0.0)
             self.register_variable(Real(name, causality=Fmi2Causality.output,
                                         variability=Fmi2Variability.continuous,

@@ -1,6 +1,7 @@
 """KimaTire: FMI 2.0 co-simulation slave (pythonfmu) of the KIMA tire-soil contact.
 
-A thin wrapper: it declares the FMU variables (DESIGN.md section 4), loads the
+A thin wrapper: it declares the FMU variables (the table of ``solver.contract``,
+docs/design.md), loads the
 ``solver`` package bundled in the FMU's resources and steps
 ``solver.kima.TireModel`` (modes 0 rigid, 1 deformable) or
 ``solver.fmu_support.MFRunner`` (mode 2, MF table).  No physics here.
@@ -48,63 +49,12 @@ from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fm
 from pythonfmu import Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
-_INPUTS = (
-    ("x", 0.0, "distance travelled by the wheel centre over the soil [m] (rut memory)"),
-    ("z", 1.0, "wheel-centre height above the undisturbed soil surface [m]; contact when z < r"),
-    ("vx", 0.0, "wheel-centre velocity, forward, wheel frame [m/s]"),
-    ("vy", 0.0, "wheel-centre velocity, left, wheel frame [m/s]"),
-    ("vz", 0.0, "wheel-centre velocity, up [m/s]"),
-    ("omega", 0.0, "spin rate [rad/s], > 0 rolling forward"),
-)
-# Real outputs, in the order of solver.kima.OUTPUT_NAMES (kernel name in brackets if different)
-_OUTPUTS = (
-    ("Fx", "soil force on the wheel, forward [N]"),
-    ("Fy", "soil force on the wheel, left [N]"),
-    ("Fz", "soil force on the wheel, up [N] (> 0 soil pushes up)"),
-    ("My", "soil moment about the spin axis [N m] (< 0 resists a driven wheel)"),
-    ("Mz", "soil moment about the vertical axis [N m]"),
-    ("Rc", "compaction resistance [N] (eq. 4.16 with R)"),
-    ("sinkage", "soil sinkage of the contact's lowest point [m]"),
-    ("deflection", "carcass deflection [m]"),
-    ("slip", "longitudinal slip [-] (eq. 4.22), > 0 driving"),
-    ("slip_angle", "slip angle [rad] (eq. 4.25)"),
-    ("contact_length", "contact length R (sin theta1 - sin theta2) [m]"),
-    ("theta1", "entry angle [rad]"),
-    ("theta2", "exit angle [rad] (<= 0)"),
-    ("substitute_radius", "substitute-circle radius R [m] (eq. 4.18) [kernel output R]"),
-    ("rut_depth", "plastic rut depth left behind [m]"),
-)
-_KERNEL_NAMES = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "slip", "slip_angle",
-                 "contact_length", "theta1", "theta2", "R", "rut_depth", "flags")
-_REAL_PARAMETERS = (
-    ("r", "unloaded tire radius [m]"),
-    ("b", "tire width [m]"),
-    ("Kt", "carcass vertical stiffness [N/m] (eq. 4.17)"),
-    ("Dt", "carcass vertical damping [N s/m] (eq. 4.17)"),
-    ("rim_radius", "rim flange radius [m]; deflection limit r - rim_radius"),
-    ("kc", "Bekker cohesive modulus [Pa/m^(n-1)]"),
-    ("kphi", "Bekker frictional modulus [Pa/m^n]"),
-    ("n", "sinkage exponent [-]"),
-    ("c", "cohesion [Pa]"),
-    ("phi", "internal friction angle [rad]"),
-    ("Kx", "longitudinal shear deformation modulus [m]"),
-    ("Ky", "lateral shear deformation modulus [m]"),
-    ("cs", "soil damping coefficient [N s/m] (eq. 4.3)"),
-    ("kr", "exit sinkage ratio [-]"),
-    ("c1", "theta_m = theta1 (c1 + c2 i): c1 [-]"),
-    ("c2", "theta_m = theta1 (c1 + c2 i): c2 [-]"),
-    ("ku", "unloading/reloading modulus [Pa/m] (eq. 2.14)"),
-    ("inflation_pressure", "inflation pressure [Pa] (MF table look-up)"),
-    ("relaxation_length", "longitudinal relaxation length sigma_x [m] of the transient slip (not in "
-                          "the seed); 0 = off: instantaneous slip, eq. (4.22)"),
-    ("relaxation_length_lateral", "lateral relaxation length sigma_y [m] of the slip angle (not in the "
-                                  "seed); 0 = off: eq. (4.25)"),
-)
+# The variable table (inputs, outputs, flags, parameters with their descriptions) is not laid
+# out here: the builder writes solver.contract.fmu_variables() into the bundle manifest, and
+# the slave declares its variables from it in value-reference order (docs/design.md "FMU").
+_TYPES = {"Real": (Real, float), "Integer": (Integer, int), "Boolean": (Boolean, bool),
+          "String": (String, str)}
 _BUNDLE_FILE = "kimatire_bundle.json"
-_N_IN, _N_OUT = len(_INPUTS), len(_OUTPUTS)
-_O0 = _N_IN                      # value reference of the first Real output
-_FLAGS = _O0 + _N_OUT            # value reference of the Integer output 'flags'
-_INPUT_VRS = list(range(_N_IN))  # value references of the inputs, in order
 _RUT_GROUPS = {}                 # (bundle hash, rut_group) -> the TireModel whose rut memory the group uses
 _LOADED = {}                     # bundle hash -> solver.fmu_support module
 
@@ -170,9 +120,10 @@ def _load_support(resources, manifest, cache_param, log):
         finally:
             sys.path.remove(str(code))
     support = importlib.import_module("solver.fmu_support")
-    names = importlib.import_module("solver.kima").OUTPUT_NAMES
-    if tuple(names) != _KERNEL_NAMES:
-        raise ImportError(f"solver.kima.OUTPUT_NAMES changed: {names}; rebuild the FMU slave")
+    table = json.loads(json.dumps(importlib.import_module("solver.contract").fmu_variables()))
+    if table != manifest["variables"]:
+        raise ImportError("the solver package's contract (solver.contract) differs from the variables "
+                          "this FMU declares; rebuild the FMU")
     _LOADED[digest] = support
     return support
 
@@ -203,44 +154,33 @@ class KimaTire(Fmi2Slave):
         with open(Path(res) / _BUNDLE_FILE, encoding="utf-8") as fh:
             self._manifest = json.load(fh)
         defaults = self._manifest["defaults"]
+        table = self._manifest["variables"]
         self._v = []                 # every variable's value, indexed by value reference
         self._params = {}            # parameter name -> value reference
         self._runner = None
         self._step = None
         self._initialized = False
         self._last_get = None
-        for name, start, desc in _INPUTS:
+        for name, start, desc in table["inputs"]:
             self._add(Real, name, start, desc, Fmi2Causality.input, None, None)
-        for name, desc in _OUTPUTS:
+        for name, desc in table["outputs"]:
             self._add(Real, name, 0.0, desc, Fmi2Causality.output, Fmi2Variability.continuous,
                       Fmi2Initial.exact)
-        self._add(Integer, "flags", 0, "bit set: 1 sinkage clamped, 2 deflection at rim, "
-                  "4 no contact, 8 root finder not converged", Fmi2Causality.output,
+        self._add(Integer, "flags", 0, table["flags"], Fmi2Causality.output,
                   Fmi2Variability.discrete, Fmi2Initial.exact)
-        fixed = Fmi2Variability.fixed
-        par = Fmi2Causality.parameter
-        self._add(Integer, "mode", int(defaults["mode"]), "0 rigid KIMA, 1 deformable KIMA, 2 MF table",
-                  par, fixed, None)
-        self._add(Boolean, "soil_damping", bool(defaults["soil_damping"]), "soil damping sigma_d on/off",
-                  par, fixed, None)
-        self._add(Boolean, "exact_braking", bool(defaults["exact_braking"]), "braking kinematics "
-                  "v/w = R/(1+i) instead of the seed's eq. (4.7)", par, fixed, None)
-        self._add(Boolean, "seed_spin_moment", bool(defaults["seed_spin_moment"]), "My about the "
-                  "substitute circle's centre (eq. 4.15 as written) instead of the wheel centre",
-                  par, fixed, None)
-        for name, desc in _REAL_PARAMETERS:
-            self._add(Real, name, float(defaults[name]), desc, par, fixed, None)
-        self._add(String, "mf_table", defaults["mf_table"], "MF table: file in resources/solver data, "
-                  "or an absolute path", par, fixed, None)
-        self._add(String, "cache_dir", "", "cache folder for the code copy and numba cache; "
-                  "empty: $KIMATIRE_CACHE_DIR or the per-user cache", par, fixed, None)
-        self._add(String, "rut_group", defaults.get("rut_group", ""), "instances of this FMU in one process "
-                  "with the same non-empty rut_group share one rut memory (x in one frame along the "
-                  "track, e.g. a rear wheel in the front wheel's rut); joining at initialisation clears "
-                  "it; empty: own memory. Modes 0 and 1", par, fixed, None)
+        for name, typ, desc in table["parameters"]:
+            cls, conv = _TYPES[typ]
+            self._add(cls, name, conv(defaults.get(name, "")), desc, Fmi2Causality.parameter,
+                      Fmi2Variability.fixed, None)
+        self._n_in = n_in = len(table["inputs"])
+        self._o0 = n_in                               # value reference of the first Real output
+        self._flags_vr = n_in + len(table["outputs"])  # value reference of the Integer output 'flags'
+        self._input_vrs = list(range(n_in))           # value references of the inputs, in order
+        self._input_names = [i[0] for i in table["inputs"]]
+        self._output_names = [o[0] for o in table["outputs"]] + ["flags"]
         self._reals = frozenset(i for i, var in self.vars.items() if isinstance(var, Real))
-        self._settable = set(range(_N_IN)) | set(self._params.values())
-        self._inputs_only = frozenset(range(_N_IN))
+        self._settable = set(range(n_in)) | set(self._params.values())
+        self._inputs_only = frozenset(range(n_in))
 
     def _add(self, cls, name, start, desc, causality, variability, initial):
         vr = len(self._v)
@@ -281,8 +221,8 @@ class KimaTire(Fmi2Slave):
         self._fail(TypeError(f"getReal: not all of {list(vrs)} are Real variables"))
 
     def set_real(self, vrs, values):
-        if vrs == _INPUT_VRS:              # all six inputs in order: always settable
-            self._v[:_N_IN] = values
+        if vrs == self._input_vrs:         # all six inputs in order: always settable
+            self._v[:self._n_in] = values
             return
         v, ok = self._v, self._settable
         for vr, value in zip(vrs, values):
@@ -327,7 +267,7 @@ class KimaTire(Fmi2Slave):
                      Fmi2Status.error)
             return False
         v = self._v
-        x, z, vx, vy, vz, om = v[:_N_IN]
+        x, z, vx, vy, vz, om = v[:self._n_in]
         if not math.isfinite(x + z + vx + vy + vz + om + step_size) and not self._inputs_finite(step_size):
             return False
         if step_size <= 0.0:
@@ -339,18 +279,19 @@ class KimaTire(Fmi2Slave):
             self.log(f"doStep failed at t = {current_time}: {exc!r}", Fmi2Status.error)
             return False
         if not math.isfinite(sum(out)):
-            bad = [n for n, val in zip(_KERNEL_NAMES, out) if not math.isfinite(val)]
+            bad = [n for n, val in zip(self._output_names, out) if not math.isfinite(val)]
             self.log(f"doStep at t = {current_time}: non-finite output(s) {bad}", Fmi2Status.error)
             return False
-        v[_O0:_FLAGS + 1] = out
-        v[_FLAGS] = int(out[_N_OUT])
+        fl = self._flags_vr
+        v[self._o0:fl + 1] = out
+        v[fl] = int(out[fl - self._o0])
         return True
 
     def _inputs_finite(self, step_size):
         if not math.isfinite(step_size):
             self.log(f"doStep refused: step size must be finite, got {step_size}", Fmi2Status.error)
             return False
-        for vr, (name, _, _) in enumerate(_INPUTS):
+        for vr, name in enumerate(self._input_names):
             if not math.isfinite(self._v[vr]):
                 self.log(f"doStep refused: input '{name}' is not finite ({self._v[vr]}); "
                          "state and outputs unchanged", Fmi2Status.error)

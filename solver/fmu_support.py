@@ -31,6 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from ._version import __version__
+from .contract import (O_ALPHA, O_FLAG, O_FX, O_FY, O_FZ, O_MY, O_MZ, O_RSUB, O_SINK, O_SLIP,
+                       SOIL_PARAMETERS, TIRE_PARAMETERS, Flag, Mode, fmu_units, fmu_variables)
 from .errors import KimaFileError, KimaModeError, KimaValueError
 
 __all__ = ["build", "build_floor", "ensure_fmu", "bundle_hash", "default_parameters",
@@ -41,15 +43,11 @@ __all__ = ["build", "build_floor", "ensure_fmu", "bundle_hash", "default_paramet
 BUNDLE_FILE = "kimatire_bundle.json"
 #: Default MF table (file name in the package's data folder).
 DEFAULT_MF_TABLE = "mf_default.csv"
-#: FMU parameters passed to :class:`solver.Tire` (same names).
-TIRE_PARAMETERS = ("r", "b", "Kt", "Dt", "rim_radius", "inflation_pressure")
-#: FMU parameters passed to :class:`solver.Soil` (same names).
-SOIL_PARAMETERS = ("kc", "kphi", "n", "c", "phi", "Kx", "Ky", "cs", "kr", "c1", "c2", "ku")
 
 _PKG_DIR = Path(__file__).resolve().parent
 _NOT_BUNDLED = ("tests", "cosim", "gap")
 _REPO_DIR = _PKG_DIR.parent
-_MODE_NAMES = {0: "rigid", 1: "deformable", 2: "mf"}
+_MODE_NAMES = {int(m): m.label for m in (Mode.RIGID, Mode.DEFORMABLE, Mode.MF)}
 # modification time given to every bundled file (reproducible zips, stable numba stamps)
 _FIXED_MTIME = 1700000000
 
@@ -151,8 +149,8 @@ class MFRunner:
             from .mf import MFContact, load_table
         except ImportError as exc:
             raise KimaModeError(f"mode: 2 (MF table) is not available in this build ({exc})") from None
+        from .contract import NO
         from .kima import TireModel
-        from .kima.kernels import NO
 
         self._kin = TireModel(tire, soil, config.replace(mode="rigid"))
         self._mf = MFContact(load_table(table), inflation_pressure)
@@ -171,18 +169,18 @@ class MFRunner:
         fzd = fz - self._dt * vz  # eq. (4.17): carcass damping on the penetration rate -vz
         if d <= 0.0 or fzd <= 0.0:  # lifted wheel, or leaving the soil faster than it springs back
             out[:] = 0.0
-            out[13] = self._r
-            out[15] = 4.0
+            out[O_RSUB] = self._r
+            out[O_FLAG] = float(Flag.NO_CONTACT)
         else:
             scale = sv * fzd / fz if fz > 0.0 else 0.0
             fx, fy, mz, fz = fx * scale, fy * scale, mz * scale, fzd
             out[:] = 0.0
-            out[0], out[1], out[2], out[4] = fx, fy, fz, mz
-            out[3] = -(ze + sink) * fx
-            out[6] = sink
-            out[13] = self._r
-            out[15] = float(flags)
-        out[8], out[9] = slip, alpha
+            out[O_FX], out[O_FY], out[O_FZ], out[O_MZ] = fx, fy, fz, mz
+            out[O_MY] = -(ze + sink) * fx
+            out[O_SINK] = sink
+            out[O_RSUB] = self._r
+            out[O_FLAG] = float(flags)
+        out[O_SLIP], out[O_ALPHA] = slip, alpha
         return out
 
     def get_state(self):
@@ -199,7 +197,7 @@ class MFRunner:
     def reset(self):
         """Zero outputs."""
         self.outputs[:] = 0.0
-        self.outputs[13] = self._r
+        self.outputs[O_RSUB] = self._r
 
 
 def make_runner(params, resources=None):
@@ -333,7 +331,7 @@ def build(out_dir="dist", precompile=True):
             os.utime(dest, (_FIXED_MTIME, _FIXED_MTIME))
         manifest = {"hash": digest, "version": __version__, "package": "solver",
                     "mtime": _FIXED_MTIME, "defaults": default_parameters(),
-                    "pythonfmu": pythonfmu_version}
+                    "variables": fmu_variables(), "pythonfmu": pythonfmu_version}
         cache_files = _precompile(stage) if precompile else []
         manifest["precompiled"] = [rel for rel, _ in cache_files]
         (stage / BUNDLE_FILE).write_text(json.dumps(manifest, indent=1, sort_keys=True))
@@ -343,15 +341,7 @@ def build(out_dir="dist", precompile=True):
 
 
 #: SI unit of each Real variable of KimaTire.fmu (written into modelDescription.xml)
-UNITS = {
-    "x": "m", "z": "m", "vx": "m/s", "vy": "m/s", "vz": "m/s", "omega": "rad/s",
-    "Fx": "N", "Fy": "N", "Fz": "N", "Rc": "N", "My": "N.m", "Mz": "N.m",
-    "sinkage": "m", "deflection": "m", "contact_length": "m", "substitute_radius": "m",
-    "rut_depth": "m", "slip_angle": "rad", "theta1": "rad", "theta2": "rad",
-    "r": "m", "b": "m", "rim_radius": "m", "Kx": "m", "Ky": "m", "Kt": "N/m", "Dt": "N.s/m",
-    "cs": "N.s/m", "c": "Pa", "phi": "rad", "ku": "Pa/m", "inflation_pressure": "Pa",
-    "relaxation_length": "m", "relaxation_length_lateral": "m",
-}
+UNITS = fmu_units()
 # SI base-unit exponents of the units above
 _BASE_UNITS = {
     "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "rad/s": {"rad": 1, "s": -1}, "rad": {"rad": 1},
@@ -470,7 +460,10 @@ def build_floor(out_dir="dist"):
         raise KimaFileError(f"{src}: not found (needs a source checkout)")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    return _build_with_pythonfmu(src, out_dir / "KimaFloor.fmu", [])
+    with tempfile.TemporaryDirectory(prefix="kimafloor_build_") as tmp:
+        table = Path(tmp) / "kima_variables.json"
+        table.write_text(json.dumps(fmu_variables(), indent=1))
+        return _build_with_pythonfmu(src, out_dir / "KimaFloor.fmu", [table])
 
 
 def ensure_fmu(path=None, precompile=True):

@@ -20,12 +20,14 @@ from pathlib import Path
 
 
 from ._io import read_toml
+from .contract import Mode
 from .errors import KimaFileError, KimaValueError
 
 __all__ = ["Tire", "Soil", "ModelConfig", "MODES", "check_finite"]
 
-#: Model modes by name and the integer used by the kernels and the FMU.
-MODES = {"rigid": 0, "deformable": 1, "mf": 2}
+#: Modes of a dynamic tire by name and the FMU ``mode`` code (:class:`solver.contract.Mode`;
+#: ``"auto"`` exists for steady states only).
+MODES = {m.label: int(m) for m in (Mode.RIGID, Mode.DEFORMABLE, Mode.MF)}
 
 #: Conversions accepted in property files: suffixed key -> (SI key, factor).
 _SOIL_UNIT_KEYS = {

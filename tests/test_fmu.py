@@ -24,10 +24,10 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
 
 from solver import ModelConfig, Soil, Tire, TireModel, steady_state  # noqa: E402
 from solver import fmu_support  # noqa: E402
+from solver.contract import FMU_OUTPUTS, INPUT_NAMES  # noqa: E402
 
-INPUTS = ("x", "z", "vx", "vy", "vz", "omega")
-OUTPUTS = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "slip", "slip_angle",
-           "contact_length", "theta1", "theta2", "substitute_radius", "rut_depth")
+INPUTS = INPUT_NAMES
+OUTPUTS = tuple(o.fmu for o in FMU_OUTPUTS)      # the FMU's Real outputs (solver.contract)
 H = 1e-3
 R = Tire.bridgestone_10_00_20().r
 

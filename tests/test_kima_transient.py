@@ -63,7 +63,7 @@ def test_zero_relaxation_rigid_step_equals_the_seed_contact_rebuilt():
     m = TireModel(TIRE, SOIL, cfg)
     p = pack_params(TIRE, SOIL, cfg)
     gx, gw = quadrature(cfg.n_quad)
-    none_i, none_z = np.zeros(0, dtype=np.int64), np.zeros(0)
+    none = K.RutMemory(np.zeros(0, dtype=np.int64), np.zeros(0), cfg.memory_dx)
     out = np.zeros(K.NO)
     x, z, h = 0.0, TIRE.r - 0.05, 2.5e-3
     for k in range(120):
@@ -72,8 +72,8 @@ def test_zero_relaxation_rigid_step_equals_the_seed_contact_rebuilt():
         slip, tan_a, sv, sdir = K.kinematics(p, vx, vy, om, TIRE.r)
         for ks in (1, 2, 3):        # h / h_max = 2.5: three sub-steps, positions advanced
             t = ks * h / 3
-            K.contact(p, gx, gw, TIRE.r - (z + vz * t), 0.0, slip, tan_a, abs(vx), -vz, sv, x + vx * t, sdir,
-                      none_i, none_z, out, 0.0)
+            kin = K.Kinematics(slip, tan_a, abs(vx), sv, x + vx * t, sdir, 0.0)
+            K.contact(p, gx, gw, TIRE.r - (z + vz * t), 0.0, -vz, kin, none, out)
         for j, name in enumerate(K.OUTPUT_NAMES[:-1]):
             assert got[name] == out[j], (k, name)
         x += vx * h

@@ -36,18 +36,21 @@ from pathlib import Path
 
 import numpy as np
 
+from ..contract import CHANNELS, INPUT_NAMES, SOIL_PARAMETERS, TIRE_PARAMETERS, WRENCH, output_index
 from ..errors import KimaFileError, KimaModeError, KimaValueError
 from ..model import MODES
 
 __all__ = ["OUTPUTS", "INPUTS", "FMUTire", "DirectTire", "LinearTire", "open_fmu", "find_fmu",
            "fmu_parameters", "LinearTireParams"]
 
-#: Tire inputs, in the order of the ``u`` vector (DESIGN.md §4).
-INPUTS = ("x", "z", "vx", "vy", "vz", "omega")
-#: Outputs every backend returns, in this order (``rut_depth`` is 0 where a backend lacks it).
-OUTPUTS = ("Fx", "Fy", "Fz", "My", "Mz", "sinkage", "deflection", "slip", "slip_angle",
-           "contact_length", "Rc", "rut_depth")
+#: Tire inputs, in the order of the ``u`` vector (:data:`solver.contract.INPUTS`).
+INPUTS = INPUT_NAMES
+#: Outputs every backend returns, in this order (:data:`solver.contract.CHANNELS`, kernel order;
+#: an output a backend lacks is 0).
+OUTPUTS = CHANNELS
 _NOUT = len(OUTPUTS)
+_NWRENCH = len(WRENCH)
+_FX, _FY, _FZ, _MY, _DEFL = (OUTPUTS.index(n) for n in ("Fx", "Fy", "Fz", "My", "deflection"))
 
 _REPO = Path(__file__).resolve().parents[2]
 _EXTRACTED = {}     # (resolved path, mtime_ns, size) -> (model description, unzip dir)
@@ -143,9 +146,9 @@ def fmu_parameters(tire, soil, mode="deformable", soil_damping=True, mf_table=No
     if mode not in MODES:
         raise KimaValueError("mode", f"must be one of {sorted(MODES)}, got {mode!r}")
     p = {"mode": MODES[mode], "soil_damping": bool(soil_damping)}
-    for name in ("r", "b", "Kt", "Dt", "rim_radius", "inflation_pressure"):
+    for name in TIRE_PARAMETERS:
         p[name] = float(getattr(tire, name))
-    for name in ("kc", "kphi", "n", "c", "phi", "Kx", "Ky", "cs", "kr", "c1", "c2", "ku"):
+    for name in SOIL_PARAMETERS:
         p[name] = float(getattr(soil, name))
     if mf_table:
         p["mf_table"] = str(mf_table)
@@ -290,7 +293,7 @@ class FMUTire:
         vin, vout, name = self._vin, self._vout, self.name
         pos, bout = self._pos, self._bout
         nall = len(self.output_names)
-        nwr = 5 if direct else nall                # Fx, Fy, Fz, My, Mz lead OUTPUTS
+        nwr = _NWRENCH if direct else nall         # the wrench leads OUTPUTS
 
         def f(t, full=True):
             if set_(c, vin, 6, pin) > 1 or do(c, t, h, 1) > 1:
@@ -360,13 +363,13 @@ class DirectTire:
     output_names = OUTPUTS
 
     def __init__(self, tire, soil, config, name="tire"):
-        from ..kima import OUTPUT_NAMES, TireModel
+        from ..kima import TireModel
 
         if config.mode not in ("rigid", "deformable"):
             raise KimaModeError(f"mode: the direct backend runs 'rigid' or 'deformable', not {config.mode!r}")
         self.name = name
         self.model = TireModel(tire, soil, config)
-        self._idx = np.array([OUTPUT_NAMES.index(n) for n in OUTPUTS])
+        self._idx = np.array(output_index(OUTPUTS))
         self._out = np.zeros(_NOUT)
 
     def step(self, t, u, h):
@@ -471,11 +474,11 @@ class LinearTire:
         if pen > 0.0:
             fz = max(0.0, p.k * pen - p.c * u[4])
             if fz > 0.0:
-                out[0] = p.c_long * (p.r * u[5] - u[2])
-                out[1] = -p.c_lat * u[3]
-                out[2] = fz
-                out[3] = -p.r * out[0]
-                out[6] = pen
+                out[_FX] = p.c_long * (p.r * u[5] - u[2])
+                out[_FY] = -p.c_lat * u[3]
+                out[_FZ] = fz
+                out[_MY] = -p.r * out[_FX]
+                out[_DEFL] = pen      # the spring's compression is the tire's deflection
         return out
 
     def stepper(self, u_row, y_row, h):

@@ -36,11 +36,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import njit
+from ..contract import CHANNELS
 
 __all__ = ["FastModel", "excavator_fast_model", "fmi_loop", "solve_small", "smooth_ramp", "G_ACC"]
 
 #: gravitational acceleration [m/s^2] (re-exported by solver.cosim.mechanics)
 G_ACC = 9.81
+# columns of the tire output rows Y (solver.contract.CHANNELS; numba reads them as constants)
+_Y_FZ = CHANNELS.index("Fz")
+_Y_MZ = CHANNELS.index("Mz")
+_Y_MY = CHANNELS.index("My")
 
 
 @dataclass
@@ -260,11 +265,11 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
         Q[6 + i] = T
     # + G^T w + Mz on the yaw DOF
     for i in range(4):
-        for r in range(4):
+        for r in range(_Y_MY + 1):      # Fx, Fy, Fz, My
             w = Y[i, r]
             for j in range(10):
                 Q[j] += G[i, r, j] * w
-        Q[2] += Y[i, 4]
+        Q[2] += Y[i, _Y_MZ]
     # (M - h G^T J G) du = h Q
     A = np.zeros((10, 10))
     A[0, 0] = m
@@ -326,10 +331,10 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
         row[o + 6] = _exc_torque(t + h, S[6], P)
         row[o + 7] = sl
         row[o + 8] = sr
-        row[o + 9] = Y[0, 2] + Y[1, 2]
-        row[o + 10] = Y[2, 2] + Y[3, 2]
-        row[o + 11] = Y[0, 2] + Y[2, 2]
-        row[o + 12] = Y[1, 2] + Y[3, 2]
+        row[o + 9] = Y[0, _Y_FZ] + Y[1, _Y_FZ]
+        row[o + 10] = Y[2, _Y_FZ] + Y[3, _Y_FZ]
+        row[o + 11] = Y[0, _Y_FZ] + Y[2, _Y_FZ]
+        row[o + 12] = Y[1, _Y_FZ] + Y[3, _Y_FZ]
         ctl[0] += 1
     # the inputs of step k + 1
     _exc_fill_inputs(t + h, S, P, G, U)

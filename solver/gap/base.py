@@ -20,13 +20,15 @@ import math
 
 import numpy as np
 
+from ..contract import column
 from ..model import ModelConfig, Soil, Tire
 
 __all__ = ["OUTPUTS", "NUISANCE", "KimaBase", "ClosedFormBase", "Evaluator"]
 
 #: Output arrays of a base model: measured channels plus auxiliary contact state.
-OUTPUTS = ("Fx_N", "Fy_N", "Mz_Nm", "My_Nm", "sinkage_m", "rut_depth_m",
-           "Fz_N", "Rc_N", "contact_length_m", "R_m")
+#: (the contact outputs of :mod:`solver.contract` with their unit tags, ``Fx_N``, ``Mz_Nm``)
+_OUTPUT_FIELDS = ("Fx", "Fy", "Mz", "My", "sinkage", "rut_depth", "Fz", "Rc", "contact_length", "R")
+OUTPUTS = tuple(column(n) for n in _OUTPUT_FIELDS)
 
 #: Nuisance (re-calibration) parameters: relative scales of soil parameter groups.
 NUISANCE = {
@@ -124,10 +126,8 @@ class KimaBase:
                 s[tw] = self._free_rolling_slip(tire, soil, load[rows][tw], alpha[rows][tw],
                                                 speed[rows][tw], damping)
             r = self._sweep(tire, soil, load[rows], s, alpha[rows], speed[rows], damping)
-            out["Fx_N"][rows], out["Fy_N"][rows], out["Mz_Nm"][rows] = r.Fx, r.Fy, r.Mz
-            out["My_Nm"][rows], out["sinkage_m"][rows] = r.My, r.sinkage
-            out["rut_depth_m"][rows], out["Fz_N"][rows], out["Rc_N"][rows] = r.rut_depth, r.Fz, r.Rc
-            out["contact_length_m"][rows], out["R_m"][rows] = r.contact_length, r.R
+            for name, key in zip(_OUTPUT_FIELDS, OUTPUTS):
+                out[key][rows] = getattr(r, name)
         return out
 
     def _free_rolling_slip(self, tire, soil, load, alpha, speed, damping, lo=-0.6, hi=0.4, tol=1e-7):

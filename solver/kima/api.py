@@ -12,6 +12,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..contract import CLAMPED, FLAG_DESCRIPTIONS, Mode
 from ..errors import KimaValueError
 from ..model import ModelConfig, Soil, Tire, check_finite
 from . import kernels as K
@@ -19,11 +20,11 @@ from . import kernels as K
 __all__ = ["steady_state", "sweep", "contact_at", "TireModel", "SteadyResult", "SweepResult", "pack_params",
            "quadrature", "FLAG_BITS"]
 
-#: Meaning of the bits of the ``flags`` output.
-FLAG_BITS = {1: "soil sinkage clamped (theta1 = 90 deg)", 2: "deflection clamped at the rim",
-             4: "no contact (wheel above the soil)", 8: "root finder did not converge"}
+#: Meaning of the bits of the ``flags`` output (bit value -> text; :class:`solver.contract.Flag`).
+FLAG_BITS = {int(f): d for f, d in FLAG_DESCRIPTIONS.items()}
 
-_MODE_CODES = {"rigid": 0.0, "deformable": 1.0, "auto": 2.0}
+#: the modes of the KIMA kernels (``"mf"`` is a mode of the FMU only)
+_KIMA_MODES = ("rigid", "deformable", "auto")
 
 
 @lru_cache(maxsize=16)
@@ -59,7 +60,7 @@ def pack_params(tire, soil, config=None, mode=None, soil_damping=None):
         raise KimaValueError("soil", f"must be a solver.Soil, got {type(soil).__name__}")
     config = config or ModelConfig()
     mode = config.mode if mode is None else mode
-    if mode not in _MODE_CODES:
+    if mode not in _KIMA_MODES:
         raise KimaValueError("mode", f"must be 'rigid', 'deformable' or 'auto', got {mode!r}")
     damping = config.soil_damping if soil_damping is None else bool(soil_damping)
     p = np.zeros(K.NP)
@@ -68,7 +69,7 @@ def pack_params(tire, soil, config=None, mode=None, soil_damping=None):
     p[K.P_C], p[K.P_PHI], p[K.P_KX], p[K.P_KY] = soil.c, soil.phi, soil.Kx, soil.Ky
     p[K.P_CS], p[K.P_KR], p[K.P_C1], p[K.P_C2], p[K.P_KU] = soil.cs, soil.kr, soil.c1, soil.c2, soil.ku
     p[K.P_DAMP] = 1.0 if damping else 0.0
-    p[K.P_MODE] = _MODE_CODES[mode]
+    p[K.P_MODE] = float(Mode.from_name(mode))
     p[K.P_BRAKE] = 1.0 if config.braking == "exact" else 0.0
     p[K.P_VEPS] = config.v_eps
     p[K.P_DMAX] = tire.max_deflection
@@ -182,15 +183,15 @@ def _check_operating_point(load, slip, slip_angle, speed):
 
 
 def _result(out, mode):
-    """:class:`SteadyResult` from a kernel output vector (flag bits 1, 2 mean clamped)."""
+    """:class:`SteadyResult` from a kernel output vector (flag bits of ``CLAMPED`` mean clamped)."""
     flags = int(out[K.O_FLAG])
-    return SteadyResult(*(float(out[j]) for j in range(15)), clamped=bool(flags & 3), flags=flags,
-                        mode=mode)
+    return SteadyResult(*(float(out[j]) for j in range(K.O_FLAG)), clamped=bool(flags & CLAMPED),
+                        flags=flags, mode=mode)
 
 
 def _mode_used(p, load):
-    if p[K.P_MODE] < 1.5:
-        return "rigid" if p[K.P_MODE] < 0.5 else "deformable"
+    if p[K.P_MODE] != float(Mode.AUTO):
+        return Mode(int(p[K.P_MODE])).label
     return "rigid" if p[K.P_PI] >= K.critical_pressure(p, load) else "deformable"
 
 
@@ -273,8 +274,8 @@ def contact_at(tire, soil, sinkage, deflection=0.0, slip=0.0, slip_angle=0.0, sp
     gx, gw = quadrature(config.n_quad)
     out = np.zeros(K.NO)
     sv = min(1.0, speed / config.v_eps)
-    K.contact(p, gx, gw, z, delta, slip, math.tan(slip_angle), speed, vdown, sv, 0.0, 1.0,
-              np.zeros(0, dtype=np.int64), np.zeros(0), out, 0.0)
+    c = np.array([z, delta, vdown, slip, math.tan(slip_angle), speed, sv, 0.0, 1.0, 0.0])
+    K.contact_packed(p, gx, gw, c, np.zeros(0, dtype=np.int64), np.zeros(0), out)
     return _result(out, "deformable" if delta > 0 else "rigid")
 
 
@@ -323,9 +324,9 @@ def sweep(tire, soil, loads, slips=0.0, slip_angles=0.0, speed=1.0, mode=None, c
     gx, gw = quadrature(config.n_quad)
     out = np.zeros((flat[0].size, K.NO))
     K.steady_array(p, gx, gw, flat[0], flat[1], np.tan(flat[2]), flat[3], out)
-    fields = {name: out[:, j].reshape(shape) for j, name in enumerate(K.OUTPUT_NAMES[:15])}
+    fields = {name: out[:, j].reshape(shape) for j, name in enumerate(K.OUTPUT_NAMES[:K.O_FLAG])}
     fl = out[:, K.O_FLAG].astype(np.int64).reshape(shape)
-    return SweepResult(**fields, clamped=(fl & 3) > 0, flags=fl)
+    return SweepResult(**fields, clamped=(fl & int(CLAMPED)) > 0, flags=fl)
 
 
 class TireModel:

@@ -1,12 +1,20 @@
-"""Numba kernels of the KIMA tire-soil contact (seed ch. 4.1, DESIGN.md §3).
+"""Numba kernels of the KIMA tire-soil contact (seed ch. 4.1, docs/model.md).
 
-Layering (as numba-stats): scalar kernels (one contact) -> array kernels
-(``prange`` over operating points) -> the small public wrappers in
-:mod:`solver.kima.api`.  Kernels are pure functions of their arguments; the
-only mutated arguments are explicit output/state arrays.  All quantities SI.
+Layering: scalar kernels (one contact) -> array kernels (``prange`` over
+operating points) -> the small public wrappers in :mod:`solver.kima.api`.
+Kernels are pure functions of their arguments; the only mutated arguments are
+explicit output/state arrays.  All quantities SI.
 
 Parameter vector ``p`` (float64, length :data:`NP`), indices ``P_*``; output
-vector ``out`` (float64, length :data:`NO`), indices ``O_*``.
+vector ``out`` (float64, length :data:`NO`), indices ``O_*`` and flag bits from
+:mod:`solver.contract` (the one definition of the output layout).
+
+One contact evaluation is split into its three parts: :func:`geometry`
+(substitute circle, entry/exit angles, theta_m), the shear law
+(:func:`shear_displacement`, :func:`shear_stress`) and the integration over
+the two contact regions (:func:`integrate`); :func:`contact` assembles them.
+What the contact needs of the wheel motion travels in a :data:`Kinematics`
+record, the rut memory in a :data:`RutMemory` record.
 
 Geometry: theta is measured from the downward vertical, positive towards the
 direction of travel; entry angle theta1 > 0, exit angle theta2 <= 0.  The
@@ -16,17 +24,22 @@ soil sinkage ``z``.
 """
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import prange
 
 from .._jit import njit, pjit
+from ..contract import NO, OUTPUT_NAMES, Flag, Mode
+from ..contract import (O_ALPHA, O_DEFL, O_FLAG, O_FX, O_FY, O_FZ, O_LCON, O_MY, O_MZ,  # noqa: F401
+                        O_RC, O_RSUB, O_RUT, O_SINK, O_SLIP, O_TH1, O_TH2)
 
 __all__ = [
-    "NP", "NO", "NS", "OUTPUT_NAMES",
-    "contact", "contact_array", "steady", "steady_array", "step", "kinematics",
+    "NP", "NO", "NS", "OUTPUT_NAMES", "Kinematics", "RutMemory", "Substep",
+    "contact", "contact_packed", "NC", "geometry", "shear_displacement", "shear_stress", "integrate",
+    "steady", "steady_array", "step", "kinematics", "add_flags",
     "substitute_radius", "mem_lookup", "critical_pressure", "transient_slip",
-    "TRANSIENT_V_LOW", "TRANSIENT_TAU", "TRANSIENT_SAT",
+    "TRANSIENT_V_LOW", "TRANSIENT_TAU", "TRANSIENT_SAT", "TAN_ALPHA_MAX",
 ]
 
 # ---- parameter indices ---------------------------------------------------
@@ -35,16 +48,32 @@ __all__ = [
  P_SIGX, P_SIGY) = range(27)
 NP = 27
 
-# ---- output indices --------------------------------------------------------
-(O_FX, O_FY, O_FZ, O_MY, O_MZ, O_RC, O_SINK, O_DEFL, O_SLIP, O_ALPHA, O_LCON,
- O_TH1, O_TH2, O_RSUB, O_RUT, O_FLAG) = range(16)
-NO = 16
-OUTPUT_NAMES = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "slip",
-                "slip_angle", "contact_length", "theta1", "theta2", "R", "rut_depth", "flags")
-
 # ---- dynamic state indices -------------------------------------------------
 S_DELTA, S_TIME, S_KSOIL, S_SLIPX, S_BETA, S_GEO = 0, 1, 2, 3, 4, 5
 NS = 6
+
+# ---- records passed between the kernels -------------------------------------
+#: What one contact evaluation needs of the wheel motion: ``slip`` [-] (eq. 4.22),
+#: ``tan_a`` [-] (eq. 4.25), ``v`` travel speed |v_x| [m/s], ``sv`` rolling factor in
+#: [0, 1], ``x0`` travelled distance of the wheel centre [m], ``sdir`` direction of
+#: travel (+1 or -1), ``bristle`` (0 the seed's standstill blend, 1 the transient-slip
+#: contact; see :func:`contact`).
+Kinematics = namedtuple("Kinematics", ("slip", "tan_a", "v", "sv", "x0", "sdir", "bristle"))
+#: The rut memory: ``tag`` (int64 node index held by each ring slot), ``z`` (float64
+#: largest past sinkage z_A [m] of the slot's node), ``dx`` node spacing [m].  Arrays of
+#: size 0: virgin soil everywhere.
+RutMemory = namedtuple("RutMemory", ("tag", "z", "dx"))
+#: One backward-Euler sub-step of the carcass: ``d`` total penetration r - z_centre [m],
+#: ``ddot`` its rate [m/s], ``hs`` the sub-step [s], ``delta_n`` the deflection at its start [m].
+Substep = namedtuple("Substep", ("d", "ddot", "hs", "delta_n"))
+
+# ---- mode codes and flag bits (solver.contract; plain numbers inside numba) -----------------
+MODE_DEFORMABLE = float(Mode.DEFORMABLE)
+MODE_AUTO = float(Mode.AUTO)
+F_SOIL_CLAMP = int(Flag.SOIL_CLAMP)       # soil sinkage reached R (theta1 = 90 deg): clamped
+F_DEFL_CLAMP = int(Flag.DEFL_CLAMP)       # carcass deflection reached the rim: clamped
+F_NO_CONTACT = int(Flag.NO_CONTACT)       # wheel above the soil
+F_NOT_CONVERGED = int(Flag.NOT_CONVERGED)  # root finder hit its iteration limit
 
 # ---- transient slip (extension beyond the seed, docs/model.md "Transient slip") --------
 #: Speed [m/s] below which the low-speed damping of the transient slip fades in
@@ -59,13 +88,36 @@ TRANSIENT_TAU = 0.02
 #: shear strength, eq. 4.10), as a saturated brush slides.
 TRANSIENT_SAT = 5.0
 
-#: flag bits
-F_SOIL_CLAMP = 1.0      # soil sinkage reached R (theta1 = 90 deg): clamped
-F_DEFL_CLAMP = 2.0      # carcass deflection reached the rim: clamped
-F_NO_CONTACT = 4.0      # wheel above the soil
-F_NOT_CONVERGED = 8.0   # root finder hit its iteration limit
-
-_TINY = 1e-12
+# ---- numerical constants: the project's own decisions (docs/model.md "Numerical constants") ----
+#: Largest |tan alpha| [-]: tan(89 deg) to 16 digits.  Eq. (4.25) divides by |v_x|; a wheel
+#: moving sideways at (almost) no forward speed keeps a finite slip angle of 89 deg.
+TAN_ALPHA_MAX = 57.28996163075943
+#: theta_m is kept this fraction of the contact arc above theta2, so that the rear region
+#: [theta2, theta_m] and the map of eq. (2.24) never have zero width (a standing wheel has
+#: theta_m = 0 with sv = 0, and eq. 2.23 can fall below theta2 for strong braking).
+THETA_M_FLOOR = 1e-9
+#: Sinkage [m] under which the deflection/sinkage ratio of eq. (4.18) is not formed (0/0).
+Z_TINY = 1e-12
+#: Floor of 1 + i in the exact braking factor 1 / (1 + i) (a locked wheel, i = -1, would divide by 0).
+BRAKE_FLOOR = 1e-6
+#: Steady sinkage solve: first upper bracket at least this [m]; bracket doubled at most
+#: ``Z_EXPAND_MAX`` times, up to ``Z_BRACKET_MAX`` r (just below the clamp depth z = R = r).
+Z_FIRST = 1e-4
+Z_EXPAND_MAX = 60
+Z_BRACKET_MAX = 0.999
+#: Relative force tolerance of the root finders: |Fz - load| <= 1e-11 load (steady),
+#: |g| <= 1e-11 K_t d (carcass step); ~1e-7 N at 10 kN, far below every physical effect.
+ROOT_RTOL = 1e-11
+#: Bracket width [m] below which a root finder stops (the double-precision limit near 0.5 m).
+ROOT_XTOL = 1e-15
+#: Iteration limits of the steady sinkage solve and of the carcass step (flag NOT_CONVERGED).
+STEADY_MAXIT = 100
+DEFL_MAXIT = 80
+#: Smallest penetration [m] in the carcass tolerance scale K_t max(d, D_SCALE_MIN).
+D_SCALE_MIN = 1e-6
+#: Tolerance of the sub-step count ceil(h / h_max - 1e-9): a step of exactly k h_max
+#: (up to rounding of the division) is k sub-steps, not k + 1.
+NSUB_TOL = 1e-9
 
 
 @njit
@@ -108,18 +160,19 @@ def _mem_store(mem_tag, mem_z, j, zval):
 
 
 @njit
-def _sigma_static(k, n, ku, R, z, cosf, sinf, x0, sdir, mem_tag, mem_z, dx):
+def _sigma_static(k, n, ku, R, z, cosf, sinf, kin, rut):
     """Static radial stress [Pa] at a contact angle given by its cosine and sine.
 
     Virgin soil: eq. (4.1) sigma = (kc/b + kphi) (R (cos theta - cos theta1))^n.
     Soil compacted earlier to z_A deeper than the wheel surface here:
-    Wong's unloading/reloading line, eq. (2.14) p = k z_A^n - k_u (z_A - z).
+    Wong's unloading/reloading line, eq. (2.14) p = k z_A^n - k_u (z_A - z)
+    (the rut memory is the project's extension, docs/model.md decision 6).
     """
     zw = z - R * (1.0 - cosf)
     if zw <= 0.0:
         return 0.0
-    if mem_tag.shape[0] > 0:
-        za = mem_lookup(mem_tag, mem_z, x0 + sdir * R * sinf, dx)
+    if rut.tag.shape[0] > 0:
+        za = mem_lookup(rut.tag, rut.z, kin.x0 + kin.sdir * R * sinf, rut.dx)
         if zw < za:
             s = k * math.exp(n * math.log(za)) - ku * (za - zw)  # eq. (2.14) reloading
             return s if s > 0.0 else 0.0
@@ -149,85 +202,109 @@ def critical_pressure(p, load):
         2.0 * n / (2.0 * n + 1.0))  # eq. (2.38)
 
 
-@njit("float64(float64[:], float64[:], float64[:], float64, float64, float64, float64, float64, float64, float64, float64, float64, int64[:], float64[:], float64[:], float64)")
-def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, mem_z, out, bristle):
-    """Forces of one KIMA contact; writes ``out`` and returns Fz [N].
+@njit
+def geometry(p, z, delta, slip, sv):
+    """Contact geometry at soil sinkage ``z`` [m] > 0 and carcass deflection ``delta`` [m].
 
     Parameters
     ----------
     p : ndarray
-        Parameter vector (``P_*`` indices, SI).
-    gx, gw : ndarray
-        Gauss-Legendre nodes and weights on [-1, 1] (points per contact region).
+        Parameter vector (``P_R``, ``P_KR``, ``P_C1``, ``P_C2``).
     z : float
-        Soil sinkage of the substitute circle's lowest point [m], >= 0.
+        Soil sinkage of the substitute circle's lowest point [m], > 0.
     delta : float
-        Carcass deflection [m] (0 for the rigid tire).
+        Carcass deflection [m] (0: rigid tire, R = r).
     slip : float
-        Longitudinal slip i [-] in [-1, 1], eq. (4.22).
-    tan_a : float
-        tan of the slip angle [-], eq. (4.25).
-    v : float
-        Travel speed |v_x| [m/s] (soil damping, eq. 4.3).
-    vdown : float
-        Downward velocity of the contact circle's centre [m/s].
+        Longitudinal slip [-] (theta_m, eq. 2.23).
     sv : float
-        Rolling factor in [0, 1]: 0 static (symmetric contact, no shear), 1 rolling.
-    x0 : float
-        Travelled distance of the wheel centre [m] (rut memory look-up).
-    sdir : float
-        Direction of travel along x, +1 or -1.
-    mem_tag, mem_z : ndarray
-        Rut memory (size 0: virgin soil everywhere).
-    out : ndarray
-        Output vector (``O_*``), written.
-    bristle : float
-        0: the seed's standstill blend, the shear stress is scaled by ``sv``.
-        1: the transient-slip contact of the dynamic step (extension beyond the
-        seed, docs/model.md): the shear is not scaled, the shear displacement
-        blends from eqs. (4.7), (4.8) (``sv`` = 1) to the uniform displacement of
-        a standing wheel, j_x = slip sigma_x, j_y = tan_a sigma_y (``sv`` = 0).
-        Both are identical for ``sv`` = 1 up to rounding.
+        Rolling factor [0, 1] (0: the symmetric static contact).
+
+    Returns
+    -------
+    z, R, th1, th2, thm, lcon : float
+        Sinkage [m] (clamped at R), substitute radius [m], entry, exit and maximum-stress
+        angles [rad], contact length [m].
+    flags : int
+        ``F_SOIL_CLAMP`` if the sinkage was clamped, else 0.
     """
     r = p[P_R]
+    flags = 0
+    zz = max(z, Z_TINY)
+    R = substitute_radius(r, delta / zz) if delta > 0.0 else r
+    if z >= R:  # theta1 would pass 90 deg: clamp (wheel deeper than its radius)
+        z = R
+        flags |= F_SOIL_CLAMP
+    th1 = math.acos(1.0 - z / R)  # eq. (4.5)
+    kr = p[P_KR] + (1.0 - p[P_KR]) * (1.0 - sv)  # static contact is symmetric (kr -> 1), docs/model.md
+    th2 = -math.acos(1.0 - kr * z / R)  # eq. (4.6), with the sign of docs/design.md "Signs"
+    thm = sv * th1 * (p[P_C1] + p[P_C2] * slip)  # eq. (2.23) on theta1
+    if thm > th1:
+        thm = th1
+    if thm < th2 + THETA_M_FLOOR * (th1 - th2):
+        thm = th2 + THETA_M_FLOOR * (th1 - th2)
+    lcon = R * (math.sin(th1) - math.sin(th2))
+    return z, R, th1, th2, thm, lcon, flags
+
+
+@njit
+def shear_displacement(R, th1, sin1, th, sth, kf, tan_a):
+    """Shear displacements j_x, j_y [m] at contact angle ``th`` [rad] of a rolling wheel.
+
+    ``kf`` is the kinematic factor v / (omega R) [-]: 1 - i in eq. (4.7), or
+    1 / (1 + i) with exact braking; ``sin1`` = sin(theta1), ``sth`` = sin(th).
+    """
+    jx = R * ((th1 - th) - kf * (sin1 - sth))  # eq. (4.7)
+    jy = R * kf * (th1 - th) * tan_a  # eq. (4.8)
+    return jx, jy
+
+
+@njit
+def shear_stress(jx, jy, kx, ky, strength):
+    """Shear stress components tau_x, tau_y [Pa] for displacements ``jx``, ``jy`` [m].
+
+    One shear vector per point (docs/model.md decision 1): magnitude
+    ``strength`` (1 - exp(-j_eff)), j_eff = sqrt((j_x/K_x)^2 + (j_y/K_y)^2), along
+    (j_x/K_x, j_y/K_y); ``strength`` [Pa] is the (scaled) Mohr-Coulomb strength
+    c + sigma tan(phi).
+    """
+    jxn = jx / kx
+    jyn = jy / ky
+    je = math.sqrt(jxn * jxn + jyn * jyn)
+    tx = 0.0
+    ty = 0.0
+    if je > 0.0:
+        mag = strength * (1.0 - math.exp(-je))  # eqs. (4.9), (4.10) combined
+        tx = mag * jxn / je
+        ty = mag * jyn / je
+    return tx, ty
+
+
+@njit
+def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
+    """Stress integrals over the two contact regions [theta_m, theta1] and [theta2, theta_m].
+
+    Gauss-Legendre with the nodes ``gx`` and weights ``gw`` on [-1, 1] per region (the
+    stress has a kink at theta_m).  Returns the integrals over theta [Pa rad] of
+    (tau_x cos - sigma sin, tau_y, tau_x sin + sigma cos, tau_x, tau_x cos, tau_y sin,
+    sigma sin): the factors of eqs. (4.11)-(4.16) before b R.
+    """
     b = p[P_B]
     n = p[P_N]
     k = p[P_KC] / b + p[P_KPHI]
     tphi = math.tan(p[P_PHI])
     c = p[P_C]
-    flags = 0.0
-    for j in range(NO):
-        out[j] = 0.0
-    if z <= 0.0:
-        out[O_FLAG] = F_NO_CONTACT
-        out[O_DEFL] = delta
-        out[O_SLIP] = slip
-        out[O_ALPHA] = math.atan(tan_a)
-        return 0.0
-    zz = max(z, _TINY)
-    R = substitute_radius(r, delta / zz) if delta > 0.0 else r
-    if z >= R:  # theta1 would pass 90 deg: clamp (wheel deeper than its radius)
-        z = R
-        flags += F_SOIL_CLAMP
-    th1 = math.acos(1.0 - z / R)  # eq. (4.5)
-    kr = p[P_KR] + (1.0 - p[P_KR]) * (1.0 - sv)  # static contact is symmetric (kr -> 1)
-    th2 = -math.acos(1.0 - kr * z / R)  # eq. (4.6), with the sign of DESIGN.md §2
-    thm = sv * th1 * (p[P_C1] + p[P_C2] * slip)  # eq. (2.23) on theta1
-    if thm > th1:
-        thm = th1
-    if thm < th2 + 1e-9 * (th1 - th2):
-        thm = th2 + 1e-9 * (th1 - th2)
-    lcon = R * (math.sin(th1) - math.sin(th2))
+    slip = kin.slip
+    tan_a = kin.tan_a
+    sv = kin.sv
     # kinematic factor v / (w R): eq. (4.7) uses (1 - i); exact braking uses 1 / (1 + i)
     kf = 1.0 - slip
     if slip < 0.0 and p[P_BRAKE] > 0.5:
-        kf = 1.0 / max(1.0 + slip, 1e-6)
+        kf = 1.0 / max(1.0 + slip, BRAKE_FLOOR)
     damp = p[P_DAMP] > 0.5 and lcon > 0.0
     csd = p[P_CS] / (b * lcon) if damp else 0.0
     sin1 = math.sin(th1)
     kx = p[P_KX]
     ky = p[P_KY]
-    dx = p[P_MEMDX]
     ku = p[P_KU]
     ifx = 0.0
     ify = 0.0
@@ -237,8 +314,8 @@ def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, m
     imz = 0.0
     irc = 0.0
     nq = gx.shape[0]
-    hasmem = mem_tag.shape[0] > 0
-    tr = bristle > 0.5
+    hasmem = rut.tag.shape[0] > 0
+    tr = kin.bristle > 0.5
     mags = 1.0 if tr else sv  # the seed's blend scales the shear stress
     stx = (1.0 - sv) * slip * p[P_SIGX]  # standing wheel: uniform shear displacement
     sty = (1.0 - sv) * tan_a * p[P_SIGY]
@@ -257,38 +334,79 @@ def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, m
             cth = math.cos(th)
             sth = math.sin(th)
             if region == 0:
-                sig = _sigma_static(k, n, ku, R, z, cth, sth, x0, sdir, mem_tag, mem_z, dx)  # eq. (4.1)
+                sig = _sigma_static(k, n, ku, R, z, cth, sth, kin, rut)  # eq. (4.1)
             else:
                 thf = th1 - (th1 - thm) * (th - th2) / (thm - th2)  # eq. (2.24)
                 sinf = math.sin(thf) if hasmem else 0.0
-                sig = _sigma_static(k, n, ku, R, z, math.cos(thf), sinf, x0, sdir, mem_tag, mem_z, dx)  # eq. (4.2)
+                sig = _sigma_static(k, n, ku, R, z, math.cos(thf), sinf, kin, rut)  # eq. (4.2)
             if sig <= 0.0:
                 continue
             if damp:
-                vr = v * sth + vdown * cth  # DESIGN.md §3.2 compressive normal rate
+                vr = kin.v * sth + vdown * cth  # compressive normal rate, docs/model.md decision 2
                 if vr > 0.0:
                     sig += csd * vr  # eq. (4.3) soil damping stress, eq. (4.4)
-            jx = R * ((th1 - th) - kf * (sin1 - sth))  # eq. (4.7)
-            jy = R * kf * (th1 - th) * tan_a  # eq. (4.8)
+            jx, jy = shear_displacement(R, th1, sin1, th, sth, kf, tan_a)
             if tr:  # transient slip: rolling (eqs. 4.7, 4.8) blended to the standing contact
                 jx = sv * jx + stx
                 jy = sv * jy + sty
-            jxn = jx / kx
-            jyn = jy / ky
-            je = math.sqrt(jxn * jxn + jyn * jyn)
-            tx = 0.0
-            ty = 0.0
-            if je > 0.0:
-                mag = mags * (c + sig * tphi) * (1.0 - math.exp(-je))  # eqs. (4.9), (4.10) combined
-                tx = mag * jxn / je
-                ty = mag * jyn / je
+            tx, ty = shear_stress(jx, jy, kx, ky, mags * (c + sig * tphi))
             ifx += w * (tx * cth - sig * sth)  # eq. (4.11)
             ifz += w * (tx * sth + sig * cth)  # eq. (4.12)
             ify += w * ty  # eq. (4.13)
             imz += w * ty * sth  # eq. (4.14)
             imy += w * tx  # eq. (4.15)
             imyc += w * tx * cth
-            irc += w * sig * sth  # eq. (4.16), with b R (DESIGN.md §3.3)
+            irc += w * sig * sth  # eq. (4.16), with b R (docs/model.md decision 3)
+    return ifx, ify, ifz, imy, imyc, imz, irc
+
+
+@njit
+def contact(p, gx, gw, z, delta, vdown, kin, rut, out):
+    """Forces of one KIMA contact; writes ``out`` and returns Fz [N].
+
+    Parameters
+    ----------
+    p : ndarray
+        Parameter vector (``P_*`` indices, SI).
+    gx, gw : ndarray
+        Gauss-Legendre nodes and weights on [-1, 1] (points per contact region).
+    z : float
+        Soil sinkage of the substitute circle's lowest point [m], >= 0.
+    delta : float
+        Carcass deflection [m] (0 for the rigid tire).
+    vdown : float
+        Downward velocity of the contact circle's centre [m/s] (soil damping, eq. 4.3).
+    kin : Kinematics
+        ``slip`` [-] in [-1, 1] (eq. 4.22), ``tan_a`` [-] (eq. 4.25), ``v`` = |v_x| [m/s]
+        (soil damping, eq. 4.3), ``sv`` rolling factor in [0, 1] (0 static: symmetric
+        contact, no shear; 1 rolling), ``x0`` travelled distance of the wheel centre [m]
+        (rut memory look-up), ``sdir`` direction of travel along x (+1 or -1) and
+        ``bristle``: 0 the seed's standstill blend, the shear stress is scaled by ``sv``;
+        1 the transient-slip contact of the dynamic step (extension beyond the seed,
+        docs/model.md): the shear is not scaled, the shear displacement blends from
+        eqs. (4.7), (4.8) (``sv`` = 1) to the uniform displacement of a standing wheel,
+        j_x = slip sigma_x, j_y = tan_a sigma_y (``sv`` = 0).  Both are identical for
+        ``sv`` = 1 up to rounding.
+    rut : RutMemory
+        Rut memory (arrays of size 0: virgin soil everywhere).
+    out : ndarray
+        Output vector (``O_*``), written.
+    """
+    r = p[P_R]
+    b = p[P_B]
+    n = p[P_N]
+    k = p[P_KC] / b + p[P_KPHI]
+    for j in range(NO):
+        out[j] = 0.0
+    if z <= 0.0:
+        out[O_FLAG] = F_NO_CONTACT
+        out[O_DEFL] = delta
+        out[O_SLIP] = kin.slip
+        out[O_ALPHA] = math.atan(kin.tan_a)
+        return 0.0
+    z, R, th1, th2, thm, lcon, flags = geometry(p, z, delta, kin.slip, kin.sv)
+    ifx, ify, ifz, imy, imyc, imz, irc = integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut)
+    sdir = kin.sdir
     bR = b * R
     out[O_FX] = sdir * bR * ifx
     out[O_FZ] = bR * ifz
@@ -297,22 +415,40 @@ def contact(p, gx, gw, z, delta, slip, tan_a, v, vdown, sv, x0, sdir, mem_tag, m
     # moment about the wheel centre, which lies e = R - (r - delta) below the substitute
     # circle's centre: lever R - e cos(theta) for the shear (r - delta at the lowest point),
     # and the radial stress acts at arm e; eq. (4.15) is the e = 0 case (rigid tire, or the
-    # seed's moment about the substitute centre, p[P_MYSEED] = 1)
+    # seed's moment about the substitute centre, p[P_MYSEED] = 1); docs/model.md "spin moment"
     e = R - (r - delta) if (delta > 0.0 and p[P_MYSEED] < 0.5) else 0.0
     out[O_MY] = -sdir * bR * (R * imy - e * imyc + e * irc)  # resists a driven wheel
     out[O_RC] = bR * irc
     out[O_SINK] = z
     out[O_DEFL] = delta
-    out[O_SLIP] = slip
-    out[O_ALPHA] = math.atan(tan_a)
+    out[O_SLIP] = kin.slip
+    out[O_ALPHA] = math.atan(kin.tan_a)
     out[O_LCON] = lcon
     out[O_TH1] = th1
     out[O_TH2] = th2
     out[O_RSUB] = R
-    rut = z - k * z ** n / ku  # plastic depth after unloading to p = 0, eq. (2.14)
-    out[O_RUT] = rut if rut > 0.0 else 0.0
+    rut_depth = z - k * z ** n / p[P_KU]  # plastic depth after unloading to p = 0, eq. (2.14)
+    out[O_RUT] = rut_depth if rut_depth > 0.0 else 0.0
     out[O_FLAG] = flags
     return out[O_FZ]
+
+
+#: Layout of the packed contact arguments of :func:`contact_packed` (a float64 array).
+(C_Z, C_DELTA, C_VDOWN, C_SLIP, C_TAN, C_V, C_SV, C_X0, C_SDIR, C_BRISTLE) = range(10)
+NC = 10
+
+
+@njit("float64(float64[:], float64[:], float64[:], float64[:], int64[:], float64[:], float64[:])")
+def contact_packed(p, gx, gw, c, mem_tag, mem_z, out):
+    """:func:`contact` with its scalar arguments packed in one float64 array ``c`` (``C_*``).
+
+    The entry point for callers in Python (:func:`solver.kima.contact_at`, benchmarks): an
+    array argument is dispatched by numba in a fraction of the time a record takes.
+    ``c`` = [z, delta, vdown, slip, tan_a, v, sv, x0, sdir, bristle] (SI, see :func:`contact`);
+    ``mem_tag``, ``mem_z`` the rut memory (size 0: virgin soil).  Returns Fz [N].
+    """
+    kin = Kinematics(c[C_SLIP], c[C_TAN], c[C_V], c[C_SV], c[C_X0], c[C_SDIR], c[C_BRISTLE])
+    return contact(p, gx, gw, c[C_Z], c[C_DELTA], c[C_VDOWN], kin, RutMemory(mem_tag, mem_z, p[P_MEMDX]), out)
 
 
 @njit("UniTuple(float64, 4)(float64[:], float64, float64, float64, float64)")
@@ -359,32 +495,38 @@ def kinematics(p, vx, vy, omega, r_eff):
     if slip < -1.0:
         slip = -1.0
     tan_a = vy / max(v, veps)  # eq. (4.25)
-    tmax = 57.28996163075943  # tan(89 deg)
-    if tan_a > tmax:
-        tan_a = tmax
-    if tan_a < -tmax:
-        tan_a = -tmax
+    if tan_a > TAN_ALPHA_MAX:
+        tan_a = TAN_ALPHA_MAX
+    if tan_a < -TAN_ALPHA_MAX:
+        tan_a = -TAN_ALPHA_MAX
     return slip, tan_a, sv, sdir
 
 
+@njit("void(float64[:], int64)")
+def add_flags(out, bits):
+    """OR the flag ``bits`` (int) into ``out[O_FLAG]``: a set bit stays one bit, never a sum."""
+    out[O_FLAG] = float(int(out[O_FLAG]) | bits)
+
+
 @njit
-def _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, v, sv, z0, out, mem_tag, mem_z):
+def _solve_sinkage(p, gx, gw, load, delta, kin, z0, rut, out):
     """Soil sinkage z [m] with Fz(z; delta) = load [N], steady (no vertical motion).
 
     Bracketed secant (Illinois) with bisection safeguard on z in [0, zmax].
+    Returns (z, flags).
     """
     r = p[P_R]
     zlo = 0.0
     flo = -load
-    zhi = max(z0, 1e-4)
+    zhi = max(z0, Z_FIRST)
     # expand the upper bracket until Fz(zhi) >= load (or the clamp depth)
-    zmax = 0.999 * r
-    fhi = contact(p, gx, gw, zhi, delta, slip, tan_a, v, 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out, 0.0) - load
+    zmax = Z_BRACKET_MAX * r
+    fhi = contact(p, gx, gw, zhi, delta, 0.0, kin, rut, out) - load
     it = 0
-    while fhi < 0.0 and it < 60:
+    while fhi < 0.0 and it < Z_EXPAND_MAX:
         zlo, flo = zhi, fhi
         zhi = min(2.0 * zhi, zmax)
-        fhi = contact(p, gx, gw, zhi, delta, slip, tan_a, v, 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out, 0.0) - load
+        fhi = contact(p, gx, gw, zhi, delta, 0.0, kin, rut, out) - load
         it += 1
         if zhi >= zmax:
             break
@@ -392,14 +534,14 @@ def _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, v, sv, z0, out, mem_tag,
         return zhi, F_SOIL_CLAMP
     side = 0
     zc = zhi
-    for it in range(100):
+    for it in range(STEADY_MAXIT):
         # Illinois regula falsi
         zc = (zlo * fhi - zhi * flo) / (fhi - flo)
         if not (zlo < zc < zhi):
             zc = 0.5 * (zlo + zhi)
-        fc = contact(p, gx, gw, zc, delta, slip, tan_a, v, 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out, 0.0) - load
-        if abs(fc) <= 1e-11 * load or (zhi - zlo) < 1e-15:
-            return zc, 0.0
+        fc = contact(p, gx, gw, zc, delta, 0.0, kin, rut, out) - load
+        if abs(fc) <= ROOT_RTOL * load or (zhi - zlo) < ROOT_XTOL:
+            return zc, 0
         if fc > 0.0:
             zhi, fhi = zc, fc
             if side == 1:
@@ -419,7 +561,9 @@ def steady(p, gx, gw, load, slip, tan_a, speed, out):
 
     Rigid mode (``p[P_MODE] == 0``): delta = 0, R = r.  Deformable mode: the
     static carcass gives delta = load / K_t (eq. 4.17 with v_t = 0, clamped at
-    the rim), R from eq. (4.18).  Writes the outputs to ``out``.
+    the rim), R from eq. (4.18).  Auto mode (``Mode.AUTO``): Wong's critical
+    pressure, eq. (2.38), picks one of them.  Writes the outputs to ``out``;
+    the flags are the OR of the contact's and the solvers' bits.
 
     Parameters
     ----------
@@ -443,11 +587,11 @@ def steady(p, gx, gw, load, slip, tan_a, speed, out):
         out[O_FLAG] = F_NO_CONTACT
         return
     mode = p[P_MODE]
-    if mode > 1.5:  # auto: Wong's critical pressure, eq. (2.38)
-        mode = 0.0 if p[P_PI] >= critical_pressure(p, load) else 1.0
+    if mode == MODE_AUTO:  # auto: Wong's critical pressure, eq. (2.38)
+        mode = 0.0 if p[P_PI] >= critical_pressure(p, load) else MODE_DEFORMABLE
     delta = 0.0
-    dflag = 0.0
-    if mode > 0.5:
+    dflag = 0
+    if mode == MODE_DEFORMABLE:
         delta = load / p[P_KT]  # eq. (4.17), static
         if delta > p[P_DMAX]:
             delta = p[P_DMAX]
@@ -456,15 +600,12 @@ def steady(p, gx, gw, load, slip, tan_a, speed, out):
     k = p[P_KC] / p[P_B] + p[P_KPHI]
     # Bekker's rigid wheel, eq. (2.22), inverted for the first bracket
     z0 = (3.0 * load / ((3.0 - n) * p[P_B] * k * math.sqrt(2.0 * p[P_R]))) ** (2.0 / (2.0 * n + 1.0))
-    mem_tag = np.zeros(0, dtype=np.int64)
-    mem_z = np.zeros(0)
+    rut = RutMemory(np.zeros(0, dtype=np.int64), np.zeros(0), p[P_MEMDX])
     sv = min(1.0, abs(speed) / p[P_VEPS])  # standing wheel: static, symmetric contact
-    z, zflag = _solve_sinkage(p, gx, gw, load, delta, slip, tan_a, abs(speed), sv,
-                              min(z0, 0.5 * p[P_R]), out, mem_tag, mem_z)
-    contact(p, gx, gw, z, delta, slip, tan_a, abs(speed), 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out, 0.0)
-    if zflag > 0.0 and out[O_FLAG] < F_SOIL_CLAMP:
-        out[O_FLAG] += zflag
-    out[O_FLAG] += dflag
+    kin = Kinematics(slip, tan_a, abs(speed), sv, 0.0, 1.0, 0.0)
+    z, zflag = _solve_sinkage(p, gx, gw, load, delta, kin, min(z0, 0.5 * p[P_R]), rut, out)
+    contact(p, gx, gw, z, delta, 0.0, kin, rut, out)
+    add_flags(out, zflag | dflag)
 
 
 @pjit
@@ -478,19 +619,12 @@ def steady_array(p, gx, gw, loads, slips, tans, speeds, out):
         steady(p, gx, gw, loads[j], slips[j], tans[j], speeds[j], out[j])
 
 
-@pjit
-def contact_array(p, gx, gw, zs, deltas, slips, tans, speeds, out):
-    """:func:`contact` at given sinkages over arrays (parallel, virgin soil); ``out`` is (N, NO)."""
-    for j in prange(zs.shape[0]):
-        contact(p, gx, gw, zs[j], deltas[j], slips[j], tans[j], speeds[j], 0.0, 1.0, 0.0, 1.0,
-                np.zeros(0, dtype=np.int64), np.zeros(0), out[j], 0.0)
-
-
 @njit
-def _mem_update(dx, x0, sdir, z, R, th1, th2, mem_tag, mem_z):
+def _mem_update(rut, x0, sdir, z, R, th1, th2):
     """Record the wheel surface depth [m] under the contact at the memory nodes."""
-    if mem_tag.shape[0] == 0:
+    if rut.tag.shape[0] == 0:
         return
+    dx = rut.dx
     xa = x0 + sdir * R * math.sin(th2)
     xb = x0 + sdir * R * math.sin(th1)
     ja = int(math.ceil(min(xa, xb) / dx))
@@ -503,29 +637,26 @@ def _mem_update(dx, x0, sdir, z, R, th1, th2, mem_tag, mem_z):
             s = -1.0
         zw = z - R * (1.0 - math.sqrt(1.0 - s * s))  # depth of the circle at chord offset s R
         if zw > 0.0:
-            _mem_store(mem_tag, mem_z, j, zw)
+            _mem_store(rut.tag, rut.z, j, zw)
 
 
 @njit
-def _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v, sv, x0, sdir,
-                      mem_tag, mem_z, out, bristle):
+def _carcass_residual(p, gx, gw, delta, sub, kin, rut, out):
     """Backward-Euler residual of the carcass in series with the soil [N].
 
     g(delta) = K_t delta + D_t (delta - delta_n)/h - F_z,soil(d - delta, ddot - (delta - delta_n)/h)
     (eq. 4.17 with the soil force of eq. 4.12); increasing in delta.
     """
-    ddel = (delta - delta_n) / hs
-    zdot = ddot - ddel
-    fz = contact(p, gx, gw, d - delta, delta, slip, tan_a, v, zdot, sv, x0, sdir, mem_tag, mem_z, out,
-                 bristle)
+    ddel = (delta - sub.delta_n) / sub.hs
+    zdot = sub.ddot - ddel
+    fz = contact(p, gx, gw, sub.d - delta, delta, zdot, kin, rut, out)
     if fz < 0.0:
         fz = 0.0
     return p[P_KT] * delta + p[P_DT] * ddel - fz  # eq. (4.17)
 
 
 @njit
-def _solve_deflection(p, gx, gw, state, delta_n, lo, d, ddot, hs, slip, tan_a, v, sv, xs, sdir,
-                      mem_tag, mem_z, out, bristle):
+def _solve_deflection(p, gx, gw, state, lo, sub, kin, rut, out):
     """Backward-Euler carcass deflection [m]: root of :func:`_carcass_residual` in (lo, min(d, dmax)].
 
     Safeguarded Newton-secant: the residual is increasing and nearly linear,
@@ -537,25 +668,25 @@ def _solve_deflection(p, gx, gw, state, delta_n, lo, d, ddot, hs, slip, tan_a, v
     1e-13).  ``lo`` (free relaxation) has g <= 0.
     Returns (delta, flags); ``out`` holds the contact at the last evaluation.
     """
+    d, ddot, hs, delta_n = sub.d, sub.ddot, sub.hs, sub.delta_n
     dmax = p[P_DMAX]
     hi = min(d, dmax)
     hi_checked = False
     slope = p[P_KT] + p[P_DT] / hs + state[S_KSOIL]
-    scale = p[P_KT] * max(d, 1e-6)
+    scale = p[P_KT] * max(d, D_SCALE_MIN)
     # predictor: the last step's soil force out[O_FZ] moved by the soil stiffness over this sub-step
     pred = delta_n - (p[P_KT] * delta_n - out[O_FZ] - state[S_KSOIL] * ddot * hs) / slope
     delta = pred if lo < pred < hi else (delta_n if lo < delta_n < hi else 0.5 * (lo + hi))
     dprev = delta
     gprev = 0.0
-    for it in range(80):
-        g = _carcass_residual(p, gx, gw, delta, delta_n, d, ddot, hs, slip, tan_a, v, sv, xs, sdir,
-                              mem_tag, mem_z, out, bristle)
+    for it in range(DEFL_MAXIT):
+        g = _carcass_residual(p, gx, gw, delta, sub, kin, rut, out)
         if delta >= hi and g <= 0.0:  # the root lies beyond the rim (or at z = 0)
-            return hi, (F_DEFL_CLAMP if hi >= dmax else 0.0)
-        if abs(g) <= 1e-11 * scale or (hi - lo) < 1e-15:
+            return hi, (F_DEFL_CLAMP if hi >= dmax else 0)
+        if abs(g) <= ROOT_RTOL * scale or (hi - lo) < ROOT_XTOL:
             ks = slope - p[P_KT] - p[P_DT] / hs
             state[S_KSOIL] = ks if ks > 0.0 else 0.0
-            return delta, 0.0
+            return delta, 0
         if g > 0.0:
             hi = delta
             hi_checked = True
@@ -647,7 +778,7 @@ def transient_slip(p, state, vx, vy, omega, r_eff, sdir_i, hs, slip_i, tan_i):
     sdir : float
         Side of the entry angle, +1 or -1.
     """
-    tmax = 57.28996163075943  # tan(89 deg)
+    tmax = TAN_ALPHA_MAX
     sigx = p[P_SIGX]
     sigy = p[P_SIGY]
     # rolling shape: g moves towards sign(vx) by |vx| hs / sigma (reaches it after sigma of travel)
@@ -733,7 +864,7 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
     touched.
     """
     r = p[P_R]
-    nsub = max(1, math.ceil(h / p[P_HMAX] - 1e-9))
+    nsub = max(1, math.ceil(h / p[P_HMAX] - NSUB_TOL))
     hs = h / nsub
     slip_i, tan_i, sv, sdir_i = kinematics(p, vx, vy, omega, r)
     slip, tan_a, sdir = slip_i, tan_i, sdir_i
@@ -741,37 +872,37 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
     bristle = 1.0 if transient else 0.0
     v = abs(vx)
     ddot = -vz
-    deformable = p[P_MODE] > 0.5
+    deformable = p[P_MODE] == MODE_DEFORMABLE
+    rut = RutMemory(mem_tag, mem_z, p[P_MEMDX])
     for ks in range(1, nsub + 1):
         t = ks * hs
         xs = x + vx * t
         d = r - (zc + vz * t)
         delta_n = state[S_DELTA]
-        flags = 0.0
+        flags = 0
         if transient:
             slip, tan_a, sv, sdir = transient_slip(p, state, vx, vy, omega, r, sdir_i, hs, slip_i, tan_i)
+        kin = Kinematics(slip, tan_a, v, sv, xs, sdir, bristle)
         if not deformable:
             z = d
             delta = 0.0
-            contact(p, gx, gw, z, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, mem_tag, mem_z, out, bristle)
+            contact(p, gx, gw, z, 0.0, ddot, kin, rut, out)
         else:
             # free carcass relaxation (no soil force) bounds the root from below
             dfree = delta_n * p[P_DT] / (p[P_DT] + p[P_KT] * hs)
             if d <= dfree:
                 delta = dfree
-                contact(p, gx, gw, 0.0, delta, slip, tan_a, v, 0.0, sv, xs, sdir, mem_tag, mem_z, out, bristle)
+                contact(p, gx, gw, 0.0, delta, 0.0, kin, rut, out)
             else:
-                delta, fl = _solve_deflection(p, gx, gw, state, delta_n, dfree, d, ddot, hs, slip,
-                                              tan_a, v, sv, xs, sdir, mem_tag, mem_z, out, bristle)
-                flags += fl
+                delta, fl = _solve_deflection(p, gx, gw, state, dfree, Substep(d, ddot, hs, delta_n),
+                                              kin, rut, out)
+                flags |= fl
             z = d - delta
             if out[O_DEFL] != delta:  # outputs of the last residual are not at the accepted root
                 zdot = ddot - (delta - delta_n) / hs
-                contact(p, gx, gw, z, delta, slip, tan_a, v, zdot, sv, xs, sdir, mem_tag, mem_z, out,
-                        bristle)
+                contact(p, gx, gw, z, delta, zdot, kin, rut, out)
         state[S_DELTA] = delta
-        out[O_FLAG] += flags
+        add_flags(out, flags)
         if z > 0.0:
-            _mem_update(p[P_MEMDX], xs, sdir, out[O_SINK], out[O_RSUB], out[O_TH1], out[O_TH2],
-                        mem_tag, mem_z)
+            _mem_update(rut, xs, sdir, out[O_SINK], out[O_RSUB], out[O_TH1], out[O_TH2])
     state[S_TIME] += h

@@ -4,7 +4,7 @@
     python build_fmu.py --out DIR       # -> DIR/KimaTire.fmu
     python build_fmu.py --floor         # also DIR/KimaFloor.fmu (bench/bench_fmu.py)
 
-The logic lives in :mod:`solver.fmu_support` (``build``, ``build_floor``,
+The logic lives in :mod:`solver.fmu.build` (``build``, ``build_floor``,
 ``ensure_fmu``) so that the package (``kima demo``) can build the FMU too.
 """
 
@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from solver.fmu_support import build, build_floor, ensure_fmu  # noqa: E402
+from solver.fmu.build import build, build_floor, ensure_fmu  # noqa: E402
 
 __all__ = ["build", "build_floor", "ensure_fmu", "main"]
 

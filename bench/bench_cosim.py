@@ -92,7 +92,7 @@ def main(argv=None):
     floor = Path(fmu).with_name("KimaFloor.fmu")
     try:
         if not floor.is_file():
-            from solver.fmu_support import build_floor
+            from solver.fmu.build import build_floor
 
             floor = build_floor(Path(fmu).parent)
         ft = [FMUTire(floor, {}, name=w) for w in ("FL", "FR", "RL", "RR")]

@@ -33,7 +33,7 @@ sys.path.insert(0, str(REPO))
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from solver import fmu_support  # noqa: E402
+from solver.fmu import build as fmu_build, runtime as fmu_runtime  # noqa: E402
 from solver.contract import FMU_OUTPUTS, INPUT_NAMES  # noqa: E402
 
 H = 1e-3
@@ -130,7 +130,7 @@ def first_step(fmu, cache_dir, mode=1):
 
 def _mf_available():
     try:
-        fmu_support.resolve_table("")
+        fmu_runtime.resolve_table("")
         from solver.mf import MFContact, load_table  # noqa: F401
     except Exception:  # noqa: BLE001 - any reason: report "not available"
         return False
@@ -148,8 +148,8 @@ def main(argv=None):
     results = {}
     with tempfile.TemporaryDirectory(prefix="bench_fmu_") as tmp:
         tmp = Path(tmp)
-        fmu = fmu_support.build(tmp)
-        floor = fmu_support.build_floor(tmp)
+        fmu = fmu_build.build(tmp)
+        floor = fmu_build.build_floor(tmp)
         cases = [("floor", floor, None), ("mode0_rigid", fmu, {"mode": 0}),
                  ("mode1_deformable", fmu, {"mode": 1})]
         if _mf_available():
@@ -160,7 +160,7 @@ def main(argv=None):
         for name, path, params in tqdm(cases, desc="per-step loops"):
             results[name + "_us"] = 1e6 * step_loop(path, dirs[path], params, args.steps,
                                                     args.repeats)
-        bare = fmu_support.build(tmp / "bare", precompile=False)
+        bare = fmu_build.build(tmp / "bare", precompile=False)
         runs = (("cold", fmu, tmp / "cache"), ("warm", fmu, tmp / "cache"),
                 ("cold_no_shipped_cache", bare, tmp / "cache_bare"),
                 ("warm_no_shipped_cache", bare, tmp / "cache_bare"))

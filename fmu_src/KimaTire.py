@@ -4,7 +4,7 @@ A thin wrapper: it declares the FMU variables (the table of ``solver.contract``,
 docs/design.md), loads the
 ``solver`` package bundled in the FMU's resources and steps
 ``solver.kima.TireModel`` (modes 0 rigid, 1 deformable) or
-``solver.fmu_support.MFRunner`` (mode 2, MF table).  No physics here.
+``solver.mf.MFRunner`` (mode 2, MF table) through ``solver.fmu.runtime``.  No physics here.
 
 Status codes with pythonfmu 0.7 binaries: a rejected ``doStep`` (non-finite
 input, step size <= 0, failed initialisation) returns ``fmi2Discard`` with an
@@ -56,7 +56,7 @@ _TYPES = {"Real": (Real, float), "Integer": (Integer, int), "Boolean": (Boolean,
           "String": (String, str)}
 _BUNDLE_FILE = "kimatire_bundle.json"
 _RUT_GROUPS = {}                 # (bundle hash, rut_group) -> the TireModel whose rut memory the group uses
-_LOADED = {}                     # bundle hash -> solver.fmu_support module
+_LOADED = {}                     # bundle hash -> solver.fmu.runtime module
 
 
 def _cache_root(param):
@@ -92,7 +92,7 @@ def _stable_copy(resources, root, digest, mtime):
 
 
 def _load_support(resources, manifest, cache_param, log):
-    """Import the bundled ``solver`` package (once per bundle) and return its fmu_support module."""
+    """Import the bundled ``solver`` package (once per bundle) and return its fmu.runtime module."""
     digest = manifest["hash"]
     if digest in _LOADED:
         return _LOADED[digest]
@@ -119,7 +119,7 @@ def _load_support(resources, manifest, cache_param, log):
             importlib.import_module("solver")
         finally:
             sys.path.remove(str(code))
-    support = importlib.import_module("solver.fmu_support")
+    support = importlib.import_module("solver.fmu.runtime")
     table = json.loads(json.dumps(importlib.import_module("solver.contract").fmu_variables()))
     if table != manifest["variables"]:
         raise ImportError("the solver package's contract (solver.contract) differs from the variables "

@@ -82,7 +82,7 @@ def test_flags_of_a_sweep_are_valid_combinations():
 # ------------------------------------------------------------------ modes
 def test_mode_codes_are_one_table():
     from solver.cosim.backends import fmu_parameters
-    from solver.fmu_support import make_runner
+    from solver.fmu.runtime import make_runner
     from solver.model import MODES
 
     assert [int(m) for m in Mode] == [0, 1, 2, 3]

@@ -11,6 +11,7 @@ import shutil
 import subprocess
 import sys
 import textwrap
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 from solver import ModelConfig, Soil, Tire, TireModel, steady_state  # noqa: E402
-from solver import fmu_support  # noqa: E402
+from solver.fmu import build as fmu_build, runtime as fmu_runtime  # noqa: E402
 from solver.contract import FMU_OUTPUTS, INPUT_NAMES  # noqa: E402
 
 INPUTS = INPUT_NAMES
@@ -34,7 +35,7 @@ R = Tire.bridgestone_10_00_20().r
 
 @pytest.fixture(scope="module")
 def fmu(tmp_path_factory):
-    return fmu_support.build(tmp_path_factory.mktemp("fmu"))
+    return fmu_build.build(tmp_path_factory.mktemp("fmu"))
 
 
 @pytest.fixture(scope="module")
@@ -149,16 +150,38 @@ def test_model_description_variables(fmu):
     assert (base["N.m"].kg, base["N.m"].m, base["N.m"].s) == (1, 2, -2)
 
 
+def test_variables_are_the_contract_in_value_reference_order(fmu):
+    """The FMU declares solver.contract's table: inputs, Real outputs, flags, parameters, in order."""
+    from solver.contract import FMU_PARAMETERS, fmu_units
+
+    md = read_model_description(str(fmu))
+    got = [(v.name, v.type, v.causality) for v in sorted(md.modelVariables, key=lambda v: v.valueReference)]
+    want = ([(n, "Real", "input") for n in INPUTS] + [(n, "Real", "output") for n in OUTPUTS]
+            + [("flags", "Integer", "output")] + [(p.name, p.type, "parameter") for p in FMU_PARAMETERS])
+    assert got == want
+    units = fmu_units()
+    for v in md.modelVariables:
+        assert (v.unit or None) == units.get(v.name), v.name
+
+
+def test_fmu_bundles_the_runtime_not_the_builder(fmu):
+    names = zipfile.ZipFile(fmu).namelist()
+    assert "resources/solver/fmu/runtime.py" in names and "resources/solver/mf/runner.py" in names
+    assert "resources/solver/contract.py" in names
+    assert not any(n.endswith(("solver/fmu/build.py", "solver/fmu_support.py")) for n in names)
+    assert not any("/solver/cosim/" in n or "/solver/gap/" in n for n in names)
+
+
 def test_ensure_fmu_keeps_an_up_to_date_fmu(fmu, tmp_path):
-    if fmu_support._fmu_bundle_hash(fmu) != fmu_support.bundle_hash():
+    if fmu_build._fmu_bundle_hash(fmu) != fmu_build.bundle_hash():
         pytest.skip("the package changed while the tests ran (the FMU would be rebuilt)")
     copy = tmp_path / "KimaTire.fmu"
     shutil.copy(fmu, copy)
     os.utime(copy, (1e9, 1e9))
-    assert fmu_support.ensure_fmu(copy) == copy
+    assert fmu_build.ensure_fmu(copy) == copy
     assert copy.stat().st_mtime == 1e9                # not rebuilt: its content hash is current
     (tmp_path / "broken.fmu").write_bytes(b"not a zip")
-    assert fmu_support._fmu_bundle_hash(tmp_path / "broken.fmu") is None   # would be rebuilt
+    assert fmu_build._fmu_bundle_hash(tmp_path / "broken.fmu") is None   # would be rebuilt
 
 
 def test_fmpy_simulate_runs(fmu):
@@ -311,7 +334,7 @@ def test_isolated_subprocess_without_repository(fmu, tmp_path):
     (alone / "run.py").write_text(ISOLATED)
     cache = tmp_path / "cache"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
-    repo = str(Path(fmu_support.__file__).resolve().parents[1])
+    repo = str(Path(fmu_build.__file__).resolve().parents[2])
     res = subprocess.run([sys.executable, "run.py", str(alone / "KimaTire.fmu"), repo, str(cache)],
                          cwd=alone, env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
@@ -506,7 +529,7 @@ def _mf_available():
         from solver.mf import MFContact, load_table  # noqa: F401
     except ImportError:
         return False
-    return fmu_support.DEFAULT_MF_TABLE in os.listdir(Path(fmu_support.__file__).parent / "data")
+    return fmu_runtime.DEFAULT_MF_TABLE in os.listdir(Path(fmu_runtime.__file__).parents[1] / "data")
 
 
 def test_mf_mode(fmu, unzipped):
@@ -522,7 +545,7 @@ def test_mf_mode(fmu, unzipped):
     rows = drop_and_roll(300)
     got = run_fmpy(fmu, unzipped, rows, params={"mode": 2})
     tire = Tire.bridgestone_10_00_20()
-    mf = MFContact(load_table(fmu_support.resolve_table("")), tire.inflation_pressure)
+    mf = MFContact(load_table(fmu_runtime.resolve_table("")), tire.inflation_pressure)
     kin = TireModel(tire, Soil.upland_sandy_loam(), ModelConfig(mode="rigid"))
     # docs/fmu.md, MFRunner: Fz = F(d) + D_t d' (eq. 4.17, carcass damping on the penetration rate
     # d' = -vz), Fx, Fy, Mz scaled by that Fz and by the KIMA rolling factor (zero for a standing wheel)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from solver import ModelConfig, Soil, Tire
-from solver.fmu_support import MFRunner
+from solver.mf.runner import MFRunner
 from solver.mf import DEFAULT_TABLE, MFContact, load_table
 
 TIRE = Tire.bridgestone_10_00_20()

@@ -327,7 +327,7 @@ def test_config_toml_round_trip_and_scenario_key(tmp_path):
 
 
 def test_fmu_parameters_map_into_the_model_config():
-    from solver.fmu_support import make_runner
+    from solver.fmu.runtime import make_runner
 
     on = make_runner({"relaxation_length": 0.3, "relaxation_length_lateral": 0.2})
     assert (on.config.relaxation_length, on.config.relaxation_length_lateral) == (0.3, 0.2)

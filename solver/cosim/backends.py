@@ -28,8 +28,6 @@ parameters instead of instantiating again.
 import atexit
 import math
 import shutil
-import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -66,29 +64,23 @@ atexit.register(_cleanup)
 
 
 def find_fmu(path=None, build=True):
-    """Path of ``KimaTire.fmu``; build it when missing (``solver.fmu_support.ensure_fmu``).
+    """Path of ``KimaTire.fmu``; build it when missing (:func:`solver.fmu.build.ensure_fmu`).
 
     Parameters
     ----------
     path : str or Path, optional
         FMU file; default ``dist/KimaTire.fmu`` of the source checkout.
     build : bool
-        Build (or rebuild a stale one) through :func:`solver.fmu_support.ensure_fmu`.
+        Build (or rebuild a stale one) through :func:`solver.fmu.build.ensure_fmu`.
 
     Returns
     -------
     Path
     """
     if build:
-        try:
-            from ..fmu_support import ensure_fmu
-        except ImportError:
-            ensure_fmu = None
-        if ensure_fmu is not None:
-            return Path(ensure_fmu(path))
-        p = Path(path) if path else _REPO / "dist" / "KimaTire.fmu"
-        if not p.is_file() and (_REPO / "build_fmu.py").is_file():
-            subprocess.run([sys.executable, str(_REPO / "build_fmu.py")], cwd=_REPO, check=True)
+        from ..fmu.build import ensure_fmu
+
+        return Path(ensure_fmu(path))
     p = Path(path) if path else _REPO / "dist" / "KimaTire.fmu"
     if not p.is_file():
         raise KimaFileError(f"{p}: FMU not found (run `python build_fmu.py` or `kima demo`)")

@@ -3,7 +3,7 @@
 The SSP holds four ``KimaTire.fmu`` components (FL, FR, RL, RR) with their
 physical parameters as inline parameter bindings, and one ``ExcavatorBody``
 FMU (a pythonfmu wrapper of :class:`solver.cosim.mechanics.Excavator`, built
-here from ``fmu_body/ExcavatorBody.py``).  libcosim's fixed-step algorithm
+by :func:`solver.fmu.build.build_body` from ``fmu_src/ExcavatorBody.py``).  libcosim's fixed-step algorithm
 steps all units in parallel from the values at t_n, i.e. the fmpy master's
 ``coupling="jacobi"`` with ``jacobian="fixed"`` - the two runs then do the same
 arithmetic and agree to round-off, which :func:`compare_with_master` checks.
@@ -110,25 +110,10 @@ class BodyCore:
 
 
 def build_body_fmu(out_dir):
-    """Build ``ExcavatorBody.fmu`` (pythonfmu) into ``out_dir``; return its path."""
-    from ..fmu_support import pythonfmu_builder
+    """Build ``ExcavatorBody.fmu`` into ``out_dir`` (:func:`solver.fmu.build.build_body`); return its path."""
+    from ..fmu.build import build_body
 
-    FmuBuilder = pythonfmu_builder()
-
-    src = Path(__file__).resolve().parent / "fmu_body" / "ExcavatorBody.py"
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    dest = out_dir / "ExcavatorBody.fmu"
-    import sys
-
-    had = str(src.parent) in sys.path
-    try:
-        FmuBuilder.build_FMU(src, dest=dest)
-    finally:
-        if not had:
-            while str(src.parent) in sys.path:
-                sys.path.remove(str(src.parent))
-    return dest
+    return build_body(out_dir)
 
 
 def _param(parent, name, kind, value):

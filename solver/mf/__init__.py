@@ -8,12 +8,13 @@
 from pathlib import Path
 
 from .evaluate import FLAG_CLAMPED, FLAG_NO_CONTACT, MFContact, MFResult, evaluate
+from .runner import MFRunner
 from .fitting import MFFit, PowerLawFit, WeightFit, fit_mf, fit_power_law, fit_weighting, mf_curve
 from .table import COLUMNS, MFTable, load_table, write_table
 
 #: the default table the FMU ships (``python -m solver.mf.make_default``)
 DEFAULT_TABLE = Path(__file__).resolve().parent.parent / "data" / "mf_default.csv"
 
-__all__ = ["load_table", "write_table", "evaluate", "MFContact", "MFTable", "MFResult",
+__all__ = ["load_table", "write_table", "evaluate", "MFContact", "MFRunner", "MFTable", "MFResult",
            "FLAG_CLAMPED", "FLAG_NO_CONTACT", "COLUMNS", "DEFAULT_TABLE",
            "fit_mf", "fit_power_law", "fit_weighting", "mf_curve", "MFFit", "PowerLawFit", "WeightFit"]

@@ -32,6 +32,7 @@ import math
 from numba import prange
 
 from .._jit import njit, pjit
+from ..contract import TABLE_CLAMP, Flag
 
 __all__ = [
     "NCOL", "NQ", "NMF", "FLAG_CLAMPED", "FLAG_NO_CONTACT",
@@ -49,10 +50,10 @@ C_LND, C_MD, C_LNZ, C_MZS, C_LNL = C_HASMZ + 1, C_HASMZ + 2, C_HASMZ + 3, C_HASM
 NCOL = C_LNL + 1
 
 #: flag bits of :func:`contact_point` (``flags & FLAG_CLAMPED``: load or pressure
-#: outside the table, coefficients held at the nearest node)
-FLAG_CLAMPED = 1
-#: no contact (d <= 0); same value as the KIMA kernels' no-contact bit
-FLAG_NO_CONTACT = 4
+#: outside the table, coefficients held at the nearest node); the bits of solver.contract.Flag
+FLAG_CLAMPED = int(TABLE_CLAMP)
+#: no contact (d <= 0); the KIMA kernels' no-contact bit
+FLAG_NO_CONTACT = int(Flag.NO_CONTACT)
 
 
 @njit("float64(float64, float64, float64, float64, float64, float64, float64, float64, float64, float64)")

@@ -1,6 +1,6 @@
 """ExcavatorBody: the excavator's rigid-body model as a pythonfmu FMI 2.0 co-simulation slave.
 
-Test harness for the SSP run (solver/cosim/ssp.py): it lets a second importer
+Test harness for the SSP run (solver/cosim/ssp.py), built by solver.fmu.build.build_body: it lets a second importer
 (libcosim) couple the four KimaTire FMUs to the same mechanical model the
 fmpy master uses.  It imports ``solver.cosim`` from ``python_path`` (the
 source checkout), so it is not a stand-alone FMU.  Its ``doStep`` is the
@@ -12,7 +12,7 @@ import sys
 
 # (KimaTire.py makes sure the host's installed pythonfmu is imported before the binary-less copy in
 # resources/; this harness is built by the host itself, which has imported pythonfmu by then, and
-# solver.fmu_support.pythonfmu_builder refuses to build with such a copy.)
+# solver.fmu.build.pythonfmu_builder refuses to build with such a copy.)
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real, String
 
 WHEELS = ("FL", "FR", "RL", "RR")

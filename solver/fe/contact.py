@@ -45,12 +45,18 @@ Penalty stiffness
 Per slave node ``k_n = penalty_factor * M * A / h`` [N/m]: ``M`` the P-wave modulus of the
 soil (``K + 4G/3``), ``A`` the node's share of the contacting element faces and ``h`` the
 element size normal to them (volume / face area). ``M A / h`` is the stiffness of the
-element layer under the node, so the default factor 0.1 lets the contact spring add 10 %
-to it. With ``m`` the node's lumped mass (``rho A h / 2`` for a surface node) the spring's
-frequency is ``k_n / m = 0.2 c^2 / h^2`` for factor 0.1; central differences stay stable
-while ``(omega_el^2 + k/m) dt^2 <= 4``, and since ``omega_el dt <= 2 dt / dt_crit``,
-:meth:`RigidContact.check_stability` requires ``max(k_n, k_t) dt^2 / m <= 4 (1 - (dt /
-dt_crit)^2)`` before a run. The tangential stiffness is ``k_t = tangent_ratio * k_n``.
+element layer under the node; the default factor 1 makes the contact spring as stiff as
+that layer. (A factor 0.1, LS-DYNA's default scale, let a plate on the elastic chapter-5
+soil intrude by about half its travel on a 20 mm mesh: the contact spring per unit area,
+``f M / h``, must be stiff against the soil's own plate stiffness, about ``E / width``.)
+The intrusion that remains is reported (``RigidBody.penetration``) so that a run can
+subtract it from the body's travel. With ``m`` the node's lumped mass (``rho A h / 2``
+for a surface node) the spring's frequency is ``k_n / m = 2 f c^2 / h^2``; central
+differences stay stable while ``(omega_el^2 + k/m) dt^2 <= 4``, and since ``omega_el dt
+<= 2 dt / dt_crit``, :meth:`RigidContact.check_stability` requires ``max(k_n, k_t) dt^2 /
+m <= 4 (1 - (dt / dt_crit)^2)`` before a run. For cube elements (``dt_crit = h / (sqrt(3)
+c)``) and the engine's safety factor 0.9 this allows ``f <= 1.4``. The tangential
+stiffness is ``k_t = tangent_ratio * k_n``.
 Optional normal contact damping ``c_n = 2 zeta sqrt(k_n m)`` (default off).
 
 Energies (J, accumulated over the run): ``contact_work`` the work the bodies do on the
@@ -79,8 +85,8 @@ __all__ = [
 
 #: Coulomb friction coefficient tread-soil (seed section 5.3).
 MU_TREAD_SOIL = 0.6
-#: Default penalty factor (fraction of the stiffness of the element layer under a node).
-PENALTY_FACTOR = 0.1
+#: Default penalty factor (multiple of the stiffness of the element layer under a node).
+PENALTY_FACTOR = 1.0
 
 KIND_PLATE, KIND_FRAME, KIND_WHEEL = 0, 1, 2
 #: Geometry record: ``geo[0]`` kind, ``geo[1:8]`` shape parameters (see the shape classes).
@@ -264,8 +270,9 @@ def _contact_loop(geo, pose, x, v, nodes, stiff, mu, dt, ft, fnode, energy):
         Tangential spring forces (state, in place).
     fnode : ndarray (ns, 3)
         Output: contact force on each slave node [N].
-    energy : ndarray (ns, 3)
-        Output: friction and damping dissipation increments, stored spring energy [J].
+    energy : ndarray (ns, 5)
+        Output: friction and damping dissipation increments, stored spring energy [J],
+        ``k_n d`` [N] and ``k_n`` [N/m] of the nodes in contact (0 elsewhere).
     """
     ns = nodes.shape[0]
     for j in prange(ns):
@@ -292,6 +299,12 @@ def _contact_loop(geo, pose, x, v, nodes, stiff, mu, dt, ft, fnode, energy):
         energy[j, 0] = e0
         energy[j, 1] = e1
         energy[j, 2] = e2
+        if d > 0.0:
+            energy[j, 3] = stiff[j, 0] * d
+            energy[j, 4] = stiff[j, 0]
+        else:
+            energy[j, 3] = 0.0
+            energy[j, 4] = 0.0
 
 
 #: Parallel array kernel (``prange`` over the slave nodes).
@@ -305,13 +318,16 @@ PARALLEL_MIN_NODES = 20000
 @njit
 def _scatter(nodes, fnode, energy, x, c, f, res):
     """Add node forces into ``f``; ``res``: force (0:3) and moment about ``c`` (3:6) on the
-    body, and the sums of the friction, damping and stored energies (6:9) [N, N m, J]."""
-    for k in range(9):
+    body, the sums of the friction, damping and stored energies (6:9) [N, N m, J] and of
+    ``k_n d`` and ``k_n`` over the nodes in contact (9, 10)."""
+    for k in range(11):
         res[k] = 0.0
     for j in range(nodes.shape[0]):
         res[6] += energy[j, 0]
         res[7] += energy[j, 1]
         res[8] += energy[j, 2]
+        res[9] += energy[j, 3]
+        res[10] += energy[j, 4]
         i = nodes[j]
         f0, f1, f2 = fnode[j, 0], fnode[j, 1], fnode[j, 2]
         if f0 == 0.0 and f1 == 0.0 and f2 == 0.0:
@@ -684,6 +700,9 @@ class RigidBody:
         ``c``, ``R`` (row-major), ``v``, ``w``; ``c``, ``R``, ``v``, ``w`` are views of it.
     force : ndarray (6,)
         Last contact force and moment (about ``c``) of the soil on the body [N, N m].
+    penetration : float
+        Mean penetration of the nodes in contact, weighted by ``k_n`` (so by their face
+        area) [m]: the penalty method's intrusion, to subtract from the body's travel.
     rotation_angle : ndarray (3,)
         Integral of ``w dt`` [rad].
     """
@@ -708,6 +727,7 @@ class RigidBody:
         self.pose[12:] = self.motion.velocity(0.0)
         self.rotation_angle = np.zeros(3)
         self.force = np.zeros(6)
+        self.penetration = 0.0               # mean penetration of the nodes in contact [m]
         self.t = 0.0
         self._d_prev = np.zeros(6)
         self.X0 = self.c.copy()              # initial reference point [m]
@@ -810,8 +830,8 @@ class RigidContact:
         nb = len(self.bodies)
         self.ft = np.zeros((nb, ns, 3))
         self._fnode = np.zeros((ns, 3))
-        self._en = np.zeros((ns, 3))
-        self._res = np.zeros(9)
+        self._en = np.zeros((ns, 5))
+        self._res = np.zeros(11)
         self._energy = dict(contact_work=0.0, contact_friction=0.0, contact_damping=0.0,
                             contact_elastic=0.0)
         self._elastic = np.zeros(nb)
@@ -912,6 +932,7 @@ class RigidContact:
             # engine's external work): -(F_prev + F_now)/2 . (v, w) h
             work -= 0.5 * float((b.force + res[:6]) @ vel) * h
             b.force[:] = res[:6]
+            b.penetration = res[9] / res[10] if res[10] > 0.0 else 0.0
             b.set_velocity(t, h, dt, b.force)
         self._energy["contact_work"] += work
         self._energy["contact_elastic"] = float(self._elastic.sum())
@@ -928,7 +949,8 @@ class RigidContact:
         for b in self.bodies:
             row[k:k + 6] = b.force
             row[k + 6:k + 18] = b.pose[[0, 1, 2, 12, 13, 14, 15, 16, 17]].tolist() + b.rotation_angle.tolist()
-            k += 18
+            row[k + 18] = b.penetration
+            k += 19
         for e in self._energy.values():
             row[k] = e
             k += 1
@@ -952,7 +974,7 @@ class RigidContact:
             cols += [f"{n}_F_x_N", f"{n}_F_y_N", f"{n}_F_z_N", f"{n}_M_x_Nm", f"{n}_M_y_Nm", f"{n}_M_z_Nm",
                      f"{n}_x_m", f"{n}_y_m", f"{n}_z_m", f"{n}_v_x_m_s", f"{n}_v_y_m_s", f"{n}_v_z_m_s",
                      f"{n}_w_x_rad_s", f"{n}_w_y_rad_s", f"{n}_w_z_rad_s",
-                     f"{n}_rot_x_rad", f"{n}_rot_y_rad", f"{n}_rot_z_rad"]
+                     f"{n}_rot_x_rad", f"{n}_rot_y_rad", f"{n}_rot_z_rad", f"{n}_penetration_m"]
         cols += [f"{k}_J" for k in self._energy]
         return cols
 

@@ -1,0 +1,141 @@
+"""Plate-sinkage benchmark and studies of the FE module (docs/fe_contact.md).
+
+Run from the repository root:
+
+* ``python bench/bench_fe_plate.py`` -- :func:`bench_plate`: the default plate-sinkage run,
+  the seed's plate (280 mm x 100 mm, ch. 7) pushed 20 mm into the chapter-5 soil block
+  (1 m x 1 m x 0.5 m, quarter model, 10 mm under the plate) at 0.05 m/s; prints the wall
+  time against the issue's 5-minute target and the element-steps per second.
+* ``python bench/bench_fe_plate.py --study`` -- the verification studies:
+  three-mesh convergence of the plane-strain strip plate (h = 10, 5, 2.5 mm) with the
+  observed order (Richardson), the slab against a 3-D strip of the same width, and the
+  energy balance of every run (target 2 %).
+* ``--out DIR`` writes each run's history CSV, VTU fields and PNGs under DIR (default
+  ``bench_out/fe_plate``); ``--quick`` shrinks every case (smoke test of the script).
+"""
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+from solver.fe.plate import plate_sinkage  # noqa: E402
+
+TARGET_WALL_S = 300.0
+
+
+def _say(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def bench_plate(out, quick=False):
+    """The default 20 mm plate-sinkage run; returns a dict of measured numbers."""
+    kw = dict(width=0.1, length=0.28, sinkage=0.02, speed=0.05, h_fine=0.01, h_coarse=0.05)
+    if quick:
+        kw.update(sinkage=0.004, h_fine=0.02, block=(0.6, 0.6, 0.3))
+    _say("bench_plate: default plate-sinkage run (3d quarter model, chapter-5 soil)")
+    t0 = time.perf_counter()
+    r = plate_sinkage(out=Path(out) / "default", name="plate_default", **kw)
+    wall = time.perf_counter() - t0
+    res = dict(case="default_3d", n_elements=r.n_elements, n_steps=r.fe.n_steps, wall_s=wall,
+               loop_wall_s=r.fe.wall_s, element_steps_per_s=r.fe.element_steps_per_s,
+               pressure_at_end_kPa=float(r.pressure_Pa[-1] / 1e3), sinkage_at_end_mm=float(1e3 * r.sinkage_m[-1]),
+               travel_at_end_mm=float(1e3 * r.travel_m[-1]), balance_error=r.balance["error"],
+               energies={k: float(v) for k, v in r.energies.items()})
+    print(f"default plate run: {r.n_elements} elements, {r.fe.n_steps} steps, wall {wall:.1f} s "
+          f"(target <= {TARGET_WALL_S:.0f} s: {'met' if wall <= TARGET_WALL_S else 'NOT met'}), "
+          f"{r.fe.element_steps_per_s:.3g} element-steps/s; p = {res['pressure_at_end_kPa']:.1f} kPa at "
+          f"{res['sinkage_at_end_mm']:.2f} mm soil sinkage; energy balance error {100 * r.balance['error']:.3f} %")
+    return res
+
+
+def study(out, quick=False):
+    """Slab convergence (3 meshes), slab vs 3-D strip, energy balances; returns a dict."""
+    hs = (0.02, 0.01, 0.005) if quick else (0.01, 0.005, 0.0025)
+    sink = 0.006 if quick else 0.02
+    base = dict(width=0.1, sinkage=sink, speed=0.1, h_coarse=0.05)
+    runs = {}
+    for h in hs:
+        _say(f"study: plane-strain strip plate, h = {1e3 * h:g} mm")
+        t0 = time.perf_counter()
+        r = plate_sinkage(kind="slab", h_fine=h, out=Path(out) / f"slab_h{1e3 * h:g}mm", name=f"slab_h{1e3 * h:g}mm",
+                          **base)
+        runs[h] = (r, time.perf_counter() - t0)
+    probes = (0.5 * sink, sink * 0.98)
+    conv = []
+    for s in probes:
+        p = [float(runs[h][0].pressure_at(s)) for h in hs]
+        d1, d2 = p[0] - p[1], p[1] - p[2]
+        order = math.log(abs(d1 / d2)) / math.log(hs[0] / hs[1]) if d2 != 0 and d1 * d2 > 0 else float("nan")
+        p_ext = p[2] - d2 / ((hs[0] / hs[1]) ** order - 1) if math.isfinite(order) else float("nan")
+        conv.append(dict(sinkage_mm=1e3 * s, pressure_kPa=[x / 1e3 for x in p], observed_order=order,
+                         richardson_kPa=p_ext / 1e3, fine_vs_extrapolated=(p[2] - p_ext) / p_ext))
+        print(f"convergence at {1e3 * s:.1f} mm: p = " + ", ".join(f"{x / 1e3:.2f}" for x in p)
+              + f" kPa (h = {', '.join(f'{1e3 * h:g}' for h in hs)} mm), observed order {order:.2f}, "
+              f"Richardson {p_ext / 1e3:.2f} kPa")
+    hm = hs[1]
+    _say(f"study: 3-D strip (4 element layers between roller planes), h = {1e3 * hm:g} mm")
+    strip = plate_sinkage(kind="strip", h_fine=hm, strip_layers=4, out=Path(out) / "strip", name="strip", **base)
+    slab = runs[hm][0]
+    ss = np.linspace(0.2 * sink, 0.98 * sink, 5)
+    dev = [float(strip.pressure_at(s) / slab.pressure_at(s) - 1.0) for s in ss]
+    print("slab vs 3-D strip (same width, same mesh in x-z): relative pressure difference "
+          + ", ".join(f"{100 * d:+.2f} %" for d in dev) + f" at {', '.join(f'{1e3 * s:.1f}' for s in ss)} mm")
+    bal = {f"slab_h{1e3 * h:g}mm": runs[h][0].balance["error"] for h in hs}
+    bal["strip"] = strip.balance["error"]
+    for k, v in bal.items():
+        print(f"energy balance {k}: error {100 * v:.3f} %")
+    # the energy split of the finest run
+    e = runs[hs[-1]][0].balance
+    print("energy split (finest slab): " + ", ".join(f"{k} {v:.4g} J" for k, v in e["parts"].items())
+          + f"; plate work {e['external_work']:.4g} J")
+    _plot_convergence(out, hs, runs, strip)
+    return dict(convergence=conv, slab_vs_strip=dict(sinkage_mm=(1e3 * ss).tolist(), rel_diff=dev),
+                balance_errors=bal, wall_s={f"{1e3 * h:g}mm": runs[h][1] for h in hs},
+                n_elements={f"{1e3 * h:g}mm": runs[h][0].n_elements for h in hs})
+
+
+def _plot_convergence(out, hs, runs, strip):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for h in hs:
+        r = runs[h][0]
+        ax.plot(1e3 * r.sinkage_m, 1e-3 * r.pressure_Pa, label=f"slab, h = {1e3 * h:g} mm ({r.n_elements} el.)")
+    ax.plot(1e3 * strip.sinkage_m, 1e-3 * strip.pressure_Pa, "k--", lw=1.0,
+            label=f"3-D strip, h = {1e3 * hs[1]:g} mm ({strip.n_elements} el.)")
+    ax.set_xlabel("soil sinkage under the plate [mm]")
+    ax.set_ylabel("mean plate pressure [kPa]")
+    ax.set_title("100 mm strip plate on the chapter-5 soil: mesh convergence", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    Path(out).mkdir(parents=True, exist_ok=True)
+    fig.savefig(Path(out) / "plate_convergence.png", dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--study", action="store_true", help="run the verification studies instead of the benchmark")
+    ap.add_argument("--out", default="bench_out/fe_plate", help="output folder")
+    ap.add_argument("--quick", action="store_true", help="small cases (smoke test)")
+    ap.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    a = ap.parse_args(argv)
+    res = study(a.out, a.quick) if a.study else bench_plate(a.out, a.quick)
+    if a.json:
+        Path(a.json).write_text(json.dumps(res, indent=2, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,150 @@
+"""Plate-sinkage runs on the explicit FE engine (solver/fe/plate.py), on coarse meshes.
+
+Checks: the sinkage path against its closed form, confined compression under a plate that
+covers the column (p = M s / D), the quarter model against the full block (symmetry), the
+plane-strain slab against a 3-D strip of the same width, the energy balance (plate work =
+internal + kinetic + viscous + friction + penalty springs) and load-unload-reload.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from solver.errors import KimaValueError
+from solver.fe.contact import Motion, Plate, RigidBody, RigidContact
+from solver.fe.explicit import ExplicitSettings, FEModel, run
+from solver.fe.material import linear_elastic, wave_modulus
+from solver.fe.mesh import box_mesh
+from solver.fe.plate import energy_balance, plate_mesh, plate_sinkage, sinkage_path
+
+ELASTIC = linear_elastic(E=50.5e6, nu=0.25, rho=1742.0)      # chapter-5 soil's elasticity (Table 5.7)
+SMALL = dict(block=(0.4, 0.4, 0.2), h_coarse=0.04, fine_pad=0.02, progress=False)
+
+
+def test_sinkage_path_follows_its_closed_form():
+    p = sinkage_path([0.02, 0.01, 0.03], speed=0.05, ramp_time=0.01)
+    ends = p.starts[1:]
+    assert [p.sinkage(t) for t in ends] == pytest.approx([0.02, 0.01, 0.03], abs=1e-15)
+    assert p.t_end == pytest.approx(0.02 / 0.05 + 0.01 / 0.05 + 0.02 / 0.05 + 3 * 0.01)
+    t = np.linspace(0.0, p.t_end, 20001)
+    v = np.array([p.velocity(x) for x in t])
+    s = np.array([p.sinkage(x) for x in t])
+    integral = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+    assert integral == pytest.approx(s, abs=1e-8)                 # velocity = d sinkage / dt
+    assert np.abs(v).max() == pytest.approx(0.05) and [p.velocity(x) for x in ends[:-1]] == pytest.approx([0, 0])
+    with pytest.raises(KimaValueError, match="ramp_time"):
+        sinkage_path([0.02, 0.019], speed=0.05, ramp_time=0.02)
+    with pytest.raises(KimaValueError, match="profile"):
+        sinkage_path([0.02, 0.02], speed=0.05)
+    with pytest.raises(KimaValueError, match="speed"):
+        sinkage_path([0.02], speed=float("nan"))
+
+
+def test_confined_compression_under_a_covering_plate():
+    # a soil column with roller sides pressed by a plate wider than it: p = M s / D, with s the
+    # soil's sinkage (plate travel minus the penalty intrusion, which here is a quarter of it)
+    D, w, s_end = 0.2, 0.05, 5e-4
+    mesh = box_mesh(np.linspace(0, w, 2), np.linspace(0, w, 2), np.linspace(-D, 0, 5))
+    model = FEModel(mesh, [ELASTIC])
+    model.fix("zmin", "xyz")
+    for face, d in (("xmin", "x"), ("xmax", "x"), ("ymin", "y"), ("ymax", "y")):
+        model.roller(face, d)
+    path = sinkage_path([s_end], speed=0.01, ramp_time=0.02)
+    plate = RigidBody("plate", Plate(1.0, 1.0), (w / 2, w / 2, 0.0),
+                      motion=Motion(displacement=lambda t: (0, 0, -path.sinkage(t), 0, 0, 0)))
+    M = wave_modulus(ELASTIC.props)
+    c = RigidContact.from_mesh([plate], mesh.X, mesh.conn, mesh.node_sets["zmax"], M)
+    model.add_provider(c)
+    res = run(model, ExplicitSettings(t_end=path.t_end, progress=False, history_interval=path.t_end / 50))
+    soil_sink = s_end - plate.penetration
+    assert plate.penetration == pytest.approx(0.25 * soil_sink, rel=0.02)   # k = M/h against M/D, h = D/4
+    assert plate.force[2] / w ** 2 == pytest.approx(M * soil_sink / D, rel=0.01)
+    assert np.mean(-res.u[mesh.node_sets["zmax"], 2]) == pytest.approx(soil_sink, rel=1e-3)
+    bal = energy_balance(res.energies)
+    assert bal["error"] < 0.01
+    assert bal["external_work"] == pytest.approx(0.5 * plate.force[2] * s_end, rel=0.02)
+
+
+@pytest.fixture(scope="module")
+def slab_and_strip():
+    kw = dict(width=0.1, sinkage=0.004, speed=0.1, h_fine=0.02, **SMALL)
+    return plate_sinkage(kind="slab", **kw), plate_sinkage(kind="strip", strip_layers=3, **kw)
+
+
+def test_slab_matches_a_3d_strip_and_balances_energy(slab_and_strip):
+    slab, strip = slab_and_strip
+    for s in (0.001, 0.002, 0.0035):
+        assert strip.pressure_at(s) == pytest.approx(slab.pressure_at(s), rel=0.05)
+    for r in (slab, strip):
+        assert r.balance["error"] < 0.02
+        parts = r.balance["parts"]
+        assert parts["plastic"] > 0.2 * r.balance["external_work"]          # the cap soil yields
+        assert r.fe.mass_scaled is False and r.mass_scaled is False
+    assert slab.sinkage_m[-1] == pytest.approx(0.004 - slab.fe.history["plate_penetration_m"][-1])
+
+
+def test_quarter_model_equals_the_full_block():
+    kw = dict(soil=ELASTIC, width=0.1, length=0.28, sinkage=0.002, speed=0.1, h_fine=0.04, kind="3d",
+              block=(0.5, 0.4, 0.2), h_coarse=0.05, fine_pad=0.02, progress=False)
+    q = plate_sinkage(quarter=True, **kw)
+    f = plate_sinkage(quarter=False, **kw)
+    assert f.n_elements == 4 * q.n_elements
+    assert q.pressure_Pa[-1] == pytest.approx(f.pressure_Pa[-1], rel=0.01)
+    assert q.force_N[-1] == pytest.approx(f.force_N[-1], rel=0.01)
+    # the full model's plate feels no moment about its centre (symmetric load)
+    Mx, My = f.fe.history["plate_M_x_Nm"][-1], f.fe.history["plate_M_y_Nm"][-1]
+    assert max(abs(Mx), abs(My)) < 1e-6 * f.force_N[-1] * 0.28
+
+
+def test_load_unload_reload(tmp_path):
+    kw = dict(width=0.1, speed=0.1, h_fine=0.02, kind="slab", profile=[0.004, 0.002, 0.005], ramp_time=0.002,
+              **SMALL)
+    r = plate_sinkage(out=tmp_path, name="lur", **kw)
+    s, p = r.travel_m, r.pressure_Pa
+    k_max = int(np.argmax(s[: len(s) // 2 + 10]))
+    assert s[k_max] == pytest.approx(0.004)
+    # loading slope at the end of loading against the unloading slope just after it
+    load = np.polyfit(s[k_max - 6:k_max - 2], p[k_max - 6:k_max - 2], 1)[0]
+    unl = np.flatnonzero((s < s[k_max] - 2e-4) & (np.arange(s.size) > k_max))[:4]
+    unload = np.polyfit(s[unl], p[unl], 1)[0]
+    assert unload > 2.0 * load                         # elastic unloading of a yielded soil
+    assert p[-1] > p[k_max]                            # reloading past the old maximum goes on
+    # an elastic soil retraces its curve
+    e = plate_sinkage(soil=ELASTIC, **kw)
+    lo = e.pressure_at(0.003)
+    k_re = np.flatnonzero(np.diff(e.travel_m) > 0)
+    k_re = k_re[k_re > np.argmin(e.travel_m[k_max:]) + k_max]
+    re = np.interp(0.003, e.travel_m[k_re], e.pressure_Pa[k_re])
+    assert re == pytest.approx(np.interp(0.003, e.travel_m[: k_max + 1], e.pressure_Pa[: k_max + 1]), rel=0.03)
+    assert lo > 0
+    # files
+    assert r.files["pressure_sinkage_png"].is_file() and r.files["history"].is_file()
+    head = r.files["pressure_sinkage_csv"].read_text().splitlines()[0]
+    assert head == "time_s,sinkage_m,plate_travel_m,pressure_Pa,force_N"
+
+
+def test_plate_mesh_puts_the_plate_edges_on_nodes():
+    mesh, (ax, by) = plate_mesh("3d", width=0.1, length=0.28, h_fine=0.015, h_coarse=0.05)
+    xs, ys = np.unique(mesh.X[:, 0]), np.unique(mesh.X[:, 1])
+    assert (ax, by) == (0.14, 0.05)
+    assert np.any(np.isclose(xs, 0.14, atol=1e-15)) and np.any(np.isclose(ys, 0.05, atol=1e-15))
+    assert np.diff(xs[xs <= 0.14]).max() <= 0.015 and xs.max() == pytest.approx(0.5)
+    assert mesh.X[:, 2].min() == pytest.approx(-0.5) and mesh.X[:, 2].max() == 0.0
+
+
+def test_bad_input_is_refused_before_the_run():
+    with pytest.raises(KimaValueError, match="kind"):
+        plate_sinkage(kind="2d")
+    with pytest.raises(KimaValueError, match="width"):
+        plate_sinkage(width=float("nan"))
+    with pytest.raises(KimaValueError, match="h_coarse"):
+        plate_sinkage(h_fine=0.02, h_coarse=0.01)
+    with pytest.raises(KimaValueError, match="sinkage"):
+        plate_sinkage(sinkage=0.3)
+    with pytest.raises(KimaValueError, match="soil"):
+        plate_sinkage(soil=42)
+    with pytest.raises(KimaValueError, match="penalty_factor"):
+        plate_sinkage(soil=ELASTIC, penalty_factor=5.0, h_fine=0.05, h_coarse=0.1)
+    with pytest.raises(KimaValueError, match="block"):
+        plate_sinkage(width=0.5, block=(1.0, 0.4, 0.5))

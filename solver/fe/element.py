@@ -67,10 +67,9 @@ SIG_UPDATE = types.void(_f1, _f1, _f1, _f1, _f2, types.float64)
 #: numba signature of ``wave_modulus(props) -> M``.
 SIG_WAVE = types.float64(_f1)
 _FT_UPDATE = types.FunctionType(SIG_UPDATE)
-_FT_WAVE = types.FunctionType(SIG_WAVE)
 _SIG_FORCES = types.Tuple((types.float64, types.float64, types.float64, types.int64))(
-    types.UniTuple(_f2, 3), types.Tuple((_i2, _i1, _i1, _i1, _f1, _f3, _f1)), _f2,
-    types.Tuple((_f2, _f2, _f2, _f1, _f1)), _f1, _FT_UPDATE, _FT_WAVE)
+    types.UniTuple(_f2, 3), types.Tuple((_i2, _i1, _i1, _i1, _f1, _f3, _f1)),
+    types.Tuple((_f2, _f1)), types.Tuple((_f2, _f2, _f2, _f1, _f1)), _f1, _FT_UPDATE)
 
 
 def material_kernels(update_stress, wave_modulus):
@@ -187,10 +186,13 @@ def hughes_winget(sig, G):
         Displacement-increment gradient ``d(dt v)/dx`` at the mid-step
         configuration [-]; its skew part W is the incremental spin.
     """
-    # half spin vector w/2 of W = skew(G): W_ij = (G_ij - G_ji)/2, W = [w]_x
-    h0 = 0.25 * (G[2, 1] - G[1, 2])
-    h1 = 0.25 * (G[0, 2] - G[2, 0])
-    h2 = 0.25 * (G[1, 0] - G[0, 1])
+    _hw_rotate(sig, 0.25 * (G[2, 1] - G[1, 2]), 0.25 * (G[0, 2] - G[2, 0]),
+               0.25 * (G[1, 0] - G[0, 1]))
+
+
+@njit
+def _hw_rotate(sig, h0, h1, h2):
+    """``sig <- R sig R^T``, R the Cayley rotation of the half spin vector (h0, h1, h2)."""
     # Cayley: R = I + 2/(1+|h|^2) (H + H^2), H = [h]_x
     c = 2.0 / (1.0 + h0 * h0 + h1 * h1 + h2 * h2)
     R00 = 1.0 + c * (-(h1 * h1 + h2 * h2))
@@ -223,31 +225,164 @@ def hughes_winget(sig, G):
 
 
 @njit
-def _scratch():
-    """Scratch arrays of :func:`element_force` (allocated once per work item)."""
-    return (np.zeros((8, 3)), np.zeros((8, 3)), np.zeros((8, 3)), np.zeros((8, 3)),
-            np.zeros((3, 3)), np.zeros((7, 3)), np.zeros(6), np.zeros(8), np.zeros(6),
-            np.zeros((3, 3)), np.zeros((8, 3)), np.zeros(5))
+def _gather_modes(arr, conn, e, W, o):
+    """Mode vectors ``W[o, k] = (1/8) sum_I GAMMA[k, I] arr[conn[e, I]]`` by a butterfly.
+
+    The eight corner values are transformed by three sum/difference stages (the
+    Walsh-Hadamard transform of the tensor-product basis 1, xi, eta, zeta, ...):
+    72 additions instead of 192 multiply-adds.
+    """
+    # corners in lexicographic order (i fastest): VTK nodes 0 1 3 2 4 5 7 6
+    n0 = conn[e, 0]
+    n1 = conn[e, 1]
+    n2 = conn[e, 3]
+    n3 = conn[e, 2]
+    n4 = conn[e, 4]
+    n5 = conn[e, 5]
+    n6 = conn[e, 7]
+    n7 = conn[e, 6]
+    for i in range(3):
+        x0 = arr[n0, i]
+        x1 = arr[n1, i]
+        x2 = arr[n2, i]
+        x3 = arr[n3, i]
+        x4 = arr[n4, i]
+        x5 = arr[n5, i]
+        x6 = arr[n6, i]
+        x7 = arr[n7, i]
+        a0 = x0 + x1
+        a1 = x1 - x0
+        a2 = x2 + x3
+        a3 = x3 - x2
+        a4 = x4 + x5
+        a5 = x5 - x4
+        a6 = x6 + x7
+        a7 = x7 - x6
+        b0 = a0 + a2
+        b1 = a1 + a3
+        b2 = a2 - a0
+        b3 = a3 - a1
+        b4 = a4 + a6
+        b5 = a5 + a7
+        b6 = a6 - a4
+        b7 = a7 - a5
+        W[o, 0, i] = 0.125 * (b0 + b4)     # 1
+        W[o, 1, i] = 0.125 * (b1 + b5)     # xi
+        W[o, 2, i] = 0.125 * (b2 + b6)     # eta
+        W[o, 6, i] = 0.125 * (b3 + b7)     # xi eta
+        W[o, 3, i] = 0.125 * (b4 - b0)     # zeta
+        W[o, 5, i] = 0.125 * (b5 - b1)     # zeta xi
+        W[o, 4, i] = 0.125 * (b6 - b2)     # eta zeta
+        W[o, 7, i] = 0.125 * (b7 - b3)     # xi eta zeta
 
 
 @njit
-def element_force(e, xe, ve, props, sig, state, hgs, j0i, v0, mscale, cp, upd, wmod, scr):
-    """Advance one element by one increment and compute its nodal forces.
+def _scatter_modes(f, conn, e, W, o):
+    """Add the nodal values ``sum_k GAMMA[k, I] W[o, k]`` to ``f[conn[e, I]]`` (inverse butterfly)."""
+    n0 = conn[e, 0]
+    n1 = conn[e, 1]
+    n2 = conn[e, 3]
+    n3 = conn[e, 2]
+    n4 = conn[e, 4]
+    n5 = conn[e, 5]
+    n6 = conn[e, 7]
+    n7 = conn[e, 6]
+    for i in range(3):
+        # modes in lexicographic order p + 2 q + 4 r of xi^p eta^q zeta^r
+        C0 = W[o, 0, i]
+        C1 = W[o, 1, i]
+        C2 = W[o, 2, i]
+        C3 = W[o, 6, i]
+        C4 = W[o, 3, i]
+        C5 = W[o, 5, i]
+        C6 = W[o, 4, i]
+        C7 = W[o, 7, i]
+        # zeta stage
+        d0 = C0 - C4
+        d1 = C1 - C5
+        d2 = C2 - C6
+        d3 = C3 - C7
+        d4 = C0 + C4
+        d5 = C1 + C5
+        d6 = C2 + C6
+        d7 = C3 + C7
+        # eta stage
+        e0 = d0 - d2
+        e1 = d1 - d3
+        e2 = d0 + d2
+        e3 = d1 + d3
+        e4 = d4 - d6
+        e5 = d5 - d7
+        e6 = d4 + d6
+        e7 = d5 + d7
+        # xi stage -> corners (lexicographic) -> VTK nodes 0 1 3 2 4 5 7 6
+        f[n0, i] += e0 - e1
+        f[n1, i] += e0 + e1
+        f[n2, i] += e2 - e3
+        f[n3, i] += e2 + e3
+        f[n4, i] += e4 - e5
+        f[n5, i] += e4 + e5
+        f[n6, i] += e6 - e7
+        f[n7, i] += e6 + e7
+
+
+@njit
+def _xadd(W, o, k, ia, p, q, s):
+    """W[o, k] += s * (W[ia, p] x W[ia, q])."""
+    W[o, k, 0] += s * (W[ia, p, 1] * W[ia, q, 2] - W[ia, p, 2] * W[ia, q, 1])
+    W[o, k, 1] += s * (W[ia, p, 2] * W[ia, q, 0] - W[ia, p, 0] * W[ia, q, 2])
+    W[o, k, 2] += s * (W[ia, p, 0] * W[ia, q, 1] - W[ia, p, 1] * W[ia, q, 0])
+
+
+@njit
+def _volume_gradient(W, ia, o):
+    """``W[o, k] = (1/8) dV/da_k`` (k = 1..6) of the mode vectors ``a = W[ia]``; returns V."""
+    for k in range(8):
+        for i in range(3):
+            W[o, k, i] = 0.0
+    t = 1.0 / 3.0
+    _xadd(W, o, 1, ia, 2, 3, 1.0)
+    _xadd(W, o, 1, ia, 5, 6, -t)
+    _xadd(W, o, 2, ia, 3, 1, 1.0)
+    _xadd(W, o, 2, ia, 4, 6, t)
+    _xadd(W, o, 3, ia, 1, 2, 1.0)
+    _xadd(W, o, 3, ia, 4, 5, -t)
+    _xadd(W, o, 4, ia, 6, 2, t)
+    _xadd(W, o, 4, ia, 5, 3, -t)
+    _xadd(W, o, 5, ia, 6, 1, -t)
+    _xadd(W, o, 5, ia, 3, 4, -t)
+    _xadd(W, o, 6, ia, 2, 4, t)
+    _xadd(W, o, 6, ia, 1, 5, -t)
+    vol = 0.0
+    for k in range(1, 7):
+        vol += W[ia, k, 0] * W[o, k, 0] + W[ia, k, 1] * W[o, k, 1] + W[ia, k, 2] * W[o, k, 2]
+    return vol * (8.0 / 3.0)
+
+
+# slots of the per-work-item scratch W (NSLOT, 8, 3)
+S_AX, S_AV, S_CF, S_GM, S_GE, S_G, S_L = range(7)
+NSLOT = 7
+
+
+@njit
+def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr):
+    """Advance element ``e`` by one increment and add its nodal forces.
 
     Parameters
     ----------
-    xe : (8, 3) array
-        Node coordinates at the end of the increment x_{n+1} [m].
-    ve : (8, 3) array
-        Node velocities v_{n+1/2} [m/s].
-    props : (NPROPS,) array
-        Material parameters (``props[0]`` kind, ``props[1]`` density [kg/m^3]).
+    e : int
+        Element index.
+    nodes : tuple (x, v, f, conn)
+        Node coordinates at the end of the increment x_{n+1} [m], velocities
+        v_{n+1/2} [m/s], the internal-force array f [N] (all (nn, 3)) the element
+        forces are added to, and the connectivity (ne, 8).
+    mat : tuple (props, M)
+        Material parameters (NPROPS,) (``props[0]`` kind, ``props[1]`` density
+        [kg/m^3]) and the P-wave modulus [Pa] (``wave_modulus(props)``).
     sig : (6,) array
         Cauchy stress [Pa], updated in place (rotated, then the material update).
     state : (NSTATE,) array
         Material state, updated in place by the material.
-    e : int
-        Element index (row of ``hgs`` and ``j0i``).
     hgs : (ne, 12) array
         Generalised stiffness hourglass forces [N], row e updated in place.
     j0i : (ne, 3, 3) array
@@ -258,49 +393,68 @@ def element_force(e, xe, ve, props, sig, state, hgs, j0i, v0, mscale, cp, upd, w
         Mass-scaling factor of the element's density (1 = none).
     cp : (NCP,) array
         Engine parameters (``C_*``).
-    upd, wmod : numba functions
-        Material kernels ``update_stress`` and ``wave_modulus``.
-    scr : tuple of arrays
-        Scratch ``(a, bm, be, xm, G, gs, sp, gam, deps, F, fe, out)`` (see
-        :func:`_scratch`); ``fe (8, 3)`` returns the element nodal forces [N]
-        (internal force with its sign: f = -int B^T sig dV) and ``out (5,)``
+    upd : numba function
+        Material kernel ``update_stress``.
+    scr : tuple (W, deps, F, out)
+        Scratch: ``W (NSLOT, 8, 3)``, ``deps (6,)``, ``F (3, 3)``; ``out (5,)`` returns
         the [stress work, hourglass work, viscous work] increments [J], the critical
-        time step of the element [s] (<= 0 flags a bad element) and its current
-        volume [m^3].
+        time step of the element [s] (<= 0 flags a bad element, whose forces are not
+        added) and its current volume [m^3].
+
+    Notes
+    -----
+    Everything is done on the mode vectors ``a_k`` of the coordinates and
+    ``a^v_k`` of the velocities: with ``g_k = (1/8) dV/da_k``,
+    ``b_I = (1/V) sum_k GAMMA[k, I] g_k``, so the velocity gradient is
+    ``L = (8/V) sum_k a^v_k (x) g_k``, ``sum_I b_I.b_I = (8/V^2) sum_k |g_k|^2``,
+    the FB hourglass rates ``q_a = a^v_k - L a_k`` (k = 4..7) and the nodal
+    forces ``f_I = sum_k GAMMA[k, I] c_k`` with ``c_k = -(sig - p_bv I) g_k +
+    (P g_k) / V`` (``P_ij = sum_a Q_ai a_k,j``) and ``c_k -= Q_a / 8`` on the
+    hourglass modes.
     """
+    x, v, f, conn = nodes
+    props, M = mat
+    W, deps, F, out = scr
     dt = cp[C_DT]
-    a, bm, be, xm, G, gs, sp, gam, deps, F, fe, out = scr
-    for n in range(8):
+    _gather_modes(x, conn, e, W, S_AX)
+    _gather_modes(v, conn, e, W, S_AV)
+    # mid-step configuration: a^mid = a - dt/2 a^v (the map is linear in the nodes)
+    for k in range(8):
         for i in range(3):
-            xm[n, i] = xe[n, i] - 0.5 * dt * ve[n, i]
-    vm = hex_gradient(xm, a, gs, bm)
-    ve_ = hex_gradient(xe, a, gs, be)   # a now holds the end-of-step mode vectors
+            W[S_CF, k, i] = W[S_AX, k, i] - 0.5 * dt * W[S_AV, k, i]
+    vm = _volume_gradient(W, S_CF, S_GM)
+    ve_ = _volume_gradient(W, S_AX, S_GE)
     out[4] = ve_
     if not (vm > 0.0 and ve_ > 0.0):
         out[3] = -1.0
         return
-    # displacement-increment gradient at the mid-step configuration
+    # displacement-increment gradient G at the mid-step configuration, L at the end
+    sm = 8.0 * dt / vm
+    se = 8.0 / ve_
     for i in range(3):
         for j in range(3):
-            s = 0.0
-            for n in range(8):
-                s += ve[n, i] * bm[n, j]
-            G[i, j] = dt * s
-    deps[0] = G[0, 0]
-    deps[1] = G[1, 1]
-    deps[2] = G[2, 2]
-    deps[3] = 0.5 * (G[0, 1] + G[1, 0])
-    deps[4] = 0.5 * (G[1, 2] + G[2, 1])
-    deps[5] = 0.5 * (G[2, 0] + G[0, 2])
-    hughes_winget(sig, G)
-    for k in range(6):
-        sp[k] = sig[k]
+            s1 = 0.0
+            s2 = 0.0
+            for k in range(1, 7):
+                s1 += W[S_AV, k, i] * W[S_GM, k, j]
+                s2 += W[S_AV, k, i] * W[S_GE, k, j]
+            W[S_G, i, j] = sm * s1
+            W[S_L, i, j] = se * s2
+    deps[0] = W[S_G, 0, 0]
+    deps[1] = W[S_G, 1, 1]
+    deps[2] = W[S_G, 2, 2]
+    deps[3] = 0.5 * (W[S_G, 0, 1] + W[S_G, 1, 0])
+    deps[4] = 0.5 * (W[S_G, 1, 2] + W[S_G, 2, 1])
+    deps[5] = 0.5 * (W[S_G, 2, 0] + W[S_G, 0, 2])
+    _hw_rotate(sig, 0.25 * (W[S_G, 2, 1] - W[S_G, 1, 2]), 0.25 * (W[S_G, 0, 2] - W[S_G, 2, 0]),
+               0.25 * (W[S_G, 1, 0] - W[S_G, 0, 1]))
+    s0 = (sig[0], sig[1], sig[2], sig[3], sig[4], sig[5])
     # deformation gradient at the centre: F = J(x) J(X)^-1, J[:, k] = a_{k+1}
     if props[0] == 1.0:
         for i in range(3):
             for j in range(3):
-                F[i, j] = (a[1, i] * j0i[e, 0, j] + a[2, i] * j0i[e, 1, j]
-                           + a[3, i] * j0i[e, 2, j])
+                F[i, j] = (W[S_AX, 1, i] * j0i[e, 0, j] + W[S_AX, 2, i] * j0i[e, 1, j]
+                           + W[S_AX, 3, i] * j0i[e, 2, j])
     else:
         for i in range(3):
             for j in range(3):
@@ -310,67 +464,78 @@ def element_force(e, xe, ve, props, sig, state, hgs, j0i, v0, mscale, cp, upd, w
     # stress work (trapezoid of the rotated start and the end stress) [J]
     ws = 0.0
     for k in range(3):
-        ws += (sp[k] + sig[k]) * deps[k] + 2.0 * (sp[k + 3] + sig[k + 3]) * deps[k + 3]
+        ws += (s0[k] + sig[k]) * deps[k] + 2.0 * (s0[k + 3] + sig[k + 3]) * deps[k + 3]
     out[0] = 0.5 * ws * vm
-    # wave speed of the (mass-scaled) current density, critical length (FB 1981 bound)
-    M = wmod(props)
+    # wave speed at the (mass-scaled) current density; FB critical length
     rho = props[1] * mscale * v0 / ve_
     c = math.sqrt(M / rho)
-    bb = 0.0
-    for n in range(8):
-        bb += be[n, 0] * be[n, 0] + be[n, 1] * be[n, 1] + be[n, 2] * be[n, 2]
+    gg = 0.0
+    for k in range(1, 7):
+        gg += W[S_GE, k, 0] ** 2 + W[S_GE, k, 1] ** 2 + W[S_GE, k, 2] ** 2
+    bb = 8.0 * gg / (ve_ * ve_)           # sum_I b_I . b_I [1/m^2]
     lfb = 1.0 / math.sqrt(2.0 * bb)       # 2 / omega_max = lfb / c
     lbv = math.sqrt(3.0) * lfb            # = h for a cube (bulk-viscosity length)
     # bulk viscosity pressure (compression positive) [Pa]
-    evd = 0.0
     pbv = 0.0
     xi = cp[C_BV1]
+    trd = deps[0] + deps[1] + deps[2]
     if dt > 0.0:
-        evd = (deps[0] + deps[1] + deps[2]) / dt
+        evd = trd / dt
         pbv = -cp[C_BV1] * rho * c * lbv * evd
         if evd < 0.0:
             pbv += rho * (cp[C_BV2] * lbv * evd) ** 2
             xi += cp[C_BV2] ** 2 * lbv * (-evd) / c
-    out[1] = 0.0
-    out[2] = pbv * (-(deps[0] + deps[1] + deps[2])) * vm
+    out[2] = -pbv * trd * vm
     out[3] = lfb / c * (math.sqrt(1.0 + xi * xi) - xi)
-    s00 = sig[0] - pbv
-    s11 = sig[1] - pbv
-    s22 = sig[2] - pbv
-    for n in range(8):
-        b0, b1, b2 = be[n, 0], be[n, 1], be[n, 2]
-        fe[n, 0] = -ve_ * (s00 * b0 + sig[3] * b1 + sig[5] * b2)
-        fe[n, 1] = -ve_ * (sig[3] * b0 + s11 * b1 + sig[4] * b2)
-        fe[n, 2] = -ve_ * (sig[5] * b0 + sig[4] * b1 + s22 * b2)
+    if not (math.isfinite(sig[0] + sig[1] + sig[2] + sig[3] + sig[4] + sig[5])
+            and math.isfinite(out[3])):
+        out[3] = -1.0
+        return
     # Flanagan-Belytschko hourglass control on the end-of-step configuration
     ks = cp[C_HGS] * M * ve_ * bb                      # stiffness [N/m]
-    cv = cp[C_HGV] * rho * c * ve_ ** (2.0 / 3.0)      # viscosity [N s/m]
+    cv = cp[C_HGV] * rho * c * ve_ / lbv               # viscosity [N s/m] (V/l = h^2, cube)
+    # P_ij = sum_a Q_ai a_k,j (in slot S_G, G is no longer needed)
+    for i in range(3):
+        for j in range(3):
+            W[S_G, i, j] = 0.0
+    for k in range(8):
+        for i in range(3):
+            W[S_CF, k, i] = 0.0
     whg = 0.0
     if ks > 0.0 or cv > 0.0:
         for al in range(4):
             k = 4 + al
-            for n in range(8):
-                gam[n] = 0.125 * GAMMA[k, n] - (a[k, 0] * be[n, 0] + a[k, 1] * be[n, 1]
-                                                + a[k, 2] * be[n, 2])
             for i in range(3):
-                q = 0.0
-                for n in range(8):
-                    q += ve[n, i] * gam[n]
+                q = W[S_AV, k, i] - (W[S_L, i, 0] * W[S_AX, k, 0] + W[S_L, i, 1] * W[S_AX, k, 1]
+                                     + W[S_L, i, 2] * W[S_AX, k, 2])
                 dq = ks * q * dt
                 qs = hgs[e, 3 * al + i]
                 whg += (qs + 0.5 * dq + cv * q) * q * dt   # mid-increment stiffness + viscous
-                qf = qs + dq + cv * q
                 hgs[e, 3 * al + i] = qs + dq
-                for n in range(8):
-                    fe[n, i] -= qf * gam[n]
+                Q = qs + dq + cv * q
+                W[S_CF, k, i] -= 0.125 * Q
+                for j in range(3):
+                    W[S_G, i, j] += Q * W[S_AX, k, j]
     out[1] = whg
-    if not (math.isfinite(sig[0] + sig[1] + sig[2] + sig[3] + sig[4] + sig[5])
-            and math.isfinite(out[3])):
-        out[3] = -1.0
+    s00 = sig[0] - pbv
+    s11 = sig[1] - pbv
+    s22 = sig[2] - pbv
+    inv = 1.0 / ve_
+    for k in range(1, 7):
+        g0 = W[S_GE, k, 0]
+        g1 = W[S_GE, k, 1]
+        g2 = W[S_GE, k, 2]
+        W[S_CF, k, 0] += -(s00 * g0 + sig[3] * g1 + sig[5] * g2) \
+            + inv * (W[S_G, 0, 0] * g0 + W[S_G, 0, 1] * g1 + W[S_G, 0, 2] * g2)
+        W[S_CF, k, 1] += -(sig[3] * g0 + s11 * g1 + sig[4] * g2) \
+            + inv * (W[S_G, 1, 0] * g0 + W[S_G, 1, 1] * g1 + W[S_G, 1, 2] * g2)
+        W[S_CF, k, 2] += -(sig[5] * g0 + sig[4] * g1 + s22 * g2) \
+            + inv * (W[S_G, 2, 0] * g0 + W[S_G, 2, 1] * g1 + W[S_G, 2, 2] * g2)
+    _scatter_modes(f, conn, e, W, S_CF)
 
 
 @pjit(_SIG_FORCES)
-def internal_forces(nodes, elems, mats, st, cp, upd, wmod):
+def internal_forces(nodes, elems, mats, st, cp, upd):
     """Advance all elements by one increment and assemble the internal forces.
 
     Parameters
@@ -382,16 +547,17 @@ def internal_forces(nodes, elems, mats, st, cp, upd, wmod):
         Connectivity (ne, 8), material index (ne,), elements sorted by colour (ne,)
         with colour pointers (ncol+1,), reference volumes [m^3], reference inverse
         Jacobians (ne, 3, 3) [1/m], density scaling factors (ne,).
-    mats : (nmat, NPROPS) array
-        Material parameter table.
+    mats : tuple (props_table, mwave)
+        Material parameter table (nmat, NPROPS) and the materials' P-wave moduli
+        (nmat,) [Pa].
     st : tuple (sig, state, hg, edt, vol)
         Stress (ne, 6) [Pa], material state (ne, NSTATE), hourglass forces (ne, 12)
         [N], outputs: element critical time step (ne,) [s] (<= 0: bad element),
         current volume (ne,) [m^3].
     cp : (NCP,) array
         Engine parameters.
-    upd, wmod : numba functions
-        Material kernels.
+    upd : numba function
+        Material kernel ``update_stress``.
 
     Returns
     -------
@@ -402,6 +568,8 @@ def internal_forces(nodes, elems, mats, st, cp, upd, wmod):
     x, v, f = nodes
     conn, elem_mat, order, cptr, v0, j0inv, mscale = elems
     sig, state, hg, edt, vol = st
+    ptab, mwave = mats
+    nd = (x, v, f, conn)
     ws = 0.0
     wh = 0.0
     wv = 0.0
@@ -412,34 +580,23 @@ def internal_forces(nodes, elems, mats, st, cp, upd, wmod):
         n_el = cptr[col + 1] - lo
         nchunk = (n_el + CHUNK - 1) // CHUNK
         for ch in prange(nchunk):
-            xe = np.empty((8, 3))
-            ve = np.empty((8, 3))
-            scr = _scratch()
-            fe = scr[10]
-            out = scr[11]
+            out = np.zeros(5)
+            scr = (np.zeros((NSLOT, 8, 3)), np.zeros(6), np.zeros((3, 3)), out)
             e0 = lo + ch * CHUNK
             e1 = min(e0 + CHUNK, lo + n_el)
             for ie in range(e0, e1):
                 e = order[ie]
-                for n in range(8):
-                    nd = conn[e, n]
-                    for i in range(3):
-                        xe[n, i] = x[nd, i]
-                        ve[n, i] = v[nd, i]
-                element_force(e, xe, ve, mats[elem_mat[e]], sig[e], state[e], hg, j0inv,
-                              v0[e], mscale[e], cp, upd, wmod, scr)
+                km = elem_mat[e]
+                element_force(e, nd, (ptab[km], mwave[km]), sig[e], state[e], hg, j0inv,
+                              v0[e], mscale[e], cp, upd, scr)
                 edt[e] = out[3]
                 vol[e] = out[4]
                 if out[3] <= 0.0:
                     nbad += 1
-                    continue
-                ws += out[0]
-                wh += out[1]
-                wv += out[2]
-                for n in range(8):
-                    nd = conn[e, n]
-                    for i in range(3):
-                        f[nd, i] += fe[n, i]
+                else:
+                    ws += out[0]
+                    wh += out[1]
+                    wv += out[2]
     return ws, wh, wv, nbad
 
 

@@ -490,6 +490,12 @@ class _Engine:
             self.mask[np.ix_(nd, df)] = 1
         if mesh.plane_strain:
             self.mask[:, 1] = 1
+        self.mwave = np.array([float(self.wmod(row)) for row in model.props_table])
+        bad = np.flatnonzero(~(np.isfinite(self.mwave) & (self.mwave > 0.0)))
+        if bad.size:
+            raise KimaValueError(f"materials[{bad[0]}]", f"wave modulus {self.mwave[bad[0]]} "
+                                 "Pa is not a positive number")
+        self.mats = (model.props_table, self.mwave)
         self.elems = (mesh.conn, mesh.elem_mat, self.order, self.cptr, self.v0, self.j0inv,
                       self.mscale)
 
@@ -503,9 +509,9 @@ class _Engine:
         self.cp[_el.C_DT] = dt
         self.cp[_el.C_UPD] = 1.0 if update else 0.0
         vel = self.v if update else np.zeros_like(self.v)
-        return _el.internal_forces((self.x, vel, self.fint), self.elems, self.model.props_table,
+        return _el.internal_forces((self.x, vel, self.fint), self.elems, self.mats,
                                    (self.sig, self.state, self.hg, self.edt, self.vol),
-                                   self.cp, self.upd, self.wmod)
+                                   self.cp, self.upd)
 
     def set_bc_values(self, t_mid, dt):
         for _name, nd, df, value, fld in self.model.bcs:
@@ -583,8 +589,7 @@ def run(model, settings):
     writers = _out.RunOutput(s, model.mesh) if s.output_dir is not None else None
     ke0 = float(0.5 * np.sum(eng.m[:, None] * eng.v ** 2))
     eng._ke0 = ke0
-    wm = np.array([eng.wmod(row) for row in model.props_table])
-    e_floor = 1e-12 * float(np.sum(eng.v0 * wm[model.mesh.elem_mat]))
+    e_floor = 1e-12 * float(np.sum(eng.v0 * eng.mwave[model.mesh.elem_mat]))
     E = dict(external_work=0.0, stress_work=0.0, hourglass=0.0, bulk_viscous=0.0,
              rayleigh=0.0, kinetic=ke0)
     cn = np.zeros(4)

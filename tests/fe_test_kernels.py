@@ -1,15 +1,13 @@
-"""A minimal private linear-elastic material kernel pair with the FE material contract's
-signature, for the engine tests (props: [kind 0, rho, E, nu, ...], state untouched).
+"""A deliberately wrong material kernel pair for the engine's instability test.
 
-Loaded by the engine's test files through ``importlib`` (not a test module itself).
+``update_stress`` is Hooke's law of props [kind, rho, E, nu]; ``wave_modulus``
+under-reports the P-wave modulus by a factor of 100, so the engine's time step is
+10 times the stable one and the run must go unstable.  Loaded by
+``tests/test_fe_explicit.py`` (not a test module itself).
 """
-
-import numpy as np
 
 from solver._jit import njit
 from solver.fe.element import SIG_UPDATE, SIG_WAVE
-
-NPROPS = 8
 
 
 @njit(SIG_UPDATE)
@@ -26,18 +24,9 @@ def update_stress(props, sig, state, deps, F, dt):
 
 @njit(SIG_WAVE)
 def wave_modulus(props):
-    """P-wave modulus M = K + 4G/3 [Pa]."""
+    """One hundredth of the P-wave modulus [Pa] (wrong on purpose)."""
     E, nu = props[2], props[3]
-    return E * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))
-
-
-class Elastic:
-    """Material object with ``.props``, ``.name``, ``.kind`` (contract shape)."""
-
-    def __init__(self, E, nu, rho):
-        self.props = np.zeros(NPROPS)
-        self.props[:4] = (0.0, rho, E, nu)
-        self.name, self.kind = "test-elastic", 0
+    return 0.01 * E * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))
 
 
 KERNELS = (update_stress, wave_modulus)

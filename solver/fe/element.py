@@ -51,8 +51,10 @@ __all__ = ["SIG_UPDATE", "SIG_WAVE", "material_kernels", "NCP", "C_DT", "C_BV1",
 
 C_DT, C_BV1, C_BV2, C_HGS, C_HGV, C_UPD = range(6)
 NCP = 8
-#: generalised hourglass forces per element (4 modes x 3 directions)
-NHG = 12
+#: per-element force history: generalised stiffness hourglass forces (4 modes x 3
+#: directions), the viscous hourglass forces of the last increment (12) and the last
+#: bulk-viscosity pressure (1), for trapezoidal work increments
+NHG = 25
 #: elements per parallel work item (scratch arrays are allocated once per item)
 CHUNK = 64
 
@@ -383,8 +385,9 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
         Cauchy stress [Pa], updated in place (rotated, then the material update).
     state : (NSTATE,) array
         Material state, updated in place by the material.
-    hgs : (ne, 12) array
-        Generalised stiffness hourglass forces [N], row e updated in place.
+    hgs : (ne, NHG) array
+        Stiffness hourglass forces [N], last viscous hourglass forces [N] and last
+        bulk-viscosity pressure [Pa], row e updated in place.
     j0i : (ne, 3, 3) array
         Inverse of the reference Jacobian dX/dxi at the centre [1/m].
     v0 : float
@@ -485,7 +488,8 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
         if evd < 0.0:
             pbv += rho * (cp[C_BV2] * lbv * evd) ** 2
             xi += cp[C_BV2] ** 2 * lbv * (-evd) / c
-    out[2] = -pbv * trd * vm
+    out[2] = -0.5 * (hgs[e, 24] + pbv) * trd * vm    # trapezoid with the last pressure
+    hgs[e, 24] = pbv
     out[3] = lfb / c * (math.sqrt(1.0 + xi * xi) - xi)
     if not (math.isfinite(sig[0] + sig[1] + sig[2] + sig[3] + sig[4] + sig[5])
             and math.isfinite(out[3])):
@@ -510,9 +514,12 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
                                      + W[S_L, i, 2] * W[S_AX, k, 2])
                 dq = ks * q * dt
                 qs = hgs[e, 3 * al + i]
-                whg += (qs + 0.5 * dq + cv * q) * q * dt   # mid-increment stiffness + viscous
+                qv = cv * q
+                # trapezoid of the last and the new generalised force
+                whg += (qs + 0.5 * dq + 0.5 * (hgs[e, 12 + 3 * al + i] + qv)) * q * dt
                 hgs[e, 3 * al + i] = qs + dq
-                Q = qs + dq + cv * q
+                hgs[e, 12 + 3 * al + i] = qv
+                Q = qs + dq + qv
                 W[S_CF, k, i] -= 0.125 * Q
                 for j in range(3):
                     W[S_G, i, j] += Q * W[S_AX, k, j]

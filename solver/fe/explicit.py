@@ -40,6 +40,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numba
 import numpy as np
 from numba import prange
 
@@ -54,6 +55,9 @@ __all__ = ["ExplicitSettings", "FEModel", "FEResult", "run", "require_unscaled",
 #: degree-of-freedom names and indices
 DOFS = {"x": 0, "y": 1, "z": 2}
 _PLANES = {"xmin": 0, "xmax": 0, "ymin": 1, "ymax": 1, "zmin": 2, "zmax": 2}
+
+#: Meshes with fewer elements run the kernels on one thread by default.
+PARALLEL_MIN_ELEMENTS = 20_000
 
 # nodal control vector indices
 N_DTPREV, N_DT, N_ALPHA, N_ADVANCE = range(4)
@@ -175,6 +179,11 @@ class ExplicitSettings:
         Kinetic energy above this multiple of the energy put in stops the run.
     max_steps : int
         Step limit (a run needing more is refused before it starts).
+    threads : int or None
+        numba threads of the element and nodal kernels; default 1 below
+        :data:`PARALLEL_MIN_ELEMENTS` elements (a parallel region costs a thread
+        wake-up per colour, which small meshes do not repay, least of all on a
+        loaded machine), else all of numba's threads.
     """
 
     t_end: float
@@ -195,6 +204,7 @@ class ExplicitSettings:
     progress: bool = True
     blowup_factor: float = 10.0
     max_steps: int = 20_000_000
+    threads: int = None
 
     def validate(self):
         """Check every field; raise :class:`KimaValueError` naming the first bad one."""
@@ -216,6 +226,8 @@ class ExplicitSettings:
                                  f"{self.field_format!r}")
         _num("blowup_factor", self.blowup_factor, lo=1.0, lo_open=True)
         _num("max_steps", self.max_steps, lo=1)
+        if self.threads is not None:
+            _num("threads", self.threads, lo=1, hi=numba.config.NUMBA_NUM_THREADS)
         return self
 
 
@@ -532,6 +544,21 @@ class _Engine:
 
 
 def run(model, settings):
+    """Run the explicit dynamics of ``model`` with ``settings`` (see :func:`_run`)."""
+    settings.validate()
+    nthr = settings.threads
+    if nthr is None:
+        nthr = 1 if model.mesh.n_elements < PARALLEL_MIN_ELEMENTS else \
+            numba.config.NUMBA_NUM_THREADS
+    old = numba.get_num_threads()
+    numba.set_num_threads(int(nthr))
+    try:
+        return _run(model, settings)
+    finally:
+        numba.set_num_threads(old)
+
+
+def _run(model, settings):
     """Run the explicit dynamics of ``model`` with ``settings``.
 
     Parameters
@@ -616,7 +643,8 @@ def run(model, settings):
     try:
         while True:
             finish = t >= s.t_end - 1e-9 * dt or n >= s.max_steps
-            eng.set_bc_values(t + 0.5 * dt, dt)
+            if not finish:                  # the closing pass keeps the last values
+                eng.set_bc_values(t + 0.5 * dt, dt)
             cn[N_DTPREV] = dtp
             cn[N_DT] = dt
             cn[N_ADVANCE] = 0.0 if finish else 1.0

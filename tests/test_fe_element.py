@@ -1,0 +1,178 @@
+"""The one-point hexahedron (solver.fe.element): B matrix, patch test, objectivity, hourglass."""
+
+import math
+
+import numpy as np
+import pytest
+
+from solver.fe import ExplicitSettings, FEModel, box_mesh, linear_elastic, run
+from solver.fe import element as el
+from solver.fe.mesh import Mesh
+
+E, NU, RHO = 10e6, 0.3, 1500.0
+LAM = E * NU / ((1 + NU) * (1 - 2 * NU))
+G = E / (2 * (1 + NU))
+M_WAVE = LAM + 2 * G
+
+
+def _distorted_mesh(n=3, amp=0.2, seed=0):
+    h = 1.0 / n
+    m = box_mesh(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
+    X = m.X.copy()
+    interior = np.all((X > 1e-9) & (X < 1 - 1e-9), axis=1)
+    X[interior] += np.random.default_rng(seed).uniform(-amp * h, amp * h, (interior.sum(), 3))
+    return Mesh(X, m.conn, node_sets=m.node_sets), interior
+
+
+def _hooke(deps):
+    tr = deps[0] + deps[1] + deps[2]
+    s = 2 * G * np.asarray(deps, float)
+    s[:3] += LAM * tr
+    return s
+
+
+def test_b_matrix_is_the_volume_average_gradient():
+    """b_I = (1/V) dV/dx_I equals (1/V) int grad N_I dV by 2x2x2 Gauss (exact) on a skew hex."""
+    rng = np.random.default_rng(3)
+    corners = np.column_stack([el._XI, el._ETA, el._ZETA]) * 0.5
+    X = corners + rng.normal(0.0, 0.08, (8, 3))
+    a, g, b = np.zeros((8, 3)), np.zeros((7, 3)), np.zeros((8, 3))
+    V = el.hex_gradient(X, a, g, b)
+    gp = np.array([-1.0, 1.0]) / math.sqrt(3.0)
+    Vq, Bq = 0.0, np.zeros((8, 3))
+    for x in gp:
+        for y in gp:
+            for z in gp:
+                dN = np.column_stack([el._XI * (1 + el._ETA * y) * (1 + el._ZETA * z),
+                                      el._ETA * (1 + el._XI * x) * (1 + el._ZETA * z),
+                                      el._ZETA * (1 + el._XI * x) * (1 + el._ETA * y)]) / 8
+                J = X.T @ dN
+                Vq += np.linalg.det(J)
+                Bq += dN @ np.linalg.inv(J) * np.linalg.det(J)
+    assert V == pytest.approx(Vq, rel=1e-13)
+    assert np.abs(b - Bq / Vq).max() < 1e-12 * np.abs(b).max()
+    # linear completeness: sum_I b_I = 0, sum_I x_I (x) b_I = I
+    assert np.abs(b.sum(axis=0)).max() < 1e-13
+    assert np.allclose(X.T @ b, np.eye(3), atol=1e-13)
+
+
+def test_static_patch_test_distorted_mesh():
+    """A uniform stress gives zero force on every interior node and the face tractions."""
+    mesh, interior = _distorted_mesh()
+    model = FEModel(mesh, [linear_elastic(E, NU, RHO)])
+    sig0 = np.array([1.0e5, -2.0e4, 3.0e4, 1.5e4, -7.0e3, 9.0e3])
+    model.initial_stress(sig0)
+    from solver.fe.explicit import _Engine
+    eng = _Engine(model, ExplicitSettings(t_end=1.0))
+    eng.element_pass(0.0, update=False)
+    f = eng.fint
+    assert np.abs(f[interior]).max() < 1e-9 * 1e5
+    assert np.abs(f.sum(axis=0)).max() < 1e-9 * 1e5
+    S = np.array([[sig0[0], sig0[3], sig0[5]], [sig0[3], sig0[1], sig0[4]],
+                  [sig0[5], sig0[4], sig0[2]]])
+    # the flat xmax face (unperturbed nodes, 3 x 3 elements of area 1/9): each of its four
+    # face-interior nodes carries -sig . n (1/9) of the traction, n = e_x
+    on = np.zeros(mesh.n_nodes, bool)
+    on[mesh.node_sets["xmax"]] = True
+    edge = on & ~np.all((mesh.X[:, 1:] > 1e-9) & (mesh.X[:, 1:] < 1 - 1e-9), axis=1)
+    f_int_face = f[on & ~edge].sum(axis=0)
+    assert np.allclose(f_int_face, -S[:, 0] * 4.0 / 9.0, rtol=1e-9, atol=1e-9 * 1e5)
+
+
+def test_dynamic_patch_test_constant_strain_reproduced_exactly():
+    """A linear velocity field on the boundary gives the same stress in every distorted element,
+    equal to an independent integration of the homogeneous deformation."""
+    mesh, interior = _distorted_mesh()
+    L0 = np.array([[2.0, 0.5, -0.3], [0.5, -1.0, 0.8], [-0.3, 0.8, 0.5]])   # symmetric [1/s]
+    model = FEModel(mesh, [linear_elastic(E, NU, RHO)])
+    bnd = np.flatnonzero(~interior)
+    model.prescribe_velocity(bnd, "xyz", lambda t, dt, x: (mesh.X[bnd] @ L0.T), field=True)
+    model.initial_velocity(mesh.X @ L0.T)
+    dt, nstep = 2e-5, 100
+    st = ExplicitSettings(t_end=dt * nstep, dt_max=dt, bulk_linear=0.0, bulk_quadratic=0.0,
+                          progress=False)
+    r = run(model, st)
+    assert r.n_steps == nstep
+    spread = np.abs(r.sig - r.sig.mean(axis=0)).max()
+    # independent path: x = (I + t L0) X, G_n = dt L0 (I + t_{n+1/2} L0)^-1 (symmetric: no spin)
+    sig = np.zeros(6)
+    for n in range(nstep):
+        Gn = dt * L0 @ np.linalg.inv(np.eye(3) + (n + 0.5) * dt * L0)
+        sig += _hooke([Gn[0, 0], Gn[1, 1], Gn[2, 2], Gn[0, 1], Gn[1, 2], Gn[2, 0]])
+    assert spread < 1e-9 * np.abs(sig).max()
+    assert np.allclose(r.sig[0], sig, rtol=1e-9, atol=1e-9 * np.abs(sig).max())
+    x_exact = mesh.X + nstep * dt * mesh.X @ L0.T
+    assert np.abs(mesh.X + r.u - x_exact)[interior].max() < 1e-12
+    assert r.energies["hourglass"] < 1e-12 * r.energies["internal"]
+
+
+@pytest.mark.parametrize("axis", [(0.0, 0.0, 1.0), (1.0, 2.0, -0.5)])
+def test_rigid_rotation_leaves_the_stress_unchanged(axis):
+    """Rotating a pre-stressed block by 90 degrees: the stress co-rotates exactly (objectivity)."""
+    mesh = box_mesh(np.linspace(-0.5, 0.5, 3), np.linspace(-0.5, 0.5, 3),
+                    np.linspace(-0.5, 0.5, 3))
+    n = np.asarray(axis) / np.linalg.norm(axis)
+    nstep = 60
+    dth = 0.5 * math.pi / nstep
+    K = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
+    Rstep = np.eye(3) + math.sin(dth) * K + (1 - math.cos(dth)) * K @ K
+    model = FEModel(mesh, [linear_elastic(E, NU, RHO)])
+    sig0 = np.array([-3.0e4, 1.0e4, -5.0e4, 2.0e4, -1.0e4, 4.0e3])
+    model.initial_stress(sig0)
+    # each step moves every node exactly by the rotation increment: v = (R - I) x_n / dt
+    model.prescribe_velocity("all", "xyz", lambda t, dt, x: x @ (Rstep - np.eye(3)).T / dt,
+                             field=True)
+    dt = 1e-5
+    r = run(model, ExplicitSettings(t_end=nstep * dt, dt_max=dt, progress=False))
+    assert r.n_steps == nstep
+    Rt = np.linalg.matrix_power(Rstep, nstep)
+    S0 = np.array([[sig0[0], sig0[3], sig0[5]], [sig0[3], sig0[1], sig0[4]],
+                   [sig0[5], sig0[4], sig0[2]]])
+    for s in r.sig:
+        S = np.array([[s[0], s[3], s[5]], [s[3], s[1], s[4]], [s[5], s[4], s[2]]])
+        assert np.abs(Rt.T @ S @ Rt - S0).max() < 1e-8 * np.abs(sig0).max()
+    # and the stress did rotate (it is not simply left alone)
+    S_end = Rt @ S0 @ Rt.T
+    assert np.abs(S_end - S0).max() > 0.1 * np.abs(sig0).max()
+
+
+def _hourglass_run(cs, cv, t_end, hist, dt_max=float("inf")):
+    mesh = box_mesh([0.0, 0.1], [0.0, 0.1], [0.0, 0.1])
+    model = FEModel(mesh, [linear_elastic(E, NU, RHO)])
+    gam = el.GAMMA[6]                        # xi eta pattern, x-velocity
+    v = np.zeros((8, 3))
+    v[mesh.conn[0], 0] = 1e-3 * gam         # node order of the element
+    model.initial_velocity(v)
+    st = ExplicitSettings(t_end=t_end, hourglass_stiffness=cs, hourglass_viscous=cv,
+                          bulk_linear=0.0, bulk_quadratic=0.0, history_interval=hist,
+                          dt_max=dt_max, progress=False)
+    return run(model, st)
+
+
+def test_hourglass_mode_uncontrolled_is_zero_energy():
+    r = _hourglass_run(0.0, 0.0, 2e-3, 1e-4)
+    ke = r.history["kinetic_J"]
+    assert np.allclose(ke, ke[0], rtol=1e-6)          # nothing resists the mode
+    assert np.abs(r.sig).max() < 1e-6 * E * 1e-3      # and it has no stress
+
+
+def test_hourglass_stiffness_mode_frequency_closed_form():
+    """The controlled xi-eta mode of a cube oscillates at omega^2 = 1.5 c_s M / (rho h^2)."""
+    cs, h = 0.05, 0.1
+    omega = math.sqrt(1.5 * cs * M_WAVE / (RHO * h * h))
+    quarter = 0.5 * math.pi / omega                     # first zero of the velocity
+    r = _hourglass_run(cs, 0.0, 1.5 * quarter, quarter / 200, dt_max=quarter / 100)
+    t, ke = r.history["time_s"], r.history["kinetic_J"]
+    i = int(np.argmin(ke))
+    assert t[i] == pytest.approx(quarter, rel=0.02)
+    assert ke[i] < 1e-3 * ke[0]
+    he = r.history["hourglass_J"]
+    assert he[i] == pytest.approx(ke[0], rel=0.02)      # all kinetic energy in the mode spring
+    assert r.energies["balance_error"] < 1e-3
+
+
+def test_hourglass_viscous_form_dissipates():
+    r = _hourglass_run(0.0, 0.1, 5e-3, 1e-4)
+    ke = r.history["kinetic_J"]
+    assert ke[-1] < 0.5 * ke[0]
+    assert r.energies["hourglass"] == pytest.approx(ke[0] - ke[-1], rel=1e-3)

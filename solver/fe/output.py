@@ -198,12 +198,12 @@ def plot_deformed(path, mesh, u, values, title="", label="plastic volumetric str
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("z [m]")
-    ax.set_title(f"section y = {ymin:.4g} m (deformed, true scale)", fontsize=9)
+    ax.set_title(f"y- faces of the element layer at y = {ymin:.4g} m (deformed, true scale)",
+                 fontsize=9)
+    ax.xaxis.set_major_locator(plt.MaxNLocator(5))
     fig.colorbar(pc, ax=ax, label=label, shrink=0.85)
     if three_d:
         ax2 = axes[0, 1]
-        top = np.flatnonzero(np.isclose(c[:, 2], c[:, 2].max(),
-                                        atol=1e-9 + 1e-6 * np.ptp(mesh.X[:, 2])))
         # elements of the top layer: their z+ face seen from above
         zc = c[:, 2]
         zlay = np.unique(np.round(zc, 12))
@@ -218,6 +218,7 @@ def plot_deformed(path, mesh, u, values, title="", label="plastic volumetric str
         ax2.set_xlabel("x [m]")
         ax2.set_ylabel("y [m]")
         ax2.set_title("top element layer seen from +z", fontsize=9)
+        ax2.xaxis.set_major_locator(plt.MaxNLocator(5))
         fig.colorbar(pc2, ax=ax2, label=label, shrink=0.85)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()

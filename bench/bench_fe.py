@@ -1,0 +1,231 @@
+"""Benchmark of the FE hex kernel against a plain-numpy version of the same kernel (same process).
+
+Run: ``python bench/bench_fe.py [--n 40] [--steps 5]`` (from the repository root).
+
+Cases, on an ``n^3`` cube mesh of 5 mm elements (64 000 elements for n = 40):
+
+* **elastic**: chapter-5 soil elastic constants as a linear-elastic material;
+* **plastic**: the chapter-5 MDPC cap soil under a homogeneous compaction velocity
+  field, pre-loaded until (almost) every element returns onto the cap.
+
+For each: element-steps per second of ``solver.fe.element.internal_forces``
+(numba, 1 thread and all of numba's threads) and of :func:`numpy_internal_forces`
+(numpy kinematics, hourglass and force assembly; numpy Hooke for the elastic case,
+the material module's ``update_stress_all`` for the plastic case), their ratio and the
+largest difference of the nodal forces (the numpy path is an independent check of
+the mode-vector kernel).  Then the bytes the kernel moves per element-step, the
+measured copy bandwidth and what that allows, and the memory per element of an
+engine model (and so a 200k-element mesh).
+
+Targets (issue 12): >= 3e6 element-steps/s with the cap model on the 2-core machine
+(aim 6e6, within ~2x of the memory-bandwidth limit); 200k elements under 4 GB.
+The machine is shared by several engineers: numbers vary with their load.
+"""
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+from solver.fe import ExplicitSettings, FEModel, box_mesh, linear_elastic, load_fe_soil  # noqa: E402
+from solver.fe import element as el  # noqa: E402
+from solver.fe import material as mat  # noqa: E402
+from solver.fe.explicit import _Engine  # noqa: E402
+
+GAM = el.GAMMA
+
+
+def numpy_internal_forces(eng, dt, material="elastic"):
+    """The element pass of :func:`solver.fe.element.internal_forces` in plain numpy.
+
+    Uses the B-matrix form (``b_I = dV/dx_I / V`` from the closed-form volume), the
+    Hughes-Winget rotation as batched 3x3 products, the same bulk viscosity and FB
+    hourglass control; returns the internal forces (nn, 3) and updates ``eng.sig``,
+    ``eng.state``, ``eng.hg`` like the numba kernel.
+    """
+    conn = eng.model.mesh.conn
+    xe, ve = eng.x[conn], eng.v[conn]                          # (ne, 8, 3)
+
+    def grad(x):
+        a = np.einsum("kI,eIi->eki", GAM, x) / 8.0
+        c = np.cross
+        g = np.zeros_like(a)
+        g[:, 1] = c(a[:, 2], a[:, 3]) - c(a[:, 5], a[:, 6]) / 3
+        g[:, 2] = c(a[:, 3], a[:, 1]) + c(a[:, 4], a[:, 6]) / 3
+        g[:, 3] = c(a[:, 1], a[:, 2]) - c(a[:, 4], a[:, 5]) / 3
+        g[:, 4] = (c(a[:, 6], a[:, 2]) - c(a[:, 5], a[:, 3])) / 3
+        g[:, 5] = (-c(a[:, 6], a[:, 1]) - c(a[:, 3], a[:, 4])) / 3
+        g[:, 6] = (c(a[:, 2], a[:, 4]) - c(a[:, 1], a[:, 5])) / 3
+        V = 8.0 / 3.0 * np.einsum("eki,eki->e", a[:, 1:7], g[:, 1:7])
+        b = np.einsum("kI,eki->eIi", GAM[1:7], g[:, 1:7]) / V[:, None, None]
+        return a, b, V
+    _, bm, vm = grad(xe - 0.5 * dt * ve)
+    a, be, V = grad(xe)
+    Gm = dt * np.einsum("eIi,eIj->eij", ve, bm)
+    deps = np.stack([Gm[:, 0, 0], Gm[:, 1, 1], Gm[:, 2, 2], 0.5 * (Gm[:, 0, 1] + Gm[:, 1, 0]),
+                     0.5 * (Gm[:, 1, 2] + Gm[:, 2, 1]), 0.5 * (Gm[:, 2, 0] + Gm[:, 0, 2])], 1)
+    W = 0.5 * (Gm - np.transpose(Gm, (0, 2, 1)))
+    eye = np.eye(3)[None]
+    R = np.linalg.solve(eye - 0.5 * W, eye + 0.5 * W)
+    s = eng.sig
+    S = np.stack([s[:, [0, 3, 5]], s[:, [3, 1, 4]], s[:, [5, 4, 2]]], 1)
+    S = R @ S @ np.transpose(R, (0, 2, 1))
+    s[:] = np.stack([S[:, 0, 0], S[:, 1, 1], S[:, 2, 2], S[:, 0, 1], S[:, 1, 2], S[:, 2, 0]], 1)
+    props = eng.model.props_table[0]
+    if material == "elastic":
+        K, G2 = props[4], 2.0 * props[5]
+        tr = deps[:, :3].sum(1)
+        s += G2 * deps
+        s[:, :3] += ((K - G2 / 3.0) * tr)[:, None]
+    else:
+        F = np.broadcast_to(np.eye(3), (len(s), 3, 3)).copy()
+        mat.update_stress_all(eng.model.props_table, eng.model.mesh.elem_mat, s, eng.state,
+                              np.ascontiguousarray(deps), F, dt)
+    M = eng.mwave[0]
+    rho = props[1] * eng.v0 / V
+    c = np.sqrt(M / rho)
+    bb = np.einsum("eIi,eIi->e", be, be)
+    lbv = math.sqrt(3.0) / np.sqrt(2.0 * bb)
+    trd = deps[:, :3].sum(1)
+    evd = trd / dt
+    pbv = -eng.cp[el.C_BV1] * rho * c * lbv * evd + np.where(
+        evd < 0, rho * (eng.cp[el.C_BV2] * lbv * evd) ** 2, 0.0)
+    Sg = np.stack([s[:, [0, 3, 5]], s[:, [3, 1, 4]], s[:, [5, 4, 2]]], 1) - pbv[:, None, None] * eye
+    fe = -V[:, None, None] * np.einsum("eij,eIj->eIi", Sg, be)
+    ks = eng.cp[el.C_HGS] * M * V * bb
+    cv = eng.cp[el.C_HGV] * rho * c * V / lbv
+    for al in range(4):
+        k = 4 + al
+        gam = GAM[k][None, :] / 8.0 - np.einsum("ej,eIj->eI", a[:, k], be)       # (ne, 8)
+        q = np.einsum("eIi,eI->ei", ve, gam)
+        sl = slice(3 * al, 3 * al + 3)
+        eng.hg[:, sl] += (ks * dt)[:, None] * q
+        eng.hg[:, 12 + 3 * al:15 + 3 * al] = cv[:, None] * q
+        Q = eng.hg[:, sl] + cv[:, None] * q
+        fe -= gam[:, :, None] * Q[:, None, :]
+    f = np.zeros_like(eng.x)
+    np.add.at(f, conn, fe)
+    return f
+
+
+def _engine(mesh, material, name):
+    model = FEModel(mesh, [material])
+    eng = _Engine(model, ExplicitSettings(t_end=1.0))
+    H = np.ptp(mesh.X[:, 2])
+    eng.v[:, 2] = -2.0 * (mesh.X[:, 2] - mesh.X[:, 2].min()) / H    # compaction, 2 1/s
+    eng.v[:, 0] = 0.3 * (mesh.X[:, 2] - mesh.X[:, 2].min()) / H     # plus shear
+    return eng
+
+
+def _advance(eng, dt, nsteps):
+    for _ in range(nsteps):
+        eng.x += dt * eng.v
+        eng.fint[:] = 0.0
+        eng.element_pass(dt)
+
+
+def _rate(fn, ne, steps, repeat=3):
+    """(element-steps per wall second, process CPU seconds per element-step), best of repeats."""
+    best, cpu = math.inf, math.inf
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(steps):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / steps)
+        cpu = min(cpu, (time.process_time() - c0) / steps)
+    return ne / best, cpu / ne
+
+
+def _bandwidth():
+    a = np.ones(50_000_000)
+    b = np.empty_like(a)
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        np.copyto(b, a)
+        best = min(best, time.perf_counter() - t0)
+    return 2 * a.nbytes / best          # read + write
+
+
+def _bytes_per_element_step(eng):
+    ne, nn = eng.ne, eng.nn
+    per_elem = (eng.model.mesh.conn.itemsize * 8 + 2 * 8 * (6 + eng.state.shape[1] + el.NHG)
+                + 8 * 6)                                   # conn, sig/state/hg r+w, scalars
+    per_node = 8 * (3 + 3 + 2 * 3)                          # x, v read, f read+write
+    ncol = eng.cptr.size - 1
+    return per_elem + ncol * per_node * nn / ne             # each colour sweeps all nodes
+
+
+def _memory_per_element(eng):
+    arrs = [eng.sig, eng.state, eng.hg, eng.edt, eng.vol, eng.v0, eng.j0inv, eng.mscale,
+            eng.order, eng.u, eng.x, eng.v, eng.fint, eng.fext, eng.fx_prev, eng.react, eng.m,
+            eng.m_phys, eng.fgrav, eng.mask, eng.val, eng.model.mesh.X, eng.model.mesh.conn,
+            eng.model.mesh.elem_mat, eng.model.mesh.colours]
+    return sum(a.nbytes for a in arrs) / eng.ne
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=40, help="elements per cube edge (default 40)")
+    ap.add_argument("--steps", type=int, default=5, help="timed steps per repeat")
+    args = ap.parse_args(argv)
+    n, h = args.n, 0.005
+    c = np.linspace(0.0, n * h, n + 1)
+    mesh = box_mesh(c, c, c - n * h)
+    soil = load_fe_soil("chapter5_soil.toml").material()
+    elastic = linear_elastic(soil.props[2], soil.props[3], soil.props[1])
+    nthr = numba.config.NUMBA_NUM_THREADS
+    print(f"FE hex kernel benchmark: {mesh.n_elements} elements, {nthr} numba threads "
+          "(shared machine: other engineers' load changes the numbers)")
+    for label, material, kind in (("elastic", elastic, "elastic"), ("plastic (cap)", soil, "cap")):
+        eng = _engine(mesh, material, label)
+        dt = 2e-6
+        eng.element_pass(0.0, update=False)
+        _advance(eng, dt, 200 if kind == "cap" else 2)
+        if kind == "cap":
+            on_cap = float(np.mean(eng.state[:, 2] == 3))
+            print(f"  {label}: {100 * on_cap:.0f} % of the elements return onto the cap per step")
+        rates, cpus = {}, {}
+        for thr in sorted({1, nthr}):
+            numba.set_num_threads(thr)
+            rates[thr], cpus[thr] = _rate(lambda: _advance(eng, dt, 1), eng.ne, args.steps)
+        numba.set_num_threads(nthr)
+        # numpy path on copies of the same state: forces agree?
+        sig0, st0, hg0 = eng.sig.copy(), eng.state.copy(), eng.hg.copy()
+        eng.x += dt * eng.v
+        eng.fint[:] = 0.0
+        eng.element_pass(dt)
+        f_nb = eng.fint.copy()
+        eng.sig[:], eng.state[:], eng.hg[:] = sig0, st0, hg0
+        f_np = numpy_internal_forces(eng, dt, kind)
+        err = np.abs(f_np - f_nb).max() / np.abs(f_nb).max()
+        r_np, c_np = _rate(lambda: numpy_internal_forces(eng, dt, kind), eng.ne, 1, repeat=2)
+        for thr, r in rates.items():
+            print(f"  {label:14s} numba {thr} thread(s): {r:10.3e} element-steps/s wall "
+                  f"({1e9 / r:6.0f} ns/element wall, {1e9 * cpus[thr]:6.0f} ns CPU)")
+        best = max(rates.values())
+        print(f"  {label:14s} numpy          : {r_np:10.3e} element-steps/s wall "
+              f"({1e9 * c_np:6.0f} ns CPU) -> numba/numpy {best / r_np:5.1f}x wall, "
+              f"{c_np / cpus[1]:5.1f}x CPU; max force difference {err:.1e} (relative)")
+        print(f"  {label:14s} 1-thread CPU time projected to {nthr} idle cores: "
+              f"{nthr / cpus[1]:.2e} element-steps/s")
+    bw = _bandwidth()
+    bpe = _bytes_per_element_step(eng)
+    mem = _memory_per_element(eng)
+    print(f"  kernel traffic ~{bpe:.0f} B per element-step; measured copy bandwidth "
+          f"{bw / 1e9:.1f} GB/s -> bandwidth limit ~{bw / bpe:.2e} element-steps/s "
+          "(if nothing stayed in cache)")
+    print(f"  memory: {mem:.0f} B per element in the engine arrays -> 200k elements "
+          f"{mem * 2e5 / 1e9:.2f} GB (target < 4 GB)")
+
+
+if __name__ == "__main__":
+    main()

@@ -161,12 +161,32 @@ def test_hydrostatic_compression_follows_hardening_curve(make):
     assert np.allclose(ev_tot, p / m.props[4] + st[:, 1], rtol=1e-9, atol=1e-12)
 
 
+def confine(m, pc, n=50):
+    """Hydrostatic compression to p = pc in n increments (volumetric strain by secant iteration)."""
+    sig = np.zeros(6)
+    st = mat.initial_state()
+    Kb = m.props[4]
+    for target in np.linspace(pc / n, pc, n):
+        e = (target - (-sig[:3].mean())) / Kb
+        for _it in range(60):
+            s, ss = sig.copy(), st.copy()
+            mat.update_stress(m.props, s, ss, np.array([-1, -1, -1, 0, 0, 0.0]) * e / 3, np.eye(3), 1.0)
+            r = -s[:3].mean() - target
+            if abs(r) < 1e-9 * pc:
+                break
+            s2, ss2 = sig.copy(), st.copy()
+            mat.update_stress(m.props, s2, ss2, np.array([-1, -1, -1, 0, 0, 0.0]) * (e * 1.001 + 1e-12) / 3,
+                              np.eye(3), 1.0)
+            slope = (-s2[:3].mean() - target - r) / (e * 0.001 + 1e-12)
+            e -= r / slope
+        sig, st = s, ss
+    assert -sig[:3].mean() == pytest.approx(pc, rel=1e-8)
+    return sig, st
+
+
 def _triaxial(m, pc, n=400, de=-2.5e-4):
     """Confine to p = pc hydrostatically, then compress axially (z) with the lateral stress held at -pc."""
-    Kb = m.props[4]
-    sig = np.full(6, 0.0)
-    st = mat.initial_state()
-    mat.update_stress(m.props, sig, st, np.array([-1, -1, -1, 0, 0, 0.0]) * pc / (3 * Kb), np.eye(3), 1.0)
+    sig, st = confine(m, pc)
     out = []
     for _ in range(n):
         x = 0.0

@@ -1,0 +1,190 @@
+"""Material kernels of the FE module: throughput per branch, and the material-point figures.
+
+    python bench/bench_fe_material.py [--n 200000] [--out docs/img/fe]
+
+Prints material-point updates per second of the array kernel ``update_stress_all`` (prange) for
+the linear elastic law, the cap model staying elastic, returning on the shear surface and
+returning on the cap (consistent hardening), each as a ratio to the linear elastic kernel measured
+in the same process.  Writes ``fe_mdpc_paths.png`` (hydrostatic compression against the hardening
+curve, triaxial stress paths against the surfaces) for both shipped soils.
+"""
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from solver.fe import material as mat
+from solver.fe.soilfile import FESoil
+
+
+def _time(fn, reps=5):
+    fn()
+    best = np.inf
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def bench(n):
+    soil = FESoil.test_field()
+    cap = soil.material()
+    el = mat.linear_elastic(soil.youngs_modulus, soil.poisson, soil.density)
+    Kb, G = cap.props[4], cap.props[5]
+    F = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    elem = np.zeros(n, dtype=np.int64)
+    rng = np.random.default_rng(0)
+    cases = {}
+    # elastic increments from a mildly compressed state
+    sig0 = np.zeros((n, 6))
+    sig0[:, :3] = -50e3
+    small = rng.normal(size=(n, 6)) * 1e-7
+    cases["linear elastic"] = (el, sig0, small)
+    cases["cap model, elastic step"] = (cap, sig0, small)
+    # shear: trial beyond the shear line at p = 100 kPa
+    p0, t0 = 100e3, soil.cohesion + 100e3 * np.tan(soil.friction_angle)
+    s_sh = np.zeros((n, 6))
+    s_sh[:, :3] = -p0
+    s_sh[:, 2] -= t0 * 0.999
+    s_sh[:, :3] += t0 * 0.999 / 3
+    dsh = np.zeros((n, 6))
+    dsh[:, 2] = -1e-4
+    dsh[:, 0] = dsh[:, 1] = 0.5e-4
+    cases["cap model, shear return"] = (cap, s_sh, dsh)
+    # cap: hydrostatic state at the cap, further compression
+    pb = np.interp(0.0, soil.hardening_strain, soil.hardening_yield_stress)
+    s_cap = np.zeros((n, 6))
+    s_cap[:, :3] = -pb
+    dcap = np.zeros((n, 6))
+    dcap[:, :3] = -1e-4
+    dcap[:, 2] -= 1e-4
+    cases["cap model, cap return"] = (cap, s_cap, dcap)
+    rows = []
+    for name, (m, s0, de) in cases.items():
+        table = m.props[None, :].copy()
+        sig = s0.copy()
+        st = mat.initial_state(n)
+
+        def run():
+            sig[:] = s0
+            st[:] = 0.0
+            mat.update_stress_all(table, elem, sig, st, de, F, 1e-6)
+
+        t = _time(run)
+        branches = np.bincount(st[:, 2].astype(int), minlength=6)
+        rows.append((name, n / t, branches.argmax(), st[:, 5].mean()))
+    base = rows[0][1]
+    print(f"material-point updates per second, n = {n} elements, update_stress_all (prange)")
+    for name, rate, b, it in rows:
+        print(f"  {name:<28} {rate:12.3e} /s   ratio to elastic {rate / base:6.3f}   "
+              f"branch {mat.BRANCH_NAMES[b]:<10} mean solver iterations {it:4.1f}")
+    print(f"  memory per element: sig 48 B + state {8 * mat.NSTATE} B + props index 8 B")
+
+
+def _confine(m, pc, n=50):
+    """Hydrostatic compression to p = pc (volumetric strain by secant iteration per increment)."""
+    sig, st = np.zeros(6), mat.initial_state()
+    one = np.array([-1, -1, -1, 0, 0, 0.0]) / 3
+    for target in np.linspace(pc / n, pc, n):
+        e = (target + sig[:3].mean()) / m.props[4]
+        for _ in range(60):
+            s, ss = sig.copy(), st.copy()
+            mat.update_stress(m.props, s, ss, one * e, np.eye(3), 1.0)
+            r = -s[:3].mean() - target
+            if abs(r) < 1e-9 * pc:
+                break
+            s2, ss2 = sig.copy(), st.copy()
+            mat.update_stress(m.props, s2, ss2, one * (e * 1.001 + 1e-12), np.eye(3), 1.0)
+            e -= r * (e * 0.001 + 1e-12) / (-s2[:3].mean() - target - r)
+        sig, st = s, ss
+    return sig, st
+
+
+def figure(out):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8.5))
+    for row, soil in enumerate((FESoil.chapter5(), FESoil.test_field())):
+        m = soil.material()
+        Kb = m.props[4]
+        # hydrostatic compression
+        ax = axes[row, 0]
+        ev = 0.09 if soil.name.startswith("chapter5") else 0.05
+        path = np.zeros((300, 6))
+        path[:, :3] = -ev / 3 / 300
+        sig, st = mat.run_strain_path(m, path)
+        p = -sig[:, :3].mean(axis=1)
+        eps = soil.initial_vol_plastic_strain + st[:, 1]
+        ax.plot(np.array(soil.hardening_strain) * 100, np.array(soil.hardening_yield_stress) / 1e6, "ko",
+                label="hardening curve (file)")
+        pl = st[:, 2] == 3
+        ax.plot(eps[pl] * 100, p[pl] / 1e6, "C0-", label="kernel, hydrostatic compression")
+        ax.set_xlabel(r"volumetric plastic strain $\varepsilon_{vol}^{pl}$ [%]")
+        ax.set_ylabel(r"$p$ [MPa]")
+        ax.set_yscale("log")
+        ax.set_title(f"{soil.name}: hydrostatic compression")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+        # triaxial paths (lateral stress held) in the meridional plane
+        ax = axes[row, 1]
+        pcs = (50e3, 200e3, 500e3) if row == 0 else (20e3, 60e3, 150e3)
+        for i, pc in enumerate(pcs):
+            s, stt = _confine(m, pc)
+            ps, ts = [pc], [0.0]
+            for _ in range(300):
+                x = 0.0
+                for _it in range(30):
+                    r = []
+                    for xx in (x, x + 1e-8):
+                        s2, st2 = s.copy(), stt.copy()
+                        mat.update_stress(m.props, s2, st2, np.array([xx, xx, -2.5e-4, 0, 0, 0]), np.eye(3), 1.0)
+                        r.append((s2[0] + pc, s2, st2))
+                    if abs(r[0][0]) < 1e-7 * pc:
+                        break
+                    x -= r[0][0] * 1e-8 / (r[1][0] - r[0][0])
+                s, stt = r[0][1], r[0][2]
+                ps.append(-s[:3].mean())
+                ts.append(abs(s[2] - s[0]))
+            ax.plot(np.array(ps) / 1e3, np.array(ts) / 1e3, f"C{i}-", lw=1.2, label=f"triaxial, confinement {pc / 1e3:.0f} kPa")
+            surf = mat.mdpc_surfaces(m, eps_vol=soil.initial_vol_plastic_strain + stt[1])
+            for key, ls in (("shear", "-"), ("transition", "-"), ("cap", "--")):
+                pp, tt = surf[key]
+                ax.plot(pp / 1e3, tt / 1e3, color=f"C{i}", ls=ls, lw=0.7, alpha=0.7)
+        surf0 = mat.mdpc_surfaces(m)
+        for key in ("shear", "transition", "cap"):
+            pp, tt = surf0[key]
+            ax.plot(pp / 1e3, tt / 1e3, "k-", lw=1.5, label="initial surface" if key == "shear" else None)
+        ax.set_xlabel("p [kPa]")
+        ax.set_ylabel("t = q [kPa] (K = 1)")
+        ax.set_title(f"{soil.name}: triaxial paths, thin: surfaces at the end")
+        lim = max(ps) / 1e3
+        ax.set_xlim(-0.05 * lim, 1.35 * lim)
+        ax.set_ylim(0, 1.25 * (lim * np.tan(soil.friction_angle) + soil.cohesion / 1e3))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    path = Path(out) / "fe_mdpc_paths.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(f"wrote {path}", file=sys.stderr)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=200_000)
+    ap.add_argument("--out", default="docs/img/fe")
+    a = ap.parse_args()
+    bench(a.n)
+    Path(a.out).mkdir(parents=True, exist_ok=True)
+    figure(a.out)
+
+
+if __name__ == "__main__":
+    main()

@@ -109,7 +109,16 @@ def test_load_unload_reload(tmp_path):
     unl = np.flatnonzero((s < s[k_max] - 2e-4) & (np.arange(s.size) > k_max))[:4]
     unload = np.polyfit(s[unl], p[unl], 1)[0]
     assert unload > 2.0 * load                         # elastic unloading of a yielded soil
-    assert p[-1] > p[k_max]                            # reloading past the old maximum goes on
+    # the yielded soil keeps a permanent sinkage: the plate leaves it before travelling back
+    # to 2 mm, and on reloading it meets the soil again only above 2 mm
+    k_min = k_max + int(np.argmin(s[k_max:]))
+    assert s[k_min] == pytest.approx(0.002, abs=1e-6)
+    lift = k_max + int(np.flatnonzero(p[k_max:k_min + 1] == 0.0)[0])
+    assert 0.0025 < s[lift] < 0.0038
+    assert p[k_min] == 0.0
+    back = k_min + int(np.flatnonzero(p[k_min:] > 0.0)[0])
+    assert 0.0025 < s[back] < 0.004
+    assert p[-1] > np.interp(0.004, s[k_min:], p[k_min:]) > 0.5 * p[k_max]   # loading goes on
     # an elastic soil retraces its curve
     e = plate_sinkage(soil=ELASTIC, **kw)
     lo = e.pressure_at(0.003)

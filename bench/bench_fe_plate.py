@@ -7,7 +7,7 @@ Run from the repository root:
   (1 m x 1 m x 0.5 m, quarter model, 10 mm under the plate) at 0.05 m/s; prints the wall
   time against the issue's 5-minute target and the element-steps per second.
 * ``python bench/bench_fe_plate.py --study`` -- the verification studies:
-  three-mesh convergence of the plane-strain strip plate (h = 10, 5, 2.5 mm) with the
+  three-mesh convergence of the plane-strain strip plate (h = 20, 10, 5 mm; ``--hs``) with the
   observed order (Richardson), the slab against a 3-D strip of the same width, and the
   energy balance of every run (target 2 %).
 * ``--out DIR`` writes each run's history CSV, VTU fields and PNGs under DIR (default
@@ -57,9 +57,11 @@ def bench_plate(out, quick=False):
     return res
 
 
-def study(out, quick=False):
-    """Slab convergence (3 meshes), slab vs 3-D strip, energy balances; returns a dict."""
-    hs = (0.02, 0.01, 0.005) if quick else (0.01, 0.005, 0.0025)
+def study(out, quick=False, hs=None):
+    """Slab convergence (3 meshes, ratio 2), slab vs 3-D strip, energy balances; returns a dict."""
+    if hs is None:
+        hs = (0.04, 0.02, 0.01) if quick else (0.02, 0.01, 0.005)
+    hs = tuple(float(h) for h in hs)
     sink = 0.006 if quick else 0.02
     base = dict(width=0.1, sinkage=sink, speed=0.1, h_coarse=0.05)
     runs = {}
@@ -130,8 +132,9 @@ def main(argv=None):
     ap.add_argument("--out", default="bench_out/fe_plate", help="output folder")
     ap.add_argument("--quick", action="store_true", help="small cases (smoke test)")
     ap.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    ap.add_argument("--hs", type=float, nargs=3, default=None, help="the three element sizes of the study [m]")
     a = ap.parse_args(argv)
-    res = study(a.out, a.quick) if a.study else bench_plate(a.out, a.quick)
+    res = study(a.out, a.quick, a.hs) if a.study else bench_plate(a.out, a.quick)
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=2, default=float))
     return 0

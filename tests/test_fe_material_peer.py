@@ -60,3 +60,18 @@ def test_dp_parameter_mapping_reproduces_shear_surface():
     assert 6 * sp / (3 - sp) == pytest.approx(np.tan(s.friction_angle))
     # uniaxial tension on the seed's line q = d + p tan(beta): sigma_t = d / (1 + tan(beta)/3)
     assert dp["yield_stress"] == pytest.approx(s.cohesion / (1 + np.tan(s.friction_angle) / 3))
+
+
+def test_block_kratos_explicit_vs_engine_cap_off():
+    """Both explicit engines on the laterally confined block pressed 2 % from the top (cap off):
+    homogeneous state, so the engine's stress is Kratos' Kirchhoff stress: ratio 1/J."""
+    b = peer.compare_block(FESoil.chapter5(), compression=0.02, t_end=0.02)
+    szz = b["engine"]["sig_final"][:, 2]
+    assert np.ptp(szz) < 1e-4 * abs(szz.mean())                     # homogeneous (up to the dynamics)
+    assert b["szz_engine"][-1] == pytest.approx(szz.mean(), rel=0.01)  # reaction / A = element stress
+    assert b["ratio"] == pytest.approx(1.0 / b["J"], rel=2e-3)
+    # and plastic: below the elastic oedometric stress M * ln(1/J)
+    s = FESoil.chapter5()
+    M = s.youngs_modulus * (1 - s.poisson) / ((1 + s.poisson) * (1 - 2 * s.poisson))
+    assert -szz.mean() < 0.85 * M * np.log(1 / b["J"])
+    assert b["engine"]["energies"]["plastic"] > 0 and b["engine"]["energies"]["balance_error"] < 1e-3

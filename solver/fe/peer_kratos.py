@@ -10,7 +10,10 @@ homogeneous deformation paths of a block pressed by its top face -- laterally co
 How the parameters map and why the finite-strain results differ: ``docs/fe_materials.md``
 ("Peer comparison with Kratos").
 
-Run: ``python -m solver.fe.peer_kratos --out DIR`` (prints the table, writes a PNG), or the
+The same block is also meshed and run by both explicit engines (:func:`compare_block`: Kratos'
+structural explicit solver and this project's :func:`solver.fe.run`).
+
+Run: ``python -m solver.fe.peer_kratos --out DIR`` (prints the table, writes PNGs), or the
 marked test ``python -m pytest -m peer tests/test_fe_material_peer.py``.
 """
 
@@ -24,7 +27,7 @@ import numpy as np
 from . import material as mat
 
 __all__ = ["kratos_available", "kratos_drucker_prager", "dp_parameters", "block_paths", "compare",
-           "plot_comparison"]
+           "plot_comparison", "kratos_block", "engine_block", "compare_block", "plot_block"]
 
 #: Kratos constitutive-law class names.
 KRATOS_LAWS = {"small": "SmallStrainIsotropicPlasticity3DDruckerPragerDruckerPrager",
@@ -235,6 +238,197 @@ def plot_comparison(result, path, title=""):
     return path
 
 
+def _top_displacement(t, compression, size, t_end):
+    """Smooth ramp of the top face [m]: -c L (t/T - sin(pi t/T)/pi), zero velocity at both ends."""
+    return -compression * size * (t / t_end - math.sin(math.pi * t / t_end) / math.pi)
+
+
+def kratos_block(soil, compression=0.02, size=0.1, n=2, t_end=0.05, dt=1e-4, workdir=None):
+    """Kratos' explicit structural solver on a block pressed by its top face (cap-free DP law).
+
+    A cube of ``size`` [m] with n^3 ``TotalLagrangianElement3D8N`` elements and Kratos'
+    ``FiniteStrainIsotropicPlasticity3DDruckerPragerDruckerPrager`` (perfect plasticity, associated),
+    bottom held in z, the four sides held normally (rollers), the top face moved down by
+    ``compression * size`` along a smooth ramp in ``t_end`` [s] by Kratos' central-difference
+    scheme.  (That scheme keeps a fixed dof at its previous value, so the ramp is imposed through
+    the previous-step buffer of the top nodes.)
+
+    Returns
+    -------
+    dict
+        ``time_s``, ``top_u_z_m`` and the element-mean Cauchy stress ``sig`` (k, 6) [Pa] per step.
+    """
+    import json
+    import os
+    import tempfile
+
+    import KratosMultiphysics as KM
+    import KratosMultiphysics.ConstitutiveLawsApplication  # noqa: F401
+    import KratosMultiphysics.StructuralMechanicsApplication  # noqa: F401
+    from KratosMultiphysics.StructuralMechanicsApplication.structural_mechanics_analysis import \
+        StructuralMechanicsAnalysis
+
+    dp = dp_parameters(soil)
+    xs = np.linspace(0.0, size, n + 1)
+    nid = {}
+    lines = ["Begin ModelPartData", "End ModelPartData", "Begin Properties 1", "End Properties", "Begin Nodes"]
+    for k, z in enumerate(xs):
+        for j, y in enumerate(xs):
+            for i, x in enumerate(xs):
+                nid[(i, j, k)] = len(nid) + 1
+                lines.append(f"{nid[(i, j, k)]} {float(x)!r} {float(y)!r} {float(z)!r}")
+    lines += ["End Nodes", "Begin Elements TotalLagrangianElement3D8N"]
+    ne = 0
+    for k in range(n):
+        for j in range(n):
+            for i in range(n):
+                ne += 1
+                c = [nid[q] for q in ((i, j, k), (i + 1, j, k), (i + 1, j + 1, k), (i, j + 1, k),
+                                      (i, j, k + 1), (i + 1, j, k + 1), (i + 1, j + 1, k + 1), (i, j + 1, k + 1))]
+                lines.append(f"{ne} 1 " + " ".join(map(str, c)))
+    lines.append("End Elements")
+    sets = {"block": lambda i, j, k: True, "bottom": lambda i, j, k: k == 0, "top": lambda i, j, k: k == n,
+            "xmin": lambda i, j, k: i == 0, "xmax": lambda i, j, k: i == n,
+            "ymin": lambda i, j, k: j == 0, "ymax": lambda i, j, k: j == n}
+    for name, sel in sets.items():
+        lines.append(f"Begin SubModelPart {name}")
+        if name == "block":
+            lines += ["Begin SubModelPartElements", *map(str, range(1, ne + 1)), "End SubModelPartElements"]
+        lines += ["Begin SubModelPartNodes", *[str(v) for key, v in nid.items() if sel(*key)],
+                  "End SubModelPartNodes", "End SubModelPart"]
+    materials = {"properties": [{"model_part_name": "Structure.block", "properties_id": 1, "Material": {
+        "constitutive_law": {"name": KRATOS_LAWS["finite"]},
+        "Variables": {"DENSITY": soil.density, "YOUNG_MODULUS": soil.youngs_modulus, "POISSON_RATIO": soil.poisson,
+                      "YIELD_STRESS": dp["yield_stress"], "FRICTION_ANGLE": dp["friction_angle_deg"],
+                      "DILATANCY_ANGLE": dp["friction_angle_deg"], "HARDENING_CURVE": 3, "SOFTENING_TYPE": 1,
+                      "FRACTURE_ENERGY": 1e12},
+        "Tables": {}}}]}
+
+    def hold(part, dof):
+        c = [d == dof for d in "xyz"]
+        return {"python_module": "assign_vector_variable_process", "kratos_module": "KratosMultiphysics",
+                "Parameters": {"model_part_name": "Structure." + part, "variable_name": "DISPLACEMENT",
+                               "constrained": c, "value": [0.0 if x else None for x in c], "interval": [0.0, "End"]}}
+
+    params = {"problem_data": {"problem_name": "block", "parallel_type": "OpenMP", "echo_level": 0,
+                               "start_time": 0.0, "end_time": t_end},
+              "solver_settings": {"solver_type": "Dynamic", "model_part_name": "Structure", "domain_size": 3,
+                                  "echo_level": 0, "analysis_type": "non_linear", "time_integration_method": "explicit",
+                                  "scheme_type": "central_differences", "time_step_prediction_level": 0,
+                                  "model_import_settings": {"input_type": "mdpa", "input_filename": "block"},
+                                  "material_import_settings": {"materials_filename": "materials.json"},
+                                  "time_stepping": {"time_step": dt}, "rotation_dofs": False,
+                                  "compute_reactions": False},
+              "processes": {"constraints_process_list": [hold("bottom", "z"), hold("top", "z"), hold("xmin", "x"),
+                                                         hold("xmax", "x"), hold("ymin", "y"), hold("ymax", "y")],
+                            "loads_process_list": [], "list_other_processes": []},
+              "output_processes": {}}
+
+    class _Block(StructuralMechanicsAnalysis):
+        def InitializeSolutionStep(self):
+            super().InitializeSolutionStep()
+            mp = self.model["Structure"]
+            u = _top_displacement(mp.ProcessInfo[KM.TIME], compression, size, t_end)
+            for nd in mp.GetSubModelPart("top").Nodes:
+                nd.SetSolutionStepValue(KM.DISPLACEMENT_Z, 1, u)
+                nd.SetSolutionStepValue(KM.DISPLACEMENT_Z, 0, u)
+
+        def FinalizeSolutionStep(self):
+            super().FinalizeSolutionStep()
+            mp = self.model["Structure"]
+            sig = [[list(v) for v in el.CalculateOnIntegrationPoints(KM.CAUCHY_STRESS_VECTOR, mp.ProcessInfo)]
+                   for el in mp.Elements]
+            uz = np.mean([nd.GetSolutionStepValue(KM.DISPLACEMENT_Z) for nd in mp.GetSubModelPart("top").Nodes])
+            self.rec.append((mp.ProcessInfo[KM.TIME], uz, *np.mean(sig, axis=(0, 1))))
+
+    cwd = os.getcwd()
+    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
+        Path(tmp, "block.mdpa").write_text("\n".join(lines) + "\n")
+        Path(tmp, "materials.json").write_text(json.dumps(materials))
+        os.chdir(tmp)
+        try:
+            sim = _Block(KM.Model(), KM.Parameters(json.dumps(params)))
+            sim.rec = []
+            sim.Run()
+        finally:
+            os.chdir(cwd)
+    r = np.array(sim.rec)
+    # Kratos' 3D Voigt order [xx, yy, zz, xy, yz, xz] is the package's order
+    return {"time_s": r[:, 0], "top_u_z_m": r[:, 1], "sig": r[:, 2:8]}
+
+
+def engine_block(soil, compression=0.02, size=0.1, n=2, t_end=0.05):
+    """This project's explicit engine on the same block, MDPC with the cap switched off.
+
+    Returns
+    -------
+    dict
+        ``time_s``, ``top_u_z_m`` (from the imposed ramp), ``top_RF_z_N`` history, the final
+        element stresses ``sig_final`` (ne, 6) [Pa], and the ``energies`` of the run.
+    """
+    from .explicit import ExplicitSettings, FEModel, run
+    from .mesh import box_mesh
+
+    xs = np.linspace(0.0, size, n + 1)
+    model = FEModel(box_mesh(xs, xs, xs), [soil.material().with_cap(False)])
+    for part, dof in (("zmin", "z"), ("xmin", "x"), ("xmax", "x"), ("ymin", "y"), ("ymax", "y")):
+        model.fix(part, dof)
+    v = lambda t: -compression * size / t_end * (1.0 - math.cos(math.pi * t / t_end))   # d/dt of the ramp
+    model.prescribe_velocity("zmax", "z", v, name="top")
+    res = run(model, ExplicitSettings(t_end=t_end, output_dir=None, progress=False, png=False,
+                                      history_interval=t_end / 100))
+    t = res.history["time_s"]
+    return {"time_s": t, "top_u_z_m": np.array([_top_displacement(x, compression, size, t_end) for x in t]),
+            "top_RF_z_N": res.history["top_RF_z_N"], "sig_final": res.sig, "energies": res.energies,
+            "area_m2": size * size}
+
+
+def compare_block(soil, compression=0.02, size=0.1, n=2, t_end=0.05):
+    """Both engines on the pressed block; top-face stress vs compression and the final difference.
+
+    Returns
+    -------
+    dict
+        ``kratos`` and ``engine`` results, ``c_*`` compression and ``szz_*`` [Pa] arrays of both (the
+        engine's from the top reaction force / the area), ``szz_kratos_at_end`` (Kratos interpolated to
+        the final compression), ``ratio`` = that / the engine's element-mean sigma_zz, and ``J``.
+    """
+    k = kratos_block(soil, compression, size, n, t_end)
+    e = engine_block(soil, compression, size, n, t_end)
+    ck = -k["top_u_z_m"] / size
+    ce = -e["top_u_z_m"] / size
+    s_e = e["top_RF_z_N"] / e["area_m2"]          # the reaction on the top face / A (area unchanged: sides held)
+    return {"kratos": k, "engine": e, "c_kratos": ck, "szz_kratos": k["sig"][:, 2], "c_engine": ce,
+            "szz_engine": -np.abs(s_e), "J": 1.0 - compression,
+            # at the same compression (Kratos' time loop may end one step past t_end)
+            "szz_kratos_at_end": float(np.interp(compression, ck, k["sig"][:, 2])),
+            "ratio": float(np.interp(compression, ck, k["sig"][:, 2]) / e["sig_final"][:, 2].mean())}
+
+
+def plot_block(res, path, title=""):
+    """PNG: top-face stress vs compression, Kratos explicit vs this engine (cap off)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    ax.plot(res["c_kratos"] * 100, -res["szz_kratos"] / 1e3, "C3-", lw=2.5, alpha=0.5,
+            label="Kratos explicit, finite-strain DP (Cauchy)")
+    ax.plot(res["c_engine"] * 100, -res["szz_engine"] / 1e3, "C0--", lw=1.3, label="KIMA engine, MDPC cap off")
+    ax.plot(res["c_engine"] * 100, -res["szz_engine"] / (1 - res["c_engine"]) / 1e3, "k:", lw=1.0,
+            label="KIMA engine / J")
+    ax.set_xlabel("top-face compression [%]")
+    ax.set_ylabel(r"$-\sigma_{zz}$ [kPa]")
+    ax.set_title("laterally confined block pressed from the top" + (f" ({title})" if title else ""))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def main(argv=None):
     """``python -m solver.fe.peer_kratos [--soil FILE] [--out DIR]``."""
     from .soilfile import FESoil, load_fe_soil
@@ -243,6 +437,8 @@ def main(argv=None):
     ap.add_argument("--soil", default=None, help="FE soil file (default: the chapter-5 soil)")
     ap.add_argument("--out", default=".", help="folder for the PNG")
     ap.add_argument("--strain", type=float, default=0.2, help="final compression [-]")
+    ap.add_argument("--block", type=float, default=0.02,
+                    help="also run both explicit engines on a block pressed to this compression (0: skip)")
     a = ap.parse_args(argv)
     if not kratos_available():
         print("KratosMultiphysics is not installed (pip install KratosMultiphysics "
@@ -259,6 +455,13 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     png = plot_comparison(res, out / "fe_peer_kratos.png", title=soil.name)
     print(f"wrote {png}", file=sys.stderr)
+    if a.block:
+        b = compare_block(soil, compression=a.block)
+        szz_e = b["engine"]["sig_final"][:, 2].mean()
+        print(f"block pressed {a.block:.3f}: Kratos explicit sigma_zz {b['szz_kratos_at_end'] / 1e3:.2f} kPa, "
+              f"engine {szz_e / 1e3:.2f} kPa (reaction/A {b['szz_engine'][-1] / 1e3:.2f} kPa), "
+              f"ratio {b['ratio']:.5f}, 1/J {1 / b['J']:.5f}")
+        print(f"wrote {plot_block(b, out / 'fe_peer_kratos_block.png', title=soil.name)}", file=sys.stderr)
     return 0
 
 

@@ -39,15 +39,20 @@ def _row(name):
     return next(r for r in read_commented_csv("fe_soil_mdpc.csv") if r["name"] == name)
 
 
-def test_chapter5_file_matches_seed_tables():
-    s = FESoil.chapter5()
-    r = _row("chapter5_soil")
+def _assert_elastic_plastic_match(s, r):
+    """The soil's elasticity and shear/cap parameters equal the seed-table row (unit conversions)."""
     assert s.youngs_modulus == pytest.approx(float(r["youngs_modulus_MPa"]) * 1e6)
     assert s.poisson == pytest.approx(float(r["poisson"]))
     assert s.cohesion == pytest.approx(float(r["cohesion_kPa"]) * 1e3)
     assert s.friction_angle == pytest.approx(math.radians(float(r["friction_angle_beta_deg"])))
     assert s.cap_eccentricity == pytest.approx(float(r["cap_eccentricity_R"]))
     assert s.transition_alpha == pytest.approx(float(r["transition_alpha"]))
+
+
+def test_chapter5_file_matches_seed_tables():
+    s = FESoil.chapter5()
+    r = _row("chapter5_soil")
+    _assert_elastic_plastic_match(s, r)
     assert s.flow_stress_ratio == pytest.approx(float(r["flow_stress_ratio_K"]))
     assert s.initial_vol_plastic_strain == pytest.approx(float(r["initial_cap_position_vol_strain"]))
     h = read_commented_csv("fe_soil_hardening.csv")
@@ -61,12 +66,7 @@ def test_test_field_file_matches_table_6_6_and_documented_hardening_law():
     s = FESoil.test_field()
     r = _row("test_field_triaxial")
     assert s.density == pytest.approx(float(r["density_kg_m3"]))
-    assert s.youngs_modulus == pytest.approx(float(r["youngs_modulus_MPa"]) * 1e6)
-    assert s.poisson == pytest.approx(float(r["poisson"]))
-    assert s.cohesion == pytest.approx(float(r["cohesion_kPa"]) * 1e3)
-    assert s.friction_angle == pytest.approx(math.radians(float(r["friction_angle_beta_deg"])))
-    assert s.cap_eccentricity == pytest.approx(float(r["cap_eccentricity_R"]))
-    assert s.transition_alpha == pytest.approx(float(r["transition_alpha"]))
+    _assert_elastic_plastic_match(s, r)
     # the hardening choice: through P_b (Table 6.6) at eps0, log-slope of the ch.-5 curve (Table 5.8)
     pb0 = np.interp(s.initial_vol_plastic_strain, s.hardening_strain, s.hardening_yield_stress)
     assert pb0 == pytest.approx(float(r["pb_MPa"]) * 1e6, rel=1e-6)

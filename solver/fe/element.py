@@ -227,6 +227,13 @@ def _hw_rotate(sig, h0, h1, h2):
 
 
 @njit
+def _lex_nodes(conn, e):
+    """Nodes of element e in lexicographic corner order (i fastest): VTK 0 1 3 2 4 5 7 6."""
+    return (conn[e, 0], conn[e, 1], conn[e, 3], conn[e, 2], conn[e, 4], conn[e, 5], conn[e, 7],
+            conn[e, 6])
+
+
+@njit
 def _gather_modes(arr, conn, e, W, o):
     """Mode vectors ``W[o, k] = (1/8) sum_I GAMMA[k, I] arr[conn[e, I]]`` by a butterfly.
 
@@ -234,15 +241,7 @@ def _gather_modes(arr, conn, e, W, o):
     Walsh-Hadamard transform of the tensor-product basis 1, xi, eta, zeta, ...):
     72 additions instead of 192 multiply-adds.
     """
-    # corners in lexicographic order (i fastest): VTK nodes 0 1 3 2 4 5 7 6
-    n0 = conn[e, 0]
-    n1 = conn[e, 1]
-    n2 = conn[e, 3]
-    n3 = conn[e, 2]
-    n4 = conn[e, 4]
-    n5 = conn[e, 5]
-    n6 = conn[e, 7]
-    n7 = conn[e, 6]
+    n0, n1, n2, n3, n4, n5, n6, n7 = _lex_nodes(conn, e)
     for i in range(3):
         x0 = arr[n0, i]
         x1 = arr[n1, i]
@@ -281,14 +280,7 @@ def _gather_modes(arr, conn, e, W, o):
 @njit
 def _scatter_modes(f, conn, e, W, o):
     """Add the nodal values ``sum_k GAMMA[k, I] W[o, k]`` to ``f[conn[e, I]]`` (inverse butterfly)."""
-    n0 = conn[e, 0]
-    n1 = conn[e, 1]
-    n2 = conn[e, 3]
-    n3 = conn[e, 2]
-    n4 = conn[e, 4]
-    n5 = conn[e, 5]
-    n6 = conn[e, 7]
-    n7 = conn[e, 6]
+    n0, n1, n2, n3, n4, n5, n6, n7 = _lex_nodes(conn, e)
     for i in range(3):
         # modes in lexicographic order p + 2 q + 4 r of xi^p eta^q zeta^r
         C0 = W[o, 0, i]

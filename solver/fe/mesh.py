@@ -33,6 +33,7 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import KimaValueError
+from ..model import check_finite as _finite
 
 __all__ = ["Mesh", "graded_axis", "box_mesh", "soil_block", "plane_strain_slab",
            "hex_volumes", "MAX_ELEMENTS"]
@@ -45,16 +46,6 @@ MAX_ELEMENTS = 5_000_000
 _XI = np.array([-1, 1, 1, -1, -1, 1, 1, -1], dtype=np.float64)
 _ETA = np.array([-1, -1, 1, 1, -1, -1, 1, 1], dtype=np.float64)
 _ZETA = np.array([-1, -1, -1, -1, 1, 1, 1, 1], dtype=np.float64)
-
-
-def _finite(name, value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise KimaValueError(name, f"must be a number, got {value!r}") from None
-    if not np.isfinite(v):
-        raise KimaValueError(name, f"must be finite, got {v}")
-    return v
 
 
 def _steps(length, h0, h1, growth):

@@ -8,8 +8,9 @@ Layout along the computation: :mod:`.mesh` -> :mod:`.element` -> materials
 
 >>> from solver.fe import graded_axis
 >>> xs = graded_axis(0.0, 0.2, 0.005, 0.01, fine=(0.0, 0.05))
->>> round(float(np.diff(xs).min()), 4), round(float(np.diff(xs).max()), 4)
-(0.005, 0.0101)
+>>> h = np.diff(xs)                 # 5 mm under the contact, at most 10 mm away from it
+>>> bool(np.allclose(h[:10], 0.005)), bool(h.max() <= 0.01), float(xs[-1])
+(True, True, 0.2)
 """
 
 import numpy as np  # noqa: F401  (doctest namespace)

@@ -198,8 +198,9 @@ def plot_deformed(path, mesh, u, values, title="", label="plastic volumetric str
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("z [m]")
-    ax.set_title(f"y- faces of the element layer at y = {ymin:.4g} m (deformed, true scale)",
-                 fontsize=9)
+    yface = float(mesh.X[mesh.conn[layer][:, [0, 1, 5, 4]], 1].min())
+    ax.set_title(f"y- faces of the lowest-y element layer, y = {yface:.4g} m (deformed, true "
+                 "scale)", fontsize=9)
     ax.xaxis.set_major_locator(plt.MaxNLocator(5))
     fig.colorbar(pc, ax=ax, label=label, shrink=0.85)
     if three_d:

@@ -230,6 +230,22 @@ def test_triaxial_t_equals_q_and_extension_q_over_K(K):
     assert invariants(comp, K)[2] == pytest.approx(invariants(comp, K)[1])
     assert invariants(ext, K)[2] == pytest.approx(invariants(ext, K)[1] / K)
     assert ref.K == K
+    # the kernel returns onto F_s with t of eq. 5.8 (K < 1: the trial Lode angle is kept), both in
+    # triaxial extension and for a general deviator, and q in extension is K times q in compression
+    m = field(K=K)
+    qs = {}
+    for name, direction in (("comp", np.array([1, 1, -2, 0, 0, 0.0])), ("ext", np.array([-1, -1, 2, 0, 0, 0.0])),
+                            ("gen", np.array([0.7, -1.1, 0.4, 0.5, -0.2, 0.3]))):
+        s_tr = np.array([-1e5, -1e5, -1e5, 0, 0, 0]) + 2e5 * direction / 3
+        sig, st = kernel_step(m, np.zeros(6), np.linalg.solve(ref.C, s_tr))
+        assert st[2] == 1
+        p, q, t = invariants(sig, K)
+        assert t - p * ref.tb - ref.d == pytest.approx(0.0, abs=1e-8 * ref.d)
+        qs[name] = (p, q)
+    if K < 1:
+        (pc, qc), (pe, qe) = qs["comp"], qs["ext"]
+        assert qe == pytest.approx(K * (ref.d + pe * ref.tb), rel=1e-9)
+        assert qc == pytest.approx(ref.d + pc * ref.tb, rel=1e-9)
 
 
 @pytest.mark.parametrize("pc", [50e3, 200e3, 500e3])

@@ -7,10 +7,10 @@ True
 """
 
 from ._version import __version__
-from .errors import KimaError, KimaFileError, KimaModeError, KimaValueError
+from .errors import KimaClampedError, KimaError, KimaFileError, KimaModeError, KimaValueError
 from .kima import SteadyResult, SweepResult, TireModel, steady_state, sweep
 from .model import ModelConfig, Soil, Tire
 
 __all__ = ["__version__", "Tire", "Soil", "ModelConfig", "steady_state", "sweep", "TireModel",
            "SteadyResult", "SweepResult", "KimaError", "KimaValueError", "KimaFileError",
-           "KimaModeError"]
+           "KimaModeError", "KimaClampedError"]

@@ -5,7 +5,7 @@ errors on bad values are also :class:`ValueError` so that generic callers can
 catch them.
 """
 
-__all__ = ["KimaError", "KimaValueError", "KimaFileError", "KimaModeError"]
+__all__ = ["KimaError", "KimaValueError", "KimaFileError", "KimaModeError", "KimaClampedError"]
 
 
 class KimaError(Exception):
@@ -37,3 +37,24 @@ class KimaFileError(KimaError, ValueError):
 
 class KimaModeError(KimaError):
     """A model mode is requested that is not available (e.g. MF without a table)."""
+
+
+class KimaClampedError(KimaValueError):
+    """A steady operating point the model cannot reach: the result would be clamped.
+
+    Raised by ``steady_state`` / ``sweep`` when the wheel sinks to its radius or the
+    carcass deflects to the rim, unless the caller passes ``allow_clamped=True``.
+
+    Parameters
+    ----------
+    field : str
+        The operating-point argument to change (``"load"``).
+    message : str
+        What was asked and what the clamped contact carries.
+    result : object
+        The clamped, flagged result (``SteadyResult`` or ``SweepResult``).
+    """
+
+    def __init__(self, field, message, result=None):
+        self.result = result
+        super().__init__(field, message)

@@ -49,7 +49,17 @@ _TIRE_UNIT_KEYS = {
 
 
 def check_finite(name, value):
-    """Return ``float(value)``; raise :class:`KimaValueError` naming ``name`` if not finite."""
+    """Return ``float(value)``; raise :class:`KimaValueError` naming ``name`` if not finite.
+
+    Only numbers are accepted: a string (``"1.4e6"``) or a bool is an error, not converted.
+
+    >>> check_finite("kphi", "1.4e6")
+    Traceback (most recent call last):
+    ...
+    solver.errors.KimaValueError: kphi: must be a number, got '1.4e6' (a str)
+    """
+    if isinstance(value, (str, bytes, bool)):
+        raise KimaValueError(name, f"must be a number, got {value!r} (a {type(value).__name__})")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -69,6 +79,45 @@ def _nonneg(name, v):
         raise KimaValueError(name, f"must be >= 0, got {v}")
 
 
+def _check_ranges(obj, ranges):
+    """Check each field of ``obj`` against its physical range ``{field: (lo, hi, unit)}``.
+
+    ``lo`` is exclusive for a positive quantity (``lo == 0`` and listed in ``_POSITIVE``),
+    inclusive otherwise; ``hi`` is inclusive.  The ranges are wide (they admit every tire
+    and soil of the literature and the limit studies of the tests) and exist to refuse
+    impossible values, such as a width given in mm where m is meant.
+    """
+    for name, (lo, hi, unit) in ranges.items():
+        v = getattr(obj, name)
+        if not lo <= v <= hi or (lo == 0.0 and name in _POSITIVE and v == 0.0):
+            left = "(" if lo == 0.0 and name in _POSITIVE else "["
+            raise KimaValueError(name, f"must be in {left}{lo:g}, {hi:g}] {unit}, got {v:g}")
+
+
+#: Fields that must be > 0 (the others of the range tables may be 0).
+_POSITIVE = {"r", "b", "Kt", "mass", "Iy", "Ix", "Iz", "n", "Kx", "Ky", "ku", "v_eps", "h_max",
+             "memory_dx"}
+
+#: Physical ranges of the tire parameters: field -> (lo, hi, unit), docs/model.md "Parameter ranges".
+TIRE_RANGES = {
+    "r": (0.0, 5.0, "m"), "b": (0.0, 5.0, "m"), "Kt": (0.0, 1e9, "N/m"), "Dt": (0.0, 1e8, "N s/m"),
+    "mass": (0.0, 1e5, "kg"), "Iy": (0.0, 1e5, "kg m^2"), "Ix": (0.0, 1e5, "kg m^2"),
+    "Iz": (0.0, 1e5, "kg m^2"), "inflation_pressure": (0.0, 1e7, "Pa"),
+    "carcass_pressure": (0.0, 1e7, "Pa"),
+}
+#: Physical ranges of the soil parameters (phi, kr, c1, c2 have their own checks).
+SOIL_RANGES = {
+    "kc": (-1e9, 1e9, "Pa/m^(n-1)"), "kphi": (-1e10, 1e10, "Pa/m^n"), "n": (0.0, 3.0, "-"),
+    "c": (0.0, 1e7, "Pa"), "Kx": (0.0, 1e3, "m"), "Ky": (0.0, 1e3, "m"), "cs": (0.0, 1e7, "N s/m"),
+    "ku": (0.0, 1e12, "Pa/m"),
+}
+#: Ranges of the numerical options of :class:`ModelConfig`.
+CONFIG_RANGES = {
+    "v_eps": (0.0, 10.0, "m/s"), "h_max": (0.0, 1.0, "s"), "memory_dx": (0.0, 1.0, "m"),
+    "relaxation_length": (0.0, 100.0, "m"), "relaxation_length_lateral": (0.0, 100.0, "m"),
+}
+
+
 def _read_toml(path, section):
     data = read_toml(path, "file")
     if section in data and isinstance(data[section], dict):
@@ -79,18 +128,48 @@ def _read_toml(path, section):
 def _convert(data, unit_keys, allowed, path):
     out = {}
     for key, value in data.items():
+        if key in ("name", "source", "notes", "base"):
+            if not isinstance(value, str):
+                raise KimaFileError(f"{path}: {key!r} must be a string, got {value!r}")
+            out[key] = value
+            continue
+        if key not in unit_keys and key not in allowed:
+            raise KimaFileError(f"{path}: unknown key {key!r}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise KimaFileError(f"{path}: {key!r} must be a number, got {value!r} "
+                                f"({type(value).__name__}; write 1.4e6, not \"1.4e6\")")
         if key in unit_keys:
             si, factor = unit_keys[key]
             if si in data or si in out:
                 raise KimaFileError(f"{path}: both {key!r} and {si!r} given")
             out[si] = check_finite(key, value) * factor
-        elif key in allowed:
-            out[key] = value
-        elif key in ("name", "source", "notes"):
-            out[key] = value
         else:
-            raise KimaFileError(f"{path}: unknown key {key!r}")
+            out[key] = value
     return out
+
+
+def _from_file(cls, path, section, unit_keys, presets):
+    """Build ``cls`` from a property file: complete, or ``base = "<preset>"`` plus changes.
+
+    Every physical field must be given (SI key or its seed-unit key) unless the file names the
+    preset it changes with ``base``; a missing key is never filled in silently.
+    """
+    data = _read_toml(path, section)
+    allowed = {f.name for f in fields(cls)} - {"name"}
+    kw = _convert(data, unit_keys, allowed, path)
+    kw.pop("source", None), kw.pop("notes", None)
+    base = kw.pop("base", None)
+    if base is not None:
+        if base not in presets:
+            raise KimaFileError(f"{path}: base must be one of {sorted(presets)}, got {base!r}")
+        return presets[base]().replace(**kw)
+    missing = [f for f in sorted(allowed, key=[g.name for g in fields(cls)].index) if f not in kw]
+    if missing:
+        raise KimaFileError(
+            f"{path}: missing key(s) {', '.join(missing)} in [{section}]: a property file gives every "
+            f"parameter, or names the preset it changes, e.g. base = {sorted(presets)[0]!r}")
+    kw.setdefault("name", Path(path).stem)
+    return cls(**kw)
 
 
 @dataclass(frozen=True)
@@ -146,6 +225,7 @@ class Tire:
             _positive(n, getattr(self, n))
         for n in ("Dt", "inflation_pressure", "carcass_pressure"):
             _nonneg(n, getattr(self, n))
+        _check_ranges(self, TIRE_RANGES)
         if not 0.0 < self.rim_radius < self.r:
             raise KimaValueError("rim_radius", f"must be in (0, r={self.r}), got {self.rim_radius}")
 
@@ -175,12 +255,14 @@ class Tire:
 
     @classmethod
     def from_toml(cls, path):
-        """Read a tire from a TOML file (``[tire]`` table or top level)."""
-        data = _read_toml(path, "tire")
-        allowed = {f.name for f in fields(cls)}
-        kw = _convert(data, _TIRE_UNIT_KEYS, allowed, path)
-        kw.pop("source", None), kw.pop("notes", None)
-        return cls(**kw)
+        """Read a tire from a TOML file (``[tire]`` table or top level).
+
+        The file gives every parameter (as :meth:`to_toml` writes it), or names the preset it
+        changes with ``base = "bridgestone_10_00_20"``; values are numbers (not strings).
+        A missing or unknown key is a :class:`KimaFileError` naming it.
+        """
+        return _from_file(cls, path, "tire", _TIRE_UNIT_KEYS,
+                          {"bridgestone_10_00_20": cls.bridgestone_10_00_20})
 
     def to_toml(self, path):
         """Write the tire to ``path`` as a ``[tire]`` table in SI units."""
@@ -240,6 +322,7 @@ class Soil:
             _positive(n, getattr(self, n))
         for n in ("c", "cs"):
             _nonneg(n, getattr(self, n))
+        _check_ranges(self, SOIL_RANGES)
         if self.kc / 1.0 + self.kphi <= 0.0 and self.kphi <= 0.0:
             raise KimaValueError("kphi", "kc/b + kphi must be > 0")
         if not 0.0 < self.phi < 0.5 * math.pi:
@@ -296,13 +379,14 @@ class Soil:
         SI keys (``kc``, ``phi`` in rad, ...) or the seed's units under the
         suffixed keys ``kc_kPa``, ``kphi_kPa``, ``c_kPa``, ``phi_deg``,
         ``Kx_mm``, ``Ky_mm``, ``cs_kNs_per_m``, ``ku_kPa_per_m``.
-        A key given both ways, or an unknown key, is an error naming it.
+        The file gives every parameter (as :meth:`to_toml` writes it), or names the preset it
+        changes with ``base = "upland_sandy_loam"`` (or ``"upland_sandy_loam_identified"``,
+        ``"test_field"``); values are numbers, not strings.  A missing key, a key given
+        both ways, an unknown key or a string value is a :class:`KimaFileError` naming it.
         """
-        data = _read_toml(path, "soil")
-        allowed = {f.name for f in fields(cls)}
-        kw = _convert(data, _SOIL_UNIT_KEYS, allowed, path)
-        kw.pop("source", None), kw.pop("notes", None)
-        return cls(**kw)
+        return _from_file(cls, path, "soil", _SOIL_UNIT_KEYS,
+                          {"upland_sandy_loam": cls.upland_sandy_loam, "test_field": cls.test_field,
+                           "upland_sandy_loam_identified": cls.upland_sandy_loam_identified})
 
     def to_toml(self, path, source=None):
         """Write the soil to ``path`` as a ``[soil]`` table in SI units.
@@ -396,6 +480,9 @@ class ModelConfig:
             _nonneg(n, getattr(self, n))
         if int(self.memory_cells) != 0 and int(self.memory_cells) < 16:
             raise KimaValueError("memory_cells", f"must be 0 (no rut memory) or >= 16, got {self.memory_cells}")
+        if int(self.memory_cells) > 10_000_000:
+            raise KimaValueError("memory_cells", f"must be <= 1e7 (80 MB of rut memory), got {self.memory_cells}")
+        _check_ranges(self, CONFIG_RANGES)
 
     def replace(self, **changes):
         """Return a copy with ``changes`` applied (validated)."""

@@ -5,6 +5,7 @@ process the host has already imported ``solver``, so the FMU steps the same
 package code; the isolated subprocess test runs the FMU's bundled copy.
 """
 
+import inspect
 import json
 import os
 import shutil
@@ -261,10 +262,27 @@ def test_libcosimpy_agrees_with_fmpy(fmu, unzipped):
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
 
 
+def strip_repository(paths, repo, prefix):
+    """``paths`` without the repository's entries, keeping a venv made inside the clone.
+
+    ``python -m venv .venv`` in the repository is common: its site-packages (fmpy, numpy ...)
+    lie under the repository but are the environment, not the repository's code.
+    """
+    import os
+
+    def inside(p, d):
+        p, d = os.path.abspath(p), os.path.abspath(d)
+        return p == d or p.startswith(d.rstrip(os.sep) + os.sep)
+
+    venv = prefix if inside(prefix, repo) and os.path.abspath(prefix) != os.path.abspath(repo) else None
+    return [p for p in paths if p and (not inside(p, repo) or (venv and inside(p, venv)))]
+
+
 ISOLATED = textwrap.dedent("""
     import json, os, sys, time
     repo = sys.argv[2].rstrip(os.sep)
-    sys.path[:] = [p for p in sys.path if p and p != repo and not p.startswith(repo + os.sep)]
+""") + textwrap.dedent(inspect.getsource(strip_repository)) + textwrap.dedent("""
+    sys.path[:] = strip_repository(sys.path, repo, sys.prefix)
     # an editable install may map the package with a meta-path finder instead of sys.path
     sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in type(f).__name__.lower()
                         and "editable" not in getattr(f, "__name__", "").lower()]
@@ -302,6 +320,17 @@ ISOLATED = textwrap.dedent("""
     # upstream, docs/fmu.md), after everything above ran; not what this test is about
     os._exit(0)
 """)
+
+
+def test_strip_repository_keeps_a_venv_inside_the_clone(tmp_path):
+    repo = tmp_path / "clone"
+    site = str(repo / ".venv" / "lib" / "python3.11" / "site-packages")
+    paths = [str(repo), str(repo / "solver"), site, "/usr/lib/python3.11", ""]
+    assert strip_repository(paths, str(repo), str(repo / ".venv")) == [site, "/usr/lib/python3.11"]
+    # a venv elsewhere: everything under the clone goes
+    assert strip_repository(paths, str(repo), "/opt/venv") == ["/usr/lib/python3.11"]
+    # a repository inside the interpreter's prefix (no venv in it): its own entries still go
+    assert strip_repository([str(repo), "/x"], str(repo), str(tmp_path)) == ["/x"]
 
 
 def test_isolated_subprocess_without_repository(fmu, tmp_path):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from solver import KimaValueError, ModelConfig, Soil, Tire, TireModel, steady_state, sweep
+from solver import KimaClampedError, KimaValueError, ModelConfig, Soil, Tire, TireModel, steady_state, sweep
 from solver.kima import contact_at
 from solver.kima.reference import RefParams, RefTireModel, ref_steady
 
@@ -121,7 +121,7 @@ def test_pure_longitudinal_slip_is_eq_4_9(slip, delta):
 
 def test_pure_lateral_slip_is_eq_4_10():
     """As j_x / K_x -> 0 the lateral shear is eq. (4.10) and Fy, Mz follow eqs. (4.13), (4.14)."""
-    soil = SOIL.replace(Kx=1e9)
+    soil = SOIL.replace(Kx=1e3)   # the largest admitted: no longitudinal shear deformation
     z, alpha = 0.08, math.radians(8)
     r = contact_at(TIRE, soil, z, slip=0.0, slip_angle=alpha, config=ModelConfig(soil_damping=False, n_quad=64))
     R, b = TIRE.r, TIRE.b
@@ -425,9 +425,24 @@ def test_bad_tire_names_field(kw, field):
     assert ei.value.field == field
 
 
-def test_too_deep_is_clamped_and_flagged():
-    r = steady_state(TIRE, SOIL.replace(kphi=1e3, kc=1.0), 40e3, mode="rigid")
-    assert r.clamped and math.isfinite(r.Fx)
+def test_too_deep_is_refused_unless_clamping_is_allowed():
+    soft = SOIL.replace(kphi=1e3, kc=1.0)
+    with pytest.raises(KimaClampedError) as ei:
+        steady_state(TIRE, soft, 40e3, mode="rigid")
+    assert ei.value.field == "load" and "not a reachable steady state" in str(ei.value)
+    r = steady_state(TIRE, soft, 40e3, mode="rigid", allow_clamped=True)
+    assert r.clamped and math.isfinite(r.Fx) and r.Fz < 40e3     # what the clamped contact carries
+    assert ei.value.result == r
+    # the seed's tire at 300 kN: deflection at the rim (300e3 / Kt > r - rim) and the soil too soft
+    with pytest.raises(KimaClampedError, match="deflection clamped at the rim"):
+        steady_state(TIRE, SOIL, 300e3)
+    loads = np.array([30e3, 40e3])
+    with pytest.raises(KimaClampedError, match="2 of 2 points") as ei:
+        sweep(TIRE, soft, loads, 0.0, 0.0, mode="rigid")
+    sw = sweep(TIRE, soft, loads, 0.0, 0.0, mode="rigid", allow_clamped=True)
+    assert sw.clamped.all() and ei.value.result.Fz.tolist() == sw.Fz.tolist()
+    # a reachable point is untouched by the check: Fz is the load
+    assert steady_state(TIRE, SOIL, 30e3).Fz == pytest.approx(30e3, rel=1e-9)
     m = TireModel(TIRE, SOIL, ModelConfig(mode="rigid"))
     o = m.step(0.0, -0.2, 0.0, 0.0, 0.0, 0.0, 1e-3)
     assert int(o["flags"]) & 1 and math.isfinite(o["Fz"])

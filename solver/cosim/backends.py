@@ -75,7 +75,16 @@ def find_fmu(path=None, build=True):
     Returns
     -------
     Path
+
+    Raises
+    ------
+    KimaFileError
+        ``path`` is given but no such file exists: a mistyped path is an error, never the
+        place a new FMU is built.
     """
+    if path is not None and not Path(path).is_file():
+        raise KimaFileError(f"{path}: FMU not found (a given FMU path must exist; without it the "
+                            f"default dist/KimaTire.fmu is built when missing)")
     if build:
         try:
             from ..fmu_support import ensure_fmu

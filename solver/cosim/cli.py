@@ -3,11 +3,13 @@
 import sys
 from pathlib import Path
 
-__all__ = ["register", "DEFAULT_SCENARIO", "demo"]
+__all__ = ["register", "DEFAULT_SCENARIO", "DEMO_OUT", "demo"]
 
 _REPO = Path(__file__).resolve().parents[2]
 #: the scenario ``kima demo`` runs
 DEFAULT_SCENARIO = _REPO / "scenarios" / "single_wheel_34kN_500kPa.toml"
+#: where ``kima demo`` writes by default (``out/`` is git-ignored)
+DEMO_OUT = "out/demo"
 
 
 def register(subparsers):
@@ -26,8 +28,8 @@ def register(subparsers):
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
     d = subparsers.add_parser("demo", help="build the FMU if needed and run the default scenario")
-    d.add_argument("--out", default="demo_out", help="output folder (default: demo_out)")
-    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.add_argument("--out", default=DEMO_OUT, help=f"output folder (default: {DEMO_OUT}, git-ignored)")
+    d.add_argument("--quiet", action="store_true", help="no progress bar and no status lines")
     d.set_defaults(func=_cmd_demo)
 
 
@@ -65,12 +67,29 @@ def _cmd_run(args):
     return 0
 
 
-def demo(out="demo_out", progress=True):
-    """Build the FMU if needed and run the default scenario into ``out``; return the summary."""
+def _status(msg, on):
+    if on:
+        print(f"kima demo: {msg}", file=sys.stderr, flush=True)
+
+
+def demo(out=DEMO_OUT, progress=True):
+    """Build the FMU if needed and run the default scenario into ``out``; return the summary.
+
+    With ``progress`` it says on stderr what it is doing (the first run builds the FMU and
+    compiles the numba kernels: tens of seconds without other output).
+    """
+    import time
+
     from .backends import find_fmu
     from .scenario import run_scenario
 
+    _status("checking dist/KimaTire.fmu; a first (or stale) build bundles the package and precompiles "
+            "its numba kernels, about 20-40 s ...", progress)
+    t0 = time.perf_counter()
     fmu = find_fmu(None, build=True)
+    _status(f"FMU ready: {fmu} ({time.perf_counter() - t0:.1f} s)", progress)
+    _status(f"running {DEFAULT_SCENARIO.name} into {out}; the FMU loads numba in its first step "
+            "(a few seconds) ...", progress)
     return run_scenario(DEFAULT_SCENARIO, out, backend="fmu", fmu=fmu, progress=progress)
 
 

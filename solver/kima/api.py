@@ -12,7 +12,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..errors import KimaValueError
+from ..errors import KimaClampedError, KimaValueError
 from ..model import ModelConfig, Soil, Tire, check_finite
 from . import kernels as K
 
@@ -194,8 +194,12 @@ def _mode_used(p, load):
     return "rigid" if p[K.P_PI] >= K.critical_pressure(p, load) else "deformable"
 
 
+def _clamp_reason(flags):
+    return "; ".join(FLAG_BITS[b] for b in (1, 2) if flags & b)
+
+
 def steady_state(tire, soil, load, slip=0.0, slip_angle=0.0, speed=1.0, mode=None, config=None,
-                 soil_damping=None):
+                 soil_damping=None, allow_clamped=False):
     """Steady rolling of a tire on soil at a given wheel load (vertical equilibrium Fz = load).
 
     Parameters
@@ -218,10 +222,19 @@ def steady_state(tire, soil, load, slip=0.0, slip_angle=0.0, speed=1.0, mode=Non
         Numerical options.
     soil_damping : bool, optional
         Override ``config.soil_damping``.
+    allow_clamped : bool
+        Return a clamped result (the wheel sank to its radius or the carcass deflected to the
+        rim: not an equilibrium at ``load``; ``clamped`` and ``flags`` say so) instead of raising.
 
     Returns
     -------
     SteadyResult
+
+    Raises
+    ------
+    KimaClampedError
+        The operating point is not reachable (clamped) and ``allow_clamped`` is false; the
+        clamped result is the exception's ``result``.
     """
     config = config or ModelConfig()
     load, slip, slip_angle, speed = _check_operating_point(load, slip, slip_angle, speed)
@@ -229,7 +242,14 @@ def steady_state(tire, soil, load, slip=0.0, slip_angle=0.0, speed=1.0, mode=Non
     gx, gw = quadrature(config.n_quad)
     out = np.zeros(K.NO)
     K.steady(p, gx, gw, load, slip, math.tan(slip_angle), speed, out)
-    return _result(out, _mode_used(p, load))
+    r = _result(out, _mode_used(p, load))
+    if r.clamped and not allow_clamped:
+        raise KimaClampedError(
+            "load", f"{load:g} N (slip {slip:g}, slip angle {math.degrees(slip_angle):g} deg) is not a "
+            f"reachable steady state: {_clamp_reason(r.flags)}; the clamped contact carries Fz = "
+            f"{r.Fz:g} N at sinkage {r.sinkage:g} m. Lower the load or use a stiffer soil/tire "
+            f"(allow_clamped=True returns the clamped, flagged result)", result=r)
+    return r
 
 
 def contact_at(tire, soil, sinkage, deflection=0.0, slip=0.0, slip_angle=0.0, speed=1.0, vdown=0.0,
@@ -279,7 +299,7 @@ def contact_at(tire, soil, sinkage, deflection=0.0, slip=0.0, slip_angle=0.0, sp
 
 
 def sweep(tire, soil, loads, slips=0.0, slip_angles=0.0, speed=1.0, mode=None, config=None,
-          soil_damping=None):
+          soil_damping=None, allow_clamped=False):
     """Steady states over broadcast arrays of operating points (numba, parallel).
 
     Parameters
@@ -296,11 +316,19 @@ def sweep(tire, soil, loads, slips=0.0, slip_angles=0.0, speed=1.0, mode=None, c
         Travel speeds [m/s].
     mode, config, soil_damping
         As in :func:`steady_state` (``"auto"`` selects per point).
+    allow_clamped : bool
+        Return clamped points (flagged in ``clamped`` and ``flags``) instead of raising.
 
     Returns
     -------
     SweepResult
         Arrays of the broadcast shape.
+
+    Raises
+    ------
+    KimaClampedError
+        Some point is not reachable (clamped) and ``allow_clamped`` is false; the message names
+        the first such point, the exception's ``result`` is the whole sweep.
     """
     config = config or ModelConfig()
     arrs = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (loads, slips, slip_angles, speed)))
@@ -325,7 +353,17 @@ def sweep(tire, soil, loads, slips=0.0, slip_angles=0.0, speed=1.0, mode=None, c
     K.steady_array(p, gx, gw, flat[0], flat[1], np.tan(flat[2]), flat[3], out)
     fields = {name: out[:, j].reshape(shape) for j, name in enumerate(K.OUTPUT_NAMES[:15])}
     fl = out[:, K.O_FLAG].astype(np.int64).reshape(shape)
-    return SweepResult(**fields, clamped=(fl & 3) > 0, flags=fl)
+    res = SweepResult(**fields, clamped=(fl & 3) > 0, flags=fl)
+    if not allow_clamped and res.clamped.any():
+        bad = np.flatnonzero(res.clamped.ravel())
+        j = int(bad[0])
+        raise KimaClampedError(
+            "load", f"{bad.size} of {res.clamped.size} points are not reachable steady states; the first, "
+            f"index {j} (load {flat[0][j]:g} N, slip {flat[1][j]:g}, slip angle "
+            f"{math.degrees(flat[2][j]):g} deg): {_clamp_reason(int(fl.ravel()[j]))}, the clamped contact "
+            f"carries Fz = {res.Fz.ravel()[j]:g} N (allow_clamped=True returns the flagged results)",
+            result=res)
+    return res
 
 
 class TireModel:

@@ -6,11 +6,14 @@
     kima model reproduce --out DIR
     kima model identify --out DIR [--write-preset]
 
-``steady`` prints one JSON object (SI units, DESIGN.md §2 signs).
+``steady`` prints one JSON object (SI units, docs/model.md signs).  An operating point the model
+cannot reach (the wheel sinks to its radius or the carcass to the rim) is an error (exit 1)
+unless ``--allow-clamped`` is given; then the clamped result is printed with a warning.
 """
 
 import json
 import math
+import sys
 
 __all__ = ["register"]
 
@@ -40,12 +43,20 @@ def _tire(name):
 
 
 def _cmd_steady(args):
-    from ..model import ModelConfig
-    from .api import steady_state
+    from ..errors import KimaValueError
+    from ..model import ModelConfig, check_finite
+    from .api import _clamp_reason, steady_state
 
     cfg = ModelConfig(mode=args.mode, soil_damping=not args.no_damping, braking=args.braking)
+    deg = check_finite("--slip-angle-deg", args.slip_angle_deg)
+    if abs(deg) >= 90.0:
+        raise KimaValueError("--slip-angle-deg", f"|slip angle| must be < 90 deg, got {deg:g} deg")
     r = steady_state(_tire(args.tire), _soil(args.soil), load=args.load, slip=args.slip,
-                     slip_angle=math.radians(args.slip_angle_deg), speed=args.speed, config=cfg)
+                     slip_angle=math.radians(deg), speed=args.speed, config=cfg,
+                     allow_clamped=args.allow_clamped)
+    if r.clamped:
+        print(f"kima: warning: not a reachable steady state ({_clamp_reason(r.flags)}): the JSON is the "
+              f"clamped contact, Fz = {r.Fz:g} N for a load of {args.load:g} N", file=sys.stderr)
     d = {k: getattr(r, k) for k in ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection",
                                     "total_sinkage", "slip", "slip_angle", "contact_length", "theta1",
                                     "theta2", "R", "rut_depth", "clamped", "flags", "mode")}
@@ -104,6 +115,8 @@ def register(subparsers):
     s.add_argument("--tire", default=None, help="tire TOML (default: seed Table 4.1)")
     s.add_argument("--braking", default="seed", choices=("seed", "exact"))
     s.add_argument("--no-damping", action="store_true", help="switch the soil damping (eq. 4.3) off")
+    s.add_argument("--allow-clamped", action="store_true",
+                   help="print a clamped (unreachable) point with a warning instead of failing")
     s.set_defaults(func=_cmd_steady)
 
     r = sub.add_parser("reproduce", help="model vs seed Tables 4.3-4.6 (plots, difference table)")

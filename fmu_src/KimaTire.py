@@ -105,6 +105,7 @@ _N_IN, _N_OUT = len(_INPUTS), len(_OUTPUTS)
 _O0 = _N_IN                      # value reference of the first Real output
 _FLAGS = _O0 + _N_OUT            # value reference of the Integer output 'flags'
 _INPUT_VRS = list(range(_N_IN))  # value references of the inputs, in order
+_ERRORS_TO_STDERR = os.environ.get("KIMATIRE_ERRORS_TO_STDERR", "1") != "0"
 _RUT_GROUPS = {}                 # (bundle hash, rut_group) -> the TireModel whose rut memory the group uses
 _LOADED = {}                     # bundle hash -> solver.fmu_support module
 
@@ -261,6 +262,17 @@ class KimaTire(Fmi2Slave):
         var = self.vars[vr]
         why = "an output" if var.causality == Fmi2Causality.output else "fixed after initialisation"
         self._fail(ValueError(f"variable '{var.name}' cannot be set: {why}"))
+
+    def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
+        """pythonfmu's logger; errors also go to stderr (docs/fmu.md "Error messages").
+
+        pythonfmu 0.7's binary passes log lines to the host only with debug logging on
+        (``loggingOn``), so a host that leaves it off would show a bare fmi2Fatal status;
+        ``KIMATIRE_ERRORS_TO_STDERR=0`` switches the copy on stderr off.
+        """
+        super().log(msg, status, category)
+        if status in (Fmi2Status.error, Fmi2Status.fatal) and _ERRORS_TO_STDERR:
+            print(f"[{status.name.upper()}] {msg}", file=sys.stderr, flush=True)
 
     def _fail(self, exc, prefix=""):
         """Log ``exc`` as an fmi2Error line and raise it to the host (pythonfmu: fmi2Fatal)."""

@@ -503,7 +503,7 @@ def test_non_finite_input_is_refused_and_host_survives(fmu, unzipped, name, valu
 
 
 @pytest.mark.parametrize("name,value", [("r", -0.5), ("phi", 2.0), ("n", 0.0), ("kr", 1.5),
-                                        ("rim_radius", 0.6), ("mode", 7)])
+                                        ("rim_radius", 0.6), ("mode", 7), ("b", 1e9), ("r", 1e6)])
 def test_impossible_parameter_fails_initialisation(fmu, unzipped, name, value):
     import gc
 
@@ -518,6 +518,22 @@ def test_impossible_parameter_fails_initialisation(fmu, unzipped, name, value):
     gc.collect()
     cls = sys.modules["KimaTire"].KimaTire
     assert not [o for o in gc.get_objects() if isinstance(o, cls) and o.instance_name == f"bad_{name}"]
+
+
+BAD_PARAMETER = textwrap.dedent("""
+    import sys
+    from fmpy import simulate_fmu
+    simulate_fmu(sys.argv[1], stop_time=0.01, start_values={"b": 1e9})   # debug logging off
+""")
+
+
+def test_bad_parameter_message_reaches_a_host_without_debug_logging(fmu, tmp_path):
+    """fmpy simulate without --debug-logging: pythonfmu drops the log line, the FMU's stderr copy is there."""
+    (tmp_path / "bad.py").write_text(BAD_PARAMETER)
+    res = subprocess.run([sys.executable, "bad.py", str(fmu)], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=300, env={**os.environ, "KIMATIRE_CACHE_DIR": str(tmp_path / "c")})
+    assert res.returncode != 0
+    assert "[ERROR] KimaTire" in res.stderr and "b: must be in (0, 5] m, got 1e+09" in res.stderr, res.stderr
 
 
 def test_missing_table_fails_initialisation(fmu, unzipped, tmp_path):

@@ -159,3 +159,73 @@ def test_cli_fit_from_kima(tmp_path, capsys):
     assert rep["errors_vs_kima_percent_of_load"]["700000.0"]["pure_Fx"] < 3.0
     assert main(["mf", "fit", "--source", "csv", "--out", str(out)]) == 1      # no data file: clean error
     assert "data" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- campaigns with a subset of the channels
+GAP_DATA = __import__("pathlib").Path(__file__).resolve().parents[1] / "solver" / "data" / "gap"
+
+
+@pytest.mark.parametrize("name, q, extra", [("fe_longitudinal", "fx", []), ("fe_lateral", "fy", ["--bulldozing"])])
+def test_cli_fits_a_campaign_with_one_force_channel(tmp_path, capsys, name, q, extra):
+    """Seed Tables 5.11 / 5.12 as campaigns (Fx_N only, Fy_N only, no sinkage): a partial table."""
+    from solver.cli import main
+    from solver.errors import KimaModeError
+
+    src = GAP_DATA / f"{name}.csv"
+    out = tmp_path / "t.csv"
+    assert main(["mf", "fit", "--source", "csv", str(src), "--label", "fe", "--starts", "4", *extra,
+                 "--out", str(out)]) == 0
+    assert "partial table" in capsys.readouterr().out
+    with pytest.raises(KimaFileError, match="partial=True"):         # not a table MF mode can run
+        load_table(out)
+    t = load_table(out, partial=True)
+    other = {"fx": "fy", "fy": "fx"}[q]
+    assert t.missing == (f"{other} rows", "vertical law")
+    assert {r["quantity"] for r in t.records} == {q} and len(t.records) == 4   # 2 loads x 2 pressures
+    with pytest.raises(KimaModeError, match="partial MF table"):
+        evaluate(t, 20e3, 0.1, 0.0, 500e3)
+    # the fitted curves reproduce the seed's published curves (the campaign's points) to 0.2 % of the load
+    d = SweepData.from_csv(src)
+    for r in t.records:
+        sel = (d.load == r["load_N"]) & (d.inflation == r["inflation_Pa"])
+        x = d.slip[sel] if q == "fx" else d.slip_angle[sel]
+        y = (d.Fx if q == "fx" else d.Fy)[sel]
+        fit = mf_curve(x, *(r[c] for c in ("D", "C", "B", "E", "Ea", "Sh", "Sv", "A", "nb"))) * r["load_N"]
+        assert np.max(np.abs(fit - y)) < 2e-3 * r["load_N"]
+    assert (tmp_path / f"t_{q}.png").stat().st_size > 1000
+    assert not (tmp_path / "t_vertical.png").exists()
+
+
+def test_shipped_example_campaign_gives_a_complete_table(tmp_path):
+    from solver.cli import main
+
+    src = GAP_DATA.parent / "mf_example_campaign.csv"
+    out = tmp_path / "t.csv"
+    assert main(["mf", "fit", "--source", "csv", str(src), "--starts", "2", "--no-plots",
+                 "--out", str(out)]) == 0
+    t = load_table(out)                                   # complete: fx, fy, mz and the vertical law
+    assert t.missing == () and t.loads() == [20e3, 30e3]
+    d = SweepData.from_csv(src, tire=TIRE)
+    # the example is KIMA itself (its header says so): the file still matches the model ...
+    k = sweep(TIRE, SOIL, d.load, d.slip, d.slip_angle, 1.0, mode="deformable")
+    np.testing.assert_allclose(d.Fx, k.Fx, atol=0.01)
+    np.testing.assert_allclose(d.Fy, k.Fy, atol=0.01)
+    # ... and the table reproduces its pure-slip and pure-cornering points (no combined points in the
+    # example: Fx under a slip angle is not fitted, G = 1)
+    px, py = d.slip_angle == 0, d.slip == 0
+    r = evaluate(t, d.load, d.slip, d.slip_angle, 700e3)
+    assert np.max(np.abs(r.Fx - d.Fx)[px] / d.load[px]) < 0.03
+    assert np.max(np.abs(r.Fy - d.Fy)[py] / d.load[py]) < 0.03
+
+
+def test_campaign_files_with_different_channels_and_bad_files(tmp_path):
+    with pytest.raises(KimaFileError, match="channel 'Fx' is in some files only"):
+        SweepData.from_csv([GAP_DATA / "fe_longitudinal.csv", GAP_DATA / "fe_lateral.csv"])
+    f = tmp_path / "none.csv"
+    f.write_text("load_N,slip,slip_angle_deg,inflation_kPa,sinkage_m\n1e4,0.1,0,700,0.05\n")
+    with pytest.raises(KimaFileError, match="no force channel.*Fx_N, Fy_N"):
+        SweepData.from_csv(f)
+    b = tmp_path / "binary.csv"
+    b.write_bytes(bytes(range(256)) * 8)
+    with pytest.raises(KimaFileError, match="not a text CSV file"):
+        SweepData.from_csv(b)

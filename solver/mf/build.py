@@ -40,12 +40,12 @@ class SweepData:
         Slip angle [rad].
     inflation : ndarray
         Inflation pressure [Pa].
-    Fx, Fy : ndarray
-        Forces [N].
+    Fx, Fy : ndarray or None
+        Forces [N] (None: not measured, no fx / fy rows: a partial table).
     Mz : ndarray or None
         Moment about z [N m] (None: not measured, no mz rows).
-    sinkage : ndarray
-        Soil sinkage [m].
+    sinkage : ndarray or None
+        Soil sinkage [m] (None: not measured, no vertical law: a partial table).
     deflection : ndarray
         Tire deflection [m] (total penetration = deflection + sinkage).
     """
@@ -72,6 +72,8 @@ class SweepData:
             if not np.all(np.isfinite(v)):
                 raise KimaValueError(name, f"non-finite value at index {int(np.argmax(~np.isfinite(v)))}")
             setattr(self, name, v)
+        if self.Fx is None and self.Fy is None and self.Mz is None:
+            raise KimaValueError("Fx", "no force channel: give at least one of Fx, Fy, Mz")
         if np.any(self.load <= 0):
             raise KimaValueError("load", "must be > 0 N")
         if np.any(np.abs(self.slip) > 1):
@@ -79,14 +81,16 @@ class SweepData:
 
     @classmethod
     def from_csv(cls, path, inflation=None, tire=None):
-        """Read a DESIGN.md §8 CSV (load_N, slip, slip_angle_deg, inflation_kPa, Fx_N, Fy_N, Mz_Nm, sinkage_m).
+        """Read a campaign CSV (load_N, slip, slip_angle_deg, inflation_kPa, Fx_N, Fy_N, Mz_Nm, sinkage_m).
 
         Parameters
         ----------
-        path : str or Path
-            The file.  Required columns: load_N, slip, slip_angle_deg, Fx_N,
-            Fy_N, sinkage_m; optional inflation_kPa, Mz_Nm, deflection_m (other
-            §8 columns such as speed_mps, group are ignored).
+        path : str or Path or sequence of them
+            The file(s), concatenated.  Required columns: load_N, slip, slip_angle_deg and at
+            least one of the force channels Fx_N, Fy_N, Mz_Nm; optional sinkage_m (for the
+            vertical law), inflation_kPa, deflection_m (other campaign columns such as
+            speed_mps, group are ignored; docs/mf.md).  Several files may carry different
+            channels: a channel missing in one file must be missing in all, or the file is refused.
         inflation : float, optional
             Inflation [Pa] for files without ``inflation_kPa``.
         tire : Tire, optional
@@ -97,18 +101,27 @@ class SweepData:
         -------
         SweepData
         """
+        if isinstance(path, (list, tuple)):
+            parts = [cls.from_csv(p, inflation=inflation, tire=tire) for p in path]
+            return cls._concat(parts, path)
         path = Path(path)
         if not path.is_file():
             raise KimaFileError(f"{path}: file not found")
-        with open(path, newline="") as fh:
-            lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
+        try:
+            with open(path, newline="", encoding="utf-8-sig") as fh:
+                lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
+        except UnicodeDecodeError as exc:
+            raise KimaFileError(f"{path}: not a text CSV file ({exc.reason} at byte {exc.start})") from None
         if not lines:
             raise KimaFileError(f"{path}: empty file")
         rows = list(csv.DictReader(lines))
         header = [h.strip() for h in csv.reader([lines[0]]).__next__()]
-        for c in ("load_N", "slip", "slip_angle_deg", "Fx_N", "Fy_N", "sinkage_m"):
+        for c in ("load_N", "slip", "slip_angle_deg"):
             if c not in header:
                 raise KimaFileError(f"{path}: required column {c!r} missing (have {header})")
+        if not {"Fx_N", "Fy_N", "Mz_Nm"} & set(header):
+            raise KimaFileError(f"{path}: no force channel: give at least one of the columns Fx_N, Fy_N, "
+                                f"Mz_Nm (have {header})")
         if "inflation_kPa" not in header and inflation is None:
             raise KimaFileError(f"{path}: no 'inflation_kPa' column; give the inflation (--inflation)")
         cols = {c: [] for c in CSV_COLUMNS}
@@ -132,10 +145,28 @@ class SweepData:
             defl = np.minimum(load / tire.Kt, tire.max_deflection)
         else:
             defl = np.zeros(load.size)
-        mz = np.array(cols["Mz_Nm"]) if "Mz_Nm" in header else None
+        col = lambda c: np.array(cols[c]) if c in header else None  # noqa: E731
         return cls(load=load, slip=np.array(cols["slip"]), slip_angle=np.radians(cols["slip_angle_deg"]),
-                   inflation=p, Fx=np.array(cols["Fx_N"]), Fy=np.array(cols["Fy_N"]), Mz=mz,
-                   sinkage=np.array(cols["sinkage_m"]), deflection=defl)
+                   inflation=p, Fx=col("Fx_N"), Fy=col("Fy_N"), Mz=col("Mz_Nm"),
+                   sinkage=col("sinkage_m"), deflection=defl)
+
+    @classmethod
+    def _concat(cls, parts, paths):
+        """One SweepData of several files' points; every file must have the same channels."""
+        kw = {}
+        for name in ("load", "slip", "slip_angle", "inflation", "Fx", "Fy", "Mz", "sinkage", "deflection"):
+            vals = [getattr(d, name) for d in parts]
+            have = [v is not None for v in vals]
+            if any(have) and not all(have):
+                raise KimaFileError(f"{', '.join(map(str, paths))}: channel {name!r} is in some files only; "
+                                    f"fit files with different channels separately")
+            kw[name] = np.concatenate(vals) if all(have) else None
+        return cls(**kw)
+
+    @property
+    def channels(self):
+        """The force channels present: a subset of ``("fx", "fy", "mz")``."""
+        return tuple(q for q, v in (("fx", self.Fx), ("fy", self.Fy), ("mz", self.Mz)) if v is not None)
 
 
 @dataclass(frozen=True)
@@ -189,7 +220,10 @@ def fit_table(data, source="kima", options=None, progress=False):
     ----------
     data : SweepData
         Operating points; nodes are the (inflation, load) pairs that have a
-        pure-slip sweep (slip angle 0, at least 4 slips).
+        pure-slip sweep (slip angle 0, at least 4 slips), or, without an Fx
+        channel, a pure-cornering sweep (slip 0, at least 4 angles).  Only the
+        channels present are fitted; without Fx, Fy or sinkage the table is
+        partial (``MFTable.missing``) and records the fits without being evaluable.
     source : str
         Source label of the rows (``kima``, ``fe``, ``measured``).
     options : FitOptions, optional
@@ -212,16 +246,22 @@ def fit_table(data, source="kima", options=None, progress=False):
     pure_x = np.abs(data.slip_angle) < 1e-12
     pure_y = np.abs(data.slip) < 1e-12
     comb = ~pure_x & ~pure_y
-    nodes = sorted({(p, l) for p, l in zip(P, L) if np.sum(pure_x & (P == p) & (L == l)) >= 4})
+    # a node is an (inflation, load) with a pure sweep of a channel present: slip (fx) or angle (fy, mz)
+    sweeps = pure_x if data.Fx is not None else pure_y
+    nodes = sorted({(p, l) for p, l in zip(P, L) if np.sum(sweeps & (P == p) & (L == l)) >= 4})
     if not nodes:
-        raise KimaValueError("data", "no (inflation, load) has a pure-slip sweep (slip angle 0, >= 4 slips)")
+        what = "pure-slip sweep (slip angle 0, >= 4 slips)" if data.Fx is not None else \
+            "pure-cornering sweep (slip 0, >= 4 slip angles)"
+        raise KimaValueError("data", f"no (inflation, load) has a {what}")
     records, report = [], []
     it = nodes
     if progress:
         from tqdm import tqdm
         it = tqdm(nodes, desc="MF fits", unit="node")
     vert = {}
-    for p in sorted({n[0] for n in nodes}):
+    # no sinkage channel: no vertical law (a partial table, law columns left blank)
+    nan_law = dict(a_total=math.nan, n_total=math.nan, a_soil=math.nan, n_soil=math.nan)
+    for p in sorted({n[0] for n in nodes}) if data.sinkage is not None else ():
         roll = pure_x & pure_y & (P == p)
         if not roll.any():
             raise KimaValueError("data", f"inflation {p} Pa: no pure-rolling point (slip 0, slip angle 0) "
@@ -246,16 +286,19 @@ def fit_table(data, source="kima", options=None, progress=False):
     prev = {}  # last fit per (inflation, quantity): a start for the next load (smooth coefficients)
     for p, l in it:
         sel = (P == p) & (L == l)
-        ls, d, z, nd, nz = vert[p]
-        if l not in ls:
-            raise KimaValueError("data", f"inflation {p} Pa, load {l} N: no pure-rolling point")
-        k = int(np.flatnonzero(ls == l)[0])
-        law = dict(a_total=l / d[k] ** nd[k], n_total=float(nd[k]), a_soil=l / z[k] ** nz[k],
-                   n_soil=float(nz[k]))
+        if data.sinkage is None:
+            law = nan_law
+        else:
+            ls, d, z, nd, nz = vert[p]
+            if l not in ls:
+                raise KimaValueError("data", f"inflation {p} Pa, load {l} N: no pure-rolling point")
+            k = int(np.flatnonzero(ls == l)[0])
+            law = dict(a_total=l / d[k] ** nd[k], n_total=float(nd[k]), a_soil=l / z[k] ** nz[k],
+                       n_soil=float(nz[k]))
         # identical data at another pressure (KIMA has no inflation dependence): reuse the fits
-        h = hash(tuple(np.concatenate([data.load[sel], data.slip[sel], data.slip_angle[sel], data.Fx[sel],
-                                       data.Fy[sel], data.sinkage[sel] + data.deflection[sel]]
-                                      + ([data.Mz[sel]] if data.Mz is not None else [])).tolist()))
+        h = hash(tuple(np.concatenate([data.load[sel], data.slip[sel], data.slip_angle[sel]]
+                                      + [v[sel] for v in (data.Fx, data.Fy, data.Mz, data.sinkage)
+                                         if v is not None] + [data.deflection[sel]]).tolist()))
         if h in done:
             for rec in done[h][0]:
                 records.append(dict(rec, inflation_Pa=p, **law))
@@ -264,17 +307,23 @@ def fit_table(data, source="kima", options=None, progress=False):
             continue
         n_rec, n_rep = len(records), len(report)
         fits = {}
-        x_s = data.slip[sel & pure_x]
-        fits["fx"] = (fit_mf(x_s, data.Fx[sel & pure_x] / l, options.fx_model, options.n_starts, options.seed,
-                             C_max=options.C_max, E_max=options.E_max, starts=prev.get((p, "fx"), ())),
-                      x_s)
+        if data.Fx is not None:
+            ax_ = sel & pure_x
+            if np.sum(ax_) < 4:
+                raise KimaValueError("data", f"inflation {p} Pa, load {l} N: need >= 4 pure-slip points "
+                                             "(slip angle 0) for fx")
+            x_s = data.slip[ax_]
+            fits["fx"] = (fit_mf(x_s, data.Fx[ax_] / l, options.fx_model, options.n_starts, options.seed,
+                                 C_max=options.C_max, E_max=options.E_max, starts=prev.get((p, "fx"), ())),
+                          x_s)
         ay = sel & pure_y
-        if np.sum(ay) < 4:
+        if np.sum(ay) < 4 and (data.Fy is not None or data.Mz is not None):
             raise KimaValueError("data", f"inflation {p} Pa, load {l} N: need >= 4 pure-cornering points "
-                                         "(slip 0) for fy")
-        fits["fy"] = (fit_mf(data.slip_angle[ay], data.Fy[ay] / l, options.fy_model, options.n_starts,
-                             options.seed, C_max=options.C_max, E_max=options.E_max,
-                             starts=prev.get((p, "fy"), ())), data.slip_angle[ay])
+                                         f"(slip 0) for {'fy' if data.Fy is not None else 'mz'}")
+        if data.Fy is not None:
+            fits["fy"] = (fit_mf(data.slip_angle[ay], data.Fy[ay] / l, options.fy_model, options.n_starts,
+                                 options.seed, C_max=options.C_max, E_max=options.E_max,
+                                 starts=prev.get((p, "fy"), ())), data.slip_angle[ay])
         if data.Mz is not None and np.any(data.Mz[ay] != 0):
             fits["mz"] = (fit_mf(data.slip_angle[ay], data.Mz[ay] / l, options.mz_model, options.n_starts,
                                  options.seed, C_max=options.C_max, E_max=options.E_max,
@@ -297,7 +346,8 @@ def fit_table(data, source="kima", options=None, progress=False):
                                    model="MF 5.2-style G", r2=wf.r2, rmse=wf.rmse, max_abs=wf.max_abs, n=wf.n))
             records.append(rec)
         done[h] = (records[n_rec:], report[n_rep:])
-    return MFTable.from_records(records, source=source), report
+    partial = data.Fx is None or data.Fy is None or data.sinkage is None
+    return MFTable.from_records(records, source=source, partial=partial), report
 
 
 def kima_sweep_data(tire, soil, loads, inflations=(700e3,), mode="deformable", speed=1.0, n_slip=41,
@@ -413,6 +463,20 @@ def _save(fig, path):
     return path
 
 
+def _pure_curve(table, q, p, l, x):
+    """Pure-slip curve of quantity ``q`` [N or N m] at node (``p``, ``l``) over ``x`` (slip or rad)."""
+    if not table.missing:
+        from .evaluate import evaluate
+
+        r = evaluate(table, l, x if q == "fx" else 0.0, 0.0 if q == "fx" else x, p)
+        return {"fx": r.Fx, "fy": r.Fy, "mz": r.Mz}[q]
+    from .fitting import mf_curve
+
+    rec = next(r for r in table.active_records() if r["quantity"] == q and _key(r["inflation_Pa"]) == _key(p)
+               and _key(r["load_N"]) == _key(l))
+    return mf_curve(x, *(rec[c] for c in ("D", "C", "B", "E", "Ea", "Sh", "Sv", "A", "nb"))) * l
+
+
 def plot_fits(table, data, out_prefix):
     """PNG plots of data vs the table: ``<prefix>_fx.png``, ``_fy.png``, ``_mz.png``, ``_combined.png``, ``_vertical.png``.
 
@@ -446,7 +510,7 @@ def plot_fits(table, data, out_prefix):
     files = []
     ps = table.inflations
     for q, mask, xname in (("fx", pure_x, "slip"), ("fy", pure_y, "slip_angle"), ("mz", pure_y, "slip_angle")):
-        if q == "mz" and data.Mz is None:
+        if q not in data.channels or not any(r["quantity"] == q for r in table.active_records()):
             continue
         fig, axes = plt.subplots(1, len(ps), figsize=(6 * len(ps), 4.5), squeeze=False)
         for ax, p in zip(axes[0], ps):
@@ -458,8 +522,7 @@ def plot_fits(table, data, out_prefix):
                 o = np.argsort(x)
                 y = {"fx": data.Fx, "fy": data.Fy, "mz": data.Mz}[q][sel][o] / 1e3
                 xf = np.linspace(x.min(), x.max(), 200)
-                r = evaluate(table, l, xf if q == "fx" else 0.0, 0.0 if q == "fx" else xf, p)
-                yf = {"fx": r.Fx, "fy": r.Fy, "mz": r.Mz}[q] / 1e3
+                yf = _pure_curve(table, q, p, l, xf) / 1e3
                 xs = x[o] if q == "fx" else np.degrees(x[o])
                 xfs = xf if q == "fx" else np.degrees(xf)
                 line, = ax.plot(xfs, yf, "-", label=f"{l / 1e3:g} kN fit")
@@ -471,7 +534,7 @@ def plot_fits(table, data, out_prefix):
             ax.legend(fontsize=7)
         files.append(_save(fig, f"{out_prefix}_{q}.png"))
     comb = ~pure_x & ~pure_y
-    if comb.any():
+    if comb.any() and not table.missing:
         p = ps[-1]
         loads = table.loads(p)
         l = loads[len(loads) // 2]
@@ -493,6 +556,8 @@ def plot_fits(table, data, out_prefix):
                 ax.legend(fontsize=7)
                 ax.set_title(f"combined slip, {l / 1e3:g} kN, {p / 1e3:g} kPa")
             files.append(_save(fig, f"{out_prefix}_combined.png"))
+    if table.missing:      # a partial table has no vertical law (or no fx / fy) to evaluate
+        return files
     fig, ax = plt.subplots(figsize=(6, 4.5))
     for p in ps:
         roll = pure_x & pure_y & (P == _key(p))

@@ -3,12 +3,14 @@
 ::
 
     kima mf fit --source kima [--tire T] [--soil S] [--loads 10e3 20e3 ...] [--inflation 500e3 700e3] --out table.csv
-    kima mf fit --source csv DATA.csv [--label measured|fe] [--inflation P] --out table.csv
-    kima mf check TABLE.csv
+    kima mf fit --source csv DATA.csv [MORE.csv ...] [--label measured|fe] [--inflation P] --out table.csv
+    kima mf check TABLE.csv [--partial]
 
 ``fit`` writes the table, ``<out>_report.json`` (R^2 and residuals of every
 fit; errors vs KIMA for ``--source kima``) and PNG plots of data vs fit next
-to the output (``<out>_fx.png`` ...).
+to the output (``<out>_fx.png`` ...).  A campaign with only some of the channels
+(Fx_N, Fy_N, Mz_Nm, sinkage_m) gives a *partial* table: its fits, report and plots, not
+a table MF mode can evaluate (docs/mf.md).
 """
 
 import json
@@ -64,9 +66,13 @@ def _cmd_fit(args):
         if not args.data:
             raise KimaValueError("data", "--source csv needs the data file")
         infl = args.inflation[0] if args.inflation else None
-        data = SweepData.from_csv(args.data, inflation=infl, tire=tire)
+        data = SweepData.from_csv(args.data if len(args.data) > 1 else args.data[0], inflation=infl, tire=tire)
         table, report = fit_table(data, args.label, opts, progress=True)
-        comments = [f"fitted by: kima mf fit --source csv {args.data} (label {args.label})"]
+        comments = [f"fitted by: kima mf fit --source csv {' '.join(args.data)} (label {args.label}; "
+                    f"channels {', '.join(data.channels)}{', sinkage' if data.sinkage is not None else ''})"]
+        if table.missing:
+            comments.append(f"partial table: no {', '.join(table.missing)} (read it with "
+                            f"load_table(path, partial=True); MF mode needs fx, fy and the vertical law)")
     write_table(table, out, comments=comments)
     rep = out.with_name(out.stem + "_report.json")
     with open(rep, "w") as fh:
@@ -75,6 +81,9 @@ def _cmd_fit(args):
     worst = min((r["r2"] for r in report if r["kind"] == "pure"), default=float("nan"))
     print(f"wrote {out} ({len(table.records)} rows), {rep}" + (f", {len(files)} plots" if files else ""))
     print(f"  lowest R^2 of the pure-slip fits: {worst:.5f}")
+    if table.missing:
+        print(f"  partial table (no {', '.join(table.missing)}): the fits and plots, not a table MF mode "
+              f"can run (it needs Fx_N, Fy_N and sinkage_m)")
     if errors:
         for p, e in errors.items():
             print(f"  {float(p) / 1e3:g} kPa, max |error| vs KIMA [% of load]: "
@@ -85,11 +94,11 @@ def _cmd_fit(args):
 def _cmd_check(args):
     from .table import load_table
 
-    t = load_table(args.table)
+    t = load_table(args.table, partial=args.partial)
     for src in t.sources:
         s = t.select(src)
         print(f"{src}: inflations {[p / 1e3 for p in s.inflations]} kPa, loads "
-              f"{[l / 1e3 for l in s.loads()]} kN")
+              f"{[l / 1e3 for l in s.loads()]} kN" + (f"; partial: no {', '.join(s.missing)}" if s.missing else ""))
     return 0
 
 
@@ -98,7 +107,9 @@ def register(subparsers):
     p = subparsers.add_parser("mf", help="Magic Formula tables: fit, check")
     sub = p.add_subparsers(dest="mf_command")
     f = sub.add_parser("fit", help="fit an MF table to KIMA sweeps or to a data CSV (DESIGN.md §8 columns)")
-    f.add_argument("data", nargs="?", default=None, help="data CSV (with --source csv)")
+    f.add_argument("data", nargs="*", default=None,
+                   help="campaign CSV file(s) with --source csv: load_N, slip, slip_angle_deg and any of "
+                        "Fx_N, Fy_N, Mz_Nm (sinkage_m for the vertical law)")
     f.add_argument("--source", required=True, choices=("kima", "csv"))
     f.add_argument("--out", required=True, help="output table CSV")
     f.add_argument("--tire", default=None, help="tire TOML (default: seed Table 4.1, Bridgestone 10.00-20)")
@@ -116,6 +127,8 @@ def register(subparsers):
     f.set_defaults(func=_cmd_fit)
     c = sub.add_parser("check", help="validate a table and list its nodes")
     c.add_argument("table")
+    c.add_argument("--partial", action="store_true",
+                   help="also accept a partial table (fits of a campaign with a subset of the channels)")
     c.set_defaults(func=_cmd_check)
 
     def _help(args, _p=p):

@@ -97,6 +97,7 @@ def evaluate(table, load, slip=0.0, slip_angle=0.0, inflation=None):
     """
     if not isinstance(table, MFTable):
         raise KimaValueError("table", f"must be an MFTable (solver.mf.load_table), got {type(table).__name__}")
+    table.require_complete()
     L = _as_array("load", load)
     s = _as_array("slip", slip)
     a = _as_array("slip_angle", slip_angle)
@@ -145,6 +146,7 @@ class MFContact:
     def __init__(self, table, inflation):
         if not isinstance(table, MFTable):
             raise KimaValueError("table", f"must be an MFTable, got {type(table).__name__}")
+        table.require_complete()
         p = float(_as_array("inflation", inflation))
         if not p > 0:
             raise KimaValueError("inflation", f"must be > 0 Pa, got {p}")

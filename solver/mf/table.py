@@ -41,8 +41,16 @@ def _where(path, line, col=None):
     return s + (f", column {col!r}" if col else "")
 
 
-def _parse_rows(path, text_lines):
-    """Parse CSV lines (comments skipped) into records; errors name line and column."""
+_PARTIAL_HINT = ("; a partial table (fitted from a campaign without some of Fx_N, Fy_N, sinkage_m) "
+                 "is read with load_table(..., partial=True), and MF mode needs fx and fy rows and the "
+                 "vertical law")
+
+
+def _parse_rows(path, text_lines, partial=False):
+    """Parse CSV lines (comments skipped) into records; errors name line and column.
+
+    With ``partial`` the vertical-law columns may be blank (NaN: no law fitted).
+    """
     numbered = [(i + 1, ln) for i, ln in enumerate(text_lines)
                 if ln.strip() and not ln.lstrip().startswith("#")]
     if not numbered:
@@ -78,8 +86,12 @@ def _parse_rows(path, text_lines):
                 rec[key] = cell
                 continue
             if cell == "":
+                if partial and key in LAW_COLS:
+                    rec[key] = math.nan
+                    continue
                 if key in REQUIRED:
-                    raise KimaFileError(f"{_where(path, line, h)}: empty (required)")
+                    hint = _PARTIAL_HINT if key in LAW_COLS else ""
+                    raise KimaFileError(f"{_where(path, line, h)}: empty (required){hint}")
                 continue
             try:
                 v = float(cell)
@@ -95,8 +107,11 @@ def _parse_rows(path, text_lines):
     return records
 
 
-def _validate(path, records):
-    """Check values and the node structure; errors name the line and column."""
+def _validate(path, records, partial=False):
+    """Check values and the node structure; errors name the line and column.
+
+    With ``partial`` a node may lack fx or fy rows and the vertical law may be NaN (not fitted).
+    """
     for r in records:
         line = r.get("_line", "?")
         if r["quantity"] not in QUANTITIES:
@@ -106,9 +121,14 @@ def _validate(path, records):
             raise KimaFileError(f"{_where(path, line, 'source')}: must be one of {SOURCES}, "
                                 f"got {r['source']!r}")
         for c in ("inflation_Pa", "load_N", "a_total", "n_total", "a_soil", "n_soil"):
+            if partial and c in LAW_COLS and math.isnan(r[c]):
+                continue
             if not r[c] > 0.0:
-                raise KimaFileError(f"{_where(path, line, c)}: must be > 0, got {r[c]}")
+                raise KimaFileError(f"{_where(path, line, c)}: must be > 0, got {r[c]}"
+                                    + (_PARTIAL_HINT if c in LAW_COLS and math.isnan(r[c]) else ""))
         for c in MF_COLS + W_COLS + LAW_COLS:
+            if partial and c in LAW_COLS and math.isnan(r[c]):
+                continue
             if not math.isfinite(r[c]):
                 raise KimaFileError(f"{_where(path, line, c)}: must be finite, got {r[c]}")
         if not 0.0 <= r["wC"] <= 1.0:
@@ -137,14 +157,27 @@ def _validate(path, records):
     for (src, p, L), rs in nodes.items():
         qs = {r["quantity"] for r in rs}
         for q in ("fx", "fy"):
-            if q not in qs:
+            if q not in qs and not partial:
                 raise KimaFileError(f"{path}: source {src}, inflation {p} Pa, load {L} N "
-                                    f"(row at line {rs[0]['_line']}): no {q!r} row")
+                                    f"(row at line {rs[0]['_line']}): no {q!r} row{_PARTIAL_HINT}")
         for r in rs[1:]:
             for c in LAW_COLS:
+                if math.isnan(r[c]) and math.isnan(rs[0][c]):
+                    continue
                 if not math.isclose(r[c], rs[0][c], rel_tol=1e-9):
                     raise KimaFileError(f"{_where(path, r['_line'], c)}: vertical law differs from the "
                                         f"row at line {rs[0]['_line']} of the same node")
+
+
+def _missing(records):
+    """What a source's records lack for evaluation: ``fx rows``, ``fy rows``, ``vertical law``."""
+    nodes = {}
+    for r in records:
+        nodes.setdefault((r["inflation_Pa"], r["load_N"]), set()).add(r["quantity"])
+    out = [f"{q} rows" for q in ("fx", "fy") if any(q not in qs for qs in nodes.values())]
+    if any(math.isnan(r[c]) for r in records for c in LAW_COLS):
+        out.append("vertical law")
+    return tuple(out)
 
 
 def _fc_slopes(x, y, m):
@@ -229,12 +262,16 @@ class MFTable:
     rows: np.ndarray = field(repr=False)
     path: str = "<table>"
     comments: list = field(default_factory=list, repr=False)
+    missing: tuple = ()
 
     @classmethod
-    def from_records(cls, records, source=None, path="<table>", comments=()):
+    def from_records(cls, records, source=None, path="<table>", comments=(), partial=False):
         """Validate ``records`` and return a table with ``source`` active.
 
         ``source=None`` picks ``kima`` if present, else the first source in the records.
+        ``partial`` admits nodes without fx or fy rows and without a vertical law (a fit of a
+        campaign with a subset of the channels); such a table lists what it lacks in
+        ``missing``, has no kernel rows and cannot be evaluated (MF mode needs all of it).
         """
         recs = []
         for i, r in enumerate(records):
@@ -245,14 +282,26 @@ class MFTable:
             recs.append(rec)
         if not recs:
             raise KimaFileError(f"{path}: no rows")
-        _validate(path, recs)
+        _validate(path, recs, partial)
         srcs = list(dict.fromkeys(r["source"] for r in recs))
         if source is None:
             source = "kima" if "kima" in srcs else srcs[0]
         if source not in srcs:
             raise KimaValueError("source", f"{path} has sources {srcs}, not {source!r}")
-        rows = _pack(path, [r for r in recs if r["source"] == source])
-        return cls(records=recs, source=source, rows=rows, path=str(path), comments=list(comments))
+        active = [r for r in recs if r["source"] == source]
+        missing = _missing(active)
+        rows = np.zeros((0, K.NCOL)) if missing else _pack(path, active)
+        return cls(records=recs, source=source, rows=rows, path=str(path), comments=list(comments),
+                   missing=missing)
+
+    def require_complete(self):
+        """Raise :class:`~solver.errors.KimaModeError` if the table is partial (see ``missing``)."""
+        if self.missing:
+            from ..errors import KimaModeError
+
+            raise KimaModeError(f"{self.path}: partial MF table (source {self.source}: no "
+                                f"{', '.join(self.missing)}); it records fits but cannot be evaluated: "
+                                f"MF mode needs fx and fy rows at every node and the vertical law")
 
     @property
     def sources(self):
@@ -261,15 +310,22 @@ class MFTable:
 
     def select(self, source):
         """The same table with ``source`` active."""
-        return MFTable.from_records(self.records, source=source, path=self.path, comments=self.comments)
+        # the records were validated when this table was made (strictly unless it is partial)
+        return MFTable.from_records(self.records, source=source, path=self.path, comments=self.comments,
+                                    partial=True)
 
     @property
     def inflations(self):
         """Inflation pressures [Pa] of the active source (sorted)."""
+        if self.missing:  # partial: no kernel rows, the records say
+            return sorted({float(r["inflation_Pa"]) for r in self.active_records()})
         return sorted(set(self.rows[:, K.C_P].tolist()))
 
     def loads(self, inflation=None):
         """Node loads [N] of the active source at ``inflation`` (default: all, sorted)."""
+        if self.missing:
+            return sorted({float(r["load_N"]) for r in self.active_records()
+                           if inflation is None or r["inflation_Pa"] == inflation})
         r = self.rows if inflation is None else self.rows[self.rows[:, K.C_P] == inflation]
         return sorted(set(r[:, K.C_L].tolist()))
 
@@ -278,7 +334,7 @@ class MFTable:
         return [r for r in self.records if r["source"] == self.source]
 
 
-def load_table(path, source=None):
+def load_table(path, source=None, partial=False):
     """Read and validate an MF table CSV.
 
     Parameters
@@ -288,6 +344,10 @@ def load_table(path, source=None):
     source : str, optional
         Source to activate (``kima``, ``fe``, ``measured``); default ``kima``
         if the file has it, else the file's first source.
+    partial : bool
+        Also read a partial table (nodes without fx or fy rows, blank vertical law), as
+        ``kima mf fit --source csv`` writes for a campaign with a subset of the channels;
+        its ``missing`` says what it lacks and it cannot be evaluated.
 
     Returns
     -------
@@ -306,8 +366,8 @@ def load_table(path, source=None):
     except (OSError, UnicodeDecodeError) as exc:
         raise KimaFileError(f"{path}: cannot read ({exc})") from None
     comments = [ln for ln in text if ln.lstrip().startswith("#")]
-    records = _parse_rows(path, text)
-    return MFTable.from_records(records, source=source, path=str(path), comments=comments)
+    records = _parse_rows(path, text, partial)
+    return MFTable.from_records(records, source=source, path=str(path), comments=comments, partial=partial)
 
 
 def _fmt(v):

@@ -29,8 +29,11 @@ def read_commented_csv(path):
         path = DATA_DIR / path
     if not path.is_file():
         raise KimaFileError(f"{path}: file not found")
-    with open(path, newline="") as fh:
-        lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
+    except UnicodeDecodeError as exc:
+        raise KimaFileError(f"{path}: not a text CSV file ({exc.reason} at byte {exc.start})") from None
     return list(csv.DictReader(lines))
 
 

@@ -95,11 +95,25 @@ def _cmd_gap(args):
     return 0
 
 
+def _check_only(only, small):
+    """Refuse ``--only`` entries that match no benchmark scenario (before anything runs or is written)."""
+    import numpy as np
+
+    from .benchmark import scenarios
+
+    labels = [lab for lab, _, _ in scenarios(np.random.default_rng(0), small)]
+    bad = [o for o in only if not any(lab == o or lab.startswith(o + "/") for lab in labels)]
+    if bad:
+        known = sorted({lab.split("/")[0] for lab in labels} | set(labels))
+        raise KimaValueError("--only", f"no benchmark scenario matches {bad}; scenarios are {known}")
+
+
 def _cmd_benchmark(args):
     from .benchmark import format_summary, run_benchmark
 
     if args.seeds < 1:
         raise KimaValueError("seeds", f"must be >= 1, got {args.seeds}")
+    _check_only(_split(args.only) or (), args.small_size)
     res = run_benchmark(args.seeds, out=args.out, base=args.base, only=_split(args.only) or None,
                         progress=True, lean=args.lean, small=args.small_size)
     print(format_summary(res))

@@ -46,7 +46,7 @@ def is_timeseries(path):
             for line in fh:
                 if line.strip() and not line.lstrip().startswith("#"):
                     return "time_s" in [c.strip() for c in line.split(",")]
-    except OSError:
+    except (OSError, UnicodeDecodeError):  # not a readable text file: load_campaign says why
         return False
     return False
 

@@ -123,11 +123,18 @@ def _plot_rolling(scn, results, summary, path):
         axes[1].plot(res.t, res["wheel.rut_depth"] * 1e3, lw=1, label="rut depth")
     meas = summary.get("measured")
     if meas:
-        axes[0].axhline(meas["Fx_measured"] * 1e-3, color="k", ls="--", lw=1, label="measured resisting force")
-        axes[0].axhline(meas["Fx_fe"] * 1e-3, color="grey", ls=":", lw=1, label="seed FE")
-        axes[1].axhline(meas["rut_depth_measured"] * 1e3, color="k", ls="--", lw=1, label="measured rut depth")
+        # measured as a dashed line, the seed's FE value as open markers: the two lie within a few
+        # per cent of each other (6.23 vs 6.38 kN at 34 kN, 500 kPa) and a second line would hide
+        t_end = max(float(res.t[-1]) for _, res in results.values())
+        tm = np.linspace(0.1, 0.95, 9) * t_end
+        for ax, key, scale, unit, what in ((axes[0], "Fx", 1e-3, "kN", "resisting force"),
+                                           (axes[1], "rut_depth", 1e3, "mm", "rut depth")):
+            m, fe = meas[f"{key}_measured"] * scale, meas[f"{key}_fe"] * scale
+            ax.axhline(m, color="k", ls="--", lw=1, label=f"measured {what} {m:.3g} {unit}")
+            ax.plot(tm, np.full(tm.size, fe), ls="none", marker="D", ms=5, mfc="none", color="tab:red",
+                    label=f"seed FE {what} {fe:.3g} {unit}")
     axes[0].set_ylabel("force [kN]")
-    axes[1].set_ylabel("[mm]")
+    axes[1].set_ylabel("sinkage, rut depth [mm]")
     for ax in axes:
         ax.set_xlabel("time [s]")
         ax.grid(alpha=0.3)
@@ -267,8 +274,11 @@ def _plot_excavator(scn, results, path):
             axes[2, 1].plot(res.t, res[f"{w}.sinkage"] * 1e3, ls, color=c, lw=1, label=tag + w)
         axes[2, 0].plot(res.t, np.degrees(res["pitch"]), ls, color="C0", lw=1, label=f"{tag}pitch (nose down +)")
         axes[2, 0].plot(res.t, np.degrees(res["roll"]), ls, color="C1", lw=1, label=f"{tag}roll (left up +)")
-        ax2.plot(res.t, res["drive_torque"] * 1e-3, ls, color="k", lw=0.6, alpha=0.6)
-    ax2.set_ylabel("drive torque per wheel [kN m] (black)")
+        ax2.plot(res.t, res["drive_torque"] * 1e-3, ls, color="k", lw=0.6, alpha=0.6,
+                 label=f"{tag}drive torque per wheel [kN m], right axis")
+    # the right axis is named in the legend: a second axis label here would run into the
+    # neighbouring panel's label
+    ax2.tick_params(axis="y", labelsize=8)
     axes[0, 0].set_xlabel("X [m]")
     axes[0, 0].set_ylabel("Y [m]")
     axes[0, 0].axis("equal")
@@ -279,7 +289,14 @@ def _plot_excavator(scn, results, path):
     axes[2, 1].set_ylabel("sinkage [mm]")
     for ax in axes.flat:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=2 if many else 1)
+        if ax is not axes[2, 0]:
+            ax.legend(fontsize=7, ncol=2 if many else 1)
+    h1, l1 = axes[2, 0].get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    for a in (axes[2, 0], ax2):          # free the lower 30 % of the panel for the legend
+        lo, hi = a.get_ylim()
+        a.set_ylim(lo - 0.45 * (hi - lo), hi)
+    axes[2, 0].legend(h1 + h2, l1 + l2, fontsize=7, loc="lower center", framealpha=0.9, ncol=2)
     for ax in axes[1:].flat:
         ax.set_xlabel("time [s]")
     fig.suptitle(f"{scn.name}: {scn.description or 'excavator on soft soil'}", fontsize=10)

@@ -549,12 +549,20 @@ def plot_fits(table, data, out_prefix):
                 for ax, F, Ff in ((axes[0], data.Fx, r.Fx), (axes[1], data.Fy, r.Fy)):
                     line, = ax.plot(sf, Ff / 1e3, "-", label=f"{np.degrees(a):.0f} deg")
                     ax.plot(data.slip[m][o], F[m][o] / 1e3, "o", ms=3, color=line.get_color())
+            from matplotlib.lines import Line2D
+
+            # which is which: the markers are the data the table was fitted to (KIMA sweeps for
+            # --source kima), the lines the MF table
+            src = {"kima": "KIMA", "fe": "FE"}.get(table.source, table.source)
+            key = [Line2D([], [], color="0.3", ls="-", label="lines: MF table"),
+                   Line2D([], [], color="0.3", ls="none", marker="o", ms=3, label=f"dots: {src} data")]
             for ax, nm in zip(axes, ("Fx [kN]", "Fy [kN]")):
                 ax.set_xlabel("slip [-]")
                 ax.set_ylabel(nm)
                 ax.grid(True, alpha=0.3)
-                ax.legend(fontsize=7)
-                ax.set_title(f"combined slip, {l / 1e3:g} kN, {p / 1e3:g} kPa")
+                h, lab = ax.get_legend_handles_labels()
+                ax.legend(key + h, [k.get_label() for k in key] + [f"slip angle {x}" for x in lab], fontsize=7)
+                ax.set_title(f"combined slip, {l / 1e3:g} kN, {p / 1e3:g} kPa: {src} data vs MF table")
             files.append(_save(fig, f"{out_prefix}_combined.png"))
     if table.missing:      # a partial table has no vertical law (or no fx / fy) to evaluate
         return files

@@ -82,3 +82,16 @@ def test_unknown_benchmark_scenario_is_refused_before_anything_is_written(capsys
                       "--out", str(out), "--base", "closed_form")
     assert rc == 1 and "--only" in err and "['foo']" in err and "tread_lugs" in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("old, new, words", [
+    ("load = 34000.0", 'load = "34e3"', ["[rig] load must be a number", "'34e3'"]),
+    ('preset = "test_field"', "", ["[soil] preset missing"]),
+])
+def test_scenario_values_are_typed_and_the_soil_is_named(capsys, tmp_path, old, new, words):
+    text = (ROOT / "scenarios" / "single_wheel_34kN_500kPa.toml").read_text()
+    assert old in text
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace(old, new, 1))
+    rc, _, err = _run(capsys, "run", str(bad), "--out", str(tmp_path / "o"), "--backend", "direct", "--quiet")
+    assert rc == 1 and all(w in err for w in words), err

@@ -205,9 +205,12 @@ def _tire_from(tab, label, load_hint):
 
 def _soil_from(tab, label):
     tab = dict(tab)
-    preset = tab.pop("preset", "upland_sandy_loam")
+    preset = tab.pop("preset", None)
     presets = {"upland_sandy_loam": Soil.upland_sandy_loam, "test_field": Soil.test_field,
                "upland_sandy_loam_identified": Soil.upland_sandy_loam_identified}
+    if preset is None:  # the soil is never a silent default
+        raise KimaFileError(f"{label}: [soil] preset missing: name the soil the values change, one of "
+                            f"{sorted(presets)}")
     if preset not in presets:
         raise KimaFileError(f"{label}: [soil] preset must be one of {sorted(presets)}, got {preset!r}")
     kw = _convert(tab, _SOIL_UNIT_KEYS, {f.name for f in fields(Soil)}, f"{label}: [soil]")
@@ -303,6 +306,9 @@ def build_variant(scn, tables, check_only=False, label=None, backend=None, fmu=N
     master = MasterConfig(**m)
     rig = dict(tables["rig"])
     _check_keys(rig, _RIG_KEYS[scn.rig], f"{label}: [rig]")
+    for key, val in rig.items():  # numbers (or lists of numbers) only: "34e3" is not converted
+        if key != "shared_ruts" and any(isinstance(v, (str, bool)) for v in np.atleast_1d(np.asarray(val, object))):
+            raise KimaFileError(f"{label}: [rig] {key} must be a number (or a list of numbers), got {val!r}")
     load_hint = float(np.max(np.atleast_1d(rig.get("load", 30e3)))) if scn.rig != "excavator" else 43e3
     tire = _tire_from(tables["tire"], label, load_hint)
     soil = _soil_from(tables["soil"], label)

@@ -254,8 +254,26 @@ def _plot_sweep(scn, summary, path):
     return _save(fig, path)
 
 
+def _legend_strip(ax, handles, top=True, ncol=None, also=()):
+    """Legend in a strip freed above (or below) the data of ``ax`` (and of the twin axes ``also``).
+
+    The y range grows by the strip's height, so the legend never covers a curve.
+    """
+    ncol = ncol or len(handles)
+    rows = -(-len(handles) // ncol)
+    frac = 0.1 * rows + 0.04
+    for a in (ax, *also):
+        lo, hi = a.get_ylim()
+        span = (hi - lo) / (1.0 - frac)
+        a.set_ylim((lo, lo + span) if top else (hi - span, hi))
+    ax.legend(handles=handles, fontsize=7, ncol=ncol, loc="upper center" if top else "lower center",
+              framealpha=0.9, handlelength=1.6, columnspacing=1.0)
+
+
 def _plot_excavator(scn, results, path):
     """Excavator runs; with several variants one line style per variant and one colour per wheel."""
+    from matplotlib.lines import Line2D
+
     plt = _plt()
     fig, axes = plt.subplots(3, 2, figsize=(11, 9))
     styles = ("-", "--", ":", "-.")
@@ -264,39 +282,41 @@ def _plot_excavator(scn, results, path):
     ax2 = axes[2, 0].twinx()
     for k, (name, (_, res)) in enumerate(results.items()):
         ls = styles[k % len(styles)]
-        tag = f"{name} " if many else ""
-        axes[0, 0].plot(res["X"], res["Y"], ls, lw=1, label=name)
-        axes[0, 1].plot(res.t, res["dof.ux"], ls, color="C0", lw=1, label=f"u_x {name}")
-        axes[0, 1].plot(res.t, res["dof.yaw_rate"], ls, color="C1", lw=1, label=f"yaw rate {name}")
+        axes[0, 0].plot(res["X"], res["Y"], ls, color="k", lw=1)
+        axes[0, 1].plot(res.t, res["dof.ux"], ls, color="C0", lw=1)
+        axes[0, 1].plot(res.t, res["dof.yaw_rate"], ls, color="C1", lw=1)
         for w, c in colours.items():
-            axes[1, 0].plot(res.t, res[f"{w}.Fz"] * 1e-3, ls, color=c, lw=1, label=tag + w)
-            axes[1, 1].plot(res.t, res[f"{w}.slip"], ls, color=c, lw=1, label=tag + w)
-            axes[2, 1].plot(res.t, res[f"{w}.sinkage"] * 1e3, ls, color=c, lw=1, label=tag + w)
-        axes[2, 0].plot(res.t, np.degrees(res["pitch"]), ls, color="C0", lw=1, label=f"{tag}pitch (nose down +)")
-        axes[2, 0].plot(res.t, np.degrees(res["roll"]), ls, color="C1", lw=1, label=f"{tag}roll (left up +)")
-        ax2.plot(res.t, res["drive_torque"] * 1e-3, ls, color="k", lw=0.6, alpha=0.6,
-                 label=f"{tag}drive torque per wheel [kN m], right axis")
-    # the right axis is named in the legend: a second axis label here would run into the
-    # neighbouring panel's label
-    ax2.tick_params(axis="y", labelsize=8)
+            axes[1, 0].plot(res.t, res[f"{w}.Fz"] * 1e-3, ls, color=c, lw=1)
+            axes[1, 1].plot(res.t, res[f"{w}.slip"], ls, color=c, lw=1)
+            axes[2, 1].plot(res.t, res[f"{w}.sinkage"] * 1e3, ls, color=c, lw=1)
+        axes[2, 0].plot(res.t, np.degrees(res["pitch"]), ls, color="C0", lw=1)
+        axes[2, 0].plot(res.t, np.degrees(res["roll"]), ls, color="C1", lw=1)
+        ax2.plot(res.t, res["drive_torque"] * 1e-3, ls, color="k", lw=0.6, alpha=0.6)
+    # one legend entry per colour, and per line style when there are several variants
+    variants = [Line2D([], [], color="0.35", ls=styles[k % len(styles)], lw=1, label=name)
+                for k, name in enumerate(results)] if many else []
+    line = lambda c, label, **kw: Line2D([], [], color=c, lw=1, label=label, **kw)  # noqa: E731
+    wheels = [line(c, w) for w, c in colours.items()] + variants
     axes[0, 0].set_xlabel("X [m]")
     axes[0, 0].set_ylabel("Y [m]")
     axes[0, 0].axis("equal")
-    axes[0, 1].set_ylabel("[m/s], [rad/s]")
+    axes[0, 1].set_ylabel("u_x [m/s], yaw rate [rad/s]")
     axes[1, 0].set_ylabel("Fz [kN]")
     axes[1, 1].set_ylabel("slip [-]")
     axes[2, 0].set_ylabel("angle [deg]")
     axes[2, 1].set_ylabel("sinkage [mm]")
+    # the torque's right axis is named in the legend: an axis label would run into the next panel's
+    ax2.tick_params(axis="y", labelsize=8)
     for ax in axes.flat:
         ax.grid(alpha=0.3)
-        if ax is not axes[2, 0]:
-            ax.legend(fontsize=7, ncol=2 if many else 1)
-    h1, l1 = axes[2, 0].get_legend_handles_labels()
-    h2, l2 = ax2.get_legend_handles_labels()
-    for a in (axes[2, 0], ax2):          # free the lower 30 % of the panel for the legend
-        lo, hi = a.get_ylim()
-        a.set_ylim(lo - 0.45 * (hi - lo), hi)
-    axes[2, 0].legend(h1 + h2, l1 + l2, fontsize=7, loc="lower center", framealpha=0.9, ncol=2)
+    if many:
+        axes[0, 0].legend(handles=variants, fontsize=7)
+    _legend_strip(axes[0, 1], [line("C0", "u_x"), line("C1", "yaw rate")] + variants, top=False)
+    for ax in (axes[1, 0], axes[1, 1], axes[2, 1]):
+        _legend_strip(ax, wheels, ncol=min(len(wheels), 6))
+    _legend_strip(axes[2, 0], [line("C0", "pitch (nose down +)"), line("C1", "roll (left up +)"),
+                               line("k", "torque/wheel [kN m], right axis", alpha=0.6)] + variants,
+                  top=False, ncol=2, also=(ax2,))
     for ax in axes[1:].flat:
         ax.set_xlabel("time [s]")
     fig.suptitle(f"{scn.name}: {scn.description or 'excavator on soft soil'}", fontsize=10)

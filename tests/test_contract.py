@@ -57,7 +57,7 @@ def test_a_repeated_flag_stays_one_flag_not_another():
 def test_soil_and_rim_clamp_together():
     """A load the soil cannot carry, deformable: rim and soil clamp both set, and only those."""
     load = 2.0e6
-    r = steady_state(TIRE, SOIL, load, 0.1, 0.0, 1.0, mode="deformable")
+    r = steady_state(TIRE, SOIL, load, 0.1, 0.0, 1.0, mode="deformable", allow_clamped=True)
     assert r.deflection == pytest.approx(TIRE.max_deflection, abs=0)      # held at the rim
     assert r.Fz < load                                                     # could not carry it
     assert Flag(r.flags) == Flag.SOIL_CLAMP | Flag.DEFL_CLAMP and r.clamped
@@ -67,7 +67,8 @@ def test_flags_of_a_sweep_are_valid_combinations():
     """Over loads from 0 to beyond the soil's capacity: every flag value decodes, no-contact
     stands alone, and 'clamped' is exactly the clamp bits."""
     loads = np.array([0.0, 1e3, 30e3, 3e5, 2e6])
-    res = sweep(TIRE, SOIL, loads[:, None], np.array([-0.5, 0.0, 0.5])[None, :], mode="deformable")
+    res = sweep(TIRE, SOIL, loads[:, None], np.array([-0.5, 0.0, 0.5])[None, :], mode="deformable",
+                allow_clamped=True)
     for fl, cl, fz, ld in zip(res.flags.ravel(), res.clamped.ravel(), res.Fz.ravel(),
                               np.broadcast_to(loads[:, None], res.Fz.shape).ravel()):
         f = Flag(int(fl))

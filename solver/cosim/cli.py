@@ -84,7 +84,7 @@ def demo(out=DEMO_OUT, progress=True):
     from .scenario import run_scenario
 
     _status("checking dist/KimaTire.fmu; a first (or stale) build bundles the package and precompiles "
-            "its numba kernels, about 20-40 s ...", progress)
+            "its numba kernels, about 20-60 s ...", progress)
     t0 = time.perf_counter()
     fmu = find_fmu(None, build=True)
     _status(f"FMU ready: {fmu} ({time.perf_counter() - t0:.1f} s)", progress)

@@ -178,6 +178,8 @@ def test_cli_fits_a_campaign_with_one_force_channel(tmp_path, capsys, name, q, e
     assert "partial table" in capsys.readouterr().out
     with pytest.raises(KimaFileError, match="partial=True"):         # not a table MF mode can run
         load_table(out)
+    assert main(["mf", "check", str(out)]) == 1
+    assert main(["mf", "check", "--partial", str(out)]) == 0 and "partial: no" in capsys.readouterr().out
     t = load_table(out, partial=True)
     other = {"fx": "fy", "fy": "fx"}[q]
     assert t.missing == (f"{other} rows", "vertical law")

@@ -2,8 +2,6 @@
 plane-strain slab vs 3-D strip, mass scaling, bad input refused, instability stop."""
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -148,12 +146,28 @@ def test_bad_model_input_refused():
 
 
 def _lying_kernels():
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    try:
-        import fe_test_kernels
-    finally:
-        sys.path.pop(0)
-    return fe_test_kernels.KERNELS
+    """A deliberately wrong material kernel pair: Hooke's law of props [kind, rho, E, nu] with a
+    wave modulus reported 100x too small, so the engine's step is 10x the stable one.
+    (Compiled without numba's disk cache: a test-local kernel.)"""
+    from solver._jit import njit
+    from solver.fe.element import SIG_UPDATE, SIG_WAVE
+
+    @njit(SIG_UPDATE, cache=False)
+    def update_stress(props, sig, state, deps, F, dt):
+        E, nu = props[2], props[3]
+        lam = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
+        G = E / (2.0 * (1.0 + nu))
+        tr = deps[0] + deps[1] + deps[2]
+        for k in range(3):
+            sig[k] += lam * tr + 2.0 * G * deps[k]
+            sig[k + 3] += 2.0 * G * deps[k + 3]
+
+    @njit(SIG_WAVE, cache=False)
+    def wave_modulus(props):
+        E, nu = props[2], props[3]
+        return 0.01 * E * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))
+
+    return update_stress, wave_modulus
 
 
 def test_instability_stops_naming_step_time_element_and_keeps_output(tmp_path):

@@ -6,7 +6,7 @@ catch them.
 """
 
 __all__ = ["KimaError", "KimaValueError", "KimaFileError", "KimaModeError", "KimaClampedError",
-           "FEInstabilityError"]
+           "FEInstabilityError", "KimaImpossibleError"]
 
 
 class KimaError(Exception):
@@ -83,3 +83,16 @@ class KimaClampedError(KimaValueError):
     def __init__(self, field, message, result=None):
         self.result = result
         super().__init__(field, message)
+
+
+class KimaImpossibleError(KimaValueError):
+    """An operating point that the physics cannot reach (e.g. a wheel load above what the
+    soil carries: the wheel sinks to the rim; a slip outside [-1, 1]).
+
+    Parameters
+    ----------
+    field : str
+        The operating field that is impossible (``load_N``, ``slip``, ...).
+    message : str
+        What happened.
+    """

@@ -1,0 +1,528 @@
+"""A rigid wheel rolling on an FE soil bed: towed rolling and imposed slip (seed ch. 5.5.5, 6.4.2).
+
+The wheel is a :class:`~solver.fe.contact.Wheel` of the Table 4.1 outer size (radius
+``r = 0.531 m``, width ``b = 0.28 m``, :meth:`solver.model.Tire.bridgestone_10_00_20`),
+smooth or with straight tread lugs (:data:`LUG_DEFAULTS`; the lugs stand on a cylinder of
+``r - lug_height`` so the outer size stays ``r``). It rolls in +x over a soil bed meshed
+fine under the track and graded outside it (:func:`rolling_mesh`):
+
+- ``plane_strain=True``: a plane-strain slab (one hex layer, the wheel an infinitely wide
+  cylinder across it; forces are per slab thickness and scaled by ``b / thickness``);
+- ``plane_strain=False``: a 3-D strip, the half model ``y >= 0`` with the wheel's mid
+  plane ``y = 0`` a symmetry plane (forces doubled).
+
+Degrees of freedom of the wheel (a :class:`~solver.fe.contact.RigidBody`): the vertical
+one is force controlled (mass ``load / g``, the wheel load ramped in with a half cosine
+over ``load_time``), the rest imposed: the centre speed ``v`` (ramped in over
+``ramp_time`` after the load), and either the spin ``omega = v / (r (1 - i))`` of the
+imposed slip ``i`` (seed ch. 5.5.5, eq. 4.22: ``i = 1 - v / (r omega)``; ``i = 1`` is
+the spin on the spot, centre held, ``r omega = speed``), or, towed (seed ch. 6.4.2, the
+single-wheel tester pushed at 0.25 m/s), a free spin with the tire's moment of inertia
+``Iy`` and no drive torque.
+
+Sign conventions (world axes, z up, travel +x): ``Fx_N`` the soil's longitudinal force
+on the wheel (positive = traction, a towed wheel's resistance is negative), ``Fz_N``
+the vertical reaction (positive up), ``My_Nm`` the soil's moment about the axle (the
+drive torque at steady state is ``-My``), ``sinkage_m`` the depth of the wheel's lowest
+point below the undisturbed surface (the penalty intrusion subtracted), ``rut_depth_m``
+the mean depth of the soil surface in the track after the wheel has passed.
+
+Steady state (:func:`steady_state`): over the last ``window`` metres of travel, the mean
+of each channel and its linear trend (least-squares slope times the window length); the
+run is steady when the drift of ``Fx`` and ``Fz`` is at most ``tol_force`` (default 5 %)
+of the load and the drift of the sinkage at most ``tol_sinkage`` (default 2 mm). The
+steady values are the window means.
+
+An impossible operating point is refused with :class:`~solver.errors.KimaImpossibleError`
+naming the field: a slip outside ``[-1, 1]`` before the run, and a load the soil does not
+carry when the wheel sinks to the rim (sinkage ``>= r - rim_radius``) during the run.
+
+All quantities SI (m, s, N, N m, rad).
+"""
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import KimaImpossibleError, KimaValueError
+from ..model import Tire, check_finite
+from .contact import MU_TREAD_SOIL, Motion, RigidBody, RigidContact, Wheel
+from .explicit import ExplicitSettings, FEModel, run
+from .mesh import box_mesh, graded_axis, plane_strain_slab
+
+__all__ = ["LUG_DEFAULTS", "MESH_PRESETS", "RollResult", "rolling_mesh", "roll", "steady_state",
+           "roll_task", "spin_rate", "G"]
+
+G = 9.81
+#: Tread-lug defaults. The seed models the Bridgestone 10.00-20's tread with solid elements
+#: (Fig. 5.2) but gives no dimensions; these are this project's reading of a lug-type
+#: (traction) pattern of the size: 20 bars per side, 20 mm high, 30 mm thick, across the
+#: tread (angle 0; the angle only matters in 3-D).
+LUG_DEFAULTS = dict(lugs=20, lug_height=0.020, lug_width=0.030, lug_angle=0.0)
+#: Mesh presets: element size under the track [m], far away [m], soil depth [m], fine depth [m].
+MESH_PRESETS = {
+    "tiny": dict(h_fine=0.04, h_coarse=0.1, depth=0.3, fine_depth=0.08),
+    "coarse": dict(h_fine=0.025, h_coarse=0.1, depth=0.4, fine_depth=0.12),
+    "default": dict(h_fine=0.0125, h_coarse=0.1, depth=0.4, fine_depth=0.15),
+}
+
+
+def _pos(name, value):
+    v = check_finite(name, value)
+    if v <= 0.0:
+        raise KimaValueError(name, f"must be > 0, got {v}")
+    return v
+
+
+def spin_rate(speed, slip, radius):
+    """Wheel centre speed and spin of an imposed slip (seed ch. 5.5.5, eq. 4.22).
+
+    Parameters
+    ----------
+    speed : float
+        Centre speed v [m/s] (for ``slip = 1``: the circumferential speed ``r omega``).
+    slip : float
+        Longitudinal slip ``i = 1 - v / (r omega)`` [-], in [-1, 1].
+    radius : float
+        Rolling radius r [m].
+
+    Returns
+    -------
+    (v, omega) : (float, float)
+        Centre speed [m/s] and spin [rad/s] (positive: rolling forward in +x).
+
+    >>> v, w = spin_rate(0.25, 0.2, 0.5)
+    >>> round(v, 3), round(w, 4)
+    (0.25, 0.625)
+    """
+    slip = check_finite("slip", slip)
+    if not -1.0 <= slip <= 1.0:
+        raise KimaImpossibleError("slip", f"must be in [-1, 1], got {slip}")
+    if slip == 1.0:
+        return 0.0, speed / radius
+    return speed, speed / (radius * (1.0 - slip))       # seed eq. 4.22 solved for omega
+
+
+def rolling_mesh(travel, plane_strain=True, preset="coarse", width=0.28, radius=0.531, lead=0.35, pad=0.4,
+                 growth=1.3):
+    """Soil bed of a rolling run: fine under the track, graded outside.
+
+    Parameters
+    ----------
+    travel : float
+        Wheel travel [m] (the wheel starts at x = 0).
+    plane_strain : bool
+        Slab (True) or 3-D half strip ``y >= 0`` (False).
+    preset : str
+        Key of :data:`MESH_PRESETS`.
+    width, radius : float
+        Wheel width and radius [m] (the fine zone covers the contact).
+    lead : float
+        Fine zone before the start and after the end of the travel [m].
+    pad : float
+        Coarse soil beyond the fine zone in x (and beside the track in y) [m].
+    growth : float
+        Largest neighbour size ratio in the graded zones.
+
+    Returns
+    -------
+    Mesh
+    """
+    if preset not in MESH_PRESETS:
+        raise KimaValueError("mesh", f"must be one of {sorted(MESH_PRESETS)}, got {preset!r}")
+    p = MESH_PRESETS[preset]
+    hf, hc = p["h_fine"], p["h_coarse"]
+    travel = _pos("travel", travel)
+    x0, x1 = -lead, travel + lead
+    xs = graded_axis(x0 - pad, x1 + pad, hf, hc, fine=(x0, x1), growth=growth)
+    zs = graded_axis(-p["depth"], 0.0, hf, hc, fine=(-p["fine_depth"], 0.0), growth=growth)
+    if plane_strain:
+        return plane_strain_slab(xs, zs, thickness=hf)
+    yf = 0.5 * width + 2.0 * hf
+    ys = graded_axis(0.0, yf + pad, hf, hc, fine=(0.0, yf), growth=growth)
+    return box_mesh(xs, ys, zs)
+
+
+def _ramp(s):
+    """Half-cosine ramp 0 -> 1 over s in [0, 1]."""
+    s = min(max(s, 0.0), 1.0)
+    return 0.5 * (1.0 - math.cos(math.pi * s))
+
+
+class _RimGuard:
+    """Provider wrapper that ends the run when the wheel sinks to the rim."""
+
+    def __init__(self, contact, body, radius, limit, load):
+        self.contact, self.body, self.radius, self.limit, self.load = contact, body, radius, limit, load
+
+    def apply(self, t, dt, x, v, f):
+        self.contact.apply(t, dt, x, v, f)
+        s = self.radius - self.body.c[2] - self.body.penetration
+        if s >= self.limit:
+            raise KimaImpossibleError(
+                "load_N", f"{self.load:.6g} N is more than the soil carries: the wheel sank to the rim "
+                f"(sinkage {s * 1e3:.1f} mm >= {self.limit * 1e3:.1f} mm at t = {t:.3f} s)")
+
+    def energy(self):
+        return self.contact.energy()
+
+    def history(self):
+        return self.contact.history()
+
+    def check_stability(self, dt, dt_crit):
+        return self.contact.check_stability(dt, dt_crit)
+
+
+@dataclass
+class RollResult:
+    """Result of :func:`roll` (SI; forces of the whole wheel).
+
+    Attributes
+    ----------
+    history : dict of 1-D arrays
+        ``time_s, x_m, Fx_N, Fy_N, Fz_N, My_Nm, Mz_Nm, sinkage_m, omega_rad_s``.
+    steady : dict
+        :func:`steady_state` of the history (means, drifts, ``steady`` flag).
+    rut_x_m, rut_depth_profile_m : ndarray
+        Rut depth along the track after the run (mean over the track's width).
+    rut_depth_m : float
+        Mean rut depth over the passed track, away from the start and the wheel [m].
+    status : str
+        ``"ok"`` or ``"not_steady"``.
+    params : dict
+        The run's inputs.
+    wall_s : float
+        Wall time of the engine's step loop [s].
+    n_elements : int
+    mass_scaled : bool
+    files : dict
+    """
+
+    history: dict
+    steady: dict
+    rut_x_m: np.ndarray
+    rut_depth_profile_m: np.ndarray
+    rut_depth_m: float
+    status: str
+    params: dict
+    wall_s: float
+    n_elements: int
+    mass_scaled: bool
+    files: dict = field(default_factory=dict)
+
+    def row(self):
+        """The steady result in the gap/MF CSV columns (``docs/gap.md``, ``docs/mf.md``)."""
+        p, s = self.params, self.steady
+        return dict(load_N=p["load_N"], slip=p["slip"] if p["slip"] is not None else 0.0, slip_angle_deg=0.0,
+                    inflation_kPa=p["inflation_kPa"], speed_mps=p["speed_mps"], towed=int(p["slip"] is None),
+                    Fx_N=s["Fx_N"], Fy_N=s["Fy_N"], Mz_Nm=s["Mz_Nm"], My_Nm=s["My_Nm"], Fz_N=s["Fz_N"],
+                    sinkage_m=s["sinkage_m"], rut_depth_m=self.rut_depth_m, status=self.status)
+
+
+def steady_state(x, channels, window, load, tol_force=0.05, tol_sinkage=0.002):
+    """Window mean / trend steady-state criterion (module docstring).
+
+    Parameters
+    ----------
+    x : ndarray
+        Travel [m] of the history rows.
+    channels : dict of ndarray
+        Histories (``Fx_N``, ``Fz_N``, ``sinkage_m`` at least) on ``x``.
+    window : float
+        Window length at the end of the travel [m].
+    load : float
+        Wheel load [N] (scale of the force tolerance).
+    tol_force, tol_sinkage : float
+        Largest drift over the window: fraction of the load [-], sinkage [m].
+
+    Returns
+    -------
+    dict
+        Per channel the window mean (same key) and ``<key>_drift``; ``steady`` (bool),
+        ``window_m``, ``n_rows``.
+
+    >>> x = np.linspace(0, 1, 101)
+    >>> ch = {"Fx_N": -1e3 + 0 * x, "Fz_N": 1e4 + 0 * x, "sinkage_m": 0.02 + 0.01 * x}
+    >>> s = steady_state(x, ch, 0.4, 1e4)
+    >>> s["steady"], round(s["sinkage_m_drift"], 4)
+    (False, 0.004)
+    """
+    window = _pos("window", window)
+    sel = x >= x[-1] - window
+    if sel.sum() < 5:
+        raise KimaValueError("window", f"{window} m holds {int(sel.sum())} history rows (< 5): travel "
+                             "further or record more often")
+    xs = x[sel]
+    out = dict(window_m=float(window), n_rows=int(sel.sum()))
+    for k, y in channels.items():
+        ys = np.asarray(y)[sel]
+        slope = np.polyfit(xs - xs.mean(), ys, 1)[0] if np.ptp(xs) > 0 else 0.0
+        out[k] = float(ys.mean())
+        out[f"{k}_drift"] = float(abs(slope) * (xs[-1] - xs[0]))
+    ok = (out["Fx_N_drift"] <= tol_force * load and out["Fz_N_drift"] <= tol_force * load
+          and out["sinkage_m_drift"] <= tol_sinkage)
+    out["steady"] = bool(ok)
+    return out
+
+
+def _soil(soil, flow="associated"):
+    """The soil material; FE soil files get the flow rule ``flow`` (``"file"``: the file's)."""
+    from .material import Material
+    from .soilfile import FESoil, load_fe_soil
+    if isinstance(soil, Material):
+        return soil
+    if soil is None or soil == "test_field":
+        fes = FESoil.test_field()
+    elif soil == "chapter5":
+        fes = FESoil.chapter5()
+    elif isinstance(soil, (str, Path)):
+        fes = load_fe_soil(soil)
+    elif isinstance(soil, FESoil):
+        fes = soil
+    else:
+        raise KimaValueError("soil", f"must be test_field, chapter5, a soil file, an FESoil or a Material, got "
+                             f"{type(soil).__name__}")
+    if flow not in ("associated", "abaqus", "file"):
+        raise KimaValueError("flow", f"must be associated, abaqus or file, got {flow!r}")
+    return (fes if flow == "file" else fes.replace(flow=flow)).material()
+
+
+def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=True, mesh="coarse", lugs=False,
+         tire=None, mu=MU_TREAD_SOIL, flow="file", gravity=True, load_time=0.25, ramp_time=0.2, window=None, mass_scaling_dt=None,
+         inflation=None, out=None, name="roll", progress=True, history_points=400, tol_force=0.05,
+         tol_sinkage=0.002, **engine):
+    """Roll the rigid wheel over the FE soil bed and return its histories and steady state.
+
+    Parameters
+    ----------
+    soil : str, path, FESoil or Material, optional
+        FE soil: ``"test_field"`` (default, seed Table 6.6), ``"chapter5"`` (Tables 5.7/5.8),
+        a property file or an object.
+    load : float
+        Vertical wheel load [N] (force controlled).
+    slip : float or None
+        Imposed longitudinal slip [-] in [-1, 1]; ``None``: towed (free spin, no torque).
+    speed : float
+        Centre speed [m/s] (seed ch. 6.4.2: 0.25 m/s).
+    travel : float
+        Travel of the wheel centre at ``speed`` after the ramps [m].
+    plane_strain : bool
+        Plane-strain slab (True) or 3-D half strip (False).
+    mesh : str
+        Mesh preset (:data:`MESH_PRESETS`).
+    lugs : bool or dict
+        False: smooth; True: :data:`LUG_DEFAULTS`; a dict overrides them.
+    tire : Tire, optional
+        Outer size, rim and inertia (default :meth:`Tire.bridgestone_10_00_20`).
+    mu : float
+        Tread-soil friction (seed section 5.3: 0.6).
+    flow : str
+        Flow rule of the MDPC soil: ``"file"`` (default: the soil file's, the seed's Abaqus
+        potential), ``"associated"`` or ``"abaqus"`` (``docs/fe_rolling.md``: the test-field
+        soil blows up with the Abaqus potential and dilates without bound when associated).
+    gravity : bool
+        Gravity on the soil with a geostatic initial stress (K0 = nu / (1 - nu)).
+    load_time, ramp_time : float
+        Half-cosine ramps of the load and then of the speed [s].
+    window : float, optional
+        Steady-state window [m] (default ``min(0.4, travel / 2)``).
+    mass_scaling_dt : float, optional
+        Engine mass scaling target step [s] (the run is then flagged ``mass_scaled``).
+    inflation : float, optional
+        Inflation pressure [Pa] written in the result row (a rigid wheel has none; default
+        the tire's).
+    out : str or Path, optional
+        Folder for ``<name>_history.csv``, ``<name>_rut.csv`` and ``<name>_history.png``.
+    **engine
+        Further :class:`~solver.fe.explicit.ExplicitSettings` fields.
+
+    Returns
+    -------
+    RollResult
+
+    Raises
+    ------
+    KimaImpossibleError
+        Slip outside [-1, 1] (field ``slip``), or the wheel sinks to the rim (``load_N``).
+    """
+    from .material import wave_modulus
+
+    tire = tire or Tire.bridgestone_10_00_20()
+    load = _pos("load_N", load)
+    speed = _pos("speed_mps", speed)
+    travel = _pos("travel", travel)
+    r, b = float(tire.r), float(tire.b)
+    towed = slip is None
+    v, omega = (speed, speed / r) if towed else spin_rate(speed, slip, r)
+    lug = {}
+    if lugs:
+        lug = dict(LUG_DEFAULTS)
+        if isinstance(lugs, dict):
+            lug.update(lugs)
+    shape_r = r - lug.get("lug_height", 0.0)
+    mat = _soil(soil, flow)
+    msh = rolling_mesh(travel, plane_strain, mesh, width=b, radius=r)
+    props = mat.props
+    rho, M = float(props[1]), float(wave_modulus(props))
+    thick = float(msh.X[:, 1].max())
+    # the modelled part of the wheel: share of the load, mass and inertia
+    share = thick / b if plane_strain else 0.5
+    scale = 1.0 / share
+    model = FEModel(msh, [mat], gravity=(0.0, 0.0, -G) if gravity else (0.0, 0.0, 0.0))
+    if gravity:                               # geostatic initial stress, K0 = nu / (1 - nu)
+        zc = msh.centroids()[:, 2]
+        nu = float(props[3])
+        sig0 = np.zeros((msh.n_elements, 6))
+        sig0[:, 2] = rho * G * zc
+        sig0[:, 0] = sig0[:, 1] = nu / (1.0 - nu) * sig0[:, 2]
+        model.initial_stress(sig0)
+    model.fix("zmin", "xyz")
+    model.roller("xmin", "x")
+    model.roller("xmax", "x")
+    if not plane_strain:
+        model.symmetry("ymin")
+        model.roller("ymax", "y")
+    wheel_w = 10.0 if plane_strain else b
+    shape = Wheel(shape_r, wheel_w, **lug)
+    t_run = load_time + ramp_time + travel / speed
+    t_load, t_ramp = float(load_time), float(ramp_time)
+
+    def vel(t):
+        k = _ramp((t - t_load) / t_ramp) if t_ramp > 0 else float(t >= t_load)
+        return (v * k, 0.0, 0.0, 0.0, omega * k, 0.0)
+
+    def fload(t):
+        return (0.0, 0.0, -share * load * _ramp(t / t_load), 0.0, 0.0, 0.0)
+
+    mass = share * load / G
+    inertia = (share * tire.Ix, share * tire.Iy, share * tire.Iz)
+    free = ("z", "ry") if towed else ("z",)
+    motion = Motion(velocity=vel, free=free, mass=mass, inertia=inertia, load=fload)
+    yc = 0.5 * thick if plane_strain else 0.0
+    body = RigidBody("wheel", shape, (0.0, yc, r), motion=motion)
+    surface = msh.node_sets["zmax"]
+    vol = msh.volumes()
+    m_nodes = np.zeros(msh.n_nodes)
+    np.add.at(m_nodes, msh.conn, np.repeat(rho * vol[:, None] / 8.0, 8, axis=1))
+    contact = RigidContact.from_mesh([body], msh.X, msh.conn, surface, M, mass=m_nodes, mu=mu,
+                                     record_every=1)
+    P = msh.X[msh.conn]
+    edges = np.abs(np.stack([P[:, 1, 0] - P[:, 0, 0], P[:, 3, 1] - P[:, 0, 1], P[:, 4, 2] - P[:, 0, 2]], axis=1))
+    dtc = float((1.0 / np.sqrt(np.sum(1.0 / edges ** 2, axis=1))).min() / math.sqrt(M / rho))
+    safety = float(engine.get("safety", 0.9))
+    contact.check_stability(safety * dtc, dtc)
+    guard = _RimGuard(contact, body, r, float(tire.r - tire.rim_radius), load)
+    model.add_provider(guard)
+    settings = ExplicitSettings(t_end=t_run, mass_scaling_dt=mass_scaling_dt,
+                                history_interval=t_run / int(history_points), output_dir=None, name=name,
+                                progress=progress, **engine)
+    res = run(model, settings)
+    h = res.history
+    t = np.asarray(h["time_s"])
+    hist = dict(time_s=t, x_m=np.asarray(h["wheel_x_m"]),
+                Fx_N=scale * np.asarray(h["wheel_F_x_N"]), Fy_N=scale * np.asarray(h["wheel_F_y_N"]),
+                Fz_N=scale * np.asarray(h["wheel_F_z_N"]), My_Nm=scale * np.asarray(h["wheel_M_y_Nm"]),
+                Mz_Nm=scale * np.asarray(h["wheel_M_z_Nm"]),
+                sinkage_m=r - np.asarray(h["wheel_z_m"]) - np.asarray(h["wheel_penetration_m"]),
+                omega_rad_s=np.asarray(h["wheel_w_y_rad_s"]))
+    if not plane_strain:
+        hist["Fy_N"] = np.zeros_like(t)       # the symmetry plane carries the lateral force
+        hist["Mz_Nm"] = np.zeros_like(t)
+    win = min(0.4, 0.5 * travel) if window is None else window
+    rolling = t >= t_load + t_ramp
+    ch = {k: hist[k][rolling] for k in ("Fx_N", "Fy_N", "Fz_N", "My_Nm", "Mz_Nm", "sinkage_m", "omega_rad_s")}
+    st = steady_state(hist["x_m"][rolling], ch, win, load, tol_force, tol_sinkage)
+    # the rut: the surface in the track after the run
+    X = msh.X
+    top = surface
+    track = (X[top, 1] <= 0.5 * b) if not plane_strain else np.ones(top.size, bool)
+    xt = X[top[track], 0]
+    uz = res.u[top[track], 2]
+    xu = np.unique(np.round(xt, 9))
+    prof = np.array([-uz[np.isclose(xt, xx)].mean() for xx in xu])
+    x_end = float(hist["x_m"][-1])
+    a = math.sqrt(2.0 * r * max(st["sinkage_m"], 1e-3))        # contact half length (circle)
+    pas = (xu >= 0.0) & (xu <= x_end - a)           # passed by the wheel's rear contact point
+    rut = float(prof[pas].mean()) if pas.any() else math.nan
+    params = dict(load_N=load, slip=None if towed else float(slip), speed_mps=speed, travel_m=travel,
+                  plane_strain=bool(plane_strain), mesh=mesh, lugs=lug, mu=float(mu), radius_m=r, width_m=b,
+                  inflation_kPa=(tire.inflation_pressure if inflation is None else inflation) / 1e3,
+                  soil=getattr(mat, "name", "soil"), mass_scaling_dt=mass_scaling_dt, v_mps=v, omega_rad_s=omega)
+    out_res = RollResult(history=hist, steady=st, rut_x_m=xu, rut_depth_profile_m=prof, rut_depth_m=rut,
+                         status="ok" if st["steady"] else "not_steady", params=params, wall_s=res.wall_s,
+                         n_elements=msh.n_elements, mass_scaled=bool(res.mass_scaled))
+    if out is not None:
+        out_res.files = write_roll(out_res, Path(out), name)
+    return out_res
+
+
+def write_roll(r, out, name):
+    """Histories and rut profile as CSV, and one PNG of them (forces, moment, sinkage, rut)."""
+    import matplotlib
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    cols = list(r.history)
+    csv = out / f"{name}_history.csv"
+    np.savetxt(csv, np.column_stack([r.history[c] for c in cols]), delimiter=",", header=",".join(cols),
+               comments="", fmt="%.9g")
+    rcsv = out / f"{name}_rut.csv"
+    np.savetxt(rcsv, np.column_stack([r.rut_x_m, r.rut_depth_profile_m]), delimiter=",",
+               header="x_m,rut_depth_m", comments="", fmt="%.9g")
+    h, s, p = r.history, r.steady, r.params
+    x = h["x_m"]
+    fig, ax = plt.subplots(2, 2, figsize=(11, 7))
+    a = ax[0, 0]
+    a.plot(x, 1e-3 * h["Fx_N"], label="Fx (traction +)")
+    a.plot(x, 1e-3 * h["Fz_N"], label="Fz (vertical reaction)")
+    a.axhline(1e-3 * p["load_N"], color="k", lw=0.7, ls=":", label="load")
+    a.axvspan(x[-1] - s["window_m"], x[-1], color="0.9", label="steady window")
+    a.set_xlabel("wheel centre x [m]")
+    a.set_ylabel("force on the wheel [kN]")
+    a.legend(fontsize=8)
+    a = ax[0, 1]
+    a.plot(x, 1e-3 * h["My_Nm"], color="C2")
+    a.set_xlabel("wheel centre x [m]")
+    a.set_ylabel("soil moment about the axle My [kN m]")
+    a = ax[1, 0]
+    a.plot(x, 1e3 * h["sinkage_m"], color="C3")
+    a.set_xlabel("wheel centre x [m]")
+    a.set_ylabel("sinkage [mm]")
+    a = ax[1, 1]
+    a.plot(r.rut_x_m, 1e3 * r.rut_depth_profile_m, color="C4", label="rut depth after the run")
+    a.axhline(1e3 * r.rut_depth_m, color="k", lw=0.7, ls="--", label=f"mean {1e3 * r.rut_depth_m:.1f} mm")
+    a.set_xlabel("x along the track [m]")
+    a.set_ylabel("rut depth [mm]")
+    a.legend(fontsize=8)
+    for a in ax.flat:
+        a.grid(alpha=0.3)
+    mode = "towed" if p["slip"] is None else f"slip {p['slip']:+.2f}"
+    fig.suptitle(f"rigid wheel {'with lugs' if p['lugs'] else 'smooth'}, {p['load_N'] / 1e3:.1f} kN, {mode}, "
+                 f"{p['speed_mps']:g} m/s, {'plane strain' if p['plane_strain'] else '3-D strip'} ({p['mesh']}), "
+                 f"{p['soil']}; steady: {s['steady']}", fontsize=9)
+    fig.tight_layout()
+    png = out / f"{name}_history.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return {"history_csv": csv, "rut_csv": rcsv, "history_png": png}
+
+
+def roll_task(**case):
+    """Sweep task (:func:`solver.fe.sweep.run_sweep`): one :func:`roll`, its steady row as a dict.
+
+    An impossible operating point comes back as a row with ``status = "impossible:<field>"``
+    and the message in ``error`` (so the sweep's other runs are unaffected)."""
+    case = dict(case)
+    case.setdefault("progress", False)
+    try:
+        res = roll(**case)
+    except KimaImpossibleError as exc:
+        return dict(load_N=case.get("load", math.nan), slip=case.get("slip") if case.get("slip") is not None
+                    else 0.0, status=f"impossible:{exc.field}", error=str(exc))
+    row = res.row()
+    row.update(wall_s=res.wall_s, n_elements=res.n_elements, error="")
+    return row

@@ -52,6 +52,7 @@ def register(subparsers):
     c.add_argument("--tasks", type=int, default=8, help="number of probe tasks")
     c.add_argument("--cache", metavar="DIR", required=True, help="cache folder")
     c.set_defaults(func=_sweep_check)
+    __import__("solver.fe.roll_sweep", fromlist=["register_rolling"]).register_rolling(sub)
 
 
 def _calibrate(args):

@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import KimaImpossibleError, KimaValueError
+from ..errors import FEInstabilityError, KimaImpossibleError, KimaValueError
 from ..model import Tire, check_finite
 from .contact import MU_TREAD_SOIL, Motion, RigidBody, RigidContact, Wheel
 from .explicit import ExplicitSettings, FEModel, run
@@ -418,7 +418,17 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     settings = ExplicitSettings(t_end=t_run, mass_scaling_dt=mass_scaling_dt,
                                 history_interval=t_run / int(history_points), output_dir=None, name=name,
                                 progress=progress, **engine)
-    res = run(model, settings)
+    try:
+        res = run(model, settings)
+    except FEInstabilityError as exc:
+        # the soil under the wheel collapsed (an inverted element) deep on the way to the rim:
+        # the same cause as sinking to the rim, so the same status
+        sk = r - body.c[2] - body.penetration
+        if sk >= 0.5 * guard.limit:
+            raise KimaImpossibleError(
+                "load_N", f"{load:.6g} N is more than the soil carries: the soil under the wheel collapsed at "
+                f"sinkage {sk * 1e3:.1f} mm on the way to the rim ({guard.limit * 1e3:.0f} mm): {exc}") from exc
+        raise
     h = res.history
     t = np.asarray(h["time_s"])
     hist = dict(time_s=t, x_m=np.asarray(h["wheel_x_m"]),

@@ -1,0 +1,154 @@
+"""Rolling sweeps and the ``kima fe roll`` / ``kima fe sweep`` commands.
+
+A sweep is a grid over wheel load and longitudinal slip (towed rows with ``--towed``),
+one :func:`solver.fe.rolling.roll_task` per point on the FE module's Dask sweep
+(:func:`solver.fe.sweep.run_sweep`: content-hash cache, resume, failures reported). The
+steady results are written in the gap/MF campaign columns (``docs/gap.md``, ``docs/mf.md``):
+``load_N, slip, slip_angle_deg, inflation_kPa, speed_mps, towed, Fx_N, Fy_N, Mz_Nm, My_Nm,
+sinkage_m, rut_depth_m`` plus ``Fz_N`` and a ``status`` per row. A run that is impossible
+(the wheel sinks to the rim, a slip outside [-1, 1]) or fails is a row with its status
+(``impossible:<field>``, ``failed``, ``not_steady``) and empty channels; the other rows stay.
+:func:`campaign_rows` keeps the usable rows (``ok``) for ``kima mf fit --source csv``.
+"""
+
+import csv
+import io
+import math
+import sys
+from pathlib import Path
+
+from ..errors import KimaValueError
+from .rolling import MESH_PRESETS, roll, roll_task, spin_rate
+from .sweep import atomic_write, run_sweep
+
+__all__ = ["sweep_cases", "rolling_sweep", "COLUMNS", "write_rows", "register_rolling"]
+
+#: Columns of the sweep CSV (gap/MF campaign columns first).
+COLUMNS = ("load_N", "slip", "slip_angle_deg", "inflation_kPa", "speed_mps", "towed", "Fx_N", "Fy_N", "Mz_Nm",
+           "My_Nm", "sinkage_m", "rut_depth_m", "Fz_N", "status", "error")
+_CHANNELS = ("Fx_N", "Fy_N", "Mz_Nm", "My_Nm", "sinkage_m", "rut_depth_m", "Fz_N")
+
+
+def sweep_cases(loads, slips, towed=False, **common):
+    """The grid of :func:`roll_task` inputs: every load [N] with every slip [-] (and a towed
+    run per load with ``towed``); ``common`` are further :func:`roll` arguments (JSON-able)."""
+    if not loads:
+        raise KimaValueError("loads", "give at least one load")
+    cases = []
+    for ld in loads:
+        for s in slips:
+            cases.append(dict(common, load=float(ld), slip=float(s)))
+        if towed:
+            cases.append(dict(common, load=float(ld), slip=None))
+    if not cases:
+        raise KimaValueError("slips", "give at least one slip or --towed")
+    return cases
+
+
+def rolling_sweep(cases, out, cache_dir=None, n_workers=None, scheduler=None, progress=True, only_ok=False):
+    """Run the cases on the Dask sweep and write the steady rows to ``out`` (CSV).
+
+    Returns ``(rows, SweepResult)``; ``rows`` in case order, one per case."""
+    out = Path(out)
+    cache = Path(cache_dir) if cache_dir else out.with_name(out.stem + "_cache")
+    res = run_sweep(roll_task, cases, cache, n_workers=n_workers, scheduler=scheduler, progress=progress,
+                    desc="FE rolling sweep")
+    rows = []
+    for case, rec in zip(cases, res.records):
+        if rec["status"] == "failed":
+            row = dict(load_N=case["load"], slip=case["slip"] if case["slip"] is not None else 0.0,
+                       towed=int(case["slip"] is None), status="failed", error=rec["error"])
+        else:
+            row = dict(rec["result"])
+        row.setdefault("slip_angle_deg", 0.0)
+        row.setdefault("speed_mps", case.get("speed", 0.25))
+        row.setdefault("towed", int(case["slip"] is None))
+        row.setdefault("inflation_kPa", (case.get("inflation") or 700e3) / 1e3)
+        rows.append(row)
+    write_rows(rows, out, only_ok=only_ok)
+    return rows, res
+
+
+def write_rows(rows, path, only_ok=False):
+    """Write sweep rows as CSV in :data:`COLUMNS` (channels empty where a run gave none)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMNS)
+    for r in rows:
+        if only_ok and r.get("status") != "ok":
+            continue
+        w.writerow(["" if r.get(c) is None or (isinstance(r.get(c), float) and math.isnan(r[c])) else
+                    (f"{r[c]:.9g}" if isinstance(r.get(c), float) else r.get(c, "")) for c in COLUMNS])
+    atomic_write(path, buf.getvalue())
+
+
+# ---- command line ---------------------------------------------------------------------
+
+
+def _common(p):
+    p.add_argument("--soil-fe", metavar="FILE", default="chapter5",
+                   help="FE soil: chapter5 (seed Tables 5.7/5.8, default), test_field (Table 6.6) or a file")
+    p.add_argument("--flow", choices=("file", "associated", "abaqus"), default="file",
+                   help="MDPC flow rule (default: the soil file's)")
+    p.add_argument("--speed", type=float, default=0.25, help="wheel centre speed [m/s] (default 0.25, seed 6.4.2)")
+    p.add_argument("--travel", type=float, default=1.0, help="travel after the ramps [m] (default 1)")
+    p.add_argument("--mesh", choices=tuple(MESH_PRESETS), default="default", help="mesh preset")
+    p.add_argument("--plane-strain", action="store_true", help="plane-strain slab (default: 3-D half strip)")
+    p.add_argument("--lugs", action="store_true", help="tread lugs (defaults of solver.fe.rolling.LUG_DEFAULTS)")
+    p.add_argument("--mass-scaling-dt", type=float, default=None, metavar="S",
+                   help="mass scaling target step [s] (quasi-static runs; the result is flagged)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _kw(a):
+    return dict(soil=a.soil_fe, flow=a.flow, speed=a.speed, travel=a.travel, mesh=a.mesh,
+                plane_strain=a.plane_strain, lugs=a.lugs, mass_scaling_dt=a.mass_scaling_dt)
+
+
+def register_rolling(subparsers):
+    """Add ``roll`` and ``sweep`` to the ``kima fe`` sub-commands."""
+    p = subparsers.add_parser("roll", help="one rigid-wheel rolling run on the FE soil (towed or at a slip)",
+                              description="Roll the rigid Table 4.1 wheel over an FE soil bed (docs/fe_rolling.md): "
+                                          "histories CSV/PNG, rut profile, steady state.")
+    _common(p)
+    p.add_argument("--load", type=float, required=True, help="vertical wheel load [N]")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--slip", type=float, help="imposed longitudinal slip [-], in [-1, 1]")
+    g.add_argument("--towed", action="store_true", help="towed: free spin, no drive torque")
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    p.set_defaults(func=_cmd_roll)
+
+    s = subparsers.add_parser("sweep", help="a load x slip grid of rolling runs -> gap/MF campaign CSV",
+                              description="Rolling runs over a load x slip grid on the Dask sweep (cached, "
+                                          "resumable); steady results in the gap/MF columns, one status per row.")
+    _common(s)
+    s.add_argument("--loads", type=float, nargs="+", required=True, help="wheel loads [N]")
+    s.add_argument("--slips", type=float, nargs="*", default=[], help="longitudinal slips [-]")
+    s.add_argument("--towed", action="store_true", help="add a towed run per load")
+    s.add_argument("--workers", type=int, default=None, help="local Dask workers (0: in this process)")
+    s.add_argument("--scheduler", default=None, help="Dask scheduler address")
+    s.add_argument("--cache", default=None, help="run cache folder (default <out>_cache)")
+    s.add_argument("--out", metavar="CSV", required=True, help="campaign CSV to write")
+    s.set_defaults(func=_cmd_sweep)
+
+
+def _cmd_roll(a):
+    kw = _kw(a)
+    spin_rate(a.speed, 0.0 if a.towed else a.slip, 1.0)       # slip range check before meshing
+    res = roll(load=a.load, slip=None if a.towed else a.slip, out=a.out, name="roll",
+               progress=not a.no_progress, **kw)
+    s = res.steady
+    print(f"status {res.status}: Fx {s['Fx_N'] / 1e3:.3f} kN, Fz {s['Fz_N'] / 1e3:.3f} kN, My {s['My_Nm'] / 1e3:.3f} "
+          f"kN m, sinkage {s['sinkage_m'] * 1e3:.1f} mm, rut {res.rut_depth_m * 1e3:.1f} mm "
+          f"(wall {res.wall_s:.1f} s, {res.n_elements} elements); files in {a.out}")
+    return 0
+
+
+def _cmd_sweep(a):
+    cases = sweep_cases(a.loads, a.slips, a.towed, **_kw(a))
+    rows, res = rolling_sweep(cases, a.out, a.cache, a.workers, a.scheduler, progress=not a.no_progress)
+    counts = {}
+    for r in rows:
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
+    print(f"wrote {a.out}: {len(rows)} rows {counts} (wall {res.wall_s:.1f} s)", file=sys.stdout)
+    return 0 if all(r["status"] == "ok" for r in rows) else 3

@@ -122,3 +122,42 @@ def test_cli_roll_and_impossible_exit(tmp_path, capsys):
     assert (tmp_path / "roll_history.png").stat().st_size > 10_000
     assert main(["fe", "roll", "--load", "20e3", "--slip", "1.5", "--out", str(tmp_path / "bad")]) == 1
     assert "slip" in capsys.readouterr().err
+
+
+def test_sweep_rows_statuses_cache_and_mf_fit(tmp_path):
+    """kima fe sweep -> campaign CSV with an impossible row -> kima mf fit --source csv."""
+    from solver.cli import main
+    from solver.mf.build import SweepData
+
+    out = tmp_path / "fe.csv"
+    args = ["fe", "sweep", "--soil-fe", "chapter5", "--loads", "34e3", "4e5", "--slips", "-0.3", "0.0", "0.2",
+            "0.5", "--travel", "0.1", "--mesh", "tiny", "--plane-strain", "--mass-scaling-dt", "4e-4", "--workers",
+            "0", "--no-progress", "--out", str(out)]
+    assert main(args) == 3                          # not every row is usable: the 400 kN ones
+    with open(out) as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 8
+    bad = [r for r in rows if r["load_N"] == "400000"]
+    assert all(r["status"] == "impossible:load_N" and r["Fx_N"] == "" for r in bad)
+    good = [r for r in rows if r["load_N"] != "400000"]
+    assert all(r["status"] in ("ok", "not_steady") for r in good)
+    for r in good:                                  # force balance in every usable row
+        assert abs(float(r["Fz_N"]) - float(r["load_N"])) <= 0.05 * float(r["load_N"])
+    fx = {(r["load_N"], r["slip"]): float(r["Fx_N"]) for r in good}
+    assert fx[("34000", "-0.3")] < fx[("34000", "0")] < fx[("34000", "0.2")] < fx[("34000", "0.5")]
+    assert main(args) == 3                          # resumed: every run from the cache
+    # the usable rows as a campaign for the MF fit (Fx only: one load gives no vertical law)
+    camp = tmp_path / "fe_ok.csv"
+    with open(camp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["load_N", "slip", "slip_angle_deg", "inflation_kPa", "Fx_N"])
+        w.writeheader()
+        for r in good:
+            w.writerow({k: r[k] for k in w.fieldnames})
+    data = SweepData.from_csv(camp)
+    assert data.Fy is None and np.allclose(sorted(set(data.load)), [34e3])
+    table = tmp_path / "table.csv"
+    assert main(["mf", "fit", "--source", "csv", str(camp), "--label", "fe", "--no-plots", "--out", str(table)]) == 0
+    from solver.mf.table import load_table
+
+    t = load_table(table, partial=True)
+    assert "fy" in t.missing                         # no lateral FE runs yet: not a table MF mode can run

@@ -131,7 +131,7 @@ def test_sweep_rows_statuses_cache_and_mf_fit(tmp_path):
 
     out = tmp_path / "fe.csv"
     args = ["fe", "sweep", "--soil-fe", "chapter5", "--loads", "34e3", "4e5", "--slips", "-0.3", "0.0", "0.2",
-            "0.5", "--travel", "0.1", "--mesh", "tiny", "--plane-strain", "--mass-scaling-dt", "4e-4", "--workers",
+            "0.5", "--travel", "0.08", "--mesh", "tiny", "--plane-strain", "--mass-scaling-dt", "4e-4", "--workers",
             "0", "--no-progress", "--out", str(out)]
     assert main(args) == 3                          # not every row is usable: the 400 kN ones
     with open(out) as fh:
@@ -160,4 +160,4 @@ def test_sweep_rows_statuses_cache_and_mf_fit(tmp_path):
     from solver.mf.table import load_table
 
     t = load_table(table, partial=True)
-    assert "fy" in t.missing                         # no lateral FE runs yet: not a table MF mode can run
+    assert "fy rows" in t.missing and t.records      # fx fitted; no lateral FE runs yet: not a table MF mode can run

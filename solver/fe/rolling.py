@@ -503,8 +503,9 @@ def write_roll(r, out, name):
     a.set_xlabel("wheel centre x [m]")
     a.set_ylabel("sinkage [mm]")
     a = ax[1, 1]
-    a.plot(r.rut_x_m, 1e3 * r.rut_depth_profile_m, color="C4", label="rut depth after the run")
-    a.axhline(1e3 * r.rut_depth_m, color="k", lw=0.7, ls="--", label=f"mean {1e3 * r.rut_depth_m:.1f} mm")
+    a.plot(r.rut_x_m, 1e3 * r.rut_depth_profile_m, color="C4", label="surface depth at the end")
+    a.axhline(1e3 * r.rut_depth_m, color="k", lw=0.7, ls="--", label=f"mean rut {1e3 * r.rut_depth_m:.1f} mm")
+    a.axvline(x[-1], color="C3", lw=0.8, ls=":", label="wheel centre at the end")
     a.set_xlabel("x along the track [m]")
     a.set_ylabel("rut depth [mm]")
     a.legend(fontsize=8)

@@ -94,7 +94,7 @@ _REAL_PARAMETERS = (
     ("c1", "theta_m = theta1 (c1 + c2 i): c1 [-]"),
     ("c2", "theta_m = theta1 (c1 + c2 i): c2 [-]"),
     ("ku", "unloading/reloading modulus [Pa/m] (eq. 2.14)"),
-    ("inflation_pressure", "inflation pressure [Pa] (MF table look-up)"),
+    ("inflation_pressure", "inflation pressure [Pa] (MF table look-up; Kt, Dt with tire_pressure_law)"),
     ("relaxation_length", "longitudinal relaxation length sigma_x [m] of the transient slip (not in "
                           "the seed); 0 = off: instantaneous slip, eq. (4.22)"),
     ("relaxation_length_lateral", "lateral relaxation length sigma_y [m] of the slip angle (not in the "
@@ -228,6 +228,9 @@ class KimaTire(Fmi2Slave):
         self._add(Boolean, "seed_spin_moment", bool(defaults["seed_spin_moment"]), "My about the "
                   "substitute circle's centre (eq. 4.15 as written) instead of the wheel centre",
                   par, fixed, None)
+        self._add(Boolean, "tire_pressure_law", bool(defaults.get("tire_pressure_law", False)), "Kt, Dt are the "
+                  "700 kPa values; scale them to inflation_pressure by the tire preset's law (Tire.at_pressure, "
+                  "seed Table 5.10, 500/700 kPa)", par, fixed, None)
         for name, desc in _REAL_PARAMETERS:
             self._add(Real, name, float(defaults[name]), desc, par, fixed, None)
         self._add(String, "mf_table", defaults["mf_table"], "MF table: file in resources/solver data, "

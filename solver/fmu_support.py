@@ -69,7 +69,7 @@ def default_parameters():
     out = {name: float(getattr(tire, name)) for name in TIRE_PARAMETERS}
     out.update({name: float(getattr(soil, name)) for name in SOIL_PARAMETERS})
     out.update(mode=1, soil_damping=True, exact_braking=False, seed_spin_moment=False,
-               relaxation_length=0.0, relaxation_length_lateral=0.0,
+               tire_pressure_law=False, relaxation_length=0.0, relaxation_length_lateral=0.0,
                mf_table=DEFAULT_MF_TABLE, cache_dir="", rut_group="")
     return out
 
@@ -209,7 +209,8 @@ def make_runner(params, resources=None):
     ----------
     params : dict
         FMU parameter name -> value (``mode``, ``soil_damping``, ``exact_braking``,
-        ``seed_spin_moment``, ``mf_table``, the optional ``relaxation_length`` and
+        ``seed_spin_moment``, ``tire_pressure_law`` (``Kt``, ``Dt`` given at 700 kPa are
+        scaled by :meth:`~solver.model.Tire.at_pressure`), ``mf_table``, the optional ``relaxation_length`` and
         ``relaxation_length_lateral`` [m] of the transient slip (absent: the
         :class:`~solver.model.ModelConfig` defaults),
         :data:`TIRE_PARAMETERS`, :data:`SOIL_PARAMETERS`), SI units.
@@ -238,6 +239,8 @@ def make_runner(params, resources=None):
     mode = int(mode)
     base = Tire.bridgestone_10_00_20()
     tire = base.replace(name="fmu", **{k: params.get(k, getattr(base, k)) for k in TIRE_PARAMETERS})
+    if params.get("tire_pressure_law", False):  # Kt, Dt given at 700 kPa; the preset's pressure law
+        tire = tire.replace(inflation_pressure=700e3).at_pressure(tire.inflation_pressure)
     sbase = Soil.upland_sandy_loam()
     soil = sbase.replace(name="fmu", **{k: params.get(k, getattr(sbase, k)) for k in SOIL_PARAMETERS})
     cdef = ModelConfig()

@@ -19,10 +19,10 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 
-from ._io import read_toml
+from ._io import read_commented_csv, read_toml
 from .errors import KimaFileError, KimaValueError
 
-__all__ = ["Tire", "Soil", "ModelConfig", "MODES", "check_finite"]
+__all__ = ["Tire", "Soil", "ModelConfig", "MODES", "check_finite", "tire_secant_stiffness", "PRESSURE_LAW_LOAD"]
 
 #: Model modes by name and the integer used by the kernels and the FMU.
 MODES = {"rigid": 0, "deformable": 1, "mf": 2}
@@ -93,6 +93,44 @@ def _convert(data, unit_keys, allowed, path):
     return out
 
 
+#: Wheel load [N] at which :meth:`Tire.at_pressure` takes the secant stiffness by default.
+PRESSURE_LAW_LOAD = 30e3
+
+
+def _deflection_laws():
+    """Seed Table 5.10 deflection laws {pressure [Pa]: (a [kN/mm^n], n)} (FE tire)."""
+    laws = {}
+    for row in read_commented_csv(Path(__file__).resolve().parent / "data" / "sinkage_power_laws.csv"):
+        if row["source"] == "fe_table_5.10" and row["x"] == "tire_deflection":
+            laws[float(row["inflation_kPa"]) * 1e3] = (float(row["a"]), float(row["n"]))
+    return laws
+
+
+def tire_secant_stiffness(inflation_pressure, load):
+    """Secant carcass stiffness F / delta [N/m] of the seed's FE tire (Table 5.10).
+
+    delta [mm] = (F [kN] / a)^(1/n), seed eqs. (5.16) (500 kPa) and (5.17) (700 kPa).
+
+    Parameters
+    ----------
+    inflation_pressure : float
+        [Pa], 500e3 or 700e3 (within 1 Pa); other pressures raise ``KimaValueError``.
+    load : float
+        Wheel load F [N], > 0.
+
+    >>> round(tire_secant_stiffness(700e3, 34e3) / 1e3)
+    1881
+    """
+    laws = _deflection_laws()
+    key = min(laws, key=lambda q: abs(q - inflation_pressure))
+    if abs(key - inflation_pressure) > 1.0:
+        raise KimaValueError("inflation_pressure", f"the tire's pressure law (seed Table 5.10) exists for "
+                                                   f"{sorted(laws)} Pa only, got {inflation_pressure}")
+    a, n = laws[key]
+    delta_mm = (load / 1e3 / a) ** (1.0 / n)  # seed eqs. (5.16), (5.17)
+    return load / (delta_mm * 1e-3)
+
+
 @dataclass(frozen=True)
 class Tire:
     """Tire parameters (SI).
@@ -155,19 +193,63 @@ class Tire:
         return self.r - self.rim_radius
 
     @classmethod
-    def bridgestone_10_00_20(cls, inflation_pressure=700e3):
+    def bridgestone_10_00_20(cls, inflation_pressure=700e3, load=None):
         """Bridgestone 10.00-20 bias tire, seed Table 4.1 (measured at 700 kPa).
 
         Table 4.1 labels the inertias kg mm^2; the values are kg m^2.  The rim
         radius (20 in rim, 0.254 m) is the tire size's nominal rim, not a seed value.
+        At another inflation pressure K_t and D_t follow the pressure law of
+        :meth:`at_pressure` (seed Table 5.10; 500 and 700 kPa).
 
         Parameters
         ----------
         inflation_pressure : float
-            Inflation pressure [Pa]; the stiffness values are the seed's 700 kPa ones.
+            Inflation pressure [Pa]: 700e3 (Table 4.1) or 500e3.
+        load : float, optional
+            Wheel load [N] at which the secant stiffness is taken (default
+            :data:`PRESSURE_LAW_LOAD`).
         """
-        return cls(r=0.531, b=0.28, Kt=1050e3, Dt=48.6e3, mass=95.0, Iy=12.434, Ix=6.976,
-                   Iz=6.976, inflation_pressure=inflation_pressure, name="bridgestone_10.00-20")
+        t = cls(r=0.531, b=0.28, Kt=1050e3, Dt=48.6e3, mass=95.0, Iy=12.434, Ix=6.976,
+                Iz=6.976, inflation_pressure=700e3, name="bridgestone_10.00-20")
+        return t.at_pressure(inflation_pressure, load)
+
+    def at_pressure(self, inflation_pressure, load=None):
+        """This tire at another inflation pressure: K_t, D_t from the seed's deflection laws.
+
+        The seed gives K_t, D_t at 700 kPa only (Table 4.1); its FE tire gives the
+        deflection law F [kN] = a delta[mm]^n at 500 and 700 kPa (Table 5.10, eqs.
+        5.16/5.17, ``sinkage_power_laws.csv``).  The ratio of the secant stiffnesses
+        F / delta at the wheel load scales this tire's values (docs/gap.md, "pressure"):
+        K_t(p) = K_t(p0) s_p(W) / s_p0(W), D_t(p) = D_t(p0) sqrt(K_t(p) / K_t(p0))
+        (same damping ratio; an assumption, the seed has no D_t at 500 kPa), p0 this
+        tire's ``inflation_pressure``.  Identity when p = p0.
+
+        Parameters
+        ----------
+        inflation_pressure : float
+            New inflation pressure [Pa]; the law exists at 500e3 and 700e3 only.
+        load : float, optional
+            Wheel load [N] of the secant (default :data:`PRESSURE_LAW_LOAD`, the middle
+            of the FE fits' 20-40 kN range; K_t changes by < 3 % over that range).
+
+        Returns
+        -------
+        Tire
+
+        >>> t = Tire.bridgestone_10_00_20()
+        >>> round(t.at_pressure(500e3, 34e3).Kt / 1e3)
+        773
+        >>> t.at_pressure(700e3) == t
+        True
+        """
+        p = check_finite("inflation_pressure", inflation_pressure)
+        W = check_finite("load", PRESSURE_LAW_LOAD if load is None else load)
+        if W <= 0.0:
+            raise KimaValueError("load", f"must be > 0 N, got {W}")
+        if abs(p - self.inflation_pressure) <= 1.0:
+            return self
+        ratio = tire_secant_stiffness(p, W) / tire_secant_stiffness(self.inflation_pressure, W)
+        return self.replace(inflation_pressure=p, Kt=self.Kt * ratio, Dt=self.Dt * math.sqrt(ratio))
 
     def replace(self, **changes):
         """Return a copy with ``changes`` applied (validated)."""

@@ -43,21 +43,11 @@ _FMU_CONFIG_PARAMETERS = ("relaxation_length", "relaxation_length_lateral")
 
 
 # ----------------------------------------------------------------------------- tire pressure
-def _power_laws():
-    rows = {}
-    for row in read_commented_csv(_DATA / "sinkage_power_laws.csv"):
-        if row["source"] == "fe_table_5.10" and row["x"] == "tire_deflection":
-            rows[float(row["inflation_kPa"]) * 1e3] = (float(row["a"]), float(row["n"]))
-    return rows
-
-
 def kt_at_pressure(kt_700, pressure, load):
-    """Carcass stiffness at another inflation pressure (assumption, docs/cosim.md §4).
+    """Carcass stiffness at another inflation pressure (the tire preset's law, docs/cosim.md §4).
 
-    The seed gives K_t only at 700 kPa (Table 4.1).  Its FE tire (Table 5.10,
-    F [kN] = a delta[mm]^n) gives the deflection at 500 and 700 kPa; the ratio
-    of the two secant stiffnesses F / delta at the wheel load scales the
-    Table 4.1 value: K_t(p) = K_t(700) (F/delta)_p / (F/delta)_700.
+    ``Tire.at_pressure`` (seed Table 5.10 secant stiffness ratio) applied to a
+    stiffness given at 700 kPa: K_t(p) = K_t(700) (F/delta)_p / (F/delta)_700.
 
     Parameters
     ----------
@@ -73,24 +63,7 @@ def kt_at_pressure(kt_700, pressure, load):
     float
         Stiffness [N/m].
     """
-    laws = _power_laws()
-    pressure = check_finite("inflation_pressure", pressure)
-    load = check_finite("load", load)
-    if load <= 0:
-        raise KimaValueError("load", f"must be > 0, got {load}")
-    key = min(laws, key=lambda p: abs(p - pressure))
-    if abs(key - pressure) > 1.0:
-        raise KimaValueError("inflation_pressure", f"FE stiffness laws exist for {sorted(laws)} Pa only, "
-                                                   f"got {pressure}")
-    if key == 700e3:
-        return float(kt_700)
-
-    def secant(p):
-        a, n = laws[p]
-        delta_mm = (load / 1e3 / a) ** (1.0 / n)
-        return load / (delta_mm * 1e-3)
-
-    return float(kt_700 * secant(key) / secant(700e3))
+    return float(Tire.bridgestone_10_00_20().replace(Kt=kt_700).at_pressure(pressure, load).Kt)
 
 
 def measured_rolling_test(load, inflation_pressure):
@@ -199,7 +172,8 @@ def _tire_from(tab, label, load_hint):
             raise KimaFileError(f"{label}: [tire] kt_pressure_scaling must be 'fe_table_5.10', got {scaling!r}")
         if "Kt" in kw:
             raise KimaFileError(f"{label}: [tire] give either Kt or kt_pressure_scaling, not both")
-        tire = tire.replace(Kt=kt_at_pressure(base.Kt, tire.inflation_pressure, load_hint))
+        preset = base.at_pressure(tire.inflation_pressure, load_hint)
+        tire = tire.replace(Kt=preset.Kt, **({} if "Dt" in kw else {"Dt": preset.Dt}))
     return tire
 
 

@@ -6,10 +6,11 @@ A base model is anything with
 * ``nuisance`` (tuple of names of relative scale parameters it can re-calibrate),
 * ``soil_props()`` -> dict with ``c`` [Pa], ``phi`` [rad], ``n`` [-], ``gamma`` [N/m^3],
   ``b`` [m], ``r`` [m], ``cs`` [N s/m],
-* ``evaluate(ops, scales=None, cs=None)`` -> dict of arrays (see :data:`OUTPUTS`),
+* ``evaluate(ops, scales=None, cs=None[, variant=None])`` -> dict of arrays (see :data:`OUTPUTS`),
   ``ops`` the campaign's operating dict (see :class:`~solver.gap.data.Campaign`),
   ``scales`` a dict ``{nuisance name: factor}``, ``cs`` a soil damping coefficient
-  [N s/m] to run *with* soil damping (None: the model's own setting).
+  [N s/m] to run *with* soil damping (None: the model's own setting), ``variant``
+  a model variant (only bases with ``supports_variants = True``; see :class:`KimaBase`).
 
 :class:`KimaBase` is the KIMA model (``solver.sweep`` at the campaign's operating
 points); :class:`ClosedFormBase` is a cheap closed-form Bekker/Janosi rigid wheel
@@ -20,6 +21,7 @@ import math
 
 import numpy as np
 
+from ..errors import KimaValueError
 from ..model import ModelConfig, Soil, Tire
 
 __all__ = ["OUTPUTS", "NUISANCE", "KimaBase", "ClosedFormBase", "Evaluator"]
@@ -63,14 +65,30 @@ def _soil_props(tire, soil, density):
                 kr=soil.kr)
 
 
+#: Base-model output array -> field of ``solver.kima.sweep``'s result (the one place
+#: that maps the KIMA result layout onto :data:`OUTPUTS`).
+_SWEEP_FIELDS = {"Fx_N": "Fx", "Fy_N": "Fy", "Mz_Nm": "Mz", "My_Nm": "My", "sinkage_m": "sinkage",
+                 "rut_depth_m": "rut_depth", "Fz_N": "Fz", "Rc_N": "Rc", "contact_length_m": "contact_length",
+                 "R_m": "R"}
+
+
+def _store(out, rows, res):
+    """Write a sweep result (object with fields, or dict) into the OUTPUTS arrays at ``rows``."""
+    get = res.get if isinstance(res, dict) else (lambda f: getattr(res, f))
+    for k, f in _SWEEP_FIELDS.items():
+        out[k][rows] = get(f)
+
+
 class KimaBase:
     """The KIMA steady-state model (``solver.sweep``) as base model.
 
     Parameters
     ----------
     tire : Tire
-        Tire (SI); its ``inflation_pressure`` is replaced per row by ``inflation_kPa``
-        where the campaign gives it (it only matters for ``mode="auto"``).
+        Tire (SI) at its own ``inflation_pressure``.  Rows with ``inflation_kPa``
+        get ``tire.at_pressure(p, load)`` (the tire preset's pressure law: K_t, D_t
+        from seed Table 5.10, 500/700 kPa) when ``pressure_law`` is on, else only
+        the pressure replaced (which matters for ``mode="auto"`` only).
     soil : Soil
         Soil (SI).
     config : ModelConfig, optional
@@ -78,31 +96,54 @@ class KimaBase:
     density : float
         Soil bulk density [kg/m^3] for candidates that need a unit weight
         (sidewall bulldozing); default 1742 (seed Table 6.6, test field).
+    pressure_law : bool
+        Use the pressure-dependent tire preset (default True).
+
+    ``evaluate(..., variant=...)`` runs a model variant: a dict with optional
+    ``"config"`` (``ModelConfig`` changes, e.g. ``{"spin_moment": "seed"}``),
+    ``"soil"`` (``Soil`` changes) and ``"rut_retain"`` f in [0, 1]: rows with
+    ``pass`` k > 1 roll over the rut of their own earlier passes, the soil
+    compressed to f times the deepest earlier sinkage (:mod:`solver.gap.passes`).
     """
 
     nuisance = tuple(NUISANCE)
+    supports_variants = True
 
-    def __init__(self, tire=None, soil=None, config=None, density=1742.0):
+    def __init__(self, tire=None, soil=None, config=None, density=1742.0, pressure_law=True):
         self.tire = tire or Tire.bridgestone_10_00_20()
         self.soil = soil or Soil.test_field()
         self.config = config or ModelConfig()
         self.damping = bool(self.config.soil_damping)
         self.density = float(density)
+        self.pressure_law = bool(pressure_law)
         self.name = f"kima({self.config.mode}, damping={'on' if self.damping else 'off'})"
 
     def soil_props(self):
         """Soil and tire constants the candidates use (SI)."""
         return _soil_props(self.tire, self.soil, self.density)
 
-    def _sweep(self, tire, soil, load, slip, alpha, speed, damping):
+    def _sweep(self, tire, soil, load, slip, alpha, speed, damping, config=None):
         from ..kima import sweep
 
-        return sweep(tire, soil, load, slip, alpha, speed, mode=self.config.mode, config=self.config,
+        config = config or self.config
+        return sweep(tire, soil, load, slip, alpha, speed, mode=config.mode, config=config,
                      soil_damping=damping)
 
-    def evaluate(self, ops, scales=None, cs=None):
+    def tire_at(self, inflation_kPa, load):
+        """The tire of a row: pressure law at ``inflation_kPa`` [kPa] and ``load`` [N] (NaN: as given)."""
+        if not math.isfinite(inflation_kPa):
+            return self.tire
+        if self.pressure_law:
+            return self.tire.at_pressure(inflation_kPa * 1e3, load)
+        return self.tire.replace(inflation_pressure=inflation_kPa * 1e3)
+
+    def evaluate(self, ops, scales=None, cs=None, variant=None):
         """Evaluate at the campaign's operating points; see the module docstring."""
+        variant = variant or {}
         soil = _scaled_soil(self.soil, scales)
+        if variant.get("soil"):
+            soil = soil.replace(**variant["soil"])
+        config = self.config.replace(**variant["config"]) if variant.get("config") else self.config
         damping = self.damping
         if cs is not None:
             soil, damping = soil.replace(cs=float(cs)), True
@@ -113,30 +154,49 @@ class KimaBase:
         infl = ops["inflation_kPa"]
         towed = ops["towed"] > 0.5
         out = {k: np.empty(load.size) for k in OUTPUTS}
-        keys = np.where(np.isfinite(infl), infl, -1.0)
-        for key in np.unique(keys):
-            rows = np.flatnonzero(keys == key)
-            tire = self.tire if key < 0 else self.tire.replace(inflation_pressure=key * 1e3)
+        pkey = np.where(np.isfinite(infl), infl, -1.0)
+        lkey = load if self.pressure_law else np.zeros(load.size)
+        keys = np.stack([pkey, np.where(pkey < 0, 0.0, lkey)], axis=1)
+        for key in np.unique(keys, axis=0):
+            rows = np.flatnonzero((keys == key).all(axis=1))
+            tire = self.tire_at(key[0] if key[0] >= 0 else math.nan, float(key[1]) if key[1] > 0 else None)
             s = slip[rows]
             tw = towed[rows]
             if tw.any():
                 s = s.copy()
                 s[tw] = self._free_rolling_slip(tire, soil, load[rows][tw], alpha[rows][tw],
-                                                speed[rows][tw], damping)
-            r = self._sweep(tire, soil, load[rows], s, alpha[rows], speed[rows], damping)
-            out["Fx_N"][rows], out["Fy_N"][rows], out["Mz_Nm"][rows] = r.Fx, r.Fy, r.Mz
-            out["My_Nm"][rows], out["sinkage_m"][rows] = r.My, r.sinkage
-            out["rut_depth_m"][rows], out["Fz_N"][rows], out["Rc_N"][rows] = r.rut_depth, r.Fz, r.Rc
-            out["contact_length_m"][rows], out["R_m"][rows] = r.contact_length, r.R
+                                                speed[rows][tw], damping, config)
+            r = self._sweep(tire, soil, load[rows], s, alpha[rows], speed[rows], damping, config)
+            _store(out, rows, r)
+            if variant.get("rut_retain"):
+                self._later_passes(out, rows, tire, soil, load[rows], s, alpha[rows], speed[rows], damping,
+                                   config, ops["pass"][rows], float(variant["rut_retain"]))
         return out
 
-    def _free_rolling_slip(self, tire, soil, load, alpha, speed, damping, lo=-0.6, hi=0.4, tol=1e-7):
+    def _later_passes(self, out, rows, tire, soil, load, slip, alpha, speed, damping, config, passes, retain):
+        """Rows of pass k > 1: pass after pass over the rut of the earlier ones (towed rows keep
+        their first-pass slip)."""
+        from .passes import sweep_on_rut
+
+        zmax = out["sinkage_m"][rows].copy()            # deepest sinkage so far (pass 1)
+        for k in range(2, int(passes.max()) + 1):
+            m = passes >= k
+            if not m.any():
+                break
+            r = sweep_on_rut(tire, soil, load[m], slip[m], alpha[m], speed[m], retain * zmax[m],
+                             config=config, mode=config.mode, soil_damping=damping)
+            zmax[m] = np.maximum(zmax[m], r["sinkage"])
+            last = passes[m] == k
+            _store(out, rows[m][last], {f: v[last] for f, v in r.items()})
+
+    def _free_rolling_slip(self, tire, soil, load, alpha, speed, damping, config=None, lo=-0.6, hi=0.4,
+                           tol=1e-7):
         """Slip with My = 0 (towed, free-rolling wheel): vectorised Illinois regula falsi.
 
         My falls with the slip (it resists a driven wheel, DESIGN.md §2); the
         bracket [lo, hi] is widened to [-0.95, 0.95] if it does not hold a root.
         """
-        f = lambda s: self._sweep(tire, soil, load, s, alpha, speed, damping).My
+        f = lambda s: self._sweep(tire, soil, load, s, alpha, speed, damping, config).My
         a, b = np.full(load.size, lo), np.full(load.size, hi)
         fa, fb = f(a), f(b)
         bad = fa * fb > 0
@@ -186,6 +246,7 @@ class ClosedFormBase:
     """
 
     nuisance = tuple(NUISANCE)
+    supports_variants = False
 
     def __init__(self, tire=None, soil=None, damping=False, density=1742.0):
         self.tire = tire or Tire.bridgestone_10_00_20()
@@ -198,8 +259,10 @@ class ClosedFormBase:
         """Soil and tire constants the candidates use (SI)."""
         return _soil_props(self.tire, self.soil, self.density)
 
-    def evaluate(self, ops, scales=None, cs=None):
-        """Evaluate at the campaign's operating points; see the module docstring."""
+    def evaluate(self, ops, scales=None, cs=None, variant=None):
+        """Evaluate at the campaign's operating points; see the module docstring (no variants)."""
+        if variant:
+            raise KimaValueError("variant", "the closed-form base has no model variants")
         s = _scaled_soil(self.soil, scales)
         damping = self.damping if cs is None else True
         cs = s.cs if cs is None else float(cs)
@@ -255,14 +318,20 @@ class Evaluator:
         self._cache = {}
         self.calls = 0
 
-    def __call__(self, log_scales=None, cs=None):
-        """Outputs at nuisance log-scales (dict or None) and damping ``cs`` (None: base setting)."""
+    def __call__(self, log_scales=None, cs=None, variant=None):
+        """Outputs at nuisance log-scales (dict or None), damping ``cs`` (None: base setting)
+        and model ``variant`` (None: the base; see :class:`KimaBase`)."""
         ls = tuple(sorted((k, round(float(v), 12)) for k, v in (log_scales or {}).items() if v != 0.0))
-        key = (ls, None if cs is None else round(float(cs), 9))
+        vkey = None if not variant else repr(sorted((k, sorted(v.items()) if isinstance(v, dict) else v)
+                                                    for k, v in variant.items()))
+        key = (ls, None if cs is None else round(float(cs), 9), vkey)
         if key not in self._cache:
             self.calls += 1
             scales = {k: math.exp(v) for k, v in ls}
-            self._cache[key] = self.base.evaluate(self.ops, scales or None, cs)
+            if variant:
+                self._cache[key] = self.base.evaluate(self.ops, scales or None, cs, variant=variant)
+            else:
+                self._cache[key] = self.base.evaluate(self.ops, scales or None, cs)
         return self._cache[key]
 
     def linearise(self, names, at=None, step=0.04):

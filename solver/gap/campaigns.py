@@ -4,6 +4,9 @@
   0.25 m/s (towed, free rolling) on the test field; stabilised longitudinal
   force (resisting: Fx < 0 in DESIGN.md §2 signs) and average rut depth, 4 tests.
   ``rolling_tests_fe.csv``: the seed's FE results for the same 4 tests.
+* ``static_tests_measured.csv``: seed ch. 6.4.1, the wheel pressed into the
+  test field at rest, 20/30/40 kN x 500/700 kPa; maximum soil plastic
+  deformation (``rut_depth_m``); ``static_tests_fe.csv``: the seed's FE values.
 * ``fe_longitudinal.csv``: seed Table 5.11 (eq. 4.23 fits of the FE pure
   longitudinal slip runs, Fx/Fz vs slip), 20/30 kN x 500/700 kPa, slip -0.5..0.3.
 * ``fe_lateral.csv``: seed Table 5.12 (eq. 5.20 fits of the FE pure lateral slip
@@ -113,11 +116,29 @@ def _rolling_rows(which):
     return out
 
 
+def _static_rows(which):
+    out = []
+    for r in _read_table("measured_static_tests.csv"):
+        if r["test"] != "soil_max_plastic_deformation":
+            continue
+        L, p = float(r["load_kN"]) * 1e3, float(r["inflation_kPa"])
+        rut = float(r["measured" if which == "measured" else "fe"])
+        out.append(dict(load_N=L, slip=0.0, slip_angle_deg=0.0, inflation_kPa=p, speed_mps=0.0, towed=0,
+                        group=f"static_{L / 1e3:g}kN_{p:g}kPa", rut_depth_m=round(rut / 1e3, 6)))
+    return out
+
+
 _HEAD = {
     "rolling_tests_measured": ["seed ch. 6.4.2 rolling tests, measured: single-wheel tester pushed at 0.25 m/s, towed",
                                "(free rolling: towed=1, the base solves My = 0 for the slip), test-field soil.",
                                "Fx_N: stabilised longitudinal force, resisting (< 0); rut_depth_m: average footprint depth.",
                                "Built by solver.gap.campaigns.build_all() from solver/data/measured_rolling_tests.csv."],
+    "static_tests_measured": ["seed ch. 6.4.1 static sinking tests, measured (Kinect scan): the wheel pressed into the",
+                              "test field at rest (speed 0: the base's static, symmetric contact), 20/30/40 kN x 500/700 kPa.",
+                              "rut_depth_m: maximum soil plastic deformation after unloading. The total deformation vs load",
+                              "(seed Fig. 6.26) is a figure only, not tabulated, so it is not part of the campaign.",
+                              "Built by solver.gap.campaigns.build_all() from solver/data/measured_static_tests.csv."],
+    "static_tests_fe": ["seed ch. 6.4.1 static sinking tests, the seed's FE results (see static_tests_measured)."],
     "rolling_tests_fe": ["seed ch. 6.4.2 rolling tests, the seed's FE results for the same 4 tests (see rolling_tests_measured)."],
     "fe_longitudinal": ["seed Table 5.11 (eq. 4.23 fits of the FE pure-longitudinal-slip runs), Fx = Fz fx(slip),",
                         "slip as a fraction, -0.5..0.3 (the 700 kPa fits turn back outside). speed = r w (1-i) or r w/(1+i),",
@@ -148,6 +169,8 @@ def build_all(out=None):
     files = {
         "rolling_tests_measured": _rolling_rows("measured"),
         "rolling_tests_fe": _rolling_rows("fe"),
+        "static_tests_measured": _static_rows("measured"),
+        "static_tests_fe": _static_rows("fe"),
         "fe_longitudinal": fe_rows("longitudinal"),
         "fe_lateral": fe_rows("lateral", "rad_normalised"),
         "fe_lateral_deg_kN": fe_rows("lateral", "deg_kN"),
@@ -160,7 +183,7 @@ def build_all(out=None):
     return paths
 
 
-def run_real_cases(out, show_plot=False, cases=("rolling", "fe", "fe_deg_kN")):
+def run_real_cases(out, show_plot=False, cases=("measured", "rolling", "fe", "fe_deg_kN")):
     """Diagnose the seed's real cases against KIMA and write their reports (docs/gap.md).
 
     Parameters
@@ -170,7 +193,8 @@ def run_real_cases(out, show_plot=False, cases=("rolling", "fe", "fe_deg_kN")):
     show_plot : bool
         Show the parity plot of each case on screen (needs a GUI backend).
     cases : tuple of str
-        ``"rolling"`` (measured rolling tests, base as given, 3 % noise level),
+        ``"measured"`` (measured rolling + static sinking tests, base as given with the
+        pressure-dependent tire, 3 % noise level), ``"rolling"`` (rolling tests only),
         ``"fe"`` (Tables 5.11 + 5.12, default settings), ``"fe_deg_kN"`` (the other reading of
         Table 5.12, sensitivity).
 
@@ -186,6 +210,8 @@ def run_real_cases(out, show_plot=False, cases=("rolling", "fe", "fe_deg_kN")):
     out = Path(out)
     runs = {
         "rolling": ([campaign_path("rolling_tests_measured")], GapConfig(recalibrate=(), noise_frac=0.03)),
+        "measured": ([campaign_path("rolling_tests_measured"), campaign_path("static_tests_measured")],
+                     GapConfig(recalibrate=(), noise_frac=0.03)),
         "fe": ([campaign_path("fe_longitudinal"), campaign_path("fe_lateral")], GapConfig()),
         "fe_deg_kN": ([campaign_path("fe_longitudinal"), campaign_path("fe_lateral_deg_kN")], GapConfig()),
     }

@@ -10,12 +10,16 @@ A candidate is a subclass of :class:`Candidate` registered with
   that identifies it, else the text of what is missing (the report then says
   "not identifiable from this data: ..."),
 * ``delta(theta, ctx)``: additive corrections of the base outputs, a dict
-  channel -> array [SI units of the channel].
+  channel -> array [SI units of the channel],
+* optionally ``prepare(ctx)``: per-diagnosis set-up; it may return a text
+  (then the candidate is "not identifiable from this data: ..." too).
 
 Corrections act on the base outputs at the diagnosis' linearisation point
-(``ctx.base``), so a fit never re-runs the base model; only
-:class:`SoilDamping` re-runs it, on a grid of damping coefficients prepared
-once per diagnosis (``prepare``) and interpolated.
+(``ctx.base``), so a fit never re-runs the base model; the candidates that
+need the model itself (:class:`SoilDamping`, :class:`MultiPass`,
+:class:`PressureSinkageStiffening`, the model-form ones) re-run it once per
+diagnosis in ``prepare`` (on a parameter grid, interpolated, or at the
+alternate form) through the diagnosis' cached evaluator.
 """
 
 import math
@@ -24,7 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Param", "Candidate", "register", "registry", "candidate_names", "LateralBulldozing",
-           "LateralBulldozingSidewall", "TreadLugs", "SlipSinkage", "MultiPass", "SoilDamping"]
+           "LateralBulldozingSidewall", "TreadLugs", "SlipSinkage", "MultiPass", "PressureSinkageStiffening",
+           "SpinMomentForm", "BrakingForm", "ThetaMSlipForm", "SoilDamping"]
 
 _REGISTRY = {}
 
@@ -73,7 +78,7 @@ class Candidate:
         return None
 
     def prepare(self, ctx):
-        """Per-diagnosis set-up (e.g. extra base runs); default nothing."""
+        """Per-diagnosis set-up (e.g. extra base runs); may return why it is not identifiable (str)."""
 
     def delta(self, theta, ctx):
         """Corrections ``{channel: array}`` for parameters ``theta`` (sequence of floats)."""
@@ -250,14 +255,37 @@ class SlipSinkage(Candidate):
         return _compaction_deltas(ctx, (1.0 + np.abs(ctx.slip)) ** theta[0])
 
 
+def _grid_interp(table, x, grid):
+    """Rows of ``table`` (grid, n) interpolated linearly at ``x`` (scalar) on ``grid``."""
+    x = float(np.clip(x, grid[0], grid[-1]))
+    j = int(np.clip(np.searchsorted(grid, x) - 1, 0, grid.size - 2))
+    w = (x - grid[j]) / (grid[j + 1] - grid[j])
+    return (1.0 - w) * table[j] + w * table[j + 1]
+
+
 @register
 class MultiPass(Candidate):
-    """Multi-pass compaction: pass p meets compacted soil, z_p = z_1 p^(-beta)."""
+    """Multi-pass: each pass rolls over the rut of the earlier ones (the KIMA rut memory).
+
+    Pass k meets soil compressed to z_A = f max(z_1 .. z_(k-1)) below the
+    original surface; above z_A it reloads along eq. (2.14) with the
+    unloading/reloading modulus k_u, below it the virgin law eq. (4.1) holds
+    (:mod:`solver.gap.passes`).  The rut below the original surface deepens
+    with every pass, by less each time when k_u is small (the compacted soil
+    carries the load: Holm's and Wong's multi-pass data), and the later
+    passes' forces are those of the compacted soil.  f = 0 is the base (every
+    pass on virgin soil).  ``sinkage_m`` is measured below the original surface.
+    The base is run once per diagnosis on a grid of (f, log10 k_u) and interpolated
+    bilinearly; k_u also sets the plastic rut depth of every pass (eq. 2.14).
+    """
 
     name = "multi_pass"
-    channels = ("sinkage_m", "rut_depth_m", "Fx_N")
-    params = (Param("beta", 0.0, 1.5, 0.2),)
-    needs = "column 'pass' with >= 2 distinct values"
+    form = "rut_memory"
+    channels = ("sinkage_m", "rut_depth_m", "Fx_N", "My_Nm")
+    params = (Param("f", 0.0, 1.0, 0.5), Param("log10_ku", 6.3, 7.8, 6.6, "log10(Pa/m)"))
+    needs = "column 'pass' with >= 2 distinct values; a base with a rut memory (KIMA)"
+    F_GRID = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    LK_GRID = np.array([6.3, 6.6, 6.9, 7.2, 7.5, 7.8])
 
     def requirement(self, camp, base):
         if "pass" not in camp.given:
@@ -265,11 +293,184 @@ class MultiPass(Candidate):
         if not camp.varying("pass"):
             return "needs >= 2 distinct values of 'pass'"
         if not _measured(camp, self.channels):
-            return "none of sinkage_m, rut_depth_m, Fx_N is measured"
+            return "none of sinkage_m, rut_depth_m, Fx_N, My_Nm is measured"
+        if not getattr(base, "supports_variants", False):
+            return "the base model has no rut memory"
+        return None
+
+    def prepare(self, ctx):
+        y0 = ctx.base
+        tab = {c: np.empty((self.F_GRID.size, self.LK_GRID.size, ctx.n)) for c in self.channels}
+        for a, f in enumerate(self.F_GRID):
+            for b, lk in enumerate(self.LK_GRID):
+                var = {"soil": {"ku": float(10.0 ** lk)}}
+                if f > 0:
+                    var["rut_retain"] = float(f)
+                y = ctx.evaluator(ctx.at, variant=var)
+                for c in self.channels:
+                    tab[c][a, b] = y[c] - y0[c]
+        ctx.cache[self.key] = tab
+
+    def delta(self, theta, ctx):
+        f, lk = theta
+        tab = ctx.cache[self.key]
+        return {c: _grid_interp(np.stack([_grid_interp(t[a], lk, self.LK_GRID) for a in range(self.F_GRID.size)]),
+                                f, self.F_GRID) for c, t in tab.items()}
+
+
+@register
+class PressureSinkageStiffening(Candidate):
+    """Pressure-sinkage law beyond its calibration depth: depth-dependent stiffening.
+
+    The seed calibrated the test-field soil (Table 7.1) on plate sinkage tests
+    to 20 mm (ch. 7.1); the wheels sink far deeper.  Form: k_c, k_phi scaled by
+    g(z) = min(max(1, z / z_cal)^s, G_MAX) at the point's soil sinkage z, with
+    z_cal = 0.02 m and G_MAX = 8 (bounded), s >= 0 fitted; s = 0 is the base.
+    The scale is applied to the whole contact of the point (a secant law at its
+    depth, not a point-wise law along the arc).  The base is run once per
+    diagnosis on a grid of uniform stiffness scales; each row's scale solves
+    g = g(z(g)) on that grid (unique: z falls as g grows).
+    Identifiable when sinkage or rut depth is measured at >= 3 load/pressure
+    conditions and the base sinks deeper than 1.25 z_cal on some of them.
+    """
+
+    name = "pressure_sinkage"
+    form = "stiffening"
+    channels = ("sinkage_m", "rut_depth_m", "Fx_N", "My_Nm", "Fy_N", "Mz_Nm")
+    params = (Param("s", 0.0, 3.0, 0.5),)
+    needs = "sinkage_m or rut_depth_m at >= 3 load/pressure conditions, base sinkage > 25 mm"
+    Z_CAL = 0.02                      # [m] plate sinkage of the calibration, seed ch. 7.1
+    G_MAX = 8.0
+    LOG_G = np.log(np.array([1.0, 1.25, 1.6, 2.0, 2.5, 3.2, 4.0, 5.0, 6.4, 8.0]))
+
+    def requirement(self, camp, base):
+        ch = _measured(camp, ("sinkage_m", "rut_depth_m"))
+        if not ch:
+            return "neither sinkage_m nor rut_depth_m is measured"
+        m = np.zeros(camp.n, bool)
+        for c in ch:
+            m |= camp.mask(c)
+        infl = np.where(np.isfinite(camp.ops["inflation_kPa"]), camp.ops["inflation_kPa"], 0.0)
+        cond = {(round(float(a), 0), round(float(b), 0)) for a, b in zip(camp.ops["load_N"][m], infl[m])}
+        if len(cond) < 3:
+            return "needs sinkage_m/rut_depth_m at >= 3 distinct load/pressure conditions"
+        return None
+
+    def prepare(self, ctx):
+        z = ctx.base["sinkage_m"]
+        if not np.any(z > 1.25 * self.Z_CAL):
+            return (f"the base sinks at most {1e3 * float(np.max(z)):.1f} mm: inside the calibration range "
+                    f"(<= {1.25e3 * self.Z_CAL:.0f} mm)")
+        ys = []
+        for g in self.LOG_G:
+            at = dict(ctx.at)
+            at["stiffness"] = at.get("stiffness", 0.0) + float(g)
+            ys.append(ctx.evaluator(at))
+        ctx.cache[self.key] = {c: np.stack([y[c] - ys[0][c] for y in ys]) for c in self.channels + ("sinkage_m",)}
+        ctx.cache[self.key + "/z"] = np.stack([y["sinkage_m"] for y in ys])
+        return None
+
+    def scale(self, s, ctx):
+        """Per-row log stiffness scale ln g solving ln g = s ln max(1, z(g)/z_cal) on the grid."""
+        Z = ctx.cache[self.key + "/z"]                            # (grid, n)
+        G = self.LOG_G[:, None]
+        H = s * np.log(np.maximum(Z / self.Z_CAL, 1.0)) - G       # decreasing in g
+        n = Z.shape[1]
+        out = np.full(n, self.LOG_G[-1])
+        neg = H <= 0.0
+        first = np.where(neg.any(axis=0), np.argmax(neg, axis=0), -1)
+        ok = first > 0
+        j = first[ok]
+        cols = np.flatnonzero(ok)
+        h0, h1 = H[j - 1, cols], H[j, cols]
+        w = h0 / (h0 - h1)
+        out[ok] = self.LOG_G[j - 1] + w * (self.LOG_G[j] - self.LOG_G[j - 1])
+        out[first == 0] = 0.0
+        return out
+
+    def delta(self, theta, ctx):
+        lg = self.scale(float(theta[0]), ctx)
+        grid = self.LOG_G
+        j = np.clip(np.searchsorted(grid, lg) - 1, 0, grid.size - 2)
+        w = (lg - grid[j]) / (grid[j + 1] - grid[j])
+        cols = np.arange(lg.size)
+        tab = ctx.cache[self.key]
+        return {c: (1.0 - w) * tab[c][j, cols] + w * tab[c][j + 1, cols] for c in self.channels}
+
+
+class _ModelForm(Candidate):
+    """An alternative form the model carries (a ``ModelConfig``/``Soil`` switch), blended in.
+
+    Prediction = base + w (alternate - base), w in [0, 1]: w = 1 is the
+    alternate form, w = 0 the base.  Judged by held-out error like every candidate.
+    """
+
+    name = "model_form"
+    channels = ("Fx_N", "Fy_N", "Mz_Nm", "My_Nm", "sinkage_m", "rut_depth_m")
+    params = (Param("w", 0.0, 1.0, 0.5),)
+    needs = "a base with model variants (KIMA) whose alternate form changes a measured channel"
+
+    def alternate(self, base):
+        """``(variant dict, label)`` of the other form, or ``(None, why)``."""
+        raise NotImplementedError
+
+    def requirement(self, camp, base):
+        if not getattr(base, "supports_variants", False):
+            return "the base model has no alternative forms"
+        var, why = self.alternate(base)
+        return None if var is not None else why
+
+    def prepare(self, ctx):
+        var, label = self.alternate(ctx.evaluator.base)
+        y = ctx.evaluator(ctx.at, variant=var)
+        d = {c: y[c] - ctx.base[c] for c in self.channels}
+        size = max(float(np.sqrt(np.mean(d[c] ** 2)) / max(np.sqrt(np.mean(ctx.base[c] ** 2)), 1e-300))
+                   for c in self.channels)
+        if size < 1e-4:
+            return f"the alternate form ({label}) gives the same outputs at these operating points"
+        ctx.cache[self.key] = d
+        self.label = label
         return None
 
     def delta(self, theta, ctx):
-        return _compaction_deltas(ctx, ctx.ops["pass"] ** (-theta[0]))
+        w = float(theta[0])
+        return {c: w * v for c, v in ctx.cache[self.key].items()}
+
+
+@register
+class SpinMomentForm(_ModelForm):
+    """``spin_moment``: My about the wheel centre (``axle``) or eq. (4.15) as written (``seed``)."""
+
+    form = "spin_moment"
+
+    def alternate(self, base):
+        other = "seed" if base.config.spin_moment == "axle" else "axle"
+        if base.config.mode == "rigid":
+            return None, "the two spin-moment forms are identical for the rigid tire"
+        return {"config": {"spin_moment": other}}, f"spin_moment={other}"
+
+
+@register
+class BrakingForm(_ModelForm):
+    """``braking``: eq. (4.7) with i = R w / v - 1 (``seed``) or v / w = R / (1 + i) (``exact``)."""
+
+    form = "braking"
+
+    def alternate(self, base):
+        other = "exact" if base.config.braking == "seed" else "seed"
+        return {"config": {"braking": other}}, f"braking={other}"
+
+
+@register
+class ThetaMSlipForm(_ModelForm):
+    """The slip term of the maximum-stress angle, theta_m = theta_1 (c1 + c2 i) (eq. 2.23): c2 = 0."""
+
+    form = "theta_m_slip"
+
+    def alternate(self, base):
+        if base.soil.c2 == 0.0:
+            return None, "the base has no slip term in theta_m (c2 = 0)"
+        return {"soil": {"c2": 0.0}}, "c2=0 (theta_m without the slip term)"
 
 
 @register

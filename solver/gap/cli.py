@@ -86,11 +86,9 @@ def _cmd_gap(args):
         camp = combine([load_campaign(p) for p in paths])
         an = diagnose(camp, base, cfg, progress=None)
         rep = write_report(an, args.out, plots=not args.no_plots)
-    v = rep["verdict"]
-    msg = f"verdict: {v['status']}"
-    if v.get("effect"):
-        msg += f" ({', '.join(v.get('effects') or [v['effect']])}; held-out shrink {v['shrink']:.2f})"
-    print(msg)
+    from .report import exit_text
+
+    print(exit_text(rep["verdict"]))
     print(f"report: {Path(args.out) / 'report.json'}")
     return 0
 

@@ -9,11 +9,15 @@ Models compared (all fitted on training folds, judged on held-out folds):
 * **null + selected effects + candidate**, all parameters fitted jointly.
 
 A candidate is *accepted* when (i) its held-out error on its channels is lower
-than the current model's in at least ``fold_consistency`` of the informative
-folds (folds where its prediction differs at all on the held-out rows), (ii)
-the pooled held-out gain is at least ``min_gain``, and (iii) the full-data BIC
-drops by at least ``-bic_threshold`` (per-channel unknown variance).
-Forward selection adds the best accepted candidate and repeats.
+than the current model's in more than ``fold_majority`` of the informative
+folds (folds where its prediction differs at all on the held-out rows; at
+least 2), (ii) a one-sided row-level paired test (Wilcoxon signed-rank) of the
+held-out squared errors, pooled over all folds, has p < ``alpha_paired``,
+(iii) the pooled held-out gain is at least ``min_gain``, and (iv) the
+full-data BIC drops by at least ``-bic_threshold`` (per-channel unknown
+variance).  Forward selection adds the best accepted candidate and re-tests
+every other one against the model with the selected effects, until none is
+accepted or ``max_effects`` are selected.
 
 The gap is *significant* when a generic smoother of the operating variables
 explains at least ``min_structure`` of the null residual with an F-test p-value
@@ -31,7 +35,7 @@ from ..errors import KimaValueError
 from .base import Evaluator, NUISANCE
 from .candidates import registry
 
-__all__ = ["GapConfig", "diagnose", "make_folds", "channel_scale"]
+__all__ = ["GapConfig", "diagnose", "make_folds", "channel_scale", "paired_test"]
 
 
 @dataclass(frozen=True)
@@ -53,8 +57,11 @@ class GapConfig:
     min_gain : float
         Smallest pooled held-out gain (fraction of held-out MSE removed,
         1 - (E_after / E_before)^2) to accept.
-    fold_consistency : float
-        Fraction of informative folds that must improve.
+    fold_majority : float
+        The fraction of informative folds that improve must exceed this (a majority).
+    alpha_paired : float
+        Level of the one-sided row-level paired (Wilcoxon signed-rank) test of the
+        held-out squared errors, pooled over folds.
     bic_threshold : float
         Largest (most negative) BIC change to accept.
     alpha_sig : float
@@ -73,7 +80,8 @@ class GapConfig:
     max_effects: int = 2
     max_folds: int = 10
     min_gain: float = 0.1
-    fold_consistency: float = 0.8
+    fold_majority: float = 0.5
+    alpha_paired: float = 0.01
     bic_threshold: float = -10.0
     alpha_sig: float = 1e-3
     min_structure: float = 0.1
@@ -179,6 +187,7 @@ class _Ctx:
         self.soil = soil
         self.evaluator = evaluator
         self.at = at
+        self.n = camp.n
         self.cache = {}
 
 
@@ -323,6 +332,40 @@ def _active_channels(prob, model, cand, rel=0.2):
     return [c for c in chans if size[c] >= rel * top]
 
 
+def _paired_rows(prob, cur, new, folds, chans):
+    """Row-level held-out squared errors (normalised) of ``cur`` and ``new``, pooled over folds.
+
+    A row held out in several folds gets the mean of its errors there.
+    Returns (e_cur, e_new) arrays over every held-out measured value of ``chans``.
+    """
+    e0, e1 = [], []
+    for c in chans:
+        m = prob.mask[c]
+        s0, s1, cnt = np.zeros(prob.camp.n), np.zeros(prob.camp.n), np.zeros(prob.camp.n)
+        for j, (_, test) in enumerate(folds):
+            t = test & m
+            s0[t] += ((cur.folds_pred[j][c] - prob.y[c]) / prob.scale[c])[t] ** 2
+            s1[t] += ((new.folds_pred[j][c] - prob.y[c]) / prob.scale[c])[t] ** 2
+            cnt[t] += 1
+        k = cnt > 0
+        e0.append(s0[k] / cnt[k])
+        e1.append(s1[k] / cnt[k])
+    return (np.concatenate(e0), np.concatenate(e1)) if e0 else (np.zeros(0), np.zeros(0))
+
+
+def paired_test(e_cur, e_new):
+    """One-sided Wilcoxon signed-rank p-value that ``e_new`` < ``e_cur`` row by row (1.0 if untestable).
+
+    >>> round(paired_test([1.0, 2.0, 3.0, 4.0, 5.0, 6.0], [0.5, 1.0, 2.0, 3.5, 4.0, 5.0]), 4)
+    0.0156
+    """
+    d = np.asarray(e_cur, float) - np.asarray(e_new, float)
+    d = d[np.abs(d) > 1e-12 * (1.0 + np.max(np.abs(d), initial=0.0))]
+    if d.size < 5:
+        return 1.0
+    return float(stats.wilcoxon(d, alternative="greater", zero_method="wilcox").pvalue)
+
+
 def _judge(prob, cur, new, cand, folds, cfg, n_tot):
     """Acceptance statistics of ``new`` (= cur + cand) against ``cur``."""
     chans = _active_channels(prob, new, cand)
@@ -348,18 +391,21 @@ def _judge(prob, cur, new, cand, folds, cfg, n_tot):
     dbic += k * math.log(max(n_tot, 2))
     n_inf = int(inf.sum())
     frac = float(np.mean(d[inf] > 0.0)) if n_inf else 0.0
+    p_row = paired_test(*_paired_rows(prob, cur, new, folds, chans))
     reasons = []
     if n_inf < 2:
         reasons.append(f"only {n_inf} informative fold(s)")
-    elif frac < cfg.fold_consistency:
+    elif frac <= cfg.fold_majority:
         reasons.append(f"improves held-out error in {frac:.0%} of informative folds "
-                       f"(< {cfg.fold_consistency:.0%})")
+                       f"(needs more than {cfg.fold_majority:.0%})")
+    if p_row >= cfg.alpha_paired:
+        reasons.append(f"row-level paired test p = {p_row:.2g} >= {cfg.alpha_paired}")
     if gain < cfg.min_gain:
         reasons.append(f"pooled held-out gain {gain:.3f} < {cfg.min_gain}")
     if dbic > cfg.bic_threshold:
         reasons.append(f"BIC change {dbic:.1f} > {cfg.bic_threshold}")
     return dict(channels=chans, fold_gain=[None if not np.isfinite(v) else float(v) for v in d],
-                informative=[bool(v) for v in inf], fold_consistency=frac, gain=float(gain),
+                informative=[bool(v) for v in inf], fold_consistency=frac, paired_p=p_row, gain=float(gain),
                 gain_rmse=float(1.0 - e1p / e0p) if e0p > 0 else 0.0, heldout_before=e0p, heldout_after=e1p, delta_bic=float(dbic),
                 accepted=not reasons, reasons=reasons)
 
@@ -537,7 +583,8 @@ def diagnose(camp, base, config=None, progress=None):
         if why is None and not any(c in channels for c in cand.channels):
             why = "acts on no measured channel"
         if why is None:
-            cand.prepare(ctx)
+            why = cand.prepare(ctx)
+        if why is None:
             cands.append(cand)
         else:
             not_ident[k] = (cand, why)

@@ -10,7 +10,7 @@ from .._version import __version__
 from .data import OPERATING_VARIABLES
 from .regimes import dependence, gap_map
 
-__all__ = ["build_report", "write_report", "verdict_of"]
+__all__ = ["build_report", "write_report", "verdict_of", "STATUSES", "exit_text"]
 
 
 def _f(x):
@@ -35,8 +35,14 @@ def _heldout(prob, ev):
     return {c: _f(_pooled(ev.folds_sse, [c])) for c in prob.channels}
 
 
+#: Verdict statuses: effects selected and no significant gap left (``explained``), effects
+#: selected but a significant gap left (``partly_explained``), a significant gap no candidate
+#: explains (``unexplained``), no significant gap (``no_gap``).
+STATUSES = ("explained", "partly_explained", "unexplained", "no_gap")
+
+
 def verdict_of(an):
-    """The verdict dict of an analysis (see DESIGN.md §8)."""
+    """The verdict dict of an analysis (see DESIGN.md §8 and :data:`STATUSES`)."""
     from .diagnose import _pooled
 
     prob, sel = an["prob"], an["selected"]
@@ -59,6 +65,7 @@ def verdict_of(an):
         v["remaining_gap_significant"] = bool(rest["significant"])
         v["remaining_significant_channels"] = list(rest["significant_channels"])
         if rest["significant"]:
+            v["status"] = "partly_explained"
             v["note"] = ("partly explained: a significant gap remains on "
                          f"{', '.join(rest['significant_channels'])} after the selected effect(s)")
         if not test["significant"]:
@@ -74,6 +81,16 @@ def verdict_of(an):
         v["note"] = ("too few points to test the gap statistically (give --noise-frac); "
                      + (f"raw NRMSE > 0.1 on {big}" if big else "raw NRMSE <= 0.1 on all channels"))
     return v
+
+
+def exit_text(v):
+    """One-line verdict text of ``kima gap`` (the verdict dict of a report)."""
+    msg = f"verdict: {v['status']}"
+    if v.get("effect"):
+        msg += f" ({', '.join(v.get('effects') or [v['effect']])}; held-out shrink {v['shrink']:.2f})"
+    if v["status"] == "partly_explained":
+        msg += f"; a significant gap remains on {', '.join(v.get('remaining_significant_channels', []))}"
+    return msg
 
 
 def build_report(an):
@@ -102,7 +119,7 @@ def build_report(an):
             heldout_nrmse_after=_heldout(prob, model), shrink=_f(j["gain"]), shrink_rmse=_f(j["gain_rmse"]),
             accepted=bool(j["accepted"]), selected=bool(j.get("selected", False)), round=j["round"],
             fold_gain=j["fold_gain"], fold_informative=j["informative"],
-            fold_consistency=_f(j["fold_consistency"]), delta_bic=_f(j["delta_bic"]),
+            fold_consistency=_f(j["fold_consistency"]), paired_p=_f(j["paired_p"]), delta_bic=_f(j["delta_bic"]),
             status="selected" if j.get("selected") else ("accepted" if j["accepted"] else "rejected"),
             reasons=j["reasons"]))
     for key, (cand, why) in an["not_identifiable"].items():
@@ -141,7 +158,7 @@ def _ci(model, cand):
 def _md(rep):
     v = rep["verdict"]
     L = [f"# Gap diagnosis: {', '.join(Path(s).name for s in rep['sources'])}", ""]
-    head = f"**Verdict: `{v['status']}`**"
+    head = f"**Verdict: `{v['status']}`**" + (" (a significant gap remains)" if v["status"] == "partly_explained" else "")
     if v["effect"]:
         head += f" — effect `{v['effect']}`" + (f" ({v['form']})" if v.get("form") else "")
         if len(v.get("effects", [])) > 1:
@@ -171,17 +188,19 @@ def _md(rep):
     for e in worst:
         (var, (lo, hi)), = e["regime"].items()
         L.append(f"| {e['channel']} | {var} in [{lo:g}, {hi:g}] | {e['n']} | {e['bias']:+.3f} | {e['nrmse']:.3f} | {_s(e['r2'])} |")
-    L += ["", "## Which: candidate effects", "", "| effect | status | held-out gain | folds improved | dBIC | parameters (95 % CI) |",
-          "|---|---|---|---|---|---|"]
+    L += ["", "## Which: candidate effects", "",
+          "| effect | status | held-out gain | folds improved | paired p | dBIC | parameters (95 % CI) |",
+          "|---|---|---|---|---|---|---|"]
     for e in rep["effects"]:
         name = e["name"] + (f" ({e['form']})" if e.get("form") else "")
         if not e["identifiable"]:
-            L.append(f"| {name} | {e['status']} | | | | |")
+            L.append(f"| {name} | {e['status']} | | | | | |")
             continue
         ps = "; ".join(f"{k} = {val:.4g} [{e['params_ci95'][k][0]:.3g}, {e['params_ci95'][k][1]:.3g}] {e['units'][k]}"
                        for k, val in e["params"].items())
         st = e["status"] + ("" if not e["reasons"] else ": " + "; ".join(e["reasons"]))
-        L.append(f"| {name} | {st} | {_s(e['shrink'])} | {_s(e['fold_consistency'])} | {_s(e['delta_bic'], '.1f')} | {ps} |")
+        L.append(f"| {name} | {st} | {_s(e['shrink'])} | {_s(e['fold_consistency'])} | {_s(e.get('paired_p'), '.2g')} | "
+                 f"{_s(e['delta_bic'], '.1f')} | {ps} |")
     L += ["", "Folds: " + "; ".join(f"{f['name']} ({f['n_test']} rows)" for f in rep["folds"]), "",
           "Plots: `gap_heatmap_<channel>.png`, `parity.png`, `candidates.png`, `residuals.png`.", ""]
     return "\n".join(L)

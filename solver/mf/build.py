@@ -310,10 +310,10 @@ def kima_sweep_data(tire, soil, loads, inflations=(700e3,), mode="deformable", s
     in [0, angle_max_deg] plus 0.1, 0.25, 0.5, 0.75 deg, a combined grid
     (default slips -1..1 step 0.1 without 0 and +-0.02, times angles 0.5, 1,
     2, 4, 6, 8, 10, 12, 15, 20 deg), and pure rolling at loads 0.97 L and 1.03 L
-    (local exponents of the vertical law).  KIMA has no inflation dependence
-    except through the tire's parameters: each pressure uses
-    ``tire.replace(inflation_pressure=p)`` (identical results unless
-    ``mode="auto"``).
+    (local exponents of the vertical law).  KIMA sees the inflation pressure
+    through the tire's parameters: each pressure and load uses
+    ``tire.at_pressure(p, load)`` (K_t, D_t of the tire preset's pressure law,
+    seed Table 5.10; 500 and 700 kPa).
 
     Parameters
     ----------
@@ -345,8 +345,8 @@ def kima_sweep_data(tire, soil, loads, inflations=(700e3,), mode="deformable", s
     S, A = np.meshgrid(cs, ca, indexing="ij")
     parts = []
     for p in inflations:
-        t = tire.replace(inflation_pressure=float(p))
         for L in loads:
+            t = tire.at_pressure(float(p), L)  # the tire preset's pressure law (K_t, D_t)
             ll = np.concatenate([np.full(s_pure.size, L), np.full(a_pure.size, L), np.full(S.size, L),
                                  [0.97 * L, 1.03 * L]])
             ss = np.concatenate([s_pure, np.zeros(a_pure.size), S.ravel(), [0.0, 0.0]])
@@ -377,7 +377,7 @@ def compare_kima(table, tire, soil, loads, inflation, mode="deformable", speed=1
     from ..kima import sweep
     from .evaluate import evaluate
 
-    t = tire.replace(inflation_pressure=float(inflation))
+    t = tire.at_pressure(float(inflation))  # pressure law at its reference load
     loads = np.asarray(loads, float)[:, None]
     s = np.linspace(-1, 1, n)[None, :]
     a = np.radians(np.linspace(0, angle_max_deg, n))[None, :]

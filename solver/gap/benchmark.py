@@ -13,7 +13,7 @@ effect            injected truth                                             can
 lateral_bulld.    dFy = -sgn(a) a Fz sin|a|^1.5 sqrt(z / z_med)              A Fz tan|a|^n; sidewall wedge
 tread_lugs        dFx = sgn(i) a Fz (1 - exp(-(|i|/0.15)^1.5)), dMy = -R dFx  kappa H (1 - exp(-|i| l / K_l))
 slip_sinkage      z (1 + a tanh(|i| / 0.3))                                  z (1 + |i|)^s
-multi_pass        z (1 - a (1 - exp(-(p - 1) / 1.5)))                        z p^-beta
+multi_pass        z (1 + a (1 - 1/p)), dFx = + a R_c (1 - 1/p)                  rut memory: f, k_u
 soil_damping      base with damping at the warped speed v0 (v / v0)^0.6       base with damping (linear rate)
 out of library    dFy = a Fz (even in a, ply-steer-like) or dMy = -a r Fz       (none)
 out of lib., hard dFx = -a sqrt(max(-i, 0)) Fz sqrt(Fz / Fz_med) (braking only)  (none; lugs + slip sinkage
@@ -93,7 +93,11 @@ def _truth_shape(effect, ops, yb, base, scales, rng):
     if effect == "slip_sinkage":
         return _compaction(yb, n_soil, 1.0 + 0.3 * np.tanh(np.abs(i) / 0.3))
     if effect == "multi_pass":
-        return _compaction(yb, n_soil, 1.0 - 0.2 * (1.0 - np.exp(-(ops["pass"] - 1.0) / 1.5)))
+        # accumulated rut below the original surface: deeper every pass, by less each time
+        # (z_p = z_1 (1 + a (1 - 1/p))); the later passes meet compacted soil: less
+        # compaction resistance, dFx = +R_c a (1 - 1/p)
+        g = 1.0 - 1.0 / ops["pass"]
+        return {"sinkage_m": yb["sinkage_m"] * g, "rut_depth_m": yb["rut_depth_m"] * g, "Fx_N": yb["Rc_N"] * g}
     if effect == "soil_damping":
         warped = dict(ops)
         v0 = 1.5
@@ -155,7 +159,12 @@ def synthetic_campaign(base, effects, sizes, seed, noise=None, ops=None, blocks=
 
 
 def scenarios(rng, small=SMALL):
-    """List of (label, effects, sizes) of one benchmark seed (``small``: size of the small effects)."""
+    """List of (label, effects, sizes) of one benchmark seed (``small``: size of the small effects).
+
+    Two-effect scenarios: a random pair, both large; lateral + longitudinal
+    (bulldozing large, lugs small) and the other order (lugs large, bulldozing
+    small).  Partial: an out-of-library effect plus an in-library one, both large.
+    """
     out = [("negative_control", (), ())]
     for e in EFFECTS:
         out.append((f"{e}/large", (e,), (LARGE,)))
@@ -163,22 +172,38 @@ def scenarios(rng, small=SMALL):
     out.append(("out_of_library", (str(rng.choice(["ool_fy", "ool_my"])),), (LARGE,)))
     pair = tuple(rng.choice(EFFECTS, 2, replace=False))
     out.append(("two_effects", pair, (LARGE, LARGE)))
+    out.append(("two_effects_lat_lon", ("lateral_bulldozing", "tread_lugs"), (LARGE, small)))
+    out.append(("two_effects_lon_lat", ("tread_lugs", "lateral_bulldozing"), (LARGE, small)))
+    inlib = str(rng.choice(["tread_lugs", "slip_sinkage", "multi_pass"]))
+    out.append(("partial", (str(rng.choice(["ool_fy", "ool_my"])), inlib), (LARGE, LARGE)))
     out.append(("out_of_library_hard", ("ool_brake",), (LARGE,)))
     return out
 
 
 def score(label, effects, verdict):
-    """Outcome of one run: dict with ``correct``, ``wrong`` and the prediction label."""
+    """Outcome of one run: dict with ``correct``, ``wrong`` and the prediction label.
+
+    A run whose effects are named right but with a significant remaining gap
+    (``partly_explained``) is not fully right where the truth is in the library;
+    for out-of-library truths ``unexplained`` and ``partly_explained`` are right;
+    for the partial scenario (out-of-library + in-library) only
+    ``partly_explained`` naming the in-library effect is.
+    """
     st, eff = verdict["status"], verdict["effect"]
-    pred = eff if st == "explained" else st
+    named = set(verdict.get("effects", []))
+    sel = st in ("explained", "partly_explained")
+    pred = (eff + ("+gap" if st == "partly_explained" else "")) if sel else st
     if label == "negative_control":
-        return dict(pred=pred, correct=st == "no_gap", wrong=st == "explained")
+        return dict(pred=pred, correct=st == "no_gap", wrong=sel)
     if label.startswith("out_of_library"):
-        return dict(pred=pred, correct=st == "unexplained", wrong=st == "explained")
-    if label == "two_effects":
-        named = set(verdict.get("effects", []))
-        return dict(pred=pred, correct=set(effects) <= named, wrong=bool(named - set(effects)))
-    return dict(pred=pred, correct=eff == effects[0], wrong=st == "explained" and eff != effects[0])
+        return dict(pred=pred, correct=st in ("unexplained", "partly_explained"), wrong=st == "explained")
+    lib = [e for e in effects if not e.startswith("ool_")]
+    if label == "partial":
+        return dict(pred=pred, correct=st == "partly_explained" and set(lib) <= named,
+                    wrong=st == "explained" or bool(named - set(lib)))
+    if label.startswith("two_effects"):
+        return dict(pred=pred, correct=st == "explained" and set(effects) <= named, wrong=bool(named - set(effects)))
+    return dict(pred=pred, correct=st == "explained" and eff == effects[0], wrong=sel and eff != effects[0])
 
 
 def make_base(kind="kima"):
@@ -257,10 +282,12 @@ def summarise(runs):
                "small": [r for r in runs if r["scenario"].endswith("/small")],
                "out_of_library": [r for r in runs if r["scenario"] == "out_of_library"],
                "out_of_library_hard": [r for r in runs if r["scenario"] == "out_of_library_hard"],
-               "two_effects": [r for r in runs if r["scenario"] == "two_effects"]}
+               "two_effects": [r for r in runs if r["scenario"].startswith("two_effects")],
+               "partial": [r for r in runs if r["scenario"] == "partial"]}
+    sel = ("explained", "partly_explained")
     summ = {k: dict(n=len(v), correct=rate(v, "correct"), wrong=rate(v, "wrong"),
-                    shrink_median=float(np.median([r["shrink"] for r in v if r["status"] == "explained"]))
-                    if any(r["status"] == "explained" for r in v) else None)
+                    shrink_median=float(np.median([r["shrink"] for r in v if r["status"] in sel]))
+                    if any(r["status"] in sel for r in v) else None)
             for k, v in classes.items()}
     large_ok = [r for r in classes["large"] if r["correct"]]
     shrink_large = [r["shrink"] for r in large_ok]
@@ -274,6 +301,7 @@ def summarise(runs):
         "small_wrong<=0.10": None if summ["small"]["wrong"] is None else bool(summ["small"]["wrong"] <= 0.10),
         "out_of_library_unexplained>=0.90": _ge(summ["out_of_library"]["correct"], 0.90),
         "two_effects_both>=0.80": _ge(summ["two_effects"]["correct"], 0.80),
+        "partial_partly_explained>=0.90": _ge(summ["partial"]["correct"], 0.90),
     }
     labels = sorted({r["scenario"] for r in runs})
     preds = sorted({str(r["pred"]) for r in runs})
@@ -335,8 +363,9 @@ def _write(res, out):
     ax.set_yticks(range(len(labels)), labels, fontsize=8)
     for i in range(len(labels)):
         for j in range(len(preds)):
-            if M[i, j] > 0:
-                ax.text(j, i, f"{M[i, j]:.2f}", ha="center", va="center", fontsize=7)
+            if M[i, j] > 0:   # white on the dark cells, black on the light ones
+                ax.text(j, i, f"{M[i, j]:.2f}", ha="center", va="center", fontsize=7,
+                        color="white" if M[i, j] > 0.5 else "black")
     ax.set_title("gap-benchmark: fraction of seeds")
     fig.tight_layout()
     fig.savefig(out / "confusion.png", dpi=90)

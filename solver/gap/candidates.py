@@ -282,10 +282,10 @@ class MultiPass(Candidate):
     name = "multi_pass"
     form = "rut_memory"
     channels = ("sinkage_m", "rut_depth_m", "Fx_N", "My_Nm")
-    params = (Param("f", 0.0, 1.0, 0.5), Param("log10_ku", 6.3, 7.8, 6.6, "log10(Pa/m)"))
+    params = (Param("f", 0.0, 1.0, 0.5), Param("log10_ku", 6.45, 7.8, 6.75, "log10(Pa/m)"))
     needs = "column 'pass' with >= 2 distinct values; a base with a rut memory (KIMA)"
     F_GRID = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
-    LK_GRID = np.array([6.3, 6.6, 6.9, 7.2, 7.5, 7.8])
+    LK_GRID = np.array([6.45, 6.55, 6.65, 6.75, 6.9, 7.1, 7.4, 7.8])
 
     def requirement(self, camp, base):
         if "pass" not in camp.given:
@@ -399,15 +399,16 @@ class PressureSinkageStiffening(Candidate):
 
 
 class _ModelForm(Candidate):
-    """An alternative form the model carries (a ``ModelConfig``/``Soil`` switch), blended in.
+    """An alternative form the model carries (a ``ModelConfig``/``Soil`` switch).
 
-    Prediction = base + w (alternate - base), w in [0, 1]: w = 1 is the
-    alternate form, w = 0 the base.  Judged by held-out error like every candidate.
+    Prediction = the base run with the alternate form (no parameter of its own:
+    a form is either the better description or not; only the nuisance is refitted
+    with it).  Judged by held-out error like every candidate.
     """
 
     name = "model_form"
     channels = ("Fx_N", "Fy_N", "Mz_Nm", "My_Nm", "sinkage_m", "rut_depth_m")
-    params = (Param("w", 0.0, 1.0, 0.5),)
+    params = ()
     needs = "a base with model variants (KIMA) whose alternate form changes a measured channel"
 
     def alternate(self, base):
@@ -433,8 +434,7 @@ class _ModelForm(Candidate):
         return None
 
     def delta(self, theta, ctx):
-        w = float(theta[0])
-        return {c: w * v for c, v in ctx.cache[self.key].items()}
+        return dict(ctx.cache[self.key])
 
 
 @register

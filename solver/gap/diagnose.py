@@ -68,6 +68,10 @@ class GapConfig:
         Significance level of the gap test.
     min_structure : float
         Smallest fraction of the null residual a generic smoother must explain.
+    min_structure_remaining : float
+        The same for the gap that remains after the selected effects
+        (``partly_explained``): a larger fraction, so that a candidate whose form
+        differs a little from the truth does not leave a "significant" gap.
     noise_frac : float or None
         Known measurement noise as a fraction of each channel's RMS (enables the
         chi-square gap test for small campaigns).
@@ -85,6 +89,7 @@ class GapConfig:
     bic_threshold: float = -10.0
     alpha_sig: float = 1e-3
     min_structure: float = 0.1
+    min_structure_remaining: float = 0.75
     noise_frac: float = None
     n_starts: int = 2
 
@@ -471,8 +476,13 @@ def _rank(A):
     return int(np.sum(s > 1e-9 * s[0])) if s.size and s[0] > 0 else 0
 
 
-def gap_test(prob, null_pred, cfg):
-    """Per-channel F-test of structure in the null residual (and chi-square with known noise)."""
+def gap_test(prob, null_pred, cfg, min_structure=None):
+    """Per-channel F-test of structure in the null residual (and chi-square with known noise).
+
+    ``min_structure`` overrides ``cfg.min_structure`` (the remaining-gap test uses
+    ``cfg.min_structure_remaining``).
+    """
+    min_structure = cfg.min_structure if min_structure is None else min_structure
     res = {}
     for c in prob.channels:
         m = prob.mask[c]
@@ -501,7 +511,7 @@ def gap_test(prob, null_pred, cfg):
     nC = max(len(res), 1)
     sig_channels = []
     for c, e in res.items():
-        f_sig = e["testable"] and e["p_value"] * nC < cfg.alpha_sig and e["structure"] >= cfg.min_structure
+        f_sig = e["testable"] and e["p_value"] * nC < cfg.alpha_sig and e["structure"] >= min_structure
         x_sig = e["chi2_p"] is not None and e["chi2_p"] * nC < cfg.alpha_sig
         e["significant"] = bool(f_sig or x_sig)
         if e["significant"]:
@@ -619,7 +629,7 @@ def diagnose(camp, base, config=None, progress=None):
         selected.append(best)
         cur = jb["model"]
         remaining = [c for c in remaining if c is not best and not (best.family and c.family == best.family)]
-    remaining = gap_test(prob, cur.full.pred, cfg) if selected else test
+    remaining = gap_test(prob, cur.full.pred, cfg, cfg.min_structure_remaining) if selected else test
     return dict(config=cfg, base=base, camp=camp, prob=prob, ctx=ctx, raw=raw, at=at, folds=folds,
                 remaining_test=remaining,
                 null=null, final=cur, selected=selected, results=results, not_identifiable=not_ident,

@@ -101,9 +101,11 @@ class KimaBase:
 
     ``evaluate(..., variant=...)`` runs a model variant: a dict with optional
     ``"config"`` (``ModelConfig`` changes, e.g. ``{"spin_moment": "seed"}``),
-    ``"soil"`` (``Soil`` changes) and ``"rut_retain"`` f in [0, 1]: rows with
+    ``"soil"`` (``Soil`` changes), ``"rut_retain"`` f in [0, 1]: rows with
     ``pass`` k > 1 roll over the rut of their own earlier passes, the soil
-    compressed to f times the deepest earlier sinkage (:mod:`solver.gap.passes`).
+    compressed to f times the deepest earlier sinkage (:mod:`solver.gap.passes`),
+    and ``"later_scales"`` (nuisance-group factors, e.g. ``{"friction": 1.3}``) of the
+    soil the passes k > 1 meet (the compacted soil).
     """
 
     nuisance = tuple(NUISANCE)
@@ -116,6 +118,7 @@ class KimaBase:
         self.damping = bool(self.config.soil_damping)
         self.density = float(density)
         self.pressure_law = bool(pressure_law)
+        self._first_pass = {}
         self.name = f"kima({self.config.mode}, damping={'on' if self.damping else 'off'})"
 
     def soil_props(self):
@@ -157,20 +160,37 @@ class KimaBase:
         pkey = np.where(np.isfinite(infl), infl, -1.0)
         lkey = load if self.pressure_law else np.zeros(load.size)
         keys = np.stack([pkey, np.where(pkey < 0, 0.0, lkey)], axis=1)
+        passes = bool(variant.get("rut_retain") or variant.get("later_scales"))
+        first_out = {k: np.empty(load.size) for k in OUTPUTS}
+        memo_key = (id(ops), repr(sorted((scales or {}).items())), cs, repr(variant.get("soil")),
+                    repr(variant.get("config")))
+        memo = self._first_pass.get(memo_key) if passes else None
         for key in np.unique(keys, axis=0):
             rows = np.flatnonzero((keys == key).all(axis=1))
             tire = self.tire_at(key[0] if key[0] >= 0 else math.nan, float(key[1]) if key[1] > 0 else None)
-            s = slip[rows]
-            tw = towed[rows]
-            if tw.any():
-                s = s.copy()
-                s[tw] = self._free_rolling_slip(tire, soil, load[rows][tw], alpha[rows][tw],
-                                                speed[rows][tw], damping, config)
-            r = self._sweep(tire, soil, load[rows], s, alpha[rows], speed[rows], damping, config)
-            _store(out, rows, r)
-            if variant.get("rut_retain"):
-                self._later_passes(out, rows, tire, soil, load[rows], s, alpha[rows], speed[rows], damping,
-                                   config, ops["pass"][rows], float(variant["rut_retain"]))
+            if memo is not None and memo[0] is ops:     # first pass of the same point already run
+                first, slips = memo[1], memo[2]
+                s = slips[rows]
+                for k in OUTPUTS:
+                    out[k][rows] = first[k][rows]
+            else:
+                s = slip[rows]
+                tw = towed[rows]
+                if tw.any():
+                    s = s.copy()
+                    s[tw] = self._free_rolling_slip(tire, soil, load[rows][tw], alpha[rows][tw],
+                                                    speed[rows][tw], damping, config)
+                r = self._sweep(tire, soil, load[rows], s, alpha[rows], speed[rows], damping, config)
+                _store(out, rows, r)
+                slip[rows] = s
+            for k in OUTPUTS:
+                first_out[k][rows] = out[k][rows]
+            later = _scaled_soil(soil, variant.get("later_scales"))
+            if variant.get("rut_retain") or variant.get("later_scales"):
+                self._later_passes(out, rows, tire, later, load[rows], s, alpha[rows], speed[rows], damping,
+                                   config, ops["pass"][rows], float(variant.get("rut_retain", 0.0)))
+        if passes and memo is None:                     # keep the first pass for the next variant
+            self._first_pass = {memo_key: (ops, {k: v.copy() for k, v in first_out.items()}, slip.copy())}
         return out
 
     def _later_passes(self, out, rows, tire, soil, load, slip, alpha, speed, damping, config, passes, retain):

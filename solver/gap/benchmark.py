@@ -13,7 +13,7 @@ effect            injected truth                                             can
 lateral_bulld.    dFy = -sgn(a) a Fz sin|a|^1.5 sqrt(z / z_med)              A Fz tan|a|^n; sidewall wedge
 tread_lugs        dFx = sgn(i) a Fz (1 - exp(-(|i|/0.15)^1.5)), dMy = -R dFx  kappa H (1 - exp(-|i| l / K_l))
 slip_sinkage      z (1 + a tanh(|i| / 0.3))                                  z (1 + |i|)^s
-multi_pass        z (1 + a (1 - 1/p)), dFx = + a R_c (1 - 1/p)                  rut memory: f, k_u
+multi_pass        a x (rut memory run with k_u / 2, f = 0.7, strength x 1.15)  rut memory: f, strength 1 + g
 soil_damping      base with damping at the warped speed v0 (v / v0)^0.6       base with damping (linear rate)
 out of library    dFy = a Fz (even in a, ply-steer-like) or dMy = -a r Fz       (none)
 out of lib., hard dFx = -a sqrt(max(-i, 0)) Fz sqrt(Fz / Fz_med) (braking only)  (none; lugs + slip sinkage
@@ -93,9 +93,14 @@ def _truth_shape(effect, ops, yb, base, scales, rng):
     if effect == "slip_sinkage":
         return _compaction(yb, n_soil, 1.0 + 0.3 * np.tanh(np.abs(i) / 0.3))
     if effect == "multi_pass":
-        # accumulated rut below the original surface: deeper every pass, by less each time
-        # (z_p = z_1 (1 + a (1 - 1/p))); the later passes meet compacted soil: less
-        # compaction resistance, dFx = +R_c a (1 - 1/p)
+        if getattr(base, "supports_variants", False):
+            # the rut memory with a softer reloading modulus (k_u / 2) than the candidate's, 70 % of
+            # the earlier rut retained and the compacted soil 15 % stronger, scaled linearly
+            var = {"rut_retain": 0.7, "soil": {"ku": 0.5 * base.soil.ku}, "later_scales": {"friction": 1.15}}
+            ym = base.evaluate(ops, scales, variant=var)
+            return {c: ym[c] - yb[c] for c in CHANNELS + ("rut_depth_m",)}
+        # closed-form base (no rut memory): accumulated rut z_p = z_1 (1 + a (1 - 1/p)), the
+        # later passes with less compaction resistance, dFx = +R_c a (1 - 1/p)
         g = 1.0 - 1.0 / ops["pass"]
         return {"sinkage_m": yb["sinkage_m"] * g, "rut_depth_m": yb["rut_depth_m"] * g, "Fx_N": yb["Rc_N"] * g}
     if effect == "soil_damping":

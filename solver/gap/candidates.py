@@ -255,12 +255,11 @@ class SlipSinkage(Candidate):
         return _compaction_deltas(ctx, (1.0 + np.abs(ctx.slip)) ** theta[0])
 
 
-def _grid_interp(table, x, grid):
-    """Rows of ``table`` (grid, n) interpolated linearly at ``x`` (scalar) on ``grid``."""
-    x = float(np.clip(x, grid[0], grid[-1]))
+def _cell(x, grid):
+    """Grid cell ``j`` and weight ``w`` of ``x`` (clipped to the grid): x = (1 - w) g_j + w g_(j+1)."""
+    x = min(max(float(x), grid[0]), grid[-1])
     j = int(np.clip(np.searchsorted(grid, x) - 1, 0, grid.size - 2))
-    w = (x - grid[j]) / (grid[j + 1] - grid[j])
-    return (1.0 - w) * table[j] + w * table[j + 1]
+    return j, (x - grid[j]) / (grid[j + 1] - grid[j])
 
 
 @register
@@ -268,24 +267,23 @@ class MultiPass(Candidate):
     """Multi-pass: each pass rolls over the rut of the earlier ones (the KIMA rut memory).
 
     Pass k meets soil compressed to z_A = f max(z_1 .. z_(k-1)) below the
-    original surface; above z_A it reloads along eq. (2.14) with the
-    unloading/reloading modulus k_u, below it the virgin law eq. (4.1) holds
-    (:mod:`solver.gap.passes`).  The rut below the original surface deepens
-    with every pass, by less each time when k_u is small (the compacted soil
-    carries the load: Holm's and Wong's multi-pass data), and the later
-    passes' forces are those of the compacted soil.  f = 0 is the base (every
-    pass on virgin soil).  ``sinkage_m`` is measured below the original surface.
-    The base is run once per diagnosis on a grid of (f, log10 k_u) and interpolated
-    bilinearly; k_u also sets the plastic rut depth of every pass (eq. 2.14).
+    original surface: above z_A it reloads along eq. (2.14) (the soil's k_u),
+    below it the virgin law eq. (4.1) holds (:mod:`solver.gap.passes`); the
+    compacted soil of the passes k > 1 is stronger, its cohesion and friction
+    (tan phi) scaled by 1 + g.  The rut below the original surface deepens with
+    every pass and the later passes' forces are those of the compacted soil.
+    f = g = 0 is the base (every pass on virgin soil).  ``sinkage_m`` is measured
+    below the original surface.  The base is run once per diagnosis on a grid
+    of (f, g) and interpolated bilinearly.
     """
 
     name = "multi_pass"
     form = "rut_memory"
     channels = ("sinkage_m", "rut_depth_m", "Fx_N", "My_Nm")
-    params = (Param("f", 0.0, 1.0, 0.5), Param("log10_ku", 6.45, 7.8, 6.75, "log10(Pa/m)"))
+    params = (Param("f", 0.0, 1.0, 0.3), Param("g", 0.0, 1.0, 0.1))
     needs = "column 'pass' with >= 2 distinct values; a base with a rut memory (KIMA)"
-    F_GRID = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
-    LK_GRID = np.array([6.45, 6.55, 6.65, 6.75, 6.9, 7.1, 7.4, 7.8])
+    F_GRID = np.array([0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
+    G_GRID = np.array([0.0, 0.15, 0.4, 1.0])
 
     def requirement(self, camp, base):
         if "pass" not in camp.given:
@@ -300,22 +298,23 @@ class MultiPass(Candidate):
 
     def prepare(self, ctx):
         y0 = ctx.base
-        tab = {c: np.empty((self.F_GRID.size, self.LK_GRID.size, ctx.n)) for c in self.channels}
+        tab = {c: np.zeros((self.F_GRID.size, self.G_GRID.size, ctx.n)) for c in self.channels}
         for a, f in enumerate(self.F_GRID):
-            for b, lk in enumerate(self.LK_GRID):
-                var = {"soil": {"ku": float(10.0 ** lk)}}
-                if f > 0:
-                    var["rut_retain"] = float(f)
+            for b, g in enumerate(self.G_GRID):
+                if f == 0 and g == 0:
+                    continue
+                var = {"rut_retain": float(f)} if f > 0 else {}
+                if g > 0:
+                    var["later_scales"] = {"friction": 1.0 + float(g)}
                 y = ctx.evaluator(ctx.at, variant=var)
                 for c in self.channels:
                     tab[c][a, b] = y[c] - y0[c]
         ctx.cache[self.key] = tab
 
     def delta(self, theta, ctx):
-        f, lk = theta
-        tab = ctx.cache[self.key]
-        return {c: _grid_interp(np.stack([_grid_interp(t[a], lk, self.LK_GRID) for a in range(self.F_GRID.size)]),
-                                f, self.F_GRID) for c, t in tab.items()}
+        (a, wa), (b, wb) = _cell(theta[0], self.F_GRID), _cell(theta[1], self.G_GRID)
+        return {c: ((1 - wa) * ((1 - wb) * t[a, b] + wb * t[a, b + 1])
+                    + wa * ((1 - wb) * t[a + 1, b] + wb * t[a + 1, b + 1])) for c, t in ctx.cache[self.key].items()}
 
 
 @register

@@ -42,7 +42,8 @@ def test_registry_has_the_required_effects_with_bounded_params():
     assert forms == {"eq5.20", "sidewall"}
     for cls in reg.values():
         c = cls()
-        assert c.channels and 1 <= len(c.params) <= 3
+        # model forms have no parameter of their own (the alternate form as it is)
+        assert c.channels and (0 if c.name == "model_form" else 1) <= len(c.params) <= 3
         for p in c.params:
             assert p.lo <= p.init <= p.hi
 
@@ -62,9 +63,12 @@ def test_eq520_candidate_matches_the_formula_and_vanishes_at_zero():
     np.testing.assert_allclose(d, expect, rtol=1e-12, atol=1e-9)
     for cls in registry().values():
         c = cls()
+        if c.requirement(camp, base) and not getattr(base, "supports_variants", False):
+            continue              # needs a base with model variants (KIMA; tested in test_gap_round2.py)
         c.prepare(ctx)
         zero = [p.lo if p.lo == 0.0 else p.init for p in c.params]
-        if c.name in ("tread_lugs", "lateral_bulldozing", "slip_sinkage", "multi_pass", "soil_damping"):
+        if c.name in ("tread_lugs", "lateral_bulldozing", "slip_sinkage", "multi_pass", "soil_damping",
+                      "pressure_sinkage"):
             zero[0] = 0.0
         for ch, v in c.delta(zero, ctx).items():
             np.testing.assert_allclose(v, 0.0, atol=1e-9, err_msg=f"{c.key} {ch}")
@@ -97,12 +101,12 @@ def test_identifiability_is_declared_from_the_data():
     an = diagnose(camp, base, GapConfig(max_effects=1))
     why = {k: w for k, (c, w) in an["not_identifiable"].items()}
     assert "slip angle" in why["lateral_bulldozing:eq5.20"]
-    assert "pass" in why["multi_pass"]
+    assert "pass" in why["multi_pass:rut_memory"]
     assert "damping" in why["soil_damping"]
     assert "slip_sinkage" not in why and "tread_lugs" not in why     # slip varies: identifiable
     rep = build_report(an)
     st = {e["key"]: e["status"] for e in rep["effects"]}
-    assert st["multi_pass"].startswith("not identifiable from this data")
+    assert st["multi_pass:rut_memory"].startswith("not identifiable from this data")
 
 
 def test_folds_leave_one_load_out_and_extreme_bins():

@@ -37,7 +37,7 @@ from ..model import ModelConfig
 from .base import NUISANCE, ClosedFormBase, KimaBase
 from .data import Campaign
 from .diagnose import GapConfig, diagnose
-from .report import verdict_of
+from .report import _text_colour, verdict_of
 
 __all__ = ["EFFECTS", "design", "synthetic_campaign", "run_benchmark", "scenarios", "score", "make_base",
            "format_summary", "summarise"]
@@ -370,7 +370,7 @@ def _write(res, out):
         for j in range(len(preds)):
             if M[i, j] > 0:   # white on the dark cells, black on the light ones
                 ax.text(j, i, f"{M[i, j]:.2f}", ha="center", va="center", fontsize=7,
-                        color="white" if M[i, j] > 0.5 else "black")
+                        color=_text_colour(plt.get_cmap("Blues")(M[i, j])))
     ax.set_title("gap-benchmark: fraction of seeds")
     fig.tight_layout()
     fig.savefig(out / "confusion.png", dpi=90)

@@ -11,8 +11,9 @@ Models compared (all fitted on training folds, judged on held-out folds):
 A candidate is *accepted* when (i) its held-out error on its channels is lower
 than the current model's in more than ``fold_majority`` of the informative
 folds (folds where its prediction differs at all on the held-out rows; at
-least 2), (ii) a one-sided row-level paired test (Wilcoxon signed-rank) of the
-held-out squared errors, pooled over all folds, has p < ``alpha_paired``,
+least 2), (ii) a one-sided row-level paired test (sign-flip permutation test of the
+mean difference) of the held-out squared errors, pooled over all folds, has
+p < ``alpha_paired``,
 (iii) the pooled held-out gain is at least ``min_gain``, and (iv) the
 full-data BIC drops by at least ``-bic_threshold`` (per-channel unknown
 variance).  Forward selection adds the best accepted candidate and re-tests
@@ -60,7 +61,7 @@ class GapConfig:
     fold_majority : float
         The fraction of informative folds that improve must exceed this (a majority).
     alpha_paired : float
-        Level of the one-sided row-level paired (Wilcoxon signed-rank) test of the
+        Level of the one-sided row-level paired (sign-flip permutation) test of the
         held-out squared errors, pooled over folds.
     bic_threshold : float
         Largest (most negative) BIC change to accept.
@@ -358,17 +359,29 @@ def _paired_rows(prob, cur, new, folds, chans):
     return (np.concatenate(e0), np.concatenate(e1)) if e0 else (np.zeros(0), np.zeros(0))
 
 
-def paired_test(e_cur, e_new):
-    """One-sided Wilcoxon signed-rank p-value that ``e_new`` < ``e_cur`` row by row (1.0 if untestable).
+def paired_test(e_cur, e_new, n_flips=4000):
+    """One-sided sign-flip (paired permutation) p-value that ``e_new`` is below ``e_cur`` on average.
+
+    Statistic: the mean row-level difference d = e_cur - e_new (its mean is the
+    held-out MSE gain); under "no improvement" every d is as likely to have either
+    sign.  Exact over all 2^m sign patterns for m <= 12 non-zero differences, else
+    ``n_flips`` seeded random patterns.  1.0 when fewer than 5 rows differ.
 
     >>> round(paired_test([1.0, 2.0, 3.0, 4.0, 5.0, 6.0], [0.5, 1.0, 2.0, 3.5, 4.0, 5.0]), 4)
     0.0156
     """
     d = np.asarray(e_cur, float) - np.asarray(e_new, float)
     d = d[np.abs(d) > 1e-12 * (1.0 + np.max(np.abs(d), initial=0.0))]
-    if d.size < 5:
+    m = d.size
+    if m < 5:
         return 1.0
-    return float(stats.wilcoxon(d, alternative="greater", zero_method="wilcox").pvalue)
+    obs = d.sum()
+    if m <= 12:
+        signs = 1.0 - 2.0 * ((np.arange(2 ** m)[:, None] >> np.arange(m)) & 1)
+        return float(np.mean(signs @ d >= obs - 1e-12 * np.abs(d).sum()))
+    rng = np.random.default_rng(12345)
+    signs = rng.choice([-1.0, 1.0], size=(n_flips, m))
+    return float((1 + np.count_nonzero(signs @ d >= obs)) / (1 + n_flips))
 
 
 def _judge(prob, cur, new, cand, folds, cfg, n_tot):
@@ -495,7 +508,7 @@ def gap_test(prob, null_pred, cfg, min_structure=None):
         rk0, rk1 = _rank(base), _rank(full)
         rss0 = float(r @ r)
         entry = dict(n=n, rss=rss0, testable=False, p_value=None, structure=None, chi2_p=None)
-        if rk1 > rk0 and n - rk1 >= 3:
+        if rk1 > rk0 and n - rk1 >= 3 and rss0 > 1e-20 * n:    # a numerically zero residual has no structure
             coef, *_ = np.linalg.lstsq(full, r, rcond=None)
             e = r - full @ coef
             rss1 = float(e @ e)

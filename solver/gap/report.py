@@ -2,6 +2,7 @@
 
 import json
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -260,12 +261,13 @@ def _plots(an, rep, out):
             for j, e in enumerate([e for e in cells if v in e["regime"]]):
                 M[i, j] = e["nrmse"]
         vmax = float(np.nanmax(M)) if np.isfinite(M).any() else 1.0
+        cmap = plt.get_cmap("magma_r")
         for i, v in enumerate(vars_):
             for j, e in enumerate([e for e in cells if v in e["regime"]]):
                 lo, hi = e["regime"][v]
                 ax.text(j, i, f"[{lo:g},{hi:g}]\n{e['nrmse']:.2f} ({e['bias']:+.2f})", ha="center", va="center",
-                        fontsize=7, color="white" if e["nrmse"] > 0.55 * vmax else "black")
-        im = ax.imshow(M, cmap="magma_r", aspect="auto", vmin=0, vmax=max(vmax, 1e-12))
+                        fontsize=7, color=_text_colour(cmap(e["nrmse"] / max(vmax, 1e-12))))
+        im = ax.imshow(M, cmap=cmap, aspect="auto", vmin=0, vmax=max(vmax, 1e-12))
         ax.set_yticks(range(len(vars_)), vars_)
         ax.set_xticks([])
         ax.set_title(f"{c}: NRMSE (bias) of the base model by regime")
@@ -290,7 +292,34 @@ def _plots(an, rep, out):
     plt.close(fig)
     # candidates
     eff = [e for e in rep["effects"] if e["identifiable"] and e.get("fold_gain")]
-    fig, ax = plt.subplots(figsize=(max(5, 1.2 * len(eff) + 2), 4))
+    if not eff:
+        _no_candidate_plot(plt, rep, out / "candidates.png")
+    else:
+        _candidate_plot(plt, eff, out / "candidates.png")
+    _residual_plot(plt, an, out)
+
+
+def _text_colour(rgba):
+    """White text on dark cells, black on light ones (relative luminance of the cell colour)."""
+    r, g, b = rgba[:3]
+    return "white" if 0.2126 * r + 0.7152 * g + 0.0722 * b < 0.45 else "black"
+
+
+def _no_candidate_plot(plt, rep, path):
+    """``candidates.png`` when no candidate could be judged: say so and why."""
+    why = [f"{e['key']}: {e['status']}" for e in rep["effects"] if not e["identifiable"]]
+    fig, ax = plt.subplots(figsize=(9, 0.22 * len(why) + 0.8))
+    ax.axis("off")
+    ax.set_title("candidates: none identifiable from this data", fontsize=10)
+    txt = "\n".join(textwrap.shorten(w, 120) for w in why) or "no candidate registered"
+    ax.text(0.0, 1.0, txt, va="top", ha="left", fontsize=7.5, family="monospace", transform=ax.transAxes)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _candidate_plot(plt, eff, path):
+    fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(eff) + 2), 4.4))
     for j, e in enumerate(eff):
         g = np.array([x for x, i in zip(e["fold_gain"], e["fold_informative"]) if i and x is not None])
         mean = g.mean() if g.size else 0.0
@@ -304,9 +333,15 @@ def _plots(an, rep, out):
     ax.set_title("candidates: bar = mean over informative folds, whiskers = fold range, diamond = pooled\n"
                  "green: selected, blue: accepted, grey: rejected", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "candidates.png", dpi=90)
+    fig.savefig(path, dpi=90)
     plt.close(fig)
-    # residuals vs operating variables
+
+
+def _residual_plot(plt, an, out):
+    """``residuals.png``: residual vs every varying operating variable, before and after."""
+    prob, camp = an["prob"], an["camp"]
+    chans = prob.channels
+    raw, final = an["raw"], an["final"].full.pred
     vars_ = [v for v in OPERATING_VARIABLES if np.isfinite(camp.ops[v]).all() and camp.varying(v)]
     fig, axs = plt.subplots(len(chans), max(len(vars_), 1), figsize=(3 * max(len(vars_), 1), 2.4 * len(chans)),
                             squeeze=False)

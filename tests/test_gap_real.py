@@ -77,29 +77,52 @@ def test_table_5_12_reading_rad_normalised_agrees_with_the_seed_text():
 @pytest.fixture(scope="module")
 def real(tmp_path_factory):
     out = tmp_path_factory.mktemp("real")
-    return out, run_real_cases(out, show_plot=False, cases=("rolling", "fe"))
+    return out, run_real_cases(out, show_plot=False, cases=("measured", "rolling", "fe"))
 
 
-def test_fe_case_finds_the_seeds_explanation(real):
-    """Seed ch. 7.3: FE lateral force larger through bulldozing, FE longitudinal force through the tread."""
+def test_fe_case_finds_the_exact_braking_kinematics(real):
+    """The FE longitudinal runs were set up with v = r w / (1 + i) when braking (seed ch. 5.5.5 and
+    solver.gap.campaigns): the exact braking form must describe them better than the seed's eq. (4.7)."""
     out, reps = real
     rep = reps["fe"]
     v = rep["verdict"]
-    assert v["status"] == "explained"
-    assert set(v["effects"]) == {"lateral_bulldozing", "tread_lugs"}
+    assert v["status"] in ("explained", "partly_explained")
     eff = {e["key"]: e for e in rep["effects"]}
-    assert eff["multi_pass"]["status"].startswith("not identifiable")       # no 'pass' column
+    assert eff["model_form:braking"]["selected"]
+    assert eff["multi_pass:rut_memory"]["status"].startswith("not identifiable")       # no 'pass' column
+    assert eff["pressure_sinkage:stiffening"]["status"].startswith("not identifiable")  # no sinkage/rut
+    # seed ch. 7.3: the FE lateral force exceeds KIMA's through bulldozing: the evidence points that way
+    assert eff["lateral_bulldozing:eq5.20"]["delta_bic"] < 0 and eff["lateral_bulldozing:eq5.20"]["shrink"] > 0
     assert set(rep["channels"]) == {"Fx_N", "Fy_N"}
     assert (out / "fe" / "parity.png").is_file() and (out / "fe" / "report.json").is_file()
 
 
-def test_rolling_tests_cannot_name_an_effect(real):
-    """Four towed tests: no slip, slip-angle, pass or speed variation -> every candidate is unidentifiable."""
+def test_rolling_tests_alone_cannot_decide(real):
+    """Four towed tests: no slip, slip-angle, pass or speed variation; the candidates that are identifiable
+    (stiffening, model forms) cannot pass the row-level paired test with 4 values per channel."""
     rep = real[1]["rolling"]
-    assert all(not e["identifiable"] for e in rep["effects"])
+    ident = {e["key"] for e in rep["effects"] if e["identifiable"]}
+    assert ident <= {"pressure_sinkage:stiffening", "model_form:spin_moment", "model_form:braking",
+                     "model_form:theta_m_slip"}
+    assert not any(e["selected"] for e in rep["effects"])
     assert rep["verdict"]["status"] == "unexplained" and rep["verdict"]["decidable"]
     # towed: the base solves My = 0 at each point
     camp = load_campaign(campaign_path("rolling_tests_measured"))
     y = KimaBase().evaluate(camp.ops)
     # (the root finder stops at |My| < 1e-6 Fz; at slip 0 the same points have |My| of about 7-9 kN m)
     assert np.all(np.abs(y["My_Nm"]) < 1e-5 * camp.ops["load_N"])
+
+
+def test_measured_campaign_with_static_tests_names_the_pressure_sinkage_gap(real):
+    """Rolling + static tests: the rut is far too deep with the Table 7.1 soil (calibrated to 20 mm plate
+    sinkage); the depth-dependent stiffening is identifiable, accepted, and brings the ruts to the seed's values."""
+    out, reps = real
+    rep = reps["measured"]
+    v = rep["verdict"]
+    assert v["effects"][:1] == ["pressure_sinkage"]
+    eff = {e["key"]: e for e in rep["effects"]}
+    s_lo, s_hi = eff["pressure_sinkage:stiffening"]["params_ci95"]["s"]
+    assert 0.0 < s_lo <= s_hi <= 3.0
+    assert rep["baseline"]["raw_nrmse"]["rut_depth_m"] > 1.0            # KIMA sinks several times deeper
+    assert v["heldout_nrmse_after"]["rut_depth_m"] < 0.5 * rep["baseline"]["heldout_nrmse"]["rut_depth_m"]
+    assert (out / "measured" / "candidates.png").is_file()

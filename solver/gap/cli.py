@@ -50,7 +50,7 @@ def make_base_from_args(args):
         cfg = cfg.replace(soil_damping=False)
     if args.base == "closed_form":
         return ClosedFormBase(tire, soil, damping=cfg.soil_damping)
-    return KimaBase(tire, soil, cfg)
+    return KimaBase(tire, soil, cfg, pressure_law=not args.no_pressure_law)
 
 
 def _split(text):
@@ -117,6 +117,9 @@ def register(subparsers):
     p.add_argument("--base-config", help="ModelConfig TOML of the base model")
     p.add_argument("--mode", choices=("rigid", "deformable", "auto"), help="override the base mode")
     p.add_argument("--no-damping", action="store_true", help="run the base without soil damping")
+    p.add_argument("--no-pressure-law", action="store_true",
+                   help="keep the tire's K_t, D_t at every inflation_kPa (default: the tire preset's pressure "
+                        "law, Tire.at_pressure, 500/700 kPa)")
     p.add_argument("--base", choices=("kima", "closed_form"), default="kima",
                    help="base model (closed_form: cheap stand-in, for tests)")
     p.add_argument("--recalibrate", help="nuisance groups re-fitted with every model, comma separated "

@@ -45,7 +45,7 @@ def test_tire_preset_follows_tables_4_1_and_5_10():
 
 def test_every_user_of_the_pressure_takes_the_one_preset():
     from solver.cosim.scenario import kt_at_pressure
-    from solver.fmu_support import default_parameters, make_runner
+    from solver.fmu.runtime import default_parameters, make_runner
     from solver.mf.build import kima_sweep_data
 
     W = 34e3

@@ -21,14 +21,16 @@ import math
 
 import numpy as np
 
+from ..contract import column
 from ..errors import KimaValueError
 from ..model import ModelConfig, Soil, Tire
 
 __all__ = ["OUTPUTS", "NUISANCE", "KimaBase", "ClosedFormBase", "Evaluator"]
 
 #: Output arrays of a base model: measured channels plus auxiliary contact state.
-OUTPUTS = ("Fx_N", "Fy_N", "Mz_Nm", "My_Nm", "sinkage_m", "rut_depth_m",
-           "Fz_N", "Rc_N", "contact_length_m", "R_m")
+#: (the contact outputs of :mod:`solver.contract` with their unit tags, ``Fx_N``, ``Mz_Nm``)
+_OUTPUT_FIELDS = ("Fx", "Fy", "Mz", "My", "sinkage", "rut_depth", "Fz", "Rc", "contact_length", "R")
+OUTPUTS = tuple(column(n) for n in _OUTPUT_FIELDS)
 
 #: Nuisance (re-calibration) parameters: relative scales of soil parameter groups.
 NUISANCE = {
@@ -65,17 +67,10 @@ def _soil_props(tire, soil, density):
                 kr=soil.kr)
 
 
-#: Base-model output array -> field of ``solver.kima.sweep``'s result (the one place
-#: that maps the KIMA result layout onto :data:`OUTPUTS`).
-_SWEEP_FIELDS = {"Fx_N": "Fx", "Fy_N": "Fy", "Mz_Nm": "Mz", "My_Nm": "My", "sinkage_m": "sinkage",
-                 "rut_depth_m": "rut_depth", "Fz_N": "Fz", "Rc_N": "Rc", "contact_length_m": "contact_length",
-                 "R_m": "R"}
-
-
 def _store(out, rows, res):
     """Write a sweep result (object with fields, or dict) into the OUTPUTS arrays at ``rows``."""
     get = res.get if isinstance(res, dict) else (lambda f: getattr(res, f))
-    for k, f in _SWEEP_FIELDS.items():
+    for f, k in zip(_OUTPUT_FIELDS, OUTPUTS):
         out[k][rows] = get(f)
 
 

@@ -35,7 +35,7 @@ def steady_on_rut(p, gx, gw, load, slip, tan_a, speed, za, out):
     As ``kernels.steady`` (deformable/rigid/auto mode, static carcass
     delta = load / K_t, eq. 4.17) with the rut memory holding ``za`` at every
     node; ``za = 0`` is virgin soil (the result equals ``kernels.steady``).
-    Writes the outputs to ``out`` (``kernels.OUTPUT_NAMES``), SI units.
+    Writes the outputs to ``out`` (``solver.contract.OUTPUT_NAMES``), SI units.
     """
     if load <= 0.0:
         for j in range(K.NO):
@@ -43,17 +43,18 @@ def steady_on_rut(p, gx, gw, load, slip, tan_a, speed, za, out):
         out[K.O_FLAG] = K.F_NO_CONTACT
         return
     mode = p[K.P_MODE]
-    if mode > 1.5:  # auto: Wong's critical pressure, eq. (2.38)
-        mode = 0.0 if p[K.P_PI] >= K.critical_pressure(p, load) else 1.0
+    if mode == K.MODE_AUTO:  # auto: Wong's critical pressure, eq. (2.38)
+        mode = 0.0 if p[K.P_PI] >= K.critical_pressure(p, load) else K.MODE_DEFORMABLE
     delta = 0.0
-    dflag = 0.0
-    if mode > 0.5:
+    dflag = 0
+    if mode == K.MODE_DEFORMABLE:
         delta = load / p[K.P_KT]  # eq. (4.17), static
         if delta > p[K.P_DMAX]:
             delta = p[K.P_DMAX]
             dflag = K.F_DEFL_CLAMP
     n = p[K.P_N]
     k = p[K.P_KC] / p[K.P_B] + p[K.P_KPHI]
+    # Bekker's rigid wheel, eq. (2.22), inverted for the first bracket
     z0 = (3.0 * load / ((3.0 - n) * p[K.P_B] * k * math.sqrt(2.0 * p[K.P_R]))) ** (2.0 / (2.0 * n + 1.0))
     z0 = max(z0, za)
     half = MEM_NODES // 2
@@ -62,13 +63,12 @@ def steady_on_rut(p, gx, gw, load, slip, tan_a, speed, za, out):
     for j in range(MEM_NODES):  # absolute node j - half at slot (j - half) mod MEM_NODES
         t = j - half
         mem_tag[t % MEM_NODES] = t
+    rut = K.RutMemory(mem_tag, mem_z, p[K.P_MEMDX])
     sv = min(1.0, abs(speed) / p[K.P_VEPS])
-    z, zflag = K._solve_sinkage(p, gx, gw, load, delta, slip, tan_a, abs(speed), sv,
-                                min(z0, 0.5 * p[K.P_R]), out, mem_tag, mem_z)
-    K.contact(p, gx, gw, z, delta, slip, tan_a, abs(speed), 0.0, sv, 0.0, 1.0, mem_tag, mem_z, out, 0.0)
-    if zflag > 0.0 and out[K.O_FLAG] < K.F_SOIL_CLAMP:
-        out[K.O_FLAG] += zflag
-    out[K.O_FLAG] += dflag
+    kin = K.Kinematics(slip, tan_a, abs(speed), sv, 0.0, 1.0, 0.0)
+    z, zflag = K._solve_sinkage(p, gx, gw, load, delta, kin, min(z0, 0.5 * p[K.P_R]), rut, out)
+    K.contact(p, gx, gw, z, delta, 0.0, kin, rut, out)
+    K.add_flags(out, zflag | dflag)
 
 
 @pjit
@@ -97,7 +97,7 @@ def sweep_on_rut(tire, soil, loads, slips, slip_angles, speeds, rut_depths, conf
     Returns
     -------
     dict
-        ``kernels.OUTPUT_NAMES`` -> ndarray.
+        ``solver.contract.OUTPUT_NAMES`` -> ndarray.
 
     >>> from solver import Tire, Soil
     >>> from solver.kima import sweep

@@ -19,6 +19,7 @@ from solver.gap import GapConfig, diagnose  # noqa: E402
 from solver.gap.benchmark import design, format_summary, make_base, run_benchmark, synthetic_campaign  # noqa: E402
 
 FIVE = ("lateral_bulldozing:eq5.20", "tread_lugs", "slip_sinkage", "multi_pass", "soil_damping")
+ALL = None   # every registered candidate (bulldozing x2, lugs, slip sinkage, multi-pass, stiffening, 3 model forms, damping)
 
 
 def timing(kind="kima", repeat=2):
@@ -32,19 +33,22 @@ def timing(kind="kima", repeat=2):
     for _ in range(5):
         base.evaluate(ops)
     t_sweep = (time.perf_counter() - t) / 5
-    cfg = GapConfig(candidates=FIVE, max_folds=5)
-    best = None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        an = diagnose(camp, base, cfg)
-        dt = time.perf_counter() - t
-        best = dt if best is None else min(best, dt)
     print(f"base {base.name}: one sweep over {n} points {t_sweep * 1e3:.1f} ms ({t_sweep / n * 1e6:.1f} us/point)")
-    print(f"diagnosis: {n} points, {len(cfg.candidates)} candidates, {len(an['folds'])} folds, "
-          f"{len(an['selected'])} effects selected ({', '.join(c.key for c in an['selected'])}): "
-          f"{best:.2f} s = {best / t_sweep:.0f} sweeps; base evaluations {an['evaluator_calls']}; "
-          f"target <= 60 s: {'met' if best <= 60 else 'NOT met'}")
-    return best
+    out = None
+    for label, cands in (("5 candidates", FIVE), ("all candidates", ALL)):
+        cfg = GapConfig(candidates=cands, max_folds=5)
+        best = None
+        for _ in range(repeat):
+            t = time.perf_counter()
+            an = diagnose(camp, base, cfg)
+            dt = time.perf_counter() - t
+            best = dt if best is None else min(best, dt)
+        print(f"diagnosis ({label}): {n} points, {len(an['candidates'])} identifiable candidates, "
+              f"{len(an['folds'])} folds, {len(an['selected'])} effects selected "
+              f"({', '.join(c.key for c in an['selected'])}): {best:.2f} s = {best / t_sweep:.0f} sweeps; "
+              f"base evaluations {an['evaluator_calls']}; target <= 60 s: {'met' if best <= 60 else 'NOT met'}")
+        out = best if out is None else out
+    return out
 
 
 def main(argv=None):

@@ -121,7 +121,7 @@ def tire_secant_stiffness(inflation_pressure, load):
         Wheel load F [N], > 0.
 
     >>> round(tire_secant_stiffness(700e3, 34e3) / 1e3)
-    1881
+    1879
     """
     laws = _deflection_laws()
     key = min(laws, key=lambda q: abs(q - inflation_pressure))

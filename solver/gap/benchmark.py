@@ -22,9 +22,12 @@ out of lib., hard dFx = -a sqrt(max(-i, 0)) Fz sqrt(Fz / Fz_med) (braking only) 
 
 Scenarios per seed: every effect large (RMS of the effect on its primary
 channel = 3.5 x the noise) and small (1.5 x), a negative control, the
-out-of-library effect (large), two large effects at once, and a harder
+out-of-library effect (large), two effects at once (a random large pair;
+lateral + longitudinal in both orders, the first large, the second small), a
+partial scenario (out-of-library + in-library, both large), and a harder
 out-of-library effect (braking-only resistance) that is not part of the
-issue's targets and is reported separately.
+issue's targets and is reported separately.  Scoring: see :func:`score`
+(``partly_explained`` is not fully right for in-library truths).
 """
 
 import json

@@ -123,11 +123,18 @@ def _plot_rolling(scn, results, summary, path):
         axes[1].plot(res.t, res["wheel.rut_depth"] * 1e3, lw=1, label="rut depth")
     meas = summary.get("measured")
     if meas:
-        axes[0].axhline(meas["Fx_measured"] * 1e-3, color="k", ls="--", lw=1, label="measured resisting force")
-        axes[0].axhline(meas["Fx_fe"] * 1e-3, color="grey", ls=":", lw=1, label="seed FE")
-        axes[1].axhline(meas["rut_depth_measured"] * 1e3, color="k", ls="--", lw=1, label="measured rut depth")
+        # measured as a dashed line, the seed's FE value as open markers: the two lie within a few
+        # per cent of each other (6.23 vs 6.38 kN at 34 kN, 500 kPa) and a second line would hide
+        t_end = max(float(res.t[-1]) for _, res in results.values())
+        tm = np.linspace(0.1, 0.95, 9) * t_end
+        for ax, key, scale, unit, what in ((axes[0], "Fx", 1e-3, "kN", "resisting force"),
+                                           (axes[1], "rut_depth", 1e3, "mm", "rut depth")):
+            m, fe = meas[f"{key}_measured"] * scale, meas[f"{key}_fe"] * scale
+            ax.axhline(m, color="k", ls="--", lw=1, label=f"measured {what} {m:.3g} {unit}")
+            ax.plot(tm, np.full(tm.size, fe), ls="none", marker="D", ms=5, mfc="none", color="tab:red",
+                    label=f"seed FE {what} {fe:.3g} {unit}")
     axes[0].set_ylabel("force [kN]")
-    axes[1].set_ylabel("[mm]")
+    axes[1].set_ylabel("sinkage, rut depth [mm]")
     for ax in axes:
         ax.set_xlabel("time [s]")
         ax.grid(alpha=0.3)
@@ -247,8 +254,26 @@ def _plot_sweep(scn, summary, path):
     return _save(fig, path)
 
 
+def _legend_strip(ax, handles, top=True, ncol=None, also=()):
+    """Legend in a strip freed above (or below) the data of ``ax`` (and of the twin axes ``also``).
+
+    The y range grows by the strip's height, so the legend never covers a curve.
+    """
+    ncol = ncol or len(handles)
+    rows = -(-len(handles) // ncol)
+    frac = 0.1 * rows + 0.04
+    for a in (ax, *also):
+        lo, hi = a.get_ylim()
+        span = (hi - lo) / (1.0 - frac)
+        a.set_ylim((lo, lo + span) if top else (hi - span, hi))
+    ax.legend(handles=handles, fontsize=7, ncol=ncol, loc="upper center" if top else "lower center",
+              framealpha=0.9, handlelength=1.6, columnspacing=1.0)
+
+
 def _plot_excavator(scn, results, path):
     """Excavator runs; with several variants one line style per variant and one colour per wheel."""
+    from matplotlib.lines import Line2D
+
     plt = _plt()
     fig, axes = plt.subplots(3, 2, figsize=(11, 9))
     styles = ("-", "--", ":", "-.")
@@ -257,29 +282,41 @@ def _plot_excavator(scn, results, path):
     ax2 = axes[2, 0].twinx()
     for k, (name, (_, res)) in enumerate(results.items()):
         ls = styles[k % len(styles)]
-        tag = f"{name} " if many else ""
-        axes[0, 0].plot(res["X"], res["Y"], ls, lw=1, label=name)
-        axes[0, 1].plot(res.t, res["dof.ux"], ls, color="C0", lw=1, label=f"u_x {name}")
-        axes[0, 1].plot(res.t, res["dof.yaw_rate"], ls, color="C1", lw=1, label=f"yaw rate {name}")
+        axes[0, 0].plot(res["X"], res["Y"], ls, color="k", lw=1)
+        axes[0, 1].plot(res.t, res["dof.ux"], ls, color="C0", lw=1)
+        axes[0, 1].plot(res.t, res["dof.yaw_rate"], ls, color="C1", lw=1)
         for w, c in colours.items():
-            axes[1, 0].plot(res.t, res[f"{w}.Fz"] * 1e-3, ls, color=c, lw=1, label=tag + w)
-            axes[1, 1].plot(res.t, res[f"{w}.slip"], ls, color=c, lw=1, label=tag + w)
-            axes[2, 1].plot(res.t, res[f"{w}.sinkage"] * 1e3, ls, color=c, lw=1, label=tag + w)
-        axes[2, 0].plot(res.t, np.degrees(res["pitch"]), ls, color="C0", lw=1, label=f"{tag}pitch (nose down +)")
-        axes[2, 0].plot(res.t, np.degrees(res["roll"]), ls, color="C1", lw=1, label=f"{tag}roll (left up +)")
+            axes[1, 0].plot(res.t, res[f"{w}.Fz"] * 1e-3, ls, color=c, lw=1)
+            axes[1, 1].plot(res.t, res[f"{w}.slip"], ls, color=c, lw=1)
+            axes[2, 1].plot(res.t, res[f"{w}.sinkage"] * 1e3, ls, color=c, lw=1)
+        axes[2, 0].plot(res.t, np.degrees(res["pitch"]), ls, color="C0", lw=1)
+        axes[2, 0].plot(res.t, np.degrees(res["roll"]), ls, color="C1", lw=1)
         ax2.plot(res.t, res["drive_torque"] * 1e-3, ls, color="k", lw=0.6, alpha=0.6)
-    ax2.set_ylabel("drive torque per wheel [kN m] (black)")
+    # one legend entry per colour, and per line style when there are several variants
+    variants = [Line2D([], [], color="0.35", ls=styles[k % len(styles)], lw=1, label=name)
+                for k, name in enumerate(results)] if many else []
+    line = lambda c, label, **kw: Line2D([], [], color=c, lw=1, label=label, **kw)  # noqa: E731
+    wheels = [line(c, w) for w, c in colours.items()] + variants
     axes[0, 0].set_xlabel("X [m]")
     axes[0, 0].set_ylabel("Y [m]")
     axes[0, 0].axis("equal")
-    axes[0, 1].set_ylabel("[m/s], [rad/s]")
+    axes[0, 1].set_ylabel("u_x [m/s], yaw rate [rad/s]")
     axes[1, 0].set_ylabel("Fz [kN]")
     axes[1, 1].set_ylabel("slip [-]")
     axes[2, 0].set_ylabel("angle [deg]")
     axes[2, 1].set_ylabel("sinkage [mm]")
+    # the torque's right axis is named in the legend: an axis label would run into the next panel's
+    ax2.tick_params(axis="y", labelsize=8)
     for ax in axes.flat:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=2 if many else 1)
+    if many:
+        axes[0, 0].legend(handles=variants, fontsize=7)
+    _legend_strip(axes[0, 1], [line("C0", "u_x"), line("C1", "yaw rate")] + variants, top=False)
+    for ax in (axes[1, 0], axes[1, 1], axes[2, 1]):
+        _legend_strip(ax, wheels, ncol=min(len(wheels), 6))
+    _legend_strip(axes[2, 0], [line("C0", "pitch (nose down +)"), line("C1", "roll (left up +)"),
+                               line("k", "torque/wheel [kN m], right axis", alpha=0.6)] + variants,
+                  top=False, ncol=2, also=(ax2,))
     for ax in axes[1:].flat:
         ax.set_xlabel("time [s]")
     fig.suptitle(f"{scn.name}: {scn.description or 'excavator on soft soil'}", fontsize=10)

@@ -202,7 +202,10 @@ def _from_file(cls, path, section, unit_keys, presets):
     if base is not None:
         if base not in presets:
             raise KimaFileError(f"{path}: base must be one of {sorted(presets)}, got {base!r}")
-        return presets[base]().replace(**kw)
+        obj = presets[base]()
+        if cls is Tire and "inflation_pressure" in kw and not {"Kt", "Dt"} <= set(kw):
+            obj = obj.at_pressure(kw["inflation_pressure"])    # the preset's pressure law (K_t, D_t)
+        return obj.replace(**kw)
     missing = [f for f in sorted(allowed, key=[g.name for g in fields(cls)].index) if f not in kw]
     if missing:
         raise KimaFileError(

@@ -4,10 +4,10 @@ Run ``python -m solver.mf.make_default [--out PATH] [--plots DIR]``.
 
 * source ``kima``: steady KIMA sweeps (``solver.mf.build.kima_sweep_data``) of
   ``Tire.bridgestone_10_00_20()`` on ``Soil.upland_sandy_loam()``, deformable
-  mode, 1 m/s, loads 10-40 kN in 5 kN steps, at 500 and 700 kPa.  The KIMA
-  model has no inflation dependence except through the tire's parameters and
-  the seed gives the carcass stiffness only at 700 kPa, so both pressures
-  carry the same fit (the rows differ only in ``inflation_Pa``).
+  mode, 1 m/s, loads 10-40 kN in 5 kN steps, at 500 and 700 kPa, each pressure
+  and load with the tire preset's pressure law (``Tire.at_pressure``, seed
+  Table 5.10).  The shipped table predates that law: its 500 kPa rows repeat
+  the 700 kPa fit until it is rebuilt.
 * source ``fe``: the seed's FE fits at 500 kPa, loads 20 and 30 kN (Tables
   5.10-5.12, :func:`solver.mf.seed.fe_records`).
 """
@@ -57,8 +57,8 @@ def build_default(out, plots=None, progress=True):
         "# combined slip: y = (y0 - wV) G + wV, G = f(B (xo + wS)) / f(B wS), f(u) = cos(wC atan(u - wE (u - atan u))),",
         "#   B = wB1 cos(atan(wB2 (xb - wB3))); fx: xo = tan(alpha)(1 - slip), xb = slip; fy, mz: xo = slip/(1 - slip), xb = |alpha|",
         "# vertical law at each node: F = a_total d^n_total (d = deflection + soil sinkage [m]), F = a_soil z^n_soil (z soil sinkage [m])",
-        "# source kima: Tire.bridgestone_10_00_20() on Soil.upland_sandy_loam(), deformable, 1 m/s; the KIMA model has no",
-        "#   inflation dependence, so the 500 kPa rows repeat the 700 kPa fit (same tire parameters, seed Table 4.1)",
+        "# source kima: Tire.bridgestone_10_00_20() on Soil.upland_sandy_loam(), deformable, 1 m/s; each pressure",
+        "#   and load with the tire's pressure law (Tire.at_pressure: K_t, D_t from seed Tables 4.1 and 5.10)",
         f"# max |error| vs KIMA over 10-40 kN (incl. between nodes), % of load: pure Fx {e7['pure_Fx']:.2f}, pure Fy "
         f"{e7['pure_Fy']:.2f}, combined Fx {e7['combined_Fx']:.2f}, combined Fy {e7['combined_Fy']:.2f}",
         "# source fe: seed Tables 5.10-5.12 at 500 kPa (x in rad, Fy/Fz, sign per DESIGN.md 2); 700 kPa omitted (docs/mf.md)",

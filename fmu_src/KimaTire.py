@@ -265,7 +265,9 @@ class KimaTire(Fmi2Slave):
     def _fail(self, exc, prefix=""):
         """Log ``exc`` as an fmi2Error line and raise it to the host (pythonfmu: fmi2Fatal)."""
         self.log(f"KimaTire {self.instance_name}: {prefix}{exc}", Fmi2Status.error)
-        if str(self._manifest.get("pythonfmu", "")).startswith("0.7"):
+        # only under pythonfmu's own 0.7 binary; the project's binary sets _fmi_wrapper
+        if getattr(self, "_fmi_wrapper", None) is None and \
+                str(self._manifest.get("pythonfmu", "")).startswith("0.7"):
             _hand_over_references(self)
         raise exc
 

@@ -5,7 +5,7 @@ errors on bad values are also :class:`ValueError` so that generic callers can
 catch them.
 """
 
-__all__ = ["KimaError", "KimaValueError", "KimaFileError", "KimaModeError"]
+__all__ = ["KimaError", "KimaValueError", "KimaFileError", "KimaModeError", "KimaBuildError"]
 
 
 class KimaError(Exception):
@@ -37,3 +37,7 @@ class KimaFileError(KimaError, ValueError):
 
 class KimaModeError(KimaError):
     """A model mode is requested that is not available (e.g. MF without a table)."""
+
+
+class KimaBuildError(KimaError):
+    """Building an artefact failed (e.g. compiling the FMU's native binary); the message says why."""

@@ -285,7 +285,9 @@ def _package_files():
 def bundle_hash():
     """Content hash (sha256, hex) of the slave script and the package files bundled in the FMU."""
     h = hashlib.sha256()
-    for rel, path in [("fmu_src/KimaTire.py", _slave_source())] + _package_files():
+    native = _REPO_DIR / "fmu_src" / "native" / "kimafmi.c"  # the native binary's source
+    extra = [("fmu_src/native/kimafmi.c", native)] if native.is_file() else []
+    for rel, path in [("fmu_src/KimaTire.py", _slave_source())] + extra + _package_files():
         h.update(rel.encode() + b"\0")
         h.update(path.read_bytes() + b"\0")
     return h.hexdigest()
@@ -299,7 +301,7 @@ def _fmu_bundle_hash(fmu):
         return None
 
 
-def build(out_dir="dist", precompile=True):
+def build(out_dir="dist", precompile=True, native=True):
     """Write ``out_dir/KimaTire.fmu``: the FMU with this package and its data as resources.
 
     Parameters
@@ -311,6 +313,9 @@ def build(out_dir="dist", precompile=True):
         the cache files (``__pycache__/*.nbi, *.nbc``) in the FMU, so that the
         first start on a machine with the same CPU and numba needs no compile.
         Elsewhere numba compiles once and caches (see docs/fmu.md).
+    native : bool
+        Replace pythonfmu's Linux binary by the project's own (:mod:`solver.fmu_native`;
+        pythonfmu's is kept, with a warning, where it cannot be compiled).
 
     Returns
     -------
@@ -338,7 +343,7 @@ def build(out_dir="dist", precompile=True):
         manifest["precompiled"] = [rel for rel, _ in cache_files]
         (stage / BUNDLE_FILE).write_text(json.dumps(manifest, indent=1, sort_keys=True))
         fmu = _build_with_pythonfmu(src, out_dir / "KimaTire.fmu", [pkg, stage / BUNDLE_FILE],
-                                    extra=cache_files, units=UNITS)
+                                    extra=cache_files, units=UNITS, native=native)
     return fmu
 
 
@@ -432,7 +437,7 @@ def pythonfmu_builder():
     return FmuBuilder
 
 
-def _build_with_pythonfmu(script, dest, project_files, extra=(), units=None):
+def _build_with_pythonfmu(script, dest, project_files, extra=(), units=None, native=True):
     """pythonfmu build to a partial file, ``extra`` (arcname, path) added, then moved to ``dest``."""
     FmuBuilder = pythonfmu_builder()
 
@@ -452,11 +457,14 @@ def _build_with_pythonfmu(script, dest, project_files, extra=(), units=None):
                 zf.write(path, arcname)
     if units:
         _add_units(partial, units)
+    if native:  # the project's own FMI binary instead of pythonfmu's (docs/fmu.md)
+        from . import fmu_native
+        fmu_native.install(partial)
     os.replace(partial, dest)  # atomic: a reader never sees a half-written FMU
     return dest
 
 
-def build_floor(out_dir="dist"):
+def build_floor(out_dir="dist", native=True):
     """Write ``out_dir/KimaFloor.fmu``: a do-nothing pythonfmu FMU with KimaTire's inputs/outputs.
 
     It measures the importer's per-step floor (pythonfmu + host) for :mod:`bench.bench_fmu`.
@@ -470,7 +478,7 @@ def build_floor(out_dir="dist"):
         raise KimaFileError(f"{src}: not found (needs a source checkout)")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    return _build_with_pythonfmu(src, out_dir / "KimaFloor.fmu", [])
+    return _build_with_pythonfmu(src, out_dir / "KimaFloor.fmu", [], native=native)
 
 
 def ensure_fmu(path=None, precompile=True):

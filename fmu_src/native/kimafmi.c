@@ -25,6 +25,7 @@
 #include <Python.h>
 
 #include <ctype.h>
+#include <dlfcn.h>
 #include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -204,6 +205,11 @@ static void init_python(void)
         py_ready = -1;
         return;
     }
+    /* A host that dlopens this library RTLD_LOCAL puts libpython in a local scope, where the
+     * extension modules (which do not link libpython) cannot see its symbols: make it global. */
+    Dl_info info;
+    if (dladdr((void *)&Py_IsInitialized, &info) && info.dli_fname != NULL)
+        dlopen(info.dli_fname, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD);
     if (!Py_IsInitialized()) {
         PyConfig config;
         PyStatus st;
@@ -352,9 +358,9 @@ static fmi2Status py_fail(Inst *in, const char *where)
 {
     PyObject *type, *value, *tb;
     fmi2Status st = fmi2Error;
-    drain(in);
     PyErr_Fetch(&type, &value, &tb);
     PyErr_NormalizeException(&type, &value, &tb);
+    drain(in);                                 /* the slave's own lines first */
     if (type != NULL && (PyErr_GivenExceptionMatches(type, PyExc_MemoryError) ||
                          PyErr_GivenExceptionMatches(type, PyExc_SystemExit) ||
                          PyErr_GivenExceptionMatches(type, PyExc_KeyboardInterrupt)))

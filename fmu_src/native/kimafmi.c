@@ -384,10 +384,11 @@ static int hexval(int c)
 }
 
 /* file:/p, file:///p, file://localhost/p (any case of scheme/host), %XX escapes; a plain absolute
- * path is accepted too.  Returns a malloc'ed path without trailing slash, or NULL with *why set. */
+ * path is accepted too (literally, no escapes).  Returns a malloc'ed path without trailing slash, or NULL with *why set. */
 static char *uri_to_path(const char *uri, const char **why)
 {
     const char *p;
+    int decode = 1;
     if (uri == NULL || *uri == 0) {
         *why = "no resource location given";
         return NULL;
@@ -412,8 +413,9 @@ static char *uri_to_path(const char *uri, const char **why)
             *why = "the path of a file: URI must be absolute";
             return NULL;
         }
-    } else if (uri[0] == '/') {
+    } else if (uri[0] == '/') {              /* not a URI: taken literally */
         p = uri;
+        decode = 0;
     } else {
         *why = "only file: URIs (or absolute paths) are supported";
         return NULL;
@@ -423,8 +425,8 @@ static char *uri_to_path(const char *uri, const char **why)
         *why = "out of memory";
         return NULL;
     }
-    for (; *p && *p != '?' && *p != '#'; p++) {
-        if (*p == '%') {
+    for (; *p && (!decode || (*p != '?' && *p != '#')); p++) {
+        if (*p == '%' && decode) {
             int hi = hexval((unsigned char)p[1]), lo = hi < 0 ? -1 : hexval((unsigned char)p[2]);
             if (hi < 0 || lo < 0) {
                 free(out);

@@ -14,6 +14,13 @@ empty cache folder, "warm" the same again with that cache; both for the FMU
 with the numba cache shipped by the build (same CPU and numba: no compile)
 and for one built without it (numba compiles on the cold start).
 Targets: cold <= 3 s, warm <= 0.5 s.
+
+Binaries (docs/fmu.md "The native binary"): the same per-step loop for the FMUs with
+pythonfmu's binary (``build(native=False)``) next to the project's native one, in fmpy and
+in the C host of the tests (tests/chost/chost.c, compiled here; pythonfmu's binary there
+with libpython preloaded and PYTHONHOME/PYTHONPATH set, the native one without).
+``--exit-runs N`` also counts how many of N fresh processes (instantiate, one step, exit)
+exit 0 with each binary, in fmpy and in the C host.
 """
 
 import argparse
@@ -128,6 +135,75 @@ def first_step(fmu, cache_dir, mode=1):
     return out
 
 
+def c_host(tmp):
+    """Compile tests/chost/chost.c into ``tmp``; None without a compiler."""
+    import shutil
+
+    cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+    if cc is None:
+        return None
+    exe = Path(tmp) / "chost"
+    subprocess.run([cc, "-std=c99", "-O2", "-ffp-contract=off", str(REPO / "tests" / "chost" / "chost.c"),
+                    "-o", str(exe), "-ldl", "-lpthread", "-lm"], check=True)
+    return exe
+
+
+def c_env(native, cache):
+    """Environment of a C host: nothing for the native binary; preload + paths for pythonfmu's."""
+    import site
+    import sysconfig
+
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONHOME", "PYTHONPATH", "LD_PRELOAD",
+                                                            "NUMBA_CACHE_DIR")}
+    env["KIMATIRE_CACHE_DIR"] = str(cache)
+    if not native:
+        env["LD_PRELOAD"] = str(Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME"))
+        env["PYTHONHOME"] = sys.base_prefix
+        env["PYTHONPATH"] = os.pathsep.join(site.getsitepackages())
+    return env
+
+
+def c_step_loop(exe, unzipdir, mode, steps, native, cache):
+    """Median over 5 repeats of the C host's setReal/doStep/getReal time [s]."""
+    res = subprocess.run([str(exe), str(unzipdir), "bench", str(steps), str(mode)], capture_output=True,
+                         text=True, env=c_env(native, cache), timeout=600)
+    reps = [float(line.split()[2]) for line in res.stdout.splitlines() if line.startswith("rep ")]
+    if res.returncode != 0 or not reps:
+        raise RuntimeError(f"C host bench failed:\n{res.stderr[-2000:]}")
+    return 1e-6 * statistics.median(reps)
+
+
+EXIT_SCRIPT = textwrap.dedent("""
+    import sys
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    d = sys.argv[1]
+    md = read_model_description(d + "/modelDescription.xml")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    f = FMU2Slave(guid=md.guid, unzipDirectory=d, instanceName="x",
+                  modelIdentifier=md.coSimulation.modelIdentifier)
+    f.instantiate(); f.setupExperiment(startTime=0.0); f.enterInitializationMode()
+    f.exitInitializationMode()
+    f.setReal([vr[n] for n in ("x", "z", "vx", "vy", "vz", "omega")], [0.0, 0.49, 1.0, 0.0, 0.0, 2.4])
+    f.doStep(0.0, 1e-3)
+    f.terminate(); f.freeInstance()
+""")
+
+
+def exit_counts(exe, unzipdir, native, runs, cache, tmp):
+    """How many of ``runs`` fresh processes exit 0: (fmpy, C host)."""
+    script = Path(tmp) / "exit_run.py"
+    script.write_text(EXIT_SCRIPT)
+    env = c_env(True, cache)
+    ok_py = sum(subprocess.run([sys.executable, str(script), str(unzipdir)], env=env, cwd=tmp,
+                               capture_output=True).returncode == 0 for _ in tqdm(range(runs), desc="exit fmpy"))
+    ok_c = None
+    if exe is not None:
+        ok_c = sum(subprocess.run([str(exe), str(unzipdir), "exit"], env=c_env(native, cache),
+                                  capture_output=True).returncode == 0 for _ in tqdm(range(runs), desc="exit C"))
+    return ok_py, ok_c
+
+
 def _mf_available():
     try:
         fmu_support.resolve_table("")
@@ -142,6 +218,8 @@ def main(argv=None):
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--json", help="write the results to this file")
+    parser.add_argument("--exit-runs", type=int, default=0,
+                        help="fresh processes per binary and host for the exit count (0: skip)")
     args = parser.parse_args(argv)
     from fmpy import extract
 
@@ -156,10 +234,26 @@ def main(argv=None):
             cases.append(("mode2_mf", fmu, {"mode": 2}))
         else:
             results["mode2_mf"] = "not available (solver.mf or its default table missing)"
-        dirs = {floor: extract(str(floor)), fmu: extract(str(fmu))}
+        old = fmu_support.build(tmp / "pythonfmu_binary", native=False)
+        old_floor = fmu_support.build_floor(tmp / "pythonfmu_binary", native=False)
+        # old and new binaries interleaved, so that a change of machine load hits both alike
+        cases[1:1] = [("floor_pythonfmu_binary", old_floor, None)]
+        cases[3:3] = [("mode1_pythonfmu_binary", old, {"mode": 1})]
+        dirs = {p: extract(str(p)) for p in (floor, fmu, old, old_floor)}
         for name, path, params in tqdm(cases, desc="per-step loops"):
             results[name + "_us"] = 1e6 * step_loop(path, dirs[path], params, args.steps,
                                                     args.repeats)
+        exe = c_host(tmp)
+        if exe is not None:
+            for name, path, mode, native in tqdm((("c_mode0", fmu, 0, True), ("c_mode1", fmu, 1, True),
+                                                  ("c_mode1_pythonfmu_binary", old, 1, False)),
+                                                 desc="C host loops"):
+                results[name + "_us"] = 1e6 * c_step_loop(exe, dirs[path], mode, args.steps, native,
+                                                          tmp / "cache_c")
+        if args.exit_runs:
+            for label, path, native in (("native", fmu, True), ("pythonfmu_binary", old, False)):
+                results[f"exit_ok_{label}"] = dict(zip(("fmpy", "c"), exit_counts(
+                    exe, dirs[path], native, args.exit_runs, tmp / "cache_c", tmp)), runs=args.exit_runs)
         bare = fmu_support.build(tmp / "bare", precompile=False)
         runs = (("cold", fmu, tmp / "cache"), ("warm", fmu, tmp / "cache"),
                 ("cold_no_shipped_cache", bare, tmp / "cache_bare"),
@@ -182,6 +276,20 @@ def main(argv=None):
             continue
         ok = "ok" if v <= limit else "MISSED"
         print(f"  {label:20s} {v:9.1f} {v / f:8.2f} {text:>22s} ({limit:.1f} us) {ok}")
+    print("binaries: the project's native one against pythonfmu 0.7's, same run (us/step)")
+    for label, new, old in (("fmpy, floor", "floor_us", "floor_pythonfmu_binary_us"),
+                            ("fmpy, mode 1", "mode1_deformable_us", "mode1_pythonfmu_binary_us"),
+                            ("C host, mode 1", "c_mode1_us", "c_mode1_pythonfmu_binary_us")):
+        if new in results and old in results:
+            print(f"  {label:20s} native {results[new]:7.1f}   pythonfmu {results[old]:7.1f}   "
+                  f"ratio {results[old] / results[new]:5.2f}")
+    if "c_mode0_us" in results:
+        print(f"  C host, mode 0       native {results['c_mode0_us']:7.1f}")
+    for label in ("native", "pythonfmu_binary"):
+        if f"exit_ok_{label}" in results:
+            r = results[f"exit_ok_{label}"]
+            print(f"  exit 0 after instantiate + 1 step, {label}: fmpy {r['fmpy']}/{r['runs']}, "
+                  f"C host {r['c']}/{r['runs']}")
     print("time to first step (fresh process: instantiate + initialise + 1 step)")
     for label, limit in (("cold", 3.0), ("warm", 0.5), ("cold_no_shipped_cache", 3.0),
                          ("warm_no_shipped_cache", 0.5)):

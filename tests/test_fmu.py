@@ -297,10 +297,7 @@ ISOLATED = textwrap.dedent("""
     f.terminate(); f.freeInstance()
     print(json.dumps({"out": out, "solver": sys.modules["solver"].__file__, "leak": leak,
                       "pythonfmu": str(fmu_pkg), "unzipped": str(unzipped)}), flush=True)
-    # skip interpreter finalisation: a process that first loaded numba inside a pythonfmu call
-    # sometimes aborts at exit in glibc ("corrupted double-linked list", about 1 run in 10 here;
-    # upstream, docs/fmu.md), after everything above ran; not what this test is about
-    os._exit(0)
+    # and the process exits normally (the native binary has no exit-time abort, docs/fmu.md)
 """)
 
 

@@ -126,11 +126,13 @@ static const char HELPERS[] =
 
 static void unpin_thread(void *tstate)
 {
-    /* a host thread that called into the FMU ends: delete its thread state (the counter is 1) */
+    /* a host thread that called into the FMU ends: delete its thread state.  Not through
+     * PyGILState_Release: glibc may already have cleared Python's own thread-local slot. */
     if (tstate == NULL || !Py_IsInitialized() || IS_FINALIZING())
         return;
     PyEval_RestoreThread((PyThreadState *)tstate);
-    PyGILState_Release(PyGILState_UNLOCKED);
+    PyThreadState_Clear((PyThreadState *)tstate);
+    PyThreadState_DeleteCurrent();             /* also releases the GIL */
 }
 
 static void flush_at_exit(void)

@@ -316,10 +316,20 @@ static void logmsg(const Inst *in, fmi2Status st, const char *cat, const char *f
         if (!in->logging_on || !category_on(in, cat))
             return;
     }
+    char esc[2 * sizeof buf];
+    size_t j = 0;
     va_start(ap, fmt);
     vsnprintf(buf, sizeof buf, fmt, ap);
     va_end(ap);
-    in->cb.logger(in->cb.componentEnvironment, in->name, st, cat ? cat : "logAll", "%s", buf);
+    /* the message argument is a printf format for C hosts, plain text for others (fmpy's
+     * ctypes loggers): the text itself, with '%' doubled */
+    for (const char *q = buf; *q && j < sizeof esc - 2; q++) {
+        if (*q == '%')
+            esc[j++] = '%';
+        esc[j++] = *q;
+    }
+    esc[j] = 0;
+    in->cb.logger(in->cb.componentEnvironment, in->name, st, cat ? cat : "logAll", esc);
 }
 
 static const char *status_category(fmi2Status st)

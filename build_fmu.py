@@ -5,7 +5,7 @@
     python build_fmu.py --floor         # also DIR/KimaFloor.fmu (bench/bench_fmu.py)
     python build_fmu.py --pythonfmu-binary   # keep pythonfmu's Linux binary (not the project's)
 
-The logic lives in :mod:`solver.fmu_support` (``build``, ``build_floor``,
+The logic lives in :mod:`solver.fmu.build` (``build``, ``build_floor``,
 ``ensure_fmu``) so that the package (``kima demo``) can build the FMU too.
 """
 
@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from solver.fmu_support import build, build_floor, ensure_fmu  # noqa: E402
+from solver.fmu.build import build, build_floor, ensure_fmu  # noqa: E402
 
 __all__ = ["build", "build_floor", "ensure_fmu", "main"]
 

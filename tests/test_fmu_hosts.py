@@ -25,7 +25,8 @@ from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-from solver import fmu_native, fmu_support  # noqa: E402
+from solver.fmu import build as fmu_build  # noqa: E402
+from solver.fmu import native as fmu_native  # noqa: E402
 
 INPUTS = ("x", "z", "vx", "vy", "vz", "omega")
 OUTPUTS = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "slip", "slip_angle",
@@ -38,7 +39,7 @@ pytestmark = pytest.mark.skipif(NO_NATIVE is not None, reason=f"native FMU binar
 
 @pytest.fixture(scope="module")
 def fmu(tmp_path_factory):
-    return fmu_support.build(tmp_path_factory.mktemp("fmu_native"))
+    return fmu_build.build(tmp_path_factory.mktemp("fmu_native"))
 
 
 @pytest.fixture(scope="module")

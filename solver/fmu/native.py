@@ -26,13 +26,13 @@ import warnings
 import zipfile
 from pathlib import Path
 
-from .errors import KimaBuildError
+from ..errors import KimaBuildError
 
 __all__ = ["SOURCE", "CFG_FILE", "WRAPPER_TAG", "available", "compile_binary", "install",
            "python_cfg", "read_cfg_text"]
 
 #: The C source of the wrapper (in the source checkout).
-SOURCE = Path(__file__).resolve().parent.parent / "fmu_src" / "native" / "kimafmi.c"
+SOURCE = Path(__file__).resolve().parents[2] / "fmu_src" / "native" / "kimafmi.c"
 #: Interpreter discovery file written into the FMU's resources.
 CFG_FILE = "kimafmi_python.cfg"
 #: Value of the ``_fmi_wrapper`` attribute the wrapper sets on every slave instance.

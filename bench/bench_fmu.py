@@ -135,6 +135,42 @@ def first_step(fmu, cache_dir, mode=1):
     return out
 
 
+def cosim_step_loop(fmu, mode, steps, repeats=5):
+    """Median over ``repeats`` of the wall time [s] of one libcosimpy step (override 6 inputs,
+    step, read 15 outputs), or None without libcosimpy."""
+    try:
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+        from libcosimpy.CosimManipulator import CosimManipulator
+        from libcosimpy.CosimObserver import CosimObserver
+        from libcosimpy.CosimSlave import CosimLocalSlave
+    except ImportError:
+        return None
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_step_size(step_size=int(round(H * 1e9)))
+    idx = ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmu), instance_name="bench"))
+    vr = {(v.name.decode() if isinstance(v.name, bytes) else v.name): v.reference
+          for v in ex.slave_variables(idx)}
+    man, obs = CosimManipulator.create_override(), CosimObserver.create_last_value()
+    ex.add_manipulator(man)
+    ex.add_observer(obs)
+    ex.integer_initial_value(idx, vr["mode"], mode)
+    vin, vout = [vr[n] for n in INPUTS], [vr[n] for n in OUTPUTS]
+    r = 0.531
+    rows = [[k * H, r - 0.04 + 0.002 * np.sin(k / 50), 1.0, 0.05, 0.1 * np.cos(k / 50),
+             1.0 / (0.8 * r)] for k in range(steps)]
+    times = []
+    for rep in range(repeats + 1):  # the first pass warms up
+        t0 = time.perf_counter()
+        for row in rows:
+            man.slave_real_values(idx, vin, row)
+            ex.step(1)
+            obs.last_real_values(idx, vout)
+        if rep:
+            times.append((time.perf_counter() - t0) / steps)
+    return statistics.median(times)
+
+
 def c_host(tmp):
     """Compile tests/chost/chost.c into ``tmp``; None without a compiler."""
     import shutil
@@ -244,6 +280,10 @@ def main(argv=None):
             results[name + "_us"] = 1e6 * step_loop(path, dirs[path], params, args.steps,
                                                     args.repeats)
 <<<<<<< HEAD
+        for name, path, mode in (("cosim_mode1", fmu, 1), ("cosim_mode1_pythonfmu_binary", old, 1)):
+            t_cosim = cosim_step_loop(path, mode, args.steps, args.repeats)
+            if t_cosim is not None:
+                results[name + "_us"] = 1e6 * t_cosim
         exe = c_host(tmp)
         if exe is not None:
             for name, path, mode, native in tqdm((("c_mode0", fmu, 0, True), ("c_mode1", fmu, 1, True),
@@ -283,6 +323,7 @@ def main(argv=None):
     print("binaries: the project's native one against pythonfmu 0.7's, same run (us/step)")
     for label, new, old in (("fmpy, floor", "floor_us", "floor_pythonfmu_binary_us"),
                             ("fmpy, mode 1", "mode1_deformable_us", "mode1_pythonfmu_binary_us"),
+                            ("libcosimpy, mode 1", "cosim_mode1_us", "cosim_mode1_pythonfmu_binary_us"),
                             ("C host, mode 1", "c_mode1_us", "c_mode1_pythonfmu_binary_us")):
         if new in results and old in results:
             print(f"  {label:20s} native {results[new]:7.1f}   pythonfmu {results[old]:7.1f}   "

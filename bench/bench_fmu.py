@@ -209,27 +209,12 @@ def c_step_loop(exe, unzipdir, mode, steps, native, cache):
     return 1e-6 * statistics.median(reps)
 
 
-EXIT_SCRIPT = textwrap.dedent("""
-    import sys
-    from fmpy import read_model_description
-    from fmpy.fmi2 import FMU2Slave
-    d = sys.argv[1]
-    md = read_model_description(d + "/modelDescription.xml")
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    f = FMU2Slave(guid=md.guid, unzipDirectory=d, instanceName="x",
-                  modelIdentifier=md.coSimulation.modelIdentifier)
-    f.instantiate(); f.setupExperiment(startTime=0.0); f.enterInitializationMode()
-    f.exitInitializationMode()
-    f.setReal([vr[n] for n in ("x", "z", "vx", "vy", "vz", "omega")], [0.0, 0.49, 1.0, 0.0, 0.0, 2.4])
-    f.doStep(0.0, 1e-3)
-    f.terminate(); f.freeInstance()
-""")
+EXIT_SCRIPT = REPO / "tests" / "chost" / "fresh_exit.py"   # instantiate, one step, exit
 
 
 def exit_counts(exe, unzipdir, native, runs, cache, tmp):
     """How many of ``runs`` fresh processes exit 0: (fmpy, C host)."""
-    script = Path(tmp) / "exit_run.py"
-    script.write_text(EXIT_SCRIPT)
+    script = EXIT_SCRIPT
     env = c_env(True, cache)
     ok_py = sum(subprocess.run([sys.executable, str(script), str(unzipdir)], env=env, cwd=tmp,
                                capture_output=True).returncode == 0 for _ in tqdm(range(runs), desc="exit fmpy"))
@@ -270,8 +255,8 @@ def main(argv=None):
             cases.append(("mode2_mf", fmu, {"mode": 2}))
         else:
             results["mode2_mf"] = "not available (solver.mf or its default table missing)"
-        old = fmu_support.build(tmp / "pythonfmu_binary", native=False)
-        old_floor = fmu_support.build_floor(tmp / "pythonfmu_binary", native=False)
+        old = fmu_build.build(tmp / "pythonfmu_binary", native=False)
+        old_floor = fmu_build.build_floor(tmp / "pythonfmu_binary", native=False)
         # old and new binaries interleaved, so that a change of machine load hits both alike
         cases[1:1] = [("floor_pythonfmu_binary", old_floor, None)]
         cases[3:3] = [("mode1_pythonfmu_binary", old, {"mode": 1})]
@@ -279,7 +264,6 @@ def main(argv=None):
         for name, path, params in tqdm(cases, desc="per-step loops"):
             results[name + "_us"] = 1e6 * step_loop(path, dirs[path], params, args.steps,
                                                     args.repeats)
-<<<<<<< HEAD
         for name, path, mode in (("cosim_mode1", fmu, 1), ("cosim_mode1_pythonfmu_binary", old, 1)):
             t_cosim = cosim_step_loop(path, mode, args.steps, args.repeats)
             if t_cosim is not None:
@@ -295,10 +279,7 @@ def main(argv=None):
             for label, path, native in (("native", fmu, True), ("pythonfmu_binary", old, False)):
                 results[f"exit_ok_{label}"] = dict(zip(("fmpy", "c"), exit_counts(
                     exe, dirs[path], native, args.exit_runs, tmp / "cache_c", tmp)), runs=args.exit_runs)
-        bare = fmu_support.build(tmp / "bare", precompile=False)
-=======
         bare = fmu_build.build(tmp / "bare", precompile=False)
->>>>>>> main
         runs = (("cold", fmu, tmp / "cache"), ("warm", fmu, tmp / "cache"),
                 ("cold_no_shipped_cache", bare, tmp / "cache_bare"),
                 ("warm_no_shipped_cache", bare, tmp / "cache_bare"))

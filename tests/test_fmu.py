@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
-from fmpy import extract, read_model_description  # noqa: E402
+from fmpy import read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
@@ -31,16 +31,6 @@ INPUTS = INPUT_NAMES
 OUTPUTS = tuple(o.fmu for o in FMU_OUTPUTS)      # the FMU's Real outputs (solver.contract)
 H = 1e-3
 R = Tire.bridgestone_10_00_20().r
-
-
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return fmu_build.build(tmp_path_factory.mktemp("fmu"))
-
-
-@pytest.fixture(scope="module")
-def unzipped(fmu, tmp_path_factory):
-    return extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp("unzipped")))
 
 
 class Host:

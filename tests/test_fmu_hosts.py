@@ -12,7 +12,6 @@ import os
 import shutil
 import subprocess
 import sys
-import textwrap
 import urllib.parse
 import zipfile
 from pathlib import Path
@@ -21,30 +20,20 @@ import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
-from fmpy import extract, read_model_description  # noqa: E402
+from fmpy import read_model_description  # noqa: E402
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-from solver.fmu import build as fmu_build  # noqa: E402
+from solver import Tire  # noqa: E402
+from solver.contract import FMU_OUTPUTS, INPUT_NAMES  # noqa: E402
 from solver.fmu import native as fmu_native  # noqa: E402
 
-INPUTS = ("x", "z", "vx", "vy", "vz", "omega")
-OUTPUTS = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "slip", "slip_angle",
-           "contact_length", "theta1", "theta2", "substitute_radius", "rut_depth")
-H, R = 1e-3, 0.531
+INPUTS = INPUT_NAMES
+OUTPUTS = tuple(o.fmu for o in FMU_OUTPUTS)   # the order chost.c prints them in
+H, R = 1e-3, Tire.bridgestone_10_00_20().r
 CHOST = Path(__file__).resolve().parent / "chost" / "chost.c"
 NO_NATIVE = fmu_native.available()
 pytestmark = pytest.mark.skipif(NO_NATIVE is not None, reason=f"native FMU binary: {NO_NATIVE}")
-
-
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return fmu_build.build(tmp_path_factory.mktemp("fmu_native"))
-
-
-@pytest.fixture(scope="module")
-def unzipped(fmu, tmp_path_factory):
-    return extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp("unzipped_native")))
 
 
 @pytest.fixture(scope="module")
@@ -264,27 +253,11 @@ def test_resource_uri_forms(unzipped, chost, cache, tmp_path):
 # --------------------------------------------------------------------------- fresh processes exit 0
 
 EXIT_RUNS = int(os.environ.get("KIMA_FMU_EXIT_RUNS", "10"))
-FRESH = textwrap.dedent("""
-    import sys
-    from fmpy import read_model_description
-    from fmpy.fmi2 import FMU2Slave
-    d = sys.argv[1]
-    md = read_model_description(d + "/modelDescription.xml")
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    f = FMU2Slave(guid=md.guid, unzipDirectory=d, instanceName="fresh",
-                  modelIdentifier=md.coSimulation.modelIdentifier)
-    f.instantiate(); f.setupExperiment(startTime=0.0); f.enterInitializationMode()
-    f.exitInitializationMode()
-    f.setReal([vr[n] for n in ("x", "z", "vx", "vy", "vz", "omega")], [0.0, 0.49, 1.0, 0.0, 0.0, 2.4])
-    f.doStep(0.0, 1e-3)
-    print(f.getReal([vr["Fz"]])[0], flush=True)
-    f.terminate(); f.freeInstance()
-""")
+FRESH = Path(__file__).resolve().parent / "chost" / "fresh_exit.py"
 
 
 def test_fresh_processes_exit_cleanly(unzipped, chost, cache, tmp_path):
-    script = tmp_path / "fresh.py"
-    script.write_text(FRESH)
+    script = FRESH
     env = c_env(cache)
     codes = {"fmpy": [], "c": []}
     for _ in range(EXIT_RUNS):

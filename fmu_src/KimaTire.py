@@ -6,12 +6,13 @@ docs/design.md), loads the
 ``solver.kima.TireModel`` (modes 0 rigid, 1 deformable) or
 ``solver.mf.MFRunner`` (mode 2, MF table) through ``solver.fmu.runtime``.  No physics here.
 
-Status codes with pythonfmu 0.7 binaries: a rejected ``doStep`` (non-finite
-input, step size <= 0, failed initialisation) returns ``fmi2Discard`` with an
-``fmi2Error`` log line naming the variable, and leaves the state unchanged;
-an impossible parameter or a missing table makes ``exitInitializationMode``
-fail (pythonfmu reports ``fmi2Fatal`` for any Python exception) after an
-``fmi2Error`` log line naming the parameter.  The host process lives on.
+Status codes: a rejected ``doStep`` (non-finite input, step size <= 0, failed
+initialisation) returns ``fmi2Discard`` with an ``fmi2Error`` log line naming the
+variable, and leaves the state unchanged; an impossible parameter or a missing
+table makes ``exitInitializationMode`` fail after an ``fmi2Error`` log line naming
+the parameter: ``fmi2Error`` with the project's native binary
+(``fmu_src/native/kimafmi.c``, Linux), ``fmi2Fatal`` with pythonfmu 0.7's binary,
+which reports that for any Python exception.  The host process lives on.
 """
 
 import base64
@@ -215,9 +216,13 @@ class KimaTire(Fmi2Slave):
             print(f"[{status.name.upper()}] {msg}", file=sys.stderr, flush=True)
 
     def _fail(self, exc, prefix=""):
-        """Log ``exc`` as an fmi2Error line and raise it to the host (pythonfmu: fmi2Fatal)."""
+        """Log ``exc`` as an fmi2Error line and raise it to the host.
+
+        The native binary returns fmi2Error for it, pythonfmu's binary fmi2Fatal (docs/fmu.md)."""
         self.log(f"KimaTire {self.instance_name}: {prefix}{exc}", Fmi2Status.error)
-        if str(self._manifest.get("pythonfmu", "")).startswith("0.7"):
+        # only under pythonfmu's own 0.7 binary; the project's binary sets _fmi_wrapper
+        if getattr(self, "_fmi_wrapper", None) is None and \
+                str(self._manifest.get("pythonfmu", "")).startswith("0.7"):
             _hand_over_references(self)
         raise exc
 

@@ -5,7 +5,8 @@ errors on bad values are also :class:`ValueError` so that generic callers can
 catch them.
 """
 
-__all__ = ["KimaError", "KimaValueError", "KimaFileError", "KimaModeError", "KimaClampedError"]
+__all__ = ["KimaError", "KimaValueError", "KimaFileError", "KimaModeError", "KimaClampedError",
+           "KimaBuildError"]
 
 
 class KimaError(Exception):
@@ -58,3 +59,7 @@ class KimaClampedError(KimaValueError):
     def __init__(self, field, message, result=None):
         self.result = result
         super().__init__(field, message)
+
+
+class KimaBuildError(KimaError):
+    """Building an artefact failed (e.g. compiling the FMU's native binary); the message says why."""

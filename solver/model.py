@@ -350,7 +350,7 @@ class ModelConfig:
     memory_dx : float
         Cell size [m] of the rut memory along the travelled distance.
     spin_moment : str
-        ``"axle"``: My about the wheel centre (DESIGN.md §2; for the deformable
+        ``"axle"``: My about the wheel centre (docs/design.md §2; for the deformable
         tire the substitute circle's centre lies R - (r - delta) above it), or
         ``"seed"``: eq. (4.15) as written, the moment about the substitute
         circle's centre.  Identical for the rigid tire.

@@ -1,4 +1,4 @@
-"""`kima gap` and `kima gap-benchmark` end to end (report.json keys of DESIGN.md §8, plots, errors)."""
+"""`kima gap` and `kima gap-benchmark` end to end (report.json keys of docs/design.md §8, plots, errors)."""
 
 import hashlib
 import json

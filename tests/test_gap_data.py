@@ -1,4 +1,4 @@
-"""Campaign file validation of solver.gap (DESIGN.md §8 columns)."""
+"""Campaign file validation of solver.gap (docs/design.md §8 columns)."""
 
 import hashlib
 

@@ -42,7 +42,7 @@ def test_table_5_12_reading_rad_normalised_agrees_with_the_seed_text():
     """Ch. 5.5.6: lateral force grows with load and falls with inflation pressure; 3.72 kN at 6.4 deg."""
     c = load_campaign(campaign_path("fe_lateral"))
     a, L, p, fy = c.ops["slip_angle_deg"], c.ops["load_N"], c.ops["inflation_kPa"], c.meas["Fy_N"]
-    assert np.all(fy < 0)                                            # DESIGN.md §2: alpha > 0 -> Fy < 0
+    assert np.all(fy < 0)                                            # docs/design.md §2: alpha > 0 -> Fy < 0
     at20 = {(l, q): -fy[(a == 20) & (L == l) & (p == q)][0] for l in (20e3, 30e3) for q in (500, 700)}
     assert at20[30e3, 500] > at20[20e3, 500] and at20[30e3, 700] > at20[20e3, 700]
     assert at20[20e3, 500] > at20[20e3, 700] and at20[30e3, 500] > at20[30e3, 700]

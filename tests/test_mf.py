@@ -193,7 +193,7 @@ def test_fe_rows_reproduce_seed_formulas():
     t = MFTable.from_records(fe_records())
     s = np.linspace(-1, 1, 21)
     a = np.radians(np.linspace(0, 20, 11))
-    # Table 5.11, 500 kPa, 20 kN and Table 5.12 (eq. 5.20, x in rad, sign per DESIGN §2)
+    # Table 5.11, 500 kPa, 20 kN and Table 5.12 (eq. 5.20, x in rad, sign per docs/design.md §2)
     fx = _mf_closed_form(s, 1.574, 0.477, 2.932, -0.0955, Sh=0.161, Sv=-0.449)
     fy = -_mf_closed_form(a, 12.388, 0.338, 0.030, -18470, A=0.779, nb=0.585)
     np.testing.assert_allclose(evaluate(t, 20e3, s, 0.0, 500e3).Fx, 20e3 * fx, rtol=1e-9)
@@ -249,7 +249,7 @@ def test_default_table_structure_and_signs():
     a = np.radians([2.0, 5.0, 10.0, 20.0])
     r = evaluate(t, 30e3, 0.0, a, 700e3)
     rm = evaluate(t, 30e3, 0.0, -a, 700e3)
-    assert np.all(r.Fy < 0)                                   # DESIGN §2: alpha > 0 gives Fy < 0
+    assert np.all(r.Fy < 0)                                   # docs/design.md §2: alpha > 0 gives Fy < 0
     np.testing.assert_allclose(rm.Fy, -r.Fy, rtol=1e-12)      # odd in alpha
     np.testing.assert_allclose(rm.Mz, -r.Mz, rtol=1e-12)
     assert evaluate(t, 30e3, 0.5, 0.0, 700e3).Fx > 0 > evaluate(t, 30e3, -0.5, 0.0, 700e3).Fx

@@ -1,7 +1,7 @@
 """Tire backends: one small interface over FMU instances and the direct physics.
 
 A *tire backend* is one tire instance the co-simulation master steps.  All
-backends take the FMU inputs of DESIGN.md §4 at the step start and return the
+backends take the FMU inputs of docs/design.md §4 at the step start and return the
 outputs at the step end (the positions are advanced with the velocities inside
 the step, ``z + vz h``):
 
@@ -117,7 +117,7 @@ def open_fmu(path):
 
 
 def fmu_parameters(tire, soil, mode="deformable", soil_damping=True, mf_table=None):
-    """FMU parameter values (DESIGN.md §4 names, SI) for a tire, soil and mode.
+    """FMU parameter values (docs/design.md §5 names, SI) for a tire, soil and mode.
 
     Parameters
     ----------

@@ -3,7 +3,7 @@
 Every model is a :class:`solver.cosim.master.Mechanics`: constant mass
 matrix, positions ``q``, generalised velocities ``u``, the linear map
 ``v_i = G_i u + c_i`` onto each wheel's (vx, vy, vz, omega) and the external
-generalised forces.  Wheel frame and signs are DESIGN.md §2 (x forward, y
+generalised forces.  Wheel frame and signs are docs/design.md §2 (x forward, y
 left, z up, omega > 0 rolling forward, My about +y).
 
 =========================  ==================================================

@@ -154,7 +154,7 @@ def seed_mf_curves():
     """The seed's analytical MF fits (Tables 4.4, 4.5; eq. 4.23) as ``{(quantity, tire, load_N): f(x)}``.
 
     x is the slip [-] for ``fx`` and the slip angle [rad] for ``fy`` (the seed does not state the
-    unit; rad is the reading of DESIGN.md §6); Y is Fx/Fz or Fy/Fz [-].
+    unit; rad is the reading of docs/design.md §7); Y is Fx/Fz or Fy/Fz [-].
     """
     from ..mf import mf_curve
 

@@ -1,4 +1,4 @@
-"""Sim-to-real gap diagnosis (DESIGN.md §8, docs/gap.md).
+"""Sim-to-real gap diagnosis (docs/design.md §8, docs/gap.md).
 
 Where the gap between a model and data lies, which unmodelled effect causes it,
 and how far it shrinks once the effect is added, judged on held-out groups.

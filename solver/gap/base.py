@@ -133,7 +133,7 @@ class KimaBase:
     def _free_rolling_slip(self, tire, soil, load, alpha, speed, damping, lo=-0.6, hi=0.4, tol=1e-7):
         """Slip with My = 0 (towed, free-rolling wheel): vectorised Illinois regula falsi.
 
-        My falls with the slip (it resists a driven wheel, DESIGN.md §2); the
+        My falls with the slip (it resists a driven wheel, docs/design.md §2); the
         bracket [lo, hi] is widened to [-0.95, 0.95] if it does not hold a root.
         """
         f = lambda s: self._sweep(tire, soil, load, s, alpha, speed, damping).My

@@ -2,7 +2,7 @@
 
 * ``rolling_tests_measured.csv``: seed ch. 6.4.2, single-wheel tester pushed at
   0.25 m/s (towed, free rolling) on the test field; stabilised longitudinal
-  force (resisting: Fx < 0 in DESIGN.md §2 signs) and average rut depth, 4 tests.
+  force (resisting: Fx < 0 in docs/design.md §2 signs) and average rut depth, 4 tests.
   ``rolling_tests_fe.csv``: the seed's FE results for the same 4 tests.
 * ``fe_longitudinal.csv``: seed Table 5.11 (eq. 4.23 fits of the FE pure
   longitudinal slip runs, Fx/Fz vs slip), 20/30 kN x 500/700 kPa, slip -0.5..0.3.
@@ -19,7 +19,7 @@ gives 3.4-5.6 kN over the four conditions).  The alternative ``"deg_kN"``
 (x in degrees, Y in kN, tan evaluated on the angle in rad) makes Fy *fall* with
 load and saturate by 5 deg; it is written as ``fe_lateral_deg_kN.csv`` to test
 the sensitivity of the finding.  The FE tables' positive Fy is the lateral
-force magnitude; the campaigns use DESIGN.md §2 signs (a > 0 gives Fy < 0).
+force magnitude; the campaigns use docs/design.md §2 signs (a > 0 gives Fy < 0).
 
 Table 5.11's slip unit is taken as the fraction (eq. 4.22) and Y = Fx/Fz
 (eq. 4.24); its 700 kPa fits (C of 7.9/10.5, E of 112/166) turn back beyond
@@ -123,7 +123,7 @@ _HEAD = {
                         "slip as a fraction, -0.5..0.3 (the 700 kPa fits turn back outside). speed = r w (1-i) or r w/(1+i),",
                         "w = 2 rad/s. Built by solver.gap.campaigns.build_all()."],
     "fe_lateral": ["seed Table 5.12 (eq. 5.20 fits of the FE pure-lateral-slip runs), reading x in rad and Y = Fy/Fz",
-                   "(see solver/gap/campaigns.py and docs/gap.md); Fy_N in DESIGN.md signs (alpha > 0 -> Fy < 0).",
+                   "(see solver/gap/campaigns.py and docs/gap.md); Fy_N in docs/design.md §2 signs (alpha > 0 -> Fy < 0).",
                    "Built by solver.gap.campaigns.build_all()."],
     "fe_lateral_deg_kN": ["seed Table 5.12 read the other way: x in degrees, Y in kN (tan of the angle in rad).",
                           "Sensitivity case only; see docs/gap.md. Built by solver.gap.campaigns.build_all()."],

@@ -152,7 +152,7 @@ class LateralBulldozing(Candidate):
     def delta(self, theta, ctx):
         A, n = theta
         a = ctx.alpha
-        # eq. (5.20): + A (tan x)^n on Fy/Fz, opposing the lateral slip (DESIGN.md §2 signs)
+        # eq. (5.20): + A (tan x)^n on Fy/Fz, opposing the lateral slip (docs/design.md §2 signs)
         return {"Fy_N": -_sgn(a) * A * ctx.base["Fz_N"] * np.abs(np.tan(a)) ** n}
 
 

@@ -112,7 +112,7 @@ def register(subparsers):
     p = subparsers.add_parser("gap", help="sim-to-real gap diagnosis of a campaign against the KIMA model",
                               description="Where the gap lies, which candidate effect explains it and how far "
                                           "it shrinks (docs/gap.md).")
-    p.add_argument("data", nargs="+", help="campaign CSV file(s) (DESIGN.md §8); time-series runs have time_s")
+    p.add_argument("data", nargs="+", help="campaign CSV file(s) (docs/design.md §8); time-series runs have time_s")
     p.add_argument("--out", required=True, help="output folder (report.json, report.md, PNG plots)")
     p.add_argument("--tire", help="tire TOML (default: Bridgestone 10.00-20, seed Table 4.1)")
     p.add_argument("--soil", help=f"soil TOML or preset {_SOILS} (default test_field, Tables 7.1/7.2)")

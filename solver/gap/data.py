@@ -1,7 +1,7 @@
-"""Campaign files of the gap diagnosis: reading and validation (DESIGN.md §8).
+"""Campaign files of the gap diagnosis: reading and validation (docs/design.md §8).
 
 A steady campaign is a CSV with one row per steady operating point.  Lines
-starting with ``#`` are comments.  Columns (SI, names fixed by DESIGN.md §8):
+starting with ``#`` are comments.  Columns (SI, names fixed by docs/design.md §8):
 
 =================  ========  ===============================================
 column             required  meaning
@@ -43,7 +43,7 @@ __all__ = ["Campaign", "load_campaign", "combine", "REQUIRED", "OPTIONAL", "CHAN
 
 REQUIRED = ("load_N", "slip", "slip_angle_deg")
 OPTIONAL = ("inflation_kPa", "speed_mps", "pass", "group", "towed")
-#: Measured channels the diagnosis knows (DESIGN.md §8 plus ``rut_depth_m``).
+#: Measured channels the diagnosis knows (docs/design.md §8 plus ``rut_depth_m``).
 CHANNELS = ("Fx_N", "Fy_N", "Mz_Nm", "My_Nm", "sinkage_m", "rut_depth_m")
 #: Operating variables used for regimes, folds and dependence ranking.
 OPERATING_VARIABLES = ("slip", "slip_angle_deg", "load_N", "inflation_kPa", "speed_mps", "pass")

@@ -1,4 +1,4 @@
-"""Report of a gap diagnosis: ``report.json`` (keys of DESIGN.md §8), ``report.md`` and PNG plots."""
+"""Report of a gap diagnosis: ``report.json`` (keys of docs/design.md §8), ``report.md`` and PNG plots."""
 
 import json
 import math
@@ -36,7 +36,7 @@ def _heldout(prob, ev):
 
 
 def verdict_of(an):
-    """The verdict dict of an analysis (see DESIGN.md §8)."""
+    """The verdict dict of an analysis (see docs/design.md §8)."""
     from .diagnose import _pooled
 
     prob, sel = an["prob"], an["selected"]

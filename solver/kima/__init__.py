@@ -1,4 +1,4 @@
-"""The analytical KIMA tire-soil model (seed ch. 4.1, DESIGN.md §3)."""
+"""The analytical KIMA tire-soil model (seed ch. 4.1, docs/model.md)."""
 
 from .api import SteadyResult, SweepResult, TireModel, contact_at, pack_params, steady_state, sweep
 from .kernels import OUTPUT_NAMES

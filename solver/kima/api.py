@@ -86,7 +86,7 @@ def pack_params(tire, soil, config=None, mode=None, soil_damping=None):
 
 @dataclass(frozen=True)
 class SteadyResult:
-    """Steady-state contact forces and state (SI; see DESIGN.md §2 for signs).
+    """Steady-state contact forces and state (SI; see docs/design.md §2 for signs).
 
     Attributes
     ----------

@@ -6,7 +6,7 @@
     kima model reproduce --out DIR
     kima model identify --out DIR [--write-preset]
 
-``steady`` prints one JSON object (SI units, DESIGN.md §2 signs).
+``steady`` prints one JSON object (SI units, docs/design.md §2 signs).
 """
 
 import json

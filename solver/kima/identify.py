@@ -24,7 +24,7 @@ Reading of the seed's tables (decided here, documented in ``docs/reproduction.md
   read in mm it is 25-100 times smaller than the model.  It therefore gets weight 0
   by default (:attr:`IdentifyConfig.w_mz`) and is compared in shape only.
 
-Signs follow DESIGN.md §2 (alpha > 0 gives Fy < 0), which is also the sign of
+Signs follow docs/design.md §2 (alpha > 0 gives Fy < 0), which is also the sign of
 the seed's D < 0 in Tables 4.5/4.6.
 """
 

@@ -1,4 +1,4 @@
-"""Magic Formula lookup-table mode (seed eqs. 4.23, 5.20; DESIGN.md §6; docs/mf.md).
+"""Magic Formula lookup-table mode (seed eqs. 4.23, 5.20; docs/design.md §7; docs/mf.md).
 
 >>> from solver.mf import load_table, evaluate, MFContact
 >>> table = load_table(DEFAULT_TABLE)              # doctest: +SKIP

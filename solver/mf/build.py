@@ -21,7 +21,7 @@ from .table import MFTable
 __all__ = ["SweepData", "FitOptions", "fit_table", "kima_sweep_data", "compare_kima", "plot_fits",
            "CSV_COLUMNS"]
 
-#: DESIGN.md §8 columns read by :meth:`SweepData.from_csv` (deflection_m is an extension)
+#: docs/design.md §8 columns read by :meth:`SweepData.from_csv` (deflection_m is an extension)
 CSV_COLUMNS = ("load_N", "slip", "slip_angle_deg", "inflation_kPa", "Fx_N", "Fy_N", "Mz_Nm",
                "sinkage_m", "deflection_m")
 
@@ -79,7 +79,7 @@ class SweepData:
 
     @classmethod
     def from_csv(cls, path, inflation=None, tire=None):
-        """Read a DESIGN.md §8 CSV (load_N, slip, slip_angle_deg, inflation_kPa, Fx_N, Fy_N, Mz_Nm, sinkage_m).
+        """Read a docs/design.md §8 CSV (load_N, slip, slip_angle_deg, inflation_kPa, Fx_N, Fy_N, Mz_Nm, sinkage_m).
 
         Parameters
         ----------

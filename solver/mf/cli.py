@@ -97,7 +97,7 @@ def register(subparsers):
     """Add ``kima mf`` and its sub-commands to ``subparsers``."""
     p = subparsers.add_parser("mf", help="Magic Formula tables: fit, check")
     sub = p.add_subparsers(dest="mf_command")
-    f = sub.add_parser("fit", help="fit an MF table to KIMA sweeps or to a data CSV (DESIGN.md §8 columns)")
+    f = sub.add_parser("fit", help="fit an MF table to KIMA sweeps or to a data CSV (docs/design.md §8 columns)")
     f.add_argument("data", nargs="?", default=None, help="data CSV (with --source csv)")
     f.add_argument("--source", required=True, choices=("kima", "csv"))
     f.add_argument("--out", required=True, help="output table CSV")

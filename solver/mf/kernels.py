@@ -1,4 +1,4 @@
-"""Numba kernels of the Magic Formula table mode (seed eqs. 4.23, 5.20; DESIGN.md §6).
+"""Numba kernels of the Magic Formula table mode (seed eqs. 4.23, 5.20; docs/design.md §7).
 
 Layering: scalar kernels (one curve point, one table look-up) -> array
 kernels (``prange``) -> the public wrappers in :mod:`solver.mf.evaluate`.
@@ -165,7 +165,7 @@ def weighting(xo, xb, wB1, wB2, wB3, wC, wE, wS):
 def other_slip(q, slip, alpha):
     """Reducing slip variable of quantity ``q`` (0 fx, 1 fy, 2 mz).
 
-    KIMA's shear displacements (eqs. 4.9, 4.10 with DESIGN.md §3.1): the lateral
+    KIMA's shear displacements (eqs. 4.9, 4.10 with docs/model.md decision 1): the lateral
     one grows as (1 - i) tan(alpha), the longitudinal one as i, so Fx is reduced
     through ``tan(alpha) (1 - i)`` and Fy, Mz through ``i / (1 - i)`` (-> inf at
     full spin, where KIMA's lateral force vanishes).

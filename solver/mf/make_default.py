@@ -61,7 +61,7 @@ def build_default(out, plots=None, progress=True):
         "#   inflation dependence, so the 500 kPa rows repeat the 700 kPa fit (same tire parameters, seed Table 4.1)",
         f"# max |error| vs KIMA over 10-40 kN (incl. between nodes), % of load: pure Fx {e7['pure_Fx']:.2f}, pure Fy "
         f"{e7['pure_Fy']:.2f}, combined Fx {e7['combined_Fx']:.2f}, combined Fy {e7['combined_Fy']:.2f}",
-        "# source fe: seed Tables 5.10-5.12 at 500 kPa (x in rad, Fy/Fz, sign per DESIGN.md 2); 700 kPa omitted (docs/mf.md)",
+        "# source fe: seed Tables 5.10-5.12 at 500 kPa (x in rad, Fy/Fz, sign per docs/design.md §2); 700 kPa omitted (docs/mf.md)",
     ]
     write_table(table, out, comments=comments)
     if plots:

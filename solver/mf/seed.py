@@ -15,7 +15,7 @@ Reconstruction assumptions (docs/mf.md, "The seed's FE rows"):
   it gives a lateral force that falls with load at 500 kPa and 5-6.7 kN at
   6.4 deg where the seed reports about 3.7 kN; the rad/normalised reading gives
   3.4-5.6 kN, rising with load and falling with pressure as the text says.
-  The seed's D > 0 is a magnitude: the FE rows get D, A negated (DESIGN.md §2,
+  The seed's D > 0 is a magnitude: the FE rows get D, A negated (docs/design.md §2,
   alpha > 0 gives Fy < 0).
 """
 
@@ -160,6 +160,6 @@ def fe_records(inflations_kPa=(500.0,)):
                    x_min=-1.0 if row["quantity"] == "fx" else -math.radians(20.0),
                    x_max=1.0 if row["quantity"] == "fx" else math.radians(20.0),
                    R2=_num(row.get("R2"), math.nan), rmse=math.nan, max_abs=math.nan,
-                   note=f"seed {row['source'].replace('fe_table_', 'Table ')} (rad, normalised; sign per DESIGN 2)")
+                   note=f"seed {row['source'].replace('fe_table_', 'Table ')} (rad, normalised; sign per docs/design.md §2)")
         recs.append(rec)
     return recs

@@ -242,8 +242,8 @@ class Soil:
             _positive(n, getattr(self, n))
         for n in ("c", "cs"):
             _nonneg(n, getattr(self, n))
-        if self.kc / 1.0 + self.kphi <= 0.0 and self.kphi <= 0.0:
-            raise KimaValueError("kphi", "kc/b + kphi must be > 0")
+        # kc / b + kphi > 0 needs the tire width b: checked where tire and soil meet
+        # (solver.kima.pack_params); kc alone may be negative (Bekker fits of some soils)
         if not 0.0 < self.phi < 0.5 * math.pi:
             raise KimaValueError("phi", f"must be in (0, pi/2) rad, got {self.phi}")
         if not 0.0 <= self.kr <= 1.0:

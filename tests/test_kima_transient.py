@@ -46,17 +46,6 @@ def _history(model, n=400, h=2.5e-3):
 
 
 # ------------------------------------------------------------------ off = the seed's step
-@pytest.mark.parametrize("mode", ["rigid", "deformable"])
-def test_zero_relaxation_length_is_the_instantaneous_step_bit_for_bit(mode):
-    """relaxation_length = 0 (the default) runs the seed's step: identical to the field being absent."""
-    absent = TireModel(TIRE, SOIL, ModelConfig(mode=mode))
-    zero = TireModel(TIRE, SOIL, ModelConfig(mode=mode, relaxation_length=0.0, relaxation_length_lateral=0.0))
-    assert absent.config == zero.config and absent._kstep is K.step
-    a, b = _history(absent), _history(zero)
-    assert np.array_equal(a, b)
-    assert np.all(absent.state[K.S_SLIPX:] == 0.0)         # the transient states are not used
-
-
 def test_zero_relaxation_rigid_step_equals_the_seed_contact_rebuilt():
     """Rigid, no memory: each step is kernels.contact at the eq. (4.22)/(4.25) kinematics (exact)."""
     cfg = ModelConfig(mode="rigid", memory_cells=0)

@@ -466,13 +466,6 @@ def gap_test(prob, null_pred, cfg):
 
 
 # ------------------------------------------------------------------ main entry
-def _heldout_nrmse(prob, ev, folds):
-    out = {}
-    for c in prob.channels:
-        out[c] = _pooled(ev.folds_sse, [c])
-    return out
-
-
 def diagnose(camp, base, config=None, progress=None):
     """Diagnose the gap between a campaign and a base model.
 

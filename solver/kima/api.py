@@ -79,8 +79,9 @@ def pack_params(tire, soil, config=None, mode=None, soil_damping=None):
     p[K.P_MYSEED] = 1.0 if config.spin_moment == "seed" else 0.0
     p[K.P_SIGX] = config.relaxation_length  # transient slip (dynamic step only)
     p[K.P_SIGY] = config.relaxation_length_lateral
-    if tire.b <= 0 or soil.kc / tire.b + soil.kphi <= 0:
-        raise KimaValueError("kphi", "kc/b + kphi must be > 0")
+    if soil.kc / tire.b + soil.kphi <= 0:  # eq. (4.1) modulus k = kc / b + kphi (Tire checks b > 0)
+        raise KimaValueError("kphi", f"kc/b + kphi must be > 0 Pa/m^n, got {soil.kc / tire.b + soil.kphi} "
+                                     f"for b = {tire.b} m")
     return p
 
 

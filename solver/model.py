@@ -16,10 +16,9 @@ suffixed keys (``kc_kPa``, ``phi_deg``, ``Kx_mm`` ...).
 import dataclasses
 import math
 from dataclasses import dataclass, fields
-from pathlib import Path
 
 
-from ._io import read_toml
+from ._io import DATA_DIR, read_toml
 from .contract import Mode
 from .errors import KimaFileError, KimaValueError
 
@@ -276,7 +275,7 @@ class Soil:
         Read from the package file ``data/soil_upland_sandy_loam_identified.toml``,
         written by ``kima model identify`` (see ``docs/reproduction.md``).
         """
-        soil = cls.from_toml(Path(__file__).parent / "data" / "soil_upland_sandy_loam_identified.toml")
+        soil = cls.from_toml(DATA_DIR / "soil_upland_sandy_loam_identified.toml")
         return soil.replace(**overrides) if overrides else soil
 
     @classmethod

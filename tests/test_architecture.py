@@ -16,17 +16,24 @@ ALLOWED = {
     "errors": set(),
     "contract": set(),
     "_io": {"errors"},
+    "seed_data": {"_io", "errors"},
     "model": {"_io", "contract", "errors"},
-    "kima": {"_io", "_jit", "contract", "errors", "model"},
-    "mf": {"_io", "_jit", "contract", "errors", "kima", "model"},
-    "fmu": {"_version", "contract", "errors", "kima", "mf", "model"},
+    "kima": {"_io", "_jit", "contract", "errors", "model", "seed_data"},
+    "mf": {"_io", "_jit", "contract", "errors", "kima", "model", "seed_data"},
+    "fmu": {"_io", "_version", "contract", "errors", "kima", "mf", "model"},
     "fmu_support": {"contract", "fmu", "mf"},
-    "cosim": {"_io", "_jit", "_version", "cli", "contract", "errors", "fmu", "kima", "mf", "model"},
-    "gap": {"_io", "_version", "cli", "contract", "errors", "kima", "model"},
+    "cosim": {"_io", "_jit", "_version", "cli", "contract", "errors", "fmu", "kima", "mf", "model",
+              "seed_data"},
+    "gap": {"_io", "_version", "cli", "contract", "errors", "kima", "mf", "model", "seed_data"},
     "fe": {"_io", "_jit", "errors", "model"},
     "cli": {"_version", "errors"},
     "solver": {"_version", "errors", "kima", "model"},
 }
+
+
+#: module-level exceptions, each with its reason: the KIMA calibration against the seed's MF fits
+#: evaluates them with the one MF implementation (solver.mf.fitting imports no KIMA code)
+EXCEPTIONS = {("solver.kima.identify", "solver.mf.fitting")}
 
 
 def _stage(mod):
@@ -63,7 +70,7 @@ def test_stages_import_only_downwards():
     bad = []
     for mod, target in _edges():
         a, b = _stage(mod), _stage(target)
-        if a == b:
+        if a == b or (mod, target) in EXCEPTIONS:
             continue
         if a not in ALLOWED:
             bad.append(f"{mod}: stage {a!r} is not in the architecture")
@@ -72,9 +79,40 @@ def test_stages_import_only_downwards():
     assert not bad, "\n".join(bad)
 
 
+def _top_level_imports(mod):
+    """Modules of the package that ``mod`` imports when it is imported (module body only)."""
+    path = PKG.parent / (mod.replace(".", "/") + ".py")
+    if not path.is_file():
+        path = PKG.parent / mod.replace(".", "/") / "__init__.py"
+    pkg = mod if path.name == "__init__.py" else mod.rsplit(".", 1)[0]
+    out = set()
+    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.ImportFrom) and node.level:
+            base = pkg.split(".")[: len(pkg.split(".")) - (node.level - 1)]
+            target = ".".join(base + ([node.module] if node.module else []))
+            for cand in [target] + [f"{target}.{a.name}" for a in node.names]:
+                p = PKG.parent / cand.replace(".", "/")
+                if p.with_suffix(".py").is_file() or (p / "__init__.py").is_file():
+                    out.add(cand)
+    return out
+
+
+def test_no_import_cycle_between_kima_and_mf():
+    """kima.identify imports mf.fitting: nothing that import loads may import the kima stage."""
+    seen, todo = set(), ["solver.mf", "solver.mf.fitting"]
+    while todo:
+        m = todo.pop()
+        if m in seen:
+            continue
+        seen.add(m)
+        todo.extend(_top_level_imports(m))
+    assert "solver.mf.kernels" in seen                                   # the walk works
+    assert not any(_stage(m) == "kima" for m in seen), sorted(seen)
+
+
 def test_physics_never_imports_fmu_cosim_or_gap():
     for mod, target in _edges():
-        if _stage(mod) in ("model", "kima", "mf", "contract", "_jit", "errors", "_io"):
+        if _stage(mod) in ("model", "kima", "mf", "contract", "_jit", "errors", "_io", "seed_data"):
             assert _stage(target) not in ("fmu", "fmu_support", "cosim", "gap"), (mod, target)
 
 
@@ -94,7 +132,7 @@ def test_repository_cites_only_its_own_docs():
     design = "DESIGN" + ".md"          # split so that this file does not cite it either
     for name, text in _tracked_text_files():
         assert design not in text, name
-        for bad in ("/work/", "../shared", "/home/"):
+        for bad in ("/" + "work/", "../" + "shared", "/" + "home/"):
             assert bad not in text, (name, bad)
 
 

@@ -14,6 +14,7 @@ import pytest
 from solver import ModelConfig, Soil, Tire, steady_state
 from solver.cosim import (DirectTire, DropDriveTest, Excavator, ExcavatorParams, LinearTire,
                           LinearTireParams, MasterConfig, SingleWheelTester, SweepRig, run)
+from solver.contract import CHANNELS
 from solver.cosim.mechanics import G_ACC
 from solver.cosim.scenario import (kt_at_pressure, load_scenario, measured_rolling_test, run_scenario,
                                    sweep_points)
@@ -344,3 +345,44 @@ def test_shared_ruts_wire_rear_tires_into_the_front_ruts(tmp_path):
     # x starts at the wheel positions along the body: front and rear in one frame per side
     x0 = mech.initial()[2]
     assert x0[0] - x0[2] == pytest.approx(mech.p.wheelbase)
+
+
+def test_coupler_update_is_the_linearly_implicit_step():
+    """solver.cosim.coupling.Coupler against the update solved by hand for a 2-DOF model."""
+    from solver.cosim.base import Mechanics
+    from solver.cosim.coupling import Coupler
+
+    class Toy(Mechanics):
+        wheel_names, dof_names = ("w",), ("a", "b")
+        M = np.diag([2.0, 3.0])
+        mz_map = np.array([[0.0, 0.5]])
+
+        def qdot(self, t, q, u):
+            return u
+
+        def forces(self, t, q, u, y):
+            return np.array([-1.0 * q[0], t])            # a spring on DOF a, a time force on b
+
+    mech, h = Toy(), 0.01
+    G = np.zeros((1, 4, 2))
+    G[0, 0, 0], G[0, 2, 1], G[0, 3, 0] = 1.0, 1.0, 0.3   # vx = u_a, vz = u_b, omega = 0.3 u_a
+    Jd = np.zeros((1, 4, 4))
+    Jd[0] = np.diag([-50.0, 0.0, -20.0, -7.0])
+    q, u, x = np.array([0.1, -0.2]), np.array([1.0, 0.5]), np.array([0.0])
+    Y = np.zeros((1, len(CHANNELS)))
+    Y[0, :5] = (10.0, 0.0, 30.0, 4.0, 8.0)                # Fx, Fy, Fz, My, Mz
+    V = (G.reshape(4, 2) @ u).reshape(1, 4)
+    c = Coupler(mech, h, Jd)
+    qn, un, xn = c.step(0.0, q, u, x, Y, G, V=V, gauss=True)
+    q_new = q + h * u
+    Q = np.array([-q_new[0], h]) + G[0].T @ Y[0, :4] + 8.0 * mech.mz_map[0]
+    A = mech.M - h * G[0].T @ Jd[0] @ G[0]
+    np.testing.assert_allclose(un, u + h * np.linalg.solve(A, Q), rtol=1e-14)
+    np.testing.assert_allclose(qn, q_new, rtol=0)
+    assert xn[0] == h * V[0, 0]
+    # Jacobi: forces at (t, q); a locked DOF keeps its velocity
+    lock = np.array([False, True])
+    qj, uj, _ = c.step(0.0, q, u, x, Y, G, lock=lock, V=V, gauss=False)
+    Qj = np.array([-q[0], 0.0]) + G[0].T @ Y[0, :4] + 8.0 * mech.mz_map[0]
+    assert uj[1] == u[1]
+    assert uj[0] == pytest.approx(u[0] + h * Qj[0] / A[0, 0], rel=1e-14)

@@ -14,8 +14,9 @@ import pytest
 
 from solver import KimaFileError, KimaValueError, Soil, Tire, sweep
 from solver.cli import main as kima_main
+from solver.mf import mf_curve as magic_formula  # the one eq. (4.23) implementation
 from solver.kima.identify import (PARAM_NAMES, PRESET_PATH, IdentifyConfig, identify,
-                                  magic_formula, residuals, seed_targets)
+                                  residuals, seed_targets)
 from solver.kima.reproduce import reproduce
 
 TIRE = Tire.bridgestone_10_00_20()

@@ -37,11 +37,11 @@ import numpy as np
 
 from .._jit import njit
 from ..contract import CHANNELS
+from .base import G_ACC, smooth_ramp
 
-__all__ = ["FastModel", "excavator_fast_model", "fmi_loop", "solve_small", "smooth_ramp", "G_ACC"]
+__all__ = ["FastModel", "excavator_fast_model", "fmi_loop", "solve_small"]
 
 #: gravitational acceleration [m/s^2] (re-exported by solver.cosim.mechanics)
-G_ACC = 9.81
 # columns of the tire output rows Y (solver.contract.CHANNELS; numba reads them as constants)
 _Y_FZ = CHANNELS.index("Fz")
 _Y_MZ = CHANNELS.index("Mz")
@@ -132,23 +132,6 @@ _E_T, _E_TD, _E_TDR = 16, 17, 18  # drive torque [N m], ramp start, ramp duratio
 _E_VSET, _E_VBAND = 19, 20        # governor set speed and band [m/s]
 _E_STEER, _E_TS, _E_TSR = 21, 22, 23
 _E_NP = 24
-
-
-@njit("float64(float64, float64, float64)")
-def smooth_ramp(t, t0, duration):
-    """C1 ramp from 0 (t <= t0) to 1 (t >= t0 + duration) [-] (cubic smoothstep).
-
-    Parameters
-    ----------
-    t, t0, duration : float
-        Time, ramp start and ramp duration [s].
-    """
-    if t <= t0:
-        return 0.0
-    if duration <= 0.0 or t >= t0 + duration:
-        return 1.0
-    s = (t - t0) / duration
-    return s * s * (3.0 - 2.0 * s)
 
 
 @njit

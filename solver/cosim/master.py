@@ -52,11 +52,18 @@ import numpy as np
 from ..errors import KimaValueError
 from ..model import check_finite
 from .backends import OUTPUTS
+from .base import Mechanics
+from .coupling import Coupler
 
 __all__ = ["MasterConfig", "Mechanics", "Result", "run", "step_size_study"]
 
 _W = [OUTPUTS.index(n) for n in ("Fx", "Fy", "Fz", "My")]
-_MZ = OUTPUTS.index("Mz")
+#: Finite-difference Jacobian probes: relative step of the perturbed velocity input, and its
+#: floor for small velocities (0.1 m/s for vx, vy, vz; 0.2 rad/s for omega): large enough to
+#: stay above the tires' round-off, small against the slip scales (docs/cosim.md)
+FD_REL_STEP = 1e-4
+FD_FLOOR_VELOCITY = 0.1
+FD_FLOOR_SPIN = 0.2
 _VIN = ("vx", "vy", "vz", "omega")
 
 
@@ -131,56 +138,6 @@ class MasterConfig:
         return dataclasses.replace(self, **kw)
 
 
-class Mechanics:
-    """Base class of the mechanical models the master couples to tires.
-
-    Subclasses set ``wheel_names``, ``dof_names``, ``M`` (constant mass
-    matrix), ``channel_names`` and implement :meth:`initial`,
-    :meth:`wheel_kinematics`, :meth:`qdot`, :meth:`forces` (and optionally
-    :meth:`locked`, :meth:`channels`, :meth:`state_error`, ``mz_map``, and
-    ``fast_model()`` returning a :class:`solver.cosim.fast.FastModel`).
-    """
-
-    wheel_names = ()
-    dof_names = ()
-    channel_names = ()
-    M = None
-    #: (n_wheels, n_dof) map of the tires' Mz into generalised forces (None: reacted by the rig)
-    mz_map = None
-
-    def initial(self):
-        """Return ``(q0, u0, x0)``: positions, velocities, tire ``x`` inputs [m]."""
-        raise NotImplementedError
-
-    def wheel_kinematics(self, t, q):
-        """Return ``(G, c, z)``: (nw, 4, n) velocity map, (nw, 4) offsets, (nw,) hub heights [m].
-
-        Return the same array objects while they do not change (the master
-        caches its factorisations on object identity).
-        """
-        raise NotImplementedError
-
-    def qdot(self, t, q, u):
-        """Position rates dq/dt."""
-        raise NotImplementedError
-
-    def forces(self, t, q, u, y):
-        """External generalised forces Q_ext (n,) at time ``t``; ``y`` the tire outputs (nw, n_out)."""
-        raise NotImplementedError
-
-    def locked(self, t):
-        """Boolean mask of the DOFs held at their velocity at ``t`` (or None)."""
-        return None
-
-    def state_error(self, q, u):
-        """Why the state ``(q, u)`` is outside the model's validity (a short text), or None."""
-        return None
-
-    def channels(self, t, q, u, y):
-        """Extra recorded values (tuple in ``channel_names`` order)."""
-        return ()
-
-
 class Result:
     """Recorded time histories of one run.
 
@@ -251,8 +208,8 @@ def _fd_probe(step_one, tire, t, ui, cols):
     state = tire.get_state()
     try:
         for j in cols:
-            ref = 0.2 if j == 3 else 0.1      # rad/s, m/s
-            eps = 1e-4 * max(abs(ui[2 + j]), ref)
+            ref = FD_FLOOR_SPIN if j == 3 else FD_FLOOR_VELOCITY      # rad/s, m/s
+            eps = FD_REL_STEP * max(abs(ui[2 + j]), ref)
             up = ui.copy()
             up[2 + j] += eps
             probes.append((j, eps, step_one(tire, t, up)[_W].copy()))
@@ -423,17 +380,28 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
     nsteps = int(round(t_end / h))
     if nsteps < 1:
         raise KimaValueError("t_end", f"shorter than one macro step ({t_end} s < {h} s)")
-    M = np.asarray(mech.M, dtype=float)
     if reset:
         for tire in tires:
             tire.reset()
-    q, u, x = mech.initial()
-    q, u, x = np.array(q, float), np.array(u, float), np.array(x, float)
     nsub = int(cfg.substeps)
-    hs = h / nsub
-    jac_mode = cfg.jacobian
+    Jd = _initial_jacobians(cfg, nw)
+    fm = mech.fast_model() if (cfg.compiled and hasattr(mech, "fast_model") and nsub == 1
+                               and cfg.coupling == "gauss-seidel") else None
+    if fm is not None:
+        trec, data, wall, tire_time = _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc)
+    else:
+        trec, data, wall, tire_time = _run_generic(mech, tires, nsteps, h, cfg, Jd, progress_desc)
+    meta = {"macro_step": h, "coupling": cfg.coupling, "substeps": nsub, "jacobian": cfg.jacobian,
+            "jacobian_interval": cfg.jacobian_interval, "steps": nsteps, "compiled": fm is not None,
+            "timing": bool(cfg.timing),
+            "final_jacobian": {w: np.diag(Jd[i]).tolist() for i, w in enumerate(mech.wheel_names)}}
+    return Result(trec, data, wall, dict(zip(mech.wheel_names, tire_time.tolist())), meta)
+
+
+def _initial_jacobians(cfg, nw):
+    """(nw, 4, 4) tire Jacobians at the start: zero, or the diagonal of ``cfg.fixed_jacobian``."""
     Jd = np.zeros((nw, 4, 4))
-    if jac_mode == "fixed":
+    if cfg.jacobian == "fixed":
         fj = np.atleast_2d(np.asarray(cfg.fixed_jacobian, dtype=float))
         if fj.shape == (1, 4):
             fj = np.repeat(fj, nw, axis=0)
@@ -441,14 +409,37 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
             raise KimaValueError("fixed_jacobian", f"needs 4 values or {nw} rows of 4, got shape {fj.shape}")
         for i in range(nw):
             Jd[i] = np.diag(np.minimum(fj[i], 0.0))
-    fm = mech.fast_model() if (cfg.compiled and hasattr(mech, "fast_model") and nsub == 1
-                               and cfg.coupling == "gauss-seidel") else None
-    if fm is not None:
-        trec, data, wall, tire_time = _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc)
-        meta = {"macro_step": h, "coupling": cfg.coupling, "substeps": nsub, "jacobian": jac_mode,
-                "jacobian_interval": cfg.jacobian_interval, "steps": nsteps, "compiled": True, "timing": bool(cfg.timing),
-                "final_jacobian": {w: np.diag(Jd[i]).tolist() for i, w in enumerate(mech.wheel_names)}}
-        return Result(trec, data, wall, dict(zip(mech.wheel_names, tire_time.tolist())), meta)
+    return Jd
+
+
+def _record_row(row, U, Y, u, channels, h):
+    """One recorded row: per wheel its inputs at the step end and outputs, then u and the channels."""
+    nw = U.shape[0]
+    nblk = 6 + Y.shape[1]
+    blk = row[:nw * nblk].reshape(nw, nblk)
+    blk[:, :6] = U
+    blk[:, 0] += h * U[:, 2]
+    blk[:, 1] += h * U[:, 4]
+    blk[:, 6:] = Y
+    j = nw * nblk
+    row[j:j + u.size] = u
+    j += u.size
+    if len(channels):
+        row[j:j + len(channels)] = channels
+
+
+def _run_generic(mech, tires, nsteps, h, cfg, Jd, progress_desc):
+    """The Python loop of :func:`run` (any model, coupling, sub-steps); returns ``(t, data, wall, tire_time)``.
+
+    Per macro step: wheel inputs from (q, u), finite-difference probes when due, the tire
+    steps, then the coupling update of :class:`solver.cosim.coupling.Coupler`.
+    """
+    nw, n = len(mech.wheel_names), len(mech.dof_names)
+    q, u, x = mech.initial()
+    q, u, x = np.array(q, float), np.array(u, float), np.array(x, float)
+    nsub = int(cfg.substeps)
+    hs = h / nsub
+    jac_mode = cfg.jacobian
     tire_time = np.zeros(nw)
     timing = cfg.timing
     perf = time.perf_counter
@@ -483,8 +474,7 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
     trec = np.zeros(nrec)
     U = np.zeros((nw, 6))
     Y_prev = np.zeros((nw, len(OUTPUTS)))
-    A_inv, free_idx = None, None
-    jac_version = 0
+    coupler = Coupler(mech, h, Jd, use_jacobian=jac_mode != "none")
     bar = None
     if cfg.progress:
         from tqdm import tqdm
@@ -493,19 +483,16 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
     irec = 0
     wall0 = perf()
     G_cols = None
-    cG, cL, cJ, G2 = None, None, -1, None
-    A_inv, free_idx, all_free = None, None, True
+    G2, G2_of = None, None
     rec_every = cfg.record_every
-    nblk = 6 + len(OUTPUTS)
     nch = len(mech.channel_names)
     gauss = cfg.coupling == "gauss-seidel"
-    mzmap = mech.mz_map
     for k in range(nsteps):
         t = k * h
         G, c, z = mech.wheel_kinematics(t, q)
         lock = mech.locked(t)
-        if G is not cG:
-            G2 = G.reshape(nw * 4, n)
+        if G is not G2_of:
+            G2, G2_of = G.reshape(nw * 4, n), G
         V = (G2 @ u).reshape(nw, 4) + c
         U[:, 0] = x
         U[:, 1] = z
@@ -524,31 +511,12 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
         Y = tires_step(t, U)
         if probes is not None:
             _update_jacobians(Jd, probes, Y, jac_mode, cfg.jacobian_decay)
-            jac_version += 1
-        if gauss:
-            Yu = Y
-            q_new = q + h * mech.qdot(t, q, u)
-            Q = mech.forces(t + h, q_new, u, Yu)
-        else:
-            Yu = Y_prev
-            Q = mech.forces(t, q, u, Yu)
-            q_new = q + h * mech.qdot(t, q, u)
-        Q = Q + G2.T @ Yu[:, :4].ravel()          # OUTPUTS starts with Fx, Fy, Fz, My
-        if mzmap is not None:
-            Q += Yu[:, _MZ] @ mzmap
-        if G is not cG or lock is not cL or jac_version != cJ:
-            A = M.copy()
-            if jac_mode != "none":
-                A -= h * np.einsum("wia,wij,wjb->ab", G, Jd, G)
-            all_free = lock is None
-            free_idx = np.arange(n) if all_free else np.flatnonzero(~np.asarray(lock))
-            A_inv = np.linalg.inv(A[np.ix_(free_idx, free_idx)]) * h
-            cG, cL, cJ = G, lock, jac_version
-        if all_free:
-            u = u + A_inv @ Q
-        else:
-            u = u.copy()
-            u[free_idx] += A_inv @ Q[free_idx]
+            coupler.jacobians_changed()
+        # the coupling update (solver.cosim.coupling): Gauss-Seidel uses this step's outputs,
+        # Jacobi the previous step's
+        Q, q_new = coupler.assemble(t, q, u, Y if gauss else Y_prev, G2, gauss)
+        coupler.factor(G, lock)
+        u = coupler.advance(u, Q)
         q = q_new
         x = x + h * V[:, 0]
         Y_prev = Y
@@ -558,17 +526,7 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
                 raise KimaValueError("state", f"the co-simulation {why} at t={t + h:.4f} s "
                                               f"(try a smaller macro_step or a Jacobian refreshed more often)")
         if (k + 1) % rec_every == 0 and irec < nrec:
-            row = rec[irec]
-            blk = row[:nw * nblk].reshape(nw, nblk)
-            blk[:, :6] = U
-            blk[:, 0] += h * U[:, 2]
-            blk[:, 1] += h * U[:, 4]
-            blk[:, 6:] = Y
-            j = nw * nblk
-            row[j:j + n] = u
-            j += n
-            if nch:
-                row[j:j + nch] = mech.channels(t + h, q, u, Y)
+            _record_row(rec[irec], U, Y, u, mech.channels(t + h, q, u, Y) if nch else (), h)
             trec[irec] = t + h
             irec += 1
         if bar is not None and (k + 1) % 1000 == 0:
@@ -578,10 +536,7 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
         bar.update(nsteps - bar.n)
         bar.close()
     data = {nm: rec[:irec, j] for j, nm in enumerate(names)}
-    meta = {"macro_step": h, "coupling": cfg.coupling, "substeps": nsub, "jacobian": jac_mode,
-            "jacobian_interval": cfg.jacobian_interval, "steps": nsteps, "compiled": False, "timing": bool(cfg.timing),
-            "final_jacobian": {w: np.diag(Jd[i]).tolist() for i, w in enumerate(mech.wheel_names)}}
-    return Result(trec[:irec], data, wall, dict(zip(mech.wheel_names, tire_time.tolist())), meta)
+    return trec[:irec], data, wall, tire_time
 
 
 def step_size_study(run_fn, steps=(1e-3, 5e-4, 2.5e-4), quantities=()):

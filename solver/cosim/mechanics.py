@@ -1,6 +1,6 @@
 """Mechanical models coupled to the tire instances (docs/cosim.md §2).
 
-Every model is a :class:`solver.cosim.master.Mechanics`: constant mass
+Every model is a :class:`solver.cosim.base.Mechanics`: constant mass
 matrix, positions ``q``, generalised velocities ``u``, the linear map
 ``v_i = G_i u + c_i`` onto each wheel's (vx, vy, vz, omega) and the external
 generalised forces.  Wheel frame and signs are docs/design.md §2 (x forward, y
@@ -25,8 +25,7 @@ import numpy as np
 
 from ..errors import KimaValueError
 from ..model import check_finite
-from .fast import G_ACC, smooth_ramp
-from .master import Mechanics
+from .base import G_ACC, Mechanics, smooth_ramp
 
 __all__ = ["SingleWheelTester", "DropDriveTest", "SweepRig", "Excavator", "ExcavatorParams",
            "smooth_ramp", "G_ACC"]

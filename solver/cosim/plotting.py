@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import read_commented_csv
+from ..seed_data import mf_fits
 
 __all__ = ["plot_scenario", "plot_time_histories", "seed_mf_curves"]
 
@@ -158,17 +158,15 @@ def seed_mf_curves():
     """
     from ..mf import mf_curve
 
-    path = Path(__file__).resolve().parents[1] / "data" / "mf_coefficients.csv"
     out = {}
-    for row in read_commented_csv(path):
-        if not row["source"].startswith("analytical") or row["quantity"] not in ("fx", "fy"):
+    for r in mf_fits():
+        if not r.source.startswith("analytical") or r.quantity not in ("fx", "fy"):
             continue
-        D, C, B, E, Sh, Sv = (float(row[k]) for k in ("D", "C", "B", "E", "Sh", "Sv"))
 
-        def f(x, D=D, C=C, B=B, E=E, Sh=Sh, Sv=Sv):
+        def f(x, D=r.D, C=r.C, B=r.B, E=r.E, Sh=r.Sh, Sv=r.Sv):
             return mf_curve(x, D, C, B, E, Sh=Sh, Sv=Sv)   # eq. (4.23)
 
-        out[(row["quantity"], row["tire"], float(row["load_kN"]) * 1e3)] = f
+        out[(r.quantity, r.tire, r.load_N)] = f
     return out
 
 

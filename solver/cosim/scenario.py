@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import read_commented_csv, read_toml
+from .._io import read_toml
 from ..errors import KimaFileError, KimaValueError
 from ..model import _SOIL_UNIT_KEYS, _TIRE_UNIT_KEYS, ModelConfig, Soil, Tire, check_finite
+from ..seed_data import power_laws, rolling_tests
 from .backends import DirectTire, FMUTire, fmu_parameters
 from .master import MasterConfig, run, step_size_study
 from .mechanics import DropDriveTest, Excavator, ExcavatorParams, SingleWheelTester, SweepRig
@@ -30,7 +31,6 @@ from .mechanics import DropDriveTest, Excavator, ExcavatorParams, SingleWheelTes
 __all__ = ["load_scenario", "run_scenario", "Scenario", "kt_at_pressure", "measured_rolling_test",
            "build_variant", "steady_values", "RIGS"]
 
-_DATA = Path(__file__).resolve().parents[1] / "data"
 RIGS = ("single_wheel_tester", "drop_drive", "sweep", "excavator")
 _SECTIONS = {"scenario", "master", "tire", "soil", "model", "rig", "reference", "variants", "study"}
 _MASTER_KEYS = {"macro_step", "coupling", "substeps", "jacobian", "jacobian_interval", "jacobian_decay",
@@ -44,11 +44,8 @@ _FMU_CONFIG_PARAMETERS = ("relaxation_length", "relaxation_length_lateral")
 
 # ----------------------------------------------------------------------------- tire pressure
 def _power_laws():
-    rows = {}
-    for row in read_commented_csv(_DATA / "sinkage_power_laws.csv"):
-        if row["source"] == "fe_table_5.10" and row["x"] == "tire_deflection":
-            rows[float(row["inflation_kPa"]) * 1e3] = (float(row["a"]), float(row["n"]))
-    return rows
+    return {w.inflation_Pa: (w.a, w.n) for w in power_laws()
+            if w.source == "fe_table_5.10" and w.x == "tire_deflection"}
 
 
 def kt_at_pressure(kt_700, pressure, load):
@@ -102,13 +99,10 @@ def measured_rolling_test(load, inflation_pressure):
         ``Fx_measured`` (resisting force magnitude) [N], ``rut_depth_measured`` [m],
         and the seed's FE values ``Fx_fe``, ``rut_depth_fe``; None if no row matches.
     """
-    for row in read_commented_csv(_DATA / "measured_rolling_tests.csv"):
-        if (abs(float(row["load_kN"]) * 1e3 - load) < 1.0
-                and abs(float(row["inflation_kPa"]) * 1e3 - inflation_pressure) < 1.0):
-            return {"Fx_measured": float(row["Fx_measured_kN"]) * 1e3,
-                    "rut_depth_measured": float(row["rut_depth_measured_mm"]) * 1e-3,
-                    "Fx_fe": float(row["Fx_fe_kN"]) * 1e3,
-                    "rut_depth_fe": float(row["rut_depth_fe_mm"]) * 1e-3,
+    for t in rolling_tests():
+        if abs(t.load_N - load) < 1.0 and abs(t.inflation_Pa - inflation_pressure) < 1.0:
+            return {"Fx_measured": t.Fx_measured_N, "rut_depth_measured": t.rut_depth_measured_m,
+                    "Fx_fe": t.Fx_fe_N, "rut_depth_fe": t.rut_depth_fe_m,
                     "source": "seed ch. 6.4.2 (measured_rolling_tests.csv)"}
     return None
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import KimaFileError, KimaValueError
 from .backends import OUTPUTS, fmu_parameters
+from .coupling import Coupler
 from .master import MasterConfig, run
 from .mechanics import Excavator, ExcavatorParams
 
@@ -33,7 +34,6 @@ DEFAULT_FIXED_JACOBIAN = (-3e6, -3e6, -2e5, -1e7)
 
 _REPO = Path(__file__).resolve().parents[2]
 _WHEELS = ("FL", "FR", "RL", "RR")
-_MZ = OUTPUTS.index("Mz")
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
@@ -69,7 +69,7 @@ class BodyCore:
         fj = np.minimum(np.asarray(cfg.get("fixed_jacobian", [0.0] * 4), float), 0.0)
         self.Jd = np.repeat(np.diag(fj)[None], 4, axis=0)
         self.t = 0.0
-        self._cache = (None, None, None)
+        self._couplers = {}             # macro step [s] -> Coupler
 
     def outputs(self):
         """Tire inputs (``<wheel>_<x|z|vx|vy|vz|omega>``) and body channels at the current time."""
@@ -92,20 +92,12 @@ class BodyCore:
         Y[:, :5] = np.asarray(wrenches, float)
         q, u = self.q, self.u
         G, c, z = mech.wheel_kinematics(t, q)
-        G2 = G.reshape(16, -1)
-        V = (G2 @ u).reshape(4, 4) + c
-        Q = mech.forces(t, q, u, Y)
-        q_new = q + h * mech.qdot(t, q, u)
-        Q = Q + G2.T @ Y[:, :4].ravel()
-        Q += Y[:, _MZ] @ mech.mz_map
-        if self._cache[0] is not G or self._cache[1] != h:
-            A = np.asarray(mech.M, float).copy()
-            A -= h * np.einsum("wia,wij,wjb->ab", G, self.Jd, G)
-            free = np.arange(len(u))
-            self._cache = (G, h, np.linalg.inv(A[np.ix_(free, free)]) * h)
-        self.u = u + self._cache[2] @ Q
-        self.q = q_new
-        self.x = self.x + h * V[:, 0]
+        V = (G.reshape(16, -1) @ u).reshape(4, 4) + c
+        coupler = self._couplers.get(h)
+        if coupler is None:
+            coupler = self._couplers[h] = Coupler(mech, h, self.Jd)
+        # the master's update (solver.cosim.coupling), Jacobi: forces at (t, q) with the outputs at t
+        self.q, self.u, self.x = coupler.step(t, q, u, self.x, Y, G, V=V, gauss=False)
         self.t = t + h
 
 

@@ -16,6 +16,7 @@ is :func:`solver.contract.fmu_variables`.
 
 from pathlib import Path
 
+from .._io import DATA_DIR
 from ..contract import SOIL_PARAMETERS, TIRE_PARAMETERS, Mode
 from ..errors import KimaFileError, KimaValueError
 
@@ -27,7 +28,6 @@ BUNDLE_FILE = "kimatire_bundle.json"
 #: Default MF table (file name in the package's data folder).
 DEFAULT_MF_TABLE = "mf_default.csv"
 
-_PKG_DIR = Path(__file__).resolve().parents[1]
 _MODE_NAMES = {int(m): m.label for m in (Mode.RIGID, Mode.DEFORMABLE, Mode.MF)}
 
 
@@ -80,7 +80,7 @@ def resolve_table(name, resources=None):
     if path.is_absolute():
         candidates = [path]
     else:
-        candidates = ([Path(resources) / path] if resources else []) + [_PKG_DIR / "data" / path]
+        candidates = ([Path(resources) / path] if resources else []) + [DATA_DIR / path]
     for cand in candidates:
         if cand.is_file():
             return cand

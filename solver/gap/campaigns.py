@@ -35,12 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import read_commented_csv
 from ..errors import KimaFileError
+from ..mf import mf_curve
+from ..seed_data import DATA_DIR, mf_fits, rolling_tests
 
-__all__ = ["DATA_DIR", "mf_eq423", "fe_rows", "build_all", "campaign_path", "run_real_cases"]
+__all__ = ["DATA_DIR", "fe_rows", "build_all", "campaign_path", "run_real_cases"]
 
-DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 GAP_DIR = DATA_DIR / "gap"
 _SLIPS = np.round(np.arange(-0.5, 0.3001, 0.05), 4)
 _ANGLES = np.array([1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 10.0, 12.5, 15.0, 17.5, 20.0, 22.5, 25.0])
@@ -55,46 +55,28 @@ def campaign_path(name):
     return p
 
 
-def mf_eq423(x, D, C, B, E, Sh=0.0, Sv=0.0, A=0.0, n=1.0, bulldozing_x=None):
-    """Magic Formula, seed eq. (4.23), with the bulldozing term of eq. (5.20).
-
-    Y = D sin(C atan(B(x+Sh) - E(B(x+Sh) - atan(B(x+Sh))))) + Sv + A (tan x_b)^n,
-    x_b = ``bulldozing_x`` (the angle in rad) or x.
-    """
-    x = np.asarray(x, float)
-    xb = B * (x + Sh)
-    y = D * np.sin(C * np.arctan(xb - E * (xb - np.arctan(xb)))) + Sv
-    if A:
-        t = np.tan(x if bulldozing_x is None else bulldozing_x)
-        y = y + A * np.abs(t) ** n
-    return y
-
-
-def _read_table(name):
-    return read_commented_csv(DATA_DIR / name)
-
-
 def fe_rows(kind, interpretation="rad_normalised"):
     """Campaign rows of the FE sweeps from Tables 5.11/5.12 (list of dicts)."""
     out = []
-    for r in _read_table("mf_coefficients.csv"):
-        src = r["source"]
+    for r in mf_fits():
+        src = r.source
         if kind == "longitudinal" and src == "fe_table_5.11":
-            p, L = float(r["inflation_kPa"]), float(r["load_kN"]) * 1e3
-            co = [float(r[k]) for k in ("D", "C", "B", "E", "Sh", "Sv")]
+            p, L = float(r.inflation_kPa), r.load_N
             for s in _SLIPS:
                 v = _R * _OMEGA * (1 - s) if s >= 0 else _R * _OMEGA / (1 + s)
-                fx = L * float(mf_eq423(s, *co))             # eq. (4.24): Fx = Fz * fx
+                fx = L * float(mf_curve(s, r.D, r.C, r.B, r.E, Sh=r.Sh, Sv=r.Sv))   # eq. (4.24): Fx = Fz * fx
                 out.append(dict(load_N=L, slip=float(s), slip_angle_deg=0.0, inflation_kPa=p,
                                 speed_mps=round(v, 6), group=f"{L / 1e3:g}kN_{p:g}kPa", Fx_N=round(fx, 3)))
         if kind == "lateral" and src == "fe_table_5.12":
-            p, L = float(r["inflation_kPa"]), float(r["load_kN"]) * 1e3
-            D, C, B, E, A, n = (float(r[k]) for k in ("D", "C", "B", "E", "A", "n"))
+            p, L = float(r.inflation_kPa), r.load_N
             for a in _ANGLES:
                 if interpretation == "rad_normalised":
-                    mag = L * float(mf_eq423(math.radians(a), D, C, B, E, A=A, n=n))
+                    mag = L * float(mf_curve(math.radians(a), r.D, r.C, r.B, r.E, A=r.A, nb=r.n))  # eq. (5.20)
                 elif interpretation == "deg_kN":
-                    mag = 1e3 * float(mf_eq423(a, D, C, B, E, A=A, n=n, bulldozing_x=math.radians(a)))
+                    # eq. (4.23) in degrees plus the bulldozing term A (tan x)^n of the angle in rad
+                    # (the same implementation with D = 0 gives that term alone)
+                    mag = 1e3 * float(mf_curve(a, r.D, r.C, r.B, r.E)
+                                      + mf_curve(math.radians(a), 0.0, r.C, r.B, r.E, A=r.A, nb=r.n))
                 else:
                     raise ValueError(interpretation)
                 out.append(dict(load_N=L, slip=0.0, slip_angle_deg=float(a), inflation_kPa=p, speed_mps=_V_LAT,
@@ -104,12 +86,12 @@ def fe_rows(kind, interpretation="rad_normalised"):
 
 def _rolling_rows(which):
     out = []
-    for r in _read_table("measured_rolling_tests.csv"):
-        L, p = float(r["load_kN"]) * 1e3, float(r["inflation_kPa"])
-        fx = float(r["Fx_measured_kN" if which == "measured" else "Fx_fe_kN"])
-        rut = float(r["rut_depth_measured_mm" if which == "measured" else "rut_depth_fe_mm"])
-        out.append(dict(load_N=L, slip=0.0, slip_angle_deg=0.0, inflation_kPa=p, speed_mps=0.25, towed=1,
-                        group=f"{L / 1e3:g}kN_{p:g}kPa", Fx_N=round(-fx * 1e3, 3), rut_depth_m=rut / 1e3))
+    for r in rolling_tests():
+        fx = r.Fx_measured_N if which == "measured" else r.Fx_fe_N
+        rut = r.rut_depth_measured_m if which == "measured" else r.rut_depth_fe_m
+        out.append(dict(load_N=r.load_N, slip=0.0, slip_angle_deg=0.0, inflation_kPa=r.inflation_Pa / 1e3,
+                        speed_mps=0.25, towed=1, group=f"{r.load_N / 1e3:g}kN_{r.inflation_Pa / 1e3:g}kPa",
+                        Fx_N=round(-fx, 3), rut_depth_m=rut))
     return out
 
 

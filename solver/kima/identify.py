@@ -34,38 +34,24 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import read_commented_csv
 from ..errors import KimaFileError, KimaValueError
+from ..mf.fitting import mf_curve
 from ..model import ModelConfig, Soil, Tire
+from ..seed_data import DATA_DIR, mf_fits, power_laws
 
 __all__ = ["DATA_DIR", "PRESET_PATH", "IdentifyConfig", "IdentifyResult", "SeedTarget",
            "seed_targets", "model_values", "block_residuals", "residuals", "identify", "write_preset",
-           "magic_formula", "PARAM_NAMES"]
+           "PARAM_NAMES"]
 
-DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 #: The identified preset written by :func:`write_preset` (read by ``Soil.upland_sandy_loam_identified``).
 PRESET_PATH = DATA_DIR / "soil_upland_sandy_loam_identified.toml"
 #: Fitted parameters, in the order of the parameter vector.
 PARAM_NAMES = ("kr", "c1", "c2")
 
 
-def magic_formula(x, D, C, B, E, Sh=0.0, Sv=0.0):
-    """Seed eq. (4.23) Y(x) = D sin(C atan(B(x+Sh) - E(B(x+Sh) - atan(B(x+Sh))))) + Sv.
-
-    Parameters
-    ----------
-    x : array_like
-        Slip [-] or slip angle [rad].
-    D, C, B, E, Sh, Sv : float
-        Coefficients (B in 1/[x], Sh in [x], D and Sv in [Y]).
-
-    Returns
-    -------
-    ndarray
-        Y in the unit of D.
-    """
-    X = B * (np.asarray(x, dtype=float) + Sh)
-    return D * np.sin(C * np.arctan(X - E * (X - np.arctan(X)))) + Sv  # eq. (4.23)
+def _seed_mf(x, D, C, B, E, Sh, Sv):
+    """A seed fit, eq. (4.23), on the array ``x`` (slip [-] or slip angle [rad]): :func:`solver.mf.mf_curve`."""
+    return mf_curve(np.asarray(x, dtype=float), D, C, B, E, Sh=Sh, Sv=Sv)  # eq. (4.23)
 
 
 @dataclass(frozen=True)
@@ -103,21 +89,6 @@ class SeedTarget:
     x: np.ndarray
     y: np.ndarray
     label: str
-
-
-def _num(row, key, path, default=None):
-    s = (row.get(key) or "").strip()
-    if not s:
-        if default is not None:
-            return default
-        raise KimaFileError(f"{path}: row {row.get('source')}/{row.get('tire')}: column {key!r} is empty")
-    try:
-        v = float(s)
-    except ValueError:
-        raise KimaFileError(f"{path}: column {key!r}: not a number: {s!r}") from None
-    if not math.isfinite(v):
-        raise KimaFileError(f"{path}: column {key!r}: not finite: {s!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -221,17 +192,10 @@ def seed_targets(config=None, data_dir=None):
     data_dir = Path(data_dir) if data_dir else DATA_DIR
     p_pl = data_dir / "sinkage_power_laws.csv"
     p_mf = data_dir / "mf_coefficients.csv"
-    laws = {}
-    for row in read_commented_csv(p_pl):
-        if row.get("source") == "analytical_table_4.3":
-            laws[(row["tire"], row["x"])] = (_num(row, "a", p_pl), _num(row, "n", p_pl))
-    mfs = {}
-    for row in read_commented_csv(p_mf):
-        src = row.get("source", "")
-        if src.startswith("analytical_table_4."):
-            key = (row["quantity"], row["tire"], round(_num(row, "load_kN", p_mf)))
-            mfs[key] = tuple(_num(row, k, p_mf, 0.0 if k in ("Sh", "Sv") else None)
-                             for k in ("D", "C", "B", "E", "Sh", "Sv"))
+    # the seed's tables, read (and checked) by solver.seed_data; the laws in their own units
+    laws = {(w.tire, w.x): (w.a, w.n) for w in power_laws(p_pl) if w.source == "analytical_table_4.3"}
+    mfs = {(f.quantity, f.tire, round(float(f.load_kN))): (f.D, f.C, f.B, f.E, f.Sh, f.Sv)
+           for f in mf_fits(p_mf) if f.source.startswith("analytical_table_4.")}
     out = []
     loads = np.asarray(config.sinkage_loads, dtype=float)
     zeros = np.zeros_like(loads)
@@ -262,7 +226,7 @@ def seed_targets(config=None, data_dir=None):
                     s, a = np.zeros_like(alphas), alphas
                 name = "mz" if q == "fz" else q
                 out.append(SeedTarget(name, mode, table, np.full(x.shape, float(load)), s, a, x,
-                                      magic_formula(x, *c), f"T{table} {name} {mode} {load / 1e3:g} kN"))
+                                      _seed_mf(x, *c), f"T{table} {name} {mode} {load / 1e3:g} kN"))
     for mode in ("rigid", "deformable"):
         for load in config.order_loads:
             out.append(SeedTarget("order", mode, "fig. 4.11", np.full(slips.shape, float(load)), slips,

@@ -21,15 +21,11 @@ Reconstruction assumptions (docs/mf.md, "The seed's FE rows"):
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
-
 import numpy as np
 
-from .._io import read_commented_csv
+from ..seed_data import DATA_DIR, mf_fits, power_laws
 
 __all__ = ["DATA_DIR", "SeedCurve", "seed_curves", "seed_power_laws", "fe_records"]
-
-DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 
 
 @dataclass
@@ -65,11 +61,6 @@ class SeedCurve:
     r2_seed: float
 
 
-def _num(s, default=0.0):
-    s = (s or "").strip()
-    return float(s) if s else default
-
-
 def seed_curves(path=None, n=81):
     """Regenerate every fit of ``mf_coefficients.csv`` on its domain.
 
@@ -89,12 +80,12 @@ def seed_curves(path=None, n=81):
     from .fitting import mf_curve
 
     out = []
-    for row in read_commented_csv(path or DATA_DIR / "mf_coefficients.csv"):
-        c = {k: _num(row[k]) for k in ("D", "C", "B", "E", "Sh", "Sv")}
+    for fit in mf_fits(path):
+        c = {k: getattr(fit, k) for k in ("D", "C", "B", "E", "Sh", "Sv")}
         c["Ea"] = 0.0
-        c["A"] = _num(row.get("A"))
-        c["nb"] = _num(row.get("n"), 1.0)
-        q = row["quantity"]
+        c["A"] = fit.A
+        c["nb"] = fit.n
+        q = fit.quantity
         if q == "fx":
             x = np.linspace(-1.0, 1.0, n)
             model = "4.23"
@@ -102,23 +93,18 @@ def seed_curves(path=None, n=81):
             x = np.linspace(0.0, math.radians(20.0), n)
             model = "5.20" if c["A"] != 0.0 else "4.23-odd"
         y = mf_curve(x, **c)
-        out.append(SeedCurve(label=f"{row['source']} {q} {row['tire']} {row['inflation_kPa']} kPa "
-                                   f"{row['load_kN']} kN",
-                             source=row["source"], quantity=q, tire=row["tire"],
-                             inflation_kPa=float(row["inflation_kPa"]), load_kN=float(row["load_kN"]),
-                             model=model, x=x, y=y, coef=c, r2_seed=_num(row.get("R2"), math.nan)))
+        out.append(SeedCurve(label=f"{fit.source} {q} {fit.tire} {fit.inflation_kPa} kPa {fit.load_kN} kN",
+                             source=fit.source, quantity=q, tire=fit.tire,
+                             inflation_kPa=float(fit.inflation_kPa), load_kN=float(fit.load_kN),
+                             model=model, x=x, y=y, coef=c, r2_seed=fit.R2))
     return out
 
 
 def seed_power_laws(path=None):
     """The seed's F = a x^n laws in SI: list of dicts with a [N/m^n], n, source, tire, inflation_Pa, x."""
-    out = []
-    for row in read_commented_csv(path or DATA_DIR / "sinkage_power_laws.csv"):
-        a_kN_mm, n = float(row["a"]), float(row["n"])
-        # F[N] = 1e3 a (1e3 d[m])^n  ->  a_SI = a 1e3^(1+n)
-        out.append(dict(source=row["source"], tire=row["tire"], inflation_Pa=float(row["inflation_kPa"]) * 1e3,
-                        x=row["x"], a=a_kN_mm * 1e3 ** (1.0 + n), n=n, R2=_num(row.get("R2"), math.nan)))
-    return out
+    # the SI conversion F[N] = 1e3 a (1e3 d[m])^n is solver.seed_data's
+    return [dict(source=w.source, tire=w.tire, inflation_Pa=w.inflation_Pa, x=w.x, a=w.a_SI, n=w.n, R2=w.R2)
+            for w in power_laws(path)]
 
 
 def fe_records(inflations_kPa=(500.0,)):
@@ -141,25 +127,26 @@ def fe_records(inflations_kPa=(500.0,)):
     """
     laws = {(r["x"], r["inflation_Pa"]): r for r in seed_power_laws() if r["source"].startswith("fe")}
     recs = []
-    for row in read_commented_csv(DATA_DIR / "mf_coefficients.csv"):
-        if not row["source"].startswith("fe") or float(row["inflation_kPa"]) not in inflations_kPa:
+    for fit in mf_fits():
+        if not fit.source.startswith("fe") or float(fit.inflation_kPa) not in inflations_kPa:
             continue
-        p = float(row["inflation_kPa"]) * 1e3
-        L = float(row["load_kN"]) * 1e3
+        p = fit.inflation_Pa
+        L = fit.load_N
         tl, sl = laws[("tire_deflection", p)], laws[("soil_sinkage", p)]
         f0 = (L / tl["a"]) ** (1.0 / tl["n"])
         ze = (L / sl["a"]) ** (1.0 / sl["n"])
         d = f0 + ze
         n_t = d / (f0 / tl["n"] + ze / sl["n"])
-        sign = -1.0 if row["quantity"] == "fy" else 1.0
-        rec = dict(quantity=row["quantity"], source="fe", inflation_Pa=p, load_N=L,
-                   D=sign * float(row["D"]), C=float(row["C"]), B=float(row["B"]), E=float(row["E"]),
-                   Sh=_num(row["Sh"]), Sv=_num(row["Sv"]), A=sign * _num(row.get("A")),
-                   nb=_num(row.get("n"), 1.0), Ea=0.0, wB1=0.0,
+        q = fit.quantity
+        sign = -1.0 if q == "fy" else 1.0
+        rec = dict(quantity=q, source="fe", inflation_Pa=p, load_N=L,
+                   D=sign * fit.D, C=fit.C, B=fit.B, E=fit.E,
+                   Sh=fit.Sh, Sv=fit.Sv, A=sign * fit.A,
+                   nb=fit.n, Ea=0.0, wB1=0.0,
                    a_total=L / d ** n_t, n_total=n_t, a_soil=sl["a"], n_soil=sl["n"],
-                   x_min=-1.0 if row["quantity"] == "fx" else -math.radians(20.0),
-                   x_max=1.0 if row["quantity"] == "fx" else math.radians(20.0),
-                   R2=_num(row.get("R2"), math.nan), rmse=math.nan, max_abs=math.nan,
-                   note=f"seed {row['source'].replace('fe_table_', 'Table ')} (rad, normalised; sign per docs/design.md §2)")
+                   x_min=-1.0 if q == "fx" else -math.radians(20.0),
+                   x_max=1.0 if q == "fx" else math.radians(20.0),
+                   R2=fit.R2, rmse=math.nan, max_abs=math.nan,
+                   note=f"seed {fit.source.replace('fe_table_', 'Table ')} (rad, normalised; sign per docs/design.md §2)")
         recs.append(rec)
     return recs

@@ -1,7 +1,7 @@
 """The one linearly implicit coupling update of a mechanical model with its tires.
 
 Given the tire outputs ``Y`` (rows in :data:`solver.contract.CHANNELS` order, the
-wrench first) the update is (docs/cosim.md "Coupling")
+wrench first) the update is (docs/cosim.md §1)
 
     Q = Q_ext(t_f, q_f, u) + sum_i G_i^T (Fx, Fy, Fz, My)_i + Mz_map^T Mz
     (M - h sum_i G_i^T J_i G_i) (u_{n+1} - u_n) = h Q           (free DOFs only)

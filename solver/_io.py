@@ -1,12 +1,13 @@
 """Reading the package's files: commented CSV tables (the seed's data) and TOML files."""
 
 import csv
+import math
 import tomllib
 from pathlib import Path
 
 from .errors import KimaFileError
 
-__all__ = ["DATA_DIR", "read_commented_csv", "read_toml"]
+__all__ = ["DATA_DIR", "read_commented_csv", "read_toml", "csv_number"]
 
 #: The package's data folder (seed tables, presets, default MF table).
 DATA_DIR = Path(__file__).resolve().parent / "data"
@@ -32,6 +33,33 @@ def read_commented_csv(path):
     with open(path, newline="") as fh:
         lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
     return list(csv.DictReader(lines))
+
+
+def csv_number(text, where, default=None):
+    """A finite float from a CSV cell; a bad cell is a :class:`KimaFileError` naming ``where``.
+
+    Parameters
+    ----------
+    text : str or None
+        The cell.
+    where : str
+        File, row and column, for the message (``"data.csv: data row 3, column 'load_N'"``).
+    default : float, optional
+        Value of an empty cell; None: an empty cell is an error.
+
+    >>> csv_number(" 2.5 ", "x"), csv_number("", "x", 0.0)
+    (2.5, 0.0)
+    """
+    s = (text or "").strip()
+    if not s and default is not None:
+        return default
+    try:
+        v = float(s)
+    except ValueError:
+        raise KimaFileError(f"{where}: not a number: {s!r}") from None
+    if not math.isfinite(v):
+        raise KimaFileError(f"{where}: not finite")
+    return v
 
 
 def read_toml(path, what="file"):

@@ -28,8 +28,7 @@ import math
 from collections import namedtuple
 from pathlib import Path
 
-from ._io import DATA_DIR, read_commented_csv
-from .errors import KimaFileError
+from ._io import DATA_DIR, csv_number, read_commented_csv
 
 __all__ = ["DATA_DIR", "MFFit", "PowerLaw", "RollingTest", "mf_fits", "power_laws", "rolling_tests",
            "table_path"]
@@ -59,18 +58,7 @@ def table_path(name):
 
 
 def _num(row, key, path, line, default=None):
-    s = (row.get(key) or "").strip()
-    if not s:
-        if default is not None:
-            return default
-        raise KimaFileError(f"{path}: data row {line}: column {key!r} is empty")
-    try:
-        v = float(s)
-    except ValueError:
-        raise KimaFileError(f"{path}: data row {line}: column {key!r}: not a number: {s!r}") from None
-    if not math.isfinite(v):
-        raise KimaFileError(f"{path}: data row {line}: column {key!r}: not finite: {s!r}")
-    return v
+    return csv_number(row.get(key), f"{path}: data row {line}, column {key!r}", default)
 
 
 def mf_fits(path=None):

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import csv_number
 from ..errors import KimaFileError, KimaValueError
 from .fitting import fit_mf, fit_power_law, fit_weighting
 from .table import MFTable
@@ -116,14 +117,7 @@ class SweepData:
             for c in CSV_COLUMNS:
                 if c not in header:
                     continue
-                s = (r.get(c) or "").strip()
-                try:
-                    v = float(s)
-                except ValueError:
-                    raise KimaFileError(f"{path}: data row {i + 1}, column {c!r}: not a number: {s!r}") from None
-                if not math.isfinite(v):
-                    raise KimaFileError(f"{path}: data row {i + 1}, column {c!r}: not finite")
-                cols[c].append(v)
+                cols[c].append(csv_number(r.get(c), f"{path}: data row {i + 1}, column {c!r}"))
         load = np.array(cols["load_N"])
         p = np.array(cols["inflation_kPa"]) * 1e3 if "inflation_kPa" in header else np.full(load.size, float(inflation))
         if "deflection_m" in header:

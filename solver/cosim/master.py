@@ -255,7 +255,7 @@ def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
 
     Only for models without locked DOFs; returns ``(t, data, wall, tire_time)``.
     """
-    nw, n = len(mech.wheel_names), len(mech.dof_names)
+    nw = len(mech.wheel_names)
     q, u, x = mech.initial()
     S = np.concatenate([np.asarray(q, float), np.asarray(u, float), np.asarray(x, float)])
     U = np.zeros((nw, 6))
@@ -373,7 +373,7 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
     """
     cfg = config or MasterConfig()
     t_end = check_finite("t_end", t_end)
-    nw, n = len(mech.wheel_names), len(mech.dof_names)
+    nw = len(mech.wheel_names)
     if len(tires) != nw:
         raise KimaValueError("tires", f"{len(tires)} tire backends for {nw} wheels")
     h = float(cfg.macro_step)

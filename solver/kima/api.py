@@ -23,8 +23,13 @@ __all__ = ["steady_state", "sweep", "contact_at", "TireModel", "SteadyResult", "
 #: Meaning of the bits of the ``flags`` output (bit value -> text; :class:`solver.contract.Flag`).
 FLAG_BITS = {int(f): d for f, d in FLAG_DESCRIPTIONS.items()}
 
-#: the modes of the KIMA kernels (``"mf"`` is a mode of the FMU only)
+#: the modes of the KIMA kernels (``"mf"`` is a mode of the FMU only) and their codes
+#: (plain numbers: enum look-ups would cost microseconds on the steady-state path)
 _KIMA_MODES = ("rigid", "deformable", "auto")
+_MODE_CODE = {name: float(Mode.from_name(name)) for name in _KIMA_MODES}
+_MODE_LABEL = {code: name for name, code in _MODE_CODE.items()}
+_AUTO = _MODE_CODE["auto"]
+_CLAMPED = int(CLAMPED)
 
 
 @lru_cache(maxsize=16)
@@ -69,7 +74,7 @@ def pack_params(tire, soil, config=None, mode=None, soil_damping=None):
     p[K.P_C], p[K.P_PHI], p[K.P_KX], p[K.P_KY] = soil.c, soil.phi, soil.Kx, soil.Ky
     p[K.P_CS], p[K.P_KR], p[K.P_C1], p[K.P_C2], p[K.P_KU] = soil.cs, soil.kr, soil.c1, soil.c2, soil.ku
     p[K.P_DAMP] = 1.0 if damping else 0.0
-    p[K.P_MODE] = float(Mode.from_name(mode))
+    p[K.P_MODE] = _MODE_CODE[mode]
     p[K.P_BRAKE] = 1.0 if config.braking == "exact" else 0.0
     p[K.P_VEPS] = config.v_eps
     p[K.P_DMAX] = tire.max_deflection
@@ -186,13 +191,13 @@ def _check_operating_point(load, slip, slip_angle, speed):
 def _result(out, mode):
     """:class:`SteadyResult` from a kernel output vector (flag bits of ``CLAMPED`` mean clamped)."""
     flags = int(out[K.O_FLAG])
-    return SteadyResult(*(float(out[j]) for j in range(K.O_FLAG)), clamped=bool(flags & CLAMPED),
+    return SteadyResult(*(float(out[j]) for j in range(K.O_FLAG)), clamped=bool(flags & _CLAMPED),
                         flags=flags, mode=mode)
 
 
 def _mode_used(p, load):
-    if p[K.P_MODE] != float(Mode.AUTO):
-        return Mode(int(p[K.P_MODE])).label
+    if p[K.P_MODE] != _AUTO:
+        return _MODE_LABEL[p[K.P_MODE]]
     return "rigid" if p[K.P_PI] >= K.critical_pressure(p, load) else "deformable"
 
 
@@ -327,7 +332,7 @@ def sweep(tire, soil, loads, slips=0.0, slip_angles=0.0, speed=1.0, mode=None, c
     K.steady_array(p, gx, gw, flat[0], flat[1], np.tan(flat[2]), flat[3], out)
     fields = {name: out[:, j].reshape(shape) for j, name in enumerate(K.OUTPUT_NAMES[:K.O_FLAG])}
     fl = out[:, K.O_FLAG].astype(np.int64).reshape(shape)
-    return SweepResult(**fields, clamped=(fl & int(CLAMPED)) > 0, flags=fl)
+    return SweepResult(**fields, clamped=(fl & _CLAMPED) > 0, flags=fl)
 
 
 class TireModel:

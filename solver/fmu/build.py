@@ -39,7 +39,7 @@ _SCRIPTS = _REPO_DIR / "fmu_src"
 #: stages of the package the FMU does not run: left out of the bundle and of its hash
 _NOT_BUNDLED = ("tests", "cosim", "gap")
 #: build-time modules: left out of the bundle, kept in its hash (they decide what is built)
-_BUILD_ONLY = ("fmu/build.py", "fmu_support.py")
+_BUILD_ONLY = ("fmu/build.py", "fmu/native.py", "fmu_support.py")
 #: the variable table the floor FMU reads from its resources (solver.contract.fmu_variables)
 VARIABLES_FILE = "kima_variables.json"
 # modification time given to every bundled file (reproducible zips, stable numba stamps)
@@ -74,7 +74,9 @@ def _package_files(bundled=True):
 def bundle_hash():
     """Content hash (sha256, hex) of the slave script, the package files bundled in the FMU and the builder."""
     h = hashlib.sha256()
-    for rel, path in [("fmu_src/KimaTire.py", _script("KimaTire.py"))] + _package_files(bundled=False):
+    native = _SCRIPTS / "native" / "kimafmi.c"  # the native binary's source decides the build too
+    extra = [("fmu_src/native/kimafmi.c", native)] if native.is_file() else []
+    for rel, path in [("fmu_src/KimaTire.py", _script("KimaTire.py"))] + extra + _package_files(bundled=False):
         h.update(rel.encode() + b"\0")
         h.update(path.read_bytes() + b"\0")
     return h.hexdigest()
@@ -88,7 +90,7 @@ def _fmu_bundle_hash(fmu):
         return None
 
 
-def build(out_dir="dist", precompile=True):
+def build(out_dir="dist", precompile=True, native=True):
     """Write ``out_dir/KimaTire.fmu``: the FMU with this package and its data as resources.
 
     Parameters
@@ -100,6 +102,9 @@ def build(out_dir="dist", precompile=True):
         the cache files (``__pycache__/*.nbi, *.nbc``) in the FMU, so that the
         first start on a machine with the same CPU and numba needs no compile.
         Elsewhere numba compiles once and caches (see docs/fmu.md).
+    native : bool
+        Replace pythonfmu's Linux binary by the project's own (:mod:`solver.fmu.native`;
+        pythonfmu's is kept, with a warning, where it cannot be compiled).
 
     Returns
     -------
@@ -127,7 +132,7 @@ def build(out_dir="dist", precompile=True):
         manifest["precompiled"] = [rel for rel, _ in cache_files]
         (stage / BUNDLE_FILE).write_text(json.dumps(manifest, indent=1, sort_keys=True))
         fmu = build_fmu_from_script(src, out_dir / "KimaTire.fmu", [pkg, stage / BUNDLE_FILE],
-                                    extra=cache_files, units=UNITS, state=True)
+                                    extra=cache_files, units=UNITS, state=True, native=native)
     return fmu
 
 
@@ -213,7 +218,7 @@ def pythonfmu_builder():
     return FmuBuilder
 
 
-def build_fmu_from_script(script, dest, project_files=(), extra=(), units=None, state=False):
+def build_fmu_from_script(script, dest, project_files=(), extra=(), units=None, state=False, native=True):
     """The one FMU builder: pythonfmu build of ``script`` to a partial file, then moved to ``dest``.
 
     Parameters
@@ -230,6 +235,9 @@ def build_fmu_from_script(script, dest, project_files=(), extra=(), units=None, 
         Variable name -> SI unit, written into modelDescription.xml.
     state : bool
         Declare ``canGetAndSetFMUstate`` and ``canSerializeFMUstate``.
+    native : bool
+        Put the project's native Linux binary in place of pythonfmu's
+        (:func:`solver.fmu.native.install`; warns and keeps pythonfmu's where it cannot).
 
     Returns
     -------
@@ -254,14 +262,18 @@ def build_fmu_from_script(script, dest, project_files=(), extra=(), units=None, 
                 zf.write(path, arcname)
     if units:
         _add_units(partial, units)
+    if native:  # the project's own FMI binary instead of pythonfmu's (docs/fmu.md)
+        from .native import install
+        install(partial)
     os.replace(partial, dest)  # atomic: a reader never sees a half-written FMU
     return dest
 
 
-def build_floor(out_dir="dist"):
+def build_floor(out_dir="dist", native=True):
     """Write ``out_dir/KimaFloor.fmu``: a do-nothing pythonfmu FMU with KimaTire's inputs/outputs.
 
-    It measures the importer's per-step floor (pythonfmu + host) for :mod:`bench.bench_fmu`.
+    It measures the importer's per-step floor (pythonfmu + host) for :mod:`bench.bench_fmu`;
+    ``native`` as in :func:`build`.
 
     Returns
     -------
@@ -273,7 +285,7 @@ def build_floor(out_dir="dist"):
     with tempfile.TemporaryDirectory(prefix="kimafloor_build_") as tmp:
         table = Path(tmp) / VARIABLES_FILE
         table.write_text(json.dumps(fmu_variables(), indent=1))
-        return build_fmu_from_script(src, out_dir / "KimaFloor.fmu", [table], state=True)
+        return build_fmu_from_script(src, out_dir / "KimaFloor.fmu", [table], state=True, native=native)
 
 
 def build_body(out_dir):

@@ -255,7 +255,7 @@ def build_fmu_from_script(script, dest, project_files=(), extra=(), units=None, 
         if not had:  # the builder puts the script's folder on sys.path; take it off again
             while str(script.parent) in sys.path:
                 sys.path.remove(str(script.parent))
-    # post-build steps on the partial FMU, in order (a step that swaps the binaries goes here)
+    # post-build steps on the partial FMU, in order: extra files, units, the native binary
     if extra:  # pythonfmu leaves out __pycache__ folders; the numba cache goes in here
         with zipfile.ZipFile(partial, "a", compression=zipfile.ZIP_DEFLATED) as zf:
             for arcname, path in extra:

@@ -19,7 +19,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 
-from ._io import read_commented_csv, read_toml
+from ._io import DATA_DIR, read_toml
 from .contract import Mode
 from .errors import KimaFileError, KimaValueError
 
@@ -156,11 +156,10 @@ PRESSURE_LAW_LOAD = 30e3
 
 def _deflection_laws():
     """Seed Table 5.10 deflection laws {pressure [Pa]: (a [kN/mm^n], n)} (FE tire)."""
-    laws = {}
-    for row in read_commented_csv(Path(__file__).resolve().parent / "data" / "sinkage_power_laws.csv"):
-        if row["source"] == "fe_table_5.10" and row["x"] == "tire_deflection":
-            laws[float(row["inflation_kPa"]) * 1e3] = (float(row["a"]), float(row["n"]))
-    return laws
+    from .seed_data import power_laws
+
+    return {w.inflation_Pa: (w.a, w.n) for w in power_laws()
+            if w.source == "fe_table_5.10" and w.x == "tire_deflection"}
 
 
 def tire_secant_stiffness(inflation_pressure, load):
@@ -410,8 +409,8 @@ class Soil:
         for n in ("c", "cs"):
             _nonneg(n, getattr(self, n))
         _check_ranges(self, SOIL_RANGES)
-        if self.kc / 1.0 + self.kphi <= 0.0 and self.kphi <= 0.0:
-            raise KimaValueError("kphi", "kc/b + kphi must be > 0")
+        # kc / b + kphi > 0 needs the tire width b: checked where tire and soil meet
+        # (solver.kima.pack_params); kc alone may be negative (Bekker fits of some soils)
         if not 0.0 < self.phi < 0.5 * math.pi:
             raise KimaValueError("phi", f"must be in (0, pi/2) rad, got {self.phi}")
         if not 0.0 <= self.kr <= 1.0:
@@ -444,7 +443,7 @@ class Soil:
         Read from the package file ``data/soil_upland_sandy_loam_identified.toml``,
         written by ``kima model identify`` (see ``docs/reproduction.md``).
         """
-        soil = cls.from_toml(Path(__file__).parent / "data" / "soil_upland_sandy_loam_identified.toml")
+        soil = cls.from_toml(DATA_DIR / "soil_upland_sandy_loam_identified.toml")
         return soil.replace(**overrides) if overrides else soil
 
     @classmethod
@@ -519,7 +518,7 @@ class ModelConfig:
     memory_dx : float
         Cell size [m] of the rut memory along the travelled distance.
     spin_moment : str
-        ``"axle"``: My about the wheel centre (DESIGN.md §2; for the deformable
+        ``"axle"``: My about the wheel centre (docs/design.md §2; for the deformable
         tire the substitute circle's centre lies R - (r - delta) above it), or
         ``"seed"``: eq. (4.15) as written, the moment about the substitute
         circle's centre.  Identical for the rigid tire.

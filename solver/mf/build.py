@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import csv_number
 from ..errors import KimaFileError, KimaValueError
 from .fitting import fit_mf, fit_power_law, fit_weighting
 from .table import MFTable
@@ -21,7 +22,7 @@ from .table import MFTable
 __all__ = ["SweepData", "FitOptions", "fit_table", "kima_sweep_data", "compare_kima", "plot_fits",
            "CSV_COLUMNS"]
 
-#: DESIGN.md §8 columns read by :meth:`SweepData.from_csv` (deflection_m is an extension)
+#: docs/design.md §8 columns read by :meth:`SweepData.from_csv` (deflection_m is an extension)
 CSV_COLUMNS = ("load_N", "slip", "slip_angle_deg", "inflation_kPa", "Fx_N", "Fy_N", "Mz_Nm",
                "sinkage_m", "deflection_m")
 
@@ -81,7 +82,7 @@ class SweepData:
 
     @classmethod
     def from_csv(cls, path, inflation=None, tire=None):
-        """Read a campaign CSV (load_N, slip, slip_angle_deg, inflation_kPa, Fx_N, Fy_N, Mz_Nm, sinkage_m).
+        """Read a campaign CSV (docs/design.md §8) (load_N, slip, slip_angle_deg, inflation_kPa, Fx_N, Fy_N, Mz_Nm, sinkage_m).
 
         Parameters
         ----------
@@ -129,14 +130,7 @@ class SweepData:
             for c in CSV_COLUMNS:
                 if c not in header:
                     continue
-                s = (r.get(c) or "").strip()
-                try:
-                    v = float(s)
-                except ValueError:
-                    raise KimaFileError(f"{path}: data row {i + 1}, column {c!r}: not a number: {s!r}") from None
-                if not math.isfinite(v):
-                    raise KimaFileError(f"{path}: data row {i + 1}, column {c!r}: not finite")
-                cols[c].append(v)
+                cols[c].append(csv_number(r.get(c), f"{path}: data row {i + 1}, column {c!r}"))
         load = np.array(cols["load_N"])
         p = np.array(cols["inflation_kPa"]) * 1e3 if "inflation_kPa" in header else np.full(load.size, float(inflation))
         if "deflection_m" in header:

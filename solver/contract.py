@@ -186,7 +186,8 @@ FMU_PARAMETERS = (
     Parameter("c1", "Real", "", "theta_m = theta1 (c1 + c2 i): c1 [-]"),
     Parameter("c2", "Real", "", "theta_m = theta1 (c1 + c2 i): c2 [-]"),
     Parameter("ku", "Real", "Pa/m", "unloading/reloading modulus [Pa/m] (eq. 2.14)"),
-    Parameter("inflation_pressure", "Real", "Pa", "inflation pressure [Pa] (MF table look-up)"),
+    Parameter("inflation_pressure", "Real", "Pa", "inflation pressure [Pa] (MF table look-up; Kt, Dt with "
+              "tire_pressure_law)"),
     Parameter("relaxation_length", "Real", "m", "longitudinal relaxation length sigma_x [m] of the "
               "transient slip (not in the seed); 0 = off: instantaneous slip, eq. (4.22)"),
     Parameter("relaxation_length_lateral", "Real", "m", "lateral relaxation length sigma_y [m] of the "
@@ -197,6 +198,8 @@ FMU_PARAMETERS = (
     Parameter("rut_group", "String", "", "instances of this FMU in one process with the same non-empty "
               "rut_group share one rut memory (x in one frame along the track, e.g. a rear wheel in the "
               "front wheel's rut); joining at initialisation clears it; empty: own memory. Modes 0 and 1"),
+    Parameter("tire_pressure_law", "Boolean", "", "Kt, Dt are the 700 kPa values; scale them to "
+              "inflation_pressure by the tire preset's law (Tire.at_pressure, seed Table 5.10, 500/700 kPa)"),
 )
 assert set(TIRE_PARAMETERS + SOIL_PARAMETERS) <= {p.name for p in FMU_PARAMETERS}
 

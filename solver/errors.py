@@ -6,7 +6,7 @@ catch them.
 """
 
 __all__ = ["KimaError", "KimaValueError", "KimaFileError", "KimaModeError", "KimaClampedError",
-           "FEInstabilityError", "KimaImpossibleError"]
+           "FEInstabilityError", "KimaImpossibleError", "KimaBuildError"]
 
 
 class KimaError(Exception):
@@ -96,3 +96,7 @@ class KimaImpossibleError(KimaValueError):
     message : str
         What happened.
     """
+
+
+class KimaBuildError(KimaError):
+    """Building an artefact failed (e.g. compiling the FMU's native binary); the message says why."""

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
-from fmpy import extract, read_model_description  # noqa: E402
+from fmpy import read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
@@ -32,16 +32,6 @@ INPUTS = INPUT_NAMES
 OUTPUTS = tuple(o.fmu for o in FMU_OUTPUTS)      # the FMU's Real outputs (solver.contract)
 H = 1e-3
 R = Tire.bridgestone_10_00_20().r
-
-
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return fmu_build.build(tmp_path_factory.mktemp("fmu"))
-
-
-@pytest.fixture(scope="module")
-def unzipped(fmu, tmp_path_factory):
-    return extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp("unzipped")))
 
 
 class Host:
@@ -338,10 +328,7 @@ ISOLATED = textwrap.dedent("""
     f.terminate(); f.freeInstance()
     print(json.dumps({"out": out, "solver": sys.modules["solver"].__file__, "leak": leak,
                       "pythonfmu": str(fmu_pkg), "unzipped": str(unzipped)}), flush=True)
-    # skip interpreter finalisation: a process that first loaded numba inside a pythonfmu call
-    # sometimes aborts at exit in glibc ("corrupted double-linked list", about 1 run in 10 here;
-    # upstream, docs/fmu.md), after everything above ran; not what this test is about
-    os._exit(0)
+    # and the process exits normally (the native binary has no exit-time abort, docs/fmu.md)
 """)
 
 

@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import read_commented_csv, read_toml
+from .._io import read_toml
 from ..errors import KimaFileError, KimaValueError
 from ..model import _SOIL_UNIT_KEYS, _TIRE_UNIT_KEYS, ModelConfig, Soil, Tire, check_finite
+from ..seed_data import rolling_tests
 from .backends import DirectTire, FMUTire, fmu_parameters
 from .master import MasterConfig, run, step_size_study
 from .mechanics import DropDriveTest, Excavator, ExcavatorParams, SingleWheelTester, SweepRig
@@ -30,7 +31,6 @@ from .mechanics import DropDriveTest, Excavator, ExcavatorParams, SingleWheelTes
 __all__ = ["load_scenario", "run_scenario", "Scenario", "kt_at_pressure", "measured_rolling_test",
            "build_variant", "steady_values", "RIGS"]
 
-_DATA = Path(__file__).resolve().parents[1] / "data"
 RIGS = ("single_wheel_tester", "drop_drive", "sweep", "excavator")
 _SECTIONS = {"scenario", "master", "tire", "soil", "model", "rig", "reference", "variants", "study"}
 _MASTER_KEYS = {"macro_step", "coupling", "substeps", "jacobian", "jacobian_interval", "jacobian_decay",
@@ -43,21 +43,11 @@ _FMU_CONFIG_PARAMETERS = ("relaxation_length", "relaxation_length_lateral")
 
 
 # ----------------------------------------------------------------------------- tire pressure
-def _power_laws():
-    rows = {}
-    for row in read_commented_csv(_DATA / "sinkage_power_laws.csv"):
-        if row["source"] == "fe_table_5.10" and row["x"] == "tire_deflection":
-            rows[float(row["inflation_kPa"]) * 1e3] = (float(row["a"]), float(row["n"]))
-    return rows
-
-
 def kt_at_pressure(kt_700, pressure, load):
-    """Carcass stiffness at another inflation pressure (assumption, docs/cosim.md §4).
+    """Carcass stiffness at another inflation pressure (the tire preset's law, docs/cosim.md §4).
 
-    The seed gives K_t only at 700 kPa (Table 4.1).  Its FE tire (Table 5.10,
-    F [kN] = a delta[mm]^n) gives the deflection at 500 and 700 kPa; the ratio
-    of the two secant stiffnesses F / delta at the wheel load scales the
-    Table 4.1 value: K_t(p) = K_t(700) (F/delta)_p / (F/delta)_700.
+    ``Tire.at_pressure`` (seed Table 5.10 secant stiffness ratio) applied to a
+    stiffness given at 700 kPa: K_t(p) = K_t(700) (F/delta)_p / (F/delta)_700.
 
     Parameters
     ----------
@@ -73,24 +63,7 @@ def kt_at_pressure(kt_700, pressure, load):
     float
         Stiffness [N/m].
     """
-    laws = _power_laws()
-    pressure = check_finite("inflation_pressure", pressure)
-    load = check_finite("load", load)
-    if load <= 0:
-        raise KimaValueError("load", f"must be > 0, got {load}")
-    key = min(laws, key=lambda p: abs(p - pressure))
-    if abs(key - pressure) > 1.0:
-        raise KimaValueError("inflation_pressure", f"FE stiffness laws exist for {sorted(laws)} Pa only, "
-                                                   f"got {pressure}")
-    if key == 700e3:
-        return float(kt_700)
-
-    def secant(p):
-        a, n = laws[p]
-        delta_mm = (load / 1e3 / a) ** (1.0 / n)
-        return load / (delta_mm * 1e-3)
-
-    return float(kt_700 * secant(key) / secant(700e3))
+    return float(Tire.bridgestone_10_00_20().replace(Kt=kt_700).at_pressure(pressure, load).Kt)
 
 
 def measured_rolling_test(load, inflation_pressure):
@@ -102,13 +75,10 @@ def measured_rolling_test(load, inflation_pressure):
         ``Fx_measured`` (resisting force magnitude) [N], ``rut_depth_measured`` [m],
         and the seed's FE values ``Fx_fe``, ``rut_depth_fe``; None if no row matches.
     """
-    for row in read_commented_csv(_DATA / "measured_rolling_tests.csv"):
-        if (abs(float(row["load_kN"]) * 1e3 - load) < 1.0
-                and abs(float(row["inflation_kPa"]) * 1e3 - inflation_pressure) < 1.0):
-            return {"Fx_measured": float(row["Fx_measured_kN"]) * 1e3,
-                    "rut_depth_measured": float(row["rut_depth_measured_mm"]) * 1e-3,
-                    "Fx_fe": float(row["Fx_fe_kN"]) * 1e3,
-                    "rut_depth_fe": float(row["rut_depth_fe_mm"]) * 1e-3,
+    for t in rolling_tests():
+        if abs(t.load_N - load) < 1.0 and abs(t.inflation_Pa - inflation_pressure) < 1.0:
+            return {"Fx_measured": t.Fx_measured_N, "rut_depth_measured": t.rut_depth_measured_m,
+                    "Fx_fe": t.Fx_fe_N, "rut_depth_fe": t.rut_depth_fe_m,
                     "source": "seed ch. 6.4.2 (measured_rolling_tests.csv)"}
     return None
 
@@ -199,7 +169,8 @@ def _tire_from(tab, label, load_hint):
             raise KimaFileError(f"{label}: [tire] kt_pressure_scaling must be 'fe_table_5.10', got {scaling!r}")
         if "Kt" in kw:
             raise KimaFileError(f"{label}: [tire] give either Kt or kt_pressure_scaling, not both")
-        tire = tire.replace(Kt=kt_at_pressure(base.Kt, tire.inflation_pressure, load_hint))
+        preset = base.at_pressure(tire.inflation_pressure, load_hint)
+        tire = tire.replace(Kt=preset.Kt, **({} if "Dt" in kw else {"Dt": preset.Dt}))
     return tire
 
 

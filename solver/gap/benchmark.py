@@ -13,7 +13,7 @@ effect            injected truth                                             can
 lateral_bulld.    dFy = -sgn(a) a Fz sin|a|^1.5 sqrt(z / z_med)              A Fz tan|a|^n; sidewall wedge
 tread_lugs        dFx = sgn(i) a Fz (1 - exp(-(|i|/0.15)^1.5)), dMy = -R dFx  kappa H (1 - exp(-|i| l / K_l))
 slip_sinkage      z (1 + a tanh(|i| / 0.3))                                  z (1 + |i|)^s
-multi_pass        z (1 - a (1 - exp(-(p - 1) / 1.5)))                        z p^-beta
+multi_pass        a x (rut memory run with k_u / 2, f = 0.7, strength x 1.15)  rut memory: f, strength 1 + g
 soil_damping      base with damping at the warped speed v0 (v / v0)^0.6       base with damping (linear rate)
 out of library    dFy = a Fz (even in a, ply-steer-like) or dMy = -a r Fz       (none)
 out of lib., hard dFx = -a sqrt(max(-i, 0)) Fz sqrt(Fz / Fz_med) (braking only)  (none; lugs + slip sinkage
@@ -22,9 +22,12 @@ out of lib., hard dFx = -a sqrt(max(-i, 0)) Fz sqrt(Fz / Fz_med) (braking only) 
 
 Scenarios per seed: every effect large (RMS of the effect on its primary
 channel = 3.5 x the noise) and small (1.5 x), a negative control, the
-out-of-library effect (large), two large effects at once, and a harder
+out-of-library effect (large), two effects at once (a random large pair;
+lateral + longitudinal in both orders, the first large, the second small), a
+partial scenario (out-of-library + in-library, both large), and a harder
 out-of-library effect (braking-only resistance) that is not part of the
-issue's targets and is reported separately.
+issue's targets and is reported separately.  Scoring: see :func:`score`
+(``partly_explained`` is not fully right for in-library truths).
 """
 
 import json
@@ -37,7 +40,7 @@ from ..model import ModelConfig
 from .base import NUISANCE, ClosedFormBase, KimaBase
 from .data import Campaign
 from .diagnose import GapConfig, diagnose
-from .report import verdict_of
+from .report import _text_colour, verdict_of
 
 __all__ = ["EFFECTS", "design", "synthetic_campaign", "run_benchmark", "scenarios", "score", "make_base",
            "format_summary", "summarise"]
@@ -93,7 +96,16 @@ def _truth_shape(effect, ops, yb, base, scales, rng):
     if effect == "slip_sinkage":
         return _compaction(yb, n_soil, 1.0 + 0.3 * np.tanh(np.abs(i) / 0.3))
     if effect == "multi_pass":
-        return _compaction(yb, n_soil, 1.0 - 0.2 * (1.0 - np.exp(-(ops["pass"] - 1.0) / 1.5)))
+        if getattr(base, "supports_variants", False):
+            # the rut memory with a softer reloading modulus (k_u / 2) than the candidate's, 70 % of
+            # the earlier rut retained and the compacted soil 15 % stronger, scaled linearly
+            var = {"rut_retain": 0.7, "soil": {"ku": 0.5 * base.soil.ku}, "later_scales": {"friction": 1.15}}
+            ym = base.evaluate(ops, scales, variant=var)
+            return {c: ym[c] - yb[c] for c in CHANNELS + ("rut_depth_m",)}
+        # closed-form base (no rut memory): accumulated rut z_p = z_1 (1 + a (1 - 1/p)), the
+        # later passes with less compaction resistance, dFx = +R_c a (1 - 1/p)
+        g = 1.0 - 1.0 / ops["pass"]
+        return {"sinkage_m": yb["sinkage_m"] * g, "rut_depth_m": yb["rut_depth_m"] * g, "Fx_N": yb["Rc_N"] * g}
     if effect == "soil_damping":
         warped = dict(ops)
         v0 = 1.5
@@ -155,7 +167,12 @@ def synthetic_campaign(base, effects, sizes, seed, noise=None, ops=None, blocks=
 
 
 def scenarios(rng, small=SMALL):
-    """List of (label, effects, sizes) of one benchmark seed (``small``: size of the small effects)."""
+    """List of (label, effects, sizes) of one benchmark seed (``small``: size of the small effects).
+
+    Two-effect scenarios: a random pair, both large; lateral + longitudinal
+    (bulldozing large, lugs small) and the other order (lugs large, bulldozing
+    small).  Partial: an out-of-library effect plus an in-library one, both large.
+    """
     out = [("negative_control", (), ())]
     for e in EFFECTS:
         out.append((f"{e}/large", (e,), (LARGE,)))
@@ -163,22 +180,38 @@ def scenarios(rng, small=SMALL):
     out.append(("out_of_library", (str(rng.choice(["ool_fy", "ool_my"])),), (LARGE,)))
     pair = tuple(rng.choice(EFFECTS, 2, replace=False))
     out.append(("two_effects", pair, (LARGE, LARGE)))
+    out.append(("two_effects_lat_lon", ("lateral_bulldozing", "tread_lugs"), (LARGE, small)))
+    out.append(("two_effects_lon_lat", ("tread_lugs", "lateral_bulldozing"), (LARGE, small)))
+    inlib = str(rng.choice(["tread_lugs", "slip_sinkage", "multi_pass"]))
+    out.append(("partial", (str(rng.choice(["ool_fy", "ool_my"])), inlib), (LARGE, LARGE)))
     out.append(("out_of_library_hard", ("ool_brake",), (LARGE,)))
     return out
 
 
 def score(label, effects, verdict):
-    """Outcome of one run: dict with ``correct``, ``wrong`` and the prediction label."""
+    """Outcome of one run: dict with ``correct``, ``wrong`` and the prediction label.
+
+    A run whose effects are named right but with a significant remaining gap
+    (``partly_explained``) is not fully right where the truth is in the library;
+    for out-of-library truths ``unexplained`` and ``partly_explained`` are right;
+    for the partial scenario (out-of-library + in-library) only
+    ``partly_explained`` naming the in-library effect is.
+    """
     st, eff = verdict["status"], verdict["effect"]
-    pred = eff if st == "explained" else st
+    named = set(verdict.get("effects", []))
+    sel = st in ("explained", "partly_explained")
+    pred = (eff + ("+gap" if st == "partly_explained" else "")) if sel else st
     if label == "negative_control":
-        return dict(pred=pred, correct=st == "no_gap", wrong=st == "explained")
+        return dict(pred=pred, correct=st == "no_gap", wrong=sel)
     if label.startswith("out_of_library"):
-        return dict(pred=pred, correct=st == "unexplained", wrong=st == "explained")
-    if label == "two_effects":
-        named = set(verdict.get("effects", []))
-        return dict(pred=pred, correct=set(effects) <= named, wrong=bool(named - set(effects)))
-    return dict(pred=pred, correct=eff == effects[0], wrong=st == "explained" and eff != effects[0])
+        return dict(pred=pred, correct=st in ("unexplained", "partly_explained"), wrong=st == "explained")
+    lib = [e for e in effects if not e.startswith("ool_")]
+    if label == "partial":
+        return dict(pred=pred, correct=st == "partly_explained" and set(lib) <= named,
+                    wrong=st == "explained" or bool(named - set(lib)))
+    if label.startswith("two_effects"):
+        return dict(pred=pred, correct=st == "explained" and set(effects) <= named, wrong=bool(named - set(effects)))
+    return dict(pred=pred, correct=st == "explained" and eff == effects[0], wrong=sel and eff != effects[0])
 
 
 def make_base(kind="kima"):
@@ -257,10 +290,12 @@ def summarise(runs):
                "small": [r for r in runs if r["scenario"].endswith("/small")],
                "out_of_library": [r for r in runs if r["scenario"] == "out_of_library"],
                "out_of_library_hard": [r for r in runs if r["scenario"] == "out_of_library_hard"],
-               "two_effects": [r for r in runs if r["scenario"] == "two_effects"]}
+               "two_effects": [r for r in runs if r["scenario"].startswith("two_effects")],
+               "partial": [r for r in runs if r["scenario"] == "partial"]}
+    sel = ("explained", "partly_explained")
     summ = {k: dict(n=len(v), correct=rate(v, "correct"), wrong=rate(v, "wrong"),
-                    shrink_median=float(np.median([r["shrink"] for r in v if r["status"] == "explained"]))
-                    if any(r["status"] == "explained" for r in v) else None)
+                    shrink_median=float(np.median([r["shrink"] for r in v if r["status"] in sel]))
+                    if any(r["status"] in sel for r in v) else None)
             for k, v in classes.items()}
     large_ok = [r for r in classes["large"] if r["correct"]]
     shrink_large = [r["shrink"] for r in large_ok]
@@ -274,6 +309,7 @@ def summarise(runs):
         "small_wrong<=0.10": None if summ["small"]["wrong"] is None else bool(summ["small"]["wrong"] <= 0.10),
         "out_of_library_unexplained>=0.90": _ge(summ["out_of_library"]["correct"], 0.90),
         "two_effects_both>=0.80": _ge(summ["two_effects"]["correct"], 0.80),
+        "partial_partly_explained>=0.90": _ge(summ["partial"]["correct"], 0.90),
     }
     labels = sorted({r["scenario"] for r in runs})
     preds = sorted({str(r["pred"]) for r in runs})
@@ -335,8 +371,9 @@ def _write(res, out):
     ax.set_yticks(range(len(labels)), labels, fontsize=8)
     for i in range(len(labels)):
         for j in range(len(preds)):
-            if M[i, j] > 0:
-                ax.text(j, i, f"{M[i, j]:.2f}", ha="center", va="center", fontsize=7)
+            if M[i, j] > 0:   # white on the dark cells, black on the light ones
+                ax.text(j, i, f"{M[i, j]:.2f}", ha="center", va="center", fontsize=7,
+                        color=_text_colour(plt.get_cmap("Blues")(M[i, j])))
     ax.set_title("gap-benchmark: fraction of seeds")
     fig.tight_layout()
     fig.savefig(out / "confusion.png", dpi=90)

@@ -1,7 +1,8 @@
-"""Report of a gap diagnosis: ``report.json`` (keys of DESIGN.md §8), ``report.md`` and PNG plots."""
+"""Report of a gap diagnosis: ``report.json`` (keys of docs/design.md §8), ``report.md`` and PNG plots."""
 
 import json
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ from .._version import __version__
 from .data import OPERATING_VARIABLES
 from .regimes import dependence, gap_map
 
-__all__ = ["build_report", "write_report", "verdict_of"]
+__all__ = ["build_report", "write_report", "verdict_of", "STATUSES", "exit_text"]
 
 
 def _f(x):
@@ -35,8 +36,14 @@ def _heldout(prob, ev):
     return {c: _f(_pooled(ev.folds_sse, [c])) for c in prob.channels}
 
 
+#: Verdict statuses: effects selected and no significant gap left (``explained``), effects
+#: selected but a significant gap left (``partly_explained``), a significant gap no candidate
+#: explains (``unexplained``), no significant gap (``no_gap``).
+STATUSES = ("explained", "partly_explained", "unexplained", "no_gap")
+
+
 def verdict_of(an):
-    """The verdict dict of an analysis (see DESIGN.md §8)."""
+    """The verdict dict of an analysis (see docs/design.md §8 and :data:`STATUSES`)."""
     from .diagnose import _pooled
 
     prob, sel = an["prob"], an["selected"]
@@ -59,6 +66,7 @@ def verdict_of(an):
         v["remaining_gap_significant"] = bool(rest["significant"])
         v["remaining_significant_channels"] = list(rest["significant_channels"])
         if rest["significant"]:
+            v["status"] = "partly_explained"
             v["note"] = ("partly explained: a significant gap remains on "
                          f"{', '.join(rest['significant_channels'])} after the selected effect(s)")
         if not test["significant"]:
@@ -74,6 +82,16 @@ def verdict_of(an):
         v["note"] = ("too few points to test the gap statistically (give --noise-frac); "
                      + (f"raw NRMSE > 0.1 on {big}" if big else "raw NRMSE <= 0.1 on all channels"))
     return v
+
+
+def exit_text(v):
+    """One-line verdict text of ``kima gap`` (the verdict dict of a report)."""
+    msg = f"verdict: {v['status']}"
+    if v.get("effect"):
+        msg += f" ({', '.join(v.get('effects') or [v['effect']])}; held-out shrink {v['shrink']:.2f})"
+    if v["status"] == "partly_explained":
+        msg += f"; a significant gap remains on {', '.join(v.get('remaining_significant_channels', []))}"
+    return msg
 
 
 def build_report(an):
@@ -102,7 +120,7 @@ def build_report(an):
             heldout_nrmse_after=_heldout(prob, model), shrink=_f(j["gain"]), shrink_rmse=_f(j["gain_rmse"]),
             accepted=bool(j["accepted"]), selected=bool(j.get("selected", False)), round=j["round"],
             fold_gain=j["fold_gain"], fold_informative=j["informative"],
-            fold_consistency=_f(j["fold_consistency"]), delta_bic=_f(j["delta_bic"]),
+            fold_consistency=_f(j["fold_consistency"]), paired_p=_f(j["paired_p"]), delta_bic=_f(j["delta_bic"]),
             status="selected" if j.get("selected") else ("accepted" if j["accepted"] else "rejected"),
             reasons=j["reasons"]))
     for key, (cand, why) in an["not_identifiable"].items():
@@ -141,7 +159,7 @@ def _ci(model, cand):
 def _md(rep):
     v = rep["verdict"]
     L = [f"# Gap diagnosis: {', '.join(Path(s).name for s in rep['sources'])}", ""]
-    head = f"**Verdict: `{v['status']}`**"
+    head = f"**Verdict: `{v['status']}`**" + (" (a significant gap remains)" if v["status"] == "partly_explained" else "")
     if v["effect"]:
         head += f" — effect `{v['effect']}`" + (f" ({v['form']})" if v.get("form") else "")
         if len(v.get("effects", [])) > 1:
@@ -171,17 +189,19 @@ def _md(rep):
     for e in worst:
         (var, (lo, hi)), = e["regime"].items()
         L.append(f"| {e['channel']} | {var} in [{lo:g}, {hi:g}] | {e['n']} | {e['bias']:+.3f} | {e['nrmse']:.3f} | {_s(e['r2'])} |")
-    L += ["", "## Which: candidate effects", "", "| effect | status | held-out gain | folds improved | dBIC | parameters (95 % CI) |",
-          "|---|---|---|---|---|---|"]
+    L += ["", "## Which: candidate effects", "",
+          "| effect | status | held-out gain | folds improved | paired p | dBIC | parameters (95 % CI) |",
+          "|---|---|---|---|---|---|---|"]
     for e in rep["effects"]:
         name = e["name"] + (f" ({e['form']})" if e.get("form") else "")
         if not e["identifiable"]:
-            L.append(f"| {name} | {e['status']} | | | | |")
+            L.append(f"| {name} | {e['status']} | | | | | |")
             continue
         ps = "; ".join(f"{k} = {val:.4g} [{e['params_ci95'][k][0]:.3g}, {e['params_ci95'][k][1]:.3g}] {e['units'][k]}"
                        for k, val in e["params"].items())
         st = e["status"] + ("" if not e["reasons"] else ": " + "; ".join(e["reasons"]))
-        L.append(f"| {name} | {st} | {_s(e['shrink'])} | {_s(e['fold_consistency'])} | {_s(e['delta_bic'], '.1f')} | {ps} |")
+        L.append(f"| {name} | {st} | {_s(e['shrink'])} | {_s(e['fold_consistency'])} | {_s(e.get('paired_p'), '.2g')} | "
+                 f"{_s(e['delta_bic'], '.1f')} | {ps} |")
     L += ["", "Folds: " + "; ".join(f"{f['name']} ({f['n_test']} rows)" for f in rep["folds"]), "",
           "Plots: `gap_heatmap_<channel>.png`, `parity.png`, `candidates.png`, `residuals.png`.", ""]
     return "\n".join(L)
@@ -241,12 +261,13 @@ def _plots(an, rep, out):
             for j, e in enumerate([e for e in cells if v in e["regime"]]):
                 M[i, j] = e["nrmse"]
         vmax = float(np.nanmax(M)) if np.isfinite(M).any() else 1.0
+        cmap = plt.get_cmap("magma_r")
         for i, v in enumerate(vars_):
             for j, e in enumerate([e for e in cells if v in e["regime"]]):
                 lo, hi = e["regime"][v]
                 ax.text(j, i, f"[{lo:g},{hi:g}]\n{e['nrmse']:.2f} ({e['bias']:+.2f})", ha="center", va="center",
-                        fontsize=7, color="white" if e["nrmse"] > 0.55 * vmax else "black")
-        im = ax.imshow(M, cmap="magma_r", aspect="auto", vmin=0, vmax=max(vmax, 1e-12))
+                        fontsize=7, color=_text_colour(cmap(e["nrmse"] / max(vmax, 1e-12))))
+        im = ax.imshow(M, cmap=cmap, aspect="auto", vmin=0, vmax=max(vmax, 1e-12))
         ax.set_yticks(range(len(vars_)), vars_)
         ax.set_xticks([])
         ax.set_title(f"{c}: NRMSE (bias) of the base model by regime")
@@ -271,7 +292,34 @@ def _plots(an, rep, out):
     plt.close(fig)
     # candidates
     eff = [e for e in rep["effects"] if e["identifiable"] and e.get("fold_gain")]
-    fig, ax = plt.subplots(figsize=(max(5, 1.2 * len(eff) + 2), 4))
+    if not eff:
+        _no_candidate_plot(plt, rep, out / "candidates.png")
+    else:
+        _candidate_plot(plt, eff, out / "candidates.png")
+    _residual_plot(plt, an, out)
+
+
+def _text_colour(rgba):
+    """White text on dark cells, black on light ones (relative luminance of the cell colour)."""
+    r, g, b = rgba[:3]
+    return "white" if 0.2126 * r + 0.7152 * g + 0.0722 * b < 0.45 else "black"
+
+
+def _no_candidate_plot(plt, rep, path):
+    """``candidates.png`` when no candidate could be judged: say so and why."""
+    why = [f"{e['key']}: {e['status']}" for e in rep["effects"] if not e["identifiable"]]
+    fig, ax = plt.subplots(figsize=(9, 0.22 * len(why) + 0.8))
+    ax.axis("off")
+    ax.set_title("candidates: none identifiable from this data", fontsize=10)
+    txt = "\n".join(textwrap.shorten(w, 120) for w in why) or "no candidate registered"
+    ax.text(0.0, 1.0, txt, va="top", ha="left", fontsize=7.5, family="monospace", transform=ax.transAxes)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _candidate_plot(plt, eff, path):
+    fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(eff) + 2), 4.4))
     for j, e in enumerate(eff):
         g = np.array([x for x, i in zip(e["fold_gain"], e["fold_informative"]) if i and x is not None])
         mean = g.mean() if g.size else 0.0
@@ -285,9 +333,15 @@ def _plots(an, rep, out):
     ax.set_title("candidates: bar = mean over informative folds, whiskers = fold range, diamond = pooled\n"
                  "green: selected, blue: accepted, grey: rejected", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "candidates.png", dpi=90)
+    fig.savefig(path, dpi=90)
     plt.close(fig)
-    # residuals vs operating variables
+
+
+def _residual_plot(plt, an, out):
+    """``residuals.png``: residual vs every varying operating variable, before and after."""
+    prob, camp = an["prob"], an["camp"]
+    chans = prob.channels
+    raw, final = an["raw"], an["final"].full.pred
     vars_ = [v for v in OPERATING_VARIABLES if np.isfinite(camp.ops[v]).all() and camp.varying(v)]
     fig, axs = plt.subplots(len(chans), max(len(vars_), 1), figsize=(3 * max(len(vars_), 1), 2.4 * len(chans)),
                             squeeze=False)

@@ -6,9 +6,11 @@ import math
 import numpy as np
 import pytest
 
+from solver._jit import njit
 from solver.errors import FEInstabilityError, KimaModeError, KimaValueError
 from solver.fe import (ExplicitSettings, FEModel, box_mesh, linear_elastic, load_fe_soil,
                        plane_strain_slab, read_history, require_unscaled, run)
+from solver.fe.element import SIG_UPDATE, SIG_WAVE
 
 E, NU, RHO = 10e6, 0.3, 1500.0
 M_WAVE = E * (1 - NU) / ((1 + NU) * (1 - 2 * NU))
@@ -145,36 +147,32 @@ def test_bad_model_input_refused():
         FEModel(mesh, [mat], gravity=(0.0, 9.81))
 
 
-def _lying_kernels():
-    """A deliberately wrong material kernel pair: Hooke's law of props [kind, rho, E, nu] with a
-    wave modulus reported 100x too small, so the engine's step is 10x the stable one.
-    (Compiled without numba's disk cache: a test-local kernel.)"""
-    from solver._jit import njit
-    from solver.fe.element import SIG_UPDATE, SIG_WAVE
+# A deliberately wrong material kernel pair: Hooke's law of props [kind, rho, E, nu] with a wave
+# modulus reported 100x too small, so the engine's step is 10x the stable one.  Module level (a
+# kernel compiled inside a test and collected afterwards leaves a dead weak proxy behind that
+# other tests' gc scans trip over); no disk cache for a test-local kernel.
+@njit(SIG_UPDATE, cache=False)
+def _lying_update(props, sig, state, deps, F, dt):
+    E_, nu = props[2], props[3]
+    lam = E_ * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
+    G = E_ / (2.0 * (1.0 + nu))
+    tr = deps[0] + deps[1] + deps[2]
+    for k in range(3):
+        sig[k] += lam * tr + 2.0 * G * deps[k]
+        sig[k + 3] += 2.0 * G * deps[k + 3]
 
-    @njit(SIG_UPDATE, cache=False)
-    def update_stress(props, sig, state, deps, F, dt):
-        E, nu = props[2], props[3]
-        lam = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
-        G = E / (2.0 * (1.0 + nu))
-        tr = deps[0] + deps[1] + deps[2]
-        for k in range(3):
-            sig[k] += lam * tr + 2.0 * G * deps[k]
-            sig[k + 3] += 2.0 * G * deps[k + 3]
 
-    @njit(SIG_WAVE, cache=False)
-    def wave_modulus(props):
-        E, nu = props[2], props[3]
-        return 0.01 * E * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))
-
-    return update_stress, wave_modulus
+@njit(SIG_WAVE, cache=False)
+def _lying_wave(props):
+    E_, nu = props[2], props[3]
+    return 0.01 * E_ * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))
 
 
 def test_instability_stops_naming_step_time_element_and_keeps_output(tmp_path):
     """A wave modulus reported 100x too small gives a 10x too large step: the run must stop."""
     mesh = box_mesh(np.linspace(0, 0.05, 6), np.linspace(0, 0.05, 6), np.linspace(0, 0.05, 6))
     mat = linear_elastic(E, NU, RHO)
-    model = FEModel(mesh, [mat], kernels=_lying_kernels())
+    model = FEModel(mesh, [mat], kernels=(_lying_update, _lying_wave))
     model.fix("zmin")
     model.prescribe_velocity("zmax", "z", -0.01)
     st = ExplicitSettings(t_end=0.5, output_dir=tmp_path, name="unstable", progress=False,

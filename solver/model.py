@@ -19,11 +19,11 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 
-from ._io import read_toml
+from ._io import DATA_DIR, read_toml
 from .contract import Mode
 from .errors import KimaFileError, KimaValueError
 
-__all__ = ["Tire", "Soil", "ModelConfig", "MODES", "check_finite"]
+__all__ = ["Tire", "Soil", "ModelConfig", "MODES", "check_finite", "tire_secant_stiffness", "PRESSURE_LAW_LOAD"]
 
 #: Modes of a dynamic tire by name and the FMU ``mode`` code (:class:`solver.contract.Mode`;
 #: ``"auto"`` exists for steady states only).
@@ -51,7 +51,17 @@ _TIRE_UNIT_KEYS = {
 
 
 def check_finite(name, value):
-    """Return ``float(value)``; raise :class:`KimaValueError` naming ``name`` if not finite."""
+    """Return ``float(value)``; raise :class:`KimaValueError` naming ``name`` if not finite.
+
+    Only numbers are accepted: a string (``"1.4e6"``) or a bool is an error, not converted.
+
+    >>> check_finite("kphi", "1.4e6")
+    Traceback (most recent call last):
+    ...
+    solver.errors.KimaValueError: kphi: must be a number, got '1.4e6' (a str)
+    """
+    if isinstance(value, (str, bytes, bool)):
+        raise KimaValueError(name, f"must be a number, got {value!r} (a {type(value).__name__})")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -71,6 +81,45 @@ def _nonneg(name, v):
         raise KimaValueError(name, f"must be >= 0, got {v}")
 
 
+def _check_ranges(obj, ranges):
+    """Check each field of ``obj`` against its physical range ``{field: (lo, hi, unit)}``.
+
+    ``lo`` is exclusive for a positive quantity (``lo == 0`` and listed in ``_POSITIVE``),
+    inclusive otherwise; ``hi`` is inclusive.  The ranges are wide (they admit every tire
+    and soil of the literature and the limit studies of the tests) and exist to refuse
+    impossible values, such as a width given in mm where m is meant.
+    """
+    for name, (lo, hi, unit) in ranges.items():
+        v = getattr(obj, name)
+        if not lo <= v <= hi or (lo == 0.0 and name in _POSITIVE and v == 0.0):
+            left = "(" if lo == 0.0 and name in _POSITIVE else "["
+            raise KimaValueError(name, f"must be in {left}{lo:g}, {hi:g}] {unit}, got {v:g}")
+
+
+#: Fields that must be > 0 (the others of the range tables may be 0).
+_POSITIVE = {"r", "b", "Kt", "mass", "Iy", "Ix", "Iz", "n", "Kx", "Ky", "ku", "v_eps", "h_max",
+             "memory_dx"}
+
+#: Physical ranges of the tire parameters: field -> (lo, hi, unit), docs/model.md "Parameter ranges".
+TIRE_RANGES = {
+    "r": (0.0, 5.0, "m"), "b": (0.0, 5.0, "m"), "Kt": (0.0, 1e9, "N/m"), "Dt": (0.0, 1e8, "N s/m"),
+    "mass": (0.0, 1e5, "kg"), "Iy": (0.0, 1e5, "kg m^2"), "Ix": (0.0, 1e5, "kg m^2"),
+    "Iz": (0.0, 1e5, "kg m^2"), "inflation_pressure": (0.0, 1e7, "Pa"),
+    "carcass_pressure": (0.0, 1e7, "Pa"),
+}
+#: Physical ranges of the soil parameters (phi, kr, c1, c2 have their own checks).
+SOIL_RANGES = {
+    "kc": (-1e9, 1e9, "Pa/m^(n-1)"), "kphi": (-1e10, 1e10, "Pa/m^n"), "n": (0.0, 3.0, "-"),
+    "c": (0.0, 1e7, "Pa"), "Kx": (0.0, 1e3, "m"), "Ky": (0.0, 1e3, "m"), "cs": (0.0, 1e7, "N s/m"),
+    "ku": (0.0, 1e12, "Pa/m"),
+}
+#: Ranges of the numerical options of :class:`ModelConfig`.
+CONFIG_RANGES = {
+    "v_eps": (0.0, 10.0, "m/s"), "h_max": (0.0, 1.0, "s"), "memory_dx": (0.0, 1.0, "m"),
+    "relaxation_length": (0.0, 100.0, "m"), "relaxation_length_lateral": (0.0, 100.0, "m"),
+}
+
+
 def _read_toml(path, section):
     data = read_toml(path, "file")
     if section in data and isinstance(data[section], dict):
@@ -81,18 +130,88 @@ def _read_toml(path, section):
 def _convert(data, unit_keys, allowed, path):
     out = {}
     for key, value in data.items():
+        if key in ("name", "source", "notes", "base"):
+            if not isinstance(value, str):
+                raise KimaFileError(f"{path}: {key!r} must be a string, got {value!r}")
+            out[key] = value
+            continue
+        if key not in unit_keys and key not in allowed:
+            raise KimaFileError(f"{path}: unknown key {key!r}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise KimaFileError(f"{path}: {key!r} must be a number, got {value!r} "
+                                f"({type(value).__name__}; write 1.4e6, not \"1.4e6\")")
         if key in unit_keys:
             si, factor = unit_keys[key]
             if si in data or si in out:
                 raise KimaFileError(f"{path}: both {key!r} and {si!r} given")
             out[si] = check_finite(key, value) * factor
-        elif key in allowed:
-            out[key] = value
-        elif key in ("name", "source", "notes"):
-            out[key] = value
         else:
-            raise KimaFileError(f"{path}: unknown key {key!r}")
+            out[key] = value
     return out
+
+
+#: Wheel load [N] at which :meth:`Tire.at_pressure` takes the secant stiffness by default.
+PRESSURE_LAW_LOAD = 30e3
+
+
+def _deflection_laws():
+    """Seed Table 5.10 deflection laws {pressure [Pa]: (a [kN/mm^n], n)} (FE tire)."""
+    from .seed_data import power_laws
+
+    return {w.inflation_Pa: (w.a, w.n) for w in power_laws()
+            if w.source == "fe_table_5.10" and w.x == "tire_deflection"}
+
+
+def tire_secant_stiffness(inflation_pressure, load):
+    """Secant carcass stiffness F / delta [N/m] of the seed's FE tire (Table 5.10).
+
+    delta [mm] = (F [kN] / a)^(1/n), seed eqs. (5.16) (500 kPa) and (5.17) (700 kPa).
+
+    Parameters
+    ----------
+    inflation_pressure : float
+        [Pa], 500e3 or 700e3 (within 1 Pa); other pressures raise ``KimaValueError``.
+    load : float
+        Wheel load F [N], > 0.
+
+    >>> round(tire_secant_stiffness(700e3, 34e3) / 1e3)
+    1879
+    """
+    laws = _deflection_laws()
+    key = min(laws, key=lambda q: abs(q - inflation_pressure))
+    if abs(key - inflation_pressure) > 1.0:
+        raise KimaValueError("inflation_pressure", f"the tire's pressure law (seed Table 5.10) exists for "
+                                                   f"{sorted(laws)} Pa only, got {inflation_pressure}")
+    a, n = laws[key]
+    delta_mm = (load / 1e3 / a) ** (1.0 / n)  # seed eqs. (5.16), (5.17)
+    return load / (delta_mm * 1e-3)
+
+
+def _from_file(cls, path, section, unit_keys, presets):
+    """Build ``cls`` from a property file: complete, or ``base = "<preset>"`` plus changes.
+
+    Every physical field must be given (SI key or its seed-unit key) unless the file names the
+    preset it changes with ``base``; a missing key is never filled in silently.
+    """
+    data = _read_toml(path, section)
+    allowed = {f.name for f in fields(cls)} - {"name"}
+    kw = _convert(data, unit_keys, allowed, path)
+    kw.pop("source", None), kw.pop("notes", None)
+    base = kw.pop("base", None)
+    if base is not None:
+        if base not in presets:
+            raise KimaFileError(f"{path}: base must be one of {sorted(presets)}, got {base!r}")
+        obj = presets[base]()
+        if cls is Tire and "inflation_pressure" in kw and not {"Kt", "Dt"} <= set(kw):
+            obj = obj.at_pressure(kw["inflation_pressure"])    # the preset's pressure law (K_t, D_t)
+        return obj.replace(**kw)
+    missing = [f for f in sorted(allowed, key=[g.name for g in fields(cls)].index) if f not in kw]
+    if missing:
+        raise KimaFileError(
+            f"{path}: missing key(s) {', '.join(missing)} in [{section}]: a property file gives every "
+            f"parameter, or names the preset it changes, e.g. base = {sorted(presets)[0]!r}")
+    kw.setdefault("name", Path(path).stem)
+    return cls(**kw)
 
 
 @dataclass(frozen=True)
@@ -148,6 +267,7 @@ class Tire:
             _positive(n, getattr(self, n))
         for n in ("Dt", "inflation_pressure", "carcass_pressure"):
             _nonneg(n, getattr(self, n))
+        _check_ranges(self, TIRE_RANGES)
         if not 0.0 < self.rim_radius < self.r:
             raise KimaValueError("rim_radius", f"must be in (0, r={self.r}), got {self.rim_radius}")
 
@@ -157,19 +277,63 @@ class Tire:
         return self.r - self.rim_radius
 
     @classmethod
-    def bridgestone_10_00_20(cls, inflation_pressure=700e3):
+    def bridgestone_10_00_20(cls, inflation_pressure=700e3, load=None):
         """Bridgestone 10.00-20 bias tire, seed Table 4.1 (measured at 700 kPa).
 
         Table 4.1 labels the inertias kg mm^2; the values are kg m^2.  The rim
         radius (20 in rim, 0.254 m) is the tire size's nominal rim, not a seed value.
+        At another inflation pressure K_t and D_t follow the pressure law of
+        :meth:`at_pressure` (seed Table 5.10; 500 and 700 kPa).
 
         Parameters
         ----------
         inflation_pressure : float
-            Inflation pressure [Pa]; the stiffness values are the seed's 700 kPa ones.
+            Inflation pressure [Pa]: 700e3 (Table 4.1) or 500e3.
+        load : float, optional
+            Wheel load [N] at which the secant stiffness is taken (default
+            :data:`PRESSURE_LAW_LOAD`).
         """
-        return cls(r=0.531, b=0.28, Kt=1050e3, Dt=48.6e3, mass=95.0, Iy=12.434, Ix=6.976,
-                   Iz=6.976, inflation_pressure=inflation_pressure, name="bridgestone_10.00-20")
+        t = cls(r=0.531, b=0.28, Kt=1050e3, Dt=48.6e3, mass=95.0, Iy=12.434, Ix=6.976,
+                Iz=6.976, inflation_pressure=700e3, name="bridgestone_10.00-20")
+        return t.at_pressure(inflation_pressure, load)
+
+    def at_pressure(self, inflation_pressure, load=None):
+        """This tire at another inflation pressure: K_t, D_t from the seed's deflection laws.
+
+        The seed gives K_t, D_t at 700 kPa only (Table 4.1); its FE tire gives the
+        deflection law F [kN] = a delta[mm]^n at 500 and 700 kPa (Table 5.10, eqs.
+        5.16/5.17, ``sinkage_power_laws.csv``).  The ratio of the secant stiffnesses
+        F / delta at the wheel load scales this tire's values (docs/gap.md, "pressure"):
+        K_t(p) = K_t(p0) s_p(W) / s_p0(W), D_t(p) = D_t(p0) sqrt(K_t(p) / K_t(p0))
+        (same damping ratio; an assumption, the seed has no D_t at 500 kPa), p0 this
+        tire's ``inflation_pressure``.  Identity when p = p0.
+
+        Parameters
+        ----------
+        inflation_pressure : float
+            New inflation pressure [Pa]; the law exists at 500e3 and 700e3 only.
+        load : float, optional
+            Wheel load [N] of the secant (default :data:`PRESSURE_LAW_LOAD`, the middle
+            of the FE fits' 20-40 kN range; K_t changes by < 3 % over that range).
+
+        Returns
+        -------
+        Tire
+
+        >>> t = Tire.bridgestone_10_00_20()
+        >>> round(t.at_pressure(500e3, 34e3).Kt / 1e3)
+        773
+        >>> t.at_pressure(700e3) == t
+        True
+        """
+        p = check_finite("inflation_pressure", inflation_pressure)
+        W = check_finite("load", PRESSURE_LAW_LOAD if load is None else load)
+        if W <= 0.0:
+            raise KimaValueError("load", f"must be > 0 N, got {W}")
+        if abs(p - self.inflation_pressure) <= 1.0:
+            return self
+        ratio = tire_secant_stiffness(p, W) / tire_secant_stiffness(self.inflation_pressure, W)
+        return self.replace(inflation_pressure=p, Kt=self.Kt * ratio, Dt=self.Dt * math.sqrt(ratio))
 
     def replace(self, **changes):
         """Return a copy with ``changes`` applied (validated)."""
@@ -177,12 +341,14 @@ class Tire:
 
     @classmethod
     def from_toml(cls, path):
-        """Read a tire from a TOML file (``[tire]`` table or top level)."""
-        data = _read_toml(path, "tire")
-        allowed = {f.name for f in fields(cls)}
-        kw = _convert(data, _TIRE_UNIT_KEYS, allowed, path)
-        kw.pop("source", None), kw.pop("notes", None)
-        return cls(**kw)
+        """Read a tire from a TOML file (``[tire]`` table or top level).
+
+        The file gives every parameter (as :meth:`to_toml` writes it), or names the preset it
+        changes with ``base = "bridgestone_10_00_20"``; values are numbers (not strings).
+        A missing or unknown key is a :class:`KimaFileError` naming it.
+        """
+        return _from_file(cls, path, "tire", _TIRE_UNIT_KEYS,
+                          {"bridgestone_10_00_20": cls.bridgestone_10_00_20})
 
     def to_toml(self, path):
         """Write the tire to ``path`` as a ``[tire]`` table in SI units."""
@@ -242,8 +408,9 @@ class Soil:
             _positive(n, getattr(self, n))
         for n in ("c", "cs"):
             _nonneg(n, getattr(self, n))
-        if self.kc / 1.0 + self.kphi <= 0.0 and self.kphi <= 0.0:
-            raise KimaValueError("kphi", "kc/b + kphi must be > 0")
+        _check_ranges(self, SOIL_RANGES)
+        # kc / b + kphi > 0 needs the tire width b: checked where tire and soil meet
+        # (solver.kima.pack_params); kc alone may be negative (Bekker fits of some soils)
         if not 0.0 < self.phi < 0.5 * math.pi:
             raise KimaValueError("phi", f"must be in (0, pi/2) rad, got {self.phi}")
         if not 0.0 <= self.kr <= 1.0:
@@ -276,7 +443,7 @@ class Soil:
         Read from the package file ``data/soil_upland_sandy_loam_identified.toml``,
         written by ``kima model identify`` (see ``docs/reproduction.md``).
         """
-        soil = cls.from_toml(Path(__file__).parent / "data" / "soil_upland_sandy_loam_identified.toml")
+        soil = cls.from_toml(DATA_DIR / "soil_upland_sandy_loam_identified.toml")
         return soil.replace(**overrides) if overrides else soil
 
     @classmethod
@@ -298,13 +465,14 @@ class Soil:
         SI keys (``kc``, ``phi`` in rad, ...) or the seed's units under the
         suffixed keys ``kc_kPa``, ``kphi_kPa``, ``c_kPa``, ``phi_deg``,
         ``Kx_mm``, ``Ky_mm``, ``cs_kNs_per_m``, ``ku_kPa_per_m``.
-        A key given both ways, or an unknown key, is an error naming it.
+        The file gives every parameter (as :meth:`to_toml` writes it), or names the preset it
+        changes with ``base = "upland_sandy_loam"`` (or ``"upland_sandy_loam_identified"``,
+        ``"test_field"``); values are numbers, not strings.  A missing key, a key given
+        both ways, an unknown key or a string value is a :class:`KimaFileError` naming it.
         """
-        data = _read_toml(path, "soil")
-        allowed = {f.name for f in fields(cls)}
-        kw = _convert(data, _SOIL_UNIT_KEYS, allowed, path)
-        kw.pop("source", None), kw.pop("notes", None)
-        return cls(**kw)
+        return _from_file(cls, path, "soil", _SOIL_UNIT_KEYS,
+                          {"upland_sandy_loam": cls.upland_sandy_loam, "test_field": cls.test_field,
+                           "upland_sandy_loam_identified": cls.upland_sandy_loam_identified})
 
     def to_toml(self, path, source=None):
         """Write the soil to ``path`` as a ``[soil]`` table in SI units.
@@ -350,7 +518,7 @@ class ModelConfig:
     memory_dx : float
         Cell size [m] of the rut memory along the travelled distance.
     spin_moment : str
-        ``"axle"``: My about the wheel centre (DESIGN.md §2; for the deformable
+        ``"axle"``: My about the wheel centre (docs/design.md §2; for the deformable
         tire the substitute circle's centre lies R - (r - delta) above it), or
         ``"seed"``: eq. (4.15) as written, the moment about the substitute
         circle's centre.  Identical for the rigid tire.
@@ -398,6 +566,9 @@ class ModelConfig:
             _nonneg(n, getattr(self, n))
         if int(self.memory_cells) != 0 and int(self.memory_cells) < 16:
             raise KimaValueError("memory_cells", f"must be 0 (no rut memory) or >= 16, got {self.memory_cells}")
+        if int(self.memory_cells) > 10_000_000:
+            raise KimaValueError("memory_cells", f"must be <= 1e7 (80 MB of rut memory), got {self.memory_cells}")
+        _check_ranges(self, CONFIG_RANGES)
 
     def replace(self, **changes):
         """Return a copy with ``changes`` applied (validated)."""

@@ -5,6 +5,7 @@ process the host has already imported ``solver``, so the FMU steps the same
 package code; the isolated subprocess test runs the FMU's bundled copy.
 """
 
+import inspect
 import json
 import os
 import shutil
@@ -18,7 +19,7 @@ import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
-from fmpy import extract, read_model_description  # noqa: E402
+from fmpy import read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
@@ -31,16 +32,6 @@ INPUTS = INPUT_NAMES
 OUTPUTS = tuple(o.fmu for o in FMU_OUTPUTS)      # the FMU's Real outputs (solver.contract)
 H = 1e-3
 R = Tire.bridgestone_10_00_20().r
-
-
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory):
-    return fmu_build.build(tmp_path_factory.mktemp("fmu"))
-
-
-@pytest.fixture(scope="module")
-def unzipped(fmu, tmp_path_factory):
-    return extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp("unzipped")))
 
 
 class Host:
@@ -284,10 +275,27 @@ def test_libcosimpy_agrees_with_fmpy(fmu, unzipped):
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
 
 
+def strip_repository(paths, repo, prefix):
+    """``paths`` without the repository's entries, keeping a venv made inside the clone.
+
+    ``python -m venv .venv`` in the repository is common: its site-packages (fmpy, numpy ...)
+    lie under the repository but are the environment, not the repository's code.
+    """
+    import os
+
+    def inside(p, d):
+        p, d = os.path.abspath(p), os.path.abspath(d)
+        return p == d or p.startswith(d.rstrip(os.sep) + os.sep)
+
+    venv = prefix if inside(prefix, repo) and os.path.abspath(prefix) != os.path.abspath(repo) else None
+    return [p for p in paths if p and (not inside(p, repo) or (venv and inside(p, venv)))]
+
+
 ISOLATED = textwrap.dedent("""
     import json, os, sys, time
     repo = sys.argv[2].rstrip(os.sep)
-    sys.path[:] = [p for p in sys.path if p and p != repo and not p.startswith(repo + os.sep)]
+""") + textwrap.dedent(inspect.getsource(strip_repository)) + textwrap.dedent("""
+    sys.path[:] = strip_repository(sys.path, repo, sys.prefix)
     # an editable install may map the package with a meta-path finder instead of sys.path
     sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in type(f).__name__.lower()
                         and "editable" not in getattr(f, "__name__", "").lower()]
@@ -320,11 +328,19 @@ ISOLATED = textwrap.dedent("""
     f.terminate(); f.freeInstance()
     print(json.dumps({"out": out, "solver": sys.modules["solver"].__file__, "leak": leak,
                       "pythonfmu": str(fmu_pkg), "unzipped": str(unzipped)}), flush=True)
-    # skip interpreter finalisation: a process that first loaded numba inside a pythonfmu call
-    # sometimes aborts at exit in glibc ("corrupted double-linked list", about 1 run in 10 here;
-    # upstream, docs/fmu.md), after everything above ran; not what this test is about
-    os._exit(0)
+    # and the process exits normally (the native binary has no exit-time abort, docs/fmu.md)
 """)
+
+
+def test_strip_repository_keeps_a_venv_inside_the_clone(tmp_path):
+    repo = tmp_path / "clone"
+    site = str(repo / ".venv" / "lib" / "python3.11" / "site-packages")
+    paths = [str(repo), str(repo / "solver"), site, "/usr/lib/python3.11", ""]
+    assert strip_repository(paths, str(repo), str(repo / ".venv")) == [site, "/usr/lib/python3.11"]
+    # a venv elsewhere: everything under the clone goes
+    assert strip_repository(paths, str(repo), "/opt/venv") == ["/usr/lib/python3.11"]
+    # a repository inside the interpreter's prefix (no venv in it): its own entries still go
+    assert strip_repository([str(repo), "/x"], str(repo), str(tmp_path)) == ["/x"]
 
 
 def test_isolated_subprocess_without_repository(fmu, tmp_path):
@@ -497,7 +513,7 @@ def test_non_finite_input_is_refused_and_host_survives(fmu, unzipped, name, valu
 
 
 @pytest.mark.parametrize("name,value", [("r", -0.5), ("phi", 2.0), ("n", 0.0), ("kr", 1.5),
-                                        ("rim_radius", 0.6), ("mode", 7)])
+                                        ("rim_radius", 0.6), ("mode", 7), ("b", 1e9), ("r", 1e6)])
 def test_impossible_parameter_fails_initialisation(fmu, unzipped, name, value):
     import gc
 
@@ -512,6 +528,22 @@ def test_impossible_parameter_fails_initialisation(fmu, unzipped, name, value):
     gc.collect()
     cls = sys.modules["KimaTire"].KimaTire
     assert not [o for o in gc.get_objects() if isinstance(o, cls) and o.instance_name == f"bad_{name}"]
+
+
+BAD_PARAMETER = textwrap.dedent("""
+    import sys
+    from fmpy import simulate_fmu
+    simulate_fmu(sys.argv[1], stop_time=0.01, start_values={"b": 1e9})   # debug logging off
+""")
+
+
+def test_bad_parameter_message_reaches_a_host_without_debug_logging(fmu, tmp_path):
+    """fmpy simulate without --debug-logging: pythonfmu drops the log line, the FMU's stderr copy is there."""
+    (tmp_path / "bad.py").write_text(BAD_PARAMETER)
+    res = subprocess.run([sys.executable, "bad.py", str(fmu)], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=300, env={**os.environ, "KIMATIRE_CACHE_DIR": str(tmp_path / "c")})
+    assert res.returncode != 0
+    assert "[ERROR] KimaTire" in res.stderr and "b: must be in (0, 5] m, got 1e+09" in res.stderr, res.stderr
 
 
 def test_missing_table_fails_initialisation(fmu, unzipped, tmp_path):

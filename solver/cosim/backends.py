@@ -1,7 +1,7 @@
 """Tire backends: one small interface over FMU instances and the direct physics.
 
 A *tire backend* is one tire instance the co-simulation master steps.  All
-backends take the FMU inputs of DESIGN.md §4 at the step start and return the
+backends take the FMU inputs of docs/design.md §4 at the step start and return the
 outputs at the step end (the positions are advanced with the velocities inside
 the step, ``z + vz h``):
 
@@ -76,7 +76,16 @@ def find_fmu(path=None, build=True):
     Returns
     -------
     Path
+
+    Raises
+    ------
+    KimaFileError
+        ``path`` is given but no such file exists: a mistyped path is an error, never the
+        place a new FMU is built.
     """
+    if path is not None and not Path(path).is_file():
+        raise KimaFileError(f"{path}: FMU not found (a given FMU path must exist; without it the "
+                            f"default dist/KimaTire.fmu is built when missing)")
     if build:
         from ..fmu.build import ensure_fmu
 
@@ -117,7 +126,7 @@ def open_fmu(path):
 
 
 def fmu_parameters(tire, soil, mode="deformable", soil_damping=True, mf_table=None):
-    """FMU parameter values (DESIGN.md §4 names, SI) for a tire, soil and mode.
+    """FMU parameter values (docs/design.md §5 names, SI) for a tire, soil and mode.
 
     Parameters
     ----------

@@ -50,7 +50,7 @@ def make_base_from_args(args):
         cfg = cfg.replace(soil_damping=False)
     if args.base == "closed_form":
         return ClosedFormBase(tire, soil, damping=cfg.soil_damping)
-    return KimaBase(tire, soil, cfg)
+    return KimaBase(tire, soil, cfg, pressure_law=not args.no_pressure_law)
 
 
 def _split(text):
@@ -86,13 +86,24 @@ def _cmd_gap(args):
         camp = combine([load_campaign(p) for p in paths])
         an = diagnose(camp, base, cfg, progress=None)
         rep = write_report(an, args.out, plots=not args.no_plots)
-    v = rep["verdict"]
-    msg = f"verdict: {v['status']}"
-    if v.get("effect"):
-        msg += f" ({', '.join(v.get('effects') or [v['effect']])}; held-out shrink {v['shrink']:.2f})"
-    print(msg)
+    from .report import exit_text
+
+    print(exit_text(rep["verdict"]))
     print(f"report: {Path(args.out) / 'report.json'}")
     return 0
+
+
+def _check_only(only, small):
+    """Refuse ``--only`` entries that match no benchmark scenario (before anything runs or is written)."""
+    import numpy as np
+
+    from .benchmark import scenarios
+
+    labels = [lab for lab, _, _ in scenarios(np.random.default_rng(0), small)]
+    bad = [o for o in only if not any(lab == o or lab.startswith(o + "/") for lab in labels)]
+    if bad:
+        known = sorted({lab.split("/")[0] for lab in labels} | set(labels))
+        raise KimaValueError("--only", f"no benchmark scenario matches {bad}; scenarios are {known}")
 
 
 def _cmd_benchmark(args):
@@ -100,6 +111,7 @@ def _cmd_benchmark(args):
 
     if args.seeds < 1:
         raise KimaValueError("seeds", f"must be >= 1, got {args.seeds}")
+    _check_only(_split(args.only) or (), args.small_size)
     res = run_benchmark(args.seeds, out=args.out, base=args.base, only=_split(args.only) or None,
                         progress=True, lean=args.lean, small=args.small_size)
     print(format_summary(res))
@@ -112,13 +124,16 @@ def register(subparsers):
     p = subparsers.add_parser("gap", help="sim-to-real gap diagnosis of a campaign against the KIMA model",
                               description="Where the gap lies, which candidate effect explains it and how far "
                                           "it shrinks (docs/gap.md).")
-    p.add_argument("data", nargs="+", help="campaign CSV file(s) (DESIGN.md §8); time-series runs have time_s")
+    p.add_argument("data", nargs="+", help="campaign CSV file(s) (docs/design.md §8); time-series runs have time_s")
     p.add_argument("--out", required=True, help="output folder (report.json, report.md, PNG plots)")
     p.add_argument("--tire", help="tire TOML (default: Bridgestone 10.00-20, seed Table 4.1)")
     p.add_argument("--soil", help=f"soil TOML or preset {_SOILS} (default test_field, Tables 7.1/7.2)")
     p.add_argument("--base-config", help="ModelConfig TOML of the base model")
     p.add_argument("--mode", choices=("rigid", "deformable", "auto"), help="override the base mode")
     p.add_argument("--no-damping", action="store_true", help="run the base without soil damping")
+    p.add_argument("--no-pressure-law", action="store_true",
+                   help="keep the tire's K_t, D_t at every inflation_kPa (default: the tire preset's pressure "
+                        "law, Tire.at_pressure, 500/700 kPa)")
     p.add_argument("--base", choices=("kima", "closed_form"), default="kima",
                    help="base model (closed_form: cheap stand-in, for tests)")
     p.add_argument("--recalibrate", help="nuisance groups re-fitted with every model, comma separated "

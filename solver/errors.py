@@ -6,7 +6,7 @@ catch them.
 """
 
 __all__ = ["KimaError", "KimaValueError", "KimaFileError", "KimaModeError", "KimaClampedError",
-           "FEInstabilityError", "KimaImpossibleError", "KimaBuildError"]
+           "KimaBuildError", "FEInstabilityError", "KimaImpossibleError"]
 
 
 class KimaError(Exception):
@@ -40,6 +40,31 @@ class KimaModeError(KimaError):
     """A model mode is requested that is not available (e.g. MF without a table)."""
 
 
+class KimaClampedError(KimaValueError):
+    """A steady operating point the model cannot reach: the result would be clamped.
+
+    Raised by ``steady_state`` / ``sweep`` when the wheel sinks to its radius or the
+    carcass deflects to the rim, unless the caller passes ``allow_clamped=True``.
+
+    Parameters
+    ----------
+    field : str
+        The operating-point argument to change (``"load"``).
+    message : str
+        What was asked and what the clamped contact carries.
+    result : object
+        The clamped, flagged result (``SteadyResult`` or ``SweepResult``).
+    """
+
+    def __init__(self, field, message, result=None):
+        self.result = result
+        super().__init__(field, message)
+
+
+class KimaBuildError(KimaError):
+    """Building an artefact failed (e.g. compiling the FMU's native binary); the message says why."""
+
+
 class FEInstabilityError(KimaError):
     """An explicit FE run went unstable (NaN, inverted element, energy blow-up).
 
@@ -64,27 +89,6 @@ class FEInstabilityError(KimaError):
                          f"{element}: {reason}")
 
 
-class KimaClampedError(KimaValueError):
-    """A steady operating point the model cannot reach: the result would be clamped.
-
-    Raised by ``steady_state`` / ``sweep`` when the wheel sinks to its radius or the
-    carcass deflects to the rim, unless the caller passes ``allow_clamped=True``.
-
-    Parameters
-    ----------
-    field : str
-        The operating-point argument to change (``"load"``).
-    message : str
-        What was asked and what the clamped contact carries.
-    result : object
-        The clamped, flagged result (``SteadyResult`` or ``SweepResult``).
-    """
-
-    def __init__(self, field, message, result=None):
-        self.result = result
-        super().__init__(field, message)
-
-
 class KimaImpossibleError(KimaValueError):
     """An operating point that the physics cannot reach (e.g. a wheel load above what the
     soil carries: the wheel sinks to the rim; a slip outside [-1, 1]).
@@ -96,7 +100,3 @@ class KimaImpossibleError(KimaValueError):
     message : str
         What happened.
     """
-
-
-class KimaBuildError(KimaError):
-    """Building an artefact failed (e.g. compiling the FMU's native binary); the message says why."""

@@ -68,7 +68,7 @@ def test_confined_compression_under_a_covering_plate():
 
 @pytest.fixture(scope="module")
 def slab_and_strip():
-    kw = dict(width=0.1, sinkage=0.004, speed=0.1, h_fine=0.02, **SMALL)
+    kw = dict(width=0.1, sinkage=0.004, speed=0.2, h_fine=0.02, **SMALL)
     return plate_sinkage(kind="slab", **kw), plate_sinkage(kind="strip", strip_layers=3, **kw)
 
 

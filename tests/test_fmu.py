@@ -5,12 +5,14 @@ process the host has already imported ``solver``, so the FMU steps the same
 package code; the isolated subprocess test runs the FMU's bundled copy.
 """
 
+import inspect
 import json
 import os
 import shutil
 import subprocess
 import sys
 import textwrap
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -23,18 +25,18 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 from solver import ModelConfig, Soil, Tire, TireModel, steady_state  # noqa: E402
-from solver import fmu_support  # noqa: E402
+from solver.fmu import build as fmu_build, runtime as fmu_runtime  # noqa: E402
+from solver.contract import FMU_OUTPUTS, INPUT_NAMES  # noqa: E402
 
-INPUTS = ("x", "z", "vx", "vy", "vz", "omega")
-OUTPUTS = ("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "slip", "slip_angle",
-           "contact_length", "theta1", "theta2", "substitute_radius", "rut_depth")
+INPUTS = INPUT_NAMES
+OUTPUTS = tuple(o.fmu for o in FMU_OUTPUTS)      # the FMU's Real outputs (solver.contract)
 H = 1e-3
 R = Tire.bridgestone_10_00_20().r
 
 
 @pytest.fixture(scope="module")
 def fmu(tmp_path_factory):
-    return fmu_support.build(tmp_path_factory.mktemp("fmu"))
+    return fmu_build.build(tmp_path_factory.mktemp("fmu"))
 
 
 @pytest.fixture(scope="module")
@@ -149,16 +151,38 @@ def test_model_description_variables(fmu):
     assert (base["N.m"].kg, base["N.m"].m, base["N.m"].s) == (1, 2, -2)
 
 
+def test_variables_are_the_contract_in_value_reference_order(fmu):
+    """The FMU declares solver.contract's table: inputs, Real outputs, flags, parameters, in order."""
+    from solver.contract import FMU_PARAMETERS, fmu_units
+
+    md = read_model_description(str(fmu))
+    got = [(v.name, v.type, v.causality) for v in sorted(md.modelVariables, key=lambda v: v.valueReference)]
+    want = ([(n, "Real", "input") for n in INPUTS] + [(n, "Real", "output") for n in OUTPUTS]
+            + [("flags", "Integer", "output")] + [(p.name, p.type, "parameter") for p in FMU_PARAMETERS])
+    assert got == want
+    units = fmu_units()
+    for v in md.modelVariables:
+        assert (v.unit or None) == units.get(v.name), v.name
+
+
+def test_fmu_bundles_the_runtime_not_the_builder(fmu):
+    names = zipfile.ZipFile(fmu).namelist()
+    assert "resources/solver/fmu/runtime.py" in names and "resources/solver/mf/runner.py" in names
+    assert "resources/solver/contract.py" in names
+    assert not any(n.endswith(("solver/fmu/build.py", "solver/fmu_support.py")) for n in names)
+    assert not any("/solver/cosim/" in n or "/solver/gap/" in n for n in names)
+
+
 def test_ensure_fmu_keeps_an_up_to_date_fmu(fmu, tmp_path):
-    if fmu_support._fmu_bundle_hash(fmu) != fmu_support.bundle_hash():
+    if fmu_build._fmu_bundle_hash(fmu) != fmu_build.bundle_hash():
         pytest.skip("the package changed while the tests ran (the FMU would be rebuilt)")
     copy = tmp_path / "KimaTire.fmu"
     shutil.copy(fmu, copy)
     os.utime(copy, (1e9, 1e9))
-    assert fmu_support.ensure_fmu(copy) == copy
+    assert fmu_build.ensure_fmu(copy) == copy
     assert copy.stat().st_mtime == 1e9                # not rebuilt: its content hash is current
     (tmp_path / "broken.fmu").write_bytes(b"not a zip")
-    assert fmu_support._fmu_bundle_hash(tmp_path / "broken.fmu") is None   # would be rebuilt
+    assert fmu_build._fmu_bundle_hash(tmp_path / "broken.fmu") is None   # would be rebuilt
 
 
 def test_fmpy_simulate_runs(fmu):
@@ -261,10 +285,27 @@ def test_libcosimpy_agrees_with_fmpy(fmu, unzipped):
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
 
 
+def strip_repository(paths, repo, prefix):
+    """``paths`` without the repository's entries, keeping a venv made inside the clone.
+
+    ``python -m venv .venv`` in the repository is common: its site-packages (fmpy, numpy ...)
+    lie under the repository but are the environment, not the repository's code.
+    """
+    import os
+
+    def inside(p, d):
+        p, d = os.path.abspath(p), os.path.abspath(d)
+        return p == d or p.startswith(d.rstrip(os.sep) + os.sep)
+
+    venv = prefix if inside(prefix, repo) and os.path.abspath(prefix) != os.path.abspath(repo) else None
+    return [p for p in paths if p and (not inside(p, repo) or (venv and inside(p, venv)))]
+
+
 ISOLATED = textwrap.dedent("""
     import json, os, sys, time
     repo = sys.argv[2].rstrip(os.sep)
-    sys.path[:] = [p for p in sys.path if p and p != repo and not p.startswith(repo + os.sep)]
+""") + textwrap.dedent(inspect.getsource(strip_repository)) + textwrap.dedent("""
+    sys.path[:] = strip_repository(sys.path, repo, sys.prefix)
     # an editable install may map the package with a meta-path finder instead of sys.path
     sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in type(f).__name__.lower()
                         and "editable" not in getattr(f, "__name__", "").lower()]
@@ -304,6 +345,17 @@ ISOLATED = textwrap.dedent("""
 """)
 
 
+def test_strip_repository_keeps_a_venv_inside_the_clone(tmp_path):
+    repo = tmp_path / "clone"
+    site = str(repo / ".venv" / "lib" / "python3.11" / "site-packages")
+    paths = [str(repo), str(repo / "solver"), site, "/usr/lib/python3.11", ""]
+    assert strip_repository(paths, str(repo), str(repo / ".venv")) == [site, "/usr/lib/python3.11"]
+    # a venv elsewhere: everything under the clone goes
+    assert strip_repository(paths, str(repo), "/opt/venv") == ["/usr/lib/python3.11"]
+    # a repository inside the interpreter's prefix (no venv in it): its own entries still go
+    assert strip_repository([str(repo), "/x"], str(repo), str(tmp_path)) == ["/x"]
+
+
 def test_isolated_subprocess_without_repository(fmu, tmp_path):
     alone = tmp_path / "alone"
     alone.mkdir()
@@ -311,7 +363,7 @@ def test_isolated_subprocess_without_repository(fmu, tmp_path):
     (alone / "run.py").write_text(ISOLATED)
     cache = tmp_path / "cache"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
-    repo = str(Path(fmu_support.__file__).resolve().parents[1])
+    repo = str(Path(fmu_build.__file__).resolve().parents[2])
     res = subprocess.run([sys.executable, "run.py", str(alone / "KimaTire.fmu"), repo, str(cache)],
                          cwd=alone, env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
@@ -474,7 +526,7 @@ def test_non_finite_input_is_refused_and_host_survives(fmu, unzipped, name, valu
 
 
 @pytest.mark.parametrize("name,value", [("r", -0.5), ("phi", 2.0), ("n", 0.0), ("kr", 1.5),
-                                        ("rim_radius", 0.6), ("mode", 7)])
+                                        ("rim_radius", 0.6), ("mode", 7), ("b", 1e9), ("r", 1e6)])
 def test_impossible_parameter_fails_initialisation(fmu, unzipped, name, value):
     import gc
 
@@ -489,6 +541,22 @@ def test_impossible_parameter_fails_initialisation(fmu, unzipped, name, value):
     gc.collect()
     cls = sys.modules["KimaTire"].KimaTire
     assert not [o for o in gc.get_objects() if isinstance(o, cls) and o.instance_name == f"bad_{name}"]
+
+
+BAD_PARAMETER = textwrap.dedent("""
+    import sys
+    from fmpy import simulate_fmu
+    simulate_fmu(sys.argv[1], stop_time=0.01, start_values={"b": 1e9})   # debug logging off
+""")
+
+
+def test_bad_parameter_message_reaches_a_host_without_debug_logging(fmu, tmp_path):
+    """fmpy simulate without --debug-logging: pythonfmu drops the log line, the FMU's stderr copy is there."""
+    (tmp_path / "bad.py").write_text(BAD_PARAMETER)
+    res = subprocess.run([sys.executable, "bad.py", str(fmu)], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=300, env={**os.environ, "KIMATIRE_CACHE_DIR": str(tmp_path / "c")})
+    assert res.returncode != 0
+    assert "[ERROR] KimaTire" in res.stderr and "b: must be in (0, 5] m, got 1e+09" in res.stderr, res.stderr
 
 
 def test_missing_table_fails_initialisation(fmu, unzipped, tmp_path):
@@ -506,7 +574,7 @@ def _mf_available():
         from solver.mf import MFContact, load_table  # noqa: F401
     except ImportError:
         return False
-    return fmu_support.DEFAULT_MF_TABLE in os.listdir(Path(fmu_support.__file__).parent / "data")
+    return fmu_runtime.DEFAULT_MF_TABLE in os.listdir(Path(fmu_runtime.__file__).parents[1] / "data")
 
 
 def test_mf_mode(fmu, unzipped):
@@ -522,7 +590,7 @@ def test_mf_mode(fmu, unzipped):
     rows = drop_and_roll(300)
     got = run_fmpy(fmu, unzipped, rows, params={"mode": 2})
     tire = Tire.bridgestone_10_00_20()
-    mf = MFContact(load_table(fmu_support.resolve_table("")), tire.inflation_pressure)
+    mf = MFContact(load_table(fmu_runtime.resolve_table("")), tire.inflation_pressure)
     kin = TireModel(tire, Soil.upland_sandy_loam(), ModelConfig(mode="rigid"))
     # docs/fmu.md, MFRunner: Fz = F(d) + D_t d' (eq. 4.17, carcass damping on the penetration rate
     # d' = -vz), Fx, Fy, Mz scaled by that Fz and by the KIMA rolling factor (zero for a standing wheel)

@@ -6,7 +6,6 @@ plane-strain slab against a 3-D strip of the same width, the energy balance (pla
 internal + kinetic + viscous + friction + penalty springs) and load-unload-reload.
 """
 
-import math
 
 import numpy as np
 import pytest

@@ -167,3 +167,36 @@ def test_schedule_covers_each_leg_exactly():
     i = np.argmin(np.abs(t - (legs[1][0])))
     assert z[i] == pytest.approx(0.02, abs=1e-6)
     assert np.abs(v).max() <= 0.1 + 1e-12 and v[0] == 0.0
+
+
+_TINY_MESH = {"h_fine": 0.04, "h_coarse": 0.1, "block": [0.6, 0.6, 0.3], "flow": "associated"}
+
+
+def _fe_soil_text():
+    return C.SHIPPED_SOILS_FE["test_field"].read_text()
+
+
+def test_fe_plate_run_load_unload_is_physical():
+    """One coarse FE plate run: pressure grows on loading, unloading rebounds elastically, energy balances."""
+    r = VT.virtual_test("plate", "fe", _fe_soil_text(), b=0.2, L=0.28, v=0.2, program=[0.006, 0.003], samples=12,
+                        mesh=_TINY_MESH)
+    m = r["meta"]
+    assert m["mass_scale_factor"] == 1.0 and m["balance_error"] < 0.02
+    assert any(k.endswith(".png") for k in m["files"])  # the engine's deformed-mesh PNG comes back
+    load, unl = r["phase"] == 0, r["phase"] == 1
+    p_load = r["p"][load]
+    # pressure grows with sinkage (the coarse dynamic run rings by a few % on the way: not monotone)
+    assert np.all(p_load[2:] > 0) and p_load[-3] > 1.05 * p_load[2]
+    # unloading: the pressure falls to a small part of its peak when the plate has lifted by half
+    pu = r["p"][unl]
+    assert pu[0] < p_load.max() and pu[-1] < 0.25 * p_load.max() and pu[-1] < 0.5 * pu[0]
+
+
+def test_fe_shear_box_run_holds_the_normal_pressure():
+    r = VT.virtual_test("shear", "fe", _fe_soil_text(), sigma=100e3, travel=0.004, v=0.2, samples=8, mesh=_TINY_MESH)
+    m = r["meta"]
+    assert m["normal_pressure_check_Pa"] == pytest.approx(100e3, rel=1e-9)
+    assert m["mass_scale_factor"] == 1.0 and m["balance_error"] < 0.02
+    tau = r["tau"][2:]
+    # mobilised shear stress: positive and below sigma tan(45 deg) + 2 c for any soil of this kind
+    assert np.all(tau > 0.0) and np.all(tau < 100e3 + 2 * 12.74e3)

@@ -320,7 +320,8 @@ def _fe_shear(soil, mesh, samples, sigma, travel, v):
     hf, hc = float(mesh["h_fine"]), float(mesh["h_coarse"])
     hx = min(hc, 4.0 * hf)
     xs = np.linspace(0.0, Lb, max(4, int(round(Lb / hx))) + 1)
-    zs = M.graded_axis(-D, 0.0, hf, hc, (-0.5 * D - 4.0 * hf, -0.5 * D + 4.0 * hf))
+    w = min(4.0 * hf, 0.45 * D)  # fine band around the shear plane, inside the block
+    zs = M.graded_axis(-D, 0.0, hf, hc, (-0.5 * D - w, -0.5 * D + w))
     zs = np.unique(np.concatenate([zs, [-0.5 * D]]))
     msh = M.plane_strain_slab(xs, zs)
     thick = float(msh.X[:, 1].max() - msh.X[:, 1].min())

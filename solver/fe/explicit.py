@@ -40,6 +40,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numba
 import numpy as np
 from numba import prange
 
@@ -54,6 +55,9 @@ __all__ = ["ExplicitSettings", "FEModel", "FEResult", "run", "require_unscaled",
 #: degree-of-freedom names and indices
 DOFS = {"x": 0, "y": 1, "z": 2}
 _PLANES = {"xmin": 0, "xmax": 0, "ymin": 1, "ymax": 1, "zmin": 2, "zmax": 2}
+
+#: Meshes with fewer elements run the kernels on one thread by default.
+PARALLEL_MIN_ELEMENTS = 20_000
 
 # nodal control vector indices
 N_DTPREV, N_DT, N_ALPHA, N_ADVANCE = range(4)
@@ -175,6 +179,11 @@ class ExplicitSettings:
         Kinetic energy above this multiple of the energy put in stops the run.
     max_steps : int
         Step limit (a run needing more is refused before it starts).
+    threads : int or None
+        numba threads of the element and nodal kernels; default 1 below
+        :data:`PARALLEL_MIN_ELEMENTS` elements (a parallel region costs a thread
+        wake-up per colour, which small meshes do not repay, least of all on a
+        loaded machine), else all of numba's threads.
     """
 
     t_end: float
@@ -195,6 +204,7 @@ class ExplicitSettings:
     progress: bool = True
     blowup_factor: float = 10.0
     max_steps: int = 20_000_000
+    threads: int = None
 
     def validate(self):
         """Check every field; raise :class:`KimaValueError` naming the first bad one."""
@@ -216,6 +226,8 @@ class ExplicitSettings:
                                  f"{self.field_format!r}")
         _num("blowup_factor", self.blowup_factor, lo=1.0, lo_open=True)
         _num("max_steps", self.max_steps, lo=1)
+        if self.threads is not None:
+            _num("threads", self.threads, lo=1, hi=numba.config.NUMBA_NUM_THREADS)
         return self
 
 
@@ -490,6 +502,12 @@ class _Engine:
             self.mask[np.ix_(nd, df)] = 1
         if mesh.plane_strain:
             self.mask[:, 1] = 1
+        self.mwave = np.array([float(self.wmod(row)) for row in model.props_table])
+        bad = np.flatnonzero(~(np.isfinite(self.mwave) & (self.mwave > 0.0)))
+        if bad.size:
+            raise KimaValueError(f"materials[{bad[0]}]", f"wave modulus {self.mwave[bad[0]]} "
+                                 "Pa is not a positive number")
+        self.mats = (model.props_table, self.mwave)
         self.elems = (mesh.conn, mesh.elem_mat, self.order, self.cptr, self.v0, self.j0inv,
                       self.mscale)
 
@@ -503,9 +521,9 @@ class _Engine:
         self.cp[_el.C_DT] = dt
         self.cp[_el.C_UPD] = 1.0 if update else 0.0
         vel = self.v if update else np.zeros_like(self.v)
-        return _el.internal_forces((self.x, vel, self.fint), self.elems, self.model.props_table,
+        return _el.internal_forces((self.x, vel, self.fint), self.elems, self.mats,
                                    (self.sig, self.state, self.hg, self.edt, self.vol),
-                                   self.cp, self.upd, self.wmod)
+                                   self.cp, self.upd)
 
     def set_bc_values(self, t_mid, dt):
         for _name, nd, df, value, fld in self.model.bcs:
@@ -526,6 +544,21 @@ class _Engine:
 
 
 def run(model, settings):
+    """Run the explicit dynamics of ``model`` with ``settings`` (see :func:`_run`)."""
+    settings.validate()
+    nthr = settings.threads
+    if nthr is None:
+        nthr = 1 if model.mesh.n_elements < PARALLEL_MIN_ELEMENTS else \
+            numba.config.NUMBA_NUM_THREADS
+    old = numba.get_num_threads()
+    numba.set_num_threads(int(nthr))
+    try:
+        return _run(model, settings)
+    finally:
+        numba.set_num_threads(old)
+
+
+def _run(model, settings):
     """Run the explicit dynamics of ``model`` with ``settings``.
 
     Parameters
@@ -583,8 +616,7 @@ def run(model, settings):
     writers = _out.RunOutput(s, model.mesh) if s.output_dir is not None else None
     ke0 = float(0.5 * np.sum(eng.m[:, None] * eng.v ** 2))
     eng._ke0 = ke0
-    wm = np.array([eng.wmod(row) for row in model.props_table])
-    e_floor = 1e-12 * float(np.sum(eng.v0 * wm[model.mesh.elem_mat]))
+    e_floor = 1e-12 * float(np.sum(eng.v0 * eng.mwave[model.mesh.elem_mat]))
     E = dict(external_work=0.0, stress_work=0.0, hourglass=0.0, bulk_viscous=0.0,
              rayleigh=0.0, kinetic=ke0)
     cn = np.zeros(4)
@@ -611,7 +643,8 @@ def run(model, settings):
     try:
         while True:
             finish = t >= s.t_end - 1e-9 * dt or n >= s.max_steps
-            eng.set_bc_values(t + 0.5 * dt, dt)
+            if not finish:                  # the closing pass keeps the last values
+                eng.set_bc_values(t + 0.5 * dt, dt)
             cn[N_DTPREV] = dtp
             cn[N_DT] = dt
             cn[N_ADVANCE] = 0.0 if finish else 1.0

@@ -169,6 +169,11 @@ def test_schedule_covers_each_leg_exactly():
     assert np.abs(v).max() <= 0.1 + 1e-12 and v[0] == 0.0
 
 
+def test_missing_engine_part_is_named():
+    with pytest.raises(KimaModeError, match="solver.fe.no_such_part"):
+        VT.engine("no_such_part")
+
+
 _TINY_MESH = {"h_fine": 0.04, "h_coarse": 0.1, "block": [0.6, 0.6, 0.3], "flow": "associated"}
 
 
@@ -189,7 +194,9 @@ def test_fe_plate_run_load_unload_is_physical():
     assert np.all(p_load[2:] > 0) and p_load[-3] > 1.05 * p_load[2]
     # unloading: the pressure falls to a small part of its peak when the plate has lifted by half
     pu = r["p"][unl]
-    assert pu[0] < p_load.max() and pu[-1] < 0.25 * p_load.max() and pu[-1] < 0.5 * pu[0]
+    assert pu.max() < 0.5 * p_load.max() and pu[-1] < 0.25 * p_load.max()
+    # the curve is the soil sinkage: below the plate travel by the penalty intrusion, never above it
+    assert np.all(r["z"] <= r["travel"] + 1e-9) and np.all(r["travel"] - r["z"] < 2e-4)
 
 
 def test_fe_shear_box_run_holds_the_normal_pressure():

@@ -385,15 +385,17 @@ def repredict_rolling(soils, speed=0.25, mode="deformable"):
         tire = Tire.bridgestone_10_00_20(inflation_pressure=infl)
         for label, soil in soils.items():
             def my(s):
-                return steady_state(tire, soil, load, slip=s, speed=speed, mode=mode).My
+                return steady_state(tire, soil, load, slip=s, speed=speed, mode=mode, allow_clamped=True).My
 
             lo, hi = -0.6, 0.4
             try:
                 slip = brentq(my, lo, hi, xtol=1e-8) if my(lo) * my(hi) < 0 else float("nan")
             except ValueError:
                 slip = float("nan")
-            res = steady_state(tire, soil, load, slip=slip if math.isfinite(slip) else 0.0, speed=speed, mode=mode)
-            row[label] = {"slip": slip, "Fx_N": res.Fx, "rut_depth_m": res.rut_depth, "sinkage_m": res.sinkage}
+            res = steady_state(tire, soil, load, slip=slip if math.isfinite(slip) else 0.0, speed=speed, mode=mode,
+                               allow_clamped=True)
+            row[label] = {"slip": slip, "Fx_N": res.Fx, "rut_depth_m": res.rut_depth, "sinkage_m": res.sinkage,
+                          "clamped": bool(res.clamped)}
         rows.append(row)
     return rows
 

@@ -139,8 +139,6 @@ def engine(name):
         raise KimaModeError(f"FE engine part solver.fe.{name} is not available ({exc})") from None
 
 
-#: Gravity [m/s^2] of the plate runs (z up); the shear box runs without (its 100-200 kPa dwarf rho g h).
-GRAVITY = 9.81
 #: Sinkage over which the plate speed ramps up or down at the ends of each leg [m].
 RAMP = 0.001
 #: History rows per leg of a plate run.
@@ -180,32 +178,6 @@ def _leg_speed(legs, speed, t):
     return 0.0
 
 
-def _leg_index(legs, t):
-    idx = np.zeros(np.size(t), dtype=np.int64)
-    for k, (t0, _, _, _) in enumerate(legs):
-        idx[np.asarray(t) >= t0 - 1e-12] = k
-    return idx
-
-
-def _lumped_mass(msh, rho):
-    from .mesh import hex_volumes
-
-    m = np.zeros(msh.X.shape[0])
-    np.add.at(m, msh.conn.ravel(), np.repeat(rho * hex_volumes(msh.X, msh.conn) / 8.0, 8))
-    return m
-
-
-def _geostatic(msh, rho, nu):
-    """Initial Cauchy stress [Pa] (tension positive) of a soil at rest under gravity: K0 = nu / (1 - nu)."""
-    zc = msh.X[msh.conn].mean(axis=1)[:, 2]
-    szz = rho * GRAVITY * np.minimum(zc, 0.0)  # z < 0 below the surface: compression (negative)
-    k0 = nu / (1.0 - nu)
-    sig = np.zeros((msh.conn.shape[0], 6))
-    sig[:, 0] = sig[:, 1] = k0 * szz
-    sig[:, 2] = szz
-    return sig
-
-
 def _png_payload(files):
     import base64
 
@@ -217,53 +189,48 @@ def _png_payload(files):
 
 
 def _fe_plate(soil, mesh, samples, b, L, v, program):
-    """Virtual plate test in the FE engine: quarter model, plate pushed along a depth program.
+    """Virtual plate test in the FE engine along a depth program (:func:`solver.fe.plate.plate_sinkage`).
 
-    Soil block ``block`` (length x width x depth [m]), graded hex mesh (``h_fine`` under and
-    around the plate, ``h_coarse`` far away), quarter symmetry about x = 0 and y = 0, roller
-    sides, fixed bottom, gravity with the geostatic initial stress (K0 = nu/(1 - nu)); a rigid
-    plate ``L`` x ``b`` [m] in penalty contact (Coulomb mu = 0.6, seed section 5.3), moved at
-    ``v`` [m/s] with 1 mm speed ramps at the ends of each leg of ``program`` (target depths [m]).
-    No mass scaling (refused if the engine reports any). Pressure = 4 F_z / (b L) [Pa].
+    Quarter model of the ``block`` (length x width x depth [m]) with symmetry planes, graded hex
+    mesh (``h_fine`` under the plate, ``h_coarse`` far away), gravity with the geostatic initial
+    stress, a rigid plate ``L`` x ``b`` [m] in penalty contact (Coulomb mu = 0.6, seed section
+    5.3) moved at ``v`` [m/s] through the target depths of ``program`` with the speed ramps of
+    :func:`solver.fe.plate.sinkage_path`. No mass scaling (refused if the engine reports any).
+    The curve is the soil sinkage under the plate (travel minus the penalty intrusion) against
+    the plate pressure (force on the whole plate / its area) [Pa].
     """
+    P = engine("plate")
     X = engine("explicit")
-    M = engine("mesh")
-    Ct = engine("contact")
     fes = fe_soil_from_text(soil, flow=mesh.get("flow", "file"))
-    mat = fes.material()
-    rho, nu = float(mat.props[1]), float(mat.props[3])
-    Lb, Wb, D = (float(a) for a in mesh.get("block", (1.0, 1.0, 0.5)))
-    hf, hc = float(mesh["h_fine"]), float(mesh["h_coarse"])
-    zmax = max(program)
-    margin = max(2.0 * hf, 0.5 * b)
-    msh = M.soil_block(0.5 * Lb, 0.5 * Wb, D, h_fine=hf, h_coarse=hc, fine_x=(0.0, min(0.5 * Lb, 0.5 * L + margin)),
-                       fine_y=(0.0, min(0.5 * Wb, 0.5 * b + margin)), fine_depth=min(D, max(1.5 * b, 2.0 * zmax) + 2 * hf),
-                       x0=0.0, y0=0.0)
-    model = X.FEModel(msh, [mat], gravity=(0.0, 0.0, -GRAVITY))
-    model.symmetry("xmin").symmetry("ymin").roller("xmax", "x").roller("ymax", "y").fix("zmin")
-    model.initial_stress(_geostatic(msh, rho, nu))
-    legs, t_end = _schedule(program, v)
-    body = Ct.RigidBody("plate", Ct.Plate(L, b), position=(0.0, 0.0, 0.0),
-                        motion=Ct.Motion(velocity=lambda t: (0.0, 0.0, -_leg_speed(legs, v, t), 0.0, 0.0, 0.0)))
-    mass = _lumped_mass(msh, rho)
-    contact = Ct.RigidContact.from_mesh([body], msh.X, msh.conn, msh.node_sets["zmax"], mat.wave_modulus, mass=mass)
-    model.add_provider(contact)
     with tempfile.TemporaryDirectory() as d:
-        st = X.ExplicitSettings(t_end=t_end, history_interval=t_end / (ROWS_PER_LEG * len(program)), output_dir=d,
-                                name="plate", progress=False, field_interval=None)
-        res = X.run(model, st)
-        X.require_unscaled(res, "FE soil calibration")
-        pngs = _png_payload(res.files)
-    h = res.history
-    t = np.asarray(h["time_s"])
-    z = -np.asarray(h["plate_z_m"])
-    p = 4.0 * np.asarray(h["plate_F_z_N"]) / (b * L)
-    meta = {"elements": int(msh.conn.shape[0]), "nodes": int(msh.X.shape[0]), "steps": int(res.n_steps),
-            "dt_min_s": float(res.dt_min), "wall_s": float(res.wall_s), "t_end_s": float(t_end),
-            "element_steps_per_s": float(res.element_steps_per_s), "balance_error": float(res.energies["balance_error"]),
-            "energies_J": {k: float(val) for k, val in res.energies.items()}, "mass_scale_factor": float(res.mass_scale_factor),
-            "symmetry": "quarter", "files": pngs}
-    return _resample_plate({"z": z, "p": p, "leg": _leg_index(legs, t), "meta": meta}, program, samples)
+        r = P.plate_sinkage(fes, width=b, length=L, speed=v, profile=list(program), kind="3d", quarter=True,
+                            h_fine=float(mesh["h_fine"]), h_coarse=float(mesh["h_coarse"]),
+                            block=tuple(float(a) for a in mesh.get("block", (1.0, 1.0, 0.5))), gravity=True,
+                            progress=False, out=d, name="plate", history_points=ROWS_PER_LEG * len(program))
+        X.require_unscaled(r.fe, "FE soil calibration")
+        pngs = _png_payload(r.files)
+    travel = np.asarray(r.travel_m, float)
+    leg = np.zeros(travel.size, dtype=np.int64)
+    start, prev = 0, 0.0
+    for k, target in enumerate(program):  # leg k ends where the imposed travel reaches its target
+        leg[start:] = k
+        rest = travel[start:]
+        tol = 1e-9 + 1e-6 * abs(target)
+        hit = np.flatnonzero(rest >= target - tol) if target > prev else np.flatnonzero(rest <= target + tol)
+        start = start + (int(hit[0]) + 1 if hit.size else rest.size)
+        prev = target
+    fe = r.fe
+    meta = {"elements": int(r.n_elements), "steps": int(fe.n_steps), "dt_min_s": float(fe.dt_min),
+            "wall_s": float(fe.wall_s), "element_steps_per_s": float(fe.element_steps_per_s),
+            "balance_error": float(r.balance["error"]), "energies_J": {k: float(val) for k, val in r.energies.items()
+                                                                      if np.isscalar(val)},
+            "mass_scale_factor": float(fe.mass_scale_factor), "symmetry": "quarter", "files": pngs}
+    # program legs on the imposed travel; the curve on the soil sinkage
+    out = _resample_plate({"z": travel, "p": np.asarray(r.pressure_Pa, float), "leg": leg, "meta": meta},
+                          program, samples)
+    sink = _resample_plate({"z": travel, "p": np.asarray(r.sinkage_m, float), "leg": leg}, program, samples)
+    out["travel"], out["z"] = out["z"], sink["p"]
+    return out
 
 
 class _SurfacePressure:

@@ -17,8 +17,9 @@ and writes a :class:`solver.model.Soil` property file with ``source``
 provenance (:func:`calibrate`; command ``kima fe calibrate``), a report
 (``report.md``, ``report.json``) and a PNG of every curve with its fit.
 
-Runners. ``runner="fe"`` runs the explicit FE engine (:mod:`solver.fe.plate`
-and the shear-box set-up of :mod:`solver.fe.contact`). ``runner="analytic"``
+Runners. ``runner="fe"`` runs the explicit FE engine (the set-ups of
+:mod:`solver.fe.virtual_tests`: :func:`solver.fe.plate.plate_sinkage` and a plane-strain
+shear box). ``runner="analytic"``
 replaces every virtual test by the KIMA soil laws of a given ``Soil`` (eqs.
 7.1, 7.2, 2.14): a self-check of the whole pipeline (its fits must return the
 soil it was given), not a calibration; its output says so in ``source``.
@@ -581,6 +582,10 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
         rep["rolling"] = repredict_rolling(soils)
     notes = [f"kr, c1, c2 not determined by these tests: from {base.name}",
              "Ky = Kx = K of the shear box (one shear direction)"]
+    if cs < 0.0:
+        notes.append(f"cs fitted {cs:.4g} N s/m (< 0, not physical): written as 0")
+    if f72["c"] < 0.0:
+        notes.append(f"c fitted {f72['c']:.4g} Pa (< 0): written as 0")
     warn = [f"{k}: {w}" for k, d in rep["fits"].items() for w in d["warnings"]]
     if warn:
         notes.append("fit warnings: " + " | ".join(warn))

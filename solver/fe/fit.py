@@ -39,7 +39,7 @@ import numpy as np
 from ..errors import KimaValueError
 
 __all__ = ["bekker_pressure", "janosi_shear", "unload_pressure", "FitResult", "fit_pressure_sinkage",
-           "fit_shear", "fit_unload_reload", "COND_LIMIT", "CORR_LIMIT", "RELWIDTH_LIMIT"]
+           "fit_shear", "fit_unload_reload", "COND_LIMIT", "CORR_LIMIT", "RELWIDTH_LIMIT", "R2_LIMIT"]
 
 #: Scaled-Jacobian condition number above which a fit is flagged ill-conditioned.
 COND_LIMIT = 1e4
@@ -47,6 +47,8 @@ COND_LIMIT = 1e4
 CORR_LIMIT = 0.99
 #: Relative 95 % half-width above which a parameter is flagged poorly determined.
 RELWIDTH_LIMIT = 0.5
+#: Coefficient of determination below which a fit is flagged as not describing its data.
+R2_LIMIT = 0.9
 
 
 def bekker_pressure(b, z, v, L, kc, kphi, n, cs):
@@ -352,6 +354,9 @@ def _nls(law, names, units, fun, p0, y, data, lower=None, upper=None, x_scale=No
     sst = float(np.sum((y - y.mean()) ** 2))
     data = dict(data)
     data["y"], data["yhat"] = y, yhat
+    r2 = 1.0 - rss / sst if sst > 0 else float("nan")
+    if not r2 >= R2_LIMIT:
+        warns.append(f"the law does not describe the data (R² {r2:.3f} < {R2_LIMIT})")
     if not res.success:
         warns.append(f"optimizer did not converge: {res.message}")
     return FitResult(law=law, names=tuple(names), units=tuple(units), params=q, stderr=se, ci_low=q - tq * se,

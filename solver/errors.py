@@ -6,7 +6,7 @@ catch them.
 """
 
 __all__ = ["KimaError", "KimaValueError", "KimaFileError", "KimaModeError", "KimaClampedError",
-           "FEInstabilityError"]
+           "KimaBuildError", "FEInstabilityError"]
 
 
 class KimaError(Exception):
@@ -83,3 +83,7 @@ class KimaClampedError(KimaValueError):
     def __init__(self, field, message, result=None):
         self.result = result
         super().__init__(field, message)
+
+
+class KimaBuildError(KimaError):
+    """Building an artefact failed (e.g. compiling the FMU's native binary); the message says why."""

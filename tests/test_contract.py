@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from solver import ModelConfig, Soil, Tire, steady_state, sweep
+from solver import Soil, Tire, steady_state, sweep
 from solver.contract import (CHANNELS, CLAMPED, FMU_OUTPUTS, FMU_PARAMETERS, INPUT_NAMES, NO,
                              OUTPUT_NAMES, WRENCH, Flag, Mode, column, fmu_units, fmu_variables)
 from solver.errors import KimaValueError

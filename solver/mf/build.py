@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import csv_number
 from ..errors import KimaFileError, KimaValueError
 from .fitting import fit_mf, fit_power_law, fit_weighting
 from .table import MFTable
@@ -21,7 +22,7 @@ from .table import MFTable
 __all__ = ["SweepData", "FitOptions", "fit_table", "kima_sweep_data", "compare_kima", "plot_fits",
            "CSV_COLUMNS"]
 
-#: DESIGN.md §8 columns read by :meth:`SweepData.from_csv` (deflection_m is an extension)
+#: docs/design.md §8 columns read by :meth:`SweepData.from_csv` (deflection_m is an extension)
 CSV_COLUMNS = ("load_N", "slip", "slip_angle_deg", "inflation_kPa", "Fx_N", "Fy_N", "Mz_Nm",
                "sinkage_m", "deflection_m")
 
@@ -81,7 +82,7 @@ class SweepData:
 
     @classmethod
     def from_csv(cls, path, inflation=None, tire=None):
-        """Read a campaign CSV (load_N, slip, slip_angle_deg, inflation_kPa, Fx_N, Fy_N, Mz_Nm, sinkage_m).
+        """Read a campaign CSV (docs/design.md §8) (load_N, slip, slip_angle_deg, inflation_kPa, Fx_N, Fy_N, Mz_Nm, sinkage_m).
 
         Parameters
         ----------
@@ -129,14 +130,7 @@ class SweepData:
             for c in CSV_COLUMNS:
                 if c not in header:
                     continue
-                s = (r.get(c) or "").strip()
-                try:
-                    v = float(s)
-                except ValueError:
-                    raise KimaFileError(f"{path}: data row {i + 1}, column {c!r}: not a number: {s!r}") from None
-                if not math.isfinite(v):
-                    raise KimaFileError(f"{path}: data row {i + 1}, column {c!r}: not finite")
-                cols[c].append(v)
+                cols[c].append(csv_number(r.get(c), f"{path}: data row {i + 1}, column {c!r}"))
         load = np.array(cols["load_N"])
         p = np.array(cols["inflation_kPa"]) * 1e3 if "inflation_kPa" in header else np.full(load.size, float(inflation))
         if "deflection_m" in header:
@@ -360,10 +354,10 @@ def kima_sweep_data(tire, soil, loads, inflations=(700e3,), mode="deformable", s
     in [0, angle_max_deg] plus 0.1, 0.25, 0.5, 0.75 deg, a combined grid
     (default slips -1..1 step 0.1 without 0 and +-0.02, times angles 0.5, 1,
     2, 4, 6, 8, 10, 12, 15, 20 deg), and pure rolling at loads 0.97 L and 1.03 L
-    (local exponents of the vertical law).  KIMA has no inflation dependence
-    except through the tire's parameters: each pressure uses
-    ``tire.replace(inflation_pressure=p)`` (identical results unless
-    ``mode="auto"``).
+    (local exponents of the vertical law).  KIMA sees the inflation pressure
+    through the tire's parameters: each pressure and load uses
+    ``tire.at_pressure(p, load)`` (K_t, D_t of the tire preset's pressure law,
+    seed Table 5.10; 500 and 700 kPa).
 
     Parameters
     ----------
@@ -395,8 +389,8 @@ def kima_sweep_data(tire, soil, loads, inflations=(700e3,), mode="deformable", s
     S, A = np.meshgrid(cs, ca, indexing="ij")
     parts = []
     for p in inflations:
-        t = tire.replace(inflation_pressure=float(p))
         for L in loads:
+            t = tire.at_pressure(float(p), L)  # the tire preset's pressure law (K_t, D_t)
             ll = np.concatenate([np.full(s_pure.size, L), np.full(a_pure.size, L), np.full(S.size, L),
                                  [0.97 * L, 1.03 * L]])
             ss = np.concatenate([s_pure, np.zeros(a_pure.size), S.ravel(), [0.0, 0.0]])
@@ -427,7 +421,7 @@ def compare_kima(table, tire, soil, loads, inflation, mode="deformable", speed=1
     from ..kima import sweep
     from .evaluate import evaluate
 
-    t = tire.replace(inflation_pressure=float(inflation))
+    t = tire.at_pressure(float(inflation))  # pressure law at its reference load
     loads = np.asarray(loads, float)[:, None]
     s = np.linspace(-1, 1, n)[None, :]
     a = np.radians(np.linspace(0, angle_max_deg, n))[None, :]

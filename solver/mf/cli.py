@@ -106,7 +106,7 @@ def register(subparsers):
     """Add ``kima mf`` and its sub-commands to ``subparsers``."""
     p = subparsers.add_parser("mf", help="Magic Formula tables: fit, check")
     sub = p.add_subparsers(dest="mf_command")
-    f = sub.add_parser("fit", help="fit an MF table to KIMA sweeps or to a data CSV (DESIGN.md §8 columns)")
+    f = sub.add_parser("fit", help="fit an MF table to KIMA sweeps or to a data CSV (docs/design.md §8 columns)")
     f.add_argument("data", nargs="*", default=None,
                    help="campaign CSV file(s) with --source csv: load_N, slip, slip_angle_deg and any of "
                         "Fx_N, Fy_N, Mz_Nm (sinkage_m for the vertical law)")

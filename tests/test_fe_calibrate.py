@@ -40,7 +40,7 @@ def test_plans_follow_the_seed_setup():
 def test_analytic_round_trip_recovers_the_soil(tmp_path):
     out = tmp_path / "soil.toml"
     rep = C.calibrate(_truth_file(tmp_path), out, plan="tiny", deep=True, n_workers=0, runner="analytic",
-                      progress=False, rolling=False)
+                      progress=False)
     got = Soil.from_toml(out)
     for f in ("kc", "kphi", "n", "cs", "c", "phi", "Kx", "Ky", "ku"):
         assert getattr(got, f) == pytest.approx(getattr(TRUTH, f), rel=1e-6), f
@@ -67,7 +67,7 @@ def test_analytic_round_trip_recovers_the_soil(tmp_path):
 def test_cli_writes_soil_and_second_run_is_cached(tmp_path, capsys):
     out = tmp_path / "cal" / "soil.toml"
     argv = ["fe", "calibrate", "--runner", "analytic", "--soil-fe", str(_truth_file(tmp_path)), "--plan", "tiny",
-            "--workers", "0", "--no-rolling", "--no-progress", "--out", str(out)]
+            "--workers", "0", "--no-progress", "--out", str(out)]
     assert main(argv) == 0
     assert "kc 30 kPa" in capsys.readouterr().out
     assert Soil.from_toml(out).n == pytest.approx(0.75)
@@ -141,7 +141,7 @@ def test_calibration_through_a_scheduler(tmp_path):
                                   host="127.0.0.1", scheduler_port=0, dashboard_address=None) as cluster:
         out = tmp_path / "soil.toml"
         rep = C.calibrate(_truth_file(tmp_path), out, plan="tiny", scheduler=cluster.scheduler_address,
-                          runner="analytic", progress=False, rolling=False)
+                          runner="analytic", progress=False)
     assert rep["sweep"]["counts"]["failed"] == 0
     assert Soil.from_toml(out).kphi == pytest.approx(TRUTH.kphi, rel=1e-6)
 
@@ -207,3 +207,15 @@ def test_fe_shear_box_run_holds_the_normal_pressure():
     tau = r["tau"][2:]
     # mobilised shear stress: positive and below sigma tan(45 deg) + 2 c for any soil of this kind
     assert np.all(tau > 0.0) and np.all(tau < 100e3 + 2 * 12.74e3)
+
+
+def test_rolling_repredict_reads_the_measured_tests():
+    from solver.kima.rolling import repredict_rolling
+
+    rows = repredict_rolling({"seed": Soil.test_field()})
+    assert [(r["load_N"], r["inflation_Pa"]) for r in rows] == [(34e3, 500e3), (41e3, 500e3), (34e3, 700e3),
+                                                                (41e3, 700e3)]
+    for r in rows:  # towed: free rolling, the spin moment vanishes at the solved slip
+        res = steady_state(Tire.bridgestone_10_00_20(inflation_pressure=r["inflation_Pa"]), Soil.test_field(),
+                           r["load_N"], slip=r["seed"]["slip"], speed=0.25, mode="deformable", allow_clamped=True)
+        assert abs(res.My) < 1e-3 * r["load_N"] and r["seed"]["Fx_N"] < 0.0

@@ -42,14 +42,13 @@ from pathlib import Path
 import numpy as np
 
 from .._io import DATA_DIR
-from .._version import __version__
 from ..errors import KimaError, KimaFileError, KimaModeError, KimaValueError
-from ..model import Soil, Tire
+from ..model import Soil
 from . import fit as F
 from . import virtual_tests as VT
 from .sweep import atomic_write, code_version, connect, run_sweep
 
-__all__ = ["Plan", "PLANS", "SHIPPED_SOILS_FE", "calibrate", "plan_cases", "load_soil_input", "repredict_rolling",
+__all__ = ["Plan", "PLANS", "SHIPPED_SOILS_FE", "calibrate", "plan_cases", "load_soil_input",
            "round_trip", "SEED_WIDTHS", "SEED_PRESSURES", "PLATE_LENGTH", "DEFAULT_SOIL_FE"]
 
 #: Plate widths of the seed's virtual pressure-sinkage tests [m] (ch. 7.1).
@@ -350,57 +349,6 @@ def round_trip(soil, recs, L=PLATE_LENGTH):
     return rows
 
 
-def repredict_rolling(soils, speed=0.25, mode="deformable"):
-    """The seed's measured rolling tests (ch. 6.4.2) re-predicted by ``steady_state``.
-
-    Towed, free-rolling wheel (My = 0, slip solved by Brent's method), tire of
-    seed Table 4.1 at the test's inflation pressure, 0.25 m/s.
-
-    Parameters
-    ----------
-    soils : dict
-        label -> :class:`Soil`.
-    speed : float
-        Travel speed [m/s].
-    mode : str
-        KIMA tire mode.
-
-    Returns
-    -------
-    list of dict
-        One row per test: load [N], inflation [Pa], measured Fx [N] (resisting,
-        < 0) and rut depth [m], and per soil ``Fx_N``, ``rut_depth_m``,
-        ``sinkage_m``, ``slip``.
-    """
-    from scipy.optimize import brentq
-
-    from .._io import read_commented_csv
-    from ..kima.api import steady_state
-
-    rows = []
-    for r in read_commented_csv("measured_rolling_tests.csv"):
-        load, infl = float(r["load_kN"]) * 1e3, float(r["inflation_kPa"]) * 1e3
-        row = {"load_N": load, "inflation_Pa": infl, "Fx_measured_N": -float(r["Fx_measured_kN"]) * 1e3,
-               "rut_measured_m": float(r["rut_depth_measured_mm"]) * 1e-3,
-               "Fx_fe_seed_N": -float(r["Fx_fe_kN"]) * 1e3, "rut_fe_seed_m": float(r["rut_depth_fe_mm"]) * 1e-3}
-        tire = Tire.bridgestone_10_00_20(inflation_pressure=infl)
-        for label, soil in soils.items():
-            def my(s):
-                return steady_state(tire, soil, load, slip=s, speed=speed, mode=mode, allow_clamped=True).My
-
-            lo, hi = -0.6, 0.4
-            try:
-                slip = brentq(my, lo, hi, xtol=1e-8) if my(lo) * my(hi) < 0 else float("nan")
-            except ValueError:
-                slip = float("nan")
-            res = steady_state(tire, soil, load, slip=slip if math.isfinite(slip) else 0.0, speed=speed, mode=mode,
-                               allow_clamped=True)
-            row[label] = {"slip": slip, "Fx_N": res.Fx, "rut_depth_m": res.rut_depth, "sinkage_m": res.sinkage,
-                          "clamped": bool(res.clamped)}
-        rows.append(row)
-    return rows
-
-
 # ---------------------------------------------------------------------------------------------
 # the calibration
 
@@ -417,7 +365,7 @@ def _model_plate(f, L):
 
 
 def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, scheduler=None, n_workers=None,
-              runner="fe", cache_dir=None, report_dir=None, progress=True, base_soil=None, rolling=True, timeout=10.0):
+              runner="fe", cache_dir=None, report_dir=None, progress=True, base_soil=None, timeout=10.0):
     """Calibrate the KIMA soil from virtual soil tests and write the ``Soil`` file and the report.
 
     Parameters
@@ -446,8 +394,6 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     base_soil : Soil, optional
         Where the fields these tests do not determine (k_r, c1, c2) come
         from (default ``Soil.test_field()``); named in the file's ``notes``.
-    rolling : bool
-        Re-predict the measured rolling tests in the report.
     timeout : float
         Seconds to wait for an external scheduler [s].
 
@@ -503,7 +449,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     say(f"runs: {sw.counts}; fitting")
 
     L = plan.plate_length
-    rep = {"kima_version": __version__, "code_version": code_version(), "runner": runner, "plan": dataclasses.asdict(plan),
+    rep = {"code_version": code_version(), "runner": runner, "plan": dataclasses.asdict(plan),
            "soil_input": {"file": str(Path(soil_file).name), "sha256": digest}, "sweep": {"counts": sw.counts,
            "wall_s": sw.wall_s, "failed": failed}, "fits": {}, "figures": []}
 
@@ -574,12 +520,6 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
         rep["cycles"].append(c)
     rep["seed_tables"] = {"kc": 51.6e3, "kphi": 1358.7e3, "n": 0.882, "cs": 412.6, "c": 5.8e3,
                           "phi": math.radians(21.6), "K": 0.0437, "source": "seed Tables 7.1, 7.2"}
-    if rolling:
-        say("re-predicting the measured rolling tests (seed ch. 6.4.2)")
-        soils = {"calibrated": soil, "seed_tables_7_1_7_2": Soil.test_field()}
-        if deep:
-            soils["calibrated_20mm"] = soil20
-        rep["rolling"] = repredict_rolling(soils)
     notes = [f"kr, c1, c2 not determined by these tests: from {base.name}",
              "Ky = Kx = K of the shear box (one shear direction)"]
     if cs < 0.0:
@@ -732,16 +672,6 @@ def _report_md(rep, f71, fdeep, f72, fku, fwong):
     for c in rep["cycles"]:
         a(f"| {c['zA'] * 1e3:.1f} | {c['pA'] / 1e3:.1f} | {c['rebound_depth'] * 1e3:.2f} | {c['kima_rebound_depth'] * 1e3:.2f} | "
           f"{c['loop_J_m2']:.2f} ({c['loop_pct_of_reload_work']:.1f} % of the reloading work) | 0 (no hysteresis in eq. 2.14) |")
-    if rep.get("rolling"):
-        a("\n## Measured rolling tests (seed ch. 6.4.2) re-predicted by steady_state (towed, deformable, 0.25 m/s)\n")
-        labels = [k for k in rep["rolling"][0] if isinstance(rep["rolling"][0][k], dict)]
-        a("| load [kN] | inflation [kPa] | measured Fx [kN] | measured rut [mm] | " +
-          " | ".join(f"{lab}: Fx [kN] / rut [mm]" for lab in labels) + " |")
-        a("|---|---|---|---|" + "---|" * len(labels))
-        for r in rep["rolling"]:
-            a(f"| {r['load_N'] / 1e3:.0f} | {r['inflation_Pa'] / 1e3:.0f} | {r['Fx_measured_N'] / 1e3:.2f} | "
-              f"{r['rut_measured_m'] * 1e3:.1f} | " +
-              " | ".join(f"{r[lab]['Fx_N'] / 1e3:.2f} / {r[lab]['rut_depth_m'] * 1e3:.1f}" for lab in labels) + " |")
     a("\n## Notes\n")
     for n in rep["notes"]:
         a(f"- {n}")

@@ -41,7 +41,6 @@ def register(subparsers):
                    help="fe: the FE engine; analytic: the KIMA laws of a Soil file (pipeline self-check)")
     p.add_argument("--cache", metavar="DIR", default=None, help="run cache (default <report>/cache)")
     p.add_argument("--report", metavar="DIR", default=None, help="report folder (default <out stem>_report)")
-    p.add_argument("--no-rolling", action="store_true", help="skip the re-prediction of the rolling tests")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or messages")
     p.add_argument("--out", metavar="FILE", required=True, help="Soil property file to write (TOML)")
     p.set_defaults(func=_calibrate)
@@ -63,7 +62,7 @@ def _calibrate(args):
         raise KimaValueError("--quick", f"contradicts --plan {args.plan}")
     rep = calibrate(soil_file=args.soil_fe, out=args.out, plan=plan, deep=args.deep, scheduler=args.scheduler,
                     n_workers=args.workers, runner=args.runner, cache_dir=args.cache, report_dir=args.report,
-                    progress=not args.no_progress, rolling=not args.no_rolling, timeout=args.timeout)
+                    progress=not args.no_progress, timeout=args.timeout)
     s = rep["soil"]
     print(f"{Path(args.out)}: kc {s['kc'] / 1e3:.4g} kPa/m^(n-1), kphi {s['kphi'] / 1e3:.5g} kPa/m^n, "
           f"n {s['n']:.4g}, cs {s['cs']:.4g} N s/m, c {s['c'] / 1e3:.4g} kPa, phi {s['phi'] * 57.29577951308232:.4g} deg, "

@@ -49,7 +49,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .._version import __version__
 from ..errors import KimaValueError
 
 __all__ = ["run_sweep", "SweepResult", "code_version", "run_key", "local_workers", "connect",
@@ -117,14 +116,25 @@ def _canonical(obj):
     return json.dumps(_jsonable(obj), sort_keys=True, separators=(",", ":"))
 
 
+def _package_version():
+    """The installed package version (its metadata is generated from ``solver/_version.py``)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("kima-tire")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "unknown"
+
+
 def code_version(extra_files=()):
     """Version string of the code that determines a run's result.
 
-    ``solver._version.__version__`` plus the SHA-256 (first 16 hex digits) of
+    The package version (``solver/_version.py``, read through the installed metadata: the FE
+    stage imports no ``solver._version``) plus the SHA-256 (first 16 hex digits) of
     the FE source files ``solver/fe/*.py`` (without :data:`CODE_FILES_EXCLUDED`)
     and of ``extra_files``.
 
-    >>> code_version().startswith(__version__ + "+fe.")
+    >>> code_version().startswith(_package_version() + "+fe.")
     True
     """
     h = hashlib.sha256()
@@ -132,7 +142,7 @@ def code_version(extra_files=()):
     for p in list(files) + [Path(f) for f in extra_files]:
         h.update(p.name.encode())
         h.update(p.read_bytes())
-    return f"{__version__}+fe.{h.hexdigest()[:16]}"
+    return f"{_package_version()}+fe.{h.hexdigest()[:16]}"
 
 
 def _func_id(func):

@@ -40,7 +40,7 @@ def test_plans_follow_the_seed_setup():
 def test_analytic_round_trip_recovers_the_soil(tmp_path):
     out = tmp_path / "soil.toml"
     rep = C.calibrate(_truth_file(tmp_path), out, plan="tiny", deep=True, n_workers=0, runner="analytic",
-                      progress=False, rolling=False)
+                      progress=False)
     got = Soil.from_toml(out)
     for f in ("kc", "kphi", "n", "cs", "c", "phi", "Kx", "Ky", "ku"):
         assert getattr(got, f) == pytest.approx(getattr(TRUTH, f), rel=1e-6), f
@@ -67,7 +67,7 @@ def test_analytic_round_trip_recovers_the_soil(tmp_path):
 def test_cli_writes_soil_and_second_run_is_cached(tmp_path, capsys):
     out = tmp_path / "cal" / "soil.toml"
     argv = ["fe", "calibrate", "--runner", "analytic", "--soil-fe", str(_truth_file(tmp_path)), "--plan", "tiny",
-            "--workers", "0", "--no-rolling", "--no-progress", "--out", str(out)]
+            "--workers", "0", "--no-progress", "--out", str(out)]
     assert main(argv) == 0
     assert "kc 30 kPa" in capsys.readouterr().out
     assert Soil.from_toml(out).n == pytest.approx(0.75)
@@ -141,7 +141,7 @@ def test_calibration_through_a_scheduler(tmp_path):
                                   host="127.0.0.1", scheduler_port=0, dashboard_address=None) as cluster:
         out = tmp_path / "soil.toml"
         rep = C.calibrate(_truth_file(tmp_path), out, plan="tiny", scheduler=cluster.scheduler_address,
-                          runner="analytic", progress=False, rolling=False)
+                          runner="analytic", progress=False)
     assert rep["sweep"]["counts"]["failed"] == 0
     assert Soil.from_toml(out).kphi == pytest.approx(TRUTH.kphi, rel=1e-6)
 
@@ -167,3 +167,55 @@ def test_schedule_covers_each_leg_exactly():
     i = np.argmin(np.abs(t - (legs[1][0])))
     assert z[i] == pytest.approx(0.02, abs=1e-6)
     assert np.abs(v).max() <= 0.1 + 1e-12 and v[0] == 0.0
+
+
+def test_missing_engine_part_is_named():
+    with pytest.raises(KimaModeError, match="solver.fe.no_such_part"):
+        VT.engine("no_such_part")
+
+
+_TINY_MESH = {"h_fine": 0.04, "h_coarse": 0.1, "block": [0.6, 0.6, 0.3], "flow": "associated"}
+
+
+def _fe_soil_text():
+    return C.SHIPPED_SOILS_FE["test_field"].read_text()
+
+
+def test_fe_plate_run_load_unload_is_physical():
+    """One coarse FE plate run: pressure grows on loading, unloading rebounds elastically, energy balances."""
+    r = VT.virtual_test("plate", "fe", _fe_soil_text(), b=0.2, L=0.28, v=0.2, program=[0.006, 0.003], samples=12,
+                        mesh=_TINY_MESH)
+    m = r["meta"]
+    assert m["mass_scale_factor"] == 1.0 and m["balance_error"] < 0.02
+    assert any(k.endswith(".png") for k in m["files"])  # the engine's deformed-mesh PNG comes back
+    load, unl = r["phase"] == 0, r["phase"] == 1
+    p_load = r["p"][load]
+    # pressure grows with sinkage (the coarse dynamic run rings by a few % on the way: not monotone)
+    assert np.all(p_load[2:] > 0) and p_load[-3] > 1.05 * p_load[2]
+    # unloading: the pressure falls to a small part of its peak when the plate has lifted by half
+    pu = r["p"][unl]
+    assert pu.max() < 0.5 * p_load.max() and pu[-1] < 0.25 * p_load.max()
+    # the curve is the soil sinkage: below the plate travel by the penalty intrusion, never above it
+    assert np.all(r["z"] <= r["travel"] + 1e-9) and np.all(r["travel"] - r["z"] < 2e-4)
+
+
+def test_fe_shear_box_run_holds_the_normal_pressure():
+    r = VT.virtual_test("shear", "fe", _fe_soil_text(), sigma=100e3, travel=0.004, v=0.2, samples=8, mesh=_TINY_MESH)
+    m = r["meta"]
+    assert m["normal_pressure_check_Pa"] == pytest.approx(100e3, rel=1e-9)
+    assert m["mass_scale_factor"] == 1.0 and m["balance_error"] < 0.02
+    tau = r["tau"][2:]
+    # mobilised shear stress: positive and below sigma tan(45 deg) + 2 c for any soil of this kind
+    assert np.all(tau > 0.0) and np.all(tau < 100e3 + 2 * 12.74e3)
+
+
+def test_rolling_repredict_reads_the_measured_tests():
+    from solver.kima.rolling import repredict_rolling
+
+    rows = repredict_rolling({"seed": Soil.test_field()})
+    assert [(r["load_N"], r["inflation_Pa"]) for r in rows] == [(34e3, 500e3), (41e3, 500e3), (34e3, 700e3),
+                                                                (41e3, 700e3)]
+    for r in rows:  # towed: free rolling, the spin moment vanishes at the solved slip
+        res = steady_state(Tire.bridgestone_10_00_20(inflation_pressure=r["inflation_Pa"]), Soil.test_field(),
+                           r["load_N"], slip=r["seed"]["slip"], speed=0.25, mode="deformable", allow_clamped=True)
+        assert abs(res.My) < 1e-3 * r["load_N"] and r["seed"]["Fx_N"] < 0.0

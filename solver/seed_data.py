@@ -29,8 +29,9 @@ from collections import namedtuple
 from pathlib import Path
 
 from ._io import DATA_DIR, csv_number, read_commented_csv
+from .errors import KimaFileError
 
-__all__ = ["DATA_DIR", "MFFit", "PowerLaw", "RollingTest", "mf_fits", "power_laws", "rolling_tests",
+__all__ = ["DATA_DIR", "MFFit", "PowerLaw", "RollingTest", "StaticTest", "mf_fits", "power_laws", "rolling_tests", "static_tests",
            "table_path"]
 
 #: One Magic Formula fit of the seed: ``source`` (``analytical_table_4.4`` ...), ``quantity``
@@ -110,3 +111,34 @@ def rolling_tests(path=None):
                                rut_depth_fe_m=v["rut_depth_fe_mm"] / 1e3,
                                rut_depth_measured_m=v["rut_depth_measured_mm"] / 1e3))
     return out
+
+
+#: one row of ``measured_static_tests.csv``: ``test`` (``plate_contact_stress`` [Pa] or
+#: ``soil_max_plastic_deformation`` [m]), ``load_N`` [N], ``inflation_Pa`` [Pa] and the seed's
+#: FE and measured values in SI (``unit`` is the SI unit of ``fe`` and ``measured``).
+StaticTest = namedtuple("StaticTest", "test load_N inflation_Pa fe measured unit")
+
+_STATIC_UNITS = {"MPa": (1e6, "Pa"), "mm": (1e-3, "m")}
+
+
+def static_tests(path=None):
+    """The seed's static tests of ch. 6.2.2 and 6.4.1 (``measured_static_tests.csv``), list of :data:`StaticTest`.
+
+    >>> rows = [r for r in static_tests() if r.test == "soil_max_plastic_deformation"]
+    >>> len(rows), rows[0].unit, round(rows[0].measured, 4)
+    (6, 'm', 0.0168)
+    """
+    path = Path(path) if path else table_path("measured_static_tests.csv")
+    out = []
+    for line, row in enumerate(read_commented_csv(path), start=1):
+        unit = row.get("unit")
+        if unit not in _STATIC_UNITS:
+            raise KimaFileError(f"{path}: row {line}: column 'unit' must be one of {sorted(_STATIC_UNITS)}, "
+                                f"got {unit!r}")
+        f, si = _STATIC_UNITS[unit]
+        out.append(StaticTest(test=row["test"], load_N=_num(row, "load_kN", path, line) * 1e3,
+                              inflation_Pa=_num(row, "inflation_kPa", path, line) * 1e3,
+                              fe=_num(row, "fe", path, line) * f, measured=_num(row, "measured", path, line) * f,
+                              unit=si))
+    return out
+

@@ -40,7 +40,7 @@ import numpy as np
 
 from ..errors import KimaFileError
 from ..mf import mf_curve
-from ..seed_data import DATA_DIR, mf_fits, rolling_tests
+from ..seed_data import DATA_DIR, mf_fits, rolling_tests, static_tests
 
 __all__ = ["DATA_DIR", "fe_rows", "build_all", "campaign_path", "run_real_cases"]
 
@@ -100,13 +100,13 @@ def _rolling_rows(which):
 
 def _static_rows(which):
     out = []
-    for r in _read_table("measured_static_tests.csv"):
-        if r["test"] != "soil_max_plastic_deformation":
+    for r in static_tests():
+        if r.test != "soil_max_plastic_deformation":
             continue
-        L, p = float(r["load_kN"]) * 1e3, float(r["inflation_kPa"])
-        rut = float(r["measured" if which == "measured" else "fe"])
+        L, p = r.load_N, r.inflation_Pa / 1e3
+        rut = r.measured if which == "measured" else r.fe
         out.append(dict(load_N=L, slip=0.0, slip_angle_deg=0.0, inflation_kPa=p, speed_mps=0.0, towed=0,
-                        group=f"static_{L / 1e3:g}kN_{p:g}kPa", rut_depth_m=round(rut / 1e3, 6)))
+                        group=f"static_{L / 1e3:g}kN_{p:g}kPa", rut_depth_m=round(rut, 6)))
     return out
 
 

@@ -158,7 +158,7 @@ INPUT_NAMES = tuple(i.name for i in INPUTS)
 #: FMU parameters passed to :class:`solver.Tire` (same names)
 TIRE_PARAMETERS = ("r", "b", "Kt", "Dt", "rim_radius", "inflation_pressure")
 #: FMU parameters passed to :class:`solver.Soil` (same names)
-SOIL_PARAMETERS = ("kc", "kphi", "n", "c", "phi", "Kx", "Ky", "cs", "kr", "c1", "c2", "ku")
+SOIL_PARAMETERS = ("kc", "kphi", "n", "c", "phi", "Kx", "Ky", "cs", "kr", "c1", "c2", "ku", "reload_damping")
 
 #: one FMU parameter: ``name``, ``type`` (Real, Integer, Boolean, String), ``unit`` ("" none), ``description``
 Parameter = namedtuple("Parameter", "name type unit description")
@@ -197,6 +197,8 @@ FMU_PARAMETERS = (
     Parameter("rut_group", "String", "", "instances of this FMU in one process with the same non-empty "
               "rut_group share one rut memory (x in one frame along the track, e.g. a rear wheel in the "
               "front wheel's rut); joining at initialisation clears it; empty: own memory. Modes 0 and 1"),
+    Parameter("reload_damping", "Real", "s/m", "soil damping factor c_h [s/m] on the unloading/reloading "
+              "line of eq. (2.14), sigma (1 + c_h v_n) (not in the seed); 0 = the seed's elastic line"),
 )
 assert set(TIRE_PARAMETERS + SOIL_PARAMETERS) <= {p.name for p in FMU_PARAMETERS}
 

@@ -215,6 +215,12 @@ class Soil:
         Position of the maximum radial stress, theta_m = theta_1 (c1 + c2 i) (eq. 2.23).
     ku : float
         Unloading/reloading modulus [Pa/m] (Wong, eq. 2.14).
+    reload_damping : float
+        Damping factor c_h [s/m] of the soil on its unloading/reloading line
+        (eq. 2.14): sigma = line (1 + c_h v_n) for the soil's compression rate
+        v_n (the contact law of Hunt and Crossley), so unloading and reloading do
+        not retrace each other and every cycle dissipates energy (docs/model.md
+        "Soil hysteresis", not in the seed).  0 is the seed's elastic line.
     name : str
         Label.
     """
@@ -231,6 +237,7 @@ class Soil:
     c1: float = 0.40
     c2: float = 0.15
     ku: float = 3.0e7
+    reload_damping: float = 0.5
     name: str = "custom"
 
     def __post_init__(self):
@@ -240,7 +247,7 @@ class Soil:
             object.__setattr__(self, f.name, check_finite(f.name, getattr(self, f.name)))
         for n in ("n", "Kx", "Ky", "ku"):
             _positive(n, getattr(self, n))
-        for n in ("c", "cs"):
+        for n in ("c", "cs", "reload_damping"):
             _nonneg(n, getattr(self, n))
         if self.kc / 1.0 + self.kphi <= 0.0 and self.kphi <= 0.0:
             raise KimaValueError("kphi", "kc/b + kphi must be > 0")

@@ -282,9 +282,14 @@ def test_dynamic_step_size_independence(h):
     assert np.max(np.abs(got[:, 1] - fz_ref)) / np.max(ref[:, 1]) < 0.05
 
 
-def _drop(mode, damping, cs=None):
-    """Seed ch. 4.3.1 first phase: 30 kN on the tire mass, zero clearance, 1 s."""
-    soil = SOIL if cs is None else SOIL.replace(cs=cs)
+def _drop(mode, damping, cs=None, reload_damping=0.0):
+    """Seed ch. 4.3.1 first phase: 30 kN on the tire mass, zero clearance, 1 s.
+
+    ``reload_damping`` 0: the seed's elastic reload line, on which only the soil
+    damping c_s of eq. (4.3) acts (the default law: tests/test_kima_hysteresis.py).
+    """
+    soil = SOIL.replace(reload_damping=reload_damping)
+    soil = soil if cs is None else soil.replace(cs=cs)
     m = TireModel(TIRE, soil, ModelConfig(mode=mode, soil_damping=damping))
     z, vz, h = TIRE.r, 0.0, 1e-4
     hist = []
@@ -431,7 +436,9 @@ def test_too_deep_is_clamped_and_flagged():
     m = TireModel(TIRE, SOIL, ModelConfig(mode="rigid"))
     o = m.step(0.0, -0.2, 0.0, 0.0, 0.0, 0.0, 1e-3)
     assert int(o["flags"]) & 1 and math.isfinite(o["Fz"])
-    m = TireModel(TIRE, SOIL.replace(kphi=1e9), ModelConfig(mode="deformable"))
+    # (an inconsistent input: the centre jumps to z = 0 at zero velocity; the reload damping
+    # would read the carcass deflection rate as soil unloading, so it is off here)
+    m = TireModel(TIRE, SOIL.replace(kphi=1e9, reload_damping=0.0), ModelConfig(mode="deformable"))
     o = m.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-1)
     assert int(o["flags"]) & 2 and o["deflection"] == pytest.approx(TIRE.max_deflection)
 

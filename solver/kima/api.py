@@ -79,6 +79,7 @@ def pack_params(tire, soil, config=None, mode=None, soil_damping=None):
     p[K.P_MYSEED] = 1.0 if config.spin_moment == "seed" else 0.0
     p[K.P_SIGX] = config.relaxation_length  # transient slip (dynamic step only)
     p[K.P_SIGY] = config.relaxation_length_lateral
+    p[K.P_CH] = soil.reload_damping  # damping on the eq. (2.14) line (dynamic contact, rut memory)
     if tire.b <= 0 or soil.kc / tire.b + soil.kphi <= 0:
         raise KimaValueError("kphi", "kc/b + kphi must be > 0")
     return p

@@ -45,8 +45,8 @@ __all__ = [
 # ---- parameter indices ---------------------------------------------------
 (P_R, P_B, P_KT, P_DT, P_KC, P_KPHI, P_N, P_C, P_PHI, P_KX, P_KY, P_CS, P_KR,
  P_C1, P_C2, P_KU, P_DAMP, P_MODE, P_BRAKE, P_VEPS, P_DMAX, P_HMAX, P_MEMDX, P_PI, P_MYSEED,
- P_SIGX, P_SIGY) = range(27)
-NP = 27
+ P_SIGX, P_SIGY, P_CH) = range(28)
+NP = 28
 
 # ---- dynamic state indices -------------------------------------------------
 S_DELTA, S_TIME, S_KSOIL, S_SLIPX, S_BETA, S_GEO = 0, 1, 2, 3, 4, 5
@@ -167,16 +167,53 @@ def _sigma_static(k, n, ku, R, z, cosf, sinf, kin, rut):
     Soil compacted earlier to z_A deeper than the wheel surface here:
     Wong's unloading/reloading line, eq. (2.14) p = k z_A^n - k_u (z_A - z)
     (the rut memory is the project's extension, docs/model.md decision 6).
+
+    Returns
+    -------
+    sigma : float
+        The stress [Pa] (>= 0).
+    virgin : float
+        -1 on virgin soil; on the unloading/reloading line the virgin stress
+        k z^n [Pa] at the same depth (the ceiling of the reload damping).
     """
     zw = z - R * (1.0 - cosf)
     if zw <= 0.0:
-        return 0.0
+        return 0.0, -1.0
     if rut.tag.shape[0] > 0:
         za = mem_lookup(rut.tag, rut.z, kin.x0 + kin.sdir * R * sinf, rut.dx)
         if zw < za:
             s = k * math.exp(n * math.log(za)) - ku * (za - zw)  # eq. (2.14) reloading
-            return s if s > 0.0 else 0.0
-    return k * math.exp(n * math.log(zw))  # eq. (4.1)
+            return (s if s > 0.0 else 0.0), k * math.exp(n * math.log(zw))
+    return k * math.exp(n * math.log(zw)), -1.0  # eq. (4.1)
+
+
+@njit
+def reload_loop(sig, virgin, ch, vn):
+    """Stress [Pa] on the unloading/reloading line with the reload damping.
+
+    ``sig`` [Pa] is the line stress of eq. (2.14), ``virgin`` [Pa] the virgin stress
+    k z^n at the same depth, ``ch`` [s/m] the reload damping factor and ``vn``
+    [m/s] the soil's compression rate (> 0 reloading, < 0 unloading):
+    sigma (1 + ch vn), at least 0 (the soil does not pull) and, reloading, at most
+    the virgin stress (the loop closes continuously where the line meets the
+    virgin curve).  The damping stress is proportional to the elastic one, as in
+    the contact law of Hunt and Crossley (1975), so it vanishes where the soil
+    comes free of the wheel (no force jump at separation or re-contact); a
+    coefficient of restitution e at impact speed v corresponds to
+    ch = 3 (1 - e) / (2 v).  Virgin soil that unloads within the step
+    (``virgin`` = ``sig``) takes the same term, so the stress is continuous where
+    the wheel surface crosses the recorded depth z_A.  docs/model.md "Soil
+    hysteresis", an extension beyond the seed.  Its work rate is sig ch vn^2 >= 0,
+    so every unload-reload cycle dissipates energy; ch = 0 is eq. (2.14).
+    """
+    s = sig * (1.0 + ch * vn)
+    if vn > 0.0:
+        top = virgin if virgin > sig else sig
+        if s > top:
+            s = top
+    elif s < 0.0:
+        s = 0.0
+    return s
 
 
 @njit("float64(float64, float64)")
@@ -306,6 +343,7 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
     kx = p[P_KX]
     ky = p[P_KY]
     ku = p[P_KU]
+    ch = p[P_CH]
     ifx = 0.0
     ify = 0.0
     ifz = 0.0
@@ -334,13 +372,23 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
             cth = math.cos(th)
             sth = math.sin(th)
             if region == 0:
-                sig = _sigma_static(k, n, ku, R, z, cth, sth, kin, rut)  # eq. (4.1)
+                cosf, sinf = cth, sth
+                sig, virgin = _sigma_static(k, n, ku, R, z, cth, sth, kin, rut)  # eq. (4.1)
             else:
                 thf = th1 - (th1 - thm) * (th - th2) / (thm - th2)  # eq. (2.24)
+                cosf = math.cos(thf)
                 sinf = math.sin(thf) if hasmem else 0.0
-                sig = _sigma_static(k, n, ku, R, z, math.cos(thf), sinf, kin, rut)  # eq. (4.2)
+                sig, virgin = _sigma_static(k, n, ku, R, z, cosf, sinf, kin, rut)  # eq. (4.2)
             if sig <= 0.0:
                 continue
+            if ch > 0.0 and hasmem:  # reload damping (dynamic contact on the rut memory)
+                # compression rate where the stress is taken: the rear region inherits, with
+                # its stress, the kinematics of the front point it maps to (eq. 2.24)
+                vn = kin.v * sinf + vdown * cosf
+                if virgin >= 0.0:  # on the eq. (2.14) line
+                    sig = reload_loop(sig, virgin, ch, vn)
+                elif vn < 0.0:  # virgin soil that starts to unload in this step
+                    sig = reload_loop(sig, sig, ch, vn)
             if damp:
                 vr = kin.v * sth + vdown * cth  # compressive normal rate, docs/model.md decision 2
                 if vr > 0.0:

@@ -26,6 +26,7 @@ class RefParams:
         self.n, self.c, self.tphi = soil.n, soil.c, math.tan(soil.phi)
         self.Kx, self.Ky, self.cs, self.kr = soil.Kx, soil.Ky, soil.cs, soil.kr
         self.c1, self.c2, self.ku = soil.c1, soil.c2, soil.ku
+        self.ch = soil.reload_damping
         self.p_inflation = tire.inflation_pressure + tire.carcass_pressure
         self.damping = config.soil_damping if soil_damping is None else bool(soil_damping)
         self.mode = config.mode if mode is None else mode
@@ -47,14 +48,33 @@ def _za(mem, xi, dx):
 
 
 def _sigma(P, R, z, th, x0, sdir, mem):
-    """Static radial stress [Pa] at angles ``th`` (eqs. 4.1 and 2.14)."""
+    """Static radial stress [Pa] at angles ``th`` (eqs. 4.1 and 2.14).
+
+    Also returns the mask of the points on the unloading/reloading line and the
+    virgin stress there (the ceiling of the reload damping).
+    """
     zw = z - R * (1.0 - np.cos(th))
-    sig = np.where(zw > 0.0, P.k * np.clip(zw, 0.0, None) ** P.n, 0.0)  # eq. (4.1)
+    virgin = np.where(zw > 0.0, P.k * np.clip(zw, 0.0, None) ** P.n, 0.0)  # eq. (4.1)
+    sig = virgin
+    line = np.zeros(np.shape(th), dtype=bool)
     if mem:
         za = _za(mem, x0 + sdir * R * np.sin(th), P.dx)
         reload = np.clip(P.k * za ** P.n - P.ku * (za - zw), 0.0, None)  # eq. (2.14)
-        sig = np.where((zw > 0.0) & (zw < za), reload, sig)
-    return sig
+        line = (zw > 0.0) & (zw < za)
+        sig = np.where(line, reload, sig)
+    return sig, line, virgin
+
+
+def _reload_damping(P, sig, line, virgin, vn):
+    """Hunt-Crossley damping on the eq. (2.14) line (docs/model.md "Soil hysteresis").
+
+    Points on the line take sigma (1 + c_h v_n), reloading at most up to the
+    virgin curve; virgin points that unload (v_n < 0) take it too.
+    """
+    loop = sig * (1.0 + P.ch * vn)
+    ceiling = np.maximum(virgin, sig)  # reloading rises at most to the virgin curve
+    loop = np.where(vn > 0.0, np.minimum(loop, ceiling), np.maximum(loop, 0.0))
+    return np.where((line | (vn < 0.0)) & (sig > 0.0), loop, sig)
 
 
 def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, x0=0.0,
@@ -92,8 +112,10 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
         th = 0.5 * (hi + lo) + half * P.gx
         w = P.gw * half
         thf = th if front else th1 - (th1 - thm) * (th - th2) / (thm - th2)  # eq. (2.24)
-        sig = _sigma(P, R, z, thf, x0, sdir, mem)
+        sig, line, virgin = _sigma(P, R, z, thf, x0, sdir, mem)
         on = sig > 0.0
+        if P.ch > 0.0 and mem is not None:  # the dynamic contact (rut memory)
+            sig = _reload_damping(P, sig, line, virgin, v * np.sin(thf) + vdown * np.cos(thf))
         if P.damping and lcon > 0.0:
             vr = np.clip(v * np.sin(th) + vdown * np.cos(th), 0.0, None)
             sig = sig + np.where(on, P.cs * vr / (P.b * lcon), 0.0)  # eq. (4.3)

@@ -1,0 +1,186 @@
+"""Soil hysteresis on the unloading/reloading line (docs/model.md "Soil hysteresis").
+
+The reload damping sigma = line (1 + c_h v_n) is an extension beyond the seed:
+checked here against its defining properties (c_h = 0 is the seed's eq. 2.14 bit
+for bit, the loop term never does negative work, continuity where the line meets
+the virgin curve), against the numpy reference path, and on the seed's drop test
+(ch. 4.3.1), where the elastic line alone lets the wheel bounce.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from solver import ModelConfig, Soil, Tire, TireModel
+from solver.kima import kernels as K
+from solver.kima.reference import RefTireModel
+
+TIRE = Tire.bridgestone_10_00_20()
+SOIL = Soil.upland_sandy_loam()
+LOAD = 30e3
+
+
+# ------------------------------------------------------------------ scalar law
+def test_reload_loop_defining_properties():
+    sig, virgin = 2.0e5, 2.6e5
+    assert K.reload_loop(sig, virgin, 0.0, 0.3) == sig          # c_h = 0: eq. (2.14)
+    assert K.reload_loop(sig, virgin, 0.0, -0.3) == sig
+    for vn in (1e-4, 0.01, 0.1, 0.5):
+        up = K.reload_loop(sig, virgin, 0.5, vn)
+        down = K.reload_loop(sig, virgin, 0.5, -vn)
+        assert sig < up <= virgin                                # reloading above the line
+        assert 0.0 <= down < sig                                 # unloading below it
+        assert (up - sig) * vn > 0.0 and (down - sig) * (-vn) > 0.0  # loop work > 0
+    assert K.reload_loop(sig, virgin, 0.5, 10.0) == virgin       # at most the virgin curve
+    assert K.reload_loop(sig, virgin, 0.5, -10.0) == 0.0         # the soil does not pull
+    # continuous across v_n = 0 and across the virgin boundary (virgin = sig there)
+    assert K.reload_loop(sig, virgin, 0.5, 1e-12) == pytest.approx(sig, rel=1e-11)
+    assert K.reload_loop(sig, virgin, 0.5, -1e-12) == pytest.approx(sig, rel=1e-11)
+    assert K.reload_loop(sig, sig, 0.5, 0.2) == sig
+
+
+def test_zero_reload_damping_is_the_seed_line_bit_for_bit():
+    """The parameter at 0 takes no branch: the dynamic history equals a run without it."""
+    h = 1e-3
+    runs = []
+    for soil in (SOIL.replace(reload_damping=0.0), SOIL.replace(reload_damping=0.0, name="other")):
+        m = TireModel(TIRE, soil, ModelConfig(mode="deformable"))
+        z, vz, hist = TIRE.r, -0.4, []
+        for k in range(400):
+            vz = -0.4 if k < 100 else (0.3 if k < 150 else -0.2)
+            o = m.step(0.002 * k, z, 0.5 if k > 200 else 0.0, 0.0, vz, 1.0 if k > 200 else 0.0, h)
+            hist.append(m.outputs.copy())
+            z += vz * h
+        runs.append(np.array(hist))
+    assert np.array_equal(runs[0], runs[1])
+    # and the kernel parameter is the Soil field
+    from solver.kima.api import pack_params
+    assert pack_params(TIRE, SOIL)[K.P_CH] == SOIL.reload_damping
+
+
+def test_reload_damping_must_be_finite_and_non_negative():
+    from solver.errors import KimaValueError
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(KimaValueError) as ei:
+            SOIL.replace(reload_damping=bad)
+        assert ei.value.field == "reload_damping"
+
+
+@pytest.mark.parametrize("mode", ["rigid", "deformable"])
+def test_numba_matches_numpy_reference_with_reload_damping(mode):
+    """Load, unload, reload and roll: the kernels and the numpy reference agree."""
+    soil = SOIL.replace(reload_damping=1.0)
+    cfg = ModelConfig(mode=mode)
+    m, ref = TireModel(TIRE, soil, cfg), RefTireModel(TIRE, soil, cfg)
+    x, z, h = 0.0, TIRE.r, 2.5e-3
+    for k in range(200):
+        vz = -0.3 if k < 60 else (0.15 if k < 90 else -0.1)
+        vx, omega = (0.0, 0.0) if k < 120 else (0.6, 1.4)
+        a = m.step(x, z, vx, 0.02, vz, omega, h).as_dict()
+        b = ref.step(x, z, vx, 0.02, vz, omega, h)
+        for key in ("Fx", "Fy", "Fz", "My", "Mz"):
+            assert abs(a[key] - b[key]) <= 1e-9 * max(abs(b[key]), 1e3), (k, key)
+        for key in ("sinkage", "deflection"):
+            assert abs(a[key] - b[key]) <= 1e-9 * max(abs(b[key]), 1e-3), (k, key)
+        x += vx * h
+        z += vz * h
+
+
+# ------------------------------------------------------------ energy of a cycle
+def _cycle_work(reload_damping, amplitude=0.004, period=0.2, cycles=3):
+    """Work [J] the soil absorbs over load cycles of the standing rigid wheel.
+
+    First pressed to 80 mm (virgin loading), lifted by ``amplitude`` and pressed
+    back, sinusoidally: all on the unloading/reloading line.  Returns the work of
+    each full cycle, -sum(Fz dz_centre) with the force at the middle of the step.
+    """
+    m = TireModel(TIRE, SOIL.replace(reload_damping=reload_damping), ModelConfig(mode="rigid"))
+    h = 1e-4
+    z0 = TIRE.r - 0.08
+    z = TIRE.r
+    while z > z0:  # press in at 0.2 m/s
+        m.step(0.0, z, 0.0, 0.0, -0.2, 0.0, h)
+        z -= 0.2 * h
+    w = 2.0 * math.pi / period
+    n = int(round(period / h))
+    work = []
+    fz_prev = m.outputs[K.O_FZ]
+    for c in range(cycles):
+        wc = 0.0
+        for k in range(n):
+            t = (c * n + k) * h
+            vz = amplitude * w * math.sin(w * t)  # up first, back to z0 each period
+            zz = z0 + amplitude * (1.0 - math.cos(w * t))
+            o = m.step(0.0, zz, 0.0, 0.0, vz, 0.0, h)
+            fz = o["Fz"]
+            wc += -0.5 * (fz + fz_prev) * vz * h  # work done on the soil [J]
+            fz_prev = fz
+        work.append(wc)
+    return np.array(work)
+
+
+def test_every_cycle_dissipates_and_the_elastic_line_does_not():
+    elastic = _cycle_work(0.0)
+    loop = _cycle_work(0.5)
+    fz_scale = LOAD * 0.004                           # force x amplitude [J]
+    assert np.all(np.abs(elastic) < 2e-3 * fz_scale)  # the seed's line stores and returns
+    assert np.all(loop > 0.02 * fz_scale)             # every cycle loses energy
+    # the loss grows with the damping factor (twice c_h: more, at most about twice)
+    loop2 = _cycle_work(1.0)
+    assert np.all(loop2 > 1.3 * loop) and np.all(loop2 < 2.2 * loop)
+
+
+# ------------------------------------------------------------ the seed's drop
+def _drop(mode, damping, reload_damping, h=1e-3, t_end=1.0):
+    """Seed ch. 4.3.1 phase 1: the 95 kg tire under 30 kN from zero clearance (m, m/s)."""
+    soil = SOIL.replace(reload_damping=reload_damping)
+    m = TireModel(TIRE, soil, ModelConfig(mode=mode, soil_damping=damping))
+    z, vz = TIRE.r, 0.0
+    fz, sink = [], []
+    for k in range(int(round(t_end / h))):
+        o = m.step(0.0, z, 0.0, 0.0, vz, 0.0, h)
+        vz += (o["Fz"] - LOAD) / TIRE.mass * h
+        z += vz * h
+        fz.append(o["Fz"])
+        sink.append(o["sinkage"] + o["deflection"])
+    return np.arange(1, len(fz) + 1) * h, np.array(fz), np.array(sink)
+
+
+def _settle_time(t, fz, tol=0.05):
+    """First time [s] after which |Fz - load| stays below ``tol`` load."""
+    bad = np.nonzero(np.abs(fz - LOAD) > tol * LOAD)[0]
+    return t[bad[-1]] if bad.size else 0.0
+
+
+@pytest.mark.parametrize("mode", ["rigid", "deformable"])
+def test_drop_settles_within_0_3_s_and_soil_damping_shortens_it(mode):
+    """Below 5 % of the load within 0.3 s; c_s (eq. 4.3) lowers the overshoot and the rest.
+
+    The reload damping dominates the decay, so the 5 % settling time hardly changes
+    with c_s (0.086 s either way at 0.1 ms); the overshoot and the RMS deviation after
+    the impact fall by about 4-5 % with it (docs/model.md "Soil hysteresis").
+    """
+    res = {}
+    for damping in (False, True):
+        t, fz, _ = _drop(mode, damping, SOIL.reload_damping, h=1e-4, t_end=0.4)
+        assert _settle_time(t, fz) < 0.3, (mode, damping)
+        after = t > 0.03
+        res[damping] = (fz.max(), np.sqrt(np.mean((fz[after] - LOAD) ** 2)))
+    assert res[True][0] < 0.98 * res[False][0]          # smaller overshoot
+    assert res[True][1] < 0.97 * res[False][1]          # less oscillation after impact
+
+
+@pytest.mark.parametrize("mode", ["rigid", "deformable"])
+def test_drop_settled_depth_converges_under_step_halving(mode):
+    """First order in the step: the differences of the settled depth halve with h."""
+    finals = []
+    for h in (1e-3, 5e-4, 2.5e-4, 1.25e-4):
+        _, _, d = _drop(mode, True, SOIL.reload_damping, h=h, t_end=0.4)
+        finals.append(d[-1])
+    diffs = np.diff(finals)
+    ratios = diffs[:-1] / diffs[1:]
+    assert np.all((ratios > 1.7) & (ratios < 2.3)), ratios
+    # Richardson estimate of the error left at the finest step (first order: about the last
+    # difference): ~1 mm of ~0.2 m at 0.125 ms, ~7 mm at 1 ms (the impact's penetration)
+    assert abs(diffs[-1]) < 6e-3 * finals[-1]

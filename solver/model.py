@@ -16,10 +16,9 @@ suffixed keys (``kc_kPa``, ``phi_deg``, ``Kx_mm`` ...).
 import dataclasses
 import math
 from dataclasses import dataclass, fields
-from pathlib import Path
 
 
-from ._io import read_toml
+from ._io import DATA_DIR, read_toml
 from .contract import Mode
 from .errors import KimaFileError, KimaValueError
 
@@ -366,7 +365,7 @@ class Soil:
         Read from the package file ``data/soil_upland_sandy_loam_identified.toml``,
         written by ``kima model identify`` (see ``docs/reproduction.md``).
         """
-        soil = cls.from_toml(Path(__file__).parent / "data" / "soil_upland_sandy_loam_identified.toml")
+        soil = cls.from_toml(DATA_DIR / "soil_upland_sandy_loam_identified.toml")
         return soil.replace(**overrides) if overrides else soil
 
     @classmethod
@@ -441,7 +440,7 @@ class ModelConfig:
     memory_dx : float
         Cell size [m] of the rut memory along the travelled distance.
     spin_moment : str
-        ``"axle"``: My about the wheel centre (DESIGN.md §2; for the deformable
+        ``"axle"``: My about the wheel centre (docs/design.md §2; for the deformable
         tire the substitute circle's centre lies R - (r - delta) above it), or
         ``"seed"``: eq. (4.15) as written, the moment about the substitute
         circle's centre.  Identical for the rigid tire.

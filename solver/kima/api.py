@@ -80,14 +80,15 @@ def pack_params(tire, soil, config=None, mode=None, soil_damping=None):
     p[K.P_SIGX] = config.relaxation_length  # transient slip (dynamic step only)
     p[K.P_SIGY] = config.relaxation_length_lateral
     p[K.P_CH] = soil.reload_damping  # damping on the eq. (2.14) line (dynamic contact, rut memory)
-    if tire.b <= 0 or soil.kc / tire.b + soil.kphi <= 0:
-        raise KimaValueError("kphi", "kc/b + kphi must be > 0")
+    if soil.kc / tire.b + soil.kphi <= 0:  # eq. (4.1) modulus k = kc / b + kphi (Tire checks b > 0)
+        raise KimaValueError("kphi", f"kc/b + kphi must be > 0 Pa/m^n, got {soil.kc / tire.b + soil.kphi} "
+                                     f"for b = {tire.b} m")
     return p
 
 
 @dataclass(frozen=True)
 class SteadyResult:
-    """Steady-state contact forces and state (SI; see DESIGN.md §2 for signs).
+    """Steady-state contact forces and state (SI; see docs/design.md §2 for signs).
 
     Attributes
     ----------

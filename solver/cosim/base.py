@@ -67,6 +67,13 @@ class Mechanics:
         """External generalised forces Q_ext (n,) at time ``t``; ``y`` the tire outputs (nw, n_out)."""
         raise NotImplementedError
 
+    def gravity_force(self, q):
+        """Generalised gravity force (n,) at ``q`` [N, N m], part of :meth:`forces` (None: no gravity DOF).
+
+        The energy audit (:mod:`solver.cosim.energy`) books its work as potential energy.
+        """
+        return None
+
     def locked(self, t):
         """Boolean mask of the DOFs held at their velocity at ``t`` (or None)."""
         return None

@@ -19,7 +19,8 @@ master's to round-off (tested), so every check of the master carries over.
 
 Kernel layout (all float64 unless said):
 
-``S``   state ``[q (nq), u (n), x (nw)]``
+``S``   state ``[q (nq), u (n), x (nw)]``, optionally followed by the energy-audit accumulators
+        (applied, gravity, tire work, input lag [J], :mod:`solver.cosim.energy`)
 ``P``   model parameters (the model's own layout)
 ``U``   (nw, 6) tire inputs, written by the kernel for the next step
 ``Y``   (nw, len(OUTPUTS)) tire outputs of this step, OUTPUTS order
@@ -132,6 +133,8 @@ _E_T, _E_TD, _E_TDR = 16, 17, 18  # drive torque [N m], ramp start, ramp duratio
 _E_VSET, _E_VBAND = 19, 20        # governor set speed and band [m/s]
 _E_STEER, _E_TS, _E_TSR = 21, 22, 23
 _E_NP = 24
+#: First of the four energy-audit accumulators appended to the excavator state S (q 6, u 10, x 4)
+_S_AUDIT = 20
 
 
 @njit
@@ -246,6 +249,7 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
     Q[5] = T * (math.sin(dl) + math.sin(dr))
     for i in range(4):
         Q[6 + i] = T
+    Qe = Q.copy()                       # external part (energy audit)
     # + G^T w + Mz on the yaw DOF
     for i in range(4):
         for r in range(_Y_MY + 1):      # Fx, Fy, Fz, My
@@ -284,6 +288,26 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
         return
     for j in range(10):
         S[6 + j] = u[j] + Q[j]
+    if S.shape[0] >= _S_AUDIT + 4:   # energy audit (solver.cosim.energy): applied, gravity, tires [J]
+        pw = 0.0
+        for j in range(10):
+            pw += (u[j] + 0.5 * Q[j]) * Qe[j]
+        pg = (u[3] + 0.5 * Q[3]) * (-m * G_ACC)
+        pt = 0.0      # tire wrenches over the mid-step velocities (solver.cosim.energy)
+        pl = 0.0      # ... minus over the tire inputs (step start): the input lag
+        for i in range(4):
+            for r in range(_Y_MY + 1):
+                vm = 0.0
+                for j in range(10):
+                    vm += G[i, r, j] * (u[j] + 0.5 * Q[j])
+                pt += Y[i, r] * vm
+                pl += Y[i, r] * (vm - U[i, 2 + r])
+            pt += Y[i, _Y_MZ] * (u[2] + 0.5 * Q[2])
+            pl += Y[i, _Y_MZ] * 0.5 * Q[2]
+        S[_S_AUDIT] += h * (pw - pg)
+        S[_S_AUDIT + 1] += h * pg
+        S[_S_AUDIT + 2] -= h * pt
+        S[_S_AUDIT + 3] += h * pl
     for j in range(6):
         S[j] = qn[j]
     for i in range(4):

@@ -54,6 +54,7 @@ from ..model import check_finite
 from .backends import OUTPUTS
 from .base import Mechanics
 from .coupling import Coupler
+from .energy import EnergyAudit, energy_summary
 
 __all__ = ["MasterConfig", "Mechanics", "Result", "run", "step_size_study"]
 
@@ -257,7 +258,9 @@ def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
     """
     nw = len(mech.wheel_names)
     q, u, x = mech.initial()
-    S = np.concatenate([np.asarray(q, float), np.asarray(u, float), np.asarray(x, float)])
+    S = np.concatenate([np.asarray(q, float), np.asarray(u, float), np.asarray(x, float), np.zeros(4)])
+    nqux = S.size - 4                     # the last 4: energy-audit accumulators (solver.cosim.energy)
+    u0 = np.asarray(u, float).copy()
     U = np.zeros((nw, 6))
     Y = np.zeros((nw, len(OUTPUTS)))
     names = _record_names(mech)
@@ -347,7 +350,11 @@ def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
     irec = int(ctl[0])
     trec = (np.arange(1, irec + 1) * cfg.record_every - 1) * h + h   # t_k + h, as the generic loop
     data = {nm: rec[:irec, j].copy() for j, nm in enumerate(names)}
-    return trec, data, wall, tire_time
+    M = np.asarray(mech.M, float)
+    nq = fm.nq
+    u1 = S[nq:nq + u0.size]
+    energy = energy_summary(S[nqux:], 0.5 * float(u1 @ M @ u1) - 0.5 * float(u0 @ M @ u0))
+    return trec, data, wall, tire_time, energy
 
 
 def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
@@ -388,12 +395,12 @@ def run(mech, tires, t_end, config=None, progress_desc="cosim", reset=True):
     fm = mech.fast_model() if (cfg.compiled and hasattr(mech, "fast_model") and nsub == 1
                                and cfg.coupling == "gauss-seidel") else None
     if fm is not None:
-        trec, data, wall, tire_time = _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc)
+        trec, data, wall, tire_time, energy = _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc)
     else:
-        trec, data, wall, tire_time = _run_generic(mech, tires, nsteps, h, cfg, Jd, progress_desc)
+        trec, data, wall, tire_time, energy = _run_generic(mech, tires, nsteps, h, cfg, Jd, progress_desc)
     meta = {"macro_step": h, "coupling": cfg.coupling, "substeps": nsub, "jacobian": cfg.jacobian,
             "jacobian_interval": cfg.jacobian_interval, "steps": nsteps, "compiled": fm is not None,
-            "timing": bool(cfg.timing),
+            "timing": bool(cfg.timing), "energy": energy,
             "final_jacobian": {w: np.diag(Jd[i]).tolist() for i, w in enumerate(mech.wheel_names)}}
     return Result(trec, data, wall, dict(zip(mech.wheel_names, tire_time.tolist())), meta)
 
@@ -487,6 +494,7 @@ def _run_generic(mech, tires, nsteps, h, cfg, Jd, progress_desc):
     rec_every = cfg.record_every
     nch = len(mech.channel_names)
     gauss = cfg.coupling == "gauss-seidel"
+    audit = EnergyAudit(mech, h, u)
     for k in range(nsteps):
         t = k * h
         G, c, z = mech.wheel_kinematics(t, q)
@@ -516,7 +524,9 @@ def _run_generic(mech, tires, nsteps, h, cfg, Jd, progress_desc):
         # Jacobi the previous step's
         Q, q_new = coupler.assemble(t, q, u, Y if gauss else Y_prev, G2, gauss)
         coupler.factor(G, lock)
-        u = coupler.advance(u, Q)
+        u_new = coupler.advance(u, Q)
+        audit.step(t, q, u, u_new, Q, Y if gauss else Y_prev, G2, V, c, lock, Y_tire=Y)
+        u = u_new
         q = q_new
         x = x + h * V[:, 0]
         Y_prev = Y
@@ -536,7 +546,7 @@ def _run_generic(mech, tires, nsteps, h, cfg, Jd, progress_desc):
         bar.update(nsteps - bar.n)
         bar.close()
     data = {nm: rec[:irec, j] for j, nm in enumerate(names)}
-    return trec[:irec], data, wall, tire_time
+    return trec[:irec], data, wall, tire_time, audit.summary(u)
 
 
 def step_size_study(run_fn, steps=(1e-3, 5e-4, 2.5e-4), quantities=()):

@@ -472,6 +472,12 @@ class Excavator(Mechanics):
         Q[6:] = T
         return Q
 
+    def gravity_force(self, q):
+        """Generalised gravity force: -m g on the heave DOF [N]."""
+        Q = np.zeros(10)
+        Q[3] = -self.p.mass * G_ACC
+        return Q
+
     def state_error(self, q, u):
         """Pitch or roll beyond 0.5 rad: the small-angle body model no longer holds."""
         if abs(q[4]) > 0.5 or abs(q[5]) > 0.5:

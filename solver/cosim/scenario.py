@@ -405,7 +405,8 @@ def _summarise(scn, v, res, t_end):
     w0, w1 = _default_window(scn, t_end)
     out = {"steady_window_s": [w0, w1], "wall_s": res.wall, "real_time_factor": res.real_time_factor,
            "tire_time_s": res.tire_time if res.meta.get("timing", True) else None,
-           "macro_step_s": res.meta["macro_step"], "coupling": res.meta["coupling"]}
+           "macro_step_s": res.meta["macro_step"], "coupling": res.meta["coupling"],
+           "energy": res.meta["energy"]}
     if scn.rig == "single_wheel_tester":
         st = steady_values(res, "wheel", w0, w1)
         out["steady"] = st

@@ -1,0 +1,140 @@
+"""Energy audit of a co-simulation run (docs/cosim.md "Energy audit").
+
+Per macro step n -> n+1 the master has the velocities u_n, u_{n+1}, the generalised
+external forces Q_ext (rig loads, drive torques, gravity), the tire wrenches w_i (at the
+tire inputs V_i = G_i u_n + c_i) and the generalised tire forces Q_tire = sum G_i^T w_i
+(+ Mz on the yaw DOF).  With the mid-step velocity u_m = (u_n + u_{n+1}) / 2 the audit sums
+
+    W_applied   = sum h u_m . (Q_ext - Q_grav)        on the free DOFs   (loads, torques)
+                + sum -h u_n . Q_tire                 on the locked DOFs (rig loads + constraints)
+                + sum -h w_i . c_i                    (the rig's prescribed wheel velocities)
+    dPE         = -sum h u_m . Q_grav                 (gravity; -dPE is its work)
+    dKE         = 1/2 u_N^T M u_N - 1/2 u_0^T M u_0
+    E_tires     = -sum h (w_i . V_i + Mz_i . mz_map_i u_n)   (taken by the tires at their inputs)
+
+E_tires is what the tire-soil contacts dissipate (soil plastic flow, shear slip, soil
+damping c_s, reload damping c_h, carcass damping D_t) plus what they store at the end
+(carcass and soil elastic energy).  The **residual**
+
+    residual = W_applied - dKE - dPE - E_tires
+
+is what the coupling and the integrator gain or lose: the work of the linearly implicit
+Jacobian correction h u_m . K (u_{n+1} - u_n) and the difference between the velocity the
+tire saw (u_n, the step start) and the one the body moved with (u_m).  The split of E_tires
+by mechanism needs per-contact power terms of the tire kernel; it is not done (docs/cosim.md).
+"""
+
+import numpy as np
+
+from ..contract import CHANNELS
+
+__all__ = ["EnergyAudit", "energy_summary"]
+
+_MZ = CHANNELS.index("Mz")
+_NW = CHANNELS.index("My") + 1
+#: Order of the accumulators in the arrays the compiled kernels fill.
+FIELDS = ("applied", "gravity", "tires", "lag")
+
+
+class EnergyAudit:
+    """Accumulate the energy terms of a run step by step (the generic master's loop).
+
+    Parameters
+    ----------
+    mech : Mechanics
+        The mechanical model (``M``, ``mz_map``, :meth:`~solver.cosim.base.Mechanics.gravity_force`).
+    h : float
+        Macro step [s].
+    u0 : ndarray
+        Initial generalised velocities.
+    """
+
+    def __init__(self, mech, h, u0):
+        self.mech = mech
+        self.h = float(h)
+        self.M = np.asarray(mech.M, dtype=float)
+        self.ke0 = 0.5 * float(u0 @ self.M @ u0)
+        self.acc = np.zeros(len(FIELDS))
+
+    def step(self, t, q, u_old, u_new, Q, Y, G2, V, c, lock=None, Y_tire=None):
+        """Add one macro step.
+
+        Parameters
+        ----------
+        t : float
+            Step start [s].
+        q : ndarray
+            Positions at the step start (gravity is evaluated there).
+        u_old, u_new : ndarray
+            Velocities at the step start and end.
+        Q : ndarray
+            Total generalised force of the update (external + tires).
+        Y : ndarray
+            (nw, len(CHANNELS)) tire outputs the update used.
+        G2 : ndarray
+            (nw * 4, n) velocity map.
+        V, c : ndarray
+            (nw, 4) tire input velocities and the prescribed part of them.
+        lock : ndarray of bool, optional
+            Locked DOFs.
+        Y_tire : ndarray, optional
+            The outputs of this step's tire step at the inputs ``V`` when the update used others
+            (Jacobi: the previous step's); default ``Y``.
+        """
+        h = self.h
+        mech = self.mech
+        w = Y[:, :_NW]
+        Qt = G2.T @ w.ravel()
+        if mech.mz_map is not None:
+            Qt = Qt + Y[:, _MZ] @ mech.mz_map
+        Qe = Q - Qt
+        yt = Y if Y_tire is None else Y_tire
+        Qg = mech.gravity_force(q)
+        um = 0.5 * (u_old + u_new)
+        free = np.ones(um.size, bool) if lock is None else ~np.asarray(lock)
+        applied = h * float(um[free] @ (Qe[free] if Qg is None else (Qe - Qg)[free]))
+        applied -= h * float(u_old[~free] @ Qt[~free])   # rig loads + constraint on the locked DOFs
+        applied -= h * float(np.sum(yt[:, :_NW] * c))    # the rig's prescribed wheel velocities
+        gravity = 0.0 if Qg is None else h * float(um[free] @ Qg[free])
+        # tire forces (sampled at q_{n+1}) over the body's mid-step motion: the energy identity
+        # of the symplectic-Euler update; the tire's own inputs V = G u_n + c differ by the lag
+        Vm = (G2 @ um).reshape(V.shape) + c
+        tires = -h * float(np.sum(yt[:, :_NW] * Vm))
+        lag = h * float(np.sum(yt[:, :_NW] * (Vm - V)))
+        if mech.mz_map is not None:
+            mzq = yt[:, _MZ] @ mech.mz_map
+            tires -= h * float(mzq @ um)
+            lag += h * float(mzq @ (um - u_old))
+        self.acc += (applied, gravity, tires, lag)
+
+    def summary(self, u_end):
+        """The audit as a dict (see :func:`energy_summary`)."""
+        ke1 = 0.5 * float(u_end @ self.M @ u_end)
+        return energy_summary(self.acc, ke1 - self.ke0)
+
+
+def energy_summary(acc, dke):
+    """Energy balance [J] from the accumulators ``acc`` (:data:`FIELDS` order) and dKE [J].
+
+    Returns
+    -------
+    dict
+        ``applied_work_J``, ``kinetic_J`` (change), ``potential_J`` (change),
+        ``tires_J`` (dissipated + stored in the tire-soil contacts), ``residual_J``
+        (coupling and numerics) and ``residual_rel`` = residual / scale with the scale
+        max(|applied|, |dKE| + |dPE| + |E_tires|) (0 if nothing moved).
+
+    Examples
+    --------
+    >>> s = energy_summary([100.0, -20.0, 70.0, 0.0], 49.0)
+    >>> round(s["residual_J"], 9), round(s["residual_rel"], 9)
+    (1.0, 0.01)
+    """
+    applied, gravity, tires, lag = (float(v) for v in acc)
+    dpe = -gravity
+    residual = applied - dke - dpe - tires
+    scale = max(abs(applied), abs(dke) + abs(dpe) + abs(tires))
+    return {"applied_work_J": applied, "kinetic_J": float(dke), "potential_J": dpe, "tires_J": tires,
+            "residual_J": residual, "residual_rel": residual / scale if scale > 0.0 else 0.0,
+            "input_lag_J": lag,
+            "tires_split": "not available: needs per-contact power terms of the tire kernel"}

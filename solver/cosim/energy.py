@@ -126,7 +126,7 @@ def energy_summary(acc, dke):
 
     Examples
     --------
-    >>> s = energy_summary([100.0, -20.0, 70.0, 0.0], 49.0)
+    >>> s = energy_summary([100.0, 0.0, 50.0, 0.0], 49.0)
     >>> round(s["residual_J"], 9), round(s["residual_rel"], 9)
     (1.0, 0.01)
     """

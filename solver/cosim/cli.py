@@ -2,6 +2,7 @@
 
 import sys
 from pathlib import Path
+from ..errors import KimaValueError
 
 __all__ = ["register", "DEFAULT_SCENARIO", "DEMO_OUT", "demo"]
 
@@ -27,6 +28,16 @@ def register(subparsers):
                    help="excavator: also write the SSP, run it with libcosim and compare with the fmpy master")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
+    m = subparsers.add_parser("modal", help="eigenfrequencies and damping ratios of a scenario at an operating point")
+    m.add_argument("scenario", help="scenario TOML file")
+    m.add_argument("--t-op", type=float, default=None, help="operating time [s] (default: 0.9 t_end)")
+    m.add_argument("--variant", default=None, help="variant name (default: the first)")
+    m.add_argument("--backend", choices=("fmu", "direct"), default="direct",
+                   help="tire backend (default: direct, the model the FMU wraps)")
+    m.add_argument("--macro-step", type=float, default=None, help="override the macro step [s]")
+    m.add_argument("--fmax", type=float, default=20.0, help="list modes up to this frequency [Hz]")
+    m.add_argument("--quiet", action="store_true", help="no progress bar")
+    m.set_defaults(func=_cmd_modal)
     d = subparsers.add_parser("demo", help="build the FMU if needed and run the default scenario")
     d.add_argument("--out", default=DEMO_OUT, help=f"output folder (default: {DEMO_OUT}, git-ignored)")
     d.add_argument("--quiet", action="store_true", help="no progress bar and no status lines")
@@ -64,6 +75,29 @@ def _cmd_run(args):
                            macro_step=args.macro_step, progress=not args.quiet, plots=not args.no_plots,
                            step_study=args.step_study, ssp=args.ssp)
     _report(summary, args.out)
+    return 0
+
+
+def _cmd_modal(args):
+    from .modal import format_modes, modal_analysis
+    from .scenario import build_variant, load_scenario
+
+    scn = load_scenario(args.scenario)
+    names = [n for n, _ in scn.variants]
+    name = args.variant or names[0]
+    if name not in names:
+        raise KimaValueError("variant", f"{name!r} not in {names}")
+    tables = dict(scn.variants)[name]
+    v = build_variant(scn, tables, backend=args.backend, macro_step=args.macro_step)
+    t_op = 0.9 * scn.t_end if args.t_op is None else args.t_op
+    if not 0.0 < t_op <= scn.t_end:
+        raise KimaValueError("t_op", f"must be in (0, t_end = {scn.t_end}] s, got {t_op}")
+    if not args.quiet:
+        print(f"kima modal: {scn.name}:{name}, running to t = {t_op} s, then linearising", file=sys.stderr)
+    ms = modal_analysis(v["mech"], v["make_tires"](), t_op, v["master"], progress=not args.quiet)
+    print(f"{scn.name}:{name}: the one-macro-step map linearised at t = {t_op} s "
+          f"(state: q, u, tire deflection and transient slips)")
+    print(format_modes(ms, args.fmax))
     return 0
 
 

@@ -162,6 +162,8 @@ class DropDriveTest(Mechanics):
     wheel_names = ("wheel",)
     dof_names = ("vx", "vy", "vz", "omega")
     channel_names = ("X", "Y", "drive_torque", "lateral_force")
+    #: recorded channels holding the positions q (the modal view, solver.cosim.modal)
+    position_channels = ("X", "Y", "wheel.z")
 
     def __init__(self, load=30e3, torque=4e3, lateral_force=12e3, t_drive=1.0, r=0.531, mass=95.0,
                  Iy=12.434):
@@ -371,6 +373,8 @@ class Excavator(Mechanics):
                  "omega_FL", "omega_FR", "omega_RL", "omega_RR")
     channel_names = ("X", "Y", "psi", "Z", "pitch", "roll", "drive_torque", "steer_FL", "steer_FR",
                      "Fz_front", "Fz_rear", "Fz_left", "Fz_right")
+    #: recorded channels holding the positions q (the modal view, solver.cosim.modal)
+    position_channels = ("X", "Y", "psi", "Z", "pitch", "roll")
 
     #: the soil track each wheel runs on (with ``shared_ruts``)
     rut_tracks = ("left", "right", "left", "right")

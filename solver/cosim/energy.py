@@ -26,6 +26,7 @@ by mechanism needs per-contact power terms of the tire kernel; it is not done (d
 
 import numpy as np
 
+from .._jit import njit
 from ..contract import CHANNELS
 
 __all__ = ["EnergyAudit", "energy_summary"]
@@ -34,6 +35,42 @@ _MZ = CHANNELS.index("Mz")
 _NW = CHANNELS.index("My") + 1
 #: Order of the accumulators in the arrays the compiled kernels fill.
 FIELDS = ("applied", "gravity", "tires", "lag")
+
+
+@njit
+def _audit_step(h, u0, u1, Q, Y, Yt, G2, V, c, free, Qg, mz, acc):
+    """Add one step's applied, gravity, tire and lag work [J] to ``acc`` (see the module docstring)."""
+    nw, n = V.shape[0], u0.shape[0]
+    applied = 0.0
+    gravity = 0.0
+    tires = 0.0
+    lag = 0.0
+    for j in range(n):
+        qt = mz[:, j] @ Y[:, _MZ]
+        for r in range(nw * 4):
+            qt += G2[r, j] * Y[r // 4, r % 4]
+        um = 0.5 * (u0[j] + u1[j])
+        if free[j] > 0.5:
+            applied += um * (Q[j] - qt - Qg[j])
+            gravity += um * Qg[j]
+        else:
+            applied -= u0[j] * qt         # rig loads + constraint on the locked DOFs
+    for i in range(nw):
+        for r in range(4):
+            vm = c[i, r]
+            for j in range(n):
+                vm += G2[4 * i + r, j] * 0.5 * (u0[j] + u1[j])
+            applied -= Yt[i, r] * c[i, r]  # the rig's prescribed wheel velocities
+            tires -= Yt[i, r] * vm        # tire forces (at q_{n+1}) over the mid-step motion
+            lag += Yt[i, r] * (vm - V[i, r])
+        for j in range(n):
+            if mz[i, j] != 0.0:
+                tires -= Yt[i, _MZ] * mz[i, j] * 0.5 * (u0[j] + u1[j])
+                lag += Yt[i, _MZ] * mz[i, j] * 0.5 * (u1[j] - u0[j])
+    acc[0] += h * applied
+    acc[1] += h * gravity
+    acc[2] += h * tires
+    acc[3] += h * lag
 
 
 class EnergyAudit:
@@ -55,6 +92,11 @@ class EnergyAudit:
         self.M = np.asarray(mech.M, dtype=float)
         self.ke0 = 0.5 * float(u0 @ self.M @ u0)
         self.acc = np.zeros(len(FIELDS))
+        n = self.M.shape[0]
+        nw = len(mech.wheel_names)
+        self._zero = np.zeros(n)
+        self._mz = np.zeros((nw, n)) if mech.mz_map is None else np.asarray(mech.mz_map, float)
+        self._lock_of, self._free = None, np.ones(n)
 
     def step(self, t, q, u_old, u_new, Q, Y, G2, V, c, lock=None, Y_tire=None):
         """Add one macro step.
@@ -81,31 +123,12 @@ class EnergyAudit:
             The outputs of this step's tire step at the inputs ``V`` when the update used others
             (Jacobi: the previous step's); default ``Y``.
         """
-        h = self.h
-        mech = self.mech
-        w = Y[:, :_NW]
-        Qt = G2.T @ w.ravel()
-        if mech.mz_map is not None:
-            Qt = Qt + Y[:, _MZ] @ mech.mz_map
-        Qe = Q - Qt
-        yt = Y if Y_tire is None else Y_tire
-        Qg = mech.gravity_force(q)
-        um = 0.5 * (u_old + u_new)
-        free = np.ones(um.size, bool) if lock is None else ~np.asarray(lock)
-        applied = h * float(um[free] @ (Qe[free] if Qg is None else (Qe - Qg)[free]))
-        applied -= h * float(u_old[~free] @ Qt[~free])   # rig loads + constraint on the locked DOFs
-        applied -= h * float(np.sum(yt[:, :_NW] * c))    # the rig's prescribed wheel velocities
-        gravity = 0.0 if Qg is None else h * float(um[free] @ Qg[free])
-        # tire forces (sampled at q_{n+1}) over the body's mid-step motion: the energy identity
-        # of the symplectic-Euler update; the tire's own inputs V = G u_n + c differ by the lag
-        Vm = (G2 @ um).reshape(V.shape) + c
-        tires = -h * float(np.sum(yt[:, :_NW] * Vm))
-        lag = h * float(np.sum(yt[:, :_NW] * (Vm - V)))
-        if mech.mz_map is not None:
-            mzq = yt[:, _MZ] @ mech.mz_map
-            tires -= h * float(mzq @ um)
-            lag += h * float(mzq @ (um - u_old))
-        self.acc += (applied, gravity, tires, lag)
+        if lock is not self._lock_of:
+            self._lock_of = lock
+            self._free = np.ones(self.M.shape[0]) if lock is None else (~np.asarray(lock)).astype(float)
+        qg = self.mech.gravity_force(q)
+        _audit_step(self.h, u_old, u_new, Q, Y, Y if Y_tire is None else Y_tire, G2, V, c, self._free,
+                    self._zero if qg is None else qg, self._mz, self.acc)
 
     def summary(self, u_end):
         """The audit as a dict (see :func:`energy_summary`)."""

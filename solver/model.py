@@ -16,6 +16,7 @@ suffixed keys (``kc_kPa``, ``phi_deg``, ``Kx_mm`` ...).
 import dataclasses
 import math
 from dataclasses import dataclass, fields
+from pathlib import Path
 
 
 from ._io import DATA_DIR, read_toml
@@ -331,8 +332,8 @@ class Soil:
         for n in ("c", "cs", "reload_damping"):
             _nonneg(n, getattr(self, n))
         _check_ranges(self, SOIL_RANGES)
-        if self.kc / 1.0 + self.kphi <= 0.0 and self.kphi <= 0.0:
-            raise KimaValueError("kphi", "kc/b + kphi must be > 0")
+        # kc / b + kphi > 0 needs the tire width b: checked where tire and soil meet
+        # (solver.kima.pack_params); kc alone may be negative (Bekker fits of some soils)
         if not 0.0 < self.phi < 0.5 * math.pi:
             raise KimaValueError("phi", f"must be in (0, pi/2) rad, got {self.phi}")
         if not 0.0 <= self.kr <= 1.0:

@@ -6,7 +6,7 @@
     kima model reproduce --out DIR
     kima model identify --out DIR [--write-preset]
 
-``steady`` prints one JSON object (SI units, docs/model.md signs).  An operating point the model
+``steady`` prints one JSON object (SI units, docs/design.md §2 signs).  An operating point the model
 cannot reach (the wheel sinks to its radius or the carcass to the rim) is an error (exit 1)
 unless ``--allow-clamped`` is given; then the clamped result is printed with a warning.
 """

@@ -82,7 +82,7 @@ class SweepData:
 
     @classmethod
     def from_csv(cls, path, inflation=None, tire=None):
-        """Read a campaign CSV (load_N, slip, slip_angle_deg, inflation_kPa, Fx_N, Fy_N, Mz_Nm, sinkage_m).
+        """Read a campaign CSV (docs/design.md §8) (load_N, slip, slip_angle_deg, inflation_kPa, Fx_N, Fy_N, Mz_Nm, sinkage_m).
 
         Parameters
         ----------

@@ -9,11 +9,16 @@ Models compared (all fitted on training folds, judged on held-out folds):
 * **null + selected effects + candidate**, all parameters fitted jointly.
 
 A candidate is *accepted* when (i) its held-out error on its channels is lower
-than the current model's in at least ``fold_consistency`` of the informative
-folds (folds where its prediction differs at all on the held-out rows), (ii)
-the pooled held-out gain is at least ``min_gain``, and (iii) the full-data BIC
-drops by at least ``-bic_threshold`` (per-channel unknown variance).
-Forward selection adds the best accepted candidate and repeats.
+than the current model's in more than ``fold_majority`` of the informative
+folds (folds where its prediction differs at all on the held-out rows; at
+least 2), (ii) a one-sided row-level paired test (sign-flip permutation test of the
+mean difference) of the held-out squared errors, pooled over all folds, has
+p < ``alpha_paired``,
+(iii) the pooled held-out gain is at least ``min_gain``, and (iv) the
+full-data BIC drops by at least ``-bic_threshold`` (per-channel unknown
+variance).  Forward selection adds the best accepted candidate and re-tests
+every other one against the model with the selected effects, until none is
+accepted or ``max_effects`` are selected.
 
 The gap is *significant* when a generic smoother of the operating variables
 explains at least ``min_structure`` of the null residual with an F-test p-value
@@ -31,7 +36,7 @@ from ..errors import KimaValueError
 from .base import Evaluator, NUISANCE
 from .candidates import registry
 
-__all__ = ["GapConfig", "diagnose", "make_folds", "channel_scale"]
+__all__ = ["GapConfig", "diagnose", "make_folds", "channel_scale", "paired_test"]
 
 
 @dataclass(frozen=True)
@@ -53,14 +58,21 @@ class GapConfig:
     min_gain : float
         Smallest pooled held-out gain (fraction of held-out MSE removed,
         1 - (E_after / E_before)^2) to accept.
-    fold_consistency : float
-        Fraction of informative folds that must improve.
+    fold_majority : float
+        The fraction of informative folds that improve must exceed this (a majority).
+    alpha_paired : float
+        Level of the one-sided row-level paired (sign-flip permutation) test of the
+        held-out squared errors, pooled over folds.
     bic_threshold : float
         Largest (most negative) BIC change to accept.
     alpha_sig : float
         Significance level of the gap test.
     min_structure : float
         Smallest fraction of the null residual a generic smoother must explain.
+    min_structure_remaining : float
+        The same for the gap that remains after the selected effects
+        (``partly_explained``): a larger fraction, so that a candidate whose form
+        differs a little from the truth does not leave a "significant" gap.
     noise_frac : float or None
         Known measurement noise as a fraction of each channel's RMS (enables the
         chi-square gap test for small campaigns).
@@ -73,10 +85,12 @@ class GapConfig:
     max_effects: int = 2
     max_folds: int = 10
     min_gain: float = 0.1
-    fold_consistency: float = 0.8
+    fold_majority: float = 0.5
+    alpha_paired: float = 0.01
     bic_threshold: float = -10.0
     alpha_sig: float = 1e-3
     min_structure: float = 0.1
+    min_structure_remaining: float = 0.75
     noise_frac: float = None
     n_starts: int = 2
 
@@ -179,6 +193,7 @@ class _Ctx:
         self.soil = soil
         self.evaluator = evaluator
         self.at = at
+        self.n = camp.n
         self.cache = {}
 
 
@@ -323,6 +338,52 @@ def _active_channels(prob, model, cand, rel=0.2):
     return [c for c in chans if size[c] >= rel * top]
 
 
+def _paired_rows(prob, cur, new, folds, chans):
+    """Row-level held-out squared errors (normalised) of ``cur`` and ``new``, pooled over folds.
+
+    A row held out in several folds gets the mean of its errors there.
+    Returns (e_cur, e_new) arrays over every held-out measured value of ``chans``.
+    """
+    e0, e1 = [], []
+    for c in chans:
+        m = prob.mask[c]
+        s0, s1, cnt = np.zeros(prob.camp.n), np.zeros(prob.camp.n), np.zeros(prob.camp.n)
+        for j, (_, test) in enumerate(folds):
+            t = test & m
+            s0[t] += ((cur.folds_pred[j][c] - prob.y[c]) / prob.scale[c])[t] ** 2
+            s1[t] += ((new.folds_pred[j][c] - prob.y[c]) / prob.scale[c])[t] ** 2
+            cnt[t] += 1
+        k = cnt > 0
+        e0.append(s0[k] / cnt[k])
+        e1.append(s1[k] / cnt[k])
+    return (np.concatenate(e0), np.concatenate(e1)) if e0 else (np.zeros(0), np.zeros(0))
+
+
+def paired_test(e_cur, e_new, n_flips=4000):
+    """One-sided sign-flip (paired permutation) p-value that ``e_new`` is below ``e_cur`` on average.
+
+    Statistic: the mean row-level difference d = e_cur - e_new (its mean is the
+    held-out MSE gain); under "no improvement" every d is as likely to have either
+    sign.  Exact over all 2^m sign patterns for m <= 12 non-zero differences, else
+    ``n_flips`` seeded random patterns.  1.0 when fewer than 5 rows differ.
+
+    >>> round(paired_test([1.0, 2.0, 3.0, 4.0, 5.0, 6.0], [0.5, 1.0, 2.0, 3.5, 4.0, 5.0]), 4)
+    0.0156
+    """
+    d = np.asarray(e_cur, float) - np.asarray(e_new, float)
+    d = d[np.abs(d) > 1e-12 * (1.0 + np.max(np.abs(d), initial=0.0))]
+    m = d.size
+    if m < 5:
+        return 1.0
+    obs = d.sum()
+    if m <= 12:
+        signs = 1.0 - 2.0 * ((np.arange(2 ** m)[:, None] >> np.arange(m)) & 1)
+        return float(np.mean(signs @ d >= obs - 1e-12 * np.abs(d).sum()))
+    rng = np.random.default_rng(12345)
+    signs = rng.choice([-1.0, 1.0], size=(n_flips, m))
+    return float((1 + np.count_nonzero(signs @ d >= obs)) / (1 + n_flips))
+
+
 def _judge(prob, cur, new, cand, folds, cfg, n_tot):
     """Acceptance statistics of ``new`` (= cur + cand) against ``cur``."""
     chans = _active_channels(prob, new, cand)
@@ -348,18 +409,21 @@ def _judge(prob, cur, new, cand, folds, cfg, n_tot):
     dbic += k * math.log(max(n_tot, 2))
     n_inf = int(inf.sum())
     frac = float(np.mean(d[inf] > 0.0)) if n_inf else 0.0
+    p_row = paired_test(*_paired_rows(prob, cur, new, folds, chans))
     reasons = []
     if n_inf < 2:
         reasons.append(f"only {n_inf} informative fold(s)")
-    elif frac < cfg.fold_consistency:
+    elif frac <= cfg.fold_majority:
         reasons.append(f"improves held-out error in {frac:.0%} of informative folds "
-                       f"(< {cfg.fold_consistency:.0%})")
+                       f"(needs more than {cfg.fold_majority:.0%})")
+    if p_row >= cfg.alpha_paired:
+        reasons.append(f"row-level paired test p = {p_row:.2g} >= {cfg.alpha_paired}")
     if gain < cfg.min_gain:
         reasons.append(f"pooled held-out gain {gain:.3f} < {cfg.min_gain}")
     if dbic > cfg.bic_threshold:
         reasons.append(f"BIC change {dbic:.1f} > {cfg.bic_threshold}")
     return dict(channels=chans, fold_gain=[None if not np.isfinite(v) else float(v) for v in d],
-                informative=[bool(v) for v in inf], fold_consistency=frac, gain=float(gain),
+                informative=[bool(v) for v in inf], fold_consistency=frac, paired_p=p_row, gain=float(gain),
                 gain_rmse=float(1.0 - e1p / e0p) if e0p > 0 else 0.0, heldout_before=e0p, heldout_after=e1p, delta_bic=float(dbic),
                 accepted=not reasons, reasons=reasons)
 
@@ -425,8 +489,13 @@ def _rank(A):
     return int(np.sum(s > 1e-9 * s[0])) if s.size and s[0] > 0 else 0
 
 
-def gap_test(prob, null_pred, cfg):
-    """Per-channel F-test of structure in the null residual (and chi-square with known noise)."""
+def gap_test(prob, null_pred, cfg, min_structure=None):
+    """Per-channel F-test of structure in the null residual (and chi-square with known noise).
+
+    ``min_structure`` overrides ``cfg.min_structure`` (the remaining-gap test uses
+    ``cfg.min_structure_remaining``).
+    """
+    min_structure = cfg.min_structure if min_structure is None else min_structure
     res = {}
     for c in prob.channels:
         m = prob.mask[c]
@@ -439,7 +508,7 @@ def gap_test(prob, null_pred, cfg):
         rk0, rk1 = _rank(base), _rank(full)
         rss0 = float(r @ r)
         entry = dict(n=n, rss=rss0, testable=False, p_value=None, structure=None, chi2_p=None)
-        if rk1 > rk0 and n - rk1 >= 3:
+        if rk1 > rk0 and n - rk1 >= 3 and rss0 > 1e-20 * n:    # a numerically zero residual has no structure
             coef, *_ = np.linalg.lstsq(full, r, rcond=None)
             e = r - full @ coef
             rss1 = float(e @ e)
@@ -455,7 +524,7 @@ def gap_test(prob, null_pred, cfg):
     nC = max(len(res), 1)
     sig_channels = []
     for c, e in res.items():
-        f_sig = e["testable"] and e["p_value"] * nC < cfg.alpha_sig and e["structure"] >= cfg.min_structure
+        f_sig = e["testable"] and e["p_value"] * nC < cfg.alpha_sig and e["structure"] >= min_structure
         x_sig = e["chi2_p"] is not None and e["chi2_p"] * nC < cfg.alpha_sig
         e["significant"] = bool(f_sig or x_sig)
         if e["significant"]:
@@ -530,7 +599,8 @@ def diagnose(camp, base, config=None, progress=None):
         if why is None and not any(c in channels for c in cand.channels):
             why = "acts on no measured channel"
         if why is None:
-            cand.prepare(ctx)
+            why = cand.prepare(ctx)
+        if why is None:
             cands.append(cand)
         else:
             not_ident[k] = (cand, why)
@@ -565,7 +635,7 @@ def diagnose(camp, base, config=None, progress=None):
         selected.append(best)
         cur = jb["model"]
         remaining = [c for c in remaining if c is not best and not (best.family and c.family == best.family)]
-    remaining = gap_test(prob, cur.full.pred, cfg) if selected else test
+    remaining = gap_test(prob, cur.full.pred, cfg, cfg.min_structure_remaining) if selected else test
     return dict(config=cfg, base=base, camp=camp, prob=prob, ctx=ctx, raw=raw, at=at, folds=folds,
                 remaining_test=remaining,
                 null=null, final=cur, selected=selected, results=results, not_identifiable=not_ident,

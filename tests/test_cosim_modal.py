@@ -1,6 +1,7 @@
 """Modal view (solver.cosim.modal): closed forms and the KIMA drop's vertical mode."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -47,3 +48,13 @@ def test_drop_vertical_mode_matches_the_contact_stiffness():
     f_nat = abs(vertical[0].eigenvalue) / (2 * math.pi)      # undamped natural frequency
     assert abs(f_nat - f_expect) < 0.03 * f_expect, (f_nat, f_expect)
     assert vertical[0].damping_ratio > 0.05                  # the reload damping (c_h = 0.5 s/m) acts
+
+
+def test_modal_cli_refuses_a_bad_variant_and_operating_time(capsys):
+    from solver.cli import main
+
+    scn = str(Path(__file__).resolve().parents[1] / "scenarios" / "adams_drop_drive.toml")
+    assert main(["modal", scn, "--variant", "nope", "--quiet"]) == 1
+    assert "variant" in capsys.readouterr().err
+    assert main(["modal", scn, "--t-op", "-1", "--quiet"]) == 1
+    assert "t_op" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""``kima run`` and ``kima demo`` (registered by :mod:`solver.cli`)."""
+"""``kima run``, ``kima modal`` and ``kima demo`` (registered by :mod:`solver.cli`)."""
 
 import sys
 from pathlib import Path

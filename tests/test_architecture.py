@@ -24,7 +24,7 @@ ALLOWED = {
     "fmu_support": {"contract", "fmu", "mf"},
     "cosim": {"_io", "_jit", "_version", "cli", "contract", "errors", "fmu", "kima", "mf", "model",
               "seed_data"},
-    "gap": {"_io", "_version", "cli", "contract", "errors", "kima", "mf", "model", "seed_data"},
+    "gap": {"_io", "_jit", "_version", "cli", "contract", "errors", "kima", "mf", "model", "seed_data"},
     "fe": {"_io", "_jit", "errors", "model"},
     "cli": {"_version", "errors"},
     "solver": {"_version", "errors", "kima", "model"},

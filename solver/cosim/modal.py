@@ -170,7 +170,7 @@ def modes(A, nq, dof_names, M=None, tol=1e-6, eigen=None):
     --------
     >>> A = np.array([[0.0, 1.0], [-(2 * np.pi) ** 2, -0.4 * np.pi]])   # 1 Hz, zeta 0.1
     >>> m = modes(A, 1, ["v"])[0]
-    >>> round(m.frequency * (1 / np.sqrt(1 - 0.1 ** 2)), 6), round(m.damping_ratio, 6)
+    >>> round(float(m.frequency / np.sqrt(1 - 0.1 ** 2)), 6), round(float(m.damping_ratio), 6)
     (1.0, 0.1)
     """
     lam, vec = np.linalg.eig(A) if eigen is None else eigen

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import read_commented_csv
 from ..errors import KimaFileError
 from ..mf import mf_curve
 from ..seed_data import DATA_DIR, mf_fits, rolling_tests
@@ -100,7 +101,7 @@ def _rolling_rows(which):
 
 def _static_rows(which):
     out = []
-    for r in _read_table("measured_static_tests.csv"):
+    for r in read_commented_csv(DATA_DIR / "measured_static_tests.csv"):
         if r["test"] != "soil_max_plastic_deformation":
             continue
         L, p = float(r["load_kN"]) * 1e3, float(r["inflation_kPa"])

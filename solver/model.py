@@ -19,7 +19,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 
-from ._io import DATA_DIR, read_commented_csv, read_toml
+from ._io import DATA_DIR, read_toml
 from .contract import Mode
 from .errors import KimaFileError, KimaValueError
 
@@ -156,11 +156,10 @@ PRESSURE_LAW_LOAD = 30e3
 
 def _deflection_laws():
     """Seed Table 5.10 deflection laws {pressure [Pa]: (a [kN/mm^n], n)} (FE tire)."""
-    laws = {}
-    for row in read_commented_csv(Path(__file__).resolve().parent / "data" / "sinkage_power_laws.csv"):
-        if row["source"] == "fe_table_5.10" and row["x"] == "tire_deflection":
-            laws[float(row["inflation_kPa"]) * 1e3] = (float(row["a"]), float(row["n"]))
-    return laws
+    from .seed_data import power_laws
+
+    return {w.inflation_Pa: (w.a, w.n) for w in power_laws()
+            if w.source == "fe_table_5.10" and w.x == "tire_deflection"}
 
 
 def tire_secant_stiffness(inflation_pressure, load):

@@ -17,7 +17,7 @@ ALLOWED = {
     "contract": set(),
     "_io": {"errors"},
     "seed_data": {"_io", "errors"},
-    "model": {"_io", "contract", "errors"},
+    "model": {"_io", "contract", "errors", "seed_data"},
     "kima": {"_io", "_jit", "contract", "errors", "model", "seed_data"},
     "mf": {"_io", "_jit", "contract", "errors", "kima", "model", "seed_data"},
     "fmu": {"_io", "_version", "contract", "errors", "kima", "mf", "model"},

@@ -130,3 +130,25 @@ def test_ssp_with_libcosim_matches_the_fmpy_master(tmp_path, fmu):
         assert out["max_rel_diff"][ch] < 1e-6, (ch, out["max_rel_diff"][ch])
     assert out["final_master"]["ux"] > 0.05          # it did drive off
     assert out["final_master"]["yaw_rate"] > 0.0     # and steer left
+
+
+def test_soft_governor_removes_the_rear_slip_chatter_and_is_step_converged(fmu):
+    # docs/cosim.md "Modal view": the stiff governor (0.3 m/s band) makes the rear slip chatter and
+    # the band changes with the step; with the 3 m/s band it stays within ~0.02-0.03 of its mean
+    # over 8-10 s and halving the macro step leaves that band unchanged
+    from solver.cosim.scenario import build_variant, load_scenario
+
+    REPO = Path(__file__).resolve().parents[1]
+    bands = {}
+    for path in ("excavator_drive_off.toml", "excavator_drive_off_soft_governor.toml"):
+        scn = load_scenario(REPO / "scenarios" / path)
+        for h in (1e-3, 5e-4):
+            v = build_variant(scn, scn.variants[0][1], fmu=fmu, macro_step=h)
+            res = run(v["mech"], v["make_tires"](), scn.t_end, v["master"].replace(progress=False))
+            m = res.t >= 8.0
+            bands[path, h] = [float(np.max(np.abs(res[f"{w}.slip"][m] - np.mean(res[f"{w}.slip"][m]))))
+                              for w in ("RL", "RR")]
+    soft, stiff = "excavator_drive_off_soft_governor.toml", "excavator_drive_off.toml"
+    assert max(bands[soft, 1e-3]) < 0.03
+    assert max(bands[stiff, 1e-3]) > 2 * max(bands[soft, 1e-3])
+    assert np.allclose(bands[soft, 1e-3], bands[soft, 5e-4], atol=1e-3)

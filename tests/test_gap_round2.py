@@ -80,9 +80,9 @@ def test_every_user_of_the_pressure_takes_the_one_preset():
 
 # ------------------------------------------------------------------ multi-pass: rut memory
 def test_rolling_over_an_earlier_rut_deepens_it_and_keeps_equilibrium():
-    # Wong's elastic reloading line (eq. 2.14, reload damping off): the rut memory alone; with the
-    # reload damping c_h the rolling reload stress rises by c_h v_n (docs/model.md "Soil hysteresis")
-    t, s = Tire.bridgestone_10_00_20(), Soil.test_field().replace(ku=2.0e6, reload_damping=0.0)
+    # Wong's reloading line (eq. 2.14): the rut memory alone; the reload damping acts on vertical
+    # sinkage rates only, so a steady pass does not depend on it (docs/model.md "Soil hysteresis")
+    t, s = Tire.bridgestone_10_00_20(), Soil.test_field().replace(ku=2.0e6)
     cfg = ModelConfig(soil_damping=False)
     W = np.array([15e3, 30e3])
     r1 = sweep(t, s, W, 0.0, 0.0, 1.0, config=cfg)

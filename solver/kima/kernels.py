@@ -382,9 +382,11 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
             if sig <= 0.0:
                 continue
             if ch > 0.0 and hasmem:  # reload damping (dynamic contact on the rut memory)
-                # compression rate where the stress is taken: the rear region inherits, with
-                # its stress, the kinematics of the front point it maps to (eq. 2.24)
-                vn = kin.v * sinf + vdown * cosf
+                # the soil's vertical compression rate, on the normal where the stress is taken
+                # (the rear region inherits the front point it maps to, eq. 2.24); as the vertical
+                # damping of SCM it acts on sinkage changes, not on steady rolling at constant
+                # height (docs/model.md "Soil hysteresis")
+                vn = vdown * cosf
                 if virgin >= 0.0:  # on the eq. (2.14) line
                     sig = reload_loop(sig, virgin, ch, vn)
                 elif vn < 0.0:  # virgin soil that starts to unload in this step

@@ -115,7 +115,7 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
         sig, line, virgin = _sigma(P, R, z, thf, x0, sdir, mem)
         on = sig > 0.0
         if P.ch > 0.0 and mem is not None:  # the dynamic contact (rut memory)
-            sig = _reload_damping(P, sig, line, virgin, v * np.sin(thf) + vdown * np.cos(thf))
+            sig = _reload_damping(P, sig, line, virgin, vdown * np.cos(thf))
         if P.damping and lcon > 0.0:
             vr = np.clip(v * np.sin(th) + vdown * np.cos(th), 0.0, None)
             sig = sig + np.where(on, P.cs * vr / (P.b * lcon), 0.0)  # eq. (4.3)

@@ -88,23 +88,3 @@ class FEInstabilityError(KimaError):
         super().__init__(f"FE run unstable at step {step}, t = {time:.6e} s, element "
                          f"{element}: {reason}")
 
-
-class KimaClampedError(KimaValueError):
-    """A steady operating point the model cannot reach: the result would be clamped.
-
-    Raised by ``steady_state`` / ``sweep`` when the wheel sinks to its radius or the
-    carcass deflects to the rim, unless the caller passes ``allow_clamped=True``.
-
-    Parameters
-    ----------
-    field : str
-        The operating-point argument to change (``"load"``).
-    message : str
-        What was asked and what the clamped contact carries.
-    result : object
-        The clamped, flagged result (``SteadyResult`` or ``SweepResult``).
-    """
-
-    def __init__(self, field, message, result=None):
-        self.result = result
-        super().__init__(field, message)

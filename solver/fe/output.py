@@ -9,7 +9,7 @@
   positive), ``pressure`` p = -tr(sig)/3 [Pa], ``mises`` q [Pa],
   ``plastic_volumetric_strain`` (``state[:, 1]``, compaction positive) and
   ``plastic_dissipation`` [J/m^3] (``state[:, 0]``); as VTU files with a
-  ParaView ``.pvd`` collection, or one XDMF time series (binary data);
+  ParaView ``.pvd`` collection, or one XDMF time series (data inline as XML);
 * a PNG of the deformed mesh coloured by plastic volumetric strain: the
   section on the mesh's lowest-y element layer (the symmetry plane of a
   half model, the face of a slab) and, for 3-D meshes, the top surface seen
@@ -90,7 +90,7 @@ class FieldWriter:
         Output folder.
     name : str
         Base name: ``<name>_fields.pvd`` + ``<name>_fields/<name>_NNNN.vtu``, or
-        ``<name>_fields.xdmf`` (+ its ``.bin`` data files).
+        ``<name>_fields.xdmf`` (data inline).
     mesh : Mesh
         The mesh (reference coordinates and connectivity).
     fmt : str
@@ -110,7 +110,7 @@ class FieldWriter:
         if fmt == "xdmf":
             from meshio.xdmf import TimeSeriesWriter
             self.path = self.dir / f"{name}_fields.xdmf"
-            self._ts = TimeSeriesWriter(str(self.path), data_format="Binary")
+            self._ts = TimeSeriesWriter(str(self.path), data_format="XML")  # meshio writes Binary data files into the working directory
             self._ts.__enter__()
             self._ts.write_points_cells(mesh.X, self.cells)
         else:

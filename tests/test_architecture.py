@@ -25,7 +25,7 @@ ALLOWED = {
     "cosim": {"_io", "_jit", "_version", "cli", "contract", "errors", "fmu", "kima", "mf", "model",
               "seed_data"},
     "gap": {"_io", "_jit", "_version", "cli", "contract", "errors", "kima", "mf", "model", "seed_data"},
-    "fe": {"_io", "_jit", "errors", "model"},
+    "fe": {"_io", "_jit", "_version", "errors", "model"},
     "cli": {"_version", "errors"},
     "solver": {"_version", "errors", "kima", "model"},
 }

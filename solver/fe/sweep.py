@@ -117,20 +117,16 @@ def _canonical(obj):
 
 
 def _package_version():
-    """The installed package version (its metadata is generated from ``solver/_version.py``)."""
-    from importlib.metadata import PackageNotFoundError, version
+    """The package version (the one source, ``solver/_version.py``)."""
+    from .._version import __version__
 
-    try:
-        return version("kima-tire")
-    except PackageNotFoundError:  # pragma: no cover - running from a source tree
-        return "unknown"
+    return __version__
 
 
 def code_version(extra_files=()):
     """Version string of the code that determines a run's result.
 
-    The package version (``solver/_version.py``, read through the installed metadata: the FE
-    stage imports no ``solver._version``) plus the SHA-256 (first 16 hex digits) of
+    The package version (``solver/_version.py``) plus the SHA-256 (first 16 hex digits) of
     the FE source files ``solver/fe/*.py`` (without :data:`CODE_FILES_EXCLUDED`)
     and of ``extra_files``.
 

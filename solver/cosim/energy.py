@@ -46,7 +46,9 @@ def _audit_step(h, u0, u1, Q, Y, Yt, G2, V, c, free, Qg, mz, acc):
     tires = 0.0
     lag = 0.0
     for j in range(n):
-        qt = mz[:, j] @ Y[:, _MZ]
+        qt = 0.0
+        for i in range(nw):  # the Mz map's share (a plain loop: no BLAS on strided columns)
+            qt += mz[i, j] * Y[i, _MZ]
         for r in range(nw * 4):
             qt += G2[r, j] * Y[r // 4, r % 4]
         um = 0.5 * (u0[j] + u1[j])

@@ -383,8 +383,8 @@ class Soil:
         Unloading/reloading modulus [Pa/m] (Wong, eq. 2.14).
     reload_damping : float
         Damping factor c_h [s/m] of the soil on its unloading/reloading line
-        (eq. 2.14): sigma = line (1 + c_h v_n) for the soil's compression rate
-        v_n (the contact law of Hunt and Crossley), so unloading and reloading do
+        (eq. 2.14): sigma = line (1 + c_h v_n) for the soil's vertical compression
+        rate v_n on the contact normal (the contact law of Hunt and Crossley), so unloading and reloading do
         not retrace each other and every cycle dissipates energy (docs/model.md
         "Soil hysteresis", not in the seed).  0 is the seed's elastic line.
     name : str

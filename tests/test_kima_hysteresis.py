@@ -40,20 +40,29 @@ def test_reload_loop_defining_properties():
     assert K.reload_loop(sig, sig, 0.5, 0.2) == sig
 
 
-def test_zero_reload_damping_is_the_seed_line_bit_for_bit():
-    """The parameter at 0 takes no branch: the dynamic history equals a run without it."""
-    h = 1e-3
-    runs = []
-    for soil in (SOIL.replace(reload_damping=0.0), SOIL.replace(reload_damping=0.0, name="other")):
-        m = TireModel(TIRE, soil, ModelConfig(mode="deformable"))
-        z, vz, hist = TIRE.r, -0.4, []
-        for k in range(400):
-            vz = -0.4 if k < 100 else (0.3 if k < 150 else -0.2)
-            o = m.step(0.002 * k, z, 0.5 if k > 200 else 0.0, 0.0, vz, 1.0 if k > 200 else 0.0, h)
-            hist.append(m.outputs.copy())
-            z += vz * h
-        runs.append(np.array(hist))
-    assert np.array_equal(runs[0], runs[1])
+def _bounce_history(soil, model_cls):
+    """Drop, lift, press again and roll (elastic line and virgin soil): outputs per step."""
+    m = model_cls(TIRE, soil, ModelConfig(mode="deformable"))
+    z, h, hist = TIRE.r, 1e-3, []
+    for k in range(400):
+        vz = -0.4 if k < 100 else (0.3 if k < 150 else -0.2)
+        o = m.step(0.002 * k, z, 0.5 if k > 200 else 0.0, 0.0, vz, 1.0 if k > 200 else 0.0, h)
+        o = o.as_dict() if hasattr(o, "as_dict") else o
+        hist.append([o[key] for key in ("Fx", "Fz", "My", "sinkage", "deflection")])
+        z += vz * h
+    return np.array(hist)
+
+
+def test_zero_reload_damping_is_the_seed_line():
+    """c_h = 0 takes the seed's elastic line (the numpy reference without the damping term),
+    while the default c_h changes the same bounce history."""
+    seed = SOIL.replace(reload_damping=0.0)
+    a = _bounce_history(seed, TireModel)
+    b = _bounce_history(seed, RefTireModel)
+    scale = np.array([1e3, 1e3, 1e3, 1e-3, 1e-3])
+    assert np.all(np.abs(a - b) <= 1e-9 * np.maximum(np.abs(b), scale))
+    c = _bounce_history(SOIL, TireModel)  # default c_h = 0.5 s/m
+    assert np.max(np.abs(c[:, 1] - a[:, 1])) > 0.01 * LOAD
     # and the kernel parameter is the Soil field
     from solver.kima.api import pack_params
     assert pack_params(TIRE, SOIL)[K.P_CH] == SOIL.reload_damping

@@ -172,9 +172,10 @@ def _sigma_static(k, n, ku, R, z, cosf, sinf, kin, rut):
     -------
     sigma : float
         The stress [Pa] (>= 0).
-    virgin : float
-        -1 on virgin soil; on the unloading/reloading line the virgin stress
-        k z^n [Pa] at the same depth (the ceiling of the reload damping).
+    zline : float
+        -1 on virgin soil; on the unloading/reloading line the depth z [m] of the
+        wheel surface there (the reload damping's ceiling k z^n is formed from it
+        only where that damping acts).
     """
     zw = z - R * (1.0 - cosf)
     if zw <= 0.0:
@@ -183,7 +184,7 @@ def _sigma_static(k, n, ku, R, z, cosf, sinf, kin, rut):
         za = mem_lookup(rut.tag, rut.z, kin.x0 + kin.sdir * R * sinf, rut.dx)
         if zw < za:
             s = k * math.exp(n * math.log(za)) - ku * (za - zw)  # eq. (2.14) reloading
-            return (s if s > 0.0 else 0.0), k * math.exp(n * math.log(zw))
+            return (s if s > 0.0 else 0.0), zw
     return k * math.exp(n * math.log(zw)), -1.0  # eq. (4.1)
 
 
@@ -193,7 +194,7 @@ def reload_loop(sig, virgin, ch, vn):
 
     ``sig`` [Pa] is the line stress of eq. (2.14), ``virgin`` [Pa] the virgin stress
     k z^n at the same depth, ``ch`` [s/m] the reload damping factor and ``vn``
-    [m/s] the soil's compression rate (> 0 reloading, < 0 unloading):
+    [m/s] the soil's vertical compression rate on the normal (> 0 reloading, < 0 unloading):
     sigma (1 + ch vn), at least 0 (the soil does not pull) and, reloading, at most
     the virgin stress (the loop closes continuously where the line meets the
     virgin curve).  The damping stress is proportional to the elastic one, as in
@@ -373,12 +374,12 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
             sth = math.sin(th)
             if region == 0:
                 cosf, sinf = cth, sth
-                sig, virgin = _sigma_static(k, n, ku, R, z, cth, sth, kin, rut)  # eq. (4.1)
+                sig, zline = _sigma_static(k, n, ku, R, z, cth, sth, kin, rut)  # eq. (4.1)
             else:
                 thf = th1 - (th1 - thm) * (th - th2) / (thm - th2)  # eq. (2.24)
                 cosf = math.cos(thf)
                 sinf = math.sin(thf) if hasmem else 0.0
-                sig, virgin = _sigma_static(k, n, ku, R, z, cosf, sinf, kin, rut)  # eq. (4.2)
+                sig, zline = _sigma_static(k, n, ku, R, z, cosf, sinf, kin, rut)  # eq. (4.2)
             if sig <= 0.0:
                 continue
             if ch > 0.0 and hasmem:  # reload damping (dynamic contact on the rut memory)
@@ -387,8 +388,8 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
                 # damping of SCM it acts on sinkage changes, not on steady rolling at constant
                 # height (docs/model.md "Soil hysteresis")
                 vn = vdown * cosf
-                if virgin >= 0.0:  # on the eq. (2.14) line
-                    sig = reload_loop(sig, virgin, ch, vn)
+                if zline >= 0.0:  # on the eq. (2.14) line; ceiling: the virgin curve, eq. (4.1)
+                    sig = reload_loop(sig, k * math.exp(n * math.log(zline)), ch, vn)
                 elif vn < 0.0:  # virgin soil that starts to unload in this step
                     sig = reload_loop(sig, sig, ch, vn)
             if damp:

@@ -25,6 +25,11 @@ def ch5(**kw):
     return mat.mdpc(**args)
 
 
+#: the flow rules' extra arguments (the dilatancy flow as in the shipped test-field file)
+FLOWKW = {"abaqus": {}, "associated": {},
+          "dilatancy": dict(dilatancy_angle=math.radians(9.2), dilatancy_cutoff=0.02)}
+
+
 def field(**kw):
     """Seed Table 6.6 parameters with a log-linear hardening law through p_b = 2.32 MPa."""
     lam = 0.0207
@@ -123,9 +128,13 @@ def closest_point(ref, s_tr, surf, eps):
     else:
         con = lambda s: ref.Ft(s, eps)
     scale = np.max(np.abs(s_tr))
-    res = minimize(lambda x: ref.energy(x * scale, s_tr) / scale ** 2 * ref.E, s_tr / scale, method="SLSQP",
-                   constraints=[{"type": "eq", "fun": lambda x: con(x * scale) / scale}],
-                   options=dict(ftol=1e-15, maxiter=500))
+    for shrink in (1.0, 0.97, 0.9):      # SLSQP may stall on a rank-deficient first step: restart nearer
+        x0 = s_tr / scale * shrink
+        res = minimize(lambda x: ref.energy(x * scale, s_tr) / scale ** 2 * ref.E, x0, method="SLSQP",
+                       constraints=[{"type": "eq", "fun": lambda x: con(x * scale) / scale}],
+                       options=dict(ftol=1e-15, maxiter=500))
+        if res.success:
+            break
     assert res.success, res.message
     return res.x * scale
 
@@ -354,18 +363,19 @@ def test_associated_return_is_scipy_closest_point(make, branch, lode):
     assert abs(f) < 1e-8 * scale
 
 
-def _abaqus_root(ref, s_tr, branch, eps_n):
+def _abaqus_root(ref, s_tr, branch, eps_n, potential=None):
     """scipy root of the full return-mapping equations in tensor form, with hardening:
-    sigma = sigma_tr - C : dl dG/dsigma, F(sigma, eps) = 0, eps = eps_n + dl dG/dp (compaction +)."""
+    sigma = sigma_tr - C : dl dG/dsigma, F(sigma, eps) = 0, eps = eps_n + dl dG/dp (compaction +).
+    ``potential(s, e)``: G of the shear/transition branch (default Abaqus' G_s)."""
     if branch == "cap":
         F = lambda s, e: ref.Fc(s, e)
         G = lambda s, e: ref.Fc(s, e)
     elif branch == "shear":
         F = lambda s, e: ref.Fs(s)
-        G = lambda s, e: ref.Gs(s, e)
+        G = potential or (lambda s, e: ref.Gs(s, e))
     else:
         F = lambda s, e: ref.Ft(s, e)
-        G = lambda s, e: ref.Gs(s, e)
+        G = potential or (lambda s, e: ref.Gs(s, e))
     scale = np.max(np.abs(s_tr))
 
     def fun(x):
@@ -463,9 +473,9 @@ def _random_path(m, n=400, bias=0.0005, seed=11):
 
 
 @pytest.mark.parametrize("make", [ch5, field])
-@pytest.mark.parametrize("flow", ["abaqus", "associated"])
+@pytest.mark.parametrize("flow", ["abaqus", "associated", "dilatancy"])
 def test_yield_satisfied_after_large_increments(make, flow):
-    m = make(flow=flow)
+    m = make(flow=flow, **FLOWKW[flow])
     ref = Ref(m)
     worst = 0.0
     counts = np.zeros(6, int)
@@ -491,9 +501,11 @@ def test_yield_satisfied_after_large_increments(make, flow):
 
 
 @pytest.mark.parametrize("make", [ch5, field])
-def test_dissipation_nonnegative_associated_flow(make):
-    """With associated flow the plastic dissipation increment sigma : d eps^p is >= 0 on every path."""
-    m = make(flow="associated")
+@pytest.mark.parametrize("flow", ["associated", "dilatancy"])
+def test_dissipation_nonnegative_associated_flow(make, flow):
+    """With associated flow and with the capped dilatancy the plastic dissipation increment
+    sigma : d eps^p is >= 0 on every path."""
+    m = make(flow=flow, **FLOWKW[flow])
     for sig, st, old in _random_path(m):
         assert st[0] - old[0] >= -1e-9 * (1.0 + abs(old[0]))
     for pc in (30e3, 300e3):
@@ -564,3 +576,284 @@ def test_wave_modulus_cap():
     m = ch5()
     E, nu = 50.5e6, 0.25
     assert mat.wave_modulus(m.props) == pytest.approx(E * (1 - nu) / ((1 + nu) * (1 - 2 * nu)))
+
+
+# ---------------------------------------------------------------- capped dilatancy flow
+def dil(make, psi_deg=9.2, cut=0.02, **kw):
+    return make(flow="dilatancy", dilatancy_angle=math.radians(psi_deg), dilatancy_cutoff=cut, **kw)
+
+
+def _potentials(ref, tpsi):
+    """The dilatancy flow's potentials written in tensor form: shear G = t - p tan(psi); transition
+    G = sqrt(s (p - p_a)^2 + (t - t_c)^2), s = tan(psi) / tan(beta) (an ellipse through the same centre)."""
+    s_ = tpsi / ref.tb
+
+    def shear(s, e):
+        p, q, t = invariants(s, ref.K)
+        return t - p * tpsi
+
+    def trans(s, e):
+        p, q, t = invariants(s, ref.K)
+        pa = ref.pa(e)
+        tc = (1 - ref.al / math.cos(ref.beta)) * (ref.d + pa * ref.tb)
+        return math.sqrt(s_ * (p - pa) ** 2 + (t - tc) ** 2)
+
+    return shear, trans
+
+
+def _metric_ref(m, tpsi):
+    """Ref whose energy norm has the bulk modulus K tan(psi)/tan(beta): the non-associated return with
+    these potentials is the closest point in this metric (the correction C : m is normal to F in it)."""
+    ref = Ref(m)
+    mu = ref.E / (2 * (1 + ref.nu))
+    kb = ref.E / (3 * (1 - 2 * ref.nu)) * tpsi / ref.tb
+    C = np.zeros((6, 6))
+    C[:3, :3] = kb - 2 * mu / 3
+    C[np.arange(3), np.arange(3)] += 2 * mu
+    C[3:, 3:] = np.eye(3) * 2 * mu
+    ref.Cinv = np.linalg.inv(C)
+    return ref
+
+
+def test_dilatancy_psi_equal_beta_without_cutoff_is_associated():
+    """psi = beta and no cut-off reproduce flow = "associated" (every branch, both soils, bit for bit)."""
+    for make in (ch5, field):
+        beta = math.degrees(math.atan(Ref(make()).tb))
+        a = make(flow="associated")
+        b = dil(make, psi_deg=beta, cut=math.inf)
+        for seed in (3, 11):
+            rng = np.random.default_rng(seed)
+            path = rng.normal(size=(300, 6)) * 0.004
+            path[:, :3] -= 0.0005
+            sa, sta = mat.run_strain_path(a, path)
+            sb, stb = mat.run_strain_path(b, path)
+            assert len(set(sta[:, 2])) >= 3
+            assert np.array_equal(sa, sb) and np.array_equal(sta, stb)
+
+
+@pytest.mark.parametrize("make", [ch5, field])
+@pytest.mark.parametrize("branch", ["shear", "transition"])
+@pytest.mark.parametrize("psi_deg", [5.0, 9.2, 25.0])
+@pytest.mark.parametrize("lode", [None, 1])
+def test_dilatancy_return_is_scipy_closest_point_in_flow_metric(make, branch, psi_deg, lode):
+    """Fixed cap: the kernel's shear and transition returns with the dilatancy potentials equal scipy's
+    SLSQP minimum of the distance to the trial stress in the metric of the flow (bulk modulus scaled by
+    tan(psi)/tan(beta)) subject to the surface; the point lies on the surface."""
+    beta = math.degrees(math.atan(Ref(make()).tb))
+    psi_deg = min(psi_deg, 0.9 * beta)
+    m = _flat(make, flow="dilatancy", dilatancy_angle=math.radians(psi_deg), dilatancy_cutoff=math.inf)
+    ref = Ref(m)
+    tpsi = math.tan(math.radians(psi_deg))
+    Kb, G = m.props[4], m.props[5]
+    pa = ref.pa(0.0)
+    D = ref.d + pa * ref.tb
+    if branch == "shear":
+        p0 = 0.5 * pa
+        t0 = ref.d + p0 * ref.tb
+        dl = 0.3 * t0 / (3 * G)
+        p_tr, t_tr = p0 - Kb * dl * tpsi, t0 + 3 * G * dl            # only the placement of the trial
+    else:
+        th = 0.5 * ref.beta                                           # a point half-way along the arc
+        rho = ref.al * D
+        tc = (1 - ref.al / math.cos(ref.beta)) * D
+        p0, t0 = pa - rho * math.sin(th), tc + rho * math.cos(th)
+        dl = 2 * rho / (3 * G)
+        p_tr = p0 - Kb * dl * tpsi / ref.tb * math.sin(th)
+        t_tr = t0 + 3 * G * dl * math.cos(th)
+    s_tr = _trial_for(m, p_tr, t_tr, lode)
+    sig, st = kernel_step(m, np.zeros(6), np.linalg.solve(ref.C, s_tr))
+    assert mat.BRANCH_NAMES[int(st[2])] == branch
+    s_ref = closest_point(_metric_ref(m, tpsi), s_tr, branch, 0.0)
+    scale = np.max(np.abs(s_tr))
+    assert np.max(np.abs(sig - s_ref)) < 2e-6 * scale
+    f = ref.Fs(sig) if branch == "shear" else ref.Ft(sig, 0.0)
+    assert abs(f) < 1e-8 * scale
+    assert st[1] < 0.0                                               # the shear surfaces dilate
+
+
+@pytest.mark.parametrize("make,branch,p_frac,t_frac", [
+    (field, "shear", 0.1, 1.5),
+    (field, "shear", 0.4, 1.2),
+    (ch5, "shear", 0.0, 1.4),
+    (field, "transition", 0.995, 1.05),
+    (ch5, "transition", 0.99, 1.02),
+])
+def test_dilatancy_flow_with_hardening_matches_scipy_root(make, branch, p_frac, t_frac):
+    """Tabulated hardening (the cap softens with the dilation): the kernel equals scipy's root of the full
+    8-unknown tensor system with the dilatancy potentials."""
+    m = dil(make, psi_deg=9.2, cut=math.inf)
+    ref = Ref(m)
+    pa = ref.pa(ref.eps0)
+    D = ref.d + pa * ref.tb
+    if branch == "shear":
+        p0 = p_frac * pa
+        s_tr = _trial_for(m, p0, t_frac * (ref.d + p0 * ref.tb), 1)
+    else:
+        s_tr = _trial_for(m, p_frac * pa, t_frac * ref.c * D, 1)
+    sig, st = kernel_step(m, np.zeros(6), np.linalg.solve(ref.C, s_tr))
+    assert mat.BRANCH_NAMES[int(st[2])] == branch
+    shear, trans = _potentials(ref, math.tan(math.radians(9.2)))
+    s_ref, e_ref, res = _abaqus_root(ref, s_tr, branch, ref.eps0, shear if branch == "shear" else trans)
+    assert res < 1e-8
+    scale = np.max(np.abs(s_tr))
+    assert np.max(np.abs(sig - s_ref)) < 1e-5 * scale
+    assert ref.eps0 + st[1] == pytest.approx(e_ref, abs=1e-8)
+
+
+@pytest.mark.parametrize("kap_n", [-0.0199, -0.02, -0.03])
+def test_dilatancy_cutoff_return_matches_scipy_root(kap_n):
+    """Crossing or beyond the cut-off: the kernel dilates at most to -eps_dil and returns onto F_s;
+    scipy solves sigma = sigma_tr - C : (dl dt/dsigma + (dv/3) I), F_s = 0 with the dilation dv fixed
+    at what the cut-off leaves (tensor form)."""
+    m = dil(field, psi_deg=20.0, cut=0.02)
+    ref = Ref(m)
+    p0 = 80e3
+    s_tr = _trial_for(m, p0, 5.0 * (ref.d + p0 * ref.tb), 1)
+    sig, st = kernel_step(m, np.zeros(6), np.linalg.solve(ref.C, s_tr), eps_run=kap_n)
+    assert mat.BRANCH_NAMES[int(st[2])] == "shear"
+    kap = min(kap_n, -0.02)
+    # without the cut-off the same increment dilates more than the cut-off leaves (the test means it)
+    sig_nc, st_nc = kernel_step(dil(field, psi_deg=20.0, cut=math.inf), np.zeros(6),
+                                np.linalg.solve(ref.C, s_tr), eps_run=kap_n)
+    assert st_nc[1] < kap - 1e-4
+    assert st[1] == pytest.approx(kap, abs=1e-15)
+    scale = np.max(np.abs(s_tr))
+    dv = -(kap - kap_n)                       # plastic volume change (dilation +)
+
+    def fun(x):
+        s = x[:6] * scale
+        n = ref.grad(lambda y: invariants(y, ref.K)[2], s)
+        dep = x[6] * n + dv / 3 * np.array([1, 1, 1, 0, 0, 0.0])
+        return np.concatenate([(s - s_tr + ref.C @ dep) / scale, [ref.Fs(s) / scale]])
+
+    sol = root(fun, np.concatenate([s_tr / scale, [0.0]]), method="lm", options=dict(xtol=1e-14, ftol=1e-14))
+    assert np.max(np.abs(fun(sol.x))) < 1e-9
+    assert np.max(np.abs(sig - sol.x[:6] * scale)) < 1e-6 * scale
+    assert abs(ref.Fs(sig)) < 1e-8 * scale
+
+
+def test_dilatancy_zero_angle_is_isochoric():
+    m = dil(field, psi_deg=0.0, cut=math.inf)
+    ref = Ref(m)
+    s_tr = _trial_for(m, 100e3, 1.5 * (ref.d + 100e3 * ref.tb), 1)
+    sig, st = kernel_step(m, np.zeros(6), np.linalg.solve(ref.C, s_tr))
+    assert st[1] == 0.0 and st[2] == 1
+    assert invariants(sig)[0] == pytest.approx(100e3, rel=1e-12)
+    assert abs(ref.Fs(sig)) < 1e-8 * 1e5
+
+
+@pytest.mark.parametrize("pc", [20e3, 60e3, 150e3])
+def test_dilatancy_triaxial_closed_forms(pc):
+    """Triaxial compression (lateral stress held): the path meets the same shear surface at the
+    intersection with p = pc + q/3; while dilating, the plastic volumetric strain grows with the
+    deviatoric plastic strain at exactly -tan(psi); it stops at the cut-off -eps_dil."""
+    psi, cut = 9.2, 0.004
+    m = dil(field, psi_deg=psi, cut=cut)
+    ref = Ref(m)
+    hist = _triaxial(m, pc, n=300, de=-1e-4)
+    sig, st = hist[-1]
+    p, q, t = invariants(sig)
+    q_line = (ref.d + pc * ref.tb) / (1 - ref.tb / 3)
+    assert q == pytest.approx(q_line, rel=1e-6) and st[2] == 1
+    kap = np.array([h[1][1] for h in hist])
+    eqd = np.array([h[1][3] for h in hist])
+    flowing = (np.array([h[1][2] for h in hist]) == 1) & (kap > -cut + 1e-12)
+    d_k, d_e = np.diff(kap)[flowing[1:] & flowing[:-1]], np.diff(eqd)[flowing[1:] & flowing[:-1]]
+    assert len(d_k) > 5
+    assert np.allclose(d_k / d_e, -math.tan(math.radians(psi)), rtol=1e-9)
+    assert kap.min() == pytest.approx(-cut, abs=1e-14) and kap[-1] == pytest.approx(-cut, abs=1e-14)
+
+
+@pytest.mark.parametrize("make", [ch5, field])
+def test_dilatancy_hydrostatic_compression_follows_hardening_curve(make):
+    """The cap stays associated: hydrostatic compression is the same as with the other flow rules."""
+    n = 200
+    path = np.zeros((n, 6))
+    path[:, :3] = (-0.09 if make is ch5 else -0.05) / 3 / n
+    sig_a, st_a = mat.run_strain_path(make(), path)
+    sig, st = mat.run_strain_path(dil(make), path)
+    ref = Ref(dil(make))
+    p = -sig[:, :3].mean(axis=1)
+    pl = st[:, 2] == 3
+    assert pl.sum() > n // 2
+    assert np.max(np.abs(p[pl] / np.interp(ref.eps0 + st[pl, 1], ref.hs, ref.hp) - 1)) < 1e-6
+    assert np.array_equal(sig, sig_a) and np.array_equal(st, st_a)
+
+
+def _random_increments(m, rng, n):
+    """Random strain path: log-uniform magnitudes 1e-6 .. 1e-2, random direction, random volumetric bias."""
+    sig = np.zeros(6)
+    st = mat.initial_state()
+    bias = rng.uniform(-1.0, 1.5) * 1e-3
+    for _ in range(n):
+        deps = rng.normal(size=6) * 10.0 ** rng.uniform(-6, -2)
+        deps[:3] -= bias * rng.uniform(0, 1)
+        old = st.copy()
+        mat.update_stress(m.props, sig, st, deps, np.eye(3), 1.0)
+        yield sig, st, old
+
+
+def test_dilatancy_dissipation_nonnegative_property():
+    """Property test: on random strain paths (40 paths x 300 increments over both soils, dilatancy angles
+    0 ... beta and cut-offs 0.2 % ... none) every dissipation increment is >= 0 and every state
+    satisfies the cut-off (shear dilation never takes kappa below -eps_dil unless it was below already)."""
+    rng = np.random.default_rng(2026)
+    neg = 0
+    kinds = np.zeros(6, int)
+    for k in range(40):
+        make = (ch5, field)[k % 2]
+        beta = math.degrees(math.atan(Ref(make()).tb))
+        psi = rng.choice([0.0, 0.3 * beta, 9.2, 0.8 * beta, beta])
+        cut = rng.choice([0.002, 0.02, math.inf])
+        m = dil(make, psi_deg=min(psi, beta), cut=cut)
+        for sig, st, old in _random_increments(m, rng, 300):
+            dw = st[0] - old[0]
+            kinds[int(st[2])] += 1
+            neg += dw < -1e-9 * (1.0 + abs(old[0]))
+            if int(st[2]) in (1, 2):
+                assert st[1] >= min(old[1], -cut) - 1e-15
+    assert neg == 0
+    assert kinds[1] > 100 and kinds[2] > 0 and kinds[3] > 100
+
+
+def _rolling_like(m, pc=20e3, cycles=10, n=30, ez=2e-3, gxz=4e-3):
+    """Plane-strain rolling-like path: per cycle vertical compression with forward shear, shear reversal,
+    unloading with forward shear; the horizontal stress held at -pc (the soil free to change volume).
+    Returns the total volumetric strain and kappa after each cycle, and the dissipation increments."""
+    sig = np.array([-pc, -pc, -pc, 0, 0, 0.0])
+    st = mat.initial_state()
+    ev, kap, dws = [], [], []
+    exx = 0.0
+    for _ in range(cycles):
+        for dz, dg in ((-ez, gxz), (0.0, -2 * gxz), (ez, gxz)):
+            for _k in range(n):
+                x = 0.0
+                for _it in range(40):
+                    rs = []
+                    for xx in (x, x + 1e-9):
+                        s, ss = sig.copy(), st.copy()
+                        mat.update_stress(m.props, s, ss, np.array([xx, 0, dz / n, 0, 0, dg / n]), np.eye(3), 1.0)
+                        rs.append((s[0] + pc, s, ss))
+                    if abs(rs[0][0]) < 1e-7 * pc:
+                        break
+                    x -= rs[0][0] * 1e-9 / (rs[1][0] - rs[0][0])
+                dws.append(rs[0][2][0] - st[0])
+                sig, st = rs[0][1], rs[0][2]
+                exx += x
+        ev.append(exx)                     # the vertical strain returns to zero every cycle
+        kap.append(st[1])
+    return np.array(ev), np.array(kap), np.array(dws)
+
+
+def test_dilatancy_rolling_like_path_volume_bounded():
+    """Single element, compression + shear reversal cycles: with associated flow the soil dilates by the
+    same amount every cycle (without bound); with the capped dilatancy the volume stops growing at the
+    cut-off, and no increment dissipates negatively."""
+    ev_a, kap_a, dw_a = _rolling_like(field(flow="associated"))
+    ev_d, kap_d, dw_d = _rolling_like(dil(field, cut=0.01))
+    grow_a = np.diff(ev_a)
+    assert np.all(grow_a > 0.5 * grow_a[0]) and ev_a[-1] > 0.1        # > 10 % after 10 cycles, still growing
+    assert kap_d.min() >= -0.01 - 1e-14 and kap_d[-1] == pytest.approx(-0.01, abs=1e-14)
+    assert abs(ev_d[-1] - ev_d[-3]) < 1e-3 * abs(ev_d[-1])              # bounded: no growth once at the cut-off
+    assert ev_d[-1] < 0.02
+    assert np.all(dw_a >= -1e-9) and np.all(dw_d >= -1e-9)

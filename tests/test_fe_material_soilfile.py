@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from solver._io import read_commented_csv
-from solver.errors import KimaFileError
+from solver.errors import KimaFileError, KimaValueError
 from solver.fe import material as mat
 from solver.fe.soilfile import FESoil, load_fe_soil
 
@@ -148,3 +148,68 @@ def test_bare_shipped_name_and_cap_switch():
     off = m.with_cap(False)
     assert off.props[13] == 1.0 and np.all(off.props[15 + mat.NHARD:15 + mat.NHARD + 9] == 1e30)
     assert m.with_cap(True) is m
+
+
+DIL = 'initial_vol_plastic_strain = 0.0\nflow = "dilatancy"\ndilatancy_angle_deg = 10.0\ndilatancy_cutoff = 0.02'
+
+
+def test_test_field_file_uses_capped_dilatancy():
+    """The shipped test-field soil runs the capped-dilatancy flow: psi = phi - 30 deg, cut-off 2 %."""
+    s = FESoil.test_field()
+    r = _row("test_field_triaxial")
+    assert s.flow == "dilatancy"
+    assert math.degrees(s.dilatancy_angle) == pytest.approx(float(r["friction_angle_beta_deg"]) - 30.0)
+    assert s.dilatancy_cutoff == 0.02
+    p = s.material().props
+    assert p[13] == mat.FLOW_CODES["dilatancy"]
+    assert p[63] == pytest.approx(math.tan(s.dilatancy_angle)) and p[64] == 0.02
+    # the other flow rules stay selectable on the same soil
+    assert s.replace(flow="associated").material().props[13] == mat.FLOW_CODES["associated"]
+    assert s.replace(flow="abaqus").material().props[13] == mat.FLOW_CODES["abaqus"]
+
+
+def test_dilatancy_keys_round_trip_and_inf_cutoff(tmp_path):
+    s = load_fe_soil(_bad(tmp_path, "initial_vol_plastic_strain = 0.0", DIL))
+    assert s.flow == "dilatancy" and s.dilatancy_angle == pytest.approx(math.radians(10.0))
+    out = tmp_path / "out.toml"
+    s.to_toml(out)
+    assert load_fe_soil(out) == s
+    s2 = load_fe_soil(_write(tmp_path, GOOD.replace("initial_vol_plastic_strain = 0.0",
+                                                    DIL.replace("0.02", "inf")), "inf.toml"))
+    assert s2.dilatancy_cutoff == math.inf and s2.material().props[64] == mat.NO_CUTOFF
+    # a soil switched to another flow writes a file without the dilatancy keys
+    s.replace(flow="associated").to_toml(out)
+    assert load_fe_soil(out).flow == "associated"
+
+
+@pytest.mark.parametrize("new,field", [
+    (DIL.replace("dilatancy_angle_deg = 10.0\n", ""), "dilatancy_angle"),          # missing with the flow
+    (DIL.replace("\ndilatancy_cutoff = 0.02", ""), "dilatancy_cutoff"),
+    (DIL.replace("10.0", "31.0"), "dilatancy_angle"),                               # psi > beta = 30 deg
+    (DIL.replace("10.0", "-1.0"), "dilatancy_angle"),
+    (DIL.replace("10.0", '"ten"'), "dilatancy_angle_deg"),
+    (DIL.replace("0.02", "0.0"), "dilatancy_cutoff"),
+    (DIL.replace("0.02", "-0.01"), "dilatancy_cutoff"),
+    (DIL.replace("0.02", "nan"), "dilatancy_cutoff"),
+    (DIL.replace("0.02", "-inf"), "dilatancy_cutoff"),
+    (DIL.replace('"dilatancy"', '"associated"'), "dilatancy_angle"),               # keys without the flow
+    ('initial_vol_plastic_strain = 0.0\nflow = "capped"', "flow"),
+])
+def test_bad_dilatancy_keys_refused_naming_the_field(tmp_path, new, field):
+    with pytest.raises(KimaFileError) as exc:
+        load_fe_soil(_bad(tmp_path, "initial_vol_plastic_strain = 0.0", new))
+    assert exc.value.field == field
+    assert field in str(exc.value)
+
+
+def test_dilatancy_constructor_errors():
+    kw = dict(E=50e6, nu=0.3, rho=1700.0, cohesion=20e3, beta=math.radians(30), R=0.2, alpha=0.02,
+              hardening_strain=[0.0, 0.05], hardening_pb=[50e3, 900e3])
+    for extra, field in ((dict(flow="dilatancy", dilatancy_cutoff=0.02), "dilatancy_angle"),
+                         (dict(flow="dilatancy", dilatancy_angle=0.1), "dilatancy_cutoff"),
+                         (dict(flow="associated", dilatancy_angle=0.1), "dilatancy_angle"),
+                         (dict(flow="dilatancy", dilatancy_angle=math.nan, dilatancy_cutoff=0.02), "dilatancy_angle"),
+                         (dict(flow="nope"), "flow")):
+        with pytest.raises(KimaValueError) as exc:
+            mat.mdpc(**kw, **extra)
+        assert exc.value.field == field

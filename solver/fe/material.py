@@ -32,10 +32,21 @@ Property row (index: meaning):
 12    (cap) tension cut-off T [Pa]: p >= -T (T = d / tan(beta): the apex)
 13    (cap) flow rule: 0 Abaqus (associated on the cap, elliptic
       non-associated potential on the shear and transition surfaces),
-      1 associated everywhere
+      1 associated everywhere, 2 capped dilatancy (associated on the cap,
+      dilatancy angle psi <= beta on the shear and transition surfaces,
+      dilatancy cut-off)
 14    (cap) number n of points of the hardening curve (2 <= n <= NHARD)
 15..  (cap) volumetric plastic strains of the curve (n values, increasing)
 15+NHARD..  (cap) hydrostatic yield stresses p_b [Pa] of the curve
+63    (cap) tan(psi), psi the dilatancy angle of the shear potential
+      (flow 1: tan(beta); flow 0: unused)
+64    (cap) dilatancy cut-off eps_dil [-]: shear dilation stops once the
+      run's volumetric plastic strain reaches -eps_dil (1e30: none)
+65    (cap) tan(psi) / tan(beta) (the transition potential's p-scaling)
+66..71  (cap) derived constants of the kernels: cos(beta), sin(beta),
+      c = 1 + alpha - alpha / cos(beta), 1 - alpha / cos(beta),
+      1 / (uniform spacing of the hardening strains) or 0 (not uniform),
+      1 / (1 + R tan(beta))
 ====  ==================================================================
 
 State vector (index: meaning): 0 plastic dissipation per unit reference
@@ -70,14 +81,14 @@ from ..model import check_finite
 __all__ = ["NSTATE", "NPROPS", "NHARD", "KIND_ELASTIC", "KIND_NEO_HOOKEAN", "KIND_MDPC",
            "BRANCH_NAMES", "Material", "linear_elastic", "neo_hookean", "neo_hookean_c10", "mdpc",
            "initial_state", "update_stress", "wave_modulus", "update_stress_all", "mdpc_surfaces",
-           "run_strain_path"]
+           "run_strain_path", "FLOW_CODES", "NO_CUTOFF"]
 
 #: Length of the per-element state vector.
 NSTATE = 8
 #: Largest number of points of a tabulated cap hardening curve.
 NHARD = 24
 #: Length of a material's property row.
-NPROPS = 15 + 2 * NHARD + 1
+NPROPS = 15 + 2 * NHARD + 9
 KIND_ELASTIC = 0
 KIND_NEO_HOOKEAN = 1
 KIND_MDPC = 2
@@ -87,7 +98,14 @@ BRANCH_NAMES = ("elastic", "shear", "transition", "cap", "tension", "corner")
 # property and state indices (one definition, used by the kernels)
 _KIND, _RHO, _E, _NU, _KB, _G = 0, 1, 2, 3, 4, 5
 _D, _TANB, _R, _ALPHA, _KFLOW, _EPS0, _TCUT, _FLOW, _NH, _H0 = 6, 7, 8, 9, 10, 11, 12, 13, 14, 15
+_X0 = _H0 + 2 * NHARD
+_TANPSI, _ECUT, _SPSI, _COSB, _SINB, _CC, _TCF, _IDE, _IRT = (_X0, _X0 + 1, _X0 + 2, _X0 + 3, _X0 + 4,
+                                                          _X0 + 5, _X0 + 6, _X0 + 7, _X0 + 8)
 _S_DISS, _S_EVOL, _S_BRANCH, _S_EQDEV, _S_PB, _S_ITER = 0, 1, 2, 3, 4, 5
+#: flow-rule codes (props[13])
+FLOW_CODES = {"abaqus": 0, "associated": 1, "dilatancy": 2}
+#: "no dilatancy cut-off" as stored in props[64]
+NO_CUTOFF = 1e30
 
 _MAXIT = 60
 
@@ -286,10 +304,12 @@ def _return_t(props, mode, p, pa, dk, t_tr, g3):
         if dp > 0.0 and dk > 0.0:
             return t_tr / (1.0 + g3 * (dk / dp) * (r / c) * (r / c))
         return 0.0
-    # mode 3: associated transition circle, centre (p_a, t_c)
+    # mode 3: transition, potential sqrt(s (p - p_a)^2 + (t - t_c)^2) centred on the circle's centre
+    # (p_a, t_c), s = tan(psi) / tan(beta) (s = 1: associated): (p - p_a)(1 + K s mu) = p_tr - p_a,
+    # (t - t_c)(1 + 3G g^2 mu) = t_tr - t_c
     tc = (1.0 - al / cosb) * (props[_D] + pa * tb)
     if dp < 0.0 and dk < 0.0:
-        return tc + (t_tr - tc) / (1.0 + g3 * dk / dp)
+        return tc + (t_tr - tc) / (1.0 + g3 * dk / (props[_SPSI] * dp))
     return tc
 
 
@@ -337,6 +357,34 @@ def _root(props, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, kb, g3, xtol, ftol):
         if abs(hi - lo) <= xtol:
             return x, it
     return x, _MAXIT
+
+
+@njit
+def _shear_solve(props, mode, fy, p_tr, t_tr, kap_n, pa_n, kb, g3, xtol, ftol):
+    """Shear/transition return with an elliptic potential centred on the cap (mode 1 Abaqus' G_s,
+    3 the transition circle's potential): bracket kappa in [kappa*, kappa_n], solve; (kap, p, t, iters)."""
+    d = props[_D]
+    tb = props[_TANB]
+    alpha = props[_ALPHA]
+    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    lo0 = kap_n - (pa_n - p_tr) / kb
+    fl0 = _residual(props, 0, lo0, kap_n, p_tr, t_tr, kb, g3)
+    ks, it0 = _root(props, 0, lo0, kap_n, fl0, p_tr - pa_n, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
+    if mode == 1:
+        f0 = fy
+    else:
+        dd = d + pa_n * tb
+        tc = (1.0 - alpha / cosb) * dd
+        f0 = math.sqrt((p_tr - pa_n) ** 2 + (t_tr - tc) ** 2) - alpha * dd
+    fks = _residual(props, mode, ks, kap_n, p_tr, t_tr, kb, g3)
+    kap, it1 = _root(props, mode, ks, kap_n, fks, f0, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
+    p = p_tr - kb * (kap - kap_n)
+    pa = _cap_pa(props, kap)
+    if abs(ks - kap_n) > 1e-9 * (1e-3 + abs(kap_n)):
+        t = _return_t(props, mode, p, pa, kap - kap_n, t_tr, g3)
+    else:
+        t = _t_top(props, p, pa)  # trial at the cap top: no volumetric flow
+    return kap, p, t, it0 + it1
 
 
 @njit
@@ -396,34 +444,37 @@ def _mdpc_update(props, sig, state, deps, F):
             t = _cap_t(props, p, pa)      # trial at the cap top: no volumetric flow
     elif fy > ftol:
         # ---- shear surface / transition surface
-        mode = 1
-        if props[_FLOW] == 1.0:
-            # associated shear surface: closed form (F_s does not depend on kappa)
-            dl = fy / (g3 + kb * tb * tb)
-            p = p_tr + kb * dl * tb
-            t = t_tr - g3 * dl
-            kap = kap_n - dl * tb
-            pa = _cap_pa(props, kap)
-            mode = 3 if p > pa - alpha * (d + pa * tb) * tb * cosb else 0
-        if mode != 0:
-            lo0 = kap_n - (pa_n - p_tr) / kb
-            fl0 = _residual(props, 0, lo0, kap_n, p_tr, t_tr, kb, g3)
-            ks, it0 = _root(props, 0, lo0, kap_n, fl0, p_tr - pa_n, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
-            if mode == 1:
-                f0 = fy
+        if props[_FLOW] == 0.0:
+            # Abaqus' elliptic potential G_s centred on the cap: one bracketed solve
+            mode = 1
+            kap, p, t, iters = _shear_solve(props, mode, fy, p_tr, t_tr, kap_n, pa_n, kb, g3, xtol, ftol)
+        else:
+            # associated (psi = beta) or capped dilatancy (psi <= beta, cut-off at -eps_dil)
+            tpsi = props[_TANPSI]
+            kap_cut = -props[_ECUT]
+            if kap_cut > kap_n or tpsi == 0.0:
+                kap_cut = kap_n                 # no dilation left (or psi = 0): isochoric return
+            if kap_cut == kap_n:
+                kap = kap_n
+                p = p_tr
+                t = _t_top(props, p_tr, pa_n)   # F does not move (kappa fixed): closed form
             else:
-                dd = d + pa_n * tb
-                tc = (1.0 - alpha / cosb) * dd
-                f0 = math.sqrt((p_tr - pa_n) ** 2 + (t_tr - tc) ** 2) - alpha * dd
-            fks = _residual(props, mode, ks, kap_n, p_tr, t_tr, kb, g3)
-            kap, it1 = _root(props, mode, ks, kap_n, fks, f0, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
-            iters = it0 + it1
-            p = p_tr - kb * (kap - kap_n)
-            pa = _cap_pa(props, kap)
-            if abs(ks - kap_n) > 1e-9 * (1e-3 + abs(kap_n)):
-                t = _return_t(props, mode, p, pa, kap - kap_n, t_tr, g3)
-            else:
-                t = _t_top(props, p, pa)  # trial at the cap top: no volumetric flow
+                # shear line with G = t - p tan(psi): closed form (F_s does not depend on kappa)
+                dl = fy / (g3 + kb * tb * tpsi)
+                p = p_tr + kb * dl * tpsi
+                t = t_tr - g3 * dl
+                kap = kap_n - dl * tpsi
+                pa = _cap_pa(props, kap)
+                if p > pa - alpha * (d + pa * tb) * tb * cosb:
+                    # transition: potential sqrt(s (p - p_a)^2 + (t - t_c)^2), s = tan(psi)/tan(beta)
+                    kap, p, t, iters = _shear_solve(props, 3, fy, p_tr, t_tr, kap_n, pa_n, kb, g3, xtol, ftol)
+                if kap < kap_cut:
+                    # dilatancy cut-off reached within the increment: dilation up to -eps_dil, then
+                    # isochoric flow; the point returns onto the surface at that cap position
+                    kap = kap_cut
+                    p = p_tr - kb * (kap - kap_n)
+                    t = _t_top(props, p, _cap_pa(props, kap))
+        pa = _cap_pa(props, kap)
         branch = 1 if p <= pa - alpha * (d + pa * tb) * tb * cosb else 2
     if p < -tcut:
         # ---- tension cut-off p = -T, or the corner with the shear surface (the apex if T = d/tan b)
@@ -620,12 +671,13 @@ class Material:
     def with_cap(self, on):
         """This MDPC material with the cap switched on or off.
 
-        Off: the hardening curve is moved to p_b = 1e30 Pa and the flow made
+        Off: the hardening curve is moved to p_b = 1e30 Pa and Abaqus' flow made
         associated, i.e. the Drucker-Prager shear surface (seed eq. 5.6, with eq.
         5.8 for t) with associated flow and the tension cut-off: the model that
         plain Drucker-Prager codes implement, for comparisons.  (The Abaqus
         shear-surface potential is centred on the cap and has no meaning
-        without it.)
+        without it.)  The ``dilatancy`` flow is kept (its potential does not
+        need the cap): Drucker-Prager with dilatancy angle psi and cut-off.
         """
         if self.kind != "mdpc":
             raise KimaValueError("kind", f"with_cap needs an mdpc material, got {self.kind!r}")
@@ -634,7 +686,8 @@ class Material:
         props = self.props.copy()
         n = int(props[_NH])
         props[_H0 + NHARD:_H0 + NHARD + n] = 1e30
-        props[_FLOW] = 1.0
+        if props[_FLOW] == FLOW_CODES["abaqus"]:
+            props[_FLOW], props[_TANPSI], props[_SPSI] = FLOW_CODES["associated"], props[_TANB], 1.0
         return Material(self.name + "_nocap", self.kind, props)
 
 
@@ -736,7 +789,8 @@ def neo_hookean_c10(C10, D1, rho, name="neo_hookean"):
 
 
 def mdpc(E, nu, rho, cohesion, beta, R, alpha, hardening_strain, hardening_pb, K=1.0,
-         eps_vol0=0.0, tension_cutoff=None, flow="abaqus", name="mdpc"):
+         eps_vol0=0.0, tension_cutoff=None, flow="abaqus", dilatancy_angle=None, dilatancy_cutoff=None,
+         name="mdpc"):
     """Modified Drucker-Prager/Cap soil (seed eqs. 5.6-5.11), validated.
 
     Parameters
@@ -769,7 +823,20 @@ def mdpc(E, nu, rho, cohesion, beta, R, alpha, hardening_strain, hardening_pb, K
         apex d / tan(beta) (no separate cut-off).
     flow : str
         ``"abaqus"`` (associated on the cap, elliptic non-associated potential on
-        the shear/transition surfaces) or ``"associated"``.
+        the shear/transition surfaces), ``"associated"``, or ``"dilatancy"``
+        (associated on the cap; on the shear surface the potential
+        G = t - p tan(psi), on the transition its circle scaled in p by
+        tan(psi)/tan(beta); shear dilation stops at the cut-off).
+    dilatancy_angle : float, optional
+        psi [rad], in [0, beta]: slope of the shear potential in the meridional
+        (p, t) plane (the same convention as beta).  Required for (and only
+        taken with) ``flow="dilatancy"``; psi = beta without cut-off is the
+        associated flow.
+    dilatancy_cutoff : float, optional
+        eps_dil [-], > 0 or ``math.inf`` (no cut-off): the shear surfaces dilate
+        only while the run's volumetric plastic strain is above -eps_dil
+        (compaction positive); beyond it the shear flow is isochoric.
+        Required for (and only taken with) ``flow="dilatancy"``.
     name : str
 
     Returns
@@ -800,8 +867,29 @@ def mdpc(E, nu, rho, cohesion, beta, R, alpha, hardening_strain, hardening_pb, K
         tcut = check_finite("tension_cutoff", tension_cutoff)
         if not 0.0 <= tcut <= d / tb * (1.0 + 1e-12):
             raise KimaValueError("tension_cutoff", f"must be in [0, d/tan(beta) = {d / tb}] Pa, got {tcut}")
-    if flow not in ("abaqus", "associated"):
-        raise KimaValueError("flow", f"must be 'abaqus' or 'associated', got {flow!r}")
+    if flow not in FLOW_CODES:
+        raise KimaValueError("flow", f"must be one of {sorted(FLOW_CODES)}, got {flow!r}")
+    if flow == "dilatancy":
+        if dilatancy_angle is None:
+            raise KimaValueError("dilatancy_angle", "required with flow = 'dilatancy'")
+        if dilatancy_cutoff is None:
+            raise KimaValueError("dilatancy_cutoff", "required with flow = 'dilatancy' (math.inf: no cut-off)")
+        psi = check_finite("dilatancy_angle", dilatancy_angle)
+        if not 0.0 <= psi <= beta * (1.0 + 1e-12):
+            raise KimaValueError("dilatancy_angle", f"must be in [0, beta = {beta}] rad, got {psi}")
+        psi = min(psi, beta)
+        if isinstance(dilatancy_cutoff, (int, float)) and math.isinf(dilatancy_cutoff) and dilatancy_cutoff > 0:
+            ecut = NO_CUTOFF
+        else:
+            ecut = check_finite("dilatancy_cutoff", dilatancy_cutoff)
+            if not ecut > 0.0:
+                raise KimaValueError("dilatancy_cutoff", f"must be > 0 (or inf: none), got {ecut}")
+        tpsi = tb if psi == beta else math.tan(psi)
+    else:
+        for key, val in (("dilatancy_angle", dilatancy_angle), ("dilatancy_cutoff", dilatancy_cutoff)):
+            if val is not None:
+                raise KimaValueError(key, f"only taken with flow = 'dilatancy', got flow = {flow!r}")
+        tpsi, ecut = (tb if flow == "associated" else 0.0), NO_CUTOFF
     es = [check_finite(f"hardening_strain[{i}]", v) for i, v in enumerate(np.atleast_1d(hardening_strain))]
     ps = [check_finite(f"hardening_pb[{i}]", v) for i, v in enumerate(np.atleast_1d(hardening_pb))]
     if len(es) != len(ps):
@@ -816,10 +904,26 @@ def mdpc(E, nu, rho, cohesion, beta, R, alpha, hardening_strain, hardening_pb, K
     if not ps[0] > R * d:
         raise KimaValueError("hardening_pb[0]", f"must be > R d = {R * d} Pa (cap centre p_a > 0), got {ps[0]}")
     props[_D], props[_TANB], props[_R], props[_ALPHA], props[_KFLOW] = d, tb, R, alpha, K
-    props[_EPS0], props[_TCUT], props[_FLOW], props[_NH] = eps_vol0, tcut, (0 if flow == "abaqus" else 1), len(es)
+    props[_EPS0], props[_TCUT], props[_FLOW], props[_NH] = eps_vol0, tcut, FLOW_CODES[flow], len(es)
     props[_H0:_H0 + len(es)] = es
     props[_H0 + NHARD:_H0 + NHARD + len(ps)] = ps
+    props[_TANPSI], props[_ECUT], props[_SPSI] = tpsi, ecut, tpsi / tb
+    _derived(props)
     return Material(name, "mdpc", props)
+
+
+def _derived(props):
+    """Fill the derived constants (props[66:72]) of an MDPC row from its parameters."""
+    tb, al, r = props[_TANB], props[_ALPHA], props[_R]
+    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    props[_COSB], props[_SINB] = cosb, tb * cosb
+    props[_CC], props[_TCF] = 1.0 + al - al / cosb, 1.0 - al / cosb
+    n = int(props[_NH])
+    es = props[_H0:_H0 + n]
+    de = np.diff(es)
+    uniform = n >= 2 and np.all(np.abs(de - de[0]) <= 1e-12 * max(abs(de[0]), 1e-300))
+    props[_IDE] = 1.0 / de[0] if uniform else 0.0
+    props[_IRT] = 1.0 / (1.0 + r * tb)
 
 
 def initial_state(n=None):

@@ -40,11 +40,14 @@ _UNIT_KEYS = {
     "cohesion_MPa": ("cohesion", 1e6),
     "friction_angle_deg": ("friction_angle", math.pi / 180.0),
     "tension_cutoff_kPa": ("tension_cutoff", 1e3),
+    "dilatancy_angle_deg": ("dilatancy_angle", math.pi / 180.0),
 }
 _HARD_UNIT_KEYS = {"yield_stress_MPa": ("yield_stress", 1e6), "yield_stress_kPa": ("yield_stress", 1e3)}
 _REQUIRED = ("density", "youngs_modulus", "poisson", "cohesion", "friction_angle", "cap_eccentricity",
              "transition_alpha", "flow_stress_ratio", "initial_vol_plastic_strain")
-_OPTIONAL = ("tension_cutoff", "flow")
+_OPTIONAL = ("tension_cutoff", "flow", "dilatancy_angle", "dilatancy_cutoff")
+#: keys that only the ``dilatancy`` flow takes (required with it)
+_DILATANCY = ("dilatancy_angle", "dilatancy_cutoff")
 _TEXT = ("name", "source", "notes")
 
 
@@ -79,7 +82,13 @@ class FESoil:
     tension_cutoff : float or None
         Hydrostatic tensile strength T [Pa]; None: the apex d / tan(beta).
     flow : str
-        ``"abaqus"`` or ``"associated"`` (docs/fe_materials.md).
+        ``"abaqus"``, ``"associated"`` or ``"dilatancy"`` (docs/fe_materials.md).
+    dilatancy_angle : float or None
+        psi [rad] in [0, beta] of the ``dilatancy`` flow (used only by it).
+    dilatancy_cutoff : float or None
+        eps_dil [-] > 0, or ``math.inf`` (no cut-off), of the ``dilatancy`` flow
+        (used only by it): shear dilation stops once the volumetric plastic
+        strain reaches -eps_dil.
     name, source, notes : str
         Label and provenance.
     """
@@ -97,6 +106,8 @@ class FESoil:
     hardening_yield_stress: tuple
     tension_cutoff: float = None
     flow: str = "abaqus"
+    dilatancy_angle: float = None
+    dilatancy_cutoff: float = None
     name: str = "fe_soil"
     source: str = ""
     notes: str = field(default="", compare=False)
@@ -114,6 +125,10 @@ class FESoil:
             if isinstance(self.tension_cutoff, bool):
                 raise KimaValueError("tension_cutoff", f"must be a number, got {self.tension_cutoff!r}")
             object.__setattr__(self, "tension_cutoff", check_finite("tension_cutoff", self.tension_cutoff))
+        for n in _DILATANCY:
+            v = getattr(self, n)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                raise KimaValueError(n, f"must be a number, got {v!r}")
         for n, key in (("hardening_strain", "hardening.vol_plastic_strain"),
                        ("hardening_yield_stress", "hardening.yield_stress")):
             v = getattr(self, n)
@@ -142,12 +157,20 @@ class FESoil:
                         beta=self.friction_angle, R=self.cap_eccentricity, alpha=self.transition_alpha,
                         hardening_strain=self.hardening_strain, hardening_pb=self.hardening_yield_stress,
                         K=self.flow_stress_ratio, eps_vol0=self.initial_vol_plastic_strain,
-                        tension_cutoff=self.tension_cutoff, flow=self.flow, name=self.name)
+                        tension_cutoff=self.tension_cutoff, flow=self.flow, name=self.name,
+                        **self._dilatancy_kw())
         except KimaValueError as exc:
             f = exc.field
             f = names.get(f, f).replace("hardening_pb", "hardening.yield_stress") \
                 .replace("hardening_strain", "hardening.vol_plastic_strain")
             raise KimaValueError(f, str(exc).split(": ", 1)[1]) from None
+
+    def _dilatancy_kw(self):
+        """The dilatancy parameters for the constructor: only with the ``dilatancy`` flow (a soil
+        switched to another flow with :meth:`replace` keeps them for switching back)."""
+        if self.flow != "dilatancy":
+            return {}
+        return {"dilatancy_angle": self.dilatancy_angle, "dilatancy_cutoff": self.dilatancy_cutoff}
 
     def material(self):
         """The MDPC :class:`~solver.fe.material.Material` of this soil."""
@@ -181,6 +204,7 @@ class FESoil:
         if self.tension_cutoff is not None:
             top["tension_cutoff"] = self.tension_cutoff
         top["flow"] = self.flow
+        top.update({k: float(v) for k, v in self._dilatancy_kw().items()})
         for k in _TEXT:
             if getattr(self, k):
                 top[k] = getattr(self, k)
@@ -263,6 +287,21 @@ def load_fe_soil(path):
         kw[k] = _num(k, kw[k], path)
     if "tension_cutoff" in kw:
         kw["tension_cutoff"] = _num("tension_cutoff", kw["tension_cutoff"], path)
+    for k in _TEXT + ("flow",):
+        if k in kw and not isinstance(kw[k], str):
+            raise _file_error(path, k, f"must be a string, got {kw[k]!r}")
+    if "dilatancy_angle" in kw:
+        kw["dilatancy_angle"] = _num("dilatancy_angle", kw["dilatancy_angle"], path)
+    if "dilatancy_cutoff" in kw:
+        v = kw["dilatancy_cutoff"]
+        inf = isinstance(v, float) and math.isinf(v) and v > 0
+        kw["dilatancy_cutoff"] = v if inf else _num("dilatancy_cutoff", v, path)
+    flow = kw.get("flow", "abaqus")
+    for k in _DILATANCY:
+        if flow == "dilatancy" and k not in kw:
+            raise _file_error(path, k, "missing key: required with flow = \"dilatancy\"")
+        if flow != "dilatancy" and k in kw:
+            raise _file_error(path, k, f"only taken with flow = \"dilatancy\" (flow = {flow!r})")
     for k in ("vol_plastic_strain", "yield_stress"):
         if k not in hk:
             raise _file_error(path, f"hardening.{k}", "missing key")
@@ -271,9 +310,6 @@ def load_fe_soil(path):
         if not 2 <= len(hk[k]) <= NHARD:
             raise _file_error(path, f"hardening.{k}", f"needs 2 to {NHARD} points, got {len(hk[k])}")
         hk[k] = [_num(f"hardening.{k}[{i}]", v, path) for i, v in enumerate(hk[k])]
-    for k in _TEXT + ("flow",):
-        if k in kw and not isinstance(kw[k], str):
-            raise _file_error(path, k, f"must be a string, got {kw[k]!r}")
     try:
         return FESoil(hardening_strain=hk["vol_plastic_strain"], hardening_yield_stress=hk["yield_stress"], **kw)
     except KimaValueError as exc:

@@ -6,7 +6,9 @@ Prints material-point updates per second of the array kernel ``update_stress_all
 the linear elastic law, the cap model staying elastic, returning on the shear surface and
 returning on the cap (consistent hardening), each as a ratio to the linear elastic kernel measured
 in the same process.  Writes ``fe_mdpc_paths.png`` (hydrostatic compression against the hardening
-curve, triaxial stress paths against the surfaces) for both shipped soils.
+curve, triaxial stress paths against the surfaces) for both shipped soils, and
+``fe_mdpc_dilatancy_cycles.png`` (a single test-field element on rolling-like cycles under the
+three flow rules).
 """
 
 import argparse
@@ -176,6 +178,47 @@ def figure(out):
     print(f"wrote {path}", file=sys.stderr)
 
 
+def figure_dilatancy(out, pc=20e3, cycles=12, n=30):
+    """Rolling-like single-element cycles of the test-field soil under the three flow rules."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    soil = FESoil.test_field()
+    path = mat.rolling_like_path(cycles, n)
+    sig0 = np.array([-pc, -pc, -pc, 0, 0, 0.0])
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.3))
+    cyc = np.arange(1, len(path) + 1) / (3 * n)
+    for i, (label, fes) in enumerate((
+            ("Abaqus potential (held stress not always reached)", soil.replace(flow="abaqus")),
+            ("associated", soil.replace(flow="associated")),
+            (f"capped dilatancy (file): psi = {np.degrees(soil.dilatancy_angle):.1f} deg, "
+             f"cut-off {soil.dilatancy_cutoff:.0%}", soil))):
+        sig, st, de = mat.run_mixed_path(fes.material(), path, 0, -pc, sig0=sig0, strict=fes.flow != "abaqus")
+        ev = np.cumsum(de[:, :3].sum(axis=1))
+        axes[0].plot(cyc, ev * 100, f"C{i}-", label=label)
+        axes[1].plot(cyc, -st[:, 1] * 100, f"C{i}-", label=label)
+        axes[2].plot(cyc, st[:, 0] / 1e3, f"C{i}-", label=label)
+    axes[1].axhline(soil.dilatancy_cutoff * 100, color="k", ls=":", lw=1, label="dilatancy cut-off")
+    axes[0].set_ylabel("total volumetric strain (dilation +) [%]")
+    axes[1].set_ylabel(r"dilative volumetric plastic strain $-\varepsilon_{vol}^{pl}$ [%]")
+    axes[2].set_ylabel("plastic dissipation [kJ/m$^3$]")
+    for ax in axes:
+        ax.set_xlabel("rolling-like cycle")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="upper left")
+    axes[1].legend(fontsize=7, loc="upper left")
+    axes[0].set_title(f"test-field soil, horizontal stress {pc / 1e3:.0f} kPa", fontsize=9)
+    axes[1].set_title("per cycle: compression + shear, reversal, unloading", fontsize=9)
+    axes[2].set_title("Abaqus' potential: negative dissipation", fontsize=9)
+    fig.tight_layout()
+    path = Path(out) / "fe_mdpc_dilatancy_cycles.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(f"wrote {path}", file=sys.stderr)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=200_000)
@@ -184,6 +227,7 @@ def main():
     bench(a.n)
     Path(a.out).mkdir(parents=True, exist_ok=True)
     figure(a.out)
+    figure_dilatancy(a.out)
 
 
 if __name__ == "__main__":

@@ -816,33 +816,15 @@ def test_dilatancy_dissipation_nonnegative_property():
     assert kinds[1] > 100 and kinds[2] > 0 and kinds[3] > 100
 
 
-def _rolling_like(m, pc=20e3, cycles=10, n=30, ez=2e-3, gxz=4e-3):
-    """Plane-strain rolling-like path: per cycle vertical compression with forward shear, shear reversal,
-    unloading with forward shear; the horizontal stress held at -pc (the soil free to change volume).
-    Returns the total volumetric strain and kappa after each cycle, and the dissipation increments."""
-    sig = np.array([-pc, -pc, -pc, 0, 0, 0.0])
-    st = mat.initial_state()
-    ev, kap, dws = [], [], []
-    exx = 0.0
-    for _ in range(cycles):
-        for dz, dg in ((-ez, gxz), (0.0, -2 * gxz), (ez, gxz)):
-            for _k in range(n):
-                x = 0.0
-                for _it in range(40):
-                    rs = []
-                    for xx in (x, x + 1e-9):
-                        s, ss = sig.copy(), st.copy()
-                        mat.update_stress(m.props, s, ss, np.array([xx, 0, dz / n, 0, 0, dg / n]), np.eye(3), 1.0)
-                        rs.append((s[0] + pc, s, ss))
-                    if abs(rs[0][0]) < 1e-7 * pc:
-                        break
-                    x -= rs[0][0] * 1e-9 / (rs[1][0] - rs[0][0])
-                dws.append(rs[0][2][0] - st[0])
-                sig, st = rs[0][1], rs[0][2]
-                exx += x
-        ev.append(exx)                     # the vertical strain returns to zero every cycle
-        kap.append(st[1])
-    return np.array(ev), np.array(kap), np.array(dws)
+def _rolling_like(m, pc=20e3, cycles=10, n=30):
+    """The rolling-like path with the horizontal stress held at -pc: total volumetric strain and kappa
+    after each cycle (the vertical strain returns to zero every cycle), and the dissipation increments."""
+    sig, st, de = mat.run_mixed_path(m, mat.rolling_like_path(cycles, n), 0, -pc,
+                                     sig0=np.array([-pc, -pc, -pc, 0, 0, 0.0]))
+    ev = np.cumsum(de[:, :3].sum(axis=1))[3 * n - 1::3 * n]
+    assert np.allclose(np.cumsum(de[:, 2])[3 * n - 1::3 * n], 0.0, atol=1e-15)
+    assert np.allclose(sig[:, 0], -pc, rtol=1e-6)
+    return ev, st[3 * n - 1::3 * n, 1], np.diff(np.concatenate([[0.0], st[:, 0]]))
 
 
 def test_dilatancy_rolling_like_path_volume_bounded():

@@ -81,7 +81,7 @@ from ..model import check_finite
 __all__ = ["NSTATE", "NPROPS", "NHARD", "KIND_ELASTIC", "KIND_NEO_HOOKEAN", "KIND_MDPC",
            "BRANCH_NAMES", "Material", "linear_elastic", "neo_hookean", "neo_hookean_c10", "mdpc",
            "initial_state", "update_stress", "wave_modulus", "update_stress_all", "mdpc_surfaces",
-           "run_strain_path", "FLOW_CODES", "NO_CUTOFF"]
+           "run_strain_path", "run_mixed_path", "rolling_like_path", "FLOW_CODES", "NO_CUTOFF"]
 
 #: Length of the per-element state vector.
 NSTATE = 8
@@ -635,6 +635,113 @@ def run_strain_path(material, deps_path, F_path=None, sig0=None, state0=None):
     state_out = np.empty((n, NSTATE))
     _run_path(props, deps_path, F_path, sig0, state0, sig_out, state_out)
     return sig_out, state_out
+
+
+def run_mixed_path(material, deps_path, free, sig_held, sig0=None, state0=None, tol=1e-7, h=1e-9,
+                   strict=True):
+    """Drive one material point with one stress component held (mixed control), e.g. a soil element
+    free to change volume sideways under a prescribed vertical and shear strain path.
+
+    In every increment the strain component ``free`` is found (secant iteration on the scalar
+    kernel) so that ``sig[free] == sig_held``; the other components follow ``deps_path``.
+
+    Parameters
+    ----------
+    material : Material
+    deps_path : array_like (n, 6)
+        Strain increments [-] (tensor shear components); column ``free`` is ignored.
+    free : int
+        Index (0..5) of the strain component left free.
+    sig_held : float
+        Value [Pa] at which the stress component ``free`` is held.
+    sig0, state0 : array_like, optional
+        Initial stress [Pa] (default 0) and state (default zeros).
+    tol : float
+        Relative tolerance on the held stress (of ``max(|sig_held|, 1 Pa)``).
+    h : float
+        Strain step of the secant slope [-].
+    strict : bool
+        True: an increment whose held stress is not reached in 40 iterations raises.  False: it
+        keeps the last iterate (for flow rules whose dilation the held stress cannot accommodate).
+
+    Returns
+    -------
+    sig : ndarray (n, 6)
+        Stress after each increment [Pa].
+    state : ndarray (n, NSTATE)
+    deps : ndarray (n, 6)
+        The strain increments applied (with the free component solved) [-].
+
+    Raises
+    ------
+    KimaValueError
+        ``free`` out of range, or the held stress not reached in 40 iterations.
+    """
+    props = material.props if isinstance(material, Material) else np.asarray(material, float)
+    if not 0 <= int(free) <= 5:
+        raise KimaValueError("free", f"must be a strain component 0..5, got {free}")
+    free = int(free)
+    path = np.array(np.atleast_2d(np.asarray(deps_path, float)))
+    sig = np.zeros(6) if sig0 is None else np.asarray(sig0, float).copy()
+    st = initial_state() if state0 is None else np.asarray(state0, float).copy()
+    n = path.shape[0]
+    sig_out, st_out = np.empty((n, 6)), np.empty((n, NSTATE))
+    eye = np.eye(3)
+    scale = max(abs(float(sig_held)), 1.0)
+    for k in range(n):
+        x = 0.0
+        xmax = 10.0 * float(np.max(np.abs(path[k]))) + 1e-9     # bound of the free strain per increment
+        best = None
+        for _it in range(40):
+            r = []
+            for xx in (x, x + h):
+                s_, ss = sig.copy(), st.copy()
+                d = path[k].copy()
+                d[free] = xx
+                update_stress(props, s_, ss, d, eye, 1.0)
+                r.append((s_[free] - sig_held, s_, ss))
+            if best is None or abs(r[0][0]) < abs(best[0]):
+                best = (r[0][0], r[0][1], r[0][2], x)
+            if abs(r[0][0]) < tol * scale:
+                break
+            slope = (r[1][0] - r[0][0]) / h
+            if not (slope != 0.0 and math.isfinite(slope)):   # no response (e.g. at the apex)
+                break
+            x = min(max(x - r[0][0] / slope, -xmax), xmax)
+        if abs(best[0]) >= tol * scale and strict:
+            raise KimaValueError("sig_held", f"held stress not reached in increment {k}")
+        path[k, free] = best[3]
+        sig, st = best[1], best[2]
+        sig_out[k], st_out[k] = sig, st
+    return sig_out, st_out, path
+
+
+def rolling_like_path(cycles=10, n=30, ez=2e-3, gxz=4e-3):
+    """Strain increments of a soil element under a passing wheel (plane strain, x travel, z up).
+
+    Per cycle three phases of ``n`` increments: vertical compression ``ez`` with forward shear
+    ``gxz`` (the front of the contact), shear reversal ``-2 gxz`` (the rear), unloading ``ez`` with
+    forward shear ``gxz``.  Tensor components; the xx column is 0 (left free by
+    :func:`run_mixed_path` with the horizontal stress held).
+
+    Parameters
+    ----------
+    cycles, n : int
+    ez, gxz : float
+        Vertical strain and tensor shear strain of a phase [-].
+
+    Returns
+    -------
+    ndarray (3 n cycles, 6)
+    """
+    out = np.zeros((3 * n * cycles, 6))
+    k = 0
+    for _ in range(cycles):
+        for dz, dg in ((-ez, gxz), (0.0, -2.0 * gxz), (ez, gxz)):
+            out[k:k + n, 2] = dz / n
+            out[k:k + n, 5] = dg / n
+            k += n
+    return out
 
 
 # ---------------------------------------------------------------------------

@@ -2,7 +2,15 @@
 
     python bench/bench_fe_material.py [--n 200000] [--out docs/img/fe]
 
-Prints material-point updates per second of the array kernel ``update_stress_all`` (prange) for
+    python bench/bench_fe_material.py --per-call [--baseline REV]
+
+``--per-call``: CPU time (``time.process_time``) per call of the scalar kernel ``update_stress`` on
+each return-mapping branch, called single-threaded through a first-class function of the engine's
+signature (as the engine's element loop calls it); with ``--baseline REV`` the same cases run on
+``solver/fe/material.py`` of git revision REV, loaded into the same process, and the ratios are
+printed (results compared too: the largest stress difference relative to the stress scale).
+
+Without ``--per-call``: prints material-point updates per second of the array kernel ``update_stress_all`` (prange) for
 the linear elastic law, the cap model staying elastic, returning on the shear surface and
 returning on the cap (consistent hardening), each as a ratio to the linear elastic kernel measured
 in the same process.  Writes ``fe_mdpc_paths.png`` (hydrostatic compression against the hardening
@@ -12,13 +20,20 @@ three flow rules).
 """
 
 import argparse
+import importlib.util
+import math
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from numba import types
 
+from solver._jit import njit
 from solver.fe import material as mat
+from solver.fe.element import SIG_UPDATE
 from solver.fe.soilfile import FESoil
 
 
@@ -85,6 +100,136 @@ def bench(n):
         print(f"  {name:<28} {rate:12.3e} /s   ratio to elastic {rate / base:6.3f}   "
               f"branch {mat.BRANCH_NAMES[b]:<10} mean solver iterations {it:4.1f}")
     print(f"  memory per element: sig 48 B + state {8 * mat.NSTATE} B + props index 8 B")
+
+
+_SERIAL_SIG = types.float64(types.FunctionType(SIG_UPDATE), types.float64[::1], types.float64[:, ::1],
+                            types.float64[:, ::1], types.float64[:, ::1], types.int64,
+                            types.float64[:, ::1], types.float64[:, ::1])
+
+
+@njit(_SERIAL_SIG)
+def _serial(upd, props, sig0, de, F, reps, sig, st):
+    """reps x n calls of the material kernel ``upd`` through a first-class function (the engine's way)."""
+    n = sig0.shape[0]
+    it = 0.0
+    for _r in range(reps):
+        for e in range(n):
+            for k in range(6):
+                sig[e, k] = sig0[e, k]
+            for k in range(st.shape[1]):
+                st[e, k] = 0.0
+            upd(props, sig[e], st[e], de[e], F, 1e-6)
+            it += st[e, 5]
+    return it
+
+
+def _load_material_module(rev):
+    """solver/fe/material.py of git revision ``rev`` as a separate module (relative imports made absolute)."""
+    root = Path(__file__).resolve().parents[1]
+    src = subprocess.run(["git", "-C", str(root), "show", f"{rev}:solver/fe/material.py"], check=True,
+                         capture_output=True, text=True).stdout
+    src = src.replace("from .._jit import", "from solver._jit import").replace(
+        "from ..errors import", "from solver.errors import").replace("from ..model import", "from solver.model import")
+    path = Path(tempfile.mkdtemp(prefix="kima_bench_")) / f"material_{rev}.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location(f"material_{rev}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _branch_cases(soil, n):
+    """Per branch: (initial stress (n, 6), strain increments (n, 6)) of small explicit-like increments."""
+    rng = np.random.default_rng(0)
+    tb = math.tan(soil.friction_angle)
+    d = soil.cohesion
+    pb = np.interp(soil.initial_vol_plastic_strain, soil.hardening_strain, soil.hardening_yield_stress)
+    R = soil.cap_eccentricity
+    pa = (pb - R * d) / (1 + R * tb)
+
+    def state(p, t):
+        s = np.zeros((n, 6))
+        s[:, :3] = -p
+        s[:, 2] -= t * 2 / 3
+        s[:, :2] += t / 3
+        return s
+
+    def compress(dv, dq):
+        de = np.zeros((n, 6))
+        de[:, :3] = -dv / 3
+        de[:, 2] -= dq
+        de[:, :2] += dq / 2
+        return de * (1 + 0.01 * rng.normal(size=(n, 1)))
+
+    out = {"elastic": (state(0.3 * pa, 0.2 * (d + 0.3 * pa * tb)), rng.normal(size=(n, 6)) * 1e-7)}
+    p0 = min(100e3, 0.3 * pa)
+    out["shear"] = (state(p0, 0.999 * (d + p0 * tb)), compress(0.0, 1e-4))
+    D = d + pa * tb
+    al = soil.transition_alpha
+    cosb = math.cos(soil.friction_angle)
+    pt = pa - 0.3 * al * D * math.sin(soil.friction_angle)
+    tt = (1 - al / cosb) * D + math.sqrt((al * D) ** 2 - (pt - pa) ** 2)
+    out["transition"] = (state(pt, 0.999 * tt), compress(0.0, 2e-5))
+    out["cap"] = (state(pb, 0.0), compress(1e-4, 1e-4))
+    kb = soil.youngs_modulus / (3 * (1 - 2 * soil.poisson))
+    out["tension"] = (state(-0.9 * d / tb, 0.0), compress(-0.2 * d / tb / kb, 0.0))
+    return out
+
+
+def per_call(baseline=None, n=2000, reps=40, only=None):
+    """CPU time per update_stress call and branch, this revision against ``baseline`` (a git revision)."""
+    mods = [("this", mat)]
+    if baseline:
+        mods.insert(0, (baseline, _load_material_module(baseline)))
+    soils = []
+    tf = FESoil.test_field()
+    for flow in ("dilatancy", "associated", "abaqus"):
+        soils.append((f"test_field/{flow}", tf.replace(flow=flow)))
+    soils.append(("chapter5/abaqus", FESoil.chapter5()))
+    if only:
+        soils = [s for s in soils if s[0] in only]
+    F = np.eye(3)
+    rows = []
+    for sname, soil in soils:
+        for case, (s0, de) in _branch_cases(soil, n).items():
+            res = []
+            for mname, mod in mods:
+                if soil.flow == "dilatancy" and "dilatancy" not in getattr(mod, "FLOW_CODES", {}):
+                    res.append(None)
+                    continue
+                kw = dict(E=soil.youngs_modulus, nu=soil.poisson, rho=soil.density, cohesion=soil.cohesion,
+                          beta=soil.friction_angle, R=soil.cap_eccentricity, alpha=soil.transition_alpha,
+                          hardening_strain=soil.hardening_strain, hardening_pb=soil.hardening_yield_stress,
+                          K=soil.flow_stress_ratio, eps_vol0=soil.initial_vol_plastic_strain, flow=soil.flow)
+                if soil.flow == "dilatancy":
+                    kw.update(dilatancy_angle=soil.dilatancy_angle, dilatancy_cutoff=soil.dilatancy_cutoff)
+                props = mod.mdpc(**kw).props
+                upd = mod.update_stress
+                if tuple(SIG_UPDATE.args) not in [tuple(x) for x in upd.signatures]:
+                    upd.compile(SIG_UPDATE)
+                sig = np.zeros((n, 6))
+                st = np.zeros((n, mod.NSTATE))
+                _serial(upd, props, s0, de, F, 1, sig, st)
+                best = np.inf
+                for _ in range(3):
+                    t0 = time.process_time()
+                    it = _serial(upd, props, s0, de, F, reps, sig, st)
+                    best = min(best, time.process_time() - t0)
+                br = np.bincount(st[:, 2].astype(int), minlength=6).argmax()
+                res.append((best / (reps * n) * 1e6, mat.BRANCH_NAMES[br], it / (reps * n), sig.copy()))
+            rows.append((sname, case, res))
+    hdr = "  ".join(f"{m:>12}" for m, _ in mods)
+    print(f"CPU us per update_stress call (single thread, process_time, n = {n} x {reps})")
+    print(f"  {'soil/flow':<22} {'case':<11} {'branch':<10} {hdr}   ratio   iters   max |dsig|/scale")
+    for sname, case, res in rows:
+        cur = res[-1]
+        txt = "  ".join(f"{r[0]:12.3f}" if r else f"{'-':>12}" for r in res)
+        ratio = diff = ""
+        if len(res) > 1 and res[0] is not None:
+            ratio = f"{res[0][0] / cur[0]:6.2f}x"
+            scale = np.max(np.abs(res[0][3]))
+            diff = f"{np.max(np.abs(res[0][3] - cur[3])) / scale:.1e}"
+        print(f"  {sname:<22} {case:<11} {cur[1]:<10} {txt}   {ratio:>6}  {cur[2]:5.1f}   {diff}")
 
 
 def _confine(m, pc, n=50):
@@ -223,7 +368,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=200_000)
     ap.add_argument("--out", default="docs/img/fe")
+    ap.add_argument("--per-call", action="store_true", help="CPU us per scalar call and branch (only)")
+    ap.add_argument("--baseline", default=None, help="git revision of material.py to compare with (--per-call)")
     a = ap.parse_args()
+    if a.per_call:
+        per_call(a.baseline)
+        return
     bench(a.n)
     Path(a.out).mkdir(parents=True, exist_ok=True)
     figure(a.out)

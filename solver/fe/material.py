@@ -172,7 +172,11 @@ def _neo_hookean_stress(props, sig, F):
 # ---------------------------------------------------------------------------
 @njit
 def _hard_pb(props, eps):
-    """Hydrostatic yield stress p_b(eps_vol^pl) [Pa]: piecewise linear, constant outside the table."""
+    """Hydrostatic yield stress p_b(eps_vol^pl) [Pa]: piecewise linear, constant outside the table.
+
+    A uniformly spaced table (props[_IDE] > 0) finds its segment in O(1) (the index from the
+    spacing, corrected by at most one comparison each way, so the segment, and the value, are the
+    same as a linear search's: the first point with eps <= e_i)."""
     n = int(props[_NH])
     e0 = props[_H0]
     if eps <= e0:
@@ -215,7 +219,7 @@ def _t_top(props, p, pa):
     d = props[_D]
     tb = props[_TANB]
     al = props[_ALPHA]
-    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    cosb = props[_COSB]
     sinb = tb * cosb
     dd = d + pa * tb
     rho = al * dd
@@ -234,8 +238,8 @@ def _cap_t(props, p, pa):
     tb = props[_TANB]
     r = props[_R]
     al = props[_ALPHA]
-    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
-    c = 1.0 + al - al / cosb
+    cosb = props[_COSB]
+    c = props[_CC]
     rd = r * (props[_D] + pa * tb)
     w = rd * rd - (p - pa) * (p - pa)
     if w < 0.0:
@@ -249,13 +253,13 @@ def _cap_f(props, p, t, pa):
     tb = props[_TANB]
     r = props[_R]
     al = props[_ALPHA]
-    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
-    c = 1.0 + al - al / cosb
+    cosb = props[_COSB]
+    c = props[_CC]
     a = r * t / c
     return math.sqrt((p - pa) * (p - pa) + a * a) - r * (props[_D] + pa * tb)
 
 
-@njit
+@njit(inline="always")
 def _residual(props, mode, kap, kap_n, p_tr, t_tr, kb, g3):
     """Residual of a one-parameter return (parameter: kappa, the volumetric plastic strain).
 
@@ -271,10 +275,6 @@ def _residual(props, mode, kap, kap_n, p_tr, t_tr, kb, g3):
     pa = _cap_pa(props, kap)
     if mode == 0:
         return p - pa
-    tb = props[_TANB]
-    al = props[_ALPHA]
-    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
-    c = 1.0 + al - al / cosb
     return _surface_residual(props, mode, p, _return_t(props, mode, p, pa, kap - kap_n, t_tr, g3), pa)
 
 
@@ -287,8 +287,8 @@ def _return_t(props, mode, p, pa, dk, t_tr, g3):
     """
     tb = props[_TANB]
     al = props[_ALPHA]
-    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
-    c = 1.0 + al - al / cosb
+    cosb = props[_COSB]
+    c = props[_CC]
     dp = p - pa
     if dk == 0.0:
         return t_tr
@@ -322,7 +322,7 @@ def _surface_residual(props, mode, p, t, pa):
         return _cap_f(props, p, t, pa)
     tb = props[_TANB]
     al = props[_ALPHA]
-    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    cosb = props[_COSB]
     dd = props[_D] + pa * tb
     tc = (1.0 - al / cosb) * dd
     return math.sqrt((p - pa) * (p - pa) + (t - tc) * (t - tc)) - al * dd
@@ -366,7 +366,7 @@ def _shear_solve(props, mode, fy, p_tr, t_tr, kap_n, pa_n, kb, g3, xtol, ftol):
     d = props[_D]
     tb = props[_TANB]
     alpha = props[_ALPHA]
-    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    cosb = props[_COSB]
     lo0 = kap_n - (pa_n - p_tr) / kb
     fl0 = _residual(props, 0, lo0, kap_n, p_tr, t_tr, kb, g3)
     ks, it0 = _root(props, 0, lo0, kap_n, fl0, p_tr - pa_n, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
@@ -387,7 +387,7 @@ def _shear_solve(props, mode, fy, p_tr, t_tr, kap_n, pa_n, kb, g3, xtol, ftol):
     return kap, p, t, it0 + it1
 
 
-@njit
+@njit(inline="always")
 def _mdpc_update(props, sig, state, deps, F):
     kb = props[_KB]
     gm = props[_G]
@@ -421,7 +421,7 @@ def _mdpc_update(props, sig, state, deps, F):
     g3 = 3.0 * gm * g * g
     xtol = 1e-16 + 1e-14 * abs(kap_n)
     alpha = props[_ALPHA]
-    cosb = 1.0 / math.sqrt(1.0 + tb * tb)
+    cosb = props[_COSB]
     iters = 0
     branch = 0
     p = p_tr

@@ -43,10 +43,9 @@ Property row (index: meaning):
 64    (cap) dilatancy cut-off eps_dil [-]: shear dilation stops once the
       run's volumetric plastic strain reaches -eps_dil (1e30: none)
 65    (cap) tan(psi) / tan(beta) (the transition potential's p-scaling)
-66..71  (cap) derived constants of the kernels: cos(beta), sin(beta),
-      c = 1 + alpha - alpha / cos(beta), 1 - alpha / cos(beta),
-      1 / (uniform spacing of the hardening strains) or 0 (not uniform),
-      1 / (1 + R tan(beta))
+66..69  (cap) derived constants of the kernels: cos(beta), sin(beta),
+      c = 1 + alpha - alpha / cos(beta), 1 - alpha / cos(beta)
+70, 71  reserved (0)
 ====  ==================================================================
 
 State vector (index: meaning): 0 plastic dissipation per unit reference
@@ -99,8 +98,7 @@ BRANCH_NAMES = ("elastic", "shear", "transition", "cap", "tension", "corner")
 _KIND, _RHO, _E, _NU, _KB, _G = 0, 1, 2, 3, 4, 5
 _D, _TANB, _R, _ALPHA, _KFLOW, _EPS0, _TCUT, _FLOW, _NH, _H0 = 6, 7, 8, 9, 10, 11, 12, 13, 14, 15
 _X0 = _H0 + 2 * NHARD
-_TANPSI, _ECUT, _SPSI, _COSB, _SINB, _CC, _TCF, _IDE, _IRT = (_X0, _X0 + 1, _X0 + 2, _X0 + 3, _X0 + 4,
-                                                          _X0 + 5, _X0 + 6, _X0 + 7, _X0 + 8)
+_TANPSI, _ECUT, _SPSI, _COSB, _SINB, _CC, _TCF = (_X0, _X0 + 1, _X0 + 2, _X0 + 3, _X0 + 4, _X0 + 5, _X0 + 6)
 _S_DISS, _S_EVOL, _S_BRANCH, _S_EQDEV, _S_PB, _S_ITER = 0, 1, 2, 3, 4, 5
 #: flow-rule codes (props[13])
 FLOW_CODES = {"abaqus": 0, "associated": 1, "dilatancy": 2}
@@ -174,9 +172,8 @@ def _neo_hookean_stress(props, sig, F):
 def _hard_pb(props, eps):
     """Hydrostatic yield stress p_b(eps_vol^pl) [Pa]: piecewise linear, constant outside the table.
 
-    A uniformly spaced table (props[_IDE] > 0) finds its segment in O(1) (the index from the
-    spacing, corrected by at most one comparison each way, so the segment, and the value, are the
-    same as a linear search's: the first point with eps <= e_i)."""
+    (A linear search: an O(1) index for uniformly spaced tables was measured slower in the kernel,
+    docs/fe_materials.md.)"""
     n = int(props[_NH])
     e0 = props[_H0]
     if eps <= e0:
@@ -219,8 +216,7 @@ def _t_top(props, p, pa):
     d = props[_D]
     tb = props[_TANB]
     al = props[_ALPHA]
-    cosb = props[_COSB]
-    sinb = tb * cosb
+    sinb = props[_SINB]
     dd = d + pa * tb
     rho = al * dd
     if p <= pa - rho * sinb:
@@ -229,7 +225,7 @@ def _t_top(props, p, pa):
     w = rho * rho - dp * dp
     if w < 0.0:
         w = 0.0
-    return (1.0 - al / cosb) * dd + math.sqrt(w)               # transition surface F_t = 0
+    return props[_TCF] * dd + math.sqrt(w)                     # transition surface F_t = 0
 
 
 @njit
@@ -307,7 +303,7 @@ def _return_t(props, mode, p, pa, dk, t_tr, g3):
     # mode 3: transition, potential sqrt(s (p - p_a)^2 + (t - t_c)^2) centred on the circle's centre
     # (p_a, t_c), s = tan(psi) / tan(beta) (s = 1: associated): (p - p_a)(1 + K s mu) = p_tr - p_a,
     # (t - t_c)(1 + 3G g^2 mu) = t_tr - t_c
-    tc = (1.0 - al / cosb) * (props[_D] + pa * tb)
+    tc = props[_TCF] * (props[_D] + pa * tb)
     if dp < 0.0 and dk < 0.0:
         return tc + (t_tr - tc) / (1.0 + g3 * dk / (props[_SPSI] * dp))
     return tc
@@ -324,7 +320,7 @@ def _surface_residual(props, mode, p, t, pa):
     al = props[_ALPHA]
     cosb = props[_COSB]
     dd = props[_D] + pa * tb
-    tc = (1.0 - al / cosb) * dd
+    tc = props[_TCF] * dd
     return math.sqrt((p - pa) * (p - pa) + (t - tc) * (t - tc)) - al * dd
 
 
@@ -374,7 +370,7 @@ def _shear_solve(props, mode, fy, p_tr, t_tr, kap_n, pa_n, kb, g3, xtol, ftol):
         f0 = fy
     else:
         dd = d + pa_n * tb
-        tc = (1.0 - alpha / cosb) * dd
+        tc = props[_TCF] * dd
         f0 = math.sqrt((p_tr - pa_n) ** 2 + (t_tr - tc) ** 2) - alpha * dd
     fks = _residual(props, mode, ks, kap_n, p_tr, t_tr, kb, g3)
     kap, it1 = _root(props, mode, ks, kap_n, fks, f0, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
@@ -1020,17 +1016,13 @@ def mdpc(E, nu, rho, cohesion, beta, R, alpha, hardening_strain, hardening_pb, K
 
 
 def _derived(props):
-    """Fill the derived constants (props[66:72]) of an MDPC row from its parameters."""
-    tb, al, r = props[_TANB], props[_ALPHA], props[_R]
+    """Fill the derived constants (props[66:70]) of an MDPC row from its parameters (the kernels
+    evaluate the same expressions, so the results are the same bit for bit)."""
+    tb, al = props[_TANB], props[_ALPHA]
     cosb = 1.0 / math.sqrt(1.0 + tb * tb)
     props[_COSB], props[_SINB] = cosb, tb * cosb
     props[_CC], props[_TCF] = 1.0 + al - al / cosb, 1.0 - al / cosb
-    n = int(props[_NH])
-    es = props[_H0:_H0 + n]
-    de = np.diff(es)
-    uniform = n >= 2 and np.all(np.abs(de - de[0]) <= 1e-12 * max(abs(de[0]), 1e-300))
-    props[_IDE] = 1.0 / de[0] if uniform else 0.0
-    props[_IRT] = 1.0 / (1.0 + r * tb)
+
 
 
 def initial_state(n=None):

@@ -266,6 +266,11 @@ class KimaTire(Fmi2Slave):
         while self.resources in sys.path:
             sys.path.remove(self.resources)
         self._step = self._runner.step_raw
+        # the model's output vector has the Integer flags between the Real outputs (solver.contract:
+        # the energy accumulators follow it); the FMU declares the Reals first, then the flags
+        contract = importlib.import_module("solver.contract")
+        self._nf = contract.O_FLAG
+        self._kernel_names = list(contract.OUTPUT_NAMES)
 
     def _join_rut_group(self, group):
         """Share the rut memory of the instances with the same ``rut_group`` (and clear it)."""
@@ -296,12 +301,13 @@ class KimaTire(Fmi2Slave):
             self.log(f"doStep failed at t = {current_time}: {exc!r}", Fmi2Status.error)
             return False
         if not math.isfinite(sum(out)):
-            bad = [n for n, val in zip(self._output_names, out) if not math.isfinite(val)]
+            bad = [n for n, val in zip(self._kernel_names, out) if not math.isfinite(val)]
             self.log(f"doStep at t = {current_time}: non-finite output(s) {bad}", Fmi2Status.error)
             return False
-        fl = self._flags_vr
-        v[self._o0:fl + 1] = out
-        v[fl] = int(out[fl - self._o0])
+        o0, nf, fl = self._o0, self._nf, self._flags_vr
+        v[o0:o0 + nf] = out[:nf]            # Fx ... rut_depth
+        v[o0 + nf:fl] = out[nf + 1:]        # the energy accumulators
+        v[fl] = int(out[nf])
         return True
 
     def _inputs_finite(self, step_size):

@@ -11,8 +11,8 @@ docs/design.md.
 This module is plain Python (no numpy, no numba), so the FMU slave and any
 importer can read it cheaply.
 
->>> OUTPUT_NAMES[:3], NO
-(('Fx', 'Fy', 'Fz'), 16)
+>>> OUTPUT_NAMES[:3], NO, OUTPUT_NAMES[O_FLAG], OUTPUT_NAMES[O_E0]
+(('Fx', 'Fy', 'Fz'), 24, 'flags', 'E_compaction')
 >>> Flag.SOIL_CLAMP | Flag.NOT_CONVERGED
 <Flag.SOIL_CLAMP|NOT_CONVERGED: 9>
 >>> Flag(9).names()
@@ -30,6 +30,7 @@ __all__ = [
     "FMU_PARAMETERS", "fmu_units", "fmu_variables", "column", "output_index",
     "O_FX", "O_FY", "O_FZ", "O_MY", "O_MZ", "O_RC", "O_SINK", "O_DEFL", "O_SLIP", "O_ALPHA",
     "O_LCON", "O_TH1", "O_TH2", "O_RSUB", "O_RUT", "O_FLAG",
+    "ENERGIES", "ENERGY_NAMES", "MECHANISMS", "NE", "O_E0",
 ]
 
 
@@ -105,6 +106,29 @@ class Mode(IntEnum):
 #: ``fmu`` (FMU variable name), ``tag`` (unit tag of CSV column names, ``Fx_N``)
 Output = namedtuple("Output", "name unit description fmu tag")
 
+#: The energy accumulators of the dynamic step, after the flags in the output vector: the work [J]
+#: the wheel motion did on the tire-soil contact since the last reset, by mechanism
+#: (docs/model.md "Energy by mechanism"; 0 in steady states, ``contact_at`` and MF mode).  The
+#: first seven (:data:`MECHANISMS`) sum to the tire's wrench work -int (Fx vx + Fy vy + Fz vz + My omega) dt;
+#: ``E_traction`` is not part of that sum.
+ENERGIES = (
+    Output("E_compaction", "J", "plastic work of the static normal stress on the virgin branch "
+           "(eqs. 4.1, 4.2; its elastic share excluded) [J]", "E_compaction", "J"),
+    Output("E_soil_elastic", "J", "work of the static normal stress stored elastically: on the "
+           "unloading/reloading line (eq. 2.14) and the share (d sigma/dz)/k_u of virgin loading [J]",
+           "E_soil_elastic", "J"),
+    Output("E_soil_damping", "J", "work of the soil damping stress c_s (eq. 4.3) [J]", "E_soil_damping", "J"),
+    Output("E_reload_damping", "J", "work of the reload damping c_h on the eq. (2.14) line [J]",
+           "E_reload_damping", "J"),
+    Output("E_shear_slip", "J", "work of the shear stress on the slip velocity of the wheel surface "
+           "over the soil [J]", "E_shear_slip", "J"),
+    Output("E_carcass_damping", "J", "work of the carcass damping D_t (eq. 4.17) [J]", "E_carcass_damping", "J"),
+    Output("E_carcass_spring", "J", "work into the carcass spring K_t (eq. 4.17; stored) [J]",
+           "E_carcass_spring", "J"),
+    Output("E_traction", "J", "work of the shear stress's forward force on the wheel's travel "
+           "(thrust; not part of the sum of the others) [J]", "E_traction", "J"),
+)
+
 #: The contact output vector, in kernel order (``out[O_*]``).
 OUTPUTS = (
     Output("Fx", "N", "soil force on the wheel, forward [N]", "Fx", "N"),
@@ -124,12 +148,19 @@ OUTPUTS = (
     Output("rut_depth", "m", "plastic rut depth left behind [m]", "rut_depth", "m"),
     Output("flags", "1", "bit set: " + ", ".join(f"{int(f)} {d}" for f, d in FLAG_DESCRIPTIONS.items()),
            "flags", ""),
-)
+) + ENERGIES
 OUTPUT_NAMES = tuple(o.name for o in OUTPUTS)
 NO = len(OUTPUTS)
 (O_FX, O_FY, O_FZ, O_MY, O_MZ, O_RC, O_SINK, O_DEFL, O_SLIP, O_ALPHA, O_LCON,
- O_TH1, O_TH2, O_RSUB, O_RUT, O_FLAG) = range(NO)
+ O_TH1, O_TH2, O_RSUB, O_RUT, O_FLAG) = range(16)
+#: index of the first energy accumulator; they follow in :data:`ENERGIES` order
+O_E0 = O_FLAG + 1
+NE = len(ENERGIES)
+ENERGY_NAMES = tuple(o.name for o in ENERGIES)
+#: the accumulators that sum to the tire's wrench work (all but ``E_traction``)
+MECHANISMS = ENERGY_NAMES[:-1]
 assert OUTPUT_NAMES[O_FLAG] == "flags" and OUTPUT_NAMES[O_RSUB] == "R"
+assert OUTPUT_NAMES[O_E0:] == ENERGY_NAMES and NO == O_E0 + NE
 
 #: the wrench a master couples to its mechanics, leading every output vector
 WRENCH = ("Fx", "Fy", "Fz", "My", "Mz")

@@ -30,7 +30,7 @@ import numpy as np
 from numba import prange
 
 from .._jit import njit, pjit
-from ..contract import NO, OUTPUT_NAMES, Flag, Mode
+from ..contract import NE, NO, O_E0, OUTPUT_NAMES, Flag, Mode
 from ..contract import (O_ALPHA, O_DEFL, O_FLAG, O_FX, O_FY, O_FZ, O_LCON, O_MY, O_MZ,  # noqa: F401
                         O_RC, O_RSUB, O_RUT, O_SINK, O_SLIP, O_TH1, O_TH2)
 
@@ -50,7 +50,12 @@ NP = 28
 
 # ---- dynamic state indices -------------------------------------------------
 S_DELTA, S_TIME, S_KSOIL, S_SLIPX, S_BETA, S_GEO = 0, 1, 2, 3, 4, 5
-NS = 6
+#: first of the NE energy accumulators [J] (solver.contract.ENERGIES order), copied to out[O_E0:]
+S_E0 = 6
+NS = S_E0 + NE
+# the accumulators, offsets from S_E0 / O_E0 (solver.contract.ENERGIES order)
+(E_COMP, E_ELAST, E_CS, E_CH, E_SLIP, E_DT, E_KT, E_TRAC) = range(8)
+assert NE == 8
 
 # ---- records passed between the kernels -------------------------------------
 #: What one contact evaluation needs of the wheel motion: ``slip`` [-] (eq. 4.22),
@@ -173,9 +178,9 @@ def _sigma_static(k, n, ku, R, z, cosf, sinf, kin, rut):
     sigma : float
         The stress [Pa] (>= 0).
     zline : float
-        -1 on virgin soil; on the unloading/reloading line the depth z [m] of the
-        wheel surface there (the reload damping's ceiling k z^n is formed from it
-        only where that damping acts).
+        On the unloading/reloading line the depth z [m] of the wheel surface there (the
+        reload damping's ceiling k z^n is formed from it only where that damping acts);
+        on virgin soil minus that depth (< 0; the energy split's elastic share).
     """
     zw = z - R * (1.0 - cosf)
     if zw <= 0.0:
@@ -185,7 +190,7 @@ def _sigma_static(k, n, ku, R, z, cosf, sinf, kin, rut):
         if zw < za:
             s = k * math.exp(n * math.log(za)) - ku * (za - zw)  # eq. (2.14) reloading
             return (s if s > 0.0 else 0.0), zw
-    return k * math.exp(n * math.log(zw)), -1.0  # eq. (4.1)
+    return k * math.exp(n * math.log(zw)), -zw  # eq. (4.1)
 
 
 @njit
@@ -324,7 +329,10 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
     Gauss-Legendre with the nodes ``gx`` and weights ``gw`` on [-1, 1] per region (the
     stress has a kink at theta_m).  Returns the integrals over theta [Pa rad] of
     (tau_x cos - sigma sin, tau_y, tau_x sin + sigma cos, tau_x, tau_x cos, tau_y sin,
-    sigma sin): the factors of eqs. (4.11)-(4.16) before b R.
+    sigma sin): the factors of eqs. (4.11)-(4.16) before b R; then, for the energy split
+    (docs/model.md "Energy by mechanism"), tau_x sin and the (sin, cos) moments of three
+    parts of sigma: the static stress on the eq. (2.14) line, the reload damping's change of
+    it, and the soil damping stress c_s (the rest of sigma is the virgin branch).
     """
     b = p[P_B]
     n = p[P_N]
@@ -352,6 +360,13 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
     imyc = 0.0
     imz = 0.0
     irc = 0.0
+    its = 0.0   # energy split: tau_x sin; sin/cos moments of the line, c_h and c_s stresses
+    ssl = 0.0
+    scl = 0.0
+    ssh = 0.0
+    sch = 0.0
+    ssc = 0.0
+    scc = 0.0
     nq = gx.shape[0]
     hasmem = rut.tag.shape[0] > 0
     tr = kin.bristle > 0.5
@@ -382,20 +397,36 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
                 sig, zline = _sigma_static(k, n, ku, R, z, cosf, sinf, kin, rut)  # eq. (4.2)
             if sig <= 0.0:
                 continue
+            wsth = w * sth
+            wcth = w * cth
+            if zline >= 0.0:  # static stress on the unloading/reloading line (stored, recoverable)
+                ssl += wsth * sig
+                scl += wcth * sig
+            else:  # virgin branch: the share d sigma/dz / k_u = n sigma / (z k_u) of its work is elastic
+                fel = n * sig / (-zline * ku)
+                if fel > 1.0:
+                    fel = 1.0
+                ssl += wsth * (fel * sig)
+                scl += wcth * (fel * sig)
             if ch > 0.0 and hasmem:  # reload damping (dynamic contact on the rut memory)
                 # the soil's vertical compression rate, on the normal where the stress is taken
                 # (the rear region inherits the front point it maps to, eq. 2.24); as the vertical
                 # damping of SCM it acts on sinkage changes, not on steady rolling at constant
                 # height (docs/model.md "Soil hysteresis")
                 vn = vdown * cosf
+                s0 = sig
                 if zline >= 0.0:  # on the eq. (2.14) line; ceiling: the virgin curve, eq. (4.1)
                     sig = reload_loop(sig, k * math.exp(n * math.log(zline)), ch, vn)
                 elif vn < 0.0:  # virgin soil that starts to unload in this step
                     sig = reload_loop(sig, sig, ch, vn)
+                ssh += wsth * (sig - s0)
+                sch += wcth * (sig - s0)
             if damp:
                 vr = kin.v * sth + vdown * cth  # compressive normal rate, docs/model.md decision 2
                 if vr > 0.0:
                     sig += csd * vr  # eq. (4.3) soil damping stress, eq. (4.4)
+                    ssc += wsth * (csd * vr)
+                    scc += wcth * (csd * vr)
             jx, jy = shear_displacement(R, th1, sin1, th, sth, kf, tan_a)
             if tr:  # transient slip: rolling (eqs. 4.7, 4.8) blended to the standing contact
                 jx = sv * jx + stx
@@ -407,8 +438,13 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
             imz += w * ty * sth  # eq. (4.14)
             imy += w * tx  # eq. (4.15)
             imyc += w * tx * cth
-            irc += w * sig * sth  # eq. (4.16), with b R (docs/model.md decision 3)
-    return ifx, ify, ifz, imy, imyc, imz, irc
+            irc += wsth * sig  # eq. (4.16), with b R (docs/model.md decision 3)
+            its += wsth * tx
+    return ifx, ify, ifz, imy, imyc, imz, irc, its, ssl, scl, ssh, sch, ssc, scc
+
+
+#: what :func:`_contact` hands to the energy split of :func:`step` when there is no contact
+_NO_PARTS = (0.0,) * 15
 
 
 @njit
@@ -441,7 +477,19 @@ def contact(p, gx, gw, z, delta, vdown, kin, rut, out):
     rut : RutMemory
         Rut memory (arrays of size 0: virgin soil everywhere).
     out : ndarray
-        Output vector (``O_*``), written.
+        Output vector (``O_*``), written (the energy accumulators ``out[O_E0:]`` are 0: they
+        belong to :func:`step`).
+    """
+    return _contact(p, gx, gw, z, delta, vdown, kin, rut, out)[0]
+
+
+@njit
+def _contact(p, gx, gw, z, delta, vdown, kin, rut, out):
+    """:func:`contact`; returns (Fz [N], parts), ``parts`` what the energy split needs.
+
+    ``parts`` = (b R [m^2], R [m], e [m], the integrals over theta [Pa rad] of tau_x, tau_x cos,
+    tau_x sin, tau_y, sigma sin, sigma cos, and the sin/cos moments of the line, reload-damping
+    and soil-damping parts of sigma (:func:`integrate`)); all 0 without contact.
     """
     r = p[P_R]
     b = p[P_B]
@@ -454,9 +502,10 @@ def contact(p, gx, gw, z, delta, vdown, kin, rut, out):
         out[O_DEFL] = delta
         out[O_SLIP] = kin.slip
         out[O_ALPHA] = math.atan(kin.tan_a)
-        return 0.0
+        return 0.0, _NO_PARTS
     z, R, th1, th2, thm, lcon, flags = geometry(p, z, delta, kin.slip, kin.sv)
-    ifx, ify, ifz, imy, imyc, imz, irc = integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut)
+    ifx, ify, ifz, imy, imyc, imz, irc, its, ssl, scl, ssh, sch, ssc, scc = integrate(
+        p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut)
     sdir = kin.sdir
     bR = b * R
     out[O_FX] = sdir * bR * ifx
@@ -481,7 +530,7 @@ def contact(p, gx, gw, z, delta, vdown, kin, rut, out):
     rut_depth = z - k * z ** n / p[P_KU]  # plastic depth after unloading to p = 0, eq. (2.14)
     out[O_RUT] = rut_depth if rut_depth > 0.0 else 0.0
     out[O_FLAG] = flags
-    return out[O_FZ]
+    return out[O_FZ], (bR, R, e, imy, imyc, its, ify, irc, ifz - its, ssl, scl, ssh, sch, ssc, scc)
 
 
 #: Layout of the packed contact arguments of :func:`contact_packed` (a float64 array).
@@ -696,14 +745,15 @@ def _carcass_residual(p, gx, gw, delta, sub, kin, rut, out):
     """Backward-Euler residual of the carcass in series with the soil [N].
 
     g(delta) = K_t delta + D_t (delta - delta_n)/h - F_z,soil(d - delta, ddot - (delta - delta_n)/h)
-    (eq. 4.17 with the soil force of eq. 4.12); increasing in delta.
+    (eq. 4.17 with the soil force of eq. 4.12); increasing in delta.  Also returns the
+    contact's energy-split parts (:func:`_contact`).
     """
     ddel = (delta - sub.delta_n) / sub.hs
     zdot = sub.ddot - ddel
-    fz = contact(p, gx, gw, sub.d - delta, delta, zdot, kin, rut, out)
+    fz, parts = _contact(p, gx, gw, sub.d - delta, delta, zdot, kin, rut, out)
     if fz < 0.0:
         fz = 0.0
-    return p[P_KT] * delta + p[P_DT] * ddel - fz  # eq. (4.17)
+    return p[P_KT] * delta + p[P_DT] * ddel - fz, parts  # eq. (4.17)
 
 
 @njit
@@ -717,7 +767,8 @@ def _solve_deflection(p, gx, gw, state, lo, sub, kin, rut, out):
     entry), and stops at |g| <= 1e-11 K_t d: about three evaluations per
     sub-step in the excavator run (four from the previous deflection at
     1e-13).  ``lo`` (free relaxation) has g <= 0.
-    Returns (delta, flags); ``out`` holds the contact at the last evaluation.
+    Returns (delta, flags, parts); ``out`` and ``parts`` (:func:`_contact`) hold the contact
+    at the last evaluation.
     """
     d, ddot, hs, delta_n = sub.d, sub.ddot, sub.hs, sub.delta_n
     dmax = p[P_DMAX]
@@ -730,14 +781,15 @@ def _solve_deflection(p, gx, gw, state, lo, sub, kin, rut, out):
     delta = pred if lo < pred < hi else (delta_n if lo < delta_n < hi else 0.5 * (lo + hi))
     dprev = delta
     gprev = 0.0
+    parts = _NO_PARTS
     for it in range(DEFL_MAXIT):
-        g = _carcass_residual(p, gx, gw, delta, sub, kin, rut, out)
+        g, parts = _carcass_residual(p, gx, gw, delta, sub, kin, rut, out)
         if delta >= hi and g <= 0.0:  # the root lies beyond the rim (or at z = 0)
-            return hi, (F_DEFL_CLAMP if hi >= dmax else 0)
+            return hi, (F_DEFL_CLAMP if hi >= dmax else 0), parts
         if abs(g) <= ROOT_RTOL * scale or (hi - lo) < ROOT_XTOL:
             ks = slope - p[P_KT] - p[P_DT] / hs
             state[S_KSOIL] = ks if ks > 0.0 else 0.0
-            return delta, 0
+            return delta, 0, parts
         if g > 0.0:
             hi = delta
             hi_checked = True
@@ -755,7 +807,50 @@ def _solve_deflection(p, gx, gw, state, lo, sub, kin, rut, out):
         elif dnew <= lo:
             dnew = 0.5 * (lo + hi)
         delta = dnew
-    return delta, F_NOT_CONVERGED
+    return delta, F_NOT_CONVERGED, parts
+
+
+@njit
+def _energy_split(state, parts, vt, wt, vy, zdot, hs):
+    """Add one sub-step's work [J] of the contact's stress parts to the accumulators in ``state``.
+
+    docs/model.md "Energy by mechanism".  The wheel surface point at contact angle theta moves
+    into the soil (along the outward normal) at v_n = (v_t + w_t e) sin theta + zdot cos theta
+    and slips over it (rim against ground, along the tangent) at
+    v_s = w_t (R - e cos theta) - v_t cos theta + zdot sin theta; the work rate of the normal
+    stress is b R int sigma v_n dtheta, of the shear b R int (tau_x v_s + tau_y v_y) dtheta.
+
+    Parameters
+    ----------
+    state : ndarray
+        Dynamic state; the accumulators ``S_E0 + E_*`` are updated.
+    parts : tuple
+        :func:`_contact`'s energy-split parts at the accepted sub-step.
+    vt : float
+        Wheel-centre speed along the contact's travel direction, sdir v_x [m/s].
+    wt : float
+        Spin rate in that direction, sdir omega [rad/s].
+    vy : float
+        Lateral velocity [m/s].
+    zdot : float
+        Sinkage rate of the contact circle's lowest point [m/s] (> 0 sinking).
+    hs : float
+        Sub-step [s]; the rates are taken at its end (backward Euler, as the forces).
+    """
+    bR, R, e, t, tc, ts, ty, ss, sc, ssl, scl, ssh, sch, ssc, scc = parts
+    if bR == 0.0:
+        return
+    ve = vt + wt * e
+    w = bR * hs
+    # the virgin branch is the rest of sigma
+    ssv = ss - ssl - ssh - ssc
+    scv = sc - scl - sch - scc
+    state[S_E0 + E_COMP] += w * (ssv * ve + scv * zdot)
+    state[S_E0 + E_ELAST] += w * (ssl * ve + scl * zdot)
+    state[S_E0 + E_CH] += w * (ssh * ve + sch * zdot)
+    state[S_E0 + E_CS] += w * (ssc * ve + scc * zdot)
+    state[S_E0 + E_SLIP] += w * (wt * (R * t - e * tc) - vt * tc + zdot * ts + vy * ty)
+    state[S_E0 + E_TRAC] += w * vt * tc
 
 
 @njit("float64(float64)")
@@ -925,6 +1020,8 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
     ddot = -vz
     deformable = p[P_MODE] == MODE_DEFORMABLE
     rut = RutMemory(mem_tag, mem_z, p[P_MEMDX])
+    kt = p[P_KT]
+    dt = p[P_DT]
     for ks in range(1, nsub + 1):
         t = ks * hs
         xs = x + vx * t
@@ -934,26 +1031,33 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
         if transient:
             slip, tan_a, sv, sdir = transient_slip(p, state, vx, vy, omega, r, sdir_i, hs, slip_i, tan_i)
         kin = Kinematics(slip, tan_a, v, sv, xs, sdir, bristle)
+        zdot = ddot
         if not deformable:
             z = d
             delta = 0.0
-            contact(p, gx, gw, z, 0.0, ddot, kin, rut, out)
+            parts = _contact(p, gx, gw, z, 0.0, ddot, kin, rut, out)[1]
         else:
             # free carcass relaxation (no soil force) bounds the root from below
-            dfree = delta_n * p[P_DT] / (p[P_DT] + p[P_KT] * hs)
+            dfree = delta_n * dt / (dt + kt * hs)
             if d <= dfree:
                 delta = dfree
-                contact(p, gx, gw, 0.0, delta, 0.0, kin, rut, out)
+                parts = _contact(p, gx, gw, 0.0, delta, 0.0, kin, rut, out)[1]
             else:
-                delta, fl = _solve_deflection(p, gx, gw, state, dfree, Substep(d, ddot, hs, delta_n),
-                                              kin, rut, out)
+                delta, fl, parts = _solve_deflection(p, gx, gw, state, dfree, Substep(d, ddot, hs, delta_n),
+                                                     kin, rut, out)
                 flags |= fl
             z = d - delta
+            zdot = ddot - (delta - delta_n) / hs
             if out[O_DEFL] != delta:  # outputs of the last residual are not at the accepted root
-                zdot = ddot - (delta - delta_n) / hs
-                contact(p, gx, gw, z, delta, zdot, kin, rut, out)
+                parts = _contact(p, gx, gw, z, delta, zdot, kin, rut, out)[1]
+            ddel = delta - delta_n  # carcass, eq. (4.17) by backward Euler: K_t delta + D_t ddel / hs
+            state[S_E0 + E_KT] += kt * delta * ddel
+            state[S_E0 + E_DT] += dt * ddel * ddel / hs
+        _energy_split(state, parts, sdir * vx, sdir * omega, vy, zdot, hs)
         state[S_DELTA] = delta
         add_flags(out, flags)
         if z > 0.0:
             _mem_update(rut, xs, sdir, out[O_SINK], out[O_RSUB], out[O_TH1], out[O_TH2])
     state[S_TIME] += h
+    for j in range(NE):
+        out[O_E0 + j] = state[S_E0 + j]

@@ -109,7 +109,7 @@ Output = namedtuple("Output", "name unit description fmu tag")
 #: The energy accumulators of the dynamic step, after the flags in the output vector: the work [J]
 #: the wheel motion did on the tire-soil contact since the last reset, by mechanism
 #: (docs/model.md "Energy by mechanism"; 0 in steady states, ``contact_at`` and MF mode).  The
-#: first seven (:data:`MECHANISMS`) sum to the tire's wrench work -int (Fx vx + Fy vy + Fz vz + My omega) dt;
+#: first eight (:data:`MECHANISMS`) sum to the tire's wrench work -int (Fx vx + Fy vy + Fz vz + My omega) dt;
 #: ``E_traction`` is not part of that sum.
 ENERGIES = (
     Output("E_compaction", "J", "plastic work of the static normal stress on the virgin branch "
@@ -125,6 +125,9 @@ ENERGIES = (
     Output("E_carcass_damping", "J", "work of the carcass damping D_t (eq. 4.17) [J]", "E_carcass_damping", "J"),
     Output("E_carcass_spring", "J", "work into the carcass spring K_t (eq. 4.17; stored) [J]",
            "E_carcass_spring", "J"),
+    Output("E_carcass_rolling", "J", "work of the radial stress's moment e Rc about the wheel centre "
+           "(e below the substitute circle's centre): the rolling resistance of the flattened carcass; "
+           "0 for the rigid tire and the seed's spin moment [J]", "E_carcass_rolling", "J"),
     Output("E_traction", "J", "work of the shear stress's forward force on the wheel's travel "
            "(thrust; not part of the sum of the others) [J]", "E_traction", "J"),
 )

@@ -19,15 +19,26 @@ damping c_s, reload damping c_h, carcass damping D_t) plus what they store at th
     residual = W_applied - dKE - dPE - E_tires
 
 is what the coupling and the integrator gain or lose: the work of the linearly implicit
-Jacobian correction h u_m . K (u_{n+1} - u_n) and the difference between the velocity the
-tire saw (u_n, the step start) and the one the body moved with (u_m).  The split of E_tires
-by mechanism needs per-contact power terms of the tire kernel; it is not done (docs/cosim.md).
+Jacobian correction h u_m . K (u_{n+1} - u_n).
+
+**Split by mechanism.**  Every KIMA tire accumulates the work of its wheel motion by mechanism
+(the ``E_*`` outputs of :data:`solver.contract.ENERGIES`, docs/model.md "Energy by
+mechanism"); they sum to the tire's wrench work at its inputs, -sum h w_i . V_i, which differs
+from E_tires by the **input lag** L = sum h w_i . (G u_m + c - V_i): the tire integrated its
+mechanisms along the velocities of the step start, the body moved with u_m (the power-bond
+error of the explicit coupling, first order in h).  So
+
+    W_applied = dKE + dPE + sum_mechanisms + E_unsplit - L + residual
+
+with E_unsplit = E_tires + L - sum_mechanisms: the aligning moment's work on the yaw rate (the
+tire has no yaw input), the sub-step sampling of the wrench when h > h_max, and the whole energy
+of a tire without accumulators (MF mode, the analytic LinearTire).
 """
 
 import numpy as np
 
 from .._jit import njit
-from ..contract import CHANNELS
+from ..contract import CHANNELS, ENERGY_NAMES, MECHANISMS
 
 __all__ = ["EnergyAudit", "energy_summary"]
 
@@ -35,6 +46,10 @@ _MZ = CHANNELS.index("Mz")
 _NW = CHANNELS.index("My") + 1
 #: Order of the accumulators in the arrays the compiled kernels fill.
 FIELDS = ("applied", "gravity", "tires", "lag")
+#: columns of the tire energy accumulators in an output row Y (CHANNELS order)
+_E_COLS = [CHANNELS.index(n) for n in ENERGY_NAMES]
+#: summary key of each accumulator ("E_shear_slip" -> "shear_slip_J")
+_E_KEYS = tuple(n[2:] + "_J" for n in ENERGY_NAMES)
 
 
 @njit
@@ -99,6 +114,7 @@ class EnergyAudit:
         self._zero = np.zeros(n)
         self._mz = np.zeros((nw, n)) if mech.mz_map is None else np.asarray(mech.mz_map, float)
         self._lock_of, self._free = None, np.ones(n)
+        self._y_last = None
 
     def step(self, t, q, u_old, u_new, Q, Y, G2, V, c, lock=None, Y_tire=None):
         """Add one macro step.
@@ -129,17 +145,31 @@ class EnergyAudit:
             self._lock_of = lock
             self._free = np.ones(self.M.shape[0]) if lock is None else (~np.asarray(lock)).astype(float)
         qg = self.mech.gravity_force(q)
-        _audit_step(self.h, u_old, u_new, Q, Y, Y if Y_tire is None else Y_tire, G2, V, c, self._free,
+        yt = Y if Y_tire is None else Y_tire
+        _audit_step(self.h, u_old, u_new, Q, Y, yt, G2, V, c, self._free,
                     self._zero if qg is None else qg, self._mz, self.acc)
+        self._y_last = yt
 
     def summary(self, u_end):
         """The audit as a dict (see :func:`energy_summary`)."""
         ke1 = 0.5 * float(u_end @ self.M @ u_end)
-        return energy_summary(self.acc, ke1 - self.ke0)
+        return energy_summary(self.acc, ke1 - self.ke0, self._y_last, self.mech.wheel_names)
 
 
-def energy_summary(acc, dke):
+def energy_summary(acc, dke, Y=None, wheel_names=None):
     """Energy balance [J] from the accumulators ``acc`` (:data:`FIELDS` order) and dKE [J].
+
+    Parameters
+    ----------
+    acc : sequence of float
+        applied, gravity, tire and input-lag work [J] (:data:`FIELDS`).
+    dke : float
+        Change of kinetic energy [J].
+    Y : ndarray, optional
+        (nw, len(CHANNELS)) tire outputs of the last step; their energy accumulators
+        (:data:`solver.contract.ENERGIES`, reset at the run start) give the split by mechanism.
+    wheel_names : sequence of str, optional
+        Names of the rows of ``Y`` (the per-wheel split).
 
     Returns
     -------
@@ -147,7 +177,15 @@ def energy_summary(acc, dke):
         ``applied_work_J``, ``kinetic_J`` (change), ``potential_J`` (change),
         ``tires_J`` (dissipated + stored in the tire-soil contacts), ``residual_J``
         (coupling and numerics) and ``residual_rel`` = residual / scale with the scale
-        max(|applied|, |dKE| + |dPE| + |E_tires|) (0 if nothing moved).
+        max(|applied|, |dKE| + |dPE| + |E_tires|) (0 if nothing moved), ``input_lag_J``;
+        with ``Y``: ``mechanisms_J`` (mechanism -> work summed over the wheels: ``compaction_J``,
+        ``soil_elastic_J``, ``soil_damping_J``, ``reload_damping_J``, ``shear_slip_J``,
+        ``carcass_damping_J``, ``carcass_spring_J``), ``traction_J`` (the shear's thrust work on
+        the wheels, not in the sum), ``tires_mechanisms_J`` (their sum), ``tires_unsplit_J`` =
+        E_tires + input lag - the sum (yaw work of Mz, sub-step sampling, tires without
+        accumulators), ``closure_J`` / ``closure_rel`` = applied - dKE - dPE - mechanisms -
+        unsplit (= residual - input lag: what the balance by mechanism leaves open) and, with
+        ``wheel_names``, ``mechanisms_by_wheel``.
 
     Examples
     --------
@@ -159,7 +197,23 @@ def energy_summary(acc, dke):
     dpe = -gravity
     residual = applied - dke - dpe - tires
     scale = max(abs(applied), abs(dke) + abs(dpe) + abs(tires))
-    return {"applied_work_J": applied, "kinetic_J": float(dke), "potential_J": dpe, "tires_J": tires,
-            "residual_J": residual, "residual_rel": residual / scale if scale > 0.0 else 0.0,
-            "input_lag_J": lag,
-            "tires_split": "not available: needs per-contact power terms of the tire kernel"}
+    out = {"applied_work_J": applied, "kinetic_J": float(dke), "potential_J": dpe, "tires_J": tires,
+           "residual_J": residual, "residual_rel": residual / scale if scale > 0.0 else 0.0,
+           "input_lag_J": lag}
+    if Y is None:
+        out["mechanisms_J"] = None
+        return out
+    E = np.asarray(Y, dtype=float)[:, _E_COLS]
+    tot = E.sum(axis=0)
+    nmech = len(MECHANISMS)
+    mech = float(tot[:nmech].sum())
+    unsplit = tires + lag - mech
+    closure = applied - dke - dpe - mech - unsplit
+    out.update({
+        "mechanisms_J": {k: float(v) for k, v in zip(_E_KEYS[:nmech], tot[:nmech])},
+        "traction_J": float(tot[nmech]), "tires_mechanisms_J": mech, "tires_unsplit_J": unsplit,
+        "closure_J": closure, "closure_rel": closure / scale if scale > 0.0 else 0.0})
+    if wheel_names is not None:
+        out["mechanisms_by_wheel"] = {w: {k: float(v) for k, v in zip(_E_KEYS, row)}
+                                      for w, row in zip(wheel_names, E)}
+    return out

@@ -353,7 +353,7 @@ def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
     M = np.asarray(mech.M, float)
     nq = fm.nq
     u1 = S[nq:nq + u0.size]
-    energy = energy_summary(S[nqux:], 0.5 * float(u1 @ M @ u1) - 0.5 * float(u0 @ M @ u0))
+    energy = energy_summary(S[nqux:], 0.5 * float(u1 @ M @ u1) - 0.5 * float(u0 @ M @ u0), Y, mech.wheel_names)
     return trec, data, wall, tire_time, energy
 
 

@@ -54,8 +54,8 @@ S_DELTA, S_TIME, S_KSOIL, S_SLIPX, S_BETA, S_GEO = 0, 1, 2, 3, 4, 5
 S_E0 = 6
 NS = S_E0 + NE
 # the accumulators, offsets from S_E0 / O_E0 (solver.contract.ENERGIES order)
-(E_COMP, E_ELAST, E_CS, E_CH, E_SLIP, E_DT, E_KT, E_TRAC) = range(8)
-assert NE == 8
+(E_COMP, E_ELAST, E_CS, E_CH, E_SLIP, E_DT, E_KT, E_ROLL, E_TRAC) = range(9)
+assert NE == 9
 
 # ---- records passed between the kernels -------------------------------------
 #: What one contact evaluation needs of the wheel motion: ``slip`` [-] (eq. 4.22),
@@ -815,10 +815,13 @@ def _energy_split(state, parts, vt, wt, vy, zdot, hs):
     """Add one sub-step's work [J] of the contact's stress parts to the accumulators in ``state``.
 
     docs/model.md "Energy by mechanism".  The wheel surface point at contact angle theta moves
-    into the soil (along the outward normal) at v_n = (v_t + w_t e) sin theta + zdot cos theta
-    and slips over it (rim against ground, along the tangent) at
-    v_s = w_t (R - e cos theta) - v_t cos theta + zdot sin theta; the work rate of the normal
-    stress is b R int sigma v_n dtheta, of the shear b R int (tau_x v_s + tau_y v_y) dtheta.
+    into the soil (along the outward normal) at v_n = v_t sin theta + zdot cos theta and slips
+    over it (tread against ground, along the tangent) at
+    v_s = w_t (R - e cos theta) - v_t cos theta + zdot sin theta, the tread turning about the
+    wheel centre, e below the substitute circle's centre (the lever of the spin moment,
+    :func:`contact`); the work rate of the normal stress is b R int sigma v_n dtheta, of the
+    shear b R int (tau_x v_s + tau_y v_y) dtheta.  The radial stress's moment about the wheel
+    centre, e Rc, has the work rate w_t e Rc (``E_ROLL``, the carcass's rolling resistance).
 
     Parameters
     ----------
@@ -840,7 +843,7 @@ def _energy_split(state, parts, vt, wt, vy, zdot, hs):
     bR, R, e, t, tc, ts, ty, ss, sc, ssl, scl, ssh, sch, ssc, scc = parts
     if bR == 0.0:
         return
-    ve = vt + wt * e
+    ve = vt
     w = bR * hs
     # the virgin branch is the rest of sigma
     ssv = ss - ssl - ssh - ssc
@@ -850,6 +853,7 @@ def _energy_split(state, parts, vt, wt, vy, zdot, hs):
     state[S_E0 + E_CH] += w * (ssh * ve + sch * zdot)
     state[S_E0 + E_CS] += w * (ssc * ve + scc * zdot)
     state[S_E0 + E_SLIP] += w * (wt * (R * t - e * tc) - vt * tc + zdot * ts + vy * ty)
+    state[S_E0 + E_ROLL] += w * wt * e * ss
     state[S_E0 + E_TRAC] += w * vt * tc
 
 

@@ -12,7 +12,11 @@ from scipy.optimize import brentq
 
 from ..model import ModelConfig
 
-__all__ = ["RefParams", "ref_contact", "ref_steady", "RefTireModel"]
+__all__ = ["RefParams", "ref_contact", "ref_steady", "RefTireModel", "MECHANISMS"]
+
+#: the soil mechanisms of the energy split (docs/model.md "Energy by mechanism"), then the carcass
+MECHANISMS = ("compaction", "soil_elastic", "soil_damping", "reload_damping", "shear_slip",
+              "carcass_damping", "carcass_spring", "carcass_rolling")
 
 
 class RefParams:
@@ -78,15 +82,20 @@ def _reload_damping(P, sig, line, virgin, vn):
 
 
 def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, x0=0.0,
-                sdir=1.0, mem=None, bristle=False):
+                sdir=1.0, mem=None, bristle=False, motion=None):
     """Contact forces (dict, SI) at soil sinkage ``z`` [m] and deflection ``delta`` [m].
 
     ``bristle``: the transient-slip contact of the dynamic step (no ``sv`` on the
     shear stress; below v_eps the shear displacement blends to the standing
     wheel's uniform one, slip sigma_x and tan_a sigma_y).
+    ``motion`` = (v_t, w_t, v_y): the wheel-centre speed along the travel direction
+    sdir v_x [m/s], the spin rate sdir omega [rad/s] and v_y [m/s]; with it the result
+    has ``power``, the work rate [W] of each soil mechanism (``vdown`` the sinkage rate),
+    formed point by point from the surface velocities (docs/model.md "Energy by mechanism").
     """
     res = dict(Fx=0.0, Fy=0.0, Fz=0.0, My=0.0, Mz=0.0, Rc=0.0, sinkage=0.0, deflection=delta,
-               contact_length=0.0, R=P.r, theta1=0.0, theta2=0.0, clamped=False)
+               contact_length=0.0, R=P.r, theta1=0.0, theta2=0.0, clamped=False,
+               power=dict.fromkeys(MECHANISMS[:5] + ("carcass_rolling", "traction"), 0.0))
     if z <= 0.0:
         return res
     R = P.r
@@ -104,6 +113,7 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
     lcon = R * (math.sin(th1) - math.sin(th2))
     kf = 1.0 / max(1.0 + slip, 1e-6) if (slip < 0.0 and P.exact_braking) else 1.0 - slip
     tot = dict(fx=0.0, fy=0.0, fz=0.0, my=0.0, mz=0.0, rc=0.0)
+    pw = dict.fromkeys(res["power"], 0.0)
     e = R - (P.r - delta) if (delta > 0.0 and not P.seed_moment) else 0.0
     for lo, hi, front in ((thm, th1, True), (th2, thm, False)):
         half = 0.5 * (hi - lo)
@@ -114,11 +124,15 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
         thf = th if front else th1 - (th1 - thm) * (th - th2) / (thm - th2)  # eq. (2.24)
         sig, line, virgin = _sigma(P, R, z, thf, x0, sdir, mem)
         on = sig > 0.0
+        s_static = np.where(on, sig, 0.0)
         if P.ch > 0.0 and mem is not None:  # the dynamic contact (rut memory)
             sig = _reload_damping(P, sig, line, virgin, vdown * np.cos(thf))
+        s_ch = np.where(on, sig, 0.0) - s_static
+        s_cs = np.zeros_like(s_static)
         if P.damping and lcon > 0.0:
             vr = np.clip(v * np.sin(th) + vdown * np.cos(th), 0.0, None)
-            sig = sig + np.where(on, P.cs * vr / (P.b * lcon), 0.0)  # eq. (4.3)
+            s_cs = np.where(on, P.cs * vr / (P.b * lcon), 0.0)  # eq. (4.3)
+            sig = sig + s_cs
         jx = R * ((th1 - th) - kf * (math.sin(th1) - np.sin(th)))  # eq. (4.7)
         jy = R * kf * (th1 - th) * tan_a  # eq. (4.8)
         if bristle:  # rolling part weighted by sv, standing part (uniform) by 1 - sv
@@ -138,10 +152,25 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
         # moment about the wheel centre (e below the substitute centre): r x f
         tot["my"] += np.sum(w * (tx * (R - e * np.cos(th)) + e * sig * np.sin(th)))
         tot["rc"] += np.sum(w * sig * np.sin(th))
+        if motion is not None:  # work rates from the surface velocities, point by point
+            vt, wt, vy = motion
+            vn = vt * np.sin(th) + vdown * np.cos(th)                # into the soil
+            vs = wt * (R - e * np.cos(th)) - vt * np.cos(th) + vdown * np.sin(th)  # tread over ground
+            # the radial stress at arm e about the wheel centre (e below the substitute centre)
+            pw["carcass_rolling"] += np.sum(w * wt * e * sig * np.sin(th))
+            zw = z - R * (1.0 - np.cos(thf))
+            fel = np.where(line, 1.0, np.minimum(P.n * s_static / (np.maximum(zw, 1e-300) * P.ku), 1.0))
+            pw["soil_elastic"] += np.sum(w * fel * s_static * vn)
+            pw["compaction"] += np.sum(w * (1.0 - fel) * s_static * vn)
+            pw["reload_damping"] += np.sum(w * s_ch * vn)
+            pw["soil_damping"] += np.sum(w * s_cs * vn)
+            pw["shear_slip"] += np.sum(w * (tx * vs + ty * vy))
+            pw["traction"] += np.sum(w * tx * vt * np.cos(th))
     bR = P.b * R
     res.update(Fx=sdir * bR * tot["fx"], Fz=bR * tot["fz"], Fy=-bR * tot["fy"],
                Mz=-sdir * bR * R * tot["mz"], My=-sdir * bR * tot["my"], Rc=bR * tot["rc"],
-               sinkage=z, contact_length=lcon, R=R, theta1=th1, theta2=th2)
+               sinkage=z, contact_length=lcon, R=R, theta1=th1, theta2=th2,
+               power={k: bR * val for k, val in pw.items()})
     return res
 
 
@@ -177,6 +206,7 @@ class RefTireModel:
         self.beta = 0.0     # lateral transient state tan(alpha)
         self.g = 0.0        # rolling shape of the contact: sign = entry side, |g| = rolling factor
         self.transient = self.P.sigx > 0.0 or self.P.sigy > 0.0
+        self.energy = dict.fromkeys(MECHANISMS + ("traction",), 0.0)   # [J] since construction
 
     def _relax(self, vx, vy, omega, hs, slip_i, tan_i, sdir):
         """Backward-Euler update of the transient slip states; slip and tan(alpha) for the forces."""
@@ -239,9 +269,10 @@ class RefTireModel:
             dn = self.delta
             if tr:
                 slip, tan_a, sv, sdir = self._relax(vx, vy, omega, hs, slip_i, tan_i, sdir_i)
+            motion = (sdir * vx, sdir * omega, vy)
             if P.mode == "rigid":
                 delta = 0.0
-                res = ref_contact(P, d, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, self.mem, tr)
+                res = ref_contact(P, d, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, self.mem, tr, motion)
             else:
                 dfree = dn * P.Dt / (P.Dt + P.Kt * hs)
                 if d <= dfree:
@@ -260,7 +291,11 @@ class RefTireModel:
                     else:
                         delta = brentq(g, dfree, hi, xtol=1e-15, rtol=1e-15, maxiter=200)
                 res = ref_contact(P, d - delta, delta, slip, tan_a, v, ddot - (delta - dn) / hs, sv, xs,
-                                  sdir, self.mem, tr)
+                                  sdir, self.mem, tr, motion)
+                self.energy["carcass_spring"] += P.Kt * delta * (delta - dn)       # eq. (4.17)
+                self.energy["carcass_damping"] += P.Dt * (delta - dn) ** 2 / hs
+            for key, val in res["power"].items():
+                self.energy[key] += val * hs
             self.delta = delta
             if res["sinkage"] > 0.0:
                 R, zs = res["R"], res["sinkage"]
@@ -270,5 +305,6 @@ class RefTireModel:
                     zw = zs - R * (1.0 - math.cos(th))
                     if zw > 0.0:
                         self.mem[node] = max(self.mem.get(node, 0.0), zw)
-        res = dict(res, deflection=self.delta, slip=slip, slip_angle=math.atan(tan_a))
+        res = dict(res, deflection=self.delta, slip=slip, slip_angle=math.atan(tan_a),
+                   energy=dict(self.energy))
         return res

@@ -125,9 +125,9 @@ ENERGIES = (
     Output("E_carcass_damping", "J", "work of the carcass damping D_t (eq. 4.17) [J]", "E_carcass_damping", "J"),
     Output("E_carcass_spring", "J", "work into the carcass spring K_t (eq. 4.17; stored) [J]",
            "E_carcass_spring", "J"),
-    Output("E_carcass_rolling", "J", "work of the radial stress's moment e Rc about the wheel centre "
-           "(e below the substitute circle's centre): the rolling resistance of the flattened carcass; "
-           "0 for the rigid tire and the seed's spin moment [J]", "E_carcass_rolling", "J"),
+    Output("E_carcass_rolling", "J", "rest of the spin work: the spin moment's levers about the wheel "
+           "centre against the shear law's tread speed omega r (the deformable carcass's rolling work; "
+           "0 for the rigid tire) [J]", "E_carcass_rolling", "J"),
     Output("E_traction", "J", "work of the shear stress's forward force on the wheel's travel "
            "(thrust; not part of the sum of the others) [J]", "E_traction", "J"),
 )

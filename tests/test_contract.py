@@ -123,7 +123,11 @@ def test_output_layout_views_agree():
     from solver.gap.base import OUTPUTS as GAP_OUTPUTS
     from solver.kima import OUTPUT_NAMES as KIMA_NAMES, TireModel
 
-    assert NO == K.NO == len(OUTPUT_NAMES) == 16 and KIMA_NAMES == OUTPUT_NAMES
+    from solver.contract import ENERGY_NAMES, O_E0
+
+    # 16 contact outputs, then the dynamic step's energy accumulators (docs/model.md)
+    assert NO == K.NO == len(OUTPUT_NAMES) == 16 + len(ENERGY_NAMES) and KIMA_NAMES == OUTPUT_NAMES
+    assert O_E0 == 16 and OUTPUT_NAMES[O_E0:] == ENERGY_NAMES and all(n.startswith("E_") for n in ENERGY_NAMES)
     assert TireModel.OUTPUT_NAMES == OUTPUT_NAMES
     for i, name in enumerate(("Fx", "Fy", "Fz", "My", "Mz", "Rc", "sinkage", "deflection", "slip",
                               "slip_angle", "contact_length", "theta1", "theta2", "R", "rut_depth",
@@ -150,7 +154,7 @@ def test_steady_result_fields_follow_the_output_vector():
 def test_fmu_table_is_complete_and_has_si_units():
     table = fmu_variables()
     assert [i[0] for i in table["inputs"]] == list(INPUT_NAMES)
-    assert len(table["outputs"]) == 15 and "flags" not in [o[0] for o in table["outputs"]]
+    assert len(table["outputs"]) == NO - 1 and "flags" not in [o[0] for o in table["outputs"]]
     names = [p.name for p in FMU_PARAMETERS]
     assert len(names) == len(set(names))
     units = fmu_units()

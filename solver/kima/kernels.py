@@ -811,17 +811,18 @@ def _solve_deflection(p, gx, gw, state, lo, sub, kin, rut, out):
 
 
 @njit
-def _energy_split(state, parts, vt, wt, vy, zdot, hs):
+def _energy_split(state, parts, r, vt, wt, vy, zdot, hs):
     """Add one sub-step's work [J] of the contact's stress parts to the accumulators in ``state``.
 
     docs/model.md "Energy by mechanism".  The wheel surface point at contact angle theta moves
-    into the soil (along the outward normal) at v_n = v_t sin theta + zdot cos theta and slips
-    over it (tread against ground, along the tangent) at
-    v_s = w_t (R - e cos theta) - v_t cos theta + zdot sin theta, the tread turning about the
-    wheel centre, e below the substitute circle's centre (the lever of the spin moment,
-    :func:`contact`); the work rate of the normal stress is b R int sigma v_n dtheta, of the
-    shear b R int (tau_x v_s + tau_y v_y) dtheta.  The radial stress's moment about the wheel
-    centre, e Rc, has the work rate w_t e Rc (``E_ROLL``, the carcass's rolling resistance).
+    into the soil (along the outward normal) at v_n = v_t sin theta + zdot cos theta and its
+    tread slips over it (along the tangent) at v_s = w_t r - v_t cos theta + zdot sin theta,
+    the tread speed w_t r of the shear law (eqs. 4.7, 4.22); the work rate of the normal stress is
+    b R int sigma v_n dtheta, of the shear b R int (tau_x v_s + tau_y v_y) dtheta.  The rest of
+    the spin work, w_t b R int (tau_x (R - e cos theta - r) + sigma e sin theta) dtheta, comes from
+    the levers of the spin moment about the wheel centre (:func:`contact`: e below the
+    substitute circle's centre) against that tread speed: the deformable carcass's rolling work
+    (``E_ROLL``; 0 for the rigid tire, R = r, e = 0).
 
     Parameters
     ----------
@@ -829,6 +830,8 @@ def _energy_split(state, parts, vt, wt, vy, zdot, hs):
         Dynamic state; the accumulators ``S_E0 + E_*`` are updated.
     parts : tuple
         :func:`_contact`'s energy-split parts at the accepted sub-step.
+    r : float
+        Unloaded tire radius [m].
     vt : float
         Wheel-centre speed along the contact's travel direction, sdir v_x [m/s].
     wt : float
@@ -852,8 +855,8 @@ def _energy_split(state, parts, vt, wt, vy, zdot, hs):
     state[S_E0 + E_ELAST] += w * (ssl * ve + scl * zdot)
     state[S_E0 + E_CH] += w * (ssh * ve + sch * zdot)
     state[S_E0 + E_CS] += w * (ssc * ve + scc * zdot)
-    state[S_E0 + E_SLIP] += w * (wt * (R * t - e * tc) - vt * tc + zdot * ts + vy * ty)
-    state[S_E0 + E_ROLL] += w * wt * e * ss
+    state[S_E0 + E_SLIP] += w * (wt * r * t - vt * tc + zdot * ts + vy * ty)
+    state[S_E0 + E_ROLL] += w * wt * ((R - r) * t - e * tc + e * ss)
     state[S_E0 + E_TRAC] += w * vt * tc
 
 
@@ -1057,7 +1060,7 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
             ddel = delta - delta_n  # carcass, eq. (4.17) by backward Euler: K_t delta + D_t ddel / hs
             state[S_E0 + E_KT] += kt * delta * ddel
             state[S_E0 + E_DT] += dt * ddel * ddel / hs
-        _energy_split(state, parts, sdir * vx, sdir * omega, vy, zdot, hs)
+        _energy_split(state, parts, r, sdir * vx, sdir * omega, vy, zdot, hs)
         state[S_DELTA] = delta
         add_flags(out, flags)
         if z > 0.0:

@@ -155,9 +155,9 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
         if motion is not None:  # work rates from the surface velocities, point by point
             vt, wt, vy = motion
             vn = vt * np.sin(th) + vdown * np.cos(th)                # into the soil
-            vs = wt * (R - e * np.cos(th)) - vt * np.cos(th) + vdown * np.sin(th)  # tread over ground
-            # the radial stress at arm e about the wheel centre (e below the substitute centre)
-            pw["carcass_rolling"] += np.sum(w * wt * e * sig * np.sin(th))
+            vs = wt * P.r - vt * np.cos(th) + vdown * np.sin(th)     # tread over ground (eq. 4.7)
+            # the spin moment's levers about the wheel centre against the tread speed w_t r
+            pw["carcass_rolling"] += np.sum(w * wt * (tx * (R - e * np.cos(th) - P.r) + e * sig * np.sin(th)))
             zw = z - R * (1.0 - np.cos(thf))
             fel = np.where(line, 1.0, np.minimum(P.n * s_static / (np.maximum(zw, 1e-300) * P.ku), 1.0))
             pw["soil_elastic"] += np.sum(w * fel * s_static * vn)

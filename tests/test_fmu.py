@@ -26,10 +26,12 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
 
 from solver import ModelConfig, Soil, Tire, TireModel, steady_state  # noqa: E402
 from solver.fmu import build as fmu_build, runtime as fmu_runtime  # noqa: E402
-from solver.contract import FMU_OUTPUTS, INPUT_NAMES  # noqa: E402
+from solver.contract import FMU_OUTPUTS, INPUT_NAMES, OUTPUT_NAMES  # noqa: E402
 
 INPUTS = INPUT_NAMES
 OUTPUTS = tuple(o.fmu for o in FMU_OUTPUTS)      # the FMU's Real outputs (solver.contract)
+#: where each of them sits in the model's output vector (the flags lie between them)
+KERNEL_INDEX = [OUTPUT_NAMES.index(o.name) for o in FMU_OUTPUTS]
 H = 1e-3
 R = Tire.bridgestone_10_00_20().r
 
@@ -107,7 +109,7 @@ def run_direct(rows, mode="deformable", **config):
     out = []
     for r in rows:
         m.step(*r, H)
-        out.append(m.outputs[:15].copy())
+        out.append(m.outputs[KERNEL_INDEX].copy())
     return np.array(out)
 
 
@@ -236,7 +238,7 @@ def test_rut_group_instances_share_the_soil(fmu, unzipped):
     for model, ref in ((a, ref_lead), (b, ref_follow)):
         for r in rows:
             model.step(*r, H)
-            ref.append(model.outputs[:15].copy())
+            ref.append(model.outputs[KERNEL_INDEX].copy())
     ref_lead, ref_follow = np.array(ref_lead), np.array(ref_follow)
     np.testing.assert_allclose(got_lead, ref_lead, rtol=0, atol=1e-12 * np.abs(ref_lead).max())
     np.testing.assert_allclose(got_follow, ref_follow, rtol=0, atol=1e-12 * np.abs(ref_lead).max())
@@ -509,7 +511,7 @@ def test_non_finite_input_is_refused_and_host_survives(fmu, unzipped, name, valu
     m = TireModel(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam())
     for r in rows[:11]:
         m.step(*r, H)
-    np.testing.assert_allclose(after, m.outputs[:15], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(after, m.outputs[KERNEL_INDEX], rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("name,value", [("r", -0.5), ("phi", 2.0), ("n", 0.0), ("kr", 1.5),

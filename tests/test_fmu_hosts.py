@@ -25,11 +25,11 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 from solver import Tire  # noqa: E402
-from solver.contract import FMU_OUTPUTS, INPUT_NAMES  # noqa: E402
+from solver.contract import ENERGY_NAMES, FMU_OUTPUTS, INPUT_NAMES  # noqa: E402
 from solver.fmu import native as fmu_native  # noqa: E402
 
 INPUTS = INPUT_NAMES
-OUTPUTS = tuple(o.fmu for o in FMU_OUTPUTS)   # the order chost.c prints them in
+OUTPUTS = tuple(o.fmu for o in FMU_OUTPUTS if o.name not in ENERGY_NAMES)   # the order chost.c prints them in
 H, R = 1e-3, Tire.bridgestone_10_00_20().r
 CHOST = Path(__file__).resolve().parent / "chost" / "chost.c"
 NO_NATIVE = fmu_native.available()

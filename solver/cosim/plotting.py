@@ -106,7 +106,71 @@ def plot_scenario(scn, results, summary, out):
         paths.append(p)
     elif scn.rig == "excavator":
         paths.append(_plot_excavator(scn, results, out / "excavator.png"))
+    if scn.rig in ("single_wheel_tester", "drop_drive", "excavator"):
+        paths.append(_plot_energy(scn, results, summary, out / "energy.png"))
     return paths
+
+
+#: balance terms of the energy plot: (label, summary key, sign)
+_BALANCE = (("applied work", "applied_work_J", 1.0), ("potential released (-dPE)", "potential_J", -1.0),
+            ("kinetic (dKE)", "kinetic_J", 1.0))
+#: the tire mechanisms (solver.contract.MECHANISMS) and their labels
+_MECH_LABELS = {"compaction_J": "soil compaction (plastic)", "soil_elastic_J": "soil elastic (stored)",
+                "soil_damping_J": "soil damping c_s", "reload_damping_J": "reload damping c_h",
+                "shear_slip_J": "shear slip", "carcass_damping_J": "carcass damping D_t",
+                "carcass_spring_J": "carcass spring K_t (stored)",
+                "carcass_rolling_J": "carcass rolling (spin-moment levers)"}
+
+
+def _plot_energy(scn, results, summary, path):
+    """The energy audit (docs/cosim.md): balance terms per variant, and the mechanisms over time."""
+    plt = _plt()
+    variants = [dict(v, name=k) for k, v in (summary.get("variants") or {}).items() if v.get("energy")]
+    rows = [(label, key, sign) for label, key, sign in _BALANCE]
+    rows += [(label, ("mechanisms_J", key), 1.0) for key, label in _MECH_LABELS.items()]
+    rows += [("tires, unsplit (yaw, MF/linear tires)", "tires_unsplit_J", 1.0),
+             ("input lag (coupling, -)", "input_lag_J", -1.0), ("residual", "residual_J", 1.0)]
+
+    def value(e, key):
+        if isinstance(key, tuple):
+            m = e.get(key[0]) or {}
+            return m.get(key[1], 0.0)
+        return e.get(key) or 0.0
+
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13.0, 5.2), gridspec_kw={"width_ratios": [1.15, 1.0]})
+    nv = max(1, len(variants))
+    hgt = 0.8 / nv
+    ypos = np.arange(len(rows))[::-1]
+    for k, v in enumerate(variants):
+        e = v["energy"]
+        vals = [sign * value(e, key) * 1e-3 for _, key, sign in rows]
+        ax.barh(ypos + (nv / 2 - k - 0.5) * hgt, vals, height=hgt, color=f"C{k}",
+                label=f"{v.get('name', k)}: closure {100 * (e.get('closure_rel') or 0):+.2f} %, "
+                      f"residual {100 * e['residual_rel']:+.2f} %")
+    ax.axhline(ypos[2] - 0.5, color="0.5", lw=0.6)
+    ax.axhline(ypos[-3] + 0.5, color="0.5", lw=0.6)
+    ax.axvline(0.0, color="k", lw=0.6)
+    ax.set_yticks(ypos)
+    ax.set_yticklabels([r[0] for r in rows], fontsize=8)
+    ax.set_xlabel("energy [kJ]  (in: applied + potential released = out: the rest)")
+    ax.grid(axis="x", alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_title("energy audit per variant", fontsize=9)
+    # the mechanisms over time (first variant, summed over the wheels)
+    name, (_, res) = next(iter(results.items()))
+    wheels = _wheels(res)
+    for j, (key, label) in enumerate(_MECH_LABELS.items()):
+        ch = "E_" + key[:-2]
+        if not all(f"{w}.{ch}" in res.columns() for w in wheels):
+            continue
+        ax2.plot(res.t, sum(res[f"{w}.{ch}"] for w in wheels) * 1e-3, lw=1.0, color=f"C{j}", label=label)
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("work since the start [kJ]")
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=7)
+    ax2.set_title(f"tire mechanisms over time ({name}, all wheels)", fontsize=9)
+    fig.suptitle(f"{scn.name}: energy audit (docs/cosim.md)", fontsize=10)
+    return _save(fig, path)
 
 
 def _wheels(res):

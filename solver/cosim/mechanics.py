@@ -139,7 +139,18 @@ class DropDriveTest(Mechanics):
     to the tire part of the Adams model, so the inertia is the tire's own
     (Table 4.1: 95 kg, I_y = 12.434 kg m^2) unless ``mass`` says otherwise.
 
-    DOFs u = (vx, vy, vz, omega); q = (X, Y, z).
+    With ``carrier_speed`` the wheel is held in x by a speed-controlled
+    carrier in phase 2, as on the seed's single-wheel tester (ch. 6.1, pushed
+    at constant speed by the excavator): the forward speed is prescribed (a
+    smooth ramp from 0 to ``carrier_speed`` over ``t_carrier_ramp``), the
+    carrier takes the longitudinal force, and y, z and the spin stay free.
+    Then a constant torque sets the slip through the wheel's moment balance
+    and the lateral force the slip angle, so phase 2 can reach a steady
+    state (docs/cosim.md, drive-off).
+
+    DOFs u = (vx, vy, vz, omega); q = (X, Y, z).  With a carrier the vx DOF
+    stays locked at 0 and the prescribed speed enters as the constant part
+    c of the wheel velocity.
 
     Parameters
     ----------
@@ -157,6 +168,10 @@ class DropDriveTest(Mechanics):
         Translational mass [kg].
     Iy : float
         Spin inertia [kg m^2].
+    carrier_speed : float, optional
+        Prescribed forward speed of phase 2 [m/s] (None: the wheel is free in x, the seed's set-up).
+    t_carrier_ramp : float
+        Duration of the carrier's speed ramp from ``t_drive`` [s] (> 0).
     """
 
     wheel_names = ("wheel",)
@@ -166,7 +181,7 @@ class DropDriveTest(Mechanics):
     position_channels = ("X", "Y", "wheel.z")
 
     def __init__(self, load=30e3, torque=4e3, lateral_force=12e3, t_drive=1.0, r=0.531, mass=95.0,
-                 Iy=12.434):
+                 Iy=12.434, carrier_speed=None, t_carrier_ramp=0.5):
         self.load = _pos("load", load)
         self.torque = check_finite("torque", torque)
         self.lateral_force = check_finite("lateral_force", lateral_force)
@@ -179,19 +194,29 @@ class DropDriveTest(Mechanics):
         self._c = np.zeros((1, 4))
         self._z = np.zeros(1)
         self._lock1 = np.array([True, True, False, True])
+        self.carrier_speed = None if carrier_speed is None else check_finite("carrier_speed", carrier_speed)
+        self.t_carrier_ramp = _pos("t_carrier_ramp", t_carrier_ramp)
+        self._lock2 = None if self.carrier_speed is None else np.array([True, False, False, False])
 
     def initial(self):
         return np.array([0.0, 0.0, self.r]), np.zeros(4), np.zeros(1)
 
+    def carrier_velocity(self, t):
+        """Prescribed forward speed of the carrier at ``t`` [m/s] (0 without a carrier)."""
+        if self.carrier_speed is None:
+            return 0.0
+        return self.carrier_speed * smooth_ramp(t, self.t_drive, self.t_carrier_ramp)
+
     def wheel_kinematics(self, t, q):
         self._z[0] = q[2]
+        self._c[0, 0] = self.carrier_velocity(t)
         return self._G, self._c, self._z
 
     def locked(self, t):
-        return self._lock1 if t < self.t_drive else None
+        return self._lock1 if t < self.t_drive else self._lock2
 
     def qdot(self, t, q, u):
-        return np.array([u[0], u[1], u[2]])
+        return np.array([u[0] + self.carrier_velocity(t), u[1], u[2]])
 
     def _phase2(self, t):
         return t >= self.t_drive

@@ -211,7 +211,7 @@ def _check_keys(tab, allowed, label):
 
 _RIG_KEYS = {
     "single_wheel_tester": {"load", "speed", "mass", "t_settle", "t_ramp", "c_carrier", "drive_torque"},
-    "drop_drive": {"load", "torque", "lateral_force", "t_drive", "mass"},
+    "drop_drive": {"load", "torque", "lateral_force", "t_drive", "mass", "carrier_speed", "t_carrier_ramp"},
     "sweep": {"load", "omega", "vx", "slips", "vy", "slip_angles_deg", "mass", "c_carrier", "t_settle",
               "t_ramp"},
     "excavator": {"drive_torque", "t_drive", "t_drive_ramp", "v_set", "v_band", "steer_deg", "t_steer",

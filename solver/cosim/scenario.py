@@ -370,6 +370,43 @@ def steady_values(res, wheel, t0, t1=None):
     return {k: res.mean(f"{wheel}.{k}", t0, t1) for k in _STEADY}
 
 
+#: the steady-state criterion of a drive-off (issue text, docs/cosim.md "drive-off"): these channels
+#: stay within STEADY_TOL of their mean over the last STEADY_LAST seconds
+STEADY_CHANNELS = ("Fx", "Fy", "sinkage")
+STEADY_TOL = 0.05
+STEADY_LAST = 0.3
+
+
+def steady_band(res, wheel, t0, t1, channels=STEADY_CHANNELS):
+    """Largest relative deviation from the mean of each channel of ``wheel`` over [t0, t1] [-].
+
+    Returns
+    -------
+    dict
+        channel -> max |y - mean| / |mean| (inf when the mean is 0 and y varies).
+    """
+    w = res.window(t0, t1)
+    out = {}
+    for ch in channels:
+        y = res[f"{wheel}.{ch}"][w]
+        m = float(np.mean(y))
+        dev = float(np.max(np.abs(y - m)))
+        out[ch] = dev / abs(m) if m != 0.0 else (0.0 if dev == 0.0 else math.inf)
+    return out
+
+
+def _steady_state_check(v, st, speed):
+    """KIMA's steady_state at the run's mean load, slip and slip angle, against the run's means."""
+    from ..kima import steady_state
+
+    if v["mode"] == "mf":
+        return None
+    ss = steady_state(v["tire"], v["soil"], st["Fz"], slip=st["slip"], slip_angle=st["slip_angle"], speed=speed,
+                      config=v["config"], allow_clamped=True)
+    return {"speed": speed, "slip": st["slip"], "slip_angle": st["slip_angle"], "clamped": bool(ss.clamped),
+            **{f"{k}_steady_state": float(getattr(ss, k)) for k in ("Fx", "Fy", "My", "sinkage")}}
+
+
 def _default_window(scn, t_end):
     if scn.steady_window:
         a, b = scn.steady_window
@@ -408,6 +445,12 @@ def _summarise(scn, v, res, t_end):
         out["phase2"]["vx_end"] = float(res["dof.vx"][-1])
         out["phase2"]["vy_end"] = float(res["dof.vy"][-1])
         out["oscillation"] = oscillation_metrics(res, "wheel.sinkage", 0.0, t1)
+        band = steady_band(res, "wheel", t_end - STEADY_LAST, t_end)
+        out["phase2"]["steady_band_last_0.3s"] = band
+        out["phase2"]["steady_reached"] = bool(max(band.values()) <= STEADY_TOL)
+        if mech.carrier_speed is not None:   # the steady state at the run's slip and slip angle
+            st = steady_values(res, "wheel", t_end - STEADY_LAST, t_end)
+            out["phase2"]["steady_state_check"] = _steady_state_check(v, st, mech.carrier_speed)
         out["steady"] = out["phase2"]
     elif scn.rig == "sweep":
         rows = []

@@ -64,3 +64,61 @@ def test_carrier_rejects_a_bad_ramp():
         DropDriveTest(carrier_speed=1.0, t_carrier_ramp=0.0)
     with pytest.raises(KimaValueError, match="carrier_speed"):
         DropDriveTest(carrier_speed=math.nan)
+
+
+# ---------------------------------------------------------------- excavator at constant speed
+def _excavator_variant(name, macro_step=None):
+    import copy
+
+    from solver.cosim.scenario import build_variant, load_scenario
+
+    scn = load_scenario(REPO / "scenarios" / "excavator_drive_off_soft_governor.toml")
+    tables = copy.deepcopy(dict(scn.variants)[name])
+    return scn, build_variant(scn, tables, backend="direct", macro_step=macro_step)
+
+
+def _pitch_mode(ms):
+    osc = [m for m in ms if 0.3 < m.frequency < 2.0]
+    return max(osc, key=lambda m: m.energy["pitch_rate"])
+
+
+def test_soil_hysteresis_damps_the_excavator_pitch_mode():
+    # docs/cosim.md "Modal view": the ~0.95 Hz pitch mode is damped by the soil's unload/reload
+    # hysteresis c_h; with the seed's elastic reload line (c_h = 0) it keeps about 1 % of critical
+    from solver.cosim.modal import modal_analysis
+
+    zeta = {}
+    for name in ("base", "elastic_reload"):
+        scn, v = _excavator_variant(name)
+        pm = _pitch_mode(modal_analysis(v["mech"], v["make_tires"](), 0.9 * scn.t_end, v["master"]))
+        assert 0.8 < pm.frequency < 1.1 and pm.energy["pitch_rate"] > 0.5
+        zeta[name] = pm.damping_ratio
+    assert zeta["elastic_reload"] < 0.03
+    assert zeta["base"] > 0.05 and zeta["base"] > 4 * zeta["elastic_reload"]
+
+
+def _over_8_to_10(res):
+    w = res.t >= 8.0
+    p = np.degrees(res["pitch"][w])
+    slips = {wh: res[f"{wh}.slip"][w] for wh in ("RL", "RR")}
+    return (0.5 * float(np.ptp(p)), {wh: float(np.max(np.abs(s - np.mean(s)))) for wh, s in slips.items()},
+            {wh: float(np.mean(s)) for wh, s in slips.items()})
+
+
+def test_excavator_pitch_and_rear_slip_at_constant_speed_are_small_and_step_converged():
+    # the criteria over 8-10 s (turning at ~1.26 m/s): pitch half peak-to-peak below 0.2 deg,
+    # rear slip within +-0.02 of its mean; halving the macro step leaves both (and the mean slip) in place.
+    # Without the soil hysteresis the same run keeps the pitch oscillation, so the criterion can fail.
+    out = {}
+    for name, h in (("base", 1e-3), ("base", 5e-4), ("elastic_reload", 1e-3)):
+        scn, v = _excavator_variant(name, macro_step=h)
+        res = run(v["mech"], v["make_tires"](), scn.t_end, v["master"].replace(progress=False))
+        out[name, h] = _over_8_to_10(res)
+    pitch, band, mean = out["base", 1e-3]
+    assert pitch < 0.2
+    assert max(band.values()) < 0.02
+    pitch2, band2, mean2 = out["base", 5e-4]
+    assert abs(pitch2 - pitch) < 0.02
+    for wh in ("RL", "RR"):
+        assert abs(band2[wh] - band[wh]) < 2e-3 and abs(mean2[wh] - mean[wh]) < 2e-3
+    assert out["elastic_reload", 1e-3][0] > 0.4

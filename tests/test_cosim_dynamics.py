@@ -57,6 +57,7 @@ def test_carrier_drive_off_reaches_the_steady_state_of_the_steady_solver(mode, t
     assert abs(mean["Fy"] - ss.Fy) < 0.01 * 30e3
     assert abs(mean["sinkage"] - ss.sinkage) < 0.01 * ss.sinkage
     assert abs(ss.My + torque) < 0.01 * torque and abs(ss.Fy + 12e3) < 0.01 * 12e3
+    assert abs(res.meta["energy"]["residual_rel"]) < 0.01   # the carrier's prescribed speed is in the audit
 
 
 def test_carrier_rejects_a_bad_ramp():

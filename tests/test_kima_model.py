@@ -8,6 +8,7 @@ import pytest
 from scipy.integrate import quad
 
 from solver import KimaClampedError, KimaValueError, ModelConfig, Soil, Tire, TireModel, steady_state, sweep
+from solver.contract import O_E0
 from solver.kima import contact_at
 from solver.kima.reference import RefParams, RefTireModel, ref_steady
 
@@ -496,7 +497,11 @@ def test_shared_rut_memory_is_a_second_pass_over_the_same_track():
     lead, follow = TireModel(TIRE, SOIL, cfg), TireModel(TIRE, SOIL, cfg)
     follow.share_rut_memory(lead)
     np.testing.assert_array_equal(_pass(lead, 0.0), first)
-    np.testing.assert_array_equal(_pass(follow, 0.0), second)
+    got = _pass(follow, 0.0)
+    e0 = O_E0                                      # the energy accumulators count from each model's reset
+    np.testing.assert_array_equal(got[:, :e0], second[:, :e0])
+    np.testing.assert_allclose(got[:, e0:], second[:, e0:] - first[-1, e0:], rtol=0,
+                               atol=1e-9 * np.abs(first[-1, e0:]).max())
     # and the second pass is physically different: the rut is already there (reloading, eq. 2.14)
     i_fz = TireModel.OUTPUT_NAMES.index("Fz")
     assert second[100:, i_fz].mean() < 0.9 * first[100:, i_fz].mean()

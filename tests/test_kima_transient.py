@@ -63,7 +63,7 @@ def test_zero_relaxation_rigid_step_equals_the_seed_contact_rebuilt():
             t = ks * h / 3
             kin = K.Kinematics(slip, tan_a, abs(vx), sv, x + vx * t, sdir, 0.0)
             K.contact(p, gx, gw, TIRE.r - (z + vz * t), 0.0, -vz, kin, none, out)
-        for j, name in enumerate(K.OUTPUT_NAMES[:-1]):
+        for j, name in enumerate(K.OUTPUT_NAMES[:K.O_FLAG]):  # the contact (the energies are the step's)
             assert got[name] == out[j], (k, name)
         x += vx * h
         z += vz * h

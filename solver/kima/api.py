@@ -382,6 +382,11 @@ def sweep(tire, soil, loads, slips=0.0, slip_angles=0.0, speed=1.0, mode=None, c
 class TireModel:
     """Dynamic KIMA contact: what the FMU steps (carcass state and rut memory).
 
+    The outputs end with the energy accumulators ``E_*`` [J] (:data:`solver.contract.ENERGIES`):
+    the work the wheel motion did on the contact since the last :meth:`reset`, by mechanism; all
+    but ``E_traction`` sum to the wrench work -int (Fx vx + Fy vy + Fz vz + My omega) dt
+    (docs/model.md "Energy by mechanism").
+
     Parameters
     ----------
     tire : Tire
@@ -398,6 +403,9 @@ class TireModel:
     >>> o = m.step(0.0, 0.6, 0.0, 0.0, 0.0, 0.0, 1e-3)   # wheel centre 0.6 m up: lifted
     >>> float(o["Fz"])
     0.0
+    >>> o = m.step(0.0, 0.5, 0.0, 0.0, -0.1, 0.0, 1e-3)  # pressed in: the soil takes the work
+    >>> bool(o["E_compaction"] > 0.0 and o["E_soil_elastic"] > 0.0 and o["E_shear_slip"] == 0.0)
+    True
     """
 
     #: names of :attr:`outputs`, in order

@@ -2,7 +2,7 @@
 
     python bench/bench_fmu.py [--steps 5000] [--json out.json]
 
-Per-step time: setReal (6 inputs), doStep (h = 1 ms), getReal (15 outputs),
+Per-step time: setReal (6 inputs), doStep (h = 1 ms), getReal (the Real outputs of the contract, 24),
 for modes 0 (rigid), 1 (deformable), 2 (MF table, if available), against the
 same loop over KimaFloor.fmu, a do-nothing pythonfmu FMU with the same
 variables built in the same run (the importer's floor).  Targets
@@ -137,7 +137,7 @@ def first_step(fmu, cache_dir, mode=1):
 
 def cosim_step_loop(fmu, mode, steps, repeats=5):
     """Median over ``repeats`` of the wall time [s] of one libcosimpy step (override 6 inputs,
-    step, read 15 outputs), or None without libcosimpy."""
+    step, read the Real outputs), or None without libcosimpy."""
     try:
         from libcosimpy.CosimExecution import CosimExecution
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level

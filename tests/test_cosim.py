@@ -175,7 +175,7 @@ def test_compiled_excavator_on_kima_tires_follows_the_generic_master():
 
 
 def test_solve_small_matches_numpy():
-    from solver.cosim.fast import solve_small
+    from solver.cosim.coupling import solve_small
 
     rng = np.random.default_rng(3)
     for n in (1, 4, 10, 16):

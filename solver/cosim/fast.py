@@ -39,8 +39,9 @@ import numpy as np
 from .._jit import njit
 from ..contract import CHANNELS
 from .base import G_ACC, smooth_ramp
+from .coupling import add_tire_forces, implicit_matrix, lu_factor, record_row, velocity_increment
 
-__all__ = ["FastModel", "excavator_fast_model", "fmi_loop", "solve_small"]
+__all__ = ["FastModel", "excavator_fast_model", "fmi_loop"]
 
 #: gravitational acceleration [m/s^2] (re-exported by solver.cosim.mechanics)
 # columns of the tire output rows Y (solver.contract.CHANNELS; numba reads them as constants)
@@ -70,58 +71,6 @@ class FastModel:
     inputs: object
     P: np.ndarray
     nq: int
-
-
-@njit
-def solve_small(A, b):
-    """Solve ``A x = b`` in place by Gaussian elimination with partial pivoting.
-
-    For the small (n <= ~20) dense systems of the master; ``A`` and ``b``
-    are overwritten, ``b`` holds the solution.  Returns False when A is
-    singular (a zero pivot).
-
-    Parameters
-    ----------
-    A : ndarray
-        (n, n) float64 matrix.
-    b : ndarray
-        (n,) float64 right-hand side.
-
-    Returns
-    -------
-    bool
-    """
-    n = b.size
-    for col in range(n):
-        piv = col
-        best = abs(A[col, col])
-        for r in range(col + 1, n):
-            if abs(A[r, col]) > best:
-                best = abs(A[r, col])
-                piv = r
-        if best == 0.0:
-            return False
-        if piv != col:
-            for j in range(n):
-                tmp = A[col, j]
-                A[col, j] = A[piv, j]
-                A[piv, j] = tmp
-            tmp = b[col]
-            b[col] = b[piv]
-            b[piv] = tmp
-        inv = 1.0 / A[col, col]
-        for r in range(col + 1, n):
-            f = A[r, col] * inv
-            if f != 0.0:
-                for j in range(col, n):
-                    A[r, j] -= f * A[col, j]
-                b[r] -= f * b[col]
-    for r in range(n - 1, -1, -1):
-        acc = b[r]
-        for j in range(r + 1, n):
-            acc -= A[r, j] * b[j]
-        b[r] = acc / A[r, r]
-    return True
 
 
 # ---------------------------------------------------------------- excavator
@@ -250,14 +199,11 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
     for i in range(4):
         Q[6 + i] = T
     Qe = Q.copy()                       # external part (energy audit)
-    # + G^T w + Mz on the yaw DOF
-    for i in range(4):
-        for r in range(_Y_MY + 1):      # Fx, Fy, Fz, My
-            w = Y[i, r]
-            for j in range(10):
-                Q[j] += G[i, r, j] * w
-        Q[2] += Y[i, _Y_MZ]
+    # the coupling update (solver.cosim.coupling): + G^T w + Mz on the yaw DOF,
     # (M - h G^T J G) du = h Q
+    mz_map = np.zeros((4, 10))
+    mz_map[:, 2] = 1.0
+    add_tire_forces(Q, G, Y, mz_map)
     A = np.zeros((10, 10))
     A[0, 0] = m
     A[1, 1] = m
@@ -267,25 +213,12 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
     A[5, 5] = P[_E_IXX]
     for i in range(4):
         A[6 + i, 6 + i] = P[_E_IW]
-    JG = np.empty((4, 10))
-    for i in range(4):
-        for r in range(4):
-            for j in range(10):
-                acc = 0.0
-                for l in range(4):
-                    acc += J[i, r, l] * G[i, l, j]
-                JG[r, j] = acc
-        for a in range(10):
-            for r in range(4):
-                g = G[i, r, a]
-                if g != 0.0:
-                    for j in range(10):
-                        A[a, j] -= h * g * JG[r, j]
-    for j in range(10):
-        Q[j] *= h
-    if not solve_small(A, Q):
+    implicit_matrix(A, G, J, h)
+    piv = np.empty(10, np.int64)
+    if not lu_factor(A, piv):
         ctl[2] = 1
         return
+    velocity_increment(A, piv, Q, h)     # Q now holds u_{n+1} - u_n
     for j in range(10):
         S[6 + j] = u[j] + Q[j]
     if S.shape[0] >= _S_AUDIT + 4:   # energy audit (solver.cosim.energy): applied, gravity, tires [J]
@@ -319,19 +252,7 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
     # record row (generic master layout): per wheel [x, z advanced by h, v..., outputs], dofs, channels
     if (k + 1) % ctl[1] == 0 and ctl[0] < rec.shape[0]:
         row = rec[ctl[0]]
-        nb = 6 + Y.shape[1]
-        for i in range(4):
-            o = i * nb
-            for j in range(6):
-                row[o + j] = U[i, j]
-            row[o] += h * U[i, 2]
-            row[o + 1] += h * U[i, 4]
-            for j in range(Y.shape[1]):
-                row[o + 6 + j] = Y[i, j]
-        o = 4 * nb
-        for j in range(10):
-            row[o + j] = S[6 + j]
-        o += 10
+        o = record_row(row, U, Y, S[6:16], h)
         for j in range(6):
             row[o + j] = S[j]
         sl, sr = _exc_steer(t + h, P)

@@ -53,7 +53,7 @@ from ..errors import KimaValueError
 from ..model import check_finite
 from .backends import OUTPUTS
 from .base import Mechanics
-from .coupling import Coupler
+from .coupling import Coupler, record_row
 from .energy import EnergyAudit, energy_summary
 
 __all__ = ["MasterConfig", "Mechanics", "Result", "run", "step_size_study"]
@@ -420,17 +420,8 @@ def _initial_jacobians(cfg, nw):
 
 
 def _record_row(row, U, Y, u, channels, h):
-    """One recorded row: per wheel its inputs at the step end and outputs, then u and the channels."""
-    nw = U.shape[0]
-    nblk = 6 + Y.shape[1]
-    blk = row[:nw * nblk].reshape(nw, nblk)
-    blk[:, :6] = U
-    blk[:, 0] += h * U[:, 2]
-    blk[:, 1] += h * U[:, 4]
-    blk[:, 6:] = Y
-    j = nw * nblk
-    row[j:j + u.size] = u
-    j += u.size
+    """One recorded row: the coupling's head (:func:`solver.cosim.coupling.record_row`), then the channels."""
+    j = record_row(row, U, Y, u, h)
     if len(channels):
         row[j:j + len(channels)] = channels
 

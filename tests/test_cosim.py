@@ -131,8 +131,9 @@ def _max_rel_diff(a, b):
 
 @pytest.mark.parametrize("jacobian", ["full", "fixed"])
 def test_compiled_excavator_equals_the_generic_master(jacobian):
-    # solver.cosim.fast re-implements the excavator and the Gauss-Seidel update in numba; the
-    # generic master (numpy, the model's Python methods) is the independent reference
+    # solver.cosim.fast writes the excavator (G, qdot, Q_ext) in numba and calls the coupling kernels
+    # of solver.cosim.coupling, as the generic master's Coupler does: the model written twice is the
+    # only difference left, so the two agree to round-off (the FD Jacobian and the turn included)
     par = ExcavatorParams()
     runs = []
     for compiled in (False, True):
@@ -145,7 +146,7 @@ def test_compiled_excavator_equals_the_generic_master(jacobian):
     assert generic.meta["compiled"] is False and fast.meta["compiled"] is True
     assert generic.columns() == fast.columns()
     assert np.array_equal(generic.t, fast.t)
-    assert _max_rel_diff(generic, fast) < 1e-9
+    assert _max_rel_diff(generic, fast) < 1e-12
     assert fast["dof.yaw_rate"][-1] > 0.01          # the check covers a real turn
 
 

@@ -125,9 +125,11 @@ def test_ssp_with_libcosim_matches_the_fmpy_master(tmp_path, fmu):
     ssd = (Path(out["ssp_dir"]) / "SystemStructure.ssd").read_text()
     assert ssd.count('source="resources/KimaTire.fmu"') == 4 and 'name="Kt"' in ssd
     assert ssd.count('name="relaxation_length"') == 4    # the transient slip reaches the SSP's tires
-    # same coupling (Jacobi, fixed Jacobian) in two importers: equal up to round-off
-    for ch in ("FL.Fz", "RR.Fz", "FL.Fx", "ux", "Z", "pitch", "yaw_rate"):
-        assert out["max_rel_diff"][ch] < 1e-6, (ch, out["max_rel_diff"][ch])
+    # same coupling (Jacobi, fixed Jacobian; the body FMU steps solver.cosim.coupling.Coupler) in two
+    # importers: equal up to round-off on every compared channel
+    assert set(out["max_rel_diff"]) >= {"FL.Fz", "RR.Fz", "FL.Fx", "ux", "Z", "pitch", "yaw_rate"}
+    for ch, d in out["max_rel_diff"].items():
+        assert d < 1e-9, (ch, d)
     assert out["final_master"]["ux"] > 0.05          # it did drive off
     assert out["final_master"]["yaw_rate"] > 0.0     # and steer left
 

@@ -12,10 +12,15 @@ see the master's module docstring):
     (M - h G^T J G) (u_{n+1} - u_n) = h [Q_ext(t_{n+1}, q_{n+1}, u_n) + G^T w_{n+1} + Mz map]
     x_{n+1} = x_n + h vx_n,   record row,   tire inputs U of step n+1
 
-so the loop in Python is only: the tire calls on fixed buffers
+The model's own terms (G, qdot, Q_ext, its channels) are written here in numba; the
+coupling update itself is not: ``advance`` calls the kernels of
+:mod:`solver.cosim.coupling` (``add_tire_forces``, ``implicit_matrix``, ``lu_factor``,
+``velocity_increment``, ``record_row``), the same ones the generic master's ``Coupler``
+calls from Python.  So the loop in Python is only: the tire calls on fixed buffers
 (``backend.stepper``), one kernel call, and the finite-difference Jacobian
-probes every ``jacobian_interval`` steps.  The results equal the generic
-master's to round-off (tested), so every check of the master carries over.
+probes every ``jacobian_interval`` steps (or, with :func:`fmi_loop`, the tire calls from
+numba too).  The results equal the generic master's to round-off (tested), so every check
+of the master carries over.
 
 Kernel layout (all float64 unless said):
 
@@ -43,7 +48,6 @@ from .coupling import add_tire_forces, implicit_matrix, lu_factor, record_row, v
 
 __all__ = ["FastModel", "excavator_fast_model", "fmi_loop"]
 
-#: gravitational acceleration [m/s^2] (re-exported by solver.cosim.mechanics)
 # columns of the tire output rows Y (solver.contract.CHANNELS; numba reads them as constants)
 _Y_FZ = CHANNELS.index("Fz")
 _Y_MZ = CHANNELS.index("Mz")
@@ -82,6 +86,9 @@ _E_T, _E_TD, _E_TDR = 16, 17, 18  # drive torque [N m], ramp start, ramp duratio
 _E_VSET, _E_VBAND = 19, 20        # governor set speed and band [m/s]
 _E_STEER, _E_TS, _E_TSR = 21, 22, 23
 _E_NP = 24
+#: The excavator's Mz map (= Excavator.mz_map): every tire's Mz on the yaw DOF (a numba constant)
+_EXC_MZ_MAP = np.zeros((4, 10))
+_EXC_MZ_MAP[:, 2] = 1.0
 #: First of the four energy-audit accumulators appended to the excavator state S (q 6, u 10, x 4)
 _S_AUDIT = 20
 
@@ -201,9 +208,7 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
     Qe = Q.copy()                       # external part (energy audit)
     # the coupling update (solver.cosim.coupling): + G^T w + Mz on the yaw DOF,
     # (M - h G^T J G) du = h Q
-    mz_map = np.zeros((4, 10))
-    mz_map[:, 2] = 1.0
-    add_tire_forces(Q, G, Y, mz_map)
+    add_tire_forces(Q, G, Y, _EXC_MZ_MAP)
     A = np.zeros((10, 10))
     A[0, 0] = m
     A[1, 1] = m

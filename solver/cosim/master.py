@@ -37,10 +37,12 @@ w_n and Q_ext(t_n, q_n, u_n).  Used to compare with the SSP run.
 advanced, velocities held) and uses the mean of the k wrenches: the impulse
 over the macro step by a k-point rule instead of the end value.
 
-A model with ``fast_model()`` (the excavator) runs Gauss-Seidel without
-sub-steps through its compiled kernel (:mod:`solver.cosim.fast`): the same
-equations, one numba call per macro step, and with ``timing=False`` and
-tires that are instances of one FMU the FMU's C functions called from numba.
+The update is written once (:mod:`solver.cosim.coupling`): the generic loop steps
+through its :class:`~solver.cosim.coupling.Coupler`.  A model with ``fast_model()``
+(the excavator) runs Gauss-Seidel without sub-steps through its compiled kernel
+(:mod:`solver.cosim.fast`), which calls the same coupling kernels from numba: one
+numba call per macro step, and with ``timing=False`` and tires that are instances
+of one FMU the FMU's C functions called from numba.
 """
 
 import math

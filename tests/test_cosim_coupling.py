@@ -169,3 +169,25 @@ def test_generic_and_compiled_masters_are_the_closed_form_update():
     for k in generic.columns():
         scale = max(float(np.max(np.abs(generic[k]))), 1e-6)
         assert np.max(np.abs(generic[k] - fast[k])) <= 1e-12 * scale, k
+
+
+def test_the_update_is_defined_once_and_the_compiled_advance_calls_it():
+    # one implementation: the coupling kernels are defined in solver/cosim/coupling.py only, and the
+    # compiled excavator advance calls each of them (it has no linear solve of its own)
+    import ast
+    from pathlib import Path
+
+    import solver
+    import solver.cosim.fast as fast
+
+    kernels = {"add_tire_forces", "implicit_matrix", "lu_factor", "velocity_increment", "record_row", "solve_small"}
+    root = Path(solver.__file__).parent
+    for path in root.rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        defined = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)} & kernels
+        assert not defined or path.name == "coupling.py", (path, defined)
+    tree = ast.parse(Path(fast.__file__).read_text())
+    adv = next(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == "excavator_advance")
+    called = {n.func.id for n in ast.walk(adv) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)}
+    assert kernels - {"solve_small"} <= called
+    assert fast.add_tire_forces is add_tire_forces and fast.velocity_increment is velocity_increment

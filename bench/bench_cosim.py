@@ -5,7 +5,9 @@ target >= 20) for KIMA deformable and rigid mode and MF mode (mode 2), with the 
 the master by finite differences every 20 or 200 steps or fixed, the per-FMU share of the wall time
 (from a second run with timing), and baselines measured in the same process: the generic
 (uncompiled) master, the direct in-process model (no FMU layer) and the do-nothing
-``KimaFloor.fmu`` (the pythonfmu + fmpy floor).
+``KimaFloor.fmu`` (the pythonfmu + fmpy floor).  Last, the coupling update alone (no tires,
+:mod:`solver.cosim.coupling`): per macro step of the compiled excavator ``advance`` called from a
+numba loop, and of the generic master's ``Coupler`` calls from Python.
 
 Run:  python bench/bench_cosim.py [--t-end 4]
 """
@@ -53,6 +55,65 @@ def bench(label, tires, t_end, cfg, repeats=5):
           + ", ".join(f"{w} {100 * v:4.1f}%" for w, v in share.items())
           + f", master {100 * (1 - sum(share.values())):4.1f}%")
     return best
+
+
+def bench_update(nsteps=20000, repeats=9):
+    """Wall time per macro step of the coupling update alone (constant static tire loads, no tires).
+
+    The compiled excavator ``advance`` (the model's numba terms and the coupling kernels) from a
+    numba loop, and the generic master's per-step calls (``wheel_kinematics``, ``Coupler.assemble``,
+    ``factor`` (refactored every 200 steps, as after a Jacobian refresh), ``advance``); best of
+    ``repeats``.  Returns ``(compiled, generic)`` [s].
+    """
+    from solver._jit import njit
+    from solver.contract import CHANNELS
+    from solver.cosim.coupling import Coupler
+
+    mech = Excavator(drive_torque=3000.0, t_drive=0.0, t_steer=0.5, t_steer_ramp=0.5)
+    fm = mech.fast_model()
+    advance = fm.advance
+
+    @njit(cache=False)
+    def loop(n, h, S, P, U, Y, J, rec, ctl):
+        for k in range(n):
+            advance(k, h, S, P, U, Y, J, rec, ctl)
+
+    J = np.repeat(np.diag([-1e5, -1e5, -8e4, -3e4])[None], 4, axis=0)
+    Y = np.zeros((4, len(CHANNELS)))
+    Y[:, CHANNELS.index("Fz")] = mech.p.mass * 9.81 / 4
+
+    def compiled(n):
+        q, u, x = mech.initial()
+        S = np.concatenate([q, u, x, np.zeros(4)])
+        U = np.zeros((4, 6))
+        rec = np.zeros((n // 10 + 1, len(mech.wheel_names) * (6 + len(CHANNELS)) + 10 + len(mech.channel_names)))
+        ctl = np.array([0, 10, 0, -1], dtype=np.int64)
+        fm.inputs(0.0, S, fm.P, U)
+        t0 = time.perf_counter()
+        loop(n, 1e-3, S, fm.P, U, Y, J, rec, ctl)
+        return (time.perf_counter() - t0) / n
+
+    def generic(n):
+        q, u, _ = (np.array(a, float) for a in mech.initial())
+        c = Coupler(mech, 1e-3, J)
+        t0 = time.perf_counter()
+        for k in range(n):
+            t = k * 1e-3
+            G = mech.wheel_kinematics(t, q)[0]
+            if k % 200 == 0:
+                c.jacobians_changed()
+            Q, q = c.assemble(t, q, u, Y, G.reshape(16, 10), True)
+            c.factor(G, None)
+            u = c.advance(u, Q)
+        return (time.perf_counter() - t0) / n
+
+    compiled(10)
+    generic(10)
+    tc = min(compiled(nsteps) for _ in range(repeats))
+    tg = min(generic(nsteps // 10) for _ in range(repeats))
+    print(f"coupling update alone (no tires): compiled advance {tc * 1e6:.2f} us/step, "
+          f"generic Coupler step {tg * 1e6:.1f} us/step (best of {repeats})")
+    return tc, tg
 
 
 def main(argv=None):
@@ -116,6 +177,7 @@ def main(argv=None):
         r = results[key]
         print(f"ratio KIMA-FMU / direct wall time: {r.wall / results['direct'].wall:.2f}; "
               f"compiled / generic master: {r.wall / results[gen].wall:.2f}")
+    bench_update()
     return 0
 
 

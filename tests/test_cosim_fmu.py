@@ -67,7 +67,7 @@ def test_fmi_loop_reports_the_refusing_tire(fmu):
     # a non-finite input: the FMU refuses the step (fmi2Discard); the compiled loop stops there and
     # names the tire, and the Python layer turns that into an error naming the instance
     from solver.cosim.backends import OUTPUTS
-    from solver.cosim.fast import excavator_fast_model, fmi_loop
+    from solver.cosim.fast import excavator_fast_model, fmi_loop, fmi_record
     from solver.cosim import Excavator
 
     mech = Excavator()
@@ -83,12 +83,12 @@ def test_fmi_loop_reports_the_refusing_tire(fmu):
         fm.inputs(0.0, S, fm.P, U)
         J, rec = np.zeros((4, 4, 4)), np.zeros((1, 1))
         ctl = np.array([0, 10 ** 9, 0, -1], dtype=np.int64)
-        comps = np.array([h["component"] for h in hd], dtype=np.uint64)
-        assert loop(0, 3, 1e-3, S, fm.P, U, Y, J, rec, ctl, comps, hd[0]["vin"], hd[0]["vout"], 5) == 3
+        fmi = fmi_record(hd, 5)
+        assert loop(0, 3, 1e-3, S, fm.P, U, Y, J, rec, ctl, fmi) == 3
         assert ctl[2] == 0
         U[2, 3] = np.nan                               # RL.vy; the loop rewrites U only after advance
         S_before = S.copy()
-        assert loop(3, 6, 1e-3, S, fm.P, U, Y, J, rec, ctl, comps, hd[0]["vin"], hd[0]["vout"], 5) == 3
+        assert loop(3, 6, 1e-3, S, fm.P, U, Y, J, rec, ctl, fmi) == 3
         assert ctl[2] == 3 and ctl[3] == 2
         assert np.array_equal(S, S_before)             # nothing advanced past the refused step
     finally:

@@ -46,7 +46,7 @@ from ..contract import CHANNELS
 from .base import G_ACC, smooth_ramp
 from .coupling import add_tire_forces, implicit_matrix, lu_factor, record_row, velocity_increment
 
-__all__ = ["FastModel", "excavator_fast_model", "fmi_loop"]
+__all__ = ["FastModel", "excavator_fast_model", "fmi_loop", "fmi_record"]
 
 # columns of the tire output rows Y (solver.contract.CHANNELS; numba reads them as constants)
 _Y_FZ = CHANNELS.index("Fz")
@@ -300,6 +300,26 @@ def excavator_fast_model(exc):
 _FMI_LOOPS = {}     # (library path, advance kernel) -> compiled loop
 
 
+def fmi_record(handles, nwrench):
+    """Pack the FMU handles of the tires for :func:`fmi_loop`.
+
+    Parameters
+    ----------
+    handles : sequence of dict
+        ``backend.fmi_handles()`` of each tire (instances of one FMU binary).
+    nwrench : int
+        Outputs read on steps that are not recorded (the wrench: Fx, Fy, Fz, My, Mz).
+
+    Returns
+    -------
+    tuple
+        ``(comps, vin, vout, nwrench)``: uint64 component pointers, uint32 value references of
+        the inputs and of the outputs, int.
+    """
+    comps = np.array([hd["component"] for hd in handles], dtype=np.uint64)
+    return comps, np.ascontiguousarray(handles[0]["vin"]), np.ascontiguousarray(handles[0]["vout"]), int(nwrench)
+
+
 def fmi_loop(library, advance):
     """A compiled macro-step loop that calls the FMUs' C functions directly.
 
@@ -324,11 +344,12 @@ def fmi_loop(library, advance):
     Returns
     -------
     numba dispatcher
-        ``loop(k0, k1, h, S, P, U, Y, J, rec, ctl, comps, vin, vout, nwrench) -> k``: macro steps
-        k0 .. k1 - 1 (step h [s]); returns the first step not done.  ``comps`` (uint64) are the
-        fmi2Component pointers, ``vin``/``vout`` (uint32) the value references of the 6 inputs and
-        of the outputs in OUTPUTS order, ``nwrench`` how many outputs to read on steps that are not
-        recorded.  On a refused FMU call ``ctl[2] = 3`` and ``ctl[3]`` is the tire's index.
+        ``loop(k0, k1, h, S, P, U, Y, J, rec, ctl, fmi) -> k``: macro steps k0 .. k1 - 1 (step
+        h [s]; ``S`` .. ``ctl`` as for ``advance``); returns the first step not done.  ``fmi`` is the
+        tuple :func:`fmi_record` packs: ``comps`` (uint64) the fmi2Component pointers,
+        ``vin``/``vout`` (uint32) the value references of the 6 inputs and of the outputs in
+        OUTPUTS order, ``nwrench`` how many outputs to read on steps that are not recorded.  On a
+        refused FMU call ``ctl[2] = 3`` and ``ctl[3]`` is the tire's index.
     """
     import ctypes
 
@@ -346,7 +367,8 @@ def fmi_loop(library, advance):
     fmi_do = cfun("fmi2DoStep", ptr, ctypes.c_double, ctypes.c_double, ctypes.c_int)
 
     @njit(nogil=False, cache=False)
-    def loop(k0, k1, h, S, P, U, Y, J, rec, ctl, comps, vin, vout, nwrench):
+    def loop(k0, k1, h, S, P, U, Y, J, rec, ctl, fmi):
+        comps, vin, vout, nwrench = fmi
         pin = vin.ctypes.data
         pout = vout.ctypes.data
         nall = vout.shape[0]

@@ -293,15 +293,14 @@ def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
         bar = tqdm(total=nsteps, desc=progress_desc, unit="step", mininterval=0.5, leave=False)
     pairs = list(enumerate(steppers))
     rec_every = cfg.record_every
-    loop, comps, vin, vout = None, None, None, None
+    loop, fmi = None, None
     handles = [getattr(tire, "fmi_handles", lambda: None)() for tire in tires]
     if not timing and all(hd is not None for hd in handles) \
             and len({(hd["library"], hd["vin"].tobytes(), hd["vout"].tobytes()) for hd in handles}) == 1:
-        from .fast import fmi_loop   # every tire an instance of one FMU: call its C functions from numba
+        from .fast import fmi_loop, fmi_record   # every tire an instance of one FMU: its C functions from numba
 
         loop = fmi_loop(handles[0]["library"], advance)
-        comps = np.array([hd["component"] for hd in handles], dtype=np.uint64)
-        vin, vout = handles[0]["vin"], handles[0]["vout"]
+        fmi = fmi_record(handles, OUTPUTS.index("Mz") + 1)   # the wrench between recorded steps
     wall0 = perf()
     k = 0
     while k < nsteps:
@@ -319,7 +318,7 @@ def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
                 k_next = min(k_next, (k // interval + 1) * interval)
             if bar is not None:
                 k_next = min(k_next, (k // 1000 + 1) * 1000)
-            k_done = loop(k, k_next, h, S, P, U, Y, Jd, rec, ctl, comps, vin, vout, 5)
+            k_done = loop(k, k_next, h, S, P, U, Y, Jd, rec, ctl, fmi)
             if ctl[2] == 3:
                 i = int(ctl[3])
                 raise KimaValueError(f"{tires[i].name}.doStep", f"FMU step failed at t={k_done * h:.6f} s "

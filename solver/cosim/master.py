@@ -256,7 +256,7 @@ def _record_names(mech):
 def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
     """The loop of :func:`run` with the model's compiled kernel (see :mod:`solver.cosim.fast`).
 
-    Only for models without locked DOFs; returns ``(t, data, wall, tire_time)``.
+    Only for models without locked DOFs; returns ``(t, data, wall, tire_time, energy)``.
     """
     nw = len(mech.wheel_names)
     q, u, x = mech.initial()
@@ -428,7 +428,7 @@ def _record_row(row, U, Y, u, channels, h):
 
 
 def _run_generic(mech, tires, nsteps, h, cfg, Jd, progress_desc):
-    """The Python loop of :func:`run` (any model, coupling, sub-steps); returns ``(t, data, wall, tire_time)``.
+    """The Python loop of :func:`run` (any model, coupling, sub-steps); returns ``(t, data, wall, tire_time, energy)``.
 
     Per macro step: wheel inputs from (q, u), finite-difference probes when due, the tire
     steps, then the coupling update of :class:`solver.cosim.coupling.Coupler`.

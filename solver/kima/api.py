@@ -469,7 +469,8 @@ class TireModel:
         return s, math.atan(ta), sv
 
     def get_state(self):
-        """Copy of the whole internal state (deflection, time, transient slip, rut memory) as one float64 array."""
+        """Copy of the whole internal state (deflection, time, transient slip, energy accumulators, rut memory)
+        as one float64 array."""
         return np.concatenate([self.state, self.mem_tag.view(np.float64), self.mem_z, self.outputs])
 
     def set_state(self, s):

@@ -1015,6 +1015,10 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
     ``bristle = 1`` (see :func:`contact`); with both 0 the step is the seed's
     instantaneous one, eqs. (4.22), (4.25), and the transient states are not
     touched.
+
+    Every sub-step adds its work [J] by mechanism to the accumulators ``state[S_E0:]``
+    (:func:`_energy_split` and the carcass terms; docs/model.md "Energy by mechanism"),
+    copied to ``out[O_E0:]`` at the end of the step.
     """
     r = p[P_R]
     nsub = max(1, math.ceil(h / p[P_HMAX] - NSUB_TOL))

@@ -1,0 +1,953 @@
+"""A reduced deformable FE tire: a ring of hex elements, a rigid rim, follower inflation pressure.
+
+The seed's FE tire (ch. 5.1) is a Bridgestone 10.00-20 bias tire of ~100 000 solid and shell
+elements: tread and sidewall rubber (neo-Hookean, Table 5.3), belt and carcass plies as rubber
+shells with embedded rebar cords (Table 5.4), a bead and a rigid rim (Table 5.5). This module
+builds a *reduced* version of it for the explicit engine of :mod:`solver.fe.explicit`
+(docs/fe_tire.md):
+
+- **Geometry** (:class:`TireGeometry`): outer radius and width of seed Table 4.1 (0.531 m,
+  0.28 m), the 20 in rim of the tire size (rim radius 0.254 m) and a rounded cross-section
+  (a superellipse crown down to the widest point, an S-shaped lower sidewall down to the rim
+  flange). The section is two hex layers thick: the outer layer is tread rubber on the crown
+  and sidewall rubber on the sides, the inner layer is the cord-reinforced carcass.
+- **Reduction of the cords**: the engine's material dispatch knows linear elastic,
+  neo-Hookean and the soil cap only (``solver/fe/material.py``; a new kind would be a change
+  of that module), so the rebar plies are smeared into an *isotropic* stiffer neo-Hookean
+  carcass layer. :func:`cord_membrane_stiffness` gives the ply membrane stiffness of Table
+  5.4 in the circumferential and meridional directions (cords carrying axial strain only,
+  ``E A / S cos^4 alpha``); divided by the layer thickness it bounds the layer's equivalent
+  modulus. The layer's modulus is the calibrated quantity (docs/fe_tire.md).
+- **Meshes** (:func:`tire_mesh`): ``kind="3d"`` sweeps the section about the axle (full ring
+  or the half ring ``x >= 0`` with a symmetry plane; full width or the half ``y >= 0``);
+  ``kind="slab"`` is the plane-strain ring in the x-z plane (one element layer of the tire
+  width): there the sidewalls are an annulus of *equivalent sidewall* elements between the rim
+  and the carcass ring (a radial elastic foundation; a plane-strain ring has no meridian).
+- **Rim** (:class:`RimTie`): the bead nodes are tied by stiff penalty springs to a
+  :class:`solver.fe.contact.RigidBody`, so the rim moves under an imposed motion or under
+  force control (its :class:`~solver.fe.contact.Motion`) exactly like the contact bodies.
+- **Inflation** (:class:`InflationPressure`): a follower load on the inner surface, every
+  step ``f = -p A_current / 4`` to each node of each face; its work is part of the engine's
+  external work (the energy balance) and is also counted by the provider.
+- **Plate test** (:func:`plate_test`): inflate, then push a rigid plate (the contact module's
+  penalty contact, tread nodes as the slave set) against the tire and record load against
+  deflection, for comparison with the seed's Table 5.10 law ``F = a f^n`` (eqs. 5.16, 5.17).
+
+SI units throughout (m, s, N, Pa, J).
+"""
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .._io import read_commented_csv
+from ..errors import KimaValueError
+from ..model import check_finite
+from .contact import Motion, Plate, RigidBody, RigidContact, node_penalty_stiffness
+from .explicit import ExplicitSettings, FEModel, run
+from .material import neo_hookean, neo_hookean_c10, wave_modulus
+from .mesh import Mesh, graded_axis, hex_volumes
+
+__all__ = ["TireGeometry", "TireMesh", "TireSpec", "tire_mesh", "tire_materials", "cord_membrane_stiffness",
+           "InflationPressure", "RimTie", "PlateTestResult", "plate_test", "seed_deflection",
+           "seed_load", "lumped_mass", "RIM_RADIUS"]
+
+#: Nominal rim radius of the 10.00-20 tire size (20 in rim) [m]; not a seed value.
+RIM_RADIUS = 0.254
+
+
+def _pos(name, value, zero_ok=False):
+    v = check_finite(name, value)
+    if v < 0.0 or (v == 0.0 and not zero_ok):
+        raise KimaValueError(name, f"must be {'>= 0' if zero_ok else '> 0'}, got {value!r}")
+    return v
+
+
+# ---- seed data ------------------------------------------------------------------------------
+
+def _material_rows():
+    rows = {r["component"]: r for r in read_commented_csv("fe_tire_materials.csv")}
+    for need in ("tread", "sidewall", "belt_carcass_rubber"):
+        if need not in rows:
+            raise KimaValueError("fe_tire_materials.csv", f"row {need!r} missing")
+    return rows
+
+
+def cord_membrane_stiffness(plies=("carcass",)):
+    """Membrane stiffness of the cord plies of seed Table 5.4 [N/m].
+
+    Each ply of cords of modulus ``E``, section ``A_R`` and spacing ``S`` at the angle
+    ``alpha`` to the circumferential direction carries ``E A_R / S`` per unit width along
+    its cords; with the cords taking axial strain only (no rubber shear coupling, no
+    Poisson effect) its stiffness in a direction at ``beta`` to them is
+    ``E A_R / S cos^4 beta``.
+
+    Parameters
+    ----------
+    plies : sequence of str
+        ``"carcass"`` (the four carcass plies, +-50 deg) and/or ``"belt"`` (the two belt
+        plies, +-40 deg).
+
+    Returns
+    -------
+    (float, float)
+        Circumferential and meridional membrane stiffness [N/m] of the plies together.
+
+    >>> c, m = cord_membrane_stiffness(("carcass",))
+    >>> round(c / 1e3, 1), round(m / 1e3, 1)      # kN/m
+    (113.8, 229.6)
+    """
+    rows = read_commented_csv("fe_tire_materials.csv")
+    circ = merid = 0.0
+    for p in plies:
+        if p not in ("carcass", "belt"):
+            raise KimaValueError("plies", f"must be 'carcass' or 'belt', got {p!r}")
+    found = 0
+    for r in rows:
+        if r["kind"] != "rebar" or not any(r["component"].startswith(p) for p in plies):
+            continue
+        E = float(r["youngs_MPa"]) * 1e6
+        A = float(r["rebar_area_mm2"]) * 1e-6
+        S = float(r["rebar_spacing_mm"]) * 1e-3
+        a = math.radians(float(r["rebar_angle_deg"]))
+        k = E * A / S
+        circ += k * math.cos(a) ** 4
+        merid += k * math.sin(a) ** 4
+        found += 1
+    if not found:
+        raise KimaValueError("plies", f"no rebar rows for {plies}")
+    return circ, merid
+
+
+def seed_load(deflection, inflation):
+    """Wheel load [N] of the seed's FE tire at a deflection [m], Table 5.10 (eqs. 5.16, 5.17).
+
+    ``F [kN] = a f[mm]^n`` with (a, n) = (0.378, 1.405) at 500 kPa and (0.434, 1.506) at
+    700 kPa (read from ``sinkage_power_laws.csv``).
+
+    >>> round(seed_load(0.02, 500e3) / 1e3, 2)
+    25.39
+    """
+    a, n = _law(inflation)
+    d = _pos("deflection", deflection, zero_ok=True)
+    return a * (d * 1e3) ** n * 1e3          # seed eqs. 5.16 / 5.17
+
+
+def seed_deflection(load, inflation):
+    """Tire deflection [m] of the seed's FE tire under a wheel load [N] (Table 5.10).
+
+    >>> round(seed_deflection(30e3, 700e3) * 1e3, 2)
+    16.69
+    """
+    a, n = _law(inflation)
+    F = _pos("load", load, zero_ok=True)
+    return (F / 1e3 / a) ** (1.0 / n) * 1e-3   # seed eqs. 5.16 / 5.17 solved for f
+
+
+def _law(inflation):
+    p = check_finite("inflation", inflation)
+    laws = {}
+    for r in read_commented_csv("sinkage_power_laws.csv"):
+        if r["source"] == "fe_table_5.10" and r["x"] == "tire_deflection":
+            laws[float(r["inflation_kPa"]) * 1e3] = (float(r["a"]), float(r["n"]))
+    key = min(laws, key=lambda q: abs(q - p))
+    if abs(key - p) > 1.0:
+        raise KimaValueError("inflation", f"the seed's deflection law (Table 5.10) exists at {sorted(laws)} Pa "
+                                          f"only, got {inflation}")
+    return laws[key]
+
+
+# ---- geometry and meshes --------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TireGeometry:
+    """Reduced tire geometry [m] (docs/fe_tire.md).
+
+    Attributes
+    ----------
+    outer_radius, width : float
+        Unloaded outer radius and section width (seed Table 4.1: 0.531 m, 0.28 m).
+    rim_radius : float
+        Rim seat radius (20 in rim: 0.254 m).
+    bead_half_width : float
+        Half the distance between the beads at the rim flange (7.5 in rim: 0.095 m).
+    flange_height : float
+        Height of the rim flange above the seat, where the sidewall leaves the rim.
+    max_width_height : float
+        Radius of the widest point of the section, as a fraction of the section height
+        above the flange.
+    crown_exponent : float
+        Superellipse exponent of the upper section (2: an ellipse; larger: a flatter crown).
+    tread_thickness : float
+        Outer (tread rubber) layer on the crown, including the lug depth averaged over the
+        pattern.
+    sidewall_thickness : float
+        Outer (sidewall rubber) layer on the sides.
+    carcass_thickness : float
+        Inner layer: the carcass (and, on the crown, the belts) with their cords.
+    crown_half_width : float
+        Half width of the crown (tread) zone.
+    """
+
+    outer_radius: float = 0.531
+    width: float = 0.28
+    rim_radius: float = RIM_RADIUS
+    bead_half_width: float = 0.095
+    flange_height: float = 0.03
+    max_width_height: float = 0.45
+    crown_exponent: float = 3.0
+    tread_thickness: float = 0.025
+    sidewall_thickness: float = 0.008
+    carcass_thickness: float = 0.008
+    crown_half_width: float = 0.09
+
+    def validate(self):
+        for f in ("outer_radius", "width", "rim_radius", "bead_half_width", "flange_height",
+                  "tread_thickness", "sidewall_thickness", "carcass_thickness", "crown_half_width"):
+            _pos(f, getattr(self, f))
+        if not 0.1 < self.max_width_height < 0.9:
+            raise KimaValueError("max_width_height", f"must be in (0.1, 0.9), got {self.max_width_height}")
+        if not 1.5 <= self.crown_exponent <= 6.0:
+            raise KimaValueError("crown_exponent", f"must be in [1.5, 6], got {self.crown_exponent}")
+        if self.rim_radius + self.flange_height >= self.outer_radius - self.tread_thickness - self.carcass_thickness:
+            raise KimaValueError("rim_radius", "the rim reaches into the crown")
+        if not self.bead_half_width < 0.5 * self.width:
+            raise KimaValueError("bead_half_width", "must be < width / 2")
+        if not self.crown_half_width < 0.5 * self.width:
+            raise KimaValueError("crown_half_width", "must be < width / 2")
+        return self
+
+
+def section_contour(geo, n_path, dense=2000):
+    """Outer contour of the half section ``y >= 0`` from the crown centre to the rim flange.
+
+    Parameters
+    ----------
+    geo : TireGeometry
+    n_path : int
+        Number of elements along the contour.
+
+    Returns
+    -------
+    (y, rho, ny, nrho) : ndarrays (n_path + 1,)
+        Points [m] (``rho`` the distance from the axle) and the unit outward normal.
+    """
+    g = geo
+    a = 0.5 * g.width
+    rb = g.rim_radius + g.flange_height
+    rho_m = rb + g.max_width_height * (g.outer_radius - rb)
+    c = g.outer_radius - rho_m
+    m = g.crown_exponent
+    # upper part: superellipse quadrant (crown centre -> widest point, vertical tangent there)
+    phi = np.linspace(0.0, 0.5 * np.pi, dense)
+    yu = a * np.sin(phi) ** (2.0 / m)
+    ru = rho_m + c * np.cos(phi) ** (2.0 / m)
+    # lower part: S-curve with vertical tangents at both ends (widest point -> flange)
+    u = np.linspace(1.0, 0.0, dense)[1:]
+    yl = g.bead_half_width + (a - g.bead_half_width) * (3 * u ** 2 - 2 * u ** 3)
+    rl = rb + u * (rho_m - rb)
+    y = np.concatenate([yu, yl])
+    r = np.concatenate([ru, rl])
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(y), np.diff(r)))])
+    st = np.linspace(0.0, s[-1], n_path + 1)
+    yp, rp = np.interp(st, s, y), np.interp(st, s, r)
+    # tangent by central differences on the dense curve, normal = tangent turned outwards
+    ty, tr = np.gradient(y, s), np.gradient(r, s)
+    ty, tr = np.interp(st, s, ty), np.interp(st, s, tr)
+    nrm = np.hypot(ty, tr)
+    ny, nr = -tr / nrm, ty / nrm                 # outward: +rho at the crown, +y at the side
+    ny[0], nr[0] = 0.0, 1.0
+    return yp, rp, ny, nr
+
+
+@dataclass
+class TireMesh:
+    """A tire mesh with its sets (:func:`tire_mesh`).
+
+    Attributes
+    ----------
+    mesh : Mesh
+        Elements and node sets: ``rim`` (nodes tied to the rim), ``tread`` (outer crown
+        surface, the contact slave set), ``inner`` (the pressurised surface), ``sym_x``
+        (nodes on the plane x = 0 of a half ring), ``sym_y`` (nodes on y = 0 of a half width).
+    inner_faces : ndarray (nf, 4) int64
+        Pressurised faces, node order such that ``0.5 (x2 - x0) x (x3 - x1)`` points out of
+        the solid into the cavity.
+    kind : str
+        ``"3d"`` or ``"slab"``.
+    factor : float
+        Multiplier from the modelled part to the whole tire (symmetry, slab thickness).
+    geometry : TireGeometry
+    materials : list
+        Material of each ``elem_mat`` index (see :func:`tire_materials`).
+    """
+
+    mesh: Mesh
+    inner_faces: np.ndarray
+    kind: str
+    factor: float
+    geometry: TireGeometry
+    materials: list
+    half_ring: bool
+    half_width: bool
+
+
+@dataclass(frozen=True)
+class TireSpec:
+    """Materials of the reduced tire (the calibrated quantities; docs/fe_tire.md).
+
+    Attributes
+    ----------
+    crown_modulus : float
+        Young's modulus [Pa] of the isotropic carcass layer under the tread (carcass + belt
+        cords smeared).
+    side_modulus : float
+        Same for the carcass layer of the sidewalls (carcass cords only).
+    carcass_poisson : float
+        Poisson's ratio of the carcass layer.
+    foundation_modulus : float
+        Slab only: Young's modulus [Pa] of the equivalent sidewall annulus.
+    foundation_poisson : float
+        Slab only: its Poisson's ratio.
+    """
+
+    crown_modulus: float = 300e6
+    side_modulus: float = 80e6
+    carcass_poisson: float = 0.3
+    foundation_modulus: float = 1.0e6
+    foundation_poisson: float = 0.3
+
+    def validate(self):
+        for f in ("crown_modulus", "side_modulus", "foundation_modulus"):
+            _pos(f, getattr(self, f))
+        for f in ("carcass_poisson", "foundation_poisson"):
+            v = check_finite(f, getattr(self, f))
+            if not -0.5 < v < 0.5:
+                raise KimaValueError(f, f"must be in (-0.5, 0.5), got {v}")
+        return self
+
+
+#: elem_mat indices of the tire's materials.
+MAT_TREAD, MAT_SIDEWALL, MAT_CROWN, MAT_SIDE_CARCASS, MAT_FOUNDATION = 0, 1, 2, 3, 4
+
+
+def tire_materials(spec=None):
+    """Materials of the reduced tire, indexed by ``MAT_*`` (seed Table 5.3 rubber).
+
+    Tread and sidewall rubber are the seed's neo-Hookean constants (Table 5.3); the carcass
+    layers are neo-Hookean with the calibrated moduli of ``spec`` and the density of the
+    belt/carcass rubber (Table 5.3) raised by the cords' mass (Table 5.4); the slab's
+    equivalent sidewall annulus has the sidewall rubber's density scaled to the sidewall mass.
+    """
+    spec = (spec or TireSpec()).validate()
+    rows = _material_rows()
+
+    def rubber(name):
+        r = rows[name]
+        return neo_hookean_c10(float(r["C10_MPa"]) * 1e6, float(r["D1_per_MPa"]) * 1e-6,
+                               float(r["density_kg_m3"]), name=name)
+    rho_c = float(rows["belt_carcass_rubber"]["density_kg_m3"])
+    return [rubber("tread"), rubber("sidewall"),
+            neo_hookean(spec.crown_modulus, spec.carcass_poisson, rho_c, name="crown_carcass"),
+            neo_hookean(spec.side_modulus, spec.carcass_poisson, rho_c, name="side_carcass"),
+            neo_hookean(spec.foundation_modulus, spec.foundation_poisson, 100.0, name="sidewall_foundation")]
+
+
+def _theta_axis(half_ring, d_fine, d_coarse, fine_angle):
+    half = graded_axis(0.0, np.pi, d_fine, d_coarse, fine=(0.0, fine_angle), growth=1.3)
+    if half_ring:
+        return half, False
+    return np.concatenate([-half[:0:-1], half[1:-1]]), True     # periodic: pi == -pi
+
+
+def _orient(X, conn):
+    vol = hex_volumes(X, conn)
+    flip = vol < 0.0
+    conn[flip] = conn[flip][:, [4, 5, 6, 7, 0, 1, 2, 3]]
+    return conn
+
+
+def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=True, n_path=8,
+              d_theta_fine=math.radians(4.0), d_theta_coarse=math.radians(15.0),
+              fine_angle=math.radians(32.0), foundation_layers=3, slab_thickness=None):
+    """Build the reduced tire mesh (axle along y through the origin, z up, theta from the bottom).
+
+    Parameters
+    ----------
+    kind : {"3d", "slab"}
+        3-D ring of the cross-section, or the plane-strain ring (one element layer in y).
+    geometry : TireGeometry, optional
+    spec : TireSpec, optional
+        Materials (the carcass moduli, the slab's foundation).
+    half_ring : bool
+        Model the half ``x >= 0`` (theta in [0, pi]) with symmetry on x = 0 (node set
+        ``sym_x``); False: the full ring (periodic in theta).
+    half_width : bool
+        3-D only: model ``y >= 0`` with symmetry on y = 0 (node set ``sym_y``).
+    n_path : int
+        3-D: elements along the half section's contour (crown centre to flange).
+    d_theta_fine, d_theta_coarse, fine_angle : float
+        Circumferential element angle [rad] near the bottom (``theta < fine_angle``) and
+        away from it.
+    foundation_layers : int
+        Slab: element layers of the equivalent sidewall annulus.
+    slab_thickness : float, optional
+        Slab: y thickness [m] (default the tire width: forces are then per tire).
+
+    Returns
+    -------
+    TireMesh
+    """
+    geo = (geometry or TireGeometry()).validate()
+    mats = tire_materials(spec)
+    th, periodic = _theta_axis(half_ring, _pos("d_theta_fine", d_theta_fine),
+                               _pos("d_theta_coarse", d_theta_coarse), _pos("fine_angle", fine_angle))
+    if d_theta_coarse < d_theta_fine:
+        raise KimaValueError("d_theta_coarse", "must be >= d_theta_fine")
+    nt = th.size
+    ni = nt if periodic else nt - 1            # element count around
+    if kind == "3d":
+        if int(n_path) < 3:
+            raise KimaValueError("n_path", f"must be >= 3, got {n_path}")
+        y, r, ny, nr = section_contour(geo, int(n_path))
+        crown = np.abs(y) <= geo.crown_half_width + 1e-12
+        wz = np.clip((geo.crown_half_width + 0.03 - y) / 0.03, 0.0, 1.0)   # blend over 30 mm
+        t_out = geo.sidewall_thickness + wz * (geo.tread_thickness - geo.sidewall_thickness)
+        if not half_width:                        # mirror to y < 0
+            y = np.concatenate([-y[:0:-1], y])
+            r = np.concatenate([r[:0:-1], r])
+            ny = np.concatenate([-ny[:0:-1], ny])
+            nr = np.concatenate([nr[:0:-1], nr])
+            t_out = np.concatenate([t_out[:0:-1], t_out])
+            crown = np.concatenate([crown[:0:-1], crown])
+        nj = y.size
+        # through the thickness: k = 0 inner (cavity) surface, 1 carcass/outer interface, 2 outer
+        Y = np.empty((nj, 3))
+        R = np.empty((nj, 3))
+        Y[:, 2], R[:, 2] = y, r
+        Y[:, 1], R[:, 1] = y - t_out * ny, r - t_out * nr
+        Y[:, 0], R[:, 0] = Y[:, 1] - geo.carcass_thickness * ny, R[:, 1] - geo.carcass_thickness * nr
+        nid = lambda i, j, k: (i % nt) * nj * 3 + j * 3 + k   # noqa: E731
+        X = np.empty((nt * nj * 3, 3))
+        for i in range(nt):
+            s, c = math.sin(th[i]), math.cos(th[i])
+            for j in range(nj):
+                for k in range(3):
+                    X[nid(i, j, k)] = (R[j, k] * s, Y[j, k], -R[j, k] * c)
+        conn, emat = [], []
+        for i in range(ni):
+            for j in range(nj - 1):
+                cz = crown[j] and crown[j + 1]
+                for k in range(2):
+                    conn.append([nid(i, j, k), nid(i + 1, j, k), nid(i + 1, j + 1, k), nid(i, j + 1, k),
+                                 nid(i, j, k + 1), nid(i + 1, j, k + 1), nid(i + 1, j + 1, k + 1),
+                                 nid(i, j + 1, k + 1)])
+                    if k == 0:
+                        emat.append(MAT_CROWN if cz else MAT_SIDE_CARCASS)
+                    else:
+                        emat.append(MAT_TREAD if cz else MAT_SIDEWALL)
+        conn = _orient(X, np.array(conn, dtype=np.int64))
+        ends = [nj - 1] if half_width else [0, nj - 1]
+        rim = [nid(i, j, k) for i in range(nt) for j in ends for k in range(3)]
+        tread = [nid(i, j, 2) for i in range(nt) for j in range(nj) if crown[j]]
+        inner = [nid(i, j, 0) for i in range(nt) for j in range(nj)]
+        faces = [[nid(i, j, 0), nid(i + 1, j, 0), nid(i + 1, j + 1, 0), nid(i, j + 1, 0)]
+                 for i in range(ni) for j in range(nj - 1)]
+        sym_y = [nid(i, 0, k) for i in range(nt) for k in range(3)] if half_width else []
+        sym_x = ([nid(i, j, k) for i in (0, nt - 1) for j in range(nj) for k in range(3)]
+                 if not periodic else [])
+        factor = (2.0 if half_ring else 1.0) * (2.0 if half_width else 1.0)
+        plane_strain = False
+    elif kind == "slab":
+        nf = int(foundation_layers)
+        if nf < 1:
+            raise KimaValueError("foundation_layers", f"must be >= 1, got {foundation_layers}")
+        thick = geo.width if slab_thickness is None else _pos("slab_thickness", slab_thickness)
+        r_in = geo.outer_radius - geo.tread_thickness - geo.carcass_thickness
+        radii = np.concatenate([np.linspace(geo.rim_radius, r_in, nf + 1),
+                                [r_in + geo.carcass_thickness, geo.outer_radius]])
+        nk = radii.size
+        nid = lambda i, k, l: (i % nt) * nk * 2 + k * 2 + l   # noqa: E731
+        X = np.empty((nt * nk * 2, 3))
+        for i in range(nt):
+            s, c = math.sin(th[i]), math.cos(th[i])
+            for k in range(nk):
+                for l, yy in enumerate((0.0, thick)):
+                    X[nid(i, k, l)] = (radii[k] * s, yy, -radii[k] * c)
+        conn, emat = [], []
+        for i in range(ni):
+            for k in range(nk - 1):
+                conn.append([nid(i, k, 0), nid(i + 1, k, 0), nid(i + 1, k + 1, 0), nid(i, k + 1, 0),
+                             nid(i, k, 1), nid(i + 1, k, 1), nid(i + 1, k + 1, 1), nid(i, k + 1, 1)])
+                emat.append(MAT_FOUNDATION if k < nf else (MAT_CROWN if k == nf else MAT_TREAD))
+        conn = _orient(X, np.array(conn, dtype=np.int64))
+        rim = [nid(i, 0, l) for i in range(nt) for l in range(2)]
+        tread = [nid(i, nk - 1, l) for i in range(nt) for l in range(2)]
+        inner = [nid(i, nf, l) for i in range(nt) for l in range(2)]
+        faces = [[nid(i, nf, 0), nid(i + 1, nf, 0), nid(i + 1, nf, 1), nid(i, nf, 1)] for i in range(ni)]
+        sym_y = []
+        sym_x = [nid(i, k, l) for i in (0, nt - 1) for k in range(nk) for l in range(2)] if not periodic else []
+        factor = (2.0 if half_ring else 1.0) * geo.width / thick
+        plane_strain = True
+    else:
+        raise KimaValueError("kind", f"must be '3d' or 'slab', got {kind!r}")
+    mesh = Mesh(X, conn, np.array(emat, dtype=np.int64), plane_strain=plane_strain)
+    for name, nodes in (("rim", rim), ("tread", tread), ("inner", inner), ("sym_x", sym_x), ("sym_y", sym_y)):
+        if nodes:
+            mesh.add_node_set(name, nodes)
+    faces = _orient_faces(mesh, np.array(faces, dtype=np.int64))
+    return TireMesh(mesh=mesh, inner_faces=faces, kind=kind, factor=factor, geometry=geo, materials=mats,
+                    half_ring=bool(half_ring), half_width=bool(half_width) and kind == "3d")
+
+
+def _orient_faces(mesh, faces):
+    """Order each face so that its area vector points out of its wall element (into the cavity)."""
+    X = mesh.X
+    A = 0.5 * np.cross(X[faces[:, 2]] - X[faces[:, 0]], X[faces[:, 3]] - X[faces[:, 1]])
+    fc = X[faces].mean(axis=1)
+    # the element owning the face: the one containing all four nodes
+    owner = np.empty(len(faces), dtype=np.int64)
+    node_el = {}
+    for e, row in enumerate(mesh.conn):
+        for n in row:
+            node_el.setdefault(int(n), set()).add(e)
+    for f, fa in enumerate(faces):
+        common = {e for e in set.intersection(*(node_el[int(n)] for n in fa))
+                  if mesh.elem_mat[e] != MAT_FOUNDATION}    # the slab's annulus is not the wall
+        if len(common) != 1:
+            raise KimaValueError("inner_faces", f"face {f} is not on the boundary of one element")
+        owner[f] = common.pop()
+    ec = X[mesh.conn[owner]].mean(axis=1)
+    flip = np.einsum("ij,ij->i", A, fc - ec) < 0.0
+    faces[flip] = faces[flip][:, ::-1]
+    return faces
+
+
+def lumped_mass(mesh, materials):
+    """Lumped nodal masses [kg] (element mass rho V / 8 to each of its nodes)."""
+    rho = np.array([m.props[1] for m in materials])[mesh.elem_mat]
+    m = np.zeros(mesh.n_nodes)
+    np.add.at(m, mesh.conn, (rho * mesh.volumes() / 8.0)[:, None])
+    return m
+
+
+#: Default ``k dt^2 / m`` of the rim tie springs.
+TIE_RATIO = 0.5
+
+
+def stable_step(tm, safety=0.9):
+    """Estimate of the engine's stable time step [s] of a tire mesh (undeformed, no damping).
+
+    Per element ``l = (sum_k 1 / a_k^2)^(-1/2)`` with ``a_k`` the mean edge lengths in the
+    three local directions (a cube of edge h: ``h / sqrt(3)``, the engine's bound,
+    docs/fe.md) and ``dt = safety * min l / c``, ``c = sqrt(M / rho)``.
+    """
+    mesh = tm.mesh
+    X = mesh.X[mesh.conn]
+    a1 = np.linalg.norm(X[:, [1, 2, 5, 6]] - X[:, [0, 3, 4, 7]], axis=2).mean(axis=1)
+    a2 = np.linalg.norm(X[:, [3, 2, 7, 6]] - X[:, [0, 1, 4, 5]], axis=2).mean(axis=1)
+    a3 = np.linalg.norm(X[:, 4:] - X[:, :4], axis=2).mean(axis=1)
+    l = 1.0 / np.sqrt(1.0 / a1 ** 2 + 1.0 / a2 ** 2 + 1.0 / a3 ** 2)
+    rho = np.array([m.props[1] for m in tm.materials])[mesh.elem_mat]
+    c = np.sqrt(_element_wave_moduli(tm) / rho)
+    return float(safety * np.min(l / c))
+
+
+def _element_wave_moduli(tm):
+    M = np.array([wave_modulus(np.ascontiguousarray(m.props)) for m in tm.materials])
+    return M[tm.mesh.elem_mat]
+
+
+# ---- providers ------------------------------------------------------------------------------
+
+class InflationPressure:
+    """Follower inflation pressure on the inner faces: a force provider of the engine.
+
+    Every call the current vector area of each face, ``A = 0.5 (x2 - x0) x (x3 - x1)``
+    (exact for a bilinear quadrilateral, pointing into the cavity), gives each of its four
+    nodes ``-p A / 4`` (the pressure pushes the wall away from the cavity). The work of these
+    forces is counted with the trapezoidal rule on the node displacements (as the engine's
+    external work) in ``pressure_work``; the cavity volume change ``-1/3 sum c_f . A`` of the
+    faces (closed by a fixed rim) is recorded, so that ``W = integral p dV`` can be checked.
+
+    Parameters
+    ----------
+    faces : ndarray (nf, 4) int64
+        Faces, ordered as :attr:`TireMesh.inner_faces`.
+    pressure : float or callable
+        Gauge pressure [Pa], constant or ``p(t)``.
+    name : str
+        Prefix of the history columns.
+    factor : float
+        Multiplier to whole-tire values in the history (symmetry).
+    """
+
+    def __init__(self, faces, pressure, name="inflation", factor=1.0):
+        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
+        if self.faces.ndim != 2 or self.faces.shape[1] != 4 or self.faces.size == 0:
+            raise KimaValueError("faces", "must be a non-empty (nf, 4) array")
+        self._p = pressure if callable(pressure) else (lambda t, _p=check_finite("pressure", pressure): _p)
+        self.name = str(name)
+        self.factor = _pos("factor", factor)
+        self._fprev = None
+        self._xprev = None
+        self.work = 0.0
+        self.resultant = np.zeros(3)
+        self.volume0 = None
+        self.volume = 0.0
+        self.p = 0.0
+        self._hist = {k: [] for k in ("time_s", "p_Pa", "dV_m3", "Rx_N", "Ry_N", "Rz_N")}
+
+    def forces(self, x, p):
+        """Nodal forces (n_faces, 4, 3) [N] and the face area vectors (n_faces, 3) [m^2]."""
+        xf = x[self.faces]
+        A = 0.5 * np.cross(xf[:, 2] - xf[:, 0], xf[:, 3] - xf[:, 1])
+        return np.repeat((-0.25 * p) * A[:, None, :], 4, axis=1), A, xf
+
+    def apply(self, t, dt, x, v, f):
+        p = check_finite("pressure", self._p(t))
+        fn, A, xf = self.forces(x, p)
+        nodes = self.faces.ravel()
+        fn = fn.reshape(-1, 3)
+        np.add.at(f, nodes, fn)
+        xn = xf.reshape(-1, 3)
+        if self._fprev is not None:
+            self.work += 0.5 * float(np.sum((self._fprev + fn) * (xn - self._xprev)))
+        self._fprev, self._xprev = fn, xn.copy()
+        self.resultant = fn.sum(axis=0)
+        vol = -float(np.einsum("ij,ij->", xf.mean(axis=1), A)) / 3.0
+        if self.volume0 is None:
+            self.volume0 = vol
+        self.volume = vol
+        self.p = p
+        h = self._hist
+        h["time_s"].append(t)
+        h["p_Pa"].append(p)
+        h["dV_m3"].append((vol - self.volume0) * self.factor)
+        for k, c in enumerate("xyz"):
+            h[f"R{c}_N"].append(float(self.resultant[k]))
+
+    def energy(self):
+        """``pressure_work`` [J] (the modelled part; already inside the engine's external work)."""
+        return {"pressure_work": self.work}
+
+    def history(self):
+        n = self.name
+        return {f"{n}_p_Pa": self._hist["p_Pa"], f"{n}_dV_m3": self._hist["dV_m3"],
+                f"{n}_R_x_N": self._hist["Rx_N"], f"{n}_R_z_N": self._hist["Rz_N"]}
+
+
+class RimTie:
+    """Tie of the bead nodes to a rigid rim body by stiff penalty springs: a force provider.
+
+    Each tied node ``i`` has an anchor ``a_i`` fixed in the body frame (its reference
+    position); the spring ``k_i (c + R a_i - x_i)`` pulls it to the anchor, and the body
+    feels the opposite force and moment. The body (:class:`solver.fe.contact.RigidBody`)
+    moves by its :class:`~solver.fe.contact.Motion` exactly as a contact body does: imposed
+    velocity or displacement, or force control of any of its six degrees of freedom (mass,
+    inertia and an applied load, e.g. the wheel load), integrated with the engine's central
+    differences inside :meth:`apply`.
+
+    Parameters
+    ----------
+    body : RigidBody
+        The rim (its shape is not used; any shape of the contact module will do).
+    nodes : array_like of int
+        Tied nodes.
+    X : ndarray (nn, 3)
+        Reference coordinates [m].
+    k : float or array_like (ns,)
+        Spring stiffness per node [N/m] (:meth:`from_mesh`: ``factor M A / h``).
+    mass : array_like (ns,), optional
+        Lumped masses of the tied nodes [kg] (stability check).
+    """
+
+    def __init__(self, body, nodes, X, k, mass=None):
+        if not isinstance(body, RigidBody):
+            raise KimaValueError("body", f"must be a RigidBody, got {type(body).__name__}")
+        self.body = body
+        self.nodes = np.asarray(nodes, dtype=np.int64).ravel()
+        if self.nodes.size == 0:
+            raise KimaValueError("nodes", "no tied nodes")
+        self.k = np.broadcast_to(np.asarray(k, float), (self.nodes.size,)).copy()
+        if not np.all(np.isfinite(self.k)) or np.any(self.k <= 0.0):
+            raise KimaValueError("k", "tie stiffness must be finite and > 0")
+        self.anchor = (np.asarray(X, float)[self.nodes] - body.c) @ body.R   # body frame
+        self.mass = None if mass is None else np.asarray(mass, float).reshape(-1)
+        self.work = 0.0
+        self.elastic = 0.0
+        self._hist = {k: [] for k in ("t", "Fx", "Fy", "Fz", "My", "z", "x", "rot")}
+
+    @classmethod
+    def from_mesh(cls, body, tm, stiffness_ratio=TIE_RATIO):
+        """Tie the node set ``rim`` of a :class:`TireMesh` as stiffly as the time step allows.
+
+        ``k_i = stiffness_ratio m_i / dt_est^2`` with the lumped node mass ``m_i`` and the
+        estimated stable step :func:`stable_step`: the spring's ``k dt^2 / m`` stays at
+        ``stiffness_ratio`` (default 0.5) below the central-difference limit
+        ``4 (1 - (dt/dt_crit)^2)`` (0.76 at the engine's safety factor 0.9). This is far
+        stiffer than the elements next to the rim, so the tie adds no visible compliance.
+        """
+        mesh = tm.mesh
+        nodes = mesh.node_sets["rim"]
+        r = _pos("stiffness_ratio", stiffness_ratio)
+        if r > 0.75:
+            raise KimaValueError("stiffness_ratio", f"must be <= 0.75 (stability), got {r}")
+        m = lumped_mass(mesh, tm.materials)[nodes]
+        dt = stable_step(tm)
+        return cls(body, nodes, mesh.X, r * m / dt ** 2, mass=m)
+
+    def check_stability(self, dt, dt_crit):
+        """``k dt^2 / m <= 4 (1 - (dt/dt_crit)^2)`` for every tied node (as the contact's)."""
+        if self.mass is None:
+            raise KimaValueError("mass", "the stability check needs the tied node masses")
+        s = dt / dt_crit
+        ratio = float(np.max(self.k * dt * dt / self.mass))
+        if ratio > 4.0 * (1.0 - s * s):
+            raise KimaValueError("rim_tie_factor", f"tie springs too stiff for dt = {dt:.3e} s: "
+                                 f"k dt^2/m = {ratio:.3g} > {4.0 * (1.0 - s * s):.3g}")
+        return ratio
+
+    def apply(self, t, dt, x, v, f):
+        b = self.body
+        h = b.move_to(float(t))
+        vel = b.pose[12:].copy()
+        target = b.c + self.anchor @ b.R.T
+        d = target - x[self.nodes]
+        fn = self.k[:, None] * d
+        np.add.at(f, self.nodes, fn)
+        arm = target - b.c
+        F = np.empty(6)
+        F[:3] = -fn.sum(axis=0)
+        F[3:] = -np.cross(arm, fn).sum(axis=0)
+        self.work -= 0.5 * float((b.force + F) @ vel) * h
+        b.force[:] = F
+        self.elastic = 0.5 * float(np.sum(self.k * np.sum(d * d, axis=1)))
+        b.set_velocity(float(t), h, float(dt), b.force)
+        hh = self._hist
+        hh["t"].append(t)
+        for key, val in (("Fx", F[0]), ("Fy", F[1]), ("Fz", F[2]), ("My", F[4]), ("x", b.c[0]), ("z", b.c[2]),
+                         ("rot", b.rotation_angle[1])):
+            hh[key].append(float(val))
+
+    def energy(self):
+        """``rim_work`` (by the rim on the tire) and ``rim_tie_elastic`` (stored in the ties now) [J]."""
+        return {"rim_work": self.work, "rim_tie_elastic": self.elastic}
+
+    def history(self):
+        n = self.body.name
+        h = self._hist
+        return {f"{n}_F_x_N": h["Fx"], f"{n}_F_y_N": h["Fy"], f"{n}_F_z_N": h["Fz"], f"{n}_M_y_Nm": h["My"],
+                f"{n}_x_m": h["x"], f"{n}_z_m": h["z"], f"{n}_rot_y_rad": h["rot"]}
+
+
+# ---- the rigid-plate load test (seed ch. 5.5.3) ----------------------------------------------
+
+def _smooth(s):
+    """Half-cosine ramp 0 -> 1 on s in [0, 1] (zero slope at both ends)."""
+    s = min(max(s, 0.0), 1.0)
+    return 0.5 * (1.0 - math.cos(math.pi * s))
+
+
+@dataclass
+class PlateTestResult:
+    """Load-deflection of the tire pressed onto a rigid plate (:func:`plate_test`).
+
+    Attributes
+    ----------
+    time_s, deflection_m, load_N : ndarray
+        History of the loading leg: tire deflection (bottom of the tread relative to the rim,
+        from the inflated shape) and the plate's load on the whole tire.
+    rim_load_N : ndarray
+        The rim's reaction (whole tire) at the same rows: equal to ``load_N`` in equilibrium.
+    contact_area_m2 : ndarray
+        Whole-tire contact area (faces of tread nodes in contact) at the same rows.
+    inflation : float
+        Gauge pressure [Pa].
+    inflation_growth_m : float
+        Radial growth of the tread bottom under the pressure alone.
+    energies : dict
+        The engine's energies (incl. the providers') at the end [J].
+    fe : FEResult
+    tire : TireMesh
+    wall_s, cpu_s : float
+    """
+
+    time_s: np.ndarray
+    deflection_m: np.ndarray
+    load_N: np.ndarray
+    rim_load_N: np.ndarray
+    contact_area_m2: np.ndarray
+    inflation: float
+    inflation_growth_m: float
+    energies: dict
+    fe: object
+    tire: TireMesh
+    wall_s: float
+    cpu_s: float
+
+    def deflection_at(self, load):
+        """Deflection [m] at a whole-tire load [N] on the loading leg (linear interpolation).
+
+        Raises KimaValueError (field ``load``) when the run did not reach that load."""
+        F = np.maximum.accumulate(self.load_N)
+        if not (0.0 < load <= F[-1]):
+            raise KimaValueError("load", f"{load:.4g} N outside the loads reached (max {F[-1]:.4g} N)")
+        return float(np.interp(load, F, self.deflection_m))
+
+    def compare_seed(self, loads):
+        """Rows ``(load_N, deflection_m, seed_deflection_m, relative error)`` at the given loads."""
+        return [(F, d, s, d / s - 1.0) for F in loads
+                for d, s in [(self.deflection_at(F), seed_deflection(F, self.inflation))]]
+
+
+class _ContactArea:
+    """Provider recording the contact area of the tread faces (nodes in contact) [m^2]."""
+
+    def __init__(self, contact, faces, X):
+        self.contact, self.faces = contact, faces
+        xf = X[faces]
+        self.area = 0.5 * np.linalg.norm(np.cross(xf[:, 2] - xf[:, 0], xf[:, 3] - xf[:, 1]), axis=1)
+        self.pos = {int(n): i for i, n in enumerate(contact.nodes)}
+        self.fidx = np.array([[self.pos[int(n)] for n in f] for f in faces], dtype=np.int64)
+        self.a = [0.0]
+
+    def apply(self, t, dt, x, v, f):
+        on = np.linalg.norm(self.contact._fnode, axis=1) > 0.0
+        self.a.append(float(np.sum(self.area * on[self.fidx].mean(axis=1))))
+
+    def energy(self):
+        return {}
+
+    def history(self):
+        return {"contact_area_m2": self.a}
+
+
+def plate_test(inflation=500e3, kind="3d", spec=None, geometry=None, travel=0.045, mesh_options=None,
+               t_inflate=0.04, t_settle=0.03, t_load=0.25, rayleigh_alpha=60.0, mu=0.6, penalty_factor=1.0,
+               mass_scaling_dt=None, gap=0.05, out=None, name="tire_plate", progress=False):
+    """Inflate the tire, then press a rigid plate onto it (seed ch. 5.5.3, "tire loading").
+
+    The rim is held (tied to a still rigid body), the pressure ramps in over ``t_inflate``
+    (half cosine) and is held ``t_settle``; then the plate (1 m x 0.8 m, seed ch. 5.5.3),
+    starting ``gap`` below the unloaded tread, moves up by ``gap + travel`` in ``t_load``
+    (half-cosine ramp). Mass-proportional damping ``rayleigh_alpha`` keeps the loading
+    quasi-static.
+
+    Parameters
+    ----------
+    inflation : float
+        Gauge pressure [Pa].
+    kind : {"3d", "slab"}
+    spec, geometry : TireSpec, TireGeometry, optional
+    travel : float
+        Plate travel beyond the unloaded tread [m] (about the largest deflection).
+    mesh_options : dict, optional
+        Keyword arguments of :func:`tire_mesh`.
+    t_inflate, t_settle, t_load : float
+        Phase durations [s].
+    rayleigh_alpha : float
+        Mass-proportional damping [1/s].
+    mu : float
+        Tread-plate Coulomb friction.
+    penalty_factor : float
+        Contact penalty factor (:mod:`solver.fe.contact`).
+    mass_scaling_dt : float, optional
+        Engine mass scaling target [s] (quasi-static test: allowed).
+    gap : float
+        Initial gap between plate and tread [m].
+    out : str or Path, optional
+        Output folder (engine history/fields/PNG and the load-deflection PNG).
+    name : str
+    progress : bool
+
+    Returns
+    -------
+    PlateTestResult
+    """
+    import time as _time
+    p = _pos("inflation", inflation)
+    for f, v in (("travel", travel), ("t_inflate", t_inflate), ("t_load", t_load), ("gap", gap)):
+        _pos(f, v)
+    _pos("t_settle", t_settle, zero_ok=True)
+    _pos("rayleigh_alpha", rayleigh_alpha, zero_ok=True)
+    tm = tire_mesh(kind, geometry=geometry, spec=spec, **(mesh_options or {}))
+    mesh, geo = tm.mesh, tm.geometry
+    model = FEModel(mesh, tm.materials)
+    if "sym_x" in mesh.node_sets:
+        model.roller("sym_x", "x")
+    if "sym_y" in mesh.node_sets:
+        model.roller("sym_y", "y")
+    t0 = t_inflate + t_settle
+    press = InflationPressure(tm.inner_faces, lambda t: p * _smooth(t / t_inflate), factor=tm.factor)
+    rim = RigidBody("rim", Plate(0.1, 0.1), position=(0.0, 0.0, 0.0))
+    tie = RimTie.from_mesh(rim, tm)
+    z0 = -(geo.outer_radius + gap)
+    lift = gap + travel
+    plate = RigidBody("plate", Plate(1.0, 0.8, thickness=0.1), position=(0.0, 0.5 * (geo.width if kind == "slab" else 0.0), z0),
+                      rotation=(math.pi, 0.0, 0.0),
+                      motion=Motion(displacement=lambda t: (0.0, 0.0, lift * _smooth((t - t0) / t_load), 0.0, 0.0, 0.0)))
+    tread = mesh.node_sets["tread"]
+    contact = RigidContact.from_mesh([plate], mesh.X, mesh.conn, tread, wave_modulus=_element_wave_moduli(tm),
+                                     mass=lumped_mass(mesh, tm.materials), penalty_factor=penalty_factor, mu=mu)
+    area = _ContactArea(contact, mesh.surface_faces("tread"), mesh.X)
+    for prov in (press, tie, contact, area):
+        model.add_provider(prov)
+    bottom = int(tread[np.argmin(mesh.X[tread, 2])])
+    model.probe("bottom", [bottom])
+    model.probe("rim_nodes", "rim")
+    t_end = t0 + t_load
+    st = ExplicitSettings(t_end=t_end, rayleigh_alpha=rayleigh_alpha, mass_scaling_dt=mass_scaling_dt,
+                          history_interval=t_end / 400.0, output_dir=out, name=name, progress=progress,
+                          png=out is not None)
+    c0 = _time.process_time()
+    r = run(model, st)
+    cpu = _time.process_time() - c0
+    h = r.history
+    t = h["time_s"]
+    ub = h["bottom_u_z_m"] - h["rim_nodes_u_z_m"]
+    i0 = int(np.searchsorted(t, t0))
+    growth = -float(ub[i0])
+    load = -h["plate_F_z_N"] * tm.factor
+    sel = t >= t0
+    res = PlateTestResult(time_s=t[sel], deflection_m=ub[sel] - ub[i0], load_N=load[sel],
+                          rim_load_N=h["rim_F_z_N"][sel] * tm.factor,
+                          contact_area_m2=h["contact_area_m2"][sel] * tm.factor, inflation=p,
+                          inflation_growth_m=growth, energies=r.energies, fe=r, tire=tm, wall_s=r.wall_s, cpu_s=cpu)
+    if out is not None:
+        plot_plate_test([res], f"{out}/{name}_load_deflection.png")
+    return res
+
+
+def plot_plate_test(results, path, title=None):
+    """PNG: load against deflection of plate tests with the seed's Table 5.10 laws."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    for k, res in enumerate(results):
+        col = f"C{k}"
+        lab = f"FE {res.tire.kind}, {res.inflation / 1e3:.0f} kPa"
+        ax[0].plot(res.deflection_m * 1e3, res.load_N / 1e3, col, label=lab)
+        d = np.linspace(0.0, max(res.deflection_m.max(), 1e-3), 100)
+        ax[0].plot(d * 1e3, [seed_load(x, res.inflation) / 1e3 for x in d], col + "--",
+                   label=f"seed Table 5.10, {res.inflation / 1e3:.0f} kPa")
+        ok = res.load_N > 1e3
+        ax[1].plot(res.load_N[ok] / 1e3, res.load_N[ok] / np.maximum(res.contact_area_m2[ok], 1e-9) / 1e6, col,
+                   label=f"mean contact pressure, {res.inflation / 1e3:.0f} kPa")
+        ax[1].axhline(res.inflation / 1e6, color=col, ls=":", label=f"inflation {res.inflation / 1e3:.0f} kPa")
+    ax[0].set_xlabel("tire deflection [mm]")
+    ax[0].set_ylabel("wheel load [kN]")
+    ax[0].set_ylim(0, None)
+    ax[0].grid(alpha=0.3)
+    ax[0].legend(fontsize=8)
+    ax[1].set_xlabel("wheel load [kN]")
+    ax[1].set_ylabel("load / contact area [MPa]")
+    ax[1].grid(alpha=0.3)
+    ax[1].legend(fontsize=8)
+    fig.suptitle(title or "Reduced FE tire on a rigid plate")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -4,6 +4,7 @@
 ``kima fe calibrate``            virtual bevameter, shear box, repetitive loading ->
                                  a ``Soil`` property file + report (solver.fe.calibrate)
 ``kima fe sweep-check``          a few probe tasks through a Dask scheduler (cluster check)
+``kima fe tire``                 reduced deformable tire on a rigid plate (solver.fe.tire)
 ===============================  ===================================================
 """
 
@@ -52,6 +53,7 @@ def register(subparsers):
     c.add_argument("--cache", metavar="DIR", required=True, help="cache folder")
     c.set_defaults(func=_sweep_check)
     __import__("solver.fe.roll_sweep", fromlist=["register_rolling"]).register_rolling(sub)
+    __import__("solver.fe.tire", fromlist=["register_tire"]).register_tire(sub)
 
 
 def _calibrate(args):

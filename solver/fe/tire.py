@@ -951,3 +951,124 @@ def plot_plate_test(results, path, title=None):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def inflate(inflation=500e3, kind="3d", spec=None, geometry=None, mesh_options=None, t_inflate=0.03,
+            t_settle=0.03, rayleigh_alpha=60.0, out=None, name="tire_inflate", progress=False):
+    """Inflate the tire on a held rim (seed ch. 5.5.2): the pressure ramps in (half cosine)
+    over ``t_inflate`` and is held ``t_settle`` with mass-proportional damping.
+
+    Returns
+    -------
+    (FEResult, TireMesh, InflationPressure, RimTie)
+    """
+    p = _pos("inflation", inflation)
+    _pos("t_inflate", t_inflate)
+    _pos("t_settle", t_settle, zero_ok=True)
+    tm = tire_mesh(kind, geometry=geometry, spec=spec, **(mesh_options or {}))
+    model = FEModel(tm.mesh, tm.materials)
+    if "sym_x" in tm.mesh.node_sets:
+        model.roller("sym_x", "x")
+    if "sym_y" in tm.mesh.node_sets:
+        model.roller("sym_y", "y")
+    press = InflationPressure(tm.inner_faces, lambda t: p * _smooth(t / t_inflate), factor=tm.factor)
+    tie = RimTie.from_mesh(RigidBody("rim", Plate(0.1, 0.1), position=(0.0, 0.0, 0.0)), tm)
+    model.add_provider(press)
+    model.add_provider(tie)
+    t_end = t_inflate + t_settle
+    r = run(model, ExplicitSettings(t_end=t_end, rayleigh_alpha=rayleigh_alpha, output_dir=out, name=name,
+                                    progress=progress, png=out is not None, history_interval=t_end / 100.0))
+    return r, tm, press, tie
+
+
+def slab_ring_growth(inflation, geometry=None, spec=None):
+    """Closed-form radial growth [m] of the inflated plane-strain slab (small strains).
+
+    The crown (carcass + tread layers) is a thin ring of mean radius ``R`` with the
+    plane-strain membrane stiffness ``sum E_k t_k / (1 - nu_k^2)``; the equivalent-sidewall
+    annulus between the rim (held, ``u(a) = 0``) and the ring's inner radius ``b`` is a thick
+    cylinder in plane strain (Lame: ``u = A (r - a^2 / r)``), of radial stiffness
+    ``k_f = (2 (lambda + mu) + 2 mu a^2 / b^2) / (b - a^2 / b)`` [Pa/m]. Equilibrium of the
+    ring, ``(p - k_f u) b = N = (E t)' u / R``, gives ``u = p b / ((E t)' / R + k_f b)``.
+
+    Parameters
+    ----------
+    inflation : float
+        Gauge pressure [Pa].
+    geometry : TireGeometry, optional
+    spec : TireSpec, optional
+
+    Returns
+    -------
+    float
+        Radial displacement of the ring [m].
+    """
+    g = (geometry or TireGeometry()).validate()
+    mats = tire_materials(spec)
+    a = g.rim_radius
+    b = g.outer_radius - g.tread_thickness - g.carcass_thickness
+    R = b + 0.5 * (g.carcass_thickness + g.tread_thickness)
+
+    def lame(m):
+        E, nu = float(m.props[2]), float(m.props[3])
+        return E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu)), E, nu
+    lam, mu, _, _ = lame(mats[MAT_FOUNDATION])
+    kf = (2 * (lam + mu) + 2 * mu * a * a / (b * b)) / (b - a * a / b)
+    Et = 0.0
+    for k, t in ((MAT_CROWN, g.carcass_thickness), (MAT_TREAD, g.tread_thickness)):
+        _, _, E, nu = lame(mats[k])
+        Et += E * t / (1 - nu * nu)
+    return _pos("inflation", inflation) * b / (Et / R + kf * b)
+
+
+# ---- command line: kima fe tire ----------------------------------------------------------------
+
+def write_plate_test(res, path):
+    """CSV of the loading leg: ``time_s, deflection_m, load_N, rim_load_N, contact_area_m2,
+    seed_load_N`` (whole tire; ``seed_load_N`` the Table 5.10 law at the same deflection)."""
+    import csv
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time_s", "deflection_m", "load_N", "rim_load_N", "contact_area_m2", "seed_load_N"])
+        for row in zip(res.time_s, res.deflection_m, res.load_N, res.rim_load_N, res.contact_area_m2):
+            w.writerow([f"{v:.8g}" for v in row] + [f"{seed_load(max(row[1], 0.0), res.inflation):.8g}"])
+    return path
+
+
+def register_tire(sub):
+    """Add ``kima fe tire`` (the rigid-plate load test of the reduced tire) to the ``fe`` parser."""
+    p = sub.add_parser("tire", help="reduced deformable tire on a rigid plate: load-deflection vs seed Table 5.10",
+                       description="Inflate the reduced FE tire (docs/fe_tire.md) and press a rigid plate onto it; "
+                                   "writes the load-deflection CSV and PNG and compares with the seed's Table 5.10.")
+    p.add_argument("--inflation", type=float, nargs="+", default=[500e3, 700e3], metavar="PA",
+                   help="gauge pressure(s) [Pa] (default 500e3 700e3)")
+    p.add_argument("--kind", choices=("slab", "3d"), default="slab", help="plane-strain slab (default) or 3-D")
+    p.add_argument("--travel", type=float, default=0.035, help="plate travel beyond the tread [m] (default 0.035)")
+    p.add_argument("--loads", type=float, nargs="+", default=[20e3, 25e3, 30e3, 35e3], metavar="N",
+                   help="loads [N] of the comparison table")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(func=_cli_tire)
+
+
+def _cli_tire(args):
+    import sys
+    from pathlib import Path
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for p in args.inflation:
+        name = f"tire_{args.kind}_{p / 1e3:.0f}kPa"
+        print(f"plate test: {args.kind}, {p / 1e3:.0f} kPa", file=sys.stderr)
+        res = plate_test(p, kind=args.kind, travel=args.travel, out=str(out), name=name,
+                         progress=not args.no_progress)
+        write_plate_test(res, out / f"{name}_load_deflection.csv")
+        results.append(res)
+        for F, d, s, err in res.compare_seed([F for F in args.loads if F <= res.load_N.max()]):
+            print(f"{p / 1e3:.0f} kPa  {F / 1e3:6.1f} kN  deflection {d * 1e3:6.2f} mm  seed {s * 1e3:6.2f} mm  "
+                  f"{100 * err:+6.1f} %")
+        print(f"  inflation growth {res.inflation_growth_m * 1e3:.2f} mm, balance error "
+              f"{res.energies['balance_error']:.2e}, wall {res.wall_s:.1f} s, cpu {res.cpu_s:.1f} s")
+    png = plot_plate_test(results, out / f"tire_{args.kind}_load_deflection.png")
+    print(f"{png}")
+    return 0

@@ -1,0 +1,188 @@
+"""Reduced deformable FE tire (solver/fe/tire.py, docs/fe_tire.md).
+
+Closed forms (the follower pressure's work on a cube, the tie springs, the inflated slab ring),
+symmetry (the full 3-D ring inflates without a resultant and stays round), conservation (the
+engine's energy balance with the pressure work, the rim reaction against the plate load), the
+physical trends of the plate test and the seed's Table 5.10 band.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from solver.errors import KimaValueError
+from solver.fe.contact import Motion, Plate, RigidBody
+from solver.fe.tire import (InflationPressure, RimTie, TireGeometry, TireSpec, cord_membrane_stiffness, inflate,
+                            plate_test, seed_deflection, seed_load, slab_ring_growth, tire_mesh)
+
+CUBE_FACES = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
+CUBE = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)
+
+
+def test_pressure_on_a_box_is_self_equilibrated_and_does_p_dv():
+    # the cube's faces, seen from inside a cavity: area vectors must point into the cavity, i.e.
+    # out of the surrounding solid = into the cube -> reverse the cube's outward faces
+    faces = CUBE_FACES[:, ::-1].copy()
+    p = 2.0e5
+    pr = InflationPressure(faces, p)
+    f = np.zeros((8, 3))
+    x0 = CUBE - 0.5
+    pr.apply(0.0, 1e-3, x0, np.zeros((8, 3)), f)
+    assert np.allclose(f.sum(axis=0), 0.0, atol=1e-9)            # closed surface: no resultant
+    # every corner is pushed outwards (diagonally) by p * 3 faces * 1/4 of a unit face
+    assert np.allclose(np.abs(f), 0.25 * p)
+    assert np.all(np.sign(f) == np.sign(x0))
+    # grow the cube uniformly in small steps: W = p dV (trapezoidal work of the follower load)
+    s_end = 1.1
+    for k, s in enumerate(np.linspace(1.0, s_end, 51)[1:]):
+        pr.apply(1e-3 * (k + 1), 1e-3, x0 * s, np.zeros((8, 3)), np.zeros((8, 3)))
+    assert pr.work == pytest.approx(p * (s_end ** 3 - 1.0), rel=1e-4)
+    assert pr.volume - pr.volume0 == pytest.approx(s_end ** 3 - 1.0, rel=1e-12)
+
+
+def test_rim_tie_springs_and_rigid_body_force_control():
+    X = np.array([[0.3, 0.0, 0.0], [-0.3, 0.0, 0.0], [0.0, 0.0, 0.3]])
+    body = RigidBody("rim", Plate(0.1, 0.1), position=(0, 0, 0))
+    tie = RimTie(body, [0, 1, 2], X, k=1e6, mass=np.ones(3))
+    x = X.copy()
+    x[2, 0] += 1e-3                                     # the top node pulled 1 mm in +x
+    f = np.zeros((3, 3))
+    tie.apply(0.0, 1e-4, x, np.zeros((3, 3)), f)
+    assert f[2] == pytest.approx([-1e3, 0.0, 0.0])      # spring back to the anchor
+    assert body.force[0] == pytest.approx(1e3)          # the rim feels the opposite force
+    assert body.force[4] == pytest.approx(0.3 * 1e3)    # and its moment about the axle, r x F
+    assert tie.energy()["rim_tie_elastic"] == pytest.approx(0.5 * 1e6 * 1e-6)
+    # force control: a free rim under a load moves until the ties carry it (statics, k_total dz = F)
+    body = RigidBody("rim", Plate(0.1, 0.1), position=(0, 0, 0),
+                     motion=Motion(free=("z",), mass=1.0, load=(0, 0, -300.0, 0, 0, 0)))
+    tie = RimTie(body, [0, 1, 2], X, k=1e6, mass=np.ones(3))
+    dt, t = 1e-4, 0.0
+    for _ in range(20000):                               # damped by hand: only the body moves
+        tie.apply(t, dt, X, np.zeros((3, 3)), np.zeros((3, 3)))
+        body.v[2] *= 0.99
+        t += dt
+    assert body.c[2] - body.X0[2] == pytest.approx(-300.0 / 3e6, rel=1e-3)
+    with pytest.raises(KimaValueError, match="k"):
+        RimTie(body, [0], X, k=-1.0)
+
+
+def test_meshes_sets_and_orientation():
+    tm = tire_mesh("3d", half_ring=True, half_width=True, n_path=5, d_theta_fine=math.radians(10),
+                   d_theta_coarse=math.radians(30))
+    m = tm.mesh
+    assert np.all(m.volumes() > 0)
+    assert tm.factor == 4.0
+    r = np.hypot(m.X[:, 0], m.X[:, 2])
+    assert r.max() == pytest.approx(0.531, abs=1e-9)                      # Table 4.1 outer radius
+    assert 0.135 < np.abs(m.X[:, 1]).max() <= 0.14 + 1e-12                # width 0.28 m (on the contour)
+    assert np.allclose(r[m.node_sets["tread"]].max(), 0.531)
+    assert np.all(np.abs(m.X[m.node_sets["sym_x"], 0]) < 1e-12)
+    assert np.all(m.X[m.node_sets["sym_y"], 1] == 0.0)
+    # inner faces point into the cavity: towards the section's inside (smaller radius at the crown)
+    xf = m.X[tm.inner_faces]
+    A = 0.5 * np.cross(xf[:, 2] - xf[:, 0], xf[:, 3] - xf[:, 1])
+    crown = np.abs(xf[:, :, 1]).max(axis=1) < 0.05
+    c = xf[crown].mean(axis=1)
+    radial = np.stack([c[:, 0], np.zeros(len(c)), c[:, 2]], axis=1)
+    assert np.all(np.einsum("ij,ij->i", A[crown], radial) < 0.0)
+    slab = tire_mesh("slab", half_ring=False)
+    assert slab.mesh.plane_strain and slab.factor == pytest.approx(1.0)
+    assert np.all(slab.mesh.volumes() > 0)
+
+
+def test_full_3d_ring_inflates_round_without_resultant():
+    p = 500e3
+    r, tm, press, tie = inflate(p, "3d", mesh_options=dict(half_ring=False, half_width=False, n_path=4,
+                                                           d_theta_fine=math.radians(20),
+                                                           d_theta_coarse=math.radians(20)),
+                                t_inflate=0.02, t_settle=0.02)
+    xf = tm.mesh.X[tm.inner_faces]
+    area = float(np.sum(0.5 * np.linalg.norm(np.cross(xf[:, 2] - xf[:, 0], xf[:, 3] - xf[:, 1]), axis=1)))
+    scale = p * area
+    assert np.linalg.norm(press.resultant) < 1e-9 * scale          # symmetry: no net pressure force
+    assert np.linalg.norm(tie.body.force[:3]) < 1e-3 * scale      # so the rim carries nothing net
+    tread = tm.mesh.node_sets["tread"]
+    X = tm.mesh.X[tread]
+    crown = np.abs(X[:, 1]) < 1e-9
+    x = X + r.u[tread]
+    growth = np.hypot(x[crown, 0], x[crown, 2]) - np.hypot(X[crown, 0], X[crown, 2])
+    assert growth.mean() > 0.0                                      # it grows
+    assert growth.std() < 0.01 * growth.mean()                      # and stays round
+    e = r.energies
+    assert e["balance_error"] < 1e-3
+    # the provider's own trapezoidal work equals integral p dV of the cavity (rim held)
+    h = r.history
+    pv, dv = h["inflation_p_Pa"], h["inflation_dV_m3"]
+    w_pdv = float(np.sum(0.5 * (pv[1:] + pv[:-1]) * np.diff(dv)))
+    assert e["pressure_work"] == pytest.approx(w_pdv, rel=0.02)
+
+
+def test_slab_ring_growth_closed_form():
+    p = 50e3                                           # small strains: the linear closed form
+    opts = dict(half_ring=False, d_theta_fine=math.radians(7.5), d_theta_coarse=math.radians(7.5))
+    r, tm, press, tie = inflate(p, "slab", mesh_options=opts, t_inflate=0.02, t_settle=0.03)
+    tread = tm.mesh.node_sets["tread"]
+    X = tm.mesh.X[tread]
+    x = X + r.u[tread]
+    growth = np.hypot(x[:, 0], x[:, 2]) - np.hypot(X[:, 0], X[:, 2])
+    # the polygon of 48 segments carries the hoop force like the circle within (pi/48)^2 / 6
+    assert growth.mean() == pytest.approx(slab_ring_growth(p), rel=0.03)
+    assert np.linalg.norm(press.resultant) < 1e-9 * p
+    assert r.energies["balance_error"] < 1e-3
+
+
+@pytest.fixture(scope="module")
+def slab_runs():
+    return {p: plate_test(p, kind="slab", travel=0.035) for p in (500e3, 700e3)}
+
+
+def test_slab_plate_test_trends_balance_and_membrane_band(slab_runs):
+    for p, res in slab_runs.items():
+        # conservation: the rim carries what the plate pushes (quasi-static), energy balance
+        ok = res.load_N > 5e3
+        assert np.allclose(res.rim_load_N[ok], res.load_N[ok], rtol=0.03, atol=300.0)
+        assert res.energies["balance_error"] < 1e-3
+        # the deflection grows with the load
+        d = [res.deflection_at(F) for F in (10e3, 20e3, 30e3)]
+        assert d[0] < d[1] < d[2]
+        # membrane check: load / contact area is at least about the inflation pressure and, as the
+        # seed's steel-plate contact stresses (1.3-2.0 MPa at 500-700 kPa, ch. 6.2.2), a few p at most
+        sel = res.load_N > 15e3
+        q = res.load_N[sel] / res.contact_area_m2[sel]
+        assert np.all(q > 0.8 * p) and np.all(q < 4.0 * p)
+    # the deflection falls with the pressure
+    for F in (10e3, 20e3, 30e3):
+        assert slab_runs[700e3].deflection_at(F) < slab_runs[500e3].deflection_at(F)
+
+
+SLAB_BAND = 0.05
+
+
+def test_slab_follows_seed_table_5_10(slab_runs):
+    """The calibrated slab against the seed's load-deflection laws (Table 5.10, eqs. 5.16/5.17)."""
+    for p, res in slab_runs.items():
+        for F, d, s, err in res.compare_seed([20e3, 25e3, 30e3, 35e3]):
+            assert abs(err) <= SLAB_BAND, (p, F, d, s)
+
+
+def test_seed_laws_and_cords():
+    assert seed_load(seed_deflection(30e3, 500e3), 500e3) == pytest.approx(30e3)
+    assert seed_deflection(30e3, 700e3) < seed_deflection(30e3, 500e3)
+    c, m = cord_membrane_stiffness(("carcass", "belt"))
+    cb, mb = cord_membrane_stiffness(("belt",))
+    assert c > cb > 0.0 and m > mb > 0.0
+
+
+@pytest.mark.parametrize("call, field", [
+    (lambda: plate_test(float("nan")), "inflation"),
+    (lambda: plate_test(500e3, kind="2d"), "kind"),
+    (lambda: plate_test(500e3, travel=-0.01), "travel"),
+    (lambda: tire_mesh("3d", spec=TireSpec(carcass_poisson=0.6)), "carcass_poisson"),
+    (lambda: tire_mesh("3d", geometry=TireGeometry(width=0.0)), "width"),
+    (lambda: seed_deflection(30e3, 600e3), "inflation"),
+    (lambda: cord_membrane_stiffness(("bead",)), "plies"),
+])
+def test_bad_input_names_the_field(call, field):
+    with pytest.raises(KimaValueError, match=field):
+        call()

@@ -51,10 +51,16 @@ from .mesh import Mesh, graded_axis, hex_volumes
 
 __all__ = ["TireGeometry", "TireMesh", "TireSpec", "tire_mesh", "tire_materials", "cord_membrane_stiffness",
            "InflationPressure", "RimTie", "PlateTestResult", "plate_test", "seed_deflection",
-           "seed_load", "lumped_mass", "RIM_RADIUS"]
+           "seed_load", "lumped_mass", "stable_step", "inflate", "slab_ring_growth", "plot_plate_test",
+           "write_plate_test", "register_tire", "RIM_RADIUS", "FOUNDATION_E_REF", "FOUNDATION_EXPONENT"]
 
 #: Nominal rim radius of the 10.00-20 tire size (20 in rim) [m]; not a seed value.
 RIM_RADIUS = 0.254
+#: Slab calibration (docs/fe_tire.md): E_f = E_ref (p / p_ref)^m of the equivalent sidewall annulus,
+#: E_ref at p_ref = 500 kPa, fitted to the seed's Table 5.10 at 30 kN (500 and 700 kPa).
+FOUNDATION_E_REF = 3.6e6
+FOUNDATION_EXPONENT = 1.31
+FOUNDATION_P_REF = 500e3
 
 
 def _pos(name, value, zero_ok=False):
@@ -307,38 +313,54 @@ class TireSpec:
     carcass_poisson : float
         Poisson's ratio of the carcass layer.
     foundation_modulus : float
-        Slab only: Young's modulus [Pa] of the equivalent sidewall annulus.
+        Slab only: Young's modulus ``E_ref`` [Pa] of the equivalent sidewall annulus at
+        ``p_ref`` = 500 kPa.
+    foundation_exponent : float
+        Slab only: ``m`` in ``E_f = E_ref (p / p_ref)^m`` (the sidewall membrane's radial
+        stiffness grows with its pressure-made tension).
     foundation_poisson : float
-        Slab only: its Poisson's ratio.
+        Slab only: Poisson's ratio of the annulus.
     """
 
     crown_modulus: float = 300e6
     side_modulus: float = 80e6
     carcass_poisson: float = 0.3
-    foundation_modulus: float = 1.0e6
+    foundation_modulus: float = FOUNDATION_E_REF
+    foundation_exponent: float = FOUNDATION_EXPONENT
     foundation_poisson: float = 0.3
 
     def validate(self):
         for f in ("crown_modulus", "side_modulus", "foundation_modulus"):
             _pos(f, getattr(self, f))
+        _pos("foundation_exponent", self.foundation_exponent, zero_ok=True)
         for f in ("carcass_poisson", "foundation_poisson"):
             v = check_finite(f, getattr(self, f))
             if not -0.5 < v < 0.5:
                 raise KimaValueError(f, f"must be in (-0.5, 0.5), got {v}")
         return self
 
+    def foundation(self, inflation):
+        """Young's modulus [Pa] of the slab's equivalent sidewall annulus at a pressure [Pa].
+
+        >>> round(TireSpec().foundation(700e3) / 1e6, 2)
+        5.58
+        """
+        p = _pos("inflation", inflation, zero_ok=True)
+        return self.foundation_modulus * (p / FOUNDATION_P_REF) ** self.foundation_exponent
+
 
 #: elem_mat indices of the tire's materials.
 MAT_TREAD, MAT_SIDEWALL, MAT_CROWN, MAT_SIDE_CARCASS, MAT_FOUNDATION = 0, 1, 2, 3, 4
 
 
-def tire_materials(spec=None):
+def tire_materials(spec=None, inflation=0.0):
     """Materials of the reduced tire, indexed by ``MAT_*`` (seed Table 5.3 rubber).
 
     Tread and sidewall rubber are the seed's neo-Hookean constants (Table 5.3); the carcass
     layers are neo-Hookean with the calibrated moduli of ``spec`` and the density of the
     belt/carcass rubber (Table 5.3) raised by the cords' mass (Table 5.4); the slab's
-    equivalent sidewall annulus has the sidewall rubber's density scaled to the sidewall mass.
+    equivalent sidewall annulus (slab) has the modulus ``spec.foundation(inflation)`` and a
+    density of 100 kg/m^3 (the sidewalls' mass, about 17 kg, spread over the annulus).
     """
     spec = (spec or TireSpec()).validate()
     rows = _material_rows()
@@ -351,7 +373,8 @@ def tire_materials(spec=None):
     return [rubber("tread"), rubber("sidewall"),
             neo_hookean(spec.crown_modulus, spec.carcass_poisson, rho_c, name="crown_carcass"),
             neo_hookean(spec.side_modulus, spec.carcass_poisson, rho_c, name="side_carcass"),
-            neo_hookean(spec.foundation_modulus, spec.foundation_poisson, 100.0, name="sidewall_foundation")]
+            neo_hookean(max(spec.foundation(inflation), 1e3), spec.foundation_poisson, 100.0,
+                        name="sidewall_foundation")]
 
 
 def _theta_axis(half_ring, d_fine, d_coarse, fine_angle):
@@ -370,7 +393,7 @@ def _orient(X, conn):
 
 def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=True, n_path=8,
               d_theta_fine=math.radians(4.0), d_theta_coarse=math.radians(15.0),
-              fine_angle=math.radians(32.0), foundation_layers=3, slab_thickness=None):
+              fine_angle=math.radians(32.0), foundation_layers=3, slab_thickness=None, inflation=0.0):
     """Build the reduced tire mesh (axle along y through the origin, z up, theta from the bottom).
 
     Parameters
@@ -394,13 +417,15 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
         Slab: element layers of the equivalent sidewall annulus.
     slab_thickness : float, optional
         Slab: y thickness [m] (default the tire width: forces are then per tire).
+    inflation : float
+        Gauge pressure [Pa] the slab's annulus modulus is taken at (:meth:`TireSpec.foundation`).
 
     Returns
     -------
     TireMesh
     """
     geo = (geometry or TireGeometry()).validate()
-    mats = tire_materials(spec)
+    mats = tire_materials(spec, inflation)
     th, periodic = _theta_axis(half_ring, _pos("d_theta_fine", d_theta_fine),
                                _pos("d_theta_coarse", d_theta_coarse), _pos("fine_angle", fine_angle))
     if d_theta_coarse < d_theta_fine:
@@ -872,7 +897,7 @@ def plate_test(inflation=500e3, kind="3d", spec=None, geometry=None, travel=0.04
         _pos(f, v)
     _pos("t_settle", t_settle, zero_ok=True)
     _pos("rayleigh_alpha", rayleigh_alpha, zero_ok=True)
-    tm = tire_mesh(kind, geometry=geometry, spec=spec, **(mesh_options or {}))
+    tm = tire_mesh(kind, geometry=geometry, spec=spec, inflation=p, **(mesh_options or {}))
     mesh, geo = tm.mesh, tm.geometry
     model = FEModel(mesh, tm.materials)
     if "sym_x" in mesh.node_sets:
@@ -965,7 +990,7 @@ def inflate(inflation=500e3, kind="3d", spec=None, geometry=None, mesh_options=N
     p = _pos("inflation", inflation)
     _pos("t_inflate", t_inflate)
     _pos("t_settle", t_settle, zero_ok=True)
-    tm = tire_mesh(kind, geometry=geometry, spec=spec, **(mesh_options or {}))
+    tm = tire_mesh(kind, geometry=geometry, spec=spec, inflation=p, **(mesh_options or {}))
     model = FEModel(tm.mesh, tm.materials)
     if "sym_x" in tm.mesh.node_sets:
         model.roller("sym_x", "x")
@@ -1004,7 +1029,7 @@ def slab_ring_growth(inflation, geometry=None, spec=None):
         Radial displacement of the ring [m].
     """
     g = (geometry or TireGeometry()).validate()
-    mats = tire_materials(spec)
+    mats = tire_materials(spec, inflation)
     a = g.rim_radius
     b = g.outer_radius - g.tread_thickness - g.carcass_thickness
     R = b + 0.5 * (g.carcass_thickness + g.tread_thickness)

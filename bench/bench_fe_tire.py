@@ -1,0 +1,82 @@
+"""Benchmark of the reduced deformable FE tire (docs/fe_tire.md).
+
+Run from the repository root:
+
+* ``python bench/bench_fe_tire.py`` -- the rigid-plate load test of the plane-strain slab at
+  500 and 700 kPa (the calibrated model; ``--kind 3d`` the 3-D half-ring, half-width model) and a
+  baseline in the same process: the inflation alone of the same mesh (so the ratio of the two is
+  independent of the machine's load). Prints wall and CPU time, the load average, element-steps
+  per second and the comparison with the seed's Table 5.10 (deflection at 20-45 kN).
+* ``--out DIR`` writes the runs' histories, fields and PNGs (default ``bench_out/fe_tire``);
+  ``--quick`` shortens the runs (smoke test of the script).
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from solver.fe.tire import inflate, plate_test, plot_plate_test, write_plate_test  # noqa: E402
+
+
+def _say(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--kind", choices=("slab", "3d"), default="slab")
+    ap.add_argument("--inflation", type=float, nargs="+", default=[500e3, 700e3])
+    ap.add_argument("--out", default="bench_out/fe_tire")
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    load0 = os.getloadavg()[0]
+    _say(f"baseline: inflation alone ({a.kind})")
+    c0, w0 = time.process_time(), time.perf_counter()
+    rb, tm, _, _ = inflate(500e3, a.kind, t_inflate=0.02 if a.quick else 0.04, t_settle=0.0 if a.quick else 0.03)
+    base_cpu, base_wall = time.process_time() - c0, time.perf_counter() - w0
+    base_rate = rb.n_steps * tm.mesh.n_elements / max(base_cpu, 1e-9)
+    print(f"baseline inflation: {tm.mesh.n_elements} elements, {rb.n_steps} steps, wall {base_wall:.1f} s, "
+          f"cpu {base_cpu:.1f} s ({base_rate:.3g} element-steps per CPU second)")
+    rows, results = [], []
+    for p in a.inflation:
+        _say(f"plate test: {a.kind}, {p / 1e3:.0f} kPa")
+        kw = dict(t_inflate=0.02, t_settle=0.0, t_load=0.05, travel=0.01) if a.quick else {}
+        c0 = time.process_time()
+        res = plate_test(p, kind=a.kind, out=str(out), name=f"tire_{a.kind}_{p / 1e3:.0f}kPa", **kw)
+        cpu = time.process_time() - c0
+        write_plate_test(res, out / f"tire_{a.kind}_{p / 1e3:.0f}kPa_load_deflection.csv")
+        results.append(res)
+        n = res.tire.mesh.n_elements * res.fe.n_steps
+        loads = [F for F in (20e3, 25e3, 30e3, 35e3, 40e3, 45e3) if F <= res.load_N.max()]
+        cmp = [dict(load_kN=F / 1e3, deflection_mm=d * 1e3, seed_mm=s * 1e3, error_pct=100 * e)
+               for F, d, s, e in res.compare_seed(loads)]
+        row = dict(kind=a.kind, inflation_kPa=p / 1e3, elements=res.tire.mesh.n_elements, steps=res.fe.n_steps,
+                   wall_s=res.wall_s, cpu_s=cpu, cpu_per_element_step_ns=1e9 * cpu / max(n, 1),
+                   ratio_to_baseline_cpu=cpu / max(base_cpu, 1e-9), balance_error=res.energies["balance_error"],
+                   inflation_growth_mm=res.inflation_growth_m * 1e3, table_5_10=cmp)
+        rows.append(row)
+        print(f"{a.kind} {p / 1e3:.0f} kPa: {row['elements']} elements, {row['steps']} steps, wall {res.wall_s:.1f} s, "
+              f"cpu {cpu:.1f} s ({row['cpu_per_element_step_ns']:.0f} ns CPU per element-step, "
+              f"{row['ratio_to_baseline_cpu']:.2f} x the baseline), balance error {row['balance_error']:.1e}")
+        for c in cmp:
+            print(f"   {c['load_kN']:5.1f} kN: deflection {c['deflection_mm']:6.2f} mm, seed {c['seed_mm']:6.2f} mm, "
+                  f"{c['error_pct']:+6.1f} %")
+    plot_plate_test(results, out / f"tire_{a.kind}_load_deflection.png")
+    load1 = os.getloadavg()[0]
+    print(f"load average {load0:.1f} at the start, {load1:.1f} at the end (2 cores)")
+    (out / f"bench_fe_tire_{a.kind}.json").write_text(json.dumps(dict(baseline_cpu_s=base_cpu, runs=rows,
+                                                                      loadavg=[load0, load1]), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

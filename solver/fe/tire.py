@@ -52,7 +52,7 @@ from .mesh import Mesh, graded_axis, hex_volumes
 __all__ = ["TireGeometry", "TireMesh", "TireSpec", "tire_mesh", "tire_materials", "cord_membrane_stiffness",
            "InflationPressure", "RimTie", "PlateTestResult", "plate_test", "seed_deflection",
            "seed_load", "lumped_mass", "stable_step", "inflate", "slab_ring_growth", "plot_plate_test",
-           "write_plate_test", "register_tire", "RIM_RADIUS", "FOUNDATION_E_REF", "FOUNDATION_EXPONENT"]
+           "write_plate_test", "register_tire", "plot_tire", "RIM_RADIUS", "FOUNDATION_E_REF", "FOUNDATION_EXPONENT"]
 
 #: Nominal rim radius of the 10.00-20 tire size (20 in rim) [m]; not a seed value.
 RIM_RADIUS = 0.254
@@ -942,6 +942,7 @@ def plate_test(inflation=500e3, kind="3d", spec=None, geometry=None, travel=0.04
                           inflation_growth_m=growth, energies=r.energies, fe=r, tire=tm, wall_s=r.wall_s, cpu_s=cpu)
     if out is not None:
         plot_plate_test([res], f"{out}/{name}_load_deflection.png")
+        plot_tire(res, f"{out}/{name}_tire.png", plate_z=float(h["plate_z_m"][-1]))
     return res
 
 
@@ -1097,3 +1098,61 @@ def _cli_tire(args):
     png = plot_plate_test(results, out / f"tire_{args.kind}_load_deflection.png")
     print(f"{png}")
     return 0
+
+
+def _plane_faces(mesh, axis, value=0.0, tol=1e-9):
+    """Element faces whose four nodes lie on the plane ``X[:, axis] = value``: (faces, owner)."""
+    loc = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
+    on = np.abs(mesh.X[:, axis] - value) < tol
+    faces, owner = [], []
+    for f in loc:
+        fc = mesh.conn[:, f]
+        hit = np.all(on[fc], axis=1)
+        faces.append(fc[hit])
+        owner.append(np.flatnonzero(hit))
+    return np.concatenate(faces), np.concatenate(owner)
+
+
+def plot_tire(res, path, plate_z=None):
+    """PNG of the deformed tire (true scale) coloured by the von Mises stress, over the undeformed
+    outline: the side view of the plane y = 0 and, for 3-D meshes, the cross-section x = 0
+    (bottom and top of the ring)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+    tm = res.tire if hasattr(res, "tire") else res[0]
+    fe = res.fe if hasattr(res, "fe") else res[1]
+    mesh = tm.mesh
+    x = mesh.X + fe.u
+    s = fe.sig
+    mises = np.sqrt(0.5 * ((s[:, 0] - s[:, 1]) ** 2 + (s[:, 1] - s[:, 2]) ** 2 + (s[:, 2] - s[:, 0]) ** 2)
+                    + 3.0 * (s[:, 3] ** 2 + s[:, 4] ** 2 + s[:, 5] ** 2)) / 1e6
+    views = [("side view, plane y = 0", 1, (0, 2), "x [m]", "z [m]")]
+    if tm.kind == "3d":
+        views.append(("cross-section x = 0 at the bottom (contact)", 0, (1, 2), "y [m]", "z [m]"))
+    fig, axs = plt.subplots(1, len(views), figsize=(6.0 * len(views) + 1.0, 6.0), squeeze=False,
+                            gridspec_kw=dict(width_ratios=[1.0] * len(views)))
+    vmax = float(mises.max()) if mises.size else 1.0
+    for ax, (title, axis, (a, b), xl, yl) in zip(axs[0], views):
+        faces, owner = _plane_faces(mesh, axis)
+        ax.add_collection(PolyCollection(mesh.X[faces][:, :, [a, b]], facecolor="none", edgecolor="0.7", lw=0.5))
+        pc = PolyCollection(x[faces][:, :, [a, b]], array=mises[owner], cmap="viridis", edgecolor="k", lw=0.3)
+        pc.set_clim(0.0, vmax)
+        ax.add_collection(pc)
+        if plate_z is not None:
+            ax.axhline(plate_z, color="C3", lw=1.5, label="rigid plate")
+            ax.legend(loc="upper right", fontsize=8)
+        ax.autoscale()
+        if axis == 0:
+            ax.set_ylim(float(x[:, 2].min()) - 0.02, -0.2)
+        ax.set_aspect("equal")
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
+        fig.colorbar(pc, ax=ax, shrink=0.8, label="von Mises stress [MPa]")
+    fig.suptitle(f"reduced FE tire ({tm.kind}), deformed at true scale over the undeformed mesh (grey)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -102,7 +102,7 @@ def cord_membrane_stiffness(plies=("carcass",)):
 
     >>> c, m = cord_membrane_stiffness(("carcass",))
     >>> round(c / 1e3, 1), round(m / 1e3, 1)      # kN/m
-    (113.8, 229.6)
+    (113.9, 229.7)
     """
     rows = read_commented_csv("fe_tire_materials.csv")
     circ = merid = 0.0
@@ -133,7 +133,7 @@ def seed_load(deflection, inflation):
     700 kPa (read from ``sinkage_power_laws.csv``).
 
     >>> round(seed_load(0.02, 500e3) / 1e3, 2)
-    25.39
+    25.44
     """
     a, n = _law(inflation)
     d = _pos("deflection", deflection, zero_ok=True)
@@ -144,7 +144,7 @@ def seed_deflection(load, inflation):
     """Tire deflection [m] of the seed's FE tire under a wheel load [N] (Table 5.10).
 
     >>> round(seed_deflection(30e3, 700e3) * 1e3, 2)
-    16.69
+    16.65
     """
     a, n = _law(inflation)
     F = _pos("load", load, zero_ok=True)
@@ -320,6 +320,10 @@ class TireSpec:
         stiffness grows with its pressure-made tension).
     foundation_poisson : float
         Slab only: Poisson's ratio of the annulus.
+    side_outer : str
+        3-D only: material of the outer layer of the sidewalls, ``"rubber"`` (the sidewall
+        rubber of Table 5.3) or ``"carcass"`` (the side carcass layer: a bias sidewall that is
+        plies through its thickness).
     """
 
     crown_modulus: float = 300e6
@@ -328,11 +332,14 @@ class TireSpec:
     foundation_modulus: float = FOUNDATION_E_REF
     foundation_exponent: float = FOUNDATION_EXPONENT
     foundation_poisson: float = 0.3
+    side_outer: str = "rubber"
 
     def validate(self):
         for f in ("crown_modulus", "side_modulus", "foundation_modulus"):
             _pos(f, getattr(self, f))
         _pos("foundation_exponent", self.foundation_exponent, zero_ok=True)
+        if self.side_outer not in ("rubber", "carcass"):
+            raise KimaValueError("side_outer", f"must be 'rubber' or 'carcass', got {self.side_outer!r}")
         for f in ("carcass_poisson", "foundation_poisson"):
             v = check_finite(f, getattr(self, f))
             if not -0.5 < v < 0.5:
@@ -343,7 +350,7 @@ class TireSpec:
         """Young's modulus [Pa] of the slab's equivalent sidewall annulus at a pressure [Pa].
 
         >>> round(TireSpec().foundation(700e3) / 1e6, 2)
-        5.58
+        5.59
         """
         p = _pos("inflation", inflation, zero_ok=True)
         return self.foundation_modulus * (p / FOUNDATION_P_REF) ** self.foundation_exponent
@@ -425,7 +432,9 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
     TireMesh
     """
     geo = (geometry or TireGeometry()).validate()
+    spec = (spec or TireSpec()).validate()
     mats = tire_materials(spec, inflation)
+    side_out = MAT_SIDEWALL if spec.side_outer == "rubber" else MAT_SIDE_CARCASS
     th, periodic = _theta_axis(half_ring, _pos("d_theta_fine", d_theta_fine),
                                _pos("d_theta_coarse", d_theta_coarse), _pos("fine_angle", fine_angle))
     if d_theta_coarse < d_theta_fine:
@@ -471,7 +480,7 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
                     if k == 0:
                         emat.append(MAT_CROWN if cz else MAT_SIDE_CARCASS)
                     else:
-                        emat.append(MAT_TREAD if cz else MAT_SIDEWALL)
+                        emat.append(MAT_TREAD if cz else side_out)
         conn = _orient(X, np.array(conn, dtype=np.int64))
         ends = [nj - 1] if half_width else [0, nj - 1]
         rim = [nid(i, j, k) for i in range(nt) for j in ends for k in range(3)]

@@ -149,8 +149,8 @@ def test_slab_plate_test_trends_balance_and_membrane_band(slab_runs):
         # membrane check: the load over the contact area is about the inflation pressure or more
         # (F = p A for a membrane tire; the carcass and tread carry more: the seed's steel-plate
         # contact stresses are 1.3-2.0 MPa at 500-700 kPa, ch. 6.2.2, i.e. 2.2-2.8 p). The area
-        # counts whole faces of 4 deg (37 mm) whose nodes all touch, so it jumps by a face at each
-        # end of a 200-300 mm patch: averaged over 15-45 kN the band is 0.7 p ... 4 p.
+        # counts the faces of 4 deg (37 mm) by their nodes in contact, so it jumps by half a face at
+        # each end of a 200-300 mm patch: averaged over 15-45 kN the band is 0.7 p ... 4 p.
         sel = (res.load_N > 15e3) & (res.load_N < 45e3)
         q = float(np.mean(res.load_N[sel] / res.contact_area_m2[sel]))
         assert 0.7 * p < q < 4.0 * p, (p, q)

@@ -42,6 +42,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .._io import read_commented_csv
+from .._jit import njit
 from ..errors import KimaValueError
 from ..model import check_finite
 from .contact import Motion, Plate, RigidBody, RigidContact, node_penalty_stiffness
@@ -595,6 +596,55 @@ def _element_wave_moduli(tm):
 
 # ---- providers ------------------------------------------------------------------------------
 
+@njit
+def _face_pressure(x, faces, k, p, f, fprev, xprev, first):
+    """Scalar kernel: follower-pressure forces of face ``k`` added to ``f``; returns the work
+    increment since the last call (trapezoidal), and the face's volume term ``c . A`` [m^3].
+
+    ``fprev (nf, 3)`` and ``xprev (nf, 4, 3)`` hold the face's nodal force and positions of the
+    last call (one force vector per face: all four nodes get ``-p A / 4``)."""
+    a0, a1, a2, a3 = faces[k, 0], faces[k, 1], faces[k, 2], faces[k, 3]
+    d1x, d1y, d1z = x[a2, 0] - x[a0, 0], x[a2, 1] - x[a0, 1], x[a2, 2] - x[a0, 2]
+    d2x, d2y, d2z = x[a3, 0] - x[a1, 0], x[a3, 1] - x[a1, 1], x[a3, 2] - x[a1, 2]
+    Ax = 0.5 * (d1y * d2z - d1z * d2y)
+    Ay = 0.5 * (d1z * d2x - d1x * d2z)
+    Az = 0.5 * (d1x * d2y - d1y * d2x)
+    fx, fy, fz = -0.25 * p * Ax, -0.25 * p * Ay, -0.25 * p * Az
+    dw = 0.0
+    cx = cy = cz = 0.0
+    for j in range(4):
+        n = faces[k, j]
+        f[n, 0] += fx
+        f[n, 1] += fy
+        f[n, 2] += fz
+        if not first:
+            dw += 0.5 * ((fprev[k, 0] + fx) * (x[n, 0] - xprev[k, j, 0]) + (fprev[k, 1] + fy) * (x[n, 1] - xprev[k, j, 1])
+                         + (fprev[k, 2] + fz) * (x[n, 2] - xprev[k, j, 2]))
+        xprev[k, j, 0], xprev[k, j, 1], xprev[k, j, 2] = x[n, 0], x[n, 1], x[n, 2]
+        cx += 0.25 * x[n, 0]
+        cy += 0.25 * x[n, 1]
+        cz += 0.25 * x[n, 2]
+    fprev[k, 0], fprev[k, 1], fprev[k, 2] = fx, fy, fz
+    return dw, cx * Ax + cy * Ay + cz * Az
+
+
+@njit
+def pressure_forces(x, faces, p, f, fprev, xprev, first, out):
+    """Array kernel: the follower pressure ``p`` [Pa] on all faces; ``out`` = (work increment [J],
+    -1/3 sum c.A [m^3], resultant x, y, z [N])."""
+    w = 0.0
+    v = 0.0
+    rx = ry = rz = 0.0
+    for k in range(faces.shape[0]):
+        dw, cv = _face_pressure(x, faces, k, p, f, fprev, xprev, first)
+        w += dw
+        v += cv
+        rx += 4.0 * fprev[k, 0]
+        ry += 4.0 * fprev[k, 1]
+        rz += 4.0 * fprev[k, 2]
+    out[0], out[1], out[2], out[3], out[4] = w, -v / 3.0, rx, ry, rz
+
+
 class InflationPressure:
     """Follower inflation pressure on the inner faces: a force provider of the engine.
 
@@ -604,6 +654,7 @@ class InflationPressure:
     forces is counted with the trapezoidal rule on the node displacements (as the engine's
     external work) in ``pressure_work``; the cavity volume change ``-1/3 sum c_f . A`` of the
     faces (closed by a fixed rim) is recorded, so that ``W = integral p dV`` can be checked.
+    Kernels: :func:`_face_pressure` (one face) -> :func:`pressure_forces` (all faces).
 
     Parameters
     ----------
@@ -624,52 +675,39 @@ class InflationPressure:
         self._p = pressure if callable(pressure) else (lambda t, _p=check_finite("pressure", pressure): _p)
         self.name = str(name)
         self.factor = _pos("factor", factor)
-        self._fprev = None
-        self._xprev = None
+        nf = self.faces.shape[0]
+        self._fprev = np.zeros((nf, 3))
+        self._xprev = np.zeros((nf, 4, 3))
+        self._out = np.zeros(5)
+        self._first = True
         self.work = 0.0
         self.resultant = np.zeros(3)
         self.volume0 = None
         self.volume = 0.0
         self.p = 0.0
-        self._hist = {k: [] for k in ("time_s", "p_Pa", "dV_m3", "Rx_N", "Ry_N", "Rz_N")}
-
-    def forces(self, x, p):
-        """Nodal forces (n_faces, 4, 3) [N] and the face area vectors (n_faces, 3) [m^2]."""
-        xf = x[self.faces]
-        A = 0.5 * np.cross(xf[:, 2] - xf[:, 0], xf[:, 3] - xf[:, 1])
-        return np.repeat((-0.25 * p) * A[:, None, :], 4, axis=1), A, xf
 
     def apply(self, t, dt, x, v, f):
         p = check_finite("pressure", self._p(t))
-        fn, A, xf = self.forces(x, p)
-        nodes = self.faces.ravel()
-        fn = fn.reshape(-1, 3)
-        np.add.at(f, nodes, fn)
-        xn = xf.reshape(-1, 3)
-        if self._fprev is not None:
-            self.work += 0.5 * float(np.sum((self._fprev + fn) * (xn - self._xprev)))
-        self._fprev, self._xprev = fn, xn.copy()
-        self.resultant = fn.sum(axis=0)
-        vol = -float(np.einsum("ij,ij->", xf.mean(axis=1), A)) / 3.0
+        pressure_forces(x, self.faces, p, f, self._fprev, self._xprev, self._first, self._out)
+        self._first = False
+        self.work += float(self._out[0])
+        self.volume = float(self._out[1])
         if self.volume0 is None:
-            self.volume0 = vol
-        self.volume = vol
+            self.volume0 = self.volume
+        self.resultant = self._out[2:5].copy()
         self.p = p
-        h = self._hist
-        h["time_s"].append(t)
-        h["p_Pa"].append(p)
-        h["dV_m3"].append((vol - self.volume0) * self.factor)
-        for k, c in enumerate("xyz"):
-            h[f"R{c}_N"].append(float(self.resultant[k]))
 
     def energy(self):
         """``pressure_work`` [J] (the modelled part; already inside the engine's external work)."""
         return {"pressure_work": self.work}
 
     def history(self):
+        """Current values (the engine writes them at each history row): pressure [Pa], cavity
+        volume change of the whole tire [m^3], resultant of the modelled part [N]."""
         n = self.name
-        return {f"{n}_p_Pa": self._hist["p_Pa"], f"{n}_dV_m3": self._hist["dV_m3"],
-                f"{n}_R_x_N": self._hist["Rx_N"], f"{n}_R_z_N": self._hist["Rz_N"]}
+        dv = 0.0 if self.volume0 is None else (self.volume - self.volume0) * self.factor
+        return {f"{n}_p_Pa": self.p, f"{n}_dV_m3": dv, f"{n}_R_x_N": float(self.resultant[0]),
+                f"{n}_R_z_N": float(self.resultant[2])}
 
 
 class RimTie:
@@ -711,7 +749,6 @@ class RimTie:
         self.mass = None if mass is None else np.asarray(mass, float).reshape(-1)
         self.work = 0.0
         self.elastic = 0.0
-        self._hist = {k: [] for k in ("t", "Fx", "Fy", "Fz", "My", "z", "x", "rot")}
 
     @classmethod
     def from_mesh(cls, body, tm, stiffness_ratio=TIE_RATIO):
@@ -759,21 +796,18 @@ class RimTie:
         b.force[:] = F
         self.elastic = 0.5 * float(np.sum(self.k * np.sum(d * d, axis=1)))
         b.set_velocity(float(t), h, float(dt), b.force)
-        hh = self._hist
-        hh["t"].append(t)
-        for key, val in (("Fx", F[0]), ("Fy", F[1]), ("Fz", F[2]), ("My", F[4]), ("x", b.c[0]), ("z", b.c[2]),
-                         ("rot", b.rotation_angle[1])):
-            hh[key].append(float(val))
 
     def energy(self):
         """``rim_work`` (by the rim on the tire) and ``rim_tie_elastic`` (stored in the ties now) [J]."""
         return {"rim_work": self.work, "rim_tie_elastic": self.elastic}
 
     def history(self):
-        n = self.body.name
-        h = self._hist
-        return {f"{n}_F_x_N": h["Fx"], f"{n}_F_y_N": h["Fy"], f"{n}_F_z_N": h["Fz"], f"{n}_M_y_Nm": h["My"],
-                f"{n}_x_m": h["x"], f"{n}_z_m": h["z"], f"{n}_rot_y_rad": h["rot"]}
+        """Current values: the tire's force and moment on the rim [N, N m], its pose [m, rad]."""
+        n, b = self.body.name, self.body
+        F = b.force
+        return {f"{n}_F_x_N": float(F[0]), f"{n}_F_y_N": float(F[1]), f"{n}_F_z_N": float(F[2]),
+                f"{n}_M_y_Nm": float(F[4]), f"{n}_x_m": float(b.c[0]), f"{n}_z_m": float(b.c[2]),
+                f"{n}_rot_y_rad": float(b.rotation_angle[1])}
 
 
 # ---- the rigid-plate load test (seed ch. 5.5.3) ----------------------------------------------
@@ -837,7 +871,8 @@ class PlateTestResult:
 
 
 class _ContactArea:
-    """Provider recording the contact area of the tread faces (nodes in contact) [m^2]."""
+    """Provider recording the contact area [m^2]: each tread face counts with the share of its
+    nodes in contact (a quarter per node, the nodes' tributary areas)."""
 
     def __init__(self, contact, faces, X):
         self.contact, self.faces = contact, faces
@@ -845,16 +880,20 @@ class _ContactArea:
         self.area = 0.5 * np.linalg.norm(np.cross(xf[:, 2] - xf[:, 0], xf[:, 3] - xf[:, 1]), axis=1)
         self.pos = {int(n): i for i, n in enumerate(contact.nodes)}
         self.fidx = np.array([[self.pos[int(n)] for n in f] for f in faces], dtype=np.int64)
-        self.a = [0.0]
+        self.a = 0.0
+        self._due = True
 
     def apply(self, t, dt, x, v, f):
-        on = np.linalg.norm(self.contact._fnode, axis=1) > 0.0
-        self.a.append(float(np.sum(self.area * on[self.fidx].mean(axis=1))))
+        self._due = True                 # evaluated lazily, only when the engine writes a row
 
     def energy(self):
         return {}
 
     def history(self):
+        if self._due:
+            on = np.any(self.contact._fnode != 0.0, axis=1)
+            self.a = float(np.sum(self.area * on[self.fidx].mean(axis=1)))   # tributary share
+            self._due = False
         return {"contact_area_m2": self.a}
 
 

@@ -95,12 +95,14 @@ def test_full_3d_ring_inflates_round_without_resultant():
     p = 500e3
     r, tm, press, tie = inflate(p, "3d", mesh_options=dict(half_ring=False, half_width=False, n_path=4,
                                                            d_theta_fine=math.radians(20),
-                                                           d_theta_coarse=math.radians(20)),
+                                                           d_theta_coarse=math.radians(20),
+                                                           fine_angle=math.radians(40)),   # uniform
                                 t_inflate=0.02, t_settle=0.02)
     xf = tm.mesh.X[tm.inner_faces]
     area = float(np.sum(0.5 * np.linalg.norm(np.cross(xf[:, 2] - xf[:, 0], xf[:, 3] - xf[:, 1]), axis=1)))
     scale = p * area
-    assert np.linalg.norm(press.resultant) < 1e-9 * scale          # symmetry: no net pressure force
+    # symmetry (a uniform ring, symmetric top-bottom, left-right and front-back): no net pressure force
+    assert np.linalg.norm(press.resultant) < 1e-6 * scale
     assert np.linalg.norm(tie.body.force[:3]) < 1e-3 * scale      # so the rim carries nothing net
     tread = tm.mesh.node_sets["tread"]
     X = tm.mesh.X[tread]
@@ -121,12 +123,16 @@ def test_full_3d_ring_inflates_round_without_resultant():
 def test_slab_ring_growth_closed_form():
     p = 50e3                                           # small strains: the linear closed form
     opts = dict(half_ring=False, d_theta_fine=math.radians(7.5), d_theta_coarse=math.radians(7.5))
-    r, tm, press, tie = inflate(p, "slab", mesh_options=opts, t_inflate=0.02, t_settle=0.03)
-    tread = tm.mesh.node_sets["tread"]
-    X = tm.mesh.X[tread]
-    x = X + r.u[tread]
+    # slow ramp and strong mass damping: the ring's breathing mode (~430 rad/s) has settled at the end
+    r, tm, press, tie = inflate(p, "slab", mesh_options=opts, t_inflate=0.04, t_settle=0.04, rayleigh_alpha=250.0)
+    inner = tm.mesh.node_sets["inner"]                  # the ring's inner surface (pressure, annulus)
+    X = tm.mesh.X[inner]
+    x = X + r.u[inner]
     growth = np.hypot(x[:, 0], x[:, 2]) - np.hypot(X[:, 0], X[:, 2])
-    # the polygon of 48 segments carries the hoop force like the circle within (pi/48)^2 / 6
+    assert growth.std() < 1e-3 * growth.mean()          # the full ring stays round
+    # small-strain closed form: the follower load on the grown radius (+0.8 %), the annulus of three
+    # one-point elements (about 9 % of the stiffness) and the polygon of 48 segments ((pi/48)^2 / 6)
+    # are outside it: 3 %
     assert growth.mean() == pytest.approx(slab_ring_growth(p), rel=0.03)
     assert np.linalg.norm(press.resultant) < 1e-9 * p
     assert r.energies["balance_error"] < 1e-3

@@ -389,7 +389,7 @@ def _theta_axis(half_ring, d_fine, d_coarse, fine_angle):
     half = graded_axis(0.0, np.pi, d_fine, d_coarse, fine=(0.0, fine_angle), growth=1.3)
     if half_ring:
         return half, False
-    return np.concatenate([-half[:0:-1], half[1:-1]]), True     # periodic: pi == -pi
+    return np.concatenate([-half[:0:-1], half[:-1]]), True      # periodic: pi == -pi
 
 
 def _orient(X, conn):
@@ -1058,12 +1058,14 @@ def inflate(inflation=500e3, kind="3d", spec=None, geometry=None, mesh_options=N
 def slab_ring_growth(inflation, geometry=None, spec=None):
     """Closed-form radial growth [m] of the inflated plane-strain slab (small strains).
 
-    The crown (carcass + tread layers) is a thin ring of mean radius ``R`` with the
-    plane-strain membrane stiffness ``sum E_k t_k / (1 - nu_k^2)``; the equivalent-sidewall
+    The crown (carcass + tread layers) is a thin ring: each layer ``k`` (mid radius ``R_k``)
+    carries the hoop force ``E_k t_k / (1 - nu_k^2) u / R_k`` (plane strain); the equivalent-sidewall
     annulus between the rim (held, ``u(a) = 0``) and the ring's inner radius ``b`` is a thick
     cylinder in plane strain (Lame: ``u = A (r - a^2 / r)``), of radial stiffness
     ``k_f = (2 (lambda + mu) + 2 mu a^2 / b^2) / (b - a^2 / b)`` [Pa/m]. Equilibrium of the
-    ring, ``(p - k_f u) b = N = (E t)' u / R``, gives ``u = p b / ((E t)' / R + k_f b)``.
+    ring, ``(p - k_f u) b = sum_k (E t)'_k u / R_k``, gives
+    ``u = p b / (sum_k (E t)'_k / R_k + k_f b)``, the radial displacement of the ring's inner
+    surface (the layers' thinning under the hoop strain is neglected).
 
     Parameters
     ----------
@@ -1081,18 +1083,18 @@ def slab_ring_growth(inflation, geometry=None, spec=None):
     mats = tire_materials(spec, inflation)
     a = g.rim_radius
     b = g.outer_radius - g.tread_thickness - g.carcass_thickness
-    R = b + 0.5 * (g.carcass_thickness + g.tread_thickness)
 
     def lame(m):
         E, nu = float(m.props[2]), float(m.props[3])
         return E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu)), E, nu
     lam, mu, _, _ = lame(mats[MAT_FOUNDATION])
     kf = (2 * (lam + mu) + 2 * mu * a * a / (b * b)) / (b - a * a / b)
-    Et = 0.0
-    for k, t in ((MAT_CROWN, g.carcass_thickness), (MAT_TREAD, g.tread_thickness)):
+    ring = 0.0
+    for k, t, Rk in ((MAT_CROWN, g.carcass_thickness, b + 0.5 * g.carcass_thickness),
+                     (MAT_TREAD, g.tread_thickness, g.outer_radius - 0.5 * g.tread_thickness)):
         _, _, E, nu = lame(mats[k])
-        Et += E * t / (1 - nu * nu)
-    return _pos("inflation", inflation) * b / (Et / R + kf * b)
+        ring += E * t / (1 - nu * nu) / Rk
+    return _pos("inflation", inflation) * b / (ring + kf * b)
 
 
 # ---- command line: kima fe tire ----------------------------------------------------------------

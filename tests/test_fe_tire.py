@@ -182,6 +182,12 @@ def test_slab_follows_seed_table_5_10(slab_runs):
         assert abs(err) <= SLAB_BAND_LOW_LOAD, (p, F, d, s)
 
 
+def test_geometry_is_the_models_tire():
+    from solver.model import Tire
+    t, g = Tire.bridgestone_10_00_20(), TireGeometry()
+    assert (g.outer_radius, g.width, g.rim_radius) == (t.r, t.b, t.rim_radius)   # Table 4.1, one tire
+
+
 def test_seed_laws_and_cords():
     assert seed_load(seed_deflection(30e3, 500e3), 500e3) == pytest.approx(30e3)
     assert seed_deflection(30e3, 700e3) < seed_deflection(30e3, 500e3)

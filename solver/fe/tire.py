@@ -366,7 +366,7 @@ def tire_materials(spec=None, inflation=0.0):
 
     Tread and sidewall rubber are the seed's neo-Hookean constants (Table 5.3); the carcass
     layers are neo-Hookean with the calibrated moduli of ``spec`` and the density of the
-    belt/carcass rubber (Table 5.3) raised by the cords' mass (Table 5.4); the slab's
+    belt/carcass rubber (Table 5.3; the cords' own mass is not added); the slab's
     equivalent sidewall annulus (slab) has the modulus ``spec.foundation(inflation)`` and a
     density of 100 kg/m^3 (the sidewalls' mass, about 17 kg, spread over the annulus).
     """
@@ -1119,7 +1119,7 @@ def register_tire(sub):
     p.add_argument("--inflation", type=float, nargs="+", default=[500e3, 700e3], metavar="PA",
                    help="gauge pressure(s) [Pa] (default 500e3 700e3)")
     p.add_argument("--kind", choices=("slab", "3d"), default="slab", help="plane-strain slab (default) or 3-D")
-    p.add_argument("--travel", type=float, default=0.035, help="plate travel beyond the tread [m] (default 0.035)")
+    p.add_argument("--travel", type=float, default=0.045, help="plate travel beyond the tread [m] (default 0.045)")
     p.add_argument("--loads", type=float, nargs="+", default=[20e3, 25e3, 30e3, 35e3], metavar="N",
                    help="loads [N] of the comparison table")
     p.add_argument("--no-progress", action="store_true")

@@ -165,6 +165,17 @@ def test_slab_plate_test_trends_balance_and_membrane_band(slab_runs):
         assert slab_runs[700e3].deflection_at(F) < slab_runs[500e3].deflection_at(F)
 
 
+def test_force_controlled_rim_settles_on_the_displacement_controlled_curve(slab_runs):
+    """The rim driven as a rolling run drives its wheel (free z, a load) lands where the
+    displacement-controlled plate test has that load: two load paths, one tire."""
+    F = 30e3
+    res = plate_test(500e3, kind="slab", load=F, gap=0.025)
+    assert res.load_N[-1] == pytest.approx(F, rel=0.01)            # statics: the plate carries the load
+    assert res.rim_load_N[-1] == pytest.approx(F, rel=0.01)
+    assert res.deflection_m[-1] == pytest.approx(slab_runs[500e3].deflection_at(F), rel=0.02)
+    assert res.energies["balance_error"] < 1e-3
+
+
 #: Band of the calibrated slab against Table 5.10 at 25-35 kN (docs/fe_tire.md) ...
 SLAB_BAND = 0.05
 #: ... and at 20 kN, where the coarse contact (4 deg = 37 mm, nodes entering one by one) and the

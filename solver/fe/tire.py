@@ -899,8 +899,14 @@ class _ContactArea:
 
 def plate_test(inflation=500e3, kind="3d", spec=None, geometry=None, travel=0.045, mesh_options=None,
                t_inflate=0.04, t_settle=0.03, t_load=0.25, rayleigh_alpha=60.0, mu=0.6, penalty_factor=1.0,
-               mass_scaling_dt=None, gap=0.05, out=None, name="tire_plate", progress=False):
+               mass_scaling_dt=None, gap=0.05, out=None, name="tire_plate", progress=False, load=None,
+               rim_mass=40.0, t_hold=0.15):
     """Inflate the tire, then press a rigid plate onto it (seed ch. 5.5.3, "tire loading").
+
+    Displacement control (default): the plate moves up, the rim is held. Force control
+    (``load`` given): the plate is held and the rim, free in z with ``rim_mass``, is loaded
+    with ``load`` ramped in over ``t_load`` (half cosine) and held ``t_hold`` -- the way a
+    rolling run drives its wheel.
 
     The rim is held (tied to a still rigid body), the pressure ramps in over ``t_inflate``
     (half cosine) and is held ``t_settle``; then the plate (1 m x 0.8 m, seed ch. 5.5.3),
@@ -930,6 +936,12 @@ def plate_test(inflation=500e3, kind="3d", spec=None, geometry=None, travel=0.04
         Engine mass scaling target [s] (quasi-static test: allowed).
     gap : float
         Initial gap between plate and tread [m].
+    load : float, optional
+        Whole-tire wheel load [N] for force control.
+    rim_mass : float
+        Rim mass [kg] (whole rim) under force control.
+    t_hold : float
+        Force control: time the full load is held [s].
     out : str or Path, optional
         Output folder (engine history/fields/PNG and the load-deflection PNG).
     name : str
@@ -954,13 +966,22 @@ def plate_test(inflation=500e3, kind="3d", spec=None, geometry=None, travel=0.04
         model.roller("sym_y", "y")
     t0 = t_inflate + t_settle
     press = InflationPressure(tm.inner_faces, lambda t: p * _smooth(t / t_inflate), factor=tm.factor)
-    rim = RigidBody("rim", Plate(0.1, 0.1), position=(0.0, 0.0, 0.0))
-    tie = RimTie.from_mesh(rim, tm)
     z0 = -(geo.outer_radius + gap)
     lift = gap + travel
+    if load is None:
+        rim_motion = Motion()
+        plate_motion = Motion(displacement=lambda t: (0.0, 0.0, lift * _smooth((t - t0) / t_load), 0.0, 0.0, 0.0))
+        t_end = t0 + t_load
+    else:
+        Fz = _pos("load", load) / tm.factor
+        rim_motion = Motion(free=("z",), mass=_pos("rim_mass", rim_mass) / tm.factor,
+                            load=lambda t: (0.0, 0.0, -Fz * _smooth((t - t0) / t_load), 0.0, 0.0, 0.0))
+        plate_motion = Motion()
+        t_end = t0 + t_load + _pos("t_hold", t_hold, zero_ok=True)
+    rim = RigidBody("rim", Plate(0.1, 0.1), position=(0.0, 0.0, 0.0), motion=rim_motion)
+    tie = RimTie.from_mesh(rim, tm)
     plate = RigidBody("plate", Plate(1.0, 0.8, thickness=0.1), position=(0.0, 0.5 * (geo.width if kind == "slab" else 0.0), z0),
-                      rotation=(math.pi, 0.0, 0.0),
-                      motion=Motion(displacement=lambda t: (0.0, 0.0, lift * _smooth((t - t0) / t_load), 0.0, 0.0, 0.0)))
+                      rotation=(math.pi, 0.0, 0.0), motion=plate_motion)
     tread = mesh.node_sets["tread"]
     contact = RigidContact.from_mesh([plate], mesh.X, mesh.conn, tread, wave_modulus=_element_wave_moduli(tm),
                                      mass=lumped_mass(mesh, tm.materials), penalty_factor=penalty_factor, mu=mu)
@@ -970,7 +991,6 @@ def plate_test(inflation=500e3, kind="3d", spec=None, geometry=None, travel=0.04
     bottom = int(tread[np.argmin(mesh.X[tread, 2])])
     model.probe("bottom", [bottom])
     model.probe("rim_nodes", "rim")
-    t_end = t0 + t_load
     st = ExplicitSettings(t_end=t_end, rayleigh_alpha=rayleigh_alpha, mass_scaling_dt=mass_scaling_dt,
                           history_interval=t_end / 400.0, output_dir=out, name=name, progress=progress,
                           png=out is not None)

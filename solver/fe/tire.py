@@ -53,7 +53,8 @@ from .mesh import Mesh, graded_axis, hex_volumes
 __all__ = ["TireGeometry", "TireMesh", "TireSpec", "tire_mesh", "tire_materials", "cord_membrane_stiffness",
            "InflationPressure", "RimTie", "PlateTestResult", "plate_test", "seed_deflection",
            "seed_load", "lumped_mass", "stable_step", "inflate", "slab_ring_growth", "plot_plate_test",
-           "write_plate_test", "register_tire", "plot_tire", "RIM_RADIUS", "FOUNDATION_E_REF", "FOUNDATION_EXPONENT"]
+           "write_plate_test", "register_tire", "plot_tire", "static_sinking", "SinkingResult",
+           "seed_soil_sinkage", "plot_sinking", "RIM_RADIUS", "FOUNDATION_E_REF", "FOUNDATION_EXPONENT"]
 
 #: Nominal rim radius of the 10.00-20 tire size (20 in rim) [m]; not a seed value.
 RIM_RADIUS = 0.254
@@ -1222,6 +1223,254 @@ def plot_tire(res, path, plate_z=None):
         ax.set_ylabel(yl)
         fig.colorbar(pc, ax=ax, shrink=0.8, label="von Mises stress [MPa]")
     fig.suptitle(f"reduced FE tire ({tm.kind}), deformed at true scale over the undeformed mesh (grey)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# ---- static sinking on FE soil (seed ch. 5.5.4), plane-strain slab ------------------------------
+
+class _CurveContact:
+    """Frictionless two-way penalty contact of two deformable curves in the x-z plane (slab).
+
+    Both the tire's bottom (tread nodes, one row per slab face) and the soil surface (one row
+    per slab face) are height fields near the contact. Each node of one curve below (tire) /
+    above (soil) the other curve, interpolated linearly at its x, is pushed out vertically by
+    ``k d`` and the two nodes of the other curve's segment take ``-k d`` by the linear weights,
+    so the pair forces cancel (no net force on the model) and their work is the engine's.
+    """
+
+    def __init__(self, tire_rows, soil_rows, k, depth=0.05):
+        self.tire_rows = [np.asarray(r, np.int64) for r in tire_rows]
+        self.soil_rows = [np.asarray(r, np.int64) for r in soil_rows]
+        self.k = float(k)
+        self.depth = float(depth)
+        self.force = 0.0
+
+    @staticmethod
+    def _push(x, f, slave, master, k, sign, depth):
+        """Slave nodes against the master curve; ``sign`` +1: slaves must stay above (tire nodes
+        over the soil), -1: below (soil nodes under the tire). Returns the total |force|."""
+        xm = x[master, 0]
+        order = np.argsort(xm)
+        m = master[order]
+        xm = xm[order]
+        zm = x[m, 2]
+        xs = x[slave, 0]
+        inside = (xs > xm[0]) & (xs < xm[-1])
+        if not np.any(inside):
+            return 0.0
+        s = slave[inside]
+        xs = xs[inside]
+        j = np.clip(np.searchsorted(xm, xs) - 1, 0, len(m) - 2)
+        w = (xs - xm[j]) / np.maximum(xm[j + 1] - xm[j], 1e-12)
+        zc = (1 - w) * zm[j] + w * zm[j + 1]
+        d = sign * (zc - x[s, 2])
+        hit = (d > 0.0) & (d < depth)
+        if not np.any(hit):
+            return 0.0
+        fz = sign * k * d[hit]
+        np.add.at(f[:, 2], s[hit], fz)
+        np.add.at(f[:, 2], m[j[hit]], -(1 - w[hit]) * fz)
+        np.add.at(f[:, 2], m[j[hit] + 1], -w[hit] * fz)
+        return float(np.abs(fz).sum())
+
+    def apply(self, t, dt, x, v, f):
+        tot = 0.0
+        for tr, sr in zip(self.tire_rows, self.soil_rows):
+            tot += self._push(x, f, tr, sr, self.k, +1.0, self.depth)    # tire nodes stay above the soil
+            tot += self._push(x, f, sr, tr, self.k, -1.0, self.depth)    # soil nodes stay below the tire
+        self.force = tot
+
+    def energy(self):
+        return {}
+
+    def history(self):
+        return {"tire_soil_contact_N": self.force}
+
+
+@dataclass
+class SinkingResult:
+    """Static sinking of the slab tire into FE soil (:func:`static_sinking`), whole tire.
+
+    Attributes
+    ----------
+    time_s, load_N, sinkage_m, deflection_m : ndarray
+        Loading history: the rim load, the soil's sinkage under the tire centre (the surface node
+        at x = 0, downwards positive) and the tire deflection (bottom tread node relative to the rim).
+    inflation : float
+    energies : dict
+    fe : FEResult
+    wall_s, cpu_s : float
+    """
+
+    time_s: np.ndarray
+    load_N: np.ndarray
+    sinkage_m: np.ndarray
+    deflection_m: np.ndarray
+    inflation: float
+    energies: dict
+    fe: object
+    wall_s: float
+    cpu_s: float
+
+    def at(self, load):
+        """(sinkage [m], deflection [m]) at a load [N] on the loading ramp."""
+        F = np.maximum.accumulate(self.load_N)
+        if not (0.0 < load <= F[-1]):
+            raise KimaValueError("load", f"{load:.4g} N outside the loads reached (max {F[-1]:.4g} N)")
+        return float(np.interp(load, F, self.sinkage_m)), float(np.interp(load, F, self.deflection_m))
+
+
+def seed_soil_sinkage(load, inflation):
+    """Soil sinkage [m] of the seed's FE tire on the chapter-5 soil, Table 5.10 (eqs. 5.18, 5.19).
+
+    >>> round(seed_soil_sinkage(30e3, 500e3) * 1e3, 1)
+    27.7
+    """
+    p = check_finite("inflation", inflation)
+    laws = {}
+    for r in read_commented_csv("sinkage_power_laws.csv"):
+        if r["source"] == "fe_table_5.10" and r["x"] == "soil_sinkage":
+            laws[float(r["inflation_kPa"]) * 1e3] = (float(r["a"]), float(r["n"]))
+    key = min(laws, key=lambda q: abs(q - p))
+    if abs(key - p) > 1.0:
+        raise KimaValueError("inflation", f"the seed's soil-compaction law (Table 5.10) exists at {sorted(laws)} Pa "
+                                          f"only, got {inflation}")
+    a, n = laws[key]
+    return (_pos("load", load, zero_ok=True) / 1e3 / a) ** (1.0 / n) * 1e-3   # seed eqs. 5.18 / 5.19
+
+
+def static_sinking(inflation=500e3, load=45e3, soil=None, spec=None, soil_length=0.8, soil_depth=0.3, h_soil=0.025,
+                   t_inflate=0.04, t_settle=0.03, t_load=0.4, rayleigh_alpha=20.0, gap=0.025, rim_mass=40.0,
+                   out=None, name="tire_sinking", progress=False):
+    """The slab tire sinking into FE soil under a ramped rim load (seed ch. 5.5.4), plane strain.
+
+    Half model (x >= 0, symmetry x = 0): the tire slab of :func:`tire_mesh` and a plane-strain soil
+    slab of the same thickness (the tire width), bottom fixed, rollers on the sides, no gravity;
+    the tire is inflated on the held rim, then the rim (free in z) is loaded with ``load`` ramped
+    over ``t_load``. Tire-soil contact: :class:`_CurveContact` (frictionless, vertical).
+
+    Parameters
+    ----------
+    inflation : float
+        Gauge pressure [Pa].
+    load : float
+        Largest whole-tire load [N].
+    soil : Material, optional
+        Soil material (default the chapter-5 soil file, seed Tables 5.7/5.8, its own flow rule).
+    spec : TireSpec, optional
+    soil_length, soil_depth, h_soil : float
+        Soil slab half length, depth and element size [m].
+    t_inflate, t_settle, t_load : float
+        Phase durations [s].
+    rayleigh_alpha : float
+        Mass-proportional damping [1/s].
+    gap : float
+        Initial gap between tread and soil [m] (must exceed the inflation growth).
+    rim_mass : float
+        Rim mass [kg].
+    out : str or Path, optional
+    name : str
+    progress : bool
+
+    Returns
+    -------
+    SinkingResult
+    """
+    import time as _time
+    from .mesh import plane_strain_slab
+    from .soilfile import FESoil
+    p = _pos("inflation", inflation)
+    F = _pos("load", load)
+    tm = tire_mesh("slab", spec=spec, inflation=p)
+    geo = tm.geometry
+    thick = geo.width
+    zs0 = -(geo.outer_radius + gap)
+    nx = max(int(round(soil_length / _pos("h_soil", h_soil))), 2)
+    nz = max(int(round(_pos("soil_depth", soil_depth) / h_soil)), 2)
+    sm = plane_strain_slab(np.linspace(0.0, soil_length, nx + 1), np.linspace(zs0 - soil_depth, zs0, nz + 1),
+                           thickness=thick)
+    soil_mat = soil if soil is not None else FESoil.chapter5().material()
+    nt = tm.mesh.n_nodes
+    X = np.vstack([tm.mesh.X, sm.X])
+    conn = np.vstack([tm.mesh.conn, sm.conn + nt])
+    mats = list(tm.materials) + [soil_mat]
+    emat = np.concatenate([tm.mesh.elem_mat, np.full(sm.n_elements, len(tm.materials), dtype=np.int64)])
+    mesh = Mesh(X, conn, emat, plane_strain=True)
+    for k in ("rim", "tread", "sym_x"):
+        mesh.add_node_set(k, tm.mesh.node_sets[k])
+    for k in ("zmin", "xmin", "xmax"):
+        mesh.add_node_set("soil_" + k, sm.node_sets[k] + nt)
+    model = FEModel(mesh, mats)
+    model.roller("sym_x", "x")
+    model.fix("soil_zmin")
+    model.roller("soil_xmin", "x")
+    model.roller("soil_xmax", "x")
+    t0 = t_inflate + t_settle
+    Fz = F / tm.factor
+    press = InflationPressure(tm.inner_faces, lambda t: p * _smooth(t / t_inflate), factor=tm.factor)
+    rim = RigidBody("rim", Plate(0.1, 0.1), position=(0.0, 0.0, 0.0),
+                    motion=Motion(free=("z",), mass=_pos("rim_mass", rim_mass) / tm.factor,
+                                  load=lambda t: (0.0, 0.0, -Fz * _smooth((t - t0) / t_load), 0.0, 0.0, 0.0)))
+    tie = RimTie.from_mesh(rim, tm)
+    tread = tm.mesh.node_sets["tread"]
+    rows_t = [tread[np.abs(tm.mesh.X[tread, 1] - yy) < 1e-9] for yy in (0.0, thick)]
+    top = sm.node_sets["zmax"] + nt
+    rows_s = [top[np.abs(X[top, 1] - yy) < 1e-9] for yy in (0.0, thick)]
+    Msoil = float(wave_modulus(np.ascontiguousarray(soil_mat.props)))
+    kc = Msoil * (h_soil * thick / 2.0) / h_soil          # the soil layer's stiffness under a node (M A / h)
+    contact = _CurveContact(rows_t, rows_s, kc)
+    for prov in (press, tie, contact):
+        model.add_provider(prov)
+    bottom = int(tread[np.argmin(tm.mesh.X[tread, 2])])
+    centre = int(top[np.argmin(X[top, 0] ** 2 + X[top, 1] ** 2)])
+    model.probe("bottom", [bottom])
+    model.probe("rim_nodes", "rim")
+    model.probe("soil_centre", [centre])
+    t_end = t0 + t_load
+    st = ExplicitSettings(t_end=t_end, rayleigh_alpha=rayleigh_alpha, history_interval=t_end / 300.0,
+                          output_dir=out, name=name, progress=progress, png=out is not None)
+    c0 = _time.process_time()
+    r = run(model, st)
+    cpu = _time.process_time() - c0
+    h = r.history
+    t = h["time_s"]
+    sel = t >= t0
+    ub = h["bottom_u_z_m"] - h["rim_nodes_u_z_m"]
+    i0 = int(np.searchsorted(t, t0))
+    load_t = np.array([F * _smooth((tt - t0) / t_load) for tt in t])
+    res = SinkingResult(time_s=t[sel], load_N=h["rim_F_z_N"][sel] * tm.factor,
+                        sinkage_m=-h["soil_centre_u_z_m"][sel], deflection_m=(ub - ub[i0])[sel], inflation=p,
+                        energies=r.energies, fe=r, wall_s=r.wall_s, cpu_s=cpu)
+    if out is not None:
+        plot_sinking([res], f"{out}/{name}_sinkage.png")
+    return res
+
+
+def plot_sinking(results, path):
+    """PNG: soil sinkage and tire deflection against the load, with the seed's Table 5.10 laws."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    for k, res in enumerate(results):
+        col, p = f"C{k}", res.inflation
+        F = np.linspace(1e3, max(res.load_N.max(), 2e3), 60)
+        ax[0].plot(res.load_N / 1e3, res.sinkage_m * 1e3, col, label=f"FE slab on chapter-5 soil, {p / 1e3:.0f} kPa")
+        ax[0].plot(F / 1e3, [seed_soil_sinkage(x, p) * 1e3 for x in F], col + "--",
+                   label=f"seed Table 5.10 (eq. {'5.18' if p < 6e5 else '5.19'}), {p / 1e3:.0f} kPa")
+        ax[1].plot(res.load_N / 1e3, res.deflection_m * 1e3, col, label=f"FE slab on soil, {p / 1e3:.0f} kPa")
+        ax[1].plot(F / 1e3, [seed_deflection(x, p) * 1e3 for x in F], col + "--",
+                   label=f"seed Table 5.10 (eq. {'5.16' if p < 6e5 else '5.17'}), {p / 1e3:.0f} kPa")
+    for a, yl in zip(ax, ("soil sinkage under the tire centre [mm]", "tire deflection [mm]")):
+        a.set_xlabel("wheel load [kN]")
+        a.set_ylabel(yl)
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+        a.set_ylim(0, None)
+    fig.suptitle("Static sinking of the reduced tire (plane-strain slab) into the chapter-5 FE soil")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

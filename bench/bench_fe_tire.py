@@ -7,6 +7,8 @@ Run from the repository root:
   baseline in the same process: the inflation alone of the same mesh (so the ratio of the two is
   independent of the machine's load). Prints wall and CPU time, the load average, element-steps
   per second and the comparison with the seed's Table 5.10 (deflection at 20-45 kN).
+* ``--sinking`` adds the static sinking of the slab tire into the chapter-5 FE soil (500 kPa, to
+  45 kN) and prints sinkage and deflection against the seed's Table 5.10 laws.
 * ``--out DIR`` writes the runs' histories, fields and PNGs (default ``bench_out/fe_tire``);
   ``--quick`` shortens the runs (smoke test of the script).
 """
@@ -22,7 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from solver.fe.tire import inflate, plate_test, plot_plate_test, write_plate_test  # noqa: E402
+from solver.fe.tire import (inflate, plate_test, plot_plate_test, seed_deflection, seed_soil_sinkage,  # noqa: E402
+                            static_sinking, write_plate_test)
 
 
 def _say(msg):
@@ -35,6 +38,7 @@ def main(argv=None):
     ap.add_argument("--inflation", type=float, nargs="+", default=[500e3, 700e3])
     ap.add_argument("--out", default="bench_out/fe_tire")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--sinking", action="store_true", help="add the static sinking into FE soil (slab)")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -71,6 +75,19 @@ def main(argv=None):
             print(f"   {c['load_kN']:5.1f} kN: deflection {c['deflection_mm']:6.2f} mm, seed {c['seed_mm']:6.2f} mm, "
                   f"{c['error_pct']:+6.1f} %")
     plot_plate_test(results, out / f"tire_{a.kind}_load_deflection.png")
+    if a.sinking:
+        _say("static sinking: slab tire into the chapter-5 FE soil, 500 kPa")
+        c0 = time.process_time()
+        sk = static_sinking(500e3, load=20e3 if a.quick else 45e3, t_load=0.1 if a.quick else 0.4, out=str(out),
+                            name="tire_sinking_500kPa")
+        cpu = time.process_time() - c0
+        print(f"static sinking: {sk.fe.n_steps} steps, wall {sk.wall_s:.1f} s, cpu {cpu:.1f} s, "
+              f"{cpu / max(base_cpu, 1e-9):.2f} x the baseline, balance error {sk.energies['balance_error']:.1e}")
+        for F in (10e3, 20e3, 30e3, 40e3):
+            if F <= sk.load_N.max():
+                z, d = sk.at(F)
+                print(f"   {F / 1e3:5.1f} kN: sinkage {z * 1e3:6.2f} mm (seed {seed_soil_sinkage(F, 500e3) * 1e3:6.2f}), "
+                      f"deflection {d * 1e3:6.2f} mm (seed {seed_deflection(F, 500e3) * 1e3:6.2f})")
     load1 = os.getloadavg()[0]
     print(f"load average {load0:.1f} at the start, {load1:.1f} at the end (2 cores)")
     (out / f"bench_fe_tire_{a.kind}.json").write_text(json.dumps(dict(baseline_cpu_s=base_cpu, runs=rows,

@@ -14,7 +14,8 @@ import pytest
 from solver.errors import KimaValueError
 from solver.fe.contact import Motion, Plate, RigidBody
 from solver.fe.tire import (InflationPressure, RimTie, TireGeometry, TireSpec, cord_membrane_stiffness, inflate,
-                            plate_test, seed_deflection, seed_load, slab_ring_growth, tire_mesh)
+                            plate_test, seed_deflection, seed_load, seed_soil_sinkage, slab_ring_growth,
+                            static_sinking, tire_mesh)
 
 CUBE_FACES = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
 CUBE = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)
@@ -191,6 +192,22 @@ def test_slab_follows_seed_table_5_10(slab_runs):
             assert abs(err) <= SLAB_BAND, (p, F, d, s)
         (F, d, s, err), = res.compare_seed([20e3])
         assert abs(err) <= SLAB_BAND_LOW_LOAD, (p, F, d, s)
+
+
+def test_static_sinking_on_fe_soil_statics_trends_and_softer_support(slab_runs):
+    """Coarse static sinking of the slab tire into the chapter-5 FE soil (seed ch. 5.5.4)."""
+    F = 30e3
+    r = static_sinking(500e3, load=F, soil_length=0.5, h_soil=0.05, t_load=0.2)
+    h = r.fe.history
+    assert r.load_N[-1] == pytest.approx(F, rel=0.01)                     # the rim carries the load ...
+    assert h["tire_soil_contact_N"][-1] * 2.0 == pytest.approx(F, rel=0.03)   # ... through the soil (half model)
+    s = [r.at(x) for x in (10e3, 20e3, 30e3)]
+    assert s[0][0] < s[1][0] < s[2][0] and s[0][1] < s[1][1] < s[2][1]    # sinkage and deflection grow
+    assert s[2][0] > 0.0
+    # a yielding support spreads the load over a longer patch: less tire deflection than on steel
+    assert s[2][1] < slab_runs[500e3].deflection_at(F)
+    assert r.energies["balance_error"] < 1e-3
+    assert seed_soil_sinkage(F, 700e3) > seed_soil_sinkage(F, 500e3)      # the seed's laws: eqs. 5.18, 5.19
 
 
 def test_geometry_is_the_models_tire():

@@ -1344,7 +1344,7 @@ def seed_soil_sinkage(load, inflation):
 
 def static_sinking(inflation=500e3, load=45e3, soil=None, spec=None, soil_length=0.8, soil_depth=0.3, h_soil=0.025,
                    t_inflate=0.04, t_settle=0.03, t_load=0.4, rayleigh_alpha=20.0, gap=0.025, rim_mass=40.0,
-                   out=None, name="tire_sinking", progress=False):
+                   t_hold=0.05, out=None, name="tire_sinking", progress=False):
     """The slab tire sinking into FE soil under a ramped rim load (seed ch. 5.5.4), plane strain.
 
     Half model (x >= 0, symmetry x = 0): the tire slab of :func:`tire_mesh` and a plane-strain soil
@@ -1371,6 +1371,8 @@ def static_sinking(inflation=500e3, load=45e3, soil=None, spec=None, soil_length
         Initial gap between tread and soil [m] (must exceed the inflation growth).
     rim_mass : float
         Rim mass [kg].
+    t_hold : float
+        Time the full load is held at the end [s] (the last row is then static).
     out : str or Path, optional
     name : str
     progress : bool
@@ -1429,7 +1431,7 @@ def static_sinking(inflation=500e3, load=45e3, soil=None, spec=None, soil_length
     model.probe("bottom", [bottom])
     model.probe("rim_nodes", "rim")
     model.probe("soil_centre", [centre])
-    t_end = t0 + t_load
+    t_end = t0 + t_load + _pos("t_hold", t_hold, zero_ok=True)
     st = ExplicitSettings(t_end=t_end, rayleigh_alpha=rayleigh_alpha, history_interval=t_end / 300.0,
                           output_dir=out, name=name, progress=progress, png=out is not None)
     c0 = _time.process_time()
@@ -1440,7 +1442,6 @@ def static_sinking(inflation=500e3, load=45e3, soil=None, spec=None, soil_length
     sel = t >= t0
     ub = h["bottom_u_z_m"] - h["rim_nodes_u_z_m"]
     i0 = int(np.searchsorted(t, t0))
-    load_t = np.array([F * _smooth((tt - t0) / t_load) for tt in t])
     res = SinkingResult(time_s=t[sel], load_N=h["rim_F_z_N"][sel] * tm.factor,
                         sinkage_m=-h["soil_centre_u_z_m"][sel], deflection_m=(ub - ub[i0])[sel], inflation=p,
                         energies=r.energies, fe=r, wall_s=r.wall_s, cpu_s=cpu)

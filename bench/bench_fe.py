@@ -24,6 +24,7 @@ The machine is shared by several engineers: numbers vary with their load.
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -128,8 +129,7 @@ def _engine(mesh, material, name):
 def _advance(eng, dt, nsteps):
     for _ in range(nsteps):
         eng.x += dt * eng.v
-        eng.fint[:] = 0.0
-        eng.element_pass(dt)
+        eng.element_pass(dt)            # element pass + node gather (two parallel regions)
 
 
 def _rate(fn, ne, steps, repeat=3):
@@ -158,17 +158,17 @@ def _bandwidth():
 def _bytes_per_element_step(eng):
     ne, nn = eng.ne, eng.nn
     per_elem = (eng.model.mesh.conn.itemsize * 8 + 2 * 8 * (6 + eng.state.shape[1] + el.NHG)
-                + 8 * 6)                                   # conn, sig/state/hg r+w, scalars
-    per_node = 8 * (3 + 3 + 2 * 3)                          # x, v read, f read+write
-    ncol = eng.cptr.size - 1
-    return per_elem + ncol * per_node * nn / ne             # each colour sweeps all nodes
+                + 8 * 6                                    # conn, sig/state/hg r+w, scalars
+                + 2 * 8 * 24 + eng.nent.itemsize * 8)      # force buffer write + gather read, map
+    per_node = 8 * (3 + 3 + 3) + eng.nptr.itemsize          # x, v read; f write; map pointer
+    return per_elem + per_node * nn / ne
 
 
 def _memory_per_element(eng):
     arrs = [eng.sig, eng.state, eng.hg, eng.edt, eng.vol, eng.v0, eng.j0inv, eng.mscale,
-            eng.order, eng.u, eng.x, eng.v, eng.fint, eng.fext, eng.fx_prev, eng.react, eng.m,
-            eng.m_phys, eng.fgrav, eng.mask, eng.val, eng.model.mesh.X, eng.model.mesh.conn,
-            eng.model.mesh.elem_mat, eng.model.mesh.colours]
+            eng.fe, eng.nptr, eng.nent, eng.u, eng.x, eng.v, eng.fint, eng.fext, eng.fx_prev,
+            eng.react, eng.m, eng.m_phys, eng.fgrav, eng.mask, eng.val, eng.model.mesh.X,
+            eng.model.mesh.conn, eng.model.mesh.elem_mat]
     return sum(a.nbytes for a in arrs) / eng.ne
 
 
@@ -184,7 +184,8 @@ def main(argv=None):
     elastic = linear_elastic(soil.props[2], soil.props[3], soil.props[1])
     nthr = numba.config.NUMBA_NUM_THREADS
     print(f"FE hex kernel benchmark: {mesh.n_elements} elements, {nthr} numba threads "
-          "(shared machine: other engineers' load changes the numbers)")
+          "(shared machine: other engineers' load changes the numbers); load average "
+          f"{os.getloadavg()[0]:.2f}")
     for label, material, kind in (("elastic", elastic, "elastic"), ("plastic (cap)", soil, "cap")):
         eng = _engine(mesh, material, label)
         dt = 2e-6
@@ -201,7 +202,6 @@ def main(argv=None):
         # numpy path on copies of the same state: forces agree?
         sig0, st0, hg0 = eng.sig.copy(), eng.state.copy(), eng.hg.copy()
         eng.x += dt * eng.v
-        eng.fint[:] = 0.0
         eng.element_pass(dt)
         f_nb = eng.fint.copy()
         eng.sig[:], eng.state[:], eng.hg[:] = sig0, st0, hg0
@@ -210,10 +210,10 @@ def main(argv=None):
         r_np, c_np = _rate(lambda: numpy_internal_forces(eng, dt, kind), eng.ne, 1, repeat=2)
         for thr, r in rates.items():
             print(f"  {label:14s} numba {thr} thread(s): {r:10.3e} element-steps/s wall "
-                  f"({1e9 / r:6.0f} ns/element wall, {1e9 * cpus[thr]:6.0f} ns CPU)")
+                  f"({1e6 / r:6.3f} us/element-step wall, {1e6 * cpus[thr]:6.3f} us CPU)")
         best = max(rates.values())
         print(f"  {label:14s} numpy          : {r_np:10.3e} element-steps/s wall "
-              f"({1e9 * c_np:6.0f} ns CPU) -> numba/numpy {best / r_np:5.1f}x wall, "
+              f"({1e6 * c_np:6.3f} us CPU) -> numba/numpy {best / r_np:5.1f}x wall, "
               f"{c_np / cpus[1]:5.1f}x CPU; max force difference {err:.1e} (relative)")
         print(f"  {label:14s} 1-thread CPU time projected to {nthr} idle cores: "
               f"{nthr / cpus[1]:.2e} element-steps/s")
@@ -225,6 +225,7 @@ def main(argv=None):
           "(if nothing stayed in cache)")
     print(f"  memory: {mem:.0f} B per element in the engine arrays -> 200k elements "
           f"{mem * 2e5 / 1e9:.2f} GB (target < 4 GB)")
+    print(f"  load average at the end {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

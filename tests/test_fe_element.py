@@ -176,3 +176,42 @@ def test_hourglass_viscous_form_dissipates():
     ke = r.history["kinetic_J"]
     assert ke[-1] < 0.5 * ke[0]
     assert r.energies["hourglass"] == pytest.approx(ke[0] - ke[-1], rel=1e-3)
+
+
+def test_node_map_gather_equals_an_independent_scatter():
+    """Every element corner is gathered exactly once at its node (shuffled elements)."""
+    m = box_mesh(np.linspace(0, 1, 5), np.linspace(0, 1, 4), np.linspace(0, 1, 3))
+    rng = np.random.default_rng(1)
+    conn = m.conn[rng.permutation(m.n_elements)]
+    nptr, nent = el.node_element_map(conn, m.n_nodes)
+    assert np.array_equal(np.sort(nent), np.arange(conn.size))
+    fe = rng.normal(size=(conn.size, 3))
+    f = np.zeros((m.n_nodes, 3))
+    el.gather_forces(fe, (nptr, nent), f)
+    ref = np.zeros_like(f)
+    np.add.at(ref, conn.ravel(), fe)
+    assert np.abs(f - ref).max() < 1e-13
+
+
+@pytest.mark.skipif(__import__("numba").config.NUMBA_NUM_THREADS < 2, reason="needs 2 threads")
+def test_cap_run_is_bit_identical_on_one_and_two_threads():
+    """One parallel element pass + node gather: no race, no thread-count dependence."""
+    from solver.fe import load_fe_soil
+    soil = load_fe_soil("chapter5_soil.toml").material()
+    out = []
+    for thr in (1, 2):
+        mesh = box_mesh(np.linspace(0, 0.08, 9), np.linspace(0, 0.04, 5), np.linspace(-0.04, 0, 5))
+        model = FEModel(mesh, [soil])
+        model.fix("zmin")
+        model.roller("xmin", "x")
+        model.roller("ymin", "y")
+        top = mesh.nodes_in_box((0.0, 0.0, -1e-9), (0.04, 0.04, 1e-9))
+        model.prescribe_velocity(top, "z", lambda t: -0.5 * min(1.0, t / 2e-3))
+        r = run(model, ExplicitSettings(t_end=4e-3, threads=thr, progress=False))
+        out.append(r)
+    a, b = out
+    assert a.n_steps == b.n_steps and a.n_steps > 50
+    assert np.max(a.state[:, 1]) > 0.0            # the cap yielded
+    for k in ("u", "v", "sig", "state"):
+        assert np.array_equal(getattr(a, k), getattr(b, k)), k
+    assert a.energies["internal"] == pytest.approx(b.energies["internal"], rel=1e-12)

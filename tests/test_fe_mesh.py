@@ -1,4 +1,4 @@
-"""Structured graded hex meshes (solver.fe.mesh): sizes, sets, colouring, bad input."""
+"""Structured graded hex meshes (solver.fe.mesh): sizes, sets, bad input."""
 
 import numpy as np
 import pytest
@@ -31,16 +31,6 @@ def test_soil_block_seed_sizes_sets_and_volume():
     e = m.elements_in_box((-0.05, -0.1, -0.05), (0.05, -0.05, 0.0))
     assert e.size == 20 * 10 * 10
     assert np.allclose(m.volumes()[e], 0.005 ** 3)
-
-
-def test_colouring_has_no_shared_node():
-    m = box_mesh(np.linspace(0, 1, 5), np.linspace(0, 1, 4), np.linspace(0, 1, 3))
-    rng = np.random.default_rng(1)
-    shuffled = Mesh(m.X, m.conn[rng.permutation(m.n_elements)])  # greedy colouring path
-    for mesh in (m, shuffled):
-        for c in np.unique(mesh.colours):
-            nodes = mesh.conn[mesh.colours == c].ravel()
-            assert nodes.size == np.unique(nodes).size
 
 
 def test_volume_closed_form_on_a_sheared_brick():

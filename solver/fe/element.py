@@ -21,9 +21,13 @@ One-point hexahedron of Flanagan & Belytschko (1981, Int. J. Numer. Meth. Engng
   hyperelastic material (kind 1).
 
 Kernel layering: scalar kernels (:func:`hex_gradient`, :func:`hughes_winget`,
-:func:`element_force`) -> the array kernel :func:`internal_forces` (``prange``
-over the elements of one colour, so the scatter of element forces to nodes has
-no race) -> :mod:`solver.fe.explicit`.  The material kernels are passed in
+:func:`element_force`) -> the array kernel :func:`internal_forces` (one ``prange``
+over all elements, each writing its own eight nodal forces into a per-element
+buffer ``fe (8 ne, 3)``, so there is no race and no colouring) -> the gather
+:func:`gather_forces` (or its copy fused into the engine's nodal pass) that sums
+the buffer at every node through the node -> element map of
+:func:`node_element_map` in a fixed order, so the forces are bit-identical
+whatever the thread count -> :mod:`solver.fe.explicit`.  The material kernels are passed in
 (``update_stress(props, sig, state, deps, F, dt)`` and ``wave_modulus(props)``
 of :mod:`solver.fe.material`), so the engine compiles against whatever kernel
 pair it is given.
@@ -47,7 +51,7 @@ from .._jit import njit, pjit
 
 __all__ = ["SIG_UPDATE", "SIG_WAVE", "material_kernels", "NCP", "C_DT", "C_BV1", "C_BV2", "C_HGS", "C_HGV", "C_UPD", "NHG", "CHUNK",
            "hex_gradient", "hughes_winget", "element_force", "internal_forces",
-           "reference_jacobian_inverse", "colour_order"]
+           "gather_forces", "node_element_map", "reference_jacobian_inverse"]
 
 C_DT, C_BV1, C_BV2, C_HGS, C_HGV, C_UPD = range(6)
 NCP = 8
@@ -70,7 +74,7 @@ SIG_UPDATE = types.void(_f1, _f1, _f1, _f1, _f2, types.float64)
 SIG_WAVE = types.float64(_f1)
 _FT_UPDATE = types.FunctionType(SIG_UPDATE)
 _SIG_FORCES = types.Tuple((types.float64, types.float64, types.float64, types.int64))(
-    types.UniTuple(_f2, 3), types.Tuple((_i2, _i1, _i1, _i1, _f1, _f3, _f1)),
+    types.UniTuple(_f2, 3), types.Tuple((_i2, _i1, _f1, _f3, _f1)),
     types.Tuple((_f2, _f1)), types.Tuple((_f2, _f2, _f2, _f1, _f1)), _f1, _FT_UPDATE)
 
 
@@ -278,9 +282,9 @@ def _gather_modes(arr, conn, e, W, o):
 
 
 @njit
-def _scatter_modes(f, conn, e, W, o):
-    """Add the nodal values ``sum_k GAMMA[k, I] W[o, k]`` to ``f[conn[e, I]]`` (inverse butterfly)."""
-    n0, n1, n2, n3, n4, n5, n6, n7 = _lex_nodes(conn, e)
+def _corner_forces(fe, e, W, o):
+    """Nodal values ``fe[8 e + I] = sum_k GAMMA[k, I] W[o, k]`` (inverse butterfly, VTK order I)."""
+    b = 8 * e
     for i in range(3):
         # modes in lexicographic order p + 2 q + 4 r of xi^p eta^q zeta^r
         C0 = W[o, 0, i]
@@ -309,15 +313,23 @@ def _scatter_modes(f, conn, e, W, o):
         e5 = d5 - d7
         e6 = d4 + d6
         e7 = d5 + d7
-        # xi stage -> corners (lexicographic) -> VTK nodes 0 1 3 2 4 5 7 6
-        f[n0, i] += e0 - e1
-        f[n1, i] += e0 + e1
-        f[n2, i] += e2 - e3
-        f[n3, i] += e2 + e3
-        f[n4, i] += e4 - e5
-        f[n5, i] += e4 + e5
-        f[n6, i] += e6 - e7
-        f[n7, i] += e6 + e7
+        # xi stage -> corners (lexicographic) -> VTK corners 0 1 3 2 4 5 7 6
+        fe[b, i] = e0 - e1
+        fe[b + 1, i] = e0 + e1
+        fe[b + 3, i] = e2 - e3
+        fe[b + 2, i] = e2 + e3
+        fe[b + 4, i] = e4 - e5
+        fe[b + 5, i] = e4 + e5
+        fe[b + 7, i] = e6 - e7
+        fe[b + 6, i] = e6 + e7
+
+
+@njit
+def _zero_corners(fe, e):
+    """No forces from element e (a bad element)."""
+    for a in range(8 * e, 8 * e + 8):
+        for i in range(3):
+            fe[a, i] = 0.0
 
 
 @njit
@@ -360,16 +372,17 @@ NSLOT = 7
 
 @njit
 def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr):
-    """Advance element ``e`` by one increment and add its nodal forces.
+    """Advance element ``e`` by one increment and write its nodal forces.
 
     Parameters
     ----------
     e : int
         Element index.
-    nodes : tuple (x, v, f, conn)
-        Node coordinates at the end of the increment x_{n+1} [m], velocities
-        v_{n+1/2} [m/s], the internal-force array f [N] (all (nn, 3)) the element
-        forces are added to, and the connectivity (ne, 8).
+    nodes : tuple (x, v, fe, conn)
+        Node coordinates at the end of the increment x_{n+1} [m] and velocities
+        v_{n+1/2} [m/s] (nn, 3); the per-element force buffer ``fe (8 ne, 3)`` [N]
+        whose rows ``8 e .. 8 e + 7`` receive the element's internal forces on its
+        nodes (VTK corner order; zero for a bad element); the connectivity (ne, 8).
     mat : tuple (props, M)
         Material parameters (NPROPS,) (``props[0]`` kind, ``props[1]`` density
         [kg/m^3]) and the P-wave modulus [Pa] (``wave_modulus(props)``).
@@ -393,8 +406,8 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
     scr : tuple (W, deps, F, out)
         Scratch: ``W (NSLOT, 8, 3)``, ``deps (6,)``, ``F (3, 3)``; ``out (5,)`` returns
         the [stress work, hourglass work, viscous work] increments [J], the critical
-        time step of the element [s] (<= 0 flags a bad element, whose forces are not
-        added) and its current volume [m^3].
+        time step of the element [s] (<= 0 flags a bad element, whose forces are
+        zero) and its current volume [m^3].
 
     Notes
     -----
@@ -407,7 +420,7 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
     (P g_k) / V`` (``P_ij = sum_a Q_ai a_k,j``) and ``c_k -= Q_a / 8`` on the
     hourglass modes.
     """
-    x, v, f, conn = nodes
+    x, v, fe, conn = nodes
     props, M = mat
     W, deps, F, out = scr
     dt = cp[C_DT]
@@ -422,6 +435,7 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
     out[4] = ve_
     if not (vm > 0.0 and ve_ > 0.0):
         out[3] = -1.0
+        _zero_corners(fe, e)
         return
     # displacement-increment gradient G at the mid-step configuration, L at the end
     sm = 8.0 * dt / vm
@@ -486,6 +500,7 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
     if not (math.isfinite(sig[0] + sig[1] + sig[2] + sig[3] + sig[4] + sig[5])
             and math.isfinite(out[3])):
         out[3] = -1.0
+        _zero_corners(fe, e)
         return
     # Flanagan-Belytschko hourglass control on the end-of-step configuration
     ks = cp[C_HGS] * M * ve_ * bb                      # stiffness [N/m]
@@ -530,27 +545,27 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
             + inv * (W[S_G, 1, 0] * g0 + W[S_G, 1, 1] * g1 + W[S_G, 1, 2] * g2)
         W[S_CF, k, 2] += -(sig[5] * g0 + sig[4] * g1 + s22 * g2) \
             + inv * (W[S_G, 2, 0] * g0 + W[S_G, 2, 1] * g1 + W[S_G, 2, 2] * g2)
-    _scatter_modes(f, conn, e, W, S_CF)
+    _corner_forces(fe, e, W, S_CF)
 
 
 @pjit(_SIG_FORCES)
 def internal_forces(nodes, elems, mats, st, cp, upd):
-    """Advance all elements by one increment and assemble the internal forces.
+    """Advance all elements by one increment and write their nodal forces (one parallel pass).
 
     Parameters
     ----------
-    nodes : tuple (x, v, f)
+    nodes : tuple (x, v, fe)
         Current coordinates x_{n+1} [m], velocities v_{n+1/2} [m/s] (nn, 3), and the
-        internal-force array f (nn, 3) [N] the element forces are added to.
-    elems : tuple (conn, elem_mat, order, cptr, v0, j0inv, mscale)
-        Connectivity (ne, 8), material index (ne,), elements sorted by colour (ne,)
-        with colour pointers (ncol+1,), reference volumes [m^3], reference inverse
-        Jacobians (ne, 3, 3) [1/m], density scaling factors (ne,).
+        per-element force buffer ``fe (8 ne, 3)`` [N] (rows ``8 e + I``: the force of
+        element e on its corner I), overwritten. :func:`gather_forces` sums it per node.
+    elems : tuple (conn, elem_mat, v0, j0inv, mscale)
+        Connectivity (ne, 8), material index (ne,), reference volumes [m^3],
+        reference inverse Jacobians (ne, 3, 3) [1/m], density scaling factors (ne,).
     mats : tuple (props_table, mwave)
         Material parameter table (nmat, NPROPS) and the materials' P-wave moduli
         (nmat,) [Pa].
     st : tuple (sig, state, hg, edt, vol)
-        Stress (ne, 6) [Pa], material state (ne, NSTATE), hourglass forces (ne, 12)
+        Stress (ne, 6) [Pa], material state (ne, NSTATE), hourglass forces (ne, NHG)
         [N], outputs: element critical time step (ne,) [s] (<= 0: bad element),
         current volume (ne,) [m^3].
     cp : (NCP,) array
@@ -563,40 +578,103 @@ def internal_forces(nodes, elems, mats, st, cp, upd):
     (float, float, float, int)
         Increments of stress work, hourglass work and viscous (bulk) work [J] and the
         number of bad elements (inverted or non-finite).
+
+    Notes
+    -----
+    Each element only writes its own rows of ``fe`` and of the element arrays, so
+    the result does not depend on the number of threads or on the schedule (the
+    work sums are reductions and may differ in the last bits).
     """
-    x, v, f = nodes
-    conn, elem_mat, order, cptr, v0, j0inv, mscale = elems
+    x, v, fe = nodes
+    conn, elem_mat, v0, j0inv, mscale = elems
     sig, state, hg, edt, vol = st
     ptab, mwave = mats
-    nd = (x, v, f, conn)
+    nd = (x, v, fe, conn)
     ws = 0.0
     wh = 0.0
     wv = 0.0
     nbad = 0
-    ncol = cptr.shape[0] - 1
-    for col in range(ncol):
-        lo = cptr[col]
-        n_el = cptr[col + 1] - lo
-        nchunk = (n_el + CHUNK - 1) // CHUNK
-        for ch in prange(nchunk):
-            out = np.zeros(5)
-            scr = (np.zeros((NSLOT, 8, 3)), np.zeros(6), np.zeros((3, 3)), out)
-            e0 = lo + ch * CHUNK
-            e1 = min(e0 + CHUNK, lo + n_el)
-            for ie in range(e0, e1):
-                e = order[ie]
-                km = elem_mat[e]
-                element_force(e, nd, (ptab[km], mwave[km]), sig[e], state[e], hg, j0inv,
-                              v0[e], mscale[e], cp, upd, scr)
-                edt[e] = out[3]
-                vol[e] = out[4]
-                if out[3] <= 0.0:
-                    nbad += 1
-                else:
-                    ws += out[0]
-                    wh += out[1]
-                    wv += out[2]
+    ne = conn.shape[0]
+    nchunk = (ne + CHUNK - 1) // CHUNK
+    for ch in prange(nchunk):
+        out = np.zeros(5)
+        scr = (np.zeros((NSLOT, 8, 3)), np.zeros(6), np.zeros((3, 3)), out)
+        e0 = ch * CHUNK
+        e1 = min(e0 + CHUNK, ne)
+        for e in range(e0, e1):
+            km = elem_mat[e]
+            element_force(e, nd, (ptab[km], mwave[km]), sig[e], state[e], hg, j0inv,
+                          v0[e], mscale[e], cp, upd, scr)
+            edt[e] = out[3]
+            vol[e] = out[4]
+            if out[3] <= 0.0:
+                nbad += 1
+            else:
+                ws += out[0]
+                wh += out[1]
+                wv += out[2]
     return ws, wh, wv, nbad
+
+
+@njit
+def node_force(fe, nptr, nent, n, i):
+    """Internal force [N] on dof i of node n: the element contributions in map order."""
+    s = 0.0
+    for k in range(nptr[n], nptr[n + 1]):
+        s += fe[nent[k], i]
+    return s
+
+
+@pjit
+def gather_forces(fe, nmap, f):
+    """Sum the per-element forces at the nodes: ``f[n] = sum fe[rows of n]`` (overwrites f).
+
+    Parameters
+    ----------
+    fe : (8 ne, 3) array
+        Per-element nodal forces [N] (:func:`internal_forces`).
+    nmap : tuple (nptr, nent)
+        Node -> element-corner map (:func:`node_element_map`).
+    f : (nn, 3) array
+        Output nodal forces [N].
+
+    Each node sums its contributions in the fixed order of the map, so ``f`` is
+    bit-identical whatever the thread count.
+    """
+    nptr, nent = nmap
+    for n in prange(f.shape[0]):
+        for i in range(3):
+            f[n, i] = node_force(fe, nptr, nent, n, i)
+
+
+def node_element_map(conn, nn):
+    """Node -> element-corner map (CSR) of a connectivity.
+
+    Parameters
+    ----------
+    conn : (ne, 8) int array
+        Connectivity.
+    nn : int
+        Number of nodes.
+
+    Returns
+    -------
+    nptr : (nn + 1,) int64 array
+        Node n's entries are ``nent[nptr[n]:nptr[n + 1]]``.
+    nent : (8 ne,) int64 array
+        Rows ``8 e + I`` of the per-element force buffer (element e, corner I), in
+        increasing element order for each node.
+
+    >>> nptr, nent = node_element_map(np.array([[0, 1, 2, 3, 4, 5, 6, 7],
+    ...                                         [1, 8, 9, 2, 5, 10, 11, 6]]), 12)
+    >>> nent[nptr[1]:nptr[2]].tolist()     # node 1: corner 1 of element 0, corner 0 of 1
+    [1, 8]
+    """
+    flat = np.asarray(conn, dtype=np.int64).ravel()
+    nent = np.argsort(flat, kind="stable").astype(np.int64)
+    nptr = np.zeros(int(nn) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(flat, minlength=int(nn)), out=nptr[1:])
+    return nptr, nent
 
 
 def reference_jacobian_inverse(X, conn):
@@ -608,12 +686,3 @@ def reference_jacobian_inverse(X, conn):
     a = np.einsum("kI,eIi->eki", GAMMA[1:4], xe) / 8.0     # (ne, 3, 3): a_k[i]
     J = np.transpose(a, (0, 2, 1))                          # J[:, i, k] = a_k[i]
     return np.ascontiguousarray(np.linalg.inv(J))
-
-
-def colour_order(colours):
-    """Elements sorted by colour and the colour pointers ``(order, cptr)``."""
-    colours = np.asarray(colours, dtype=np.int64)
-    order = np.argsort(colours, kind="stable").astype(np.int64)
-    counts = np.bincount(colours)
-    cptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    return order, cptr

@@ -64,17 +64,23 @@ N_DTPREV, N_DT, N_ALPHA, N_ADVANCE = range(4)
 
 
 @pjit
-def nodal_update(nodal, bc, cn):
-    """Central-difference nodal pass: accelerations, velocities, BCs, energies, displacements.
+def nodal_update(nodal, forces, bc, cn):
+    """Central-difference nodal pass: force gather, accelerations, velocities, BCs, energies,
+    displacements (one parallel pass over the nodes).
 
     Parameters
     ----------
     nodal : tuple (m, X, u, x, v, fint, fext, fgrav, fx_prev, react)
         Lumped masses (nn,) [kg]; reference coordinates, displacements, current
-        coordinates [m], velocities v_{n-1/2} [m/s], internal and external forces at
-        t_n [N], the gravity forces [N], the total external force (incl. reactions) of
-        the previous pass [N] and the reactions of this pass [N] (all (nn, 3)).
-        ``fint`` is zeroed and ``fext`` reset to ``fgrav`` for the next step.
+        coordinates [m], velocities v_{n-1/2} [m/s], the internal forces at t_n [N]
+        (output: gathered here from ``forces``), the external forces at t_n [N], the
+        gravity forces [N], the total external force (incl. reactions) of the previous
+        pass [N] and the reactions of this pass [N] (all (nn, 3)). ``fext`` is reset
+        to ``fgrav`` for the next step.
+    forces : tuple (fe, nptr, nent)
+        Per-element nodal forces at t_n ``(8 ne, 3)`` [N] and the node -> element map
+        (:func:`solver.fe.element.node_element_map`); each node sums its entries in
+        the map's fixed order, so the result does not depend on the thread count.
     bc : tuple (mask, val)
         (nn, 3) uint8 mask of constrained dofs and their velocities at t_{n+1/2} [m/s].
     cn : (4,) array
@@ -87,6 +93,7 @@ def nodal_update(nodal, bc, cn):
         the Rayleigh dissipation over it [J].
     """
     m, X, u, x, v, fint, fext, fgrav, fx_prev, react = nodal
+    fe, nptr, nent = forces
     mask, val = bc
     dtp = cn[N_DTPREV]
     dt = cn[N_DT]
@@ -100,8 +107,10 @@ def nodal_update(nodal, bc, cn):
     for n in prange(m.shape[0]):
         mn = m[n]
         for i in range(3):
+            fi = _el.node_force(fe, nptr, nent, n, i)
+            fint[n, i] = fi
             vold = v[n, i]
-            fnet = fext[n, i] + fint[n, i] - alpha * mn * vold
+            fnet = fext[n, i] + fi - alpha * mn * vold
             if mask[n, i]:
                 vnew = val[n, i]
                 r = mn * (vnew - vold) / dta - fnet
@@ -119,7 +128,6 @@ def nodal_update(nodal, bc, cn):
                 v[n, i] = vnew
                 u[n, i] += dt * vnew
                 x[n, i] = X[n, i] + u[n, i]
-            fint[n, i] = 0.0
             fext[n, i] = fgrav[n, i]
     return ke, dw, dd
 
@@ -181,9 +189,11 @@ class ExplicitSettings:
         Step limit (a run needing more is refused before it starts).
     threads : int or None
         numba threads of the element and nodal kernels; default 1 below
-        :data:`PARALLEL_MIN_ELEMENTS` elements (a parallel region costs a thread
-        wake-up per colour, which small meshes do not repay, least of all on a
-        loaded machine), else all of numba's threads.
+        :data:`PARALLEL_MIN_ELEMENTS` elements (a step has two parallel regions, the
+        element pass and the nodal pass, whose thread wake-ups small meshes do not
+        repay, least of all on a loaded machine), else all of numba's threads. The
+        results do not depend on it (bit-identical displacements, stresses and
+        states; energy sums to round-off).
     """
 
     t_end: float
@@ -471,7 +481,8 @@ class _Engine:
         self.ne, self.nn = ne, nn
         self.v0 = mesh.volumes()
         self.j0inv = _el.reference_jacobian_inverse(mesh.X, mesh.conn)
-        self.order, self.cptr = _el.colour_order(mesh.colours)
+        self.nptr, self.nent = _el.node_element_map(mesh.conn, nn)
+        self.fe = np.zeros((8 * ne, 3))
         self.mscale = np.ones(ne)
         self.sig = np.ascontiguousarray(model.sig0.copy())
         self.state = np.zeros((ne, _nstate()))
@@ -508,22 +519,28 @@ class _Engine:
             raise KimaValueError(f"materials[{bad[0]}]", f"wave modulus {self.mwave[bad[0]]} "
                                  "Pa is not a positive number")
         self.mats = (model.props_table, self.mwave)
-        self.elems = (mesh.conn, mesh.elem_mat, self.order, self.cptr, self.v0, self.j0inv,
-                      self.mscale)
+        self.elems = (mesh.conn, mesh.elem_mat, self.v0, self.j0inv, self.mscale)
 
     def _lump(self, emass):
         m = np.zeros(self.nn)
         np.add.at(m, self.model.mesh.conn, np.repeat(emass[:, None] / 8.0, 8, axis=1))
         return m
 
-    def element_pass(self, dt, update=True):
-        """One element pass; ``update=False``: forces of the current stress only."""
+    def element_pass(self, dt, update=True, gather=True):
+        """One element pass into the per-element force buffer ``fe``.
+
+        ``update=False``: forces of the current stress only. ``gather=True`` also sums
+        them into ``fint`` (the step loop leaves that to :func:`nodal_update`).
+        """
         self.cp[_el.C_DT] = dt
         self.cp[_el.C_UPD] = 1.0 if update else 0.0
         vel = self.v if update else np.zeros_like(self.v)
-        return _el.internal_forces((self.x, vel, self.fint), self.elems, self.mats,
-                                   (self.sig, self.state, self.hg, self.edt, self.vol),
-                                   self.cp, self.upd)
+        out = _el.internal_forces((self.x, vel, self.fe), self.elems, self.mats,
+                                  (self.sig, self.state, self.hg, self.edt, self.vol),
+                                  self.cp, self.upd)
+        if gather:
+            _el.gather_forces(self.fe, (self.nptr, self.nent), self.fint)
+        return out
 
     def set_bc_values(self, t_mid, dt):
         for _name, nd, df, value, fld in self.model.bcs:
@@ -585,7 +602,7 @@ def _run(model, settings):
     eng = _Engine(model, settings)
     s = settings
     # initial forces and the element time steps of the initial state
-    eng.element_pass(0.0, update=False)
+    eng.element_pass(0.0, update=False, gather=False)
     bad = np.flatnonzero(eng.edt <= 0.0)
     if bad.size:
         raise KimaValueError("mesh", f"element {bad[0]} is inverted or has a non-finite "
@@ -598,8 +615,7 @@ def _run(model, settings):
         mass_scaled = bool(np.any(eng.mscale > 1.0))
         rho = model.props_table[model.mesh.elem_mat, 1]
         eng.m[:] = eng.m_phys if not mass_scaled else eng._lump(rho * eng.mscale * eng.v0)
-        eng.fint[:] = 0.0
-        eng.element_pass(0.0, update=False)
+        eng.element_pass(0.0, update=False, gather=False)
     msf = float(eng.mscale.max())
     added = float(eng.m.sum() / eng.m_phys.sum() - 1.0)
     dt = min(s.safety * float(eng.edt.min()), s.dt_max)
@@ -630,6 +646,7 @@ def _run(model, settings):
     nodal = (eng.m, eng.X, eng.u, eng.x, eng.v, eng.fint, eng.fext, eng.fgrav, eng.fx_prev,
              eng.react)
     bcarr = (eng.mask, eng.val)
+    forces = (eng.fe, eng.nptr, eng.nent)
     try:
         from tqdm import tqdm
         bar = tqdm(total=s.t_end, unit="s", desc=f"FE {s.name}", file=sys.stderr,
@@ -648,7 +665,7 @@ def _run(model, settings):
             cn[N_DTPREV] = dtp
             cn[N_DT] = dt
             cn[N_ADVANCE] = 0.0 if finish else 1.0
-            ke, dw, dd = nodal_update(nodal, bcarr, cn)
+            ke, dw, dd = nodal_update(nodal, forces, bcarr, cn)
             E["kinetic"] = ke
             E["external_work"] += dw
             E["rayleigh"] += dd
@@ -679,7 +696,7 @@ def _run(model, settings):
             # advance: u_{n+1} = u_n + dt v_{n+1/2} happened in nodal_update
             t += dt
             n += 1
-            ws, wh, wv, nb = eng.element_pass(dt)
+            ws, wh, wv, nb = eng.element_pass(dt, gather=False)
             if nb:
                 e = int(np.flatnonzero(eng.edt <= 0.0)[0])
                 why = ("inverted element (volume %.3e m^3)" % eng.vol[e] if eng.vol[e] <= 0.0

@@ -3,9 +3,7 @@
 A :class:`Mesh` holds the reference node coordinates ``X (nn, 3)`` [m], the
 connectivity ``conn (ne, 8)`` in VTK_HEXAHEDRON order (bottom face z-
 counter-clockwise seen from +z, then the top face), the element material
-index ``elem_mat (ne,)``, named node and element sets and an element colouring
-(no two elements of one colour share a node, so the engine scatters element
-forces in parallel without races).
+index ``elem_mat (ne,)`` and named node and element sets.
 
 Builders:
 
@@ -31,7 +29,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._jit import njit
 from ..errors import KimaValueError
 from ..model import check_finite as _finite
 
@@ -121,40 +118,6 @@ def graded_axis(a, b, h_fine, h_coarse, fine=None, growth=1.25):
     return xs[keep]
 
 
-@njit
-def _greedy_colours(conn, nn):
-    """Colour elements so that no two of one colour share a node (greedy, first fit)."""
-    ne = conn.shape[0]
-    colour = -np.ones(ne, dtype=np.int64)
-    # node -> elements (CSR)
-    cnt = np.zeros(nn + 1, dtype=np.int64)
-    for e in range(ne):
-        for a in range(8):
-            cnt[conn[e, a] + 1] += 1
-    for i in range(nn):
-        cnt[i + 1] += cnt[i]
-    fill = cnt[:-1].copy()
-    adj = np.empty(cnt[nn], dtype=np.int64)
-    for e in range(ne):
-        for a in range(8):
-            n = conn[e, a]
-            adj[fill[n]] = e
-            fill[n] += 1
-    used = np.zeros(64, dtype=np.int64)
-    for e in range(ne):
-        for a in range(8):
-            n = conn[e, a]
-            for k in range(cnt[n], cnt[n + 1]):
-                c = colour[adj[k]]
-                if c >= 0:
-                    used[c] = e + 1
-        c = 0
-        while used[c] == e + 1:
-            c += 1
-        colour[e] = c
-    return colour
-
-
 def hex_volumes(X, conn):
     """Exact volumes [m^3] of trilinear hexahedra (VTK order).
 
@@ -205,8 +168,6 @@ class Mesh:
         Named sets; builders add ``all xmin xmax ymin ymax zmin zmax`` (node sets) and ``all``.
     plane_strain : bool
         True for a slab of one element layer in y: the engine holds v_y = 0 at every node.
-    colours : (ne,) int64 array
-        Element colouring (no shared node inside a colour), computed on construction.
     """
 
     X: np.ndarray
@@ -215,7 +176,6 @@ class Mesh:
     node_sets: dict = field(default_factory=dict)
     elem_sets: dict = field(default_factory=dict)
     plane_strain: bool = False
-    colours: np.ndarray = None
 
     def __post_init__(self):
         self.X = np.ascontiguousarray(self.X, dtype=np.float64)
@@ -244,8 +204,6 @@ class Mesh:
             bad = int(np.argmin(vol))
             raise KimaValueError("conn", f"element {bad} has volume {vol[bad]:.3e} m^3 <= 0 "
                                  "(inverted or degenerate; VTK node order expected)")
-        if self.colours is None:
-            self.colours = _greedy_colours(self.conn, self.X.shape[0])
         if "all" not in self.node_sets:
             self.node_sets["all"] = np.arange(self.X.shape[0], dtype=np.int64)
         if "all" not in self.elem_sets:
@@ -357,14 +315,12 @@ def box_mesh(xs, ys, zs, elem_mat=None):
     conn = np.column_stack([nid(i, j, k), nid(i + 1, j, k), nid(i + 1, j + 1, k),
                             nid(i, j + 1, k), nid(i, j, k + 1), nid(i + 1, j, k + 1),
                             nid(i + 1, j + 1, k + 1), nid(i, j + 1, k + 1)]).astype(np.int64)
-    colours = (i % 2) + 2 * (j % 2) + 4 * (k % 2)
     I, J, K = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
     I, J, K = (a.transpose(2, 1, 0).ravel() for a in (I, J, K))
     sets = {"xmin": I == 0, "xmax": I == nx - 1, "ymin": J == 0, "ymax": J == ny - 1,
             "zmin": K == 0, "zmax": K == nz - 1}
     node_sets = {k_: np.flatnonzero(v).astype(np.int64) for k_, v in sets.items()}
-    return Mesh(X=X, conn=conn, elem_mat=elem_mat, node_sets=node_sets,
-                colours=colours.astype(np.int64))
+    return Mesh(X=X, conn=conn, elem_mat=elem_mat, node_sets=node_sets)
 
 
 def soil_block(length, width, depth, h_fine=0.005, h_coarse=0.01, fine_x=None, fine_y=None,

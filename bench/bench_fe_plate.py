@@ -10,6 +10,10 @@ Run from the repository root:
   three-mesh convergence of the plane-strain strip plate (h = 20, 10, 5 mm; ``--hs``) with the
   observed order (Richardson), the slab against a 3-D strip of the same width, and the
   energy balance of every run (target 2 %).
+* ``python bench/bench_fe_plate.py --study3d`` -- :func:`study3d`: three-mesh convergence of
+  the 3-D quarter model (seed plate and block, 20 mm at 0.05 m/s; h = 50, 25, 12.5 mm under
+  the plate by splitting every element of the coarse mesh) with the observed order and the
+  Richardson limit of the force at 20 mm and the pressure at two sinkages.
 * ``--out DIR`` writes each run's history CSV, VTU fields and PNGs under DIR (default
   ``bench_out/fe_plate``); ``--quick`` shrinks every case (smoke test of the script).
 """
@@ -17,6 +21,7 @@ Run from the repository root:
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -42,17 +47,21 @@ def bench_plate(out, quick=False):
     if quick:
         kw.update(sinkage=0.004, h_fine=0.02, block=(0.6, 0.6, 0.3))
     _say("bench_plate: default plate-sinkage run (3d quarter model, chapter-5 soil)")
-    t0 = time.perf_counter()
+    load0 = os.getloadavg()[0]
+    t0, c0 = time.perf_counter(), time.process_time()
     r = plate_sinkage(out=Path(out) / "default", name="plate_default", **kw)
-    wall = time.perf_counter() - t0
-    res = dict(case="default_3d", n_elements=r.n_elements, n_steps=r.fe.n_steps, wall_s=wall,
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    load1 = os.getloadavg()[0]
+    res = dict(case="default_3d", n_elements=r.n_elements, n_steps=r.fe.n_steps, wall_s=wall, cpu_s=cpu,
+               load_average=(load0, load1), cpu_us_per_element_step=1e6 * cpu / (r.n_elements * r.fe.n_steps),
                loop_wall_s=r.fe.wall_s, element_steps_per_s=r.fe.element_steps_per_s,
                pressure_at_end_kPa=float(r.pressure_Pa[-1] / 1e3), sinkage_at_end_mm=float(1e3 * r.sinkage_m[-1]),
                travel_at_end_mm=float(1e3 * r.travel_m[-1]), balance_error=r.balance["error"],
                energies={k: float(v) for k, v in r.energies.items()})
     print(f"default plate run: {r.n_elements} elements, {r.fe.n_steps} steps, wall {wall:.1f} s "
-          f"(target <= {TARGET_WALL_S:.0f} s: {'met' if wall <= TARGET_WALL_S else 'NOT met'}), "
-          f"{r.fe.element_steps_per_s:.3g} element-steps/s; p = {res['pressure_at_end_kPa']:.1f} kPa at "
+          f"(target <= {TARGET_WALL_S:.0f} s: {'met' if wall <= TARGET_WALL_S else 'NOT met'}), CPU {cpu:.1f} s "
+          f"({res['cpu_us_per_element_step']:.3f} us per element-step), load average {load0:.1f} -> {load1:.1f}, "
+          f"{r.fe.element_steps_per_s:.3g} element-steps/s wall; p = {res['pressure_at_end_kPa']:.1f} kPa at "
           f"{res['sinkage_at_end_mm']:.2f} mm soil sinkage; energy balance error {100 * r.balance['error']:.3f} %")
     return res
 
@@ -105,6 +114,66 @@ def study(out, quick=False, hs=None):
                 n_elements={f"{1e3 * h:g}mm": runs[h][0].n_elements for h in hs})
 
 
+def study3d(out, quick=False, h=0.05, ks=(1, 2, 4)):
+    """Three-mesh convergence of the 3-D quarter plate model (seed plate and block).
+
+    The coarse mesh is the plate mesh of ``h`` under the plate graded to ``2 h``; the
+    medium and fine meshes split every element edge of it into 2 and 4 (each hex into
+    8 and 64), so the refinement ratio is exactly 2 everywhere, graded zones included.
+    20 mm at 0.05 m/s (the default run's path); returns a dict.
+    """
+    from solver.fe.plate import richardson
+    kw = dict(kind="3d", width=0.1, length=0.28, sinkage=0.02, speed=0.05, h_fine=h, h_coarse=2 * h)
+    if quick:
+        kw.update(sinkage=0.004, speed=0.1, block=(0.45, 0.35, 0.2))
+    sink = kw["sinkage"]
+    runs = {}
+    for k in ks:
+        _say(f"study3d: quarter plate model, h = {1e3 * h / k:g} mm under the plate (subdivide {k})")
+        load0 = os.getloadavg()[0]
+        t0, c0 = time.perf_counter(), time.process_time()
+        r = plate_sinkage(subdivide=k, out=Path(out) / f"plate3d_k{k}", name=f"plate3d_k{k}", **kw)
+        runs[k] = dict(r=r, wall=time.perf_counter() - t0, cpu=time.process_time() - c0, load=(load0, os.getloadavg()[0]))
+        print(f"  h = {1e3 * h / k:g} mm: {r.n_elements} elements, {r.fe.n_steps} steps, CPU {runs[k]['cpu']:.0f} s, wall "
+              f"{runs[k]['wall']:.0f} s (load {load0:.1f}); F = {r.force_N[-1]:.1f} N at {1e3 * r.travel_m[-1]:.2f} mm "
+              f"travel; energy balance error {100 * r.balance['error']:.3f} %", flush=True)
+    ratio = float(ks[1] / ks[0])
+    quantities = {"force_at_end_N": [float(runs[k]["r"].force_N[-1]) for k in ks]}
+    for f in (0.5, 0.95):
+        quantities[f"pressure_at_{1e3 * f * sink:g}mm_kPa"] = [float(runs[k]["r"].pressure_at(f * sink)) / 1e3 for k in ks]
+    res = {}
+    for name, vals in quantities.items():
+        rr = richardson(vals, ratio)
+        res[name] = rr
+        print(f"3-D convergence of {name}: " + ", ".join(f"{v:.4g}" for v in vals)
+              + f" (h = {', '.join(f'{1e3 * h / k:g}' for k in ks)} mm): observed order {rr['order']:.2f}, "
+              f"Richardson limit {rr['limit']:.4g}, errors " + ", ".join(f"{100 * e:+.2f} %" for e in rr["errors"]))
+    _plot_convergence3d(out, h, ks, runs)
+    return dict(results=res, n_elements={k: runs[k]["r"].n_elements for k in ks},
+                n_steps={k: runs[k]["r"].fe.n_steps for k in ks}, cpu_s={k: runs[k]["cpu"] for k in ks},
+                wall_s={k: runs[k]["wall"] for k in ks}, load={k: runs[k]["load"] for k in ks},
+                balance_errors={k: runs[k]["r"].balance["error"] for k in ks})
+
+
+def _plot_convergence3d(out, h, ks, runs):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for k in ks:
+        r = runs[k]["r"]
+        ax.plot(1e3 * r.sinkage_m, 1e-3 * r.pressure_Pa, label=f"h = {1e3 * h / k:g} mm ({r.n_elements} el.)")
+    ax.set_xlabel("soil sinkage under the plate [mm]")
+    ax.set_ylabel("mean plate pressure [kPa]")
+    ax.set_title("280 x 100 mm plate, 3-D quarter model, chapter-5 soil: mesh convergence", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    Path(out).mkdir(parents=True, exist_ok=True)
+    fig.savefig(Path(out) / "plate3d_convergence.png", dpi=120)
+    plt.close(fig)
+
+
 def _plot_convergence(out, hs, runs, strip):
     import matplotlib
     matplotlib.use("Agg")
@@ -129,12 +198,16 @@ def _plot_convergence(out, hs, runs, strip):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--study", action="store_true", help="run the verification studies instead of the benchmark")
+    ap.add_argument("--study3d", action="store_true", help="run the 3-D three-mesh convergence study")
     ap.add_argument("--out", default="bench_out/fe_plate", help="output folder")
     ap.add_argument("--quick", action="store_true", help="small cases (smoke test)")
     ap.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     ap.add_argument("--hs", type=float, nargs=3, default=None, help="the three element sizes of the study [m]")
     a = ap.parse_args(argv)
-    res = study(a.out, a.quick, a.hs) if a.study else bench_plate(a.out, a.quick)
+    if a.study3d:
+        res = study3d(a.out, a.quick)
+    else:
+        res = study(a.out, a.quick, a.hs) if a.study else bench_plate(a.out, a.quick)
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=2, default=float))
     return 0

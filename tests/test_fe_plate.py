@@ -3,7 +3,8 @@
 Checks: the sinkage path against its closed form, confined compression under a plate that
 covers the column (p = M s / D), the quarter model against the full block (symmetry), the
 plane-strain slab against a 3-D strip of the same width, the energy balance (plate work =
-internal + kinetic + viscous + friction + penalty springs) and load-unload-reload.
+internal + kinetic + viscous + friction + penalty springs), load-unload-reload and a
+three-mesh convergence of the 3-D quarter model (observed order, Richardson limit).
 """
 
 
@@ -15,7 +16,7 @@ from solver.fe.contact import Motion, Plate, RigidBody, RigidContact
 from solver.fe.explicit import ExplicitSettings, FEModel, run
 from solver.fe.material import linear_elastic, wave_modulus
 from solver.fe.mesh import box_mesh
-from solver.fe.plate import energy_balance, plate_mesh, plate_sinkage, sinkage_path
+from solver.fe.plate import energy_balance, plate_mesh, plate_sinkage, richardson, sinkage_path
 
 ELASTIC = linear_elastic(E=50.5e6, nu=0.25, rho=1742.0)      # chapter-5 soil's elasticity (Table 5.7)
 SMALL = dict(block=(0.4, 0.4, 0.2), h_coarse=0.04, fine_pad=0.02, progress=False)
@@ -139,6 +140,50 @@ def test_plate_mesh_puts_the_plate_edges_on_nodes():
     assert np.any(np.isclose(xs, 0.14, atol=1e-15)) and np.any(np.isclose(ys, 0.05, atol=1e-15))
     assert np.diff(xs[xs <= 0.14]).max() <= 0.015 and xs.max() == pytest.approx(0.5)
     assert mesh.X[:, 2].min() == pytest.approx(-0.5) and mesh.X[:, 2].max() == 0.0
+
+
+def test_subdivided_mesh_is_a_constant_ratio_refinement():
+    """subdivide=2 splits every edge in two: 8x the elements, the same nodes plus midpoints."""
+    kw = dict(width=0.1, length=0.28, block=(0.45, 0.35, 0.2), h_fine=0.05, h_coarse=0.1)
+    m1, half = plate_mesh("3d", **kw)
+    m2, half2 = plate_mesh("3d", subdivide=2, **kw)
+    assert m2.n_elements == 8 * m1.n_elements and half2 == half
+    for i in range(3):
+        a1, a2 = np.unique(m1.X[:, i]), np.unique(m2.X[:, i])
+        assert np.allclose(a2[::2], a1, atol=1e-15)
+        assert np.allclose(a2[1::2], 0.5 * (a1[1:] + a1[:-1]), atol=1e-15)
+    assert m2.volumes().sum() == pytest.approx(m1.volumes().sum(), rel=1e-12)
+    with pytest.raises(KimaValueError, match="subdivide"):
+        plate_mesh("3d", subdivide=1.5, **kw)
+
+
+def test_richardson_recovers_a_known_order_and_refuses_oscillation():
+    r = richardson([5.0 + 8.0, 5.0 + 8.0 / 2 ** 1.3, 5.0 + 8.0 / 4 ** 1.3], 2.0)
+    assert r["order"] == pytest.approx(1.3, rel=1e-12) and r["limit"] == pytest.approx(5.0, rel=1e-12)
+    bad = richardson([1.0, 2.0, 1.5], 2.0)
+    assert not bad["monotone"] and np.isnan(bad["order"]) and np.isnan(bad["limit"])
+
+
+def test_3d_plate_three_mesh_convergence():
+    """The 3-D quarter model on three meshes of ratio 2 (h = 50, 25, 12.5 mm under the plate,
+    each mesh the previous one with every element split into 8): the plate force converges
+    monotonically at an observed order in a plausible band, the fine mesh is the closest to
+    the Richardson limit, and every run balances its energy. (The full study on the seed
+    block, 20 mm: bench/bench_fe_plate.py --study3d, numbers in docs/fe.md.)"""
+    kw = dict(kind="3d", width=0.1, length=0.28, sinkage=0.004, speed=0.1, h_fine=0.05, h_coarse=0.1,
+              block=(0.45, 0.35, 0.2), progress=False)
+    runs = [plate_sinkage(subdivide=k, **kw) for k in (1, 2, 4)]
+    for r in runs:
+        assert r.travel_m[-1] == pytest.approx(0.004, rel=1e-9)
+        assert r.balance["error"] < 0.01
+    c = richardson([r.force_N[-1] for r in runs], 2.0)
+    assert c["monotone"], c
+    assert 0.3 < c["order"] < 2.5, c
+    e = np.abs(c["errors"])
+    assert e[2] < e[1] < e[0], c
+    # the same from the pressure at a fixed soil sinkage (the penalty intrusion subtracted)
+    cp = richardson([r.pressure_at(0.0035) for r in runs], 2.0)
+    assert cp["monotone"] and 0.3 < cp["order"] < 2.5, cp
 
 
 def test_bad_input_is_refused_before_the_run():

@@ -35,6 +35,7 @@ and element; the history CSV and field frames written so far stay on disk.
 """
 
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -50,7 +51,7 @@ from . import element as _el
 from .mesh import Mesh
 
 __all__ = ["ExplicitSettings", "FEModel", "FEResult", "run", "require_unscaled",
-           "nodal_update", "DOFS"]
+           "nodal_update", "default_threads", "DOFS"]
 
 #: degree-of-freedom names and indices
 DOFS = {"x": 0, "y": 1, "z": 2}
@@ -188,12 +189,11 @@ class ExplicitSettings:
     max_steps : int
         Step limit (a run needing more is refused before it starts).
     threads : int or None
-        numba threads of the element and nodal kernels; default 1 below
-        :data:`PARALLEL_MIN_ELEMENTS` elements (a step has two parallel regions, the
-        element pass and the nodal pass, whose thread wake-ups small meshes do not
-        repay, least of all on a loaded machine), else all of numba's threads. The
-        results do not depend on it (bit-identical displacements, stresses and
-        states; energy sums to round-off).
+        numba threads of the element and nodal kernels; default
+        :func:`default_threads` (1 below :data:`PARALLEL_MIN_ELEMENTS` elements or on
+        a busy machine, else all of numba's threads). The results do not depend on
+        it (bit-identical displacements, stresses and states; energy sums to
+        round-off).
     """
 
     t_end: float
@@ -513,6 +513,7 @@ class _Engine:
             self.mask[np.ix_(nd, df)] = 1
         if mesh.plane_strain:
             self.mask[:, 1] = 1
+        self._bc_tables()
         self.mwave = np.array([float(self.wmod(row)) for row in model.props_table])
         bad = np.flatnonzero(~(np.isfinite(self.mwave) & (self.mwave > 0.0)))
         if bad.size:
@@ -542,22 +543,61 @@ class _Engine:
             _el.gather_forces(self.fe, (self.nptr, self.nent), self.fint)
         return out
 
-    def set_bc_values(self, t_mid, dt):
-        for _name, nd, df, value, fld in self.model.bcs:
+    def _bc_tables(self):
+        """Per BC the flat (node, dof) indices it sets (a later BC overrides an earlier one
+        on a shared dof); constant values are set here once, callables every step."""
+        owner = -np.ones(3 * self.nn, dtype=np.int64)
+        flats = []
+        for k, (_name, nd, df, value, fld) in enumerate(self.model.bcs):
+            flat = (3 * nd[:, None] + df[None, :]).ravel()
+            owner[flat] = k
+            flats.append(flat)
+        self._bc_live = []
+        val = self.val.reshape(-1)
+        for k, (_name, nd, df, value, fld) in enumerate(self.model.bcs):
+            won = owner[flats[k]] == k
+            idx = flats[k][won]
             if not callable(value):
-                self.val[np.ix_(nd, df)] = value
-            elif fld:
+                val[idx] = value
+            elif idx.size:
+                self._bc_live.append((nd, df, value, fld, idx, won))
+
+    def set_bc_values(self, t_mid, dt):
+        """Velocities of the time-dependent BCs at the mid-step time ``t_mid`` [s]."""
+        val = self.val.reshape(-1)
+        for nd, df, value, fld, idx, won in self._bc_live:
+            if fld:
                 vv = np.asarray(value(t_mid, dt, self.x[nd]), dtype=np.float64)
                 if vv.shape != (nd.size, df.size) or not np.all(np.isfinite(vv)):
                     raise KimaValueError("prescribed velocity", f"field function returned "
                                          f"shape {vv.shape} (need {(nd.size, df.size)}) or "
                                          "non-finite values")
-                self.val[np.ix_(nd, df)] = vv
+                val[idx] = vv.reshape(-1)[won]
             else:
                 vv = float(value(t_mid))
                 if not math.isfinite(vv):
                     raise KimaValueError("prescribed velocity", f"value({t_mid}) = {vv}")
-                self.val[np.ix_(nd, df)] = vv
+                val[idx] = vv
+
+
+def default_threads(n_elements):
+    """Threads of a run whose ``threads`` setting is None.
+
+    One thread below :data:`PARALLEL_MIN_ELEMENTS` elements, or when the machine is
+    busy (1-minute load average above the number of cores: a parallel region then
+    waits at its barrier for a descheduled thread; measured on the shared 2-core
+    machine at load 10-12, two threads took 2.4x the wall time of one), else all
+    of numba's threads. The results do not depend on the choice (bit-identical
+    displacements, stresses and states).
+    """
+    nthr = numba.config.NUMBA_NUM_THREADS
+    if n_elements < PARALLEL_MIN_ELEMENTS or nthr < 2:
+        return 1
+    try:
+        busy = os.getloadavg()[0] > (os.cpu_count() or nthr)
+    except OSError:         # pragma: no cover (no load average on this platform)
+        busy = False
+    return 1 if busy else nthr
 
 
 def run(model, settings):
@@ -565,8 +605,7 @@ def run(model, settings):
     settings.validate()
     nthr = settings.threads
     if nthr is None:
-        nthr = 1 if model.mesh.n_elements < PARALLEL_MIN_ELEMENTS else \
-            numba.config.NUMBA_NUM_THREADS
+        nthr = default_threads(model.mesh.n_elements)
     old = numba.get_num_threads()
     numba.set_num_threads(int(nthr))
     try:
@@ -749,7 +788,9 @@ def _stop(writers, hist, eng, n, t, elem, why):
 
 
 def _energies(eng, E):
-    plastic = float(np.dot(eng.state[:, 0], eng.v0))
+    # not np.dot: above ~10^4 entries OpenBLAS wakes its threads, which costs ~10 ms per
+    # call on a loaded 2-core machine (measured), i.e. seconds per run
+    plastic = float(np.sum(eng.state[:, 0] * eng.v0))
     internal = E["stress_work"] + E["hourglass"]
     viscous = E["bulk_viscous"] + E["rayleigh"]
     out = dict(external_work=E["external_work"], internal=internal, plastic=plastic,

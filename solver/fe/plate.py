@@ -29,6 +29,7 @@ with ``out`` the engine's history CSV, VTU fields and the deformed-mesh PNG, plu
 (1.03, 0.03)
 """
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,8 +42,8 @@ from .contact import MU_TREAD_SOIL, PENALTY_FACTOR, Motion, Plate, RigidBody, Ri
 from .explicit import ExplicitSettings, FEModel, run
 from .mesh import box_mesh, graded_axis, plane_strain_slab
 
-__all__ = ["SinkagePath", "sinkage_path", "plate_mesh", "plate_sinkage", "PlateResult",
-           "energy_balance", "KINDS"]
+__all__ = ["SinkagePath", "sinkage_path", "plate_mesh", "refine_axis", "plate_sinkage", "PlateResult",
+           "energy_balance", "richardson", "KINDS"]
 
 #: Geometries of :func:`plate_sinkage`.
 KINDS = ("3d", "slab", "strip")
@@ -102,10 +103,14 @@ class SinkagePath:
         self.durations = np.abs(legs) / self.speed + self.ramp_time
         self.starts = np.concatenate([[0.0], np.cumsum(self.durations)])
         self.t_end = float(self.starts[-1])
+        self._starts = self.starts.tolist()
+        self._durations = self.durations.tolist()
+        self._targets = self.targets.tolist()
 
     def _leg(self, t):
-        k = int(np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.durations) - 1))
-        tau = min(max(t - self.starts[k], 0.0), self.durations[k])
+        # pure Python (bisect on lists): called every engine step, numpy scalars cost ~0.4 ms
+        k = min(max(bisect.bisect_right(self._starts, t) - 1, 0), len(self._durations) - 1)
+        tau = min(max(t - self._starts[k], 0.0), self._durations[k])
         return k, tau
 
     def _unit(self, tau, T):
@@ -124,14 +129,15 @@ class SinkagePath:
     def sinkage(self, t):
         """Sinkage [m] at time ``t`` [s] (held at the last target after ``t_end``)."""
         k, tau = self._leg(float(t))
-        sgn = math.copysign(1.0, self.targets[k + 1] - self.targets[k])
-        return float(self.targets[k] + sgn * self.speed * self._unit(tau, self.durations[k]))
+        tg = self._targets
+        sgn = math.copysign(1.0, tg[k + 1] - tg[k])
+        return tg[k] + sgn * self.speed * self._unit(tau, self._durations[k])
 
     def velocity(self, t):
         """Sinkage rate [m/s] at time ``t`` [s]."""
         k, tau = self._leg(float(t))
-        T, tr = self.durations[k], self.ramp_time
-        sgn = math.copysign(1.0, self.targets[k + 1] - self.targets[k])
+        T, tr = self._durations[k], self.ramp_time
+        sgn = math.copysign(1.0, self._targets[k + 1] - self._targets[k])
         if t >= self.t_end or t < 0.0:
             return 0.0
         if tr == 0.0:
@@ -178,8 +184,22 @@ def _axis(edge, end, h, h_coarse, pad, growth, mirror):
     return xs
 
 
+def refine_axis(xs, k):
+    """Split every interval of the node coordinates ``xs`` into ``k`` equal parts.
+
+    >>> refine_axis(np.array([0.0, 1.0, 3.0]), 2).tolist()
+    [0.0, 0.5, 1.0, 2.0, 3.0]
+    """
+    xs = np.asarray(xs, dtype=float)
+    if k == 1:
+        return xs
+    t = np.arange(k) / k
+    inner = (xs[:-1, None] + t[None, :] * np.diff(xs)[:, None]).ravel()
+    return np.concatenate([inner, xs[-1:]])
+
+
 def plate_mesh(kind="3d", width=0.1, length=SEED_PLATE_LENGTH, block=SEED_BLOCK, h_fine=0.01, h_coarse=0.05,
-               quarter=True, fine_pad=0.05, fine_depth=None, strip_layers=4, growth=1.25):
+               quarter=True, fine_pad=0.05, fine_depth=None, strip_layers=4, growth=1.25, subdivide=1):
     """The soil mesh of a plate run (see the module docstring).
 
     Parameters
@@ -202,6 +222,11 @@ def plate_mesh(kind="3d", width=0.1, length=SEED_PLATE_LENGTH, block=SEED_BLOCK,
         strip only: number of element layers (of ``h_fine``) in y.
     growth : float
         Largest ratio of neighbouring element sizes in the graded zone.
+    subdivide : int
+        Split every element edge of the mesh built from the sizes above into this many
+        equal parts (3d and strip: each hex into ``subdivide^3``): a refinement with one
+        constant ratio everywhere, graded zones included, for convergence studies
+        (:func:`refine_axis`).
 
     Returns
     -------
@@ -229,21 +254,24 @@ def plate_mesh(kind="3d", width=0.1, length=SEED_PLATE_LENGTH, block=SEED_BLOCK,
     ax = 0.5 * (length if kind == "3d" else width)
     if ax >= 0.5 * Lx:
         raise KimaValueError("block", f"the plate ({2 * ax} m) must be shorter than the block ({Lx} m) in x")
-    zs = graded_axis(-D, 0.0, h_fine, h_coarse, fine=(-fd, 0.0), growth=growth)
+    k = int(subdivide)
+    if k != subdivide or k < 1:
+        raise KimaValueError("subdivide", f"must be a whole number >= 1, got {subdivide!r}")
+    zs = refine_axis(graded_axis(-D, 0.0, h_fine, h_coarse, fine=(-fd, 0.0), growth=growth), k)
     full = kind == "3d" and not quarter
-    xs = _axis(ax, 0.5 * Lx, h_fine, h_coarse, fine_pad, growth, full)
+    xs = refine_axis(_axis(ax, 0.5 * Lx, h_fine, h_coarse, fine_pad, growth, full), k)
     if kind == "slab":
-        mesh = plane_strain_slab(xs, zs, thickness=h_fine)
-        return mesh, (ax, 0.5 * h_fine)
+        mesh = plane_strain_slab(xs, zs, thickness=h_fine / k)
+        return mesh, (ax, 0.5 * h_fine / k)
     if kind == "strip":
         n = int(strip_layers)
         if n != strip_layers or n < 1:
             raise KimaValueError("strip_layers", f"must be a whole number >= 1, got {strip_layers!r}")
-        return box_mesh(xs, np.linspace(0.0, n * h_fine, n + 1), zs), (ax, 0.5 * n * h_fine)
+        return box_mesh(xs, np.linspace(0.0, n * h_fine, n * k + 1), zs), (ax, 0.5 * n * h_fine)
     by = 0.5 * width
     if by >= 0.5 * Ly:
         raise KimaValueError("block", f"the plate ({width} m) must be narrower than the block ({Ly} m) in y")
-    ys = _axis(by, 0.5 * Ly, h_fine, h_coarse, fine_pad, growth, full)
+    ys = refine_axis(_axis(by, 0.5 * Ly, h_fine, h_coarse, fine_pad, growth, full), k)
     return box_mesh(xs, ys, zs), (ax, by)
 
 
@@ -298,12 +326,65 @@ class PlateResult:
         return bool(self.fe.mass_scaled)
 
     def pressure_at(self, sinkage):
-        """Pressure [Pa] at ``sinkage`` [m] on the first loading leg (linear interpolation)."""
-        s = self.sinkage_m
-        k = int(np.argmax(s)) + 1 if np.any(np.diff(s) < 0) else s.size
-        first = np.flatnonzero(np.diff(s[:k]) < 0)
-        k = int(first[0]) + 1 if first.size else k
-        return np.interp(sinkage, s[:k], self.pressure_Pa[:k])
+        """Pressure [Pa] where the soil sinkage first reaches ``sinkage`` [m] on the first
+        loading leg (linear interpolation between the two history rows around it).
+
+        The first leg ends where the plate's travel (the imposed path) first decreases.
+        The soil sinkage (travel minus the penalty intrusion) need not be monotone on
+        coarse meshes, so the crossing is searched in time, not by sorting; a sinkage
+        beyond the leg's largest is refused (``KimaValueError``). An array of
+        sinkages gives an array of pressures.
+        """
+        if np.ndim(sinkage) > 0:
+            return np.array([self.pressure_at(x) for x in np.asarray(sinkage, float).ravel()]).reshape(
+                np.shape(sinkage))
+        target = check_finite("sinkage", sinkage)
+        dec = np.flatnonzero(np.diff(self.travel_m) < 0.0)
+        k = int(dec[0]) + 1 if dec.size else self.travel_m.size
+        s, p = self.sinkage_m[:k], self.pressure_Pa[:k]
+        hit = np.flatnonzero(s >= target)
+        if not hit.size:
+            raise KimaValueError("sinkage", f"{target} m is not reached on the first loading leg "
+                                 f"(largest {float(s.max())} m)")
+        j = int(hit[0])
+        if j == 0:
+            return float(p[0])
+        w = (target - s[j - 1]) / (s[j] - s[j - 1])
+        return float(p[j - 1] + w * (p[j] - p[j - 1]))
+
+
+def richardson(values, ratio):
+    """Observed order and Richardson limit of a quantity on three meshes of one refinement ratio.
+
+    Parameters
+    ----------
+    values : (3,) floats
+        The quantity on the coarse, medium and fine mesh (any unit).
+    ratio : float
+        Constant refinement ratio h_coarse / h_medium = h_medium / h_fine (> 1).
+
+    Returns
+    -------
+    dict
+        ``order`` p = ln((f1 - f2) / (f2 - f3)) / ln r (NaN unless the differences
+        have one sign: oscillatory or stalled convergence), ``limit`` the extrapolated
+        value f3 - (f2 - f3) / (r^p - 1), ``errors`` the three values' relative
+        differences from the limit, ``monotone``.
+
+    >>> r = richardson([1.0 + 0.4, 1.0 + 0.1, 1.0 + 0.025], 2.0)   # error ~ h^2
+    >>> round(r["order"], 12), round(r["limit"], 12)
+    (2.0, 1.0)
+    """
+    f1, f2, f3 = (check_finite("values", v) for v in np.asarray(values, float).reshape(3))
+    r = check_finite("ratio", ratio)
+    if r <= 1.0:
+        raise KimaValueError("ratio", f"must be > 1, got {r}")
+    d1, d2 = f1 - f2, f2 - f3
+    monotone = d1 * d2 > 0.0
+    order = math.log(d1 / d2) / math.log(r) if monotone else math.nan
+    limit = f3 - d2 / (r ** order - 1.0) if monotone and order > 0 else math.nan
+    errors = [(f - limit) / limit if math.isfinite(limit) and limit != 0 else math.nan for f in (f1, f2, f3)]
+    return dict(order=order, limit=limit, errors=errors, monotone=bool(monotone), values=[f1, f2, f3], ratio=r)
 
 
 def energy_balance(energies, gravity_work=0.0):
@@ -348,7 +429,7 @@ def _box_lengths(X, conn):
 
 def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, speed=0.05, profile=None,
                   ramp_time=None, kind="3d", quarter=True, h_fine=0.01, h_coarse=0.05, block=SEED_BLOCK,
-                  fine_pad=0.05, fine_depth=None, strip_layers=4, mu=MU_TREAD_SOIL,
+                  fine_pad=0.05, fine_depth=None, strip_layers=4, subdivide=1, mu=MU_TREAD_SOIL,
                   penalty_factor=PENALTY_FACTOR, gravity=False, safety=0.9, mass_scaling_dt=None,
                   out=None, name="plate_sinkage", progress=True, field_interval=None, history_points=400,
                   **engine):
@@ -374,8 +455,9 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
         Geometry (module docstring).
     quarter : bool
         3d: quarter model with two symmetry planes (True) or the full block.
-    h_fine, h_coarse, block, fine_pad, fine_depth, strip_layers
-        Mesh (:func:`plate_mesh`) [m].
+    h_fine, h_coarse, block, fine_pad, fine_depth, strip_layers, subdivide
+        Mesh (:func:`plate_mesh`) [m]; ``subdivide`` splits every element edge into that
+        many parts (a constant-ratio refinement for convergence studies).
     mu : float
         Plate-soil friction coefficient (seed section 5.3: 0.6).
     penalty_factor : float
@@ -423,7 +505,7 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
     if int(history_points) < 2:
         raise KimaValueError("history_points", f"must be >= 2, got {history_points}")
     mesh, (ax, by) = plate_mesh(kind, width, length, block, h_fine, h_coarse, quarter, fine_pad, fine_depth,
-                                strip_layers)
+                                strip_layers, subdivide=subdivide)
     props = mat.props
     rho = float(props[1])
     M = float(wave_modulus(props))
@@ -491,7 +573,7 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
         w_grav = float(np.sum(m_nodes * -9.81 * res.u[:, 2]))
     bal = energy_balance(res.energies, w_grav)
     params = dict(kind=kind, quarter=bool(quarter), width=float(width), length=float(length),
-                  profile=path.targets[1:].tolist(), speed=speed, ramp_time=path.ramp_time, h_fine=float(h_fine),
+                  profile=path.targets[1:].tolist(), speed=speed, ramp_time=path.ramp_time, h_fine=float(h_fine), subdivide=int(subdivide),
                   h_coarse=float(h_coarse), block=[float(b) for b in np.asarray(block, float)], mu=mu,
                   penalty_factor=float(penalty_factor), gravity=bool(gravity), safety=float(safety),
                   mass_scaling_dt=mass_scaling_dt, soil=getattr(mat, "name", "soil"))
@@ -525,7 +607,7 @@ def _write(r, out, name):
     p = r.params
     a1.set_title(f"{p['kind']} plate {1e3 * p['width']:.0f} mm"
                  + (f" x {1e3 * p['length']:.0f} mm" if p["kind"] == "3d" else " strip")
-                 + f", h = {1e3 * p['h_fine']:.1f} mm, {p['speed']:g} m/s", fontsize=9)
+                 + f", h = {1e3 * p['h_fine'] / p['subdivide']:.2f} mm, {p['speed']:g} m/s", fontsize=9)
     a1.grid(alpha=0.3)
     tt = np.asarray(h["time_s"])
     curves = [("contact_work_J", "plate work"), ("internal_J", "internal"), ("plastic_J", "plastic"),

@@ -102,6 +102,9 @@ def test_load_unload_reload(tmp_path):
               **SMALL)
     r = plate_sinkage(out=tmp_path, name="lur", **kw)
     s, p = r.travel_m, r.pressure_Pa
+    # energy balance of the whole loop (the issue's 2 %; 2.15 % with a sharp plate edge,
+    # whose edge nodes slid off the plate with their penalty-spring energy)
+    assert r.balance["error"] < 0.02
     k_max = int(np.argmax(s[: len(s) // 2 + 10]))
     assert s[k_max] == pytest.approx(0.004)
     # loading slope at the end of loading against the unloading slope just after it
@@ -184,6 +187,20 @@ def test_3d_plate_three_mesh_convergence():
     # the same from the pressure at a fixed soil sinkage (the penalty intrusion subtracted)
     cp = richardson([r.pressure_at(0.0035) for r in runs], 2.0)
     assert cp["monotone"] and 0.3 < cp["order"] < 2.5, cp
+
+
+def test_plate_edge_rim_keeps_the_edge_nodes():
+    """A coarse 3-D quarter model (one 50 mm element across the half width): with a sharp
+    plate edge the edge rows slide off the plate and the pressure collapses; with the edge
+    rim (half an element) the loading curve rises monotonically and balances its energy."""
+    kw = dict(width=0.1, length=0.28, sinkage=0.02, speed=0.1, h_fine=0.05, h_coarse=0.1, progress=False)
+    sharp = plate_sinkage(edge_rim=0.0, **kw)
+    rim = plate_sinkage(**kw)
+    assert rim.params["edge_rim"] == pytest.approx(0.025)
+    drop = lambda p: float(np.max(np.maximum.accumulate(p) - p) / np.max(p))   # noqa: E731
+    assert drop(sharp.pressure_Pa) > 0.5
+    assert drop(rim.pressure_Pa) < 0.01
+    assert rim.balance["error"] < 0.01
 
 
 def test_bad_input_is_refused_before_the_run():

@@ -119,9 +119,14 @@ def penetration(geo, xi, eta, zeta):
     """
     kind = int(geo[0])
     if kind == KIND_PLATE:
-        a, b, t = geo[1], geo[2], geo[3]
-        if abs(xi) <= a and abs(eta) <= b and zeta > 0.0 and zeta < t:
-            return zeta, 0.0, 0.0, -1.0
+        a, b, t, rim = geo[1], geo[2], geo[3], geo[4]
+        if zeta > 0.0 and zeta < t:
+            if abs(xi) <= a and abs(eta) <= b:
+                return zeta, 0.0, 0.0, -1.0
+            if rim > 0.0:        # edge fade (Plate.rim): weight falls linearly to 0 at rim
+                w = (1.0 - max(abs(xi) - a, 0.0) / rim) * (1.0 - max(abs(eta) - b, 0.0) / rim)
+                if abs(xi) < a + rim and abs(eta) < b + rim and w > 0.0:
+                    return zeta * w, 0.0, 0.0, -1.0
         return 0.0, 0.0, 0.0, 0.0
     if kind == KIND_FRAME:
         a, b, h, t = geo[1], geo[2], geo[3], geo[4]
@@ -458,16 +463,26 @@ class Plate:
         Plate dimensions along body ``xi`` and ``eta`` [m] (seed ch. 7: 280 mm x 60-200 mm).
     thickness : float
         Depth [m] above the face within which nodes are caught (the plate's thickness).
+    rim : float
+        Edge fade width [m] (default 0: a sharp edge). A node up to ``rim`` beyond an edge
+        is still pushed out through the face, with its penetration weighted by
+        ``1 - (distance beyond the edge) / rim`` (per direction), so a soil node that
+        slides past the edge sheds its load gradually instead of all at once. With
+        ``rim`` = half the surface element size this is the reach of the node's own
+        tributary strip (the plate runs use that; it vanishes with the mesh size).
     """
 
-    def __init__(self, length, width, thickness=0.05):
+    def __init__(self, length, width, thickness=0.05, rim=0.0):
         self.length = _pos("length", length)
         self.width = _pos("width", width)
         self.thickness = _pos("thickness", thickness)
+        self.rim = check_finite("rim", rim)
+        if self.rim < 0.0:
+            raise KimaValueError("rim", f"must be >= 0 m, got {self.rim}")
 
     def record(self):
         g = np.zeros(NG)
-        g[:4] = KIND_PLATE, 0.5 * self.length, 0.5 * self.width, self.thickness
+        g[:5] = KIND_PLATE, 0.5 * self.length, 0.5 * self.width, self.thickness, self.rim
         return g
 
 

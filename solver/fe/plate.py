@@ -429,7 +429,7 @@ def _box_lengths(X, conn):
 
 def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, speed=0.05, profile=None,
                   ramp_time=None, kind="3d", quarter=True, h_fine=0.01, h_coarse=0.05, block=SEED_BLOCK,
-                  fine_pad=0.05, fine_depth=None, strip_layers=4, subdivide=1, mu=MU_TREAD_SOIL,
+                  fine_pad=0.05, fine_depth=None, strip_layers=4, subdivide=1, edge_rim=None, mu=MU_TREAD_SOIL,
                   penalty_factor=PENALTY_FACTOR, gravity=False, safety=0.9, mass_scaling_dt=None,
                   out=None, name="plate_sinkage", progress=True, field_interval=None, history_points=400,
                   **engine):
@@ -458,6 +458,10 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
     h_fine, h_coarse, block, fine_pad, fine_depth, strip_layers, subdivide
         Mesh (:func:`plate_mesh`) [m]; ``subdivide`` splits every element edge into that
         many parts (a constant-ratio refinement for convergence studies).
+    edge_rim : float, optional
+        Edge fade width of the plate [m] (:class:`~solver.fe.contact.Plate` ``rim``);
+        default half the element size under the plate (``h_fine / subdivide / 2``, the
+        reach of an edge node's tributary strip), 0 for a sharp edge.
     mu : float
         Plate-soil friction coefficient (seed section 5.3: 0.6).
     penalty_factor : float
@@ -534,10 +538,13 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
         sig0[:, 0] = sig0[:, 1] = nu / (1.0 - nu) * szz
         model.initial_stress(sig0)
     # the plate: face at z = 0, centred on the symmetry axes; imposed sinkage law
+    rim = 0.5 * h_fine / int(subdivide) if edge_rim is None else check_finite("edge_rim", edge_rim)
+    if rim < 0.0:
+        raise KimaValueError("edge_rim", f"must be >= 0 m, got {rim}")
     if kind == "3d":
-        shape = Plate(2 * ax, 2 * by)
+        shape = Plate(2 * ax, 2 * by, rim=rim)
     else:
-        shape = Plate(2 * ax, 10.0 * (2 * by + 1.0))      # a strip across the whole slab
+        shape = Plate(2 * ax, 10.0 * (2 * by + 1.0), rim=rim)      # a strip across the whole slab
     motion = Motion(displacement=lambda t: (0.0, 0.0, -path.sinkage(t), 0.0, 0.0, 0.0))
     plate = RigidBody("plate", shape, (0.0, 0.0, 0.0), motion=motion)
     surface = mesh.node_sets["zmax"]
@@ -573,7 +580,7 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
         w_grav = float(np.sum(m_nodes * -9.81 * res.u[:, 2]))
     bal = energy_balance(res.energies, w_grav)
     params = dict(kind=kind, quarter=bool(quarter), width=float(width), length=float(length),
-                  profile=path.targets[1:].tolist(), speed=speed, ramp_time=path.ramp_time, h_fine=float(h_fine), subdivide=int(subdivide),
+                  profile=path.targets[1:].tolist(), speed=speed, ramp_time=path.ramp_time, h_fine=float(h_fine), subdivide=int(subdivide), edge_rim=float(rim),
                   h_coarse=float(h_coarse), block=[float(b) for b in np.asarray(block, float)], mu=mu,
                   penalty_factor=float(penalty_factor), gravity=bool(gravity), safety=float(safety),
                   mass_scaling_dt=mass_scaling_dt, soil=getattr(mat, "name", "soil"))

@@ -4,8 +4,9 @@ Run from the repository root:
 
 * ``python bench/bench_fe_plate.py`` -- :func:`bench_plate`: the default plate-sinkage run,
   the seed's plate (280 mm x 100 mm, ch. 7) pushed 20 mm into the chapter-5 soil block
-  (1 m x 1 m x 0.5 m, quarter model, 10 mm under the plate) at 0.05 m/s; prints the wall
-  time against the issue's 5-minute target and the element-steps per second.
+  (1 m x 1 m x 0.5 m, quarter model, 10 mm under the plate) at 0.1 m/s (the default speed;
+  the pressure is rate-insensitive there, docs/fe.md); prints the wall and CPU time against
+  the issue's 5-minute target, the load average and the element-steps per second.
 * ``python bench/bench_fe_plate.py --study`` -- the verification studies:
   three-mesh convergence of the plane-strain strip plate (h = 20, 10, 5 mm; ``--hs``) with the
   observed order (Richardson), the slab against a 3-D strip of the same width, and the
@@ -43,7 +44,7 @@ def _say(msg):
 
 def bench_plate(out, quick=False):
     """The default 20 mm plate-sinkage run; returns a dict of measured numbers."""
-    kw = dict(width=0.1, length=0.28, sinkage=0.02, speed=0.05, h_fine=0.01, h_coarse=0.05)
+    kw = dict(width=0.1, length=0.28, sinkage=0.02, speed=0.1, h_fine=0.01, h_coarse=0.05)
     if quick:
         kw.update(sinkage=0.004, h_fine=0.02, block=(0.6, 0.6, 0.3))
     _say("bench_plate: default plate-sinkage run (3d quarter model, chapter-5 soil)")

@@ -427,7 +427,7 @@ def _box_lengths(X, conn):
     return np.abs(np.stack([P[:, 1, 0] - P[:, 0, 0], P[:, 3, 1] - P[:, 0, 1], P[:, 4, 2] - P[:, 0, 2]], axis=1))
 
 
-def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, speed=0.05, profile=None,
+def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, speed=0.1, profile=None,
                   ramp_time=None, kind="3d", quarter=True, h_fine=0.01, h_coarse=0.05, block=SEED_BLOCK,
                   fine_pad=0.05, fine_depth=None, strip_layers=4, subdivide=1, edge_rim=None, mu=MU_TREAD_SOIL,
                   penalty_factor=PENALTY_FACTOR, gravity=False, safety=0.9, mass_scaling_dt=None,
@@ -445,7 +445,10 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
     sinkage : float
         Target sinkage [m] (seed ch. 7: 0.02 m), used when ``profile`` is None.
     speed : float
-        Plate speed [m/s].
+        Plate speed [m/s]; default 0.1 (was 0.05): the chapter-5 soil's pressure changes by
+        less than 0.2 % between 0.025 and 0.1 m/s on 50 and 25 mm meshes (kinetic energy
+        ~1e-8 of the internal; docs/fe.md "Default plate run"), and the run takes half the
+        steps. Rate effects the calibration fits (c_s) need runs at several speeds anyway.
     profile : sequence of float, optional
         Target sinkages visited in turn [m], e.g. ``[0.02, 0.01, 0.03]`` (load, unload,
         reload).

@@ -67,13 +67,13 @@ def bench_plate(out, quick=False):
     return res
 
 
-def study(out, quick=False, hs=None):
+def study(out, quick=False, hs=None, edge_rim=None):
     """Slab convergence (3 meshes, ratio 2), slab vs 3-D strip, energy balances; returns a dict."""
     if hs is None:
         hs = (0.04, 0.02, 0.01) if quick else (0.02, 0.01, 0.005)
     hs = tuple(float(h) for h in hs)
     sink = 0.006 if quick else 0.02
-    base = dict(width=0.1, sinkage=sink, speed=0.1, h_coarse=0.05)
+    base = dict(width=0.1, sinkage=sink, speed=0.1, h_coarse=0.05, edge_rim=edge_rim)
     runs = {}
     for h in hs:
         _say(f"study: plane-strain strip plate, h = {1e3 * h:g} mm")
@@ -115,16 +115,17 @@ def study(out, quick=False, hs=None):
                 n_elements={f"{1e3 * h:g}mm": runs[h][0].n_elements for h in hs})
 
 
-def study3d(out, quick=False, h=0.05, ks=(1, 2, 4)):
+def study3d(out, quick=False, h=0.05, ks=(1, 2, 4), edge_rim=None):
     """Three-mesh convergence of the 3-D quarter plate model (seed plate and block).
 
     The coarse mesh is the plate mesh of ``h`` under the plate graded to ``2 h``; the
     medium and fine meshes split every element edge of it into 2 and 4 (each hex into
     8 and 64), so the refinement ratio is exactly 2 everywhere, graded zones included.
-    20 mm at 0.05 m/s (the default run's path); returns a dict.
+    20 mm at 0.05 m/s (the speed before the default became 0.1 m/s; the pressure is
+    rate-insensitive there, see docs/fe.md); returns a dict.
     """
     from solver.fe.plate import richardson
-    kw = dict(kind="3d", width=0.1, length=0.28, sinkage=0.02, speed=0.05, h_fine=h, h_coarse=2 * h)
+    kw = dict(kind="3d", width=0.1, length=0.28, sinkage=0.02, speed=0.05, h_fine=h, h_coarse=2 * h, edge_rim=edge_rim)
     if quick:
         kw.update(sinkage=0.004, speed=0.1, block=(0.45, 0.35, 0.2))
     sink = kw["sinkage"]
@@ -200,15 +201,17 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--study", action="store_true", help="run the verification studies instead of the benchmark")
     ap.add_argument("--study3d", action="store_true", help="run the 3-D three-mesh convergence study")
+    ap.add_argument("--edge-rim", type=float, default=None,
+                    help="plate edge fade [m] for the studies (default: half an element; 0: sharp edge)")
     ap.add_argument("--out", default="bench_out/fe_plate", help="output folder")
     ap.add_argument("--quick", action="store_true", help="small cases (smoke test)")
     ap.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     ap.add_argument("--hs", type=float, nargs=3, default=None, help="the three element sizes of the study [m]")
     a = ap.parse_args(argv)
     if a.study3d:
-        res = study3d(a.out, a.quick)
+        res = study3d(a.out, a.quick, edge_rim=a.edge_rim)
     else:
-        res = study(a.out, a.quick, a.hs) if a.study else bench_plate(a.out, a.quick)
+        res = study(a.out, a.quick, a.hs, a.edge_rim) if a.study else bench_plate(a.out, a.quick)
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=2, default=float))
     return 0

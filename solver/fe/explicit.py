@@ -9,9 +9,11 @@ Structures*, Box 6.1, with a lumped mass matrix:
    velocity boundary conditions (fixed, rollers/symmetry planes, prescribed
    velocity, the held out-of-plane motion of a plane-strain slab);
 3. ``u_{n+1} = u_n + dt_{n+1/2} v_{n+1/2}``;
-4. the element kernel (:mod:`solver.fe.element`): stress update with the
-   Hughes-Winget rotation, bulk viscosity, hourglass forces, ``f_int,n+1``,
-   the element critical time steps;
+4. the element kernel (:mod:`solver.fe.element`, one parallel pass): stress
+   update with the Hughes-Winget rotation, bulk viscosity, hourglass forces,
+   the per-element nodal forces, the element critical time steps; the nodes
+   gather ``f_int,n+1`` from them at the start of the next nodal pass (in a
+   fixed order: results independent of the thread count);
 5. external forces at ``t_{n+1}``: gravity and the force providers (contact).
 
 The time step is ``dt = safety * min_e dt_e`` with the Flanagan-Belytschko

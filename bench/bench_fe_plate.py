@@ -157,44 +157,36 @@ def study3d(out, quick=False, h=0.05, ks=(1, 2, 4), edge_rim=None):
                 balance_errors={k: runs[k]["r"].balance["error"] for k in ks})
 
 
-def _plot_convergence3d(out, h, ks, runs):
+def _plot_curves(out, fname, title, curves):
+    """Pressure against soil sinkage of several runs: ``curves`` = [(result, label, style kwargs)]."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    for k in ks:
-        r = runs[k]["r"]
-        ax.plot(1e3 * r.sinkage_m, 1e-3 * r.pressure_Pa, label=f"h = {1e3 * h / k:g} mm ({r.n_elements} el.)")
+    for r, label, style in curves:
+        ax.plot(1e3 * r.sinkage_m, 1e-3 * r.pressure_Pa, label=label, **style)
     ax.set_xlabel("soil sinkage under the plate [mm]")
     ax.set_ylabel("mean plate pressure [kPa]")
-    ax.set_title("280 x 100 mm plate, 3-D quarter model, chapter-5 soil: mesh convergence", fontsize=9)
+    ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
     Path(out).mkdir(parents=True, exist_ok=True)
-    fig.savefig(Path(out) / "plate3d_convergence.png", dpi=120)
+    fig.savefig(Path(out) / fname, dpi=120)
     plt.close(fig)
+
+
+def _plot_convergence3d(out, h, ks, runs):
+    curves = [(runs[k]["r"], f"h = {1e3 * h / k:g} mm ({runs[k]['r'].n_elements} el.)", {}) for k in ks]
+    _plot_curves(out, "plate3d_convergence.png",
+                 "280 x 100 mm plate, 3-D quarter model, chapter-5 soil: mesh convergence", curves)
 
 
 def _plot_convergence(out, hs, runs, strip):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    for h in hs:
-        r = runs[h][0]
-        ax.plot(1e3 * r.sinkage_m, 1e-3 * r.pressure_Pa, label=f"slab, h = {1e3 * h:g} mm ({r.n_elements} el.)")
-    ax.plot(1e3 * strip.sinkage_m, 1e-3 * strip.pressure_Pa, "k--", lw=1.0,
-            label=f"3-D strip, h = {1e3 * hs[1]:g} mm ({strip.n_elements} el.)")
-    ax.set_xlabel("soil sinkage under the plate [mm]")
-    ax.set_ylabel("mean plate pressure [kPa]")
-    ax.set_title("100 mm strip plate on the chapter-5 soil: mesh convergence", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    Path(out).mkdir(parents=True, exist_ok=True)
-    fig.savefig(Path(out) / "plate_convergence.png", dpi=120)
-    plt.close(fig)
+    curves = [(runs[h][0], f"slab, h = {1e3 * h:g} mm ({runs[h][0].n_elements} el.)", {}) for h in hs]
+    curves.append((strip, f"3-D strip, h = {1e3 * hs[1]:g} mm ({strip.n_elements} el.)",
+                   dict(color="k", ls="--", lw=1.0)))
+    _plot_curves(out, "plate_convergence.png", "100 mm strip plate on the chapter-5 soil: mesh convergence", curves)
 
 
 def main(argv=None):

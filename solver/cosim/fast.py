@@ -12,10 +12,15 @@ see the master's module docstring):
     (M - h G^T J G) (u_{n+1} - u_n) = h [Q_ext(t_{n+1}, q_{n+1}, u_n) + G^T w_{n+1} + Mz map]
     x_{n+1} = x_n + h vx_n,   record row,   tire inputs U of step n+1
 
-so the loop in Python is only: the tire calls on fixed buffers
+The model's own terms (G, qdot, Q_ext, its channels) are written here in numba; the
+coupling update itself is not: ``advance`` calls the kernels of
+:mod:`solver.cosim.coupling` (``add_tire_forces``, ``implicit_matrix``, ``lu_factor``,
+``velocity_increment``, ``record_row``), the same ones the generic master's ``Coupler``
+calls from Python.  So the loop in Python is only: the tire calls on fixed buffers
 (``backend.stepper``), one kernel call, and the finite-difference Jacobian
-probes every ``jacobian_interval`` steps.  The results equal the generic
-master's to round-off (tested), so every check of the master carries over.
+probes every ``jacobian_interval`` steps (or, with :func:`fmi_loop`, the tire calls from
+numba too).  The results equal the generic master's to round-off (tested), so every check
+of the master carries over.
 
 Kernel layout (all float64 unless said):
 
@@ -39,10 +44,10 @@ import numpy as np
 from .._jit import njit
 from ..contract import CHANNELS
 from .base import G_ACC, smooth_ramp
+from .coupling import add_tire_forces, implicit_matrix, lu_factor, record_row, velocity_increment
 
-__all__ = ["FastModel", "excavator_fast_model", "fmi_loop", "solve_small"]
+__all__ = ["FastModel", "excavator_fast_model", "fmi_loop", "fmi_record"]
 
-#: gravitational acceleration [m/s^2] (re-exported by solver.cosim.mechanics)
 # columns of the tire output rows Y (solver.contract.CHANNELS; numba reads them as constants)
 _Y_FZ = CHANNELS.index("Fz")
 _Y_MZ = CHANNELS.index("Mz")
@@ -72,58 +77,6 @@ class FastModel:
     nq: int
 
 
-@njit
-def solve_small(A, b):
-    """Solve ``A x = b`` in place by Gaussian elimination with partial pivoting.
-
-    For the small (n <= ~20) dense systems of the master; ``A`` and ``b``
-    are overwritten, ``b`` holds the solution.  Returns False when A is
-    singular (a zero pivot).
-
-    Parameters
-    ----------
-    A : ndarray
-        (n, n) float64 matrix.
-    b : ndarray
-        (n,) float64 right-hand side.
-
-    Returns
-    -------
-    bool
-    """
-    n = b.size
-    for col in range(n):
-        piv = col
-        best = abs(A[col, col])
-        for r in range(col + 1, n):
-            if abs(A[r, col]) > best:
-                best = abs(A[r, col])
-                piv = r
-        if best == 0.0:
-            return False
-        if piv != col:
-            for j in range(n):
-                tmp = A[col, j]
-                A[col, j] = A[piv, j]
-                A[piv, j] = tmp
-            tmp = b[col]
-            b[col] = b[piv]
-            b[piv] = tmp
-        inv = 1.0 / A[col, col]
-        for r in range(col + 1, n):
-            f = A[r, col] * inv
-            if f != 0.0:
-                for j in range(col, n):
-                    A[r, j] -= f * A[col, j]
-                b[r] -= f * b[col]
-    for r in range(n - 1, -1, -1):
-        acc = b[r]
-        for j in range(r + 1, n):
-            acc -= A[r, j] * b[j]
-        b[r] = acc / A[r, r]
-    return True
-
-
 # ---------------------------------------------------------------- excavator
 # P layout of the excavator kernels
 _E_MASS, _E_IXX, _E_IYY, _E_IZZ, _E_IW = 0, 1, 2, 3, 4
@@ -133,6 +86,9 @@ _E_T, _E_TD, _E_TDR = 16, 17, 18  # drive torque [N m], ramp start, ramp duratio
 _E_VSET, _E_VBAND = 19, 20        # governor set speed and band [m/s]
 _E_STEER, _E_TS, _E_TSR = 21, 22, 23
 _E_NP = 24
+#: The excavator's Mz map (= Excavator.mz_map): every tire's Mz on the yaw DOF (a numba constant)
+_EXC_MZ_MAP = np.zeros((4, 10))
+_EXC_MZ_MAP[:, 2] = 1.0
 #: First of the four energy-audit accumulators appended to the excavator state S (q 6, u 10, x 4)
 _S_AUDIT = 20
 
@@ -250,14 +206,9 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
     for i in range(4):
         Q[6 + i] = T
     Qe = Q.copy()                       # external part (energy audit)
-    # + G^T w + Mz on the yaw DOF
-    for i in range(4):
-        for r in range(_Y_MY + 1):      # Fx, Fy, Fz, My
-            w = Y[i, r]
-            for j in range(10):
-                Q[j] += G[i, r, j] * w
-        Q[2] += Y[i, _Y_MZ]
+    # the coupling update (solver.cosim.coupling): + G^T w + Mz on the yaw DOF,
     # (M - h G^T J G) du = h Q
+    add_tire_forces(Q, G, Y, _EXC_MZ_MAP)
     A = np.zeros((10, 10))
     A[0, 0] = m
     A[1, 1] = m
@@ -267,25 +218,12 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
     A[5, 5] = P[_E_IXX]
     for i in range(4):
         A[6 + i, 6 + i] = P[_E_IW]
-    JG = np.empty((4, 10))
-    for i in range(4):
-        for r in range(4):
-            for j in range(10):
-                acc = 0.0
-                for l in range(4):
-                    acc += J[i, r, l] * G[i, l, j]
-                JG[r, j] = acc
-        for a in range(10):
-            for r in range(4):
-                g = G[i, r, a]
-                if g != 0.0:
-                    for j in range(10):
-                        A[a, j] -= h * g * JG[r, j]
-    for j in range(10):
-        Q[j] *= h
-    if not solve_small(A, Q):
+    implicit_matrix(A, G, J, h)
+    piv = np.empty(10, np.int64)
+    if not lu_factor(A, piv):
         ctl[2] = 1
         return
+    velocity_increment(A, piv, Q, h)     # Q now holds u_{n+1} - u_n
     for j in range(10):
         S[6 + j] = u[j] + Q[j]
     if S.shape[0] >= _S_AUDIT + 4:   # energy audit (solver.cosim.energy): applied, gravity, tires [J]
@@ -319,19 +257,7 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
     # record row (generic master layout): per wheel [x, z advanced by h, v..., outputs], dofs, channels
     if (k + 1) % ctl[1] == 0 and ctl[0] < rec.shape[0]:
         row = rec[ctl[0]]
-        nb = 6 + Y.shape[1]
-        for i in range(4):
-            o = i * nb
-            for j in range(6):
-                row[o + j] = U[i, j]
-            row[o] += h * U[i, 2]
-            row[o + 1] += h * U[i, 4]
-            for j in range(Y.shape[1]):
-                row[o + 6 + j] = Y[i, j]
-        o = 4 * nb
-        for j in range(10):
-            row[o + j] = S[6 + j]
-        o += 10
+        o = record_row(row, U, Y, S[6:16], h)
         for j in range(6):
             row[o + j] = S[j]
         sl, sr = _exc_steer(t + h, P)
@@ -374,6 +300,26 @@ def excavator_fast_model(exc):
 _FMI_LOOPS = {}     # (library path, advance kernel) -> compiled loop
 
 
+def fmi_record(handles, nwrench):
+    """Pack the FMU handles of the tires for :func:`fmi_loop`.
+
+    Parameters
+    ----------
+    handles : sequence of dict
+        ``backend.fmi_handles()`` of each tire (instances of one FMU binary).
+    nwrench : int
+        Outputs read on steps that are not recorded (the wrench: Fx, Fy, Fz, My, Mz).
+
+    Returns
+    -------
+    tuple
+        ``(comps, vin, vout, nwrench)``: uint64 component pointers, uint32 value references of
+        the inputs and of the outputs, int.
+    """
+    comps = np.array([hd["component"] for hd in handles], dtype=np.uint64)
+    return comps, np.ascontiguousarray(handles[0]["vin"]), np.ascontiguousarray(handles[0]["vout"]), int(nwrench)
+
+
 def fmi_loop(library, advance):
     """A compiled macro-step loop that calls the FMUs' C functions directly.
 
@@ -398,11 +344,12 @@ def fmi_loop(library, advance):
     Returns
     -------
     numba dispatcher
-        ``loop(k0, k1, h, S, P, U, Y, J, rec, ctl, comps, vin, vout, nwrench) -> k``: macro steps
-        k0 .. k1 - 1 (step h [s]); returns the first step not done.  ``comps`` (uint64) are the
-        fmi2Component pointers, ``vin``/``vout`` (uint32) the value references of the 6 inputs and
-        of the outputs in OUTPUTS order, ``nwrench`` how many outputs to read on steps that are not
-        recorded.  On a refused FMU call ``ctl[2] = 3`` and ``ctl[3]`` is the tire's index.
+        ``loop(k0, k1, h, S, P, U, Y, J, rec, ctl, fmi) -> k``: macro steps k0 .. k1 - 1 (step
+        h [s]; ``S`` .. ``ctl`` as for ``advance``); returns the first step not done.  ``fmi`` is the
+        tuple :func:`fmi_record` packs: ``comps`` (uint64) the fmi2Component pointers,
+        ``vin``/``vout`` (uint32) the value references of the 6 inputs and of the outputs in
+        OUTPUTS order, ``nwrench`` how many outputs to read on steps that are not recorded.  On a
+        refused FMU call ``ctl[2] = 3`` and ``ctl[3]`` is the tire's index.
     """
     import ctypes
 
@@ -420,7 +367,8 @@ def fmi_loop(library, advance):
     fmi_do = cfun("fmi2DoStep", ptr, ctypes.c_double, ctypes.c_double, ctypes.c_int)
 
     @njit(nogil=False, cache=False)
-    def loop(k0, k1, h, S, P, U, Y, J, rec, ctl, comps, vin, vout, nwrench):
+    def loop(k0, k1, h, S, P, U, Y, J, rec, ctl, fmi):
+        comps, vin, vout, nwrench = fmi
         pin = vin.ctypes.data
         pout = vout.ctypes.data
         nall = vout.shape[0]

@@ -37,10 +37,12 @@ w_n and Q_ext(t_n, q_n, u_n).  Used to compare with the SSP run.
 advanced, velocities held) and uses the mean of the k wrenches: the impulse
 over the macro step by a k-point rule instead of the end value.
 
-A model with ``fast_model()`` (the excavator) runs Gauss-Seidel without
-sub-steps through its compiled kernel (:mod:`solver.cosim.fast`): the same
-equations, one numba call per macro step, and with ``timing=False`` and
-tires that are instances of one FMU the FMU's C functions called from numba.
+The update is written once (:mod:`solver.cosim.coupling`): the generic loop steps
+through its :class:`~solver.cosim.coupling.Coupler`.  A model with ``fast_model()``
+(the excavator) runs Gauss-Seidel without sub-steps through its compiled kernel
+(:mod:`solver.cosim.fast`), which calls the same coupling kernels from numba: one
+numba call per macro step, and with ``timing=False`` and tires that are instances
+of one FMU the FMU's C functions called from numba.
 """
 
 import math
@@ -53,7 +55,7 @@ from ..errors import KimaValueError
 from ..model import check_finite
 from .backends import OUTPUTS
 from .base import Mechanics
-from .coupling import Coupler
+from .coupling import Coupler, record_row
 from .energy import EnergyAudit, energy_summary
 
 __all__ = ["MasterConfig", "Mechanics", "Result", "run", "step_size_study"]
@@ -254,7 +256,7 @@ def _record_names(mech):
 def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
     """The loop of :func:`run` with the model's compiled kernel (see :mod:`solver.cosim.fast`).
 
-    Only for models without locked DOFs; returns ``(t, data, wall, tire_time)``.
+    Only for models without locked DOFs; returns ``(t, data, wall, tire_time, energy)``.
     """
     nw = len(mech.wheel_names)
     q, u, x = mech.initial()
@@ -291,15 +293,14 @@ def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
         bar = tqdm(total=nsteps, desc=progress_desc, unit="step", mininterval=0.5, leave=False)
     pairs = list(enumerate(steppers))
     rec_every = cfg.record_every
-    loop, comps, vin, vout = None, None, None, None
+    loop, fmi = None, None
     handles = [getattr(tire, "fmi_handles", lambda: None)() for tire in tires]
     if not timing and all(hd is not None for hd in handles) \
             and len({(hd["library"], hd["vin"].tobytes(), hd["vout"].tobytes()) for hd in handles}) == 1:
-        from .fast import fmi_loop   # every tire an instance of one FMU: call its C functions from numba
+        from .fast import fmi_loop, fmi_record   # every tire an instance of one FMU: its C functions from numba
 
         loop = fmi_loop(handles[0]["library"], advance)
-        comps = np.array([hd["component"] for hd in handles], dtype=np.uint64)
-        vin, vout = handles[0]["vin"], handles[0]["vout"]
+        fmi = fmi_record(handles, OUTPUTS.index("Mz") + 1)   # the wrench between recorded steps
     wall0 = perf()
     k = 0
     while k < nsteps:
@@ -317,7 +318,7 @@ def _run_compiled(mech, fm, tires, nsteps, h, cfg, Jd, progress_desc):
                 k_next = min(k_next, (k // interval + 1) * interval)
             if bar is not None:
                 k_next = min(k_next, (k // 1000 + 1) * 1000)
-            k_done = loop(k, k_next, h, S, P, U, Y, Jd, rec, ctl, comps, vin, vout, 5)
+            k_done = loop(k, k_next, h, S, P, U, Y, Jd, rec, ctl, fmi)
             if ctl[2] == 3:
                 i = int(ctl[3])
                 raise KimaValueError(f"{tires[i].name}.doStep", f"FMU step failed at t={k_done * h:.6f} s "
@@ -420,23 +421,14 @@ def _initial_jacobians(cfg, nw):
 
 
 def _record_row(row, U, Y, u, channels, h):
-    """One recorded row: per wheel its inputs at the step end and outputs, then u and the channels."""
-    nw = U.shape[0]
-    nblk = 6 + Y.shape[1]
-    blk = row[:nw * nblk].reshape(nw, nblk)
-    blk[:, :6] = U
-    blk[:, 0] += h * U[:, 2]
-    blk[:, 1] += h * U[:, 4]
-    blk[:, 6:] = Y
-    j = nw * nblk
-    row[j:j + u.size] = u
-    j += u.size
+    """One recorded row: the coupling's head (:func:`solver.cosim.coupling.record_row`), then the channels."""
+    j = record_row(row, U, Y, u, h)
     if len(channels):
         row[j:j + len(channels)] = channels
 
 
 def _run_generic(mech, tires, nsteps, h, cfg, Jd, progress_desc):
-    """The Python loop of :func:`run` (any model, coupling, sub-steps); returns ``(t, data, wall, tire_time)``.
+    """The Python loop of :func:`run` (any model, coupling, sub-steps); returns ``(t, data, wall, tire_time, energy)``.
 
     Per macro step: wheel inputs from (q, u), finite-difference probes when due, the tire
     steps, then the coupling update of :class:`solver.cosim.coupling.Coupler`.

@@ -9,9 +9,11 @@ Structures*, Box 6.1, with a lumped mass matrix:
    velocity boundary conditions (fixed, rollers/symmetry planes, prescribed
    velocity, the held out-of-plane motion of a plane-strain slab);
 3. ``u_{n+1} = u_n + dt_{n+1/2} v_{n+1/2}``;
-4. the element kernel (:mod:`solver.fe.element`): stress update with the
-   Hughes-Winget rotation, bulk viscosity, hourglass forces, ``f_int,n+1``,
-   the element critical time steps;
+4. the element kernel (:mod:`solver.fe.element`, one parallel pass): stress
+   update with the Hughes-Winget rotation, bulk viscosity, hourglass forces,
+   the per-element nodal forces, the element critical time steps; the nodes
+   gather ``f_int,n+1`` from them at the start of the next nodal pass (in a
+   fixed order: results independent of the thread count);
 5. external forces at ``t_{n+1}``: gravity and the force providers (contact).
 
 The time step is ``dt = safety * min_e dt_e`` with the Flanagan-Belytschko
@@ -35,6 +37,7 @@ and element; the history CSV and field frames written so far stay on disk.
 """
 
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -50,7 +53,7 @@ from . import element as _el
 from .mesh import Mesh
 
 __all__ = ["ExplicitSettings", "FEModel", "FEResult", "run", "require_unscaled",
-           "nodal_update", "DOFS"]
+           "nodal_update", "default_threads", "DOFS"]
 
 #: degree-of-freedom names and indices
 DOFS = {"x": 0, "y": 1, "z": 2}
@@ -64,17 +67,23 @@ N_DTPREV, N_DT, N_ALPHA, N_ADVANCE = range(4)
 
 
 @pjit
-def nodal_update(nodal, bc, cn):
-    """Central-difference nodal pass: accelerations, velocities, BCs, energies, displacements.
+def nodal_update(nodal, forces, bc, cn):
+    """Central-difference nodal pass: force gather, accelerations, velocities, BCs, energies,
+    displacements (one parallel pass over the nodes).
 
     Parameters
     ----------
     nodal : tuple (m, X, u, x, v, fint, fext, fgrav, fx_prev, react)
         Lumped masses (nn,) [kg]; reference coordinates, displacements, current
-        coordinates [m], velocities v_{n-1/2} [m/s], internal and external forces at
-        t_n [N], the gravity forces [N], the total external force (incl. reactions) of
-        the previous pass [N] and the reactions of this pass [N] (all (nn, 3)).
-        ``fint`` is zeroed and ``fext`` reset to ``fgrav`` for the next step.
+        coordinates [m], velocities v_{n-1/2} [m/s], the internal forces at t_n [N]
+        (output: gathered here from ``forces``), the external forces at t_n [N], the
+        gravity forces [N], the total external force (incl. reactions) of the previous
+        pass [N] and the reactions of this pass [N] (all (nn, 3)). ``fext`` is reset
+        to ``fgrav`` for the next step.
+    forces : tuple (fe, nptr, nent)
+        Per-element nodal forces at t_n ``(8 ne, 3)`` [N] and the node -> element map
+        (:func:`solver.fe.element.node_element_map`); each node sums its entries in
+        the map's fixed order, so the result does not depend on the thread count.
     bc : tuple (mask, val)
         (nn, 3) uint8 mask of constrained dofs and their velocities at t_{n+1/2} [m/s].
     cn : (4,) array
@@ -87,6 +96,7 @@ def nodal_update(nodal, bc, cn):
         the Rayleigh dissipation over it [J].
     """
     m, X, u, x, v, fint, fext, fgrav, fx_prev, react = nodal
+    fe, nptr, nent = forces
     mask, val = bc
     dtp = cn[N_DTPREV]
     dt = cn[N_DT]
@@ -100,8 +110,10 @@ def nodal_update(nodal, bc, cn):
     for n in prange(m.shape[0]):
         mn = m[n]
         for i in range(3):
+            fi = _el.node_force(fe, nptr, nent, n, i)
+            fint[n, i] = fi
             vold = v[n, i]
-            fnet = fext[n, i] + fint[n, i] - alpha * mn * vold
+            fnet = fext[n, i] + fi - alpha * mn * vold
             if mask[n, i]:
                 vnew = val[n, i]
                 r = mn * (vnew - vold) / dta - fnet
@@ -119,7 +131,6 @@ def nodal_update(nodal, bc, cn):
                 v[n, i] = vnew
                 u[n, i] += dt * vnew
                 x[n, i] = X[n, i] + u[n, i]
-            fint[n, i] = 0.0
             fext[n, i] = fgrav[n, i]
     return ke, dw, dd
 
@@ -180,10 +191,11 @@ class ExplicitSettings:
     max_steps : int
         Step limit (a run needing more is refused before it starts).
     threads : int or None
-        numba threads of the element and nodal kernels; default 1 below
-        :data:`PARALLEL_MIN_ELEMENTS` elements (a parallel region costs a thread
-        wake-up per colour, which small meshes do not repay, least of all on a
-        loaded machine), else all of numba's threads.
+        numba threads of the element and nodal kernels; default
+        :func:`default_threads` (1 below :data:`PARALLEL_MIN_ELEMENTS` elements or on
+        a busy machine, else all of numba's threads). The results do not depend on
+        it (bit-identical displacements, stresses and states; energy sums to
+        round-off).
     """
 
     t_end: float
@@ -471,7 +483,8 @@ class _Engine:
         self.ne, self.nn = ne, nn
         self.v0 = mesh.volumes()
         self.j0inv = _el.reference_jacobian_inverse(mesh.X, mesh.conn)
-        self.order, self.cptr = _el.colour_order(mesh.colours)
+        self.nptr, self.nent = _el.node_element_map(mesh.conn, nn)
+        self.fe = np.zeros((8 * ne, 3))
         self.mscale = np.ones(ne)
         self.sig = np.ascontiguousarray(model.sig0.copy())
         self.state = np.zeros((ne, _nstate()))
@@ -502,45 +515,91 @@ class _Engine:
             self.mask[np.ix_(nd, df)] = 1
         if mesh.plane_strain:
             self.mask[:, 1] = 1
+        self._bc_tables()
         self.mwave = np.array([float(self.wmod(row)) for row in model.props_table])
         bad = np.flatnonzero(~(np.isfinite(self.mwave) & (self.mwave > 0.0)))
         if bad.size:
             raise KimaValueError(f"materials[{bad[0]}]", f"wave modulus {self.mwave[bad[0]]} "
                                  "Pa is not a positive number")
         self.mats = (model.props_table, self.mwave)
-        self.elems = (mesh.conn, mesh.elem_mat, self.order, self.cptr, self.v0, self.j0inv,
-                      self.mscale)
+        self.elems = (mesh.conn, mesh.elem_mat, self.v0, self.j0inv, self.mscale)
 
     def _lump(self, emass):
         m = np.zeros(self.nn)
         np.add.at(m, self.model.mesh.conn, np.repeat(emass[:, None] / 8.0, 8, axis=1))
         return m
 
-    def element_pass(self, dt, update=True):
-        """One element pass; ``update=False``: forces of the current stress only."""
+    def element_pass(self, dt, update=True, gather=True):
+        """One element pass into the per-element force buffer ``fe``.
+
+        ``update=False``: forces of the current stress only. ``gather=True`` also sums
+        them into ``fint`` (the step loop leaves that to :func:`nodal_update`).
+        """
         self.cp[_el.C_DT] = dt
         self.cp[_el.C_UPD] = 1.0 if update else 0.0
         vel = self.v if update else np.zeros_like(self.v)
-        return _el.internal_forces((self.x, vel, self.fint), self.elems, self.mats,
-                                   (self.sig, self.state, self.hg, self.edt, self.vol),
-                                   self.cp, self.upd)
+        out = _el.internal_forces((self.x, vel, self.fe), self.elems, self.mats,
+                                  (self.sig, self.state, self.hg, self.edt, self.vol),
+                                  self.cp, self.upd)
+        if gather:
+            _el.gather_forces(self.fe, (self.nptr, self.nent), self.fint)
+        return out
+
+    def _bc_tables(self):
+        """Per BC the flat (node, dof) indices it sets (a later BC overrides an earlier one
+        on a shared dof); constant values are set here once, callables every step."""
+        owner = -np.ones(3 * self.nn, dtype=np.int64)
+        flats = []
+        for k, (_name, nd, df, value, fld) in enumerate(self.model.bcs):
+            flat = (3 * nd[:, None] + df[None, :]).ravel()
+            owner[flat] = k
+            flats.append(flat)
+        self._bc_live = []
+        val = self.val.reshape(-1)
+        for k, (_name, nd, df, value, fld) in enumerate(self.model.bcs):
+            won = owner[flats[k]] == k
+            idx = flats[k][won]
+            if not callable(value):
+                val[idx] = value
+            elif idx.size:
+                self._bc_live.append((nd, df, value, fld, idx, won))
 
     def set_bc_values(self, t_mid, dt):
-        for _name, nd, df, value, fld in self.model.bcs:
-            if not callable(value):
-                self.val[np.ix_(nd, df)] = value
-            elif fld:
+        """Velocities of the time-dependent BCs at the mid-step time ``t_mid`` [s]."""
+        val = self.val.reshape(-1)
+        for nd, df, value, fld, idx, won in self._bc_live:
+            if fld:
                 vv = np.asarray(value(t_mid, dt, self.x[nd]), dtype=np.float64)
                 if vv.shape != (nd.size, df.size) or not np.all(np.isfinite(vv)):
                     raise KimaValueError("prescribed velocity", f"field function returned "
                                          f"shape {vv.shape} (need {(nd.size, df.size)}) or "
                                          "non-finite values")
-                self.val[np.ix_(nd, df)] = vv
+                val[idx] = vv.reshape(-1)[won]
             else:
                 vv = float(value(t_mid))
                 if not math.isfinite(vv):
                     raise KimaValueError("prescribed velocity", f"value({t_mid}) = {vv}")
-                self.val[np.ix_(nd, df)] = vv
+                val[idx] = vv
+
+
+def default_threads(n_elements):
+    """Threads of a run whose ``threads`` setting is None.
+
+    One thread below :data:`PARALLEL_MIN_ELEMENTS` elements, or when the machine is
+    busy (1-minute load average above the number of cores: a parallel region then
+    waits at its barrier for a descheduled thread; measured on the shared 2-core
+    machine at load 10-12, two threads took 2.4x the wall time of one), else all
+    of numba's threads. The results do not depend on the choice (bit-identical
+    displacements, stresses and states).
+    """
+    nthr = numba.config.NUMBA_NUM_THREADS
+    if n_elements < PARALLEL_MIN_ELEMENTS or nthr < 2:
+        return 1
+    try:
+        busy = os.getloadavg()[0] > (os.cpu_count() or nthr)
+    except OSError:         # pragma: no cover (no load average on this platform)
+        busy = False
+    return 1 if busy else nthr
 
 
 def run(model, settings):
@@ -548,8 +607,7 @@ def run(model, settings):
     settings.validate()
     nthr = settings.threads
     if nthr is None:
-        nthr = 1 if model.mesh.n_elements < PARALLEL_MIN_ELEMENTS else \
-            numba.config.NUMBA_NUM_THREADS
+        nthr = default_threads(model.mesh.n_elements)
     old = numba.get_num_threads()
     numba.set_num_threads(int(nthr))
     try:
@@ -585,7 +643,7 @@ def _run(model, settings):
     eng = _Engine(model, settings)
     s = settings
     # initial forces and the element time steps of the initial state
-    eng.element_pass(0.0, update=False)
+    eng.element_pass(0.0, update=False, gather=False)
     bad = np.flatnonzero(eng.edt <= 0.0)
     if bad.size:
         raise KimaValueError("mesh", f"element {bad[0]} is inverted or has a non-finite "
@@ -598,8 +656,7 @@ def _run(model, settings):
         mass_scaled = bool(np.any(eng.mscale > 1.0))
         rho = model.props_table[model.mesh.elem_mat, 1]
         eng.m[:] = eng.m_phys if not mass_scaled else eng._lump(rho * eng.mscale * eng.v0)
-        eng.fint[:] = 0.0
-        eng.element_pass(0.0, update=False)
+        eng.element_pass(0.0, update=False, gather=False)
     msf = float(eng.mscale.max())
     added = float(eng.m.sum() / eng.m_phys.sum() - 1.0)
     dt = min(s.safety * float(eng.edt.min()), s.dt_max)
@@ -630,6 +687,7 @@ def _run(model, settings):
     nodal = (eng.m, eng.X, eng.u, eng.x, eng.v, eng.fint, eng.fext, eng.fgrav, eng.fx_prev,
              eng.react)
     bcarr = (eng.mask, eng.val)
+    forces = (eng.fe, eng.nptr, eng.nent)
     try:
         from tqdm import tqdm
         bar = tqdm(total=s.t_end, unit="s", desc=f"FE {s.name}", file=sys.stderr,
@@ -648,7 +706,7 @@ def _run(model, settings):
             cn[N_DTPREV] = dtp
             cn[N_DT] = dt
             cn[N_ADVANCE] = 0.0 if finish else 1.0
-            ke, dw, dd = nodal_update(nodal, bcarr, cn)
+            ke, dw, dd = nodal_update(nodal, forces, bcarr, cn)
             E["kinetic"] = ke
             E["external_work"] += dw
             E["rayleigh"] += dd
@@ -679,7 +737,7 @@ def _run(model, settings):
             # advance: u_{n+1} = u_n + dt v_{n+1/2} happened in nodal_update
             t += dt
             n += 1
-            ws, wh, wv, nb = eng.element_pass(dt)
+            ws, wh, wv, nb = eng.element_pass(dt, gather=False)
             if nb:
                 e = int(np.flatnonzero(eng.edt <= 0.0)[0])
                 why = ("inverted element (volume %.3e m^3)" % eng.vol[e] if eng.vol[e] <= 0.0
@@ -732,7 +790,9 @@ def _stop(writers, hist, eng, n, t, elem, why):
 
 
 def _energies(eng, E):
-    plastic = float(np.dot(eng.state[:, 0], eng.v0))
+    # not np.dot: above ~10^4 entries OpenBLAS wakes its threads, which costs ~10 ms per
+    # call on a loaded 2-core machine (measured), i.e. seconds per run
+    plastic = float(np.sum(eng.state[:, 0] * eng.v0))
     internal = E["stress_work"] + E["hourglass"]
     viscous = E["bulk_viscous"] + E["rayleigh"]
     out = dict(external_work=E["external_work"], internal=internal, plastic=plastic,

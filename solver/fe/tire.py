@@ -153,15 +153,16 @@ def seed_deflection(load, inflation):
     return (F / 1e3 / a) ** (1.0 / n) * 1e-3   # seed eqs. 5.16 / 5.17 solved for f
 
 
-def _law(inflation):
+def _law(inflation, x="tire_deflection"):
+    """(a [kN/mm^n], n) of a Table 5.10 law (``x``: ``tire_deflection`` or ``soil_sinkage``)."""
     p = check_finite("inflation", inflation)
     laws = {}
     for r in read_commented_csv("sinkage_power_laws.csv"):
-        if r["source"] == "fe_table_5.10" and r["x"] == "tire_deflection":
+        if r["source"] == "fe_table_5.10" and r["x"] == x:
             laws[float(r["inflation_kPa"]) * 1e3] = (float(r["a"]), float(r["n"]))
     key = min(laws, key=lambda q: abs(q - p))
     if abs(key - p) > 1.0:
-        raise KimaValueError("inflation", f"the seed's deflection law (Table 5.10) exists at {sorted(laws)} Pa "
+        raise KimaValueError("inflation", f"the seed's {x} law (Table 5.10) exists at {sorted(laws)} Pa "
                                           f"only, got {inflation}")
     return laws[key]
 
@@ -1329,16 +1330,7 @@ def seed_soil_sinkage(load, inflation):
     >>> round(seed_soil_sinkage(30e3, 500e3) * 1e3, 1)
     27.7
     """
-    p = check_finite("inflation", inflation)
-    laws = {}
-    for r in read_commented_csv("sinkage_power_laws.csv"):
-        if r["source"] == "fe_table_5.10" and r["x"] == "soil_sinkage":
-            laws[float(r["inflation_kPa"]) * 1e3] = (float(r["a"]), float(r["n"]))
-    key = min(laws, key=lambda q: abs(q - p))
-    if abs(key - p) > 1.0:
-        raise KimaValueError("inflation", f"the seed's soil-compaction law (Table 5.10) exists at {sorted(laws)} Pa "
-                                          f"only, got {inflation}")
-    a, n = laws[key]
+    a, n = _law(inflation, "soil_sinkage")
     return (_pos("load", load, zero_ok=True) / 1e3 / a) ** (1.0 / n) * 1e-3   # seed eqs. 5.18 / 5.19
 
 

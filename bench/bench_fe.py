@@ -13,7 +13,9 @@ For each: element-steps per second of ``solver.fe.element.internal_forces``
 (numpy kinematics, hourglass and force assembly; numpy Hooke for the elastic case,
 the material module's ``update_stress_all`` for the plastic case), their ratio and the
 largest difference of the nodal forces (the numpy path is an independent check of
-the mode-vector kernel).  Then the bytes the kernel moves per element-step, the
+the mode-vector kernel); for the cap case also the CPU time of the material update alone
+(``update_stress_all`` on the same state, 1 thread), which splits the element-step into the
+material's return mapping and the element's kinematics and forces.  Then the bytes the kernel moves per element-step, the
 measured copy bandwidth and what that allows, and the memory per element of an
 engine model (and so a 200k-element mesh).
 
@@ -144,6 +146,28 @@ def _rate(fn, ne, steps, repeat=3):
     return ne / best, cpu / ne
 
 
+def _material_cpu(eng, dt, repeat=3):
+    """CPU seconds per element of the material update alone (1 thread) on the engine's state.
+
+    The strain increment is the benchmark's homogeneous velocity field times dt (compaction
+    -2/H, shear 0.3/H), F the identity (what the engine hands a non-hyperelastic material).
+    """
+    numba.set_num_threads(1)
+    H = np.ptp(eng.model.mesh.X[:, 2])
+    deps = np.zeros((eng.ne, 6))
+    deps[:, 2] = -2.0 / H * dt
+    deps[:, 5] = 0.5 * 0.3 / H * dt
+    F = np.broadcast_to(np.eye(3), (eng.ne, 3, 3)).copy()
+    best = math.inf
+    for _ in range(repeat):
+        s, st = eng.sig.copy(), eng.state.copy()
+        c0 = time.process_time()
+        mat.update_stress_all(eng.model.props_table, eng.model.mesh.elem_mat, s, st, deps, F, dt)
+        best = min(best, time.process_time() - c0)
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    return best / eng.ne
+
+
 def _bandwidth():
     a = np.ones(50_000_000)
     b = np.empty_like(a)
@@ -217,6 +241,11 @@ def main(argv=None):
               f"{c_np / cpus[1]:5.1f}x CPU; max force difference {err:.1e} (relative)")
         print(f"  {label:14s} 1-thread CPU time projected to {nthr} idle cores: "
               f"{nthr / cpus[1]:.2e} element-steps/s")
+        if kind == "cap":
+            c_mat = _material_cpu(eng, dt)
+            print(f"  {label:14s} of which the material update alone (update_stress_all, 1 thread): "
+                  f"{1e6 * c_mat:6.3f} us CPU per element -> element kinematics/forces "
+                  f"{1e6 * (cpus[1] - c_mat):6.3f} us")
     bw = _bandwidth()
     bpe = _bytes_per_element_step(eng)
     mem = _memory_per_element(eng)

@@ -202,6 +202,9 @@ FMU_PARAMETERS = (
               "line of eq. (2.14), sigma (1 + c_h v_n) (not in the seed); 0 = the seed's elastic line"),
     Parameter("tire_pressure_law", "Boolean", "", "Kt, Dt are the 700 kPa values; scale them to "
               "inflation_pressure by the tire preset's law (Tire.at_pressure, seed Table 5.10, 500/700 kPa)"),
+    Parameter("soil_file", "String", "", "soil property file ([soil] TOML, e.g. written by kima fe calibrate); "
+              "non-empty: its soil replaces kc ... reload_damping, which must keep their start values; "
+              "absolute path, or relative: FMU resources, then solver data, then the working directory"),
 )
 assert set(TIRE_PARAMETERS + SOIL_PARAMETERS) <= {p.name for p in FMU_PARAMETERS}
 

@@ -597,3 +597,136 @@ def test_mf_mode(fmu, unzipped):
         seen["standing"] += sv == 0.0
         seen["rolling"] += sv == 1.0 and abs(fx) > 100.0
     assert min(seen.values()) > 10, seen                # every branch was exercised
+
+
+# --------------------------------------------------------------------------- soil_file parameter
+
+
+def _calibrated_soil():
+    """A soil unlike the FMU's start values in every field (as a calibration could give it)."""
+    return Soil.test_field(name="calibrated", kphi=2.6e6, kr=0.2, c1=0.35, c2=0.1, ku=4.2e7, reload_damping=1.3)
+
+
+def _write_calibrated(path, soil):
+    """The soil file as ``kima fe calibrate`` writes it (its own writer: source and notes included)."""
+    from solver.fe.calibrate import _write_soil
+
+    _write_soil(path, soil, source="test: a soil file written by the calibration writer",
+                notes="k_r, c1, c2 from the base soil")
+    return path
+
+
+def _soil_params(soil):
+    return {k: float(getattr(soil, k)) for k in fmu_runtime.SOIL_PARAMETERS}
+
+
+def test_soil_file_gives_the_same_model_as_its_values_as_parameters(fmu, unzipped, tmp_path):
+    soil = _calibrated_soil()
+    path = _write_calibrated(tmp_path / "calibrated soil.toml", soil)   # a blank in the path, too
+    rows = _roll_rows(300, depth=0.04)
+    from_file = run_fmpy(fmu, unzipped, rows, params={"soil_file": str(path)}, name="from_file")
+    as_params = run_fmpy(fmu, unzipped, rows, params=_soil_params(soil), name="as_params")
+    uri = run_fmpy(fmu, unzipped, rows, params={"soil_file": path.as_uri()}, name="uri")
+    default = run_fmpy(fmu, unzipped, rows, name="default")
+    assert np.abs(as_params[:, 2]).max() > 1e3
+    np.testing.assert_array_equal(from_file, as_params)
+    np.testing.assert_array_equal(uri, as_params)
+    # negative control: the file's soil is not the start-value soil
+    assert np.abs(from_file[:, 2] - default[:, 2]).max() > 0.05 * np.abs(default[:, 2]).max()
+
+
+@pytest.mark.parametrize("mode,name", [(0, "rigid"), (1, "deformable")])
+def test_soil_file_settles_to_steady_state_with_that_soil(fmu, unzipped, tmp_path, mode, name):
+    soil = _calibrated_soil()
+    path = _write_calibrated(tmp_path / "soil.toml", soil)
+    host = Host(fmu, unzipped, params={"mode": mode, "soil_file": str(path)})
+    got = _settle(host, 30e3)
+    host.free()
+    ref = steady_state(Tire.bridgestone_10_00_20(), soil, load=30e3, slip=0.0, speed=0.0, mode=name)
+    other = steady_state(Tire.bridgestone_10_00_20(), Soil.upland_sandy_loam(), load=30e3, slip=0.0,
+                         speed=0.0, mode=name)
+    assert abs(ref.sinkage - other.sinkage) > 0.1 * other.sinkage   # the soils differ
+    assert got["Fz"] == pytest.approx(30e3, rel=1e-3)
+    assert got["sinkage"] == pytest.approx(ref.sinkage, rel=0.01)
+
+
+def test_soil_file_relative_names(fmu, unzipped, tmp_path, monkeypatch):
+    """A relative name: the shipped preset in the bundled data; a file in the working directory."""
+    shipped = Soil.upland_sandy_loam_identified()
+    rows = _roll_rows(150, depth=0.04)
+    got = run_fmpy(fmu, unzipped, rows, params={"soil_file": "soil_upland_sandy_loam_identified.toml"})
+    ref = run_fmpy(fmu, unzipped, rows, params=_soil_params(shipped))
+    np.testing.assert_array_equal(got, ref)
+    soil = _calibrated_soil()
+    _write_calibrated(tmp_path / "here.toml", soil)
+    monkeypatch.chdir(tmp_path)
+    got = run_fmpy(fmu, unzipped, rows, params={"soil_file": "here.toml"})
+    np.testing.assert_array_equal(got, run_fmpy(fmu, unzipped, rows, params=_soil_params(soil)))
+
+
+def test_soil_file_with_start_values_written_back_is_accepted(fmu, unzipped, tmp_path):
+    """Hosts that write every parameter's start value back are no conflict."""
+    soil = _calibrated_soil()
+    path = _write_calibrated(tmp_path / "soil.toml", soil)
+    starts = {k: fmu_runtime.default_parameters()[k] for k in fmu_runtime.SOIL_PARAMETERS}
+    rows = _roll_rows(100, depth=0.04)
+    got = run_fmpy(fmu, unzipped, rows, params={**starts, "soil_file": str(path)})
+    np.testing.assert_array_equal(got, run_fmpy(fmu, unzipped, rows, params=_soil_params(soil)))
+
+
+def _bad_init(fmu, unzipped, params, name):
+    host = Host(fmu, unzipped, name=name, params=params, init=False)
+    with pytest.raises(FMICallException) as err:
+        host.f.exitInitializationMode()
+    with pytest.raises(FMICallException):             # and it refuses to step
+        host.step((0.0, 0.5, 0.0, 0.0, 0.0, 0.0))
+    host.f.freeInstance()
+    return err.value.status, [m for s, m in host.log if s == 3]
+
+
+BROKEN_SOILS = {
+    "missing_key": ("ku", lambda d: d.pop("ku")),
+    "string_value": ("kphi", lambda d: d.update(kphi="1.4e6")),
+    "impossible_value": ("phi", lambda d: d.update(phi=2.0)),
+    "unknown_key": ("kphi_typo", lambda d: d.update(kphi_typo=1.0)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BROKEN_SOILS) + ["missing_file", "not_toml"])
+def test_bad_soil_file_fails_initialisation_naming_file_and_field(fmu, unzipped, tmp_path, case):
+    import dataclasses
+
+    import tomli_w
+
+    path = tmp_path / f"bad_{case}.toml"
+    field = None
+    if case == "not_toml":
+        path.write_text("[soil]\nkc = 51600.0\nkphi = = 1\n")
+    elif case != "missing_file":
+        field, change = BROKEN_SOILS[case]
+        d = dataclasses.asdict(_calibrated_soil())
+        change(d)
+        path.write_bytes(tomli_w.dumps({"soil": d}).encode())
+    status, errors = _bad_init(fmu, unzipped, {"soil_file": str(path)}, f"bad_{case}")
+    assert status >= 3                                 # fmi2Error (native) or fmi2Fatal (pythonfmu)
+    assert any("soil_file" in m and path.name in m and (field is None or field in m) for m in errors), errors
+    # the host lives on: a good instance afterwards runs
+    out = run_fmpy(fmu, unzipped, _roll_rows(5), name=f"after_{case}")
+    assert np.all(np.isfinite(out))
+
+
+def test_soil_file_and_changed_soil_parameter_are_refused(fmu, unzipped, tmp_path):
+    path = _write_calibrated(tmp_path / "soil.toml", _calibrated_soil())
+    status, errors = _bad_init(fmu, unzipped, {"soil_file": str(path), "kphi": 2.0e6, "n": 0.8},
+                               "conflict")
+    assert status >= 3
+    assert any("soil_file" in m and "kphi, n" in m for m in errors), errors
+
+
+def test_runtime_soil_file_matches_parameters_without_fmu(tmp_path):
+    """The run-time path alone (what the FMU calls): same soil, same model."""
+    soil = _calibrated_soil()
+    path = _write_calibrated(tmp_path / "soil.toml", soil)
+    a = fmu_runtime.make_runner({"soil_file": str(path)})
+    b = fmu_runtime.make_runner(_soil_params(soil))
+    assert a.soil.replace(name="x") == b.soil.replace(name="x") == soil.replace(name="x")

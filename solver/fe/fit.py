@@ -10,7 +10,11 @@ from the Jacobian at the optimum, an identifiability check and a residual plot:
   Mohr-Coulomb eq. 2.20) ``tau = (c + sigma tan phi)(1 - exp(-j/K))`` -> c, phi, K;
 - Wong's unloading/reloading line, seed eq. 2.14
   ``p = p_A - k_u (z_A - z)`` (p_A = (k_c/b + k_phi) z_A^n, the pressure where
-  the unloading began) -> k_u, and Wong's dependence ``k_u = k_u0 + A_u z_A``.
+  the unloading began) -> k_u, and Wong's dependence ``k_u = k_u0 + A_u z_A``;
+- the KIMA reload damping on that line (docs/model.md "Soil hysteresis", Hunt-Crossley)
+  ``p = p_line (1 + c_h v_n)``, reloading at most the virgin ``k z^n``, unloading at least 0
+  -> c_h from the energy lost per load-unload-reload loop (``fit_reload_damping``), and
+  the rate-independent alternative ``p = p_line (1 + eta sgn v_n)`` -> eta.
 
 Intervals: ``cov = s^2 (J^T J)^-1`` with ``s^2 = RSS / (m - p)``, half-width
 ``t_{0.975, m-p} sqrt(diag cov)``. They assume independent errors of equal
@@ -38,8 +42,9 @@ import numpy as np
 
 from ..errors import KimaValueError
 
-__all__ = ["bekker_pressure", "janosi_shear", "unload_pressure", "FitResult", "fit_pressure_sinkage",
-           "fit_shear", "fit_unload_reload", "COND_LIMIT", "CORR_LIMIT", "RELWIDTH_LIMIT", "R2_LIMIT"]
+__all__ = ["bekker_pressure", "janosi_shear", "unload_pressure", "reload_line_pressure", "loop_energy",
+           "FitResult", "fit_pressure_sinkage", "fit_shear", "fit_unload_reload", "fit_reload_damping",
+           "loss_rate_exponent", "COND_LIMIT", "CORR_LIMIT", "RELWIDTH_LIMIT", "R2_LIMIT"]
 
 #: Scaled-Jacobian condition number above which a fit is flagged ill-conditioned.
 COND_LIMIT = 1e4
@@ -139,6 +144,61 @@ def unload_pressure(zA, pA, z, ku):
     """
     zA, pA, z = (np.asarray(a, float) for a in (zA, pA, z))
     return pA - np.asarray(ku, float) * (zA - z)  # seed eq. 2.14
+
+
+def reload_line_pressure(zA, pA, z, ku, vn=0.0, ch=0.0, k=None, n=None):
+    """Pressure on the unloading/reloading line with the KIMA reload damping [Pa].
+
+    Seed eq. 2.14 ``p_line = max(0, p_A - k_u (z_A - z))``, damped as the KIMA contact does it
+    (docs/model.md "Soil hysteresis", ``solver.kima.kernels.reload_loop``):
+    ``p = p_line (1 + c_h v_n)``, at least 0 and, reloading (v_n > 0), at most the virgin
+    pressure ``k z^n`` (or ``p_line`` where that is higher).
+
+    Parameters
+    ----------
+    zA, pA : array_like
+        Sinkage where the unloading began [m] and the pressure there [Pa].
+    z : array_like
+        Sinkage [m], <= zA.
+    ku : float or array_like
+        Unloading/reloading modulus [Pa/m].
+    vn : array_like
+        Sinking speed [m/s], > 0 reloading (down), < 0 unloading.
+    ch : float
+        Reload damping c_h [s/m] (0: eq. 2.14 as it is).
+    k, n : float, optional
+        Virgin law k z^n [Pa/m^n], [-] (eq. 2.11) for the reloading cap; None: no cap.
+
+    Returns
+    -------
+    ndarray
+        Pressure [Pa].
+
+    >>> round(float(reload_line_pressure(0.02, 60e3, 0.019, 30e6, vn=0.1, ch=0.5)), 6)
+    31500.0
+    >>> round(float(reload_line_pressure(0.02, 60e3, 0.019, 30e6, vn=-0.1, ch=0.5)), 6)
+    28500.0
+    """
+    zA, pA, z, vn = np.broadcast_arrays(*(np.asarray(a, float) for a in (zA, pA, z, vn)))
+    line = np.maximum(pA - np.asarray(ku, float) * (zA - z), 0.0)  # seed eq. 2.14, no tension
+    s = line * (1.0 + ch * vn)                                       # Hunt-Crossley damping on the line
+    if k is not None:
+        virgin = k * np.maximum(z, 0.0) ** n                         # seed eq. 2.11: the cap on reloading
+        s = np.where(vn > 0.0, np.minimum(s, np.maximum(virgin, line)), s)
+    return np.maximum(s, 0.0)
+
+
+def loop_energy(z, p):
+    """Energy per unit area put into the soil along a sinkage path, ``sum p dz`` [J/m^2].
+
+    For a closed unload-reload loop (from z_A up and back to z_A) this is the energy the
+    soil dissipated in the loop (> 0 when reloading lies above unloading).
+
+    >>> loop_energy([0.02, 0.01, 0.02], [60e3, 0.0, 60e3])
+    0.0
+    """
+    z, p = np.asarray(z, float), np.asarray(p, float)
+    return float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(z)))
 
 
 @dataclass
@@ -495,7 +555,7 @@ def fit_shear(sigma, j, tau):
                 design_notes=notes)
 
 
-def fit_unload_reload(zA, pA, z, p, wong=False):
+def fit_unload_reload(zA, pA, z, p, wong=False, vn=None, ch=0.0, k=None, n=None):
     """Fit Wong's unloading/reloading line, seed eq. 2.14, to repetitive plate loading.
 
     Parameters
@@ -511,6 +571,10 @@ def fit_unload_reload(zA, pA, z, p, wong=False):
     wong : bool
         Fit ``k_u = k_u0 + A_u z_A`` (Wong's repetitive-loading dependence)
         instead of one constant k_u (the KIMA model's law).
+    vn, ch, k, n : optional
+        Sinking speed of each point [m/s] (> 0 reloading), a known reload damping c_h [s/m]
+        and the virgin law k z^n of the reloading cap: the line then carries the damping of
+        :func:`reload_line_pressure` (the KIMA contact's law) while k_u is fitted.
 
     Returns
     -------
@@ -520,15 +584,22 @@ def fit_unload_reload(zA, pA, z, p, wong=False):
     zA, pA, z, p = _check("zA", zA), _check("pA", pA), _check("z", z), _check("p", p)
     if not (zA.size == pA.size == z.size == p.size):
         raise KimaValueError("zA", "zA, pA, z, p must have the same length")
+    vn = np.zeros_like(z) if vn is None else _check("vn", vn)
+    if vn.size != z.size:
+        raise KimaValueError("vn", "must have the length of z")
     dz = zA - z
     if np.any(dz < -1e-12):
         raise KimaValueError("z", "unloading/reloading points must lie at or above z_A (z <= z_A)")
     keep = dz > 0
-    zA, pA, z, p, dz = zA[keep], pA[keep], z[keep], p[keep], dz[keep]
-    ku0 = float(np.sum((pA - p) * dz) / np.sum(dz * dz))
+    zA, pA, z, p, dz, vn = zA[keep], pA[keep], z[keep], p[keep], dz[keep], vn[keep]
+    ku0 = float(np.sum((pA - p / (1.0 + ch * vn)) * dz) / np.sum(dz * dz))
     data = {"zA": zA, "pA": pA, "z": z}
     notes = []
     if not wong:
+        if ch:
+            fun = lambda q: reload_line_pressure(zA, pA, z, q[0], vn, ch, k, n)  # noqa: E731
+            return _nls("eq. 2.14 with reload damping c_h (fixed)", ("ku",), ("Pa/m",), fun, [ku0], p, data,
+                        x_scale=[abs(ku0) or 1.0], ylabel="plate pressure p [kPa]", fixed={"ch": ch})
         fun = lambda q: unload_pressure(zA, pA, z, q[0])  # noqa: E731
         return _nls("eq. 2.14", ("ku",), ("Pa/m",), fun, [ku0], p, data, x_scale=[abs(ku0) or 1.0],
                     ylabel="plate pressure p [kPa]")
@@ -538,3 +609,112 @@ def fit_unload_reload(zA, pA, z, p, wong=False):
     return _nls("eq. 2.14, k_u = k_u0 + A_u z_A", ("ku0", "Au"), ("Pa/m", "Pa/m^2"), fun,
                 [ku0, 0.0], p, data, x_scale=[abs(ku0) or 1.0, (abs(ku0) or 1.0) / max(zA.mean(), 1e-6)],
                 ylabel="plate pressure p [kPa]", design_notes=notes)
+
+
+def fit_reload_damping(loops, ku, k, n, form="rate"):
+    """Fit the KIMA reload damping to the energy lost per load-unload-reload loop.
+
+    For each loop (from z_A up and back down to z_A) the KIMA law of
+    :func:`reload_line_pressure` is evaluated along the loop's own sinkage path and speeds;
+    its loop energy :func:`loop_energy` is fitted to the observed one by least squares.
+
+    Parameters
+    ----------
+    loops : sequence of dict
+        Each with ``zA`` [m], ``z`` (the path [m], unloading then reloading), ``vn`` (sinking
+        speed along it [m/s], > 0 down), ``W`` (observed loop energy [J/m^2]) and optionally
+        ``pA`` [Pa] (default the virgin ``k zA^n``, as the KIMA kernel starts the line) and
+        ``v`` (the test's plate speed [m/s], for the report).
+    ku : float
+        Unloading/reloading modulus of eq. 2.14 [Pa/m].
+    k, n : float
+        Virgin law k z^n [Pa/m^n], [-] (eq. 2.11; k = k_c/b + k_phi for the plate).
+    form : str
+        ``"rate"``: ``p_line (1 + c_h v_n)`` (the KIMA law, Hunt-Crossley) -> ``ch`` [s/m];
+        ``"rate-independent"``: ``p_line (1 + eta sgn v_n)`` -> ``eta`` [-] (the loss of a
+        rate-independent, plastic loop).
+
+    Returns
+    -------
+    FitResult
+        ``ch`` [s/m] or ``eta`` [-], with 95 % interval over the loops (needs >= 2 loops).
+
+    Examples
+    --------
+    Loops made by the law itself are fitted back:
+
+    >>> z = np.r_[np.linspace(0.02, 0.014, 30), np.linspace(0.014, 0.02, 30)]
+    >>> loops = []
+    >>> for v in (0.1, 0.2):
+    ...     vn = np.r_[np.full(30, -v), np.full(30, v)]
+    ...     pA = 8e5 * 0.02 ** 0.5
+    ...     W = loop_energy(z, reload_line_pressure(0.02, pA, z, 3e7, vn, 0.8, 8e5, 0.5))
+    ...     loops.append({"zA": 0.02, "z": z, "vn": vn, "W": W})
+    >>> round(fit_reload_damping(loops, 3e7, 8e5, 0.5)["ch"], 6)
+    0.8
+    """
+    if form not in ("rate", "rate-independent"):
+        raise KimaValueError("form", f"must be 'rate' or 'rate-independent', got {form!r}")
+    if len(loops) < 2:
+        raise KimaValueError("loops", f"{len(loops)} loop(s): the interval needs >= 2")
+    paths = []
+    for i, lp in enumerate(loops):
+        z, vn = _check(f"loops[{i}].z", lp["z"]), _check(f"loops[{i}].vn", lp["vn"])
+        if z.size != vn.size or z.size < 3:
+            raise KimaValueError(f"loops[{i}].vn", "needs >= 3 points and the length of z")
+        zA = float(lp["zA"])
+        pA = float(lp.get("pA", k * zA ** n))
+        paths.append((zA, pA, z, vn if form == "rate" else np.sign(vn)))
+    W = _check("loops.W", [float(lp["W"]) for lp in loops])
+
+    def fun(q):
+        return np.array([loop_energy(z, reload_line_pressure(zA, pA, z, ku, vn, q[0], k, n))
+                         for zA, pA, z, vn in paths])
+
+    # start: the small-damping linearisation W = c_h * sum(p_line |v_n| |dz|)
+    g = np.array([loop_energy(z, reload_line_pressure(zA, pA, z, ku, vn, 1.0, None, None)
+                              - reload_line_pressure(zA, pA, z, ku, vn, 0.0)) for zA, pA, z, vn in paths])
+    q0 = float(np.sum(g * W) / np.sum(g * g)) if np.sum(g * g) > 0 else 0.1
+    q0 = min(max(q0, 1e-6), 50.0)
+    name, unit = ("ch", "s/m") if form == "rate" else ("eta", "-")
+    data = {"zA": np.array([p[0] for p in paths]),
+            "v": np.array([float(lp.get("v", np.max(np.abs(lp["vn"])))) for lp in loops])}
+    fr = _nls(f"loop energy of eq. 2.14 x (1 + {'c_h v_n' if form == 'rate' else 'eta sgn v_n'})", (name,),
+              (unit,), fun, [q0], W, data, lower=[0.0], upper=[1e3], x_scale=[q0],
+              ylabel="loop energy [J/m²]")
+    if fr[name] > 0 and np.allclose(fun([fr[name]]), fun([2.0 * fr[name]]), rtol=1e-6):
+        fr.warnings.append(f"{name}: the loop energy saturates (unloading at 0, reloading at the virgin "
+                           "curve): the law cannot lose that much energy; the value is a bound")
+    return fr
+
+
+def loss_rate_exponent(v, W):
+    """Exponent alpha of ``W ∝ v^alpha`` (loop energy against plate speed), with its 95 % interval.
+
+    Hunt-Crossley damping (c_h) gives alpha ≈ 1 at small c_h v; a rate-independent (plastic)
+    loop gives alpha = 0.
+
+    Parameters
+    ----------
+    v, W : array_like
+        Plate speed [m/s] and loop energy [J/m^2] of loops of the same depth program (> 0).
+
+    Returns
+    -------
+    FitResult
+        ``alpha`` [-] and ``lnW0`` (log-log line), fitted in log space.
+
+    >>> f = loss_rate_exponent([0.05, 0.1, 0.2, 0.05, 0.1, 0.2], [1.0, 2.0, 4.0, 1.1, 2.2, 4.4])
+    >>> round(f["alpha"], 2)
+    1.0
+    """
+    v, W = _check("v", v), _check("W", W)
+    if np.any(v <= 0) or np.any(W <= 0):
+        raise KimaValueError("W", "speeds and loop energies must be > 0 for a log-log fit")
+    if np.unique(v).size < 2:
+        raise KimaValueError("v", "needs >= 2 plate speeds")
+    x, y = np.log(v), np.log(W)
+    A = np.c_[x, np.ones_like(x)]
+    a0 = np.linalg.lstsq(A, y, rcond=None)[0]
+    return _nls("ln W = alpha ln v + ln W0", ("alpha", "lnW0"), ("-", "-"), lambda q: A @ q, a0, y,
+                {"v": v}, x_scale=[1.0, max(abs(a0[1]), 1.0)], ylabel="ln loop energy")

@@ -16,7 +16,7 @@ from solver.model import Soil, Tire
 
 # a soil unlike the seed's, so that nothing can come back by accident from a preset
 TRUTH = Soil.upland_sandy_loam(kc=30e3, kphi=900e3, n=0.75, c=4.0e3, phi=math.radians(28.0), Kx=0.025,
-                               Ky=0.025, cs=900.0, ku=2.0e7, name="truth")
+                               Ky=0.025, cs=900.0, ku=2.0e7, reload_damping=0.8, name="truth")
 
 
 def _truth_file(tmp_path):
@@ -32,8 +32,9 @@ def test_plans_follow_the_seed_setup():
     assert len(d.speeds) >= 3
     assert d.shear_pressures == (100e3, 120e3, 140e3, 160e3, 180e3, 200e3) and d.shear_travel == 0.08  # ch. 7.2
     assert max(d.deep_widths) == pytest.approx(Tire.bridgestone_10_00_20().b) and d.deep_sinkage >= 0.1
+    assert len(d.cycle_speeds) >= 2                      # the loop loss's rate dependence is measured
     cases = C.plan_cases(d, "x", deep=True)
-    assert len(cases) == 8 * 3 + 3 + 6 + 1
+    assert len(cases) == 8 * 3 + 3 + 6 + 2
     assert len({json.dumps(c, sort_keys=True) for c in cases}) == len(cases)
 
 
@@ -42,7 +43,7 @@ def test_analytic_round_trip_recovers_the_soil(tmp_path):
     rep = C.calibrate(_truth_file(tmp_path), out, plan="tiny", deep=True, n_workers=0, runner="analytic",
                       progress=False)
     got = Soil.from_toml(out)
-    for f in ("kc", "kphi", "n", "cs", "c", "phi", "Kx", "Ky", "ku"):
+    for f in ("kc", "kphi", "n", "cs", "c", "phi", "Kx", "Ky", "ku", "reload_damping"):
         assert getattr(got, f) == pytest.approx(getattr(TRUTH, f), rel=1e-6), f
     # fields these tests cannot determine come from the base soil, and the file says so
     base = Soil.test_field()
@@ -60,8 +61,12 @@ def test_analytic_round_trip_recovers_the_soil(tmp_path):
     # round trip: the KIMA laws reproduce the curves they came from; rebound depths follow eq. 2.14
     assert max(r["rms_pct_of_max"] for r in rep["round_trip"]) < 1e-6
     for c in rep["cycles"]:
+        # unloading at speed v: the line times (1 - c_h v) reaches 0 where eq. 2.14 does
         assert c["rebound_depth"] == pytest.approx(c["zA"] - TRUTH.k_eq(0.1) * c["zA"] ** TRUTH.n / TRUTH.ku, rel=1e-6)
-        assert abs(c["loop_pct_of_reload_work"]) < 2.0  # no hysteresis in eq. 2.14 (sampling error only)
+        assert c["loop_J_m2"] > 0 and c["kima_loop_J_m2"] == pytest.approx(c["loop_J_m2"], rel=1e-6)
+        assert c["ch_this_loop"] == pytest.approx(TRUTH.reload_damping, rel=1e-6)
+    # the analytic loops are Hunt-Crossley: the loss grows with the speed (tiny plan: 0.1, 0.2 m/s)
+    assert rep["reload_damping"]["verdict"] != "rate-independent"
 
 
 def test_cli_writes_soil_and_second_run_is_cached(tmp_path, capsys):

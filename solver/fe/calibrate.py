@@ -11,7 +11,8 @@ one Dask task per run, cached) fitted with :mod:`solver.fe.fit`:
   up to the tire width 0.28 m;
 - shear box (seed ch. 7.2): normal pressures 100-200 kPa, 80 mm travel;
 - repetitive loading (Wong): a plate loaded, unloaded and reloaded at several
-  depths, fitted to eq. 2.14 (k_u);
+  depths and plate speeds, fitted to eq. 2.14 (k_u) and to the KIMA reload damping
+  c_h (docs/model.md "Soil hysteresis") from the energy lost per loop;
 
 and writes a :class:`solver.model.Soil` property file with ``source``
 provenance (:func:`calibrate`; command ``kima fe calibrate``), a report
@@ -48,7 +49,7 @@ from . import fit as F
 from . import virtual_tests as VT
 from .sweep import atomic_write, code_version, connect, run_sweep
 
-__all__ = ["Plan", "PLANS", "SHIPPED_SOILS_FE", "calibrate", "plan_cases", "load_soil_input",
+__all__ = ["Plan", "PLANS", "SHIPPED_SOILS_FE", "calibrate", "plan_cases", "load_soil_input", "fit_cycles",
            "round_trip", "SEED_WIDTHS", "SEED_PRESSURES", "PLATE_LENGTH", "DEFAULT_SOIL_FE"]
 
 #: Plate widths of the seed's virtual pressure-sinkage tests [m] (ch. 7.1).
@@ -75,7 +76,10 @@ class Plan:
     widths : tuple of float
         Plate widths of the pressure-sinkage test [m].
     speeds : tuple of float
-        Constant sinking speeds [m/s] (>= 2 to separate c_s).
+        Constant sinking speeds [m/s] (>= 2 to separate c_s); the first is the main one.
+    rate_widths : tuple of float
+        Widths run at every speed; the other widths run at ``speeds[0]`` only. Empty
+        (default): every width at every speed.
     sinkage : float
         Final sinkage [m].
     deep_widths, deep_sinkage, deep_speed
@@ -91,8 +95,9 @@ class Plan:
     cycle_backoff : float
         Each unloading lifts the plate by this fraction of z_A (past the
         elastic rebound, so the plate leaves the soil) [-].
-    cycle_speed : float
-        Plate speed of the cycles [m/s].
+    cycle_speeds : tuple of float
+        Plate speeds of the cycles [m/s], one run each (>= 2 show whether the loop loss
+        depends on the rate, which the c_h law assumes).
     h_fine, h_coarse : float
         Element sizes under the plate and far away [m].
     block : tuple of float
@@ -100,8 +105,9 @@ class Plan:
     samples : int
         Points kept per curve.
     flow : str
-        Flow rule of the MDPC soil in the runs: ``"associated"`` (default), ``"abaqus"`` or
-        ``"file"`` (as the FE soil file says). Abaqus' non-associated potential dissipates
+        Flow rule of the MDPC soil in the runs: ``"file"`` (default: as the FE soil file says;
+        the shipped test-field soil uses the capped-dilatancy rule), ``"associated"``,
+        ``"dilatancy"`` or ``"abaqus"``. Abaqus' non-associated potential dissipates
         negatively at low pressure (docs/fe_materials.md) and makes the plate runs of the
         test-field soil blow up at the plate edge (docs/fe_calibration.md).
     """
@@ -119,19 +125,20 @@ class Plan:
     cycle_width: float
     cycle_depths: tuple
     cycle_backoff: float
-    cycle_speed: float
+    cycle_speeds: tuple
     h_fine: float
     h_coarse: float
     block: tuple = (1.0, 1.0, 0.5)
     plate_length: float = PLATE_LENGTH
     samples: int = 60
-    flow: str = "associated"
+    flow: str = "file"
+    rate_widths: tuple = ()
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             vals = v if isinstance(v, tuple) else (v,)
-            if f.name in ("name", "flow"):
+            if f.name in ("name", "flow") or (f.name == "rate_widths" and not v):
                 continue
             for x in vals:
                 if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
@@ -144,8 +151,10 @@ class Plan:
             raise KimaValueError("plan.cycle_depths", "must increase")
         if not self.cycle_backoff < 1.0:
             raise KimaValueError("plan.cycle_backoff", "must be < 1")
-        if self.flow not in ("associated", "abaqus", "file"):
-            raise KimaValueError("plan.flow", f"must be associated, abaqus or file, got {self.flow!r}")
+        if self.flow not in ("associated", "abaqus", "dilatancy", "file"):
+            raise KimaValueError("plan.flow", f"must be file, associated, dilatancy or abaqus, got {self.flow!r}")
+        if not set(self.rate_widths) <= set(self.widths):
+            raise KimaValueError("plan.rate_widths", f"{self.rate_widths} are not all in widths {self.widths}")
 
     def cycle_program(self):
         """Target depths of the repetitive loading: down to z_A, up by backoff z_A, ..., back to the last z_A [m]."""
@@ -156,23 +165,25 @@ class Plan:
 
 
 PLANS = {
-    # the seed's set-up (ch. 7.1/7.2) plus three speeds, the deep variant and three cycles
-    "default": Plan("default", widths=SEED_WIDTHS, speeds=(0.05, 0.1, 0.2), sinkage=0.02,
+    # the seed's set-up (ch. 7.1/7.2) plus three speeds, the deep variant and three cycles at two speeds
+    "default": Plan("default", widths=SEED_WIDTHS, speeds=(0.1, 0.05, 0.2), sinkage=0.02,
                     deep_widths=(0.1, 0.2, 0.28), deep_sinkage=0.1, deep_speed=0.1,
                     shear_pressures=SEED_PRESSURES, shear_travel=0.08, shear_speed=0.1,
-                    cycle_width=0.1, cycle_depths=(0.01, 0.02, 0.04), cycle_backoff=0.3, cycle_speed=0.05,
+                    cycle_width=0.1, cycle_depths=(0.01, 0.02, 0.04), cycle_backoff=0.3, cycle_speeds=(0.05, 0.2),
                     h_fine=0.005, h_coarse=0.04),
-    # coarse meshes, few runs: a first look (and CI of the FE path)
-    "quick": Plan("quick", widths=(0.06, 0.13, 0.2), speeds=(0.1, 0.2), sinkage=0.02,
+    # coarse mesh, few runs: a first look (and CI of the FE path) in <= 3 min on 2 free cores.
+    # Three widths at the main speed, the middle one also at half the speed (c_s), two shear
+    # pressures, one two-cycle run (k_u, c_h: no rate check, one cycle speed)
+    "quick": Plan("quick", widths=(0.06, 0.13, 0.2), speeds=(0.2, 0.1), rate_widths=(0.13,), sinkage=0.02,
                   deep_widths=(0.1, 0.28), deep_sinkage=0.1, deep_speed=0.2,
-                  shear_pressures=(100e3, 200e3), shear_travel=0.08, shear_speed=0.2,
-                  cycle_width=0.1, cycle_depths=(0.01, 0.02), cycle_backoff=0.3, cycle_speed=0.2,
+                  shear_pressures=(100e3, 200e3), shear_travel=0.04, shear_speed=0.2,
+                  cycle_width=0.1, cycle_depths=(0.01, 0.02), cycle_backoff=0.3, cycle_speeds=(0.2,),
                   h_fine=0.02, h_coarse=0.08, samples=30),
     # the smallest thing that still identifies every parameter (tests)
     "tiny": Plan("tiny", widths=(0.06, 0.2), speeds=(0.1, 0.2), sinkage=0.02,
                  deep_widths=(0.1, 0.28), deep_sinkage=0.1, deep_speed=0.2,
                  shear_pressures=(100e3, 200e3), shear_travel=0.08, shear_speed=0.2,
-                 cycle_width=0.1, cycle_depths=(0.01, 0.02), cycle_backoff=0.3, cycle_speed=0.1,
+                 cycle_width=0.1, cycle_depths=(0.01, 0.02), cycle_backoff=0.3, cycle_speeds=(0.1, 0.2),
                  h_fine=0.04, h_coarse=0.1, block=(0.6, 0.6, 0.3), samples=20),
 }
 
@@ -235,7 +246,7 @@ def plan_cases(plan, soil_text, runner="fe", deep=False):
     base = {"runner": runner, "soil": soil_text, "mesh": mesh, "samples": plan.samples}
     cases = []
     for b in plan.widths:
-        for v in plan.speeds:
+        for v in (plan.speeds if not plan.rate_widths or b in plan.rate_widths else plan.speeds[:1]):
             cases.append(dict(base, test="plate", group="bevameter", b=b, L=plan.plate_length, v=v,
                               program=[plan.sinkage]))
     if deep:
@@ -244,8 +255,9 @@ def plan_cases(plan, soil_text, runner="fe", deep=False):
                               program=[plan.deep_sinkage]))
     for s in plan.shear_pressures:
         cases.append(dict(base, test="shear", group="shear", sigma=s, travel=plan.shear_travel, v=plan.shear_speed))
-    cases.append(dict(base, samples=3 * plan.samples, test="plate", group="cycles", b=plan.cycle_width, L=plan.plate_length,
-                      v=plan.cycle_speed, program=plan.cycle_program()))
+    for v in plan.cycle_speeds:
+        cases.append(dict(base, samples=3 * plan.samples, test="plate", group="cycles", b=plan.cycle_width,
+                          L=plan.plate_length, v=v, program=plan.cycle_program()))
     return cases
 
 
@@ -268,26 +280,43 @@ def _plate_points(recs, group, phase0_only=True):
 
 
 def _cycle_points(res, floor=0.02):
-    """Unloading/reloading points of a cycles run: (zA, pA, z, p) with p > floor p_A, z < z_A."""
+    """Unloading/reloading points and loops of one cycles run.
+
+    Returns ``((zA, pA, z, p, vn), loops)``: the points with p > floor p_A and z < z_A (for
+    eq. 2.14), and per unloading leg a loop: its closed sinkage path from z_A up and back down
+    to z_A (``z``, ``p``, ``vn`` the plate's sinking speed), the loop energy ``W`` = sum p dz
+    [J/m^2] (:func:`solver.fe.fit.loop_energy`), the work of unloading and reloading, and the
+    rebound depth where the unloading pressure reaches zero.
+    """
     z, p, ph = (np.asarray(res[k], float) for k in ("z", "p", "phase"))
-    out = ([], [], [], [])
-    cycles = []
+    vn_all = np.asarray(res["vn"], float) if "vn" in res else np.zeros_like(z)
+    out = ([], [], [], [], [])
+    loops = []
     for k in range(1, int(ph.max()) + 1, 2):  # unloading legs 1, 3, 5, ...
         prev = ph == k - 1
-        zA = float(z[prev].max())
-        pA = float(p[prev][np.argmax(z[prev])])
+        iA = int(np.argmax(np.where(prev, z, -np.inf)))
+        zA, pA = float(z[iA]), float(p[iA])
         unl = ph == k
         rel = (ph == k + 1) & (z < zA)
         sel = (unl | rel) & (p > floor * pA) & (z < zA)
-        for lst, val in zip(out, (np.full(sel.sum(), zA), np.full(sel.sum(), pA), z[sel], p[sel])):
+        for lst, val in zip(out, (np.full(sel.sum(), zA), np.full(sel.sum(), pA), z[sel], p[sel], vn_all[sel])):
             lst.extend(val)
-        # unloading branch from the turning point (z_A, p at z_A) up; reloading branch back down to z_A
-        zu = np.concatenate([[zA], z[unl]])
-        pu = np.concatenate([[float(p[prev][np.argmax(z[prev])])], p[unl]])
-        zr_all, pr_all = z[ph == k + 1], p[ph == k + 1]
+        # the closed path: turning point, unloading leg, reloading leg while below z_A, back to the
+        # turning point (a closed polygon: its sum p dz is the loop's area)
+        zr, pr, vr = z[ph == k + 1], p[ph == k + 1], vn_all[ph == k + 1]
+        if zr.size < 2 or zr.max() < zA or zr[0] >= zA:
+            continue
+        j = int(np.flatnonzero(zr >= zA)[0])
+        zp = np.concatenate([[zA], z[unl], zr[:j], [zA]])
+        pp = np.concatenate([[pA], p[unl], pr[:j], [pA]])
+        vp = np.concatenate([[0.0], vn_all[unl], vr[:j], [0.0]])
+        nu = 1 + int(unl.sum())
+        w_unl = -F.loop_energy(zp[:nu], pp[:nu])
+        w_rel = F.loop_energy(zp[nu - 1:], pp[nu - 1:])  # sum of the two is the loop energy
         # rebound depth: where the unloading pressure first reaches zero (linear interpolation)
         # (the line through the last two points in contact, extrapolated to p = 0: the pressure is
         # clipped at zero once the plate has left the soil)
+        zu, pu = zp[:nu], pp[:nu]
         zero = np.flatnonzero(pu <= 0.0)
         if zero.size and zero[0] >= 2:
             i = zero[0]
@@ -295,18 +324,92 @@ def _cycle_points(res, floor=0.02):
             z0 = float(z2 - p2 * (z2 - z1) / (p2 - p1)) if p2 != p1 else float(z2)
         else:
             z0 = float("nan")
-        w_unl = w_rel = float("nan")
-        if zr_all.size > 1 and zr_all.max() >= zA:
-            grid = np.linspace(zu.min(), zA, 400)
-            o = np.argsort(zu)
-            pu_g = np.interp(grid, zu[o], pu[o])
-            o = np.argsort(zr_all)
-            pr_g = np.interp(grid, zr_all[o], pr_all[o])
-            w_unl, w_rel = float(np.trapezoid(pu_g, grid)), float(np.trapezoid(pr_g, grid))
-        cycles.append({"zA": zA, "pA": pA, "rebound_depth": z0, "work_unload_J_m2": w_unl, "work_reload_J_m2": w_rel,
-                       "loop_J_m2": w_rel - w_unl, "loop_pct_of_reload_work": 100 * (w_rel - w_unl) / w_rel
-                       if w_rel and math.isfinite(w_rel) else float("nan")})
-    return tuple(np.array(a, float) for a in out), cycles
+        W = w_rel - w_unl
+        loops.append({"zA": zA, "pA": pA, "z": zp, "p": pp, "vn": vp, "W": W, "rebound_depth": z0,
+                      "work_unload_J_m2": w_unl, "work_reload_J_m2": w_rel, "loop_J_m2": W,
+                      "loop_pct_of_reload_work": 100 * W / w_rel if w_rel else float("nan")})
+    return tuple(np.array(a, float) for a in out), loops
+
+
+def _loop_ch(lp, ku, k, n):
+    """c_h [s/m] of one loop alone (the KIMA loop energy equal to the observed one), or NaN."""
+    from scipy.optimize import brentq
+
+    def g(c):
+        pk = F.reload_line_pressure(lp["zA"], k * lp["zA"] ** n, lp["z"], ku, lp["vn"], c, k, n)
+        return F.loop_energy(lp["z"], pk) - lp["W"]
+
+    lo, hi = g(0.0), g(1e3)
+    if not (lo <= 0.0 <= hi):
+        return float("nan")
+    return float(brentq(g, 0.0, 1e3, xtol=1e-10))
+
+
+def fit_cycles(cycle_runs, k, n, iterations=50):
+    """Eq. 2.14's k_u and the KIMA reload damping c_h from repetitive-loading runs.
+
+    Parameters
+    ----------
+    cycle_runs : list of (case, result)
+        Cycles runs (one per plate speed).
+    k, n : float
+        The plate's virgin law k z^n (k = k_c/b + k_phi of the eq. 7.1 fit) [Pa/m^n], [-].
+    iterations : int
+        Alternations of the k_u fit (pointwise, with the current c_h in the line) and the c_h fit
+        (loop energies, with the current k_u); both are fixed points of the KIMA law's own loops.
+
+    Returns
+    -------
+    dict
+        ``ku`` (FitResult), ``ku_wong`` (or None), ``ch`` (FitResult or None: < 2 loops),
+        ``eta`` (rate-independent form, FitResult or None), ``rate`` (loss exponent fit or None:
+        < 2 speeds), ``loops`` (per-loop rows), ``points`` (zA, pA, z, p, vn arrays).
+    """
+    pts, loops = [], []
+    for case, res in cycle_runs:
+        (zA, _, zc, pc, vnc), lps = _cycle_points(res)
+        pA = k * zA ** n  # eq. 2.14 starts at the static law's p_A, as the KIMA kernel does
+        pts.append((zA, pA, zc, pc, vnc))
+        for lp in lps:
+            lp["v"] = float(case["v"])
+        loops += lps
+    zA, pA, zc, pc, vnc = (np.concatenate([q[i] for q in pts]) for i in range(5))
+    ch, fch, feta = 0.0, None, None
+    for _ in range(iterations if len(loops) >= 2 else 1):
+        fku = F.fit_unload_reload(zA, pA, zc, pc, vn=vnc, ch=ch, k=k, n=n)
+        if len(loops) < 2:
+            break
+        fch = F.fit_reload_damping([{kk: lp[kk] for kk in ("zA", "z", "vn", "W", "v")} for lp in loops],
+                                   fku["ku"], k, n)
+        done = abs(fch["ch"] - ch) <= 1e-10 * max(abs(ch), 1e-12)
+        ch = fch["ch"]
+        if done:
+            break
+    if fch is not None:
+        fku = F.fit_unload_reload(zA, pA, zc, pc, vn=vnc, ch=ch, k=k, n=n)
+        feta = F.fit_reload_damping([{kk: lp[kk] for kk in ("zA", "z", "vn", "W", "v")} for lp in loops],
+                                    fku["ku"], k, n, form="rate-independent")
+    fwong = F.fit_unload_reload(zA, pA, zc, pc, wong=True) if np.unique(zA).size >= 2 else None
+    ku = fku["ku"]
+    rows = []
+    for lp in loops:
+        pk = F.reload_line_pressure(lp["zA"], k * lp["zA"] ** n, lp["z"], ku, lp["vn"], ch, k, n)
+        rows.append({"v": lp["v"], "zA": lp["zA"], "pA": lp["pA"], "rebound_depth": lp["rebound_depth"],
+                     "work_unload_J_m2": lp["work_unload_J_m2"], "work_reload_J_m2": lp["work_reload_J_m2"],
+                     "loop_J_m2": lp["W"], "loop_pct_of_reload_work": lp["loop_pct_of_reload_work"],
+                     "kima_loop_J_m2": F.loop_energy(lp["z"], pk), "ch_this_loop": _loop_ch(lp, ku, k, n),
+                     "kima_rebound_depth": lp["zA"] - k * lp["zA"] ** n / ku})  # eq. 2.14 at p = 0
+    rate = None
+    W = np.array([r["loop_J_m2"] for r in rows])
+    V = np.array([r["v"] for r in rows])
+    if np.unique(V).size >= 2 and np.all(W > 0):
+        zg = np.array([r["zA"] for r in rows])
+        try:
+            rate = F.loss_rate_exponent(V, W, group=np.round(zg, 4))
+        except KimaValueError:   # too few loops for one intercept per depth
+            rate = None
+    return {"ku": fku, "ku_wong": fwong, "ch": fch, "eta": feta, "rate": rate, "loops": rows,
+            "paths": loops, "points": (zA, pA, zc, pc, vnc)}
 
 
 def _rms(a):
@@ -451,7 +554,8 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     L = plan.plate_length
     rep = {"code_version": code_version(), "runner": runner, "plan": dataclasses.asdict(plan),
            "soil_input": {"file": str(Path(soil_file).name), "sha256": digest}, "sweep": {"counts": sw.counts,
-           "wall_s": sw.wall_s, "failed": failed}, "fits": {}, "figures": []}
+           "wall_s": sw.wall_s, "cpu_s": sum(r.get("cpu_s", 0.0) for r in sw.records if r["status"] == "ok"),
+           "load_average": list(os.getloadavg()), "failed": failed}, "fits": {}, "figures": []}
 
     def need(cond, what):
         if not cond:
@@ -486,16 +590,20 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
           lambda d: F.janosi_shear(d["sigma"], d["j"], f72["c"], f72["phi"], f72["K"]), rep,
           "Virtual shear box (eq. 7.2)", "shear displacement j [mm]", ylabel="shear stress tau [kPa]")
     cyc = [(c, r) for c, r in recs if c["group"] == "cycles" and r is not None]
-    need(len(cyc) == 1, "the repetitive-loading run did not finish")
-    (zA, pA_run, zc, pc), cycles = _cycle_points(cyc[0][1])
-    # eq. 2.14 starts the unloading line at the static law's p_A = (kc/b + kphi) z_A^n (the rate term of
-    # the loading run vanishes when the plate stops): anchor the lines there, as the KIMA kernel does
-    pA = F.bekker_pressure(cyc[0][0]["b"], zA, 0.0, L, f71["kc"], f71["kphi"], f71["n"], 0.0)
-    fku = F.fit_unload_reload(zA, pA, zc, pc)
-    fwong = F.fit_unload_reload(zA, pA, zc, pc, wong=True) if np.unique(zA).size >= 2 else None
+    need(len(cyc) >= 1, "no repetitive-loading run finished")
+    kb = cyc[0][0]["b"]
+    kcyc = F.bekker_pressure(kb, 1.0, 0.0, L, f71["kc"], f71["kphi"], f71["n"], 0.0)  # k = kc/b + kphi
+    fc = fit_cycles(cyc, kcyc, f71["n"])
+    fku, fwong, fch, feta = fc["ku"], fc["ku_wong"], fc["ch"], fc["eta"]
     rep["fits"]["unload_reload"] = fku.as_dict()
     if fwong is not None:
         rep["fits"]["unload_reload_wong"] = fwong.as_dict()
+    if fch is not None:
+        rep["fits"]["reload_damping"] = fch.as_dict()
+        rep["fits"]["reload_loss_rate_independent"] = feta.as_dict()
+    if fc["rate"] is not None:
+        rep["fits"]["loop_loss_rate_exponent"] = fc["rate"].as_dict()
+    zA, pA, zc, pc, vnc = fc["points"]
     _plot(fku, report_dir / "fit_unload_reload.png", "z", ("zA",),
           lambda d: F.unload_pressure(d["zA"], np.interp(d["zA"], zA, pA), d["z"], fku["ku"]), rep,
           "Repetitive loading: unloading/reloading lines (eq. 2.14)", "sinkage z [mm]")
@@ -503,21 +611,19 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     fs = fdeep if deep else f71
     base = base_soil or Soil.test_field()
     cs = fs["cs"] if "cs" in fs.names else f71["cs"] if "cs" in f71.names else base.cs
+    ch = max(fch["ch"], 0.0) if fch is not None else base.reload_damping
     soil = base.replace(kc=fs["kc"], kphi=fs["kphi"], n=fs["n"], cs=max(cs, 0.0), c=max(f72["c"], 0.0),
-                        phi=f72["phi"], Kx=f72["K"], Ky=f72["K"], ku=fku["ku"], name=f"fe_calibrated_{name}")
+                        phi=f72["phi"], Kx=f72["K"], Ky=f72["K"], ku=fku["ku"], reload_damping=ch,
+                        name=f"fe_calibrated_{name}")
     rep["soil"] = dataclasses.asdict(soil)
-    _plot_cycles(cyc[0][1], cyc[0][0], soil, fku, report_dir / "cycles.png", rep)
+    _plot_cycles(cyc, fc, kcyc, f71["n"], soil, report_dir / "cycles.png", rep)
     rep["round_trip"] = round_trip(soil, recs, L)
     soil20 = base.replace(kc=f71["kc"], kphi=f71["kphi"], n=f71["n"], cs=max(cs, 0.0), c=soil.c, phi=soil.phi,
                           Kx=soil.Kx, Ky=soil.Ky, ku=soil.ku, name=f"fe_calibrated_{name}_20mm")
     if deep:
         rep["deep_extrapolation_20mm_soil"] = [r for r in round_trip(soil20, recs, L) if r["group"] == "deep"]
-    rep["cycles"] = []
-    for c in cycles:
-        k = soil.k_eq(cyc[0][0]["b"])
-        c["kima_rebound_depth"] = c["zA"] - k * c["zA"] ** soil.n / soil.ku  # eq. 2.14 at p = 0
-        c["kima_loop_J_m2"] = 0.0  # eq. 2.14: unloading and reloading on one line
-        rep["cycles"].append(c)
+    rep["cycles"] = fc["loops"]
+    rep["reload_damping"] = _reload_damping_summary(fc, base)
     rep["seed_tables"] = {"kc": 51.6e3, "kphi": 1358.7e3, "n": 0.882, "cs": 412.6, "c": 5.8e3,
                           "phi": math.radians(21.6), "K": 0.0437, "source": "seed Tables 7.1, 7.2"}
     notes = [f"kr, c1, c2 not determined by these tests: from {base.name}",
@@ -526,6 +632,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
         notes.append(f"cs fitted {cs:.4g} N s/m (< 0, not physical): written as 0")
     if f72["c"] < 0.0:
         notes.append(f"c fitted {f72['c']:.4g} Pa (< 0): written as 0")
+    notes.append(rep["reload_damping"]["note"])
     warn = [f"{k}: {w}" for k, d in rep["fits"].items() for w in d["warnings"]]
     if warn:
         notes.append("fit warnings: " + " | ".join(warn))
@@ -583,30 +690,76 @@ def _plot(fr, path, xvar, group_by, model, rep, title, xlabel, ylabel=None):
     rep["figures"].append(Path(path).name)
 
 
-def _plot_cycles(res, case, soil, fku, path, rep):
+def _reload_damping_summary(fc, base):
+    """What the loops say about the reload damping: value, form, rate dependence (JSON-able + a note)."""
+    fch, feta, rate = fc["ch"], fc["eta"], fc["rate"]
+    out = {"ch": None, "ch_ci95": None, "eta": None, "eta_ci95": None, "alpha": None, "alpha_ci95": None,
+           "rmse_rate_J_m2": None, "rmse_rate_independent_J_m2": None, "verdict": ""}
+    if fch is None:
+        out["verdict"] = "fewer than 2 loops"
+        out["note"] = f"reload_damping not fitted (fewer than 2 loops): {base.reload_damping} s/m from {base.name}"
+        return out
+    out.update(ch=fch["ch"], ch_ci95=list(fch.interval("ch")), eta=feta["eta"], eta_ci95=list(feta.interval("eta")),
+               rmse_rate_J_m2=fch.rmse, rmse_rate_independent_J_m2=feta.rmse)
+    speeds = sorted({r["v"] for r in fc["loops"]})
+    vtxt = "/".join(f"{v:g}" for v in speeds)
+    head = (f"reload_damping c_h = {fch['ch']:.4g} s/m [{fch.interval('ch')[0]:.3g}, {fch.interval('ch')[1]:.3g}] "
+            f"fitted to {len(fc['loops'])} virtual-test loop energies at {vtxt} m/s")
+    if rate is None:
+        out["verdict"] = "one plate speed: rate dependence not tested"
+        out["note"] = (head + "; one plate speed, so whether the loop loss grows with the rate (as c_h assumes) "
+                       f"is not tested; rate-independent form eta = {feta['eta']:.3g} (c_h = eta / v at a vertical "
+                       "rate v)")
+        return out
+    al = rate["alpha"]
+    lo, hi = rate.interval("alpha")
+    out.update(alpha=al, alpha_ci95=[lo, hi])
+    if lo <= 0.0 <= hi and not lo <= 1.0 <= hi:
+        out["verdict"] = "rate-independent"
+        tail = (f"the loop loss does not grow with the plate speed (W ~ v^{al:.2f}, 95 % [{lo:.2f}, {hi:.2f}]; "
+                "Hunt-Crossley's c_h needs ~v^1): c_h is the wrong form for this plastic loop and holds only near "
+                f"the test speeds; the rate-independent form eta = {feta['eta']:.3g} [-] (loop RMSE "
+                f"{feta.rmse:.3g} against {fch.rmse:.3g} J/m^2 for c_h) corresponds to c_h = eta / v at a vertical rate v")
+    elif lo <= 1.0 <= hi and not lo <= 0.0 <= hi:
+        out["verdict"] = "rate-dependent, consistent with c_h"
+        tail = f"the loop loss grows with the plate speed as c_h assumes (W ~ v^{al:.2f}, 95 % [{lo:.2f}, {hi:.2f}])"
+    else:
+        out["verdict"] = "rate dependence not resolved"
+        tail = (f"loss-rate exponent {al:.2f} (95 % [{lo:.2f}, {hi:.2f}]) does not decide between a rate-independent "
+                f"loop (0) and c_h (1); rate-independent eta = {feta['eta']:.3g}")
+    out["note"] = head + "; " + tail
+    return out
+
+
+def _plot_cycles(cyc, fc, k, n, soil, path, rep):
+    """Load-unload-reload histories with the calibrated virgin law, eq. 2.14 line and damped loops."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    z, p, ph = (np.asarray(res[k], float) for k in ("z", "p", "phase"))
-    fig, ax = plt.subplots(figsize=(7.5, 4.6))
-    ax.plot(z * 1e3, p * 1e-3, "-", color="0.3", lw=1.4, label="virtual test (load-unload-reload)")
-    k = soil.k_eq(case["b"])
-    zz = np.linspace(1e-4, z.max(), 200)
-    ax.plot(zz * 1e3, (k * zz ** soil.n) * 1e-3, "--", color="C0", label="KIMA virgin law, eq. 2.11 (calibrated)")
-    for kk in range(1, int(ph.max()) + 1, 2):
-        zA = float(z[ph == kk - 1].max())
-        pA = k * zA ** soil.n
-        zl = np.linspace(zA - pA / soil.ku, zA, 20)
-        ax.plot(zl * 1e3, F.unload_pressure(zA, pA, zl, soil.ku) * 1e-3, "-", color="C3", lw=1.2,
-                label="KIMA unloading/reloading, eq. 2.14" if kk == 1 else None)
-    ax.set_xlabel("plate sinkage z [mm]")
-    ax.set_ylabel("plate pressure p [kPa]")
-    ax.set_title(f"Repetitive loading, b = {case['b'] * 1e3:.0f} mm, k_u = {fku['ku'] / 1e6:.3g} MPa/m", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.set_ylim(bottom=0.0)
-    ax.legend(fontsize=8)
+    fig, axes = plt.subplots(1, len(cyc), figsize=(6.2 * len(cyc), 4.6), squeeze=False)
+    ku, ch = fc["ku"]["ku"], soil.reload_damping
+    for ax, (case, res) in zip(axes[0], cyc):
+        z, p = (np.asarray(res[kk], float) for kk in ("z", "p"))
+        ax.plot(z * 1e3, p * 1e-3, "-", color="0.3", lw=1.4, label="virtual test (load-unload-reload)")
+        zz = np.linspace(1e-4, z.max(), 200)
+        ax.plot(zz * 1e3, (k * zz ** n) * 1e-3, "--", color="C0", label="KIMA virgin law, eq. 2.11 (calibrated)")
+        first = True
+        for lp in fc["paths"]:
+            if lp["v"] != case["v"]:
+                continue
+            pk = F.reload_line_pressure(lp["zA"], k * lp["zA"] ** n, lp["z"], ku, lp["vn"], ch, k, n)
+            ax.plot(lp["z"] * 1e3, pk * 1e-3, "-", color="C3", lw=1.2,
+                    label=f"KIMA eq. 2.14 x (1 + c_h v_n), c_h = {ch:.3g} s/m" if first else None)
+            first = False
+        ax.set_xlabel("plate sinkage z [mm]")
+        ax.set_ylabel("plate pressure p [kPa]")
+        ax.set_title(f"Repetitive loading, b = {case['b'] * 1e3:.0f} mm, v = {case['v']:g} m/s, "
+                     f"k_u = {ku / 1e6:.3g} MPa/m", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.set_ylim(bottom=0.0)
+        ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
@@ -626,7 +779,9 @@ def _report_md(rep, f71, fdeep, f72, fku, fwong):
     a = L.append
     a("# FE soil calibration report\n")
     a(f"- source: {rep['source']}")
-    a(f"- runs: {rep['sweep']['counts']}, sweep wall time {rep['sweep']['wall_s']:.1f} s, total {rep['wall_s']:.1f} s")
+    a(f"- runs: {rep['sweep']['counts']}, sweep wall time {rep['sweep']['wall_s']:.1f} s (CPU time of the runs computed "
+      f"now {rep['sweep']['cpu_s']:.1f} s; load average at the end {rep['sweep']['load_average'][0]:.1f}), total "
+      f"{rep['wall_s']:.1f} s")
     if rep["sweep"]["failed"]:
         a(f"- **failed runs** ({len(rep['sweep']['failed'])}):")
         for f in rep["sweep"]["failed"]:
@@ -645,6 +800,10 @@ def _report_md(rep, f71, fdeep, f72, fku, fwong):
     for n, sc, unit, key in (("c", 1e-3, "kPa", "c"), ("phi", 180 / math.pi, "deg", "phi"), ("K", 1e3, "mm", "K")):
         a(f"| {n} | {st[key] * sc:.4g} | {_ci_txt(d72, n, sc)} | | {unit} |")
     a(f"| ku | (not in the seed) | {_ci_txt(rep['fits']['unload_reload'], 'ku', 1e-6)} | | MPa/m |")
+    if "reload_damping" in rep["fits"]:
+        a(f"| reload_damping c_h | (not in the seed) | {_ci_txt(rep['fits']['reload_damping'], 'ch', 1.0)} | | s/m |")
+        a(f"| eta (rate-independent loop) | (not in the seed) | "
+          f"{_ci_txt(rep['fits']['reload_loss_rate_independent'], 'eta', 1.0)} | | - |")
     if fwong is not None:
         dw = rep["fits"]["unload_reload_wong"]
         a(f"| ku0 + Au zA | | ku0 {_ci_txt(dw, 'ku0', 1e-6)} MPa/m, Au {_ci_txt(dw, 'Au', 1e-9)} GPa/m² | | |")
@@ -667,11 +826,14 @@ def _report_md(rep, f71, fdeep, f72, fku, fwong):
             a(f"| {r['case']} | {r.get('err_pct_at_20mm', float('nan')):+.1f} | {r.get('err_pct_at_50mm', float('nan')):+.1f} | "
               f"{r.get('err_pct_at_100mm', float('nan')):+.1f} |")
     a("\n## Repetitive loading: rut memory and energy per cycle\n")
-    a("| z_A [mm] | p_A [kPa] | rebound depth virtual test [mm] | KIMA eq. 2.14 [mm] | loop energy virtual test [J/m²] | KIMA [J/m²] |")
-    a("|---|---|---|---|---|---|")
+    a("| v [m/s] | z_A [mm] | p_A [kPa] | rebound depth virtual test [mm] | KIMA eq. 2.14 [mm] | loop energy virtual test [J/m²] | KIMA with the fitted c_h [J/m²] | c_h of this loop alone [s/m] |")
+    a("|---|---|---|---|---|---|---|---|")
     for c in rep["cycles"]:
-        a(f"| {c['zA'] * 1e3:.1f} | {c['pA'] / 1e3:.1f} | {c['rebound_depth'] * 1e3:.2f} | {c['kima_rebound_depth'] * 1e3:.2f} | "
-          f"{c['loop_J_m2']:.2f} ({c['loop_pct_of_reload_work']:.1f} % of the reloading work) | 0 (no hysteresis in eq. 2.14) |")
+        a(f"| {c['v']:g} | {c['zA'] * 1e3:.1f} | {c['pA'] / 1e3:.1f} | {c['rebound_depth'] * 1e3:.2f} | {c['kima_rebound_depth'] * 1e3:.2f} | "
+          f"{c['loop_J_m2']:.2f} ({c['loop_pct_of_reload_work']:.1f} % of the reloading work) | {c['kima_loop_J_m2']:.2f} | "
+          f"{c['ch_this_loop']:.3g} |")
+    rd = rep["reload_damping"]
+    a(f"\nReload damping: {rd['note']}.")
     a("\n## Notes\n")
     for n in rep["notes"]:
         a(f"- {n}")

@@ -688,7 +688,7 @@ def fit_reload_damping(loops, ku, k, n, form="rate"):
     return fr
 
 
-def loss_rate_exponent(v, W):
+def loss_rate_exponent(v, W, group=None):
     """Exponent alpha of ``W ∝ v^alpha`` (loop energy against plate speed), with its 95 % interval.
 
     Hunt-Crossley damping (c_h) gives alpha ≈ 1 at small c_h v; a rate-independent (plastic)
@@ -697,15 +697,19 @@ def loss_rate_exponent(v, W):
     Parameters
     ----------
     v, W : array_like
-        Plate speed [m/s] and loop energy [J/m^2] of loops of the same depth program (> 0).
+        Plate speed [m/s] and loop energy [J/m^2] of each loop (> 0).
+    group : array_like, optional
+        Loops with the same group value (e.g. the depth z_A) share an intercept; the exponent is
+        common (``ln W = alpha ln v + ln W0_group``).
 
     Returns
     -------
     FitResult
-        ``alpha`` [-] and ``lnW0`` (log-log line), fitted in log space.
+        ``alpha`` [-] and ``lnW0_<i>`` per group, fitted in log space.
 
-    >>> f = loss_rate_exponent([0.05, 0.1, 0.2, 0.05, 0.1, 0.2], [1.0, 2.0, 4.0, 1.1, 2.2, 4.4])
-    >>> round(f["alpha"], 2)
+    >>> f = loss_rate_exponent([0.05, 0.1, 0.2, 0.05, 0.1, 0.2], [1.0, 2.0, 4.0, 3.0, 6.0, 12.0],
+    ...                        group=[1, 1, 1, 2, 2, 2])
+    >>> round(f["alpha"], 6)
     1.0
     """
     v, W = _check("v", v), _check("W", W)
@@ -713,8 +717,13 @@ def loss_rate_exponent(v, W):
         raise KimaValueError("W", "speeds and loop energies must be > 0 for a log-log fit")
     if np.unique(v).size < 2:
         raise KimaValueError("v", "needs >= 2 plate speeds")
+    g = np.zeros(v.size) if group is None else np.asarray(group, float)
+    levels = np.unique(g)
     x, y = np.log(v), np.log(W)
-    A = np.c_[x, np.ones_like(x)]
+    A = np.c_[x, (g[:, None] == levels[None, :]).astype(float)]
+    if A.shape[0] <= A.shape[1]:
+        raise KimaValueError("W", f"{A.shape[0]} loops for {A.shape[1]} parameters")
     a0 = np.linalg.lstsq(A, y, rcond=None)[0]
-    return _nls("ln W = alpha ln v + ln W0", ("alpha", "lnW0"), ("-", "-"), lambda q: A @ q, a0, y,
-                {"v": v}, x_scale=[1.0, max(abs(a0[1]), 1.0)], ylabel="ln loop energy")
+    names = ("alpha",) + tuple(f"lnW0_{i}" for i in range(levels.size))
+    return _nls("ln W = alpha ln v + ln W0(group)", names, ("-",) * len(names), lambda q: A @ q, a0, y,
+                {"v": v, "group": g}, x_scale=np.maximum(np.abs(a0), 1.0), ylabel="ln loop energy")

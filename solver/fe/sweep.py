@@ -224,15 +224,15 @@ def connect(scheduler=None, n_workers=None, processes=True, timeout=10.0):
 
 def _execute(func, inputs):
     """Run one task on a worker; never raises (a failure comes back as a record)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         result = func(**inputs)
         return {"status": "ok", "result": _jsonable(result), "error": "",
-                "elapsed_s": time.perf_counter() - t0}
+                "elapsed_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
     except Exception as exc:  # noqa: BLE001 - reported with the inputs, the sweep goes on
         tb = traceback.format_exc(limit=8)
         return {"status": "failed", "result": None, "error": f"{type(exc).__name__}: {exc}",
-                "traceback": tb, "elapsed_s": time.perf_counter() - t0}
+                "traceback": tb, "elapsed_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
 
 
 @dataclass
@@ -241,7 +241,8 @@ class SweepResult:
 
     Each record: ``inputs``, ``key``, ``status`` (``ok`` computed now, ``cached``
     read from the cache, ``failed``), ``result`` (the task's dict, ``None`` if
-    failed), ``error``, ``elapsed_s`` (compute time of the run [s]).
+    failed), ``error``, ``elapsed_s`` (wall time of the run on its worker [s]), ``cpu_s`` (CPU
+    time of the worker process for it [s]: on a shared machine the load-independent measure).
     """
 
     records: list
@@ -264,7 +265,7 @@ class SweepResult:
         rows = []
         for r in self.records:
             row = {"key": r["key"][:12], "status": r["status"], "elapsed_s": round(r["elapsed_s"], 3),
-                   "error": r["error"]}
+                   "cpu_s": round(r.get("cpu_s", 0.0), 3), "error": r["error"]}
             row.update({k: v for k, v in r["inputs"].items() if not isinstance(v, (dict, list, str))
                         or (isinstance(v, str) and len(v) < 60)})
             rows.append(row)
@@ -347,7 +348,7 @@ def run_sweep(func, cases, cache_dir, *, scheduler=None, client=None, n_workers=
         rec = _load_cached(_cache_path(cache_dir, key), key)
         if rec is not None:
             records[i] = {"inputs": case, "key": key, "status": "cached", "result": rec["result"], "error": "",
-                          "elapsed_s": float(rec.get("elapsed_s", 0.0))}
+                          "elapsed_s": float(rec.get("elapsed_s", 0.0)), "cpu_s": float(rec.get("cpu_s", 0.0))}
         else:
             todo.append(i)
     name, _ = _func_id(func)
@@ -360,11 +361,11 @@ def run_sweep(func, cases, cache_dir, *, scheduler=None, client=None, n_workers=
         nonlocal nfail
         key = keys[i]
         rec = {"inputs": cases[i], "key": key, "status": out["status"], "result": out["result"],
-               "error": out["error"], "elapsed_s": out["elapsed_s"]}
+               "error": out["error"], "elapsed_s": out["elapsed_s"], "cpu_s": out.get("cpu_s", 0.0)}
         if out["status"] == "ok":
             atomic_write(_cache_path(cache_dir, key), json.dumps(
                 {"key": key, "func": name, "code": version, "inputs": _jsonable(cases[i]), "status": "ok",
-                 "result": out["result"], "elapsed_s": out["elapsed_s"]}))
+                 "result": out["result"], "elapsed_s": out["elapsed_s"], "cpu_s": out.get("cpu_s", 0.0)}))
         else:
             nfail += 1
             rec["traceback"] = out.get("traceback", "")

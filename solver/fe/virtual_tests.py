@@ -19,7 +19,7 @@ from ..errors import KimaModeError, KimaValueError
 from ..model import Soil
 from . import fit as F
 
-__all__ = ["virtual_test", "fe_soil_from_text", "engine"]
+__all__ = ["virtual_test", "fe_soil_from_text", "engine", "plate_speed_at"]
 
 
 def _soilfile():
@@ -70,7 +70,8 @@ def virtual_test(test, runner, soil, group="", samples=60, mesh=None, **kw):
     -------
     dict
         plate: ``z`` [m], ``p`` [Pa], ``phase`` (0 first loading, 2k+1 k-th
-        unloading, 2k+2 k-th reloading); shear: ``j`` [m], ``tau`` [Pa];
+        unloading, 2k+2 k-th reloading), ``vn`` (the plate's sinking speed at each
+        sample [m/s], > 0 down; FE: also ``travel``, the imposed plate travel [m]); shear: ``j`` [m], ``tau`` [Pa];
         and ``meta`` (run facts: elements, steps, energy balance, ...).
     """
     if runner == "analytic":
@@ -106,21 +107,30 @@ def _program_path(program, samples):
 
 
 def _analytic_plate(soil, b, L, v, program, samples):
-    """Plate pressure along the program from the KIMA laws: eq. 7.1 on virgin loading, eq. 2.14 below z_A."""
+    """Plate pressure along the program from the KIMA laws.
+
+    Virgin loading: eq. 7.1 at speed ``v``; below the deepest sinkage z_A so far: eq. 2.14 with the
+    KIMA reload damping ``(1 + c_h v_n)`` of :func:`solver.fe.fit.reload_line_pressure` (reloading
+    at most the virgin k z^n), the plate moving at constant speed ``v`` on every leg and standing
+    (v_n = 0, no rate term) at the turning points between legs.
+    """
     z, ph = _program_path(program, samples)
     k = soil.k_eq(b)
     zA = 0.0
     p = np.empty_like(z)
+    vn = np.empty_like(z)
     prev = 0.0
+    turn = np.r_[ph[1:] != ph[:-1], False]  # the last sample of a leg that another leg follows
     for i, zi in enumerate(z):
         down = zi >= prev
+        vn[i] = 0.0 if turn[i] else (v if down else -v)
         if zi >= zA and down:
             zA = zi
-            p[i] = k * zi ** soil.n + soil.cs * v / (b * L)  # seed eq. 7.1 (virgin loading at speed v)
-        else:
-            p[i] = max(0.0, k * zA ** soil.n - soil.ku * (zA - zi))  # seed eq. 2.14
+            p[i] = k * zi ** soil.n + soil.cs * vn[i] / (b * L)  # seed eq. 7.1 (virgin loading at speed v)
+        else:  # seed eq. 2.14 with the KIMA reload damping
+            p[i] = F.reload_line_pressure(zA, k * zA ** soil.n, zi, soil.ku, vn[i], soil.reload_damping, k, soil.n)
         prev = zi
-    return {"z": z, "p": p, "phase": ph, "meta": {"runner": "analytic"}}
+    return {"z": z, "p": p, "phase": ph, "vn": vn, "meta": {"runner": "analytic"}}
 
 
 def _analytic_shear(soil, sigma, travel, samples):
@@ -230,6 +240,26 @@ def _fe_plate(soil, mesh, samples, b, L, v, program):
                           program, samples)
     sink = _resample_plate({"z": travel, "p": np.asarray(r.sinkage_m, float), "leg": leg}, program, samples)
     out["travel"], out["z"] = out["z"], sink["p"]
+    out["vn"] = plate_speed_at(P.sinkage_path(list(program), v), out["travel"], out["phase"])
+    return out
+
+
+def plate_speed_at(path, travel, phase):
+    """Sinking speed [m/s] (> 0 down) of a plate-run sample from its leg and imposed travel.
+
+    ``path`` is the run's :class:`solver.fe.plate.SinkagePath` (constant speed with half-cosine
+    ramps at the ends of every leg); ``travel`` [m] and ``phase`` (leg index) are the samples'.
+    """
+    t = np.linspace(0.0, path.t_end, 40001)
+    s = np.array([path.sinkage(ti) for ti in t])
+    vel = np.array([path.velocity(ti) for ti in t])
+    leg = np.clip(np.searchsorted(path.starts, t, side="right") - 1, 0, len(path.durations) - 1)
+    travel, phase = np.asarray(travel, float), np.asarray(phase)
+    out = np.zeros(travel.size)
+    for k in np.unique(phase):
+        on, sel = leg == k, phase == k
+        o = np.argsort(s[on], kind="stable")
+        out[sel] = np.interp(travel[sel], s[on][o], vel[on][o])
     return out
 
 

@@ -182,3 +182,94 @@ def test_residual_plot_written(tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     d = f.as_dict()
     assert set(d["params"]) == {"kc", "kphi", "n", "cs"} and d["identifiable"]
+
+
+# --------------------------------------------------------------------------- reload damping c_h
+
+
+def _kernel_loops(truth, ch, speeds, depths=(0.01, 0.02, 0.04), ku=3.0e7, b=0.1, backoff=0.3, npts=40,
+                  law="kernel", eta=0.0):
+    """Load-unload-reload loops of a plate made by the KIMA kernel's own law.
+
+    ``solver.kima.kernels.reload_loop`` (the function the compiled contact calls) on Wong's line
+    (eq. 2.14, no tension), capped by the virgin k z^n; ``law="friction"`` makes a
+    rate-independent loop instead (line x (1 + eta sgn v)).  Loop energy by np.trapezoid.
+    """
+    from solver.kima.kernels import reload_loop
+
+    k, n = truth["kc"] / b + truth["kphi"], truth["n"]
+    loops = []
+    for v in speeds:
+        for zA in depths:
+            zu = np.linspace(zA, zA * (1 - backoff), npts)
+            z = np.r_[zu, zu[::-1][1:]]
+            vn = np.r_[np.full(npts, -v), np.full(npts - 1, v)]
+            vn[0] = vn[-1] = 0.0                                        # the plate stands at z_A
+            line = np.maximum(k * zA ** n - ku * (zA - z), 0.0)          # seed eq. 2.14
+            virgin = k * z ** n
+            if law == "kernel":
+                p = np.array([reload_loop(s, g, ch, w) for s, g, w in zip(line, virgin, vn)])
+            else:
+                p = np.array([reload_loop(s, g, eta, np.sign(w)) for s, g, w in zip(line, virgin, vn)])
+            W = float(np.trapezoid(p, z))
+            loops.append({"zA": zA, "z": z, "vn": vn, "W": W, "v": v})
+    return loops, k, n, ku
+
+
+def test_reload_damping_recovered_from_the_kima_kernel_loops():
+    from solver.fe.fit import fit_reload_damping, loss_rate_exponent
+
+    t = _seed_table()
+    loops, k, n, ku = _kernel_loops(t, 0.7, speeds=(0.05, 0.1, 0.2))
+    assert min(lp["W"] for lp in loops) > 0.0                          # every loop dissipates
+    f = fit_reload_damping(loops, ku, k, n)
+    assert f["ch"] == pytest.approx(0.7, rel=1e-6)
+    # a Hunt-Crossley loop loses energy in proportion to the rate: exponent near 1, not 0
+    r = loss_rate_exponent([lp["v"] for lp in loops], [lp["W"] for lp in loops], group=[lp["zA"] for lp in loops])
+    lo, hi = r.interval("alpha")
+    assert 0.8 < r["alpha"] <= 1.0 + 1e-9 and lo > 0.5
+
+
+def test_reload_damping_interval_covers_truth_with_noise():
+    from solver.fe.fit import fit_reload_damping
+
+    t = _seed_table()
+    loops, k, n, ku = _kernel_loops(t, 0.7, speeds=(0.05, 0.2))
+    rng = np.random.default_rng(11)
+    hits = 0
+    for _ in range(30):
+        noisy = [dict(lp, W=lp["W"] * (1 + 0.05 * rng.normal())) for lp in loops]
+        f = fit_reload_damping(noisy, ku, k, n)
+        lo, hi = f.interval("ch")
+        hits += lo <= 0.7 <= hi
+        assert hi - lo < 0.7                                            # informative
+    assert hits >= 24                                                   # nominal 95 %
+
+
+def test_rate_independent_loop_is_recognised():
+    from solver.fe.fit import fit_reload_damping, loss_rate_exponent
+
+    t = _seed_table()
+    loops, k, n, ku = _kernel_loops(t, 0.0, speeds=(0.05, 0.1, 0.2), law="friction", eta=0.15)
+    W = [lp["W"] for lp in loops]
+    r = loss_rate_exponent([lp["v"] for lp in loops], W, group=[lp["zA"] for lp in loops])
+    lo, hi = r.interval("alpha")
+    assert lo <= 0.0 <= hi and hi < 0.2                                 # no rate dependence
+    feta = fit_reload_damping(loops, ku, k, n, form="rate-independent")
+    fch = fit_reload_damping(loops, ku, k, n)
+    assert feta["eta"] == pytest.approx(0.15, rel=1e-6)
+    assert fch.rmse > 0.1 and feta.rmse < 1e-6                          # c_h is the wrong form here
+
+
+def test_reload_damping_bad_input():
+    from solver.fe.fit import fit_reload_damping
+
+    t = _seed_table()
+    loops, k, n, ku = _kernel_loops(t, 0.7, speeds=(0.1,), depths=(0.02,))
+    with pytest.raises(KimaValueError, match="^loops:"):
+        fit_reload_damping(loops, ku, k, n)
+    with pytest.raises(KimaValueError, match="^form:"):
+        fit_reload_damping(loops * 2, ku, k, n, form="viscous")
+    bad = [dict(loops[0], z=loops[0]["z"][:-1])] * 2
+    with pytest.raises(KimaValueError, match=r"^loops\[0\]\.vn:"):
+        fit_reload_damping(bad, ku, k, n)

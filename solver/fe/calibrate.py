@@ -372,7 +372,7 @@ def fit_cycles(cycle_runs, k, n, iterations=50):
         pts.append((zA, pA, zc, pc, vnc))
         for lp in lps:
             lp["v"] = float(case["v"])
-        loops += lps
+        loops += [lp for lp in lps if lp["W"] > 0.0]  # a loop that gains energy is no dissipation to fit
     zA, pA, zc, pc, vnc = (np.concatenate([q[i] for q in pts]) for i in range(5))
     ch, fch, feta = 0.0, None, None
     for _ in range(iterations if len(loops) >= 2 else 1):
@@ -694,13 +694,13 @@ def _reload_damping_summary(fc, base):
     """What the loops say about the reload damping: value, form, rate dependence (JSON-able + a note)."""
     fch, feta, rate = fc["ch"], fc["eta"], fc["rate"]
     out = {"ch": None, "ch_ci95": None, "eta": None, "eta_ci95": None, "alpha": None, "alpha_ci95": None,
-           "rmse_rate_J_m2": None, "rmse_rate_independent_J_m2": None, "verdict": ""}
+           "rel_rmse_rate": None, "rel_rmse_rate_independent": None, "verdict": ""}
     if fch is None:
         out["verdict"] = "fewer than 2 loops"
         out["note"] = f"reload_damping not fitted (fewer than 2 loops): {base.reload_damping} s/m from {base.name}"
         return out
     out.update(ch=fch["ch"], ch_ci95=list(fch.interval("ch")), eta=feta["eta"], eta_ci95=list(feta.interval("eta")),
-               rmse_rate_J_m2=fch.rmse, rmse_rate_independent_J_m2=feta.rmse)
+               rel_rmse_rate=fch.rmse, rel_rmse_rate_independent=feta.rmse)
     speeds = sorted({r["v"] for r in fc["loops"]})
     vtxt = "/".join(f"{v:g}" for v in speeds)
     head = (f"reload_damping c_h = {fch['ch']:.4g} s/m [{fch.interval('ch')[0]:.3g}, {fch.interval('ch')[1]:.3g}] "
@@ -718,8 +718,8 @@ def _reload_damping_summary(fc, base):
         out["verdict"] = "rate-independent"
         tail = (f"the loop loss does not grow with the plate speed (W ~ v^{al:.2f}, 95 % [{lo:.2f}, {hi:.2f}]; "
                 "Hunt-Crossley's c_h needs ~v^1): c_h is the wrong form for this plastic loop and holds only near "
-                f"the test speeds; the rate-independent form eta = {feta['eta']:.3g} [-] (loop RMSE "
-                f"{feta.rmse:.3g} against {fch.rmse:.3g} J/m^2 for c_h) corresponds to c_h = eta / v at a vertical rate v")
+                f"the test speeds; the rate-independent form eta = {feta['eta']:.3g} [-] (relative loop-energy RMSE "
+                f"{100 * feta.rmse:.3g} % against {100 * fch.rmse:.3g} % for c_h) corresponds to c_h = eta / v at a vertical rate v")
     elif lo <= 1.0 <= hi and not lo <= 0.0 <= hi:
         out["verdict"] = "rate-dependent, consistent with c_h"
         tail = f"the loop loss grows with the plate speed as c_h assumes (W ~ v^{al:.2f}, 95 % [{lo:.2f}, {hi:.2f}])"

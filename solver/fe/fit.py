@@ -637,7 +637,9 @@ def fit_reload_damping(loops, ku, k, n, form="rate"):
     Returns
     -------
     FitResult
-        ``ch`` [s/m] or ``eta`` [-], with 95 % interval over the loops (needs >= 2 loops).
+        ``ch`` [s/m] or ``eta`` [-], with 95 % interval over the loops (needs >= 2 loops). The
+        misfit is relative (model / observed loop energy - 1, so ``rmse`` is a fraction): the
+        loops of a test differ in size by an order of magnitude and their errors with them.
 
     Examples
     --------
@@ -666,10 +668,12 @@ def fit_reload_damping(loops, ku, k, n, form="rate"):
         pA = float(lp.get("pA", k * zA ** n))
         paths.append((zA, pA, z, vn if form == "rate" else np.sign(vn)))
     W = _check("loops.W", [float(lp["W"]) for lp in loops])
+    if np.any(W <= 0.0):
+        raise KimaValueError("loops.W", f"loop energies must be > 0 (a loop that dissipates), got {W.tolist()}")
 
-    def fun(q):
+    def fun(q):  # relative misfit: loops of different depth and speed differ by an order of magnitude
         return np.array([loop_energy(z, reload_line_pressure(zA, pA, z, ku, vn, q[0], k, n))
-                         for zA, pA, z, vn in paths])
+                         for zA, pA, z, vn in paths]) / W
 
     # start: the small-damping linearisation W = c_h * sum(p_line |v_n| |dz|)
     g = np.array([loop_energy(z, reload_line_pressure(zA, pA, z, ku, vn, 1.0, None, None)
@@ -680,8 +684,8 @@ def fit_reload_damping(loops, ku, k, n, form="rate"):
     data = {"zA": np.array([p[0] for p in paths]),
             "v": np.array([float(lp.get("v", np.max(np.abs(lp["vn"])))) for lp in loops])}
     fr = _nls(f"loop energy of eq. 2.14 x (1 + {'c_h v_n' if form == 'rate' else 'eta sgn v_n'})", (name,),
-              (unit,), fun, [q0], W, data, lower=[0.0], upper=[1e3], x_scale=[q0],
-              ylabel="loop energy [J/m²]")
+              (unit,), fun, [q0], np.ones_like(W), data, lower=[0.0], upper=[1e3], x_scale=[q0],
+              ylabel="loop energy, model / observed [-]")
     if fr[name] > 0 and np.allclose(fun([fr[name]]), fun([2.0 * fr[name]]), rtol=1e-6):
         fr.warnings.append(f"{name}: the loop energy saturates (unloading at 0, reloading at the virgin "
                            "curve): the law cannot lose that much energy; the value is a bound")

@@ -224,3 +224,29 @@ def test_rolling_repredict_reads_the_measured_tests():
         res = steady_state(Tire.bridgestone_10_00_20(inflation_pressure=r["inflation_Pa"]), Soil.test_field(),
                            r["load_N"], slip=r["seed"]["slip"], speed=0.25, mode="deformable", allow_clamped=True)
         assert abs(res.My) < 1e-3 * r["load_N"] and r["seed"]["Fx_N"] < 0.0
+
+
+def test_mesh_report_extrapolates_a_known_mesh_error(tmp_path):
+    """Plate curves whose eq. 2.11 parameters carry a second-order mesh error: back to h = 0."""
+    from solver.fe.fit import bekker_pressure
+
+    truth = {"kc": 40e3, "kphi": 1.2e6, "n": 0.6}
+    hs = (0.02, 0.014, 0.01)
+    records = []
+    z = np.linspace(0.0005, 0.02, 40)
+    for h in hs:
+        q = {k: v * (1.0 + 300.0 * h ** 2) for k, v in truth.items()}   # q(h) = q0 (1 + C h^2)
+        for b in (0.06, 0.2):
+            p = bekker_pressure(b, z, 0.0, 0.28, q["kc"], q["kphi"], q["n"], 0.0)
+            records.append({"inputs": {"mesh": {"h_fine": h, "flow": "file"}, "group": "bevameter", "b": b, "v": 0.2,
+                                       "program": [0.02]},
+                            "status": "ok", "error": "", "result": {"z": z.tolist(), "p": p.tolist(),
+                                                                     "phase": [0] * z.size, "meta": {"elements": 1}}})
+    rep = C.mesh_report(records, tmp_path)
+    for k, v in truth.items():
+        ex = rep["extrapolated"][k]
+        assert ex["monotone"] and ex["reliable"] and ex["order"] == pytest.approx(2.0, rel=1e-4)
+        assert ex["q0"] == pytest.approx(v, rel=1e-6)
+    assert rep["fits"][0]["n"] == pytest.approx(0.6 * (1 + 300 * 0.02 ** 2), rel=1e-6)
+    for name in ("mesh_study.md", "mesh_study.json", "mesh_study.png"):
+        assert (tmp_path / name).is_file()

@@ -49,7 +49,7 @@ from . import fit as F
 from . import virtual_tests as VT
 from .sweep import atomic_write, code_version, connect, run_sweep
 
-__all__ = ["Plan", "PLANS", "SHIPPED_SOILS_FE", "calibrate", "plan_cases", "load_soil_input", "fit_cycles",
+__all__ = ["Plan", "PLANS", "SHIPPED_SOILS_FE", "calibrate", "plan_cases", "load_soil_input", "fit_cycles", "mesh_study", "mesh_report",
            "round_trip", "SEED_WIDTHS", "SEED_PRESSURES", "PLATE_LENGTH", "DEFAULT_SOIL_FE"]
 
 #: Plate widths of the seed's virtual pressure-sinkage tests [m] (ch. 7.1).
@@ -647,6 +647,187 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     atomic_write(report_dir / "report.md", _report_md(rep, f71, fdeep, f72, fku, fwong))
     say(f"wrote {out} and {report_dir / 'report.md'} ({rep['wall_s']:.1f} s)")
     return rep
+
+
+def mesh_study(soil_file=None, out_dir="mesh_study", h_fine=(0.02, 0.014, 0.01), widths=(0.06, 0.2), speed=0.2,
+               sinkage=0.02, h_coarse=0.08, block=(1.0, 1.0, 0.5), flow="file", samples=40, scheduler=None,
+               n_workers=None, cache_dir=None, progress=True):
+    """Mesh convergence of the virtual pressure-sinkage test and of its eq. 2.11 fit.
+
+    The plate runs of the calibration (:func:`solver.fe.virtual_tests.virtual_test`) at three
+    element sizes under the plate for each width, one speed; per mesh the fit of eq. 2.11
+    (k_c, k_phi, n; the single speed's rate share stays inside the moduli); then the
+    Richardson extrapolation (:func:`solver.fe.fit.richardson`) of the fitted parameters and
+    of the plate pressure at 2, 5, 10 and 20 mm to zero element size, with the observed order
+    and the grid-convergence index.
+
+    Parameters
+    ----------
+    soil_file : path, optional
+        FE soil file (default the shipped test-field soil).
+    out_dir : path
+        Folder for ``mesh_study.json``, ``mesh_study.md``, ``mesh_study.png`` and the run cache.
+    h_fine : sequence of 3 float
+        Element sizes under the plate [m], decreasing.
+    widths : sequence of float
+        Plate widths [m] (>= 2 to separate k_c and k_phi).
+    speed, sinkage : float
+        Sinking speed [m/s] and final sinkage [m].
+    h_coarse, block, flow, samples
+        As in :class:`Plan`.
+    scheduler, n_workers, cache_dir, progress
+        As in :func:`calibrate`.
+
+    Returns
+    -------
+    dict
+        The study (also in ``mesh_study.json``).
+    """
+    t0 = time.perf_counter()
+    h_fine = tuple(float(h) for h in h_fine)
+    if len(h_fine) != 3 or not all(a > b > 0 for a, b in zip(h_fine, h_fine[1:])):
+        raise KimaValueError("h_fine", f"needs three decreasing element sizes > 0, got {h_fine}")
+    if len(set(widths)) < 2:
+        raise KimaValueError("widths", "needs >= 2 plate widths (k_c and k_phi)")
+    out_dir = Path(out_dir)
+    name, text, digest = load_soil_input(soil_file or DEFAULT_SOIL_FE)
+    cases = []
+    for h in h_fine:
+        mesh = {"h_fine": h, "h_coarse": h_coarse, "block": list(block), "flow": flow}
+        for b in widths:
+            cases.append(dict(runner="fe", soil=text, mesh=mesh, samples=samples, test="plate", group="bevameter",
+                              b=float(b), L=PLATE_LENGTH, v=float(speed), program=[float(sinkage)]))
+    sw = run_sweep(VT.virtual_test, cases, Path(cache_dir) if cache_dir else out_dir / "cache", scheduler=scheduler,
+                   n_workers=n_workers, progress=progress, desc="mesh study")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sw.write_table(out_dir / "runs.csv")
+    rep = mesh_report(sw.records, out_dir, soil={"file": Path(soil_file or DEFAULT_SOIL_FE).name, "sha256": digest},
+                      sweep={"counts": sw.counts, "wall_s": sw.wall_s, "load_average": list(os.getloadavg())})
+    rep["wall_s"] = time.perf_counter() - t0
+    atomic_write(out_dir / "mesh_study.json", json.dumps(_clean(rep), indent=1))
+    return rep
+
+
+def mesh_report(records, out_dir, soil=None, sweep=None):
+    """Fits, extrapolation, PNG and tables of a mesh study from its sweep records (see :func:`mesh_study`).
+
+    ``records``: the sweep's records (``inputs`` with ``mesh.h_fine``, ``b``, ``v``, ``program``;
+    ``status``, ``result``, optionally ``elapsed_s``/``cpu_s``) of plate runs at three element sizes.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    h_fine = tuple(sorted({float(r["inputs"]["mesh"]["h_fine"]) for r in records}, reverse=True))
+    widths = sorted({float(r["inputs"]["b"]) for r in records})
+    i0 = records[0]["inputs"]
+    speed, sinkage, flow = float(i0["v"]), float(i0["program"][-1]), i0["mesh"].get("flow", "file")
+    sweep = dict(sweep or {})
+    sweep["cpu_s"] = sum(r.get("cpu_s", 0.0) for r in records if r["status"] == "ok")
+    sweep["runs"] = [{"h_fine": r["inputs"]["mesh"]["h_fine"], "b": r["inputs"]["b"], "status": r["status"],
+                      "error": r.get("error", ""), "elapsed_s": r.get("elapsed_s"), "cpu_s": r.get("cpu_s"),
+                      "elements": (r["result"] or {}).get("meta", {}).get("elements"),
+                      "engine_wall_s": (r["result"] or {}).get("meta", {}).get("wall_s")} for r in records]
+    rep = {"soil_input": soil or {}, "h_fine": list(h_fine), "widths": widths, "speed": speed, "sinkage": sinkage,
+           "flow": flow, "sweep": sweep, "fits": [], "pressure": [], "extrapolated": {}}
+    curves = {}
+    for h in h_fine:
+        recs = [(r["inputs"], r["result"]) for r in records if r["inputs"]["mesh"]["h_fine"] == h]
+        b, z, v, p = _plate_points(recs, "bevameter")
+        for case, res in recs:
+            if res is not None:
+                curves[(h, case["b"])] = (np.asarray(res["z"], float), np.asarray(res["p"], float))
+        if np.unique(b).size < 2:
+            rep["fits"].append({"h_fine": h, "error": "fewer than two widths finished"})
+            continue
+        f = F.fit_pressure_sinkage(b, z, p, v=v, L=PLATE_LENGTH, fit_cs=False, cs=0.0)
+        rep["fits"].append({"h_fine": h, **{k: f[k] for k in ("kc", "kphi", "n")}, "ci95": {k: list(f.interval(k))
+                            for k in ("kc", "kphi", "n")}, "rmse": f.rmse, "r2": f.r2, "warnings": f.warnings})
+    for (h, b), (zz, pp) in sorted(curves.items()):
+        row = {"h_fine": h, "b": b}
+        for zq in (0.002, 0.005, 0.01, 0.02):
+            row[f"p_{zq * 1e3:.0f}mm"] = float(np.interp(zq, zz, pp)) if zz.max() >= zq - 1e-9 else None
+        rep["pressure"].append(row)
+    good = [fr for fr in rep["fits"] if "kc" in fr]
+    if len(good) == 3:
+        for k in ("kc", "kphi", "n"):
+            rep["extrapolated"][k] = F.richardson(h_fine, [fr[k] for fr in good])
+    for b in widths:
+        rows = [r for r in rep["pressure"] if r["b"] == b]
+        for zq in ("p_2mm", "p_5mm", "p_10mm", "p_20mm"):
+            vals = [r[zq] for r in rows]
+            if len(vals) == 3 and None not in vals:
+                rep["extrapolated"][f"{zq}_b{b * 1e3:.0f}mm"] = F.richardson(h_fine, vals)
+    rep["seed_tables"] = {"kc": 51.6e3, "kphi": 1358.7e3, "n": 0.882, "source": "seed Table 7.1"}
+    _plot_mesh_study(rep, curves, out_dir / "mesh_study.png")
+    atomic_write(out_dir / "mesh_study.json", json.dumps(_clean(rep), indent=1))
+    atomic_write(out_dir / "mesh_study.md", _mesh_md(rep))
+    return rep
+
+
+def _plot_mesh_study(rep, curves, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.6))
+    hs = rep["h_fine"]
+    styles = {h: st for h, st in zip(hs, ("-", "--", ":"))}
+    for (h, b), (z, p) in sorted(curves.items()):
+        col = "C0" if b == min(rep["widths"]) else "C3" if b == max(rep["widths"]) else "C2"
+        a1.plot(z * 1e3, p * 1e-3, styles.get(h, "-"), color=col, lw=1.3, label=f"b = {b * 1e3:.0f} mm, h = {h * 1e3:.0f} mm")
+    a1.set_xlabel("sinkage z [mm]")
+    a1.set_ylabel("plate pressure p [kPa]")
+    a1.set_title(f"Virtual pressure-sinkage test at three meshes, {rep['speed']:g} m/s", fontsize=10)
+    a1.grid(alpha=0.3)
+    a1.legend(fontsize=7)
+    good = [fr for fr in rep["fits"] if "kc" in fr]
+    hh = np.array([fr["h_fine"] for fr in good]) * 1e3
+    for k, sc, col, lab in (("kphi", 1e-6, "C0", "k_phi [MPa/m^n]"), ("kc", 1e-5, "C1", "k_c [100 kPa/m^(n-1)]"),
+                            ("n", 1.0, "C2", "n [-]")):
+        a2.plot(hh, [fr[k] * sc for fr in good], "o-", color=col, label=lab)
+        ex = rep["extrapolated"].get(k)
+        if ex and ex["q0"] is not None:
+            a2.plot([0.0], [ex["q0"] * sc], "*", ms=11, color=col,
+                    label=f"{k} extrapolated (order {ex['order']:.2f}{'' if ex['reliable'] else ', not reliable'})")
+    a2.set_xlim(left=-0.5)
+    a2.set_xlabel("element size under the plate h [mm]")
+    a2.set_ylabel("fitted value (scaled)")
+    a2.set_title("Eq. 2.11 fitted per mesh; Richardson extrapolation to h = 0", fontsize=10)
+    a2.grid(alpha=0.3)
+    a2.legend(fontsize=7)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write(path, buf.getvalue())
+
+
+def _mesh_md(rep):
+    L = ["# Mesh study of the virtual pressure-sinkage test\n",
+         f"- soil {rep['soil_input'].get('file', '?')} (flow {rep['flow']}), widths {rep['widths']} m, {rep['speed']} m/s, "
+         f"sinkage {rep['sinkage']} m; sweep wall {rep['sweep'].get('wall_s', float('nan')):.0f} s, CPU "
+         f"{rep['sweep']['cpu_s']:.0f} s, load average at the end {rep['sweep'].get('load_average', [float('nan')])[0]:.1f}\n",
+         "| h [mm] | b [mm] | elements | p(2 mm) | p(5 mm) | p(10 mm) | p(20 mm) [kPa] |", "|---|---|---|---|---|---|---|"]
+    el = {(r["h_fine"], r["b"]): r["elements"] for r in rep["sweep"]["runs"]}
+    for r in rep["pressure"]:
+        L.append(f"| {r['h_fine'] * 1e3:.0f} | {r['b'] * 1e3:.0f} | {el.get((r['h_fine'], r['b']))} | "
+                 + " | ".join("-" if r[k] is None else f"{r[k] / 1e3:.1f}" for k in ("p_2mm", "p_5mm", "p_10mm", "p_20mm"))
+                 + " |")
+    L += ["", "| h [mm] | k_c [kPa/m^(n-1)] | k_phi [kPa/m^n] | n | RMSE [kPa] |", "|---|---|---|---|---|"]
+    for fr in rep["fits"]:
+        if "kc" in fr:
+            L.append(f"| {fr['h_fine'] * 1e3:.0f} | {fr['kc'] / 1e3:.4g} | {fr['kphi'] / 1e3:.4g} | {fr['n']:.4g} | "
+                     f"{fr['rmse'] / 1e3:.3g} |")
+    st = rep["seed_tables"]
+    L.append(f"| seed Table 7.1 | {st['kc'] / 1e3:.4g} | {st['kphi'] / 1e3:.4g} | {st['n']:.4g} | |")
+    L += ["", "| quantity | extrapolated to h = 0 | observed order | GCI (finest) | monotone | reliable |",
+          "|---|---|---|---|---|---|"]
+    for k, ex in rep["extrapolated"].items():
+        q0 = "-" if ex["q0"] is None else f"{ex['q0']:.5g}"
+        o = "-" if ex["order"] is None else f"{ex['order']:.2f}"
+        g = "-" if ex["gci"] is None else f"{100 * ex['gci']:.1f} %"
+        L.append(f"| {k} | {q0} | {o} | {g} | {ex['monotone']} | {ex['reliable']} |")
+    return "\n".join(L) + "\n"
 
 
 def _clean(o):

@@ -4,6 +4,7 @@
 ``kima fe calibrate``            virtual bevameter, shear box, repetitive loading ->
                                  a ``Soil`` property file + report (solver.fe.calibrate)
 ``kima fe sweep-check``          a few probe tasks through a Dask scheduler (cluster check)
+``kima fe mesh-study``           the plate test at three meshes, eq. 2.11 per mesh, Richardson
 ===============================  ===================================================
 """
 
@@ -45,6 +46,18 @@ def register(subparsers):
     p.add_argument("--out", metavar="FILE", required=True, help="Soil property file to write (TOML)")
     p.set_defaults(func=_calibrate)
 
+    m = sub.add_parser("mesh-study", help="mesh convergence of the virtual pressure-sinkage test",
+                       description="Plate runs at three element sizes x two or more widths, eq. 2.11 fitted per "
+                                   "mesh and Richardson-extrapolated (docs/fe_calibration.md).")
+    m.add_argument("--soil-fe", metavar="FILE", default=None, help="FE soil file (default test_field)")
+    m.add_argument("--h", type=float, nargs=3, default=(0.02, 0.014, 0.01), help="element sizes [m], decreasing")
+    m.add_argument("--widths", type=float, nargs="+", default=(0.06, 0.2), help="plate widths [m]")
+    m.add_argument("--speed", type=float, default=0.2, help="sinking speed [m/s]")
+    m.add_argument("--workers", type=int, default=None, help="local workers (0: in this process)")
+    m.add_argument("--scheduler", metavar="ADDRESS", default=None, help="Dask scheduler address")
+    m.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    m.set_defaults(func=_mesh_study)
+
     c = sub.add_parser("sweep-check", help="run probe tasks through a Dask scheduler",
                        description="Check a Dask set-up: a few probe tasks through the scheduler, cached.")
     c.add_argument("--scheduler", metavar="ADDRESS", default=None, help="scheduler address (default: local)")
@@ -67,7 +80,17 @@ def _calibrate(args):
     s = rep["soil"]
     print(f"{Path(args.out)}: kc {s['kc'] / 1e3:.4g} kPa/m^(n-1), kphi {s['kphi'] / 1e3:.5g} kPa/m^n, "
           f"n {s['n']:.4g}, cs {s['cs']:.4g} N s/m, c {s['c'] / 1e3:.4g} kPa, phi {s['phi'] * 57.29577951308232:.4g} deg, "
-          f"K {s['Kx'] * 1e3:.4g} mm, ku {s['ku'] / 1e6:.4g} MPa/m; runs {rep['sweep']['counts']}")
+          f"K {s['Kx'] * 1e3:.4g} mm, ku {s['ku'] / 1e6:.4g} MPa/m, reload_damping {s['reload_damping']:.4g} s/m; "
+          f"runs {rep['sweep']['counts']}")
+    return 0
+
+
+def _mesh_study(args):
+    from .calibrate import mesh_study
+
+    rep = mesh_study(args.soil_fe, args.out, h_fine=args.h, widths=args.widths, speed=args.speed,
+                     scheduler=args.scheduler, n_workers=args.workers)
+    print(f"{Path(args.out) / 'mesh_study.md'}: runs {rep['sweep']['counts']}, wall {rep['wall_s']:.0f} s")
     return 0
 
 

@@ -44,7 +44,7 @@ from ..errors import KimaValueError
 
 __all__ = ["bekker_pressure", "janosi_shear", "unload_pressure", "reload_line_pressure", "loop_energy",
            "FitResult", "fit_pressure_sinkage", "fit_shear", "fit_unload_reload", "fit_reload_damping",
-           "loss_rate_exponent", "COND_LIMIT", "CORR_LIMIT", "RELWIDTH_LIMIT", "R2_LIMIT"]
+           "loss_rate_exponent", "richardson", "COND_LIMIT", "CORR_LIMIT", "RELWIDTH_LIMIT", "R2_LIMIT"]
 
 #: Scaled-Jacobian condition number above which a fit is flagged ill-conditioned.
 COND_LIMIT = 1e4
@@ -731,3 +731,56 @@ def loss_rate_exponent(v, W, group=None):
     names = ("alpha",) + tuple(f"lnW0_{i}" for i in range(levels.size))
     return _nls("ln W = alpha ln v + ln W0(group)", names, ("-",) * len(names), lambda q: A @ q, a0, y,
                 {"v": v, "group": g}, x_scale=np.maximum(np.abs(a0), 1.0), ylabel="ln loop energy")
+
+
+def richardson(h, q):
+    """Richardson extrapolation of a mesh-dependent quantity to zero element size.
+
+    Three meshes ``h1 > h2 > h3`` (any ratios): the observed order ``p`` from
+    ``(q1 - q2) / (q2 - q3) = (h1^p - h2^p) / (h2^p - h3^p)`` (solved numerically), then
+    ``q0 = q3 - (q2 - q3) h3^p / (h2^p - h3^p)`` and Roache's grid-convergence index of the
+    finest mesh ``GCI = 1.25 |q2 - q3| / ((h2/h3)^p - 1) / |q3|``.
+
+    Parameters
+    ----------
+    h : sequence of 3 float
+        Element sizes [m], decreasing.
+    q : sequence of 3 float
+        The quantity on those meshes.
+
+    Returns
+    -------
+    dict
+        ``q0`` (extrapolated), ``order`` p, ``gci`` (relative), ``monotone`` (True when the
+        differences have one sign: otherwise no order exists and ``q0`` is None) and
+        ``reliable`` (monotone and 0.5 <= p <= 4, the asymptotic range of a first- or
+        second-order discretisation).
+
+    >>> r = richardson([0.04, 0.02, 0.01], [1.0 + 0.04**2, 1.0 + 0.02**2, 1.0 + 0.01**2])
+    >>> round(r["q0"], 9), round(r["order"], 6), r["reliable"]
+    (1.0, 2.0, True)
+    """
+    from scipy.optimize import brentq
+
+    h = np.asarray(h, float)
+    q = np.asarray(q, float)
+    if h.shape != (3,) or q.shape != (3,) or not np.all(np.diff(h) < 0) or np.any(h <= 0):
+        raise KimaValueError("h", f"needs three decreasing element sizes > 0 and three values, got {h}, {q}")
+    d12, d23 = q[0] - q[1], q[1] - q[2]
+    out = {"q0": None, "order": None, "gci": None, "monotone": bool(d12 * d23 > 0), "reliable": False,
+           "h": h.tolist(), "q": q.tolist()}
+    if not out["monotone"]:
+        return out
+    ratio = d12 / d23
+
+    def g(p):
+        return (h[0] ** p - h[1] ** p) / (h[1] ** p - h[2] ** p) - ratio
+
+    lo, hi = 1e-3, 12.0
+    if g(lo) * g(hi) > 0:
+        return out
+    p = float(brentq(g, lo, hi, xtol=1e-12))
+    q0 = float(q[2] - d23 * h[2] ** p / (h[1] ** p - h[2] ** p))
+    gci = float(1.25 * abs(d23) / ((h[1] / h[2]) ** p - 1.0) / abs(q[2])) if q[2] else float("inf")
+    out.update(q0=q0, order=p, gci=gci, reliable=bool(0.5 <= p <= 4.0))
+    return out

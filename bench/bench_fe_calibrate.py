@@ -55,19 +55,27 @@ def scaling(tasks, work):
           "so this is what this machine gives now)")
 
 
-def pipeline(plan, deep, out_dir):
+def pipeline(plan, deep, out_dir, workers=2):
+    load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     try:
-        rep = calibrate(None, Path(out_dir) / "soil.toml", plan=plan, deep=deep, runner="fe", progress=True)
+        rep = calibrate(None, Path(out_dir) / "soil.toml", plan=plan, deep=deep, runner="fe", progress=True,
+                        n_workers=workers)
         runner = "fe"
     except KimaModeError as exc:
         print(f"  FE engine not available ({exc}); timing the analytic runner (pipeline overhead only)")
         rep = calibrate(None, Path(out_dir) / "soil.toml", plan=plan, deep=deep, runner="analytic", progress=False)
         runner = "analytic"
     wall = time.perf_counter() - t0
-    print(f"  plan {plan}{' + deep' if deep else ''} ({runner} runner): {wall:.1f} s wall, runs {rep['sweep']['counts']}, "
-          f"sweep {rep['sweep']['wall_s']:.1f} s; report in {out_dir}")
-    return wall
+    sw = rep["sweep"]
+    print(f"  plan {plan}{' + deep' if deep else ''} ({runner} runner): {wall:.1f} s wall, runs {sw['counts']}, "
+          f"sweep {sw['wall_s']:.1f} s, load average {load0:.1f} -> {os.getloadavg()[0]:.1f}; report in {out_dir}")
+    # what the same plan needs on free cores: the runs' CPU time shared by the workers, plus the serial part
+    serial = wall - sw["wall_s"]
+    free = sw["cpu_s"] / workers + serial
+    print(f"  CPU time of the runs {sw['cpu_s']:.1f} s; serial part (start-up, fits, PNGs) {serial:.1f} s; "
+          f"on {workers} free cores about {free:.0f} s")
+    return wall, free
 
 
 def main(argv=None):
@@ -83,12 +91,14 @@ def main(argv=None):
     scaling(a.tasks, a.work)
     out = Path(a.out or tempfile.mkdtemp(prefix="kima-bench-cal-"))
     print("calibration --quick:")
-    w = pipeline("quick", a.deep, out / "quick")
-    print(f"  target <= 180 s: {'met' if w <= 180 else 'NOT met'}")
+    w, free = pipeline("quick", a.deep, out / "quick")
+    print(f"  target <= 180 s: {'met' if w <= 180 else 'NOT met'} at this load; on free cores "
+          f"{'met' if free <= 180 else 'NOT met'}")
     if a.full:
         print("calibration (default plan):")
-        w = pipeline("default", a.deep, out / "default")
-        print(f"  target <= 3600 s: {'met' if w <= 3600 else 'NOT met'}")
+        w, free = pipeline("default", a.deep, out / "default")
+        print(f"  target <= 3600 s: {'met' if w <= 3600 else 'NOT met'} at this load; on free cores "
+              f"{'met' if free <= 3600 else 'NOT met'}")
 
 
 if __name__ == "__main__":

@@ -53,6 +53,8 @@ def register(subparsers):
     m.add_argument("--h", type=float, nargs=3, default=(0.02, 0.014, 0.01), help="element sizes [m], decreasing")
     m.add_argument("--widths", type=float, nargs="+", default=(0.06, 0.2), help="plate widths [m]")
     m.add_argument("--speed", type=float, default=0.2, help="sinking speed [m/s]")
+    m.add_argument("--flow", choices=("file", "associated", "dilatancy", "abaqus"), default="file",
+                   help="flow rule of the MDPC soil (default: as the soil file says)")
     m.add_argument("--workers", type=int, default=None, help="local workers (0: in this process)")
     m.add_argument("--scheduler", metavar="ADDRESS", default=None, help="Dask scheduler address")
     m.add_argument("--out", metavar="DIR", required=True, help="output folder")
@@ -88,7 +90,7 @@ def _calibrate(args):
 def _mesh_study(args):
     from .calibrate import mesh_study
 
-    rep = mesh_study(args.soil_fe, args.out, h_fine=args.h, widths=args.widths, speed=args.speed,
+    rep = mesh_study(args.soil_fe, args.out, h_fine=args.h, widths=args.widths, speed=args.speed, flow=args.flow,
                      scheduler=args.scheduler, n_workers=args.workers)
     print(f"{Path(args.out) / 'mesh_study.md'}: runs {rep['sweep']['counts']}, wall {rep['wall_s']:.0f} s")
     return 0

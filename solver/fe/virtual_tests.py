@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import KimaModeError, KimaValueError
+from ..errors import FEInstabilityError, KimaModeError, KimaValueError
 from ..model import Soil
 from . import fit as F
 
@@ -153,6 +153,22 @@ def engine(name):
 RAMP = 0.001
 #: History rows per leg of a plate run.
 ROWS_PER_LEG = 400
+#: Largest relative energy-balance error of a run whose curve enters a fit (a larger one means the
+#: run went unstable without the engine stopping it: the run fails, naming the error).
+BALANCE_LIMIT = 0.01
+
+
+def _require_balanced(error, what, t_end, history=None):
+    """Refuse a run whose energy balance does not close (:data:`BALANCE_LIMIT`)."""
+    if not float(error) <= BALANCE_LIMIT:
+        jump = ""
+        if history is not None and "time_s" in history and "internal_J" in history:
+            t, e = np.asarray(history["time_s"]), np.asarray(history["internal_J"])
+            if t.size > 2:
+                k = int(np.argmax(np.diff(e))) + 1
+                jump = f"; the largest jump of the internal energy, {np.diff(e)[k - 1]:.4g} J, is at t = {t[k]:.4g} s"
+        raise FEInstabilityError(-1, float(t_end), -1, f"{what}: energy balance error {100 * float(error):.3g} % > "
+                                 f"{100 * BALANCE_LIMIT:g} % (the run is not valid{jump})")
 
 
 def _schedule(program, speed, ramp=RAMP):
@@ -218,6 +234,8 @@ def _fe_plate(soil, mesh, samples, b, L, v, program):
                             block=tuple(float(a) for a in mesh.get("block", (1.0, 1.0, 0.5))), gravity=True,
                             progress=False, out=d, name="plate", history_points=ROWS_PER_LEG * len(program))
         X.require_unscaled(r.fe, "FE soil calibration")
+        _require_balanced(r.balance["error"], f"plate run b = {b} m, v = {v} m/s, h_fine = {mesh['h_fine']} m",
+                          float(r.time_s[-1]), r.fe.history)
         pngs = _png_payload(r.files)
     travel = np.asarray(r.travel_m, float)
     leg = np.zeros(travel.size, dtype=np.int64)
@@ -340,6 +358,8 @@ def _fe_shear(soil, mesh, samples, sigma, travel, v):
                                 progress=False)
         res = X.run(model, st)
         X.require_unscaled(res, "FE soil calibration")
+        _require_balanced(res.energies["balance_error"], f"shear box sigma = {sigma} Pa, h_fine = {hf} m", t_end,
+                          res.history)
         pngs = _png_payload(res.files)
     h = res.history
     t = np.asarray(h["time_s"])

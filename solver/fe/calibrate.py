@@ -265,13 +265,31 @@ def plan_cases(plan, soil_text, runner="fe", deep=False):
 # post-processing
 
 
+#: A plate sample enters eq. 7.1 only at the run's full speed: the final deceleration (the
+#: plate stopping at the target depth) unloads the soil dynamically, which no term of eq. 7.1 is.
+FULL_SPEED = 0.98
+
+
+def _loading(case, res):
+    """Mask of a plate run's first-loading samples at full speed (z > 0, not the final stopping ramp)."""
+    zz, ph = np.asarray(res["z"], float), np.asarray(res["phase"])
+    keep = (ph == 0) & (zz > 0)
+    if "vn" in res:
+        vn = np.asarray(res["vn"], float)
+        idx = np.flatnonzero(ph == 0)
+        if idx.size:
+            after = np.cumsum((np.abs(vn[idx]) >= FULL_SPEED * case["v"])[::-1])[::-1] == 0
+            keep[idx[after]] = False
+    return keep
+
+
 def _plate_points(recs, group, phase0_only=True):
     b, z, v, p = [], [], [], []
     for case, res in recs:
         if case.get("group") != group or res is None:
             continue
-        zz, pp, ph = (np.asarray(res[k], float) for k in ("z", "p", "phase"))
-        keep = (ph == 0) & (zz > 0) if phase0_only else np.ones(zz.size, bool)
+        zz, pp = (np.asarray(res[k], float) for k in ("z", "p"))
+        keep = _loading(case, res) if phase0_only else np.ones(zz.size, bool)
         b += [case["b"]] * int(keep.sum())
         v += [case["v"]] * int(keep.sum())
         z += list(zz[keep])
@@ -419,7 +437,8 @@ def _rms(a):
 def round_trip(soil, recs, L=PLATE_LENGTH):
     """KIMA predictions with ``soil`` against the virtual-test curves they came from.
 
-    Plate: ``Soil.k_eq(b) z^n + c_s v/(b L)`` (eq. 7.1) per curve; shear: eq.
+    Plate: ``Soil.k_eq(b) z^n + c_s v/(b L)`` (eq. 7.1) per curve, on the samples the fit takes
+    (first loading at full speed, :func:`_loading`); shear: eq.
     7.2 with K = K_x. Returns a list of rows (group, case, RMS error [Pa],
     error at the final point [%], RMS relative to the curve's maximum [%]).
     """
@@ -428,13 +447,15 @@ def round_trip(soil, recs, L=PLATE_LENGTH):
         if res is None:
             continue
         if case["test"] == "plate" and case["group"] in ("bevameter", "deep"):
-            z, p, ph = (np.asarray(res[k], float) for k in ("z", "p", "phase"))
-            m = (ph == 0) & (z > 0)
+            z, p = (np.asarray(res[k], float) for k in ("z", "p"))
+            m = _loading(case, res)
             z, p = z[m], p[m]
             pred = soil.k_eq(case["b"]) * z ** soil.n + soil.cs * case["v"] / (case["b"] * case["L"])
             label = f"b={case['b'] * 1e3:.0f} mm v={case['v'] * 1e3:.0f} mm/s"
         elif case["test"] == "shear":
             z, p = np.asarray(res["j"], float), np.asarray(res["tau"], float)
+            on = z <= case["travel"] - 2.0 * VT.RAMP  # as the fit: not the walls' stopping ramp
+            z, p = z[on], p[on]
             pred = (soil.c + case["sigma"] * math.tan(soil.phi)) * (1 - np.exp(-z / soil.Kx))  # seed eq. 7.2
             label = f"sigma={case['sigma'] / 1e3:.0f} kPa"
         else:
@@ -531,6 +552,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
         for part in ("explicit", "mesh", "contact"):
             VT.engine(part)  # a missing engine is one clear error, not 31 failed runs
     cases = plan_cases(plan, text, runner, deep)
+    version = code_version()  # the code the runs are keyed (and reported) with
     client = cluster = None
     if n_workers != 0:
         say(f"connecting to {'scheduler ' + scheduler if scheduler else 'a local cluster'}")
@@ -538,7 +560,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     try:
         say(f"{len(cases)} virtual tests ({runner} runner, plan {plan.name}), cache {cache_dir}")
         sw = run_sweep(VT.virtual_test, cases, cache_dir, client=client, n_workers=n_workers, progress=progress,
-                       desc="virtual soil tests")
+                       desc="virtual soil tests", version=version)
     finally:
         if client is not None:
             client.close()
@@ -552,7 +574,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     say(f"runs: {sw.counts}; fitting")
 
     L = plan.plate_length
-    rep = {"code_version": code_version(), "runner": runner, "plan": dataclasses.asdict(plan),
+    rep = {"code_version": version, "runner": runner, "plan": dataclasses.asdict(plan),
            "soil_input": {"file": str(Path(soil_file).name), "sha256": digest}, "sweep": {"counts": sw.counts,
            "wall_s": sw.wall_s, "cpu_s": sum(r.get("cpu_s", 0.0) for r in sw.records if r["status"] == "ok"),
            "load_average": list(os.getloadavg()), "failed": failed}, "fits": {}, "figures": []}
@@ -579,9 +601,11 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     sig, j, tau = [], [], []
     for case, res in recs:
         if case["test"] == "shear" and res is not None:
-            sig += [case["sigma"]] * len(res["j"])
-            j += list(res["j"])
-            tau += list(res["tau"])
+            jj = np.asarray(res["j"], float)
+            on = jj <= case["travel"] - 2.0 * VT.RAMP  # not the walls' stopping ramp (inertial unloading)
+            sig += [case["sigma"]] * int(on.sum())
+            j += list(jj[on])
+            tau += list(np.asarray(res["tau"], float)[on])
     sig, j, tau = np.array(sig), np.array(j), np.array(tau)
     need(np.unique(sig).size >= 2, "fewer than two shear-box runs finished")
     f72 = F.fit_shear(sig, j, tau)
@@ -638,7 +662,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
         notes.append("fit warnings: " + " | ".join(warn))
     src = (f"kima fe calibrate ({runner} runner{' = pipeline self-check, not an FE calibration' if runner == 'analytic' else ''}): "
            f"{'deep' if deep else str(round(plan.sinkage * 1e3)) + ' mm'} pressure-sinkage, shear box, repetitive loading; "
-           f"soil input {Path(soil_file).name} sha256 {digest[:12]}, plan {plan.name}, code {code_version()}")
+           f"soil input {Path(soil_file).name} sha256 {digest[:12]}, plan {plan.name}, code {version}")
     rep["source"] = src
     rep["notes"] = notes
     rep["wall_s"] = time.perf_counter() - t0
@@ -992,7 +1016,9 @@ def _report_md(rep, f71, fdeep, f72, fku, fwong):
     a("| fit | points | RMSE | R² | cond | warnings |")
     a("|---|---|---|---|---|---|")
     for k, d in rep["fits"].items():
-        a(f"| {k} ({d['law']}) | {d['n_points']} | {d['rmse'] / 1e3:.3g} kPa | {d['r2']:.5f} | {d['cond']:.3g} | "
+        rm = (f"{100 * d['rmse']:.3g} % (relative)" if d["law"].startswith("loop energy") else
+              f"{d['rmse']:.3g} (ln W)" if d["law"].startswith("ln W") else f"{d['rmse'] / 1e3:.3g} kPa")
+        a(f"| {k} ({d['law']}) | {d['n_points']} | {rm} | {d['r2']:.5f} | {d['cond']:.3g} | "
           f"{'; '.join(d['warnings']) or 'none'} |")
     a("\n## Round trip: KIMA laws with the calibrated soil against the virtual-test curves\n")
     a("| group | case | RMS error [kPa] | RMS / max [%] | error at the end [%] |")
@@ -1010,7 +1036,9 @@ def _report_md(rep, f71, fdeep, f72, fku, fwong):
     a("| v [m/s] | z_A [mm] | p_A [kPa] | rebound depth virtual test [mm] | KIMA eq. 2.14 [mm] | loop energy virtual test [J/m²] | KIMA with the fitted c_h [J/m²] | c_h of this loop alone [s/m] |")
     a("|---|---|---|---|---|---|---|---|")
     for c in rep["cycles"]:
-        a(f"| {c['v']:g} | {c['zA'] * 1e3:.1f} | {c['pA'] / 1e3:.1f} | {c['rebound_depth'] * 1e3:.2f} | {c['kima_rebound_depth'] * 1e3:.2f} | "
+        rb = (f"{c['rebound_depth'] * 1e3:.2f}" if math.isfinite(c["rebound_depth"]) else
+              "not reached (p > 0 all the way up)")
+        a(f"| {c['v']:g} | {c['zA'] * 1e3:.1f} | {c['pA'] / 1e3:.1f} | {rb} | {c['kima_rebound_depth'] * 1e3:.2f} | "
           f"{c['loop_J_m2']:.2f} ({c['loop_pct_of_reload_work']:.1f} % of the reloading work) | {c['kima_loop_J_m2']:.2f} | "
           f"{c['ch_this_loop']:.3g} |")
     rd = rep["reload_damping"]

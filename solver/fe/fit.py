@@ -686,6 +686,14 @@ def fit_reload_damping(loops, ku, k, n, form="rate"):
     fr = _nls(f"loop energy of eq. 2.14 x (1 + {'c_h v_n' if form == 'rate' else 'eta sgn v_n'})", (name,),
               (unit,), fun, [q0], np.ones_like(W), data, lower=[0.0], upper=[1e3], x_scale=[q0],
               ylabel="loop energy, model / observed [-]")
+    # R² on the loop energies themselves (the relative misfit's targets are all 1: no variance to explain)
+    fr.warnings = [w for w in fr.warnings if not w.startswith("the law does not describe the data")]
+    Wm = fun([fr[name]]) * W
+    sst = float(np.sum((W - W.mean()) ** 2))
+    fr.r2 = 1.0 - float(np.sum((Wm - W) ** 2)) / sst if sst > 0 else float("nan")
+    fr.data["W"], fr.data["W_model"] = W, Wm
+    if not fr.r2 >= R2_LIMIT and W.size > 2:
+        fr.warnings.append(f"the law does not describe the loop energies (R² {fr.r2:.3f} < {R2_LIMIT})")
     if fr[name] > 0 and np.allclose(fun([fr[name]]), fun([2.0 * fr[name]]), rtol=1e-6):
         fr.warnings.append(f"{name}: the loop energy saturates (unloading at 0, reloading at the virgin "
                            "curve): the law cannot lose that much energy; the value is a bound")

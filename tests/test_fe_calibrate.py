@@ -202,6 +202,10 @@ def test_fe_plate_run_load_unload_is_physical():
     assert pu.max() < 0.5 * p_load.max() and pu[-1] < 0.25 * p_load.max()
     # the curve is the soil sinkage: below the plate travel by the penalty intrusion, never above it
     assert np.all(r["z"] <= r["travel"] + 1e-9) and np.all(r["travel"] - r["z"] < 2e-4)
+    # every sample carries the imposed plate speed: down on loading, up on unloading, never above v
+    vn = np.asarray(r["vn"])
+    assert np.all(vn[load] >= 0) and np.all(vn[unl] <= 0) and np.abs(vn).max() <= 0.2 + 1e-12
+    assert np.isclose(vn[load], 0.2).any() and np.isclose(vn[unl], -0.2).any()
 
 
 def test_fe_shear_box_run_holds_the_normal_pressure():
@@ -250,3 +254,30 @@ def test_mesh_report_extrapolates_a_known_mesh_error(tmp_path):
     assert rep["fits"][0]["n"] == pytest.approx(0.6 * (1 + 300 * 0.02 ** 2), rel=1e-6)
     for name in ("mesh_study.md", "mesh_study.json", "mesh_study.png"):
         assert (tmp_path / name).is_file()
+
+
+def test_plate_speed_at_follows_the_imposed_path():
+    from solver.fe.plate import sinkage_path
+
+    path = sinkage_path([0.01, 0.004], 0.1)
+    t = np.linspace(0.0, path.t_end, 2001)
+    travel = np.array([path.sinkage(x) for x in t])
+    vel = np.array([path.velocity(x) for x in t])
+    phase = np.where(t < path.starts[1], 0, 1)
+    got = VT.plate_speed_at(path, travel, phase)
+    # the same speed as the path's own velocity at the same travel (away from the turning point,
+    # where travel does not identify the time uniquely)
+    mid = (travel > 0.0005) & (np.abs(travel - 0.01) > 0.0005) & (travel > 0.0045)
+    np.testing.assert_allclose(got[mid], vel[mid], atol=2e-3)
+    assert got[phase == 0].max() == pytest.approx(0.1) and got[phase == 1].min() == pytest.approx(-0.1)
+
+
+def test_unbalanced_run_is_refused():
+    from solver.errors import FEInstabilityError
+
+    VT._require_balanced(0.005, "run", 0.1)
+    hist = {"time_s": np.array([0.0, 0.05, 0.08, 0.1]), "internal_J": np.array([0.0, 1.0, 900.0, 901.0])}
+    with pytest.raises(FEInstabilityError, match=r"energy balance error 97.3 % > 1 %.*t = 0.08 s"):
+        VT._require_balanced(0.973, "plate run", 0.1, hist)
+    with pytest.raises(FEInstabilityError):
+        VT._require_balanced(float("nan"), "plate run", 0.1)

@@ -252,6 +252,7 @@ def test_mesh_report_extrapolates_a_known_mesh_error(tmp_path):
         assert ex["monotone"] and ex["reliable"] and ex["order"] == pytest.approx(2.0, rel=1e-4)
         assert ex["q0"] == pytest.approx(v, rel=1e-6)
     assert rep["fits"][0]["n"] == pytest.approx(0.6 * (1 + 300 * 0.02 ** 2), rel=1e-6)
+    assert rep["extrapolated"]["n (z >= 2 mm)"]["q0"] == pytest.approx(0.6, rel=1e-6)
     for name in ("mesh_study.md", "mesh_study.json", "mesh_study.png"):
         assert (tmp_path / name).is_file()
 

@@ -682,7 +682,7 @@ def mesh_study(soil_file=None, out_dir="mesh_study", h_fine=(0.02, 0.014, 0.01),
     element sizes under the plate for each width, one speed; per mesh the fit of eq. 2.11
     (k_c, k_phi, n; the single speed's rate share stays inside the moduli); then the
     Richardson extrapolation (:func:`solver.fe.fit.richardson`) of the fitted parameters and
-    of the plate pressure at 2, 5, 10 and 20 mm to zero element size, with the observed order
+    of the plate pressure at 2, 5, 10 and 18 mm to zero element size, with the observed order
     and the grid-convergence index.
 
     Parameters
@@ -732,8 +732,12 @@ def mesh_study(soil_file=None, out_dir="mesh_study", h_fine=(0.02, 0.014, 0.01),
     return rep
 
 
-def mesh_report(records, out_dir, soil=None, sweep=None):
+def mesh_report(records, out_dir, soil=None, sweep=None, min_sinkages=(0.0, 0.002)):
     """Fits, extrapolation, PNG and tables of a mesh study from its sweep records (see :func:`mesh_study`).
+
+    The eq. 2.11 fit is made per mesh for each lower sinkage bound of ``min_sinkages`` [m] (the first
+    is the calibration's, 0: every sample; a larger one leaves the first millimetres, where the
+    elastic rise under the plate edge is resolved by the element size, out).
 
     ``records``: the sweep's records (``inputs`` with ``mesh.h_fine``, ``b``, ``v``, ``program``;
     ``status``, ``result``, optionally ``elapsed_s``/``cpu_s``) of plate runs at three element sizes.
@@ -762,21 +766,25 @@ def mesh_report(records, out_dir, soil=None, sweep=None):
         if np.unique(b).size < 2:
             rep["fits"].append({"h_fine": h, "error": "fewer than two widths finished"})
             continue
-        f = F.fit_pressure_sinkage(b, z, p, v=v, L=PLATE_LENGTH, fit_cs=False, cs=0.0)
-        rep["fits"].append({"h_fine": h, **{k: f[k] for k in ("kc", "kphi", "n")}, "ci95": {k: list(f.interval(k))
-                            for k in ("kc", "kphi", "n")}, "rmse": f.rmse, "r2": f.r2, "warnings": f.warnings})
+        for zmin in min_sinkages:
+            f = F.fit_pressure_sinkage(b, z, p, v=v, L=PLATE_LENGTH, fit_cs=False, cs=0.0, min_sinkage=zmin)
+            rep["fits"].append({"h_fine": h, "min_sinkage": zmin, **{k: f[k] for k in ("kc", "kphi", "n")},
+                                "ci95": {k: list(f.interval(k)) for k in ("kc", "kphi", "n")}, "rmse": f.rmse,
+                                "r2": f.r2, "warnings": f.warnings})
     for (h, b), (zz, pp) in sorted(curves.items()):
         row = {"h_fine": h, "b": b}
-        for zq in (0.002, 0.005, 0.01, 0.02):
+        for zq in (0.002, 0.005, 0.01, 0.018):
             row[f"p_{zq * 1e3:.0f}mm"] = float(np.interp(zq, zz, pp)) if zz.max() >= zq - 1e-9 else None
         rep["pressure"].append(row)
-    good = [fr for fr in rep["fits"] if "kc" in fr]
-    if len(good) == 3:
-        for k in ("kc", "kphi", "n"):
-            rep["extrapolated"][k] = F.richardson(h_fine, [fr[k] for fr in good])
+    for zmin in min_sinkages:
+        good = [fr for fr in rep["fits"] if "kc" in fr and fr["min_sinkage"] == zmin]
+        if len(good) == 3:
+            for k in ("kc", "kphi", "n"):
+                key = k if zmin == min_sinkages[0] else f"{k} (z >= {zmin * 1e3:g} mm)"
+                rep["extrapolated"][key] = F.richardson(h_fine, [fr[k] for fr in good])
     for b in widths:
         rows = [r for r in rep["pressure"] if r["b"] == b]
-        for zq in ("p_2mm", "p_5mm", "p_10mm", "p_20mm"):
+        for zq in ("p_2mm", "p_5mm", "p_10mm", "p_18mm"):
             vals = [r[zq] for r in rows]
             if len(vals) == 3 and None not in vals:
                 rep["extrapolated"][f"{zq}_b{b * 1e3:.0f}mm"] = F.richardson(h_fine, vals)
@@ -804,7 +812,7 @@ def _plot_mesh_study(rep, curves, path):
     a1.set_title(f"Virtual pressure-sinkage test at three meshes, {rep['speed']:g} m/s", fontsize=10)
     a1.grid(alpha=0.3)
     a1.legend(fontsize=7)
-    good = [fr for fr in rep["fits"] if "kc" in fr]
+    good = [fr for fr in rep["fits"] if "kc" in fr and fr["min_sinkage"] == rep["fits"][0].get("min_sinkage")]
     hh = np.array([fr["h_fine"] for fr in good]) * 1e3
     for k, sc, col, lab in (("kphi", 1e-6, "C0", "k_phi [MPa/m^n]"), ("kc", 1e-5, "C1", "k_c [100 kPa/m^(n-1)]"),
                             ("n", 1.0, "C2", "n [-]")):
@@ -831,19 +839,20 @@ def _mesh_md(rep):
          f"- soil {rep['soil_input'].get('file', '?')} (flow {rep['flow']}), widths {rep['widths']} m, {rep['speed']} m/s, "
          f"sinkage {rep['sinkage']} m; sweep wall {rep['sweep'].get('wall_s', float('nan')):.0f} s, CPU "
          f"{rep['sweep']['cpu_s']:.0f} s, load average at the end {rep['sweep'].get('load_average', [float('nan')])[0]:.1f}\n",
-         "| h [mm] | b [mm] | elements | p(2 mm) | p(5 mm) | p(10 mm) | p(20 mm) [kPa] |", "|---|---|---|---|---|---|---|"]
+         "| h [mm] | b [mm] | elements | p(2 mm) | p(5 mm) | p(10 mm) | p(18 mm) [kPa] |", "|---|---|---|---|---|---|---|"]
     el = {(r["h_fine"], r["b"]): r["elements"] for r in rep["sweep"]["runs"]}
     for r in rep["pressure"]:
         L.append(f"| {r['h_fine'] * 1e3:.0f} | {r['b'] * 1e3:.0f} | {el.get((r['h_fine'], r['b']))} | "
-                 + " | ".join("-" if r[k] is None else f"{r[k] / 1e3:.1f}" for k in ("p_2mm", "p_5mm", "p_10mm", "p_20mm"))
+                 + " | ".join("-" if r[k] is None else f"{r[k] / 1e3:.1f}" for k in ("p_2mm", "p_5mm", "p_10mm", "p_18mm"))
                  + " |")
-    L += ["", "| h [mm] | k_c [kPa/m^(n-1)] | k_phi [kPa/m^n] | n | RMSE [kPa] |", "|---|---|---|---|---|"]
+    L += ["", "| h [mm] | fitted from z >= [mm] | k_c [kPa/m^(n-1)] | k_phi [kPa/m^n] | n | RMSE [kPa] |",
+          "|---|---|---|---|---|---|"]
     for fr in rep["fits"]:
         if "kc" in fr:
-            L.append(f"| {fr['h_fine'] * 1e3:.0f} | {fr['kc'] / 1e3:.4g} | {fr['kphi'] / 1e3:.4g} | {fr['n']:.4g} | "
-                     f"{fr['rmse'] / 1e3:.3g} |")
+            L.append(f"| {fr['h_fine'] * 1e3:.0f} | {fr['min_sinkage'] * 1e3:g} | {fr['kc'] / 1e3:.4g} | "
+                     f"{fr['kphi'] / 1e3:.4g} | {fr['n']:.4g} | {fr['rmse'] / 1e3:.3g} |")
     st = rep["seed_tables"]
-    L.append(f"| seed Table 7.1 | {st['kc'] / 1e3:.4g} | {st['kphi'] / 1e3:.4g} | {st['n']:.4g} | |")
+    L.append(f"| seed Table 7.1 | | {st['kc'] / 1e3:.4g} | {st['kphi'] / 1e3:.4g} | {st['n']:.4g} | |")
     L += ["", "| quantity | extrapolated to h = 0 | observed order | GCI (finest) | monotone | reliable |",
           "|---|---|---|---|---|---|"]
     for k, ex in rep["extrapolated"].items():

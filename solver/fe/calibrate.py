@@ -30,7 +30,6 @@ All quantities SI (m, s, Pa, N).
 
 import dataclasses
 import hashlib
-import io
 import json
 import math
 import os
@@ -827,11 +826,7 @@ def _plot_mesh_study(rep, curves, path):
     a2.set_title("Eq. 2.11 fitted per mesh; Richardson extrapolation to h = 0", fontsize=10)
     a2.grid(alpha=0.3)
     a2.legend(fontsize=7)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
+    F.save_png(fig, path)
 
 
 def _mesh_md(rep):
@@ -974,11 +969,7 @@ def _plot_cycles(cyc, fc, k, n, soil, path, rep):
         ax.grid(alpha=0.3)
         ax.set_ylim(bottom=0.0)
         ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
+    F.save_png(fig, path)
     rep["figures"].append(Path(path).name)
 
 

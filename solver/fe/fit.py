@@ -295,9 +295,6 @@ class FitResult:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        from .sweep import atomic_write
-        import io
-
         d = self.data
         x, y, yhat = d[xvar], d["y"], d["yhat"]
         keys = [tuple(d[g][i] for g in group_by) for i in range(len(y))] if group_by else [()] * len(y)
@@ -335,11 +332,22 @@ class FitResult:
         axr.set_title(f"RMSE {self.rmse * yscale:.3g}, R² {self.r2:.4f}", fontsize=9)
         axr.grid(alpha=0.3)
         fig.suptitle(txt + ("   [" + "; ".join(self.warnings)[:110] + "]" if self.warnings else ""), fontsize=8)
-        fig.tight_layout()
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110)
-        plt.close(fig)
-        atomic_write(path, buf.getvalue())
+        save_png(fig, path)
+
+
+def save_png(fig, path, dpi=110):
+    """Lay out, write ``fig`` to ``path`` as PNG atomically (:func:`solver.fe.sweep.atomic_write`), close it."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    from .sweep import atomic_write
+
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    plt.close(fig)
+    atomic_write(path, buf.getvalue())
 
 
 def _fmt(v):

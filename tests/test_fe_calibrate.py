@@ -253,6 +253,10 @@ def test_mesh_report_extrapolates_a_known_mesh_error(tmp_path):
         assert ex["q0"] == pytest.approx(v, rel=1e-6)
     assert rep["fits"][0]["n"] == pytest.approx(0.6 * (1 + 300 * 0.02 ** 2), rel=1e-6)
     assert rep["extrapolated"]["n (z >= 2 mm)"]["q0"] == pytest.approx(0.6, rel=1e-6)
+    # the plate pressure at 10 mm extrapolates to the truth's (nearly second order: q enters p smoothly)
+    p10 = bekker_pressure(0.06, 0.01, 0.0, 0.28, truth["kc"], truth["kphi"], truth["n"], 0.0)
+    ex = rep["extrapolated"]["p_10mm_b60mm"]
+    assert ex["monotone"] and ex["q0"] == pytest.approx(float(p10), rel=1e-2)
     for name in ("mesh_study.md", "mesh_study.json", "mesh_study.png"):
         assert (tmp_path / name).is_file()
 

@@ -782,7 +782,7 @@ def mesh_report(records, out_dir, soil=None, sweep=None, min_sinkages=(0.0, 0.00
                 key = k if zmin == min_sinkages[0] else f"{k} (z >= {zmin * 1e3:g} mm)"
                 rep["extrapolated"][key] = F.richardson(h_fine, [fr[k] for fr in good])
     for b in widths:
-        rows = [r for r in rep["pressure"] if r["b"] == b]
+        rows = sorted((r for r in rep["pressure"] if r["b"] == b), key=lambda r: -r["h_fine"])  # as h_fine
         for zq in ("p_2mm", "p_5mm", "p_10mm", "p_18mm"):
             vals = [r[zq] for r in rows]
             if len(vals) == 3 and None not in vals:

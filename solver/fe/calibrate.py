@@ -321,9 +321,14 @@ def _cycle_points(res, floor=0.02):
         # the closed path: turning point, unloading leg, reloading leg while below z_A, back to the
         # turning point (a closed polygon: its sum p dz is the loop's area)
         zr, pr, vr = z[ph == k + 1], p[ph == k + 1], vn_all[ph == k + 1]
-        if zr.size < 2 or zr.max() < zA or zr[0] >= zA:
+        if zr.size < 2 or zr[0] >= zA or not unl.any():
             continue
-        j = int(np.flatnonzero(zr >= zA)[0])
+        # the reloading leg ends at the plate travel of z_A; the soil sinkage there may stay a little
+        # short of z_A (a larger penalty intrusion): close the loop there if it is within 5 % of the loop
+        tol = 0.05 * (zA - float(z[unl].min()))
+        if zr.max() < zA - tol:
+            continue
+        j = int(np.flatnonzero(zr >= zA)[0]) if zr.max() >= zA else zr.size
         zp = np.concatenate([[zA], z[unl], zr[:j], [zA]])
         pp = np.concatenate([[pA], p[unl], pr[:j], [pA]])
         vp = np.concatenate([[0.0], vn_all[unl], vr[:j], [0.0]])

@@ -41,6 +41,7 @@ All quantities SI (m, s, N, N m, rad).
 """
 
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -52,8 +53,8 @@ from .contact import MU_TREAD_SOIL, Motion, RigidBody, RigidContact, Wheel
 from .explicit import ExplicitSettings, FEModel, run
 from .mesh import box_mesh, graded_axis, plane_strain_slab
 
-__all__ = ["LUG_DEFAULTS", "MESH_PRESETS", "RollResult", "rolling_mesh", "roll", "steady_state",
-           "roll_task", "spin_rate", "G"]
+__all__ = ["LUG_DEFAULTS", "MESH_PRESETS", "MAX_SLIP_ANGLE", "RollResult", "rolling_mesh", "roll", "steady_state",
+           "roll_task", "spin_rate", "check_slip_angle", "G"]
 
 G = 9.81
 #: Tread-lug defaults. The seed models the Bridgestone 10.00-20's tread with solid elements
@@ -67,6 +68,24 @@ MESH_PRESETS = {
     "coarse": dict(h_fine=0.025, h_coarse=0.1, depth=0.4, fine_depth=0.12),
     "default": dict(h_fine=0.0125, h_coarse=0.1, depth=0.4, fine_depth=0.15),
 }
+
+
+#: Largest slip angle of a run [rad] (45 deg: the lateral drift then equals the travel; the
+#: seed's runs go to 25 deg, its MF fits to 20 deg).
+MAX_SLIP_ANGLE = math.radians(45.0)
+
+
+def check_slip_angle(alpha):
+    """The slip angle [rad] if it is in range, else :class:`KimaImpossibleError` (``slip_angle``).
+
+    >>> round(check_slip_angle(0.1), 3)
+    0.1
+    """
+    a = check_finite("slip_angle", alpha)
+    if abs(a) > MAX_SLIP_ANGLE:
+        raise KimaImpossibleError("slip_angle", f"must be within +-{math.degrees(MAX_SLIP_ANGLE):g} deg, got "
+                                  f"{math.degrees(a):g} deg")
+    return a
 
 
 def _pos(name, value):
@@ -106,7 +125,7 @@ def spin_rate(speed, slip, radius):
 
 
 def rolling_mesh(travel, plane_strain=True, preset="coarse", width=0.28, radius=0.531, lead=0.35, pad=0.4,
-                 growth=1.3):
+                 growth=1.3, full=False, slip_angle=0.0):
     """Soil bed of a rolling run: fine under the track, graded outside.
 
     Parameters
@@ -125,10 +144,22 @@ def rolling_mesh(travel, plane_strain=True, preset="coarse", width=0.28, radius=
         Coarse soil beyond the fine zone in x (and beside the track in y) [m].
     growth : float
         Largest neighbour size ratio in the graded zones.
+    full : bool
+        3-D only: the full strip (both sides of the wheel's mid plane ``y = 0``) instead of
+        the half strip ``y >= 0``.
+    slip_angle : float
+        Slip angle [rad] of a full-strip run: the wheel drifts by ``x tan(slip_angle)`` in
+        y (seed eq. 4.25), and the fine zone follows it to the end of the fine zone in x.
+        A negative angle gives the exact mirror image (y -> -y) of the positive one.
 
     Returns
     -------
     Mesh
+
+    >>> m = rolling_mesh(0.1, plane_strain=False, preset="tiny", full=True, slip_angle=0.1)
+    >>> n = rolling_mesh(0.1, plane_strain=False, preset="tiny", full=True, slip_angle=-0.1)
+    >>> bool(np.allclose(np.sort(m.X[:, 1]), np.sort(-n.X[:, 1])))
+    True
     """
     if preset not in MESH_PRESETS:
         raise KimaValueError("mesh", f"must be one of {sorted(MESH_PRESETS)}, got {preset!r}")
@@ -141,7 +172,13 @@ def rolling_mesh(travel, plane_strain=True, preset="coarse", width=0.28, radius=
     if plane_strain:
         return plane_strain_slab(xs, zs, thickness=hf)
     yf = 0.5 * width + 2.0 * hf
-    ys = graded_axis(0.0, yf + pad, hf, hc, fine=(0.0, yf), growth=growth)
+    if not full:
+        ys = graded_axis(0.0, yf + pad, hf, hc, fine=(0.0, yf), growth=growth)
+        return box_mesh(xs, ys, zs)
+    drift = x1 * abs(math.tan(check_finite("slip_angle", slip_angle)))   # seed eq. 4.25: y = x tan(alpha)
+    ys = graded_axis(-yf - pad, yf + drift + pad, hf, hc, fine=(-yf, yf + drift), growth=growth)
+    if slip_angle < 0.0:
+        ys = -ys[::-1]                        # the mirror image of the positive angle's mesh
     return box_mesh(xs, ys, zs)
 
 
@@ -212,10 +249,20 @@ class RollResult:
     mass_scaled: bool
     files: dict = field(default_factory=dict)
 
+    @property
+    def slip(self):
+        """The run's longitudinal slip [-]: the imposed one, or for a towed run the slip of its
+        steady spin, ``1 - v / (r omega)`` (seed eq. 4.22; a towed wheel skids, i < 0)."""
+        p = self.params
+        if p["slip"] is not None:
+            return float(p["slip"])
+        w = self.steady.get("omega_rad_s", math.nan)
+        return 1.0 - p["v_mps"] / (p["radius_m"] * w) if w > 0.0 else math.nan
+
     def row(self):
         """The steady result in the gap/MF CSV columns (``docs/gap.md``, ``docs/mf.md``)."""
         p, s = self.params, self.steady
-        return dict(load_N=p["load_N"], slip=p["slip"] if p["slip"] is not None else 0.0, slip_angle_deg=0.0,
+        return dict(load_N=p["load_N"], slip=self.slip, slip_angle_deg=math.degrees(p.get("slip_angle_rad", 0.0)),
                     inflation_kPa=p["inflation_kPa"], speed_mps=p["speed_mps"], towed=int(p["slip"] is None),
                     Fx_N=s["Fx_N"], Fy_N=s["Fy_N"], Mz_Nm=s["Mz_Nm"], My_Nm=s["My_Nm"], Fz_N=s["Fz_N"],
                     sinkage_m=s["sinkage_m"], rut_depth_m=self.rut_depth_m, status=self.status)
@@ -290,7 +337,7 @@ def _soil(soil, flow="associated"):
 
 
 def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=True, mesh="coarse", lugs=False,
-         tire=None, mu=MU_TREAD_SOIL, flow="file", gravity=True, load_time=0.25, ramp_time=0.2, window=None, mass_scaling_dt=None,
+         tire=None, slip_angle=0.0, full=None, mu=MU_TREAD_SOIL, flow="file", gravity=True, load_time=0.25, ramp_time=0.2, window=None, mass_scaling_dt=None,
          inflation=None, out=None, name="roll", progress=True, history_points=400, tol_force=0.05,
          tol_sinkage=0.002, **engine):
     """Roll the rigid wheel over the FE soil bed and return its histories and steady state.
@@ -304,6 +351,15 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         Vertical wheel load [N] (force controlled).
     slip : float or None
         Imposed longitudinal slip [-] in [-1, 1]; ``None``: towed (free spin, no torque).
+    slip_angle : float
+        Slip angle alpha [rad], ``|alpha| <= MAX_SLIP_ANGLE``: the wheel keeps its heading
+        along x and gets the lateral centre speed ``v_y = v tan(alpha)`` (seed eq. 4.25
+        and ch. 5.5.6, which imposes lateral velocities the same way). Needs the 3-D full
+        strip (``plane_strain=False``); ``Fy``, ``Mz`` are then the soil's lateral force and
+        moment about the vertical through the wheel centre (``docs/design.md`` §2 signs).
+    full : bool, optional
+        3-D: model the full strip (default: only when ``slip_angle != 0``; the half strip
+        with the symmetry plane otherwise).
     speed : float
         Centre speed [m/s] (seed ch. 6.4.2: 0.25 m/s).
     travel : float
@@ -353,9 +409,16 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     load = _pos("load_N", load)
     speed = _pos("speed_mps", speed)
     travel = _pos("travel", travel)
+    alpha = check_slip_angle(slip_angle)
+    if alpha != 0.0 and plane_strain:
+        raise KimaValueError("plane_strain", "a slip-angle run needs the 3-D full strip (plane_strain=False)")
+    full = (alpha != 0.0) if full is None else bool(full)
+    if alpha != 0.0 and not full:
+        raise KimaValueError("full", "a slip-angle run has no symmetry plane: it needs full=True")
     r, b = float(tire.r), float(tire.b)
     towed = slip is None
     v, omega = (speed, speed / r) if towed else spin_rate(speed, slip, r)
+    vy = v * math.tan(alpha)                  # seed eq. 4.25: tan(alpha) = v_y / |v_x|
     lug = {}
     if lugs:
         lug = dict(LUG_DEFAULTS)
@@ -363,12 +426,12 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
             lug.update(lugs)
     shape_r = r - lug.get("lug_height", 0.0)
     mat = _soil(soil, flow)
-    msh = rolling_mesh(travel, plane_strain, mesh, width=b, radius=r)
+    msh = rolling_mesh(travel, plane_strain, mesh, width=b, radius=r, full=full, slip_angle=alpha)
     props = mat.props
     rho, M = float(props[1]), float(wave_modulus(props))
     thick = float(msh.X[:, 1].max())
     # the modelled part of the wheel: share of the load, mass and inertia
-    share = thick / b if plane_strain else 0.5
+    share = thick / b if plane_strain else (1.0 if full else 0.5)
     scale = 1.0 / share
     model = FEModel(msh, [mat], gravity=(0.0, 0.0, -G) if gravity else (0.0, 0.0, 0.0))
     if gravity:                               # geostatic initial stress, K0 = nu / (1 - nu)
@@ -382,7 +445,10 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     model.roller("xmin", "x")
     model.roller("xmax", "x")
     if not plane_strain:
-        model.symmetry("ymin")
+        if full:
+            model.roller("ymin", "y")
+        else:
+            model.symmetry("ymin")
         model.roller("ymax", "y")
     wheel_w = 10.0 if plane_strain else b
     shape = Wheel(shape_r, wheel_w, **lug)
@@ -391,7 +457,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
 
     def vel(t):
         k = _ramp((t - t_load) / t_ramp) if t_ramp > 0 else float(t >= t_load)
-        return (v * k, 0.0, 0.0, 0.0, omega * k, 0.0)
+        return (v * k, vy * k, 0.0, 0.0, omega * k, 0.0)
 
     def fload(t):
         return (0.0, 0.0, -share * load * _ramp(t / t_load), 0.0, 0.0, 0.0)
@@ -418,6 +484,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     settings = ExplicitSettings(t_end=t_run, mass_scaling_dt=mass_scaling_dt,
                                 history_interval=t_run / int(history_points), output_dir=None, name=name,
                                 progress=progress, **engine)
+    cpu0 = time.process_time()
     try:
         res = run(model, settings)
     except FEInstabilityError as exc:
@@ -429,6 +496,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
                 "load_N", f"{load:.6g} N is more than the soil carries: the soil under the wheel collapsed at "
                 f"sinkage {sk * 1e3:.1f} mm on the way to the rim ({guard.limit * 1e3:.0f} mm): {exc}") from exc
         raise
+    cpu = time.process_time() - cpu0
     h = res.history
     t = np.asarray(h["time_s"])
     hist = dict(time_s=t, x_m=np.asarray(h["wheel_x_m"]),
@@ -437,7 +505,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
                 Mz_Nm=scale * np.asarray(h["wheel_M_z_Nm"]),
                 sinkage_m=r - np.asarray(h["wheel_z_m"]) - np.asarray(h["wheel_penetration_m"]),
                 omega_rad_s=np.asarray(h["wheel_w_y_rad_s"]))
-    if not plane_strain:
+    if not plane_strain and not full:
         hist["Fy_N"] = np.zeros_like(t)       # the symmetry plane carries the lateral force
         hist["Mz_Nm"] = np.zeros_like(t)
     win = min(0.4, 0.5 * travel) if window is None else window
@@ -447,7 +515,9 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     # the rut: the surface in the track after the run
     X = msh.X
     top = surface
-    track = (X[top, 1] <= 0.5 * b) if not plane_strain else np.ones(top.size, bool)
+    # the track: the strip the wheel's tread swept (y = x tan(alpha) +- b/2)
+    track = (np.abs(X[top, 1] - X[top, 0] * math.tan(alpha)) <= 0.5 * b) if not plane_strain \
+        else np.ones(top.size, bool)
     xt = X[top[track], 0]
     uz = res.u[top[track], 2]
     xu = np.unique(np.round(xt, 9))
@@ -456,10 +526,20 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     a = math.sqrt(2.0 * r * max(st["sinkage_m"], 1e-3))        # contact half length (circle)
     pas = (xu >= 0.0) & (xu <= x_end - a)           # passed by the wheel's rear contact point
     rut = float(prof[pas].mean()) if pas.any() else math.nan
-    params = dict(load_N=load, slip=None if towed else float(slip), speed_mps=speed, travel_m=travel,
-                  plane_strain=bool(plane_strain), mesh=mesh, lugs=lug, mu=float(mu), radius_m=r, width_m=b,
+    params = dict(load_N=load, slip=None if towed else float(slip), slip_angle_rad=alpha, speed_mps=speed,
+                  travel_m=travel, plane_strain=bool(plane_strain), full_strip=bool(full), mesh=mesh, lugs=lug, mu=float(mu), radius_m=r, width_m=b,
                   inflation_kPa=(tire.inflation_pressure if inflation is None else inflation) / 1e3,
-                  soil=getattr(mat, "name", "soil"), mass_scaling_dt=mass_scaling_dt, v_mps=v, omega_rad_s=omega)
+                  soil=getattr(mat, "name", "soil"), mass_scaling_dt=mass_scaling_dt, v_mps=v, vy_mps=vy,
+                  omega_rad_s=omega)
+    # cost and the quasi-static check (the soil's kinetic energy against its internal energy)
+    ke = np.asarray(h.get("kinetic_J", [0.0]))
+    ie = np.asarray(h.get("internal_J", [0.0]))
+    params.update(n_steps=int(res.n_steps), dt_s=float(res.t / max(res.n_steps, 1)), dt_min_s=float(res.dt_min),
+                  cpu_s=float(cpu), element_steps_per_s=float(res.element_steps_per_s),
+                  mass_scale_factor=float(res.mass_scale_factor),
+                  added_mass_fraction=float(res.added_mass_fraction),
+                  kinetic_to_internal=float(ke[rolling].max() / max(ie[-1], 1e-30)) if ke.size == t.size else math.nan,
+                  energy_balance_error=float(res.energies.get("balance_error", math.nan)))
     out_res = RollResult(history=hist, steady=st, rut_x_m=xu, rut_depth_profile_m=prof, rut_depth_m=rut,
                          status="ok" if st["steady"] else "not_steady", params=params, wall_s=res.wall_s,
                          n_elements=msh.n_elements, mass_scaled=bool(res.mass_scaled))

@@ -124,40 +124,171 @@ def test_cli_roll_and_impossible_exit(tmp_path, capsys):
     assert "slip" in capsys.readouterr().err
 
 
-def test_sweep_rows_statuses_cache_and_mf_fit(tmp_path):
-    """kima fe sweep -> campaign CSV with an impossible row -> kima mf fit --source csv."""
-    from solver.cli import main
-    from solver.mf.build import SweepData
+def test_slip_angle_mirror_and_lateral_force_sign():
+    """A slip angle -alpha is the mirror image (y -> -y) of +alpha: Fy and Mz change sign, Fx,
+    Fz and the sinkage do not; the lateral force opposes the lateral slip (docs/design.md
+    section 2: alpha > 0, v_y > 0 gives Fy < 0), and a plane-strain slip-angle run is refused."""
+    kw = dict(plane_strain=False, slip=0.0, travel=0.06)
+    a = _roll(slip_angle=math.radians(10.0), **kw)
+    b = _roll(slip_angle=math.radians(-10.0), **kw)
+    sa, sb = a.steady, b.steady
+    assert sa["Fy_N"] < -0.05 * 34e3 and sb["Fy_N"] > 0.05 * 34e3
+    for k, sign in (("Fy_N", -1), ("Mz_Nm", -1), ("Fx_N", 1), ("Fz_N", 1), ("My_Nm", 1)):
+        assert abs(sa[k] - sign * sb[k]) <= 1e-3 * 34e3 * (R if k.endswith("Nm") else 1.0), k
+    assert abs(sa["sinkage_m"] - sb["sinkage_m"]) <= 1e-6
+    assert abs(sa["Fz_N"] - 34e3) <= 0.05 * 34e3
+    assert a.params["full_strip"] and a.params["vy_mps"] == pytest.approx(0.25 * math.tan(math.radians(10.0)))
+    with pytest.raises(Exception) as e:
+        _roll(slip_angle=0.1, plane_strain=True)
+    assert "plane_strain" in str(e.value)
+    with pytest.raises(KimaImpossibleError) as e:
+        _roll(slip_angle=math.radians(50.0), plane_strain=False)
+    assert e.value.field == "slip_angle"
 
-    out = tmp_path / "fe.csv"
-    args = ["fe", "sweep", "--soil-fe", "chapter5", "--loads", "34e3", "4e5", "--slips", "-0.3", "0.0", "0.2",
-            "0.5", "--travel", "0.08", "--mesh", "tiny", "--plane-strain", "--mass-scaling-dt", "4e-4", "--workers",
-            "0", "--no-progress", "--out", str(out)]
-    assert main(args) == 3                          # not every row is usable: the 400 kN ones
-    with open(out) as fh:
-        rows = list(csv.DictReader(fh))
-    assert len(rows) == 8
+
+def test_full_strip_equals_half_strip_with_symmetry_plane():
+    """At slip angle 0 the full strip (no symmetry plane) and the half strip with the
+    symmetry plane are the same problem: Fy, Mz vanish on the full strip and Fx, Fz, the
+    sinkage agree (two independent boundary treatments of one geometry)."""
+    kw = dict(plane_strain=False, slip=0.2, travel=0.06)
+    f = _roll(full=True, **kw).steady
+    h = _roll(full=False, **kw).steady
+    assert abs(f["Fy_N"]) <= 0.01 * 34e3 and abs(f["Mz_Nm"]) <= 0.01 * 34e3 * R
+    assert abs(f["Fx_N"] - h["Fx_N"]) <= 0.03 * 34e3
+    assert abs(f["Fz_N"] - h["Fz_N"]) <= 0.03 * 34e3
+    assert abs(f["sinkage_m"] - h["sinkage_m"]) <= 0.003
+
+
+# ---- the MF loop: FE sweep -> kima mf fit -> KimaTire.fmu (mode 2) -> kima run ------------
+
+SWEEP = ["fe", "sweep", "--soil-fe", "chapter5", "--loads", "20e3", "34e3", "4e5", "--slips", "-0.3", "0", "0.2",
+         "0.5", "--slip-angles", "5", "10", "20", "50", "--travel", "0.06", "--mesh", "tiny", "--plane-strain",
+         "--mass-scaling-dt", "4e-4", "--load-time", "0.1", "--ramp-time", "0.1", "--workers", "0", "--no-progress"]
+
+
+@pytest.fixture(scope="session")
+def fe_sweep(tmp_path_factory):
+    """The coarse sweep of docs/fe_rolling.md's loop (computed once per test session):
+    2 usable loads x (4 slips, plane strain; 3 slip angles, 3-D full strip), an impossible
+    load and an impossible slip angle."""
+    from solver.cli import main
+
+    d = tmp_path_factory.mktemp("fe_loop")
+    args = SWEEP + ["--out", str(d / "fe.csv"), "--campaign", str(d / "fe_mf.csv"), "--accept-not-steady"]
+    rc = main(args)
+    return d, args, rc
+
+
+def _rows(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_sweep_statuses_physics_and_resume(fe_sweep):
+    from solver.cli import main
+
+    d, args, rc = fe_sweep
+    assert rc == 3                                  # not every row is usable: the impossible ones
+    rows = _rows(d / "fe.csv")
+    assert len(rows) == 3 * (4 + 4)
     bad = [r for r in rows if r["load_N"] == "400000"]
-    assert all(r["status"] == "impossible:load_N" and r["Fx_N"] == "" for r in bad)
-    good = [r for r in rows if r["load_N"] != "400000"]
-    assert all(r["status"] in ("ok", "not_steady") for r in good)
+    assert all(r["status"].startswith("impossible:") and r["Fx_N"] == "" for r in bad)
+    assert {r["status"] for r in bad} == {"impossible:load_N", "impossible:slip_angle"}
+    ang = [r for r in rows if r["slip_angle_deg"] == "50"]
+    assert all(r["status"] == "impossible:slip_angle" and "slip_angle" in r["error"] for r in ang)
+    good = [r for r in rows if r["status"] in ("ok", "not_steady")]
+    assert len(good) == 2 * 7
     for r in good:                                  # force balance in every usable row
         assert abs(float(r["Fz_N"]) - float(r["load_N"])) <= 0.05 * float(r["load_N"])
-    fx = {(r["load_N"], r["slip"]): float(r["Fx_N"]) for r in good}
-    assert fx[("34000", "-0.3")] < fx[("34000", "0")] < fx[("34000", "0.2")] < fx[("34000", "0.5")]
+    for ld in ("20000", "34000"):
+        fx = {r["slip"]: float(r["Fx_N"]) for r in good if r["load_N"] == ld and r["slip_angle_deg"] == "0"}
+        assert fx["-0.3"] < fx["0"] < fx["0.2"] < fx["0.5"]
+        fy = [float(r["Fy_N"]) for r in sorted((r for r in good if r["load_N"] == ld and r["slip_angle_deg"] != "0"),
+                                               key=lambda r: float(r["slip_angle_deg"]))]
+        assert fy[0] < 0.0 and fy[0] > fy[1] > fy[2]       # opposes the lateral slip, grows with the angle
+    camp = _rows(d / "fe_mf.csv")
+    assert len(camp) == len(good) and all(r["Fx_N"] != "" for r in camp)
     assert main(args) == 3                          # resumed: every run from the cache
-    # the usable rows as a campaign for the MF fit (Fx only: one load gives no vertical law)
-    camp = tmp_path / "fe_ok.csv"
-    with open(camp, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=["load_N", "slip", "slip_angle_deg", "inflation_kPa", "Fx_N"])
-        w.writeheader()
-        for r in good:
-            w.writerow({k: r[k] for k in w.fieldnames})
-    data = SweepData.from_csv(camp)
-    assert data.Fy is None and np.allclose(sorted(set(data.load)), [34e3])
-    table = tmp_path / "table.csv"
-    assert main(["mf", "fit", "--source", "csv", str(camp), "--label", "fe", "--no-plots", "--out", str(table)]) == 0
+    assert _rows(d / "fe.csv") == rows
+
+
+def test_mf_loop_fe_table_runs_in_the_fmu(fe_sweep, fmu, tmp_path):
+    """The documented sequence: the campaign -> kima mf fit --source csv -> a scenario with
+    [model] mode = "mf", mf_table = the table -> kima run through KimaTire.fmu (mode 2). At
+    the FE operating points the co-simulation's steady forces are the FE sweep's (the fit
+    passes near its points; the rig must reach the imposed slips): an end-to-end check of
+    the chain FE -> table -> FMU -> master."""
+    import json
+
+    from solver.cli import main
     from solver.mf.table import load_table
 
-    t = load_table(table, partial=True)
-    assert "fy rows" in t.missing and t.records      # fx fitted; no lateral FE runs yet: not a table MF mode can run
+    d, _, _ = fe_sweep
+    table = tmp_path / "fe_table.csv"
+    assert main(["mf", "fit", "--source", "csv", str(d / "fe_mf.csv"), "--label", "fe", "--starts", "2",
+                 "--no-plots", "--out", str(table)]) == 0
+    t = load_table(table)                           # a complete table (fx, fy, mz, vertical law)
+    assert not t.missing
+    scn = tmp_path / "fe_mf_sweep.toml"
+    scn.write_text(FE_MF_SCENARIO.format(table=table.as_posix()))
+    out = tmp_path / "run"
+    assert main(["run", str(scn), "--fmu", str(fmu), "--out", str(out), "--no-plots", "--quiet"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    for v in s["variants"].values():
+        assert v["mode"] == "mf" and v["backend"] == "fmu"
+    fe = {(float(r["load_N"]), float(r["slip"]), float(r["slip_angle_deg"])): r for r in _rows(d / "fe_mf.csv")}
+    n = 0
+    for v in ("longitudinal", "cornering"):
+        for p in s["variants"][v]["points"]:
+            key = (p["load"], round(p["slip"], 6), round(math.degrees(p["slip_angle"]), 6))
+            r = fe[key]
+            assert abs(p["Fz"] - p["load"]) <= 0.01 * p["load"]
+            if v == "longitudinal":          # pure slip: the fx curve
+                assert abs(p["Fx"] - float(r["Fx_N"])) <= 0.03 * p["load"], (key, p["Fx"], r["Fx_N"])
+                assert p["Fy"] == 0.0
+            else:                            # pure cornering: the fy and mz curves (Fx at an angle is
+                # not in the table: no combined-slip FE runs, so G = 1 and Fx(alpha) = Fx(0))
+                assert abs(p["Fy"] - float(r["Fy_N"])) <= 0.03 * p["load"], (key, p["Fy"], r["Fy_N"])
+                assert abs(p["Mz"] - float(r["Mz_Nm"])) <= 0.03 * p["load"] * R, (key, p["Mz"], r["Mz_Nm"])
+            n += 1
+    assert n == 2 * 2 + 2 * 3
+
+
+FE_MF_SCENARIO = """\
+[scenario]
+name = "fe_mf_sweep"
+rig = "sweep"
+description = "MF mode on an FE-made table at the FE sweep's operating points"
+t_end = 2.0
+steady_window = [1.6, 2.0]
+
+[master]
+macro_step = 1e-3
+jacobian = "diagonal"
+record_every = 20
+
+[tire]
+preset = "bridgestone_10_00_20"
+
+[soil]
+preset = "upland_sandy_loam"
+
+[model]
+mode = "mf"
+mf_table = "{table}"
+
+[rig]
+load = [20000.0, 34000.0]
+omega = 2.0
+slips = [-0.3, 0.2]
+c_carrier = 30000.0
+t_settle = 0.5
+t_ramp = 0.3
+
+[[variants]]
+name = "longitudinal"
+
+[[variants]]
+name = "cornering"
+rig = {{ slips = [0.0], slip_angles_deg = [5.0, 10.0, 20.0] }}
+"""

@@ -1,14 +1,16 @@
 """Rolling sweeps and the ``kima fe roll`` / ``kima fe sweep`` commands.
 
-A sweep is a grid over wheel load and longitudinal slip (towed rows with ``--towed``),
-one :func:`solver.fe.rolling.roll_task` per point on the FE module's Dask sweep
+A sweep is a grid over wheel load and longitudinal slip (towed rows with ``--towed``)
+and, per load, pure-cornering runs at slip angles (slip 0, the 3-D full strip: lateral
+runs are always 3-D), one :func:`solver.fe.rolling.roll_task` per point on the FE module's Dask sweep
 (:func:`solver.fe.sweep.run_sweep`: content-hash cache, resume, failures reported). The
 steady results are written in the gap/MF campaign columns (``docs/gap.md``, ``docs/mf.md``):
 ``load_N, slip, slip_angle_deg, inflation_kPa, speed_mps, towed, Fx_N, Fy_N, Mz_Nm, My_Nm,
 sinkage_m, rut_depth_m`` plus ``Fz_N`` and a ``status`` per row. A run that is impossible
 (the wheel sinks to the rim, a slip outside [-1, 1]) or fails is a row with its status
 (``impossible:<field>``, ``failed``, ``not_steady``) and empty channels; the other rows stay.
-:func:`campaign_rows` keeps the usable rows (``ok``) for ``kima mf fit --source csv``.
+:func:`write_rows` with ``statuses`` writes only the usable rows: the campaign file
+``kima mf fit --source csv`` reads (``--campaign``).
 """
 
 import csv
@@ -18,7 +20,8 @@ import sys
 from pathlib import Path
 
 from ..errors import KimaValueError
-from .rolling import MESH_PRESETS, roll, roll_task, spin_rate
+from ..model import check_finite
+from .rolling import MESH_PRESETS, check_slip_angle, roll, roll_task, spin_rate
 from .sweep import atomic_write, run_sweep
 
 __all__ = ["sweep_cases", "rolling_sweep", "COLUMNS", "write_rows", "register_rolling"]
@@ -29,9 +32,19 @@ COLUMNS = ("load_N", "slip", "slip_angle_deg", "inflation_kPa", "speed_mps", "to
 _CHANNELS = ("Fx_N", "Fy_N", "Mz_Nm", "My_Nm", "sinkage_m", "rut_depth_m", "Fz_N")
 
 
-def sweep_cases(loads, slips, towed=False, **common):
-    """The grid of :func:`roll_task` inputs: every load [N] with every slip [-] (and a towed
-    run per load with ``towed``); ``common`` are further :func:`roll` arguments (JSON-able)."""
+def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), **common):
+    """The grid of :func:`roll_task` inputs.
+
+    Every load [N] with every slip [-] (and a towed run per load with ``towed``), on the
+    model ``common`` chooses (plane strain or 3-D); and every load with every non-zero slip
+    angle [deg] at slip 0 on the 3-D full strip (a slip-angle run has no symmetry plane;
+    seed ch. 5.5.6 runs them at free rolling, i = 0). ``common`` are further :func:`roll`
+    arguments (JSON-able).
+
+    >>> c = sweep_cases([20e3], [0.0], slip_angles_deg=[5.0], plane_strain=True, mesh="tiny")
+    >>> [(x["slip"], round(x["slip_angle"], 4), x["plane_strain"]) for x in c]
+    [(0.0, 0.0, True), (0.0, 0.0873, False)]
+    """
     if not loads:
         raise KimaValueError("loads", "give at least one load")
     cases = []
@@ -40,15 +53,24 @@ def sweep_cases(loads, slips, towed=False, **common):
             cases.append(dict(common, load=float(ld), slip=float(s)))
         if towed:
             cases.append(dict(common, load=float(ld), slip=None))
+        for a in slip_angles_deg:
+            a = check_finite("slip_angles_deg", a)
+            if a == 0.0:
+                continue                    # the pure-rolling point is the slip-0 row
+            cases.append(dict(common, load=float(ld), slip=0.0, slip_angle=math.radians(a), plane_strain=False,
+                              full=True))
     if not cases:
-        raise KimaValueError("slips", "give at least one slip or --towed")
+        raise KimaValueError("slips", "give at least one slip, slip angle or --towed")
     return cases
 
 
-def rolling_sweep(cases, out, cache_dir=None, n_workers=None, scheduler=None, progress=True, only_ok=False):
+def rolling_sweep(cases, out, cache_dir=None, n_workers=None, scheduler=None, progress=True, campaign=None,
+                  campaign_statuses=("ok",)):
     """Run the cases on the Dask sweep and write the steady rows to ``out`` (CSV).
 
-    Returns ``(rows, SweepResult)``; ``rows`` in case order, one per case."""
+    ``campaign`` (a path) also writes the rows whose status is in ``campaign_statuses``: the
+    gap/MF campaign file (no empty channels). Returns ``(rows, SweepResult)``; ``rows`` in
+    case order, one per case."""
     out = Path(out)
     cache = Path(cache_dir) if cache_dir else out.with_name(out.stem + "_cache")
     res = run_sweep(roll_task, cases, cache, n_workers=n_workers, scheduler=scheduler, progress=progress,
@@ -56,26 +78,29 @@ def rolling_sweep(cases, out, cache_dir=None, n_workers=None, scheduler=None, pr
     rows = []
     for case, rec in zip(cases, res.records):
         if rec["status"] == "failed":
-            row = dict(load_N=case["load"], slip=case["slip"] if case["slip"] is not None else 0.0,
+            row = dict(load_N=case["load"], slip=case["slip"] if case["slip"] is not None else math.nan,
                        towed=int(case["slip"] is None), status="failed", error=rec["error"])
         else:
             row = dict(rec["result"])
-        row.setdefault("slip_angle_deg", 0.0)
+        row.setdefault("slip_angle_deg", math.degrees(case.get("slip_angle", 0.0)))
         row.setdefault("speed_mps", case.get("speed", 0.25))
         row.setdefault("towed", int(case["slip"] is None))
         row.setdefault("inflation_kPa", (case.get("inflation") or 700e3) / 1e3)
         rows.append(row)
-    write_rows(rows, out, only_ok=only_ok)
+    write_rows(rows, out)
+    if campaign is not None:
+        write_rows(rows, campaign, statuses=campaign_statuses)
     return rows, res
 
 
-def write_rows(rows, path, only_ok=False):
-    """Write sweep rows as CSV in :data:`COLUMNS` (channels empty where a run gave none)."""
+def write_rows(rows, path, statuses=None):
+    """Write sweep rows as CSV in :data:`COLUMNS` (channels empty where a run gave none);
+    with ``statuses`` only the rows whose status is in it."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(COLUMNS)
     for r in rows:
-        if only_ok and r.get("status") != "ok":
+        if statuses is not None and r.get("status") not in statuses:
             continue
         w.writerow(["" if r.get(c) is None or (isinstance(r.get(c), float) and math.isnan(r[c])) else
                     (f"{r[c]:.9g}" if isinstance(r.get(c), float) else r.get(c, "")) for c in COLUMNS])
@@ -97,12 +122,17 @@ def _common(p):
     p.add_argument("--lugs", action="store_true", help="tread lugs (defaults of solver.fe.rolling.LUG_DEFAULTS)")
     p.add_argument("--mass-scaling-dt", type=float, default=None, metavar="S",
                    help="mass scaling target step [s] (quasi-static runs; the result is flagged)")
+    p.add_argument("--load-time", type=float, default=0.25, metavar="S",
+                   help="half-cosine ramp of the load [s] (default 0.25)")
+    p.add_argument("--ramp-time", type=float, default=0.2, metavar="S",
+                   help="half-cosine ramp of the speed after the load [s] (default 0.2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _kw(a):
     return dict(soil=a.soil_fe, flow=a.flow, speed=a.speed, travel=a.travel, mesh=a.mesh,
-                plane_strain=a.plane_strain, lugs=a.lugs, mass_scaling_dt=a.mass_scaling_dt)
+                plane_strain=a.plane_strain, lugs=a.lugs, mass_scaling_dt=a.mass_scaling_dt,
+                load_time=a.load_time, ramp_time=a.ramp_time)
 
 
 def register_rolling(subparsers):
@@ -115,6 +145,9 @@ def register_rolling(subparsers):
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--slip", type=float, help="imposed longitudinal slip [-], in [-1, 1]")
     g.add_argument("--towed", action="store_true", help="towed: free spin, no drive torque")
+    p.add_argument("--slip-angle", type=float, default=0.0, metavar="DEG",
+                   help="slip angle [deg] (3-D full strip; lateral speed v tan(alpha), seed eq. 4.25)")
+    p.add_argument("--full", action="store_true", help="3-D: the full strip also at slip angle 0")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.set_defaults(func=_cmd_roll)
 
@@ -125,6 +158,12 @@ def register_rolling(subparsers):
     s.add_argument("--loads", type=float, nargs="+", required=True, help="wheel loads [N]")
     s.add_argument("--slips", type=float, nargs="*", default=[], help="longitudinal slips [-]")
     s.add_argument("--towed", action="store_true", help="add a towed run per load")
+    s.add_argument("--slip-angles", type=float, nargs="*", default=[], metavar="DEG",
+                   help="slip angles [deg] of pure-cornering runs per load (slip 0, 3-D full strip)")
+    s.add_argument("--campaign", metavar="CSV", default=None,
+                   help="also write the usable rows (status ok) as a gap/MF campaign file")
+    s.add_argument("--accept-not-steady", action="store_true",
+                   help="the campaign also takes not_steady rows (coarse or short sweeps; say so when used)")
     s.add_argument("--workers", type=int, default=None, help="local Dask workers (0: in this process)")
     s.add_argument("--scheduler", default=None, help="Dask scheduler address")
     s.add_argument("--cache", default=None, help="run cache folder (default <out>_cache)")
@@ -135,18 +174,24 @@ def register_rolling(subparsers):
 def _cmd_roll(a):
     kw = _kw(a)
     spin_rate(a.speed, 0.0 if a.towed else a.slip, 1.0)       # slip range check before meshing
-    res = roll(load=a.load, slip=None if a.towed else a.slip, out=a.out, name="roll",
-               progress=not a.no_progress, **kw)
+    alpha = check_slip_angle(math.radians(a.slip_angle))
+    if alpha != 0.0:
+        kw["plane_strain"] = False
+    res = roll(load=a.load, slip=None if a.towed else a.slip, slip_angle=alpha, full=a.full or None, out=a.out,
+               name="roll", progress=not a.no_progress, **kw)
     s = res.steady
-    print(f"status {res.status}: Fx {s['Fx_N'] / 1e3:.3f} kN, Fz {s['Fz_N'] / 1e3:.3f} kN, My {s['My_Nm'] / 1e3:.3f} "
+    print(f"status {res.status}: Fx {s['Fx_N'] / 1e3:.3f} kN, Fy {s['Fy_N'] / 1e3:.3f} kN, Fz {s['Fz_N'] / 1e3:.3f} kN, "
+          f"Mz {s['Mz_Nm'] / 1e3:.3f} kN m, My {s['My_Nm'] / 1e3:.3f} "
           f"kN m, sinkage {s['sinkage_m'] * 1e3:.1f} mm, rut {res.rut_depth_m * 1e3:.1f} mm "
           f"(wall {res.wall_s:.1f} s, {res.n_elements} elements); files in {a.out}")
     return 0
 
 
 def _cmd_sweep(a):
-    cases = sweep_cases(a.loads, a.slips, a.towed, **_kw(a))
-    rows, res = rolling_sweep(cases, a.out, a.cache, a.workers, a.scheduler, progress=not a.no_progress)
+    cases = sweep_cases(a.loads, a.slips, a.towed, a.slip_angles, **_kw(a))
+    st = ("ok", "not_steady") if a.accept_not_steady else ("ok",)
+    rows, res = rolling_sweep(cases, a.out, a.cache, a.workers, a.scheduler, progress=not a.no_progress,
+                              campaign=a.campaign, campaign_statuses=st)
     counts = {}
     for r in rows:
         counts[r["status"]] = counts.get(r["status"], 0) + 1

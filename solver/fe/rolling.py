@@ -613,7 +613,8 @@ def roll_task(**case):
         res = roll(**case)
     except KimaImpossibleError as exc:
         return dict(load_N=case.get("load", math.nan), slip=case.get("slip") if case.get("slip") is not None
-                    else 0.0, status=f"impossible:{exc.field}", error=str(exc))
+                    else math.nan, slip_angle_deg=math.degrees(case.get("slip_angle", 0.0)),
+                    towed=int(case.get("slip") is None), status=f"impossible:{exc.field}", error=str(exc))
     row = res.row()
     row.update(wall_s=res.wall_s, n_elements=res.n_elements, error="")
     return row

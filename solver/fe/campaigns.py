@@ -1,0 +1,212 @@
+"""FE rolling runs against the seed's measurements, and FE-made withheld-effect campaigns.
+
+:func:`rolling_tests` runs the four towed tests of seed ch. 6.4.2 (34 / 41 kN x 500 / 700 kPa,
+the single-wheel tester pushed at 0.25 m/s on the test-field soil, Table 6.6) with the rigid
+Table 4.1 wheel of :func:`solver.fe.rolling.roll` and tabulates the towed (resisting) force and
+the rut depth next to the measured values and the seed's FE (``solver.seed_data.rolling_tests``).
+A rigid wheel has no inflation pressure: the 500 and 700 kPa tests of one load share one run
+(the rigid wheel is the limit of an infinitely stiff tire; what that misses is in
+``docs/fe_rolling.md``).
+
+:func:`lug_campaign` makes a pair of FE sweeps that differ by one physical cause, the tread
+lugs (smooth wheel vs :data:`solver.fe.rolling.LUG_DEFAULTS`), and writes each as a steady gap
+campaign (``docs/gap.md``: ``load_N, slip, slip_angle_deg, inflation_kPa, speed_mps, towed,
+group`` and the channels ``Fx_N, My_Nm, sinkage_m, rut_depth_m``), so that ``kima gap`` can be
+checked on data whose effect comes from physics, not from an injected formula.
+
+All quantities SI (N, m, s, Pa).
+"""
+
+import csv
+import io
+import math
+from pathlib import Path
+
+from ..errors import KimaValueError
+from .rolling import roll
+from .sweep import atomic_write
+
+__all__ = ["rolling_tests", "lug_campaign", "ROLLING_TEST_COLUMNS", "GAP_COLUMNS"]
+
+#: Columns of the rolling-test comparison CSV (forces as resisting magnitudes [N], ruts [m]).
+ROLLING_TEST_COLUMNS = ("load_N", "inflation_kPa", "Fx_measured_N", "Fx_seed_fe_N", "Fx_fe_N", "Fx_err_measured",
+                        "Fx_err_seed_fe", "rut_measured_m", "rut_seed_fe_m", "rut_fe_m", "rut_err_measured",
+                        "rut_err_seed_fe", "sinkage_fe_m", "status", "model")
+#: Columns of an FE-made steady gap campaign (docs/gap.md).
+GAP_COLUMNS = ("load_N", "slip", "slip_angle_deg", "inflation_kPa", "speed_mps", "towed", "group", "Fx_N", "My_Nm",
+               "sinkage_m", "rut_depth_m")
+
+
+def _write_csv(path, columns, rows, header=""):
+    buf = io.StringIO()
+    buf.write(header)
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for r in rows:
+        w.writerow([f"{r[c]:.6g}" if isinstance(r[c], float) else r[c] for c in columns])
+    atomic_write(path, buf.getvalue())
+
+
+def rolling_tests(out, mesh="coarse", plane_strain=False, mass_scaling_dt=4e-4, flow="file", travel=1.0,
+                  progress=True, **run):
+    """The four towed rolling tests of seed ch. 6.4.2 with the rigid wheel on the test-field soil.
+
+    Parameters
+    ----------
+    out : str or Path
+        Folder: ``rolling_tests.csv`` (:data:`ROLLING_TEST_COLUMNS`), ``rolling_tests.png``
+        and each run's history CSV / PNG.
+    mesh : str
+        Mesh preset of :func:`solver.fe.rolling.roll`.
+    plane_strain : bool
+        Plane-strain slab (True) or the 3-D half strip (False, default).
+    mass_scaling_dt : float or None
+        Mass scaling target step [s] (quasi-static rolling; ``docs/fe_rolling.md``).
+    flow : str
+        Flow rule of the soil file (``"file"``: the file's).
+    travel : float
+        Travel after the ramps [m].
+    **run
+        Further :func:`solver.fe.rolling.roll` arguments.
+
+    Returns
+    -------
+    dict
+        ``rows`` (one per test, the CSV's columns) and ``files``.
+    """
+    from ..seed_data import rolling_tests as seed_tests
+
+    out = Path(out)
+    tests = seed_tests()
+    runs = {}
+    for ld in sorted({t.load_N for t in tests}):
+        kind = "ps" if plane_strain else "3d"
+        try:
+            runs[ld] = roll(soil="test_field", flow=flow, load=ld, slip=None, travel=travel, mesh=mesh,
+                            plane_strain=plane_strain, mass_scaling_dt=mass_scaling_dt, out=out,
+                            name=f"towed_{ld / 1e3:.0f}kN_{kind}_{mesh}", progress=progress, **run)
+        except Exception as exc:            # a failed run is a row with its status, not a crash
+            runs[ld] = exc
+    rows = []
+    model = (f"rigid wheel, {'plane strain' if plane_strain else '3-D half strip'} ({mesh}), test-field soil, "
+             f"flow {flow}, mass scaling {mass_scaling_dt}")
+    for t in tests:
+        r = runs[t.load_N]
+        ok = not isinstance(r, Exception)
+        fx = -r.steady["Fx_N"] if ok else math.nan
+        rut = r.rut_depth_m if ok else math.nan
+        rows.append(dict(load_N=t.load_N, inflation_kPa=t.inflation_Pa / 1e3, Fx_measured_N=t.Fx_measured_N,
+                         Fx_seed_fe_N=t.Fx_fe_N, Fx_fe_N=fx, Fx_err_measured=fx / t.Fx_measured_N - 1.0,
+                         Fx_err_seed_fe=fx / t.Fx_fe_N - 1.0, rut_measured_m=t.rut_depth_measured_m,
+                         rut_seed_fe_m=t.rut_depth_fe_m, rut_fe_m=rut,
+                         rut_err_measured=rut / t.rut_depth_measured_m - 1.0,
+                         rut_err_seed_fe=rut / t.rut_depth_fe_m - 1.0,
+                         sinkage_fe_m=r.steady["sinkage_m"] if ok else math.nan,
+                         status=r.status if ok else f"failed: {type(r).__name__}: {r}"[:200], model=model))
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / "rolling_tests.csv"
+    _write_csv(csv_path, ROLLING_TEST_COLUMNS, rows,
+               "# seed ch. 6.4.2 towed rolling tests: measured, the seed's FE (deformable tire) and this FE "
+               "(rigid wheel);\n# Fx_* resisting force magnitudes [N], rut_* average rut depth [m], *_err = "
+               "this FE / reference - 1\n")
+    png = out / "rolling_tests.png"
+    _plot_tests(rows, png, model)
+    return dict(rows=rows, files={"csv": csv_path, "png": png},
+                runs={ld: (r.params if not isinstance(r, Exception) else str(r)) for ld, r in runs.items()})
+
+
+def _plot_tests(rows, png, model):
+    import matplotlib
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    lab = [f"{r['load_N'] / 1e3:.0f} kN\n{r['inflation_kPa']:.0f} kPa" for r in rows]
+    x = np.arange(len(rows))
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    for a, key, scale, unit in ((ax[0], "Fx", 1e-3, "towed (resisting) force [kN]"),
+                                (ax[1], "rut", 1e3, "rut depth [mm]")):
+        sfx = "_N" if key == "Fx" else "_m"
+        for k, (name, col) in enumerate((("measured", f"{key}_measured{sfx}"), ("seed FE (deformable tire)",
+                                         f"{key}_seed_fe{sfx}"), ("this FE (rigid wheel)", f"{key}_fe{sfx}"))):
+            a.bar(x + (k - 1) * 0.27, [scale * r[col] for r in rows], 0.27, label=name)
+        a.set_xticks(x, lab)
+        a.set_ylabel(unit)
+        a.grid(alpha=0.3, axis="y")
+        a.legend(fontsize=8)
+    fig.suptitle(f"seed ch. 6.4.2 towed tests, test-field soil, 0.25 m/s; {model}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+
+
+def lug_campaign(out, loads=(20e3, 34e3), slips=(-0.2, 0.0, 0.1, 0.2, 0.4), soil="chapter5", mesh="default",
+                 plane_strain=True, mass_scaling_dt=4e-4, travel=0.6, inflation=700e3, cache_dir=None,
+                 n_workers=0, progress=True, **run):
+    """A pair of FE sweeps differing only by the tread lugs, written as two gap campaigns.
+
+    Parameters
+    ----------
+    out : str or Path
+        Folder: ``smooth.csv`` and ``lugs.csv`` (:data:`GAP_COLUMNS`, the usable rows only),
+        the sweeps' full tables ``*_sweep.csv`` with the run statuses, and ``lug_effect.png``.
+    loads, slips : sequence of float
+        Wheel loads [N] and imposed slips [-] (the same grid for both).
+    soil, mesh, plane_strain, mass_scaling_dt, travel : see :func:`solver.fe.rolling.roll`.
+        The lugs (30 mm x 20 mm) need the ``default`` mesh (12.5 mm) to be resolved.
+    inflation : float
+        Inflation [Pa] written in the rows (the rigid wheel has none).
+
+    Returns
+    -------
+    dict
+        ``smooth``, ``lugs`` (campaign paths), ``rows`` (``{name: rows}``).
+    """
+    from .roll_sweep import rolling_sweep, sweep_cases
+
+    if not loads or not slips:
+        raise KimaValueError("slips", "give at least one load and one slip")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    res = {}
+    for name, lugs in (("smooth", False), ("lugs", True)):
+        cases = sweep_cases(loads, slips, soil=soil, mesh=mesh, plane_strain=plane_strain, lugs=lugs,
+                            mass_scaling_dt=mass_scaling_dt, travel=travel, inflation=inflation, **run)
+        rows, _ = rolling_sweep(cases, out / f"{name}_sweep.csv", cache_dir=cache_dir and Path(cache_dir) / name,
+                                n_workers=n_workers, progress=progress)
+        good = [dict(r, group=f"fe_{name}_{r['load_N'] / 1e3:.0f}kN") for r in rows if r["status"] in ("ok", "not_steady")]
+        _write_csv(out / f"{name}.csv", GAP_COLUMNS, good,
+                   f"# FE-made campaign ({name} rigid wheel, {soil} soil, {'plane strain' if plane_strain else '3-D'} "
+                   f"{mesh} mesh, mass scaling {mass_scaling_dt}); one cause differs between smooth.csv and "
+                   "lugs.csv: the tread lugs (solver.fe.rolling.LUG_DEFAULTS)\n")
+        res[name] = good
+    _plot_lugs(res, out / "lug_effect.png")
+    return dict(smooth=out / "smooth.csv", lugs=out / "lugs.csv", rows=res, png=out / "lug_effect.png")
+
+
+def _plot_lugs(res, png):
+    import matplotlib
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+    for name, rows in res.items():
+        for ld in sorted({r["load_N"] for r in rows}):
+            rr = sorted((r for r in rows if r["load_N"] == ld), key=lambda r: r["slip"])
+            ls = "-" if name == "lugs" else "--"
+            ax[0].plot([r["slip"] for r in rr], [r["Fx_N"] / 1e3 for r in rr], ls, marker="o",
+                       label=f"{name}, {ld / 1e3:.0f} kN")
+            ax[1].plot([r["slip"] for r in rr], [r["sinkage_m"] * 1e3 for r in rr], ls, marker="o",
+                       label=f"{name}, {ld / 1e3:.0f} kN")
+    ax[0].set_ylabel("Fx (traction +) [kN]")
+    ax[1].set_ylabel("sinkage [mm]")
+    for a in ax:
+        a.set_xlabel("slip [-]")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.suptitle("FE-made withheld-effect pair: tread lugs vs smooth rigid wheel", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)

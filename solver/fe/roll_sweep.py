@@ -42,7 +42,7 @@ def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), **common):
     arguments (JSON-able).
 
     >>> c = sweep_cases([20e3], [0.0], slip_angles_deg=[5.0], plane_strain=True, mesh="tiny")
-    >>> [(x["slip"], round(x["slip_angle"], 4), x["plane_strain"]) for x in c]
+    >>> [(x["slip"], round(x.get("slip_angle", 0.0), 4), x["plane_strain"]) for x in c]
     [(0.0, 0.0, True), (0.0, 0.0873, False)]
     """
     if not loads:

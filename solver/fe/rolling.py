@@ -569,15 +569,20 @@ def write_roll(r, out, name):
     a = ax[0, 0]
     a.plot(x, 1e-3 * h["Fx_N"], label="Fx (traction +)")
     a.plot(x, 1e-3 * h["Fz_N"], label="Fz (vertical reaction)")
+    if p.get("full_strip"):
+        a.plot(x, 1e-3 * h["Fy_N"], label="Fy (lateral)")
     a.axhline(1e-3 * p["load_N"], color="k", lw=0.7, ls=":", label="load")
     a.axvspan(x[-1] - s["window_m"], x[-1], color="0.9", label="steady window")
     a.set_xlabel("wheel centre x [m]")
     a.set_ylabel("force on the wheel [kN]")
     a.legend(fontsize=8)
     a = ax[0, 1]
-    a.plot(x, 1e-3 * h["My_Nm"], color="C2")
+    a.plot(x, 1e-3 * h["My_Nm"], color="C2", label="My (about the axle)")
+    if p.get("full_strip"):
+        a.plot(x, 1e-3 * h["Mz_Nm"], color="C5", label="Mz (about the vertical)")
     a.set_xlabel("wheel centre x [m]")
-    a.set_ylabel("soil moment about the axle My [kN m]")
+    a.set_ylabel("soil moment on the wheel [kN m]")
+    a.legend(fontsize=8)
     a = ax[1, 0]
     a.plot(x, 1e3 * h["sinkage_m"], color="C3")
     a.set_xlabel("wheel centre x [m]")
@@ -592,8 +597,10 @@ def write_roll(r, out, name):
     for a in ax.flat:
         a.grid(alpha=0.3)
     mode = "towed" if p["slip"] is None else f"slip {p['slip']:+.2f}"
+    if p.get("slip_angle_rad"):
+        mode += f", slip angle {math.degrees(p['slip_angle_rad']):+.1f} deg"
     fig.suptitle(f"rigid wheel {'with lugs' if p['lugs'] else 'smooth'}, {p['load_N'] / 1e3:.1f} kN, {mode}, "
-                 f"{p['speed_mps']:g} m/s, {'plane strain' if p['plane_strain'] else '3-D strip'} ({p['mesh']}), "
+                 f"{p['speed_mps']:g} m/s, {'plane strain' if p['plane_strain'] else ('3-D full strip' if p.get('full_strip') else '3-D half strip')} ({p['mesh']}), "
                  f"{p['soil']}; steady: {s['steady']}", fontsize=9)
     fig.tight_layout()
     png = out / f"{name}_history.png"

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..errors import KimaValueError
 from ..model import check_finite
-from .rolling import MESH_PRESETS, check_slip_angle, roll, roll_task, spin_rate
+from .rolling import FLOWS, MESH_PRESETS, check_slip_angle, roll, roll_task, spin_rate
 from .sweep import atomic_write, run_sweep
 
 __all__ = ["sweep_cases", "rolling_sweep", "COLUMNS", "write_rows", "register_rolling"]
@@ -113,7 +113,7 @@ def write_rows(rows, path, statuses=None):
 def _common(p):
     p.add_argument("--soil-fe", metavar="FILE", default="chapter5",
                    help="FE soil: chapter5 (seed Tables 5.7/5.8, default), test_field (Table 6.6) or a file")
-    p.add_argument("--flow", choices=("file", "associated", "abaqus"), default="file",
+    p.add_argument("--flow", choices=FLOWS, default="file",
                    help="MDPC flow rule (default: the soil file's)")
     p.add_argument("--speed", type=float, default=0.25, help="wheel centre speed [m/s] (default 0.25, seed 6.4.2)")
     p.add_argument("--travel", type=float, default=1.0, help="travel after the ramps [m] (default 1)")

@@ -70,6 +70,8 @@ MESH_PRESETS = {
 }
 
 
+#: Flow rules a run may choose: the soil file's, or one of the MDPC's (docs/fe_materials.md).
+FLOWS = ("file", "associated", "abaqus", "dilatancy")
 #: Largest slip angle of a run [rad] (45 deg: the lateral drift then equals the travel; the
 #: seed's runs go to 25 deg, its MF fits to 20 deg).
 MAX_SLIP_ANGLE = math.radians(45.0)
@@ -331,8 +333,8 @@ def _soil(soil, flow="associated"):
     else:
         raise KimaValueError("soil", f"must be test_field, chapter5, a soil file, an FESoil or a Material, got "
                              f"{type(soil).__name__}")
-    if flow not in ("associated", "abaqus", "file"):
-        raise KimaValueError("flow", f"must be associated, abaqus or file, got {flow!r}")
+    if flow not in FLOWS:
+        raise KimaValueError("flow", f"must be one of {', '.join(FLOWS)}, got {flow!r}")
     return (fes if flow == "file" else fes.replace(flow=flow)).material()
 
 

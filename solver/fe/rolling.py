@@ -377,9 +377,11 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     mu : float
         Tread-soil friction (seed section 5.3: 0.6).
     flow : str
-        Flow rule of the MDPC soil: ``"file"`` (default: the soil file's, the seed's Abaqus
-        potential), ``"associated"`` or ``"abaqus"`` (``docs/fe_rolling.md``: the test-field
-        soil blows up with the Abaqus potential and dilates without bound when associated).
+        Flow rule of the MDPC soil (:data:`FLOWS`): ``"file"`` (default: the soil file's; the
+        chapter-5 file has the seed's Abaqus potential, the test-field file the capped
+        dilatancy), ``"associated"``, ``"abaqus"`` or ``"dilatancy"`` (``docs/fe_materials.md``;
+        ``docs/fe_rolling.md``: the test-field soil blows up with the Abaqus potential and
+        dilates without bound when associated).
     gravity : bool
         Gravity on the soil with a geostatic initial stress (K0 = nu / (1 - nu)).
     load_time, ramp_time : float

@@ -72,11 +72,16 @@ def main(argv=None):
         r = roll(soil="chapter5", load=34e3, slip=None, travel=travel, mesh=a.mesh3d, plane_strain=False,
                  load_time=lt, ramp_time=rt, mass_scaling_dt=ms, out=out, name=f"3d_towed_{a.mesh3d}_{a.ms}_{travel}",
                  window=min(0.4, 0.5 * travel))
+        from solver.fe.rolling import rolling_mesh
+
         t_run = lt + rt + travel / 0.25
-        proj = r.wall_s * (0.25 + 0.2 + 1.0 / 0.25) / t_run
+        # the 1 m run: (0.45 + 4) s simulated on the 1 m mesh, at the measured time per element step
+        ne_1m = rolling_mesh(1.0, False, a.mesh3d).n_elements
+        k = (0.25 + 0.2 + 1.0 / 0.25) / t_run * ne_1m / r.n_elements
+        proj, proj_cpu = r.wall_s * k, r.params["cpu_s"] * k
         rep["3d_towed"] = _line(f"3-D towed, {a.mesh3d} mesh, mass scaling {a.ms}, {travel} m", r, base,
-                                f"-> 1 m run: {proj / 60:.1f} min")
-        rep["3d_towed"]["projected_1m_s"] = proj
+                                f"-> 1 m run ({ne_1m} elements): wall {proj / 60:.1f} min, CPU {proj_cpu / 60:.1f} min")
+        rep["3d_towed"].update(projected_1m_s=proj, projected_1m_cpu_s=proj_cpu, n_elements_1m=ne_1m)
     if 3 in a.cases:
         from solver.fe.campaigns import rolling_tests
         rep["rolling_tests"] = rolling_tests(out / "rolling_tests", mesh=a.mesh, plane_strain=a.plane_strain3,

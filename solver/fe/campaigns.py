@@ -23,7 +23,7 @@ import math
 from pathlib import Path
 
 from ..errors import KimaValueError
-from .rolling import roll
+from .rolling import _pyplot, roll
 from .sweep import atomic_write
 
 __all__ = ["rolling_tests", "lug_campaign", "ROLLING_TEST_COLUMNS", "GAP_COLUMNS"]
@@ -116,10 +116,7 @@ def rolling_tests(out, mesh="coarse", plane_strain=False, mass_scaling_dt=4e-4, 
 
 
 def _plot_tests(rows, png, model):
-    import matplotlib
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
     import numpy as np
 
     lab = [f"{r['load_N'] / 1e3:.0f} kN\n{r['inflation_kPa']:.0f} kPa" for r in rows]
@@ -186,10 +183,7 @@ def lug_campaign(out, loads=(20e3, 34e3), slips=(-0.2, 0.0, 0.1, 0.2, 0.4), soil
 
 
 def _plot_lugs(res, png):
-    import matplotlib
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
     for name, rows in res.items():

@@ -552,12 +552,18 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     return out_res
 
 
-def write_roll(r, out, name):
-    """Histories and rut profile as CSV, and one PNG of them (forces, moment, sinkage, rut)."""
+def _pyplot():
+    """matplotlib.pyplot on a file backend (Agg unless an inline one is active)."""
     import matplotlib
     if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    return plt
+
+
+def write_roll(r, out, name):
+    """Histories and rut profile as CSV, and one PNG of them (forces, moment, sinkage, rut)."""
+    plt = _pyplot()
 
     out.mkdir(parents=True, exist_ok=True)
     cols = list(r.history)

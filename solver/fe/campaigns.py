@@ -173,7 +173,9 @@ def lug_campaign(out, loads=(20e3, 34e3), slips=(-0.2, 0.0, 0.1, 0.2, 0.4), soil
         rows, _ = rolling_sweep(cases, out / f"{name}_sweep.csv", cache_dir=cache_dir and Path(cache_dir) / name,
                                 n_workers=n_workers, progress=progress)
         good = [dict(r, group=f"fe_{name}_{r['load_N'] / 1e3:.0f}kN") for r in rows if r["status"] in ("ok", "not_steady")]
-        _write_csv(out / f"{name}.csv", GAP_COLUMNS, good,
+        # a campaign's cells are finite numbers (docs/gap.md): a channel that is not, is left out
+        cols = [c for c in GAP_COLUMNS if all(not isinstance(r[c], float) or math.isfinite(r[c]) for r in good)]
+        _write_csv(out / f"{name}.csv", cols, good,
                    f"# FE-made campaign ({name} rigid wheel, {soil} soil, {'plane strain' if plane_strain else '3-D'} "
                    f"{mesh} mesh, mass scaling {mass_scaling_dt}); one cause differs between smooth.csv and "
                    "lugs.csv: the tread lugs (solver.fe.rolling.LUG_DEFAULTS)\n")

@@ -94,17 +94,30 @@ def rolling_sweep(cases, out, cache_dir=None, n_workers=None, scheduler=None, pr
 
 
 def write_rows(rows, path, statuses=None):
-    """Write sweep rows as CSV in :data:`COLUMNS` (channels empty where a run gave none);
-    with ``statuses`` only the rows whose status is in it."""
+    """Write sweep rows as CSV in :data:`COLUMNS` (channels empty where a run gave none).
+
+    With ``statuses`` (a campaign file, docs/gap.md: every cell a finite number) only the rows
+    whose status is in it, and without a channel that is not finite in every one of them (the
+    rut depth of a run shorter than its contact length is NaN); a ``#`` line names what was left
+    out."""
+    cols = list(COLUMNS)
+    if statuses is not None:
+        rows = [r for r in rows if r.get("status") in statuses]
+        dropped = [c for c in _CHANNELS if not all(_finite(r.get(c)) for r in rows)]
+        cols = [c for c in cols if c not in dropped and c != "error"]
     buf = io.StringIO()
+    if statuses is not None and dropped:
+        buf.write(f"# columns left out (not finite in every row): {', '.join(dropped)}\n")
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(COLUMNS)
+    w.writerow(cols)
     for r in rows:
-        if statuses is not None and r.get("status") not in statuses:
-            continue
-        w.writerow(["" if r.get(c) is None or (isinstance(r.get(c), float) and math.isnan(r[c])) else
-                    (f"{r[c]:.9g}" if isinstance(r.get(c), float) else r.get(c, "")) for c in COLUMNS])
+        w.writerow(["" if not _finite(r.get(c)) and isinstance(r.get(c), (float, type(None))) else
+                    (f"{r[c]:.9g}" if isinstance(r.get(c), float) else r.get(c, "")) for c in cols])
     atomic_write(path, buf.getvalue())
+
+
+def _finite(v):
+    return isinstance(v, (int, float)) and math.isfinite(v)
 
 
 # ---- command line ---------------------------------------------------------------------

@@ -471,8 +471,12 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     free = ("z", "ry") if towed else ("z",)
     motion = Motion(velocity=vel, free=free, mass=mass, inertia=inertia, load=fload)
     yc = 0.5 * thick if plane_strain else 0.0
-    body = RigidBody("wheel", shape, (0.0, yc, r), motion=motion)
     surface = msh.node_sets["zmax"]
+    # start resting on the nearest surface nodes (x = +-x_n): a wheel started above them falls
+    # freely onto the soil and the impact trips the engine's energy blow-up guard
+    x_n = float(np.abs(msh.X[surface, 0]).min())
+    z_gap = r - math.sqrt(max(r * r - x_n * x_n, 0.0))
+    body = RigidBody("wheel", shape, (0.0, yc, r - z_gap), motion=motion)
     vol = msh.volumes()
     m_nodes = np.zeros(msh.n_nodes)
     np.add.at(m_nodes, msh.conn, np.repeat(rho * vol[:, None] / 8.0, 8, axis=1))

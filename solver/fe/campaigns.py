@@ -130,6 +130,8 @@ def _plot_tests(rows, png, model):
             a.bar(x + (k - 1) * 0.27, [scale * r[col] for r in rows], 0.27, label=name)
         a.set_xticks(x, lab)
         a.set_ylabel(unit)
+        a.set_ylim(0.0, 1.35 * max(scale * r[c] for r in rows for c in (f"{key}_measured{sfx}", f"{key}_fe{sfx}")
+                                   if math.isfinite(r[c])))
         a.grid(alpha=0.3, axis="y")
         a.legend(fontsize=8)
     fig.suptitle(f"seed ch. 6.4.2 towed tests, test-field soil, 0.25 m/s; {model}", fontsize=9)

@@ -181,7 +181,7 @@ def fe_sweep(tmp_path_factory):
 
 def _rows(path):
     with open(path) as fh:
-        return list(csv.DictReader(fh))
+        return list(csv.DictReader(ln for ln in fh if not ln.startswith("#")))
 
 
 def test_sweep_statuses_physics_and_resume(fe_sweep):

@@ -37,6 +37,13 @@ GAP_COLUMNS = ("load_N", "slip", "slip_angle_deg", "inflation_kPa", "speed_mps",
                "sinkage_m", "rut_depth_m")
 
 
+def _finite(v):
+    try:
+        return math.isfinite(float(v))
+    except (TypeError, ValueError):
+        return False
+
+
 def _write_csv(path, columns, rows, header=""):
     buf = io.StringIO()
     buf.write(header)
@@ -176,7 +183,7 @@ def lug_campaign(out, loads=(20e3, 34e3), slips=(-0.2, 0.0, 0.1, 0.2, 0.4), soil
                                 n_workers=n_workers, progress=progress)
         good = [dict(r, group=f"fe_{name}_{r['load_N'] / 1e3:.0f}kN") for r in rows if r["status"] in ("ok", "not_steady")]
         # a campaign's cells are finite numbers (docs/gap.md): a channel that is not, is left out
-        cols = [c for c in GAP_COLUMNS if all(not isinstance(r[c], float) or math.isfinite(r[c]) for r in good)]
+        cols = [c for c in GAP_COLUMNS if c in ("group",) or all(_finite(r.get(c)) for r in good)]
         _write_csv(out / f"{name}.csv", cols, good,
                    f"# FE-made campaign ({name} rigid wheel, {soil} soil, {'plane strain' if plane_strain else '3-D'} "
                    f"{mesh} mesh, mass scaling {mass_scaling_dt}); one cause differs between smooth.csv and "

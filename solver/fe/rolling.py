@@ -184,6 +184,28 @@ def rolling_mesh(travel, plane_strain=True, preset="coarse", width=0.28, radius=
     return box_mesh(xs, ys, zs)
 
 
+def _touch_height(shape, pts, yc, r):
+    """Axle height [m] at which the wheel ``shape`` (axle at x = 0, y = ``yc``) just touches
+    the highest of the points ``pts (n, 3)`` under it (bisection on the contact kernel's
+    penetration test; ``r`` the outer radius)."""
+    from .contact import penetration
+
+    geo = shape.record()
+    near = pts[np.abs(pts[:, 0]) < r]
+
+    def inside(zc):
+        return any(penetration(geo, p[0], p[1] - yc, p[2] - zc)[0] > 0.0 for p in near)
+
+    hi, lo = r + 1e-6, r - 0.5 * r
+    for _ in range(50):
+        mid = 0.5 * (hi + lo)
+        if inside(mid):
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
 def _ramp(s):
     """Half-cosine ramp 0 -> 1 over s in [0, 1]."""
     s = min(max(s, 0.0), 1.0)
@@ -472,11 +494,11 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     motion = Motion(velocity=vel, free=free, mass=mass, inertia=inertia, load=fload)
     yc = 0.5 * thick if plane_strain else 0.0
     surface = msh.node_sets["zmax"]
-    # start resting on the nearest surface nodes (x = +-x_n): a wheel started above them falls
-    # freely onto the soil and the impact trips the engine's energy blow-up guard
-    x_n = float(np.abs(msh.X[surface, 0]).min())
-    z_gap = r - math.sqrt(max(r * r - x_n * x_n, 0.0))
-    body = RigidBody("wheel", shape, (0.0, yc, r - z_gap), motion=motion)
+    # start resting on the surface nodes: a wheel started above them (between two nodes, or
+    # between two lugs) falls freely onto the soil and the impact trips the engine's energy
+    # blow-up guard
+    z0 = _touch_height(shape, msh.X[surface], yc, r)
+    body = RigidBody("wheel", shape, (0.0, yc, z0), motion=motion)
     vol = msh.volumes()
     m_nodes = np.zeros(msh.n_nodes)
     np.add.at(m_nodes, msh.conn, np.repeat(rho * vol[:, None] / 8.0, 8, axis=1))

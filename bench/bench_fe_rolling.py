@@ -11,7 +11,7 @@ and the ratio to the baseline (the tiny mass-scaled slab run made first in the s
    ``docs/fe_rolling.md``): against the measured values and the seed's FE;
 4. the mass-scaling study: case 1 on the coarse slab at the targets of ``--ms-study``.
 
-    python bench/bench_fe_rolling.py [--cases 1 2 3 4] [--mesh coarse] [--ms 4e-4] [--short 0.05] [--out DIR]
+    python bench/bench_fe_rolling.py [--cases 1 2 3 4] [--mesh coarse] [--ms 2.2e-4] [--short 0.05] [--out DIR]
 """
 
 import argparse
@@ -46,7 +46,8 @@ def main(argv=None):
     ap.add_argument("--cases", type=int, nargs="*", default=[1, 2])
     ap.add_argument("--mesh", default="coarse", help="mesh preset of cases 1 and 3")
     ap.add_argument("--mesh3d", default="default", help="mesh preset of case 2")
-    ap.add_argument("--ms", default="4e-4", help="mass-scaling target step [s] of cases 1-3 (none: unscaled)")
+    ap.add_argument("--ms", default="2.2e-4",
+                    help="mass-scaling target step [s] of cases 1-3 (none: unscaled; docs/fe_rolling.md: factor <= 40)")
     ap.add_argument("--ms-study", nargs="*", default=["none", "1e-4", "2e-4", "4e-4", "8e-4"])
     ap.add_argument("--short", type=float, default=0.05, help="travel of the short 3-D run [m]")
     ap.add_argument("--full-run", action="store_true", help="case 2: the whole 1 m run")

@@ -161,7 +161,7 @@ def test_full_strip_equals_half_strip_with_symmetry_plane():
 
 # ---- the MF loop: FE sweep -> kima mf fit -> KimaTire.fmu (mode 2) -> kima run ------------
 
-SWEEP = ["fe", "sweep", "--soil-fe", "chapter5", "--loads", "20e3", "34e3", "4e5", "--slips", "-0.3", "0", "0.2",
+SWEEP = ["fe", "sweep", "--soil-fe", "chapter5", "--loads", "20e3", "34e3", "--slips", "-0.3", "0", "0.2",
          "0.5", "--slip-angles", "5", "10", "20", "50", "--travel", "0.06", "--mesh", "tiny", "--plane-strain",
          "--mass-scaling-dt", "4e-4", "--load-time", "0.1", "--ramp-time", "0.1", "--workers", "0", "--no-progress"]
 
@@ -169,8 +169,8 @@ SWEEP = ["fe", "sweep", "--soil-fe", "chapter5", "--loads", "20e3", "34e3", "4e5
 @pytest.fixture(scope="session")
 def fe_sweep(tmp_path_factory):
     """The coarse sweep of docs/fe_rolling.md's loop (computed once per test session):
-    2 usable loads x (4 slips, plane strain; 3 slip angles, 3-D full strip), an impossible
-    load and an impossible slip angle."""
+    2 loads x (4 slips, plane strain; 3 slip angles, 3-D full strip; an impossible slip angle).
+    The impossible load in a sweep is tested on the slab in test_sweep_impossible_load_row."""
     from solver.cli import main
 
     d = tmp_path_factory.mktemp("fe_loop")
@@ -190,12 +190,11 @@ def test_sweep_statuses_physics_and_resume(fe_sweep):
     d, args, rc = fe_sweep
     assert rc == 3                                  # not every row is usable: the impossible ones
     rows = _rows(d / "fe.csv")
-    assert len(rows) == 3 * (4 + 4)
-    bad = [r for r in rows if r["load_N"] == "400000"]
-    assert all(r["status"].startswith("impossible:") and r["Fx_N"] == "" for r in bad)
-    assert {r["status"] for r in bad} == {"impossible:load_N", "impossible:slip_angle"}
-    ang = [r for r in rows if r["slip_angle_deg"] == "50"]
-    assert all(r["status"] == "impossible:slip_angle" and "slip_angle" in r["error"] for r in ang)
+    assert len(rows) == 2 * (4 + 4)
+    bad = [r for r in rows if r["slip_angle_deg"] == "50"]
+    assert len(bad) == 2
+    assert all(r["status"] == "impossible:slip_angle" and "slip_angle" in r["error"] and r["Fx_N"] == ""
+               for r in bad)
     good = [r for r in rows if r["status"] in ("ok", "not_steady")]
     assert len(good) == 2 * 7
     for r in good:                                  # force balance in every usable row
@@ -210,6 +209,20 @@ def test_sweep_statuses_physics_and_resume(fe_sweep):
     assert len(camp) == len(good) and all(r["Fx_N"] != "" for r in camp)
     assert main(args) == 3                          # resumed: every run from the cache
     assert _rows(d / "fe.csv") == rows
+
+
+def test_sweep_impossible_load_row(tmp_path):
+    """An impossible load ends its run with a clear status row; the other rows stay."""
+    from solver.cli import main
+
+    out = tmp_path / "fe.csv"
+    assert main(["fe", "sweep", "--soil-fe", "chapter5", "--loads", "34e3", "4e5", "--slips", "0.2", "--travel", "0.06",
+                 "--mesh", "tiny", "--plane-strain", "--mass-scaling-dt", "4e-4", "--load-time", "0.1", "--ramp-time",
+                 "0.1", "--workers", "0", "--no-progress", "--out", str(out)]) == 3
+    rows = {r["load_N"]: r for r in _rows(out)}
+    assert rows["400000"]["status"] == "impossible:load_N" and "rim" in rows["400000"]["error"]
+    assert rows["400000"]["Fx_N"] == ""
+    assert rows["34000"]["status"] in ("ok", "not_steady") and rows["34000"]["Fx_N"] != ""
 
 
 def test_mf_loop_fe_table_runs_in_the_fmu(fe_sweep, fmu, tmp_path):

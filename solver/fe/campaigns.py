@@ -3,7 +3,7 @@
 :func:`rolling_tests` runs the four towed tests of seed ch. 6.4.2 (34 / 41 kN x 500 / 700 kPa,
 the single-wheel tester pushed at 0.25 m/s on the test-field soil, Table 6.6) with the rigid
 Table 4.1 wheel of :func:`solver.fe.rolling.roll` and tabulates the towed (resisting) force and
-the rut depth next to the measured values and the seed's FE (``solver.seed_data.rolling_tests``).
+the rut depth next to the measured values and the seed's FE (``solver/data/measured_rolling_tests.csv``).
 A rigid wheel has no inflation pressure: the 500 and 700 kPa tests of one load share one run
 (the rigid wheel is the limit of an infinitely stiff tire; what that misses is in
 ``docs/fe_rolling.md``).
@@ -22,6 +22,7 @@ import io
 import math
 from pathlib import Path
 
+from .._io import read_commented_csv
 from ..errors import KimaValueError
 from .rolling import _pyplot, roll
 from .sweep import atomic_write
@@ -54,6 +55,25 @@ def _write_csv(path, columns, rows, header=""):
     atomic_write(path, buf.getvalue())
 
 
+def _seed_rolling_tests():
+    """The seed's ch. 6.4.2 tests from ``solver/data/measured_rolling_tests.csv`` (SI), as the
+    records of :func:`solver.seed_data.rolling_tests` (read here: the FE stage does not import
+    ``solver.seed_data``)."""
+    from collections import namedtuple
+
+    Test = namedtuple("Test", "load_N inflation_Pa Fx_fe_N Fx_measured_N rut_depth_fe_m rut_depth_measured_m")
+    out = []
+    for i, row in enumerate(read_commented_csv("measured_rolling_tests.csv"), start=1):
+        try:
+            v = {k: float(row[k]) for k in ("load_kN", "inflation_kPa", "Fx_fe_kN", "Fx_measured_kN",
+                                            "rut_depth_fe_mm", "rut_depth_measured_mm")}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise KimaValueError("measured_rolling_tests.csv", f"data row {i}: {exc}") from None
+        out.append(Test(v["load_kN"] * 1e3, v["inflation_kPa"] * 1e3, v["Fx_fe_kN"] * 1e3, v["Fx_measured_kN"] * 1e3,
+                        v["rut_depth_fe_mm"] / 1e3, v["rut_depth_measured_mm"] / 1e3))
+    return out
+
+
 def rolling_tests(out, mesh="coarse", plane_strain=False, mass_scaling_dt=4e-4, flow="file", travel=1.0,
                   progress=True, **run):
     """The four towed rolling tests of seed ch. 6.4.2 with the rigid wheel on the test-field soil.
@@ -81,10 +101,8 @@ def rolling_tests(out, mesh="coarse", plane_strain=False, mass_scaling_dt=4e-4, 
     dict
         ``rows`` (one per test, the CSV's columns) and ``files``.
     """
-    from ..seed_data import rolling_tests as seed_tests
-
     out = Path(out)
-    tests = seed_tests()
+    tests = _seed_rolling_tests()
     runs = {}
     for ld in sorted({t.load_N for t in tests}):
         kind = "ps" if plane_strain else "3d"

@@ -16,7 +16,7 @@ from solver.model import Soil, Tire
 
 # a soil unlike the seed's, so that nothing can come back by accident from a preset
 TRUTH = Soil.upland_sandy_loam(kc=30e3, kphi=900e3, n=0.75, c=4.0e3, phi=math.radians(28.0), Kx=0.025,
-                               Ky=0.025, cs=900.0, ku=2.0e7, name="truth")
+                               Ky=0.025, cs=900.0, ku=2.0e7, reload_damping=0.8, name="truth")
 
 
 def _truth_file(tmp_path):
@@ -32,8 +32,9 @@ def test_plans_follow_the_seed_setup():
     assert len(d.speeds) >= 3
     assert d.shear_pressures == (100e3, 120e3, 140e3, 160e3, 180e3, 200e3) and d.shear_travel == 0.08  # ch. 7.2
     assert max(d.deep_widths) == pytest.approx(Tire.bridgestone_10_00_20().b) and d.deep_sinkage >= 0.1
+    assert len(d.cycle_speeds) >= 2                      # the loop loss's rate dependence is measured
     cases = C.plan_cases(d, "x", deep=True)
-    assert len(cases) == 8 * 3 + 3 + 6 + 1
+    assert len(cases) == 8 * 3 + 3 + 6 + 2
     assert len({json.dumps(c, sort_keys=True) for c in cases}) == len(cases)
 
 
@@ -42,7 +43,7 @@ def test_analytic_round_trip_recovers_the_soil(tmp_path):
     rep = C.calibrate(_truth_file(tmp_path), out, plan="tiny", deep=True, n_workers=0, runner="analytic",
                       progress=False)
     got = Soil.from_toml(out)
-    for f in ("kc", "kphi", "n", "cs", "c", "phi", "Kx", "Ky", "ku"):
+    for f in ("kc", "kphi", "n", "cs", "c", "phi", "Kx", "Ky", "ku", "reload_damping"):
         assert getattr(got, f) == pytest.approx(getattr(TRUTH, f), rel=1e-6), f
     # fields these tests cannot determine come from the base soil, and the file says so
     base = Soil.test_field()
@@ -60,8 +61,12 @@ def test_analytic_round_trip_recovers_the_soil(tmp_path):
     # round trip: the KIMA laws reproduce the curves they came from; rebound depths follow eq. 2.14
     assert max(r["rms_pct_of_max"] for r in rep["round_trip"]) < 1e-6
     for c in rep["cycles"]:
+        # unloading at speed v: the line times (1 - c_h v) reaches 0 where eq. 2.14 does
         assert c["rebound_depth"] == pytest.approx(c["zA"] - TRUTH.k_eq(0.1) * c["zA"] ** TRUTH.n / TRUTH.ku, rel=1e-6)
-        assert abs(c["loop_pct_of_reload_work"]) < 2.0  # no hysteresis in eq. 2.14 (sampling error only)
+        assert c["loop_J_m2"] > 0 and c["kima_loop_J_m2"] == pytest.approx(c["loop_J_m2"], rel=1e-6)
+        assert c["ch_this_loop"] == pytest.approx(TRUTH.reload_damping, rel=1e-6)
+    # the analytic loops are Hunt-Crossley: the loss grows with the speed (tiny plan: 0.1, 0.2 m/s)
+    assert rep["reload_damping"]["verdict"] != "rate-independent"
 
 
 def test_cli_writes_soil_and_second_run_is_cached(tmp_path, capsys):
@@ -197,6 +202,10 @@ def test_fe_plate_run_load_unload_is_physical():
     assert pu.max() < 0.5 * p_load.max() and pu[-1] < 0.25 * p_load.max()
     # the curve is the soil sinkage: below the plate travel by the penalty intrusion, never above it
     assert np.all(r["z"] <= r["travel"] + 1e-9) and np.all(r["travel"] - r["z"] < 2e-4)
+    # every sample carries the imposed plate speed: down on loading, up on unloading, never above v
+    vn = np.asarray(r["vn"])
+    assert np.all(vn[load] >= 0) and np.all(vn[unl] <= 0) and np.abs(vn).max() <= 0.2 + 1e-12
+    assert np.isclose(vn[load], 0.2).any() and np.isclose(vn[unl], -0.2).any()
 
 
 def test_fe_shear_box_run_holds_the_normal_pressure():
@@ -219,3 +228,61 @@ def test_rolling_repredict_reads_the_measured_tests():
         res = steady_state(Tire.bridgestone_10_00_20(inflation_pressure=r["inflation_Pa"]), Soil.test_field(),
                            r["load_N"], slip=r["seed"]["slip"], speed=0.25, mode="deformable", allow_clamped=True)
         assert abs(res.My) < 1e-3 * r["load_N"] and r["seed"]["Fx_N"] < 0.0
+
+
+def test_mesh_report_extrapolates_a_known_mesh_error(tmp_path):
+    """Plate curves whose eq. 2.11 parameters carry a second-order mesh error: back to h = 0."""
+    from solver.fe.fit import bekker_pressure
+
+    truth = {"kc": 40e3, "kphi": 1.2e6, "n": 0.6}
+    hs = (0.02, 0.014, 0.01)
+    records = []
+    z = np.linspace(0.0005, 0.02, 40)
+    for h in hs:
+        q = {k: v * (1.0 + 300.0 * h ** 2) for k, v in truth.items()}   # q(h) = q0 (1 + C h^2)
+        for b in (0.06, 0.2):
+            p = bekker_pressure(b, z, 0.0, 0.28, q["kc"], q["kphi"], q["n"], 0.0)
+            records.append({"inputs": {"mesh": {"h_fine": h, "flow": "file"}, "group": "bevameter", "b": b, "v": 0.2,
+                                       "program": [0.02]},
+                            "status": "ok", "error": "", "result": {"z": z.tolist(), "p": p.tolist(),
+                                                                     "phase": [0] * z.size, "meta": {"elements": 1}}})
+    rep = C.mesh_report(records, tmp_path)
+    for k, v in truth.items():
+        ex = rep["extrapolated"][k]
+        assert ex["monotone"] and ex["reliable"] and ex["order"] == pytest.approx(2.0, rel=1e-4)
+        assert ex["q0"] == pytest.approx(v, rel=1e-6)
+    assert rep["fits"][0]["n"] == pytest.approx(0.6 * (1 + 300 * 0.02 ** 2), rel=1e-6)
+    assert rep["extrapolated"]["n (z >= 2 mm)"]["q0"] == pytest.approx(0.6, rel=1e-6)
+    # the plate pressure at 10 mm extrapolates to the truth's (nearly second order: q enters p smoothly)
+    p10 = bekker_pressure(0.06, 0.01, 0.0, 0.28, truth["kc"], truth["kphi"], truth["n"], 0.0)
+    ex = rep["extrapolated"]["p_10mm_b60mm"]
+    assert ex["monotone"] and ex["q0"] == pytest.approx(float(p10), rel=1e-2)
+    for name in ("mesh_study.md", "mesh_study.json", "mesh_study.png"):
+        assert (tmp_path / name).is_file()
+
+
+def test_plate_speed_at_follows_the_imposed_path():
+    from solver.fe.plate import sinkage_path
+
+    path = sinkage_path([0.01, 0.004], 0.1)
+    t = np.linspace(0.0, path.t_end, 2001)
+    travel = np.array([path.sinkage(x) for x in t])
+    vel = np.array([path.velocity(x) for x in t])
+    phase = np.where(t < path.starts[1], 0, 1)
+    got = VT.plate_speed_at(path, travel, phase)
+    # the same speed as the path's own velocity at the same travel (away from the turning point,
+    # where travel does not identify the time uniquely)
+    mid = (travel > 0.0005) & (np.abs(travel - 0.01) > 0.0005) & (travel > 0.0045)
+    np.testing.assert_allclose(got[mid], vel[mid], atol=2e-3)
+    assert got[phase == 0].max() == pytest.approx(0.1) and got[phase == 1].min() == pytest.approx(-0.1)
+
+
+def test_unbalanced_run_is_refused():
+    from solver.errors import FEInstabilityError
+
+    VT._require_balanced(0.005, "run", 0.1)
+    hist = {"time_s": np.array([0.0, 0.05, 0.08, 0.1]), "internal_J": np.array([0.0, 1.0, 900.0, 901.0])}
+    with pytest.raises(FEInstabilityError, match=r"energy balance error 97.3 % > 1 %.*t = 0.08 s"):
+        VT._require_balanced(0.973, "plate run", 0.1, hist)
+    with pytest.raises(FEInstabilityError):
+        VT._require_balanced(float("nan"), "plate run", 0.1)

@@ -185,3 +185,40 @@ def test_instability_stops_naming_step_time_element_and_keeps_output(tmp_path):
     hist = read_history(tmp_path / "unstable_history.csv")
     assert hist["time_s"].size >= 1 and hist["time_s"][-1] <= err.time
     assert (tmp_path / "unstable_fields.pvd").is_file()
+
+
+def test_cap_dissipation_is_booked_per_reference_volume():
+    """Hydrostatic compaction of one cap element (every node prescribed): the plastic energy
+    the engine reports equals the closed form W_p = integral p_b(kappa) V(kappa) d kappa along
+    the hardening curve, with V = V0 exp(-kappa - p_b/K) (log volumetric strain = plastic +
+    elastic p/K). The cap books its dissipation per current volume and converts it with det F;
+    with F = identity (the engine's old behaviour for the cap) the reported energy is high by
+    1/J (about 11 % here) and this test fails. The engine's backward-Euler dissipation is first
+    order in the step: about 0.2 % at the ~400 steps of this run."""
+    import tomllib
+    from importlib.resources import files
+    path = files("solver") / "data/fe/chapter5_soil.toml"
+    soil = load_fe_soil(str(path)).material()
+    with open(path, "rb") as fh:
+        raw = tomllib.load(fh)["fe_soil"]
+    ek = np.asarray(raw["hardening"]["vol_plastic_strain"])
+    pk = np.asarray(raw["hardening"]["yield_stress_MPa"]) * 1e6
+    mesh = box_mesh(np.linspace(0, 0.1, 2), np.linspace(0, 0.1, 2), np.linspace(-0.1, 0, 2))
+    model = FEModel(mesh, [soil])
+    for ax in "xyz":
+        model.fix(f"{ax}min", ax)
+        model.prescribe_velocity(f"{ax}max", ax, -0.035)     # uniform triaxial compaction
+    r = run(model, ExplicitSettings(t_end=0.1, progress=False))
+    sig = r.sig[0]
+    p = -sig[:3].sum() / 3.0
+    assert np.allclose(sig[:3], -p, rtol=1e-9) and np.all(np.abs(sig[3:]) < 1e-6 * p)
+    x = mesh.X + r.u
+    J = float(np.prod(x.max(axis=0) - x.min(axis=0))) / 1e-3
+    assert J < 0.92 and r.n_steps > 300                       # a compaction the bug would show
+    K = soil.props[2] / (3.0 * (1.0 - 2.0 * soil.props[3]))
+    kap = np.linspace(0.0, r.state[0, 1], 100001)
+    pb = np.interp(raw["initial_vol_plastic_strain"] + kap, ek, pk)
+    f = pb * 1e-3 * np.exp(-kap - pb / K)
+    plastic = float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(kap)))
+    assert abs(p - pb[-1]) < 1e-3 * p                         # on the cap at the end
+    assert abs(r.energies["plastic"] - plastic) < 1e-2 * plastic

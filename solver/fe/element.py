@@ -458,8 +458,10 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
     _hw_rotate(sig, 0.25 * (W[S_G, 2, 1] - W[S_G, 1, 2]), 0.25 * (W[S_G, 0, 2] - W[S_G, 2, 0]),
                0.25 * (W[S_G, 1, 0] - W[S_G, 0, 1]))
     s0 = (sig[0], sig[1], sig[2], sig[3], sig[4], sig[5])
-    # deformation gradient at the centre: F = J(x) J(X)^-1, J[:, k] = a_{k+1}
-    if props[0] == 1.0:
+    # deformation gradient at the centre: F = J(x) J(X)^-1, J[:, k] = a_{k+1}; the
+    # neo-Hookean takes its stress from F, the cap its det F (dissipation per reference
+    # volume); the linear elastic law ignores F
+    if props[0] != 0.0:
         for i in range(3):
             for j in range(3):
                 F[i, j] = (W[S_AX, 1, i] * j0i[e, 0, j] + W[S_AX, 2, i] * j0i[e, 1, j]

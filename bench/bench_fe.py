@@ -21,7 +21,7 @@ engine model (and so a 200k-element mesh).
 
 Targets (issue 12): >= 3e6 element-steps/s with the cap model on the 2-core machine
 (aim 6e6, within ~2x of the memory-bandwidth limit); 200k elements under 4 GB.
-The machine is shared by several engineers: numbers vary with their load.
+The machine may be shared with other jobs: numbers vary with their load.
 """
 
 import argparse
@@ -208,7 +208,7 @@ def main(argv=None):
     elastic = linear_elastic(soil.props[2], soil.props[3], soil.props[1])
     nthr = numba.config.NUMBA_NUM_THREADS
     print(f"FE hex kernel benchmark: {mesh.n_elements} elements, {nthr} numba threads "
-          "(shared machine: other engineers' load changes the numbers); load average "
+          "(on a shared machine other jobs' load changes the numbers); load average "
           f"{os.getloadavg()[0]:.2f}")
     for label, material, kind in (("elastic", elastic, "elastic"), ("plastic (cap)", soil, "cap")):
         eng = _engine(mesh, material, label)

@@ -45,6 +45,7 @@ from .._jit import njit
 from ..contract import CHANNELS
 from .base import G_ACC, smooth_ramp
 from .coupling import add_tire_forces, implicit_matrix, lu_factor, record_row, velocity_increment
+from .energy import _audit_step
 
 __all__ = ["FastModel", "excavator_fast_model", "fmi_loop", "fmi_record"]
 
@@ -91,6 +92,9 @@ _EXC_MZ_MAP = np.zeros((4, 10))
 _EXC_MZ_MAP[:, 2] = 1.0
 #: First of the four energy-audit accumulators appended to the excavator state S (q 6, u 10, x 4)
 _S_AUDIT = 20
+#: the excavator has no rig-prescribed wheel velocities and no locked DOFs (energy audit)
+_NO_RIG = np.zeros((4, 4))
+_ALL_FREE = np.ones(10)
 
 
 @njit
@@ -205,10 +209,10 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
     Q[5] = T * (math.sin(dl) + math.sin(dr))
     for i in range(4):
         Q[6 + i] = T
-    Qe = Q.copy()                       # external part (energy audit)
     # the coupling update (solver.cosim.coupling): + G^T w + Mz on the yaw DOF,
     # (M - h G^T J G) du = h Q
     add_tire_forces(Q, G, Y, _EXC_MZ_MAP)
+    Qt = Q.copy()                       # the update's total force (energy audit)
     A = np.zeros((10, 10))
     A[0, 0] = m
     A[1, 1] = m
@@ -226,26 +230,11 @@ def excavator_advance(k, h, S, P, U, Y, J, rec, ctl):
     velocity_increment(A, piv, Q, h)     # Q now holds u_{n+1} - u_n
     for j in range(10):
         S[6 + j] = u[j] + Q[j]
-    if S.shape[0] >= _S_AUDIT + 4:   # energy audit (solver.cosim.energy): applied, gravity, tires [J]
-        pw = 0.0
-        for j in range(10):
-            pw += (u[j] + 0.5 * Q[j]) * Qe[j]
-        pg = (u[3] + 0.5 * Q[3]) * (-m * G_ACC)
-        pt = 0.0      # tire wrenches over the mid-step velocities (solver.cosim.energy)
-        pl = 0.0      # ... minus over the tire inputs (step start): the input lag
-        for i in range(4):
-            for r in range(_Y_MY + 1):
-                vm = 0.0
-                for j in range(10):
-                    vm += G[i, r, j] * (u[j] + 0.5 * Q[j])
-                pt += Y[i, r] * vm
-                pl += Y[i, r] * (vm - U[i, 2 + r])
-            pt += Y[i, _Y_MZ] * (u[2] + 0.5 * Q[2])
-            pl += Y[i, _Y_MZ] * 0.5 * Q[2]
-        S[_S_AUDIT] += h * (pw - pg)
-        S[_S_AUDIT + 1] += h * pg
-        S[_S_AUDIT + 2] -= h * pt
-        S[_S_AUDIT + 3] += h * pl
+    if S.shape[0] >= _S_AUDIT + 4:   # energy audit: the generic master's step (solver.cosim.energy)
+        Qg = np.zeros(10)
+        Qg[3] = -m * G_ACC
+        _audit_step(h, u, S[6:16], Qt, Y, Y, G.reshape((16, 10)), U[:, 2:2 + _Y_MY + 1], _NO_RIG,
+                    _ALL_FREE, Qg, _EXC_MZ_MAP, S[_S_AUDIT:_S_AUDIT + 4])
     for j in range(6):
         S[j] = qn[j]
     for i in range(4):

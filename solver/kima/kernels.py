@@ -323,7 +323,7 @@ def shear_stress(jx, jy, kx, ky, strength):
 
 
 @njit
-def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
+def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut, split):
     """Stress integrals over the two contact regions [theta_m, theta1] and [theta2, theta_m].
 
     Gauss-Legendre with the nodes ``gx`` and weights ``gw`` on [-1, 1] per region (the
@@ -332,7 +332,8 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
     sigma sin): the factors of eqs. (4.11)-(4.16) before b R; then, for the energy split
     (docs/model.md "Energy by mechanism"), tau_x sin and the (sin, cos) moments of three
     parts of sigma: the static stress on the eq. (2.14) line, the reload damping's change of
-    it, and the soil damping stress c_s (the rest of sigma is the virgin branch).
+    it, and the soil damping stress c_s (the rest of sigma is the virgin branch); these eight
+    are 0 unless ``split`` (the dynamic step asks for them, the steady solves do not).
     """
     b = p[P_B]
     n = p[P_N]
@@ -399,15 +400,16 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
                 continue
             wsth = w * sth
             wcth = w * cth
-            if zline >= 0.0:  # static stress on the unloading/reloading line (stored, recoverable)
-                ssl += wsth * sig
-                scl += wcth * sig
-            else:  # virgin branch: the share d sigma/dz / k_u = n sigma / (z k_u) of its work is elastic
-                fel = n * sig / (-zline * ku)
-                if fel > 1.0:
-                    fel = 1.0
-                ssl += wsth * (fel * sig)
-                scl += wcth * (fel * sig)
+            if split:
+                if zline >= 0.0:  # static stress on the unloading/reloading line (stored, recoverable)
+                    ssl += wsth * sig
+                    scl += wcth * sig
+                else:  # virgin branch: the share d sigma/dz / k_u = n sigma / (z k_u) of its work is elastic
+                    fel = n * sig / (-zline * ku)
+                    if fel > 1.0:
+                        fel = 1.0
+                    ssl += wsth * (fel * sig)
+                    scl += wcth * (fel * sig)
             if ch > 0.0 and hasmem:  # reload damping (dynamic contact on the rut memory)
                 # the soil's vertical compression rate, on the normal where the stress is taken
                 # (the rear region inherits the front point it maps to, eq. 2.24); as the vertical
@@ -419,14 +421,16 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
                     sig = reload_loop(sig, k * math.exp(n * math.log(zline)), ch, vn)
                 elif vn < 0.0:  # virgin soil that starts to unload in this step
                     sig = reload_loop(sig, sig, ch, vn)
-                ssh += wsth * (sig - s0)
-                sch += wcth * (sig - s0)
+                if split:
+                    ssh += wsth * (sig - s0)
+                    sch += wcth * (sig - s0)
             if damp:
                 vr = kin.v * sth + vdown * cth  # compressive normal rate, docs/model.md decision 2
                 if vr > 0.0:
                     sig += csd * vr  # eq. (4.3) soil damping stress, eq. (4.4)
-                    ssc += wsth * (csd * vr)
-                    scc += wcth * (csd * vr)
+                    if split:
+                        ssc += wsth * (csd * vr)
+                        scc += wcth * (csd * vr)
             jx, jy = shear_displacement(R, th1, sin1, th, sth, kf, tan_a)
             if tr:  # transient slip: rolling (eqs. 4.7, 4.8) blended to the standing contact
                 jx = sv * jx + stx
@@ -439,7 +443,8 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut):
             imy += w * tx  # eq. (4.15)
             imyc += w * tx * cth
             irc += wsth * sig  # eq. (4.16), with b R (docs/model.md decision 3)
-            its += wsth * tx
+            if split:
+                its += wsth * tx
     return ifx, ify, ifz, imy, imyc, imz, irc, its, ssl, scl, ssh, sch, ssc, scc
 
 
@@ -480,11 +485,11 @@ def contact(p, gx, gw, z, delta, vdown, kin, rut, out):
         Output vector (``O_*``), written (the energy accumulators ``out[O_E0:]`` are 0: they
         belong to :func:`step`).
     """
-    return _contact(p, gx, gw, z, delta, vdown, kin, rut, out)[0]
+    return _contact(p, gx, gw, z, delta, vdown, kin, rut, out, False)[0]
 
 
 @njit
-def _contact(p, gx, gw, z, delta, vdown, kin, rut, out):
+def _contact(p, gx, gw, z, delta, vdown, kin, rut, out, split):
     """:func:`contact`; returns (Fz [N], parts), ``parts`` what the energy split needs.
 
     ``parts`` = (b R [m^2], R [m], e [m], the integrals over theta [Pa rad] of tau_x, tau_x cos,
@@ -505,7 +510,7 @@ def _contact(p, gx, gw, z, delta, vdown, kin, rut, out):
         return 0.0, _NO_PARTS
     z, R, th1, th2, thm, lcon, flags = geometry(p, z, delta, kin.slip, kin.sv)
     ifx, ify, ifz, imy, imyc, imz, irc, its, ssl, scl, ssh, sch, ssc, scc = integrate(
-        p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut)
+        p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut, split)
     sdir = kin.sdir
     bR = b * R
     out[O_FX] = sdir * bR * ifx
@@ -750,7 +755,7 @@ def _carcass_residual(p, gx, gw, delta, sub, kin, rut, out):
     """
     ddel = (delta - sub.delta_n) / sub.hs
     zdot = sub.ddot - ddel
-    fz, parts = _contact(p, gx, gw, sub.d - delta, delta, zdot, kin, rut, out)
+    fz, parts = _contact(p, gx, gw, sub.d - delta, delta, zdot, kin, rut, out, True)
     if fz < 0.0:
         fz = 0.0
     return p[P_KT] * delta + p[P_DT] * ddel - fz, parts  # eq. (4.17)
@@ -1046,13 +1051,13 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
         if not deformable:
             z = d
             delta = 0.0
-            parts = _contact(p, gx, gw, z, 0.0, ddot, kin, rut, out)[1]
+            parts = _contact(p, gx, gw, z, 0.0, ddot, kin, rut, out, True)[1]
         else:
             # free carcass relaxation (no soil force) bounds the root from below
             dfree = delta_n * dt / (dt + kt * hs)
             if d <= dfree:
                 delta = dfree
-                parts = _contact(p, gx, gw, 0.0, delta, 0.0, kin, rut, out)[1]
+                parts = _contact(p, gx, gw, 0.0, delta, 0.0, kin, rut, out, True)[1]
             else:
                 delta, fl, parts = _solve_deflection(p, gx, gw, state, dfree, Substep(d, ddot, hs, delta_n),
                                                      kin, rut, out)
@@ -1060,7 +1065,7 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
             z = d - delta
             zdot = ddot - (delta - delta_n) / hs
             if out[O_DEFL] != delta:  # outputs of the last residual are not at the accepted root
-                parts = _contact(p, gx, gw, z, delta, zdot, kin, rut, out)[1]
+                parts = _contact(p, gx, gw, z, delta, zdot, kin, rut, out, True)[1]
             ddel = delta - delta_n  # carcass, eq. (4.17) by backward Euler: K_t delta + D_t ddel / hs
             state[S_E0 + E_KT] += kt * delta * ddel
             state[S_E0 + E_DT] += dt * ddel * ddel / hs

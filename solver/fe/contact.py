@@ -81,6 +81,7 @@ __all__ = [
     "Plate", "BoxFrame", "Wheel", "Motion", "RigidBody", "RigidContact",
     "penetration", "node_force", "contact_array", "surface_faces", "node_penalty_stiffness",
     "KIND_PLATE", "KIND_FRAME", "KIND_WHEEL", "NG", "MU_TREAD_SOIL", "PENALTY_FACTOR",
+    "SurfaceContact", "project_quad", "surface_search", "surface_contact_array",
 ]
 
 #: Coulomb friction coefficient tread-soil (seed section 5.3).
@@ -1015,3 +1016,602 @@ class RigidContact:
             if b.name == name:
                 return b
         raise KimaValueError("name", f"no body {name!r}; bodies: {[b.name for b in self.bodies]}")
+
+
+# ---- deformable-deformable contact (node-to-surface, two-pass) --------------------------------
+#
+# Scalar kernels (:func:`project_quad`) -> array kernels (:func:`surface_search`,
+# :func:`surface_contact_array`, ``prange`` over the slave nodes) -> the Python provider
+# :class:`SurfaceContact` (docs/fe_contact.md "Deformable-deformable contact").
+
+#: Projections this far outside a face's parameter square (in the parameters, of 1) still count.
+PROJ_TOL = 0.02
+#: Columns of the per-slave output record of :func:`surface_contact_array`.
+SC_F, SC_W, SC_FRIC, SC_ELAST, SC_FN, SC_D, SC_FACE, SC_NCOL = 0, 3, 7, 8, 9, 10, 11, 12
+
+
+@njit
+def project_quad(x, face, p):
+    """Closest point of a point on a bilinear quadrilateral (Newton on the parameters).
+
+    Parameters
+    ----------
+    x : ndarray (nn, 3)
+        Node positions [m].
+    face : ndarray (4,) int64
+        Face nodes, ordered so that ``x_r x x_s`` points out of the face's body.
+    p : ndarray (3,) or tuple
+        The point [m].
+
+    Returns
+    -------
+    tuple
+        ``r, s`` the parameters in [-1, 1]^2 of the unconstrained projection (clipped to
+        ``[-1.5, 1.5]``), ``g`` the signed normal gap ``(p - x(r, s)) . n`` [m] (negative:
+        the point is inside the body), and the unit outward normal ``n0, n1, n2`` at ``(r, s)``.
+
+    Examples
+    --------
+    The unit square at z = 0 (normal +z) and a point 0.1 below its centre:
+
+    >>> x = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    >>> r, s, g, n0, n1, n2 = project_quad(x, np.arange(4), np.array([0.5, 0.5, -0.1]))
+    >>> round(r, 9) + 0.0, round(s, 9) + 0.0, round(g, 9), n2
+    (0.0, 0.0, -0.1, 1.0)
+    """
+    a, b, c, d = face[0], face[1], face[2], face[3]
+    r = 0.0
+    s = 0.0
+    n0 = n1 = n2 = 0.0
+    g = 0.0
+    for it in range(8):
+        # x(r, s) = sum N_a x_a, N_a = (1 +- r)(1 +- s)/4 in the order (-,-),(+,-),(+,+),(-,+)
+        na = 0.25 * (1.0 - r) * (1.0 - s)
+        nb = 0.25 * (1.0 + r) * (1.0 - s)
+        nc = 0.25 * (1.0 + r) * (1.0 + s)
+        nd = 0.25 * (1.0 - r) * (1.0 + s)
+        e0 = p[0] - (na * x[a, 0] + nb * x[b, 0] + nc * x[c, 0] + nd * x[d, 0])
+        e1 = p[1] - (na * x[a, 1] + nb * x[b, 1] + nc * x[c, 1] + nd * x[d, 1])
+        e2 = p[2] - (na * x[a, 2] + nb * x[b, 2] + nc * x[c, 2] + nd * x[d, 2])
+        # tangents dx/dr, dx/ds and the twist d2x/drds
+        tr0 = 0.25 * ((1.0 - s) * (x[b, 0] - x[a, 0]) + (1.0 + s) * (x[c, 0] - x[d, 0]))
+        tr1 = 0.25 * ((1.0 - s) * (x[b, 1] - x[a, 1]) + (1.0 + s) * (x[c, 1] - x[d, 1]))
+        tr2 = 0.25 * ((1.0 - s) * (x[b, 2] - x[a, 2]) + (1.0 + s) * (x[c, 2] - x[d, 2]))
+        ts0 = 0.25 * ((1.0 - r) * (x[d, 0] - x[a, 0]) + (1.0 + r) * (x[c, 0] - x[b, 0]))
+        ts1 = 0.25 * ((1.0 - r) * (x[d, 1] - x[a, 1]) + (1.0 + r) * (x[c, 1] - x[b, 1]))
+        ts2 = 0.25 * ((1.0 - r) * (x[d, 2] - x[a, 2]) + (1.0 + r) * (x[c, 2] - x[b, 2]))
+        w0 = 0.25 * (x[a, 0] - x[b, 0] + x[c, 0] - x[d, 0])
+        w1 = 0.25 * (x[a, 1] - x[b, 1] + x[c, 1] - x[d, 1])
+        w2 = 0.25 * (x[a, 2] - x[b, 2] + x[c, 2] - x[d, 2])
+        n0 = tr1 * ts2 - tr2 * ts1
+        n1 = tr2 * ts0 - tr0 * ts2
+        n2 = tr0 * ts1 - tr1 * ts0
+        nn = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        if nn <= 0.0:
+            return r, s, 0.0, 0.0, 0.0, 0.0
+        n0 /= nn
+        n1 /= nn
+        n2 /= nn
+        g = e0 * n0 + e1 * n1 + e2 * n2
+        if it == 7:
+            break
+        # Newton on R = (e . t_r, e . t_s) = 0
+        rr = e0 * tr0 + e1 * tr1 + e2 * tr2
+        rs = e0 * ts0 + e1 * ts1 + e2 * ts2
+        k11 = tr0 * tr0 + tr1 * tr1 + tr2 * tr2
+        k22 = ts0 * ts0 + ts1 * ts1 + ts2 * ts2
+        k12 = tr0 * ts0 + tr1 * ts1 + tr2 * ts2 - (e0 * w0 + e1 * w1 + e2 * w2)
+        det = k11 * k22 - k12 * k12
+        if det <= 0.0:
+            break
+        dr = (k22 * rr - k12 * rs) / det
+        ds = (k11 * rs - k12 * rr) / det
+        r = min(max(r + dr, -1.5), 1.5)
+        s = min(max(s + ds, -1.5), 1.5)
+        if abs(dr) + abs(ds) < 1e-12:
+            # one more pass evaluates e and n at the converged point
+            continue
+    return r, s, g, n0, n1, n2
+
+
+@njit
+def _cell(p0, p1, p2, lo, inv, dims):
+    i = min(max(int((p0 - lo[0]) * inv), 0), dims[0] - 1)
+    j = min(max(int((p1 - lo[1]) * inv), 0), dims[1] - 1)
+    k = min(max(int((p2 - lo[2]) * inv), 0), dims[2] - 1)
+    return i, j, k
+
+
+@njit
+def surface_search(x, slaves, faces, margin, ptr, cand, capacity):
+    """Bucket search: the master faces whose bounding box (grown by ``margin``) holds each slave.
+
+    The faces are hashed by their box centres into a uniform grid of cell size at least
+    the largest grown box, so a face whose box holds a slave is in the slave's cell or one
+    of its 26 neighbours.
+
+    Parameters
+    ----------
+    x : ndarray (nn, 3)
+        Node positions [m].
+    slaves : ndarray (ns,) int64
+        Slave nodes.
+    faces : ndarray (nf, 4) int64
+        Master faces.
+    margin : float
+        Growth of each face's box [m] (the search's look-ahead).
+    ptr : ndarray (ns + 1,) int64
+        Output: candidate list of slave ``j`` is ``cand[ptr[j]:ptr[j + 1]]``.
+    cand : ndarray (capacity,) int64
+        Output: candidate face numbers.
+    capacity : int
+        Size of ``cand``.
+
+    Returns
+    -------
+    int
+        Number of candidates found (more than ``capacity``: the lists are incomplete and the
+        caller must search again with a larger ``cand``).
+    """
+    nf = faces.shape[0]
+    ns = slaves.shape[0]
+    bmin = np.empty((nf, 3))
+    bmax = np.empty((nf, 3))
+    size = 0.0
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    for f in range(nf):
+        for d in range(3):
+            a = x[faces[f, 0], d]
+            b = a
+            for q in range(1, 4):
+                v = x[faces[f, q], d]
+                a = min(a, v)
+                b = max(b, v)
+            bmin[f, d] = a - margin
+            bmax[f, d] = b + margin
+            size = max(size, bmax[f, d] - bmin[f, d])
+            lo[d] = min(lo[d], bmin[f, d])
+            hi[d] = max(hi[d], bmax[f, d])
+    ptr[0] = 0
+    if nf == 0:
+        for j in range(ns):
+            ptr[j + 1] = 0
+        return 0
+    inv = 1.0 / size
+    dims = np.empty(3, np.int64)
+    for d in range(3):
+        dims[d] = max(int((hi[d] - lo[d]) * inv) + 1, 1)
+    key = np.empty(nf, np.int64)
+    for f in range(nf):
+        i, j, k = _cell(0.5 * (bmin[f, 0] + bmax[f, 0]), 0.5 * (bmin[f, 1] + bmax[f, 1]),
+                        0.5 * (bmin[f, 2] + bmax[f, 2]), lo, inv, dims)
+        key[f] = i + dims[0] * (j + dims[1] * k)
+    order = np.argsort(key)
+    skey = key[order]
+    n = 0
+    for j in range(ns):
+        p0, p1, p2 = x[slaves[j], 0], x[slaves[j], 1], x[slaves[j], 2]
+        inside = (lo[0] <= p0 <= hi[0]) and (lo[1] <= p1 <= hi[1]) and (lo[2] <= p2 <= hi[2])
+        if inside:
+            ci, cj, ck = _cell(p0, p1, p2, lo, inv, dims)
+            for di in range(max(ci - 1, 0), min(ci + 2, dims[0])):
+                for dj in range(max(cj - 1, 0), min(cj + 2, dims[1])):
+                    for dk in range(max(ck - 1, 0), min(ck + 2, dims[2])):
+                        kk = di + dims[0] * (dj + dims[1] * dk)
+                        q = np.searchsorted(skey, kk)
+                        while q < nf and skey[q] == kk:
+                            f = order[q]
+                            if (bmin[f, 0] <= p0 <= bmax[f, 0] and bmin[f, 1] <= p1 <= bmax[f, 1]
+                                    and bmin[f, 2] <= p2 <= bmax[f, 2]):
+                                if n < capacity:
+                                    cand[n] = f
+                                n += 1
+                            q += 1
+        ptr[j + 1] = n
+    return n
+
+
+def _surface_loop(x, v, slaves, faces, ptr, cand, kslave, kface, par, ft, out):
+    """Penalty forces of slave nodes against master faces (loop over the slave nodes).
+
+    Parameters
+    ----------
+    x, v : ndarray (nn, 3)
+        Node positions [m] and velocities [m/s].
+    slaves : ndarray (ns,) int64
+    faces : ndarray (nf, 4) int64
+        Master faces (outward node order).
+    ptr, cand : ndarray int64
+        Candidate faces of each slave (:func:`surface_search`).
+    kslave : ndarray (ns, 2)
+        Per slave its face-area share ``A`` [m^2] and its element layer's ``M / h`` [Pa/m].
+    kface : ndarray (nf, 2)
+        Per master face its element layer's ``M / h`` [Pa/m] and the largest penetration it
+        takes [m] (deeper nodes are not in contact with it: the far side of a thin body).
+    par : ndarray (4,)
+        ``penalty_factor, tangent_ratio, mu, dt``.
+    ft : ndarray (ns, 3)
+        Tangential spring forces [N] (state, in place).
+    out : ndarray (ns, SC_NCOL)
+        Output per slave: force on the slave [N] (3), the master face's shape-function
+        weights (4), friction dissipation increment [J], stored spring energy [J], normal
+        force [N], penetration [m], master face (-1: none).
+    """
+    ns = slaves.shape[0]
+    factor, ratio, mu, dt = par[0], par[1], par[2], par[3]
+    for j in prange(ns):
+        i = slaves[j]
+        p = (x[i, 0], x[i, 1], x[i, 2])
+        best = -1
+        bg = 0.0
+        br = 0.0
+        bs = 0.0
+        b0 = b1 = b2 = 0.0
+        bdist = np.inf
+        for q in range(ptr[j], ptr[j + 1]):
+            fc = cand[q]
+            r, s, g, n0, n1, n2 = project_quad(x, faces[fc], p)
+            if abs(r) > 1.0 + PROJ_TOL or abs(s) > 1.0 + PROJ_TOL:
+                continue
+            if g < -kface[fc, 1]:
+                continue
+            if abs(g) < bdist:
+                bdist = abs(g)
+                best = fc
+                bg, br, bs, b0, b1, b2 = g, r, s, n0, n1, n2
+        for c in range(SC_NCOL):
+            out[j, c] = 0.0
+        out[j, SC_FACE] = -1.0
+        if best < 0 or bg >= 0.0:
+            ft[j, 0] = 0.0
+            ft[j, 1] = 0.0
+            ft[j, 2] = 0.0
+            continue
+        br = min(max(br, -1.0), 1.0)
+        bs = min(max(bs, -1.0), 1.0)
+        w = ((1.0 - br) * (1.0 - bs) * 0.25, (1.0 + br) * (1.0 - bs) * 0.25,
+             (1.0 + br) * (1.0 + bs) * 0.25, (1.0 - br) * (1.0 + bs) * 0.25)
+        fnodes = faces[best]
+        vr0 = v[i, 0]
+        vr1 = v[i, 1]
+        vr2 = v[i, 2]
+        for a in range(4):
+            vr0 -= w[a] * v[fnodes[a], 0]
+            vr1 -= w[a] * v[fnodes[a], 1]
+            vr2 -= w[a] * v[fnodes[a], 2]
+        kn = factor * kslave[j, 0] * min(kslave[j, 1], kface[best, 0])     # M A / h of the softer side
+        k = np.empty(3)
+        k[0] = kn
+        k[1] = max(ratio * kn, 1e-300)
+        k[2] = 0.0
+        d = -bg
+        f0, f1, f2, e0, e1, e2 = node_force(d, (b0, b1, b2), (vr0, vr1, vr2), ft[j], k, mu, dt)
+        out[j, SC_F] = f0
+        out[j, SC_F + 1] = f1
+        out[j, SC_F + 2] = f2
+        for a in range(4):
+            out[j, SC_W + a] = w[a]
+        out[j, SC_FRIC] = e0
+        out[j, SC_ELAST] = e2
+        out[j, SC_FN] = kn * d
+        out[j, SC_D] = d
+        out[j, SC_FACE] = best
+
+
+#: Parallel array kernel (``prange`` over the slave nodes).
+surface_contact_array = pjit(_surface_loop)
+#: The same loop compiled serially (small slave sets).
+surface_contact_array_serial = njit(_surface_loop)
+
+
+@njit
+def _surface_scatter(slaves, faces, out, f, res):
+    """Add each slave's force and the opposite share ``-w_a f`` on its master face's nodes to
+    ``f``. ``res``: sum of the forces on the slaves (3) [N], friction and stored energy [J],
+    normal force [N], largest penetration [m], slaves in contact."""
+    for k in range(8):
+        res[k] = 0.0
+    for j in range(slaves.shape[0]):
+        fc = int(out[j, SC_FACE])
+        if fc < 0:
+            continue
+        i = slaves[j]
+        f0, f1, f2 = out[j, SC_F], out[j, SC_F + 1], out[j, SC_F + 2]
+        f[i, 0] += f0
+        f[i, 1] += f1
+        f[i, 2] += f2
+        for a in range(4):
+            w = out[j, SC_W + a]
+            m = faces[fc, a]
+            f[m, 0] -= w * f0
+            f[m, 1] -= w * f1
+            f[m, 2] -= w * f2
+        res[0] += f0
+        res[1] += f1
+        res[2] += f2
+        res[3] += out[j, SC_FRIC]
+        res[4] += out[j, SC_ELAST]
+        res[5] += out[j, SC_FN]
+        res[6] = max(res[6], out[j, SC_D])
+        res[7] += 1.0
+
+
+def _outward_faces(X, conn, nodes):
+    """Faces of ``conn`` on the node set, ordered so ``x_r x x_s`` points out of their element,
+    with their elements (reference configuration)."""
+    faces, elems = surface_faces(conn, nodes)
+    if faces.shape[0] == 0:
+        return faces, elems
+    P = X[faces]
+    nrm = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    out = P.mean(axis=1) - X[conn[elems]].mean(axis=1)
+    flip = np.einsum("ij,ij->i", nrm, out) < 0.0
+    faces = faces.copy()
+    faces[flip] = faces[flip][:, ::-1]
+    return np.ascontiguousarray(faces), elems
+
+
+class _Pass:
+    """One slave set against one master face set (the arrays of :func:`surface_contact_array`)."""
+
+    def __init__(self, X, conn, M, slaves, master_nodes, depth_factor):
+        self.slaves = np.ascontiguousarray(np.unique(np.asarray(slaves, dtype=np.int64)))
+        self.faces, fe = _outward_faces(X, conn, master_nodes)
+        if self.faces.shape[0] == 0:
+            raise KimaValueError("surface", "the master node set holds no complete element face")
+        vol = _hex_volume(X, conn)
+        A = _quad_area(X[self.faces])
+        self.kface = np.ascontiguousarray(np.stack([M[fe] / (vol[fe] / A), depth_factor * vol[fe] / A], axis=1))
+        sf, se = _outward_faces(X, conn, self.slaves)
+        if sf.shape[0] == 0:
+            raise KimaValueError("surface", "the slave node set holds no complete element face")
+        As = _quad_area(X[sf])
+        area = np.zeros(X.shape[0])
+        mh = np.zeros(X.shape[0])
+        wsum = np.zeros(X.shape[0])
+        np.add.at(area, sf.ravel(), np.repeat(As / 4.0, 4))
+        np.add.at(mh, sf.ravel(), np.repeat(As / 4.0 * M[se] / (vol[se] / As), 4))
+        np.add.at(wsum, sf.ravel(), np.repeat(As / 4.0, 4))
+        s = self.slaves
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mod = np.where(wsum[s] > 0.0, mh[s] / np.maximum(wsum[s], 1e-300), 0.0)
+        self.kslave = np.ascontiguousarray(np.stack([area[s], mod], axis=1))
+        ns = s.size
+        self.ft = np.zeros((ns, 3))
+        self.out = np.zeros((ns, SC_NCOL))
+        self.ptr = np.zeros(ns + 1, dtype=np.int64)
+        self.cand = np.zeros(max(16, 8 * ns), dtype=np.int64)
+
+    def search(self, x, margin):
+        while True:
+            n = surface_search(x, self.slaves, self.faces, margin, self.ptr, self.cand, self.cand.size)
+            if n <= self.cand.size:
+                return n
+            self.cand = np.zeros(2 * n, dtype=np.int64)
+
+
+class SurfaceContact:
+    """Penalty contact with Coulomb friction between two deformable surfaces of one model.
+
+    Node-to-surface: the nodes of one surface (the *slaves*) are pushed out of the bilinear
+    faces of the other (the *master*) along the face's outward normal at the closest point,
+    by ``f_n = k_n d`` (``d`` the penetration); the master face's nodes take the opposite
+    force shared by the shape functions at that point, so every pair of forces cancels.
+    With ``two_pass=True`` (default) the roles are also swapped (the master's nodes against
+    the slave's faces), so neither surface's nodes go through the other's faces.
+    Friction: the regularised Coulomb law of :func:`node_force` (an elastic tangential spring
+    ``k_t = tangent_ratio k_n`` on the relative velocity ``v_s - sum_a N_a v_a``, returned
+    to the cone ``|f_t| <= mu f_n``; seed section 5.3, mu = 0.6).
+
+    A force provider of the engine (``apply``, ``energy``, ``history``; docs/fe.md).
+
+    Parameters
+    ----------
+    X : ndarray (nn, 3)
+        Reference node coordinates [m].
+    conn : ndarray (ne, 8) int64
+        Connectivity (VTK_HEXAHEDRON order).
+    surface_a, surface_b : array_like of int
+        Node sets of the two surfaces (e.g. the tire's tread and the soil's top); the faces
+        are the element faces with all four nodes in the set.
+    wave_modulus : float or ndarray (ne,)
+        P-wave modulus ``M = K + 4 G / 3`` of each element [Pa].
+    mass : ndarray (nn,), optional
+        Lumped node masses [kg] (for :meth:`check_stability`).
+    mu : float
+        Coulomb friction coefficient (default 0.6, seed section 5.3).
+    penalty_factor : float
+        ``k_n = penalty_factor * A_s * min(M_s / h_s, M_f / h_f)``: the stiffness of the softer
+        element layer under the slave's face share ``A_s`` (as :class:`RigidContact`'s).
+    tangent_ratio : float
+        ``k_t / k_n``.
+    two_pass : bool
+        Also push ``surface_b``'s nodes out of ``surface_a``'s faces.
+    search_every : int
+        Rebuild the candidate lists every this many calls (and earlier, whenever a surface
+        node has moved by more than ``margin / 2`` since the last search).
+    margin : float, optional
+        Growth of each face's search box [m] (default: the mean face size of both surfaces).
+    depth_factor : float
+        A master face takes penetrations up to ``depth_factor * h_f`` (its element's size
+        normal to it); deeper nodes are taken for the far side of the body.
+    name : str
+        Prefix of the energy and history names.
+    """
+
+    def __init__(self, X, conn, surface_a, surface_b, wave_modulus, mass=None, mu=MU_TREAD_SOIL,
+                 penalty_factor=PENALTY_FACTOR, tangent_ratio=1.0, two_pass=True, search_every=10,
+                 margin=None, depth_factor=1.0, name="surface"):
+        X = np.ascontiguousarray(np.asarray(X, dtype=float))
+        conn = np.ascontiguousarray(np.asarray(conn, dtype=np.int64))
+        if X.ndim != 2 or X.shape[1] != 3 or not np.all(np.isfinite(X)):
+            raise KimaValueError("X", "node coordinates must be a finite (nn, 3) array")
+        M = np.broadcast_to(np.asarray(wave_modulus, dtype=float), (conn.shape[0],)).copy()
+        if not np.all(np.isfinite(M)) or np.any(M <= 0.0):
+            raise KimaValueError("wave_modulus", "must be finite and > 0")
+        a = np.unique(np.asarray(surface_a, dtype=np.int64))
+        b = np.unique(np.asarray(surface_b, dtype=np.int64))
+        if a.size == 0 or b.size == 0:
+            raise KimaValueError("surface", "both surfaces need nodes")
+        if np.intersect1d(a, b).size:
+            raise KimaValueError("surface", "the two surfaces share nodes")
+        self.mu = check_finite("mu", mu)
+        if self.mu < 0.0:
+            raise KimaValueError("mu", f"must be >= 0, got {self.mu}")
+        self.factor = _pos("penalty_factor", penalty_factor)
+        self.ratio = _pos("tangent_ratio", tangent_ratio)
+        depth_factor = _pos("depth_factor", depth_factor)
+        if int(search_every) < 1:
+            raise KimaValueError("search_every", f"must be >= 1, got {search_every}")
+        self.search_every = int(search_every)
+        self.passes = [_Pass(X, conn, M, a, b, depth_factor)]
+        if two_pass:
+            self.passes.append(_Pass(X, conn, M, b, a, depth_factor))
+        sizes = np.concatenate([np.sqrt(_quad_area(X[p.faces])) for p in self.passes])
+        self.margin = float(sizes.mean()) if margin is None else _pos("margin", margin)
+        self.mass = None if mass is None else np.asarray(mass, dtype=float).reshape(-1)
+        self.name = str(name)
+        self._X = X
+        self.nodes = np.union1d(a, b)               # every node the contact can push
+        self._x_search = None
+        self._x_prev = None
+        self._f_prev = np.zeros((self.nodes.size, 3))
+        self._f = np.zeros((X.shape[0], 3))
+        self._res = np.zeros(8)
+        self._par = np.zeros(4)
+        self.searches = 0
+        self.calls = 0
+        self.t = 0.0
+        self.work = 0.0
+        self.friction = 0.0
+        self.elastic = 0.0
+        self.force = np.zeros(3)          # total force of surface b on surface a [N]
+        self.normal_force = 0.0           # sum of the normal forces of the passes [N]
+        self.max_penetration = 0.0        # [m]
+        self.n_contact = 0
+
+    @classmethod
+    def from_model(cls, model, surface_a, surface_b, **kw):
+        """Build for an :class:`~solver.fe.explicit.FEModel` (its mesh, the materials' wave
+        moduli and the lumped masses); ``surface_*`` are node-set names or node arrays."""
+        from .material import wave_modulus
+        mesh = model.mesh
+
+        def nodes(s):
+            return mesh.node_sets[s] if isinstance(s, str) else np.asarray(s, np.int64)
+
+        Mm = np.array([wave_modulus(np.ascontiguousarray(row)) for row in model.props_table])
+        M = Mm[mesh.elem_mat]
+        rho = model.props_table[mesh.elem_mat, 1]
+        m = np.zeros(mesh.n_nodes)
+        np.add.at(m, mesh.conn, np.repeat((rho * mesh.volumes() / 8.0)[:, None], 8, axis=1))
+        return cls(mesh.X, mesh.conn, nodes(surface_a), nodes(surface_b), M, mass=m, **kw)
+
+    def penalty_stiffness(self):
+        """Largest ``k_n`` each slave node of each pass can get [N/m] (list of arrays)."""
+        return [self.factor * p.kslave[:, 0] * np.minimum(p.kslave[:, 1], p.kface[:, 0].max())
+                for p in self.passes]
+
+    def check_stability(self, dt, dt_crit):
+        """Refuse a penalty that would make the explicit step unstable.
+
+        A slave node feels ``k_n`` of its own spring; a master node up to the sum of the
+        springs of the slaves on its faces, bounded by ``k_n`` per unit slave area times its
+        own face-area share. Both must satisfy ``max(k_n, k_t) dt^2 / m <= 4 (1 - (dt /
+        dt_crit)^2)`` (as :meth:`RigidContact.check_stability`). Two passes add up on a node
+        that is slave in one and master in the other. Raises :class:`KimaValueError`
+        (``penalty_factor``); returns the worst ratio and the limit.
+        """
+        if self.mass is None:
+            raise KimaValueError("mass", "the stability check needs the node masses")
+        s = dt / dt_crit
+        if not (0.0 < s < 1.0):
+            raise KimaValueError("dt", f"dt / dt_crit must be in (0, 1), got {s}")
+        kmax = np.zeros(self.mass.size)
+        kf = max(self.ratio, 1.0)
+        for p, kn in zip(self.passes, self.penalty_stiffness()):
+            np.add.at(kmax, p.slaves, kf * kn)
+            # master side: the slaves on a node's faces cover about its own face-area share
+            per_area = kf * self.factor * np.minimum(p.kslave[:, 1].max(), p.kface[:, 0])
+            A = _quad_area(self._X[p.faces])
+            np.add.at(kmax, p.faces.ravel(), np.repeat(per_area * A / 4.0, 4))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(self.mass > 0.0, kmax * dt * dt / self.mass, 0.0)
+        limit = 4.0 * (1.0 - s * s)
+        worst = int(np.argmax(ratio))
+        if ratio[worst] > limit:
+            raise KimaValueError(
+                "penalty_factor", f"surface contact spring too stiff for dt = {dt:.3e} s at node {worst}: "
+                f"k dt^2/m = {ratio[worst]:.3g} > {limit:.3g}; lower the penalty factor")
+        return float(ratio.max()), limit
+
+    def _needs_search(self, x):
+        if self._x_search is None or self.calls % self.search_every == 0:
+            return True
+        dx = x[self.nodes] - self._x_search
+        return float(np.max(np.einsum("ij,ij->i", dx, dx))) > (0.5 * self.margin) ** 2
+
+    def apply(self, t, dt, x, v, f):
+        """Add the contact forces at ``t`` to ``f`` (both surfaces; they sum to zero).
+
+        ``v`` are the velocities of the interval that ended at ``t``: the friction spring
+        is loaded with the relative slip over that interval, ``h = t - t_prev``."""
+        t = float(t)
+        if not math.isfinite(t) or t < self.t:
+            raise KimaValueError("t", f"time must be finite and not go backwards: {t} s after {self.t} s")
+        h = t - self.t if self.calls else 0.0
+        if self._needs_search(x):
+            for p in self.passes:
+                p.search(x, self.margin)
+            self._x_search = x[self.nodes].copy()
+            self.searches += 1
+        par = self._par
+        par[0], par[1], par[2], par[3] = self.factor, self.ratio, self.mu, h
+        F = self._f
+        F[self.nodes] = 0.0
+        res = self._res
+        fa = np.zeros(3)
+        elastic = 0.0
+        fn = 0.0
+        pen = 0.0
+        nc = 0
+        for k, p in enumerate(self.passes):
+            kernel = surface_contact_array if p.slaves.size >= PARALLEL_MIN_NODES else surface_contact_array_serial
+            kernel(x, v, p.slaves, p.faces, p.ptr, p.cand, p.kslave, p.kface, par, p.ft, p.out)
+            _surface_scatter(p.slaves, p.faces, p.out, F, res)
+            fa += res[:3] if k == 0 else -res[:3]      # pass 2's slaves are surface b
+            self.friction += res[3]
+            elastic += res[4]
+            fn += res[5]
+            pen = max(pen, res[6])
+            nc += int(res[7])
+        fnow = F[self.nodes]
+        f[self.nodes] += fnow
+        if self._x_prev is not None:
+            # work of the contact forces on the nodes (trapezoidal, as the engine's external work)
+            self.work += 0.5 * float(np.sum((self._f_prev + fnow) * (x[self.nodes] - self._x_prev)))
+        self._x_prev = x[self.nodes].copy()
+        self._f_prev[:] = fnow
+        self.elastic = elastic
+        self.force[:] = fa
+        self.normal_force = fn
+        self.max_penetration = pen
+        self.n_contact = nc
+        self.t = t
+        self.calls += 1
+
+    def energy(self):
+        """Energies [J]: ``<name>_work`` (of the contact forces on the nodes, so part of the
+        engine's external work; ``= -(friction + elastic)`` to the time-discretisation error),
+        ``<name>_friction`` (dissipated), ``<name>_elastic`` (stored in the penalty springs now)."""
+        n = self.name
+        return {f"{n}_work": self.work, f"{n}_friction": self.friction, f"{n}_elastic": self.elastic}
+
+    def history(self):
+        """Current values: the force of surface b on surface a [N], the summed normal force [N],
+        the largest penetration [m] and the number of slaves in contact."""
+        n = self.name
+        return {f"{n}_F_x_N": float(self.force[0]), f"{n}_F_y_N": float(self.force[1]),
+                f"{n}_F_z_N": float(self.force[2]), f"{n}_F_n_N": self.normal_force,
+                f"{n}_penetration_m": self.max_penetration, f"{n}_n_contact": float(self.n_contact)}

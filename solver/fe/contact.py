@@ -1231,8 +1231,9 @@ def _surface_loop(x, v, slaves, faces, ptr, cand, kslave, kface, par, ft, out):
         takes [m] (deeper nodes are not in contact with it: the far side of a thin body).
     par : ndarray (4,)
         ``penalty_factor, tangent_ratio, mu, dt``.
-    ft : ndarray (ns, 3)
-        Tangential spring forces [N] (state, in place).
+    ft : ndarray (ns, 4)
+        Tangential spring forces [N] (3) and the spring's stiffness ``k_t`` [N/m] (state, in
+        place; ``k_t = 0``: not in contact).
     out : ndarray (ns, SC_NCOL)
         Output per slave: force on the slave [N] (3), the master face's shape-function
         weights (4), friction dissipation increment [J], stored spring energy [J], normal
@@ -1264,9 +1265,14 @@ def _surface_loop(x, v, slaves, faces, ptr, cand, kslave, kface, par, ft, out):
             out[j, c] = 0.0
         out[j, SC_FACE] = -1.0
         if best < 0 or bg >= 0.0:
+            # separation releases the tangential spring: its energy is dissipated (booked as
+            # friction, so the contact's energy identity holds)
+            if ft[j, 3] > 0.0:
+                out[j, SC_FRIC] = 0.5 * (ft[j, 0] ** 2 + ft[j, 1] ** 2 + ft[j, 2] ** 2) / ft[j, 3]
             ft[j, 0] = 0.0
             ft[j, 1] = 0.0
             ft[j, 2] = 0.0
+            ft[j, 3] = 0.0
             continue
         br = min(max(br, -1.0), 1.0)
         bs = min(max(bs, -1.0), 1.0)
@@ -1286,7 +1292,8 @@ def _surface_loop(x, v, slaves, faces, ptr, cand, kslave, kface, par, ft, out):
         k[1] = max(ratio * kn, 1e-300)
         k[2] = 0.0
         d = -bg
-        f0, f1, f2, e0, e1, e2 = node_force(d, (b0, b1, b2), (vr0, vr1, vr2), ft[j], k, mu, dt)
+        f0, f1, f2, e0, e1, e2 = node_force(d, (b0, b1, b2), (vr0, vr1, vr2), ft[j, :3], k, mu, dt)
+        ft[j, 3] = k[1]
         out[j, SC_F] = f0
         out[j, SC_F + 1] = f1
         out[j, SC_F + 2] = f2
@@ -1378,7 +1385,7 @@ class _Pass:
             mod = np.where(wsum[s] > 0.0, mh[s] / np.maximum(wsum[s], 1e-300), 0.0)
         self.kslave = np.ascontiguousarray(np.stack([area[s], mod], axis=1))
         ns = s.size
-        self.ft = np.zeros((ns, 3))
+        self.ft = np.zeros((ns, 4))
         self.out = np.zeros((ns, SC_NCOL))
         self.ptr = np.zeros(ns + 1, dtype=np.int64)
         self.cand = np.zeros(max(16, 8 * ns), dtype=np.int64)

@@ -1,0 +1,208 @@
+"""Deformable-deformable contact (solver/fe/contact.py ``SurfaceContact``) and its use with
+the reduced tire on FE soil.
+
+Every check has an independent reference: the uniaxial-strain closed form of two elastic
+layers in series (with the penalty's own compliance), Coulomb's law ``F_t = mu N`` and its
+dissipation ``mu N s``, Newton's third law (the contact forces sum to zero), the engine's
+energy balance and the symmetry of a centred punch.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from solver.errors import KimaValueError
+from solver.fe.contact import SC_FACE, SC_FN, SurfaceContact, project_quad, surface_search
+from solver.fe.explicit import ExplicitSettings, FEModel, run
+from solver.fe.material import linear_elastic, wave_modulus
+from solver.fe.mesh import Mesh, box_mesh
+
+
+def stack(lower, upper):
+    """One mesh of two blocks (materials 0 and 1), node sets prefixed ``lo_`` / ``up_``."""
+    n = lower.n_nodes
+    em = np.concatenate([np.zeros(lower.n_elements, np.int64), np.ones(upper.n_elements, np.int64)])
+    m = Mesh(np.vstack([lower.X, upper.X]), np.vstack([lower.conn, upper.conn + n]), em)
+    for pre, blk, off in (("lo_", lower, 0), ("up_", upper, n)):
+        for k, v in blk.node_sets.items():
+            if k != "all":
+                m.add_node_set(pre + k, v + off)
+    return m
+
+
+def _half_cos_velocity(total, T):
+    """Velocity [m/s] of a half-cosine-in-velocity ramp that travels ``total`` [m] in ``T`` [s]."""
+    return lambda t: total / T * (1.0 - math.cos(2.0 * math.pi * t / T)) if t < T else 0.0
+
+
+MAT_LO = linear_elastic(10e6, 0.3, 1000.0)
+MAT_UP = linear_elastic(20e6, 0.3, 1000.0)
+
+
+def test_projection_and_bucket_search_against_brute_force():
+    rng = np.random.default_rng(1)
+    blk = box_mesh(np.linspace(0, 0.2, 9), np.linspace(0, 0.1, 5), np.linspace(-0.05, 0, 3))
+    x = blk.X + 2e-3 * rng.standard_normal(blk.X.shape)       # a distorted surface
+    faces = blk.surface_faces("zmax")
+    pts = np.column_stack([rng.uniform(-0.02, 0.22, 300), rng.uniform(-0.02, 0.12, 300),
+                           rng.uniform(-0.01, 0.01, 300)])
+    X = np.vstack([x, pts])
+    slaves = np.arange(x.shape[0], X.shape[0], dtype=np.int64)
+    ptr = np.zeros(slaves.size + 1, np.int64)
+    cand = np.zeros(20000, np.int64)
+    margin = 0.004
+    n = surface_search(X, slaves, faces, margin, ptr, cand, cand.size)
+    assert n <= cand.size
+    lo = X[faces].min(axis=1) - margin
+    hi = X[faces].max(axis=1) + margin
+    for j, s in enumerate(slaves):
+        brute = np.flatnonzero(np.all((X[s] >= lo) & (X[s] <= hi), axis=1))
+        assert sorted(cand[ptr[j]:ptr[j + 1]].tolist()) == brute.tolist()
+    # projection: the closest point satisfies orthogonality, the gap is the signed distance
+    for j in range(0, 300, 7):
+        s = slaves[j]
+        for f in cand[ptr[j]:ptr[j + 1]]:
+            r, sp, g, n0, n1, n2 = project_quad(X, faces[f], X[s])
+            if max(abs(r), abs(sp)) > 1.0:
+                continue
+            N = 0.25 * np.array([(1 - r) * (1 - sp), (1 + r) * (1 - sp), (1 + r) * (1 + sp), (1 - r) * (1 + sp)])
+            xc = N @ X[faces[f]]
+            e = X[s] - xc
+            nrm = np.array([n0, n1, n2])
+            assert abs(np.linalg.norm(e) - abs(g)) < 1e-9
+            assert abs(np.linalg.norm(np.cross(e, nrm))) < 1e-9      # e along the normal
+            assert nrm[2] > 0.9                                    # the top face's outward normal
+
+
+def _pressed_layers(D, T=0.05):
+    lo = box_mesh(np.linspace(0, 0.1, 5), np.linspace(0, 0.1, 5), np.linspace(-0.1, 0, 5))
+    up = box_mesh(np.linspace(0, 0.1, 6), np.linspace(0, 0.1, 6), np.linspace(0, 0.05, 3))   # non-matching
+    m = stack(lo, up)
+    model = FEModel(m, [MAT_LO, MAT_UP])
+    model.fix("lo_zmin", "z")
+    for s in ("lo_xmin", "lo_xmax", "up_xmin", "up_xmax"):
+        model.roller(s, "x")
+    for s in ("lo_ymin", "lo_ymax", "up_ymin", "up_ymax"):
+        model.roller(s, "y")
+    model.prescribe_velocity("up_zmax", "z", _half_cos_velocity(-D, T), name="top")
+    c = SurfaceContact.from_model(model, "lo_zmax", "up_zmin", name="ss")
+    model.add_provider(c)
+    r = run(model, ExplicitSettings(t_end=1.5 * T, rayleigh_alpha=200.0, progress=False, output_dir=None))
+    return m, c, r
+
+
+def test_two_elastic_layers_in_uniaxial_strain_against_the_closed_form():
+    """Two non-matching elastic layers pressed together between frictionless walls: the stress
+    is uniform, ``p = delta / (h1/M1 + h2/M2 + 1/k)`` with ``k`` the two passes' penalty per
+    unit area, ``2 min(M1/h1e, M2/h2e)``; the penetration is ``p / k`` (the penalty estimate)."""
+    D = 1e-3
+    m, c, r = _pressed_layers(D)
+    M1 = float(wave_modulus(MAT_LO.props))
+    M2 = float(wave_modulus(MAT_UP.props))
+    kA = 2.0 * min(M1 / 0.025, M2 / 0.02)
+    p = D / (0.1 / M1 + 0.05 / M2 + 1.0 / kA)
+    F = -r.history["top_RF_z_N"][-1]
+    assert F == pytest.approx(p * 0.01, rel=0.01)
+    assert abs(F / (D / (0.1 / M1 + 0.05 / M2) * 0.01) - 1.0) > 0.05      # the penalty's compliance shows
+    assert c.max_penetration == pytest.approx(p / kA, rel=0.1)           # no penetration beyond the estimate
+    assert -c.force[2] == pytest.approx(F, rel=0.01)                     # the contact carries the load
+    e = r.energies
+    assert e["balance_error"] < 1e-3
+    # the contact's own identity: the work of its forces on the nodes went into its springs
+    assert abs(e["ss_work"] + e["ss_friction"] + e["ss_elastic"]) < 1e-3 * e["ss_elastic"]
+    assert e["ss_elastic"] == pytest.approx(0.5 * F * p / kA * 0.01 / 0.01, rel=0.03)
+    # Newton's third law: the forces of one evaluation sum to zero
+    x = m.X + r.u
+    f = np.zeros_like(x)
+    c.apply(c.t + 1e-6, 1e-6, x, r.v, f)
+    assert np.abs(f.sum(axis=0)).max() < 1e-9 * np.abs(f).sum()
+    assert np.abs(f).sum() > 0.5 * F
+
+
+def test_centred_punch_pressure_patch_is_symmetric():
+    lo = box_mesh(np.linspace(-0.1, 0.1, 9), np.linspace(-0.1, 0.1, 9), np.linspace(-0.08, 0, 5))
+    up = box_mesh(np.linspace(-0.04, 0.04, 5), np.linspace(-0.04, 0.04, 5), np.linspace(0, 0.04, 3))
+    m = stack(lo, up)
+    model = FEModel(m, [MAT_LO, MAT_UP])
+    model.fix("lo_zmin", "xyz")
+    model.prescribe_velocity("up_zmax", "z", _half_cos_velocity(-0.8e-3, 0.04), name="top")
+    model.prescribe_velocity("up_zmax", "xy", 0.0)
+    c = SurfaceContact.from_model(model, "lo_zmax", "up_zmin", name="ss")
+    model.add_provider(c)
+    r = run(model, ExplicitSettings(t_end=0.06, rayleigh_alpha=200.0, progress=False, output_dir=None))
+    x = m.X
+    for p in c.passes:
+        on = p.out[:, SC_FACE] >= 0
+        fn = np.where(on, p.out[:, SC_FN], 0.0)
+        key = {tuple(np.round(x[s, :2], 6)): f for s, f in zip(p.slaves, fn)}
+        assert max(key.values()) > 0.0
+        scale = max(key.values())
+        for (a, b), f in key.items():
+            for mirror in ((-a, b), (a, -b), (b, a)):
+                assert abs(key[tuple(np.round(mirror, 6) + 0.0)] - f) < 1e-4 * scale     # round-off of the projections
+    # the load is carried at the punch: the patch lies under the upper block
+    F = -r.history["top_RF_z_N"][-1]
+    assert -c.force[2] == pytest.approx(F, rel=0.02)
+    assert r.energies["balance_error"] < 2e-2
+
+
+def test_block_sliding_on_block_coulomb_force_and_dissipation():
+    """An elastic block pressed onto another and dragged along it: the tangential contact force
+    is mu times the normal force and the friction dissipation is mu N s (s the slip); the
+    model's energy balance with the friction booked closes."""
+    mu, v = 0.6, 0.5
+    lo = box_mesh(np.linspace(0, 0.2, 9), np.linspace(0, 0.1, 5), np.linspace(-0.05, 0, 3))
+    up = box_mesh(np.linspace(0.04, 0.08, 5), np.linspace(0.03, 0.07, 5), np.linspace(0, 0.03, 3))
+    m = stack(lo, up)
+    model = FEModel(m, [MAT_LO, MAT_UP])
+    model.fix("lo_zmin", "xyz")
+    T1, T2, T3 = 0.02, 0.01, 0.06
+
+    def vx(t):
+        s = (t - T1) / T2
+        return 0.0 if s < 0 else (v * 0.5 * (1 - math.cos(math.pi * s)) if s < 1 else v)
+
+    model.prescribe_velocity("up_zmax", "z", _half_cos_velocity(-0.5e-3, T1), name="topz")
+    model.prescribe_velocity("up_zmax", "x", vx, name="topx")
+    model.prescribe_velocity("up_zmax", "y", 0.0)
+    c = SurfaceContact.from_model(model, "lo_zmax", "up_zmin", name="ss", mu=mu)
+    model.add_provider(c)
+    r = run(model, ExplicitSettings(t_end=T1 + T2 + T3, progress=False, output_dir=None, history_interval=1e-3))
+    h = r.history
+    t = h["time_s"]
+    sel = np.flatnonzero(t > T1 + T2 + 0.02)          # steady sliding at v
+    Fn = h["ss_F_n_N"][sel]
+    Fx = h["ss_F_x_N"][sel]            # force of the slider on the base: dragged forward
+    assert Fn.mean() > 100.0
+    assert Fx.mean() / Fn.mean() == pytest.approx(mu, rel=0.03)
+    i0, i1 = sel[0], sel[-1]
+    diss = h["ss_friction_J"][i1] - h["ss_friction_J"][i0]
+    assert diss == pytest.approx(mu * np.trapezoid(h["ss_F_n_N"][i0:i1 + 1], t[i0:i1 + 1]) * v, rel=0.06)
+    # the driven top does the work the friction dissipates (the elastic state is steady)
+    wx = np.trapezoid(h["topx_RF_x_N"][i0:i1 + 1], t[i0:i1 + 1]) * v
+    assert diss == pytest.approx(wx, rel=0.06)
+    e = r.energies
+    assert e["balance_error"] < 2e-2
+    w_other = e["external_work"] - e["ss_work"]       # the BCs' work
+    booked = e["internal"] + e["kinetic"] + e["viscous"] + e["ss_friction"] + e["ss_elastic"]
+    assert abs(w_other - booked) < 0.02 * w_other
+    assert e["ss_friction"] > 0.9 * w_other
+
+
+def test_bad_input_is_refused_naming_the_field():
+    blk = box_mesh(np.linspace(0, 1, 3), np.linspace(0, 1, 3), np.linspace(0, 1, 3))
+    top, bot = blk.node_sets["zmax"], blk.node_sets["zmin"]
+    cases = [(dict(mu=-0.1), "mu"), (dict(mu=math.nan), "mu"), (dict(penalty_factor=0.0), "penalty_factor"),
+             (dict(search_every=0), "search_every"), (dict(wave_modulus=-1.0), "wave_modulus"),
+             (dict(surface_b=top), "surface"), (dict(surface_b=[0]), "surface"), (dict(margin=math.inf), "margin")]
+    for kw, fld in cases:
+        args = dict(X=blk.X, conn=blk.conn, surface_a=top, surface_b=bot, wave_modulus=1e6)
+        args.update(kw)
+        with pytest.raises(KimaValueError) as ei:
+            SurfaceContact(**args)
+        assert ei.value.field == fld
+    c = SurfaceContact(blk.X, blk.conn, top, bot, 1e6)
+    with pytest.raises(KimaValueError) as ei:
+        c.check_stability(1e-4, 1e-3)
+    assert ei.value.field == "mass"

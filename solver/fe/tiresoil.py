@@ -1,0 +1,450 @@
+"""The reduced deformable tire on FE soil in one model (seed ch. 5.5.4, 6.4.1; docs/fe_contact.md).
+
+The tire of :mod:`solver.fe.tire` (read through its public API: :func:`~solver.fe.tire.tire_mesh`,
+:class:`~solver.fe.tire.RimTie`, :class:`~solver.fe.tire.InflationPressure`) is appended to a
+soil mesh (nodes and elements concatenated, the tire's materials after the soil's), its rim
+nodes are tied to a :class:`~solver.fe.contact.RigidBody` (the rim, the wheel axle), and the
+tread-soil contact is the deformable-deformable :class:`~solver.fe.contact.SurfaceContact`
+between the tire's outer surface (:func:`outer_surface`) and the soil's top (Coulomb mu = 0.6,
+seed section 5.3).
+
+:func:`static_sinking_3d` is the 3-D static sinking test: the inflated tire (quarter model,
+symmetry planes x = 0 and y = 0 through the tire and the soil) pressed into the soil by a
+force-controlled rim load, optionally in load-unload cycles so that the soil's remaining
+(plastic) surface depression can be compared with the measured maximum plastic deformation of
+ch. 6.4.1 (``solver/data/measured_static_tests.csv``); the loading legs give soil sinkage and
+tire deflection against the load (Table 5.10's laws, eqs. 5.16-5.19).
+
+All quantities SI (m, s, N, Pa, J).
+"""
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import KimaValueError
+from ..model import check_finite
+from .contact import Motion, Plate, RigidBody, SurfaceContact
+from .explicit import ExplicitSettings, FEModel, run
+from .mesh import Mesh, box_mesh, graded_axis
+
+__all__ = ["outer_surface", "TireOnSoil", "append_tire", "tire_soil_contact", "SinkingResult3D",
+           "static_sinking_3d", "plot_sinking_3d", "TIRE_SOIL_PENALTY"]
+
+#: Penalty factor of each of the two passes of the tread-soil contact: the two passes together are
+#: as stiff as the softer element layer (``M A / h``), as one :class:`RigidContact` spring is.
+TIRE_SOIL_PENALTY = 0.5
+
+
+def _pos(name, value, zero_ok=False):
+    v = check_finite(name, value)
+    if v < 0.0 or (v == 0.0 and not zero_ok):
+        raise KimaValueError(name, f"must be {'>= 0' if zero_ok else '> 0'}, got {v}")
+    return v
+
+
+def outer_surface(tm):
+    """Nodes of the tire's outer surface: the boundary faces of the tire mesh that are neither
+    pressurised (``inner_faces``), nor on a symmetry plane, nor touching the rim.
+
+    Parameters
+    ----------
+    tm : TireMesh
+
+    Returns
+    -------
+    ndarray (n,) int64
+        Node numbers (tire numbering); the tread (``node_sets["tread"]``) is a subset.
+    """
+    mesh = tm.mesh
+    hexf = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
+    f = mesh.conn[:, hexf].reshape(-1, 4)
+    key = np.sort(f, axis=1)
+    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    bnd = f[cnt[inv.ravel()] == 1]
+    drop = np.zeros(mesh.n_nodes, bool)
+    inner = np.zeros(mesh.n_nodes, bool)
+    inner[np.unique(tm.inner_faces)] = True
+    drop[mesh.node_sets["rim"]] = True
+    keep = ~inner[bnd].all(axis=1) & ~drop[bnd].any(axis=1)
+    for s in ("sym_x", "sym_y"):
+        if s in mesh.node_sets:
+            on = np.zeros(mesh.n_nodes, bool)
+            on[mesh.node_sets[s]] = True
+            keep &= ~on[bnd].all(axis=1)
+    nodes = np.unique(bnd[keep])
+    if not np.all(np.isin(mesh.node_sets["tread"], nodes)):
+        raise KimaValueError("tire", "the tread is not on the outer surface found")   # pragma: no cover
+    return nodes.astype(np.int64)
+
+
+@dataclass
+class TireOnSoil:
+    """A soil mesh with the tire appended (:func:`append_tire`).
+
+    Attributes
+    ----------
+    mesh : Mesh
+        Soil nodes and elements first (numbering unchanged), then the tire's; node sets: the
+        soil's own names, the tire's as ``tire_<name>`` and ``tire_outer`` (:func:`outer_surface`).
+    materials : list
+        The soil's materials, then the tire's (``elem_mat`` shifted accordingly).
+    offset : int
+        Number of the tire's first node.
+    tm : TireMesh
+    axle : ndarray (3,)
+        Axle centre [m] (the tire mesh's origin moved there).
+    """
+
+    mesh: Mesh
+    materials: list
+    offset: int
+    tm: object
+    axle: np.ndarray
+    inner_faces: np.ndarray = field(default=None)
+
+
+def append_tire(soil_mesh, soil_materials, tm, axle):
+    """Append the tire mesh ``tm`` (axle at its origin) to ``soil_mesh`` with its axle at ``axle``.
+
+    Parameters
+    ----------
+    soil_mesh : Mesh
+    soil_materials : list of Material
+        Indexed by ``soil_mesh.elem_mat``.
+    tm : TireMesh
+    axle : array_like (3,)
+        World position of the axle centre [m].
+
+    Returns
+    -------
+    TireOnSoil
+    """
+    axle = np.array([check_finite("axle", a) for a in np.asarray(axle, float).reshape(3)])
+    n0 = soil_mesh.n_nodes
+    nm = len(soil_materials)
+    X = np.vstack([soil_mesh.X, tm.mesh.X + axle])
+    conn = np.vstack([soil_mesh.conn, tm.mesh.conn + n0])
+    em = np.concatenate([soil_mesh.elem_mat, tm.mesh.elem_mat + nm])
+    mesh = Mesh(X, conn, em, plane_strain=soil_mesh.plane_strain)
+    for k, v in soil_mesh.node_sets.items():
+        if k != "all":
+            mesh.add_node_set(k, v)
+    for k, v in tm.mesh.node_sets.items():
+        if k != "all":
+            mesh.add_node_set("tire_" + k, v + n0)
+    mesh.add_node_set("tire_outer", outer_surface(tm) + n0)
+    return TireOnSoil(mesh=mesh, materials=list(soil_materials) + list(tm.materials), offset=n0, tm=tm,
+                      axle=axle, inner_faces=np.ascontiguousarray(tm.inner_faces + n0))
+
+
+def tire_soil_contact(model, tire_nodes="tire_outer", soil_nodes="zmax", mu=0.6, penalty_factor=TIRE_SOIL_PENALTY,
+                      **kw):
+    """The tread-soil :class:`SurfaceContact` of a model built on :func:`append_tire` (two passes,
+    each at ``penalty_factor``, history/energy prefix ``tire_soil``)."""
+    kw.setdefault("name", "tire_soil")
+    return SurfaceContact.from_model(model, tire_nodes, soil_nodes, mu=mu, penalty_factor=penalty_factor, **kw)
+
+
+def rim_tie(ts, body, dt=None):
+    """A :class:`~solver.fe.tire.RimTie` of the appended tire's rim nodes to ``body``.
+
+    The springs are ``k_i = TIE_RATIO m_i / dt^2`` (as :meth:`RimTie.from_mesh`), with ``dt``
+    the step the run will take: the tire's own stable step (:func:`~solver.fe.tire.stable_step`)
+    or, under mass scaling, the (larger) target step ``dt``. The lumped masses are the physical
+    ones, so under mass scaling ``k dt^2 / m`` stays below ``TIE_RATIO`` (stable); the tie is then
+    softer, but still about 10^4 times stiffer than the load needs (its stretch is reported by
+    the tie's ``rim_tie_elastic`` energy).
+    """
+    from .tire import TIE_RATIO, RimTie, lumped_mass, stable_step
+    nodes = ts.tm.mesh.node_sets["rim"]
+    m = lumped_mass(ts.tm.mesh, ts.tm.materials)[nodes]
+    step = max(stable_step(ts.tm), 0.0 if dt is None else _pos("dt", dt))
+    return RimTie(body, nodes + ts.offset, ts.mesh.X, TIE_RATIO * m / step ** 2, mass=m)
+
+
+@dataclass
+class SinkingResult3D:
+    """3-D static sinking of the tire into FE soil (:func:`static_sinking_3d`), whole tire.
+
+    Attributes
+    ----------
+    time_s, load_N, sinkage_m, deflection_m, depression_m : ndarray
+        History: rim load, soil sinkage under the tire centre (the soil surface node at x = y = 0,
+        downwards positive), tire deflection (lowest tread node relative to the rim, from the
+        inflated shape) and the deepest point of the soil surface (downwards positive).
+    cycles : list of dict
+        Per load cycle: ``load_N`` (peak), ``sinkage_m`` and ``deflection_m`` at the peak, and
+        ``plastic_m``: the deepest soil surface point after unloading (the footprint depth).
+    inflation : float
+    soil : str
+    energies : dict
+    params : dict
+    """
+
+    time_s: np.ndarray
+    load_N: np.ndarray
+    sinkage_m: np.ndarray
+    deflection_m: np.ndarray
+    depression_m: np.ndarray
+    cycles: list
+    inflation: float
+    soil: str
+    energies: dict
+    params: dict
+
+    def at(self, load):
+        """(sinkage [m], deflection [m]) at ``load`` [N] on the first loading leg."""
+        F = self.load_N
+        k = int(np.argmax(F >= max(F.max(), 0) * 0.999))
+        Fm = np.maximum.accumulate(F[:k + 1])
+        if not (0.0 < load <= Fm[-1]):
+            raise KimaValueError("load", f"{load:.4g} N outside the loads reached (max {Fm[-1]:.4g} N)")
+        i = np.searchsorted(Fm, load)
+        return float(np.interp(load, Fm[:i + 1], self.sinkage_m[:i + 1])), \
+            float(np.interp(load, Fm[:i + 1], self.deflection_m[:i + 1]))
+
+
+def _load_law(t0, loads, t_load, t_hold, t_unload, unload):
+    """Piecewise load [N] of the rim: half-cosine ramps to each peak, hold, (unload, hold)."""
+    seg = []
+    t = t0
+    prev = 0.0
+    for F in loads:
+        seg.append((t, t + t_load, prev, F))
+        t += t_load + t_hold
+        prev = F
+        if unload:
+            seg.append((t, t + t_unload, F, 0.0))
+            t += t_unload + t_hold
+            prev = 0.0
+
+    def law(tt):
+        if tt <= t0:
+            return 0.0
+        val = 0.0
+        for a, b, f0, f1 in seg:
+            if tt < a:
+                break
+            s = min((tt - a) / (b - a), 1.0)
+            val = f0 + (f1 - f0) * 0.5 * (1.0 - math.cos(math.pi * s))
+        return val
+
+    return law, t, seg
+
+
+def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=False, spec=None, flow="file",
+                      soil_length=0.5, soil_width=0.4, soil_depth=0.3, h_soil=0.025, h_coarse=0.075, gap=0.03,
+                      t_inflate=0.04, t_settle=0.03, t_load=0.25, t_hold=0.05, t_unload=0.15, rim_mass=40.0,
+                      rayleigh_alpha=30.0, mass_scaling_dt=4e-5, mu=0.6, out=None, name="tire_sinking_3d",
+                      progress=False):
+    """The 3-D tire pressed into FE soil by a force-controlled rim load (seed ch. 5.5.4, 6.4.1).
+
+    Quarter model: tire (:func:`~solver.fe.tire.tire_mesh` ``"3d"``, 320 elements) and a soil block
+    ``soil_length x soil_width x soil_depth`` (the seed's block is 1 m x 0.8 m x 0.3 m, so the
+    quarter is 0.5 x 0.4 x 0.3 m), ``h_soil`` under the tire graded to ``h_coarse``; symmetry planes
+    x = 0 and y = 0, soil bottom fixed, rollers on the far sides, no gravity. The soil top is at
+    z = 0, the axle at ``R + gap`` (the gap takes the inflation growth). The tire is inflated on the
+    held rim (``t_inflate`` + ``t_settle``), then the rim (free in z, ``rim_mass``) takes each load
+    of ``loads`` in turn (half-cosine ramp ``t_load``, hold ``t_hold``), unloading to zero between
+    them when ``unload`` (ramp ``t_unload``, hold ``t_hold``). Contact: :func:`tire_soil_contact`.
+
+    Parameters
+    ----------
+    inflation : float
+        Gauge pressure [Pa].
+    loads : sequence of float
+        Whole-tire peak loads [N], increasing.
+    soil : str, path, FESoil or Material
+        ``"chapter5"`` (Tables 5.7/5.8, default: Table 5.10's soil) or ``"test_field"`` (Table 6.6:
+        ch. 6.4.1's soil), as :func:`solver.fe.rolling.roll` takes it.
+    unload : bool
+        Unload after each peak (for the plastic footprint depth).
+    mass_scaling_dt : float or None
+        Engine mass scaling target [s] (quasi-static: the default 4e-5 s scales the tire's thin
+        carcass layer by about 12; the run's kinetic energy is reported in ``params``).
+    out : str or Path, optional
+        Folder for ``<name>.png`` (the histories) and the engine's deformed-mesh PNG.
+
+    Returns
+    -------
+    SinkingResult3D
+    """
+    from .material import wave_modulus
+    from .rolling import _soil
+    from .tire import InflationPressure, tire_mesh
+
+    p = _pos("inflation", inflation)
+    loads = [_pos("loads", F) for F in np.atleast_1d(np.asarray(loads, float))]
+    if any(b <= a for a, b in zip(loads, loads[1:])):
+        raise KimaValueError("loads", "must increase")
+    for k in ("soil_length", "soil_width", "soil_depth", "h_soil", "h_coarse", "gap", "t_inflate", "t_load",
+              "t_unload", "rim_mass"):
+        _pos(k, locals()[k])
+    soil_mat = _soil(soil, flow)
+    tm = tire_mesh("3d", spec=spec, inflation=p)
+    R = tm.geometry.outer_radius
+    xs = graded_axis(0.0, soil_length, h_soil, h_coarse, fine=(0.0, min(0.3, soil_length)), growth=1.3)
+    ys = graded_axis(0.0, soil_width, h_soil, h_coarse, fine=(0.0, min(0.2, soil_width)), growth=1.3)
+    zs = graded_axis(-soil_depth, 0.0, h_soil, h_coarse, fine=(-min(0.1, soil_depth), 0.0), growth=1.3)
+    sm = box_mesh(xs, ys, zs)
+    ts = append_tire(sm, [soil_mat], tm, (0.0, 0.0, R + _pos("gap", gap)))
+    mesh = ts.mesh
+    model = FEModel(mesh, ts.materials)
+    model.fix("zmin", "xyz")
+    model.symmetry("xmin")
+    model.symmetry("ymin")
+    model.roller("xmax", "x")
+    model.roller("ymax", "y")
+    model.roller("tire_sym_x", "x")
+    model.roller("tire_sym_y", "y")
+    f = tm.factor
+    t0 = t_inflate + t_settle
+    law, t_end, seg = _load_law(t0, [F / f for F in loads], t_load, t_hold, t_unload, unload)
+    press = InflationPressure(ts.inner_faces, lambda t: p * 0.5 * (1.0 - math.cos(math.pi * min(t / t_inflate, 1.0))),
+                              factor=f)
+    rim = RigidBody("rim", Plate(0.1, 0.1), position=ts.axle,
+                    motion=Motion(velocity=(0, 0, 0, 0, 0, 0), free=("z",), mass=rim_mass / f,
+                                  load=lambda t: (0.0, 0.0, -law(t) if t > t0 else 0.0, 0.0, 0.0, 0.0)))
+    hold = _RimHold(rim, t0)
+    tie = rim_tie(ts, rim, mass_scaling_dt)
+    contact = tire_soil_contact(model, mu=mu)
+    for prov in (press, hold, tie, contact):
+        model.add_provider(prov)
+    top = sm.node_sets["zmax"]
+    centre = int(top[np.argmin(sm.X[top, 0] ** 2 + sm.X[top, 1] ** 2)])
+    tread = mesh.node_sets["tire_tread"]
+    bottom = int(tread[np.argmin(mesh.X[tread, 2])])
+    model.probe("bottom", [bottom])
+    model.probe("rim_nodes", "tire_rim")
+    model.probe("soil_centre", [centre])
+    model.add_provider(_SurfaceDepth(top))
+    st = ExplicitSettings(t_end=t_end, rayleigh_alpha=rayleigh_alpha, history_interval=t_end / 600.0,
+                          mass_scaling_dt=mass_scaling_dt, output_dir=out, name=name, progress=progress,
+                          png=out is not None)
+    c0 = time.process_time()
+    r = run(model, st)
+    cpu = time.process_time() - c0
+    h = r.history
+    t = h["time_s"]
+    sel = t >= t0
+    ub = h["bottom_u_z_m"] - h["rim_nodes_u_z_m"]
+    i0 = int(np.searchsorted(t, t0))
+    load = h["rim_F_z_N"] * f
+    res = SinkingResult3D(time_s=t[sel], load_N=load[sel], sinkage_m=-h["soil_centre_u_z_m"][sel],
+                          deflection_m=(ub - ub[i0])[sel], depression_m=h["soil_depression_m"][sel], cycles=[],
+                          inflation=p, soil=getattr(soil_mat, "name", str(soil)), energies=r.energies, params={})
+    # per cycle: peak values at the end of the hold, the footprint at the end of the unloaded hold
+    k = 0
+    tt = res.time_s
+    for F in loads:
+        a, b, _, _ = seg[k]
+        i_pk = int(np.searchsorted(tt, b + t_hold) - 1)
+        cyc = dict(load_N=float(res.load_N[i_pk]), target_N=F, sinkage_m=float(res.sinkage_m[i_pk]),
+                   deflection_m=float(res.deflection_m[i_pk]), depression_m=float(res.depression_m[i_pk]))
+        k += 1
+        if unload:
+            a, b, _, _ = seg[k]
+            i_un = min(int(np.searchsorted(tt, b + t_hold) - 1), tt.size - 1)
+            cyc["plastic_m"] = float(res.depression_m[i_un])
+            cyc["residual_load_N"] = float(res.load_N[i_un])
+            k += 1
+        res.cycles.append(cyc)
+    ke = np.asarray(h["kinetic_J"])[sel]
+    ie = np.asarray(h["internal_J"])[sel]
+    res.params = dict(n_elements=mesh.n_elements, n_steps=int(r.n_steps), cpu_s=cpu, wall_s=r.wall_s,
+                      mass_scaled=bool(r.mass_scaled), mass_scale_factor=float(r.mass_scale_factor),
+                      added_mass_fraction=float(r.added_mass_fraction),
+                      kinetic_to_internal=float(ke.max() / max(ie[-1], 1e-30)),
+                      balance_error=float(r.energies["balance_error"]),
+                      max_penetration_m=float(np.max(h["tire_soil_penetration_m"])),
+                      contact_searches=contact.searches)
+    if out is not None:
+        from pathlib import Path
+        Path(out).mkdir(parents=True, exist_ok=True)
+        plot_sinking_3d([res], Path(out) / f"{name}.png")
+    return res
+
+
+class _RimHold:
+    """Holds the rim still until ``t0`` (the inflation), then leaves it to its Motion: a provider
+    that only zeroes the body's velocity before the tie's own ``apply`` moves it."""
+
+    def __init__(self, body, t0):
+        self.body, self.t0 = body, float(t0)
+
+    def apply(self, t, dt, x, v, f):
+        if t <= self.t0:
+            self.body.pose[12:] = 0.0
+
+    def energy(self):
+        return {}
+
+    def history(self):
+        return {}
+
+
+class _SurfaceDepth:
+    """History column ``soil_depression_m``: the deepest point of the soil surface below z = 0."""
+
+    def __init__(self, nodes):
+        self.nodes = np.asarray(nodes, np.int64)
+        self.depth = 0.0
+
+    def apply(self, t, dt, x, v, f):
+        self.depth = float(-x[self.nodes, 2].min())
+
+    def energy(self):
+        return {}
+
+    def history(self):
+        return {"soil_depression_m": self.depth}
+
+
+def plot_sinking_3d(results, path, measured=None):
+    """PNG: soil sinkage and tire deflection against the load (with Table 5.10's laws) and, for
+    load-unload runs, the footprint depth against the measured maximum plastic deformation
+    (ch. 6.4.1)."""
+    import matplotlib
+    if matplotlib.get_backend().lower() != "agg":
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..seed_data import static_tests
+    from .tire import seed_deflection, seed_soil_sinkage
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.6))
+    for k, res in enumerate(results):
+        col, p = f"C{k}", res.inflation
+        lab = f"FE 3-D, {res.soil}, {p / 1e3:.0f} kPa"
+        ax[0].plot(res.load_N / 1e3, res.sinkage_m * 1e3, col, lw=1, label=lab)
+        ax[1].plot(res.load_N / 1e3, res.deflection_m * 1e3, col, lw=1, label=lab)
+        F = np.linspace(1e3, max(res.load_N.max(), 2e3), 60)
+        ax[0].plot(F / 1e3, [seed_soil_sinkage(x, p) * 1e3 for x in F], col + "--",
+                   label=f"seed Table 5.10 (eq. {'5.18' if p < 6e5 else '5.19'}), {p / 1e3:.0f} kPa")
+        ax[1].plot(F / 1e3, [seed_deflection(x, p) * 1e3 for x in F], col + "--",
+                   label=f"seed Table 5.10 (eq. {'5.16' if p < 6e5 else '5.17'}), {p / 1e3:.0f} kPa")
+        pl = [c for c in res.cycles if "plastic_m" in c]
+        if pl:
+            ax[2].plot([c["target_N"] / 1e3 for c in pl], [c["plastic_m"] * 1e3 for c in pl], col + "o-",
+                       label=f"FE 3-D footprint depth, {p / 1e3:.0f} kPa")
+            rows = [r for r in static_tests() if r.test == "soil_max_plastic_deformation" and r.inflation_Pa == p]
+            ax[2].plot([r.load_N / 1e3 for r in rows], [r.measured * 1e3 for r in rows], col + "s--", mfc="none",
+                       label=f"measured (ch. 6.4.1), {p / 1e3:.0f} kPa")
+            ax[2].plot([r.load_N / 1e3 for r in rows], [r.fe * 1e3 for r in rows], col + "^:", mfc="none",
+                       label=f"seed FE (ch. 6.4.1), {p / 1e3:.0f} kPa")
+    titles = ("soil sinkage under the tire centre [mm]", "tire deflection [mm]",
+              "max. plastic soil deformation after unloading [mm]")
+    for a, yl in zip(ax, titles):
+        a.set_xlabel("wheel load [kN]")
+        a.set_ylabel(yl)
+        a.grid(alpha=0.3)
+        if a.lines:
+            a.legend(fontsize=7)
+        a.set_ylim(0, None)
+    fig.suptitle("Static sinking of the reduced 3-D tire into FE soil (quarter model, tread-soil SurfaceContact)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -363,8 +363,8 @@ def _soil(soil, flow="associated"):
 def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=True, mesh="coarse", lugs=False,
          tire=None, slip_angle=0.0, full=None, mu=MU_TREAD_SOIL, flow="file", gravity=True, load_time=0.25, ramp_time=0.2, window=None, mass_scaling_dt=None,
          inflation=None, out=None, name="roll", progress=True, history_points=400, tol_force=0.05,
-         tol_sinkage=0.002, **engine):
-    """Roll the rigid wheel over the FE soil bed and return its histories and steady state.
+         tol_sinkage=0.002, deformable=None, **engine):
+    """Roll the rigid wheel (or the deformable tire) over the FE soil bed; histories and steady state.
 
     Parameters
     ----------
@@ -417,6 +417,14 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         the tire's).
     out : str or Path, optional
         Folder for ``<name>_history.csv``, ``<name>_rut.csv`` and ``<name>_history.png``.
+    deformable : bool or TireSpec, optional
+        Roll the reduced deformable tire of :mod:`solver.fe.tire` instead of the rigid wheel
+        (True: its default :class:`~solver.fe.tire.TireSpec`; docs/fe_rolling.md "The deformable
+        tire"): the half-width full ring on the 3-D half strip, inflated to ``inflation``
+        (default the tire's) on the held rim first (:data:`~solver.fe.tiresoil.ROLL_INFLATE`),
+        the rim the force-controlled body ``"wheel"`` tied to the bead, the tread-soil contact a
+        :class:`~solver.fe.contact.SurfaceContact` (mu); the sinkage is that of the lowest tread
+        node. Needs ``plane_strain=False``, no slip angle, no lugs.
     **engine
         Further :class:`~solver.fe.explicit.ExplicitSettings` fields.
 
@@ -451,6 +459,10 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         if isinstance(lugs, dict):
             lug.update(lugs)
     shape_r = r - lug.get("lug_height", 0.0)
+    deform = deformable is not None and deformable is not False
+    if deform and (plane_strain or full or lug):
+        raise KimaValueError("deformable", "the deformable tire rolls on the 3-D half strip only "
+                             "(plane_strain=False, no slip angle or full strip, no lugs)")
     mat = _soil(soil, flow)
     msh = rolling_mesh(travel, plane_strain, mesh, width=b, radius=r, full=full, slip_angle=alpha)
     props = mat.props
@@ -459,12 +471,20 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     # the modelled part of the wheel: share of the load, mass and inertia
     share = thick / b if plane_strain else (1.0 if full else 0.5)
     scale = 1.0 / share
-    model = FEModel(msh, [mat], gravity=(0.0, 0.0, -G) if gravity else (0.0, 0.0, 0.0))
+    p_infl = tire.inflation_pressure if inflation is None else inflation
+    ts = None
+    if deform:
+        from .tiresoil import ROLL_INFLATE, rolling_tire
+        ts = rolling_tire(msh, mat, _pos("inflation", p_infl), spec=None if deformable is True else deformable)
+    t_pre = sum(ROLL_INFLATE) if deform else 0.0
+    model = FEModel(ts.mesh if deform else msh, ts.materials if deform else [mat],
+                    gravity=(0.0, 0.0, -G) if gravity else (0.0, 0.0, 0.0))
     if gravity:                               # geostatic initial stress, K0 = nu / (1 - nu)
         zc = msh.centroids()[:, 2]
         nu = float(props[3])
-        sig0 = np.zeros((msh.n_elements, 6))
-        sig0[:, 2] = rho * G * zc
+        sig0 = np.zeros((model.mesh.n_elements, 6))       # the tire (appended) starts unstressed
+        zc = np.concatenate([zc, np.zeros(model.mesh.n_elements - msh.n_elements)])
+        sig0[:, 2] = rho * G * np.minimum(zc, 0.0)
         sig0[:, 0] = sig0[:, 1] = nu / (1.0 - nu) * sig0[:, 2]
         model.initial_stress(sig0)
     model.fix("zmin", "xyz")
@@ -476,20 +496,32 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         else:
             model.symmetry("ymin")
         model.roller("ymax", "y")
+    if deform:
+        model.roller("tire_sym_y", "y")
     wheel_w = 10.0 if plane_strain else b
     shape = Wheel(shape_r, wheel_w, **lug)
-    t_run = load_time + ramp_time + travel / speed
+    t_run = t_pre + load_time + ramp_time + travel / speed
     t_load, t_ramp = float(load_time), float(ramp_time)
+    w_tire, i_tire = 0.0, 0.0
+    if deform:
+        from .tiresoil import tire_inertia
+        m_t, i_tire = tire_inertia(ts.tm)
+        w_tire = m_t * G if gravity else 0.0      # the tire's own weight is part of the load
 
     def vel(t):
+        t = t - t_pre
         k = _ramp((t - t_load) / t_ramp) if t_ramp > 0 else float(t >= t_load)
         return (v * k, vy * k, 0.0, 0.0, omega * k, 0.0)
 
     def fload(t):
-        return (0.0, 0.0, -share * load * _ramp(t / t_load), 0.0, 0.0, 0.0)
+        t = t - t_pre
+        return (0.0, 0.0, -share * (load - w_tire) * _ramp(t / t_load), 0.0, 0.0, 0.0)
 
     mass = share * load / G
-    inertia = (share * tire.Ix, share * tire.Iy, share * tire.Iz)
+    # the deformable tire's ring carries its own inertia: the rim body gets the rest of the
+    # wheel's (at least a tenth of it)
+    iy = tire.Iy if not deform else max(tire.Iy - i_tire, 0.1 * tire.Iy)
+    inertia = (share * tire.Ix, share * iy, share * tire.Iz)
     free = ("z", "ry") if towed else ("z",)
     motion = Motion(velocity=vel, free=free, mass=mass, inertia=inertia, load=fload)
     yc = 0.5 * thick if plane_strain else 0.0
@@ -497,19 +529,23 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     # start resting on the surface nodes: a wheel started above them (between two nodes, or
     # between two lugs) falls freely onto the soil and the impact trips the engine's energy
     # blow-up guard
-    z0 = _touch_height(shape, msh.X[surface], yc, r)
+    z0 = _touch_height(shape, msh.X[surface], yc, r) if not deform else float(ts.axle[2])
     body = RigidBody("wheel", shape, (0.0, yc, z0), motion=motion)
     vol = msh.volumes()
     m_nodes = np.zeros(msh.n_nodes)
     np.add.at(m_nodes, msh.conn, np.repeat(rho * vol[:, None] / 8.0, 8, axis=1))
-    contact = RigidContact.from_mesh([body], msh.X, msh.conn, surface, M, mass=m_nodes, mu=mu,
-                                     record_every=1)
     P = msh.X[msh.conn]
     edges = np.abs(np.stack([P[:, 1, 0] - P[:, 0, 0], P[:, 3, 1] - P[:, 0, 1], P[:, 4, 2] - P[:, 0, 2]], axis=1))
     dtc = float((1.0 / np.sqrt(np.sum(1.0 / edges ** 2, axis=1))).min() / math.sqrt(M / rho))
     safety = float(engine.get("safety", 0.9))
-    contact.check_stability(safety * dtc, dtc)
-    guard = _RimGuard(contact, body, r, float(tire.r - tire.rim_radius), load)
+    if deform:
+        guard, surf = _deformable_providers(model, ts, body, p_infl, mu, t_pre, float(tire.r - tire.rim_radius),
+                                            load, mass_scaling_dt, safety)
+    else:
+        contact = RigidContact.from_mesh([body], msh.X, msh.conn, surface, M, mass=m_nodes, mu=mu,
+                                         record_every=1)
+        contact.check_stability(safety * dtc, dtc)
+        guard = _RimGuard(contact, body, r, float(tire.r - tire.rim_radius), load)
     model.add_provider(guard)
     settings = ExplicitSettings(t_end=t_run, mass_scaling_dt=mass_scaling_dt,
                                 history_interval=t_run / int(history_points), output_dir=None, name=name,
@@ -520,7 +556,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     except FEInstabilityError as exc:
         # the soil under the wheel collapsed (an inverted element) deep on the way to the rim:
         # the same cause as sinking to the rim, so the same status
-        sk = r - body.c[2] - body.penetration
+        sk = guard.sinkage if deform else r - body.c[2] - body.penetration
         if sk >= 0.5 * guard.limit:
             raise KimaImpossibleError(
                 "load_N", f"{load:.6g} N is more than the soil carries: the soil under the wheel collapsed at "
@@ -533,13 +569,14 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
                 Fx_N=scale * np.asarray(h["wheel_F_x_N"]), Fy_N=scale * np.asarray(h["wheel_F_y_N"]),
                 Fz_N=scale * np.asarray(h["wheel_F_z_N"]), My_Nm=scale * np.asarray(h["wheel_M_y_Nm"]),
                 Mz_Nm=scale * np.asarray(h["wheel_M_z_Nm"]),
-                sinkage_m=r - np.asarray(h["wheel_z_m"]) - np.asarray(h["wheel_penetration_m"]),
+                sinkage_m=(np.asarray(h["wheel_sinkage_m"]) if deform else
+                           r - np.asarray(h["wheel_z_m"]) - np.asarray(h["wheel_penetration_m"])),
                 omega_rad_s=np.asarray(h["wheel_w_y_rad_s"]))
     if not plane_strain and not full:
         hist["Fy_N"] = np.zeros_like(t)       # the symmetry plane carries the lateral force
         hist["Mz_Nm"] = np.zeros_like(t)
     win = min(0.4, 0.5 * travel) if window is None else window
-    rolling = t >= t_load + t_ramp
+    rolling = t >= t_pre + t_load + t_ramp
     ch = {k: hist[k][rolling] for k in ("Fx_N", "Fy_N", "Fz_N", "My_Nm", "Mz_Nm", "sinkage_m", "omega_rad_s")}
     st = steady_state(hist["x_m"][rolling], ch, win, load, tol_force, tol_sinkage)
     # the rut: the surface in the track after the run
@@ -554,11 +591,14 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     prof = np.array([-uz[np.isclose(xt, xx)].mean() for xx in xu])
     x_end = float(hist["x_m"][-1])
     a = math.sqrt(2.0 * r * max(st["sinkage_m"], 1e-3))        # contact half length (circle)
+    if deform:          # the deflected tread's patch is longer: circle through sinkage + deflection
+        from .tiresoil import tread_deflection
+        a = math.sqrt(2.0 * r * max(st["sinkage_m"] + tread_deflection(res, ts), 1e-3))
     pas = (xu >= 0.0) & (xu <= x_end - a)           # passed by the wheel's rear contact point
     rut = float(prof[pas].mean()) if pas.any() else math.nan
     params = dict(load_N=load, slip=None if towed else float(slip), slip_angle_rad=alpha, speed_mps=speed,
                   travel_m=travel, plane_strain=bool(plane_strain), full_strip=bool(full), mesh=mesh, lugs=lug, mu=float(mu), radius_m=r, width_m=b,
-                  inflation_kPa=(tire.inflation_pressure if inflation is None else inflation) / 1e3,
+                  inflation_kPa=p_infl / 1e3, tire_model="deformable" if deform else "rigid",
                   soil=getattr(mat, "name", "soil"), mass_scaling_dt=mass_scaling_dt, v_mps=v, vy_mps=vy,
                   omega_rad_s=omega)
     # cost and the quasi-static check (the soil's kinetic energy against its internal energy)
@@ -576,6 +616,30 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     if out is not None:
         out_res.files = write_roll(out_res, Path(out), name)
     return out_res
+
+
+def _deformable_providers(model, ts, body, inflation, mu, t_pre, limit, load, mass_scaling_dt, safety):
+    """Inflation, rim tie (with the wheel columns) and tread-soil contact of a deformable-tire run
+    (docs/fe_rolling.md "The deformable tire"); returns the wheel provider and the contact."""
+    from .tire import InflationPressure
+    from .tiresoil import ROLL_INFLATE, DeformableWheel, rim_tie, tire_soil_contact
+    t_inf = ROLL_INFLATE[0]
+    press = InflationPressure(ts.inner_faces, lambda t: inflation * _ramp(t / t_inf), factor=ts.tm.factor)
+    model.add_provider(press)
+    tie = rim_tie(ts, body, mass_scaling_dt)
+    # the tester's vertical damper: 0.7 of critical for the rim mass on the soil and tire springs
+    # in series, their stiffness estimated as the load over 50 mm of sinkage + deflection
+    m_rim = 1.0 / body.motion.inv_mass[2]
+    k_est = m_rim * G / 0.05                 # the modelled share of the load (m_rim g) over 50 mm
+    wheel = DeformableWheel(tie, ts.mesh.node_sets["tire_tread"], t_pre, limit, load,
+                            damping=2.0 * 0.7 * math.sqrt(k_est * m_rim))
+    surf = tire_soil_contact(model, mu=mu)
+    model.add_provider(surf)
+    if mass_scaling_dt is None:     # the physical masses are the run's: check the contact springs
+        from .tire import stable_step
+        dt = safety * min(stable_step(ts.tm, safety=1.0), 1e9)
+        surf.check_stability(dt, dt / safety)
+    return wheel, surf
 
 
 def _pyplot():
@@ -635,7 +699,7 @@ def write_roll(r, out, name):
     mode = "towed" if p["slip"] is None else f"slip {p['slip']:+.2f}"
     if p.get("slip_angle_rad"):
         mode += f", slip angle {math.degrees(p['slip_angle_rad']):+.1f} deg"
-    fig.suptitle(f"rigid wheel {'with lugs' if p['lugs'] else 'smooth'}, {p['load_N'] / 1e3:.1f} kN, {mode}, "
+    fig.suptitle(f"{'deformable tire' if p.get('tire_model') == 'deformable' else 'rigid wheel'} {'with lugs' if p['lugs'] else 'smooth'}, {p['load_N'] / 1e3:.1f} kN, {mode}, "
                  f"{p['speed_mps']:g} m/s, {'plane strain' if p['plane_strain'] else ('3-D full strip' if p.get('full_strip') else '3-D half strip')} ({p['mesh']}), "
                  f"{p['soil']}; steady: {s['steady']}", fontsize=9)
     fig.tight_layout()

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._io import read_commented_csv
 from ..errors import KimaValueError
 from ..model import check_finite
 from .contact import Motion, Plate, RigidBody, SurfaceContact
@@ -31,11 +32,48 @@ from .explicit import ExplicitSettings, FEModel, run
 from .mesh import Mesh, box_mesh, graded_axis
 
 __all__ = ["outer_surface", "TireOnSoil", "append_tire", "tire_soil_contact", "SinkingResult3D",
-           "static_sinking_3d", "plot_sinking_3d", "TIRE_SOIL_PENALTY"]
+           "static_sinking_3d", "plot_sinking_3d", "sinking_campaign", "rim_tie", "measured_static_tests",
+           "DeformableWheel", "rolling_tire", "tire_inertia", "tread_deflection", "ROLL_INFLATE", "inflation_growth", "CLEARANCE", "TIRE_SOIL_PENALTY"]
 
 #: Penalty factor of each of the two passes of the tread-soil contact: the two passes together are
 #: as stiff as the softer element layer (``M A / h``), as one :class:`RigidContact` spring is.
 TIRE_SOIL_PENALTY = 0.5
+
+
+def measured_static_tests():
+    """The seed's maximum plastic soil deformation after static sinking (ch. 6.4.1), from
+    ``solver/data/measured_static_tests.csv``: ``{(load [N], inflation [Pa]): (seed FE [m], measured [m])}``
+    (read here: the FE stage does not import ``solver.seed_data``).
+
+    >>> round(measured_static_tests()[(20e3, 500e3)][1], 4)
+    0.0168
+    """
+    out = {}
+    for i, row in enumerate(read_commented_csv("measured_static_tests.csv"), start=1):
+        if row.get("test") != "soil_max_plastic_deformation":
+            continue
+        try:
+            if row["unit"] != "mm":
+                raise ValueError(f"unit must be mm, got {row['unit']!r}")
+            key = (float(row["load_kN"]) * 1e3, float(row["inflation_kPa"]) * 1e3)
+            out[key] = (float(row["fe"]) * 1e-3, float(row["measured"]) * 1e-3)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise KimaValueError("measured_static_tests.csv", f"data row {i}: {exc}") from None
+    return out
+
+
+def inflation_growth(inflation, spec=None):
+    """Radial growth [m] of the lowest tread node of the 3-D tire inflated on the held rim
+    (:func:`solver.fe.tire.inflate`, quarter model): the gap a run starts with is this plus
+    :data:`CLEARANCE`, so the inflated tire starts just above the soil."""
+    from .tire import inflate
+    r, tm, _, _ = inflate(_pos("inflation", inflation), kind="3d", spec=spec)
+    tread = tm.mesh.node_sets["tread"]
+    return float(-(tm.mesh.X[tread, 2] + r.u[tread, 2]).min() - tm.geometry.outer_radius)
+
+
+#: Clearance between the inflated tread and the soil at the start of a run [m].
+CLEARANCE = 0.003
 
 
 def _pos(name, value, zero_ok=False):
@@ -172,7 +210,8 @@ class SinkingResult3D:
     Attributes
     ----------
     time_s, load_N, sinkage_m, deflection_m, depression_m : ndarray
-        History: rim load, soil sinkage under the tire centre (the soil surface node at x = y = 0,
+        History: the load the soil carries (the tread-soil contact's vertical force; equal to the
+        rim load when static, ``params["rim_load_N"]``), soil sinkage under the tire centre (the soil surface node at x = y = 0,
         downwards positive), tire deflection (lowest tread node relative to the rim, from the
         inflated shape) and the deepest point of the soil surface (downwards positive).
     cycles : list of dict
@@ -236,7 +275,7 @@ def _load_law(t0, loads, t_load, t_hold, t_unload, unload):
 
 
 def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=False, spec=None, flow="file",
-                      soil_length=0.5, soil_width=0.4, soil_depth=0.3, h_soil=0.025, h_coarse=0.075, gap=0.03,
+                      soil_length=0.5, soil_width=0.4, soil_depth=0.3, h_soil=0.025, h_coarse=0.075, gap=None,
                       t_inflate=0.04, t_settle=0.03, t_load=0.25, t_hold=0.05, t_unload=0.15, rim_mass=40.0,
                       rayleigh_alpha=30.0, mass_scaling_dt=4e-5, mu=0.6, out=None, name="tire_sinking_3d",
                       progress=False):
@@ -284,6 +323,8 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
               "t_unload", "rim_mass"):
         _pos(k, locals()[k])
     soil_mat = _soil(soil, flow)
+    if gap is None:
+        gap = inflation_growth(p, spec) + CLEARANCE
     tm = tire_mesh("3d", spec=spec, inflation=p)
     R = tm.geometry.outer_radius
     xs = graded_axis(0.0, soil_length, h_soil, h_coarse, fine=(0.0, min(0.3, soil_length)), growth=1.3)
@@ -332,7 +373,7 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
     sel = t >= t0
     ub = h["bottom_u_z_m"] - h["rim_nodes_u_z_m"]
     i0 = int(np.searchsorted(t, t0))
-    load = h["rim_F_z_N"] * f
+    load = h["tire_soil_F_z_N"] * f          # what the soil carries (= the rim load when static)
     res = SinkingResult3D(time_s=t[sel], load_N=load[sel], sinkage_m=-h["soil_centre_u_z_m"][sel],
                           deflection_m=(ub - ub[i0])[sel], depression_m=h["soil_depression_m"][sel], cycles=[],
                           inflation=p, soil=getattr(soil_mat, "name", str(soil)), energies=r.energies, params={})
@@ -352,9 +393,10 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
             cyc["residual_load_N"] = float(res.load_N[i_un])
             k += 1
         res.cycles.append(cyc)
+    res.params["rim_load_N"] = h["rim_F_z_N"][sel] * f
     ke = np.asarray(h["kinetic_J"])[sel]
     ie = np.asarray(h["internal_J"])[sel]
-    res.params = dict(n_elements=mesh.n_elements, n_steps=int(r.n_steps), cpu_s=cpu, wall_s=r.wall_s,
+    res.params.update(gap_m=float(gap), n_elements=mesh.n_elements, n_steps=int(r.n_steps), cpu_s=cpu, wall_s=r.wall_s,
                       mass_scaled=bool(r.mass_scaled), mass_scale_factor=float(r.mass_scale_factor),
                       added_mass_fraction=float(r.added_mass_fraction),
                       kinetic_to_internal=float(ke.max() / max(ie[-1], 1e-30)),
@@ -412,8 +454,8 @@ def plot_sinking_3d(results, path, measured=None):
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..seed_data import static_tests
     from .tire import seed_deflection, seed_soil_sinkage
+    meas = measured_static_tests()
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.6))
     for k, res in enumerate(results):
         col, p = f"C{k}", res.inflation
@@ -429,10 +471,10 @@ def plot_sinking_3d(results, path, measured=None):
         if pl:
             ax[2].plot([c["target_N"] / 1e3 for c in pl], [c["plastic_m"] * 1e3 for c in pl], col + "o-",
                        label=f"FE 3-D footprint depth, {p / 1e3:.0f} kPa")
-            rows = [r for r in static_tests() if r.test == "soil_max_plastic_deformation" and r.inflation_Pa == p]
-            ax[2].plot([r.load_N / 1e3 for r in rows], [r.measured * 1e3 for r in rows], col + "s--", mfc="none",
+            rows = sorted((k[0], v) for k, v in meas.items() if k[1] == p)
+            ax[2].plot([F / 1e3 for F, _ in rows], [v[1] * 1e3 for _, v in rows], col + "s--", mfc="none",
                        label=f"measured (ch. 6.4.1), {p / 1e3:.0f} kPa")
-            ax[2].plot([r.load_N / 1e3 for r in rows], [r.fe * 1e3 for r in rows], col + "^:", mfc="none",
+            ax[2].plot([F / 1e3 for F, _ in rows], [v[0] * 1e3 for _, v in rows], col + "^:", mfc="none",
                        label=f"seed FE (ch. 6.4.1), {p / 1e3:.0f} kPa")
     titles = ("soil sinkage under the tire centre [mm]", "tire deflection [mm]",
               "max. plastic soil deformation after unloading [mm]")
@@ -448,3 +490,170 @@ def plot_sinking_3d(results, path, measured=None):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def sinking_campaign(out, inflations=(500e3, 700e3), table_loads=(45e3,), field_loads=(20e3, 30e3, 40e3), **kw):
+    """The static sinking tests in 3-D: Table 5.10 (chapter-5 soil, one loading leg per pressure)
+    and ch. 6.4.1 (test-field soil, load-unload cycles at ``field_loads``).
+
+    Writes ``sinking_table510.csv`` (load, sinkage, deflection and the seed's laws),
+    ``sinking_field.csv`` (per load: the footprint depth against the measured and the seed's FE
+    maximum plastic deformation) and the PNGs ``sinking_table510.png``, ``sinking_field.png``.
+
+    Returns
+    -------
+    dict
+        ``table`` and ``field``: lists of :class:`SinkingResult3D`; ``rows_table``, ``rows_field``.
+    """
+    from pathlib import Path
+
+    from .tire import seed_deflection, seed_soil_sinkage
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    table, field_runs = [], []
+    rows_t, rows_f = [], []
+    for p in inflations:
+        r = static_sinking_3d(p, loads=table_loads, soil="chapter5", unload=False, out=out,
+                              name=f"sinking_chapter5_{p / 1e3:.0f}kPa", **kw)
+        table.append(r)
+        for F in (10e3, 20e3, 30e3, 40e3):
+            if F <= r.load_N.max():
+                s, d = r.at(F)
+                rows_t.append(dict(inflation_kPa=p / 1e3, load_kN=F / 1e3, sinkage_mm=1e3 * s,
+                                   seed_sinkage_mm=1e3 * seed_soil_sinkage(F, p), deflection_mm=1e3 * d,
+                                   seed_deflection_mm=1e3 * seed_deflection(F, p)))
+    plot_sinking_3d(table, out / "sinking_table510.png")
+    meas = measured_static_tests()
+    for p in inflations:
+        r = static_sinking_3d(p, loads=field_loads, soil="test_field", unload=True, out=out,
+                              name=f"sinking_test_field_{p / 1e3:.0f}kPa", **kw)
+        field_runs.append(r)
+        for c in r.cycles:
+            m = meas.get((c["target_N"], p))
+            rows_f.append(dict(inflation_kPa=p / 1e3, load_kN=c["target_N"] / 1e3, plastic_mm=1e3 * c["plastic_m"],
+                               measured_mm=1e3 * m[1] if m else math.nan, seed_fe_mm=1e3 * m[0] if m else math.nan,
+                               sinkage_mm=1e3 * c["sinkage_m"], deflection_mm=1e3 * c["deflection_m"],
+                               residual_load_kN=c["residual_load_N"] / 1e3))
+    plot_sinking_3d(field_runs, out / "sinking_field.png")
+    for name, rows in (("sinking_table510.csv", rows_t), ("sinking_field.csv", rows_f)):
+        if rows:
+            cols = list(rows[0])
+            with open(out / name, "w") as fh:
+                fh.write(",".join(cols) + "\n")
+                for row in rows:
+                    fh.write(",".join(f"{row[c]:.6g}" for c in cols) + "\n")
+    return dict(table=table, field=field_runs, rows_table=rows_t, rows_field=rows_f)
+
+
+# ---- the deformable tire as the wheel of a rolling run (solver.fe.rolling.roll) ----------------
+
+#: Inflation ramp and settling time before a rolling run's load ramp [s].
+ROLL_INFLATE = (0.04, 0.03)
+
+
+class DeformableWheel:
+    """The rim tie of a rolling tire with the wheel columns of :func:`solver.fe.rolling.roll`.
+
+    A force provider wrapping :class:`~solver.fe.tire.RimTie`: it holds the rim until the
+    inflation is done (``t_hold``), applies the tie, and reports the rim body's columns in
+    :class:`~solver.fe.contact.RigidContact`'s layout (``wheel_F_{x,y,z}_N``,
+    ``wheel_M_{x,y,z}_Nm``, ``wheel_x_m``, ``wheel_z_m``, ``wheel_w_y_rad_s``,
+    ``wheel_penetration_m`` = 0) plus ``wheel_sinkage_m``: the depth of the lowest tread node below
+    the undisturbed surface z = 0 (the tire's sinkage; docs/fe_rolling.md). The force is the
+    tire's on the rim, i.e. in a steady state the soil's on the tire. A sinkage to the rim ends
+    the run with :class:`~solver.errors.KimaImpossibleError` (``load_N``), as for the rigid wheel.
+    """
+
+    def __init__(self, tie, tread, t_hold, limit, load, damping=0.0):
+        self.tie, self.body = tie, tie.body
+        self.tread = np.asarray(tread, np.int64)
+        self.t_hold, self.limit, self.load = float(t_hold), float(limit), float(load)
+        self.damping = _pos("damping", damping, zero_ok=True)
+        self.sinkage = 0.0
+        self.penetration = 0.0
+        self.damper_work = 0.0
+        self.t = 0.0
+
+    def apply(self, t, dt, x, v, f):
+        from ..errors import KimaImpossibleError
+        b = self.body
+        if t <= self.t_hold:
+            b.pose[12:] = 0.0
+        h = t - self.t
+        vz = float(b.pose[14])
+        self.tie.apply(t, dt, x, v, f)
+        if self.damping > 0.0 and b.motion.free[2]:
+            # the tester's vertical damper on the rim, c v_z, taken implicitly in the velocity
+            # update of the coming interval (stable for any c); its dissipation c v_z^2 h
+            m = 1.0 / b.motion.inv_mass[2]
+            b.pose[14] /= 1.0 + 0.5 * (h + dt) * self.damping / m
+            self.damper_work += self.damping * vz * vz * h
+        self.t = t
+        self.sinkage = float(-x[self.tread, 2].min())
+        if t > self.t_hold and self.sinkage >= self.limit:
+            raise KimaImpossibleError(
+                "load_N", f"{self.load:.6g} N is more than the soil carries: the tire sank to the rim "
+                f"(sinkage {self.sinkage * 1e3:.1f} mm >= {self.limit * 1e3:.1f} mm at t = {t:.3f} s)")
+
+    def energy(self):
+        e = self.tie.energy()
+        e["rim_damper"] = self.damper_work
+        return e
+
+    def history(self):
+        b = self.body
+        F = b.force
+        n = b.name
+        return {f"{n}_F_x_N": float(F[0]), f"{n}_F_y_N": float(F[1]), f"{n}_F_z_N": float(F[2]),
+                f"{n}_M_x_Nm": float(F[3]), f"{n}_M_y_Nm": float(F[4]), f"{n}_M_z_Nm": float(F[5]),
+                f"{n}_x_m": float(b.c[0]), f"{n}_z_m": float(b.c[2]), f"{n}_w_y_rad_s": float(b.w[1]),
+                f"{n}_rot_y_rad": float(b.rotation_angle[1]), f"{n}_penetration_m": 0.0,
+                f"{n}_sinkage_m": self.sinkage}
+
+
+def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None):
+    """The rolling run's model parts: the half-width full-ring tire appended to the soil strip.
+
+    Parameters
+    ----------
+    soil_mesh : Mesh
+        The 3-D half strip ``y >= 0`` of :func:`solver.fe.rolling.rolling_mesh` (top at z = 0).
+    soil_material : Material
+    inflation : float
+        Gauge pressure [Pa].
+    spec : TireSpec, optional
+    gap : float, optional
+        Initial tread-soil gap [m] (default: :func:`inflation_growth` + :data:`CLEARANCE`).
+
+    Returns
+    -------
+    TireOnSoil
+        With the axle at ``(0, 0, R + gap)``.
+    """
+    from .tire import tire_mesh
+    p = _pos("inflation", inflation)
+    if soil_mesh.plane_strain:
+        raise KimaValueError("plane_strain", "the deformable tire rolls on the 3-D half strip only")
+    tm = tire_mesh("3d", spec=spec, half_ring=False, half_width=True, inflation=p)
+    if gap is None:
+        gap = inflation_growth(p, spec) + CLEARANCE
+    return append_tire(soil_mesh, [soil_material], tm, (0.0, 0.0, tm.geometry.outer_radius + _pos("gap", gap)))
+
+
+def tire_inertia(tm):
+    """Mass [kg] and moment of inertia about the axle [kg m^2] of the whole tire mesh (physical)."""
+    from .tire import lumped_mass
+    m = lumped_mass(tm.mesh, tm.materials)
+    X = tm.mesh.X
+    return float(m.sum() * tm.factor), float(np.sum(m * (X[:, 0] ** 2 + X[:, 2] ** 2)) * tm.factor)
+
+
+def tread_deflection(res, ts):
+    """Radial deflection [m] of the tire at the end of a run: the undeformed outer radius minus the
+    distance from the axle (the mean of the rim nodes, which move with it) down to the lowest tread
+    node (a lower bound: the inflation growth is not added). ``res`` an :class:`FEResult`."""
+    x = ts.mesh.X + res.u
+    rim = ts.mesh.node_sets["tire_rim"]
+    axle_z = float(ts.axle[2] + res.u[rim, 2].mean())
+    low = float(x[ts.mesh.node_sets["tire_tread"], 2].min())
+    return max(ts.tm.geometry.outer_radius - (axle_z - low), 0.0)

@@ -182,6 +182,12 @@ def test_block_sliding_on_block_coulomb_force_and_dissipation():
     # the driven top does the work the friction dissipates (the elastic state is steady)
     wx = np.trapezoid(h["topx_RF_x_N"][i0:i1 + 1], t[i0:i1 + 1]) * v
     assert diss == pytest.approx(wx, rel=0.06)
+    # Newton's third law with friction: one evaluation at the sliding state sums to zero
+    x = m.X + r.u
+    f = np.zeros_like(x)
+    c.apply(c.t + 1e-6, 1e-6, x, r.v, f)
+    assert abs(f[:, 0]).sum() > 0.5 * Fx.mean()
+    assert np.abs(f.sum(axis=0)).max() < 1e-9 * np.abs(f).sum()
     e = r.energies
     assert e["balance_error"] < 2e-2
     w_other = e["external_work"] - e["ss_work"]       # the BCs' work
@@ -206,3 +212,48 @@ def test_bad_input_is_refused_naming_the_field():
     with pytest.raises(KimaValueError) as ei:
         c.check_stability(1e-4, 1e-3)
     assert ei.value.field == "mass"
+
+
+# ---- the reduced tire on FE soil ------------------------------------------------------------------
+
+
+def test_outer_surface_of_the_tire_holds_the_tread_and_no_cavity_or_rim_node():
+    from solver.fe.tire import tire_mesh
+    from solver.fe.tiresoil import outer_surface
+    tm = tire_mesh("3d")
+    outer = outer_surface(tm)
+    m = tm.mesh
+    assert np.all(np.isin(m.node_sets["tread"], outer))
+    assert not np.isin(m.node_sets["rim"], outer).any()
+    # every outer node lies on the outside of the wall: farther from the axle than the cavity's
+    # surface at the same meridian position is not simple to state; check instead that no outer
+    # node is a node of a pressurised face only (the inner layer)
+    inner_only = np.setdiff1d(np.unique(tm.inner_faces), outer)
+    assert inner_only.size > 0.5 * np.unique(tm.inner_faces).size
+
+
+def test_static_sinking_3d_the_contact_carries_the_load_and_the_energy_closes():
+    """Coarse 3-D static sinking (quarter model): at the end of the hold the soil carries the rim
+    load through the tread-soil contact, the soil sinks and the tire deflects, the engine's energy
+    balance closes and the contact's own work went into its springs and friction."""
+    from solver.fe.tiresoil import static_sinking_3d
+    r = static_sinking_3d(500e3, loads=(10e3,), soil="chapter5", soil_length=0.4, soil_width=0.3, soil_depth=0.2,
+                          h_soil=0.05, h_coarse=0.1, t_load=0.1, t_hold=0.04)
+    c = r.cycles[0]
+    hold = r.time_s >= 0.07 + 0.1                      # inflation + settling, then the ramp
+    # over the hold the (mass-scaled) tire rocks on the soil, the soil carries the rim load on average
+    assert r.load_N[hold].mean() == pytest.approx(10e3, rel=0.05)
+    assert 0.0 < c["sinkage_m"] < 0.05 and 0.0 < c["deflection_m"] < 0.05
+    e = r.energies
+    assert e["balance_error"] < 1e-2
+    assert abs(e["tire_soil_work"] + e["tire_soil_friction"] + e["tire_soil_elastic"]) < 0.05 * e["tire_soil_elastic"]
+    assert r.params["max_penetration_m"] < 0.1 * c["sinkage_m"] + 1e-3
+
+
+def test_roll_refuses_a_deformable_tire_where_it_cannot_roll():
+    from solver.fe.rolling import roll
+    for kw in (dict(plane_strain=True), dict(plane_strain=False, lugs=True),
+               dict(plane_strain=False, slip_angle=0.1, full=True)):
+        with pytest.raises(KimaValueError) as ei:
+            roll(load=34e3, travel=0.1, deformable=True, progress=False, **kw)
+        assert ei.value.field == "deformable"

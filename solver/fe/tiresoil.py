@@ -33,6 +33,7 @@ from .mesh import Mesh, box_mesh, graded_axis
 
 __all__ = ["outer_surface", "TireOnSoil", "append_tire", "tire_soil_contact", "SinkingResult3D",
            "static_sinking_3d", "plot_sinking_3d", "sinking_campaign", "rim_tie", "measured_static_tests",
+           "TOWED_DEFAULTS", "towed_test", "towed_tests_table",
            "DeformableWheel", "rolling_tire", "tire_inertia", "tread_deflection", "ROLL_INFLATE", "inflation_growth", "CLEARANCE", "TIRE_SOIL_PENALTY"]
 
 #: Penalty factor of each of the two passes of the tread-soil contact: the two passes together are
@@ -319,7 +320,7 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
     loads = [_pos("loads", F) for F in np.atleast_1d(np.asarray(loads, float))]
     if any(b <= a for a, b in zip(loads, loads[1:])):
         raise KimaValueError("loads", "must increase")
-    for k in ("soil_length", "soil_width", "soil_depth", "h_soil", "h_coarse", "gap", "t_inflate", "t_load",
+    for k in ("soil_length", "soil_width", "soil_depth", "h_soil", "h_coarse", "t_inflate", "t_load",
               "t_unload", "rim_mass"):
         _pos(k, locals()[k])
     soil_mat = _soil(soil, flow)
@@ -657,3 +658,80 @@ def tread_deflection(res, ts):
     axle_z = float(ts.axle[2] + res.u[rim, 2].mean())
     low = float(x[ts.mesh.node_sets["tire_tread"], 2].min())
     return max(ts.tm.geometry.outer_radius - (axle_z - low), 0.0)
+
+
+#: Settings of the deformable tire's towed tests (docs/fe_rolling.md): the tiny mesh (40 mm under the
+#: track: what the shared machine allowed), 0.4 m of travel after the ramps, mass scaling to 1e-4 s
+#: (the tire's carcass by about 80, the fine soil by about 2).
+TOWED_DEFAULTS = dict(mesh="tiny", travel=0.4, mass_scaling_dt=1e-4, load_time=0.2, ramp_time=0.15)
+
+
+def towed_test(load, inflation, out, **kw):
+    """One towed test of seed ch. 6.4.2 with the deformable tire on the test-field soil (3-D half
+    strip, :data:`TOWED_DEFAULTS` unless overridden); returns the row of :func:`towed_tests_table`.
+
+    Parameters
+    ----------
+    load : float
+        Wheel load [N].
+    inflation : float
+        Gauge pressure [Pa].
+    out : str or Path
+        Folder for the run's history CSV and PNG (``towed_<load>kN_<p>kPa_deformable``).
+    """
+    from .campaigns import _seed_rolling_tests
+    from .rolling import roll
+    args = dict(TOWED_DEFAULTS)
+    args.update(kw)
+    ref = {(t.load_N, t.inflation_Pa): t for t in _seed_rolling_tests()}.get((float(load), float(inflation)))
+    name = f"towed_{load / 1e3:.0f}kN_{inflation / 1e3:.0f}kPa_deformable"
+    r = roll(soil="test_field", load=load, slip=None, plane_strain=False, deformable=True, inflation=inflation,
+             out=out, name=name, **args)
+    fx = -r.steady["Fx_N"]
+    row = dict(load_N=float(load), inflation_kPa=inflation / 1e3, mesh=args["mesh"], travel_m=args["travel"], Fx_fe_N=fx, rut_fe_m=r.rut_depth_m,
+               sinkage_fe_m=r.steady["sinkage_m"], Fz_fe_N=r.steady["Fz_N"], slip=r.slip, status=r.status,
+               cpu_s=r.params["cpu_s"], n_steps=r.params["n_steps"], n_elements=r.n_elements,
+               energy_balance_error=r.params["energy_balance_error"],
+               kinetic_to_internal=r.params["kinetic_to_internal"])
+    if ref is not None:
+        row.update(Fx_measured_N=ref.Fx_measured_N, Fx_seed_fe_N=ref.Fx_fe_N,
+                   rut_measured_m=ref.rut_depth_measured_m, rut_seed_fe_m=ref.rut_depth_fe_m,
+                   Fx_err_measured=fx / ref.Fx_measured_N - 1.0, rut_err_measured=r.rut_depth_m / ref.rut_depth_measured_m - 1.0)
+    return row
+
+
+def towed_tests_table(rows, out):
+    """``towed_tests_deformable.csv`` and ``.png`` of :func:`towed_test` rows (measured, the seed's
+    FE and this FE with the deformable tire)."""
+    from pathlib import Path
+
+    from .rolling import _pyplot
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cols = list(rows[0])
+    for r in rows[1:]:
+        cols += [c for c in r if c not in cols]
+    with open(out / "towed_tests_deformable.csv", "w") as fh:
+        fh.write(",".join(cols) + "\n")
+        for r in rows:
+            fh.write(",".join(str(r.get(c, "")) for c in cols) + "\n")
+    plt = _pyplot()
+    lab = [f"{r['load_N'] / 1e3:.0f} kN\n{r['inflation_kPa']:.0f} kPa" for r in rows]
+    x = np.arange(len(rows))
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    for a, key, scale, unit in ((ax[0], "Fx", 1e-3, "towed (resisting) force [kN]"), (ax[1], "rut", 1e3, "rut depth [mm]")):
+        sfx = "_N" if key == "Fx" else "_m"
+        series = (("measured", f"{key}_measured{sfx}"), ("seed FE (deformable tire)", f"{key}_seed_fe{sfx}"),
+                  ("this FE (reduced deformable tire)", f"{key}_fe{sfx}"))
+        for k, (name, col) in enumerate(series):
+            a.bar(x + (k - 1) * 0.27, [scale * r.get(col, math.nan) for r in rows], 0.27, label=name)
+        a.set_xticks(x, lab)
+        a.set_ylabel(unit)
+        a.grid(alpha=0.3, axis="y")
+        a.legend(fontsize=8)
+    fig.suptitle(f"seed ch. 6.4.2 towed tests, test-field soil, 0.25 m/s: reduced deformable 3-D tire, "
+                 f"{rows[0].get('mesh', '')} mesh, {rows[0].get('travel_m', math.nan):g} m travel", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "towed_tests_deformable.png", dpi=110)
+    plt.close(fig)
+    return {"csv": out / "towed_tests_deformable.csv", "png": out / "towed_tests_deformable.png"}

@@ -257,3 +257,13 @@ def test_roll_refuses_a_deformable_tire_where_it_cannot_roll():
         with pytest.raises(KimaValueError) as ei:
             roll(load=34e3, travel=0.1, deformable=True, progress=False, **kw)
         assert ei.value.field == "deformable"
+
+
+def test_cli_refuses_bad_input(tmp_path, capsys):
+    from solver.cli import main
+    assert main(["fe", "tiresoil", "--sinking", "--inflation", "nan", "--out", str(tmp_path / "o")]) == 1
+    assert "inflation" in capsys.readouterr().err
+    assert main(["fe", "tiresoil", "--towed", "--travel", "-1", "--out", str(tmp_path / "o")]) == 1
+    assert "travel" in capsys.readouterr().err
+    assert main(["fe", "tiresoil", "--out", str(tmp_path / "o")]) == 1
+    assert "--sinking" in capsys.readouterr().err

@@ -6,6 +6,7 @@
 ``kima fe sweep-check``          a few probe tasks through a Dask scheduler (cluster check)
 ``kima fe mesh-study``           the plate test at three meshes, eq. 2.11 per mesh, Richardson
 ``kima fe tire``                 reduced deformable tire on a rigid plate (solver.fe.tire)
+``kima fe tiresoil``             the 3-D tire on FE soil: static sinking, towed tests (solver.fe.tiresoil)
 ===============================  ===================================================
 """
 
@@ -69,6 +70,7 @@ def register(subparsers):
     c.set_defaults(func=_sweep_check)
     __import__("solver.fe.roll_sweep", fromlist=["register_rolling"]).register_rolling(sub)
     __import__("solver.fe.tire", fromlist=["register_tire"]).register_tire(sub)
+    __import__("solver.fe.tiresoil", fromlist=["register_tiresoil"]).register_tiresoil(sub)
 
 
 def _calibrate(args):

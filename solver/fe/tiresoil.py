@@ -735,3 +735,46 @@ def towed_tests_table(rows, out):
     fig.savefig(out / "towed_tests_deformable.png", dpi=110)
     plt.close(fig)
     return {"csv": out / "towed_tests_deformable.csv", "png": out / "towed_tests_deformable.png"}
+
+
+# ---- command line: kima fe tiresoil ---------------------------------------------------------------
+
+def register_tiresoil(sub):
+    """``kima fe tiresoil``: the 3-D tire on FE soil (static sinking campaign, towed tests)."""
+    p = sub.add_parser("tiresoil", help="the reduced 3-D tire on FE soil: static sinking and towed tests",
+                       description="The reduced 3-D tire pressed into FE soil (Table 5.10 on the chapter-5 soil, "
+                                   "ch. 6.4.1 on the test-field soil) and towed over the test-field soil (ch. 6.4.2), "
+                                   "with the deformable-deformable tread-soil contact. Writes CSV and PNG files.")
+    p.add_argument("--sinking", action="store_true", help="the static sinking campaign (about 4 CPU min)")
+    p.add_argument("--towed", action="store_true", help="the four towed tests (about 6 CPU min on the tiny mesh)")
+    p.add_argument("--inflation", type=float, nargs="+", default=[500e3, 700e3], help="gauge pressures [Pa]")
+    p.add_argument("--mesh", choices=("tiny", "coarse", "default"), default=TOWED_DEFAULTS["mesh"],
+                   help="soil mesh of the towed tests")
+    p.add_argument("--travel", type=float, default=TOWED_DEFAULTS["travel"], help="towed travel [m]")
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    p.set_defaults(func=_cli_tiresoil)
+
+
+def _cli_tiresoil(args):
+    import sys
+    for p in args.inflation:
+        _pos("inflation", p)
+    _pos("travel", args.travel)
+    if not (args.sinking or args.towed):
+        raise KimaValueError("--sinking/--towed", "choose at least one of them")
+    if args.sinking:
+        print("3-D static sinking campaign ...", file=sys.stderr)
+        r = sinking_campaign(args.out, inflations=tuple(args.inflation))
+        for row in r["rows_table"] + r["rows_field"]:
+            print(", ".join(f"{k} {v:.4g}" for k, v in row.items()))
+    if args.towed:
+        from .campaigns import _seed_rolling_tests
+        rows = []
+        for t in _seed_rolling_tests():
+            if t.inflation_Pa not in args.inflation:
+                continue
+            print(f"towed test {t.load_N / 1e3:.0f} kN, {t.inflation_Pa / 1e3:.0f} kPa ...", file=sys.stderr)
+            rows.append(towed_test(t.load_N, t.inflation_Pa, args.out, mesh=args.mesh, travel=args.travel))
+        if rows:
+            towed_tests_table(rows, args.out)
+    return 0

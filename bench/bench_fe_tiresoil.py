@@ -6,8 +6,8 @@ Run from the repository root:
 * ``python bench/bench_fe_tiresoil.py`` -- the cost of one ``SurfaceContact.apply`` (two passes,
   search every 10 calls) of the 3-D tire's outer surface against the soil strip's top, interleaved
   in one process with the baseline: one ``RigidContact.apply`` of the rigid wheel on the same soil
-  nodes. Prints CPU time per call of both and their ratio, and the contact's share of a rolling
-  run's step (the element pass of the same model, also timed here).
+  nodes, after a warm-up call of each (the kernels' loading from numba's cache). Prints CPU time
+  per call of both and their ratio.
 * ``--sinking`` adds the 3-D static sinking campaign (Table 5.10 on the chapter-5 soil, ch. 6.4.1 on
   the test-field soil; about 4 CPU min) and prints its tables; ``--towed`` the four towed tests
   with the deformable tire (about 30 CPU min); both write CSV and PNG to ``--out``.
@@ -53,8 +53,10 @@ def contact_cost(calls=400):
     v = np.zeros_like(x)
     v[ts.offset:, 0] = 0.25
     f = np.zeros_like(x)
-    t_s = t_r = 0.0
     dt = 7e-5
+    surf.apply(0.0, dt, x, v, f)             # warm-up: load the compiled kernels
+    rigid.apply(0.0, dt, x, v, f)
+    t_s = t_r = 0.0
     for k in range(calls):                   # interleaved: the same load on both
         t = (k + 1) * dt
         x[ts.offset:, 0] += 0.25 * dt

@@ -448,6 +448,17 @@ def node_penalty_stiffness(X, conn, nodes, wave_modulus, factor=PENALTY_FACTOR):
 # ---- shapes -------------------------------------------------------------------------------
 
 
+def _spring_ratio(k, mass, dt, dt_crit):
+    """``k dt^2 / m`` per node (0 where ``m = 0``) and its central-difference limit
+    ``4 (1 - (dt / dt_crit)^2)``; refuses ``dt / dt_crit`` outside (0, 1) (field ``dt``)."""
+    s = dt / dt_crit
+    if not (0.0 < s < 1.0):
+        raise KimaValueError("dt", f"dt / dt_crit must be in (0, 1), got {s}")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(mass > 0, k * dt * dt / mass, 0.0)
+    return ratio, 4.0 * (1.0 - s * s)
+
+
 def _pos(name, value, zero_ok=False):
     v = check_finite(name, value)
     if v < 0.0 or (v == 0.0 and not zero_ok):
@@ -893,13 +904,8 @@ class RigidContact:
         """
         if self.mass is None:
             raise KimaValueError("mass", "the stability check needs the slave node masses")
-        s = dt / dt_crit
-        if not (0.0 < s < 1.0):
-            raise KimaValueError("dt", f"dt / dt_crit must be in (0, 1), got {s}")
         k = np.maximum(self.stiff[:, 0], self.stiff[:, 1])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(self.mass > 0, k * dt * dt / self.mass, 0.0)
-        limit = 4.0 * (1.0 - s * s)
+        ratio, limit = _spring_ratio(k, self.mass, dt, dt_crit)
         worst = int(np.argmax(ratio))
         if ratio[worst] > limit:
             raise KimaValueError(
@@ -1532,9 +1538,6 @@ class SurfaceContact:
         """
         if self.mass is None:
             raise KimaValueError("mass", "the stability check needs the node masses")
-        s = dt / dt_crit
-        if not (0.0 < s < 1.0):
-            raise KimaValueError("dt", f"dt / dt_crit must be in (0, 1), got {s}")
         kmax = np.zeros(self.mass.size)
         kf = max(self.ratio, 1.0)
         for p, kn in zip(self.passes, self.penalty_stiffness()):
@@ -1543,9 +1546,7 @@ class SurfaceContact:
             per_area = kf * self.factor * np.minimum(p.kslave[:, 1].max(), p.kface[:, 0])
             A = _quad_area(self._X[p.faces])
             np.add.at(kmax, p.faces.ravel(), np.repeat(per_area * A / 4.0, 4))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(self.mass > 0.0, kmax * dt * dt / self.mass, 0.0)
-        limit = 4.0 * (1.0 - s * s)
+        ratio, limit = _spring_ratio(kmax, self.mass, dt, dt_crit)
         worst = int(np.argmax(ratio))
         if ratio[worst] > limit:
             raise KimaValueError(

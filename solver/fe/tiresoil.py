@@ -27,7 +27,7 @@ import numpy as np
 from .._io import read_commented_csv
 from ..errors import KimaValueError
 from ..model import check_finite
-from .contact import Motion, Plate, RigidBody, SurfaceContact
+from .contact import Motion, Plate, RigidBody, SurfaceContact, _pos
 from .explicit import ExplicitSettings, FEModel, run
 from .mesh import Mesh, box_mesh, graded_axis
 
@@ -75,13 +75,6 @@ def inflation_growth(inflation, spec=None):
 
 #: Clearance between the inflated tread and the soil at the start of a run [m].
 CLEARANCE = 0.003
-
-
-def _pos(name, value, zero_ok=False):
-    v = check_finite(name, value)
-    if v < 0.0 or (v == 0.0 and not zero_ok):
-        raise KimaValueError(name, f"must be {'>= 0' if zero_ok else '> 0'}, got {v}")
-    return v
 
 
 def outer_surface(tm):

@@ -26,6 +26,9 @@ def register(subparsers):
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--ssp", action="store_true",
                    help="excavator: also write the SSP, run it with libcosim and compare with the fmpy master")
+    p.add_argument("--soil", default=None,
+                   help="soil preset or Soil property file (e.g. from kima fe calibrate) for every variant, "
+                        "replacing the scenario's [soil] preset/file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
     m = subparsers.add_parser("modal", help="eigenfrequencies and damping ratios of a scenario at an operating point")
@@ -73,7 +76,7 @@ def _cmd_run(args):
 
     summary = run_scenario(args.scenario, args.out, backend=args.backend, fmu=args.fmu,
                            macro_step=args.macro_step, progress=not args.quiet, plots=not args.no_plots,
-                           step_study=args.step_study, ssp=args.ssp)
+                           step_study=args.step_study, ssp=args.ssp, soil=args.soil)
     _report(summary, args.out)
     return 0
 

@@ -174,17 +174,32 @@ def _tire_from(tab, label, load_hint):
     return tire
 
 
-def _soil_from(tab, label):
+_SOIL_PRESETS = {"upland_sandy_loam": Soil.upland_sandy_loam, "test_field": Soil.test_field,
+                 "upland_sandy_loam_identified": Soil.upland_sandy_loam_identified}
+
+
+def _soil_from(tab, label, base_dir):
+    """The scenario's soil: ``preset = NAME`` or ``file = PATH`` (a ``Soil`` property file such as
+    ``kima fe calibrate`` writes; relative to the scenario file's folder), plus overrides."""
     tab = dict(tab)
     preset = tab.pop("preset", None)
-    presets = {"upland_sandy_loam": Soil.upland_sandy_loam, "test_field": Soil.test_field,
-               "upland_sandy_loam_identified": Soil.upland_sandy_loam_identified}
-    if preset is None:  # the soil is never a silent default
-        raise KimaFileError(f"{label}: [soil] preset missing: name the soil the values change, one of "
-                            f"{sorted(presets)}")
+    file = tab.pop("file", None)
+    presets = _SOIL_PRESETS
+    if preset is not None and file is not None:
+        raise KimaFileError(f"{label}: [soil] give either preset or file, not both")
+    if preset is None and file is None:  # the soil is never a silent default
+        raise KimaFileError(f"{label}: [soil] preset or file missing: name the soil the values change, a "
+                            f"preset {sorted(presets)} or file = a Soil property file")
+    kw = _convert(tab, _SOIL_UNIT_KEYS, {f.name for f in fields(Soil)}, f"{label}: [soil]")
+    if file is not None:
+        if not isinstance(file, str) or not file:
+            raise KimaFileError(f"{label}: [soil] file must be a path (string), got {file!r}")
+        path = Path(file) if Path(file).is_absolute() else Path(base_dir) / file
+        if not path.is_file():
+            raise KimaFileError(f"{label}: [soil] file {str(path)!r} does not exist")
+        return Soil.from_toml(path).replace(**kw)
     if preset not in presets:
         raise KimaFileError(f"{label}: [soil] preset must be one of {sorted(presets)}, got {preset!r}")
-    kw = _convert(tab, _SOIL_UNIT_KEYS, {f.name for f in fields(Soil)}, f"{label}: [soil]")
     return presets[preset](**kw)
 
 
@@ -282,7 +297,7 @@ def build_variant(scn, tables, check_only=False, label=None, backend=None, fmu=N
             raise KimaFileError(f"{label}: [rig] {key} must be a number (or a list of numbers), got {val!r}")
     load_hint = float(np.max(np.atleast_1d(rig.get("load", 30e3)))) if scn.rig != "excavator" else 43e3
     tire = _tire_from(tables["tire"], label, load_hint)
-    soil = _soil_from(tables["soil"], label)
+    soil = _soil_from(tables["soil"], label, scn.path.parent)
     mod = dict(tables["model"])
     _check_keys(mod, _MODEL_KEYS, f"{label}: [model]")
     mode = mod.pop("mode", "deformable")
@@ -497,8 +512,27 @@ def oscillation_metrics(res, channel, t0, t1, band=0.02):
             "amplitude": float(0.5 * (after.max() - after.min())), "settling_time": ts}
 
 
+def with_soil(scn, soil):
+    """A copy of scenario ``scn`` whose variants all run on ``soil``.
+
+    ``soil`` (str or Path) is a preset name or a ``Soil`` property file; it replaces each variant's
+    ``[soil] preset``/``file``, the variants' soil overrides stay.  Every variant is validated again.
+    """
+    key = "preset" if str(soil) in _SOIL_PRESETS else "file"
+    value = str(soil) if key == "preset" else str(Path(soil).resolve())
+    new = copy.copy(scn)
+    new.variants = []
+    for name, tables in scn.variants:
+        t = copy.deepcopy(tables)
+        t["soil"] = {k: v for k, v in t["soil"].items() if k not in ("preset", "file")}
+        t["soil"][key] = value
+        build_variant(new, t, check_only=True, label=f"--soil {soil}: variant {name!r}")
+        new.variants.append((name, t))
+    return new
+
+
 def run_scenario(path, out_dir=None, backend=None, fmu=None, macro_step=None, progress=True, plots=True,
-                 step_study=False, ssp=False):
+                 step_study=False, ssp=False, soil=None):
     """Run every variant of a scenario; write ``result.csv``, ``summary.json`` and plots.
 
     Parameters
@@ -522,6 +556,9 @@ def run_scenario(path, out_dir=None, backend=None, fmu=None, macro_step=None, pr
     ssp : bool
         Excavator only: also write the system as an SSP (``DIR/excavator_ssp``, ``.ssp``), run it
         with libcosim and compare with the fmpy master in Jacobi mode (``ssp_comparison`` in the summary).
+    soil : str or Path, optional
+        A soil preset name or ``Soil`` property file (e.g. written by ``kima fe calibrate``) for every
+        variant, replacing the scenario's ``[soil] preset``/``file`` (see :func:`with_soil`).
 
     Returns
     -------
@@ -530,6 +567,8 @@ def run_scenario(path, out_dir=None, backend=None, fmu=None, macro_step=None, pr
         (variant -> :class:`Result`) added (not serialised).
     """
     scn = load_scenario(path) if not isinstance(path, Scenario) else path
+    if soil is not None:
+        scn = with_soil(scn, soil)
     summary = {"scenario": scn.name, "rig": scn.rig, "description": scn.description,
                "file": str(scn.path), "t_end_s": scn.t_end, "assumptions": scn.assumptions, "variants": {}}
     results = {}

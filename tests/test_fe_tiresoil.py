@@ -238,11 +238,11 @@ def test_static_sinking_3d_the_contact_carries_the_load_and_the_energy_closes():
     balance closes and the contact's own work went into its springs and friction."""
     from solver.fe.tiresoil import static_sinking_3d
     r = static_sinking_3d(500e3, loads=(10e3,), soil="chapter5", soil_length=0.4, soil_width=0.3, soil_depth=0.2,
-                          h_soil=0.05, h_coarse=0.1, t_load=0.1, t_hold=0.04)
+                          h_soil=0.05, h_coarse=0.1, t_load=0.1, t_hold=0.1)
     c = r.cycles[0]
-    hold = r.time_s >= 0.07 + 0.1                      # inflation + settling, then the ramp
-    # over the hold the (mass-scaled) tire rocks on the soil, the soil carries the rim load on average
-    assert r.load_N[hold].mean() == pytest.approx(10e3, rel=0.05)
+    # over the hold (about one period of the mass-scaled tire rocking on the soil) the soil carries
+    # the rim load on average
+    assert c["load_N"] == pytest.approx(10e3, rel=0.05)
     assert 0.0 < c["sinkage_m"] < 0.05 and 0.0 < c["deflection_m"] < 0.05
     e = r.energies
     assert e["balance_error"] < 1e-2

@@ -209,8 +209,9 @@ class SinkingResult3D:
         downwards positive), tire deflection (lowest tread node relative to the rim, from the
         inflated shape) and the deepest point of the soil surface (downwards positive).
     cycles : list of dict
-        Per load cycle: ``load_N`` (peak), ``sinkage_m`` and ``deflection_m`` at the peak, and
-        ``plastic_m``: the deepest soil surface point after unloading (the footprint depth).
+        Per load cycle, means over the hold at the peak: ``load_N``, ``sinkage_m``,
+        ``deflection_m``, ``depression_m``; with unloading ``plastic_m``, the mean over the unloaded
+        hold of the deepest soil surface point (the footprint depth), and ``residual_load_N``.
     inflation : float
     soil : str
     energies : dict
@@ -238,6 +239,31 @@ class SinkingResult3D:
         i = np.searchsorted(Fm, load)
         return float(np.interp(load, Fm[:i + 1], self.sinkage_m[:i + 1])), \
             float(np.interp(load, Fm[:i + 1], self.deflection_m[:i + 1]))
+
+
+def _cycles(res, seg, loads, t_hold, unload):
+    """Per load cycle of :func:`static_sinking_3d`: hold means of the peak and the unloaded states."""
+    tt = res.time_s
+
+    def mean(arr, a, b):
+        w = (tt >= a) & (tt <= b)
+        return float(arr[w].mean()) if w.any() else float(arr[-1])
+
+    out = []
+    k = 0
+    for F in loads:
+        b = seg[k][1]
+        cyc = dict(load_N=mean(res.load_N, b, b + t_hold), target_N=F, sinkage_m=mean(res.sinkage_m, b, b + t_hold),
+                   deflection_m=mean(res.deflection_m, b, b + t_hold),
+                   depression_m=mean(res.depression_m, b, b + t_hold))
+        k += 1
+        if unload:
+            b = seg[k][1]
+            cyc["plastic_m"] = mean(res.depression_m, b, b + t_hold)
+            cyc["residual_load_N"] = mean(res.load_N, b, b + t_hold)
+            k += 1
+        out.append(cyc)
+    return out
 
 
 def _load_law(t0, loads, t_load, t_hold, t_unload, unload):
@@ -371,22 +397,10 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
     res = SinkingResult3D(time_s=t[sel], load_N=load[sel], sinkage_m=-h["soil_centre_u_z_m"][sel],
                           deflection_m=(ub - ub[i0])[sel], depression_m=h["soil_depression_m"][sel], cycles=[],
                           inflation=p, soil=getattr(soil_mat, "name", str(soil)), energies=r.energies, params={})
-    # per cycle: peak values at the end of the hold, the footprint at the end of the unloaded hold
-    k = 0
-    tt = res.time_s
-    for F in loads:
-        a, b, _, _ = seg[k]
-        i_pk = int(np.searchsorted(tt, b + t_hold) - 1)
-        cyc = dict(load_N=float(res.load_N[i_pk]), target_N=F, sinkage_m=float(res.sinkage_m[i_pk]),
-                   deflection_m=float(res.deflection_m[i_pk]), depression_m=float(res.depression_m[i_pk]))
-        k += 1
-        if unload:
-            a, b, _, _ = seg[k]
-            i_un = min(int(np.searchsorted(tt, b + t_hold) - 1), tt.size - 1)
-            cyc["plastic_m"] = float(res.depression_m[i_un])
-            cyc["residual_load_N"] = float(res.load_N[i_un])
-            k += 1
-        res.cycles.append(cyc)
+    # per cycle: the means over the hold at the peak (the mass-scaled tire rocks on the soil with a
+    # period of about 0.1 s: the mean over the hold is the static state), and the footprint depth
+    # as the mean over the unloaded hold
+    res.cycles = _cycles(res, seg, loads, t_hold, unload)
     res.params["rim_load_N"] = h["rim_F_z_N"][sel] * f
     ke = np.asarray(h["kinetic_J"])[sel]
     ie = np.asarray(h["internal_J"])[sel]

@@ -258,9 +258,11 @@ def _cycles(res, seg, loads, t_hold, unload):
                    depression_m=mean(res.depression_m, b, b + t_hold))
         k += 1
         if unload:
-            b = seg[k][1]
-            cyc["plastic_m"] = mean(res.depression_m, b, b + t_hold)
-            cyc["residual_load_N"] = mean(res.load_N, b, b + t_hold)
+            # the footprint: the last state of the unloaded hold (the rebound is still going on
+            # during the hold, so its end, not its mean, is nearest the plastic depth)
+            i = min(int(np.searchsorted(tt, seg[k][1] + t_hold, side="right")) - 1, tt.size - 1)
+            cyc["plastic_m"] = float(res.depression_m[i])
+            cyc["residual_load_N"] = float(res.load_N[i])
             k += 1
         out.append(cyc)
     return out
@@ -399,7 +401,7 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
                           inflation=p, soil=getattr(soil_mat, "name", str(soil)), energies=r.energies, params={})
     # per cycle: the means over the hold at the peak (the mass-scaled tire rocks on the soil with a
     # period of about 0.1 s: the mean over the hold is the static state), and the footprint depth
-    # as the mean over the unloaded hold
+    # at the end of the unloaded hold
     res.cycles = _cycles(res, seg, loads, t_hold, unload)
     res.params["rim_load_N"] = h["rim_F_z_N"][sel] * f
     ke = np.asarray(h["kinetic_J"])[sel]
@@ -471,8 +473,9 @@ def plot_sinking_3d(results, path, measured=None):
         ax[0].plot(res.load_N / 1e3, res.sinkage_m * 1e3, col, lw=1, label=lab)
         ax[1].plot(res.load_N / 1e3, res.deflection_m * 1e3, col, lw=1, label=lab)
         F = np.linspace(1e3, max(res.load_N.max(), 2e3), 60)
-        ax[0].plot(F / 1e3, [seed_soil_sinkage(x, p) * 1e3 for x in F], col + "--",
-                   label=f"seed Table 5.10 (eq. {'5.18' if p < 6e5 else '5.19'}), {p / 1e3:.0f} kPa")
+        if res.soil.startswith("chapter5"):        # Table 5.10 is the seed's FE on the chapter-5 soil
+            ax[0].plot(F / 1e3, [seed_soil_sinkage(x, p) * 1e3 for x in F], col + "--",
+                       label=f"seed Table 5.10 (eq. {'5.18' if p < 6e5 else '5.19'}), {p / 1e3:.0f} kPa")
         ax[1].plot(F / 1e3, [seed_deflection(x, p) * 1e3 for x in F], col + "--",
                    label=f"seed Table 5.10 (eq. {'5.16' if p < 6e5 else '5.17'}), {p / 1e3:.0f} kPa")
         pl = [c for c in res.cycles if "plastic_m" in c]
@@ -486,7 +489,11 @@ def plot_sinking_3d(results, path, measured=None):
                        label=f"seed FE (ch. 6.4.1), {p / 1e3:.0f} kPa")
     titles = ("soil sinkage under the tire centre [mm]", "tire deflection [mm]",
               "max. plastic soil deformation after unloading [mm]")
+    if not ax[2].lines:                 # no load-unload run: no footprint panel
+        fig.delaxes(ax[2])
     for a, yl in zip(ax, titles):
+        if a not in fig.axes:
+            continue
         a.set_xlabel("wheel load [kN]")
         a.set_ylabel(yl)
         a.grid(alpha=0.3)

@@ -272,6 +272,11 @@ class RollResult:
     n_elements: int
     mass_scaled: bool
     files: dict = field(default_factory=dict)
+    #: multi-pass runs (``roll(passes=N)``): the results of the earlier passes, first first
+    earlier: list = field(default_factory=list)
+    #: the soil at the end of the run: ``state`` (ne, NSTATE) material state, ``u`` (nn, 3)
+    #: displacements [m], ``centroids`` (ne, 3) reference element centres [m]
+    soil: dict = None
 
     @property
     def slip(self):
@@ -363,7 +368,7 @@ def _soil(soil, flow="associated"):
 def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=True, mesh="coarse", lugs=False,
          tire=None, slip_angle=0.0, full=None, mu=MU_TREAD_SOIL, flow="file", gravity=True, load_time=0.25, ramp_time=0.2, window=None, mass_scaling_dt=None,
          inflation=None, out=None, name="roll", progress=True, history_points=400, tol_force=0.05,
-         tol_sinkage=0.002, **engine):
+         tol_sinkage=0.002, passes=1, lift_time=0.3, settle_time=0.1, run_out=0.5, **engine):
     """Roll the rigid wheel over the FE soil bed and return its histories and steady state.
 
     Parameters
@@ -417,12 +422,24 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         the tire's).
     out : str or Path, optional
         Folder for ``<name>_history.csv``, ``<name>_rut.csv`` and ``<name>_history.png``.
+    passes : int
+        Passes of the wheel over the same track (default 1). With ``passes > 1`` the run goes
+        on after each pass (:class:`_PassSchedule`): the wheel stops and is unloaded over
+        ``lift_time`` [s] (speed and load half-cosine ramps down), the soil settles for
+        ``settle_time`` [s], then the wheel is put back at x = 0 just touching the rut and the
+        next pass ramps in as the first. The soil is never reset: the next pass meets the rut,
+        the stresses and the material state (the cap hardening) the earlier one left.
+        The first pass travels ``run_out`` [m] further (its stop imprint out of the later
+        passes' reach); every pass is evaluated over the same stretch, its steady window at
+        the end of ``travel`` and its rut over ``0 ... travel - contact half length``.
+        Sinkage and rut depth are measured below the original surface (docs/gap.md).
     **engine
         Further :class:`~solver.fe.explicit.ExplicitSettings` fields.
 
     Returns
     -------
     RollResult
+        Of the (last) pass; with ``passes > 1`` the earlier passes' results in ``earlier``.
 
     Raises
     ------
@@ -435,6 +452,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     load = _pos("load_N", load)
     speed = _pos("speed_mps", speed)
     travel = _pos("travel", travel)
+    passes = _check_passes(passes)
     alpha = check_slip_angle(slip_angle)
     if alpha != 0.0 and plane_strain:
         raise KimaValueError("plane_strain", "a slip-angle run needs the 3-D full strip (plane_strain=False)")
@@ -452,7 +470,8 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
             lug.update(lugs)
     shape_r = r - lug.get("lug_height", 0.0)
     mat = _soil(soil, flow)
-    msh = rolling_mesh(travel, plane_strain, mesh, width=b, radius=r, full=full, slip_angle=alpha)
+    msh = rolling_mesh(travel + (run_out if passes > 1 else 0.0), plane_strain, mesh, width=b, radius=r, full=full,
+                       slip_angle=alpha)
     props = mat.props
     rho, M = float(props[1]), float(wave_modulus(props))
     thick = float(msh.X[:, 1].max())
@@ -480,13 +499,22 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     shape = Wheel(shape_r, wheel_w, **lug)
     t_run = load_time + ramp_time + travel / speed
     t_load, t_ramp = float(load_time), float(ramp_time)
+    sched = None
+    if passes > 1:
+        sched = _PassSchedule(passes, t_load, t_ramp, travel / speed, _pos("lift_time", lift_time),
+                              _pos("settle_time", settle_time), _pos("run_out", run_out) / speed)
+        t_run = sched.t_end
 
     def vel(t):
-        k = _ramp((t - t_load) / t_ramp) if t_ramp > 0 else float(t >= t_load)
+        if sched is not None:
+            k = sched.speed(t)
+        else:
+            k = _ramp((t - t_load) / t_ramp) if t_ramp > 0 else float(t >= t_load)
         return (v * k, vy * k, 0.0, 0.0, omega * k, 0.0)
 
     def fload(t):
-        return (0.0, 0.0, -share * load * _ramp(t / t_load), 0.0, 0.0, 0.0)
+        k = sched.load(t) if sched is not None else _ramp(t / t_load)
+        return (0.0, 0.0, -share * load * k, 0.0, 0.0, 0.0)
 
     mass = share * load / G
     inertia = (share * tire.Ix, share * tire.Iy, share * tire.Iz)
@@ -510,9 +538,12 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     safety = float(engine.get("safety", 0.9))
     contact.check_stability(safety * dtc, dtc)
     guard = _RimGuard(contact, body, r, float(tire.r - tire.rim_radius), load)
+    if sched is not None:
+        guard = _Repass(guard, contact, body, sched, surface, shape, yc, r)
     model.add_provider(guard)
     settings = ExplicitSettings(t_end=t_run, mass_scaling_dt=mass_scaling_dt,
-                                history_interval=t_run / int(history_points), output_dir=None, name=name,
+                                history_interval=(t_run if sched is None else sched.t_pass) / int(history_points),
+                                output_dir=None, name=name,
                                 progress=progress, **engine)
     cpu0 = time.process_time()
     try:
@@ -540,6 +571,8 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         hist["Mz_Nm"] = np.zeros_like(t)
     win = min(0.4, 0.5 * travel) if window is None else window
     rolling = t >= t_load + t_ramp
+    if sched is not None:
+        rolling = sched.rolling(t, passes - 1)
     ch = {k: hist[k][rolling] for k in ("Fx_N", "Fy_N", "Fz_N", "My_Nm", "Mz_Nm", "sinkage_m", "omega_rad_s")}
     st = steady_state(hist["x_m"][rolling], ch, win, load, tol_force, tol_sinkage)
     # the rut: the surface in the track after the run
@@ -549,13 +582,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     track = (np.abs(X[top, 1] - X[top, 0] * math.tan(alpha)) <= 0.5 * b) if not plane_strain \
         else np.ones(top.size, bool)
     xt = X[top[track], 0]
-    uz = res.u[top[track], 2]
-    xu = np.unique(np.round(xt, 9))
-    prof = np.array([-uz[np.isclose(xt, xx)].mean() for xx in xu])
-    x_end = float(hist["x_m"][-1])
-    a = math.sqrt(2.0 * r * max(st["sinkage_m"], 1e-3))        # contact half length (circle)
-    pas = (xu >= 0.0) & (xu <= x_end - a)           # passed by the wheel's rear contact point
-    rut = float(prof[pas].mean()) if pas.any() else math.nan
+    xu, prof, rut = _rut(xt, res.u[top[track], 2], float(hist["x_m"][-1]), st["sinkage_m"], r)
     params = dict(load_N=load, slip=None if towed else float(slip), slip_angle_rad=alpha, speed_mps=speed,
                   travel_m=travel, plane_strain=bool(plane_strain), full_strip=bool(full), mesh=mesh, lugs=lug, mu=float(mu), radius_m=r, width_m=b,
                   inflation_kPa=(tire.inflation_pressure if inflation is None else inflation) / 1e3,
@@ -570,12 +597,163 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
                   added_mass_fraction=float(res.added_mass_fraction),
                   kinetic_to_internal=float(ke[rolling].max() / max(ie[-1], 1e-30)) if ke.size == t.size else math.nan,
                   energy_balance_error=float(res.energies.get("balance_error", math.nan)))
+    earlier = []
+    if sched is not None:
+        params.update(passes=passes, lift_time_s=float(lift_time), settle_time_s=float(settle_time))
+        # each earlier pass: its rows, and the surface the provider kept when the wheel left it
+        for k, snap in enumerate(guard.snapshots):
+            sel = sched.in_pass(t, k)
+            hk = {c: hist[c][sel] for c in hist}
+            rk = sched.rolling(t, k)
+            stk = steady_state(hist["x_m"][rk], {c: hist[c][rk] for c in ch}, win, load, tol_force, tol_sinkage)
+            x_end = float(hist["x_m"][rk][-1])           # the end of the common stretch
+            xk, pk, rutk = _rut(xt, snap[track, 2] - X[top[track], 2], x_end, stk["sinkage_m"], r)
+            pk_params = dict(params, **{"pass": k + 1})
+            pk_params["kinetic_to_internal"] = (float(ke[rk].max() / max(ie[-1], 1e-30)) if ke.size == t.size
+                                                else math.nan)
+            earlier.append(RollResult(history=hk, steady=stk, rut_x_m=xk, rut_depth_profile_m=pk, rut_depth_m=rutk,
+                                      status="ok" if stk["steady"] else "not_steady", params=pk_params,
+                                      wall_s=res.wall_s, n_elements=msh.n_elements, mass_scaled=bool(res.mass_scaled)))
+        params["pass"] = passes
+        last = sched.in_pass(t, passes - 1)
+        hist = {c: hist[c][last] for c in hist}
     out_res = RollResult(history=hist, steady=st, rut_x_m=xu, rut_depth_profile_m=prof, rut_depth_m=rut,
                          status="ok" if st["steady"] else "not_steady", params=params, wall_s=res.wall_s,
-                         n_elements=msh.n_elements, mass_scaled=bool(res.mass_scaled))
+                         n_elements=msh.n_elements, mass_scaled=bool(res.mass_scaled), earlier=earlier,
+                         soil=dict(state=res.state, u=res.u, centroids=msh.centroids()))
     if out is not None:
-        out_res.files = write_roll(out_res, Path(out), name)
+        for k, e in enumerate(earlier):
+            e.files = write_roll(e, Path(out), f"{name}_pass{k + 1}")
+        out_res.files = write_roll(out_res, Path(out), f"{name}_pass{passes}" if earlier else name)
     return out_res
+
+
+def _rut(xt, uz, x_end, sinkage, r):
+    """Rut profile along the track and its mean over the passed part.
+
+    ``xt`` reference x [m] and ``uz`` vertical displacement [m] of the track's surface nodes,
+    ``x_end`` the wheel centre at the end [m], ``sinkage`` its steady sinkage [m], ``r`` the
+    radius [m]. Returns ``(x, depth profile, mean rut depth)`` [m] (depths below the original
+    surface, positive down; NaN mean when the run is shorter than the contact length)."""
+    xu = np.unique(np.round(xt, 9))
+    prof = np.array([-uz[np.isclose(xt, xx)].mean() for xx in xu])
+    a = math.sqrt(2.0 * r * max(sinkage, 1e-3))        # contact half length (circle)
+    pas = (xu >= 0.0) & (xu <= x_end - a)           # passed by the wheel's rear contact point
+    rut = float(prof[pas].mean()) if pas.any() else math.nan
+    return xu, prof, rut
+
+
+def _check_passes(passes):
+    """The number of passes as an int >= 1, else :class:`KimaValueError` (``passes``).
+
+    >>> _check_passes(2)
+    2
+    """
+    if isinstance(passes, bool) or not isinstance(passes, (int, np.integer, float)) or passes != int(passes) \
+            or passes < 1:
+        raise KimaValueError("passes", f"must be a whole number >= 1, got {passes!r}")
+    return int(passes)
+
+
+class _PassSchedule:
+    """Time line of a multi-pass run (``roll(passes=N)``), all times [s].
+
+    Every pass ramps the load in over ``t_load`` and then the speed over ``t_ramp`` and
+    travels for ``t_travel``; the first one travels ``t_run_out`` further, so that the place
+    where it stops (the static imprint of the unloading) lies beyond the reach of the later
+    passes' contact. After each pass but the last, speed and load ramp down to zero over
+    ``t_lift`` (half cosines) and the soil settles for ``t_settle`` with the wheel unloaded.
+    Each pass is evaluated over the same stretch of soil: its rows at full speed up to
+    ``t_travel`` after its ramps.
+
+    >>> s = _PassSchedule(2, 0.1, 0.1, 1.0, 0.2, 0.1, t_run_out=0.5)
+    >>> round(s.t_end, 6), s.start(1), s.load(0.05), s.load(1.7), round(s.load(1.8), 6), s.speed(2.05)
+    (3.2, 2.0, 0.5, 1.0, 0.5, 0.0)
+    """
+
+    def __init__(self, passes, t_load, t_ramp, t_travel, t_lift, t_settle, t_run_out=0.0):
+        self.n = int(passes)
+        self.t_load, self.t_ramp, self.t_lift = float(t_load), float(t_ramp), float(t_lift)
+        self.t_travel = float(t_travel)
+        self.t_pass = self.t_load + self.t_ramp + self.t_travel
+        self.durations = [self.t_pass + float(t_run_out)] + [self.t_pass] * (self.n - 1)
+        gap = self.t_lift + float(t_settle)
+        self.starts = [0.0]
+        for d in self.durations[:-1]:
+            self.starts.append(self.starts[-1] + d + gap)
+        self.t_end = self.starts[-1] + self.durations[-1]
+
+    def start(self, k):
+        """Start time of pass ``k`` (0-based) [s]."""
+        return self.starts[k]
+
+    def _local(self, t):
+        k = 0
+        while k + 1 < self.n and t >= self.starts[k + 1]:
+            k += 1
+        return k, t - self.starts[k]
+
+    def load(self, t):
+        """Load factor [-] at ``t``."""
+        k, tau = self._local(t)
+        if tau <= self.durations[k]:
+            return _ramp(tau / self.t_load)
+        return 1.0 - _ramp((tau - self.durations[k]) / self.t_lift)
+
+    def speed(self, t):
+        """Speed (and spin) factor [-] at ``t``."""
+        k, tau = self._local(t)
+        if tau <= self.durations[k]:
+            return _ramp((tau - self.t_load) / self.t_ramp) if self.t_ramp > 0 else float(tau >= self.t_load)
+        return 1.0 - _ramp((tau - self.durations[k]) / self.t_lift)
+
+    def in_pass(self, t, k):
+        """Mask of the times ``t`` (array) of pass ``k``: from its start to the end of its travel."""
+        t0 = self.starts[k]
+        return (t >= t0 - 1e-12) & (t <= t0 + self.durations[k] + 1e-9)
+
+    def rolling(self, t, k):
+        """Mask of the times of pass ``k`` at full speed over the common stretch (after its
+        ramps, up to ``t_travel``; the first pass's run-out excluded)."""
+        t0 = self.starts[k]
+        return (t >= t0 + self.t_load + self.t_ramp) & (t <= t0 + self.t_pass + 1e-9)
+
+
+class _Repass:
+    """Provider wrapper of a multi-pass run: at the start of each later pass it keeps the
+    soil surface (the rut the earlier pass left, wheel unloaded) and puts the wheel back at
+    x = 0, at rest, just touching the deformed surface, with its lug phase and friction
+    springs reset. The soil is not touched: its nodes, stresses and material state go on."""
+
+    def __init__(self, inner, contact, body, sched, surface, shape, yc, r):
+        self.inner, self.contact, self.body, self.sched = inner, contact, body, sched
+        self.surface, self.shape, self.yc, self.r = surface, shape, yc, r
+        self.limit = inner.limit
+        self.snapshots = []              # surface node positions (ns, 3) after each earlier pass
+
+    def apply(self, t, dt, x, v, f):
+        k = len(self.snapshots) + 1
+        if k < self.sched.n and t >= self.sched.start(k) - 1e-12:
+            pts = x[self.surface]
+            self.snapshots.append(pts.copy())
+            b = self.body
+            z0 = _touch_height(self.shape, pts, self.yc, self.r)
+            b.c[:] = (0.0, self.yc, z0)
+            b.R[:] = np.eye(3)
+            b.pose[12:] = 0.0
+            b.rotation_angle[:] = 0.0
+            b.force[:] = 0.0
+            self.contact.ft[:] = 0.0
+        self.inner.apply(t, dt, x, v, f)
+
+    def energy(self):
+        return self.inner.energy()
+
+    def history(self):
+        return self.inner.history()
+
+    def check_stability(self, dt, dt_crit):
+        return self.inner.check_stability(dt, dt_crit)
 
 
 def _pyplot():

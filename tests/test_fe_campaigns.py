@@ -60,3 +60,75 @@ def test_lug_campaign_pair_is_a_gap_campaign(tmp_path):
     key = lambda rows: [(x["load_N"], x["slip"]) for x in rows]  # noqa: E731
     assert key(r["rows"]["smooth"]) == key(r["rows"]["lugs"])
     assert r["png"].stat().st_size > 10_000
+
+
+# ---- the second pass in the rut (roll(passes=2)) and the FE-made campaigns ---------------------------
+
+PASS = dict(soil="chapter5", load=20e3, slip=0.0, mesh="tiny", plane_strain=True, mass_scaling_dt=4e-4,
+            load_time=0.1, ramp_time=0.1, progress=False)
+
+
+def test_second_pass_starts_from_the_first_pass_state():
+    import numpy as np
+
+    from solver.fe.rolling import roll
+
+    travel, run_out = 0.24, 0.3
+    # the reference: one pass over the same bed and the same time line as the first pass
+    one = roll(travel=travel + run_out, **PASS)
+    two = roll(travel=travel, run_out=run_out, passes=2, lift_time=0.2, settle_time=0.1, **PASS)
+    first = two.earlier[0]
+    assert len(two.earlier) == 1 and first.params["pass"] == 1 and two.params["pass"] == 2
+    # the first pass is the single run, step for step (the same run up to the lift)
+    n = min(len(one.history["time_s"]), len(first.history["time_s"])) - 1
+    for k in ("time_s", "Fx_N", "Fz_N", "My_Nm", "sinkage_m"):
+        np.testing.assert_array_equal(first.history[k][:n], one.history[k][:n])
+    # the rut continues: the second pass rolls in the first's rut, deeper below the original surface
+    # than that rut, but its own increment is smaller than the first pass's sinkage on virgin soil
+    # (the compacted soil is stiffer)
+    rut1, z1, z2 = first.rut_depth_m, first.steady["sinkage_m"], two.steady["sinkage_m"]
+    assert 0.0 < rut1 < z1 and z2 > rut1
+    assert z2 - rut1 < 0.8 * z1
+    # the wheel carried the load on both passes
+    assert abs(first.steady["Fz_N"] / 20e3 - 1.0) < 0.05 and abs(two.steady["Fz_N"] / 20e3 - 1.0) < 0.05
+    # the cap hardening variable (state[:, 1], plastic volume strain, compaction +) is carried over:
+    # under the common stretch it is nowhere below the single pass's value (which ends with the wheel
+    # at the far end, so that stretch is passed in both), and it grew where the second wheel compacted
+    c = one.soil["centroids"]
+    assert np.array_equal(c, two.soil["centroids"])            # the same bed
+    sel = (c[:, 0] > 0.05) & (c[:, 0] < travel - 0.05) & (c[:, 2] > -0.1)
+    e1, e2 = one.soil["state"][sel, 1], two.soil["state"][sel, 1]
+    assert e1.max() > 1e-3
+    assert np.all(e2 >= e1 - 0.05 * e1.max())
+    assert e2.sum() > 1.02 * e1.sum()
+    # energy balance of the whole two-pass run (the wheel's return moves no soil node)
+    assert two.params["energy_balance_error"] < 1e-3
+
+
+def test_passes_input_is_checked():
+    from solver.errors import KimaValueError
+    from solver.fe.rolling import roll
+
+    for bad in (0, 1.5, "2", True):
+        with pytest.raises(KimaValueError, match="passes"):
+            roll(passes=bad, **dict(PASS, travel=0.1))
+
+
+def test_pass_campaign_files_load_in_kima_gap(tmp_path):
+    from solver.fe.campaigns import GAP_COLUMNS, second_pass_campaign
+    from solver.gap.data import load_campaign
+
+    r = second_pass_campaign(tmp_path, loads=(20e3,), slips=(0.0, 0.2), mesh="tiny", travel=0.2, run_out=0.3,
+                             load_time=0.1, ramp_time=0.1, lift_time=0.2, progress=False)
+    with open(r["passes"]) as fh:
+        head = next(ln for ln in fh if not ln.startswith("#")).strip().split(",")
+    assert set(head) >= {"load_N", "slip", "slip_angle_deg", "pass", "Fx_N", "sinkage_m"}
+    assert set(head) <= set(GAP_COLUMNS) | {"pass"}
+    camp = load_campaign(r["passes"])                          # the gap reader accepts it
+    assert camp.n == 4 and sorted(set(camp.ops["pass"])) == [1.0, 2.0]
+    for k in ("first", "second"):
+        assert load_campaign(r[k]).n == 2
+    # paired: the same operating points in both passes
+    key = lambda rows: [(x["load_N"], x["slip"]) for x in rows]  # noqa: E731
+    assert key(r["rows"]["first pass"]) == key(r["rows"]["second pass"])
+    assert r["png"].stat().st_size > 10_000

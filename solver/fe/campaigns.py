@@ -27,7 +27,8 @@ from ..errors import KimaValueError
 from .rolling import _pyplot, roll
 from .sweep import atomic_write
 
-__all__ = ["rolling_tests", "lug_campaign", "ROLLING_TEST_COLUMNS", "GAP_COLUMNS"]
+__all__ = ["rolling_tests", "lug_campaign", "lateral_flow_campaign", "second_pass_campaign", "ROLLING_TEST_COLUMNS",
+           "GAP_COLUMNS"]
 
 #: Columns of the rolling-test comparison CSV (forces as resisting magnitudes [N], ruts [m]).
 ROLLING_TEST_COLUMNS = ("load_N", "inflation_kPa", "Fx_measured_N", "Fx_seed_fe_N", "Fx_fe_N", "Fx_err_measured",
@@ -165,16 +166,46 @@ def _plot_tests(rows, png, model):
     plt.close(fig)
 
 
-def lug_campaign(out, loads=(20e3, 34e3), slips=(-0.2, 0.0, 0.1, 0.2, 0.4), soil="chapter5", mesh="default",
-                 plane_strain=True, mass_scaling_dt=4e-4, travel=0.6, inflation=700e3, cache_dir=None,
-                 n_workers=0, progress=True, **run):
+def _campaign_rows(rows, tag):
+    """The usable rows of a sweep (``ok`` and ``not_steady``: coarse campaigns, the status is
+    kept in the sweep table) with the ``group`` of their wheel and load."""
+    return [dict(r, group=f"fe_{tag}_{r['load_N'] / 1e3:.0f}kN") for r in rows if r["status"] in ("ok", "not_steady")]
+
+
+def _write_campaign(path, rows, header, extra=()):
+    """A steady gap campaign (docs/gap.md): :data:`GAP_COLUMNS` (+ ``extra``) of the rows; a
+    channel that is not a finite number in every row is left out (a campaign's cells are
+    finite numbers)."""
+    cols = [c for c in GAP_COLUMNS + tuple(extra) if c in ("group",) or all(_finite(r.get(c)) for r in rows)]
+    _write_csv(path, cols, rows, header)
+    return path
+
+
+def _pair_sweeps(out, pair, cache_dir, n_workers, progress, header):
+    """Run each ``(name, cases)`` of ``pair`` on the Dask sweep and write ``<name>.csv`` (the
+    campaign) and ``<name>_sweep.csv`` (every row with its status). Returns ``{name: rows}``."""
+    from .roll_sweep import rolling_sweep
+
+    res = {}
+    for name, cases in pair:
+        rows, _ = rolling_sweep(cases, out / f"{name}_sweep.csv", cache_dir=cache_dir and Path(cache_dir) / name,
+                                n_workers=n_workers, progress=progress)
+        res[name] = _campaign_rows(rows, name)
+        _write_campaign(out / f"{name}.csv", res[name], header(name))
+    return res
+
+
+def lug_campaign(out, loads=(15e3, 25e3, 35e3), slips=(-0.3, -0.15, -0.05, 0.05, 0.1, 0.2, 0.3, 0.45),
+                 soil="chapter5", mesh="default", plane_strain=True, mass_scaling_dt=4e-4, travel=0.4,
+                 inflation=700e3, cache_dir=None, n_workers=0, progress=True, **run):
     """A pair of FE sweeps differing only by the tread lugs, written as two gap campaigns.
 
     Parameters
     ----------
     out : str or Path
-        Folder: ``smooth.csv`` and ``lugs.csv`` (:data:`GAP_COLUMNS`, the usable rows only),
-        the sweeps' full tables ``*_sweep.csv`` with the run statuses, and ``lug_effect.png``.
+        Folder: ``smooth.csv`` and ``lugs.csv`` (:data:`GAP_COLUMNS`, the usable rows: ``ok``
+        and ``not_steady``), the sweeps' full tables ``*_sweep.csv`` with the run statuses,
+        and ``lug_effect.png``.
     loads, slips : sequence of float
         Wheel loads [N] and imposed slips [-] (the same grid for both).
     soil, mesh, plane_strain, mass_scaling_dt, travel : see :func:`solver.fe.rolling.roll`.
@@ -185,51 +216,156 @@ def lug_campaign(out, loads=(20e3, 34e3), slips=(-0.2, 0.0, 0.1, 0.2, 0.4), soil
     Returns
     -------
     dict
-        ``smooth``, ``lugs`` (campaign paths), ``rows`` (``{name: rows}``).
+        ``smooth``, ``lugs`` (campaign paths), ``rows`` (``{name: rows}``), ``png``.
     """
-    from .roll_sweep import rolling_sweep, sweep_cases
+    from .roll_sweep import sweep_cases
 
     if not loads or not slips:
         raise KimaValueError("slips", "give at least one load and one slip")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    res = {}
-    for name, lugs in (("smooth", False), ("lugs", True)):
-        cases = sweep_cases(loads, slips, soil=soil, mesh=mesh, plane_strain=plane_strain, lugs=lugs,
-                            mass_scaling_dt=mass_scaling_dt, travel=travel, inflation=inflation, **run)
-        rows, _ = rolling_sweep(cases, out / f"{name}_sweep.csv", cache_dir=cache_dir and Path(cache_dir) / name,
-                                n_workers=n_workers, progress=progress)
-        good = [dict(r, group=f"fe_{name}_{r['load_N'] / 1e3:.0f}kN") for r in rows if r["status"] in ("ok", "not_steady")]
-        # a campaign's cells are finite numbers (docs/gap.md): a channel that is not, is left out
-        cols = [c for c in GAP_COLUMNS if c in ("group",) or all(_finite(r.get(c)) for r in good)]
-        _write_csv(out / f"{name}.csv", cols, good,
-                   f"# FE-made campaign ({name} rigid wheel, {soil} soil, {'plane strain' if plane_strain else '3-D'} "
-                   f"{mesh} mesh, mass scaling {mass_scaling_dt}); one cause differs between smooth.csv and "
-                   "lugs.csv: the tread lugs (solver.fe.rolling.LUG_DEFAULTS)\n")
-        res[name] = good
-    _plot_lugs(res, out / "lug_effect.png")
+    pair = [(name, sweep_cases(loads, slips, soil=soil, mesh=mesh, plane_strain=plane_strain, lugs=lugs,
+                               mass_scaling_dt=mass_scaling_dt, travel=travel, inflation=inflation, **run))
+            for name, lugs in (("smooth", False), ("lugs", True))]
+    res = _pair_sweeps(out, pair, cache_dir, n_workers, progress, lambda name: (
+        f"# FE-made campaign ({name} rigid wheel, {soil} soil, {'plane strain' if plane_strain else '3-D'} "
+        f"{mesh} mesh, mass scaling {mass_scaling_dt}); one cause differs between smooth.csv and "
+        "lugs.csv: the tread lugs (solver.fe.rolling.LUG_DEFAULTS)\n"))
+    _plot_pair(res, out / "lug_effect.png", "FE-made withheld-effect pair: tread lugs vs smooth rigid wheel",
+               {"smooth": "--", "lugs": "-"})
     return dict(smooth=out / "smooth.csv", lugs=out / "lugs.csv", rows=res, png=out / "lug_effect.png")
 
 
-def _plot_lugs(res, png):
+def lateral_flow_campaign(out, loads=(15e3, 25e3, 35e3), slips=(-0.3, -0.15, -0.05, 0.05, 0.1, 0.2, 0.3, 0.45),
+                          soil="chapter5", mesh="tiny", mass_scaling_dt=4e-4, travel=0.4, inflation=700e3,
+                          cache_dir=None, n_workers=0, progress=True, **run):
+    """A pair of FE sweeps differing only by the soil's freedom to flow sideways.
+
+    ``no_side_flow``: the plane-strain slab (every soil node held in y: the soil under the
+    wheel can only move in the x-z plane, the kinematics the KIMA contact model assumes, whose
+    stresses act in the wheel's plane only); ``side_flow``: the 3-D half strip beside the
+    same wheel on the same soil, mesh size, grid and run settings (the soil beside and under
+    the wheel is free to flow out of the track and heave up beside it). Written as two gap
+    campaigns, ``no_side_flow.csv`` and ``side_flow.csv``, plus ``*_sweep.csv`` and
+    ``lateral_flow.png``.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder.
+    loads, slips : sequence of float
+        Wheel loads [N] and imposed slips [-].
+    soil, mesh, mass_scaling_dt, travel : see :func:`solver.fe.rolling.roll`.
+    inflation : float
+        Inflation [Pa] written in the rows (the rigid wheel has none).
+
+    Returns
+    -------
+    dict
+        ``no_side_flow``, ``side_flow`` (campaign paths), ``rows``, ``png``.
+    """
+    from .roll_sweep import sweep_cases
+
+    if not loads or not slips:
+        raise KimaValueError("slips", "give at least one load and one slip")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    pair = [(name, sweep_cases(loads, slips, soil=soil, mesh=mesh, plane_strain=ps, mass_scaling_dt=mass_scaling_dt,
+                               travel=travel, inflation=inflation, **run))
+            for name, ps in (("no_side_flow", True), ("side_flow", False))]
+    res = _pair_sweeps(out, pair, cache_dir, n_workers, progress, lambda name: (
+        f"# FE-made campaign ({name}: {'plane-strain slab' if name == 'no_side_flow' else '3-D half strip'}, "
+        f"rigid smooth wheel, {soil} soil, {mesh} mesh, mass scaling {mass_scaling_dt}); one cause differs "
+        "between no_side_flow.csv and side_flow.csv: the soil's lateral flow\n"))
+    _plot_pair(res, out / "lateral_flow.png",
+               "FE-made withheld-effect pair: lateral soil flow (3-D strip) vs none (plane strain)",
+               {"no_side_flow": "--", "side_flow": "-"})
+    return dict(no_side_flow=out / "no_side_flow.csv", side_flow=out / "side_flow.csv", rows=res,
+                png=out / "lateral_flow.png")
+
+
+def second_pass_campaign(out, loads=(15e3, 25e3, 35e3), slips=(-0.3, -0.15, -0.05, 0.05, 0.1, 0.2, 0.3, 0.45),
+                         soil="chapter5", mesh="coarse", plane_strain=True, mass_scaling_dt=4e-4, travel=0.5,
+                         run_out=0.5, inflation=700e3, cache_dir=None, n_workers=0, progress=True, **run):
+    """The same wheel twice over the same soil bed: first pass (virgin soil) vs second pass.
+
+    One multi-pass run per grid point (:func:`solver.fe.rolling.roll` with ``passes=2``): the
+    second pass starts on the rut, the stresses and the compacted (cap-hardened) soil the first
+    left. The first pass is what the KIMA model assumes (virgin soil, no memory); the second
+    carries the withheld effect (the rut and the densified, stiffer soil). Writes
+    ``first_pass.csv``, ``second_pass.csv`` (``pass`` 1 / 2) and the gap campaign of both,
+    ``passes.csv`` (with the ``pass`` column the ``multi_pass`` candidate needs,
+    docs/gap.md); ``passes_sweep.csv`` (every row with its status) and ``second_pass.png``.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder.
+    loads, slips : sequence of float
+        Wheel loads [N] and imposed slips [-] (the same in both passes).
+    soil, mesh, plane_strain, mass_scaling_dt, travel, run_out : see :func:`solver.fe.rolling.roll`.
+    inflation : float
+        Inflation [Pa] written in the rows (the rigid wheel has none).
+
+    Returns
+    -------
+    dict
+        ``first``, ``second``, ``passes`` (campaign paths), ``rows`` (``{"first": ..., "second": ...}``),
+        ``png``.
+    """
+    from .roll_sweep import passes_sweep, sweep_cases, write_rows
+
+    if not loads or not slips:
+        raise KimaValueError("slips", "give at least one load and one slip")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cases = sweep_cases(loads, slips, soil=soil, mesh=mesh, plane_strain=plane_strain, mass_scaling_dt=mass_scaling_dt,
+                        travel=travel, run_out=run_out, inflation=inflation, passes=2, **run)
+    rows, _ = passes_sweep(cases, cache_dir or out / "passes_cache", n_workers=n_workers, progress=progress)
+    write_rows(rows, out / "passes_sweep.csv")
+    good = _campaign_rows(rows, "passes")
+    # a grid point is used only when both its passes are (the pair stays paired)
+    keys = {}
+    for r in good:
+        keys.setdefault((r["load_N"], r["slip"] if not r["towed"] else "towed", r["slip_angle_deg"]), set()).add(r["pass"])
+    good = [r for r in good if keys[(r["load_N"], r["slip"] if not r["towed"] else "towed", r["slip_angle_deg"])] == {1, 2}]
+    head = (f"# FE-made campaign (rigid smooth wheel, {soil} soil, {'plane strain' if plane_strain else '3-D'} "
+            f"{mesh} mesh, mass scaling {mass_scaling_dt}, {travel} m per pass): {{what}}\n")
+    first = [r for r in good if r["pass"] == 1]
+    second = [r for r in good if r["pass"] == 2]
+    paths = dict(first=out / "first_pass.csv", second=out / "second_pass.csv", passes=out / "passes.csv")
+    _write_campaign(paths["first"], first, head.format(what="first pass, virgin soil"), ("pass",))
+    _write_campaign(paths["second"], second, head.format(what="second pass in the first's rut (compacted soil)"),
+                    ("pass",))
+    _write_campaign(paths["passes"], good, head.format(
+        what="both passes; one cause differs between pass 1 and pass 2: the rut and the compacted soil of pass 1"),
+        ("pass",))
+    res = {"first pass": first, "second pass": second}
+    _plot_pair(res, out / "second_pass.png", "FE-made withheld-effect pair: second pass in the rut vs first pass",
+               {"first pass": "--", "second pass": "-"}, rut=True)
+    return dict(rows=res, png=out / "second_pass.png", **paths)
+
+
+def _plot_pair(res, png, title, styles, rut=False):
     plt = _pyplot()
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
-    for name, rows in res.items():
-        for ld in sorted({r["load_N"] for r in rows}):
+    n = 3 if rut else 2
+    fig, ax = plt.subplots(1, n, figsize=(5.2 * n, 4.2))
+    chans = [("Fx_N", 1e-3, "Fx (traction +) [kN]"), ("sinkage_m", 1e3, "sinkage below the original surface [mm]")]
+    if rut:
+        chans.append(("rut_depth_m", 1e3, "rut depth after the pass [mm]"))
+    for ci, (name, rows) in enumerate(res.items()):
+        for k, ld in enumerate(sorted({r["load_N"] for r in rows})):
             rr = sorted((r for r in rows if r["load_N"] == ld), key=lambda r: r["slip"])
-            ls = "-" if name == "lugs" else "--"
-            ax[0].plot([r["slip"] for r in rr], [r["Fx_N"] / 1e3 for r in rr], ls, marker="o",
-                       label=f"{name}, {ld / 1e3:.0f} kN")
-            ax[1].plot([r["slip"] for r in rr], [r["sinkage_m"] * 1e3 for r in rr], ls, marker="o",
-                       label=f"{name}, {ld / 1e3:.0f} kN")
-    ax[0].set_ylabel("Fx (traction +) [kN]")
-    ax[1].set_ylabel("sinkage [mm]")
-    for a in ax:
+            for a, (key, sc, _) in zip(ax, chans):
+                a.plot([r["slip"] for r in rr], [sc * r[key] for r in rr], styles[name], color=f"C{k}",
+                       marker="o" if styles[name] == "-" else "s", ms=4, label=f"{name}, {ld / 1e3:.0f} kN")
+    for a, (_, _, lab) in zip(ax, chans):
         a.set_xlabel("slip [-]")
+        a.set_ylabel(lab)
         a.grid(alpha=0.3)
-        a.legend(fontsize=8)
-    fig.suptitle("FE-made withheld-effect pair: tread lugs vs smooth rigid wheel", fontsize=9)
+    ax[0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)

@@ -19,12 +19,12 @@ import math
 import sys
 from pathlib import Path
 
-from ..errors import KimaValueError
+from ..errors import KimaImpossibleError, KimaValueError
 from ..model import check_finite
 from .rolling import FLOWS, MESH_PRESETS, check_slip_angle, roll, roll_task, spin_rate
 from .sweep import atomic_write, run_sweep
 
-__all__ = ["sweep_cases", "rolling_sweep", "COLUMNS", "write_rows", "register_rolling"]
+__all__ = ["sweep_cases", "rolling_sweep", "COLUMNS", "write_rows", "register_rolling", "passes_task", "passes_sweep"]
 
 #: Columns of the sweep CSV (gap/MF campaign columns first).
 COLUMNS = ("load_N", "slip", "slip_angle_deg", "inflation_kPa", "speed_mps", "towed", "Fx_N", "Fy_N", "Mz_Nm",
@@ -90,6 +90,52 @@ def rolling_sweep(cases, out, cache_dir=None, n_workers=None, scheduler=None, pr
     write_rows(rows, out)
     if campaign is not None:
         write_rows(rows, campaign, statuses=campaign_statuses)
+    return rows, res
+
+
+def passes_task(**case):
+    """Sweep task of a multi-pass run (``roll(passes=N)``): ``{"rows": [one row per pass]}``.
+
+    Each row is :meth:`RollResult.row` plus ``pass`` (1 ... N), ``wall_s``, ``n_elements``,
+    ``cpu_s`` and ``energy_balance_error`` (of the whole run). An impossible operating point
+    gives one row per pass with the status ``impossible:<field>``."""
+    case = dict(case)
+    case.setdefault("progress", False)
+    n = int(case.get("passes", 1))
+    try:
+        res = roll(**case)
+    except KimaImpossibleError as exc:
+        base = dict(load_N=case.get("load", math.nan), slip=case.get("slip") if case.get("slip") is not None
+                    else math.nan, slip_angle_deg=math.degrees(case.get("slip_angle", 0.0)),
+                    towed=int(case.get("slip") is None), status=f"impossible:{exc.field}", error=str(exc))
+        return {"rows": [dict(base, **{"pass": k + 1}) for k in range(n)]}
+    rows = []
+    for k, r in enumerate(list(res.earlier) + [res]):
+        row = r.row()
+        row.update({"pass": k + 1}, wall_s=res.wall_s, n_elements=res.n_elements, cpu_s=res.params["cpu_s"],
+                   energy_balance_error=res.params["energy_balance_error"], error="")
+        rows.append(row)
+    return {"rows": rows}
+
+
+def passes_sweep(cases, cache_dir, n_workers=None, scheduler=None, progress=True):
+    """Run multi-pass cases (:func:`passes_task`) on the Dask sweep; returns ``(rows, SweepResult)``,
+    the rows of every case's passes in case order (a failed run: one ``failed`` row per pass)."""
+    res = run_sweep(passes_task, cases, Path(cache_dir), n_workers=n_workers, scheduler=scheduler,
+                    progress=progress, desc="FE multi-pass sweep")
+    rows = []
+    for case, rec in zip(cases, res.records):
+        if rec["status"] == "failed":
+            got = [dict(load_N=case["load"], slip=case["slip"] if case["slip"] is not None else math.nan,
+                        towed=int(case["slip"] is None), status="failed", error=rec["error"], **{"pass": k + 1})
+                   for k in range(int(case.get("passes", 1)))]
+        else:
+            got = [dict(r) for r in rec["result"]["rows"]]
+        for row in got:
+            row.setdefault("slip_angle_deg", math.degrees(case.get("slip_angle", 0.0)))
+            row.setdefault("speed_mps", case.get("speed", 0.25))
+            row.setdefault("inflation_kPa", (case.get("inflation") or 700e3) / 1e3)
+            rows.append(row)
     return rows, res
 
 

@@ -542,7 +542,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         guard = _Repass(guard, contact, body, sched, surface, shape, yc, r)
     model.add_provider(guard)
     settings = ExplicitSettings(t_end=t_run, mass_scaling_dt=mass_scaling_dt,
-                                history_interval=(t_run if sched is None else sched.t_pass) / int(history_points),
+                                history_interval=(t_run if sched is None else sched.durations[0]) / int(history_points),
                                 output_dir=None, name=name,
                                 progress=progress, **engine)
     cpu0 = time.process_time()

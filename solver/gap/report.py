@@ -109,7 +109,9 @@ def build_report(an):
         if j is None:
             effects.append(dict(name=cand.name, form=cand.form or None, key=cand.key, channels=list(cand.channels),
                                 identifiable=True, accepted=False, selected=False, params={},
-                                status="not evaluated (fewer than 2 folds)", heldout_nrmse_after={}, shrink=0.0))
+                                status="not evaluated (fewer than 2 folds)", heldout_nrmse_after={}, shrink=0.0,
+                                params_ci95={}, units={}, fold_consistency=None, paired_p=None, delta_bic=None,
+                                reasons=["fewer than 2 folds"]))
             continue
         model = j["model"]
         ci = [p for p in _ci(model, cand)]

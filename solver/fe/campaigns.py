@@ -8,11 +8,14 @@ A rigid wheel has no inflation pressure: the 500 and 700 kPa tests of one load s
 (the rigid wheel is the limit of an infinitely stiff tire; what that misses is in
 ``docs/fe_rolling.md``).
 
-:func:`lug_campaign` makes a pair of FE sweeps that differ by one physical cause, the tread
-lugs (smooth wheel vs :data:`solver.fe.rolling.LUG_DEFAULTS`), and writes each as a steady gap
-campaign (``docs/gap.md``: ``load_N, slip, slip_angle_deg, inflation_kPa, speed_mps, towed,
-group`` and the channels ``Fx_N, My_Nm, sinkage_m, rut_depth_m``), so that ``kima gap`` can be
-checked on data whose effect comes from physics, not from an injected formula.
+:func:`lug_campaign`, :func:`second_pass_campaign` and :func:`lateral_flow_campaign` make pairs
+of FE sweeps that differ by one physical cause (the tread lugs; the rut and the compacted soil a
+first pass leaves for the second, in one multi-pass run per point, ``roll(passes=2)``; the soil's
+freedom to flow sideways, 3-D strip vs plane-strain slab) and write each as a steady gap campaign
+(``docs/gap.md``: ``load_N, slip, slip_angle_deg, inflation_kPa, speed_mps, towed, group`` (and
+``pass``) and the channels ``Fx_N, My_Nm, sinkage_m, rut_depth_m``), so that ``kima gap`` can be
+checked on data whose effect comes from physics, not from an injected formula
+(``docs/fe_rolling.md``, "FE-made withheld-effect campaigns").
 
 All quantities SI (N, m, s, Pa).
 """

@@ -207,6 +207,8 @@ def register_rolling(subparsers):
     p.add_argument("--slip-angle", type=float, default=0.0, metavar="DEG",
                    help="slip angle [deg] (3-D full strip; lateral speed v tan(alpha), seed eq. 4.25)")
     p.add_argument("--full", action="store_true", help="3-D: the full strip also at slip angle 0")
+    p.add_argument("--passes", type=int, default=1,
+                   help="passes over the same track in one run (default 1; docs/fe_rolling.md, second pass)")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.set_defaults(func=_cmd_roll)
 
@@ -229,20 +231,64 @@ def register_rolling(subparsers):
     s.add_argument("--out", metavar="CSV", required=True, help="campaign CSV to write")
     s.set_defaults(func=_cmd_sweep)
 
+    c = subparsers.add_parser("campaign", help="an FE-made withheld-effect campaign pair (lugs, passes, lateral)",
+                              description="Two FE sweeps that differ by one physical cause, written as gap "
+                                          "campaigns (docs/fe_rolling.md, FE-made withheld-effect campaigns): "
+                                          "lugs (smooth vs lugged wheel), passes (first vs second pass in the rut), "
+                                          "lateral (plane strain vs 3-D half strip: the soil's side flow).")
+    c.add_argument("kind", choices=("lugs", "passes", "lateral"))
+    c.add_argument("--loads", type=float, nargs="+", default=[15e3, 25e3, 35e3], help="wheel loads [N]")
+    c.add_argument("--slips", type=float, nargs="+", default=[-0.3, -0.1, 0.05, 0.15, 0.3, 0.45],
+                   help="longitudinal slips [-]")
+    c.add_argument("--soil-fe", metavar="FILE", default="chapter5", help="FE soil (default chapter5)")
+    c.add_argument("--mesh", choices=tuple(MESH_PRESETS), default=None,
+                   help="mesh preset (default: lugs default, passes coarse, lateral tiny)")
+    c.add_argument("--travel", type=float, default=None, help="travel per pass [m] (default: the function's)")
+    c.add_argument("--mass-scaling-dt", type=float, default=4e-4, metavar="S", help="mass scaling target step [s]")
+    c.add_argument("--workers", type=int, default=None, help="local Dask workers (0: in this process)")
+    c.add_argument("--cache", default=None, help="run cache folder (default inside --out)")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    c.set_defaults(func=_cmd_campaign)
+
 
 def _cmd_roll(a):
     kw = _kw(a)
+    kw["passes"] = a.passes
     spin_rate(a.speed, 0.0 if a.towed else a.slip, 1.0)       # slip range check before meshing
     alpha = check_slip_angle(math.radians(a.slip_angle))
     if alpha != 0.0:
         kw["plane_strain"] = False
     res = roll(load=a.load, slip=None if a.towed else a.slip, slip_angle=alpha, full=a.full or None, out=a.out,
                name="roll", progress=not a.no_progress, **kw)
+    for k, e in enumerate(res.earlier):
+        print(f"pass {k + 1}: status {e.status}: Fx {e.steady['Fx_N'] / 1e3:.3f} kN, My {e.steady['My_Nm'] / 1e3:.3f} "
+              f"kN m, sinkage {e.steady['sinkage_m'] * 1e3:.1f} mm, rut {e.rut_depth_m * 1e3:.1f} mm")
     s = res.steady
+    if res.earlier:
+        print(f"pass {len(res.earlier) + 1}: ", end="")
     print(f"status {res.status}: Fx {s['Fx_N'] / 1e3:.3f} kN, Fy {s['Fy_N'] / 1e3:.3f} kN, Fz {s['Fz_N'] / 1e3:.3f} kN, "
           f"Mz {s['Mz_Nm'] / 1e3:.3f} kN m, My {s['My_Nm'] / 1e3:.3f} "
           f"kN m, sinkage {s['sinkage_m'] * 1e3:.1f} mm, rut {res.rut_depth_m * 1e3:.1f} mm "
           f"(wall {res.wall_s:.1f} s, {res.n_elements} elements); files in {a.out}")
+    return 0
+
+
+def _cmd_campaign(a):
+    from . import campaigns
+
+    func = {"lugs": campaigns.lug_campaign, "passes": campaigns.second_pass_campaign,
+            "lateral": campaigns.lateral_flow_campaign}[a.kind]
+    kw = dict(loads=a.loads, slips=a.slips, soil=a.soil_fe, mass_scaling_dt=a.mass_scaling_dt, cache_dir=a.cache,
+              n_workers=a.workers, progress=not a.no_progress)
+    if a.mesh:
+        kw["mesh"] = a.mesh
+    if a.travel is not None:
+        kw["travel"] = a.travel
+    res = func(a.out, **kw)
+    for name, rows in res["rows"].items():
+        print(f"{name}: {len(rows)} usable rows")
+    print(f"campaign files and {res['png'].name} in {a.out}; diagnose with kima gap FILE.csv --mode rigid --out DIR")
     return 0
 
 

@@ -667,7 +667,7 @@ class _PassSchedule:
     ``t_travel`` after its ramps.
 
     >>> s = _PassSchedule(2, 0.1, 0.1, 1.0, 0.2, 0.1, t_run_out=0.5)
-    >>> round(s.t_end, 6), s.start(1), s.load(0.05), s.load(1.7), round(s.load(1.8), 6), s.speed(2.05)
+    >>> round(s.t_end, 6), s.start(1), round(s.load(0.05), 6), s.load(1.7), round(s.load(1.8), 6), s.speed(2.05)
     (3.2, 2.0, 0.5, 1.0, 0.5, 0.0)
     """
 

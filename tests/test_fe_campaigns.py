@@ -132,3 +132,46 @@ def test_pass_campaign_files_load_in_kima_gap(tmp_path):
     key = lambda rows: [(x["load_N"], x["slip"]) for x in rows]  # noqa: E731
     assert key(r["rows"]["first pass"]) == key(r["rows"]["second pass"])
     assert r["png"].stat().st_size > 10_000
+
+
+def _fe_passes_subset(src, dst, swap=False, channels=("sinkage_m",)):
+    """The shipped FE campaign with only ``channels`` (and the pass labels 1 <-> 2 swapped)."""
+    lines = open(src).read().splitlines()
+    rows = list(csv.DictReader(ln for ln in lines if not ln.startswith("#")))
+    drop = {"Fx_N", "My_Nm", "sinkage_m", "rut_depth_m"} - set(channels)
+    cols = [c for c in rows[0] if c not in drop]
+    with open(dst, "w") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore", lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow(dict(r, **{"pass": {"1": "2", "2": "1"}[r["pass"]]}) if swap else r)
+    return dst
+
+
+def test_gap_reads_the_fe_second_pass_the_right_way_round(tmp_path):
+    """The FE-made second-pass campaign (shipped, ``solver/data/gap/fe_made_passes.csv``, its
+    sinkage channel; docs/fe_rolling.md): the gap tool's multi-pass candidate fits a rut memory
+    (f > 0) and lowers the held-out error on it, and fits none (f = 0, no gain) when the pair's
+    roles are swapped (the virgin-soil pass labelled as the later one). The tool does not
+    *accept* it on this campaign (paired test, docs)."""
+    from pathlib import Path
+
+    from solver.gap import run_gap
+    from solver.gap.base import KimaBase
+    from solver.gap.diagnose import GapConfig
+    from solver.model import ModelConfig, Soil, Tire
+
+    data = Path(__file__).resolve().parents[1] / "solver" / "data" / "gap" / "fe_made_passes.csv"
+    base = KimaBase(Tire.bridgestone_10_00_20(), Soil.test_field(), ModelConfig().replace(mode="rigid"))
+    cfg = GapConfig(candidates=("multi_pass",))
+
+    def fit(path):
+        rep = run_gap(path, None, base=base, config=cfg, plots=False)
+        (e,) = [e for e in rep["effects"] if e["key"] == "multi_pass:rut_memory"]
+        assert e["identifiable"]
+        return e
+
+    right = fit(_fe_passes_subset(data, tmp_path / "right.csv"))
+    swapped = fit(_fe_passes_subset(data, tmp_path / "swapped.csv", swap=True))
+    assert right["params"]["f"] > 0.2 and right["shrink"] > 0.05
+    assert swapped["params"]["f"] < 0.05 and swapped["shrink"] < 0.02

@@ -539,7 +539,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     contact.check_stability(safety * dtc, dtc)
     guard = _RimGuard(contact, body, r, float(tire.r - tire.rim_radius), load)
     if sched is not None:
-        guard = _Repass(guard, contact, body, sched, surface, shape, yc, r)
+        guard = _Repass(contact, body, r, guard.limit, load, sched, surface, shape, yc)
     model.add_provider(guard)
     settings = ExplicitSettings(t_end=t_run, mass_scaling_dt=mass_scaling_dt,
                                 history_interval=(t_run if sched is None else sched.durations[0]) / int(history_points),
@@ -719,16 +719,15 @@ class _PassSchedule:
         return (t >= t0 + self.t_load + self.t_ramp) & (t <= t0 + self.t_pass + 1e-9)
 
 
-class _Repass:
-    """Provider wrapper of a multi-pass run: at the start of each later pass it keeps the
-    soil surface (the rut the earlier pass left, wheel unloaded) and puts the wheel back at
-    x = 0, at rest, just touching the deformed surface, with its lug phase and friction
+class _Repass(_RimGuard):
+    """Provider of a multi-pass run (the rim guard too): at the start of each later pass it
+    keeps the soil surface (the rut the earlier pass left, wheel unloaded) and puts the wheel
+    back at x = 0, at rest, just touching the deformed surface, with its lug phase and friction
     springs reset. The soil is not touched: its nodes, stresses and material state go on."""
 
-    def __init__(self, inner, contact, body, sched, surface, shape, yc, r):
-        self.inner, self.contact, self.body, self.sched = inner, contact, body, sched
-        self.surface, self.shape, self.yc, self.r = surface, shape, yc, r
-        self.limit = inner.limit
+    def __init__(self, contact, body, radius, limit, load, sched, surface, shape, yc):
+        super().__init__(contact, body, radius, limit, load)
+        self.sched, self.surface, self.shape, self.yc = sched, surface, shape, yc
         self.snapshots = []              # surface node positions (ns, 3) after each earlier pass
 
     def apply(self, t, dt, x, v, f):
@@ -737,23 +736,14 @@ class _Repass:
             pts = x[self.surface]
             self.snapshots.append(pts.copy())
             b = self.body
-            z0 = _touch_height(self.shape, pts, self.yc, self.r)
+            z0 = _touch_height(self.shape, pts, self.yc, self.radius)
             b.c[:] = (0.0, self.yc, z0)
             b.R[:] = np.eye(3)
             b.pose[12:] = 0.0
             b.rotation_angle[:] = 0.0
             b.force[:] = 0.0
             self.contact.ft[:] = 0.0
-        self.inner.apply(t, dt, x, v, f)
-
-    def energy(self):
-        return self.inner.energy()
-
-    def history(self):
-        return self.inner.history()
-
-    def check_stability(self, dt, dt_crit):
-        return self.inner.check_stability(dt, dt_crit)
+        super().apply(t, dt, x, v, f)
 
 
 def _pyplot():

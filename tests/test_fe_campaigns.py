@@ -175,3 +175,12 @@ def test_gap_reads_the_fe_second_pass_the_right_way_round(tmp_path):
     swapped = fit(_fe_passes_subset(data, tmp_path / "swapped.csv", swap=True))
     assert right["params"]["f"] > 0.2 and right["shrink"] > 0.05
     assert swapped["params"]["f"] < 0.05 and swapped["shrink"] < 0.02
+
+
+def test_cli_passes_bad_value_exits_with_the_field(tmp_path, capsys):
+    from solver.cli import main
+
+    assert main(["fe", "roll", "--load", "20e3", "--slip", "0.1", "--passes", "0", "--mesh", "tiny",
+                 "--out", str(tmp_path / "bad")]) == 1
+    assert "passes" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()

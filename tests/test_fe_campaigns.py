@@ -184,3 +184,25 @@ def test_cli_passes_bad_value_exits_with_the_field(tmp_path, capsys):
                  "--out", str(tmp_path / "bad")]) == 1
     assert "passes" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+
+def test_gap_report_of_a_campaign_too_small_for_folds(tmp_path):
+    """A tiny FE campaign (the first pass at one load, four slips) has fewer than 2 folds: the
+    candidates are reported as not evaluated and report.md is still written (it used to fail on
+    them)."""
+    from pathlib import Path
+
+    from solver.gap import run_gap
+    from solver.gap.base import ClosedFormBase
+    from solver.model import Soil, Tire
+
+    src = Path(__file__).resolve().parents[1] / "solver" / "data" / "gap" / "fe_made_passes.csv"
+    lines = [ln for ln in open(src).read().splitlines() if not ln.startswith("#")]
+    small = tmp_path / "small.csv"
+    first = [ln for ln in lines[1:] if ln.endswith(",1")][:4]   # pass 1, 15 kN, 4 slips
+    small.write_text("\n".join([lines[0]] + first) + "\n")
+    rep = run_gap(small, tmp_path / "gap", base=ClosedFormBase(Tire.bridgestone_10_00_20(), Soil.test_field()),
+                  plots=False)
+    assert rep["n_points"] == 4
+    text = (tmp_path / "gap" / "report.md").read_text()
+    assert "not evaluated (fewer than 2 folds)" in text

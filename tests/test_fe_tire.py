@@ -13,6 +13,7 @@ import pytest
 
 from solver.errors import KimaValueError
 from solver.fe.contact import Motion, Plate, RigidBody
+from solver.fe.material import neo_hookean_c10
 from solver.fe.tire import (InflationPressure, RimTie, TireGeometry, TireSpec, cord_membrane_stiffness, inflate,
                             plate_test, seed_deflection, seed_load, seed_soil_sinkage, slab_ring_growth,
                             static_sinking, tire_mesh)
@@ -242,3 +243,104 @@ def test_cli_refuses_bad_pressure(tmp_path, capsys):
     from solver.cli import main
     assert main(["fe", "tire", "--inflation", "nan", "--out", str(tmp_path / "o")]) == 1
     assert "inflation" in capsys.readouterr().err
+
+
+# ---- the cord-rubber material kind (solver/fe/material.py, neo_hookean_cords) ------------------
+
+def _cord_mat(ef=80e6, a=(1.0, 0.0, 0.0), comp=0.0, ef2=0.0, a2=(0.0, 1.0, 0.0)):
+    from solver.fe.material import neo_hookean_cords
+    return neo_hookean_cords(0.503e6, 0.04e-6, 1100.0, [(ef, a), (ef2, a2)], compression=comp)
+
+
+def _stress(mat, F):
+    from solver.fe.material import NSTATE, update_stress
+    sig = np.zeros(6)
+    update_stress(mat.props, sig, np.zeros(NSTATE), np.zeros(6), np.ascontiguousarray(F, float), 1e-6)
+    return sig
+
+
+def _full(s):
+    return np.array([[s[0], s[3], s[5]], [s[3], s[1], s[4]], [s[5], s[4], s[2]]])
+
+
+def test_cord_material_uniaxial_along_and_across_the_cords_closed_form():
+    from scipy.optimize import brentq
+    mu, K, Ef = 2 * 0.503e6, 2 / 0.04e-6, 80e6
+    m = _cord_mat(Ef)
+
+    def sig_closed(l, lt, along):
+        # neo-Hookean (seed eqs. 5.1-5.5) in F = diag(l, lt, lt) plus the cord's E (l_c - 1) l_c / J
+        J = l * lt * lt
+        f = mu * J ** (-5.0 / 3.0)
+        i1 = (l * l + 2 * lt * lt) / 3.0
+        sx, sy = f * (l * l - i1) + K * (J - 1), f * (lt * lt - i1) + K * (J - 1)
+        lc = l if along else lt
+        cord = Ef * (lc - 1) * lc / J if lc > 1 else 0.0
+        return (sx + cord, sy) if along else (sx, sy + cord)
+
+    for l in (1.001, 1.05, 1.2):
+        # along the cords (x): uniaxial stress, the lateral stretch from sigma_yy = 0
+        lt = brentq(lambda q: _stress(m, np.diag([l, q, q]))[1], 0.5, 1.0 + 1e-12, xtol=1e-14)
+        s = _stress(m, np.diag([l, lt, lt]))
+        sx, sy = sig_closed(l, lt, True)
+        assert s[0] == pytest.approx(sx, rel=1e-10) and abs(sy) < 1e-6 * sx
+        if l == 1.001:    # small strain: E_matrix + E_f (the cords take axial strain only)
+            Em = 9 * K * mu / (3 * K + mu)
+            assert s[0] / (l - 1) == pytest.approx(Em + Ef, rel=2e-3)
+        # across the cords: pull along y; x (the cord) contracts and the slack cord carries nothing
+        lx = brentq(lambda q: _stress(m, np.diag([q, l, q]))[0], 0.5, 1.0 + 1e-12, xtol=1e-14)
+        s = _stress(m, np.diag([lx, l, lx]))
+        s_nh = _stress(neo_hookean_c10(0.503e6, 0.04e-6, 1100.0), np.diag([lx, l, lx]))
+        assert s[1] == pytest.approx(s_nh[1], rel=1e-12)
+        if l == 1.001:
+            assert s[1] / (l - 1) == pytest.approx(9 * K * mu / (3 * K + mu), rel=2e-3)
+    # cords that keep their stiffness in compression stiffen the cross direction (Poisson)
+    mc = _cord_mat(Ef, comp=1.0)
+    lc = brentq(lambda q: _stress(mc, np.diag([q, 1.05, q]))[0], 0.5, 1.0 + 1e-12, xtol=1e-14)
+    lx = brentq(lambda q: _stress(m, np.diag([q, 1.05, q]))[0], 0.5, 1.0 + 1e-12, xtol=1e-14)
+    assert lx < lc < 1.0                                  # the stiff cord contracts less
+    assert _stress(mc, np.diag([lc, 1.05, lc]))[1] > 1.01 * _stress(m, np.diag([lx, 1.05, lx]))[1]
+
+
+def test_cord_material_objective_energy_consistent_and_wave_modulus():
+    from solver.fe.material import KIND_CORD_NH, wave_modulus
+    rng = np.random.default_rng(3)
+    a1, a2 = np.array([0.6, 0.8, 0.0]), np.array([0.6, -0.8, 0.0])
+    m = _cord_mat(300e6, a1, comp=0.2, ef2=200e6, a2=a2)
+    assert int(m.props[0]) == KIND_CORD_NH and m.kind == "neo_hookean_cords"
+    mu, K = 2 * 0.503e6, 2 / 0.04e-6
+    assert float(wave_modulus(m.props)) == pytest.approx(K + 4 * mu / 3 + 500e6, rel=1e-12)
+    # objectivity: sigma(Q F) = Q sigma(F) Q^T for a rotation Q
+    F = np.eye(3) + 0.15 * rng.standard_normal((3, 3))
+    q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    Q = q * np.sign(np.linalg.det(q))
+    assert np.allclose(_full(_stress(m, Q @ F)), Q @ _full(_stress(m, F)) @ Q.T, atol=1e-6 * 300e6 * 0.15)
+
+    # energy: the stress power J sigma : D along a path F(s) = I + s H equals the strain energy
+    # W = C10 (I1bar - 3) + (J - 1)^2 / D1 + sum E_f / 2 (lam - 1)^2 (E_f scaled in compression)
+    def W(F):
+        J = np.linalg.det(F)
+        w = 0.503e6 * (J ** (-2 / 3) * np.trace(F @ F.T) - 3) + (J - 1) ** 2 / 0.04e-6
+        for ef, a in ((300e6, a1), (200e6, a2)):
+            lam = np.linalg.norm(F @ a)
+            w += 0.5 * ef * (1.0 if lam >= 1 else 0.2) * (lam - 1) ** 2
+        return w
+    H = np.array([[0.12, 0.05, 0.0], [-0.03, -0.1, 0.02], [0.0, 0.04, 0.05]])
+    n, work = 4000, 0.0
+    for k in range(n):
+        Fa, Fb = np.eye(3) + H * k / n, np.eye(3) + H * (k + 1) / n
+        Fm = 0.5 * (Fa + Fb)
+        L = (Fb - Fa) @ np.linalg.inv(Fm)
+        work += np.linalg.det(Fm) * np.sum(_full(_stress(m, Fm)) * 0.5 * (L + L.T))
+    assert work == pytest.approx(W(np.eye(3) + H), rel=1e-5)
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(comp=1.5), "compression"),
+    (dict(a=(0.0, 0.0, 0.0)), "cords[0].direction"),
+    (dict(ef=float("nan")), "cords[0].E_f"),
+    (dict(ef=-1.0), "cords[0].E_f"),
+])
+def test_cord_material_bad_input(kw, field):
+    with pytest.raises(KimaValueError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        _cord_mat(**kw)

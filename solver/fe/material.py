@@ -17,7 +17,8 @@ positive); Mises stress ``q``.
 Property row (index: meaning):
 
 ====  ==================================================================
-0     kind code: 0 linear elastic, 1 neo-Hookean, 2 MDPC cap
+0     kind code: 0 linear elastic, 1 neo-Hookean, 2 MDPC cap, 3 neo-Hookean
+      with cords (:func:`neo_hookean_cords`; its slots 6-14 are listed there)
 1     density rho [kg/m^3]
 2     Young's modulus E [Pa]
 3     Poisson's ratio nu [-]
@@ -78,7 +79,8 @@ from ..errors import KimaValueError
 from ..model import check_finite
 
 __all__ = ["NSTATE", "NPROPS", "NHARD", "KIND_ELASTIC", "KIND_NEO_HOOKEAN", "KIND_MDPC",
-           "BRANCH_NAMES", "Material", "linear_elastic", "neo_hookean", "neo_hookean_c10", "mdpc",
+           "KIND_CORD_NH", "neo_hookean_cords", "BRANCH_NAMES", "Material",
+           "linear_elastic", "neo_hookean", "neo_hookean_c10", "mdpc",
            "initial_state", "update_stress", "wave_modulus", "update_stress_all", "mdpc_surfaces",
            "run_strain_path", "run_mixed_path", "rolling_like_path", "FLOW_CODES", "NO_CUTOFF"]
 
@@ -91,6 +93,7 @@ NPROPS = 15 + 2 * NHARD + 9
 KIND_ELASTIC = 0
 KIND_NEO_HOOKEAN = 1
 KIND_MDPC = 2
+KIND_CORD_NH = 3
 #: Names of the return-mapping branches recorded in ``state[2]``.
 BRANCH_NAMES = ("elastic", "shear", "transition", "cap", "tension", "corner")
 
@@ -163,6 +166,50 @@ def _neo_hookean_stress(props, sig, F):
     sig[3] = f * b01
     sig[4] = f * b12
     sig[5] = f * b20
+
+
+# ---------------------------------------------------------------------------
+# neo-Hookean matrix with two cord families (rebar-like cord-rubber layer)
+# ---------------------------------------------------------------------------
+# property slots of KIND_CORD_NH (0-5 as every kind: the matrix's small-strain E, nu, K, G):
+# 6 smeared cord modulus of family 1 [Pa] (E_cord A_R / (S t): per unit layer volume),
+# 7-9 its unit direction a1 in the reference configuration, 10 family 2's modulus,
+# 11-13 its direction a2, 14 the cords' modulus fraction in compression (0: slack, 1: as in tension).
+_CF1, _CA1, _CF2, _CA2, _CCOMP = 6, 7, 10, 11, 14
+
+
+@njit
+def _cord_family(props, sig, F, kf, ka, J):
+    """Add one cord family's Cauchy stress ``E (lam - 1) / (lam J) (F a0) x (F a0)``."""
+    ef = props[kf]
+    if ef == 0.0:
+        return
+    a0x, a0y, a0z = props[ka], props[ka + 1], props[ka + 2]
+    ax = F[0, 0] * a0x + F[0, 1] * a0y + F[0, 2] * a0z
+    ay = F[1, 0] * a0x + F[1, 1] * a0y + F[1, 2] * a0z
+    az = F[2, 0] * a0x + F[2, 1] * a0y + F[2, 2] * a0z
+    lam = math.sqrt(ax * ax + ay * ay + az * az)
+    if lam < 1.0:
+        ef *= props[_CCOMP]
+    # W_f = E_f / 2 (lam - 1)^2 per reference volume; Kirchhoff tau = lam W_f' n x n, n = F a0 / lam
+    c = ef * (lam - 1.0) / (lam * J)
+    sig[0] += c * ax * ax
+    sig[1] += c * ay * ay
+    sig[2] += c * az * az
+    sig[3] += c * ax * ay
+    sig[4] += c * ay * az
+    sig[5] += c * az * ax
+
+
+@njit
+def _cord_stress(props, sig, F):
+    """Cauchy stress of the neo-Hookean matrix (seed eqs. 5.1-5.5) plus two cord families."""
+    _neo_hookean_stress(props, sig, F)
+    J = _det3(F)
+    if not J > 0.0:
+        return
+    _cord_family(props, sig, F, _CF1, _CA1, J)
+    _cord_family(props, sig, F, _CF2, _CA2, J)
 
 
 # ---------------------------------------------------------------------------
@@ -536,6 +583,8 @@ def update_stress(props, sig, state, deps, F, dt):
         _elastic_trial(props, sig, deps)
     elif kind == KIND_NEO_HOOKEAN:
         _neo_hookean_stress(props, sig, F)
+    elif kind == KIND_CORD_NH:
+        _cord_stress(props, sig, F)
     else:
         _mdpc_update(props, sig, state, deps, F)
 
@@ -555,6 +604,8 @@ def wave_modulus(props):
     -------
     float
     """
+    if int(props[_KIND]) == KIND_CORD_NH:
+        return props[_KB] + 4.0 / 3.0 * props[_G] + props[_CF1] + props[_CF2]
     return props[_KB] + 4.0 / 3.0 * props[_G]
 
 
@@ -889,6 +940,67 @@ def neo_hookean_c10(C10, D1, rho, name="neo_hookean"):
     E = 9.0 * kb * mu / (3.0 * kb + mu)
     nu = (3.0 * kb - 2.0 * mu) / (2.0 * (3.0 * kb + mu))
     return neo_hookean(E, nu, rho, name=name)
+
+
+def neo_hookean_cords(C10, D1, rho, cords, compression=0.0, name="neo_hookean_cords"):
+    """Cord-rubber layer: neo-Hookean matrix (seed Table 5.3) with up to two cord families.
+
+    The cords of a family (Young's modulus ``E``, section ``A_R``, spacing ``S``, seed Table 5.4)
+    are smeared over the layer thickness ``t`` into the modulus ``E_f = E A_R / (S t)`` that
+    acts along their current direction only (rebar: axial strain of the cords, no bending):
+    strain energy ``W_f = E_f / 2 (lam - 1)^2`` per reference volume with the cord stretch
+    ``lam = |F a0|``, Cauchy stress ``sigma_f = E_f (lam - 1) / (lam J) (F a0) x (F a0)``. The
+    matrix is the compressible neo-Hookean solid (seed eqs. 5.1-5.5). The stress is computed
+    from ``F`` (hyperelastic: objective, path independent, no dissipation).
+
+    Parameters
+    ----------
+    C10 : float
+        Matrix constant [Pa] (mu = 2 C10).
+    D1 : float
+        Matrix constant [1/Pa] (K = 2 / D1).
+    rho : float
+        Density of the layer [kg/m^3].
+    cords : sequence of (E_f, direction)
+        One or two families: smeared modulus ``E_f`` [Pa] (>= 0) and the reference direction
+        (3 numbers, normalised here).
+    compression : float
+        Fraction of ``E_f`` the cords keep in compression, in [0, 1] (0: cords buckle, slack).
+    name : str
+
+    Returns
+    -------
+    Material
+        Kind ``"neo_hookean_cords"`` (code :data:`KIND_CORD_NH`); the P-wave modulus is
+        ``K + 4 mu / 3 + E_f1 + E_f2`` (the stiffest direction, for the time step).
+
+    >>> m = neo_hookean_cords(0.503e6, 0.04e-6, 1100.0, [(80e6, (1, 0, 0))])
+    >>> F = np.diag([1.001, 1.0, 1.0]); sig = np.zeros(6); st = np.zeros(NSTATE)
+    >>> update_stress(m.props, sig, st, np.zeros(6), F, 1e-6)
+    >>> round(float(sig[0]) / 1e3)       # (K + 4 mu / 3 + E_f) 1e-3, about [kPa]
+    131
+    """
+    base = neo_hookean_c10(C10, D1, rho, name=name)
+    props = base.props.copy()
+    props[_KIND] = KIND_CORD_NH
+    fam = list(cords)
+    if not 1 <= len(fam) <= 2:
+        raise KimaValueError("cords", f"one or two cord families, got {len(fam)}")
+    for k, (ef, a) in enumerate(fam):
+        ef = check_finite(f"cords[{k}].E_f", ef)
+        if ef < 0.0:
+            raise KimaValueError(f"cords[{k}].E_f", f"must be >= 0 Pa, got {ef}")
+        a = np.asarray(a, dtype=float).ravel()
+        n = float(np.linalg.norm(a)) if a.size == 3 and np.all(np.isfinite(a)) else 0.0
+        if n == 0.0:
+            raise KimaValueError(f"cords[{k}].direction", f"must be 3 finite numbers, not all 0, got {a}")
+        props[(_CF1, _CF2)[k]] = ef
+        props[(_CA1, _CA2)[k]:(_CA1, _CA2)[k] + 3] = a / n
+    c = check_finite("compression", compression)
+    if not 0.0 <= c <= 1.0:
+        raise KimaValueError("compression", f"must be in [0, 1], got {compression}")
+    props[_CCOMP] = c
+    return Material(name, "neo_hookean_cords", props)
 
 
 def mdpc(E, nu, rho, cohesion, beta, R, alpha, hardening_strain, hardening_pb, K=1.0,

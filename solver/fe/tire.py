@@ -47,7 +47,7 @@ from ..errors import KimaValueError
 from ..model import check_finite
 from .contact import Motion, Plate, RigidBody, RigidContact, node_penalty_stiffness
 from .explicit import ExplicitSettings, FEModel, run
-from .material import neo_hookean, neo_hookean_c10, wave_modulus
+from .material import neo_hookean, neo_hookean_c10, neo_hookean_cords, wave_modulus
 from .mesh import Mesh, graded_axis, hex_volumes
 
 __all__ = ["TireGeometry", "TireMesh", "TireSpec", "tire_mesh", "tire_materials", "cord_membrane_stiffness",
@@ -128,6 +128,24 @@ def cord_membrane_stiffness(plies=("carcass",)):
     return circ, merid
 
 
+def ply_sets():
+    """The cord plies of seed Table 5.4 by set: ``{"carcass"|"belt": (plies, k, rho_c, phi)}``
+    with the number of plies, one ply's ``E A_R / S`` [N/m], the cord density [kg/m^3] and one
+    ply's cord volume per unit area ``A_R / S`` [m]."""
+    out = {}
+    for r in read_commented_csv("fe_tire_materials.csv"):
+        if r["kind"] != "rebar":
+            continue
+        key = "belt" if r["component"].startswith("belt") else "carcass"
+        A = float(r["rebar_area_mm2"]) * 1e-6
+        S = float(r["rebar_spacing_mm"]) * 1e-3
+        n, k, rho, phi = out.get(key, (0, 0.0, 0.0, 0.0))
+        out[key] = (n + 1, float(r["youngs_MPa"]) * 1e6 * A / S, float(r["density_kg_m3"]), A / S)
+    if set(out) != {"carcass", "belt"}:
+        raise KimaValueError("fe_tire_materials.csv", "needs the belt and carcass cord rows (Table 5.4)")
+    return out
+
+
 def seed_load(deflection, inflation):
     """Wheel load [N] of the seed's FE tire at a deflection [m], Table 5.10 (eqs. 5.16, 5.17).
 
@@ -197,6 +215,8 @@ class TireGeometry:
         Inner layer: the carcass (and, on the crown, the belts) with their cords.
     crown_half_width : float
         Half width of the crown (tread) zone.
+    side_carcass_thickness : float, optional
+        Carcass layer of the sidewalls (default: ``carcass_thickness``).
     """
 
     outer_radius: float = 0.531
@@ -210,11 +230,19 @@ class TireGeometry:
     sidewall_thickness: float = 0.008
     carcass_thickness: float = 0.008
     crown_half_width: float = 0.09
+    side_carcass_thickness: float = None
+
+    @property
+    def side_carcass(self):
+        """Carcass thickness of the sidewalls [m] (``side_carcass_thickness``, default the crown's)."""
+        return self.carcass_thickness if self.side_carcass_thickness is None else self.side_carcass_thickness
 
     def validate(self):
         for f in ("outer_radius", "width", "rim_radius", "bead_half_width", "flange_height",
                   "tread_thickness", "sidewall_thickness", "carcass_thickness", "crown_half_width"):
             _pos(f, getattr(self, f))
+        if self.side_carcass_thickness is not None:
+            _pos("side_carcass_thickness", self.side_carcass_thickness)
         if not 0.1 < self.max_width_height < 0.9:
             raise KimaValueError("max_width_height", f"must be in (0.1, 0.9), got {self.max_width_height}")
         if not 1.5 <= self.crown_exponent <= 6.0:
@@ -327,6 +355,19 @@ class TireSpec:
         3-D only: material of the outer layer of the sidewalls, ``"rubber"`` (the sidewall
         rubber of Table 5.3) or ``"carcass"`` (the side carcass layer: a bias sidewall that is
         plies through its thickness).
+    cords : str
+        3-D only: ``"rebar"`` (default): the carcass layers are the cord-rubber material
+        :func:`solver.fe.material.neo_hookean_cords` -- the belt/carcass rubber of Table 5.3
+        with the cords of Table 5.4 smeared over the layer along their own directions (one
+        material row per element: the cord directions follow the element); ``"smeared"``:
+        the isotropic neo-Hookean layer of ``crown_modulus`` / ``side_modulus``.
+    carcass_angle, belt_angle : float
+        Cord angles [deg] to the circumferential direction (Table 5.4: +-50 and +-40; the seed
+        measures them from the shells' local 1-direction, which it does not name).
+    cord_compression : float
+        Fraction of the cord modulus kept in compression (0: the cords go slack).
+    cord_scale : float
+        Factor on the cords' ``E A_R / S`` of Table 5.4 (1: the seed's cords).
     """
 
     crown_modulus: float = 300e6
@@ -336,10 +377,25 @@ class TireSpec:
     foundation_exponent: float = FOUNDATION_EXPONENT
     foundation_poisson: float = 0.3
     side_outer: str = "rubber"
+    cords: str = "rebar"
+    carcass_angle: float = 50.0
+    belt_angle: float = 40.0
+    cord_compression: float = 0.0
+    cord_scale: float = 1.0
 
     def validate(self):
         for f in ("crown_modulus", "side_modulus", "foundation_modulus"):
             _pos(f, getattr(self, f))
+        if self.cords not in ("rebar", "orthotropic", "smeared"):
+            raise KimaValueError("cords", f"must be 'rebar', 'orthotropic' or 'smeared', got {self.cords!r}")
+        for f in ("carcass_angle", "belt_angle"):
+            v = check_finite(f, getattr(self, f))
+            if not 0.0 <= v <= 90.0:
+                raise KimaValueError(f, f"must be in [0, 90] deg, got {v}")
+        _pos("cord_scale", self.cord_scale)
+        v = check_finite("cord_compression", self.cord_compression)
+        if not 0.0 <= v <= 1.0:
+            raise KimaValueError("cord_compression", f"must be in [0, 1], got {v}")
         _pos("foundation_exponent", self.foundation_exponent, zero_ok=True)
         if self.side_outer not in ("rubber", "carcass"):
             raise KimaValueError("side_outer", f"must be 'rubber' or 'carcass', got {self.side_outer!r}")
@@ -403,7 +459,8 @@ def _orient(X, conn):
 
 def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=True, n_path=8,
               d_theta_fine=math.radians(4.0), d_theta_coarse=math.radians(15.0),
-              fine_angle=math.radians(32.0), foundation_layers=3, slab_thickness=None, inflation=0.0):
+              fine_angle=math.radians(32.0), foundation_layers=3, slab_thickness=None, inflation=0.0,
+              carcass_layers=2):
     """Build the reduced tire mesh (axle along y through the origin, z up, theta from the bottom).
 
     Parameters
@@ -429,6 +486,10 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
         Slab: y thickness [m] (default the tire width: forces are then per tire).
     inflation : float
         Gauge pressure [Pa] the slab's annulus modulus is taken at (:meth:`TireSpec.foundation`).
+    carcass_layers : int
+        3-D: element layers through the carcass (the cord-rubber layer under the tread and
+        sidewall rubber); with ``spec.cords == "rebar"`` the outermost of them carries the belts
+        on the crown, the others the carcass plies.
 
     Returns
     -------
@@ -447,52 +508,70 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
     if kind == "3d":
         if int(n_path) < 3:
             raise KimaValueError("n_path", f"must be >= 3, got {n_path}")
+        nc = int(carcass_layers)
+        if nc < 1:
+            raise KimaValueError("carcass_layers", f"must be >= 1, got {carcass_layers}")
         y, r, ny, nr = section_contour(geo, int(n_path))
         crown = np.abs(y) <= geo.crown_half_width + 1e-12
         wz = np.clip((geo.crown_half_width + 0.03 - y) / 0.03, 0.0, 1.0)   # blend over 30 mm
         t_out = geo.sidewall_thickness + wz * (geo.tread_thickness - geo.sidewall_thickness)
+        t_car = geo.side_carcass + wz * (geo.carcass_thickness - geo.side_carcass)
         if not half_width:                        # mirror to y < 0
             y = np.concatenate([-y[:0:-1], y])
             r = np.concatenate([r[:0:-1], r])
             ny = np.concatenate([-ny[:0:-1], ny])
             nr = np.concatenate([nr[:0:-1], nr])
             t_out = np.concatenate([t_out[:0:-1], t_out])
+            t_car = np.concatenate([t_car[:0:-1], t_car])
             crown = np.concatenate([crown[:0:-1], crown])
         nj = y.size
-        # through the thickness: k = 0 inner (cavity) surface, 1 carcass/outer interface, 2 outer
-        Y = np.empty((nj, 3))
-        R = np.empty((nj, 3))
-        Y[:, 2], R[:, 2] = y, r
-        Y[:, 1], R[:, 1] = y - t_out * ny, r - t_out * nr
-        Y[:, 0], R[:, 0] = Y[:, 1] - geo.carcass_thickness * ny, R[:, 1] - geo.carcass_thickness * nr
-        nid = lambda i, j, k: (i % nt) * nj * 3 + j * 3 + k   # noqa: E731
-        X = np.empty((nt * nj * 3, 3))
+        nk = nc + 2                               # node layers: 0 inner (cavity) ... nc+1 outer
+        # through the thickness: k = 0 inner surface, k = 1..nc carcass layers' tops, nc+1 outer surface
+        Y = np.empty((nj, nk))
+        R = np.empty((nj, nk))
+        Y[:, nk - 1], R[:, nk - 1] = y, r
+        Y[:, nc], R[:, nc] = y - t_out * ny, r - t_out * nr
+        for k in range(nc):
+            d = t_car * (nc - k) / nc
+            Y[:, k], R[:, k] = Y[:, nc] - d * ny, R[:, nc] - d * nr
+        nid = lambda i, j, k: (i % nt) * nj * nk + j * nk + k   # noqa: E731
+        X = np.empty((nt * nj * nk, 3))
         for i in range(nt):
             s, c = math.sin(th[i]), math.cos(th[i])
             for j in range(nj):
-                for k in range(3):
+                for k in range(nk):
                     X[nid(i, j, k)] = (R[j, k] * s, Y[j, k], -R[j, k] * c)
         conn, emat = [], []
+        cord_rows = []                             # (element, crown, layer k, theta_c, tangent)
         for i in range(ni):
+            tc = 0.5 * (th[i] + th[(i + 1) % nt]) if not (periodic and i == ni - 1) else 0.5 * (th[i] + np.pi)
             for j in range(nj - 1):
                 cz = crown[j] and crown[j + 1]
-                for k in range(2):
+                for k in range(nk - 1):
                     conn.append([nid(i, j, k), nid(i + 1, j, k), nid(i + 1, j + 1, k), nid(i, j + 1, k),
                                  nid(i, j, k + 1), nid(i + 1, j, k + 1), nid(i + 1, j + 1, k + 1),
                                  nid(i, j + 1, k + 1)])
-                    if k == 0:
+                    if k < nc:
                         emat.append(MAT_CROWN if cz else MAT_SIDE_CARCASS)
+                        if spec.cords != "smeared":
+                            dY = 0.5 * (Y[j + 1, k] + Y[j + 1, k + 1] - Y[j, k] - Y[j, k + 1])
+                            dR = 0.5 * (R[j + 1, k] + R[j + 1, k + 1] - R[j, k] - R[j, k + 1])
+                            cord_rows.append((len(emat) - 1, cz, k, tc, dY, dR,
+                                              0.5 * (t_car[j] + t_car[j + 1])))
                     else:
                         emat.append(MAT_TREAD if cz else side_out)
         conn = _orient(X, np.array(conn, dtype=np.int64))
+        emat = np.array(emat, dtype=np.int64)
+        if cord_rows:
+            emat = _cord_materials(mats, emat, cord_rows, spec, nc)
         ends = [nj - 1] if half_width else [0, nj - 1]
-        rim = [nid(i, j, k) for i in range(nt) for j in ends for k in range(3)]
-        tread = [nid(i, j, 2) for i in range(nt) for j in range(nj) if crown[j]]
+        rim = [nid(i, j, k) for i in range(nt) for j in ends for k in range(nk)]
+        tread = [nid(i, j, nk - 1) for i in range(nt) for j in range(nj) if crown[j]]
         inner = [nid(i, j, 0) for i in range(nt) for j in range(nj)]
         faces = [[nid(i, j, 0), nid(i + 1, j, 0), nid(i + 1, j + 1, 0), nid(i, j + 1, 0)]
                  for i in range(ni) for j in range(nj - 1)]
-        sym_y = [nid(i, 0, k) for i in range(nt) for k in range(3)] if half_width else []
-        sym_x = ([nid(i, j, k) for i in (0, nt - 1) for j in range(nj) for k in range(3)]
+        sym_y = [nid(i, 0, k) for i in range(nt) for k in range(nk)] if half_width else []
+        sym_x = ([nid(i, j, k) for i in (0, nt - 1) for j in range(nj) for k in range(nk)]
                  if not periodic else [])
         factor = (2.0 if half_ring else 1.0) * (2.0 if half_width else 1.0)
         plane_strain = False
@@ -536,6 +615,49 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
     faces = _orient_faces(mesh, np.array(faces, dtype=np.int64))
     return TireMesh(mesh=mesh, inner_faces=faces, kind=kind, factor=factor, geometry=geo, materials=mats,
                     half_ring=bool(half_ring), half_width=bool(half_width) and kind == "3d")
+
+
+def _cord_materials(mats, emat, rows, spec, nc):
+    """Append one :func:`neo_hookean_cords` row per carcass element (its cords' directions) to
+    ``mats`` and point ``emat`` at them.
+
+    The plies of seed Table 5.4 are smeared over the layers that carry them: on the crown the
+    outermost carcass layer carries the two belt plies and the others the four carcass plies
+    (all of them when ``nc == 1``: the belt then adds to the same layer as a second pair of
+    families is not available, so the belts are left out and said so in docs/fe_tire.md); on
+    the sidewalls every carcass layer carries the carcass plies. A ply set of ``n`` plies at
+    ``+-alpha`` over the thickness ``t_g`` gives each family ``E_f = (n / 2) E A_R / (S t_g)``
+    along ``cos(alpha) e_theta +- sin(alpha) e_m`` (``e_theta`` circumferential, ``e_m`` the
+    meridian's tangent); the layer density is the rubber's with the cords' volume fraction
+    replaced by the cords' density (Tables 5.3, 5.4).
+    """
+    rows_db = _material_rows()
+    rub = rows_db["belt_carcass_rubber"]
+    C10, D1, rho_r = float(rub["C10_MPa"]) * 1e6, float(rub["D1_per_MPa"]) * 1e-6, float(rub["density_kg_m3"])
+    plies = ply_sets()
+    out = emat.copy()
+    for e, cz, k, tc, dY, dR, tcar in rows:
+        belt = cz and k == nc - 1 and nc > 1
+        key = "belt" if belt else "carcass"
+        n, kply, rho_c, phi = plies[key]
+        t_g = tcar / nc * (1 if belt else (nc - 1 if (cz and nc > 1) else nc))
+        ef = 0.5 * n * kply * spec.cord_scale / t_g
+        if spec.cords == "orthotropic":          # netting projections (cos^4, sin^4) on e_theta, e_m
+            a = math.radians(spec.belt_angle if belt else spec.carcass_angle)
+            ef_t, ef_m = 2.0 * ef * math.cos(a) ** 4, 2.0 * ef * math.sin(a) ** 4
+        frac = min(n * phi / t_g, 0.9)
+        rho = rho_r * (1.0 - frac) + rho_c * frac
+        a = math.radians(spec.belt_angle if belt else spec.carcass_angle)
+        et = np.array([math.cos(tc), 0.0, math.sin(tc)])
+        em = np.array([dR * math.sin(tc), dY, -dR * math.cos(tc)])
+        em /= np.linalg.norm(em)
+        if spec.cords == "orthotropic":
+            fam = [(ef_t, et), (ef_m, em)]
+        else:
+            fam = [(ef, math.cos(a) * et + math.sin(a) * em), (ef, math.cos(a) * et - math.sin(a) * em)]
+        out[e] = len(mats)
+        mats.append(neo_hookean_cords(C10, D1, rho, fam, compression=spec.cord_compression, name=f"{key}_cords"))
+    return out
 
 
 def _orient_faces(mesh, faces):
@@ -753,7 +875,7 @@ class RimTie:
         self.elastic = 0.0
 
     @classmethod
-    def from_mesh(cls, body, tm, stiffness_ratio=TIE_RATIO):
+    def from_mesh(cls, body, tm, stiffness_ratio=TIE_RATIO, dt=None):
         """Tie the node set ``rim`` of a :class:`TireMesh` as stiffly as the time step allows.
 
         ``k_i = stiffness_ratio m_i / dt_est^2`` with the lumped node mass ``m_i`` and the
@@ -761,6 +883,8 @@ class RimTie:
         ``stiffness_ratio`` (default 0.5) below the central-difference limit
         ``4 (1 - (dt/dt_crit)^2)`` (0.76 at the engine's safety factor 0.9). This is far
         stiffer than the elements next to the rim, so the tie adds no visible compliance.
+        ``dt`` [s]: the step the run will take when it is longer than the estimate (mass
+        scaling: the springs are then softened to keep ``k dt^2 / m <= stiffness_ratio``).
         """
         mesh = tm.mesh
         nodes = mesh.node_sets["rim"]
@@ -768,7 +892,7 @@ class RimTie:
         if r > 0.75:
             raise KimaValueError("stiffness_ratio", f"must be <= 0.75 (stability), got {r}")
         m = lumped_mass(mesh, tm.materials)[nodes]
-        dt = stable_step(tm)
+        dt = max(stable_step(tm), 0.0 if dt is None else _pos("dt", dt))
         return cls(body, nodes, mesh.X, r * m / dt ** 2, mass=m)
 
     def check_stability(self, dt, dt_crit):
@@ -981,7 +1105,7 @@ def plate_test(inflation=500e3, kind="3d", spec=None, geometry=None, travel=0.04
         plate_motion = Motion()
         t_end = t0 + t_load + _pos("t_hold", t_hold, zero_ok=True)
     rim = RigidBody("rim", Plate(0.1, 0.1), position=(0.0, 0.0, 0.0), motion=rim_motion)
-    tie = RimTie.from_mesh(rim, tm)
+    tie = RimTie.from_mesh(rim, tm, dt=mass_scaling_dt)
     plate = RigidBody("plate", Plate(1.0, 0.8, thickness=0.1), position=(0.0, 0.5 * (geo.width if kind == "slab" else 0.0), z0),
                       rotation=(math.pi, 0.0, 0.0), motion=plate_motion)
     tread = mesh.node_sets["tread"]

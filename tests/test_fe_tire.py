@@ -344,3 +344,33 @@ def test_cord_material_objective_energy_consistent_and_wave_modulus():
 def test_cord_material_bad_input(kw, field):
     with pytest.raises(KimaValueError, match=field.replace("[", r"\[").replace("]", r"\]")):
         _cord_mat(**kw)
+
+
+def test_3d_mesh_carcass_layers_and_cord_directions():
+    """Two carcass element layers with Table 5.4's plies: belts on the crown's outer carcass layer,
+    cords tangent to the wall at +-alpha to the circumference, the plies' E A_R / S conserved."""
+    geo = TireGeometry()
+    tm = tire_mesh("3d", geometry=geo, n_path=6, d_theta_fine=math.radians(10), d_theta_coarse=math.radians(30))
+    m = tm.mesh
+    assert np.all(m.volumes() > 0)
+    cord = np.flatnonzero(m.elem_mat >= 5)
+    assert cord.size == 2 * m.n_elements // 3                 # 2 of the 3 layers through the wall
+    k_car, k_belt = 550e6 * 0.385e-6 / 1.27e-3, 4950e6 * 0.332e-6 / 1.27e-3     # seed Table 5.4, one ply
+    crown_sum = 0.0
+    for e in cord:
+        mat = tm.materials[m.elem_mat[e]]
+        x = m.X[m.conn[e]]
+        ec = (x[1] - x[0]) + (x[2] - x[3])                       # circumferential (i) edges
+        em = (x[3] - x[0]) + (x[2] - x[1])                       # meridional (j) edges
+        ec, em = ec / np.linalg.norm(ec), em / np.linalg.norm(em)
+        nrm = np.cross(ec, em)
+        nrm /= np.linalg.norm(nrm)
+        a1, a2 = mat.props[7:10], mat.props[11:14]
+        alpha = math.radians(40.0 if mat.name.startswith("belt") else 50.0)
+        for a in (a1, a2):
+            assert abs(a @ nrm) < 0.03                          # in the wall's plane
+            assert a @ ec == pytest.approx(math.cos(alpha), abs=0.03)
+        assert a1 @ em == pytest.approx(-(a2 @ em), abs=1e-9)   # the crossed pair
+        if e in (0, 1):                                          # the column at the bottom, crown centre
+            crown_sum += (mat.props[6] + mat.props[10]) * 0.5 * geo.carcass_thickness
+    assert crown_sum == pytest.approx(4 * k_car + 2 * k_belt, rel=1e-9)

@@ -306,7 +306,8 @@ class TireMesh:
     ----------
     mesh : Mesh
         Elements and node sets: ``rim`` (nodes tied to the rim), ``tread`` (outer crown
-        surface, the contact slave set), ``inner`` (the pressurised surface), ``sym_x``
+        surface), ``outer`` (the whole outer surface but the rim nodes: the plate test's contact
+        slave set; the slab: the tread), ``inner`` (the pressurised surface), ``sym_x``
         (nodes on the plane x = 0 of a half ring), ``sym_y`` (nodes on y = 0 of a half width).
     inner_faces : ndarray (nf, 4) int64
         Pressurised faces, node order such that ``0.5 (x2 - x0) x (x3 - x1)`` points out of
@@ -368,6 +369,12 @@ class TireSpec:
         Fraction of the cord modulus kept in compression (0: the cords go slack).
     cord_scale : float
         Factor on the cords' ``E A_R / S`` of Table 5.4 (1: the seed's cords).
+    tread_land_ratio : float
+        3-D: the tread layer homogenises the lug pattern: with the land ratio ``phi`` < 1 (the
+        share of the tread surface that is lugs) it is a compressible neo-Hookean layer of
+        ``E = phi E_tread`` (``E_tread = 9 K mu / (3 K + mu)`` of Table 5.3), Poisson's ratio
+        0.2 and density ``phi rho_tread`` (lugs free to bulge into the voids); 1: the solid
+        tread rubber of Table 5.3.
     """
 
     crown_modulus: float = 300e6
@@ -382,6 +389,7 @@ class TireSpec:
     belt_angle: float = 40.0
     cord_compression: float = 0.0
     cord_scale: float = 1.0
+    tread_land_ratio: float = 1.0
 
     def validate(self):
         for f in ("crown_modulus", "side_modulus", "foundation_modulus"):
@@ -393,6 +401,9 @@ class TireSpec:
             if not 0.0 <= v <= 90.0:
                 raise KimaValueError(f, f"must be in [0, 90] deg, got {v}")
         _pos("cord_scale", self.cord_scale)
+        v = check_finite("tread_land_ratio", self.tread_land_ratio)
+        if not 0.05 <= v <= 1.0:
+            raise KimaValueError("tread_land_ratio", f"must be in [0.05, 1], got {v}")
         v = check_finite("cord_compression", self.cord_compression)
         if not 0.0 <= v <= 1.0:
             raise KimaValueError("cord_compression", f"must be in [0, 1], got {v}")
@@ -415,6 +426,8 @@ class TireSpec:
         return self.foundation_modulus * (p / FOUNDATION_P_REF) ** self.foundation_exponent
 
 
+#: Poisson's ratio of the homogenised lug layer (TireSpec.tread_land_ratio < 1): lugs bulge into the voids.
+TREAD_LUG_POISSON = 0.2
 #: elem_mat indices of the tire's materials.
 MAT_TREAD, MAT_SIDEWALL, MAT_CROWN, MAT_SIDE_CARCASS, MAT_FOUNDATION = 0, 1, 2, 3, 4
 
@@ -436,7 +449,11 @@ def tire_materials(spec=None, inflation=0.0):
         return neo_hookean_c10(float(r["C10_MPa"]) * 1e6, float(r["D1_per_MPa"]) * 1e-6,
                                float(r["density_kg_m3"]), name=name)
     rho_c = float(rows["belt_carcass_rubber"]["density_kg_m3"])
-    return [rubber("tread"), rubber("sidewall"),
+    tread = rubber("tread")
+    if spec.tread_land_ratio < 1.0:              # the lug layer, homogenised (TireSpec.tread_land_ratio)
+        phi = spec.tread_land_ratio
+        tread = neo_hookean(phi * float(tread.props[2]), TREAD_LUG_POISSON, phi * tread.rho, name="tread_lugs")
+    return [tread, rubber("sidewall"),
             neo_hookean(spec.crown_modulus, spec.carcass_poisson, rho_c, name="crown_carcass"),
             neo_hookean(spec.side_modulus, spec.carcass_poisson, rho_c, name="side_carcass"),
             neo_hookean(max(spec.foundation(inflation), 1e3), spec.foundation_poisson, 100.0,
@@ -567,6 +584,7 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
         ends = [nj - 1] if half_width else [0, nj - 1]
         rim = [nid(i, j, k) for i in range(nt) for j in ends for k in range(nk)]
         tread = [nid(i, j, nk - 1) for i in range(nt) for j in range(nj) if crown[j]]
+        outer = [nid(i, j, nk - 1) for i in range(nt) for j in range(nj) if j not in ends]
         inner = [nid(i, j, 0) for i in range(nt) for j in range(nj)]
         faces = [[nid(i, j, 0), nid(i + 1, j, 0), nid(i + 1, j + 1, 0), nid(i, j + 1, 0)]
                  for i in range(ni) for j in range(nj - 1)]
@@ -600,6 +618,7 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
         conn = _orient(X, np.array(conn, dtype=np.int64))
         rim = [nid(i, 0, l) for i in range(nt) for l in range(2)]
         tread = [nid(i, nk - 1, l) for i in range(nt) for l in range(2)]
+        outer = tread
         inner = [nid(i, nf, l) for i in range(nt) for l in range(2)]
         faces = [[nid(i, nf, 0), nid(i + 1, nf, 0), nid(i + 1, nf, 1), nid(i, nf, 1)] for i in range(ni)]
         sym_y = []
@@ -609,7 +628,8 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
     else:
         raise KimaValueError("kind", f"must be '3d' or 'slab', got {kind!r}")
     mesh = Mesh(X, conn, np.array(emat, dtype=np.int64), plane_strain=plane_strain)
-    for name, nodes in (("rim", rim), ("tread", tread), ("inner", inner), ("sym_x", sym_x), ("sym_y", sym_y)):
+    for name, nodes in (("rim", rim), ("tread", tread), ("outer", outer), ("inner", inner), ("sym_x", sym_x),
+                        ("sym_y", sym_y)):
         if nodes:
             mesh.add_node_set(name, nodes)
     faces = _orient_faces(mesh, np.array(faces, dtype=np.int64))
@@ -1109,9 +1129,10 @@ def plate_test(inflation=500e3, kind="3d", spec=None, geometry=None, travel=0.04
     plate = RigidBody("plate", Plate(1.0, 0.8, thickness=0.1), position=(0.0, 0.5 * (geo.width if kind == "slab" else 0.0), z0),
                       rotation=(math.pi, 0.0, 0.0), motion=plate_motion)
     tread = mesh.node_sets["tread"]
-    contact = RigidContact.from_mesh([plate], mesh.X, mesh.conn, tread, wave_modulus=_element_wave_moduli(tm),
-                                     mass=lumped_mass(mesh, tm.materials), penalty_factor=penalty_factor, mu=mu)
-    area = _ContactArea(contact, mesh.surface_faces("tread"), mesh.X)
+    contact = RigidContact.from_mesh([plate], mesh.X, mesh.conn, mesh.node_sets["outer"],
+                                     wave_modulus=_element_wave_moduli(tm), mass=lumped_mass(mesh, tm.materials),
+                                     penalty_factor=penalty_factor, mu=mu)
+    area = _ContactArea(contact, mesh.surface_faces("outer"), mesh.X)
     for prov in (press, tie, contact, area):
         model.add_provider(prov)
     bottom = int(tread[np.argmin(mesh.X[tread, 2])])

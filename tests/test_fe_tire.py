@@ -14,8 +14,8 @@ import pytest
 from solver.errors import KimaValueError
 from solver.fe.contact import Motion, Plate, RigidBody
 from solver.fe.material import neo_hookean_c10
-from solver.fe.tire import (InflationPressure, RimTie, TireGeometry, TireSpec, cord_membrane_stiffness, inflate,
-                            plate_test, seed_deflection, seed_load, seed_soil_sinkage, slab_ring_growth,
+from solver.fe.tire import (MASS_SCALING_3D, InflationPressure, RimTie, TireGeometry, TireSpec,
+                            cord_membrane_stiffness, inflate, plate_test, seed_deflection, seed_load, seed_soil_sinkage, slab_ring_growth,
                             static_sinking, tire_mesh)
 
 CUBE_FACES = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
@@ -373,4 +373,41 @@ def test_3d_mesh_carcass_layers_and_cord_directions():
         assert a1 @ em == pytest.approx(-(a2 @ em), abs=1e-9)   # the crossed pair
         if e in (0, 1):                                          # the column at the bottom, crown centre
             crown_sum += (mat.props[6] + mat.props[10]) * 0.5 * geo.carcass_thickness
-    assert crown_sum == pytest.approx(4 * k_car + 2 * k_belt, rel=1e-9)
+    assert crown_sum == pytest.approx((4 * k_car + 2 * k_belt) * TireSpec().cord_factor(0.0), rel=1e-9)
+
+
+def test_3d_plate_test_coarse_conservation_growth_and_contact():
+    """A coarse quarter of the 3-D cord tire on the plate: the rim carries the plate's load, the
+    energy balances, the inflated crown grows, the deflection grows with the load, and the load
+    over the contact area is of the order of the pressure or more (docs/fe_tire.md)."""
+    p = 500e3
+    res = plate_test(p, kind="3d", travel=0.02, t_load=0.15, mass_scaling_dt=MASS_SCALING_3D,
+                     mesh_options=dict(n_path=5, d_theta_fine=math.radians(8), d_theta_coarse=math.radians(30)))
+    ok = res.load_N > 3e3
+    assert ok.sum() > 20
+    assert np.allclose(res.rim_load_N[ok], res.load_N[ok], rtol=0.05, atol=500.0)
+    assert res.energies["balance_error"] < 1e-3
+    assert res.inflation_growth_m > 0.0
+    d = [res.deflection_at(F) for F in (3e3, 6e3, 9e3)]
+    assert d[0] < d[1] < d[2]
+    q = res.load_N[ok] / res.contact_area_m2[ok]
+    assert 0.5 * p < float(np.median(q)) < 4.0 * p
+
+
+@pytest.fixture(scope="module")
+def tire3d_runs():
+    return {p: plate_test(p, kind="3d", mass_scaling_dt=MASS_SCALING_3D) for p in (500e3, 700e3)}
+
+
+def test_3d_tire_follows_seed_table_5_10(tire3d_runs):
+    """The calibrated 3-D tire (default mesh and TireSpec) against the seed's load-deflection laws
+    (Table 5.10, eqs. 5.16/5.17) on the rigid plate: within 5 % from 20 to 40 kN at both pressures;
+    the rim carries the load and the energy balances."""
+    for p, res in tire3d_runs.items():
+        for F, d, s, err in res.compare_seed([20e3, 25e3, 30e3, 35e3, 40e3]):
+            assert abs(err) <= 0.05, (p, F, d, s)
+        ok = res.load_N > 5e3
+        assert np.allclose(res.rim_load_N[ok], res.load_N[ok], rtol=0.05, atol=500.0)
+        assert res.energies["balance_error"] < 1e-3
+    for F in (20e3, 30e3, 40e3):
+        assert tire3d_runs[700e3].deflection_at(F) < tire3d_runs[500e3].deflection_at(F)

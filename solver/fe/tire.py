@@ -54,7 +54,8 @@ __all__ = ["TireGeometry", "TireMesh", "TireSpec", "tire_mesh", "tire_materials"
            "InflationPressure", "RimTie", "PlateTestResult", "plate_test", "seed_deflection",
            "seed_load", "lumped_mass", "stable_step", "inflate", "slab_ring_growth", "plot_plate_test",
            "write_plate_test", "register_tire", "plot_tire", "static_sinking", "SinkingResult",
-           "seed_soil_sinkage", "plot_sinking", "RIM_RADIUS", "FOUNDATION_E_REF", "FOUNDATION_EXPONENT"]
+           "seed_soil_sinkage", "plot_sinking", "ply_sets", "MASS_SCALING_3D", "RIM_RADIUS", "FOUNDATION_E_REF",
+           "FOUNDATION_EXPONENT", "CORD_SCALE_REF", "CORD_EXPONENT", "TREAD_LAND_RATIO"]
 
 #: Nominal rim radius of the 10.00-20 tire size (20 in rim) [m]; not a seed value.
 RIM_RADIUS = 0.254
@@ -63,6 +64,15 @@ RIM_RADIUS = 0.254
 FOUNDATION_E_REF = 3.6e6
 FOUNDATION_EXPONENT = 1.31
 FOUNDATION_P_REF = 500e3
+#: 3-D calibration (docs/fe_tire.md): the cord factor kappa = kappa_ref (p / p_ref)^m on Table 5.4's
+#: cord stiffness, kappa_ref at p_ref = 500 kPa, fitted to Table 5.10 at 500 and 700 kPa; and the
+#: tread's land ratio (homogenised lug layer), fitted to the curvature of the Table 5.10 law.
+CORD_SCALE_REF = 24.0
+CORD_EXPONENT = 1.33
+CORD_P_REF = 500e3
+TREAD_LAND_RATIO = 0.4
+#: Mass-scaling target step [s] of the 3-D plate test (quasi-static; the cord layers' step is ~1.5 us).
+MASS_SCALING_3D = 1e-5
 
 
 def _pos(name, value, zero_ok=False):
@@ -368,7 +378,11 @@ class TireSpec:
     cord_compression : float
         Fraction of the cord modulus kept in compression (0: the cords go slack).
     cord_scale : float
-        Factor on the cords' ``E A_R / S`` of Table 5.4 (1: the seed's cords).
+        Factor ``kappa_ref`` on the cords' ``E A_R / S`` of Table 5.4 at ``p_ref`` = 500 kPa
+        (1: the seed's cords; the calibrated default: docs/fe_tire.md).
+    cord_exponent : float
+        ``m`` in the cord factor ``kappa = kappa_ref (p / p_ref)^m`` (:meth:`cord_factor`; 0: a
+        factor independent of the pressure).
     tread_land_ratio : float
         3-D: the tread layer homogenises the lug pattern: with the land ratio ``phi`` < 1 (the
         share of the tread surface that is lugs) it is a compressible neo-Hookean layer of
@@ -387,9 +401,10 @@ class TireSpec:
     cords: str = "rebar"
     carcass_angle: float = 50.0
     belt_angle: float = 40.0
-    cord_compression: float = 0.0
-    cord_scale: float = 1.0
-    tread_land_ratio: float = 1.0
+    cord_compression: float = 1.0
+    cord_scale: float = CORD_SCALE_REF
+    cord_exponent: float = CORD_EXPONENT
+    tread_land_ratio: float = TREAD_LAND_RATIO
 
     def validate(self):
         for f in ("crown_modulus", "side_modulus", "foundation_modulus"):
@@ -401,6 +416,7 @@ class TireSpec:
             if not 0.0 <= v <= 90.0:
                 raise KimaValueError(f, f"must be in [0, 90] deg, got {v}")
         _pos("cord_scale", self.cord_scale)
+        _pos("cord_exponent", self.cord_exponent, zero_ok=True)
         v = check_finite("tread_land_ratio", self.tread_land_ratio)
         if not 0.05 <= v <= 1.0:
             raise KimaValueError("tread_land_ratio", f"must be in [0.05, 1], got {v}")
@@ -415,6 +431,17 @@ class TireSpec:
             if not -0.5 < v < 0.5:
                 raise KimaValueError(f, f"must be in (-0.5, 0.5), got {v}")
         return self
+
+    def cord_factor(self, inflation):
+        """Factor on Table 5.4's cord stiffness at a pressure [Pa]: ``kappa_ref (p / p_ref)^m``.
+
+        ``inflation = 0`` (a mesh built without a pressure) takes the reference pressure 500 kPa.
+
+        >>> round(TireSpec().cord_factor(700e3), 1), TireSpec().cord_factor(0.0) == TireSpec().cord_scale
+        (37.5, True)
+        """
+        p = _pos("inflation", inflation, zero_ok=True)
+        return self.cord_scale * ((p if p > 0.0 else CORD_P_REF) / CORD_P_REF) ** self.cord_exponent
 
     def foundation(self, inflation):
         """Young's modulus [Pa] of the slab's equivalent sidewall annulus at a pressure [Pa].
@@ -502,7 +529,8 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
     slab_thickness : float, optional
         Slab: y thickness [m] (default the tire width: forces are then per tire).
     inflation : float
-        Gauge pressure [Pa] the slab's annulus modulus is taken at (:meth:`TireSpec.foundation`).
+        Gauge pressure [Pa] the slab's annulus modulus (:meth:`TireSpec.foundation`) and the 3-D
+        tire's cord factor (:meth:`TireSpec.cord_factor`; 0: that of 500 kPa) are taken at.
     carcass_layers : int
         3-D: element layers through the carcass (the cord-rubber layer under the tread and
         sidewall rubber); with ``spec.cords == "rebar"`` the outermost of them carries the belts
@@ -580,7 +608,7 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
         conn = _orient(X, np.array(conn, dtype=np.int64))
         emat = np.array(emat, dtype=np.int64)
         if cord_rows:
-            emat = _cord_materials(mats, emat, cord_rows, spec, nc)
+            emat = _cord_materials(mats, emat, cord_rows, spec, nc, spec.cord_factor(inflation))
         ends = [nj - 1] if half_width else [0, nj - 1]
         rim = [nid(i, j, k) for i in range(nt) for j in ends for k in range(nk)]
         tread = [nid(i, j, nk - 1) for i in range(nt) for j in range(nj) if crown[j]]
@@ -637,7 +665,7 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
                     half_ring=bool(half_ring), half_width=bool(half_width) and kind == "3d")
 
 
-def _cord_materials(mats, emat, rows, spec, nc):
+def _cord_materials(mats, emat, rows, spec, nc, kappa):
     """Append one :func:`neo_hookean_cords` row per carcass element (its cords' directions) to
     ``mats`` and point ``emat`` at them.
 
@@ -661,7 +689,7 @@ def _cord_materials(mats, emat, rows, spec, nc):
         key = "belt" if belt else "carcass"
         n, kply, rho_c, phi = plies[key]
         t_g = tcar / nc * (1 if belt else (nc - 1 if (cz and nc > 1) else nc))
-        ef = 0.5 * n * kply * spec.cord_scale / t_g
+        ef = 0.5 * n * kply * kappa / t_g
         if spec.cords == "orthotropic":          # netting projections (cos^4, sin^4) on e_theta, e_m
             a = math.radians(spec.belt_angle if belt else spec.carcass_angle)
             ef_t, ef_m = 2.0 * ef * math.cos(a) ** 4, 2.0 * ef * math.sin(a) ** 4
@@ -1304,7 +1332,7 @@ def _cli_tire(args):
         name = f"tire_{args.kind}_{p / 1e3:.0f}kPa"
         print(f"plate test: {args.kind}, {p / 1e3:.0f} kPa", file=sys.stderr)
         res = plate_test(p, kind=args.kind, travel=args.travel, out=str(out), name=name,
-                         progress=not args.no_progress)
+                         progress=not args.no_progress, mass_scaling_dt=MASS_SCALING_3D if args.kind == "3d" else None)
         write_plate_test(res, out / f"{name}_load_deflection.csv")
         results.append(res)
         for F, d, s, err in res.compare_seed([F for F in args.loads if F <= res.load_N.max()]):

@@ -99,7 +99,7 @@ def test_full_3d_ring_inflates_round_without_resultant():
                                                            d_theta_fine=math.radians(20),
                                                            d_theta_coarse=math.radians(20),
                                                            fine_angle=math.radians(40)),   # uniform
-                                t_inflate=0.02, t_settle=0.02)
+                                t_inflate=0.02, t_settle=0.02, mass_scaling_dt=MASS_SCALING_3D)
     xf = tm.mesh.X[tm.inner_faces]
     area = float(np.sum(0.5 * np.linalg.norm(np.cross(xf[:, 2] - xf[:, 0], xf[:, 3] - xf[:, 1]), axis=1)))
     scale = p * area
@@ -233,6 +233,14 @@ def test_seed_laws_and_cords():
     (lambda: tire_mesh("3d", geometry=TireGeometry(width=0.0)), "width"),
     (lambda: seed_deflection(30e3, 600e3), "inflation"),
     (lambda: cord_membrane_stiffness(("bead",)), "plies"),
+    (lambda: tire_mesh("3d", spec=TireSpec(cords="steel")), "cords"),
+    (lambda: tire_mesh("3d", spec=TireSpec(cord_scale=0.0)), "cord_scale"),
+    (lambda: tire_mesh("3d", spec=TireSpec(cord_exponent=float("nan"))), "cord_exponent"),
+    (lambda: tire_mesh("3d", spec=TireSpec(tread_land_ratio=1.5)), "tread_land_ratio"),
+    (lambda: tire_mesh("3d", spec=TireSpec(carcass_angle=120.0)), "carcass_angle"),
+    (lambda: tire_mesh("3d", spec=TireSpec(cord_compression=-0.1)), "cord_compression"),
+    (lambda: tire_mesh("3d", carcass_layers=0), "carcass_layers"),
+    (lambda: tire_mesh("3d", geometry=TireGeometry(side_carcass_thickness=-0.01)), "side_carcass_thickness"),
 ])
 def test_bad_input_names_the_field(call, field):
     with pytest.raises(KimaValueError, match=field):

@@ -459,14 +459,16 @@ TREAD_LUG_POISSON = 0.2
 MAT_TREAD, MAT_SIDEWALL, MAT_CROWN, MAT_SIDE_CARCASS, MAT_FOUNDATION = 0, 1, 2, 3, 4
 
 
-def tire_materials(spec=None, inflation=0.0):
+def tire_materials(spec=None, inflation=0.0, lugs=False):
     """Materials of the reduced tire, indexed by ``MAT_*`` (seed Table 5.3 rubber).
 
     Tread and sidewall rubber are the seed's neo-Hookean constants (Table 5.3); the carcass
     layers are neo-Hookean with the calibrated moduli of ``spec`` and the density of the
     belt/carcass rubber (Table 5.3; the cords' own mass is not added); the slab's
     equivalent sidewall annulus (slab) has the modulus ``spec.foundation(inflation)`` and a
-    density of 100 kg/m^3 (the sidewalls' mass, about 17 kg, spread over the annulus).
+    density of 100 kg/m^3 (the sidewalls' mass, about 17 kg, spread over the annulus). With
+    ``lugs`` (the 3-D tire) and ``spec.tread_land_ratio < 1`` the tread is the homogenised lug
+    layer of :class:`TireSpec`; the slab keeps the solid tread rubber it was calibrated with.
     """
     spec = (spec or TireSpec()).validate()
     rows = _material_rows()
@@ -477,7 +479,7 @@ def tire_materials(spec=None, inflation=0.0):
                                float(r["density_kg_m3"]), name=name)
     rho_c = float(rows["belt_carcass_rubber"]["density_kg_m3"])
     tread = rubber("tread")
-    if spec.tread_land_ratio < 1.0:              # the lug layer, homogenised (TireSpec.tread_land_ratio)
+    if lugs and spec.tread_land_ratio < 1.0:     # the lug layer, homogenised (TireSpec.tread_land_ratio)
         phi = spec.tread_land_ratio
         tread = neo_hookean(phi * float(tread.props[2]), TREAD_LUG_POISSON, phi * tread.rho, name="tread_lugs")
     return [tread, rubber("sidewall"),
@@ -542,7 +544,7 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
     """
     geo = (geometry or TireGeometry()).validate()
     spec = (spec or TireSpec()).validate()
-    mats = tire_materials(spec, inflation)
+    mats = tire_materials(spec, inflation, lugs=kind == "3d")
     side_out = MAT_SIDEWALL if spec.side_outer == "rubber" else MAT_SIDE_CARCASS
     th, periodic = _theta_axis(half_ring, _pos("d_theta_fine", d_theta_fine),
                                _pos("d_theta_coarse", d_theta_coarse), _pos("fine_angle", fine_angle))
@@ -1223,9 +1225,10 @@ def plot_plate_test(results, path, title=None):
 
 
 def inflate(inflation=500e3, kind="3d", spec=None, geometry=None, mesh_options=None, t_inflate=0.03,
-            t_settle=0.03, rayleigh_alpha=60.0, out=None, name="tire_inflate", progress=False):
+            t_settle=0.03, rayleigh_alpha=60.0, out=None, name="tire_inflate", progress=False, mass_scaling_dt=None):
     """Inflate the tire on a held rim (seed ch. 5.5.2): the pressure ramps in (half cosine)
-    over ``t_inflate`` and is held ``t_settle`` with mass-proportional damping.
+    over ``t_inflate`` and is held ``t_settle`` with mass-proportional damping (``mass_scaling_dt``:
+    the engine's mass-scaling target step [s], e.g. :data:`MASS_SCALING_3D`).
 
     Returns
     -------
@@ -1241,11 +1244,12 @@ def inflate(inflation=500e3, kind="3d", spec=None, geometry=None, mesh_options=N
     if "sym_y" in tm.mesh.node_sets:
         model.roller("sym_y", "y")
     press = InflationPressure(tm.inner_faces, lambda t: p * _smooth(t / t_inflate), factor=tm.factor)
-    tie = RimTie.from_mesh(RigidBody("rim", Plate(0.1, 0.1), position=(0.0, 0.0, 0.0)), tm)
+    tie = RimTie.from_mesh(RigidBody("rim", Plate(0.1, 0.1), position=(0.0, 0.0, 0.0)), tm, dt=mass_scaling_dt)
     model.add_provider(press)
     model.add_provider(tie)
     t_end = t_inflate + t_settle
     r = run(model, ExplicitSettings(t_end=t_end, rayleigh_alpha=rayleigh_alpha, output_dir=out, name=name,
+                                    mass_scaling_dt=mass_scaling_dt,
                                     progress=progress, png=out is not None, history_interval=t_end / 100.0))
     return r, tm, press, tie
 

@@ -393,7 +393,10 @@ def test_3d_plate_test_coarse_conservation_growth_and_contact():
                      mesh_options=dict(n_path=5, d_theta_fine=math.radians(8), d_theta_coarse=math.radians(30)))
     ok = res.load_N > 3e3
     assert ok.sum() > 20
-    assert np.allclose(res.rim_load_N[ok], res.load_N[ok], rtol=0.05, atol=500.0)
+    # statics at the end of the half-cosine ramp (plate at rest): the rim carries the plate's load;
+    # while the plate moves, the mass-scaled tire's inertia and mass damping make the rim lag
+    assert res.rim_load_N[-1] == pytest.approx(res.load_N[-1], rel=0.03)
+    assert np.max(np.abs(res.rim_load_N[ok] - res.load_N[ok])) < 0.15 * res.load_N.max()
     assert res.energies["balance_error"] < 1e-3
     assert res.inflation_growth_m > 0.0
     d = [res.deflection_at(F) for F in (3e3, 6e3, 9e3)]
@@ -414,8 +417,11 @@ def test_3d_tire_follows_seed_table_5_10(tire3d_runs):
     for p, res in tire3d_runs.items():
         for F, d, s, err in res.compare_seed([20e3, 25e3, 30e3, 35e3, 40e3]):
             assert abs(err) <= 0.05, (p, F, d, s)
+        # statics at the end of the ramp (plate at rest); during it the mass-scaled tire's inertia and
+        # mass damping make the rim lag the plate by a few kN (docs/fe_tire.md)
+        assert res.rim_load_N[-1] == pytest.approx(res.load_N[-1], rel=0.02)
         ok = res.load_N > 5e3
-        assert np.allclose(res.rim_load_N[ok], res.load_N[ok], rtol=0.05, atol=500.0)
+        assert np.max(np.abs(res.rim_load_N[ok] - res.load_N[ok])) < 0.05 * res.load_N.max()
         assert res.energies["balance_error"] < 1e-3
     for F in (20e3, 30e3, 40e3):
         assert tire3d_runs[700e3].deflection_at(F) < tire3d_runs[500e3].deflection_at(F)

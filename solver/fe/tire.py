@@ -11,13 +11,14 @@ builds a *reduced* version of it for the explicit engine of :mod:`solver.fe.expl
   (a superellipse crown down to the widest point, an S-shaped lower sidewall down to the rim
   flange). The section is two hex layers thick: the outer layer is tread rubber on the crown
   and sidewall rubber on the sides, the inner layer is the cord-reinforced carcass.
-- **Reduction of the cords**: the engine's material dispatch knows linear elastic,
-  neo-Hookean and the soil cap only (``solver/fe/material.py``; a new kind would be a change
-  of that module), so the rebar plies are smeared into an *isotropic* stiffer neo-Hookean
-  carcass layer. :func:`cord_membrane_stiffness` gives the ply membrane stiffness of Table
-  5.4 in the circumferential and meridional directions (cords carrying axial strain only,
-  ``E A / S cos^4 alpha``); divided by the layer thickness it bounds the layer's equivalent
-  modulus. The layer's modulus is the calibrated quantity (docs/fe_tire.md).
+- **Cords**: in the 3-D tire each carcass element is the cord-rubber material
+  :func:`solver.fe.material.neo_hookean_cords` (the belt/carcass rubber of Table 5.3 with the
+  plies of Table 5.4 smeared over the layer along their own +-alpha directions; the belts on the
+  crown's outer carcass layer), one material row per element; the cords' stiffness carries the
+  calibrated factor :meth:`TireSpec.cord_factor` and the tread is a homogenised lug layer
+  (``TireSpec.tread_land_ratio``), both fitted to Table 5.10 (docs/fe_tire.md).
+  ``TireSpec(cords="smeared")`` (and the slab) keep the isotropic neo-Hookean carcass layer,
+  bounded by :func:`cord_membrane_stiffness` (``E A / S cos^4 alpha``).
 - **Meshes** (:func:`tire_mesh`): ``kind="3d"`` sweeps the section about the axle (full ring
   or the half ring ``x >= 0`` with a symmetry plane; full width or the half ``y >= 0``);
   ``kind="slab"`` is the plane-strain ring in the x-z plane (one element layer of the tire

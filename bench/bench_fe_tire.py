@@ -78,7 +78,8 @@ def main(argv=None):
         print(f"{a.kind} {p / 1e3:.0f} kPa: {row['elements']} elements, {row['steps']} steps, wall {res.wall_s:.1f} s, "
               f"cpu {cpu:.1f} s ({row['cpu_per_element_step_ns']:.0f} ns CPU per element-step, "
               f"{row['ratio_to_baseline_cpu']:.2f} x the baseline), balance error {row['balance_error']:.1e}, "
-              f"inflation growth {row['inflation_growth_mm']:.1f} mm, added mass {100 * row['added_mass_fraction']:.0f} %, "
+              f"inflation growth {row['inflation_growth_mm']:.1f} mm, "
+              f"added mass {100 * row['added_mass_fraction']:.0f} %, "
               f"hourglass {100 * row['hourglass_share']:.0f} % of the internal energy")
         ok = (res.load_N > 15e3) & (res.load_N < 45e3)
         if ok.any():
@@ -98,7 +99,8 @@ def main(argv=None):
                          mesh_options=dict(carcass_layers=1))
         cpu = time.process_time() - c0
         loads = [F for F in (20e3, 30e3, 40e3) if F <= old.load_N.max()]
-        print(f"previous 3-D model 500 kPa: {old.tire.mesh.n_elements} elements, {old.fe.n_steps} steps, cpu {cpu:.1f} s "
+        print(f"previous 3-D model 500 kPa: {old.tire.mesh.n_elements} elements, {old.fe.n_steps} steps, "
+              f"cpu {cpu:.1f} s "
               f"({cpu / max(rows[0]['cpu_s'], 1e-9):.2f} x the calibrated model's 500 kPa run), growth "
               f"{old.inflation_growth_m * 1e3:.1f} mm; Table 5.10: "
               + ", ".join(f"{F / 1e3:.0f} kN {100 * e:+.0f} %" for F, d, s_, e in old.compare_seed(loads)))

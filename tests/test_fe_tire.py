@@ -15,8 +15,8 @@ from solver.errors import KimaValueError
 from solver.fe.contact import Motion, Plate, RigidBody
 from solver.fe.material import neo_hookean_c10
 from solver.fe.tire import (MASS_SCALING_3D, InflationPressure, RimTie, TireGeometry, TireSpec,
-                            cord_membrane_stiffness, inflate, plate_test, seed_deflection, seed_load, seed_soil_sinkage, slab_ring_growth,
-                            static_sinking, tire_mesh)
+                            cord_membrane_stiffness, inflate, plate_test, seed_deflection, seed_load,
+                            seed_soil_sinkage, slab_ring_growth, static_sinking, tire_mesh)
 
 CUBE_FACES = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
 CUBE = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)

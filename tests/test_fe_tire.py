@@ -425,3 +425,12 @@ def test_3d_tire_follows_seed_table_5_10(tire3d_runs):
         assert res.energies["balance_error"] < 1e-3
     for F in (20e3, 30e3, 40e3):
         assert tire3d_runs[700e3].deflection_at(F) < tire3d_runs[500e3].deflection_at(F)
+
+
+def test_cord_material_strain_path_needs_the_deformation_gradient():
+    from solver.fe.material import run_strain_path
+    with pytest.raises(KimaValueError, match="F_path"):
+        run_strain_path(_cord_mat(), np.zeros((3, 6)))
+    F = np.array([np.diag([1.0 + 0.01 * k, 1.0, 1.0]) for k in (1, 2, 3)])
+    sig, _ = run_strain_path(_cord_mat(), np.zeros((3, 6)), F_path=F)
+    assert np.all(np.diff(sig[:, 0]) > 0.0)

@@ -670,8 +670,8 @@ def run_strain_path(material, deps_path, F_path=None, sig0=None, state0=None):
     if deps_path.shape[1] != 6:
         raise KimaValueError("deps_path", f"must have shape (n, 6), got {deps_path.shape}")
     if F_path is None:
-        if int(props[_KIND]) == KIND_NEO_HOOKEAN:
-            raise KimaValueError("F_path", "the neo-Hookean solid needs the deformation gradients")
+        if int(props[_KIND]) in (KIND_NEO_HOOKEAN, KIND_CORD_NH):
+            raise KimaValueError("F_path", "the neo-Hookean solids need the deformation gradients")
         F_path = np.broadcast_to(np.eye(3), (n, 3, 3))
     F_path = np.ascontiguousarray(np.asarray(F_path, float))
     if F_path.shape != (n, 3, 3):

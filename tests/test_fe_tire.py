@@ -13,9 +13,10 @@ import pytest
 
 from solver.errors import KimaValueError
 from solver.fe.contact import Motion, Plate, RigidBody
-from solver.fe.tire import (InflationPressure, RimTie, TireGeometry, TireSpec, cord_membrane_stiffness, inflate,
-                            plate_test, seed_deflection, seed_load, seed_soil_sinkage, slab_ring_growth,
-                            static_sinking, tire_mesh)
+from solver.fe.material import neo_hookean_c10
+from solver.fe.tire import (MASS_SCALING_3D, InflationPressure, RimTie, TireGeometry, TireSpec,
+                            cord_membrane_stiffness, inflate, plate_test, seed_deflection, seed_load,
+                            seed_soil_sinkage, slab_ring_growth, static_sinking, tire_mesh)
 
 CUBE_FACES = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
 CUBE = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)
@@ -98,7 +99,7 @@ def test_full_3d_ring_inflates_round_without_resultant():
                                                            d_theta_fine=math.radians(20),
                                                            d_theta_coarse=math.radians(20),
                                                            fine_angle=math.radians(40)),   # uniform
-                                t_inflate=0.02, t_settle=0.02)
+                                t_inflate=0.02, t_settle=0.02, mass_scaling_dt=MASS_SCALING_3D)
     xf = tm.mesh.X[tm.inner_faces]
     area = float(np.sum(0.5 * np.linalg.norm(np.cross(xf[:, 2] - xf[:, 0], xf[:, 3] - xf[:, 1]), axis=1)))
     scale = p * area
@@ -232,6 +233,14 @@ def test_seed_laws_and_cords():
     (lambda: tire_mesh("3d", geometry=TireGeometry(width=0.0)), "width"),
     (lambda: seed_deflection(30e3, 600e3), "inflation"),
     (lambda: cord_membrane_stiffness(("bead",)), "plies"),
+    (lambda: tire_mesh("3d", spec=TireSpec(cords="steel")), "cords"),
+    (lambda: tire_mesh("3d", spec=TireSpec(cord_scale=0.0)), "cord_scale"),
+    (lambda: tire_mesh("3d", spec=TireSpec(cord_exponent=float("nan"))), "cord_exponent"),
+    (lambda: tire_mesh("3d", spec=TireSpec(tread_land_ratio=1.5)), "tread_land_ratio"),
+    (lambda: tire_mesh("3d", spec=TireSpec(carcass_angle=120.0)), "carcass_angle"),
+    (lambda: tire_mesh("3d", spec=TireSpec(cord_compression=-0.1)), "cord_compression"),
+    (lambda: tire_mesh("3d", carcass_layers=0), "carcass_layers"),
+    (lambda: tire_mesh("3d", geometry=TireGeometry(side_carcass_thickness=-0.01)), "side_carcass_thickness"),
 ])
 def test_bad_input_names_the_field(call, field):
     with pytest.raises(KimaValueError, match=field):
@@ -242,3 +251,186 @@ def test_cli_refuses_bad_pressure(tmp_path, capsys):
     from solver.cli import main
     assert main(["fe", "tire", "--inflation", "nan", "--out", str(tmp_path / "o")]) == 1
     assert "inflation" in capsys.readouterr().err
+
+
+# ---- the cord-rubber material kind (solver/fe/material.py, neo_hookean_cords) ------------------
+
+def _cord_mat(ef=80e6, a=(1.0, 0.0, 0.0), comp=0.0, ef2=0.0, a2=(0.0, 1.0, 0.0)):
+    from solver.fe.material import neo_hookean_cords
+    return neo_hookean_cords(0.503e6, 0.04e-6, 1100.0, [(ef, a), (ef2, a2)], compression=comp)
+
+
+def _stress(mat, F):
+    from solver.fe.material import NSTATE, update_stress
+    sig = np.zeros(6)
+    update_stress(mat.props, sig, np.zeros(NSTATE), np.zeros(6), np.ascontiguousarray(F, float), 1e-6)
+    return sig
+
+
+def _full(s):
+    return np.array([[s[0], s[3], s[5]], [s[3], s[1], s[4]], [s[5], s[4], s[2]]])
+
+
+def test_cord_material_uniaxial_along_and_across_the_cords_closed_form():
+    from scipy.optimize import brentq
+    mu, K, Ef = 2 * 0.503e6, 2 / 0.04e-6, 80e6
+    m = _cord_mat(Ef)
+
+    def sig_closed(l, lt, along):
+        # neo-Hookean (seed eqs. 5.1-5.5) in F = diag(l, lt, lt) plus the cord's E (l_c - 1) l_c / J
+        J = l * lt * lt
+        f = mu * J ** (-5.0 / 3.0)
+        i1 = (l * l + 2 * lt * lt) / 3.0
+        sx, sy = f * (l * l - i1) + K * (J - 1), f * (lt * lt - i1) + K * (J - 1)
+        lc = l if along else lt
+        cord = Ef * (lc - 1) * lc / J if lc > 1 else 0.0
+        return (sx + cord, sy) if along else (sx, sy + cord)
+
+    for l in (1.001, 1.05, 1.2):
+        # along the cords (x): uniaxial stress, the lateral stretch from sigma_yy = 0
+        lt = brentq(lambda q: _stress(m, np.diag([l, q, q]))[1], 0.5, 1.0 + 1e-12, xtol=1e-14)
+        s = _stress(m, np.diag([l, lt, lt]))
+        sx, sy = sig_closed(l, lt, True)
+        assert s[0] == pytest.approx(sx, rel=1e-10) and abs(sy) < 1e-6 * sx
+        if l == 1.001:    # small strain: E_matrix + E_f (the cords take axial strain only)
+            Em = 9 * K * mu / (3 * K + mu)
+            assert s[0] / (l - 1) == pytest.approx(Em + Ef, rel=2e-3)
+        # across the cords: pull along y; x (the cord) contracts and the slack cord carries nothing
+        lx = brentq(lambda q: _stress(m, np.diag([q, l, q]))[0], 0.5, 1.0 + 1e-12, xtol=1e-14)
+        s = _stress(m, np.diag([lx, l, lx]))
+        s_nh = _stress(neo_hookean_c10(0.503e6, 0.04e-6, 1100.0), np.diag([lx, l, lx]))
+        assert s[1] == pytest.approx(s_nh[1], rel=1e-12)
+        if l == 1.001:
+            assert s[1] / (l - 1) == pytest.approx(9 * K * mu / (3 * K + mu), rel=2e-3)
+    # cords that keep their stiffness in compression stiffen the cross direction (Poisson)
+    mc = _cord_mat(Ef, comp=1.0)
+    lc = brentq(lambda q: _stress(mc, np.diag([q, 1.05, q]))[0], 0.5, 1.0 + 1e-12, xtol=1e-14)
+    lx = brentq(lambda q: _stress(m, np.diag([q, 1.05, q]))[0], 0.5, 1.0 + 1e-12, xtol=1e-14)
+    assert lx < lc < 1.0                                  # the stiff cord contracts less
+    assert _stress(mc, np.diag([lc, 1.05, lc]))[1] > 1.01 * _stress(m, np.diag([lx, 1.05, lx]))[1]
+
+
+def test_cord_material_objective_energy_consistent_and_wave_modulus():
+    from solver.fe.material import KIND_CORD_NH, wave_modulus
+    rng = np.random.default_rng(3)
+    a1, a2 = np.array([0.6, 0.8, 0.0]), np.array([0.6, -0.8, 0.0])
+    m = _cord_mat(300e6, a1, comp=0.2, ef2=200e6, a2=a2)
+    assert int(m.props[0]) == KIND_CORD_NH and m.kind == "neo_hookean_cords"
+    mu, K = 2 * 0.503e6, 2 / 0.04e-6
+    assert float(wave_modulus(m.props)) == pytest.approx(K + 4 * mu / 3 + 500e6, rel=1e-12)
+    # objectivity: sigma(Q F) = Q sigma(F) Q^T for a rotation Q
+    F = np.eye(3) + 0.15 * rng.standard_normal((3, 3))
+    q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    Q = q * np.sign(np.linalg.det(q))
+    assert np.allclose(_full(_stress(m, Q @ F)), Q @ _full(_stress(m, F)) @ Q.T, atol=1e-6 * 300e6 * 0.15)
+
+    # energy: the stress power J sigma : D along a path F(s) = I + s H equals the strain energy
+    # W = C10 (I1bar - 3) + (J - 1)^2 / D1 + sum E_f / 2 (lam - 1)^2 (E_f scaled in compression)
+    def W(F):
+        J = np.linalg.det(F)
+        w = 0.503e6 * (J ** (-2 / 3) * np.trace(F @ F.T) - 3) + (J - 1) ** 2 / 0.04e-6
+        for ef, a in ((300e6, a1), (200e6, a2)):
+            lam = np.linalg.norm(F @ a)
+            w += 0.5 * ef * (1.0 if lam >= 1 else 0.2) * (lam - 1) ** 2
+        return w
+    H = np.array([[0.12, 0.05, 0.0], [-0.03, -0.1, 0.02], [0.0, 0.04, 0.05]])
+    n, work = 4000, 0.0
+    for k in range(n):
+        Fa, Fb = np.eye(3) + H * k / n, np.eye(3) + H * (k + 1) / n
+        Fm = 0.5 * (Fa + Fb)
+        L = (Fb - Fa) @ np.linalg.inv(Fm)
+        work += np.linalg.det(Fm) * np.sum(_full(_stress(m, Fm)) * 0.5 * (L + L.T))
+    assert work == pytest.approx(W(np.eye(3) + H), rel=1e-5)
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(comp=1.5), "compression"),
+    (dict(a=(0.0, 0.0, 0.0)), "cords[0].direction"),
+    (dict(ef=float("nan")), "cords[0].E_f"),
+    (dict(ef=-1.0), "cords[0].E_f"),
+])
+def test_cord_material_bad_input(kw, field):
+    with pytest.raises(KimaValueError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        _cord_mat(**kw)
+
+
+def test_3d_mesh_carcass_layers_and_cord_directions():
+    """Two carcass element layers with Table 5.4's plies: belts on the crown's outer carcass layer,
+    cords tangent to the wall at +-alpha to the circumference, the plies' E A_R / S conserved."""
+    geo = TireGeometry()
+    tm = tire_mesh("3d", geometry=geo, n_path=6, d_theta_fine=math.radians(10), d_theta_coarse=math.radians(30))
+    m = tm.mesh
+    assert np.all(m.volumes() > 0)
+    cord = np.flatnonzero(m.elem_mat >= 5)
+    assert cord.size == 2 * m.n_elements // 3                 # 2 of the 3 layers through the wall
+    k_car, k_belt = 550e6 * 0.385e-6 / 1.27e-3, 4950e6 * 0.332e-6 / 1.27e-3     # seed Table 5.4, one ply
+    crown_sum = 0.0
+    for e in cord:
+        mat = tm.materials[m.elem_mat[e]]
+        x = m.X[m.conn[e]]
+        ec = (x[1] - x[0]) + (x[2] - x[3])                       # circumferential (i) edges
+        em = (x[3] - x[0]) + (x[2] - x[1])                       # meridional (j) edges
+        ec, em = ec / np.linalg.norm(ec), em / np.linalg.norm(em)
+        nrm = np.cross(ec, em)
+        nrm /= np.linalg.norm(nrm)
+        a1, a2 = mat.props[7:10], mat.props[11:14]
+        alpha = math.radians(40.0 if mat.name.startswith("belt") else 50.0)
+        for a in (a1, a2):
+            assert abs(a @ nrm) < 0.03                          # in the wall's plane
+            assert a @ ec == pytest.approx(math.cos(alpha), abs=0.03)
+        assert a1 @ em == pytest.approx(-(a2 @ em), abs=1e-9)   # the crossed pair
+        if e in (0, 1):                                          # the column at the bottom, crown centre
+            crown_sum += (mat.props[6] + mat.props[10]) * 0.5 * geo.carcass_thickness
+    assert crown_sum == pytest.approx((4 * k_car + 2 * k_belt) * TireSpec().cord_factor(0.0), rel=1e-9)
+
+
+def test_3d_plate_test_coarse_conservation_growth_and_contact():
+    """A coarse quarter of the 3-D cord tire on the plate: the rim carries the plate's load, the
+    energy balances, the inflated crown grows, the deflection grows with the load, and the load
+    over the contact area is of the order of the pressure or more (docs/fe_tire.md)."""
+    p = 500e3
+    res = plate_test(p, kind="3d", travel=0.02, t_load=0.15, mass_scaling_dt=MASS_SCALING_3D,
+                     mesh_options=dict(n_path=5, d_theta_fine=math.radians(8), d_theta_coarse=math.radians(30)))
+    ok = res.load_N > 3e3
+    assert ok.sum() > 20
+    # statics at the end of the half-cosine ramp (plate at rest): the rim carries the plate's load;
+    # while the plate moves, the mass-scaled tire's inertia and mass damping make the rim lag
+    assert res.rim_load_N[-1] == pytest.approx(res.load_N[-1], rel=0.03)
+    assert np.max(np.abs(res.rim_load_N[ok] - res.load_N[ok])) < 0.15 * res.load_N.max()
+    assert res.energies["balance_error"] < 1e-3
+    assert res.inflation_growth_m > 0.0
+    d = [res.deflection_at(F) for F in (3e3, 6e3, 9e3)]
+    assert d[0] < d[1] < d[2]
+    q = res.load_N[ok] / res.contact_area_m2[ok]
+    assert 0.5 * p < float(np.median(q)) < 4.0 * p
+
+
+@pytest.fixture(scope="module")
+def tire3d_runs():
+    return {p: plate_test(p, kind="3d", mass_scaling_dt=MASS_SCALING_3D) for p in (500e3, 700e3)}
+
+
+def test_3d_tire_follows_seed_table_5_10(tire3d_runs):
+    """The calibrated 3-D tire (default mesh and TireSpec) against the seed's load-deflection laws
+    (Table 5.10, eqs. 5.16/5.17) on the rigid plate: within 5 % from 20 to 40 kN at both pressures;
+    the rim carries the load and the energy balances."""
+    for p, res in tire3d_runs.items():
+        for F, d, s, err in res.compare_seed([20e3, 25e3, 30e3, 35e3, 40e3]):
+            assert abs(err) <= 0.05, (p, F, d, s)
+        # statics at the end of the ramp (plate at rest); during it the mass-scaled tire's inertia and
+        # mass damping make the rim lag the plate by a few kN (docs/fe_tire.md)
+        assert res.rim_load_N[-1] == pytest.approx(res.load_N[-1], rel=0.02)
+        ok = res.load_N > 5e3
+        assert np.max(np.abs(res.rim_load_N[ok] - res.load_N[ok])) < 0.05 * res.load_N.max()
+        assert res.energies["balance_error"] < 1e-3
+    for F in (20e3, 30e3, 40e3):
+        assert tire3d_runs[700e3].deflection_at(F) < tire3d_runs[500e3].deflection_at(F)
+
+
+def test_cord_material_strain_path_needs_the_deformation_gradient():
+    from solver.fe.material import run_strain_path
+    with pytest.raises(KimaValueError, match="F_path"):
+        run_strain_path(_cord_mat(), np.zeros((3, 6)))
+    F = np.array([np.diag([1.0 + 0.01 * k, 1.0, 1.0]) for k in (1, 2, 3)])
+    sig, _ = run_strain_path(_cord_mat(), np.zeros((3, 6)), F_path=F)
+    assert np.all(np.diff(sig[:, 0]) > 0.0)

@@ -494,7 +494,8 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     ts = None
     if deform:
         from .tiresoil import ROLL_INFLATE, rolling_tire
-        ts = rolling_tire(msh, mat, _pos("inflation", p_infl), spec=None if deformable is True else deformable)
+        ts = rolling_tire(msh, mat, _pos("inflation", p_infl), spec=None if deformable is True else deformable,
+                          mass_scaling_dt=mass_scaling_dt)
     t_pre = sum(ROLL_INFLATE) if deform else 0.0
     model = FEModel(ts.mesh if deform else msh, ts.materials if deform else [mat],
                     gravity=(0.0, 0.0, -G) if gravity else (0.0, 0.0, 0.0))

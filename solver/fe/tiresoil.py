@@ -63,12 +63,12 @@ def measured_static_tests():
     return out
 
 
-def inflation_growth(inflation, spec=None):
+def inflation_growth(inflation, spec=None, mass_scaling_dt=None):
     """Radial growth [m] of the lowest tread node of the 3-D tire inflated on the held rim
-    (:func:`solver.fe.tire.inflate`, quarter model): the gap a run starts with is this plus
-    :data:`CLEARANCE`, so the inflated tire starts just above the soil."""
+    (:func:`solver.fe.tire.inflate`, quarter model, with the run's mass scaling): the gap a run
+    starts with is this plus :data:`CLEARANCE`, so the inflated tire starts just above the soil."""
     from .tire import inflate
-    r, tm, _, _ = inflate(_pos("inflation", inflation), kind="3d", spec=spec)
+    r, tm, _, _ = inflate(_pos("inflation", inflation), kind="3d", spec=spec, mass_scaling_dt=mass_scaling_dt)
     tread = tm.mesh.node_sets["tread"]
     return float(-(tm.mesh.X[tread, 2] + r.u[tread, 2]).min() - tm.geometry.outer_radius)
 
@@ -346,7 +346,7 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
         _pos(k, locals()[k])
     soil_mat = _soil(soil, flow)
     if gap is None:
-        gap = inflation_growth(p, spec) + CLEARANCE
+        gap = inflation_growth(p, spec, mass_scaling_dt) + CLEARANCE
     tm = tire_mesh("3d", spec=spec, inflation=p)
     R = tm.geometry.outer_radius
     xs = graded_axis(0.0, soil_length, h_soil, h_coarse, fine=(0.0, min(0.3, soil_length)), growth=1.3)
@@ -626,7 +626,7 @@ class DeformableWheel:
                 f"{n}_sinkage_m": self.sinkage}
 
 
-def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None):
+def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_scaling_dt=None):
     """The rolling run's model parts: the half-width full-ring tire appended to the soil strip.
 
     Parameters
@@ -651,7 +651,7 @@ def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None):
         raise KimaValueError("plane_strain", "the deformable tire rolls on the 3-D half strip only")
     tm = tire_mesh("3d", spec=spec, half_ring=False, half_width=True, inflation=p)
     if gap is None:
-        gap = inflation_growth(p, spec) + CLEARANCE
+        gap = inflation_growth(p, spec, mass_scaling_dt) + CLEARANCE
     return append_tire(soil_mesh, [soil_material], tm, (0.0, 0.0, tm.geometry.outer_radius + _pos("gap", gap)))
 
 

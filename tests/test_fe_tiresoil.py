@@ -236,9 +236,13 @@ def test_static_sinking_3d_the_contact_carries_the_load_and_the_energy_closes():
     """Coarse 3-D static sinking (quarter model): at the end of the hold the soil carries the rim
     load through the tread-soil contact, the soil sinks and the tire deflects, the engine's energy
     balance closes and the contact's own work went into its springs and friction."""
+    from solver.fe.tire import TireSpec
     from solver.fe.tiresoil import static_sinking_3d
+    # the smeared-cord tire (stable step 5.9e-6 s; the calibrated rebar tire's is 1.1e-6 s): with the
+    # mass scaling to 2e-5 s its mass grows about 12-fold, so it settles within the hold
     r = static_sinking_3d(500e3, loads=(10e3,), soil="chapter5", soil_length=0.4, soil_width=0.3, soil_depth=0.2,
-                          h_soil=0.05, h_coarse=0.1, t_load=0.1, t_hold=0.1)
+                          h_soil=0.05, h_coarse=0.1, t_load=0.1, t_hold=0.1, spec=TireSpec(cords="smeared"),
+                          mass_scaling_dt=2e-5)
     c = r.cycles[0]
     # over the hold (about one period of the mass-scaled tire rocking on the soil) the soil carries
     # the rim load on average
@@ -247,7 +251,10 @@ def test_static_sinking_3d_the_contact_carries_the_load_and_the_energy_closes():
     e = r.energies
     assert e["balance_error"] < 1e-2
     assert abs(e["tire_soil_work"] + e["tire_soil_friction"] + e["tire_soil_elastic"]) < 0.05 * e["tire_soil_elastic"]
-    assert r.params["max_penetration_m"] < 0.1 * c["sinkage_m"] + 1e-3
+    # the penalty takes the softer layer's stiffness: here the homogenised lug tread's (M/h about
+    # 1.1e8 Pa/m against the soil's 1.2e9), so the intrusion is a third of this coarse run's sinkage
+    # (with the earlier isotropic tread it was 4 %); it must stay the smaller part
+    assert r.params["max_penetration_m"] < 0.5 * c["sinkage_m"]
 
 
 def test_roll_refuses_a_deformable_tire_where_it_cannot_roll():

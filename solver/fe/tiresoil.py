@@ -299,7 +299,7 @@ def _load_law(t0, loads, t_load, t_hold, t_unload, unload):
 def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=False, spec=None, flow="file",
                       soil_length=0.5, soil_width=0.4, soil_depth=0.3, h_soil=0.025, h_coarse=0.075, gap=None,
                       t_inflate=0.04, t_settle=0.03, t_load=0.25, t_hold=0.05, t_unload=0.15, rim_mass=40.0,
-                      rayleigh_alpha=30.0, mass_scaling_dt=4e-5, mu=0.6, out=None, name="tire_sinking_3d",
+                      rayleigh_alpha=30.0, mass_scaling_dt=1e-5, mu=0.6, out=None, name="tire_sinking_3d",
                       progress=False):
     """The 3-D tire pressed into FE soil by a force-controlled rim load (seed ch. 5.5.4, 6.4.1).
 
@@ -324,8 +324,8 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
     unload : bool
         Unload after each peak (for the plastic footprint depth).
     mass_scaling_dt : float or None
-        Engine mass scaling target [s] (quasi-static: the default 4e-5 s scales the tire's thin
-        carcass layer by about 12; the run's kinetic energy is reported in ``params``).
+        Engine mass scaling target [s] (quasi-static; the default 1e-5 s scales the calibrated
+        tire's cord layers by about 10; the run's kinetic energy is reported in ``params``).
     out : str or Path, optional
         Folder for ``<name>.png`` (the histories) and the engine's deformed-mesh PNG.
 
@@ -412,6 +412,7 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
                       kinetic_to_internal=float(ke.max() / max(ie[-1], 1e-30)),
                       balance_error=float(r.energies["balance_error"]),
                       max_penetration_m=float(np.max(h["tire_soil_penetration_m"])),
+                      penetration_end_m=float(h["tire_soil_penetration_m"][-1]),
                       contact_searches=contact.searches)
     if out is not None:
         from pathlib import Path
@@ -759,7 +760,7 @@ def register_tiresoil(sub):
                        description="The reduced 3-D tire pressed into FE soil (Table 5.10 on the chapter-5 soil, "
                                    "ch. 6.4.1 on the test-field soil) and towed over the test-field soil (ch. 6.4.2), "
                                    "with the deformable-deformable tread-soil contact. Writes CSV and PNG files.")
-    p.add_argument("--sinking", action="store_true", help="the static sinking campaign (about 4 CPU min)")
+    p.add_argument("--sinking", action="store_true", help="the static sinking campaign (4 CPU min with the earlier tire, several times that with the calibrated one)")
     p.add_argument("--towed", action="store_true", help="the four towed tests (about 6 CPU min on the tiny mesh)")
     p.add_argument("--inflation", type=float, nargs="+", default=[500e3, 700e3], help="gauge pressures [Pa]")
     p.add_argument("--mesh", choices=("tiny", "coarse", "default"), default=TOWED_DEFAULTS["mesh"],

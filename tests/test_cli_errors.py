@@ -86,7 +86,7 @@ def test_unknown_benchmark_scenario_is_refused_before_anything_is_written(capsys
 
 @pytest.mark.parametrize("old, new, words", [
     ("load = 34000.0", 'load = "34e3"', ["[rig] load must be a number", "'34e3'"]),
-    ('preset = "test_field"', "", ["[soil] preset missing"]),
+    ('preset = "test_field"', "", ["[soil] preset or file missing"]),
 ])
 def test_scenario_values_are_typed_and_the_soil_is_named(capsys, tmp_path, old, new, words):
     text = (ROOT / "scenarios" / "single_wheel_34kN_500kPa.toml").read_text()

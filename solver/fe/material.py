@@ -73,7 +73,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import prange
 
-from .._jit import njit, pjit
+from .._jit import kjit, njit, pjit
 from ..errors import KimaValueError
 from ..model import check_finite
 
@@ -111,14 +111,14 @@ _MAXIT = 60
 # ---------------------------------------------------------------------------
 # small helpers (scalar, allocation-free)
 # ---------------------------------------------------------------------------
-@njit
+@kjit
 def _det3(F):
     return (F[0, 0] * (F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1])
             - F[0, 1] * (F[1, 0] * F[2, 2] - F[1, 2] * F[2, 0])
             + F[0, 2] * (F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]))
 
 
-@njit
+@kjit
 def _elastic_trial(props, sig, deps):
     """sig += C : deps (hypoelastic, tensor shear components)."""
     kb = props[_KB]
@@ -133,7 +133,7 @@ def _elastic_trial(props, sig, deps):
     sig[5] += g2 * deps[5]
 
 
-@njit
+@kjit
 def _neo_hookean_stress(props, sig, F):
     """Cauchy stress of the compressible neo-Hookean solid (Abaqus form) from F."""
     mu = props[_G]
@@ -167,38 +167,84 @@ def _neo_hookean_stress(props, sig, F):
 
 # ---------------------------------------------------------------------------
 # Modified Drucker-Prager/Cap (seed eqs. 5.6-5.11)
+#
+# Layout for speed (docs/fe_materials.md, "Performance"): the update reads the
+# material constants once into the tuple ``c`` (:func:`_consts`) and the current
+# segment of the hardening curve into the tuple ``h`` (:func:`_hrec`); the
+# surface functions and the root iterations take only these scalars, so the
+# iterations do no table search and touch no array.  The expressions are those
+# of the earlier implementation (kept as ``solver.fe._mdpc_reference``), so a
+# return whose bracket lies in one segment of the curve gives the same bits.
 # ---------------------------------------------------------------------------
-@njit
-def _hard_pb(props, eps):
-    """Hydrostatic yield stress p_b(eps_vol^pl) [Pa]: piecewise linear, constant outside the table.
+# positions in the constants tuple c
+_CKB, _CG, _CD, _CTB, _CR, _CAL, _CKF, _CEPS0, _CTCUT, _CFLOW = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
+_CTPSI, _CECUT, _CSPSI, _CCOSB, _CSINB, _CCC, _CTCF, _CRD, _CDEN = 10, 11, 12, 13, 14, 15, 16, 17, 18
 
-    (A linear search: an O(1) index for uniformly spaced tables was measured slower in the kernel,
-    docs/fe_materials.md.)"""
+
+@kjit(inline="always")
+def _consts(props):
+    """The MDPC constants of a property row as one tuple (positions ``_C*``); rd = R d, den = 1 + R tan(beta)."""
+    r = props[_R]
+    return (props[_KB], props[_G], props[_D], props[_TANB], r, props[_ALPHA], props[_KFLOW], props[_EPS0],
+            props[_TCUT], props[_FLOW], props[_TANPSI], props[_ECUT], props[_SPSI], props[_COSB],
+            props[_SINB], props[_CC], props[_TCF], r * props[_D], 1.0 + r * props[_TANB])
+
+
+@kjit
+def _hseg(props, eps):
+    """Segment of the hardening curve holding eps_vol^pl = eps: 0 below the first point, i in
+    1..n-1 for e_(i-1) < eps <= e_i, n beyond the last point (a linear search: n <= NHARD is small)."""
     n = int(props[_NH])
-    e0 = props[_H0]
-    if eps <= e0:
-        return props[_H0 + NHARD]
+    if eps <= props[_H0]:
+        return 0
     for i in range(1, n):
-        ei = props[_H0 + i]
-        if eps <= ei:
-            ea = props[_H0 + i - 1]
-            pa = props[_H0 + NHARD + i - 1]
-            pb = props[_H0 + NHARD + i]
-            return pa + (pb - pa) * (eps - ea) / (ei - ea)
-    return props[_H0 + NHARD + n - 1]
+        if eps <= props[_H0 + i]:
+            return i
+    return n
 
 
-@njit
+@kjit
+def _hrec(props, i):
+    """Segment i of the hardening curve as (e_a, e_b, p_a, p_b) [-, -, Pa, Pa]; the constant
+    ends as (0, 1, p, p)."""
+    n = int(props[_NH])
+    if i <= 0:
+        v = props[_H0 + NHARD]
+        return (0.0, 1.0, v, v)
+    if i >= n:
+        v = props[_H0 + NHARD + n - 1]
+        return (0.0, 1.0, v, v)
+    return (props[_H0 + i - 1], props[_H0 + i], props[_H0 + NHARD + i - 1], props[_H0 + NHARD + i])
+
+
+@kjit(inline="always")
+def _pb_seg(h, eps):
+    """Hydrostatic yield stress p_b(eps_vol^pl) [Pa] on segment h: piecewise linear, constant outside the table."""
+    return h[2] + (h[3] - h[2]) * (eps - h[0]) / (h[1] - h[0])
+
+
+@kjit(inline="always")
+def _pa_seg(c, h, kap):
+    """Cap centre p_a(kappa) = (p_b - R d) / (1 + R tan(beta)) [Pa] (Abaqus DP/Cap) on segment h."""
+    return (_pb_seg(h, c[_CEPS0] + kap) - c[_CRD]) / c[_CDEN]
+
+
+@kjit
+def _hard_pb(props, eps):
+    """Hydrostatic yield stress p_b(eps_vol^pl) [Pa]: piecewise linear, constant outside the table."""
+    return _pb_seg(_hrec(props, _hseg(props, eps)), eps)
+
+
+@kjit
 def _cap_pa(props, kap):
-    """Cap centre p_a(kappa) = (p_b - R d) / (1 + R tan(beta)) [Pa] (Abaqus DP/Cap)."""
-    pb = _hard_pb(props, props[_EPS0] + kap)
-    return (pb - props[_R] * props[_D]) / (1.0 + props[_R] * props[_TANB])
+    """Cap centre p_a(kappa) [Pa] (:func:`_pa_seg`) with the segment looked up."""
+    c = _consts(props)
+    return _pa_seg(c, _hrec(props, _hseg(props, c[_CEPS0] + kap)), kap)
 
 
-@njit
-def _lode_factor(props, s0, s1, s2, s3, s4, s5, q):
-    """g = t / q of seed eq. 5.8 with r^3 = 27/2 det(S) (r the third deviatoric invariant)."""
-    kf = props[_KFLOW]
+@kjit(inline="always")
+def _lode_factor(kf, s0, s1, s2, s3, s4, s5, q):
+    """g = t / q of seed eq. 5.8 with r^3 = 27/2 det(S) (r the third deviatoric invariant); kf = K."""
     if kf == 1.0 or q <= 0.0:
         return 1.0
     det = (s0 * s1 * s2 + 2.0 * s3 * s4 * s5 - s0 * s4 * s4 - s1 * s5 * s5 - s2 * s3 * s3)
@@ -210,81 +256,50 @@ def _lode_factor(props, s0, s1, s2, s3, s4, s5, q):
     return 0.5 * (1.0 + 1.0 / kf - (1.0 - 1.0 / kf) * xi)  # seed eq. 5.8
 
 
-@njit
-def _t_top(props, p, pa):
+@kjit(inline="always")
+def _t_top(c, p, pa):
     """Upper boundary t(p) of the shear surface + transition arc for p <= p_a [Pa]."""
-    d = props[_D]
-    tb = props[_TANB]
-    al = props[_ALPHA]
-    sinb = props[_SINB]
+    d = c[_CD]
+    tb = c[_CTB]
     dd = d + pa * tb
-    rho = al * dd
-    if p <= pa - rho * sinb:
+    rho = c[_CAL] * dd
+    if p <= pa - rho * c[_CSINB]:
         return d + p * tb                                     # seed eq. 5.6, F_s = 0
     dp = p - pa
     w = rho * rho - dp * dp
     if w < 0.0:
         w = 0.0
-    return props[_TCF] * dd + math.sqrt(w)                     # transition surface F_t = 0
+    return c[_CTCF] * dd + math.sqrt(w)                        # transition surface F_t = 0
 
 
-@njit
-def _cap_t(props, p, pa):
+@kjit(inline="always")
+def _cap_t(c, p, pa):
     """t on the cap F_c = 0 (seed eq. 5.7) at pressure p >= p_a [Pa]."""
-    tb = props[_TANB]
-    r = props[_R]
-    al = props[_ALPHA]
-    cosb = props[_COSB]
-    c = props[_CC]
-    rd = r * (props[_D] + pa * tb)
+    r = c[_CR]
+    rd = r * (c[_CD] + pa * c[_CTB])
     w = rd * rd - (p - pa) * (p - pa)
     if w < 0.0:
         w = 0.0
-    return c / r * math.sqrt(w)
+    return c[_CCC] / r * math.sqrt(w)
 
 
-@njit
-def _cap_f(props, p, t, pa):
+@kjit(inline="always")
+def _cap_f(c, p, t, pa):
     """Cap yield function F_c of seed eq. 5.7 [Pa]."""
-    tb = props[_TANB]
-    r = props[_R]
-    al = props[_ALPHA]
-    cosb = props[_COSB]
-    c = props[_CC]
-    a = r * t / c
-    return math.sqrt((p - pa) * (p - pa) + a * a) - r * (props[_D] + pa * tb)
+    r = c[_CR]
+    a = r * t / c[_CCC]
+    return math.sqrt((p - pa) * (p - pa) + a * a) - r * (c[_CD] + pa * c[_CTB])
 
 
-@njit(inline="always")
-def _residual(props, mode, kap, kap_n, p_tr, t_tr, kb, g3):
-    """Residual of a one-parameter return (parameter: kappa, the volumetric plastic strain).
-
-    Every return has p = p_tr - K (kappa - kappa_n) (the volumetric part of the
-    elastic predictor/plastic corrector).  mode 0: p - p_a(kappa) (the end of
-    the bracket, where the flow becomes purely deviatoric); 1: Abaqus potential
-    G_s on the shear/transition surfaces, residual t - t_top(p); 2: cap
-    (associated), residual F_c; 3: associated transition, residual F_t.
-    ``g3`` = 3 G g^2.  The multiplier mu follows from the p equation; where it
-    is not positive (at the bracket end) its limit mu -> inf is used.
-    """
-    p = p_tr - kb * (kap - kap_n)
-    pa = _cap_pa(props, kap)
-    if mode == 0:
-        return p - pa
-    return _surface_residual(props, mode, p, _return_t(props, mode, p, pa, kap - kap_n, t_tr, g3), pa)
-
-
-@njit
-def _return_t(props, mode, p, pa, dk, t_tr, g3):
+@kjit(inline="always")
+def _return_t(c, mode, p, pa, dk, t_tr, g3):
     """t after a return with volumetric plastic strain dk ending at pressure p (cap centre pa).
 
     The multiplier mu follows from the p equation; where it is not positive (the
     bracket end p -> p_a) its limit mu -> inf is used.
     """
-    tb = props[_TANB]
-    al = props[_ALPHA]
-    cosb = props[_COSB]
-    c = props[_CC]
+    tb = c[_CTB]
+    cc = c[_CCC]
     dp = p - pa
     if dk == 0.0:
         return t_tr
@@ -292,41 +307,119 @@ def _return_t(props, mode, p, pa, dk, t_tr, g3):
         # G_s = sqrt(((p_a - p) tan b)^2 + (t / c)^2):  (p - p_a)(1 + K tan^2 b mu) = p_tr - p_a,
         # t (1 + 3G g^2 mu / c^2) = t_tr
         if dp < 0.0 and dk < 0.0:
-            return t_tr / (1.0 + g3 * (dk / (tb * tb * dp)) / (c * c))
+            return t_tr / (1.0 + g3 * (dk / (tb * tb * dp)) / (cc * cc))
         return 0.0
     if mode == 2:
         # G_c = F_c (associated): (p - p_a)(1 + K mu) = p_tr - p_a, t (1 + 3G g^2 mu R^2 / c^2) = t_tr
-        r = props[_R]
+        r = c[_CR]
         if dp > 0.0 and dk > 0.0:
-            return t_tr / (1.0 + g3 * (dk / dp) * (r / c) * (r / c))
+            return t_tr / (1.0 + g3 * (dk / dp) * (r / cc) * (r / cc))
         return 0.0
     # mode 3: transition, potential sqrt(s (p - p_a)^2 + (t - t_c)^2) centred on the circle's centre
     # (p_a, t_c), s = tan(psi) / tan(beta) (s = 1: associated): (p - p_a)(1 + K s mu) = p_tr - p_a,
     # (t - t_c)(1 + 3G g^2 mu) = t_tr - t_c
-    tc = props[_TCF] * (props[_D] + pa * tb)
+    tc = c[_CTCF] * (c[_CD] + pa * tb)
     if dp < 0.0 and dk < 0.0:
-        return tc + (t_tr - tc) / (1.0 + g3 * dk / (props[_SPSI] * dp))
+        return tc + (t_tr - tc) / (1.0 + g3 * dk / (c[_CSPSI] * dp))
     return tc
 
 
-@njit
-def _surface_residual(props, mode, p, t, pa):
+@kjit(inline="always")
+def _surface_residual(c, mode, p, t, pa):
     """Yield function of the return's surface: 1 shear+transition (t - t_top), 2 cap, 3 transition."""
     if mode == 1:
-        return t - _t_top(props, p, pa)
+        return t - _t_top(c, p, pa)
     if mode == 2:
-        return _cap_f(props, p, t, pa)
-    tb = props[_TANB]
-    al = props[_ALPHA]
-    cosb = props[_COSB]
-    dd = props[_D] + pa * tb
-    tc = props[_TCF] * dd
-    return math.sqrt((p - pa) * (p - pa) + (t - tc) * (t - tc)) - al * dd
+        return _cap_f(c, p, t, pa)
+    dd = c[_CD] + pa * c[_CTB]
+    tc = c[_CTCF] * dd
+    return math.sqrt((p - pa) * (p - pa) + (t - tc) * (t - tc)) - c[_CAL] * dd
 
 
-@njit
-def _root(props, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, kb, g3, xtol, ftol):
-    """Bracketed root (Illinois regula falsi) of :func:`_residual` in [lo, hi]; (root, iterations)."""
+@kjit(inline="always")
+def _residual(c, h, mode, kap, kap_n, p_tr, t_tr, g3):
+    """Residual of a one-parameter return (parameter: kappa, the volumetric plastic strain), the
+    hardening curve's segment h holding kappa.
+
+    Every return has p = p_tr - K (kappa - kappa_n) (the volumetric part of the
+    elastic predictor/plastic corrector).  mode 0: p - p_a(kappa) (the end of
+    the bracket, where the flow becomes purely deviatoric); 1: Abaqus potential
+    G_s on the shear/transition surfaces, residual t - t_top(p); 2: cap
+    (associated), residual F_c; 3: associated transition, residual F_t.
+    ``g3`` = 3 G g^2.
+    """
+    p = p_tr - c[_CKB] * (kap - kap_n)
+    pa = _pa_seg(c, h, kap)
+    if mode == 0:
+        return p - pa
+    return _surface_residual(c, mode, p, _return_t(c, mode, p, pa, kap - kap_n, t_tr, g3), pa)
+
+
+@kjit(inline="always")
+def _cap_residual_d(c, h, kap, kap_n, p_tr, t_tr, g3):
+    """The cap residual F_c of :func:`_residual` (mode 2) and its derivative d F_c / d kappa on
+    segment h of the hardening curve (where p_a is linear in kappa); (F_c [Pa], dF_c/dkappa [Pa])."""
+    r = c[_CR]
+    cc = c[_CCC]
+    tb = c[_CTB]
+    dk = kap - kap_n
+    p = p_tr - c[_CKB] * dk
+    pa = _pa_seg(c, h, kap)
+    dpa = (h[3] - h[2]) / (h[1] - h[0]) / c[_CDEN]                  # d p_a / d kappa
+    dp = p - pa
+    ddp = -c[_CKB] - dpa
+    rc = r / cc
+    if dp > 0.0 and dk >= 0.0:
+        # t = t_tr / (1 + 3G g^2 (R/c)^2 dk / dp) (see _return_t, mode 2)
+        u = dk / dp
+        w = 1.0 + g3 * u * rc * rc
+        t = t_tr / w
+        dt = -t * g3 * rc * rc * (dp - dk * ddp) / (dp * dp) / w
+    else:
+        t = 0.0
+        dt = 0.0
+    a = r * t / cc
+    sq = math.sqrt(dp * dp + a * a)
+    f = sq - r * (c[_CD] + pa * tb)
+    df = (dp * ddp + a * rc * dt) / sq - r * tb * dpa if sq > 0.0 else 0.0
+    return f, df
+
+
+@kjit
+def _cap_newton(c, h, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
+    """Root of the cap residual (mode 2) in the bracket [lo, hi] on one segment h: Newton steps
+    with the analytic derivative, kept inside the shrinking bracket (a step leaving it is replaced
+    by the regula falsi point); the same stopping tests as :func:`_illinois`; (root, iterations)."""
+    if abs(flo) <= ftol:
+        return lo, 0
+    if abs(fhi) <= ftol:
+        return hi, 0
+    x = (lo * fhi - hi * flo) / (fhi - flo)
+    if not (x > min(lo, hi) and x < max(lo, hi)):
+        x = 0.5 * (lo + hi)
+    for it in range(1, _MAXIT + 1):
+        fx, dfx = _cap_residual_d(c, h, x, kap_n, p_tr, t_tr, g3)
+        if abs(fx) <= ftol:
+            return x, it
+        if (fx > 0.0) == (fhi > 0.0):
+            hi, fhi = x, fx
+        else:
+            lo, flo = x, fx
+        if abs(hi - lo) <= xtol:
+            return x, it
+        xn = x - fx / dfx if dfx != 0.0 else lo
+        if not (xn > min(lo, hi) and xn < max(lo, hi)):
+            xn = (lo * fhi - hi * flo) / (fhi - flo)
+            if not (xn > min(lo, hi) and xn < max(lo, hi)):
+                xn = 0.5 * (lo + hi)
+        x = xn
+    return x, _MAXIT
+
+
+@kjit
+def _illinois(c, h, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
+    """Bracketed root (Illinois regula falsi) of :func:`_residual` in [lo, hi] on one segment h of
+    the hardening curve; (root, iterations)."""
     if abs(flo) <= ftol:
         return lo, 0
     if abs(fhi) <= ftol:
@@ -337,7 +430,7 @@ def _root(props, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, kb, g3, xtol, ftol):
         x = (lo * fhi - hi * flo) / (fhi - flo)
         if not (x > min(lo, hi) and x < max(lo, hi)):
             x = 0.5 * (lo + hi)
-        fx = _residual(props, mode, x, kap_n, p_tr, t_tr, kb, g3)
+        fx = _residual(c, h, mode, x, kap_n, p_tr, t_tr, g3)
         if abs(fx) <= ftol:
             return x, it
         if (fx > 0.0) == (fhi > 0.0):
@@ -355,41 +448,87 @@ def _root(props, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, kb, g3, xtol, ftol):
     return x, _MAXIT
 
 
-@njit
-def _shear_solve(props, mode, fy, p_tr, t_tr, kap_n, pa_n, kb, g3, xtol, ftol):
+@kjit
+def _root(props, c, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
+    """Bracketed root of :func:`_residual` in [lo, hi] (lo <= hi); (root, iterations).
+
+    Where the bracket spans breakpoints of the hardening curve, the residual is
+    evaluated at them (one iteration each) up to the first sign change, and the
+    Illinois iteration runs on that one segment (the residual is smooth there).
+    """
+    if abs(flo) <= ftol:
+        return lo, 0
+    if abs(fhi) <= ftol:
+        return hi, 0
+    eps0 = c[_CEPS0]
+    ia = _hseg(props, eps0 + lo)
+    ib = _hseg(props, eps0 + hi)
+    its = 0
+    while ia < ib:
+        kb_ = props[_H0 + ia] - eps0          # kappa at the upper end of segment ia
+        if not (kb_ > lo and kb_ < hi):
+            break                             # (a breakpoint at the bracket end, up to round-off)
+        h = _hrec(props, ia)
+        fb = _residual(c, h, mode, kb_, kap_n, p_tr, t_tr, g3)
+        its += 1
+        if abs(fb) <= ftol:
+            return kb_, its
+        if (fb > 0.0) != (flo > 0.0):
+            if mode == 2:
+                x, it = _cap_newton(c, h, lo, kb_, flo, fb, kap_n, p_tr, t_tr, g3, xtol, ftol)
+            else:
+                x, it = _illinois(c, h, mode, lo, kb_, flo, fb, kap_n, p_tr, t_tr, g3, xtol, ftol)
+            return x, its + it
+        lo, flo = kb_, fb
+        ia += 1
+    h = _hrec(props, ib)
+    if mode == 2:
+        x, it = _cap_newton(c, h, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol)
+    else:
+        x, it = _illinois(c, h, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol)
+    return x, its + it
+
+
+@kjit(inline="always")
+def _res_at(props, c, mode, kap, kap_n, p_tr, t_tr, g3):
+    """:func:`_residual` with the segment of kappa looked up."""
+    return _residual(c, _hrec(props, _hseg(props, c[_CEPS0] + kap)), mode, kap, kap_n, p_tr, t_tr, g3)
+
+
+@kjit
+def _shear_solve(props, c, mode, fy, p_tr, t_tr, kap_n, pa_n, g3, xtol, ftol):
     """Shear/transition return with an elliptic potential centred on the cap (mode 1 Abaqus' G_s,
     3 the transition circle's potential): bracket kappa in [kappa*, kappa_n], solve; (kap, p, t, iters)."""
-    d = props[_D]
-    tb = props[_TANB]
-    alpha = props[_ALPHA]
-    cosb = props[_COSB]
+    kb = c[_CKB]
     lo0 = kap_n - (pa_n - p_tr) / kb
-    fl0 = _residual(props, 0, lo0, kap_n, p_tr, t_tr, kb, g3)
-    ks, it0 = _root(props, 0, lo0, kap_n, fl0, p_tr - pa_n, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
+    fl0 = _res_at(props, c, 0, lo0, kap_n, p_tr, t_tr, g3)
+    ks, it0 = _root(props, c, 0, lo0, kap_n, fl0, p_tr - pa_n, kap_n, p_tr, t_tr, g3, xtol, ftol)
     if mode == 1:
         f0 = fy
     else:
-        dd = d + pa_n * tb
-        tc = props[_TCF] * dd
-        f0 = math.sqrt((p_tr - pa_n) ** 2 + (t_tr - tc) ** 2) - alpha * dd
-    fks = _residual(props, mode, ks, kap_n, p_tr, t_tr, kb, g3)
-    kap, it1 = _root(props, mode, ks, kap_n, fks, f0, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
+        dd = c[_CD] + pa_n * c[_CTB]
+        tc = c[_CTCF] * dd
+        f0 = math.sqrt((p_tr - pa_n) ** 2 + (t_tr - tc) ** 2) - c[_CAL] * dd
+    fks = _res_at(props, c, mode, ks, kap_n, p_tr, t_tr, g3)
+    kap, it1 = _root(props, c, mode, ks, kap_n, fks, f0, kap_n, p_tr, t_tr, g3, xtol, ftol)
     p = p_tr - kb * (kap - kap_n)
-    pa = _cap_pa(props, kap)
+    pa = _pa_seg(c, _hrec(props, _hseg(props, c[_CEPS0] + kap)), kap)
     if abs(ks - kap_n) > 1e-9 * (1e-3 + abs(kap_n)):
-        t = _return_t(props, mode, p, pa, kap - kap_n, t_tr, g3)
+        t = _return_t(c, mode, p, pa, kap - kap_n, t_tr, g3)
     else:
-        t = _t_top(props, p, pa)  # trial at the cap top: no volumetric flow
+        t = _t_top(c, p, pa)  # trial at the cap top: no volumetric flow
     return kap, p, t, it0 + it1
 
 
-@njit(inline="always")
+@kjit(inline="always")
 def _mdpc_update(props, sig, state, deps, F):
-    kb = props[_KB]
-    gm = props[_G]
-    d = props[_D]
-    tb = props[_TANB]
-    tcut = props[_TCUT]
+    c = _consts(props)
+    kb = c[_CKB]
+    gm = c[_CG]
+    d = c[_CD]
+    tb = c[_CTB]
+    tcut = c[_CTCUT]
+    eps0 = c[_CEPS0]
     _elastic_trial(props, sig, deps)
     p_tr = -(sig[0] + sig[1] + sig[2]) / 3.0
     s0 = sig[0] + p_tr
@@ -399,25 +538,26 @@ def _mdpc_update(props, sig, state, deps, F):
     s4 = sig[4]
     s5 = sig[5]
     q_tr = math.sqrt(1.5 * (s0 * s0 + s1 * s1 + s2 * s2 + 2.0 * (s3 * s3 + s4 * s4 + s5 * s5)))
-    g = _lode_factor(props, s0, s1, s2, s3, s4, s5, q_tr)
+    g = _lode_factor(c[_CKF], s0, s1, s2, s3, s4, s5, q_tr)
     t_tr = g * q_tr
     kap_n = state[_S_EVOL]
-    pa_n = _cap_pa(props, kap_n)
+    hn = _hrec(props, _hseg(props, eps0 + kap_n))
+    pa_n = _pa_seg(c, hn, kap_n)
     ftol = 1e-11 * (d + abs(p_tr) * (1.0 + tb) + t_tr + 1.0)
     # --- elastic check against the composite surface at kappa_n
     if p_tr >= pa_n:
-        fy = _cap_f(props, p_tr, t_tr, pa_n)
+        fy = _cap_f(c, p_tr, t_tr, pa_n)
     else:
-        fy = t_tr - _t_top(props, p_tr, pa_n)
+        fy = t_tr - _t_top(c, p_tr, pa_n)
     if fy <= ftol and p_tr >= -tcut - ftol:
         state[_S_BRANCH] = 0.0
-        state[_S_PB] = _hard_pb(props, props[_EPS0] + kap_n)
+        state[_S_PB] = _pb_seg(hn, eps0 + kap_n)
         state[_S_ITER] = 0.0
         return
     g3 = 3.0 * gm * g * g
     xtol = 1e-16 + 1e-14 * abs(kap_n)
-    alpha = props[_ALPHA]
-    cosb = props[_COSB]
+    alpha = c[_CAL]
+    cosb = c[_CCOSB]
     iters = 0
     branch = 0
     p = p_tr
@@ -427,33 +567,32 @@ def _mdpc_update(props, sig, state, deps, F):
         # ---- cap (associated flow, consistent hardening): kappa in [kappa_n, kappa*]
         branch = 3
         hi0 = kap_n + (p_tr - pa_n) / kb
-        fh0 = _residual(props, 0, hi0, kap_n, p_tr, t_tr, kb, g3)
-        ks, it0 = _root(props, 0, kap_n, hi0, p_tr - pa_n, fh0, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
-        fks = _residual(props, 2, ks, kap_n, p_tr, t_tr, kb, g3)
-        kap, it1 = _root(props, 2, kap_n, ks, fy, fks, kap_n, p_tr, t_tr, kb, g3, xtol, ftol)
+        fh0 = _res_at(props, c, 0, hi0, kap_n, p_tr, t_tr, g3)
+        ks, it0 = _root(props, c, 0, kap_n, hi0, p_tr - pa_n, fh0, kap_n, p_tr, t_tr, g3, xtol, ftol)
+        fks = _res_at(props, c, 2, ks, kap_n, p_tr, t_tr, g3)
+        kap, it1 = _root(props, c, 2, kap_n, ks, fy, fks, kap_n, p_tr, t_tr, g3, xtol, ftol)
         iters = it0 + it1
         p = p_tr - kb * (kap - kap_n)
-        pa = _cap_pa(props, kap)
+        pa = _pa_seg(c, _hrec(props, _hseg(props, eps0 + kap)), kap)
         if abs(ks - kap_n) > 1e-9 * (1e-3 + abs(kap_n)):
-            t = _return_t(props, 2, p, pa, kap - kap_n, t_tr, g3)
+            t = _return_t(c, 2, p, pa, kap - kap_n, t_tr, g3)
         else:
-            t = _cap_t(props, p, pa)      # trial at the cap top: no volumetric flow
+            t = _cap_t(c, p, pa)      # trial at the cap top: no volumetric flow
     elif fy > ftol:
         # ---- shear surface / transition surface
-        if props[_FLOW] == 0.0:
+        if c[_CFLOW] == 0.0:
             # Abaqus' elliptic potential G_s centred on the cap: one bracketed solve
-            mode = 1
-            kap, p, t, iters = _shear_solve(props, mode, fy, p_tr, t_tr, kap_n, pa_n, kb, g3, xtol, ftol)
+            kap, p, t, iters = _shear_solve(props, c, 1, fy, p_tr, t_tr, kap_n, pa_n, g3, xtol, ftol)
         else:
             # associated (psi = beta) or capped dilatancy (psi <= beta, cut-off at -eps_dil)
-            tpsi = props[_TANPSI]
-            kap_cut = -props[_ECUT]
+            tpsi = c[_CTPSI]
+            kap_cut = -c[_CECUT]
             if kap_cut > kap_n or tpsi == 0.0:
                 kap_cut = kap_n                 # no dilation left (or psi = 0): isochoric return
             if kap_cut == kap_n:
                 kap = kap_n
                 p = p_tr
-                t = _t_top(props, p_tr, pa_n)   # F does not move (kappa fixed): closed form
+                t = _t_top(c, p_tr, pa_n)       # F does not move (kappa fixed): closed form
             else:
                 # shear line with G = t - p tan(psi): closed form (F_s does not depend on kappa)
                 dl = fy / (g3 + kb * tb * tpsi)
@@ -463,13 +602,13 @@ def _mdpc_update(props, sig, state, deps, F):
                 pa = _cap_pa(props, kap)
                 if p > pa - alpha * (d + pa * tb) * tb * cosb:
                     # transition: potential sqrt(s (p - p_a)^2 + (t - t_c)^2), s = tan(psi)/tan(beta)
-                    kap, p, t, iters = _shear_solve(props, 3, fy, p_tr, t_tr, kap_n, pa_n, kb, g3, xtol, ftol)
+                    kap, p, t, iters = _shear_solve(props, c, 3, fy, p_tr, t_tr, kap_n, pa_n, g3, xtol, ftol)
                 if kap < kap_cut:
                     # dilatancy cut-off reached within the increment: dilation up to -eps_dil, then
                     # isochoric flow; the point returns onto the surface at that cap position
                     kap = kap_cut
                     p = p_tr - kb * (kap - kap_n)
-                    t = _t_top(props, p, _cap_pa(props, kap))
+                    t = _t_top(c, p, _cap_pa(props, kap))
         pa = _cap_pa(props, kap)
         branch = 1 if p <= pa - alpha * (d + pa * tb) * tb * cosb else 2
     if p < -tcut:
@@ -503,14 +642,14 @@ def _mdpc_update(props, sig, state, deps, F):
     state[_S_EVOL] = kap
     state[_S_BRANCH] = branch
     state[_S_EQDEV] += (q_tr - q) / (3.0 * gm)
-    state[_S_PB] = _hard_pb(props, props[_EPS0] + kap)
+    state[_S_PB] = _hard_pb(props, eps0 + kap)
     state[_S_ITER] = iters
 
 
 # ---------------------------------------------------------------------------
 # public kernels
 # ---------------------------------------------------------------------------
-@njit
+@kjit
 def update_stress(props, sig, state, deps, F, dt):
     """Update the Cauchy stress and the state of one material point in place.
 
@@ -540,7 +679,7 @@ def update_stress(props, sig, state, deps, F, dt):
         _mdpc_update(props, sig, state, deps, F)
 
 
-@njit
+@kjit
 def wave_modulus(props):
     """P-wave modulus M = K + 4G/3 [Pa] of the material's elastic response.
 
@@ -1058,9 +1197,10 @@ def mdpc_surfaces(material, eps_vol=None, n=200):
     p_tan = pa - al * (d + pa * tb) * tb * cosb
     out = {"pa": pa, "pb": pb}
     ps = np.linspace(-props[_TCUT], p_tan, n)
-    out["shear"] = (ps, np.array([_t_top(props, x, pa) for x in ps]))
+    c = _consts(props)
+    out["shear"] = (ps, np.array([_t_top(c, x, pa) for x in ps]))
     pt = np.linspace(p_tan, pa, n)
-    out["transition"] = (pt, np.array([_t_top(props, x, pa) for x in pt]))
+    out["transition"] = (pt, np.array([_t_top(c, x, pa) for x in pt]))
     pc = np.linspace(pa, pb, n)
-    out["cap"] = (pc, np.array([_cap_t(props, x, pa) for x in pc]))
+    out["cap"] = (pc, np.array([_cap_t(c, x, pa) for x in pc]))
     return out

@@ -356,40 +356,87 @@ def _residual(c, h, mode, kap, kap_n, p_tr, t_tr, g3):
 
 
 @kjit(inline="always")
-def _cap_residual_d(c, h, kap, kap_n, p_tr, t_tr, g3):
-    """The cap residual F_c of :func:`_residual` (mode 2) and its derivative d F_c / d kappa on
-    segment h of the hardening curve (where p_a is linear in kappa); (F_c [Pa], dF_c/dkappa [Pa])."""
-    r = c[_CR]
-    cc = c[_CCC]
+def _residual_d(c, h, mode, kap, kap_n, p_tr, t_tr, g3):
+    """:func:`_residual` and its derivative with respect to kappa on segment h of the hardening
+    curve (where p_a is linear in kappa); (residual [Pa], d residual / d kappa [Pa])."""
     tb = c[_CTB]
     dk = kap - kap_n
     p = p_tr - c[_CKB] * dk
     pa = _pa_seg(c, h, kap)
     dpa = (h[3] - h[2]) / (h[1] - h[0]) / c[_CDEN]                  # d p_a / d kappa
     dp = p - pa
-    ddp = -c[_CKB] - dpa
-    rc = r / cc
-    if dp > 0.0 and dk >= 0.0:
-        # t = t_tr / (1 + 3G g^2 (R/c)^2 dk / dp) (see _return_t, mode 2)
-        u = dk / dp
-        w = 1.0 + g3 * u * rc * rc
-        t = t_tr / w
-        dt = -t * g3 * rc * rc * (dp - dk * ddp) / (dp * dp) / w
-    else:
-        t = 0.0
+    ddp = -c[_CKB] - dpa                                            # d (p - p_a) / d kappa
+    if mode == 0:
+        return dp, ddp
+    du = (dp - dk * ddp) / (dp * dp)                                # d (dk / dp) / d kappa
+    if mode == 2:
+        # cap: t = t_tr / (1 + 3G g^2 (R/c)^2 dk / dp) (_return_t), F_c of seed eq. 5.7
+        r = c[_CR]
+        rc = r / c[_CCC]
+        if dp > 0.0 and dk >= 0.0:
+            w = 1.0 + g3 * (dk / dp) * rc * rc
+            t = t_tr / w
+            dt = -t * g3 * rc * rc * du / w
+        else:
+            t = t_tr if dk == 0.0 else 0.0
+            dt = 0.0
+        a = rc * t
+        sq = math.sqrt(dp * dp + a * a)
+        f = sq - r * (c[_CD] + pa * tb)
+        df = (dp * ddp + a * rc * dt) / sq - r * tb * dpa if sq > 0.0 else 0.0
+        return f, df
+    dd = c[_CD] + pa * tb
+    if mode == 1:
+        # Abaqus G_s: t = t_tr / (1 + 3G g^2 dk / (tan^2 b c^2 dp)), residual t - t_top(p)
+        gam = g3 / (tb * tb) / (c[_CCC] * c[_CCC])
+        if dp < 0.0 and dk <= 0.0:
+            w = 1.0 + gam * (dk / dp)
+            t = t_tr / w
+            dt = -t * gam * du / w
+        else:
+            t = t_tr if dk == 0.0 else 0.0
+            dt = 0.0
+        rho = c[_CAL] * dd
+        if p <= pa - rho * c[_CSINB]:
+            return t - (c[_CD] + p * tb), dt + tb * c[_CKB]        # shear line, seed eq. 5.6
+        w2 = rho * rho - dp * dp
+        if w2 < 0.0:
+            w2 = 0.0
+        sw = math.sqrt(w2)
+        dtop = c[_CTCF] * tb * dpa
+        if sw > 0.0:
+            dtop += (rho * c[_CAL] * tb * dpa - dp * ddp) / sw
+        return t - (c[_CTCF] * dd + sw), dt - dtop                 # transition arc
+    # mode 3: transition potential centred on the circle's centre (p_a, t_c)
+    tc = c[_CTCF] * dd
+    dtc = c[_CTCF] * tb * dpa
+    gs = g3 / c[_CSPSI]
+    if dp < 0.0 and dk <= 0.0:
+        w = 1.0 + gs * (dk / dp)
+        t = tc + (t_tr - tc) / w
+        dt = dtc - dtc / w - (t_tr - tc) * gs * du / (w * w)
+    elif dk == 0.0:
+        t = t_tr
         dt = 0.0
-    a = r * t / cc
-    sq = math.sqrt(dp * dp + a * a)
-    f = sq - r * (c[_CD] + pa * tb)
-    df = (dp * ddp + a * rc * dt) / sq - r * tb * dpa if sq > 0.0 else 0.0
+    else:
+        t = tc
+        dt = dtc
+    sq = math.sqrt(dp * dp + (t - tc) * (t - tc))
+    f = sq - c[_CAL] * dd
+    df = (dp * ddp + (t - tc) * (dt - dtc)) / sq - c[_CAL] * tb * dpa if sq > 0.0 else 0.0
     return f, df
 
 
 @kjit
-def _cap_newton(c, h, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
-    """Root of the cap residual (mode 2) in the bracket [lo, hi] on one segment h: Newton steps
-    with the analytic derivative, kept inside the shrinking bracket (a step leaving it is replaced
-    by the regula falsi point); the same stopping tests as :func:`_illinois`; (root, iterations)."""
+def _newton(c, h, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
+    """Root of :func:`_residual` in the bracket [lo, hi] on one segment h of the hardening curve;
+    (root, iterations).
+
+    Newton steps with the analytic derivative (:func:`_residual_d`) inside the shrinking
+    bracket; a step that leaves the bracket, or did not halve the residual, is replaced by the
+    regula falsi point of the bracket (Illinois-weighted), and that by the midpoint where it falls
+    outside.  Stops at |residual| <= ftol or a bracket narrower than xtol.
+    """
     if abs(flo) <= ftol:
         return lo, 0
     if abs(fhi) <= ftol:
@@ -397,40 +444,10 @@ def _cap_newton(c, h, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
     x = (lo * fhi - hi * flo) / (fhi - flo)
     if not (x > min(lo, hi) and x < max(lo, hi)):
         x = 0.5 * (lo + hi)
-    for it in range(1, _MAXIT + 1):
-        fx, dfx = _cap_residual_d(c, h, x, kap_n, p_tr, t_tr, g3)
-        if abs(fx) <= ftol:
-            return x, it
-        if (fx > 0.0) == (fhi > 0.0):
-            hi, fhi = x, fx
-        else:
-            lo, flo = x, fx
-        if abs(hi - lo) <= xtol:
-            return x, it
-        xn = x - fx / dfx if dfx != 0.0 else lo
-        if not (xn > min(lo, hi) and xn < max(lo, hi)):
-            xn = (lo * fhi - hi * flo) / (fhi - flo)
-            if not (xn > min(lo, hi) and xn < max(lo, hi)):
-                xn = 0.5 * (lo + hi)
-        x = xn
-    return x, _MAXIT
-
-
-@kjit
-def _illinois(c, h, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
-    """Bracketed root (Illinois regula falsi) of :func:`_residual` in [lo, hi] on one segment h of
-    the hardening curve; (root, iterations)."""
-    if abs(flo) <= ftol:
-        return lo, 0
-    if abs(fhi) <= ftol:
-        return hi, 0
+    fold = max(abs(flo), abs(fhi))
     side = 0
-    x = lo
     for it in range(1, _MAXIT + 1):
-        x = (lo * fhi - hi * flo) / (fhi - flo)
-        if not (x > min(lo, hi) and x < max(lo, hi)):
-            x = 0.5 * (lo + hi)
-        fx = _residual(c, h, mode, x, kap_n, p_tr, t_tr, g3)
+        fx, dfx = _residual_d(c, h, mode, x, kap_n, p_tr, t_tr, g3)
         if abs(fx) <= ftol:
             return x, it
         if (fx > 0.0) == (fhi > 0.0):
@@ -445,6 +462,13 @@ def _illinois(c, h, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
             side = -1
         if abs(hi - lo) <= xtol:
             return x, it
+        xn = x - fx / dfx if (dfx != 0.0 and abs(fx) <= 0.5 * fold) else lo
+        fold = abs(fx)
+        if not (xn > min(lo, hi) and xn < max(lo, hi)):
+            xn = (lo * fhi - hi * flo) / (fhi - flo)
+            if not (xn > min(lo, hi) and xn < max(lo, hi)):
+                xn = 0.5 * (lo + hi)
+        x = xn
     return x, _MAXIT
 
 
@@ -453,8 +477,8 @@ def _root(props, c, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
     """Bracketed root of :func:`_residual` in [lo, hi] (lo <= hi); (root, iterations).
 
     Where the bracket spans breakpoints of the hardening curve, the residual is
-    evaluated at them (one iteration each) up to the first sign change, and the
-    Illinois iteration runs on that one segment (the residual is smooth there).
+    evaluated at them (one iteration each) up to the first sign change, and
+    :func:`_newton` runs on that one segment (the residual is smooth there).
     """
     if abs(flo) <= ftol:
         return lo, 0
@@ -466,26 +490,22 @@ def _root(props, c, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
     its = 0
     while ia < ib:
         kb_ = props[_H0 + ia] - eps0          # kappa at the upper end of segment ia
-        if not (kb_ > lo and kb_ < hi):
-            break                             # (a breakpoint at the bracket end, up to round-off)
+        if kb_ <= lo:                         # lo on that breakpoint (up to round-off)
+            ia += 1
+            continue
+        if kb_ >= hi:                         # hi on it: [lo, hi] lies in segment ia
+            break
         h = _hrec(props, ia)
         fb = _residual(c, h, mode, kb_, kap_n, p_tr, t_tr, g3)
         its += 1
         if abs(fb) <= ftol:
             return kb_, its
         if (fb > 0.0) != (flo > 0.0):
-            if mode == 2:
-                x, it = _cap_newton(c, h, lo, kb_, flo, fb, kap_n, p_tr, t_tr, g3, xtol, ftol)
-            else:
-                x, it = _illinois(c, h, mode, lo, kb_, flo, fb, kap_n, p_tr, t_tr, g3, xtol, ftol)
+            x, it = _newton(c, h, mode, lo, kb_, flo, fb, kap_n, p_tr, t_tr, g3, xtol, ftol)
             return x, its + it
         lo, flo = kb_, fb
         ia += 1
-    h = _hrec(props, ib)
-    if mode == 2:
-        x, it = _cap_newton(c, h, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol)
-    else:
-        x, it = _illinois(c, h, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol)
+    x, it = _newton(c, _hrec(props, ia), mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol)
     return x, its + it
 
 
@@ -554,6 +574,11 @@ def _mdpc_update(props, sig, state, deps, F):
         state[_S_PB] = _pb_seg(hn, eps0 + kap_n)
         state[_S_ITER] = 0.0
         return
+    if math.isnan(fy):
+        # NaN in the trial stress or in the cap position: NaN stress, for the engine's check
+        for i in range(6):
+            sig[i] = np.nan
+        return
     g3 = 3.0 * gm * g * g
     xtol = 1e-16 + 1e-14 * abs(kap_n)
     alpha = c[_CAL]
@@ -611,8 +636,9 @@ def _mdpc_update(props, sig, state, deps, F):
                     t = _t_top(c, p, _cap_pa(props, kap))
         pa = _cap_pa(props, kap)
         branch = 1 if p <= pa - alpha * (d + pa * tb) * tb * cosb else 2
-    if p < -tcut:
-        # ---- tension cut-off p = -T, or the corner with the shear surface (the apex if T = d/tan b)
+    if p < -tcut + ftol / tb:
+        # ---- tension cut-off p = -T, or the corner with the shear surface (the apex if T = d/tan b);
+        # a return that ends within the solver tolerance of p = -T is at the corner
         p = -tcut
         kap = kap_n + (p_tr - p) / kb
         tlim = d - tcut * tb

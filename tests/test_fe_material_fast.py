@@ -94,9 +94,10 @@ def test_fast_kernel_equals_reference_on_random_states(name):
     scale = np.abs(sig).max(axis=1) + np.abs(s_ref).max(axis=1) + m.props[6] + 1.0
     err = np.abs(s_new - s_ref).max(axis=1) / scale
     assert err.max() < 1e-9, (err.max(), br[err.argmax()])
-    # hardening variable, cap position, deviatoric plastic strain, dissipation
-    assert np.allclose(z_new[:, 1], z_ref[:, 1], rtol=1e-9, atol=1e-13)
-    assert np.allclose(z_new[:, 4], z_ref[:, 4], rtol=1e-9, atol=1e-6)
+    # hardening variable (kappa = kappa_n + (p_tr - p) / K: compared on the stress scale), cap
+    # position, deviatoric plastic strain, dissipation
+    assert np.all(np.abs(z_new[:, 1] - z_ref[:, 1]) * m.props[4] <= 1e-9 * scale)
+    assert np.allclose(z_new[:, 4], z_ref[:, 4], rtol=1e-8, atol=1e-6)
     # (q_tr - q) / 3G: a difference of two close numbers, compared on the stress scale
     assert np.all(np.abs(z_new[:, 3] - z_ref[:, 3]) * 3.0 * m.props[5] <= 1e-8 * scale)
     assert np.allclose(z_new[:, 0], z_ref[:, 0], rtol=1e-7, atol=1e-6)

@@ -191,10 +191,13 @@ def _consts(props):
 
 
 @kjit
-def _hseg(props, eps):
+def _hseg(props, eps, i0):
     """Segment of the hardening curve holding eps_vol^pl = eps: 0 below the first point, i in
-    1..n-1 for e_(i-1) < eps <= e_i, n beyond the last point (a linear search: n <= NHARD is small)."""
+    1..n-1 for e_(i-1) < eps <= e_i, n beyond the last point.  Segment i0 (the one of the last
+    cap position) is checked first; otherwise a linear search (n <= NHARD is small)."""
     n = int(props[_NH])
+    if 0 <= i0 <= n and (i0 == 0 or eps > props[_H0 + i0 - 1]) and (i0 == n or eps <= props[_H0 + i0]):
+        return i0
     if eps <= props[_H0]:
         return 0
     for i in range(1, n):
@@ -232,14 +235,14 @@ def _pa_seg(c, h, kap):
 @kjit
 def _hard_pb(props, eps):
     """Hydrostatic yield stress p_b(eps_vol^pl) [Pa]: piecewise linear, constant outside the table."""
-    return _pb_seg(_hrec(props, _hseg(props, eps)), eps)
+    return _pb_seg(_hrec(props, _hseg(props, eps, 0)), eps)
 
 
 @kjit
 def _cap_pa(props, kap):
     """Cap centre p_a(kappa) [Pa] (:func:`_pa_seg`) with the segment looked up."""
     c = _consts(props)
-    return _pa_seg(c, _hrec(props, _hseg(props, c[_CEPS0] + kap)), kap)
+    return _pa_seg(c, _hrec(props, _hseg(props, c[_CEPS0] + kap, 0)), kap)
 
 
 @kjit(inline="always")
@@ -428,14 +431,15 @@ def _residual_d(c, h, mode, kap, kap_n, p_tr, t_tr, g3):
 
 
 @kjit
-def _newton(c, h, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
+def _newton(c, h, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol, x0):
     """Root of :func:`_residual` in the bracket [lo, hi] on one segment h of the hardening curve;
     (root, iterations).
 
     Newton steps with the analytic derivative (:func:`_residual_d`) inside the shrinking
-    bracket; a step that leaves the bracket, or did not halve the residual, is replaced by the
-    regula falsi point of the bracket (Illinois-weighted), and that by the midpoint where it falls
-    outside.  Stops at |residual| <= ftol or a bracket narrower than xtol.
+    bracket, from x0 if it lies inside (a first Newton step from the trial end), else from the
+    regula falsi point; a step that leaves the bracket, or did not halve the residual, is
+    replaced by the regula falsi point of the bracket (Illinois-weighted), and that by the
+    midpoint where it falls outside.  Stops at |residual| <= ftol or a bracket narrower than xtol.
     """
     if abs(flo) <= ftol:
         return lo, 0
@@ -444,6 +448,10 @@ def _newton(c, h, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
     x = (lo * fhi - hi * flo) / (fhi - flo)
     if not (x > min(lo, hi) and x < max(lo, hi)):
         x = 0.5 * (lo + hi)
+    elif mode == 0:
+        return x, 1          # p - p_a is linear on one segment: the regula falsi point is its root
+    if x0 > min(lo, hi) and x0 < max(lo, hi):
+        x = x0
     fold = max(abs(flo), abs(fhi))
     side = 0
     for it in range(1, _MAXIT + 1):
@@ -473,8 +481,9 @@ def _newton(c, h, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
 
 
 @kjit
-def _root(props, c, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
-    """Bracketed root of :func:`_residual` in [lo, hi] (lo <= hi); (root, iterations).
+def _root(props, c, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol, i0, x0):
+    """Bracketed root of :func:`_residual` in [lo, hi] (lo <= hi); (root, iterations); i0 the
+    segment of the hardening curve at kappa_n (checked first), x0 a first guess (NaN: none).
 
     Where the bracket spans breakpoints of the hardening curve, the residual is
     evaluated at them (one iteration each) up to the first sign change, and
@@ -485,8 +494,8 @@ def _root(props, c, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
     if abs(fhi) <= ftol:
         return hi, 0
     eps0 = c[_CEPS0]
-    ia = _hseg(props, eps0 + lo)
-    ib = _hseg(props, eps0 + hi)
+    ia = _hseg(props, eps0 + lo, i0)
+    ib = _hseg(props, eps0 + hi, i0)
     its = 0
     while ia < ib:
         kb_ = props[_H0 + ia] - eps0          # kappa at the upper end of segment ia
@@ -501,38 +510,39 @@ def _root(props, c, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol):
         if abs(fb) <= ftol:
             return kb_, its
         if (fb > 0.0) != (flo > 0.0):
-            x, it = _newton(c, h, mode, lo, kb_, flo, fb, kap_n, p_tr, t_tr, g3, xtol, ftol)
+            x, it = _newton(c, h, mode, lo, kb_, flo, fb, kap_n, p_tr, t_tr, g3, xtol, ftol, x0)
             return x, its + it
         lo, flo = kb_, fb
         ia += 1
-    x, it = _newton(c, _hrec(props, ia), mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol)
+    x, it = _newton(c, _hrec(props, ia), mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol, x0)
     return x, its + it
 
 
 @kjit(inline="always")
-def _res_at(props, c, mode, kap, kap_n, p_tr, t_tr, g3):
-    """:func:`_residual` with the segment of kappa looked up."""
-    return _residual(c, _hrec(props, _hseg(props, c[_CEPS0] + kap)), mode, kap, kap_n, p_tr, t_tr, g3)
+def _res_at(props, c, mode, kap, kap_n, p_tr, t_tr, g3, i0):
+    """:func:`_residual` with the segment of kappa looked up (segment i0 checked first)."""
+    return _residual(c, _hrec(props, _hseg(props, c[_CEPS0] + kap, i0)), mode, kap, kap_n, p_tr, t_tr, g3)
 
 
 @kjit
-def _shear_solve(props, c, mode, fy, p_tr, t_tr, kap_n, pa_n, g3, xtol, ftol):
+def _shear_solve(props, c, mode, fy, p_tr, t_tr, kap_n, pa_n, g3, xtol, ftol, i0):
     """Shear/transition return with an elliptic potential centred on the cap (mode 1 Abaqus' G_s,
     3 the transition circle's potential): bracket kappa in [kappa*, kappa_n], solve; (kap, p, t, iters)."""
     kb = c[_CKB]
     lo0 = kap_n - (pa_n - p_tr) / kb
-    fl0 = _res_at(props, c, 0, lo0, kap_n, p_tr, t_tr, g3)
-    ks, it0 = _root(props, c, 0, lo0, kap_n, fl0, p_tr - pa_n, kap_n, p_tr, t_tr, g3, xtol, ftol)
+    fl0 = _res_at(props, c, 0, lo0, kap_n, p_tr, t_tr, g3, i0)
+    ks, it0 = _root(props, c, 0, lo0, kap_n, fl0, p_tr - pa_n, kap_n, p_tr, t_tr, g3, xtol, ftol, i0, np.nan)
     if mode == 1:
         f0 = fy
     else:
         dd = c[_CD] + pa_n * c[_CTB]
         tc = c[_CTCF] * dd
         f0 = math.sqrt((p_tr - pa_n) ** 2 + (t_tr - tc) ** 2) - c[_CAL] * dd
-    fks = _res_at(props, c, mode, ks, kap_n, p_tr, t_tr, g3)
-    kap, it1 = _root(props, c, mode, ks, kap_n, fks, f0, kap_n, p_tr, t_tr, g3, xtol, ftol)
+    fks = _res_at(props, c, mode, ks, kap_n, p_tr, t_tr, g3, i0)
+    _f, df0 = _residual_d(c, _hrec(props, i0), mode, kap_n, kap_n, p_tr, t_tr, g3)   # slope at the trial end
+    kap, it1 = _root(props, c, mode, ks, kap_n, fks, f0, kap_n, p_tr, t_tr, g3, xtol, ftol, i0, kap_n - f0 / df0)
     p = p_tr - kb * (kap - kap_n)
-    pa = _pa_seg(c, _hrec(props, _hseg(props, c[_CEPS0] + kap)), kap)
+    pa = _pa_seg(c, _hrec(props, _hseg(props, c[_CEPS0] + kap, i0)), kap)
     if abs(ks - kap_n) > 1e-9 * (1e-3 + abs(kap_n)):
         t = _return_t(c, mode, p, pa, kap - kap_n, t_tr, g3)
     else:
@@ -561,7 +571,8 @@ def _mdpc_update(props, sig, state, deps, F):
     g = _lode_factor(c[_CKF], s0, s1, s2, s3, s4, s5, q_tr)
     t_tr = g * q_tr
     kap_n = state[_S_EVOL]
-    hn = _hrec(props, _hseg(props, eps0 + kap_n))
+    i_n = _hseg(props, eps0 + kap_n, 0)
+    hn = _hrec(props, i_n)
     pa_n = _pa_seg(c, hn, kap_n)
     ftol = 1e-11 * (d + abs(p_tr) * (1.0 + tb) + t_tr + 1.0)
     # --- elastic check against the composite surface at kappa_n
@@ -592,13 +603,21 @@ def _mdpc_update(props, sig, state, deps, F):
         # ---- cap (associated flow, consistent hardening): kappa in [kappa_n, kappa*]
         branch = 3
         hi0 = kap_n + (p_tr - pa_n) / kb
-        fh0 = _res_at(props, c, 0, hi0, kap_n, p_tr, t_tr, g3)
-        ks, it0 = _root(props, c, 0, kap_n, hi0, p_tr - pa_n, fh0, kap_n, p_tr, t_tr, g3, xtol, ftol)
-        fks = _res_at(props, c, 2, ks, kap_n, p_tr, t_tr, g3)
-        kap, it1 = _root(props, c, 2, kap_n, ks, fy, fks, kap_n, p_tr, t_tr, g3, xtol, ftol)
+        fh0 = _res_at(props, c, 0, hi0, kap_n, p_tr, t_tr, g3, i_n)
+        ks, it0 = _root(props, c, 0, kap_n, hi0, p_tr - pa_n, fh0, kap_n, p_tr, t_tr, g3, xtol, ftol, i_n, np.nan)
+        fks = _res_at(props, c, 2, ks, kap_n, p_tr, t_tr, g3, i_n)
+        # first Newton step from the trial end kappa_n (F_c = fy there; its slope in closed form,
+        # _residual_d at dk = 0 with sqrt((p - p_a)^2 + (R t / c)^2) = fy + R (d + p_a tan b))
+        r = c[_CR]
+        rc = r / c[_CCC]
+        dp0 = p_tr - pa_n
+        dpa0 = (hn[3] - hn[2]) / (hn[1] - hn[0]) / c[_CDEN]
+        df0 = ((dp0 * (-kb - dpa0) - rc * t_tr * rc * t_tr * g3 * rc * rc / dp0) / (fy + r * (d + pa_n * tb))
+               - r * tb * dpa0)
+        kap, it1 = _root(props, c, 2, kap_n, ks, fy, fks, kap_n, p_tr, t_tr, g3, xtol, ftol, i_n, kap_n - fy / df0)
         iters = it0 + it1
         p = p_tr - kb * (kap - kap_n)
-        pa = _pa_seg(c, _hrec(props, _hseg(props, eps0 + kap)), kap)
+        pa = _pa_seg(c, _hrec(props, _hseg(props, eps0 + kap, i_n)), kap)
         if abs(ks - kap_n) > 1e-9 * (1e-3 + abs(kap_n)):
             t = _return_t(c, 2, p, pa, kap - kap_n, t_tr, g3)
         else:
@@ -607,7 +626,7 @@ def _mdpc_update(props, sig, state, deps, F):
         # ---- shear surface / transition surface
         if c[_CFLOW] == 0.0:
             # Abaqus' elliptic potential G_s centred on the cap: one bracketed solve
-            kap, p, t, iters = _shear_solve(props, c, 1, fy, p_tr, t_tr, kap_n, pa_n, g3, xtol, ftol)
+            kap, p, t, iters = _shear_solve(props, c, 1, fy, p_tr, t_tr, kap_n, pa_n, g3, xtol, ftol, i_n)
         else:
             # associated (psi = beta) or capped dilatancy (psi <= beta, cut-off at -eps_dil)
             tpsi = c[_CTPSI]
@@ -627,14 +646,14 @@ def _mdpc_update(props, sig, state, deps, F):
                 pa = _cap_pa(props, kap)
                 if p > pa - alpha * (d + pa * tb) * tb * cosb:
                     # transition: potential sqrt(s (p - p_a)^2 + (t - t_c)^2), s = tan(psi)/tan(beta)
-                    kap, p, t, iters = _shear_solve(props, c, 3, fy, p_tr, t_tr, kap_n, pa_n, g3, xtol, ftol)
+                    kap, p, t, iters = _shear_solve(props, c, 3, fy, p_tr, t_tr, kap_n, pa_n, g3, xtol, ftol, i_n)
                 if kap < kap_cut:
                     # dilatancy cut-off reached within the increment: dilation up to -eps_dil, then
                     # isochoric flow; the point returns onto the surface at that cap position
                     kap = kap_cut
                     p = p_tr - kb * (kap - kap_n)
                     t = _t_top(c, p, _cap_pa(props, kap))
-        pa = _cap_pa(props, kap)
+        pa = _pa_seg(c, _hrec(props, _hseg(props, eps0 + kap, i_n)), kap)
         branch = 1 if p <= pa - alpha * (d + pa * tb) * tb * cosb else 2
     if p < -tcut + ftol / tb:
         # ---- tension cut-off p = -T, or the corner with the shear surface (the apex if T = d/tan b);
@@ -668,7 +687,7 @@ def _mdpc_update(props, sig, state, deps, F):
     state[_S_EVOL] = kap
     state[_S_BRANCH] = branch
     state[_S_EQDEV] += (q_tr - q) / (3.0 * gm)
-    state[_S_PB] = _hard_pb(props, eps0 + kap)
+    state[_S_PB] = _pb_seg(_hrec(props, _hseg(props, eps0 + kap, i_n)), eps0 + kap)
     state[_S_ITER] = iters
 
 

@@ -6,9 +6,12 @@
 
 ``--per-call``: CPU time (``time.process_time``) per call of the scalar kernel ``update_stress`` on
 each return-mapping branch, called single-threaded through a first-class function of the engine's
-signature (as the engine's element loop calls it); with ``--baseline REV`` the same cases run on
-``solver/fe/material.py`` of git revision REV, loaded into the same process, and the ratios are
-printed (results compared too: the largest stress difference relative to the stress scale).
+signature (as the engine's element loop calls it), for the earlier implementation kept as
+``solver.fe._mdpc_reference`` ("before") and this one, interleaved in the same process, with the
+ratio and the largest stress difference relative to the stress scale; with ``--baseline REV``
+``solver/fe/material.py`` of git revision REV (loaded into the same process) is the "before".
+Also the array kernel ``update_stress_all`` (1 thread, CPU time per element) on a cap state like
+the one of ``bench/bench_fe.py``'s "plastic (cap)" case, before and now.
 
 Without ``--per-call``: prints material-point updates per second of the array kernel ``update_stress_all`` (prange) for
 the linear elastic law, the cap model staying elastic, returning on the shear surface and
@@ -22,16 +25,19 @@ three flow rules).
 import argparse
 import importlib.util
 import math
+import os
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
-from numba import types
+from numba import prange, types
 
-from solver._jit import njit
+from solver._jit import njit, pjit
+from solver.fe import _mdpc_reference as mref
 from solver.fe import material as mat
 from solver.fe.element import SIG_UPDATE
 from solver.fe.soilfile import FESoil
@@ -176,11 +182,36 @@ def _branch_cases(soil, n):
     return out
 
 
-def per_call(baseline=None, n=2000, reps=40, only=None):
-    """CPU time per update_stress call and branch, this revision against ``baseline`` (a git revision)."""
-    mods = [("this", mat)]
+class _Kernel:
+    """One implementation of the MDPC update for the timing: label, property-row maker, kernel, NSTATE."""
+
+    def __init__(self, label, mod, upd):
+        self.label, self.mod, self.upd = label, mod, upd
+
+
+def _kernels(baseline):
     if baseline:
-        mods.insert(0, (baseline, _load_material_module(baseline)))
+        old = _load_material_module(baseline)
+        before = _Kernel(baseline, old, old.update_stress)
+    else:
+        before = _Kernel("before", mat, mref.update_stress_ref)
+    return [before, _Kernel("this", mat, mat.update_stress)]
+
+
+def _props(mod, soil):
+    kw = dict(E=soil.youngs_modulus, nu=soil.poisson, rho=soil.density, cohesion=soil.cohesion,
+              beta=soil.friction_angle, R=soil.cap_eccentricity, alpha=soil.transition_alpha,
+              hardening_strain=soil.hardening_strain, hardening_pb=soil.hardening_yield_stress,
+              K=soil.flow_stress_ratio, eps_vol0=soil.initial_vol_plastic_strain, flow=soil.flow)
+    if soil.flow == "dilatancy":
+        kw.update(dilatancy_angle=soil.dilatancy_angle, dilatancy_cutoff=soil.dilatancy_cutoff)
+    return mod.mdpc(**kw).props
+
+
+def per_call(baseline=None, n=2000, reps=40, only=None):
+    """CPU time per update_stress call and branch, this revision against the earlier implementation
+    (or ``baseline``, a git revision), interleaved in one process."""
+    kers = _kernels(baseline)
     soils = []
     tf = FESoil.test_field()
     for flow in ("dilatancy", "associated", "abaqus"):
@@ -189,47 +220,97 @@ def per_call(baseline=None, n=2000, reps=40, only=None):
     if only:
         soils = [s for s in soils if s[0] in only]
     F = np.eye(3)
+    for k in kers:
+        if tuple(SIG_UPDATE.args) not in [tuple(x) for x in k.upd.signatures]:
+            k.upd.compile(SIG_UPDATE)
     rows = []
     for sname, soil in soils:
         for case, (s0, de) in _branch_cases(soil, n).items():
-            res = []
-            for mname, mod in mods:
-                if soil.flow == "dilatancy" and "dilatancy" not in getattr(mod, "FLOW_CODES", {}):
-                    res.append(None)
-                    continue
-                kw = dict(E=soil.youngs_modulus, nu=soil.poisson, rho=soil.density, cohesion=soil.cohesion,
-                          beta=soil.friction_angle, R=soil.cap_eccentricity, alpha=soil.transition_alpha,
-                          hardening_strain=soil.hardening_strain, hardening_pb=soil.hardening_yield_stress,
-                          K=soil.flow_stress_ratio, eps_vol0=soil.initial_vol_plastic_strain, flow=soil.flow)
-                if soil.flow == "dilatancy":
-                    kw.update(dilatancy_angle=soil.dilatancy_angle, dilatancy_cutoff=soil.dilatancy_cutoff)
-                props = mod.mdpc(**kw).props
-                upd = mod.update_stress
-                if tuple(SIG_UPDATE.args) not in [tuple(x) for x in upd.signatures]:
-                    upd.compile(SIG_UPDATE)
-                sig = np.zeros((n, 6))
-                st = np.zeros((n, mod.NSTATE))
-                _serial(upd, props, s0, de, F, 1, sig, st)
-                best = np.inf
-                for _ in range(3):
+            usable = [soil.flow != "dilatancy" or "dilatancy" in getattr(k.mod, "FLOW_CODES", {}) for k in kers]
+            props = [_props(k.mod, soil) if ok else None for k, ok in zip(kers, usable)]
+            out = [None] * len(kers)
+            best = [np.inf] * len(kers)
+            for rep in range(4):                  # interleaved: before, this, before, this, ...
+                for j, k in enumerate(kers):
+                    if not usable[j]:
+                        continue
+                    sig = np.zeros((n, 6))
+                    st = np.zeros((n, k.mod.NSTATE))
                     t0 = time.process_time()
-                    it = _serial(upd, props, s0, de, F, reps, sig, st)
-                    best = min(best, time.process_time() - t0)
-                br = np.bincount(st[:, 2].astype(int), minlength=6).argmax()
-                res.append((best / (reps * n) * 1e6, mat.BRANCH_NAMES[br], it / (reps * n), sig.copy()))
-            rows.append((sname, case, res))
-    hdr = "  ".join(f"{m:>12}" for m, _ in mods)
-    print(f"CPU us per update_stress call (single thread, process_time, n = {n} x {reps})")
-    print(f"  {'soil/flow':<22} {'case':<11} {'branch':<10} {hdr}   ratio   iters   max |dsig|/scale")
+                    it = _serial(k.upd, props[j], s0, de, F, 1 if rep == 0 else reps, sig, st)
+                    if rep == 0:                  # warm-up pass
+                        continue
+                    best[j] = min(best[j], time.process_time() - t0)
+                    br = np.bincount(st[:, 2].astype(int), minlength=6).argmax()
+                    out[j] = (best[j] / (reps * n) * 1e6, mat.BRANCH_NAMES[br], it / (reps * n), sig.copy())
+            rows.append((sname, case, out))
+    hdr = "  ".join(f"{k.label:>12}" for k in kers)
+    print(f"CPU us per update_stress call (single thread, process_time, n = {n} x {reps}); "
+          f"load average {os.getloadavg()[0]:.2f}")
+    print(f"  {'soil/flow':<22} {'case':<11} {'branch':<10} {hdr}   ratio   iters before/now   max |dsig|/scale")
     for sname, case, res in rows:
         cur = res[-1]
         txt = "  ".join(f"{r[0]:12.3f}" if r else f"{'-':>12}" for r in res)
-        ratio = diff = ""
-        if len(res) > 1 and res[0] is not None:
+        ratio = diff = its = ""
+        if res[0] is not None:
             ratio = f"{res[0][0] / cur[0]:6.2f}x"
             scale = np.max(np.abs(res[0][3]))
             diff = f"{np.max(np.abs(res[0][3] - cur[3])) / scale:.1e}"
-        print(f"  {sname:<22} {case:<11} {cur[1]:<10} {txt}   {ratio:>6}  {cur[2]:5.1f}   {diff}")
+            its = f"{res[0][2]:5.1f}"
+        print(f"  {sname:<22} {case:<11} {cur[1]:<10} {txt}   {ratio:>6}  {its:>5} / {cur[2]:4.1f}   {diff}")
+    engine_cap_state(kers)
+
+
+@pjit
+def _ref_all(props_table, elem_mat, sig, state, deps, F, dt):
+    """The array kernel of :func:`solver.fe.material.update_stress_all` on the earlier implementation."""
+    for e in prange(sig.shape[0]):
+        mref.update_stress_ref(props_table[elem_mat[e]], sig[e], state[e], deps[e], F[e], dt)
+
+
+def engine_cap_state(kers, n=20, repeat=5):
+    """update_stress_all (1 thread) on the state of bench_fe.py's "plastic (cap)" case (n^3 elements,
+    200 steps of its compaction + shear velocity field, then one step's strain increment)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_fe
+
+    from solver.fe import box_mesh, load_fe_soil
+
+    h = 0.005
+    c = np.linspace(0.0, n * h, n + 1)
+    mesh = box_mesh(c, c, c - n * h)
+    eng = bench_fe._engine(mesh, load_fe_soil("chapter5_soil.toml").material(), "cap")
+    dt = 2e-6
+    eng.element_pass(0.0, update=False)
+    bench_fe._advance(eng, dt, 200)
+    ne = eng.ne
+    H = np.ptp(mesh.X[:, 2])
+    deps = np.zeros((ne, 6))
+    deps[:, 2] = -2.0 / H * dt
+    deps[:, 5] = 0.5 * 0.3 / H * dt
+    F = np.broadcast_to(np.eye(3), (ne, 3, 3)).copy()
+    tab, em = eng.model.props_table, eng.model.mesh.elem_mat
+    fns = [_ref_all if k.upd is mref.update_stress_ref else
+           (k.mod.update_stress_all if k.mod is not mat or k.upd is mat.update_stress else None) for k in kers]
+    nthr = numba.get_num_threads()
+    numba.set_num_threads(1)
+    best = [np.inf] * len(kers)
+    res = [None] * len(kers)
+    for _ in range(repeat):
+        for j, fn in enumerate(fns):
+            s, st = eng.sig.copy(), eng.state.copy()
+            t0 = time.process_time()
+            fn(tab, em, s, st, deps, F, dt)
+            best[j] = min(best[j], time.process_time() - t0)
+            res[j] = (s, st)
+    numba.set_num_threads(nthr)
+    on_cap = np.mean(res[-1][1][:, 2] == 3)
+    scale = np.abs(res[0][0]).max()
+    print(f"update_stress_all, 1 thread, CPU us per element on the bench_fe cap state ({ne} elements, "
+          f"{100 * on_cap:.0f} % on the cap); load average {os.getloadavg()[0]:.2f}")
+    for k, b, r in zip(kers, best, res):
+        print(f"  {k.label:<12} {1e6 * b / ne:7.3f} us   mean iterations {r[1][:, 5].mean():4.1f}")
+    print(f"  ratio {best[0] / best[-1]:.2f}x; max |dsig|/scale {np.abs(res[0][0] - res[-1][0]).max() / scale:.1e}")
 
 
 def _confine(m, pc, n=50):

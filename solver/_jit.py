@@ -8,7 +8,7 @@ signatures where they are scalar; array kernels are compiled lazily once.
 
 import numba
 
-__all__ = ["JIT_OPTIONS", "NORT_OPTIONS", "njit", "pjit", "kjit"]
+__all__ = ["JIT_OPTIONS", "NORT_OPTIONS", "FASTMATH_ITER", "njit", "pjit", "kjit"]
 
 JIT_OPTIONS = dict(cache=True, nogil=True, error_model="numpy", fastmath=False)
 
@@ -19,6 +19,11 @@ JIT_OPTIONS = dict(cache=True, nogil=True, error_model="numpy", fastmath=False)
 #: one array contend for).  An allocation in such a kernel is a compile error.  (``_nrt`` is a
 #: numba target option that is not part of its documented API; tested with numba 0.68.)
 NORT_OPTIONS = dict(_nrt=False)
+
+#: Added: the fastmath subset for iteration kernels (root solvers of the material return mapping),
+#: passed as ``fastmath=FASTMATH_ITER``: reassociation, contraction (FMA), reciprocal and
+#: approximate functions, no signed zeros; never 'nnan'/'ninf', so NaN detection keeps working.
+FASTMATH_ITER = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
 def njit(*args, **kw):

@@ -73,7 +73,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import prange
 
-from .._jit import kjit, njit, pjit
+from .._jit import FASTMATH_ITER, kjit, njit, pjit
 from ..errors import KimaValueError
 from ..model import check_finite
 
@@ -430,7 +430,7 @@ def _residual_d(c, h, mode, kap, kap_n, p_tr, t_tr, g3):
     return f, df
 
 
-@kjit
+@kjit(fastmath=FASTMATH_ITER)
 def _newton(c, h, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol, x0):
     """Root of :func:`_residual` in the bracket [lo, hi] on one segment h of the hardening curve;
     (root, iterations).
@@ -480,7 +480,7 @@ def _newton(c, h, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol, x0)
     return x, _MAXIT
 
 
-@kjit
+@kjit(fastmath=FASTMATH_ITER)
 def _root(props, c, mode, lo, hi, flo, fhi, kap_n, p_tr, t_tr, g3, xtol, ftol, i0, x0):
     """Bracketed root of :func:`_residual` in [lo, hi] (lo <= hi); (root, iterations); i0 the
     segment of the hardening curve at kappa_n (checked first), x0 a first guess (NaN: none).
@@ -524,7 +524,7 @@ def _res_at(props, c, mode, kap, kap_n, p_tr, t_tr, g3, i0):
     return _residual(c, _hrec(props, _hseg(props, c[_CEPS0] + kap, i0)), mode, kap, kap_n, p_tr, t_tr, g3)
 
 
-@kjit
+@kjit(fastmath=FASTMATH_ITER)
 def _shear_solve(props, c, mode, fy, p_tr, t_tr, kap_n, pa_n, g3, xtol, ftol, i0):
     """Shear/transition return with an elliptic potential centred on the cap (mode 1 Abaqus' G_s,
     3 the transition circle's potential): bracket kappa in [kappa*, kappa_n], solve; (kap, p, t, iters)."""

@@ -196,7 +196,7 @@ def hughes_winget(sig, G):
                0.25 * (G[1, 0] - G[0, 1]))
 
 
-@njit
+@njit(inline="always")
 def _hw_rotate(sig, h0, h1, h2):
     """``sig <- R sig R^T``, R the Cayley rotation of the half spin vector (h0, h1, h2)."""
     # Cayley: R = I + 2/(1+|h|^2) (H + H^2), H = [h]_x
@@ -230,14 +230,14 @@ def _hw_rotate(sig, h0, h1, h2):
     sig[5] = T20 * R00 + T21 * R01 + T22 * R02
 
 
-@njit
+@njit(inline="always")
 def _lex_nodes(conn, e):
     """Nodes of element e in lexicographic corner order (i fastest): VTK 0 1 3 2 4 5 7 6."""
     return (conn[e, 0], conn[e, 1], conn[e, 3], conn[e, 2], conn[e, 4], conn[e, 5], conn[e, 7],
             conn[e, 6])
 
 
-@njit
+@njit(inline="always")
 def _gather_modes(arr, conn, e, W, o):
     """Mode vectors ``W[o, k] = (1/8) sum_I GAMMA[k, I] arr[conn[e, I]]`` by a butterfly.
 
@@ -281,7 +281,7 @@ def _gather_modes(arr, conn, e, W, o):
         W[o, 7, i] = 0.125 * (b7 - b3)     # xi eta zeta
 
 
-@njit
+@njit(inline="always")
 def _corner_forces(fe, e, W, o):
     """Nodal values ``fe[8 e + I] = sum_k GAMMA[k, I] W[o, k]`` (inverse butterfly, VTK order I)."""
     b = 8 * e
@@ -324,7 +324,7 @@ def _corner_forces(fe, e, W, o):
         fe[b + 6, i] = e6 + e7
 
 
-@njit
+@njit(inline="always")
 def _zero_corners(fe, e):
     """No forces from element e (a bad element)."""
     for a in range(8 * e, 8 * e + 8):
@@ -332,7 +332,7 @@ def _zero_corners(fe, e):
             fe[a, i] = 0.0
 
 
-@njit
+@njit(inline="always")
 def _xadd(W, o, k, ia, p, q, s):
     """W[o, k] += s * (W[ia, p] x W[ia, q])."""
     W[o, k, 0] += s * (W[ia, p, 1] * W[ia, q, 2] - W[ia, p, 2] * W[ia, q, 1])
@@ -340,7 +340,7 @@ def _xadd(W, o, k, ia, p, q, s):
     W[o, k, 2] += s * (W[ia, p, 0] * W[ia, q, 1] - W[ia, p, 1] * W[ia, q, 0])
 
 
-@njit
+@njit(inline="always")
 def _volume_gradient(W, ia, o):
     """``W[o, k] = (1/8) dV/da_k`` (k = 1..6) of the mode vectors ``a = W[ia]``; returns V."""
     for k in range(8):
@@ -370,7 +370,7 @@ S_AX, S_AV, S_CF, S_GM, S_GE, S_G, S_L = range(7)
 NSLOT = 7
 
 
-@njit
+@njit(inline="always")
 def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr):
     """Advance element ``e`` by one increment and write its nodal forces.
 

@@ -598,9 +598,15 @@ def internal_forces(nodes, elems, mats, st, cp, upd):
     nbad = 0
     ne = conn.shape[0]
     nchunk = (ne + CHUNK - 1) // CHUNK
+    # scratch rows per work item, allocated here (outside the parallel region): inside it
+    # they are plain views without reference counting (see docs/fe.md "Element")
+    wk = np.zeros((nchunk, NSLOT, 8, 3))
+    dk = np.zeros((nchunk, 6))
+    fk = np.zeros((nchunk, 3, 3))
+    ok = np.zeros((nchunk, 5))
     for ch in prange(nchunk):
-        out = np.zeros(5)
-        scr = (np.zeros((NSLOT, 8, 3)), np.zeros(6), np.zeros((3, 3)), out)
+        out = ok[ch]
+        scr = (wk[ch], dk[ch], fk[ch], out)
         e0 = ch * CHUNK
         e1 = min(e0 + CHUNK, ne)
         for e in range(e0, e1):

@@ -25,9 +25,12 @@ The machine may be shared with other jobs: numbers vary with their load.
 """
 
 import argparse
+import importlib.util
 import math
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -134,16 +137,51 @@ def _advance(eng, dt, nsteps):
         eng.element_pass(dt)            # element pass + node gather (two parallel regions)
 
 
+def _task_times():
+    """Per-thread CPU seconds and involuntary context switches of this process (Linux ``/proc``).
+
+    Returns ``{tid: (cpu_s, nonvoluntary_switches)}``, or ``{}`` where ``/proc`` is missing.
+    """
+    out = {}
+    try:
+        tck = os.sysconf("SC_CLK_TCK")
+        for t in os.listdir("/proc/self/task"):
+            with open(f"/proc/self/task/{t}/stat") as fh:
+                f = fh.read().rsplit(")", 1)[1].split()
+            with open(f"/proc/self/task/{t}/status") as fh:
+                inv = [int(ln.split()[1]) for ln in fh if ln.startswith("nonvoluntary_ctxt_switches")]
+            out[t] = ((int(f[11]) + int(f[12])) / tck, inv[0] if inv else 0)
+    except (OSError, ValueError, IndexError):
+        return {}
+    return out
+
+
 def _rate(fn, ne, steps, repeat=3):
-    """(element-steps per wall second, process CPU seconds per element-step), best of repeats."""
+    """Timing of ``fn`` (one element-step of ``ne`` elements per call), best of ``repeat``.
+
+    Returns a dict: ``rate`` element-steps per wall second, ``cpu`` process CPU seconds per
+    element-step, ``busiest`` the CPU seconds per element-step of the busiest thread (over all
+    repeats; /proc, 10 ms resolution: what the wall time would be on free cores),
+    ``split`` every thread's share of the CPU time and ``preempt`` the involuntary context
+    switches per step (another job took the core).
+    """
     best, cpu = math.inf, math.inf
+    t_a = _task_times()
     for _ in range(repeat):
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             fn()
         best = min(best, (time.perf_counter() - t0) / steps)
         cpu = min(cpu, (time.process_time() - c0) / steps)
-    return ne / best, cpu / ne
+    t_b = _task_times()
+    d = {t: (t_b[t][0] - t_a[t][0], t_b[t][1] - t_a[t][1]) for t in t_b if t in t_a}
+    busy = sorted((c for c, _ in d.values() if c > 0.0), reverse=True)
+    total = sum(busy)
+    nst = steps * repeat
+    return {"rate": ne / best, "cpu": cpu / ne,
+            "busiest": busy[0] / (nst * ne) if busy else math.nan,
+            "split": [c / total for c in busy] if total > 0 else [],
+            "preempt": sum(i for _, i in d.values()) / nst}
 
 
 def _material_cpu(eng, dt, repeat=3):
@@ -196,10 +234,73 @@ def _memory_per_element(eng):
     return sum(a.nbytes for a in arrs) / eng.ne
 
 
+def _element_module_at(rev):
+    """``solver/fe/element.py`` of git revision ``rev``, imported as a separate module.
+
+    Its kernels compile afresh (tens of seconds); the revision's ``internal_forces`` must take
+    the same arguments as the current one.
+    """
+    src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:solver/fe/element.py"],
+                         capture_output=True, text=True, check=True).stdout
+    src = src.replace("from .._jit import", "from solver._jit import")
+    path = Path(tempfile.mkdtemp(prefix="bench_fe_")) / "element_at_rev.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location("element_at_rev", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def compare(rev, mesh, soil, elastic, repeat=8):
+    """Element pass of revision ``rev`` against the current one, interleaved in this process.
+
+    One thread, the benchmark's cases with a random velocity perturbation on top (so that the
+    hourglass and rotation terms work); both passes start from copies of the same state. Prints
+    the best CPU time per element-step of each, their ratio, and whether the nodal forces,
+    stresses, states, hourglass forces, time steps and volumes are bit-identical (else the
+    largest relative difference).
+    """
+    old = _element_module_at(rev)
+    numba.set_num_threads(1)
+    rng = np.random.default_rng(1)
+    for label, material, kind in (("elastic", elastic, "elastic"), ("plastic (cap)", soil, "cap")):
+        eng = _engine(mesh, material, label)
+        eng.v += 0.05 * rng.standard_normal(eng.v.shape)
+        dt = 2e-6
+        eng.element_pass(0.0, update=False)
+        _advance(eng, dt, 30 if kind == "cap" else 2)
+        eng.cp[el.C_DT], eng.cp[el.C_UPD] = dt, 1.0
+
+        def one(mod):
+            st = (eng.sig.copy(), eng.state.copy(), eng.hg.copy(), eng.edt.copy(), eng.vol.copy())
+            fe = eng.fe.copy()
+            c0 = time.process_time()
+            mod.internal_forces((eng.x, eng.v, fe), eng.elems, eng.mats, st, eng.cp, eng.upd)
+            return time.process_time() - c0, (fe,) + st
+        one(old), one(el)
+        c_old, c_new = math.inf, math.inf
+        for _ in range(repeat):
+            c, a = one(old)
+            c_old = min(c_old, c)
+            c, b = one(el)
+            c_new = min(c_new, c)
+        same = all(np.array_equal(p, q) for p, q in zip(a, b))
+        diff = max(float(np.abs(p - q).max() / max(np.abs(p).max(), 1e-300)) for p, q in zip(a, b))
+        print(f"  {label:14s} element pass, 1 thread: {rev} {1e6 * c_old / eng.ne:6.3f} us CPU, "
+              f"current {1e6 * c_new / eng.ne:6.3f} us CPU per element-step -> "
+              f"{c_old / c_new:5.3f}x; results "
+              + ("bit-identical" if same else f"differ by up to {diff:.1e} (relative)")
+              + f"; load {os.getloadavg()[0]:.1f}")
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=40, help="elements per cube edge (default 40)")
     ap.add_argument("--steps", type=int, default=5, help="timed steps per repeat")
+    ap.add_argument("--compare", metavar="REV", default=None,
+                    help="only compare the element pass with the one of git revision REV "
+                         "(interleaved, one thread, bit-identity check)")
     args = ap.parse_args(argv)
     n, h = args.n, 0.005
     c = np.linspace(0.0, n * h, n + 1)
@@ -207,6 +308,11 @@ def main(argv=None):
     soil = load_fe_soil("chapter5_soil.toml").material()
     elastic = linear_elastic(soil.props[2], soil.props[3], soil.props[1])
     nthr = numba.config.NUMBA_NUM_THREADS
+    if args.compare:
+        print(f"FE element pass: {args.compare} against the current code, {mesh.n_elements} "
+              f"elements; load average {os.getloadavg()[0]:.2f}")
+        compare(args.compare, mesh, soil, elastic)
+        return
     print(f"FE hex kernel benchmark: {mesh.n_elements} elements, {nthr} numba threads "
           "(on a shared machine other jobs' load changes the numbers); load average "
           f"{os.getloadavg()[0]:.2f}")
@@ -218,10 +324,10 @@ def main(argv=None):
         if kind == "cap":
             on_cap = float(np.mean(eng.state[:, 2] == 3))
             print(f"  {label}: {100 * on_cap:.0f} % of the elements return onto the cap per step")
-        rates, cpus = {}, {}
+        tm = {}
         for thr in sorted({1, nthr}):
             numba.set_num_threads(thr)
-            rates[thr], cpus[thr] = _rate(lambda: _advance(eng, dt, 1), eng.ne, args.steps)
+            tm[thr] = _rate(lambda: _advance(eng, dt, 1), eng.ne, args.steps)
         numba.set_num_threads(nthr)
         # numpy path on copies of the same state: forces agree?
         sig0, st0, hg0 = eng.sig.copy(), eng.state.copy(), eng.hg.copy()
@@ -231,21 +337,29 @@ def main(argv=None):
         eng.sig[:], eng.state[:], eng.hg[:] = sig0, st0, hg0
         f_np = numpy_internal_forces(eng, dt, kind)
         err = np.abs(f_np - f_nb).max() / np.abs(f_nb).max()
-        r_np, c_np = _rate(lambda: numpy_internal_forces(eng, dt, kind), eng.ne, 1, repeat=2)
-        for thr, r in rates.items():
+        t_np = _rate(lambda: numpy_internal_forces(eng, dt, kind), eng.ne, 1, repeat=2)
+        for thr, t in tm.items():
+            r = t["rate"]
             print(f"  {label:14s} numba {thr} thread(s): {r:10.3e} element-steps/s wall "
-                  f"({1e6 / r:6.3f} us/element-step wall, {1e6 * cpus[thr]:6.3f} us CPU)")
-        best = max(rates.values())
-        print(f"  {label:14s} numpy          : {r_np:10.3e} element-steps/s wall "
-              f"({1e6 * c_np:6.3f} us CPU) -> numba/numpy {best / r_np:5.1f}x wall, "
-              f"{c_np / cpus[1]:5.1f}x CPU; max force difference {err:.1e} (relative)")
+                  f"({1e6 / r:6.3f} us/element-step wall, {1e6 * t['cpu']:6.3f} us CPU)")
+            if thr > 1:
+                split = "/".join(f"{100 * c:.0f}" for c in t["split"][:thr + 1])
+                print(f"  {label:14s}   {thr} threads: busiest thread {1e6 * t['busiest']:6.3f} us CPU "
+                      f"per element-step (-> {1.0 / t['busiest']:.2e} /s on free cores), CPU split "
+                      f"{split} %, CPU/wall {t['cpu'] * r:4.2f} (2 = both threads ran all the time), "
+                      f"{t['preempt']:.0f} preemptions per step, load {os.getloadavg()[0]:.1f}")
+        best = max(t["rate"] for t in tm.values())
+        c1 = tm[1]["cpu"]
+        print(f"  {label:14s} numpy          : {t_np['rate']:10.3e} element-steps/s wall "
+              f"({1e6 * t_np['cpu']:6.3f} us CPU) -> numba/numpy {best / t_np['rate']:5.1f}x wall, "
+              f"{t_np['cpu'] / c1:5.1f}x CPU; max force difference {err:.1e} (relative)")
         print(f"  {label:14s} 1-thread CPU time projected to {nthr} idle cores: "
-              f"{nthr / cpus[1]:.2e} element-steps/s")
+              f"{nthr / c1:.2e} element-steps/s")
         if kind == "cap":
             c_mat = _material_cpu(eng, dt)
             print(f"  {label:14s} of which the material update alone (update_stress_all, 1 thread): "
                   f"{1e6 * c_mat:6.3f} us CPU per element -> element kinematics/forces "
-                  f"{1e6 * (cpus[1] - c_mat):6.3f} us")
+                  f"{1e6 * (c1 - c_mat):6.3f} us")
     bw = _bandwidth()
     bpe = _bytes_per_element_step(eng)
     mem = _memory_per_element(eng)

@@ -294,6 +294,125 @@ def compare(rev, mesh, soil, elastic, repeat=8):
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
 
 
+#: the hourglass study's runs: label, soil file, element size under the plate [m], engine settings
+HG_CASES = (
+    ("test-field, 14 mm (c_s 0.05, c_v 0.05)", "test_field_soil.toml", 0.014, {}),
+    ("test-field, 14 mm, c_s 0.02", "test_field_soil.toml", 0.014, {"hourglass_stiffness": 0.02}),
+    ("test-field, 14 mm, c_s 0.15", "test_field_soil.toml", 0.014, {"hourglass_stiffness": 0.15}),
+    ("test-field, 14 mm, c_v 0", "test_field_soil.toml", 0.014, {"hourglass_viscous": 0.0}),
+    ("test-field, 10 mm", "test_field_soil.toml", 0.010, {}),
+    ("test-field, 20 mm", "test_field_soil.toml", 0.020, {}),
+    ("test-field, 14 mm, associated flow", "associated", 0.014, {}),
+    ("chapter-5 soil, 14 mm", "chapter5_soil.toml", 0.014, {}),
+)
+HG_BLOCK = (0.5, 0.5, 0.3)
+HG_SINKAGE = 0.012
+
+
+def _hourglass_case(case):
+    """One plate run of the hourglass study (run in a worker process, one thread)."""
+    import dataclasses
+
+    from solver.fe.plate import plate_mesh, plate_sinkage
+    label, soilfile, h, kw = case
+    if soilfile == "associated":
+        soil = dataclasses.replace(load_fe_soil("test_field_soil.toml"), flow="associated",
+                                   dilatancy_angle=None, dilatancy_cutoff=None)
+    else:
+        soil = load_fe_soil(soilfile)
+    c0 = time.process_time()
+    r = plate_sinkage(soil=soil, width=0.1, sinkage=HG_SINKAGE, h_fine=h, h_coarse=0.05,
+                      block=HG_BLOCK, progress=False, threads=1, **kw)
+    mesh, (a, b) = plate_mesh("3d", width=0.1, h_fine=h, h_coarse=0.05, block=HG_BLOCK)
+    xc = mesh.X[mesh.conn].mean(axis=1)
+    top = xc[:, 2].max()
+    w = r.fe.hourglass_work
+    # elements under the plate edge: centre within one element size of an edge line, inside
+    # the footprint grown by one element, in the top two layers
+    near_x = (np.abs(xc[:, 0] - a) < h) & (xc[:, 1] < b + h)
+    near_y = (np.abs(xc[:, 1] - b) < h) & (xc[:, 0] < a + h)
+    edge = (near_x | near_y) & (xc[:, 2] > top - 2 * h)
+    under = (xc[:, 0] < a - h) & (xc[:, 1] < b - h) & (xc[:, 2] > top - 2 * h)
+    H = r.fe.history
+    E = r.energies
+    return {"label": label, "h": h, "n_elements": r.n_elements, "cpu_s": time.process_time() - c0,
+            "internal_J": E["internal"], "hourglass_J": E["hourglass"], "plastic_J": E["plastic"],
+            "fraction": E["hourglass"] / E["internal"],
+            "p10_kPa": r.pressure_at(0.01) / 1e3, "balance": E["balance_error"],
+            "edge_share": float(w[edge].sum() / w.sum()), "under_share": float(w[under].sum() / w.sum()),
+            "edge_elems": int(edge.sum()),
+            "t": H["time_s"].tolist(), "frac_hist": (H["hourglass_J"] / np.maximum(H["internal_J"], 1e-30)).tolist(),
+            "sink_t": r.time_s.tolist(), "sink": r.sinkage_m.tolist(),
+            "xc": xc.tolist() if not kw and soilfile == "test_field_soil.toml" and h == 0.014 else None,
+            "w_density": (w / mesh.volumes()).tolist() if not kw and soilfile == "test_field_soil.toml" and h == 0.014 else None,
+            "edge_xy": (a, b)}
+
+
+def hourglass_study(out):
+    """Where the hourglass energy of a plate run comes from (docs/fe.md "Hourglass energy").
+
+    Quarter-model plate runs (100 x 280 mm plate, 0.5 x 0.5 x 0.3 m block, 12 mm) of the
+    test-field soil at 14 mm and the variants of :data:`HG_CASES` (hourglass coefficients,
+    element size, flow rule, soil), two worker processes of one thread each. Prints per run the
+    hourglass energy as a fraction of the internal energy, the plate pressure at 10 mm, the
+    share of the hourglass work in the elements under the plate edge and under the plate, and
+    writes ``fe_hourglass_study.png`` and ``fe_hourglass_study.json`` to ``out``.
+    """
+    import json
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from tqdm import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    res = []
+    # spawn, not fork: this process has the OpenMP runtime running (GNU OpenMP refuses a fork)
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as ex:
+        for r in tqdm(ex.map(_hourglass_case, HG_CASES), total=len(HG_CASES), file=sys.stderr,
+                      desc="hourglass study plate runs"):
+            res.append(r)
+    print(f"{'run':42s} {'elements':>8s} {'E_hg/E_int':>10s} {'p(10 mm)':>10s} {'edge share':>10s} "
+          f"{'under plate':>11s} {'balance':>8s}")
+    for r in res:
+        print(f"{r['label']:42s} {r['n_elements']:8d} {100 * r['fraction']:9.2f}% {r['p10_kPa']:7.1f} kPa "
+              f"{100 * r['edge_share']:9.1f}% {100 * r['under_share']:10.1f}% {100 * r['balance']:7.3f}%")
+    fig, ax = plt.subplots(1, 2, figsize=(13, 5))
+    for r in res:
+        s = np.interp(r["t"], r["sink_t"], r["sink"])
+        ax[0].plot(1e3 * s, 100 * np.asarray(r["frac_hist"]), label=r["label"])
+    ax[0].set_xlabel("soil sinkage under the plate [mm]")
+    ax[0].set_ylabel("hourglass energy / internal energy [%]")
+    ax[0].set_title("Hourglass energy share during loading")
+    ax[0].legend(fontsize=7)
+    ax[0].grid(alpha=0.3)
+    base = next(r for r in res if r["xc"] is not None)
+    xc, wd = np.asarray(base["xc"]), np.asarray(base["w_density"])
+    lay = xc[:, 2] > xc[:, 2].max() - 1e-9 - 0.5 * base["h"]
+    sc = ax[1].scatter(1e3 * xc[lay, 0], 1e3 * xc[lay, 1], c=wd[lay] / 1e3, s=40, marker="s",
+                       cmap="viridis")
+    a, b = base["edge_xy"]
+    ax[1].plot([0, 1e3 * a, 1e3 * a], [1e3 * b, 1e3 * b, 0], "r-", lw=1.5, label="plate edge")
+    ax[1].set_xlim(0, 1e3 * (a + 0.08))
+    ax[1].set_ylim(0, 1e3 * (b + 0.08))
+    ax[1].set_aspect("equal")
+    ax[1].set_xlabel("x [mm]")
+    ax[1].set_ylabel("y [mm]")
+    ax[1].set_title(f"{base['label']}: hourglass work, top layer")
+    ax[1].legend(loc="upper right", fontsize=8)
+    fig.colorbar(sc, ax=ax[1], label="hourglass work per volume [kJ/m$^3$]")
+    fig.tight_layout()
+    fig.savefig(out / "fe_hourglass_study.png", dpi=110)
+    slim = [{k: v for k, v in r.items() if k not in ("xc", "w_density", "t", "frac_hist", "sink_t", "sink")}
+            for r in res]
+    (out / "fe_hourglass_study.json").write_text(json.dumps(slim, indent=1))
+    print(f"  wrote {out / 'fe_hourglass_study.png'} and fe_hourglass_study.json")
+    return res
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=40, help="elements per cube edge (default 40)")
@@ -301,7 +420,12 @@ def main(argv=None):
     ap.add_argument("--compare", metavar="REV", default=None,
                     help="only compare the element pass with the one of git revision REV "
                          "(interleaved, one thread, bit-identity check)")
+    ap.add_argument("--hourglass", metavar="OUT", default=None,
+                    help="run the hourglass-energy study of plate runs instead, PNG/JSON to OUT")
     args = ap.parse_args(argv)
+    if args.hourglass:
+        hourglass_study(args.hourglass)
+        return
     n, h = args.n, 0.005
     c = np.linspace(0.0, n * h, n + 1)
     mesh = box_mesh(c, c, c - n * h)

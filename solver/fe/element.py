@@ -49,7 +49,7 @@ from numba import prange, types
 
 from .._jit import njit, pjit
 
-__all__ = ["SIG_UPDATE", "SIG_WAVE", "material_kernels", "NCP", "C_DT", "C_BV1", "C_BV2", "C_HGS", "C_HGV", "C_UPD", "NHG", "CHUNK",
+__all__ = ["SIG_UPDATE", "SIG_WAVE", "material_kernels", "NCP", "C_DT", "C_BV1", "C_BV2", "C_HGS", "C_HGV", "C_UPD", "NHG", "HG_WORK", "CHUNK",
            "hex_gradient", "hughes_winget", "element_force", "internal_forces",
            "gather_forces", "node_element_map", "reference_jacobian_inverse"]
 
@@ -57,8 +57,11 @@ C_DT, C_BV1, C_BV2, C_HGS, C_HGV, C_UPD = range(6)
 NCP = 8
 #: per-element force history: generalised stiffness hourglass forces (4 modes x 3
 #: directions), the viscous hourglass forces of the last increment (12) and the last
-#: bulk-viscosity pressure (1), for trapezoidal work increments
-NHG = 25
+#: bulk-viscosity pressure (1), for trapezoidal work increments; slot 25: the element's
+#: accumulated hourglass work [J] (where the hourglass energy sits, docs/fe.md "Element")
+NHG = 26
+#: slot of the accumulated hourglass work in the ``hgs`` rows
+HG_WORK = 25
 #: elements per parallel work item (scratch arrays are allocated once per item)
 CHUNK = 64
 
@@ -391,8 +394,9 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
     state : (NSTATE,) array
         Material state, updated in place by the material.
     hgs : (ne, NHG) array
-        Stiffness hourglass forces [N], last viscous hourglass forces [N] and last
-        bulk-viscosity pressure [Pa], row e updated in place.
+        Stiffness hourglass forces [N], last viscous hourglass forces [N], last
+        bulk-viscosity pressure [Pa] and accumulated hourglass work [J] (:data:`NHG`),
+        row e updated in place.
     j0i : (ne, 3, 3) array
         Inverse of the reference Jacobian dX/dxi at the centre [1/m].
     v0 : float
@@ -533,6 +537,7 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
                 for j in range(3):
                     W[S_G, i, j] += Q * W[S_AX, k, j]
     out[1] = whg
+    hgs[e, HG_WORK] += whg
     s00 = sig[0] - pbv
     s11 = sig[1] - pbv
     s22 = sig[2] - pbv

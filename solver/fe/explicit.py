@@ -424,6 +424,10 @@ class FEResult:
         Wall time of the step loop [s].
     element_steps_per_s : float
         Element updates per wall second of the step loop.
+    hourglass_work : (ne,) array
+        Hourglass work of each element over the run [J] (stiffness and viscous forms; the
+        sum is the ``hourglass`` energy up to the work of bad elements), to see where the
+        hourglass energy sits.
     """
 
     history: dict
@@ -442,6 +446,7 @@ class FEResult:
     files: dict = field(default_factory=dict)
     wall_s: float = 0.0
     element_steps_per_s: float = 0.0
+    hourglass_work: np.ndarray = None
 
 
 def require_unscaled(result, purpose="this use"):
@@ -771,7 +776,8 @@ def _run(model, settings):
                     sig=eng.sig.copy(), state=eng.state.copy(), n_steps=n, t=t, dt_min=dt_min,
                     dt_last=dtp, mass_scaled=mass_scaled, mass_scale_factor=msf,
                     added_mass_fraction=added, files=files, wall_s=wall,
-                    element_steps_per_s=n * eng.ne / wall if wall > 0 else 0.0)
+                    element_steps_per_s=n * eng.ne / wall if wall > 0 else 0.0,
+                    hourglass_work=eng.hg[:, _el.HG_WORK].copy())
 
 
 def _elem_of_node(mesh, node):

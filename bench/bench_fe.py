@@ -380,14 +380,14 @@ def hourglass_study(out):
     for r in res:
         print(f"{r['label']:42s} {r['n_elements']:8d} {100 * r['fraction']:9.2f}% {r['p10_kPa']:7.1f} kPa "
               f"{100 * r['edge_share']:9.1f}% {100 * r['under_share']:10.1f}% {100 * r['balance']:7.3f}%")
-    fig, ax = plt.subplots(1, 2, figsize=(13, 5))
+    fig, ax = plt.subplots(1, 2, figsize=(13, 6.2))
     for r in res:
         s = np.interp(r["t"], r["sink_t"], r["sink"])
         ax[0].plot(1e3 * s, 100 * np.asarray(r["frac_hist"]), label=r["label"])
     ax[0].set_xlabel("soil sinkage under the plate [mm]")
     ax[0].set_ylabel("hourglass energy / internal energy [%]")
     ax[0].set_title("Hourglass energy share during loading")
-    ax[0].legend(fontsize=7)
+    ax[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.13), ncol=2)
     ax[0].grid(alpha=0.3)
     base = next(r for r in res if r["xc"] is not None)
     xc, wd = np.asarray(base["xc"]), np.asarray(base["w_density"])
@@ -401,7 +401,7 @@ def hourglass_study(out):
     ax[1].set_aspect("equal")
     ax[1].set_xlabel("x [mm]")
     ax[1].set_ylabel("y [mm]")
-    ax[1].set_title(f"{base['label']}: hourglass work, top layer")
+    ax[1].set_title("hourglass work in the top element layer\n" + base["label"], fontsize=10)
     ax[1].legend(loc="upper right", fontsize=8)
     fig.colorbar(sc, ax=ax[1], label="hourglass work per volume [kJ/m$^3$]")
     fig.tight_layout()

@@ -36,7 +36,9 @@ Engine parameter vector ``cp`` (float64, length :data:`NCP`), indices ``C_*``:
 ``C_DT`` time step [s] of the increment being applied, ``C_BV1``/``C_BV2``
 linear/quadratic bulk viscosity coefficients, ``C_HGS``/``C_HGV`` hourglass
 stiffness/viscosity coefficients, ``C_UPD`` 1 to call the material (0: forces of the
-current stress only, used for the initial state).
+current stress only, used for the initial state), ``C_NW`` the number of parallel workers
+of :func:`internal_forces` (the engine sets numba's current thread count; any value >= 1
+gives the same element results).
 
 Stress ``sig (ne, 6)`` Cauchy [Pa], tension positive, Voigt
 ``[xx, yy, zz, xy, yz, zx]``; strain increments ``deps`` tensor components.
@@ -46,14 +48,15 @@ import math
 
 import numpy as np
 from numba import prange, types
+from numba.extending import intrinsic
 
 from .._jit import njit, pjit
 
-__all__ = ["SIG_UPDATE", "SIG_WAVE", "material_kernels", "NCP", "C_DT", "C_BV1", "C_BV2", "C_HGS", "C_HGV", "C_UPD", "NHG", "HG_WORK", "CHUNK",
+__all__ = ["SIG_UPDATE", "SIG_WAVE", "material_kernels", "NCP", "C_DT", "C_BV1", "C_BV2", "C_HGS", "C_HGV", "C_UPD", "C_NW", "NHG", "HG_WORK", "CHUNK",
            "hex_gradient", "hughes_winget", "element_force", "internal_forces",
            "gather_forces", "node_element_map", "reference_jacobian_inverse"]
 
-C_DT, C_BV1, C_BV2, C_HGS, C_HGV, C_UPD = range(6)
+C_DT, C_BV1, C_BV2, C_HGS, C_HGV, C_UPD, C_NW = range(7)
 NCP = 8
 #: per-element force history: generalised stiffness hourglass forces (4 modes x 3
 #: directions), the viscous hourglass forces of the last increment (12) and the last
@@ -103,6 +106,20 @@ def material_kernels(update_stress, wave_modulus):
         if tuple(sig.args) not in [tuple(s) for s in fn.signatures]:
             fn.compile(sig)
     return update_stress, wave_modulus
+
+@intrinsic
+def _fetch_add(typingctx, counter, inc):
+    """Atomic ``old = counter[0]; counter[0] += inc; return old`` (int64 array, int64)."""
+    if not (isinstance(counter, types.Array) and counter.dtype == types.int64
+            and isinstance(inc, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        arr = context.make_array(counter)(context, builder, value=args[0])
+        val = context.cast(builder, args[1], inc, types.int64)
+        return builder.atomic_rmw("add", arr.data, val, "seq_cst")
+    return types.int64(counter, inc), codegen
+
 
 # Mode vectors: row k is the nodal pattern of a_k (k = 0 .. 7): 1, xi, eta, zeta,
 # eta zeta, zeta xi, xi eta, xi eta zeta at the 8 corners (VTK order).
@@ -590,7 +607,8 @@ def internal_forces(nodes, elems, mats, st, cp, upd):
     -----
     Each element only writes its own rows of ``fe`` and of the element arrays, so
     the result does not depend on the number of threads or on the schedule (the
-    work sums are reductions and may differ in the last bits).
+    work sums are reductions over the workers' partial sums, whose chunks depend on the
+    schedule, and may differ in the last bits).
     """
     x, v, fe = nodes
     conn, elem_mat, v0, j0inv, mscale = elems
@@ -603,29 +621,51 @@ def internal_forces(nodes, elems, mats, st, cp, upd):
     nbad = 0
     ne = conn.shape[0]
     nchunk = (ne + CHUNK - 1) // CHUNK
-    # scratch rows per work item, allocated here (outside the parallel region): inside it
-    # they are plain views without reference counting (see docs/fe.md "Element")
-    wk = np.zeros((nchunk, NSLOT, 8, 3))
-    dk = np.zeros((nchunk, 6))
-    fk = np.zeros((nchunk, 3, 3))
-    ok = np.zeros((nchunk, 5))
-    for ch in prange(nchunk):
-        out = ok[ch]
-        scr = (wk[ch], dk[ch], fk[ch], out)
-        e0 = ch * CHUNK
-        e1 = min(e0 + CHUNK, ne)
-        for e in range(e0, e1):
-            km = elem_mat[e]
-            element_force(e, nd, (ptab[km], mwave[km]), sig[e], state[e], hg, j0inv,
-                          v0[e], mscale[e], cp, upd, scr)
-            edt[e] = out[3]
-            vol[e] = out[4]
-            if out[3] <= 0.0:
-                nbad += 1
-            else:
-                ws += out[0]
-                wh += out[1]
-                wv += out[2]
+    # Dynamic schedule: one worker per thread takes the next chunk of CHUNK elements from a
+    # shared counter until none is left, so a thread that loses its core to another job
+    # leaves its chunks to the others (numba's own split of a prange is static: one fixed
+    # half per thread). Scratch rows per worker are allocated here, outside the parallel
+    # region: inside it they are views without reference counting (docs/fe.md "Element").
+    nw = max(1, min(int(cp[C_NW]), nchunk))
+    nxt = np.zeros(1, dtype=np.int64)
+    wk = np.zeros((nw, NSLOT, 8, 3))
+    dk = np.zeros((nw, 6))
+    fk = np.zeros((nw, 3, 3))
+    ok = np.zeros((nw, 5))
+    part = np.zeros((nw, 4))
+    for w in prange(nw):
+        out = ok[w]
+        scr = (wk[w], dk[w], fk[w], out)
+        lws = 0.0
+        lwh = 0.0
+        lwv = 0.0
+        lbad = 0
+        ch = _fetch_add(nxt, 1)
+        while ch < nchunk:
+            e0 = ch * CHUNK
+            e1 = min(e0 + CHUNK, ne)
+            for e in range(e0, e1):
+                km = elem_mat[e]
+                element_force(e, nd, (ptab[km], mwave[km]), sig[e], state[e], hg, j0inv,
+                              v0[e], mscale[e], cp, upd, scr)
+                edt[e] = out[3]
+                vol[e] = out[4]
+                if out[3] <= 0.0:
+                    lbad += 1
+                else:
+                    lws += out[0]
+                    lwh += out[1]
+                    lwv += out[2]
+            ch = _fetch_add(nxt, 1)
+        part[w, 0] = lws
+        part[w, 1] = lwh
+        part[w, 2] = lwv
+        part[w, 3] = lbad
+    for w in range(nw):
+        ws += part[w, 0]
+        wh += part[w, 1]
+        wv += part[w, 2]
+        nbad += int(part[w, 3])
     return ws, wh, wv, nbad
 
 

@@ -542,6 +542,7 @@ class _Engine:
         """
         self.cp[_el.C_DT] = dt
         self.cp[_el.C_UPD] = 1.0 if update else 0.0
+        self.cp[_el.C_NW] = numba.get_num_threads()
         vel = self.v if update else np.zeros_like(self.v)
         out = _el.internal_forces((self.x, vel, self.fe), self.elems, self.mats,
                                   (self.sig, self.state, self.hg, self.edt, self.vol),

@@ -284,6 +284,10 @@ def compare(rev, mesh, soil, elastic, repeat=8):
             c_old = min(c_old, c)
             c, b = one(el)
             c_new = min(c_new, c)
+        # columns of the hourglass rows both revisions have (a newer one may add slots)
+        nh = min(getattr(old, "NHG", el.NHG), el.NHG)
+        a = a[:3] + (a[3][:, :nh],) + a[4:]
+        b = b[:3] + (b[3][:, :nh],) + b[4:]
         same = all(np.array_equal(p, q) for p, q in zip(a, b))
         diff = max(float(np.abs(p - q).max() / max(np.abs(p).max(), 1e-300)) for p, q in zip(a, b))
         print(f"  {label:14s} element pass, 1 thread: {rev} {1e6 * c_old / eng.ne:6.3f} us CPU, "

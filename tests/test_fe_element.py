@@ -215,3 +215,61 @@ def test_cap_run_is_bit_identical_on_one_and_two_threads():
     for k in ("u", "v", "sig", "state"):
         assert np.array_equal(getattr(a, k), getattr(b, k)), k
     assert a.energies["internal"] == pytest.approx(b.energies["internal"], rel=1e-12)
+
+
+def test_element_pass_does_not_depend_on_the_worker_count():
+    """The dynamic schedule (workers taking chunks from a shared counter): any worker count
+    gives bit-identical element results and the same work sums (up to their summation order)."""
+    from solver.fe import load_fe_soil
+    from solver.fe.explicit import _Engine
+    soil = load_fe_soil("chapter5_soil.toml").material()
+    n = 6                                   # 216 elements: 4 chunks, the last one partial
+    c = np.linspace(0.0, 0.03, n + 1)
+    mesh, _ = _distorted_mesh(n, amp=0.15, seed=3)
+    mesh = Mesh(mesh.X * 0.03, mesh.conn, node_sets=mesh.node_sets)
+    eng = _Engine(FEModel(mesh, [soil]), ExplicitSettings(t_end=1.0))
+    rng = np.random.default_rng(5)
+    eng.v[:] = 0.5 * rng.standard_normal(eng.v.shape)
+    eng.v[:, 2] -= 20.0 * (mesh.X[:, 2] - c[0]) / 0.03        # compaction onto the cap
+    eng.element_pass(0.0, update=False)
+    dt = 1e-6
+    for _ in range(20):
+        eng.x += dt * eng.v
+        eng.element_pass(dt)
+    assert np.max(eng.state[:, 1]) > 0.0                      # plastic compaction
+    eng.x += dt * eng.v
+    eng.cp[el.C_DT], eng.cp[el.C_UPD] = dt, 1.0
+    res = []
+    for nw in (1, 2, 3, 7):
+        st = (eng.sig.copy(), eng.state.copy(), eng.hg.copy(), eng.edt.copy(), eng.vol.copy())
+        fe = eng.fe.copy()
+        eng.cp[el.C_NW] = nw
+        w = el.internal_forces((eng.x, eng.v, fe), eng.elems, eng.mats, st, eng.cp, eng.upd)
+        res.append((fe,) + st + (w,))
+    for r in res[1:]:
+        for a, b in zip(res[0][:6], r[:6]):
+            assert np.array_equal(a, b)
+        assert r[6][3] == res[0][6][3] == 0
+        assert r[6][:3] == pytest.approx(res[0][6][:3], rel=1e-12, abs=1e-300)
+    assert res[0][6][1] != 0.0                                # hourglass work present
+
+
+def test_element_hourglass_work_sums_to_the_hourglass_energy():
+    """FEResult.hourglass_work (per element, accumulated in the kernel) adds up to the run's
+    hourglass energy (accumulated from the per-step reductions), and sits where the mode is."""
+    mesh = box_mesh(np.linspace(0, 0.2, 3), np.linspace(0, 0.1, 2), np.linspace(0, 0.1, 2))
+    model = FEModel(mesh, [linear_elastic(E, NU, RHO)])
+    # an xi-eta hourglass pattern on the first element's nodes only
+    X = mesh.X
+    v = np.zeros_like(X)
+    e0 = mesh.conn[0]
+    xi = np.sign(X[e0, 0] - X[e0, 0].mean())
+    eta = np.sign(X[e0, 1] - X[e0, 1].mean())
+    v[e0, 2] = 0.01 * xi * eta
+    model.initial_velocity(v)
+    r = run(model, ExplicitSettings(t_end=2e-4, progress=False, threads=1))
+    w = r.hourglass_work
+    assert w.shape == (mesh.n_elements,)
+    assert r.energies["hourglass"] > 0.0
+    assert w.sum() == pytest.approx(r.energies["hourglass"], rel=1e-10)
+    assert w[0] > w[1] > 0.0

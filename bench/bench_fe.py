@@ -19,6 +19,15 @@ material's return mapping and the element's kinematics and forces.  Then the byt
 measured copy bandwidth and what that allows, and the memory per element of an
 engine model (and so a 200k-element mesh).
 
+For the multi-thread runs it also prints every thread's share of the CPU time, the busiest
+thread's CPU time, CPU/wall and the involuntary context switches per step (``/proc``), which
+tell a kernel that does not scale from a machine that gives the threads no free core.
+
+Other modes: ``--compare REV`` times the element pass of git revision REV against the current
+one, interleaved in this process (one thread, bit-identity check); ``--hourglass OUT`` runs the
+plate-run hourglass-energy study of docs/fe.md ("Hourglass energy in plate runs", eight plate
+runs of ~25 s CPU each on two worker processes) and writes its PNG and JSON to OUT.
+
 Targets (issue 12): >= 3e6 element-steps/s with the cap model on the 2-core machine
 (aim 6e6, within ~2x of the memory-bandwidth limit); 200k elements under 4 GB.
 The machine may be shared with other jobs: numbers vary with their load.

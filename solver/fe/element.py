@@ -21,8 +21,9 @@ One-point hexahedron of Flanagan & Belytschko (1981, Int. J. Numer. Meth. Engng
   hyperelastic material (kind 1).
 
 Kernel layering: scalar kernels (:func:`hex_gradient`, :func:`hughes_winget`,
-:func:`element_force`) -> the array kernel :func:`internal_forces` (one ``prange``
-over all elements, each writing its own eight nodal forces into a per-element
+:func:`element_force`, inlined into the loop) -> the array kernel :func:`internal_forces`
+(one parallel region: one worker per thread taking chunks of :data:`CHUNK` elements from a
+shared counter, each element writing its own eight nodal forces into a per-element
 buffer ``fe (8 ne, 3)``, so there is no race and no colouring) -> the gather
 :func:`gather_forces` (or its copy fused into the engine's nodal pass) that sums
 the buffer at every node through the node -> element map of

@@ -11,13 +11,14 @@ builds a *reduced* version of it for the explicit engine of :mod:`solver.fe.expl
   (a superellipse crown down to the widest point, an S-shaped lower sidewall down to the rim
   flange). The section is two hex layers thick: the outer layer is tread rubber on the crown
   and sidewall rubber on the sides, the inner layer is the cord-reinforced carcass.
-- **Reduction of the cords**: the engine's material dispatch knows linear elastic,
-  neo-Hookean and the soil cap only (``solver/fe/material.py``; a new kind would be a change
-  of that module), so the rebar plies are smeared into an *isotropic* stiffer neo-Hookean
-  carcass layer. :func:`cord_membrane_stiffness` gives the ply membrane stiffness of Table
-  5.4 in the circumferential and meridional directions (cords carrying axial strain only,
-  ``E A / S cos^4 alpha``); divided by the layer thickness it bounds the layer's equivalent
-  modulus. The layer's modulus is the calibrated quantity (docs/fe_tire.md).
+- **Cords**: in the 3-D tire each carcass element is the cord-rubber material
+  :func:`solver.fe.material.neo_hookean_cords` (the belt/carcass rubber of Table 5.3 with the
+  plies of Table 5.4 smeared over the layer along their own +-alpha directions; the belts on the
+  crown's outer carcass layer), one material row per element; the cords' stiffness carries the
+  calibrated factor :meth:`TireSpec.cord_factor` and the tread is a homogenised lug layer
+  (``TireSpec.tread_land_ratio``), both fitted to Table 5.10 (docs/fe_tire.md).
+  ``TireSpec(cords="smeared")`` (and the slab) keep the isotropic neo-Hookean carcass layer,
+  bounded by :func:`cord_membrane_stiffness` (``E A / S cos^4 alpha``).
 - **Meshes** (:func:`tire_mesh`): ``kind="3d"`` sweeps the section about the axle (full ring
   or the half ring ``x >= 0`` with a symmetry plane; full width or the half ``y >= 0``);
   ``kind="slab"`` is the plane-strain ring in the x-z plane (one element layer of the tire
@@ -47,14 +48,15 @@ from ..errors import KimaValueError
 from ..model import check_finite
 from .contact import Motion, Plate, RigidBody, RigidContact, node_penalty_stiffness
 from .explicit import ExplicitSettings, FEModel, run
-from .material import neo_hookean, neo_hookean_c10, wave_modulus
+from .material import neo_hookean, neo_hookean_c10, neo_hookean_cords, wave_modulus
 from .mesh import Mesh, graded_axis, hex_volumes
 
 __all__ = ["TireGeometry", "TireMesh", "TireSpec", "tire_mesh", "tire_materials", "cord_membrane_stiffness",
            "InflationPressure", "RimTie", "PlateTestResult", "plate_test", "seed_deflection",
            "seed_load", "lumped_mass", "stable_step", "inflate", "slab_ring_growth", "plot_plate_test",
            "write_plate_test", "register_tire", "plot_tire", "static_sinking", "SinkingResult",
-           "seed_soil_sinkage", "plot_sinking", "RIM_RADIUS", "FOUNDATION_E_REF", "FOUNDATION_EXPONENT"]
+           "seed_soil_sinkage", "plot_sinking", "ply_sets", "MASS_SCALING_3D", "RIM_RADIUS", "FOUNDATION_E_REF",
+           "FOUNDATION_EXPONENT", "CORD_SCALE_REF", "CORD_EXPONENT", "TREAD_LAND_RATIO"]
 
 #: Nominal rim radius of the 10.00-20 tire size (20 in rim) [m]; not a seed value.
 RIM_RADIUS = 0.254
@@ -63,6 +65,15 @@ RIM_RADIUS = 0.254
 FOUNDATION_E_REF = 3.6e6
 FOUNDATION_EXPONENT = 1.31
 FOUNDATION_P_REF = 500e3
+#: 3-D calibration (docs/fe_tire.md): the cord factor kappa = kappa_ref (p / p_ref)^m on Table 5.4's
+#: cord stiffness, kappa_ref at p_ref = 500 kPa, fitted to Table 5.10 at 500 and 700 kPa; and the
+#: tread's land ratio (homogenised lug layer), fitted to the curvature of the Table 5.10 law.
+CORD_SCALE_REF = 24.0
+CORD_EXPONENT = 1.33
+CORD_P_REF = 500e3
+TREAD_LAND_RATIO = 0.4
+#: Mass-scaling target step [s] of the 3-D plate test (quasi-static; the cord layers' step is ~1.5 us).
+MASS_SCALING_3D = 1e-5
 
 
 def _pos(name, value, zero_ok=False):
@@ -126,6 +137,24 @@ def cord_membrane_stiffness(plies=("carcass",)):
     if not found:
         raise KimaValueError("plies", f"no rebar rows for {plies}")
     return circ, merid
+
+
+def ply_sets():
+    """The cord plies of seed Table 5.4 by set: ``{"carcass"|"belt": (plies, k, rho_c, phi)}``
+    with the number of plies, one ply's ``E A_R / S`` [N/m], the cord density [kg/m^3] and one
+    ply's cord volume per unit area ``A_R / S`` [m]."""
+    out = {}
+    for r in read_commented_csv("fe_tire_materials.csv"):
+        if r["kind"] != "rebar":
+            continue
+        key = "belt" if r["component"].startswith("belt") else "carcass"
+        A = float(r["rebar_area_mm2"]) * 1e-6
+        S = float(r["rebar_spacing_mm"]) * 1e-3
+        n, k, rho, phi = out.get(key, (0, 0.0, 0.0, 0.0))
+        out[key] = (n + 1, float(r["youngs_MPa"]) * 1e6 * A / S, float(r["density_kg_m3"]), A / S)
+    if set(out) != {"carcass", "belt"}:
+        raise KimaValueError("fe_tire_materials.csv", "needs the belt and carcass cord rows (Table 5.4)")
+    return out
 
 
 def seed_load(deflection, inflation):
@@ -197,6 +226,8 @@ class TireGeometry:
         Inner layer: the carcass (and, on the crown, the belts) with their cords.
     crown_half_width : float
         Half width of the crown (tread) zone.
+    side_carcass_thickness : float, optional
+        Carcass layer of the sidewalls (default: ``carcass_thickness``).
     """
 
     outer_radius: float = 0.531
@@ -210,11 +241,19 @@ class TireGeometry:
     sidewall_thickness: float = 0.008
     carcass_thickness: float = 0.008
     crown_half_width: float = 0.09
+    side_carcass_thickness: float = None
+
+    @property
+    def side_carcass(self):
+        """Carcass thickness of the sidewalls [m] (``side_carcass_thickness``, default the crown's)."""
+        return self.carcass_thickness if self.side_carcass_thickness is None else self.side_carcass_thickness
 
     def validate(self):
         for f in ("outer_radius", "width", "rim_radius", "bead_half_width", "flange_height",
                   "tread_thickness", "sidewall_thickness", "carcass_thickness", "crown_half_width"):
             _pos(f, getattr(self, f))
+        if self.side_carcass_thickness is not None:
+            _pos("side_carcass_thickness", self.side_carcass_thickness)
         if not 0.1 < self.max_width_height < 0.9:
             raise KimaValueError("max_width_height", f"must be in (0.1, 0.9), got {self.max_width_height}")
         if not 1.5 <= self.crown_exponent <= 6.0:
@@ -278,7 +317,8 @@ class TireMesh:
     ----------
     mesh : Mesh
         Elements and node sets: ``rim`` (nodes tied to the rim), ``tread`` (outer crown
-        surface, the contact slave set), ``inner`` (the pressurised surface), ``sym_x``
+        surface), ``outer`` (the whole outer surface but the rim nodes: the plate test's contact
+        slave set; the slab: the tread), ``inner`` (the pressurised surface), ``sym_x``
         (nodes on the plane x = 0 of a half ring), ``sym_y`` (nodes on y = 0 of a half width).
     inner_faces : ndarray (nf, 4) int64
         Pressurised faces, node order such that ``0.5 (x2 - x0) x (x3 - x1)`` points out of
@@ -327,6 +367,29 @@ class TireSpec:
         3-D only: material of the outer layer of the sidewalls, ``"rubber"`` (the sidewall
         rubber of Table 5.3) or ``"carcass"`` (the side carcass layer: a bias sidewall that is
         plies through its thickness).
+    cords : str
+        3-D only: ``"rebar"`` (default): the carcass layers are the cord-rubber material
+        :func:`solver.fe.material.neo_hookean_cords` -- the belt/carcass rubber of Table 5.3
+        with the cords of Table 5.4 smeared over the layer along their own directions (one
+        material row per element: the cord directions follow the element); ``"smeared"``:
+        the isotropic neo-Hookean layer of ``crown_modulus`` / ``side_modulus``.
+    carcass_angle, belt_angle : float
+        Cord angles [deg] to the circumferential direction (Table 5.4: +-50 and +-40; the seed
+        measures them from the shells' local 1-direction, which it does not name).
+    cord_compression : float
+        Fraction of the cord modulus kept in compression (0: the cords go slack).
+    cord_scale : float
+        Factor ``kappa_ref`` on the cords' ``E A_R / S`` of Table 5.4 at ``p_ref`` = 500 kPa
+        (1: the seed's cords; the calibrated default: docs/fe_tire.md).
+    cord_exponent : float
+        ``m`` in the cord factor ``kappa = kappa_ref (p / p_ref)^m`` (:meth:`cord_factor`; 0: a
+        factor independent of the pressure).
+    tread_land_ratio : float
+        3-D: the tread layer homogenises the lug pattern: with the land ratio ``phi`` < 1 (the
+        share of the tread surface that is lugs) it is a compressible neo-Hookean layer of
+        ``E = phi E_tread`` (``E_tread = 9 K mu / (3 K + mu)`` of Table 5.3), Poisson's ratio
+        0.2 and density ``phi rho_tread`` (lugs free to bulge into the voids); 1: the solid
+        tread rubber of Table 5.3.
     """
 
     crown_modulus: float = 300e6
@@ -336,10 +399,31 @@ class TireSpec:
     foundation_exponent: float = FOUNDATION_EXPONENT
     foundation_poisson: float = 0.3
     side_outer: str = "rubber"
+    cords: str = "rebar"
+    carcass_angle: float = 50.0
+    belt_angle: float = 40.0
+    cord_compression: float = 1.0
+    cord_scale: float = CORD_SCALE_REF
+    cord_exponent: float = CORD_EXPONENT
+    tread_land_ratio: float = TREAD_LAND_RATIO
 
     def validate(self):
         for f in ("crown_modulus", "side_modulus", "foundation_modulus"):
             _pos(f, getattr(self, f))
+        if self.cords not in ("rebar", "orthotropic", "smeared"):
+            raise KimaValueError("cords", f"must be 'rebar', 'orthotropic' or 'smeared', got {self.cords!r}")
+        for f in ("carcass_angle", "belt_angle"):
+            v = check_finite(f, getattr(self, f))
+            if not 0.0 <= v <= 90.0:
+                raise KimaValueError(f, f"must be in [0, 90] deg, got {v}")
+        _pos("cord_scale", self.cord_scale)
+        _pos("cord_exponent", self.cord_exponent, zero_ok=True)
+        v = check_finite("tread_land_ratio", self.tread_land_ratio)
+        if not 0.05 <= v <= 1.0:
+            raise KimaValueError("tread_land_ratio", f"must be in [0.05, 1], got {v}")
+        v = check_finite("cord_compression", self.cord_compression)
+        if not 0.0 <= v <= 1.0:
+            raise KimaValueError("cord_compression", f"must be in [0, 1], got {v}")
         _pos("foundation_exponent", self.foundation_exponent, zero_ok=True)
         if self.side_outer not in ("rubber", "carcass"):
             raise KimaValueError("side_outer", f"must be 'rubber' or 'carcass', got {self.side_outer!r}")
@@ -348,6 +432,17 @@ class TireSpec:
             if not -0.5 < v < 0.5:
                 raise KimaValueError(f, f"must be in (-0.5, 0.5), got {v}")
         return self
+
+    def cord_factor(self, inflation):
+        """Factor on Table 5.4's cord stiffness at a pressure [Pa]: ``kappa_ref (p / p_ref)^m``.
+
+        ``inflation = 0`` (a mesh built without a pressure) takes the reference pressure 500 kPa.
+
+        >>> round(TireSpec().cord_factor(700e3), 1), TireSpec().cord_factor(0.0) == TireSpec().cord_scale
+        (37.5, True)
+        """
+        p = _pos("inflation", inflation, zero_ok=True)
+        return self.cord_scale * ((p if p > 0.0 else CORD_P_REF) / CORD_P_REF) ** self.cord_exponent
 
     def foundation(self, inflation):
         """Young's modulus [Pa] of the slab's equivalent sidewall annulus at a pressure [Pa].
@@ -359,18 +454,22 @@ class TireSpec:
         return self.foundation_modulus * (p / FOUNDATION_P_REF) ** self.foundation_exponent
 
 
+#: Poisson's ratio of the homogenised lug layer (TireSpec.tread_land_ratio < 1): lugs bulge into the voids.
+TREAD_LUG_POISSON = 0.2
 #: elem_mat indices of the tire's materials.
 MAT_TREAD, MAT_SIDEWALL, MAT_CROWN, MAT_SIDE_CARCASS, MAT_FOUNDATION = 0, 1, 2, 3, 4
 
 
-def tire_materials(spec=None, inflation=0.0):
+def tire_materials(spec=None, inflation=0.0, lugs=False):
     """Materials of the reduced tire, indexed by ``MAT_*`` (seed Table 5.3 rubber).
 
     Tread and sidewall rubber are the seed's neo-Hookean constants (Table 5.3); the carcass
     layers are neo-Hookean with the calibrated moduli of ``spec`` and the density of the
     belt/carcass rubber (Table 5.3; the cords' own mass is not added); the slab's
     equivalent sidewall annulus (slab) has the modulus ``spec.foundation(inflation)`` and a
-    density of 100 kg/m^3 (the sidewalls' mass, about 17 kg, spread over the annulus).
+    density of 100 kg/m^3 (the sidewalls' mass, about 17 kg, spread over the annulus). With
+    ``lugs`` (the 3-D tire) and ``spec.tread_land_ratio < 1`` the tread is the homogenised lug
+    layer of :class:`TireSpec`; the slab keeps the solid tread rubber it was calibrated with.
     """
     spec = (spec or TireSpec()).validate()
     rows = _material_rows()
@@ -380,7 +479,11 @@ def tire_materials(spec=None, inflation=0.0):
         return neo_hookean_c10(float(r["C10_MPa"]) * 1e6, float(r["D1_per_MPa"]) * 1e-6,
                                float(r["density_kg_m3"]), name=name)
     rho_c = float(rows["belt_carcass_rubber"]["density_kg_m3"])
-    return [rubber("tread"), rubber("sidewall"),
+    tread = rubber("tread")
+    if lugs and spec.tread_land_ratio < 1.0:     # the lug layer, homogenised (TireSpec.tread_land_ratio)
+        phi = spec.tread_land_ratio
+        tread = neo_hookean(phi * float(tread.props[2]), TREAD_LUG_POISSON, phi * tread.rho, name="tread_lugs")
+    return [tread, rubber("sidewall"),
             neo_hookean(spec.crown_modulus, spec.carcass_poisson, rho_c, name="crown_carcass"),
             neo_hookean(spec.side_modulus, spec.carcass_poisson, rho_c, name="side_carcass"),
             neo_hookean(max(spec.foundation(inflation), 1e3), spec.foundation_poisson, 100.0,
@@ -403,7 +506,8 @@ def _orient(X, conn):
 
 def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=True, n_path=8,
               d_theta_fine=math.radians(4.0), d_theta_coarse=math.radians(15.0),
-              fine_angle=math.radians(32.0), foundation_layers=3, slab_thickness=None, inflation=0.0):
+              fine_angle=math.radians(32.0), foundation_layers=3, slab_thickness=None, inflation=0.0,
+              carcass_layers=2):
     """Build the reduced tire mesh (axle along y through the origin, z up, theta from the bottom).
 
     Parameters
@@ -428,7 +532,12 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
     slab_thickness : float, optional
         Slab: y thickness [m] (default the tire width: forces are then per tire).
     inflation : float
-        Gauge pressure [Pa] the slab's annulus modulus is taken at (:meth:`TireSpec.foundation`).
+        Gauge pressure [Pa] the slab's annulus modulus (:meth:`TireSpec.foundation`) and the 3-D
+        tire's cord factor (:meth:`TireSpec.cord_factor`; 0: that of 500 kPa) are taken at.
+    carcass_layers : int
+        3-D: element layers through the carcass (the cord-rubber layer under the tread and
+        sidewall rubber); with ``spec.cords == "rebar"`` the outermost of them carries the belts
+        on the crown, the others the carcass plies.
 
     Returns
     -------
@@ -436,7 +545,7 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
     """
     geo = (geometry or TireGeometry()).validate()
     spec = (spec or TireSpec()).validate()
-    mats = tire_materials(spec, inflation)
+    mats = tire_materials(spec, inflation, lugs=kind == "3d")
     side_out = MAT_SIDEWALL if spec.side_outer == "rubber" else MAT_SIDE_CARCASS
     th, periodic = _theta_axis(half_ring, _pos("d_theta_fine", d_theta_fine),
                                _pos("d_theta_coarse", d_theta_coarse), _pos("fine_angle", fine_angle))
@@ -447,52 +556,71 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
     if kind == "3d":
         if int(n_path) < 3:
             raise KimaValueError("n_path", f"must be >= 3, got {n_path}")
+        nc = int(carcass_layers)
+        if nc < 1:
+            raise KimaValueError("carcass_layers", f"must be >= 1, got {carcass_layers}")
         y, r, ny, nr = section_contour(geo, int(n_path))
         crown = np.abs(y) <= geo.crown_half_width + 1e-12
         wz = np.clip((geo.crown_half_width + 0.03 - y) / 0.03, 0.0, 1.0)   # blend over 30 mm
         t_out = geo.sidewall_thickness + wz * (geo.tread_thickness - geo.sidewall_thickness)
+        t_car = geo.side_carcass + wz * (geo.carcass_thickness - geo.side_carcass)
         if not half_width:                        # mirror to y < 0
             y = np.concatenate([-y[:0:-1], y])
             r = np.concatenate([r[:0:-1], r])
             ny = np.concatenate([-ny[:0:-1], ny])
             nr = np.concatenate([nr[:0:-1], nr])
             t_out = np.concatenate([t_out[:0:-1], t_out])
+            t_car = np.concatenate([t_car[:0:-1], t_car])
             crown = np.concatenate([crown[:0:-1], crown])
         nj = y.size
-        # through the thickness: k = 0 inner (cavity) surface, 1 carcass/outer interface, 2 outer
-        Y = np.empty((nj, 3))
-        R = np.empty((nj, 3))
-        Y[:, 2], R[:, 2] = y, r
-        Y[:, 1], R[:, 1] = y - t_out * ny, r - t_out * nr
-        Y[:, 0], R[:, 0] = Y[:, 1] - geo.carcass_thickness * ny, R[:, 1] - geo.carcass_thickness * nr
-        nid = lambda i, j, k: (i % nt) * nj * 3 + j * 3 + k   # noqa: E731
-        X = np.empty((nt * nj * 3, 3))
+        nk = nc + 2                               # node layers: 0 inner (cavity) ... nc+1 outer
+        # through the thickness: k = 0 inner surface, k = 1..nc carcass layers' tops, nc+1 outer surface
+        Y = np.empty((nj, nk))
+        R = np.empty((nj, nk))
+        Y[:, nk - 1], R[:, nk - 1] = y, r
+        Y[:, nc], R[:, nc] = y - t_out * ny, r - t_out * nr
+        for k in range(nc):
+            d = t_car * (nc - k) / nc
+            Y[:, k], R[:, k] = Y[:, nc] - d * ny, R[:, nc] - d * nr
+        nid = lambda i, j, k: (i % nt) * nj * nk + j * nk + k   # noqa: E731
+        X = np.empty((nt * nj * nk, 3))
         for i in range(nt):
             s, c = math.sin(th[i]), math.cos(th[i])
             for j in range(nj):
-                for k in range(3):
+                for k in range(nk):
                     X[nid(i, j, k)] = (R[j, k] * s, Y[j, k], -R[j, k] * c)
         conn, emat = [], []
+        cord_rows = []                             # (element, crown, layer k, theta_c, tangent)
         for i in range(ni):
+            tc = 0.5 * (th[i] + th[(i + 1) % nt]) if not (periodic and i == ni - 1) else 0.5 * (th[i] + np.pi)
             for j in range(nj - 1):
                 cz = crown[j] and crown[j + 1]
-                for k in range(2):
+                for k in range(nk - 1):
                     conn.append([nid(i, j, k), nid(i + 1, j, k), nid(i + 1, j + 1, k), nid(i, j + 1, k),
                                  nid(i, j, k + 1), nid(i + 1, j, k + 1), nid(i + 1, j + 1, k + 1),
                                  nid(i, j + 1, k + 1)])
-                    if k == 0:
+                    if k < nc:
                         emat.append(MAT_CROWN if cz else MAT_SIDE_CARCASS)
+                        if spec.cords != "smeared":
+                            dY = 0.5 * (Y[j + 1, k] + Y[j + 1, k + 1] - Y[j, k] - Y[j, k + 1])
+                            dR = 0.5 * (R[j + 1, k] + R[j + 1, k + 1] - R[j, k] - R[j, k + 1])
+                            cord_rows.append((len(emat) - 1, cz, k, tc, dY, dR,
+                                              0.5 * (t_car[j] + t_car[j + 1])))
                     else:
                         emat.append(MAT_TREAD if cz else side_out)
         conn = _orient(X, np.array(conn, dtype=np.int64))
+        emat = np.array(emat, dtype=np.int64)
+        if cord_rows:
+            emat = _cord_materials(mats, emat, cord_rows, spec, nc, spec.cord_factor(inflation))
         ends = [nj - 1] if half_width else [0, nj - 1]
-        rim = [nid(i, j, k) for i in range(nt) for j in ends for k in range(3)]
-        tread = [nid(i, j, 2) for i in range(nt) for j in range(nj) if crown[j]]
+        rim = [nid(i, j, k) for i in range(nt) for j in ends for k in range(nk)]
+        tread = [nid(i, j, nk - 1) for i in range(nt) for j in range(nj) if crown[j]]
+        outer = [nid(i, j, nk - 1) for i in range(nt) for j in range(nj) if j not in ends]
         inner = [nid(i, j, 0) for i in range(nt) for j in range(nj)]
         faces = [[nid(i, j, 0), nid(i + 1, j, 0), nid(i + 1, j + 1, 0), nid(i, j + 1, 0)]
                  for i in range(ni) for j in range(nj - 1)]
-        sym_y = [nid(i, 0, k) for i in range(nt) for k in range(3)] if half_width else []
-        sym_x = ([nid(i, j, k) for i in (0, nt - 1) for j in range(nj) for k in range(3)]
+        sym_y = [nid(i, 0, k) for i in range(nt) for k in range(nk)] if half_width else []
+        sym_x = ([nid(i, j, k) for i in (0, nt - 1) for j in range(nj) for k in range(nk)]
                  if not periodic else [])
         factor = (2.0 if half_ring else 1.0) * (2.0 if half_width else 1.0)
         plane_strain = False
@@ -521,6 +649,7 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
         conn = _orient(X, np.array(conn, dtype=np.int64))
         rim = [nid(i, 0, l) for i in range(nt) for l in range(2)]
         tread = [nid(i, nk - 1, l) for i in range(nt) for l in range(2)]
+        outer = tread
         inner = [nid(i, nf, l) for i in range(nt) for l in range(2)]
         faces = [[nid(i, nf, 0), nid(i + 1, nf, 0), nid(i + 1, nf, 1), nid(i, nf, 1)] for i in range(ni)]
         sym_y = []
@@ -530,12 +659,56 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
     else:
         raise KimaValueError("kind", f"must be '3d' or 'slab', got {kind!r}")
     mesh = Mesh(X, conn, np.array(emat, dtype=np.int64), plane_strain=plane_strain)
-    for name, nodes in (("rim", rim), ("tread", tread), ("inner", inner), ("sym_x", sym_x), ("sym_y", sym_y)):
+    for name, nodes in (("rim", rim), ("tread", tread), ("outer", outer), ("inner", inner), ("sym_x", sym_x),
+                        ("sym_y", sym_y)):
         if nodes:
             mesh.add_node_set(name, nodes)
     faces = _orient_faces(mesh, np.array(faces, dtype=np.int64))
     return TireMesh(mesh=mesh, inner_faces=faces, kind=kind, factor=factor, geometry=geo, materials=mats,
                     half_ring=bool(half_ring), half_width=bool(half_width) and kind == "3d")
+
+
+def _cord_materials(mats, emat, rows, spec, nc, kappa):
+    """Append one :func:`neo_hookean_cords` row per carcass element (its cords' directions) to
+    ``mats`` and point ``emat`` at them.
+
+    The plies of seed Table 5.4 are smeared over the layers that carry them: on the crown the
+    outermost carcass layer carries the two belt plies and the others the four carcass plies
+    (all of them when ``nc == 1``: the belt then adds to the same layer as a second pair of
+    families is not available, so the belts are left out and said so in docs/fe_tire.md); on
+    the sidewalls every carcass layer carries the carcass plies. A ply set of ``n`` plies at
+    ``+-alpha`` over the thickness ``t_g`` gives each family ``E_f = (n / 2) E A_R / (S t_g)``
+    along ``cos(alpha) e_theta +- sin(alpha) e_m`` (``e_theta`` circumferential, ``e_m`` the
+    meridian's tangent); the layer density is the rubber's with the cords' volume fraction
+    replaced by the cords' density (Tables 5.3, 5.4).
+    """
+    rows_db = _material_rows()
+    rub = rows_db["belt_carcass_rubber"]
+    C10, D1, rho_r = float(rub["C10_MPa"]) * 1e6, float(rub["D1_per_MPa"]) * 1e-6, float(rub["density_kg_m3"])
+    plies = ply_sets()
+    out = emat.copy()
+    for e, cz, k, tc, dY, dR, tcar in rows:
+        belt = cz and k == nc - 1 and nc > 1
+        key = "belt" if belt else "carcass"
+        n, kply, rho_c, phi = plies[key]
+        t_g = tcar / nc * (1 if belt else (nc - 1 if (cz and nc > 1) else nc))
+        ef = 0.5 * n * kply * kappa / t_g
+        if spec.cords == "orthotropic":          # netting projections (cos^4, sin^4) on e_theta, e_m
+            a = math.radians(spec.belt_angle if belt else spec.carcass_angle)
+            ef_t, ef_m = 2.0 * ef * math.cos(a) ** 4, 2.0 * ef * math.sin(a) ** 4
+        frac = min(n * phi / t_g, 0.9)
+        rho = rho_r * (1.0 - frac) + rho_c * frac
+        a = math.radians(spec.belt_angle if belt else spec.carcass_angle)
+        et = np.array([math.cos(tc), 0.0, math.sin(tc)])
+        em = np.array([dR * math.sin(tc), dY, -dR * math.cos(tc)])
+        em /= np.linalg.norm(em)
+        if spec.cords == "orthotropic":
+            fam = [(ef_t, et), (ef_m, em)]
+        else:
+            fam = [(ef, math.cos(a) * et + math.sin(a) * em), (ef, math.cos(a) * et - math.sin(a) * em)]
+        out[e] = len(mats)
+        mats.append(neo_hookean_cords(C10, D1, rho, fam, compression=spec.cord_compression, name=f"{key}_cords"))
+    return out
 
 
 def _orient_faces(mesh, faces):
@@ -753,7 +926,7 @@ class RimTie:
         self.elastic = 0.0
 
     @classmethod
-    def from_mesh(cls, body, tm, stiffness_ratio=TIE_RATIO):
+    def from_mesh(cls, body, tm, stiffness_ratio=TIE_RATIO, dt=None):
         """Tie the node set ``rim`` of a :class:`TireMesh` as stiffly as the time step allows.
 
         ``k_i = stiffness_ratio m_i / dt_est^2`` with the lumped node mass ``m_i`` and the
@@ -761,6 +934,8 @@ class RimTie:
         ``stiffness_ratio`` (default 0.5) below the central-difference limit
         ``4 (1 - (dt/dt_crit)^2)`` (0.76 at the engine's safety factor 0.9). This is far
         stiffer than the elements next to the rim, so the tie adds no visible compliance.
+        ``dt`` [s]: the step the run will take when it is longer than the estimate (mass
+        scaling: the springs are then softened to keep ``k dt^2 / m <= stiffness_ratio``).
         """
         mesh = tm.mesh
         nodes = mesh.node_sets["rim"]
@@ -768,7 +943,7 @@ class RimTie:
         if r > 0.75:
             raise KimaValueError("stiffness_ratio", f"must be <= 0.75 (stability), got {r}")
         m = lumped_mass(mesh, tm.materials)[nodes]
-        dt = stable_step(tm)
+        dt = max(stable_step(tm), 0.0 if dt is None else _pos("dt", dt))
         return cls(body, nodes, mesh.X, r * m / dt ** 2, mass=m)
 
     def check_stability(self, dt, dt_crit):
@@ -981,13 +1156,14 @@ def plate_test(inflation=500e3, kind="3d", spec=None, geometry=None, travel=0.04
         plate_motion = Motion()
         t_end = t0 + t_load + _pos("t_hold", t_hold, zero_ok=True)
     rim = RigidBody("rim", Plate(0.1, 0.1), position=(0.0, 0.0, 0.0), motion=rim_motion)
-    tie = RimTie.from_mesh(rim, tm)
+    tie = RimTie.from_mesh(rim, tm, dt=mass_scaling_dt)
     plate = RigidBody("plate", Plate(1.0, 0.8, thickness=0.1), position=(0.0, 0.5 * (geo.width if kind == "slab" else 0.0), z0),
                       rotation=(math.pi, 0.0, 0.0), motion=plate_motion)
     tread = mesh.node_sets["tread"]
-    contact = RigidContact.from_mesh([plate], mesh.X, mesh.conn, tread, wave_modulus=_element_wave_moduli(tm),
-                                     mass=lumped_mass(mesh, tm.materials), penalty_factor=penalty_factor, mu=mu)
-    area = _ContactArea(contact, mesh.surface_faces("tread"), mesh.X)
+    contact = RigidContact.from_mesh([plate], mesh.X, mesh.conn, mesh.node_sets["outer"],
+                                     wave_modulus=_element_wave_moduli(tm), mass=lumped_mass(mesh, tm.materials),
+                                     penalty_factor=penalty_factor, mu=mu)
+    area = _ContactArea(contact, mesh.surface_faces("outer"), mesh.X)
     for prov in (press, tie, contact, area):
         model.add_provider(prov)
     bottom = int(tread[np.argmin(mesh.X[tread, 2])])
@@ -1050,9 +1226,10 @@ def plot_plate_test(results, path, title=None):
 
 
 def inflate(inflation=500e3, kind="3d", spec=None, geometry=None, mesh_options=None, t_inflate=0.03,
-            t_settle=0.03, rayleigh_alpha=60.0, out=None, name="tire_inflate", progress=False):
+            t_settle=0.03, rayleigh_alpha=60.0, out=None, name="tire_inflate", progress=False, mass_scaling_dt=None):
     """Inflate the tire on a held rim (seed ch. 5.5.2): the pressure ramps in (half cosine)
-    over ``t_inflate`` and is held ``t_settle`` with mass-proportional damping.
+    over ``t_inflate`` and is held ``t_settle`` with mass-proportional damping (``mass_scaling_dt``:
+    the engine's mass-scaling target step [s], e.g. :data:`MASS_SCALING_3D`).
 
     Returns
     -------
@@ -1068,11 +1245,12 @@ def inflate(inflation=500e3, kind="3d", spec=None, geometry=None, mesh_options=N
     if "sym_y" in tm.mesh.node_sets:
         model.roller("sym_y", "y")
     press = InflationPressure(tm.inner_faces, lambda t: p * _smooth(t / t_inflate), factor=tm.factor)
-    tie = RimTie.from_mesh(RigidBody("rim", Plate(0.1, 0.1), position=(0.0, 0.0, 0.0)), tm)
+    tie = RimTie.from_mesh(RigidBody("rim", Plate(0.1, 0.1), position=(0.0, 0.0, 0.0)), tm, dt=mass_scaling_dt)
     model.add_provider(press)
     model.add_provider(tie)
     t_end = t_inflate + t_settle
     r = run(model, ExplicitSettings(t_end=t_end, rayleigh_alpha=rayleigh_alpha, output_dir=out, name=name,
+                                    mass_scaling_dt=mass_scaling_dt,
                                     progress=progress, png=out is not None, history_interval=t_end / 100.0))
     return r, tm, press, tie
 
@@ -1159,7 +1337,7 @@ def _cli_tire(args):
         name = f"tire_{args.kind}_{p / 1e3:.0f}kPa"
         print(f"plate test: {args.kind}, {p / 1e3:.0f} kPa", file=sys.stderr)
         res = plate_test(p, kind=args.kind, travel=args.travel, out=str(out), name=name,
-                         progress=not args.no_progress)
+                         progress=not args.no_progress, mass_scaling_dt=MASS_SCALING_3D if args.kind == "3d" else None)
         write_plate_test(res, out / f"{name}_load_deflection.csv")
         results.append(res)
         for F, d, s, err in res.compare_seed([F for F in args.loads if F <= res.load_N.max()]):

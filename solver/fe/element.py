@@ -21,8 +21,9 @@ One-point hexahedron of Flanagan & Belytschko (1981, Int. J. Numer. Meth. Engng
   hyperelastic material (kind 1).
 
 Kernel layering: scalar kernels (:func:`hex_gradient`, :func:`hughes_winget`,
-:func:`element_force`) -> the array kernel :func:`internal_forces` (one ``prange``
-over all elements, each writing its own eight nodal forces into a per-element
+:func:`element_force`, inlined into the loop) -> the array kernel :func:`internal_forces`
+(one parallel region: one worker per thread taking chunks of :data:`CHUNK` elements from a
+shared counter, each element writing its own eight nodal forces into a per-element
 buffer ``fe (8 ne, 3)``, so there is no race and no colouring) -> the gather
 :func:`gather_forces` (or its copy fused into the engine's nodal pass) that sums
 the buffer at every node through the node -> element map of
@@ -36,7 +37,9 @@ Engine parameter vector ``cp`` (float64, length :data:`NCP`), indices ``C_*``:
 ``C_DT`` time step [s] of the increment being applied, ``C_BV1``/``C_BV2``
 linear/quadratic bulk viscosity coefficients, ``C_HGS``/``C_HGV`` hourglass
 stiffness/viscosity coefficients, ``C_UPD`` 1 to call the material (0: forces of the
-current stress only, used for the initial state).
+current stress only, used for the initial state), ``C_NW`` the number of parallel workers
+of :func:`internal_forces` (the engine sets numba's current thread count; any value >= 1
+gives the same element results).
 
 Stress ``sig (ne, 6)`` Cauchy [Pa], tension positive, Voigt
 ``[xx, yy, zz, xy, yz, zx]``; strain increments ``deps`` tensor components.
@@ -46,19 +49,23 @@ import math
 
 import numpy as np
 from numba import prange, types
+from numba.extending import intrinsic
 
 from .._jit import njit, pjit
 
-__all__ = ["SIG_UPDATE", "SIG_WAVE", "material_kernels", "NCP", "C_DT", "C_BV1", "C_BV2", "C_HGS", "C_HGV", "C_UPD", "NHG", "CHUNK",
+__all__ = ["SIG_UPDATE", "SIG_WAVE", "material_kernels", "NCP", "C_DT", "C_BV1", "C_BV2", "C_HGS", "C_HGV", "C_UPD", "C_NW", "NHG", "HG_WORK", "CHUNK",
            "hex_gradient", "hughes_winget", "element_force", "internal_forces",
            "gather_forces", "node_element_map", "reference_jacobian_inverse"]
 
-C_DT, C_BV1, C_BV2, C_HGS, C_HGV, C_UPD = range(6)
+C_DT, C_BV1, C_BV2, C_HGS, C_HGV, C_UPD, C_NW = range(7)
 NCP = 8
 #: per-element force history: generalised stiffness hourglass forces (4 modes x 3
 #: directions), the viscous hourglass forces of the last increment (12) and the last
-#: bulk-viscosity pressure (1), for trapezoidal work increments
-NHG = 25
+#: bulk-viscosity pressure (1), for trapezoidal work increments; slot 25: the element's
+#: accumulated hourglass work [J] (where the hourglass energy sits, docs/fe.md "Element")
+NHG = 26
+#: slot of the accumulated hourglass work in the ``hgs`` rows
+HG_WORK = 25
 #: elements per parallel work item (scratch arrays are allocated once per item)
 CHUNK = 64
 
@@ -100,6 +107,20 @@ def material_kernels(update_stress, wave_modulus):
         if tuple(sig.args) not in [tuple(s) for s in fn.signatures]:
             fn.compile(sig)
     return update_stress, wave_modulus
+
+@intrinsic
+def _fetch_add(typingctx, counter, inc):
+    """Atomic ``old = counter[0]; counter[0] += inc; return old`` (int64 array, int64)."""
+    if not (isinstance(counter, types.Array) and counter.dtype == types.int64
+            and isinstance(inc, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        arr = context.make_array(counter)(context, builder, value=args[0])
+        val = context.cast(builder, args[1], inc, types.int64)
+        return builder.atomic_rmw("add", arr.data, val, "seq_cst")
+    return types.int64(counter, inc), codegen
+
 
 # Mode vectors: row k is the nodal pattern of a_k (k = 0 .. 7): 1, xi, eta, zeta,
 # eta zeta, zeta xi, xi eta, xi eta zeta at the 8 corners (VTK order).
@@ -196,7 +217,7 @@ def hughes_winget(sig, G):
                0.25 * (G[1, 0] - G[0, 1]))
 
 
-@njit
+@njit(inline="always")
 def _hw_rotate(sig, h0, h1, h2):
     """``sig <- R sig R^T``, R the Cayley rotation of the half spin vector (h0, h1, h2)."""
     # Cayley: R = I + 2/(1+|h|^2) (H + H^2), H = [h]_x
@@ -230,14 +251,14 @@ def _hw_rotate(sig, h0, h1, h2):
     sig[5] = T20 * R00 + T21 * R01 + T22 * R02
 
 
-@njit
+@njit(inline="always")
 def _lex_nodes(conn, e):
     """Nodes of element e in lexicographic corner order (i fastest): VTK 0 1 3 2 4 5 7 6."""
     return (conn[e, 0], conn[e, 1], conn[e, 3], conn[e, 2], conn[e, 4], conn[e, 5], conn[e, 7],
             conn[e, 6])
 
 
-@njit
+@njit(inline="always")
 def _gather_modes(arr, conn, e, W, o):
     """Mode vectors ``W[o, k] = (1/8) sum_I GAMMA[k, I] arr[conn[e, I]]`` by a butterfly.
 
@@ -281,7 +302,7 @@ def _gather_modes(arr, conn, e, W, o):
         W[o, 7, i] = 0.125 * (b7 - b3)     # xi eta zeta
 
 
-@njit
+@njit(inline="always")
 def _corner_forces(fe, e, W, o):
     """Nodal values ``fe[8 e + I] = sum_k GAMMA[k, I] W[o, k]`` (inverse butterfly, VTK order I)."""
     b = 8 * e
@@ -324,7 +345,7 @@ def _corner_forces(fe, e, W, o):
         fe[b + 6, i] = e6 + e7
 
 
-@njit
+@njit(inline="always")
 def _zero_corners(fe, e):
     """No forces from element e (a bad element)."""
     for a in range(8 * e, 8 * e + 8):
@@ -332,7 +353,7 @@ def _zero_corners(fe, e):
             fe[a, i] = 0.0
 
 
-@njit
+@njit(inline="always")
 def _xadd(W, o, k, ia, p, q, s):
     """W[o, k] += s * (W[ia, p] x W[ia, q])."""
     W[o, k, 0] += s * (W[ia, p, 1] * W[ia, q, 2] - W[ia, p, 2] * W[ia, q, 1])
@@ -340,7 +361,7 @@ def _xadd(W, o, k, ia, p, q, s):
     W[o, k, 2] += s * (W[ia, p, 0] * W[ia, q, 1] - W[ia, p, 1] * W[ia, q, 0])
 
 
-@njit
+@njit(inline="always")
 def _volume_gradient(W, ia, o):
     """``W[o, k] = (1/8) dV/da_k`` (k = 1..6) of the mode vectors ``a = W[ia]``; returns V."""
     for k in range(8):
@@ -370,7 +391,7 @@ S_AX, S_AV, S_CF, S_GM, S_GE, S_G, S_L = range(7)
 NSLOT = 7
 
 
-@njit
+@njit(inline="always")
 def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr):
     """Advance element ``e`` by one increment and write its nodal forces.
 
@@ -391,8 +412,9 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
     state : (NSTATE,) array
         Material state, updated in place by the material.
     hgs : (ne, NHG) array
-        Stiffness hourglass forces [N], last viscous hourglass forces [N] and last
-        bulk-viscosity pressure [Pa], row e updated in place.
+        Stiffness hourglass forces [N], last viscous hourglass forces [N], last
+        bulk-viscosity pressure [Pa] and accumulated hourglass work [J] (:data:`NHG`),
+        row e updated in place.
     j0i : (ne, 3, 3) array
         Inverse of the reference Jacobian dX/dxi at the centre [1/m].
     v0 : float
@@ -533,6 +555,7 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
                 for j in range(3):
                     W[S_G, i, j] += Q * W[S_AX, k, j]
     out[1] = whg
+    hgs[e, HG_WORK] += whg
     s00 = sig[0] - pbv
     s11 = sig[1] - pbv
     s22 = sig[2] - pbv
@@ -585,7 +608,8 @@ def internal_forces(nodes, elems, mats, st, cp, upd):
     -----
     Each element only writes its own rows of ``fe`` and of the element arrays, so
     the result does not depend on the number of threads or on the schedule (the
-    work sums are reductions and may differ in the last bits).
+    work sums are reductions over the workers' partial sums, whose chunks depend on the
+    schedule, and may differ in the last bits).
     """
     x, v, fe = nodes
     conn, elem_mat, v0, j0inv, mscale = elems
@@ -598,23 +622,51 @@ def internal_forces(nodes, elems, mats, st, cp, upd):
     nbad = 0
     ne = conn.shape[0]
     nchunk = (ne + CHUNK - 1) // CHUNK
-    for ch in prange(nchunk):
-        out = np.zeros(5)
-        scr = (np.zeros((NSLOT, 8, 3)), np.zeros(6), np.zeros((3, 3)), out)
-        e0 = ch * CHUNK
-        e1 = min(e0 + CHUNK, ne)
-        for e in range(e0, e1):
-            km = elem_mat[e]
-            element_force(e, nd, (ptab[km], mwave[km]), sig[e], state[e], hg, j0inv,
-                          v0[e], mscale[e], cp, upd, scr)
-            edt[e] = out[3]
-            vol[e] = out[4]
-            if out[3] <= 0.0:
-                nbad += 1
-            else:
-                ws += out[0]
-                wh += out[1]
-                wv += out[2]
+    # Dynamic schedule: one worker per thread takes the next chunk of CHUNK elements from a
+    # shared counter until none is left, so a thread that loses its core to another job
+    # leaves its chunks to the others (numba's own split of a prange is static: one fixed
+    # half per thread). Scratch rows per worker are allocated here, outside the parallel
+    # region: inside it they are views without reference counting (docs/fe.md "Element").
+    nw = max(1, min(int(cp[C_NW]), nchunk))
+    nxt = np.zeros(1, dtype=np.int64)
+    wk = np.zeros((nw, NSLOT, 8, 3))
+    dk = np.zeros((nw, 6))
+    fk = np.zeros((nw, 3, 3))
+    ok = np.zeros((nw, 5))
+    part = np.zeros((nw, 4))
+    for w in prange(nw):
+        out = ok[w]
+        scr = (wk[w], dk[w], fk[w], out)
+        lws = 0.0
+        lwh = 0.0
+        lwv = 0.0
+        lbad = 0
+        ch = _fetch_add(nxt, 1)
+        while ch < nchunk:
+            e0 = ch * CHUNK
+            e1 = min(e0 + CHUNK, ne)
+            for e in range(e0, e1):
+                km = elem_mat[e]
+                element_force(e, nd, (ptab[km], mwave[km]), sig[e], state[e], hg, j0inv,
+                              v0[e], mscale[e], cp, upd, scr)
+                edt[e] = out[3]
+                vol[e] = out[4]
+                if out[3] <= 0.0:
+                    lbad += 1
+                else:
+                    lws += out[0]
+                    lwh += out[1]
+                    lwv += out[2]
+            ch = _fetch_add(nxt, 1)
+        part[w, 0] = lws
+        part[w, 1] = lwh
+        part[w, 2] = lwv
+        part[w, 3] = lbad
+    for w in range(nw):
+        ws += part[w, 0]
+        wh += part[w, 1]
+        wv += part[w, 2]
+        nbad += int(part[w, 3])
     return ws, wh, wv, nbad
 
 

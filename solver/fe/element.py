@@ -68,6 +68,7 @@ NHG = 26
 HG_WORK = 25
 #: elements per parallel work item (scratch arrays are allocated once per item)
 CHUNK = 64
+_PAD = 8        # row stride of the per-worker scratch rows (no two workers on one cache line)
 
 _f1 = types.float64[::1]
 _f2 = types.float64[:, ::1]
@@ -627,16 +628,21 @@ def internal_forces(nodes, elems, mats, st, cp, upd):
     # leaves its chunks to the others (numba's own split of a prange is static: one fixed
     # half per thread). Scratch rows per worker are allocated here, outside the parallel
     # region: inside it they are views without reference counting (docs/fe.md "Element").
+    # The small per-worker rows (dk 48 B, fk 72 B, ok 40 B) are written for every element: packed
+    # side by side, two workers' rows would share a 64-byte cache line, which then ping-pongs
+    # between the cores (false sharing). Worker w takes row w * _PAD, so rows of different
+    # workers are at least _PAD rows (>= 320 B) apart.
     nw = max(1, min(int(cp[C_NW]), nchunk))
-    nxt = np.zeros(1, dtype=np.int64)
+    nxt = np.zeros(_PAD, dtype=np.int64)
     wk = np.zeros((nw, NSLOT, 8, 3))
-    dk = np.zeros((nw, 6))
-    fk = np.zeros((nw, 3, 3))
-    ok = np.zeros((nw, 5))
-    part = np.zeros((nw, 4))
+    dk = np.zeros((nw * _PAD, 6))
+    fk = np.zeros((nw * _PAD, 3, 3))
+    ok = np.zeros((nw * _PAD, 5))
+    part = np.zeros((nw * _PAD, 4))
     for w in prange(nw):
-        out = ok[w]
-        scr = (wk[w], dk[w], fk[w], out)
+        r = w * _PAD
+        out = ok[r]
+        scr = (wk[w], dk[r], fk[r], out)
         lws = 0.0
         lwh = 0.0
         lwv = 0.0
@@ -658,15 +664,15 @@ def internal_forces(nodes, elems, mats, st, cp, upd):
                     lwh += out[1]
                     lwv += out[2]
             ch = _fetch_add(nxt, 1)
-        part[w, 0] = lws
-        part[w, 1] = lwh
-        part[w, 2] = lwv
-        part[w, 3] = lbad
+        part[r, 0] = lws
+        part[r, 1] = lwh
+        part[r, 2] = lwv
+        part[r, 3] = lbad
     for w in range(nw):
-        ws += part[w, 0]
-        wh += part[w, 1]
-        wv += part[w, 2]
-        nbad += int(part[w, 3])
+        ws += part[w * _PAD, 0]
+        wh += part[w * _PAD, 1]
+        wv += part[w * _PAD, 2]
+        nbad += int(part[w * _PAD, 3])
     return ws, wh, wv, nbad
 
 

@@ -15,6 +15,10 @@ Run from the repository root:
   the 3-D quarter model (seed plate and block, 20 mm at 0.05 m/s; h = 50, 25, 12.5 mm under
   the plate by splitting every element of the coarse mesh) with the observed order and the
   Richardson limit of the force at 20 mm and the pressure at two sinkages.
+* ``python bench/bench_fe_plate.py --edge-study [--hs H1 H2 H3]`` -- :func:`edge_study`: the
+  plate edge on a node row against midway between two node rows, a three-mesh family of the
+  3-D quarter model each (test-field soil, 20 mm at 0.2 m/s), observed orders and Richardson
+  limits, ``plate_edge_study.png``.
 * ``--out DIR`` writes each run's history CSV, VTU fields and PNGs under DIR (default
   ``bench_out/fe_plate``); ``--quick`` shrinks every case (smoke test of the script).
 """
@@ -115,7 +119,7 @@ def study(out, quick=False, hs=None, edge_rim=None):
                 n_elements={f"{1e3 * h:g}mm": runs[h][0].n_elements for h in hs})
 
 
-def study3d(out, quick=False, h=0.05, ks=(1, 2, 4), edge_rim=None):
+def study3d(out, quick=False, h=0.05, ks=(1, 2, 4), edge_rim=None, edge="node"):
     """Three-mesh convergence of the 3-D quarter plate model (seed plate and block).
 
     The coarse mesh is the plate mesh of ``h`` under the plate graded to ``2 h``; the
@@ -125,7 +129,8 @@ def study3d(out, quick=False, h=0.05, ks=(1, 2, 4), edge_rim=None):
     rate-insensitive there, see docs/fe.md); returns a dict.
     """
     from solver.fe.plate import richardson
-    kw = dict(kind="3d", width=0.1, length=0.28, sinkage=0.02, speed=0.05, h_fine=h, h_coarse=2 * h, edge_rim=edge_rim)
+    kw = dict(kind="3d", width=0.1, length=0.28, sinkage=0.02, speed=0.05, h_fine=h, h_coarse=2 * h, edge_rim=edge_rim,
+              edge=edge)
     if quick:
         kw.update(sinkage=0.004, speed=0.1, block=(0.45, 0.35, 0.2))
     sink = kw["sinkage"]
@@ -155,6 +160,99 @@ def study3d(out, quick=False, h=0.05, ks=(1, 2, 4), edge_rim=None):
                 n_steps={k: runs[k]["r"].fe.n_steps for k in ks}, cpu_s={k: runs[k]["cpu"] for k in ks},
                 wall_s={k: runs[k]["wall"] for k in ks}, load={k: runs[k]["load"] for k in ks},
                 balance_errors={k: runs[k]["r"].balance["error"] for k in ks})
+
+
+def edge_study(out, quick=False, hs=(0.05, 0.025, 0.0125), soil="test_field", speed=0.2):
+    """Plate edge on a node row against midway between two rows: a 3-D three-mesh family each.
+
+    The seed plate (280 x 100 mm) and block (1 x 1 x 0.5 m), quarter model, gravity, the
+    shipped test-field FE soil (the one the calibration uses), 20 mm at ``speed``; nominal
+    element sizes ``hs`` under the plate graded to ``2 h`` (each mesh built from its sizes,
+    both edge placements alike). The runs of one size go one after the other in this
+    process (interleaved), so their CPU times compare. Richardson extrapolation
+    (:func:`solver.fe.fit.richardson`, any ratios) on the node spacing at the edge
+    ``sqrt(hx hy)``. Returns a dict.
+    """
+    from solver.fe.calibrate import SHIPPED_SOILS_FE
+    from solver.fe.fit import richardson
+    from solver.fe.soilfile import load_fe_soil
+    fes = load_fe_soil(SHIPPED_SOILS_FE.get(soil, soil))
+    kw = dict(kind="3d", width=0.1, length=0.28, sinkage=0.02, speed=speed, gravity=True, progress=False)
+    sinks = (0.002, 0.01, 0.019)
+    if quick:
+        kw.update(sinkage=0.004, block=(0.45, 0.35, 0.2))
+        sinks = (0.001, 0.002, 0.0035)
+    runs = {"node": [], "between": []}
+    for h in hs:
+        for edge in ("node", "between"):
+            _say(f"edge_study: edge {edge}, h = {1e3 * h:g} mm under the plate")
+            load0 = os.getloadavg()[0]
+            t0, c0 = time.perf_counter(), time.process_time()
+            r = plate_sinkage(fes, h_fine=h, h_coarse=2 * h, edge=edge, out=Path(out) / f"edge_{edge}_{1e3 * h:g}",
+                              name=f"edge_{edge}_{1e3 * h:g}", **kw)
+            cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+            sp = r.params["spacing"]
+            row = dict(edge=edge, h_nominal=h, spacing=sp, h_eff=math.sqrt(sp[0] * sp[1]), n_elements=r.n_elements,
+                       n_steps=r.fe.n_steps, cpu_s=cpu, wall_s=wall, load=(load0, os.getloadavg()[0]),
+                       force_at_end_N=float(r.force_N[-1]), balance_error=float(r.balance["error"]),
+                       edge_rim=r.params["edge_rim"],
+                       pressures_kPa={f"{1e3 * z:g}": float(r.pressure_at(z)) / 1e3 for z in sinks})
+            row["r"] = r
+            runs[edge].append(row)
+            print(f"  {edge:7s} h = {1e3 * h:5.2f} mm (spacing {1e3 * sp[0]:.2f} x {1e3 * sp[1]:.2f} mm): "
+                  f"{r.n_elements} el., {r.fe.n_steps} steps, CPU {cpu:.0f} s (load {load0:.1f}); "
+                  + ", ".join(f"p({k} mm) = {v:.1f} kPa" for k, v in row["pressures_kPa"].items())
+                  + f", balance {100 * r.balance['error']:.4f} %", flush=True)
+    res = {}
+    for edge, rows in runs.items():
+        h = [x["h_eff"] for x in rows]
+        res[edge] = {}
+        for key in rows[0]["pressures_kPa"]:
+            rr = richardson(h, [x["pressures_kPa"][key] for x in rows])
+            res[edge][f"p_{key}mm_kPa"] = rr
+            o = "nan" if rr["order"] is None else f"{rr['order']:.2f}"
+            q0 = "none" if rr["q0"] is None else f"{rr['q0']:.1f}"
+            print(f"edge {edge}: p({key} mm) " + ", ".join(f"{x['pressures_kPa'][key]:.1f}" for x in rows)
+                  + f" kPa: observed order {o}, Richardson limit {q0} kPa", flush=True)
+    _plot_edge_study(out, runs, res)
+    for rows in runs.values():
+        for x in rows:
+            x.pop("r")
+    return dict(runs=runs, richardson=res)
+
+
+def _plot_edge_study(out, runs, res):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.6))
+    for edge, ls in (("node", "--"), ("between", "-")):
+        for i, x in enumerate(runs[edge]):
+            r = x["r"]
+            a1.plot(1e3 * r.sinkage_m, 1e-3 * r.pressure_Pa, ls, color=f"C{i}",
+                    label=f"edge {edge}, h = {1e3 * x['h_eff']:.1f} mm")
+        for j, key in enumerate(runs[edge][0]["pressures_kPa"]):
+            h = [1e3 * x["h_eff"] for x in runs[edge]]
+            p = [x["pressures_kPa"][key] for x in runs[edge]]
+            rr = res[edge][f"p_{key}mm_kPa"]
+            a2.plot(h, p, ls + "o", color=f"C{j}", label=f"p({key} mm), edge {edge}")
+            if rr["q0"] is not None:
+                a2.plot([0.0], [rr["q0"]], "x" if edge == "node" else "s", color=f"C{j}", ms=8)
+    a1.set_xlabel("soil sinkage under the plate [mm]")
+    a1.set_ylabel("mean plate pressure [kPa]")
+    a1.set_title("280 x 100 mm plate, test-field FE soil: edge on a node row (--) or between rows (-)", fontsize=9)
+    a1.grid(alpha=0.3)
+    a1.legend(fontsize=7)
+    a2.set_xlabel("node spacing at the plate edge sqrt(hx hy) [mm]")
+    a2.set_ylabel("plate pressure [kPa]")
+    a2.set_title("convergence; markers at h = 0: Richardson limits (x node, square between)", fontsize=9)
+    a2.set_xlim(left=-2)
+    a2.grid(alpha=0.3)
+    a2.legend(fontsize=7)
+    fig.tight_layout()
+    Path(out).mkdir(parents=True, exist_ok=True)
+    fig.savefig(Path(out) / "plate_edge_study.png", dpi=120)
+    plt.close(fig)
 
 
 def _plot_curves(out, fname, title, curves):
@@ -193,15 +291,21 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--study", action="store_true", help="run the verification studies instead of the benchmark")
     ap.add_argument("--study3d", action="store_true", help="run the 3-D three-mesh convergence study")
+    ap.add_argument("--edge-study", action="store_true",
+                    help="plate edge on a node row against between two rows: a 3-D three-mesh family each")
     ap.add_argument("--edge-rim", type=float, default=None,
                     help="plate edge fade [m] for the studies (default: half an element; 0: sharp edge)")
+    ap.add_argument("--edge", choices=("between", "node"), default=None,
+                    help="plate edge placement for --study3d (default: node, the subdivided family needs it)")
     ap.add_argument("--out", default="bench_out/fe_plate", help="output folder")
     ap.add_argument("--quick", action="store_true", help="small cases (smoke test)")
     ap.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     ap.add_argument("--hs", type=float, nargs=3, default=None, help="the three element sizes of the study [m]")
     a = ap.parse_args(argv)
-    if a.study3d:
-        res = study3d(a.out, a.quick, edge_rim=a.edge_rim)
+    if a.edge_study:
+        res = edge_study(a.out, a.quick, **({"hs": tuple(a.hs)} if a.hs else {}))
+    elif a.study3d:
+        res = study3d(a.out, a.quick, edge_rim=a.edge_rim, **({"edge": a.edge} if a.edge else {}))
     else:
         res = study(a.out, a.quick, a.hs, a.edge_rim) if a.study else bench_plate(a.out, a.quick)
     if a.json:

@@ -1,5 +1,6 @@
 """Calibration pipeline and ``kima fe calibrate``: round trip through the analytic runner, files, errors."""
 
+import dataclasses
 import json
 import math
 import socket
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 from solver.cli import main
-from solver.errors import KimaModeError
+from solver.errors import KimaModeError, KimaValueError
 from solver.fe import calibrate as C
 from solver.fe import virtual_tests as VT
 from solver.kima.api import steady_state
@@ -33,9 +34,20 @@ def test_plans_follow_the_seed_setup():
     assert d.shear_pressures == (100e3, 120e3, 140e3, 160e3, 180e3, 200e3) and d.shear_travel == 0.08  # ch. 7.2
     assert max(d.deep_widths) == pytest.approx(Tire.bridgestone_10_00_20().b) and d.deep_sinkage >= 0.1
     assert len(d.cycle_speeds) >= 2                      # the loop loss's rate dependence is measured
+    assert len(d.rate_widths) >= 2 and max(d.speeds) / min(d.speeds) >= 4   # c_s from a factor-4 speed spread
     cases = C.plan_cases(d, "x", deep=True)
-    assert len(cases) == 8 * 3 + 3 + 6 + 2
+    n_rate = len(d.rate_widths) * (len(d.speeds) - 1)
+    # 8 widths at the main speed + the rate runs, 3 deep, 6 shear, 2 cycles, the coarser pair of the check
+    assert len(cases) == 8 + n_rate + 3 + 6 + 2 + 8 + 3
     assert len({json.dumps(c, sort_keys=True) for c in cases}) == len(cases)
+    # the check mesh is the coarser member of a pair, for every width at the main speed
+    chk = [c for c in cases if c["group"] == "bevameter_check"]
+    assert sorted(c["b"] for c in chk) == sorted(d.widths) and {c["v"] for c in chk} == {d.speeds[0]}
+    assert all(c["mesh"]["h_fine"] == d.check_h_fine > d.h_fine for c in chk)
+    deep = [c for c in cases if c["group"] == "deep"]
+    assert {c["mesh"]["h_fine"] for c in deep} == {d.deep_h_fine or d.h_fine}
+    with pytest.raises(KimaValueError, match="check_h_fine"):
+        dataclasses.replace(d, check_h_fine=d.h_fine / 2)
 
 
 def test_analytic_round_trip_recovers_the_soil(tmp_path):

@@ -103,6 +103,16 @@ class Plan:
         Soil block length, width, depth [m].
     samples : int
         Points kept per curve.
+    check_h_fine : float
+        Element size under the plate of the Richardson check [m] (0: none): every width's
+        main-speed run (and every deep run) again on this coarser mesh; the pair gives the
+        extrapolated pressures and the discretisation error of the fine mesh
+        (:func:`richardson_pair`) at the assumed ``check_order``.
+    check_order : float
+        Convergence order assumed for the pair (the 3-D plate's observed order with the plate
+        edges between node rows, docs/fe.md "Plate edge").
+    deep_h_fine, deep_h_coarse : float
+        Element sizes of the deep runs [m] (0: ``h_fine``, ``h_coarse``).
     flow : str
         Flow rule of the MDPC soil in the runs: ``"file"`` (default: as the FE soil file says;
         the shipped test-field soil uses the capped-dilatancy rule), ``"associated"``,
@@ -132,12 +142,18 @@ class Plan:
     samples: int = 60
     flow: str = "file"
     rate_widths: tuple = ()
+    check_h_fine: float = 0.0
+    check_order: float = 1.0
+    deep_h_fine: float = 0.0
+    deep_h_coarse: float = 0.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             vals = v if isinstance(v, tuple) else (v,)
             if f.name in ("name", "flow") or (f.name == "rate_widths" and not v):
+                continue
+            if f.name in OPTIONAL_SIZES and v == 0.0:
                 continue
             for x in vals:
                 if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
@@ -152,8 +168,23 @@ class Plan:
             raise KimaValueError("plan.cycle_backoff", "must be < 1")
         if self.flow not in ("associated", "abaqus", "dilatancy", "file"):
             raise KimaValueError("plan.flow", f"must be file, associated, dilatancy or abaqus, got {self.flow!r}")
+        if self.check_h_fine and not self.check_h_fine > self.h_fine:
+            raise KimaValueError("plan.check_h_fine", f"must be coarser than h_fine = {self.h_fine} m, got "
+                                 f"{self.check_h_fine}")
+        if bool(self.deep_h_fine) != bool(self.deep_h_coarse):
+            raise KimaValueError("plan.deep_h_fine", "give deep_h_fine and deep_h_coarse together (or neither)")
         if not set(self.rate_widths) <= set(self.widths):
             raise KimaValueError("plan.rate_widths", f"{self.rate_widths} are not all in widths {self.widths}")
+
+    def mesh(self, group="bevameter"):
+        """The mesh of a run group: ``{"h_fine", "h_coarse", "block", "flow"}`` [m]."""
+        hf, hc = self.h_fine, self.h_coarse
+        if group in ("deep", "deep_check") and self.deep_h_fine:
+            hf, hc = self.deep_h_fine, self.deep_h_coarse
+        if group.endswith("_check"):
+            hf = hf * self.check_h_fine / self.h_fine
+            hc = max(hc, hf)
+        return {"h_fine": hf, "h_coarse": hc, "block": list(self.block), "flow": self.flow}
 
     def cycle_program(self):
         """Target depths of the repetitive loading: down to z_A, up by backoff z_A, ..., back to the last z_A [m]."""
@@ -163,13 +194,21 @@ class Plan:
         return prog + [self.cycle_depths[-1]]  # the last reloading back to z_A closes the last loop
 
 
+#: Plan fields for which 0 means "none" or "as the main mesh".
+OPTIONAL_SIZES = ("check_h_fine", "deep_h_fine", "deep_h_coarse")
+
 PLANS = {
-    # the seed's set-up (ch. 7.1/7.2) plus three speeds, the deep variant and three cycles at two speeds
-    "default": Plan("default", widths=SEED_WIDTHS, speeds=(0.1, 0.05, 0.2), sinkage=0.02,
-                    deep_widths=(0.1, 0.2, 0.28), deep_sinkage=0.1, deep_speed=0.1,
-                    shear_pressures=SEED_PRESSURES, shear_travel=0.08, shear_speed=0.1,
-                    cycle_width=0.1, cycle_depths=(0.01, 0.02, 0.04), cycle_backoff=0.3, cycle_speeds=(0.05, 0.2),
-                    h_fine=0.005, h_coarse=0.04),
+    # the seed's set-up (ch. 7.1/7.2) on a mesh the plate study calls converged enough (10 mm under the
+    # plate, edges between node rows, graded to 80 mm; docs/fe_calibration.md "Benchmark"), the rate term
+    # from a factor-4 speed spread at the narrowest and the widest plate, the Richardson check from the
+    # same widths on 20 mm, the deep variant on 20 mm (checked from 40 mm), three cycles at two speeds.
+    # <= 1 hour on 2 local workers (measured CPU time per run in docs/fe_calibration.md)
+    "default": Plan("default", widths=SEED_WIDTHS, speeds=(0.2, 0.1, 0.4), rate_widths=(0.06, 0.2), sinkage=0.02,
+                    deep_widths=(0.1, 0.2, 0.28), deep_sinkage=0.1, deep_speed=0.2,
+                    shear_pressures=SEED_PRESSURES, shear_travel=0.08, shear_speed=0.2,
+                    cycle_width=0.1, cycle_depths=(0.01, 0.02, 0.04), cycle_backoff=0.3, cycle_speeds=(0.2, 0.4),
+                    h_fine=0.01, h_coarse=0.08, check_h_fine=0.02, check_order=1.0,
+                    deep_h_fine=0.02, deep_h_coarse=0.08),
     # coarse mesh, few runs: a first look (and CI of the FE path) in <= 3 min on 2 free cores.
     # Three widths at the main speed, the middle one also at half the speed (c_s), two shear
     # pressures, one two-cycle run (k_u, c_h: no rate check, one cycle speed)
@@ -241,7 +280,7 @@ def plan_cases(plan, soil_text, runner="fe", deep=False):
     -------
     list of dict
     """
-    mesh = {"h_fine": plan.h_fine, "h_coarse": plan.h_coarse, "block": list(plan.block), "flow": plan.flow}
+    mesh = plan.mesh("bevameter")
     base = {"runner": runner, "soil": soil_text, "mesh": mesh, "samples": plan.samples}
     cases = []
     for b in plan.widths:
@@ -250,13 +289,21 @@ def plan_cases(plan, soil_text, runner="fe", deep=False):
                               program=[plan.sinkage]))
     if deep:
         for b in plan.deep_widths:
-            cases.append(dict(base, test="plate", group="deep", b=b, L=plan.plate_length, v=plan.deep_speed,
-                              program=[plan.deep_sinkage]))
+            cases.append(dict(base, mesh=plan.mesh("deep"), test="plate", group="deep", b=b, L=plan.plate_length,
+                              v=plan.deep_speed, program=[plan.deep_sinkage]))
     for s in plan.shear_pressures:
         cases.append(dict(base, test="shear", group="shear", sigma=s, travel=plan.shear_travel, v=plan.shear_speed))
     for v in plan.cycle_speeds:
         cases.append(dict(base, samples=3 * plan.samples, test="plate", group="cycles", b=plan.cycle_width,
                           L=plan.plate_length, v=v, program=plan.cycle_program()))
+    if plan.check_h_fine and runner == "fe":   # the Richardson check: the coarser mesh of the pair
+        for b in plan.widths:
+            cases.append(dict(base, mesh=plan.mesh("bevameter_check"), test="plate", group="bevameter_check", b=b,
+                              L=plan.plate_length, v=plan.speeds[0], program=[plan.sinkage]))
+        if deep:
+            for b in plan.deep_widths:
+                cases.append(dict(base, mesh=plan.mesh("deep_check"), test="plate", group="deep_check", b=b,
+                                  L=plan.plate_length, v=plan.deep_speed, program=[plan.deep_sinkage]))
     return cases
 
 
@@ -481,6 +528,69 @@ def round_trip(soil, recs, L=PLATE_LENGTH):
 # the calibration
 
 
+def _h_eff(res, mesh):
+    """Node spacing at the plate edge of a run, sqrt(hx hy) [m] (the nominal ``h_fine`` for old runs)."""
+    sp = (res.get("meta") or {}).get("spacing")
+    return math.sqrt(sp[0] * sp[1]) if sp and len(sp) == 2 else float(mesh["h_fine"])
+
+
+#: Sinkages at which the mesh check reports the plate pressures [m] (fractions of the final sinkage).
+CHECK_FRACTIONS = (0.1, 0.25, 0.5, 0.9)
+
+
+def mesh_check(recs, plan, fit_fine, L, group="bevameter"):
+    """Richardson check of the plate runs from the coarser pair (:attr:`Plan.check_h_fine`).
+
+    Per width: the main-speed run on the plan's mesh and on the check mesh; the pressures at
+    :data:`CHECK_FRACTIONS` of the final sinkage and the whole loading curve extrapolated to
+    zero element size (:func:`solver.fe.fit.richardson_pair` at ``plan.check_order``, the ratio
+    of the runs' node spacings at the plate edge); eq. 2.11 fitted to the extrapolated curves
+    (c_s fixed at the fine fit's value) next to the same fit of the fine-mesh curves at that
+    speed alone. Returns a dict (``rows``, ``fit_fine_speed``, ``fit_extrapolated``, ``order``).
+    """
+    v0 = plan.speeds[0] if group == "bevameter" else plan.deep_speed
+    sink = plan.sinkage if group == "bevameter" else plan.deep_sinkage
+    fine = {c["b"]: (c, r) for c, r in recs if c.get("group") == group and r is not None and c["v"] == v0}
+    coarse = {c["b"]: (c, r) for c, r in recs if c.get("group") == group + "_check" and r is not None}
+    cs = fit_fine["cs"] if "cs" in fit_fine.names else fit_fine.fixed.get("cs", 0.0)
+    rows, bx, zx, vx, px, pf_all = [], [], [], [], [], []
+    for b in sorted(set(fine) & set(coarse)):
+        (cf, rf), (cc, rc) = fine[b], coarse[b]
+        mf, mc = _loading(cf, rf), _loading(cc, rc)
+        zf, pf = np.asarray(rf["z"], float)[mf], np.asarray(rf["p"], float)[mf]
+        zc, pc = np.asarray(rc["z"], float)[mc], np.asarray(rc["p"], float)[mc]
+        if zf.size < 3 or zc.size < 3:
+            continue
+        oc, of = np.argsort(zc), np.argsort(zf)
+        hf, hc = _h_eff(rf, cf["mesh"]), _h_eff(rc, cc["mesh"])
+        on = (zf >= zc.min()) & (zf <= zc.max())
+        pc_at = np.interp(zf[on], zc[oc], pc[oc])
+        ex = F.richardson_pair([hc, hf], [pc_at, pf[on]], plan.check_order)
+        bx += [b] * int(on.sum())
+        zx += list(zf[on])
+        vx += [v0] * int(on.sum())
+        px += list(ex["q0"])
+        pf_all += list(pf[on])
+        row = {"b": b, "h_coarse_mesh": hc, "h_fine_mesh": hf, "ratio": ex["ratio"], "points": {}}
+        for fr in CHECK_FRACTIONS:
+            zq = fr * sink
+            if zf[on].size and zf[on].min() <= zq <= zf[on].max():
+                a = float(np.interp(zq, zc[oc], pc[oc]))
+                bq = float(np.interp(zq, zf[of], pf[of]))
+                e = F.richardson_pair([hc, hf], [a, bq], plan.check_order)
+                row["points"][f"{zq * 1e3:g}"] = {"coarse_Pa": a, "fine_Pa": bq, "extrapolated_Pa": e["q0"],
+                                                 "fine_error": e["fine_error"]}
+        rows.append(row)
+    out = {"group": group, "order": plan.check_order, "speed": v0, "rows": rows}
+    if len(set(bx)) >= 2:
+        b_, z_, v_ = np.array(bx), np.array(zx), np.array(vx)
+        ffs = F.fit_pressure_sinkage(b_, z_, np.array(pf_all), v=v_, L=L, fit_cs=False, cs=cs)
+        fex = F.fit_pressure_sinkage(b_, z_, np.array(px), v=v_, L=L, fit_cs=False, cs=cs)
+        out["fit_fine_speed"] = ffs.as_dict()
+        out["fit_extrapolated"] = fex.as_dict()
+    return out
+
+
 def _fit_plate(b, z, v, p, L, cs=0.0):
     if np.unique(v).size >= 2:
         return F.fit_pressure_sinkage(b, z, p, v=v, L=L)
@@ -602,6 +712,10 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
         rep["fits"]["pressure_sinkage_deep"] = fdeep.as_dict()
         _plot(fdeep, report_dir / "fit_pressure_sinkage_deep.png", "z", ("b", "v"), _model_plate(fdeep, L), rep,
               f"Deep pressure-sinkage test (eq. 2.11), to {plan.deep_sinkage * 1e3:.0f} mm", "sinkage z [mm]")
+    if plan.check_h_fine and runner == "fe":
+        rep["mesh_check"] = mesh_check(recs, plan, f71, L, "bevameter")
+        if deep:
+            rep["mesh_check_deep"] = mesh_check(recs, plan, fdeep, L, "deep")
     sig, j, tau = [], [], []
     for case, res in recs:
         if case["test"] == "shear" and res is not None:
@@ -1017,6 +1131,23 @@ def _report_md(rep, f71, fdeep, f72, fku, fwong):
     if fwong is not None:
         dw = rep["fits"]["unload_reload_wong"]
         a(f"| ku0 + Au zA | | ku0 {_ci_txt(dw, 'ku0', 1e-6)} MPa/m, Au {_ci_txt(dw, 'Au', 1e-9)} GPa/m² | | |")
+    for key, title in (("mesh_check", "20 mm"), ("mesh_check_deep", "deep")):
+        mc = rep.get(key)
+        if not mc:
+            continue
+        a(f"\n## Mesh check ({title}): Richardson from the coarser pair, order {mc['order']:g}\n")
+        a("| b [mm] | node spacing coarse / fine [mm] | z [mm] | p coarse [kPa] | p fine [kPa] | p extrapolated [kPa] | fine-mesh error [%] |")
+        a("|---|---|---|---|---|---|---|")
+        for r in mc["rows"]:
+            for zq, q in r["points"].items():
+                a(f"| {r['b'] * 1e3:.0f} | {r['h_coarse_mesh'] * 1e3:.2f} / {r['h_fine_mesh'] * 1e3:.2f} | {zq} | "
+                  f"{q['coarse_Pa'] / 1e3:.1f} | {q['fine_Pa'] / 1e3:.1f} | {q['extrapolated_Pa'] / 1e3:.1f} | "
+                  f"{100 * q['fine_error']:+.1f} |")
+        if "fit_extrapolated" in mc:
+            ff, fe_ = mc["fit_fine_speed"], mc["fit_extrapolated"]
+            a(f"\neq. 2.11 at {mc['speed']:g} m/s (c_s fixed): fine mesh k_c {_ci_txt(ff, 'kc', 1e-3)} kPa/m^(n-1), "
+              f"k_phi {_ci_txt(ff, 'kphi', 1e-3)} kPa/m^n, n {_ci_txt(ff, 'n', 1.0)}; extrapolated to h = 0: "
+              f"k_c {_ci_txt(fe_, 'kc', 1e-3)}, k_phi {_ci_txt(fe_, 'kphi', 1e-3)}, n {_ci_txt(fe_, 'n', 1.0)}.")
     a("\n## Fit quality and identifiability\n")
     a("| fit | points | RMSE | R² | cond | warnings |")
     a("|---|---|---|---|---|---|")

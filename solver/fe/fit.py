@@ -42,7 +42,7 @@ import numpy as np
 
 from ..errors import KimaValueError
 
-__all__ = ["bekker_pressure", "janosi_shear", "unload_pressure", "reload_line_pressure", "loop_energy",
+__all__ = ["richardson_pair", "bekker_pressure", "janosi_shear", "unload_pressure", "reload_line_pressure", "loop_energy",
            "FitResult", "fit_pressure_sinkage", "fit_shear", "fit_unload_reload", "fit_reload_damping",
            "loss_rate_exponent", "richardson", "COND_LIMIT", "CORR_LIMIT", "RELWIDTH_LIMIT", "R2_LIMIT"]
 
@@ -747,6 +747,48 @@ def loss_rate_exponent(v, W, group=None):
     names = ("alpha",) + tuple(f"lnW0_{i}" for i in range(levels.size))
     return _nls("ln W = alpha ln v + ln W0(group)", names, ("-",) * len(names), lambda q: A @ q, a0, y,
                 {"v": v, "group": g}, x_scale=np.maximum(np.abs(a0), 1.0), ylabel="ln loop energy")
+
+
+def richardson_pair(h, q, order):
+    """Richardson extrapolation from two meshes at an assumed order.
+
+    ``q0 = q2 + (q2 - q1) / (r^p - 1)`` with ``r = h1 / h2`` (coarse over fine), and the
+    relative error of the fine mesh ``(q2 - q0) / q0``; ``q`` may be arrays (curves sampled
+    at the same points).
+
+    Parameters
+    ----------
+    h : (float, float)
+        Element sizes of the coarse and the fine mesh [m], ``h1 > h2 > 0``.
+    q : (array_like, array_like)
+        The quantity on those meshes.
+    order : float
+        Assumed convergence order p (> 0), e.g. the observed order of a three-mesh study.
+
+    Returns
+    -------
+    dict
+        ``q0`` (extrapolated, float or array), ``fine_error`` (relative, of the fine mesh),
+        ``ratio`` r, ``order``.
+
+    >>> r = richardson_pair([0.02, 0.01], [1.0 + 0.02, 1.0 + 0.01], 1.0)
+    >>> round(float(r["q0"]), 12), round(float(r["fine_error"]), 12)
+    (1.0, 0.01)
+    """
+    h1, h2 = (float(x) for x in h)
+    if not (h1 > h2 > 0.0 and math.isfinite(h1)):
+        raise KimaValueError("h", f"needs a coarse and a fine element size h1 > h2 > 0, got {h}")
+    p = float(order)
+    if not (math.isfinite(p) and p > 0.0):
+        raise KimaValueError("order", f"must be > 0, got {order}")
+    q1, q2 = np.asarray(q[0], float), np.asarray(q[1], float)
+    r = h1 / h2
+    q0 = q2 + (q2 - q1) / (r ** p - 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        err = (q2 - q0) / q0
+    if q0.ndim == 0:
+        q0, err = float(q0), float(err)
+    return {"q0": q0, "fine_error": err, "ratio": r, "order": p}
 
 
 def richardson(h, q):

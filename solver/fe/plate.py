@@ -43,15 +43,29 @@ from .explicit import ExplicitSettings, FEModel, run
 from .mesh import box_mesh, graded_axis, plane_strain_slab
 
 __all__ = ["SinkagePath", "sinkage_path", "plate_mesh", "refine_axis", "plate_sinkage", "PlateResult",
-           "energy_balance", "richardson", "KINDS"]
+           "energy_balance", "richardson", "KINDS", "EDGES", "DEFAULT_EDGE", "mesh_spacing"]
 
 #: Geometries of :func:`plate_sinkage`.
 KINDS = ("3d", "slab", "strip")
+
+#: Where the plate edges lie in the mesh (:func:`plate_mesh`): midway between two node rows
+#: (the surface nodes' tributary strips tile the plate) or on a node row.
+EDGES = ("between", "node")
+#: The default of :func:`plate_mesh` / :func:`plate_sinkage` (docs/fe.md "Plate edge": the
+#: 3-D plate converges faster with it).
+DEFAULT_EDGE = "between"
 
 #: Seed ch. 7 soil block: 1 m long, 1 m wide, 0.5 m deep.
 SEED_BLOCK = (1.0, 1.0, 0.5)
 #: Seed ch. 7 plate length [m] (widths 60-200 mm).
 SEED_PLATE_LENGTH = 0.28
+
+
+def _edge(edge):
+    e = DEFAULT_EDGE if edge is None else edge
+    if e not in EDGES:
+        raise KimaValueError("edge", f"must be one of {EDGES}, got {edge!r}")
+    return e
 
 
 def _pos(name, value):
@@ -167,21 +181,58 @@ def sinkage_path(profile, speed, ramp_time=None):
 # ---- mesh -----------------------------------------------------------------------------
 
 
-def _axis(edge, end, h, h_coarse, pad, growth, mirror):
-    """Nodes on [0, end] (or [-end, end]): uniform ``h`` to the plate edge and ``pad``
-    beyond (the edge on a node), graded to ``h_coarse`` further out."""
-    n_in = max(1, int(math.ceil(edge / h - 1e-9)))
-    inner = np.linspace(0.0, edge, n_in + 1)
-    f1 = min(end, edge + pad)
-    if f1 > edge + 1e-12:
-        outer = graded_axis(edge, end, h, h_coarse, fine=(edge, f1), growth=growth) if end > f1 + 1e-12 \
-            else np.linspace(edge, end, max(1, int(round((end - edge) / h))) + 1)
+def _axis(edge, end, h, h_coarse, pad, growth, mirror, between=False):
+    """Nodes on [0, end] (or [-end, end]): uniform spacing of at most ``h`` under the plate
+    and ``pad`` beyond it, graded to ``h_coarse`` further out.
+
+    ``between=False``: the plate edge on a node (``n`` elements of ``edge / n``).
+    ``between=True``: the edge midway between two node rows: ``n - 1/2`` elements of
+    ``edge / (n - 1/2)`` under the half plate, so the nodes' tributary strips (half an
+    element at the symmetry plane, one element elsewhere) tile ``[0, edge]`` exactly.
+
+    >>> _axis(0.05, 0.2, 0.02, 0.05, 0.0, 1.25, False, between=True)[:4].round(6).tolist()
+    [0.0, 0.02, 0.04, 0.06]
+    """
+    if between:
+        n_in = max(1, int(math.ceil(edge / h + 0.5 - 1e-9)))
+        hh = edge / (n_in - 0.5)
+        inner = hh * np.arange(n_in + 1)          # last node half an element beyond the edge
+        e0 = float(inner[-1])
+    else:
+        n_in = max(1, int(math.ceil(edge / h - 1e-9)))
+        hh = edge / n_in
+        inner = np.linspace(0.0, edge, n_in + 1)
+        e0 = edge
+    f1 = min(end, max(edge + pad, e0))
+    if e0 >= end - 1e-12:
+        raise KimaValueError("block", f"the plate edge ({edge} m) and its first node row beyond it must lie "
+                             f"inside the block (half size {end} m)")
+    if f1 > e0 + 1e-12 or between:
+        f1 = max(f1, min(end, e0 + hh))
+        outer = graded_axis(e0, end, hh, max(h_coarse, hh), fine=(e0, f1), growth=growth) if end > f1 + 1e-12 \
+            else np.linspace(e0, end, max(1, int(round((end - e0) / hh))) + 1)
         xs = np.concatenate([inner, outer[1:]])
     else:
         xs = inner
     if mirror:
         xs = np.concatenate([-xs[:0:-1], xs])
     return xs
+
+
+def mesh_spacing(mesh, ax, by=None):
+    """Node spacing at the plate edges [m]: ``(hx,)`` or ``(hx, hy)``.
+
+    The length of the last element interval that starts inside the plate (``x < ax``;
+    ``y < by``) on the surface node coordinates: the element size the plate edge sees.
+    """
+    out = []
+    for i, e in ((0, ax), (1, by)):
+        if e is None:
+            continue
+        c = np.unique(np.round(mesh.X[:, i], 12))
+        k = int(np.searchsorted(c, e - 1e-12)) - 1     # the last coordinate below the edge
+        out.append(float(c[k + 1] - c[k]) if 0 <= k < c.size - 1 else float("nan"))
+    return tuple(out)
 
 
 def refine_axis(xs, k):
@@ -199,7 +250,8 @@ def refine_axis(xs, k):
 
 
 def plate_mesh(kind="3d", width=0.1, length=SEED_PLATE_LENGTH, block=SEED_BLOCK, h_fine=0.01, h_coarse=0.05,
-               quarter=True, fine_pad=0.05, fine_depth=None, strip_layers=4, growth=1.25, subdivide=1):
+               quarter=True, fine_pad=0.05, fine_depth=None, strip_layers=4, growth=1.25, subdivide=1,
+               edge=None):
     """The soil mesh of a plate run (see the module docstring).
 
     Parameters
@@ -226,7 +278,15 @@ def plate_mesh(kind="3d", width=0.1, length=SEED_PLATE_LENGTH, block=SEED_BLOCK,
         Split every element edge of the mesh built from the sizes above into this many
         equal parts (3d and strip: each hex into ``subdivide^3``): a refinement with one
         constant ratio everywhere, graded zones included, for convergence studies
-        (:func:`refine_axis`).
+        (:func:`refine_axis`). With ``edge="between"`` only odd values keep the edge
+        midway between node rows (an even split puts a node on it): even ones are refused.
+    edge : {"between", "node"} or None
+        Where the plate edges lie in the mesh (:data:`EDGES`; None: :data:`DEFAULT_EDGE`).
+        ``"between"``: midway between two surface node rows, the element size under the
+        plate ``edge / (n - 1/2) <= h_fine``, so the surface nodes' tributary strips tile
+        the plate exactly; ``"node"``: on a node row, ``edge / n <= h_fine`` (each edge
+        node's strip then reaches h/2 beyond the edge: the loaded footprint is too large by
+        O(h), docs/fe.md "Plate edge").
 
     Returns
     -------
@@ -236,6 +296,7 @@ def plate_mesh(kind="3d", width=0.1, length=SEED_PLATE_LENGTH, block=SEED_BLOCK,
     """
     if kind not in KINDS:
         raise KimaValueError("kind", f"must be one of {KINDS}, got {kind!r}")
+    edge = _edge(edge)
     width, length = _pos("width", width), _pos("length", length)
     h_fine = _pos("h_fine", h_fine)
     h_coarse = _pos("h_coarse", h_coarse)
@@ -257,9 +318,13 @@ def plate_mesh(kind="3d", width=0.1, length=SEED_PLATE_LENGTH, block=SEED_BLOCK,
     k = int(subdivide)
     if k != subdivide or k < 1:
         raise KimaValueError("subdivide", f"must be a whole number >= 1, got {subdivide!r}")
+    between = edge == "between"
+    if between and k % 2 == 0:
+        raise KimaValueError("subdivide", f"{k} would put a node row on the plate edge (edge='between'); "
+                             "use an odd value or edge='node'")
     zs = refine_axis(graded_axis(-D, 0.0, h_fine, h_coarse, fine=(-fd, 0.0), growth=growth), k)
     full = kind == "3d" and not quarter
-    xs = refine_axis(_axis(ax, 0.5 * Lx, h_fine, h_coarse, fine_pad, growth, full), k)
+    xs = refine_axis(_axis(ax, 0.5 * Lx, h_fine, h_coarse, fine_pad, growth, full, between), k)
     if kind == "slab":
         mesh = plane_strain_slab(xs, zs, thickness=h_fine / k)
         return mesh, (ax, 0.5 * h_fine / k)
@@ -271,7 +336,7 @@ def plate_mesh(kind="3d", width=0.1, length=SEED_PLATE_LENGTH, block=SEED_BLOCK,
     by = 0.5 * width
     if by >= 0.5 * Ly:
         raise KimaValueError("block", f"the plate ({width} m) must be narrower than the block ({Ly} m) in y")
-    ys = refine_axis(_axis(by, 0.5 * Ly, h_fine, h_coarse, fine_pad, growth, full), k)
+    ys = refine_axis(_axis(by, 0.5 * Ly, h_fine, h_coarse, fine_pad, growth, full, between), k)
     return box_mesh(xs, ys, zs), (ax, by)
 
 
@@ -429,7 +494,7 @@ def _box_lengths(X, conn):
 
 def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, speed=0.1, profile=None,
                   ramp_time=None, kind="3d", quarter=True, h_fine=0.01, h_coarse=0.05, block=SEED_BLOCK,
-                  fine_pad=0.05, fine_depth=None, strip_layers=4, subdivide=1, edge_rim=None, mu=MU_TREAD_SOIL,
+                  fine_pad=0.05, fine_depth=None, strip_layers=4, subdivide=1, edge=None, edge_rim=None, mu=MU_TREAD_SOIL,
                   penalty_factor=PENALTY_FACTOR, gravity=False, safety=0.9, mass_scaling_dt=None,
                   out=None, name="plate_sinkage", progress=True, field_interval=None, history_points=400,
                   **engine):
@@ -458,13 +523,18 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
         Geometry (module docstring).
     quarter : bool
         3d: quarter model with two symmetry planes (True) or the full block.
-    h_fine, h_coarse, block, fine_pad, fine_depth, strip_layers, subdivide
+    h_fine, h_coarse, block, fine_pad, fine_depth, strip_layers, subdivide, edge
         Mesh (:func:`plate_mesh`) [m]; ``subdivide`` splits every element edge into that
-        many parts (a constant-ratio refinement for convergence studies).
+        many parts (a constant-ratio refinement for convergence studies); ``edge``
+        ``"between"`` (default) puts the plate edges midway between node rows, ``"node"``
+        on them.
     edge_rim : float, optional
-        Edge fade width of the plate [m] (:class:`~solver.fe.contact.Plate` ``rim``);
-        default half the element size under the plate (``h_fine / subdivide / 2``, the
-        reach of an edge node's tributary strip), 0 for a sharp edge.
+        Edge fade width of the plate [m] (:class:`~solver.fe.contact.Plate` ``rim``), 0 for
+        a sharp edge. Default: ``edge="between"``: half the node spacing at the edge (the
+        first row outside, half an element beyond the edge, carries nothing at rest and is
+        faded in as it slides under the plate; an edge row sliding out fades over the same
+        width); ``edge="node"``: ``h_fine / subdivide / 2``, the reach of an edge node's
+        tributary strip.
     mu : float
         Plate-soil friction coefficient (seed section 5.3: 0.6).
     penalty_factor : float
@@ -512,7 +582,9 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
     if int(history_points) < 2:
         raise KimaValueError("history_points", f"must be >= 2, got {history_points}")
     mesh, (ax, by) = plate_mesh(kind, width, length, block, h_fine, h_coarse, quarter, fine_pad, fine_depth,
-                                strip_layers, subdivide=subdivide)
+                                strip_layers, subdivide=subdivide, edge=edge)
+    edge = _edge(edge)
+    spacing = mesh_spacing(mesh, ax, by if kind == "3d" else None)
     props = mat.props
     rho = float(props[1])
     M = float(wave_modulus(props))
@@ -541,7 +613,12 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
         sig0[:, 0] = sig0[:, 1] = nu / (1.0 - nu) * szz
         model.initial_stress(sig0)
     # the plate: face at z = 0, centred on the symmetry axes; imposed sinkage law
-    rim = 0.5 * h_fine / int(subdivide) if edge_rim is None else check_finite("edge_rim", edge_rim)
+    if edge_rim is not None:
+        rim = check_finite("edge_rim", edge_rim)
+    elif edge == "between":        # half the node spacing at the edge: fades the first outside row in
+        rim = 0.5 * min(spacing)
+    else:                          # the reach of an edge node's tributary strip
+        rim = 0.5 * h_fine / int(subdivide)
     if rim < 0.0:
         raise KimaValueError("edge_rim", f"must be >= 0 m, got {rim}")
     if kind == "3d":
@@ -584,6 +661,7 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
     bal = energy_balance(res.energies, w_grav)
     params = dict(kind=kind, quarter=bool(quarter), width=float(width), length=float(length),
                   profile=path.targets[1:].tolist(), speed=speed, ramp_time=path.ramp_time, h_fine=float(h_fine), subdivide=int(subdivide), edge_rim=float(rim),
+                  edge=edge, spacing=[float(a) for a in spacing],
                   h_coarse=float(h_coarse), block=[float(b) for b in np.asarray(block, float)], mu=mu,
                   penalty_factor=float(penalty_factor), gravity=bool(gravity), safety=float(safety),
                   mass_scaling_dt=mass_scaling_dt, soil=getattr(mat, "name", "soil"))

@@ -252,7 +252,8 @@ def _fe_plate(soil, mesh, samples, b, L, v, program):
             "wall_s": float(fe.wall_s), "element_steps_per_s": float(fe.element_steps_per_s),
             "balance_error": float(r.balance["error"]), "energies_J": {k: float(val) for k, val in r.energies.items()
                                                                       if np.isscalar(val)},
-            "mass_scale_factor": float(fe.mass_scale_factor), "symmetry": "quarter", "files": pngs}
+            "mass_scale_factor": float(fe.mass_scale_factor), "symmetry": "quarter", "files": pngs,
+            "edge": r.params["edge"], "spacing": list(r.params["spacing"]), "edge_rim": float(r.params["edge_rim"])}
     # program legs on the imposed travel; the curve on the soil sinkage
     out = _resample_plate({"z": travel, "p": np.asarray(r.pressure_Pa, float), "leg": leg, "meta": meta},
                           program, samples)

@@ -71,13 +71,13 @@ def bench_plate(out, quick=False):
     return res
 
 
-def study(out, quick=False, hs=None, edge_rim=None):
+def study(out, quick=False, hs=None, edge_rim=None, edge=None):
     """Slab convergence (3 meshes, ratio 2), slab vs 3-D strip, energy balances; returns a dict."""
     if hs is None:
         hs = (0.04, 0.02, 0.01) if quick else (0.02, 0.01, 0.005)
     hs = tuple(float(h) for h in hs)
     sink = 0.006 if quick else 0.02
-    base = dict(width=0.1, sinkage=sink, speed=0.1, h_coarse=0.05, edge_rim=edge_rim)
+    base = dict(width=0.1, sinkage=sink, speed=0.1, h_coarse=0.05, edge_rim=edge_rim, edge=edge)
     runs = {}
     for h in hs:
         _say(f"study: plane-strain strip plate, h = {1e3 * h:g} mm")
@@ -203,41 +203,77 @@ def edge_study(out, quick=False, hs=(0.05, 0.025, 0.0125), soil="test_field", sp
                   f"{r.n_elements} el., {r.fe.n_steps} steps, CPU {cpu:.0f} s (load {load0:.1f}); "
                   + ", ".join(f"p({k} mm) = {v:.1f} kPa" for k, v in row["pressures_kPa"].items())
                   + f", balance {100 * r.balance['error']:.4f} %", flush=True)
-    res = {}
-    for edge, rows in runs.items():
-        h = [x["h_eff"] for x in rows]
-        res[edge] = {}
-        for key in rows[0]["pressures_kPa"]:
-            rr = richardson(h, [x["pressures_kPa"][key] for x in rows])
-            res[edge][f"p_{key}mm_kPa"] = rr
-            o = "nan" if rr["order"] is None else f"{rr['order']:.2f}"
-            q0 = "none" if rr["q0"] is None else f"{rr['q0']:.1f}"
-            print(f"edge {edge}: p({key} mm) " + ", ".join(f"{x['pressures_kPa'][key]:.1f}" for x in rows)
-                  + f" kPa: observed order {o}, Richardson limit {q0} kPa", flush=True)
+    for rows in runs.values():
+        for x in rows:
+            r = x.pop("r")
+            x["curve"] = (np.asarray(r.sinkage_m), np.asarray(r.pressure_Pa))
+    res = _edge_analysis(runs)
     _plot_edge_study(out, runs, res)
     for rows in runs.values():
         for x in rows:
-            x.pop("r")
+            x.pop("curve")
     return dict(runs=runs, richardson=res)
+
+
+def _pair_limit(h, p, order):
+    """Richardson limit of the finer pair of a three-mesh family at ``order``."""
+    r = h[1] / h[2]
+    return p[2] + (p[2] - p[1]) / (r ** order - 1.0)
+
+
+def _edge_analysis(runs):
+    """Per sinkage: each family's three-mesh Richardson (observed order, limit) and the joint order at
+    which the finer pairs of the two placements extrapolate to the same limit (two discretisations of
+    one problem with one order and different error constants), with that common limit."""
+    from scipy.optimize import brentq
+
+    from solver.fe.fit import richardson
+    res = {"node": {}, "between": {}, "joint": {}}
+    for key in runs["node"][0]["pressures_kPa"]:
+        hp = {}
+        for edge, rows in runs.items():
+            h = [x["h_eff"] for x in rows]
+            p = [x["pressures_kPa"][key] for x in rows]
+            hp[edge] = (h, p)
+            rr = richardson(h, p)
+            res[edge][f"p_{key}mm_kPa"] = rr
+            o = "nan" if rr["order"] is None else f"{rr['order']:.2f}"
+            q0 = "none" if rr["q0"] is None else f"{rr['q0']:.1f}"
+            print(f"edge {edge}: p({key} mm) " + ", ".join(f"{v:.1f}" for v in p)
+                  + f" kPa: three-mesh observed order {o}, Richardson limit {q0} kPa", flush=True)
+        g = lambda q: _pair_limit(*hp["node"], q) - _pair_limit(*hp["between"], q)   # noqa: E731
+        try:
+            order = float(brentq(g, 0.2, 4.0))
+        except ValueError:
+            order = float("nan")
+        lim = _pair_limit(*hp["between"], order) if math.isfinite(order) else float("nan")
+        err = {e: [100 * (v / lim - 1) for v in hp[e][1]] for e in hp}
+        res["joint"][f"p_{key}mm_kPa"] = dict(order=order, limit=lim, errors_pct=err,
+                                             limits_at_order1={e: _pair_limit(*hp[e], 1.0) for e in hp})
+        print(f"joint: p({key} mm): the finer pairs agree at order {order:.2f}, limit {lim:.1f} kPa; errors node "
+              + ", ".join(f"{v:+.1f}" for v in err["node"]) + " %, between "
+              + ", ".join(f"{v:+.1f}" for v in err["between"]) + " %", flush=True)
+    return res
 
 
 def _plot_edge_study(out, runs, res):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.6))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12.5, 4.8))
     for edge, ls in (("node", "--"), ("between", "-")):
         for i, x in enumerate(runs[edge]):
-            r = x["r"]
-            a1.plot(1e3 * r.sinkage_m, 1e-3 * r.pressure_Pa, ls, color=f"C{i}",
-                    label=f"edge {edge}, h = {1e3 * x['h_eff']:.1f} mm")
+            s_, p_ = x["curve"]
+            a1.plot(1e3 * s_, 1e-3 * p_, ls, color=f"C{i}", label=f"edge {edge}, h = {1e3 * x['h_eff']:.1f} mm")
         for j, key in enumerate(runs[edge][0]["pressures_kPa"]):
             h = [1e3 * x["h_eff"] for x in runs[edge]]
             p = [x["pressures_kPa"][key] for x in runs[edge]]
-            rr = res[edge][f"p_{key}mm_kPa"]
             a2.plot(h, p, ls + "o", color=f"C{j}", label=f"p({key} mm), edge {edge}")
-            if rr["q0"] is not None:
-                a2.plot([0.0], [rr["q0"]], "x" if edge == "node" else "s", color=f"C{j}", ms=8)
+    for j, key in enumerate(runs["node"][0]["pressures_kPa"]):
+        jt = res["joint"][f"p_{key}mm_kPa"]
+        if math.isfinite(jt["limit"]):
+            a2.plot([0.0], [jt["limit"]], "*", color=f"C{j}", ms=12,
+                    label=f"p({key} mm) limit, joint order {jt['order']:.2f}")
     a1.set_xlabel("soil sinkage under the plate [mm]")
     a1.set_ylabel("mean plate pressure [kPa]")
     a1.set_title("280 x 100 mm plate, test-field FE soil: edge on a node row (--) or between rows (-)", fontsize=9)
@@ -245,14 +281,32 @@ def _plot_edge_study(out, runs, res):
     a1.legend(fontsize=7)
     a2.set_xlabel("node spacing at the plate edge sqrt(hx hy) [mm]")
     a2.set_ylabel("plate pressure [kPa]")
-    a2.set_title("convergence; markers at h = 0: Richardson limits (x node, square between)", fontsize=9)
+    a2.set_title("convergence; stars at h = 0: limit where the finer pairs of both placements agree", fontsize=9)
     a2.set_xlim(left=-2)
+    a2.set_ylim(bottom=0)
     a2.grid(alpha=0.3)
-    a2.legend(fontsize=7)
+    a2.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     Path(out).mkdir(parents=True, exist_ok=True)
     fig.savefig(Path(out) / "plate_edge_study.png", dpi=120)
     plt.close(fig)
+
+
+def replot_edge_study(out):
+    """Re-analyse and re-plot an :func:`edge_study` from its ``edge_study.json`` and the runs' CSVs."""
+    d = json.loads((Path(out) / "edge_study.json").read_text())
+    runs = d["runs"]
+    for edge, rows in runs.items():
+        for x in rows:
+            name = f"edge_{edge}_{1e3 * x['h_nominal']:g}"
+            c = np.loadtxt(Path(out) / name / f"{name}_pressure_sinkage.csv", delimiter=",", skiprows=1)
+            x["curve"] = (c[:, 1], c[:, 3])
+    res = _edge_analysis(runs)
+    _plot_edge_study(out, runs, res)
+    for rows in runs.values():
+        for x in rows:
+            x.pop("curve")
+    return dict(runs=runs, richardson=res)
 
 
 def _plot_curves(out, fname, title, curves):
@@ -295,19 +349,23 @@ def main(argv=None):
                     help="plate edge on a node row against between two rows: a 3-D three-mesh family each")
     ap.add_argument("--edge-rim", type=float, default=None,
                     help="plate edge fade [m] for the studies (default: half an element; 0: sharp edge)")
+    ap.add_argument("--replot", action="store_true", help="--edge-study: re-analyse the runs in --out (no new runs)")
     ap.add_argument("--edge", choices=("between", "node"), default=None,
-                    help="plate edge placement for --study3d (default: node, the subdivided family needs it)")
+                    help="plate edge placement for --study3d (default: node, the subdivided family needs it) and "
+                         "--study (default: the plate_sinkage default, between)")
     ap.add_argument("--out", default="bench_out/fe_plate", help="output folder")
     ap.add_argument("--quick", action="store_true", help="small cases (smoke test)")
     ap.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     ap.add_argument("--hs", type=float, nargs=3, default=None, help="the three element sizes of the study [m]")
     a = ap.parse_args(argv)
-    if a.edge_study:
+    if a.edge_study and a.replot:
+        res = replot_edge_study(a.out)
+    elif a.edge_study:
         res = edge_study(a.out, a.quick, **({"hs": tuple(a.hs)} if a.hs else {}))
     elif a.study3d:
         res = study3d(a.out, a.quick, edge_rim=a.edge_rim, **({"edge": a.edge} if a.edge else {}))
     else:
-        res = study(a.out, a.quick, a.hs, a.edge_rim) if a.study else bench_plate(a.out, a.quick)
+        res = study(a.out, a.quick, a.hs, a.edge_rim, a.edge) if a.study else bench_plate(a.out, a.quick)
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=2, default=float))
     return 0

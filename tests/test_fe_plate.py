@@ -136,8 +136,8 @@ def test_load_unload_reload(tmp_path):
     assert head == "time_s,sinkage_m,plate_travel_m,pressure_Pa,force_N"
 
 
-def test_plate_mesh_puts_the_plate_edges_on_nodes():
-    mesh, (ax, by) = plate_mesh("3d", width=0.1, length=0.28, h_fine=0.015, h_coarse=0.05)
+def test_plate_mesh_edge_on_nodes():
+    mesh, (ax, by) = plate_mesh("3d", width=0.1, length=0.28, h_fine=0.015, h_coarse=0.05, edge="node")
     xs, ys = np.unique(mesh.X[:, 0]), np.unique(mesh.X[:, 1])
     assert (ax, by) == (0.14, 0.05)
     assert np.any(np.isclose(xs, 0.14, atol=1e-15)) and np.any(np.isclose(ys, 0.05, atol=1e-15))
@@ -145,11 +145,32 @@ def test_plate_mesh_puts_the_plate_edges_on_nodes():
     assert mesh.X[:, 2].min() == pytest.approx(-0.5) and mesh.X[:, 2].max() == 0.0
 
 
+@pytest.mark.parametrize("quarter", [True, False])
+def test_plate_mesh_edge_between_node_rows_tiles_the_plate(quarter):
+    """edge='between' (the default): no node row on a plate edge, the two rows around it at
+    +-h/2, and the surface nodes' tributary strips (half an element each side of a node)
+    inside the plate add up to the plate exactly, in x and in y."""
+    mesh, (ax, by) = plate_mesh("3d", width=0.1, length=0.28, h_fine=0.015, h_coarse=0.05, quarter=quarter)
+    top = mesh.X[:, 2] == 0.0
+    for i, e in ((0, ax), (1, by)):
+        c = np.unique(mesh.X[top, i])
+        assert np.min(np.abs(np.abs(c) - e)) > 1e-4                 # no row on the edge
+        lo, hi = c[c < e].max(), c[c > e].min()
+        assert e - lo == pytest.approx(hi - e, rel=1e-9) and hi - lo <= 0.015 + 1e-12
+        # tributary strip of each node row: halfway to its neighbours (clipped at the mesh ends)
+        mid = np.concatenate([[c[0]], 0.5 * (c[1:] + c[:-1]), [c[-1]]])
+        trib = np.diff(mid)
+        inside = np.abs(c) < e
+        assert trib[inside].sum() == pytest.approx(e if quarter else 2 * e, rel=1e-12)
+    with pytest.raises(KimaValueError, match="edge"):
+        plate_mesh("3d", edge="middle")
+
+
 def test_subdivided_mesh_is_a_constant_ratio_refinement():
     """subdivide=2 splits every edge in two: 8x the elements, the same nodes plus midpoints."""
     kw = dict(width=0.1, length=0.28, block=(0.45, 0.35, 0.2), h_fine=0.05, h_coarse=0.1)
-    m1, half = plate_mesh("3d", **kw)
-    m2, half2 = plate_mesh("3d", subdivide=2, **kw)
+    m1, half = plate_mesh("3d", edge="node", **kw)
+    m2, half2 = plate_mesh("3d", subdivide=2, edge="node", **kw)
     assert m2.n_elements == 8 * m1.n_elements and half2 == half
     for i in range(3):
         a1, a2 = np.unique(m1.X[:, i]), np.unique(m2.X[:, i])
@@ -158,6 +179,13 @@ def test_subdivided_mesh_is_a_constant_ratio_refinement():
     assert m2.volumes().sum() == pytest.approx(m1.volumes().sum(), rel=1e-12)
     with pytest.raises(KimaValueError, match="subdivide"):
         plate_mesh("3d", subdivide=1.5, **kw)
+    # an even split would put a node row on an edge that lies between rows; an odd one keeps it midway
+    with pytest.raises(KimaValueError, match="subdivide"):
+        plate_mesh("3d", subdivide=2, **kw)
+    m3, (ax, by) = plate_mesh("3d", subdivide=3, **kw)
+    ys = np.unique(m3.X[:, 1])
+    lo, hi = ys[ys < by].max(), ys[ys > by].min()
+    assert by - lo == pytest.approx(hi - by, rel=1e-9)
 
 
 def test_richardson_recovers_a_known_order_and_refuses_oscillation():
@@ -174,7 +202,7 @@ def test_3d_plate_three_mesh_convergence():
     the Richardson limit, and every run balances its energy. (The full study on the seed
     block, 20 mm: bench/bench_fe_plate.py --study3d, numbers in docs/fe.md.)"""
     kw = dict(kind="3d", width=0.1, length=0.28, sinkage=0.004, speed=0.1, h_fine=0.05, h_coarse=0.1,
-              block=(0.45, 0.35, 0.2), progress=False)
+              block=(0.45, 0.35, 0.2), progress=False, edge="node")
     runs = [plate_sinkage(subdivide=k, **kw) for k in (1, 2, 4)]
     for r in runs:
         assert r.travel_m[-1] == pytest.approx(0.004, rel=1e-9)
@@ -193,7 +221,8 @@ def test_plate_edge_rim_keeps_the_edge_nodes():
     """A coarse 3-D quarter model (one 50 mm element across the half width): with a sharp
     plate edge the edge rows slide off the plate and the pressure collapses; with the edge
     rim (half an element) the loading curve rises monotonically and balances its energy."""
-    kw = dict(width=0.1, length=0.28, sinkage=0.02, speed=0.1, h_fine=0.05, h_coarse=0.1, progress=False)
+    kw = dict(width=0.1, length=0.28, sinkage=0.02, speed=0.1, h_fine=0.05, h_coarse=0.1, progress=False,
+              edge="node")
     sharp = plate_sinkage(edge_rim=0.0, **kw)
     rim = plate_sinkage(**kw)
     assert rim.params["edge_rim"] == pytest.approx(0.025)
@@ -201,6 +230,39 @@ def test_plate_edge_rim_keeps_the_edge_nodes():
     assert drop(sharp.pressure_Pa) > 0.5
     assert drop(rim.pressure_Pa) < 0.01
     assert rim.balance["error"] < 0.01
+
+
+def test_edge_between_node_rows_converges_closer_to_the_common_limit():
+    """The same 3-D quarter model on three meshes (h = 50, 25, 12.5 mm nominal under the plate,
+    each built from its sizes, both placements alike) with the plate edge on a node row and
+    midway between two rows: both families converge monotonically to limits that agree
+    (the placement is a discretisation choice, not physics), and on every mesh the 'between'
+    pressure is nearer to the common limit than the 'node' pressure (the node rows' strips
+    reach h/2 beyond the edge: a footprint too large by O(h)). Elastic-plastic test-field
+    soil, gravity, the tests' small block, 4 mm. (Seed block, 20 mm: bench/bench_fe_plate.py
+    --edge-study, numbers in docs/fe.md.)"""
+    from solver.fe.calibrate import SHIPPED_SOILS_FE
+    from solver.fe.fit import richardson as rich
+    from solver.fe.soilfile import load_fe_soil
+    fes = load_fe_soil(SHIPPED_SOILS_FE["test_field"])
+    kw = dict(kind="3d", width=0.1, length=0.28, sinkage=0.004, speed=0.2, block=(0.45, 0.35, 0.2), gravity=True,
+              progress=False)
+    fam = {}
+    for edge in ("node", "between"):
+        runs = [plate_sinkage(fes, h_fine=h, h_coarse=2 * h, edge=edge, **kw) for h in (0.05, 0.025, 0.0125)]
+        for r in runs:
+            assert r.balance["error"] < 0.01 and r.params["edge"] == edge
+        h = [float(np.sqrt(np.prod(r.params["spacing"]))) for r in runs]
+        p = [r.pressure_at(0.0035) for r in runs]
+        fam[edge] = (p, rich(h, p))
+    for edge, (p, rr) in fam.items():
+        assert rr["monotone"] and p[0] > p[1] > p[2], (edge, p)       # from above, as the footprint says
+        assert 0.3 < rr["order"] < 2.5, (edge, rr)
+    q_node, q_betw = fam["node"][1]["q0"], fam["between"][1]["q0"]
+    assert abs(q_node - q_betw) < 0.15 * q_betw, (q_node, q_betw)
+    q = 0.5 * (q_node + q_betw)
+    for pn, pb in zip(fam["node"][0], fam["between"][0]):
+        assert abs(pb - q) < abs(pn - q), (pn, pb, q)
 
 
 def test_bad_input_is_refused_before_the_run():

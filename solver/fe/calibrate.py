@@ -203,11 +203,11 @@ PLANS = {
     # from a factor-4 speed spread at the narrowest and the widest plate, the Richardson check from the
     # same widths on 20 mm, the deep variant on 20 mm (checked from 40 mm), three cycles at two speeds.
     # <= 1 hour on 2 local workers (measured CPU time per run in docs/fe_calibration.md)
-    "default": Plan("default", widths=SEED_WIDTHS, speeds=(0.2, 0.1, 0.4), rate_widths=(0.06, 0.2), sinkage=0.02,
+    "default": Plan("default", widths=SEED_WIDTHS, speeds=(0.2, 0.4, 0.8), rate_widths=(0.06, 0.2), sinkage=0.02,
                     deep_widths=(0.1, 0.2, 0.28), deep_sinkage=0.1, deep_speed=0.2,
                     shear_pressures=SEED_PRESSURES, shear_travel=0.08, shear_speed=0.2,
-                    cycle_width=0.1, cycle_depths=(0.01, 0.02, 0.04), cycle_backoff=0.3, cycle_speeds=(0.2, 0.4),
-                    h_fine=0.01, h_coarse=0.08, check_h_fine=0.02, check_order=1.0,
+                    cycle_width=0.1, cycle_depths=(0.01, 0.02), cycle_backoff=0.3, cycle_speeds=(0.2, 0.4),
+                    h_fine=0.01, h_coarse=0.08, check_h_fine=0.02, check_order=0.85,
                     deep_h_fine=0.02, deep_h_coarse=0.08),
     # coarse mesh, few runs: a first look (and CI of the FE path) in <= 3 min on 2 free cores.
     # Three widths at the main speed, the middle one also at half the speed (c_s), two shear
@@ -591,6 +591,16 @@ def mesh_check(recs, plan, fit_fine, L, group="bevameter"):
     return out
 
 
+def _cost(case):
+    """Rough CPU cost of a run (arbitrary units): element count x steps of the explicit run."""
+    m = case["mesh"]
+    h = float(m["h_fine"])
+    if case["test"] == "shear":
+        return case["travel"] / case["v"] / h ** 3 * 0.02
+    travel = float(np.sum(np.abs(np.diff(np.r_[0.0, case["program"]]))))
+    return travel / case["v"] * (case["b"] + 0.1) / h ** 4
+
+
 def _fit_plate(b, z, v, p, L, cs=0.0):
     if np.unique(v).size >= 2:
         return F.fit_pressure_sinkage(b, z, p, v=v, L=L)
@@ -665,7 +675,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     if runner == "fe":
         for part in ("explicit", "mesh", "contact"):
             VT.engine(part)  # a missing engine is one clear error, not 31 failed runs
-    cases = plan_cases(plan, text, runner, deep)
+    cases = sorted(plan_cases(plan, text, runner, deep), key=_cost, reverse=True)  # longest first: no tail
     version = code_version()  # the code the runs are keyed (and reported) with
     client = cluster = None
     if n_workers != 0:

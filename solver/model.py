@@ -456,8 +456,14 @@ class Soil:
     @classmethod
     def test_field(cls, **overrides):
         """Test-field sandy clay identified from FE bevameter/shear box, seed Tables 7.1, 7.2."""
+        return cls.test_field_seed(**dict(dict(name="test_field"), **overrides))
+
+    @classmethod
+    def test_field_seed(cls, **overrides):
+        """The seed's own calibration of the test-field soil (FE bevameter and shear box,
+        seed Tables 7.1, 7.2; k_r, c1, c2, k_u the project defaults)."""
         base = dict(kc=51.6e3, kphi=1358.7e3, n=0.882, c=5.8e3, phi=math.radians(21.6),
-                    Kx=0.0437, Ky=0.0437, cs=412.6, name="test_field")
+                    Kx=0.0437, Ky=0.0437, cs=412.6, name="test_field_seed")
         base.update(overrides)
         return cls(**base)
 
@@ -474,11 +480,12 @@ class Soil:
         ``Kx_mm``, ``Ky_mm``, ``cs_kNs_per_m``, ``ku_kPa_per_m``.
         The file gives every parameter (as :meth:`to_toml` writes it), or names the preset it
         changes with ``base = "upland_sandy_loam"`` (or ``"upland_sandy_loam_identified"``,
-        ``"test_field"``); values are numbers, not strings.  A missing key, a key given
+        ``"test_field"``, ``"test_field_seed"``); values are numbers, not strings.  A missing key, a key given
         both ways, an unknown key or a string value is a :class:`KimaFileError` naming it.
         """
         return _from_file(cls, path, "soil", _SOIL_UNIT_KEYS,
                           {"upland_sandy_loam": cls.upland_sandy_loam, "test_field": cls.test_field,
+                           "test_field_seed": cls.test_field_seed,
                            "upland_sandy_loam_identified": cls.upland_sandy_loam_identified})
 
     def to_toml(self, path, source=None):

@@ -298,3 +298,41 @@ def test_unbalanced_run_is_refused():
         VT._require_balanced(0.973, "plate run", 0.1, hist)
     with pytest.raises(FEInstabilityError):
         VT._require_balanced(float("nan"), "plate run", 0.1)
+
+
+def test_mesh_check_recovers_the_law_at_zero_element_size():
+    """Plate curves of eq. 2.11 with a discretisation error C h^p (growing with the sinkage) on
+    the fine and the check mesh: the mesh check extrapolates them back to eq. 2.11 and its fit
+    returns the true k_c, k_phi, n, while the fine mesh's own fit does not."""
+    from solver.fe import fit as F
+
+    plan = dataclasses.replace(C.PLANS["tiny"], check_h_fine=0.08, check_order=0.85)
+    kc, kphi, n = 30e3, 900e3, 0.6
+    recs, fine = [], ([], [], [], [])
+    z = np.linspace(0.0005, 0.02, 40)
+    for b in plan.widths:
+        p0 = (kc / b + kphi) * z ** n                          # seed eq. 2.11
+        for grp, h in (("bevameter", plan.h_fine), ("bevameter_check", plan.check_h_fine)):
+            p = p0 * (1.0 + 2.0 * h ** 0.85 * (1.0 + z / 0.02))
+            case = {"group": grp, "test": "plate", "b": b, "v": plan.speeds[0], "L": 0.28, "mesh": {"h_fine": h}}
+            res = {"z": z, "p": p, "phase": np.zeros(z.size, int), "vn": np.full(z.size, plan.speeds[0]),
+                   "meta": {"spacing": [h, h]}}
+            recs.append((case, res))
+            if grp == "bevameter":
+                for lst, val in zip(fine, (np.full(z.size, b), z, np.full(z.size, plan.speeds[0]), p)):
+                    lst.extend(val)
+    f_fine = F.fit_pressure_sinkage(*(np.array(a) for a in fine[:2]), np.array(fine[3]), v=np.array(fine[2]),
+                                    L=0.28, fit_cs=False, cs=0.0)
+    mc = C.mesh_check(recs, plan, f_fine, 0.28)
+    assert len(mc["rows"]) == len(plan.widths)
+    ex = mc["fit_extrapolated"]["params"]
+    assert ex["kc"]["value"] == pytest.approx(kc, rel=1e-6) and ex["kphi"]["value"] == pytest.approx(kphi, rel=1e-6)
+    assert ex["n"]["value"] == pytest.approx(n, rel=1e-6)
+    assert abs(mc["fit_fine_speed"]["params"]["kphi"]["value"] / kphi - 1.0) > 0.1     # the fine mesh alone is off
+    for r in mc["rows"]:
+        for zq, q in r["points"].items():        # fine-mesh error against the truth, z in mm
+            e = 2.0 * 0.04 ** 0.85 * (1.0 + float(zq) * 1e-3 / 0.02)
+            assert q["fine_error"] == pytest.approx(e, rel=0.02)
+    # the extrapolated curves round-trip through eq. 7.1 with the true soil
+    rt = C.round_trip_curves(Soil.test_field(kc=kc, kphi=kphi, n=n, cs=0.0), mc["rows"], "mesh_check")
+    assert max(r["rms_pct_of_max"] for r in rt) < 1e-6

@@ -49,7 +49,7 @@ from . import virtual_tests as VT
 from .sweep import atomic_write, code_version, connect, run_sweep
 
 __all__ = ["Plan", "PLANS", "SHIPPED_SOILS_FE", "calibrate", "plan_cases", "load_soil_input", "fit_cycles", "mesh_study", "mesh_report",
-           "round_trip", "SEED_WIDTHS", "SEED_PRESSURES", "PLATE_LENGTH", "DEFAULT_SOIL_FE"]
+           "round_trip", "round_trip_curves", "mesh_check", "SEED_WIDTHS", "SEED_PRESSURES", "PLATE_LENGTH", "DEFAULT_SOIL_FE"]
 
 #: Plate widths of the seed's virtual pressure-sinkage tests [m] (ch. 7.1).
 SEED_WIDTHS = (0.06, 0.08, 0.10, 0.12, 0.14, 0.16, 0.18, 0.20)
@@ -571,7 +571,8 @@ def mesh_check(recs, plan, fit_fine, L, group="bevameter"):
         vx += [v0] * int(on.sum())
         px += list(ex["q0"])
         pf_all += list(pf[on])
-        row = {"b": b, "h_coarse_mesh": hc, "h_fine_mesh": hf, "ratio": ex["ratio"], "points": {}}
+        row = {"b": b, "v": v0, "L": cf["L"], "h_coarse_mesh": hc, "h_fine_mesh": hf, "ratio": ex["ratio"], "points": {},
+               "z": zf[on].tolist(), "p_extrapolated": np.asarray(ex["q0"]).tolist(), "p_fine": pf[on].tolist()}
         for fr in CHECK_FRACTIONS:
             zq = fr * sink
             if zf[on].size and zf[on].min() <= zq <= zf[on].max():
@@ -599,6 +600,27 @@ def _cost(case):
         return case["travel"] / case["v"] / h ** 3 * 0.02
     travel = float(np.sum(np.abs(np.diff(np.r_[0.0, case["program"]]))))
     return travel / case["v"] * (case["b"] + 0.1) / h ** 4
+
+
+def round_trip_curves(soil, rows, group):
+    """Eq. 7.1 with ``soil`` against the mesh check's extrapolated plate curves (:func:`mesh_check` rows)."""
+    out = []
+    for r in rows:
+        z, p = np.asarray(r["z"], float), np.asarray(r["p_extrapolated"], float)
+        if z.size < 2:
+            continue
+        pred = soil.k_eq(r["b"]) * z ** soil.n + soil.cs * r["v"] / (r["b"] * r["L"])  # seed eq. 7.1
+        err = pred - p
+        pmax = max(float(np.max(np.abs(p))), 1e-9)
+        row = {"group": group, "case": f"b={r['b'] * 1e3:.0f} mm v={r['v'] * 1e3:.0f} mm/s, h -> 0",
+               "rms_Pa": _rms(err), "rms_pct_of_max": 100 * _rms(err) / pmax,
+               "end_err_pct": 100 * float(err[-1] / p[-1]) if p[-1] != 0 else float("nan")}
+        for zq in (0.02, 0.05, 0.1):
+            if group == "mesh_check_deep" and z.min() <= zq <= z.max() + 1e-9:
+                pq, pp = np.interp(zq, z, p), np.interp(zq, z, pred)
+                row[f"err_pct_at_{zq * 1e3:.0f}mm"] = 100 * float((pp - pq) / pq)
+        out.append(row)
+    return out
 
 
 def _fit_plate(b, z, v, p, L, cs=0.0):
@@ -761,24 +783,43 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
           "Repetitive loading: unloading/reloading lines (eq. 2.14)", "sinkage z [mm]")
 
     fs = fdeep if deep else f71
+    ext = {}   # the mesh check's eq. 2.11 fit at h -> 0 replaces the fine mesh's k_c, k_phi, n in the file
+    for key, f in (("mesh_check", f71), ("mesh_check_deep", fdeep)):
+        mc = rep.get(key)
+        if mc and "fit_extrapolated" in mc:
+            ext[key] = {k: mc["fit_extrapolated"]["params"][k]["value"] for k in ("kc", "kphi", "n")}
+    law = ext.get("mesh_check_deep" if deep else "mesh_check") or {k: fs[k] for k in ("kc", "kphi", "n")}
+    law20 = ext.get("mesh_check") or {k: f71[k] for k in ("kc", "kphi", "n")}
     base = base_soil or Soil.test_field()
     cs = fs["cs"] if "cs" in fs.names else f71["cs"] if "cs" in f71.names else base.cs
     ch = max(fch["ch"], 0.0) if fch is not None else base.reload_damping
-    soil = base.replace(kc=fs["kc"], kphi=fs["kphi"], n=fs["n"], cs=max(cs, 0.0), c=max(f72["c"], 0.0),
+    soil = base.replace(kc=law["kc"], kphi=law["kphi"], n=law["n"], cs=max(cs, 0.0), c=max(f72["c"], 0.0),
                         phi=f72["phi"], Kx=f72["K"], Ky=f72["K"], ku=fku["ku"], reload_damping=ch,
                         name=f"fe_calibrated_{name}")
     rep["soil"] = dataclasses.asdict(soil)
     _plot_cycles(cyc, fc, kcyc, f71["n"], soil, report_dir / "cycles.png", rep)
     rep["round_trip"] = round_trip(soil, recs, L)
-    soil20 = base.replace(kc=f71["kc"], kphi=f71["kphi"], n=f71["n"], cs=max(cs, 0.0), c=soil.c, phi=soil.phi,
+    if ext:
+        rep["round_trip_extrapolated"] = []
+        for key in ext:
+            s_ = soil if key == ("mesh_check_deep" if deep else "mesh_check") else base.replace(
+                kc=law20["kc"], kphi=law20["kphi"], n=law20["n"], cs=max(cs, 0.0))
+            rep["round_trip_extrapolated"] += round_trip_curves(s_, rep[key]["rows"], key)
+    soil20 = base.replace(kc=law20["kc"], kphi=law20["kphi"], n=law20["n"], cs=max(cs, 0.0), c=soil.c, phi=soil.phi,
                           Kx=soil.Kx, Ky=soil.Ky, ku=soil.ku, name=f"fe_calibrated_{name}_20mm")
     if deep:
         rep["deep_extrapolation_20mm_soil"] = [r for r in round_trip(soil20, recs, L) if r["group"] == "deep"]
+        if "mesh_check_deep" in rep:   # both sides at h -> 0: the 20 mm law against the extrapolated deep curves
+            rep["deep_extrapolation_20mm_soil"] += round_trip_curves(soil20, rep["mesh_check_deep"]["rows"],
+                                                                     "mesh_check_deep")
     rep["cycles"] = fc["loops"]
     rep["reload_damping"] = _reload_damping_summary(fc, base)
     rep["seed_tables"] = {"kc": 51.6e3, "kphi": 1358.7e3, "n": 0.882, "cs": 412.6, "c": 5.8e3,
                           "phi": math.radians(21.6), "K": 0.0437, "source": "seed Tables 7.1, 7.2"}
     notes = [f"kr, c1, c2 not determined by these tests: from {base.name}",
+             *([f"kc, kphi, n: eq. 2.11 fitted to the plate curves extrapolated to zero element size (Richardson from "
+                f"the {plan.check_h_fine * 1e3:g} / {plan.h_fine * 1e3:g} mm pair at order {plan.check_order:g}); the "
+                "fine-mesh fit is in the report"] if ext else []),
              "Ky = Kx = K of the shear box (one shear direction)"]
     if cs < 0.0:
         notes.append(f"cs fitted {cs:.4g} N s/m (< 0, not physical): written as 0")
@@ -1171,6 +1212,12 @@ def _report_md(rep, f71, fdeep, f72, fku, fwong):
     a("|---|---|---|---|---|")
     for r in rep["round_trip"]:
         a(f"| {r['group']} | {r['case']} | {r['rms_Pa'] / 1e3:.3g} | {r['rms_pct_of_max']:.2f} | {r['end_err_pct']:+.2f} |")
+    if rep.get("round_trip_extrapolated"):
+        a("\n## Round trip against the curves extrapolated to zero element size (the file's k_c, k_φ, n)\n")
+        a("| group | case | RMS error [kPa] | RMS / max [%] | error at the end [%] |")
+        a("|---|---|---|---|---|")
+        for r in rep["round_trip_extrapolated"]:
+            a(f"| {r['group']} | {r['case']} | {r['rms_Pa'] / 1e3:.3g} | {r['rms_pct_of_max']:.2f} | {r['end_err_pct']:+.2f} |")
     if rep.get("deep_extrapolation_20mm_soil"):
         a("\n## How far the 20 mm calibration extrapolates (deep plate runs)\n")
         a("| case | error at 20 mm [%] | at 50 mm [%] | at 100 mm [%] |")

@@ -198,17 +198,24 @@ class Plan:
 OPTIONAL_SIZES = ("check_h_fine", "deep_h_fine", "deep_h_coarse")
 
 PLANS = {
-    # the seed's set-up (ch. 7.1/7.2) on a mesh the plate study calls converged enough (10 mm under the
-    # plate, edges between node rows, graded to 80 mm; docs/fe_calibration.md "Benchmark"), the rate term
-    # from a factor-4 speed spread at the narrowest and the widest plate, the Richardson check from the
-    # same widths on 20 mm, the deep variant on 20 mm (checked from 40 mm), three cycles at two speeds.
-    # <= 1 hour on 2 local workers (measured CPU time per run in docs/fe_calibration.md)
+    # the seed's set-up (ch. 7.1/7.2) on a pair of meshes, 14 mm and 28 mm under the plate (plate edges
+    # between node rows, graded to 80 mm), each plate curve extrapolated to h = 0 at the order the plate
+    # study measured on this pair range (docs/fe.md "Plate edge between node rows"); the rate term from a
+    # factor-4 speed spread at the narrowest and the widest plate; the deep variant on 20 mm checked from
+    # 40 mm; three cycles at two speeds. <= 1 hour on 2 local workers (docs/fe_calibration.md "Benchmark")
     "default": Plan("default", widths=SEED_WIDTHS, speeds=(0.2, 0.4, 0.8), rate_widths=(0.06, 0.2), sinkage=0.02,
                     deep_widths=(0.1, 0.2, 0.28), deep_sinkage=0.1, deep_speed=0.2,
                     shear_pressures=SEED_PRESSURES, shear_travel=0.08, shear_speed=0.2,
                     cycle_width=0.1, cycle_depths=(0.01, 0.02), cycle_backoff=0.3, cycle_speeds=(0.2, 0.4),
-                    h_fine=0.01, h_coarse=0.08, check_h_fine=0.02, check_order=0.85,
+                    h_fine=0.014, h_coarse=0.08, check_h_fine=0.028, check_order=0.85,
                     deep_h_fine=0.02, deep_h_coarse=0.08),
+    # the same on 10 / 20 mm (about 3x the CPU of the default: a cluster, or a quiet machine with time)
+    "fine": Plan("fine", widths=SEED_WIDTHS, speeds=(0.2, 0.4, 0.8), rate_widths=(0.06, 0.2), sinkage=0.02,
+                 deep_widths=(0.1, 0.2, 0.28), deep_sinkage=0.1, deep_speed=0.2,
+                 shear_pressures=SEED_PRESSURES, shear_travel=0.08, shear_speed=0.2,
+                 cycle_width=0.1, cycle_depths=(0.01, 0.02), cycle_backoff=0.3, cycle_speeds=(0.2, 0.4),
+                 h_fine=0.01, h_coarse=0.08, check_h_fine=0.02, check_order=0.85,
+                 deep_h_fine=0.02, deep_h_coarse=0.08),
     # coarse mesh, few runs: a first look (and CI of the FE path) in <= 3 min on 2 free cores.
     # Three widths at the main speed, the middle one also at half the speed (c_s), two shear
     # pressures, one two-cycle run (k_u, c_h: no rate check, one cycle speed)

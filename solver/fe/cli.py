@@ -30,8 +30,8 @@ def register(subparsers):
                    help="FE soil property file, or test_field / chapter5 for the shipped ones (default test_field, "
                         "seed Table 6.6; chapter5: Tables 5.7/5.8)")
     p.add_argument("--quick", action="store_true", help="coarse meshes, few runs (a first look, <= 3 min)")
-    p.add_argument("--plan", choices=("default", "quick", "tiny"), default=None,
-                   help="run plan (--quick = --plan quick; tiny: the smallest identifying set, for tests)")
+    p.add_argument("--plan", choices=("default", "fine", "quick", "tiny"), default=None,
+                   help="run plan (--quick = --plan quick; fine: the default on 10/20 mm; tiny: the smallest identifying set, for tests)")
     p.add_argument("--deep", action="store_true",
                    help="add the deep plate runs (to 100 mm, plates up to 0.28 m) and write their fit")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,

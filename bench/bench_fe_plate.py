@@ -162,7 +162,7 @@ def study3d(out, quick=False, h=0.05, ks=(1, 2, 4), edge_rim=None, edge="node"):
                 balance_errors={k: runs[k]["r"].balance["error"] for k in ks})
 
 
-def edge_study(out, quick=False, hs=(0.05, 0.025, 0.0125), soil="test_field", speed=0.2):
+def edge_study(out, quick=False, hs=(0.05, 0.025, 0.0125), soil="test_field", speed=0.2, edges=("node", "between")):
     """Plate edge on a node row against midway between two rows: a 3-D three-mesh family each.
 
     The seed plate (280 x 100 mm) and block (1 x 1 x 0.5 m), quarter model, gravity, the
@@ -182,9 +182,9 @@ def edge_study(out, quick=False, hs=(0.05, 0.025, 0.0125), soil="test_field", sp
     if quick:
         kw.update(sinkage=0.004, block=(0.45, 0.35, 0.2))
         sinks = (0.001, 0.002, 0.0035)
-    runs = {"node": [], "between": []}
+    runs = {e: [] for e in edges}
     for h in hs:
-        for edge in ("node", "between"):
+        for edge in edges:
             _say(f"edge_study: edge {edge}, h = {1e3 * h:g} mm under the plate")
             load0 = os.getloadavg()[0]
             t0, c0 = time.perf_counter(), time.process_time()
@@ -207,6 +207,11 @@ def edge_study(out, quick=False, hs=(0.05, 0.025, 0.0125), soil="test_field", sp
         for x in rows:
             r = x.pop("r")
             x["curve"] = (np.asarray(r.sinkage_m), np.asarray(r.pressure_Pa))
+    if len(runs) < 2:     # one family: its runs only (merge with the other's edge_study.json, then --replot)
+        for rows in runs.values():
+            for x in rows:
+                x.pop("curve")
+        return dict(runs=runs)
     res = _edge_analysis(runs)
     _plot_edge_study(out, runs, res)
     for rows in runs.values():
@@ -349,6 +354,8 @@ def main(argv=None):
                     help="plate edge on a node row against between two rows: a 3-D three-mesh family each")
     ap.add_argument("--edge-rim", type=float, default=None,
                     help="plate edge fade [m] for the studies (default: half an element; 0: sharp edge)")
+    ap.add_argument("--edges", nargs="+", choices=("node", "between"), default=["node", "between"],
+                    help="--edge-study: the placements to run")
     ap.add_argument("--replot", action="store_true", help="--edge-study: re-analyse the runs in --out (no new runs)")
     ap.add_argument("--edge", choices=("between", "node"), default=None,
                     help="plate edge placement for --study3d (default: node, the subdivided family needs it) and "
@@ -361,7 +368,7 @@ def main(argv=None):
     if a.edge_study and a.replot:
         res = replot_edge_study(a.out)
     elif a.edge_study:
-        res = edge_study(a.out, a.quick, **({"hs": tuple(a.hs)} if a.hs else {}))
+        res = edge_study(a.out, a.quick, edges=tuple(a.edges), **({"hs": tuple(a.hs)} if a.hs else {}))
     elif a.study3d:
         res = study3d(a.out, a.quick, edge_rim=a.edge_rim, **({"edge": a.edge} if a.edge else {}))
     else:

@@ -530,11 +530,14 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
         on them.
     edge_rim : float, optional
         Edge fade width of the plate [m] (:class:`~solver.fe.contact.Plate` ``rim``), 0 for
-        a sharp edge. Default: ``edge="between"``: half the node spacing at the edge (the
-        first row outside, half an element beyond the edge, carries nothing at rest and is
-        faded in as it slides under the plate; an edge row sliding out fades over the same
-        width); ``edge="node"``: ``h_fine / subdivide / 2``, the reach of an edge node's
-        tributary strip.
+        a sharp edge. Default: ``edge="between"``: a quarter of the node spacing at the edge
+        (the last row inside, half an element from the edge, slides h/2 before it reaches the
+        edge and then sheds its load over h/4; the first row outside, half an element beyond
+        the edge, is caught only after sliding h/4 under the plate. A rim of h/2 would reach
+        that row at rest: a row beside the plate, above the plate's face by nearly the sinkage,
+        was then pushed down through the face with a growing weight as it crept inwards, and
+        the energy balance of a slab run missed 5 %); ``edge="node"``: ``h_fine / subdivide /
+        2``, the reach of an edge node's tributary strip.
     mu : float
         Plate-soil friction coefficient (seed section 5.3: 0.6).
     penalty_factor : float
@@ -615,8 +618,8 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
     # the plate: face at z = 0, centred on the symmetry axes; imposed sinkage law
     if edge_rim is not None:
         rim = check_finite("edge_rim", edge_rim)
-    elif edge == "between":        # half the node spacing at the edge: fades the first outside row in
-        rim = 0.5 * min(spacing)
+    elif edge == "between":        # a quarter of the node spacing at the edge (see the docstring)
+        rim = 0.25 * min(spacing)
     else:                          # the reach of an edge node's tributary strip
         rim = 0.5 * h_fine / int(subdivide)
     if rim < 0.0:

@@ -599,6 +599,28 @@ def mesh_check(recs, plan, fit_fine, L, group="bevameter"):
     return out
 
 
+def _order(case, plan):
+    """Submission order of a run: the runs that make a calibration first (deep, the narrowest and the
+    widest plate with their mesh-check pair, the shear box, the rate runs, the other widths, the
+    cycles), so that an interrupted sweep leaves a cache from which a smaller plan calibrates; within a
+    rank the longest first (two workers then finish together)."""
+    g, b = case["group"], case.get("b")
+    ends = (min(plan.widths), max(plan.widths))
+    if g.startswith("deep"):
+        rank = 0
+    elif g.startswith("bevameter") and b in ends and case["v"] == plan.speeds[0]:
+        rank = 1
+    elif g == "shear":
+        rank = 2
+    elif g == "bevameter" and b in ends:
+        rank = 3
+    elif g.startswith("bevameter"):   # the other widths, each with its check run after it
+        return 4, -b, int(g.endswith("_check"))
+    else:
+        rank = 5
+    return rank, -_cost(case), 0
+
+
 def _cost(case):
     """Rough CPU cost of a run (arbitrary units): element count x steps of the explicit run."""
     m = case["mesh"]
@@ -704,7 +726,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     if runner == "fe":
         for part in ("explicit", "mesh", "contact"):
             VT.engine(part)  # a missing engine is one clear error, not 31 failed runs
-    cases = sorted(plan_cases(plan, text, runner, deep), key=_cost, reverse=True)  # longest first: no tail
+    cases = sorted(plan_cases(plan, text, runner, deep), key=lambda c: _order(c, plan))
     version = code_version()  # the code the runs are keyed (and reported) with
     client = cluster = None
     if n_workers != 0:

@@ -455,19 +455,12 @@ class Soil:
 
     @classmethod
     def test_field(cls, **overrides):
-        """Test-field sandy clay identified from FE bevameter/shear box, seed Tables 7.1, 7.2."""
-        return cls.test_field_seed(**dict(dict(name="test_field"), **overrides))
+        """Test-field sandy clay identified from FE bevameter/shear box, seed Tables 7.1, 7.2.
 
-    @classmethod
-    def test_field_fe(cls, **overrides):
-        """The project's own calibration of the test-field soil (``kima fe calibrate --deep``,
-        plan ``default``, on the shipped test-field FE soil of seed Table 6.6).
-
-        Read from the package file ``data/soil_test_field_fe.toml`` (its ``source`` says how it
-        was made; docs/fe_calibration.md "Results" has the report).
+        The project's own FE calibration (docs/fe_calibration.md) has not replaced it (see there,
+        "Not done"); :meth:`test_field_seed` names the seed's values explicitly.
         """
-        soil = cls.from_toml(DATA_DIR / "soil_test_field_fe.toml")
-        return soil.replace(**overrides) if overrides else soil
+        return cls.test_field_seed(**dict(dict(name="test_field"), **overrides))
 
     @classmethod
     def test_field_seed(cls, **overrides):
@@ -491,12 +484,12 @@ class Soil:
         ``Kx_mm``, ``Ky_mm``, ``cs_kNs_per_m``, ``ku_kPa_per_m``.
         The file gives every parameter (as :meth:`to_toml` writes it), or names the preset it
         changes with ``base = "upland_sandy_loam"`` (or ``"upland_sandy_loam_identified"``,
-        ``"test_field"``, ``"test_field_seed"``, ``"test_field_fe"``); values are numbers, not strings.  A missing key, a key given
+        ``"test_field"``, ``"test_field_seed"``); values are numbers, not strings.  A missing key, a key given
         both ways, an unknown key or a string value is a :class:`KimaFileError` naming it.
         """
         return _from_file(cls, path, "soil", _SOIL_UNIT_KEYS,
                           {"upland_sandy_loam": cls.upland_sandy_loam, "test_field": cls.test_field,
-                           "test_field_seed": cls.test_field_seed, "test_field_fe": cls.test_field_fe,
+                           "test_field_seed": cls.test_field_seed,
                            "upland_sandy_loam_identified": cls.upland_sandy_loam_identified})
 
     def to_toml(self, path, source=None):

@@ -336,3 +336,20 @@ def test_mesh_check_recovers_the_law_at_zero_element_size():
     # the extrapolated curves round-trip through eq. 7.1 with the true soil
     rt = C.round_trip_curves(Soil.test_field(kc=kc, kphi=kphi, n=n, cs=0.0), mc["rows"], "mesh_check")
     assert max(r["rms_pct_of_max"] for r in rt) < 1e-6
+
+
+def test_test_field_seed_preset_is_the_seed_tables():
+    """Soil.test_field_seed() is seed Tables 7.1/7.2 (the shipped soil_sets.csv row), and the
+    test_field preset equals it (the FE calibration has not replaced it, docs/fe_calibration.md)."""
+    import csv
+
+    from solver._io import DATA_DIR
+    rows = [r for r in csv.DictReader(line for line in (DATA_DIR / "soil_sets.csv").read_text().splitlines()
+                                      if not line.startswith("#"))]
+    t = next(r for r in rows if r["name"] == "test_field_fe_identified")
+    s = Soil.test_field_seed()
+    assert s.kc == pytest.approx(float(t["kc"]) * 1e3) and s.kphi == pytest.approx(float(t["kphi"]) * 1e3)
+    assert s.n == pytest.approx(float(t["n"])) and s.c == pytest.approx(float(t["c"]) * 1e3)
+    assert s.phi == pytest.approx(math.radians(float(t["phi"]))) and s.Kx == pytest.approx(float(t["Kx"]) * 1e-3)
+    assert s.cs == pytest.approx(float(t["cs"]))
+    assert Soil.test_field() == s.replace(name="test_field")

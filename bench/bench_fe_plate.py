@@ -207,17 +207,20 @@ def edge_study(out, quick=False, hs=(0.05, 0.025, 0.0125), soil="test_field", sp
         for x in rows:
             r = x.pop("r")
             x["curve"] = (np.asarray(r.sinkage_m), np.asarray(r.pressure_Pa))
-    if len(runs) < 2:     # one family: its runs only (merge with the other's edge_study.json, then --replot)
-        for rows in runs.values():
-            for x in rows:
-                x.pop("curve")
-        return dict(runs=runs)
-    res = _edge_analysis(runs)
-    _plot_edge_study(out, runs, res)
+    return _analyse(out, runs)
+
+
+def _analyse(out, runs):
+    """Analysis and PNG of an edge study with both families (one family: its runs only, to merge with
+    the other's edge_study.json and --replot); the curves are dropped from the returned dict."""
+    res = None
+    if len(runs) >= 2:
+        res = _edge_analysis(runs)
+        _plot_edge_study(out, runs, res)
     for rows in runs.values():
         for x in rows:
             x.pop("curve")
-    return dict(runs=runs, richardson=res)
+    return dict(runs=runs) if res is None else dict(runs=runs, richardson=res)
 
 
 def _pair_limit(h, p, order):
@@ -306,12 +309,7 @@ def replot_edge_study(out):
             name = f"edge_{edge}_{1e3 * x['h_nominal']:g}"
             c = np.loadtxt(Path(out) / name / f"{name}_pressure_sinkage.csv", delimiter=",", skiprows=1)
             x["curve"] = (c[:, 1], c[:, 3])
-    res = _edge_analysis(runs)
-    _plot_edge_study(out, runs, res)
-    for rows in runs.values():
-        for x in rows:
-            x.pop("curve")
-    return dict(runs=runs, richardson=res)
+    return _analyse(out, runs)
 
 
 def _plot_curves(out, fname, title, curves):

@@ -209,13 +209,6 @@ PLANS = {
                     cycle_width=0.1, cycle_depths=(0.01, 0.02), cycle_backoff=0.3, cycle_speeds=(0.2, 0.4),
                     h_fine=0.014, h_coarse=0.08, check_h_fine=0.028, check_order=0.85,
                     deep_h_fine=0.02, deep_h_coarse=0.08),
-    # the same on 10 / 20 mm (about 3x the CPU of the default: a cluster, or a quiet machine with time)
-    "fine": Plan("fine", widths=SEED_WIDTHS, speeds=(0.2, 0.4, 0.8), rate_widths=(0.06, 0.2), sinkage=0.02,
-                 deep_widths=(0.1, 0.2, 0.28), deep_sinkage=0.1, deep_speed=0.2,
-                 shear_pressures=SEED_PRESSURES, shear_travel=0.08, shear_speed=0.2,
-                 cycle_width=0.1, cycle_depths=(0.01, 0.02), cycle_backoff=0.3, cycle_speeds=(0.2, 0.4),
-                 h_fine=0.01, h_coarse=0.08, check_h_fine=0.02, check_order=0.85,
-                 deep_h_fine=0.02, deep_h_coarse=0.08),
     # coarse mesh, few runs: a first look (and CI of the FE path) in <= 3 min on 2 free cores.
     # Three widths at the main speed, the middle one also at half the speed (c_s), two shear
     # pressures, one two-cycle run (k_u, c_h: no rate check, one cycle speed)
@@ -231,6 +224,8 @@ PLANS = {
                  cycle_width=0.1, cycle_depths=(0.01, 0.02), cycle_backoff=0.3, cycle_speeds=(0.1, 0.2),
                  h_fine=0.04, h_coarse=0.1, block=(0.6, 0.6, 0.3), samples=20),
 }
+# the default on 10 / 20 mm (about 3x its CPU: a cluster, or a quiet machine with time)
+PLANS["fine"] = dataclasses.replace(PLANS["default"], name="fine", h_fine=0.01, check_h_fine=0.02)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -43,7 +43,7 @@ def test_plans_follow_the_seed_setup():
     # the check mesh is the coarser member of a pair, for every width at the main speed
     chk = [c for c in cases if c["group"] == "bevameter_check"]
     assert sorted(c["b"] for c in chk) == sorted(d.widths) and {c["v"] for c in chk} == {d.speeds[0]}
-    assert all(c["mesh"]["h_fine"] == d.check_h_fine > d.h_fine for c in chk)
+    assert d.check_h_fine > d.h_fine and all(c["mesh"]["h_fine"] == pytest.approx(d.check_h_fine) for c in chk)
     deep = [c for c in cases if c["group"] == "deep"]
     assert {c["mesh"]["h_fine"] for c in deep} == {d.deep_h_fine or d.h_fine}
     with pytest.raises(KimaValueError, match="check_h_fine"):
@@ -353,3 +353,22 @@ def test_test_field_seed_preset_is_the_seed_tables():
     assert s.phi == pytest.approx(math.radians(float(t["phi"]))) and s.Kx == pytest.approx(float(t["Kx"]) * 1e-3)
     assert s.cs == pytest.approx(float(t["cs"]))
     assert Soil.test_field() == s.replace(name="test_field")
+
+
+@pytest.mark.parametrize("name", ["soil_test_field_fe_20mm.toml", "soil_test_field_fe_deep.toml"])
+def test_shipped_fe_calibrations_load_and_say_where_they_come_from(name):
+    """The project's FE calibrations of the test-field soil (docs/fe_calibration.md) are Soil
+    files the KIMA model takes as they are, with their provenance; their shear parameters are
+    the shear box's, the same for both, and the deep law is the stiffer exponent (n grows with
+    the sinkage range, docs/fe_calibration.md "Deep variant")."""
+    from solver._io import DATA_DIR
+    s = Soil.from_toml(DATA_DIR / name)
+    text = (DATA_DIR / name).read_text()
+    assert "kima fe calibrate (fe runner)" in text and "plan default" in text and "test_field" in text
+    assert 0.0 < s.n < 1.0 and s.kphi > 0 and s.cs > 0
+    other = Soil.from_toml(DATA_DIR / "soil_test_field_fe_20mm.toml")
+    assert (s.c, s.phi, s.Kx) == (other.c, other.phi, other.Kx)
+    deep = Soil.from_toml(DATA_DIR / "soil_test_field_fe_deep.toml")
+    assert deep.n > other.n
+    r = steady_state(Tire.bridgestone_10_00_20(), s, 34e3, slip=0.0)
+    assert r.Fz == pytest.approx(34e3, rel=1e-3)

@@ -424,6 +424,10 @@ class FEResult:
         Wall time of the step loop [s].
     element_steps_per_s : float
         Element updates per wall second of the step loop.
+    hourglass_work : (ne,) array
+        Hourglass work of each element over the run [J] (stiffness and viscous forms; the
+        sum is the ``hourglass`` energy up to the work of bad elements), to see where the
+        hourglass energy sits.
     """
 
     history: dict
@@ -442,6 +446,7 @@ class FEResult:
     files: dict = field(default_factory=dict)
     wall_s: float = 0.0
     element_steps_per_s: float = 0.0
+    hourglass_work: np.ndarray = None
 
 
 def require_unscaled(result, purpose="this use"):
@@ -537,6 +542,7 @@ class _Engine:
         """
         self.cp[_el.C_DT] = dt
         self.cp[_el.C_UPD] = 1.0 if update else 0.0
+        self.cp[_el.C_NW] = numba.get_num_threads()
         vel = self.v if update else np.zeros_like(self.v)
         out = _el.internal_forces((self.x, vel, self.fe), self.elems, self.mats,
                                   (self.sig, self.state, self.hg, self.edt, self.vol),
@@ -771,7 +777,8 @@ def _run(model, settings):
                     sig=eng.sig.copy(), state=eng.state.copy(), n_steps=n, t=t, dt_min=dt_min,
                     dt_last=dtp, mass_scaled=mass_scaled, mass_scale_factor=msf,
                     added_mass_fraction=added, files=files, wall_s=wall,
-                    element_steps_per_s=n * eng.ne / wall if wall > 0 else 0.0)
+                    element_steps_per_s=n * eng.ne / wall if wall > 0 else 0.0,
+                    hourglass_work=eng.hg[:, _el.HG_WORK].copy())
 
 
 def _elem_of_node(mesh, node):

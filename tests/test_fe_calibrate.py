@@ -1,5 +1,6 @@
 """Calibration pipeline and ``kima fe calibrate``: round trip through the analytic runner, files, errors."""
 
+import dataclasses
 import json
 import math
 import socket
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 from solver.cli import main
-from solver.errors import KimaModeError
+from solver.errors import KimaModeError, KimaValueError
 from solver.fe import calibrate as C
 from solver.fe import virtual_tests as VT
 from solver.kima.api import steady_state
@@ -33,9 +34,20 @@ def test_plans_follow_the_seed_setup():
     assert d.shear_pressures == (100e3, 120e3, 140e3, 160e3, 180e3, 200e3) and d.shear_travel == 0.08  # ch. 7.2
     assert max(d.deep_widths) == pytest.approx(Tire.bridgestone_10_00_20().b) and d.deep_sinkage >= 0.1
     assert len(d.cycle_speeds) >= 2                      # the loop loss's rate dependence is measured
+    assert len(d.rate_widths) >= 2 and max(d.speeds) / min(d.speeds) >= 4   # c_s from a factor-4 speed spread
     cases = C.plan_cases(d, "x", deep=True)
-    assert len(cases) == 8 * 3 + 3 + 6 + 2
+    n_rate = len(d.rate_widths) * (len(d.speeds) - 1)
+    # 8 widths at the main speed + the rate runs, 3 deep, 6 shear, 2 cycles, the coarser pair of the check
+    assert len(cases) == 8 + n_rate + 3 + 6 + 2 + 8 + 3
     assert len({json.dumps(c, sort_keys=True) for c in cases}) == len(cases)
+    # the check mesh is the coarser member of a pair, for every width at the main speed
+    chk = [c for c in cases if c["group"] == "bevameter_check"]
+    assert sorted(c["b"] for c in chk) == sorted(d.widths) and {c["v"] for c in chk} == {d.speeds[0]}
+    assert d.check_h_fine > d.h_fine and all(c["mesh"]["h_fine"] == pytest.approx(d.check_h_fine) for c in chk)
+    deep = [c for c in cases if c["group"] == "deep"]
+    assert {c["mesh"]["h_fine"] for c in deep} == {d.deep_h_fine or d.h_fine}
+    with pytest.raises(KimaValueError, match="check_h_fine"):
+        dataclasses.replace(d, check_h_fine=d.h_fine / 2)
 
 
 def test_analytic_round_trip_recovers_the_soil(tmp_path):
@@ -286,3 +298,77 @@ def test_unbalanced_run_is_refused():
         VT._require_balanced(0.973, "plate run", 0.1, hist)
     with pytest.raises(FEInstabilityError):
         VT._require_balanced(float("nan"), "plate run", 0.1)
+
+
+def test_mesh_check_recovers_the_law_at_zero_element_size():
+    """Plate curves of eq. 2.11 with a discretisation error C h^p (growing with the sinkage) on
+    the fine and the check mesh: the mesh check extrapolates them back to eq. 2.11 and its fit
+    returns the true k_c, k_phi, n, while the fine mesh's own fit does not."""
+    from solver.fe import fit as F
+
+    plan = dataclasses.replace(C.PLANS["tiny"], check_h_fine=0.08, check_order=0.85)
+    kc, kphi, n = 30e3, 900e3, 0.6
+    recs, fine = [], ([], [], [], [])
+    z = np.linspace(0.0005, 0.02, 40)
+    for b in plan.widths:
+        p0 = (kc / b + kphi) * z ** n                          # seed eq. 2.11
+        for grp, h in (("bevameter", plan.h_fine), ("bevameter_check", plan.check_h_fine)):
+            p = p0 * (1.0 + 2.0 * h ** 0.85 * (1.0 + z / 0.02))
+            case = {"group": grp, "test": "plate", "b": b, "v": plan.speeds[0], "L": 0.28, "mesh": {"h_fine": h}}
+            res = {"z": z, "p": p, "phase": np.zeros(z.size, int), "vn": np.full(z.size, plan.speeds[0]),
+                   "meta": {"spacing": [h, h]}}
+            recs.append((case, res))
+            if grp == "bevameter":
+                for lst, val in zip(fine, (np.full(z.size, b), z, np.full(z.size, plan.speeds[0]), p)):
+                    lst.extend(val)
+    f_fine = F.fit_pressure_sinkage(*(np.array(a) for a in fine[:2]), np.array(fine[3]), v=np.array(fine[2]),
+                                    L=0.28, fit_cs=False, cs=0.0)
+    mc = C.mesh_check(recs, plan, f_fine, 0.28)
+    assert len(mc["rows"]) == len(plan.widths)
+    ex = mc["fit_extrapolated"]["params"]
+    assert ex["kc"]["value"] == pytest.approx(kc, rel=1e-6) and ex["kphi"]["value"] == pytest.approx(kphi, rel=1e-6)
+    assert ex["n"]["value"] == pytest.approx(n, rel=1e-6)
+    assert abs(mc["fit_fine_speed"]["params"]["kphi"]["value"] / kphi - 1.0) > 0.1     # the fine mesh alone is off
+    for r in mc["rows"]:
+        for zq, q in r["points"].items():        # fine-mesh error against the truth, z in mm
+            e = 2.0 * 0.04 ** 0.85 * (1.0 + float(zq) * 1e-3 / 0.02)
+            assert q["fine_error"] == pytest.approx(e, rel=0.02)
+    # the extrapolated curves round-trip through eq. 7.1 with the true soil
+    rt = C.round_trip_curves(Soil.test_field(kc=kc, kphi=kphi, n=n, cs=0.0), mc["rows"], "mesh_check")
+    assert max(r["rms_pct_of_max"] for r in rt) < 1e-6
+
+
+def test_test_field_seed_preset_is_the_seed_tables():
+    """Soil.test_field_seed() is seed Tables 7.1/7.2 (the shipped soil_sets.csv row), and the
+    test_field preset equals it (the FE calibration has not replaced it, docs/fe_calibration.md)."""
+    import csv
+
+    from solver._io import DATA_DIR
+    rows = [r for r in csv.DictReader(line for line in (DATA_DIR / "soil_sets.csv").read_text().splitlines()
+                                      if not line.startswith("#"))]
+    t = next(r for r in rows if r["name"] == "test_field_fe_identified")
+    s = Soil.test_field_seed()
+    assert s.kc == pytest.approx(float(t["kc"]) * 1e3) and s.kphi == pytest.approx(float(t["kphi"]) * 1e3)
+    assert s.n == pytest.approx(float(t["n"])) and s.c == pytest.approx(float(t["c"]) * 1e3)
+    assert s.phi == pytest.approx(math.radians(float(t["phi"]))) and s.Kx == pytest.approx(float(t["Kx"]) * 1e-3)
+    assert s.cs == pytest.approx(float(t["cs"]))
+    assert Soil.test_field() == s.replace(name="test_field")
+
+
+@pytest.mark.parametrize("name", ["soil_test_field_fe_20mm.toml", "soil_test_field_fe_deep.toml"])
+def test_shipped_fe_calibrations_load_and_say_where_they_come_from(name):
+    """The project's FE calibrations of the test-field soil (docs/fe_calibration.md) are Soil
+    files the KIMA model takes as they are, with their provenance; their shear parameters are
+    the shear box's, the same for both, and the deep law is the stiffer exponent (n grows with
+    the sinkage range, docs/fe_calibration.md "Deep variant")."""
+    from solver._io import DATA_DIR
+    s = Soil.from_toml(DATA_DIR / name)
+    text = (DATA_DIR / name).read_text()
+    assert "kima fe calibrate (fe runner)" in text and "plan default" in text and "test_field" in text
+    assert 0.0 < s.n < 1.0 and s.kphi > 0 and s.cs > 0
+    other = Soil.from_toml(DATA_DIR / "soil_test_field_fe_20mm.toml")
+    assert (s.c, s.phi, s.Kx) == (other.c, other.phi, other.Kx)
+    deep = Soil.from_toml(DATA_DIR / "soil_test_field_fe_deep.toml")
+    assert deep.n > other.n
+    r = steady_state(Tire.bridgestone_10_00_20(), s, 34e3, slip=0.0)
+    assert r.Fz == pytest.approx(34e3, rel=1e-3)

@@ -1551,7 +1551,6 @@ def static_sinking(inflation=500e3, load=45e3, soil=None, spec=None, soil_length
     -------
     SinkingResult
     """
-    import time as _time
     from .mesh import plane_strain_slab
     from .soilfile import FESoil
     p = _pos("inflation", inflation)
@@ -1596,28 +1595,51 @@ def static_sinking(inflation=500e3, load=45e3, soil=None, spec=None, soil_length
     contact = _CurveContact(rows_t, rows_s, kc)
     for prov in (press, tie, contact):
         model.add_provider(prov)
-    bottom = int(tread[np.argmin(tm.mesh.X[tread, 2])])
-    centre = int(top[np.argmin(X[top, 0] ** 2 + X[top, 1] ** 2)])
-    model.probe("bottom", [bottom])
-    model.probe("rim_nodes", "rim")
-    model.probe("soil_centre", [centre])
+    sinking_probes(model, tm.mesh.X, tread, "rim", X, top)
     t_end = t0 + t_load + _pos("t_hold", t_hold, zero_ok=True)
     st = ExplicitSettings(t_end=t_end, rayleigh_alpha=rayleigh_alpha, history_interval=t_end / 300.0,
                           output_dir=out, name=name, progress=progress, png=out is not None)
-    c0 = _time.process_time()
-    r = run(model, st)
-    cpu = _time.process_time() - c0
+    r, cpu, h, sel, deflection = run_sinking(model, st, t0)
+    res = SinkingResult(time_s=h["time_s"][sel], load_N=h["rim_F_z_N"][sel] * tm.factor,
+                        sinkage_m=-h["soil_centre_u_z_m"][sel], deflection_m=deflection, inflation=p,
+                        energies=r.energies, fe=r, wall_s=r.wall_s, cpu_s=cpu)
+    if out is not None:
+        plot_sinking([res], f"{out}/{name}_sinkage.png")
+    return res
+
+
+def sinking_probes(model, X_tire, tread, rim, X_soil, top):
+    """Add the probes of a sinking run: ``bottom`` (the lowest tread node), ``rim_nodes`` and
+    ``soil_centre`` (the soil surface node nearest the axle, x = y = 0).
+
+    ``X_tire``/``X_soil`` [m] are the coordinates ``tread``/``top`` index; ``rim`` is a node set
+    name of the model.
+    """
+    model.probe("bottom", [int(tread[np.argmin(X_tire[tread, 2])])])
+    model.probe("rim_nodes", rim)
+    model.probe("soil_centre", [int(top[np.argmin(X_soil[top, 0] ** 2 + X_soil[top, 1] ** 2)])])
+
+
+def run_sinking(model, settings, t0):
+    """Run a sinking model with :func:`sinking_probes`.
+
+    Returns
+    -------
+    (FEResult, float, dict, ndarray of bool, ndarray)
+        The run, its CPU time [s], its history, the history rows with t >= ``t0`` [s], and the
+        tire deflection over those rows [m] (lowest tread node against the rim, from its value at t0).
+    """
+    import time
+
+    c0 = time.process_time()
+    r = run(model, settings)
+    cpu = time.process_time() - c0
     h = r.history
     t = h["time_s"]
     sel = t >= t0
     ub = h["bottom_u_z_m"] - h["rim_nodes_u_z_m"]
     i0 = int(np.searchsorted(t, t0))
-    res = SinkingResult(time_s=t[sel], load_N=h["rim_F_z_N"][sel] * tm.factor,
-                        sinkage_m=-h["soil_centre_u_z_m"][sel], deflection_m=(ub - ub[i0])[sel], inflation=p,
-                        energies=r.energies, fe=r, wall_s=r.wall_s, cpu_s=cpu)
-    if out is not None:
-        plot_sinking([res], f"{out}/{name}_sinkage.png")
-    return res
+    return r, cpu, h, sel, (ub - ub[i0])[sel]
 
 
 def plot_sinking(results, path):

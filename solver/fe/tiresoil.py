@@ -19,7 +19,6 @@ All quantities SI (m, s, N, Pa, J).
 """
 
 import math
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -335,7 +334,7 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
     """
     from .material import wave_modulus
     from .rolling import _soil
-    from .tire import InflationPressure, tire_mesh
+    from .tire import InflationPressure, run_sinking, sinking_probes, tire_mesh
 
     p = _pos("inflation", inflation)
     loads = [_pos("loads", F) for F in np.atleast_1d(np.asarray(loads, float))]
@@ -377,27 +376,15 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
     for prov in (press, hold, tie, contact):
         model.add_provider(prov)
     top = sm.node_sets["zmax"]
-    centre = int(top[np.argmin(sm.X[top, 0] ** 2 + sm.X[top, 1] ** 2)])
-    tread = mesh.node_sets["tire_tread"]
-    bottom = int(tread[np.argmin(mesh.X[tread, 2])])
-    model.probe("bottom", [bottom])
-    model.probe("rim_nodes", "tire_rim")
-    model.probe("soil_centre", [centre])
+    sinking_probes(model, mesh.X, mesh.node_sets["tire_tread"], "tire_rim", sm.X, top)
     model.add_provider(_SurfaceDepth(top))
     st = ExplicitSettings(t_end=t_end, rayleigh_alpha=rayleigh_alpha, history_interval=t_end / 600.0,
                           mass_scaling_dt=mass_scaling_dt, output_dir=out, name=name, progress=progress,
                           png=out is not None)
-    c0 = time.process_time()
-    r = run(model, st)
-    cpu = time.process_time() - c0
-    h = r.history
-    t = h["time_s"]
-    sel = t >= t0
-    ub = h["bottom_u_z_m"] - h["rim_nodes_u_z_m"]
-    i0 = int(np.searchsorted(t, t0))
+    r, cpu, h, sel, deflection = run_sinking(model, st, t0)
     load = h["tire_soil_F_z_N"] * f          # what the soil carries (= the rim load when static)
-    res = SinkingResult3D(time_s=t[sel], load_N=load[sel], sinkage_m=-h["soil_centre_u_z_m"][sel],
-                          deflection_m=(ub - ub[i0])[sel], depression_m=h["soil_depression_m"][sel], cycles=[],
+    res = SinkingResult3D(time_s=h["time_s"][sel], load_N=load[sel], sinkage_m=-h["soil_centre_u_z_m"][sel],
+                          deflection_m=deflection, depression_m=h["soil_depression_m"][sel], cycles=[],
                           inflation=p, soil=getattr(soil_mat, "name", str(soil)), energies=r.energies, params={})
     # per cycle: the means over the hold at the peak (the mass-scaled tire rocks on the soil with a
     # period of about 0.1 s: the mean over the hold is the static state), and the footprint depth

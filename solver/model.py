@@ -487,10 +487,18 @@ class Soil:
         ``"test_field"``, ``"test_field_seed"``); values are numbers, not strings.  A missing key, a key given
         both ways, an unknown key or a string value is a :class:`KimaFileError` naming it.
         """
-        return _from_file(cls, path, "soil", _SOIL_UNIT_KEYS,
-                          {"upland_sandy_loam": cls.upland_sandy_loam, "test_field": cls.test_field,
-                           "test_field_seed": cls.test_field_seed,
-                           "upland_sandy_loam_identified": cls.upland_sandy_loam_identified})
+        return _from_file(cls, path, "soil", _SOIL_UNIT_KEYS, cls.presets())
+
+    @classmethod
+    def presets(cls):
+        """The soil presets by name (the one list the files, scenarios and commands accept).
+
+        >>> sorted(Soil.presets())
+        ['test_field', 'test_field_seed', 'upland_sandy_loam', 'upland_sandy_loam_identified']
+        """
+        return {"upland_sandy_loam": cls.upland_sandy_loam, "test_field": cls.test_field,
+                "test_field_seed": cls.test_field_seed,
+                "upland_sandy_loam_identified": cls.upland_sandy_loam_identified}
 
     def to_toml(self, path, source=None):
         """Write the soil to ``path`` as a ``[soil]`` table in SI units.

@@ -174,8 +174,7 @@ def _tire_from(tab, label, load_hint):
     return tire
 
 
-_SOIL_PRESETS = {"upland_sandy_loam": Soil.upland_sandy_loam, "test_field": Soil.test_field,
-                 "upland_sandy_loam_identified": Soil.upland_sandy_loam_identified}
+_SOIL_PRESETS = Soil.presets()
 
 
 def _soil_from(tab, label, base_dir):
@@ -184,12 +183,11 @@ def _soil_from(tab, label, base_dir):
     tab = dict(tab)
     preset = tab.pop("preset", None)
     file = tab.pop("file", None)
-    presets = _SOIL_PRESETS
     if preset is not None and file is not None:
         raise KimaFileError(f"{label}: [soil] give either preset or file, not both")
     if preset is None and file is None:  # the soil is never a silent default
         raise KimaFileError(f"{label}: [soil] preset or file missing: name the soil the values change, a "
-                            f"preset {sorted(presets)} or file = a Soil property file")
+                            f"preset {sorted(_SOIL_PRESETS)} or file = a Soil property file")
     kw = _convert(tab, _SOIL_UNIT_KEYS, {f.name for f in fields(Soil)}, f"{label}: [soil]")
     if file is not None:
         if not isinstance(file, str) or not file:
@@ -198,9 +196,9 @@ def _soil_from(tab, label, base_dir):
         if not path.is_file():
             raise KimaFileError(f"{label}: [soil] file {str(path)!r} does not exist")
         return Soil.from_toml(path).replace(**kw)
-    if preset not in presets:
-        raise KimaFileError(f"{label}: [soil] preset must be one of {sorted(presets)}, got {preset!r}")
-    return presets[preset](**kw)
+    if preset not in _SOIL_PRESETS:
+        raise KimaFileError(f"{label}: [soil] preset must be one of {sorted(_SOIL_PRESETS)}, got {preset!r}")
+    return _SOIL_PRESETS[preset](**kw)
 
 
 def _convert(tab, unit_keys, allowed, label):

@@ -6,10 +6,11 @@ import tomllib
 from pathlib import Path
 
 from ..errors import KimaFileError, KimaValueError
+from ..model import Soil
 
 __all__ = ["register", "load_base_config", "make_base_from_args"]
 
-_SOILS = ("test_field", "upland_sandy_loam", "upland_sandy_loam_identified")
+_SOILS = tuple(sorted(Soil.presets()))
 
 
 def load_base_config(path):
@@ -33,7 +34,7 @@ def load_base_config(path):
 
 def make_base_from_args(args):
     """Base model from the command-line options."""
-    from ..model import ModelConfig, Soil, Tire
+    from ..model import ModelConfig, Tire
     from .base import ClosedFormBase, KimaBase
 
     tire = Tire.from_toml(args.tire) if args.tire else Tire.bridgestone_10_00_20()

@@ -896,7 +896,7 @@ class RigidContact:
 
     # -- the provider protocol ------------------------------------------------------------
 
-    def check_stability(self, dt, dt_crit):
+    def check_stability(self, dt, dt_crit, mass=None, node_dt=None):
         """Refuse a penalty stiffness that would make the explicit step unstable.
 
         Requires ``max(k_n, k_t) dt^2 / m <= 4 (1 - (dt/dt_crit)^2)`` for every slave node
@@ -1526,7 +1526,7 @@ class SurfaceContact:
         return [self.factor * p.kslave[:, 0] * np.minimum(p.kslave[:, 1], p.kface[:, 0].max())
                 for p in self.passes]
 
-    def check_stability(self, dt, dt_crit):
+    def check_stability(self, dt, dt_crit, mass=None, node_dt=None):
         """Refuse a penalty that would make the explicit step unstable.
 
         A slave node feels ``k_n`` of its own spring; a master node up to the sum of the
@@ -1535,10 +1535,16 @@ class SurfaceContact:
         dt_crit)^2)`` (as :meth:`RigidContact.check_stability`). Two passes add up on a node
         that is slave in one and master in the other. Raises :class:`KimaValueError`
         (``penalty_factor``); returns the worst ratio and the limit.
+
+        ``mass`` (nn,) [kg] replaces the masses given at construction (e.g. the mass-scaled
+        ones of the run); ``node_dt`` (nn,) [s] is each node's own step where the parts of
+        the model step differently (a subcycled tire: its nodes take the substep; the
+        limit is that of the ratio ``dt / dt_crit``, the same safety factor for both).
         """
-        if self.mass is None:
+        m = self.mass if mass is None else np.asarray(mass, dtype=float).reshape(-1)
+        if m is None:
             raise KimaValueError("mass", "the stability check needs the node masses")
-        kmax = np.zeros(self.mass.size)
+        kmax = np.zeros(m.size)
         kf = max(self.ratio, 1.0)
         for p, kn in zip(self.passes, self.penalty_stiffness()):
             np.add.at(kmax, p.slaves, kf * kn)
@@ -1546,11 +1552,16 @@ class SurfaceContact:
             per_area = kf * self.factor * np.minimum(p.kslave[:, 1].max(), p.kface[:, 0])
             A = _quad_area(self._X[p.faces])
             np.add.at(kmax, p.faces.ravel(), np.repeat(per_area * A / 4.0, 4))
-        ratio, limit = _spring_ratio(kmax, self.mass, dt, dt_crit)
+        ratio, limit = _spring_ratio(kmax, m, dt, dt_crit)
+        if node_dt is not None:
+            hn = np.asarray(node_dt, dtype=float).reshape(-1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = np.where(m > 0, kmax * hn * hn / m, 0.0)
         worst = int(np.argmax(ratio))
         if ratio[worst] > limit:
+            step = dt if node_dt is None else float(hn[worst])
             raise KimaValueError(
-                "penalty_factor", f"surface contact spring too stiff for dt = {dt:.3e} s at node {worst}: "
+                "penalty_factor", f"surface contact spring too stiff for dt = {step:.3e} s at node {worst}: "
                 f"k dt^2/m = {ratio[worst]:.3g} > {limit:.3g}; lower the penalty factor")
         return float(ratio.max()), limit
 

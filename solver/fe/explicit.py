@@ -53,7 +53,7 @@ from . import element as _el
 from .mesh import Mesh
 
 __all__ = ["ExplicitSettings", "FEModel", "FEResult", "run", "require_unscaled",
-           "nodal_update", "default_threads", "DOFS"]
+           "nodal_update", "default_threads", "DOFS", "Subcycle"]
 
 #: degree-of-freedom names and indices
 DOFS = {"x": 0, "y": 1, "z": 2}
@@ -290,6 +290,7 @@ class FEModel:
         self.bcs = []            # (name, nodes, dofs, value, field)
         self.providers = []
         self.probes = []         # (name, nodes)
+        self.sub = None          # a subcycled tail partition (:meth:`subcycle`), or None
         self.v0 = np.zeros((mesh.n_nodes, 3))
         self.sig0 = np.zeros((mesh.n_elements, 6))
 
@@ -373,6 +374,48 @@ class FEModel:
         self.providers.append(provider)
         return self
 
+    def subcycle(self, node0, elem0, factor, providers, mass_scaling_dt=None):
+        """Advance the tail partition (nodes ``node0:``, elements ``elem0:``) with ``factor``
+        substeps per step (multi-time-step explicit integration; docs/fe_rolling.md
+        "Subcycling the tire").
+
+        Parameters
+        ----------
+        node0, elem0 : int
+            First node and element of the partition; no element of either part may use a
+            node of the other (the parts interact through the providers only).
+        factor : int
+            Substeps per main step (>= 1). The main step is the smaller of the main part's
+            bound and ``factor`` times the partition's bound; the substep is the main step
+            divided by ``factor``.
+        providers : sequence
+            Providers (already added with :meth:`add_provider`) applied at every substep,
+            in the model's order, with the substep time and ``dt``; the others are applied
+            at the main steps. The forces the substep providers put on main-part nodes are
+            averaged over the substeps (the main part receives the substeps' impulse).
+        mass_scaling_dt : float or None
+            Mass-scaling target of the partition's elements [s] (the main part's is
+            ``ExplicitSettings.mass_scaling_dt``); None: the partition is not scaled.
+        """
+        ne, nn = self.mesh.n_elements, self.mesh.n_nodes
+        node0 = int(_num("node0", node0, lo=1, hi=nn - 1))
+        elem0 = int(_num("elem0", elem0, lo=1, hi=ne - 1))
+        k = _num("factor", factor, lo=1)
+        if k != int(k):
+            raise KimaValueError("factor", f"must be an integer, got {factor!r}")
+        if mass_scaling_dt is not None:
+            _num("mass_scaling_dt", mass_scaling_dt, lo=0.0, lo_open=True)
+        conn = self.mesh.conn
+        if conn[:elem0].max() >= node0 or conn[elem0:].min() < node0:
+            raise KimaValueError("node0/elem0", "the two parts share nodes: the partition must be "
+                                 "the tail of both the nodes and the elements")
+        ids = {id(p) for p in self.providers}
+        provs = list(providers)
+        if not all(id(p) in ids for p in provs):
+            raise KimaValueError("providers", "add the substep providers with add_provider() first")
+        self.sub = Subcycle(node0, elem0, int(k), tuple(provs), mass_scaling_dt)
+        return self
+
     def initial_velocity(self, v):
         """Initial nodal velocities [m/s]: a (3,) vector or an (nn, 3) array."""
         v = np.broadcast_to(np.asarray(v, dtype=np.float64), (self.mesh.n_nodes, 3))
@@ -388,6 +431,111 @@ class FEModel:
             raise KimaValueError("initial_stress", "must be finite")
         self.sig0 = np.array(s)
         return self
+
+
+@dataclass(frozen=True)
+class Subcycle:
+    """A subcycled tail partition of an :class:`FEModel` (:meth:`FEModel.subcycle`)."""
+
+    node0: int
+    elem0: int
+    factor: int
+    providers: tuple
+    mass_scaling_dt: float = None
+
+
+class _Substepper:
+    """The step of a model with a subcycled tail partition (docs/fe_rolling.md "Subcycling
+    the tire"). Views of the engine's arrays: the main part ``[:node0]``, ``[:elem0]``, the
+    tail ``[node0:]``, ``[elem0:]``; the element and nodal kernels run on them unchanged."""
+
+    def __init__(self, eng, model, s):
+        sub = model.sub
+        self.eng, self.s, self.sub = eng, s, sub
+        n0, e0 = sub.node0, sub.elem0
+        # time-dependent velocities: those on the tail are set at every substep
+        tail = [bool(np.all(b[0] >= n0)) for b in eng._bc_live]
+        if any(np.any(b[0] >= n0) and np.any(b[0] < n0) for b in eng._bc_live):
+            raise KimaValueError("prescribed velocity", "a time-dependent velocity must act on nodes of "
+                                 "one part only (the main part or the subcycled partition)")
+        self.live = ([b for t, b in zip(tail, eng._bc_live) if not t],
+                     [b for t, b in zip(tail, eng._bc_live) if t])
+        eng._bc_live_all, eng._bc_live = eng._bc_live, self.live[0]
+        arr = (eng.m, eng.X, eng.u, eng.x, eng.v, eng.fint, eng.fext, eng.fgrav, eng.fx_prev, eng.react)
+        self.nodal = (tuple(a[:n0] for a in arr), tuple(a[n0:] for a in arr))
+        self.forces = ((eng.fe, eng.nptr[:n0 + 1], eng.nent), (eng.fe, eng.nptr[n0:], eng.nent))
+        self.bc = ((eng.mask[:n0], eng.val[:n0]), (eng.mask[n0:], eng.val[n0:]))
+        self.elems = tuple(tuple(a[:e0] for a in eng.elems) if k == 0 else tuple(a[e0:] for a in eng.elems)
+                           for k in range(2))
+        self.st = tuple(tuple(a[sl] for a in (eng.sig, eng.state, eng.hg, eng.edt, eng.vol))
+                        for sl in (slice(None, e0), slice(e0, None)))
+        self.fe = (eng.fe[:8 * e0], eng.fe[8 * e0:])
+        ids = {id(p) for p in sub.providers}
+        self.fast = [p for p in model.providers if id(p) in ids]
+        self.slow = [p for p in model.providers if id(p) not in ids]
+        self.cn_t = np.zeros(4)
+        self.cn_t[N_ALPHA] = s.rayleigh_alpha
+        self.dtp_t = 0.0
+        self.substeps = 0
+
+    def dt(self):
+        """The main step: the smaller of the main part's bound and factor x the tail's."""
+        e0, s = self.sub.elem0, self.s
+        edt = self.eng.edt
+        return min(s.safety * float(edt[:e0].min()), self.sub.factor * (s.safety * float(edt[e0:].min())),
+                   s.dt_max)
+
+    def element_pass(self, k, dt):
+        eng = self.eng
+        eng.cp[_el.C_DT] = dt
+        eng.cp[_el.C_UPD] = 1.0
+        eng.cp[_el.C_NW] = numba.get_num_threads()
+        return _el.internal_forces((eng.x, eng.v, self.fe[k]), self.elems[k], eng.mats, self.st[k],
+                                   eng.cp, eng.upd)
+
+    def main_nodal(self, cn):
+        return nodal_update(self.nodal[0], self.forces[0], self.bc[0], cn)
+
+    def advance_tail(self, t, dt, finish, E):
+        """The tail's substeps over ``(t, t + dt]`` (after the main part's nodal pass): nodal pass,
+        element pass and the substep providers at each substep. Returns the tail's kinetic
+        energy at ``t`` and the first bad element (or -1)."""
+        N = self.sub.factor
+        h = dt / N
+        cn = self.cn_t
+        ke0 = 0.0
+        for j in range(1 if finish else N):
+            if self.live[1] and not finish:
+                self.eng.set_bc_values(t + (j + 0.5) * h, h, self.live[1])
+            cn[N_DTPREV] = self.dtp_t
+            cn[N_DT] = h
+            cn[N_ADVANCE] = 0.0 if finish else 1.0
+            ke, dw, dd = nodal_update(self.nodal[1], self.forces[1], self.bc[1], cn)
+            if j == 0:
+                ke0 = ke
+            E["external_work"] += dw
+            E["rayleigh"] += dd
+            if finish:
+                break
+            self.dtp_t = h
+            tj = t + dt if j == N - 1 else t + (j + 1) * h
+            ws, wh, wv, nb = self.element_pass(1, h)
+            if nb:
+                return ke0, self.sub.elem0 + int(np.flatnonzero(self.st[1][3] <= 0.0)[0])
+            E["stress_work"] += ws
+            E["hourglass"] += wh
+            E["bulk_viscous"] += wv
+            for p in self.fast:
+                p.apply(tj, h, self.eng.x, self.eng.v, self.eng.fext)
+            self.substeps += 1
+        if N > 1 and not finish:
+            # the main part receives the substeps' mean force: the impulse the tail felt
+            n0 = self.sub.node0
+            fx, fg = self.eng.fext[:n0], self.eng.fgrav[:n0]
+            fx -= fg
+            fx *= 1.0 / N
+            fx += fg
+        return ke0, -1
 
 
 @dataclass
@@ -428,6 +576,8 @@ class FEResult:
         Hourglass work of each element over the run [J] (stiffness and viscous forms; the
         sum is the ``hourglass`` energy up to the work of bad elements), to see where the
         hourglass energy sits.
+    substeps : int
+        Substeps taken by a subcycled partition (:meth:`FEModel.subcycle`; 0 without one).
     """
 
     history: dict
@@ -447,6 +597,7 @@ class FEResult:
     wall_s: float = 0.0
     element_steps_per_s: float = 0.0
     hourglass_work: np.ndarray = None
+    substeps: int = 0
 
 
 def require_unscaled(result, purpose="this use"):
@@ -570,10 +721,11 @@ class _Engine:
             elif idx.size:
                 self._bc_live.append((nd, df, value, fld, idx, won))
 
-    def set_bc_values(self, t_mid, dt):
-        """Velocities of the time-dependent BCs at the mid-step time ``t_mid`` [s]."""
+    def set_bc_values(self, t_mid, dt, live=None):
+        """Velocities of the time-dependent BCs at the mid-step time ``t_mid`` [s] (``live``: a
+        subset of them, default all)."""
         val = self.val.reshape(-1)
-        for nd, df, value, fld, idx, won in self._bc_live:
+        for nd, df, value, fld, idx, won in (self._bc_live if live is None else live):
             if fld:
                 vv = np.asarray(value(t_mid, dt, self.x[nd]), dtype=np.float64)
                 if vv.shape != (nd.size, df.size) or not np.all(np.isfinite(vv)):
@@ -656,7 +808,17 @@ def _run(model, settings):
                              "initial stress / wave modulus")
     dt_el = eng.edt.copy()
     mass_scaled = False
-    if s.mass_scaling_dt is not None:
+    sub = model.sub
+    if sub is not None and (s.mass_scaling_dt is not None or sub.mass_scaling_dt is not None):
+        e0 = sub.elem0
+        for sl, target in ((slice(None, e0), s.mass_scaling_dt), (slice(e0, None), sub.mass_scaling_dt)):
+            if target is not None:
+                eng.mscale[sl] = np.maximum(1.0, (target / (s.safety * dt_el[sl])) ** 2)
+        mass_scaled = bool(np.any(eng.mscale > 1.0))
+        rho = model.props_table[model.mesh.elem_mat, 1]
+        eng.m[:] = eng.m_phys if not mass_scaled else eng._lump(rho * eng.mscale * eng.v0)
+        eng.element_pass(0.0, update=False, gather=False)
+    elif s.mass_scaling_dt is not None:
         need = (s.mass_scaling_dt / (s.safety * dt_el)) ** 2
         eng.mscale[:] = np.maximum(1.0, need)
         mass_scaled = bool(np.any(eng.mscale > 1.0))
@@ -665,7 +827,8 @@ def _run(model, settings):
         eng.element_pass(0.0, update=False, gather=False)
     msf = float(eng.mscale.max())
     added = float(eng.m.sum() / eng.m_phys.sum() - 1.0)
-    dt = min(s.safety * float(eng.edt.min()), s.dt_max)
+    stepper = _Substepper(eng, model, s) if sub is not None else None
+    dt = min(s.safety * float(eng.edt.min()), s.dt_max) if stepper is None else stepper.dt()
     n_est = s.t_end / dt
     if n_est > s.max_steps:
         raise KimaValueError("max_steps", f"the run needs about {n_est:.3g} steps of "
@@ -712,7 +875,15 @@ def _run(model, settings):
             cn[N_DTPREV] = dtp
             cn[N_DT] = dt
             cn[N_ADVANCE] = 0.0 if finish else 1.0
-            ke, dw, dd = nodal_update(nodal, forces, bcarr, cn)
+            if stepper is None:
+                ke, dw, dd = nodal_update(nodal, forces, bcarr, cn)
+            else:
+                ke, dw, dd = stepper.main_nodal(cn)
+                ke_t, bad_t = stepper.advance_tail(t, dt, finish, E)
+                ke += ke_t
+                if bad_t >= 0:
+                    _stop(writers, hist, eng, n, t, bad_t, "inverted element or non-finite stress "
+                          "in the subcycled partition")
             E["kinetic"] = ke
             E["external_work"] += dw
             E["rayleigh"] += dd
@@ -743,7 +914,10 @@ def _run(model, settings):
             # advance: u_{n+1} = u_n + dt v_{n+1/2} happened in nodal_update
             t += dt
             n += 1
-            ws, wh, wv, nb = eng.element_pass(dt, gather=False)
+            if stepper is None:
+                ws, wh, wv, nb = eng.element_pass(dt, gather=False)
+            else:
+                ws, wh, wv, nb = stepper.element_pass(0, dt)
             if nb:
                 e = int(np.flatnonzero(eng.edt <= 0.0)[0])
                 why = ("inverted element (volume %.3e m^3)" % eng.vol[e] if eng.vol[e] <= 0.0
@@ -752,10 +926,10 @@ def _run(model, settings):
             E["stress_work"] += ws
             E["hourglass"] += wh
             E["bulk_viscous"] += wv
-            for p in model.providers:
+            for p in (model.providers if stepper is None else stepper.slow):
                 p.apply(t, dt, eng.x, eng.v, eng.fext)
             dtp = dt
-            dt = min(s.safety * float(eng.edt.min()), s.dt_max)
+            dt = min(s.safety * float(eng.edt.min()), s.dt_max) if stepper is None else stepper.dt()
             dt_min = min(dt_min, dt)
             rest = s.t_end - t
             if rest < 1.5 * dt:             # land on t_end without a sliver step
@@ -778,7 +952,8 @@ def _run(model, settings):
                     dt_last=dtp, mass_scaled=mass_scaled, mass_scale_factor=msf,
                     added_mass_fraction=added, files=files, wall_s=wall,
                     element_steps_per_s=n * eng.ne / wall if wall > 0 else 0.0,
-                    hourglass_work=eng.hg[:, _el.HG_WORK].copy())
+                    hourglass_work=eng.hg[:, _el.HG_WORK].copy(),
+                    substeps=stepper.substeps if stepper is not None else 0)
 
 
 def _elem_of_node(mesh, node):

@@ -368,7 +368,8 @@ def _soil(soil, flow="associated"):
 def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=True, mesh="coarse", lugs=False,
          tire=None, slip_angle=0.0, full=None, mu=MU_TREAD_SOIL, flow="file", gravity=True, load_time=0.25, ramp_time=0.2, window=None, mass_scaling_dt=None,
          inflation=None, out=None, name="roll", progress=True, history_points=400, tol_force=0.05,
-         tol_sinkage=0.002, passes=1, lift_time=0.3, settle_time=0.1, run_out=0.5, deformable=None, **engine):
+         tol_sinkage=0.002, passes=1, lift_time=0.3, settle_time=0.1, run_out=0.5, deformable=None, subcycle=None,
+         tire_dt=None, **engine):
     """Roll the rigid wheel (or the deformable tire) over the FE soil bed; histories and steady state.
 
     Parameters
@@ -441,6 +442,17 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         the rim the force-controlled body ``"wheel"`` tied to the bead, the tread-soil contact a
         :class:`~solver.fe.contact.SurfaceContact` (mu); the sinkage is that of the lowest tread
         node. Needs ``plane_strain=False``, no slip angle, no lugs, one pass.
+    subcycle : int or "auto", optional
+        Deformable tire only: advance the tire (its elements, the inflation, the rim tie and
+        the tread-soil contact) with this many substeps per soil step
+        (:meth:`~solver.fe.explicit.FEModel.subcycle`; docs/fe_rolling.md "Subcycling the
+        tire"); ``"auto"``: the soil's step (``mass_scaling_dt``) over the tire's
+        (``tire_dt``, or its stable step), rounded up. None: one global step (the tire mass
+        scaled with the soil to ``mass_scaling_dt``).
+    tire_dt : float, optional
+        With ``subcycle``: the tire's mass-scaling target [s] (the calibrated tire of
+        docs/fe_tire.md is calibrated at :data:`~solver.fe.tire.MASS_SCALING_3D`); None: the
+        physical tire at its own stable step.
     **engine
         Further :class:`~solver.fe.explicit.ExplicitSettings` fields.
 
@@ -478,6 +490,16 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
             lug.update(lugs)
     shape_r = r - lug.get("lug_height", 0.0)
     deform = deformable is not None and deformable is not False
+    if subcycle is not None and not deform:
+        raise KimaValueError("subcycle", "subcycling is for the deformable tire (deformable=True)")
+    if subcycle is not None and subcycle != "auto":
+        if isinstance(subcycle, bool) or int(_pos("subcycle", subcycle)) != subcycle:
+            raise KimaValueError("subcycle", f"must be a positive integer or 'auto', got {subcycle!r}")
+    if tire_dt is not None:
+        tire_dt = _pos("tire_dt", tire_dt)
+        if subcycle is None:
+            raise KimaValueError("tire_dt", "a separate tire step needs subcycle")
+    tire_ms = mass_scaling_dt if subcycle is None else tire_dt     # the tire's mass-scaling target
     if deform and (plane_strain or full or lug or passes > 1):
         raise KimaValueError("deformable", "the deformable tire rolls on the 3-D half strip only "
                              "(plane_strain=False, no slip angle or full strip, no lugs, one pass)")
@@ -495,7 +517,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     if deform:
         from .tiresoil import ROLL_INFLATE, rolling_tire
         ts = rolling_tire(msh, mat, _pos("inflation", p_infl), spec=None if deformable is True else deformable,
-                          mass_scaling_dt=mass_scaling_dt)
+                          mass_scaling_dt=tire_ms)
     t_pre = sum(ROLL_INFLATE) if deform else 0.0
     model = FEModel(ts.mesh if deform else msh, ts.materials if deform else [mat],
                     gravity=(0.0, 0.0, -G) if gravity else (0.0, 0.0, 0.0))
@@ -569,7 +591,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     safety = float(engine.get("safety", 0.9))
     if deform:
         guard, surf = _deformable_providers(model, ts, body, p_infl, mu, t_pre, float(tire.r - tire.rim_radius),
-                                            load, mass_scaling_dt, safety)
+                                            load, tire_ms, safety, check=subcycle is None)
     else:
         contact = RigidContact.from_mesh([body], msh.X, msh.conn, surface, M, mass=m_nodes, mu=mu,
                                          record_every=1)
@@ -578,6 +600,11 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     if sched is not None:
         guard = _Repass(contact, body, r, guard.limit, load, sched, surface, shape, yc)
     model.add_provider(guard)
+    n_sub = 0
+    if subcycle is not None:
+        from .tiresoil import subcycle_tire
+        n_sub = subcycle_tire(model, ts, surf, mass_scaling_dt if mass_scaling_dt is not None else safety * dtc,
+                              subcycle, tire_dt, safety, msh, mass_scaling_dt)
     settings = ExplicitSettings(t_end=t_run, mass_scaling_dt=mass_scaling_dt,
                                 history_interval=(t_run if sched is None else sched.durations[0]) / int(history_points),
                                 output_dir=None, name=name,
@@ -630,11 +657,11 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
                   travel_m=travel, plane_strain=bool(plane_strain), full_strip=bool(full), mesh=mesh, lugs=lug, mu=float(mu), radius_m=r, width_m=b,
                   inflation_kPa=p_infl / 1e3, tire_model="deformable" if deform else "rigid",
                   soil=getattr(mat, "name", "soil"), mass_scaling_dt=mass_scaling_dt, v_mps=v, vy_mps=vy,
-                  omega_rad_s=omega)
+                  omega_rad_s=omega, subcycle=n_sub, tire_dt=tire_dt)
     # cost and the quasi-static check (the soil's kinetic energy against its internal energy)
     ke = np.asarray(h.get("kinetic_J", [0.0]))
     ie = np.asarray(h.get("internal_J", [0.0]))
-    params.update(n_steps=int(res.n_steps), dt_s=float(res.t / max(res.n_steps, 1)), dt_min_s=float(res.dt_min),
+    params.update(n_steps=int(res.n_steps), substeps=int(res.substeps), dt_s=float(res.t / max(res.n_steps, 1)), dt_min_s=float(res.dt_min),
                   cpu_s=float(cpu), element_steps_per_s=float(res.element_steps_per_s),
                   mass_scale_factor=float(res.mass_scale_factor),
                   added_mass_fraction=float(res.added_mass_fraction),
@@ -789,7 +816,7 @@ class _Repass(_RimGuard):
         super().apply(t, dt, x, v, f)
 
 
-def _deformable_providers(model, ts, body, inflation, mu, t_pre, limit, load, mass_scaling_dt, safety):
+def _deformable_providers(model, ts, body, inflation, mu, t_pre, limit, load, mass_scaling_dt, safety, check=True):
     """Inflation, rim tie (with the wheel columns) and tread-soil contact of a deformable-tire run
     (docs/fe_rolling.md "The deformable tire"); returns the wheel provider and the contact."""
     from .tire import InflationPressure
@@ -806,7 +833,7 @@ def _deformable_providers(model, ts, body, inflation, mu, t_pre, limit, load, ma
                             damping=2.0 * 0.7 * math.sqrt(k_est * m_rim))
     surf = tire_soil_contact(model, mu=mu)
     model.add_provider(surf)
-    if mass_scaling_dt is None:     # the physical masses are the run's: check the contact springs
+    if check and mass_scaling_dt is None:     # the physical masses are the run's: check the contact springs
         from .tire import stable_step
         dt = safety * min(stable_step(ts.tm, safety=1.0), 1e9)
         surf.check_stability(dt, dt / safety)

@@ -753,20 +753,20 @@ def stable_step(tm, safety=0.9):
     three local directions (a cube of edge h: ``h / sqrt(3)``, the engine's bound,
     docs/fe.md) and ``dt = safety * min l / c``, ``c = sqrt(M / rho)``.
     """
-    mesh = tm.mesh
+    return float(safety * np.min(element_steps(tm.mesh, tm.materials)))
+
+
+def element_steps(mesh, materials):
+    """Per element the estimate ``l / c`` of :func:`stable_step` [s] (no safety factor) of a mesh
+    whose ``elem_mat`` indexes ``materials``."""
     X = mesh.X[mesh.conn]
     a1 = np.linalg.norm(X[:, [1, 2, 5, 6]] - X[:, [0, 3, 4, 7]], axis=2).mean(axis=1)
     a2 = np.linalg.norm(X[:, [3, 2, 7, 6]] - X[:, [0, 1, 4, 5]], axis=2).mean(axis=1)
     a3 = np.linalg.norm(X[:, 4:] - X[:, :4], axis=2).mean(axis=1)
     l = 1.0 / np.sqrt(1.0 / a1 ** 2 + 1.0 / a2 ** 2 + 1.0 / a3 ** 2)
-    rho = np.array([m.props[1] for m in tm.materials])[mesh.elem_mat]
-    c = np.sqrt(_element_wave_moduli(tm) / rho)
-    return float(safety * np.min(l / c))
-
-
-def _element_wave_moduli(tm):
-    M = np.array([wave_modulus(np.ascontiguousarray(m.props)) for m in tm.materials])
-    return M[tm.mesh.elem_mat]
+    rho = np.array([m.props[1] for m in materials])[mesh.elem_mat]
+    M = np.array([wave_modulus(np.ascontiguousarray(m.props)) for m in materials])[mesh.elem_mat]
+    return l / np.sqrt(M / rho)
 
 
 # ---- providers ------------------------------------------------------------------------------
@@ -1161,7 +1161,7 @@ def plate_test(inflation=500e3, kind="3d", spec=None, geometry=None, travel=0.04
                       rotation=(math.pi, 0.0, 0.0), motion=plate_motion)
     tread = mesh.node_sets["tread"]
     contact = RigidContact.from_mesh([plate], mesh.X, mesh.conn, mesh.node_sets["outer"],
-                                     wave_modulus=_element_wave_moduli(tm), mass=lumped_mass(mesh, tm.materials),
+                                     wave_modulus=np.array([wave_modulus(np.ascontiguousarray(m.props)) for m in tm.materials])[tm.mesh.elem_mat], mass=lumped_mass(mesh, tm.materials),
                                      penalty_factor=penalty_factor, mu=mu)
     area = _ContactArea(contact, mesh.surface_faces("outer"), mesh.X)
     for prov in (press, tie, contact, area):

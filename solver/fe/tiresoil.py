@@ -643,6 +643,61 @@ def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_
     return append_tire(soil_mesh, [soil_material], tm, (0.0, 0.0, tm.geometry.outer_radius + _pos("gap", gap)))
 
 
+def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, soil_mass_scaling_dt):
+    """Subcycle the appended tire of a rolling model (docs/fe_rolling.md "Subcycling the tire").
+
+    The tire's nodes and elements (the tail of the model, :func:`append_tire`) and every provider
+    added so far (inflation, tread-soil contact, rim tie) advance ``factor`` substeps per soil step;
+    the tire is mass scaled to ``tire_dt`` (None: physical). Checks the tread-soil penalty springs
+    at both steps: the soil's nodes at ``dt_soil`` with their mass-scaled masses, the tire's at the
+    substep (:meth:`~solver.fe.contact.SurfaceContact.check_stability` with ``node_dt``).
+
+    Parameters
+    ----------
+    model : FEModel
+    ts : TireOnSoil
+    surf : SurfaceContact
+    dt_soil : float
+        The soil's step [s] (its mass-scaling target, or its stable step).
+    factor : int or "auto"
+        Substeps per soil step; ``"auto"``: ``ceil(dt_soil / tire step)``.
+    tire_dt : float or None
+        The tire's mass-scaling target [s]; None: its own stable step (no scaling).
+    safety : float
+        The run's time-step safety factor.
+    soil_mesh : Mesh
+        The soil part (its elements come first).
+    soil_mass_scaling_dt : float or None
+        The soil's mass-scaling target [s].
+
+    Returns
+    -------
+    int
+        The substep factor.
+    """
+    from .tire import element_steps, stable_step
+    h_tire = tire_dt if tire_dt is not None else stable_step(ts.tm, safety)
+    if factor == "auto":
+        factor = max(1, int(math.ceil(dt_soil / h_tire - 1e-9)))
+    factor = int(factor)
+    model.subcycle(ts.offset, soil_mesh.n_elements, factor, list(model.providers), mass_scaling_dt=tire_dt)
+    # the masses the run will have (element scaling to each part's target, as the engine does it)
+    mesh = model.mesh
+    dte = element_steps(mesh, model.materials)
+    scale = np.ones(mesh.n_elements)
+    e0 = soil_mesh.n_elements
+    for sl, target in ((slice(None, e0), soil_mass_scaling_dt), (slice(e0, None), tire_dt)):
+        if target is not None:
+            scale[sl] = np.maximum(1.0, (target / (safety * dte[sl])) ** 2)
+    rho = model.props_table[mesh.elem_mat, 1]
+    m = np.zeros(mesh.n_nodes)
+    np.add.at(m, mesh.conn, np.repeat((rho * scale * mesh.volumes() / 8.0)[:, None], 8, axis=1))
+    node_dt = np.full(mesh.n_nodes, float(dt_soil))
+    node_dt[ts.offset:] = dt_soil / factor
+    surf.check_stability(safety, 1.0, mass=m, node_dt=node_dt)
+    return factor
+
+
 def tire_inertia(tm):
     """Mass [kg] and moment of inertia about the axle [kg m^2] of the whole tire mesh (physical)."""
     from .tire import lumped_mass

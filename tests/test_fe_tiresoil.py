@@ -274,3 +274,133 @@ def test_cli_refuses_bad_input(tmp_path, capsys):
     assert "travel" in capsys.readouterr().err
     assert main(["fe", "tiresoil", "--out", str(tmp_path / "o")]) == 1
     assert "--sinking" in capsys.readouterr().err
+
+
+# ---- subcycling (FEModel.subcycle; docs/fe_rolling.md "Subcycling the tire") ------------------------
+
+MAT_STIFF = linear_elastic(320e6, 0.3, 1000.0)       # the upper layer's step is 6.6x the lower's smaller
+
+
+def _layers_model(D, T, factor, pf=0.1, up=MAT_STIFF):
+    """The two pressed layers with the upper (stiff) one as the subcycled tail (factor None: one step)."""
+    lo = box_mesh(np.linspace(0, 0.1, 5), np.linspace(0, 0.1, 5), np.linspace(-0.1, 0, 5))
+    upm = box_mesh(np.linspace(0, 0.1, 6), np.linspace(0, 0.1, 6), np.linspace(0, 0.05, 3))
+    m = stack(lo, upm)
+    model = FEModel(m, [MAT_LO, up])
+    model.fix("lo_zmin", "z")
+    for s in ("lo_xmin", "lo_xmax", "up_xmin", "up_xmax"):
+        model.roller(s, "x")
+    for s in ("lo_ymin", "lo_ymax", "up_ymin", "up_ymax"):
+        model.roller(s, "y")
+    model.prescribe_velocity("up_zmax", "z", _half_cos_velocity(-D, T), name="top")
+    c = SurfaceContact.from_model(model, "lo_zmax", "up_zmin", name="ss", penalty_factor=pf)
+    model.add_provider(c)
+    if factor is not None:
+        model.subcycle(lo.n_nodes, lo.n_elements, factor, [c])
+    return m, model, c
+
+
+def test_subcycling_factor_one_is_bit_identical_and_eight_substeps_follow_the_closed_form():
+    """Factor 1 reproduces the one-step run bit for bit; 8 substeps of the stiff upper layer (the
+    lower layer's step 6.6x the upper's) give the uniaxial-strain closed form of the pressed layers
+    (load held for two ramp times, so an unstable interface would show) and the one-step force."""
+    D, T, pf = 1e-3, 0.05, 0.1
+    runs = {}
+    for N in (None, 1, 8):
+        m, model, c = _layers_model(D, T, N, pf)
+        runs[N] = (c, run(model, ExplicitSettings(t_end=3 * T, progress=False, output_dir=None)))
+    r0, r1, r8 = runs[None][1], runs[1][1], runs[8][1]
+    for a in ("u", "v", "sig", "state"):
+        assert np.array_equal(getattr(r0, a), getattr(r1, a)), a
+    assert np.array_equal(r0.history["top_RF_z_N"], r1.history["top_RF_z_N"])
+    assert r1.substeps == r1.n_steps and r0.substeps == 0
+    # 8 substeps: the main step is the lower layer's (6.6x), the upper takes 8 per step
+    assert r8.n_steps < 0.2 * r0.n_steps and r8.substeps == 8 * r8.n_steps
+    M1, M2 = float(wave_modulus(MAT_LO.props)), float(wave_modulus(MAT_STIFF.props))
+    kA = 2.0 * pf * min(M1 / 0.025, M2 / 0.02)
+    p = D / (0.1 / M1 + 0.05 / M2 + 1.0 / kA)
+    F0, F8 = (-r.history["top_RF_z_N"][-1] for r in (r0, r8))
+    assert F8 == pytest.approx(p * 0.01, rel=0.01)
+    assert F8 == pytest.approx(F0, rel=1e-4)
+    assert -runs[8][0].force[2] == pytest.approx(F8, rel=0.01)
+    e = r8.energies
+    assert e["balance_error"] < 1e-6
+    # at rest after the ramp: no growing interface mode (measured 6e-8 of the internal energy; the
+    # one-step run 3e-11; an unstable interface, e.g. penalty factor 0.2 here, reaches 1)
+    assert r8.history["kinetic_J"][-40:].max() < 1e-6 * e["internal"]
+    assert abs(e["ss_work"] + e["ss_friction"] + e["ss_elastic"]) < 1e-3 * e["ss_elastic"]
+
+
+def test_subcycling_conserves_momentum_in_a_free_collision():
+    """Two free elastic blocks (no supports, no gravity, frictionless contact): the upper, stiff one
+    hits the lower at 0.5 m/s and bounces off. Subcycled (4 substeps) at a constant main step the
+    total momentum is the same before and after to round-off, and the outgoing velocities are the
+    one-step run's."""
+    out = {}
+    for N in (None, 4):
+        lo = box_mesh(np.linspace(0, 0.1, 3), np.linspace(0, 0.1, 3), np.linspace(-0.1, 0, 3))
+        up = box_mesh(np.linspace(0.02, 0.08, 3), np.linspace(0.02, 0.08, 3), np.linspace(0.001, 0.041, 3))
+        m = stack(lo, up)
+        model = FEModel(m, [MAT_LO, MAT_STIFF])
+        c = SurfaceContact.from_model(model, "lo_zmax", "up_zmin", name="ss", penalty_factor=0.05, mu=0.0)
+        model.add_provider(c)
+        v0 = np.zeros((m.n_nodes, 3))
+        v0[lo.n_nodes:, 2] = -0.5
+        model.initial_velocity(v0)
+        if N:
+            model.subcycle(lo.n_nodes, lo.n_elements, N, [c])
+        dt_max = 2e-5 if N else None          # the lower block's bound is 2.4e-5 s: a constant step
+        s = ExplicitSettings(t_end=0.012, progress=False, output_dir=None,
+                             **({"dt_max": dt_max} if dt_max else {}))
+        r = run(model, s)
+        rho = np.array([MAT_LO.props[1], MAT_STIFF.props[1]])[m.elem_mat]
+        mass = np.zeros(m.n_nodes)
+        np.add.at(mass, m.conn, np.repeat((rho * m.volumes() / 8.0)[:, None], 8, axis=1))
+        out[N] = (r, mass, lo.n_nodes, c)
+    for N, (r, mass, n0, c) in out.items():
+        P0 = -0.5 * mass[n0:].sum()
+        P = float(np.sum(mass * r.v[:, 2]))
+        assert c.n_contact == 0 and c.calls > 10          # the blocks have separated
+        assert abs(P - P0) < 1e-10 * abs(P0), N
+        assert r.energies["balance_error"] < 1e-3
+    (ra, ma, n0, _), (rb, mb, _, _) = out[None], out[4]
+    va = [float(np.sum(ma[sl] * ra.v[sl, 2]) / ma[sl].sum()) for sl in (slice(None, n0), slice(n0, None))]
+    vb = [float(np.sum(mb[sl] * rb.v[sl, 2]) / mb[sl].sum()) for sl in (slice(None, n0), slice(n0, None))]
+    assert va[0] < -0.1 and va[1] > -0.45           # momentum went into the lower block
+    assert vb == pytest.approx(va, abs=0.02 * 0.5)
+
+
+def test_subcycling_refuses_bad_input_naming_the_field():
+    m, model, c = _layers_model(1e-3, 0.05, None)
+    n0 = 25 * 5 // 5 * 5            # 5 x 5 x 5 lower nodes
+    n0 = 125
+    for kw, field in ((dict(node0=n0 - 1, elem0=64), "node0/elem0"), (dict(node0=n0, elem0=64, factor=2.5), "factor"),
+                      (dict(node0=n0, elem0=64, factor=0), "factor"),
+                      (dict(node0=n0, elem0=64, providers=[object()]), "providers"),
+                      (dict(node0=n0, elem0=64, mass_scaling_dt=-1.0), "mass_scaling_dt")):
+        args = dict(factor=2, providers=[c])
+        args.update(kw)
+        with pytest.raises(KimaValueError) as ei:
+            model.subcycle(**args)
+        assert ei.value.field == field
+    from solver.fe.rolling import roll
+    for kw, field in ((dict(subcycle=4), "subcycle"), (dict(deformable=True, subcycle=0), "subcycle"),
+                      (dict(deformable=True, subcycle=2.5), "subcycle"), (dict(deformable=True, tire_dt=1e-5), "tire_dt"),
+                      (dict(deformable=True, subcycle="auto", tire_dt=float("nan")), "tire_dt")):
+        with pytest.raises(KimaValueError) as ei:
+            roll(load=34e3, travel=0.1, plane_strain=False, progress=False, **kw)
+        assert ei.value.field == field
+
+
+def test_rolling_tire_subcycled_once_is_the_one_step_path_bit_for_bit():
+    """roll(deformable=True, subcycle=1, tire_dt=dt) is the present one-step path with
+    mass_scaling_dt=dt (inflation, load ramp and a few millimetres of towing on the tiny mesh)."""
+    from solver.fe.rolling import roll
+    kw = dict(soil="test_field", load=34e3, slip=None, plane_strain=False, deformable=True, inflation=500e3,
+              mesh="tiny", travel=0.004, load_time=0.03, ramp_time=0.01, progress=False, history_points=40)
+    a = roll(mass_scaling_dt=1e-4, **kw)
+    b = roll(mass_scaling_dt=1e-4, subcycle=1, tire_dt=1e-4, **kw)
+    assert b.params["subcycle"] == 1 and b.params["substeps"] == b.params["n_steps"] == a.params["n_steps"]
+    for k in ("Fx_N", "Fz_N", "My_Nm", "sinkage_m", "omega_rad_s", "x_m"):
+        assert np.array_equal(a.history[k], b.history[k]), k
+    assert np.abs(a.history["Fz_N"]).max() > 1e3            # the tire reached the soil and carries load

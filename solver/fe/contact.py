@@ -896,7 +896,7 @@ class RigidContact:
 
     # -- the provider protocol ------------------------------------------------------------
 
-    def check_stability(self, dt, dt_crit, mass=None, node_dt=None):
+    def check_stability(self, dt, dt_crit, mass=None, node_dt=None, limit=None):
         """Refuse a penalty stiffness that would make the explicit step unstable.
 
         Requires ``max(k_n, k_t) dt^2 / m <= 4 (1 - (dt/dt_crit)^2)`` for every slave node
@@ -1526,7 +1526,7 @@ class SurfaceContact:
         return [self.factor * p.kslave[:, 0] * np.minimum(p.kslave[:, 1], p.kface[:, 0].max())
                 for p in self.passes]
 
-    def check_stability(self, dt, dt_crit, mass=None, node_dt=None):
+    def check_stability(self, dt, dt_crit, mass=None, node_dt=None, limit=None):
         """Refuse a penalty that would make the explicit step unstable.
 
         A slave node feels ``k_n`` of its own spring; a master node up to the sum of the
@@ -1539,7 +1539,8 @@ class SurfaceContact:
         ``mass`` (nn,) [kg] replaces the masses given at construction (e.g. the mass-scaled
         ones of the run); ``node_dt`` (nn,) [s] is each node's own step where the parts of
         the model step differently (a subcycled tire: its nodes take the substep; the
-        limit is that of the ratio ``dt / dt_crit``, the same safety factor for both).
+        limit is that of the ratio ``dt / dt_crit``, the same safety factor for both);
+        ``limit`` replaces the central-difference limit of ``k dt^2 / m`` by a stricter one.
         """
         m = self.mass if mass is None else np.asarray(mass, dtype=float).reshape(-1)
         if m is None:
@@ -1552,7 +1553,8 @@ class SurfaceContact:
             per_area = kf * self.factor * np.minimum(p.kslave[:, 1].max(), p.kface[:, 0])
             A = _quad_area(self._X[p.faces])
             np.add.at(kmax, p.faces.ravel(), np.repeat(per_area * A / 4.0, 4))
-        ratio, limit = _spring_ratio(kmax, m, dt, dt_crit)
+        ratio, lim = _spring_ratio(kmax, m, dt, dt_crit)
+        limit = lim if limit is None else min(float(limit), lim)
         if node_dt is not None:
             hn = np.asarray(node_dt, dtype=float).reshape(-1)
             with np.errstate(divide="ignore", invalid="ignore"):

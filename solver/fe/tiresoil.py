@@ -672,8 +672,9 @@ def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, 
 
     Returns
     -------
-    int
-        The substep factor.
+    (int, float)
+        The substep factor and the largest (estimated, upper bound) ``k dt^2 / m`` of the
+        penalty springs on the soil's nodes at the soil's step.
     """
     from .tire import element_steps, stable_step
     h_tire = tire_dt if tire_dt is not None else stable_step(ts.tm, safety)
@@ -694,8 +695,10 @@ def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, 
     np.add.at(m, mesh.conn, np.repeat((rho * scale * mesh.volumes() / 8.0)[:, None], 8, axis=1))
     node_dt = np.full(mesh.n_nodes, float(dt_soil))
     node_dt[ts.offset:] = dt_soil / factor
-    surf.check_stability(safety, 1.0, mass=m, node_dt=node_dt)
-    return factor
+    surf.check_stability(safety, 1.0, mass=m, node_dt=node_dt)       # both parts, the usual limit
+    node_dt[ts.offset:] = 0.0
+    soil_ratio, _ = surf.check_stability(safety, 1.0, mass=m, node_dt=node_dt)
+    return factor, soil_ratio
 
 
 def tire_inertia(tm):
@@ -717,10 +720,12 @@ def tread_deflection(res, ts):
     return max(ts.tm.geometry.outer_radius - (axle_z - low), 0.0)
 
 
-#: Settings of the deformable tire's towed tests (docs/fe_rolling.md): the tiny mesh (40 mm under the
-#: track: what the shared machine allowed), 0.4 m of travel after the ramps, mass scaling to 1e-4 s
-#: (the tire's carcass by about 80, the fine soil by about 2).
-TOWED_DEFAULTS = dict(mesh="tiny", travel=0.4, mass_scaling_dt=1e-4, load_time=0.2, ramp_time=0.15)
+#: Settings of the deformable tire's towed tests (docs/fe_rolling.md "The towed tests"): the calibrated
+#: tire subcycled (22 substeps of its calibrated mass-scaled step 1e-5 s per soil step of 2.2e-4 s,
+#: the soil's factor-40 rule), the tiny mesh (40 mm under the track) and 0.2 m of travel after the
+#: ramps: what the shared machine allowed.
+TOWED_DEFAULTS = dict(mesh="tiny", travel=0.2, mass_scaling_dt=2.2e-4, subcycle="auto", tire_dt=1e-5, load_time=0.15,
+                      ramp_time=0.1)
 
 
 def towed_test(load, inflation, out, **kw):
@@ -749,7 +754,8 @@ def towed_test(load, inflation, out, **kw):
                sinkage_fe_m=r.steady["sinkage_m"], Fz_fe_N=r.steady["Fz_N"], slip=r.slip, status=r.status,
                cpu_s=r.params["cpu_s"], n_steps=r.params["n_steps"], n_elements=r.n_elements,
                energy_balance_error=r.params["energy_balance_error"],
-               kinetic_to_internal=r.params["kinetic_to_internal"])
+               kinetic_to_internal=r.params["kinetic_to_internal"], subcycle=r.params["subcycle"],
+               substeps=r.params["substeps"], tire_dt=r.params["tire_dt"])
     if ref is not None:
         row.update(Fx_measured_N=ref.Fx_measured_N, Fx_seed_fe_N=ref.Fx_fe_N,
                    rut_measured_m=ref.rut_depth_measured_m, rut_seed_fe_m=ref.rut_depth_fe_m,

@@ -274,6 +274,10 @@ def test_cli_refuses_bad_input(tmp_path, capsys):
     assert "travel" in capsys.readouterr().err
     assert main(["fe", "tiresoil", "--out", str(tmp_path / "o")]) == 1
     assert "--sinking" in capsys.readouterr().err
+    assert main(["fe", "tiresoil", "--towed", "--subcycle", "many", "--out", str(tmp_path / "o")]) == 1
+    assert "--subcycle" in capsys.readouterr().err
+    assert main(["fe", "tiresoil", "--towed", "--tire-dt=-1e-5", "--out", str(tmp_path / "o")]) == 1
+    assert "tire_dt" in capsys.readouterr().err
 
 
 # ---- subcycling (FEModel.subcycle; docs/fe_rolling.md "Subcycling the tire") ------------------------
@@ -397,7 +401,8 @@ def test_rolling_tire_subcycled_once_is_the_one_step_path_bit_for_bit():
     mass_scaling_dt=dt (inflation, load ramp and a few millimetres of towing on the tiny mesh)."""
     from solver.fe.rolling import roll
     kw = dict(soil="test_field", load=34e3, slip=None, plane_strain=False, deformable=True, inflation=500e3,
-              mesh="tiny", travel=0.004, load_time=0.03, ramp_time=0.01, progress=False, history_points=40)
+              mesh="tiny", travel=0.004, load_time=0.03, ramp_time=0.01, progress=False, history_points=400,
+              window=0.004)
     a = roll(mass_scaling_dt=1e-4, **kw)
     b = roll(mass_scaling_dt=1e-4, subcycle=1, tire_dt=1e-4, **kw)
     assert b.params["subcycle"] == 1 and b.params["substeps"] == b.params["n_steps"] == a.params["n_steps"]

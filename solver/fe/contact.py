@@ -1540,7 +1540,7 @@ class SurfaceContact:
         ones of the run); ``node_dt`` (nn,) [s] is each node's own step where the parts of
         the model step differently (a subcycled tire: its nodes take the substep; the
         limit is that of the ratio ``dt / dt_crit``, the same safety factor for both);
-        ``limit`` replaces the central-difference limit of ``k dt^2 / m`` by a stricter one.
+        ``limit`` replaces the central-difference limit of ``k dt^2 / m`` (e.g. a stricter one).
         """
         m = self.mass if mass is None else np.asarray(mass, dtype=float).reshape(-1)
         if m is None:
@@ -1554,7 +1554,7 @@ class SurfaceContact:
             A = _quad_area(self._X[p.faces])
             np.add.at(kmax, p.faces.ravel(), np.repeat(per_area * A / 4.0, 4))
         ratio, lim = _spring_ratio(kmax, m, dt, dt_crit)
-        limit = lim if limit is None else min(float(limit), lim)
+        limit = lim if limit is None else float(limit)
         if node_dt is not None:
             hn = np.asarray(node_dt, dtype=float).reshape(-1)
             with np.errstate(divide="ignore", invalid="ignore"):

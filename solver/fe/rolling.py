@@ -600,10 +600,10 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     if sched is not None:
         guard = _Repass(contact, body, r, guard.limit, load, sched, surface, shape, yc)
     model.add_provider(guard)
-    n_sub, soil_ratio = 0, math.nan
+    n_sub, tire_ratio, soil_ratio = 0, math.nan, math.nan
     if subcycle is not None:
         from .tiresoil import subcycle_tire
-        n_sub, soil_ratio = subcycle_tire(model, ts, surf, mass_scaling_dt if mass_scaling_dt is not None else safety * dtc,
+        n_sub, tire_ratio, soil_ratio = subcycle_tire(model, ts, surf, mass_scaling_dt if mass_scaling_dt is not None else safety * dtc,
                               subcycle, tire_dt, safety, msh, mass_scaling_dt)
     settings = ExplicitSettings(t_end=t_run, mass_scaling_dt=mass_scaling_dt,
                                 history_interval=(t_run if sched is None else sched.durations[0]) / int(history_points),
@@ -658,7 +658,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
                   inflation_kPa=p_infl / 1e3, tire_model="deformable" if deform else "rigid",
                   soil=getattr(mat, "name", "soil"), mass_scaling_dt=mass_scaling_dt, v_mps=v, vy_mps=vy,
                   omega_rad_s=omega, subcycle=n_sub, tire_dt=tire_dt,
-                  soil_penalty_ratio=soil_ratio)
+                  tire_penalty_ratio=tire_ratio, soil_penalty_ratio=soil_ratio)
     # cost and the quasi-static check (the soil's kinetic energy against its internal energy)
     ke = np.asarray(h.get("kinetic_J", [0.0]))
     ie = np.asarray(h.get("internal_J", [0.0]))

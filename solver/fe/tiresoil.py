@@ -650,7 +650,8 @@ def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, 
     added so far (inflation, tread-soil contact, rim tie) advance ``factor`` substeps per soil step;
     the tire is mass scaled to ``tire_dt`` (None: physical). Checks the tread-soil penalty springs
     at both steps: the soil's nodes at ``dt_soil`` with their mass-scaled masses, the tire's at the
-    substep (:meth:`~solver.fe.contact.SurfaceContact.check_stability` with ``node_dt``).
+    substep (:meth:`~solver.fe.contact.SurfaceContact.check_stability` with ``node_dt``; the
+    engine's element steps of the initial state give the masses the run will have).
 
     Parameters
     ----------
@@ -672,33 +673,47 @@ def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, 
 
     Returns
     -------
-    (int, float)
-        The substep factor and the largest (estimated, upper bound) ``k dt^2 / m`` of the
-        penalty springs on the soil's nodes at the soil's step.
+    (int, float, float)
+        The substep factor and the largest ``k dt^2 / m`` of the penalty springs on the tire's
+        nodes at the substep and on the soil's at the soil's step (upper bounds: each node's
+        spring estimated with the stiffest surface element of the other side). With the
+        physical tire (``tire_dt=None``) a ratio above the central-difference limit is refused
+        (:class:`KimaValueError`, ``penalty_factor``); with a mass-scaled tire they are reported
+        (as the one-step path reports nothing under mass scaling).
     """
-    from .tire import element_steps, stable_step
+    from .tire import stable_step
     h_tire = tire_dt if tire_dt is not None else stable_step(ts.tm, safety)
     if factor == "auto":
         factor = max(1, int(math.ceil(dt_soil / h_tire - 1e-9)))
     factor = int(factor)
     model.subcycle(ts.offset, soil_mesh.n_elements, factor, list(model.providers), mass_scaling_dt=tire_dt)
-    # the masses the run will have (element scaling to each part's target, as the engine does it)
+    # the masses the run will have: the engine's element steps of the initial state, each part
+    # scaled to its own target
+    from .explicit import _Engine
+    eng = _Engine(model, ExplicitSettings(t_end=1.0, safety=safety))
+    eng.element_pass(0.0, update=False, gather=False)
     mesh = model.mesh
-    dte = element_steps(mesh, model.materials)
     scale = np.ones(mesh.n_elements)
     e0 = soil_mesh.n_elements
     for sl, target in ((slice(None, e0), soil_mass_scaling_dt), (slice(e0, None), tire_dt)):
         if target is not None:
-            scale[sl] = np.maximum(1.0, (target / (safety * dte[sl])) ** 2)
+            scale[sl] = np.maximum(1.0, (target / (safety * eng.edt[sl])) ** 2)
     rho = model.props_table[mesh.elem_mat, 1]
     m = np.zeros(mesh.n_nodes)
     np.add.at(m, mesh.conn, np.repeat((rho * scale * mesh.volumes() / 8.0)[:, None], 8, axis=1))
     node_dt = np.full(mesh.n_nodes, float(dt_soil))
     node_dt[ts.offset:] = dt_soil / factor
-    surf.check_stability(safety, 1.0, mass=m, node_dt=node_dt)       # both parts, the usual limit
-    node_dt[ts.offset:] = 0.0
-    soil_ratio, _ = surf.check_stability(safety, 1.0, mass=m, node_dt=node_dt)
-    return factor, soil_ratio
+    soil = node_dt.copy()
+    soil[ts.offset:] = 0.0
+    tire = node_dt.copy()
+    tire[:ts.offset] = 0.0
+    lim = 1e300
+    ratios = [surf.check_stability(safety, 1.0, mass=m, node_dt=nd, limit=lim)[0] for nd in (tire, soil)]
+    if tire_dt is None:
+        # the physical tire (as the one-step path without mass scaling): refuse a penalty too
+        # stiff for either step (the ratios are upper bounds: the stiffest surface element's)
+        surf.check_stability(safety, 1.0, mass=m, node_dt=node_dt)
+    return factor, ratios[0], ratios[1]
 
 
 def tire_inertia(tm):
@@ -814,6 +829,10 @@ def register_tiresoil(sub):
     p.add_argument("--mesh", choices=("tiny", "coarse", "default"), default=TOWED_DEFAULTS["mesh"],
                    help="soil mesh of the towed tests")
     p.add_argument("--travel", type=float, default=TOWED_DEFAULTS["travel"], help="towed travel [m]")
+    p.add_argument("--subcycle", default="auto", help="tire substeps per soil step of the towed tests: an integer, "
+                   "'auto' (the soil's step over --tire-dt) or 'none' (one global step at the soil's 2.2e-4 s)")
+    p.add_argument("--tire-dt", type=float, default=TOWED_DEFAULTS["tire_dt"],
+                   help="the subcycled tire's mass-scaling step [s] (default: its calibrated 1e-5 s)")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.set_defaults(func=_cli_tiresoil)
 
@@ -832,12 +851,23 @@ def _cli_tiresoil(args):
             print(", ".join(f"{k} {v:.4g}" for k, v in row.items()))
     if args.towed:
         from .campaigns import _seed_rolling_tests
+        sc = str(args.subcycle).lower()
+        if sc == "none":
+            sub = dict(subcycle=None, tire_dt=None)
+        elif sc == "auto":
+            sub = dict(subcycle="auto", tire_dt=_pos("tire_dt", args.tire_dt))
+        else:
+            try:
+                n = int(sc)
+            except ValueError:
+                raise KimaValueError("--subcycle", f"must be an integer, 'auto' or 'none', got {args.subcycle!r}") from None
+            sub = dict(subcycle=int(_pos("subcycle", n)), tire_dt=_pos("tire_dt", args.tire_dt))
         rows = []
         for t in _seed_rolling_tests():
             if t.inflation_Pa not in args.inflation:
                 continue
             print(f"towed test {t.load_N / 1e3:.0f} kN, {t.inflation_Pa / 1e3:.0f} kPa ...", file=sys.stderr)
-            rows.append(towed_test(t.load_N, t.inflation_Pa, args.out, mesh=args.mesh, travel=args.travel))
+            rows.append(towed_test(t.load_N, t.inflation_Pa, args.out, mesh=args.mesh, travel=args.travel, **sub))
         if rows:
             towed_tests_table(rows, args.out)
     return 0

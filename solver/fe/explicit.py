@@ -496,46 +496,51 @@ class _Substepper:
     def main_nodal(self, cn):
         return nodal_update(self.nodal[0], self.forces[0], self.bc[0], cn)
 
-    def advance_tail(self, t, dt, finish, E):
-        """The tail's substeps over ``(t, t + dt]`` (after the main part's nodal pass): nodal pass,
-        element pass and the substep providers at each substep. Returns the tail's kinetic
-        energy at ``t`` and the first bad element (or -1)."""
+    def tail_nodal(self, j, t, h, finish, E):
+        """The tail's nodal pass of substep ``j`` of the step from ``t`` (substep ``h``); returns
+        the tail's kinetic energy at the substep's start."""
+        if self.live[1] and not finish:
+            self.eng.set_bc_values(t + (j + 0.5) * h, h, self.live[1])
+        cn = self.cn_t
+        cn[N_DTPREV] = self.dtp_t
+        cn[N_DT] = h
+        cn[N_ADVANCE] = 0.0 if finish else 1.0
+        ke, dw, dd = nodal_update(self.nodal[1], self.forces[1], self.bc[1], cn)
+        E["external_work"] += dw
+        E["rayleigh"] += dd
+        if not finish:
+            self.dtp_t = h
+        return ke
+
+    def advance_tail(self, t, dt, E):
+        """The rest of the tail's substeps over ``(t, t + dt]`` after its first nodal pass
+        (:meth:`tail_nodal` with ``j = 0``, done with the main part's nodal pass): element pass
+        and substep providers at each substep, the nodal passes of substeps 1 ... N-1, and the
+        main part's share of the substep providers' forces averaged. Returns the first bad
+        element or -1."""
         N = self.sub.factor
         h = dt / N
-        cn = self.cn_t
-        ke0 = 0.0
-        for j in range(1 if finish else N):
-            if self.live[1] and not finish:
-                self.eng.set_bc_values(t + (j + 0.5) * h, h, self.live[1])
-            cn[N_DTPREV] = self.dtp_t
-            cn[N_DT] = h
-            cn[N_ADVANCE] = 0.0 if finish else 1.0
-            ke, dw, dd = nodal_update(self.nodal[1], self.forces[1], self.bc[1], cn)
-            if j == 0:
-                ke0 = ke
-            E["external_work"] += dw
-            E["rayleigh"] += dd
-            if finish:
-                break
-            self.dtp_t = h
+        for j in range(N):
+            if j > 0:
+                self.tail_nodal(j, t, h, False, E)
             tj = t + dt if j == N - 1 else t + (j + 1) * h
             ws, wh, wv, nb = self.element_pass(1, h)
             if nb:
-                return ke0, self.sub.elem0 + int(np.flatnonzero(self.st[1][3] <= 0.0)[0])
+                return self.sub.elem0 + int(np.flatnonzero(self.st[1][3] <= 0.0)[0])
             E["stress_work"] += ws
             E["hourglass"] += wh
             E["bulk_viscous"] += wv
             for p in self.fast:
                 p.apply(tj, h, self.eng.x, self.eng.v, self.eng.fext)
             self.substeps += 1
-        if N > 1 and not finish:
+        if N > 1:
             # the main part receives the substeps' mean force: the impulse the tail felt
             n0 = self.sub.node0
             fx, fg = self.eng.fext[:n0], self.eng.fgrav[:n0]
             fx -= fg
             fx *= 1.0 / N
             fx += fg
-        return ke0, -1
+        return -1
 
 
 @dataclass
@@ -879,11 +884,7 @@ def _run(model, settings):
                 ke, dw, dd = nodal_update(nodal, forces, bcarr, cn)
             else:
                 ke, dw, dd = stepper.main_nodal(cn)
-                ke_t, bad_t = stepper.advance_tail(t, dt, finish, E)
-                ke += ke_t
-                if bad_t >= 0:
-                    _stop(writers, hist, eng, n, t, bad_t, "inverted element or non-finite stress "
-                          "in the subcycled partition")
+                ke += stepper.tail_nodal(0, t, dt / sub.factor, finish, E)
             E["kinetic"] = ke
             E["external_work"] += dw
             E["rayleigh"] += dd
@@ -912,6 +913,11 @@ def _run(model, settings):
                 done = True
                 break
             # advance: u_{n+1} = u_n + dt v_{n+1/2} happened in nodal_update
+            if stepper is not None:
+                bad_t = stepper.advance_tail(t, dt, E)
+                if bad_t >= 0:
+                    _stop(writers, hist, eng, n, t, bad_t, "inverted element or non-finite stress "
+                          "in the subcycled partition")
             t += dt
             n += 1
             if stepper is None:

@@ -23,7 +23,12 @@ from ._io import DATA_DIR, read_toml
 from .contract import Mode
 from .errors import KimaFileError, KimaValueError
 
-__all__ = ["Tire", "Soil", "ModelConfig", "MODES", "check_finite", "tire_secant_stiffness", "PRESSURE_LAW_LOAD"]
+__all__ = ["Tire", "Soil", "ModelConfig", "MODES", "check_finite", "tire_secant_stiffness", "PRESSURE_LAW_LOAD",
+           "TEST_FIELD_FILE"]
+
+#: Package data file (in ``solver/data/``) of the ``test_field`` soil preset: the project's deep FE
+#: calibration of the test field (:meth:`Soil.test_field`, docs/model.md "Soil presets").
+TEST_FIELD_FILE = "soil_test_field_fe_deep.toml"
 
 #: Modes of a dynamic tire by name and the FMU ``mode`` code (:class:`solver.contract.Mode`;
 #: ``"auto"`` exists for steady states only).
@@ -455,12 +460,21 @@ class Soil:
 
     @classmethod
     def test_field(cls, **overrides):
-        """Test-field sandy clay identified from FE bevameter/shear box, seed Tables 7.1, 7.2.
+        """The test-field sandy clay: the project's own deep FE calibration (docs/fe_calibration.md).
 
-        The project's own FE calibration (docs/fe_calibration.md) has not replaced it (see there,
-        "Not done"); :meth:`test_field_seed` names the seed's values explicitly.
+        Read from the package file ``data/soil_test_field_fe_deep.toml``, written by
+        ``kima fe calibrate --deep`` on the seed's Table 6.6 FE soil (its ``source`` and
+        ``notes`` say how); ``name`` is set to ``"test_field"``, the preset's name.  Why this
+        and not the seed's Tables 7.1/7.2: docs/model.md "Soil presets";
+        :meth:`test_field_seed` keeps the seed's values.  ``overrides`` replace any field.
+
+        >>> Soil.test_field().name
+        'test_field'
+        >>> Soil.test_field() == Soil.from_toml(DATA_DIR / TEST_FIELD_FILE).replace(name="test_field")
+        True
         """
-        return cls.test_field_seed(**dict(dict(name="test_field"), **overrides))
+        soil = cls.from_toml(DATA_DIR / TEST_FIELD_FILE).replace(name="test_field")
+        return soil.replace(**overrides) if overrides else soil
 
     @classmethod
     def test_field_seed(cls, **overrides):

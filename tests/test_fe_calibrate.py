@@ -58,7 +58,7 @@ def test_analytic_round_trip_recovers_the_soil(tmp_path):
     for f in ("kc", "kphi", "n", "cs", "c", "phi", "Kx", "Ky", "ku", "reload_damping"):
         assert getattr(got, f) == pytest.approx(getattr(TRUTH, f), rel=1e-6), f
     # fields these tests cannot determine come from the base soil, and the file says so
-    base = Soil.test_field()
+    base = Soil.test_field_seed()
     assert (got.kr, got.c1, got.c2) == (base.kr, base.c1, base.c2)
     text = out.read_text()
     assert "pipeline self-check" in text and "kr, c1, c2 not determined" in text
@@ -233,11 +233,11 @@ def test_fe_shear_box_run_holds_the_normal_pressure():
 def test_rolling_repredict_reads_the_measured_tests():
     from solver.kima.rolling import repredict_rolling
 
-    rows = repredict_rolling({"seed": Soil.test_field()})
+    rows = repredict_rolling({"seed": Soil.test_field_seed()})
     assert [(r["load_N"], r["inflation_Pa"]) for r in rows] == [(34e3, 500e3), (41e3, 500e3), (34e3, 700e3),
                                                                 (41e3, 700e3)]
     for r in rows:  # towed: free rolling, the spin moment vanishes at the solved slip
-        res = steady_state(Tire.bridgestone_10_00_20(inflation_pressure=r["inflation_Pa"]), Soil.test_field(),
+        res = steady_state(Tire.bridgestone_10_00_20(inflation_pressure=r["inflation_Pa"]), Soil.test_field_seed(),
                            r["load_N"], slip=r["seed"]["slip"], speed=0.25, mode="deformable", allow_clamped=True)
         assert abs(res.My) < 1e-3 * r["load_N"] and r["seed"]["Fx_N"] < 0.0
 
@@ -334,13 +334,13 @@ def test_mesh_check_recovers_the_law_at_zero_element_size():
             e = 2.0 * 0.04 ** 0.85 * (1.0 + float(zq) * 1e-3 / 0.02)
             assert q["fine_error"] == pytest.approx(e, rel=0.02)
     # the extrapolated curves round-trip through eq. 7.1 with the true soil
-    rt = C.round_trip_curves(Soil.test_field(kc=kc, kphi=kphi, n=n, cs=0.0), mc["rows"], "mesh_check")
+    rt = C.round_trip_curves(Soil.test_field_seed(kc=kc, kphi=kphi, n=n, cs=0.0), mc["rows"], "mesh_check")
     assert max(r["rms_pct_of_max"] for r in rt) < 1e-6
 
 
 def test_test_field_seed_preset_is_the_seed_tables():
-    """Soil.test_field_seed() is seed Tables 7.1/7.2 (the shipped soil_sets.csv row), and the
-    test_field preset equals it (the FE calibration has not replaced it, docs/fe_calibration.md)."""
+    """Soil.test_field_seed() is seed Tables 7.1/7.2 (the shipped soil_sets.csv row); the
+    test_field preset is the project's deep FE calibration (tests/test_soil_presets.py)."""
     import csv
 
     from solver._io import DATA_DIR
@@ -352,7 +352,6 @@ def test_test_field_seed_preset_is_the_seed_tables():
     assert s.n == pytest.approx(float(t["n"])) and s.c == pytest.approx(float(t["c"]) * 1e3)
     assert s.phi == pytest.approx(math.radians(float(t["phi"]))) and s.Kx == pytest.approx(float(t["Kx"]) * 1e-3)
     assert s.cs == pytest.approx(float(t["cs"]))
-    assert Soil.test_field() == s.replace(name="test_field")
 
 
 @pytest.mark.parametrize("name", ["soil_test_field_fe_20mm.toml", "soil_test_field_fe_deep.toml"])

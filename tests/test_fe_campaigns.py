@@ -162,7 +162,7 @@ def test_gap_reads_the_fe_second_pass_the_right_way_round(tmp_path):
     from solver.model import ModelConfig, Soil, Tire
 
     data = Path(__file__).resolve().parents[1] / "solver" / "data" / "gap" / "fe_made_passes.csv"
-    base = KimaBase(Tire.bridgestone_10_00_20(), Soil.test_field(), ModelConfig().replace(mode="rigid"))
+    base = KimaBase(Tire.bridgestone_10_00_20(), Soil.test_field_seed(), ModelConfig().replace(mode="rigid"))
     cfg = GapConfig(candidates=("multi_pass",))
 
     def fit(path):
@@ -201,7 +201,7 @@ def test_gap_report_of_a_campaign_too_small_for_folds(tmp_path):
     small = tmp_path / "small.csv"
     first = [ln for ln in lines[1:] if ln.endswith(",1")][:4]   # pass 1, 15 kN, 4 slips
     small.write_text("\n".join([lines[0]] + first) + "\n")
-    rep = run_gap(small, tmp_path / "gap", base=ClosedFormBase(Tire.bridgestone_10_00_20(), Soil.test_field()),
+    rep = run_gap(small, tmp_path / "gap", base=ClosedFormBase(Tire.bridgestone_10_00_20(), Soil.test_field_seed()),
                   plots=False)
     assert rep["n_points"] == 4
     text = (tmp_path / "gap" / "report.md").read_text()

@@ -606,7 +606,7 @@ def test_mf_mode(fmu, unzipped):
 
 def _calibrated_soil():
     """A soil unlike the FMU's start values in every field (as a calibration could give it)."""
-    return Soil.test_field(name="calibrated", kphi=2.6e6, kr=0.2, c1=0.35, c2=0.1, ku=4.2e7, reload_damping=1.3)
+    return Soil.test_field_seed(name="calibrated", kphi=2.6e6, kr=0.2, c1=0.35, c2=0.1, ku=4.2e7, reload_damping=1.3)
 
 
 def _write_calibrated(path, soil):

@@ -67,7 +67,7 @@ def test_every_user_of_the_pressure_takes_the_one_preset():
            "inflation_kPa": np.array([500.0, 700.0]), "speed_mps": np.ones(2), "pass": np.ones(2),
            "towed": np.zeros(2)}
     y = base.evaluate(ops)
-    direct = [steady_state(Tire.bridgestone_10_00_20(q, load=W), Soil.test_field(), W, speed=1.0,
+    direct = [steady_state(Tire.bridgestone_10_00_20(q, load=W), Soil.test_field_seed(), W, speed=1.0,
                            config=base.config) for q in (500e3, 700e3)]
     np.testing.assert_allclose(y["sinkage_m"], [d.sinkage for d in direct], rtol=1e-12)
     assert direct[0].deflection == pytest.approx(W / ref.Kt, rel=1e-9)
@@ -82,7 +82,7 @@ def test_every_user_of_the_pressure_takes_the_one_preset():
 def test_rolling_over_an_earlier_rut_deepens_it_and_keeps_equilibrium():
     # Wong's reloading line (eq. 2.14): the rut memory alone; the reload damping acts on vertical
     # sinkage rates only, so a steady pass does not depend on it (docs/model.md "Soil hysteresis")
-    t, s = Tire.bridgestone_10_00_20(), Soil.test_field().replace(ku=2.0e6)
+    t, s = Tire.bridgestone_10_00_20(), Soil.test_field_seed().replace(ku=2.0e6)
     cfg = ModelConfig(soil_damping=False)
     W = np.array([15e3, 30e3])
     r1 = sweep(t, s, W, 0.0, 0.0, 1.0, config=cfg)
@@ -156,7 +156,7 @@ def test_stiffening_scale_solves_its_fixed_point_and_declares_its_range():
     two = Campaign({k: v[:2] for k, v in ops.items()}, np.array(["", ""]), {"rut_depth_m": np.ones(2)}, set(), ["t"])
     two.ops["load_N"][:] = 15e3
     assert "conditions" in cand.requirement(two, base)
-    stiff = KimaBase(soil=Soil.test_field().replace(kphi=1e9), config=ModelConfig(soil_damping=False))
+    stiff = KimaBase(soil=Soil.test_field_seed().replace(kphi=1e9), config=ModelConfig(soil_damping=False))
     ev2 = Evaluator(stiff, ops)
     assert "calibration range" in cand.prepare(_Ctx(camp, ev2(), stiff.soil_props(), ev2, {}))
 

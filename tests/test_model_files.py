@@ -17,7 +17,7 @@ def _rows(name):
 
 
 @pytest.mark.parametrize("name, preset", [("upland_sandy_loam", Soil.upland_sandy_loam),
-                                          ("test_field_fe_identified", Soil.test_field)])
+                                          ("test_field_fe_identified", Soil.test_field_seed)])
 def test_soil_presets_match_seed_tables(name, preset):
     row = next(r for r in _rows("soil_sets.csv") if r["name"] == name)
     s = preset()

@@ -666,7 +666,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     ----------
     soil_file : str or Path, optional
         FE soil property file (default :data:`DEFAULT_SOIL_FE`, seed Table 6.6);
-        with ``runner="analytic"`` a ``Soil`` file (default ``Soil.test_field()``).
+        with ``runner="analytic"`` a ``Soil`` file (default ``Soil.test_field_seed()``).
     out : str or Path
         ``Soil`` property file to write (atomically; nothing is written on error).
     plan : str or Plan
@@ -687,7 +687,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
         Progress bar and stage messages on stderr.
     base_soil : Soil, optional
         Where the fields these tests do not determine (k_r, c1, c2) come
-        from (default ``Soil.test_field()``); named in the file's ``notes``.
+        from (default ``Soil.test_field_seed()``); named in the file's ``notes``.
     timeout : float
         Seconds to wait for an external scheduler [s].
 
@@ -708,7 +708,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
         if runner == "analytic":
             soil_file = report_dir / "test_field.toml"
             report_dir.mkdir(parents=True, exist_ok=True)
-            Soil.test_field().to_toml(soil_file)
+            Soil.test_field_seed().to_toml(soil_file)
         else:
             soil_file = DEFAULT_SOIL_FE
             if not soil_file.is_file():
@@ -814,7 +814,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
             ext[key] = {k: mc["fit_extrapolated"]["params"][k]["value"] for k in ("kc", "kphi", "n")}
     law = ext.get("mesh_check_deep" if deep else "mesh_check") or {k: fs[k] for k in ("kc", "kphi", "n")}
     law20 = ext.get("mesh_check") or {k: f71[k] for k in ("kc", "kphi", "n")}
-    base = base_soil or Soil.test_field()
+    base = base_soil or Soil.test_field_seed()
     cs = fs["cs"] if "cs" in fs.names else f71["cs"] if "cs" in f71.names else base.cs
     ch = max(fch["ch"], 0.0) if fch is not None else base.reload_damping
     soil = base.replace(kc=law["kc"], kphi=law["kphi"], n=law["n"], cs=max(cs, 0.0), c=max(f72["c"], 0.0),

@@ -84,8 +84,8 @@ class KimaBase:
         get ``tire.at_pressure(p, load)`` (the tire preset's pressure law: K_t, D_t
         from seed Table 5.10, 500/700 kPa) when ``pressure_law`` is on, else only
         the pressure replaced (which matters for ``mode="auto"`` only).
-    soil : Soil
-        Soil (SI).
+    soil : Soil, optional
+        Soil (SI); default ``Soil.test_field_seed()`` (seed Tables 7.1/7.2, docs/gap.md).
     config : ModelConfig, optional
         Mode and soil damping switch of the base (default ``ModelConfig()``).
     density : float
@@ -108,7 +108,7 @@ class KimaBase:
 
     def __init__(self, tire=None, soil=None, config=None, density=1742.0, pressure_law=True):
         self.tire = tire or Tire.bridgestone_10_00_20()
-        self.soil = soil or Soil.test_field()
+        self.soil = soil or Soil.test_field_seed()
         self.config = config or ModelConfig()
         self.damping = bool(self.config.soil_damping)
         self.density = float(density)
@@ -253,7 +253,8 @@ class ClosedFormBase:
     tire : Tire, optional
         Uses ``r`` and ``b`` [m].
     soil : Soil, optional
-        Bekker, Mohr-Coulomb, Janosi, damping parameters (SI).
+        Bekker, Mohr-Coulomb, Janosi, damping parameters (SI); default
+        ``Soil.test_field_seed()``.
     damping : bool
         Run with soil damping.
     density : float
@@ -265,7 +266,7 @@ class ClosedFormBase:
 
     def __init__(self, tire=None, soil=None, damping=False, density=1742.0):
         self.tire = tire or Tire.bridgestone_10_00_20()
-        self.soil = soil or Soil.test_field()
+        self.soil = soil or Soil.test_field_seed()
         self.damping = bool(damping)
         self.density = float(density)
         self.name = f"closed_form(damping={'on' if self.damping else 'off'})"

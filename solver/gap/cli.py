@@ -43,7 +43,7 @@ def make_base_from_args(args):
     elif args.soil:
         soil = Soil.from_toml(args.soil)
     else:
-        soil = Soil.test_field()
+        soil = Soil.test_field_seed()
     cfg = load_base_config(args.base_config) if args.base_config else ModelConfig()
     if args.mode:
         cfg = cfg.replace(mode=args.mode)
@@ -128,7 +128,7 @@ def register(subparsers):
     p.add_argument("data", nargs="+", help="campaign CSV file(s) (docs/design.md §8); time-series runs have time_s")
     p.add_argument("--out", required=True, help="output folder (report.json, report.md, PNG plots)")
     p.add_argument("--tire", help="tire TOML (default: Bridgestone 10.00-20, seed Table 4.1)")
-    p.add_argument("--soil", help=f"soil TOML or preset {_SOILS} (default test_field, Tables 7.1/7.2)")
+    p.add_argument("--soil", help=f"soil TOML or preset {_SOILS} (default test_field_seed: seed Tables 7.1/7.2, the soil of the documented real cases)")
     p.add_argument("--base-config", help="ModelConfig TOML of the base model")
     p.add_argument("--mode", choices=("rigid", "deformable", "auto"), help="override the base mode")
     p.add_argument("--no-damping", action="store_true", help="run the base without soil damping")

@@ -17,7 +17,7 @@ import sys
 
 __all__ = ["register"]
 
-_SOILS = ("upland_sandy_loam", "identified", "test_field")
+_SOILS = ("upland_sandy_loam", "identified", "test_field", "test_field_seed")
 
 
 def _soil(name):
@@ -29,8 +29,8 @@ def _soil(name):
         from .reproduce import load_identified
 
         return load_identified()
-    if name == "test_field":
-        return Soil.test_field()
+    if name in ("test_field", "test_field_seed"):
+        return Soil.presets()[name]()
     return Soil.from_toml(name)
 
 

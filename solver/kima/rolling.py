@@ -1,9 +1,10 @@
 """The seed's measured rolling tests (ch. 6.4.2) re-predicted by ``steady_state`` for given soils.
 
 For comparing soil property files (e.g. the FE calibrations of ``kima fe calibrate``,
-docs/fe_calibration.md) with the seed's Table 7.1/7.2 soil on the four towed tests.
+docs/fe_calibration.md) and soil presets with the seed's Table 7.1/7.2 soil on the four towed tests.
 
-Command line: ``python -m solver.kima.rolling SOIL.toml [MORE.toml ...]``.
+Command line: ``python -m solver.kima.rolling [SOIL.toml ...] [--preset NAME ...] [--markdown]
+[--params]``; ``--markdown`` prints the tables docs/model.md "Soil presets" quotes.
 """
 
 import argparse
@@ -11,10 +12,11 @@ import math
 import sys
 
 from .._io import read_commented_csv
+from ..errors import KimaError, KimaValueError
 from ..model import Soil, Tire
 from .api import steady_state
 
-__all__ = ["repredict_rolling", "main"]
+__all__ = ["repredict_rolling", "params_markdown", "rolling_markdown", "main"]
 
 
 def repredict_rolling(soils, speed=0.25, mode="deformable"):
@@ -66,14 +68,72 @@ def repredict_rolling(soils, speed=0.25, mode="deformable"):
 
 
 
+def _soils_from_args(files, presets):
+    """label -> Soil: the files, then the presets, then the seed's soil (always shown)."""
+    soils = {p: Soil.from_toml(p) for p in files}
+    table = Soil.presets()
+    for name in presets:
+        if name not in table:
+            raise KimaValueError("--preset", f"must be one of {sorted(table)}, got {name!r}")
+        soils[name] = table[name]()
+    if "test_field_seed" not in presets:
+        soils["seed Tables 7.1/7.2"] = Soil.test_field_seed()
+    return soils
+
+
+def params_markdown(soils):
+    """Markdown table of the soils' parameters in the seed's units (kPa, mm, degrees).
+
+    >>> print(params_markdown({"seed": Soil.test_field_seed()}).splitlines()[2])
+    | seed | 51.6 | 1359 | 0.882 | 5.80 | 21.6 | 43.7 | 43.7 | 413 | 0.15 | 0.40 | 0.15 | 30.0 | 0.50 |
+    """
+    head = ("| soil | k_c [kPa/m^(n-1)] | k_phi [kPa/m^n] | n | c [kPa] | phi [deg] | K_x [mm] | K_y [mm] "
+            "| c_s [N s/m] | k_r | c1 | c2 | k_u [MPa/m] | c_h [s/m] |")
+    lines = [head, "|" + "---|" * head.count(" |")]
+    for label, s in soils.items():
+        lines.append(f"| {label} | {s.kc / 1e3:.1f} | {s.kphi / 1e3:.0f} | {s.n:.3f} | {s.c / 1e3:.2f} | "
+                     f"{math.degrees(s.phi):.1f} | {s.Kx * 1e3:.3g} | {s.Ky * 1e3:.3g} | {s.cs:.0f} | {s.kr:.2f} | "
+                     f"{s.c1:.2f} | {s.c2:.2f} | {s.ku / 1e6:.1f} | {s.reload_damping:.2f} |")
+    return "\n".join(lines)
+
+
+def rolling_markdown(rows, labels):
+    """Markdown table of :func:`repredict_rolling` rows: measured Fx / rut, then per soil
+    Fx [kN] / rut depth [mm] / sinkage [mm] (a clamped or unsolved point is marked)."""
+    head = "| test | measured Fx / rut | " + " | ".join(f"{k}: Fx / rut / sinkage" for k in labels) + " |"
+    lines = [head, "|" + "---|" * (2 + len(labels))]
+    for r in rows:
+        cells = []
+        for k in labels:
+            q = r[k]
+            mark = " (clamped)" if q["clamped"] else " (no free-rolling slip)" if not math.isfinite(q["slip"]) else ""
+            cells.append(f"{q['Fx_N'] / 1e3:.2f} kN / {q['rut_depth_m'] * 1e3:.1f} / {q['sinkage_m'] * 1e3:.1f} mm{mark}")
+        lines.append(f"| {r['load_N'] / 1e3:.0f} kN, {r['inflation_Pa'] / 1e3:.0f} kPa | "
+                     f"{r['Fx_measured_N'] / 1e3:.2f} kN / {r['rut_measured_m'] * 1e3:.1f} mm | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
-    """Print the rolling tests next to the predictions with each soil file (and the seed's soil)."""
+    """Print the rolling tests next to the predictions with each soil (and the seed's soil)."""
     ap = argparse.ArgumentParser(prog="python -m solver.kima.rolling", description=__doc__.splitlines()[0])
-    ap.add_argument("soils", nargs="+", help="Soil property files (TOML)")
+    ap.add_argument("soils", nargs="*", help="Soil property files (TOML)")
+    ap.add_argument("--preset", action="append", default=[],
+                    help=f"a Soil preset by name, repeatable ({', '.join(sorted(Soil.presets()))})")
+    ap.add_argument("--markdown", action="store_true", help="print Markdown tables (the ones the docs quote)")
+    ap.add_argument("--params", action="store_true", help="also print the soils' parameters")
     a = ap.parse_args(argv)
-    soils = {p: Soil.from_toml(p) for p in a.soils}
-    soils["seed Tables 7.1/7.2"] = Soil.test_field()
-    for r in repredict_rolling(soils):
+    try:
+        soils = _soils_from_args(a.soils, a.preset)
+    except KimaError as exc:
+        print(f"{ap.prog}: error: {exc}", file=sys.stderr)
+        return 1
+    rows = repredict_rolling(soils)
+    if a.params:
+        print(params_markdown(soils) + "\n")
+    if a.markdown:
+        print(rolling_markdown(rows, list(soils)))
+        return 0
+    for r in rows:
         print(f"{r['load_N'] / 1e3:.0f} kN {r['inflation_Pa'] / 1e3:.0f} kPa: measured Fx {r['Fx_measured_N'] / 1e3:.2f} kN "
               f"rut {r['rut_measured_m'] * 1e3:.1f} mm | " + " | ".join(
                   f"{k}: Fx {r[k]['Fx_N'] / 1e3:.2f} kN rut {r[k]['rut_depth_m'] * 1e3:.1f} mm sinkage "

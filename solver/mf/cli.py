@@ -32,8 +32,8 @@ def _soil(name):
 
     if name in (None, "upland_sandy_loam"):
         return Soil.upland_sandy_loam()
-    if name == "test_field":
-        return Soil.test_field()
+    if name in ("test_field", "test_field_seed"):
+        return Soil.presets()[name]()
     if name == "identified":
         from ..kima.reproduce import load_identified
 
@@ -114,7 +114,7 @@ def register(subparsers):
     f.add_argument("--out", required=True, help="output table CSV")
     f.add_argument("--tire", default=None, help="tire TOML (default: seed Table 4.1, Bridgestone 10.00-20)")
     f.add_argument("--soil", default="upland_sandy_loam",
-                   help="upland_sandy_loam, test_field, identified or a soil TOML")
+                   help="upland_sandy_loam, test_field, test_field_seed, identified or a soil TOML")
     f.add_argument("--loads", type=float, nargs="+", default=None, help="node loads [N] (default 10e3..40e3)")
     f.add_argument("--inflation", type=float, nargs="+", default=None, help="inflation pressures [Pa]")
     f.add_argument("--mode", default="deformable", choices=("rigid", "deformable", "auto"))

@@ -16,7 +16,7 @@ from ..errors import KimaError, KimaValueError
 from ..model import Soil, Tire
 from .api import steady_state
 
-__all__ = ["repredict_rolling", "params_markdown", "rolling_markdown", "main"]
+__all__ = ["repredict_rolling", "params_markdown", "rolling_markdown", "plot_slip_curves", "main"]
 
 
 def repredict_rolling(soils, speed=0.25, mode="deformable"):
@@ -110,7 +110,61 @@ def rolling_markdown(rows, labels):
             cells.append(f"{q['Fx_N'] / 1e3:.2f} kN / {q['rut_depth_m'] * 1e3:.1f} / {q['sinkage_m'] * 1e3:.1f} mm{mark}")
         lines.append(f"| {r['load_N'] / 1e3:.0f} kN, {r['inflation_Pa'] / 1e3:.0f} kPa | "
                      f"{r['Fx_measured_N'] / 1e3:.2f} kN / {r['rut_measured_m'] * 1e3:.1f} mm | " + " | ".join(cells) + " |")
+    lines.append("")
+    for k in labels:
+        rut = [r[k]["rut_depth_m"] / r["rut_measured_m"] for r in rows]
+        fx = [100.0 * (r[k]["Fx_N"] / r["Fx_measured_N"] - 1.0) for r in rows]
+        lines.append(f"- {k}: rut / measured {min(rut):.2f}-{max(rut):.2f}, towed force {min(fx):+.0f} … "
+                     f"{max(fx):+.0f} % vs measured")
     return "\n".join(lines)
+
+
+def plot_slip_curves(soils, png, load=34e3, inflation=500e3, speed=0.25, mode="deformable"):
+    """PNG of the steady Fx, My and sinkage against the slip for each soil (the rolling tests' tire).
+
+    Shows how the shear modulus K_x shapes the slip curve: Janosi-Hanamoto's
+    tau = tau_max (1 - exp(-j / K_x)) (seed eq. 4.9) reaches 95 % of tau_max at
+    j = 3 K_x, i.e. at a slip of about 3 K_x / l for a contact of length l.
+
+    Parameters
+    ----------
+    soils : dict
+        label -> :class:`Soil`.
+    png : str or Path
+        Output file.
+    load, inflation, speed : float
+        Wheel load [N], inflation pressure [Pa], travel speed [m/s].
+    mode : str
+        KIMA tire mode.
+    """
+    import matplotlib
+    import numpy as np
+
+    from .api import sweep
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    slips = np.concatenate([-np.geomspace(0.6, 1e-4, 60), [0.0], np.geomspace(1e-4, 0.6, 60)])
+    tire = Tire.bridgestone_10_00_20(inflation_pressure=inflation)
+    fig, axs = plt.subplots(1, 3, figsize=(13, 4.2), constrained_layout=True)
+    for label, soil in soils.items():
+        r = sweep(tire, soil, load, slips, 0.0, speed, mode=mode, allow_clamped=True)
+        for ax, y, k in zip(axs, (r.Fx / 1e3, r.My / 1e3, r.sinkage * 1e3), ("Fx", "My", "sinkage")):
+            ax.plot(slips, y, label=f"{label} (K_x {soil.Kx * 1e3:.3g} mm)")
+    for ax, yl in zip(axs, ("Fx [kN]", "My [kN m]", "sinkage [mm]")):
+        ax.set_xscale("symlog", linthresh=1e-3)
+        ticks = [-0.1, -0.01, -0.001, 0.0, 0.001, 0.01, 0.1]
+        ax.set_xticks(ticks, [f"{t:g}" for t in ticks], fontsize=8)
+        ax.set_xlabel("slip [-] (linear within ±0.001)")
+        ax.set_ylabel(yl)
+        ax.grid(alpha=0.3)
+        ax.axvline(0.0, color="k", lw=0.5)
+    axs[0].legend(fontsize=8)
+    fig.suptitle(f"steady state against slip: {load / 1e3:.0f} kN, {inflation / 1e3:.0f} kPa, {speed} m/s, {mode}")
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png
 
 
 def main(argv=None):
@@ -121,6 +175,7 @@ def main(argv=None):
                     help=f"a Soil preset by name, repeatable ({', '.join(sorted(Soil.presets()))})")
     ap.add_argument("--markdown", action="store_true", help="print Markdown tables (the ones the docs quote)")
     ap.add_argument("--params", action="store_true", help="also print the soils' parameters")
+    ap.add_argument("--plot", help="also write a PNG of Fx, My, sinkage against the slip at 34 kN, 500 kPa")
     a = ap.parse_args(argv)
     try:
         soils = _soils_from_args(a.soils, a.preset)
@@ -128,6 +183,8 @@ def main(argv=None):
         print(f"{ap.prog}: error: {exc}", file=sys.stderr)
         return 1
     rows = repredict_rolling(soils)
+    if a.plot:
+        plot_slip_curves(soils, a.plot)
     if a.params:
         print(params_markdown(soils) + "\n")
     if a.markdown:

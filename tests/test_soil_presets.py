@@ -136,3 +136,20 @@ def test_kima_model_steady_takes_both_presets(capsys):
                            mode="deformable")
         assert d["Fx"] == pytest.approx(ref.Fx, rel=1e-9) and d["sinkage"] == pytest.approx(ref.sinkage, rel=1e-9)
         assert math.isfinite(d["Fz"])
+
+
+def test_rolling_table_rows_and_errors(capsys):
+    """The docs/cosim.md §6 table: relative errors are model / measured - 1 of the rows given; an
+    unknown soil is a one-line error (exit 1)."""
+    from solver.cosim.rolling_table import ROLLING_SCENARIOS, main, rolling_markdown
+
+    assert [p.name for p in ROLLING_SCENARIOS] == [f"single_wheel_{n}.toml" for n in ROLLING]
+    assert all(p.is_file() for p in ROLLING_SCENARIOS)
+    row = {"Fz_N": 34e3, "inflation_Pa": 500e3, "Kt_N_per_m": 773e3, "Fx_N": -12e3, "Fx_measured_N": 8e3,
+           "Fx_fe_N": 6.38e3, "rut_depth_m": 0.015, "rut_measured_m": 0.030, "sinkage_m": 0.02, "slip": -0.01,
+           "residual_rel": 0.001, "soil": "x", "backend": "direct"}
+    md = rolling_markdown([row])
+    assert "- resisting force: +50 %;" in md and "- rut depth: -50 %." in md
+    assert "| 34 kN, 500 kPa (K_t 773 kN/m) | 12.00 | 8.00 | 6.38 | 15.0 | 30.0 | 20.0 | -0.0100 | +0.10 % |" in md
+    assert main(["--soil", "no_such_soil", "--quiet"]) == 1
+    assert "no_such_soil" in capsys.readouterr().err

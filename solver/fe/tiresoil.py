@@ -802,13 +802,21 @@ def towed_tests_table(rows, out):
         series = (("measured", f"{key}_measured{sfx}"), ("seed FE (deformable tire)", f"{key}_seed_fe{sfx}"),
                   ("this FE (reduced deformable tire)", f"{key}_fe{sfx}"))
         for k, (name, col) in enumerate(series):
-            a.bar(x + (k - 1) * 0.27, [scale * r.get(col, math.nan) for r in rows], 0.27, label=name)
+            vals = [scale * float(r.get(col, math.nan)) for r in rows]
+            a.bar(x + (k - 1) * 0.27, vals, 0.27, label=name)
+            for i, v in enumerate(vals):
+                if not math.isfinite(v):        # e.g. a rut behind a patch that has not passed yet
+                    a.text(x[i] + (k - 1) * 0.27, 0.5, "not evaluated", rotation=90, ha="center", va="bottom",
+                           fontsize=7)
         a.set_xticks(x, lab)
         a.set_ylabel(unit)
         a.grid(alpha=0.3, axis="y")
         a.legend(fontsize=8)
-    fig.suptitle(f"seed ch. 6.4.2 towed tests, test-field soil, 0.25 m/s: reduced deformable 3-D tire, "
-                 f"{rows[0].get('mesh', '')} mesh, {rows[0].get('travel_m', math.nan):g} m travel", fontsize=9)
+    sub = rows[0].get("subcycle")
+    tire = (f"calibrated 3-D tire subcycled {float(sub):.0f}x" if sub not in (None, "", 0, 0.0)
+            else "reduced deformable 3-D tire")
+    fig.suptitle(f"seed ch. 6.4.2 towed tests, test-field soil, 0.25 m/s: {tire}, "
+                 f"{rows[0].get('mesh', '')} mesh, {float(rows[0].get('travel_m', math.nan)):g} m travel", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "towed_tests_deformable.png", dpi=110)
     plt.close(fig)

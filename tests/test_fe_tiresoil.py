@@ -75,19 +75,30 @@ def test_projection_and_bucket_search_against_brute_force():
             assert nrm[2] > 0.9                                    # the top face's outward normal
 
 
-def _pressed_layers(D, T=0.05):
+MAT_STIFF = linear_elastic(320e6, 0.3, 1000.0)       # the upper layer's step is 6.6x the lower's smaller
+
+
+def _layers_model(D, T, factor, pf=0.1, up=MAT_STIFF):
+    """The two pressed layers with the upper (stiff) one as the subcycled tail (factor None: one step)."""
     lo = box_mesh(np.linspace(0, 0.1, 5), np.linspace(0, 0.1, 5), np.linspace(-0.1, 0, 5))
-    up = box_mesh(np.linspace(0, 0.1, 6), np.linspace(0, 0.1, 6), np.linspace(0, 0.05, 3))   # non-matching
-    m = stack(lo, up)
-    model = FEModel(m, [MAT_LO, MAT_UP])
+    upm = box_mesh(np.linspace(0, 0.1, 6), np.linspace(0, 0.1, 6), np.linspace(0, 0.05, 3))
+    m = stack(lo, upm)
+    model = FEModel(m, [MAT_LO, up])
     model.fix("lo_zmin", "z")
     for s in ("lo_xmin", "lo_xmax", "up_xmin", "up_xmax"):
         model.roller(s, "x")
     for s in ("lo_ymin", "lo_ymax", "up_ymin", "up_ymax"):
         model.roller(s, "y")
     model.prescribe_velocity("up_zmax", "z", _half_cos_velocity(-D, T), name="top")
-    c = SurfaceContact.from_model(model, "lo_zmax", "up_zmin", name="ss")
+    c = SurfaceContact.from_model(model, "lo_zmax", "up_zmin", name="ss", penalty_factor=pf)
     model.add_provider(c)
+    if factor is not None:
+        model.subcycle(lo.n_nodes, lo.n_elements, factor, [c])
+    return m, model, c
+
+
+def _pressed_layers(D, T=0.05):
+    m, model, c = _layers_model(D, T, None, pf=1.0, up=MAT_UP)
     r = run(model, ExplicitSettings(t_end=1.5 * T, rayleigh_alpha=200.0, progress=False, output_dir=None))
     return m, c, r
 
@@ -281,28 +292,6 @@ def test_cli_refuses_bad_input(tmp_path, capsys):
 
 
 # ---- subcycling (FEModel.subcycle; docs/fe_rolling.md "Subcycling the tire") ------------------------
-
-MAT_STIFF = linear_elastic(320e6, 0.3, 1000.0)       # the upper layer's step is 6.6x the lower's smaller
-
-
-def _layers_model(D, T, factor, pf=0.1, up=MAT_STIFF):
-    """The two pressed layers with the upper (stiff) one as the subcycled tail (factor None: one step)."""
-    lo = box_mesh(np.linspace(0, 0.1, 5), np.linspace(0, 0.1, 5), np.linspace(-0.1, 0, 5))
-    upm = box_mesh(np.linspace(0, 0.1, 6), np.linspace(0, 0.1, 6), np.linspace(0, 0.05, 3))
-    m = stack(lo, upm)
-    model = FEModel(m, [MAT_LO, up])
-    model.fix("lo_zmin", "z")
-    for s in ("lo_xmin", "lo_xmax", "up_xmin", "up_xmax"):
-        model.roller(s, "x")
-    for s in ("lo_ymin", "lo_ymax", "up_ymin", "up_ymax"):
-        model.roller(s, "y")
-    model.prescribe_velocity("up_zmax", "z", _half_cos_velocity(-D, T), name="top")
-    c = SurfaceContact.from_model(model, "lo_zmax", "up_zmin", name="ss", penalty_factor=pf)
-    model.add_provider(c)
-    if factor is not None:
-        model.subcycle(lo.n_nodes, lo.n_elements, factor, [c])
-    return m, model, c
-
 
 def test_subcycling_factor_one_is_bit_identical_and_eight_substeps_follow_the_closed_form():
     """Factor 1 reproduces the one-step run bit for bit; 8 substeps of the stiff upper layer (the

@@ -813,7 +813,7 @@ def _run(model, settings):
                              "initial stress / wave modulus")
     dt_el = eng.edt.copy()
     mass_scaled = False
-    sub = model.sub
+    sub = getattr(model, "sub", None)
     if sub is not None and (s.mass_scaling_dt is not None or sub.mass_scaling_dt is not None):
         e0 = sub.elem0
         for sl, target in ((slice(None, e0), s.mass_scaling_dt), (slice(e0, None), sub.mass_scaling_dt)):

@@ -109,7 +109,7 @@ Output = namedtuple("Output", "name unit description fmu tag")
 #: The energy accumulators of the dynamic step, after the flags in the output vector: the work [J]
 #: the wheel motion did on the tire-soil contact since the last reset, by mechanism
 #: (docs/model.md "Energy by mechanism"; 0 in steady states, ``contact_at`` and MF mode).  The
-#: first eight (:data:`MECHANISMS`) sum to the tire's wrench work -int (Fx vx + Fy vy + Fz vz + My omega) dt;
+#: first nine (:data:`MECHANISMS`) sum to the tire's wrench work -int (Fx vx + Fy vy + Fz vz + My omega) dt;
 #: ``E_traction`` is not part of that sum.
 ENERGIES = (
     Output("E_compaction", "J", "plastic work of the static normal stress on the virgin branch "
@@ -128,6 +128,9 @@ ENERGIES = (
     Output("E_carcass_rolling", "J", "rest of the spin work: the spin moment's levers about the wheel "
            "centre against the shear law's tread speed omega r (the deformable carcass's rolling work; "
            "0 for the rigid tire) [J]", "E_carcass_rolling", "J"),
+    Output("E_reload_loop", "J", "work of the static normal stress dissipated on the two-slope reload "
+           "loop's secant (reload_ratio < 1; its elastic share (d sigma/dz)/k_u excluded) [J]",
+           "E_reload_loop", "J"),
     Output("E_traction", "J", "work of the shear stress's forward force on the wheel's travel "
            "(thrust; not part of the sum of the others) [J]", "E_traction", "J"),
 )
@@ -192,7 +195,8 @@ INPUT_NAMES = tuple(i.name for i in INPUTS)
 #: FMU parameters passed to :class:`solver.Tire` (same names)
 TIRE_PARAMETERS = ("r", "b", "Kt", "Dt", "rim_radius", "inflation_pressure")
 #: FMU parameters passed to :class:`solver.Soil` (same names)
-SOIL_PARAMETERS = ("kc", "kphi", "n", "c", "phi", "Kx", "Ky", "cs", "kr", "c1", "c2", "ku", "reload_damping")
+SOIL_PARAMETERS = ("kc", "kphi", "n", "c", "phi", "Kx", "Ky", "cs", "kr", "c1", "c2", "ku", "reload_damping",
+                   "reload_ratio")
 
 #: one FMU parameter: ``name``, ``type`` (Real, Integer, Boolean, String), ``unit`` ("" none), ``description``
 Parameter = namedtuple("Parameter", "name type unit description")
@@ -234,10 +238,13 @@ FMU_PARAMETERS = (
               "front wheel's rut); joining at initialisation clears it; empty: own memory. Modes 0 and 1"),
     Parameter("reload_damping", "Real", "s/m", "soil damping factor c_h [s/m] on the unloading/reloading "
               "line of eq. (2.14), sigma (1 + c_h v_n) (not in the seed); 0 = the seed's elastic line"),
+    Parameter("reload_ratio", "Real", "", "reload stiffness ratio rho [-] in (0, 1] of the two-slope reload "
+              "loop (not in the seed): unloading on eq. (2.14)'s k_u, reloading on a secant of modulus "
+              "down to rho k_u; 1 = the seed's line"),
     Parameter("tire_pressure_law", "Boolean", "", "Kt, Dt are the 700 kPa values; scale them to "
               "inflation_pressure by the tire preset's law (Tire.at_pressure, seed Table 5.10, 500/700 kPa)"),
     Parameter("soil_file", "String", "", "soil property file ([soil] TOML, e.g. written by kima fe calibrate); "
-              "non-empty: its soil replaces kc ... reload_damping, which must keep their start values; "
+              "non-empty: its soil replaces kc ... reload_ratio, which must keep their start values; "
               "absolute path, or relative: FMU resources, then solver data, then the working directory"),
 )
 assert set(TIRE_PARAMETERS + SOIL_PARAMETERS) <= {p.name for p in FMU_PARAMETERS}

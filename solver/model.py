@@ -387,6 +387,14 @@ class Soil:
         rate v_n on the contact normal (the contact law of Hunt and Crossley), so unloading and reloading do
         not retrace each other and every cycle dissipates energy (docs/model.md
         "Soil hysteresis", not in the seed).  0 is the seed's elastic line.
+    reload_ratio : float
+        Reload stiffness ratio rho [-] in (0, 1] of the two-slope reload loop
+        (rate-independent hysteresis, docs/model.md "Soil hysteresis: the two-slope reload
+        loop", not in the seed): a column unloads on the eq. (2.14) line (k_u) and reloads on
+        a secant to the point where it left the virgin curve, of modulus down to rho k_u, so a
+        load-unload-reload cycle that lifts off dissipates (1/rho - 1) times the line's elastic
+        energy at any rate.  1 is the seed's line (bit for bit); property-file key
+        ``reload_ratio``.
     name : str
         Label.
     """
@@ -404,6 +412,7 @@ class Soil:
     c2: float = 0.15
     ku: float = 3.0e7
     reload_damping: float = 0.5
+    reload_ratio: float = 1.0
     name: str = "custom"
 
     def __post_init__(self):
@@ -426,6 +435,8 @@ class Soil:
             raise KimaValueError("c1", f"must be in [0, 1), got {self.c1}")
         if abs(self.c2) >= 1.0:
             raise KimaValueError("c2", f"must be in (-1, 1), got {self.c2}")
+        if not 0.0 < self.reload_ratio <= 1.0:
+            raise KimaValueError("reload_ratio", f"must be in (0, 1], got {self.reload_ratio}")
 
     def k_eq(self, b):
         """Bekker modulus kc/b + kphi [Pa/m^n] for a contact of width ``b`` [m]."""

@@ -85,6 +85,7 @@ def pack_params(tire, soil, config=None, mode=None, soil_damping=None):
     p[K.P_SIGX] = config.relaxation_length  # transient slip (dynamic step only)
     p[K.P_SIGY] = config.relaxation_length_lateral
     p[K.P_CH] = soil.reload_damping  # damping on the eq. (2.14) line (dynamic contact, rut memory)
+    p[K.P_RHO] = soil.reload_ratio  # two-slope reload loop (dynamic contact, rut memory); 1 = the line
     if soil.kc / tire.b + soil.kphi <= 0:  # eq. (4.1) modulus k = kc / b + kphi (Tire checks b > 0)
         raise KimaValueError("kphi", f"kc/b + kphi must be > 0 Pa/m^n, got {soil.kc / tire.b + soil.kphi} "
                                      f"for b = {tire.b} m")
@@ -420,7 +421,8 @@ class TireModel:
         self.gx, self.gw = quadrature(config.n_quad)
         self.state = np.zeros(K.NS)
         self.mem_tag = np.full(int(config.memory_cells), np.iinfo(np.int64).min, dtype=np.int64)
-        self.mem_z = np.zeros(int(config.memory_cells))
+        # the two-slope reload loop keeps each node's reload datum in a second block (kernels.RutMemory)
+        self.mem_z = np.zeros(int(config.memory_cells) * (2 if soil.reload_ratio < 1.0 else 1))
         self.outputs = np.zeros(K.NO)
         self._idx = {name: j for j, name in enumerate(K.OUTPUT_NAMES)}
         # one kernel: with both relaxation lengths 0 it is the seed's instantaneous step
@@ -476,13 +478,13 @@ class TireModel:
     def set_state(self, s):
         """Restore a state returned by :meth:`get_state` (same configuration)."""
         s = np.asarray(s, dtype=np.float64)
-        n = self.mem_z.size
-        if s.size != K.NS + 2 * n + K.NO:
-            raise KimaValueError("state", f"size {s.size} does not match this model ({K.NS + 2 * n + K.NO})")
+        n, nz = self.mem_tag.size, self.mem_z.size
+        if s.size != K.NS + n + nz + K.NO:
+            raise KimaValueError("state", f"size {s.size} does not match this model ({K.NS + n + nz + K.NO})")
         self.state[:] = s[:K.NS]
         self.mem_tag[:] = s[K.NS:K.NS + n].copy().view(np.int64)
-        self.mem_z[:] = s[K.NS + n:K.NS + 2 * n]
-        self.outputs[:] = s[K.NS + 2 * n:]
+        self.mem_z[:] = s[K.NS + n:K.NS + n + nz]
+        self.outputs[:] = s[K.NS + n + nz:]
 
     def reset(self):
         """Back to the initial state: undeflected carcass, virgin soil (also for the models it shares ruts with)."""
@@ -518,6 +520,10 @@ class TireModel:
                                                  f"{b.memory_cells}/{b.memory_dx}")
         if a.memory_cells == 0:
             raise KimaValueError("memory_cells", "the model has no rut memory to share (memory_cells = 0)")
+        if self.mem_z.size != other.mem_z.size:
+            raise KimaValueError("reload_ratio", "models sharing a rut memory must both use the two-slope reload "
+                                                 "loop (reload_ratio < 1) or both not, got "
+                                                 f"{self.soil.reload_ratio} and {other.soil.reload_ratio}")
         self.mem_tag, self.mem_z = other.mem_tag, other.mem_z
 
     def rut_profile(self, x0, x1):

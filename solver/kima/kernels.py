@@ -45,8 +45,8 @@ __all__ = [
 # ---- parameter indices ---------------------------------------------------
 (P_R, P_B, P_KT, P_DT, P_KC, P_KPHI, P_N, P_C, P_PHI, P_KX, P_KY, P_CS, P_KR,
  P_C1, P_C2, P_KU, P_DAMP, P_MODE, P_BRAKE, P_VEPS, P_DMAX, P_HMAX, P_MEMDX, P_PI, P_MYSEED,
- P_SIGX, P_SIGY, P_CH) = range(28)
-NP = 28
+ P_SIGX, P_SIGY, P_CH, P_RHO) = range(29)
+NP = 29
 
 # ---- dynamic state indices -------------------------------------------------
 S_DELTA, S_TIME, S_KSOIL, S_SLIPX, S_BETA, S_GEO = 0, 1, 2, 3, 4, 5
@@ -54,8 +54,8 @@ S_DELTA, S_TIME, S_KSOIL, S_SLIPX, S_BETA, S_GEO = 0, 1, 2, 3, 4, 5
 S_E0 = 6
 NS = S_E0 + NE
 # the accumulators, offsets from S_E0 / O_E0 (solver.contract.ENERGIES order)
-(E_COMP, E_ELAST, E_CS, E_CH, E_SLIP, E_DT, E_KT, E_ROLL, E_TRAC) = range(9)
-assert NE == 9
+(E_COMP, E_ELAST, E_CS, E_CH, E_SLIP, E_DT, E_KT, E_ROLL, E_LOOP, E_TRAC) = range(10)
+assert NE == 10
 
 # ---- records passed between the kernels -------------------------------------
 #: What one contact evaluation needs of the wheel motion: ``slip`` [-] (eq. 4.22),
@@ -66,7 +66,9 @@ assert NE == 9
 Kinematics = namedtuple("Kinematics", ("slip", "tan_a", "v", "sv", "x0", "sdir", "bristle"))
 #: The rut memory: ``tag`` (int64 node index held by each ring slot), ``z`` (float64
 #: largest past sinkage z_A [m] of the slot's node), ``dx`` node spacing [m].  Arrays of
-#: size 0: virgin soil everywhere.
+#: size 0: virgin soil everywhere.  With the two-slope reload loop (``p[P_RHO]`` < 1) ``z`` may
+#: hold a second block of the same size, ``z[n + slot]``: the reload datum z_f [m] of the slot's
+#: node (:func:`reload_secant`); without it every node is taken as fully unloaded.
 RutMemory = namedtuple("RutMemory", ("tag", "z", "dx"))
 #: One backward-Euler sub-step of the carcass: ``d`` total penetration r - z_centre [m],
 #: ``ddot`` its rate [m/s], ``hs`` the sub-step [s], ``delta_n`` the deflection at its start [m].
@@ -222,6 +224,140 @@ def reload_loop(sig, virgin, ch, vn):
     return s
 
 
+@njit
+def reload_secant(k, n, ku, rho, za, zf, zw):
+    """Two-slope reload loop of a soil column (rate-independent hysteresis, ``rho`` < 1).
+
+    docs/model.md "Soil hysteresis: the two-slope reload loop", an extension beyond the seed.
+    A column loaded on the virgin curve to z_A (stress sigma_A = k z_A^n, eq. 4.1) unloads on
+    Wong's line, eq. (2.14), sigma = sigma_A - k_u (z_A - z), which reaches 0 at
+    z_0 = z_A - sigma_A / k_u.  When the wheel surface rises above z_0 the reload datum z_f
+    follows it, at most up to z_A - (z_A - z_0) / rho; reloading then runs on the secant from
+    (z_f, 0) to (z_A, sigma_A), whose modulus sigma_A / (z_A - z_f) lies in [rho k_u, k_u], and
+    meets the virgin curve at z_A.  ``rho`` = 1 (and any turning point below z_0) is the line.
+
+    Parameters
+    ----------
+    k, n : float
+        Virgin law k z^n [Pa/m^n], [-].
+    ku : float
+        Unloading modulus k_u [Pa/m] (eq. 2.14).
+    rho : float
+        Reload stiffness ratio [-] in (0, 1].
+    za, zf : float
+        The column's largest past sinkage z_A [m] and reload datum z_f [m] (clamped here to
+        [z_A - (z_A - z_0) / rho, z_0]).
+    zw : float
+        Depth of the wheel surface [m].
+
+    Returns
+    -------
+    sigma : float
+        Static radial stress [Pa] (>= 0).
+    zline : float
+        ``zw`` on the unloading/reloading branch, ``-zw`` on the virgin curve (as
+        :func:`_sigma_static`).
+    fel : float
+        The elastic share of the branch's work, (d sigma / dz) / k_u in [rho, 1] (the rest is
+        the loop's dissipation, ``E_reload_loop``); 1 off the secant.
+    """
+    if za <= 0.0 or zw >= za:
+        return k * math.exp(n * math.log(zw)), -zw, 1.0  # eq. (4.1)
+    sa = k * math.exp(n * math.log(za))
+    z0 = za - sa / ku  # eq. (2.14) at sigma = 0
+    lo = za - (za - z0) / rho
+    if zf > z0:
+        zf = z0
+    if zf < lo:
+        zf = lo
+    if zw <= zf:
+        return 0.0, zw, 1.0
+    s = sa / (za - zf)  # secant modulus, rho k_u <= s <= k_u
+    return s * (zw - zf), zw, s / ku
+
+
+@njit
+def _sigma_secant(k, n, ku, rho, R, z, cosf, sinf, kin, rut):
+    """:func:`_sigma_static` with the two-slope reload loop: (sigma [Pa], zline [m], fel [-]).
+
+    z_A and the reload datum z_f are interpolated linearly between the memory nodes (a node
+    without its own z_f, e.g. a memory of one block, is fully unloaded: z_f at its bound).
+    """
+    zw = z - R * (1.0 - cosf)
+    if zw <= 0.0:
+        return 0.0, -1.0, 1.0
+    nt = rut.tag.shape[0]
+    u = (kin.x0 + kin.sdir * R * sinf) / rut.dx
+    j = int(math.floor(u))
+    f = u - j
+    za = 0.0
+    zf = 0.0
+    ext = rut.z.shape[0] >= 2 * nt
+    for side in range(2):
+        jj = j + side
+        wj = f if side == 1 else 1.0 - f
+        slot = jj % nt
+        if rut.tag[slot] == jj:
+            zaj = rut.z[slot]
+            za += wj * zaj
+            if ext:
+                zf += wj * rut.z[nt + slot]
+            elif zaj > 0.0:
+                zf += wj * (zaj - (k * math.exp(n * math.log(zaj)) / ku) / rho)
+    return reload_secant(k, n, ku, rho, za, zf, zw)
+
+
+@njit
+def _mem_update_secant(rut, x0, sdir, z, R, th1, th2, k, n, ku, rho, rw):
+    """Record z_A and the reload datum z_f at the memory nodes under the wheel (``rho`` < 1).
+
+    Nodes within the wheel's shadow [x0 - rw, x0 + rw] outside the contact arc [theta2,
+    theta1] (or all of them when ``z`` <= 0) are out of contact: their datum follows the wheel
+    up to its bound (:func:`reload_secant`).
+    """
+    nt = rut.tag.shape[0]
+    if nt == 0:
+        return
+    dx = rut.dx
+    ext = rut.z.shape[0] >= 2 * nt
+    xa = x0 + sdir * R * math.sin(th2)
+    xb = x0 + sdir * R * math.sin(th1)
+    ia = int(math.ceil(min(xa, xb) / dx))
+    ib = int(math.floor(max(xa, xb) / dx))
+    ja = int(math.ceil((x0 - rw) / dx))
+    jb = int(math.floor((x0 + rw) / dx))
+    for j in range(ja, jb + 1):
+        zw = -1e300  # out of contact
+        if z > 0.0 and ia <= j <= ib:
+            s = sdir * (j * dx - x0) / R
+            if s > 1.0:
+                s = 1.0
+            if s < -1.0:
+                s = -1.0
+            zw = z - R * (1.0 - math.sqrt(1.0 - s * s))  # depth of the circle at chord offset s R
+            if zw <= 0.0:
+                zw = -1e300
+        slot = j % nt
+        if rut.tag[slot] != j:
+            if zw <= 0.0:
+                continue
+            rut.tag[slot] = j
+            rut.z[slot] = zw
+            if ext:
+                rut.z[nt + slot] = zw - k * math.exp(n * math.log(zw)) / ku  # eq. (2.14) at sigma = 0
+            continue
+        za = rut.z[slot]
+        if zw >= za:  # virgin loading: the datum is the line's zero
+            rut.z[slot] = zw
+            if ext:
+                rut.z[nt + slot] = zw - k * math.exp(n * math.log(zw)) / ku
+        elif ext and za > 0.0:
+            zf = rut.z[nt + slot]
+            if zw < zf:  # the wheel rose above the datum: it follows, at most to its bound
+                lo = za - (k * math.exp(n * math.log(za)) / ku) / rho
+                rut.z[nt + slot] = zw if zw > lo else lo
+
+
 @njit("float64(float64, float64)")
 def substitute_radius(r, ratio):
     """Substitute-circle radius R [m] for tire radius ``r`` [m] and ``ratio`` = delta / z [-].
@@ -354,6 +490,7 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut, split):
     ky = p[P_KY]
     ku = p[P_KU]
     ch = p[P_CH]
+    rho = p[P_RHO]
     ifx = 0.0
     ify = 0.0
     ifz = 0.0
@@ -368,8 +505,11 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut, split):
     sch = 0.0
     ssc = 0.0
     scc = 0.0
+    ssp = 0.0   # and of the reload loop's dissipated share
+    scp = 0.0
     nq = gx.shape[0]
     hasmem = rut.tag.shape[0] > 0
+    secant = hasmem and rho < 1.0  # the two-slope reload loop (docs/model.md "Soil hysteresis")
     tr = kin.bristle > 0.5
     mags = 1.0 if tr else sv  # the seed's blend scales the shear stress
     stx = (1.0 - sv) * slip * p[P_SIGX]  # standing wheel: uniform shear displacement
@@ -390,20 +530,29 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut, split):
             sth = math.sin(th)
             if region == 0:
                 cosf, sinf = cth, sth
-                sig, zline = _sigma_static(k, n, ku, R, z, cth, sth, kin, rut)  # eq. (4.1)
             else:
                 thf = th1 - (th1 - thm) * (th - th2) / (thm - th2)  # eq. (2.24)
                 cosf = math.cos(thf)
                 sinf = math.sin(thf) if hasmem else 0.0
-                sig, zline = _sigma_static(k, n, ku, R, z, cosf, sinf, kin, rut)  # eq. (4.2)
+            fel = 1.0
+            if secant:
+                sig, zline, fel = _sigma_secant(k, n, ku, rho, R, z, cosf, sinf, kin, rut)
+            else:
+                sig, zline = _sigma_static(k, n, ku, R, z, cosf, sinf, kin, rut)  # eqs. (4.1), (4.2)
             if sig <= 0.0:
                 continue
             wsth = w * sth
             wcth = w * cth
             if split:
                 if zline >= 0.0:  # static stress on the unloading/reloading line (stored, recoverable)
-                    ssl += wsth * sig
-                    scl += wcth * sig
+                    if fel < 1.0:  # on the reload secant: the share 1 - fel of its work is the loop's loss
+                        ssp += wsth * ((1.0 - fel) * sig)
+                        scp += wcth * ((1.0 - fel) * sig)
+                        ssl += wsth * (fel * sig)
+                        scl += wcth * (fel * sig)
+                    else:
+                        ssl += wsth * sig
+                        scl += wcth * sig
                 else:  # virgin branch: the share d sigma/dz / k_u = n sigma / (z k_u) of its work is elastic
                     fel = n * sig / (-zline * ku)
                     if fel > 1.0:
@@ -445,11 +594,11 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut, split):
             irc += wsth * sig  # eq. (4.16), with b R (docs/model.md decision 3)
             if split:
                 its += wsth * tx
-    return ifx, ify, ifz, imy, imyc, imz, irc, its, ssl, scl, ssh, sch, ssc, scc
+    return ifx, ify, ifz, imy, imyc, imz, irc, its, ssl, scl, ssh, sch, ssc, scc, ssp, scp
 
 
 #: what :func:`_contact` hands to the energy split of :func:`step` when there is no contact
-_NO_PARTS = (0.0,) * 15
+_NO_PARTS = (0.0,) * 17
 
 
 @njit
@@ -509,7 +658,7 @@ def _contact(p, gx, gw, z, delta, vdown, kin, rut, out, split):
         out[O_ALPHA] = math.atan(kin.tan_a)
         return 0.0, _NO_PARTS
     z, R, th1, th2, thm, lcon, flags = geometry(p, z, delta, kin.slip, kin.sv)
-    ifx, ify, ifz, imy, imyc, imz, irc, its, ssl, scl, ssh, sch, ssc, scc = integrate(
+    ifx, ify, ifz, imy, imyc, imz, irc, its, ssl, scl, ssh, sch, ssc, scc, ssp, scp = integrate(
         p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut, split)
     sdir = kin.sdir
     bR = b * R
@@ -535,7 +684,7 @@ def _contact(p, gx, gw, z, delta, vdown, kin, rut, out, split):
     rut_depth = z - k * z ** n / p[P_KU]  # plastic depth after unloading to p = 0, eq. (2.14)
     out[O_RUT] = rut_depth if rut_depth > 0.0 else 0.0
     out[O_FLAG] = flags
-    return out[O_FZ], (bR, R, e, imy, imyc, its, ify, irc, ifz - its, ssl, scl, ssh, sch, ssc, scc)
+    return out[O_FZ], (bR, R, e, imy, imyc, its, ify, irc, ifz - its, ssl, scl, ssh, sch, ssc, scc, ssp, scp)
 
 
 #: Layout of the packed contact arguments of :func:`contact_packed` (a float64 array).
@@ -848,18 +997,19 @@ def _energy_split(state, parts, r, vt, wt, vy, zdot, hs):
     hs : float
         Sub-step [s]; the rates are taken at its end (backward Euler, as the forces).
     """
-    bR, R, e, t, tc, ts, ty, ss, sc, ssl, scl, ssh, sch, ssc, scc = parts
+    bR, R, e, t, tc, ts, ty, ss, sc, ssl, scl, ssh, sch, ssc, scc, ssp, scp = parts
     if bR == 0.0:
         return
     ve = vt
     w = bR * hs
     # the virgin branch is the rest of sigma
-    ssv = ss - ssl - ssh - ssc
-    scv = sc - scl - sch - scc
+    ssv = ss - ssl - ssh - ssc - ssp
+    scv = sc - scl - sch - scc - scp
     state[S_E0 + E_COMP] += w * (ssv * ve + scv * zdot)
     state[S_E0 + E_ELAST] += w * (ssl * ve + scl * zdot)
     state[S_E0 + E_CH] += w * (ssh * ve + sch * zdot)
     state[S_E0 + E_CS] += w * (ssc * ve + scc * zdot)
+    state[S_E0 + E_LOOP] += w * (ssp * ve + scp * zdot)
     state[S_E0 + E_SLIP] += w * (wt * r * t - vt * tc + zdot * ts + vy * ty)
     state[S_E0 + E_ROLL] += w * wt * ((R - r) * t - e * tc + e * ss)
     state[S_E0 + E_TRAC] += w * vt * tc
@@ -1072,7 +1222,11 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
         _energy_split(state, parts, r, sdir * vx, sdir * omega, vy, zdot, hs)
         state[S_DELTA] = delta
         add_flags(out, flags)
-        if z > 0.0:
+        if p[P_RHO] < 1.0:  # the two-slope reload loop also unloads the nodes the wheel left
+            _mem_update_secant(rut, xs, sdir, out[O_SINK] if z > 0.0 else 0.0, out[O_RSUB] if z > 0.0 else r,
+                               out[O_TH1], out[O_TH2], p[P_KC] / p[P_B] + p[P_KPHI], p[P_N], p[P_KU], p[P_RHO],
+                               max(out[O_RSUB], r))
+        elif z > 0.0:
             _mem_update(rut, xs, sdir, out[O_SINK], out[O_RSUB], out[O_TH1], out[O_TH2])
     state[S_TIME] += h
     for j in range(NE):

@@ -16,7 +16,7 @@ __all__ = ["RefParams", "ref_contact", "ref_steady", "RefTireModel", "MECHANISMS
 
 #: the soil mechanisms of the energy split (docs/model.md "Energy by mechanism"), then the carcass
 MECHANISMS = ("compaction", "soil_elastic", "soil_damping", "reload_damping", "shear_slip",
-              "carcass_damping", "carcass_spring", "carcass_rolling")
+              "carcass_damping", "carcass_spring", "carcass_rolling", "reload_loop")
 
 
 class RefParams:
@@ -31,6 +31,7 @@ class RefParams:
         self.Kx, self.Ky, self.cs, self.kr = soil.Kx, soil.Ky, soil.cs, soil.kr
         self.c1, self.c2, self.ku = soil.c1, soil.c2, soil.ku
         self.ch = soil.reload_damping
+        self.rho = soil.reload_ratio
         self.p_inflation = tire.inflation_pressure + tire.carcass_pressure
         self.damping = config.soil_damping if soil_damping is None else bool(soil_damping)
         self.mode = config.mode if mode is None else mode
@@ -69,6 +70,41 @@ def _sigma(P, R, z, th, x0, sdir, mem):
     return sig, line, virgin
 
 
+def _secant_sigma(P, R, z, th, x0, sdir, mem, datum):
+    """Static stress [Pa] with the two-slope reload loop (docs/model.md "Soil hysteresis").
+
+    Written from the law, not from the kernel: per point z_A and the reload datum z_f are
+    interpolated between the memory nodes (a node without a datum is fully unloaded), z_f is
+    kept within [z_A - (z_A - z_0)/rho, z_0] (z_0 = z_A - k z_A^n / k_u, eq. 2.14), and the
+    stress is the secant from (z_f, 0) to (z_A, k z_A^n) below z_A, eq. (4.1) above.
+    Returns (sigma, on-the-loop mask, virgin stress, elastic share of the secant's work).
+    """
+    zw = z - R * (1.0 - np.cos(th))
+    virgin = np.where(zw > 0.0, P.k * np.clip(zw, 0.0, None) ** P.n, 0.0)  # eq. (4.1)
+    u = np.atleast_1d(np.asarray(x0 + sdir * R * np.sin(th), dtype=float)) / P.dx
+    j = np.floor(u).astype(np.int64)
+    f = u - j
+
+    def node(a):
+        za = mem.get(int(a), 0.0)
+        zf = datum.get(int(a), za - P.k * za ** P.n / P.ku / P.rho) if (datum is not None and za > 0.0) else \
+            (za - P.k * za ** P.n / P.ku / P.rho if za > 0.0 else 0.0)
+        return za, zf
+
+    lo_n = np.array([node(a) for a in j]).reshape(-1, 2)
+    hi_n = np.array([node(a + 1) for a in j]).reshape(-1, 2)
+    za = (1.0 - f) * lo_n[:, 0] + f * hi_n[:, 0]
+    zf = (1.0 - f) * lo_n[:, 1] + f * hi_n[:, 1]
+    sa = P.k * np.clip(za, 0.0, None) ** P.n
+    z0 = za - sa / P.ku                        # eq. (2.14) at zero stress
+    zf = np.clip(zf, za - (za - z0) / P.rho, z0)
+    line = (zw > 0.0) & (zw < za) & (za > 0.0)
+    span = np.where(line, za - zf, 1.0)
+    sec = np.where(line, sa / span, P.ku)      # secant modulus
+    sig = np.where(line, np.clip(sec * (zw - zf), 0.0, None), virgin)
+    return sig, line & (sig > 0.0), virgin, np.where(line, sec / P.ku, 1.0)
+
+
 def _reload_damping(P, sig, line, virgin, vn):
     """Hunt-Crossley damping on the eq. (2.14) line (docs/model.md "Soil hysteresis").
 
@@ -82,7 +118,7 @@ def _reload_damping(P, sig, line, virgin, vn):
 
 
 def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, x0=0.0,
-                sdir=1.0, mem=None, bristle=False, motion=None):
+                sdir=1.0, mem=None, bristle=False, motion=None, datum=None):
     """Contact forces (dict, SI) at soil sinkage ``z`` [m] and deflection ``delta`` [m].
 
     ``bristle``: the transient-slip contact of the dynamic step (no ``sv`` on the
@@ -92,10 +128,12 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
     sdir v_x [m/s], the spin rate sdir omega [rad/s] and v_y [m/s]; with it the result
     has ``power``, the work rate [W] of each soil mechanism (``vdown`` the sinkage rate),
     formed point by point from the surface velocities (docs/model.md "Energy by mechanism").
+    ``datum``: the reload datum z_f [m] per memory node (dict) of the two-slope reload loop
+    (``P.rho`` < 1; missing nodes are fully unloaded).
     """
     res = dict(Fx=0.0, Fy=0.0, Fz=0.0, My=0.0, Mz=0.0, Rc=0.0, sinkage=0.0, deflection=delta,
                contact_length=0.0, R=P.r, theta1=0.0, theta2=0.0, clamped=False,
-               power=dict.fromkeys(MECHANISMS[:5] + ("carcass_rolling", "traction"), 0.0))
+               power=dict.fromkeys(MECHANISMS[:5] + ("carcass_rolling", "reload_loop", "traction"), 0.0))
     if z <= 0.0:
         return res
     R = P.r
@@ -122,7 +160,11 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
         th = 0.5 * (hi + lo) + half * P.gx
         w = P.gw * half
         thf = th if front else th1 - (th1 - thm) * (th - th2) / (thm - th2)  # eq. (2.24)
-        sig, line, virgin = _sigma(P, R, z, thf, x0, sdir, mem)
+        fsec = np.ones(np.shape(thf))
+        if P.rho < 1.0 and mem:
+            sig, line, virgin, fsec = _secant_sigma(P, R, z, thf, x0, sdir, mem, datum)
+        else:
+            sig, line, virgin = _sigma(P, R, z, thf, x0, sdir, mem)
         on = sig > 0.0
         s_static = np.where(on, sig, 0.0)
         if P.ch > 0.0 and mem is not None:  # the dynamic contact (rut memory)
@@ -160,6 +202,8 @@ def ref_contact(P, z, delta=0.0, slip=0.0, tan_a=0.0, v=1.0, vdown=0.0, sv=1.0, 
             pw["carcass_rolling"] += np.sum(w * wt * (tx * (R - e * np.cos(th) - P.r) + e * sig * np.sin(th)))
             zw = z - R * (1.0 - np.cos(thf))
             fel = np.where(line, 1.0, np.minimum(P.n * s_static / (np.maximum(zw, 1e-300) * P.ku), 1.0))
+            pw["reload_loop"] += np.sum(w * np.where(line, 1.0 - fsec, 0.0) * s_static * vn)
+            fel = np.where(line, fsec, fel)
             pw["soil_elastic"] += np.sum(w * fel * s_static * vn)
             pw["compaction"] += np.sum(w * (1.0 - fel) * s_static * vn)
             pw["reload_damping"] += np.sum(w * s_ch * vn)
@@ -202,6 +246,7 @@ class RefTireModel:
         self.P = RefParams(tire, soil, config)
         self.delta = 0.0
         self.mem = {}
+        self.datum = {}     # reload datum z_f per node (two-slope reload loop, rho < 1)
         self.q = 0.0        # longitudinal transient slip, wheel frame
         self.beta = 0.0     # lateral transient state tan(alpha)
         self.g = 0.0        # rolling shape of the contact: sign = entry side, |g| = rolling factor
@@ -253,6 +298,30 @@ class RefTireModel:
         tan_a = float(np.clip(vy / max(v, self.P.veps), -math.tan(math.radians(89)), math.tan(math.radians(89))))
         return slip, tan_a, sv, sdir
 
+    def _update_loop(self, res, xs, sdir):
+        """Memory of the two-slope reload loop: z_A and the datum z_f of the nodes under the wheel."""
+        P = self.P
+        zs, R = res["sinkage"], res["R"]
+        inside = set()
+        if zs > 0.0:
+            xa, xb = xs + sdir * R * math.sin(res["theta2"]), xs + sdir * R * math.sin(res["theta1"])
+            for node in range(math.ceil(min(xa, xb) / P.dx), math.floor(max(xa, xb) / P.dx) + 1):
+                th = math.asin(min(max(sdir * (node * P.dx - xs) / R, -1.0), 1.0))
+                zw = zs - R * (1.0 - math.cos(th))
+                if zw > 0.0:
+                    inside.add(node)
+                    if zw >= self.mem.get(node, 0.0):          # virgin loading
+                        self.mem[node] = zw
+                        self.datum[node] = zw - P.k * zw ** P.n / P.ku
+                    elif zw < self.datum[node]:               # the datum follows the wheel up
+                        za = self.mem[node]
+                        self.datum[node] = max(zw, za - P.k * za ** P.n / P.ku / P.rho)
+        rw = max(R if zs > 0.0 else 0.0, P.r)
+        for node in range(math.ceil((xs - rw) / P.dx), math.floor((xs + rw) / P.dx) + 1):
+            if node in self.mem and node not in inside:     # out of contact: fully unloaded
+                za = self.mem[node]
+                self.datum[node] = za - P.k * za ** P.n / P.ku / P.rho
+
     def step(self, x, z, vx, vy, vz, omega, h):
         """Advance by ``h`` [s]; returns the contact dict at the end of the step."""
         P = self.P
@@ -272,7 +341,8 @@ class RefTireModel:
             motion = (sdir * vx, sdir * omega, vy)
             if P.mode == "rigid":
                 delta = 0.0
-                res = ref_contact(P, d, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, self.mem, tr, motion)
+                res = ref_contact(P, d, 0.0, slip, tan_a, v, ddot, sv, xs, sdir, self.mem, tr, motion,
+                                  self.datum)
             else:
                 dfree = dn * P.Dt / (P.Dt + P.Kt * hs)
                 if d <= dfree:
@@ -281,7 +351,7 @@ class RefTireModel:
                     def g(dl, slip=slip, tan_a=tan_a, sv=sv, sdir=sdir):
                         rate = (dl - dn) / hs
                         fz = ref_contact(P, d - dl, dl, slip, tan_a, v, ddot - rate, sv, xs, sdir, self.mem,
-                                         tr)["Fz"]
+                                         tr, None, self.datum)["Fz"]
                         return P.Kt * dl + P.Dt * rate - max(fz, 0.0)
                     hi = min(d, P.dmax)
                     if g(hi) <= 0.0:
@@ -291,13 +361,15 @@ class RefTireModel:
                     else:
                         delta = brentq(g, dfree, hi, xtol=1e-15, rtol=1e-15, maxiter=200)
                 res = ref_contact(P, d - delta, delta, slip, tan_a, v, ddot - (delta - dn) / hs, sv, xs,
-                                  sdir, self.mem, tr, motion)
+                                  sdir, self.mem, tr, motion, self.datum)
                 self.energy["carcass_spring"] += P.Kt * delta * (delta - dn)       # eq. (4.17)
                 self.energy["carcass_damping"] += P.Dt * (delta - dn) ** 2 / hs
             for key, val in res["power"].items():
                 self.energy[key] += val * hs
             self.delta = delta
-            if res["sinkage"] > 0.0:
+            if P.rho < 1.0:
+                self._update_loop(res, xs, sdir)
+            elif res["sinkage"] > 0.0:
                 R, zs = res["R"], res["sinkage"]
                 xa, xb = xs + sdir * R * math.sin(res["theta2"]), xs + sdir * R * math.sin(res["theta1"])
                 for node in range(math.ceil(min(xa, xb) / P.dx), math.floor(max(xa, xb) / P.dx) + 1):

@@ -193,3 +193,101 @@ def test_drop_settled_depth_converges_under_step_halving(mode):
     # Richardson estimate of the error left at the finest step (first order: about the last
     # difference): ~1 mm of ~0.2 m at 0.125 ms, ~7 mm at 1 ms (the impact's penetration)
     assert abs(diffs[-1]) < 6e-3 * finals[-1]
+
+
+# ------------------------------------------- the two-slope reload loop (reload_ratio)
+def _lift_cycles(model_cls, rho, period=0.2, amp=0.01, steps=1000, cycles=2, ch=0.0):
+    """Rigid wheel pressed to 80 mm, then lifted off by ``amp`` and pressed back (cosine), ``cycles`` times.
+
+    Returns per step (z_centre, Fz, E_reload_loop, work done on the soil since the cycles began).
+    """
+    m = model_cls(TIRE, SOIL.replace(reload_ratio=rho, reload_damping=ch), ModelConfig(mode="rigid"))
+    h = 2e-4
+    z0, z = TIRE.r - 0.08, TIRE.r
+    while z > z0:
+        m.step(0.0, z, 0.0, 0.0, -0.2, 0.0, h)
+        z -= 0.2 * h
+    w, h = 2.0 * math.pi / period, period / steps
+    hist, work, zprev = [], 0.0, z0
+    fprev = m.step(0.0, z0, 0.0, 0.0, 0.0, 0.0, h)["Fz"]
+    for k in range(1, cycles * steps + 1):
+        t = k * h
+        zz = z0 + amp * (1.0 - math.cos(w * t))
+        o = m.step(0.0, zz - amp * w * math.sin(w * t) * h, 0.0, 0.0, amp * w * math.sin(w * t), 0.0, h)
+        fz = o["Fz"]
+        e = o["E_reload_loop"] if hasattr(o, "as_dict") else o["energy"]["reload_loop"]
+        work += -0.5 * (fz + fprev) * (zz - zprev)
+        hist.append((zz, fz, e, work))
+        fprev, zprev = fz, zz
+    return np.array(hist)
+
+
+def test_reload_ratio_one_is_the_line():
+    m = TireModel(TIRE, SOIL, ModelConfig(mode="rigid"))
+    assert SOIL.reload_ratio == 1.0 and m.mem_z.size == m.mem_tag.size     # no datum block
+    assert m.get_state().size == K.NS + 2 * m.mem_tag.size + K.NO
+    a = _lift_cycles(TireModel, 1.0, cycles=1)
+    assert np.all(a[:, 2] == 0.0)                                            # no loop term at all
+    assert abs(a[-1, 3]) < 1e-3 * LOAD * 0.01                                # the line returns its work
+    # the law itself at rho = 1 is eq. (2.14): k z_A^n - k_u (z_A - z)
+    k, n, ku, za = 1.6e6, 0.97, 3e7, 0.08
+    for zw in (0.0755, 0.077, 0.079):
+        s, zl, fel = K.reload_secant(k, n, ku, 1.0, za, za - 0.01, zw)
+        assert s == pytest.approx(k * za ** n - ku * (za - zw), rel=1e-12) and fel == pytest.approx(1.0) and zl == zw
+
+
+def test_reload_secant_closed_form_loop_energy_and_continuity():
+    k, n, ku, za = 1.6e6, 0.97, 3e7, 0.08
+    sa = k * za ** n
+    z0 = za - sa / ku
+    for rho in (0.2, 0.5, 0.9):
+        lo = za - (za - z0) / rho
+        # unload on the line (datum z_0) to lift-off, the datum follows to its bound, reload on the secant
+        zu = np.linspace(za, lo - 0.002, 4001)
+        su = np.array([K.reload_secant(k, n, ku, rho, za, z0, zw)[0] for zw in zu])
+        zr = zu[::-1]
+        sr = np.array([K.reload_secant(k, n, ku, rho, za, lo, zw)[0] for zw in zr])
+        W = np.trapezoid(sr, zr) + np.trapezoid(su, zu)   # reload work in - unload work out
+        assert W == pytest.approx(sa ** 2 / (2 * ku) * (1.0 / rho - 1.0), rel=1e-5)
+        assert np.all(sr[zr > lo] >= su[::-1][zr > lo] - 1e-9)        # reload above unload: W > 0
+        # continuity: at the turning point (datum), where reload meets the virgin curve (z_A), in z_f
+        assert K.reload_secant(k, n, ku, rho, za, lo, lo + 1e-12)[0] == pytest.approx(0.0, abs=1e-3)
+        top = K.reload_secant(k, n, ku, rho, za, lo, za - 1e-12)[0]
+        assert top == pytest.approx(sa, rel=1e-9) and K.reload_secant(k, n, ku, rho, za, lo, za)[0] == sa
+        mid = 0.5 * (lo + za)
+        assert K.reload_secant(k, n, ku, rho, za, lo + 1e-12, mid)[0] == pytest.approx(
+            K.reload_secant(k, n, ku, rho, za, lo, mid)[0], rel=1e-8)
+        fel = K.reload_secant(k, n, ku, rho, za, lo, mid)[2]
+        assert fel == pytest.approx(rho, rel=1e-12)                    # softest secant: rho k_u
+
+
+@pytest.mark.parametrize("rho", [0.3, 0.6])
+def test_kernel_matches_reference_and_the_loop_closes_the_energy(rho):
+    a = _lift_cycles(TireModel, rho, cycles=1)
+    b = _lift_cycles(RefTireModel, rho, cycles=1)
+    nb = len(b)
+    assert np.max(np.abs(a[:nb, 1] - b[:, 1])) < 1e-9 * LOAD
+    assert a[nb - 1, 2] == pytest.approx(b[-1, 2], rel=1e-9)
+    # the wheel lifts off completely: each cycle loses (1/rho - 1) of the elastic energy, all in E_reload_loop,
+    # and the work done on the soil over the cycle is that loss (the line part is returned)
+    per = a[nb - 1, 2]
+    assert per > 0.0 and a[nb - 1, 3] == pytest.approx(per, rel=2e-2)  # trapezoid work sampling
+    # rho and 1 - rho of the secant's work: twice the loss factor (1/rho - 1) ratio between two ratios
+    c = _lift_cycles(TireModel, 0.5, cycles=1)
+    assert per / c[-1, 2] == pytest.approx((1.0 / rho - 1.0) / (1.0 / 0.5 - 1.0), rel=2e-2)
+
+
+def test_loop_energy_does_not_depend_on_the_rate():
+    base = _lift_cycles(TireModel, 0.5, period=0.2, cycles=1)[-1, 2]
+    for period in (0.1, 0.4):   # twice and half the speed
+        assert _lift_cycles(TireModel, 0.5, period=period, cycles=1)[-1, 2] == pytest.approx(base, rel=1e-6)
+    # with c_h it composes: the Hunt-Crossley part on top is rate dependent, the loop term is not
+    assert _lift_cycles(TireModel, 0.5, period=0.1, cycles=1, ch=0.5)[-1, 2] > 0.0
+
+
+def test_reload_ratio_bad_input_names_the_field():
+    from solver.errors import KimaValueError
+    for bad in (float("nan"), 0.0, -0.2, 1.5, float("inf")):
+        with pytest.raises(KimaValueError) as ei:
+            SOIL.replace(reload_ratio=bad)
+        assert ei.value.field == "reload_ratio"

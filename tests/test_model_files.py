@@ -53,7 +53,7 @@ def test_toml_seed_units_are_converted(tmp_path):
     p = tmp_path / "seed.toml"
     p.write_text("[soil]\nkc_kPa = 65.5\nkphi_kPa = 1418\nn = 0.97\nc_kPa = 2.2\nphi_deg = 39.4\n"
                  "Kx_mm = 61\nKy_mm = 20\ncs_kNs_per_m = 0.28\nkr = 0.15\nc1 = 0.4\nc2 = 0.15\n"
-                 "ku_kPa_per_m = 3e4\nreload_damping = 0.5\n")
+                 "ku_kPa_per_m = 3e4\nreload_damping = 0.5\nreload_ratio = 1.0\n")
     s = Soil.from_toml(p)
     ref = Soil.upland_sandy_loam()
     for f in ("kc", "kphi", "n", "c", "phi", "Kx", "Ky", "cs"):
@@ -87,7 +87,7 @@ def test_missing_file(tmp_path):
 
 def _complete_soil_text(**change):
     d = {"kc": 65.5e3, "kphi": 1418e3, "n": 0.97, "c": 2.2e3, "phi": 0.6877, "Kx": 0.061, "Ky": 0.02,
-         "cs": 280.0, "kr": 0.15, "c1": 0.4, "c2": 0.15, "ku": 3e7, "reload_damping": 0.5}
+         "cs": 280.0, "kr": 0.15, "c1": 0.4, "c2": 0.15, "ku": 3e7, "reload_damping": 0.5, "reload_ratio": 1.0}
     d.update(change)
     return "[soil]\n" + "".join(f"{k} = {v}\n" for k, v in d.items() if v is not None)
 

@@ -180,7 +180,8 @@ def energy_summary(acc, dke, Y=None, wheel_names=None):
         max(|applied|, |dKE| + |dPE| + |E_tires|) (0 if nothing moved), ``input_lag_J``;
         with ``Y``: ``mechanisms_J`` (mechanism -> work summed over the wheels: ``compaction_J``,
         ``soil_elastic_J``, ``soil_damping_J``, ``reload_damping_J``, ``shear_slip_J``,
-        ``carcass_damping_J``, ``carcass_spring_J``), ``traction_J`` (the shear's thrust work on
+        ``carcass_damping_J``, ``carcass_spring_J``, ``carcass_rolling_J``, ``reload_loop_J``: the
+        two-slope reload loop's dissipation, docs/model.md "Soil hysteresis"), ``traction_J`` (the shear's thrust work on
         the wheels, not in the sum), ``tires_mechanisms_J`` (their sum), ``tires_unsplit_J`` =
         E_tires + input lag - the sum (yaw work of Mz, sub-step sampling, tires without
         accumulators), ``closure_J`` / ``closure_rel`` = applied - dKE - dPE - mechanisms -

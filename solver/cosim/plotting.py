@@ -119,7 +119,8 @@ _MECH_LABELS = {"compaction_J": "soil compaction (plastic)", "soil_elastic_J": "
                 "soil_damping_J": "soil damping c_s", "reload_damping_J": "reload damping c_h",
                 "shear_slip_J": "shear slip", "carcass_damping_J": "carcass damping D_t",
                 "carcass_spring_J": "carcass spring K_t (stored)",
-                "carcass_rolling_J": "carcass rolling (spin-moment levers)"}
+                "carcass_rolling_J": "carcass rolling (spin-moment levers)",
+                "reload_loop_J": "reload loop (two-slope, rate-independent)"}
 
 
 def _plot_energy(scn, results, summary, path):

@@ -792,6 +792,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     kb = cyc[0][0]["b"]
     kcyc = F.bekker_pressure(kb, 1.0, 0.0, L, f71["kc"], f71["kphi"], f71["n"], 0.0)  # k = kc/b + kphi
     fc = fit_cycles(cyc, kcyc, f71["n"])
+    frr, rho = fit_cycles_reload_ratio(fc, kcyc, f71["n"], base_soil or Soil.test_field())  # two-slope loop
     fku, fwong, fch, feta = fc["ku"], fc["ku_wong"], fc["ch"], fc["eta"]
     rep["fits"]["unload_reload"] = fku.as_dict()
     if fwong is not None:
@@ -801,6 +802,8 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
         rep["fits"]["reload_loss_rate_independent"] = feta.as_dict()
     if fc["rate"] is not None:
         rep["fits"]["loop_loss_rate_exponent"] = fc["rate"].as_dict()
+    if frr is not None:
+        rep["fits"]["reload_ratio"] = frr.as_dict()
     zA, pA, zc, pc, vnc = fc["points"]
     _plot(fku, report_dir / "fit_unload_reload.png", "z", ("zA",),
           lambda d: F.unload_pressure(d["zA"], np.interp(d["zA"], zA, pA), d["z"], fku["ku"]), rep,
@@ -819,7 +822,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     ch = max(fch["ch"], 0.0) if fch is not None else base.reload_damping
     soil = base.replace(kc=law["kc"], kphi=law["kphi"], n=law["n"], cs=max(cs, 0.0), c=max(f72["c"], 0.0),
                         phi=f72["phi"], Kx=f72["K"], Ky=f72["K"], ku=fku["ku"], reload_damping=ch,
-                        name=f"fe_calibrated_{name}")
+                        reload_ratio=rho, name=f"fe_calibrated_{name}")
     rep["soil"] = dataclasses.asdict(soil)
     _plot_cycles(cyc, fc, kcyc, f71["n"], soil, report_dir / "cycles.png", rep)
     rep["round_trip"] = round_trip(soil, recs, L)
@@ -850,6 +853,7 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
     if f72["c"] < 0.0:
         notes.append(f"c fitted {f72['c']:.4g} Pa (< 0): written as 0")
     notes.append(rep["reload_damping"]["note"])
+    notes.append(_reload_ratio_note(frr, rho))
     warn = [f"{k}: {w}" for k, d in rep["fits"].items() for w in d["warnings"]]
     if warn:
         notes.append("fit warnings: " + " | ".join(warn))
@@ -1093,6 +1097,36 @@ def _plot(fr, path, xvar, group_by, model, rep, title, xlabel, ylabel=None):
     rep["figures"].append(Path(path).name)
 
 
+def fit_cycles_reload_ratio(fc, k, n, base):
+    """The two-slope reload loop's ratio rho from the loops of :func:`fit_cycles` (docs/model.md).
+
+    Returns ``(FitResult or None, rho to write)``: the fit of :func:`solver.fe.fit.fit_reload_ratio`
+    on the loops with the KIMA p_A = k z_A^n and the fitted k_u; the value written is the fit
+    when it identifies rho, else ``base.reload_ratio`` (fewer than 2 loops, or loops that never
+    reach eq. 2.14's zero-stress depth, where the law has its loss).
+    """
+    loops = [{"zA": lp["zA"], "pA": k * lp["zA"] ** n, "z": lp["z"], "W": lp["W"], "v": lp["v"]}
+             for lp in fc["paths"]]
+    if len(loops) < 2:
+        return None, base.reload_ratio
+    fr = F.fit_reload_ratio(loops, fc["ku"]["ku"])
+    usable = not any(w.startswith("rho: no loop") for w in fr.warnings)
+    return fr, (fr["rho"] if usable else base.reload_ratio)
+
+
+def _reload_ratio_note(fr, rho):
+    """The calibrated file's note on reload_ratio."""
+    if fr is None:
+        return f"reload_ratio not fitted (fewer than 2 loops): {rho:g}"
+    lo, hi = fr.interval("rho")
+    txt = (f"reload_ratio (two-slope reload loop) fitted {fr['rho']:.4g} [{lo:.3g}, {hi:.3g}] to "
+           f"{fr.data['W'].size} loop energies (relative RMSE {100 * fr.rmse:.3g} %), written {rho:.4g}")
+    if rho < 1.0:
+        txt += ("; it and reload_damping were each fitted alone to the same loops: for lift-off cycles they add "
+                "up (use reload_damping = 0 with it for the rate-independent law)")
+    return txt
+
+
 def _reload_damping_summary(fc, base):
     """What the loops say about the reload damping: value, form, rate dependence (JSON-able + a note)."""
     fch, feta, rate = fc["ch"], fc["eta"], fc["rate"]
@@ -1260,6 +1294,9 @@ def _report_md(rep, f71, fdeep, f72, fku, fwong):
           f"{c['ch_this_loop']:.3g} |")
     rd = rep["reload_damping"]
     a(f"\nReload damping: {rd['note']}.")
+    if "reload_ratio" in rep["fits"]:
+        a(f"\nTwo-slope reload loop: reload_ratio = {_ci_txt(rep['fits']['reload_ratio'], 'rho', 1.0)} [-] "
+          f"(R² {rep['fits']['reload_ratio']['r2']:.3g}); written: {rep['soil']['reload_ratio']:.4g}.")
     a("\n## Notes\n")
     for n in rep["notes"]:
         a(f"- {n}")

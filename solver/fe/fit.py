@@ -14,7 +14,11 @@ from the Jacobian at the optimum, an identifiability check and a residual plot:
 - the KIMA reload damping on that line (docs/model.md "Soil hysteresis", Hunt-Crossley)
   ``p = p_line (1 + c_h v_n)``, reloading at most the virgin ``k z^n``, unloading at least 0
   -> c_h from the energy lost per load-unload-reload loop (``fit_reload_damping``), and
-  the rate-independent alternative ``p = p_line (1 + eta sgn v_n)`` -> eta.
+  the rate-independent alternative ``p = p_line (1 + eta sgn v_n)`` -> eta;
+- the KIMA two-slope reload loop (docs/model.md "Soil hysteresis: the two-slope reload loop"):
+  unloading on eq. 2.14's k_u, reloading on a secant to (z_A, p_A) from a datum that follows the
+  plate up to at most z_A - (p_A / k_u) / rho -> the reload stiffness ratio rho
+  (``fit_reload_ratio``, with the path law ``reload_secant_pressure``).
 
 Intervals: ``cov = s^2 (J^T J)^-1`` with ``s^2 = RSS / (m - p)``, half-width
 ``t_{0.975, m-p} sqrt(diag cov)``. They assume independent errors of equal
@@ -44,7 +48,7 @@ from ..errors import KimaValueError
 
 __all__ = ["richardson_pair", "bekker_pressure", "janosi_shear", "unload_pressure", "reload_line_pressure", "loop_energy",
            "FitResult", "fit_pressure_sinkage", "fit_shear", "fit_unload_reload", "fit_reload_damping",
-           "loss_rate_exponent", "richardson", "COND_LIMIT", "CORR_LIMIT", "RELWIDTH_LIMIT", "R2_LIMIT"]
+           "reload_secant_pressure", "fit_reload_ratio", "loss_rate_exponent", "richardson", "COND_LIMIT", "CORR_LIMIT", "RELWIDTH_LIMIT", "R2_LIMIT"]
 
 #: Scaled-Jacobian condition number above which a fit is flagged ill-conditioned.
 COND_LIMIT = 1e4
@@ -705,6 +709,130 @@ def fit_reload_damping(loops, ku, k, n, form="rate"):
     if fr[name] > 0 and np.allclose(fun([fr[name]]), fun([2.0 * fr[name]]), rtol=1e-6):
         fr.warnings.append(f"{name}: the loop energy saturates (unloading at 0, reloading at the virgin "
                            "curve): the law cannot lose that much energy; the value is a bound")
+    return fr
+
+
+def reload_secant_pressure(zA, pA, z, ku, rho):
+    """Pressure [Pa] along a sinkage path on the KIMA two-slope reload loop (rate-independent).
+
+    The law of ``solver.kima.kernels.reload_secant`` for one soil column, written again here
+    from docs/model.md "Soil hysteresis: the two-slope reload loop": from the virgin point
+    (z_A, p_A) the column unloads on eq. 2.14, ``p = p_A - k_u (z_A - z)``, which is 0 at
+    z_0 = z_A - p_A / k_u; the reload datum z_f (first z_0) follows the plate where it rises
+    above it, at most to z_A - (z_A - z_0) / rho; the pressure is the secant from (z_f, 0) to
+    (z_A, p_A), at least 0.
+
+    Parameters
+    ----------
+    zA, pA : float
+        Sinkage [m] and pressure [Pa] where the unloading began.
+    z : array_like
+        The path [m] (<= z_A), in time order.
+    ku : float
+        Unloading modulus [Pa/m] (eq. 2.14).
+    rho : float
+        Reload stiffness ratio [-] in (0, 1] (1: eq. 2.14 both ways).
+
+    Returns
+    -------
+    ndarray
+        Pressure [Pa] at each point of the path.
+
+    A full lift-off loop loses (1/rho - 1) times the line's elastic energy p_A^2 / (2 k_u):
+
+    >>> z = np.r_[np.linspace(0.02, 0.0, 201), np.linspace(0.0, 0.02, 201)]
+    >>> W = loop_energy(z, reload_secant_pressure(0.02, 6e5, z, 1e8, 0.5))
+    >>> round(W / (6e5 ** 2 / 2e8), 6)
+    1.0
+    """
+    z = _check("z", z)
+    if not 0.0 < rho <= 1.0:
+        raise KimaValueError("rho", f"must be in (0, 1], got {rho}")
+    z0 = zA - pA / ku                      # eq. 2.14 at p = 0
+    lo = zA - (zA - z0) / rho              # how far the datum may follow the plate up
+    zf, out = z0, np.empty_like(z)
+    for i, zi in enumerate(z):
+        if zi < zf:
+            zf = max(zi, lo)
+        out[i] = max(pA * (zi - zf) / (zA - zf), 0.0) if zi < zA else pA
+    return out
+
+
+def fit_reload_ratio(loops, ku):
+    """Fit the KIMA reload stiffness ratio rho to the energy lost per load-unload-reload loop.
+
+    For each loop the rate-independent law of :func:`reload_secant_pressure` is evaluated along
+    the loop's own sinkage path (no speeds: the law has none) and its loop energy
+    :func:`loop_energy` fitted to the observed one, relative misfit, as :func:`fit_reload_damping`.
+
+    Parameters
+    ----------
+    loops : sequence of dict
+        Each with ``zA`` [m], ``z`` (the path [m], unloading then reloading, closed at z_A),
+        ``W`` (observed loop energy [J/m^2]) and optionally ``pA`` [Pa] (the pressure where the
+        unloading began; required) and ``v`` (the plate speed [m/s], for the report).
+    ku : float
+        Unloading modulus of eq. 2.14 [Pa/m].
+
+    Returns
+    -------
+    FitResult
+        ``rho`` [-] with 95 % interval (>= 2 loops), R² on the loop energies (warning below
+        :data:`R2_LIMIT`), and a warning when the loops do not reach the line's zero-stress depth
+        z_0 (then no rho makes a loop: the law dissipates only where the soil comes free).
+
+    Examples
+    --------
+    >>> loops = []
+    >>> for zA, zt in ((0.01, 0.0), (0.02, 0.004)):
+    ...     z = np.r_[np.linspace(zA, zt, 80), np.linspace(zt, zA, 80)]
+    ...     W = loop_energy(z, reload_secant_pressure(zA, 3e7 * zA, z, 1e8, 0.4))
+    ...     loops.append({"zA": zA, "pA": 3e7 * zA, "z": z, "W": W})
+    >>> round(fit_reload_ratio(loops, 1e8)["rho"], 6)
+    0.4
+    """
+    if len(loops) < 2:
+        raise KimaValueError("loops", f"{len(loops)} loop(s): the interval needs >= 2")
+    paths = []
+    for i, lp in enumerate(loops):
+        z = _check(f"loops[{i}].z", lp["z"])
+        if z.size < 3:
+            raise KimaValueError(f"loops[{i}].z", "needs >= 3 points")
+        if "pA" not in lp:
+            raise KimaValueError(f"loops[{i}].pA", "the pressure where the unloading began is required")
+        paths.append((float(lp["zA"]), float(lp["pA"]), z))
+    W = _check("loops.W", [float(lp["W"]) for lp in loops])
+    if np.any(W <= 0.0):
+        raise KimaValueError("loops.W", f"loop energies must be > 0 (a loop that dissipates), got {W.tolist()}")
+    if not (ku > 0.0 and math.isfinite(ku)):
+        raise KimaValueError("ku", f"must be > 0 Pa/m, got {ku}")
+
+    def fun(q):
+        return np.array([loop_energy(z, reload_secant_pressure(zA, pA, z, ku, min(max(q[0], 1e-6), 1.0)))
+                         for zA, pA, z in paths]) / W
+
+    # start: the ratio whose full lift-off loop loses the mean observed share
+    el = np.array([pA * pA / (2.0 * ku) for _, pA, _ in paths])
+    q0 = float(np.clip(1.0 / (1.0 + np.mean(W / el)), 0.02, 0.98))
+    data = {"zA": np.array([p[0] for p in paths]),
+            "v": np.array([float(lp.get("v", float("nan"))) for lp in loops])}
+    fr = _nls("loop energy of the two-slope reload loop (reload ratio rho)", ("rho",), ("-",), fun, [q0],
+              np.ones_like(W), data, lower=[1e-6], upper=[1.0], x_scale=[0.1],
+              ylabel="loop energy, model / observed [-]")
+    fr.warnings = [w for w in fr.warnings if not w.startswith("the law does not describe the data")]
+    Wm = fun([fr["rho"]]) * W
+    sst = float(np.sum((W - W.mean()) ** 2))
+    fr.r2 = 1.0 - float(np.sum((Wm - W) ** 2)) / sst if sst > 0 else float("nan")
+    fr.data["W"], fr.data["W_model"] = W, Wm
+    if not fr.r2 >= R2_LIMIT and W.size > 2:
+        fr.warnings.append(f"the law does not describe the loop energies (R² {fr.r2:.3f} < {R2_LIMIT})")
+    free = [float(np.min(z)) < zA - pA / ku for zA, pA, z in paths]
+    if not any(free):
+        fr.warnings.append("rho: no loop rises above eq. 2.14's zero-stress depth z_A - p_A/k_u, where the "
+                           "two-slope loop dissipates: the loop energies cannot identify rho")
+    elif not all(free):
+        fr.warnings.append(f"rho: {free.count(False)} of {len(free)} loops stay below the zero-stress depth "
+                           "(the law gives them no loss)")
     return fr
 
 

@@ -273,3 +273,56 @@ def test_reload_damping_bad_input():
     bad = [dict(loops[0], z=loops[0]["z"][:-1])] * 2
     with pytest.raises(KimaValueError, match=r"^loops\[0\]\.vn:"):
         fit_reload_damping(bad, ku, k, n)
+
+
+# ------------------------------------------------- the two-slope reload loop (reload_ratio)
+import solver.fe.fit as F  # noqa: E402
+def _secant_loops(rho, ku=1e8, lifts=((0.01, -0.005), (0.02, -0.01), (0.015, 0.006))):
+    out = []
+    for zA, zt in lifts:
+        z = np.r_[np.linspace(zA, zt, 120), np.linspace(zt, zA, 120)]
+        pA = 3e7 * zA
+        out.append({"zA": zA, "pA": pA, "z": z, "W": F.loop_energy(z, F.reload_secant_pressure(zA, pA, z, ku, rho))})
+    return out
+
+
+def test_reload_secant_pressure_closed_forms():
+    zA, pA, ku = 0.02, 6e5, 1e8
+    z0 = zA - pA / ku
+    # rho = 1: eq. 2.14 both ways (no loop); the turning point above z_0: no loop whatever rho
+    z = np.r_[np.linspace(zA, 0.0, 101), np.linspace(0.0, zA, 101)]
+    assert F.loop_energy(z, F.reload_secant_pressure(zA, pA, z, ku, 1.0)) == pytest.approx(0.0, abs=1e-9)
+    zin = np.r_[np.linspace(zA, z0 + 1e-3, 101), np.linspace(z0 + 1e-3, zA, 101)]
+    assert F.loop_energy(zin, F.reload_secant_pressure(zA, pA, zin, ku, 0.3)) == pytest.approx(0.0, abs=1e-9)
+    # a turning point between z_0 and the bound: the triangle p_A (z_0 - z_t) / 2
+    zt = z0 - 0.002
+    zp = np.r_[np.linspace(zA, zt, 2001), np.linspace(zt, zA, 2001)]
+    W = F.loop_energy(zp, F.reload_secant_pressure(zA, pA, zp, ku, 0.3))
+    assert W == pytest.approx(0.5 * pA * (z0 - zt), rel=1e-6)
+    with pytest.raises(KimaValueError) as ei:
+        F.reload_secant_pressure(zA, pA, zp, ku, 0.0)
+    assert ei.value.field == "rho"
+
+
+def test_fit_reload_ratio_recovers_the_law_and_flags_bad_data():
+    for rho in (0.25, 0.6):
+        fr = F.fit_reload_ratio(_secant_loops(rho), 1e8)
+        assert fr["rho"] == pytest.approx(rho, rel=1e-6)
+        lo, hi = fr.interval("rho")
+        assert lo <= rho <= hi and fr.r2 > 0.999
+    # loops that lift off but not as far as the datum's bound say only that rho is below a value
+    part = F.fit_reload_ratio(_secant_loops(0.25, lifts=((0.01, 0.0), (0.02, 0.004))), 1e8)
+    assert part["rho"] >= 0.25 and any("upper bound" in w for w in part.warnings)
+    # loops that stay in contact (above eq. 2.14's zero-stress depth) cannot identify rho
+    stay = [{"zA": 0.02, "pA": 6e5, "z": np.r_[np.linspace(0.02, 0.018, 50), np.linspace(0.018, 0.02, 50)], "W": w}
+            for w in (10.0, 12.0)]
+    assert any("cannot identify rho" in w for w in F.fit_reload_ratio(stay, 1e8).warnings)
+    # the energies of a rate-dependent loop (half of them twice as large) are not described: R² warning
+    bad = _secant_loops(0.5)
+    bad[0]["W"] *= 3.0
+    assert any("does not describe the loop energies" in w for w in F.fit_reload_ratio(bad, 1e8).warnings)
+    for key, loops in (("loops", bad[:1]), ("loops.W", [dict(bad[0], W=-1.0), bad[1]]),
+                       ("loops[0].pA", [{k: v for k, v in bad[0].items() if k != "pA"}, bad[1]])):
+        with pytest.raises(KimaValueError) as ei:
+            F.fit_reload_ratio(loops, 1e8)
+        assert ei.value.field == key

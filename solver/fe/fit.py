@@ -826,6 +826,9 @@ def fit_reload_ratio(loops, ku):
     fr.data["W"], fr.data["W_model"] = W, Wm
     if not fr.r2 >= R2_LIMIT and W.size > 2:
         fr.warnings.append(f"the law does not describe the loop energies (R² {fr.r2:.3f} < {R2_LIMIT})")
+    if fr["rho"] < 1.0 and np.allclose(fun([0.8 * fr["rho"]]), fun([fr["rho"]]), rtol=1e-9):
+        fr.warnings.append("rho: no loop lifts as far as the datum's bound, so every smaller rho fits as well: "
+                           "the value is an upper bound")
     free = [float(np.min(z)) < zA - pA / ku for zA, pA, z in paths]
     if not any(free):
         fr.warnings.append("rho: no loop rises above eq. 2.14's zero-stress depth z_A - p_A/k_u, where the "

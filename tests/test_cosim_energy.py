@@ -29,7 +29,7 @@ def test_free_fall_work_is_load_times_distance():
     assert e["tires_J"] == 0.0 and abs(e["residual_J"]) < 1e-9 * e["applied_work_J"]
     assert e["tires_mechanisms_J"] == 0.0 and set(e["mechanisms_J"]) == {
         "compaction_J", "soil_elastic_J", "soil_damping_J", "reload_damping_J", "shear_slip_J",
-        "carcass_damping_J", "carcass_spring_J", "carcass_rolling_J"}
+        "carcass_damping_J", "carcass_spring_J", "carcass_rolling_J", "reload_loop_J"}
 
 
 def test_linear_spring_damper_drop_dissipates_half_the_load_work():

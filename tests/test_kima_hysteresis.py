@@ -291,3 +291,82 @@ def test_reload_ratio_bad_input_names_the_field():
         with pytest.raises(KimaValueError) as ei:
             SOIL.replace(reload_ratio=bad)
         assert ei.value.field == "reload_ratio"
+
+
+def test_state_save_restore_carries_the_reload_datum():
+    m = TireModel(TIRE, SOIL.replace(reload_ratio=0.4), ModelConfig(mode="rigid"))
+    assert m.mem_z.size == 2 * m.mem_tag.size                                 # z_A and the datum z_f
+    rows = [(0.0, TIRE.r - 0.06 + 0.012 * (1 - math.cos(2 * math.pi * k / 100)), 0.0, 0.0,
+             0.012 * 2 * math.pi / 0.1 * math.sin(2 * math.pi * k / 100), 0.0) for k in range(150)]
+    for r in rows[:60]:
+        m.step(*r, 1e-3)
+    s = m.get_state()
+    assert s.size == K.NS + 3 * m.mem_tag.size + K.NO
+    first = np.array([m.step(*r, 1e-3)["E_reload_loop"] for r in rows[60:]])
+    m.set_state(s)
+    again = np.array([m.step(*r, 1e-3)["E_reload_loop"] for r in rows[60:]])
+    assert first[-1] > 0.0 and np.array_equal(first, again)
+    with pytest.raises(Exception) as ei:                                       # a state of the one-block model
+        m.set_state(TireModel(TIRE, SOIL, ModelConfig(mode="rigid")).get_state())
+    assert getattr(ei.value, "field", None) == "state"
+    with pytest.raises(Exception) as ei:                                       # sharing needs the same law
+        m.share_rut_memory(TireModel(TIRE, SOIL, ModelConfig(mode="rigid")))
+    assert getattr(ei.value, "field", None) == "reload_ratio"
+
+
+def _fmu_run(fmu, unzipdir, rows, params, h=1e-3):
+    """The FMU (fmpy FMU2Slave) over input rows; its Real outputs per step."""
+    fmpy = pytest.importorskip("fmpy")
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from solver.contract import FMU_OUTPUTS, INPUT_NAMES
+
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    f = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, instanceName="reload",
+                  modelIdentifier=md.coSimulation.modelIdentifier)
+    f.instantiate()
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    for k, v in params.items():
+        f.setReal([vr[k]], [v])
+    f.exitInitializationMode()
+    vin, vout = [vr[n] for n in INPUT_NAMES], [vr[o.fmu] for o in FMU_OUTPUTS]
+    out, t = [], 0.0
+    for r in rows:
+        f.setReal(vin, list(r))
+        f.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        t += h
+        out.append(f.getReal(vout))
+    f.terminate()
+    f.freeInstance()
+    return np.array(out)
+
+
+def test_fmu_takes_reload_ratio_and_matches_the_direct_model(fmu, unzipped):
+    from solver.contract import FMU_OUTPUTS, FMU_PARAMETERS, OUTPUT_NAMES, SOIL_PARAMETERS
+
+    assert "reload_ratio" in SOIL_PARAMETERS and "reload_ratio" in {p.name for p in FMU_PARAMETERS}
+    # pressed in, lifted off and pressed again twice, then rolled over the rut
+    rows = []
+    for k in range(500):
+        t = k * 1e-3
+        z = TIRE.r - 0.06 + (0.012 * (1 - math.cos(2 * math.pi * t / 0.1)) if t > 0.2 else 0.0)
+        vz = 0.012 * 2 * math.pi / 0.1 * math.sin(2 * math.pi * t / 0.1) if t > 0.2 else 0.0
+        vx = 0.5 if t > 0.4 else 0.0
+        rows.append((0.5 * max(t - 0.4, 0.0), z if t > 0.06 else TIRE.r - t, vx, 0.0, vz if t > 0.06 else -1.0,
+                     vx / (0.8 * TIRE.r)))
+    got = _fmu_run(fmu, unzipped, rows, {"reload_ratio": 0.4})
+    m = TireModel(TIRE, SOIL.replace(reload_ratio=0.4), ModelConfig(mode="deformable"))
+    idx = [OUTPUT_NAMES.index(o.name) for o in FMU_OUTPUTS]
+    ref = []
+    for r in rows:
+        m.step(*r, 1e-3)
+        ref.append(m.outputs[idx].copy())
+    ref = np.array(ref)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    loop = [o.fmu for o in FMU_OUTPUTS].index("E_reload_loop")
+    assert got[-1, loop] > 0.0                                                 # the loop term reached the FMU
+    base = _fmu_run(fmu, unzipped, rows, {})
+    assert np.all(base[:, loop] == 0.0) and np.abs(got[:, 2] - base[:, 2]).max() > 1.0

@@ -804,6 +804,12 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
         rep["fits"]["loop_loss_rate_exponent"] = fc["rate"].as_dict()
     if frr is not None:
         rep["fits"]["reload_ratio"] = frr.as_dict()
+        F.plot_loop_energies(report_dir / "fit_reload_ratio.png",
+                             [f"{r['v']:g} m/s, {r['zA'] * 1e3:.0f} mm" for r in fc["loops"]],
+                             frr.data["W"], {"KIMA line with the fitted c_h": [r["kima_loop_J_m2"] for r in fc["loops"]],
+                                             f"two-slope loop, rho = {frr['rho']:.3g}": frr.data["W_model"]},
+                             title="Repetitive loading: loop energies, c_h and the two-slope reload loop")
+        rep["figures"].append("fit_reload_ratio.png")
     zA, pA, zc, pc, vnc = fc["points"]
     _plot(fku, report_dir / "fit_unload_reload.png", "z", ("zA",),
           lambda d: F.unload_pressure(d["zA"], np.interp(d["zA"], zA, pA), d["z"], fku["ku"]), rep,

@@ -48,7 +48,7 @@ from ..errors import KimaValueError
 
 __all__ = ["richardson_pair", "bekker_pressure", "janosi_shear", "unload_pressure", "reload_line_pressure", "loop_energy",
            "FitResult", "fit_pressure_sinkage", "fit_shear", "fit_unload_reload", "fit_reload_damping",
-           "reload_secant_pressure", "fit_reload_ratio", "loss_rate_exponent", "richardson", "COND_LIMIT", "CORR_LIMIT", "RELWIDTH_LIMIT", "R2_LIMIT"]
+           "reload_secant_pressure", "fit_reload_ratio", "plot_loop_energies", "loss_rate_exponent", "richardson", "COND_LIMIT", "CORR_LIMIT", "RELWIDTH_LIMIT", "R2_LIMIT"]
 
 #: Scaled-Jacobian condition number above which a fit is flagged ill-conditioned.
 COND_LIMIT = 1e4
@@ -837,6 +837,53 @@ def fit_reload_ratio(loops, ku):
         fr.warnings.append(f"rho: {free.count(False)} of {len(free)} loops stay below the zero-stress depth "
                            "(the law gives them no loss)")
     return fr
+
+
+def plot_loop_energies(path, labels, observed, models, title="Energy lost per load-unload-reload loop"):
+    """PNG of the loop energies [J/m^2] per loop: observed and each model side by side (bars).
+
+    Parameters
+    ----------
+    path : str or Path
+        PNG file.
+    labels : sequence of str
+        One label per loop (e.g. speed and depth).
+    observed : array_like
+        Observed loop energies [J/m^2].
+    models : dict
+        Model name -> loop energies [J/m^2] (same order).
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    Path
+        The PNG written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    obs = np.asarray(observed, float)
+    series = [("virtual test", obs)] + [(k, np.asarray(v, float)) for k, v in models.items()]
+    x = np.arange(obs.size)
+    w = 0.8 / len(series)
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.6 * obs.size + 2.0), 4.0))
+    top = max([float(np.nanmax(v)) for _, v in series if v.size] + [1e-12])
+    for i, (name, vals) in enumerate(series):
+        bars = ax.bar(x + (i - 0.5 * (len(series) - 1)) * w, vals, w, label=name)
+        ax.bar_label(bars, labels=[f"{(0.0 if abs(b) < 0.5 else b):.0f}" for b in vals], fontsize=6)  # 0 shows
+    ax.set_xticks(x, labels, fontsize=8)
+    ax.set_ylabel("loop energy [J/m²]")
+    ax.set_ylim(0.0, 1.45 * top)
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=7, loc="upper center", ncol=2)
+    save_png(fig, path)
+    from pathlib import Path
+
+    return Path(path)
 
 
 def loss_rate_exponent(v, W, group=None):

@@ -308,6 +308,17 @@ def _sigma_secant(k, n, ku, rho, R, z, cosf, sinf, kin, rut):
 
 
 @njit
+def _chord_depth(z, R, x0, sdir, xj):
+    """Depth [m] below the original surface of the circle (lowest point at sinkage ``z``) at ``xj`` [m]."""
+    s = sdir * (xj - x0) / R
+    if s > 1.0:
+        s = 1.0
+    if s < -1.0:
+        s = -1.0
+    return z - R * (1.0 - math.sqrt(1.0 - s * s))  # depth of the circle at chord offset s R
+
+
+@njit
 def _mem_update_secant(rut, x0, sdir, z, R, th1, th2, k, n, ku, rho, rw):
     """Record z_A and the reload datum z_f at the memory nodes under the wheel (``rho`` < 1).
 
@@ -329,12 +340,7 @@ def _mem_update_secant(rut, x0, sdir, z, R, th1, th2, k, n, ku, rho, rw):
     for j in range(ja, jb + 1):
         zw = -1e300  # out of contact
         if z > 0.0 and ia <= j <= ib:
-            s = sdir * (j * dx - x0) / R
-            if s > 1.0:
-                s = 1.0
-            if s < -1.0:
-                s = -1.0
-            zw = z - R * (1.0 - math.sqrt(1.0 - s * s))  # depth of the circle at chord offset s R
+            zw = _chord_depth(z, R, x0, sdir, j * dx)
             if zw <= 0.0:
                 zw = -1e300
         slot = j % nt
@@ -884,12 +890,7 @@ def _mem_update(rut, x0, sdir, z, R, th1, th2):
     ja = int(math.ceil(min(xa, xb) / dx))
     jb = int(math.floor(max(xa, xb) / dx))
     for j in range(ja, jb + 1):
-        s = sdir * (j * dx - x0) / R
-        if s > 1.0:
-            s = 1.0
-        if s < -1.0:
-            s = -1.0
-        zw = z - R * (1.0 - math.sqrt(1.0 - s * s))  # depth of the circle at chord offset s R
+        zw = _chord_depth(z, R, x0, sdir, j * dx)
         if zw > 0.0:
             _mem_store(rut.tag, rut.z, j, zw)
 

@@ -326,3 +326,18 @@ def test_fit_reload_ratio_recovers_the_law_and_flags_bad_data():
         with pytest.raises(KimaValueError) as ei:
             F.fit_reload_ratio(loops, 1e8)
         assert ei.value.field == key
+
+
+def test_calibration_writes_reload_ratio_only_when_the_loops_identify_it():
+    from solver import Soil
+    from solver.fe.calibrate import fit_cycles_reload_ratio
+
+    k, n, ku, rho = 3e7, 1.0, 1e8, 0.35    # p_A = k z_A^n = 3e7 z_A, as the loops above
+    loops = [dict(lp, v=0.2) for lp in _secant_loops(rho, ku)]
+    fr, written = fit_cycles_reload_ratio({"paths": loops, "ku": {"ku": ku}}, k, n, Soil.test_field())
+    assert written == pytest.approx(rho, rel=1e-6) and fr["rho"] == written
+    stay = [{"zA": zA, "z": np.r_[np.linspace(zA, 0.9 * zA, 40), np.linspace(0.9 * zA, zA, 40)], "W": W, "v": 0.2}
+            for zA, W in ((0.01, 5.0), (0.02, 9.0))]
+    fr, written = fit_cycles_reload_ratio({"paths": stay, "ku": {"ku": ku}}, k, n, Soil.test_field())
+    assert written == Soil.test_field().reload_ratio == 1.0 and fr is not None
+    assert fit_cycles_reload_ratio({"paths": stay[:1], "ku": {"ku": ku}}, k, n, Soil.test_field()) == (None, 1.0)

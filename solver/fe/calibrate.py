@@ -1108,15 +1108,17 @@ def fit_cycles_reload_ratio(fc, k, n, base):
 
     Returns ``(FitResult or None, rho to write)``: the fit of :func:`solver.fe.fit.fit_reload_ratio`
     on the loops with the KIMA p_A = k z_A^n and the fitted k_u; the value written is the fit
-    when it identifies rho, else ``base.reload_ratio`` (fewer than 2 loops, or loops that never
-    reach eq. 2.14's zero-stress depth, where the law has its loss).
+    when it identifies rho and describes the loop energies (R² >= ``fit.R2_LIMIT``), else
+    ``base.reload_ratio`` (fewer than 2 loops, loops that never reach eq. 2.14's zero-stress depth
+    where the law has its loss, or a law that does not describe the loops: c_h, fitted to the same
+    loops, then stays the file's loop loss alone).
     """
     loops = [{"zA": lp["zA"], "pA": k * lp["zA"] ** n, "z": lp["z"], "W": lp["W"], "v": lp["v"]}
              for lp in fc["paths"]]
     if len(loops) < 2:
         return None, base.reload_ratio
     fr = F.fit_reload_ratio(loops, fc["ku"]["ku"])
-    usable = not any(w.startswith("rho: no loop") for w in fr.warnings)
+    usable = not any(w.startswith(("rho: no loop", "the law does not describe")) for w in fr.warnings)
     return fr, (fr["rho"] if usable else base.reload_ratio)
 
 
@@ -1126,7 +1128,9 @@ def _reload_ratio_note(fr, rho):
         return f"reload_ratio not fitted (fewer than 2 loops): {rho:g}"
     lo, hi = fr.interval("rho")
     txt = (f"reload_ratio (two-slope reload loop) fitted {fr['rho']:.4g} [{lo:.3g}, {hi:.3g}] to "
-           f"{fr.data['W'].size} loop energies (relative RMSE {100 * fr.rmse:.3g} %), written {rho:.4g}")
+           f"{fr.data['W'].size} loop energies (relative RMSE {100 * fr.rmse:.3g} %, R² {fr.r2:.3g}), written {rho:.4g}")
+    if rho != fr["rho"]:
+        txt += " (not identified or not describing the loops: see the fit warnings)"
     if rho < 1.0:
         txt += ("; it and reload_damping were each fitted alone to the same loops: for lift-off cycles they add "
                 "up (use reload_damping = 0 with it for the rate-independent law)")

@@ -12,7 +12,7 @@ This module is plain Python (no numpy, no numba), so the FMU slave and any
 importer can read it cheaply.
 
 >>> OUTPUT_NAMES[:3], NO, OUTPUT_NAMES[O_FLAG], OUTPUT_NAMES[O_E0]
-(('Fx', 'Fy', 'Fz'), 25, 'flags', 'E_compaction')
+(('Fx', 'Fy', 'Fz'), 26, 'flags', 'E_compaction')
 >>> Flag.SOIL_CLAMP | Flag.NOT_CONVERGED
 <Flag.SOIL_CLAMP|NOT_CONVERGED: 9>
 >>> Flag(9).names()

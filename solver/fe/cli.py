@@ -86,7 +86,8 @@ def _calibrate(args):
     s = rep["soil"]
     print(f"{Path(args.out)}: kc {s['kc'] / 1e3:.4g} kPa/m^(n-1), kphi {s['kphi'] / 1e3:.5g} kPa/m^n, "
           f"n {s['n']:.4g}, cs {s['cs']:.4g} N s/m, c {s['c'] / 1e3:.4g} kPa, phi {s['phi'] * 57.29577951308232:.4g} deg, "
-          f"K {s['Kx'] * 1e3:.4g} mm, ku {s['ku'] / 1e6:.4g} MPa/m, reload_damping {s['reload_damping']:.4g} s/m; "
+          f"K {s['Kx'] * 1e3:.4g} mm, ku {s['ku'] / 1e6:.4g} MPa/m, reload_damping {s['reload_damping']:.4g} s/m, "
+          f"reload_ratio {s['reload_ratio']:.4g}; "
           f"runs {rep['sweep']['counts']}")
     return 0
 

@@ -1141,7 +1141,8 @@ def step(p, gx, gw, state, mem_tag, mem_z, x, zc, vx, vy, vz, omega, h, out):
         ``S_SLIPX``, ``S_BETA``, ``S_GEO`` the transient slip states [-], see
         :func:`transient_slip`); updated.
     mem_tag, mem_z : ndarray
-        Rut memory (plastic sinkage along x); updated.
+        Rut memory (plastic sinkage along x; with ``p[P_RHO]`` < 1 ``mem_z`` may hold the
+        reload datum block of :data:`RutMemory`); updated.
     x : float
         Travelled distance of the wheel centre at the step start [m].
     zc : float

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from solver.errors import KimaValueError
-from solver.fe.contact import Motion, Plate, RigidBody, RigidContact
+from solver.fe.contact import Motion, Plate, RigidBody, RigidContact, penetration
 from solver.fe.explicit import ExplicitSettings, FEModel, run
 from solver.fe.material import linear_elastic, wave_modulus
 from solver.fe.mesh import box_mesh
@@ -230,6 +230,51 @@ def test_plate_edge_rim_keeps_the_edge_nodes():
     assert drop(sharp.pressure_Pa) > 0.5
     assert drop(rim.pressure_Pa) < 0.01
     assert rim.balance["error"] < 0.01
+
+
+def test_a_node_beside_a_sunk_plate_leaves_through_the_side_face():
+    """The deep-plate blow-up: soil beside a sunk plate stands above its face; a node of it that
+    creeps into the plate's footprint (or its edge rim) was caught by the face and pushed down
+    through the whole plate (penetration = its height above the face, tens of mm: the penalty
+    force shot it down and the run gained energy). The plate is a block: the node leaves through
+    the nearest face, here the side face, by the small distance it crept in."""
+    a, b, rim, t = 0.14, 0.05, 0.005, 0.15
+    plate = Plate(2 * a, 2 * b, thickness=t, rim=rim).record()
+    # 27 mm above the face, 1 mm inside the edge / 2 mm into the rim: out through the side
+    assert penetration(plate, 0.139, 0.0, 0.027) == pytest.approx((0.006, 1.0, 0.0, 0.0))
+    assert penetration(plate, -0.143, 0.0, 0.027) == pytest.approx((0.002, -1.0, 0.0, 0.0))
+    assert penetration(plate, 0.0, 0.054, 0.027) == pytest.approx((0.001, 0.0, 1.0, 0.0))
+    assert penetration(plate, 0.0, 0.0, t - 0.001) == pytest.approx((0.001, 0.0, 0.0, 1.0))   # the top
+    # less than the rim above the face: the face (with the rim's fade) as before
+    assert penetration(plate, 0.1, 0.0, 0.003) == (0.003, 0.0, 0.0, -1.0)
+    assert penetration(plate, 0.142, 0.0, 0.004) == pytest.approx((0.004 * 0.6, 0.0, 0.0, -1.0))
+    assert penetration(plate, 0.1451, 0.0, 0.003)[0] <= 0.0                                   # beyond the rim
+    # the depth is continuous across the rim's end and across the change of exit face
+    z = 0.027
+    xs = np.linspace(0.10, a + rim + 1e-4, 2001)
+    d = np.array([max(penetration(plate, x, 0.0, z)[0], 0.0) for x in xs])
+    assert np.max(np.abs(np.diff(d))) < 2.0 * (xs[1] - xs[0]) * max(1.0, z / rim)
+
+
+def test_deep_plate_on_the_capped_dilatancy_soil_does_not_blow_up():
+    """The deep-plate failure at small cost: a 280 mm strip (plane-strain slab, 20 mm elements, a
+    small block) on the shipped capped-dilatancy test-field soil pushed to 60 mm (three elements).
+    The soil beside the plate heaves above the plate's face; with the plate body catching such a
+    node through its face (before the fix) the node was shot down, the pressure collapsed to
+    ~2 % of its peak at 35-40 mm and the energy balance missed 11.5 %. Now the side face holds it:
+    the run balances and the pressure never collapses while the plate moves at full speed."""
+    from solver._io import DATA_DIR
+    from solver.fe.soilfile import load_fe_soil
+
+    fes = load_fe_soil(DATA_DIR / "fe" / "test_field_soil.toml")
+    r = plate_sinkage(fes, width=0.28, length=0.28, speed=0.2, profile=[0.06], kind="slab", h_fine=0.02,
+                      h_coarse=0.08, block=(0.6, 0.6, 0.3), gravity=True, progress=False)
+    assert r.params["plate_thickness"] == pytest.approx(0.09)        # 1.5 x the deepest target
+    assert r.balance["error"] < 1e-3
+    full = r.travel_m < 0.06 - 0.2 * r.params["ramp_time"]         # before the stopping ramp
+    p = r.pressure_Pa[full]
+    assert float(np.max(np.maximum.accumulate(p) - p) / np.max(p)) < 0.25
+    assert r.travel_m.max() == pytest.approx(0.06, rel=1e-6)
 
 
 def test_edge_between_node_rows_converges_closer_to_the_common_limit():

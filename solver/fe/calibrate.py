@@ -1052,6 +1052,221 @@ def _mesh_md(rep):
     return "\n".join(L) + "\n"
 
 
+def shear_mesh_study(soil_file=None, out_dir="shear_mesh_study", h_fine=(0.028, 0.02, 0.014, 0.01, 0.007),
+                     pressures=(100e3, 150e3, 200e3), travel=0.02, speed=0.2, coarse_ratio=4.0,
+                     block=(1.0, 1.0, 0.5), flow="file", samples=60, scheduler=None, n_workers=None,
+                     cache_dir=None, progress=True):
+    """Mesh convergence of the virtual shear box and of its eq. 7.2 fit (c, phi, K).
+
+    The shear-box runs of the calibration (:func:`solver.fe.virtual_tests.virtual_test`,
+    ``test="shear"``) at several element sizes of a constant-ratio family (``h_coarse =
+    coarse_ratio * h_fine``), each at every normal pressure; per mesh eq. 7.2 fitted to all
+    pressures, and model-free measures of each curve: the peak tau_max and the wall travels
+    j_50, j_90 at which tau first reaches 50 % and 90 % of it. The three finest meshes give
+    the Richardson extrapolation (:func:`solver.fe.fit.richardson`: observed order, GCI).
+
+    Parameters
+    ----------
+    soil_file : path, optional
+        FE soil file (default the shipped test-field soil).
+    out_dir : path
+        Folder for ``shear_mesh_study.json/.md/.png``, ``runs.csv`` and the run cache.
+    h_fine : sequence of float
+        Element sizes at the shear plane [m], >= 3, decreasing.
+    pressures : sequence of float
+        Normal pressures [Pa], >= 2 (c and phi).
+    travel, speed : float
+        Wall travel [m] and speed [m/s].
+    coarse_ratio : float
+        ``h_coarse / h_fine`` of every mesh (> 1).
+    block, flow, samples
+        As in :class:`Plan` (``samples``: the equal steps of :func:`solver.fe.virtual_tests.shear_samples`).
+    scheduler, n_workers, cache_dir, progress
+        As in :func:`calibrate`.
+
+    Returns
+    -------
+    dict
+        The study (also in ``shear_mesh_study.json``).
+    """
+    t0 = time.perf_counter()
+    h_fine = tuple(float(h) for h in h_fine)
+    if len(h_fine) < 3 or not all(a > b > 0 for a, b in zip(h_fine, h_fine[1:])):
+        raise KimaValueError("h_fine", f"needs three or more decreasing element sizes > 0, got {h_fine}")
+    if len(set(pressures)) < 2 or min(pressures) <= 0:
+        raise KimaValueError("pressures", f"needs >= 2 distinct normal pressures > 0 (c and phi), got {pressures}")
+    for key, val in (("travel", travel), ("speed", speed)):
+        if not (math.isfinite(val) and val > 0):
+            raise KimaValueError(key, f"must be > 0, got {val}")
+    if not (math.isfinite(coarse_ratio) and coarse_ratio >= 1.0):
+        raise KimaValueError("coarse_ratio", f"must be >= 1, got {coarse_ratio}")
+    out_dir = Path(out_dir)
+    name, text, digest = load_soil_input(soil_file or DEFAULT_SOIL_FE)
+    cases = []
+    for h in h_fine:
+        mesh = {"h_fine": h, "h_coarse": coarse_ratio * h, "block": list(block), "flow": flow}
+        for sg in pressures:
+            cases.append(dict(runner="fe", soil=text, mesh=mesh, samples=int(samples), test="shear", group="shear",
+                              sigma=float(sg), travel=float(travel), v=float(speed)))
+    sw = run_sweep(VT.virtual_test, cases, Path(cache_dir) if cache_dir else out_dir / "cache", scheduler=scheduler,
+                   n_workers=n_workers, progress=progress, desc="shear mesh study")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sw.write_table(out_dir / "runs.csv")
+    rep = shear_mesh_report(sw.records, out_dir, soil={"file": Path(soil_file or DEFAULT_SOIL_FE).name,
+                                                       "sha256": digest},
+                            sweep={"counts": sw.counts, "wall_s": sw.wall_s, "load_average": list(os.getloadavg())})
+    rep["wall_s"] = time.perf_counter() - t0
+    atomic_write(out_dir / "shear_mesh_study.json", json.dumps(_clean(rep), indent=1))
+    return rep
+
+
+def _mobilised(j, tau, frac):
+    """First wall travel [m] at which tau reaches ``frac`` of its maximum (linear between samples)."""
+    j, tau = np.asarray(j, float), np.asarray(tau, float)
+    lim = frac * tau.max()
+    k = int(np.argmax(tau >= lim))
+    if k == 0:
+        return float(j[0])
+    return float(j[k - 1] + (lim - tau[k - 1]) * (j[k] - j[k - 1]) / (tau[k] - tau[k - 1]))
+
+
+def shear_mesh_report(records, out_dir, soil=None, sweep=None):
+    """Fits, extrapolation, PNG and tables of a shear-box mesh study from its sweep records
+    (see :func:`shear_mesh_study`)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    h_fine = tuple(sorted({float(r["inputs"]["mesh"]["h_fine"]) for r in records}, reverse=True))
+    pressures = sorted({float(r["inputs"]["sigma"]) for r in records})
+    i0 = records[0]["inputs"]
+    sweep = dict(sweep or {})
+    sweep["cpu_s"] = sum(r.get("cpu_s", 0.0) for r in records if r["status"] == "ok")
+    sweep["runs"] = [{"h_fine": r["inputs"]["mesh"]["h_fine"], "sigma": r["inputs"]["sigma"], "status": r["status"],
+                      "error": r.get("error", ""), "cpu_s": r.get("cpu_s"),
+                      "elements": (r["result"] or {}).get("meta", {}).get("elements"),
+                      "balance_error": (r["result"] or {}).get("meta", {}).get("balance_error")} for r in records]
+    rep = {"soil_input": soil or {}, "h_fine": list(h_fine), "pressures": pressures, "travel": i0["travel"],
+           "speed": i0["v"], "coarse_ratio": i0["mesh"]["h_coarse"] / i0["mesh"]["h_fine"],
+           "flow": i0["mesh"].get("flow", "file"), "sweep": sweep, "fits": [], "curves": [], "extrapolated": {}}
+    curves = {}
+    for r in records:
+        if r["status"] == "ok":
+            j, tau = np.asarray(r["result"]["j"], float), np.asarray(r["result"]["tau"], float)
+            h, sg = float(r["inputs"]["mesh"]["h_fine"]), float(r["inputs"]["sigma"])
+            curves[(h, sg)] = (j, tau)
+            rep["curves"].append({"h_fine": h, "sigma": sg, "tau_max": float(tau.max()),
+                                  "j50": _mobilised(j, tau, 0.5), "j90": _mobilised(j, tau, 0.9)})
+    for h in h_fine:
+        sel = [(sg, *curves[(h, sg)]) for sg in pressures if (h, sg) in curves]
+        if len(sel) < 2:
+            rep["fits"].append({"h_fine": h, "error": "fewer than two normal pressures finished"})
+            continue
+        sig = np.concatenate([np.full(j.size, sg) for sg, j, _ in sel])
+        jj = np.concatenate([j for _, j, _ in sel])
+        tt = np.concatenate([t for _, _, t in sel])
+        f = F.fit_shear(sig, jj, tt)
+        rep["fits"].append({"h_fine": h, **{k: f[k] for k in ("c", "phi", "K")},
+                            "ci95": {k: list(f.interval(k)) for k in ("c", "phi", "K")}, "rmse": f.rmse, "r2": f.r2,
+                            "warnings": f.warnings})
+    good = [fr for fr in rep["fits"] if "K" in fr]
+    if len(good) >= 3:
+        hs = [fr["h_fine"] for fr in good[-3:]]
+        for k in ("c", "phi", "K"):
+            rep["extrapolated"][k] = F.richardson(hs, [fr[k] for fr in good[-3:]])
+    for sg in pressures:
+        rows = sorted((c for c in rep["curves"] if c["sigma"] == sg), key=lambda c: -c["h_fine"])
+        if len(rows) >= 3:
+            for k in ("tau_max", "j50", "j90"):
+                rep["extrapolated"][f"{k}_{sg / 1e3:.0f}kPa"] = F.richardson([c["h_fine"] for c in rows[-3:]],
+                                                                           [c[k] for c in rows[-3:]])
+    rep["seed_tables"] = {"c": 5.8e3, "phi_deg": 21.6, "K": 43.7e-3, "source": "seed Table 7.2"}
+    _plot_shear_mesh_study(rep, curves, out_dir / "shear_mesh_study.png")
+    atomic_write(out_dir / "shear_mesh_study.json", json.dumps(_clean(rep), indent=1))
+    atomic_write(out_dir / "shear_mesh_study.md", _shear_mesh_md(rep))
+    return rep
+
+
+def _plot_shear_mesh_study(rep, curves, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.6))
+    hs = rep["h_fine"]
+    cols = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, len(hs)))
+    styles = ("-", "--", ":", "-.")
+    for (h, sg), (j, tau) in sorted(curves.items()):
+        k = hs.index(h)
+        on = j > 0
+        a1.semilogx(j[on] * 1e3, tau[on] / 1e3, styles[rep["pressures"].index(sg) % 4], color=cols[k],
+                    label=f"h {h * 1e3:g} mm" if sg == rep["pressures"][0] else None)
+    for fr in rep["fits"]:
+        if "K" in fr:
+            a1.axvline(fr["K"] * 1e3, color=cols[hs.index(fr["h_fine"])], lw=0.6, alpha=0.6)
+    a1.set_xlabel("wall travel j [mm] (log); vertical lines: fitted K")
+    a1.set_ylabel("shear stress tau [kPa]")
+    a1.set_title("tau(j) per mesh; line style: normal pressure " +
+                 ", ".join(f"{sg / 1e3:.0f}" for sg in rep["pressures"]) + " kPa", fontsize=9)
+    a1.legend(fontsize=8)
+    good = [fr for fr in rep["fits"] if "K" in fr]
+    h = np.array([fr["h_fine"] for fr in good]) * 1e3
+    a2.plot(h, [fr["K"] * 1e3 for fr in good], "o-", label="K of eq. 7.2 [mm]")
+    for sg in rep["pressures"]:
+        rows = sorted((c for c in rep["curves"] if c["sigma"] == sg), key=lambda c: -c["h_fine"])
+        a2.plot([c["h_fine"] * 1e3 for c in rows], [c["j90"] * 1e3 for c in rows], "s--", ms=4,
+                label=f"j at 90 % of tau_max [mm], {sg / 1e3:.0f} kPa")
+    a2.set_xlabel("element size at the shear plane h [mm]")
+    a2.set_ylabel("[mm]")
+    a2.set_ylim(bottom=0.0)
+    a2.set_xlim(left=0.0)
+    ax3 = a2.twinx()
+    ax3.plot(h, [fr["c"] / 1e3 for fr in good], "^:", color="tab:red", label="c [kPa]")
+    ax3.plot(h, [math.degrees(fr["phi"]) for fr in good], "v:", color="tab:purple", label="phi [deg]")
+    ax3.set_ylabel("c [kPa], phi [deg]")
+    ax3.set_ylim(bottom=0.0)
+    l1, n1 = a2.get_legend_handles_labels()
+    l2, n2 = ax3.get_legend_handles_labels()
+    a2.legend(l1 + l2, n1 + n2, fontsize=7, loc="center right")
+    a2.set_title("eq. 7.2 fit per mesh", fontsize=9)
+    fig.suptitle(f"Virtual shear box mesh study ({rep['soil_input'].get('file', '')}, h_coarse = "
+                 f"{rep['coarse_ratio']:g} h, {rep['travel'] * 1e3:g} mm at {rep['speed']} m/s)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _shear_mesh_md(rep):
+    L = ["# Mesh study of the virtual shear box\n",
+         f"- soil {rep['soil_input'].get('file', '?')} (flow {rep['flow']}), normal pressures "
+         f"{[p / 1e3 for p in rep['pressures']]} kPa, travel {rep['travel'] * 1e3:g} mm at {rep['speed']} m/s, "
+         f"h_coarse = {rep['coarse_ratio']:g} h; sweep CPU {rep['sweep']['cpu_s']:.0f} s\n",
+         "| h [mm] | sigma [kPa] | elements | energy balance | tau_max [kPa] | j_50 [mm] | j_90 [mm] |",
+         "|---|---|---|---|---|---|---|"]
+    run = {(r["h_fine"], r["sigma"]): r for r in rep["sweep"]["runs"]}
+    for c in sorted(rep["curves"], key=lambda c: (-c["h_fine"], c["sigma"])):
+        r = run.get((c["h_fine"], c["sigma"]), {})
+        be = r.get("balance_error")
+        L.append(f"| {c['h_fine'] * 1e3:g} | {c['sigma'] / 1e3:.0f} | {r.get('elements')} | "
+                 f"{'-' if be is None else f'{be:.1e}'} | {c['tau_max'] / 1e3:.2f} | {c['j50'] * 1e3:.4f} | "
+                 f"{c['j90'] * 1e3:.4f} |")
+    L += ["", "| h [mm] | c [kPa] | phi [deg] | K [mm] (95 %) | RMSE [kPa] |", "|---|---|---|---|---|"]
+    for fr in rep["fits"]:
+        if "K" in fr:
+            lo, hi = fr["ci95"]["K"]
+            L.append(f"| {fr['h_fine'] * 1e3:g} | {fr['c'] / 1e3:.3f} | {math.degrees(fr['phi']):.3f} | "
+                     f"{fr['K'] * 1e3:.4f} [{lo * 1e3:.4f}, {hi * 1e3:.4f}] | {fr['rmse'] / 1e3:.3g} |")
+    st = rep["seed_tables"]
+    L.append(f"| seed Table 7.2 | {st['c'] / 1e3:.3g} | {st['phi_deg']:.3g} | {st['K'] * 1e3:.3g} | |")
+    L += ["", "| quantity (three finest meshes) | extrapolated to h = 0 | observed order | GCI (finest) | monotone | "
+              "reliable |", "|---|---|---|---|---|---|"]
+    for k, ex in rep["extrapolated"].items():
+        q0 = "-" if ex["q0"] is None else f"{ex['q0']:.5g}"
+        o = "-" if ex["order"] is None else f"{ex['order']:.2f}"
+        g = "-" if ex["gci"] is None else f"{100 * ex['gci']:.1f} %"
+        L.append(f"| {k} | {q0} | {o} | {g} | {ex['monotone']} | {ex['reliable']} |")
+    return "\n".join(L) + "\n"
+
+
 def _clean(o):
     if isinstance(o, dict):
         return {k: _clean(v) for k, v in o.items()}

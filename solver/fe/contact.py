@@ -122,12 +122,24 @@ def penetration(geo, xi, eta, zeta):
     if kind == KIND_PLATE:
         a, b, t, rim = geo[1], geo[2], geo[3], geo[4]
         if zeta > 0.0 and zeta < t:
-            if abs(xi) <= a and abs(eta) <= b:
-                return zeta, 0.0, 0.0, -1.0
-            if rim > 0.0:        # edge fade (Plate.rim): weight falls linearly to 0 at rim
-                w = (1.0 - max(abs(xi) - a, 0.0) / rim) * (1.0 - max(abs(eta) - b, 0.0) / rim)
-                if abs(xi) < a + rim and abs(eta) < b + rim and w > 0.0:
-                    return zeta * w, 0.0, 0.0, -1.0
+            # the body is the block |xi| < a + rim, |eta| < b + rim, 0 < zeta < t; a point in it
+            # leaves through the nearest of the face (depth zeta, faded over the rim: Plate.rim),
+            # the side faces at a + rim, b + rim and the top (Plate docstring)
+            sx = a + rim - abs(xi)
+            sy = b + rim - abs(eta)
+            if sx > 0.0 and sy > 0.0:
+                w = 1.0
+                if rim > 0.0:        # edge fade: the weight falls linearly to 0 at the rim's end
+                    w = (1.0 - max(abs(xi) - a, 0.0) / rim) * (1.0 - max(abs(eta) - b, 0.0) / rim)
+                dz = zeta * w
+                st = t - zeta
+                if dz <= sx and dz <= sy and dz <= st:
+                    return dz, 0.0, 0.0, -1.0
+                if st < sx and st < sy:
+                    return st, 0.0, 0.0, 1.0
+                if sx <= sy:
+                    return sx, math.copysign(1.0, xi), 0.0, 0.0
+                return sy, 0.0, math.copysign(1.0, eta), 0.0
         return 0.0, 0.0, 0.0, 0.0
     if kind == KIND_FRAME:
         a, b, h, t = geo[1], geo[2], geo[3], geo[4]
@@ -482,6 +494,14 @@ class Plate:
         slides past the edge sheds its load gradually instead of all at once. With
         ``rim`` = half the surface element size this is the reach of the node's own
         tributary strip (the plate runs use that; it vanishes with the mesh size).
+
+    Notes
+    -----
+    The plate is a solid block: a node inside it (within ``rim`` of the footprint, between
+    the face and ``thickness`` above it) leaves through the nearest of the (faded) face, the
+    side faces at ``rim`` beyond the edges and the top face, i.e. a node beside a sunk plate, above its
+    face, is pushed sideways by the side face, not down through the whole plate. Nodes less
+    than ``rim`` above the face always leave through the face (the fade alone decides).
     """
 
     def __init__(self, length, width, thickness=0.05, rim=0.0):

@@ -494,7 +494,8 @@ def _box_lengths(X, conn):
 
 def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, speed=0.1, profile=None,
                   ramp_time=None, kind="3d", quarter=True, h_fine=0.01, h_coarse=0.05, block=SEED_BLOCK,
-                  fine_pad=0.05, fine_depth=None, strip_layers=4, subdivide=1, edge=None, edge_rim=None, mu=MU_TREAD_SOIL,
+                  fine_pad=0.05, fine_depth=None, strip_layers=4, subdivide=1, edge=None, edge_rim=None,
+                  plate_thickness=None, mu=MU_TREAD_SOIL,
                   penalty_factor=PENALTY_FACTOR, gravity=False, safety=0.9, mass_scaling_dt=None,
                   out=None, name="plate_sinkage", progress=True, field_interval=None, history_points=400,
                   **engine):
@@ -538,6 +539,11 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
         was then pushed down through the face with a growing weight as it crept inwards, and
         the energy balance of a slab run missed 5 %); ``edge="node"``: ``h_fine / subdivide /
         2``, the reach of an edge node's tributary strip.
+    plate_thickness : float, optional
+        Height of the rigid plate body above its face [m] (:class:`~solver.fe.contact.Plate`
+        ``thickness``): soil beside the sunk plate is held by its side faces up to this
+        height. Default ``max(0.05, 1.5 * deepest target)``, so the soil heaving beside a
+        deep plate stays below its top.
     mu : float
         Plate-soil friction coefficient (seed section 5.3: 0.6).
     penalty_factor : float
@@ -624,10 +630,12 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
         rim = 0.5 * h_fine / int(subdivide)
     if rim < 0.0:
         raise KimaValueError("edge_rim", f"must be >= 0 m, got {rim}")
+    thick = (max(0.05, 1.5 * float(path.targets.max())) if plate_thickness is None
+             else _pos("plate_thickness", plate_thickness))
     if kind == "3d":
-        shape = Plate(2 * ax, 2 * by, rim=rim)
+        shape = Plate(2 * ax, 2 * by, thickness=thick, rim=rim)
     else:
-        shape = Plate(2 * ax, 10.0 * (2 * by + 1.0), rim=rim)      # a strip across the whole slab
+        shape = Plate(2 * ax, 10.0 * (2 * by + 1.0), thickness=thick, rim=rim)   # a strip across the whole slab
     motion = Motion(displacement=lambda t: (0.0, 0.0, -path.sinkage(t), 0.0, 0.0, 0.0))
     plate = RigidBody("plate", shape, (0.0, 0.0, 0.0), motion=motion)
     surface = mesh.node_sets["zmax"]
@@ -664,6 +672,7 @@ def plate_sinkage(soil=None, width=0.1, length=SEED_PLATE_LENGTH, sinkage=0.02, 
     bal = energy_balance(res.energies, w_grav)
     params = dict(kind=kind, quarter=bool(quarter), width=float(width), length=float(length),
                   profile=path.targets[1:].tolist(), speed=speed, ramp_time=path.ramp_time, h_fine=float(h_fine), subdivide=int(subdivide), edge_rim=float(rim),
+                  plate_thickness=float(thick),
                   edge=edge, spacing=[float(a) for a in spacing],
                   h_coarse=float(h_coarse), block=[float(b) for b in np.asarray(block, float)], mu=mu,
                   penalty_factor=float(penalty_factor), gravity=bool(gravity), safety=float(safety),

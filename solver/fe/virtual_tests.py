@@ -355,8 +355,10 @@ def _fe_shear(soil, mesh, samples, sigma, travel, v):
     model.add_provider(_SurfacePressure(msh, msh.node_sets["zmax"], sigma, t_n))
     t_end = t0 + t_shear
     with tempfile.TemporaryDirectory() as d:
-        st = X.ExplicitSettings(t_end=t_end, history_interval=t_end / 800.0, output_dir=d, name="shear_box",
-                                progress=False)
+        # history rows every ~j_end / (100 samples) of wall travel: the FE box mobilises tau within
+        # a fraction of a millimetre, so the start of the curve needs far finer rows than its end
+        st = X.ExplicitSettings(t_end=t_end, history_interval=t_end / max(800.0, 100.0 * samples), output_dir=d,
+                                name="shear_box", progress=False)
         res = X.run(model, st)
         X.require_unscaled(res, "FE soil calibration")
         _require_balanced(res.energies["balance_error"], f"shear box sigma = {sigma} Pa, h_fine = {hf} m", t_end,
@@ -368,13 +370,27 @@ def _fe_shear(soil, mesh, samples, sigma, travel, v):
     tau = np.asarray(h["upper_RF_x_N"]) / (Lb * thick)
     on = t >= t0
     j, tau = j[on], tau[on]
-    js = np.linspace(0.0, travel, samples + 1)
+    js = shear_samples(travel, samples)
     o = np.argsort(j, kind="stable")
     meta = {"elements": int(msh.conn.shape[0]), "steps": int(res.n_steps), "wall_s": float(res.wall_s),
             "dt_min_s": float(res.dt_min), "balance_error": float(res.energies["balance_error"]),
             "mass_scale_factor": float(res.mass_scale_factor), "model": "plane-strain slab", "files": pngs,
             "normal_pressure_check_Pa": float(np.asarray(h["normal_pressure_Pa"])[-1])}
     return {"j": js, "tau": np.interp(js, j[o], tau[o]), "meta": meta}
+
+
+def shear_samples(travel, samples):
+    """Wall travels j [m] at which a shear-box curve is sampled: ``samples`` equal steps to
+    ``travel`` [m] plus ``samples // 2`` geometric steps from ``1e-4 travel`` to the first equal
+    step, so that a mobilisation length K far below the equal spacing is resolved (eq. 7.2).
+
+    >>> j = shear_samples(0.08, 60)
+    >>> j.size, float(j[0]), float(j[1]), float(j[-1])
+    (91, 0.0, 8e-06, 0.08)
+    """
+    even = np.linspace(0.0, travel, samples + 1)
+    geo = np.geomspace(1e-4 * travel, travel / samples, samples // 2 + 1)[:-1]
+    return np.unique(np.concatenate([even, geo]))
 
 
 def _resample_plate(out, program, samples):

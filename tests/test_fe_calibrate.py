@@ -273,6 +273,42 @@ def test_mesh_report_extrapolates_a_known_mesh_error(tmp_path):
         assert (tmp_path / name).is_file()
 
 
+def test_shear_mesh_report_extrapolates_a_known_mesh_error(tmp_path):
+    """Shear-box curves of eq. 7.2 whose c, phi, K carry a second-order mesh error, sampled at
+    the calibration's j grid: the per-mesh fits return them, Richardson goes back to h = 0, and
+    the model-free mobilisation travels are K ln 2 and K ln 10 (eq. 7.2 in closed form)."""
+    from solver.fe.fit import janosi_shear
+
+    truth = {"c": 7e3, "phi": math.radians(25.0), "K": 4e-4}
+    hs = (0.028, 0.02, 0.014, 0.01)
+    j = VT.shear_samples(0.02, 60)
+    assert j[1] < truth["K"] / 10 < j[30] and np.all(np.diff(j) > 0)    # K is resolved by the samples
+    records = []
+    for h in hs:
+        q = {k: v * (1.0 + 200.0 * h ** 2) for k, v in truth.items()}
+        for sg in (100e3, 200e3):
+            tau = janosi_shear(sg, j, q["c"], q["phi"], q["K"])
+            records.append({"inputs": {"mesh": {"h_fine": h, "h_coarse": 4 * h, "flow": "file"}, "group": "shear",
+                                       "sigma": sg, "travel": 0.02, "v": 0.2},
+                            "status": "ok", "error": "", "result": {"j": j.tolist(), "tau": tau.tolist(),
+                                                                     "meta": {"elements": 1, "balance_error": 0.0}}})
+    rep = C.shear_mesh_report(records, tmp_path)
+    assert rep["fits"][0]["K"] == pytest.approx(4e-4 * (1 + 200 * 0.028 ** 2), rel=1e-6)
+    for k, v in truth.items():
+        ex = rep["extrapolated"][k]
+        assert ex["monotone"] and ex["order"] == pytest.approx(2.0, rel=1e-4) and ex["q0"] == pytest.approx(v, rel=1e-6)
+    c = next(c for c in rep["curves"] if c["h_fine"] == 0.01 and c["sigma"] == 100e3)
+    K = 4e-4 * (1 + 200 * 0.01 ** 2)
+    assert c["j50"] == pytest.approx(K * math.log(2.0), rel=2e-3)      # within the geometric samples
+    assert c["j90"] == pytest.approx(K * math.log(10.0), rel=3e-2)     # linear between 0.33 mm samples
+    for name in ("shear_mesh_study.md", "shear_mesh_study.json", "shear_mesh_study.png"):
+        assert (tmp_path / name).is_file()
+    with pytest.raises(KimaValueError, match="h_fine"):
+        C.shear_mesh_study(None, tmp_path, h_fine=(0.02, 0.01))
+    with pytest.raises(KimaValueError, match="pressures"):
+        C.shear_mesh_study(None, tmp_path, pressures=(100e3,))
+
+
 def test_plate_speed_at_follows_the_imposed_path():
     from solver.fe.plate import sinkage_path
 

@@ -5,6 +5,7 @@
                                  a ``Soil`` property file + report (solver.fe.calibrate)
 ``kima fe sweep-check``          a few probe tasks through a Dask scheduler (cluster check)
 ``kima fe mesh-study``           the plate test at three meshes, eq. 2.11 per mesh, Richardson
+``kima fe shear-mesh-study``     the shear box at several meshes, eq. 7.2 per mesh, Richardson
 ``kima fe tire``                 reduced deformable tire on a rigid plate (solver.fe.tire)
 ``kima fe tiresoil``             the 3-D tire on FE soil: static sinking, towed tests (solver.fe.tiresoil)
 ===============================  ===================================================
@@ -62,6 +63,19 @@ def register(subparsers):
     m.add_argument("--out", metavar="DIR", required=True, help="output folder")
     m.set_defaults(func=_mesh_study)
 
+    s = sub.add_parser("shear-mesh-study", help="mesh convergence of the virtual shear box",
+                       description="Shear-box runs at three or more element sizes x two or more normal pressures, "
+                                   "eq. 7.2 fitted per mesh, mobilisation travels, Richardson (docs/fe_calibration.md).")
+    s.add_argument("--soil-fe", metavar="FILE", default=None, help="FE soil file (default test_field)")
+    s.add_argument("--h", type=float, nargs="+", default=(0.028, 0.02, 0.014, 0.01, 0.007),
+                   help="element sizes at the shear plane [m], decreasing")
+    s.add_argument("--pressures", type=float, nargs="+", default=(100e3, 150e3, 200e3), help="normal pressures [Pa]")
+    s.add_argument("--travel", type=float, default=0.02, help="wall travel [m]")
+    s.add_argument("--workers", type=int, default=None, help="local workers (0: in this process)")
+    s.add_argument("--scheduler", metavar="ADDRESS", default=None, help="Dask scheduler address")
+    s.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    s.set_defaults(func=_shear_mesh_study)
+
     c = sub.add_parser("sweep-check", help="run probe tasks through a Dask scheduler",
                        description="Check a Dask set-up: a few probe tasks through the scheduler, cached.")
     c.add_argument("--scheduler", metavar="ADDRESS", default=None, help="scheduler address (default: local)")
@@ -97,6 +111,15 @@ def _mesh_study(args):
     rep = mesh_study(args.soil_fe, args.out, h_fine=args.h, widths=args.widths, speed=args.speed, flow=args.flow,
                      scheduler=args.scheduler, n_workers=args.workers)
     print(f"{Path(args.out) / 'mesh_study.md'}: runs {rep['sweep']['counts']}, wall {rep['wall_s']:.0f} s")
+    return 0
+
+
+def _shear_mesh_study(args):
+    from .calibrate import shear_mesh_study
+
+    rep = shear_mesh_study(args.soil_fe, args.out, h_fine=args.h, pressures=args.pressures, travel=args.travel,
+                           scheduler=args.scheduler, n_workers=args.workers)
+    print(f"{Path(args.out) / 'shear_mesh_study.md'}: runs {rep['sweep']['counts']}, wall {rep['wall_s']:.0f} s")
     return 0
 
 

@@ -249,6 +249,10 @@ def test_a_node_beside_a_sunk_plate_leaves_through_the_side_face():
     assert penetration(plate, 0.1, 0.0, 0.003) == (0.003, 0.0, 0.0, -1.0)
     assert penetration(plate, 0.142, 0.0, 0.004) == pytest.approx((0.004 * 0.6, 0.0, 0.0, -1.0))
     assert penetration(plate, 0.1451, 0.0, 0.003)[0] <= 0.0                                   # beyond the rim
+    # a sharp edge (rim 0): a node at the face level on the edge still leaves through the face
+    sharp = Plate(2 * a, 2 * b, thickness=0.05, rim=0.0).record()
+    assert penetration(sharp, a, 0.0, 0.0003) == (0.0003, 0.0, 0.0, -1.0)
+    assert penetration(sharp, a - 0.001, 0.0, 0.027) == pytest.approx((0.001, 1.0, 0.0, 0.0))
     # the depth is continuous across the rim's end and across the change of exit face
     z = 0.027
     xs = np.linspace(0.10, a + rim + 1e-4, 2001)

@@ -845,6 +845,10 @@ def calibrate(soil_file=None, out="soil.toml", plan="default", deep=False, sched
                 f"the {plan.check_h_fine * 1e3:g} / {plan.h_fine * 1e3:g} mm pair at order {plan.check_order:g}); the "
                 "fine-mesh fit is in the report"] if ext else []),
              "Ky = Kx = K of the shear box (one shear direction)"]
+    if runner == "fe":
+        notes.append("K is the FE box's elastic mobilisation length (K ~ 1/E, independent of the mesh: the MDPC shear "
+                     "surface has no shear hardening), not the soil's; use a measured K (for the test field seed "
+                     "Table 7.2: 43.7 mm), docs/fe_calibration.md 'Mesh study of the shear box'")
     if cs < 0.0:
         notes.append(f"cs fitted {cs:.4g} N s/m (< 0, not physical): written as 0")
     if f72["c"] < 0.0:

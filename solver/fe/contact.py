@@ -90,6 +90,9 @@ MU_TREAD_SOIL = 0.6
 PENALTY_FACTOR = 1.0
 
 KIND_PLATE, KIND_FRAME, KIND_WHEEL = 0, 1, 2
+#: Height above a plate's face, as a fraction of its thickness, up to which a node always leaves
+#: through the face (the edge rim, if larger, sets it): the side faces start there (Plate docstring).
+SIDE_FACE_START = 0.02
 #: Geometry record: ``geo[0]`` kind, ``geo[1:8]`` shape parameters (see the shape classes).
 NG = 8
 
@@ -127,13 +130,13 @@ def penetration(geo, xi, eta, zeta):
             # the side faces at a + rim, b + rim and the top (Plate docstring)
             sx = a + rim - abs(xi)
             sy = b + rim - abs(eta)
-            if sx > 0.0 and sy > 0.0:
+            if sx >= 0.0 and sy >= 0.0:
                 w = 1.0
                 if rim > 0.0:        # edge fade: the weight falls linearly to 0 at the rim's end
                     w = (1.0 - max(abs(xi) - a, 0.0) / rim) * (1.0 - max(abs(eta) - b, 0.0) / rim)
                 dz = zeta * w
                 st = t - zeta
-                if dz <= sx and dz <= sy and dz <= st:
+                if zeta <= max(rim, SIDE_FACE_START * t) or (dz <= sx and dz <= sy and dz <= st):
                     return dz, 0.0, 0.0, -1.0
                 if st < sx and st < sy:
                     return st, 0.0, 0.0, 1.0
@@ -500,8 +503,10 @@ class Plate:
     The plate is a solid block: a node inside it (within ``rim`` of the footprint, between
     the face and ``thickness`` above it) leaves through the nearest of the (faded) face, the
     side faces at ``rim`` beyond the edges and the top face, i.e. a node beside a sunk plate, above its
-    face, is pushed sideways by the side face, not down through the whole plate. Nodes less
-    than ``rim`` above the face always leave through the face (the fade alone decides).
+    face, is pushed sideways by the side face, not down through the whole plate. Nodes up to
+    ``max(rim, SIDE_FACE_START * thickness)`` above the face always leave through the face (the
+    fade alone decides): penalty penetrations under the face stay far below that, so a node at
+    the face level on a sharp edge (``rim = 0``) still carries load.
     """
 
     def __init__(self, length, width, thickness=0.05, rim=0.0):

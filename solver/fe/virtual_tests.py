@@ -385,7 +385,7 @@ def shear_samples(travel, samples):
     step, so that a mobilisation length K far below the equal spacing is resolved (eq. 7.2).
 
     >>> j = shear_samples(0.08, 60)
-    >>> j.size, float(j[0]), float(j[1]), float(j[-1])
+    >>> j.size, float(j[0]), round(float(j[1]), 12), float(j[-1])
     (91, 0.0, 8e-06, 0.08)
     """
     even = np.linspace(0.0, travel, samples + 1)

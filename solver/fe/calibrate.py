@@ -986,18 +986,39 @@ def mesh_report(records, out_dir, soil=None, sweep=None, min_sinkages=(0.0, 0.00
             if len(vals) == 3 and None not in vals:
                 rep["extrapolated"][f"{zq}_b{b * 1e3:.0f}mm"] = F.richardson(h_fine, vals)
     rep["seed_tables"] = {"kc": 51.6e3, "kphi": 1358.7e3, "n": 0.882, "source": "seed Table 7.1"}
-    _plot_mesh_study(rep, curves, out_dir / "mesh_study.png")
-    atomic_write(out_dir / "mesh_study.json", json.dumps(_clean(rep), indent=1))
-    atomic_write(out_dir / "mesh_study.md", _mesh_md(rep))
+    return _write_study(rep, curves, out_dir, "mesh_study", _plot_mesh_study, _mesh_md)
+
+
+def _write_study(rep, curves, out_dir, stem, plot, md):
+    """A mesh study's ``<stem>.png`` (``plot(rep, curves, path)``), ``.json`` and ``.md`` (``md(rep)``); returns rep."""
+    plot(rep, curves, out_dir / f"{stem}.png")
+    atomic_write(out_dir / f"{stem}.json", json.dumps(_clean(rep), indent=1))
+    atomic_write(out_dir / f"{stem}.md", md(rep))
     return rep
 
 
-def _plot_mesh_study(rep, curves, path):
+def _pyplot():
+    """matplotlib's pyplot on the Agg backend (PNG files only)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    return plt
 
+
+def _extrapolated_rows(rep):
+    """Markdown rows of a mesh study's Richardson table (``rep["extrapolated"]``)."""
+    L = []
+    for k, ex in rep["extrapolated"].items():
+        q0 = "-" if ex["q0"] is None else f"{ex['q0']:.5g}"
+        o = "-" if ex["order"] is None else f"{ex['order']:.2f}"
+        g = "-" if ex["gci"] is None else f"{100 * ex['gci']:.1f} %"
+        L.append(f"| {k} | {q0} | {o} | {g} | {ex['monotone']} | {ex['reliable']} |")
+    return L
+
+
+def _plot_mesh_study(rep, curves, path):
+    plt = _pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.6))
     hs = rep["h_fine"]
     styles = {h: st for h, st in zip(hs, ("-", "--", ":"))}
@@ -1048,11 +1069,7 @@ def _mesh_md(rep):
     L.append(f"| seed Table 7.1 | | {st['kc'] / 1e3:.4g} | {st['kphi'] / 1e3:.4g} | {st['n']:.4g} | |")
     L += ["", "| quantity | extrapolated to h = 0 | observed order | GCI (finest) | monotone | reliable |",
           "|---|---|---|---|---|---|"]
-    for k, ex in rep["extrapolated"].items():
-        q0 = "-" if ex["q0"] is None else f"{ex['q0']:.5g}"
-        o = "-" if ex["order"] is None else f"{ex['order']:.2f}"
-        g = "-" if ex["gci"] is None else f"{100 * ex['gci']:.1f} %"
-        L.append(f"| {k} | {q0} | {o} | {g} | {ex['monotone']} | {ex['reliable']} |")
+    L += _extrapolated_rows(rep)
     return "\n".join(L) + "\n"
 
 
@@ -1183,18 +1200,11 @@ def shear_mesh_report(records, out_dir, soil=None, sweep=None):
                 rep["extrapolated"][f"{k}_{sg / 1e3:.0f}kPa"] = F.richardson([c["h_fine"] for c in rows[-3:]],
                                                                            [c[k] for c in rows[-3:]])
     rep["seed_tables"] = {"c": 5.8e3, "phi_deg": 21.6, "K": 43.7e-3, "source": "seed Table 7.2"}
-    _plot_shear_mesh_study(rep, curves, out_dir / "shear_mesh_study.png")
-    atomic_write(out_dir / "shear_mesh_study.json", json.dumps(_clean(rep), indent=1))
-    atomic_write(out_dir / "shear_mesh_study.md", _shear_mesh_md(rep))
-    return rep
+    return _write_study(rep, curves, out_dir, "shear_mesh_study", _plot_shear_mesh_study, _shear_mesh_md)
 
 
 def _plot_shear_mesh_study(rep, curves, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.6))
     hs = rep["h_fine"]
     cols = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, len(hs)))
@@ -1263,11 +1273,7 @@ def _shear_mesh_md(rep):
     L.append(f"| seed Table 7.2 | {st['c'] / 1e3:.3g} | {st['phi_deg']:.3g} | {st['K'] * 1e3:.3g} | |")
     L += ["", "| quantity (three finest meshes) | extrapolated to h = 0 | observed order | GCI (finest) | monotone | "
               "reliable |", "|---|---|---|---|---|---|"]
-    for k, ex in rep["extrapolated"].items():
-        q0 = "-" if ex["q0"] is None else f"{ex['q0']:.5g}"
-        o = "-" if ex["order"] is None else f"{ex['order']:.2f}"
-        g = "-" if ex["gci"] is None else f"{100 * ex['gci']:.1f} %"
-        L.append(f"| {k} | {q0} | {o} | {g} | {ex['monotone']} | {ex['reliable']} |")
+    L += _extrapolated_rows(rep)
     return "\n".join(L) + "\n"
 
 

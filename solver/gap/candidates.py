@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Param", "Candidate", "register", "registry", "candidate_names", "LateralBulldozing",
-           "LateralBulldozingSidewall", "TreadLugs", "SlipSinkage", "MultiPass", "PressureSinkageStiffening",
+           "LateralBulldozingSidewall", "TreadLugs", "TreadLugPenetration", "SlipSinkage", "MultiPass", "PressureSinkageStiffening",
            "SpinMomentForm", "BrakingForm", "ThetaMSlipForm", "SoilDamping"]
 
 _REGISTRY = {}
@@ -507,3 +507,37 @@ class SoilDamping(Candidate):
         w = (x - g[j]) / (g[j + 1] - g[j])
         tab = ctx.cache[self.key]
         return {ch: (1.0 - w) * tab[ch][j] + w * tab[ch][j + 1] for ch in self.channels}
+
+
+# registered last: the order of the earlier candidates (and so every earlier diagnosis) is unchanged
+@register
+class TreadLugPenetration(Candidate):
+    """Lug penetration: the lug tips stand below the soil surface that carries the wheel.
+
+    A lugged wheel of outer radius R carries its load on the lug tips *and* on the soil
+    between the lugs that its body (radius R - h, h the lug height) presses down: the lugs
+    cut into the soil, so its lowest point, the lug tips, reaches a depth d <= h below the
+    contact surface of the body, which sinks like a smooth wheel (its radius is smaller by
+    h / R, a few per cent).  The measured sinkage of the lowest point therefore grows by the
+    constant dz = d at every operating point (a smooth-wheel model of outer radius R has
+    d = 0); d is fitted, bounded by 0.1 m, and should come out near the tire's lug height
+    (the base model does not know it).  Acts on ``sinkage_m`` only: what the lugs do to the
+    forces is :class:`TreadLugs` (grouser shear), a separate candidate.
+    """
+
+    name = "tread_lugs"
+    form = "penetration"
+    channels = ("sinkage_m",)
+    params = (Param("d", 0.0, 0.1, 0.01, "m"),)
+    needs = "sinkage_m measured at >= 2 loads"
+
+    def requirement(self, camp, base):
+        if not _measured(camp, self.channels):
+            return "sinkage_m is not measured"
+        m = camp.mask("sinkage_m")
+        if len({round(float(v), 0) for v in camp.ops["load_N"][m]}) < 2:
+            return "needs sinkage_m at >= 2 distinct loads"
+        return None
+
+    def delta(self, theta, ctx):
+        return {"sinkage_m": np.full(ctx.n, float(theta[0]))}

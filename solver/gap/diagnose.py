@@ -535,7 +535,7 @@ def gap_test(prob, null_pred, cfg, min_structure=None):
 
 
 # ------------------------------------------------------------------ main entry
-def diagnose(camp, base, config=None, progress=None):
+def diagnose(camp, base, config=None, progress=None, extra_candidates=()):
     """Diagnose the gap between a campaign and a base model.
 
     Parameters
@@ -548,6 +548,10 @@ def diagnose(camp, base, config=None, progress=None):
     config : GapConfig, optional
     progress : callable, optional
         Called with a short text at each stage.
+    extra_candidates : sequence of Candidate, optional
+        Candidate instances offered besides the registry's (not registered; e.g. the
+        measured-effect bound of :mod:`solver.gap.fe_made`). Default none: the
+        diagnosis is the registry's alone.
 
     Returns
     -------
@@ -593,8 +597,9 @@ def diagnose(camp, base, config=None, progress=None):
     if cfg.candidates is not None:             # a family name selects all its forms
         keys = [k for k in reg if k in cfg.candidates or k.split(":")[0] in cfg.candidates]
     cands, not_ident = [], {}
-    for k in keys:
-        cand = reg[k]()
+    offered = [reg[k]() for k in keys] + list(extra_candidates)
+    for cand in offered:
+        k = cand.key
         why = cand.requirement(camp, base)
         if why is None and not any(c in channels for c in cand.channels):
             why = "acts on no measured channel"

@@ -115,15 +115,21 @@ def test_passes_input_is_checked():
 
 
 def test_pass_campaign_files_load_in_kima_gap(tmp_path):
-    from solver.fe.campaigns import GAP_COLUMNS, second_pass_campaign
+    from solver.fe.campaigns import GAP_COLUMNS, PROVENANCE_COLUMNS, second_pass_campaign
     from solver.gap.data import load_campaign
 
     r = second_pass_campaign(tmp_path, loads=(20e3,), slips=(0.0, 0.2), mesh="tiny", travel=0.2, run_out=0.3,
                              load_time=0.1, ramp_time=0.1, lift_time=0.2, progress=False)
     with open(r["passes"]) as fh:
-        head = next(ln for ln in fh if not ln.startswith("#")).strip().split(",")
+        rows = list(csv.DictReader(ln for ln in fh if not ln.startswith("#")))
+    head = list(rows[0])
     assert set(head) >= {"load_N", "slip", "slip_angle_deg", "pass", "Fx_N", "sinkage_m"}
-    assert set(head) <= set(GAP_COLUMNS) | {"pass"}
+    assert set(head) <= set(GAP_COLUMNS) | set(PROVENANCE_COLUMNS) | {"pass"}
+    # provenance: every run's status and set-up (the gap reader ignores these columns)
+    assert set(PROVENANCE_COLUMNS) <= set(head) and head[-1] == "pass"
+    assert all(x["fe_status"] in ("ok", "not_steady") and x["fe_model"] == "plane_strain_slab"
+               and x["fe_mesh"] == "tiny" and x["fe_soil"] == "chapter5" and x["fe_lugs"] == "0"
+               and float(x["fe_travel_m"]) == 0.2 for x in rows)
     camp = load_campaign(r["passes"])                          # the gap reader accepts it
     assert camp.n == 4 and sorted(set(camp.ops["pass"])) == [1.0, 2.0]
     for k in ("first", "second"):

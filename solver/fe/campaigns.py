@@ -31,7 +31,7 @@ from .rolling import _pyplot, roll
 from .sweep import atomic_write
 
 __all__ = ["rolling_tests", "lug_campaign", "lateral_flow_campaign", "second_pass_campaign", "ROLLING_TEST_COLUMNS",
-           "GAP_COLUMNS"]
+           "GAP_COLUMNS", "PROVENANCE_COLUMNS"]
 
 #: Columns of the rolling-test comparison CSV (forces as resisting magnitudes [N], ruts [m]).
 ROLLING_TEST_COLUMNS = ("load_N", "inflation_kPa", "Fx_measured_N", "Fx_seed_fe_N", "Fx_fe_N", "Fx_err_measured",
@@ -40,6 +40,11 @@ ROLLING_TEST_COLUMNS = ("load_N", "inflation_kPa", "Fx_measured_N", "Fx_seed_fe_
 #: Columns of an FE-made steady gap campaign (docs/gap.md).
 GAP_COLUMNS = ("load_N", "slip", "slip_angle_deg", "inflation_kPa", "speed_mps", "towed", "group", "Fx_N", "My_Nm",
                "sinkage_m", "rut_depth_m")
+#: Provenance columns of an FE-made campaign (after :data:`GAP_COLUMNS`; the gap reader ignores
+#: them): the run's steady-state status (``ok`` / ``not_steady``), the FE model
+#: (``plane_strain_slab`` / ``3d_half_strip``), mesh preset, FE soil, lugs (1) or smooth (0),
+#: travel per pass [m] and the mass-scaling target step [s].
+PROVENANCE_COLUMNS = ("fe_status", "fe_model", "fe_mesh", "fe_soil", "fe_lugs", "fe_travel_m", "fe_mass_scaling_dt_s")
 
 
 def _finite(v):
@@ -169,31 +174,43 @@ def _plot_tests(rows, png, model):
     plt.close(fig)
 
 
-def _campaign_rows(rows, tag):
+def _provenance(soil, mesh, plane_strain, lugs, travel, mass_scaling_dt):
+    """The :data:`PROVENANCE_COLUMNS` values (but ``fe_status``) of a campaign's runs."""
+    return dict(fe_model="plane_strain_slab" if plane_strain else "3d_half_strip", fe_mesh=str(mesh),
+                fe_soil=str(soil), fe_lugs=int(bool(lugs)), fe_travel_m=float(travel),
+                fe_mass_scaling_dt_s=float(mass_scaling_dt) if mass_scaling_dt else 0.0)
+
+
+def _campaign_rows(rows, tag, prov=None):
     """The usable rows of a sweep (``ok`` and ``not_steady``: coarse campaigns, the status is
-    kept in the sweep table) with the ``group`` of their wheel and load."""
-    return [dict(r, group=f"fe_{tag}_{r['load_N'] / 1e3:.0f}kN") for r in rows if r["status"] in ("ok", "not_steady")]
+    kept in the sweep table and in ``fe_status``) with the ``group`` of their wheel and load and
+    the provenance ``prov`` (:func:`_provenance`)."""
+    return [dict(r, group=f"fe_{tag}_{r['load_N'] / 1e3:.0f}kN", fe_status=r["status"], **(prov or {}))
+            for r in rows if r["status"] in ("ok", "not_steady")]
 
 
 def _write_campaign(path, rows, header, extra=()):
-    """A steady gap campaign (docs/gap.md): :data:`GAP_COLUMNS` (+ ``extra``) of the rows; a
-    channel that is not a finite number in every row is left out (a campaign's cells are
-    finite numbers)."""
+    """A steady gap campaign (docs/gap.md): :data:`GAP_COLUMNS`, the :data:`PROVENANCE_COLUMNS`
+    the rows have, then ``extra``; a channel that is not a finite number in every row is left
+    out (a campaign's cells are finite numbers)."""
+    prov = tuple(c for c in PROVENANCE_COLUMNS if rows and all(c in r for r in rows))
     cols = [c for c in GAP_COLUMNS + tuple(extra) if c in ("group",) or all(_finite(r.get(c)) for r in rows)]
+    cols = [c for c in cols if c not in extra] + list(prov) + [c for c in cols if c in extra]
     _write_csv(path, cols, rows, header)
     return path
 
 
 def _pair_sweeps(out, pair, cache_dir, n_workers, progress, header):
-    """Run each ``(name, cases)`` of ``pair`` on the Dask sweep and write ``<name>.csv`` (the
-    campaign) and ``<name>_sweep.csv`` (every row with its status). Returns ``{name: rows}``."""
+    """Run each ``(name, cases, prov)`` of ``pair`` on the Dask sweep and write ``<name>.csv``
+    (the campaign, with the provenance ``prov``) and ``<name>_sweep.csv`` (every row with its
+    status). Returns ``{name: rows}``."""
     from .roll_sweep import rolling_sweep
 
     res = {}
-    for name, cases in pair:
+    for name, cases, prov in pair:
         rows, _ = rolling_sweep(cases, out / f"{name}_sweep.csv", cache_dir=cache_dir and Path(cache_dir) / name,
                                 n_workers=n_workers, progress=progress)
-        res[name] = _campaign_rows(rows, name)
+        res[name] = _campaign_rows(rows, name, prov)
         _write_campaign(out / f"{name}.csv", res[name], header(name))
     return res
 
@@ -228,7 +245,8 @@ def lug_campaign(out, loads=(15e3, 25e3, 35e3), slips=(-0.3, -0.15, -0.05, 0.05,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     pair = [(name, sweep_cases(loads, slips, soil=soil, mesh=mesh, plane_strain=plane_strain, lugs=lugs,
-                               mass_scaling_dt=mass_scaling_dt, travel=travel, inflation=inflation, **run))
+                               mass_scaling_dt=mass_scaling_dt, travel=travel, inflation=inflation, **run),
+             _provenance(soil, mesh, plane_strain, lugs, travel, mass_scaling_dt))
             for name, lugs in (("smooth", False), ("lugs", True))]
     res = _pair_sweeps(out, pair, cache_dir, n_workers, progress, lambda name: (
         f"# FE-made campaign ({name} rigid wheel, {soil} soil, {'plane strain' if plane_strain else '3-D'} "
@@ -274,7 +292,8 @@ def lateral_flow_campaign(out, loads=(15e3, 25e3, 35e3), slips=(-0.3, -0.15, -0.
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     pair = [(name, sweep_cases(loads, slips, soil=soil, mesh=mesh, plane_strain=ps, mass_scaling_dt=mass_scaling_dt,
-                               travel=travel, inflation=inflation, **run))
+                               travel=travel, inflation=inflation, **run),
+             _provenance(soil, mesh, ps, False, travel, mass_scaling_dt))
             for name, ps in (("no_side_flow", True), ("side_flow", False))]
     res = _pair_sweeps(out, pair, cache_dir, n_workers, progress, lambda name: (
         f"# FE-made campaign ({name}: {'plane-strain slab' if name == 'no_side_flow' else '3-D half strip'}, "
@@ -326,7 +345,7 @@ def second_pass_campaign(out, loads=(15e3, 25e3, 35e3), slips=(-0.3, -0.15, -0.0
                         travel=travel, run_out=run_out, inflation=inflation, passes=2, **run)
     rows, _ = passes_sweep(cases, cache_dir or out / "passes_cache", n_workers=n_workers, progress=progress)
     write_rows(rows, out / "passes_sweep.csv")
-    good = _campaign_rows(rows, "passes")
+    good = _campaign_rows(rows, "passes", _provenance(soil, mesh, plane_strain, False, travel, mass_scaling_dt))
     # a grid point is used only when both its passes are (the pair stays paired)
     keys = {}
     for r in good:

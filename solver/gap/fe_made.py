@@ -21,13 +21,14 @@ candidate is not, the candidate's form is what misses.
 """
 
 import math
+from pathlib import Path
 
 import numpy as np
 
 from .candidates import Candidate, Param
 from .data import CHANNELS
 
-__all__ = ["MeasuredEffect", "paired_effect", "effect_size", "effect_bound", "FE_MADE_PAIRS"]
+__all__ = ["MeasuredEffect", "paired_effect", "effect_size", "effect_bound", "fe_made_cases", "FE_MADE_PAIRS"]
 
 #: The shipped FE-made pairs: name -> (file of "what KIMA assumes", file with the withheld effect).
 #: The second-pass pair is one file (``pass`` 1 / 2).
@@ -172,3 +173,163 @@ def effect_bound(camp, base, effect, config=None, channels=None):
                 fold_gain=res["fold_gain"], informative=res["informative"], accepted=res["accepted"],
                 reasons=res["reasons"], channels=res["channels"], null_heldout_nrmse=null,
                 size=effect_size(camp, cand.effect))
+
+
+def _relabel_passes(src, dst):
+    """``src`` with the pass labels 1 <-> 2 swapped (the control: the virgin-soil pass labelled
+    as the later one)."""
+    import csv
+
+    lines = Path(src).read_text().splitlines()
+    body = [ln for ln in lines if not ln.startswith("#")]
+    rows = list(csv.reader(body))
+    j = rows[0].index("pass")
+    with open(dst, "w", newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(rows[0])
+        for r in rows[1:]:
+            r = list(r)
+            r[j] = {"1": "2", "2": "1"}[r[j]]
+            w.writerow(r)
+    return dst
+
+
+def _first_pass(src, dst):
+    import csv
+
+    lines = [ln for ln in Path(src).read_text().splitlines() if not ln.startswith("#")]
+    rows = list(csv.DictReader(lines))
+    with open(dst, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(r for r in rows if r["pass"] == "1")
+    return dst
+
+
+def _summary(rep, cause):
+    v = rep["verdict"]
+    eff = {e["key"]: e for e in rep["effects"]}
+    cand = {k: dict(status=e.get("status"), params=e.get("params"), shrink=e.get("shrink"),
+                    paired_p=e.get("paired_p"), delta_bic=e.get("delta_bic"))
+            for k, e in eff.items() if k.split(":")[0] == cause or k == cause}
+    return dict(points=rep.get("n_points"), verdict=v["status"], effect=v["effect"], form=v.get("form"),
+                effects=v.get("effects"), shrink=v["shrink"], cause_candidates=cand,
+                null_heldout_nrmse=rep["baseline"]["heldout_nrmse"])
+
+
+def fe_made_cases(out, base=None, config=None, data_dir=None, plots=True):
+    """``kima gap`` on every shipped FE-made campaign and its controls, plus the measured-effect
+    bound of each pair (docs/gap.md "FE-made campaigns"; docs/fe_rolling.md).
+
+    Cases: ``passes`` (both passes; the withheld cause is ``multi_pass``), ``passes_swapped``
+    (pass labels swapped: nothing may be named), ``first_pass`` (pass 1 only: no pass
+    variation), ``lugs`` (cause ``tread_lugs``), ``smooth`` (control), ``side_flow`` (no
+    candidate of this cause in the library) and ``no_side_flow`` (control). A file not shipped
+    is skipped.
+
+    Parameters
+    ----------
+    out : str or Path
+        Folder: one report folder per case (``report.json``, ``report.md``, PNGs) and
+        ``fe_made_summary.json``.
+    base : base model, optional
+        Default: KIMA, rigid wheel, the seed's test-field soil (``Soil.test_field_seed``).
+    config : GapConfig, optional
+    data_dir : str or Path, optional
+        Folder of the campaign files (default the shipped ``solver/data/gap``).
+    plots : bool
+        Write each report's PNGs.
+
+    Returns
+    -------
+    dict
+        ``{case: summary}`` and ``bounds`` (``{pair: {channels: effect_bound result}}``).
+    """
+    import json
+
+    from . import run_gap
+    from .base import KimaBase
+    from .data import load_campaign
+    from ..model import ModelConfig, Soil, Tire
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = Path(data_dir) if data_dir else Path(__file__).resolve().parents[1] / "data" / "gap"
+    base = base or KimaBase(Tire.bridgestone_10_00_20(), Soil.test_field_seed(), ModelConfig(mode="rigid"))
+    tmp = out / "inputs"
+    tmp.mkdir(exist_ok=True)
+    cases = {}
+    passes = data / "fe_made_passes.csv"
+    if passes.is_file():
+        cases["passes"] = (passes, "multi_pass")
+        cases["passes_swapped"] = (_relabel_passes(passes, tmp / "passes_swapped.csv"), "multi_pass")
+        cases["first_pass"] = (_first_pass(passes, tmp / "first_pass.csv"), "multi_pass")
+    for name, cause in (("lugs", "tread_lugs"), ("smooth", "tread_lugs"), ("side_flow", "lateral_flow"),
+                        ("no_side_flow", "lateral_flow")):
+        p = data / f"fe_made_{name}.csv"
+        if p.is_file():
+            cases[name] = (p, cause)
+    res = {}
+    for name, (path, cause) in cases.items():
+        rep = run_gap(path, out / name, base=base, config=config, plots=plots)
+        res[name] = _summary(rep, cause)
+    bounds = {}
+    chan_sets = (None, ("sinkage_m",), ("rut_depth_m",), ("Fx_N", "My_Nm"))
+
+    def run_bounds(camp, eff):
+        got = {}
+        for ch in chan_sets:
+            if ch is not None and not all(c in camp.meas for c in ch):
+                continue
+            r = effect_bound(camp, base, eff, config, channels=ch)
+            got["all" if ch is None else "+".join(ch)] = {k: r[k] for k in ("a", "gain", "paired_p", "delta_bic",
+                                                                           "accepted", "reasons", "size")}
+        return got
+
+    if passes.is_file():
+        camp = load_campaign(passes)
+        bounds["passes"] = run_bounds(camp, paired_effect(camp, by_pass=True))
+        sw = load_campaign(tmp / "passes_swapped.csv")
+        bounds["passes_swapped"] = run_bounds(sw, paired_effect(sw, by_pass=True))
+    for a, b, pair in (("smooth", "lugs", "lugs"), ("no_side_flow", "side_flow", "lateral")):
+        if a in cases and b in cases:
+            ca, cb = load_campaign(cases[a][0]), load_campaign(cases[b][0])
+            bounds[pair] = run_bounds(cb, paired_effect(cb, ca))
+            bounds[pair + "_swapped"] = run_bounds(ca, paired_effect(ca, cb))
+    res["bounds"] = bounds
+    res["base"] = {"name": getattr(base, "name", type(base).__name__), "soil": getattr(getattr(base, "soil", None),
+                                                                                       "name", None)}
+    (out / "fe_made_summary.json").write_text(json.dumps(res, indent=1, default=float))
+    return res
+
+
+def main(argv=None):
+    """``python -m solver.gap.fe_made OUT [--soil NAME|FILE] [--no-plots]``: :func:`fe_made_cases`."""
+    import argparse
+
+    from .base import KimaBase
+    from ..model import ModelConfig, Soil, Tire
+
+    p = argparse.ArgumentParser(prog="python -m solver.gap.fe_made", description=fe_made_cases.__doc__.split("\n")[0])
+    p.add_argument("out")
+    p.add_argument("--soil", default="test_field_seed", help="base soil: a preset name or a Soil TOML file")
+    p.add_argument("--data", default=None, help="folder of the fe_made_*.csv files (default the shipped ones)")
+    p.add_argument("--no-plots", action="store_true")
+    a = p.parse_args(argv)
+    soil = getattr(Soil, a.soil)() if a.soil in Soil.presets() else Soil.from_toml(a.soil)
+    base = KimaBase(Tire.bridgestone_10_00_20(), soil, ModelConfig(mode="rigid"))
+    res = fe_made_cases(a.out, base=base, data_dir=a.data, plots=not a.no_plots)
+    for k, v in res.items():
+        if k in ("bounds", "base"):
+            continue
+        print(f"{k}: {v['points']} points, verdict {v['verdict']}, effect {v['effect']}"
+              f"{':' + v['form'] if v['form'] else ''}, shrink {v['shrink']:.3f}")
+    for pair, b in res["bounds"].items():
+        for ch, r in b.items():
+            print(f"bound {pair} [{ch}]: a = {r['a']:.2f}, gain {r['gain']:.3f}, p {r['paired_p']:.3g}, "
+                  f"dBIC {r['delta_bic']:.1f}, {'accepted' if r['accepted'] else 'rejected'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -131,3 +131,44 @@ def test_lug_penetration_is_not_offered_on_the_measured_and_seed_campaigns():
     from solver.gap.candidates import candidate_names
 
     assert candidate_names()[-1] == "tread_lugs:penetration"
+
+
+# ---- the shipped FE-made campaigns -------------------------------------------------------------------
+
+def _shipped(name):
+    import csv
+
+    path = DATA / f"fe_made_{name}.csv"
+    if not path.is_file():
+        pytest.skip(f"{path.name} not shipped")
+    with open(path) as fh:
+        return path, list(csv.DictReader(ln for ln in fh if not ln.startswith("#")))
+
+
+@pytest.mark.parametrize("pair", [("passes", "passes"), ("smooth", "lugs"), ("no_side_flow", "side_flow")])
+def test_shipped_fe_made_pairs_are_paired_campaigns_with_provenance(pair):
+    """Every shipped FE-made file is a gap campaign with the provenance columns; the two sides of a
+    pair hold the same operating points (one cause differs), on the FE model the docs name."""
+    from solver.fe.campaigns import PROVENANCE_COLUMNS
+
+    sides = []
+    for name in pair:
+        path, rows = _shipped(name)
+        camp = load_campaign(path)
+        assert camp.n == len(rows) >= 24 if name == "passes" else camp.n == len(rows) >= 12
+        assert set(PROVENANCE_COLUMNS) <= set(rows[0])
+        assert {r["fe_status"] for r in rows} <= {"ok", "not_steady", "ok_or_not_steady"}
+        assert {r["fe_soil"] for r in rows} == {"chapter5"}
+        sides.append(rows)
+    if pair[0] == "passes":
+        rows = sides[0]
+        one = sorted((r["load_N"], r["slip"]) for r in rows if r["pass"] == "1")
+        two = sorted((r["load_N"], r["slip"]) for r in rows if r["pass"] == "2")
+        assert one == two and len({r["load_N"] for r in rows}) == 3
+        return
+    a, b = sides
+    assert sorted((r["load_N"], r["slip"]) for r in a) == sorted((r["load_N"], r["slip"]) for r in b)
+    if pair[1] == "lugs":
+        assert {r["fe_lugs"] for r in a} == {"0"} and {r["fe_lugs"] for r in b} == {"1"}
+    else:
+        assert {r["fe_model"] for r in a} == {"plane_strain_slab"} and {r["fe_model"] for r in b} == {"3d_half_strip"}

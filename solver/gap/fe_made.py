@@ -28,7 +28,8 @@ import numpy as np
 from .candidates import Candidate, Param
 from .data import CHANNELS
 
-__all__ = ["MeasuredEffect", "paired_effect", "effect_size", "effect_bound", "fe_made_cases", "FE_MADE_PAIRS"]
+__all__ = ["MeasuredEffect", "paired_effect", "effect_size", "effect_bound", "multi_pass_shape", "fe_made_cases",
+           "FE_MADE_PAIRS"]
 
 #: The shipped FE-made pairs: name -> (file of "what KIMA assumes", file with the withheld effect).
 #: The second-pass pair is one file (``pass`` 1 / 2).
@@ -175,6 +176,43 @@ def effect_bound(camp, base, effect, config=None, channels=None):
                 size=effect_size(camp, cand.effect))
 
 
+def multi_pass_shape(camp, base, effect, config=None):
+    """How well the ``multi_pass:rut_memory`` corrections point along the measured second-pass effect.
+
+    For every (f, g) of the candidate's grid and every channel: the cosine between its
+    correction and the measured effect over the later-pass rows (1: the same pattern over the
+    operating points, 0: unrelated, < 0: opposite) and the ratio of their RMS.
+
+    Returns
+    -------
+    list of dict
+        ``f``, ``g`` and per channel ``{channel: (cosine, rms ratio)}``.
+    """
+    import dataclasses
+
+    from .candidates import MultiPass
+    from .diagnose import GapConfig, diagnose
+
+    cfg = dataclasses.replace(config or GapConfig(), candidates=("multi_pass",), max_effects=1)
+    an = diagnose(camp, base, cfg)
+    tab = an["ctx"].cache.get(MultiPass().key)
+    if tab is None:
+        return []
+    m = camp.ops["pass"] > 1
+    out = []
+    for a, f in enumerate(MultiPass.F_GRID):
+        for b, g in enumerate(MultiPass.G_GRID):
+            if f == 0 and g == 0:
+                continue
+            row = dict(f=float(f), g=float(g))
+            for c, t in tab.items():
+                d, e = t[a, b][m], np.nan_to_num(effect[c][m])
+                nd, ne = float(np.linalg.norm(d)), float(np.linalg.norm(e))
+                row[c] = (float(d @ e) / (nd * ne) if nd > 0 and ne > 0 else 0.0, nd / ne if ne > 0 else math.inf)
+            out.append(row)
+    return out
+
+
 def _relabel_passes(src, dst):
     """``src`` with the pass labels 1 <-> 2 swapped (the control: the virgin-soil pass labelled
     as the later one)."""
@@ -288,7 +326,9 @@ def fe_made_cases(out, base=None, config=None, data_dir=None, plots=True):
 
     if passes.is_file():
         camp = load_campaign(passes)
-        bounds["passes"] = run_bounds(camp, paired_effect(camp, by_pass=True))
+        eff = paired_effect(camp, by_pass=True)
+        bounds["passes"] = run_bounds(camp, eff)
+        res["multi_pass_shape"] = multi_pass_shape(camp, base, eff, config)
         sw = load_campaign(tmp / "passes_swapped.csv")
         bounds["passes_swapped"] = run_bounds(sw, paired_effect(sw, by_pass=True))
     for a, b, pair in (("smooth", "lugs", "lugs"), ("no_side_flow", "side_flow", "lateral")):
@@ -320,7 +360,7 @@ def main(argv=None):
     base = KimaBase(Tire.bridgestone_10_00_20(), soil, ModelConfig(mode="rigid"))
     res = fe_made_cases(a.out, base=base, data_dir=a.data, plots=not a.no_plots)
     for k, v in res.items():
-        if k in ("bounds", "base"):
+        if k in ("bounds", "base", "multi_pass_shape"):
             continue
         print(f"{k}: {v['points']} points, verdict {v['verdict']}, effect {v['effect']}"
               f"{':' + v['form'] if v['form'] else ''}, shrink {v['shrink']:.3f}")

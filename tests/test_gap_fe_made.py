@@ -172,3 +172,74 @@ def test_shipped_fe_made_pairs_are_paired_campaigns_with_provenance(pair):
         assert {r["fe_lugs"] for r in a} == {"0"} and {r["fe_lugs"] for r in b} == {"1"}
     else:
         assert {r["fe_model"] for r in a} == {"plane_strain_slab"} and {r["fe_model"] for r in b} == {"3d_half_strip"}
+
+
+def _kima_seed_base():
+    from solver.gap.base import KimaBase
+    from solver.model import ModelConfig, Soil, Tire
+
+    return KimaBase(Tire.bridgestone_10_00_20(), Soil.test_field_seed(), ModelConfig(mode="rigid"))
+
+
+def test_fe_lugs_named_as_lug_penetration_of_about_the_lug_height():
+    """On the FE lugged wheel (shipped ``fe_made_lugs.csv``) ``kima gap`` names the lugs by their
+    penetration, with d close to the FE wheel's lug height (``LUG_DEFAULTS``, a geometric
+    reference the base does not know); on the smooth twin (control) it names nothing, and the
+    measured-effect bound with the roles swapped fits no effect."""
+    from solver.fe.rolling import LUG_DEFAULTS
+    from solver.gap import run_gap
+
+    lugs, _ = _shipped("lugs")
+    smooth, _ = _shipped("smooth")
+    base = _kima_seed_base()
+    rep = run_gap(lugs, None, base=base, plots=False)
+    v = rep["verdict"]
+    assert v["effect"] == "tread_lugs" and v["form"] == "penetration" and v["shrink"] > 0.2
+    (e,) = [e for e in rep["effects"] if e["key"] == "tread_lugs:penetration"]
+    h = LUG_DEFAULTS["lug_height"]
+    assert 0.5 * h <= e["params"]["d"] <= 1.25 * h
+    rep0 = run_gap(smooth, None, base=base, plots=False)
+    assert rep0["verdict"]["effect"] is None
+    (e0,) = [e for e in rep0["effects"] if e["key"] == "tread_lugs:penetration"]
+    assert not e0["accepted"] and e0["params"]["d"] < 0.2 * h
+    cs, cl = load_campaign(smooth), load_campaign(lugs)
+    sw = effect_bound(cs, base, paired_effect(cs, cl), channels=("sinkage_m",))
+    assert not sw["accepted"] and sw["a"] < 0.1
+
+
+def test_fe_second_pass_controls():
+    """The shipped second-pass campaign: nothing named either way round; the measured second-pass
+    effect is identifiable as such (bound a > 0.5 on all channels) and not with the pass labels
+    swapped (a = 0)."""
+    from solver.gap.fe_made import _relabel_passes
+    from solver.gap.diagnose import GapConfig
+
+    import tempfile
+
+    path, _ = _shipped("passes")
+    base = _kima_seed_base()
+    cfg = GapConfig(candidates=("multi_pass",))
+    camp = load_campaign(path)
+    an = diagnose(camp, base, cfg)
+    assert an["selected"] == []
+    b = effect_bound(camp, base, paired_effect(camp, by_pass=True))
+    assert b["a"] > 0.5 and b["gain"] > 0.1
+    with tempfile.TemporaryDirectory() as d:
+        sw = load_campaign(_relabel_passes(path, Path(d) / "swapped.csv"))
+    assert diagnose(sw, base, cfg)["selected"] == []
+    bs = effect_bound(sw, base, paired_effect(sw, by_pass=True))
+    assert not bs["accepted"] and bs["a"] < 0.05
+
+
+def test_fe_side_flow_is_already_in_the_base():
+    """The lateral pair: with the 3-D side flow as the effect the bound fits none (a ~ 0); with the
+    slab's missing side escape as the effect it is identified (the KIMA base is nearer the 3-D
+    strip: docs/fe_rolling.md)."""
+    p3, _ = _shipped("side_flow")
+    ps, _ = _shipped("no_side_flow")
+    base = _kima_seed_base()
+    c3, cs = load_campaign(p3), load_campaign(ps)
+    b = effect_bound(c3, base, paired_effect(c3, cs))
+    assert not b["accepted"] and b["a"] < 0.1
+    bs = effect_bound(cs, base, paired_effect(cs, c3))
+    assert bs["a"] > 0.5 and bs["gain"] > 0.1

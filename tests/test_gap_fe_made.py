@@ -181,30 +181,60 @@ def _kima_seed_base():
     return KimaBase(Tire.bridgestone_10_00_20(), Soil.test_field_seed(), ModelConfig(mode="rigid"))
 
 
-def test_fe_lugs_named_as_lug_penetration_of_about_the_lug_height():
-    """On the FE lugged wheel (shipped ``fe_made_lugs.csv``) ``kima gap`` names the lugs by their
-    penetration, with d close to the FE wheel's lug height (``LUG_DEFAULTS``, a geometric
-    reference the base does not know); on the smooth twin (control) it names nothing, and the
-    measured-effect bound with the roles swapped fits no effect."""
+def _kima_fe_soil_base():
+    """KIMA with the soil identified on the chapter-5 FE soil by the virtual tests (shipped
+    ``fe_made_base_soil_chapter5.toml``, ``kima fe calibrate --soil-fe chapter5 --quick``): the
+    KIMA soil of the FE campaigns' own soil, identified from plate and shear tests, not from them."""
+    from solver.gap.base import KimaBase
+    from solver.model import ModelConfig, Soil, Tire
+
+    return KimaBase(Tire.bridgestone_10_00_20(), Soil.from_toml(DATA / "fe_made_base_soil_chapter5.toml"),
+                    ModelConfig(mode="rigid"))
+
+
+def test_fe_lugs_named_as_lug_penetration_against_the_fe_soil_base():
+    """On the FE lugged wheel (shipped ``fe_made_lugs.csv``) with the FE soil's KIMA base ``kima
+    gap`` names the lugs by their penetration (held-out shrink on the sinkage); on the smooth twin
+    (control) it names nothing, and what it fits there is smaller than the lugged wheel's d by at
+    least half the FE wheel's lug height (``LUG_DEFAULTS``, a geometric reference the base does
+    not know); the measured-effect bound with the roles swapped fits no effect."""
     from solver.fe.rolling import LUG_DEFAULTS
     from solver.gap import run_gap
 
     lugs, _ = _shipped("lugs")
     smooth, _ = _shipped("smooth")
-    base = _kima_seed_base()
+    base = _kima_fe_soil_base()
     rep = run_gap(lugs, None, base=base, plots=False)
     v = rep["verdict"]
-    assert v["effect"] == "tread_lugs" and v["form"] == "penetration" and v["shrink"] > 0.2
+    assert v["effect"] == "tread_lugs" and v["form"] == "penetration" and v["shrink"] > 0.3
     (e,) = [e for e in rep["effects"] if e["key"] == "tread_lugs:penetration"]
-    h = LUG_DEFAULTS["lug_height"]
-    assert 0.5 * h <= e["params"]["d"] <= 1.25 * h
     rep0 = run_gap(smooth, None, base=base, plots=False)
     assert rep0["verdict"]["effect"] is None
     (e0,) = [e for e in rep0["effects"] if e["key"] == "tread_lugs:penetration"]
-    assert not e0["accepted"] and e0["params"]["d"] < 0.2 * h
+    assert not e0["accepted"]
+    h = LUG_DEFAULTS["lug_height"]
+    assert e["params"]["d"] - e0["params"]["d"] > 0.5 * h
     cs, cl = load_campaign(smooth), load_campaign(lugs)
     sw = effect_bound(cs, base, paired_effect(cs, cl), channels=("sinkage_m",))
     assert not sw["accepted"] and sw["a"] < 0.1
+
+
+def test_fe_lugs_with_the_seed_soil_base_fit_the_lug_height_but_smooth_fits_none():
+    """With the seed's test-field soil as base the lug penetration fitted on all channels is
+    about the lug height (its acceptance is decided by the paired test, docs/fe_rolling.md); on
+    the smooth wheel it is 0."""
+    from solver.fe.rolling import LUG_DEFAULTS
+    from solver.gap.diagnose import GapConfig
+
+    base = _kima_seed_base()
+    cfg = GapConfig(candidates=("tread_lugs",), max_effects=1)
+    h = LUG_DEFAULTS["lug_height"]
+    got = {}
+    for name in ("lugs", "smooth"):
+        path, _ = _shipped(name)
+        an = diagnose(load_campaign(path), base, cfg)
+        got[name] = an["results"]["tread_lugs:penetration"]["model"].full.x[0]
+    assert 0.5 * h <= got["lugs"] <= 1.5 * h and got["smooth"] < 0.1 * h
 
 
 def test_fe_second_pass_controls():

@@ -352,10 +352,14 @@ def main(argv=None):
 
     p = argparse.ArgumentParser(prog="python -m solver.gap.fe_made", description=fe_made_cases.__doc__.split("\n")[0])
     p.add_argument("out")
-    p.add_argument("--soil", default="test_field_seed", help="base soil: a preset name or a Soil TOML file")
+    p.add_argument("--soil", default="test_field_seed",
+                   help="base soil: a preset name, 'chapter5_fe' (the KIMA soil identified on the chapter-5 FE soil, "
+                        "solver/data/gap/fe_made_base_soil_chapter5.toml) or a Soil TOML file")
     p.add_argument("--data", default=None, help="folder of the fe_made_*.csv files (default the shipped ones)")
     p.add_argument("--no-plots", action="store_true")
     a = p.parse_args(argv)
+    if a.soil == "chapter5_fe":
+        a.soil = str(Path(__file__).resolve().parents[1] / "data" / "gap" / "fe_made_base_soil_chapter5.toml")
     soil = getattr(Soil, a.soil)() if a.soil in Soil.presets() else Soil.from_toml(a.soil)
     base = KimaBase(Tire.bridgestone_10_00_20(), soil, ModelConfig(mode="rigid"))
     res = fe_made_cases(a.out, base=base, data_dir=a.data, plots=not a.no_plots)

@@ -28,8 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Param", "Candidate", "register", "registry", "candidate_names", "LateralBulldozing",
-           "LateralBulldozingSidewall", "TreadLugs", "TreadLugPenetration", "SlipSinkage", "MultiPass", "PressureSinkageStiffening",
-           "SpinMomentForm", "BrakingForm", "ThetaMSlipForm", "SoilDamping"]
+           "LateralBulldozingSidewall", "TreadLugs", "TreadLugPenetration", "SlipSinkage", "MultiPass",
+           "PressureSinkageStiffening", "SpinMomentForm", "BrakingForm", "ThetaMSlipForm", "SoilDamping"]
 
 _REGISTRY = {}
 

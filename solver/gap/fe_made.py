@@ -9,9 +9,11 @@ withheld-effect campaigns") differ by one physical cause: the second pass in the
 sizes: the effect itself (the FE's paired difference at the same operating point) and what
 the re-calibrated null (the base) misses on the effect-free twin.
 
-:class:`MeasuredEffect` is the *upper bound* of every candidate of one effect: its correction
-is the measured paired difference itself, times one scale ``a`` (a = 1: exactly the FE's
-effect). It is tuned to the data by construction, so it is never a diagnosis (it is not
+:class:`MeasuredEffect` is the reference ("bound") for every candidate of one effect: its
+correction is the measured paired difference itself, times one scale ``a`` (a = 1: exactly the
+FE's effect). It is a bound in the sense of the effect's form (no candidate describes the effect
+better than the effect itself), not a strict one: a candidate of another form may also lean on
+the base's own misfit, which a fitted ``a`` far from 1 shows the bound doing. It is tuned to the data by construction, so it is never a diagnosis (it is not
 registered and ``kima gap`` never offers it); :func:`effect_bound` runs the acceptance of
 :func:`solver.gap.diagnose.diagnose` on it alone. If even the exact effect is rejected (held-out
 gain, paired test, BIC), no candidate of the library can be accepted on that campaign with that
@@ -28,16 +30,7 @@ import numpy as np
 from .candidates import Candidate, Param
 from .data import CHANNELS
 
-__all__ = ["MeasuredEffect", "paired_effect", "effect_size", "effect_bound", "multi_pass_shape", "fe_made_cases",
-           "FE_MADE_PAIRS"]
-
-#: The shipped FE-made pairs: name -> (file of "what KIMA assumes", file with the withheld effect).
-#: The second-pass pair is one file (``pass`` 1 / 2).
-FE_MADE_PAIRS = {
-    "passes": ("fe_made_passes.csv", "fe_made_passes.csv"),
-    "lugs": ("fe_made_smooth.csv", "fe_made_lugs.csv"),
-    "lateral": ("fe_made_no_side_flow.csv", "fe_made_side_flow.csv"),
-}
+__all__ = ["MeasuredEffect", "paired_effect", "effect_size", "effect_bound", "multi_pass_shape", "fe_made_cases"]
 
 
 def _key(ops, j):

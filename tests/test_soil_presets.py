@@ -89,10 +89,9 @@ def _free_rolling(tire, soil, load, speed):
 
 
 def test_towed_41kN_700kPa_reaches_the_free_rolling_steady_state():
-    """On the test_field soil the longitudinal force is nearly a step in the slip (small K_x): with the
-    scenario's master settings the towed wheel settles on the free-rolling steady state of
-    ``steady_state`` and stays there (with the Jacobian held 20 steps it chattered between slip -1
-    and +0.2, docs/cosim.md §6)."""
+    """With the scenario's master settings the towed wheel on the test_field soil settles on the
+    free-rolling steady state of ``steady_state`` and stays there (a calibration whose Fx(slip) is
+    nearly a step made this wheel chatter: docs/cosim.md §6)."""
     import numpy as np
 
     from solver.cosim.scenario import run_scenario

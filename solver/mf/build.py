@@ -232,7 +232,8 @@ def fit_table(data, source="kima", options=None, progress=False):
     report : list of dict
         One entry per fit: source, inflation_Pa, load_N, quantity, kind
         (``pure``, ``weighting``, ``vertical_total``, ``vertical_soil``),
-        model, r2, rmse, max_abs, n.
+        model, r2, rmse, max_abs, n; the pure fits also coef, ci95 (95 % half widths),
+        cond (scaled-Jacobian condition number) and at_bound (see :class:`solver.mf.MFFit`).
     """
     options = options or FitOptions()
     P = np.array([_key(v) for v in data.inflation])
@@ -329,7 +330,9 @@ def fit_table(data, source="kima", options=None, progress=False):
                        x_min=f.x_min, x_max=f.x_max, R2=f.r2, rmse=f.rmse, max_abs=f.max_abs,
                        note=f"fit {f.model}")
             report.append(dict(source=source, inflation_Pa=p, load_N=l, quantity=q, kind="pure",
-                               model=f.model, r2=f.r2, rmse=f.rmse, max_abs=f.max_abs, n=int(xs.size)))
+                               model=f.model, r2=f.r2, rmse=f.rmse, max_abs=f.max_abs, n=int(xs.size),
+                               coef={k: f.coef[k] for k in f.ci95}, ci95=f.ci95, cond=f.cond,
+                               at_bound=list(f.at_bound)))
             if options.combined and np.sum(cs) >= 8:
                 y = {"fx": data.Fx, "fy": data.Fy, "mz": data.Mz}[q][cs] / l
                 own = data.slip[cs] if q == "fx" else data.slip_angle[cs]

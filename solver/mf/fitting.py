@@ -18,7 +18,7 @@ from ..errors import KimaValueError
 from .kernels import magic_formula_serial, weighting_serial
 
 __all__ = ["MF_NAMES", "W_NAMES", "MFFit", "PowerLawFit", "WeightFit", "fit_mf", "fit_power_law",
-           "fit_weighting", "weight_values", "mf_curve", "r_squared"]
+           "fit_weighting", "coef_intervals", "weight_values", "mf_curve", "r_squared"]
 
 #: coefficient names of eqs. (4.23)/(5.20), in kernel order
 MF_NAMES = ("D", "C", "B", "E", "Ea", "Sh", "Sv", "A", "nb")
@@ -84,6 +84,18 @@ class MFFit:
         Fitted range of x.
     n_starts : int
         Starts tried; ``success`` whether the best one converged.
+    ci95 : dict
+        95 % confidence half width of every free coefficient (linearised least
+        squares: t(0.975, n - k) times the standard error from s^2 (J^T J)^-1 with
+        J the residuals' Jacobian in the coefficients); ``inf`` when the data have
+        no more points than free coefficients (an interpolant, nothing identified).
+    cond : float
+        Condition number of the column-scaled Jacobian (each column divided by
+        its norm): ~1 well separated coefficients, > 1e3 coefficients that trade
+        off against each other.
+    at_bound : tuple of str
+        Free coefficients that ended on a bound of the fit (their interval is not
+        a statistical one).
     """
 
     coef: dict
@@ -96,6 +108,9 @@ class MFFit:
     n_starts: int
     success: bool
     residuals: np.ndarray = field(repr=False, default=None)
+    ci95: dict = field(default_factory=dict)
+    cond: float = float("nan")
+    at_bound: tuple = ()
 
     def __call__(self, x):
         """The fitted curve at ``x``."""
@@ -240,10 +255,81 @@ def fit_mf(x, y, model="4.23", n_starts=8, seed=0, r2_stop=0.999999, C_max=20.0,
         raise KimaValueError("y", "the Magic Formula fit failed from every start")
     c = to_coef(best.x)
     yfit = y + best.fun
+    ci, cond = coef_intervals(x, best.fun, c, free)
+    names = [k for k, f in zip(MF_NAMES, free) if f]
+    tol = 1e-6 * np.maximum(1.0, hi - lo)
+    at_bound = tuple(k for k, u, a, b, t in zip(names, best.x, lo, hi, tol) if u - a < t or b - u < t)
     return MFFit(coef=dict(zip(MF_NAMES, map(float, c))), model=model, r2=r_squared(y, yfit),
                  rmse=float(np.sqrt(np.mean(best.fun ** 2))), max_abs=float(np.max(np.abs(best.fun))),
                  x_min=float(x.min()), x_max=float(x.max()), n_starts=tried,
-                 success=bool(best.success), residuals=best.fun.copy())
+                 success=bool(best.success), residuals=best.fun.copy(), ci95=ci, cond=cond,
+                 at_bound=at_bound)
+
+
+def coef_intervals(x, resid, coef, free):
+    """Linearised 95 % confidence half widths and conditioning of an MF fit.
+
+    Parameters
+    ----------
+    x : ndarray
+        Abscissae of the fit (slip [-] or slip angle [rad]).
+    resid : ndarray
+        Residuals at the solution (units of the fitted Y).
+    coef : ndarray
+        All coefficients in :data:`MF_NAMES` order (the solution).
+    free : array of bool
+        Which coefficients were fitted.
+
+    Returns
+    -------
+    ci95 : dict
+        Half width per free coefficient name (``inf`` if n <= k or J^T J is singular).
+    cond : float
+        Condition number of the column-scaled Jacobian.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.linspace(-0.5, 0.5, 21)
+    >>> c = np.array([0.6, 1.4, 8.0, 0.2, 0, 0, 0, 0, 1.0])
+    >>> free = np.array([1, 1, 1, 1, 0, 0, 0, 0, 0], bool)
+    >>> ci, cond = coef_intervals(x, np.full(21, 1e-3) * (-1) ** np.arange(21), c, free)
+    >>> sorted(ci) == ["B", "C", "D", "E"] and all(0 < v < 1 for v in ci.values())
+    True
+    """
+    from scipy.stats import t as student_t
+    x = np.asarray(x, float)
+    coef = np.asarray(coef, float)
+    idx = np.flatnonzero(free)
+    names = [MF_NAMES[i] for i in idx]
+    out = np.empty_like(x)
+    J = np.empty((x.size, idx.size))
+    for j, i in enumerate(idx):
+        h = 1e-6 * max(abs(coef[i]), 1e-3)
+        cp, cm = coef.copy(), coef.copy()
+        cp[i] += h
+        cm[i] -= h
+        magic_formula_serial(x, cp, out)
+        yp = out.copy()
+        magic_formula_serial(x, cm, out)
+        J[:, j] = (yp - out) / (2 * h)
+    norms = np.linalg.norm(J, axis=0)
+    dof = x.size - idx.size
+    if dof <= 0 or np.any(norms == 0) or not np.all(np.isfinite(J)):
+        sv = np.linalg.svd(J / np.where(norms > 0, norms, 1.0), compute_uv=False) if np.all(np.isfinite(J)) \
+            else np.array([1.0, 0.0])
+        cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+        return {k: float("inf") for k in names}, cond
+    Js = J / norms
+    sv = np.linalg.svd(Js, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    s2 = float(np.sum(np.asarray(resid, float) ** 2) / dof)
+    try:
+        cov = s2 * np.linalg.inv(Js.T @ Js) / np.outer(norms, norms)
+    except np.linalg.LinAlgError:
+        return {k: float("inf") for k in names}, cond
+    half = student_t.ppf(0.975, dof) * np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    return dict(zip(names, map(float, half))), cond
 
 
 @dataclass

@@ -1,0 +1,119 @@
+"""An FE-made MF table against the seed's FE Tables 5.11 / 5.12 (chapter-5 soil).
+
+The seed's fits evaluated at the slips and slip angles it tabulates are the
+package's campaigns ``solver/data/gap/fe_longitudinal.csv`` (Table 5.11, Fx) and
+``fe_lateral.csv`` (Table 5.12, Fy; the rad / normalised reading of
+:mod:`solver.mf.seed`).  :func:`seed_differences` evaluates a table at the same
+operating points and returns one row per point with the difference; docs/fe_rolling.md
+("The MF loop") shows the result for the shipped ``solver/data/mf_fe_identified.csv``.
+
+Shell: ``python -m solver.mf.fe_compare TABLE.csv --out diff.csv [--plot diff.png]``.
+"""
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import KimaValueError
+from ..seed_data import DATA_DIR
+from .evaluate import evaluate
+from .table import load_table
+
+__all__ = ["SEED_FE_FILES", "seed_differences", "main"]
+
+#: the seed's Tables 5.11 (Fx) and 5.12 (Fy) evaluated, per force channel
+SEED_FE_FILES = {"Fx_N": Path(DATA_DIR) / "gap" / "fe_longitudinal.csv",
+                 "Fy_N": Path(DATA_DIR) / "gap" / "fe_lateral.csv"}
+
+
+def _read(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(ln for ln in fh if not ln.lstrip().startswith("#")))
+
+
+def seed_differences(table, inflation=700e3):
+    """The table's Fx(slip) and Fy(slip angle) at the seed's FE operating points.
+
+    Parameters
+    ----------
+    table : MFTable
+        An evaluable MF table (loads in the seed's 20-30 kN range).
+    inflation : float
+        Inflation [Pa] at which the table is read (a rigid-wheel table has one
+        level; the seed's rows at 500 and 700 kPa are both compared with it).
+
+    Returns
+    -------
+    list of dict
+        Per seed row: channel (``Fx_N``/``Fy_N``), load_N, inflation_kPa (the
+        seed's), slip [-], slip_angle_deg, seed_N, table_N, diff_N (table - seed),
+        diff_pct_load (100 diff / load) and clamped (load outside the table).
+    """
+    out = []
+    for ch, path in SEED_FE_FILES.items():
+        for r in _read(path):
+            load, slip, ang = float(r["load_N"]), float(r["slip"]), float(r["slip_angle_deg"])
+            res = evaluate(table, load=load, slip=slip, slip_angle=np.radians(ang), inflation=inflation)
+            val = float(res.Fx if ch == "Fx_N" else res.Fy)
+            seed = float(r[ch])
+            out.append(dict(channel=ch, load_N=load, inflation_kPa=float(r["inflation_kPa"]), slip=slip,
+                            slip_angle_deg=ang, seed_N=seed, table_N=val, diff_N=val - seed,
+                            diff_pct_load=100.0 * (val - seed) / load, clamped=bool(res.clamped)))
+    return out
+
+
+def _plot(rows, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, ch, xk, xl in ((axes[0], "Fx_N", "slip", "slip [-]"),
+                           (axes[1], "Fy_N", "slip_angle_deg", "slip angle [deg]")):
+        keys = sorted({(r["load_N"], r["inflation_kPa"]) for r in rows if r["channel"] == ch})
+        for i, (ld, p) in enumerate(keys):
+            sel = sorted((r for r in rows if r["channel"] == ch and r["load_N"] == ld
+                          and r["inflation_kPa"] == p), key=lambda r: r[xk])
+            x = [r[xk] for r in sel]
+            ax.plot(x, [r["seed_N"] / 1e3 for r in sel], "--", color=f"C{i}",
+                    label=f"seed FE {ld / 1e3:.0f} kN, {p:.0f} kPa")
+        for j, ld in enumerate(sorted({k[0] for k in keys})):
+            sel = sorted((r for r in rows if r["channel"] == ch and r["load_N"] == ld
+                          and r["inflation_kPa"] == keys[0][1]), key=lambda r: r[xk])
+            ax.plot([r[xk] for r in sel], [r["table_N"] / 1e3 for r in sel], "-", color="k",
+                    lw=2 - j * 0.8, label=f"this FE table, rigid wheel, {ld / 1e3:.0f} kN")
+        ax.set_xlabel(xl)
+        ax.set_ylabel(f"{ch[:2]} [kN]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0].set_title("Fx(slip): seed Table 5.11 vs identified FE table")
+    axes[1].set_title("Fy(slip angle): seed Table 5.12 vs identified FE table")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    """``python -m solver.mf.fe_compare TABLE --out CSV [--plot PNG] [--inflation PA]``."""
+    ap = argparse.ArgumentParser(prog="python -m solver.mf.fe_compare", description=__doc__.splitlines()[0])
+    ap.add_argument("table")
+    ap.add_argument("--out", required=True, help="difference CSV to write")
+    ap.add_argument("--plot", help="PNG of the curves")
+    ap.add_argument("--inflation", type=float, default=700e3, help="inflation [Pa] the table is read at")
+    a = ap.parse_args(argv)
+    if not np.isfinite(a.inflation) or a.inflation <= 0:
+        raise KimaValueError("inflation", f"must be a positive pressure in Pa, got {a.inflation}")
+    rows = seed_differences(load_table(a.table), a.inflation)
+    with open(a.out, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    if a.plot:
+        _plot(rows, a.plot)
+    print(f"wrote {a.out} ({len(rows)} rows)" + (f", {a.plot}" if a.plot else ""))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

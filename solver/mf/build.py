@@ -331,7 +331,8 @@ def fit_table(data, source="kima", options=None, progress=False):
                        note=f"fit {f.model}")
             report.append(dict(source=source, inflation_Pa=p, load_N=l, quantity=q, kind="pure",
                                model=f.model, r2=f.r2, rmse=f.rmse, max_abs=f.max_abs, n=int(xs.size),
-                               coef={k: f.coef[k] for k in f.ci95}, ci95=f.ci95, cond=f.cond,
+                               coef={k: f.coef.get(k, f.coef["B"] * f.coef["C"] * f.coef["D"]) for k in f.ci95},
+                               ci95=f.ci95, cond=f.cond,
                                at_bound=list(f.at_bound)))
             if options.combined and np.sum(cs) >= 8:
                 y = {"fx": data.Fx, "fy": data.Fy, "mz": data.Mz}[q][cs] / l

@@ -85,7 +85,8 @@ class MFFit:
     n_starts : int
         Starts tried; ``success`` whether the best one converged.
     ci95 : dict
-        95 % confidence half width of every free coefficient (linearised least
+        95 % confidence half width of every free coefficient, and of the product
+        ``BCD`` (the slope at u = 0) when D, C, B are free (linearised least
         squares: t(0.975, n - k) times the standard error from s^2 (J^T J)^-1 with
         J the residuals' Jacobian in the coefficients); ``inf`` when the data have
         no more points than free coefficients (an interpolant, nothing identified).
@@ -283,7 +284,8 @@ def coef_intervals(x, resid, coef, free):
     Returns
     -------
     ci95 : dict
-        Half width per free coefficient name (``inf`` if n <= k or J^T J is singular).
+        Half width per free coefficient name and ``BCD`` (delta method) when D, C
+        and B are free (``inf`` if n <= k or J^T J is singular).
     cond : float
         Condition number of the column-scaled Jacobian.
 
@@ -294,7 +296,7 @@ def coef_intervals(x, resid, coef, free):
     >>> c = np.array([0.6, 1.4, 8.0, 0.2, 0, 0, 0, 0, 1.0])
     >>> free = np.array([1, 1, 1, 1, 0, 0, 0, 0, 0], bool)
     >>> ci, cond = coef_intervals(x, np.full(21, 1e-3) * (-1) ** np.arange(21), c, free)
-    >>> sorted(ci) == ["B", "C", "D", "E"] and all(0 < v < 1 for v in ci.values())
+    >>> sorted(ci) == ["B", "BCD", "C", "D", "E"] and all(0 < v < 1 for v in ci.values())
     True
     """
     from scipy.stats import t as student_t
@@ -319,7 +321,7 @@ def coef_intervals(x, resid, coef, free):
         sv = np.linalg.svd(J / np.where(norms > 0, norms, 1.0), compute_uv=False) if np.all(np.isfinite(J)) \
             else np.array([1.0, 0.0])
         cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
-        return {k: float("inf") for k in names}, cond
+        return {k: float("inf") for k in names + ["BCD"] * ({"D", "C", "B"} <= set(names))}, cond
     Js = J / norms
     sv = np.linalg.svd(Js, compute_uv=False)
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
@@ -328,8 +330,16 @@ def coef_intervals(x, resid, coef, free):
         cov = s2 * np.linalg.inv(Js.T @ Js) / np.outer(norms, norms)
     except np.linalg.LinAlgError:
         return {k: float("inf") for k in names}, cond
-    half = student_t.ppf(0.975, dof) * np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    return dict(zip(names, map(float, half))), cond
+    tq = student_t.ppf(0.975, dof)
+    half = dict(zip(names, map(float, tq * np.sqrt(np.clip(np.diag(cov), 0.0, None)))))
+    if {"D", "C", "B"} <= set(names):
+        # the slope at u = 0, B C D: what a curve without a peak in its range still identifies
+        # (delta method: gradient (C B, D B, D C) in the D, C, B slots)
+        grad = np.zeros(idx.size)
+        D, C, B = coef[0], coef[1], coef[2]
+        grad[names.index("D")], grad[names.index("C")], grad[names.index("B")] = C * B, D * B, D * C
+        half["BCD"] = float(tq * np.sqrt(max(float(grad @ cov @ grad), 0.0)))
+    return half, cond
 
 
 @dataclass

@@ -1,0 +1,185 @@
+"""The shipped identified FE Magic Formula table (solver/data/mf_fe_identified.csv).
+
+No FE runs here: the table is checked against the FE sweep it was fitted to (shipped next to it
+as solver/data/mf_fe_identified_sweep.csv), refitted from that sweep, run once through
+KimaTire.fmu in MF mode (mode 2), and the fit's coefficient intervals are checked against the
+closed form of a one-parameter linear least-squares fit.
+"""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from solver.mf import load_table
+from solver.mf.build import FitOptions, SweepData, fit_table
+from solver.mf.evaluate import evaluate
+from solver.mf.fitting import MF_NAMES, coef_intervals, fit_mf
+from solver.model import Tire
+from solver.seed_data import DATA_DIR
+
+TABLE = DATA_DIR / "mf_fe_identified.csv"
+SWEEP = DATA_DIR / "mf_fe_identified_sweep.csv"
+R = Tire.bridgestone_10_00_20().r
+
+
+def _rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(ln for ln in fh if not ln.lstrip().startswith("#")))
+
+
+@pytest.fixture(scope="module")
+def table():
+    return load_table(TABLE)
+
+
+def test_table_loads_complete_with_provenance(table):
+    assert not table.missing and table.source == "fe"
+    text = TABLE.read_text()
+    assert "kima fe sweep" in text and "kima mf fit --source csv" in text   # provenance header
+    loads = sorted({r["load_N"] for r in table.records})
+    sweep_loads = sorted({float(r["load_N"]) for r in _rows(SWEEP)})
+    assert loads == sweep_loads and len(loads) >= 2
+
+
+def test_table_matches_its_sweep_within_the_stated_rmse(table):
+    """Per fitted curve: the table evaluated (the kernels of MF mode) at the FE operating points
+    misses the FE rows by an RMS <= the fit's stated rmse and a maximum <= its max_abs."""
+    rows = _rows(SWEEP)
+    n = 0
+    for rec in table.records:
+        q, load = rec["quantity"], rec["load_N"]
+        col, xcol, zero = {"fx": ("Fx_N", "slip", "slip_angle_deg"),
+                           "fy": ("Fy_N", "slip_angle_deg", "slip"),
+                           "mz": ("Mz_Nm", "slip_angle_deg", "slip")}[q]
+        sel = [r for r in rows if float(r["load_N"]) == load and float(r[zero]) == 0.0]
+        x = np.array([float(r[xcol]) for r in sel])
+        y = np.array([float(r[col]) for r in sel]) / load
+        assert x.size >= 8, (q, load, x.size)           # a curve with more points than coefficients
+        if q == "fx":
+            res = evaluate(table, load=load, slip=x, slip_angle=0.0, inflation=rec["inflation_Pa"])
+            yt = res.Fx / load
+        else:
+            res = evaluate(table, load=load, slip=0.0, slip_angle=np.radians(x), inflation=rec["inflation_Pa"])
+            yt = (res.Fy if q == "fy" else res.Mz) / load
+        assert not np.any(res.clamped)
+        err = yt - y
+        assert math.sqrt(np.mean(err ** 2)) <= rec["rmse"] * (1 + 1e-6) + 1e-12, (q, load)
+        assert np.max(np.abs(err)) <= rec["max_abs"] * (1 + 1e-6) + 1e-12, (q, load)
+        n += 1
+    assert n == 3 * len({r["load_N"] for r in table.records})
+
+
+def test_refit_from_the_shipped_sweep_reproduces_the_table(table, tmp_path):
+    """The provenance is real: fitting the shipped sweep again gives the shipped curves."""
+    data = SweepData.from_csv(SWEEP, tire=Tire.bridgestone_10_00_20())
+    t2, report = fit_table(data, "fe", FitOptions())
+    for rec in table.records:
+        load = rec["load_N"]
+        s = np.linspace(-0.5, 0.3, 17)
+        a = np.radians(np.linspace(1, 25, 9))
+        r1 = evaluate(table, load=load, slip=s, slip_angle=0.0, inflation=rec["inflation_Pa"])
+        r2 = evaluate(t2, load=load, slip=s, slip_angle=0.0, inflation=rec["inflation_Pa"])
+        assert np.max(np.abs(r1.Fx - r2.Fx)) <= 1e-3 * load
+        r1 = evaluate(table, load=load, slip=0.0, slip_angle=a, inflation=rec["inflation_Pa"])
+        r2 = evaluate(t2, load=load, slip=0.0, slip_angle=a, inflation=rec["inflation_Pa"])
+        assert np.max(np.abs(r1.Fy - r2.Fy)) <= 1e-3 * load
+    pure = [r for r in report if r["kind"] == "pure"]
+    assert pure and all(np.isfinite(list(r["ci95"].values())).all() for r in pure)
+
+
+def test_coef_intervals_closed_form_one_parameter():
+    """With only D free the MF is linear in D (y = D g(x)): the 95 % half width is
+    t(0.975, n-1) s / sqrt(sum g^2), s^2 = SSR / (n - 1)."""
+    from scipy.stats import t as student_t
+
+    x = np.linspace(-0.5, 0.3, 11)
+    c = np.array([0.7, 1.3, 6.0, -0.5, 0, 0, 0, 0, 1.0])
+    g = np.sin(1.3 * np.arctan(6.0 * x - (-0.5) * (6.0 * x - np.arctan(6.0 * x))))   # seed eq. 4.23, D = 1
+    rng = np.random.default_rng(3)
+    resid = rng.normal(0, 0.01, x.size)
+    free = np.zeros(len(MF_NAMES), bool)
+    free[0] = True
+    ci, cond = coef_intervals(x, resid, c, free)
+    s = math.sqrt(np.sum(resid ** 2) / (x.size - 1))
+    assert ci["D"] == pytest.approx(student_t.ppf(0.975, x.size - 1) * s / math.sqrt(np.sum(g ** 2)), rel=1e-5)
+    assert cond == pytest.approx(1.0)
+
+
+def test_four_points_identify_nothing():
+    """A 4-point curve (the coarse loop sweep) has no degrees of freedom left: infinite intervals."""
+    x = np.array([-0.3, 0.0, 0.2, 0.5])
+    f = fit_mf(x, np.array([-0.3, 0.01, 0.25, 0.35]), "4.23-odd", n_starts=2)
+    assert set(f.ci95) == {"D", "C", "B", "E", "BCD"} and all(math.isinf(v) for v in f.ci95.values())
+
+
+FE_MF_SCENARIO = """\
+[scenario]
+name = "fe_mf_identified"
+rig = "sweep"
+t_end = 2.0
+steady_window = [1.6, 2.0]
+
+[master]
+macro_step = 1e-3
+jacobian = "diagonal"
+record_every = 20
+
+[tire]
+preset = "bridgestone_10_00_20"
+
+[soil]
+preset = "upland_sandy_loam"
+
+[model]
+mode = "mf"
+mf_table = "{table}"
+
+[rig]
+load = {loads}
+omega = 2.0
+slips = {slips}
+c_carrier = 30000.0
+t_settle = 0.5
+t_ramp = 0.3
+
+[[variants]]
+name = "longitudinal"
+
+[[variants]]
+name = "cornering"
+rig = {{ slips = [0.0], slip_angles_deg = {angles} }}
+"""
+
+
+def test_identified_table_runs_in_the_fmu_mode_2(table, fmu, tmp_path):
+    """kima run with [model] mode = "mf" and the shipped table: at FE operating points the
+    co-simulation's steady Fx (pure slip) and Fy (pure cornering) equal the FE rows within the
+    fit's stated max_abs (x load) plus 1 % of the load for the rig (slip control, settling)."""
+    from solver.cli import main
+
+    rows = _rows(SWEEP)
+    loads = sorted({float(r["load_N"]) for r in rows})
+    slips, angles = [-0.3, 0.2], [6.0, 15.0]
+    scn = tmp_path / "s.toml"
+    scn.write_text(FE_MF_SCENARIO.format(table=TABLE.as_posix(), loads=loads, slips=slips, angles=angles))
+    out = tmp_path / "run"
+    assert main(["run", str(scn), "--fmu", str(fmu), "--out", str(out), "--no-plots", "--quiet"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    fe = {(float(r["load_N"]), float(r["slip"]), float(r["slip_angle_deg"])): r for r in rows}
+    tol = {(rec["quantity"], rec["load_N"]): rec["max_abs"] for rec in table.records}
+    n = 0
+    for v in ("longitudinal", "cornering"):
+        assert s["variants"][v]["mode"] == "mf" and s["variants"][v]["backend"] == "fmu"
+        for p in s["variants"][v]["points"]:
+            key = (p["load"], round(p["slip"], 6), round(math.degrees(p["slip_angle"]), 6))
+            r = fe[key]
+            assert abs(p["Fz"] - p["load"]) <= 0.01 * p["load"]
+            if v == "longitudinal":
+                assert abs(p["Fx"] - float(r["Fx_N"])) <= (tol["fx", p["load"]] + 0.01) * p["load"], key
+            else:
+                assert abs(p["Fy"] - float(r["Fy_N"])) <= (tol["fy", p["load"]] + 0.01) * p["load"], key
+            n += 1
+    assert n == len(loads) * (len(slips) + len(angles))

@@ -38,7 +38,8 @@ def table():
 def test_table_loads_complete_with_provenance(table):
     assert not table.missing and table.source == "fe"
     text = TABLE.read_text()
-    assert "kima fe sweep" in text and "kima mf fit --source csv" in text   # provenance header
+    assert "mf_fe_identified_sweep.csv" in text and "kima mf fit --source csv" in text   # provenance
+    assert "kima fe sweep" in SWEEP.read_text()
     loads = sorted({r["load_N"] for r in table.records})
     sweep_loads = sorted({float(r["load_N"]) for r in _rows(SWEEP)})
     assert loads == sweep_loads and len(loads) >= 2

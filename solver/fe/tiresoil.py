@@ -643,6 +643,79 @@ def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_
     return append_tire(soil_mesh, [soil_material], tm, (0.0, 0.0, tm.geometry.outer_radius + _pos("gap", gap)))
 
 
+def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, soil_mass_scaling_dt):
+    """Subcycle the appended tire of a rolling model (docs/fe_rolling.md "Subcycling the tire").
+
+    The tire's nodes and elements (the tail of the model, :func:`append_tire`) and every provider
+    added so far (inflation, tread-soil contact, rim tie) advance ``factor`` substeps per soil step;
+    the tire is mass scaled to ``tire_dt`` (None: physical). Checks the tread-soil penalty springs
+    at both steps: the soil's nodes at ``dt_soil`` with their mass-scaled masses, the tire's at the
+    substep (:meth:`~solver.fe.contact.SurfaceContact.check_stability` with ``node_dt``; the
+    engine's element steps of the initial state give the masses the run will have).
+
+    Parameters
+    ----------
+    model : FEModel
+    ts : TireOnSoil
+    surf : SurfaceContact
+    dt_soil : float
+        The soil's step [s] (its mass-scaling target, or its stable step).
+    factor : int or "auto"
+        Substeps per soil step; ``"auto"``: ``ceil(dt_soil / tire step)``.
+    tire_dt : float or None
+        The tire's mass-scaling target [s]; None: its own stable step (no scaling).
+    safety : float
+        The run's time-step safety factor.
+    soil_mesh : Mesh
+        The soil part (its elements come first).
+    soil_mass_scaling_dt : float or None
+        The soil's mass-scaling target [s].
+
+    Returns
+    -------
+    (int, float, float)
+        The substep factor and the largest ``k dt^2 / m`` of the penalty springs on the tire's
+        nodes at the substep and on the soil's at the soil's step (upper bounds: each node's
+        spring estimated with the stiffest surface element of the other side). With the
+        physical tire (``tire_dt=None``) a ratio above the central-difference limit is refused
+        (:class:`KimaValueError`, ``penalty_factor``); with a mass-scaled tire they are reported
+        (as the one-step path reports nothing under mass scaling).
+    """
+    from .tire import stable_step
+    h_tire = tire_dt if tire_dt is not None else stable_step(ts.tm, safety)
+    if factor == "auto":
+        factor = max(1, int(math.ceil(dt_soil / h_tire - 1e-9)))
+    factor = int(factor)
+    model.subcycle(ts.offset, soil_mesh.n_elements, factor, list(model.providers), mass_scaling_dt=tire_dt)
+    # the masses the run will have: the engine's element steps of the initial state, each part
+    # scaled to its own target
+    from .explicit import _Engine
+    eng = _Engine(model, ExplicitSettings(t_end=1.0, safety=safety))
+    eng.element_pass(0.0, update=False, gather=False)
+    mesh = model.mesh
+    scale = np.ones(mesh.n_elements)
+    e0 = soil_mesh.n_elements
+    for sl, target in ((slice(None, e0), soil_mass_scaling_dt), (slice(e0, None), tire_dt)):
+        if target is not None:
+            scale[sl] = np.maximum(1.0, (target / (safety * eng.edt[sl])) ** 2)
+    rho = model.props_table[mesh.elem_mat, 1]
+    m = np.zeros(mesh.n_nodes)
+    np.add.at(m, mesh.conn, np.repeat((rho * scale * mesh.volumes() / 8.0)[:, None], 8, axis=1))
+    node_dt = np.full(mesh.n_nodes, float(dt_soil))
+    node_dt[ts.offset:] = dt_soil / factor
+    soil = node_dt.copy()
+    soil[ts.offset:] = 0.0
+    tire = node_dt.copy()
+    tire[:ts.offset] = 0.0
+    lim = 1e300
+    ratios = [surf.check_stability(safety, 1.0, mass=m, node_dt=nd, limit=lim)[0] for nd in (tire, soil)]
+    if tire_dt is None:
+        # the physical tire (as the one-step path without mass scaling): refuse a penalty too
+        # stiff for either step (the ratios are upper bounds: the stiffest surface element's)
+        surf.check_stability(safety, 1.0, mass=m, node_dt=node_dt)
+    return factor, ratios[0], ratios[1]
+
+
 def tire_inertia(tm):
     """Mass [kg] and moment of inertia about the axle [kg m^2] of the whole tire mesh (physical)."""
     from .tire import lumped_mass
@@ -662,10 +735,12 @@ def tread_deflection(res, ts):
     return max(ts.tm.geometry.outer_radius - (axle_z - low), 0.0)
 
 
-#: Settings of the deformable tire's towed tests (docs/fe_rolling.md): the tiny mesh (40 mm under the
-#: track: what the shared machine allowed), 0.4 m of travel after the ramps, mass scaling to 1e-4 s
-#: (the tire's carcass by about 80, the fine soil by about 2).
-TOWED_DEFAULTS = dict(mesh="tiny", travel=0.4, mass_scaling_dt=1e-4, load_time=0.2, ramp_time=0.15)
+#: Settings of the deformable tire's towed tests (docs/fe_rolling.md "The towed tests"): the calibrated
+#: tire subcycled (22 substeps of its calibrated mass-scaled step 1e-5 s per soil step of 2.2e-4 s,
+#: the soil's factor-40 rule), the tiny mesh (40 mm under the track) and 0.2 m of travel after the
+#: ramps: what the shared machine allowed.
+TOWED_DEFAULTS = dict(mesh="tiny", travel=0.2, mass_scaling_dt=2.2e-4, subcycle="auto", tire_dt=1e-5, load_time=0.15,
+                      ramp_time=0.1)
 
 
 def towed_test(load, inflation, out, **kw):
@@ -694,7 +769,8 @@ def towed_test(load, inflation, out, **kw):
                sinkage_fe_m=r.steady["sinkage_m"], Fz_fe_N=r.steady["Fz_N"], slip=r.slip, status=r.status,
                cpu_s=r.params["cpu_s"], n_steps=r.params["n_steps"], n_elements=r.n_elements,
                energy_balance_error=r.params["energy_balance_error"],
-               kinetic_to_internal=r.params["kinetic_to_internal"])
+               kinetic_to_internal=r.params["kinetic_to_internal"], subcycle=r.params["subcycle"],
+               substeps=r.params["substeps"], tire_dt=r.params["tire_dt"])
     if ref is not None:
         row.update(Fx_measured_N=ref.Fx_measured_N, Fx_seed_fe_N=ref.Fx_fe_N,
                    rut_measured_m=ref.rut_depth_measured_m, rut_seed_fe_m=ref.rut_depth_fe_m,
@@ -726,13 +802,21 @@ def towed_tests_table(rows, out):
         series = (("measured", f"{key}_measured{sfx}"), ("seed FE (deformable tire)", f"{key}_seed_fe{sfx}"),
                   ("this FE (reduced deformable tire)", f"{key}_fe{sfx}"))
         for k, (name, col) in enumerate(series):
-            a.bar(x + (k - 1) * 0.27, [scale * r.get(col, math.nan) for r in rows], 0.27, label=name)
+            vals = [scale * float(r.get(col, math.nan)) for r in rows]
+            a.bar(x + (k - 1) * 0.27, vals, 0.27, label=name)
+            for i, v in enumerate(vals):
+                if not math.isfinite(v):        # e.g. a rut behind a patch that has not passed yet
+                    a.text(x[i] + (k - 1) * 0.27, 0.5, "not evaluated", rotation=90, ha="center", va="bottom",
+                           fontsize=7)
         a.set_xticks(x, lab)
         a.set_ylabel(unit)
         a.grid(alpha=0.3, axis="y")
         a.legend(fontsize=8)
-    fig.suptitle(f"seed ch. 6.4.2 towed tests, test-field soil, 0.25 m/s: reduced deformable 3-D tire, "
-                 f"{rows[0].get('mesh', '')} mesh, {rows[0].get('travel_m', math.nan):g} m travel", fontsize=9)
+    sub = rows[0].get("subcycle")
+    tire = (f"calibrated 3-D tire subcycled {float(sub):.0f}x" if sub not in (None, "", 0, 0.0)
+            else "reduced deformable 3-D tire")
+    fig.suptitle(f"seed ch. 6.4.2 towed tests, test-field soil, 0.25 m/s: {tire}, "
+                 f"{rows[0].get('mesh', '')} mesh, {float(rows[0].get('travel_m', math.nan)):g} m travel", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "towed_tests_deformable.png", dpi=110)
     plt.close(fig)
@@ -753,6 +837,10 @@ def register_tiresoil(sub):
     p.add_argument("--mesh", choices=("tiny", "coarse", "default"), default=TOWED_DEFAULTS["mesh"],
                    help="soil mesh of the towed tests")
     p.add_argument("--travel", type=float, default=TOWED_DEFAULTS["travel"], help="towed travel [m]")
+    p.add_argument("--subcycle", default="auto", help="tire substeps per soil step of the towed tests: an integer, "
+                   "'auto' (the soil's step over --tire-dt) or 'none' (one global step at the soil's 2.2e-4 s)")
+    p.add_argument("--tire-dt", type=float, default=TOWED_DEFAULTS["tire_dt"],
+                   help="the subcycled tire's mass-scaling step [s] (default: its calibrated 1e-5 s)")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.set_defaults(func=_cli_tiresoil)
 
@@ -771,12 +859,23 @@ def _cli_tiresoil(args):
             print(", ".join(f"{k} {v:.4g}" for k, v in row.items()))
     if args.towed:
         from .campaigns import _seed_rolling_tests
+        sc = str(args.subcycle).lower()
+        if sc == "none":
+            sub = dict(subcycle=None, tire_dt=None)
+        elif sc == "auto":
+            sub = dict(subcycle="auto", tire_dt=_pos("tire_dt", args.tire_dt))
+        else:
+            try:
+                n = int(sc)
+            except ValueError:
+                raise KimaValueError("--subcycle", f"must be an integer, 'auto' or 'none', got {args.subcycle!r}") from None
+            sub = dict(subcycle=int(_pos("subcycle", n)), tire_dt=_pos("tire_dt", args.tire_dt))
         rows = []
         for t in _seed_rolling_tests():
             if t.inflation_Pa not in args.inflation:
                 continue
             print(f"towed test {t.load_N / 1e3:.0f} kN, {t.inflation_Pa / 1e3:.0f} kPa ...", file=sys.stderr)
-            rows.append(towed_test(t.load_N, t.inflation_Pa, args.out, mesh=args.mesh, travel=args.travel))
+            rows.append(towed_test(t.load_N, t.inflation_Pa, args.out, mesh=args.mesh, travel=args.travel, **sub))
         if rows:
             towed_tests_table(rows, args.out)
     return 0

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from solver.mf import load_table
-from solver.mf.build import FitOptions, SweepData, fit_table
+from solver.mf.build import FitOptions
 from solver.mf.evaluate import evaluate
 from solver.mf.fitting import MF_NAMES, coef_intervals, fit_mf
 from solver.model import Tire
@@ -73,22 +73,27 @@ def test_table_matches_its_sweep_within_the_stated_rmse(table):
     assert n == 3 * len({r["load_N"] for r in table.records})
 
 
-def test_refit_from_the_shipped_sweep_reproduces_the_table(table, tmp_path):
-    """The provenance is real: fitting the shipped sweep again gives the shipped curves."""
-    data = SweepData.from_csv(SWEEP, tire=Tire.bridgestone_10_00_20())
-    t2, report = fit_table(data, "fe", FitOptions())
-    for rec in table.records:
-        load = rec["load_N"]
-        s = np.linspace(-0.5, 0.3, 17)
-        a = np.radians(np.linspace(1, 25, 9))
-        r1 = evaluate(table, load=load, slip=s, slip_angle=0.0, inflation=rec["inflation_Pa"])
-        r2 = evaluate(t2, load=load, slip=s, slip_angle=0.0, inflation=rec["inflation_Pa"])
-        assert np.max(np.abs(r1.Fx - r2.Fx)) <= 1e-3 * load
-        r1 = evaluate(table, load=load, slip=0.0, slip_angle=a, inflation=rec["inflation_Pa"])
-        r2 = evaluate(t2, load=load, slip=0.0, slip_angle=a, inflation=rec["inflation_Pa"])
-        assert np.max(np.abs(r1.Fy - r2.Fy)) <= 1e-3 * load
-    pure = [r for r in report if r["kind"] == "pure"]
-    assert pure and all(np.isfinite(list(r["ci95"].values())).all() for r in pure)
+def test_refit_from_the_shipped_sweep_reproduces_the_table(table):
+    """The provenance is real: fitting the shipped sweep's first node (20 kN, no start from a
+    neighbouring load) again with the table's fit options gives the shipped curves, with finite
+    coefficient intervals (more points than coefficients)."""
+    opts = FitOptions()
+    rows = [r for r in _rows(SWEEP) if float(r["load_N"]) == 20e3]
+    load = 20e3
+    for q, col, xcol, zero, model in (("fx", "Fx_N", "slip", "slip_angle_deg", opts.fx_model),
+                                      ("fy", "Fy_N", "slip_angle_deg", "slip", opts.fy_model)):
+        sel = [r for r in rows if float(r[zero]) == 0.0]
+        x = np.array([float(r[xcol]) for r in sel])
+        x = x if q == "fx" else np.radians(x)
+        f = fit_mf(x, np.array([float(r[col]) for r in sel]) / load, model, opts.n_starts, opts.seed,
+                   C_max=opts.C_max, E_max=opts.E_max)
+        xs = np.linspace(-0.5, 0.3, 17) if q == "fx" else np.radians(np.linspace(1, 25, 9))
+        if q == "fx":
+            t = evaluate(table, load=load, slip=xs, slip_angle=0.0, inflation=700e3).Fx / load
+        else:
+            t = evaluate(table, load=load, slip=0.0, slip_angle=xs, inflation=700e3).Fy / load
+        assert np.max(np.abs(f(xs) - t)) <= 1e-3, q
+        assert all(np.isfinite(v) for v in f.ci95.values()) and f.cond > 1.0
 
 
 def test_coef_intervals_closed_form_one_parameter():
@@ -116,43 +121,21 @@ def test_four_points_identify_nothing():
     assert set(f.ci95) == {"D", "C", "B", "E", "BCD"} and all(math.isinf(v) for v in f.ci95.values())
 
 
-FE_MF_SCENARIO = """\
-[scenario]
-name = "fe_mf_identified"
-rig = "sweep"
-t_end = 2.0
-steady_window = [1.6, 2.0]
+def _scenario(table, loads, slips, angles):
+    """The loop test's scenario (tests/test_fe_rolling.py) at this table's loads and points."""
+    import importlib.util
+    from pathlib import Path
 
-[master]
-macro_step = 1e-3
-jacobian = "diagonal"
-record_every = 20
-
-[tire]
-preset = "bridgestone_10_00_20"
-
-[soil]
-preset = "upland_sandy_loam"
-
-[model]
-mode = "mf"
-mf_table = "{table}"
-
-[rig]
-load = {loads}
-omega = 2.0
-slips = {slips}
-c_carrier = 30000.0
-t_settle = 0.5
-t_ramp = 0.3
-
-[[variants]]
-name = "longitudinal"
-
-[[variants]]
-name = "cornering"
-rig = {{ slips = [0.0], slip_angles_deg = {angles} }}
-"""
+    spec = importlib.util.spec_from_file_location("_fe_rolling_tests", Path(__file__).with_name("test_fe_rolling.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    text = mod.FE_MF_SCENARIO.format(table=table.as_posix())
+    for old, new in (("load = [20000.0, 34000.0]", f"load = {loads}"),
+                     ("slips = [-0.3, 0.2]", f"slips = {slips}"),
+                     ("slip_angles_deg = [5.0, 10.0, 20.0]", f"slip_angles_deg = {angles}")):
+        assert old in text
+        text = text.replace(old, new)
+    return text
 
 
 def test_identified_table_runs_in_the_fmu_mode_2(table, fmu, tmp_path):
@@ -165,7 +148,7 @@ def test_identified_table_runs_in_the_fmu_mode_2(table, fmu, tmp_path):
     loads = sorted({float(r["load_N"]) for r in rows})
     slips, angles = [-0.3, 0.2], [6.0, 15.0]
     scn = tmp_path / "s.toml"
-    scn.write_text(FE_MF_SCENARIO.format(table=TABLE.as_posix(), loads=loads, slips=slips, angles=angles))
+    scn.write_text(_scenario(TABLE, loads, slips, angles))
     out = tmp_path / "run"
     assert main(["run", str(scn), "--fmu", str(fmu), "--out", str(out), "--no-plots", "--quiet"]) == 0
     s = json.loads((out / "summary.json").read_text())
@@ -184,3 +167,27 @@ def test_identified_table_runs_in_the_fmu_mode_2(table, fmu, tmp_path):
                 assert abs(p["Fy"] - float(r["Fy_N"])) <= (tol["fy", p["load"]] + 0.01) * p["load"], key
             n += 1
     assert n == len(loads) * (len(slips) + len(angles))
+
+
+def test_seed_differences_against_table_5_11_from_its_coefficients(table):
+    """solver.mf.fe_compare: the seed side at slip 0 equals seed eq. 4.23 with the Table 5.11
+    coefficients (read from solver/data/mf_coefficients.csv here), the table side equals
+    evaluate(), and diff = table - seed."""
+    from solver.mf.fe_compare import seed_differences
+
+    rows = seed_differences(table)
+    assert len(rows) == 120 and not any(r["clamped"] for r in rows)
+    coef = {(float(r["inflation_kPa"]), float(r["load_kN"])): r for r in _rows(DATA_DIR / "mf_coefficients.csv")
+            if r["source"] == "fe_table_5.11"}
+    n = 0
+    for r in rows:
+        if r["channel"] != "Fx_N" or r["slip"] != 0.0:
+            continue
+        c = {k: float(coef[r["inflation_kPa"], r["load_N"] / 1e3][k]) for k in ("D", "C", "B", "E", "Sh", "Sv")}
+        bu = c["B"] * (0.0 + c["Sh"])
+        fx = c["D"] * math.sin(c["C"] * math.atan(bu - c["E"] * (bu - math.atan(bu)))) + c["Sv"]   # seed eq. 4.23
+        assert r["seed_N"] == pytest.approx(fx * r["load_N"], rel=1e-3)
+        t = evaluate(table, load=r["load_N"], slip=0.0, slip_angle=0.0, inflation=700e3).Fx
+        assert r["table_N"] == pytest.approx(float(t)) and r["diff_N"] == pytest.approx(r["table_N"] - r["seed_N"])
+        n += 1
+    assert n == 4

@@ -191,3 +191,12 @@ def test_seed_differences_against_table_5_11_from_its_coefficients(table):
         assert r["table_N"] == pytest.approx(float(t)) and r["diff_N"] == pytest.approx(r["table_N"] - r["seed_N"])
         n += 1
     assert n == 4
+
+
+def test_fe_compare_bad_input_exits_nonzero(tmp_path, capsys):
+    from solver.mf.fe_compare import main
+
+    assert main([str(tmp_path / "missing.csv"), "--out", str(tmp_path / "d.csv")]) == 2
+    assert "file not found" in capsys.readouterr().err
+    assert main([str(TABLE), "--out", str(tmp_path / "d.csv"), "--inflation", "nan"]) == 2
+    assert "inflation" in capsys.readouterr().err and not (tmp_path / "d.csv").exists()

@@ -12,11 +12,12 @@ Shell: ``python -m solver.mf.fe_compare TABLE.csv --out diff.csv [--plot diff.pn
 
 import argparse
 import csv
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import KimaValueError
+from ..errors import KimaError, KimaValueError
 from ..seed_data import DATA_DIR
 from .evaluate import evaluate
 from .table import load_table
@@ -102,9 +103,13 @@ def main(argv=None):
     ap.add_argument("--plot", help="PNG of the curves")
     ap.add_argument("--inflation", type=float, default=700e3, help="inflation [Pa] the table is read at")
     a = ap.parse_args(argv)
-    if not np.isfinite(a.inflation) or a.inflation <= 0:
-        raise KimaValueError("inflation", f"must be a positive pressure in Pa, got {a.inflation}")
-    rows = seed_differences(load_table(a.table), a.inflation)
+    try:
+        if not np.isfinite(a.inflation) or a.inflation <= 0:
+            raise KimaValueError("inflation", f"must be a positive pressure in Pa, got {a.inflation}")
+        rows = seed_differences(load_table(a.table), a.inflation)
+    except KimaError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     with open(a.out, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()

@@ -127,3 +127,49 @@ def test_atomic_write_leaves_old_file_on_error(tmp_path):
         atomic_write(p, 12345)  # not bytes/str: fails before the rename
     assert p.read_text() == "old"
     assert [q.name for q in tmp_path.iterdir()] == ["a.txt"]
+
+
+def test_local_workers_compile_numba_when_the_main_module_imported_it(tmp_path):
+    """A local worker whose main module imported numba first (as the `kima` command does)
+    compiles and runs numba code, and its FE engine defaults to one thread (the cap the
+    cluster sets); with the thread count passed as NUMBA_NUM_THREADS every such run failed."""
+    script = tmp_path / "main_with_numba.py"
+    script.write_text(textwrap.dedent("""
+        import numba                                  # imported before the cluster, as by `kima`
+        from solver.fe.sweep import connect
+
+        def task():
+            from numba import njit
+            from solver.fe.explicit import default_threads, thread_cap
+
+            @njit
+            def add_one(x):
+                return x + 1
+
+            return add_one(1), thread_cap(), default_threads(10 ** 7)
+
+        if __name__ == "__main__":
+            client, cluster = connect(None, n_workers=1)
+            try:
+                print(client.submit(task, pure=False).result())
+            finally:
+                client.close()
+                cluster.close()
+    """))
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=240,
+                         cwd=str(Path(__file__).resolve().parents[1]))
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "(2, 1, 1)"
+
+
+def test_thread_cap_reads_the_environment_and_names_a_bad_value(monkeypatch):
+    from solver.fe.explicit import thread_cap
+
+    monkeypatch.delenv("KIMA_FE_THREADS", raising=False)
+    assert thread_cap() >= 1 << 20
+    monkeypatch.setenv("KIMA_FE_THREADS", "3")
+    assert thread_cap() == 3
+    for bad in ("0", "-1", "two", "1.5"):
+        monkeypatch.setenv("KIMA_FE_THREADS", bad)
+        with pytest.raises(KimaValueError, match="KIMA_FE_THREADS"):
+            thread_cap()

@@ -745,6 +745,26 @@ class _Engine:
                 val[idx] = vv
 
 
+def thread_cap():
+    """The ``KIMA_FE_THREADS`` cap on the engine's default thread count (a large number if unset).
+
+    Raises
+    ------
+    KimaValueError
+        ``KIMA_FE_THREADS`` set but not an integer >= 1.
+    """
+    raw = os.environ.get("KIMA_FE_THREADS")
+    if raw is None or raw.strip() == "":
+        return 1 << 30
+    try:
+        cap = int(raw)
+    except ValueError:
+        cap = 0
+    if cap < 1:
+        raise KimaValueError("KIMA_FE_THREADS", f"must be an integer >= 1, got {raw!r}")
+    return cap
+
+
 def default_threads(n_elements):
     """Threads of a run whose ``threads`` setting is None.
 
@@ -752,10 +772,13 @@ def default_threads(n_elements):
     busy (1-minute load average above the number of cores: a parallel region then
     waits at its barrier for a descheduled thread; measured on the shared 2-core
     machine at load 10-12, two threads took 2.4x the wall time of one), else all
-    of numba's threads. The results do not depend on the choice (bit-identical
-    displacements, stresses and states).
+    of numba's threads, capped by the environment variable ``KIMA_FE_THREADS`` when it is set
+    (an integer >= 1: the local Dask workers of :func:`solver.fe.sweep.connect` set it to 1; it is
+    read at call time, unlike ``NUMBA_NUM_THREADS``, which numba refuses to see change once its
+    threads run). The results do not depend on the choice (bit-identical displacements, stresses
+    and states).
     """
-    nthr = numba.config.NUMBA_NUM_THREADS
+    nthr = min(numba.config.NUMBA_NUM_THREADS, thread_cap())
     if n_elements < PARALLEL_MIN_ELEMENTS or nthr < 2:
         return 1
     try:

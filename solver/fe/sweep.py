@@ -213,9 +213,12 @@ def connect(scheduler=None, n_workers=None, processes=True, timeout=10.0):
     n = local_workers() if n_workers is None else int(n_workers)
     if n < 1:
         raise KimaValueError("n_workers", f"must be >= 1 for a cluster, got {n}")
-    # one numba thread per worker: a worker is one core's share (numba's parallel loops on an
-    # oversubscribed machine were 5x slower than one thread, measured)
-    env = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    # one FE thread per worker: a worker is one core's share (numba's parallel loops on an
+    # oversubscribed machine were 5x slower than one thread, measured). Not NUMBA_NUM_THREADS: the
+    # nanny sets these variables after the worker process has started, and when its main module
+    # has already imported numba (the `kima` command does), numba refuses the changed value at
+    # the next compilation; the engine reads KIMA_FE_THREADS at call time (explicit.thread_cap).
+    env = {"KIMA_FE_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
     kw = {"env": env} if processes else {}
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=None,
                            silence_logs=logging.ERROR, **kw)

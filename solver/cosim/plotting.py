@@ -87,7 +87,7 @@ def plot_scenario(scn, results, summary, out):
     elif scn.rig == "drop_drive":
         paths.append(_plot_drop_detail(scn, results, out / "sinkage_phase1.png"))
     elif scn.rig == "sweep":
-        paths.append(_plot_sweep(scn, summary, out / "sweep_curves.png"))
+        paths.extend(_plot_sweep(scn, summary, out / "sweep_curves.png"))
         some = {k: v for k, v in list(results.items())[:1]}
         _, res = next(iter(some.values()))
         wheels = [w for w in _wheels(res)][:: max(1, len(_wheels(res)) // 5)]
@@ -242,69 +242,99 @@ def seed_mf_curves():
     return out
 
 
+def _sweep_groups(summary):
+    """Each (variant, load) group of a sweep summary with its kind: ``"combined"`` (curves against
+    slip at several slip angles), ``"angle"`` (a slip-angle sweep) or ``"slip"`` (a slip sweep)."""
+    out = []
+    for vname, s in summary["variants"].items():
+        pts = s["points"]
+        for load in sorted({p["load"] for p in pts}):
+            P = [p for p in pts if p["load"] == load]
+            slip = np.array([p["slip"] for p in P])
+            alpha = np.degrees([p["slip_angle"] for p in P])
+            nominal = np.round(np.degrees(np.arctan2([p["vy"] for p in P], np.abs([p["vx"] for p in P]))), 1)
+            groups = sorted(set(nominal.tolist()))
+            if len(groups) > 1 and all(np.sum(nominal == g) > 1 for g in groups):
+                kind = "combined"
+            elif np.ptp(alpha) > np.ptp(slip) * 57.3 * 0.1 and np.ptp(alpha) > 0.5:
+                kind = "angle"
+            else:
+                kind = "slip"
+            out.append((kind, vname, s["mode"], load, P))
+    return out
+
+
 def _plot_sweep(scn, summary, path):
+    """``path`` for the sweep's first kind of curves; a scenario that mixes kinds (e.g. a slip and
+    a slip-angle variant) gets one more figure per further kind, ``<stem>_<kind>.png``, so no
+    panel mixes abscissas or quantities."""
+    groups = _sweep_groups(summary)
+    kinds = list(dict.fromkeys(k for k, *_ in groups))
+    path = Path(path)
+    paths = []
+    for n, kind in enumerate(kinds):
+        p = path if n == 0 else path.with_name(f"{path.stem}_{kind}{path.suffix}")
+        paths.append(_plot_sweep_kind(scn, [g for g in groups if g[0] == kind], kind, p))
+    return paths
+
+
+def _plot_sweep_kind(scn, groups, kind, path):
     plt = _plt()
     fig, axes = plt.subplots(2, 2, figsize=(10, 7))
     seed = seed_mf_curves()
-    for vname, s in summary["variants"].items():
-        pts = s["points"]
-        loads = sorted({p["load"] for p in pts})
-        for load in loads:
-            P = [p for p in pts if p["load"] == load]
-            lab = f"{vname} {load / 1e3:.0f} kN"
-            fz = np.array([p["Fz"] for p in P])
-            slip = np.array([p["slip"] for p in P])
-            alpha = np.degrees([p["slip_angle"] for p in P])
-            fx, fy, mz, my, rc = (np.array([p[k] for p in P]) for k in ("Fx", "Fy", "Mz", "My", "Rc"))
-            sink = np.array([p["sinkage"] for p in P])
-            sfx, sfy = seed.get(("fx", s["mode"], load)), seed.get(("fy", s["mode"], load))
-            nominal = np.round(np.degrees(np.arctan2([p["vy"] for p in P], np.abs([p["vx"] for p in P]))), 1)
-            groups = sorted(set(nominal.tolist()))
-            combined = len(groups) > 1 and all(np.sum(nominal == g) > 1 for g in groups)
-            varies_alpha = np.ptp(alpha) > np.ptp(slip) * 57.3 * 0.1 and np.ptp(alpha) > 0.5
-            if combined:   # seed Figs. 4.19-4.21: curves vs slip at constant slip angles
-                for g in groups:
-                    m = nominal == g
-                    o = np.argsort(slip[m])
-                    lg = f"{lab}, alpha {g:g} deg"
-                    axes[0, 0].plot(slip[m][o], (fx / fz)[m][o], "o-", ms=3, label=lg)
-                    axes[0, 1].plot(slip[m][o], (fy / fz)[m][o], "o-", ms=3, label=lg)
-                    axes[1, 0].plot(slip[m][o], sink[m][o] * 1e3, "o-", ms=3, label=lg)
-                    axes[1, 1].plot(slip[m][o], (mz / fz)[m][o], "o-", ms=3, label=lg)
-                for ax in axes.flat:
-                    ax.set_xlabel("slip [-]")
+    for _, vname, mode, load, P in groups:
+        lab = f"{vname} {load / 1e3:.0f} kN"
+        fz = np.array([p["Fz"] for p in P])
+        slip = np.array([p["slip"] for p in P])
+        alpha = np.degrees([p["slip_angle"] for p in P])
+        fx, fy, mz, my, rc = (np.array([p[k] for p in P]) for k in ("Fx", "Fy", "Mz", "My", "Rc"))
+        sink = np.array([p["sinkage"] for p in P])
+        sfx, sfy = seed.get(("fx", mode, load)), seed.get(("fy", mode, load))
+        nominal = np.round(np.degrees(np.arctan2([p["vy"] for p in P], np.abs([p["vx"] for p in P]))), 1)
+        groups_a = sorted(set(nominal.tolist()))
+        if kind == "combined":   # seed Figs. 4.19-4.21: curves vs slip at constant slip angles
+            for g in groups_a:
+                m = nominal == g
+                o = np.argsort(slip[m])
+                lg = f"{lab}, alpha {g:g} deg"
+                axes[0, 0].plot(slip[m][o], (fx / fz)[m][o], "o-", ms=3, label=lg)
+                axes[0, 1].plot(slip[m][o], (fy / fz)[m][o], "o-", ms=3, label=lg)
+                axes[1, 0].plot(slip[m][o], sink[m][o] * 1e3, "o-", ms=3, label=lg)
+                axes[1, 1].plot(slip[m][o], (mz / fz)[m][o], "o-", ms=3, label=lg)
+            for ax in axes.flat:
+                ax.set_xlabel("slip [-]")
+            axes[1, 1].set_ylabel("Mz / Fz [m]")
+        elif kind == "angle":
+            o = np.argsort(alpha)
+            line = axes[0, 1].plot(alpha[o], (fy / fz)[o], "o-", ms=3, label=lab)[0]
+            if sfy is not None:
+                xa = np.linspace(0.0, alpha.max(), 60)
+                axes[0, 1].plot(xa, sfy(np.radians(xa)), "--", color=line.get_color(), lw=1,
+                                label=f"seed Table 4.5 {lab}")
+            axes[1, 1].plot(alpha[o], (mz / fz)[o], "o-", ms=3, label=lab)
+            axes[1, 1].set_ylabel("Mz / Fz [m]")
+            axes[0, 0].plot(alpha[o], (fx / fz)[o], "o-", ms=3, label=lab)
+            axes[1, 0].plot(alpha[o], sink[o] * 1e3, "o-", ms=3, label=lab)
+            for ax in axes.flat:
+                ax.set_xlabel("slip angle [deg]")
+        else:
+            o = np.argsort(slip)
+            line = axes[0, 0].plot(slip[o], (fx / fz)[o], "o-", ms=3, label=lab)[0]
+            if sfx is not None and np.ptp(alpha) < 1e-9:
+                xs = np.linspace(slip.min(), slip.max(), 80)
+                axes[0, 0].plot(xs, sfx(xs), "--", color=line.get_color(), lw=1, label=f"seed Table 4.4 {lab}")
+            axes[1, 0].plot(slip[o], sink[o] * 1e3, "o-", ms=3, label=lab)
+            if np.ptp(alpha) > 1e-9:
+                axes[0, 1].plot(slip[o], (fy / fz)[o], "o-", ms=3, label=lab)
+                axes[1, 1].plot(slip[o], (mz / fz)[o], "o-", ms=3, label=lab)
                 axes[1, 1].set_ylabel("Mz / Fz [m]")
-            elif varies_alpha:
-                o = np.argsort(alpha)
-                line = axes[0, 1].plot(alpha[o], (fy / fz)[o], "o-", ms=3, label=lab)[0]
-                if sfy is not None:
-                    xa = np.linspace(0.0, alpha.max(), 60)
-                    axes[0, 1].plot(xa, sfy(np.radians(xa)), "--", color=line.get_color(), lw=1,
-                                    label=f"seed Table 4.5 {lab}")
-                axes[1, 1].plot(alpha[o], (mz / fz)[o], "o-", ms=3, label=lab)
-                axes[1, 1].set_ylabel("Mz / Fz [m]")
-                axes[0, 0].plot(alpha[o], (fx / fz)[o], "o-", ms=3, label=lab)
-                axes[1, 0].plot(alpha[o], sink[o] * 1e3, "o-", ms=3, label=lab)
-                axes[0, 0].set_xlabel("slip angle [deg]")
-                axes[1, 0].set_xlabel("slip angle [deg]")
             else:
-                o = np.argsort(slip)
-                line = axes[0, 0].plot(slip[o], (fx / fz)[o], "o-", ms=3, label=lab)[0]
-                if sfx is not None and np.ptp(alpha) < 1e-9:
-                    xs = np.linspace(slip.min(), slip.max(), 80)
-                    axes[0, 0].plot(xs, sfx(xs), "--", color=line.get_color(), lw=1, label=f"seed Table 4.4 {lab}")
-                axes[1, 0].plot(slip[o], sink[o] * 1e3, "o-", ms=3, label=lab)
-                if np.ptp(alpha) > 1e-9:
-                    axes[0, 1].plot(slip[o], (fy / fz)[o], "o-", ms=3, label=lab)
-                    axes[1, 1].plot(slip[o], (mz / fz)[o], "o-", ms=3, label=lab)
-                    axes[1, 1].set_ylabel("Mz / Fz [m]")
-                else:
-                    axes[0, 1].plot(slip[o], (rc / fz)[o], "o-", ms=3, label=lab)
-                    axes[0, 1].set_ylabel("Rc / Fz (compaction resistance) [-]")
-                    axes[1, 1].plot(slip[o], (my / fz)[o], "o-", ms=3, label=lab)
-                    axes[1, 1].set_ylabel("My / Fz [m]")
-                for ax in axes.flat:
-                    ax.set_xlabel("slip [-]")
+                axes[0, 1].plot(slip[o], (rc / fz)[o], "o-", ms=3, label=lab)
+                axes[0, 1].set_ylabel("Rc / Fz (compaction resistance) [-]")
+                axes[1, 1].plot(slip[o], (my / fz)[o], "o-", ms=3, label=lab)
+                axes[1, 1].set_ylabel("My / Fz [m]")
+            for ax in axes.flat:
+                ax.set_xlabel("slip [-]")
     axes[0, 0].set_ylabel("Fx / Fz [-]")
     if not axes[0, 1].get_ylabel():
         axes[0, 1].set_ylabel("Fy / Fz [-]")
@@ -313,7 +343,8 @@ def _plot_sweep(scn, summary, path):
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=6)
     axes[0, 1].legend(fontsize=6)
-    fig.suptitle(f"{scn.name}: steady values (cf. seed Figs. 4.11-4.16, 5.36, 5.43)", fontsize=10)
+    what = {"slip": "slip sweep", "angle": "slip-angle sweep", "combined": "combined slip"}[kind]
+    fig.suptitle(f"{scn.name}: steady values, {what} (cf. seed Figs. 4.11-4.16, 5.36, 5.43)", fontsize=10)
     return _save(fig, path)
 
 

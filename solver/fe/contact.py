@@ -921,7 +921,7 @@ class RigidContact:
 
     # -- the provider protocol ------------------------------------------------------------
 
-    def check_stability(self, dt, dt_crit, mass=None, node_dt=None, limit=None):
+    def check_stability(self, dt, dt_crit):
         """Refuse a penalty stiffness that would make the explicit step unstable.
 
         Requires ``max(k_n, k_t) dt^2 / m <= 4 (1 - (dt/dt_crit)^2)`` for every slave node

@@ -745,6 +745,29 @@ class _Engine:
                 val[idx] = vv
 
 
+def part_mass_scale(edt, targets, safety):
+    """Mass-scaling factors [-] per element for step targets by part.
+
+    Parameters
+    ----------
+    edt : ndarray (ne,)
+        The elements' stable steps [s] (unscaled).
+    targets : sequence of (slice, float or None)
+        Element ranges and their mass-scaling target step [s]; None: that part unscaled.
+    safety : float
+        Time-step safety factor [-]: an element of step ``edt`` is scaled by
+        ``max(1, (target / (safety edt))^2)``, so its scaled step meets the target.
+
+    >>> part_mass_scale(np.array([1e-6, 4e-6]), [(slice(None), 2e-6)], 1.0).tolist()
+    [4.0, 1.0]
+    """
+    scale = np.ones(np.shape(edt)[0])
+    for sl, target in targets:
+        if target is not None:
+            scale[sl] = np.maximum(1.0, (target / (safety * edt[sl])) ** 2)
+    return scale
+
+
 def thread_cap():
     """The ``KIMA_FE_THREADS`` cap on the engine's default thread count (a large number if unset).
 
@@ -836,19 +859,12 @@ def _run(model, settings):
                              "initial stress / wave modulus")
     dt_el = eng.edt.copy()
     mass_scaled = False
-    sub = getattr(model, "sub", None)
-    if sub is not None and (s.mass_scaling_dt is not None or sub.mass_scaling_dt is not None):
-        e0 = sub.elem0
-        for sl, target in ((slice(None, e0), s.mass_scaling_dt), (slice(e0, None), sub.mass_scaling_dt)):
-            if target is not None:
-                eng.mscale[sl] = np.maximum(1.0, (target / (s.safety * dt_el[sl])) ** 2)
-        mass_scaled = bool(np.any(eng.mscale > 1.0))
-        rho = model.props_table[model.mesh.elem_mat, 1]
-        eng.m[:] = eng.m_phys if not mass_scaled else eng._lump(rho * eng.mscale * eng.v0)
-        eng.element_pass(0.0, update=False, gather=False)
-    elif s.mass_scaling_dt is not None:
-        need = (s.mass_scaling_dt / (s.safety * dt_el)) ** 2
-        eng.mscale[:] = np.maximum(1.0, need)
+    sub = model.sub
+    # mass-scaling targets by part: the whole model, or the main part and the subcycled tail
+    targets = (((slice(None), s.mass_scaling_dt),) if sub is None else
+               ((slice(None, sub.elem0), s.mass_scaling_dt), (slice(sub.elem0, None), sub.mass_scaling_dt)))
+    if any(target is not None for _, target in targets):
+        eng.mscale[:] = part_mass_scale(dt_el, targets, s.safety)
         mass_scaled = bool(np.any(eng.mscale > 1.0))
         rho = model.props_table[model.mesh.elem_mat, 1]
         eng.m[:] = eng.m_phys if not mass_scaled else eng._lump(rho * eng.mscale * eng.v0)

@@ -689,18 +689,13 @@ def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, 
     model.subcycle(ts.offset, soil_mesh.n_elements, factor, list(model.providers), mass_scaling_dt=tire_dt)
     # the masses the run will have: the engine's element steps of the initial state, each part
     # scaled to its own target
-    from .explicit import _Engine
+    from .explicit import _Engine, part_mass_scale
     eng = _Engine(model, ExplicitSettings(t_end=1.0, safety=safety))
     eng.element_pass(0.0, update=False, gather=False)
     mesh = model.mesh
-    scale = np.ones(mesh.n_elements)
     e0 = soil_mesh.n_elements
-    for sl, target in ((slice(None, e0), soil_mass_scaling_dt), (slice(e0, None), tire_dt)):
-        if target is not None:
-            scale[sl] = np.maximum(1.0, (target / (safety * eng.edt[sl])) ** 2)
-    rho = model.props_table[mesh.elem_mat, 1]
-    m = np.zeros(mesh.n_nodes)
-    np.add.at(m, mesh.conn, np.repeat((rho * scale * mesh.volumes() / 8.0)[:, None], 8, axis=1))
+    scale = part_mass_scale(eng.edt, ((slice(None, e0), soil_mass_scaling_dt), (slice(e0, None), tire_dt)), safety)
+    m = eng._lump(model.props_table[mesh.elem_mat, 1] * scale * eng.v0)
     node_dt = np.full(mesh.n_nodes, float(dt_soil))
     node_dt[ts.offset:] = dt_soil / factor
     soil = node_dt.copy()

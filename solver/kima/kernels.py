@@ -277,6 +277,13 @@ def reload_secant(k, n, ku, rho, za, zf, zw):
 
 
 @njit
+def _unload_depth(k, n, ku, z):
+    """Depth [m] that Wong's line, eq. (2.14), takes from z_A = ``z`` [m] down to zero stress:
+    k z^n / k_u (virgin law k z^n [Pa/m^n], unloading modulus ``ku`` [Pa/m])."""
+    return k * math.exp(n * math.log(z)) / ku
+
+
+@njit
 def _sigma_secant(k, n, ku, rho, R, z, cosf, sinf, kin, rut):
     """:func:`_sigma_static` with the two-slope reload loop: (sigma [Pa], zline [m], fel [-]).
 
@@ -303,7 +310,7 @@ def _sigma_secant(k, n, ku, rho, R, z, cosf, sinf, kin, rut):
             if ext:
                 zf += wj * rut.z[nt + slot]
             elif zaj > 0.0:
-                zf += wj * (zaj - (k * math.exp(n * math.log(zaj)) / ku) / rho)
+                zf += wj * (zaj - _unload_depth(k, n, ku, zaj) / rho)
     return reload_secant(k, n, ku, rho, za, zf, zw)
 
 
@@ -350,17 +357,17 @@ def _mem_update_secant(rut, x0, sdir, z, R, th1, th2, k, n, ku, rho, rw):
             rut.tag[slot] = j
             rut.z[slot] = zw
             if ext:
-                rut.z[nt + slot] = zw - k * math.exp(n * math.log(zw)) / ku  # eq. (2.14) at sigma = 0
+                rut.z[nt + slot] = zw - _unload_depth(k, n, ku, zw)  # eq. (2.14) at sigma = 0
             continue
         za = rut.z[slot]
         if zw >= za:  # virgin loading: the datum is the line's zero
             rut.z[slot] = zw
             if ext:
-                rut.z[nt + slot] = zw - k * math.exp(n * math.log(zw)) / ku
+                rut.z[nt + slot] = zw - _unload_depth(k, n, ku, zw)
         elif ext and za > 0.0:
             zf = rut.z[nt + slot]
             if zw < zf:  # the wheel rose above the datum: it follows, at most to its bound
-                lo = za - (k * math.exp(n * math.log(za)) / ku) / rho
+                lo = za - _unload_depth(k, n, ku, za) / rho
                 rut.z[nt + slot] = zw if zw > lo else lo
 
 
@@ -551,14 +558,11 @@ def integrate(p, gx, gw, z, R, th1, th2, thm, lcon, vdown, kin, rut, split):
             wcth = w * cth
             if split:
                 if zline >= 0.0:  # static stress on the unloading/reloading line (stored, recoverable)
-                    if fel < 1.0:  # on the reload secant: the share 1 - fel of its work is the loop's loss
-                        ssp += wsth * ((1.0 - fel) * sig)
-                        scp += wcth * ((1.0 - fel) * sig)
-                        ssl += wsth * (fel * sig)
-                        scl += wcth * (fel * sig)
-                    else:
-                        ssl += wsth * sig
-                        scl += wcth * sig
+                    # on the reload secant (fel < 1) the share 1 - fel of its work is the loop's loss
+                    ssp += wsth * ((1.0 - fel) * sig)
+                    scp += wcth * ((1.0 - fel) * sig)
+                    ssl += wsth * (fel * sig)
+                    scl += wcth * (fel * sig)
                 else:  # virgin branch: the share d sigma/dz / k_u = n sigma / (z k_u) of its work is elastic
                     fel = n * sig / (-zline * ku)
                     if fel > 1.0:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import read_commented_csv
 from ..errors import KimaError, KimaValueError
 from ..seed_data import DATA_DIR
 from .evaluate import evaluate
@@ -27,11 +28,6 @@ __all__ = ["SEED_FE_FILES", "seed_differences", "main"]
 #: the seed's Tables 5.11 (Fx) and 5.12 (Fy) evaluated, per force channel
 SEED_FE_FILES = {"Fx_N": Path(DATA_DIR) / "gap" / "fe_longitudinal.csv",
                  "Fy_N": Path(DATA_DIR) / "gap" / "fe_lateral.csv"}
-
-
-def _read(path):
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(ln for ln in fh if not ln.lstrip().startswith("#")))
 
 
 def seed_differences(table, inflation=700e3):
@@ -54,7 +50,7 @@ def seed_differences(table, inflation=700e3):
     """
     out = []
     for ch, path in SEED_FE_FILES.items():
-        for r in _read(path):
+        for r in read_commented_csv(path):
             load, slip, ang = float(r["load_N"]), float(r["slip"]), float(r["slip_angle_deg"])
             res = evaluate(table, load=load, slip=slip, slip_angle=np.radians(ang), inflation=inflation)
             val = float(res.Fx if ch == "Fx_N" else res.Fy)

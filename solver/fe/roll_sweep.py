@@ -2,11 +2,16 @@
 
 A sweep is a grid over wheel load and longitudinal slip (towed rows with ``--towed``)
 and, per load, pure-cornering runs at slip angles (slip 0, the 3-D full strip: lateral
-runs are always 3-D), one :func:`solver.fe.rolling.roll_task` per point on the FE module's Dask sweep
+runs are always 3-D), with the rigid wheel or (``tire="deformable"``) the calibrated
+deformable tire, subcycled, at each of the inflation pressures (longitudinal runs on the 3-D
+half strip only), one :func:`solver.fe.rolling.roll_task` per point on the FE module's Dask sweep
 (:func:`solver.fe.sweep.run_sweep`: content-hash cache, resume, failures reported). The
 steady results are written in the gap/MF campaign columns (``docs/gap.md``, ``docs/mf.md``):
 ``load_N, slip, slip_angle_deg, inflation_kPa, speed_mps, towed, Fx_N, Fy_N, Mz_Nm, My_Nm,
-sinkage_m, rut_depth_m`` plus ``Fz_N`` and a ``status`` per row. A run that is impossible
+sinkage_m, rut_depth_m`` plus ``Fz_N``, ``tire_model`` and a ``status`` per row. A rigid
+wheel has no inflation: its rows have ``inflation_kPa`` empty in the sweep CSV and, in the
+campaign file (every cell a finite number), the node label :data:`RIGID_INFLATION_LABEL_KPA`
+(the Table 4.1 tire's pressure) with a ``#`` line saying so (docs/fe_rolling.md, "The MF loop"). A run that is impossible
 (the wheel sinks to the rim, a slip outside [-1, 1]) or fails is a row with its status
 (``impossible:<field>``, ``failed``, ``not_steady``) and empty channels; the other rows stay.
 :func:`write_rows` with ``statuses`` writes only the usable rows: the campaign file
@@ -24,15 +29,27 @@ from ..model import check_finite
 from .rolling import FLOWS, MESH_PRESETS, check_slip_angle, roll, roll_task, spin_rate
 from .sweep import atomic_write, run_sweep
 
-__all__ = ["sweep_cases", "rolling_sweep", "COLUMNS", "write_rows", "register_rolling", "passes_task", "passes_sweep"]
+__all__ = ["sweep_cases", "rolling_sweep", "COLUMNS", "write_rows", "register_rolling", "passes_task", "passes_sweep",
+           "TIRE_MODELS", "RIGID_INFLATION_LABEL_KPA", "DEFORMABLE_RUN"]
 
 #: Columns of the sweep CSV (gap/MF campaign columns first).
 COLUMNS = ("load_N", "slip", "slip_angle_deg", "inflation_kPa", "speed_mps", "towed", "Fx_N", "Fy_N", "Mz_Nm",
-           "My_Nm", "sinkage_m", "rut_depth_m", "Fz_N", "status", "error")
+           "My_Nm", "sinkage_m", "rut_depth_m", "Fz_N", "tire_model", "status", "error")
 _CHANNELS = ("Fx_N", "Fy_N", "Mz_Nm", "My_Nm", "sinkage_m", "rut_depth_m", "Fz_N")
 
+#: The wheels a sweep rolls: the rigid Table 4.1 wheel, or the calibrated deformable tire.
+TIRE_MODELS = ("rigid", "deformable")
 
-def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), **common):
+#: ``inflation_kPa`` of rigid-wheel rows in a campaign file: not a modelled pressure (a rigid wheel has
+#: none) but the label of the MF table node, the Table 4.1 tire's inflation (``Tire.bridgestone_10_00_20``).
+RIGID_INFLATION_LABEL_KPA = 700.0
+
+#: The deformable tire's run options in a sweep: the calibrated tire subcycled at its calibrated
+#: mass-scaled step (docs/fe_rolling.md, "Subcycling the tire").
+DEFORMABLE_RUN = dict(deformable=True, subcycle="auto", tire_dt=1e-5)
+
+
+def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), tire="rigid", inflations=None, **common):
     """The grid of :func:`roll_task` inputs.
 
     Every load [N] with every slip [-] (and a towed run per load with ``towed``), on the
@@ -41,24 +58,57 @@ def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), **common):
     seed ch. 5.5.6 runs them at free rolling, i = 0). ``common`` are further :func:`roll`
     arguments (JSON-able).
 
+    ``tire="deformable"``: the calibrated deformable tire (:data:`DEFORMABLE_RUN`) at every
+    inflation of ``inflations`` [Pa] (the pressure dimension; default the tire's), longitudinal
+    runs on the 3-D half strip only: slip angles, plane strain, the full strip or lugs are refused
+    (:class:`KimaValueError` naming the field). The rigid wheel has no inflation: ``inflations``
+    with ``tire="rigid"`` is refused.
+
     >>> c = sweep_cases([20e3], [0.0], slip_angles_deg=[5.0], plane_strain=True, mesh="tiny")
     >>> [(x["slip"], round(x.get("slip_angle", 0.0), 4), x["plane_strain"]) for x in c]
     [(0.0, 0.0, True), (0.0, 0.0873, False)]
+    >>> c = sweep_cases([20e3], [0.0, 0.1], tire="deformable", inflations=[500e3, 700e3], mesh="tiny")
+    >>> [(x["inflation"], x["slip"], x["subcycle"]) for x in c]
+    [(500000.0, 0.0, 'auto'), (500000.0, 0.1, 'auto'), (700000.0, 0.0, 'auto'), (700000.0, 0.1, 'auto')]
     """
     if not loads:
         raise KimaValueError("loads", "give at least one load")
+    if tire not in TIRE_MODELS:
+        raise KimaValueError("tire", f"must be one of {TIRE_MODELS}, got {tire!r}")
+    if tire == "rigid":
+        if inflations:
+            raise KimaValueError("inflation", "a rigid wheel has no inflation pressure; the pressure dimension "
+                                 "needs tire='deformable' (kima fe sweep --tire deformable --inflation P ...)")
+        nodes = [dict(common)]
+    else:
+        if slip_angles_deg and any(check_finite("slip_angles_deg", a) != 0.0 for a in slip_angles_deg):
+            raise KimaValueError("slip_angles_deg", "the deformable tire rolls on the 3-D half strip only: slip-angle "
+                                 "runs (full strip) are not supported; sweep the slip angles with the rigid wheel")
+        for key in ("plane_strain", "full", "lugs"):
+            if common.get(key):
+                raise KimaValueError(key, "the deformable tire rolls on the 3-D half strip only "
+                                     "(no plane strain, full strip or lugs)")
+        if inflations is not None and len(inflations) == 0:
+            raise KimaValueError("inflation", "give at least one inflation pressure")
+        ps = [None] if inflations is None else [check_finite("inflation", p) for p in inflations]
+        for p in ps:
+            if p is not None and p <= 0.0:
+                raise KimaValueError("inflation", f"must be > 0 Pa, got {p}")
+        run = dict(DEFORMABLE_RUN, **{k: common.pop(k) for k in ("tire_dt", "subcycle") if k in common})
+        nodes = [dict(common, plane_strain=False, **run, **({} if p is None else {"inflation": p})) for p in ps]
     cases = []
-    for ld in loads:
-        for s in slips:
-            cases.append(dict(common, load=float(ld), slip=float(s)))
-        if towed:
-            cases.append(dict(common, load=float(ld), slip=None))
-        for a in slip_angles_deg:
-            a = check_finite("slip_angles_deg", a)
-            if a == 0.0:
-                continue                    # the pure-rolling point is the slip-0 row
-            cases.append(dict(common, load=float(ld), slip=0.0, slip_angle=math.radians(a), plane_strain=False,
-                              full=True))
+    for node in nodes:
+        for ld in loads:
+            for s in slips:
+                cases.append(dict(node, load=float(ld), slip=float(s)))
+            if towed:
+                cases.append(dict(node, load=float(ld), slip=None))
+            for a in slip_angles_deg:
+                a = check_finite("slip_angles_deg", a)
+                if a == 0.0:
+                    continue                    # the pure-rolling point is the slip-0 row
+                cases.append(dict(node, load=float(ld), slip=0.0, slip_angle=math.radians(a), plane_strain=False,
+                                  full=True))
     if not cases:
         raise KimaValueError("slips", "give at least one slip, slip angle or --towed")
     return cases
@@ -85,12 +135,25 @@ def rolling_sweep(cases, out, cache_dir=None, n_workers=None, scheduler=None, pr
         row.setdefault("slip_angle_deg", math.degrees(case.get("slip_angle", 0.0)))
         row.setdefault("speed_mps", case.get("speed", 0.25))
         row.setdefault("towed", int(case["slip"] is None))
-        row.setdefault("inflation_kPa", (case.get("inflation") or 700e3) / 1e3)
+        _tire_columns(row, case)
         rows.append(row)
     write_rows(rows, out)
     if campaign is not None:
         write_rows(rows, campaign, statuses=campaign_statuses)
     return rows, res
+
+
+def _tire_columns(row, case):
+    """``tire_model`` and ``inflation_kPa`` of a sweep row: the modelled pressure of a
+    deformable-tire run; for the rigid wheel a node label, :data:`RIGID_INFLATION_LABEL_KPA` or
+    the case's ``inflation`` (rows handed on to campaign writers need a finite number; :func:`write_rows` leaves it empty
+    in the sweep CSV)."""
+    deform = case.get("deformable") not in (None, False)
+    row["tire_model"] = "deformable" if deform else "rigid"
+    if not deform:
+        row["inflation_kPa"] = case["inflation"] / 1e3 if case.get("inflation") else RIGID_INFLATION_LABEL_KPA
+    elif not _finite(row.get("inflation_kPa")):
+        row["inflation_kPa"] = case["inflation"] / 1e3 if case.get("inflation") else math.nan
 
 
 def passes_task(**case):
@@ -134,7 +197,7 @@ def passes_sweep(cases, cache_dir, n_workers=None, scheduler=None, progress=True
         for row in got:
             row.setdefault("slip_angle_deg", math.degrees(case.get("slip_angle", 0.0)))
             row.setdefault("speed_mps", case.get("speed", 0.25))
-            row.setdefault("inflation_kPa", (case.get("inflation") or 700e3) / 1e3)
+            _tire_columns(row, case)
             rows.append(row)
     return rows, res
 
@@ -145,13 +208,31 @@ def write_rows(rows, path, statuses=None):
     With ``statuses`` (a campaign file, docs/gap.md: every cell a finite number) only the rows
     whose status is in it, and without a channel that is not finite in every one of them (the
     rut depth of a run shorter than its contact length is NaN); a ``#`` line names what was left
-    out."""
+    out. There ``tire_model`` is a ``#`` line (one model per file, else :class:`KimaValueError`)
+    and a rigid-wheel row's empty ``inflation_kPa`` becomes :data:`RIGID_INFLATION_LABEL_KPA`,
+    said in a ``#`` line (the MF table needs a node pressure > 0; docs/mf.md)."""
     cols = list(COLUMNS)
-    if statuses is not None:
+    notes = []
+    if statuses is None:        # the sweep's record: a rigid wheel has no inflation (empty cell)
+        rows = [dict(r, inflation_kPa=math.nan) if r.get("tire_model") == "rigid" else r for r in rows]
+    else:
         rows = [r for r in rows if r.get("status") in statuses]
+        models = {r.get("tire_model", "rigid") for r in rows}
+        if len(models) > 1:
+            raise KimaValueError("tire_model", "a campaign file takes one wheel model; the rows mix "
+                                 f"{sorted(models)} (their MF nodes would collide)")
+        if models == {"rigid"}:
+            rows = [r if _finite(r.get("inflation_kPa")) else dict(r, inflation_kPa=RIGID_INFLATION_LABEL_KPA)
+                    for r in rows]
+            labels = sorted({r["inflation_kPa"] for r in rows})
+            notes.append(f"# rigid wheel: inflation_kPa ({', '.join(f'{v:g}' for v in labels)}) is the MF node label "
+                         f"(default the Table 4.1 tire's {RIGID_INFLATION_LABEL_KPA:g} kPa), not a modelled pressure\n")
         dropped = [c for c in _CHANNELS if not all(_finite(r.get(c)) for r in rows)]
-        cols = [c for c in cols if c not in dropped and c != "error"]
+        cols = [c for c in cols if c not in dropped and c not in ("error", "tire_model")]
+        if models:
+            notes.append(f"# tire_model: {models.pop()}\n")
     buf = io.StringIO()
+    buf.writelines(notes)
     if statuses is not None and dropped:
         buf.write(f"# columns left out (not finite in every row): {', '.join(dropped)}\n")
     w = csv.writer(buf, lineterminator="\n")
@@ -221,6 +302,15 @@ def register_rolling(subparsers):
     s.add_argument("--towed", action="store_true", help="add a towed run per load")
     s.add_argument("--slip-angles", type=float, nargs="*", default=[], metavar="DEG",
                    help="slip angles [deg] of pure-cornering runs per load (slip 0, 3-D full strip)")
+    s.add_argument("--tire", choices=TIRE_MODELS, default="rigid",
+                   help="rigid wheel (default) or the calibrated deformable tire, subcycled (3-D half strip, "
+                        "longitudinal runs only)")
+    s.add_argument("--inflation", type=float, nargs="+", default=None, metavar="PA",
+                   help="inflation pressures [Pa] of the deformable tire (the pressure dimension; default the "
+                        "tire's 700e3); refused for the rigid wheel")
+    s.add_argument("--tire-dt", type=float, default=DEFORMABLE_RUN["tire_dt"], metavar="S",
+                   help="deformable tire: its mass-scaling step [s] in the subcycle (default 1e-5, the calibrated "
+                        "tire's; larger values are not the calibrated tire: quick checks only)")
     s.add_argument("--campaign", metavar="CSV", default=None,
                    help="also write the usable rows (status ok) as a gap/MF campaign file")
     s.add_argument("--accept-not-steady", action="store_true",
@@ -293,7 +383,12 @@ def _cmd_campaign(a):
 
 
 def _cmd_sweep(a):
-    cases = sweep_cases(a.loads, a.slips, a.towed, a.slip_angles, **_kw(a))
+    kw = _kw(a)
+    if a.tire_dt != DEFORMABLE_RUN["tire_dt"]:
+        if a.tire != "deformable":
+            raise KimaValueError("tire_dt", "a tire step is for the deformable tire (--tire deformable)")
+        kw["tire_dt"] = a.tire_dt
+    cases = sweep_cases(a.loads, a.slips, a.towed, a.slip_angles, tire=a.tire, inflations=a.inflation, **kw)
     st = ("ok", "not_steady") if a.accept_not_steady else ("ok",)
     rows, res = rolling_sweep(cases, a.out, a.cache, a.workers, a.scheduler, progress=not a.no_progress,
                               campaign=a.campaign, campaign_statuses=st)

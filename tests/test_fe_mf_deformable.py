@@ -1,0 +1,128 @@
+"""The sweep's tire and pressure dimension (solver.fe.roll_sweep: ``--tire deformable --inflation``).
+
+Cheap checks: the refusals of what the deformable tire cannot roll, the pressure column's
+contract (empty for the rigid wheel in the sweep's record, a labelled finite number in the
+campaign file the MF fit reads, one wheel model per campaign), and one quick deformable sweep
+through ``kima fe sweep`` (tiny mesh, a few centimetres, the tire mass scaled to 1e-4 s: not the
+calibrated tire, a check of the plumbing and of the sign of Fx with the slip).
+The shipped deformable table is checked in tests/test_fe_mf_identified.py.
+"""
+
+import csv
+import math
+
+import pytest
+
+from solver.errors import KimaValueError
+from solver.fe.roll_sweep import DEFORMABLE_RUN, RIGID_INFLATION_LABEL_KPA, sweep_cases, write_rows
+from solver.model import Tire
+
+
+def _rows(path):
+    with open(path) as fh:
+        return list(csv.DictReader(ln for ln in fh if not ln.startswith("#")))
+
+
+def test_deformable_cases_carry_the_pressure_dimension():
+    c = sweep_cases([20e3, 30e3], [-0.1, 0.2], towed=True, tire="deformable", inflations=[500e3, 700e3],
+                    mesh="tiny")
+    assert len(c) == 2 * 2 * 3
+    assert {(x["inflation"], x["load"]) for x in c} == {(p, ld) for p in (500e3, 700e3) for ld in (20e3, 30e3)}
+    for x in c:
+        assert x["plane_strain"] is False and x["deformable"] is True
+        assert x["subcycle"] == DEFORMABLE_RUN["subcycle"] and x["tire_dt"] == DEFORMABLE_RUN["tire_dt"]
+    assert sum(x["slip"] is None for x in c) == 4                    # one towed run per node
+    # no inflation given: the tire's own (roll() uses Tire.inflation_pressure), no key in the case
+    assert all("inflation" not in x for x in sweep_cases([20e3], [0.0], tire="deformable"))
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(tire="deformable", slip_angles_deg=[5.0]), "slip_angles_deg"),
+    (dict(tire="deformable", plane_strain=True), "plane_strain"),
+    (dict(tire="deformable", lugs=True), "lugs"),
+    (dict(tire="deformable", full=True), "full"),
+    (dict(tire="deformable", inflations=[]), "inflation"),
+    (dict(tire="deformable", inflations=[math.nan]), "inflation"),
+    (dict(tire="deformable", inflations=[-5e5]), "inflation"),
+    (dict(tire="rigid", inflations=[500e3]), "inflation"),
+    (dict(tire="bias-ply"), "tire"),
+])
+def test_unsupported_combinations_are_refused(kw, field):
+    with pytest.raises(KimaValueError) as ei:
+        sweep_cases([20e3], [0.0], **kw)
+    assert ei.value.field == field
+
+
+def test_cli_refuses_with_the_field_and_exit_1(tmp_path, capsys):
+    from solver.cli import main
+
+    base = ["fe", "sweep", "--loads", "20e3", "--slips", "0", "--mesh", "tiny", "--workers", "0", "--no-progress",
+            "--out", str(tmp_path / "fe.csv")]
+    assert main(base + ["--tire", "deformable", "--slip-angles", "5"]) == 1
+    assert "slip_angles_deg" in capsys.readouterr().err
+    assert main(base + ["--inflation", "500e3"]) == 1                     # rigid wheel: no inflation
+    assert "rigid wheel has no inflation" in capsys.readouterr().err
+    assert main(base + ["--tire-dt", "1e-4"]) == 1                        # rigid wheel: no tire step
+    assert "tire_dt" in capsys.readouterr().err
+    assert not (tmp_path / "fe.csv").exists()
+
+
+def _row(**kw):
+    r = dict(load_N=20e3, slip=0.1, slip_angle_deg=0.0, speed_mps=0.25, towed=0, Fx_N=1e3, Fy_N=0.0, Mz_Nm=0.0,
+             My_Nm=-1e3, sinkage_m=0.02, rut_depth_m=0.02, Fz_N=20e3, status="ok", error="")
+    r.update(kw)
+    return r
+
+
+def test_pressure_column_contract(tmp_path):
+    """Sweep record: a rigid row's inflation cell is empty, a deformable row's is its modelled pressure.
+    Campaign (every cell finite, the MF fit's node pressure): the rigid rows' label with a # line
+    saying it is one; one wheel model per campaign (a 700 kPa rigid row and a 700 kPa deformable row
+    would be one MF node)."""
+    rigid = [_row(tire_model="rigid", inflation_kPa=RIGID_INFLATION_LABEL_KPA),
+             _row(tire_model="rigid", inflation_kPa=RIGID_INFLATION_LABEL_KPA, slip=0.2, status="not_steady")]
+    write_rows(rigid, tmp_path / "rig.csv")
+    rec = _rows(tmp_path / "rig.csv")
+    assert [r["inflation_kPa"] for r in rec] == ["", ""] and {r["tire_model"] for r in rec} == {"rigid"}
+    write_rows(rigid, tmp_path / "rig_mf.csv", statuses=("ok",))
+    text = (tmp_path / "rig_mf.csv").read_text()
+    assert "not a modelled pressure" in text and "# tire_model: rigid" in text
+    camp = _rows(tmp_path / "rig_mf.csv")
+    assert len(camp) == 1 and float(camp[0]["inflation_kPa"]) == Tire.bridgestone_10_00_20().inflation_pressure / 1e3
+    assert "tire_model" not in camp[0] and "error" not in camp[0]
+
+    deform = [_row(tire_model="deformable", inflation_kPa=500.0), _row(tire_model="deformable", inflation_kPa=700.0)]
+    write_rows(deform, tmp_path / "def.csv")
+    assert [float(r["inflation_kPa"]) for r in _rows(tmp_path / "def.csv")] == [500.0, 700.0]
+    write_rows(deform, tmp_path / "def_mf.csv", statuses=("ok",))
+    assert "not a modelled pressure" not in (tmp_path / "def_mf.csv").read_text()
+    assert [float(r["inflation_kPa"]) for r in _rows(tmp_path / "def_mf.csv")] == [500.0, 700.0]
+
+    with pytest.raises(KimaValueError) as ei:
+        write_rows(rigid[:1] + deform[1:], tmp_path / "mixed_mf.csv", statuses=("ok",))
+    assert ei.value.field == "tire_model" and not (tmp_path / "mixed_mf.csv").exists()
+
+
+def test_quick_deformable_sweep_driven_above_braked(tmp_path):
+    """``kima fe sweep --tire deformable`` end to end at two pressures, one braked and one driven slip
+    (tiny mesh, 3 cm, tire mass scaled to 1e-4 s): every row deformable with its pressure, the
+    load carried, and Fx braked < 0 < Fx driven at both pressures (the tread's shear follows the
+    sign of the slip)."""
+    from solver.cli import main
+
+    out = tmp_path / "fe.csv"
+    rc = main(["fe", "sweep", "--tire", "deformable", "--inflation", "500e3", "700e3", "--soil-fe", "chapter5",
+               "--loads", "20e3", "--slips", "-0.5", "0.5", "--mesh", "tiny", "--travel", "0.03", "--load-time",
+               "0.05", "--ramp-time", "0.03", "--mass-scaling-dt", "4e-4", "--tire-dt", "1e-4", "--workers", "0",
+               "--no-progress", "--out", str(out), "--campaign", str(tmp_path / "mf.csv"), "--accept-not-steady"])
+    assert rc in (0, 3)
+    rows = _rows(out)
+    assert len(rows) == 4 and {r["tire_model"] for r in rows} == {"deformable"}
+    assert sorted(float(r["inflation_kPa"]) for r in rows) == [500.0, 500.0, 700.0, 700.0]
+    for r in rows:
+        assert r["status"] in ("ok", "not_steady"), r
+        assert abs(float(r["Fz_N"]) - 20e3) <= 0.1 * 20e3, r
+    for p in ("500", "700"):
+        fx = {float(r["slip"]): float(r["Fx_N"]) for r in rows if float(r["inflation_kPa"]) == float(p)}
+        assert fx[-0.5] < 0.0 < fx[0.5], (p, fx)
+    assert len(_rows(tmp_path / "mf.csv")) == 4

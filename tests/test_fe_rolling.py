@@ -211,6 +211,18 @@ def test_sweep_statuses_physics_and_resume(fe_sweep):
     assert _rows(d / "fe.csv") == rows
 
 
+def test_sweep_rigid_pressure_column(fe_sweep):
+    """A rigid wheel has no inflation: empty in the sweep's record (every row, impossible ones too),
+    the Table 4.1 tire's pressure as a labelled MF node pressure in the campaign file."""
+    d, _, _ = fe_sweep
+    rows = _rows(d / "fe.csv")
+    assert all(r["inflation_kPa"] == "" and r["tire_model"] == "rigid" for r in rows)
+    camp = _rows(d / "fe_mf.csv")
+    assert {float(r["inflation_kPa"]) for r in camp} == {Tire.bridgestone_10_00_20().inflation_pressure / 1e3}
+    text = (d / "fe_mf.csv").read_text()
+    assert "not a modelled pressure" in text and "# tire_model: rigid" in text
+
+
 def test_sweep_impossible_load_row(tmp_path):
     """An impossible load ends its run with a clear status row; the other rows stay."""
     from solver.cli import main

@@ -1,0 +1,140 @@
+"""The campaign behind the deformable-tire FE MF table (``solver/data/mf_fe_deformable*.csv``).
+
+The calibrated deformable tire rolls only at slip angle 0 (the 3-D half strip; docs/fe_rolling.md,
+"The MF loop"), so its sweep (``kima fe sweep --tire deformable --inflation ...``) gives the fx
+curve and the pure-rolling points of each (inflation, load) node, and no fy or mz. MF mode needs
+fy at every node (docs/mf.md), so :func:`assemble` completes each node with the **rigid wheel's**
+pure-cornering rows at the same load (the shipped ``mf_fe_identified_sweep.csv``: same soil, mesh
+and speed), the same at every pressure and marked ``tire_model = rigid`` row by row. Every row
+gets ``deflection_m`` = load / K_t(p) of ``Tire.bridgestone_10_00_20().at_pressure(p, load)``
+(the seed's Table 5.10 secant, to which the FE tire is calibrated, docs/fe_tire.md), so the
+table's total-penetration law has each pressure's tire deflection.
+
+Shell::
+
+    python -m solver.mf.fe_deformable DEFORMABLE_CAMPAIGN.csv [...] \\
+        --cornering solver/data/mf_fe_identified_sweep.csv --out sweep.csv [--header TEXT]
+    kima mf fit --source csv sweep.csv --label fe --out table.csv
+"""
+
+import argparse
+import csv
+import io
+import math
+import sys
+from pathlib import Path
+
+from .._io import read_commented_csv
+from ..errors import KimaError, KimaFileError, KimaValueError
+from ..model import Tire
+
+__all__ = ["COLUMNS", "assemble", "write_campaign", "main"]
+
+#: Columns of the assembled campaign (the MF fit reads the numeric ones; ``tire_model`` and
+#: ``fe_status`` say which wheel made the row and its steady-state status).
+COLUMNS = ("load_N", "slip", "slip_angle_deg", "inflation_kPa", "speed_mps", "towed", "Fx_N", "Fy_N", "Mz_Nm",
+           "My_Nm", "sinkage_m", "deflection_m", "Fz_N", "tire_model", "fe_status")
+_NUM = ("load_N", "slip", "slip_angle_deg", "inflation_kPa", "speed_mps", "towed", "Fx_N", "Fy_N", "Mz_Nm",
+        "My_Nm", "sinkage_m", "Fz_N")
+
+
+def _num(row, key, where):
+    try:
+        v = float(row[key])
+    except (KeyError, TypeError, ValueError):
+        raise KimaFileError(f"{where}: column {key!r} missing or not a number ({row.get(key)!r})") from None
+    if not math.isfinite(v):
+        raise KimaFileError(f"{where}: column {key!r} is not finite ({v})")
+    return v
+
+
+def _deflection(p_pa, load):
+    """Tire deflection [m] at inflation ``p_pa`` [Pa] and ``load`` [N]: load / K_t(p), the seed's
+    Table 5.10 secant stiffness at that load (``Tire.at_pressure``)."""
+    return load / Tire.bridgestone_10_00_20().at_pressure(p_pa, load).Kt
+
+
+def assemble(deformable, cornering):
+    """Rows of the deformable table's campaign.
+
+    Parameters
+    ----------
+    deformable : list of dict
+        Campaign rows of deformable-tire sweeps (``load_N, slip, slip_angle_deg = 0,
+        inflation_kPa, Fx_N, sinkage_m, ...``; ``status`` optional).
+    cornering : list of dict
+        Rigid-wheel rows; those at slip 0 and a slip angle != 0 whose load is a node load of
+        ``deformable`` are copied to every pressure.
+
+    Returns
+    -------
+    list of dict
+        In :data:`COLUMNS`, SI (inflation in kPa as in every campaign).
+    """
+    out = []
+    for i, r in enumerate(deformable):
+        where = f"deformable row {i + 1}"
+        row = {k: _num(r, k, where) for k in _NUM}
+        if row["slip_angle_deg"] != 0.0:
+            raise KimaValueError("slip_angle_deg", f"{where}: the deformable tire has no slip-angle runs")
+        row.update(tire_model="deformable", fe_status=r.get("status", r.get("fe_status", "ok")),
+                   deflection_m=_deflection(row["inflation_kPa"] * 1e3, row["load_N"]))
+        out.append(row)
+    if not out:
+        raise KimaValueError("deformable", "no deformable-tire rows")
+    nodes = sorted({(r["inflation_kPa"], r["load_N"]) for r in out
+                    if sum(1 for q in out if (q["inflation_kPa"], q["load_N"]) == (r["inflation_kPa"], r["load_N"])
+                           and not q["towed"]) >= 4})
+    if not nodes:
+        raise KimaValueError("deformable", "no (inflation, load) with >= 4 slips (an fx node)")
+    side = [r for r in cornering if float(r["slip"]) == 0.0 and float(r["slip_angle_deg"]) != 0.0]
+    for p, load in nodes:
+        got = [r for r in side if float(r["load_N"]) == load]
+        if len(got) < 3:
+            raise KimaValueError("cornering", f"load {load} N: {len(got)} rigid pure-cornering rows, need >= 3 "
+                                 "(with the slip-0 row, the fy fit's 4 points)")
+        for j, r in enumerate(got):
+            row = {k: _num(r, k, f"cornering row {j + 1}") for k in _NUM}
+            row.update(inflation_kPa=p, tire_model="rigid", fe_status=r.get("status", r.get("fe_status", "ok")),
+                       deflection_m=_deflection(p * 1e3, load))
+            out.append(row)
+    return out
+
+
+def write_campaign(rows, path, header=""):
+    """Write :func:`assemble`'s rows as a campaign CSV (``#`` header lines first)."""
+    buf = io.StringIO()
+    for line in header.splitlines():
+        buf.write(f"# {line}\n" if not line.startswith("#") else line + "\n")
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMNS)
+    for r in rows:
+        w.writerow([f"{r[c]:.9g}" if isinstance(r[c], float) else r[c] for c in COLUMNS])
+    Path(path).write_text(buf.getvalue())
+
+
+def main(argv=None):
+    """``python -m solver.mf.fe_deformable CAMPAIGN [...] --cornering CSV --out CSV [--header TEXT]``."""
+    ap = argparse.ArgumentParser(prog="python -m solver.mf.fe_deformable", description=__doc__.splitlines()[0])
+    ap.add_argument("deformable", nargs="+", help="campaign CSV(s) of kima fe sweep --tire deformable")
+    ap.add_argument("--cornering", required=True, help="rigid-wheel campaign with pure-cornering rows")
+    ap.add_argument("--out", required=True, help="campaign CSV to write")
+    ap.add_argument("--header", default="", help="header text (# lines)")
+    a = ap.parse_args(argv)
+    try:
+        rows = []
+        for f in a.deformable:
+            if "# tire_model: deformable" not in Path(f).read_text():
+                raise KimaFileError(f"{f}: not a deformable-tire campaign (no '# tire_model: deformable' line)")
+            rows += read_commented_csv(f)
+        out = assemble(rows, read_commented_csv(a.cornering))
+    except (KimaError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    write_campaign(out, a.out, a.header)
+    print(f"wrote {a.out} ({len(out)} rows)")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -7,7 +7,9 @@ package's campaigns ``solver/data/gap/fe_longitudinal.csv`` (Table 5.11, Fx) and
 operating points and returns one row per point with the difference; docs/fe_rolling.md
 ("The MF loop") shows the result for the shipped ``solver/data/mf_fe_identified.csv``.
 
-Shell: ``python -m solver.mf.fe_compare TABLE.csv --out diff.csv [--plot diff.png]``.
+Shell: ``python -m solver.mf.fe_compare TABLE.csv --out diff.csv [--plot diff.png] [--per-pressure]
+[--label TEXT]`` (``--per-pressure``: each seed row read at its own inflation, for a table with
+500 and 700 kPa nodes such as ``solver/data/mf_fe_deformable.csv``).
 """
 
 import argparse
@@ -37,9 +39,10 @@ def seed_differences(table, inflation=700e3):
     ----------
     table : MFTable
         An evaluable MF table (loads in the seed's 20-30 kN range).
-    inflation : float
+    inflation : float or None
         Inflation [Pa] at which the table is read (a rigid-wheel table has one
-        level; the seed's rows at 500 and 700 kPa are both compared with it).
+        level; the seed's rows at 500 and 700 kPa are both compared with it);
+        None: each seed row at its own inflation (a table with a pressure axis).
 
     Returns
     -------
@@ -52,7 +55,8 @@ def seed_differences(table, inflation=700e3):
     for ch, path in SEED_FE_FILES.items():
         for r in read_commented_csv(path):
             load, slip, ang = float(r["load_N"]), float(r["slip"]), float(r["slip_angle_deg"])
-            res = evaluate(table, load=load, slip=slip, slip_angle=np.radians(ang), inflation=inflation)
+            p = float(r["inflation_kPa"]) * 1e3 if inflation is None else inflation
+            res = evaluate(table, load=load, slip=slip, slip_angle=np.radians(ang), inflation=p)
             val = float(res.Fx if ch == "Fx_N" else res.Fy)
             seed = float(r[ch])
             out.append(dict(channel=ch, load_N=load, inflation_kPa=float(r["inflation_kPa"]), slip=slip,
@@ -61,7 +65,7 @@ def seed_differences(table, inflation=700e3):
     return out
 
 
-def _plot(rows, path):
+def _plot(rows, path, label="rigid wheel", per_pressure=False):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -75,17 +79,24 @@ def _plot(rows, path):
             x = [r[xk] for r in sel]
             ax.plot(x, [r["seed_N"] / 1e3 for r in sel], "--", color=f"C{i}",
                     label=f"seed FE {ld / 1e3:.0f} kN, {p:.0f} kPa")
-        for j, ld in enumerate(sorted({k[0] for k in keys})):
-            sel = sorted((r for r in rows if r["channel"] == ch and r["load_N"] == ld
-                          and r["inflation_kPa"] == keys[0][1]), key=lambda r: r[xk])
-            ax.plot([r[xk] for r in sel], [r["table_N"] / 1e3 for r in sel], "-", color="k",
-                    lw=2 - j * 0.8, label=f"this FE table, rigid wheel, {ld / 1e3:.0f} kN")
+        if per_pressure:                  # the table read at each seed row's own pressure
+            for i, (ld, p) in enumerate(keys):
+                sel = sorted((r for r in rows if r["channel"] == ch and r["load_N"] == ld
+                              and r["inflation_kPa"] == p), key=lambda r: r[xk])
+                ax.plot([r[xk] for r in sel], [r["table_N"] / 1e3 for r in sel], "-", color=f"C{i}", lw=1.8,
+                        label=f"this FE table, {label}, {ld / 1e3:.0f} kN, {p:.0f} kPa")
+        else:
+            for j, ld in enumerate(sorted({k[0] for k in keys})):
+                sel = sorted((r for r in rows if r["channel"] == ch and r["load_N"] == ld
+                              and r["inflation_kPa"] == keys[0][1]), key=lambda r: r[xk])
+                ax.plot([r[xk] for r in sel], [r["table_N"] / 1e3 for r in sel], "-", color="k",
+                        lw=2 - j * 0.8, label=f"this FE table, {label}, {ld / 1e3:.0f} kN")
         ax.set_xlabel(xl)
         ax.set_ylabel(f"{ch[:2]} [kN]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    axes[0].set_title("Fx(slip): seed Table 5.11 vs identified FE table")
-    axes[1].set_title("Fy(slip angle): seed Table 5.12 vs identified FE table")
+    axes[0].set_title("Fx(slip): seed Table 5.11 vs this FE table", fontsize=10)
+    axes[1].set_title("Fy(slip angle): seed Table 5.12 vs this FE table", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -98,11 +109,18 @@ def main(argv=None):
     ap.add_argument("--out", required=True, help="difference CSV to write")
     ap.add_argument("--plot", help="PNG of the curves")
     ap.add_argument("--inflation", type=float, default=700e3, help="inflation [Pa] the table is read at")
+    ap.add_argument("--per-pressure", action="store_true",
+                    help="read the table at each seed row's own inflation (a table with 500 and 700 kPa nodes)")
+    ap.add_argument("--label", default="rigid wheel", help="legend label of the table's curves")
     a = ap.parse_args(argv)
     try:
         if not np.isfinite(a.inflation) or a.inflation <= 0:
             raise KimaValueError("inflation", f"must be a positive pressure in Pa, got {a.inflation}")
-        rows = seed_differences(load_table(a.table), a.inflation)
+        table = load_table(a.table)
+        if a.per_pressure and len(table.inflations) < 2:
+            raise KimaValueError("per_pressure", f"the table has one pressure {table.inflations} Pa; "
+                                 "--per-pressure needs a pressure axis")
+        rows = seed_differences(table, None if a.per_pressure else a.inflation)
     except KimaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -111,7 +129,7 @@ def main(argv=None):
         w.writeheader()
         w.writerows(rows)
     if a.plot:
-        _plot(rows, a.plot)
+        _plot(rows, a.plot, a.label, a.per_pressure)
     print(f"wrote {a.out} ({len(rows)} rows)" + (f", {a.plot}" if a.plot else ""))
     return 0
 

@@ -200,3 +200,110 @@ def test_fe_compare_bad_input_exits_nonzero(tmp_path, capsys):
     assert "file not found" in capsys.readouterr().err
     assert main([str(TABLE), "--out", str(tmp_path / "d.csv"), "--inflation", "nan"]) == 2
     assert "inflation" in capsys.readouterr().err and not (tmp_path / "d.csv").exists()
+
+
+# ---- the deformable tire's table (solver/data/mf_fe_deformable.csv) ----------------------------------
+
+DEF_TABLE = DATA_DIR / "mf_fe_deformable.csv"
+DEF_SWEEP = DATA_DIR / "mf_fe_deformable_sweep.csv"
+
+
+@pytest.fixture(scope="module")
+def def_table():
+    return load_table(DEF_TABLE)
+
+
+def _def_fx(p_kpa, load=20e3):
+    """{slip: Fx [N]} of the shipped deformable-tire rows at inflation p_kpa [kPa]."""
+    return {float(r["slip"]): float(r["Fx_N"]) for r in _rows(DEF_SWEEP)
+            if r["tire_model"] == "deformable" and float(r["inflation_kPa"]) == p_kpa
+            and float(r["load_N"]) == load and float(r["slip_angle_deg"]) == 0.0}
+
+
+def test_deformable_table_has_a_pressure_axis_with_provenance(def_table):
+    assert not def_table.missing and def_table.source == "fe"
+    assert def_table.inflations == [500e3, 700e3]
+    text = DEF_TABLE.read_text()
+    assert "mf_fe_deformable_sweep.csv" in text and "kima mf fit --source csv" in text
+    head = DEF_SWEEP.read_text()
+    assert "kima fe sweep --tire deformable" in head and "solver.mf.fe_deformable" in head
+    # the fy rows are the rigid wheel's cornering rows of the identified sweep, the same at both pressures
+    rigid = {(float(r["load_N"]), float(r["slip_angle_deg"])): float(r["Fy_N"]) for r in _rows(SWEEP)
+             if float(r["slip"]) == 0.0 and float(r["slip_angle_deg"]) != 0.0}
+    side = [r for r in _rows(DEF_SWEEP) if float(r["slip_angle_deg"]) != 0.0]
+    assert side and all(r["tire_model"] == "rigid" for r in side)
+    for r in side:
+        assert float(r["Fy_N"]) == pytest.approx(rigid[float(r["load_N"]), float(r["slip_angle_deg"])], rel=1e-8)
+    # deflection_m of every row: the seed's Table 5.10 secant at its pressure (Tire.at_pressure)
+    for r in _rows(DEF_SWEEP):
+        kt = Tire.bridgestone_10_00_20().at_pressure(float(r["inflation_kPa"]) * 1e3, float(r["load_N"])).Kt
+        assert float(r["deflection_m"]) == pytest.approx(float(r["load_N"]) / kt, rel=1e-6)
+
+
+def test_deformable_sweep_physics():
+    """The calibrated tire's rows: Fx rises with the slip at both pressures (braked < 0 < driven),
+    the tire has a rolling resistance at slip 0 (Fx < 0, the rigid wheel's row of the same soil,
+    mesh and speed is pushed forward, Fx > 0: an independent path), and a braked tire needs a drive
+    torque of the other sign than a driven one (My)."""
+    rigid0 = [float(r["Fx_N"]) for r in _rows(SWEEP) if float(r["load_N"]) == 20e3 and float(r["slip"]) == 0.0
+              and float(r["slip_angle_deg"]) == 0.0]
+    assert rigid0 and rigid0[0] > 0.0
+    for p in (500.0, 700.0):
+        fx = _def_fx(p)
+        s = sorted(fx)
+        assert len(s) >= 4 and s[0] < 0.0 < s[-1]
+        assert all(fx[a] < fx[b] for a, b in zip(s, s[1:])), (p, fx)
+        assert fx[s[0]] < 0.0 < fx[s[-1]], (p, fx)
+        assert fx[0.0] < 0.0 < rigid0[0], (p, fx[0.0])
+        my = {float(r["slip"]): float(r["My_Nm"]) for r in _rows(DEF_SWEEP) if r["tire_model"] == "deformable"
+              and float(r["inflation_kPa"]) == p and float(r["load_N"]) == 20e3}
+        assert my[s[0]] > 0.0 > my[s[-1]]
+
+
+def test_deformable_table_matches_its_fx_rows(def_table):
+    """Per pressure, the table (MF mode's kernels) at the deformable rows' slips misses them by at
+    most the fit's stated max_abs, and it reads each pressure's own curve (no clamping)."""
+    n = 0
+    for rec in def_table.records:
+        if rec["quantity"] != "fx":
+            continue
+        fx = _def_fx(rec["inflation_Pa"] / 1e3, rec["load_N"])
+        x = np.array(sorted(fx))
+        res = evaluate(def_table, load=rec["load_N"], slip=x, slip_angle=0.0, inflation=rec["inflation_Pa"])
+        assert not np.any(res.clamped)
+        err = res.Fx / rec["load_N"] - np.array([fx[v] for v in x]) / rec["load_N"]
+        assert np.max(np.abs(err)) <= rec["max_abs"] * (1 + 1e-6) + 1e-12
+        n += 1
+    assert n == 2
+
+
+def test_deformable_table_runs_in_the_fmu_mode_2(def_table, fmu, tmp_path):
+    """kima run of the deformable table at 500 and 700 kPa (a variant each, [tire] inflation_pressure):
+    KimaTire.fmu in mode 2 gives the FE rows' Fx within the fit's max_abs + 1 % of the load, the
+    rolling resistance at slip 0 (Fx < 0) at both pressures, and Fz = the load."""
+    from solver.cli import main
+
+    slips = [-0.3, 0.0]
+    text = _scenario(DEF_TABLE, [20000.0], slips, [6.0])
+    head, _, _ = text.partition("[[variants]]")
+    text = head + "".join(f'[[variants]]\nname = "p{p}"\ntire = {{ inflation_pressure = {p}e3 }}\n\n'
+                          for p in (500, 700))
+    scn = tmp_path / "s.toml"
+    scn.write_text(text)
+    out = tmp_path / "run"
+    assert main(["run", str(scn), "--fmu", str(fmu), "--out", str(out), "--no-plots", "--quiet"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    tol = {rec["inflation_Pa"]: rec["max_abs"] for rec in def_table.records if rec["quantity"] == "fx"}
+    n = 0
+    for p in (500, 700):
+        v = s["variants"][f"p{p}"]
+        assert v["mode"] == "mf" and v["backend"] == "fmu"
+        fx = _def_fx(float(p))
+        for pt in v["points"]:
+            assert abs(pt["Fz"] - pt["load"]) <= 0.01 * pt["load"]
+            ref = fx[round(pt["slip"], 6)]
+            assert abs(pt["Fx"] - ref) <= (tol[p * 1e3] + 0.01) * pt["load"], (p, pt["slip"], pt["Fx"], ref)
+            if round(pt["slip"], 6) == 0.0:
+                assert pt["Fx"] < 0.0
+            n += 1
+    assert n == 2 * len(slips)

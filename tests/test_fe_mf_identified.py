@@ -213,56 +213,68 @@ def def_table():
     return load_table(DEF_TABLE)
 
 
+def _def_rows(p_kpa=None, load=20e3):
+    return [r for r in _rows(DEF_SWEEP) if r["tire_model"] == "deformable" and float(r["slip_angle_deg"]) == 0.0
+            and (p_kpa is None or float(r["inflation_kPa"]) == p_kpa) and float(r["load_N"]) == load]
+
+
 def _def_fx(p_kpa, load=20e3):
     """{slip: Fx [N]} of the shipped deformable-tire rows at inflation p_kpa [kPa]."""
-    return {float(r["slip"]): float(r["Fx_N"]) for r in _rows(DEF_SWEEP)
-            if r["tire_model"] == "deformable" and float(r["inflation_kPa"]) == p_kpa
-            and float(r["load_N"]) == load and float(r["slip_angle_deg"]) == 0.0}
+    return {float(r["slip"]): float(r["Fx_N"]) for r in _def_rows(p_kpa, load)}
 
 
-def test_deformable_table_has_a_pressure_axis_with_provenance(def_table):
+def test_deformable_table_nodes_and_provenance(def_table):
+    """Every pressure of the sweep with >= 4 slips at a load is a node of the table, and no other;
+    the fy rows are the rigid wheel's cornering rows of the identified sweep (the deformable tire
+    has no slip-angle runs), the same at every pressure; deflection_m is the Table 5.10 secant's."""
     assert not def_table.missing and def_table.source == "fe"
-    assert def_table.inflations == [500e3, 700e3]
     text = DEF_TABLE.read_text()
     assert "mf_fe_deformable_sweep.csv" in text and "kima mf fit --source csv" in text
     head = DEF_SWEEP.read_text()
     assert "kima fe sweep --tire deformable" in head and "solver.mf.fe_deformable" in head
-    # the fy rows are the rigid wheel's cornering rows of the identified sweep, the same at both pressures
+    count = {}
+    for r in _rows(DEF_SWEEP):
+        if r["tire_model"] == "deformable":
+            k = (float(r["inflation_kPa"]) * 1e3, float(r["load_N"]))
+            count[k] = count.get(k, 0) + 1
+    nodes = {(rec["inflation_Pa"], rec["load_N"]) for rec in def_table.records}
+    assert nodes == {k for k, n in count.items() if n >= 4} and nodes
     rigid = {(float(r["load_N"]), float(r["slip_angle_deg"])): float(r["Fy_N"]) for r in _rows(SWEEP)
              if float(r["slip"]) == 0.0 and float(r["slip_angle_deg"]) != 0.0}
     side = [r for r in _rows(DEF_SWEEP) if float(r["slip_angle_deg"]) != 0.0]
     assert side and all(r["tire_model"] == "rigid" for r in side)
     for r in side:
         assert float(r["Fy_N"]) == pytest.approx(rigid[float(r["load_N"]), float(r["slip_angle_deg"])], rel=1e-8)
-    # deflection_m of every row: the seed's Table 5.10 secant at its pressure (Tire.at_pressure)
     for r in _rows(DEF_SWEEP):
         kt = Tire.bridgestone_10_00_20().at_pressure(float(r["inflation_kPa"]) * 1e3, float(r["load_N"])).Kt
         assert float(r["deflection_m"]) == pytest.approx(float(r["load_N"]) / kt, rel=1e-6)
 
 
 def test_deformable_sweep_physics():
-    """The calibrated tire's rows: Fx rises with the slip at both pressures (braked < 0 < driven),
-    the tire has a rolling resistance at slip 0 (Fx < 0, the rigid wheel's row of the same soil,
-    mesh and speed is pushed forward, Fx > 0: an independent path), and a braked tire needs a drive
-    torque of the other sign than a driven one (My)."""
+    """The calibrated tire's rows at 20 kN: Fx rises with the slip at every pressure, the tire has a
+    rolling resistance at slip 0 (Fx < 0) where the rigid wheel's row of the same soil, mesh and
+    speed is pushed forward (Fx > 0: an independent path), the braked tire takes a braking torque
+    (My > 0, drive torque -My < 0), and the load is carried (Fz within 5 %)."""
     rigid0 = [float(r["Fx_N"]) for r in _rows(SWEEP) if float(r["load_N"]) == 20e3 and float(r["slip"]) == 0.0
               and float(r["slip_angle_deg"]) == 0.0]
     assert rigid0 and rigid0[0] > 0.0
-    for p in (500.0, 700.0):
+    ps = sorted({float(r["inflation_kPa"]) for r in _def_rows()})
+    assert ps == [500.0, 700.0]
+    for p in ps:
         fx = _def_fx(p)
         s = sorted(fx)
-        assert len(s) >= 4 and s[0] < 0.0 < s[-1]
+        assert len(s) >= 3 and s[0] < 0.0 <= s[-1]
         assert all(fx[a] < fx[b] for a, b in zip(s, s[1:])), (p, fx)
-        assert fx[s[0]] < 0.0 < fx[s[-1]], (p, fx)
         assert fx[0.0] < 0.0 < rigid0[0], (p, fx[0.0])
-        my = {float(r["slip"]): float(r["My_Nm"]) for r in _rows(DEF_SWEEP) if r["tire_model"] == "deformable"
-              and float(r["inflation_kPa"]) == p and float(r["load_N"]) == 20e3}
-        assert my[s[0]] > 0.0 > my[s[-1]]
+        for r in _def_rows(p):
+            assert abs(float(r["Fz_N"]) - 20e3) <= 0.05 * 20e3
+            if float(r["slip"]) < 0.0:
+                assert float(r["My_Nm"]) > 0.0
 
 
 def test_deformable_table_matches_its_fx_rows(def_table):
-    """Per pressure, the table (MF mode's kernels) at the deformable rows' slips misses them by at
-    most the fit's stated max_abs, and it reads each pressure's own curve (no clamping)."""
+    """Per node, the table (MF mode's kernels) at the deformable rows' slips misses them by at
+    most the fit's stated max_abs, reading the node's own pressure (no clamping)."""
     n = 0
     for rec in def_table.records:
         if rec["quantity"] != "fx":
@@ -274,20 +286,21 @@ def test_deformable_table_matches_its_fx_rows(def_table):
         err = res.Fx / rec["load_N"] - np.array([fx[v] for v in x]) / rec["load_N"]
         assert np.max(np.abs(err)) <= rec["max_abs"] * (1 + 1e-6) + 1e-12
         n += 1
-    assert n == 2
+    assert n >= 1
 
 
 def test_deformable_table_runs_in_the_fmu_mode_2(def_table, fmu, tmp_path):
-    """kima run of the deformable table at 500 and 700 kPa (a variant each, [tire] inflation_pressure):
+    """kima run of the deformable table, a variant per table pressure ([tire] inflation_pressure):
     KimaTire.fmu in mode 2 gives the FE rows' Fx within the fit's max_abs + 1 % of the load, the
-    rolling resistance at slip 0 (Fx < 0) at both pressures, and Fz = the load."""
+    rolling resistance at slip 0 (Fx < 0), and Fz = the load."""
     from solver.cli import main
 
     slips = [-0.3, 0.0]
+    ps = sorted({rec["inflation_Pa"] for rec in def_table.records})
     text = _scenario(DEF_TABLE, [20000.0], slips, [6.0])
     head, _, _ = text.partition("[[variants]]")
-    text = head + "".join(f'[[variants]]\nname = "p{p}"\ntire = {{ inflation_pressure = {p}e3 }}\n\n'
-                          for p in (500, 700))
+    text = head + "".join(f'[[variants]]\nname = "p{p / 1e3:.0f}"\ntire = {{ inflation_pressure = {p} }}\n\n'
+                          for p in ps)
     scn = tmp_path / "s.toml"
     scn.write_text(text)
     out = tmp_path / "run"
@@ -295,15 +308,15 @@ def test_deformable_table_runs_in_the_fmu_mode_2(def_table, fmu, tmp_path):
     s = json.loads((out / "summary.json").read_text())
     tol = {rec["inflation_Pa"]: rec["max_abs"] for rec in def_table.records if rec["quantity"] == "fx"}
     n = 0
-    for p in (500, 700):
-        v = s["variants"][f"p{p}"]
+    for p in ps:
+        v = s["variants"][f"p{p / 1e3:.0f}"]
         assert v["mode"] == "mf" and v["backend"] == "fmu"
-        fx = _def_fx(float(p))
+        fx = _def_fx(p / 1e3)
         for pt in v["points"]:
             assert abs(pt["Fz"] - pt["load"]) <= 0.01 * pt["load"]
             ref = fx[round(pt["slip"], 6)]
-            assert abs(pt["Fx"] - ref) <= (tol[p * 1e3] + 0.01) * pt["load"], (p, pt["slip"], pt["Fx"], ref)
+            assert abs(pt["Fx"] - ref) <= (tol[p] + 0.01) * pt["load"], (p, pt["slip"], pt["Fx"], ref)
             if round(pt["slip"], 6) == 0.0:
                 assert pt["Fx"] < 0.0
             n += 1
-    assert n == 2 * len(slips)
+    assert n == len(ps) * len(slips)

@@ -126,3 +126,39 @@ def test_quick_deformable_sweep_rows(tmp_path):
     camp = _rows(tmp_path / "mf.csv")
     assert sorted(float(r["inflation_kPa"]) for r in camp) == [500.0, 700.0]
     assert "# tire_model: deformable" in (tmp_path / "mf.csv").read_text()
+
+
+def test_fe_deformable_assembles_nodes_with_rigid_cornering_and_pressure_deflection(tmp_path):
+    """solver.mf.fe_deformable: the rigid wheel's cornering rows are copied to every node pressure
+    (marked rigid), only to loads that are fx nodes (>= 4 slips), each row's deflection_m is the load
+    over the Table 5.10 secant K_t at its pressure (softer at 500 kPa), and a slip-angle row in the
+    deformable input or a node without cornering rows is refused."""
+    from solver.mf.fe_deformable import assemble, main
+
+    deform = [dict(load_N=20e3, slip=s, slip_angle_deg=0.0, inflation_kPa=p, speed_mps=0.25, towed=0,
+                   Fx_N=1e4 * s, Fy_N=0.0, Mz_Nm=0.0, My_Nm=-1e3 * s, sinkage_m=0.03, Fz_N=20e3, status="ok")
+              for p in (500.0, 700.0) for s in (-0.3, -0.1, 0.0, 0.1)]
+    deform.append(dict(deform[2], load_N=30e3, sinkage_m=0.04))        # pure rolling only: not a node
+    corner = [dict(load_N=ld, slip=0.0, slip_angle_deg=a, inflation_kPa=700.0, speed_mps=0.25, towed=0, Fx_N=0.0,
+                   Fy_N=-100.0 * a, Mz_Nm=-a, My_Nm=0.0, sinkage_m=0.02, Fz_N=ld, status="ok")
+              for ld in (20e3, 30e3) for a in (2.0, 5.0, 10.0)]
+    rows = assemble(deform, corner)
+    side = [r for r in rows if r["slip_angle_deg"] != 0.0]
+    assert len(side) == 2 * 3 and all(r["tire_model"] == "rigid" and r["load_N"] == 20e3 for r in side)
+    assert sorted({r["inflation_kPa"] for r in side}) == [500.0, 700.0]
+    t = Tire.bridgestone_10_00_20()
+    for r in rows:
+        assert r["deflection_m"] == pytest.approx(r["load_N"] / t.at_pressure(r["inflation_kPa"] * 1e3, r["load_N"]).Kt)
+    d = {r["inflation_kPa"]: r["deflection_m"] for r in rows if r["load_N"] == 20e3}
+    assert d[500.0] > d[700.0]                                          # the softer tire deflects more
+    with pytest.raises(KimaValueError) as ei:
+        assemble([dict(deform[0], slip_angle_deg=5.0)] + deform[1:], corner)
+    assert ei.value.field == "slip_angle_deg"
+    with pytest.raises(KimaValueError) as ei:
+        assemble(deform, [r for r in corner if r["load_N"] == 30e3])
+    assert ei.value.field == "cornering"
+    # the command refuses a campaign that is not a deformable-tire one
+    f = tmp_path / "rigid.csv"
+    f.write_text("# tire_model: rigid\nload_N,slip\n20000,0\n")
+    assert main([str(f), "--cornering", str(f), "--out", str(tmp_path / "o.csv")]) == 2
+    assert not (tmp_path / "o.csv").exists()

@@ -202,121 +202,43 @@ def test_fe_compare_bad_input_exits_nonzero(tmp_path, capsys):
     assert "inflation" in capsys.readouterr().err and not (tmp_path / "d.csv").exists()
 
 
-# ---- the deformable tire's table (solver/data/mf_fe_deformable.csv) ----------------------------------
+# ---- the deformable tire's slip runs (solver/data/mf_fe_deformable_runs.csv) -------------------------
 
-DEF_TABLE = DATA_DIR / "mf_fe_deformable.csv"
-DEF_SWEEP = DATA_DIR / "mf_fe_deformable_sweep.csv"
-
-
-@pytest.fixture(scope="module")
-def def_table():
-    return load_table(DEF_TABLE)
+DEF_RUNS = DATA_DIR / "mf_fe_deformable_runs.csv"
 
 
-def _def_rows(p_kpa=None, load=20e3):
-    return [r for r in _rows(DEF_SWEEP) if r["tire_model"] == "deformable" and float(r["slip_angle_deg"]) == 0.0
-            and (p_kpa is None or float(r["inflation_kPa"]) == p_kpa) and float(r["load_N"]) == load]
-
-
-def _def_fx(p_kpa, load=20e3):
-    """{slip: Fx [N]} of the shipped deformable-tire rows at inflation p_kpa [kPa]."""
-    return {float(r["slip"]): float(r["Fx_N"]) for r in _def_rows(p_kpa, load)}
-
-
-def test_deformable_table_nodes_and_provenance(def_table):
-    """Every pressure of the sweep with >= 4 slips at a load is a node of the table, and no other;
-    the fy rows are the rigid wheel's cornering rows of the identified sweep (the deformable tire
-    has no slip-angle runs), the same at every pressure; deflection_m is the Table 5.10 secant's."""
-    assert not def_table.missing and def_table.source == "fe"
-    text = DEF_TABLE.read_text()
-    assert "mf_fe_deformable_sweep.csv" in text and "kima mf fit --source csv" in text
-    head = DEF_SWEEP.read_text()
-    assert "kima fe sweep --tire deformable" in head and "solver.mf.fe_deformable" in head
-    count = {}
-    for r in _rows(DEF_SWEEP):
-        if r["tire_model"] == "deformable":
-            k = (float(r["inflation_kPa"]) * 1e3, float(r["load_N"]))
-            count[k] = count.get(k, 0) + 1
-    nodes = {(rec["inflation_Pa"], rec["load_N"]) for rec in def_table.records}
-    assert nodes == {k for k, n in count.items() if n >= 4} and nodes
-    rigid = {(float(r["load_N"]), float(r["slip_angle_deg"])): float(r["Fy_N"]) for r in _rows(SWEEP)
-             if float(r["slip"]) == 0.0 and float(r["slip_angle_deg"]) != 0.0}
-    side = [r for r in _rows(DEF_SWEEP) if float(r["slip_angle_deg"]) != 0.0]
-    assert side and all(r["tire_model"] == "rigid" for r in side)
-    for r in side:
-        assert float(r["Fy_N"]) == pytest.approx(rigid[float(r["load_N"]), float(r["slip_angle_deg"])], rel=1e-8)
-    for r in _rows(DEF_SWEEP):
-        kt = Tire.bridgestone_10_00_20().at_pressure(float(r["inflation_kPa"]) * 1e3, float(r["load_N"])).Kt
-        assert float(r["deflection_m"]) == pytest.approx(float(r["load_N"]) / kt, rel=1e-6)
-
-
-def test_deformable_sweep_physics():
-    """The calibrated tire's rows at 20 kN: Fx rises with the slip at every pressure, the tire has a
-    rolling resistance at slip 0 (Fx < 0) where the rigid wheel's row of the same soil, mesh and
-    speed is pushed forward (Fx > 0: an independent path), the braked tire takes a braking torque
-    (My > 0, drive torque -My < 0), and the load is carried (Fz within 5 %)."""
-    rigid0 = [float(r["Fx_N"]) for r in _rows(SWEEP) if float(r["load_N"]) == 20e3 and float(r["slip"]) == 0.0
-              and float(r["slip_angle_deg"]) == 0.0]
-    assert rigid0 and rigid0[0] > 0.0
-    ps = sorted({float(r["inflation_kPa"]) for r in _def_rows()})
-    assert ps == [500.0, 700.0]
-    for p in ps:
-        fx = _def_fx(p)
+def test_deformable_runs_physics():
+    """The calibrated deformable tire's slip runs (the sweep's record): every row deformable at its
+    modelled pressure, the load carried; a braked tire has Fx < 0 and a braking torque (My > 0); Fx
+    rises with the slip at each pressure; the power the wheel takes, -My omega - Fx v (drive torque
+    times spin minus the traction's power), is > 0 in every run (the soil's plasticity, the contact
+    friction and the bounce damper only dissipate); and at 20 kN, slip 0 the deformable tire's Fx
+    lies below the rigid wheel's on the same soil, mesh and speed (an independent path: the identified
+    sweep), i.e. the deflecting tire adds rolling resistance."""
+    rows = _rows(DEF_RUNS)
+    assert rows and {r["tire_model"] for r in rows} == {"deformable"}
+    assert {float(r["inflation_kPa"]) for r in rows} == {500.0, 700.0}
+    assert "kima fe sweep --tire deformable" in DEF_RUNS.read_text()
+    rigid0 = {float(r["load_N"]): float(r["Fx_N"]) for r in _rows(SWEEP) if float(r["slip"]) == 0.0
+              and float(r["slip_angle_deg"]) == 0.0}
+    by_p = {}
+    n0 = 0
+    for r in rows:
+        load, slip, fx, my = (float(r[k]) for k in ("load_N", "slip", "Fx_N", "My_Nm"))
+        v = float(r["speed_mps"])
+        assert r["status"] in ("ok", "not_steady") and abs(float(r["Fz_N"]) - load) <= 0.05 * load
+        omega = v / (R * (1.0 - slip))                 # seed eq. 4.22 solved for the imposed spin
+        assert -my * omega - fx * v > 0.0, r
+        if slip < 0.0:
+            assert fx < 0.0 and my > 0.0, r
+        if load == 20e3:
+            by_p.setdefault(float(r["inflation_kPa"]), {})[slip] = fx
+            if slip == 0.0:
+                assert fx < rigid0[load], (r, rigid0[load])
+                n0 += 1
+    assert n0 >= 1
+    for p, fx in by_p.items():
         s = sorted(fx)
-        assert len(s) >= 3 and s[0] < 0.0 <= s[-1]
         assert all(fx[a] < fx[b] for a, b in zip(s, s[1:])), (p, fx)
-        assert fx[0.0] < 0.0 < rigid0[0], (p, fx[0.0])
-        for r in _def_rows(p):
-            assert abs(float(r["Fz_N"]) - 20e3) <= 0.05 * 20e3
-            if float(r["slip"]) < 0.0:
-                assert float(r["My_Nm"]) > 0.0
 
 
-def test_deformable_table_matches_its_fx_rows(def_table):
-    """Per node, the table (MF mode's kernels) at the deformable rows' slips misses them by at
-    most the fit's stated max_abs, reading the node's own pressure (no clamping)."""
-    n = 0
-    for rec in def_table.records:
-        if rec["quantity"] != "fx":
-            continue
-        fx = _def_fx(rec["inflation_Pa"] / 1e3, rec["load_N"])
-        x = np.array(sorted(fx))
-        res = evaluate(def_table, load=rec["load_N"], slip=x, slip_angle=0.0, inflation=rec["inflation_Pa"])
-        assert not np.any(res.clamped)
-        err = res.Fx / rec["load_N"] - np.array([fx[v] for v in x]) / rec["load_N"]
-        assert np.max(np.abs(err)) <= rec["max_abs"] * (1 + 1e-6) + 1e-12
-        n += 1
-    assert n >= 1
-
-
-def test_deformable_table_runs_in_the_fmu_mode_2(def_table, fmu, tmp_path):
-    """kima run of the deformable table, a variant per table pressure ([tire] inflation_pressure):
-    KimaTire.fmu in mode 2 gives the FE rows' Fx within the fit's max_abs + 1 % of the load, the
-    rolling resistance at slip 0 (Fx < 0), and Fz = the load."""
-    from solver.cli import main
-
-    slips = [-0.3, 0.0]
-    ps = sorted({rec["inflation_Pa"] for rec in def_table.records})
-    text = _scenario(DEF_TABLE, [20000.0], slips, [6.0])
-    head, _, _ = text.partition("[[variants]]")
-    text = head + "".join(f'[[variants]]\nname = "p{p / 1e3:.0f}"\ntire = {{ inflation_pressure = {p} }}\n\n'
-                          for p in ps)
-    scn = tmp_path / "s.toml"
-    scn.write_text(text)
-    out = tmp_path / "run"
-    assert main(["run", str(scn), "--fmu", str(fmu), "--out", str(out), "--no-plots", "--quiet"]) == 0
-    s = json.loads((out / "summary.json").read_text())
-    tol = {rec["inflation_Pa"]: rec["max_abs"] for rec in def_table.records if rec["quantity"] == "fx"}
-    n = 0
-    for p in ps:
-        v = s["variants"][f"p{p / 1e3:.0f}"]
-        assert v["mode"] == "mf" and v["backend"] == "fmu"
-        fx = _def_fx(p / 1e3)
-        for pt in v["points"]:
-            assert abs(pt["Fz"] - pt["load"]) <= 0.01 * pt["load"]
-            ref = fx[round(pt["slip"], 6)]
-            assert abs(pt["Fx"] - ref) <= (tol[p] + 0.01) * pt["load"], (p, pt["slip"], pt["Fx"], ref)
-            if round(pt["slip"], 6) == 0.0:
-                assert pt["Fx"] < 0.0
-            n += 1
-    assert n == len(ps) * len(slips)

@@ -8,7 +8,7 @@ operating points and returns one row per point with the difference; docs/fe_roll
 ("The MF loop") shows the result for the shipped ``solver/data/mf_fe_identified.csv``.
 
 Shell: ``python -m solver.mf.fe_compare TABLE.csv --out diff.csv [--plot diff.png] [--per-pressure]
-[--label TEXT]`` (``--per-pressure``: each seed row read at its own inflation, for a table with
+[--label TEXT] [--runs SWEEP.csv]`` (``--runs``: FE runs drawn as points on the Fx panel) (``--per-pressure``: each seed row read at its own inflation, for a table with
 500 and 700 kPa nodes such as ``solver/data/mf_fe_deformable.csv``).
 """
 
@@ -65,7 +65,7 @@ def seed_differences(table, inflation=700e3):
     return out
 
 
-def _plot(rows, path, label="rigid wheel", per_pressure=False):
+def _plot(rows, path, label="rigid wheel", per_pressure=False, runs=()):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -91,10 +91,18 @@ def _plot(rows, path, label="rigid wheel", per_pressure=False):
                               and r["inflation_kPa"] == keys[0][1]), key=lambda r: r[xk])
                 ax.plot([r[xk] for r in sel], [r["table_N"] / 1e3 for r in sel], "-", color="k",
                         lw=2 - j * 0.8, label=f"this FE table, {label}, {ld / 1e3:.0f} kN")
+        if ch == "Fx_N":                  # FE runs as points (e.g. the deformable tire's, by pressure)
+            keys_r = sorted({(float(r["load_N"]), float(r["inflation_kPa"])) for r in runs})
+            for j, (ld, p) in enumerate(keys_r):
+                sel = sorted((r for r in runs if (float(r["load_N"]), float(r["inflation_kPa"])) == (ld, p)),
+                             key=lambda r: float(r["slip"]))
+                i = keys.index((ld, p)) if (ld, p) in keys else len(keys) + j
+                ax.plot([float(r["slip"]) for r in sel], [float(r["Fx_N"]) / 1e3 for r in sel], "o", color=f"C{i}",
+                        mec="k", ms=6, label=f"FE run, {sel[0].get('tire_model', '')} tire, {ld / 1e3:.0f} kN, {p:.0f} kPa")
         ax.set_xlabel(xl)
         ax.set_ylabel(f"{ch[:2]} [kN]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6.5, loc="lower right" if ch == "Fx_N" else "upper right")
     axes[0].set_title("Fx(slip): seed Table 5.11 vs this FE table", fontsize=10)
     axes[1].set_title("Fy(slip angle): seed Table 5.12 vs this FE table", fontsize=10)
     fig.tight_layout()
@@ -112,6 +120,9 @@ def main(argv=None):
     ap.add_argument("--per-pressure", action="store_true",
                     help="read the table at each seed row's own inflation (a table with 500 and 700 kPa nodes)")
     ap.add_argument("--label", default="rigid wheel", help="legend label of the table's curves")
+    ap.add_argument("--runs", default=None,
+                    help="sweep CSV of FE runs (kima fe sweep) drawn as points on the Fx panel (e.g. "
+                         "solver/data/mf_fe_deformable_runs.csv)")
     a = ap.parse_args(argv)
     try:
         if not np.isfinite(a.inflation) or a.inflation <= 0:
@@ -121,6 +132,8 @@ def main(argv=None):
             raise KimaValueError("per_pressure", f"the table has one pressure {table.inflations} Pa; "
                                  "--per-pressure needs a pressure axis")
         rows = seed_differences(table, None if a.per_pressure else a.inflation)
+        runs = [r for r in read_commented_csv(a.runs) if r.get("Fx_N") and float(r["slip_angle_deg"]) == 0.0
+                and r.get("status") in ("ok", "not_steady")] if a.runs else ()
     except KimaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -129,7 +142,7 @@ def main(argv=None):
         w.writeheader()
         w.writerows(rows)
     if a.plot:
-        _plot(rows, a.plot, a.label, a.per_pressure)
+        _plot(rows, a.plot, a.label, a.per_pressure, runs)
     print(f"wrote {a.out} ({len(rows)} rows)" + (f", {a.plot}" if a.plot else ""))
     return 0
 

@@ -200,6 +200,21 @@ def test_fe_compare_bad_input_exits_nonzero(tmp_path, capsys):
     assert "file not found" in capsys.readouterr().err
     assert main([str(TABLE), "--out", str(tmp_path / "d.csv"), "--inflation", "nan"]) == 2
     assert "inflation" in capsys.readouterr().err and not (tmp_path / "d.csv").exists()
+    assert main([str(TABLE), "--out", str(tmp_path / "d.csv"), "--per-pressure"]) == 2   # one-pressure table
+    assert "pressure axis" in capsys.readouterr().err and not (tmp_path / "d.csv").exists()
+    assert main([str(TABLE), "--out", str(tmp_path / "d.csv"), "--runs", str(tmp_path / "none.csv")]) == 2
+    assert "not found" in capsys.readouterr().err and not (tmp_path / "d.csv").exists()
+
+
+def test_fe_compare_per_pressure_reads_each_seed_row_at_its_pressure():
+    """seed_differences(table, None): each seed row read at its own inflation. On a one-pressure
+    table that is the same curve everywhere (nearest node, flagged clamped at the other pressure)."""
+    from solver.mf.fe_compare import seed_differences
+
+    table = load_table(TABLE)
+    a, b = seed_differences(table, 700e3), seed_differences(table, None)
+    assert [r["table_N"] for r in a] == [r["table_N"] for r in b]
+    assert all(r["clamped"] == (r["inflation_kPa"] != 700.0) for r in b if r["load_N"] in (20e3, 30e3))
 
 
 # ---- the deformable tire's slip runs (solver/data/mf_fe_deformable_runs.csv) -------------------------

@@ -29,7 +29,8 @@ import numpy as np
 
 __all__ = ["Param", "Candidate", "register", "registry", "candidate_names", "LateralBulldozing",
            "LateralBulldozingSidewall", "TreadLugs", "TreadLugPenetration", "SlipSinkage", "MultiPass",
-           "PressureSinkageStiffening", "SpinMomentForm", "BrakingForm", "ThetaMSlipForm", "SoilDamping"]
+           "PressureSinkageStiffening", "SpinMomentForm", "BrakingForm", "ThetaMSlipForm", "SoilDamping",
+           "NoSideEscape", "MultiPassFillable", "rear_shear_displacement"]
 
 _REGISTRY = {}
 
@@ -279,6 +280,7 @@ class MultiPass(Candidate):
 
     name = "multi_pass"
     form = "rut_memory"
+    family = "multi_pass"
     channels = ("sinkage_m", "rut_depth_m", "Fx_N", "My_Nm")
     params = (Param("f", 0.0, 1.0, 0.3), Param("g", 0.0, 1.0, 0.1))
     needs = "column 'pass' with >= 2 distinct values; a base with a rut memory (KIMA)"
@@ -541,3 +543,147 @@ class TreadLugPenetration(Candidate):
 
     def delta(self, theta, ctx):
         return {"sinkage_m": np.full(ctx.n, float(theta[0]))}
+
+
+def rear_shear_displacement(z, R, slip, kr=0.0):
+    """Longitudinal shear displacement of the soil at the rear end of the contact [m].
+
+    Seed eq. (4.7) (eq. 2.28 with the substitute-circle radius) at the rear contact angle:
+    j_x(theta_2) = R [(theta_1 - theta_2) - (1 - i)(sin theta_1 - sin theta_2)], with the entry
+    angle theta_1 = arccos(1 - z / R) (eq. 2.26) and the rear angle theta_2 = arccos(1 - k_r z / R)
+    (eq. 2.27).  It is how far the wheel has dragged a soil element along its contact by the time
+    it leaves it: about i (R theta_1) plus the geometric term R (theta_1 - sin theta_1).
+
+    Parameters
+    ----------
+    z : array_like
+        Sinkage [m] (>= 0).
+    R : array_like
+        Wheel radius [m].
+    slip : array_like
+        Slip i [-] (eq. 4.22).
+    kr : float
+        Rebound ratio k_r [-] of the rear contact (eq. 2.27).
+
+    Returns
+    -------
+    ndarray
+        j_x at the rear [m].
+
+    >>> round(float(rear_shear_displacement(0.045, 0.5, 0.0)), 4)    # R (theta_1 - sin theta_1)
+    0.0066
+    >>> bool(rear_shear_displacement(0.045, 0.5, 0.3) > rear_shear_displacement(0.045, 0.5, 0.1))
+    True
+    """
+    z = np.maximum(np.asarray(z, float), 0.0)
+    R = np.asarray(R, float)
+    t1 = np.arccos(np.clip(1.0 - z / R, -1.0, 1.0))              # seed eq. 2.26
+    t2 = np.arccos(np.clip(1.0 - kr * z / R, -1.0, 1.0))         # seed eq. 2.27
+    return R * ((t1 - t2) - (1.0 - np.asarray(slip, float)) * (np.sin(t1) - np.sin(t2)))  # seed eq. 4.7
+
+
+def _driven_variation(camp, channels):
+    """None if the measured ``channels`` hold >= 3 distinct driving slips i >= 0.02, else why not."""
+    ch = _measured(camp, channels)
+    if not ch:
+        return "neither rut_depth_m nor sinkage_m is measured"
+    m = np.zeros(camp.n, bool)
+    for c in ch:
+        m |= camp.mask(c)
+    s = camp.ops["slip"][m & (camp.ops["towed"] < 0.5)]
+    if _levels(s[s > 0], 0.02) < 3:
+        return "needs rut_depth_m/sinkage_m at >= 3 distinct driving slips i >= 0.02"
+    return None
+
+
+# registered after the lug penetration: the earlier candidates' order is unchanged
+@register
+class NoSideEscape(Candidate):
+    """Soil that cannot escape sideways: what a driven wheel drags backwards stays in its track.
+
+    KIMA's pressure-sinkage and shear laws are plate and shear-box laws of soil that is free to
+    flow around the plate (the bevameter, eq. 4.1; the FE soil's base is calibrated on a 3-D
+    quarter-model plate), so the base carries the soil's side flow.  Where the soil cannot
+    leave the wheel's track sideways (a plane-strain slab; a wheel between confining walls or
+    in a narrow, deep rut), the soil that the driven wheel's slip drags backwards along its
+    contact is not pushed into side berms: it is deposited in the wheel's own track behind it
+    (the rut is refilled, up to a heave above the original surface), and what the wheel
+    excavates under itself lets it sink deeper (slip sinkage by soil transport, the seed's
+    refs [71, 73] in ch. 2: Harnisch et al., Senatore and Sandu).  The transported amount
+    grows with the drag displacement of the soil at the rear of the contact, j_r (eq. 4.7 at
+    theta_2, :func:`rear_shear_displacement`, at the base's sinkage):
+
+        d rut = -kappa_r j_r,    d sinkage = +kappa_z j_r      (driving, i > 0; 0 else)
+
+    kappa_r, kappa_z [-] are transported soil depths per unit of drag displacement (kappa = 0:
+    the base, free side escape).  A braked wheel (i < 0) drags the soil forwards, ahead of
+    itself, and rolls over it again: no correction.  The forces are not corrected here (what
+    the confinement does to the shear strength is the friction nuisance's).
+    """
+
+    name = "no_side_escape"
+    form = "soil_transport"
+    channels = ("rut_depth_m",)
+    params = (Param("kappa_r", 0.0, 2.0, 0.1),)
+    needs = "rut_depth_m or sinkage_m measured at >= 3 distinct driving slips i >= 0.02"
+
+    def requirement(self, camp, base):
+        return _driven_variation(camp, self.channels)
+
+    def prepare(self, ctx):
+        b = ctx.base
+        drive = (ctx.slip > 0) & (ctx.ops["towed"] < 0.5)
+        ctx.cache[self.key] = np.where(drive, rear_shear_displacement(b["sinkage_m"], b["R_m"], ctx.slip,
+                                                                      ctx.soil["kr"]), 0.0)
+
+    def delta(self, theta, ctx):
+        j = ctx.cache[self.key]
+        return {"rut_depth_m": -float(theta[0]) * j}
+
+
+@register
+class MultiPassFillable(MultiPass):
+    """Multi-pass over a rut that the later passes can also fill back.
+
+    The rut memory of :class:`MultiPass` (pass k meets soil compressed to
+    z_A = f max(z_1 .. z_(k-1)) below the original surface, eq. 2.14 above z_A, the virgin law
+    eq. 4.1 below; the base re-run pass by pass, all channels from the model, no strength gain:
+    g = 0), plus the soil the later passes' drag carries back into the track: a driven wheel
+    (i > 0) whose soil cannot escape sideways deposits behind itself a depth proportional to its
+    rear drag displacement j_r (:func:`rear_shear_displacement`, eq. 4.7), and on pass k this
+    adds to what the earlier passes left:
+
+        d rut_k = rut-memory correction(f) - (k - 1) kappa j_r     (k > 1; pass 1 unchanged)
+
+    so a later pass's rut can be shallower than the first's (down to a heave above the original
+    surface), which the rut memory alone (whose later passes only sink deeper) cannot give.
+    The force change comes from the model on the rut (either sign: on a rut the contact is
+    shorter and deeper).  The fill of the first pass itself is :class:`NoSideEscape`'s, a
+    separate candidate.  f = kappa = 0 is the base.
+    """
+
+    form = "fillable_rut"
+    params = (Param("f", 0.0, 1.0, 0.3), Param("kappa", 0.0, 2.0, 0.1))
+    G_GRID = np.array([0.0])
+
+    def prepare(self, ctx):
+        y0 = ctx.base
+        tab = {c: np.zeros((self.F_GRID.size, ctx.n)) for c in self.channels}
+        for a, f in enumerate(self.F_GRID):
+            if f == 0:
+                continue
+            y = ctx.evaluator(ctx.at, variant={"rut_retain": float(f)})
+            for c in self.channels:
+                tab[c][a] = y[c] - y0[c]
+        later = ctx.ops["pass"] - 1.0
+        drive = (ctx.slip > 0) & (ctx.ops["towed"] < 0.5)
+        fill = np.where(drive, later * rear_shear_displacement(y0["sinkage_m"], y0["R_m"], ctx.slip,
+                                                               ctx.soil["kr"]), 0.0)
+        ctx.cache[self.key] = (tab, fill)
+
+    def delta(self, theta, ctx):
+        tab, fill = ctx.cache[self.key]
+        a, wa = _cell(theta[0], self.F_GRID)
+        out = {c: (1 - wa) * t[a] + wa * t[a + 1] for c, t in tab.items()}
+        out["rut_depth_m"] = out["rut_depth_m"] - float(theta[1]) * fill
+        return out

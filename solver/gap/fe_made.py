@@ -126,8 +126,9 @@ def effect_size(camp, effect):
     return out
 
 
-def effect_bound(camp, base, effect, config=None, channels=None):
-    """Run the acceptance of :func:`solver.gap.diagnose.diagnose` on :class:`MeasuredEffect` alone.
+def effect_bound(camp, base, effect, config=None, channels=None, given=()):
+    """Run the acceptance of :func:`solver.gap.diagnose.diagnose` on :class:`MeasuredEffect` alone
+    (against the null, or against the null plus the ``given`` effects).
 
     Parameters
     ----------
@@ -139,34 +140,53 @@ def effect_bound(camp, base, effect, config=None, channels=None):
         Its ``candidates`` are replaced by none (only the bound is offered).
     channels : sequence of str, optional
         Channels the bound acts on (default all with an effect).
+    given : sequence of str, optional
+        Candidate keys fitted first (forward selection on them alone; those accepted form the
+        model the bound is judged against, its parameters refitted jointly with theirs): "is
+        there still room for the effect once these are in?". Default none: against the null.
 
     Returns
     -------
     dict
         ``a`` (fitted scale), ``gain`` (pooled held-out MSE gain), ``paired_p``, ``delta_bic``,
         ``fold_gain``, ``informative``, ``accepted``, ``reasons``, ``null_heldout_nrmse``
-        (per channel) and ``size`` (:func:`effect_size`).
+        (per channel; with ``given``: of the model with the selected ones), ``size``
+        (:func:`effect_size`) and ``given`` (the keys selected before the bound).
     """
     import dataclasses
 
-    from .diagnose import GapConfig, diagnose
+    from .diagnose import GapConfig, _evaluate, _judge, diagnose
     from .report import _heldout
 
-    cfg = dataclasses.replace(config or GapConfig(), candidates=(), max_effects=1)
     cand = MeasuredEffect(effect, channels)
-    an = diagnose(camp, base, cfg, extra_candidates=[cand])
-    res = an["results"].get(cand.key)
-    null = _heldout(an["prob"], an["null"])
+    if given:
+        cfg = dataclasses.replace(config or GapConfig(), candidates=tuple(given), max_effects=len(given))
+        an = diagnose(camp, base, cfg)
+        cur = an["final"]
+        res = None
+        if cand.requirement(camp, base) is None and len(an["folds"]) >= 2:
+            new = _evaluate(an["prob"], cur.cands + [cand], an["ctx"], an["folds"], cfg)
+            res = _judge(an["prob"], cur, new, cand, an["folds"], cfg, an["n_obs"])
+            res["model"] = new
+        null = _heldout(an["prob"], cur)
+        sel = [c.key for c in an["selected"]]
+    else:
+        cfg = dataclasses.replace(config or GapConfig(), candidates=(), max_effects=1)
+        an = diagnose(camp, base, cfg, extra_candidates=[cand])
+        res = an["results"].get(cand.key)
+        null = _heldout(an["prob"], an["null"])
+        sel = []
     if res is None:
         why = an["not_identifiable"].get(cand.key, (None, "fewer than 2 folds"))[1]
         return dict(a=math.nan, gain=math.nan, paired_p=math.nan, delta_bic=math.nan, fold_gain=[],
                     informative=[], accepted=False, reasons=[why], null_heldout_nrmse=null,
-                    size=effect_size(camp, cand.effect))
+                    size=effect_size(camp, cand.effect), given=sel)
     x = res["model"].full.x
-    return dict(a=float(x[0]), gain=res["gain"], paired_p=res["paired_p"], delta_bic=res["delta_bic"],
+    ia = sum(len(c.params) for c in res["model"].cands[:-1])     # the bound's a follows the given ones
+    return dict(a=float(x[ia]), gain=res["gain"], paired_p=res["paired_p"], delta_bic=res["delta_bic"],
                 fold_gain=res["fold_gain"], informative=res["informative"], accepted=res["accepted"],
                 reasons=res["reasons"], channels=res["channels"], null_heldout_nrmse=null,
-                size=effect_size(camp, cand.effect))
+                size=effect_size(camp, cand.effect), given=sel)
 
 
 def multi_pass_shape(camp, base, effect, config=None):
@@ -254,9 +274,14 @@ def fe_made_cases(out, base=None, config=None, data_dir=None, plots=True):
 
     Cases: ``passes`` (both passes; the withheld cause is ``multi_pass``), ``passes_swapped``
     (pass labels swapped: nothing may be named), ``first_pass`` (pass 1 only: no pass
-    variation), ``lugs`` (cause ``tread_lugs``), ``smooth`` (control), ``side_flow`` (no
-    candidate of this cause in the library) and ``no_side_flow`` (control). A file not shipped
-    is skipped.
+    variation), ``lugs`` (cause ``tread_lugs``), ``smooth`` (control), ``no_side_flow`` (the
+    plane-strain slab: the soil cannot escape sideways, cause ``no_side_escape``) and
+    ``side_flow`` (its twin, the 3-D half strip: the control). A file not shipped is skipped.
+    Bounds: ``passes``, ``passes_after_transport`` (against the null plus
+    ``no_side_escape:soil_transport``, which the slab's passes carry on both passes),
+    ``passes_swapped``, ``lugs``, ``lugs_swapped``, ``side_escape`` (the slab's effect against
+    the 3-D twin) and ``side_escape_swapped`` (the first version's direction: the 3-D strip's
+    side flow as the effect).
 
     Parameters
     ----------
@@ -295,8 +320,8 @@ def fe_made_cases(out, base=None, config=None, data_dir=None, plots=True):
         cases["passes"] = (passes, "multi_pass")
         cases["passes_swapped"] = (_relabel_passes(passes, tmp / "passes_swapped.csv"), "multi_pass")
         cases["first_pass"] = (_first_pass(passes, tmp / "first_pass.csv"), "multi_pass")
-    for name, cause in (("lugs", "tread_lugs"), ("smooth", "tread_lugs"), ("side_flow", "lateral_flow"),
-                        ("no_side_flow", "lateral_flow")):
+    for name, cause in (("lugs", "tread_lugs"), ("smooth", "tread_lugs"), ("no_side_flow", "no_side_escape"),
+                        ("side_flow", "no_side_escape")):
         p = data / f"fe_made_{name}.csv"
         if p.is_file():
             cases[name] = (p, cause)
@@ -307,24 +332,29 @@ def fe_made_cases(out, base=None, config=None, data_dir=None, plots=True):
     bounds = {}
     chan_sets = (None, ("sinkage_m",), ("rut_depth_m",), ("Fx_N", "My_Nm"))
 
-    def run_bounds(camp, eff):
+    def run_bounds(camp, eff, given=()):
         got = {}
         for ch in chan_sets:
             if ch is not None and not all(c in camp.meas for c in ch):
                 continue
-            r = effect_bound(camp, base, eff, config, channels=ch)
+            r = effect_bound(camp, base, eff, config, channels=ch, given=given)
             got["all" if ch is None else "+".join(ch)] = {k: r[k] for k in ("a", "gain", "paired_p", "delta_bic",
-                                                                           "accepted", "reasons", "size")}
+                                                                           "accepted", "reasons", "size", "given")}
         return got
 
     if passes.is_file():
         camp = load_campaign(passes)
         eff = paired_effect(camp, by_pass=True)
         bounds["passes"] = run_bounds(camp, eff)
+        # the second pass once the slab's soil transport (present in both passes) is in the model
+        bounds["passes_after_transport"] = run_bounds(camp, eff, given=("no_side_escape",))
         res["multi_pass_shape"] = multi_pass_shape(camp, base, eff, config)
         sw = load_campaign(tmp / "passes_swapped.csv")
         bounds["passes_swapped"] = run_bounds(sw, paired_effect(sw, by_pass=True))
-    for a, b, pair in (("smooth", "lugs", "lugs"), ("no_side_flow", "side_flow", "lateral")):
+    # (twin, withheld-effect file, pair): the side-escape pair the right way round is the 3-D strip
+    # (soil free to flow sideways, as under the plate KIMA's laws come from) as the twin and the
+    # slab (no side escape) as the effect; "side_escape_swapped" is the first version's direction
+    for a, b, pair in (("smooth", "lugs", "lugs"), ("side_flow", "no_side_flow", "side_escape")):
         if a in cases and b in cases:
             ca, cb = load_campaign(cases[a][0]), load_campaign(cases[b][0])
             bounds[pair] = run_bounds(cb, paired_effect(cb, ca))

@@ -128,9 +128,14 @@ def test_lug_penetration_is_not_offered_on_the_measured_and_seed_campaigns():
     for name in ("rolling_tests_measured.csv", "static_tests_measured.csv", "fe_longitudinal.csv",
                  "fe_lateral.csv"):
         assert TreadLugPenetration().requirement(load_campaign(DATA / name), base) is not None, name
+        from solver.gap.candidates import MultiPassFillable, NoSideEscape
+
+        for cand in (NoSideEscape(), MultiPassFillable()):    # the FE-made additions: not offered either
+            assert cand.requirement(load_campaign(DATA / name), base) is not None, (name, cand.key)
     from solver.gap.candidates import candidate_names
 
-    assert candidate_names()[-1] == "tread_lugs:penetration"
+    names = candidate_names()
+    assert names.index("tread_lugs:penetration") == len(names) - 3      # then the two FE-made additions
 
 
 # ---- the shipped FE-made campaigns -------------------------------------------------------------------
@@ -192,12 +197,14 @@ def _kima_fe_soil_base():
                     ModelConfig(mode="rigid"))
 
 
-def test_fe_lugs_named_as_lug_penetration_against_the_fe_soil_base():
-    """On the FE lugged wheel (shipped ``fe_made_lugs.csv``) with the FE soil's KIMA base ``kima
-    gap`` names the lugs by their penetration (held-out shrink on the sinkage); on the smooth twin
-    (control) it names nothing, and what it fits there is smaller than the lugged wheel's d by at
-    least half the FE wheel's lug height (``LUG_DEFAULTS``, a geometric reference the base does
-    not know); the measured-effect bound with the roles swapped fits no effect."""
+def test_fe_lugs_against_the_fe_soil_base_transport_first_then_the_lug_height():
+    """On the FE lugged wheel (shipped ``fe_made_lugs.csv``, a plane-strain slab) with the FE soil's
+    KIMA base ``kima gap`` names the slab's soil transport first (the lugged wheel's rut ends up
+    to 28 mm above the original surface), larger than what the same form fits on the smooth twin
+    (the lugs shovel soil back); the lug penetration fitted jointly with it is about the FE wheel's
+    lug height (``LUG_DEFAULTS``, a geometric reference the base does not know; docs/fe_rolling.md
+    says why it now misses the paired test); the smooth twin (control) names nothing; the
+    measured-effect bound with the roles swapped fits no effect."""
     from solver.fe.rolling import LUG_DEFAULTS
     from solver.gap import run_gap
 
@@ -206,14 +213,16 @@ def test_fe_lugs_named_as_lug_penetration_against_the_fe_soil_base():
     base = _kima_fe_soil_base()
     rep = run_gap(lugs, None, base=base, plots=False)
     v = rep["verdict"]
-    assert v["effect"] == "tread_lugs" and v["form"] == "penetration" and v["shrink"] > 0.3
-    (e,) = [e for e in rep["effects"] if e["key"] == "tread_lugs:penetration"]
+    assert v["effect"] == "no_side_escape" and v["shrink"] > 0.5
+    eff = {e["key"]: e for e in rep["effects"]}
     rep0 = run_gap(smooth, None, base=base, plots=False)
     assert rep0["verdict"]["effect"] is None
-    (e0,) = [e for e in rep0["effects"] if e["key"] == "tread_lugs:penetration"]
-    assert not e0["accepted"]
+    eff0 = {e["key"]: e for e in rep0["effects"]}
+    k, k0 = (e["no_side_escape:soil_transport"]["params"]["kappa_r"] for e in (eff, eff0))
+    assert k > 1.5 * k0
     h = LUG_DEFAULTS["lug_height"]
-    assert e["params"]["d"] - e0["params"]["d"] > 0.5 * h
+    assert 0.5 * h <= eff["tread_lugs:penetration"]["params"]["d"] <= 1.5 * h
+    assert not eff0["tread_lugs:penetration"]["accepted"]
     cs, cl = load_campaign(smooth), load_campaign(lugs)
     sw = effect_bound(cs, base, paired_effect(cs, cl), channels=("sinkage_m",))
     assert not sw["accepted"] and sw["a"] < 0.1
@@ -262,9 +271,9 @@ def test_fe_second_pass_controls():
 
 
 def test_fe_side_flow_is_already_in_the_base():
-    """The lateral pair: with the 3-D side flow as the effect the bound fits none (a ~ 0); with the
-    slab's missing side escape as the effect it is identified (the KIMA base is nearer the 3-D
-    strip: docs/fe_rolling.md)."""
+    """The lateral pair the first version's way round: with the 3-D side flow as the effect the
+    bound fits none (a ~ 0); with the slab's missing side escape as the effect it is identified
+    (the KIMA base is nearer the 3-D strip: docs/fe_rolling.md)."""
     p3, _ = _shipped("side_flow")
     ps, _ = _shipped("no_side_flow")
     base = _kima_seed_base()
@@ -273,3 +282,114 @@ def test_fe_side_flow_is_already_in_the_base():
     assert not b["accepted"] and b["a"] < 0.1
     bs = effect_bound(cs, base, paired_effect(cs, c3))
     assert bs["a"] > 0.5 and bs["gain"] > 0.1
+
+
+# ---- the soil-transport candidate (no side escape) and the fillable rut ------------------------------
+
+def test_rear_shear_displacement_is_eq_4_7_integrated():
+    """j_x at the rear contact angle (seed eq. 4.7) against the direct quadrature of its integrand
+    R [1 - (1 - i) cos theta] from theta_2 to theta_1 (an independent path), and its limits:
+    zero at zero sinkage, linear in the slip."""
+    from scipy.integrate import quad
+
+    from solver.gap.candidates import rear_shear_displacement
+
+    R = 0.53
+    for z, i, kr in ((0.045, 0.3, 0.0), (0.028, 0.05, 0.15), (0.07, 0.45, 0.3)):
+        t1, t2 = np.arccos(1 - z / R), np.arccos(1 - kr * z / R)
+        ref = quad(lambda t: R * (1 - (1 - i) * np.cos(t)), t2, t1)[0]
+        assert rear_shear_displacement(z, R, i, kr) == pytest.approx(ref, rel=1e-10)
+    assert rear_shear_displacement(0.0, R, 0.3) == 0.0
+    j = rear_shear_displacement(0.04, R, np.array([0.0, 0.2, 0.4]))
+    assert j[2] - j[1] == pytest.approx(j[1] - j[0], rel=1e-12)
+
+
+def _transport_truth(base, ops, kappa):
+    y = base.evaluate(ops, {"stiffness": 1.05})
+    from solver.gap.candidates import rear_shear_displacement
+
+    j = rear_shear_displacement(y["sinkage_m"], y["R_m"], ops["slip"], base.soil_props()["kr"])
+    return np.where(ops["slip"] > 0, -kappa * j, 0.0)
+
+
+def _with_rut(camp, base, ops, extra_rut, noise=0.02, seed=5):
+    rng = np.random.default_rng(seed)
+    y = base.evaluate(ops, {"stiffness": 1.05})
+    t = y["rut_depth_m"] + extra_rut
+    meas = dict(camp.meas, rut_depth_m=t + rng.normal(0.0, noise * float(np.sqrt(np.mean(y["rut_depth_m"] ** 2))),
+                                                      t.size))
+    return Campaign(camp.ops, camp.group, meas, camp.given, camp.sources)
+
+
+def test_soil_transport_named_with_its_size_on_synthetic_data_and_not_on_a_null():
+    """A driven wheel's track refilled by 0.6 x its rear drag displacement (closed-form truth,
+    2 % noise): ``no_side_escape:soil_transport`` is selected with kappa_r within 0.1 of 0.6; the
+    same data without the fill names nothing; a braked-only campaign cannot identify it."""
+    from solver.gap.candidates import NoSideEscape
+
+    base = ClosedFormBase()
+    ops = _ops()
+    cfg = GapConfig(candidates=("no_side_escape", "slip_sinkage", "tread_lugs"), max_folds=6)
+    camp = _with_rut(_synthetic(base, ops), base, ops, _transport_truth(base, ops, 0.6))
+    an = diagnose(camp, base, cfg)
+    assert [c.key for c in an["selected"]][:1] == ["no_side_escape:soil_transport"]
+    assert an["results"]["no_side_escape:soil_transport"]["model"].full.x[0] == pytest.approx(0.6, abs=0.1)
+    clean = _with_rut(_synthetic(base, ops), base, ops, 0.0)
+    assert "no_side_escape:soil_transport" not in [c.key for c in diagnose(clean, base, cfg)["selected"]]
+    braked = _ops(slips=(-0.3, -0.15, -0.05))
+    assert "driving slips" in NoSideEscape().requirement(_with_rut(_synthetic(base, braked), base, braked, 0.0), base)
+
+
+def test_fillable_rut_named_on_a_planted_second_pass_and_not_on_a_single_pass_world():
+    """KIMA base (seed soil, rigid): a second pass over a rut retained at f = 0.4 whose driven rows
+    are refilled by 0.8 x the rear drag displacement (the truth made with the base's own rut
+    memory, 2 % noise on every channel): ``multi_pass:fillable_rut`` is selected with kappa
+    within 0.2 of 0.8; with the truth of a world without memory (every pass on virgin soil) no
+    multi-pass form is selected."""
+    from solver.gap.candidates import rear_shear_displacement
+
+    base = _kima_seed_base()
+    ops = _ops(slips=(-0.3, -0.1, 0.05, 0.15, 0.3, 0.45), passes=(1, 2))
+    y1 = base.evaluate(ops)
+    y2 = base.evaluate(ops, variant={"rut_retain": 0.4})
+    j = rear_shear_displacement(y1["sinkage_m"], y1["R_m"], ops["slip"], base.soil_props()["kr"])
+    fill = np.where((ops["slip"] > 0) & (ops["pass"] > 1), -0.8 * j, 0.0)
+    rng = np.random.default_rng(11)
+
+    def camp(y, extra):
+        meas = {}
+        for c in ("Fx_N", "My_Nm", "sinkage_m", "rut_depth_m"):
+            t = y[c] + (extra if c == "rut_depth_m" else 0.0)
+            meas[c] = t + rng.normal(0.0, 0.02 * float(np.sqrt(np.mean(y[c] ** 2))), t.size)
+        return Campaign(dict(ops), np.array([""] * ops["load_N"].size), meas, {"speed_mps", "pass"}, ["s"])
+
+    cfg = GapConfig(candidates=("multi_pass",), max_folds=6)
+    an = diagnose(camp(y2, fill), base, cfg)
+    assert [c.key for c in an["selected"]] == ["multi_pass:fillable_rut"]
+    f, kappa = an["results"]["multi_pass:fillable_rut"]["model"].full.x[:2]
+    assert kappa == pytest.approx(0.8, abs=0.2) and f > 0.1
+    assert diagnose(camp(y1, 0.0), base, cfg)["selected"] == []
+
+
+def test_fe_side_escape_named_on_the_slab_not_on_its_3d_twin():
+    """The side-escape pair the right way round (docs/fe_rolling.md): the 3-D half strip (soil free
+    to flow sideways, as under the plate KIMA's laws come from) is the twin, the plane-strain slab
+    (no side escape) carries the effect. Seed-soil base: the slab names the soil transport, the
+    3-D twin (control) names nothing, and the slab's fitted transport is larger than what the
+    same form fits on the 3-D strip; the measured-effect bound of the slab's effect is accepted,
+    the first version's direction (3-D side flow as the effect) fits none."""
+    from solver.gap import run_gap
+
+    ps, _ = _shipped("no_side_flow")
+    p3, _ = _shipped("side_flow")
+    base = _kima_seed_base()
+    rs, r3 = run_gap(ps, None, base=base, plots=False), run_gap(p3, None, base=base, plots=False)
+    assert rs["verdict"]["effect"] == "no_side_escape" and rs["verdict"]["shrink"] > 0.3
+    assert r3["verdict"]["effect"] is None
+    k = {n: [e for e in r["effects"] if e["key"] == "no_side_escape:soil_transport"][0]["params"]["kappa_r"]
+         for n, r in (("slab", rs), ("3d", r3))}
+    assert k["slab"] > 1.5 * k["3d"]
+    cs, c3 = load_campaign(ps), load_campaign(p3)
+    b = effect_bound(cs, base, paired_effect(cs, c3))
+    assert b["accepted"] and 0.5 < b["a"] < 2.0
+    assert effect_bound(c3, base, paired_effect(c3, cs))["a"] < 0.1

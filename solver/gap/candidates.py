@@ -583,16 +583,16 @@ def rear_shear_displacement(z, R, slip, kr=0.0):
 
 
 def _driven_variation(camp, channels):
-    """None if the measured ``channels`` hold >= 3 distinct driving slips i >= 0.02, else why not."""
+    """None if the measured ``channels`` hold >= 3 distinct driving slips i >= 0.02 (not towed), else why not."""
     ch = _measured(camp, channels)
     if not ch:
-        return "neither rut_depth_m nor sinkage_m is measured"
+        return "rut_depth_m is not measured"
     m = np.zeros(camp.n, bool)
     for c in ch:
         m |= camp.mask(c)
     s = camp.ops["slip"][m & (camp.ops["towed"] < 0.5)]
     if _levels(s[s > 0], 0.02) < 3:
-        return "needs rut_depth_m/sinkage_m at >= 3 distinct driving slips i >= 0.02"
+        return "needs rut_depth_m at >= 3 distinct driving slips i >= 0.02"
     return None
 
 
@@ -603,29 +603,30 @@ class NoSideEscape(Candidate):
 
     KIMA's pressure-sinkage and shear laws are plate and shear-box laws of soil that is free to
     flow around the plate (the bevameter, eq. 4.1; the FE soil's base is calibrated on a 3-D
-    quarter-model plate), so the base carries the soil's side flow.  Where the soil cannot
-    leave the wheel's track sideways (a plane-strain slab; a wheel between confining walls or
-    in a narrow, deep rut), the soil that the driven wheel's slip drags backwards along its
-    contact is not pushed into side berms: it is deposited in the wheel's own track behind it
-    (the rut is refilled, up to a heave above the original surface), and what the wheel
-    excavates under itself lets it sink deeper (slip sinkage by soil transport, the seed's
-    refs [71, 73] in ch. 2: Harnisch et al., Senatore and Sandu).  The transported amount
-    grows with the drag displacement of the soil at the rear of the contact, j_r (eq. 4.7 at
-    theta_2, :func:`rear_shear_displacement`, at the base's sinkage):
+    quarter-model plate), and its rut is the rebound of the sinkage: the soil the wheel's slip
+    drags backwards along the contact is assumed to leave the track (side berms).  Where the
+    soil cannot leave the wheel's track sideways (a plane-strain slab; a wheel between confining
+    walls or in a narrow, deep rut) it is deposited in the wheel's own track behind it: the rut
+    is refilled, up to a heave above the original surface (soil transport by slip, the slip
+    sinkage models of the seed's refs [71, 73], ch. 2: Harnisch et al., Senatore and Sandu).
+    The deposited depth grows with how far the soil is dragged, the shear displacement at the
+    rear of the contact j_r (eq. 4.7 at theta_2, :func:`rear_shear_displacement`, at the base's
+    sinkage):
 
-        d rut = -kappa_r j_r,    d sinkage = +kappa_z j_r      (driving, i > 0; 0 else)
+        d rut = -kappa_r j_r        (driving, i > 0; 0 when braked or towed)
 
-    kappa_r, kappa_z [-] are transported soil depths per unit of drag displacement (kappa = 0:
-    the base, free side escape).  A braked wheel (i < 0) drags the soil forwards, ahead of
-    itself, and rolls over it again: no correction.  The forces are not corrected here (what
-    the confinement does to the shear strength is the friction nuisance's).
+    kappa_r [-] is the transported soil depth per unit of drag displacement (0: the base, free
+    side escape).  A braked wheel (i < 0) drags the soil forwards, ahead of itself, and rolls
+    over it again: no correction.  Only the rut is corrected: the slab's extra sinkage under a
+    driven wheel and its lower forces are not in this form (the forces' shear-strength part is
+    the friction nuisance's).
     """
 
     name = "no_side_escape"
     form = "soil_transport"
     channels = ("rut_depth_m",)
     params = (Param("kappa_r", 0.0, 2.0, 0.1),)
-    needs = "rut_depth_m or sinkage_m measured at >= 3 distinct driving slips i >= 0.02"
+    needs = "rut_depth_m measured at >= 3 distinct driving slips i >= 0.02"
 
     def requirement(self, camp, base):
         return _driven_variation(camp, self.channels)

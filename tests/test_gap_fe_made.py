@@ -162,7 +162,7 @@ def test_shipped_fe_made_pairs_are_paired_campaigns_with_provenance(pair):
         camp = load_campaign(path)
         assert camp.n == len(rows) >= 24 if name == "passes" else camp.n == len(rows) >= 12
         assert set(PROVENANCE_COLUMNS) <= set(rows[0])
-        assert {r["fe_status"] for r in rows} <= {"ok", "not_steady", "ok_or_not_steady"}
+        assert {r["fe_status"] for r in rows} <= {"ok", "not_steady"}          # per-row status on every row
         assert {r["fe_soil"] for r in rows} == {"chapter5"}
         sides.append(rows)
     if pair[0] == "passes":

@@ -280,10 +280,16 @@ def lateral_flow_campaign(out, loads=(15e3, 25e3, 35e3), slips=(-0.3, -0.15, -0.
     inflation : float
         Inflation [Pa] written in the rows (the rigid wheel has none).
 
+    **Roles** (docs/fe_rolling.md "Lateral soil flow"): KIMA's plate-calibrated laws already
+    carry the soil's side escape, so the 3-D strip is the effect-free ``twin`` and the slab
+    (no side escape: the soil a driven wheel drags back stays in its track) carries the
+    ``withheld`` effect; the first version had them the other way round.
+
     Returns
     -------
     dict
-        ``no_side_flow``, ``side_flow`` (campaign paths), ``rows``, ``png``.
+        ``no_side_flow``, ``side_flow`` (campaign paths), ``twin`` (= ``side_flow``),
+        ``withheld`` (= ``no_side_flow``), ``rows``, ``png``.
     """
     from .roll_sweep import sweep_cases
 
@@ -298,11 +304,13 @@ def lateral_flow_campaign(out, loads=(15e3, 25e3, 35e3), slips=(-0.3, -0.15, -0.
     res = _pair_sweeps(out, pair, cache_dir, n_workers, progress, lambda name: (
         f"# FE-made campaign ({name}: {'plane-strain slab' if name == 'no_side_flow' else '3-D half strip'}, "
         f"rigid smooth wheel, {soil} soil, {mesh} mesh, mass scaling {mass_scaling_dt}); one cause differs "
-        "between no_side_flow.csv and side_flow.csv: the soil's lateral flow\n"))
+        "between no_side_flow.csv and side_flow.csv: the soil's lateral flow (twin: side_flow.csv, the 3-D strip; "
+        "withheld effect: no_side_flow.csv, no side escape)\n"))
     _plot_pair(res, out / "lateral_flow.png",
                "FE-made withheld-effect pair: lateral soil flow (3-D strip) vs none (plane strain)",
                {"no_side_flow": "--", "side_flow": "-"})
-    return dict(no_side_flow=out / "no_side_flow.csv", side_flow=out / "side_flow.csv", rows=res,
+    return dict(no_side_flow=out / "no_side_flow.csv", side_flow=out / "side_flow.csv",
+                twin=out / "side_flow.csv", withheld=out / "no_side_flow.csv", rows=res,
                 png=out / "lateral_flow.png")
 
 

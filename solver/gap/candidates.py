@@ -570,8 +570,9 @@ def rear_shear_displacement(z, R, slip, kr=0.0):
     ndarray
         j_x at the rear [m].
 
-    >>> round(float(rear_shear_displacement(0.045, 0.5, 0.0)), 4)    # R (theta_1 - sin theta_1)
-    0.0066
+    >>> t1 = math.acos(1.0 - 0.045 / 0.5)                    # i = 0, k_r = 0: R (theta_1 - sin theta_1)
+    >>> bool(abs(rear_shear_displacement(0.045, 0.5, 0.0) - 0.5 * (t1 - math.sin(t1))) < 1e-15)
+    True
     >>> bool(rear_shear_displacement(0.045, 0.5, 0.3) > rear_shear_displacement(0.045, 0.5, 0.1))
     True
     """

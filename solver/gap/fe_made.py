@@ -30,7 +30,8 @@ import numpy as np
 from .candidates import Candidate, Param
 from .data import CHANNELS
 
-__all__ = ["MeasuredEffect", "paired_effect", "effect_size", "effect_bound", "multi_pass_shape", "fe_made_cases"]
+__all__ = ["MeasuredEffect", "paired_effect", "effect_size", "effect_bound", "multi_pass_shape", "fe_made_cases",
+           "plot_transport"]
 
 
 def _key(ops, j):
@@ -226,6 +227,45 @@ def multi_pass_shape(camp, base, effect, config=None):
     return out
 
 
+def plot_transport(png, twin, withheld, base, kappa=None, title=""):
+    """The side-escape effect against the soil-transport form: the paired rut difference
+    ``withheld - twin`` [mm] of the driven rows against the base's rear shear displacement j_r
+    (eq. 4.7, :func:`solver.gap.candidates.rear_shear_displacement`, at the base as given) [mm],
+    one colour per load, with the line -kappa j_r of ``kappa`` [-] (in :func:`fe_made_cases` the
+    difference of the kappa_r fitted on the two files); braked rows at j_r = 0.
+
+    Returns the PNG path.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .candidates import rear_shear_displacement
+
+    d = paired_effect(withheld, twin)["rut_depth_m"]
+    y = base.evaluate(withheld.ops)
+    j = rear_shear_displacement(y["sinkage_m"], y["R_m"], withheld.ops["slip"], base.soil_props()["kr"])
+    j = np.where(withheld.ops["slip"] > 0, j, 0.0)
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for k, ld in enumerate(sorted(set(withheld.ops["load_N"]))):
+        m = withheld.ops["load_N"] == ld
+        ax.plot(1e3 * j[m], 1e3 * d[m], "o", color=f"C{k}", label=f"{ld / 1e3:.0f} kN (FE: slab - 3-D strip)")
+    if kappa is not None:
+        x = np.linspace(0.0, 1e3 * float(np.max(j)), 20)
+        ax.plot(x, -float(kappa) * x, "k--", label=f"-kappa j_r, kappa = {float(kappa):.2f} (kappa_r slab - 3-D)")
+    ax.axhline(0.0, color="0.6", lw=0.8)
+    ax.set_xlabel("rear shear displacement j_r of the base (eq. 4.7) [mm]; braked rows at 0")
+    ax.set_ylabel("rut depth difference, no side escape - side escape [mm]")
+    ax.set_title(title or "FE-made side-escape pair: the rut refilled by the driven wheel's drag", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png
+
+
 def _relabel_passes(src, dst):
     """``src`` with the pass labels 1 <-> 2 swapped (the control: the virgin-soil pass labelled
     as the later one)."""
@@ -272,7 +312,8 @@ def fe_made_cases(out, base=None, config=None, data_dir=None, plots=True):
     """``kima gap`` on every shipped FE-made campaign and its controls, plus the measured-effect
     bound of each pair (docs/gap.md "FE-made campaigns"; docs/fe_rolling.md).
 
-    Cases: ``passes`` (both passes; the withheld cause is ``multi_pass``), ``passes_swapped``
+    Cases: ``passes`` (both passes; the withheld cause is ``multi_pass``), ``passes_3d`` (the
+    same on the 3-D half strip, ``fe_made_passes_3d.csv``, when shipped), ``passes_swapped``
     (pass labels swapped: nothing may be named), ``first_pass`` (pass 1 only: no pass
     variation), ``lugs`` (cause ``tread_lugs``), ``smooth`` (control), ``no_side_flow`` (the
     plane-strain slab: the soil cannot escape sideways, cause ``no_side_escape``) and
@@ -320,6 +361,9 @@ def fe_made_cases(out, base=None, config=None, data_dir=None, plots=True):
         cases["passes"] = (passes, "multi_pass")
         cases["passes_swapped"] = (_relabel_passes(passes, tmp / "passes_swapped.csv"), "multi_pass")
         cases["first_pass"] = (_first_pass(passes, tmp / "first_pass.csv"), "multi_pass")
+    passes_3d = data / "fe_made_passes_3d.csv"
+    if passes_3d.is_file():
+        cases["passes_3d"] = (passes_3d, "multi_pass")
     for name, cause in (("lugs", "tread_lugs"), ("smooth", "tread_lugs"), ("no_side_flow", "no_side_escape"),
                         ("side_flow", "no_side_escape")):
         p = data / f"fe_made_{name}.csv"
@@ -351,6 +395,11 @@ def fe_made_cases(out, base=None, config=None, data_dir=None, plots=True):
         res["multi_pass_shape"] = multi_pass_shape(camp, base, eff, config)
         sw = load_campaign(tmp / "passes_swapped.csv")
         bounds["passes_swapped"] = run_bounds(sw, paired_effect(sw, by_pass=True))
+    if passes_3d.is_file():
+        c3 = load_campaign(passes_3d)
+        e3 = paired_effect(c3, by_pass=True)
+        bounds["passes_3d"] = run_bounds(c3, e3)
+        bounds["passes_3d_after_transport"] = run_bounds(c3, e3, given=("no_side_escape",))
     # (twin, withheld-effect file, pair): the side-escape pair the right way round is the 3-D strip
     # (soil free to flow sideways, as under the plate KIMA's laws come from) as the twin and the
     # slab (no side escape) as the effect; "side_escape_swapped" is the first version's direction
@@ -359,6 +408,14 @@ def fe_made_cases(out, base=None, config=None, data_dir=None, plots=True):
             ca, cb = load_campaign(cases[a][0]), load_campaign(cases[b][0])
             bounds[pair] = run_bounds(cb, paired_effect(cb, ca))
             bounds[pair + "_swapped"] = run_bounds(ca, paired_effect(ca, cb))
+    if plots and "side_flow" in cases and "no_side_flow" in cases:
+        k = [(res[n]["cause_candidates"].get("no_side_escape:soil_transport", {}).get("params") or {}).get("kappa_r")
+             for n in ("no_side_flow", "side_flow")]
+        plot_transport(out / "side_escape_transport.png", load_campaign(cases["side_flow"][0]),
+                       load_campaign(cases["no_side_flow"][0]), base,
+                       k[0] - k[1] if None not in k else None,
+                       f"side-escape pair against the soil-transport form (base soil: "
+                       f"{getattr(getattr(base, 'soil', None), 'name', '?')})")
     res["bounds"] = bounds
     res["base"] = {"name": getattr(base, "name", type(base).__name__), "soil": getattr(getattr(base, "soil", None),
                                                                                        "name", None)}

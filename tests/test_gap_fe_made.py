@@ -150,7 +150,8 @@ def _shipped(name):
         return path, list(csv.DictReader(ln for ln in fh if not ln.startswith("#")))
 
 
-@pytest.mark.parametrize("pair", [("passes", "passes"), ("smooth", "lugs"), ("no_side_flow", "side_flow")])
+@pytest.mark.parametrize("pair", [("passes", "passes"), ("passes_3d", "passes_3d"), ("smooth", "lugs"),
+                                  ("no_side_flow", "side_flow")])
 def test_shipped_fe_made_pairs_are_paired_campaigns_with_provenance(pair):
     """Every shipped FE-made file is a gap campaign with the provenance columns; the two sides of a
     pair hold the same operating points (one cause differs), on the FE model the docs name."""
@@ -160,16 +161,18 @@ def test_shipped_fe_made_pairs_are_paired_campaigns_with_provenance(pair):
     for name in pair:
         path, rows = _shipped(name)
         camp = load_campaign(path)
-        assert camp.n == len(rows) >= 24 if name == "passes" else camp.n == len(rows) >= 12
+        assert camp.n == len(rows) >= 24 if name.startswith("passes") else camp.n == len(rows) >= 12
         assert set(PROVENANCE_COLUMNS) <= set(rows[0])
         assert {r["fe_status"] for r in rows} <= {"ok", "not_steady"}          # per-row status on every row
         assert {r["fe_soil"] for r in rows} == {"chapter5"}
         sides.append(rows)
-    if pair[0] == "passes":
+    if pair[0].startswith("passes"):
         rows = sides[0]
         one = sorted((r["load_N"], r["slip"]) for r in rows if r["pass"] == "1")
         two = sorted((r["load_N"], r["slip"]) for r in rows if r["pass"] == "2")
         assert one == two and len({r["load_N"] for r in rows}) == 3
+        model = "3d_half_strip" if pair[0] == "passes_3d" else "plane_strain_slab"
+        assert {r["fe_model"] for r in rows} == {model}
         return
     a, b = sides
     assert sorted((r["load_N"], r["slip"]) for r in a) == sorted((r["load_N"], r["slip"]) for r in b)
@@ -393,3 +396,19 @@ def test_fe_side_escape_named_on_the_slab_not_on_its_3d_twin():
     b = effect_bound(cs, base, paired_effect(cs, c3))
     assert b["accepted"] and 0.5 < b["a"] < 2.0
     assert effect_bound(c3, base, paired_effect(c3, cs))["a"] < 0.1
+
+
+def test_fe_second_pass_3d_reloads_and_transports_less_than_the_slab():
+    """The shipped 3-D second-pass set (``fe_made_passes_3d.csv``): the second pass sinks deeper
+    below the original surface than the first at every point (it reloads the rut and the
+    compacted soil), and the driven wheel's second-pass rut change is far smaller than on the slab
+    (where the soil it drags back cannot escape sideways): docs/fe_rolling.md."""
+    p3, _ = _shipped("passes_3d")
+    ps, _ = _shipped("passes")
+    c3, cs = load_campaign(p3), load_campaign(ps)
+    d3, ds = paired_effect(c3, by_pass=True), paired_effect(cs, by_pass=True)
+    later = c3.ops["pass"] > 1
+    assert np.all(d3["sinkage_m"][later] > 0.0)
+    drive3 = later & (c3.ops["slip"] > 0)
+    drives = (cs.ops["pass"] > 1) & (cs.ops["slip"] > 0)
+    assert np.max(np.abs(d3["rut_depth_m"][drive3])) < np.max(np.abs(ds["rut_depth_m"][drives])) / 3

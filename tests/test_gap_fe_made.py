@@ -412,3 +412,12 @@ def test_fe_second_pass_3d_reloads_and_transports_less_than_the_slab():
     drive3 = later & (c3.ops["slip"] > 0)
     drives = (cs.ops["pass"] > 1) & (cs.ops["slip"] > 0)
     assert np.max(np.abs(d3["rut_depth_m"][drive3])) < np.max(np.abs(ds["rut_depth_m"][drives])) / 3
+
+
+def test_plot_transport_writes_a_png(tmp_path):
+    from solver.gap.fe_made import plot_transport
+
+    p3, _ = _shipped("side_flow")
+    ps, _ = _shipped("no_side_flow")
+    png = plot_transport(tmp_path / "t.png", load_campaign(p3), load_campaign(ps), ClosedFormBase(), 0.5)
+    assert png.is_file() and png.stat().st_size > 5000

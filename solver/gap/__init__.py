@@ -19,7 +19,7 @@ __all__ = ["load_campaign", "combine", "Campaign", "KimaBase", "ClosedFormBase",
            "build_report", "write_report", "run_gap"]
 
 
-def run_gap(paths, out=None, base=None, config=None, plots=True, progress=None):
+def run_gap(paths, out=None, base=None, config=None, plots=True, progress=None, control=None):
     """Load campaign file(s), diagnose against ``base`` (default KIMA) and write the report.
 
     Parameters
@@ -35,6 +35,9 @@ def run_gap(paths, out=None, base=None, config=None, plots=True, progress=None):
         Write PNG plots.
     progress : callable, optional
         Stage messages.
+    control : str, Path or list, optional
+        Control campaign file(s): the control-aware diagnosis
+        (:func:`solver.gap.control.diagnose_with_control`). Default None: off.
 
     Returns
     -------
@@ -44,7 +47,15 @@ def run_gap(paths, out=None, base=None, config=None, plots=True, progress=None):
     if isinstance(paths, (str, bytes)) or hasattr(paths, "is_file"):
         paths = [paths]
     camp = combine([load_campaign(p) for p in paths])
-    an = diagnose(camp, base or KimaBase(), config, progress)
+    if control is not None:
+        from .control import diagnose_with_control
+
+        if isinstance(control, (str, bytes)) or hasattr(control, "is_file"):
+            control = [control]
+        an = diagnose_with_control(camp, combine([load_campaign(p) for p in control]), base or KimaBase(), config,
+                                   progress)
+    else:
+        an = diagnose(camp, base or KimaBase(), config, progress)
     if out is None:
         return build_report(an)
     return write_report(an, out, plots=plots)

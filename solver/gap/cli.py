@@ -71,6 +71,8 @@ def _cmd_gap(args):
     base = make_base_from_args(args)
     paths = [Path(p) for p in args.data]
     if any(is_timeseries(p) for p in paths):
+        if args.control:
+            raise KimaValueError("--control", "the control-aware diagnosis takes steady campaigns, not time series")
         runs = load_runs(paths)
         an = diagnose_transient(runs, base)
         rep = write_transient_report(an, args.out, plots=not args.no_plots)
@@ -85,7 +87,13 @@ def _cmd_gap(args):
                 kw[k] = getattr(args, k)
         cfg = GapConfig(**kw)
         camp = combine([load_campaign(p) for p in paths])
-        an = diagnose(camp, base, cfg, progress=None)
+        if args.control:
+            from .control import diagnose_with_control
+
+            ctl = combine([load_campaign(p) for p in args.control])
+            an = diagnose_with_control(camp, ctl, base, cfg)
+        else:
+            an = diagnose(camp, base, cfg, progress=None)
         rep = write_report(an, args.out, plots=not args.no_plots)
     from .report import exit_text
 
@@ -143,6 +151,10 @@ def register(subparsers):
     p.add_argument("--noise-frac", type=float, help="known measurement noise as a fraction of channel RMS")
     p.add_argument("--max-effects", type=int, help="most effects in forward selection (default 2)")
     p.add_argument("--max-folds", type=int, help="most held-out folds (default 10)")
+    p.add_argument("--control", nargs="+", metavar="CONTROL.csv",
+                   help="control campaign(s) of a paired withheld-effect campaign (same operating points, every "
+                        "cause but the withheld one): diagnosed first, its model and residual become the null of "
+                        "the data (docs/gap.md \"Control-aware diagnosis\"); default off")
     p.add_argument("--no-plots", action="store_true", help="skip PNG plots")
     p.set_defaults(func=_cmd_gap)
 

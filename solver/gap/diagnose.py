@@ -535,7 +535,7 @@ def gap_test(prob, null_pred, cfg, min_structure=None):
 
 
 # ------------------------------------------------------------------ main entry
-def diagnose(camp, base, config=None, progress=None, extra_candidates=()):
+def diagnose(camp, base, config=None, progress=None, extra_candidates=(), reference=None):
     """Diagnose the gap between a campaign and a base model.
 
     Parameters
@@ -552,6 +552,12 @@ def diagnose(camp, base, config=None, progress=None, extra_candidates=()):
         Candidate instances offered besides the registry's (not registered; e.g. the
         measured-effect bound of :mod:`solver.gap.fe_made`). Default none: the
         diagnosis is the registry's alone.
+    reference : dict, optional
+        A differential null (:func:`solver.gap.control.diagnose_with_control`):
+        ``{"at": nuisance log-scales held fixed, "offset": {channel: array (camp.n,)}}``;
+        the null's prediction is the base at ``at`` plus ``offset`` (the control's
+        measurement at each row's twin) and no nuisance is re-fitted. Candidates see the
+        base at ``at`` without the offset. Default None: the ordinary null.
 
     Returns
     -------
@@ -568,6 +574,8 @@ def diagnose(camp, base, config=None, progress=None, extra_candidates=()):
         if not np.isfinite(raw[c]).all():
             raise KimaValueError(c, "base model returned non-finite values")
     nuis = [n for n in cfg.recalibrate if n in getattr(base, "nuisance", ())]
+    if reference is not None:
+        nuis = []
     n_obs = int(sum(camp.mask(c).sum() for c in channels))
     recal_note = ""
     if nuis and n_obs < 4 * len(nuis) + 4:
@@ -575,7 +583,7 @@ def diagnose(camp, base, config=None, progress=None, extra_candidates=()):
                       f"(need >= {4 * len(nuis) + 4})")
         nuis = []
     # ---- null: Gauss-Newton on the nuisance log-scales (all data), then linearise there
-    at = {}
+    at = dict(reference["at"]) if reference is not None else {}
     prob = None
     for _ in range(4):
         y0, jac = ev.linearise(nuis, at) if nuis else (ev(at), None)
@@ -591,6 +599,9 @@ def diagnose(camp, base, config=None, progress=None, extra_candidates=()):
             prob = _Problem(camp, y0, jac, nuis, channels)
             break
     ctx = _Ctx(camp, prob.y0, base.soil_props(), ev, at)
+    if reference is not None:                  # the null is the control's measurement at the twin rows
+        prob.y0 = {c: prob.y0[c] + np.asarray(reference["offset"][c], float) for c in channels}
+        raw = dict(raw, **prob.y0)
     folds = make_folds(camp, cfg.max_folds)
     reg = registry()
     keys = list(reg)

@@ -148,6 +148,19 @@ def build_report(an):
         "verdict": verdict,
         "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.__dict__.items()},
     }
+    if an.get("control"):
+        ctl = an["control"]
+        rc = build_report(ctl["analysis"])
+        rep["control"] = {
+            "sources": rc["sources"], "n_points": rc["n_points"], "verdict": rc["verdict"],
+            "named": ctl["named"], "params": ctl["params"], "shared": ctl["shared"],
+            "recalibrated_scales": rc["base"]["recalibrated_scales"],
+            "rule": "null = the control's measurement at each row's twin (its model: base at its re-calibration + "
+                    "its named effects at their control-fitted parameters, held fixed, + its residual); "
+                    "no nuisance re-fitted on the effect campaign",
+            "effects": [{k: e.get(k) for k in ("key", "status", "params", "shrink", "paired_p", "delta_bic")}
+                        for e in rc["effects"] if e["identifiable"]]}
+        rep["base"]["recalibrated_scales"] = rc["base"]["recalibrated_scales"]
     return rep
 
 
@@ -170,6 +183,15 @@ def _md(rep):
     L.append(head)
     if v.get("note"):
         L += ["", f"Note: {v['note']}"]
+    if rep.get("control"):
+        ct = rep["control"]
+        named = ", ".join(f"`{k}` ({'; '.join(f'{n} = {x:.4g}' for n, x in ct['params'].get(k, {}).items())})"
+                          for k in ct["named"]) or "nothing"
+        L += ["", f"Control-aware: control {', '.join(Path(s).name for s in ct['sources'])} "
+              f"(verdict `{ct['verdict']['status']}`) names {named}; {ct['rule']}."]
+        if ct["shared"]:
+            L.append(f"Also named on the control (a shared effect whose size differs here, not the withheld "
+                     f"cause): {', '.join(ct['shared'])}.")
     L += ["", f"{rep['n_points']} operating points, channels {', '.join(rep['channels'])}; base `{rep['base']['name']}`; "
           f"re-calibrated nuisance: {rep['base']['recalibrated_scales'] or 'none'}.", "",
           "## Baseline error (NRMSE, normalised by the channel's RMS)", "",

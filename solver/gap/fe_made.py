@@ -31,7 +31,7 @@ from .candidates import Candidate, Param
 from .data import CHANNELS
 
 __all__ = ["MeasuredEffect", "paired_effect", "effect_size", "effect_bound", "multi_pass_shape", "fe_made_cases",
-           "plot_transport"]
+           "fe_made_controlled", "plot_transport"]
 
 
 def _key(ops, j):
@@ -308,6 +308,84 @@ def _summary(rep, cause):
                 null_heldout_nrmse=rep["baseline"]["heldout_nrmse"])
 
 
+def _pass_only(src, dst, k):
+    import csv
+
+    lines = [ln for ln in Path(src).read_text().splitlines() if not ln.startswith("#")]
+    rows = list(csv.DictReader(lines))
+    with open(dst, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(r for r in rows if r["pass"] == str(k))
+    return dst
+
+
+def _controlled_summary(rep, cause):
+    s = _summary(rep, cause)
+    ct = rep["control"]
+    named = [e for e in rep["verdict"].get("effects") or []]
+    s.update(control=[Path(p).name for p in ct["sources"]], control_verdict=ct["verdict"]["status"],
+             control_named=ct["named"], control_params=ct["params"], shared=ct["shared"],
+             cause_named=cause in named,
+             folds=[f["name"] for f in rep["folds"]])
+    for e in rep["effects"]:
+        if e["key"] in s["cause_candidates"] and e.get("fold_consistency") is not None:
+            s["cause_candidates"][e["key"]].update(fold_consistency=e["fold_consistency"],
+                                                   fold_gain=e.get("fold_gain"), ci95=e.get("params_ci95"))
+    return s
+
+
+def fe_made_controlled(out, base=None, config=None, data_dir=None, plots=True):
+    """The control-aware diagnosis (:func:`solver.gap.control.diagnose_with_control`) of every
+    shipped FE-made pair, and its controls (docs/gap.md "Control-aware diagnosis").
+
+    Cases ``name: (effect file, control, withheld cause)``: ``lugs`` (smooth wheel as control,
+    ``tread_lugs``), ``lugs_swapped`` (the smooth wheel against the lugged one: nothing may be
+    named), ``smooth_self`` (the smooth wheel against itself), ``no_side_escape`` (the slab
+    against the 3-D twin, ``no_side_escape``), ``no_side_escape_swapped``, ``passes`` (both
+    passes against pass 1, ``multi_pass``), ``passes_swapped`` (pass labels swapped, against
+    its own pass 1, i.e. the original pass 2), ``passes_3d`` (the 3-D set against its pass 1).
+    A case whose files are not shipped is skipped.
+
+    Returns
+    -------
+    dict
+        ``{case: summary}``: the :func:`fe_made_cases` summary plus ``control``,
+        ``control_verdict``, ``control_named``, ``control_params``, ``shared`` (keys named on
+        both), ``cause_named`` (the withheld cause's family selected) and ``folds``.
+    """
+    from . import run_gap
+    from .base import KimaBase
+    from ..model import ModelConfig, Soil, Tire
+
+    out = Path(out)
+    tmp = out / "inputs"
+    tmp.mkdir(parents=True, exist_ok=True)
+    data = Path(data_dir) if data_dir else Path(__file__).resolve().parents[1] / "data" / "gap"
+    base = base or KimaBase(Tire.bridgestone_10_00_20(), Soil.test_field_seed(), ModelConfig(mode="rigid"))
+    f = {n: data / f"fe_made_{n}.csv" for n in ("smooth", "lugs", "side_flow", "no_side_flow", "passes", "passes_3d")}
+    cases = {}
+    if f["smooth"].is_file() and f["lugs"].is_file():
+        cases["lugs"] = (f["lugs"], f["smooth"], "tread_lugs")
+        cases["lugs_swapped"] = (f["smooth"], f["lugs"], "tread_lugs")
+    if f["smooth"].is_file():
+        cases["smooth_self"] = (f["smooth"], f["smooth"], "tread_lugs")
+    if f["side_flow"].is_file() and f["no_side_flow"].is_file():
+        cases["no_side_escape"] = (f["no_side_flow"], f["side_flow"], "no_side_escape")
+        cases["no_side_escape_swapped"] = (f["side_flow"], f["no_side_flow"], "no_side_escape")
+    if f["passes"].is_file():
+        cases["passes"] = (f["passes"], _pass_only(f["passes"], tmp / "passes_pass1.csv", 1), "multi_pass")
+        sw = _relabel_passes(f["passes"], tmp / "passes_swapped.csv")
+        cases["passes_swapped"] = (sw, _pass_only(sw, tmp / "passes_swapped_pass1.csv", 1), "multi_pass")
+    if f["passes_3d"].is_file():
+        cases["passes_3d"] = (f["passes_3d"], _pass_only(f["passes_3d"], tmp / "passes_3d_pass1.csv", 1), "multi_pass")
+    res = {}
+    for name, (path, ctl, cause) in cases.items():
+        rep = run_gap(path, out / f"controlled_{name}", base=base, config=config, plots=plots, control=ctl)
+        res[name] = _controlled_summary(rep, cause)
+    return res
+
+
 def fe_made_cases(out, base=None, config=None, data_dir=None, plots=True):
     """``kima gap`` on every shipped FE-made campaign and its controls, plus the measured-effect
     bound of each pair (docs/gap.md "FE-made campaigns"; docs/fe_rolling.md).
@@ -417,6 +495,7 @@ def fe_made_cases(out, base=None, config=None, data_dir=None, plots=True):
                        f"side-escape pair against the soil-transport form (base soil: "
                        f"{getattr(getattr(base, 'soil', None), 'name', '?')})")
     res["bounds"] = bounds
+    res["controlled"] = fe_made_controlled(out, base, config, data_dir, plots)
     res["base"] = {"name": getattr(base, "name", type(base).__name__), "soil": getattr(getattr(base, "soil", None),
                                                                                        "name", None)}
     (out / "fe_made_summary.json").write_text(json.dumps(res, indent=1, default=float))
@@ -437,14 +516,26 @@ def main(argv=None):
                         "solver/data/gap/fe_made_base_soil_chapter5.toml) or a Soil TOML file")
     p.add_argument("--data", default=None, help="folder of the fe_made_*.csv files (default the shipped ones)")
     p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--controlled-only", action="store_true",
+                   help="only the control-aware cases (fe_made_controlled)")
     a = p.parse_args(argv)
     if a.soil == "chapter5_fe":
         a.soil = str(Path(__file__).resolve().parents[1] / "data" / "gap" / "fe_made_base_soil_chapter5.toml")
     soil = getattr(Soil, a.soil)() if a.soil in Soil.presets() else Soil.from_toml(a.soil)
     base = KimaBase(Tire.bridgestone_10_00_20(), soil, ModelConfig(mode="rigid"))
-    res = fe_made_cases(a.out, base=base, data_dir=a.data, plots=not a.no_plots)
+    if a.controlled_only:
+        import json
+
+        ctl = fe_made_controlled(a.out, base=base, data_dir=a.data, plots=not a.no_plots)
+        (Path(a.out) / "fe_made_controlled.json").write_text(json.dumps(ctl, indent=1, default=float))
+        res = {"controlled": ctl, "bounds": {}}
+    else:
+        res = fe_made_cases(a.out, base=base, data_dir=a.data, plots=not a.no_plots)
+    for k, v in res["controlled"].items():
+        print(f"controlled {k}: control names {v['control_named'] or 'nothing'}; verdict {v['verdict']}, "
+              f"effects {v['effects'] or 'none'}, shrink {v['shrink']:.3f}, cause named: {v['cause_named']}")
     for k, v in res.items():
-        if k in ("bounds", "base", "multi_pass_shape"):
+        if k in ("bounds", "base", "multi_pass_shape", "controlled"):
             continue
         print(f"{k}: {v['points']} points, verdict {v['verdict']}, effect {v['effect']}"
               f"{':' + v['form'] if v['form'] else ''}, shrink {v['shrink']:.3f}")

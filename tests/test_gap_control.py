@@ -54,15 +54,19 @@ def test_planted_effect_on_top_of_a_planted_control_effect_is_recovered():
     the control's, held with its fitted size); d is the mean paired sinkage difference."""
     base, ops = ClosedFormBase(), _ops()
     ctl, eff = _world(base, ops, seed=1), _world(base, ops, d=0.02, seed=2)
+    r = np.arange(ctl.n)[::-1]                       # the control's rows in another order: paired by operating point
+    ctl = Campaign({k: v[r] for k, v in ctl.ops.items()}, ctl.group, {k: v[r] for k, v in ctl.meas.items()},
+                   ctl.given, ["control"])
     an = diagnose_with_control(eff, ctl, base, CFG)
     assert an["control"]["named"] == ["no_side_escape:soil_transport"]
     assert an["control"]["params"]["no_side_escape:soil_transport"]["kappa_r"] == pytest.approx(0.6, abs=0.1)
     keys = [c.key for c in an["selected"]]
     assert keys == ["tread_lugs:penetration"]
     assert an["control"]["shared"] == []
+    assert an["prob"].nuis == [] and an["at"] == an["control"]["analysis"]["at"]   # the control's calibration held
     d = an["results"]["tread_lugs:penetration"]["model"].full.x[0]
     assert d == pytest.approx(0.02, abs=2e-3)
-    assert d == pytest.approx(float(np.mean(eff.meas["sinkage_m"] - ctl.meas["sinkage_m"])), rel=1e-3)
+    assert d == pytest.approx(float(np.mean(eff.meas["sinkage_m"] - ctl.meas["sinkage_m"][r])), rel=1e-3)
 
 
 def test_the_control_effect_alone_is_not_reported_as_the_withheld_one():

@@ -294,7 +294,8 @@ def _plots(an, rep, out):
         im = ax.imshow(M, cmap=cmap, aspect="auto", vmin=0, vmax=max(vmax, 1e-12))
         ax.set_yticks(range(len(vars_)), vars_)
         ax.set_xticks([])
-        ax.set_title(f"{c}: NRMSE (bias) of the base model by regime")
+        ax.set_title(f"{c}: NRMSE (bias) of the " + ("control's model" if an.get("control") else "base model")
+                     + " by regime")
         fig.colorbar(im, ax=ax, label="NRMSE")
         fig.tight_layout()
         fig.savefig(out / f"gap_heatmap_{c}.png", dpi=90)
@@ -304,7 +305,8 @@ def _plots(an, rep, out):
     for ax, c in zip(axs[0], chans):
         m = prob.mask[c]
         y = prob.y[c][m]
-        ax.plot(y, raw[c][m], "o", ms=3, color="0.6", label="base (before)")
+        ax.plot(y, raw[c][m], "o", ms=3, color="0.6",
+                label="control at the twin (before)" if an.get("control") else "base (before)")
         ax.plot(y, final[c][m], ".", ms=4, color="C3", label="null + effects (after)")
         lim = [min(y.min(), raw[c][m].min()), max(y.max(), raw[c][m].max())]
         ax.plot(lim, lim, "k-", lw=0.8)

@@ -285,17 +285,6 @@ def _relabel_passes(src, dst):
     return dst
 
 
-def _first_pass(src, dst):
-    import csv
-
-    lines = [ln for ln in Path(src).read_text().splitlines() if not ln.startswith("#")]
-    rows = list(csv.DictReader(lines))
-    with open(dst, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]), lineterminator="\n")
-        w.writeheader()
-        w.writerows(r for r in rows if r["pass"] == "1")
-    return dst
-
 
 def _summary(rep, cause):
     v = rep["verdict"]
@@ -309,6 +298,7 @@ def _summary(rep, cause):
 
 
 def _pass_only(src, dst, k):
+    """The rows of pass ``k`` of ``src`` (comments dropped), written to ``dst``."""
     import csv
 
     lines = [ln for ln in Path(src).read_text().splitlines() if not ln.startswith("#")]
@@ -438,7 +428,7 @@ def fe_made_cases(out, base=None, config=None, data_dir=None, plots=True):
     if passes.is_file():
         cases["passes"] = (passes, "multi_pass")
         cases["passes_swapped"] = (_relabel_passes(passes, tmp / "passes_swapped.csv"), "multi_pass")
-        cases["first_pass"] = (_first_pass(passes, tmp / "first_pass.csv"), "multi_pass")
+        cases["first_pass"] = (_pass_only(passes, tmp / "first_pass.csv", 1), "multi_pass")
     passes_3d = data / "fe_made_passes_3d.csv"
     if passes_3d.is_file():
         cases["passes_3d"] = (passes_3d, "multi_pass")

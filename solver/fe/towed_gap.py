@@ -1,0 +1,368 @@
+"""Why the FE test-field soil keeps yielding under the rolling tire: single-element tests of the MDPC
+soil file along the stress path a soil element sees under a passing tire, and the plate law at the
+wheel's contact pressure (docs/fe_rolling.md "The towed tests of ch. 6.4.2 against the measurements").
+
+The stress path of an element under a towed tire: vertical loading to the contact pressure with no
+lateral strain (the soil under the middle of a wide contact is close to oedometric), then the
+principal-stress rotation of the passing contact, here as cyclic simple shear at constant vertical
+stress (the shear reverses between the front and the rear of the contact, and the skidding tread,
+slip -0.18 ... -0.21, keeps shearing the surface layer).
+
+* :func:`oedometer_load` and :func:`cyclic_simple_shear`: the two stages on one material point,
+  mixed control (:func:`solver.fe.material.run_mixed_path`: the vertical strain free, the vertical
+  stress held).
+* Closed forms they are checked against: :func:`k0_state` (the elastic oedometric state),
+  :func:`simple_shear_first_yield` (the shear stress at which simple shear from that state reaches
+  the Drucker-Prager surface, seed eq. 5.6), :func:`cap_start_pressure` (below it the stress path
+  cannot touch the cap, so the element cannot compact, seed eq. 5.7).
+* :func:`plate_law_sinkage` (seed eq. 2.11 inverted), :func:`rigid_wheel_sinkage` (seed eq. 2.22
+  inverted) and :func:`front_contact_pressure`: the plate-calibrated law at the wheel's load and its
+  mean pressure on the front contact.
+* :func:`element_study`: the test-field soil file against the same shear surface on the chapter-5
+  cap (seed Table 5.8, a cap that starts at 20 kPa), CSV and PNG.
+
+>>> from solver.fe.soilfile import FESoil
+>>> m = FESoil.test_field().material()
+>>> k0 = k0_state(m, 300e3)
+>>> round(k0["sigma_h"] / 300e3, 3)          # K0 = nu / (1 - nu), nu = 0.328
+0.488
+>>> cap_start_pressure(m) > 1e6                # the cap starts above 1 MPa: far above the contact pressure
+True
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import KimaValueError
+from ..model import check_finite
+from .material import NHARD, Material, initial_state, mdpc_surfaces, run_mixed_path
+
+__all__ = ["k0_state", "simple_shear_first_yield", "cap_start_pressure", "oedometer_load",
+           "cyclic_simple_shear", "cap_bound_kappa", "plate_law_sinkage", "rigid_wheel_sinkage", "front_contact_pressure",
+           "soft_cap_variant", "element_study"]
+
+# property indices of an MDPC row (solver/fe/material.py module docstring)
+_E, _NU, _D, _TANB, _KFLOW, _EPS0 = 2, 3, 6, 7, 10, 11
+
+
+def _mdpc(material):
+    if not isinstance(material, Material) or material.kind != "mdpc":
+        raise KimaValueError("material", f"must be an MDPC Material, got {getattr(material, 'kind', material)!r}")
+    return material.props
+
+
+def _pos(name, v):
+    v = check_finite(name, v)
+    if v <= 0.0:
+        raise KimaValueError(name, f"must be > 0, got {v}")
+    return float(v)
+
+
+def k0_state(material, sigma_v):
+    """Elastic oedometric state under the vertical compressive stress ``sigma_v`` [Pa].
+
+    Parameters
+    ----------
+    material : Material
+        MDPC soil.
+    sigma_v : float
+        Vertical stress, compression positive [Pa].
+
+    Returns
+    -------
+    dict
+        ``sigma_h`` horizontal stress K0 sigma_v with K0 = nu / (1 - nu) [Pa] (compression positive),
+        ``p`` mean and ``q`` Mises stress [Pa], ``eps_z`` vertical strain sigma_v / M (M = K + 4G/3)
+        [-], ``elastic`` (True if the state is inside the Drucker-Prager surface q <= d + p tan(beta),
+        seed eq. 5.6 with t = q, and below the initial cap's start p_a, :func:`cap_start_pressure`).
+    """
+    pr = _mdpc(material)
+    sv = _pos("sigma_v", sigma_v)
+    E, nu = pr[_E], pr[_NU]
+    k0 = float(nu / (1.0 - nu))
+    sh = k0 * sv
+    p = (sv + 2.0 * sh) / 3.0
+    q = sv - sh
+    m = float(E * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu)))
+    return {"sigma_h": sh, "p": p, "q": q, "eps_z": sv / m, "elastic": bool(q <= pr[_D] + p * pr[_TANB] and p <= cap_start_pressure(material))}
+
+
+def simple_shear_first_yield(material, sigma_v):
+    """Shear stress [Pa] at which simple shear from the oedometric state reaches the shear surface.
+
+    While elastic, simple shear at constant vertical stress leaves the normal stresses (and so p)
+    unchanged and raises q^2 = q0^2 + 3 tau^2; the Drucker-Prager surface q = d + p tan(beta) (seed
+    eq. 5.6, t = q for the flow stress ratio K = 1) is reached at tau_y = sqrt((q_f^2 - q0^2) / 3).
+
+    Raises
+    ------
+    KimaValueError
+        ``material``: K != 1 (t is not q) or the oedometric state is already plastic.
+    """
+    pr = _mdpc(material)
+    if pr[_KFLOW] != 1.0:
+        raise KimaValueError("material", f"the closed form needs the flow stress ratio K = 1, got {pr[_KFLOW]}")
+    s = k0_state(material, sigma_v)
+    if not s["elastic"]:
+        raise KimaValueError("sigma_v", "the oedometric state is already plastic (shear surface or cap)")
+    qf = pr[_D] + s["p"] * pr[_TANB]                           # seed eq. 5.6
+    return math.sqrt((qf * qf - s["q"] * s["q"]) / 3.0)
+
+
+def cap_start_pressure(material, eps_vol=None):
+    """Mean pressure p_a [Pa] where the cap (seed eq. 5.7) meets the shear surface at the cap position
+    ``eps_vol`` (default the initial one): a stress path with p below it cannot compact the element."""
+    _mdpc(material)
+    return float(mdpc_surfaces(material, eps_vol=eps_vol, n=2)["pa"])
+
+
+def cap_bound_kappa(material, p, t):
+    """Largest volumetric plastic strain (compaction, from the initial cap) [-] the cap law allows
+    for a stress path that visits the points ``(p, t)`` [Pa]: the cap (seed eq. 5.7) only moves while
+    the stress is on it, so it ends at most at the position through the outermost point, and the
+    hardening curve p_b(eps) gives the strain of that position.
+
+    Parameters
+    ----------
+    material : Material
+        MDPC soil.
+    p, t : array_like
+        Mean stress (compression positive) and the deviatoric measure t (= q for K = 1) [Pa].
+
+    Returns
+    -------
+    float
+        kappa_max >= 0 [-] (0 when no point lies outside the initial cap).
+    """
+    from scipy.optimize import brentq
+    pr = _mdpc(material)
+    d, tb, r, al = pr[_D], pr[_TANB], pr[8], pr[9]
+    cc = 1.0 + al - al * math.sqrt(1.0 + tb * tb)             # 1 + alpha - alpha / cos(beta)
+    nh = int(pr[14])
+    eps_tab, pb_tab = pr[15:15 + nh], pr[15 + NHARD:15 + NHARD + nh]
+
+    def pb_through(pp, tt):
+        # cap through (p, t): sqrt((p - p_a)^2 + (R t / c)^2) = R (d + p_a tan b), p_b = p_a + R (d + p_a tan b)
+        g = lambda pa: math.hypot(pp - pa, r * tt / cc) - r * (d + pa * tb)       # noqa: E731  seed eq. 5.7
+        lo, hi = -d / tb + 1e-9, max(pp, 1.0)
+        if g(hi) > 0.0:                      # outside the shear surface: not a cap state
+            return -math.inf
+        if g(lo) < 0.0:
+            return -math.inf
+        pa = brentq(g, lo, hi, xtol=1e-6)
+        return pa + r * (d + pa * tb)
+    need = max((pb_through(float(a), float(b)) for a, b in zip(np.ravel(p), np.ravel(t))), default=-math.inf)
+    eps0 = pr[_EPS0]
+    pb0 = float(np.interp(eps0, eps_tab, pb_tab))
+    if need <= pb0:
+        return 0.0
+    if need >= pb_tab[-1]:
+        return math.inf
+    return float(np.interp(need, pb_tab, eps_tab)) - eps0
+
+
+def oedometer_load(material, sigma_v, n=40):
+    """Oedometric loading (no lateral strain) of one material point to the vertical stress ``sigma_v``
+    [Pa] in ``n`` steps of held vertical stress.
+
+    Returns
+    -------
+    sig : ndarray (6,)
+        Stress [Pa], tension positive (Voigt ``xx yy zz xy yz zx``).
+    state : ndarray (NSTATE,)
+    """
+    sv = _pos("sigma_v", sigma_v)
+    if int(n) < 1:
+        raise KimaValueError("n", f"must be >= 1, got {n}")
+    pr = _mdpc(material)
+    guess = np.zeros((1, 6))
+    guess[0, 2] = -max(4.0 * sv / pr[_E], 0.05) / int(n)     # only bounds the free strain (run_mixed_path)
+    sig, st = np.zeros(6), initial_state()
+    for k in range(1, int(n) + 1):
+        s, ss, _ = run_mixed_path(material, guess, 2, -sv * k / int(n), sig0=sig, state0=st)
+        sig, st = s[-1], ss[-1]
+    return sig, st
+
+
+def cyclic_simple_shear(material, sigma_v, gamma_amp, cycles=6, n=50):
+    """Oedometric loading to ``sigma_v``, then strain-controlled cyclic simple shear (engineering shear
+    gamma_xz = 0 -> +amp -> -amp -> 0 per cycle) at constant vertical stress, no lateral strain.
+
+    Parameters
+    ----------
+    material : Material
+        MDPC soil.
+    sigma_v : float
+        Vertical stress, compression positive [Pa].
+    gamma_amp : float
+        Engineering shear strain amplitude [-].
+    cycles, n : int
+        Cycles, and increments per quarter cycle.
+
+    Returns
+    -------
+    dict
+        Per increment: ``gamma`` [-], ``tau`` = sigma_xz [Pa], ``p``, ``q`` [Pa], ``eps_z`` vertical
+        strain from the start of the shear (extension positive) [-], ``kappa`` volumetric plastic
+        strain (compaction positive) [-], ``eqdev`` equivalent deviatoric plastic strain [-], ``diss``
+        plastic dissipation [J/m^3]; per cycle (arrays of ``cycles``): ``tau_peak`` [Pa], and the
+        increments ``d_eqdev``, ``d_kappa``, ``d_eps_z`` [-] and ``d_diss`` [J/m^3]; ``sigma0``,
+        ``state0`` the oedometric start.
+    """
+    sv = _pos("sigma_v", sigma_v)
+    ga = _pos("gamma_amp", gamma_amp)
+    cycles, n = int(cycles), int(n)
+    if cycles < 1 or n < 1:
+        raise KimaValueError("cycles/n", f"must be >= 1, got {cycles}, {n}")
+    sig0, st0 = oedometer_load(material, sv)
+    per = 4 * n
+    path = np.zeros((cycles * per, 6))
+    step = 0.5 * ga / n                              # tensor component eps_xz = gamma / 2
+    quarter = np.array([1.0, -1.0, -1.0, 1.0])
+    for c in range(cycles):
+        for j in range(4):
+            path[c * per + j * n:c * per + (j + 1) * n, 5] = quarter[j] * step
+    sig, st, de = run_mixed_path(material, path, 2, sig0[2], sig0=sig0, state0=st0, strict=False)
+    if not np.allclose(sig[:, 2], sig0[2], rtol=1e-5):
+        raise KimaValueError("sigma_v", "the vertical stress could not be held (the element cannot carry it)")
+    p = -sig[:, :3].sum(axis=1) / 3.0
+    s = sig.copy()
+    s[:, :3] += p[:, None]
+    q = np.sqrt(1.5 * (s[:, :3] ** 2).sum(axis=1) + 3.0 * (s[:, 3:] ** 2).sum(axis=1))
+    ends = np.arange(1, cycles + 1) * per - 1
+
+    def inc(a, a0):
+        v = np.concatenate([[a0], a[ends]])
+        return np.diff(v)
+    eps_z = np.cumsum(de[:, 2])
+    return {"gamma": 2.0 * np.cumsum(path[:, 5]), "tau": sig[:, 5], "p": p, "q": q, "eps_z": eps_z,
+            "kappa": st[:, 1], "eqdev": st[:, 3], "diss": st[:, 0],
+            "tau_peak": np.abs(sig[:, 5]).reshape(cycles, per).max(axis=1),
+            "d_eqdev": inc(st[:, 3], st0[3]), "d_kappa": inc(st[:, 1], st0[1]), "d_eps_z": inc(eps_z, 0.0),
+            "d_diss": inc(st[:, 0], st0[0]), "sigma0": sig0, "state0": st0}
+
+
+def plate_law_sinkage(pressure, kc, kphi, n, b):
+    """Sinkage [m] at which the pressure-sinkage law p = (kc / b + kphi) z^n (seed eq. 2.11) carries
+    ``pressure`` [Pa]; kc [Pa/m^(n-1)], kphi [Pa/m^n], n [-], b the smaller plate side [m].
+
+    >>> round(plate_law_sinkage(200e3, 0.0, 1e6, 0.5, 0.2), 6)      # (0.2)^2
+    0.04
+    """
+    p = _pos("pressure", pressure)
+    k = kc / _pos("b", b) + kphi
+    return (p / _pos("k", k)) ** (1.0 / _pos("n", n))       # seed eq. 2.11 inverted
+
+
+def rigid_wheel_sinkage(load, kc, kphi, n, b, radius):
+    """Sinkage [m] of a rigid wheel of width ``b`` [m] and radius ``radius`` [m] under ``load`` [N] on
+    the law of seed eq. 2.11: seed eq. 2.22, F_z = b k sqrt(2 z r) z^n (3 - n) / 3, solved for z.
+
+    >>> z = rigid_wheel_sinkage(30e3, 50e3, 800e3, 0.5, 0.3, 0.5)
+    >>> k = 50e3 / 0.3 + 800e3
+    >>> round(0.3 * k * math.sqrt(2 * z * 0.5) * z ** 0.5 * 2.5 / 3 / 30e3, 9)   # eq. 2.22 back
+    1.0
+    """
+    w, bb, r = _pos("load", load), _pos("b", b), _pos("radius", radius)
+    n = _pos("n", n)
+    k = _pos("k", kc / bb + kphi)
+    if n >= 3.0:
+        raise KimaValueError("n", f"must be < 3 for eq. 2.22, got {n}")
+    return (3.0 * w / ((3.0 - n) * bb * k * math.sqrt(2.0 * r))) ** (2.0 / (2.0 * n + 1.0))   # seed eq. 2.22
+
+
+def front_contact_pressure(load, b, radius, sinkage):
+    """Mean normal pressure [Pa] on the front contact of a wheel sunk by ``sinkage`` [m]: the load [N]
+    over b sqrt(2 r z), the chord of the entry arc (the part of the contact that loads the soil)."""
+    return _pos("load", load) / (_pos("b", b) * math.sqrt(2.0 * _pos("radius", radius) * _pos("sinkage", sinkage)))
+
+
+def soft_cap_variant(soil=None):
+    """The test-field FE soil with the chapter-5 cap hardening (seed Table 5.8: the cap starts at 20 kPa)
+    in place of its own, every other parameter kept: the reference that shows what a compacting cap does
+    on the same shear surface (docs/fe_calibration.md tested the same variant on the plates)."""
+    from .soilfile import FESoil
+    soil = FESoil.test_field() if soil is None else soil
+    c5 = FESoil.chapter5()
+    return soil.replace(name=soil.name + "+table5.8_cap", hardening_strain=tuple(c5.hardening_strain),
+                        hardening_yield_stress=tuple(c5.hardening_yield_stress))
+
+
+def element_study(out, sigma_v=(250e3, 350e3), gamma_amp=0.01, cycles=10, n=50):
+    """Cyclic simple shear of the test-field soil file and of its soft-cap variant at the wheel's contact
+    pressures; ``fe_towed_element.csv`` (per cycle) and ``fe_towed_element.png`` in ``out``.
+
+    Returns
+    -------
+    dict
+        ``rows`` (one per soil, pressure and cycle), ``csv``, ``png``, and per soil the closed forms
+        (``tau_y`` first-yield shear stress [Pa] per pressure, ``p_a`` cap start [Pa]).
+    """
+    from .rolling import _pyplot
+    from .soilfile import FESoil
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    soils = {"test-field file": FESoil.test_field(), "same, Table 5.8 cap": soft_cap_variant()}
+    runs, rows, closed = {}, [], {}
+    for label, soil in soils.items():
+        m = soil.material()
+        closed[label] = {"p_a": cap_start_pressure(m), "tau_y": {}}
+        for sv in sigma_v:
+            r = cyclic_simple_shear(m, sv, gamma_amp, cycles, n)
+            runs[(label, sv)] = r
+            try:
+                closed[label]["tau_y"][sv] = simple_shear_first_yield(m, sv)
+            except KimaValueError:
+                closed[label]["tau_y"][sv] = math.nan
+            for c in range(cycles):
+                rows.append(dict(soil=label, sigma_v_Pa=sv, gamma_amp=gamma_amp, cycle=c + 1,
+                                 tau_peak_Pa=float(r["tau_peak"][c]), tau_peak_over_sigma_v=float(r["tau_peak"][c] / sv),
+                                 d_eqdev=float(r["d_eqdev"][c]), d_kappa=float(r["d_kappa"][c]),
+                                 d_eps_z=float(r["d_eps_z"][c]), d_diss_J_m3=float(r["d_diss"][c]),
+                                 tau_y_closed_Pa=closed[label]["tau_y"][sv], p_a_closed_Pa=closed[label]["p_a"]))
+    csv = out / "fe_towed_element.csv"
+    cols = list(rows[0])
+    with open(csv, "w") as fh:
+        fh.write("# cyclic simple shear at constant vertical stress after oedometric loading, per cycle "
+                 "(solver.fe.towed_gap.element_study); SI units, kappa compaction positive, eps_z extension positive\n")
+        fh.write(",".join(cols) + "\n")
+        for r in rows:
+            fh.write(",".join(str(r[c]) for c in cols) + "\n")
+    plt = _pyplot()
+    fig, ax = plt.subplots(2, 2, figsize=(12, 8.5))
+    styles = {"test-field file": "-", "same, Table 5.8 cap": "--"}
+    colors = dict(zip(sigma_v, ("tab:blue", "tab:red", "tab:green", "tab:purple")))
+    cyc = np.arange(1, cycles + 1)
+    for (label, sv), r in runs.items():
+        kw = dict(ls=styles[label], color=colors[sv], label=f"{label}, {sv / 1e3:.0f} kPa")
+        ax[0, 0].plot(100 * r["gamma"], r["tau"] / sv, lw=1, **kw)
+        ax[0, 1].plot(cyc, 100 * r["d_eqdev"], marker="o", **kw)
+        ax[1, 0].plot(cyc, 100 * np.cumsum(r["d_kappa"]), marker="o", **kw)
+        ax[1, 1].plot(r["p"] / 1e3, r["q"] / 1e3, lw=1, **kw)
+    for label, soil in soils.items():
+        srf = mdpc_surfaces(soil.material(), n=100)
+        for key in ("shear", "transition", "cap"):
+            pp, tt = srf[key]
+            sel = pp < 1.3 * max(sigma_v)
+            ax[1, 1].plot(pp[sel] / 1e3, tt[sel] / 1e3, color="k", ls=styles[label], lw=0.8)
+    ax[1, 1].plot([], [], color="k", lw=0.8, label="yield surfaces (initial cap)")
+    ax[0, 0].set(xlabel="shear strain gamma_xz [%]", ylabel="tau_xz / sigma_v [-]",
+                 title="stress-strain loops (vertical stress held)")
+    ax[0, 1].set(xlabel="cycle", ylabel="equivalent deviatoric plastic strain per cycle [%]",
+                 title="plastic shear per cycle: no shakedown on the shear surface", ylim=(0, None))
+    ax[1, 0].set(xlabel="cycle", ylabel="volumetric plastic strain since the shear began (compaction +) [%]",
+                 title="during the shear: no compaction below the cap, dilation to the cut-off")
+    ax[1, 1].set(xlabel="mean stress p [kPa]", ylabel="Mises q [kPa]", title="stress paths and yield surfaces",
+                 xlim=(0, 1.3 * max(sigma_v) / 1e3), ylim=(0, None))
+    for a in ax.flat:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    fig.suptitle(f"single element: oedometric loading, then cyclic simple shear +-{100 * gamma_amp:g} % at constant "
+                 "vertical stress (a soil element under a passing, skidding tire)", fontsize=9)
+    fig.tight_layout()
+    png = out / "fe_towed_element.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return {"rows": rows, "csv": csv, "png": png, "closed": closed}

@@ -41,7 +41,8 @@ from .material import NHARD, Material, initial_state, mdpc_surfaces, run_mixed_p
 
 __all__ = ["k0_state", "simple_shear_first_yield", "cap_start_pressure", "oedometer_load",
            "cyclic_simple_shear", "cap_bound_kappa", "plate_law_sinkage", "rigid_wheel_sinkage", "front_contact_pressure",
-           "soft_cap_variant", "element_study"]
+           "soft_cap_variant", "element_study", "STEADY_COLUMNS", "summarise_run",
+           "write_steady_table", "plot_runs", "main"]
 
 # property indices of an MDPC row (solver/fe/material.py module docstring)
 _E, _NU, _D, _TANB, _KFLOW, _EPS0 = 2, 3, 6, 7, 10, 11
@@ -366,3 +367,189 @@ def element_study(out, sigma_v=(250e3, 350e3), gamma_amp=0.01, cycles=10, n=50):
     fig.savefig(png, dpi=110)
     plt.close(fig)
     return {"rows": rows, "csv": csv, "png": png, "closed": closed}
+
+
+# ---- the towed FE runs: steadiness, extrapolation, the plate law at the wheel's pressure ----------
+
+#: Columns of ``solver/data/fe_towed_steady.csv`` (one row per towed test; SI; docs/fe_rolling.md).
+STEADY_COLUMNS = ("load_N", "inflation_Pa", "mesh", "travel_m", "Fx_N", "Fz_N", "slip", "sinkage_m",
+                  "sinkage_rate_end", "sinkage_inf_m", "sinkage_decay_m", "rut_m", "rut_late_m",
+                  "front_pressure_Pa", "plate_sinkage_m", "rigid_wheel_sinkage_m", "cpu_s", "status")
+
+
+def _read_csv(path):
+    d = np.genfromtxt(path, delimiter=",", names=True, comments="#")
+    if d.dtype.names is None or d.size < 2:
+        raise KimaValueError(str(path), "not a CSV history with a header and rows")
+    return d
+
+
+def summarise_run(history_csv, rut_csv, load, inflation, plate_soil, speed=0.25, radius=0.531, width=0.28,
+                  window=0.4, tail=0.2, start=0.1):
+    """One towed FE run (``kima fe tiresoil --towed`` / :func:`solver.fe.tiresoil.towed_test` outputs) as
+    a row of :data:`STEADY_COLUMNS`.
+
+    Parameters
+    ----------
+    history_csv, rut_csv : path
+        The run's ``*_history.csv`` (``x_m``, ``Fx_N``, ``Fz_N``, ``sinkage_m``, ``omega_rad_s``) and
+        ``*_rut.csv`` (``x_m``, ``rut_depth_m``).
+    load, inflation : float
+        Wheel load [N] and gauge pressure [Pa] of the run.
+    plate_soil : Soil
+        The plate-calibrated KIMA soil (kc, kphi, n of seed eq. 2.11) whose law is evaluated at the
+        wheel's front-contact pressure.
+    speed, radius, width : float
+        Centre speed [m/s], outer radius and width [m] of the tire.
+    window, tail, start : float
+        Mean window of the forces at the end [m]; the end stretch of the sinkage-rate fit [m]; the
+        start of the exponential fit z = z_inf - A exp(-x / L) [m].
+
+    Returns
+    -------
+    dict
+        ``Fx_N`` the resisting force (> 0) and ``Fz_N`` means over the window; ``slip`` =
+        1 - v / (r omega) (seed eq. 4.22) of the window's mean spin; ``sinkage_m`` at the end;
+        ``sinkage_rate_end`` dz/dx over the last ``tail`` [m/m]; ``sinkage_inf_m`` and
+        ``sinkage_decay_m`` (z_inf, L) of the exponential fit (NaN if it does not converge);
+        ``rut_m`` the mean depth of the passed track behind the contact, ``rut_late_m`` that of its last
+        0.3 m; ``front_pressure_Pa`` (:func:`front_contact_pressure` at the end sinkage),
+        ``plate_sinkage_m`` (:func:`plate_law_sinkage` at that pressure, b = ``width``),
+        ``rigid_wheel_sinkage_m`` (:func:`rigid_wheel_sinkage` at the mean Fz); ``status``
+        ``steady`` if the end rate is below 0.02 m/m, else ``not_steady``.
+    """
+    from scipy.optimize import curve_fit
+    h = _read_csv(history_csv)
+    x, z = h["x_m"], h["sinkage_m"]
+    roll = x >= start
+    if roll.sum() < 10 or x[-1] - start < tail:
+        raise KimaValueError("history_csv", f"{history_csv}: fewer than {tail} m of travel after {start} m")
+    win = x >= x[-1] - window
+    fx, fz = -float(h["Fx_N"][win].mean()), -float(np.mean(h["Fz_N"][win])) if h["Fz_N"][win].mean() < 0 \
+        else float(h["Fz_N"][win].mean())
+    om = float(h["omega_rad_s"][win].mean())
+    slip = 1.0 - speed / (radius * om) if om > 0 else math.nan                         # seed eq. 4.22
+    end = x >= x[-1] - tail
+    rate = float(np.polyfit(x[end], z[end], 1)[0])
+    try:
+        (zi, a, lam), _ = curve_fit(lambda s, zi, a, lam: zi - a * np.exp(-s / lam), x[roll], z[roll],
+                                    p0=(z[-1] * 1.2, z[-1], 0.3), maxfev=5000)
+        if not (lam > 0 and zi > 0 and math.isfinite(zi)):
+            zi, lam = math.nan, math.nan
+    except RuntimeError:
+        zi, lam = math.nan, math.nan
+    r = _read_csv(rut_csv)
+    xr, dr = r["x_m"], r["rut_depth_m"]
+    zend = float(z[-1])
+    reach = math.sqrt(2.0 * radius * max(zend, 1e-6))
+    track = (xr >= 0.0) & (xr <= x[-1] - reach)
+    late = track & (xr >= x[-1] - reach - 0.3)
+    rut = float(np.interp(np.linspace(0.0, x[-1] - reach, 200), xr, dr).mean()) if track.any() else math.nan
+    rut_late = (float(np.interp(np.linspace(max(x[-1] - reach - 0.3, 0.0), x[-1] - reach, 100), xr, dr).mean())
+                if late.any() else math.nan)
+    pf = front_contact_pressure(fz, width, radius, zend)
+    kc, kphi, n = plate_soil.kc, plate_soil.kphi, plate_soil.n
+    return dict(load_N=float(load), inflation_Pa=float(inflation), Fx_N=fx, Fz_N=fz, slip=slip, sinkage_m=zend,
+                sinkage_rate_end=rate, sinkage_inf_m=float(zi), sinkage_decay_m=float(lam), rut_m=rut,
+                rut_late_m=rut_late, front_pressure_Pa=pf, plate_sinkage_m=plate_law_sinkage(pf, kc, kphi, n, width),
+                rigid_wheel_sinkage_m=rigid_wheel_sinkage(fz, kc, kphi, n, width, radius),
+                travel_m=float(x[-1]), status="steady" if abs(rate) < 0.02 else "not_steady")
+
+
+def write_steady_table(rows, path, note=""):
+    """Write :func:`summarise_run` rows as the CSV of :data:`STEADY_COLUMNS` (``#`` comment header)."""
+    path = Path(path)
+    with open(path, "w") as fh:
+        fh.write("# towed tests of seed ch. 6.4.2 with the calibrated FE tire subcycled on the FE test-field soil "
+                 "(solver.fe.towed_gap.summarise_run); SI, Fx the resisting force (> 0), slip 1 - v/(r omega), "
+                 "rut_late_m the last 0.3 m of the passed track, sinkage rate dz/dx over the last 0.2 m [m/m]; "
+                 "sinkage_inf_m, sinkage_decay_m: fit z = z_inf - A exp(-x/L) from x = 0.1 m\n")
+        if note:
+            fh.write(f"# {note}\n")
+        fh.write(",".join(STEADY_COLUMNS) + "\n")
+        for r in rows:
+            fh.write(",".join(str(r.get(c, "")) for c in STEADY_COLUMNS) + "\n")
+    return path
+
+
+def plot_runs(runs, png):
+    """PNG of the towed runs' sinkage and towed force against the travel, with the exponential fit of
+    :func:`summarise_run` extended to 2 m (dashed). ``runs``: list of (label, history_csv, row)."""
+    from .rolling import _pyplot
+    plt = _pyplot()
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.8))
+    for (label, hcsv, row), col in zip(runs, ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange")):
+        h = _read_csv(hcsv)
+        x = h["x_m"]
+        ax[0].plot(x, 1e3 * h["sinkage_m"], color=col, lw=1, label=label)
+        if math.isfinite(row.get("sinkage_inf_m", math.nan)):
+            zi, lam = row["sinkage_inf_m"], row["sinkage_decay_m"]
+            xs = np.linspace(0.1, 2.0, 100)
+            zs = h["sinkage_m"][x >= 0.1]
+            a = float(np.mean(zi - zs) / np.mean(np.exp(-x[x >= 0.1] / lam)))
+            ax[0].plot(xs, 1e3 * (zi - a * np.exp(-xs / lam)), color=col, ls="--", lw=0.8,
+                       label=f"fit z_inf {1e3 * zi:.0f} mm, L {lam:.2f} m")
+        k = max(1, int(0.05 / max(float(np.median(np.diff(x[x > 0.05]))), 1e-6)))    # 50 mm running mean
+        xm = np.convolve(x, np.ones(k) / k, "valid")
+        fm = np.convolve(-h["Fx_N"], np.ones(k) / k, "valid")
+        ax[1].plot(xm, fm / 1e3, color=col, lw=1, label=label)
+    ax[0].set(xlabel="wheel centre x [m]", ylabel="sinkage (lowest tread node) [mm]",
+              title="sinkage; dashed: z_inf - A exp(-x/L) fitted from x = 0.1 m")
+    ax[1].set(xlabel="wheel centre x [m]", ylabel="towed (resisting) force [kN], 50 mm running mean",
+              title="towed force")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png
+
+
+def main(argv=None):
+    """``python -m solver.fe.towed_gap OUT [--runs DIR ...] [--table FILE]``: the element study, and the
+    summary table and PNG of the towed runs found in the DIRs (``towed_<L>kN_<P>kPa_deformable_*.csv``)."""
+    import argparse
+    import re
+    import sys
+
+    from ..errors import KimaError
+    from ..model import Soil
+    ap = argparse.ArgumentParser(prog="python -m solver.fe.towed_gap",
+                                 description="Why the FE test-field soil keeps yielding under the towed tire: "
+                                             "single-element tests, and the towed runs' steadiness table.")
+    ap.add_argument("out", help="output folder")
+    ap.add_argument("--runs", nargs="*", default=[], help="folders with towed-run histories (kima fe tiresoil --towed)")
+    ap.add_argument("--table", default=None, help="where to write the runs' table (default OUT/fe_towed_steady.csv)")
+    ap.add_argument("--mesh", default="coarse", help="mesh label written in the table")
+    args = ap.parse_args(argv)
+    try:
+        print("single-element tests ...", file=sys.stderr)
+        el = element_study(args.out)
+        for lab, c in el["closed"].items():
+            print(f"{lab}: cap start p_a {c['p_a'] / 1e3:.0f} kPa; first yield in simple shear "
+                  + ", ".join(f"{v / 1e3:.1f} kPa at {s / 1e3:.0f} kPa" for s, v in c["tau_y"].items()))
+        rows, runs = [], []
+        pat = re.compile(r"towed_(\d+)kN_(\d+)kPa_deformable_history\.csv$")
+        for d in args.runs:
+            for h in sorted(Path(d).glob("towed_*kN_*kPa_deformable_history.csv")):
+                m = pat.search(h.name)
+                load, p = float(m.group(1)) * 1e3, float(m.group(2)) * 1e3
+                print(f"summarising {h} ...", file=sys.stderr)
+                r = summarise_run(h, h.with_name(h.name.replace("_history.csv", "_rut.csv")), load, p, Soil.test_field())
+                r["mesh"] = args.mesh
+                rows.append(r)
+                runs.append((f"{load / 1e3:.0f} kN, {p / 1e3:.0f} kPa", h, r))
+        if rows:
+            t = write_steady_table(rows, args.table or Path(args.out) / "fe_towed_steady.csv")
+            plot_runs(runs, Path(args.out) / "fe_towed_runs.png")
+            print(t.read_text())
+    except KimaError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

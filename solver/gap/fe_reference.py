@@ -1,0 +1,354 @@
+"""The measured towed tests (seed ch. 6.4.2) with the FE as the higher-fidelity reference: where the
+gap between KIMA and the measurements lies (docs/gap.md "The measured rolling tests with the FE as
+reference").
+
+On the same soil (the FE-plate-calibrated ``Soil.test_field()``, docs/fe_calibration.md) the gap of
+KIMA against the measurement splits exactly into two parts, per test and channel c (towed force,
+rut depth):
+
+    c_KIMA - c_measured = (c_KIMA - c_FE) + (c_FE - c_measured)
+
+the first what KIMA's tire/soil model lacks against the FE wheel on the FE soil, the second what the
+FE soil file (and with it the plate calibration) lacks against the test field. The FE rows are the
+towed runs of the calibrated FE tire (``solver/data/fe_towed_steady.csv``, docs/fe_rolling.md). Then
+the named causes are addressed one at a time:
+
+* the tire model: KIMA's tire mode by its own criterion (``mode="auto"``: rigid when the inflation
+  pressure exceeds Wong's critical ground pressure, seed eq. 2.38) instead of the forced deformable
+  mode -- nothing fitted;
+* the soil calibration: the pressure-sinkage stiffness (k_c, k_phi scaled by one factor s) fitted
+  to the FE rolling runs instead of the plates, and, separately, to the measured ruts; each
+  leave-one-test-out (every test predicted by the factor fitted on the other three).
+
+Command line: ``python -m solver.gap.fe_reference OUT [--fe FILE]`` writes ``fe_reference.csv``,
+``fe_reference.md`` and ``fe_reference.png``.
+"""
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .._io import DATA_DIR, read_commented_csv
+from ..errors import KimaError, KimaFileError, KimaValueError
+from ..model import Soil
+
+__all__ = ["FE_TABLE", "FE_COLUMNS", "load_fe_towed", "kima_rows", "decompose", "fit_stiffness",
+           "fe_reference", "main"]
+
+#: The shipped FE towed runs (written by ``python -m solver.fe.towed_gap``).
+FE_TABLE = DATA_DIR / "fe_towed_steady.csv"
+#: Columns this module needs from the FE table (SI; Fx the resisting force, > 0).
+FE_COLUMNS = ("load_N", "inflation_Pa", "Fx_N", "Fz_N", "slip", "sinkage_m", "rut_m", "rut_late_m",
+              "sinkage_rate_end", "travel_m")
+
+CHANNELS = ("Fx", "rut")
+
+
+def load_fe_towed(path=None):
+    """Rows of the FE towed table, validated: every :data:`FE_COLUMNS` present and finite.
+
+    Raises
+    ------
+    KimaFileError
+        Missing file, missing column or a non-number (the message names the file, row and field).
+    """
+    path = FE_TABLE if path is None else Path(path)
+    rows = read_commented_csv(path)
+    out = []
+    for i, r in enumerate(rows, start=1):
+        row = {}
+        for c in FE_COLUMNS:
+            if c not in r or r[c] in (None, ""):
+                raise KimaFileError(f"{path}: data row {i}: column {c!r} missing")
+            try:
+                v = float(r[c])
+            except ValueError:
+                raise KimaFileError(f"{path}: data row {i}: {c}: not a number: {r[c]!r}") from None
+            if not math.isfinite(v):
+                raise KimaFileError(f"{path}: data row {i}: {c}: not finite")
+            row[c] = v
+        row.update({k: v for k, v in r.items() if k not in row})
+        out.append(row)
+    if not out:
+        raise KimaFileError(f"{path}: no data rows")
+    return out
+
+
+def kima_rows(soil, mode):
+    """KIMA's towed predictions of the four tests (:func:`solver.kima.rolling.repredict_rolling`), keyed
+    by (load [N], inflation [Pa]): ``Fx`` resisting force [N] (> 0), ``rut`` depth [m], ``sinkage``
+    [m], ``slip`` [-], and the measured ``Fx_measured``, ``rut_measured``."""
+    from ..kima.rolling import repredict_rolling
+    out = {}
+    for r in repredict_rolling({"k": soil}, mode=mode):
+        k = r["k"]
+        out[(r["load_N"], r["inflation_Pa"])] = dict(Fx=-k["Fx_N"], rut=k["rut_depth_m"], sinkage=k["sinkage_m"],
+                                                     slip=k["slip"], Fx_measured=-r["Fx_measured_N"],
+                                                     rut_measured=r["rut_measured_m"],
+                                                     Fx_seed_fe=-r["Fx_fe_seed_N"], rut_seed_fe=r["rut_fe_seed_m"])
+    return out
+
+
+def _fe_value(row, channel, rut="rut_late_m"):
+    return row["Fx_N"] if channel == "Fx" else row[rut]
+
+
+def decompose(fe, kima, rut="rut_late_m"):
+    """Per test and channel: measured, FE, KIMA and the split of KIMA - measured (module docstring).
+
+    Parameters
+    ----------
+    fe : list of dict
+        :func:`load_fe_towed` rows.
+    kima : dict
+        :func:`kima_rows` of one soil and mode.
+    rut : str
+        FE rut column: ``rut_late_m`` (the last 0.3 m of the passed track) or ``rut_m`` (all of it).
+
+    Returns
+    -------
+    list of dict
+        ``load_N, inflation_Pa, channel, measured, fe, kima, total = kima - measured,
+        kima_vs_fe = kima - fe, fe_vs_measured = fe - measured`` (N or m) and the same three relative to
+        the measured value (``*_rel``).
+    """
+    out = []
+    for row in fe:
+        key = (row["load_N"], row["inflation_Pa"])
+        if key not in kima:
+            raise KimaValueError("fe", f"no KIMA prediction for load {key[0]} N, inflation {key[1]} Pa")
+        k = kima[key]
+        for ch in CHANNELS:
+            m, f, q = k[f"{ch}_measured"], _fe_value(row, ch, rut), k[ch]
+            d = dict(load_N=key[0], inflation_Pa=key[1], channel=ch, measured=m, fe=f, kima=q, total=q - m,
+                     kima_vs_fe=q - f, fe_vs_measured=f - m)
+            for c in ("total", "kima_vs_fe", "fe_vs_measured"):
+                d[c + "_rel"] = d[c] / m
+            out.append(d)
+    return out
+
+
+def fit_stiffness(soil, mode, targets, channel="rut", holdout=True, bounds=(0.05, 20.0)):
+    """Fit one factor s on the pressure-sinkage stiffness (k_c, k_phi -> s k_c, s k_phi) of ``soil`` so
+    that KIMA (``mode``) reproduces ``targets[(load, inflation)]`` of ``channel`` (``rut`` [m] or
+    ``sinkage`` [m]) in the least-squares sense of the log ratio.
+
+    Parameters
+    ----------
+    holdout : bool
+        True: for every test the factor is fitted on the other tests and that test predicted with it.
+
+    Returns
+    -------
+    dict
+        ``s`` (all tests), ``pred`` {key: prediction with s}, and with ``holdout`` ``s_loo`` {key: s
+        fitted without that test} and ``pred_loo`` {key: held-out prediction}.
+    """
+    from scipy.optimize import minimize_scalar
+    keys = sorted(targets)
+    if len(keys) < 2 and holdout:
+        raise KimaValueError("targets", "need at least two tests to hold one out")
+    cache = {}
+
+    def pred(ls):
+        s = round(float(ls), 10)
+        if s not in cache:
+            sl = soil.replace(kc=soil.kc * math.exp(s), kphi=soil.kphi * math.exp(s))
+            cache[s] = kima_rows(sl, mode)
+        return cache[s]
+
+    def fit(use):
+        def cost(ls):
+            p = pred(ls)
+            return sum(math.log(max(p[k][channel], 1e-6) / targets[k]) ** 2 for k in use)
+        r = minimize_scalar(cost, bounds=(math.log(bounds[0]), math.log(bounds[1])), method="bounded",
+                            options={"xatol": 1e-3})
+        return float(r.x)
+    ls_all = fit(keys)
+    out = {"s": math.exp(ls_all), "pred": {k: pred(ls_all)[k][channel] for k in keys}}
+    if holdout:
+        out["s_loo"], out["pred_loo"] = {}, {}
+        for k in keys:
+            ls = fit([j for j in keys if j != k])
+            out["s_loo"][k] = math.exp(ls)
+            out["pred_loo"][k] = pred(ls)[k][channel]
+    return out
+
+
+def _err(pred, ref):
+    return {k: pred[k] / ref[k] - 1.0 for k in ref}
+
+
+def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m"):
+    """The decomposition, the addressed causes and their held-out results; CSV, markdown and PNG.
+
+    Returns
+    -------
+    dict
+        ``rows`` (one per test and channel with every variant), ``summary`` (mean |relative error|
+        per variant and channel), ``fits`` (the stiffness factors), paths ``csv``, ``md``, ``png``.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    soil = Soil.test_field() if soil is None else soil
+    fe = load_fe_towed(fe_path)
+    keys = [(r["load_N"], r["inflation_Pa"]) for r in fe]
+    k_def, k_auto = kima_rows(soil, "deformable"), kima_rows(soil, "auto")
+    fe_rut = {(r["load_N"], r["inflation_Pa"]): r[rut] for r in fe}
+    meas_rut = {k: k_def[k]["rut_measured"] for k in keys}
+    k_rigid = kima_rows(soil, "rigid")
+    # which mode eq. 2.38 chose, per test (auto equals one of the two forced modes)
+    auto_mode = {k: ("rigid" if math.isclose(k_auto[k]["sinkage"], k_rigid[k]["sinkage"], rel_tol=1e-9)
+                     else "deformable") for k in keys}
+    # the stiffness factor is fitted in the rigid mode: the mode is a switch of eq. 2.38 whose threshold
+    # moves with the stiffness, so the auto mode's rut jumps with s (not a least-squares problem)
+    fit_fe = fit_stiffness(soil, "rigid", fe_rut)
+    fit_meas = fit_stiffness(soil, "rigid", meas_rut)
+    sink = [dict(load_N=k[0], inflation_Pa=k[1], fe=r["sinkage_m"], kima=k_def[k]["sinkage"],
+                 kima_auto=k_auto[k]["sinkage"], eq_2_22_fe_fz=r.get("rigid_wheel_sinkage_m", math.nan))
+            for k, r in zip(keys, fe)]
+    rows = []
+    for d_def, d_auto in zip(decompose(fe, k_def, rut), decompose(fe, k_auto, rut)):
+        key = (d_def["load_N"], d_def["inflation_Pa"])
+        row = dict(d_def)
+        row["kima_auto"] = d_auto["kima"]
+        row["auto_mode"] = auto_mode[key]
+        row["auto_vs_fe"] = d_auto["kima_vs_fe"]
+        if d_def["channel"] == "rut":
+            row["kima_rigid_fe_fit_loo"] = fit_fe["pred_loo"][key]
+            row["kima_rigid_meas_fit_loo"] = fit_meas["pred_loo"][key]
+        rows.append(row)
+    summary = {}
+    for ch in CHANNELS:
+        sel = [r for r in rows if r["channel"] == ch]
+        s = {"FE vs measured": np.mean([abs(r["fe"] / r["measured"] - 1) for r in sel]),
+             "KIMA deformable vs measured": np.mean([abs(r["kima"] / r["measured"] - 1) for r in sel]),
+             "KIMA deformable vs FE": np.mean([abs(r["kima"] / r["fe"] - 1) for r in sel]),
+             "KIMA auto vs FE": np.mean([abs(r["kima_auto"] / r["fe"] - 1) for r in sel]),
+             "KIMA auto vs measured": np.mean([abs(r["kima_auto"] / r["measured"] - 1) for r in sel])}
+        if ch == "rut":
+            s["KIMA rigid, s fitted to FE (held out) vs FE"] = np.mean(
+                [abs(r["kima_rigid_fe_fit_loo"] / r["fe"] - 1) for r in sel])
+            s["KIMA rigid, s fitted to measured (held out) vs measured"] = np.mean(
+                [abs(r["kima_rigid_meas_fit_loo"] / r["measured"] - 1) for r in sel])
+        summary[ch] = {k: float(v) for k, v in s.items()}
+    cols = list(rows[0])
+    for r in rows[1:]:
+        cols += [c for c in r if c not in cols]
+    csv = out / "fe_reference.csv"
+    with open(csv, "w") as fh:
+        fh.write("# KIMA - measured = (KIMA - FE) + (FE - measured), per towed test and channel (Fx [N] resisting, "
+                 f"rut [m], FE rut column {rut}); solver.gap.fe_reference\n")
+        fh.write(",".join(cols) + "\n")
+        for r in rows:
+            fh.write(",".join(str(r.get(c, "")) for c in cols) + "\n")
+    md = out / "fe_reference.md"
+    md.write_text(_markdown(rows, summary, fit_fe, fit_meas, sink))
+    png = out / "fe_reference.png"
+    _plot(rows, fit_fe, fit_meas, png)
+    return {"rows": rows, "summary": summary, "fits": {"fe": fit_fe, "measured": fit_meas}, "sinkage": sink,
+            "csv": csv, "md": md, "png": png}
+
+
+def _markdown(rows, summary, fit_fe, fit_meas, sink):
+    lines = ["| test | channel | measured | FE | KIMA deformable | KIMA − measured | = KIMA − FE | + FE − measured "
+             "| KIMA auto (eq. 2.38) | KIMA rigid, s fitted to FE (held out) | KIMA rigid, s fitted to measured (held out) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        sc, u = (1e-3, "kN") if r["channel"] == "Fx" else (1e3, "mm")
+        f = (lambda v: f"{v * sc:.2f}") if r["channel"] == "Fx" else (lambda v: f"{v * sc:.1f}")
+        extra = (f"{f(r['kima_rigid_fe_fit_loo'])} | {f(r['kima_rigid_meas_fit_loo'])}" if r["channel"] == "rut"
+                 else "— | —")
+        lines.append(f"| {r['load_N'] / 1e3:.0f} kN, {r['inflation_Pa'] / 1e3:.0f} kPa | {r['channel']} [{u}] | "
+                     f"{f(r['measured'])} | {f(r['fe'])} | {f(r['kima'])} | {100 * r['total_rel']:+.0f} % | "
+                     f"{100 * r['kima_vs_fe_rel']:+.0f} % | {100 * r['fe_vs_measured_rel']:+.0f} % | "
+                     f"{f(r['kima_auto'])} | {extra} |")
+    lines.append("")
+    lines.append("| test | sinkage: FE | KIMA deformable | KIMA auto (eq. 2.38) |")
+    lines.append("|---|---|---|---|")
+    for r in sink:
+        lines.append(f"| {r['load_N'] / 1e3:.0f} kN, {r['inflation_Pa'] / 1e3:.0f} kPa | {1e3 * r['fe']:.1f} mm | "
+                     f"{1e3 * r['kima']:.1f} mm | {1e3 * r['kima_auto']:.1f} mm |")
+    lines.append("")
+    lines.append(f"Stiffness factor s on (k_c, k_phi), KIMA rigid: fitted to the FE ruts {fit_fe['s']:.3g} "
+                 f"(held out {min(fit_fe['s_loo'].values()):.3g}…{max(fit_fe['s_loo'].values()):.3g}); "
+                 f"fitted to the measured ruts {fit_meas['s']:.3g} "
+                 f"(held out {min(fit_meas['s_loo'].values()):.3g}…{max(fit_meas['s_loo'].values()):.3g}).")
+    lines.append("")
+    lines.append("| mean abs. relative error | Fx | rut |")
+    lines.append("|---|---|---|")
+    for k in summary["rut"]:
+        fx = summary["Fx"].get(k)
+        lines.append(f"| {k} | {'—' if fx is None else f'{100 * fx:.0f} %'} | {100 * summary['rut'][k]:.0f} % |")
+    return "\n".join(lines) + "\n"
+
+
+def _plot(rows, fit_fe, fit_meas, png):
+    import matplotlib
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 3, figsize=(16, 5))
+    for a, ch, sc, unit in ((ax[0], "Fx", 1e-3, "towed (resisting) force [kN]"), (ax[1], "rut", 1e3, "rut depth [mm]")):
+        sel = [r for r in rows if r["channel"] == ch]
+        lab = [f"{r['load_N'] / 1e3:.0f} kN\n{r['inflation_Pa'] / 1e3:.0f} kPa" for r in sel]
+        series = [("measured", "measured"), ("FE (calibrated tire)", "fe"), ("KIMA deformable", "kima"),
+                  ("KIMA auto (eq. 2.38)", "kima_auto")]
+        if ch == "rut":
+            series += [("KIMA rigid, s fitted to FE, held out", "kima_rigid_fe_fit_loo"),
+                       ("KIMA rigid, s fitted to measured, held out", "kima_rigid_meas_fit_loo")]
+        w = 0.8 / len(series)
+        x = np.arange(len(sel))
+        for j, (name, key) in enumerate(series):
+            a.bar(x + (j - (len(series) - 1) / 2) * w, [sc * r[key] for r in sel], w, label=name)
+        a.set_xticks(x, lab)
+        a.set_ylabel(unit)
+        a.grid(alpha=0.3, axis="y")
+        a.legend(fontsize=7)
+    # the split of KIMA (deformable) - measured, relative to the measured value
+    sel = rows
+    lab = [f"{r['channel']} {r['load_N'] / 1e3:.0f}/{r['inflation_Pa'] / 1e3:.0f}" for r in sel]
+    x = np.arange(len(sel))
+    a = ax[2]
+    kf = np.array([100 * r["kima_vs_fe_rel"] for r in sel])
+    fm = np.array([100 * r["fe_vs_measured_rel"] for r in sel])
+    a.bar(x - 0.2, kf, 0.4, label="KIMA deformable − FE (KIMA's tire/soil model)")
+    a.bar(x + 0.2, fm, 0.4, label="FE − measured (the FE soil calibration)")
+    a.plot(x, kf + fm, "k_", ms=18, mew=2, label="sum = KIMA − measured")
+    a.axhline(0, color="k", lw=0.8)
+    a.set_xticks(x, lab, rotation=45, ha="right", fontsize=8)
+    a.set_ylabel("relative to the measured value [%]")
+    a.grid(alpha=0.3, axis="y")
+    a.legend(fontsize=7)
+    fig.suptitle("seed ch. 6.4.2 towed tests: KIMA − measured = (KIMA − FE) + (FE − measured), FE-plate-calibrated "
+                 f"soil; stiffness factor s fitted to FE {fit_fe['s']:.2g}, to measured {fit_meas['s']:.2g}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    """``python -m solver.gap.fe_reference OUT [--fe FILE] [--rut rut_late_m|rut_m]``."""
+    ap = argparse.ArgumentParser(prog="python -m solver.gap.fe_reference",
+                                 description="The measured towed tests with the FE as reference: KIMA - measured "
+                                             "split into KIMA - FE and FE - measured; CSV, markdown, PNG.")
+    ap.add_argument("out", help="output folder")
+    ap.add_argument("--fe", default=None, help="FE towed table (default: the shipped solver/data/fe_towed_steady.csv)")
+    ap.add_argument("--rut", choices=("rut_late_m", "rut_m"), default="rut_late_m",
+                    help="FE rut column: the last 0.3 m of the passed track (default) or all of it")
+    args = ap.parse_args(argv)
+    try:
+        print("KIMA against the FE towed runs and the measurements ...", file=sys.stderr)
+        r = fe_reference(args.out, args.fe, rut=args.rut)
+    except KimaError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(r["md"].read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -42,7 +42,7 @@ from .material import NHARD, Material, initial_state, mdpc_surfaces, run_mixed_p
 __all__ = ["k0_state", "simple_shear_first_yield", "cap_start_pressure", "oedometer_load",
            "cyclic_simple_shear", "cap_bound_kappa", "plate_law_sinkage", "rigid_wheel_sinkage", "front_contact_pressure",
            "soft_cap_variant", "element_study", "STEADY_COLUMNS", "summarise_run",
-           "write_steady_table", "plot_runs", "main"]
+           "write_steady_table", "plot_runs", "transfer_estimate", "TRANSFER_CHANNELS", "main"]
 
 # property indices of an MDPC row (solver/fe/material.py module docstring)
 _E, _NU, _D, _TANB, _KFLOW, _EPS0 = 2, 3, 6, 7, 10, 11
@@ -374,7 +374,10 @@ def element_study(out, sigma_v=(250e3, 350e3), gamma_amp=0.01, cycles=10, n=50):
 #: Columns of ``solver/data/fe_towed_steady.csv`` (one row per towed test; SI; docs/fe_rolling.md).
 STEADY_COLUMNS = ("load_N", "inflation_Pa", "mesh", "travel_m", "Fx_N", "Fz_N", "slip", "sinkage_m",
                   "sinkage_rate_end", "sinkage_inf_m", "sinkage_decay_m", "rut_m", "rut_late_m",
-                  "front_pressure_Pa", "plate_sinkage_m", "rigid_wheel_sinkage_m", "cpu_s", "status")
+                  "front_pressure_Pa", "plate_sinkage_m", "rigid_wheel_sinkage_m", "cpu_s", "status", "source")
+
+#: Channels :func:`transfer_estimate` scales (the others are taken from the short run).
+TRANSFER_CHANNELS = ("Fx_N", "sinkage_m", "rut_m", "rut_late_m")
 
 
 def _read_csv(path):
@@ -454,6 +457,42 @@ def summarise_run(history_csv, rut_csv, load, inflation, plate_soil, speed=0.25,
                 rut_late_m=rut_late, front_pressure_Pa=pf, plate_sinkage_m=plate_law_sinkage(pf, kc, kphi, n, width),
                 rigid_wheel_sinkage_m=rigid_wheel_sinkage(fz, kc, kphi, n, width, radius),
                 travel_m=float(x[-1]), status="steady" if abs(rate) < 0.02 else "not_steady")
+
+
+def transfer_estimate(short, ref_short, ref_long):
+    """Estimate of a long run from a short one: each of :data:`TRANSFER_CHANNELS` of ``short`` times the
+    ratio long / short of a reference test run both ways (same load, other inflation, same mesh).
+
+    Parameters
+    ----------
+    short, ref_short, ref_long : dict
+        :func:`summarise_run` rows.
+
+    Returns
+    -------
+    dict
+        ``short`` with the scaled channels, ``travel_m`` of the long reference, ``status`` ``estimate``
+        and a ``source`` naming the reference; the plate-law columns recomputed are not (NaN).
+
+    >>> base = dict(sinkage_m=1.0, rut_late_m=1.0, travel_m=0.4, load_N=1.0)
+    >>> a = dict(base, Fx_N=2.0, rut_m=1.0, inflation_Pa=7.0)
+    >>> b = dict(base, Fx_N=1.0, rut_m=2.0, inflation_Pa=5.0)
+    >>> c = dict(base, Fx_N=1.5, rut_m=3.0, sinkage_m=1.2, rut_late_m=2.0, travel_m=1.0, inflation_Pa=5.0)
+    >>> e = transfer_estimate(a, b, c)
+    >>> e["Fx_N"], e["sinkage_m"], e["rut_m"], e["rut_late_m"], e["travel_m"]
+    (3.0, 1.2, 1.5, 2.0, 1.0)
+    """
+    if short["load_N"] != ref_short["load_N"] or ref_short["load_N"] != ref_long["load_N"]:
+        raise KimaValueError("load_N", "the transfer needs the same load in the three runs")
+    out = dict(short)
+    for c in TRANSFER_CHANNELS:
+        out[c] = short[c] * ref_long[c] / ref_short[c]
+    out.update(travel_m=ref_long["travel_m"], status="estimate", front_pressure_Pa=math.nan,
+               plate_sinkage_m=math.nan, rigid_wheel_sinkage_m=math.nan, sinkage_rate_end=math.nan,
+               sinkage_inf_m=math.nan, sinkage_decay_m=math.nan,
+               source=(f"{short['travel_m']:.2f} m run x ({ref_long['travel_m']:.2f} m / {ref_short['travel_m']:.2f} m) "
+                       f"of the {ref_long['inflation_Pa'] / 1e3:.0f} kPa runs"))
+    return out
 
 
 def write_steady_table(rows, path, note=""):

@@ -559,6 +559,8 @@ def main(argv=None):
                                              "single-element tests, and the towed runs' steadiness table.")
     ap.add_argument("out", help="output folder")
     ap.add_argument("--runs", nargs="*", default=[], help="folders with towed-run histories (kima fe tiresoil --towed)")
+    ap.add_argument("--short", nargs="*", default=[], help="folders with shorter runs of the same tests: a test "
+                    "without a --runs run is estimated from its short run (transfer_estimate, same-load reference)")
     ap.add_argument("--table", default=None, help="where to write the runs' table (default OUT/fe_towed_steady.csv)")
     ap.add_argument("--mesh", default="coarse", help="mesh label written in the table")
     args = ap.parse_args(argv)
@@ -568,17 +570,33 @@ def main(argv=None):
         for lab, c in el["closed"].items():
             print(f"{lab}: cap start p_a {c['p_a'] / 1e3:.0f} kPa; first yield in simple shear "
                   + ", ".join(f"{v / 1e3:.1f} kPa at {s / 1e3:.0f} kPa" for s, v in c["tau_y"].items()))
-        rows, runs = [], []
         pat = re.compile(r"towed_(\d+)kN_(\d+)kPa_deformable_history\.csv$")
-        for d in args.runs:
-            for h in sorted(Path(d).glob("towed_*kN_*kPa_deformable_history.csv")):
-                m = pat.search(h.name)
-                load, p = float(m.group(1)) * 1e3, float(m.group(2)) * 1e3
-                print(f"summarising {h} ...", file=sys.stderr)
-                r = summarise_run(h, h.with_name(h.name.replace("_history.csv", "_rut.csv")), load, p, Soil.test_field())
-                r["mesh"] = args.mesh
-                rows.append(r)
-                runs.append((f"{load / 1e3:.0f} kN, {p / 1e3:.0f} kPa", h, r))
+
+        def scan(dirs):
+            found = {}
+            for d in dirs:
+                for h in sorted(Path(d).glob("towed_*kN_*kPa_deformable_history.csv")):
+                    m = pat.search(h.name)
+                    load, p = float(m.group(1)) * 1e3, float(m.group(2)) * 1e3
+                    print(f"summarising {h} ...", file=sys.stderr)
+                    r = summarise_run(h, h.with_name(h.name.replace("_history.csv", "_rut.csv")), load, p,
+                                      Soil.test_field())
+                    r.update(mesh=args.mesh, source=f"{r['travel_m']:.2f} m run")
+                    found[(load, p)] = (h, r)
+            return found
+        long_runs, short_runs = scan(args.runs), scan(args.short)
+        rows, runs = [], []
+        for key in sorted(set(long_runs) | set(short_runs), key=lambda k: (k[1], k[0])):
+            if key in long_runs:
+                h, r = long_runs[key]
+            else:
+                refs = [k for k in long_runs if k[0] == key[0] and k in short_runs]
+                if not refs:
+                    raise KimaValueError("--short", f"no long and short run at {key[0]} N to transfer from")
+                h, r = short_runs[key][0], transfer_estimate(short_runs[key][1], short_runs[refs[0]][1],
+                                                             long_runs[refs[0]][1])
+            rows.append(r)
+            runs.append((f"{key[0] / 1e3:.0f} kN, {key[1] / 1e3:.0f} kPa ({r['source']})", h, r))
         if rows:
             t = write_steady_table(rows, args.table or Path(args.out) / "fe_towed_steady.csv")
             plot_runs(runs, Path(args.out) / "fe_towed_runs.png")

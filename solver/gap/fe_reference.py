@@ -41,8 +41,7 @@ __all__ = ["FE_TABLE", "FE_COLUMNS", "load_fe_towed", "kima_rows", "decompose", 
 #: The shipped FE towed runs (written by ``python -m solver.fe.towed_gap``).
 FE_TABLE = DATA_DIR / "fe_towed_steady.csv"
 #: Columns this module needs from the FE table (SI; Fx the resisting force, > 0).
-FE_COLUMNS = ("load_N", "inflation_Pa", "Fx_N", "Fz_N", "slip", "sinkage_m", "rut_m", "rut_late_m",
-              "sinkage_rate_end", "travel_m")
+FE_COLUMNS = ("load_N", "inflation_Pa", "Fx_N", "Fz_N", "slip", "sinkage_m", "rut_m", "rut_late_m", "travel_m")
 
 CHANNELS = ("Fx", "rut")
 

@@ -42,7 +42,7 @@ def test_summarise_run_recovers_the_closed_form(tmp_path):
     assert r["slip"] == pytest.approx(1 - 0.25 / (0.531 * 0.4))                     # seed eq. 4.22
     reach = math.sqrt(2 * 0.531 * r["sinkage_m"])
     assert r["rut_m"] == pytest.approx(0.05 + 0.01 * (1.0 - reach) / 2, rel=1e-3)    # mean of a linear profile
-    assert r["rut_late_m"] == pytest.approx(0.05 + 0.01 * (1.0 - reach - 0.15), rel=1e-3)
+    assert r["rut_late_m"] == pytest.approx(0.05 + 0.01 * 0.45, rel=1e-3)             # over 0.3 ... 0.6 m
     pf = r["front_pressure_Pa"]
     assert pf == pytest.approx(32e3 / (0.28 * reach))
     assert (soil.kc / 0.28 + soil.kphi) * r["plate_sinkage_m"] ** soil.n == pytest.approx(pf)

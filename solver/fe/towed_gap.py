@@ -376,7 +376,8 @@ STEADY_COLUMNS = ("load_N", "inflation_Pa", "mesh", "travel_m", "Fx_N", "Fz_N", 
                   "sinkage_rate_end", "sinkage_inf_m", "sinkage_decay_m", "rut_m", "rut_late_m",
                   "front_pressure_Pa", "plate_sinkage_m", "rigid_wheel_sinkage_m", "cpu_s", "status", "source")
 
-#: Channels :func:`transfer_estimate` scales (the others are taken from the short run).
+#: Channels :func:`transfer_estimate` scales (the others are taken from the short run); the late rut
+#: is scaled from the short runs' whole-track rut.
 TRANSFER_CHANNELS = ("Fx_N", "sinkage_m", "rut_m", "rut_late_m")
 
 
@@ -388,7 +389,7 @@ def _read_csv(path):
 
 
 def summarise_run(history_csv, rut_csv, load, inflation, plate_soil, speed=0.25, radius=0.531, width=0.28,
-                  window=0.4, tail=0.2, start=0.1):
+                  window=0.4, tail=0.2, start=0.1, rear=0.4, late=0.3):
     """One towed FE run (``kima fe tiresoil --towed`` / :func:`solver.fe.tiresoil.towed_test` outputs) as
     a row of :data:`STEADY_COLUMNS`.
 
@@ -407,6 +408,10 @@ def summarise_run(history_csv, rut_csv, load, inflation, plate_soil, speed=0.25,
     window, tail, start : float
         Mean window of the forces at the end [m]; the end stretch of the sinkage-rate fit [m]; the
         start of the exponential fit z = z_inf - A exp(-x / L) [m].
+    rear, late : float
+        The rear contact's reach behind the centre [m] (on the test-field soil the deflected tire's
+        rear contact ends ≈ 0.4 m behind the centre: the rut profile's rise) and the length [m] of the
+        track stretch before it that gives ``rut_late_m``.
 
     Returns
     -------
@@ -415,8 +420,9 @@ def summarise_run(history_csv, rut_csv, load, inflation, plate_soil, speed=0.25,
         1 - v / (r omega) (seed eq. 4.22) of the window's mean spin; ``sinkage_m`` at the end;
         ``sinkage_rate_end`` dz/dx over the last ``tail`` [m/m]; ``sinkage_inf_m`` and
         ``sinkage_decay_m`` (z_inf, L) of the exponential fit (NaN if it does not converge);
-        ``rut_m`` the mean depth of the passed track behind the contact, ``rut_late_m`` that of its last
-        0.3 m; ``front_pressure_Pa`` (:func:`front_contact_pressure` at the end sinkage),
+        ``rut_m`` the mean depth of the passed track behind the front contact (0 ... x_end - sqrt(2 r z), as
+        :func:`solver.fe.rolling.roll` reports it), ``rut_late_m`` the mean over
+        [x_end - rear - late, x_end - rear] (NaN if that starts before x = 0.1 m); ``front_pressure_Pa`` (:func:`front_contact_pressure` at the end sinkage),
         ``plate_sinkage_m`` (:func:`plate_law_sinkage` at that pressure, b = ``width``),
         ``rigid_wheel_sinkage_m`` (:func:`rigid_wheel_sinkage` at the mean Fz); ``status``
         ``steady`` if the end rate is below 0.02 m/m, else ``not_steady``.
@@ -446,10 +452,9 @@ def summarise_run(history_csv, rut_csv, load, inflation, plate_soil, speed=0.25,
     zend = float(z[-1])
     reach = math.sqrt(2.0 * radius * max(zend, 1e-6))
     track = (xr >= 0.0) & (xr <= x[-1] - reach)
-    late = track & (xr >= x[-1] - reach - 0.3)
     rut = float(np.interp(np.linspace(0.0, x[-1] - reach, 200), xr, dr).mean()) if track.any() else math.nan
-    rut_late = (float(np.interp(np.linspace(max(x[-1] - reach - 0.3, 0.0), x[-1] - reach, 100), xr, dr).mean())
-                if late.any() else math.nan)
+    a0, a1 = x[-1] - rear - late, x[-1] - rear
+    rut_late = float(np.interp(np.linspace(a0, a1, 100), xr, dr).mean()) if a0 >= start else math.nan
     pf = front_contact_pressure(fz, width, radius, zend)
     kc, kphi, n = plate_soil.kc, plate_soil.kphi, plate_soil.n
     return dict(load_N=float(load), inflation_Pa=float(inflation), Fx_N=fx, Fz_N=fz, slip=slip, sinkage_m=zend,
@@ -474,19 +479,21 @@ def transfer_estimate(short, ref_short, ref_long):
         ``short`` with the scaled channels, ``travel_m`` of the long reference, ``status`` ``estimate``
         and a ``source`` naming the reference; the plate-law columns recomputed are not (NaN).
 
-    >>> base = dict(sinkage_m=1.0, rut_late_m=1.0, travel_m=0.4, load_N=1.0)
+    >>> base = dict(sinkage_m=1.0, rut_late_m=float("nan"), travel_m=0.4, load_N=1.0)
     >>> a = dict(base, Fx_N=2.0, rut_m=1.0, inflation_Pa=7.0)
     >>> b = dict(base, Fx_N=1.0, rut_m=2.0, inflation_Pa=5.0)
     >>> c = dict(base, Fx_N=1.5, rut_m=3.0, sinkage_m=1.2, rut_late_m=2.0, travel_m=1.0, inflation_Pa=5.0)
     >>> e = transfer_estimate(a, b, c)
     >>> e["Fx_N"], e["sinkage_m"], e["rut_m"], e["rut_late_m"], e["travel_m"]
-    (3.0, 1.2, 1.5, 2.0, 1.0)
+    (3.0, 1.2, 1.5, 1.0, 1.0)
     """
     if short["load_N"] != ref_short["load_N"] or ref_short["load_N"] != ref_long["load_N"]:
         raise KimaValueError("load_N", "the transfer needs the same load in the three runs")
     out = dict(short)
     for c in TRANSFER_CHANNELS:
-        out[c] = short[c] * ref_long[c] / ref_short[c]
+        # a short run has no late rut (its track is still under the contact): its whole-track rut is used
+        src = "rut_m" if c == "rut_late_m" else c
+        out[c] = short[src] * ref_long[c] / ref_short[src]
     out.update(travel_m=ref_long["travel_m"], status="estimate", front_pressure_Pa=math.nan,
                plate_sinkage_m=math.nan, rigid_wheel_sinkage_m=math.nan, sinkage_rate_end=math.nan,
                sinkage_inf_m=math.nan, sinkage_decay_m=math.nan,
@@ -501,7 +508,7 @@ def write_steady_table(rows, path, note=""):
     with open(path, "w") as fh:
         fh.write("# towed tests of seed ch. 6.4.2 with the calibrated FE tire subcycled on the FE test-field soil "
                  "(solver.fe.towed_gap.summarise_run); SI, Fx the resisting force (> 0), slip 1 - v/(r omega), "
-                 "rut_late_m the last 0.3 m of the passed track, sinkage rate dz/dx over the last 0.2 m [m/m]; "
+                 "rut_late_m the 0.3 m of track ending 0.4 m behind the centre, sinkage rate dz/dx over the last 0.2 m [m/m]; "
                  "sinkage_inf_m, sinkage_decay_m: fit z = z_inf - A exp(-x/L) from x = 0.1 m\n")
         if note:
             fh.write(f"# {note}\n")

@@ -105,7 +105,7 @@ def decompose(fe, kima, rut="rut_late_m"):
     kima : dict
         :func:`kima_rows` of one soil and mode.
     rut : str
-        FE rut column: ``rut_late_m`` (the last 0.3 m of the passed track) or ``rut_m`` (all of it).
+        FE rut column: ``rut_late_m`` (the 0.3 m of track ending 0.4 m behind the wheel centre) or ``rut_m`` (all of it).
 
     Returns
     -------
@@ -144,7 +144,8 @@ def fit_stiffness(soil, mode, targets, channel="rut", holdout=True, bounds=(0.05
     -------
     dict
         ``s`` (all tests), ``pred`` {key: prediction with s}, and with ``holdout`` ``s_loo`` {key: s
-        fitted without that test} and ``pred_loo`` {key: held-out prediction}.
+        fitted without that test}, ``pred_loo`` {key: held-out prediction} and ``rows_loo`` {key: every
+        channel of :func:`kima_rows` at the held-out factor}.
     """
     from scipy.optimize import minimize_scalar
     keys = sorted(targets)
@@ -169,11 +170,12 @@ def fit_stiffness(soil, mode, targets, channel="rut", holdout=True, bounds=(0.05
     ls_all = fit(keys)
     out = {"s": math.exp(ls_all), "pred": {k: pred(ls_all)[k][channel] for k in keys}}
     if holdout:
-        out["s_loo"], out["pred_loo"] = {}, {}
+        out["s_loo"], out["pred_loo"], out["rows_loo"] = {}, {}, {}
         for k in keys:
             ls = fit([j for j in keys if j != k])
             out["s_loo"][k] = math.exp(ls)
             out["pred_loo"][k] = pred(ls)[k][channel]
+            out["rows_loo"][k] = dict(pred(ls)[k])
     return out
 
 
@@ -213,12 +215,12 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m"):
     for d_def, d_auto in zip(decompose(fe, k_def, rut), decompose(fe, k_auto, rut)):
         key = (d_def["load_N"], d_def["inflation_Pa"])
         row = dict(d_def)
+        row["fe_status"] = next(r.get("status", "") for r in fe if (r["load_N"], r["inflation_Pa"]) == key)
         row["kima_auto"] = d_auto["kima"]
         row["auto_mode"] = auto_mode[key]
         row["auto_vs_fe"] = d_auto["kima_vs_fe"]
-        if d_def["channel"] == "rut":
-            row["kima_rigid_fe_fit_loo"] = fit_fe["pred_loo"][key]
-            row["kima_rigid_meas_fit_loo"] = fit_meas["pred_loo"][key]
+        row["kima_rigid_fe_fit_loo"] = fit_fe["rows_loo"][key][d_def["channel"]]
+        row["kima_rigid_meas_fit_loo"] = fit_meas["rows_loo"][key][d_def["channel"]]
         rows.append(row)
     summary = {}
     for ch in CHANNELS:
@@ -228,11 +230,12 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m"):
              "KIMA deformable vs FE": np.mean([abs(r["kima"] / r["fe"] - 1) for r in sel]),
              "KIMA auto vs FE": np.mean([abs(r["kima_auto"] / r["fe"] - 1) for r in sel]),
              "KIMA auto vs measured": np.mean([abs(r["kima_auto"] / r["measured"] - 1) for r in sel])}
-        if ch == "rut":
-            s["KIMA rigid, s fitted to FE (held out) vs FE"] = np.mean(
-                [abs(r["kima_rigid_fe_fit_loo"] / r["fe"] - 1) for r in sel])
-            s["KIMA rigid, s fitted to measured (held out) vs measured"] = np.mean(
-                [abs(r["kima_rigid_meas_fit_loo"] / r["measured"] - 1) for r in sel])
+        s["KIMA rigid, s fitted to FE ruts (held out) vs FE"] = np.mean(
+            [abs(r["kima_rigid_fe_fit_loo"] / r["fe"] - 1) for r in sel])
+        s["KIMA rigid, s fitted to FE ruts (held out) vs measured"] = np.mean(
+            [abs(r["kima_rigid_fe_fit_loo"] / r["measured"] - 1) for r in sel])
+        s["KIMA rigid, s fitted to measured ruts (held out) vs measured"] = np.mean(
+            [abs(r["kima_rigid_meas_fit_loo"] / r["measured"] - 1) for r in sel])
         summary[ch] = {k: float(v) for k, v in s.items()}
     cols = list(rows[0])
     for r in rows[1:]:
@@ -254,13 +257,12 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m"):
 
 def _markdown(rows, summary, fit_fe, fit_meas, sink):
     lines = ["| test | channel | measured | FE | KIMA deformable | KIMA − measured | = KIMA − FE | + FE − measured "
-             "| KIMA auto (eq. 2.38) | KIMA rigid, s fitted to FE (held out) | KIMA rigid, s fitted to measured (held out) |",
+             "| KIMA auto (eq. 2.38) | KIMA rigid, s fitted to the FE ruts (held out) | KIMA rigid, s fitted to the measured ruts (held out) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         sc, u = (1e-3, "kN") if r["channel"] == "Fx" else (1e3, "mm")
         f = (lambda v: f"{v * sc:.2f}") if r["channel"] == "Fx" else (lambda v: f"{v * sc:.1f}")
-        extra = (f"{f(r['kima_rigid_fe_fit_loo'])} | {f(r['kima_rigid_meas_fit_loo'])}" if r["channel"] == "rut"
-                 else "— | —")
+        extra = f"{f(r['kima_rigid_fe_fit_loo'])} | {f(r['kima_rigid_meas_fit_loo'])}"
         lines.append(f"| {r['load_N'] / 1e3:.0f} kN, {r['inflation_Pa'] / 1e3:.0f} kPa | {r['channel']} [{u}] | "
                      f"{f(r['measured'])} | {f(r['fe'])} | {f(r['kima'])} | {100 * r['total_rel']:+.0f} % | "
                      f"{100 * r['kima_vs_fe_rel']:+.0f} % | {100 * r['fe_vs_measured_rel']:+.0f} % | "
@@ -280,8 +282,7 @@ def _markdown(rows, summary, fit_fe, fit_meas, sink):
     lines.append("| mean abs. relative error | Fx | rut |")
     lines.append("|---|---|---|")
     for k in summary["rut"]:
-        fx = summary["Fx"].get(k)
-        lines.append(f"| {k} | {'—' if fx is None else f'{100 * fx:.0f} %'} | {100 * summary['rut'][k]:.0f} % |")
+        lines.append(f"| {k} | {100 * summary['Fx'][k]:.0f} % | {100 * summary['rut'][k]:.0f} % |")
     return "\n".join(lines) + "\n"
 
 
@@ -296,17 +297,20 @@ def _plot(rows, fit_fe, fit_meas, png):
         lab = [f"{r['load_N'] / 1e3:.0f} kN\n{r['inflation_Pa'] / 1e3:.0f} kPa" for r in sel]
         series = [("measured", "measured"), ("FE (calibrated tire)", "fe"), ("KIMA deformable", "kima"),
                   ("KIMA auto (eq. 2.38)", "kima_auto")]
-        if ch == "rut":
-            series += [("KIMA rigid, s fitted to FE, held out", "kima_rigid_fe_fit_loo"),
-                       ("KIMA rigid, s fitted to measured, held out", "kima_rigid_meas_fit_loo")]
+        series += [("KIMA rigid, s fitted to FE ruts, held out", "kima_rigid_fe_fit_loo"),
+                   ("KIMA rigid, s fitted to measured ruts, held out", "kima_rigid_meas_fit_loo")]
         w = 0.8 / len(series)
         x = np.arange(len(sel))
+        top = 0.0
         for j, (name, key) in enumerate(series):
-            a.bar(x + (j - (len(series) - 1) / 2) * w, [sc * r[key] for r in sel], w, label=name)
+            vals = [sc * r[key] for r in sel]
+            top = max(top, max(vals))
+            a.bar(x + (j - (len(series) - 1) / 2) * w, vals, w, label=name)
         a.set_xticks(x, lab)
         a.set_ylabel(unit)
+        a.set_ylim(0, 1.45 * top)                       # room for the legend above the bars
         a.grid(alpha=0.3, axis="y")
-        a.legend(fontsize=7)
+        a.legend(fontsize=7, ncol=2, loc="upper left")
     # the split of KIMA (deformable) - measured, relative to the measured value
     sel = rows
     lab = [f"{r['channel']} {r['load_N'] / 1e3:.0f}/{r['inflation_Pa'] / 1e3:.0f}" for r in sel]
@@ -320,10 +324,13 @@ def _plot(rows, fit_fe, fit_meas, png):
     a.axhline(0, color="k", lw=0.8)
     a.set_xticks(x, lab, rotation=45, ha="right", fontsize=8)
     a.set_ylabel("relative to the measured value [%]")
+    a.set_ylim(min(kf.min(), fm.min(), 0.0) - 90.0, max(kf.max(), fm.max(), 0.0) + 20.0)   # legend room below
     a.grid(alpha=0.3, axis="y")
-    a.legend(fontsize=7)
+    a.legend(fontsize=7, loc="lower right")
     fig.suptitle("seed ch. 6.4.2 towed tests: KIMA − measured = (KIMA − FE) + (FE − measured), FE-plate-calibrated "
-                 f"soil; stiffness factor s fitted to FE {fit_fe['s']:.2g}, to measured {fit_meas['s']:.2g}", fontsize=9)
+                 f"soil; stiffness factor s fitted to FE {fit_fe['s']:.2g}, to measured {fit_meas['s']:.2g}"
+                 + ("; FE rows marked 'estimate' in the table are transferred from shorter runs"
+                    if any(r.get("fe_status") == "estimate" for r in rows) else ""), fontsize=9)
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)
@@ -337,7 +344,7 @@ def main(argv=None):
     ap.add_argument("out", help="output folder")
     ap.add_argument("--fe", default=None, help="FE towed table (default: the shipped solver/data/fe_towed_steady.csv)")
     ap.add_argument("--rut", choices=("rut_late_m", "rut_m"), default="rut_late_m",
-                    help="FE rut column: the last 0.3 m of the passed track (default) or all of it")
+                    help="FE rut column: the 0.3 m of track ending 0.4 m behind the centre (default) or all of the passed track")
     args = ap.parse_args(argv)
     try:
         print("KIMA against the FE towed runs and the measurements ...", file=sys.stderr)

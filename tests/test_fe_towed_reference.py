@@ -116,3 +116,16 @@ def test_shipped_fe_table_structure():
         assert 0 < r["rut_late_m"] <= r["sinkage_m"] and 0 < r["rut_m"] <= r["sinkage_m"]
         assert abs(r["Fz_N"] / r["load_N"] - 1) < 0.15
         assert r["travel_m"] >= 0.4
+
+
+def test_fe_reference_end_to_end(tmp_path):
+    """On the shipped FE table: one row per test and channel, the split adds up, the factors fitted with
+    a test held out stay near the all-test fit, and the files are written."""
+    r = fr.fe_reference(tmp_path)
+    assert len(r["rows"]) == 2 * len(TESTS)
+    for row in r["rows"]:
+        assert row["total"] == pytest.approx(row["kima_vs_fe"] + row["fe_vs_measured"], rel=1e-12, abs=1e-15)
+        assert row["auto_mode"] in ("rigid", "deformable")
+    for f in r["fits"].values():
+        assert f["s"] > 0 and all(abs(v / f["s"] - 1) < 0.5 for v in f["s_loo"].values())
+    assert r["csv"].is_file() and r["png"].is_file() and "KIMA − FE" in r["md"].read_text()

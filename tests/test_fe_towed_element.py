@@ -116,3 +116,13 @@ def test_not_mdpc_refused():
     from solver.fe.material import linear_elastic
     with pytest.raises(KimaValueError, match="material"):
         tg.k0_state(linear_elastic(1e6, 0.3, 1000.0), 1e3)
+
+
+def test_element_study_files(tmp_path):
+    r = tg.element_study(tmp_path, sigma_v=(300e3,), cycles=3, n=20)
+    assert len(r["rows"]) == 2 * 1 * 3
+    assert r["csv"].is_file() and r["png"].is_file()
+    field_rows = [x for x in r["rows"] if x["soil"] == "test-field file"]
+    assert all(x["d_kappa"] <= 1e-15 for x in field_rows)                  # no compaction below the cap
+    assert math.isfinite(r["closed"]["test-field file"]["tau_y"][300e3])
+    assert math.isnan(r["closed"]["same, Table 5.8 cap"]["tau_y"][300e3])  # on the cap from the start

@@ -148,6 +148,19 @@ def build_report(an):
         "verdict": verdict,
         "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.__dict__.items()},
     }
+    if an.get("control"):
+        ctl = an["control"]
+        rc = build_report(ctl["analysis"])
+        rep["control"] = {
+            "sources": rc["sources"], "n_points": rc["n_points"], "verdict": rc["verdict"],
+            "named": ctl["named"], "params": ctl["params"], "shared": ctl["shared"],
+            "recalibrated_scales": rc["base"]["recalibrated_scales"],
+            "rule": "null = the control's measurement at each row's twin (its model: base at its re-calibration + "
+                    "its named effects at their control-fitted parameters, held fixed, + its residual); "
+                    "no nuisance re-fitted on the effect campaign",
+            "effects": [{k: e.get(k) for k in ("key", "status", "params", "shrink", "paired_p", "delta_bic")}
+                        for e in rc["effects"] if e["identifiable"]]}
+        rep["base"]["recalibrated_scales"] = rc["base"]["recalibrated_scales"]
     return rep
 
 
@@ -170,6 +183,15 @@ def _md(rep):
     L.append(head)
     if v.get("note"):
         L += ["", f"Note: {v['note']}"]
+    if rep.get("control"):
+        ct = rep["control"]
+        named = ", ".join(f"`{k}` ({'; '.join(f'{n} = {x:.4g}' for n, x in ct['params'].get(k, {}).items())})"
+                          for k in ct["named"]) or "nothing"
+        L += ["", f"Control-aware: control {', '.join(Path(s).name for s in ct['sources'])} "
+              f"(verdict `{ct['verdict']['status']}`) names {named}; {ct['rule']}."]
+        if ct["shared"]:
+            L.append(f"Also named on the control (a shared effect whose size differs here, not the withheld "
+                     f"cause): {', '.join(ct['shared'])}.")
     L += ["", f"{rep['n_points']} operating points, channels {', '.join(rep['channels'])}; base `{rep['base']['name']}`; "
           f"re-calibrated nuisance: {rep['base']['recalibrated_scales'] or 'none'}.", "",
           "## Baseline error (NRMSE, normalised by the channel's RMS)", "",
@@ -272,7 +294,8 @@ def _plots(an, rep, out):
         im = ax.imshow(M, cmap=cmap, aspect="auto", vmin=0, vmax=max(vmax, 1e-12))
         ax.set_yticks(range(len(vars_)), vars_)
         ax.set_xticks([])
-        ax.set_title(f"{c}: NRMSE (bias) of the base model by regime")
+        ax.set_title(f"{c}: NRMSE (bias) of the " + ("control's model" if an.get("control") else "base model")
+                     + " by regime")
         fig.colorbar(im, ax=ax, label="NRMSE")
         fig.tight_layout()
         fig.savefig(out / f"gap_heatmap_{c}.png", dpi=90)
@@ -282,7 +305,8 @@ def _plots(an, rep, out):
     for ax, c in zip(axs[0], chans):
         m = prob.mask[c]
         y = prob.y[c][m]
-        ax.plot(y, raw[c][m], "o", ms=3, color="0.6", label="base (before)")
+        ax.plot(y, raw[c][m], "o", ms=3, color="0.6",
+                label="control at the twin (before)" if an.get("control") else "base (before)")
         ax.plot(y, final[c][m], ".", ms=4, color="C3", label="null + effects (after)")
         lim = [min(y.min(), raw[c][m].min()), max(y.max(), raw[c][m].max())]
         ax.plot(lim, lim, "k-", lw=0.8)

@@ -1137,8 +1137,14 @@ def project_quad(x, face, p):
             break
         dr = (k22 * rr - k12 * rs) / det
         ds = (k11 * rs - k12 * rr) / det
-        r = min(max(r + dr, -1.5), 1.5)
-        s = min(max(s + ds, -1.5), 1.5)
+        rn = min(max(r + dr, -1.5), 1.5)
+        sn = min(max(s + ds, -1.5), 1.5)
+        if rn == r and sn == s:
+            # a fixed point (the update is lost in the last bit, or clipped): every further
+            # pass would repeat this one exactly, so stop here (the same result, sooner)
+            break
+        r = rn
+        s = sn
         if abs(dr) + abs(ds) < 1e-12:
             # one more pass evaluates e and n at the converged point
             continue
@@ -1515,6 +1521,7 @@ class SurfaceContact:
         self._x_search = None
         self._x_prev = None
         self._f_prev = np.zeros((self.nodes.size, 3))
+        self._fused = None                          # buffers of the fused path (_apply_fused)
         self._f = np.zeros((X.shape[0], 3))
         self._res = np.zeros(8)
         self._par = np.zeros(4)
@@ -1592,11 +1599,44 @@ class SurfaceContact:
                 f"k dt^2/m = {ratio[worst]:.3g} > {limit:.3g}; lower the penalty factor")
         return float(ratio.max()), limit
 
+    #: Run :meth:`apply` through the fused kernel :func:`solver.fe.substep.surface_step` (one
+    #: compiled call after the search; bit-identical to the NumPy path, which ``False`` runs).
+    #: Passes of :data:`PARALLEL_MIN_NODES` slaves or more always take the NumPy path (parallel kernel).
+    FUSED = True
+
     def _needs_search(self, x):
         if self._x_search is None or self.calls % self.search_every == 0:
             return True
+        if self.FUSED:
+            from .substep import moved_beyond
+            return bool(moved_beyond(x, self.nodes, self._x_search, (0.5 * self.margin) ** 2))
         dx = x[self.nodes] - self._x_search
         return float(np.max(np.einsum("ij,ij->i", dx, dx))) > (0.5 * self.margin) ** 2
+
+    def _apply_fused(self, x, v, f, h):
+        """The force and bookkeeping part of :meth:`apply` in one compiled call."""
+        from .substep import surface_step
+        if self._fused is None:
+            self._fused = dict(nodes=np.ascontiguousarray(self.nodes), prev=(self._f_prev, np.zeros_like(self._f_prev),
+                               np.zeros(1)), buf=np.zeros(3 * self.nodes.size), acc=np.zeros(9))
+        fz = self._fused
+        if self._x_prev is not None and fz["prev"][2][0] <= 0.0:      # switched from the NumPy path
+            fz["prev"][1][:] = self._x_prev
+            fz["prev"][2][0] = 1.0
+        par = self._par
+        par[0], par[1], par[2], par[3] = self.factor, self.ratio, self.mu, h
+        passes = tuple((p.slaves, p.faces, p.ptr, p.cand, p.kslave, p.kface, p.ft, p.out) for p in self.passes)
+        acc = fz["acc"]
+        acc[3] = self.friction
+        surface_step(x, v, passes, par, fz["nodes"], self._f, f, fz["prev"], fz["buf"], self._res, acc)
+        self.work += acc[8]
+        self.friction = float(acc[3])
+        self.elastic = float(acc[4])
+        self.force[:] = acc[:3]
+        self.normal_force = float(acc[5])
+        self.max_penetration = float(acc[6])
+        self.n_contact = int(acc[7])
+        self._x_prev = fz["prev"][1]
 
     def apply(self, t, dt, x, v, f):
         """Add the contact forces at ``t`` to ``f`` (both surfaces; they sum to zero).
@@ -1612,6 +1652,14 @@ class SurfaceContact:
                 p.search(x, self.margin)
             self._x_search = x[self.nodes].copy()
             self.searches += 1
+        if self.FUSED and all(p.slaves.size < PARALLEL_MIN_NODES for p in self.passes):
+            self._apply_fused(x, v, f, h)
+            self.t = t
+            self.calls += 1
+            return
+        if self._fused is not None and self._x_prev is not None:
+            self._x_prev = self._x_prev.copy()          # leave the fused path's buffer
+            self._fused["prev"][2][0] = 0.0
         par = self._par
         par[0], par[1], par[2], par[3] = self.factor, self.ratio, self.mu, h
         F = self._f

@@ -447,7 +447,19 @@ class Subcycle:
 class _Substepper:
     """The step of a model with a subcycled tail partition (docs/fe_rolling.md "Subcycling
     the tire"). Views of the engine's arrays: the main part ``[:node0]``, ``[:elem0]``, the
-    tail ``[node0:]``, ``[elem0:]``; the element and nodal kernels run on them unchanged."""
+    tail ``[node0:]``, ``[elem0:]``; the element and nodal kernels run on them unchanged.
+
+    With :attr:`FUSED` (the default) the tail's passes run on one thread (a parallel region per
+    substep costs more than the few hundred elements it would split, and on a busy machine a
+    descheduled second thread stalls every substep at the barrier) and the tail's element pass
+    takes the material kernel by its compiled address (:func:`_material_address`: numba's
+    dispatch otherwise looks the first-class function up again at every call, ~40 us). The
+    displacements, velocities, stresses and states are bit-identical either way (the engine's
+    kernels do not depend on the thread count); the energy sums of the element pass are
+    reductions over the workers' partial sums and may differ in the last bits."""
+
+    #: The fast tail path (above); False: the tail's passes as the main part's.
+    FUSED = True
 
     def __init__(self, eng, model, s):
         sub = model.sub
@@ -477,6 +489,22 @@ class _Substepper:
         self.cn_t[N_ALPHA] = s.rayleigh_alpha
         self.dtp_t = 0.0
         self.substeps = 0
+        self.fused = bool(self.FUSED)
+        self.upd_tail = _material_address(eng.upd) if self.fused else eng.upd
+        self._threads = None
+
+    def _one_thread(self):
+        """Run the tail on one thread until :meth:`_restore_threads` (fused path only)."""
+        if self.fused and self._threads is None:
+            self._threads = numba.get_num_threads()
+            if self._threads != 1:
+                numba.set_num_threads(1)
+
+    def _restore_threads(self):
+        if self._threads is not None:
+            if self._threads != 1:
+                numba.set_num_threads(self._threads)
+            self._threads = None
 
     def dt(self):
         """The main step: the smaller of the main part's bound and factor x the tail's."""
@@ -491,7 +519,7 @@ class _Substepper:
         eng.cp[_el.C_UPD] = 1.0
         eng.cp[_el.C_NW] = numba.get_num_threads()
         return _el.internal_forces((eng.x, eng.v, self.fe[k]), self.elems[k], eng.mats, self.st[k],
-                                   eng.cp, eng.upd)
+                                   eng.cp, self.upd_tail if k == 1 else eng.upd)
 
     def main_nodal(self, cn):
         return nodal_update(self.nodal[0], self.forces[0], self.bc[0], cn)
@@ -505,7 +533,14 @@ class _Substepper:
         cn[N_DTPREV] = self.dtp_t
         cn[N_DT] = h
         cn[N_ADVANCE] = 0.0 if finish else 1.0
-        ke, dw, dd = nodal_update(self.nodal[1], self.forces[1], self.bc[1], cn)
+        if j == 0:
+            self._one_thread()
+            try:
+                ke, dw, dd = nodal_update(self.nodal[1], self.forces[1], self.bc[1], cn)
+            finally:
+                self._restore_threads()
+        else:
+            ke, dw, dd = nodal_update(self.nodal[1], self.forces[1], self.bc[1], cn)
         E["external_work"] += dw
         E["rayleigh"] += dd
         if not finish:
@@ -518,6 +553,13 @@ class _Substepper:
         and substep providers at each substep, the nodal passes of substeps 1 ... N-1, and the
         main part's share of the substep providers' forces averaged. Returns the first bad
         element or -1."""
+        self._one_thread()
+        try:
+            return self._advance_tail(t, dt, E)
+        finally:
+            self._restore_threads()
+
+    def _advance_tail(self, t, dt, E):
         N = self.sub.factor
         h = dt / N
         for j in range(N):
@@ -631,6 +673,15 @@ def _nstate():
         return int(NSTATE)
     except ImportError:
         return 8
+
+
+def _material_address(upd):
+    """The material kernel ``upd`` (a numba dispatcher compiled for
+    :data:`~solver.fe.element.SIG_UPDATE`) as a first-class function by its compiled address:
+    the same machine code, without numba's per-call lookup of the dispatcher's compile result."""
+    from numba.core.types.function_type import CompileResultWAP
+    cres = upd.overloads.get(tuple(_el.SIG_UPDATE.args)) if hasattr(upd, "overloads") else None
+    return upd if cres is None else CompileResultWAP(cres)
 
 
 class _Engine:

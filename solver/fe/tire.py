@@ -869,7 +869,7 @@ class InflationPressure:
         self.volume = float(self._out[1])
         if self.volume0 is None:
             self.volume0 = self.volume
-        self.resultant = self._out[2:5].copy()
+        self.resultant[:] = self._out[2:5]
         self.p = p
 
     def energy(self):
@@ -924,6 +924,7 @@ class RimTie:
         self.mass = None if mass is None else np.asarray(mass, float).reshape(-1)
         self.work = 0.0
         self.elastic = 0.0
+        self._buf = None                     # scratch of the fused path
 
     @classmethod
     def from_mesh(cls, body, tm, stiffness_ratio=TIE_RATIO, dt=None):
@@ -957,21 +958,33 @@ class RimTie:
                                  f"k dt^2/m = {ratio:.3g} > {4.0 * (1.0 - s * s):.3g}")
         return ratio
 
+    #: Run the springs through the fused kernel :func:`solver.fe.substep.tie_forces` (one compiled
+    #: call; bit-identical to the NumPy path, which ``False`` runs).
+    FUSED = True
+
     def apply(self, t, dt, x, v, f):
         b = self.body
         h = b.move_to(float(t))
         vel = b.pose[12:].copy()
         target = b.c + self.anchor @ b.R.T
-        d = target - x[self.nodes]
-        fn = self.k[:, None] * d
-        np.add.at(f, self.nodes, fn)
-        arm = target - b.c
-        F = np.empty(6)
-        F[:3] = -fn.sum(axis=0)
-        F[3:] = -np.cross(arm, fn).sum(axis=0)
+        if self.FUSED:
+            from .substep import tie_forces
+            if self._buf is None:
+                self._buf = (np.zeros((self.nodes.size, 3)), np.zeros(self.nodes.size), np.empty(6))
+            fn, buf, F = self._buf
+            elastic = tie_forces(x, self.nodes, target, b.c, self.k, f, fn, buf, F)
+        else:
+            d = target - x[self.nodes]
+            fn = self.k[:, None] * d
+            np.add.at(f, self.nodes, fn)
+            arm = target - b.c
+            F = np.empty(6)
+            F[:3] = -fn.sum(axis=0)
+            F[3:] = -np.cross(arm, fn).sum(axis=0)
+            elastic = 0.5 * float(np.sum(self.k * np.sum(d * d, axis=1)))
         self.work -= 0.5 * float((b.force + F) @ vel) * h
         b.force[:] = F
-        self.elastic = 0.5 * float(np.sum(self.k * np.sum(d * d, axis=1)))
+        self.elastic = float(elastic)
         b.set_velocity(float(t), h, float(dt), b.force)
 
     def energy(self):

@@ -579,6 +579,7 @@ class DeformableWheel:
 
     def apply(self, t, dt, x, v, f):
         from ..errors import KimaImpossibleError
+        from .substep import lowest
         b = self.body
         if t <= self.t_hold:
             b.pose[12:] = 0.0
@@ -592,7 +593,7 @@ class DeformableWheel:
             b.pose[14] /= 1.0 + 0.5 * (h + dt) * self.damping / m
             self.damper_work += self.damping * vz * vz * h
         self.t = t
-        self.sinkage = float(-x[self.tread, 2].min())
+        self.sinkage = float(-lowest(x, self.tread, 2))
         if t > self.t_hold and self.sinkage >= self.limit:
             raise KimaImpossibleError(
                 "load_N", f"{self.load:.6g} N is more than the soil carries: the tire sank to the rim "

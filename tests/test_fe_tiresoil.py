@@ -398,3 +398,118 @@ def test_rolling_tire_subcycled_once_is_the_one_step_path_bit_for_bit():
     for k in ("Fx_N", "Fz_N", "My_Nm", "sinkage_m", "omega_rad_s", "x_m"):
         assert np.array_equal(a.history[k], b.history[k]), k
     assert np.abs(a.history["Fz_N"]).max() > 1e3            # the tire reached the soil and carries load
+
+
+# ---- the fused substep providers (solver/fe/substep.py; docs/fe_rolling.md "Run times") ------------
+
+def _set_fused(monkeypatch, on):
+    from solver.fe.explicit import _Substepper
+    from solver.fe.tire import RimTie
+    for cls in (SurfaceContact, RimTie, _Substepper):
+        monkeypatch.setattr(cls, "FUSED", on)
+
+
+def test_pairwise_sum_is_numpys_sum_bit_for_bit():
+    """The fused kernels' sums reproduce np.sum (NumPy's pairwise order) exactly, over the block
+    boundaries (8, 128) and the halving above them, on data spanning ten decades."""
+    from solver.fe.substep import pairwise_sum
+    rng = np.random.default_rng(7)
+    for n in (0, 1, 7, 8, 9, 127, 128, 129, 136, 255, 256, 1000, 3001, 40_003):
+        a = rng.normal(size=n) * 10.0 ** rng.uniform(-5, 5, size=n)
+        assert pairwise_sum(a, 0, n) == np.sum(a), n
+        b = rng.normal(size=(n, 3))
+        assert pairwise_sum(b.ravel(), 0, 3 * n) == np.sum(b), n       # np.sum of an (n, 3) array
+
+
+def test_fused_rim_tie_is_the_numpy_tie_bit_for_bit(monkeypatch):
+    """RimTie.apply through tie_forces equals the NumPy path: nodal forces, the rim's wrench, the
+    stored energy and the rim work, over steps of a spinning, force-controlled rim."""
+    from solver.fe.contact import Motion, RigidBody, Wheel
+    from solver.fe.tire import RimTie
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(300, 3))
+    nodes = np.sort(rng.choice(300, size=150, replace=False))
+    out = {}
+    for on in (False, True):
+        monkeypatch.setattr(RimTie, "FUSED", on)
+        body = RigidBody("rim", Wheel(0.5, 0.2), (0.1, 0.0, 0.6),
+                         motion=Motion(velocity=(0.25, 0, 0, 0, 0.7, 0), free=("z",), mass=100.0,
+                                       load=(0, 0, -1e3, 0, 0, 0)))
+        tie = RimTie(body, nodes, X, np.linspace(1e6, 2e6, nodes.size))
+        x = X.copy()
+        f = np.zeros_like(X)
+        rec = []
+        for k in range(1, 30):
+            x[nodes] += 1e-4 * np.sin(k + X[nodes])          # the tire moving under the rim
+            tie.apply(k * 1e-4, 1e-4, x, np.zeros_like(x), f)
+            rec.append(np.concatenate([body.force, [tie.elastic, tie.work], body.pose]))
+        out[on] = (f, np.array(rec))
+    assert np.array_equal(out[False][0], out[True][0])
+    assert np.array_equal(out[False][1], out[True][1])
+    assert np.abs(out[True][1][:, 2]).max() > 0.0                  # the springs carry load
+
+
+def test_fused_surface_contact_is_the_numpy_contact_bit_for_bit(monkeypatch):
+    """SurfaceContact.apply through surface_step equals the NumPy path (forces on both surfaces,
+    friction, stored energy, work, the reported force and penetration), the tire pressed 30 mm
+    into the tiny soil strip and towed; and its forces sum to zero (Newton's third law)."""
+    from solver.fe.rolling import _soil, rolling_mesh
+    from solver.fe.tire import tire_mesh
+    from solver.fe.tiresoil import append_tire, tire_soil_contact
+    msh = rolling_mesh(0.3, plane_strain=False, preset="tiny")
+    tm = tire_mesh("3d", half_ring=False, half_width=True, inflation=500e3)
+    ts = append_tire(msh, [_soil("test_field", "file")], tm, (0.0, 0.0, tm.geometry.outer_radius - 0.03))
+    model = FEModel(ts.mesh, ts.materials)
+    out = {}
+    for on in (False, True):
+        monkeypatch.setattr(SurfaceContact, "FUSED", on)
+        surf = tire_soil_contact(model)
+        x = ts.mesh.X.copy()
+        v = np.zeros_like(x)
+        v[ts.offset:, 0] = 0.25
+        f = np.zeros_like(x)
+        rec = []
+        for k in range(40):
+            x[ts.offset:, 0] += 0.25 * 1e-4
+            surf.apply(k * 1e-4, 1e-4, x, v, f)
+            e = surf.energy()
+            rec.append([*surf.force, surf.normal_force, surf.max_penetration, surf.n_contact, *e.values()])
+        out[on] = (f, np.array(rec), surf.searches)
+    assert np.array_equal(out[False][0], out[True][0])
+    assert np.array_equal(out[False][1], out[True][1])
+    assert out[False][2] == out[True][2]
+    f, rec, _ = out[True]
+    assert rec[-1, 3] > 1e3 and rec[-1, 5] > 0                       # in contact, carrying load
+    assert np.abs(f.sum(axis=0)).max() < 1e-9 * np.abs(f).sum()
+
+
+def test_fused_substeps_are_the_numpy_substeps_bit_for_bit_on_the_tiny_rolling_model(monkeypatch):
+    """The subcycled deformable tire on the tiny mesh (inflation, load ramp, a few millimetres of
+    towing; 4 substeps per soil step) run with the fused substep path and with the NumPy path:
+    displacements, velocities, stresses, states and every history channel of the engine (forces,
+    energies, the providers' columns) are identical; the energy balance closes as before."""
+    import solver.fe.rolling as rolling
+    runs = {}
+    real_run = rolling.run
+
+    def capture(model, settings):
+        res = real_run(model, settings)
+        runs[on] = res
+        return res
+
+    monkeypatch.setattr(rolling, "run", capture)
+    kw = dict(soil="test_field", load=34e3, slip=None, plane_strain=False, deformable=True, inflation=500e3,
+              mesh="tiny", travel=0.003, load_time=0.02, ramp_time=0.01, progress=False, history_points=200,
+              window=0.003, mass_scaling_dt=2.2e-4, subcycle=4, tire_dt=5.5e-5)
+    for on in (False, True):
+        _set_fused(monkeypatch, on)
+        rolling.roll(name=f"fused_{on}", **kw)
+    a, b = runs[False], runs[True]
+    assert a.substeps == b.substeps == 4 * a.n_steps > 0
+    for k in ("u", "v", "sig", "state"):
+        assert np.array_equal(getattr(a, k), getattr(b, k)), k
+    assert set(a.history) == set(b.history)
+    for k in a.history:
+        assert np.array_equal(a.history[k], b.history[k], equal_nan=True), k
+    assert np.abs(a.history["wheel_F_z_N"]).max() > 1e3              # the tire carries load on the soil
+    assert b.energies["balance_error"] < 0.05

@@ -257,3 +257,30 @@ def test_deformable_runs_physics():
         assert all(fx[a] < fx[b] for a, b in zip(s, s[1:])), (p, fx)
 
 
+
+
+# ---- the lateral mesh / travel check (solver/data/mf_fe_lateral_check.csv) ------------------------
+
+LAT_CHECK = DATA_DIR / "mf_fe_lateral_check.csv"
+
+
+def test_lateral_check_reproduces_the_tables_runs_and_its_physics():
+    """The check's tiny 0.3 m runs are the table's own runs (same code path, same settings: every
+    channel equal to the shipped sweep's row), and every check run carries the load, has Fy opposing
+    the slip angle and growing with it (docs/fe_rolling.md, "Lateral mesh and travel check")."""
+    check = _rows(LAT_CHECK)
+    sweep = {(float(r["load_N"]), float(r["slip_angle_deg"])): r for r in _rows(SWEEP)
+             if float(r["slip"]) == 0.0 and float(r["slip_angle_deg"]) > 0}
+    base = [r for r in check if r["mesh"] == "tiny" and float(r["travel_m"]) == 0.3]
+    assert len(base) == 2
+    for r in base:
+        ref = sweep[(float(r["load_N"]), float(r["slip_angle_deg"]))]
+        for c in ("Fx_N", "Fy_N", "Mz_Nm", "My_Nm", "sinkage_m", "Fz_N"):
+            assert float(r[c]) == pytest.approx(float(ref[c]), rel=1e-8, abs=1e-6), c
+    for (mesh, travel) in {(r["mesh"], r["travel_m"]) for r in check}:
+        runs = sorted((r for r in check if (r["mesh"], r["travel_m"]) == (mesh, travel)),
+                      key=lambda r: float(r["slip_angle_deg"]))
+        fy = [float(r["Fy_N"]) for r in runs]
+        assert all(f < 0 for f in fy) and fy[1] < fy[0], (mesh, travel, fy)
+        for r in runs:
+            assert float(r["Fz_N"]) == pytest.approx(float(r["load_N"]), rel=0.02)

@@ -36,6 +36,7 @@ stops with :class:`~solver.errors.FEInstabilityError` naming the step, time
 and element; the history CSV and field frames written so far stay on disk.
 """
 
+import contextlib
 import math
 import os
 import sys
@@ -493,15 +494,19 @@ class _Substepper:
         self.upd_tail = _material_address(eng.upd) if self.fused else eng.upd
         self._threads = None
 
-    def _one_thread(self):
-        """Run the tail on one thread until :meth:`_restore_threads` (fused path only)."""
-        if self.fused and self._threads is None:
-            self._threads = numba.get_num_threads()
-            if self._threads != 1:
-                numba.set_num_threads(1)
-
-    def _restore_threads(self):
-        if self._threads is not None:
+    @contextlib.contextmanager
+    def _tail_threads(self):
+        """Run the tail on one thread inside the block (fused path only); reentrant: a nested
+        block leaves the setting to the outer one."""
+        if not self.fused or self._threads is not None:
+            yield
+            return
+        self._threads = numba.get_num_threads()
+        if self._threads != 1:
+            numba.set_num_threads(1)
+        try:
+            yield
+        finally:
             if self._threads != 1:
                 numba.set_num_threads(self._threads)
             self._threads = None
@@ -533,13 +538,7 @@ class _Substepper:
         cn[N_DTPREV] = self.dtp_t
         cn[N_DT] = h
         cn[N_ADVANCE] = 0.0 if finish else 1.0
-        if j == 0:
-            self._one_thread()
-            try:
-                ke, dw, dd = nodal_update(self.nodal[1], self.forces[1], self.bc[1], cn)
-            finally:
-                self._restore_threads()
-        else:
+        with self._tail_threads():
             ke, dw, dd = nodal_update(self.nodal[1], self.forces[1], self.bc[1], cn)
         E["external_work"] += dw
         E["rayleigh"] += dd
@@ -553,11 +552,8 @@ class _Substepper:
         and substep providers at each substep, the nodal passes of substeps 1 ... N-1, and the
         main part's share of the substep providers' forces averaged. Returns the first bad
         element or -1."""
-        self._one_thread()
-        try:
+        with self._tail_threads():
             return self._advance_tail(t, dt, E)
-        finally:
-            self._restore_threads()
 
     def _advance_tail(self, t, dt, E):
         N = self.sub.factor

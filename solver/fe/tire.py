@@ -50,6 +50,7 @@ from .contact import Motion, Plate, RigidBody, RigidContact, node_penalty_stiffn
 from .explicit import ExplicitSettings, FEModel, run
 from .material import neo_hookean, neo_hookean_c10, neo_hookean_cords, wave_modulus
 from .mesh import Mesh, graded_axis, hex_volumes
+from .substep import tie_forces
 
 __all__ = ["TireGeometry", "TireMesh", "TireSpec", "tire_mesh", "tire_materials", "cord_membrane_stiffness",
            "InflationPressure", "RimTie", "PlateTestResult", "plate_test", "seed_deflection",
@@ -968,7 +969,6 @@ class RimTie:
         vel = b.pose[12:].copy()
         target = b.c + self.anchor @ b.R.T
         if self.FUSED:
-            from .substep import tie_forces
             if self._buf is None:
                 self._buf = (np.zeros((self.nodes.size, 3)), np.zeros(self.nodes.size), np.empty(6))
             fn, buf, F = self._buf

@@ -24,11 +24,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._io import read_commented_csv
-from ..errors import KimaValueError
+from ..errors import KimaImpossibleError, KimaValueError
 from ..model import check_finite
 from .contact import Motion, Plate, RigidBody, SurfaceContact, _pos
 from .explicit import ExplicitSettings, FEModel, run
 from .mesh import Mesh, box_mesh, graded_axis
+from .substep import lowest
 
 __all__ = ["outer_surface", "TireOnSoil", "append_tire", "tire_soil_contact", "SinkingResult3D",
            "static_sinking_3d", "plot_sinking_3d", "sinking_campaign", "rim_tie", "measured_static_tests",
@@ -578,8 +579,6 @@ class DeformableWheel:
         self.t = 0.0
 
     def apply(self, t, dt, x, v, f):
-        from ..errors import KimaImpossibleError
-        from .substep import lowest
         b = self.body
         if t <= self.t_hold:
             b.pose[12:] = 0.0

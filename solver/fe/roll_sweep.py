@@ -25,9 +25,10 @@ import sys
 from pathlib import Path
 
 from ..errors import KimaImpossibleError, KimaValueError
-from ..model import check_finite
+from ..model import Tire, check_finite
 from .rolling import FLOWS, MESH_PRESETS, check_slip_angle, roll, roll_task, spin_rate
 from .sweep import atomic_write, run_sweep
+from .tire import MASS_SCALING_3D
 
 __all__ = ["sweep_cases", "rolling_sweep", "COLUMNS", "write_rows", "register_rolling", "passes_task", "passes_sweep",
            "TIRE_MODELS", "RIGID_INFLATION_LABEL_KPA", "DEFORMABLE_RUN"]
@@ -42,11 +43,11 @@ TIRE_MODELS = ("rigid", "deformable")
 
 #: ``inflation_kPa`` of rigid-wheel rows in a campaign file: not a modelled pressure (a rigid wheel has
 #: none) but the label of the MF table node, the Table 4.1 tire's inflation (``Tire.bridgestone_10_00_20``).
-RIGID_INFLATION_LABEL_KPA = 700.0
+RIGID_INFLATION_LABEL_KPA = Tire.bridgestone_10_00_20().inflation_pressure / 1e3
 
 #: The deformable tire's run options in a sweep: the calibrated tire subcycled at its calibrated
 #: mass-scaled step (docs/fe_rolling.md, "Subcycling the tire").
-DEFORMABLE_RUN = dict(deformable=True, subcycle="auto", tire_dt=1e-5)
+DEFORMABLE_RUN = dict(deformable=True, subcycle="auto", tire_dt=MASS_SCALING_3D)
 
 
 def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), tire="rigid", inflations=None, **common):

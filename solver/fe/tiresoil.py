@@ -30,6 +30,7 @@ from .contact import Motion, Plate, RigidBody, SurfaceContact, _pos
 from .explicit import ExplicitSettings, FEModel, run
 from .mesh import Mesh, box_mesh, graded_axis
 from .substep import lowest
+from .tire import MASS_SCALING_3D
 
 __all__ = ["outer_surface", "TireOnSoil", "append_tire", "tire_soil_contact", "SinkingResult3D",
            "static_sinking_3d", "plot_sinking_3d", "sinking_campaign", "rim_tie", "measured_static_tests",
@@ -733,9 +734,9 @@ def tread_deflection(res, ts):
 #: Settings of the deformable tire's towed tests (docs/fe_rolling.md "The towed tests"): the calibrated
 #: tire subcycled (22 substeps of its calibrated mass-scaled step 1e-5 s per soil step of 2.2e-4 s,
 #: the soil's factor-40 rule), the tiny mesh (40 mm under the track) and 0.2 m of travel after the
-#: ramps: what the shared machine allowed.
-TOWED_DEFAULTS = dict(mesh="tiny", travel=0.2, mass_scaling_dt=2.2e-4, subcycle="auto", tire_dt=1e-5, load_time=0.15,
-                      ramp_time=0.1)
+#: ramps: the cheap default; the documented tests pass `mesh="coarse", travel=1.0`.
+TOWED_DEFAULTS = dict(mesh="tiny", travel=0.2, mass_scaling_dt=2.2e-4, subcycle="auto", tire_dt=MASS_SCALING_3D,
+                      load_time=0.15, ramp_time=0.1)
 
 
 def towed_test(load, inflation, out, **kw):

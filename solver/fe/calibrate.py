@@ -46,6 +46,7 @@ from ..errors import KimaError, KimaFileError, KimaModeError, KimaValueError
 from ..model import Soil
 from . import fit as F
 from . import virtual_tests as VT
+from .soilfile import FE_SOIL_FILES
 from .sweep import atomic_write, code_version, connect, run_sweep
 
 __all__ = ["Plan", "PLANS", "SHIPPED_SOILS_FE", "calibrate", "plan_cases", "load_soil_input", "fit_cycles", "mesh_study", "mesh_report",
@@ -59,9 +60,8 @@ SEED_PRESSURES = (100e3, 120e3, 140e3, 160e3, 180e3, 200e3)
 PLATE_LENGTH = 0.28
 #: Default FE soil: the test-field soil (seed Table 6.6) shipped by the FE material module.
 DEFAULT_SOIL_FE = DATA_DIR / "fe" / "test_field_soil.toml"
-#: Shipped FE soils by name (``--soil-fe test_field`` or ``chapter5``).
-SHIPPED_SOILS_FE = {"test_field": DATA_DIR / "fe" / "test_field_soil.toml",
-                    "chapter5": DATA_DIR / "fe" / "chapter5_soil.toml"}
+#: Shipped FE soils by name (``--soil-fe test_field``, ``test_field_mc`` or ``chapter5``).
+SHIPPED_SOILS_FE = {k: DATA_DIR / "fe" / v for k, v in FE_SOIL_FILES.items()}
 
 
 @dataclass(frozen=True)

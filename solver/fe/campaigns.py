@@ -84,7 +84,7 @@ def _seed_rolling_tests():
 
 
 def rolling_tests(out, mesh="coarse", plane_strain=False, mass_scaling_dt=4e-4, flow="file", travel=1.0,
-                  progress=True, **run):
+                  progress=True, soil="test_field", **run):
     """The four towed rolling tests of seed ch. 6.4.2 with the rigid wheel on the test-field soil.
 
     Parameters
@@ -102,6 +102,9 @@ def rolling_tests(out, mesh="coarse", plane_strain=False, mass_scaling_dt=4e-4, 
         Flow rule of the soil file (``"file"``: the file's).
     travel : float
         Travel after the ramps [m].
+    soil : str
+        The test-field FE soil: ``"test_field"`` (Table 6.6 as d, beta) or ``"test_field_mc"``
+        (Table 6.6 as Mohr-Coulomb, docs/fe_materials.md).
     **run
         Further :func:`solver.fe.rolling.roll` arguments.
 
@@ -116,13 +119,14 @@ def rolling_tests(out, mesh="coarse", plane_strain=False, mass_scaling_dt=4e-4, 
     for ld in sorted({t.load_N for t in tests}):
         kind = "ps" if plane_strain else "3d"
         try:
-            runs[ld] = roll(soil="test_field", flow=flow, load=ld, slip=None, travel=travel, mesh=mesh,
+            runs[ld] = roll(soil=soil, flow=flow, load=ld, slip=None, travel=travel, mesh=mesh,
                             plane_strain=plane_strain, mass_scaling_dt=mass_scaling_dt, out=out,
-                            name=f"towed_{ld / 1e3:.0f}kN_{kind}_{mesh}", progress=progress, **run)
+                            name=f"towed_{ld / 1e3:.0f}kN_{kind}_{mesh}{'' if soil == 'test_field' else '_' + str(soil)}",
+                            progress=progress, **run)
         except Exception as exc:            # a failed run is a row with its status, not a crash
             runs[ld] = exc
     rows = []
-    model = (f"rigid wheel, {'plane strain' if plane_strain else '3-D half strip'} ({mesh}), test-field soil, "
+    model = (f"rigid wheel, {'plane strain' if plane_strain else '3-D half strip'} ({mesh}), test-field soil {soil}, "
              f"flow {flow}, mass scaling {mass_scaling_dt}")
     for t in tests:
         r = runs[t.load_N]

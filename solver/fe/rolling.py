@@ -346,13 +346,13 @@ def steady_state(x, channels, window, load, tol_force=0.05, tol_sinkage=0.002):
 def _soil(soil, flow="associated"):
     """The soil material; FE soil files get the flow rule ``flow`` (``"file"``: the file's)."""
     from .material import Material
-    from .soilfile import FESoil, load_fe_soil
+    from .soilfile import FE_SOIL_FILES, FESoil, load_fe_soil
     if isinstance(soil, Material):
         return soil
-    if soil is None or soil == "test_field":
-        fes = FESoil.test_field()
-    elif soil == "chapter5":
-        fes = FESoil.chapter5()
+    if soil is None:
+        soil = "test_field"
+    if isinstance(soil, str) and soil in FE_SOIL_FILES:
+        fes = load_fe_soil(FE_SOIL_FILES[soil])
     elif isinstance(soil, (str, Path)):
         fes = load_fe_soil(soil)
     elif isinstance(soil, FESoil):

@@ -26,12 +26,74 @@ from ..errors import KimaError, KimaFileError, KimaValueError
 from ..model import check_finite
 from .material import NHARD, mdpc
 
-__all__ = ["FESoil", "load_fe_soil", "FE_SOIL_FILES"]
+__all__ = ["FESoil", "load_fe_soil", "FE_SOIL_FILES", "drucker_prager_from_mohr_coulomb", "MC_MATCHES"]
 
 #: The shipped FE soil files (in ``solver/data/fe/``).
-FE_SOIL_FILES = {"chapter5": "chapter5_soil.toml", "test_field": "test_field_soil.toml"}
+FE_SOIL_FILES = {"chapter5": "chapter5_soil.toml", "test_field": "test_field_soil.toml",
+                 "test_field_mc": "test_field_soil_mc.toml"}
+
+#: The Mohr-Coulomb -> Drucker-Prager matches of :func:`drucker_prager_from_mohr_coulomb`.
+MC_MATCHES = ("plane_strain", "triaxial_compression")
 
 _FE_DIR = DATA_DIR / "fe"
+
+
+def drucker_prager_from_mohr_coulomb(cohesion, friction_angle, dilatancy_angle=None, match="plane_strain"):
+    """Drucker-Prager d, beta (and psi) matching Mohr-Coulomb c, phi (and psi) (SI, radians).
+
+    The MDPC shear surface is the Drucker-Prager line q = d + p tan(beta) (K = 1, seed eq. 5.6);
+    a triaxial test reports the Mohr-Coulomb c, phi. Two standard matches (docs/fe_materials.md,
+    "Reading Table 6.6 as Mohr-Coulomb"):
+
+    * ``"triaxial_compression"``: the cone through the Mohr-Coulomb compression meridian,
+      tan(beta) = 6 sin(phi) / (3 - sin(phi)), d = 6 c cos(phi) / (3 - sin(phi));
+    * ``"plane_strain"`` (associated-flow match): the same collapse load in plane strain,
+      tan(beta) = 3 sqrt(3) tan(phi) / sqrt(9 + 12 tan^2(phi)), d = 3 sqrt(3) c / sqrt(9 + 12 tan^2(phi)).
+
+    The dilatancy angle psi is mapped like phi (the same meridian or plane-strain relation).
+
+    Parameters
+    ----------
+    cohesion : float
+        Mohr-Coulomb c [Pa], >= 0.
+    friction_angle : float
+        Mohr-Coulomb phi [rad], in (0, pi/2).
+    dilatancy_angle : float or None
+        Mohr-Coulomb psi [rad], in [0, phi]; None: not mapped.
+    match : str
+        One of :data:`MC_MATCHES`.
+
+    Returns
+    -------
+    tuple of float
+        (d [Pa], beta [rad], psi_DP [rad] or None).
+
+    >>> d, b, _ = drucker_prager_from_mohr_coulomb(10e3, math.radians(30.0), match="triaxial_compression")
+    >>> round(d / 1e3, 3), round(math.tan(b), 3)      # 6 c cos30 / 2.5, 6 sin30 / 2.5
+    (20.785, 1.2)
+    """
+    if match not in MC_MATCHES:
+        raise KimaValueError("match", f"must be one of {MC_MATCHES}, got {match!r}")
+    c = check_finite("cohesion", cohesion)
+    phi = check_finite("friction_angle", friction_angle)
+    if c < 0.0:
+        raise KimaValueError("cohesion", f"must be >= 0 Pa, got {c}")
+    if not 0.0 < phi < 0.5 * math.pi:
+        raise KimaValueError("friction_angle", f"must be in (0, pi/2) rad, got {phi}")
+    if dilatancy_angle is not None:
+        dilatancy_angle = check_finite("dilatancy_angle", dilatancy_angle)
+        if not 0.0 <= dilatancy_angle <= phi:
+            raise KimaValueError("dilatancy_angle", f"must be in [0, friction_angle] rad, got {dilatancy_angle}")
+
+    def slope(a):               # tan(beta) of a Mohr-Coulomb angle a, and the factor on c
+        if match == "triaxial_compression":
+            return 6.0 * math.sin(a) / (3.0 - math.sin(a)), 6.0 * math.cos(a) / (3.0 - math.sin(a))
+        root = math.sqrt(9.0 + 12.0 * math.tan(a) ** 2)
+        return 3.0 * math.sqrt(3.0) * math.tan(a) / root, 3.0 * math.sqrt(3.0) / root
+
+    tb, fc = slope(phi)
+    psi = None if dilatancy_angle is None else math.atan(slope(dilatancy_angle)[0])
+    return c * fc, math.atan(tb), psi
 
 #: suffixed key -> (SI key, factor)
 _UNIT_KEYS = {
@@ -189,6 +251,12 @@ class FESoil:
     def chapter5(cls):
         """The chapter-5 FE soil, seed Tables 5.7 and 5.8 (``data/fe/chapter5_soil.toml``)."""
         return load_fe_soil(_FE_DIR / FE_SOIL_FILES["chapter5"])
+
+    @classmethod
+    def test_field_mc(cls):
+        """The test-field soil with Table 6.6's c, phi read as Mohr-Coulomb and matched in plane
+        strain (``data/fe/test_field_soil_mc.toml``, docs/fe_materials.md)."""
+        return load_fe_soil(_FE_DIR / FE_SOIL_FILES["test_field_mc"])
 
     @classmethod
     def test_field(cls):

@@ -497,9 +497,12 @@ def plot_sinking_3d(results, path, measured=None):
     return path
 
 
-def sinking_campaign(out, inflations=(500e3, 700e3), table_loads=(45e3,), field_loads=(20e3, 30e3, 40e3), **kw):
+def sinking_campaign(out, inflations=(500e3, 700e3), table_loads=(45e3,), field_loads=(20e3, 30e3, 40e3),
+                     field_soil="test_field", with_table=True, **kw):
     """The static sinking tests in 3-D: Table 5.10 (chapter-5 soil, one loading leg per pressure)
-    and ch. 6.4.1 (test-field soil, load-unload cycles at ``field_loads``).
+    and ch. 6.4.1 (test-field soil ``field_soil``, load-unload cycles at ``field_loads``; default
+    ``"test_field"``, ``"test_field_mc"``: Table 6.6 read as Mohr-Coulomb). ``with_table=False``
+    skips the Table 5.10 runs.
 
     Writes ``sinking_table510.csv`` (load, sinkage, deflection and the seed's laws),
     ``sinking_field.csv`` (per load: the footprint depth against the measured and the seed's FE
@@ -517,7 +520,7 @@ def sinking_campaign(out, inflations=(500e3, 700e3), table_loads=(45e3,), field_
     out.mkdir(parents=True, exist_ok=True)
     table, field_runs = [], []
     rows_t, rows_f = [], []
-    for p in inflations:
+    for p in (inflations if with_table else ()):
         r = static_sinking_3d(p, loads=table_loads, soil="chapter5", unload=False, out=out,
                               name=f"sinking_chapter5_{p / 1e3:.0f}kPa", **kw)
         table.append(r)
@@ -527,11 +530,12 @@ def sinking_campaign(out, inflations=(500e3, 700e3), table_loads=(45e3,), field_
                 rows_t.append(dict(inflation_kPa=p / 1e3, load_kN=F / 1e3, sinkage_mm=1e3 * s,
                                    seed_sinkage_mm=1e3 * seed_soil_sinkage(F, p), deflection_mm=1e3 * d,
                                    seed_deflection_mm=1e3 * seed_deflection(F, p)))
-    plot_sinking_3d(table, out / "sinking_table510.png")
+    if with_table:
+        plot_sinking_3d(table, out / "sinking_table510.png")
     meas = measured_static_tests()
     for p in inflations:
-        r = static_sinking_3d(p, loads=field_loads, soil="test_field", unload=True, out=out,
-                              name=f"sinking_test_field_{p / 1e3:.0f}kPa", **kw)
+        r = static_sinking_3d(p, loads=field_loads, soil=field_soil, unload=True, out=out,
+                              name=f"sinking_{field_soil if isinstance(field_soil, str) else 'field'}_{p / 1e3:.0f}kPa", **kw)
         field_runs.append(r)
         for c in r.cycles:
             m = meas.get((c["target_N"], p))
@@ -751,14 +755,17 @@ def towed_test(load, inflation, out, **kw):
         Gauge pressure [Pa].
     out : str or Path
         Folder for the run's history CSV and PNG (``towed_<load>kN_<p>kPa_deformable``).
+    **kw
+        Overrides of :data:`TOWED_DEFAULTS` and further :func:`~solver.fe.rolling.roll` arguments;
+        ``soil`` (default ``"test_field"``; ``"test_field_mc"``: Table 6.6 read as Mohr-Coulomb).
     """
     from .campaigns import _seed_rolling_tests
     from .rolling import roll
-    args = dict(TOWED_DEFAULTS)
+    args = dict(TOWED_DEFAULTS, soil="test_field")
     args.update(kw)
     ref = {(t.load_N, t.inflation_Pa): t for t in _seed_rolling_tests()}.get((float(load), float(inflation)))
     name = f"towed_{load / 1e3:.0f}kN_{inflation / 1e3:.0f}kPa_deformable"
-    r = roll(soil="test_field", load=load, slip=None, plane_strain=False, deformable=True, inflation=inflation,
+    r = roll(load=load, slip=None, plane_strain=False, deformable=True, inflation=inflation,
              out=out, name=name, **args)
     fx = -r.steady["Fx_N"]
     row = dict(load_N=float(load), inflation_kPa=inflation / 1e3, mesh=args["mesh"], travel_m=args["travel"], Fx_fe_N=fx, rut_fe_m=r.rut_depth_m,
@@ -767,6 +774,8 @@ def towed_test(load, inflation, out, **kw):
                energy_balance_error=r.params["energy_balance_error"],
                kinetic_to_internal=r.params["kinetic_to_internal"], subcycle=r.params["subcycle"],
                substeps=r.params["substeps"], tire_dt=r.params["tire_dt"])
+    soil = args["soil"]
+    row["soil"] = soil if isinstance(soil, str) else getattr(soil, "name", type(soil).__name__)
     if ref is not None:
         row.update(Fx_measured_N=ref.Fx_measured_N, Fx_seed_fe_N=ref.Fx_fe_N,
                    rut_measured_m=ref.rut_depth_measured_m, rut_seed_fe_m=ref.rut_depth_fe_m,
@@ -837,6 +846,9 @@ def register_tiresoil(sub):
                    "'auto' (the soil's step over --tire-dt) or 'none' (one global step at the soil's 2.2e-4 s)")
     p.add_argument("--tire-dt", type=float, default=TOWED_DEFAULTS["tire_dt"],
                    help="the subcycled tire's mass-scaling step [s] (default: its calibrated 1e-5 s)")
+    p.add_argument("--soil-fe", default="test_field", metavar="SOIL",
+                   help="test-field FE soil of the towed tests and of the ch. 6.4.1 sinking: test_field (Table 6.6 "
+                        "as d, beta; default), test_field_mc (Table 6.6 as Mohr-Coulomb, plane-strain match) or a file")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.set_defaults(func=_cli_tiresoil)
 
@@ -850,7 +862,7 @@ def _cli_tiresoil(args):
         raise KimaValueError("--sinking/--towed", "choose at least one of them")
     if args.sinking:
         print("3-D static sinking campaign ...", file=sys.stderr)
-        r = sinking_campaign(args.out, inflations=tuple(args.inflation))
+        r = sinking_campaign(args.out, inflations=tuple(args.inflation), field_soil=args.soil_fe)
         for row in r["rows_table"] + r["rows_field"]:
             print(", ".join(f"{k} {v:.4g}" for k, v in row.items()))
     if args.towed:
@@ -871,7 +883,8 @@ def _cli_tiresoil(args):
             if t.inflation_Pa not in args.inflation:
                 continue
             print(f"towed test {t.load_N / 1e3:.0f} kN, {t.inflation_Pa / 1e3:.0f} kPa ...", file=sys.stderr)
-            rows.append(towed_test(t.load_N, t.inflation_Pa, args.out, mesh=args.mesh, travel=args.travel, **sub))
+            rows.append(towed_test(t.load_N, t.inflation_Pa, args.out, mesh=args.mesh, travel=args.travel,
+                                   soil=args.soil_fe, **sub))
         if rows:
             towed_tests_table(rows, args.out)
     return 0

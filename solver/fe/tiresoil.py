@@ -533,9 +533,11 @@ def sinking_campaign(out, inflations=(500e3, 700e3), table_loads=(45e3,), field_
     if with_table:
         plot_sinking_3d(table, out / "sinking_table510.png")
     meas = measured_static_tests()
+    label = Path(field_soil).stem if isinstance(field_soil, (str, Path)) and Path(field_soil).suffix else \
+        field_soil if isinstance(field_soil, str) else "field"
     for p in inflations:
         r = static_sinking_3d(p, loads=field_loads, soil=field_soil, unload=True, out=out,
-                              name=f"sinking_{field_soil if isinstance(field_soil, str) else 'field'}_{p / 1e3:.0f}kPa", **kw)
+                              name=f"sinking_{label}_{p / 1e3:.0f}kPa", **kw)
         field_runs.append(r)
         for c in r.cycles:
             m = meas.get((c["target_N"], p))

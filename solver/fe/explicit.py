@@ -28,7 +28,9 @@ in the nodal displacement increments), ``internal`` (stress work + hourglass),
 ``hourglass``, ``kinetic``, ``viscous`` (bulk viscosity + Rayleigh), the
 providers' own energies, and the balance error
 ``|W_ext + T_0 - (internal + kinetic + viscous)| / max(W_ext + T_0, internal
-+ kinetic + viscous)``.
++ kinetic + viscous)``; with variable mass scaling (``mass_rescale_interval``) the
+kinetic energy its momentum-conserving mass increases remove, ``mass_scaling``, is
+added to the right-hand side (:class:`_MassRescaler`).
 
 A run that goes unstable (an inverted element, a non-finite stress or
 velocity, kinetic energy above ``blowup_factor`` times the energy put in)
@@ -54,7 +56,8 @@ from . import element as _el
 from .mesh import Mesh
 
 __all__ = ["ExplicitSettings", "FEModel", "FEResult", "run", "require_unscaled",
-           "nodal_update", "default_threads", "DOFS", "Subcycle"]
+           "nodal_update", "default_threads", "DOFS", "Subcycle", "rescale_factors",
+           "MASS_SCALE_MAX", "RESCALE_RTOL"]
 
 #: degree-of-freedom names and indices
 DOFS = {"x": 0, "y": 1, "z": 2}
@@ -62,6 +65,15 @@ _PLANES = {"xmin": 0, "xmax": 0, "ymin": 1, "ymax": 1, "zmin": 2, "zmax": 2}
 
 #: Meshes with fewer elements run the kernels on one thread by default.
 PARALLEL_MIN_ELEMENTS = 20_000
+
+#: Default cap on an element's mass-scaling factor under variable mass scaling
+#: (``ExplicitSettings.mass_scale_max``): the factor-40 rule of docs/fe_rolling.md ("Run times",
+#: the mass-scaling study), applied per element.
+MASS_SCALE_MAX = 40.0
+
+#: Variable mass scaling raises an element only when its step is more than this fraction below
+#: the target (so that round-off and the bulk-viscosity term's flicker do not count as events).
+RESCALE_RTOL = 1e-3
 
 # nodal control vector indices
 N_DTPREV, N_DT, N_ALPHA, N_ADVANCE = range(4)
@@ -191,6 +203,20 @@ class ExplicitSettings:
         Kinetic energy above this multiple of the energy put in stops the run.
     max_steps : int
         Step limit (a run needing more is refused before it starts).
+    mass_rescale_interval : int or None
+        Variable mass scaling (docs/fe.md "Variable mass scaling"): every this many steps,
+        each element of the main part (the whole model, or the part before a subcycled
+        tail) whose current stable step, at its current scaled mass, is below
+        ``mass_scaling_dt`` by more than :data:`RESCALE_RTOL` gets its factor raised so that
+        it meets the target again (never lowered, at most ``mass_scale_max``); the nodal
+        masses of its nodes are lumped again and their momentum kept (``v' = v m / m'``).
+        Needs ``mass_scaling_dt``. None or 0: off (the factors of the start only; the run
+        is then exactly the run without this setting).
+    mass_scale_max : float
+        Largest element factor variable mass scaling may set [-] (default
+        :data:`MASS_SCALE_MAX`, the factor-40 rule per element; ``inf``: no cap). An element
+        needing more keeps its factor and its falling step sets the run's step, as without
+        rescaling. The factors of the start (``mass_scaling_dt``) are not capped.
     threads : int or None
         numba threads of the element and nodal kernels; default
         :func:`default_threads` (1 below :data:`PARALLEL_MIN_ELEMENTS` elements or on
@@ -218,6 +244,8 @@ class ExplicitSettings:
     blowup_factor: float = 10.0
     max_steps: int = 20_000_000
     threads: int = None
+    mass_rescale_interval: int = None
+    mass_scale_max: float = MASS_SCALE_MAX
 
     def validate(self):
         """Check every field; raise :class:`KimaValueError` naming the first bad one."""
@@ -241,6 +269,15 @@ class ExplicitSettings:
         _num("max_steps", self.max_steps, lo=1)
         if self.threads is not None:
             _num("threads", self.threads, lo=1, hi=numba.config.NUMBA_NUM_THREADS)
+        k = self.mass_rescale_interval
+        if k is not None:
+            if isinstance(k, bool) or _num("mass_rescale_interval", k, lo=0) != int(k):
+                raise KimaValueError("mass_rescale_interval", f"must be an integer number of steps "
+                                     f">= 0 (0 or None: off), got {k!r}")
+            if k and self.mass_scaling_dt is None:
+                raise KimaValueError("mass_rescale_interval", "variable mass scaling needs a target "
+                                     "step: set mass_scaling_dt")
+        _num("mass_scale_max", self.mass_scale_max, lo=1.0, allow_inf=True)
         return self
 
 
@@ -621,6 +658,18 @@ class FEResult:
         hourglass energy sits.
     substeps : int
         Substeps taken by a subcycled partition (:meth:`FEModel.subcycle`; 0 without one).
+    mass_rescale_events : int
+        Variable mass scaling (``mass_rescale_interval``): events that raised at least one
+        element (0 when off). ``mass_scale_factor`` and ``added_mass_fraction`` are then
+        those at the end of the run, and ``energies["mass_scaling"]`` the kinetic energy the
+        momentum-conserving mass increases removed [J].
+    mass_rescale_updates : int
+        Element factor raises over all events.
+    mass_rescaled_elements : int
+        Distinct elements raised at least once.
+    mass_rescale_capped : int
+        Distinct elements that needed more than ``mass_scale_max`` at some event (their step
+        was let fall).
     """
 
     history: dict
@@ -641,6 +690,10 @@ class FEResult:
     element_steps_per_s: float = 0.0
     hourglass_work: np.ndarray = None
     substeps: int = 0
+    mass_rescale_events: int = 0
+    mass_rescale_updates: int = 0
+    mass_rescaled_elements: int = 0
+    mass_rescale_capped: int = 0
 
 
 def require_unscaled(result, purpose="this use"):
@@ -815,6 +868,137 @@ def part_mass_scale(edt, targets, safety):
     return scale
 
 
+def rescale_factors(scale, edt, target, safety, cap=MASS_SCALE_MAX, rtol=RESCALE_RTOL):
+    """Raise mass-scaling factors [-] in place so that each element's step meets a target again
+    (one event of variable mass scaling, docs/fe.md "Variable mass scaling").
+
+    Parameters
+    ----------
+    scale : ndarray (ne,)
+        The elements' current density factors [-], raised in place (never lowered).
+    edt : ndarray (ne,)
+        The elements' current stable steps [s] at their current factors (> 0).
+    target : float
+        Target step [s] (``mass_scaling_dt``).
+    safety : float
+        Time-step safety factor [-]: the run's step is ``safety * edt``.
+    cap : float
+        Largest factor set here [-]; an element needing more gets the cap (if it is above its
+        factor) and is reported in ``capped``.
+    rtol : float
+        An element is raised only if ``safety * edt < target (1 - rtol)``.
+
+    Returns
+    -------
+    (raised, capped) : int arrays
+        The elements whose factor was raised and those that needed more than ``cap``.
+
+    Notes
+    -----
+    The new factor is ``scale (target / (safety edt))^2``: the element step goes with
+    ``1 / c = sqrt(rho s / M)``, so it meets the target exactly when the bulk-viscosity damping
+    ratio xi does not change; in compression xi grows with ``1 / c`` and the step comes out a
+    little short, which the next event corrects. A larger mass never shortens the stable step
+    (``r g(b1 + r k)`` grows with r for ``g(xi) = sqrt(1 + xi^2) - xi``), so the step already
+    chosen stays stable.
+
+    >>> s = np.array([1.0, 1.0, 4.0])
+    >>> raised, capped = rescale_factors(s, np.array([1e-6, 2e-6, 0.5e-6]), 2e-6, 1.0, cap=10.0)
+    >>> s.tolist(), raised.tolist(), capped.tolist()
+    ([4.0, 1.0, 10.0], [0, 2], [2])
+    """
+    low = np.flatnonzero(safety * edt < target * (1.0 - rtol))
+    if low.size == 0:
+        return low, low
+    want = scale[low] * (target / (safety * edt[low])) ** 2
+    new = np.minimum(want, cap)
+    up = new > scale[low]
+    raised = low[up]
+    scale[raised] = new[up]
+    return raised, low[want > cap]
+
+
+class _MassRescaler:
+    """Variable mass scaling of a run's main part (``ExplicitSettings.mass_rescale_interval``).
+
+    :meth:`event` (after a step's element pass and time step): :func:`rescale_factors` on the main
+    part's elements, the masses of their nodes lumped again (each node the sum of its elements'
+    ``rho s V0 / 8`` in element order, as at the start), and the momentum of each of those nodes
+    kept on its free dofs: ``v' = v m / m'`` (a prescribed dof keeps its velocity). The velocities
+    are the half-step ones, v_{n+1/2}; because the forces of the coming nodal pass do not change
+    with the mass (gravity uses the physical mass, Rayleigh damping ``alpha m v`` is a momentum),
+    the node's full-step momentum at t_{n+1} is kept too: ``m' v'_{n+1} = m v_{n+1}``.
+    :meth:`book` (after that nodal pass) returns the kinetic energy this removed from the one
+    the engine reports at t_{n+1}, exactly: per free dof ``(1/2) m v_{n+1}^2 (1 - m/m')
+    = (1/2) m' (m'/m - 1) v'^2_{n+1}`` (>= 0), per prescribed dof ``-(1/2) (m' - m) v^2_{n+1}``
+    (the added mass moving at the imposed velocity: energy put in). The engine books the sum as
+    the ``mass_scaling`` energy on the balance's right-hand side. (The alternative, keeping v,
+    would add momentum and the energy ``(1/2) (m' - m) v^2`` out of nothing.)
+    """
+
+    def __init__(self, eng, s, e1):
+        self.eng = eng
+        self.k = int(s.mass_rescale_interval)
+        self.target, self.safety, self.cap = float(s.mass_scaling_dt), float(s.safety), float(s.mass_scale_max)
+        self.e1 = int(e1)
+        self.conn = eng.model.mesh.conn
+        self.rho = eng.model.props_table[eng.model.mesh.elem_mat, 1]
+        self.events = 0
+        self.updates = 0
+        self.raised = np.zeros(eng.ne, dtype=bool)
+        self.capped = np.zeros(eng.ne, dtype=bool)
+        self.pending = None
+        self.m_phys = float(eng.m_phys.sum())
+        self.max_factor = float(eng.mscale.max())
+        self.added = float(eng.m.sum() / self.m_phys - 1.0)
+
+    def _lump(self, nodes):
+        """Lumped masses [kg] of ``nodes`` from the current factors (as :meth:`_Engine._lump`)."""
+        eng = self.eng
+        a, b = eng.nptr[nodes], eng.nptr[nodes + 1]
+        cnt = b - a
+        first = np.cumsum(cnt) - cnt
+        rows = eng.nent[np.repeat(a - first, cnt) + np.arange(int(cnt.sum()))] // 8
+        return np.add.reduceat(self.rho[rows] * eng.mscale[rows] * eng.v0[rows] / 8.0, first)
+
+    def event(self):
+        eng = self.eng
+        raised, capped = rescale_factors(eng.mscale[:self.e1], eng.edt[:self.e1], self.target,
+                                         self.safety, self.cap)
+        self.capped[capped] = True
+        if raised.size == 0:
+            return
+        self.events += 1
+        self.updates += raised.size
+        self.raised[raised] = True
+        nodes = np.unique(self.conn[raised])
+        m_old = eng.m[nodes]
+        m_new = self._lump(nodes)
+        eng.m[nodes] = m_new
+        v = eng.v[nodes]
+        free = eng.mask[nodes] == 0
+        v[free] = (v * (m_old / m_new)[:, None])[free]
+        eng.v[nodes] = v
+        self.pending = (nodes, m_old, m_new, v, free)
+        self.max_factor = float(eng.mscale.max())
+        self.added = float(eng.m.sum() / self.m_phys - 1.0)
+
+    def book(self, cn):
+        """The kinetic energy [J] the last event removed at the nodal pass just made (``cn``)."""
+        nodes, mo, mn, vo, free = self.pending
+        self.pending = None
+        dtp, dt = cn[N_DTPREV], cn[N_DT]
+        vn = vo + dtp / (dtp + dt) * (self.eng.v[nodes] - vo)     # v'_{n+1}, as nodal_update's
+        dm = (mn - mo)[:, None]
+        w = np.where(free, (mn / mo)[:, None] * dm, -dm)
+        return float(0.5 * np.sum(w * vn * vn))
+
+    def stats(self):
+        return dict(mass_rescale_events=self.events, mass_rescale_updates=self.updates,
+                    mass_rescaled_elements=int(self.raised.sum()),
+                    mass_rescale_capped=int(self.capped.sum()))
+
+
 def thread_cap():
     """The ``KIMA_FE_THREADS`` cap on the engine's default thread count (a large number if unset).
 
@@ -919,6 +1103,11 @@ def _run(model, settings):
     msf = float(eng.mscale.max())
     added = float(eng.m.sum() / eng.m_phys.sum() - 1.0)
     stepper = _Substepper(eng, model, s) if sub is not None else None
+    resc = None
+    if s.mass_rescale_interval:
+        # the main part only: a subcycled tail (the calibrated tire) keeps its factors
+        resc = _MassRescaler(eng, s, eng.ne if sub is None else sub.elem0)
+    eng.rescaler = resc
     dt = min(s.safety * float(eng.edt.min()), s.dt_max) if stepper is None else stepper.dt()
     n_est = s.t_end / dt
     if n_est > s.max_steps:
@@ -936,6 +1125,8 @@ def _run(model, settings):
     e_floor = 1e-12 * float(np.sum(eng.v0 * eng.mwave[model.mesh.elem_mat]))
     E = dict(external_work=0.0, stress_work=0.0, hourglass=0.0, bulk_viscous=0.0,
              rayleigh=0.0, kinetic=ke0)
+    if resc is not None:
+        E["mass_scaling"] = 0.0
     cn = np.zeros(4)
     cn[N_ALPHA] = s.rayleigh_alpha
     hist = {}
@@ -974,6 +1165,8 @@ def _run(model, settings):
             E["kinetic"] = ke
             E["external_work"] += dw
             E["rayleigh"] += dd
+            if resc is not None and resc.pending is not None:
+                E["mass_scaling"] += resc.book(cn)
             if not math.isfinite(ke):
                 nbad = np.flatnonzero(~np.all(np.isfinite(eng.v), axis=1))
                 _stop(writers, hist, eng, n, t, _elem_of_node(model.mesh, nbad[0]
@@ -1026,6 +1219,10 @@ def _run(model, settings):
             rest = s.t_end - t
             if rest < 1.5 * dt:             # land on t_end without a sliver step
                 dt = rest if rest <= dt else 0.5 * rest
+            elif resc is not None and n % resc.k == 0 and n < s.max_steps:
+                # after the step is chosen: a larger mass only lengthens the stable step; the
+                # next nodal pass (never the closing one) books the kinetic energy removed
+                resc.event()
             if bar is not None and t - last_bar > 0.01 * s.t_end:
                 bar.update(t - last_bar)
                 last_bar = t
@@ -1039,13 +1236,19 @@ def _run(model, settings):
     files = writers.finish(eng) if writers is not None else {}
     hist_arr = {k: np.asarray(v) for k, v in hist.items()}
     energies = _energies(eng, E)
+    rstats = {}
+    if resc is not None:
+        mass_scaled = bool(np.any(eng.mscale > 1.0))
+        msf = resc.max_factor
+        added = resc.added
+        rstats = resc.stats()
     return FEResult(history=hist_arr, energies=energies, u=eng.u.copy(), v=eng.v.copy(),
                     sig=eng.sig.copy(), state=eng.state.copy(), n_steps=n, t=t, dt_min=dt_min,
                     dt_last=dtp, mass_scaled=mass_scaled, mass_scale_factor=msf,
                     added_mass_fraction=added, files=files, wall_s=wall,
                     element_steps_per_s=n * eng.ne / wall if wall > 0 else 0.0,
                     hourglass_work=eng.hg[:, _el.HG_WORK].copy(),
-                    substeps=stepper.substeps if stepper is not None else 0)
+                    substeps=stepper.substeps if stepper is not None else 0, **rstats)
 
 
 def _elem_of_node(mesh, node):
@@ -1079,6 +1282,9 @@ def _energies(eng, E):
             out[k] = float(v)
     lhs = E["external_work"] + ke0
     rhs = internal + E["kinetic"] + viscous
+    if "mass_scaling" in E:             # variable mass scaling on (_MassRescaler)
+        out["mass_scaling"] = E["mass_scaling"]
+        rhs += E["mass_scaling"]
     scale = max(abs(lhs), abs(rhs), 1e-300)
     out["balance_error"] = abs(lhs - rhs) / scale
     return out
@@ -1091,6 +1297,10 @@ def _history_row(eng, E, t, n, dt):
               "viscous"):
         row[f"{k}_J"] = en[k]
     row["balance_error"] = en["balance_error"]
+    if "mass_scaling" in en:
+        row["mass_scaling_J"] = en["mass_scaling"]
+        row["mass_scale_max"] = eng.rescaler.max_factor
+        row["added_mass_fraction"] = eng.rescaler.added
     for name, nd, df, value, fld in eng.model.bcs:
         if name:
             r = eng.react[nd].sum(axis=0)

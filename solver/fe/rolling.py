@@ -369,7 +369,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
          tire=None, slip_angle=0.0, full=None, mu=MU_TREAD_SOIL, flow="file", gravity=True, load_time=0.25, ramp_time=0.2, window=None, mass_scaling_dt=None,
          inflation=None, out=None, name="roll", progress=True, history_points=400, tol_force=0.05,
          tol_sinkage=0.002, passes=1, lift_time=0.3, settle_time=0.1, run_out=0.5, deformable=None, subcycle=None,
-         tire_dt=None, **engine):
+         tire_dt=None, mass_rescale_interval=None, mass_scale_max=None, **engine):
     """Roll the rigid wheel (or the deformable tire) over the FE soil bed; histories and steady state.
 
     Parameters
@@ -453,6 +453,15 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         With ``subcycle``: the tire's mass-scaling target [s] (the calibrated tire of
         docs/fe_tire.md is calibrated at :data:`~solver.fe.tire.MASS_SCALING_3D`); None: the
         physical tire at its own stable step.
+    mass_rescale_interval : int, optional
+        Variable mass scaling of the soil (docs/fe.md "Variable mass scaling"): every this many
+        soil steps, the soil elements whose step fell below ``mass_scaling_dt`` get their factor
+        raised to meet it again (momentum kept; a subcycled tire keeps its factors). None (the
+        default) or 0: off, the factors of the start only. The result's ``params`` then also
+        hold the rescaling's counts and the final factor (``mass_rescale_*``).
+    mass_scale_max : float, optional
+        The largest element factor the rescaling may set [-] (default
+        :data:`~solver.fe.explicit.MASS_SCALE_MAX`).
     **engine
         Further :class:`~solver.fe.explicit.ExplicitSettings` fields.
 
@@ -605,10 +614,12 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         from .tiresoil import subcycle_tire
         n_sub, tire_ratio, soil_ratio = subcycle_tire(model, ts, surf, mass_scaling_dt if mass_scaling_dt is not None else safety * dtc,
                               subcycle, tire_dt, safety, msh, mass_scaling_dt)
+    rescale = {k: v for k, v in (("mass_rescale_interval", mass_rescale_interval),
+                                 ("mass_scale_max", mass_scale_max)) if v is not None}
     settings = ExplicitSettings(t_end=t_run, mass_scaling_dt=mass_scaling_dt,
                                 history_interval=(t_run if sched is None else sched.durations[0]) / int(history_points),
                                 output_dir=None, name=name,
-                                progress=progress, **engine)
+                                progress=progress, **engine, **rescale)
     cpu0 = time.process_time()
     try:
         res = run(model, settings)
@@ -668,6 +679,13 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
                   added_mass_fraction=float(res.added_mass_fraction),
                   kinetic_to_internal=float(ke[rolling].max() / max(ie[-1], 1e-30)) if ke.size == t.size else math.nan,
                   energy_balance_error=float(res.energies.get("balance_error", math.nan)))
+    if settings.mass_rescale_interval:          # variable mass scaling on: its record (off: none)
+        params.update(mass_rescale_interval=int(settings.mass_rescale_interval),
+                      mass_scale_max=float(settings.mass_scale_max),
+                      mass_rescale_events=int(res.mass_rescale_events),
+                      mass_rescaled_elements=int(res.mass_rescaled_elements),
+                      mass_rescale_capped=int(res.mass_rescale_capped),
+                      mass_scaling_energy_J=float(res.energies["mass_scaling"]))
     earlier = []
     if sched is not None:
         params.update(passes=passes, lift_time_s=float(lift_time), settle_time_s=float(settle_time))

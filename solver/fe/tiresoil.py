@@ -751,6 +751,11 @@ def towed_test(load, inflation, out, **kw):
         Gauge pressure [Pa].
     out : str or Path
         Folder for the run's history CSV and PNG (``towed_<load>kN_<p>kPa_deformable``).
+    **kw
+        Overrides of :data:`TOWED_DEFAULTS` and further :func:`~solver.fe.rolling.roll`
+        arguments, e.g. ``mass_rescale_interval`` / ``mass_scale_max`` (variable mass scaling
+        of the soil, off by default; docs/fe.md "Variable mass scaling"): the row then also
+        has the final soil factor, the added mass and the rescaling's counts.
     """
     from .campaigns import _seed_rolling_tests
     from .rolling import roll
@@ -767,6 +772,10 @@ def towed_test(load, inflation, out, **kw):
                energy_balance_error=r.params["energy_balance_error"],
                kinetic_to_internal=r.params["kinetic_to_internal"], subcycle=r.params["subcycle"],
                substeps=r.params["substeps"], tire_dt=r.params["tire_dt"])
+    if "mass_rescale_interval" in r.params:       # variable mass scaling on (off: the row as before)
+        row.update({k: r.params[k] for k in ("mass_rescale_interval", "mass_scale_max", "mass_scale_factor",
+                                             "added_mass_fraction", "mass_rescale_events", "mass_rescaled_elements",
+                                             "mass_rescale_capped", "mass_scaling_energy_J", "dt_s", "dt_min_s")})
     if ref is not None:
         row.update(Fx_measured_N=ref.Fx_measured_N, Fx_seed_fe_N=ref.Fx_fe_N,
                    rut_measured_m=ref.rut_depth_measured_m, rut_seed_fe_m=ref.rut_depth_fe_m,

@@ -271,7 +271,7 @@ class ExplicitSettings:
             _num("threads", self.threads, lo=1, hi=numba.config.NUMBA_NUM_THREADS)
         k = self.mass_rescale_interval
         if k is not None:
-            if isinstance(k, bool) or _num("mass_rescale_interval", k, lo=0) != int(k):
+            if isinstance(k, (bool, str)) or _num("mass_rescale_interval", k, lo=0) != int(k):
                 raise KimaValueError("mass_rescale_interval", f"must be an integer number of steps "
                                      f">= 0 (0 or None: off), got {k!r}")
             if k and self.mass_scaling_dt is None:

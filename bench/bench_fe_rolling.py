@@ -9,9 +9,17 @@ and the ratio to the baseline (the tiny mass-scaled slab run made first in the s
    to 1 m from the measured wall time per simulated second (``--full-run`` runs the 1 m);
 3. the four towed tests (seed ch. 6.4.2) on the test-field soil, rigid wheel (see
    ``docs/fe_rolling.md``): against the measured values and the seed's FE;
-4. the mass-scaling study: case 1 on the coarse slab at the targets of ``--ms-study``.
+4. the mass-scaling study: case 1 on the coarse slab at the targets of ``--ms-study``;
+5. variable mass scaling (docs/fe.md "Variable mass scaling"), interleaved in one process at the
+   soil target 2.2e-4 s: the rigid wheel towed on the test-field soil (3-D half strip, coarse mesh,
+   ``--vm-travel`` m) without rescaling (the baseline), rescaled every ``--vm-interval`` steps at the
+   default cap (factor 40) and without a cap; then the deformable tire's tiny-mesh towed run
+   (subcycled calibrated tire, :data:`~solver.fe.tiresoil.TOWED_DEFAULTS`, ``--vm-towed-travel`` m)
+   without and with rescaling (no cap). Prints steps, CPU, the step, the soil's factors and added
+   mass, Fx and sinkage and their differences to the baseline; writes ``variable_mass.png``
+   (the step over time of every run).
 
-    python bench/bench_fe_rolling.py [--cases 1 2 3 4] [--mesh coarse] [--ms 2.2e-4] [--short 0.05] [--out DIR]
+    python bench/bench_fe_rolling.py [--cases 1 2 3 4 5] [--mesh coarse] [--ms 2.2e-4] [--short 0.05] [--out DIR]
 """
 
 import argparse
@@ -41,6 +49,79 @@ def _line(name, r, base, extra=""):
                 load_avg=os.getloadavg()[0])
 
 
+def variable_mass(out, travel=0.1, interval=10, towed_travel=0.005):
+    """Case 5: the runs without and with variable mass scaling, in one process (CPU times)."""
+    import math
+
+    import numpy as np
+
+    import solver.fe.rolling as rolling
+    from solver.fe.tiresoil import TOWED_DEFAULTS
+    runs = {}
+    real = rolling.run
+
+    def capture(model, settings):             # the engine's result, for its step history
+        runs["last"] = real(model, settings)
+        return runs["last"]
+
+    rolling.run = capture
+    rigid = dict(soil="test_field", load=34e3, slip=None, plane_strain=False, mesh="coarse", travel=travel,
+                 mass_scaling_dt=2.2e-4, progress=False)
+    towed = dict(TOWED_DEFAULTS, travel=towed_travel)
+    towed.update(soil="test_field", load=34e3, slip=None, plane_strain=False, deformable=True, inflation=500e3,
+                 progress=False)
+    cases = [("rigid, off", rigid, {}), ("rigid, rescaled, cap 40", rigid, dict(mass_rescale_interval=interval)),
+             ("rigid, rescaled, no cap", rigid, dict(mass_rescale_interval=interval, mass_scale_max=math.inf)),
+             ("towed tire, off", towed, {}),
+             ("towed tire, rescaled, no cap", towed, dict(mass_rescale_interval=interval, mass_scale_max=math.inf))]
+    rep, curves = {}, {}
+    try:
+        for name, kw, extra in cases:
+            r = roll(name=name.replace(", ", "_").replace(" ", "_"), **kw, **extra)
+            fe = runs["last"]
+            p = r.params
+            e0 = fe.mass_rescale_factor
+            row = dict(steps=p["n_steps"], substeps=p["substeps"], cpu_s=p["cpu_s"], dt_mean_s=p["dt_s"],
+                       dt_min_s=p["dt_min_s"], Fx_N=r.steady["Fx_N"], sinkage_m=r.steady["sinkage_m"],
+                       soil_factor=None if e0 is None else e0, balance=p["energy_balance_error"],
+                       soil_added=None if e0 is None else fe.mass_rescale_added_fraction,
+                       events=fe.mass_rescale_events, rescaled=fe.mass_rescaled_elements,
+                       capped=fe.mass_rescale_capped, mass_scaling_J=fe.energies.get("mass_scaling", 0.0))
+            ref = rep.get(name.split(",")[0] + ", off", row)
+            row.update(Fx_vs_off=row["Fx_N"] / ref["Fx_N"] - 1.0,
+                       sinkage_vs_off_mm=1e3 * (row["sinkage_m"] - ref["sinkage_m"]),
+                       cpu_vs_off=row["cpu_s"] / ref["cpu_s"], steps_vs_off=row["steps"] / ref["steps"])
+            rep[name] = row
+            curves[name] = (np.asarray(fe.history["time_s"]), np.asarray(fe.history["dt_s"]))
+            fac = "" if e0 is None else (f", soil factor {e0[0]:.1f} -> {e0[1]:.1f}, added mass "
+                                         f"{row['soil_added'][0]:.2f} -> {row['soil_added'][1]:.2f}, {row['events']} "
+                                         f"events, {row['rescaled']} elements raised, {row['capped']} capped")
+            print(f"{name}: {row['steps']} steps ({row['substeps']} substeps), cpu {row['cpu_s']:.1f} s "
+                  f"({row['cpu_vs_off']:.2f} x off), dt mean {row['dt_mean_s']:.3e} s min {row['dt_min_s']:.3e} s, "
+                  f"Fx {row['Fx_N']:.0f} N ({100 * row['Fx_vs_off']:+.2f} %), sinkage "
+                  f"{1e3 * row['sinkage_m']:.2f} mm ({row['sinkage_vs_off_mm']:+.3f} mm){fac}, balance "
+                  f"{row['balance']:.1e}", flush=True)
+    finally:
+        rolling.run = real
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for name, (t, dt) in curves.items():
+        keep = dt > 0.0
+        ax.plot(t[keep][:-2], 1e4 * dt[keep][:-2], label=name, ls="--" if "off" in name else "-")
+    ax.axhline(2.2, color="k", lw=0.8, ls=":", label="target 2.2e-4 s")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("soil step dt [1e-4 s]")
+    ax.set_title("Variable mass scaling: the soil's step during towed runs (34 kN, test-field soil)")
+    ax.legend(fontsize=8, loc="lower left")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(Path(out) / "variable_mass.png", dpi=110)
+    plt.close(fig)
+    return rep
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", type=int, nargs="*", default=[1, 2])
@@ -53,6 +134,9 @@ def main(argv=None):
     ap.add_argument("--full-run", action="store_true", help="case 2: the whole 1 m run")
     ap.add_argument("--plane-strain3", action="store_true", help="case 3 on the plane-strain slab (default 3-D)")
     ap.add_argument("--flow", default="file", help="case 3 flow rule")
+    ap.add_argument("--vm-travel", type=float, default=0.1, help="case 5: travel of the rigid-wheel runs [m]")
+    ap.add_argument("--vm-towed-travel", type=float, default=0.005, help="case 5: travel of the tire runs [m]")
+    ap.add_argument("--vm-interval", type=int, default=10, help="case 5: steps between rescaling events")
     ap.add_argument("--out", default="bench_fe_rolling_out")
     a = ap.parse_args(argv)
     out = Path(a.out)
@@ -93,6 +177,8 @@ def main(argv=None):
             r = roll(soil="chapter5", load=34e3, slip=0.2, travel=1.0, mesh="coarse", plane_strain=True,
                      mass_scaling_dt=_ms(m), progress=False, out=out, name=f"ms_study_{m}")
             rep["mass_scaling"][m] = _line(f"mass scaling {m}, coarse slab, slip 0.2, 1 m", r, base)
+    if 5 in a.cases:
+        rep["variable_mass"] = variable_mass(out, a.vm_travel, a.vm_interval, a.vm_towed_travel)
     (out / "bench_fe_rolling.json").write_text(json.dumps(rep, indent=1, default=float))
     print(f"total {time.perf_counter() - t0:.0f} s")
 

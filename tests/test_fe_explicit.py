@@ -448,6 +448,11 @@ def test_rescaling_leaves_a_subcycled_tail_alone(monkeypatch):
     _, (m_end, _, s_end), _ = events[-1]
     assert np.all(s_end[:e] > s_start[:e])
     assert np.array_equal(s_end[e:], s_start[e:])
+    # the reported factors and added mass are the main part's, at the start and the end
+    assert r.mass_rescale_factor == (s_start[:e].max(), s_end[:e].max())
+    m_phys = m_end[:n].sum() / (1.0 + r.mass_rescale_added_fraction[1])
+    assert r.mass_rescale_added_fraction[0] == pytest.approx(4.0 * 1.0 - 1.0, rel=1e-9)
+    assert m_phys == pytest.approx(RHO * 0.02 * 0.02 * 0.04, rel=1e-12)
 
 
 @pytest.mark.parametrize("kw, field", [

@@ -670,6 +670,9 @@ class FEResult:
     mass_rescale_capped : int
         Distinct elements that needed more than ``mass_scale_max`` at some event (their step
         was let fall).
+    mass_rescale_factor, mass_rescale_added_fraction : (float, float) or None
+        The rescaled part's (the main part: without a subcycled tail) largest factor [-] and
+        added mass / physical mass [-] at the start and at the end (None when off).
     """
 
     history: dict
@@ -694,6 +697,8 @@ class FEResult:
     mass_rescale_updates: int = 0
     mass_rescaled_elements: int = 0
     mass_rescale_capped: int = 0
+    mass_rescale_factor: tuple = None
+    mass_rescale_added_fraction: tuple = None
 
 
 def require_unscaled(result, purpose="this use"):
@@ -936,8 +941,9 @@ class _MassRescaler:
     would add momentum and the energy ``(1/2) (m' - m) v^2`` out of nothing.)
     """
 
-    def __init__(self, eng, s, e1):
+    def __init__(self, eng, s, e1, n1):
         self.eng = eng
+        self.n1 = int(n1)
         self.k = int(s.mass_rescale_interval)
         self.target, self.safety, self.cap = float(s.mass_scaling_dt), float(s.safety), float(s.mass_scale_max)
         self.e1 = int(e1)
@@ -951,6 +957,12 @@ class _MassRescaler:
         self.m_phys = float(eng.m_phys.sum())
         self.max_factor = float(eng.mscale.max())
         self.added = float(eng.m.sum() / self.m_phys - 1.0)
+        self.start = self._part()
+
+    def _part(self):
+        """(largest factor, added mass fraction) of the rescaled part."""
+        eng, n1 = self.eng, self.n1
+        return float(eng.mscale[:self.e1].max()), float(eng.m[:n1].sum() / eng.m_phys[:n1].sum() - 1.0)
 
     def _lump(self, nodes):
         """Lumped masses [kg] of ``nodes`` from the current factors (as :meth:`_Engine._lump`)."""
@@ -994,9 +1006,12 @@ class _MassRescaler:
         return float(0.5 * np.sum(w * vn * vn))
 
     def stats(self):
+        end = self._part()
         return dict(mass_rescale_events=self.events, mass_rescale_updates=self.updates,
                     mass_rescaled_elements=int(self.raised.sum()),
-                    mass_rescale_capped=int(self.capped.sum()))
+                    mass_rescale_capped=int(self.capped.sum()),
+                    mass_rescale_factor=(self.start[0], end[0]),
+                    mass_rescale_added_fraction=(self.start[1], end[1]))
 
 
 def thread_cap():
@@ -1106,7 +1121,8 @@ def _run(model, settings):
     resc = None
     if s.mass_rescale_interval:
         # the main part only: a subcycled tail (the calibrated tire) keeps its factors
-        resc = _MassRescaler(eng, s, eng.ne if sub is None else sub.elem0)
+        resc = (_MassRescaler(eng, s, eng.ne, eng.nn) if sub is None else
+                _MassRescaler(eng, s, sub.elem0, sub.node0))
     eng.rescaler = resc
     dt = min(s.safety * float(eng.edt.min()), s.dt_max) if stepper is None else stepper.dt()
     n_est = s.t_end / dt

@@ -458,7 +458,10 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         soil steps, the soil elements whose step fell below ``mass_scaling_dt`` get their factor
         raised to meet it again (momentum kept; a subcycled tire keeps its factors). None (the
         default) or 0: off, the factors of the start only. The result's ``params`` then also
-        hold the rescaling's counts and the final factor (``mass_rescale_*``).
+        hold the rescaling's counts (``mass_rescale_*``), the soil's largest factor and added
+        mass fraction at the start and the end (``soil_mass_scale_factor[_start]``,
+        ``soil_added_mass_fraction[_start]``) and the kinetic energy removed
+        (``mass_scaling_energy_J``).
     mass_scale_max : float, optional
         The largest element factor the rescaling may set [-] (default
         :data:`~solver.fe.explicit.MASS_SCALE_MAX`).
@@ -685,6 +688,10 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
                       mass_rescale_events=int(res.mass_rescale_events),
                       mass_rescaled_elements=int(res.mass_rescaled_elements),
                       mass_rescale_capped=int(res.mass_rescale_capped),
+                      soil_mass_scale_factor_start=res.mass_rescale_factor[0],
+                      soil_mass_scale_factor=res.mass_rescale_factor[1],
+                      soil_added_mass_fraction_start=res.mass_rescale_added_fraction[0],
+                      soil_added_mass_fraction=res.mass_rescale_added_fraction[1],
                       mass_scaling_energy_J=float(res.energies["mass_scaling"]))
     earlier = []
     if sched is not None:

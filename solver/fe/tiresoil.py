@@ -755,7 +755,8 @@ def towed_test(load, inflation, out, **kw):
         Overrides of :data:`TOWED_DEFAULTS` and further :func:`~solver.fe.rolling.roll`
         arguments, e.g. ``mass_rescale_interval`` / ``mass_scale_max`` (variable mass scaling
         of the soil, off by default; docs/fe.md "Variable mass scaling"): the row then also
-        has the final soil factor, the added mass and the rescaling's counts.
+        has the soil's largest factor and added mass fraction at the start and the end, the
+        rescaling's counts, the removed kinetic energy and the mean and smallest step.
     """
     from .campaigns import _seed_rolling_tests
     from .rolling import roll
@@ -773,8 +774,9 @@ def towed_test(load, inflation, out, **kw):
                kinetic_to_internal=r.params["kinetic_to_internal"], subcycle=r.params["subcycle"],
                substeps=r.params["substeps"], tire_dt=r.params["tire_dt"])
     if "mass_rescale_interval" in r.params:       # variable mass scaling on (off: the row as before)
-        row.update({k: r.params[k] for k in ("mass_rescale_interval", "mass_scale_max", "mass_scale_factor",
-                                             "added_mass_fraction", "mass_rescale_events", "mass_rescaled_elements",
+        row.update({k: r.params[k] for k in ("mass_rescale_interval", "mass_scale_max", "soil_mass_scale_factor_start",
+                                             "soil_mass_scale_factor", "soil_added_mass_fraction_start",
+                                             "soil_added_mass_fraction", "mass_rescale_events", "mass_rescaled_elements",
                                              "mass_rescale_capped", "mass_scaling_energy_J", "dt_s", "dt_min_s")})
     if ref is not None:
         row.update(Fx_measured_N=ref.Fx_measured_N, Fx_seed_fe_N=ref.Fx_fe_N,

@@ -109,11 +109,12 @@ def variable_mass(out, travel=0.1, interval=10, towed_travel=0.005):
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for name, (t, dt) in curves.items():
         keep = dt > 0.0
-        ax.plot(t[keep][:-2], 1e4 * dt[keep][:-2], label=name, ls="--" if "off" in name else "-")
+        off = "off" in name                   # drawn wide underneath: a rescaled run on top of it shows
+        ax.plot(t[keep][:-2], 1e4 * dt[keep][:-2], label=name, lw=4.0 if off else 1.5, alpha=0.45 if off else 1.0)
     ax.axhline(2.2, color="k", lw=0.8, ls=":", label="target 2.2e-4 s")
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("soil step dt [1e-4 s]")
-    ax.set_title("Variable mass scaling: the soil's step during towed runs (34 kN, test-field soil)")
+    ax.set_ylabel("step dt of the soil [1e-4 s]")
+    ax.set_title("Variable mass scaling: the soil's step in towed runs (34 kN, test-field soil)", fontsize=10)
     ax.legend(fontsize=8, loc="lower left")
     ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -473,3 +473,23 @@ def test_bad_rescaling_settings_refused_naming_the_field(kw, field, tmp_path):
         run(model, ExplicitSettings(**args))
     assert ei.value.field == field
     assert not list(tmp_path.iterdir())
+
+
+def test_roll_passes_variable_mass_scaling_through():
+    """``roll(mass_rescale_interval=..., mass_scale_max=...)`` reaches the engine (off: the params as
+    before, without the rescaling's keys; on: its record, whose start is the off run's scaling)."""
+    from solver.fe.rolling import roll
+    kw = dict(soil="chapter5", load=34e3, slip=0.2, travel=0.05, mesh="tiny", mass_scaling_dt=4e-4,
+              load_time=0.1, ramp_time=0.05, progress=False)
+    off = roll(**kw)
+    on = roll(**kw, mass_rescale_interval=5, mass_scale_max=60.0)
+    assert not any(k.startswith(("mass_rescale", "soil_mass", "soil_added")) for k in off.params)
+    p = on.params
+    assert p["mass_rescale_interval"] == 5 and p["mass_scale_max"] == 60.0
+    assert p["soil_mass_scale_factor_start"] == off.params["mass_scale_factor"]
+    assert p["soil_added_mass_fraction_start"] == off.params["added_mass_fraction"]
+    assert p["soil_mass_scale_factor"] >= p["soil_mass_scale_factor_start"]
+    assert p["soil_mass_scale_factor"] <= 60.0 and p["mass_rescale_events"] >= 0
+    with pytest.raises(KimaValueError) as ei:
+        roll(**kw, mass_rescale_interval=5, mass_scale_max=0.5)
+    assert ei.value.field == "mass_scale_max"

@@ -444,6 +444,10 @@ def test_rescaling_leaves_a_subcycled_tail_alone(monkeypatch):
     r = run(model, ExplicitSettings(t_end=0.02, mass_scaling_dt=T, mass_rescale_interval=2,
                                     mass_scale_max=math.inf, progress=False))
     assert r.substeps == 2 * r.n_steps and r.mass_rescale_events > 5
+    # the history says which part sets the step (the landing on t_end aside)
+    h = r.history
+    keep = h["time_s"] + 2.6 * h["dt_s"] < h["time_s"][-1]
+    assert np.array_equal(h["dt_s"][keep], np.minimum(h["dt_main_bound_s"], h["dt_tail_bound_s"])[keep])
     (_, _, s_start), _, _ = events[0]
     _, (m_end, _, s_end), _ = events[-1]
     assert np.all(s_end[:e] > s_start[:e])

@@ -1314,9 +1314,14 @@ def _history_row(eng, E, t, n, dt):
         row[f"{k}_J"] = en[k]
     row["balance_error"] = en["balance_error"]
     if "mass_scaling" in en:
+        resc = eng.rescaler
         row["mass_scaling_J"] = en["mass_scaling"]
-        row["mass_scale_max"] = eng.rescaler.max_factor
-        row["added_mass_fraction"] = eng.rescaler.added
+        row["mass_scale_max"] = resc.max_factor
+        row["added_mass_fraction"] = resc.added
+        sub = eng.model.sub
+        if sub is not None:         # which part sets the step: the main part's bound, factor x the tail's
+            row["dt_main_bound_s"] = eng.s.safety * float(eng.edt[:sub.elem0].min())
+            row["dt_tail_bound_s"] = sub.factor * eng.s.safety * float(eng.edt[sub.elem0:].min())
     for name, nd, df, value, fld in eng.model.bcs:
         if name:
             r = eng.react[nd].sum(axis=0)

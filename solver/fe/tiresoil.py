@@ -774,10 +774,10 @@ def towed_test(load, inflation, out, **kw):
                kinetic_to_internal=r.params["kinetic_to_internal"], subcycle=r.params["subcycle"],
                substeps=r.params["substeps"], tire_dt=r.params["tire_dt"])
     if "mass_rescale_interval" in r.params:       # variable mass scaling on (off: the row as before)
-        row.update({k: r.params[k] for k in ("mass_rescale_interval", "mass_scale_max", "soil_mass_scale_factor_start",
-                                             "soil_mass_scale_factor", "soil_added_mass_fraction_start",
-                                             "soil_added_mass_fraction", "mass_rescale_events", "mass_rescaled_elements",
-                                             "mass_rescale_capped", "mass_scaling_energy_J", "dt_s", "dt_min_s")})
+        row.update({k: r.params[k] for k in (
+            "mass_rescale_interval", "mass_scale_max", "soil_mass_scale_factor_start", "soil_mass_scale_factor",
+            "soil_added_mass_fraction_start", "soil_added_mass_fraction", "mass_rescale_events",
+            "mass_rescaled_elements", "mass_rescale_capped", "mass_scaling_energy_J", "dt_s", "dt_min_s")})
     if ref is not None:
         row.update(Fx_measured_N=ref.Fx_measured_N, Fx_seed_fe_N=ref.Fx_fe_N,
                    rut_measured_m=ref.rut_depth_measured_m, rut_seed_fe_m=ref.rut_depth_fe_m,

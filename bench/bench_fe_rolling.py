@@ -91,11 +91,16 @@ def variable_mass(out, travel=0.1, interval=10, towed_travel=0.005):
             row.update(Fx_vs_off=row["Fx_N"] / ref["Fx_N"] - 1.0,
                        sinkage_vs_off_mm=1e3 * (row["sinkage_m"] - ref["sinkage_m"]),
                        cpu_vs_off=row["cpu_s"] / ref["cpu_s"], steps_vs_off=row["steps"] / ref["steps"])
-            rep[name] = row
-            curves[name] = (np.asarray(fe.history["time_s"]), np.asarray(fe.history["dt_s"]))
             fac = "" if e0 is None else (f", soil factor {e0[0]:.1f} -> {e0[1]:.1f}, added mass "
                                          f"{row['soil_added'][0]:.2f} -> {row['soil_added'][1]:.2f}, {row['events']} "
                                          f"events, {row['rescaled']} elements raised, {row['capped']} capped")
+            if "dt_main_bound_s" in fe.history:       # which part set the step (subcycled, rescaled)
+                row.update(dt_main_bound_end_s=float(fe.history["dt_main_bound_s"][-1]),
+                           dt_tail_bound_end_s=float(fe.history["dt_tail_bound_s"][-1]))
+                fac += (f", at the end the soil's bound {row['dt_main_bound_end_s']:.3e} s, N x the tire's "
+                        f"{row['dt_tail_bound_end_s']:.3e} s")
+            rep[name] = row
+            curves[name] = (np.asarray(fe.history["time_s"]), np.asarray(fe.history["dt_s"]))
             print(f"{name}: {row['steps']} steps ({row['substeps']} substeps), cpu {row['cpu_s']:.1f} s "
                   f"({row['cpu_vs_off']:.2f} x off), dt mean {row['dt_mean_s']:.3e} s min {row['dt_min_s']:.3e} s, "
                   f"Fx {row['Fx_N']:.0f} N ({100 * row['Fx_vs_off']:+.2f} %), sinkage "

@@ -2,7 +2,8 @@
 <= 20 min on this machine), with the baseline in the same process.
 
     python bench/bench_fe_towed_1m.py [--soil test_field_mc] [--load 34e3] [--inflation 500e3]
-                                      [--threads 2] [--mesh default] [--travel 1.0] [--short 0.02] --out DIR
+                                      [--threads 2] [--mesh default] [--travel 1.0] [--short 0.02]
+                                      [--mass-rescale-interval N [--mass-scale-max F]] --out DIR
 
 The baseline is a short run of the same model (``--short`` m of travel after the same ramps) on one
 thread; the full run follows with ``--threads``. Printed: steps, substeps, CPU (all threads of this
@@ -45,6 +46,9 @@ def main(argv=None):
     ap.add_argument("--mesh", default="default", choices=("tiny", "coarse", "default"))
     ap.add_argument("--travel", type=float, default=1.0, help="travel of the full run [m]")
     ap.add_argument("--short", type=float, default=0.02, help="travel of the one-thread baseline run [m]; 0: none")
+    ap.add_argument("--mass-rescale-interval", type=int, default=None, metavar="N",
+                    help="variable mass scaling of the soil every N steps in the full run (default off)")
+    ap.add_argument("--mass-scale-max", type=float, default=None, metavar="F", help="its per-element cap")
     ap.add_argument("--out", required=True, help="output folder (histories, PNGs, bench.json)")
     a = ap.parse_args(argv)
     from solver.fe.tiresoil import ROLL_INFLATE, TOWED_DEFAULTS, towed_test
@@ -66,8 +70,11 @@ def main(argv=None):
     th = threading.Thread(target=_load_sampler, args=(samples, stop), daemon=True)
     th.start()
     try:
+        rescale = {k: v for k, v in (("mass_rescale_interval", a.mass_rescale_interval),
+                                     ("mass_scale_max", a.mass_scale_max)) if v is not None}
+        res["rescale"] = rescale
         row, cpu, wall = _timed(lambda: towed_test(a.load, a.inflation, out, mesh=a.mesh, travel=a.travel, soil=a.soil,
-                                                   threads=a.threads, progress=True))
+                                                   threads=a.threads, progress=True, **rescale))
     finally:
         stop.set()
     res["full"] = dict(travel_m=a.travel, threads=a.threads, steps=row["n_steps"], substeps=row["substeps"],

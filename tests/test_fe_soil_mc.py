@@ -83,3 +83,65 @@ def test_bad_input_is_refused_naming_the_field(kw, field):
     with pytest.raises(KimaValueError) as e:
         drucker_prager_from_mohr_coulomb(**kw)
     assert e.value.field == field
+
+
+# ---- the cap fitted to the static sinking tests (test_field_soil_fitted.toml) ------------------------
+
+def _sinking_fit_rows():
+    return read_commented_csv("fe_static_sinking_fit.csv")
+
+
+def _lambda_star(soil):
+    # slope of eps against ln p_b of a log-linear hardening table [-]
+    eps, pb = np.asarray(soil.hardening_strain), np.asarray(soil.hardening_yield_stress)
+    return np.polyfit(np.log(pb), eps, 1)[0], eps, pb
+
+
+def test_fitted_cap_is_the_documented_fit_of_the_500_kpa_static_tests():
+    # p_b0 from the search rows: the minimum of the RMS relative footprint error of the three 500 kPa tests,
+    # the footprints interpolated linearly in ln p_b0 between the two searched values, rounded to 10 kPa
+    rows = [r for r in _sinking_fit_rows() if r["role"] == "search" and float(r["inflation_kPa"]) == 500.0]
+    by = {}
+    for r in rows:
+        by.setdefault(float(r["p_b0_kPa"]), {})[float(r["load_kN"])] = (float(r["plastic_mm"]), float(r["measured_mm"]))
+    (lo, a), (hi, b) = sorted(by.items())
+    loads = sorted(a)
+    meas = np.array([a[L][1] for L in loads])
+    fa, fb = np.array([a[L][0] for L in loads]), np.array([b[L][0] for L in loads])
+    ts = np.linspace(0.0, 1.0, 2001)
+    rms = [np.sqrt(np.mean(((fa + (fb - fa) * t) / meas - 1.0) ** 2)) for t in ts]
+    t = ts[int(np.argmin(rms))]
+    assert 0.0 < t < 1.0                                   # an interior minimum: the two runs bracket it
+    pb0 = math.exp(math.log(lo) + (math.log(hi) - math.log(lo)) * t)
+    fitted = FESoil.test_field_fitted()
+    lam, eps, pb = _lambda_star(fitted)
+    assert np.interp(0.0, eps, pb) == pytest.approx(round(pb0, -1) * 1e3, rel=1e-9)
+    # log-linear with the compressibility of the Table 6.6 file's curve
+    lam_base = _lambda_star(FESoil.test_field())[0]
+    assert lam == pytest.approx(lam_base, rel=2e-3)
+    assert np.allclose(np.log(pb), np.log(np.interp(0.0, eps, pb)) + eps / lam, atol=1e-6)
+    # the measured column is the project's copy of ch. 6.4.1
+    from solver.fe.tiresoil import measured_static_tests
+    meas_seed = measured_static_tests()
+    for r in _sinking_fit_rows():
+        m = meas_seed[(float(r["load_kN"]) * 1e3, float(r["inflation_kPa"]) * 1e3)]
+        assert float(r["measured_mm"]) == pytest.approx(1e3 * m[1], rel=1e-9)
+
+
+def test_fitted_soil_keeps_the_mohr_coulomb_shear_line():
+    fitted, mc = FESoil.test_field_fitted(), FESoil.test_field_mc()
+    for k in ("density", "youngs_modulus", "poisson", "cohesion", "friction_angle", "cap_eccentricity",
+              "transition_alpha", "flow_stress_ratio", "flow", "dilatancy_angle", "dilatancy_cutoff"):
+        assert getattr(fitted, k) == getattr(mc, k), k
+
+
+def test_fitted_cap_compacts_at_the_wheel_pressure_and_the_table_6_6_cap_does_not():
+    # one element loaded oedometrically to a wheel's contact pressure: the fitted cap yields and
+    # compacts (positive volumetric plastic strain), the P_b = 2.32 MPa cap stays elastic
+    from solver.fe.towed_gap import cap_start_pressure, oedometer_load
+    for sv in (200e3, 400e3):
+        _, st_fit = oedometer_load(FESoil.test_field_fitted().material(), sv)
+        _, st_mc = oedometer_load(FESoil.test_field_mc().material(), sv)
+        assert st_fit[1] > 1e-3 and st_mc[1] == 0.0       # state[1]: volumetric plastic strain, compaction > 0
+    assert cap_start_pressure(FESoil.test_field_fitted().material()) < 100e3 < 1e6 < \
+        cap_start_pressure(FESoil.test_field_mc().material())

@@ -30,7 +30,7 @@ __all__ = ["FESoil", "load_fe_soil", "FE_SOIL_FILES", "drucker_prager_from_mohr_
 
 #: The shipped FE soil files (in ``solver/data/fe/``).
 FE_SOIL_FILES = {"chapter5": "chapter5_soil.toml", "test_field": "test_field_soil.toml",
-                 "test_field_mc": "test_field_soil_mc.toml"}
+                 "test_field_mc": "test_field_soil_mc.toml", "test_field_fitted": "test_field_soil_fitted.toml"}
 
 #: The Mohr-Coulomb -> Drucker-Prager matches of :func:`drucker_prager_from_mohr_coulomb`.
 MC_MATCHES = ("plane_strain", "triaxial_compression")
@@ -257,6 +257,12 @@ class FESoil:
         """The test-field soil with Table 6.6's c, phi read as Mohr-Coulomb and matched in plane
         strain (``data/fe/test_field_soil_mc.toml``, docs/fe_materials.md)."""
         return load_fe_soil(_FE_DIR / FE_SOIL_FILES["test_field_mc"])
+
+    @classmethod
+    def test_field_fitted(cls):
+        """The Mohr-Coulomb test-field soil with its cap fitted to the static sinking tests of seed
+        ch. 6.4.1 (``data/fe/test_field_soil_fitted.toml``, docs/fe_materials.md)."""
+        return load_fe_soil(_FE_DIR / FE_SOIL_FILES["test_field_fitted"])
 
     @classmethod
     def test_field(cls):

@@ -857,6 +857,10 @@ def register_tiresoil(sub):
                    "'auto' (the soil's step over --tire-dt) or 'none' (one global step at the soil's 2.2e-4 s)")
     p.add_argument("--tire-dt", type=float, default=TOWED_DEFAULTS["tire_dt"],
                    help="the subcycled tire's mass-scaling step [s] (default: its calibrated 1e-5 s)")
+    p.add_argument("--mass-rescale-interval", type=int, default=None, metavar="N",
+                   help="towed tests: variable mass scaling of the soil every N steps (docs/fe.md; default off)")
+    p.add_argument("--mass-scale-max", type=float, default=None, metavar="F",
+                   help="towed tests: the largest per-element mass factor of the rescaling (default 40; inf: no cap)")
     p.add_argument("--soil-fe", default="test_field", metavar="SOIL",
                    help="test-field FE soil of the towed tests and of the ch. 6.4.1 sinking: test_field (Table 6.6 "
                         "as d, beta; default), test_field_mc (Table 6.6 as Mohr-Coulomb, plane-strain match) or a file")
@@ -894,8 +898,10 @@ def _cli_tiresoil(args):
             if t.inflation_Pa not in args.inflation:
                 continue
             print(f"towed test {t.load_N / 1e3:.0f} kN, {t.inflation_Pa / 1e3:.0f} kPa ...", file=sys.stderr)
+            rescale = {k: v for k, v in (("mass_rescale_interval", args.mass_rescale_interval),
+                                         ("mass_scale_max", args.mass_scale_max)) if v is not None}
             rows.append(towed_test(t.load_N, t.inflation_Pa, args.out, mesh=args.mesh, travel=args.travel,
-                                   soil=args.soil_fe, **sub))
+                                   soil=args.soil_fe, **sub, **rescale))
         if rows:
             towed_tests_table(rows, args.out)
     return 0

@@ -289,6 +289,13 @@ def test_cli_refuses_bad_input(tmp_path, capsys):
     assert "--subcycle" in capsys.readouterr().err
     assert main(["fe", "tiresoil", "--towed", "--tire-dt=-1e-5", "--out", str(tmp_path / "o")]) == 1
     assert "tire_dt" in capsys.readouterr().err
+    assert main(["fe", "tiresoil", "--towed", "--mass-rescale-interval", "-3", "--out", str(tmp_path / "o")]) == 1
+    assert "--mass-rescale-interval" in capsys.readouterr().err
+    assert main(["fe", "tiresoil", "--towed", "--mass-scale-max", "nan", "--out", str(tmp_path / "o")]) == 1
+    assert "--mass-scale-max" in capsys.readouterr().err
+    assert main(["fe", "tiresoil", "--towed", "--soil-fe", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o")]) == 1
+    assert "missing.toml" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())       # nothing ran
 
 
 # ---- subcycling (FEModel.subcycle; docs/fe_rolling.md "Subcycling the tire") ------------------------

@@ -29,9 +29,9 @@ def register(subparsers):
                                    "(seed ch. 7) as a Dask sweep, fit eqs. 7.1, 7.2 and 2.14 and write a Soil "
                                    "property file with a report (report.md, report.json, PNGs).")
     p.add_argument("--soil-fe", metavar="FILE", default=None,
-                   help="FE soil property file, or test_field / test_field_mc / chapter5 for the shipped ones (default "
+                   help="FE soil property file, or test_field / test_field_mc / test_field_fitted / chapter5 for the shipped ones (default "
                         "test_field, seed Table 6.6 as d, beta; test_field_mc: Table 6.6 as Mohr-Coulomb, "
-                        "docs/fe_materials.md; chapter5: Tables 5.7/5.8)")
+                        "docs/fe_materials.md; test_field_fitted: its cap fitted to ch. 6.4.1; chapter5: Tables 5.7/5.8)")
     p.add_argument("--quick", action="store_true", help="coarse meshes, few runs (a first look, <= 3 min)")
     p.add_argument("--plan", choices=("default", "fine", "quick", "tiny"), default=None,
                    help="run plan (--quick = --plan quick; fine: the default on 10/20 mm; tiny: the smallest identifying set, for tests)")

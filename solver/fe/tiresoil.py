@@ -863,7 +863,8 @@ def register_tiresoil(sub):
                    help="towed tests: the largest per-element mass factor of the rescaling (default 40; inf: no cap)")
     p.add_argument("--soil-fe", default="test_field", metavar="SOIL",
                    help="test-field FE soil of the towed tests and of the ch. 6.4.1 sinking: test_field (Table 6.6 "
-                        "as d, beta; default), test_field_mc (Table 6.6 as Mohr-Coulomb, plane-strain match) or a file")
+                        "as d, beta; default), test_field_mc (Table 6.6 as Mohr-Coulomb, plane-strain match), "
+                        "test_field_fitted (test_field_mc with the cap fitted to ch. 6.4.1) or a file")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.set_defaults(func=_cli_tiresoil)
 
@@ -875,6 +876,12 @@ def _cli_tiresoil(args):
     _pos("travel", args.travel)
     if not (args.sinking or args.towed):
         raise KimaValueError("--sinking/--towed", "choose at least one of them")
+    if args.mass_rescale_interval is not None and args.mass_rescale_interval < 0:
+        raise KimaValueError("--mass-rescale-interval", f"must be >= 0 (0: off), got {args.mass_rescale_interval}")
+    if args.mass_scale_max is not None and not args.mass_scale_max >= 1.0:
+        raise KimaValueError("--mass-scale-max", f"must be >= 1 (inf: no cap), got {args.mass_scale_max}")
+    from .rolling import _soil
+    _soil(args.soil_fe, "file")         # a bad soil name or file fails here, before any run
     if args.sinking:
         print("3-D static sinking campaign ...", file=sys.stderr)
         r = sinking_campaign(args.out, inflations=tuple(args.inflation), field_soil=args.soil_fe)

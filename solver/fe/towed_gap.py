@@ -570,6 +570,11 @@ def main(argv=None):
                     "without a --runs run is estimated from its short run (transfer_estimate, same-load reference)")
     ap.add_argument("--table", default=None, help="where to write the runs' table (default OUT/fe_towed_steady.csv)")
     ap.add_argument("--mesh", default="coarse", help="mesh label written in the table")
+    ap.add_argument("--soil-fe", default="test_field", help="the FE soil the runs used, written in the table's header "
+                    "(default test_field)")
+    ap.add_argument("--plate-soil", default=None, metavar="FILE", help="KIMA soil file whose plate law gives the "
+                    "plate_sinkage_m / rigid_wheel_sinkage_m columns (default: the test_field preset, the FE plates "
+                    "of test_field_soil.toml)")
     args = ap.parse_args(argv)
     try:
         print("single-element tests ...", file=sys.stderr)
@@ -577,6 +582,7 @@ def main(argv=None):
         for lab, c in el["closed"].items():
             print(f"{lab}: cap start p_a {c['p_a'] / 1e3:.0f} kPa; first yield in simple shear "
                   + ", ".join(f"{v / 1e3:.1f} kPa at {s / 1e3:.0f} kPa" for s, v in c["tau_y"].items()))
+        plate = Soil.test_field() if args.plate_soil is None else Soil.from_toml(args.plate_soil)
         pat = re.compile(r"towed_(\d+)kN_(\d+)kPa_deformable_history\.csv$")
 
         def scan(dirs):
@@ -586,8 +592,7 @@ def main(argv=None):
                     m = pat.search(h.name)
                     load, p = float(m.group(1)) * 1e3, float(m.group(2)) * 1e3
                     print(f"summarising {h} ...", file=sys.stderr)
-                    r = summarise_run(h, h.with_name(h.name.replace("_history.csv", "_rut.csv")), load, p,
-                                      Soil.test_field())
+                    r = summarise_run(h, h.with_name(h.name.replace("_history.csv", "_rut.csv")), load, p, plate)
                     r.update(mesh=args.mesh, source=f"{r['travel_m']:.2f} m run")
                     found[(load, p)] = (h, r)
             return found
@@ -605,7 +610,9 @@ def main(argv=None):
             rows.append(r)
             runs.append((f"{key[0] / 1e3:.0f} kN, {key[1] / 1e3:.0f} kPa ({r['source']})", h, r))
         if rows:
-            t = write_steady_table(rows, args.table or Path(args.out) / "fe_towed_steady.csv")
+            note = (f"FE soil {args.soil_fe}; plate-law columns from "
+                    f"{'the test_field KIMA preset' if args.plate_soil is None else Path(args.plate_soil).name}")
+            t = write_steady_table(rows, args.table or Path(args.out) / "fe_towed_steady.csv", note=note)
             plot_runs(runs, Path(args.out) / "fe_towed_runs.png")
             print(t.read_text())
     except KimaError as exc:

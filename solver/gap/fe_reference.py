@@ -20,7 +20,7 @@ the named causes are addressed one at a time:
   to the FE rolling runs instead of the plates, and, separately, to the measured ruts; each
   leave-one-test-out (every test predicted by the factor fitted on the other three).
 
-Command line: ``python -m solver.gap.fe_reference OUT [--fe FILE]`` writes ``fe_reference.csv``,
+Command line: ``python -m solver.gap.fe_reference OUT [--fe FILE [--soil FILE]]`` writes ``fe_reference.csv``,
 ``fe_reference.md`` and ``fe_reference.png``.
 """
 
@@ -337,18 +337,22 @@ def _plot(rows, fit_fe, fit_meas, png):
 
 
 def main(argv=None):
-    """``python -m solver.gap.fe_reference OUT [--fe FILE] [--rut rut_late_m|rut_m]``."""
+    """``python -m solver.gap.fe_reference OUT [--fe FILE [--soil FILE]] [--rut rut_late_m|rut_m]``."""
     ap = argparse.ArgumentParser(prog="python -m solver.gap.fe_reference",
                                  description="The measured towed tests with the FE as reference: KIMA - measured "
                                              "split into KIMA - FE and FE - measured; CSV, markdown, PNG.")
     ap.add_argument("out", help="output folder")
     ap.add_argument("--fe", default=None, help="FE towed table (default: the shipped solver/data/fe_towed_steady.csv)")
+    ap.add_argument("--soil", default=None, metavar="FILE",
+                    help="KIMA soil file calibrated on the FE soil of --fe (default: the test_field preset, the "
+                         "FE plates of test_field_soil.toml, which the shipped FE table used)")
     ap.add_argument("--rut", choices=("rut_late_m", "rut_m"), default="rut_late_m",
                     help="FE rut column: the 0.3 m of track ending 0.4 m behind the centre (default) or all of the passed track")
     args = ap.parse_args(argv)
     try:
         print("KIMA against the FE towed runs and the measurements ...", file=sys.stderr)
-        r = fe_reference(args.out, args.fe, rut=args.rut)
+        r = fe_reference(args.out, args.fe, soil=None if args.soil is None else Soil.from_toml(args.soil),
+                         rut=args.rut)
     except KimaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -520,3 +520,25 @@ def test_fused_substeps_are_the_numpy_substeps_bit_for_bit_on_the_tiny_rolling_m
         assert np.array_equal(a.history[k], b.history[k], equal_nan=True), k
     assert np.abs(a.history["wheel_F_z_N"]).max() > 1e3              # the tire carries load on the soil
     assert b.energies["balance_error"] < 0.05
+
+
+def test_rolling_tire_uniform_ring_has_one_circumferential_angle():
+    # the rolling ring's default is fine only near the initial bottom; d_theta gives one angle all around
+    import math
+    from solver.fe.rolling import _soil, rolling_mesh
+    from solver.fe.tiresoil import rolling_tire
+    from solver.errors import KimaValueError
+    msh = rolling_mesh(0.05, plane_strain=False, preset="tiny")
+    mat = _soil("test_field", "file")
+    tire_nodes = lambda ts: ts.mesh.X[ts.offset:] - np.asarray(ts.axle)        # noqa: E731
+    for d_theta, expect_uniform in ((None, False), (math.radians(6.0), True)):
+        ts = rolling_tire(msh, mat, 500e3, gap=0.003, d_theta=d_theta)
+        x = tire_nodes(ts)
+        th = np.unique(np.round(np.degrees(np.arctan2(x[:, 0], -x[:, 2])) % 360.0, 6))
+        steps = np.diff(np.concatenate([th, [th[0] + 360.0]]))
+        assert np.allclose(steps, steps[0]) == expect_uniform
+        if expect_uniform:
+            assert steps[0] == pytest.approx(6.0)
+    with pytest.raises(KimaValueError) as e:
+        rolling_tire(msh, mat, 500e3, gap=0.003, d_theta=-0.1)
+    assert e.value.field == "d_theta"

@@ -105,11 +105,17 @@ def test_cli_bad_file_exits_nonzero(tmp_path, capsys):
     assert "Fx_N" in capsys.readouterr().err
 
 
-def test_shipped_fe_table_structure():
+#: The shipped FE towed tables and the KIMA soil calibrated on each one's FE soil (None: the preset).
+SHIPPED = [(None, None), ("fe_towed_steady_fitted.csv", "soil_test_field_fitted_fe_deep.toml")]
+
+
+@pytest.mark.parametrize("table, _soil", SHIPPED)
+def test_shipped_fe_table_structure(table, _soil):
     """The shipped FE runs: the four tests, resisting force and sinkage positive, the free-rolling tire
     skidding (slip < 0), the rut not deeper than the wheel's sinkage, the vertical reaction within 15 % of
     the load."""
-    fe = fr.load_fe_towed()
+    from solver._io import DATA_DIR
+    fe = fr.load_fe_towed(None if table is None else DATA_DIR / table)
     assert sorted((r["load_N"], r["inflation_Pa"]) for r in fe) == sorted(TESTS)
     for r in fe:
         assert r["Fx_N"] > 0 and r["sinkage_m"] > 0 and r["slip"] < 0
@@ -118,10 +124,13 @@ def test_shipped_fe_table_structure():
         assert r["travel_m"] >= 0.4
 
 
-def test_fe_reference_end_to_end(tmp_path):
-    """On the shipped FE table: one row per test and channel, the split adds up, the factors fitted with
+@pytest.mark.parametrize("table, soil", SHIPPED)
+def test_fe_reference_end_to_end(tmp_path, table, soil):
+    """On the shipped FE tables: one row per test and channel, the split adds up, the factors fitted with
     a test held out stay near the all-test fit, and the files are written."""
-    r = fr.fe_reference(tmp_path)
+    from solver._io import DATA_DIR
+    r = fr.fe_reference(tmp_path, None if table is None else DATA_DIR / table,
+                        soil=None if soil is None else Soil.from_toml(DATA_DIR / soil))
     assert len(r["rows"]) == 2 * len(TESTS)
     for row in r["rows"]:
         assert row["total"] == pytest.approx(row["kima_vs_fe"] + row["fe_vs_measured"], rel=1e-12, abs=1e-15)
@@ -129,3 +138,11 @@ def test_fe_reference_end_to_end(tmp_path):
     for f in r["fits"].values():
         assert f["s"] > 0 and all(abs(v / f["s"] - 1) < 0.5 for v in f["s_loo"].values())
     assert r["csv"].is_file() and r["png"].is_file() and "KIMA − FE" in r["md"].read_text()
+
+
+def test_cli_takes_the_fitted_tables(tmp_path, capsys):
+    from solver._io import DATA_DIR
+    assert fr.main([str(tmp_path / "o"), "--fe", str(DATA_DIR / "fe_towed_steady_fitted.csv"),
+                    "--soil", str(DATA_DIR / "soil_test_field_fitted_fe_deep.toml")]) == 0
+    assert "KIMA − FE" in capsys.readouterr().out
+    assert fr.main([str(tmp_path / "o"), "--soil", str(tmp_path / "none.toml")]) == 2

@@ -369,7 +369,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
          tire=None, slip_angle=0.0, full=None, mu=MU_TREAD_SOIL, flow="file", gravity=True, load_time=0.25, ramp_time=0.2, window=None, mass_scaling_dt=None,
          inflation=None, out=None, name="roll", progress=True, history_points=400, tol_force=0.05,
          tol_sinkage=0.002, passes=1, lift_time=0.3, settle_time=0.1, run_out=0.5, deformable=None, subcycle=None,
-         tire_dt=None, mass_rescale_interval=None, mass_scale_max=None, **engine):
+         tire_dt=None, mass_rescale_interval=None, mass_scale_max=None, tire_d_theta=None, **engine):
     """Roll the rigid wheel (or the deformable tire) over the FE soil bed; histories and steady state.
 
     Parameters
@@ -465,6 +465,11 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     mass_scale_max : float, optional
         The largest element factor the rescaling may set [-] (default
         :data:`~solver.fe.explicit.MASS_SCALE_MAX`).
+    tire_d_theta : float, optional
+        Deformable tire only: one circumferential element angle [rad] all around the ring
+        (:func:`~solver.fe.tiresoil.rolling_tire`); None (default): the tire mesh's 4 deg within
+        32 deg of the bottom and 15 deg elsewhere, so that after about 0.45 m of rolling the
+        contact lies on the 15 deg elements (docs/fe_rolling.md "The towed tests").
     **engine
         Further :class:`~solver.fe.explicit.ExplicitSettings` fields.
 
@@ -529,7 +534,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     if deform:
         from .tiresoil import ROLL_INFLATE, rolling_tire
         ts = rolling_tire(msh, mat, _pos("inflation", p_infl), spec=None if deformable is True else deformable,
-                          mass_scaling_dt=tire_ms)
+                          mass_scaling_dt=tire_ms, d_theta=tire_d_theta)
     t_pre = sum(ROLL_INFLATE) if deform else 0.0
     model = FEModel(ts.mesh if deform else msh, ts.materials if deform else [mat],
                     gravity=(0.0, 0.0, -G) if gravity else (0.0, 0.0, 0.0))

@@ -621,7 +621,7 @@ class DeformableWheel:
                 f"{n}_sinkage_m": self.sinkage}
 
 
-def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_scaling_dt=None):
+def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_scaling_dt=None, d_theta=None):
     """The rolling run's model parts: the half-width full-ring tire appended to the soil strip.
 
     Parameters
@@ -634,6 +634,11 @@ def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_
     spec : TireSpec, optional
     gap : float, optional
         Initial tread-soil gap [m] (default: :func:`inflation_growth` + :data:`CLEARANCE`).
+    d_theta : float, optional
+        One circumferential element angle [rad] all around the ring (exactly uniform when 2 pi /
+        d_theta is a whole number, e.g. 4 deg, the default mesh's fine angle); None: the mesh's
+        default (fine near the bottom of the unrolled tire, coarse elsewhere:
+        :func:`~solver.fe.tire.tire_mesh`).
 
     Returns
     -------
@@ -644,7 +649,11 @@ def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_
     p = _pos("inflation", inflation)
     if soil_mesh.plane_strain:
         raise KimaValueError("plane_strain", "the deformable tire rolls on the 3-D half strip only")
-    tm = tire_mesh("3d", spec=spec, half_ring=False, half_width=True, inflation=p)
+    theta = {}
+    if d_theta is not None:                 # the fine sector a whole number of d_theta: one angle all around
+        dt = _pos("d_theta", d_theta)
+        theta = dict(d_theta_fine=dt, d_theta_coarse=dt, fine_angle=dt * max(1, round(math.radians(32.0) / dt)))
+    tm = tire_mesh("3d", spec=spec, half_ring=False, half_width=True, inflation=p, **theta)
     if gap is None:
         gap = inflation_growth(p, spec, mass_scaling_dt) + CLEARANCE
     return append_tire(soil_mesh, [soil_material], tm, (0.0, 0.0, tm.geometry.outer_radius + _pos("gap", gap)))

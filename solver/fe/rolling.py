@@ -375,8 +375,10 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     Parameters
     ----------
     soil : str, path, FESoil or Material, optional
-        FE soil: ``"test_field"`` (default, seed Table 6.6), ``"chapter5"`` (Tables 5.7/5.8),
-        a property file or an object.
+        FE soil: a name of :data:`~solver.fe.soilfile.FE_SOIL_FILES` (``"test_field"``, the default:
+        seed Table 6.6; ``"test_field_mc"``, ``"test_field_fitted"``: Table 6.6 as Mohr-Coulomb,
+        without / with the cap fitted to ch. 6.4.1, docs/fe_materials.md; ``"chapter5"``: Tables
+        5.7/5.8), a property file or an object.
     load : float
         Vertical wheel load [N] (force controlled).
     slip : float or None

@@ -501,7 +501,8 @@ def sinking_campaign(out, inflations=(500e3, 700e3), table_loads=(45e3,), field_
                      field_soil="test_field", with_table=True, **kw):
     """The static sinking tests in 3-D: Table 5.10 (chapter-5 soil, one loading leg per pressure)
     and ch. 6.4.1 (test-field soil ``field_soil``, load-unload cycles at ``field_loads``; default
-    ``"test_field"``, ``"test_field_mc"``: Table 6.6 read as Mohr-Coulomb). ``with_table=False``
+    ``"test_field"``; ``"test_field_mc"``: Table 6.6 read as Mohr-Coulomb; ``"test_field_fitted"``:
+    its cap fitted to these tests at 500 kPa; or a file). ``with_table=False``
     skips the Table 5.10 runs.
 
     Writes ``sinking_table510.csv`` (load, sinkage, deflection and the seed's laws),
@@ -533,8 +534,9 @@ def sinking_campaign(out, inflations=(500e3, 700e3), table_loads=(45e3,), field_
     if with_table:
         plot_sinking_3d(table, out / "sinking_table510.png")
     meas = measured_static_tests()
-    label = Path(field_soil).stem if isinstance(field_soil, (str, Path)) and Path(field_soil).suffix else \
-        field_soil if isinstance(field_soil, str) else "field"
+    from .soilfile import FE_SOIL_FILES
+    label = (field_soil if field_soil in FE_SOIL_FILES else Path(field_soil).stem) \
+        if isinstance(field_soil, (str, Path)) else "field"
     for p in inflations:
         r = static_sinking_3d(p, loads=field_loads, soil=field_soil, unload=True, out=out,
                               name=f"sinking_{label}_{p / 1e3:.0f}kPa", **kw)
@@ -768,7 +770,8 @@ def towed_test(load, inflation, out, **kw):
         Folder for the run's history CSV and PNG (``towed_<load>kN_<p>kPa_deformable``).
     **kw
         Overrides of :data:`TOWED_DEFAULTS` and further :func:`~solver.fe.rolling.roll` arguments;
-        ``soil`` (default ``"test_field"``; ``"test_field_mc"``: Table 6.6 read as Mohr-Coulomb);
+        ``soil`` (default ``"test_field"``; ``"test_field_mc"``: Table 6.6 read as Mohr-Coulomb;
+        ``"test_field_fitted"``: with the cap fitted to the static sinking tests);
         ``mass_rescale_interval`` / ``mass_scale_max`` (variable mass scaling of the soil, off by
         default; docs/fe.md "Variable mass scaling"): the row then also has the soil's largest
         factor and added mass fraction at the start and the end, the rescaling's counts, the

@@ -293,6 +293,8 @@ def test_cli_refuses_bad_input(tmp_path, capsys):
     assert "--mass-rescale-interval" in capsys.readouterr().err
     assert main(["fe", "tiresoil", "--towed", "--mass-scale-max", "nan", "--out", str(tmp_path / "o")]) == 1
     assert "--mass-scale-max" in capsys.readouterr().err
+    assert main(["fe", "tiresoil", "--towed", "--tire-d-theta", "-4", "--out", str(tmp_path / "o")]) == 1
+    assert "--tire-d-theta" in capsys.readouterr().err
     assert main(["fe", "tiresoil", "--towed", "--soil-fe", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o")]) == 1
     assert "missing.toml" in capsys.readouterr().err
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())       # nothing ran

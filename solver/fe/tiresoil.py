@@ -873,6 +873,9 @@ def register_tiresoil(sub):
                    help="towed tests: variable mass scaling of the soil every N steps (docs/fe.md; default off)")
     p.add_argument("--mass-scale-max", type=float, default=None, metavar="F",
                    help="towed tests: the largest per-element mass factor of the rescaling (default 40; inf: no cap)")
+    p.add_argument("--tire-d-theta", type=float, default=None, metavar="DEG",
+                   help="towed tests: one circumferential element angle [deg] all around the rolling tire (e.g. 4; "
+                        "default: 4 deg near the initial bottom, 15 deg elsewhere; docs/fe_rolling.md)")
     p.add_argument("--soil-fe", default="test_field", metavar="SOIL",
                    help="test-field FE soil of the towed tests and of the ch. 6.4.1 sinking: test_field (Table 6.6 "
                         "as d, beta; default), test_field_mc (Table 6.6 as Mohr-Coulomb, plane-strain match), "
@@ -892,6 +895,8 @@ def _cli_tiresoil(args):
         raise KimaValueError("--mass-rescale-interval", f"must be >= 0 (0: off), got {args.mass_rescale_interval}")
     if args.mass_scale_max is not None and not args.mass_scale_max >= 1.0:
         raise KimaValueError("--mass-scale-max", f"must be >= 1 (inf: no cap), got {args.mass_scale_max}")
+    if args.tire_d_theta is not None and not 0.0 < args.tire_d_theta <= 30.0:
+        raise KimaValueError("--tire-d-theta", f"must be in (0, 30] deg, got {args.tire_d_theta}")
     from .rolling import _soil
     _soil(args.soil_fe, "file")         # a bad soil name or file fails here, before any run
     if args.sinking:
@@ -918,7 +923,9 @@ def _cli_tiresoil(args):
                 continue
             print(f"towed test {t.load_N / 1e3:.0f} kN, {t.inflation_Pa / 1e3:.0f} kPa ...", file=sys.stderr)
             rescale = {k: v for k, v in (("mass_rescale_interval", args.mass_rescale_interval),
-                                         ("mass_scale_max", args.mass_scale_max)) if v is not None}
+                                         ("mass_scale_max", args.mass_scale_max),
+                                         ("tire_d_theta", None if args.tire_d_theta is None
+                                          else math.radians(args.tire_d_theta))) if v is not None}
             rows.append(towed_test(t.load_N, t.inflation_Pa, args.out, mesh=args.mesh, travel=args.travel,
                                    soil=args.soil_fe, **sub, **rescale))
         if rows:

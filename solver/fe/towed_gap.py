@@ -37,6 +37,7 @@ import numpy as np
 
 from ..errors import KimaValueError
 from ..model import check_finite
+from .fit import save_png
 from .material import NHARD, Material, initial_state, mdpc_surfaces, run_mixed_path
 
 __all__ = ["k0_state", "simple_shear_first_yield", "cap_start_pressure", "oedometer_load",
@@ -362,10 +363,8 @@ def element_study(out, sigma_v=(250e3, 350e3), gamma_amp=0.01, cycles=10, n=50):
         a.legend(fontsize=7)
     fig.suptitle(f"single element: oedometric loading, then cyclic simple shear +-{100 * gamma_amp:g} % at constant "
                  "vertical stress (a soil element under a passing, skidding tire)", fontsize=9)
-    fig.tight_layout()
     png = out / "fe_towed_element.png"
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
+    save_png(fig, png)
     return {"rows": rows, "csv": csv, "png": png, "closed": closed}
 
 
@@ -546,9 +545,7 @@ def plot_runs(runs, png):
     for a in ax:
         a.grid(alpha=0.3)
         a.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
+    save_png(fig, png)
     return png
 
 

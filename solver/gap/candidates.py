@@ -30,7 +30,7 @@ import numpy as np
 __all__ = ["Param", "Candidate", "register", "registry", "candidate_names", "LateralBulldozing",
            "LateralBulldozingSidewall", "TreadLugs", "TreadLugPenetration", "SlipSinkage", "MultiPass",
            "PressureSinkageStiffening", "SpinMomentForm", "BrakingForm", "ThetaMSlipForm", "SoilDamping",
-           "NoSideEscape", "MultiPassFillable", "rear_shear_displacement"]
+           "NoSideEscape", "MultiPassFillable", "FrontalBulldozing", "rear_shear_displacement"]
 
 _REGISTRY = {}
 
@@ -689,3 +689,48 @@ class MultiPassFillable(MultiPass):
         out = {c: (1 - wa) * t[a] + wa * t[a + 1] for c, t in tab.items()}
         out["rut_depth_m"] = out["rut_depth_m"] - float(theta[1]) * fill
         return out
+
+
+# not registered: offered only when asked for (``diagnose(..., extra_candidates=[FrontalBulldozing()])``),
+# so every diagnosis of the registry's candidates is unchanged
+class FrontalBulldozing(Candidate):
+    """Frontal bulldozing (bow wave): the passive earth pressure on the front of the sunken wheel.
+
+    dFx = -K_b R_b(z) (opposing the travel), R_b = b (0.67 c z K_pc + 0.5 z^2 gamma K_pgamma),
+    Bekker's bulldozing resistance as given by Wong (*Theory of Ground Vehicles*, ch. 2;
+    :func:`solver.gap.bulldozing.frontal_bulldozing_resistance`, Terzaghi's factors) at the base's
+    sinkage z.  K_b = 1 is the closed form as published; K_b is fitted in [0, 5] (0: the base, which
+    like the seed's analytical model has no bulldozing term, seed ch. 4.1).  Only Fx is corrected:
+    the moment of the bow-wave force about the axle, the towed wheel's slip change and the extra
+    sinkage it may cause are not modelled.  Identifiable when Fx is measured at >= 2 conditions on
+    which the base sinks to different depths (R_b grows as z to z^2, the compaction resistance as
+    z^(n+1)).
+    """
+
+    name = "frontal_bulldozing"
+    form = "wong"
+    channels = ("Fx_N",)
+    params = (Param("K_b", 0.0, 5.0, 1.0),)
+    needs = "Fx_N measured at >= 2 conditions with distinct base sinkage (> 2 mm)"
+    Z_MIN = 0.002                         # [m] below this the wheel pushes no soil wave worth a term
+
+    def requirement(self, camp, base):
+        if not _measured(camp, self.channels):
+            return "Fx_N is not measured"
+        return None
+
+    def prepare(self, ctx):
+        from .bulldozing import frontal_bulldozing_resistance
+        z = np.maximum(ctx.base["sinkage_m"], 0.0)
+        m = z > self.Z_MIN
+        if np.count_nonzero(np.unique(np.round(z[m], 4))) < 2:
+            return (f"the base sinks below {1e3 * self.Z_MIN:.0f} mm or to one depth only: the bulldozing "
+                    "scale is not separable from the rolling-resistance nuisance")
+        sp = ctx.soil
+        rb = frontal_bulldozing_resistance(z, sp["b"], sp["c"], sp["phi"], sp["gamma"])
+        direction = np.where(ctx.ops["speed_mps"] < 0.0, 1.0, -1.0)     # against the travel
+        ctx.cache[self.key] = direction * rb
+        return None
+
+    def delta(self, theta, ctx):
+        return {"Fx_N": float(theta[0]) * ctx.cache[self.key]}

@@ -18,10 +18,15 @@ the named causes are addressed one at a time:
   mode -- nothing fitted;
 * the soil calibration: the pressure-sinkage stiffness (k_c, k_phi scaled by one factor s) fitted
   to the FE rolling runs instead of the plates, and, separately, to the measured ruts; each
-  leave-one-test-out (every test predicted by the factor fitted on the other three).
+  leave-one-test-out (every test predicted by the factor fitted on the other three);
+* the bow wave: KIMA rigid with s fitted to the FE ruts plus the frontal bulldozing resistance
+  R_b = b (0.67 c z K_pc + 0.5 z^2 gamma K_pgamma) (Bekker's, as given by Wong;
+  :func:`solver.gap.bulldozing.frontal_bulldozing_resistance`) at KIMA's held-out sinkage z --
+  nothing fitted (the closed form as published); as sensitivities the Vesic bearing factors and
+  a scale K_b on R_b fitted to the FE run of one test and held out on the others.
 
 Command line: ``python -m solver.gap.fe_reference OUT [--fe FILE [--soil FILE]]`` writes ``fe_reference.csv``,
-``fe_reference.md`` and ``fe_reference.png``.
+``fe_reference.md``, ``fe_reference.png`` and ``fe_reference_bowwave.png``.
 """
 
 import argparse
@@ -33,10 +38,11 @@ import numpy as np
 
 from .._io import DATA_DIR, read_commented_csv
 from ..errors import KimaError, KimaFileError, KimaValueError
-from ..model import Soil
+from ..model import Soil, Tire
+from .bulldozing import frontal_bulldozing_resistance
 
-__all__ = ["FE_TABLE", "FE_COLUMNS", "load_fe_towed", "kima_rows", "decompose", "fit_stiffness",
-           "fe_reference", "main"]
+__all__ = ["FE_TABLE", "FE_COLUMNS", "FE_SOIL_DENSITY", "KB_FIT_TEST", "load_fe_towed", "kima_rows", "decompose",
+           "fit_stiffness", "bow_wave", "fe_reference", "main"]
 
 #: The shipped FE towed runs (written by ``python -m solver.fe.towed_gap``).
 FE_TABLE = DATA_DIR / "fe_towed_steady.csv"
@@ -44,6 +50,15 @@ FE_TABLE = DATA_DIR / "fe_towed_steady.csv"
 FE_COLUMNS = ("load_N", "inflation_Pa", "Fx_N", "Fz_N", "slip", "sinkage_m", "rut_m", "rut_late_m", "travel_m")
 
 CHANNELS = ("Fx", "rut")
+
+#: Bulk density [kg/m^3] of the FE soil files the shipped FE tables ran on (``density`` of
+#: solver/data/fe/test_field_soil*.toml: the seed's measured test-field density, Table 6.6); the
+#: unit weight of the bulldozing term is this times g.
+FE_SOIL_DENSITY = 1742.0
+_G = 9.81
+#: The test (load [N], inflation [Pa]) whose FE run fits the bulldozing scale K_b of the
+#: sensitivity variant; the other tests are its held-out check.
+KB_FIT_TEST = (34000.0, 500000.0)
 
 
 def load_fe_towed(path=None):
@@ -179,18 +194,67 @@ def fit_stiffness(soil, mode, targets, channel="rut", holdout=True, bounds=(0.05
     return out
 
 
+def bow_wave(soil, rows, fe_fx, density=FE_SOIL_DENSITY, kb_test=KB_FIT_TEST):
+    """KIMA's towed force plus the frontal bulldozing resistance, per test.
+
+    Parameters
+    ----------
+    soil : Soil
+        The KIMA soil (c [Pa], phi [rad] enter R_b; the stiffness factor is already in ``rows``).
+    rows : dict
+        ``{(load [N], inflation [Pa]): {"Fx": force [N], "sinkage": z [m], ...}}`` of the KIMA variant
+        the term is added to (here the held-out rigid rows of :func:`fit_stiffness`).
+    fe_fx : dict
+        FE towed force [N] per test (only ``kb_test``'s is used: the sensitivity fit of K_b).
+    density : float
+        Soil bulk density [kg/m^3]; gamma = density g.
+    kb_test : tuple
+        The test whose FE force fits K_b (R_b scaled by K_b = (Fx_FE - Fx_KIMA) / R_b there).
+
+    Returns
+    -------
+    dict
+        ``R_b``, ``R_b_vesic`` {key: N}, ``Fx`` {key: KIMA + R_b}, ``Fx_vesic``, ``K_b`` (fitted on
+        ``kb_test``), ``Fx_kb`` {key: KIMA + K_b R_b}, ``kb_test``.
+    """
+    if not (math.isfinite(density) and density >= 0.0):
+        raise KimaValueError("density", f"must be finite and >= 0 [kg/m^3]; got {density!r}")
+    if kb_test not in rows or kb_test not in fe_fx:
+        raise KimaValueError("kb_test", f"{kb_test} is not one of the tests {sorted(rows)}")
+    gamma = density * _G
+    out = {"R_b": {}, "R_b_vesic": {}, "Fx": {}, "Fx_vesic": {}, "Fx_kb": {}, "kb_test": kb_test}
+    for k, r in rows.items():
+        b = Tire.bridgestone_10_00_20(inflation_pressure=k[1]).b          # the tire repredict_rolling runs
+        out["R_b"][k] = float(frontal_bulldozing_resistance(r["sinkage"], b, soil.c, soil.phi, gamma))
+        out["R_b_vesic"][k] = float(frontal_bulldozing_resistance(r["sinkage"], b, soil.c, soil.phi, gamma,
+                                                                  form="vesic"))
+        out["Fx"][k] = r["Fx"] + out["R_b"][k]
+        out["Fx_vesic"][k] = r["Fx"] + out["R_b_vesic"][k]
+    rb = out["R_b"][kb_test]
+    out["K_b"] = (fe_fx[kb_test] - rows[kb_test]["Fx"]) / rb if rb > 0 else math.nan
+    for k, r in rows.items():
+        out["Fx_kb"][k] = r["Fx"] + out["K_b"] * out["R_b"][k]
+    return out
+
+
 def _err(pred, ref):
     return {k: pred[k] / ref[k] - 1.0 for k in ref}
 
 
-def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m"):
+def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m", density=FE_SOIL_DENSITY):
     """The decomposition, the addressed causes and their held-out results; CSV, markdown and PNG.
+
+    Parameters
+    ----------
+    density : float
+        Bulk density [kg/m^3] of the FE soil (the unit weight of the bulldozing term, :func:`bow_wave`).
 
     Returns
     -------
     dict
         ``rows`` (one per test and channel with every variant), ``summary`` (mean |relative error|
-        per variant and channel), ``fits`` (the stiffness factors), paths ``csv``, ``md``, ``png``.
+        per variant and channel), ``fits`` (the stiffness factors), ``bow_wave`` (:func:`bow_wave`),
+        paths ``csv``, ``md``, ``png``, ``png_bowwave``.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -208,6 +272,8 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m"):
     # moves with the stiffness, so the auto mode's rut jumps with s (not a least-squares problem)
     fit_fe = fit_stiffness(soil, "rigid", fe_rut)
     fit_meas = fit_stiffness(soil, "rigid", meas_rut)
+    # the bow wave: R_b at KIMA's held-out rigid sinkage (s fitted to the FE ruts without that test)
+    bw = bow_wave(soil, fit_fe["rows_loo"], {(r["load_N"], r["inflation_Pa"]): r["Fx_N"] for r in fe}, density)
     sink = [dict(load_N=k[0], inflation_Pa=k[1], fe=r["sinkage_m"], kima=k_def[k]["sinkage"],
                  kima_auto=k_auto[k]["sinkage"], eq_2_22_fe_fz=r.get("rigid_wheel_sinkage_m", math.nan))
             for k, r in zip(keys, fe)]
@@ -221,6 +287,13 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m"):
         row["auto_vs_fe"] = d_auto["kima_vs_fe"]
         row["kima_rigid_fe_fit_loo"] = fit_fe["rows_loo"][key][d_def["channel"]]
         row["kima_rigid_meas_fit_loo"] = fit_meas["rows_loo"][key][d_def["channel"]]
+        # the bulldozing term acts on the force only (the rut is the rigid one's)
+        fx = d_def["channel"] == "Fx"
+        row["bulldozing_N"] = bw["R_b"][key] if fx else 0.0
+        row["kima_rigid_fe_fit_loo_bulldozing"] = bw["Fx"][key] if fx else row["kima_rigid_fe_fit_loo"]
+        row["kima_rigid_fe_fit_loo_bulldozing_vesic"] = bw["Fx_vesic"][key] if fx else row["kima_rigid_fe_fit_loo"]
+        row["kima_rigid_fe_fit_loo_bulldozing_kb"] = bw["Fx_kb"][key] if fx else row["kima_rigid_fe_fit_loo"]
+        row["kima_rigid_sinkage_loo"] = fit_fe["rows_loo"][key]["sinkage"]
         rows.append(row)
     summary = {}
     for ch in CHANNELS:
@@ -236,6 +309,17 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m"):
             [abs(r["kima_rigid_fe_fit_loo"] / r["measured"] - 1) for r in sel])
         s["KIMA rigid, s fitted to measured ruts (held out) vs measured"] = np.mean(
             [abs(r["kima_rigid_meas_fit_loo"] / r["measured"] - 1) for r in sel])
+        for ref in ("fe", "measured"):
+            name = "FE" if ref == "fe" else "measured"
+            s[f"KIMA rigid (s fitted to FE ruts, held out) + frontal bulldozing (Wong, nothing fitted) vs {name}"] = \
+                np.mean([abs(r["kima_rigid_fe_fit_loo_bulldozing"] / r[ref] - 1) for r in sel])
+        s["KIMA rigid + frontal bulldozing, Vesic factors vs FE"] = np.mean(
+            [abs(r["kima_rigid_fe_fit_loo_bulldozing_vesic"] / r["fe"] - 1) for r in sel])
+        held = [r for r in sel if (r["load_N"], r["inflation_Pa"]) != bw["kb_test"]]
+        for ref in ("fe", "measured"):
+            name = "FE" if ref == "fe" else "measured"
+            s[f"KIMA rigid + K_b x bulldozing, K_b fitted on one FE run (the other three) vs {name}"] = np.mean(
+                [abs(r["kima_rigid_fe_fit_loo_bulldozing_kb"] / r[ref] - 1) for r in held])
         summary[ch] = {k: float(v) for k, v in s.items()}
     cols = list(rows[0])
     for r in rows[1:]:
@@ -248,11 +332,13 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m"):
         for r in rows:
             fh.write(",".join(str(r.get(c, "")) for c in cols) + "\n")
     md = out / "fe_reference.md"
-    md.write_text(_markdown(rows, summary, fit_fe, fit_meas, sink))
+    md.write_text(_markdown(rows, summary, fit_fe, fit_meas, sink) + _markdown_bowwave(rows, summary, bw))
     png = out / "fe_reference.png"
     _plot(rows, fit_fe, fit_meas, png)
+    png_bw = out / "fe_reference_bowwave.png"
+    _plot_bowwave(rows, bw, png_bw)
     return {"rows": rows, "summary": summary, "fits": {"fe": fit_fe, "measured": fit_meas}, "sinkage": sink,
-            "csv": csv, "md": md, "png": png}
+            "bow_wave": bw, "csv": csv, "md": md, "png": png, "png_bowwave": png_bw}
 
 
 def _markdown(rows, summary, fit_fe, fit_meas, sink):
@@ -286,6 +372,84 @@ def _markdown(rows, summary, fit_fe, fit_meas, sink):
     return "\n".join(lines) + "\n"
 
 
+def _markdown_bowwave(rows, summary, bw):
+    kt = bw["kb_test"]
+    lines = ["", "With the bow wave: KIMA rigid (s fitted to the FE ruts, held out) + the frontal bulldozing "
+             "resistance R_b = b (0.67 c z K_pc + 0.5 z^2 gamma K_pgamma) (Bekker, as given by Wong; Terzaghi's "
+             "factors) at KIMA's held-out sinkage z; nothing fitted. Sensitivities: Vesic's factors; R_b scaled by "
+             f"K_b = {bw['K_b']:.3g} fitted on the FE run at {kt[0] / 1e3:.0f} kN, {kt[1] / 1e3:.0f} kPa.", "",
+             "| test | z (KIMA rigid) | R_b (Wong) | FE − KIMA rigid | Fx: measured | FE | KIMA rigid | + R_b | vs FE "
+             "| vs measured | + R_b (Vesic) | + K_b R_b |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r["channel"] != "Fx":
+            continue
+        k = (r["load_N"], r["inflation_Pa"])
+        q = r["kima_rigid_fe_fit_loo_bulldozing"]
+        lines.append(f"| {k[0] / 1e3:.0f} kN, {k[1] / 1e3:.0f} kPa{' (K_b fit)' if k == kt else ''} | "
+                     f"{1e3 * r['kima_rigid_sinkage_loo']:.1f} mm | {1e-3 * r['bulldozing_N']:.2f} kN | "
+                     f"{1e-3 * (r['fe'] - r['kima_rigid_fe_fit_loo']):.2f} kN | {1e-3 * r['measured']:.2f} | "
+                     f"{1e-3 * r['fe']:.2f} | {1e-3 * r['kima_rigid_fe_fit_loo']:.2f} | {1e-3 * q:.2f} | "
+                     f"{100 * (q / r['fe'] - 1):+.0f} % | {100 * (q / r['measured'] - 1):+.0f} % | "
+                     f"{1e-3 * r['kima_rigid_fe_fit_loo_bulldozing_vesic']:.2f} | "
+                     f"{1e-3 * r['kima_rigid_fe_fit_loo_bulldozing_kb']:.2f} |")
+    before = summary["Fx"]["KIMA rigid, s fitted to FE ruts (held out) vs FE"]
+    after = summary["Fx"]["KIMA rigid (s fitted to FE ruts, held out) + frontal bulldozing (Wong, nothing fitted) vs FE"]
+    lines += ["", f"Force error of KIMA rigid (s fitted to the FE ruts, held out) vs FE: {100 * before:.0f} % -> "
+                  f"{100 * after:.0f} % with the bulldozing term (mean |relative error|; the rut is unchanged)."]
+    return "\n".join(lines) + "\n"
+
+
+def _plot_bowwave(rows, bw, png):
+    from ..fe.fit import save_png
+    import matplotlib
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    sel = [r for r in rows if r["channel"] == "Fx"]
+    lab = [f"{r['load_N'] / 1e3:.0f} kN\n{r['inflation_Pa'] / 1e3:.0f} kPa" for r in sel]
+    x = np.arange(len(sel))
+    fig, ax = plt.subplots(1, 2, figsize=(14, 5))
+    a = ax[0]
+    w = 0.2
+    rig = np.array([1e-3 * r["kima_rigid_fe_fit_loo"] for r in sel])
+    rb = np.array([1e-3 * r["bulldozing_N"] for r in sel])
+    a.bar(x - 1.5 * w, [1e-3 * r["measured"] for r in sel], w, color="0.35", label="measured")
+    a.bar(x - 0.5 * w, [1e-3 * r["fe"] for r in sel], w, color="tab:orange", label="FE (calibrated tire)")
+    a.bar(x + 0.5 * w, rig, w, color="tab:purple", label="KIMA rigid, s fitted to FE ruts, held out")
+    a.bar(x + 0.5 * w, rb, w, bottom=rig, color="tab:olive", label="+ frontal bulldozing R_b (Wong, nothing fitted)")
+    a.bar(x + 1.5 * w, [1e-3 * r["kima_rigid_fe_fit_loo_bulldozing_kb"] for r in sel], w, color="tab:cyan",
+          label=f"KIMA rigid + K_b R_b, K_b = {bw['K_b']:.2f} fitted on {bw['kb_test'][0] / 1e3:.0f} kN / "
+                f"{bw['kb_test'][1] / 1e3:.0f} kPa")
+    top = max(max(1e-3 * r["fe"], 1e-3 * r["measured"], 1e-3 * r["kima_rigid_fe_fit_loo_bulldozing_kb"]) for r in sel)
+    a.set_xticks(x, lab)
+    a.set_ylabel("towed (resisting) force [kN]")
+    a.set_ylim(0, 1.5 * top)
+    a.grid(alpha=0.3, axis="y")
+    a.legend(fontsize=8, loc="upper left")
+    a.set_title("towed force: KIMA rigid with and without the bow-wave term", fontsize=10)
+    a = ax[1]
+    z = np.array([1e3 * r["kima_rigid_sinkage_loo"] for r in sel])
+    miss = np.array([1e-3 * (r["fe"] - r["kima_rigid_fe_fit_loo"]) for r in sel])
+    o = np.argsort(z)
+    a.plot(z[o], miss[o], "o", color="tab:orange", ms=8, label="FE − KIMA rigid (the force KIMA lacks)")
+    a.plot(z[o], rb[o], "s-", color="tab:olive", label="R_b, Wong, Terzaghi's factors")
+    a.plot(z[o], [1e-3 * (r["kima_rigid_fe_fit_loo_bulldozing_vesic"] - r["kima_rigid_fe_fit_loo"]) for r in
+                  [sel[i] for i in o]], "^--", color="tab:green", label="R_b, Vesic's factors")
+    for zi, mi, r in zip(z, miss, sel):
+        a.annotate(f"{r['load_N'] / 1e3:.0f}/{r['inflation_Pa'] / 1e3:.0f}", (zi, mi), textcoords="offset points",
+                   xytext=(6, 4), fontsize=8)
+    a.set_xlabel("KIMA rigid sinkage z (held out) [mm]")
+    a.set_ylabel("force [kN]")
+    a.set_ylim(0, 1.3 * max(miss.max(), rb.max()))
+    a.grid(alpha=0.3)
+    a.legend(fontsize=8, loc="upper left")
+    a.set_title("missing force against the bulldozing term", fontsize=10)
+    fig.suptitle("seed ch. 6.4.2 towed tests, FE as reference: the frontal bulldozing (bow-wave) resistance "
+                 "R_b = b (0.67 c z K_pc + 0.5 z² γ K_pγ) added to KIMA rigid", fontsize=10)
+    save_png(fig, png)
+
+
 def _plot(rows, fit_fe, fit_meas, png):
     import matplotlib
     if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
@@ -299,6 +463,8 @@ def _plot(rows, fit_fe, fit_meas, png):
                   ("KIMA auto (eq. 2.38)", "kima_auto")]
         series += [("KIMA rigid, s fitted to FE ruts, held out", "kima_rigid_fe_fit_loo"),
                    ("KIMA rigid, s fitted to measured ruts, held out", "kima_rigid_meas_fit_loo")]
+        if ch == "Fx":
+            series.append(("KIMA rigid (FE-rut s) + frontal bulldozing (Wong)", "kima_rigid_fe_fit_loo_bulldozing"))
         w = 0.8 / len(series)
         x = np.arange(len(sel))
         top = 0.0

@@ -194,7 +194,7 @@ def fit_stiffness(soil, mode, targets, channel="rut", holdout=True, bounds=(0.05
     return out
 
 
-def bow_wave(soil, rows, fe_fx, density=FE_SOIL_DENSITY, kb_test=KB_FIT_TEST):
+def bow_wave(soil, rows, fe_fx, density=FE_SOIL_DENSITY, kb_test=KB_FIT_TEST, fe_z=None):
     """KIMA's towed force plus the frontal bulldozing resistance, per test.
 
     Parameters
@@ -210,12 +210,16 @@ def bow_wave(soil, rows, fe_fx, density=FE_SOIL_DENSITY, kb_test=KB_FIT_TEST):
         Soil bulk density [kg/m^3]; gamma = density g.
     kb_test : tuple
         The test whose FE force fits K_b (R_b scaled by K_b = (Fx_FE - Fx_KIMA) / R_b there).
+    fe_z : dict, optional
+        The FE wheel's sinkage [m] per test (its lowest tread point): R_b also at that depth, a
+        diagnostic of the depth the term acts over (an FE output, not a KIMA prediction).
 
     Returns
     -------
     dict
         ``R_b``, ``R_b_vesic`` {key: N}, ``Fx`` {key: KIMA + R_b}, ``Fx_vesic``, ``K_b`` (fitted on
-        ``kb_test``), ``Fx_kb`` {key: KIMA + K_b R_b}, ``kb_test``.
+        ``kb_test``), ``Fx_kb`` {key: KIMA + K_b R_b}, ``kb_test``; with ``fe_z`` also ``R_b_fe_z``,
+        ``Fx_fe_z`` (KIMA + R_b at the FE's sinkage).
     """
     if not (math.isfinite(density) and density >= 0.0):
         raise KimaValueError("density", f"must be finite and >= 0 [kg/m^3]; got {density!r}")
@@ -234,6 +238,10 @@ def bow_wave(soil, rows, fe_fx, density=FE_SOIL_DENSITY, kb_test=KB_FIT_TEST):
     out["K_b"] = (fe_fx[kb_test] - rows[kb_test]["Fx"]) / rb if rb > 0 else math.nan
     for k, r in rows.items():
         out["Fx_kb"][k] = r["Fx"] + out["K_b"] * out["R_b"][k]
+    if fe_z is not None:
+        out["R_b_fe_z"] = {k: float(frontal_bulldozing_resistance(fe_z[k], Tire.bridgestone_10_00_20(
+            inflation_pressure=k[1]).b, soil.c, soil.phi, gamma)) for k in rows}
+        out["Fx_fe_z"] = {k: rows[k]["Fx"] + out["R_b_fe_z"][k] for k in rows}
     return out
 
 
@@ -273,7 +281,8 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m", density=FE_SOIL
     fit_fe = fit_stiffness(soil, "rigid", fe_rut)
     fit_meas = fit_stiffness(soil, "rigid", meas_rut)
     # the bow wave: R_b at KIMA's held-out rigid sinkage (s fitted to the FE ruts without that test)
-    bw = bow_wave(soil, fit_fe["rows_loo"], {(r["load_N"], r["inflation_Pa"]): r["Fx_N"] for r in fe}, density)
+    bw = bow_wave(soil, fit_fe["rows_loo"], {(r["load_N"], r["inflation_Pa"]): r["Fx_N"] for r in fe}, density,
+                  fe_z={(r["load_N"], r["inflation_Pa"]): r["sinkage_m"] for r in fe})
     sink = [dict(load_N=k[0], inflation_Pa=k[1], fe=r["sinkage_m"], kima=k_def[k]["sinkage"],
                  kima_auto=k_auto[k]["sinkage"], eq_2_22_fe_fz=r.get("rigid_wheel_sinkage_m", math.nan))
             for k, r in zip(keys, fe)]
@@ -293,6 +302,9 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m", density=FE_SOIL
         row["kima_rigid_fe_fit_loo_bulldozing"] = bw["Fx"][key] if fx else row["kima_rigid_fe_fit_loo"]
         row["kima_rigid_fe_fit_loo_bulldozing_vesic"] = bw["Fx_vesic"][key] if fx else row["kima_rigid_fe_fit_loo"]
         row["kima_rigid_fe_fit_loo_bulldozing_kb"] = bw["Fx_kb"][key] if fx else row["kima_rigid_fe_fit_loo"]
+        row["bulldozing_fe_z_N"] = bw["R_b_fe_z"][key] if fx else 0.0
+        row["kima_rigid_fe_fit_loo_bulldozing_fe_z"] = bw["Fx_fe_z"][key] if fx else row["kima_rigid_fe_fit_loo"]
+        row["fe_sinkage_m"] = next(r["sinkage_m"] for r in fe if (r["load_N"], r["inflation_Pa"]) == key)
         row["kima_rigid_sinkage_loo"] = fit_fe["rows_loo"][key]["sinkage"]
         rows.append(row)
     summary = {}
@@ -315,6 +327,8 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m", density=FE_SOIL
                 np.mean([abs(r["kima_rigid_fe_fit_loo_bulldozing"] / r[ref] - 1) for r in sel])
         s["KIMA rigid + frontal bulldozing, Vesic factors vs FE"] = np.mean(
             [abs(r["kima_rigid_fe_fit_loo_bulldozing_vesic"] / r["fe"] - 1) for r in sel])
+        s["KIMA rigid + frontal bulldozing at the FE's sinkage (diagnostic) vs FE"] = np.mean(
+            [abs(r["kima_rigid_fe_fit_loo_bulldozing_fe_z"] / r["fe"] - 1) for r in sel])
         held = [r for r in sel if (r["load_N"], r["inflation_Pa"]) != bw["kb_test"]]
         for ref in ("fe", "measured"):
             name = "FE" if ref == "fe" else "measured"
@@ -379,8 +393,8 @@ def _markdown_bowwave(rows, summary, bw):
              "factors) at KIMA's held-out sinkage z; nothing fitted. Sensitivities: Vesic's factors; R_b scaled by "
              f"K_b = {bw['K_b']:.3g} fitted on the FE run at {kt[0] / 1e3:.0f} kN, {kt[1] / 1e3:.0f} kPa.", "",
              "| test | z (KIMA rigid) | R_b (Wong) | FE − KIMA rigid | Fx: measured | FE | KIMA rigid | + R_b | vs FE "
-             "| vs measured | + R_b (Vesic) | + K_b R_b |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| vs measured | + R_b (Vesic) | + K_b R_b | z (FE) | + R_b at z (FE) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if r["channel"] != "Fx":
             continue
@@ -392,7 +406,8 @@ def _markdown_bowwave(rows, summary, bw):
                      f"{1e-3 * r['fe']:.2f} | {1e-3 * r['kima_rigid_fe_fit_loo']:.2f} | {1e-3 * q:.2f} | "
                      f"{100 * (q / r['fe'] - 1):+.0f} % | {100 * (q / r['measured'] - 1):+.0f} % | "
                      f"{1e-3 * r['kima_rigid_fe_fit_loo_bulldozing_vesic']:.2f} | "
-                     f"{1e-3 * r['kima_rigid_fe_fit_loo_bulldozing_kb']:.2f} |")
+                     f"{1e-3 * r['kima_rigid_fe_fit_loo_bulldozing_kb']:.2f} | {1e3 * r['fe_sinkage_m']:.1f} mm | "
+                     f"{1e-3 * r['kima_rigid_fe_fit_loo_bulldozing_fe_z']:.2f} |")
     before = summary["Fx"]["KIMA rigid, s fitted to FE ruts (held out) vs FE"]
     after = summary["Fx"]["KIMA rigid (s fitted to FE ruts, held out) + frontal bulldozing (Wong, nothing fitted) vs FE"]
     lines += ["", f"Force error of KIMA rigid (s fitted to the FE ruts, held out) vs FE: {100 * before:.0f} % -> "
@@ -429,22 +444,22 @@ def _plot_bowwave(rows, bw, png):
     a.legend(fontsize=8, loc="upper left")
     a.set_title("towed force: KIMA rigid with and without the bow-wave term", fontsize=10)
     a = ax[1]
-    z = np.array([1e3 * r["kima_rigid_sinkage_loo"] for r in sel])
     miss = np.array([1e-3 * (r["fe"] - r["kima_rigid_fe_fit_loo"]) for r in sel])
-    o = np.argsort(z)
-    a.plot(z[o], miss[o], "o", color="tab:orange", ms=8, label="FE − KIMA rigid (the force KIMA lacks)")
-    a.plot(z[o], rb[o], "s-", color="tab:olive", label="R_b, Wong, Terzaghi's factors")
-    a.plot(z[o], [1e-3 * (r["kima_rigid_fe_fit_loo_bulldozing_vesic"] - r["kima_rigid_fe_fit_loo"]) for r in
-                  [sel[i] for i in o]], "^--", color="tab:green", label="R_b, Vesic's factors")
-    for zi, mi, r in zip(z, miss, sel):
-        a.annotate(f"{r['load_N'] / 1e3:.0f}/{r['inflation_Pa'] / 1e3:.0f}", (zi, mi), textcoords="offset points",
-                   xytext=(6, 4), fontsize=8)
-    a.set_xlabel("KIMA rigid sinkage z (held out) [mm]")
+    rbv = np.array([1e-3 * (r["kima_rigid_fe_fit_loo_bulldozing_vesic"] - r["kima_rigid_fe_fit_loo"]) for r in sel])
+    rbf = np.array([1e-3 * r["bulldozing_fe_z_N"] for r in sel])
+    a.bar(x - 1.5 * w, miss, w, color="tab:orange", label="FE − KIMA rigid (the force KIMA lacks)")
+    a.bar(x - 0.5 * w, rb, w, color="tab:olive", label="R_b at KIMA's sinkage, Wong (Terzaghi's factors)")
+    a.bar(x + 0.5 * w, rbv, w, color="tab:green", label="R_b at KIMA's sinkage, Vesic's factors")
+    a.bar(x + 1.5 * w, rbf, w, color="none", edgecolor="tab:red", hatch="//",
+          label="R_b (Wong) at the FE's sinkage (diagnostic: an FE output)")
+    a.set_xticks(x, [f"{r['load_N'] / 1e3:.0f} kN, {r['inflation_Pa'] / 1e3:.0f} kPa\nz: KIMA "
+                     f"{1e3 * r['kima_rigid_sinkage_loo']:.0f}, FE {1e3 * r['fe_sinkage_m']:.0f} mm" for r in sel],
+                 fontsize=8)
     a.set_ylabel("force [kN]")
-    a.set_ylim(0, 1.3 * max(miss.max(), rb.max()))
-    a.grid(alpha=0.3)
+    a.set_ylim(0, 1.5 * max(miss.max(), rbf.max(), rb.max()))
+    a.grid(alpha=0.3, axis="y")
     a.legend(fontsize=8, loc="upper left")
-    a.set_title("missing force against the bulldozing term", fontsize=10)
+    a.set_title("the missing force and the bulldozing term", fontsize=10)
     fig.suptitle("seed ch. 6.4.2 towed tests, FE as reference: the frontal bulldozing (bow-wave) resistance "
                  "R_b = b (0.67 c z K_pc + 0.5 z² γ K_pγ) added to KIMA rigid", fontsize=10)
     save_png(fig, png)

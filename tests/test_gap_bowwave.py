@@ -152,3 +152,27 @@ def test_bow_wave_refuses_bad_density_and_unknown_fit_test():
         fr.bow_wave(soil, rows, {(34e3, 500e3): 6e3}, density=math.nan)
     with pytest.raises(KimaValueError, match="kb_test"):
         fr.bow_wave(soil, rows, {(34e3, 500e3): 6e3}, kb_test=(41e3, 700e3))
+
+
+def test_fe_campaign_is_the_fe_table_as_measured(tmp_path):
+    from solver.gap import load_campaign
+
+    src = DATA_DIR / "fe_towed_steady_fitted.csv"
+    camp = load_campaign(fr.fe_campaign([src], tmp_path / "c.csv"))
+    fe = fr.load_fe_towed(src)
+    np.testing.assert_array_equal(camp.meas["Fx_N"], [-r["Fx_N"] for r in fe])          # resisting: Fx < 0
+    np.testing.assert_array_equal(camp.meas["rut_depth_m"], [r["rut_late_m"] for r in fe])
+    assert np.all(camp.ops["towed"] == 1) and len(set(camp.group)) == len(fe)
+
+
+def test_diagnosis_with_the_fe_as_measured_names_the_bow_wave(tmp_path):
+    # the two shipped FE tables of the fitted soil pooled (8 rows): KIMA rigid lacks force, the diagnosis
+    # must pick frontal_bulldozing out of the library and fit a positive scale of the closed form
+    d = fr.diagnose_fe_reference(tmp_path, [DATA_DIR / "fe_towed_steady_fitted.csv",
+                                            DATA_DIR / "fe_towed_steady_uniform.csv"],
+                                 soil=Soil.from_toml(DATA_DIR / "soil_test_field_fitted_fe_deep.toml"))
+    rep = d["report"]
+    assert rep["verdict"]["effects"] == ["frontal_bulldozing"] and rep["verdict"]["shrink"] > 0.5
+    eff = next(e for e in rep["effects"] if e["key"] == "frontal_bulldozing:wong")
+    assert eff["selected"] and eff["params"]["K_b"] > 1.0          # the FE pushes more than Wong's R_b at KIMA's z
+    assert 1.0 < d["s"] < 1.5 and (tmp_path / "candidates.png").is_file()

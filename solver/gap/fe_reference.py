@@ -42,7 +42,7 @@ from ..model import Soil, Tire
 from .bulldozing import frontal_bulldozing_resistance
 
 __all__ = ["FE_TABLE", "FE_COLUMNS", "FE_SOIL_DENSITY", "KB_FIT_TEST", "load_fe_towed", "kima_rows", "decompose",
-           "fit_stiffness", "bow_wave", "fe_reference", "main"]
+           "fit_stiffness", "bow_wave", "fe_reference", "fe_campaign", "diagnose_fe_reference", "main"]
 
 #: The shipped FE towed runs (written by ``python -m solver.fe.towed_gap``).
 FE_TABLE = DATA_DIR / "fe_towed_steady.csv"
@@ -194,7 +194,7 @@ def fit_stiffness(soil, mode, targets, channel="rut", holdout=True, bounds=(0.05
     return out
 
 
-def bow_wave(soil, rows, fe_fx, density=FE_SOIL_DENSITY, kb_test=KB_FIT_TEST, fe_z=None):
+def bow_wave(soil, rows, fe_fx, density=FE_SOIL_DENSITY, kb_test=KB_FIT_TEST, fe_z=None, strength=None):
     """KIMA's towed force plus the frontal bulldozing resistance, per test.
 
     Parameters
@@ -213,13 +213,16 @@ def bow_wave(soil, rows, fe_fx, density=FE_SOIL_DENSITY, kb_test=KB_FIT_TEST, fe
     fe_z : dict, optional
         The FE wheel's sinkage [m] per test (its lowest tread point): R_b also at that depth, a
         diagnostic of the depth the term acts over (an FE output, not a KIMA prediction).
+    strength : tuple, optional
+        ``(c [Pa], phi [rad])`` of another reading of the soil's strength for R_b (e.g. the FE soil
+        file's Mohr-Coulomb c, phi) instead of the KIMA soil's.
 
     Returns
     -------
     dict
         ``R_b``, ``R_b_vesic`` {key: N}, ``Fx`` {key: KIMA + R_b}, ``Fx_vesic``, ``K_b`` (fitted on
         ``kb_test``), ``Fx_kb`` {key: KIMA + K_b R_b}, ``kb_test``; with ``fe_z`` also ``R_b_fe_z``,
-        ``Fx_fe_z`` (KIMA + R_b at the FE's sinkage).
+        ``Fx_fe_z`` (KIMA + R_b at the FE's sinkage); with ``strength`` also ``R_b_strength``, ``Fx_strength``.
     """
     if not (math.isfinite(density) and density >= 0.0):
         raise KimaValueError("density", f"must be finite and >= 0 [kg/m^3]; got {density!r}")
@@ -242,20 +245,94 @@ def bow_wave(soil, rows, fe_fx, density=FE_SOIL_DENSITY, kb_test=KB_FIT_TEST, fe
         out["R_b_fe_z"] = {k: float(frontal_bulldozing_resistance(fe_z[k], Tire.bridgestone_10_00_20(
             inflation_pressure=k[1]).b, soil.c, soil.phi, gamma)) for k in rows}
         out["Fx_fe_z"] = {k: rows[k]["Fx"] + out["R_b_fe_z"][k] for k in rows}
+    if strength is not None:
+        c, phi = strength
+        out["R_b_strength"] = {k: float(frontal_bulldozing_resistance(r["sinkage"], Tire.bridgestone_10_00_20(
+            inflation_pressure=k[1]).b, c, phi, gamma)) for k, r in rows.items()}
+        out["Fx_strength"] = {k: rows[k]["Fx"] + out["R_b_strength"][k] for k in rows}
+        out["strength"] = (float(c), float(phi))
     return out
+
+
+def fe_campaign(fe_paths, path):
+    """Write FE towed tables as one gap campaign (the FE as "measured"): towed rows at 0.25 m/s,
+    ``Fx_N`` = -FE force (resisting, docs/design.md §2 signs), ``rut_depth_m`` = the FE late rut, one
+    group per table and test.
+
+    Parameters
+    ----------
+    fe_paths : sequence of path
+        FE towed tables (:func:`load_fe_towed`).
+    path : path
+        Campaign CSV to write (:mod:`solver.gap.data` format).
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    lines = ["# FE towed runs as the measurement (solver.gap.fe_reference.fe_campaign): "
+             + "; ".join(Path(p).name for p in fe_paths),
+             "load_N,slip,slip_angle_deg,inflation_kPa,speed_mps,towed,group,Fx_N,rut_depth_m"]
+    for p in fe_paths:
+        tag = Path(p).stem
+        for r in load_fe_towed(p):
+            lines.append(f"{r['load_N']!r},0.0,0.0,{r['inflation_Pa'] / 1e3!r},0.25,1,"
+                         f"{tag}_{r['load_N'] / 1e3:.0f}kN_{r['inflation_Pa'] / 1e3:.0f}kPa,{-r['Fx_N']!r},"
+                         f"{r['rut_late_m']!r}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def diagnose_fe_reference(out, fe_paths, soil=None, progress=None):
+    """The gap diagnosis with the FE as "measured" and KIMA rigid as the model, ``frontal_bulldozing`` offered.
+
+    The base: KIMA ``mode="rigid"`` on ``soil`` with its stiffness scaled by the factor s fitted
+    to the FE ruts (the mean FE rut per test over ``fe_paths``, :func:`fit_stiffness` without hold-out);
+    no nuisance re-fitted, 3 % noise level (as the measured real case, docs/gap.md); the registry's
+    candidates plus :class:`~solver.gap.candidates.FrontalBulldozing` (not registered).
+
+    Returns
+    -------
+    dict
+        ``report`` (:func:`solver.gap.report.write_report`), ``s``, ``campaign`` (path).
+    """
+    from ..model import ModelConfig
+    from .base import KimaBase
+    from .candidates import FrontalBulldozing
+    from .data import load_campaign
+    from .diagnose import GapConfig, diagnose
+    from .report import write_report
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    soil = Soil.test_field() if soil is None else soil
+    ruts = {}
+    for p in fe_paths:
+        for r in load_fe_towed(p):
+            ruts.setdefault((r["load_N"], r["inflation_Pa"]), []).append(r["rut_late_m"])
+    fit = fit_stiffness(soil, "rigid", {k: float(np.mean(v)) for k, v in ruts.items()}, holdout=False)
+    base = KimaBase(soil=soil.replace(kc=soil.kc * fit["s"], kphi=soil.kphi * fit["s"]),
+                    config=ModelConfig(mode="rigid"))
+    camp_path = fe_campaign(fe_paths, out / "fe_campaign.csv")
+    an = diagnose(load_campaign(camp_path), base, GapConfig(recalibrate=(), noise_frac=0.03), progress=progress,
+                  extra_candidates=[FrontalBulldozing()])
+    return {"report": write_report(an, out), "s": fit["s"], "campaign": camp_path}
 
 
 def _err(pred, ref):
     return {k: pred[k] / ref[k] - 1.0 for k in ref}
 
 
-def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m", density=FE_SOIL_DENSITY):
+def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m", density=FE_SOIL_DENSITY, bulldozing_strength=None):
     """The decomposition, the addressed causes and their held-out results; CSV, markdown and PNG.
 
     Parameters
     ----------
     density : float
         Bulk density [kg/m^3] of the FE soil (the unit weight of the bulldozing term, :func:`bow_wave`).
+    bulldozing_strength : tuple, optional
+        ``(c [Pa], phi [rad])`` for a second bulldozing column (``*_bulldozing_strength``), e.g. the FE
+        soil file's Mohr-Coulomb strength; default None: only the KIMA soil's c, phi.
 
     Returns
     -------
@@ -282,7 +359,7 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m", density=FE_SOIL
     fit_meas = fit_stiffness(soil, "rigid", meas_rut)
     # the bow wave: R_b at KIMA's held-out rigid sinkage (s fitted to the FE ruts without that test)
     bw = bow_wave(soil, fit_fe["rows_loo"], {(r["load_N"], r["inflation_Pa"]): r["Fx_N"] for r in fe}, density,
-                  fe_z={(r["load_N"], r["inflation_Pa"]): r["sinkage_m"] for r in fe})
+                  fe_z={(r["load_N"], r["inflation_Pa"]): r["sinkage_m"] for r in fe}, strength=bulldozing_strength)
     sink = [dict(load_N=k[0], inflation_Pa=k[1], fe=r["sinkage_m"], kima=k_def[k]["sinkage"],
                  kima_auto=k_auto[k]["sinkage"], eq_2_22_fe_fz=r.get("rigid_wheel_sinkage_m", math.nan))
             for k, r in zip(keys, fe)]
@@ -304,6 +381,9 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m", density=FE_SOIL
         row["kima_rigid_fe_fit_loo_bulldozing_kb"] = bw["Fx_kb"][key] if fx else row["kima_rigid_fe_fit_loo"]
         row["bulldozing_fe_z_N"] = bw["R_b_fe_z"][key] if fx else 0.0
         row["kima_rigid_fe_fit_loo_bulldozing_fe_z"] = bw["Fx_fe_z"][key] if fx else row["kima_rigid_fe_fit_loo"]
+        if bulldozing_strength is not None:
+            row["kima_rigid_fe_fit_loo_bulldozing_strength"] = (bw["Fx_strength"][key] if fx
+                                                                else row["kima_rigid_fe_fit_loo"])
         row["fe_sinkage_m"] = next(r["sinkage_m"] for r in fe if (r["load_N"], r["inflation_Pa"]) == key)
         row["kima_rigid_sinkage_loo"] = fit_fe["rows_loo"][key]["sinkage"]
         rows.append(row)
@@ -329,6 +409,13 @@ def fe_reference(out, fe_path=None, soil=None, rut="rut_late_m", density=FE_SOIL
             [abs(r["kima_rigid_fe_fit_loo_bulldozing_vesic"] / r["fe"] - 1) for r in sel])
         s["KIMA rigid + frontal bulldozing at the FE's sinkage (diagnostic) vs FE"] = np.mean(
             [abs(r["kima_rigid_fe_fit_loo_bulldozing_fe_z"] / r["fe"] - 1) for r in sel])
+        if bulldozing_strength is not None:
+            cs, ps = bulldozing_strength
+            for ref in ("fe", "measured"):
+                name = "FE" if ref == "fe" else "measured"
+                s[f"KIMA rigid + frontal bulldozing with c = {cs / 1e3:.3g} kPa, phi = {math.degrees(ps):.3g} deg "
+                  f"vs {name}"] = np.mean([abs(r["kima_rigid_fe_fit_loo_bulldozing_strength"] / r[ref] - 1)
+                                           for r in sel])
         held = [r for r in sel if (r["load_N"], r["inflation_Pa"]) != bw["kb_test"]]
         for ref in ("fe", "measured"):
             name = "FE" if ref == "fe" else "measured"
@@ -395,6 +482,10 @@ def _markdown_bowwave(rows, summary, bw):
              "| test | z (KIMA rigid) | R_b (Wong) | FE − KIMA rigid | Fx: measured | FE | KIMA rigid | + R_b | vs FE "
              "| vs measured | + R_b (Vesic) | + K_b R_b | z (FE) | + R_b at z (FE) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    extra = "strength" in bw
+    if extra:
+        lines[-2] += f" + R_b (c = {bw['strength'][0] / 1e3:.3g} kPa, φ = {math.degrees(bw['strength'][1]):.3g}°) |"
+        lines[-1] += "---|"
     for r in rows:
         if r["channel"] != "Fx":
             continue
@@ -407,7 +498,8 @@ def _markdown_bowwave(rows, summary, bw):
                      f"{100 * (q / r['fe'] - 1):+.0f} % | {100 * (q / r['measured'] - 1):+.0f} % | "
                      f"{1e-3 * r['kima_rigid_fe_fit_loo_bulldozing_vesic']:.2f} | "
                      f"{1e-3 * r['kima_rigid_fe_fit_loo_bulldozing_kb']:.2f} | {1e3 * r['fe_sinkage_m']:.1f} mm | "
-                     f"{1e-3 * r['kima_rigid_fe_fit_loo_bulldozing_fe_z']:.2f} |")
+                     f"{1e-3 * r['kima_rigid_fe_fit_loo_bulldozing_fe_z']:.2f} |"
+                     + (f" {1e-3 * r['kima_rigid_fe_fit_loo_bulldozing_strength']:.2f} |" if extra else ""))
     before = summary["Fx"]["KIMA rigid, s fitted to FE ruts (held out) vs FE"]
     after = summary["Fx"]["KIMA rigid (s fitted to FE ruts, held out) + frontal bulldozing (Wong, nothing fitted) vs FE"]
     lines += ["", f"Force error of KIMA rigid (s fitted to the FE ruts, held out) vs FE: {100 * before:.0f} % -> "
@@ -518,7 +610,8 @@ def _plot(rows, fit_fe, fit_meas, png):
 
 
 def main(argv=None):
-    """``python -m solver.gap.fe_reference OUT [--fe FILE [--soil FILE]] [--rut rut_late_m|rut_m]``."""
+    """``python -m solver.gap.fe_reference OUT [--fe FILE [--soil FILE]] [--rut rut_late_m|rut_m]
+    [--bulldozing-strength C_PA PHI_DEG] [--diagnose FE_TABLE ...]``."""
     ap = argparse.ArgumentParser(prog="python -m solver.gap.fe_reference",
                                  description="The measured towed tests with the FE as reference: KIMA - measured "
                                              "split into KIMA - FE and FE - measured; CSV, markdown, PNG.")
@@ -527,17 +620,34 @@ def main(argv=None):
     ap.add_argument("--soil", default=None, metavar="FILE",
                     help="KIMA soil file calibrated on the FE soil of --fe (default: the test_field preset, the "
                          "FE plates of test_field_soil.toml, which the shipped FE table used)")
+    ap.add_argument("--bulldozing-strength", nargs=2, type=float, default=None, metavar=("C_PA", "PHI_DEG"),
+                    help="a second reading of the soil strength for the bulldozing term (e.g. the FE soil file's "
+                         "Mohr-Coulomb c [Pa] and phi [deg]); default: only the KIMA soil's c, phi")
+    ap.add_argument("--diagnose", nargs="+", default=None, metavar="FE_TABLE",
+                    help="also run the gap diagnosis with these FE towed tables (pooled) as the measurement and KIMA "
+                         "rigid (s fitted to their ruts) as the model, frontal_bulldozing offered; writes OUT/diagnosis/")
     ap.add_argument("--rut", choices=("rut_late_m", "rut_m"), default="rut_late_m",
                     help="FE rut column: the 0.3 m of track ending 0.4 m behind the centre (default) or all of the passed track")
     args = ap.parse_args(argv)
     try:
         print("KIMA against the FE towed runs and the measurements ...", file=sys.stderr)
+        strength = None
+        if args.bulldozing_strength is not None:
+            c, phi = args.bulldozing_strength
+            strength = (c, math.radians(phi))
         r = fe_reference(args.out, args.fe, soil=None if args.soil is None else Soil.from_toml(args.soil),
-                         rut=args.rut)
+                         rut=args.rut, bulldozing_strength=strength)
+        if args.diagnose:
+            print("gap diagnosis with the FE as the measurement ...", file=sys.stderr)
+            d = diagnose_fe_reference(Path(args.out) / "diagnosis", args.diagnose, soil=None if args.soil is None
+                                      else Soil.from_toml(args.soil), progress=lambda m: print(m, file=sys.stderr))
     except KimaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(r["md"].read_text())
+    if args.diagnose:
+        print(f"\nDiagnosis (FE as measured, KIMA rigid with s = {d['s']:.3g}): "
+              f"{(Path(args.out) / 'diagnosis' / 'report.md').read_text().splitlines()[2]}")
     return 0
 
 

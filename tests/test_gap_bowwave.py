@@ -176,3 +176,9 @@ def test_diagnosis_with_the_fe_as_measured_names_the_bow_wave(tmp_path):
     eff = next(e for e in rep["effects"] if e["key"] == "frontal_bulldozing:wong")
     assert eff["selected"] and eff["params"]["K_b"] > 1.0          # the FE pushes more than Wong's R_b at KIMA's z
     assert 1.0 < d["s"] < 1.5 and (tmp_path / "candidates.png").is_file()
+
+
+def test_cli_bad_bulldozing_strength_exits_nonzero_naming_the_field(tmp_path, capsys):
+    rc = fr.main([str(tmp_path), "--fe", str(DATA_DIR / "fe_towed_steady_fitted.csv"),
+                  "--soil", str(DATA_DIR / "soil_test_field_fitted_fe_deep.toml"), "--bulldozing-strength", "-1", "30"])
+    assert rc == 2 and "c: must be >= 0" in capsys.readouterr().err

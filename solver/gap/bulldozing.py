@@ -6,9 +6,9 @@ ch. 4.1; its conclusions list "the bulldozing resistance" among the effects the 
 ignore, ch. 8).  The seed names the quantity (nomenclature: R_b, bulldozing resistance) and uses it
 only sideways, in the lateral force of a rigid wheel (eq. 2.34) and in its Magic-Formula term
 (eq. 5.20); the frontal form is not in the seed.  It is taken here from Bekker's bulldozing
-resistance as given by Wong (J. Y. Wong, *Theory of Ground Vehicles*, 4th ed., Wiley 2008, ch. 2,
+resistance as given by Wong (J. Y. Wong, *Theory of Ground Vehicles*, Wiley, the terramechanics chapter,
 "Bulldozing resistance"; M. G. Bekker, *Theory of Land Locomotion*, 1956): the passive earth
-pressure on the front of a wheel sunk to the depth z, per unit width
+pressure on the front of a wheel of width b sunk to the depth z
 
     R_b = b (0.67 c z K_pc + 0.5 z^2 gamma K_pgamma)                       (Wong, Bekker)
     K_pc = (N_c - tan phi) cos^2 phi,   K_pgamma = (2 N_gamma / tan phi + 1) cos^2 phi
@@ -130,7 +130,7 @@ def _nonneg(name, x, positive=False):
 def frontal_bulldozing_resistance(z, b, c, phi, gamma, form="terzaghi"):
     """Bulldozing resistance R_b [N] of a wheel sunk to ``z`` that pushes the soil ahead of it.
 
-    Bekker's bulldozing resistance as given by Wong (*Theory of Ground Vehicles*, ch. 2):
+    Bekker's bulldozing resistance as given by Wong (*Theory of Ground Vehicles*, terramechanics chapter):
 
         R_b = b (0.67 c z K_pc + 0.5 z^2 gamma K_pgamma)
 

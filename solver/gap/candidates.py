@@ -697,7 +697,7 @@ class FrontalBulldozing(Candidate):
     """Frontal bulldozing (bow wave): the passive earth pressure on the front of the sunken wheel.
 
     dFx = -K_b R_b(z) (opposing the travel), R_b = b (0.67 c z K_pc + 0.5 z^2 gamma K_pgamma),
-    Bekker's bulldozing resistance as given by Wong (*Theory of Ground Vehicles*, ch. 2;
+    Bekker's bulldozing resistance as given by Wong (*Theory of Ground Vehicles*, terramechanics chapter;
     :func:`solver.gap.bulldozing.frontal_bulldozing_resistance`, Terzaghi's factors) at the base's
     sinkage z.  K_b = 1 is the closed form as published; K_b is fitted in [0, 5] (0: the base, which
     like the seed's analytical model has no bulldozing term, seed ch. 4.1).  Only Fx is corrected:

@@ -507,8 +507,15 @@ def _markdown_bowwave(rows, summary, bw):
     return "\n".join(lines) + "\n"
 
 
+def _save(fig, png):
+    """Lay out, write and close a figure (the ending of every plot here)."""
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+
+
 def _plot_bowwave(rows, bw, png):
-    from ..fe.fit import save_png
     import matplotlib
     if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
         matplotlib.use("Agg")
@@ -554,7 +561,7 @@ def _plot_bowwave(rows, bw, png):
     a.set_title("the missing force and the bulldozing term", fontsize=10)
     fig.suptitle("seed ch. 6.4.2 towed tests, FE as reference: the frontal bulldozing (bow-wave) resistance "
                  "R_b = b (0.67 c z K_pc + 0.5 z² γ K_pγ) added to KIMA rigid", fontsize=10)
-    save_png(fig, png)
+    _save(fig, png)
 
 
 def _plot(rows, fit_fe, fit_meas, png):
@@ -604,9 +611,7 @@ def _plot(rows, fit_fe, fit_meas, png):
                  f"soil; stiffness factor s fitted to FE {fit_fe['s']:.2g}, to measured {fit_meas['s']:.2g}"
                  + ("; FE rows marked 'estimate' in the table are transferred from shorter runs"
                     if any(r.get("fe_status") == "estimate" for r in rows) else ""), fontsize=9)
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
+    _save(fig, png)
 
 
 def main(argv=None):

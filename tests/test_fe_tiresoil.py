@@ -524,6 +524,46 @@ def test_fused_substeps_are_the_numpy_substeps_bit_for_bit_on_the_tiny_rolling_m
     assert b.energies["balance_error"] < 0.05
 
 
+def test_overlapped_main_pass_is_the_sequential_step_bit_for_bit(monkeypatch):
+    """``overlap=True`` (the soil's element pass on a second thread while the tire substeps) on the
+    tiny subcycled rolling model, two numba threads: displacements, velocities, stresses, states and
+    every history channel identical to the sequential step; refused without a subcycled tail."""
+    import numba
+    import solver.fe.rolling as rolling
+    runs = {}
+    real_run = rolling.run
+
+    def capture(model, settings):
+        res = real_run(model, settings)
+        runs[settings.overlap] = res
+        return res
+
+    monkeypatch.setattr(rolling, "run", capture)
+    kw = dict(soil="test_field", load=34e3, slip=None, plane_strain=False, deformable=True, inflation=500e3,
+              mesh="tiny", travel=0.002, load_time=0.02, ramp_time=0.01, progress=False, history_points=200,
+              window=0.002, mass_scaling_dt=2.2e-4, subcycle=4, tire_dt=5.5e-5,
+              threads=min(2, numba.config.NUMBA_NUM_THREADS))
+    for on in (False, True):
+        rolling.roll(name=f"overlap_{on}", overlap=on, **kw)
+    a, b = runs[False], runs[True]
+    assert a.substeps == b.substeps == 4 * a.n_steps > 0
+    for k in ("u", "v", "sig", "state"):
+        assert np.array_equal(getattr(a, k), getattr(b, k)), k
+    assert set(a.history) == set(b.history)
+    for k in a.history:
+        if k in ("energy_stress_work_J", "energy_internal_J", "energy_balance_error"):
+            # sums over the element pass's dynamically scheduled chunks: equal to round-off
+            assert np.allclose(a.history[k], b.history[k], rtol=1e-9, atol=1e-9), k
+        else:
+            assert np.array_equal(a.history[k], b.history[k], equal_nan=True), k
+    assert np.abs(a.history["wheel_F_z_N"]).max() > 1e3
+    model = FEModel(box_mesh([0.0, 0.01], [0.0, 0.01], [0.0, 0.01]), [linear_elastic(1e7, 0.3, 1e3)])
+    for bad, field in ((dict(overlap=True), "overlap"), (dict(overlap="yes"), "overlap")):
+        with pytest.raises(KimaValueError) as ei:
+            run(model, ExplicitSettings(t_end=1e-4, progress=False, **bad))
+        assert ei.value.field == field
+
+
 def test_rolling_tire_uniform_ring_has_one_circumferential_angle():
     # the rolling ring's default is fine only near the initial bottom; d_theta gives one angle all around
     import math

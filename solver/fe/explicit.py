@@ -223,6 +223,14 @@ class ExplicitSettings:
         a busy machine, else all of numba's threads). The results do not depend on
         it (bit-identical displacements, stresses and states; energy sums to
         round-off).
+    overlap : bool
+        With a subcycled tail (:meth:`FEModel.subcycle`): run the main part's element pass on
+        a second Python thread (with ``threads`` numba threads) while the tail takes its
+        substeps on the calling thread (docs/fe_rolling.md "Overlapping the soil and the
+        tire"). Both only read the positions and velocities of the step's start and write
+        disjoint arrays, so the results are bit-identical to ``False`` (the energy sums to
+        the round-off of the element pass's schedule, as with ``threads``). Refused without a
+        subcycled tail.
     """
 
     t_end: float
@@ -246,6 +254,7 @@ class ExplicitSettings:
     threads: int = None
     mass_rescale_interval: int = None
     mass_scale_max: float = MASS_SCALE_MAX
+    overlap: bool = False
 
     def validate(self):
         """Check every field; raise :class:`KimaValueError` naming the first bad one."""
@@ -278,6 +287,8 @@ class ExplicitSettings:
                 raise KimaValueError("mass_rescale_interval", "variable mass scaling needs a target "
                                      "step: set mass_scaling_dt")
         _num("mass_scale_max", self.mass_scale_max, lo=1.0, allow_inf=True)
+        if not isinstance(self.overlap, (bool, np.bool_)):
+            raise KimaValueError("overlap", f"must be True or False, got {self.overlap!r}")
         return self
 
 
@@ -498,6 +509,8 @@ class _Substepper:
 
     #: The fast tail path (above); False: the tail's passes as the main part's.
     FUSED = True
+    #: With ``overlap``: the run's threads the main part's pass leaves to the tail's substeps.
+    OVERLAP_SPARE = 0
 
     def __init__(self, eng, model, s):
         sub = model.sub
@@ -530,6 +543,15 @@ class _Substepper:
         self.fused = bool(self.FUSED)
         self.upd_tail = _material_address(eng.upd) if self.fused else eng.upd
         self._threads = None
+        # one engine-parameter row per part: with ``overlap`` their element passes run at once
+        self.cps = (eng.cp.copy(), eng.cp.copy())
+        # the worker's numba threads: the calling thread keeps one core for the tail
+        self._nthr = max(1, numba.get_num_threads() - self.OVERLAP_SPARE)
+        self._pool = None
+        self._fut = None
+        if s.overlap:
+            from concurrent.futures import ThreadPoolExecutor
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="kima-fe-main-pass")
 
     @contextlib.contextmanager
     def _tail_threads(self):
@@ -557,11 +579,39 @@ class _Substepper:
 
     def element_pass(self, k, dt):
         eng = self.eng
-        eng.cp[_el.C_DT] = dt
-        eng.cp[_el.C_UPD] = 1.0
-        eng.cp[_el.C_NW] = numba.get_num_threads()
+        cp = self.cps[k]
+        cp[_el.C_DT] = dt
+        cp[_el.C_UPD] = 1.0
+        cp[_el.C_NW] = numba.get_num_threads()
         return _el.internal_forces((eng.x, eng.v, self.fe[k]), self.elems[k], eng.mats, self.st[k],
-                                   eng.cp, self.upd_tail if k == 1 else eng.upd)
+                                   cp, self.upd_tail if k == 1 else eng.upd)
+
+    def start_main_pass(self, dt):
+        """With ``overlap``: start the main part's element pass of the step ``dt`` on the worker
+        thread (it reads the positions and velocities the nodal pass just wrote, as the tail's
+        substeps do, and writes only the main part's element arrays); else nothing."""
+        if self._pool is not None:
+            self._fut = self._pool.submit(self._worker_pass, dt)
+
+    def _worker_pass(self, dt):
+        if numba.get_num_threads() != self._nthr:     # numba's thread count is per thread
+            numba.set_num_threads(self._nthr)
+        return self.element_pass(0, dt)
+
+    def main_pass(self, dt):
+        """The main part's element pass of the step ``dt``: the started one's result (waited
+        for), or run here. Returns :func:`~solver.fe.element.internal_forces`'s tuple."""
+        fut, self._fut = self._fut, None
+        return self.element_pass(0, dt) if fut is None else fut.result()
+
+    def close(self):
+        """Wait for a started pass and stop the worker thread (the run's end or its error)."""
+        if self._fut is not None:
+            fut, self._fut = self._fut, None
+            fut.exception()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
     def main_nodal(self, cn):
         return nodal_update(self.nodal[0], self.forces[0], self.bc[0], cn)
@@ -1117,6 +1167,9 @@ def _run(model, settings):
         eng.element_pass(0.0, update=False, gather=False)
     msf = float(eng.mscale.max())
     added = float(eng.m.sum() / eng.m_phys.sum() - 1.0)
+    if s.overlap and sub is None:
+        raise KimaValueError("overlap", "overlapping the element passes needs a subcycled tail "
+                             "(FEModel.subcycle)")
     stepper = _Substepper(eng, model, s) if sub is not None else None
     resc = None
     if s.mass_rescale_interval:
@@ -1209,8 +1262,10 @@ def _run(model, settings):
                 break
             # advance: u_{n+1} = u_n + dt v_{n+1/2} happened in nodal_update
             if stepper is not None:
+                stepper.start_main_pass(dt)
                 bad_t = stepper.advance_tail(t, dt, E)
                 if bad_t >= 0:
+                    stepper.close()
                     _stop(writers, hist, eng, n, t, bad_t, "inverted element or non-finite stress "
                           "in the subcycled partition")
             t += dt
@@ -1218,7 +1273,7 @@ def _run(model, settings):
             if stepper is None:
                 ws, wh, wv, nb = eng.element_pass(dt, gather=False)
             else:
-                ws, wh, wv, nb = stepper.element_pass(0, dt)
+                ws, wh, wv, nb = stepper.main_pass(dt)
             if nb:
                 e = int(np.flatnonzero(eng.edt <= 0.0)[0])
                 why = ("inverted element (volume %.3e m^3)" % eng.vol[e] if eng.vol[e] <= 0.0
@@ -1243,6 +1298,8 @@ def _run(model, settings):
                 bar.update(t - last_bar)
                 last_bar = t
     finally:
+        if stepper is not None:
+            stepper.close()
         if bar is not None:
             bar.update(max(0.0, min(t, s.t_end) - last_bar))
             bar.close()

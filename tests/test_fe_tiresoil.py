@@ -584,3 +584,46 @@ def test_rolling_tire_uniform_ring_has_one_circumferential_angle():
     with pytest.raises(KimaValueError) as e:
         rolling_tire(msh, mat, 500e3, gap=0.003, d_theta=-0.1)
     assert e.value.field == "d_theta"
+
+
+def test_travel_ring_is_fine_from_behind_the_bottom_to_the_run_rotation_ahead():
+    """``fine_ahead``: the default ring's 4 deg sector, -32 ... +32 deg, extended on the side x > 0
+    (which rolls into contact when the wheel rolls in +x) by the given angle, coarse (<= 15 deg,
+    graded) elsewhere; a closed periodic ring; roll's "travel" is the run's rotation; bad input
+    refused naming the field (negative, too large, with a uniform ring, half ring, rigid wheel)."""
+    from solver.fe.rolling import _soil, roll, rolling_mesh
+    from solver.fe.tire import tire_mesh
+    from solver.fe.tiresoil import rolling_tire
+    msh = rolling_mesh(0.05, plane_strain=False, preset="tiny")
+    mat = _soil("test_field", "file")
+    ahead = math.radians(100.0)
+    base = rolling_tire(msh, mat, 500e3, gap=0.003)
+    ts = rolling_tire(msh, mat, 500e3, gap=0.003, fine_ahead=ahead)
+    x = ts.mesh.X[ts.offset:] - np.asarray(ts.axle)
+    th = np.unique(np.round(np.degrees(np.arctan2(x[:, 0], -x[:, 2])), 6))
+    steps = np.diff(np.concatenate([th, [th[0] + 360.0]]))         # periodic: the last step closes the ring
+    assert steps.sum() == pytest.approx(360.0)
+    fine = (th >= -32.0 - 1e-6) & (th < 132.0 - 1e-6)
+    assert np.allclose(steps[fine], steps[fine][0]) and steps[fine][0] == pytest.approx(4.0, abs=0.05)
+    assert steps.max() <= 15.0 + 1e-9 and np.all(steps[~fine] > 4.0)
+    ratio = steps / np.roll(steps, 1)
+    assert np.all((ratio < 1.3 + 1e-6) & (ratio > 1.0 / 1.3 - 1e-6))    # graded, growth 1.3
+    n_seg = lambda t: (t.mesh.n_elements - msh.n_elements)          # noqa: E731
+    assert n_seg(ts) > n_seg(base)
+    for bad, field in ((dict(fine_ahead=-0.1), "fine_ahead"), (dict(fine_ahead=math.radians(150.0)), "fine_ahead"),
+                       (dict(fine_ahead=0.5, d_theta=math.radians(4.0)), "fine_ahead")):
+        with pytest.raises(KimaValueError) as e:
+            rolling_tire(msh, mat, 500e3, gap=0.003, **bad)
+        assert e.value.field == field
+    with pytest.raises(KimaValueError) as e:
+        tire_mesh("3d", half_ring=True, fine_ahead=0.5)
+    assert e.value.field == "fine_ahead"
+    for bad, field in ((dict(tire_fine_ahead="some"), "tire_fine_ahead"),
+                       (dict(tire_fine_ahead=0.5, deformable=None), "tire_fine_ahead"),
+                       (dict(tire_d_theta=0.1, deformable=None), "tire_d_theta")):
+        kw = dict(soil="test_field", load=34e3, plane_strain=False, deformable=True, inflation=500e3, mesh="tiny",
+                  travel=0.01, progress=False)
+        kw.update(bad)
+        with pytest.raises(KimaValueError) as e:
+            roll(**kw)
+        assert e.value.field == field

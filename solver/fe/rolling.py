@@ -369,7 +369,8 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
          tire=None, slip_angle=0.0, full=None, mu=MU_TREAD_SOIL, flow="file", gravity=True, load_time=0.25, ramp_time=0.2, window=None, mass_scaling_dt=None,
          inflation=None, out=None, name="roll", progress=True, history_points=400, tol_force=0.05,
          tol_sinkage=0.002, passes=1, lift_time=0.3, settle_time=0.1, run_out=0.5, deformable=None, subcycle=None,
-         tire_dt=None, mass_rescale_interval=None, mass_scale_max=None, tire_d_theta=None, **engine):
+         tire_dt=None, mass_rescale_interval=None, mass_scale_max=None, tire_d_theta=None, tire_fine_ahead=None,
+         **engine):
     """Roll the rigid wheel (or the deformable tire) over the FE soil bed; histories and steady state.
 
     Parameters
@@ -472,6 +473,13 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         (:func:`~solver.fe.tiresoil.rolling_tire`); None (default): the tire mesh's 4 deg within
         32 deg of the bottom and 15 deg elsewhere, so that after about 0.45 m of rolling the
         contact lies on the 15 deg elements (docs/fe_rolling.md "The towed tests").
+    tire_fine_ahead : float or "travel", optional
+        Deformable tire only: the default ring's fine sector extended by this angle [rad] on the
+        side that rolls into contact (:func:`~solver.fe.tiresoil.rolling_tire`); ``"travel"``: by
+        the run's rotation, ``(travel + speed ramp_time) / (0.95 r)`` (the distance rolled after
+        the load over a rolling radius 5 % under the outer one, more than a towed tire turns), so
+        the contact stays on 4 deg elements all the way at fewer elements than the uniform ring
+        (docs/fe_rolling.md "The travel ring"); not with ``tire_d_theta``.
     **engine
         Further :class:`~solver.fe.explicit.ExplicitSettings` fields.
 
@@ -511,6 +519,9 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     deform = deformable is not None and deformable is not False
     if subcycle is not None and not deform:
         raise KimaValueError("subcycle", "subcycling is for the deformable tire (deformable=True)")
+    for nm, val in (("tire_d_theta", tire_d_theta), ("tire_fine_ahead", tire_fine_ahead)):
+        if val is not None and not deform:
+            raise KimaValueError(nm, "the tire ring's mesh is for the deformable tire (deformable=True)")
     if subcycle is not None and subcycle != "auto":
         if isinstance(subcycle, bool) or int(_pos("subcycle", subcycle)) != subcycle:
             raise KimaValueError("subcycle", f"must be a positive integer or 'auto', got {subcycle!r}")
@@ -535,8 +546,13 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     ts = None
     if deform:
         from .tiresoil import ROLL_INFLATE, rolling_tire
+        ahead = tire_fine_ahead
+        if isinstance(ahead, str):
+            if ahead != "travel":
+                raise KimaValueError("tire_fine_ahead", f"must be an angle [rad] or 'travel', got {ahead!r}")
+            ahead = (float(travel) + float(speed) * float(ramp_time)) / (0.95 * r)
         ts = rolling_tire(msh, mat, _pos("inflation", p_infl), spec=None if deformable is True else deformable,
-                          mass_scaling_dt=tire_ms, d_theta=tire_d_theta)
+                          mass_scaling_dt=tire_ms, d_theta=tire_d_theta, fine_ahead=ahead)
     t_pre = sum(ROLL_INFLATE) if deform else 0.0
     model = FEModel(ts.mesh if deform else msh, ts.materials if deform else [mat],
                     gravity=(0.0, 0.0, -G) if gravity else (0.0, 0.0, 0.0))

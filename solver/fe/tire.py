@@ -491,7 +491,17 @@ def tire_materials(spec=None, inflation=0.0, lugs=False):
                         name="sidewall_foundation")]
 
 
-def _theta_axis(half_ring, d_fine, d_coarse, fine_angle):
+def _theta_axis(half_ring, d_fine, d_coarse, fine_angle, fine_ahead=0.0):
+    if fine_ahead > 0.0:
+        # the full ring with the fine sector from -fine_angle to fine_angle + fine_ahead (the side
+        # theta > 0, x > 0, that rolls into contact when the wheel rolls in +x); periodic
+        if half_ring:
+            raise KimaValueError("fine_ahead", "needs the full ring (half_ring=False)")
+        if fine_angle + fine_ahead >= np.pi - d_coarse:
+            raise KimaValueError("fine_ahead", f"the fine sector ({math.degrees(fine_angle + fine_ahead):.1f} deg "
+                                 f"ahead of the bottom) must end a coarse element before 180 deg")
+        return graded_axis(-np.pi, np.pi, d_fine, d_coarse, fine=(-fine_angle, fine_angle + fine_ahead),
+                           growth=1.3)[:-1], True
     half = graded_axis(0.0, np.pi, d_fine, d_coarse, fine=(0.0, fine_angle), growth=1.3)
     if half_ring:
         return half, False
@@ -508,7 +518,7 @@ def _orient(X, conn):
 def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=True, n_path=8,
               d_theta_fine=math.radians(4.0), d_theta_coarse=math.radians(15.0),
               fine_angle=math.radians(32.0), foundation_layers=3, slab_thickness=None, inflation=0.0,
-              carcass_layers=2):
+              carcass_layers=2, fine_ahead=0.0):
     """Build the reduced tire mesh (axle along y through the origin, z up, theta from the bottom).
 
     Parameters
@@ -539,6 +549,10 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
         3-D: element layers through the carcass (the cord-rubber layer under the tread and
         sidewall rubber); with ``spec.cords == "rebar"`` the outermost of them carries the belts
         on the crown, the others the carcass plies.
+    fine_ahead : float
+        Full ring only: the fine sector also covers this angle [rad] beyond ``fine_angle`` on
+        the side ``theta > 0`` (x > 0), which rolls into contact when the wheel rolls in +x
+        (e.g. the rotation of a run's travel); 0 (default): the symmetric sector.
 
     Returns
     -------
@@ -549,7 +563,8 @@ def tire_mesh(kind="3d", geometry=None, spec=None, half_ring=True, half_width=Tr
     mats = tire_materials(spec, inflation, lugs=kind == "3d")
     side_out = MAT_SIDEWALL if spec.side_outer == "rubber" else MAT_SIDE_CARCASS
     th, periodic = _theta_axis(half_ring, _pos("d_theta_fine", d_theta_fine),
-                               _pos("d_theta_coarse", d_theta_coarse), _pos("fine_angle", fine_angle))
+                               _pos("d_theta_coarse", d_theta_coarse), _pos("fine_angle", fine_angle),
+                               _pos("fine_ahead", fine_ahead, zero_ok=True))
     if d_theta_coarse < d_theta_fine:
         raise KimaValueError("d_theta_coarse", "must be >= d_theta_fine")
     nt = th.size

@@ -623,7 +623,8 @@ class DeformableWheel:
                 f"{n}_sinkage_m": self.sinkage}
 
 
-def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_scaling_dt=None, d_theta=None):
+def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_scaling_dt=None, d_theta=None,
+                 fine_ahead=None):
     """The rolling run's model parts: the half-width full-ring tire appended to the soil strip.
 
     Parameters
@@ -641,6 +642,10 @@ def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_
         d_theta is a whole number, e.g. 4 deg, the default mesh's fine angle); None: the mesh's
         default (fine near the bottom of the unrolled tire, coarse elsewhere:
         :func:`~solver.fe.tire.tire_mesh`).
+    fine_ahead : float, optional
+        The default ring's fine 4 deg sector extended by this angle [rad] on the side that rolls
+        into contact (:func:`~solver.fe.tire.tire_mesh`; e.g. :func:`travel_rotation` of the
+        run, so the contact stays on fine elements all the way); not with ``d_theta``.
 
     Returns
     -------
@@ -652,6 +657,10 @@ def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_
     if soil_mesh.plane_strain:
         raise KimaValueError("plane_strain", "the deformable tire rolls on the 3-D half strip only")
     theta = {}
+    if fine_ahead is not None:
+        if d_theta is not None:
+            raise KimaValueError("fine_ahead", "a uniform ring (d_theta) has no fine sector to extend")
+        theta = dict(fine_ahead=_pos("fine_ahead", fine_ahead))
     if d_theta is not None:                 # the fine sector a whole number of d_theta: one angle all around
         dt = _pos("d_theta", d_theta)
         theta = dict(d_theta_fine=dt, d_theta_coarse=dt, fine_angle=dt * max(1, round(math.radians(32.0) / dt)))
@@ -876,6 +885,13 @@ def register_tiresoil(sub):
     p.add_argument("--tire-d-theta", type=float, default=None, metavar="DEG",
                    help="towed tests: one circumferential element angle [deg] all around the rolling tire (e.g. 4; "
                         "default: 4 deg near the initial bottom, 15 deg elsewhere; docs/fe_rolling.md)")
+    p.add_argument("--tire-fine-ahead", default=None, metavar="DEG|travel",
+                   help="towed tests: extend the tire ring's fine 4 deg sector by DEG on the side rolling into "
+                        "contact, or by the run's rotation ('travel'): the contact stays on fine elements at "
+                        "fewer elements than --tire-d-theta 4 (docs/fe_rolling.md \"The travel ring\")")
+    p.add_argument("--overlap", action="store_true",
+                   help="towed tests: the soil's element pass on a second thread while the tire substeps (the "
+                        "same results; faster with two free cores; docs/fe_rolling.md)")
     p.add_argument("--soil-fe", default="test_field", metavar="SOIL",
                    help="test-field FE soil of the towed tests and of the ch. 6.4.1 sinking: test_field (Table 6.6 "
                         "as d, beta; default), test_field_mc (Table 6.6 as Mohr-Coulomb, plane-strain match), "
@@ -897,6 +913,17 @@ def _cli_tiresoil(args):
         raise KimaValueError("--mass-scale-max", f"must be >= 1 (inf: no cap), got {args.mass_scale_max}")
     if args.tire_d_theta is not None and not 0.0 < args.tire_d_theta <= 30.0:
         raise KimaValueError("--tire-d-theta", f"must be in (0, 30] deg, got {args.tire_d_theta}")
+    ahead = args.tire_fine_ahead
+    if ahead is not None and ahead != "travel":
+        try:
+            ahead = float(ahead)
+        except ValueError:
+            raise KimaValueError("--tire-fine-ahead", f"must be an angle [deg] or 'travel', got {ahead!r}") from None
+        if not 0.0 < ahead < 150.0:
+            raise KimaValueError("--tire-fine-ahead", f"must be in (0, 150) deg, got {ahead}")
+        ahead = math.radians(ahead)
+    if ahead is not None and args.tire_d_theta is not None:
+        raise KimaValueError("--tire-fine-ahead", "a uniform ring (--tire-d-theta) has no fine sector to extend")
     from .rolling import _soil
     _soil(args.soil_fe, "file")         # a bad soil name or file fails here, before any run
     if args.sinking:
@@ -925,7 +952,9 @@ def _cli_tiresoil(args):
             rescale = {k: v for k, v in (("mass_rescale_interval", args.mass_rescale_interval),
                                          ("mass_scale_max", args.mass_scale_max),
                                          ("tire_d_theta", None if args.tire_d_theta is None
-                                          else math.radians(args.tire_d_theta))) if v is not None}
+                                          else math.radians(args.tire_d_theta)),
+                                         ("tire_fine_ahead", ahead),
+                                         ("overlap", True if args.overlap else None)) if v is not None}
             rows.append(towed_test(t.load_N, t.inflation_Pa, args.out, mesh=args.mesh, travel=args.travel,
                                    soil=args.soil_fe, **sub, **rescale))
         if rows:

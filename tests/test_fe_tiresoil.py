@@ -524,6 +524,46 @@ def test_fused_substeps_are_the_numpy_substeps_bit_for_bit_on_the_tiny_rolling_m
     assert b.energies["balance_error"] < 0.05
 
 
+def test_overlapped_main_pass_is_the_sequential_step_bit_for_bit(monkeypatch):
+    """``overlap=True`` (the soil's element pass on a second thread while the tire substeps) on the
+    tiny subcycled rolling model, two numba threads: displacements, velocities, stresses, states and
+    every history channel identical to the sequential step; refused without a subcycled tail."""
+    import numba
+    import solver.fe.rolling as rolling
+    runs = {}
+    real_run = rolling.run
+
+    def capture(model, settings):
+        res = real_run(model, settings)
+        runs[settings.overlap] = res
+        return res
+
+    monkeypatch.setattr(rolling, "run", capture)
+    kw = dict(soil="test_field", load=34e3, slip=None, plane_strain=False, deformable=True, inflation=500e3,
+              mesh="tiny", travel=0.002, load_time=0.02, ramp_time=0.01, progress=False, history_points=200,
+              window=0.002, mass_scaling_dt=2.2e-4, subcycle=4, tire_dt=5.5e-5,
+              threads=min(2, numba.config.NUMBA_NUM_THREADS))
+    for on in (False, True):
+        rolling.roll(name=f"overlap_{on}", overlap=on, **kw)
+    a, b = runs[False], runs[True]
+    assert a.substeps == b.substeps == 4 * a.n_steps > 0
+    for k in ("u", "v", "sig", "state"):
+        assert np.array_equal(getattr(a, k), getattr(b, k)), k
+    assert set(a.history) == set(b.history)
+    for k in a.history:
+        if k in ("energy_stress_work_J", "energy_internal_J", "energy_balance_error"):
+            # sums over the element pass's dynamically scheduled chunks: equal to round-off
+            assert np.allclose(a.history[k], b.history[k], rtol=1e-9, atol=1e-9), k
+        else:
+            assert np.array_equal(a.history[k], b.history[k], equal_nan=True), k
+    assert np.abs(a.history["wheel_F_z_N"]).max() > 1e3
+    model = FEModel(box_mesh([0.0, 0.01], [0.0, 0.01], [0.0, 0.01]), [linear_elastic(1e7, 0.3, 1e3)])
+    for bad, field in ((dict(overlap=True), "overlap"), (dict(overlap="yes"), "overlap")):
+        with pytest.raises(KimaValueError) as ei:
+            run(model, ExplicitSettings(t_end=1e-4, progress=False, **bad))
+        assert ei.value.field == field
+
+
 def test_rolling_tire_uniform_ring_has_one_circumferential_angle():
     # the rolling ring's default is fine only near the initial bottom; d_theta gives one angle all around
     import math
@@ -544,3 +584,46 @@ def test_rolling_tire_uniform_ring_has_one_circumferential_angle():
     with pytest.raises(KimaValueError) as e:
         rolling_tire(msh, mat, 500e3, gap=0.003, d_theta=-0.1)
     assert e.value.field == "d_theta"
+
+
+def test_travel_ring_is_fine_from_behind_the_bottom_to_the_run_rotation_ahead():
+    """``fine_ahead``: the default ring's 4 deg sector, -32 ... +32 deg, extended on the side x > 0
+    (which rolls into contact when the wheel rolls in +x) by the given angle, coarse (<= 15 deg,
+    graded) elsewhere; a closed periodic ring; roll's "travel" is the run's rotation; bad input
+    refused naming the field (negative, too large, with a uniform ring, half ring, rigid wheel)."""
+    from solver.fe.rolling import _soil, roll, rolling_mesh
+    from solver.fe.tire import tire_mesh
+    from solver.fe.tiresoil import rolling_tire
+    msh = rolling_mesh(0.05, plane_strain=False, preset="tiny")
+    mat = _soil("test_field", "file")
+    ahead = math.radians(100.0)
+    base = rolling_tire(msh, mat, 500e3, gap=0.003)
+    ts = rolling_tire(msh, mat, 500e3, gap=0.003, fine_ahead=ahead)
+    x = ts.mesh.X[ts.offset:] - np.asarray(ts.axle)
+    th = np.unique(np.round(np.degrees(np.arctan2(x[:, 0], -x[:, 2])), 6))
+    steps = np.diff(np.concatenate([th, [th[0] + 360.0]]))         # periodic: the last step closes the ring
+    assert steps.sum() == pytest.approx(360.0)
+    fine = (th >= -32.0 - 1e-6) & (th < 132.0 - 1e-6)
+    assert np.allclose(steps[fine], steps[fine][0]) and steps[fine][0] == pytest.approx(4.0, abs=0.05)
+    assert steps.max() <= 15.0 + 1e-9 and np.all(steps[~fine] > 4.0)
+    ratio = steps / np.roll(steps, 1)
+    assert np.all((ratio < 1.3 + 1e-6) & (ratio > 1.0 / 1.3 - 1e-6))    # graded, growth 1.3
+    n_seg = lambda t: (t.mesh.n_elements - msh.n_elements)          # noqa: E731
+    assert n_seg(ts) > n_seg(base)
+    for bad, field in ((dict(fine_ahead=-0.1), "fine_ahead"), (dict(fine_ahead=math.radians(150.0)), "fine_ahead"),
+                       (dict(fine_ahead=0.5, d_theta=math.radians(4.0)), "fine_ahead")):
+        with pytest.raises(KimaValueError) as e:
+            rolling_tire(msh, mat, 500e3, gap=0.003, **bad)
+        assert e.value.field == field
+    with pytest.raises(KimaValueError) as e:
+        tire_mesh("3d", half_ring=True, fine_ahead=0.5)
+    assert e.value.field == "fine_ahead"
+    for bad, field in ((dict(tire_fine_ahead="some"), "tire_fine_ahead"),
+                       (dict(tire_fine_ahead=0.5, deformable=None), "tire_fine_ahead"),
+                       (dict(tire_d_theta=0.1, deformable=None), "tire_d_theta")):
+        kw = dict(soil="test_field", load=34e3, plane_strain=False, deformable=True, inflation=500e3, mesh="tiny",
+                  travel=0.01, progress=False)
+        kw.update(bad)
+        with pytest.raises(KimaValueError) as e:
+            roll(**kw)
+        assert e.value.field == field

@@ -3,7 +3,8 @@
 
     python bench/bench_fe_towed_1m.py [--soil test_field_mc] [--load 34e3] [--inflation 500e3]
                                       [--threads 2] [--mesh default] [--travel 1.0] [--short 0.02]
-                                      [--mass-rescale-interval N [--mass-scale-max F]] --out DIR
+                                      [--mass-rescale-interval N [--mass-scale-max F]]
+                                      [--tire-ring default|uniform|travel] [--overlap] --out DIR
 
 The baseline is a short run of the same model (``--short`` m of travel after the same ramps) on one
 thread; the full run follows with ``--threads``. Printed: steps, substeps, CPU (all threads of this
@@ -49,20 +50,34 @@ def main(argv=None):
     ap.add_argument("--mass-rescale-interval", type=int, default=None, metavar="N",
                     help="variable mass scaling of the soil every N steps in the full run (default off)")
     ap.add_argument("--mass-scale-max", type=float, default=None, metavar="F", help="its per-element cap")
+    ap.add_argument("--tire-ring", choices=("default", "uniform", "travel"), default="default",
+                    help="the tire ring: default (4 deg within 32 deg of the initial bottom, 15 deg elsewhere), "
+                         "uniform (4 deg all around) or travel (4 deg over the run's rotation)")
+    ap.add_argument("--overlap", action="store_true",
+                    help="the full run: the soil's element pass on a second thread while the tire substeps")
     ap.add_argument("--out", required=True, help="output folder (histories, PNGs, bench.json)")
     a = ap.parse_args(argv)
+    import math
     from solver.fe.tiresoil import ROLL_INFLATE, TOWED_DEFAULTS, towed_test
+    from solver.model import Tire
+    from solver.fe.tiresoil import travel_rotation
+    # the travel ring of the full run for both runs (the baseline's own travel would give a smaller one)
+    ring = dict(default={}, uniform=dict(tire_d_theta=math.radians(4.0)),
+                travel=dict(tire_fine_ahead=travel_rotation(a.travel, 0.25, TOWED_DEFAULTS["ramp_time"],
+                                                            Tire.bridgestone_10_00_20().r)))[a.tire_ring]
+    over = dict(overlap=True) if a.overlap else {}         # the full run only: the baseline is one thread
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
 
     def sim_s(travel):          # simulated time [s]: inflation, load and speed ramps, travel at 0.25 m/s
         return sum(ROLL_INFLATE) + TOWED_DEFAULTS["load_time"] + TOWED_DEFAULTS["ramp_time"] + travel / 0.25
-    res = dict(soil=a.soil, load_N=a.load, inflation_Pa=a.inflation, mesh=a.mesh, target_min=TARGET_MIN,
+    res = dict(soil=a.soil, load_N=a.load, inflation_Pa=a.inflation, mesh=a.mesh, tire_ring=a.tire_ring,
+               overlap=a.overlap, target_min=TARGET_MIN,
                cores=os.cpu_count(), load_average_before=os.getloadavg())
     if a.short > 0:
         _say(f"baseline: {a.short} m, one thread ({a.mesh} mesh, {a.soil}) ...")
         row, cpu, wall = _timed(lambda: towed_test(a.load, a.inflation, out / "short", mesh=a.mesh, travel=a.short,
-                                                   soil=a.soil, threads=1, progress=False))
+                                                   soil=a.soil, threads=1, progress=False, **ring))
         res["baseline"] = dict(travel_m=a.short, steps=row["n_steps"], substeps=row["substeps"], cpu_s=cpu, wall_s=wall,
                                wall_s_per_simulated_s=wall / sim_s(a.short))
     _say(f"full run: {a.travel} m, {a.threads} thread(s) ({a.mesh} mesh, {a.soil}) ...")
@@ -74,7 +89,7 @@ def main(argv=None):
                                      ("mass_scale_max", a.mass_scale_max)) if v is not None}
         res["rescale"] = rescale
         row, cpu, wall = _timed(lambda: towed_test(a.load, a.inflation, out, mesh=a.mesh, travel=a.travel, soil=a.soil,
-                                                   threads=a.threads, progress=True, **rescale))
+                                                   threads=a.threads, progress=True, **rescale, **ring, **over))
     finally:
         stop.set()
     res["full"] = dict(travel_m=a.travel, threads=a.threads, steps=row["n_steps"], substeps=row["substeps"],

@@ -476,7 +476,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     tire_fine_ahead : float or "travel", optional
         Deformable tire only: the default ring's fine sector extended by this angle [rad] on the
         side that rolls into contact (:func:`~solver.fe.tiresoil.rolling_tire`); ``"travel"``: by
-        the run's rotation, ``(travel + speed ramp_time) / (0.95 r)`` (the distance rolled after
+        the run's rotation (:func:`~solver.fe.tiresoil.travel_rotation`: the distance rolled after
         the load over a rolling radius 5 % under the outer one, more than a towed tire turns), so
         the contact stays on 4 deg elements all the way at fewer elements than the uniform ring
         (docs/fe_rolling.md "The travel ring"); not with ``tire_d_theta``.
@@ -545,12 +545,12 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     p_infl = tire.inflation_pressure if inflation is None else inflation
     ts = None
     if deform:
-        from .tiresoil import ROLL_INFLATE, rolling_tire
+        from .tiresoil import ROLL_INFLATE, rolling_tire, travel_rotation
         ahead = tire_fine_ahead
         if isinstance(ahead, str):
             if ahead != "travel":
                 raise KimaValueError("tire_fine_ahead", f"must be an angle [rad] or 'travel', got {ahead!r}")
-            ahead = (float(travel) + float(speed) * float(ramp_time)) / (0.95 * r)
+            ahead = travel_rotation(travel, speed, ramp_time, r)
         ts = rolling_tire(msh, mat, _pos("inflation", p_infl), spec=None if deformable is True else deformable,
                           mass_scaling_dt=tire_ms, d_theta=tire_d_theta, fine_ahead=ahead)
     t_pre = sum(ROLL_INFLATE) if deform else 0.0

@@ -623,6 +623,14 @@ class DeformableWheel:
                 f"{n}_sinkage_m": self.sinkage}
 
 
+def travel_rotation(travel, speed, ramp_time, radius):
+    """The fine sector's extension [rad] of the travel ring: the rotation of a run rolling
+    ``travel + speed ramp_time`` [m] (the travel after the speed ramp and the ramp's share, an upper
+    bound) over a rolling radius 5 % under ``radius`` [m] (more than a towed tire turns)."""
+    return (_pos("travel", travel) + _pos("speed", speed) * _pos("ramp_time", ramp_time, zero_ok=True)) \
+        / (0.95 * _pos("radius", radius))
+
+
 def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_scaling_dt=None, d_theta=None,
                  fine_ahead=None):
     """The rolling run's model parts: the half-width full-ring tire appended to the soil strip.

@@ -162,3 +162,25 @@ def test_fe_deformable_assembles_nodes_with_rigid_cornering_and_pressure_deflect
     f.write_text("# tire_model: rigid\nload_N,slip\n20000,0\n")
     assert main([str(f), "--cornering", str(f), "--out", str(tmp_path / "o.csv")]) == 2
     assert not (tmp_path / "o.csv").exists()
+
+
+def test_fe_deformable_reads_sweep_run_records(tmp_path):
+    """``--runs``: the sweep's run records (the shipped 20 kN / 30 kN deformable runs) become the
+    campaign's deformable rows, status ok only unless --accept-not-steady (each row keeps its status);
+    a record that is not a deformable tire's is refused naming the file, nothing written."""
+    from solver.mf.fe_deformable import main
+    from solver._io import DATA_DIR, read_commented_csv
+    runs = DATA_DIR / "mf_fe_deformable_runs.csv"
+    recs = read_commented_csv(runs)
+    cornering = str(DATA_DIR / "mf_fe_identified_sweep.csv")
+    for accept, want in ((False, ("ok",)), (True, ("ok", "not_steady"))):
+        out = tmp_path / f"c{accept}.csv"
+        assert main(["--runs", str(runs), "--cornering", cornering, "--out", str(out)]
+                    + (["--accept-not-steady"] if accept else [])) == 0
+        got = [r for r in csv.DictReader(out.open()) if r["tire_model"] == "deformable"]
+        assert len(got) == sum(r["status"] in want for r in recs)
+        assert {r["fe_status"] for r in got} == set(want)
+    bad = tmp_path / "rigid.csv"
+    bad.write_text(runs.read_text().replace(",deformable,", ",rigid,"))
+    assert main(["--runs", str(bad), "--cornering", cornering, "--out", str(tmp_path / "no.csv")]) == 2
+    assert not (tmp_path / "no.csv").exists()

@@ -12,7 +12,7 @@ table's total-penetration law has each pressure's tire deflection.
 
 Shell::
 
-    python -m solver.mf.fe_deformable DEFORMABLE_CAMPAIGN.csv [...] \\
+    python -m solver.mf.fe_deformable DEFORMABLE_CAMPAIGN.csv [...] [--runs RUNS.csv ... [--accept-not-steady]] \\
         --cornering solver/data/mf_fe_identified_sweep.csv --out sweep.csv [--header TEXT]
     kima mf fit --source csv sweep.csv --label fe --out table.csv
 """
@@ -114,19 +114,35 @@ def write_campaign(rows, path, header=""):
 
 
 def main(argv=None):
-    """``python -m solver.mf.fe_deformable CAMPAIGN [...] --cornering CSV --out CSV [--header TEXT]``."""
+    """``python -m solver.mf.fe_deformable [CAMPAIGN ...] [--runs CSV ... [--accept-not-steady]] --cornering CSV
+    --out CSV [--header TEXT]``."""
     ap = argparse.ArgumentParser(prog="python -m solver.mf.fe_deformable", description=__doc__.splitlines()[0])
-    ap.add_argument("deformable", nargs="+", help="campaign CSV(s) of kima fe sweep --tire deformable")
+    ap.add_argument("deformable", nargs="*", help="campaign CSV(s) of kima fe sweep --tire deformable (--campaign)")
+    ap.add_argument("--runs", nargs="+", default=[], metavar="CSV",
+                    help="run records of kima fe sweep --tire deformable (its --out files, e.g. "
+                         "solver/data/mf_fe_deformable_runs.csv): the rows with status ok")
+    ap.add_argument("--accept-not-steady", action="store_true",
+                    help="with --runs: also the not_steady rows (each keeps its status in fe_status)")
     ap.add_argument("--cornering", required=True, help="rigid-wheel campaign with pure-cornering rows")
     ap.add_argument("--out", required=True, help="campaign CSV to write")
     ap.add_argument("--header", default="", help="header text (# lines)")
     a = ap.parse_args(argv)
     try:
         rows = []
+        if not (a.deformable or a.runs):
+            raise KimaValueError("deformable", "give a deformable-tire campaign or --runs")
         for f in a.deformable:
             if "# tire_model: deformable" not in Path(f).read_text():
                 raise KimaFileError(f"{f}: not a deformable-tire campaign (no '# tire_model: deformable' line)")
             rows += read_commented_csv(f)
+        keep = ("ok", "not_steady") if a.accept_not_steady else ("ok",)
+        for f in a.runs:
+            recs = read_commented_csv(f)
+            for i, r in enumerate(recs):
+                if r.get("tire_model") != "deformable" or "status" not in r:
+                    raise KimaFileError(f"{f}: row {i + 1} is not a deformable-tire run record (columns tire_model "
+                                        f"= deformable and status needed, got {r.get('tire_model')!r})")
+            rows += [r for r in recs if r["status"] in keep]
         out = assemble(rows, read_commented_csv(a.cornering))
     except (KimaError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -258,6 +258,71 @@ def test_deformable_runs_physics():
 
 
 
+DEF_TABLE = DATA_DIR / "mf_fe_deformable.csv"
+DEF_SWEEP = DATA_DIR / "mf_fe_deformable_sweep.csv"
+
+
+def test_deformable_table_follows_its_runs_at_each_pressure():
+    """The deformable-tire MF table (solver/data/mf_fe_deformable.csv): a node per pressure at 20 kN,
+    made from the shipped runs (provenance), fx fitted to >= 8 slips (more points than its 7
+    coefficients) with its slope B C D identified (finite interval); evaluated at each pressure (the
+    kernels of MF mode) it misses every FE run of the record (the sweep's --out, an independent file
+    from the campaign the fit read) by at most the fit's stated max_abs, with nothing clamped."""
+    table = load_table(DEF_TABLE)
+    assert not table.missing and table.source == "fe"
+    assert "mf_fe_deformable_sweep.csv" in DEF_TABLE.read_text()
+    assert "mf_fe_deformable_runs.csv" in DEF_SWEEP.read_text()
+    fx = {rec["inflation_Pa"]: rec for rec in table.records if rec["quantity"] == "fx"}
+    assert sorted(fx) == [500e3, 700e3]
+    report = json.loads((DATA_DIR / "mf_fe_deformable_report.json").read_text())
+    for f in report["fits"]:
+        if f.get("quantity") == "fx":
+            assert f["n"] >= 8 and math.isfinite(f["ci95"]["BCD"]) and f["ci95"]["BCD"] < 0.5 * abs(f["coef"]["BCD"])
+    runs = [r for r in _rows(DEF_RUNS) if float(r["load_N"]) == 20e3]
+    n = 0
+    for p, rec in fx.items():
+        sel = [r for r in runs if float(r["inflation_kPa"]) * 1e3 == p]
+        assert len(sel) >= 8
+        x = np.array([float(r["slip"]) for r in sel])
+        y = np.array([float(r["Fx_N"]) for r in sel]) / 20e3
+        res = evaluate(table, load=20e3, slip=x, slip_angle=0.0, inflation=p)
+        assert not np.any(res.clamped)
+        assert np.max(np.abs(res.Fx / 20e3 - y)) <= rec["max_abs"] * (1 + 1e-6) + 1e-12, p
+        n += len(sel)
+    assert n == 20
+
+
+def test_deformable_table_runs_in_the_fmu_mode_2_at_its_pressures(fmu, tmp_path):
+    """kima run in MF mode with the deformable table and [tire] inflation_pressure = 500 / 700 kPa:
+    the co-simulation's steady Fx equals the FE run at that pressure within the fit's max_abs plus
+    1 % of the load (rig settling), Fz the load within 1 %."""
+    from solver.cli import main
+    table = load_table(DEF_TABLE)
+    tol = {rec["inflation_Pa"]: rec["max_abs"] for rec in table.records if rec["quantity"] == "fx"}
+    fe = {(float(r["inflation_kPa"]) * 1e3, float(r["slip"])): float(r["Fx_N"])
+          for r in _rows(DEF_RUNS) if float(r["load_N"]) == 20e3}
+    slips = [-0.3, 0.1]
+    n = 0
+    for p in (500e3, 700e3):
+        text = _scenario(DEF_TABLE, [20000.0], slips, [6.0])
+        text = text.replace('preset = "bridgestone_10_00_20"', f'preset = "bridgestone_10_00_20"\ninflation_pressure = {p}')
+        assert f"inflation_pressure = {p}" in text
+        scn = tmp_path / f"s{p:.0f}.toml"
+        scn.write_text(text)
+        out = tmp_path / f"run{p:.0f}"
+        assert main(["run", str(scn), "--fmu", str(fmu), "--out", str(out), "--no-plots", "--quiet"]) == 0
+        s = json.loads((out / "summary.json").read_text())
+        v = s["variants"]["longitudinal"]
+        assert v["mode"] == "mf" and v["backend"] == "fmu" and v["tire"]["inflation_pressure"] == p
+        for pt in v["points"]:
+            assert abs(pt["Fz"] - 20e3) <= 0.01 * 20e3
+            ref = fe[(p, round(pt["slip"], 6))]
+            assert abs(pt["Fx"] - ref) <= (tol[p] + 0.01) * 20e3, (p, pt["slip"], pt["Fx"], ref)
+            n += 1
+    assert n == 2 * len(slips)
+
+
+
 
 # ---- the lateral mesh / travel check (solver/data/mf_fe_lateral_check.csv) ------------------------
 

@@ -492,35 +492,42 @@ def test_fused_surface_contact_is_the_numpy_contact_bit_for_bit(monkeypatch):
     assert np.abs(f.sum(axis=0)).max() < 1e-9 * np.abs(f).sum()
 
 
-def test_fused_substeps_are_the_numpy_substeps_bit_for_bit_on_the_tiny_rolling_model(monkeypatch):
+def _tiny_rolling_pair(monkeypatch, switch, **extra):
     """The subcycled deformable tire on the tiny mesh (inflation, load ramp, a few millimetres of
-    towing; 4 substeps per soil step) run with the fused substep path and with the NumPy path:
-    displacements, velocities, stresses, states and every history channel of the engine (forces,
-    energies, the providers' columns) are identical; the energy balance closes as before."""
+    towing; 4 substeps per soil step) run twice, ``switch(monkeypatch, on)`` before each (on = False,
+    then True; it returns extra ``roll`` keywords); the two engine results."""
     import solver.fe.rolling as rolling
-    runs = {}
+    runs = []
     real_run = rolling.run
 
     def capture(model, settings):
         res = real_run(model, settings)
-        runs[on] = res
+        runs.append(res)
         return res
 
     monkeypatch.setattr(rolling, "run", capture)
     kw = dict(soil="test_field", load=34e3, slip=None, plane_strain=False, deformable=True, inflation=500e3,
               mesh="tiny", travel=0.003, load_time=0.02, ramp_time=0.01, progress=False, history_points=200,
               window=0.003, mass_scaling_dt=2.2e-4, subcycle=4, tire_dt=5.5e-5)
+    kw.update(extra)
     for on in (False, True):
-        _set_fused(monkeypatch, on)
-        rolling.roll(name=f"fused_{on}", **kw)
-    a, b = runs[False], runs[True]
+        rolling.roll(name=f"pair_{on}", **kw, **(switch(monkeypatch, on) or {}))
+    a, b = runs
     assert a.substeps == b.substeps == 4 * a.n_steps > 0
     for k in ("u", "v", "sig", "state"):
         assert np.array_equal(getattr(a, k), getattr(b, k)), k
     assert set(a.history) == set(b.history)
+    assert np.abs(a.history["wheel_F_z_N"]).max() > 1e3              # the tire carries load on the soil
+    return a, b
+
+
+def test_fused_substeps_are_the_numpy_substeps_bit_for_bit_on_the_tiny_rolling_model(monkeypatch):
+    """The tiny subcycled rolling model run with the fused substep path and with the NumPy path:
+    displacements, velocities, stresses, states and every history channel of the engine (forces,
+    energies, the providers' columns) are identical; the energy balance closes as before."""
+    a, b = _tiny_rolling_pair(monkeypatch, _set_fused)
     for k in a.history:
         assert np.array_equal(a.history[k], b.history[k], equal_nan=True), k
-    assert np.abs(a.history["wheel_F_z_N"]).max() > 1e3              # the tire carries load on the soil
     assert b.energies["balance_error"] < 0.05
 
 
@@ -529,34 +536,14 @@ def test_overlapped_main_pass_is_the_sequential_step_bit_for_bit(monkeypatch):
     tiny subcycled rolling model, two numba threads: displacements, velocities, stresses, states and
     every history channel identical to the sequential step; refused without a subcycled tail."""
     import numba
-    import solver.fe.rolling as rolling
-    runs = {}
-    real_run = rolling.run
-
-    def capture(model, settings):
-        res = real_run(model, settings)
-        runs[settings.overlap] = res
-        return res
-
-    monkeypatch.setattr(rolling, "run", capture)
-    kw = dict(soil="test_field", load=34e3, slip=None, plane_strain=False, deformable=True, inflation=500e3,
-              mesh="tiny", travel=0.002, load_time=0.02, ramp_time=0.01, progress=False, history_points=200,
-              window=0.002, mass_scaling_dt=2.2e-4, subcycle=4, tire_dt=5.5e-5,
-              threads=min(2, numba.config.NUMBA_NUM_THREADS))
-    for on in (False, True):
-        rolling.roll(name=f"overlap_{on}", overlap=on, **kw)
-    a, b = runs[False], runs[True]
-    assert a.substeps == b.substeps == 4 * a.n_steps > 0
-    for k in ("u", "v", "sig", "state"):
-        assert np.array_equal(getattr(a, k), getattr(b, k)), k
-    assert set(a.history) == set(b.history)
+    a, b = _tiny_rolling_pair(monkeypatch, lambda mp, on: dict(overlap=on), travel=0.002, window=0.002,
+                              threads=min(2, numba.config.NUMBA_NUM_THREADS))
     for k in a.history:
         if k in ("energy_stress_work_J", "energy_internal_J", "energy_balance_error"):
             # sums over the element pass's dynamically scheduled chunks: equal to round-off
             assert np.allclose(a.history[k], b.history[k], rtol=1e-9, atol=1e-9), k
         else:
             assert np.array_equal(a.history[k], b.history[k], equal_nan=True), k
-    assert np.abs(a.history["wheel_F_z_N"]).max() > 1e3
     model = FEModel(box_mesh([0.0, 0.01], [0.0, 0.01], [0.0, 0.01]), [linear_elastic(1e7, 0.3, 1e3)])
     for bad, field in ((dict(overlap=True), "overlap"), (dict(overlap="yes"), "overlap")):
         with pytest.raises(KimaValueError) as ei:

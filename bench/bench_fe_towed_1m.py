@@ -58,9 +58,8 @@ def main(argv=None):
     ap.add_argument("--out", required=True, help="output folder (histories, PNGs, bench.json)")
     a = ap.parse_args(argv)
     import math
-    from solver.fe.tiresoil import ROLL_INFLATE, TOWED_DEFAULTS, towed_test
+    from solver.fe.tiresoil import ROLL_INFLATE, TOWED_DEFAULTS, towed_test, travel_rotation
     from solver.model import Tire
-    from solver.fe.tiresoil import travel_rotation
     # the travel ring of the full run for both runs (the baseline's own travel would give a smaller one)
     ring = dict(default={}, uniform=dict(tire_d_theta=math.radians(4.0)),
                 travel=dict(tire_fine_ahead=travel_rotation(a.travel, 0.25, TOWED_DEFAULTS["ramp_time"],

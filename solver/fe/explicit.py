@@ -226,8 +226,8 @@ class ExplicitSettings:
     overlap : bool
         With a subcycled tail (:meth:`FEModel.subcycle`): run the main part's element pass on
         a second Python thread (with ``threads`` numba threads) while the tail takes its
-        substeps on the calling thread (docs/fe_rolling.md "Overlapping the soil and the
-        tire"). Both only read the positions and velocities of the step's start and write
+        substeps on the calling thread (docs/fe_rolling.md "Subcycling the tire", "Overlapping
+        the soil and the tire"). Both only read the positions and velocities of the step's start and write
         disjoint arrays, so the results are bit-identical to ``False`` (the energy sums to
         the round-off of the element pass's schedule, as with ``threads``). Refused without a
         subcycled tail.
@@ -545,7 +545,8 @@ class _Substepper:
         self._threads = None
         # one engine-parameter row per part: with ``overlap`` their element passes run at once
         self.cps = (eng.cp.copy(), eng.cp.copy())
-        # the worker's numba threads: the calling thread keeps one core for the tail
+        # the worker's numba threads: the run's, less OVERLAP_SPARE (0: its dynamic chunk schedule
+        # absorbs the core the tail's thread takes; measured in docs/fe_rolling.md "Run times")
         self._nthr = max(1, numba.get_num_threads() - self.OVERLAP_SPARE)
         self._pool = None
         self._fut = None

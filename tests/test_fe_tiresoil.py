@@ -295,6 +295,11 @@ def test_cli_refuses_bad_input(tmp_path, capsys):
     assert "--mass-scale-max" in capsys.readouterr().err
     assert main(["fe", "tiresoil", "--towed", "--tire-d-theta", "-4", "--out", str(tmp_path / "o")]) == 1
     assert "--tire-d-theta" in capsys.readouterr().err
+    for bad in (["--tire-fine-ahead", "wide"], ["--tire-fine-ahead", "140"],       # the mesh's limit: 133 deg
+                ["--tire-fine-ahead", "travel", "--travel", "1.5"],                # 1.5 m turns the tire 171 deg
+                ["--tire-fine-ahead", "20", "--tire-d-theta", "4"]):
+        assert main(["fe", "tiresoil", "--towed", *bad, "--out", str(tmp_path / "o")]) == 1
+        assert "--tire-fine-ahead" in capsys.readouterr().err
     assert main(["fe", "tiresoil", "--towed", "--soil-fe", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o")]) == 1
     assert "missing.toml" in capsys.readouterr().err
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())       # nothing ran
@@ -535,9 +540,21 @@ def test_overlapped_main_pass_is_the_sequential_step_bit_for_bit(monkeypatch):
     """``overlap=True`` (the soil's element pass on a second thread while the tire substeps) on the
     tiny subcycled rolling model, two numba threads: displacements, velocities, stresses, states and
     every history channel identical to the sequential step; refused without a subcycled tail."""
+    import threading
     import numba
+    from solver.fe.explicit import _Substepper
+    workers = []
+    real_pass = _Substepper._worker_pass
+
+    def spy(self, dt):                  # the overlapped passes: on which thread they ran
+        workers.append(threading.current_thread() is not threading.main_thread())
+        return real_pass(self, dt)
+
+    monkeypatch.setattr(_Substepper, "_worker_pass", spy)
     a, b = _tiny_rolling_pair(monkeypatch, lambda mp, on: dict(overlap=on), travel=0.002, window=0.002,
                               threads=min(2, numba.config.NUMBA_NUM_THREADS))
+    # the sequential run used no worker; the overlapped one ran every step's soil pass on a second thread
+    assert len(workers) == b.n_steps and all(workers)
     for k in a.history:
         if k in ("energy_stress_work_J", "energy_internal_J", "energy_balance_error"):
             # sums over the element pass's dynamically scheduled chunks: equal to round-off

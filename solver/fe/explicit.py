@@ -509,8 +509,6 @@ class _Substepper:
 
     #: The fast tail path (above); False: the tail's passes as the main part's.
     FUSED = True
-    #: With ``overlap``: the run's threads the main part's pass leaves to the tail's substeps.
-    OVERLAP_SPARE = 0
 
     def __init__(self, eng, model, s):
         sub = model.sub
@@ -545,9 +543,9 @@ class _Substepper:
         self._threads = None
         # one engine-parameter row per part: with ``overlap`` their element passes run at once
         self.cps = (eng.cp.copy(), eng.cp.copy())
-        # the worker's numba threads: the run's, less OVERLAP_SPARE (0: its dynamic chunk schedule
-        # absorbs the core the tail's thread takes; measured in docs/fe_rolling.md "Run times")
-        self._nthr = max(1, numba.get_num_threads() - self.OVERLAP_SPARE)
+        # the worker's numba threads: the run's (its dynamic chunk schedule absorbs the core the
+        # tail's thread takes; one thread fewer was slower, docs/fe_rolling.md "Run times")
+        self._nthr = numba.get_num_threads()
         self._pool = None
         self._fut = None
         if s.overlap:

@@ -491,13 +491,19 @@ def tire_materials(spec=None, inflation=0.0, lugs=False):
                         name="sidewall_foundation")]
 
 
+def fine_ahead_limit(fine_angle=math.radians(32.0), d_theta_coarse=math.radians(15.0)):
+    """The largest ``fine_ahead`` [rad] of :func:`tire_mesh`: the fine sector must end a coarse
+    element before 180 deg (``pi - d_theta_coarse - fine_angle``; defaults: the mesh's, 133 deg)."""
+    return math.pi - d_theta_coarse - fine_angle
+
+
 def _theta_axis(half_ring, d_fine, d_coarse, fine_angle, fine_ahead=0.0):
     if fine_ahead > 0.0:
         # the full ring with the fine sector from -fine_angle to fine_angle + fine_ahead (the side
         # theta > 0, x > 0, that rolls into contact when the wheel rolls in +x); periodic
         if half_ring:
             raise KimaValueError("fine_ahead", "needs the full ring (half_ring=False)")
-        if fine_angle + fine_ahead >= np.pi - d_coarse:
+        if fine_ahead >= fine_ahead_limit(fine_angle, d_coarse):
             raise KimaValueError("fine_ahead", f"the fine sector ({math.degrees(fine_angle + fine_ahead):.1f} deg "
                                  f"ahead of the bottom) must end a coarse element before 180 deg")
         return graded_axis(-np.pi, np.pi, d_fine, d_coarse, fine=(-fine_angle, fine_angle + fine_ahead),

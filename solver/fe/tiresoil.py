@@ -922,16 +922,24 @@ def _cli_tiresoil(args):
     if args.tire_d_theta is not None and not 0.0 < args.tire_d_theta <= 30.0:
         raise KimaValueError("--tire-d-theta", f"must be in (0, 30] deg, got {args.tire_d_theta}")
     ahead = args.tire_fine_ahead
-    if ahead is not None and ahead != "travel":
-        try:
-            ahead = float(ahead)
-        except ValueError:
-            raise KimaValueError("--tire-fine-ahead", f"must be an angle [deg] or 'travel', got {ahead!r}") from None
-        if not 0.0 < ahead < 150.0:
-            raise KimaValueError("--tire-fine-ahead", f"must be in (0, 150) deg, got {ahead}")
-        ahead = math.radians(ahead)
-    if ahead is not None and args.tire_d_theta is not None:
-        raise KimaValueError("--tire-fine-ahead", "a uniform ring (--tire-d-theta) has no fine sector to extend")
+    if ahead is not None:
+        from ..model import Tire
+        from .tire import fine_ahead_limit
+        if args.tire_d_theta is not None:
+            raise KimaValueError("--tire-fine-ahead", "a uniform ring (--tire-d-theta) has no fine sector to extend")
+        if ahead == "travel":             # the runs' own rule (roll's tire_fine_ahead="travel"), checked here
+            deg = math.degrees(travel_rotation(args.travel, 0.25, TOWED_DEFAULTS["ramp_time"],
+                                               Tire.bridgestone_10_00_20().r))
+        else:
+            try:
+                deg = float(ahead)
+            except ValueError:
+                raise KimaValueError("--tire-fine-ahead", f"must be an angle [deg] or 'travel', got {ahead!r}") from None
+            ahead = math.radians(deg)
+        lim = math.degrees(fine_ahead_limit())
+        if not 0.0 < deg < lim:
+            raise KimaValueError("--tire-fine-ahead", f"must be in (0, {lim:.0f}) deg, got {deg:.1f} deg"
+                                 + (f" (the rotation of --travel {args.travel} m)" if ahead == "travel" else ""))
     from .rolling import _soil
     _soil(args.soil_fe, "file")         # a bad soil name or file fails here, before any run
     if args.sinking:

@@ -4,7 +4,8 @@
     python bench/bench_fe_towed_1m.py [--soil test_field_mc] [--load 34e3] [--inflation 500e3]
                                       [--threads 2] [--mesh default] [--travel 1.0] [--short 0.02]
                                       [--mass-rescale-interval N [--mass-scale-max F]]
-                                      [--tire-ring default|uniform|travel] [--overlap] --out DIR
+                                      [--tire-ring default|uniform|travel] [--overlap]
+                                      [--tread-penalty-floor stable|PA_PER_M] --out DIR
 
 The baseline is a short run of the same model (``--short`` m of travel after the same ramps) on one
 thread; the full run follows with ``--threads``. Printed: steps, substeps, CPU (all threads of this
@@ -55,6 +56,8 @@ def main(argv=None):
                          "uniform (4 deg all around) or travel (4 deg over the run's rotation)")
     ap.add_argument("--overlap", action="store_true",
                     help="the full run: the soil's element pass on a second thread while the tire substeps")
+    ap.add_argument("--tread-penalty-floor", default=None, metavar="stable|PA_PER_M",
+                    help="both runs: the tread-soil penalty's floor (roll's tread_penalty_floor; default none)")
     ap.add_argument("--out", required=True, help="output folder (histories, PNGs, bench.json)")
     a = ap.parse_args(argv)
     import math
@@ -65,13 +68,16 @@ def main(argv=None):
                 travel=dict(tire_fine_ahead=travel_rotation(a.travel, 0.25, TOWED_DEFAULTS["ramp_time"],
                                                             Tire.bridgestone_10_00_20().r)))[a.tire_ring]
     over = dict(overlap=True) if a.overlap else {}         # the full run only: the baseline is one thread
+    if a.tread_penalty_floor is not None:
+        ring["tread_penalty_floor"] = a.tread_penalty_floor if a.tread_penalty_floor == "stable" \
+            else float(a.tread_penalty_floor)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
 
     def sim_s(travel):          # simulated time [s]: inflation, load and speed ramps, travel at 0.25 m/s
         return sum(ROLL_INFLATE) + TOWED_DEFAULTS["load_time"] + TOWED_DEFAULTS["ramp_time"] + travel / 0.25
     res = dict(soil=a.soil, load_N=a.load, inflation_Pa=a.inflation, mesh=a.mesh, tire_ring=a.tire_ring,
-               overlap=a.overlap, target_min=TARGET_MIN,
+               overlap=a.overlap, tread_penalty_floor=a.tread_penalty_floor, target_min=TARGET_MIN,
                cores=os.cpu_count(), load_average_before=os.getloadavg())
     if a.short > 0:
         _say(f"baseline: {a.short} m, one thread ({a.mesh} mesh, {a.soil}) ...")
@@ -95,7 +101,9 @@ def main(argv=None):
                        cpu_s=cpu, wall_s=wall, wall_min=wall / 60.0, met=wall / 60.0 <= TARGET_MIN,
                        load_average_samples=samples, Fx_N=row["Fx_fe_N"], rut_m=row["rut_fe_m"],
                        sinkage_m=row["sinkage_fe_m"], status=row["status"],
-                       energy_balance_error=row["energy_balance_error"], wall_s_per_simulated_s=wall / sim_s(a.travel))
+                       energy_balance_error=row["energy_balance_error"], wall_s_per_simulated_s=wall / sim_s(a.travel),
+                       tread_penetration_max_m=row["tread_penetration_max_m"],
+                       tread_contact_energy_error=row["tread_contact_energy_error"])
     if "baseline" in res:
         b, f = res["baseline"], res["full"]
         res["ratios"] = dict(full_wall_over_target=f["wall_min"] / TARGET_MIN,

@@ -131,6 +131,67 @@ def test_two_elastic_layers_in_uniaxial_strain_against_the_closed_form():
     assert np.abs(f).sum() > 0.5 * F
 
 
+def test_a_penalty_floor_sets_the_penetration_of_two_pressed_layers_by_the_closed_form():
+    """The layers of the closed-form test above with a floor F on the penalty's layer stiffness
+    at the stiffer layer's ``M / h``: the two passes' penalty per unit area becomes ``2 F``, the
+    stress ``p = delta / (h1/M1 + h2/M2 + 1/(2F))`` and the penetration ``p / (2F)``."""
+    D, T = 1e-3, 0.05
+    M1 = float(wave_modulus(MAT_LO.props))
+    M2 = float(wave_modulus(MAT_UP.props))
+    floor = max(M1 / 0.025, M2 / 0.02)            # the stiffer layer's: 2.5 x the softer's
+    m, model, c = _layers_model(D, T, None, pf=1.0, up=MAT_UP)
+    soft = [(p.kslave.copy(), p.kface.copy()) for p in c.passes]
+    c.set_penalty_floor(floor)
+    for p, (ks, kf) in zip(c.passes, soft):
+        assert np.all(p.kslave[:, 1] == np.maximum(ks[:, 1], floor)) and np.all(p.kface[:, 0] == np.maximum(kf[:, 0], floor))
+        assert np.array_equal(p.kslave[:, 0], ks[:, 0]) and np.array_equal(p.kface[:, 1], kf[:, 1])
+    r = run(model, ExplicitSettings(t_end=1.5 * T, rayleigh_alpha=200.0, progress=False, output_dir=None))
+    kA = 2.0 * floor
+    p = D / (0.1 / M1 + 0.05 / M2 + 1.0 / kA)
+    F = -r.history["top_RF_z_N"][-1]
+    assert F == pytest.approx(p * 0.01, rel=0.01)
+    assert c.max_penetration == pytest.approx(p / kA, rel=0.1)
+    kA0 = 2.0 * min(M1 / 0.025, M2 / 0.02)                                  # without the floor (test above)
+    assert c.max_penetration < 0.5 * (D / (0.1 / M1 + 0.05 / M2 + 1.0 / kA0)) / kA0
+    e = r.energies
+    assert abs(e["ss_work"] + e["ss_friction"] + e["ss_elastic"]) < 1e-3 * e["ss_elastic"]
+    # back to no floor: the layers' own arrays, bit for bit
+    c.set_penalty_floor(0.0)
+    for p, (ks, kf) in zip(c.passes, soft):
+        assert np.array_equal(p.kslave, ks) and np.array_equal(p.kface, kf)
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(KimaValueError) as ei:
+            c.set_penalty_floor(bad)
+        assert ei.value.field == "penalty_floor"
+
+
+def test_stable_penalty_floor_is_the_largest_the_step_accepts():
+    """``stable_penalty_floor``: at the floor the worst spring ratio is within the allowed one
+    (the larger of the ratio without a floor and the target share of the central-difference
+    limit) and 1 % more floor exceeds it; the contact's own floor is left unchanged."""
+    m, model, c = _layers_model(1e-3, 0.05, None, pf=1.0, up=MAT_UP)
+    mass = c.mass
+    safety = 0.9
+    lo = box_mesh(np.linspace(0, 0.1, 5), np.linspace(0, 0.1, 5), np.linspace(-0.1, 0, 5))
+    dt = safety * 0.025 / math.sqrt(float(wave_modulus(MAT_LO.props)) / 1000.0)   # the lower layer's stable step
+    node_dt = np.full(m.n_nodes, dt)
+    node_dt[lo.n_nodes:] *= 0.5                                                   # the upper part on half steps
+    lim = 4.0 * (1.0 - safety ** 2)
+    for target in (0.5, 0.9):
+        r0 = c.check_stability(safety, 1.0, mass=mass, node_dt=node_dt, limit=1e300)[0]
+        allowed = max(r0, target * lim)
+        floor = c.stable_penalty_floor(mass, node_dt, safety, target)
+        assert c.penalty_floor == 0.0
+        c.set_penalty_floor(floor)
+        assert c.check_stability(safety, 1.0, mass=mass, node_dt=node_dt, limit=1e300)[0] <= allowed
+        c.set_penalty_floor(1.01 * floor)
+        assert c.check_stability(safety, 1.0, mass=mass, node_dt=node_dt, limit=1e300)[0] > allowed
+        c.set_penalty_floor(0.0)
+    with pytest.raises(KimaValueError) as ei:
+        c.stable_penalty_floor(mass, node_dt, safety, 1.5)
+    assert ei.value.field == "target"
+
+
 def test_centred_punch_pressure_patch_is_symmetric():
     lo = box_mesh(np.linspace(-0.1, 0.1, 9), np.linspace(-0.1, 0.1, 9), np.linspace(-0.08, 0, 5))
     up = box_mesh(np.linspace(-0.04, 0.04, 5), np.linspace(-0.04, 0.04, 5), np.linspace(0, 0.04, 3))
@@ -300,6 +361,10 @@ def test_cli_refuses_bad_input(tmp_path, capsys):
                 ["--tire-fine-ahead", "20", "--tire-d-theta", "4"]):
         assert main(["fe", "tiresoil", "--towed", *bad, "--out", str(tmp_path / "o")]) == 1
         assert "--tire-fine-ahead" in capsys.readouterr().err
+    for bad in (["--tread-penalty-floor", "stiff"], ["--tread-penalty-floor=-1e9"], ["--tread-penalty-floor", "nan"],
+                ["--tread-penalty-floor", "stable", "--subcycle", "none"]):
+        assert main(["fe", "tiresoil", "--towed", *bad, "--out", str(tmp_path / "o")]) == 1
+        assert "--tread-penalty-floor" in capsys.readouterr().err
     assert main(["fe", "tiresoil", "--towed", "--soil-fe", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o")]) == 1
     assert "missing.toml" in capsys.readouterr().err
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())       # nothing ran
@@ -391,7 +456,12 @@ def test_subcycling_refuses_bad_input_naming_the_field():
             model.subcycle(**args)
         assert ei.value.field == field
     from solver.fe.rolling import roll
-    for kw, field in ((dict(subcycle=4), "subcycle"), (dict(deformable=True, subcycle=0), "subcycle"),
+    for kw, field in ((dict(tread_penalty_floor="stable"), "tread_penalty_floor"),
+                      (dict(deformable=True, tread_penalty_floor="stable"), "tread_penalty_floor"),
+                      (dict(deformable=True, subcycle="auto", tread_penalty_floor="stiff"), "tread_penalty_floor"),
+                      (dict(deformable=True, subcycle="auto", tread_penalty_floor=-1e9), "tread_penalty_floor"),
+                      (dict(deformable=True, subcycle="auto", tread_penalty_floor=float("nan")), "tread_penalty_floor"),
+                      (dict(subcycle=4), "subcycle"), (dict(deformable=True, subcycle=0), "subcycle"),
                       (dict(deformable=True, subcycle=2.5), "subcycle"), (dict(deformable=True, tire_dt=1e-5), "tire_dt"),
                       (dict(deformable=True, subcycle="auto", tire_dt=float("nan")), "tire_dt")):
         with pytest.raises(KimaValueError) as ei:
@@ -524,6 +594,27 @@ def _tiny_rolling_pair(monkeypatch, switch, **extra):
     assert set(a.history) == set(b.history)
     assert np.abs(a.history["wheel_F_z_N"]).max() > 1e3              # the tire carries load on the soil
     return a, b
+
+
+def test_the_stable_tread_penalty_floor_stops_the_overlap_within_the_step_limits():
+    """The tiny subcycled rolling model loaded to 34 kN without and with
+    ``tread_penalty_floor="stable"``: the floor lifts the penalty above the tread foundation's
+    soft layer, so the largest tread-soil penetration falls well below the one without it,
+    while the spring ratios of both steps stay within what the run without a floor already has
+    (or half the central-difference limit) and the contact's energy identity holds."""
+    from solver.fe.rolling import roll
+    from solver.fe.tiresoil import STABLE_FLOOR_TARGET
+    kw = dict(soil="test_field", load=34e3, slip=None, plane_strain=False, deformable=True, inflation=500e3,
+              mesh="tiny", travel=0.003, load_time=0.02, ramp_time=0.01, progress=False, history_points=200,
+              window=0.003, mass_scaling_dt=2.2e-4, subcycle=4, tire_dt=5.5e-5)
+    a = roll(name="soft", **kw).params
+    b = roll(name="floor", tread_penalty_floor="stable", **kw).params
+    assert a["tread_penalty_floor_Pa_m"] == 0.0 < b["tread_penalty_floor_Pa_m"]
+    assert b["tread_penetration_max_m"] < 0.25 * a["tread_penetration_max_m"]
+    lim = 4.0 * (1.0 - 0.9 ** 2)
+    for k in ("tire_penalty_ratio", "soil_penalty_ratio"):
+        assert b[k] <= max(a[k], STABLE_FLOOR_TARGET * lim) * (1.0 + 1e-9), k
+    assert max(a["tread_contact_energy_error"], b["tread_contact_energy_error"]) < 0.02
 
 
 def test_fused_substeps_are_the_numpy_substeps_bit_for_bit_on_the_tiny_rolling_model(monkeypatch):

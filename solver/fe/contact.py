@@ -1466,8 +1466,15 @@ class SurfaceContact:
     mu : float
         Coulomb friction coefficient (default 0.6, seed section 5.3).
     penalty_factor : float
-        ``k_n = penalty_factor * A_s * min(M_s / h_s, M_f / h_f)``: the stiffness of the softer
-        element layer under the slave's face share ``A_s`` (as :class:`RigidContact`'s).
+        ``k_n = penalty_factor * A_s * max(min(M_s / h_s, M_f / h_f), penalty_floor)``: the
+        stiffness of the softer element layer under the slave's face share ``A_s`` (as
+        :class:`RigidContact`'s), at least the floor.
+    penalty_floor : float
+        Smallest layer stiffness ``M / h`` the penalty takes [Pa/m] (default 0: the softer
+        layer's own). A soft surface layer (a tire's smeared tread foundation) otherwise makes a
+        penalty so soft that the surfaces overlap by a good part of an element
+        (docs/fe_contact.md "A floor on the penalty"); :meth:`stable_penalty_floor` finds the
+        largest floor the explicit step allows, :meth:`set_penalty_floor` applies one.
     tangent_ratio : float
         ``k_t / k_n``.
     two_pass : bool
@@ -1486,7 +1493,7 @@ class SurfaceContact:
 
     def __init__(self, X, conn, surface_a, surface_b, wave_modulus, mass=None, mu=MU_TREAD_SOIL,
                  penalty_factor=PENALTY_FACTOR, tangent_ratio=1.0, two_pass=True, search_every=10,
-                 margin=None, depth_factor=1.0, name="surface"):
+                 margin=None, depth_factor=1.0, name="surface", penalty_floor=0.0):
         X = np.ascontiguousarray(np.asarray(X, dtype=float))
         conn = np.ascontiguousarray(np.asarray(conn, dtype=np.int64))
         if X.ndim != 2 or X.shape[1] != 3 or not np.all(np.isfinite(X)):
@@ -1512,6 +1519,10 @@ class SurfaceContact:
         self.passes = [_Pass(X, conn, M, a, b, depth_factor)]
         if two_pass:
             self.passes.append(_Pass(X, conn, M, b, a, depth_factor))
+        # the layers' own M / h, kept for set_penalty_floor
+        self._layers = [(p.kslave[:, 1].copy(), p.kface[:, 0].copy()) for p in self.passes]
+        self.penalty_floor = 0.0
+        self.set_penalty_floor(penalty_floor)
         sizes = np.concatenate([np.sqrt(_quad_area(X[p.faces])) for p in self.passes])
         self.margin = float(sizes.mean()) if margin is None else _pos("margin", margin)
         self.mass = None if mass is None else np.asarray(mass, dtype=float).reshape(-1)
@@ -1552,6 +1563,80 @@ class SurfaceContact:
         m = np.zeros(mesh.n_nodes)
         np.add.at(m, mesh.conn, np.repeat((rho * mesh.volumes() / 8.0)[:, None], 8, axis=1))
         return cls(mesh.X, mesh.conn, nodes(surface_a), nodes(surface_b), M, mass=m, **kw)
+
+    def set_penalty_floor(self, floor):
+        """Set the smallest layer stiffness ``M / h`` of the penalty [Pa/m] (0: none).
+
+        Every slave's and face's layer modulus becomes ``max(M / h, floor)``, so a pair's
+        ``k_n = penalty_factor * A_s * max(min(M_s / h_s, M_f / h_f), floor)``; with 0 the
+        arrays are the layers' own, bit for bit.
+        """
+        floor = check_finite("penalty_floor", floor)
+        if floor < 0.0:
+            raise KimaValueError("penalty_floor", f"must be >= 0 Pa/m, got {floor}")
+        for p, (ks, kf) in zip(self.passes, self._layers):
+            p.kslave[:, 1] = np.maximum(ks, floor)
+            p.kface[:, 0] = np.maximum(kf, floor)
+        self.penalty_floor = floor
+
+    def stable_penalty_floor(self, mass, node_dt, dt_ratio, target=0.5):
+        """The largest floor [Pa/m] that leaves the explicit step as safe as it is.
+
+        The floor is raised as long as :meth:`check_stability`'s worst ``k dt^2 / m`` stays at
+        most ``max(worst without a floor, target x its central-difference limit)``: a soft
+        layer's springs are stiffened up to the stiffness the step already accepts elsewhere
+        (or to ``target`` of the limit), never beyond. Bisection on ``log(floor)`` to 0.1 %.
+        The contact's floor is left as it was.
+
+        Parameters
+        ----------
+        mass : ndarray (nn,)
+            The run's lumped node masses [kg] (mass scaled where the run is).
+        node_dt : ndarray (nn,)
+            Each node's step [s] (a subcycled tire's nodes: the substep).
+        dt_ratio : float
+            The run's step over its critical step (its safety factor), in (0, 1).
+        target : float
+            Fraction of the central-difference limit ``4 (1 - dt_ratio^2)`` the floor may
+            bring the worst ratio to, in (0, 1].
+
+        Returns
+        -------
+        float
+            The floor [Pa/m] (0 when none is possible).
+        """
+        target = check_finite("target", target)
+        if not 0.0 < target <= 1.0:
+            raise KimaValueError("target", f"must be in (0, 1], got {target}")
+        keep = self.penalty_floor
+
+        def worst(floor):
+            self.set_penalty_floor(floor)
+            return self.check_stability(dt_ratio, 1.0, mass=mass, node_dt=node_dt, limit=1e300)
+
+        try:
+            r0, lim = worst(0.0)
+            allowed = max(r0, target * 4.0 * (1.0 - dt_ratio * dt_ratio))
+            hi = max(float(kf.max()) for _, kf in self._layers)
+            hi = max(hi, max(float(ks.max()) for ks, _ in self._layers))
+            if worst(hi)[0] <= allowed:
+                lo = hi
+                while True:
+                    hi *= 2.0
+                    if worst(hi)[0] > allowed:
+                        break
+                    lo = hi
+            else:
+                lo = 0.0
+                if worst(1e-6 * hi)[0] > allowed:
+                    return 0.0
+                lo = 1e-6 * hi
+            while hi / lo > 1.001:
+                mid = math.sqrt(lo * hi)
+                lo, hi = (mid, hi) if worst(mid)[0] <= allowed else (lo, mid)
+            return lo
+        finally:
+            self.set_penalty_floor(keep)
 
     def penalty_stiffness(self):
         """Largest ``k_n`` each slave node of each pass can get [N/m] (list of arrays)."""

@@ -370,7 +370,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
          inflation=None, out=None, name="roll", progress=True, history_points=400, tol_force=0.05,
          tol_sinkage=0.002, passes=1, lift_time=0.3, settle_time=0.1, run_out=0.5, deformable=None, subcycle=None,
          tire_dt=None, mass_rescale_interval=None, mass_scale_max=None, tire_d_theta=None, tire_fine_ahead=None,
-         **engine):
+         tread_penalty_floor=None, **engine):
     """Roll the rigid wheel (or the deformable tire) over the FE soil bed; histories and steady state.
 
     Parameters
@@ -465,6 +465,16 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         mass fraction at the start and the end (``soil_mass_scale_factor[_start]``,
         ``soil_added_mass_fraction[_start]``) and the kinetic energy removed
         (``mass_scaling_energy_J``).
+    tread_penalty_floor : float or "stable", optional
+        Deformable tire with ``subcycle`` only: the smallest layer stiffness ``M / h`` of the
+        tread-soil penalty [Pa/m] (:meth:`~solver.fe.contact.SurfaceContact.set_penalty_floor`);
+        ``"stable"``: the largest the soil's step and the tire's substep allow
+        (:meth:`~solver.fe.contact.SurfaceContact.stable_penalty_floor`). None (the default):
+        the softer layer's own, which for the calibrated tire is its smeared tread foundation
+        (``M / h`` about 1.1e8 Pa/m): the tread and the soil then overlap by 10-30 mm under the
+        towed tire and the contact does spurious work (docs/fe_rolling.md "The tread-soil
+        penalty"). The result's ``params`` hold the floor, the largest penetration and the
+        contact's energy identity error in every deformable run.
     mass_scale_max : float, optional
         The largest element factor the rescaling may set [-] (default
         :data:`~solver.fe.explicit.MASS_SCALE_MAX`).
@@ -522,6 +532,15 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     for nm, val in (("tire_d_theta", tire_d_theta), ("tire_fine_ahead", tire_fine_ahead)):
         if val is not None and not deform:
             raise KimaValueError(nm, "the tire ring's mesh is for the deformable tire (deformable=True)")
+    if tread_penalty_floor is not None:
+        if not deform or subcycle is None:
+            raise KimaValueError("tread_penalty_floor", "the tread-soil penalty floor is for the subcycled "
+                                 "deformable tire (deformable=True, subcycle)")
+        if tread_penalty_floor != "stable":
+            if isinstance(tread_penalty_floor, (str, bool)):
+                raise KimaValueError("tread_penalty_floor", f"must be a stiffness [Pa/m] or 'stable', got "
+                                     f"{tread_penalty_floor!r}")
+            tread_penalty_floor = _pos("tread_penalty_floor", tread_penalty_floor)
     if subcycle is not None and subcycle != "auto":
         if isinstance(subcycle, bool) or int(_pos("subcycle", subcycle)) != subcycle:
             raise KimaValueError("subcycle", f"must be a positive integer or 'auto', got {subcycle!r}")
@@ -639,7 +658,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     if subcycle is not None:
         from .tiresoil import subcycle_tire
         n_sub, tire_ratio, soil_ratio = subcycle_tire(model, ts, surf, mass_scaling_dt if mass_scaling_dt is not None else safety * dtc,
-                              subcycle, tire_dt, safety, msh, mass_scaling_dt)
+                              subcycle, tire_dt, safety, msh, mass_scaling_dt, tread_penalty_floor)
     rescale = {k: v for k, v in (("mass_rescale_interval", mass_rescale_interval),
                                  ("mass_scale_max", mass_scale_max)) if v is not None}
     settings = ExplicitSettings(t_end=t_run, mass_scaling_dt=mass_scaling_dt,
@@ -696,6 +715,8 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
                   soil=getattr(mat, "name", "soil"), mass_scaling_dt=mass_scaling_dt, v_mps=v, vy_mps=vy,
                   omega_rad_s=omega, subcycle=n_sub, tire_dt=tire_dt,
                   tire_penalty_ratio=tire_ratio, soil_penalty_ratio=soil_ratio)
+    if deform:
+        params.update(_tread_contact_record(h, surf, rolling))
     # cost and the quasi-static check (the soil's kinetic energy against its internal energy)
     ke = np.asarray(h.get("kinetic_J", [0.0]))
     ie = np.asarray(h.get("internal_J", [0.0]))
@@ -745,6 +766,23 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
             e.files = write_roll(e, Path(out), f"{name}_pass{k + 1}")
         out_res.files = write_roll(out_res, Path(out), f"{name}_pass{passes}" if earlier else name)
     return out_res
+
+
+def _tread_contact_record(h, surf, rolling):
+    """The tread-soil contact's record of a deformable-tire run: its penalty floor [Pa/m], the
+    largest penetration while rolling [m] and the error of its energy identity at the end,
+    ``|work + friction + elastic| / external work`` [-] (:meth:`SurfaceContact.energy`: the
+    contact forces' work on the nodes is minus what the contact dissipates and stores; a
+    positive excess is work the penalty did that no physics asked for, docs/fe_rolling.md
+    "The tread-soil penalty")."""
+    n = surf.name
+    pen = np.asarray(h[f"{n}_penetration_m"])
+    e = surf.energy()
+    ext = float(np.asarray(h["external_work_J"])[-1])
+    excess = e[f"{n}_work"] + e[f"{n}_friction"] + e[f"{n}_elastic"]
+    return dict(tread_penalty_floor_Pa_m=float(surf.penalty_floor),
+                tread_penetration_max_m=float(pen[rolling].max()) if pen.size == rolling.size else float(pen.max()),
+                tread_contact_energy_error=float(abs(excess) / max(abs(ext), 1e-30)))
 
 
 def _rut(xt, uz, x_end, sinkage, r):

@@ -35,7 +35,13 @@ from .tire import MASS_SCALING_3D
 __all__ = ["outer_surface", "TireOnSoil", "append_tire", "tire_soil_contact", "SinkingResult3D",
            "static_sinking_3d", "plot_sinking_3d", "sinking_campaign", "rim_tie", "measured_static_tests",
            "TOWED_DEFAULTS", "towed_test", "towed_tests_table",
-           "DeformableWheel", "rolling_tire", "tire_inertia", "tread_deflection", "ROLL_INFLATE", "inflation_growth", "CLEARANCE", "TIRE_SOIL_PENALTY"]
+           "DeformableWheel", "rolling_tire", "tire_inertia", "tread_deflection", "ROLL_INFLATE", "inflation_growth", "CLEARANCE", "TIRE_SOIL_PENALTY",
+           "STABLE_FLOOR_TARGET"]
+
+#: ``tread_penalty_floor="stable"``: the floor may bring the worst penalty spring to this fraction
+#: of the central-difference limit (or leave it at the worst it already is, if higher;
+#: :meth:`~solver.fe.contact.SurfaceContact.stable_penalty_floor`).
+STABLE_FLOOR_TARGET = 0.5
 
 #: Penalty factor of each of the two passes of the tread-soil contact: the two passes together are
 #: as stiff as the softer element layer (``M A / h``), as one :class:`RigidContact` spring is.
@@ -678,7 +684,8 @@ def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_
     return append_tire(soil_mesh, [soil_material], tm, (0.0, 0.0, tm.geometry.outer_radius + _pos("gap", gap)))
 
 
-def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, soil_mass_scaling_dt):
+def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, soil_mass_scaling_dt,
+                  penalty_floor=None):
     """Subcycle the appended tire of a rolling model (docs/fe_rolling.md "Subcycling the tire").
 
     The tire's nodes and elements (the tail of the model, :func:`append_tire`) and every provider
@@ -705,13 +712,19 @@ def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, 
         The soil part (its elements come first).
     soil_mass_scaling_dt : float or None
         The soil's mass-scaling target [s].
+    penalty_floor : float or "stable", optional
+        Floor of the tread-soil penalty's layer stiffness [Pa/m]
+        (:meth:`~solver.fe.contact.SurfaceContact.set_penalty_floor`); ``"stable"``: the largest
+        the two steps allow (:meth:`~solver.fe.contact.SurfaceContact.stable_penalty_floor`,
+        :data:`STABLE_FLOOR_TARGET`); None: none (the layers' own stiffness).
 
     Returns
     -------
     (int, float, float)
         The substep factor and the largest ``k dt^2 / m`` of the penalty springs on the tire's
         nodes at the substep and on the soil's at the soil's step (upper bounds: each node's
-        spring estimated with the stiffest surface element of the other side). With the
+        spring estimated with the stiffest surface element of the other side), the floor
+        included (``surf.penalty_floor``). With the
         physical tire (``tire_dt=None``) a ratio above the central-difference limit is refused
         (:class:`KimaValueError`, ``penalty_factor``); with a mass-scaled tire they are reported
         (as the one-step path reports nothing under mass scaling).
@@ -737,6 +750,12 @@ def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, 
     soil[ts.offset:] = 0.0
     tire = node_dt.copy()
     tire[:ts.offset] = 0.0
+    if isinstance(penalty_floor, str):
+        if penalty_floor != "stable":
+            raise KimaValueError("tread_penalty_floor", f"must be a stiffness [Pa/m] or 'stable', got {penalty_floor!r}")
+        penalty_floor = surf.stable_penalty_floor(m, node_dt, safety, STABLE_FLOOR_TARGET)
+    if penalty_floor is not None:
+        surf.set_penalty_floor(penalty_floor)
     lim = 1e300
     ratios = [surf.check_stability(safety, 1.0, mass=m, node_dt=nd, limit=lim)[0] for nd in (tire, soil)]
     if tire_dt is None:
@@ -808,7 +827,9 @@ def towed_test(load, inflation, out, **kw):
                cpu_s=r.params["cpu_s"], n_steps=r.params["n_steps"], n_elements=r.n_elements,
                energy_balance_error=r.params["energy_balance_error"],
                kinetic_to_internal=r.params["kinetic_to_internal"], subcycle=r.params["subcycle"],
-               substeps=r.params["substeps"], tire_dt=r.params["tire_dt"])
+               substeps=r.params["substeps"], tire_dt=r.params["tire_dt"],
+               **{k: r.params[k] for k in ("tread_penalty_floor_Pa_m", "tread_penetration_max_m",
+                                           "tread_contact_energy_error")})
     soil = args["soil"]
     row["soil"] = soil if isinstance(soil, str) else getattr(soil, "name", type(soil).__name__)
     if "mass_rescale_interval" in r.params:       # variable mass scaling on (off: the row as before)
@@ -900,6 +921,10 @@ def register_tiresoil(sub):
     p.add_argument("--overlap", action="store_true",
                    help="towed tests: the soil's element pass on a second thread while the tire substeps (the "
                         "same results; faster with two free cores; docs/fe_rolling.md)")
+    p.add_argument("--tread-penalty-floor", default=None, metavar="stable|PA_PER_M",
+                   help="towed tests: the smallest layer stiffness M/h of the tread-soil penalty [Pa/m], or 'stable' "
+                        "(the largest the steps allow); default none: the soft tread foundation's own, with which "
+                        "tread and soil overlap by 10-30 mm (docs/fe_rolling.md \"The tread-soil penalty\")")
     p.add_argument("--soil-fe", default="test_field", metavar="SOIL",
                    help="test-field FE soil of the towed tests and of the ch. 6.4.1 sinking: test_field (Table 6.6 "
                         "as d, beta; default), test_field_mc (Table 6.6 as Mohr-Coulomb, plane-strain match), "
@@ -940,6 +965,17 @@ def _cli_tiresoil(args):
         if not 0.0 < deg < lim:
             raise KimaValueError("--tire-fine-ahead", f"must be in (0, {lim:.0f}) deg, got {deg:.1f} deg"
                                  + (f" (the rotation of --travel {args.travel} m)" if ahead == "travel" else ""))
+    floor = args.tread_penalty_floor
+    if floor is not None:
+        if str(args.subcycle).lower() == "none":
+            raise KimaValueError("--tread-penalty-floor", "needs the subcycled tire (not --subcycle none)")
+        if floor != "stable":
+            try:
+                floor = float(floor)
+            except ValueError:
+                raise KimaValueError("--tread-penalty-floor", f"must be a stiffness [Pa/m] or 'stable', got {floor!r}") from None
+            if not (math.isfinite(floor) and floor > 0.0):
+                raise KimaValueError("--tread-penalty-floor", f"must be finite and > 0 Pa/m, got {floor}")
     from .rolling import _soil
     _soil(args.soil_fe, "file")         # a bad soil name or file fails here, before any run
     if args.sinking:
@@ -970,7 +1006,8 @@ def _cli_tiresoil(args):
                                          ("tire_d_theta", None if args.tire_d_theta is None
                                           else math.radians(args.tire_d_theta)),
                                          ("tire_fine_ahead", ahead),
-                                         ("overlap", True if args.overlap else None)) if v is not None}
+                                         ("overlap", True if args.overlap else None),
+                                         ("tread_penalty_floor", floor)) if v is not None}
             rows.append(towed_test(t.load_N, t.inflation_Pa, args.out, mesh=args.mesh, travel=args.travel,
                                    soil=args.soil_fe, **sub, **rescale))
         if rows:

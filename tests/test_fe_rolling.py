@@ -42,6 +42,23 @@ def test_spin_rate_eq_4_22_and_range():
         assert "slip" in str(e.value)
 
 
+def test_mesh_presets_refine_the_track_by_their_element_size():
+    """Each preset's 3-D bed has its h_fine spacing under the track (x, y and z near the surface):
+    the default halves the coarse one's 25 mm, the fine one divides the default's by 1.5."""
+    from solver.fe.rolling import MESH_PRESETS, rolling_mesh
+    h = {}
+    for name in ("coarse", "default", "fine"):
+        m = rolling_mesh(0.05, plane_strain=False, preset=name)
+        # x and z: exactly h_fine; y: the fine width b/2 + 2 h_fine in whole elements (within 5 %)
+        for ax, lo, hi, tol in ((0, 0.0, 0.05, 1e-6), (1, 0.0, 0.1, 0.05), (2, -0.05, 0.0, 1e-6)):
+            c = np.unique(np.round(m.X[:, ax], 9))
+            d = np.diff(c[(c >= lo) & (c <= hi)])
+            assert np.allclose(d, MESH_PRESETS[name]["h_fine"], rtol=tol), (name, ax)
+        h[name] = MESH_PRESETS[name]["h_fine"]
+    assert h["coarse"] == pytest.approx(0.025) and h["default"] == pytest.approx(0.0125)
+    assert h["fine"] == pytest.approx(0.0125 / 1.5)
+
+
 def test_steady_state_criterion_catches_a_trend():
     x = np.linspace(0.0, 1.0, 201)
     ch = {"Fx_N": -2e3 + 0 * x, "Fz_N": 3e4 + 50 * np.sin(40 * x), "sinkage_m": 0.03 + 0 * x}

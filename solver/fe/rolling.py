@@ -67,6 +67,8 @@ MESH_PRESETS = {
     "tiny": dict(h_fine=0.04, h_coarse=0.1, depth=0.3, fine_depth=0.08),
     "coarse": dict(h_fine=0.025, h_coarse=0.1, depth=0.4, fine_depth=0.12),
     "default": dict(h_fine=0.0125, h_coarse=0.1, depth=0.4, fine_depth=0.15),
+    # a third mesh for convergence checks (docs/fe_rolling.md "The tread-soil penalty")
+    "fine": dict(h_fine=0.0125 / 1.5, h_coarse=0.1, depth=0.4, fine_depth=0.15),
 }
 
 

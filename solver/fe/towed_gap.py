@@ -572,6 +572,8 @@ def main(argv=None):
     ap.add_argument("--plate-soil", default=None, metavar="FILE", help="KIMA soil file whose plate law gives the "
                     "plate_sinkage_m / rigid_wheel_sinkage_m columns (default: the test_field preset, the FE plates "
                     "of test_field_soil.toml)")
+    ap.add_argument("--note", default=None, help="more of the runs' set-up for the table's header (e.g. the tire ring "
+                    "and the tread-soil penalty)")
     args = ap.parse_args(argv)
     try:
         print("single-element tests ...", file=sys.stderr)
@@ -608,7 +610,8 @@ def main(argv=None):
             runs.append((f"{key[0] / 1e3:.0f} kN, {key[1] / 1e3:.0f} kPa ({r['source']})", h, r))
         if rows:
             note = (f"FE soil {args.soil_fe}; plate-law columns from "
-                    f"{'the test_field KIMA preset' if args.plate_soil is None else Path(args.plate_soil).name}")
+                    f"{'the test_field KIMA preset' if args.plate_soil is None else Path(args.plate_soil).name}"
+                    + (f"; {args.note}" if args.note else ""))
             t = write_steady_table(rows, args.table or Path(args.out) / "fe_towed_steady.csv", note=note)
             plot_runs(runs, Path(args.out) / "fe_towed_runs.png")
             print(t.read_text())

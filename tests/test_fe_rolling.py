@@ -49,8 +49,8 @@ def test_mesh_presets_refine_the_track_by_their_element_size():
     h = {}
     for name in ("coarse", "default", "fine"):
         m = rolling_mesh(0.05, plane_strain=False, preset=name)
-        # x and z: exactly h_fine; y: the fine width b/2 + 2 h_fine in whole elements (within 5 %)
-        for ax, lo, hi, tol in ((0, 0.0, 0.05, 1e-6), (1, 0.0, 0.1, 0.05), (2, -0.05, 0.0, 1e-6)):
+        # x: exactly h_fine; y and z: the fine width b/2 + 2 h_fine and depth in whole elements (5 %)
+        for ax, lo, hi, tol in ((0, 0.0, 0.05, 1e-6), (1, 0.0, 0.1, 0.05), (2, -0.05, 0.0, 0.05)):
             c = np.unique(np.round(m.X[:, ax], 9))
             d = np.diff(c[(c >= lo) & (c <= hi)])
             assert np.allclose(d, MESH_PRESETS[name]["h_fine"], rtol=tol), (name, ax)

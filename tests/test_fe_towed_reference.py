@@ -107,7 +107,8 @@ def test_cli_bad_file_exits_nonzero(tmp_path, capsys):
 
 #: The shipped FE towed tables and the KIMA soil calibrated on each one's FE soil (None: the preset).
 SHIPPED = [(None, None), ("fe_towed_steady_fitted.csv", "soil_test_field_fitted_fe_deep.toml"),
-           ("fe_towed_steady_uniform.csv", "soil_test_field_fitted_fe_deep.toml")]
+           ("fe_towed_steady_uniform.csv", "soil_test_field_fitted_fe_deep.toml"),
+           ("fe_towed_steady_floor_default.csv", "soil_test_field_fitted_fe_deep.toml")]
 
 
 @pytest.mark.parametrize("table, _soil", SHIPPED)

@@ -190,6 +190,9 @@ def test_stable_penalty_floor_is_the_largest_the_step_accepts():
     with pytest.raises(KimaValueError) as ei:
         c.stable_penalty_floor(mass, node_dt, safety, 1.5)
     assert ei.value.field == "target"
+    with pytest.raises(KimaValueError) as ei:                 # massless surfaces: no floor is limited
+        c.stable_penalty_floor(np.zeros_like(mass), node_dt, safety)
+    assert ei.value.field == "mass"
 
 
 def test_centred_punch_pressure_patch_is_symmetric():

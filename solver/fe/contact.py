@@ -1621,13 +1621,15 @@ class SurfaceContact:
             hi = max(hi, max(float(ks.max()) for ks, _ in self._layers))
             if worst(hi)[0] <= allowed:
                 lo = hi
-                while True:
+                for _ in range(200):
                     hi *= 2.0
                     if worst(hi)[0] > allowed:
                         break
                     lo = hi
+                else:                       # no spring ever limits it: nothing in contact has mass
+                    raise KimaValueError("mass", "no floor limits the contact's springs: the surface "
+                                         "nodes need masses > 0")
             else:
-                lo = 0.0
                 if worst(1e-6 * hi)[0] > allowed:
                     return 0.0
                 lo = 1e-6 * hi

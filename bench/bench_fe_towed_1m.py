@@ -68,8 +68,9 @@ def main(argv=None):
                 travel=dict(tire_fine_ahead=travel_rotation(a.travel, 0.25, TOWED_DEFAULTS["ramp_time"],
                                                             Tire.bridgestone_10_00_20().r)))[a.tire_ring]
     over = dict(overlap=True) if a.overlap else {}         # the full run only: the baseline is one thread
+    setup = dict(ring)                                       # both runs: the ring and the penalty floor
     if a.tread_penalty_floor is not None:
-        ring["tread_penalty_floor"] = a.tread_penalty_floor if a.tread_penalty_floor == "stable" \
+        setup["tread_penalty_floor"] = a.tread_penalty_floor if a.tread_penalty_floor == "stable" \
             else float(a.tread_penalty_floor)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -82,7 +83,7 @@ def main(argv=None):
     if a.short > 0:
         _say(f"baseline: {a.short} m, one thread ({a.mesh} mesh, {a.soil}) ...")
         row, cpu, wall = _timed(lambda: towed_test(a.load, a.inflation, out / "short", mesh=a.mesh, travel=a.short,
-                                                   soil=a.soil, threads=1, progress=False, **ring))
+                                                   soil=a.soil, threads=1, progress=False, **setup))
         res["baseline"] = dict(travel_m=a.short, steps=row["n_steps"], substeps=row["substeps"], cpu_s=cpu, wall_s=wall,
                                wall_s_per_simulated_s=wall / sim_s(a.short))
     _say(f"full run: {a.travel} m, {a.threads} thread(s) ({a.mesh} mesh, {a.soil}) ...")
@@ -94,7 +95,7 @@ def main(argv=None):
                                      ("mass_scale_max", a.mass_scale_max)) if v is not None}
         res["rescale"] = rescale
         row, cpu, wall = _timed(lambda: towed_test(a.load, a.inflation, out, mesh=a.mesh, travel=a.travel, soil=a.soil,
-                                                   threads=a.threads, progress=True, **rescale, **ring, **over))
+                                                   threads=a.threads, progress=True, **rescale, **setup, **over))
     finally:
         stop.set()
     res["full"] = dict(travel_m=a.travel, threads=a.threads, steps=row["n_steps"], substeps=row["substeps"],

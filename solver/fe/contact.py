@@ -1617,8 +1617,7 @@ class SurfaceContact:
         try:
             r0, lim = worst(0.0)
             allowed = max(r0, target * 4.0 * (1.0 - dt_ratio * dt_ratio))
-            hi = max(float(kf.max()) for _, kf in self._layers)
-            hi = max(hi, max(float(ks.max()) for ks, _ in self._layers))
+            hi = max(float(max(ks.max(), kf.max())) for ks, kf in self._layers)   # the stiffest layer
             if worst(hi)[0] <= allowed:
                 lo = hi
                 for _ in range(200):

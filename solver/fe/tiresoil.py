@@ -29,6 +29,7 @@ from ..model import check_finite
 from .contact import Motion, Plate, RigidBody, SurfaceContact, _pos
 from .explicit import ExplicitSettings, FEModel, run
 from .mesh import Mesh, box_mesh, graded_axis
+from .rolling import MESH_PRESETS
 from .substep import lowest
 from .tire import MASS_SCALING_3D
 
@@ -891,11 +892,6 @@ def towed_tests_table(rows, out):
 
 # ---- command line: kima fe tiresoil ---------------------------------------------------------------
 
-def _mesh_presets():
-    from .rolling import MESH_PRESETS
-    return MESH_PRESETS
-
-
 def register_tiresoil(sub):
     """``kima fe tiresoil``: the 3-D tire on FE soil (static sinking campaign, towed tests)."""
     p = sub.add_parser("tiresoil", help="the reduced 3-D tire on FE soil: static sinking and towed tests",
@@ -905,7 +901,7 @@ def register_tiresoil(sub):
     p.add_argument("--sinking", action="store_true", help="the static sinking campaign (4 CPU min with the earlier tire, several times that with the calibrated one)")
     p.add_argument("--towed", action="store_true", help="the four towed tests (about 6 CPU min on the tiny mesh)")
     p.add_argument("--inflation", type=float, nargs="+", default=[500e3, 700e3], help="gauge pressures [Pa]")
-    p.add_argument("--mesh", choices=tuple(_mesh_presets()), default=TOWED_DEFAULTS["mesh"],
+    p.add_argument("--mesh", choices=tuple(MESH_PRESETS), default=TOWED_DEFAULTS["mesh"],
                    help="soil mesh of the towed tests")
     p.add_argument("--travel", type=float, default=TOWED_DEFAULTS["travel"], help="towed travel [m]")
     p.add_argument("--subcycle", default="auto", help="tire substeps per soil step of the towed tests: an integer, "

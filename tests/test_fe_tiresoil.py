@@ -307,17 +307,29 @@ def test_outer_surface_of_the_tire_holds_the_tread_and_no_cavity_or_rim_node():
     assert inner_only.size > 0.5 * np.unique(tm.inner_faces).size
 
 
+_SINKING = {}
+
+
+def _coarse_sinking(floor):
+    """The coarse 3-D static sinking of the tests below (10 kN, 500 kPa, chapter-5 soil, 50 mm soil
+    elements), once per tread-soil penalty floor."""
+    if floor not in _SINKING:
+        from solver.fe.tire import TireSpec
+        from solver.fe.tiresoil import static_sinking_3d
+        # the smeared-cord tire (stable step 5.9e-6 s; the calibrated rebar tire's is 1.1e-6 s): with the
+        # mass scaling to 2e-5 s its mass grows about 12-fold, so it settles within the hold
+        _SINKING[floor] = static_sinking_3d(500e3, loads=(10e3,), soil="chapter5", soil_length=0.4, soil_width=0.3,
+                                            soil_depth=0.2, h_soil=0.05, h_coarse=0.1, t_load=0.1, t_hold=0.1,
+                                            spec=TireSpec(cords="smeared"), mass_scaling_dt=2e-5,
+                                            tread_penalty_floor=floor)
+    return _SINKING[floor]
+
+
 def test_static_sinking_3d_the_contact_carries_the_load_and_the_energy_closes():
     """Coarse 3-D static sinking (quarter model): at the end of the hold the soil carries the rim
     load through the tread-soil contact, the soil sinks and the tire deflects, the engine's energy
     balance closes and the contact's own work went into its springs and friction."""
-    from solver.fe.tire import TireSpec
-    from solver.fe.tiresoil import static_sinking_3d
-    # the smeared-cord tire (stable step 5.9e-6 s; the calibrated rebar tire's is 1.1e-6 s): with the
-    # mass scaling to 2e-5 s its mass grows about 12-fold, so it settles within the hold
-    r = static_sinking_3d(500e3, loads=(10e3,), soil="chapter5", soil_length=0.4, soil_width=0.3, soil_depth=0.2,
-                          h_soil=0.05, h_coarse=0.1, t_load=0.1, t_hold=0.1, spec=TireSpec(cords="smeared"),
-                          mass_scaling_dt=2e-5)
+    r = _coarse_sinking(None)
     c = r.cycles[0]
     # over the hold (about one period of the mass-scaled tire rocking on the soil) the soil carries
     # the rim load on average
@@ -330,6 +342,26 @@ def test_static_sinking_3d_the_contact_carries_the_load_and_the_energy_closes():
     # 1.1e8 Pa/m against the soil's 1.2e9), so the intrusion is a third of this coarse run's sinkage
     # (with the earlier isotropic tread it was 4 %); it must stay the smaller part
     assert r.params["max_penetration_m"] < 0.5 * c["sinkage_m"]
+
+
+def test_static_sinking_3d_with_the_stable_floor_keeps_tread_and_soil_apart():
+    """The same static sinking with ``tread_penalty_floor="stable"``: the floor lifts the penalty
+    above the soft tread foundation, the intrusion falls to a small part of what it was, the load
+    is still carried, the engine's balance and the contact's energy identity close; a floor
+    that is no stiffness is refused naming the field."""
+    from solver.fe.tiresoil import static_sinking_3d
+    a, b = _coarse_sinking(None), _coarse_sinking("stable")
+    assert "tread_penalty_floor_Pa_m" not in a.params
+    # the floor exceeds the softer layer (the tread foundation's M/h about 1.1e8 Pa/m)
+    assert b.params["tread_penalty_floor_Pa_m"] > 1e9
+    assert b.params["max_penetration_m"] < 0.25 * a.params["max_penetration_m"]
+    assert b.cycles[0]["load_N"] == pytest.approx(10e3, rel=0.05)
+    assert b.energies["balance_error"] < 1e-2
+    assert b.params["tread_contact_energy_error"] < 0.02
+    for bad in ("soft", float("nan"), -1.0):
+        with pytest.raises(KimaValueError) as e:
+            static_sinking_3d(500e3, loads=(10e3,), soil="chapter5", h_soil=0.05, tread_penalty_floor=bad)
+        assert e.value.field == "tread_penalty_floor"
 
 
 def test_roll_refuses_a_deformable_tire_where_it_cannot_roll():
@@ -368,6 +400,11 @@ def test_cli_refuses_bad_input(tmp_path, capsys):
                 ["--tread-penalty-floor", "stable", "--subcycle", "none"]):
         assert main(["fe", "tiresoil", "--towed", *bad, "--out", str(tmp_path / "o")]) == 1
         assert "--tread-penalty-floor" in capsys.readouterr().err
+    for bad in (["--sinking-h-soil", "0"], ["--sinking-h-soil", "nan"], ["--sinking-h-soil", "0.1"]):
+        assert main(["fe", "tiresoil", "--sinking", *bad, "--out", str(tmp_path / "o")]) == 1
+        assert "--sinking-h-soil" in capsys.readouterr().err
+    assert main(["fe", "tiresoil", "--sinking", "--tread-penalty-floor", "stiff", "--out", str(tmp_path / "o")]) == 1
+    assert "--tread-penalty-floor" in capsys.readouterr().err
     assert main(["fe", "tiresoil", "--towed", "--soil-fe", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o")]) == 1
     assert "missing.toml" in capsys.readouterr().err
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())       # nothing ran

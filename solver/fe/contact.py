@@ -81,7 +81,7 @@ __all__ = [
     "Plate", "BoxFrame", "Wheel", "Motion", "RigidBody", "RigidContact",
     "penetration", "node_force", "contact_array", "surface_faces", "node_penalty_stiffness",
     "KIND_PLATE", "KIND_FRAME", "KIND_WHEEL", "NG", "MU_TREAD_SOIL", "PENALTY_FACTOR",
-    "SurfaceContact", "project_quad", "surface_search", "surface_contact_array",
+    "SurfaceContact", "project_quad", "surface_search", "surface_contact_array", "check_penalty_floor",
 ]
 
 #: Coulomb friction coefficient tread-soil (seed section 5.3).
@@ -479,6 +479,20 @@ def _pos(name, value, zero_ok=False):
     if v < 0.0 or (v == 0.0 and not zero_ok):
         raise KimaValueError(name, f"must be {'>= 0' if zero_ok else '> 0'}, got {v}")
     return v
+
+
+def check_penalty_floor(value):
+    """A run's ``tread_penalty_floor`` argument checked: None, ``"stable"`` or a stiffness > 0
+    [Pa/m] (:meth:`SurfaceContact.set_penalty_floor`); anything else is refused naming the field.
+
+    >>> check_penalty_floor("stable"), check_penalty_floor(2e9)
+    ('stable', 2000000000.0)
+    """
+    if value is None or (isinstance(value, str) and value == "stable"):
+        return value
+    if isinstance(value, (str, bool)):
+        raise KimaValueError("tread_penalty_floor", f"must be a stiffness [Pa/m] or 'stable', got {value!r}")
+    return _pos("tread_penalty_floor", value)
 
 
 class Plate:

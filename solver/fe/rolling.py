@@ -49,7 +49,7 @@ import numpy as np
 
 from ..errors import FEInstabilityError, KimaImpossibleError, KimaValueError
 from ..model import Tire, check_finite
-from .contact import MU_TREAD_SOIL, Motion, RigidBody, RigidContact, Wheel
+from .contact import MU_TREAD_SOIL, Motion, RigidBody, RigidContact, Wheel, check_penalty_floor
 from .explicit import ExplicitSettings, FEModel, run
 from .mesh import box_mesh, graded_axis, plane_strain_slab
 
@@ -538,11 +538,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         if not deform or subcycle is None:
             raise KimaValueError("tread_penalty_floor", "the tread-soil penalty floor is for the subcycled "
                                  "deformable tire (deformable=True, subcycle)")
-        if tread_penalty_floor != "stable":
-            if isinstance(tread_penalty_floor, (str, bool)):
-                raise KimaValueError("tread_penalty_floor", f"must be a stiffness [Pa/m] or 'stable', got "
-                                     f"{tread_penalty_floor!r}")
-            tread_penalty_floor = _pos("tread_penalty_floor", tread_penalty_floor)
+        tread_penalty_floor = check_penalty_floor(tread_penalty_floor)
     if subcycle is not None and subcycle != "auto":
         if isinstance(subcycle, bool) or int(_pos("subcycle", subcycle)) != subcycle:
             raise KimaValueError("subcycle", f"must be a positive integer or 'auto', got {subcycle!r}")

@@ -26,14 +26,15 @@ import numpy as np
 from .._io import read_commented_csv
 from ..errors import KimaImpossibleError, KimaValueError
 from ..model import check_finite
-from .contact import Motion, Plate, RigidBody, SurfaceContact, _pos
+from .contact import Motion, Plate, RigidBody, SurfaceContact, _pos, check_penalty_floor
 from .explicit import ExplicitSettings, FEModel, run
 from .mesh import Mesh, box_mesh, graded_axis
 from .rolling import MESH_PRESETS
 from .substep import lowest
 from .tire import MASS_SCALING_3D
 
-__all__ = ["outer_surface", "TireOnSoil", "append_tire", "tire_soil_contact", "SinkingResult3D",
+__all__ = ["outer_surface", "TireOnSoil", "append_tire", "tire_soil_contact", "SinkingResult3D", "run_masses",
+           "apply_penalty_floor",
            "static_sinking_3d", "plot_sinking_3d", "sinking_campaign", "rim_tie", "measured_static_tests",
            "TOWED_DEFAULTS", "towed_test", "towed_tests_table",
            "DeformableWheel", "rolling_tire", "tire_inertia", "tread_deflection", "ROLL_INFLATE", "inflation_growth", "CLEARANCE", "TIRE_SOIL_PENALTY",
@@ -308,7 +309,7 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
                       soil_length=0.5, soil_width=0.4, soil_depth=0.3, h_soil=0.025, h_coarse=0.075, gap=None,
                       t_inflate=0.04, t_settle=0.03, t_load=0.25, t_hold=0.05, t_unload=0.15, rim_mass=40.0,
                       rayleigh_alpha=30.0, mass_scaling_dt=1e-5, mu=0.6, out=None, name="tire_sinking_3d",
-                      progress=False):
+                      progress=False, tread_penalty_floor=None):
     """The 3-D tire pressed into FE soil by a force-controlled rim load (seed ch. 5.5.4, 6.4.1).
 
     Quarter model: tire (:func:`~solver.fe.tire.tire_mesh` ``"3d"``, 320 elements) and a soil block
@@ -336,6 +337,11 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
         tire's cord layers by about 10; the run's kinetic energy is reported in ``params``).
     out : str or Path, optional
         Folder for ``<name>.png`` (the histories) and the engine's deformed-mesh PNG.
+    tread_penalty_floor : float or "stable", optional
+        Floor of the tread-soil penalty's layer stiffness [Pa/m]; ``"stable"``: the largest the
+        run's one step allows (:func:`apply_penalty_floor`; docs/fe_rolling.md "The tread-soil
+        penalty"). None (the default): the softer layer's own, the tire's tread foundation.
+        ``params`` then hold ``tread_penalty_floor_Pa_m`` and ``tread_contact_energy_error``.
 
     Returns
     -------
@@ -352,6 +358,7 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
     for k in ("soil_length", "soil_width", "soil_depth", "h_soil", "h_coarse", "t_inflate", "t_load",
               "t_unload", "rim_mass"):
         _pos(k, locals()[k])
+    tread_penalty_floor = check_penalty_floor(tread_penalty_floor)
     soil_mat = _soil(soil, flow)
     if gap is None:
         gap = inflation_growth(p, spec, mass_scaling_dt) + CLEARANCE
@@ -390,6 +397,9 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
     st = ExplicitSettings(t_end=t_end, rayleigh_alpha=rayleigh_alpha, history_interval=t_end / 600.0,
                           mass_scaling_dt=mass_scaling_dt, output_dir=out, name=name, progress=progress,
                           png=out is not None)
+    if tread_penalty_floor is not None:         # one step for soil and tire
+        m, dt = run_masses(model, ((slice(None), mass_scaling_dt),), st.safety)
+        apply_penalty_floor(contact, tread_penalty_floor, m, np.full(mesh.n_nodes, dt), st.safety)
     r, cpu, h, sel, deflection = run_sinking(model, st, t0)
     load = h["tire_soil_F_z_N"] * f          # what the soil carries (= the rim load when static)
     res = SinkingResult3D(time_s=h["time_s"][sel], load_N=load[sel], sinkage_m=-h["soil_centre_u_z_m"][sel],
@@ -410,6 +420,11 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
                       max_penetration_m=float(np.max(h["tire_soil_penetration_m"])),
                       penetration_end_m=float(h["tire_soil_penetration_m"][-1]),
                       contact_searches=contact.searches)
+    if tread_penalty_floor is not None:
+        from .rolling import _tread_contact_record
+        rec = _tread_contact_record(h, contact, sel)
+        res.params.update(tread_penalty_floor_Pa_m=rec["tread_penalty_floor_Pa_m"],
+                          tread_contact_energy_error=rec["tread_contact_energy_error"])
     if out is not None:
         from pathlib import Path
         Path(out).mkdir(parents=True, exist_ok=True)
@@ -736,27 +751,15 @@ def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, 
         factor = max(1, int(math.ceil(dt_soil / h_tire - 1e-9)))
     factor = int(factor)
     model.subcycle(ts.offset, soil_mesh.n_elements, factor, list(model.providers), mass_scaling_dt=tire_dt)
-    # the masses the run will have: the engine's element steps of the initial state, each part
-    # scaled to its own target
-    from .explicit import _Engine, part_mass_scale
-    eng = _Engine(model, ExplicitSettings(t_end=1.0, safety=safety))
-    eng.element_pass(0.0, update=False, gather=False)
-    mesh = model.mesh
     e0 = soil_mesh.n_elements
-    scale = part_mass_scale(eng.edt, ((slice(None, e0), soil_mass_scaling_dt), (slice(e0, None), tire_dt)), safety)
-    m = eng._lump(model.props_table[mesh.elem_mat, 1] * scale * eng.v0)
-    node_dt = np.full(mesh.n_nodes, float(dt_soil))
+    m, _ = run_masses(model, ((slice(None, e0), soil_mass_scaling_dt), (slice(e0, None), tire_dt)), safety)
+    node_dt = np.full(model.mesh.n_nodes, float(dt_soil))
     node_dt[ts.offset:] = dt_soil / factor
     soil = node_dt.copy()
     soil[ts.offset:] = 0.0
     tire = node_dt.copy()
     tire[:ts.offset] = 0.0
-    if isinstance(penalty_floor, str):
-        if penalty_floor != "stable":
-            raise KimaValueError("tread_penalty_floor", f"must be a stiffness [Pa/m] or 'stable', got {penalty_floor!r}")
-        penalty_floor = surf.stable_penalty_floor(m, node_dt, safety, STABLE_FLOOR_TARGET)
-    if penalty_floor is not None:
-        surf.set_penalty_floor(penalty_floor)
+    apply_penalty_floor(surf, penalty_floor, m, node_dt, safety)
     lim = 1e300
     ratios = [surf.check_stability(safety, 1.0, mass=m, node_dt=nd, limit=lim)[0] for nd in (tire, soil)]
     if tire_dt is None:
@@ -764,6 +767,63 @@ def subcycle_tire(model, ts, surf, dt_soil, factor, tire_dt, safety, soil_mesh, 
         # stiff for either step (the ratios are upper bounds: the stiffest surface element's)
         surf.check_stability(safety, 1.0, mass=m, node_dt=node_dt)
     return factor, ratios[0], ratios[1]
+
+
+def run_masses(model, targets, safety):
+    """The lumped node masses [kg] and the step [s] a run of ``model`` will start with.
+
+    The engine's element steps of the initial state, each element range scaled to its own
+    mass-scaling target (:func:`~solver.fe.explicit.part_mass_scale`).
+
+    Parameters
+    ----------
+    model : FEModel
+    targets : sequence of (slice, float or None)
+        Element ranges and their mass-scaling target step [s]; None: that range unscaled.
+    safety : float
+        The run's time-step safety factor [-].
+
+    Returns
+    -------
+    (ndarray, float)
+        Node masses (nn,) [kg] and the smallest scaled element step times ``safety`` [s] (the
+        one-step run's step).
+    """
+    from .explicit import _Engine, part_mass_scale
+    eng = _Engine(model, ExplicitSettings(t_end=1.0, safety=safety))
+    eng.element_pass(0.0, update=False, gather=False)
+    scale = part_mass_scale(eng.edt, targets, safety)
+    m = eng._lump(model.props_table[model.mesh.elem_mat, 1] * scale * eng.v0)
+    return m, float(safety * np.min(eng.edt * np.sqrt(scale)))
+
+
+def apply_penalty_floor(surf, floor, mass, node_dt, safety):
+    """Set the tread-soil penalty floor of ``surf`` from a run argument ``tread_penalty_floor``.
+
+    Parameters
+    ----------
+    surf : SurfaceContact
+    floor : float, "stable" or None
+        A floor [Pa/m] (:meth:`~solver.fe.contact.SurfaceContact.set_penalty_floor`);
+        ``"stable"``: the largest the steps allow
+        (:meth:`~solver.fe.contact.SurfaceContact.stable_penalty_floor`,
+        :data:`STABLE_FLOOR_TARGET`); None: none (the layers' own stiffness, left as it is).
+    mass, node_dt : ndarray (nn,)
+        The run's node masses [kg] and each node's step [s].
+    safety : float
+        The run's time-step safety factor [-].
+
+    Returns
+    -------
+    float or None
+        The floor set [Pa/m] (None: none).
+    """
+    floor = check_penalty_floor(floor)
+    if floor == "stable":
+        floor = surf.stable_penalty_floor(mass, node_dt, safety, STABLE_FLOOR_TARGET)
+    if floor is not None:
+        surf.set_penalty_floor(floor)
+    return floor
 
 
 def tire_inertia(tm):
@@ -923,9 +983,13 @@ def register_tiresoil(sub):
                    help="towed tests: the soil's element pass on a second thread while the tire substeps (the "
                         "same results; faster with two free cores; docs/fe_rolling.md)")
     p.add_argument("--tread-penalty-floor", default=None, metavar="stable|PA_PER_M",
-                   help="towed tests: the smallest layer stiffness M/h of the tread-soil penalty [Pa/m], or 'stable' "
-                        "(the largest the steps allow); default none: the soft tread foundation's own, with which "
-                        "tread and soil overlap by 10-30 mm (docs/fe_rolling.md \"The tread-soil penalty\")")
+                   help="towed tests and static sinking: the smallest layer stiffness M/h of the tread-soil penalty "
+                        "[Pa/m], or 'stable' (the largest the steps allow); default none: the soft tread foundation's "
+                        "own, with which tread and soil overlap by 10-30 mm (docs/fe_rolling.md \"The tread-soil "
+                        "penalty\")")
+    p.add_argument("--sinking-h-soil", type=float, default=0.025, metavar="M",
+                   help="static sinking: soil element size under the tire [m] (default 0.025; docs/fe_contact.md "
+                        "\"3-D static sinking\")")
     p.add_argument("--soil-fe", default="test_field", metavar="SOIL",
                    help="test-field FE soil of the towed tests and of the ch. 6.4.1 sinking: test_field (Table 6.6 "
                         "as d, beta; default), test_field_mc (Table 6.6 as Mohr-Coulomb, plane-strain match), "
@@ -966,9 +1030,12 @@ def _cli_tiresoil(args):
         if not 0.0 < deg < lim:
             raise KimaValueError("--tire-fine-ahead", f"must be in (0, {lim:.0f}) deg, got {deg:.1f} deg"
                                  + (f" (the rotation of --travel {args.travel} m)" if ahead == "travel" else ""))
+    h_soil = _pos("--sinking-h-soil", args.sinking_h_soil)
+    if h_soil > 0.075:                  # the block's graded size away from the tire
+        raise KimaValueError("--sinking-h-soil", f"must be at most 0.075 m, got {h_soil}")
     floor = args.tread_penalty_floor
     if floor is not None:
-        if str(args.subcycle).lower() == "none":
+        if args.towed and str(args.subcycle).lower() == "none":
             raise KimaValueError("--tread-penalty-floor", "needs the subcycled tire (not --subcycle none)")
         if floor != "stable":
             try:
@@ -981,7 +1048,8 @@ def _cli_tiresoil(args):
     _soil(args.soil_fe, "file")         # a bad soil name or file fails here, before any run
     if args.sinking:
         print("3-D static sinking campaign ...", file=sys.stderr)
-        r = sinking_campaign(args.out, inflations=tuple(args.inflation), field_soil=args.soil_fe)
+        r = sinking_campaign(args.out, inflations=tuple(args.inflation), field_soil=args.soil_fe, h_soil=h_soil,
+                             tread_penalty_floor=floor)
         for row in r["rows_table"] + r["rows_field"]:
             print(", ".join(f"{k} {v:.4g}" for k, v in row.items()))
     if args.towed:

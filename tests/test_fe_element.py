@@ -136,16 +136,18 @@ def test_rigid_rotation_leaves_the_stress_unchanged(axis):
     assert np.abs(S_end - S0).max() > 0.1 * np.abs(sig0).max()
 
 
-def _hourglass_run(cs, cv, t_end, hist, dt_max=float("inf")):
+def _hourglass_run(cs, cv, t_end, hist, dt_max=float("inf"), tangent=None, material=None, sig0=None):
     mesh = box_mesh([0.0, 0.1], [0.0, 0.1], [0.0, 0.1])
-    model = FEModel(mesh, [linear_elastic(E, NU, RHO)])
+    model = FEModel(mesh, [material or linear_elastic(E, NU, RHO)])
+    if sig0 is not None:
+        model.initial_stress(sig0)
     gam = el.GAMMA[6]                        # xi eta pattern, x-velocity
     v = np.zeros((8, 3))
     v[mesh.conn[0], 0] = 1e-3 * gam         # node order of the element
     model.initial_velocity(v)
     st = ExplicitSettings(t_end=t_end, hourglass_stiffness=cs, hourglass_viscous=cv,
                           bulk_linear=0.0, bulk_quadratic=0.0, history_interval=hist,
-                          dt_max=dt_max, progress=False)
+                          dt_max=dt_max, progress=False, hourglass_tangent=tangent)
     return run(model, st)
 
 
@@ -156,12 +158,23 @@ def test_hourglass_mode_uncontrolled_is_zero_energy():
     assert np.abs(r.sig).max() < 1e-6 * E * 1e-3      # and it has no stress
 
 
-def test_hourglass_stiffness_mode_frequency_closed_form():
-    """The controlled xi-eta mode of a cube oscillates at omega^2 = 1.5 c_s M / (rho h^2)."""
+@pytest.mark.parametrize("soil,tangent", [(False, None), (True, None), (True, 0.1)])
+def test_hourglass_stiffness_mode_frequency_closed_form(soil, tangent):
+    """The controlled xi-eta mode of a cube oscillates at omega^2 = 1.5 c_s M / (rho h^2); a soil
+    (MDPC) element keeps it with the tangent-scaled stiffness (a pure hourglass mode strains
+    nothing at the centre: the ratio is 1)."""
+    from solver.fe import load_fe_soil
     cs, h = 0.05, 0.1
-    omega = math.sqrt(1.5 * cs * M_WAVE / (RHO * h * h))
+    mat, Mw, rho = None, M_WAVE, RHO
+    if soil:
+        mat = load_fe_soil("test_field_soil_fitted.toml").material()
+        Mw, rho = mat.wave_modulus, mat.rho
+    omega = math.sqrt(1.5 * cs * Mw / (rho * h * h))
     quarter = 0.5 * math.pi / omega                     # first zero of the velocity
-    r = _hourglass_run(cs, 0.0, 1.5 * quarter, quarter / 200, dt_max=quarter / 100)
+    r = _hourglass_run(cs, 0.0, 1.5 * quarter, quarter / 200, dt_max=quarter / 100, tangent=tangent,
+                       material=mat)
+    if soil:
+        assert np.all(r.state[:, 2] == 0)               # every return-mapping branch elastic
     t, ke = r.history["time_s"], r.history["kinetic_J"]
     i = int(np.argmin(ke))
     assert t[i] == pytest.approx(quarter, rel=0.02)
@@ -169,6 +182,75 @@ def test_hourglass_stiffness_mode_frequency_closed_form():
     he = r.history["hourglass_J"]
     assert he[i] == pytest.approx(ke[0], rel=0.02)      # all kinetic energy in the mode spring
     assert r.energies["balance_error"] < 1e-3
+
+
+def test_tangent_ratio_is_the_step_work_over_the_elastic_trial_work():
+    """The tangent-scaled hourglass factor against hand values: an elastic increment gives 1, a
+    perfectly plastic one (no stress change) the floor, half the elastic volumetric stress
+    change 1/2, a negative work the floor, no strain 1."""
+    from solver.fe.material import PROP_BULK, PROP_SHEAR, linear_elastic as le
+    mat = le(E, NU, RHO)
+    props = mat.props
+    K, Gm = props[PROP_BULK], props[PROP_SHEAR]
+    assert K == pytest.approx(E / (3 * (1 - 2 * NU)), rel=1e-12) and Gm == pytest.approx(G, rel=1e-12)
+    deps = np.array([1e-4, -3e-5, 2e-5, 4e-5, -1e-5, 2.5e-5])
+    tr = deps[:3].sum()
+    dsig = np.empty(6)
+    dsig[:3] = K * tr + 2 * Gm * (deps[:3] - tr / 3)
+    dsig[3:] = 2 * Gm * deps[3:]
+    s0 = (1e3, -2e3, 5e2, 1e2, 0.0, -3e2)
+    end = np.asarray(s0) + dsig
+    assert el._tangent_ratio(props, s0, end, deps, 0.01) == pytest.approx(1.0, rel=1e-12)
+    assert el._tangent_ratio(props, s0, np.asarray(s0), deps, 0.01) == 0.01
+    assert el._tangent_ratio(props, s0, np.asarray(s0) - dsig, deps, 0.05) == 0.05
+    vol = np.array([1e-4, 1e-4, 1e-4, 0.0, 0.0, 0.0])
+    half = np.asarray(s0) + 0.5 * K * 3e-4 * np.array([1, 1, 1, 0, 0, 0])
+    assert el._tangent_ratio(props, s0, half, vol, 0.01) == pytest.approx(0.5, rel=1e-12)
+    assert el._tangent_ratio(props, s0, np.asarray(s0), np.zeros(6), 0.01) == 1.0
+
+
+def _sheared_cube_with_hourglass(material, tangent):
+    # one cube driven kinematically: a simple shear rate v_x = g z plus the xi-eta hourglass
+    # pattern in x, every node prescribed (the centre strain is the shear, the mode is the pattern)
+    mesh = box_mesh([0.0, 0.1], [0.0, 0.1], [0.0, 0.1])
+    model = FEModel(mesh, [material])
+    model.initial_stress(np.array([-30e3, -30e3, -30e3, 0.0, 0.0, 0.0]))
+    pat = np.zeros(mesh.n_nodes)
+    pat[mesh.conn[0]] = el.GAMMA[6]
+    rate, amp = 2.0, 2e-3                        # shear rate [1/s], mode velocity [m/s]
+
+    def vel(t, dt, x):
+        v = np.zeros_like(x)
+        v[:, 0] = rate * mesh.X[:, 2] + amp * pat
+        return v
+    model.prescribe_velocity("all", "xyz", vel, field=True)
+    st = ExplicitSettings(t_end=0.02, dt_max=2e-5, bulk_linear=0.0, bulk_quadratic=0.0, progress=False,
+                          hourglass_tangent=tangent)
+    return run(model, st)
+
+
+def test_tangent_scaled_hourglass_stiffness_follows_the_soil_into_plastic_flow():
+    """A soil cube sheared to 4 % through its yield surface with an hourglass mode on top: with the
+    tangent-scaled stiffness the mode's stored hourglass energy falls to a small part of the
+    elastic scaling's, the centre stress is the same bit for bit (the control does not touch it);
+    an elastic cube's hourglass energy is the same with and without the setting."""
+    from solver.fe import load_fe_soil
+    soil = load_fe_soil("test_field_soil_fitted.toml").material()
+    a, b = _sheared_cube_with_hourglass(soil, None), _sheared_cube_with_hourglass(soil, 0.01)
+    assert np.any(a.state[:, 2] != 0)                      # it did flow plastically
+    assert np.array_equal(a.sig, b.sig)
+    assert 0.0 < b.energies["hourglass"] < 0.2 * a.energies["hourglass"]
+    ea = _sheared_cube_with_hourglass(linear_elastic(E, NU, RHO), None)
+    eb = _sheared_cube_with_hourglass(linear_elastic(E, NU, RHO), 0.01)
+    assert eb.energies["hourglass"] == ea.energies["hourglass"] > 0.0
+
+
+def test_hourglass_tangent_setting_is_checked():
+    from solver.errors import KimaValueError
+    for bad in (0.0, -0.1, 1.5, float("nan"), "x"):
+        with pytest.raises(KimaValueError) as e:
+            ExplicitSettings(t_end=1.0, hourglass_tangent=bad).validate()
+        assert e.value.field == "hourglass_tangent"
 
 
 def test_hourglass_viscous_form_dissipates():

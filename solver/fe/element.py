@@ -39,7 +39,9 @@ linear/quadratic bulk viscosity coefficients, ``C_HGS``/``C_HGV`` hourglass
 stiffness/viscosity coefficients, ``C_UPD`` 1 to call the material (0: forces of the
 current stress only, used for the initial state), ``C_NW`` the number of parallel workers
 of :func:`internal_forces` (the engine sets numba's current thread count; any value >= 1
-gives the same element results).
+gives the same element results), ``C_HGT`` the floor of the tangent-scaled hourglass
+stiffness of the MDPC soil elements (0: off, the stiffness scaled with the elastic modulus;
+docs/fe.md "Element").
 
 Stress ``sig (ne, 6)`` Cauchy [Pa], tension positive, Voigt
 ``[xx, yy, zz, xy, yz, zx]``; strain increments ``deps`` tensor components.
@@ -52,12 +54,13 @@ from numba import prange, types
 from numba.extending import intrinsic
 
 from .._jit import njit, pjit
+from .material import KIND_MDPC, PROP_BULK, PROP_KIND, PROP_SHEAR
 
-__all__ = ["SIG_UPDATE", "SIG_WAVE", "material_kernels", "NCP", "C_DT", "C_BV1", "C_BV2", "C_HGS", "C_HGV", "C_UPD", "C_NW", "NHG", "HG_WORK", "CHUNK",
+__all__ = ["SIG_UPDATE", "SIG_WAVE", "material_kernels", "NCP", "C_DT", "C_BV1", "C_BV2", "C_HGS", "C_HGV", "C_UPD", "C_NW", "C_HGT", "NHG", "HG_WORK", "CHUNK",
            "hex_gradient", "hughes_winget", "element_force", "internal_forces",
            "gather_forces", "node_element_map", "reference_jacobian_inverse"]
 
-C_DT, C_BV1, C_BV2, C_HGS, C_HGV, C_UPD, C_NW = range(7)
+C_DT, C_BV1, C_BV2, C_HGS, C_HGV, C_UPD, C_NW, C_HGT = range(8)
 NCP = 8
 #: per-element force history: generalised stiffness hourglass forces (4 modes x 3
 #: directions), the viscous hourglass forces of the last increment (12) and the last
@@ -346,6 +349,27 @@ def _corner_forces(fe, e, W, o):
         fe[b + 6, i] = e6 + e7
 
 
+
+@njit
+def _tangent_ratio(props, s0, sig, deps, floor):
+    """The step's stress work over its elastic trial's, ``dsig:deps / (deps:C:deps)`` [-], in
+    ``[floor, 1]`` (1 when the strain increment is zero): the tangent-scaled hourglass stiffness
+    factor (docs/fe.md "Element"). ``C`` the isotropic elastic tensor of the bulk and shear moduli
+    in ``props`` (:data:`~solver.fe.material.PROP_BULK`, :data:`~solver.fe.material.PROP_SHEAR`);
+    ``s0`` the rotated start and ``sig`` the end stress [Pa], ``deps`` tensor components [-]."""
+    tr = deps[0] + deps[1] + deps[2]
+    dd = 0.0
+    dw = 0.0
+    for k in range(3):
+        d = deps[k] - tr / 3.0
+        dd += d * d + 2.0 * deps[k + 3] * deps[k + 3]
+        dw += (sig[k] - s0[k]) * deps[k] + 2.0 * (sig[k + 3] - s0[k + 3]) * deps[k + 3]
+    wel = props[PROP_BULK] * tr * tr + 2.0 * props[PROP_SHEAR] * dd
+    if not wel > 0.0:
+        return 1.0
+    return min(1.0, max(floor, dw / wel))
+
+
 @njit(inline="always")
 def _zero_corners(fe, e):
     """No forces from element e (a bad element)."""
@@ -529,6 +553,8 @@ def element_force(e, nodes, mat, sig, state, hgs, j0i, v0, mscale, cp, upd, scr)
         return
     # Flanagan-Belytschko hourglass control on the end-of-step configuration
     ks = cp[C_HGS] * M * ve_ * bb                      # stiffness [N/m]
+    if cp[C_HGT] > 0.0 and props[PROP_KIND] == KIND_MDPC:     # the soil's plastic flow only
+        ks *= _tangent_ratio(props, s0, sig, deps, cp[C_HGT])
     cv = cp[C_HGV] * rho * c * ve_ / lbv               # viscosity [N s/m] (V/l = h^2, cube)
     # P_ij = sum_a Q_ai a_k,j (in slot S_G, G is no longer needed)
     for i in range(3):

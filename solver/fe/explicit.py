@@ -180,6 +180,11 @@ class ExplicitSettings:
         Stiffness hourglass coefficient c_s: mode stiffness ``c_s M V sum_I b_I.b_I``.
     hourglass_viscous : float
         Viscous hourglass coefficient c_v: mode damping ``c_v rho c V^(2/3)``.
+    hourglass_tangent : float or None
+        Tangent-scaled hourglass stiffness of the MDPC soil elements (docs/fe.md "Element"):
+        each step's stiffness increment scaled by the element's stress work over its elastic
+        trial's, at least this floor, in (0, 1]; elastic and hyperelastic elements keep the
+        elastic scaling. None (the default): the stiffness scaled with the elastic modulus.
     rayleigh_alpha : float
         Mass-proportional damping [1/s].
     mass_scaling_dt : float or None
@@ -240,6 +245,7 @@ class ExplicitSettings:
     bulk_quadratic: float = 1.2
     hourglass_stiffness: float = 0.05
     hourglass_viscous: float = 0.05
+    hourglass_tangent: float = None
     rayleigh_alpha: float = 0.0
     mass_scaling_dt: float = None
     history_interval: float = None
@@ -265,6 +271,8 @@ class ExplicitSettings:
         _num("bulk_quadratic", self.bulk_quadratic, lo=0.0)
         _num("hourglass_stiffness", self.hourglass_stiffness, lo=0.0, hi=1.0)
         _num("hourglass_viscous", self.hourglass_viscous, lo=0.0, hi=1.0)
+        if self.hourglass_tangent is not None:
+            _num("hourglass_tangent", self.hourglass_tangent, lo=0.0, hi=1.0, lo_open=True)
         _num("rayleigh_alpha", self.rayleigh_alpha, lo=0.0)
         if self.mass_scaling_dt is not None:
             _num("mass_scaling_dt", self.mass_scaling_dt, lo=0.0, lo_open=True)
@@ -811,6 +819,8 @@ class _Engine:
         self.cp[_el.C_BV2] = settings.bulk_quadratic
         self.cp[_el.C_HGS] = settings.hourglass_stiffness
         self.cp[_el.C_HGV] = settings.hourglass_viscous
+        if settings.hourglass_tangent is not None:
+            self.cp[_el.C_HGT] = settings.hourglass_tangent
         self.X = mesh.X
         self.u = np.zeros((nn, 3))
         self.x = mesh.X.copy()

@@ -82,7 +82,8 @@ __all__ = ["NSTATE", "NPROPS", "NHARD", "KIND_ELASTIC", "KIND_NEO_HOOKEAN", "KIN
            "KIND_CORD_NH", "neo_hookean_cords", "BRANCH_NAMES", "Material",
            "linear_elastic", "neo_hookean", "neo_hookean_c10", "mdpc",
            "initial_state", "update_stress", "wave_modulus", "update_stress_all", "mdpc_surfaces",
-           "run_strain_path", "run_mixed_path", "rolling_like_path", "FLOW_CODES", "NO_CUTOFF"]
+           "run_strain_path", "run_mixed_path", "rolling_like_path", "FLOW_CODES", "NO_CUTOFF",
+           "PROP_KIND", "PROP_BULK", "PROP_SHEAR"]
 
 #: Length of the per-element state vector.
 NSTATE = 8
@@ -101,6 +102,9 @@ BRANCH_NAMES = ("elastic", "shear", "transition", "cap", "tension", "corner")
 _KIND, _RHO, _E, _NU, _KB, _G = 0, 1, 2, 3, 4, 5
 _D, _TANB, _R, _ALPHA, _KFLOW, _EPS0, _TCUT, _FLOW, _NH, _H0 = 6, 7, 8, 9, 10, 11, 12, 13, 14, 15
 _X0 = _H0 + 2 * NHARD
+#: slots of the material kind and of the elastic bulk and shear moduli [Pa] in every material's
+#: property row (the element kernel's tangent-scaled hourglass control reads them, solver/fe/element.py)
+PROP_KIND, PROP_BULK, PROP_SHEAR = _KIND, _KB, _G
 _TANPSI, _ECUT, _SPSI, _COSB, _SINB, _CC, _TCF = (_X0, _X0 + 1, _X0 + 2, _X0 + 3, _X0 + 4, _X0 + 5, _X0 + 6)
 _S_DISS, _S_EVOL, _S_BRANCH, _S_EQDEV, _S_PB, _S_ITER = 0, 1, 2, 3, 4, 5
 #: flow-rule codes (props[13])

@@ -309,7 +309,7 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
                       soil_length=0.5, soil_width=0.4, soil_depth=0.3, h_soil=0.025, h_coarse=0.075, gap=None,
                       t_inflate=0.04, t_settle=0.03, t_load=0.25, t_hold=0.05, t_unload=0.15, rim_mass=40.0,
                       rayleigh_alpha=30.0, mass_scaling_dt=1e-5, mu=0.6, out=None, name="tire_sinking_3d",
-                      progress=False, tread_penalty_floor=None):
+                      progress=False, tread_penalty_floor=None, **engine):
     """The 3-D tire pressed into FE soil by a force-controlled rim load (seed ch. 5.5.4, 6.4.1).
 
     Quarter model: tire (:func:`~solver.fe.tire.tire_mesh` ``"3d"``, 320 elements) and a soil block
@@ -342,6 +342,9 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
         run's one step allows (:func:`apply_penalty_floor`; docs/fe_rolling.md "The tread-soil
         penalty"). None (the default): the softer layer's own, the tire's tread foundation.
         ``params`` then hold ``tread_penalty_floor_Pa_m`` and ``tread_contact_energy_error``.
+    **engine
+        Further :class:`~solver.fe.explicit.ExplicitSettings` fields (e.g. ``hourglass_tangent``,
+        ``threads``).
 
     Returns
     -------
@@ -396,7 +399,8 @@ def static_sinking_3d(inflation=500e3, loads=(40e3,), soil="chapter5", unload=Fa
     model.add_provider(_SurfaceDepth(top))
     st = ExplicitSettings(t_end=t_end, rayleigh_alpha=rayleigh_alpha, history_interval=t_end / 600.0,
                           mass_scaling_dt=mass_scaling_dt, output_dir=out, name=name, progress=progress,
-                          png=out is not None)
+                          png=out is not None, **engine)
+    st.validate()
     if tread_penalty_floor is not None:         # one step for soil and tire
         m, dt = run_masses(model, ((slice(None), mass_scaling_dt),), st.safety)
         apply_penalty_floor(contact, tread_penalty_floor, m, np.full(mesh.n_nodes, dt), st.safety)

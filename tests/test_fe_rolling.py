@@ -139,6 +139,11 @@ def test_cli_roll_and_impossible_exit(tmp_path, capsys):
     assert (tmp_path / "roll_history.png").stat().st_size > 10_000
     assert main(["fe", "roll", "--load", "20e3", "--slip", "1.5", "--out", str(tmp_path / "bad")]) == 1
     assert "slip" in capsys.readouterr().err
+    for cmd in (["roll", "--load", "20e3", "--towed"], ["sweep", "--loads", "20e3", "--slips", "0"]):
+        for bad in ("0", "-0.1", "2", "nan"):
+            assert main(["fe", *cmd, "--hourglass-tangent", bad, "--out", str(tmp_path / "bad")]) == 1
+            assert "--hourglass-tangent" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
 
 
 def test_slip_angle_mirror_and_lateral_force_sign():

@@ -403,6 +403,10 @@ def test_cli_refuses_bad_input(tmp_path, capsys):
     for bad in (["--sinking-h-soil", "0"], ["--sinking-h-soil", "nan"], ["--sinking-h-soil", "0.1"]):
         assert main(["fe", "tiresoil", "--sinking", *bad, "--out", str(tmp_path / "o")]) == 1
         assert "--sinking-h-soil" in capsys.readouterr().err
+    for bad in ("0", "1.5", "nan"):
+        for run_ in ("--sinking", "--towed"):
+            assert main(["fe", "tiresoil", run_, "--hourglass-tangent", bad, "--out", str(tmp_path / "o")]) == 1
+            assert "--hourglass-tangent" in capsys.readouterr().err
     assert main(["fe", "tiresoil", "--sinking", "--tread-penalty-floor", "stiff", "--out", str(tmp_path / "o")]) == 1
     assert "--tread-penalty-floor" in capsys.readouterr().err
     assert main(["fe", "tiresoil", "--towed", "--soil-fe", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o")]) == 1

@@ -57,7 +57,7 @@ from .mesh import Mesh
 
 __all__ = ["ExplicitSettings", "FEModel", "FEResult", "run", "require_unscaled",
            "nodal_update", "default_threads", "DOFS", "Subcycle", "rescale_factors",
-           "MASS_SCALE_MAX", "RESCALE_RTOL"]
+           "MASS_SCALE_MAX", "RESCALE_RTOL", "hourglass_tangent_arg"]
 
 #: degree-of-freedom names and indices
 DOFS = {"x": 0, "y": 1, "z": 2}
@@ -146,6 +146,16 @@ def nodal_update(nodal, forces, bc, cn):
                 x[n, i] = X[n, i] + u[n, i]
             fext[n, i] = fgrav[n, i]
     return ke, dw, dd
+
+
+def hourglass_tangent_arg(value, name="hourglass_tangent"):
+    """A ``hourglass_tangent`` floor checked as :meth:`ExplicitSettings.validate` does, the field
+    named ``name`` (a command line's option) in the error.
+
+    >>> hourglass_tangent_arg(0.1)
+    0.1
+    """
+    return _num(name, value, lo=0.0, hi=1.0, lo_open=True)
 
 
 def _num(name, value, lo=None, hi=None, lo_open=False, allow_inf=False):
@@ -272,7 +282,7 @@ class ExplicitSettings:
         _num("hourglass_stiffness", self.hourglass_stiffness, lo=0.0, hi=1.0)
         _num("hourglass_viscous", self.hourglass_viscous, lo=0.0, hi=1.0)
         if self.hourglass_tangent is not None:
-            _num("hourglass_tangent", self.hourglass_tangent, lo=0.0, hi=1.0, lo_open=True)
+            hourglass_tangent_arg(self.hourglass_tangent)
         _num("rayleigh_alpha", self.rayleigh_alpha, lo=0.0)
         if self.mass_scaling_dt is not None:
             _num("mass_scaling_dt", self.mass_scaling_dt, lo=0.0, lo_open=True)

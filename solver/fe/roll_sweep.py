@@ -26,6 +26,7 @@ from pathlib import Path
 
 from ..errors import KimaImpossibleError, KimaValueError
 from ..model import Tire, check_finite
+from .explicit import hourglass_tangent_arg
 from .rolling import FLOWS, MESH_PRESETS, check_slip_angle, roll, roll_task, spin_rate
 from .sweep import atomic_write, run_sweep
 from .tire import MASS_SCALING_3D
@@ -268,13 +269,19 @@ def _common(p):
                    help="half-cosine ramp of the load [s] (default 0.25)")
     p.add_argument("--ramp-time", type=float, default=0.2, metavar="S",
                    help="half-cosine ramp of the speed after the load [s] (default 0.2)")
+    p.add_argument("--hourglass-tangent", type=float, default=None, metavar="FLOOR",
+                   help="tangent-scaled hourglass stiffness of the soil with this floor in (0, 1] (docs/fe.md "
+                        "\"Element\"; default off: scaled with the elastic modulus)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _kw(a):
-    return dict(soil=a.soil_fe, flow=a.flow, speed=a.speed, travel=a.travel, mesh=a.mesh,
-                plane_strain=a.plane_strain, lugs=a.lugs, mass_scaling_dt=a.mass_scaling_dt,
-                load_time=a.load_time, ramp_time=a.ramp_time)
+    kw = dict(soil=a.soil_fe, flow=a.flow, speed=a.speed, travel=a.travel, mesh=a.mesh,
+              plane_strain=a.plane_strain, lugs=a.lugs, mass_scaling_dt=a.mass_scaling_dt,
+              load_time=a.load_time, ramp_time=a.ramp_time)
+    if a.hourglass_tangent is not None:     # only when chosen: the run cache keys stay as they were
+        kw["hourglass_tangent"] = hourglass_tangent_arg(a.hourglass_tangent, "--hourglass-tangent")
+    return kw
 
 
 def register_rolling(subparsers):

@@ -991,6 +991,9 @@ def register_tiresoil(sub):
                         "[Pa/m], or 'stable' (the largest the steps allow); default none: the soft tread foundation's "
                         "own, with which tread and soil overlap by 10-30 mm (docs/fe_rolling.md \"The tread-soil "
                         "penalty\")")
+    p.add_argument("--hourglass-tangent", type=float, default=None, metavar="FLOOR",
+                   help="tangent-scaled hourglass stiffness of the soil with this floor in (0, 1] (docs/fe.md "
+                        "\"Element\"; default off: scaled with the elastic modulus)")
     p.add_argument("--sinking-h-soil", type=float, default=0.025, metavar="M",
                    help="static sinking: soil element size under the tire [m] (default 0.025; docs/fe_contact.md "
                         "\"3-D static sinking\")")
@@ -1034,6 +1037,9 @@ def _cli_tiresoil(args):
         if not 0.0 < deg < lim:
             raise KimaValueError("--tire-fine-ahead", f"must be in (0, {lim:.0f}) deg, got {deg:.1f} deg"
                                  + (f" (the rotation of --travel {args.travel} m)" if ahead == "travel" else ""))
+    from .explicit import hourglass_tangent_arg
+    engine = {} if args.hourglass_tangent is None else dict(
+        hourglass_tangent=hourglass_tangent_arg(args.hourglass_tangent, "--hourglass-tangent"))
     h_soil = _pos("--sinking-h-soil", args.sinking_h_soil)
     if h_soil > 0.075:                  # the block's graded size away from the tire
         raise KimaValueError("--sinking-h-soil", f"must be at most 0.075 m, got {h_soil}")
@@ -1053,7 +1059,7 @@ def _cli_tiresoil(args):
     if args.sinking:
         print("3-D static sinking campaign ...", file=sys.stderr)
         r = sinking_campaign(args.out, inflations=tuple(args.inflation), field_soil=args.soil_fe, h_soil=h_soil,
-                             tread_penalty_floor=floor)
+                             tread_penalty_floor=floor, **engine)
         for row in r["rows_table"] + r["rows_field"]:
             print(", ".join(f"{k} {v:.4g}" for k, v in row.items()))
     if args.towed:
@@ -1082,7 +1088,7 @@ def _cli_tiresoil(args):
                                          ("overlap", True if args.overlap else None),
                                          ("tread_penalty_floor", floor)) if v is not None}
             rows.append(towed_test(t.load_N, t.inflation_Pa, args.out, mesh=args.mesh, travel=args.travel,
-                                   soil=args.soil_fe, **sub, **rescale))
+                                   soil=args.soil_fe, **sub, **rescale, **engine))
         if rows:
             towed_tests_table(rows, args.out)
     return 0

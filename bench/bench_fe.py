@@ -24,9 +24,10 @@ thread's CPU time, CPU/wall and the involuntary context switches per step (``/pr
 tell a kernel that does not scale from a machine that gives the threads no free core.
 
 Other modes: ``--compare REV`` times the element pass of git revision REV against the current
-one, interleaved in this process (one thread, bit-identity check); ``--hourglass OUT`` runs the
-plate-run hourglass-energy study of docs/fe.md ("Hourglass energy in plate runs", eight plate
-runs of ~25 s CPU each on two worker processes) and writes its PNG and JSON to OUT.
+one, interleaved in this process (one thread, bit-identity check); ``--hourglass OUT [--only
+TEXT ...]`` runs the plate-run hourglass-energy study of docs/fe.md ("Hourglass energy in plate
+runs", eleven plate runs of ~25 s CPU each on two worker processes, or those whose label holds a
+TEXT) and writes its PNG and JSON to OUT.
 
 Targets (issue 12): >= 3e6 element-steps/s with the cap model on the 2-core machine
 (aim 6e6, within ~2x of the memory-bandwidth limit); 200k elements under 4 GB.
@@ -317,6 +318,9 @@ HG_CASES = (
     ("test-field, 20 mm", "test_field_soil.toml", 0.020, {}),
     ("test-field, 14 mm, associated flow", "associated", 0.014, {}),
     ("chapter-5 soil, 14 mm", "chapter5_soil.toml", 0.014, {}),
+    ("test-field, 20 mm, tangent 0.1", "test_field_soil.toml", 0.020, {"hourglass_tangent": 0.1}),
+    ("test-field, 14 mm, tangent 0.1", "test_field_soil.toml", 0.014, {"hourglass_tangent": 0.1}),
+    ("test-field, 10 mm, tangent 0.1", "test_field_soil.toml", 0.010, {"hourglass_tangent": 0.1}),
 )
 HG_BLOCK = (0.5, 0.5, 0.3)
 HG_SINKAGE = 0.012
@@ -361,7 +365,7 @@ def _hourglass_case(case):
             "edge_xy": (a, b)}
 
 
-def hourglass_study(out):
+def hourglass_study(out, only=None):
     """Where the hourglass energy of a plate run comes from (docs/fe.md "Hourglass energy").
 
     Quarter-model plate runs (100 x 280 mm plate, 0.5 x 0.5 x 0.3 m block, 12 mm) of the
@@ -369,7 +373,8 @@ def hourglass_study(out):
     element size, flow rule, soil), two worker processes of one thread each. Prints per run the
     hourglass energy as a fraction of the internal energy, the plate pressure at 10 mm, the
     share of the hourglass work in the elements under the plate edge and under the plate, and
-    writes ``fe_hourglass_study.png`` and ``fe_hourglass_study.json`` to ``out``.
+    writes ``fe_hourglass_study.png`` and ``fe_hourglass_study.json`` to ``out``. ``only``: run
+    just the cases whose label contains one of these strings (the default run at 14 mm always).
     """
     import json
     import multiprocessing
@@ -384,8 +389,9 @@ def hourglass_study(out):
     out.mkdir(parents=True, exist_ok=True)
     res = []
     # spawn, not fork: this process has the OpenMP runtime running (GNU OpenMP refuses a fork)
+    cases = [c for k, c in enumerate(HG_CASES) if k == 0 or not only or any(o in c[0] for o in only)]
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as ex:
-        for r in tqdm(ex.map(_hourglass_case, HG_CASES), total=len(HG_CASES), file=sys.stderr,
+        for r in tqdm(ex.map(_hourglass_case, cases), total=len(cases), file=sys.stderr,
                       desc="hourglass study plate runs"):
             res.append(r)
     print(f"{'run':42s} {'elements':>8s} {'E_hg/E_int':>10s} {'p(10 mm)':>10s} {'edge share':>10s} "
@@ -435,9 +441,11 @@ def main(argv=None):
                          "(interleaved, one thread, bit-identity check)")
     ap.add_argument("--hourglass", metavar="OUT", default=None,
                     help="run the hourglass-energy study of plate runs instead, PNG/JSON to OUT")
+    ap.add_argument("--only", nargs="+", default=None, metavar="TEXT",
+                    help="with --hourglass: only the cases whose label contains one of these (and the default run)")
     args = ap.parse_args(argv)
     if args.hourglass:
-        hourglass_study(args.hourglass)
+        hourglass_study(args.hourglass, args.only)
         return
     n, h = args.n, 0.005
     c = np.linspace(0.0, n * h, n + 1)

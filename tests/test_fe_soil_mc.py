@@ -9,7 +9,7 @@ import pytest
 from solver._io import read_commented_csv
 from solver.errors import KimaValueError
 from solver.fe import material as mat
-from solver.fe.soilfile import FESoil, drucker_prager_from_mohr_coulomb
+from solver.fe.soilfile import FE_SOIL_FILES, FESoil, drucker_prager_from_mohr_coulomb, load_fe_soil
 
 
 def _table66():
@@ -87,8 +87,26 @@ def test_bad_input_is_refused_naming_the_field(kw, field):
 
 # ---- the cap fitted to the static sinking tests (test_field_soil_fitted.toml) ------------------------
 
-def _sinking_fit_rows():
-    return read_commented_csv("fe_static_sinking_fit.csv")
+def _sinking_fit_rows(name="fe_static_sinking_fit.csv"):
+    return read_commented_csv(name)
+
+
+def _fitted_pb0(rows):
+    """p_b0 [Pa] from two search runs at 500 kPa: the minimum of the RMS relative footprint error of the
+    three tests, the footprints interpolated linearly in ln p_b0 between the two searched values, rounded
+    to 10 kPa (the procedure of docs/fe_materials.md)."""
+    by = {}
+    for r in rows:
+        by.setdefault(float(r["p_b0_kPa"]), {})[float(r["load_kN"])] = (float(r["plastic_mm"]), float(r["measured_mm"]))
+    (lo, a), (hi, b) = sorted(by.items())
+    loads = sorted(a)
+    meas = np.array([a[L][1] for L in loads])
+    fa, fb = np.array([a[L][0] for L in loads]), np.array([b[L][0] for L in loads])
+    ts = np.linspace(0.0, 1.0, 2001)
+    rms = [np.sqrt(np.mean(((fa + (fb - fa) * t) / meas - 1.0) ** 2)) for t in ts]
+    t = ts[int(np.argmin(rms))]
+    assert 0.0 < t < 1.0                                   # an interior minimum: the two runs bracket it
+    return round(math.exp(math.log(lo) + (math.log(hi) - math.log(lo)) * t), -1) * 1e3
 
 
 def _lambda_star(soil):
@@ -101,21 +119,9 @@ def test_fitted_cap_is_the_documented_fit_of_the_500_kpa_static_tests():
     # p_b0 from the search rows: the minimum of the RMS relative footprint error of the three 500 kPa tests,
     # the footprints interpolated linearly in ln p_b0 between the two searched values, rounded to 10 kPa
     rows = [r for r in _sinking_fit_rows() if r["role"] == "search" and float(r["inflation_kPa"]) == 500.0]
-    by = {}
-    for r in rows:
-        by.setdefault(float(r["p_b0_kPa"]), {})[float(r["load_kN"])] = (float(r["plastic_mm"]), float(r["measured_mm"]))
-    (lo, a), (hi, b) = sorted(by.items())
-    loads = sorted(a)
-    meas = np.array([a[L][1] for L in loads])
-    fa, fb = np.array([a[L][0] for L in loads]), np.array([b[L][0] for L in loads])
-    ts = np.linspace(0.0, 1.0, 2001)
-    rms = [np.sqrt(np.mean(((fa + (fb - fa) * t) / meas - 1.0) ** 2)) for t in ts]
-    t = ts[int(np.argmin(rms))]
-    assert 0.0 < t < 1.0                                   # an interior minimum: the two runs bracket it
-    pb0 = math.exp(math.log(lo) + (math.log(hi) - math.log(lo)) * t)
     fitted = FESoil.test_field_fitted()
     lam, eps, pb = _lambda_star(fitted)
-    assert np.interp(0.0, eps, pb) == pytest.approx(round(pb0, -1) * 1e3, rel=1e-9)
+    assert np.interp(0.0, eps, pb) == pytest.approx(_fitted_pb0(rows), rel=1e-9)
     # log-linear with the compressibility of the Table 6.6 file's curve
     lam_base = _lambda_star(FESoil.test_field())[0]
     assert lam == pytest.approx(lam_base, rel=2e-3)
@@ -126,6 +132,26 @@ def test_fitted_cap_is_the_documented_fit_of_the_500_kpa_static_tests():
     for r in _sinking_fit_rows():
         m = meas_seed[(float(r["load_kN"]) * 1e3, float(r["inflation_kPa"]) * 1e3)]
         assert float(r["measured_mm"]) == pytest.approx(1e3 * m[1], rel=1e-9)
+
+
+def test_triaxial_soil_is_the_documented_reading_and_fit_for_the_tangent_control():
+    """test_field_soil_triaxial.toml: Table 6.6's c, phi, psi = phi - 30 deg matched on the triaxial
+    compression meridian, its cap's p_b0 the fit of the two tangent-control search runs at 500 kPa,
+    log-linear with the Table 6.6 file's compressibility, the table starting where the cap centre
+    is at p > 0; everything else test_field_soil_mc.toml's."""
+    soil, mc = load_fe_soil(FE_SOIL_FILES["test_field_triaxial"]), FESoil.test_field_mc()
+    c, phi = _table66()
+    d, beta, psi = drucker_prager_from_mohr_coulomb(c, phi, phi - math.radians(30.0), match="triaxial_compression")
+    assert (soil.cohesion, soil.friction_angle, soil.dilatancy_angle) == pytest.approx((d, beta, psi), rel=1e-12)
+    rows = [r for r in _sinking_fit_rows("fe_static_sinking_fit_tangent.csv") if r["role"] == "search"]
+    assert {r["match"] for r in rows} == {"triaxial_compression"} and {r["hourglass"] for r in rows} == {"tangent_0.1"}
+    lam, eps, pb = _lambda_star(soil)
+    assert np.interp(0.0, eps, pb) == pytest.approx(_fitted_pb0(rows), rel=1e-9)
+    assert lam == pytest.approx(_lambda_star(FESoil.test_field())[0], rel=2e-3)
+    assert pb[0] > soil.cap_eccentricity * soil.cohesion
+    for k in ("density", "youngs_modulus", "poisson", "cap_eccentricity", "transition_alpha", "flow_stress_ratio",
+              "flow", "dilatancy_cutoff"):
+        assert getattr(soil, k) == getattr(mc, k), k
 
 
 def test_fitted_soil_keeps_the_mohr_coulomb_shear_line():

@@ -362,6 +362,9 @@ def test_static_sinking_3d_with_the_stable_floor_keeps_tread_and_soil_apart():
         with pytest.raises(KimaValueError) as e:
             static_sinking_3d(500e3, loads=(10e3,), soil="chapter5", h_soil=0.05, tread_penalty_floor=bad)
         assert e.value.field == "tread_penalty_floor"
+    with pytest.raises(KimaValueError) as e:          # engine settings reach the engine's own check
+        static_sinking_3d(500e3, loads=(10e3,), soil="chapter5", h_soil=0.05, hourglass_tangent=2.0)
+    assert e.value.field == "hourglass_tangent"
 
 
 def test_roll_refuses_a_deformable_tire_where_it_cannot_roll():

@@ -41,7 +41,7 @@ current stress only, used for the initial state), ``C_NW`` the number of paralle
 of :func:`internal_forces` (the engine sets numba's current thread count; any value >= 1
 gives the same element results), ``C_HGT`` the floor of the tangent-scaled hourglass
 stiffness of the MDPC soil elements (0: off, the stiffness scaled with the elastic modulus;
-docs/fe.md "Element").
+docs/fe.md "Tangent-scaled hourglass stiffness").
 
 Stress ``sig (ne, 6)`` Cauchy [Pa], tension positive, Voigt
 ``[xx, yy, zz, xy, yz, zx]``; strain increments ``deps`` tensor components.
@@ -349,12 +349,11 @@ def _corner_forces(fe, e, W, o):
         fe[b + 6, i] = e6 + e7
 
 
-
 @njit
 def _tangent_ratio(props, s0, sig, deps, floor):
     """The step's stress work over its elastic trial's, ``dsig:deps / (deps:C:deps)`` [-], in
     ``[floor, 1]`` (1 when the strain increment is zero): the tangent-scaled hourglass stiffness
-    factor (docs/fe.md "Element"). ``C`` the isotropic elastic tensor of the bulk and shear moduli
+    factor (docs/fe.md "Tangent-scaled hourglass stiffness"). ``C`` the isotropic elastic tensor of the bulk and shear moduli
     in ``props`` (:data:`~solver.fe.material.PROP_BULK`, :data:`~solver.fe.material.PROP_SHEAR`);
     ``s0`` the rotated start and ``sig`` the end stress [Pa], ``deps`` tensor components [-]."""
     tr = deps[0] + deps[1] + deps[2]

@@ -191,10 +191,11 @@ class ExplicitSettings:
     hourglass_viscous : float
         Viscous hourglass coefficient c_v: mode damping ``c_v rho c V^(2/3)``.
     hourglass_tangent : float or None
-        Tangent-scaled hourglass stiffness of the MDPC soil elements (docs/fe.md "Element"):
-        each step's stiffness increment scaled by the element's stress work over its elastic
-        trial's, at least this floor, in (0, 1]; elastic and hyperelastic elements keep the
-        elastic scaling. None (the default): the stiffness scaled with the elastic modulus.
+        Tangent-scaled hourglass stiffness of the MDPC soil elements (docs/fe.md "Tangent-scaled
+        hourglass stiffness"): each step's stiffness increment scaled by the element's stress
+        work over its elastic trial's, at least this floor, in (0, 1] (0.1: the floor of that
+        section's mesh study); elastic and hyperelastic elements keep the elastic scaling.
+        None (the default): the stiffness scaled with the elastic modulus.
     rayleigh_alpha : float
         Mass-proportional damping [1/s].
     mass_scaling_dt : float or None

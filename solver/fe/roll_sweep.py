@@ -271,8 +271,9 @@ def _common(p):
     p.add_argument("--ramp-time", type=float, default=0.2, metavar="S",
                    help="half-cosine ramp of the speed after the load [s] (default 0.2)")
     p.add_argument("--hourglass-tangent", type=float, default=None, metavar="FLOOR",
-                   help="tangent-scaled hourglass stiffness of the soil with this floor in (0, 1] (docs/fe.md "
-                        "\"Element\"; default off: scaled with the elastic modulus)")
+                   help="tangent-scaled hourglass stiffness of the soil with this floor in (0, 1], e.g. 0.1 "
+                        "(docs/fe.md \"Tangent-scaled hourglass stiffness\"; default off: scaled with the elastic "
+                        "modulus)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

@@ -993,8 +993,9 @@ def register_tiresoil(sub):
                         "own, with which tread and soil overlap by 10-30 mm (docs/fe_rolling.md \"The tread-soil "
                         "penalty\")")
     p.add_argument("--hourglass-tangent", type=float, default=None, metavar="FLOOR",
-                   help="tangent-scaled hourglass stiffness of the soil with this floor in (0, 1] (docs/fe.md "
-                        "\"Element\"; default off: scaled with the elastic modulus)")
+                   help="tangent-scaled hourglass stiffness of the soil with this floor in (0, 1], e.g. 0.1 "
+                        "(docs/fe.md \"Tangent-scaled hourglass stiffness\"; default off: scaled with the elastic "
+                        "modulus)")
     p.add_argument("--sinking-h-soil", type=float, default=0.025, metavar="M",
                    help="static sinking: soil element size under the tire [m] (default 0.025; docs/fe_contact.md "
                         "\"3-D static sinking\")")

@@ -11,7 +11,8 @@ docs/fe.md "Tangent-scaled hourglass stiffness"). Each case writes ``DIR/<case>/
 history CSV/PNG; a case whose ``row.json`` exists is read, not run again (the study resumes).
 Printed: per case the steady towed force, sinkage and rut, the soil steps and the CPU time, and
 each control's mesh spread (default against coarse, fine against default) and its cost against the
-elastic control's on the same mesh; written: ``hourglass_rolling.csv`` and ``.png``.
+elastic control's on the same mesh (the soil steps; the CPU ratio only holds for runs made under the
+same load); written: ``hourglass_rolling.csv`` and ``.png``.
 """
 
 import argparse
@@ -100,7 +101,8 @@ def report(rows, out):
                 if r["mesh"] in base:
                     b = base[r["mesh"]]
                     print(f"  cost of {ctl} on the {r['mesh']} mesh against the elastic control: steps "
-                          f"{r['n_steps'] / b['n_steps']:.2f} x, CPU {r['cpu_s'] / b['cpu_s']:.2f} x")
+                          f"{r['n_steps'] / b['n_steps']:.2f} x, CPU {r['cpu_s'] / b['cpu_s']:.2f} x (each run's "
+                          "own CPU time: comparable only if the runs shared the cores alike)")
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.8))
     for ctl, rs in series.items():
         if len(rs) < 2:

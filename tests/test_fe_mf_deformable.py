@@ -37,10 +37,8 @@ def test_deformable_cases_carry_the_pressure_dimension():
 
 
 @pytest.mark.parametrize("kw, field", [
-    (dict(tire="deformable", slip_angles_deg=[5.0]), "slip_angles_deg"),
     (dict(tire="deformable", plane_strain=True), "plane_strain"),
     (dict(tire="deformable", lugs=True), "lugs"),
-    (dict(tire="deformable", full=True), "full"),
     (dict(tire="deformable", inflations=[]), "inflation"),
     (dict(tire="deformable", inflations=[math.nan]), "inflation"),
     (dict(tire="deformable", inflations=[-5e5]), "inflation"),
@@ -58,8 +56,8 @@ def test_cli_refuses_with_the_field_and_exit_1(tmp_path, capsys):
 
     base = ["fe", "sweep", "--loads", "20e3", "--slips", "0", "--mesh", "tiny", "--workers", "0", "--no-progress",
             "--out", str(tmp_path / "fe.csv")]
-    assert main(base + ["--tire", "deformable", "--slip-angles", "5"]) == 1
-    assert "slip_angles_deg" in capsys.readouterr().err
+    assert main(base + ["--tire", "deformable", "--lugs"]) == 1
+    assert "lugs" in capsys.readouterr().err
     assert main(base + ["--inflation", "500e3"]) == 1                     # rigid wheel: no inflation
     assert "rigid wheel has no inflation" in capsys.readouterr().err
     assert main(base + ["--tire-dt", "1e-4"]) == 1                        # rigid wheel: no tire step
@@ -131,8 +129,9 @@ def test_quick_deformable_sweep_rows(tmp_path):
 def test_fe_deformable_assembles_nodes_with_rigid_cornering_and_pressure_deflection(tmp_path):
     """solver.mf.fe_deformable: the rigid wheel's cornering rows are copied to every node pressure
     (marked rigid), only to loads that are fx nodes (>= 4 slips), each row's deflection_m is the load
-    over the Table 5.10 secant K_t at its pressure (softer at 500 kPa), and a slip-angle row in the
-    deformable input or a node without cornering rows is refused."""
+    over the Table 5.10 secant K_t at its pressure (softer at 500 kPa); a node with the tire's own
+    cornering rows keeps them (no rigid rows there); a combined-slip row, a node without cornering
+    rows or with fewer than three of its own is refused."""
     from solver.mf.fe_deformable import assemble, main
 
     deform = [dict(load_N=20e3, slip=s, slip_angle_deg=0.0, inflation_kPa=p, speed_mps=0.25, towed=0,
@@ -151,12 +150,26 @@ def test_fe_deformable_assembles_nodes_with_rigid_cornering_and_pressure_deflect
         assert r["deflection_m"] == pytest.approx(r["load_N"] / t.at_pressure(r["inflation_kPa"] * 1e3, r["load_N"]).Kt)
     d = {r["inflation_kPa"]: r["deflection_m"] for r in rows if r["load_N"] == 20e3}
     assert d[500.0] > d[700.0]                                          # the softer tire deflects more
-    with pytest.raises(KimaValueError) as ei:
+    with pytest.raises(KimaValueError) as ei:                          # combined slip: not this table's
         assemble([dict(deform[0], slip_angle_deg=5.0)] + deform[1:], corner)
     assert ei.value.field == "slip_angle_deg"
     with pytest.raises(KimaValueError) as ei:
         assemble(deform, [r for r in corner if r["load_N"] == 30e3])
     assert ei.value.field == "cornering"
+    # the tire's own cornering rows at a node replace the rigid wheel's there (and only there)
+    own = [dict(deform[2], slip_angle_deg=a, Fy_N=-80.0 * a, Mz_Nm=-0.5 * a) for a in (2.0, 6.0, 12.0)]
+    own = [r for r in own if r["inflation_kPa"] == 500.0]
+    rows = assemble(deform + own, corner)
+    side = {(r["inflation_kPa"], r["tire_model"]): r for r in rows if r["slip_angle_deg"] != 0.0}
+    assert set(side) == {(500.0, "deformable"), (700.0, "rigid")}
+    assert sorted(r["Fy_N"] for r in rows if r["slip_angle_deg"] != 0.0 and r["inflation_kPa"] == 500.0) == \
+        [-960.0, -480.0, -160.0]
+    own7 = [dict(r, inflation_kPa=700.0) for r in own]
+    assert all(r["tire_model"] == "deformable" for r in assemble(deform + own + own7, None)
+               if r["load_N"] == 20e3)                                  # no rigid rows needed at all
+    with pytest.raises(KimaValueError) as ei:                          # half a node's own: refused
+        assemble(deform + own[:2], corner)
+    assert ei.value.field == "deformable"
     # the command refuses a campaign that is not a deformable-tire one
     f = tmp_path / "rigid.csv"
     f.write_text("# tire_model: rigid\nload_N,slip\n20000,0\n")

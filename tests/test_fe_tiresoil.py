@@ -370,10 +370,62 @@ def test_static_sinking_3d_with_the_stable_floor_keeps_tread_and_soil_apart():
 def test_roll_refuses_a_deformable_tire_where_it_cannot_roll():
     from solver.fe.rolling import roll
     for kw in (dict(plane_strain=True), dict(plane_strain=False, lugs=True),
-               dict(plane_strain=False, slip_angle=0.1, full=True)):
+               dict(plane_strain=False, passes=2)):
         with pytest.raises(KimaValueError) as ei:
             roll(load=34e3, travel=0.1, deformable=True, progress=False, **kw)
         assert ei.value.field == "deformable"
+    with pytest.raises(KimaValueError) as ei:          # a slip angle needs the whole tire on the full strip
+        roll(load=34e3, travel=0.1, deformable=True, progress=False, plane_strain=False, slip_angle=0.1,
+             full=False)
+    assert ei.value.field == "full"
+
+
+def test_rolling_tire_width_must_match_the_strip():
+    """rolling_tire: the whole tire (no symmetry set) on the full strip, the half width (with its
+    symmetry set) on the half strip, a mismatch refused naming ``full``."""
+    from solver.fe.rolling import _soil, rolling_mesh
+    from solver.fe.tiresoil import rolling_tire
+    mat = _soil("chapter5", "file")
+    half = rolling_mesh(0.05, False, "tiny", full=False)
+    full = rolling_mesh(0.05, False, "tiny", full=True)
+    a = rolling_tire(half, mat, 500e3, gap=0.01)
+    b = rolling_tire(full, mat, 500e3, gap=0.01, full=True)
+    assert "tire_sym_y" in a.mesh.node_sets and "tire_sym_y" not in b.mesh.node_sets
+    assert a.tm.factor == 2.0 and b.tm.factor == 1.0
+    assert b.tm.mesh.n_elements == 2 * a.tm.mesh.n_elements
+    yb = b.tm.mesh.X[:, 1]
+    assert np.isclose(yb.min(), -yb.max())            # the mirror of the half section
+    for m, f in ((half, True), (full, False)):
+        with pytest.raises(KimaValueError) as ei:
+            rolling_tire(m, mat, 500e3, gap=0.01, full=f)
+        assert ei.value.field == "full"
+
+
+def test_deformable_tire_at_a_slip_angle_mirrors_and_the_whole_tire_is_twice_the_half():
+    """The calibrated deformable tire on the chapter-5 soil, 20 kN, 500 kPa, a centimetre after
+    the ramps (tiny mesh; not a steady state): the whole tire on the full strip at slip angle 0
+    carries the same load, sinkage and Fx as the half tire with its symmetry plane (within 1 % of
+    the load, 3 % of the sinkage), with no lateral force; at -alpha it is the mirror image of
+    +alpha (Fy and Mz change sign, Fx, Fz and the sinkage do not), and the lateral force opposes
+    the lateral slip (docs/design.md section 2: alpha > 0 gives Fy < 0)."""
+    from solver.fe.rolling import roll
+    kw = dict(soil="chapter5", load=20e3, slip=0.0, plane_strain=False, deformable=True, inflation=500e3,
+              mesh="tiny", travel=0.01, load_time=0.15, ramp_time=0.1, mass_scaling_dt=2.2e-4, subcycle="auto",
+              tire_dt=1e-5, progress=False, window=0.01)
+    half = roll(**kw).steady
+    whole = roll(full=True, **kw).steady
+    for k in ("Fx_N", "Fz_N"):
+        assert abs(whole[k] - half[k]) <= 0.01 * 20e3, (k, whole[k], half[k])
+    assert abs(whole["sinkage_m"] - half["sinkage_m"]) <= 0.03 * half["sinkage_m"]
+    assert abs(whole["Fy_N"]) <= 1e-6 * 20e3 and abs(whole["Mz_Nm"]) <= 1e-6 * 20e3
+    a = roll(slip_angle=math.radians(8.0), **kw)
+    b = roll(slip_angle=math.radians(-8.0), **kw)
+    sa, sb = a.steady, b.steady
+    assert a.params["full_strip"] and a.params["tire_model"] == "deformable"
+    assert sa["Fy_N"] < -0.05 * 20e3 < 0.05 * 20e3 < sb["Fy_N"]
+    for k, sign in (("Fy_N", -1), ("Mz_Nm", -1), ("Fx_N", 1), ("Fz_N", 1), ("My_Nm", 1)):
+        assert abs(sa[k] - sign * sb[k]) <= 1e-6 * 20e3 * (0.5 if k.endswith("Nm") else 1.0), k
+    assert abs(sa["sinkage_m"] - sb["sinkage_m"]) <= 1e-9
 
 
 def test_cli_refuses_bad_input(tmp_path, capsys):

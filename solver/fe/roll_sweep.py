@@ -61,10 +61,10 @@ def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), tire="rigid", inf
     arguments (JSON-able).
 
     ``tire="deformable"``: the calibrated deformable tire (:data:`DEFORMABLE_RUN`) at every
-    inflation of ``inflations`` [Pa] (the pressure dimension; default the tire's), longitudinal
-    runs on the 3-D half strip only: slip angles, plane strain, the full strip or lugs are refused
-    (:class:`KimaValueError` naming the field). The rigid wheel has no inflation: ``inflations``
-    with ``tire="rigid"`` is refused.
+    inflation of ``inflations`` [Pa] (the pressure dimension; default the tire's): longitudinal
+    runs on the 3-D half strip (half the tire's width), slip-angle runs on the full strip with the
+    whole tire; plane strain or lugs are refused (:class:`KimaValueError` naming the field). The
+    rigid wheel has no inflation: ``inflations`` with ``tire="rigid"`` is refused.
 
     >>> c = sweep_cases([20e3], [0.0], slip_angles_deg=[5.0], plane_strain=True, mesh="tiny")
     >>> [(x["slip"], round(x.get("slip_angle", 0.0), 4), x["plane_strain"]) for x in c]
@@ -83,13 +83,9 @@ def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), tire="rigid", inf
                                  "needs tire='deformable' (kima fe sweep --tire deformable --inflation P ...)")
         nodes = [dict(common)]
     else:
-        if slip_angles_deg and any(check_finite("slip_angles_deg", a) != 0.0 for a in slip_angles_deg):
-            raise KimaValueError("slip_angles_deg", "the deformable tire rolls on the 3-D half strip only: slip-angle "
-                                 "runs (full strip) are not supported; sweep the slip angles with the rigid wheel")
-        for key in ("plane_strain", "full", "lugs"):
+        for key in ("plane_strain", "lugs"):
             if common.get(key):
-                raise KimaValueError(key, "the deformable tire rolls on the 3-D half strip only "
-                                     "(no plane strain, full strip or lugs)")
+                raise KimaValueError(key, "the deformable tire rolls on the 3-D strip only (no plane strain or lugs)")
         if inflations is not None and len(inflations) == 0:
             raise KimaValueError("inflation", "give at least one inflation pressure")
         ps = [None] if inflations is None else [check_finite("inflation", p) for p in inflations]
@@ -314,8 +310,8 @@ def register_rolling(subparsers):
     s.add_argument("--slip-angles", type=float, nargs="*", default=[], metavar="DEG",
                    help="slip angles [deg] of pure-cornering runs per load (slip 0, 3-D full strip)")
     s.add_argument("--tire", choices=TIRE_MODELS, default="rigid",
-                   help="rigid wheel (default) or the calibrated deformable tire, subcycled (3-D half strip, "
-                        "longitudinal runs only)")
+                   help="rigid wheel (default) or the calibrated deformable tire, subcycled (3-D; the half "
+                        "strip for slips, the full strip and the whole tire for slip angles)")
     s.add_argument("--inflation", type=float, nargs="+", default=None, metavar="PA",
                    help="inflation pressures [Pa] of the deformable tire (the pressure dimension; default the "
                         "tire's 700e3); refused for the rigid wheel")

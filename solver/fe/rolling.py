@@ -443,11 +443,12 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
     deformable : bool or TireSpec, optional
         Roll the reduced deformable tire of :mod:`solver.fe.tire` instead of the rigid wheel
         (True: its default :class:`~solver.fe.tire.TireSpec`; docs/fe_rolling.md "The deformable
-        tire"): the half-width full ring on the 3-D half strip, inflated to ``inflation``
+        tire"): the full ring on the 3-D strip (its half width on the half strip; the whole
+        width on the full strip, as a slip-angle run has it), inflated to ``inflation``
         (default the tire's) on the held rim first (:data:`~solver.fe.tiresoil.ROLL_INFLATE`),
         the rim the force-controlled body ``"wheel"`` tied to the bead, the tread-soil contact a
         :class:`~solver.fe.contact.SurfaceContact` (mu); the sinkage is that of the lowest tread
-        node. Needs ``plane_strain=False``, no slip angle, no lugs, one pass.
+        node. Needs ``plane_strain=False``, no lugs, one pass.
     subcycle : int or "auto", optional
         Deformable tire only: advance the tire (its elements, the inflation, the rim tie and
         the tread-soil contact) with this many substeps per soil step
@@ -548,9 +549,9 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         if subcycle is None:
             raise KimaValueError("tire_dt", "a separate tire step needs subcycle")
     tire_ms = mass_scaling_dt if subcycle is None else tire_dt     # the tire's mass-scaling target
-    if deform and (plane_strain or full or lug or passes > 1):
-        raise KimaValueError("deformable", "the deformable tire rolls on the 3-D half strip only "
-                             "(plane_strain=False, no slip angle or full strip, no lugs, one pass)")
+    if deform and (plane_strain or lug or passes > 1):
+        raise KimaValueError("deformable", "the deformable tire rolls on the 3-D strip only "
+                             "(plane_strain=False, no lugs, one pass)")
     mat = _soil(soil, flow)
     msh = rolling_mesh(travel + (run_out if passes > 1 else 0.0), plane_strain, mesh, width=b, radius=r, full=full,
                        slip_angle=alpha)
@@ -570,7 +571,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
                 raise KimaValueError("tire_fine_ahead", f"must be an angle [rad] or 'travel', got {ahead!r}")
             ahead = travel_rotation(travel, speed, ramp_time, r)
         ts = rolling_tire(msh, mat, _pos("inflation", p_infl), spec=None if deformable is True else deformable,
-                          mass_scaling_dt=tire_ms, d_theta=tire_d_theta, fine_ahead=ahead)
+                          mass_scaling_dt=tire_ms, d_theta=tire_d_theta, fine_ahead=ahead, full=full)
     t_pre = sum(ROLL_INFLATE) if deform else 0.0
     model = FEModel(ts.mesh if deform else msh, ts.materials if deform else [mat],
                     gravity=(0.0, 0.0, -G) if gravity else (0.0, 0.0, 0.0))
@@ -591,7 +592,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         else:
             model.symmetry("ymin")
         model.roller("ymax", "y")
-    if deform:
+    if deform and not full:
         model.roller("tire_sym_y", "y")
     wheel_w = 10.0 if plane_strain else b
     shape = Wheel(shape_r, wheel_w, **lug)

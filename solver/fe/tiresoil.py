@@ -658,13 +658,14 @@ def travel_rotation(travel, speed, ramp_time, radius):
 
 
 def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_scaling_dt=None, d_theta=None,
-                 fine_ahead=None):
-    """The rolling run's model parts: the half-width full-ring tire appended to the soil strip.
+                 fine_ahead=None, full=False):
+    """The rolling run's model parts: the full-ring tire appended to the soil strip.
 
     Parameters
     ----------
     soil_mesh : Mesh
-        The 3-D half strip ``y >= 0`` of :func:`solver.fe.rolling.rolling_mesh` (top at z = 0).
+        The 3-D half strip ``y >= 0`` of :func:`solver.fe.rolling.rolling_mesh` (top at z = 0),
+        or with ``full`` its full strip (``y`` on both sides of the wheel's track).
     soil_material : Material
     inflation : float
         Gauge pressure [Pa].
@@ -680,6 +681,10 @@ def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_
         The default ring's fine 4 deg sector extended by this angle [rad] on the side that rolls
         into contact (:func:`~solver.fe.tire.tire_mesh`; e.g. :func:`travel_rotation` of the
         run, so the contact stays on fine elements all the way); not with ``d_theta``.
+    full : bool
+        The whole width of the tire (both halves of the section, no symmetry plane: node set
+        ``tire_sym_y`` absent) on the full strip, as a slip-angle run needs; False (the default):
+        the half width ``y >= 0`` with its symmetry plane ``tire_sym_y`` on the half strip.
 
     Returns
     -------
@@ -689,7 +694,11 @@ def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_
     from .tire import tire_mesh
     p = _pos("inflation", inflation)
     if soil_mesh.plane_strain:
-        raise KimaValueError("plane_strain", "the deformable tire rolls on the 3-D half strip only")
+        raise KimaValueError("plane_strain", "the deformable tire rolls on the 3-D strip only")
+    y_min = float(soil_mesh.X[:, 1].min())
+    if bool(full) != (y_min < 0.0):
+        raise KimaValueError("full", f"the soil strip {'is the half strip y >= 0' if y_min >= 0.0 else 'is full'}"
+                             f" but full={bool(full)}: the tire's width must match the strip's")
     theta = {}
     if fine_ahead is not None:
         if d_theta is not None:
@@ -698,7 +707,7 @@ def rolling_tire(soil_mesh, soil_material, inflation, spec=None, gap=None, mass_
     if d_theta is not None:                 # the fine sector a whole number of d_theta: one angle all around
         dt = _pos("d_theta", d_theta)
         theta = dict(d_theta_fine=dt, d_theta_coarse=dt, fine_angle=dt * max(1, round(math.radians(32.0) / dt)))
-    tm = tire_mesh("3d", spec=spec, half_ring=False, half_width=True, inflation=p, **theta)
+    tm = tire_mesh("3d", spec=spec, half_ring=False, half_width=not full, inflation=p, **theta)
     if gap is None:
         gap = inflation_growth(p, spec, mass_scaling_dt) + CLEARANCE
     return append_tire(soil_mesh, [soil_material], tm, (0.0, 0.0, tm.geometry.outer_radius + _pos("gap", gap)))

@@ -1,19 +1,21 @@
 """The campaign behind the deformable-tire FE MF table (``solver/data/mf_fe_deformable*.csv``).
 
-The calibrated deformable tire rolls only at slip angle 0 (the 3-D half strip; docs/fe_rolling.md,
-"The MF loop"), so its sweep (``kima fe sweep --tire deformable --inflation ...``) gives the fx
-curve and the pure-rolling points of each (inflation, load) node, and no fy or mz. MF mode needs
-fy at every node (docs/mf.md), so :func:`assemble` completes each node with the **rigid wheel's**
-pure-cornering rows at the same load (the shipped ``mf_fe_identified_sweep.csv``: same soil, mesh
-and speed), the same at every pressure and marked ``tire_model = rigid`` row by row. Every row
-gets ``deflection_m`` = load / K_t(p) of ``Tire.bridgestone_10_00_20().at_pressure(p, load)``
-(the seed's Table 5.10 secant, to which the FE tire is calibrated, docs/fe_tire.md), so the
-table's total-penetration law has each pressure's tire deflection.
+The calibrated deformable tire's sweeps (``kima fe sweep --tire deformable --inflation ...``) give
+the fx curve and the pure-rolling points of each (inflation, load) node from its slip runs (3-D half
+strip) and, where they were run, the node's fy and mz from its own pure-cornering runs (slip 0 at a
+slip angle, the whole tire on the full strip; docs/fe_rolling.md, "The deformable tire's slip-angle
+runs"). MF mode needs fy at every node (docs/mf.md), so :func:`assemble` completes a node that has
+no cornering runs of its own with the **rigid wheel's** pure-cornering rows at the same load
+(``--cornering``, e.g. the shipped ``mf_fe_identified_sweep.csv``: same soil, mesh and speed), the
+same at every pressure and marked ``tire_model = rigid`` row by row. Every row gets
+``deflection_m`` = load / K_t(p) of ``Tire.bridgestone_10_00_20().at_pressure(p, load)`` (the
+seed's Table 5.10 secant, to which the FE tire is calibrated, docs/fe_tire.md), so the table's
+total-penetration law has each pressure's tire deflection.
 
 Shell::
 
     python -m solver.mf.fe_deformable DEFORMABLE_CAMPAIGN.csv [...] [--runs RUNS.csv ... [--accept-not-steady]] \\
-        --cornering solver/data/mf_fe_identified_sweep.csv --out sweep.csv [--header TEXT]
+        [--cornering solver/data/mf_fe_identified_sweep.csv] --out sweep.csv [--header TEXT]
     kima mf fit --source csv sweep.csv --label fe --out table.csv
 """
 
@@ -54,45 +56,68 @@ def _deflection(p_pa, load):
     return load / Tire.bridgestone_10_00_20().at_pressure(p_pa, load).Kt
 
 
-def assemble(deformable, cornering):
+def assemble(deformable, cornering=None):
     """Rows of the deformable table's campaign.
 
     Parameters
     ----------
     deformable : list of dict
-        Campaign rows of deformable-tire sweeps (``load_N, slip, slip_angle_deg = 0,
-        inflation_kPa, Fx_N, sinkage_m, ...``; ``status`` optional).
-    cornering : list of dict
-        Rigid-wheel rows; those at slip 0 and a slip angle != 0 whose load is a node load of
-        ``deformable`` are copied to every pressure.
+        Campaign rows of deformable-tire sweeps (``load_N, slip, slip_angle_deg, inflation_kPa,
+        Fx_N, Fy_N, Mz_Nm, sinkage_m, ...``; ``status`` optional): slip runs at slip angle 0 and
+        pure-cornering runs (slip 0, slip angle != 0).
+    cornering : list of dict, optional
+        Rigid-wheel rows; for each fx node without deformable cornering rows, those at slip 0
+        and a slip angle != 0 at the node's load are copied to its pressure. Needed only when such
+        a node exists.
 
     Returns
     -------
     list of dict
         In :data:`COLUMNS`, SI (inflation in kPa as in every campaign).
+
+    Raises
+    ------
+    KimaValueError
+        A combined-slip row (slip and slip angle both != 0; field ``slip_angle_deg``), no fx node
+        (``deformable``), a node with 1-2 cornering rows of its own (``deformable``: too few for the
+        fy fit, and a node is not completed half from the rigid wheel), or a node without its own
+        that ``cornering`` cannot complete (``cornering``).
     """
     out = []
     for i, r in enumerate(deformable):
         where = f"deformable row {i + 1}"
         row = {k: _num(r, k, where) for k in _NUM}
-        if row["slip_angle_deg"] != 0.0:
-            raise KimaValueError("slip_angle_deg", f"{where}: the deformable tire has no slip-angle runs")
+        if row["slip_angle_deg"] != 0.0 and row["slip"] != 0.0:
+            raise KimaValueError("slip_angle_deg", f"{where}: a combined-slip row (slip {row['slip']:g} at "
+                                 f"{row['slip_angle_deg']:g} deg); the table takes pure slip and pure cornering")
         row.update(tire_model="deformable", fe_status=r.get("status", r.get("fe_status", "ok")),
                    deflection_m=_deflection(row["inflation_kPa"] * 1e3, row["load_N"]))
         out.append(row)
     if not out:
         raise KimaValueError("deformable", "no deformable-tire rows")
+
+    def at(node, lateral):
+        return [q for q in out if (q["inflation_kPa"], q["load_N"]) == node
+                and (q["slip_angle_deg"] != 0.0) == lateral and (lateral or not q["towed"])]
+
     nodes = sorted({(r["inflation_kPa"], r["load_N"]) for r in out
-                    if sum(1 for q in out if (q["inflation_kPa"], q["load_N"]) == (r["inflation_kPa"], r["load_N"])
-                           and not q["towed"]) >= 4})
+                    if len(at((r["inflation_kPa"], r["load_N"]), False)) >= 4})
     if not nodes:
         raise KimaValueError("deformable", "no (inflation, load) with >= 4 slips (an fx node)")
-    side = [r for r in cornering if float(r["slip"]) == 0.0 and float(r["slip_angle_deg"]) != 0.0]
+    side = [r for r in (cornering or ()) if float(r["slip"]) == 0.0 and float(r["slip_angle_deg"]) != 0.0]
     for p, load in nodes:
+        own = at((p, load), True)
+        if len(own) >= 3:
+            continue                          # the tire's own cornering runs
+        if own:
+            raise KimaValueError("deformable", f"{p:g} kPa, {load:g} N: {len(own)} deformable pure-cornering "
+                                 "rows, need >= 3 (with the slip-0 row, the fy fit's 4 points), or none to take "
+                                 "the rigid wheel's")
         got = [r for r in side if float(r["load_N"]) == load]
         if len(got) < 3:
-            raise KimaValueError("cornering", f"load {load} N: {len(got)} rigid pure-cornering rows, need >= 3 "
-                                 "(with the slip-0 row, the fy fit's 4 points)")
+            raise KimaValueError("cornering", f"{p:g} kPa, load {load:g} N: no deformable cornering rows and "
+                                 f"{len(got)} rigid pure-cornering rows, need >= 3 (with the slip-0 row, the "
+                                 "fy fit's 4 points)")
         for j, r in enumerate(got):
             row = {k: _num(r, k, f"cornering row {j + 1}") for k in _NUM}
             row.update(inflation_kPa=p, tire_model="rigid", fe_status=r.get("status", r.get("fe_status", "ok")),
@@ -114,7 +139,7 @@ def write_campaign(rows, path, header=""):
 
 
 def main(argv=None):
-    """``python -m solver.mf.fe_deformable [CAMPAIGN ...] [--runs CSV ... [--accept-not-steady]] --cornering CSV
+    """``python -m solver.mf.fe_deformable [CAMPAIGN ...] [--runs CSV ... [--accept-not-steady]] [--cornering CSV]
     --out CSV [--header TEXT]``."""
     ap = argparse.ArgumentParser(prog="python -m solver.mf.fe_deformable", description=__doc__.splitlines()[0])
     ap.add_argument("deformable", nargs="*", help="campaign CSV(s) of kima fe sweep --tire deformable (--campaign)")
@@ -123,7 +148,9 @@ def main(argv=None):
                          "solver/data/mf_fe_deformable_runs.csv): the rows with status ok")
     ap.add_argument("--accept-not-steady", action="store_true",
                     help="with --runs: also the not_steady rows (each keeps its status in fe_status)")
-    ap.add_argument("--cornering", required=True, help="rigid-wheel campaign with pure-cornering rows")
+    ap.add_argument("--cornering", default=None,
+                    help="rigid-wheel campaign with pure-cornering rows, for the nodes without the deformable "
+                         "tire's own")
     ap.add_argument("--out", required=True, help="campaign CSV to write")
     ap.add_argument("--header", default="", help="header text (# lines)")
     a = ap.parse_args(argv)
@@ -143,7 +170,7 @@ def main(argv=None):
                     raise KimaFileError(f"{f}: row {i + 1} is not a deformable-tire run record (columns tire_model "
                                         f"= deformable and status needed, got {r.get('tire_model')!r})")
             rows += [r for r in recs if r["status"] in keep]
-        out = assemble(rows, read_commented_csv(a.cornering))
+        out = assemble(rows, read_commented_csv(a.cornering) if a.cornering else None)
     except (KimaError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -258,6 +258,38 @@ def test_deformable_runs_physics():
 
 
 
+DEF_LAT = DATA_DIR / "mf_fe_deformable_lateral_runs.csv"
+
+
+def test_deformable_lateral_runs_physics():
+    """The calibrated deformable tire's pure-cornering runs (the whole tire on the full strip; the
+    sweep's record): every row deformable at its modelled pressure at slip 0, the load carried; the
+    lateral force opposes the lateral slip (alpha > 0 gives Fy < 0, docs/design.md section 2) and
+    grows with the angle at each (load, pressure); the power the wheel takes, -My omega - Fx v -
+    Fy v tan(alpha), is > 0 in every run (only dissipation); the tire sinks deeper as the angle grows
+    (the lateral bulldozing; docs/fe_rolling.md, "The deformable tire's slip-angle runs")."""
+    rows = _rows(DEF_LAT)
+    assert rows and {r["tire_model"] for r in rows} == {"deformable"}
+    assert {float(r["inflation_kPa"]) for r in rows} == {500.0, 700.0}
+    assert "kima fe sweep --tire deformable" in DEF_LAT.read_text()
+    curves, sinks = {}, {}
+    for r in rows:
+        load, a, fx, fy, my = (float(r[k]) for k in ("load_N", "slip_angle_deg", "Fx_N", "Fy_N", "My_Nm"))
+        v = float(r["speed_mps"])
+        assert float(r["slip"]) == 0.0 and a > 0.0, r
+        assert r["status"] in ("ok", "not_steady") and abs(float(r["Fz_N"]) - load) <= 0.05 * load, r
+        assert fy < 0.0, r
+        omega = v / R                                   # seed eq. 4.22 at slip 0
+        assert -my * omega - fx * v - fy * v * math.tan(math.radians(a)) > 0.0, r
+        curves.setdefault((load, float(r["inflation_kPa"])), {})[a] = fy
+        sinks.setdefault((load, float(r["inflation_kPa"])), {})[a] = float(r["sinkage_m"])
+    for node, fy in curves.items():
+        s = sorted(fy)
+        assert len(s) >= 6 and all(fy[a] > fy[b] for a, b in zip(s, s[1:])), (node, fy)
+        z = sinks[node]
+        assert all(z[a] < z[b] for a, b in zip(s, s[1:])), (node, z)
+
+
 DEF_TABLE = DATA_DIR / "mf_fe_deformable.csv"
 DEF_SWEEP = DATA_DIR / "mf_fe_deformable_sweep.csv"
 
@@ -267,7 +299,8 @@ def test_deformable_table_follows_its_runs_at_each_pressure():
     made from the shipped runs (provenance), fx fitted to >= 8 slips (more points than its 7
     coefficients) with its slope B C D identified (finite interval); evaluated at each pressure (the
     kernels of MF mode) it misses every FE run of the record (the sweep's --out, an independent file
-    from the campaign the fit read) by at most the fit's stated max_abs, with nothing clamped."""
+    from the campaign the fit read) by at most the fit's stated max_abs, with nothing clamped: Fx
+    against the slip runs, Fy and Mz against the tire's own pure-cornering runs."""
     table = load_table(DEF_TABLE)
     assert not table.missing and table.source == "fe"
     assert "mf_fe_deformable_sweep.csv" in DEF_TABLE.read_text()
@@ -290,6 +323,24 @@ def test_deformable_table_follows_its_runs_at_each_pressure():
         assert np.max(np.abs(res.Fx / 20e3 - y)) <= rec["max_abs"] * (1 + 1e-6) + 1e-12, p
         n += len(sel)
     assert n == 20
+    # fy and mz are the tire's own (its pure-cornering runs, not the rigid wheel's), per pressure
+    assert "mf_fe_deformable_lateral_runs.csv" in DEF_SWEEP.read_text()
+    assert {r["tire_model"] for r in _rows(DEF_SWEEP)} == {"deformable"}
+    lat = [r for r in _rows(DEF_LAT) if float(r["load_N"]) == 20e3]
+    n = 0
+    for q, ch in (("fy", "Fy_N"), ("mz", "Mz_Nm")):
+        for rec in (r for r in table.records if r["quantity"] == q):
+            p = rec["inflation_Pa"]
+            sel = [r for r in lat if float(r["inflation_kPa"]) * 1e3 == p]
+            assert len(sel) >= 6
+            a = np.radians([float(r["slip_angle_deg"]) for r in sel])
+            y = np.array([float(r[ch]) for r in sel]) / 20e3
+            res = evaluate(table, load=20e3, slip=0.0, slip_angle=a, inflation=p)
+            assert not np.any(res.clamped)
+            got = (res.Fy if q == "fy" else res.Mz) / 20e3
+            assert np.max(np.abs(got - y)) <= rec["max_abs"] * (1 + 1e-6) + 1e-12, (q, p)
+            n += len(sel)
+    assert n == 2 * 14
 
 
 def test_deformable_table_runs_in_the_fmu_mode_2_at_its_pressures(fmu, tmp_path):

@@ -8,7 +8,8 @@ operating points and returns one row per point with the difference; docs/fe_roll
 ("The MF loop") shows the result for the shipped ``solver/data/mf_fe_identified.csv``.
 
 Shell: ``python -m solver.mf.fe_compare TABLE.csv --out diff.csv [--plot diff.png] [--per-pressure]
-[--label TEXT] [--runs SWEEP.csv]`` (``--runs``: FE runs drawn as points on the Fx panel) (``--per-pressure``: each seed row read at its own inflation, for a table with
+[--label TEXT] [--runs SWEEP.csv ...]`` (``--runs``: FE runs drawn as points, slip runs on the Fx panel and
+pure-cornering runs on the Fy panel) (``--per-pressure``: each seed row read at its own inflation, for a table with
 500 and 700 kPa nodes such as ``solver/data/mf_fe_deformable.csv``).
 """
 
@@ -69,44 +70,50 @@ def _plot(rows, path, label="rigid wheel", per_pressure=False, runs=()):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for ax, ch, xk, xl in ((axes[0], "Fx_N", "slip", "slip [-]"),
-                           (axes[1], "Fy_N", "slip_angle_deg", "slip angle [deg]")):
+    fig, grid = plt.subplots(2, 2, figsize=(12, 6.6), gridspec_kw=dict(height_ratios=[3.0, 0.95]))
+    axes = grid[0]
+    for ax, leg, ch, xk, xl in ((axes[0], grid[1, 0], "Fx_N", "slip", "slip [-]"),
+                                (axes[1], grid[1, 1], "Fy_N", "slip_angle_deg", "slip angle [deg]")):
         keys = sorted({(r["load_N"], r["inflation_kPa"]) for r in rows if r["channel"] == ch})
         for i, (ld, p) in enumerate(keys):
             sel = sorted((r for r in rows if r["channel"] == ch and r["load_N"] == ld
                           and r["inflation_kPa"] == p), key=lambda r: r[xk])
             x = [r[xk] for r in sel]
             ax.plot(x, [r["seed_N"] / 1e3 for r in sel], "--", color=f"C{i}",
-                    label=f"seed FE {ld / 1e3:.0f} kN, {p:.0f} kPa")
+                    label=f"seed {ld / 1e3:.0f} kN, {p:.0f} kPa")
         if per_pressure:                  # the table read at each seed row's own pressure
             for i, (ld, p) in enumerate(keys):
                 sel = sorted((r for r in rows if r["channel"] == ch and r["load_N"] == ld
                               and r["inflation_kPa"] == p), key=lambda r: r[xk])
+                clamped = " (clamped: no node)" if any(r["clamped"] for r in sel) else ""
                 ax.plot([r[xk] for r in sel], [r["table_N"] / 1e3 for r in sel], "-", color=f"C{i}", lw=1.8,
-                        label=f"this FE table, {label}, {ld / 1e3:.0f} kN, {p:.0f} kPa")
+                        label=f"table {ld / 1e3:.0f} kN, {p:.0f} kPa{clamped}")
         else:
             for j, ld in enumerate(sorted({k[0] for k in keys})):
                 sel = sorted((r for r in rows if r["channel"] == ch and r["load_N"] == ld
                               and r["inflation_kPa"] == keys[0][1]), key=lambda r: r[xk])
                 ax.plot([r[xk] for r in sel], [r["table_N"] / 1e3 for r in sel], "-", color="k",
-                        lw=2 - j * 0.8, label=f"this FE table, {label}, {ld / 1e3:.0f} kN")
-        if ch == "Fx_N":                  # FE runs as points (e.g. the deformable tire's, by pressure)
-            keys_r = sorted({(float(r["load_N"]), float(r["inflation_kPa"])) for r in runs})
-            for j, (ld, p) in enumerate(keys_r):
-                sel = sorted((r for r in runs if (float(r["load_N"]), float(r["inflation_kPa"])) == (ld, p)),
-                             key=lambda r: float(r["slip"]))
-                i = keys.index((ld, p)) if (ld, p) in keys else len(keys) + j
-                ax.plot([float(r["slip"]) for r in sel], [float(r["Fx_N"]) / 1e3 for r in sel], "o", color=f"C{i}",
-                        mec="k", ms=6, label=f"FE run, {sel[0].get('tire_model', '')} tire, {ld / 1e3:.0f} kN, {p:.0f} kPa")
+                        lw=2 - j * 0.8, label=f"table {ld / 1e3:.0f} kN")
+        # FE runs as points (e.g. the deformable tire's, by pressure): slip runs on the Fx panel,
+        # pure-cornering runs on the Fy panel
+        mine = [r for r in runs if (float(r["slip_angle_deg"]) == 0.0) == (ch == "Fx_N")
+                and (ch == "Fx_N" or float(r["slip"]) == 0.0)]
+        keys_r = sorted({(float(r["load_N"]), float(r["inflation_kPa"])) for r in mine})
+        for j, (ld, p) in enumerate(keys_r):
+            sel = sorted((r for r in mine if (float(r["load_N"]), float(r["inflation_kPa"])) == (ld, p)),
+                         key=lambda r: float(r[xk]))
+            i = keys.index((ld, p)) if (ld, p) in keys else len(keys) + j
+            ax.plot([float(r[xk]) for r in sel], [float(r[ch]) / 1e3 for r in sel], "o", color=f"C{i}",
+                    mec="k", ms=6, label=f"FE run ({sel[0].get('tire_model', '')}) {ld / 1e3:.0f} kN, {p:.0f} kPa")
         ax.set_xlabel(xl)
         ax.set_ylabel(f"{ch[:2]} [kN]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6.5, loc="lower right" if ch == "Fx_N" else "upper right")
-    axes[0].set_title("Fx(slip): seed Table 5.11 vs this FE table", fontsize=10)
-    axes[1].set_title("Fy(slip angle): seed Table 5.12 vs this FE table", fontsize=10)
+        leg.axis("off")                   # the legend in its own panel below: no curve hidden
+        leg.legend(*ax.get_legend_handles_labels(), fontsize=7, loc="upper center", ncol=2, frameon=False)
+    axes[0].set_title(f"Fx(slip): seed Table 5.11 vs this FE table ({label})", fontsize=10)
+    axes[1].set_title(f"Fy(slip angle): seed Table 5.12 vs this FE table ({label})", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -120,9 +127,9 @@ def main(argv=None):
     ap.add_argument("--per-pressure", action="store_true",
                     help="read the table at each seed row's own inflation (a table with 500 and 700 kPa nodes)")
     ap.add_argument("--label", default="rigid wheel", help="legend label of the table's curves")
-    ap.add_argument("--runs", default=None,
-                    help="sweep CSV of FE runs (kima fe sweep) drawn as points on the Fx panel (e.g. "
-                         "solver/data/mf_fe_deformable_runs.csv)")
+    ap.add_argument("--runs", nargs="+", default=[], metavar="CSV",
+                    help="sweep CSVs of FE runs (kima fe sweep) drawn as points: slip runs on the Fx panel, "
+                         "pure-cornering runs on the Fy panel (e.g. solver/data/mf_fe_deformable_runs.csv)")
     a = ap.parse_args(argv)
     try:
         if not np.isfinite(a.inflation) or a.inflation <= 0:
@@ -132,8 +139,8 @@ def main(argv=None):
             raise KimaValueError("per_pressure", f"the table has one pressure {table.inflations} Pa; "
                                  "--per-pressure needs a pressure axis")
         rows = seed_differences(table, None if a.per_pressure else a.inflation)
-        runs = [r for r in read_commented_csv(a.runs) if r.get("Fx_N") and float(r["slip_angle_deg"]) == 0.0
-                and r.get("status") in ("ok", "not_steady")] if a.runs else ()
+        runs = [r for f in a.runs for r in read_commented_csv(f) if r.get("Fx_N")
+                and r.get("status") in ("ok", "not_steady")]
     except KimaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -400,3 +400,60 @@ def test_lateral_check_reproduces_the_tables_runs_and_its_physics():
         assert all(f < 0 for f in fy) and fy[1] < fy[0], (mesh, travel, fy)
         for r in runs:
             assert float(r["Fz_N"]) == pytest.approx(float(r["load_N"]), rel=0.02)
+
+
+# ---- combined slip (solver/data/mf_fe_combined*.csv) --------------------------------------------
+
+COMB_TABLE = DATA_DIR / "mf_fe_combined.csv"
+COMB_SWEEP = DATA_DIR / "mf_fe_combined_sweep.csv"
+COMB_HELD = DATA_DIR / "mf_fe_combined_held_out.csv"
+
+
+def test_combined_rows_are_combined_and_their_runs_repeat_the_identified_sweep():
+    """The fitted grid holds only combined rows (slip and slip angle both non-zero) of the rigid
+    wheel; the held-out sweep's pure-cornering runs (6 and 15 deg, the same settings) equal the
+    identified sweep's rows to every printed digit (the same code path, deterministic)."""
+    grid = _rows(COMB_SWEEP)
+    assert len(grid) == 24 and all(float(r["slip"]) != 0.0 and float(r["slip_angle_deg"]) != 0.0 for r in grid)
+    assert "# tire_model: rigid" in COMB_SWEEP.read_text()
+    ident = {(r["load_N"], float(r["slip_angle_deg"])): r for r in _rows(SWEEP)
+             if float(r["slip"]) == 0.0 and float(r["slip_angle_deg"]) != 0.0}
+    n = 0
+    for r in _rows(COMB_HELD):
+        if float(r["slip"]) == 0.0 and float(r["slip_angle_deg"]) != 0.0:
+            ref = ident[(r["load_N"], float(r["slip_angle_deg"]))]
+            assert all(r[k] == ref[k] for k in ("Fx_N", "Fy_N", "Mz_Nm", "Fz_N", "sinkage_m")), (r, ref)
+            n += 1
+    assert n == 4
+
+
+def test_combined_table_weighting_predicts_held_out_fx_better_than_none():
+    """mf_fe_combined.csv (provenance: the identified sweep plus the combined grid): its pure-slip
+    coefficients are the identified table's (the combined rows enter only the weighting), the
+    weighting is on at every node (wB1 != 0), so at pure slip both tables read the same; on the 8
+    held-out combined runs (slips and angles not in the grid) its Fx lies closer to the FE than
+    the identified table's (G = 1), by the RMS over the points (docs/fe_rolling.md, "Combined slip":
+    Fy is not, and is not asserted)."""
+    assert "mf_fe_combined_sweep.csv" in COMB_TABLE.read_text()
+    comb, ident = load_table(COMB_TABLE), load_table(TABLE)
+    key = lambda rec: (rec["quantity"], rec["load_N"])          # noqa: E731
+    ref = {key(rec): rec for rec in ident.records}
+    for rec in comb.records:
+        assert all(rec[k] == ref[key(rec)][k] for k in ("D", "C", "B", "E")), key(rec)
+        assert rec["wB1"] != 0.0 and ref[key(rec)]["wB1"] == 0.0, key(rec)
+    for ld in (20e3, 30e3):
+        a, b = (evaluate(t, load=ld, slip=np.array([-0.2, 0.0, 0.2]), slip_angle=0.0, inflation=700e3) for t in (comb, ident))
+        assert np.allclose(a.Fx, b.Fx, rtol=1e-12, atol=1e-9)
+    err = {"G": [], "1": []}
+    for r in _rows(COMB_HELD):
+        s, a = float(r["slip"]), math.radians(float(r["slip_angle_deg"]))
+        if s == 0.0 or a == 0.0:
+            continue
+        ld = float(r["load_N"])
+        for k, t in (("G", comb), ("1", ident)):
+            res = evaluate(t, load=ld, slip=s, slip_angle=a, inflation=700e3)
+            assert not np.any(res.clamped)
+            err[k].append((float(res.Fx) - float(r["Fx_N"])) / ld)
+    assert len(err["G"]) == 8
+    rms = {k: math.sqrt(sum(e * e for e in v) / len(v)) for k, v in err.items()}
+    assert rms["G"] < rms["1"], rms

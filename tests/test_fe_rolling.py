@@ -245,6 +245,29 @@ def test_sweep_rigid_pressure_column(fe_sweep):
     assert "not a modelled pressure" in text and "# tire_model: rigid" in text
 
 
+def test_combined_slip_cases_and_refusal(tmp_path, capsys):
+    """``combined``: every non-zero slip angle also at every non-zero slip (3-D full strip), the
+    pure rows as without it; ``kima fe sweep --combined`` without slip angles or a non-zero slip is
+    refused naming the field, nothing written."""
+    from solver.cli import main
+    from solver.fe.roll_sweep import sweep_cases
+
+    pure = sweep_cases([20e3], [-0.1, 0.0, 0.2], slip_angles_deg=[0.0, 5.0, 10.0], mesh="tiny")
+    both = sweep_cases([20e3], [-0.1, 0.0, 0.2], slip_angles_deg=[0.0, 5.0, 10.0], combined=True, mesh="tiny")
+    assert both[:len(pure) - 2] == pure[:len(pure) - 2]              # the pure-slip rows unchanged
+    comb = [c for c in both if c["slip"] != 0.0 and c.get("slip_angle", 0.0) != 0.0]
+    assert sorted((c["slip"], round(math.degrees(c["slip_angle"]), 9)) for c in comb) == \
+        [(-0.1, 5.0), (-0.1, 10.0), (0.2, 5.0), (0.2, 10.0)]
+    assert all(c["full"] and c["plane_strain"] is False for c in comb)
+    assert len(both) == len(pure) + len(comb)
+    base = ["fe", "sweep", "--loads", "20e3", "--mesh", "tiny", "--workers", "0", "--no-progress", "--combined",
+            "--out", str(tmp_path / "fe.csv")]
+    for extra in (["--slips", "0.1"], ["--slips", "0", "--slip-angles", "5"]):
+        assert main(base + extra) == 1
+        assert "combined" in capsys.readouterr().err
+    assert not (tmp_path / "fe.csv").exists()
+
+
 def test_sweep_impossible_load_row(tmp_path):
     """An impossible load ends its run with a clear status row; the other rows stay."""
     from solver.cli import main

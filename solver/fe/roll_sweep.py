@@ -4,7 +4,7 @@ A sweep is a grid over wheel load and longitudinal slip (towed rows with ``--tow
 and, per load, pure-cornering runs at slip angles (slip 0, the 3-D full strip: lateral
 runs are always 3-D), with the rigid wheel or (``tire="deformable"``) the calibrated
 deformable tire, subcycled, at each of the inflation pressures (longitudinal runs on the 3-D
-half strip only), one :func:`solver.fe.rolling.roll_task` per point on the FE module's Dask sweep
+half strip with the tire's half width, slip-angle runs with the whole tire), one :func:`solver.fe.rolling.roll_task` per point on the FE module's Dask sweep
 (:func:`solver.fe.sweep.run_sweep`: content-hash cache, resume, failures reported). The
 steady results are written in the gap/MF campaign columns (``docs/gap.md``, ``docs/mf.md``):
 ``load_N, slip, slip_angle_deg, inflation_kPa, speed_mps, towed, Fx_N, Fy_N, Mz_Nm, My_Nm,
@@ -51,13 +51,16 @@ RIGID_INFLATION_LABEL_KPA = Tire.bridgestone_10_00_20().inflation_pressure / 1e3
 DEFORMABLE_RUN = dict(deformable=True, subcycle="auto", tire_dt=MASS_SCALING_3D)
 
 
-def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), tire="rigid", inflations=None, **common):
+def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), tire="rigid", inflations=None, combined=False,
+                **common):
     """The grid of :func:`roll_task` inputs.
 
     Every load [N] with every slip [-] (and a towed run per load with ``towed``), on the
     model ``common`` chooses (plane strain or 3-D); and every load with every non-zero slip
     angle [deg] at slip 0 on the 3-D full strip (a slip-angle run has no symmetry plane;
-    seed ch. 5.5.6 runs them at free rolling, i = 0). ``common`` are further :func:`roll`
+    seed ch. 5.5.6 runs them at free rolling, i = 0). With ``combined`` every non-zero slip
+    angle also runs at every non-zero slip (combined slip, seed ch. 4.3.5; the grid the MF
+    fit's combined-slip weighting reads, docs/mf.md). ``common`` are further :func:`roll`
     arguments (JSON-able).
 
     ``tire="deformable"``: the calibrated deformable tire (:data:`DEFORMABLE_RUN`) at every
@@ -69,6 +72,9 @@ def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), tire="rigid", inf
     >>> c = sweep_cases([20e3], [0.0], slip_angles_deg=[5.0], plane_strain=True, mesh="tiny")
     >>> [(x["slip"], round(x.get("slip_angle", 0.0), 4), x["plane_strain"]) for x in c]
     [(0.0, 0.0, True), (0.0, 0.0873, False)]
+    >>> c = sweep_cases([20e3], [0.0, 0.1], slip_angles_deg=[5.0], combined=True, mesh="tiny")
+    >>> [(x["slip"], round(x.get("slip_angle", 0.0), 4)) for x in c]
+    [(0.0, 0.0), (0.1, 0.0), (0.0, 0.0873), (0.1, 0.0873)]
     >>> c = sweep_cases([20e3], [0.0, 0.1], tire="deformable", inflations=[500e3, 700e3], mesh="tiny")
     >>> [(x["inflation"], x["slip"], x["subcycle"]) for x in c]
     [(500000.0, 0.0, 'auto'), (500000.0, 0.1, 'auto'), (700000.0, 0.0, 'auto'), (700000.0, 0.1, 'auto')]
@@ -105,8 +111,9 @@ def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), tire="rigid", inf
                 a = check_finite("slip_angles_deg", a)
                 if a == 0.0:
                     continue                    # the pure-rolling point is the slip-0 row
-                cases.append(dict(node, load=float(ld), slip=0.0, slip_angle=math.radians(a), plane_strain=False,
-                                  full=True))
+                for s in [0.0] + ([float(x) for x in slips if x != 0.0] if combined else []):
+                    cases.append(dict(node, load=float(ld), slip=s, slip_angle=math.radians(a), plane_strain=False,
+                                      full=True))
     if not cases:
         raise KimaValueError("slips", "give at least one slip, slip angle or --towed")
     return cases
@@ -309,6 +316,8 @@ def register_rolling(subparsers):
     s.add_argument("--towed", action="store_true", help="add a towed run per load")
     s.add_argument("--slip-angles", type=float, nargs="*", default=[], metavar="DEG",
                    help="slip angles [deg] of pure-cornering runs per load (slip 0, 3-D full strip)")
+    s.add_argument("--combined", action="store_true",
+                   help="also every slip angle at every non-zero slip (combined slip; the MF fit's weighting grid)")
     s.add_argument("--tire", choices=TIRE_MODELS, default="rigid",
                    help="rigid wheel (default) or the calibrated deformable tire, subcycled (3-D; the half "
                         "strip for slips, the full strip and the whole tire for slip angles)")
@@ -395,7 +404,10 @@ def _cmd_sweep(a):
         if a.tire != "deformable":
             raise KimaValueError("tire_dt", "a tire step is for the deformable tire (--tire deformable)")
         kw["tire_dt"] = a.tire_dt
-    cases = sweep_cases(a.loads, a.slips, a.towed, a.slip_angles, tire=a.tire, inflations=a.inflation, **kw)
+    if a.combined and not (a.slip_angles and any(x != 0.0 for x in a.slips)):
+        raise KimaValueError("combined", "combined slip needs --slip-angles and a non-zero --slips")
+    cases = sweep_cases(a.loads, a.slips, a.towed, a.slip_angles, tire=a.tire, inflations=a.inflation,
+                        combined=a.combined, **kw)
     st = ("ok", "not_steady") if a.accept_not_steady else ("ok",)
     rows, res = rolling_sweep(cases, a.out, a.cache, a.workers, a.scheduler, progress=not a.no_progress,
                               campaign=a.campaign, campaign_statuses=st)

@@ -259,19 +259,21 @@ def test_deformable_runs_physics():
 
 
 DEF_LAT = DATA_DIR / "mf_fe_deformable_lateral_runs.csv"
+DEF_LAT_30 = DATA_DIR / "mf_fe_deformable_lateral_runs_30kN.csv"
 
 
 def test_deformable_lateral_runs_physics():
     """The calibrated deformable tire's pure-cornering runs (the whole tire on the full strip; the
-    sweep's record): every row deformable at its modelled pressure at slip 0, the load carried; the
+    sweep's records at 20 and 30 kN): every row deformable at its modelled pressure at slip 0, the load carried; the
     lateral force opposes the lateral slip (alpha > 0 gives Fy < 0, docs/design.md section 2) and
     grows with the angle at each (load, pressure); the power the wheel takes, -My omega - Fx v -
     Fy v tan(alpha), is > 0 in every run (only dissipation); the tire sinks deeper as the angle grows
     (the lateral bulldozing; docs/fe_rolling.md, "The deformable tire's slip-angle runs")."""
-    rows = _rows(DEF_LAT)
+    rows = _rows(DEF_LAT) + _rows(DEF_LAT_30)
     assert rows and {r["tire_model"] for r in rows} == {"deformable"}
     assert {float(r["inflation_kPa"]) for r in rows} == {500.0, 700.0}
-    assert "kima fe sweep --tire deformable" in DEF_LAT.read_text()
+    assert {float(r["load_N"]) for r in rows} == {20e3, 30e3}
+    assert all("kima fe sweep --tire deformable" in f.read_text() for f in (DEF_LAT, DEF_LAT_30))
     curves, sinks = {}, {}
     for r in rows:
         load, a, fx, fy, my = (float(r[k]) for k in ("load_N", "slip_angle_deg", "Fx_N", "Fy_N", "My_Nm"))
@@ -283,11 +285,15 @@ def test_deformable_lateral_runs_physics():
         assert -my * omega - fx * v - fy * v * math.tan(math.radians(a)) > 0.0, r
         curves.setdefault((load, float(r["inflation_kPa"])), {})[a] = fy
         sinks.setdefault((load, float(r["inflation_kPa"])), {})[a] = float(r["sinkage_m"])
+    assert len(curves) == 4
     for node, fy in curves.items():
         s = sorted(fy)
         assert len(s) >= 6 and all(fy[a] > fy[b] for a, b in zip(s, s[1:])), (node, fy)
         z = sinks[node]
         assert all(z[a] < z[b] for a, b in zip(s, s[1:])), (node, z)
+    for p in (500.0, 700.0):                            # the heavier load sinks deeper and pushes harder
+        for a in curves[(20e3, p)]:
+            assert curves[(30e3, p)][a] < curves[(20e3, p)][a] and sinks[(30e3, p)][a] > sinks[(20e3, p)][a]
 
 
 DEF_TABLE = DATA_DIR / "mf_fe_deformable.csv"

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from solver.errors import KimaImpossibleError
+from solver.errors import KimaImpossibleError, KimaValueError
 from solver.fe.rolling import LUG_DEFAULTS, roll, spin_rate, steady_state
 from solver.model import Tire
 
@@ -260,6 +260,9 @@ def test_combined_slip_cases_and_refusal(tmp_path, capsys):
         [(-0.1, 5.0), (-0.1, 10.0), (0.2, 5.0), (0.2, 10.0)]
     assert all(c["full"] and c["plane_strain"] is False for c in comb)
     assert len(both) == len(pure) + len(comb)
+    with pytest.raises(KimaValueError) as e:                          # the API refuses as the CLI does
+        sweep_cases([20e3], [0.0], slip_angles_deg=[5.0], combined=True)
+    assert e.value.field == "combined"
     base = ["fe", "sweep", "--loads", "20e3", "--mesh", "tiny", "--workers", "0", "--no-progress", "--combined",
             "--out", str(tmp_path / "fe.csv")]
     for extra in (["--slips", "0.1"], ["--slips", "0", "--slip-angles", "5"]):

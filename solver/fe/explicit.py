@@ -57,7 +57,7 @@ from .mesh import Mesh
 
 __all__ = ["ExplicitSettings", "FEModel", "FEResult", "run", "require_unscaled",
            "nodal_update", "default_threads", "DOFS", "Subcycle", "rescale_factors",
-           "MASS_SCALE_MAX", "RESCALE_RTOL", "hourglass_tangent_arg"]
+           "MASS_SCALE_MAX", "RESCALE_RTOL", "hourglass_tangent_arg", "add_hourglass_tangent_option"]
 
 #: degree-of-freedom names and indices
 DOFS = {"x": 0, "y": 1, "z": 2}
@@ -156,6 +156,15 @@ def hourglass_tangent_arg(value, name="hourglass_tangent"):
     0.1
     """
     return _num(name, value, lo=0.0, hi=1.0, lo_open=True)
+
+
+def add_hourglass_tangent_option(parser):
+    """Add the ``--hourglass-tangent FLOOR`` option of the FE commands to an argparse ``parser``
+    (its value checked by :func:`hourglass_tangent_arg` when the command runs)."""
+    parser.add_argument("--hourglass-tangent", type=float, default=None, metavar="FLOOR",
+                        help="tangent-scaled hourglass stiffness of the soil with this floor in (0, 1], e.g. 0.1 "
+                             "(docs/fe.md \"Tangent-scaled hourglass stiffness\"; default off: scaled with the "
+                             "elastic modulus)")
 
 
 def _num(name, value, lo=None, hi=None, lo_open=False, allow_inf=False):

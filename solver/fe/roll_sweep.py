@@ -26,7 +26,7 @@ from pathlib import Path
 
 from ..errors import KimaImpossibleError, KimaValueError
 from ..model import Tire, check_finite
-from .explicit import hourglass_tangent_arg
+from .explicit import add_hourglass_tangent_option, hourglass_tangent_arg
 from .rolling import FLOWS, MESH_PRESETS, check_slip_angle, roll, roll_task, spin_rate
 from .sweep import atomic_write, run_sweep
 from .tire import MASS_SCALING_3D
@@ -60,7 +60,8 @@ def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), tire="rigid", inf
     angle [deg] at slip 0 on the 3-D full strip (a slip-angle run has no symmetry plane;
     seed ch. 5.5.6 runs them at free rolling, i = 0). With ``combined`` every non-zero slip
     angle also runs at every non-zero slip (combined slip, seed ch. 4.3.5; the grid the MF
-    fit's combined-slip weighting reads, docs/mf.md). ``common`` are further :func:`roll`
+    fit's combined-slip weighting reads, docs/mf.md; refused, naming ``combined``, without a
+    non-zero slip angle and slip). ``common`` are further :func:`roll`
     arguments (JSON-able).
 
     ``tire="deformable"``: the calibrated deformable tire (:data:`DEFORMABLE_RUN`) at every
@@ -81,6 +82,9 @@ def sweep_cases(loads, slips, towed=False, slip_angles_deg=(), tire="rigid", inf
     """
     if not loads:
         raise KimaValueError("loads", "give at least one load")
+    if combined and not (any(x != 0.0 for x in slip_angles_deg) and any(x != 0.0 for x in slips)):
+        raise KimaValueError("combined", "combined slip needs a non-zero slip angle and a non-zero slip "
+                             "(--slip-angles, --slips)")
     if tire not in TIRE_MODELS:
         raise KimaValueError("tire", f"must be one of {TIRE_MODELS}, got {tire!r}")
     if tire == "rigid":
@@ -273,10 +277,7 @@ def _common(p):
                    help="half-cosine ramp of the load [s] (default 0.25)")
     p.add_argument("--ramp-time", type=float, default=0.2, metavar="S",
                    help="half-cosine ramp of the speed after the load [s] (default 0.2)")
-    p.add_argument("--hourglass-tangent", type=float, default=None, metavar="FLOOR",
-                   help="tangent-scaled hourglass stiffness of the soil with this floor in (0, 1], e.g. 0.1 "
-                        "(docs/fe.md \"Tangent-scaled hourglass stiffness\"; default off: scaled with the elastic "
-                        "modulus)")
+    add_hourglass_tangent_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -404,8 +405,6 @@ def _cmd_sweep(a):
         if a.tire != "deformable":
             raise KimaValueError("tire_dt", "a tire step is for the deformable tire (--tire deformable)")
         kw["tire_dt"] = a.tire_dt
-    if a.combined and not (a.slip_angles and any(x != 0.0 for x in a.slips)):
-        raise KimaValueError("combined", "combined slip needs --slip-angles and a non-zero --slips")
     cases = sweep_cases(a.loads, a.slips, a.towed, a.slip_angles, tire=a.tire, inflations=a.inflation,
                         combined=a.combined, **kw)
     st = ("ok", "not_steady") if a.accept_not_steady else ("ok",)

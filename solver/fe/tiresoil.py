@@ -27,7 +27,7 @@ from .._io import read_commented_csv
 from ..errors import KimaImpossibleError, KimaValueError
 from ..model import check_finite
 from .contact import Motion, Plate, RigidBody, SurfaceContact, _pos, check_penalty_floor
-from .explicit import ExplicitSettings, FEModel, run
+from .explicit import ExplicitSettings, FEModel, add_hourglass_tangent_option, run
 from .mesh import Mesh, box_mesh, graded_axis
 from .rolling import MESH_PRESETS
 from .substep import lowest
@@ -1001,10 +1001,7 @@ def register_tiresoil(sub):
                         "[Pa/m], or 'stable' (the largest the steps allow); default none: the soft tread foundation's "
                         "own, with which tread and soil overlap by 10-30 mm (docs/fe_rolling.md \"The tread-soil "
                         "penalty\")")
-    p.add_argument("--hourglass-tangent", type=float, default=None, metavar="FLOOR",
-                   help="tangent-scaled hourglass stiffness of the soil with this floor in (0, 1], e.g. 0.1 "
-                        "(docs/fe.md \"Tangent-scaled hourglass stiffness\"; default off: scaled with the elastic "
-                        "modulus)")
+    add_hourglass_tangent_option(p)
     p.add_argument("--sinking-h-soil", type=float, default=0.025, metavar="M",
                    help="static sinking: soil element size under the tire [m] (default 0.025; docs/fe_contact.md "
                         "\"3-D static sinking\")")

@@ -100,8 +100,7 @@ def assemble(deformable, cornering=None):
         return [q for q in out if (q["inflation_kPa"], q["load_N"]) == node
                 and (q["slip_angle_deg"] != 0.0) == lateral and (lateral or not q["towed"])]
 
-    nodes = sorted({(r["inflation_kPa"], r["load_N"]) for r in out
-                    if len(at((r["inflation_kPa"], r["load_N"]), False)) >= 4})
+    nodes = sorted(n for n in {(r["inflation_kPa"], r["load_N"]) for r in out} if len(at(n, False)) >= 4)
     if not nodes:
         raise KimaValueError("deformable", "no (inflation, load) with >= 4 slips (an fx node)")
     side = [r for r in (cornering or ()) if float(r["slip"]) == 0.0 and float(r["slip_angle_deg"]) != 0.0]

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from .._jit import njit
-from .material import (NHARD, _ALPHA, _COSB, _CC, _D, _ECUT, _EPS0, _FLOW, _G, _H0, _KB, _KFLOW,
+from .material import (NHARD, _ALPHA, _COSB, _CC, _D, _ECUT, _EPS0, _FLOW, _G, _H0, _KB, _KFLOW, _LODE,
                        _NH, _R, _S_BRANCH, _S_DISS, _S_EQDEV, _S_EVOL, _S_ITER, _S_PB, _SINB, _SPSI,
                        _TANB, _TANPSI, _TCF, _TCUT, _det3, _elastic_trial)
 
@@ -367,5 +367,7 @@ def _mdpc_update(props, sig, state, deps, F):
 @njit
 def update_stress_ref(props, sig, state, deps, F, dt):
     """The reference MDPC update (same arguments as :func:`solver.fe.material.update_stress`;
-    MDPC rows only)."""
+    MDPC rows with the seed's deviatoric section (eq. 5.8) only)."""
+    if props[_LODE] != 0.0:
+        raise ValueError("the reference update has only the seed's Lode-angle section (lode_form 'seed')")
     _mdpc_update(props, sig, state, deps, F)

@@ -28,7 +28,8 @@ Property row (index: meaning):
 7     (cap) tan(beta), beta the friction angle of the shear surface
 8     (cap) cap eccentricity R [-]
 9     (cap) transition surface parameter alpha [-]
-10    (cap) flow stress ratio K [-] (seed eq. 5.8, 0.778 <= K <= 1)
+10    (cap) flow stress ratio K [-]: strength in triaxial extension / compression (seed eq. 5.8:
+      0.778 <= K <= 1; Willam-Warnke form: 0.5 <= K <= 1)
 11    (cap) initial volumetric plastic strain eps_vol^pl|0 [-]
 12    (cap) tension cut-off T [Pa]: p >= -T (T = d / tan(beta): the apex)
 13    (cap) flow rule: 0 Abaqus (associated on the cap, elliptic
@@ -46,7 +47,10 @@ Property row (index: meaning):
 65    (cap) tan(psi) / tan(beta) (the transition potential's p-scaling)
 66..69  (cap) derived constants of the kernels: cos(beta), sin(beta),
       c = 1 + alpha - alpha / cos(beta), 1 - alpha / cos(beta)
-70, 71  reserved (0)
+70    (cap) form of the deviatoric (Lode-angle) section, :data:`LODE_FORMS`: 0 seed eq. 5.8
+      (Abaqus' third-invariant form), 1 Willam-Warnke's elliptic form (convex down to K = 1/2,
+      so a Mohr-Coulomb section can be matched on both meridians)
+71    reserved (0)
 ====  ==================================================================
 
 State vector (index: meaning): 0 plastic dissipation per unit reference
@@ -106,7 +110,11 @@ _X0 = _H0 + 2 * NHARD
 #: property row (the element kernel's tangent-scaled hourglass control reads them, solver/fe/element.py)
 PROP_KIND, PROP_BULK, PROP_SHEAR = _KIND, _KB, _G
 _TANPSI, _ECUT, _SPSI, _COSB, _SINB, _CC, _TCF = (_X0, _X0 + 1, _X0 + 2, _X0 + 3, _X0 + 4, _X0 + 5, _X0 + 6)
+_LODE = _X0 + 7
 _S_DISS, _S_EVOL, _S_BRANCH, _S_EQDEV, _S_PB, _S_ITER = 0, 1, 2, 3, 4, 5
+#: deviatoric-section codes (props[70]) and the lowest flow stress ratio K each keeps convex
+LODE_FORMS = {"seed": 0, "willam_warnke": 1}
+LODE_K_MIN = {"seed": 0.778, "willam_warnke": 0.5}
 #: flow-rule codes (props[13])
 FLOW_CODES = {"abaqus": 0, "associated": 1, "dilatancy": 2}
 #: "no dilatancy cut-off" as stored in props[64]
@@ -229,7 +237,7 @@ def _cord_stress(props, sig, F):
 # ---------------------------------------------------------------------------
 # positions in the constants tuple c
 _CKB, _CG, _CD, _CTB, _CR, _CAL, _CKF, _CEPS0, _CTCUT, _CFLOW = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
-_CTPSI, _CECUT, _CSPSI, _CCOSB, _CSINB, _CCC, _CTCF, _CRD, _CDEN = 10, 11, 12, 13, 14, 15, 16, 17, 18
+_CTPSI, _CECUT, _CSPSI, _CCOSB, _CSINB, _CCC, _CTCF, _CRD, _CDEN, _CLODE = 10, 11, 12, 13, 14, 15, 16, 17, 18, 19
 
 
 @kjit(inline="always")
@@ -238,7 +246,7 @@ def _consts(props):
     r = props[_R]
     return (props[_KB], props[_G], props[_D], props[_TANB], r, props[_ALPHA], props[_KFLOW], props[_EPS0],
             props[_TCUT], props[_FLOW], props[_TANPSI], props[_ECUT], props[_SPSI], props[_COSB],
-            props[_SINB], props[_CC], props[_TCF], r * props[_D], 1.0 + r * props[_TANB])
+            props[_SINB], props[_CC], props[_TCF], r * props[_D], 1.0 + r * props[_TANB], props[_LODE])
 
 
 @kjit
@@ -297,8 +305,14 @@ def _cap_pa(props, kap):
 
 
 @kjit(inline="always")
-def _lode_factor(kf, s0, s1, s2, s3, s4, s5, q):
-    """g = t / q of seed eq. 5.8 with r^3 = 27/2 det(S) (r the third deviatoric invariant); kf = K."""
+def _lode_factor(kf, form, s0, s1, s2, s3, s4, s5, q):
+    """g = t / q [-] at the deviator s [Pa] (Mises stress q [Pa]): the deviatoric section of the shear
+    surface, t = q in triaxial compression and t = q / K in triaxial extension (kf = K).
+
+    ``form`` 0: seed eq. 5.8 with (r/q)^3 = 27/2 det(s) / q^3 (r the third deviatoric invariant);
+    1: Willam-Warnke's elliptic section, g = r_c / r(theta) with the Lode angle theta from the
+    extension meridian, cos(3 theta) = (r/q)^3 (docs/fe_materials.md, "The Lode-angle section").
+    """
     if kf == 1.0 or q <= 0.0:
         return 1.0
     det = (s0 * s1 * s2 + 2.0 * s3 * s4 * s5 - s0 * s4 * s4 - s1 * s5 * s5 - s2 * s3 * s3)
@@ -307,7 +321,15 @@ def _lode_factor(kf, s0, s1, s2, s3, s4, s5, q):
         xi = 1.0
     elif xi < -1.0:
         xi = -1.0
-    return 0.5 * (1.0 + 1.0 / kf - (1.0 - 1.0 / kf) * xi)  # seed eq. 5.8
+    if form == 0.0:
+        return 0.5 * (1.0 + 1.0 / kf - (1.0 - 1.0 / kf) * xi)  # seed eq. 5.8
+    # Willam-Warnke: r / r_c = (2 (1-e^2) cos th + (2e-1) sqrt(4 (1-e^2) cos^2 th + 5e^2 - 4e))
+    #                          / (4 (1-e^2) cos^2 th + (1-2e)^2),  e = K, cos 3 th = xi
+    c1 = math.cos(math.acos(xi) / 3.0)
+    a = 1.0 - kf * kf
+    w = 4.0 * a * c1 * c1
+    rr = (2.0 * a * c1 + (2.0 * kf - 1.0) * math.sqrt(w + 5.0 * kf * kf - 4.0 * kf)) / (w + (1.0 - 2.0 * kf) ** 2)
+    return 1.0 / rr
 
 
 @kjit(inline="always")
@@ -619,7 +641,7 @@ def _mdpc_update(props, sig, state, deps, F):
     s4 = sig[4]
     s5 = sig[5]
     q_tr = math.sqrt(1.5 * (s0 * s0 + s1 * s1 + s2 * s2 + 2.0 * (s3 * s3 + s4 * s4 + s5 * s5)))
-    g = _lode_factor(c[_CKF], s0, s1, s2, s3, s4, s5, q_tr)
+    g = _lode_factor(c[_CKF], c[_CLODE], s0, s1, s2, s3, s4, s5, q_tr)
     t_tr = g * q_tr
     kap_n = state[_S_EVOL]
     i_n = _hseg(props, eps0 + kap_n, 0)
@@ -1193,7 +1215,7 @@ def neo_hookean_cords(C10, D1, rho, cords, compression=0.0, name="neo_hookean_co
 
 def mdpc(E, nu, rho, cohesion, beta, R, alpha, hardening_strain, hardening_pb, K=1.0,
          eps_vol0=0.0, tension_cutoff=None, flow="abaqus", dilatancy_angle=None, dilatancy_cutoff=None,
-         name="mdpc"):
+         lode_form="seed", name="mdpc"):
     """Modified Drucker-Prager/Cap soil (seed eqs. 5.6-5.11), validated.
 
     Parameters
@@ -1218,7 +1240,9 @@ def mdpc(E, nu, rho, cohesion, beta, R, alpha, hardening_strain, hardening_pb, K
         Hydrostatic compression yield stresses p_b at those strains [Pa],
         non-decreasing, p_b > R d.  Constant outside the table.
     K : float
-        Flow stress ratio of seed eq. 5.8 [-], in [0.778, 1].
+        Flow stress ratio [-]: the shear surface's strength in triaxial extension over that in
+        triaxial compression; in [0.778, 1] with ``lode_form="seed"`` (seed eq. 5.8), in [0.5, 1]
+        with ``"willam_warnke"`` (the ranges where the section is convex).
     eps_vol0 : float
         Initial volumetric plastic strain (initial cap position) [-].
     tension_cutoff : float, optional
@@ -1240,6 +1264,10 @@ def mdpc(E, nu, rho, cohesion, beta, R, alpha, hardening_strain, hardening_pb, K
         only while the run's volumetric plastic strain is above -eps_dil
         (compaction positive); beyond it the shear flow is isochoric.
         Required for (and only taken with) ``flow="dilatancy"``.
+    lode_form : str
+        Deviatoric section of the shear surface, a key of :data:`LODE_FORMS`: ``"seed"``
+        (seed eq. 5.8) or ``"willam_warnke"`` (elliptic; with K = (3 - sin phi) / (3 + sin phi) it
+        meets a Mohr-Coulomb hexagon of friction angle phi on both meridians).
     name : str
 
     Returns
@@ -1261,8 +1289,11 @@ def mdpc(E, nu, rho, cohesion, beta, R, alpha, hardening_strain, hardening_pb, K
         raise KimaValueError("R", f"cap eccentricity must be > 0, got {R}")
     if alpha <= 0.0 or 1.0 + alpha - alpha / math.cos(beta) <= 0.0:
         raise KimaValueError("alpha", f"must be > 0 with 1 + alpha - alpha/cos(beta) > 0, got {alpha}")
-    if not 0.778 <= K <= 1.0:
-        raise KimaValueError("K", f"flow stress ratio must be in [0.778, 1] (convex surface), got {K}")
+    if lode_form not in LODE_FORMS:
+        raise KimaValueError("lode_form", f"must be one of {sorted(LODE_FORMS)}, got {lode_form!r}")
+    if not LODE_K_MIN[lode_form] <= K <= 1.0:
+        raise KimaValueError("K", f"flow stress ratio must be in [{LODE_K_MIN[lode_form]}, 1] (convex "
+                                  f"{lode_form!r} section), got {K}")
     tb = math.tan(beta)
     if tension_cutoff is None:
         tcut = d / tb
@@ -1311,6 +1342,7 @@ def mdpc(E, nu, rho, cohesion, beta, R, alpha, hardening_strain, hardening_pb, K
     props[_H0:_H0 + len(es)] = es
     props[_H0 + NHARD:_H0 + NHARD + len(ps)] = ps
     props[_TANPSI], props[_ECUT], props[_SPSI] = tpsi, ecut, tpsi / tb
+    props[_LODE] = LODE_FORMS[lode_form]
     _derived(props)
     return Material(name, "mdpc", props)
 

@@ -26,7 +26,8 @@ from ..errors import KimaError, KimaFileError, KimaValueError
 from ..model import check_finite
 from .material import NHARD, mdpc
 
-__all__ = ["FESoil", "load_fe_soil", "FE_SOIL_FILES", "drucker_prager_from_mohr_coulomb", "MC_MATCHES"]
+__all__ = ["FESoil", "load_fe_soil", "FE_SOIL_FILES", "drucker_prager_from_mohr_coulomb", "MC_MATCHES",
+           "mohr_coulomb_flow_stress_ratio"]
 
 #: The shipped FE soil files (in ``solver/data/fe/``).
 FE_SOIL_FILES = {"chapter5": "chapter5_soil.toml", "test_field": "test_field_soil.toml",
@@ -37,6 +38,34 @@ FE_SOIL_FILES = {"chapter5": "chapter5_soil.toml", "test_field": "test_field_soi
 MC_MATCHES = ("plane_strain", "triaxial_compression")
 
 _FE_DIR = DATA_DIR / "fe"
+
+
+def mohr_coulomb_flow_stress_ratio(friction_angle):
+    """Flow stress ratio K = (3 - sin(phi)) / (3 + sin(phi)) [-] of a Mohr-Coulomb soil: its strength
+    in triaxial extension over that in compression at the same mean pressure.
+
+    With the cone matched on the compression meridian (``drucker_prager_from_mohr_coulomb(...,
+    match="triaxial_compression")``) and ``lode_form="willam_warnke"`` the shear surface meets the
+    Mohr-Coulomb hexagon on both meridians and encloses it between them (docs/fe_materials.md,
+    "The Lode-angle section").
+
+    Parameters
+    ----------
+    friction_angle : float
+        Mohr-Coulomb phi [rad], in (0, pi/2).
+
+    Returns
+    -------
+    float
+        K [-], in (0.5, 1).
+
+    >>> round(mohr_coulomb_flow_stress_ratio(math.radians(39.2)), 4)
+    0.652
+    """
+    phi = check_finite("friction_angle", friction_angle)
+    if not 0.0 < phi < 0.5 * math.pi:
+        raise KimaValueError("friction_angle", f"must be in (0, pi/2) rad, got {phi}")
+    return (3.0 - math.sin(phi)) / (3.0 + math.sin(phi))
 
 
 def drucker_prager_from_mohr_coulomb(cohesion, friction_angle, dilatancy_angle=None, match="plane_strain"):
@@ -108,7 +137,7 @@ _UNIT_KEYS = {
 _HARD_UNIT_KEYS = {"yield_stress_MPa": ("yield_stress", 1e6), "yield_stress_kPa": ("yield_stress", 1e3)}
 _REQUIRED = ("density", "youngs_modulus", "poisson", "cohesion", "friction_angle", "cap_eccentricity",
              "transition_alpha", "flow_stress_ratio", "initial_vol_plastic_strain")
-_OPTIONAL = ("tension_cutoff", "flow", "dilatancy_angle", "dilatancy_cutoff")
+_OPTIONAL = ("tension_cutoff", "flow", "dilatancy_angle", "dilatancy_cutoff", "lode_form")
 #: keys that only the ``dilatancy`` flow takes (required with it)
 _DILATANCY = ("dilatancy_angle", "dilatancy_cutoff")
 _TEXT = ("name", "source", "notes")
@@ -135,7 +164,8 @@ class FESoil:
     transition_alpha : float
         alpha [-] of the transition surface.
     flow_stress_ratio : float
-        K [-] of seed eq. 5.8.
+        K [-]: strength in triaxial extension over that in compression (seed eq. 5.8 with
+        ``lode_form="seed"``).
     initial_vol_plastic_strain : float
         eps_vol^pl|0 [-], the initial cap position on the hardening curve.
     hardening_strain : tuple of float
@@ -152,6 +182,9 @@ class FESoil:
         eps_dil [-] > 0, or ``math.inf`` (no cut-off), of the ``dilatancy`` flow
         (used only by it): shear dilation stops once the volumetric plastic
         strain reaches -eps_dil.
+    lode_form : str
+        Deviatoric section of the shear surface: ``"seed"`` (seed eq. 5.8, K in [0.778, 1]) or
+        ``"willam_warnke"`` (K in [0.5, 1]; docs/fe_materials.md, "The Lode-angle section").
     name, source, notes : str
         Label and provenance.
     """
@@ -171,6 +204,7 @@ class FESoil:
     flow: str = "abaqus"
     dilatancy_angle: float = None
     dilatancy_cutoff: float = None
+    lode_form: str = "seed"
     name: str = "fe_soil"
     source: str = ""
     notes: str = field(default="", compare=False)
@@ -220,7 +254,8 @@ class FESoil:
                         beta=self.friction_angle, R=self.cap_eccentricity, alpha=self.transition_alpha,
                         hardening_strain=self.hardening_strain, hardening_pb=self.hardening_yield_stress,
                         K=self.flow_stress_ratio, eps_vol0=self.initial_vol_plastic_strain,
-                        tension_cutoff=self.tension_cutoff, flow=self.flow, name=self.name,
+                        tension_cutoff=self.tension_cutoff, flow=self.flow, lode_form=self.lode_form,
+                        name=self.name,
                         **self._dilatancy_kw())
         except KimaValueError as exc:
             f = exc.field
@@ -279,6 +314,7 @@ class FESoil:
         if self.tension_cutoff is not None:
             top["tension_cutoff"] = self.tension_cutoff
         top["flow"] = self.flow
+        top["lode_form"] = self.lode_form
         top.update({k: float(v) for k, v in self._dilatancy_kw().items()})
         for k in _TEXT:
             if getattr(self, k):
@@ -362,7 +398,7 @@ def load_fe_soil(path):
         kw[k] = _num(k, kw[k], path)
     if "tension_cutoff" in kw:
         kw["tension_cutoff"] = _num("tension_cutoff", kw["tension_cutoff"], path)
-    for k in _TEXT + ("flow",):
+    for k in _TEXT + ("flow", "lode_form"):
         if k in kw and not isinstance(kw[k], str):
             raise _file_error(path, k, f"must be a string, got {kw[k]!r}")
     if "dilatancy_angle" in kw:

@@ -169,3 +169,31 @@ def test_soil_file_lode_form(tmp_path):
     with pytest.raises(KimaValueError) as e:
         FESoil.test_field().replace(flow_stress_ratio=0.652)
     assert e.value.field == "flow_stress_ratio"
+
+
+def test_plane_strain_strength_near_mohr_coulomb():
+    """Independent path, one material point in plane-strain compression (eps_yy = 0, sigma_xx held,
+    eps_zz driven, associated flow, cap off) against Mohr-Coulomb's closed form
+    s1 = (2 c cos(phi) + s3 (1 + sin(phi))) / (1 - sin(phi)).  With the cone matched on the
+    compression meridian, eq. 5.8 at K = 1 is far too strong in plane strain (over twice Mohr-Coulomb
+    after 1 % strain, still hardening through its dilation against the constraint), while the
+    elliptic section with K of Mohr-Coulomb flows at a steady stress at or above Mohr-Coulomb's (it
+    encloses the hexagon) and within 10 % of it."""
+    d, beta, _ = drucker_prager_from_mohr_coulomb(C_MC, PHI, match="triaxial_compression")
+    base = FESoil.test_field_mc().replace(flow="associated", cohesion=d, friction_angle=beta)
+    ww = base.replace(lode_form="willam_warnke", flow_stress_ratio=mohr_coulomb_flow_stress_ratio(PHI))
+    n = 400
+    deps = np.zeros((n, 6))
+    deps[:, 2] = -2.5e-5
+    for s3 in (20e3, 80e3):
+        s1_mc = (2 * C_MC * math.cos(PHI) + s3 * (1 + math.sin(PHI))) / (1 - math.sin(PHI))
+        out = {}
+        for name, s in (("cone", base), ("ww", ww)):
+            sig, _, _ = mat.run_mixed_path(s.material().with_cap(False), deps, free=0, sig_held=-s3,
+                                           sig0=np.full(6, -s3) * [1, 1, 1, 0, 0, 0])
+            assert -sig[-1, 0] == pytest.approx(s3, rel=1e-6)
+            out[name] = (-sig[-1, 2], abs(sig[-1, 2] - sig[-50, 2]) / -sig[-1, 2])
+        assert out["cone"][0] > 2.0 * s1_mc
+        s1, drift = out["ww"]
+        assert drift < 1e-4                                   # flowing: the stress stays put
+        assert 1.0 - 1e-3 <= s1 / s1_mc <= 1.10

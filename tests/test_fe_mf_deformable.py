@@ -197,3 +197,34 @@ def test_fe_deformable_reads_sweep_run_records(tmp_path):
     bad.write_text(runs.read_text().replace(",deformable,", ",rigid,"))
     assert main(["--runs", str(bad), "--cornering", cornering, "--out", str(tmp_path / "no.csv")]) == 2
     assert not (tmp_path / "no.csv").exists()
+
+
+def test_fe_deformable_refuses_duplicate_points_and_later_runs_supersede(tmp_path, capsys):
+    """Two rows at one operating point are refused (``deformable``), not fitted twice; with several
+    ``--runs`` files a later file's row replaces an earlier one's at the same point, and the command
+    says which."""
+    from solver._io import DATA_DIR, read_commented_csv
+    from solver.mf.fe_deformable import assemble, main, supersede
+    recs = read_commented_csv(DATA_DIR / "mf_fe_deformable_runs.csv")
+    with pytest.raises(KimaValueError) as ei:
+        assemble(recs + [dict(recs[3])])
+    assert ei.value.field == "deformable" and "same point" in str(ei.value)
+    later = [dict(recs[5], Fx_N="-123.0"), dict(recs[0], load_N="25000")]
+    rows, replaced = supersede([recs, later])
+    assert len(rows) == len(recs) + 1 and replaced == [(500.0, 20e3, 0.0, 0.0, 0.0)]
+    assert [float(r["Fx_N"]) for r in rows if r is later[0]] == [-123.0]
+    assert not any(r is recs[5] for r in rows)
+    # through the command: a second file holding a rerun of one point
+    runs = DATA_DIR / "mf_fe_deformable_runs.csv"
+    text = runs.read_text().splitlines()
+    head = [ln for ln in text if ln.startswith("#")] + [next(ln for ln in text if not ln.startswith("#"))]
+    rerun = tmp_path / "rerun.csv"
+    cols = head[-1].split(",")
+    rerun.write_text("\n".join(head + [",".join(str(dict(recs[5], Fx_N="-123.0")[c]) for c in cols)]) + "\n")
+    out = tmp_path / "c.csv"
+    assert main(["--runs", str(runs), str(rerun), "--cornering", str(DATA_DIR / "mf_fe_identified_sweep.csv"),
+                 "--out", str(out)]) == 0
+    assert "replaced by a later --runs file" in capsys.readouterr().err
+    got = [r for r in csv.DictReader(out.open()) if r["tire_model"] == "deformable" and float(r["slip"]) == 0.0
+           and float(r["load_N"]) == 20e3 and float(r["inflation_kPa"]) == 500.0 and float(r["slip_angle_deg"]) == 0]
+    assert [float(r["Fx_N"]) for r in got] == [-123.0]

@@ -30,7 +30,7 @@ from .._io import read_commented_csv
 from ..errors import KimaError, KimaFileError, KimaValueError
 from ..model import Tire
 
-__all__ = ["COLUMNS", "assemble", "write_campaign", "main"]
+__all__ = ["COLUMNS", "assemble", "supersede", "write_campaign", "main"]
 
 #: Columns of the assembled campaign (the MF fit reads the numeric ones; ``tire_model`` and
 #: ``fe_status`` say which wheel made the row and its steady-state status).
@@ -56,6 +56,24 @@ def _deflection(p_pa, load):
     return load / Tire.bridgestone_10_00_20().at_pressure(p_pa, load).Kt
 
 
+def _point(row):
+    """The operating point of a run row: (inflation [kPa], load [N], slip, slip angle [deg], towed)."""
+    return tuple(float(row[k]) for k in ("inflation_kPa", "load_N", "slip", "slip_angle_deg", "towed"))
+
+
+def supersede(groups):
+    """Rows of several run files, a later file's row replacing an earlier file's at the same operating
+    point (:func:`_point`; e.g. a longer rerun of a short run); ``(rows, replaced)`` with the points
+    replaced, in order. Two rows at one point within one file stay (and :func:`assemble` refuses them)."""
+    rows, replaced = [], []
+    for g in groups:
+        new = {_point(r) for r in g}
+        kept = [r for r in rows if _point(r) not in new]
+        replaced += [_point(r) for r in rows if _point(r) in new]
+        rows = kept + list(g)
+    return rows, replaced
+
+
 def assemble(deformable, cornering=None):
     """Rows of the deformable table's campaign.
 
@@ -78,7 +96,8 @@ def assemble(deformable, cornering=None):
     Raises
     ------
     KimaValueError
-        A combined-slip row (slip and slip angle both != 0; field ``slip_angle_deg``), no fx node
+        A combined-slip row (slip and slip angle both != 0; field ``slip_angle_deg``), two rows at
+        one operating point (inflation, load, slip, slip angle, towed; ``deformable``), no fx node
         (``deformable``), a node with 1-2 cornering rows of its own (``deformable``: too few for the
         fy fit, and a node is not completed half from the rigid wheel), or a node without its own
         that ``cornering`` cannot complete (``cornering``).
@@ -95,6 +114,14 @@ def assemble(deformable, cornering=None):
         out.append(row)
     if not out:
         raise KimaValueError("deformable", "no deformable-tire rows")
+    seen = {}
+    for i, q in enumerate(out):
+        key = _point(q)
+        if key in seen:
+            raise KimaValueError("deformable", f"deformable rows {seen[key] + 1} and {i + 1} are at the same point "
+                                 f"({q['inflation_kPa']:g} kPa, {q['load_N']:g} N, slip {q['slip']:g}, "
+                                 f"{q['slip_angle_deg']:g} deg)")
+        seen[key] = i
 
     def at(node, lateral):
         return [q for q in out if (q["inflation_kPa"], q["load_N"]) == node
@@ -144,7 +171,8 @@ def main(argv=None):
     ap.add_argument("deformable", nargs="*", help="campaign CSV(s) of kima fe sweep --tire deformable (--campaign)")
     ap.add_argument("--runs", nargs="+", default=[], metavar="CSV",
                     help="run records of kima fe sweep --tire deformable (its --out files, e.g. "
-                         "solver/data/mf_fe_deformable_runs.csv): the rows with status ok")
+                         "solver/data/mf_fe_deformable_runs.csv): the rows with status ok; a later file's "
+                         "row replaces an earlier file's at the same operating point (reported)")
     ap.add_argument("--accept-not-steady", action="store_true",
                     help="with --runs: also the not_steady rows (each keeps its status in fe_status)")
     ap.add_argument("--cornering", default=None,
@@ -162,14 +190,21 @@ def main(argv=None):
                 raise KimaFileError(f"{f}: not a deformable-tire campaign (no '# tire_model: deformable' line)")
             rows += read_commented_csv(f)
         keep = ("ok", "not_steady") if a.accept_not_steady else ("ok",)
+        groups = []
         for f in a.runs:
             recs = read_commented_csv(f)
             for i, r in enumerate(recs):
                 if r.get("tire_model") != "deformable" or "status" not in r:
                     raise KimaFileError(f"{f}: row {i + 1} is not a deformable-tire run record (columns tire_model "
                                         f"= deformable and status needed, got {r.get('tire_model')!r})")
-            rows += [r for r in recs if r["status"] in keep]
-        out = assemble(rows, read_commented_csv(a.cornering) if a.cornering else None)
+                for k in ("inflation_kPa", "load_N", "slip", "slip_angle_deg", "towed"):
+                    _num(r, k, f"{f}: row {i + 1}")          # the operating point is numeric
+            groups.append([r for r in recs if r["status"] in keep])
+        runs, replaced = supersede(groups)
+        for pt in replaced:
+            print(f"note: the run at {pt[0]:g} kPa, {pt[1]:g} N, slip {pt[2]:g}, {pt[3]:g} deg is replaced by "
+                  "a later --runs file's", file=sys.stderr)
+        out = assemble(rows + runs, read_commented_csv(a.cornering) if a.cornering else None)
     except (KimaError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

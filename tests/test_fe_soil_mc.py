@@ -154,6 +154,27 @@ def test_triaxial_soil_is_the_documented_reading_and_fit_for_the_tangent_control
         assert getattr(soil, k) == getattr(mc, k), k
 
 
+def test_lode_soil_is_the_triaxial_cone_with_the_mohr_coulomb_section_and_its_refitted_cap():
+    """test_field_soil_lode.toml: test_field_soil_triaxial.toml's cone with Willam-Warnke's section at
+    the Mohr-Coulomb K of Table 6.6's phi, its cap's p_b0 the fit of its own two search runs at 500 kPa
+    (same procedure and compressibility); everything else the triaxial file's."""
+    from solver.fe.soilfile import mohr_coulomb_flow_stress_ratio
+    soil, tri = load_fe_soil(FE_SOIL_FILES["test_field_lode"]), load_fe_soil(FE_SOIL_FILES["test_field_triaxial"])
+    c, phi = _table66()
+    assert soil.lode_form == "willam_warnke" and tri.lode_form == "seed"
+    assert soil.flow_stress_ratio == pytest.approx((3 - math.sin(phi)) / (3 + math.sin(phi)), rel=1e-12)
+    assert soil.flow_stress_ratio == mohr_coulomb_flow_stress_ratio(phi)
+    rows = [r for r in _sinking_fit_rows("fe_static_sinking_fit_tangent.csv") if r["role"] == "lode_search"]
+    assert {r["match"] for r in rows} == {"triaxial_compression_lode"} and len(rows) == 6
+    lam, eps, pb = _lambda_star(soil)
+    assert np.interp(0.0, eps, pb) == pytest.approx(_fitted_pb0(rows), rel=1e-9)
+    assert lam == pytest.approx(_lambda_star(tri)[0], rel=1e-9)
+    assert soil.hardening_strain == tri.hardening_strain
+    for k in ("density", "youngs_modulus", "poisson", "cohesion", "friction_angle", "cap_eccentricity",
+              "transition_alpha", "flow", "dilatancy_angle", "dilatancy_cutoff", "initial_vol_plastic_strain"):
+        assert getattr(soil, k) == getattr(tri, k), k
+
+
 def test_fitted_soil_keeps_the_mohr_coulomb_shear_line():
     fitted, mc = FESoil.test_field_fitted(), FESoil.test_field_mc()
     for k in ("density", "youngs_modulus", "poisson", "cohesion", "friction_angle", "cap_eccentricity",

@@ -263,7 +263,8 @@ def _common(p):
     p.add_argument("--soil-fe", metavar="FILE", default="chapter5",
                    help="FE soil: chapter5 (seed Tables 5.7/5.8, default), test_field (Table 6.6 as d, beta), "
                         "test_field_mc (Table 6.6 as Mohr-Coulomb), test_field_fitted (its cap fitted to ch. 6.4.1), "
-                        "test_field_triaxial (the triaxial match, for --hourglass-tangent 0.1) or a file")
+                        "test_field_triaxial (the triaxial match, for --hourglass-tangent 0.1), test_field_lode (that cone with "
+                        "the Mohr-Coulomb Lode-angle section) or a file")
     p.add_argument("--flow", choices=FLOWS, default="file",
                    help="MDPC flow rule (default: the soil file's)")
     p.add_argument("--speed", type=float, default=0.25, help="wheel centre speed [m/s] (default 0.25, seed 6.4.2)")

@@ -382,6 +382,7 @@ def roll(soil=None, load=34e3, slip=None, speed=0.25, travel=1.0, plane_strain=T
         seed Table 6.6; ``"test_field_mc"``, ``"test_field_fitted"``: Table 6.6 as Mohr-Coulomb,
         without / with the cap fitted to ch. 6.4.1, docs/fe_materials.md; ``"test_field_triaxial"``:
         the triaxial-compression match with its cap fitted for ``hourglass_tangent=0.1``;
+        ``"test_field_lode"``: that cone with Willam-Warnke's Mohr-Coulomb section, its cap refitted;
         ``"chapter5"``: Tables 5.7/5.8), a property file or an object.
     load : float
         Vertical wheel load [N] (force controlled).

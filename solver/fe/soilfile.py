@@ -32,7 +32,7 @@ __all__ = ["FESoil", "load_fe_soil", "FE_SOIL_FILES", "drucker_prager_from_mohr_
 #: The shipped FE soil files (in ``solver/data/fe/``).
 FE_SOIL_FILES = {"chapter5": "chapter5_soil.toml", "test_field": "test_field_soil.toml",
                  "test_field_mc": "test_field_soil_mc.toml", "test_field_fitted": "test_field_soil_fitted.toml",
-                 "test_field_triaxial": "test_field_soil_triaxial.toml"}
+                 "test_field_triaxial": "test_field_soil_triaxial.toml", "test_field_lode": "test_field_soil_lode.toml"}
 
 #: The Mohr-Coulomb -> Drucker-Prager matches of :func:`drucker_prager_from_mohr_coulomb`.
 MC_MATCHES = ("plane_strain", "triaxial_compression")

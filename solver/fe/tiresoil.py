@@ -882,7 +882,8 @@ def towed_test(load, inflation, out, **kw):
         Overrides of :data:`TOWED_DEFAULTS` and further :func:`~solver.fe.rolling.roll` arguments;
         ``soil`` (default ``"test_field"``; ``"test_field_mc"``: Table 6.6 read as Mohr-Coulomb;
         ``"test_field_fitted"``: with the cap fitted to the static sinking tests;
-        ``"test_field_triaxial"``: the triaxial match fitted for ``hourglass_tangent=0.1``);
+        ``"test_field_triaxial"``: the triaxial match fitted for ``hourglass_tangent=0.1``;
+        ``"test_field_lode"``: that cone with the Mohr-Coulomb Lode-angle section, its cap refitted);
         ``mass_rescale_interval`` / ``mass_scale_max`` (variable mass scaling of the soil, off by
         default; docs/fe.md "Variable mass scaling"): the row then also has the soil's largest
         factor and added mass fraction at the start and the end, the rescaling's counts, the
@@ -1009,7 +1010,8 @@ def register_tiresoil(sub):
                    help="test-field FE soil of the towed tests and of the ch. 6.4.1 sinking: test_field (Table 6.6 "
                         "as d, beta; default), test_field_mc (Table 6.6 as Mohr-Coulomb, plane-strain match), "
                         "test_field_fitted (test_field_mc with the cap fitted to ch. 6.4.1), test_field_triaxial (the "
-                        "triaxial match with its cap fitted for --hourglass-tangent 0.1) or a file")
+                        "triaxial match with its cap fitted for --hourglass-tangent 0.1), test_field_lode (that cone with the "
+                        "Mohr-Coulomb Lode-angle section, its cap refitted) or a file")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.set_defaults(func=_cli_tiresoil)
 

@@ -170,6 +170,14 @@ def test_lode_soil_is_the_triaxial_cone_with_the_mohr_coulomb_section_and_its_re
     assert np.interp(0.0, eps, pb) == pytest.approx(_fitted_pb0(rows), rel=1e-9)
     assert lam == pytest.approx(_lambda_star(tri)[0], rel=1e-9)
     assert soil.hardening_strain == tri.hardening_strain
+    # the shipped file run by name: each footprint between the two search runs' (deeper with the softer cap)
+    check = {float(r["load_kN"]): float(r["plastic_mm"]) for r in _sinking_fit_rows("fe_static_sinking_fit_tangent.csv")
+             if r["role"] == "lode_check"}
+    for L, got in check.items():
+        lo, hi = (float(r["plastic_mm"]) for p0 in ("70", "40") for r in rows
+                  if r["p_b0_kPa"] == p0 and float(r["load_kN"]) == L)
+        assert lo < got < hi, L
+    assert sorted(check) == [20.0, 30.0, 40.0]
     for k in ("density", "youngs_modulus", "poisson", "cohesion", "friction_angle", "cap_eccentricity",
               "transition_alpha", "flow", "dilatancy_angle", "dilatancy_cutoff", "initial_vol_plastic_strain"):
         assert getattr(soil, k) == getattr(tri, k), k

@@ -485,3 +485,47 @@ def test_combined_table_weighting_predicts_held_out_fx_better_than_none():
     assert len(err["G"]) == 8
     rms = {k: math.sqrt(sum(e * e for e in v) / len(v)) for k, v in err.items()}
     assert rms["G"] < rms["1"], rms
+
+
+# ---- the deformable tire at combined slip (solver/data/mf_fe_deformable_combined_runs.csv) ---------------
+
+DEF_COMB = DATA_DIR / "mf_fe_deformable_combined_runs.csv"
+
+
+def test_deformable_combined_runs_share_the_friction_and_follow_the_rigid_weighting():
+    """The deformable tire's combined runs (20 kN, 500 kPa, slips +-0.2 at 6 and 15 deg, held out of every
+    fit): the load carried, only dissipation (-My omega - Fx v - Fy v tan(alpha) > 0), Fy opposing the
+    angle; at combined slip both forces fall below their pure values of the same sweep (the contact's
+    friction is shared). The rigid wheel's fitted weighting (mf_fe_combined.csv, G = its combined over
+    its pure force) times the deformable table's pure curves predicts the runs better than the
+    deformable table alone (G = 1) in Fx and in Fy, and within 5 % of the load at every point."""
+    rows = _rows(DEF_COMB)
+    assert len(rows) == 8 and {r["tire_model"] for r in rows} == {"deformable"}
+    assert "--combined" in DEF_COMB.read_text()
+    pure = {(float(r["slip"]), float(r["slip_angle_deg"])): r for r in rows}
+    dtab, rtab = load_table(DEF_TABLE), load_table(COMB_TABLE)
+    err = {"G1": [], "rigid": []}
+    for r in rows:
+        load, k, a = float(r["load_N"]), float(r["slip"]), float(r["slip_angle_deg"])
+        fx, fy, my, v = (float(r[c]) for c in ("Fx_N", "Fy_N", "My_Nm", "speed_mps"))
+        assert r["status"] in ("ok", "not_steady") and abs(float(r["Fz_N"]) - load) <= 0.05 * load, r
+        omega = v / (R * (1.0 - k))
+        assert -my * omega - fx * v - fy * v * math.tan(math.radians(a)) > 0.0, r
+        if a > 0:
+            assert fy < 0.0, r
+        if k == 0.0 or a == 0.0:
+            continue
+        assert abs(fx) < abs(float(pure[(k, 0.0)]["Fx_N"])) and abs(fy) < abs(float(pure[(0.0, a)]["Fy_N"])), r
+        ar = math.radians(a)
+        g1 = evaluate(dtab, load=load, slip=k, slip_angle=ar, inflation=500e3)
+        gx = evaluate(rtab, load=load, slip=k, slip_angle=ar).Fx / evaluate(rtab, load=load, slip=k, slip_angle=0.0).Fx
+        gy = evaluate(rtab, load=load, slip=k, slip_angle=ar).Fy / evaluate(rtab, load=load, slip=0.0, slip_angle=ar).Fy
+        px = evaluate(dtab, load=load, slip=k, slip_angle=0.0, inflation=500e3).Fx
+        py = evaluate(dtab, load=load, slip=0.0, slip_angle=ar, inflation=500e3).Fy
+        err["G1"].append(((g1.Fx - fx) / load, (g1.Fy - fy) / load))
+        err["rigid"].append(((gx * px - fx) / load, (gy * py - fy) / load))
+    e1, er = np.array(err["G1"]), np.array(err["rigid"])
+    assert e1.shape == (4, 2)
+    rms1, rmsr = np.sqrt(np.mean(e1 ** 2, axis=0)), np.sqrt(np.mean(er ** 2, axis=0))
+    assert np.all(rmsr < rms1), (rmsr, rms1)
+    assert np.max(np.abs(er)) < 0.05

@@ -21,10 +21,10 @@ PHI = math.radians(39.2)       # seed Table 6.6 read as Mohr-Coulomb
 C_MC = 12.74e3
 
 
-def soil(K, form, d=25e3, beta=math.radians(58.0)):
+def soil(K, form, d=25e3, beta=math.radians(58.0), pb0=40e3):
     hs = np.linspace(-0.03, 0.15, 10)
     return mat.mdpc(E=137.1e6, nu=0.328, rho=1742.0, cohesion=d, beta=beta, R=0.248, alpha=0.01,
-                    hardening_strain=hs, hardening_pb=40e3 * np.exp(hs / 0.0202), K=K, lode_form=form,
+                    hardening_strain=hs, hardening_pb=pb0 * np.exp(hs / 0.0202), K=K, lode_form=form,
                     flow="dilatancy", dilatancy_angle=math.radians(18.66), dilatancy_cutoff=0.02)
 
 
@@ -97,7 +97,7 @@ def test_willam_warnke_encloses_mohr_coulomb(p):
     for w in np.linspace(0.0, math.pi / 3, 31):
         q_ww = (d + p * math.tan(beta)) / g_of(K, "willam_warnke", w)
         q_mc = _q_mohr_coulomb(p, w, C_MC, PHI)
-        if w in (0.0, math.pi / 3) or abs(w - math.pi / 3) < 1e-12:
+        if w == 0.0 or abs(w - math.pi / 3) < 1e-12:
             assert q_ww == pytest.approx(q_mc, rel=1e-9)
         else:
             assert q_ww >= q_mc * (1 - 1e-12)
@@ -105,14 +105,17 @@ def test_willam_warnke_encloses_mohr_coulomb(p):
 
 def test_kernel_returns_onto_the_section():
     """A shear return with the elliptic section ends on t = g q = d + p tan(beta) with g of the
-    trial's Lode angle (computed here from the principal stresses), for several deviators."""
+    trial's Lode angle (computed here from the principal stresses), for random deviators at one mean
+    pressure, the cap far away (p_b0 = 2 MPa) so that every trial returns on the shear surface."""
     K = mohr_coulomb_flow_stress_ratio(PHI)
-    m = soil(K, "willam_warnke")
+    m = soil(K, "willam_warnke", pb0=2e6)
     pr = m.props
     tb, d, G, kb = pr[7], pr[6], pr[5], pr[4]
     rng = np.random.default_rng(3)
+    n = 0
     for _ in range(12):
         dirn = rng.normal(size=6)
+        dirn[:3] -= dirn[:3].mean()                              # deviatoric direction
         s_tr = np.array([-60e3, -60e3, -60e3, 0, 0, 0]) + 4e5 * dirn / np.linalg.norm(dirn)
         # strain increment that gives s_tr from zero (tensor shear components)
         ev = (s_tr[0] + s_tr[1] + s_tr[2]) / (3 * kb)
@@ -123,8 +126,8 @@ def test_kernel_returns_onto_the_section():
         sig = np.zeros(6)
         st = mat.initial_state()
         mat.update_stress(pr, sig, st, deps, np.eye(3), 1.0)
-        if st[2] != 1:
-            continue
+        assert st[2] == 1                                        # a shear return
+        n += 1
         S = np.array([[sig[0], sig[3], sig[5]], [sig[3], sig[1], sig[4]], [sig[5], sig[4], sig[2]]])
         pv = -np.trace(S) / 3
         ev_ = np.linalg.eigvalsh(S + pv * np.eye(3))
@@ -138,6 +141,7 @@ def test_kernel_returns_onto_the_section():
         den = 4 * (1 - e * e) * c * c + (1 - 2 * e) ** 2
         t = q * den / num
         assert t == pytest.approx(d + pv * tb, rel=1e-8)
+    assert n == 12
 
 
 def test_reference_update_refuses_the_elliptic_section():

@@ -243,6 +243,7 @@ def test_deformable_runs_physics():
     rigid0 = {float(r["load_N"]): float(r["Fx_N"]) for r in _rows(SWEEP) if float(r["slip"]) == 0.0
               and float(r["slip_angle_deg"]) == 0.0}
     by_p, my_p = {}, {}
+    ids30 = {id(r) for r in rows30}
     n0 = 0
     for r in rows:
         load, slip, fx, my = (float(r[k]) for k in ("load_N", "slip", "Fx_N", "My_Nm"))
@@ -254,7 +255,7 @@ def test_deformable_runs_physics():
         assert -my * omega - fx * v > 0.0, r
         if slip < 0.0:
             assert fx < 0.0 and (my > 0.0 or slip > -0.1), r
-        if load == 20e3 or r in rows30:       # the 30 kN curves from the 0.2 m runs
+        if load == 20e3 or id(r) in ids30:    # the 30 kN curves from the 0.2 m runs
             by_p.setdefault((load, float(r["inflation_kPa"])), {})[slip] = fx
             my_p.setdefault((load, float(r["inflation_kPa"])), {})[slip] = my
             if slip == 0.0 and load == 20e3:

@@ -68,8 +68,13 @@ def supersede(groups):
     rows, replaced = [], []
     for g in groups:
         new = {_point(r) for r in g}
-        kept = [r for r in rows if _point(r) not in new]
-        replaced += [_point(r) for r in rows if _point(r) in new]
+        kept = []
+        for r in rows:
+            pt = _point(r)
+            if pt in new:
+                replaced.append(pt)
+            else:
+                kept.append(r)
         rows = kept + list(g)
     return rows, replaced
 
